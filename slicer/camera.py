@@ -25,6 +25,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from preint.errors import InputError
+
 PROJECTIONS = ("orthographic", "perspective")
 
 
@@ -63,21 +65,21 @@ class Camera:
 
     def __post_init__(self):
         if self.projection not in PROJECTIONS:
-            raise ValueError(
+            raise InputError(
                 f"projection must be one of {PROJECTIONS}, got {self.projection!r}")
         for name in ("width", "height"):
             value = getattr(self, name)
             if int(value) != value or value < 1:
-                raise ValueError(f"{name} must be a positive whole number of pixels, got {value!r}")
+                raise InputError(f"{name} must be a positive whole number of pixels, got {value!r}")
         for name in ("azimuth", "elevation", "roll", "distance", "view_height", "fov"):
             if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+                raise InputError(f"{name} must be finite, got {getattr(self, name)!r}")
         if self.distance <= 0:
-            raise ValueError(f"distance must be > 0 world units, got {self.distance!r}")
+            raise InputError(f"distance must be > 0 world units, got {self.distance!r}")
         if self.view_height <= 0:
-            raise ValueError(f"view_height must be > 0 world units, got {self.view_height!r}")
+            raise InputError(f"view_height must be > 0 world units, got {self.view_height!r}")
         if not 0 < self.fov < 180:
-            raise ValueError(f"fov must be in (0, 180) degrees, got {self.fov!r}")
+            raise InputError(f"fov must be in (0, 180) degrees, got {self.fov!r}")
 
     # -- construction helpers -------------------------------------------------
     @classmethod
@@ -90,9 +92,9 @@ class Camera:
         """
         extent = np.asarray(extent, dtype=np.float64)
         if extent.shape != (3,) or not np.all(np.isfinite(extent)) or np.any(extent < 0):
-            raise ValueError(f"extent must be 3 finite non-negative lengths, got {extent!r}")
+            raise InputError(f"extent must be 3 finite non-negative lengths, got {extent!r}")
         if not zoom > 0:
-            raise ValueError(f"zoom must be > 0, got {zoom!r}")
+            raise InputError(f"zoom must be > 0, got {zoom!r}")
         radius = max(0.5 * float(np.linalg.norm(extent)), 1e-12)
         aspect = min(1.0, width / height)
         half = radius * margin / zoom
@@ -146,7 +148,7 @@ class Camera:
     def projection_matrix(self, near: float, far: float) -> np.ndarray:
         """4x4 OpenGL-style projection matrix (clip z in [-1, 1]), row-major float64."""
         if not 0 < near < far:
-            raise ValueError(f"need 0 < near < far, got near={near}, far={far}")
+            raise InputError(f"need 0 < near < far, got near={near}, far={far}")
         m = np.zeros((4, 4))
         if self.projection == "orthographic":
             half_h = self.view_height / 2
