@@ -1,0 +1,247 @@
+"""The transfer-function model: emitted colour and extinction as functions of the scalar.
+
+Units (see ``docs/conventions.md``)
+-----------------------------------
+* Scalars are in the data's own units (e.g. Hounsfield units for CT).
+* Colours are linear RGB in 0..1 (the emitted colour, not premultiplied).
+* Extinction τ is per *world unit* (the units of the voxel spacing).  Opacity
+  ``α`` given for a *unit distance* ``u`` converts as ``τ = −ln(1 − α)/u``,
+  so ``α = 1`` (infinite extinction) cannot be represented.
+
+Between control points colour and extinction are linear in the scalar; beyond
+the first and last control point they are constant (clamped).  The *domain*
+``[lo, hi]`` is the scalar range a table covers; it is the control points'
+range unless given explicitly (it may be wider, the ends are then constant, or
+narrower, the outer control points are then cut off).
+"""
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["TransferFunction"]
+
+
+def _array(value, name, ndim, where):
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}{name} must be numeric; give an array of numbers") from None
+    if arr.ndim != ndim:
+        raise InputError(f"{where}{name} must have {ndim} dimension(s) but has shape {arr.shape}; "
+                         f"give {'(K,)' if ndim == 1 else '(K, 3)'} values")
+    bad = np.flatnonzero(~np.isfinite(arr.reshape(len(arr), -1)).all(axis=1)) if len(arr) else []
+    if len(bad):
+        raise InputError(f"{where}{name} of control point {bad[0]} is NaN or infinite; give finite values")
+    return arr
+
+
+class TransferFunction:
+    """A piecewise-linear transfer function: colour and extinction per scalar.
+
+    Parameters
+    ----------
+    scalars : (K,) array_like of float
+        Control-point scalar positions, strictly increasing, ``K >= 2``.
+    colors : (K, 3) array_like of float
+        Emitted linear RGB colour at each control point, each in [0, 1].
+    extinction : (K,) array_like of float
+        Extinction coefficient τ at each control point, per world unit, >= 0.
+    name : str, optional
+        A short human-readable name (kept in table metadata).
+    source : str, optional
+        Where it came from: a file path or ``"preset:NAME"``.
+    domain : (2,) sequence of float, optional
+        Scalar range ``(lo, hi)`` covered by a table, ``lo < hi``.  Default:
+        ``(scalars[0], scalars[-1])``.
+
+    Raises
+    ------
+    InputError
+        For fewer than two points, non-increasing scalars, colours outside
+        [0, 1], negative, NaN or infinite values, or a bad domain.
+    """
+
+    def __init__(self, scalars, colors, extinction, *, name=None, source=None, domain=None, _where=""):
+        w = _where
+        s = _array(scalars, "scalars", 1, w)
+        c = _array(colors, "colors", 2, w)
+        t = _array(extinction, "extinction", 1, w)
+        if len(s) < 2:
+            raise InputError(f"{w}a transfer function needs at least 2 control points but has {len(s)}; add points")
+        if c.shape != (len(s), 3) or t.shape != (len(s),):
+            raise InputError(f"{w}scalars {s.shape}, colors {c.shape} and extinction {t.shape} disagree; "
+                             f"give K scalars, (K, 3) colours and K extinctions")
+        steps = np.flatnonzero(np.diff(s) <= 0)
+        if len(steps):
+            k = steps[0] + 1
+            raise InputError(f"{w}scalar of control point {k} ({s[k]:g}) is not greater than the previous one "
+                             f"({s[k - 1]:g}); sort the points and remove duplicates")
+        bad = np.flatnonzero(((c < 0) | (c > 1)).any(axis=1))
+        if len(bad):
+            raise InputError(f"{w}colour of control point {bad[0]} ({', '.join(f'{v:g}' for v in c[bad[0]])}) "
+                             f"is outside [0, 1]; give linear RGB in 0..1")
+        bad = np.flatnonzero(t < 0)
+        if len(bad):
+            raise InputError(f"{w}extinction of control point {bad[0]} is negative ({t[bad[0]]:g}); "
+                             f"give values >= 0 per world unit")
+        if domain is None:
+            lo, hi = s[0], s[-1]
+        else:
+            try:
+                lo, hi = (float(v) for v in domain)
+            except (TypeError, ValueError):
+                raise InputError(f"{w}domain must be two numbers (lo, hi); got {domain!r}") from None
+            if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+                raise InputError(f"{w}domain ({lo:g}, {hi:g}) must be finite with lo < hi; fix the domain")
+        for arr in (s, c, t):
+            arr.setflags(write=False)
+        self.scalars, self.colors, self.extinction = s, c, t
+        self.domain = (float(lo), float(hi))
+        self.name = name
+        self.source = source
+
+    # -- construction -------------------------------------------------------------
+    @classmethod
+    def from_opacity(cls, scalars, colors, opacity, *, unit_distance=1.0, name=None, source=None,
+                     domain=None, _where=""):
+        """Build from opacity per unit distance instead of extinction.
+
+        Parameters
+        ----------
+        opacity : (K,) array_like of float
+            Opacity ``α`` of a slab ``unit_distance`` world units thick, in [0, 1).
+        unit_distance : float
+            The thickness ``u`` (world units, > 0) that ``opacity`` refers to;
+            ``τ = −ln(1 − α)/u``.
+
+        Other parameters are as for :class:`TransferFunction`.
+        """
+        a = _array(opacity, "opacity", 1, _where)
+        u = _check_unit_distance(unit_distance)
+        bad = np.flatnonzero((a < 0) | (a >= 1))
+        if len(bad):
+            raise InputError(f"{_where}opacity of control point {bad[0]} is {a[bad[0]]:g} but must be in [0, 1) "
+                             f"(1 means infinite extinction); lower it below 1, e.g. 0.999")
+        return cls(scalars, colors, -np.log1p(-a) / u, name=name, source=source, domain=domain, _where=_where)
+
+    # -- evaluation ---------------------------------------------------------------
+    def evaluate(self, s):
+        """Colour and extinction at scalar(s) ``s``.
+
+        Parameters
+        ----------
+        s : array_like of float, any shape ``S``
+            Scalars in data units; values beyond the control points are clamped
+            to the end values.
+
+        Returns
+        -------
+        colors : (*S, 3) ndarray of float64
+            Linear RGB in [0, 1].
+        extinction : (*S,) ndarray of float64
+            τ per world unit.
+        """
+        s = np.asarray(s, dtype=np.float64)
+        flat = s.reshape(-1)
+        col = np.stack([np.interp(flat, self.scalars, self.colors[:, ch]) for ch in range(3)], axis=-1)
+        ext = np.interp(flat, self.scalars, self.extinction)
+        return col.reshape(s.shape + (3,)), ext.reshape(s.shape)
+
+    def sample_positions(self, n):
+        """The ``n`` scalars ``s_i = lo + i (hi − lo)/(n − 1)`` a table of size ``n`` uses."""
+        n = _check_size(n)
+        lo, hi = self.domain
+        # lo + i*step (not linspace's blend) so that the formula in the conventions holds bit for bit.
+        return lo + np.arange(n) * ((hi - lo) / (n - 1))
+
+    def sample(self, n):
+        """The TF as a table of size ``n`` sees it.
+
+        The TF is evaluated at ``s_i = lo + i (hi − lo)/(n − 1)``, ``i = 0..n−1``
+        (``docs/conventions.md``); tables treat it as linear *between these
+        samples*, so control-point detail narrower than ``(hi − lo)/(n − 1)``
+        is smoothed (a spike between two samples may vanish): use a larger
+        ``n`` to resolve it.
+
+        Returns
+        -------
+        colors : (n, 3) ndarray of float64
+        extinction : (n,) ndarray of float64, per world unit
+        """
+        return self.evaluate(self.sample_positions(n))
+
+    def opacity(self, unit_distance=1.0):
+        """Opacity ``1 − exp(−τ u)`` of each control point for a slab ``u`` world units thick, shape (K,)."""
+        u = _check_unit_distance(unit_distance)
+        return -np.expm1(-self.extinction * u)
+
+    # -- derived transfer functions -------------------------------------------------
+    def with_domain(self, lo, hi):
+        """A copy rescaled so that the current domain maps linearly onto ``[lo, hi]``.
+
+        Control points move with the domain (as ParaView's "rescale to range").
+        """
+        TransferFunction(self.scalars, self.colors, self.extinction, domain=(lo, hi))  # validates lo, hi
+        a, b = self.domain
+        k = (float(hi) - float(lo)) / (b - a)
+        scalars = float(lo) + (self.scalars - a) * k
+        return TransferFunction(scalars, self.colors, self.extinction, name=self.name, source=self.source,
+                                domain=(lo, hi))
+
+    def scaled(self, extinction_scale):
+        """A copy with every extinction multiplied by ``extinction_scale`` (>= 0, finite)."""
+        f = float(extinction_scale)
+        if not (np.isfinite(f) and f >= 0):
+            raise InputError(f"extinction_scale must be finite and >= 0, got {extinction_scale!r}")
+        return TransferFunction(self.scalars, self.colors, self.extinction * f, name=self.name,
+                                source=self.source, domain=self.domain)
+
+    # -- identity -------------------------------------------------------------------
+    def digest(self):
+        """SHA-256 hex digest of the TF's numbers (domain and control points; not name or source).
+
+        The canonical serialisation is the ASCII tag ``preint-tf-1``, then the
+        point count K as little-endian uint64, then little-endian float64:
+        ``lo, hi``, the K scalars, the (K, 3) colours row by row, the K
+        extinctions.
+        """
+        h = hashlib.sha256(b"preint-tf-1")
+        h.update(np.uint64(len(self.scalars)).astype("<u8").tobytes())
+        for arr in (np.array(self.domain), self.scalars, self.colors, self.extinction):
+            h.update(np.ascontiguousarray(arr, dtype="<f8").tobytes())
+        return h.hexdigest()
+
+    def __len__(self):
+        return len(self.scalars)
+
+    def __eq__(self, other):
+        if not isinstance(other, TransferFunction):
+            return NotImplemented
+        return self.digest() == other.digest()
+
+    __hash__ = None
+
+    def __repr__(self):
+        lo, hi = self.domain
+        return (f"TransferFunction(name={self.name!r}, points={len(self.scalars)}, domain=({lo:g}, {hi:g}), "
+                f"max_extinction={self.extinction.max():g}/world unit)")
+
+
+def _check_unit_distance(u):
+    try:
+        u = float(u)
+    except (TypeError, ValueError):
+        raise InputError(f"unit_distance must be a number of world units, got {u!r}") from None
+    if not (np.isfinite(u) and u > 0):
+        raise InputError(f"unit_distance must be finite and > 0 world units, got {u:g}; pass e.g. 1.0")
+    return u
+
+
+def _check_size(n):
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+        raise InputError(f"size n must be an integer >= 2, got {n!r}")
+    return int(n)
