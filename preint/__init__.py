@@ -1,2 +1,24 @@
-"""preint: exact pre-integrated lookup tables for the emission-absorption model."""
+"""preint: exact pre-integrated lookup tables for the emission-absorption model.
+
+Public API: :class:`TransferFunction`, :func:`load_tf`, :func:`save_tf`,
+:func:`get_preset`, :func:`list_presets`, :func:`bake` and :class:`PreintTable`
+(the last two load :mod:`preint.table`, and with it Numba, on first use).
+"""
 __version__ = "0.1.0"
+
+from .errors import InputError
+from .presets import get_preset, list_presets
+from .tfio import load_tf, save_tf
+from .transfer import TransferFunction
+
+__all__ = ["TransferFunction", "load_tf", "save_tf", "get_preset", "list_presets", "bake", "PreintTable",
+           "InputError", "__version__"]
+
+
+def __getattr__(name):
+    # Lazy so that reading a TF or `preint presets` does not pay for importing Numba.
+    if name in ("bake", "PreintTable"):
+        from . import table
+
+        return getattr(table, name)
+    raise AttributeError(f"module 'preint' has no attribute {name!r}")

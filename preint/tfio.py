@@ -1,0 +1,557 @@
+"""Read and write transfer functions: preint's own JSON, ParaView presets, ImageVis3D .1dt, PNG strips, CSV.
+
+The full reference with examples is ``docs/transfer-functions.md``; in short:
+
+``own`` (``.json``, written by default)
+    ``{"format": "preint-tf", "version": 1, "name": str, "description": str,
+    "domain": [lo, hi], "units": {...}, "unit_distance": u, "points": [...]}``
+    where each point is ``{"s": scalar, "color": [r, g, b], "extinction": τ}``
+    (τ per world unit) or ``{"s": .., "color": .., "opacity": α}`` (α for a
+    slab ``unit_distance`` world units thick, default 1).  ``format``,
+    ``version`` and ``points`` are required, everything else optional;
+    unknown keys are errors (so typos are caught).  ``units`` is descriptive:
+    ``{"scalar": "HU", "extinction": "per world unit", "color": "linear RGB 0..1"}``.
+``paraview`` (``.json``)
+    A ParaView colour-map preset file: a JSON array of objects (or one object)
+    with ``"Name"``, ``"RGBPoints"`` (flat ``x, r, g, b, ...``), optional
+    ``"Points"`` (flat ``x, α, midpoint, sharpness, ...``) and
+    ``"ColorSpace"``.  Trailing commas, as in ParaView's shipped presets, are
+    accepted.  Colour is interpolated in linear RGB whatever ``ColorSpace``
+    says (a warning is issued for other spaces).  Midpoints are honoured
+    exactly for sharpness 0 (an extra control point at the kink); other
+    sharpness values are rejected.  Without ``"Points"`` extinction ramps
+    linearly from 0 to :data:`PARAVIEW_DEFAULT_EXTINCTION` over the domain.
+    ``α`` is per ParaView's "scalar opacity unit distance" (``unit_distance``,
+    default 1 world unit).  Colour and opacity positions are merged: the
+    control points are the union of both position sets, each interpolated.
+``1dt`` (ImageVis3D)
+    First line the count N, then N lines ``r g b a`` in 0..1, spread
+    uniformly over [0, 1] (or ``domain=``); ``a`` is opacity per
+    ``unit_distance``.
+``png``
+    An RGBA (or grey + alpha) strip, 8 or 16 bit: the first row's W pixels
+    are W control points spread uniformly over [0, 1] (or ``domain=``), alpha
+    is opacity per ``unit_distance``.  Read only.
+``csv``
+    A header ``scalar,r,g,b,extinction`` or ``scalar,r,g,b,opacity``, then one
+    row per control point; lines starting with ``#`` are comments.
+
+Every problem is an :class:`~preint.errors.InputError` naming the file and the
+key or line.
+"""
+from __future__ import annotations
+
+import json
+import struct
+import warnings
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import atomic_path
+from .errors import InputError
+from .transfer import TransferFunction, _check_unit_distance
+
+__all__ = ["load_tf", "save_tf", "FORMATS", "PARAVIEW_DEFAULT_EXTINCTION"]
+
+FORMATS = ("own", "paraview", "1dt", "png", "csv")
+_WRITABLE = ("own", "paraview", "1dt", "csv")
+_SUFFIX = {".json": "own", ".1dt": "1dt", ".png": "png", ".csv": "csv"}
+#: Extinction (per world unit) at the top of the ramp used for ParaView presets without "Points".
+PARAVIEW_DEFAULT_EXTINCTION = 0.1
+_OWN_KEYS = {"format", "version", "name", "description", "domain", "units", "unit_distance", "points"}
+
+
+# ----------------------------------------------------------------------------- public API
+def load_tf(path, *, format=None, unit_distance=None, domain=None, name=None):
+    """Read a transfer function from a file or a built-in preset.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file, ``"preset:NAME"`` or a bare preset name (when no such file exists).
+    format : {"own", "paraview", "1dt", "png", "csv"}, optional
+        Default: from the suffix (``.json`` files are told apart by content).
+    unit_distance : float, optional
+        World units that opacities in the file refer to (``τ = −ln(1 − α)/u``).
+        Default: the file's own ``unit_distance`` if it has one, else 1.
+        When given it overrides the file's value.
+    domain : (lo, hi), optional
+        Rescale the TF onto this scalar range (see
+        :meth:`TransferFunction.with_domain`); for ``1dt`` and ``png``, whose
+        native range is [0, 1], this places the samples.
+    name : str, optional
+        ParaView files holding several presets: which one (default the first).
+
+    Returns
+    -------
+    TransferFunction
+        With ``source`` set to the path (or ``"preset:NAME"``).
+    """
+    if unit_distance is not None:
+        unit_distance = _check_unit_distance(unit_distance)
+    text = str(path)
+    p = Path(path)
+    from .presets import get_preset, list_presets
+
+    if text.startswith("preset:") or (not p.exists() and text in list_presets()):
+        tf = get_preset(text.removeprefix("preset:"))
+    else:
+        if not p.exists():
+            raise InputError(f"TF file {text!r} does not exist; give a transfer-function file or one of the "
+                             f"presets ({', '.join(list_presets())})")
+        if p.is_dir():
+            raise InputError(f"TF path {text!r} is a directory; give a transfer-function file")
+        fmt = _format_for(p, format, FORMATS)
+        where = f"TF file {text!r}: "
+        if fmt == "png":
+            tf = _read_png(p, where, unit_distance)
+        else:
+            try:
+                body = p.read_text(encoding="utf-8")
+            except UnicodeDecodeError:
+                raise InputError(f"TF file {text!r} is not UTF-8 text; give a {fmt} text file "
+                                 f"or pass the right format") from None
+            except OSError as e:
+                raise InputError(f"TF file {text!r} cannot be read ({e.strerror}); check its permissions") from None
+            if fmt in ("own", "paraview"):
+                tf = _read_json(body, where, format, unit_distance, name)
+            elif fmt == "1dt":
+                tf = _read_1dt(body, where, unit_distance)
+            else:
+                tf = _read_csv(body, where, unit_distance)
+        tf.source = text
+        if tf.name is None:
+            tf.name = p.stem
+    if domain is not None:
+        tf = tf.with_domain(*domain)
+    return tf
+
+
+def save_tf(tf, path, *, format=None, force=False, unit_distance=1.0, samples=None):
+    """Write a transfer function atomically.
+
+    Parameters
+    ----------
+    tf : TransferFunction
+    path : str or Path
+    format : {"own", "paraview", "1dt", "csv"}, optional
+        Default from the suffix: ``.json`` → own, ``.1dt``, ``.csv``.
+    force : bool
+        Overwrite an existing file.
+    unit_distance : float
+        World units for the opacities written by ``paraview`` and ``1dt``
+        (own and csv files store extinction, exactly).
+    samples : int, optional
+        ``1dt`` only: number of uniform samples.  Default: the control points
+        themselves when they are uniformly spaced over the domain, else 256
+        (then detail between samples is lost).
+    """
+    if not isinstance(tf, TransferFunction):
+        raise InputError(f"save_tf needs a TransferFunction, got {type(tf).__name__}")
+    u = _check_unit_distance(unit_distance)
+    p = Path(path)
+    fmt = _format_for(p, format, _WRITABLE)
+    if fmt == "own":
+        text = _own_text(tf)
+    elif fmt == "paraview":
+        text = _paraview_text(tf, u)
+    elif fmt == "1dt":
+        text = _1dt_text(tf, u, samples)
+    else:
+        text = _csv_text(tf)
+    with atomic_path(p, force=force) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return p
+
+
+def _format_for(p, format, allowed):
+    if format is not None:
+        fmt = {"preint": "own", "preint-tf": "own"}.get(format, format)
+        if fmt not in allowed:
+            raise InputError(f"format {format!r} is not one of {', '.join(allowed)}; choose one of them")
+        return fmt
+    fmt = _SUFFIX.get(p.suffix.lower())
+    if fmt is None or fmt not in allowed:
+        raise InputError(f"cannot tell the format of {str(p)!r} from its suffix {p.suffix!r}; use "
+                         f"{', '.join(s for s, f in _SUFFIX.items() if f in allowed)} or pass format=")
+    return fmt
+
+
+# ----------------------------------------------------------------------------- JSON (own + ParaView)
+def strip_trailing_commas(text):
+    """Remove commas directly before ``]`` or ``}`` outside JSON strings (ParaView writes them)."""
+    out = []
+    in_str = escape = False
+    n = len(text)
+    for i, ch in enumerate(text):
+        if in_str:
+            if escape:
+                escape = False
+            elif ch == "\\":
+                escape = True
+            elif ch == '"':
+                in_str = False
+        elif ch == '"':
+            in_str = True
+        elif ch == ",":
+            j = i + 1
+            while j < n and text[j] in " \t\r\n":
+                j += 1
+            if j < n and text[j] in "]}":
+                continue
+        out.append(ch)
+    return "".join(out)
+
+
+def _read_json(body, where, format, unit_distance, name):
+    try:
+        doc = json.loads(strip_trailing_commas(body))
+    except json.JSONDecodeError as e:
+        raise InputError(f"{where}not valid JSON at line {e.lineno} column {e.colno} ({e.msg}); "
+                         f"fix the syntax") from None
+    if format in ("own", "preint", "preint-tf") or (format is None and isinstance(doc, dict) and "format" in doc):
+        return _own_from(doc, where, unit_distance)
+    if format == "paraview" or isinstance(doc, list) or (isinstance(doc, dict) and "RGBPoints" in doc):
+        return _paraview_from(doc, where, unit_distance, name)
+    raise InputError(f"{where}is neither a preint TF (\"format\": \"preint-tf\") nor a ParaView preset "
+                     f"(\"RGBPoints\"); check the file")
+
+
+def _number(v, where, what):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+        raise InputError(f"{where}{what} must be a finite number, got {json.dumps(v)}; fix it")
+    return float(v)
+
+
+def _own_from(doc, where, unit_distance):
+    if not isinstance(doc, dict):
+        raise InputError(f"{where}the top level must be a JSON object; see docs/transfer-functions.md")
+    if doc.get("format") != "preint-tf":
+        raise InputError(f"{where}key 'format' must be \"preint-tf\", got {json.dumps(doc.get('format'))}; "
+                         f"fix it or pass the right format")
+    if doc.get("version") != 1:
+        raise InputError(f"{where}key 'version' is {json.dumps(doc.get('version'))} but this preint reads "
+                         f"version 1; convert the file or upgrade preint")
+    unknown = sorted(set(doc) - _OWN_KEYS)
+    if unknown:
+        raise InputError(f"{where}unknown key {unknown[0]!r}; use only {', '.join(sorted(_OWN_KEYS))}")
+    for key in ("name", "description"):
+        if key in doc and not isinstance(doc[key], str):
+            raise InputError(f"{where}key {key!r} must be a string; fix it")
+    if "units" in doc and not (isinstance(doc["units"], dict) and all(isinstance(v, str) for v in doc["units"].values())):
+        raise InputError(f"{where}key 'units' must be an object of strings, e.g. "
+                         f"{{\"extinction\": \"per world unit\"}}; fix it")
+    u = unit_distance
+    if u is None:
+        u = _number(doc.get("unit_distance", 1.0), where, "key 'unit_distance'")
+        if u <= 0:
+            raise InputError(f"{where}key 'unit_distance' must be > 0 world units, got {u:g}; fix it")
+    domain = None
+    if "domain" in doc:
+        d = doc["domain"]
+        if not (isinstance(d, list) and len(d) == 2):
+            raise InputError(f"{where}key 'domain' must be [lo, hi]; fix it")
+        domain = [_number(v, where, "key 'domain'") for v in d]
+    pts = doc.get("points")
+    if not isinstance(pts, list):
+        raise InputError(f"{where}key 'points' is missing or not a list; give a list of "
+                         f"{{\"s\", \"color\", \"extinction\"}} objects")
+    if len(pts) < 2:
+        raise InputError(f"{where}key 'points' has {len(pts)} point(s) but a TF needs at least 2; add points")
+    s, col, ext = [], [], []
+    for k, pt in enumerate(pts):
+        at = f"{where}points[{k}]"
+        if not isinstance(pt, dict):
+            raise InputError(f"{at} must be an object with keys s, color and extinction (or opacity); fix it")
+        extra = sorted(set(pt) - {"s", "color", "extinction", "opacity"})
+        if extra:
+            raise InputError(f"{at} has unknown key {extra[0]!r}; use s, color and extinction or opacity")
+        for key in ("s", "color"):
+            if key not in pt:
+                raise InputError(f"{at} is missing key {key!r}; add it")
+        if ("extinction" in pt) == ("opacity" in pt):
+            raise InputError(f"{at} needs exactly one of 'extinction' (per world unit) or 'opacity' "
+                             f"(per unit_distance); give one")
+        c = pt["color"]
+        if not (isinstance(c, list) and len(c) == 3):
+            raise InputError(f"{at} key 'color' must be [r, g, b] in 0..1; fix it")
+        s.append(_number(pt["s"], f"{at} key ", "'s'"))
+        col.append([_number(v, f"{at} key ", "'color'") for v in c])
+        if "extinction" in pt:
+            ext.append(_number(pt["extinction"], f"{at} key ", "'extinction'"))
+        else:
+            a = _number(pt["opacity"], f"{at} key ", "'opacity'")
+            if not 0 <= a < 1:
+                raise InputError(f"{at} key 'opacity' is {a:g} but must be in [0, 1) (1 is infinite extinction); "
+                                 f"lower it below 1 or give 'extinction'")
+            ext.append(float(-np.log1p(-a) / u))
+    return TransferFunction(s, col, ext, name=doc.get("name"), domain=domain, _where=where)
+
+
+def _flat(preset, key, where, width):
+    v = preset.get(key)
+    if not isinstance(v, list) or len(v) % width or not v:
+        raise InputError(f"{where}key {key!r} must be a flat list of {width}-tuples; fix it")
+    arr = np.array([_number(x, f"{where}key {key!r} ", "entry") for x in v]).reshape(-1, width)
+    if len(arr) < 2:
+        raise InputError(f"{where}key {key!r} has a single point but a TF needs at least 2; add a point")
+    steps = np.flatnonzero(np.diff(arr[:, 0]) <= 0)
+    if len(steps):
+        k = steps[0] + 1
+        raise InputError(f"{where}key {key!r} point {k} has x {arr[k, 0]:g}, not greater than the previous one; "
+                         f"sort the points and separate equal positions")
+    return arr
+
+
+def _paraview_from(doc, where, unit_distance, name):
+    presets = doc if isinstance(doc, list) else [doc]
+    if not presets or not all(isinstance(p, dict) for p in presets):
+        raise InputError(f"{where}a ParaView preset file must be a list of objects; fix the file")
+    names = [p.get("Name") for p in presets]
+    if name is None:
+        preset = presets[0]
+    elif name in names:
+        preset = presets[names.index(name)]
+    else:
+        raise InputError(f"{where}no preset named {name!r}; choose one of {', '.join(map(str, names))}")
+    where = f"{where}preset {preset.get('Name')!r}: " if preset.get("Name") else where
+    if "RGBPoints" not in preset:
+        raise InputError(f"{where}key 'RGBPoints' is missing (indexed/categorical colour maps are not "
+                         f"supported); give RGBPoints")
+    rgb = _flat(preset, "RGBPoints", where, 4)
+    space = preset.get("ColorSpace", "RGB")
+    if space != "RGB":
+        warnings.warn(f"{where}ColorSpace {space!r}: colours are interpolated in linear RGB instead",
+                      stacklevel=3)
+    u = 1.0 if unit_distance is None else unit_distance
+    if "Points" in preset:
+        op = _flat(preset, "Points", where, 4)
+        xs, alphas = _piecewise_nodes(op, where)
+    else:
+        xs = alphas = None
+    positions = rgb[:, 0] if xs is None else np.union1d(rgb[:, 0], xs)
+    col = np.stack([np.interp(positions, rgb[:, 0], rgb[:, 1 + c]) for c in range(3)], axis=-1)
+    if xs is None:
+        lo, hi = positions[0], positions[-1]
+        ext = PARAVIEW_DEFAULT_EXTINCTION * (positions - lo) / (hi - lo)
+        return TransferFunction(positions, col, ext, name=preset.get("Name"), _where=where)
+    alpha = np.interp(positions, xs, alphas)
+    return TransferFunction.from_opacity(positions, col, alpha, unit_distance=u, name=preset.get("Name"),
+                                         _where=where)
+
+
+def _piecewise_nodes(op, where):
+    """ParaView opacity nodes as piecewise-linear points: a midpoint ``m`` != 0.5 at sharpness 0 is a kink
+    at ``x1 + m (x2 − x1)`` where the value is halfway (VTK's definition of the midpoint)."""
+    xs, alphas = [], []
+    for k, (x, a, mid, sharp) in enumerate(op):
+        xs.append(x)
+        alphas.append(a)
+        if k == len(op) - 1:
+            break
+        if sharp != 0:
+            raise InputError(f"{where}key 'Points' node {k} has sharpness {sharp:g}; only 0 (linear) is "
+                             f"supported, so set it to 0 or add control points instead")
+        if not 0 < mid < 1:
+            raise InputError(f"{where}key 'Points' node {k} has midpoint {mid:g} but it must be in (0, 1); fix it")
+        if mid != 0.5:
+            xs.append(x + mid * (op[k + 1, 0] - x))
+            alphas.append(0.5 * (a + op[k + 1, 1]))
+    return np.array(xs), np.array(alphas)
+
+
+def _own_text(tf):
+    doc = {"format": "preint-tf", "version": 1}
+    if tf.name:
+        doc["name"] = tf.name
+    doc["domain"] = list(tf.domain)
+    doc["units"] = {"extinction": "per world unit", "color": "linear RGB 0..1"}
+    doc["points"] = [{"s": float(s), "color": [float(v) for v in c], "extinction": float(t)}
+                     for s, c, t in zip(tf.scalars, tf.colors, tf.extinction)]
+    return _dump(doc)
+
+
+def _dump(doc):
+    # One point per line: readable diffs, exact floats (json uses repr).
+    text = json.dumps(doc, indent=2)
+    return text + "\n"
+
+
+def _paraview_text(tf, u):
+    rgbp = [float(v) for s, c in zip(tf.scalars, tf.colors) for v in (s, *c)]
+    pts = [float(v) for s, a in zip(tf.scalars, tf.opacity(u)) for v in (s, a, 0.5, 0.0)]
+    doc = [{"Name": tf.name or "preint", "ColorSpace": "RGB", "RGBPoints": rgbp, "Points": pts}]
+    return json.dumps(doc, indent=1) + "\n"
+
+
+# ----------------------------------------------------------------------------- .1dt
+def _read_1dt(body, where, unit_distance):
+    lines = body.splitlines()
+    while lines and not lines[-1].strip():
+        lines.pop()
+    if not lines:
+        raise InputError(f"{where}the file is empty; line 1 must hold the number of entries")
+    try:
+        n = int(lines[0].split()[0])
+    except (ValueError, IndexError):
+        raise InputError(f"{where}line 1 must be the number of entries, got {lines[0].strip()!r}; fix it") from None
+    if n < 2:
+        raise InputError(f"{where}line 1 says {n} entries but a TF needs at least 2; add entries")
+    if len(lines) - 1 != n:
+        raise InputError(f"{where}line 1 says {n} entries but {len(lines) - 1} lines follow; fix the count")
+    rgba = np.empty((n, 4))
+    for k, line in enumerate(lines[1:]):
+        parts = line.split()
+        try:
+            if len(parts) != 4:
+                raise ValueError
+            rgba[k] = [float(v) for v in parts]
+        except ValueError:
+            raise InputError(f"{where}line {k + 2} must be four numbers 'r g b a', got {line.strip()!r}; "
+                             f"fix it") from None
+    return _from_rgba(rgba, where, unit_distance, "line", 2)
+
+
+def _from_rgba(rgba, where, unit_distance, what, first):
+    bad = np.flatnonzero(~np.isfinite(rgba).all(axis=1) | ((rgba < 0) | (rgba > 1)).any(axis=1))
+    if len(bad):
+        raise InputError(f"{where}{what} {bad[0] + first} has values outside 0..1 or not finite; "
+                         f"give r g b a in 0..1")
+    bad = np.flatnonzero(rgba[:, 3] >= 1)
+    if len(bad):
+        raise InputError(f"{where}{what} {bad[0] + first} has opacity 1, which is infinite extinction; "
+                         f"lower it below 1 (e.g. 0.999)")
+    n = len(rgba)
+    return TransferFunction.from_opacity(np.arange(n) / (n - 1), rgba[:, :3], rgba[:, 3],
+                                         unit_distance=1.0 if unit_distance is None else unit_distance,
+                                         _where=where)
+
+
+def _1dt_text(tf, u, samples):
+    lo, hi = tf.domain
+    if samples is None:
+        uniform = np.linspace(lo, hi, len(tf.scalars))
+        on_grid = (tf.scalars[0] == lo and tf.scalars[-1] == hi
+                   and np.allclose(tf.scalars, uniform, rtol=0, atol=1e-12 * (hi - lo)))
+        samples = len(tf.scalars) if on_grid else 256
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise InputError(f"samples must be an integer >= 2, got {samples!r}")
+    col, ext = tf.evaluate(lo + np.arange(samples) * ((hi - lo) / (samples - 1)))
+    alpha = -np.expm1(-ext * u)
+    rows = [f"{samples}"] + [" ".join(repr(float(v)) for v in (*c, a)) for c, a in zip(col, alpha)]
+    return "\n".join(rows) + "\n"
+
+
+# ----------------------------------------------------------------------------- PNG strip
+def _read_png(p, where, unit_distance):
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise InputError(f"{where}cannot be read ({e.strerror}); check the path and permissions") from None
+    if data[:8] != b"\x89PNG\r\n\x1a\n" or len(data) < 33 or data[12:16] != b"IHDR":
+        raise InputError(f"{where}is not a PNG file; give an RGBA PNG strip")
+    width, height, depth, ctype, _, _, interlace = struct.unpack(">IIBBBBB", data[16:29])
+    if depth == 16:
+        row = _png16_first_row(data, where, width, ctype, interlace)
+    else:
+        from PIL import Image
+        try:
+            with Image.open(p) as im:
+                if "A" not in im.getbands() and "transparency" not in im.info:
+                    raise InputError(f"{where}has no alpha channel (mode {im.mode}); save the strip as RGBA")
+                row = np.asarray(im.convert("RGBA"))[0].astype(np.float64) / 255.0
+        except InputError:
+            raise
+        except Exception as e:  # Pillow raises many types for broken files
+            raise InputError(f"{where}cannot be decoded as PNG ({e}); re-save it as an RGBA PNG") from None
+    if len(row) < 2:
+        raise InputError(f"{where}is {len(row)} pixel(s) wide but a TF needs at least 2; use a wider strip")
+    return _from_rgba(row, where, unit_distance, "pixel column", 0)
+
+
+def _png16_first_row(data, where, width, ctype, interlace):
+    """First row of a 16-bit grey+alpha or RGBA PNG as (W, 4) floats (Pillow cannot read these)."""
+    channels = {4: 2, 6: 4}.get(ctype)
+    if channels is None or interlace:
+        raise InputError(f"{where}16-bit PNGs must be non-interlaced RGBA or grey+alpha; re-save the strip")
+    idat, pos = [], 8
+    while pos + 8 <= len(data):
+        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        if kind == b"IDAT":
+            idat.append(data[pos + 8:pos + 8 + length])
+        pos += 12 + length
+    stride = 1 + width * channels * 2
+    try:
+        raw = zlib.decompressobj().decompress(b"".join(idat), stride)
+    except zlib.error:
+        raise InputError(f"{where}has corrupt image data; re-save the strip") from None
+    if len(raw) < stride:
+        raise InputError(f"{where}has truncated image data; re-save the strip")
+    ftype, line = raw[0], np.frombuffer(raw[1:stride], dtype=np.uint8).astype(np.int64)
+    bpp = channels * 2
+    # Row 0 has no row above (zeros), so Up is a no-op and Average/Paeth reduce to the left neighbour.
+    if ftype in (1, 3, 4):
+        for i in range(bpp, len(line)):
+            left = line[i - bpp]
+            line[i] = (line[i] + (left // 2 if ftype == 3 else left)) & 0xFF
+    elif ftype not in (0, 2):
+        raise InputError(f"{where}uses unknown PNG filter {ftype}; re-save the strip")
+    px = (line[0::2] * 256 + line[1::2]).reshape(width, channels) / 65535.0
+    if channels == 2:
+        px = np.column_stack([px[:, 0], px[:, 0], px[:, 0], px[:, 1]])
+    return px
+
+
+# ----------------------------------------------------------------------------- CSV
+def _read_csv(body, where, unit_distance):
+    rows = [(k + 1, line) for k, line in enumerate(body.splitlines())
+            if line.strip() and not line.lstrip().startswith("#")]
+    if not rows:
+        raise InputError(f"{where}is empty; give a header 'scalar,r,g,b,extinction' and rows")
+    head_no, head = rows[0]
+    cols = [c.strip().lower() for c in head.split(",")]
+    if cols not in (["scalar", "r", "g", "b", "extinction"], ["scalar", "r", "g", "b", "opacity"]):
+        raise InputError(f"{where}line {head_no} must be the header 'scalar,r,g,b,extinction' or "
+                         f"'scalar,r,g,b,opacity', got {head.strip()!r}; fix it")
+    vals = np.empty((len(rows) - 1, 5))
+    for k, (no, line) in enumerate(rows[1:]):
+        try:
+            parts = [float(v) for v in line.split(",")]
+            if len(parts) != 5:
+                raise ValueError
+        except ValueError:
+            raise InputError(f"{where}line {no} must be five numbers, got {line.strip()!r}; fix it") from None
+        vals[k] = parts
+    lines = [no for no, _ in rows[1:]]
+    if len(vals) < 2:
+        raise InputError(f"{where}has {len(vals)} data row(s) but a TF needs at least 2; add rows")
+    bad = np.flatnonzero(~np.isfinite(vals).all(axis=1))
+    if len(bad):
+        raise InputError(f"{where}line {lines[bad[0]]} has NaN or infinite values; give finite numbers")
+    bad = np.flatnonzero(np.diff(vals[:, 0]) <= 0)
+    if len(bad):
+        raise InputError(f"{where}line {lines[bad[0] + 1]} has a scalar not greater than the line before; "
+                         f"sort the rows and remove duplicates")
+    bad = np.flatnonzero(((vals[:, 1:4] < 0) | (vals[:, 1:4] > 1)).any(axis=1))
+    if len(bad):
+        raise InputError(f"{where}line {lines[bad[0]]} has a colour outside 0..1; give linear RGB in 0..1")
+    if cols[4] == "extinction":
+        bad = np.flatnonzero(vals[:, 4] < 0)
+        if len(bad):
+            raise InputError(f"{where}line {lines[bad[0]]} has negative extinction; give values >= 0 per world unit")
+        return TransferFunction(vals[:, 0], vals[:, 1:4], vals[:, 4], _where=where)
+    bad = np.flatnonzero((vals[:, 4] < 0) | (vals[:, 4] >= 1))
+    if len(bad):
+        raise InputError(f"{where}line {lines[bad[0]]} has opacity {vals[bad[0], 4]:g} outside [0, 1); "
+                         f"lower it below 1 (1 is infinite extinction)")
+    return TransferFunction.from_opacity(vals[:, 0], vals[:, 1:4], vals[:, 4],
+                                         unit_distance=1.0 if unit_distance is None else unit_distance,
+                                         _where=where)
+
+
+def _csv_text(tf):
+    rows = ["# extinction per world unit; colour linear RGB 0..1", "scalar,r,g,b,extinction"]
+    rows += [",".join(repr(float(v)) for v in (s, *c, t)) for s, c, t in zip(tf.scalars, tf.colors, tf.extinction)]
+    return "\n".join(rows) + "\n"
