@@ -1,0 +1,6 @@
+"""``python -m slicer``: the slicer command line."""
+import sys
+
+from .cli import main
+
+sys.exit(main())

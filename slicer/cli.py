@@ -1,0 +1,586 @@
+"""The ``slicer`` command line: render, turntable, demo, view and info.
+
+Every subcommand validates its options before any rendering starts and checks that the output
+may be written (:func:`preint.atomic.check_writable`), so bad input costs nothing and never
+leaves a half-written file.  Bad input (:class:`preint.errors.InputError`) and a missing OpenGL
+driver (``slicer.context.ContextError``) print one sentence on stderr and exit with status 2.
+Heavy modules (Numba kernels, moderngl) are imported inside the commands so ``--help`` is quick.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+from preint.errors import InputError
+
+__all__ = ["build_parser", "main"]
+
+METHODS = ("preint", "riemann")
+SLICINGS = ("3d", "2d")
+COMPOSITINGS = ("over", "under", "mip", "minip", "xray")
+TABLE_METHODS = ("exact", "approx")
+PROJECTIONS = ("orthographic", "perspective")
+SYNTHETIC_PREFIX = "synthetic:"
+
+UNITS_EPILOG = """\
+units and conventions:
+  Lengths (spacing, slab spacing, table lengths) are world units: the units of
+  the volume's voxel spacing (e.g. mm).  Extinction is per world unit.  Angles
+  are degrees.  Camera: at azimuth = elevation = 0 the eye is on +z looking
+  down -z with world +y up; azimuth turns the eye about +y towards +x,
+  elevation lifts it towards +y, roll turns the image counter-clockwise.
+  Volumes are placed with their box centred on the origin; shapes are
+  written X Y Z.  Colours are linear RGB; --background also takes #rrggbb
+  (an sRGB display colour).  PNGs are sRGB-encoded.
+"""
+
+
+# -- argument types -----------------------------------------------------------------------------
+def _positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
+    return value
+
+
+def _positive_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return value
+
+
+def _finite_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} must be finite")
+    return value
+
+
+def _table_size(text):
+    value = _positive_int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 2 (samples of the TF)")
+    return value
+
+
+def _fov(text):
+    value = _finite_float(text)
+    if not 0 < value < 180:
+        raise argparse.ArgumentTypeError(f"{text!r} must be in (0, 180) degrees")
+    return value
+
+
+# -- parser ---------------------------------------------------------------------------------------
+def _add_volume_options(p, *, required=True):
+    nargs = None if required else "?"
+    p.add_argument("volume", metavar="VOLUME", nargs=nargs,
+                   help="volume file (.npy, .raw, .nii/.nii.gz, .nrrd, ...) or a built-in "
+                        "synthetic volume: synthetic:marschner_lobb, synthetic:phantom")
+    g = p.add_argument_group("raw volume options")
+    g.add_argument("--shape", nargs=3, type=_positive_int, metavar=("X", "Y", "Z"),
+                   help="voxel counts of a raw file, x y z (x fastest in the file)")
+    g.add_argument("--dtype", choices=("uint8", "uint16", "int16", "float32"),
+                   help="voxel type of a raw file")
+    g.add_argument("--spacing", nargs=3, type=_positive_float, metavar=("SX", "SY", "SZ"),
+                   help="voxel spacing in world units (e.g. mm); overrides the file's")
+    g.add_argument("--endian", choices=("little", "big"), help="byte order of a raw file")
+
+
+def _add_render_options(p, *, tf_required=True):
+    g = p.add_argument_group("transfer function and compositing")
+    g.add_argument("--tf", required=tf_required, metavar="TF|PRESET",
+                   help="transfer-function file or built-in preset name")
+    g.add_argument("--table", metavar="TABLE",
+                   help="a baked pre-integration table file (its domain is the scalar range)")
+    g.add_argument("--method", choices=METHODS, default="preint",
+                   help="preint: pre-integrated slabs; riemann: one TF sample per slice "
+                        "(default: %(default)s)")
+    g.add_argument("--slicing", choices=SLICINGS, default="3d",
+                   help="3d: view-aligned slices of a 3D texture; 2d: object-aligned stacks "
+                        "(default: %(default)s)")
+    g.add_argument("--compositing", choices=COMPOSITINGS, default="over",
+                   help="over: back-to-front; under: front-to-back; mip/minip: maximum/minimum "
+                        "intensity; xray: attenuation only (default: %(default)s)")
+    s = g.add_mutually_exclusive_group()
+    s.add_argument("--slices", type=_positive_int, metavar="N",
+                   help="number of slabs across the volume's depth along the view direction "
+                        "(3d) or the stack axis (2d)")
+    s.add_argument("--rate", type=_positive_float, metavar="R",
+                   help="slices per voxel, relative to the smallest spacing (default 1)")
+    g.add_argument("--table-size", type=_table_size, default=256, metavar="N",
+                   help="TF samples per table axis when the renderer bakes (default: %(default)s)")
+    g.add_argument("--table-method", choices=TABLE_METHODS, default="exact",
+                   help="exact: with self-attenuation; approx: Engel et al. 2001 integral "
+                        "functions (default: %(default)s)")
+    g.add_argument("--length-samples", type=_table_size, default=32, metavar="N",
+                   help="slab lengths of a 3D table for perspective views (default: %(default)s)")
+    g.add_argument("--range", nargs="+", metavar="LO HI|data", dest="scalar_range",
+                   help="scalar range the table covers: two numbers in data units, or 'data' "
+                        "for the volume's min and max (default: the TF's domain)")
+    c = p.add_argument_group("camera")
+    c.add_argument("--projection", choices=PROJECTIONS, default="orthographic")
+    c.add_argument("--azimuth", type=_finite_float, default=0.0, metavar="DEG",
+                   help="turn the eye about world +y towards +x, degrees (default: 0)")
+    c.add_argument("--elevation", type=_finite_float, default=0.0, metavar="DEG",
+                   help="lift the eye towards world +y, degrees (default: 0)")
+    c.add_argument("--roll", type=_finite_float, default=0.0, metavar="DEG",
+                   help="turn the image counter-clockwise, degrees (default: 0)")
+    c.add_argument("--zoom", type=_positive_float, default=1.0,
+                   help="magnification; 1 fits the volume's bounding sphere (default: 1)")
+    c.add_argument("--fov", type=_fov, default=30.0, metavar="DEG",
+                   help="perspective: full vertical field of view, degrees (default: 30)")
+    c.add_argument("--size", nargs=2, type=_positive_int, default=(512, 512), metavar=("W", "H"),
+                   help="image size in pixels (default: 512 512)")
+
+
+def _add_output_options(p, *, default=None, bit_depth=True):
+    o = p.add_argument_group("output")
+    o.add_argument("-o", "--output", required=default is None, default=default, metavar="PATH",
+                   help="output file" + (f" (default: {default})" if default else ""))
+    o.add_argument("--background", nargs="+", default=["0", "0", "0"], metavar="R G B|#rrggbb",
+                   help="colour behind the volume: linear R G B in 0..1, #rrggbb, or 'none' for "
+                        "a transparent PNG (default: black)")
+    if bit_depth:
+        o.add_argument("--bit-depth", type=int, choices=(8, 16), default=8,
+                       help="PNG bits per channel (default: %(default)s)")
+    o.add_argument("--force", action="store_true", help="overwrite an existing output file")
+
+
+def build_parser():
+    """The ``slicer`` argument parser (subcommands render, turntable, demo, view, info)."""
+    fmt = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(
+        prog="slicer", formatter_class=fmt, epilog=UNITS_EPILOG,
+        description="Render volumes by texture slicing with pre-integrated compositing.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("render", help="render one image (.png or .npy)", formatter_class=fmt,
+                       epilog=UNITS_EPILOG,
+                       description="Render one view of a volume.  The output format follows the "
+                                   "suffix: .png (sRGB, composited over --background) or .npy "
+                                   "(float32 premultiplied linear RGBA, row 0 at the top).")
+    _add_volume_options(p)
+    _add_render_options(p)
+    _add_output_options(p)
+
+    p = sub.add_parser("turntable", help="an animation orbiting the volume (.gif or APNG .png)",
+                       formatter_class=fmt, epilog=UNITS_EPILOG,
+                       description="Render frames at azimuths from --azimuth through a full turn "
+                                   "(360 degrees, last frame excluded so the loop is seamless).")
+    _add_volume_options(p)
+    _add_render_options(p)
+    _add_output_options(p, bit_depth=False)
+    p.add_argument("--frames", type=_positive_int, default=36, help="number of frames (default: 36)")
+    p.add_argument("--fps", type=_positive_float, default=12.0,
+                   help="frames per second (default: 12)")
+    p.add_argument("--loop", type=int, default=0, help="repeats, 0 = forever (default: 0)")
+
+    p = sub.add_parser("demo", help="Riemann vs pre-integrated, side by side (needs no input)",
+                       formatter_class=fmt,
+                       description="Render the built-in Marschner-Lobb volume with the 'spikes' "
+                                   "preset twice at the same slice count, Riemann sum and "
+                                   "pre-integrated, and write one labelled image.")
+    p.add_argument("-o", "--output", default="demo.png", metavar="PATH",
+                   help="output PNG (default: demo.png)")
+    p.add_argument("--size", type=_positive_int, default=320, metavar="S",
+                   help="size of each panel in pixels (default: 320)")
+    p.add_argument("--slices", type=_positive_int, default=None, metavar="N",
+                   help="slices for both methods (default: one per voxel)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+
+    p = sub.add_parser("view", help="interactive window (needs the 'view' extra: glfw)",
+                       formatter_class=fmt, epilog=UNITS_EPILOG + VIEW_KEYS,
+                       description="Open a window; drag to orbit, scroll to zoom.")
+    _add_volume_options(p, required=False)
+    p.add_argument("--demo", action="store_true", help="view the built-in demo volume and preset")
+    _add_render_options(p, tf_required=False)
+    p.add_argument("--background", nargs="+", default=["0", "0", "0"], metavar="R G B|#rrggbb",
+                   help="colour behind the volume (default: black)")
+    p.add_argument("--frames", type=_positive_int, default=None, metavar="N",
+                   help="draw N frames and exit (for scripts and tests)")
+    p.add_argument("--script", default=None, metavar="EVENTS",
+                   help="events to play before drawing, ';'-separated: 'drag DX DY', 'wheel N', "
+                        "'key K' (e.g. \"drag 40 0; key 2; key p\")")
+    p.add_argument("--screenshot", default=None, metavar="PATH",
+                   help="PNG written by the 's' key, and after the last of --frames")
+    p.add_argument("--force", action="store_true", help="overwrite an existing screenshot")
+
+    p = sub.add_parser("info", help="describe a volume (and TF), or the OpenGL driver",
+                       formatter_class=fmt, epilog=UNITS_EPILOG,
+                       description="Without VOLUME: the OpenGL context slicer would use.")
+    _add_volume_options(p, required=False)
+    p.add_argument("--tf", metavar="TF|PRESET", help="also describe a transfer function")
+    return parser
+
+
+VIEW_KEYS = """
+viewer controls:
+  drag: orbit   wheel: zoom   2/3: 2D/3D slicing   p/r: pre-integrated/Riemann
+  c: cycle compositing   +/-: more/fewer slices   s: screenshot   q/Esc: quit
+"""
+
+
+# -- option conversion (validation at the edge) -------------------------------------------------
+def _background(values):
+    from .image import parse_color
+
+    if len(values) == 1 and values[0].lower() == "none":
+        return None
+    return parse_color(values, name="--background")
+
+
+def _scalar_range(values):
+    if values is None:
+        return None
+    if len(values) == 1 and values[0].lower() == "data":
+        return "data"
+    if len(values) != 2:
+        raise InputError(f"--range takes two numbers LO HI or the word 'data', got "
+                         f"{' '.join(values)!r}")
+    try:
+        lo, hi = (float(v) for v in values)
+    except ValueError:
+        raise InputError(f"--range {' '.join(values)!r} is not two numbers; write e.g. "
+                         f"--range 0 255 or --range data") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise InputError(f"--range {lo:g} {hi:g} needs finite LO < HI; swap or widen them")
+    return (lo, hi)
+
+
+def _load_volume(args):
+    """The volume named on the command line (a file or ``synthetic:NAME``)."""
+    spec = args.volume
+    if spec.startswith(SYNTHETIC_PREFIX):
+        from . import synthetic
+
+        name = spec[len(SYNTHETIC_PREFIX):]
+        makers = {"marschner_lobb": synthetic.marschner_lobb, "phantom": synthetic.phantom}
+        if name not in makers:
+            raise InputError(f"unknown synthetic volume {spec!r}; use one of "
+                             f"{', '.join(SYNTHETIC_PREFIX + k for k in makers)}")
+        if args.shape or args.dtype or args.endian:
+            raise InputError(f"--shape, --dtype and --endian are for raw files, not {spec!r}; "
+                             f"drop them")
+        volume = makers[name]()
+        if args.spacing:
+            from .volume import Volume
+
+            volume = Volume(volume.data, spacing=tuple(args.spacing), name=volume.name,
+                            source=volume.source)
+        return volume
+    from .volume import load_volume
+
+    return load_volume(spec, shape=tuple(args.shape) if args.shape else None, dtype=args.dtype,
+                       spacing=tuple(args.spacing) if args.spacing else None, endian=args.endian)
+
+
+def _load_tf(spec):
+    from preint.tfio import load_tf
+
+    return load_tf(spec)
+
+
+def _load_table(path):
+    """A baked :class:`preint.table.PreintTable` from ``path``."""
+    from preint import table as table_module
+
+    if not Path(path).is_file():
+        raise InputError(f"table file {path!r} does not exist; bake one with 'preint bake' or "
+                         f"drop --table")
+    loader = getattr(table_module, "load_table", None) or table_module.PreintTable.load
+    return loader(path)
+
+
+def _camera(args, volume, *, azimuth=None):
+    from .camera import Camera
+
+    width, height = args.size
+    return Camera.fit(volume.extent, width=width, height=height,
+                      azimuth=args.azimuth if azimuth is None else azimuth,
+                      elevation=args.elevation, roll=args.roll, projection=args.projection,
+                      fov=args.fov, zoom=args.zoom)
+
+
+def _render_options(args):
+    """Renderer keyword options from the command line (``table`` is filled in after loading)."""
+    return dict(method=args.method, slicing=args.slicing, compositing=args.compositing,
+                slices=args.slices, rate=1.0 if args.rate is None else args.rate, table=None,
+                table_size=args.table_size, table_method=args.table_method,
+                scalar_range=_scalar_range(args.scalar_range),
+                length_samples=args.length_samples)
+
+
+def _fmt(value):
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (tuple, list)):
+        return "(" + ", ".join(_fmt(v) for v in value) + ")"
+    return str(value)
+
+
+def _report(volume, tf, options, info, *, timings, output, out=sys.stderr):
+    """One short block: what was rendered and how, for the user to check and quote."""
+    nx, ny, nz = volume.shape_xyz
+    lines = [f"volume   {volume.name or args_name(volume)}: {nx}x{ny}x{nz} {volume.data.dtype}, "
+             f"spacing {_fmt(tuple(volume.spacing))}, extent {_fmt(tuple(volume.extent))}"]
+    (lo, hi), source = volume.resolve_range(options["scalar_range"], tf.domain)
+    if options["table"] is not None:
+        lo, hi = options["table"].domain
+        source = "the table's domain"
+    clamped = volume.fraction_outside(lo, hi)
+    lines.append(f"range    [{lo:.6g}, {hi:.6g}] from {source}; {100 * clamped:.3g}% of voxels "
+                 f"outside (clamped to the table ends)")
+    lines.append(f"method   {options['method']}, {options['slicing']} slicing, "
+                 f"{options['compositing']} compositing, TF {tf.name or tf.source or '?'}")
+    shown = {"scalar_range", "range_source", "range", "method", "slicing", "compositing"}
+    extra = [f"{k}={_fmt(v)}" for k, v in (info or {}).items() if k not in shown]
+    if extra:
+        lines.append("frame    " + ", ".join(extra))
+    lines.append("time     " + ", ".join(f"{k} {v:.3f} s" for k, v in timings.items()))
+    lines.append(f"wrote    {output}")
+    print("\n".join(lines), file=out)
+
+
+def args_name(volume):
+    return Path(str(getattr(volume, "source", "") or "volume")).name
+
+
+# -- commands ---------------------------------------------------------------------------------------
+def _check_output(path, force, suffixes, what):
+    from preint.atomic import check_writable
+
+    suffix = Path(path).suffix.lower()
+    if suffix not in suffixes:
+        raise InputError(f"output file {path!r} has suffix {suffix or '(none)'!r}; {what} must end "
+                         f"in {' or '.join(suffixes)}")
+    check_writable(path, force=force)
+
+
+def cmd_render(args):
+    from . import image
+
+    _check_output(args.output, args.force, image.STILL_SUFFIXES, "a render")
+    background = _background(args.background)
+    options = _render_options(args)
+    t0 = time.perf_counter()
+    volume = _load_volume(args)
+    tf = _load_tf(args.tf)
+    options["table"] = _load_table(args.table) if args.table else None
+    camera = _camera(args, volume)
+    t1 = time.perf_counter()
+    from .renderer import Renderer
+
+    with Renderer() as renderer:
+        rgba = renderer.render(volume, camera, tf, **options)
+        info = dict(renderer.last_info)
+    t2 = time.perf_counter()
+    image.save_image(args.output, rgba, background=background, bit_depth=args.bit_depth,
+                     force=args.force)
+    t3 = time.perf_counter()
+    what = (f"{args.output} ({camera.width}x{camera.height}, "
+            + ("float32 premultiplied RGBA" if args.output.lower().endswith(".npy")
+               else f"{args.bit_depth}-bit sRGB, background "
+                    f"{'none (RGBA)' if background is None else _fmt(background)}") + ")")
+    _report(volume, tf, options, info, output=what,
+            timings={"load": t1 - t0, "render": t2 - t1, "save": t3 - t2})
+    return 0
+
+
+def _progress(total, desc):
+    """tqdm when installed (the 'bench' extra), else a plain counter on stderr."""
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        tqdm = None
+    if tqdm is not None:
+        return tqdm(total=total, desc=desc, unit="frame", file=sys.stderr, leave=False)
+
+    class Counter:
+        def __init__(self):
+            self.n = 0
+
+        def update(self, k=1):
+            self.n += k
+            print(f"\r{desc}: {self.n}/{total}", end="", file=sys.stderr, flush=True)
+
+        def close(self):
+            print(file=sys.stderr)
+
+    return Counter()
+
+
+def cmd_turntable(args):
+    from . import image
+
+    _check_output(args.output, args.force, (".gif", ".png", ".apng"), "a turntable")
+    if args.loop < 0:
+        raise InputError(f"--loop must be >= 0 (0 repeats forever), got {args.loop}")
+    background = _background(args.background)
+    if background is None and args.output.lower().endswith(".gif"):
+        raise InputError("--background none needs an APNG (.png): a GIF cannot store partial "
+                         "transparency")
+    options = _render_options(args)
+    t0 = time.perf_counter()
+    volume = _load_volume(args)
+    tf = _load_tf(args.tf)
+    options["table"] = _load_table(args.table) if args.table else None
+    cameras = [_camera(args, volume, azimuth=args.azimuth + 360.0 * k / args.frames)
+               for k in range(args.frames)]
+    t1 = time.perf_counter()
+    from .renderer import Renderer
+
+    frames = []
+    bar = _progress(args.frames, "turntable")
+    try:
+        with Renderer() as renderer:
+            for camera in cameras:
+                frames.append(renderer.render(volume, camera, tf, **options))
+                bar.update(1)
+            info = dict(renderer.last_info)
+    finally:
+        bar.close()
+    t2 = time.perf_counter()
+    image.save_animation(args.output, frames, fps=args.fps, loop=args.loop, background=background,
+                         force=args.force)
+    t3 = time.perf_counter()
+    what = (f"{args.output} ({args.frames} frames {cameras[0].width}x{cameras[0].height} at "
+            f"{args.fps:g} fps)")
+    _report(volume, tf, options, info, output=what,
+            timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / args.frames,
+                     "save": t3 - t2})
+    return 0
+
+
+def cmd_demo(args):
+    from preint.atomic import check_writable
+
+    from .demo import save_demo
+
+    if Path(args.output).suffix.lower() != ".png":
+        raise InputError(f"demo output {args.output!r} must end in .png")
+    check_writable(args.output, force=args.force)
+    t0 = time.perf_counter()
+    info = save_demo(args.output, size=args.size, slices=args.slices, force=args.force)
+    dt = time.perf_counter() - t0
+    print(f"demo     {info['volume']} with TF {info['tf']}, {info['slices']} slices each, "
+          f"{info['size']}x{info['size']} px panels\n"
+          f"panels   {' | '.join(info['labels'])}\n"
+          f"time     {dt:.2f} s\n"
+          f"wrote    {args.output}", file=sys.stderr)
+    return 0
+
+
+def cmd_view(args):
+    from .viewer import run_viewer
+
+    if args.demo and args.volume:
+        raise InputError("give either VOLUME or --demo, not both")
+    if not args.demo and not args.volume:
+        raise InputError("slicer view needs a VOLUME file or --demo")
+    if args.screenshot:
+        from preint.atomic import check_writable
+
+        if Path(args.screenshot).suffix.lower() != ".png":
+            raise InputError(f"--screenshot {args.screenshot!r} must end in .png")
+        check_writable(args.screenshot, force=args.force)
+    background = _background(args.background)
+    if background is None:
+        raise InputError("the viewer needs an opaque --background colour, not 'none'")
+    options = _render_options(args)
+    if args.demo:
+        from .demo import demo_scene
+
+        volume, tf = demo_scene()
+        if args.tf:
+            tf = _load_tf(args.tf)
+    else:
+        if not args.tf:
+            raise InputError("slicer view VOLUME needs --tf TF|PRESET")
+        volume, tf = _load_volume(args), _load_tf(args.tf)
+    options["table"] = _load_table(args.table) if args.table else None
+    camera = _camera(args, volume)
+    return run_viewer(volume, tf, camera=camera, options=options, background=background,
+                      frames=args.frames, script=args.script, screenshot=args.screenshot,
+                      force=args.force)
+
+
+def cmd_info(args):
+    if args.volume is None:
+        from .context import context_info, create_context
+
+        ctx = create_context()
+        try:
+            info = context_info(ctx)
+        finally:
+            ctx.release()
+        print(f"OpenGL   {info['version']} ({info['renderer']}, {info['vendor']})\n"
+              f"limits   3D texture {info['max_3d_texture_size']}, "
+              f"2D texture {info['max_texture_size']}, "
+              f"array layers {info['max_array_texture_layers']}")
+        return 0
+    volume = _load_volume(args)
+    nx, ny, nz = volume.shape_xyz
+    lo, hi = volume.data_range
+    print(f"volume   {volume.name or args_name(volume)} ({volume.source})\n"
+          f"shape    {nx} x {ny} x {nz} (x y z) {volume.data.dtype}, "
+          f"{volume.data.nbytes / 2**20:.3g} MiB\n"
+          f"spacing  {_fmt(tuple(volume.spacing))} world units\n"
+          f"extent   {_fmt(tuple(volume.extent))} (box {_fmt(tuple(volume.box_min))} to "
+          f"{_fmt(tuple(volume.box_max))})\n"
+          f"range    [{lo:.6g}, {hi:.6g}]")
+    if args.tf:
+        tf = _load_tf(args.tf)
+        tlo, thi = tf.domain
+        clamped = volume.fraction_outside(tlo, thi)
+        print(f"tf       {tf.name or tf.source}: {len(tf)} points, domain [{tlo:.6g}, {thi:.6g}], "
+              f"max extinction {float(tf.extinction.max()):.6g} per world unit; "
+              f"{100 * clamped:.3g}% of voxels outside the domain")
+    return 0
+
+
+COMMANDS = {"render": cmd_render, "turntable": cmd_turntable, "demo": cmd_demo,
+            "view": cmd_view, "info": cmd_info}
+
+
+def _user_errors():
+    """Exception types that mean bad input or a missing driver, not a bug."""
+    errors = [InputError]
+    try:
+        from .context import ContextError
+    except ImportError:  # the context module may be absent in a partial install
+        pass
+    else:
+        errors.append(ContextError)
+    return tuple(errors)
+
+
+def main(argv=None):
+    """Run the ``slicer`` command line; returns the exit status (0 ok, 2 bad input)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return COMMANDS[args.command](args) or 0
+    except KeyboardInterrupt:
+        print("slicer: interrupted", file=sys.stderr)
+        return 130
+    except _user_errors() as exc:
+        message = " ".join(str(exc).split())
+        print(f"slicer {args.command}: {message}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
