@@ -21,7 +21,7 @@ from preint.errors import InputError
 __all__ = [
     "srgb_encode", "srgb_decode", "to_srgb8", "to_srgb16", "parse_color",
     "composite_over_background", "to_straight_alpha", "to_display",
-    "save_png", "save_npy", "save_image", "save_animation",
+    "save_png", "save_png_pixels", "save_npy", "save_image", "save_animation",
     "STILL_SUFFIXES", "ANIMATION_SUFFIXES",
 ]
 
@@ -236,7 +236,25 @@ def save_png(path, rgba, *, background=(0.0, 0.0, 0.0), srgb=True, bit_depth=8, 
     if background is not None:
         background = parse_color(background)
     pixels = to_display(rgba, background=background, srgb=srgb, bit_depth=bit_depth)
-    data = _png_bytes(pixels, srgb=srgb)
+    return save_png_pixels(path, pixels, srgb=srgb, force=force)
+
+
+def save_png_pixels(path, pixels, *, srgb=True, force=False):
+    """Save display-ready pixels (already encoded) as a PNG, atomically.
+
+    Parameters
+    ----------
+    pixels : (H, W, 3) or (H, W, 4) uint8 or uint16 ndarray
+        RGB or straight-alpha RGBA, row 0 at the top (e.g. from :func:`to_display` or a
+        composed figure).
+    srgb : bool
+        Tag the file as sRGB (True) or linear (gAMA 1.0).
+    """
+    arr = np.asarray(pixels)
+    if arr.ndim != 3 or arr.shape[2] not in (3, 4) or arr.dtype not in (np.uint8, np.uint16):
+        raise InputError(f"pixels must be an (H, W, 3|4) uint8 or uint16 array, got shape "
+                         f"{arr.shape} dtype {arr.dtype}")
+    data = _png_bytes(arr, srgb=srgb)
     with atomic_path(path, force=force) as tmp:
         Path(tmp).write_bytes(data)
     return Path(path)
