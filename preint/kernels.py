@@ -1,0 +1,292 @@
+"""Numba kernels that bake pre-integration tables from a sampled transfer function.
+
+Only arithmetic lives here: inputs are plain float64 arrays, already validated by
+:mod:`preint.table`.  Everything is in *sample-index* units: the TF is given at samples
+``0..n-1`` with colour ``c`` and extinction ``tau`` linear between them.  A table entry
+``(k, i, j)`` is a ray segment of length ``lengths[k]`` along which the sample index runs
+linearly from ``i`` to ``j``; for ``m = |j - i| > 0`` that segment crosses ``m`` TF
+intervals, each over the same length ``lengths[k] / m``.
+
+Exact method, in two steps:
+
+1. *Elementary segments*: one TF interval, traversed forwards or backwards over length
+   ``l``, with ``tau`` and ``c`` linear along it.  Integrating by parts gives
+   ``C = c0 - c1 exp(-Phi(1)) + (c1 - c0) I`` with ``I = int_0^1 exp(-Phi(u)) du``, so only
+   the smooth integral ``I`` needs (Gauss-Legendre) quadrature.
+2. *Windows*: entry ``(i, i + m)`` is the front-to-back "over" composite of the ``m``
+   consecutive segments starting at interval ``i``.  "Over" is associative but not
+   invertible, so the fixed-width windows are built from per-block prefix and suffix
+   composites (blocks of width ``m``): O(1) per window, O(n) per (length, m), O(n^2 L) in
+   all.
+
+Composites are carried as ``(R, G, B, T)`` with ``T`` the transmittance (``T = 1 - alpha``):
+"over" is then ``C = C_a + T_a C_b``, ``T = T_a T_b``, and the product keeps ``T`` accurate
+when ``alpha`` is close to 1.
+
+Fastmath: off.  Measured (benchmarks/bench_tables.py) the kernel is bound by ``exp`` and
+memory writes, and reassociation bought no measurable speed, so we keep IEEE semantics
+(and in particular ``nnan``/``ninf`` off) for reproducible tables.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+FASTMATH = False
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _depth_root(ell, t0, t1, phi):
+    """The ``u`` in [0, 1] with ``Phi(u) = phi`` (``0 <= phi <= Phi(1)``), by the stable root."""
+    b = ell * t0
+    return 2.0 * phi / (b + math.sqrt(b * b + 2.0 * phi * ell * (t1 - t0)))
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _quad_panels(ell, t0, t1, phi_end, u_end, rx, rw, rn, panel):
+    """``int_0^u_end exp(-Phi(u)) du`` over panels of equal optical depth ``<= panel``.
+
+    ``Phi(u) = ell (t0 u + (t1 - t0) u^2 / 2)`` and ``Phi(u_end) = phi_end``; each panel
+    uses the last (largest) Gauss-Legendre rule.
+    """
+    a = 0.5 * (t1 - t0)
+    last = rn.shape[0] - 1
+    count = int(math.ceil(phi_end / panel))
+    total = 0.0
+    u_a = 0.0
+    for q in range(count):
+        u_b = u_end if q == count - 1 else _depth_root(ell, t0, t1, (q + 1) * phi_end / count)
+        h = u_b - u_a
+        for g in range(rn[last]):
+            u = u_a + h * rx[last, g]
+            total += h * rw[last, g] * math.exp(-ell * u * (t0 + a * u))
+        u_a = u_b
+    return total
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _segment_pair(ell, t0, t1, c0, c1, rx, rw, rn, rr, cut, fwd, bwd):
+    """Both traversals of one TF interval over length ``ell``.
+
+    ``t0, t1`` and ``c0, c1`` (length-3 arrays) are the values at the interval's lower
+    and upper sample.  Writes ``(R, G, B, T)`` of the forward traversal (lower to upper
+    sample) into ``fwd`` and of the backward one into ``bwd``.
+
+    Quadrature rules: row ``r`` of ``rx, rw`` holds ``rn[r]`` Gauss-Legendre nodes and
+    weights on [0, 1] (symmetric about 1/2), good for an optical-depth range up to
+    ``rr[r]`` (increasing).  Wider ranges are split into panels of range ``<= rr[-1]``.
+    Beyond ``Phi = cut`` the integrand is below ``exp(-cut)`` and the quadrature stops.
+    """
+    phi1 = 0.5 * ell * (t0 + t1)
+    e1 = math.exp(-phi1)
+    last = rn.shape[0] - 1
+    if phi1 <= rr[last]:
+        r = 0
+        while phi1 > rr[r]:
+            r += 1
+        # Phi_bwd(u) = Phi(1) - Phi(1 - u) and the nodes are symmetric, so the backward
+        # integrand at the nodes is exp(-Phi(1)) / (forward integrand): one exp per node.
+        a = 0.5 * (t1 - t0)
+        i_f = 0.0
+        i_b = 0.0
+        for g in range(rn[r]):
+            u = rx[r, g]
+            eg = math.exp(-ell * u * (t0 + a * u))
+            i_f += rw[r, g] * eg
+            i_b += rw[r, g] / eg
+        i_b *= e1
+    elif phi1 <= cut:
+        i_f = _quad_panels(ell, t0, t1, phi1, 1.0, rx, rw, rn, rr[last])
+        i_b = _quad_panels(ell, t1, t0, phi1, 1.0, rx, rw, rn, rr[last])
+    else:
+        i_f = _quad_panels(ell, t0, t1, cut, _depth_root(ell, t0, t1, cut), rx, rw, rn, rr[last])
+        i_b = _quad_panels(ell, t1, t0, cut, _depth_root(ell, t1, t0, cut), rx, rw, rn, rr[last])
+    for ch in range(3):
+        fwd[ch] = c0[ch] - c1[ch] * e1 + (c1[ch] - c0[ch]) * i_f
+        bwd[ch] = c1[ch] - c0[ch] * e1 + (c0[ch] - c1[ch]) * i_b
+    fwd[3] = e1
+    bwd[3] = e1
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _over(a, b, out):
+    """``out = a over b`` for (R, G, B, T) composites (``a`` in front); ``out`` may alias."""
+    ta = a[3]
+    for ch in range(3):
+        out[ch] = a[ch] + ta * b[ch]
+    out[3] = ta * b[3]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _windows(seq, m, pre, suf, win):
+    """Composites of every ``m`` consecutive rows of ``seq`` (N, 4): ``win[p]`` = rows p..p+m-1.
+
+    ``pre`` and ``suf`` (N, 4) are scratch; ``win`` needs N - m + 1 rows.
+    """
+    count = seq.shape[0]
+    for start in range(0, count, m):
+        end = min(start + m, count) - 1
+        pre[start, :] = seq[start, :]
+        for q in range(start + 1, end + 1):
+            _over(pre[q - 1], seq[q], pre[q])
+        suf[end, :] = seq[end, :]
+        for p in range(end - 1, start - 1, -1):
+            _over(seq[p], suf[p + 1], suf[p])
+    for p in range(count - m + 1):
+        if p % m == 0:
+            win[p, :] = suf[p, :]
+        else:
+            _over(suf[p], pre[p + m - 1], win[p])
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _segments(colors, tau, ell, rx, rw, rn, rr, cut, fwd, bwd_rev):
+    """Elementary segments of all n-1 intervals over length ``ell``.
+
+    ``fwd[p]`` is interval p traversed forwards; ``bwd_rev[q]`` is interval ``n-2-q``
+    traversed backwards, so a backward ray (decreasing index) is a forward walk in ``q``.
+    """
+    n1 = tau.shape[0] - 1
+    for p in range(n1):
+        _segment_pair(ell, tau[p], tau[p + 1], colors[p], colors[p + 1],
+                      rx, rw, rn, rr, cut, fwd[p], bwd_rev[n1 - 1 - p])
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _store(comp, out_entry):
+    for ch in range(3):
+        out_entry[ch] = comp[ch]
+    out_entry[3] = 1.0 - comp[3]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _diagonal(colors, tau, d, out_k):
+    """Entries ``(i, i)``: constant TF over length d."""
+    for i in range(tau.shape[0]):
+        alpha = -math.expm1(-d * tau[i])
+        for ch in range(3):
+            out_k[i, i, ch] = colors[i, ch] * alpha
+        out_k[i, i, 3] = alpha
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _exact_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
+    """All entries with ``|j - i| = m`` of one length (serial; O(n))."""
+    n = tau.shape[0]
+    if m == 0:
+        _diagonal(colors, tau, d, out_k)
+        return
+    fwd = np.empty((n - 1, 4))
+    bwd = np.empty((n - 1, 4))
+    pre = np.empty((n - 1, 4))
+    suf = np.empty((n - 1, 4))
+    win = np.empty((n - m, 4))
+    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd)
+    _windows(fwd, m, pre, suf, win)
+    for i in range(n - m):
+        _store(win[i], out_k[i, i + m])
+    _windows(bwd, m, pre, suf, win)
+    for q in range(n - m):
+        i = n - 1 - q
+        _store(win[q], out_k[i, i - m])
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def bake_exact(colors, tau, lengths, rx, rw, rn, rr, cut, out):
+    """Exact table into ``out`` (L, n, n, 4) float32; parallel over (length, |j - i|) pairs.
+
+    Each iteration writes only the entries of its own length and diagonal offset.
+    """
+    n = tau.shape[0]
+    for idx in prange(lengths.shape[0] * n):
+        k = idx // n
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k])
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def bake_exact_serial(colors, tau, lengths, rx, rw, rn, rr, cut, out):
+    """Serial twin of :func:`bake_exact` (for testing the parallel driver)."""
+    n = tau.shape[0]
+    for idx in range(lengths.shape[0] * n):
+        k = idx // n
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k])
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _bruteforce_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
+    """Like :func:`_exact_km` but composites each entry's m segments directly: O(n m)."""
+    n = tau.shape[0]
+    if m == 0:
+        _diagonal(colors, tau, d, out_k)
+        return
+    fwd = np.empty((n - 1, 4))
+    bwd = np.empty((n - 1, 4))
+    acc = np.empty(4)
+    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd)
+    for q in range(n - m):
+        acc[:] = fwd[q]
+        for r in range(q + 1, q + m):
+            _over(acc, fwd[r], acc)
+        _store(acc, out_k[q, q + m])
+        acc[:] = bwd[q]
+        for r in range(q + 1, q + m):
+            _over(acc, bwd[r], acc)
+        i = n - 1 - q
+        _store(acc, out_k[i, i - m])
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def bake_bruteforce(colors, tau, lengths, rx, rw, rn, rr, cut, out):
+    """O(n^3 L) twin of :func:`bake_exact`: same segments, no windows (benchmark baseline)."""
+    n = tau.shape[0]
+    for idx in prange(lengths.shape[0] * n):
+        k = idx // n
+        _bruteforce_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k])
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def integral_functions(colors, tau):
+    """Cumulative ``T(x) = int_0^x tau`` (n,) and ``K(x) = int_0^x c tau`` (n, 3), index units.
+
+    Exact for the piecewise-linear sampled TF (``c tau`` is quadratic on each interval).
+    """
+    n = tau.shape[0]
+    big_t = np.zeros(n)
+    big_k = np.zeros((n, 3))
+    for p in range(n - 1):
+        t0 = tau[p]
+        dt = tau[p + 1] - t0
+        big_t[p + 1] = big_t[p] + t0 + 0.5 * dt
+        for ch in range(3):
+            c0 = colors[p, ch]
+            dc = colors[p + 1, ch] - c0
+            big_k[p + 1, ch] = big_k[p, ch] + c0 * t0 + 0.5 * (c0 * dt + t0 * dc) + dc * dt / 3.0
+    return big_t, big_k
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def bake_approx(colors, tau, lengths, out):
+    """Engel et al. (2001) integral-function table into ``out`` (L, n, n, 4) float32.
+
+    No self-attenuation inside a segment, so colour can exceed alpha (and 1); not clamped.
+    Parallel over (length, front sample) rows.
+    """
+    n = tau.shape[0]
+    big_t, big_k = integral_functions(colors, tau)
+    for idx in prange(lengths.shape[0] * n):
+        k = idx // n
+        i = idx % n
+        d = lengths[k]
+        for j in range(n):
+            if j == i:
+                alpha = -math.expm1(-d * tau[i])
+                for ch in range(3):
+                    out[k, i, j, ch] = d * colors[i, ch] * tau[i]
+            else:
+                scale = d / (j - i)
+                alpha = -math.expm1(-scale * (big_t[j] - big_t[i]))
+                for ch in range(3):
+                    out[k, i, j, ch] = scale * (big_k[j, ch] - big_k[i, ch])
+            out[k, i, j, 3] = alpha
