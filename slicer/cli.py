@@ -513,7 +513,7 @@ def cmd_view(args):
     options["table"] = _load_table(args.table) if args.table else None
     camera = _camera(args, volume)
     return run_viewer(volume, tf, camera=camera, options=options, background=background,
-                      frames=args.frames, script=args.script, screenshot=args.screenshot,
+                      zoom=args.zoom, frames=args.frames, script=args.script, screenshot=args.screenshot,
                       force=args.force)
 
 

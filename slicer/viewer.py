@@ -1,0 +1,398 @@
+"""Interactive viewer: a glfw window showing :class:`slicer.renderer.Renderer` frames.
+
+The renderer draws into its own float framebuffer and returns the frame as a numpy array; the
+viewer uploads it to a float texture and draws it with one full-window triangle
+(``shaders/viewer_blit.glsl``), compositing over the background and sRGB-encoding exactly as
+:func:`slicer.image.to_display` does, so a screenshot equals a saved render of the same view.
+
+Controls: drag orbits (azimuth/elevation), the wheel zooms, ``2``/``3`` pick 2D/3D slicing,
+``p``/``r`` pre-integrated/Riemann, ``c`` cycles compositing, ``+``/``-`` change the slice count,
+``s`` saves a screenshot, ``q``/Esc closes.  The title shows the frame time.
+
+:class:`ViewState` holds the interactive state without any GL, so scripted event sequences
+(``--script``) and tests drive exactly what the mouse and keys drive.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+import numpy as np
+
+from preint.errors import InputError
+
+from .camera import Camera
+
+__all__ = ["ViewState", "Viewer", "run_viewer", "parse_script",
+           "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP"]
+
+#: Orbit speed: a drag across 100 pixels turns the view 40 degrees.
+DRAG_DEGREES_PER_PIXEL = 0.4
+#: Each wheel step magnifies by this factor (negative steps shrink).
+ZOOM_PER_WHEEL_STEP = 1.1
+#: ``+`` multiplies the slice count (or rate) by this, ``-`` divides by it.
+SLICE_STEP = 1.25
+COMPOSITING_CYCLE = ("over", "under", "mip", "minip", "xray")
+
+
+class ViewState:
+    """What the viewer shows: the orbit camera and the renderer options.
+
+    Parameters
+    ----------
+    extent : (3,) float
+        The volume's extent in world units (the camera is refitted to it on zoom).
+    camera : Camera
+        The starting view; its azimuth, elevation, roll, projection, fov and size are kept.
+    options : dict
+        Keyword options of :meth:`Renderer.render` (method, slicing, compositing, slices, rate...).
+    zoom : float
+        The starting magnification relative to :meth:`Camera.fit`.
+    """
+
+    def __init__(self, extent, camera, options, *, zoom=1.0):
+        self.extent = np.asarray(extent, dtype=np.float64)
+        self.width, self.height = camera.width, camera.height
+        self.azimuth, self.elevation, self.roll = camera.azimuth, camera.elevation, camera.roll
+        self.projection, self.fov = camera.projection, camera.fov
+        self.zoom = float(zoom)
+        self.options = dict(options)
+        self.screenshot_requested = False
+        self.quit_requested = False
+
+    def camera(self) -> Camera:
+        """The camera for the current state (refitted to the volume at the current zoom)."""
+        return Camera.fit(self.extent, width=self.width, height=self.height, azimuth=self.azimuth,
+                          elevation=self.elevation, roll=self.roll, projection=self.projection,
+                          fov=self.fov, zoom=self.zoom)
+
+    # -- events -----------------------------------------------------------------------------
+    def drag(self, dx, dy):
+        """Mouse drag by ``(dx, dy)`` window pixels (y down): the eye moves against the drag.
+
+        Dragging right turns the volume right (azimuth decreases); dragging down shows more
+        of its top (elevation increases, clamped to +-90 degrees).
+        """
+        self.azimuth = (self.azimuth - DRAG_DEGREES_PER_PIXEL * dx + 180.0) % 360.0 - 180.0
+        self.elevation = min(90.0, max(-90.0, self.elevation + DRAG_DEGREES_PER_PIXEL * dy))
+
+    def wheel(self, steps):
+        """Wheel ``steps`` (positive: zoom in by ``ZOOM_PER_WHEEL_STEP`` per step)."""
+        self.zoom *= ZOOM_PER_WHEEL_STEP ** steps
+
+    def key(self, name):
+        """A key press by name (``"2"``, ``"3"``, ``"p"``, ``"r"``, ``"c"``, ``"+"``, ``"-"``, ``"s"``,
+        ``"q"``, ``"escape"``); returns True when it changed what is drawn."""
+        o = self.options
+        if name in ("2", "3"):
+            o["slicing"] = name + "d"
+        elif name == "p":
+            o["method"] = "preint"
+        elif name == "r":
+            o["method"] = "riemann"
+        elif name == "c":
+            current = o.get("compositing", "over")
+            i = COMPOSITING_CYCLE.index(current) if current in COMPOSITING_CYCLE else -1
+            o["compositing"] = COMPOSITING_CYCLE[(i + 1) % len(COMPOSITING_CYCLE)]
+        elif name in ("+", "=", "-"):
+            factor = SLICE_STEP if name != "-" else 1.0 / SLICE_STEP
+            if o.get("slices"):
+                o["slices"] = max(1, int(round(o["slices"] * factor)))
+            else:
+                o["rate"] = float(o.get("rate") or 1.0) * factor
+        elif name == "s":
+            self.screenshot_requested = True
+            return False
+        elif name in ("q", "escape"):
+            self.quit_requested = True
+            return False
+        else:
+            return False
+        return True
+
+    def apply(self, event):
+        """Apply one parsed script event ``(kind, args)``; see :func:`parse_script`."""
+        kind, args = event
+        if kind == "drag":
+            self.drag(*args)
+        elif kind == "wheel":
+            self.wheel(*args)
+        else:
+            self.key(*args)
+
+    def describe(self):
+        """One line: view angles, zoom and renderer options."""
+        o = self.options
+        count = f"{o['slices']} slices" if o.get("slices") else f"rate {o.get('rate', 1.0):.3g}"
+        return (f"azimuth {self.azimuth:.6g}, elevation {self.elevation:.6g}, zoom {self.zoom:.6g}, "
+                f"{o.get('method')} {o.get('slicing')} {o.get('compositing')}, {count}")
+
+
+def parse_script(text):
+    """Parse ``"drag DX DY; wheel N; key K"`` into a list of ``(kind, args)`` events.
+
+    Raises
+    ------
+    InputError
+        Naming the first event that is not understood.
+    """
+    events = []
+    for raw in (text or "").split(";"):
+        words = raw.split()
+        if not words:
+            continue
+        kind, args = words[0].lower(), words[1:]
+        try:
+            if kind == "drag" and len(args) == 2:
+                events.append(("drag", (float(args[0]), float(args[1]))))
+                continue
+            if kind == "wheel" and len(args) == 1:
+                events.append(("wheel", (float(args[0]),)))
+                continue
+        except ValueError:
+            pass
+        if kind == "key" and len(args) == 1:
+            events.append(("key", (args[0].lower(),)))
+            continue
+        raise InputError(f"--script event {raw.strip()!r} is not understood; write 'drag DX DY', "
+                         f"'wheel N' or 'key K', separated by ';'")
+    for kind, args in events:
+        if not all(math.isfinite(a) for a in args if isinstance(a, float)):
+            raise InputError(f"--script event {kind} {args} needs finite numbers")
+    return events
+
+
+def _import_glfw():
+    try:
+        import glfw
+    except ImportError:
+        raise InputError("the viewer needs glfw; install it with `pip install preint-slicer[view]` "
+                         "(or `pip install glfw`)") from None
+    return glfw
+
+
+class Viewer:
+    """A window that shows a volume and reacts to mouse and keys.
+
+    Parameters
+    ----------
+    volume : slicer.volume.Volume
+    tf : preint.transfer.TransferFunction
+    camera : Camera
+        The starting view; its size is the window size in pixels.
+    options : dict
+        :meth:`Renderer.render` keyword options.
+    background : (3,) float
+        Linear RGB behind the volume.
+    visible : bool
+        Show the window (False keeps it hidden, e.g. for scripted screenshots).
+    """
+
+    def __init__(self, volume, tf, *, camera, options=None, background=(0.0, 0.0, 0.0), zoom=1.0,
+                 visible=True):
+        glfw = self._glfw = _import_glfw()
+        from .context import ContextError, create_window_context
+        from .glsl import program_sources
+        from .renderer import Renderer
+
+        self.volume, self.tf = volume, tf
+        self.state = ViewState(volume.extent, camera, options or {}, zoom=zoom)
+        self.background = tuple(float(c) for c in background)
+        if not glfw.init():
+            raise ContextError("could not start glfw: no display; set DISPLAY, or run under a "
+                               "virtual X server (e.g. `xvfb-run slicer view ...`)")
+        self._window = None
+        try:
+            glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
+            glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
+            glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+            glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+            glfw.window_hint(glfw.VISIBLE, bool(visible))
+            glfw.window_hint(glfw.RESIZABLE, False)
+            self._window = glfw.create_window(camera.width, camera.height, "slicer", None, None)
+            if not self._window:
+                raise ContextError("glfw could not open a window with an OpenGL 3.3 core context; "
+                                   "install Mesa (`apt-get install libgl1-mesa-dri`) or a GPU driver")
+            glfw.make_context_current(self._window)
+            glfw.swap_interval(0)
+            self.ctx = create_window_context()
+            self.renderer = Renderer(ctx=self.ctx)
+            vertex, fragment = program_sources("viewer_blit")
+            self._program = self.ctx.program(vertex_shader=vertex, fragment_shader=fragment)
+            self._vao = self.ctx.vertex_array(self._program, [])
+            self._texture = None
+        except BaseException:
+            self._close_window()
+            raise
+        self._last_cursor = None
+        self.frame_ms = float("nan")
+        self.frames_drawn = 0
+        self._dirty = True
+        glfw.set_cursor_pos_callback(self._window, self._on_cursor)
+        glfw.set_mouse_button_callback(self._window, self._on_button)
+        glfw.set_scroll_callback(self._window, self._on_scroll)
+        glfw.set_char_callback(self._window, self._on_char)
+        glfw.set_key_callback(self._window, self._on_key)
+
+    # -- glfw callbacks ---------------------------------------------------------------------
+    def _on_button(self, window, button, action, mods):
+        glfw = self._glfw
+        if button == glfw.MOUSE_BUTTON_LEFT:
+            self._last_cursor = glfw.get_cursor_pos(window) if action == glfw.PRESS else None
+
+    def _on_cursor(self, window, x, y):
+        if self._last_cursor is not None:
+            x0, y0 = self._last_cursor
+            self._last_cursor = (x, y)
+            self.state.drag(x - x0, y - y0)
+            self._dirty = True
+
+    def _on_scroll(self, window, dx, dy):
+        self.state.wheel(dy)
+        self._dirty = True
+
+    def _on_char(self, window, codepoint):
+        # Characters (not key codes) so that '+' works on every keyboard layout.
+        self._dirty |= self.state.key(chr(codepoint).lower())
+
+    def _on_key(self, window, key, scancode, action, mods):
+        glfw = self._glfw
+        if action != glfw.PRESS:
+            return
+        named = {glfw.KEY_ESCAPE: "escape", glfw.KEY_KP_ADD: "+", glfw.KEY_KP_SUBTRACT: "-"}
+        if key in named:
+            self._dirty |= self.state.key(named[key])
+
+    # -- drawing ----------------------------------------------------------------------------
+    def draw(self):
+        """Render the current state and show it; returns the frame time in milliseconds."""
+        glfw, ctx = self._glfw, self.ctx
+        t0 = time.perf_counter()
+        rgba = self.renderer.render(self.volume, self.state.camera(), self.tf, **self.state.options)
+        height, width = rgba.shape[:2]
+        if self._texture is None or self._texture.size != (width, height):
+            if self._texture is not None:
+                self._texture.release()
+            self._texture = ctx.texture((width, height), 4, dtype="f4")
+            self._texture.filter = (ctx.NEAREST, ctx.NEAREST)
+        self._texture.write(np.ascontiguousarray(rgba, dtype=np.float32).tobytes())
+        ctx.screen.use()
+        fb_width, fb_height = glfw.get_framebuffer_size(self._window)
+        ctx.viewport = (0, 0, fb_width, fb_height)
+        ctx.disable(ctx.BLEND | ctx.DEPTH_TEST)
+        self._texture.use(location=0)
+        self._program["u_image"].value = 0
+        self._program["u_background"].value = self.background
+        self._vao.render(ctx.TRIANGLES, vertices=3)
+        ctx.finish()
+        self.frame_ms = 1000.0 * (time.perf_counter() - t0)
+        self.frames_drawn += 1
+        self._dirty = False
+        info = self.renderer.last_info
+        slices = info.get("slices", "?")
+        glfw.set_window_title(self._window, f"slicer - {self.volume.name} - {self.state.describe()}"
+                                            f" ({slices} slices) - {self.frame_ms:.1f} ms")
+        return self.frame_ms
+
+    def screenshot(self):
+        """The window's current pixels, ``(H, W, 3)`` uint8 sRGB, row 0 at the top."""
+        width, height = self._glfw.get_framebuffer_size(self._window)
+        data = self.ctx.screen.read(viewport=(0, 0, width, height), components=3)
+        return np.frombuffer(data, dtype=np.uint8).reshape(height, width, 3)[::-1].copy()
+
+    def save_screenshot(self, path, *, force=False):
+        from .image import save_png_pixels
+
+        return save_png_pixels(path, self.screenshot(), force=force)
+
+    # -- loops ------------------------------------------------------------------------------
+    def run(self, *, frames=None, script=None, screenshot=None, force=False, out=sys.stdout):
+        """Show frames until the window closes (or ``frames`` were drawn).
+
+        Parameters
+        ----------
+        frames : int, optional
+            Draw this many frames and return (scripted use).  Script events are applied one
+            per frame, before it is drawn; at least ``len(script) + 1`` frames are drawn so
+            the last event is seen.
+        script : str or list, optional
+            Events (see :func:`parse_script`).
+        screenshot : str or Path, optional
+            Where ``s`` saves; with ``frames``, also written after the last frame.
+        """
+        glfw = self._glfw
+        events = parse_script(script) if isinstance(script, str) else list(script or [])
+        if frames is not None:
+            frames = max(int(frames), len(events) + 1)
+        shots = 0
+        while not glfw.window_should_close(self._window) and not self.state.quit_requested:
+            if events:
+                self.state.apply(events.pop(0))
+                self._dirty = True
+            if self._dirty or frames is not None:
+                self.draw()
+                glfw.swap_buffers(self._window)
+            if self.state.screenshot_requested:
+                self.state.screenshot_requested = False
+                target = screenshot or f"slicer-screenshot-{shots:03d}.png"
+                shots += 1
+                # Read the buffer we just showed: after the swap the front buffer holds it, so
+                # draw again into the back buffer first.
+                self.draw()
+                self.save_screenshot(target, force=True if screenshot is None else force)
+                glfw.swap_buffers(self._window)
+                print(f"screenshot {target}", file=out)
+            if frames is not None and self.frames_drawn >= frames:
+                break
+            if frames is None:
+                glfw.wait_events_timeout(0.05)
+            else:
+                glfw.poll_events()
+        if frames is not None and screenshot is not None:
+            self.draw()
+            self.save_screenshot(screenshot, force=force)
+        print(f"view     {self.state.describe()}\n"
+              f"frames   {self.frames_drawn}, last {self.frame_ms:.1f} ms"
+              + (f"\nwrote    {screenshot}" if frames is not None and screenshot else ""), file=out)
+        return 0
+
+    def _close_window(self):
+        glfw = self._glfw
+        if self._window:
+            glfw.destroy_window(self._window)
+            self._window = None
+        glfw.terminate()
+
+    def close(self):
+        """Release GL resources, close the window and end glfw."""
+        for name in ("_texture", "_vao", "_program"):
+            obj = getattr(self, name, None)
+            if obj is not None:
+                obj.release()
+                setattr(self, name, None)
+        renderer = getattr(self, "renderer", None)
+        if renderer is not None:
+            renderer.release()
+            self.renderer = None
+        self._close_window()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def run_viewer(volume, tf, *, camera, options, background=(0.0, 0.0, 0.0), zoom=1.0, frames=None,
+               script=None, screenshot=None, force=False):
+    """Open a :class:`Viewer`, run it and close it; the CLI's ``slicer view``.  Returns 0."""
+    events = parse_script(script)  # validate before opening a window
+    if screenshot is not None and frames is not None:
+        from preint.atomic import check_writable
+
+        check_writable(screenshot, force=force)
+    # Always a visible window: an unmapped window's pixels are undefined, so screenshots of
+    # scripted runs (under Xvfb in the tests) need it shown.
+    with Viewer(volume, tf, camera=camera, options=options, background=background,
+                zoom=zoom) as viewer:
+        return viewer.run(frames=frames, script=events, screenshot=screenshot, force=force)
