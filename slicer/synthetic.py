@@ -54,19 +54,19 @@ def marschner_lobb(n=41, *, f_m=6.0, alpha=0.25) -> Volume:
                   metadata={"f_m": f_m, "alpha": alpha})
 
 
-# Head phantom: (value 0..1, centre (x, y, z), semi-axes (x, y, z)) in the unit cube,
-# painted in order (later ellipsoids replace earlier ones where they cover).
-# Long axis along y so that the default camera (looking down -z, +y up) sees a face-on head.
+# Head phantom: (name, uint8 value, centre (x, y, z), semi-axes (x, y, z)) in the unit cube,
+# painted in order (later ellipsoids replace earlier ones where they cover).  Long axis
+# along y so that the default camera (looking down -z, +y up) sees a face-on head.
 _PHANTOM = (
-    ("skin", 0.30, (0.00, 0.00, 0.00), (0.72, 0.92, 0.80)),
-    ("fat", 0.18, (0.00, 0.00, 0.00), (0.68, 0.88, 0.76)),
-    ("skull", 0.90, (0.00, 0.02, 0.00), (0.64, 0.84, 0.72)),
-    ("brain", 0.45, (0.00, 0.02, 0.00), (0.58, 0.77, 0.66)),
-    ("ventricle_left", 0.12, (-0.11, 0.10, 0.00), (0.07, 0.22, 0.12)),
-    ("ventricle_right", 0.12, (0.11, 0.10, 0.00), (0.07, 0.22, 0.12)),
-    ("lesion_a", 1.00, (0.28, 0.35, 0.18), (0.05, 0.05, 0.05)),
-    ("lesion_b", 1.00, (-0.30, -0.25, -0.20), (0.04, 0.04, 0.04)),
-    ("lesion_c", 1.00, (0.05, -0.45, 0.30), (0.06, 0.04, 0.05)),
+    ("skin", 76, (0.00, 0.00, 0.00), (0.72, 0.92, 0.80)),
+    ("fat", 46, (0.00, 0.00, 0.00), (0.68, 0.88, 0.76)),
+    ("skull", 230, (0.00, 0.02, 0.00), (0.64, 0.84, 0.72)),
+    ("brain", 115, (0.00, 0.02, 0.00), (0.56, 0.75, 0.64)),
+    ("ventricle_left", 31, (-0.11, 0.10, 0.00), (0.07, 0.22, 0.12)),
+    ("ventricle_right", 31, (0.11, 0.10, 0.00), (0.07, 0.22, 0.12)),
+    ("lesion_a", 255, (0.28, 0.35, 0.18), (0.07, 0.07, 0.07)),
+    ("lesion_b", 255, (-0.30, -0.25, -0.20), (0.05, 0.05, 0.05)),
+    ("lesion_c", 255, (0.05, -0.45, 0.30), (0.08, 0.06, 0.07)),
 )
 
 
@@ -75,7 +75,9 @@ def phantom(n=64, *, dtype="uint8", spacing=(1.0, 1.0, 1.0)) -> Volume:
 
     Nested ellipsoids: skin, fat, a bright skull shell, brain, two dark
     ventricles and three small bright lesions (the full value range).  Edges
-    are blended over about one node so that slices do not alias badly.
+    are blended over about one node so that slices do not alias badly; at
+    small ``n`` the thin skull and the lesions (radius 0.05..0.08 of the
+    half-width) blur below their nominal values (n >= 48 resolves them).
 
     Parameters
     ----------
@@ -96,7 +98,7 @@ def phantom(n=64, *, dtype="uint8", spacing=(1.0, 1.0, 1.0)) -> Volume:
         raise InputError(f"phantom dtype {dtype!r} is not supported; use \"uint8\" or \"uint16\"")
     nodes = np.linspace(-1.0, 1.0, n)
     z, y, x = np.meshgrid(nodes, nodes, nodes, indexing="ij", sparse=True)
-    top = float(np.iinfo(dtype).max)
+    scale = np.iinfo(dtype).max / 255.0  # 1 or 257: uint16 values are uint8 ones times 257
     value = np.zeros((n, n, n))
     for _, level, centre, axes in _PHANTOM:
         q = np.sqrt(((x - centre[0]) / axes[0]) ** 2 + ((y - centre[1]) / axes[1]) ** 2
@@ -105,8 +107,8 @@ def phantom(n=64, *, dtype="uint8", spacing=(1.0, 1.0, 1.0)) -> Volume:
         # lengths; dividing by the node spacing 2/(n-1) gives nodes.
         cover = np.clip((1.0 - q) * min(axes) * (n - 1) / 2.0 + 0.5, 0.0, 1.0)
         value += cover * (level - value)
-    data = np.rint(value * top).astype(dtype)
-    tissues = {name: int(round(level * top)) for name, level, _, _ in _PHANTOM}
+    data = np.rint(value * scale).astype(dtype)
+    tissues = {name: int(level * scale) for name, level, _, _ in _PHANTOM}
     return Volume(data, spacing=spacing, name=f"phantom_{n}", source="synthetic",
                   metadata={"tissues": tissues})
 
