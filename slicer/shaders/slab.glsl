@@ -1,0 +1,138 @@
+// One ray segment per fragment of a slice plane (or of the box's front faces, CAP).
+//
+// Variants (inserted as #defines after #version by slicer.glsl):
+//   SLICING_3D | SLICING_2D        volume as sampler3D | one sampler2DArray stack
+//   PERSPECTIVE                    rays from u_eye, else parallel to u_view_dir
+//   CAP                            fragment = ray entry; segment ends at the first plane behind it
+//   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY
+// Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0 .. u_nplanes - 1 (u_normal points away
+// from the eye).  A plane fragment's segment runs to plane k + 1, clipped to the box exit.
+#version 330 core
+
+#if defined VERTEX_SHADER
+
+uniform mat4 u_mvp;
+in vec3 in_pos;
+out vec3 v_world;
+
+void main() {
+    v_world = in_pos;
+    gl_Position = u_mvp * vec4(in_pos, 1.0);
+}
+
+#elif defined FRAGMENT_SHADER
+
+uniform vec3 u_eye;
+uniform vec3 u_view_dir;
+uniform vec3 u_normal;
+uniform float u_d0;
+uniform float u_delta;
+uniform float u_nplanes;
+uniform vec3 u_box_min;
+uniform vec3 u_box_max;
+uniform vec3 u_spacing;
+uniform vec3 u_shape;          // nodes per axis (x, y, z)
+uniform float u_value_scale;   // t = clamp(v * scale + offset, 0, 1)
+uniform float u_value_offset;
+
+#if defined SLICING_3D
+uniform sampler3D u_volume;
+#else
+uniform sampler2DArray u_volume;
+uniform mat3 u_perm;           // voxel index (x, y, z) -> (column, row, layer) of the stack
+uniform vec3 u_stack_shape;    // (columns, rows, layers)
+#endif
+
+#if defined MODE_PREINT
+uniform sampler3D u_table;     // x = back index, y = front index, z = length index
+uniform float u_table_n;
+uniform float u_len0;
+uniform float u_len1;
+uniform float u_nlen;
+#elif defined MODE_RIEMANN
+uniform sampler2D u_tf;        // (n, 1) texels of (r, g, b, tau)
+uniform float u_table_n;
+#endif
+
+in vec3 v_world;
+out vec4 f_color;
+
+float value_at(vec3 p) {
+    vec3 idx = (p - u_box_min) / u_spacing;           // node index, 0 .. n-1
+#if defined SLICING_3D
+    float v = texture(u_volume, (idx + 0.5) / u_shape).r;
+#else
+    vec3 q = u_perm * idx;
+    vec2 uv = (q.xy + 0.5) / u_stack_shape.xy;
+    // Layers are not filtered by GL: interpolate the two neighbours ourselves.
+    float layer = clamp(q.z, 0.0, u_stack_shape.z - 1.0);
+    float l0 = floor(layer);
+    float l1 = min(l0 + 1.0, u_stack_shape.z - 1.0);
+    float v = mix(texture(u_volume, vec3(uv, l0)).r, texture(u_volume, vec3(uv, l1)).r, layer - l0);
+#endif
+    return clamp(v * u_value_scale + u_value_offset, 0.0, 1.0);
+}
+
+// Distance from p along unit r to where the ray leaves the box (p inside or on it).
+float exit_distance(vec3 p, vec3 r) {
+    vec3 rs = mix(r, vec3(1e-30), lessThan(abs(r), vec3(1e-30)));
+    vec3 t_far = max((u_box_min - p) / rs, (u_box_max - p) / rs);
+    return max(min(min(t_far.x, t_far.y), t_far.z), 0.0);
+}
+
+#if defined MODE_PREINT
+vec4 preint(float t_front, float t_back, float len) {
+    float n = u_table_n;
+    float x = (t_back * (n - 1.0) + 0.5) / n;
+    float y = (t_front * (n - 1.0) + 0.5) / n;
+    // Below the first length node scale that entry (first order, exact as len -> 0).
+    float scale = len < u_len0 ? len / u_len0 : 1.0;
+    float lc = clamp(len, u_len0, u_len1);
+    float z = u_nlen > 1.0 ? ((lc - u_len0) / (u_len1 - u_len0) * (u_nlen - 1.0) + 0.5) / u_nlen : 0.5;
+    return texture(u_table, vec3(x, y, z)) * scale;
+}
+#endif
+
+void main() {
+    vec3 p = v_world;
+#if defined PERSPECTIVE
+    vec3 r = normalize(p - u_eye);
+#else
+    vec3 r = u_view_dir;
+#endif
+    float cos_r = max(dot(r, u_normal), 1e-6);
+    float to_exit = exit_distance(p, r);
+#if defined CAP
+    // Next plane behind the entry, with the tolerance that makes an entry on a plane
+    // hand its segment to that plane's own fragment (never counted twice).
+    float depth = dot(p, u_normal);
+    float j = max(ceil((depth - u_d0) / u_delta - 1e-3), 0.0);
+    float len = j < u_nplanes ? (u_d0 + j * u_delta - depth) / cos_r : to_exit;
+#else
+    float len = u_delta / cos_r;
+#endif
+    len = clamp(len, 0.0, to_exit);
+    float t_front = value_at(p);
+    float t_back = value_at(p + len * r);
+
+#if defined MODE_PREINT
+    f_color = preint(t_front, t_back, len);
+#elif defined MODE_RIEMANN
+    vec4 s = texture(u_tf, vec2((t_front * (u_table_n - 1.0) + 0.5) / u_table_n, 0.5));
+    float alpha = 1.0 - exp(-s.a * len);
+    f_color = vec4(s.rgb * alpha, alpha);
+#elif defined MODE_MIP
+    f_color = vec4(vec3(max(t_front, t_back)), 1.0);
+#elif defined MODE_MINIP
+    f_color = vec4(vec3(min(t_front, t_back)), 1.0);
+#elif defined MODE_XRAY
+    // Trapezoid = exact mean of the linear scalar over the segment; blue counts coverage.
+#if defined CAP
+    f_color = vec4(0.5 * (t_front + t_back) * len, len, 1.0, 0.0);
+#else
+    f_color = vec4(0.5 * (t_front + t_back) * len, len, 0.0, 0.0);
+#endif
+#endif
+}
+
+#endif
