@@ -208,8 +208,11 @@ class Volume:
             multiplied by the factor, ``n' = ceil(n / f)`` nodes per axis.  The
             extent may shrink by up to ``f - 1`` old spacings per axis.
         """
-        f = np.broadcast_to(np.asarray(factor), (3,))
-        if not all(float(v).is_integer() and v >= 1 for v in f):
+        try:
+            f = np.broadcast_to(np.asarray(factor, dtype=np.float64), (3,))
+        except (TypeError, ValueError):
+            f = (0.0,)
+        if len(f) != 3 or not all(float(v).is_integer() and v >= 1 for v in f):
             raise InputError(f"downsample factor {factor!r} must be a whole number >= 1 "
                              "(or three of them, x y z)")
         fx, fy, fz = (int(v) for v in f)
@@ -261,13 +264,11 @@ def check_gl_limits(volume, *, max_3d_texture_size, memory_budget_bytes):
     too_big = [axis for axis, n in zip("xyz", volume.shape_xyz) if n > max_3d_texture_size]
     if not too_big and nbytes <= memory_budget_bytes:
         return nbytes
-    factor = 1
-    while True:
-        factor += 1
-        dims = [-(-n // factor) for n in volume.shape_xyz]
-        if max(dims) <= max_3d_texture_size and \
-                math.prod(dims) * volume.data.itemsize <= memory_budget_bytes:
-            break
+    # The smallest factor that fits, among those that leave >= 2 nodes per axis.
+    factor = next((f for f in range(2, min(volume.shape_xyz))
+                   if max(-(-n // f) for n in volume.shape_xyz) <= max_3d_texture_size
+                   and math.prod(-(-n // f) for n in volume.shape_xyz) * volume.data.itemsize
+                   <= memory_budget_bytes), None)
     size = "x".join(map(str, volume.shape_xyz))
     if too_big:
         why = (f"has {max(volume.shape_xyz)} nodes along {', '.join(too_big)}, more than this GPU's "
@@ -275,8 +276,9 @@ def check_gl_limits(volume, *, max_3d_texture_size, memory_budget_bytes):
     else:
         why = (f"needs {nbytes / 2**20:.1f} MiB of texture memory, more than the budget of "
                f"{memory_budget_bytes / 2**20:.1f} MiB")
-    raise InputError(f"volume {volume.name!r} ({size} {volume.data.dtype.name}) {why}; "
-                     f"downsample it by {factor} (Volume.downsample({factor})) or crop it")
+    fix = (f"downsample it by {factor} (Volume.downsample({factor})) or crop it" if factor
+           else "crop it; downsampling alone cannot make it fit")
+    raise InputError(f"volume {volume.name!r} ({size} {volume.data.dtype.name}) {why}; {fix}")
 
 
 # -- loading --------------------------------------------------------------------
@@ -335,16 +337,17 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
                                                  endian=endian)
         else:
             data, file_spacing, meta = reader[fmt](path)
-    except PermissionError as exc:
-        raise InputError(f"volume file {str(path)!r} cannot be read ({exc.strerror}); "
-                         "check its permissions") from None
+    except OSError as exc:
+        raise InputError(f"volume file {str(path)!r} cannot be read ({exc.strerror or exc}); "
+                         "check that it exists and its permissions allow reading") from None
     notes = []
     if spacing is not None and file_spacing is not None and fmt != "raw":
         notes.append(f"spacing {tuple(spacing)} given overrides the file's {tuple(file_spacing)}")
     use = spacing if spacing is not None else (file_spacing if file_spacing is not None else (1, 1, 1))
     meta["format"] = fmt
     return Volume(data, spacing=_check_spacing(use, f"volume file {str(path)!r}"),
-                  name=name or _stem(path), source=str(path), metadata=meta, notes=notes)
+                  name=name or meta.pop("name", None) or _stem(path), source=str(path),
+                  metadata=meta, notes=notes)
 
 
 def _format_of(path):
@@ -481,6 +484,8 @@ def _read_raw(path, *, shape, dtype, spacing, endian):
     meta = {"raw_dtype": dt.str, "offset": offset}
     if sidecar is not None:
         meta["sidecar"] = str(sidecar)
+        if info.get("name"):
+            meta["name"] = str(info["name"])
     return data, file_spacing, meta
 
 
@@ -643,7 +648,8 @@ def _read_metaimage(path):
         shape = "x".join(map(str, dims))
         raise InputError(f"{data_where} has {len(payload)} data bytes but DimSize {shape} of "
                          f"{etype} needs {expected}; check DimSize, ElementType and HeaderSize")
-    arr = np.frombuffer(payload, dtype=dt, count=count).reshape(dims[::-1])
+    # A writable copy, like every other reader's array.
+    arr = np.frombuffer(payload, dtype=dt, count=count).reshape(dims[::-1]).copy()
     # reshape(dims[::-1]) gives C order [.., z, y, x]; squeeze on the x-first view.
     data = _xyz_to_zyx(arr.T, where)
     meta = {key: get(key) for key in ("TransformMatrix", "Offset", "CenterOfRotation",

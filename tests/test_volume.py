@@ -235,6 +235,8 @@ def test_downsample_errors():
         vol.downsample(1.5)
     with pytest.raises(InputError, match="whole number >= 1"):
         vol.downsample(0)
+    with pytest.raises(InputError, match="whole number >= 1"):
+        vol.downsample((2, 2))
     with pytest.raises(InputError, match="fewer than 2 nodes"):
         vol.downsample(3)
     with pytest.raises(InputError, match="method 'cubic' is unknown"):
@@ -256,6 +258,8 @@ def test_check_gl_limits():
     with pytest.raises(InputError):
         check_gl_limits(vol.downsample(2, method="stride"), max_3d_texture_size=2048,
                         memory_budget_bytes=100_000)
+    with pytest.raises(InputError, match="crop it; downsampling alone cannot make it fit"):
+        check_gl_limits(vol, max_3d_texture_size=2048, memory_budget_bytes=10)
 
 
 # -- readers: numpy ----------------------------------------------------------------------
@@ -320,8 +324,9 @@ def test_raw_sidecar(tmp_path, sidecar_name):
     path.write_bytes(b"HEADER!!" + coded(">i2").tobytes())
     (tmp_path / sidecar_name).write_text(json.dumps(
         {"shape": [NX, NY, NZ], "dtype": "int16", "spacing": [0.5, 0.5, 1.5], "endian": "big",
-         "offset": 8}))
+         "offset": 8, "name": "knee"}))
     vol = load_volume(path)
+    assert vol.name == "knee"
     np.testing.assert_array_equal(vol.data, coded("int16"))
     assert vol.spacing == (0.5, 0.5, 1.5)
     assert vol.metadata["sidecar"] == str(tmp_path / sidecar_name)
@@ -459,7 +464,7 @@ def test_mha_local_types_and_byte_order(tmp_path, element_type, dtype, msb):
     stored = coded(np.dtype(dtype).newbyteorder(">" if msb else "<"))
     (tmp_path / "v.mha").write_bytes(mhd_header(element_type, msb) + stored.tobytes())
     vol = load_volume(tmp_path / "v.mha")
-    assert vol.data.dtype == np.dtype(dtype)
+    assert vol.data.dtype == np.dtype(dtype) and vol.data.flags.writeable
     np.testing.assert_array_equal(vol.data, coded(dtype))
 
 
