@@ -1,0 +1,237 @@
+"""The CPU ground-truth renderer: the emission–absorption integral, converged in float64.
+
+The GL renderer is measured against this.  It is independent of :mod:`preint`'s
+kernels and of the GL code, and shares only the conventions of
+``docs/conventions.md``:
+
+* the camera's rays (:meth:`slicer.camera.Camera.rays`);
+* the volume's box ``[−e/2, e/2]`` with samples on the nodes and trilinear
+  reconstruction;
+* the scalar normalisation ``t = clamp((s − lo)/(hi − lo), 0, 1)`` with the
+  resolved scalar range;
+* the TF *as sampled* at ``table_size`` samples, colour and extinction linear
+  between samples.
+
+For each pixel the ray's part inside the box is cut into sub-steps of length at
+most ``h``; the scalar is linear within a sub-step between trilinear samples at
+its ends, each sub-step is split at every TF sample it crosses and every piece is
+integrated exactly (Gauss–Legendre on pieces of optical depth ≤ 0.25), and the
+pieces are composited front to back in float64.  The only approximation left is
+the linearisation of the trilinear field within a sub-step, so ``h`` is halved
+until no pixel changes by more than ``tol``.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+from preint.errors import InputError
+
+from . import reference_kernels as _k
+from .camera import Camera
+from .volume import Volume
+
+#: Gauss–Legendre order for one piece.  With optical depth ≤ PHI_MAX per piece the
+#: rule is accurate to ~1e-16 (tests/test_reference.py checks 1e-12).
+GAUSS_NODES = 8
+#: Largest optical depth integrated by one quadrature (larger pieces are cut).
+PHI_MAX = 0.25
+#: Rays stop once their transmittance is below this (changes a pixel by < 1e-12).
+T_MIN = 1e-12
+
+
+class NotConvergedWarning(RuntimeWarning):
+    """The reference did not reach its tolerance within ``max_halvings`` halvings."""
+
+
+def _gauss_legendre01(n):
+    x, w = np.polynomial.legendre.leggauss(n)
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+def _resolve_range(volume, scalar_range, tf_domain):
+    """``((lo, hi), source)`` by the volume's own rule, the one the GL renderer uses."""
+    (lo, hi), source = volume.resolve_range(
+        scalar_range, None if tf_domain is None else tuple(tf_domain))
+    return (float(lo), float(hi)), source
+
+
+def _sampled_tf(tf, table_size):
+    colors, extinction = tf.sample(table_size)
+    colors = np.ascontiguousarray(colors, dtype=np.float64)
+    extinction = np.ascontiguousarray(extinction, dtype=np.float64)
+    if colors.shape != (table_size, 3) or extinction.shape != (table_size,):
+        raise InputError(f"tf.sample({table_size}) must return colours ({table_size}, 3) and "
+                         f"extinction ({table_size},), got {colors.shape} and {extinction.shape}; "
+                         "pass a preint.transfer.TransferFunction")
+    if not (np.all(np.isfinite(colors)) and np.all(np.isfinite(extinction))
+            and np.all(extinction >= 0)):
+        raise InputError("the transfer function's sampled colours and extinction must be finite "
+                         "and the extinction >= 0; fix the TF's control points")
+    return colors, extinction
+
+
+def _volume_arrays(volume):
+    if not isinstance(volume, Volume):
+        raise InputError(f"volume must be a slicer.volume.Volume, got {type(volume).__name__}; "
+                         "wrap the array with Volume(data, spacing=...) or use load_volume")
+    data = np.asarray(volume.data)
+    if data.ndim != 3 or min(data.shape) < 2:
+        raise InputError(f"volume data must be a (nz, ny, nx) array with at least 2 nodes per axis, "
+                         f"got shape {data.shape}; load a 3D volume")
+    spacing = np.asarray(volume.spacing, dtype=np.float64)
+    if spacing.shape != (3,) or not np.all(np.isfinite(spacing)) or np.any(spacing <= 0):
+        raise InputError(f"volume spacing must be 3 positive finite lengths (sx, sy, sz), "
+                         f"got {volume.spacing!r}; pass spacing=(1, 1, 1) or the scan's voxel size")
+    # float32 holds uint8/uint16/int16 exactly; float64 for the whole volume would double memory.
+    data = np.ascontiguousarray(data, dtype=np.float32)
+    if not np.all(np.isfinite(data)):
+        raise InputError("volume data contains NaN or infinite values; replace them before rendering")
+    nz, ny, nx = data.shape
+    extent = np.array([(nx - 1) * spacing[0], (ny - 1) * spacing[1], (nz - 1) * spacing[2]])
+    return data, spacing, -0.5 * extent, 0.5 * extent
+
+
+def _check_options(camera, table_size, step, tol, max_halvings):
+    if not isinstance(camera, Camera):
+        raise InputError(f"camera must be a slicer.camera.Camera, got {type(camera).__name__}; "
+                         "build one with Camera.fit(volume.extent)")
+    if int(table_size) != table_size or table_size < 2:
+        raise InputError(f"table_size must be a whole number >= 2, got {table_size!r}; use e.g. 256")
+    if step is not None and not (np.isfinite(step) and step > 0):
+        raise InputError(f"step must be a positive finite length in world units or None, got {step!r}")
+    if not (np.isfinite(tol) and tol > 0):
+        raise InputError(f"tol must be a positive finite number, got {tol!r}; use e.g. 1e-4")
+    if int(max_halvings) != max_halvings or max_halvings < 0:
+        raise InputError(f"max_halvings must be a whole number >= 0, got {max_halvings!r}")
+
+
+def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, step=None,
+                     tol=1e-4, max_halvings=6, parallel=True):
+    """Render the converged emission–absorption image on the CPU.
+
+    Parameters
+    ----------
+    volume : slicer.volume.Volume
+        ``data (nz, ny, nx)`` and ``spacing (sx, sy, sz)`` world units; placed on
+        ``[−e/2, e/2]`` with samples on the nodes.
+    camera : slicer.camera.Camera
+        Its :meth:`~slicer.camera.Camera.rays` are the pixel rays.
+    tf : preint.transfer.TransferFunction
+        Used as sampled by ``tf.sample(table_size)``: colours (linear RGB) and
+        extinction (per world unit), linear between samples.
+    table_size : int
+        Number of TF samples ``n`` (the GL table size to compare with).
+    scalar_range : None, "data" or (lo, hi)
+        The scalar range mapped to the TF, resolved by ``volume.resolve_range``
+        exactly as the GL renderer does (None: the TF's domain).
+    step : float, optional
+        First sub-step length ``h`` in world units, at most (and by default)
+        ``min(spacing) / 2``.  Sub-steps are also cut where the ray crosses a
+        node plane, so each lies inside one cell.
+    tol : float
+        Convergence tolerance: ``h`` is halved until halving changes no pixel
+        (any RGBA channel) by more than ``tol``.
+    max_halvings : int
+        At most this many halvings; if the tolerance is still not met the finest
+        image is returned with a :class:`NotConvergedWarning`.  0 renders one
+        pass at ``step`` without a check (``converged`` False, no warning).
+    parallel : bool
+        Rows in parallel (Numba ``prange``); False runs the same kernel serially.
+
+    Returns
+    -------
+    image : (H, W, 4) float64 ndarray
+        Premultiplied RGBA over transparent black, row 0 at the top; the render
+        with the finest step ``info["step"]``.
+    info : dict
+        ``step`` (final h, world units), ``max_change`` (largest channel change
+        of the last halving; ``inf`` if ``max_halvings == 0``), ``halvings``,
+        ``converged``, ``range`` ((lo, hi)), ``range_source``, ``table_size``,
+        ``tol`` and ``time`` (seconds, wall clock, all passes).
+    """
+    _check_options(camera, table_size, step, tol, max_halvings)
+    table_size = int(table_size)
+    data, spacing, bmin, bmax = _volume_arrays(volume)
+    (lo, hi), source = _resolve_range(volume, scalar_range, tf.domain)
+    colors, extinction = _sampled_tf(tf, table_size)
+    origins, directions = camera.rays()
+    origins = np.ascontiguousarray(origins)
+    directions = np.ascontiguousarray(directions)
+    nodes, weights = _gauss_legendre01(GAUSS_NODES)
+    scale = (table_size - 1) / (hi - lo)
+    offset = -lo * scale
+    driver = _k.render_parallel if parallel else _k.render_serial
+    h_max = float(spacing.min()) / 2.0
+    if step is not None and step > h_max:
+        # Longer sub-steps are all cut at cell planes anyway, so halving them would change
+        # nothing and fake convergence.
+        raise InputError(f"step {step!r} is longer than half the smallest voxel spacing ({h_max:g}); "
+                         "pass a smaller step or None")
+    h = float(step) if step is not None else h_max
+
+    def one_pass(h):
+        image = np.zeros((camera.height, camera.width, 4))
+        driver(origins, directions, data, spacing, bmin, bmax, scale, offset, h,
+               colors, extinction, nodes, weights, PHI_MAX, T_MIN, image)
+        return image
+
+    start = time.perf_counter()
+    image = one_pass(h)
+    change = np.inf
+    halvings = 0
+    while halvings < max_halvings:
+        h *= 0.5
+        finer = one_pass(h)
+        halvings += 1
+        change = float(np.max(np.abs(finer - image))) if image.size else 0.0
+        image = finer
+        if change <= tol:
+            break
+    converged = change <= tol
+    if not converged and max_halvings > 0:
+        warnings.warn(f"reference render did not converge: the last halving (to step {h:.4g}) "
+                      f"changed a pixel by {change:.3g} > tol {tol:g}; raise max_halvings or tol",
+                      NotConvergedWarning, stacklevel=2)
+    info = {"step": h, "max_change": change, "halvings": halvings, "converged": bool(converged),
+            "range": (lo, hi), "range_source": source, "table_size": table_size, "tol": tol,
+            "time": time.perf_counter() - start}
+    return image, info
+
+
+def reference_mip(volume, camera, *, scalar_range=None, tf_domain=None, step=None):
+    """Maximum intensity projection of the normalised scalar, sampled finely.
+
+    Parameters
+    ----------
+    volume, camera :
+        As for :func:`render_reference`.
+    scalar_range : None, "data" or (lo, hi)
+        Resolved like :func:`render_reference`; None needs ``tf_domain``.
+    tf_domain : (lo, hi), optional
+        The TF's domain (the range used when ``scalar_range`` is None).
+    step : float, optional
+        Sample spacing along the ray; default ``min(spacing) / 16``.
+
+    Returns
+    -------
+    mip : (H, W) float64 ndarray
+        ``max clamp((s − lo)/(hi − lo), 0, 1)`` over the ray's samples inside the
+        box; 0 where the ray misses.  Trilinear maxima inside a cell are resolved
+        to O(step²).
+    """
+    _check_options(camera, 2, step, 1.0, 0)
+    data, spacing, bmin, bmax = _volume_arrays(volume)
+
+    if scalar_range is None and tf_domain is None:
+        raise InputError("reference_mip needs tf_domain=(lo, hi) when scalar_range is None; "
+                         "pass the TF's domain or scalar_range='data'")
+    (lo, hi), _ = _resolve_range(volume, scalar_range, tf_domain)
+    origins, directions = (np.ascontiguousarray(a) for a in camera.rays())
+    h = float(step) if step is not None else float(spacing.min()) / 16.0
+    out = np.zeros((camera.height, camera.width))
+    _k.max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, 1.0 / (hi - lo),
+                           -lo / (hi - lo), h, out)
+    return out
