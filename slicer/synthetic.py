@@ -97,16 +97,23 @@ def phantom(n=64, *, dtype="uint8", spacing=(1.0, 1.0, 1.0)) -> Volume:
     if dtype not in ("uint8", "uint16"):
         raise InputError(f"phantom dtype {dtype!r} is not supported; use \"uint8\" or \"uint16\"")
     nodes = np.linspace(-1.0, 1.0, n)
-    z, y, x = np.meshgrid(nodes, nodes, nodes, indexing="ij", sparse=True)
     scale = np.iinfo(dtype).max / 255.0  # 1 or 257: uint16 values are uint8 ones times 257
     value = np.zeros((n, n, n))
     for _, level, centre, axes in _PHANTOM:
-        q = np.sqrt(((x - centre[0]) / axes[0]) ** 2 + ((y - centre[1]) / axes[1]) ** 2
-                    + ((z - centre[2]) / axes[2]) ** 2)
         # (1 - q) * smallest semi-axis approximates the distance to the surface, in unit-cube
         # lengths; dividing by the node spacing 2/(n-1) gives nodes.
-        cover = np.clip((1.0 - q) * min(axes) * (n - 1) / 2.0 + 0.5, 0.0, 1.0)
-        value += cover * (level - value)
+        gain = min(axes) * (n - 1) / 2.0
+        q_max = 1.0 + 0.5 / gain  # cover is 0 beyond this: paint only the bounding block
+        block = [slice(int(np.searchsorted(nodes, c - a * q_max)),
+                       int(np.searchsorted(nodes, c + a * q_max, side="right")))
+                 for c, a in zip(centre, axes)]
+        x, y, z = (nodes[b] for b in block)
+        q = np.sqrt(((x[None, None, :] - centre[0]) / axes[0]) ** 2
+                    + ((y[None, :, None] - centre[1]) / axes[1]) ** 2
+                    + ((z[:, None, None] - centre[2]) / axes[2]) ** 2)
+        cover = np.clip((1.0 - q) * gain + 0.5, 0.0, 1.0)
+        sub = value[block[2], block[1], block[0]]
+        sub += cover * (level - sub)
     data = np.rint(value * scale).astype(dtype)
     tissues = {name: int(level * scale) for name, level, _, _ in _PHANTOM}
     return Volume(data, spacing=spacing, name=f"phantom_{n}", source="synthetic",
