@@ -331,25 +331,36 @@ def _fmt(value):
     return str(value)
 
 
-def _report(volume, tf, options, info, *, timings, output, out=sys.stderr):
-    """One short block: what was rendered and how, for the user to check and quote."""
+def _report(volume, tf, options, info, *, timings, output, out=None):
+    """One short block on stderr: what was rendered and how, for the user to check and quote."""
+    out = sys.stderr if out is None else out
     nx, ny, nz = volume.shape_xyz
     lines = [f"volume   {volume.name or args_name(volume)}: {nx}x{ny}x{nz} {volume.data.dtype}, "
-             f"spacing {_fmt(tuple(volume.spacing))}, extent {_fmt(tuple(volume.extent))}"]
-    (lo, hi), source = volume.resolve_range(options["scalar_range"], tf.domain)
-    if options["table"] is not None:
-        lo, hi = options["table"].domain
-        source = "the table's domain"
+             f"spacing {_fmt(tuple(volume.spacing))}, extent {_fmt(tuple(volume.extent))} "
+             f"world units"]
+    lo, hi = info.get("scalar_range") or (float("nan"), float("nan"))
     clamped = volume.fraction_outside(lo, hi)
-    lines.append(f"range    [{lo:.6g}, {hi:.6g}] from {source}; {100 * clamped:.3g}% of voxels "
-                 f"outside (clamped to the table ends)")
-    lines.append(f"method   {options['method']}, {options['slicing']} slicing, "
-                 f"{options['compositing']} compositing, TF {tf.name or tf.source or '?'}")
-    shown = {"scalar_range", "range_source", "range", "method", "slicing", "compositing"}
-    extra = [f"{k}={_fmt(v)}" for k, v in (info or {}).items() if k not in shown]
-    if extra:
-        lines.append("frame    " + ", ".join(extra))
-    lines.append("time     " + ", ".join(f"{k} {v:.3f} s" for k, v in timings.items()))
+    lines.append(f"range    [{lo:.6g}, {hi:.6g}] from {info.get('scalar_range_source', '?')}; "
+                 f"{100 * clamped:.3g}% of voxels outside (clamped to the ends)")
+    method = info.get("method") or "no TF"
+    lines.append(f"method   {method}, {info.get('slicing')} slicing, {info.get('compositing')} "
+                 f"compositing, TF {tf.name or tf.source or '?'}")
+    axis = f", stack axis {info['stack_axis']}" if info.get("stack_axis") else ""
+    lines.append(f"slices   {info.get('slices')} slabs, spacing {_fmt(info.get('slab_spacing'))} "
+                 f"world units, longest slab {_fmt(info.get('max_slab_length'))}{axis}")
+    table = info.get("table")
+    if table:
+        lo_len, hi_len = table.get("length_range", (float("nan"),) * 2)
+        what = (f"baked {table.get('method')}" if table.get("source") == "baked"
+                else f"from {options.get('table_path') or 'file'}")
+        bake = f", baked in {table['bake_ms']:.0f} ms" if "bake_ms" in table else ""
+        lines.append(f"table    {what}, {table.get('size')}x{table.get('size')} x "
+                     f"{table.get('lengths')} lengths {lo_len:.4g}..{hi_len:.4g} world units{bake}")
+    gpu = info.get("gpu_time_ms")
+    times = [f"{k} {v:.3f} s" for k, v in timings.items()]
+    if gpu is not None:
+        times.append(f"gpu {gpu:.1f} ms")
+    lines.append("time     " + ", ".join(times))
     lines.append(f"wrote    {output}")
     print("\n".join(lines), file=out)
 
@@ -379,6 +390,7 @@ def cmd_render(args):
     volume = _load_volume(args)
     tf = _load_tf(args.tf)
     options["table"] = _load_table(args.table) if args.table else None
+    table_path = args.table
     camera = _camera(args, volume)
     t1 = time.perf_counter()
     from .renderer import Renderer
@@ -394,7 +406,7 @@ def cmd_render(args):
             + ("float32 premultiplied RGBA" if args.output.lower().endswith(".npy")
                else f"{args.bit_depth}-bit sRGB, background "
                     f"{'none (RGBA)' if background is None else _fmt(background)}") + ")")
-    _report(volume, tf, options, info, output=what,
+    _report(volume, tf, dict(options, table_path=table_path), info, output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "save": t3 - t2})
     return 0
 
@@ -437,6 +449,7 @@ def cmd_turntable(args):
     volume = _load_volume(args)
     tf = _load_tf(args.tf)
     options["table"] = _load_table(args.table) if args.table else None
+    table_path = args.table
     cameras = [_camera(args, volume, azimuth=args.azimuth + 360.0 * k / args.frames)
                for k in range(args.frames)]
     t1 = time.perf_counter()
@@ -458,7 +471,7 @@ def cmd_turntable(args):
     t3 = time.perf_counter()
     what = (f"{args.output} ({args.frames} frames {cameras[0].width}x{cameras[0].height} at "
             f"{args.fps:g} fps)")
-    _report(volume, tf, options, info, output=what,
+    _report(volume, tf, dict(options, table_path=table_path), info, output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / args.frames,
                      "save": t3 - t2})
     return 0
@@ -511,6 +524,7 @@ def cmd_view(args):
             raise InputError("slicer view VOLUME needs --tf TF|PRESET")
         volume, tf = _load_volume(args), _load_tf(args.tf)
     options["table"] = _load_table(args.table) if args.table else None
+    table_path = args.table
     camera = _camera(args, volume)
     return run_viewer(volume, tf, camera=camera, options=options, background=background,
                       zoom=args.zoom, frames=args.frames, script=args.script, screenshot=args.screenshot,

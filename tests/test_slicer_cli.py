@@ -1,0 +1,214 @@
+"""The ``slicer`` command line on real files: render, turntable, demo, info and bad input."""
+import json
+import math
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from slicer import image
+from slicer.cli import build_parser, main
+
+COLOR = (0.8, 0.4, 0.2)
+TAU = 0.1           # extinction per world unit
+BACKGROUND = (0.1, 0.2, 0.3)
+N = 9               # nodes per axis, spacing 1: the box is 8 world units deep
+
+
+def srgb8(x):
+    x = min(max(x, 0.0), 1.0)
+    return 255 * (12.92 * x if x <= 0.0031308 else 1.055 * x ** (1 / 2.4) - 0.055)
+
+
+@pytest.fixture
+def scene(tmp_path):
+    """A constant volume (.npy, spacing 1) and a constant-TF file, written in tmp_path."""
+    vol = tmp_path / "const.npy"
+    np.save(vol, np.full((N, N, N), 0.5, dtype=np.float32))
+    tf = tmp_path / "const.json"
+    tf.write_text(json.dumps({
+        "format": "preint-tf", "version": 1, "name": "const", "domain": [0, 1],
+        "points": [{"s": 0.0, "color": list(COLOR), "extinction": TAU},
+                   {"s": 1.0, "color": list(COLOR), "extinction": TAU}]}))
+    return vol, tf
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("method,slicing", [("preint", "3d"), ("riemann", "3d"), ("preint", "2d"),
+                                            ("riemann", "2d")])
+def test_render_constant_volume_png(scene, tmp_path, capsys, method, slicing):
+    vol, tf = scene
+    out = tmp_path / "out.png"
+    code, _, err = run(["render", vol, "--tf", tf, "-o", out, "--size", 40, 32, "--method", method,
+                        "--slicing", slicing, "--background", *BACKGROUND], capsys)
+    assert code == 0, err
+    with Image.open(out) as im:
+        assert im.size == (40, 32) and im.mode == "RGB"
+        px = np.asarray(im).astype(float)
+    # Centre rays cross the whole depth L = 8: alpha = 1 - exp(-tau L), colour c alpha.
+    alpha = 1 - math.exp(-TAU * (N - 1))
+    expect = [srgb8(c * alpha + (1 - alpha) * b) for c, b in zip(COLOR, BACKGROUND)]
+    centre = px[14:18, 18:22].reshape(-1, 3)
+    assert np.all(np.abs(centre - expect) <= 1.0), (centre[0], expect)
+    # Corners lie outside the box (the view fits the bounding sphere): pure background.
+    np.testing.assert_array_equal(px[0, 0], [round(srgb8(b)) for b in BACKGROUND])
+    assert "range    [0, 1] from transfer-function domain" in err
+    assert "wrote" in err and "time" in err
+
+
+def test_render_npy_and_options(scene, tmp_path, capsys):
+    vol, tf = scene
+    out = tmp_path / "out.npy"
+    code, _, err = run(["render", vol, "--tf", tf, "-o", out, "--size", 24, 24, "--slices", 20,
+                        "--compositing", "under", "--range", 0, 2, "--table-size", 64,
+                        "--azimuth", 90, "--projection", "perspective", "--fov", 40], capsys)
+    assert code == 0, err
+    rgba = np.load(out)
+    assert rgba.shape == (24, 24, 4) and rgba.dtype == np.float32
+    # Seen from +x the depth is still 8 (a cube); perspective centre ray too.
+    alpha = 1 - math.exp(-TAU * (N - 1))
+    np.testing.assert_allclose(rgba[11:13, 11:13, 3], alpha, atol=2e-3)
+    np.testing.assert_allclose(rgba[11:13, 11:13, 0], COLOR[0] * alpha, atol=2e-3)
+    assert rgba[0, 0, 3] == 0.0
+    assert "from --range" in err
+    assert "50% of voxels outside" not in err and "0% of voxels outside" in err
+
+
+def test_render_transparent_background(scene, tmp_path, capsys):
+    vol, tf = scene
+    out = tmp_path / "a.png"
+    code, _, err = run(["render", vol, "--tf", tf, "-o", out, "--size", 16, 16, "--background",
+                        "none", "--bit-depth", 16], capsys)
+    assert code == 0, err
+    with Image.open(out) as im:
+        assert im.mode.startswith("RGBA") and im.size == (16, 16)
+        px = np.asarray(im)
+    alpha = 1 - math.exp(-TAU * (N - 1))
+    assert abs(int(px[8, 8, 3]) - 255 * alpha) <= 1.5 and px[0, 0, 3] == 0
+
+
+def test_turntable_gif_and_apng(scene, tmp_path, capsys):
+    vol, tf = scene
+    for name in ("spin.gif", "spin.png"):
+        out = tmp_path / name
+        code, _, err = run(["turntable", vol, "--tf", tf, "-o", out, "--frames", 5, "--fps", 10,
+                            "--size", 20, 16, "--elevation", 30], capsys)
+        assert code == 0, err
+        with Image.open(out) as im:
+            assert im.n_frames == 5 and im.size == (20, 16)
+            assert im.info["duration"] == pytest.approx(100, abs=1)
+        assert "5 frames" in err
+
+
+def test_demo_side_by_side(tmp_path, capsys):
+    out = tmp_path / "demo.png"
+    code, _, err = run(["demo", "-o", out, "--size", 96], capsys)
+    assert code == 0, err
+    with Image.open(out) as im:
+        px = np.asarray(im.convert("RGB")).astype(float)
+    from slicer.demo import GAP, LABEL_HEIGHT
+
+    assert px.shape == (LABEL_HEIGHT + 96, 3 * 96 + 2 * GAP, 3)
+    panels = [px[LABEL_HEIGHT:, k * (96 + GAP):k * (96 + GAP) + 96] for k in range(3)]
+    riemann, preint, reference = panels
+    assert all(p.std() > 5 for p in panels)  # each panel shows something
+    # Labels are drawn: light text pixels in the strip above each panel.
+    assert all((px[:LABEL_HEIGHT, k * (96 + GAP):k * (96 + GAP) + 96] > 150).sum() > 20
+               for k in range(3))
+    err_riemann = np.abs(riemann - reference).mean()
+    err_preint = np.abs(preint - reference).mean()
+    assert err_riemann > 1.0  # the two methods differ visibly at the same slice count
+    assert err_preint < 0.5 * err_riemann, (err_preint, err_riemann)
+    assert "Riemann sum" in err and "pre-integrated" in err
+
+
+def test_info(capsys, scene):
+    vol, tf = scene
+    code, out, err = run(["info", vol, "--tf", tf], capsys)
+    assert code == 0, err
+    assert "9 x 9 x 9" in out and "float32" in out and "domain [0, 1]" in out
+    code, out, err = run(["info"], capsys)
+    assert code == 0 and "OpenGL" in out
+
+
+BAD = [
+    (["render", "missing.npy", "--tf", "grey", "-o", "{out}"], "missing.npy"),
+    (["render", "{vol}", "--tf", "no-such-preset", "-o", "{out}"], "no-such-preset"),
+    (["render", "{vol}", "--tf", "{tf}", "-o", "{out}", "--range", "3", "1"], "--range"),
+    (["render", "{vol}", "--tf", "{tf}", "-o", "{out}", "--range", "lots"], "--range"),
+    (["render", "{vol}", "--tf", "{tf}", "-o", "{out}", "--background", "#12"], "background"),
+    (["render", "{vol}", "--tf", "{tf}", "-o", "{dir}/nope/out.png"], "does not exist"),
+    (["render", "{vol}", "--tf", "{tf}", "-o", "{dir}/out.jpg"], ".png or .npy"),
+    (["render", "{vol}", "--tf", "{tf}", "-o", "{out}", "--table", "{dir}/t.npz"], "table"),
+    (["turntable", "{vol}", "--tf", "{tf}", "-o", "{dir}/s.gif", "--background", "none"], "GIF"),
+    (["view", "--tf", "grey"], "VOLUME"),
+    (["render", "synthetic:torus", "--tf", "grey", "-o", "{out}"], "synthetic"),
+]
+
+
+@pytest.mark.parametrize("argv,needle", BAD)
+def test_bad_input_exit_2_one_line_no_file(scene, tmp_path, capsys, argv, needle):
+    vol, tf = scene
+    fill = dict(vol=vol, tf=tf, out=tmp_path / "out.png", dir=tmp_path)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code, out, err = run([a.format(**fill) for a in argv], capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], err
+    assert "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_existing_output_not_overwritten(scene, tmp_path, capsys):
+    vol, tf = scene
+    out = tmp_path / "out.png"
+    out.write_bytes(b"keep")
+    code, _, err = run(["render", vol, "--tf", tf, "-o", out, "--size", 8, 8], capsys)
+    assert code == 2 and "--force" in err and out.read_bytes() == b"keep"
+    code, _, err = run(["render", vol, "--tf", tf, "-o", out, "--size", 8, 8, "--force"], capsys)
+    assert code == 0 and out.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("argv", [["render"], ["render", "v.npy", "-o", "x.png"],
+                                  ["render", "v", "--tf", "g", "-o", "x.png", "--method", "ray"],
+                                  ["render", "v", "--tf", "g", "-o", "x.png", "--slices", "0"],
+                                  ["render", "v", "--tf", "g", "-o", "x.png", "--slices", "4",
+                                   "--rate", "2"],
+                                  ["render", "v", "--tf", "g", "-o", "x.png", "--fov", "180"]])
+def test_argparse_errors_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_help_explains_units():
+    text = build_parser().format_help()
+    for phrase in ("world units", "per world unit", "degrees", "+z", "+y up"):
+        assert phrase in text
+
+
+def test_installed_entry_point(scene, tmp_path):
+    exe = shutil.which("slicer")
+    assert exe, "the `slicer` console script is missing; run `python3 -m pip install -e .`"
+    vol, tf = scene
+    out = tmp_path / "e.png"
+    done = subprocess.run([exe, "render", str(vol), "--tf", str(tf), "-o", str(out), "--size", "8",
+                           "8"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert out.is_file()
+    bad = subprocess.run([exe, "render", str(vol), "--tf", str(tf), "-o", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in bad.stderr
+    module = subprocess.run([sys.executable, "-m", "slicer", "--help"], capture_output=True,
+                            text=True, timeout=60)
+    assert module.returncode == 0 and "turntable" in module.stdout
