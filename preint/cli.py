@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -115,6 +116,9 @@ def _bake(args):
     check_writable(args.output, force=args.force)
     if args.num_lengths is not None and args.length_range is None:
         raise InputError("--num-lengths needs --length-range DMIN DMAX; add it or use --length")
+    if args.length_range is not None and (args.format or Path(args.output).suffix.lower().lstrip(".")) == "png":
+        raise InputError(f"output {args.output!r}: PNG holds only 2D tables; use .npz, .npy or .raw "
+                         f"for --length-range, or bake one --length")
     tf = load_tf(args.tf, unit_distance=args.unit_distance, domain=args.domain, name=args.name)
     n_len = args.num_lengths if args.length_range is not None else 1
     big = (n_len or 1) * args.size * args.size > PROGRESS_ENTRIES
@@ -128,8 +132,6 @@ def _bake(args):
 
 
 def _load_table(path):
-    from pathlib import Path
-
     from .table import PreintTable
 
     if not Path(path).is_file():
