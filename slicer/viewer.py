@@ -162,13 +162,24 @@ def parse_script(text):
     return events
 
 
+_GLFW_ERRORS = []
+
+
 def _import_glfw():
     try:
         import glfw
     except ImportError:
         raise InputError("the viewer needs glfw; install it with `pip install preint-slicer[view]` "
                          "(or `pip install glfw`)") from None
+    # Keep glfw's errors for our one-sentence messages instead of Python warnings on stderr.
+    glfw.ERROR_REPORTING = "ignore"
+    glfw.set_error_callback(lambda code, text: _GLFW_ERRORS.append(
+        text.decode(errors="replace") if isinstance(text, bytes) else str(text)))
     return glfw
+
+
+def _glfw_reason():
+    return f" (glfw: {_GLFW_ERRORS[-1].rstrip('.')})" if _GLFW_ERRORS else ""
 
 
 class Viewer:
@@ -199,8 +210,9 @@ class Viewer:
         self.state = ViewState(volume.extent, camera, options or {}, zoom=zoom)
         self.background = tuple(float(c) for c in background)
         if not glfw.init():
-            raise ContextError("could not start glfw: no display; set DISPLAY, or run under a "
-                               "virtual X server (e.g. `xvfb-run slicer view ...`)")
+            raise ContextError(f"could not open a window{_glfw_reason()}; set DISPLAY to a running "
+                               f"X server, or run under a virtual one (e.g. `xvfb-run slicer "
+                               f"view ...`)")
         self._window = None
         try:
             glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
@@ -211,8 +223,9 @@ class Viewer:
             glfw.window_hint(glfw.RESIZABLE, False)
             self._window = glfw.create_window(camera.width, camera.height, "slicer", None, None)
             if not self._window:
-                raise ContextError("glfw could not open a window with an OpenGL 3.3 core context; "
-                                   "install Mesa (`apt-get install libgl1-mesa-dri`) or a GPU driver")
+                raise ContextError(f"glfw could not open a window with an OpenGL 3.3 core context"
+                                   f"{_glfw_reason()}; install Mesa (`apt-get install "
+                                   f"libgl1-mesa-dri`) or a GPU driver")
             glfw.make_context_current(self._window)
             glfw.swap_interval(0)
             self.ctx = create_window_context()

@@ -1,0 +1,131 @@
+"""The interactive viewer: event semantics, and a real glfw window under Xvfb with a screenshot.
+
+The window test needs the ``Xvfb`` binary (Debian package ``xvfb``; ``.ci/run`` installs it).
+"""
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from preint.errors import InputError
+from slicer import image
+from slicer.camera import Camera
+from slicer.viewer import ViewState, parse_script
+
+
+def make_state(**options):
+    cam = Camera.fit((2.0, 2.0, 2.0), width=64, height=48, azimuth=10.0, elevation=5.0)
+    base = dict(method="preint", slicing="3d", compositing="over", slices=None, rate=1.0)
+    base.update(options)
+    return ViewState((2.0, 2.0, 2.0), cam, base)
+
+
+def test_drag_and_wheel():
+    st = make_state()
+    st.drag(50, -25)   # 0.4 degrees per pixel: the eye moves against the drag
+    assert st.azimuth == pytest.approx(10 - 20) and st.elevation == pytest.approx(5 - 10)
+    st.drag(0, 1000)   # elevation is clamped at the pole
+    assert st.elevation == 90.0
+    st.drag(-500, 0)   # azimuth wraps into [-180, 180)
+    assert st.azimuth == pytest.approx(-10 + 200 - 360)
+    st.wheel(2)
+    assert st.zoom == pytest.approx(1.21)
+    st.wheel(-1)
+    assert st.zoom == pytest.approx(1.1)
+    cam = st.camera()
+    assert (cam.width, cam.height) == (64, 48)
+    assert cam.view_height == pytest.approx(Camera.fit((2, 2, 2), width=64, height=48,
+                                                        zoom=1.1).view_height)
+
+
+def test_keys():
+    st = make_state()
+    assert st.key("2") and st.options["slicing"] == "2d"
+    assert st.key("3") and st.options["slicing"] == "3d"
+    assert st.key("r") and st.options["method"] == "riemann"
+    assert st.key("p") and st.options["method"] == "preint"
+    seen = []
+    for _ in range(5):
+        st.key("c")
+        seen.append(st.options["compositing"])
+    assert seen == ["under", "mip", "minip", "xray", "over"]
+    st.key("+")
+    assert st.options["rate"] == pytest.approx(1.25) and st.options["slices"] is None
+    st = make_state(slices=64)
+    st.key("+")
+    assert st.options["slices"] == 80
+    st.key("-")
+    st.key("-")
+    assert st.options["slices"] == 51
+    assert not st.key("s") and st.screenshot_requested
+    assert not st.key("q") and st.quit_requested
+    assert not st.key("x")
+
+
+def test_parse_script():
+    assert parse_script("drag 3 -4; wheel 1.5;key C ;") == [
+        ("drag", (3.0, -4.0)), ("wheel", (1.5,)), ("key", ("c",))]
+    for bad in ("drag 1", "spin 3", "wheel x", "drag 1 inf"):
+        with pytest.raises(InputError, match="--script"):
+            parse_script(bad)
+
+
+@pytest.fixture(scope="module")
+def display():
+    """A private X server (Xvfb picks a free display number and tells us on a pipe)."""
+    exe = shutil.which("Xvfb")
+    if exe is None:
+        pytest.skip("Xvfb is not installed (apt-get install xvfb); .ci/run installs it")
+    read, write = os.pipe()
+    proc = subprocess.Popen([exe, "-displayfd", str(write), "-screen", "0", "320x240x24",
+                             "-nolisten", "tcp"], pass_fds=(write,), stderr=subprocess.DEVNULL)
+    os.close(write)
+    with os.fdopen(read) as pipe:
+        number = pipe.readline().strip()
+    assert number.isdigit(), "Xvfb did not report a display number"
+    yield f":{number}"
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def test_window_screenshot_matches_offscreen_render(display, tmp_path):
+    shot = tmp_path / "shot.png"
+    env = dict(os.environ, DISPLAY=display)
+    script = "drag 50 -25; wheel 2; key r; key 2"
+    done = subprocess.run(
+        [sys.executable, "-m", "slicer", "view", "--demo", "--size", "96", "80", "--frames", "6",
+         "--script", script, "--screenshot", str(shot), "--background", "0.05", "0.05", "0.1"],
+        env=env, capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr
+    # The state after the script, from the documented event semantics.
+    assert "azimuth -20, elevation -10, zoom 1.21, riemann 2d over" in done.stdout
+    with Image.open(shot) as im:
+        assert im.size == (96, 80)
+        got = np.asarray(im.convert("RGB")).astype(int)
+    from slicer.demo import demo_scene
+    from slicer.renderer import Renderer
+
+    volume, tf = demo_scene()
+    cam = Camera.fit(volume.extent, width=96, height=80, azimuth=-20, elevation=-10, zoom=1.21)
+    with Renderer() as renderer:
+        rgba = renderer.render(volume, cam, tf, method="riemann", slicing="2d", rate=1.0)
+    expect = image.to_display(rgba, background=(0.05, 0.05, 0.1)).astype(int)
+    background = image.to_display(np.zeros((1, 1, 4), np.float32), background=(0.05, 0.05, 0.1))
+    # Non-trivial: a good part of the window shows the volume, with structure.
+    covered = np.any(got != background[0, 0], axis=-1).mean()
+    assert covered > 0.2 and got.std() > 10
+    # Same pixels as the offscreen render: the window's shader encodes sRGB like to_display
+    # (float32 on the GPU vs float64 here: at most one 8-bit step apart).
+    assert np.abs(got - expect).max() <= 1
+
+
+def test_view_without_display_is_a_clear_error(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    done = subprocess.run([sys.executable, "-m", "slicer", "view", "--demo", "--frames", "1"],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
