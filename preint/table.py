@@ -1,0 +1,618 @@
+"""Pre-integration tables: bake them from a TF, look entries up, save and load them.
+
+``rgba[k, i, j]`` (float32, ``(L, n, n, 4)``) is the premultiplied colour and opacity of
+a ray segment of length ``lengths[k]`` (world units) whose scalar runs linearly from TF
+sample ``i`` (front) to sample ``j`` (back); see docs/conventions.md.
+
+File formats (chosen by suffix, or ``format=``):
+
+``.npz``
+    ``rgba`` (float32), ``lengths`` (float64) and ``metadata`` (a JSON string).
+``.npy``
+    ``rgba`` only, plus a JSON sidecar ``<file>.json`` with the metadata.
+``.raw``
+    float32, little-endian, C order ``(L, n, n, 4)``: channel fastest, then back index
+    ``j``, front index ``i``, length ``k``; the sidecar ``<file>.json`` documents shape,
+    dtype, byte order and axis order (for C++/GLSL readers).
+``.png``
+    2D tables only: an RGBA image with row = front index ``i`` (row 0 = sample 0 at the
+    top), column = back index ``j``, as the GPU texture is laid out.  8-bit or 16-bit
+    channels, values clamped to [0, 1] and rounded (quantisation error <= 0.5/255 or
+    0.5/65535 inside [0, 1]).  The metadata is a PNG ``tEXt`` chunk with keyword
+    ``preint``.  Written and read by the small codec below (zlib + struct): Pillow cannot
+    write 16-bit RGBA PNGs and reads them back as 8-bit.
+"""
+from __future__ import annotations
+
+import json
+import math
+import struct
+import sys
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, kernels
+from .atomic import atomic_path, check_writable
+from .errors import InputError
+
+METHODS = ("exact", "approx")
+FORMATS = ("npz", "npy", "raw", "png")
+UNITS = "extinction per world unit; lengths in world units"
+AXIS_ORDER = ("rgba[k, i, j]: k=length index, i=front sample, j=back sample, "
+              "channel RGBA premultiplied")
+PNG_KEY = "preint"
+
+# Gauss-Legendre rules for I = int exp(-Phi): (largest optical-depth range, nodes).
+# Measured worst-case error of each rule at its range limit, over all linear-tau shapes:
+# 4e-12, 1.1e-10, 6.8e-10, 3.7e-10, 1.5e-11; wider ranges use panels of the last rule.
+_RULES = ((0.02, 3), (0.1, 4), (0.5, 5), (1.0, 6), (2.0, 8))
+# Optical depth where the quadrature stops: the rest of I is below exp(-20) = 2e-9.
+_CUT = 20.0
+
+
+def _gauss_rules(rules):
+    width = max(count for _, count in rules)
+    rx = np.zeros((len(rules), width))
+    rw = np.zeros((len(rules), width))
+    for r, (_, count) in enumerate(rules):
+        x, w = np.polynomial.legendre.leggauss(count)
+        rx[r, :count] = 0.5 * (x + 1.0)
+        rw[r, :count] = 0.5 * w
+    rn = np.array([count for _, count in rules], dtype=np.int64)
+    rr = np.array([limit for limit, _ in rules], dtype=np.float64)
+    return rx, rw, rn, rr
+
+
+_RX, _RW, _RN, _RR = _gauss_rules(_RULES)
+
+
+def _exact_args():
+    return _RX, _RW, _RN, _RR, _CUT
+
+
+# --------------------------------------------------------------------------- baking
+
+def _as_lengths(lengths, name="lengths"):
+    arr = np.atleast_1d(np.asarray(lengths, dtype=np.float64))
+    if arr.ndim != 1 or arr.size == 0:
+        raise InputError(f"{name} must be a non-empty 1D sequence of lengths, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InputError(f"{name} must be finite and > 0 world units, got {arr.tolist()!r}; "
+                         "give positive segment lengths")
+    return arr
+
+
+def bake_arrays(colors, extinction, *, lengths, method="exact", out=None):
+    """Bake a table from a sampled TF given as arrays.
+
+    Parameters
+    ----------
+    colors : (n, 3) array_like
+        Emitted colour (linear RGB) at the n samples.
+    extinction : (n,) array_like
+        Extinction tau at the samples, per world unit, >= 0.
+    lengths : float or (L,) array_like
+        Segment lengths in world units, > 0 (any spacing here; see :func:`bake`).
+    method : {"exact", "approx"}
+        ``"exact"`` includes self-attenuation; ``"approx"`` is Engel et al. (2001).
+    out : (L, n, n, 4) float32 ndarray, optional
+        C-contiguous array to write into (saves an allocation per frame).
+
+    Returns
+    -------
+    (L, n, n, 4) float32 ndarray
+        ``rgba[k, i, j]``, premultiplied RGB and alpha (approx colour may exceed alpha).
+    """
+    if method not in METHODS:
+        raise InputError(f"method must be one of {METHODS}, got {method!r}")
+    c = np.ascontiguousarray(colors, dtype=np.float64)
+    tau = np.ascontiguousarray(extinction, dtype=np.float64)
+    if tau.ndim != 1 or tau.shape[0] < 2:
+        raise InputError(f"extinction must have shape (n,) with n >= 2 samples, got shape {tau.shape}")
+    n = tau.shape[0]
+    if c.shape != (n, 3):
+        raise InputError(f"colors must have shape ({n}, 3) to match extinction, got {c.shape}")
+    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(tau))):
+        raise InputError("colors and extinction must be finite; remove NaN or infinite samples")
+    if np.any(tau < 0):
+        raise InputError("extinction must be >= 0 per world unit; fix the negative samples")
+    d = _as_lengths(lengths)
+    shape = (d.shape[0], n, n, 4)
+    if out is None:
+        out = np.empty(shape, dtype=np.float32)
+    elif out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
+        raise InputError(f"out must be a C-contiguous float32 array of shape {shape}, "
+                         f"got {out.dtype} {out.shape}")
+    if method == "exact":
+        kernels.bake_exact(c, tau, d, *_exact_args(), out)
+    else:
+        kernels.bake_approx(c, tau, d, out)
+    return out
+
+
+def _resolve_lengths(length, lengths, length_range, num_lengths):
+    given = [name for name, v in (("length", length), ("lengths", lengths),
+                                  ("length_range", length_range)) if v is not None]
+    if len(given) > 1:
+        raise InputError(f"give only one of length, lengths or length_range, got {', '.join(given)}")
+    if num_lengths is not None and length_range is None:
+        raise InputError("num_lengths needs length_range=(d_min, d_max); add it or drop num_lengths")
+    if length_range is not None:
+        lr = np.asarray(length_range, dtype=np.float64)
+        if lr.shape != (2,):
+            raise InputError(f"length_range must be (d_min, d_max), got {length_range!r}")
+        if num_lengths is None or int(num_lengths) != num_lengths or num_lengths < 2:
+            raise InputError(f"num_lengths must be a whole number >= 2 with length_range, got {num_lengths!r}")
+        _as_lengths(lr, "length_range")
+        if not lr[0] < lr[1]:
+            raise InputError(f"length_range must have d_min < d_max, got {length_range!r}")
+        return np.linspace(lr[0], lr[1], int(num_lengths))
+    if lengths is not None:
+        d = _as_lengths(lengths)
+        if d.shape[0] > 1:
+            steps = np.diff(d)
+            if np.any(steps <= 0) or np.ptp(steps) > 1e-9 * (d[-1] - d[0]):
+                raise InputError("lengths must be increasing and uniformly spaced (3D tables use "
+                                 "linspace(d_min, d_max, L)); use length_range with num_lengths")
+        return d
+    if length is None:
+        length = 1.0
+    try:
+        length = float(length)
+    except (TypeError, ValueError):
+        raise InputError(f"length must be a number of world units, got {length!r}") from None
+    return _as_lengths([length], "length")
+
+
+class _Progress:
+    """tqdm if installed, else a counter on stderr."""
+
+    def __init__(self, total):
+        try:
+            from tqdm import tqdm
+        except ImportError:
+            tqdm = None
+        self._bar = tqdm(total=total, desc="baking", unit="length") if tqdm else None
+        self.total = total
+        self.done = 0
+
+    def update(self, count):
+        self.done += count
+        if self._bar is not None:
+            self._bar.update(count)
+        else:
+            print(f"\rbaking: {self.done}/{self.total} lengths", end="", file=sys.stderr, flush=True)
+
+    def close(self):
+        if self._bar is not None:
+            self._bar.close()
+        else:
+            print(file=sys.stderr)
+
+
+def bake(tf, *, size=256, length=None, lengths=None, length_range=None, num_lengths=None,
+         method="exact", progress=False):
+    """Bake a pre-integration table for a transfer function.
+
+    Parameters
+    ----------
+    tf : TransferFunction
+        Anything with ``sample(n) -> (colors (n, 3), extinction (n,))`` at
+        ``s_i = lo + i (hi - lo)/(n - 1)``, ``domain``, ``name``, ``source`` and ``digest()``.
+    size : int
+        Number of TF samples n per table axis, >= 2.
+    length : float, optional
+        Segment length in world units for a 2D table (default 1.0 if no lengths are given).
+    lengths : (L,) array_like, optional
+        Increasing, uniformly spaced lengths in world units (a 3D table).
+    length_range : (d_min, d_max), optional
+        With ``num_lengths``: ``lengths = linspace(d_min, d_max, num_lengths)``.
+    num_lengths : int, optional
+        Number of lengths L >= 2 in ``length_range``.
+    method : {"exact", "approx"}
+    progress : bool
+        Show progress (tqdm if installed, else stderr), baking a few lengths at a time.
+
+    Returns
+    -------
+    PreintTable
+    """
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 2:
+        raise InputError(f"size must be a whole number of TF samples >= 2, got {size!r}")
+    if method not in METHODS:
+        raise InputError(f"method must be one of {METHODS}, got {method!r}")
+    d = _resolve_lengths(length, lengths, length_range, num_lengths)
+    colors, tau = tf.sample(int(size))
+    n = int(size)
+    rgba = np.empty((d.shape[0], n, n, 4), dtype=np.float32)
+    if progress:
+        bar = _Progress(d.shape[0])
+        # Blocks of a few lengths keep both cores busy between updates.
+        step = max(1, min(d.shape[0], (1 << 22) // (n * n)))
+        try:
+            for k0 in range(0, d.shape[0], step):
+                k1 = min(k0 + step, d.shape[0])
+                bake_arrays(colors, tau, lengths=d[k0:k1], method=method, out=rgba[k0:k1])
+                bar.update(k1 - k0)
+        finally:
+            bar.close()
+    else:
+        bake_arrays(colors, tau, lengths=d, method=method, out=rgba)
+    lo, hi = (float(v) for v in tf.domain)
+    metadata = {
+        "domain": [lo, hi],
+        "size": n,
+        "lengths": d.tolist(),
+        "method": method,
+        "units": UNITS,
+        "axis_order": AXIS_ORDER,
+        "tf_name": tf.name,
+        "tf_source": tf.source,
+        "tf_sha256": tf.digest(),
+        "preint_version": __version__,
+        "created_by": f"preint.table.bake (preint {__version__})",
+    }
+    return PreintTable(rgba, d, (lo, hi), method=method, metadata=metadata)
+
+
+# --------------------------------------------------------------------------- table
+
+class PreintTable:
+    """A baked table: ``rgba`` (L, n, n, 4) float32 with its lengths, domain and metadata.
+
+    Parameters
+    ----------
+    rgba : (L, n, n, 4) float32 ndarray
+        ``rgba[k, i, j]``: premultiplied RGBA of a segment of length ``lengths[k]`` from
+        sample i (front) to sample j (back).
+    lengths : (L,) array_like
+        Segment lengths in world units (increasing, uniform for L > 1).
+    domain : (lo, hi)
+        The TF's scalar domain: sample i is at ``lo + i (hi - lo)/(n - 1)``.
+    method : {"exact", "approx"}
+    metadata : dict, optional
+        JSON-serialisable description (see :func:`bake`); completed with the fields above.
+    """
+
+    def __init__(self, rgba, lengths, domain, *, method="exact", metadata=None, _where="rgba"):
+        rgba = np.asarray(rgba)
+        if rgba.ndim != 4 or rgba.shape[1] != rgba.shape[2] or rgba.shape[3] != 4 or rgba.shape[1] < 2:
+            raise InputError(f"{_where} must have shape (L, n, n, 4) with n >= 2, got {rgba.shape}")
+        self.rgba = np.ascontiguousarray(rgba, dtype=np.float32)
+        self.lengths = _as_lengths(lengths)
+        if self.lengths.shape[0] != rgba.shape[0]:
+            raise InputError(f"{_where} has {rgba.shape[0]} lengths but lengths has "
+                             f"{self.lengths.shape[0]}; they must match")
+        lo, hi = (float(v) for v in domain)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise InputError(f"domain must be finite with lo < hi, got {tuple(domain)!r}")
+        self.domain = (lo, hi)
+        if method not in METHODS:
+            raise InputError(f"method must be one of {METHODS}, got {method!r}")
+        self.method = method
+        meta = dict(metadata or {})
+        meta.update(domain=[lo, hi], size=self.size, lengths=self.lengths.tolist(), method=method)
+        meta.setdefault("units", UNITS)
+        meta.setdefault("axis_order", AXIS_ORDER)
+        self.metadata = meta
+
+    @property
+    def size(self):
+        """Number of TF samples n per axis."""
+        return self.rgba.shape[1]
+
+    @property
+    def is_3d(self):
+        """True when the table has more than one length."""
+        return self.rgba.shape[0] > 1
+
+    def __repr__(self):
+        return (f"PreintTable({'3D' if self.is_3d else '2D'}, L={self.rgba.shape[0]}, n={self.size}, "
+                f"method={self.method!r}, domain={self.domain})")
+
+    # ------------------------------------------------------------------ lookup
+
+    def lookup(self, s_f, s_b, d=None):
+        """Interpolated entries for front/back scalars and segment lengths.
+
+        Parameters
+        ----------
+        s_f, s_b : float or array_like
+            Front and back scalars in the TF's units; clamped to the domain.
+        d : float or array_like, optional
+            Segment lengths in world units, clamped to ``[lengths[0], lengths[-1]]``.
+            Required for 3D tables; a 2D table has one length and ignores none.
+
+        Returns
+        -------
+        (..., 4) float64 ndarray
+            Bilinear in (s_f, s_b) between table nodes, linear in d between lengths; the
+            arguments broadcast together.
+        """
+        try:
+            sf = np.asarray(s_f, dtype=np.float64)
+            sb = np.asarray(s_b, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError("s_f and s_b must be numbers or numeric arrays in the TF's scalar units") from None
+        if d is None:
+            if self.is_3d:
+                raise InputError("d is required to look up a 3D table; give the segment length in world units")
+            dd = np.asarray(self.lengths[0])
+        else:
+            try:
+                dd = np.asarray(d, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise InputError("d must be a number or numeric array of world units") from None
+        for name, v in (("s_f", sf), ("s_b", sb), ("d", dd)):
+            if not np.all(np.isfinite(v)):
+                raise InputError(f"{name} must be finite; remove NaN or infinite values")
+        try:
+            sf, sb, dd = np.broadcast_arrays(sf, sb, dd)
+        except ValueError:
+            raise InputError(f"s_f, s_b and d must broadcast together, got shapes "
+                             f"{np.shape(s_f)}, {np.shape(s_b)}, {np.shape(d)}") from None
+        n = self.size
+        lo, hi = self.domain
+        xf = np.clip((sf - lo) / (hi - lo), 0.0, 1.0) * (n - 1)
+        xb = np.clip((sb - lo) / (hi - lo), 0.0, 1.0) * (n - 1)
+        L = self.lengths.shape[0]
+        if L > 1:
+            d0, d1 = self.lengths[0], self.lengths[-1]
+            xk = np.clip((dd - d0) / (d1 - d0), 0.0, 1.0) * (L - 1)
+        else:
+            xk = np.zeros_like(dd)
+        i0, fi = _split(xf, n)
+        j0, fj = _split(xb, n)
+        k0, fk = _split(xk, L)
+        table = self.rgba
+        out = np.zeros(sf.shape + (4,))
+        for dk, wk in ((0, 1.0 - fk), (1, fk)):
+            kk = np.minimum(k0 + dk, L - 1)
+            for di, wi in ((0, 1.0 - fi), (1, fi)):
+                ii = np.minimum(i0 + di, n - 1)
+                for dj, wj in ((0, 1.0 - fj), (1, fj)):
+                    jj = np.minimum(j0 + dj, n - 1)
+                    out += (wk * wi * wj)[..., None] * table[kk, ii, jj].astype(np.float64)
+        return out
+
+    # ------------------------------------------------------------------ files
+
+    def save(self, path, *, force=False, format=None, bit_depth=8):
+        """Write the table; the format comes from ``format`` or the suffix of ``path``.
+
+        Parameters
+        ----------
+        path : str or Path
+            Output file (``.npz``, ``.npy``, ``.raw`` or ``.png``).  ``.npy`` and ``.raw``
+            also write the sidecar ``<path>.json``.
+        force : bool
+            Overwrite existing files.
+        format : {"npz", "npy", "raw", "png"}, optional
+        bit_depth : {8, 16}
+            PNG channel depth (ignored by the other formats).
+
+        Files appear complete or not at all (written beside the target, then renamed).
+        """
+        path = Path(path)
+        fmt = _format(path, format)
+        if fmt == "png":
+            if self.is_3d:
+                raise InputError(f"{str(path)!r}: PNG holds only 2D tables and this one has "
+                                 f"{self.rgba.shape[0]} lengths; save it as .npz, .npy or .raw")
+            if bit_depth not in (8, 16):
+                raise InputError(f"bit_depth must be 8 or 16 for PNG output, got {bit_depth!r}")
+        meta_text = json.dumps(self.metadata, sort_keys=True)
+        if fmt == "npz":
+            with atomic_path(path, force=force) as tmp, open(tmp, "wb") as f:
+                np.savez(f, rgba=self.rgba, lengths=self.lengths, metadata=np.array(meta_text))
+        elif fmt == "png":
+            scale = (1 << bit_depth) - 1
+            q = np.rint(np.clip(self.rgba[0].astype(np.float64), 0.0, 1.0) * scale)
+            data = _png_encode(q.astype(">u2" if bit_depth == 16 else np.uint8), bit_depth,
+                               {PNG_KEY: meta_text})
+            with atomic_path(path, force=force) as tmp:
+                Path(tmp).write_bytes(data)
+        else:
+            sidecar = _sidecar(path)
+            check_writable(sidecar, force=force)
+            info = dict(self.metadata)
+            if fmt == "raw":
+                info.update(raw_shape=list(self.rgba.shape), raw_dtype="float32", raw_byte_order="little",
+                            raw_memory_order="C (channel fastest, then j, i, k)")
+            side_text = json.dumps(info, sort_keys=True, indent=1)
+            with atomic_path(path, force=force) as tmp, atomic_path(sidecar, force=force) as tmp_side:
+                if fmt == "npy":
+                    with open(tmp, "wb") as f:
+                        np.save(f, self.rgba)
+                else:
+                    Path(tmp).write_bytes(self.rgba.astype("<f4").tobytes(order="C"))
+                Path(tmp_side).write_text(side_text + "\n")
+
+    @classmethod
+    def load(cls, path):
+        """Read a table written by :meth:`save` (``.npz``, ``.npy``/``.raw`` + sidecar, ``.png``).
+
+        Raises
+        ------
+        InputError
+            Missing, unreadable or inconsistent files, naming the file and the fix.
+        """
+        path = Path(path)
+        fmt = _format(path, None)
+        if not path.is_file():
+            raise InputError(f"table file {str(path)!r} does not exist; check the path")
+        where = repr(str(path))
+        if fmt == "npz":
+            try:
+                with np.load(path, allow_pickle=False) as z:
+                    rgba, lengths, meta = z["rgba"], z["lengths"], json.loads(str(z["metadata"]))
+            except (OSError, ValueError, KeyError, zlib.error) as e:
+                raise InputError(f"{where} is not a preint .npz table ({e}); re-bake it with preint bake") from None
+            return cls._from_parts(rgba, meta, where, lengths=lengths)
+        if fmt == "png":
+            rgba, bit_depth, texts = _png_decode(path.read_bytes(), where)
+            if PNG_KEY not in texts:
+                raise InputError(f"{where} has no preint metadata chunk; only PNGs written by preint can be loaded")
+            meta = _parse_json(texts[PNG_KEY], where)
+            values = rgba.astype(np.float32) / np.float32((1 << bit_depth) - 1)
+            return cls._from_parts(values[None], meta, where)
+        sidecar = _sidecar(path)
+        if not sidecar.is_file():
+            raise InputError(f"{where} needs its metadata sidecar {str(sidecar)!r}; put it beside the table")
+        meta = _parse_json(sidecar.read_text(), repr(str(sidecar)))
+        if fmt == "npy":
+            try:
+                rgba = np.load(path, allow_pickle=False)
+            except (OSError, ValueError) as e:
+                raise InputError(f"{where} is not a readable .npy array ({e}); re-save the table") from None
+        else:
+            shape = tuple(meta.pop("raw_shape", ()))
+            if meta.pop("raw_dtype", None) != "float32" or meta.pop("raw_byte_order", None) != "little" or len(shape) != 4:
+                raise InputError(f"sidecar {str(sidecar)!r} must give raw_shape (L, n, n, 4), raw_dtype float32 "
+                                 "and raw_byte_order little; re-save the table")
+            meta.pop("raw_memory_order", None)
+            raw = path.read_bytes()
+            if len(raw) != 4 * math.prod(shape):
+                raise InputError(f"{where} has {len(raw)} bytes but its sidecar shape {shape} needs "
+                                 f"{4 * math.prod(shape)}; the file is truncated or not this table's")
+            rgba = np.frombuffer(raw, dtype="<f4").reshape(shape).astype(np.float32)
+        return cls._from_parts(rgba, meta, where)
+
+    @classmethod
+    def _from_parts(cls, rgba, meta, where, lengths=None):
+        try:
+            domain = meta["domain"]
+            method = meta["method"]
+            if lengths is None:
+                lengths = meta["lengths"]
+        except (KeyError, TypeError):
+            raise InputError(f"{where} metadata lacks domain, method or lengths; re-bake the table") from None
+        return cls(rgba, lengths, domain, method=method, metadata=meta, _where=where)
+
+
+def _split(x, count):
+    """Integer node below ``x`` and the fraction to the next one (last node: fraction 0)."""
+    i0 = np.minimum(np.floor(x).astype(np.int64), count - 1)
+    return i0, x - i0
+
+
+def _format(path, fmt):
+    if fmt is None:
+        fmt = path.suffix.lower().lstrip(".")
+        if fmt not in FORMATS:
+            raise InputError(f"{str(path)!r}: unknown table format {path.suffix!r}; use a suffix "
+                             f"from {', '.join('.' + f for f in FORMATS)} or pass format=")
+    elif fmt not in FORMATS:
+        raise InputError(f"format must be one of {FORMATS}, got {fmt!r}")
+    return fmt
+
+
+def _sidecar(path):
+    return path.with_name(path.name + ".json")
+
+
+def _parse_json(text, where):
+    try:
+        meta = json.loads(text)
+    except ValueError as e:
+        raise InputError(f"{where} holds invalid JSON metadata ({e}); re-save the table") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"{where} metadata must be a JSON object; re-save the table")
+    return meta
+
+
+# --------------------------------------------------------------------------- PNG codec
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _png_chunk(kind, body):
+    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
+
+
+def _png_encode(pixels, bit_depth, texts):
+    """PNG bytes for an (H, W, 4) uint8 or big-endian uint16 array, colour type 6, filter 0."""
+    height, width = pixels.shape[:2]
+    rows = np.ascontiguousarray(pixels).reshape(height, -1).view(np.uint8)
+    raw = np.concatenate([np.zeros((height, 1), np.uint8), rows], axis=1).tobytes()
+    out = [_PNG_SIGNATURE, _png_chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, bit_depth, 6, 0, 0, 0))]
+    for key, text in texts.items():
+        out.append(_png_chunk(b"tEXt", key.encode("latin-1") + b"\0" + text.encode("latin-1")))
+    out.append(_png_chunk(b"IDAT", zlib.compress(raw, 6)))
+    out.append(_png_chunk(b"IEND", b""))
+    return b"".join(out)
+
+
+def _png_decode(data, where):
+    """(H, W, 4) integer pixels, bit depth and tEXt chunks of a non-interlaced RGBA PNG."""
+    bad = f"{where} is not a readable RGBA PNG"
+    if not data.startswith(_PNG_SIGNATURE):
+        raise InputError(f"{bad} (no PNG signature); pass a PNG written by preint")
+    pos, header, idat, texts = len(_PNG_SIGNATURE), None, [], {}
+    while pos + 8 <= len(data):
+        size, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        body = data[pos + 8:pos + 8 + size]
+        pos += 12 + size
+        if kind == b"IHDR":
+            header = struct.unpack(">IIBBBBB", body)
+        elif kind == b"IDAT":
+            idat.append(body)
+        elif kind == b"tEXt" and b"\0" in body:
+            key, text = body.split(b"\0", 1)
+            texts[key.decode("latin-1")] = text.decode("latin-1")
+        elif kind == b"IEND":
+            break
+    if header is None or not idat:
+        raise InputError(f"{bad} (missing IHDR or IDAT); the file is truncated")
+    width, height, bit_depth, colour, _, _, interlace = header
+    if colour != 6 or bit_depth not in (8, 16) or interlace != 0:
+        raise InputError(f"{bad}: need 8- or 16-bit RGBA without interlacing, got colour type {colour}, "
+                         f"bit depth {bit_depth}, interlace {interlace}; re-save it with preint")
+    try:
+        raw = zlib.decompress(b"".join(idat))
+    except zlib.error as e:
+        raise InputError(f"{bad} (corrupt image data: {e}); re-save it with preint") from None
+    bpp = 4 * bit_depth // 8
+    stride = width * bpp
+    if len(raw) != height * (stride + 1):
+        raise InputError(f"{bad} (image data has the wrong size); the file is truncated")
+    rows = np.frombuffer(raw, np.uint8).reshape(height, stride + 1)
+    img = _png_unfilter(rows, bpp)
+    dtype = ">u2" if bit_depth == 16 else np.uint8
+    return img.view(dtype).reshape(height, width, 4), bit_depth, texts
+
+
+def _png_unfilter(rows, bpp):
+    """Undo the PNG row filters (0 None, 1 Sub, 2 Up, 3 Average, 4 Paeth)."""
+    height, stride = rows.shape[0], rows.shape[1] - 1
+    out = np.zeros((height, stride), np.uint8)
+    prev = np.zeros(stride, np.int64)
+    for y in range(height):
+        kind = rows[y, 0]
+        line = rows[y, 1:].astype(np.int64)
+        if kind == 0:
+            cur = line
+        elif kind == 2:
+            cur = (line + prev) & 0xFF
+        elif kind in (1, 3, 4):
+            cur = np.zeros(stride, np.int64)
+            for x in range(stride):
+                a = cur[x - bpp] if x >= bpp else 0
+                b = prev[x]
+                c = prev[x - bpp] if x >= bpp else 0
+                if kind == 1:
+                    pred = a
+                elif kind == 3:
+                    pred = (a + b) >> 1
+                else:
+                    p = a + b - c
+                    pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                    pred = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
+                cur[x] = (line[x] + pred) & 0xFF
+        else:
+            raise InputError(f"PNG row {y} has unknown filter type {kind}; the file is corrupt")
+        out[y] = cur
+        prev = cur
+    return out

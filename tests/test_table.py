@@ -1,0 +1,297 @@
+"""preint.table: bake, lookup, file formats and input errors (real files in tmp_path)."""
+import hashlib
+import json
+
+import numpy as np
+import pytest
+from PIL import Image, PngImagePlugin
+
+from preint.errors import InputError
+from preint.table import PreintTable, bake, bake_arrays
+from tests.reference import reference_table
+
+
+class StandInTF:
+    """A small real TF with the interface bake() needs: piecewise linear control points."""
+
+    def __init__(self, scalars, colors, extinction, *, domain=None, name="stand-in"):
+        self.scalars = np.asarray(scalars, float)
+        self.colors = np.asarray(colors, float)
+        self.extinction = np.asarray(extinction, float)
+        self.domain = domain or (float(self.scalars[0]), float(self.scalars[-1]))
+        self.name = name
+        self.source = None
+
+    def sample(self, n):
+        lo, hi = self.domain
+        s = lo + np.arange(n) * (hi - lo) / (n - 1)
+        colors = np.stack([np.interp(s, self.scalars, self.colors[:, ch]) for ch in range(3)], axis=1)
+        return colors, np.interp(s, self.scalars, self.extinction)
+
+    def digest(self):
+        return hashlib.sha256(self.scalars.tobytes() + self.colors.tobytes() + self.extinction.tobytes()).hexdigest()
+
+
+def make_tf():
+    return StandInTF([-100.0, 0.0, 40.0, 300.0],
+                     [[0.0, 0.0, 1.0], [1.0, 0.2, 0.0], [1.0, 1.0, 1.0], [0.1, 0.9, 0.3]],
+                     [0.0, 8.0, 0.5, 30.0])
+
+
+@pytest.fixture(scope="module")
+def table3d():
+    return bake(make_tf(), size=14, length_range=(0.1, 2.0), num_lengths=3)
+
+
+@pytest.fixture(scope="module")
+def table2d():
+    return bake(make_tf(), size=17, length=0.7)
+
+
+# ---------------------------------------------------------------- bake
+
+def test_bake_3d_matches_reference(table3d):
+    colors, tau = make_tf().sample(14)
+    ref = reference_table(colors, tau, np.linspace(0.1, 2.0, 3))
+    assert table3d.rgba.dtype == np.float32 and table3d.rgba.shape == (3, 14, 14, 4)
+    assert np.abs(table3d.rgba - ref).max() < 1e-5
+    assert table3d.is_3d and table3d.size == 14
+    assert np.array_equal(table3d.lengths, np.linspace(0.1, 2.0, 3))
+
+
+def test_bake_2d_matches_reference_and_metadata(table2d):
+    colors, tau = make_tf().sample(17)
+    ref = reference_table(colors, tau, [0.7])
+    assert np.abs(table2d.rgba - ref).max() < 1e-5
+    assert not table2d.is_3d
+    meta = table2d.metadata
+    assert meta["domain"] == [-100.0, 300.0] and table2d.domain == (-100.0, 300.0)
+    assert meta["size"] == 17 and meta["lengths"] == [0.7] and meta["method"] == "exact"
+    assert meta["tf_sha256"] == make_tf().digest() and meta["tf_name"] == "stand-in"
+    assert "world unit" in meta["units"] and meta["axis_order"].startswith("rgba[k, i, j]")
+    assert meta["preint_version"]
+    json.dumps(meta)
+
+
+def test_bake_default_length_is_one_and_lengths_array():
+    tf = make_tf()
+    assert np.array_equal(bake(tf, size=4).lengths, [1.0])
+    t = bake(tf, size=4, lengths=[0.5, 1.0, 1.5])
+    colors, tau = tf.sample(4)
+    assert np.array_equal(t.rgba, bake_arrays(colors, tau, lengths=[0.5, 1.0, 1.5]))
+
+
+def test_bake_approx_method():
+    tf = make_tf()
+    t = bake(tf, size=9, length=2.0, method="approx")
+    colors, tau = tf.sample(9)
+    ref = reference_table(colors, tau, [2.0], method="approx")
+    assert t.method == "approx"
+    assert np.abs(t.rgba - ref).max() < 1e-5 * max(1.0, np.abs(ref).max())
+
+
+def test_progress_gives_the_same_table(capsys):
+    tf = make_tf()
+    plain = bake(tf, size=8, length_range=(0.5, 1.0), num_lengths=5)
+    shown = bake(tf, size=8, length_range=(0.5, 1.0), num_lengths=5, progress=True)
+    assert np.array_equal(plain.rgba, shown.rgba)
+    assert "5/5" in capsys.readouterr().err
+
+
+def test_bake_arrays_writes_into_out():
+    colors, tau = make_tf().sample(6)
+    out = np.full((2, 6, 6, 4), np.nan, dtype=np.float32)
+    got = bake_arrays(colors, tau, lengths=[1.0, 2.0], out=out)
+    assert got is out and np.all(np.isfinite(out))
+
+
+@pytest.mark.parametrize("kwargs, word", [
+    (dict(size=1), "size"),
+    (dict(size=2.5), "size"),
+    (dict(length=-1.0), "length"),
+    (dict(length=float("nan")), "length"),
+    (dict(lengths=[1.0, 2.0, 4.0]), "uniformly"),
+    (dict(lengths=[2.0, 1.0]), "increasing"),
+    (dict(length=1.0, lengths=[1.0]), "only one"),
+    (dict(length_range=(1.0, 2.0)), "num_lengths"),
+    (dict(length_range=(2.0, 1.0), num_lengths=3), "d_min < d_max"),
+    (dict(num_lengths=3), "length_range"),
+    (dict(method="riemann"), "method"),
+])
+def test_bake_bad_input(kwargs, word):
+    with pytest.raises(InputError, match=word):
+        bake(make_tf(), **{"size": 4, **kwargs})
+
+
+@pytest.mark.parametrize("colors, tau, word", [
+    (np.ones((4, 3)), -np.ones(4), "extinction"),
+    (np.ones((4, 2)), np.ones(4), "colors"),
+    (np.ones((4, 3)), np.array([1.0, np.nan, 1.0, 1.0]), "finite"),
+    (np.ones((1, 3)), np.ones(1), "n >= 2"),
+])
+def test_bake_arrays_bad_input(colors, tau, word):
+    with pytest.raises(InputError, match=word):
+        bake_arrays(colors, tau, lengths=1.0)
+
+
+# ---------------------------------------------------------------- lookup
+
+def _scalar(table, i):
+    lo, hi = table.domain
+    return lo + i * (hi - lo) / (table.size - 1)
+
+
+def test_lookup_at_nodes_equals_entries(table3d):
+    i = np.arange(14)[:, None]
+    j = np.arange(14)[None, :]
+    for k, d in enumerate(table3d.lengths):
+        got = table3d.lookup(_scalar(table3d, i), _scalar(table3d, j), d)
+        assert got.shape == (14, 14, 4)
+        assert np.abs(got - table3d.rgba[k]).max() < 1e-12
+
+
+def test_lookup_between_nodes_is_trilinear(table3d):
+    t = table3d.rgba.astype(np.float64)
+    fi, fj, fk = 0.25, 0.6, 0.3
+    d = table3d.lengths[1] + fk * (table3d.lengths[2] - table3d.lengths[1])
+    got = table3d.lookup(_scalar(table3d, 5 + fi), _scalar(table3d, 8 + fj), d)
+    want = 0.0
+    for dk, wk in ((0, 1 - fk), (1, fk)):
+        for di, wi in ((0, 1 - fi), (1, fi)):
+            for dj, wj in ((0, 1 - fj), (1, fj)):
+                want = want + wk * wi * wj * t[1 + dk, 5 + di, 8 + dj]
+    assert np.abs(got - want).max() < 1e-12
+
+
+def test_lookup_clamps_and_broadcasts(table3d, table2d):
+    lo, hi = table3d.domain
+    got = table3d.lookup(lo - 50.0, [hi, hi + 1e3], 99.0)
+    assert got.shape == (2, 4)
+    assert np.abs(got - table3d.rgba[-1, 0, -1]).max() < 1e-12
+    assert np.abs(table3d.lookup(lo, lo, 0.0) - table3d.rgba[0, 0, 0]).max() < 1e-12
+    assert np.abs(table2d.lookup(_scalar(table2d, 3), _scalar(table2d, 9)) - table2d.rgba[0, 3, 9]).max() < 1e-12
+
+
+def test_lookup_bad_input(table3d):
+    with pytest.raises(InputError, match="d is required"):
+        table3d.lookup(0.0, 0.0)
+    with pytest.raises(InputError, match="s_f"):
+        table3d.lookup(np.nan, 0.0, 1.0)
+    with pytest.raises(InputError, match="broadcast"):
+        table3d.lookup([0.0, 1.0], [0.0, 1.0, 2.0], 1.0)
+
+
+# ---------------------------------------------------------------- files
+
+@pytest.mark.parametrize("suffix", [".npz", ".npy", ".raw"])
+def test_float_formats_round_trip_bitwise(table3d, tmp_path, suffix):
+    path = tmp_path / f"table{suffix}"
+    table3d.save(path)
+    back = PreintTable.load(path)
+    assert np.array_equal(back.rgba, table3d.rgba) and back.rgba.dtype == np.float32
+    assert np.array_equal(back.lengths, table3d.lengths)
+    assert back.domain == table3d.domain and back.method == table3d.method
+    assert back.metadata["tf_sha256"] == table3d.metadata["tf_sha256"]
+    if suffix != ".npz":
+        assert (tmp_path / f"table{suffix}.json").is_file()
+
+
+def test_raw_layout_is_documented_little_endian_c_order(table3d, tmp_path):
+    path = tmp_path / "t.raw"
+    table3d.save(path)
+    raw = np.fromfile(path, dtype="<f4")
+    side = json.loads((tmp_path / "t.raw.json").read_text())
+    assert side["raw_shape"] == [3, 14, 14, 4] and side["raw_dtype"] == "float32"
+    assert side["raw_byte_order"] == "little"
+    assert raw[((2 * 14 + 5) * 14 + 9) * 4 + 3] == table3d.rgba[2, 5, 9, 3]
+
+
+@pytest.mark.parametrize("bits", [8, 16])
+def test_png_round_trip_within_quantisation(table2d, tmp_path, bits):
+    path = tmp_path / f"t{bits}.png"
+    table2d.save(path, bit_depth=bits)
+    back = PreintTable.load(path)
+    scale = (1 << bits) - 1
+    assert np.abs(back.rgba - np.clip(table2d.rgba, 0, 1)).max() <= 0.5 / scale + 1e-7
+    assert back.domain == table2d.domain and np.array_equal(back.lengths, table2d.lengths)
+    with Image.open(path) as im:
+        assert im.size == (17, 17) and im.mode.startswith("RGBA")
+        assert "preint" in im.info
+
+
+def test_png_rows_are_front_index_and_pillow_agrees(table2d, tmp_path):
+    path = tmp_path / "t.png"
+    table2d.save(path)
+    with Image.open(path) as im:
+        pixels = np.asarray(im.convert("RGBA"))
+    want = np.rint(np.clip(table2d.rgba[0].astype(np.float64), 0, 1) * 255)
+    assert np.array_equal(pixels, want)  # pixels[row = i, column = j]
+
+
+def test_png_written_by_pillow_with_filters_loads(table2d, tmp_path):
+    rng = np.random.default_rng(0)
+    pixels = rng.integers(0, 256, (17, 17, 4), dtype=np.uint8)
+    pixels[:, :8] = 128  # smooth parts make Pillow's adaptive filter pick Sub/Up/Average/Paeth
+    info = PngImagePlugin.PngInfo()
+    info.add_text("preint", json.dumps(table2d.metadata))
+    path = tmp_path / "pillow.png"
+    Image.fromarray(pixels, "RGBA").save(path, pnginfo=info)
+    back = PreintTable.load(path)
+    assert np.array_equal(np.rint(back.rgba[0] * 255), pixels)
+
+
+def test_png_refuses_3d_and_bad_bit_depth(table3d, table2d, tmp_path):
+    with pytest.raises(InputError, match="2D"):
+        table3d.save(tmp_path / "t.png")
+    with pytest.raises(InputError, match="bit_depth"):
+        table2d.save(tmp_path / "t.png", bit_depth=12)
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".npy", ".raw", ".png"])
+def test_existing_output_needs_force(table2d, tmp_path, suffix):
+    path = tmp_path / f"t{suffix}"
+    path.write_bytes(b"keep")
+    with pytest.raises(InputError, match="already exists"):
+        table2d.save(path)
+    assert path.read_bytes() == b"keep"
+    table2d.save(path, force=True)
+    assert np.array_equal(PreintTable.load(path).lengths, [0.7])
+
+
+def test_existing_sidecar_needs_force(table2d, tmp_path):
+    (tmp_path / "t.raw.json").write_text("{}")
+    with pytest.raises(InputError, match="already exists"):
+        table2d.save(tmp_path / "t.raw")
+    assert not (tmp_path / "t.raw").exists()
+
+
+def test_format_option_overrides_suffix(table2d, tmp_path):
+    path = tmp_path / "table.bin"
+    table2d.save(path, format="npz")
+    with np.load(path) as z:
+        assert np.array_equal(z["rgba"], table2d.rgba)
+
+
+def test_load_errors_name_the_file(table2d, tmp_path):
+    with pytest.raises(InputError, match="unknown table format"):
+        PreintTable.load(tmp_path / "t.xyz")
+    with pytest.raises(InputError, match="does not exist"):
+        PreintTable.load(tmp_path / "missing.npz")
+    table2d.save(tmp_path / "t.raw")
+    (tmp_path / "t.raw.json").rename(tmp_path / "elsewhere.json")
+    with pytest.raises(InputError, match="sidecar"):
+        PreintTable.load(tmp_path / "t.raw")
+    (tmp_path / "elsewhere.json").rename(tmp_path / "t.raw.json")
+    (tmp_path / "t.raw").write_bytes(b"\0" * 12)
+    with pytest.raises(InputError, match="truncated"):
+        PreintTable.load(tmp_path / "t.raw")
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(InputError, match="bad.npz"):
+        PreintTable.load(tmp_path / "bad.npz")
+    Image.new("RGB", (4, 4)).save(tmp_path / "rgb.png")
+    with pytest.raises(InputError, match="RGBA"):
+        PreintTable.load(tmp_path / "rgb.png")
+    Image.new("RGBA", (4, 4)).save(tmp_path / "plain.png")
+    with pytest.raises(InputError, match="metadata"):
+        PreintTable.load(tmp_path / "plain.png")
