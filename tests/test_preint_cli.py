@@ -181,3 +181,21 @@ def test_installed_entry_point(tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr
     assert "none.json" in bad.stderr and not (tmp_path / "o.npz").exists()
+
+
+def test_big_bakes_show_progress(tmp_path, capsys, monkeypatch):
+    import preint.cli
+
+    monkeypatch.setattr(preint.cli, "PROGRESS_ENTRIES", 2 * 8 * 8)  # a 3-length 8x8 bake counts as big
+    code, _, err = run(capsys, "bake", "grey", "-o", tmp_path / "g.npz", "--size", 8,
+                       "--length-range", 1, 2, "--num-lengths", 3)
+    assert code == 0 and "baking" in err
+    code, _, err = run(capsys, "bake", "grey", "-o", tmp_path / "h.npz", "--size", 8)
+    assert code == 0 and "baking" not in err
+
+
+def test_package_reexports():
+    import preint
+
+    assert preint.bake is bake and preint.PreintTable is PreintTable
+    assert preint.load_tf is load_tf and preint.get_preset is get_preset
