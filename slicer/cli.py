@@ -342,9 +342,12 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     clamped = volume.fraction_outside(lo, hi)
     lines.append(f"range    [{lo:.6g}, {hi:.6g}] from {info.get('scalar_range_source', '?')}; "
                  f"{100 * clamped:.3g}% of voxels outside (clamped to the ends)")
-    method = info.get("method") or "no TF"
-    lines.append(f"method   {method}, {info.get('slicing')} slicing, {info.get('compositing')} "
-                 f"compositing, TF {tf.name or tf.source or '?'}")
+    if info.get("method"):
+        lines.append(f"method   {info['method']}, {info.get('slicing')} slicing, "
+                     f"{info.get('compositing')} compositing, TF {tf.name or tf.source or '?'}")
+    else:
+        lines.append(f"method   {info.get('compositing')} of the normalised scalar (no TF), "
+                     f"{info.get('slicing')} slicing")
     axis = f", stack axis {info['stack_axis']}" if info.get("stack_axis") else ""
     lines.append(f"slices   {info.get('slices')} slabs, spacing {_fmt(info.get('slab_spacing'))} "
                  f"world units, longest slab {_fmt(info.get('max_slab_length'))}{axis}")
@@ -353,7 +356,8 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
         lo_len, hi_len = table.get("length_range", (float("nan"),) * 2)
         what = (f"baked {table.get('method')}" if table.get("source") == "baked"
                 else f"from {options.get('table_path') or 'file'}")
-        bake = f", baked in {table['bake_ms']:.0f} ms" if "bake_ms" in table else ""
+        bake = (f", baked in {table['bake_ms']:.0f} ms"
+                if "bake_ms" in table and table.get("source") == "baked" else "")
         lines.append(f"table    {what}, {table.get('size')}x{table.get('size')} x "
                      f"{table.get('lengths')} lengths {lo_len:.4g}..{hi_len:.4g} world units{bake}")
     gpu = info.get("gpu_time_ms")
