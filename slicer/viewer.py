@@ -272,9 +272,9 @@ class Viewer:
         glfw = self._glfw
         if action != glfw.PRESS:
             return
-        named = {glfw.KEY_ESCAPE: "escape", glfw.KEY_KP_ADD: "+", glfw.KEY_KP_SUBTRACT: "-"}
-        if key in named:
-            self._dirty |= self.state.key(named[key])
+        # Printable keys (keypad included) arrive through the char callback.
+        if key == glfw.KEY_ESCAPE:
+            self.state.key("escape")
 
     # -- drawing ----------------------------------------------------------------------------
     def draw(self):

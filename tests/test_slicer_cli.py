@@ -212,3 +212,20 @@ def test_installed_entry_point(scene, tmp_path):
     module = subprocess.run([sys.executable, "-m", "slicer", "--help"], capture_output=True,
                             text=True, timeout=60)
     assert module.returncode == 0 and "turntable" in module.stdout
+
+
+def test_render_with_baked_table(scene, tmp_path, capsys):
+    from preint.table import bake
+    from preint.tfio import load_tf
+
+    vol, tf = scene
+    table = tmp_path / "t.npz"
+    bake(load_tf(str(tf)), size=32, length_range=(0.05, 1.5), num_lengths=8).save(table)
+    out = tmp_path / "out.npy"
+    code, _, err = run(["render", vol, "--tf", tf, "--table", table, "-o", out, "--size", 16, 16],
+                       capsys)
+    assert code == 0, err
+    rgba = np.load(out)
+    alpha = 1 - math.exp(-TAU * (N - 1))
+    np.testing.assert_allclose(rgba[7:9, 7:9, 3], alpha, atol=2e-3)
+    assert f"from {table}" in err and "32x32 x 8 lengths 0.05..1.5" in err
