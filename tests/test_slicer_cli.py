@@ -105,6 +105,11 @@ def test_turntable_gif_and_apng(scene, tmp_path, capsys):
         with Image.open(out) as im:
             assert im.n_frames == 5 and im.size == (20, 16)
             assert im.info["duration"] == pytest.approx(100, abs=1)
+            first = np.asarray(im.convert("RGB")).astype(int)
+            im.seek(1)
+            second = np.asarray(im.convert("RGB")).astype(int)
+        # The tilted cube turns by 72 degrees between frames: its silhouette moves.
+        assert np.abs(first - second).max() > 20
         assert "5 frames" in err
 
 
