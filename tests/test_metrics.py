@@ -117,3 +117,64 @@ def test_bad_inputs_are_input_errors():
         metrics.delta_e(np.zeros((2, 2, 4)), np.zeros((2, 2, 4)), formula="94")
     with pytest.raises(InputError, match="period_px"):
         metrics.ring_amplitude(np.zeros((4, 4)), period_px=0)
+
+
+# -- benchmarks.quality: the record machinery ---------------------------------------------------
+from benchmarks import quality  # noqa: E402
+
+
+def _rec(method, slices, psnr, **extra):
+    rec = {"dataset": "d", "tf_digest": "x", "tf": "t", "view": "v", "table_size": 256,
+           "method": method, "slices": slices, "slices_requested": slices, "rate": None,
+           "slices_per_voxel": None if slices is None else slices / 32, "psnr": psnr}
+    rec.update(extra)
+    return rec
+
+
+def test_slices_needed_interpolates_in_log_slices():
+    recs = [_rec("a", s, p) for s, p in [(64, 50.0), (8, 20.0), (16, 30.0), (32, 45.0)]]
+    recs += [_rec("b", s, p) for s, p in [(8, 41.0), (16, 60.0)]]
+    recs += [_rec("c", s, p) for s, p in [(8, 10.0), (16, 39.9)]]
+    rows = {r["method"]: r for r in quality.slices_needed(recs, psnr=40.0)}
+    # Between (16, 30 dB) and (32, 45 dB): log2 s = 4 + 10/15.
+    assert rows["a"]["needed"] == pytest.approx(16 * 2 ** (2 / 3), rel=1e-12)
+    assert rows["a"]["status"] == "interpolated"
+    assert rows["b"]["needed"] == 8 and rows["b"]["status"] == "at_first"
+    assert rows["c"]["needed"] is None and rows["c"]["status"] == "never"
+    per_voxel = {r["method"]: r for r in quality.slices_needed(recs, psnr=40.0, x="slices_per_voxel")}
+    assert per_voxel["a"]["needed"] == pytest.approx(16 * 2 ** (2 / 3) / 32, rel=1e-12)
+
+
+def test_rate_invariance_spread():
+    recs = [dict(_rec("a", None, p, alpha_bias=b), rate=r, slices_requested=None)
+            for r, p, b in [(2.0, 50.0, 0.001), (0.25, 30.0, -0.02), (1.0, 45.0, 0.004)]]
+    (row,) = quality.rate_invariance(recs)
+    assert row["rates"] == [0.25, 1.0, 2.0]
+    assert row["alpha_bias"] == [-0.02, 0.004, 0.001]
+    assert row["alpha_bias_spread"] == pytest.approx(0.024) and row["psnr_min"] == 30.0
+
+
+def test_quality_sweep_on_the_wood_grain_scene(ctx):
+    """End to end with the real GL renderer: preint beats Riemann and Riemann shows rings."""
+    from slicer.renderer import Renderer
+    vol, tf, cam, ring = quality.wood_grain_case(n=17, size=48)
+    with Renderer(ctx=ctx) as renderer:
+        recs = quality.quality_sweep(vol, tf, cam, [12], renderer=renderer, ring=ring, view="tilt30",
+                                     methods=["preint-3d", "riemann-3d", "preint-2d"])
+        rates = quality.rate_sweep(vol, tf, cam, [0.5, 1.0], renderer=renderer, methods=["preint-3d"],
+                                   reference=(np.zeros((48, 48, 4)), {"range": (0.0, 1.0), "step": 0.0,
+                                              "max_change": 0.0, "converged": False, "time": 0.0}))
+    by = {r["method"]: r for r in recs}
+    assert set(by) == {"preint-3d", "riemann-3d", "preint-2d"}
+    pre, rie = by["preint-3d"], by["riemann-3d"]
+    assert pre["reference_converged"] and pre["slices"] == 12 and pre["slicing"] == "3d"
+    assert pre["slab_spacing"] > 0 and pre["slices_per_voxel"] == pytest.approx(1.0 / pre["slab_spacing"])
+    # The layer is thinner than a slab: Riemann misses it in stripes, pre-integration does not.
+    assert pre["psnr"] > rie["psnr"] + 10.0
+    assert rie["ring_amplitude"] > 0.05 > 10 * pre["ring_amplitude"]
+    assert rie["ring_period_px"] == pytest.approx(
+        pre["slab_spacing"] / math.tan(math.radians(30.0)) / (8.0 / 48), rel=1e-9)
+    assert by["preint-2d"]["ring_amplitude"] is None and by["preint-2d"]["stack_axis"] == "z"
+    # Against an empty "reference" the bias is the render's own mean opacity, at each rate.
+    assert [r["rate"] for r in rates] == [0.5, 1.0]
+    assert all(0.1 < r["alpha_bias"] < 1.0 for r in rates)
