@@ -9,7 +9,7 @@ box.  Geometry:
   over the box's 8 corners (half offsets keep planes off the box's faces and
   corners).  2D stacks ("2d"): planes perpendicular to the volume axis most
   parallel to the view direction (to the box centre in perspective) at
-  ``d_k = d_min + k Δ``, ``k = 0 .. slices-1``; by default at the data slices
+  ``d_k = d_min + k Δ``, ``k = 1 .. slices-1`` (the cap covers the front face); by default at the data slices
   (``slices = n_axis - 1``), otherwise equally spaced with the two adjacent
   layers interpolated.
 * **Segments.**  A plane fragment at ``p`` integrates from ``p`` along its
@@ -56,8 +56,8 @@ COMPOSITING = ("over", "under", "mip", "minip", "xray")
 TARGET_FORMATS = ("f4", "f2")
 TABLE_METHODS = ("exact", "approx")
 
-# Volume dtype -> moderngl texture dtype (GL internal format).
-_TEXTURE_DTYPES = {"uint8": "f1", "uint16": "nu2", "int16": "ni2", "float32": "f4"}
+# Volume dtype -> moderngl texture dtype (GL internal format); uint8 is widened, see _texture_data.
+_TEXTURE_DTYPES = {"uint8": "nu2", "uint16": "nu2", "int16": "ni2", "float32": "f4"}
 # Layer axis -> (column axis, row axis) of a 2D stack; layers are slices perpendicular to it.
 _STACK_AXES = {0: (1, 2), 1: (0, 2), 2: (0, 1)}
 _MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY"}
@@ -118,6 +118,7 @@ class Renderer:
         self._tables = OrderedDict()
         self._tf_textures = OrderedDict()
         self._released = False
+        self._chord_key = self._chord = None
 
     # -- lifetime ----------------------------------------------------------------
     def release(self):
@@ -126,7 +127,12 @@ class Renderer:
             return
         objs = list(self._programs.values()) + list(self._vaos.values()) + \
             [t for t, _ in self._tables.values()] + list(self._tf_textures.values()) + \
-            list(self._stacks.values()) + [self._fbo, self._vbo, self._volume_tex]
+            list(self._stacks.values()) + [self._vbo, self._volume_tex]
+        if self._fbo is not None and not self._owns_ctx:
+            # moderngl re-binds the last used framebuffer after creating one, which fails
+            # if that one was deleted: leave the shared context on the default framebuffer.
+            self.ctx.detect_framebuffer(0).use()
+            _release_framebuffer(self._fbo)
         for obj in objs:
             if obj is not None:
                 obj.release()
@@ -359,8 +365,10 @@ class Renderer:
             n_axis = volume.shape_xyz[axis]
             n = slices or max(1, math.ceil(rate * (n_axis - 1) - 1e-9))
             delta = extent[axis] / n
-            d0 = -0.5 * extent[axis]
-            planes = n                      # the back face itself carries no segment
+            # Planes on the data slices strictly inside the box: the front-face slab is the
+            # cap's, so no plane ever lies in a face (no coplanar hand-off to decide).
+            d0 = -0.5 * extent[axis] + delta
+            planes = n - 1
             col, row = _STACK_AXES[axis]
             perm = np.zeros((3, 3))
             perm[0, col] = perm[1, row] = perm[2, axis] = 1.0
@@ -386,9 +394,32 @@ class Renderer:
                              "(the box reaches behind it); increase the camera distance")
         geom.update(normal=np.asarray(normal, np.float64), d0=float(d0), delta=float(delta),
                     slices=int(n), planes=int(planes), depths=d0 + delta * np.arange(planes),
-                    max_len=float(delta / min_cos),
+                    max_len=min(float(delta / min_cos), self._longest_chord(volume, camera)),
                     projection=camera.projection_matrix(float(near), float(far)))
         return geom
+
+    def _longest_chord(self, volume, camera):
+        """The longest piece of any pixel ray inside the box (no segment is longer).
+
+        Orthographic: ``min_i e_i / |r_i|`` (the chord through the centre).
+        Perspective: measured over the image's rays (cached per camera and box).
+        """
+        extent = volume.extent
+        if camera.projection == "orthographic":
+            r = np.abs(camera.view_direction)
+            with np.errstate(divide="ignore"):
+                return float(np.min(np.where(r > 0, extent / r, np.inf)))
+        key = (camera, tuple(extent))
+        if self._chord_key != key:
+            o, d = camera.rays()
+            with np.errstate(divide="ignore", invalid="ignore"):
+                a, b = (volume.box_min - o) / d, (volume.box_max - o) / d
+            near = np.maximum(np.nanmax(np.minimum(a, b), axis=-1), 0.0)
+            far = np.nanmin(np.maximum(a, b), axis=-1)
+            chord = float(np.max(far - near, initial=0.0))
+            # Guard the rim: a ray may be longer by rounding than the sampled centres say.
+            self._chord_key, self._chord = key, chord * (1 + 1e-6) if chord > 0 else float(np.linalg.norm(extent))
+        return self._chord
 
     # -- GL resources -----------------------------------------------------------
     def _program(self, defines):
@@ -420,12 +451,12 @@ class Renderer:
 
     def _framebuffer(self, width, height):
         if self._fbo is None or self._fbo.size != (width, height):
-            if self._fbo is not None:
-                for att in self._fbo.color_attachments:
-                    att.release()
-                self._fbo.release()
+            old = self._fbo
             tex = self.ctx.texture((width, height), 4, dtype=self.target_format)
             self._fbo = self.ctx.framebuffer(color_attachments=[tex])
+            if old is not None:
+                self._fbo.use()
+                _release_framebuffer(old)
         return self._fbo
 
     def _query(self):
@@ -451,8 +482,8 @@ class Renderer:
         self._same_volume(volume)
         if self._volume_tex is None:
             self._check_limits(volume)
-            dtype = _texture_dtype(volume)
-            tex = self.ctx.texture3d(volume.shape_xyz, 1, volume.data, dtype=dtype, alignment=1)
+            data, dtype = _texture_data(volume)
+            tex = self.ctx.texture3d(volume.shape_xyz, 1, data, dtype=dtype, alignment=1)
             _linear_clamped(tex)
             self._volume_tex = tex
         return self._volume_tex
@@ -472,9 +503,9 @@ class Renderer:
                                  "downsample it or use slicing='3d'")
             # data[z, y, x] -> [layer, row, column].
             zyx = {0: 2, 1: 1, 2: 0}
-            arr = np.ascontiguousarray(volume.data.transpose(zyx[axis], zyx[row], zyx[col]))
-            tex = self.ctx.texture_array((shape[col], shape[row], shape[axis]), 1, arr,
-                                         dtype=_texture_dtype(volume), alignment=1)
+            arr, dtype = _texture_data(volume, volume.data.transpose(zyx[axis], zyx[row], zyx[col]))
+            tex = self.ctx.texture_array((shape[col], shape[row], shape[axis]), 1,
+                                         np.ascontiguousarray(arr), dtype=dtype, alignment=1)
             _linear_clamped(tex)
             self._stacks[axis] = tex
         return tex
@@ -539,12 +570,27 @@ class Renderer:
         return tex
 
 
-def _texture_dtype(volume):
-    name = volume.data.dtype.name
+def _texture_data(volume, arr=None):
+    """``(array, moderngl dtype)`` to upload; fetched values times ``gl_value_scale`` give the raw data.
+
+    uint8 goes up as R16 UNORM (``q * 257``, the same normalised value ``q/255``):
+    drivers may filter R8 at 8 bits (llvmpipe does), which quantises the
+    interpolated scalar to 1/255 and terraces pre-integrated images.
+    """
+    arr = volume.data if arr is None else arr
+    name = arr.dtype.name
     if name not in _TEXTURE_DTYPES:
         raise InputError(f"volume {volume.name!r} has dtype {name}; convert it to uint8, uint16, "
                          "int16 or float32")
-    return _TEXTURE_DTYPES[name]
+    if name == "uint8":
+        return arr.astype(np.uint16) * np.uint16(257), "nu2"
+    return np.ascontiguousarray(arr), _TEXTURE_DTYPES[name]
+
+
+def _release_framebuffer(fbo):
+    for att in fbo.color_attachments:
+        att.release()
+    fbo.release()
 
 
 def _linear_clamped(tex):

@@ -103,10 +103,10 @@ void main() {
     float cos_r = max(dot(r, u_normal), 1e-6);
     float to_exit = exit_distance(p, r);
 #if defined CAP
-    // Next plane behind the entry, with the tolerance that makes an entry on a plane
-    // hand its segment to that plane's own fragment (never counted twice).
+    // First plane at or behind the entry.  Planes never contain a box face, so the entry
+    // sits on a plane only where the pixel centre is on that polygon's edge.
     float depth = dot(p, u_normal);
-    float j = max(ceil((depth - u_d0) / u_delta - 1e-3), 0.0);
+    float j = max(ceil((depth - u_d0) / u_delta), 0.0);
     float len = j < u_nplanes ? (u_d0 + j * u_delta - depth) / cos_r : to_exit;
 #else
     float len = u_delta / cos_r;

@@ -1,0 +1,19 @@
+"""Shared fixtures: one real headless GL context for the whole session (no mocks)."""
+import pytest
+
+
+@pytest.fixture(scope="session")
+def gl_session():
+    """The session's moderngl context, made the one supported way (slicer.context)."""
+    from slicer.context import create_context
+    ctx = create_context()
+    yield ctx
+    ctx.release()
+
+
+@pytest.fixture
+def ctx(gl_session):
+    """The session context, checked for a clean GL error state before and after each test."""
+    assert gl_session.error == "GL_NO_ERROR"
+    yield gl_session
+    assert gl_session.error == "GL_NO_ERROR"
