@@ -38,6 +38,28 @@ FASTMATH = False
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def _exp_small(x):
+    """``exp(x)`` for ``|x| <= 2`` without a libm call: Taylor on x/8, then three squarings.
+
+    Relative error below 1e-13 (Taylor remainder 0.25^11/11! = 6e-15, times 8 for the
+    squarings); about three times faster than ``math.exp`` on the segment kernel.
+    """
+    y = 0.125 * x
+    p = 1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (
+        1.0 / 720.0 + y * (1.0 / 5040.0 + y * (1.0 / 40320.0 + y * (1.0 / 362880.0 + y * (1.0 / 3628800.0))))))))))
+    p = p * p
+    p = p * p
+    return p * p
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _exp_tiny(x):
+    """``exp(x)`` for ``|x| <= 0.125``: degree-8 Taylor (remainder 0.125^9/9! = 1.2e-14)."""
+    return 1.0 + x * (1.0 + x * (0.5 + x * (1.0 / 6.0 + x * (1.0 / 24.0 + x * (1.0 / 120.0 + x * (
+        1.0 / 720.0 + x * (1.0 / 5040.0 + x * (1.0 / 40320.0))))))))
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def _depth_root(ell, t0, t1, phi):
     """The ``u`` in [0, 1] with ``Phi(u) = phi`` (``0 <= phi <= Phi(1)``), by the stable root."""
     b = ell * t0
@@ -67,7 +89,7 @@ def _quad_panels(ell, t0, t1, phi_end, u_end, rx, rw, rn, panel):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _segment_pair(ell, t0, t1, c0, c1, rx, rw, rn, rr, cut, fwd, bwd):
+def _segment_pair(ell, t0, t1, colors, p, rx, rw, rn, rr, cut, fwd, pf, bwd, pb):
     """Both traversals of one TF interval over length ``ell``.
 
     ``t0, t1`` and ``c0, c1`` (length-3 arrays) are the values at the interval's lower
@@ -80,23 +102,42 @@ def _segment_pair(ell, t0, t1, c0, c1, rx, rw, rn, rr, cut, fwd, bwd):
     Beyond ``Phi = cut`` the integrand is below ``exp(-cut)`` and the quadrature stops.
     """
     phi1 = 0.5 * ell * (t0 + t1)
-    e1 = math.exp(-phi1)
     last = rn.shape[0] - 1
-    if phi1 <= rr[last]:
+    if phi1 <= rr[last] and phi1 <= 2.0:
+        e1 = _exp_small(-phi1)
         r = 0
         while phi1 > rr[r]:
             r += 1
         # Phi_bwd(u) = Phi(1) - Phi(1 - u) and the nodes are symmetric, so the backward
-        # integrand at the nodes is exp(-Phi(1)) / (forward integrand): one exp per node.
+        # integrand at the nodes is exp(-Phi(1)) exp(+Phi(u)): both from Phi(u_g).
         a = 0.5 * (t1 - t0)
         i_f = 0.0
         i_b = 0.0
-        for g in range(rn[r]):
-            u = rx[r, g]
-            eg = math.exp(-ell * u * (t0 + a * u))
-            i_f += rw[r, g] * eg
-            i_b += rw[r, g] / eg
+        if phi1 <= 0.125:
+            for g in range(rn[r]):
+                u = rx[r, g]
+                phi = ell * u * (t0 + a * u)
+                i_f += rw[r, g] * _exp_tiny(-phi)
+                i_b += rw[r, g] * _exp_tiny(phi)
+        else:
+            for g in range(rn[r]):
+                u = rx[r, g]
+                phi = ell * u * (t0 + a * u)
+                i_f += rw[r, g] * _exp_small(-phi)
+                i_b += rw[r, g] * _exp_small(phi)
         i_b *= e1
+        for ch in range(3):
+            c0 = colors[p, ch]
+            c1 = colors[p + 1, ch]
+            fwd[pf, ch] = c0 - c1 * e1 + (c1 - c0) * i_f
+            bwd[pb, ch] = c1 - c0 * e1 + (c0 - c1) * i_b
+        fwd[pf, 3] = e1
+        bwd[pb, 3] = e1
+        return
+    e1 = math.exp(-phi1)
+    if phi1 <= rr[last]:
+        i_f = _quad_panels(ell, t0, t1, phi1, 1.0, rx, rw, rn, rr[last])
+        i_b = _quad_panels(ell, t1, t0, phi1, 1.0, rx, rw, rn, rr[last])
     elif phi1 <= cut:
         i_f = _quad_panels(ell, t0, t1, phi1, 1.0, rx, rw, rn, rr[last])
         i_b = _quad_panels(ell, t1, t0, phi1, 1.0, rx, rw, rn, rr[last])
@@ -104,41 +145,63 @@ def _segment_pair(ell, t0, t1, c0, c1, rx, rw, rn, rr, cut, fwd, bwd):
         i_f = _quad_panels(ell, t0, t1, cut, _depth_root(ell, t0, t1, cut), rx, rw, rn, rr[last])
         i_b = _quad_panels(ell, t1, t0, cut, _depth_root(ell, t1, t0, cut), rx, rw, rn, rr[last])
     for ch in range(3):
-        fwd[ch] = c0[ch] - c1[ch] * e1 + (c1[ch] - c0[ch]) * i_f
-        bwd[ch] = c1[ch] - c0[ch] * e1 + (c0[ch] - c1[ch]) * i_b
-    fwd[3] = e1
-    bwd[3] = e1
+        c0 = colors[p, ch]
+        c1 = colors[p + 1, ch]
+        fwd[pf, ch] = c0 - c1 * e1 + (c1 - c0) * i_f
+        bwd[pb, ch] = c1 - c0 * e1 + (c0 - c1) * i_b
+    fwd[pf, 3] = e1
+    bwd[pb, 3] = e1
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _over(a, b, out):
-    """``out = a over b`` for (R, G, B, T) composites (``a`` in front); ``out`` may alias."""
-    ta = a[3]
+def _over(a, ia, b, ib, out, io):
+    """``out[io] = a[ia] over b[ib]`` for (R, G, B, T) rows (``a`` in front); may alias.
+
+    Rows are passed as (array, index) pairs: slicing rows in the hot loops cost Numba
+    about half the kernel's time.
+    """
+    ta = a[ia, 3]
     for ch in range(3):
-        out[ch] = a[ch] + ta * b[ch]
-    out[3] = ta * b[3]
+        out[io, ch] = a[ia, ch] + ta * b[ib, ch]
+    out[io, 3] = ta * b[ib, 3]
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _windows(seq, m, pre, suf, win):
-    """Composites of every ``m`` consecutive rows of ``seq`` (N, 4): ``win[p]`` = rows p..p+m-1.
+def _windows(seq, m, pre, suf, out_k, backward):
+    """Composite every ``m`` consecutive rows of ``seq`` (N, 4) and store them as entries.
 
-    ``pre`` and ``suf`` (N, 4) are scratch; ``win`` needs N - m + 1 rows.
+    Window ``p`` (rows p..p+m-1) is entry ``(p, p + m)`` of ``out_k`` (n, n, 4), or with
+    ``backward`` entry ``(n-1-p, n-1-p-m)``.  ``pre`` and ``suf`` (N, 4) are scratch:
+    per block of m rows, prefix and suffix composites; window = suffix over prefix.
     """
     count = seq.shape[0]
     for start in range(0, count, m):
         end = min(start + m, count) - 1
-        pre[start, :] = seq[start, :]
+        for ch in range(4):
+            pre[start, ch] = seq[start, ch]
+            suf[end, ch] = seq[end, ch]
         for q in range(start + 1, end + 1):
-            _over(pre[q - 1], seq[q], pre[q])
-        suf[end, :] = seq[end, :]
+            _over(pre, q - 1, seq, q, pre, q)
         for p in range(end - 1, start - 1, -1):
-            _over(seq[p], suf[p + 1], suf[p])
+            _over(seq, p, suf, p + 1, suf, p)
+    last = count
     for p in range(count - m + 1):
-        if p % m == 0:
-            win[p, :] = suf[p, :]
+        if backward:
+            i = last - p
+            j = i - m
         else:
-            _over(suf[p], pre[p + m - 1], win[p])
+            i = p
+            j = p + m
+        if p % m == 0:
+            for ch in range(3):
+                out_k[i, j, ch] = suf[p, ch]
+            out_k[i, j, 3] = 1.0 - suf[p, 3]
+        else:
+            q = p + m - 1
+            ta = suf[p, 3]
+            for ch in range(3):
+                out_k[i, j, ch] = suf[p, ch] + ta * pre[q, ch]
+            out_k[i, j, 3] = 1.0 - ta * pre[q, 3]
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -150,15 +213,7 @@ def _segments(colors, tau, ell, rx, rw, rn, rr, cut, fwd, bwd_rev):
     """
     n1 = tau.shape[0] - 1
     for p in range(n1):
-        _segment_pair(ell, tau[p], tau[p + 1], colors[p], colors[p + 1],
-                      rx, rw, rn, rr, cut, fwd[p], bwd_rev[n1 - 1 - p])
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def _store(comp, out_entry):
-    for ch in range(3):
-        out_entry[ch] = comp[ch]
-    out_entry[3] = 1.0 - comp[3]
+        _segment_pair(ell, tau[p], tau[p + 1], colors, p, rx, rw, rn, rr, cut, fwd, p, bwd_rev, n1 - 1 - p)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -182,15 +237,9 @@ def _exact_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
     bwd = np.empty((n - 1, 4))
     pre = np.empty((n - 1, 4))
     suf = np.empty((n - 1, 4))
-    win = np.empty((n - m, 4))
     _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd)
-    _windows(fwd, m, pre, suf, win)
-    for i in range(n - m):
-        _store(win[i], out_k[i, i + m])
-    _windows(bwd, m, pre, suf, win)
-    for q in range(n - m):
-        i = n - 1 - q
-        _store(win[q], out_k[i, i - m])
+    _windows(fwd, m, pre, suf, out_k, False)
+    _windows(bwd, m, pre, suf, out_k, True)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -223,18 +272,16 @@ def _bruteforce_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
         return
     fwd = np.empty((n - 1, 4))
     bwd = np.empty((n - 1, 4))
-    acc = np.empty(4)
+    acc = np.empty((1, 4))
     _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd)
     for q in range(n - m):
-        acc[:] = fwd[q]
-        for r in range(q + 1, q + m):
-            _over(acc, fwd[r], acc)
-        _store(acc, out_k[q, q + m])
-        acc[:] = bwd[q]
-        for r in range(q + 1, q + m):
-            _over(acc, bwd[r], acc)
-        i = n - 1 - q
-        _store(acc, out_k[i, i - m])
+        for seq, i, j in ((fwd, q, q + m), (bwd, n - 1 - q, n - 1 - q - m)):
+            acc[0, :] = seq[q]
+            for r in range(q + 1, q + m):
+                _over(acc, 0, seq, r, acc, 0)
+            for ch in range(3):
+                out_k[i, j, ch] = acc[0, ch]
+            out_k[i, j, 3] = 1.0 - acc[0, 3]
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
