@@ -12,13 +12,16 @@ kernels and of the GL code, and shares only the conventions of
 * the TF *as sampled* at ``table_size`` samples, colour and extinction linear
   between samples.
 
-For each pixel the ray's part inside the box is cut into sub-steps of length at
-most ``h``; the scalar is linear within a sub-step between trilinear samples at
-its ends, each sub-step is split at every TF sample it crosses and every piece is
-integrated exactly (Gauss–Legendre on pieces of optical depth ≤ 0.25), and the
-pieces are composited front to back in float64.  The only approximation left is
-the linearisation of the trilinear field within a sub-step, so ``h`` is halved
-until no pixel changes by more than ``tol``.
+For each pixel the ray's part inside the box is cut where it crosses node planes
+(each piece lies in one cell, where the trilinear scalar is a smooth cubic along
+the ray) and each piece into equal sub-steps of length at most ``h``; the scalar
+is linear within a sub-step between exact trilinear samples at its ends, each
+sub-step is split at every TF sample it crosses and every piece is integrated
+exactly (Gauss–Legendre on pieces of optical depth ≤ 0.25), and the pieces are
+composited front to back in float64.  The only approximation left is the
+linearisation of the cubic within a sub-step (error O(h²): each halving divides
+the change by about 4), so ``h`` is halved until no pixel changes by more than
+``tol``; the error left is then about ``tol / 3``.
 """
 from __future__ import annotations
 
