@@ -62,7 +62,7 @@ _TEXTURE_DTYPES = {"uint8": "nu2", "uint16": "nu2", "int16": "ni2", "float32": "
 _STACK_AXES = {0: (1, 2), 1: (0, 2), 2: (0, 1)}
 _MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY"}
 _TABLE_CACHE_SIZE = 4
-_SAMPLERS = ("u_volume", "u_table", "u_tf")
+_SAMPLERS = ("u_volume", "u_table", "u_tf", "u_first")
 # Length axis description reported in last_info and documented above.
 _LENGTH_NOTE = ("3D table, length axis L = {L} nodes linspace(lmax/L, lmax); linear in length, "
                 "first-order scaled below lengths[0]; orthographic full slabs exact")
@@ -132,7 +132,7 @@ class Renderer:
             # moderngl re-binds the last used framebuffer after creating one, which fails
             # if that one was deleted: leave the shared context on the default framebuffer.
             self.ctx.detect_framebuffer(0).use()
-            _release_framebuffer(self._fbo)
+            _release_targets(self._fbo)
         for obj in objs:
             if obj is not None:
                 obj.release()
@@ -275,53 +275,59 @@ class Renderer:
             for name, value in uniforms.items():
                 _set_uniform(prog, name, value)
 
-        # Draw.
-        fbo = self._framebuffer(camera.width, camera.height)
-        fbo.use()
-        ctx.viewport = (0, 0, camera.width, camera.height)
+        # Draw.  Pass 1: planes into (colour, index); the index target keeps, per pixel,
+        # the nearest plane drawn there.  Pass 2: the cap (front faces) into colour alone,
+        # reading that index so that its segment ends exactly where the planes begin.
+        _set_uniform(prog_planes, "u_index_sign", -1.0 if compositing == "mip" else 1.0)
+        _set_uniform(prog_cap, "u_index_sign", -1.0 if compositing == "mip" else 1.0)
+        _set_uniform(prog_cap, "u_first", 2)
+        targets = self._framebuffer(camera.width, camera.height)
         ctx.disable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.CULL_FACE)
+        targets["color_only"].clear(*((1.0, 1.0, 1.0, 0.0) if compositing == "minip" else (0.0,) * 4))
+        index_clear = {"mip": -1e9, "minip": 1e9}.get(compositing, 0.0)
+        targets["index_only"].clear(index_clear, index_clear, index_clear, 0.0)
         ctx.enable(moderngl.BLEND)
-        clear = (1.0, 1.0, 1.0, 0.0) if compositing == "minip" else (0.0, 0.0, 0.0, 0.0)
-        fbo.clear(*clear)
-        if compositing == "over":
-            ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
-            ctx.blend_equation = moderngl.FUNC_ADD
+        # "xray" adds through (ONE, ONE_MINUS_SRC_ALPHA) with colour alpha 0, so that
+        # the index target (alpha 1) keeps the last plane drawn, as in "over".
+        if compositing in ("over", "xray"):
+            plane_blend = (moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA), moderngl.FUNC_ADD
         elif compositing == "under":
-            ctx.blend_func = (moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE,
-                              moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE)
-            ctx.blend_equation = moderngl.FUNC_ADD
-        elif compositing == "xray":
-            ctx.blend_func = moderngl.ONE, moderngl.ONE
-            ctx.blend_equation = moderngl.FUNC_ADD
+            plane_blend = ((moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE,
+                            moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE), moderngl.FUNC_ADD)
+        elif compositing == "mip":
+            plane_blend = (moderngl.ONE, moderngl.ONE), (moderngl.MAX, moderngl.MAX)
         else:
-            ctx.blend_func = moderngl.ONE, moderngl.ONE
-            ctx.blend_equation = (moderngl.MAX, moderngl.MAX) if compositing == "mip" \
-                else (moderngl.MIN, moderngl.MAX)
+            plane_blend = (moderngl.ONE, moderngl.ONE), (moderngl.MIN, moderngl.MAX)
+        # The cap is the nearest segment: "under" puts it in front with "over" blending.
+        cap_blend = (((moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA), moderngl.FUNC_ADD)
+                     if compositing == "under" else plane_blend)
         vao_planes, vao_cap = self._vao(prog_planes, vbo), self._vao(prog_cap, vbo)
         query = self._query()
 
-        def draw_cap():
+        def draw():
+            ctx.viewport = (0, 0, camera.width, camera.height)
+            targets["planes"].use()
+            ctx.blend_func, ctx.blend_equation = plane_blend
+            if n_planes:
+                vao_planes.render(moderngl.TRIANGLES, vertices=n_planes, first=n_cap)
+            targets["color_only"].use()
+            targets["index"].use(2)
+            ctx.blend_func, ctx.blend_equation = cap_blend
             ctx.enable(moderngl.CULL_FACE)
             ctx.front_face, ctx.cull_face = "ccw", "back"
             vao_cap.render(moderngl.TRIANGLES, vertices=n_cap, first=0)
             ctx.disable(moderngl.CULL_FACE)
-
-        def draw():
-            if compositing == "under":
-                draw_cap()
-            if n_planes:
-                vao_planes.render(moderngl.TRIANGLES, vertices=n_planes, first=n_cap)
-            if compositing != "under":
-                draw_cap()
 
         if query is not None:
             with query:
                 draw()
         else:
             draw()
-        raw = np.frombuffer(fbo.read(components=4, dtype="f4"), dtype=np.float32)
+        raw = np.frombuffer(targets["color_only"].read(components=4, dtype="f4"), dtype=np.float32)
         image = raw.reshape(camera.height, camera.width, 4)[::-1].copy()
         ctx.disable(moderngl.BLEND)
+        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         ctx.blend_equation = moderngl.FUNC_ADD
         image = _finish(image, compositing)
 
@@ -450,13 +456,19 @@ class Renderer:
         return vao
 
     def _framebuffer(self, width, height):
-        if self._fbo is None or self._fbo.size != (width, height):
+        """Colour (RGBA32F/16F) and index (RGBA32F) targets, and framebuffers over them."""
+        if self._fbo is None or self._fbo["size"] != (width, height):
             old = self._fbo
-            tex = self.ctx.texture((width, height), 4, dtype=self.target_format)
-            self._fbo = self.ctx.framebuffer(color_attachments=[tex])
+            color = self.ctx.texture((width, height), 4, dtype=self.target_format)
+            index = self.ctx.texture((width, height), 4, dtype="f4")
+            index.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            planes = self.ctx.framebuffer(color_attachments=[color, index])
+            self._fbo = {"size": (width, height), "color": color, "index": index, "planes": planes,
+                         "color_only": self.ctx.framebuffer(color_attachments=[color]),
+                         "index_only": self.ctx.framebuffer(color_attachments=[index])}
             if old is not None:
-                self._fbo.use()
-                _release_framebuffer(old)
+                planes.use()
+                _release_targets(old)
         return self._fbo
 
     def _query(self):
@@ -587,10 +599,9 @@ def _texture_data(volume, arr=None):
     return np.ascontiguousarray(arr), _TEXTURE_DTYPES[name]
 
 
-def _release_framebuffer(fbo):
-    for att in fbo.color_attachments:
-        att.release()
-    fbo.release()
+def _release_targets(targets):
+    for key in ("planes", "color_only", "index_only", "color", "index"):
+        targets[key].release()
 
 
 def _linear_clamped(tex):

@@ -3,7 +3,8 @@
 // Variants (inserted as #defines after #version by slicer.glsl):
 //   SLICING_3D | SLICING_2D        volume as sampler3D | one sampler2DArray stack
 //   PERSPECTIVE                    rays from u_eye, else parallel to u_view_dir
-//   CAP                            fragment = ray entry; segment ends at the first plane behind it
+//   CAP                            fragment = ray entry; segment ends at the nearest plane drawn
+//                                  at this pixel (read from the plane pass's index target)
 //   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0 .. u_nplanes - 1 (u_normal points away
 // from the eye).  A plane fragment's segment runs to plane k + 1, clipped to the box exit.
@@ -54,8 +55,16 @@ uniform sampler2D u_tf;        // (n, 1) texels of (r, g, b, tau)
 uniform float u_table_n;
 #endif
 
+#if defined CAP
+uniform sampler2D u_first;     // per pixel: (sign * nearest plane index drawn there, covered)
+#endif
+uniform float u_index_sign;    // -1 where the index target blends with MAX (mip), else +1
+
 in vec3 v_world;
-out vec4 f_color;
+layout(location = 0) out vec4 f_color;
+#if !defined CAP
+layout(location = 1) out vec4 f_index;
+#endif
 
 float value_at(vec3 p) {
     vec3 idx = (p - u_box_min) / u_spacing;           // node index, 0 .. n-1
@@ -103,13 +112,16 @@ void main() {
     float cos_r = max(dot(r, u_normal), 1e-6);
     float to_exit = exit_distance(p, r);
 #if defined CAP
-    // First plane at or behind the entry.  Planes never contain a box face, so the entry
-    // sits on a plane only where the pixel centre is on that polygon's edge.
+    // The entry's segment ends at the nearest plane that the rasteriser actually drew at
+    // this pixel (recorded by the plane pass), so that no slab is skipped or counted
+    // twice where the pixel centre lies on a polygon's edge; no plane: the box exit.
+    vec4 first = texelFetch(u_first, ivec2(gl_FragCoord.xy), 0);
     float depth = dot(p, u_normal);
-    float j = max(ceil((depth - u_d0) / u_delta), 0.0);
-    float len = j < u_nplanes ? (u_d0 + j * u_delta - depth) / cos_r : to_exit;
+    float len = first.a > 0.0 ? (u_d0 + u_index_sign * first.r * u_delta - depth) / cos_r : to_exit;
 #else
     float len = u_delta / cos_r;
+    float k = floor((dot(p, u_normal) - u_d0) / u_delta + 0.5);
+    f_index = vec4(vec3(u_index_sign * k), 1.0);
 #endif
     len = clamp(len, 0.0, to_exit);
     float t_front = value_at(p);
