@@ -48,6 +48,21 @@ def _ray_box(camera, box_min, box_max):
     return o, d, np.where(hit, near, 0.0), np.where(hit, far, 0.0)
 
 
+def _away_from_silhouette(inside):
+    """Pixels inside the box's image whose 8 neighbours are inside too.
+
+    A pixel centre on the silhouette may be rasterised either way; one pixel in
+    from it everything is determined.
+    """
+    pad = np.pad(inside, 1, constant_values=False)
+    h, w = inside.shape
+    out = inside.copy()
+    for dy in (0, 1, 2):
+        for dx in (0, 1, 2):
+            out &= pad[dy:dy + h, dx:dx + w]
+    return out
+
+
 def _ray_integral(colors, tau, t0, t1, length, points=8001):
     """Premultiplied RGBA of a segment whose normalised scalar runs linearly t0 -> t1 (float64).
 
@@ -124,12 +139,11 @@ def test_oblique_all_pixels_including_side_faces(ctx, renderer):
     cam = Camera.fit(vol.extent, width=32, height=32, azimuth=-35.0, elevation=25.0)
     tf = _tf()
     ref, ok = _ramp_reference(cam, vol, tf, axis=1)
-    interior = ok & (np.abs(ref).sum(-1) > 0)
+    interior = _away_from_silhouette(ok)
     for slicing, slices in (("3d", 7), ("3d", 50), ("2d", None)):
         img = renderer.render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N)
         err = np.abs(img - ref)[interior]
-        # Pixels whose centre lies on the silhouette may be rasterised either way.
-        assert np.quantile(err, 0.98) < 1e-3, (slicing, slices, err.max())
+        assert err.max() < 1e-3, (slicing, slices, err.max())
         assert np.all(img[~ok] == 0)
 
 
@@ -163,13 +177,11 @@ def test_constant_volume_alpha_is_one_minus_exp_tau_chord(ctx, renderer, method,
         for slices in (None, 5):
             img = renderer.render(vol, cam, tf, method=method, slicing=slicing, slices=slices,
                                   table_size=TABLE_N)
-            inside = (s1 - s0) > 1e-3
+            inside = _away_from_silhouette((s1 - s0) > 0)
             err = np.abs(img[..., 3] - alpha)[inside]
-            assert np.quantile(err, 0.98) < 1e-4, (view, slices, err.max())
+            assert err.max() < 1e-4, (view, slices, err.max())
             rgb_err = np.abs(img[..., :3] - alpha[..., None] * color)[inside]
-            assert np.quantile(rgb_err, 0.98) < 1e-4, (view, slices, rgb_err.max())
-            # Silhouette pixels (centre on an edge) may differ; nothing else.
-            assert err.max() < 2e-2
+            assert rgb_err.max() < 1e-4, (view, slices, rgb_err.max())
 
 
 def test_perspective_constant_volume_against_chords(ctx, renderer):
@@ -180,13 +192,13 @@ def test_perspective_constant_volume_against_chords(ctx, renderer):
                      projection="perspective", fov=40.0)
     _, _, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
     alpha = 1 - np.exp(-tau * (s1 - s0))
-    inside = (s1 - s0) > 1e-2
+    inside = _away_from_silhouette((s1 - s0) > 0)
     for slicing in ("3d", "2d"):
         for method in ("preint", "riemann"):
             img = renderer.render(vol, cam, tf, method=method, slicing=slicing, slices=24,
                                   table_size=TABLE_N)
             err = np.abs(img[..., 3] - alpha)[inside]
-            assert np.quantile(err, 0.98) < 5e-4, (slicing, method, err.max())
+            assert err.max() < 1e-4, (slicing, method, err.max())
             assert renderer.last_info["max_slab_length"] > renderer.last_info["slab_spacing"]
 
 
@@ -219,6 +231,27 @@ def test_roll_90_rotates_image(ctx, renderer):
         assert np.quantile(diff, 0.99) < 1e-4 and diff.max() < 2e-3, diff.max()
 
 
+def test_no_slab_skipped_or_doubled_at_polygon_edges(ctx, renderer):
+    # Where a plane meets a front face the cap hands its segment to the plane; pixel centres
+    # near those lines (hundreds per frame here) must neither lose nor repeat a slab.
+    vol = constant_volume((9, 13, 11), 0.5, spacing=(1.0, 0.5, 0.8))
+    tau = 0.3
+    tf = _constant_tf(tau)
+    worst = 0.0
+    for view in (dict(azimuth=-35.0, elevation=25.0), dict(azimuth=45.0),
+                 dict(azimuth=137.0, elevation=-41.0), dict(azimuth=10.0, elevation=80.0)):
+        for projection in ("orthographic", "perspective"):
+            cam = Camera.fit(vol.extent, width=96, height=96, projection=projection, **view)
+            _, _, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
+            alpha = 1 - np.exp(-tau * (s1 - s0))
+            inside = _away_from_silhouette((s1 - s0) > 0)
+            for slicing, slices in (("3d", 7), ("3d", 64), ("2d", None), ("2d", 64)):
+                img = renderer.render(vol, cam, tf, method="riemann", slicing=slicing, slices=slices)
+                worst = max(worst, float(np.abs(img[..., 3] - alpha)[inside].max()))
+    # float32 geometry leaves ~1e-4 at grazing views; one lost or doubled slab here is >= 0.03.
+    assert worst < 5e-4
+
+
 # -- pixel centres, MIP / MinIP / X-ray --------------------------------------------------------
 
 @pytest.mark.parametrize("axis", [0, 1])
@@ -242,7 +275,7 @@ def test_mip_minip_xray_of_ramp(ctx, renderer, projection):
     cam = Camera.fit(vol.extent, width=24, height=24, azimuth=35.0, elevation=30.0,
                      projection=projection)
     o, d, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
-    inside = (s1 - s0) > 1e-2
+    inside = _away_from_silhouette((s1 - s0) > 0)
     t0 = (o[..., 2] + s0 * d[..., 2] - vol.box_min[2]) / vol.extent[2]
     t1 = (o[..., 2] + s1 * d[..., 2] - vol.box_min[2]) / vol.extent[2]
     expect = {"mip": np.maximum(t0, t1), "minip": np.minimum(t0, t1), "xray": 0.5 * (t0 + t1)}
@@ -250,7 +283,7 @@ def test_mip_minip_xray_of_ramp(ctx, renderer, projection):
         for mode, want in expect.items():
             img = renderer.render(vol, cam, None, compositing=mode, slicing=slicing, slices=9)
             err = np.abs(img[..., 0] - want)[inside]
-            assert np.quantile(err, 0.98) < 1e-4, (slicing, mode, err.max())
+            assert err.max() < 1e-4, (slicing, mode, err.max())
             assert np.all(img[..., 3][inside] == 1)
             np.testing.assert_array_equal(img[..., 0], img[..., 2])
 
