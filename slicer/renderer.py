@@ -152,7 +152,7 @@ class Renderer:
     # -- frame -------------------------------------------------------------------
     def render(self, volume, camera, tf, *, method="preint", slicing="3d", compositing="over",
                slices=None, rate=1.0, table=None, table_size=256, table_method="exact",
-               scalar_range=None, length_samples=32):
+               scalar_range=None, length_samples=32, _fetch_only=False):
         """Render one frame.
 
         Parameters
@@ -185,6 +185,9 @@ class Renderer:
             the table the renderer bakes (cached by TF digest, n, lengths, method).
         scalar_range : None, "data" or (lo, hi)
             The scalars the TF spans (see :meth:`slicer.volume.Volume.resolve_range`).
+        _fetch_only : bool
+            Benchmarks only: same geometry and volume fetches, no classification
+            (the fill-rate ceiling of ``benchmarks/bench_render.py``); image meaningless.
 
         Returns
         -------
@@ -238,8 +241,11 @@ class Renderer:
         defines = ["SLICING_3D" if slicing == "3d" else "SLICING_2D"]
         if camera.projection == "perspective":
             defines.append("PERSPECTIVE")
-        defines.append(_MODE_DEFINES.get(compositing) or
-                       ("MODE_PREINT" if method == "preint" else "MODE_RIEMANN"))
+        if _fetch_only:
+            defines.append("MODE_FETCH")
+        else:
+            defines.append(_MODE_DEFINES.get(compositing) or
+                           ("MODE_PREINT" if method == "preint" else "MODE_RIEMANN"))
         prog_planes = self._program(tuple(defines))
         prog_cap = self._program(tuple(defines + ["CAP"]))
 
@@ -249,7 +255,9 @@ class Renderer:
             self._volume_texture(volume).use(0)
         else:
             self._stack_texture(volume, geom["axis"]).use(0)
-        if classify and method == "preint":
+        if _fetch_only:
+            pass
+        elif classify and method == "preint":
             table_tex, lengths, info_table = self._table_texture(
                 tf, table, table_size, table_method, length_samples, geom["max_len"])
             table_tex.use(1)
@@ -335,6 +343,7 @@ class Renderer:
             "method": method if classify else None, "slicing": slicing, "compositing": compositing,
             "slices": geom["slices"], "planes": geom["planes"], "slab_spacing": geom["delta"],
             "max_slab_length": geom["max_len"], "plane_normal": tuple(geom["normal"].tolist()),
+            "first_plane_depth": geom["d0"],
             "stack_axis": "xyz"[geom["axis"]] if slicing == "2d" else None,
             "scalar_range": (lo, hi), "scalar_range_source": range_source,
             "table": info_table, "triangles": (n_cap + n_planes) // 3,

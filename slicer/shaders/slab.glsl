@@ -5,7 +5,7 @@
 //   PERSPECTIVE                    rays from u_eye, else parallel to u_view_dir
 //   CAP                            fragment = ray entry; segment ends at the nearest plane drawn
 //                                  at this pixel (read from the plane pass's index target)
-//   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY
+//   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY | MODE_FETCH (benchmarks)
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0 .. u_nplanes - 1 (u_normal points away
 // from the eye).  A plane fragment's segment runs to plane k + 1, clipped to the box exit.
 #version 330 core
@@ -137,6 +137,9 @@ void main() {
     f_color = vec4(vec3(max(t_front, t_back)), 1.0);
 #elif defined MODE_MINIP
     f_color = vec4(vec3(min(t_front, t_back)), 1.0);
+#elif defined MODE_FETCH
+    // Benchmark ceiling: the same geometry and volume fetches, no classification.
+    f_color = vec4(vec3(0.5 * (t_front + t_back)), 0.0) * 1e-3;
 #elif defined MODE_XRAY
     // Trapezoid = exact mean of the linear scalar over the segment; blue counts coverage.
 #if defined CAP
