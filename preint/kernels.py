@@ -23,9 +23,10 @@ Composites are carried as ``(R, G, B, T)`` with ``T`` the transmittance (``T = 1
 "over" is then ``C = C_a + T_a C_b``, ``T = T_a T_b``, and the product keeps ``T`` accurate
 when ``alpha`` is close to 1.
 
-Fastmath: off.  Measured (benchmarks/bench_tables.py) the kernel is bound by ``exp`` and
-memory writes, and reassociation bought no measurable speed, so we keep IEEE semantics
-(and in particular ``nnan``/``ninf`` off) for reproducible tables.
+Fastmath: off.  Measured side by side (256^2 x 64 table, this 2-core machine under
+load): ``{'contract', 'arcp', 'reassoc'}`` was 0-12 % faster, not consistently, with the
+same error; not worth giving up IEEE semantics and bitwise-reproducible tables (and
+``nnan``/``ninf`` must stay off in any case).
 """
 from __future__ import annotations
 

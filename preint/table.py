@@ -229,8 +229,8 @@ def bake(tf, *, size=256, length=None, lengths=None, length_range=None, num_leng
     rgba = np.empty((d.shape[0], n, n, 4), dtype=np.float32)
     if progress:
         bar = _Progress(d.shape[0])
-        # Blocks of a few lengths keep both cores busy between updates.
-        step = max(1, min(d.shape[0], (1 << 22) // (n * n)))
+        # About 20 updates; each block still has L_block * n parallel iterations.
+        step = max(1, math.ceil(d.shape[0] / 20))
         try:
             for k0 in range(0, d.shape[0], step):
                 k1 = min(k0 + step, d.shape[0])
@@ -323,7 +323,8 @@ class PreintTable:
             Front and back scalars in the TF's units; clamped to the domain.
         d : float or array_like, optional
             Segment lengths in world units, clamped to ``[lengths[0], lengths[-1]]``.
-            Required for 3D tables; a 2D table has one length and ignores none.
+            Required for 3D tables; optional for 2D tables, whose single length any
+            ``d`` is clamped to.
 
         Returns
         -------
