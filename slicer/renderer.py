@@ -6,8 +6,7 @@ box.  Geometry:
 
 * **Planes.**  3D slicing ("3d"): ``slices`` planes perpendicular to the view
   direction at depths ``d_k = d_min + (k + 1/2) Δ``, ``Δ = (d_max - d_min)/slices``
-  over the box's 8 corners (half offsets keep planes off the box's faces and
-  corners).  2D stacks ("2d"): planes perpendicular to the volume axis most
+  over the box's 8 corners (half offsets keep planes off the box's faces).  2D stacks ("2d"): planes perpendicular to the volume axis most
   parallel to the view direction (to the box centre in perspective) at
   ``d_k = d_min + k Δ``, ``k = 1 .. slices-1`` (the cap covers the front face); by default at the data slices
   (``slices = n_axis - 1``), otherwise equally spaced with the two adjacent
@@ -18,10 +17,17 @@ box.  Geometry:
   plane behind it.  Every pixel therefore integrates exactly ``[entry, exit]``
   at any slice count.
 * **Lengths.**  Pre-integration uses a 3D table over ``L = length_samples``
-  lengths ``linspace(ℓmax/L, ℓmax, L)`` where ``ℓmax`` is this frame's longest
-  full slab (orthographic: exactly ``Δ / cos``, so every full slab hits the last
-  node: exact).  Between nodes the table is linear in length; below the first
-  node its entry is scaled by ``ℓ / lengths[0]`` (first order, exact as ℓ → 0).
+  lengths ``linspace(ℓmax/L, ℓmax, L)`` where ``ℓmax`` bounds this frame's
+  segments.  Orthographic 3D slicing: ``ℓmax = Δ`` exactly, so every full slab
+  hits the last node (exact).  Otherwise (perspective, 2D stacks, or a box thinner
+  than ``Δ`` along the rays) ``ℓmax = min(Δ / min cos, longest chord)`` rounded up
+  to a ``2^(1/8)`` grid so that nearby views share a cached table.  Between nodes
+  the table is linear in length; below the first node its entry is scaled by
+  ``ℓ / lengths[0]`` (first order, exact as ℓ → 0).
+* **rate** (no ``slices``): 3D slicing uses the fixed spacing
+  ``Δ = min(spacing) / rate`` and ``ceil(depth / Δ)`` planes centred in the
+  depth range, so rotating keeps ``Δ`` and the table; ``slices=N`` divides the
+  depth into exactly N slabs.
 * **Riemann** classifies the front point only, with opacity corrected for the
   segment length: ``α = 1 - exp(-τ ℓ)``, colour ``c α``; same slabs and cap.
 
@@ -65,7 +71,7 @@ _TABLE_CACHE_SIZE = 4
 _SAMPLERS = ("u_volume", "u_table", "u_tf", "u_first")
 # Length axis description reported in last_info and documented above.
 _LENGTH_NOTE = ("3D table, length axis L = {L} nodes linspace(lmax/L, lmax); linear in length, "
-                "first-order scaled below lengths[0]; orthographic full slabs exact")
+                "first-order scaled below lengths[0]; {exact}")
 
 
 def _choice(value, allowed, name):
@@ -173,9 +179,9 @@ class Renderer:
             Number of slabs across the box's depth along the plane normal (3d:
             the view direction; 2d: the stack axis).  Overrides ``rate``.
         rate : float
-            Without ``slices``: 3d uses ``ceil(rate * depth / min(spacing))``
-            slabs (slabs per voxel of the finest spacing); 2d uses
-            ``ceil(rate * (n_axis - 1))`` (1.0 = the data slices).
+            Without ``slices``: 3d uses the spacing ``min(spacing) / rate`` (slabs
+            per voxel of the finest spacing; ``ceil(depth * rate / min(spacing))``
+            slabs); 2d uses ``ceil(rate * (n_axis - 1))`` slabs (1.0 = the data slices).
         table : preint.table.PreintTable, optional
             A table to use instead of baking; its domain is the scalar range.
             A 3D table must reach this frame's longest slab; a 2D table must
@@ -258,8 +264,8 @@ class Renderer:
         if _fetch_only:
             pass
         elif classify and method == "preint":
-            table_tex, lengths, info_table = self._table_texture(
-                tf, table, table_size, table_method, length_samples, geom["max_len"])
+            table_tex, lengths, info_table = self._table_texture(tf, table, table_size, table_method,
+                                                                 length_samples, geom)
             table_tex.use(1)
         elif classify:
             self._tf_texture(tf, table_size).use(1)
@@ -368,9 +374,14 @@ class Renderer:
             normal = view_dir
             d_min, d_max = depth_range(box_min, box_max, normal)
             depth = d_max - d_min
-            n = slices or max(1, math.ceil(rate * depth / min(volume.spacing) - 1e-9))
-            delta = depth / n
-            d0 = d_min + 0.5 * delta
+            if slices:
+                n, delta = slices, depth / slices
+            else:
+                # A view-independent spacing: turning the view keeps the table (cached).
+                delta = min(volume.spacing) / rate
+                n = max(1, math.ceil(depth / delta - 1e-9))
+            # Centred, so the outer planes stay inside the faces (half offsets when n Δ = depth).
+            d0 = 0.5 * (d_min + d_max) - 0.5 * (n - 1) * delta
             planes = n
         else:
             towards = view_dir if camera.projection == "orthographic" else -eye
@@ -407,9 +418,15 @@ class Renderer:
         elif near <= 0:
             raise InputError(f"the orthographic camera's eye is too close to volume {volume.name!r} "
                              "(the box reaches behind it); increase the camera distance")
+        full_slab = float(delta / min_cos)
+        needed = min(full_slab, self._longest_chord(volume, camera))   # no segment is longer
+        exact = slicing == "3d" and camera.projection == "orthographic" and full_slab == needed
+        # Otherwise round up to a 2^(1/8) grid so that nearby views share a table.
+        max_len = needed if exact else 2.0 ** (math.ceil(8 * math.log2(needed) - 1e-9) / 8)
         geom.update(normal=np.asarray(normal, np.float64), d0=float(d0), delta=float(delta),
                     slices=int(n), planes=int(planes), depths=d0 + delta * np.arange(planes),
-                    max_len=min(float(delta / min_cos), self._longest_chord(volume, camera)),
+                    max_len=max_len, exact_lengths=exact, needed_len=needed,
+                    full_slab=full_slab if camera.projection == "orthographic" else None,
                     projection=camera.projection_matrix(float(near), float(far)))
         return geom
 
@@ -531,20 +548,26 @@ class Renderer:
             self._stacks[axis] = tex
         return tex
 
-    def _table_texture(self, tf, table, size, method, length_samples, max_len):
+    def _table_texture(self, tf, table, size, method, length_samples, geom):
+        max_len, exact, needed = geom["max_len"], geom["exact_lengths"], geom["needed_len"]
         if table is not None:
             rgba = np.asarray(table.rgba, dtype=np.float32)
             lengths = np.atleast_1d(np.asarray(table.lengths, dtype=np.float64))
             n_len = len(lengths)
             if n_len == 1:
-                if abs(lengths[0] - max_len) > 1e-6 * max_len:
+                # Only full slabs of one length (orthographic) can use a 2D table; shorter
+                # pieces at the entry/exit are then first order.
+                full = geom["full_slab"]
+                if full is None or abs(lengths[0] - full) > 1e-6 * full:
+                    what = ("vary per pixel (perspective)" if full is None else f"are {full:g} long")
                     raise InputError(
-                        f"table= is a 2D table for length {lengths[0]:g} but this frame's slabs are "
-                        f"{max_len:g} long; bake it for that length, pass a 3D table, or omit table=")
-            elif lengths[-1] < max_len * (1 - 1e-6):
+                        f"table= is a 2D table for length {lengths[0]:g} but this frame's slabs "
+                        f"{what}; pass a 3D table (length_range up to {needed:g}) or omit table=")
+            elif lengths[-1] < needed * (1 - 1e-6):
                 raise InputError(
-                    f"table= covers lengths up to {lengths[-1]:g} but this frame's slabs are up to "
-                    f"{max_len:g} long; bake with a longer length range or omit table=")
+                    f"table= covers lengths up to {lengths[-1]:g} but this frame's segments are up to "
+                    f"{needed:g} long; bake with a longer length range or omit table=")
+            exact = n_len > 1 and exact and abs(lengths[-1] - needed) <= 1e-6 * needed
             key = ("given", id(table), rgba.shape, float(lengths[0]), float(lengths[-1]))
             info = {"source": "given", "size": int(rgba.shape[1]), "lengths": n_len,
                     "length_range": (float(lengths[0]), float(lengths[-1]))}
@@ -554,7 +577,9 @@ class Renderer:
             info = {"source": "baked", "size": size, "lengths": length_samples, "method": method,
                     "length_range": (float(lengths[0]), float(lengths[-1]))}
             rgba = None
-        info["length_handling"] = _LENGTH_NOTE.format(L=len(lengths))
+        info["length_handling"] = _LENGTH_NOTE.format(
+            L=len(lengths), exact="orthographic 3D full slabs exact" if exact
+            else "lmax rounded up to a 2^(1/8) grid (no segment sits exactly on a node)")
         cached = self._tables.get(key)
         info["cached"] = cached is not None
         if cached is None:

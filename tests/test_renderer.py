@@ -343,6 +343,25 @@ def test_given_table_matches_baked(ctx, renderer):
         renderer.render(vol, cam, tf, slices=8, table=short)
     with pytest.raises(InputError, match="scalar_range"):
         renderer.render(vol, cam, tf, slices=8, table=table, scalar_range=(0, 1))
+    # A 2D table for the full slab length: full slabs exact, entry/exit pieces first order.
+    flat = bake(tf, size=TABLE_N, length=lmax)
+    img2d = renderer.render(vol, cam, tf, slices=8, table=flat)
+    np.testing.assert_allclose(img2d, baked, atol=1e-2)          # first-order pieces: ~3e-3 here
+    with pytest.raises(InputError, match="2D table"):
+        renderer.render(vol, cam.replace(projection="perspective"), tf, slices=8, table=flat)
+
+
+def test_rate_spacing_is_view_independent_so_tables_are_reused(ctx, renderer):
+    vol = marschner_lobb(17)
+    tf = _tf()
+    cam = Camera.fit(vol.extent, width=16, height=16, azimuth=5.0)
+    renderer.render(vol, cam, tf, rate=1.5, table_size=TABLE_N)
+    first = dict(renderer.last_info)
+    for az in (17.0, 44.0, 71.0):
+        renderer.render(vol, cam.replace(azimuth=az, elevation=az / 3), tf, rate=1.5, table_size=TABLE_N)
+        assert renderer.last_info["slab_spacing"] == pytest.approx(vol.spacing[0] / 1.5, rel=1e-12)
+        assert renderer.last_info["table"]["cached"]
+        assert renderer.last_info["slices"] >= first["slices"]      # the depth grows off-axis
 
 
 def test_resources_are_reused_and_info_reported(ctx, renderer):
