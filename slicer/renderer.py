@@ -401,7 +401,8 @@ class Renderer:
             shape = volume.shape_xyz
             geom.update(axis=axis, perm=perm, stack_shape=(shape[col], shape[row], shape[axis]))
         if camera.projection == "orthographic":
-            min_cos = float(view_dir @ normal)
+            # 3D: the normal is the view direction (exactly 1, so Δ keys the table cache).
+            min_cos = 1.0 if slicing == "3d" else float(view_dir @ normal)
         else:
             # Angle to the normal is quasi-convex: its max over the box is at a corner.
             dirs = corners - eye
