@@ -31,8 +31,15 @@ box.  Geometry:
 * **Riemann** classifies the front point only, with opacity corrected for the
   segment length: ``α = 1 - exp(-τ ℓ)``, colour ``c α``; same slabs and cap.
 
-Compositing: "over" draws back to front with ``(ONE, ONE_MINUS_SRC_ALPHA)``,
-"under" front to back with ``(ONE_MINUS_DST_ALPHA, ONE)``; both return
+Two passes per frame: the planes (one draw, sorted), writing colour and, into an
+index target, the nearest plane drawn at each pixel; then the cap, which reads
+that index so that its segment ends exactly where the rasterised planes begin
+(no tolerance: nothing skipped or counted twice where a pixel centre lies on a
+polygon's edge).
+
+Compositing: "over" draws the planes back to front with ``(ONE,
+ONE_MINUS_SRC_ALPHA)``, "under" front to back with ``(ONE_MINUS_DST_ALPHA, ONE)``;
+the cap, the nearest segment, goes last with "over" blending in both; both return
 premultiplied RGBA.  "mip"/"minip" return the max/min of the normalised scalar
 ``t`` over every segment's two ends as grey, ``α = 1`` where the box covers the
 pixel.  "xray" returns the length-weighted mean of ``t`` along the ray inside
@@ -506,8 +513,10 @@ class Renderer:
 
     def _check_limits(self, volume):
         from .volume import check_gl_limits
+        # uint8 is uploaded as 16 bits (see _texture_data): it needs twice its bytes.
+        widen = 2 if volume.data.dtype == np.uint8 else 1
         check_gl_limits(volume, max_3d_texture_size=int(self.ctx.info["GL_MAX_3D_TEXTURE_SIZE"]),
-                        memory_budget_bytes=self.memory_budget_bytes)
+                        memory_budget_bytes=self.memory_budget_bytes // widen)
 
     def _same_volume(self, volume):
         if self._volume_data is not volume.data:

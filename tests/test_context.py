@@ -39,3 +39,27 @@ def test_impossible_version_is_one_sentence_context_error():
     msg = str(err.value)
     assert isinstance(err.value, InputError)
     assert "9.9" in msg and DEBIAN_PACKAGES in msg and "\n" not in msg
+
+
+def test_shader_sources_and_variants():
+    from slicer.glsl import available_shaders, program_sources
+    assert "slab" in available_shaders()
+    vertex, fragment = program_sources("slab", ("SLICING_3D", "MODE_PREINT"))
+    # #defines go right after #version, which must stay the first directive.
+    lines = vertex.splitlines()
+    at = lines.index("#version 330 core")
+    assert lines[at + 1:at + 4] == ["#define VERTEX_SHADER", "#define SLICING_3D", "#define MODE_PREINT"]
+    assert all(line.startswith("//") for line in lines[:at])
+    lines = fragment.splitlines()
+    assert lines[lines.index("#version 330 core") + 1] == "#define FRAGMENT_SHADER"
+    with pytest.raises(KeyError, match="no shader 'nope'.*slab"):
+        program_sources("nope")
+
+
+def test_every_slab_variant_compiles(ctx):
+    from slicer.glsl import program_sources
+    for slicing in ("SLICING_3D", "SLICING_2D"):
+        for mode in ("MODE_PREINT", "MODE_RIEMANN", "MODE_MIP", "MODE_MINIP", "MODE_XRAY", "MODE_FETCH"):
+            for extra in ((), ("PERSPECTIVE",), ("CAP",), ("PERSPECTIVE", "CAP")):
+                vertex, fragment = program_sources("slab", (slicing, mode) + extra)
+                ctx.program(vertex_shader=vertex, fragment_shader=fragment).release()
