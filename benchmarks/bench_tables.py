@@ -6,8 +6,10 @@ in [0, 4] per world unit, lengths in world units):
 * ``first_call_s``: the first bake in this process (Numba compile, or loading its
   on-disk cache when one exists: ``numba_cache`` says which);
 * medians over repeats after a warm-up: exact 256^2 2D (target <= 10 ms), exact
-  256^2 x 64 3D (target <= 0.25 s), the approx method and the O(n^3) brute-force
-  composite (same segments, no windows) as ratios to exact;
+  256^2 x 64 3D (target <= 0.25 s), also on one thread; the approx method and two
+  O(n^3) brute forces as ratios to exact: "entrywise" (every entry integrates its own
+  m segments) and "composite" (segments shared, each entry composited directly: what
+  the sliding windows alone save);
 * scaling of the exact 2D bake over n = 64 .. 512 (ratio per doubling, target
   <= ~4.5, and the fitted exponent; O(n^2) is 2);
 * max abs error of every method against the float64 reference (tests/reference.py) at
@@ -29,6 +31,7 @@ Its table is ``[k][s_b][s_f][RGBA]`` (front index fastest); we transpose to ours
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ctypes
 import json
 import math
@@ -70,10 +73,14 @@ def median_time(fn, repeats, key=None):
     return float(np.median(times))
 
 
-def _bruteforce(colors, tau, lengths):
+def _bruteforce(colors, tau, lengths, kernel=None):
     out = np.empty((len(lengths), tau.shape[0], tau.shape[0], 4), dtype=np.float32)
-    kernels.bake_bruteforce(colors, tau, np.asarray(lengths, dtype=np.float64), *_exact_args(), out)
+    (kernel or kernels.bake_bruteforce)(colors, tau, np.asarray(lengths, dtype=np.float64), *_exact_args(), out)
     return out
+
+
+def _entrywise(colors, tau, lengths):
+    return _bruteforce(colors, tau, lengths, kernels.bake_entrywise)
 
 
 # ------------------------------------------------------------------ VTK
@@ -140,6 +147,19 @@ def vtk_table(colors, tau, lengths_count, d_max, *, incremental):
     return np.ascontiguousarray(table), lengths, seconds
 
 
+@contextlib.contextmanager
+def one_thread():
+    """Run Numba kernels on one thread: steady on a shared machine, and like for like with VTK."""
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
 def _vtk_available():
     try:
         import vtk  # noqa: F401
@@ -168,6 +188,7 @@ def run(quick: bool = False) -> dict:
     bake_arrays(colors, tau, lengths=1.0, method="approx")
     res["first_call_approx_s"] = time.perf_counter() - t0
     _bruteforce(colors[:8], tau[:8], [1.0])
+    _entrywise(colors[:8], tau[:8], [1.0])
 
     out2 = np.empty((1, 256, 256, 4), np.float32)
     res["exact_2d_256_s"] = median_time(lambda: bake_arrays(colors, tau, lengths=1.0, out=out2), reps * 2,
@@ -179,26 +200,37 @@ def run(quick: bool = False) -> dict:
     out3 = np.empty((64, 256, 256, 4), np.float32)
     res["exact_3d_256x64_s"] = median_time(lambda: bake_arrays(colors, tau, lengths=lengths3, out=out3),
                                            max(3, reps // 3), "exact_3d_256x64_s")
+    # One thread: steadier on a shared machine, and the per-core cost.
+    with one_thread():
+        res["exact_2d_256_1thread_s"] = median_time(lambda: bake_arrays(colors, tau, lengths=1.0, out=out2), reps)
+        res["exact_3d_256x64_1thread_s"] = median_time(lambda: bake_arrays(colors, tau, lengths=lengths3, out=out3), 3)
     res["minimum_s"] = dict(_MINIMA)
     res["targets"] = {"exact_2d_256_s": 0.010, "exact_3d_256x64_s": 0.25, "doubling_ratio": 4.5}
 
-    # Scaling: L = 8 lengths so the smallest size is not all call overhead.
+    # Scaling: L = 8 lengths so the smallest size is not all call overhead; one thread,
+    # so that scheduling on a shared machine does not bend the curve.
     sizes = [64, 128, 256, 512]
     lengths8 = np.linspace(0.5, 4.0, 8)
     times = []
-    for n in sizes:
-        c, t = make_tf(n)
-        times.append(median_time(lambda: bake_arrays(c, t, lengths=lengths8), max(3, reps // 2)))
-    res["scaling"] = {"sizes": sizes, "lengths": 8, "seconds": times,
+    with one_thread():
+        for n in sizes:
+            c, t = make_tf(n)
+            times.append(median_time(lambda: bake_arrays(c, t, lengths=lengths8), max(3, reps // 2)))
+    res["scaling"] = {"sizes": sizes, "lengths": 8, "threads": 1, "seconds": times,
                       "doubling_ratios": [times[i + 1] / times[i] for i in range(3)],
                       "fitted_exponent": float(np.polyfit(np.log(sizes), np.log(times), 1)[0])}
 
-    # Brute force O(n^3) at a size where it is feasible.
+    # Brute force O(n^3) at a size where it is feasible: "entrywise" integrates every
+    # entry's m segments itself; "composite" shares the segments of each (length, m) and
+    # only composites each entry directly (isolates what the sliding windows save).
     n_bf = 128 if quick else 256
     c, t = make_tf(n_bf)
-    bf = median_time(lambda: _bruteforce(c, t, [1.0]), 3)
-    ex = median_time(lambda: bake_arrays(c, t, lengths=1.0), reps)
-    res["bruteforce"] = {"size": n_bf, "bruteforce_s": bf, "exact_s": ex, "bruteforce_over_exact": bf / ex}
+    with one_thread():
+        ex = median_time(lambda: bake_arrays(c, t, lengths=1.0), reps)
+        ew = median_time(lambda: _entrywise(c, t, [1.0]), 3)
+        bf = median_time(lambda: _bruteforce(c, t, [1.0]), 3)
+    res["bruteforce"] = {"size": n_bf, "threads": 1, "exact_s": ex, "entrywise_s": ew, "entrywise_over_exact": ew / ex,
+                         "composite_s": bf, "composite_over_exact": bf / ex}
 
     # Accuracy against the float64 reference.
     n_acc = 24 if quick else 32
@@ -210,6 +242,7 @@ def run(quick: bool = False) -> dict:
         "size": n_acc, "lengths": acc_lengths.tolist(),
         "exact_max_err": float(np.abs(bake_arrays(c, t, lengths=acc_lengths) - ref).max()),
         "bruteforce_max_err": float(np.abs(_bruteforce(c, t, acc_lengths) - ref).max()),
+        "entrywise_max_err": float(np.abs(_entrywise(c, t, acc_lengths) - ref).max()),
         "approx_max_err_vs_exact_reference": float(np.abs(bake_arrays(c, t, lengths=acc_lengths, method="approx")
                                                           - ref).max()),
         "approx_max_err_vs_own_reference": float(np.abs(bake_arrays(c, t, lengths=acc_lengths, method="approx")
@@ -234,7 +267,10 @@ def _vtk_comparison(quick, reps, reference_table):
                    for _ in range(1 if (quick or mode == "direct") else 3)]
         out[f"{mode}_s"] = float(np.median(seconds))
     ours = median_time(lambda: bake_arrays(c, t, lengths=lengths), reps)
+    with one_thread():
+        out["exact_1thread_s"] = median_time(lambda: bake_arrays(c, t, lengths=lengths), reps)
     out.update(size=n, lengths=count, d_max=d_max, exact_s=ours,
+               incremental_over_exact_1thread=out["incremental_s"] / out["exact_1thread_s"],
                incremental_over_exact=out["incremental_s"] / ours, direct_over_exact=out["direct_s"] / ours)
     # Error against the reference at a small size, every VTK length.
     n_acc, count_acc = 16, 8
@@ -263,23 +299,30 @@ def _print(res):
         ("exact 256^2 x 64 3D (target 250 ms)", ms(res["exact_3d_256x64_s"])
          + f"  (min {ms(res['minimum_s']['exact_3d_256x64_s']).strip()})"),
         ("approx 256^2 2D", ms(res["approx_2d_256_s"]) + f"  ({res['approx_over_exact_2d']:.2f} x exact)"),
-        ("brute force O(n^3) %d^2" % res["bruteforce"]["size"],
-         ms(res["bruteforce"]["bruteforce_s"]) + f"  ({res['bruteforce']['bruteforce_over_exact']:.1f} x exact)"),
+        ("exact 256^2 2D, 1 thread", ms(res["exact_2d_256_1thread_s"])),
+        ("exact 256^2 x 64 3D, 1 thread", ms(res["exact_3d_256x64_1thread_s"])),
+        ("brute force entrywise O(n^3) %d^2, 1 thread" % res["bruteforce"]["size"],
+         ms(res["bruteforce"]["entrywise_s"]) + f"  ({res['bruteforce']['entrywise_over_exact']:.1f} x exact)"),
+        ("brute force composite-only %d^2, 1 thread" % res["bruteforce"]["size"],
+         ms(res["bruteforce"]["composite_s"]) + f"  ({res['bruteforce']['composite_over_exact']:.1f} x exact)"),
     ]
     sc = res["scaling"]
     for n, s in zip(sc["sizes"], sc["seconds"]):
-        rows.append((f"exact {n}^2 x 8", ms(s)))
+        rows.append((f"exact {n}^2 x 8, 1 thread", ms(s)))
     rows.append(("doubling ratios (target <= 4.5)", ", ".join(f"{r:.2f}" for r in sc["doubling_ratios"])))
     rows.append(("fitted exponent (2 = O(n^2))", f"{sc['fitted_exponent']:.2f}"))
     acc = res["accuracy"]
     rows.append((f"max err exact (n={acc['size']})", f"{acc['exact_max_err']:.2e}"))
-    rows.append(("max err brute force", f"{acc['bruteforce_max_err']:.2e}"))
+    rows.append(("max err brute force (composite, entrywise)",
+                 f"{acc['bruteforce_max_err']:.2e}, {acc['entrywise_max_err']:.2e}"))
     rows.append(("max err approx vs exact ref", f"{acc['approx_max_err_vs_exact_reference']:.2e}"))
     rows.append(("max err approx vs its own ref", f"{acc['approx_max_err_vs_own_reference']:.2e}"))
     v = res["vtk"]
     if v:
         rows.append((f"VTK incremental {v['size']}^2 x {v['lengths']}",
                      ms(v["incremental_s"]) + f"  ({v['incremental_over_exact']:.1f} x exact {ms(v['exact_s']).strip()})"))
+        rows.append(("  same, our exact on 1 thread (VTK's is serial)", ms(v["exact_1thread_s"])
+                     + f"  (VTK incremental {v['incremental_over_exact_1thread']:.1f} x)"))
         rows.append((f"VTK direct {v['size']}^2 x {v['lengths']}",
                      ms(v["direct_s"]) + f"  ({v['direct_over_exact']:.1f} x exact)"))
         rows.append((f"max err VTK incremental (n={v['accuracy_size']})", f"{v['incremental_max_err']:.2e}"))

@@ -295,6 +295,46 @@ def bake_bruteforce(colors, tau, lengths, rx, rw, rn, rr, cut, out):
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def _entrywise_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
+    """Like :func:`_exact_km` but every entry pair computes its own m segments: O(n m)."""
+    n = tau.shape[0]
+    if m == 0:
+        _diagonal(colors, tau, d, out_k)
+        return
+    ell = d / m
+    seg_f = np.empty((1, 4))
+    seg_b = np.empty((1, 4))
+    acc_f = np.empty((1, 4))
+    acc_b = np.empty((1, 4))
+    for q in range(n - m):
+        # Entry (q, q+m) walks intervals q..q+m-1 forwards; entry (q+m, q) walks them
+        # backwards, so its later-computed (higher) intervals lie in front.
+        for r in range(m):
+            p = q + r
+            _segment_pair(ell, tau[p], tau[p + 1], colors, p, rx, rw, rn, rr, cut, seg_f, 0, seg_b, 0)
+            if r == 0:
+                acc_f[0, :] = seg_f[0, :]
+                acc_b[0, :] = seg_b[0, :]
+            else:
+                _over(acc_f, 0, seg_f, 0, acc_f, 0)
+                _over(seg_b, 0, acc_b, 0, acc_b, 0)
+        for ch in range(3):
+            out_k[q, q + m, ch] = acc_f[0, ch]
+            out_k[q + m, q, ch] = acc_b[0, ch]
+        out_k[q, q + m, 3] = 1.0 - acc_f[0, 3]
+        out_k[q + m, q, 3] = 1.0 - acc_b[0, 3]
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def bake_entrywise(colors, tau, lengths, rx, rw, rn, rr, cut, out):
+    """Naive O(n^3 L) twin of :func:`bake_exact`: each entry integrates its own segments."""
+    n = tau.shape[0]
+    for idx in prange(lengths.shape[0] * n):
+        k = idx // n
+        _entrywise_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k])
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def integral_functions(colors, tau):
     """Cumulative ``T(x) = int_0^x tau`` (n,) and ``K(x) = int_0^x c tau`` (n, 3), index units.
 

@@ -150,6 +150,8 @@ def test_windows_equal_bruteforce_composite():
     fast = exact64(colors, tau, lengths)
     slow = exact64(colors, tau, lengths, kernel=kernels.bake_bruteforce)
     assert np.abs(fast - slow).max() < 1e-13
+    naive = exact64(colors, tau, lengths, kernel=kernels.bake_entrywise)
+    assert np.abs(fast - naive).max() < 1e-13
 
 
 def test_parallel_driver_equals_serial_path():
