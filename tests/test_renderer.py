@@ -147,6 +147,21 @@ def test_oblique_all_pixels_including_side_faces(ctx, renderer):
         assert np.all(img[~ok] == 0)
 
 
+def test_perspective_ramp_within_length_interpolation_error(ctx, renderer):
+    # Per-pixel slab lengths fall between table nodes: linear in length, measured 3e-4..7e-4.
+    vol = ramp_volume((9, 13, 11), axis="y", spacing=(1.0, 0.5, 0.8))
+    cam = Camera.fit(vol.extent, width=32, height=32, azimuth=-35.0, elevation=25.0,
+                     projection="perspective", fov=50.0)
+    tf = _tf()
+    ref, ok = _ramp_reference(cam, vol, tf, axis=1)
+    inside = _away_from_silhouette(ok)
+    for slicing in ("3d", "2d"):
+        for slices in (None, 3, 40):
+            img = renderer.render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N)
+            err = np.abs(img - ref)[inside].max()
+            assert err < 1.5e-3, (slicing, slices, err)
+
+
 def test_back_to_front_equals_front_to_back(ctx, renderer):
     vol = marschner_lobb(17)
     cam = Camera.fit(vol.extent, width=32, height=32, azimuth=40.0, elevation=-25.0)
