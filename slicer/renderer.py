@@ -131,7 +131,6 @@ class Renderer:
         self._tables = OrderedDict()
         self._tf_textures = OrderedDict()
         self._released = False
-        self._chord_key = self._chord = None
 
     # -- lifetime ----------------------------------------------------------------
     def release(self):
@@ -438,28 +437,26 @@ class Renderer:
                     projection=camera.projection_matrix(float(near), float(far)))
         return geom
 
-    def _longest_chord(self, volume, camera):
-        """The longest piece of any pixel ray inside the box (no segment is longer).
+    @staticmethod
+    def _longest_chord(volume, camera):
+        """An upper bound of any pixel ray's length inside the box (no segment is longer).
 
-        Orthographic: ``min_i e_i / |r_i|`` (the chord through the centre).
-        Perspective: measured over the image's rays (cached per camera and box).
+        Orthographic: ``min_i e_i / |r_i|`` (exact: the chord through the centre).
+        Perspective: a ray ``r`` has chord ``<= e_i / |r_i|`` for each axis, and over
+        rays towards the box ``|r_i| >= δ_i / D`` with ``δ_i`` the eye's distance to
+        the box's slab along axis ``i`` and ``D`` its farthest corner distance.
         """
         extent = volume.extent
         if camera.projection == "orthographic":
             r = np.abs(camera.view_direction)
-            with np.errstate(divide="ignore"):
-                return float(np.min(np.where(r > 0, extent / r, np.inf)))
-        key = (camera, tuple(extent))
-        if self._chord_key != key:
-            o, d = camera.rays()
-            with np.errstate(divide="ignore", invalid="ignore"):
-                a, b = (volume.box_min - o) / d, (volume.box_max - o) / d
-            near = np.maximum(np.nanmax(np.minimum(a, b), axis=-1), 0.0)
-            far = np.nanmin(np.maximum(a, b), axis=-1)
-            chord = float(np.max(far - near, initial=0.0))
-            # Guard the rim: a ray may be longer by rounding than the sampled centres say.
-            self._chord_key, self._chord = key, chord * (1 + 1e-6) if chord > 0 else float(np.linalg.norm(extent))
-        return self._chord
+        else:
+            eye = camera.eye
+            gap = np.maximum(np.maximum(volume.box_min - eye, eye - volume.box_max), 0.0)
+            far = float(np.max(np.linalg.norm(box_corners(volume.box_min, volume.box_max) - eye, axis=1)))
+            r = gap / far
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bounds = np.where(r > 0, extent / np.where(r > 0, r, 1.0), np.inf)
+        return float(min(np.min(bounds), np.linalg.norm(extent)))
 
     # -- GL resources -----------------------------------------------------------
     def _program(self, defines):

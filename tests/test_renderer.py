@@ -162,6 +162,19 @@ def test_perspective_ramp_within_length_interpolation_error(ctx, renderer):
             assert err < 1.5e-3, (slicing, slices, err)
 
 
+def test_longest_chord_bounds_every_pixel_ray():
+    vol = ramp_volume((33, 17, 5), axis="z", spacing=(1.0, 1.5, 0.8))
+    for projection in ("orthographic", "perspective"):
+        for az, el in ((0, 0), (30, 20), (-75, 50), (160, -10)):
+            cam = Camera.fit(vol.extent, width=64, height=64, azimuth=az, elevation=el,
+                             projection=projection)
+            _, _, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
+            bound = Renderer._longest_chord(vol, cam)
+            assert bound >= (s1 - s0).max() * (1 - 1e-12)
+            if projection == "orthographic":        # exact: attained by the central ray
+                assert bound == pytest.approx((s1 - s0).max(), rel=0.05)
+
+
 def test_back_to_front_equals_front_to_back(ctx, renderer):
     vol = marschner_lobb(17)
     cam = Camera.fit(vol.extent, width=32, height=32, azimuth=40.0, elevation=-25.0)
