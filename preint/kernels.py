@@ -23,10 +23,11 @@ Composites are carried as ``(R, G, B, T)`` with ``T`` the transmittance (``T = 1
 "over" is then ``C = C_a + T_a C_b``, ``T = T_a T_b``, and the product keeps ``T`` accurate
 when ``alpha`` is close to 1.
 
-Fastmath: off.  Measured side by side (256^2 x 64 table, this 2-core machine under
-load): ``{'contract', 'arcp', 'reassoc'}`` was 0-12 % faster, not consistently, with the
-same error; not worth giving up IEEE semantics and bitwise-reproducible tables (and
-``nnan``/``ninf`` must stay off in any case).
+Fastmath: ``{'contract', 'arcp', 'reassoc'}`` (FMA contraction, reciprocal multiply,
+reassociation).  Measured side by side (benchmark TF, 256^2 x 64 table): 8-11 % faster
+than IEEE-strict on one and on two threads (0.295 vs 0.321 s, 0.151 vs 0.170 s), with the
+same max error against the reference (8.6e-11 in float64).  ``nnan``/``ninf`` stay off:
+the kernels must not assume away NaN or infinity.
 """
 from __future__ import annotations
 
@@ -35,29 +36,30 @@ import math
 import numpy as np
 from numba import njit, prange
 
-FASTMATH = False
+FASTMATH = {'contract', 'arcp', 'reassoc'}
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _exp_small(x):
-    """``exp(x)`` for ``|x| <= 2`` without a libm call: Taylor on x/8, then three squarings.
+def _expm1_tiny(x):
+    """``exp(x) - 1`` for ``|x| <= 0.125``: degree-8 Taylor, relative error < 2e-13."""
+    return x * (1.0 + x * (0.5 + x * (1.0 / 6.0 + x * (1.0 / 24.0 + x * (1.0 / 120.0 + x * (
+        1.0 / 720.0 + x * (1.0 / 5040.0 + x * (1.0 / 40320.0))))))))
 
-    Relative error below 1e-13 (Taylor remainder 0.25^11/11! = 6e-15, times 8 for the
-    squarings); about three times faster than ``math.exp`` on the segment kernel.
+
+@njit(cache=True, fastmath=FASTMATH)
+def _expm1_small(x):
+    """``exp(x) - 1`` for ``|x| <= 2`` without a libm call, accurate also near 0.
+
+    Taylor on ``x/8`` (relative remainder 0.25^10/11! = 2.4e-14), then three squarings in
+    the form ``(1 + a)^2 - 1 = a (2 + a)``: relative error below 1e-12.  About three
+    times cheaper than ``math.exp`` here, and it keeps ``1 - exp(-Phi)`` exact to rounding.
     """
     y = 0.125 * x
-    p = 1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (
+    a = y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (
         1.0 / 720.0 + y * (1.0 / 5040.0 + y * (1.0 / 40320.0 + y * (1.0 / 362880.0 + y * (1.0 / 3628800.0))))))))))
-    p = p * p
-    p = p * p
-    return p * p
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def _exp_tiny(x):
-    """``exp(x)`` for ``|x| <= 0.125``: degree-8 Taylor (remainder 0.125^9/9! = 1.2e-14)."""
-    return 1.0 + x * (1.0 + x * (0.5 + x * (1.0 / 6.0 + x * (1.0 / 24.0 + x * (1.0 / 120.0 + x * (
-        1.0 / 720.0 + x * (1.0 / 5040.0 + x * (1.0 / 40320.0))))))))
+    a = a * (2.0 + a)
+    a = a * (2.0 + a)
+    return a * (2.0 + a)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -105,51 +107,57 @@ def _segment_pair(ell, t0, t1, colors, p, rx, rw, rn, rr, cut, fwd, pf, bwd, pb)
     phi1 = 0.5 * ell * (t0 + t1)
     last = rn.shape[0] - 1
     if phi1 <= rr[last] and phi1 <= 2.0:
-        e1 = _exp_small(-phi1)
+        # Small depth: work with J = 1 - I (no cancellation), from expm1 at the nodes.
+        # Phi_bwd(u) = Phi(1) - Phi(1 - u) and the nodes are symmetric, so the backward
+        # integrand at node g is exp(-Phi(1)) exp(+Phi(u_g)): both from the same Phi(u_g).
+        if phi1 <= 0.125:
+            am1 = _expm1_tiny(-phi1)
+        else:
+            am1 = _expm1_small(-phi1)
         r = 0
         while phi1 > rr[r]:
             r += 1
-        # Phi_bwd(u) = Phi(1) - Phi(1 - u) and the nodes are symmetric, so the backward
-        # integrand at the nodes is exp(-Phi(1)) exp(+Phi(u)): both from Phi(u_g).
         a = 0.5 * (t1 - t0)
-        i_f = 0.0
-        i_b = 0.0
+        sum_down = 0.0  # sum w (exp(-Phi_g) - 1)
+        sum_up = 0.0  # sum w (exp(+Phi_g) - 1)
+        sum_w = 0.0
         if phi1 <= 0.125:
             for g in range(rn[r]):
                 u = rx[r, g]
                 phi = ell * u * (t0 + a * u)
-                i_f += rw[r, g] * _exp_tiny(-phi)
-                i_b += rw[r, g] * _exp_tiny(phi)
+                sum_down += rw[r, g] * _expm1_tiny(-phi)
+                sum_up += rw[r, g] * _expm1_tiny(phi)
+                sum_w += rw[r, g]
         else:
             for g in range(rn[r]):
                 u = rx[r, g]
                 phi = ell * u * (t0 + a * u)
-                i_f += rw[r, g] * _exp_small(-phi)
-                i_b += rw[r, g] * _exp_small(phi)
-        i_b *= e1
-        for ch in range(3):
-            c0 = colors[p, ch]
-            c1 = colors[p + 1, ch]
-            fwd[pf, ch] = c0 - c1 * e1 + (c1 - c0) * i_f
-            bwd[pb, ch] = c1 - c0 * e1 + (c0 - c1) * i_b
-        fwd[pf, 3] = e1
-        bwd[pb, 3] = e1
-        return
-    e1 = math.exp(-phi1)
-    if phi1 <= rr[last]:
-        i_f = _quad_panels(ell, t0, t1, phi1, 1.0, rx, rw, rn, rr[last])
-        i_b = _quad_panels(ell, t1, t0, phi1, 1.0, rx, rw, rn, rr[last])
-    elif phi1 <= cut:
-        i_f = _quad_panels(ell, t0, t1, phi1, 1.0, rx, rw, rn, rr[last])
-        i_b = _quad_panels(ell, t1, t0, phi1, 1.0, rx, rw, rn, rr[last])
+                sum_down += rw[r, g] * _expm1_small(-phi)
+                sum_up += rw[r, g] * _expm1_small(phi)
+                sum_w += rw[r, g]
+        e1 = 1.0 + am1
+        j_f = -sum_down
+        j_b = -(e1 * sum_up + am1 * sum_w)
     else:
-        i_f = _quad_panels(ell, t0, t1, cut, _depth_root(ell, t0, t1, cut), rx, rw, rn, rr[last])
-        i_b = _quad_panels(ell, t1, t0, cut, _depth_root(ell, t1, t0, cut), rx, rw, rn, rr[last])
+        e1 = math.exp(-phi1)
+        if phi1 <= cut:
+            i_f = _quad_panels(ell, t0, t1, phi1, 1.0, rx, rw, rn, rr[last])
+            i_b = _quad_panels(ell, t1, t0, phi1, 1.0, rx, rw, rn, rr[last])
+        else:
+            i_f = _quad_panels(ell, t0, t1, cut, _depth_root(ell, t0, t1, cut), rx, rw, rn, rr[last])
+            i_b = _quad_panels(ell, t1, t0, cut, _depth_root(ell, t1, t0, cut), rx, rw, rn, rr[last])
+        j_f = 1.0 - i_f
+        j_b = 1.0 - i_b
+    # C = c0 J + c1 (alpha - J) with 0 <= J <= alpha = 1 - exp(-Phi(1)) (as e^-Phi falls
+    # from 1 to exp(-Phi(1))): clamping keeps C between min(c) alpha and max(c) alpha.
+    alpha = 1.0 - e1
+    j_f = min(max(j_f, 0.0), alpha)
+    j_b = min(max(j_b, 0.0), alpha)
     for ch in range(3):
         c0 = colors[p, ch]
         c1 = colors[p + 1, ch]
-        fwd[pf, ch] = c0 - c1 * e1 + (c1 - c0) * i_f
-        bwd[pb, ch] = c1 - c0 * e1 + (c0 - c1) * i_b
+        fwd[pf, ch] = c0 * j_f + c1 * (alpha - j_f)
+        bwd[pb, ch] = c1 * j_b + c0 * (alpha - j_b)
     fwd[pf, 3] = e1
     bwd[pb, 3] = e1
 

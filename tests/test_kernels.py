@@ -139,9 +139,14 @@ def test_single_interval_every_quadrature_regime(depth, share):
 def test_zero_extinction_gives_zero():
     colors, _ = _random_tf(4, 12, 1.0)
     out = exact64(colors, np.zeros(12), [1.0, 5.0])
-    # Not bitwise zero: C = c0 - c1 + (c1 - c0) I with I = sum of weights = 1 +- rounding.
-    assert np.abs(out).max() < 1e-14
-    assert np.abs(out[..., 3]).max() == 0.0
+    assert np.abs(out).max() == 0.0
+
+
+def test_premultiplied_colour_between_alpha_times_colour_bounds():
+    colors, tau = _random_tf(9, 30, 50.0)
+    out = exact64(colors, tau, [0.01, 1.0, 30.0])
+    assert out.min() >= 0.0
+    assert (out[..., :3] - out[..., 3:] * colors.max(axis=0)).max() <= 1e-15
 
 
 def test_windows_equal_bruteforce_composite():
