@@ -273,7 +273,7 @@ def _vtk_comparison(quick, reps, reference_table):
                incremental_over_exact_1thread=out["incremental_s"] / out["exact_1thread_s"],
                incremental_over_exact=out["incremental_s"] / ours, direct_over_exact=out["direct_s"] / ours)
     # Error against the reference at a small size, every VTK length.
-    n_acc, count_acc = 16, 8
+    n_acc, count_acc = (16, 8) if quick else (48, 8)
     c, t = make_tf(n_acc, seed=1)
     for mode in ("incremental", "direct"):
         table, lengths, _ = vtk_table(c, t, count_acc, d_max, incremental=(mode == "incremental"))
