@@ -240,6 +240,59 @@ def test_png_written_by_pillow_with_filters_loads(table2d, tmp_path):
     assert np.array_equal(np.rint(back.rgba[0] * 255), pixels)
 
 
+def _filter_row(kind, row, prev, bpp):
+    """PNG forward filter of one row (the spec's definitions, written independently)."""
+    row = row.astype(np.int64)
+    prev = prev.astype(np.int64)
+    left = np.concatenate([np.zeros(bpp, np.int64), row[:-bpp]])
+    upleft = np.concatenate([np.zeros(bpp, np.int64), prev[:-bpp]])
+    if kind == 0:
+        pred = np.zeros_like(row)
+    elif kind == 1:
+        pred = left
+    elif kind == 2:
+        pred = prev
+    elif kind == 3:
+        pred = (left + prev) // 2
+    else:
+        p = left + prev - upleft
+        pa, pb, pc = np.abs(p - left), np.abs(p - prev), np.abs(p - upleft)
+        pred = np.where((pa <= pb) & (pa <= pc), left, np.where(pb <= pc, prev, upleft))
+    return ((row - pred) & 0xFF).astype(np.uint8)
+
+
+@pytest.mark.parametrize("bits", [8, 16])
+def test_png_decoder_undoes_every_filter(table2d, tmp_path, bits):
+    import struct
+    import zlib
+
+    rng = np.random.default_rng(bits)
+    dtype = ">u2" if bits == 16 else np.uint8
+    pixels = rng.integers(0, 1 << bits, (10, 10, 4)).astype(dtype)
+    rows = pixels.reshape(10, -1).view(np.uint8)
+    bpp = 4 * bits // 8
+    raw, prev = b"", np.zeros(rows.shape[1], np.uint8)
+    for y in range(10):
+        kind = y % 5
+        raw += bytes([kind]) + _filter_row(kind, rows[y], prev, bpp).tobytes()
+        prev = rows[y]
+
+    def chunk(kind, body):
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+    meta = json.dumps(table2d.metadata).encode()
+    data = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 10, 10, bits, 6, 0, 0, 0))
+            + chunk(b"tEXt", b"preint\0" + meta) + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+    path = tmp_path / "filters.png"
+    path.write_bytes(data)
+    back = PreintTable.load(path)
+    with Image.open(path) as im:
+        im.load()  # Pillow agrees the file is valid
+        assert im.size == (10, 10)
+    scale = (1 << bits) - 1
+    assert np.array_equal(np.rint(back.rgba[0].astype(np.float64) * scale), pixels.astype(np.float64))
+
+
 def test_png_refuses_3d_and_bad_bit_depth(table3d, table2d, tmp_path):
     with pytest.raises(InputError, match="2D"):
         table3d.save(tmp_path / "t.png")
