@@ -112,7 +112,7 @@ def _check_options(camera, table_size, step, tol, max_halvings):
 
 
 def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, step=None,
-                     tol=1e-4, max_halvings=6, parallel=True):
+                     tol=1e-4, max_halvings=6, parallel=True, lighting=None, density=False):
     """Render the converged emission–absorption image on the CPU.
 
     Parameters
@@ -143,6 +143,15 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
         pass at ``step`` without a check (``converged`` False, no warning).
     parallel : bool
         Rows in parallel (Numba ``prange``); False runs the same kernel serially.
+        Shaded renders are always parallel.
+    lighting : slicer.lighting.Lighting, optional
+        Blinn-Phong shading from the node gradients of :func:`slicer.gradients.node_gradients`
+        (trilinear, float32 values as the GL texture holds them); the factors
+        ``f`` and ``s`` are exact at sub-step ends and linear in between, so they
+        converge with the scalar (docs/lighting.md).
+    density : bool
+        The density model: extinction times the normalised scalar at the TF
+        samples (:func:`slicer.lighting.density_tf`).
 
     Returns
     -------
@@ -159,6 +168,9 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
     table_size = int(table_size)
     data, spacing, bmin, bmax = _volume_arrays(volume)
     (lo, hi), source = _resolve_range(volume, scalar_range, tf.domain)
+    if density:
+        from .lighting import density_tf
+        tf = density_tf(tf, table_size)
     colors, extinction = _sampled_tf(tf, table_size)
     origins, directions = camera.rays()
     origins = np.ascontiguousarray(origins)
@@ -175,8 +187,20 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
                          "pass a smaller step or None")
     h = float(step) if step is not None else h_max
 
+    if lighting is not None:
+        from .gradients import node_gradients
+        grad = node_gradients(data, spacing)
+        light = lighting.direction(camera)
+        shade = np.array([lighting.ambient, lighting.diffuse, lighting.specular, lighting.shininess,
+                          lighting.gradient_floor(spacing, lo, hi)])
+
     def one_pass(h):
         image = np.zeros((camera.height, camera.width, 4))
+        if lighting is not None:
+            _k.render_lit_parallel(origins, directions, data, grad, spacing, bmin, bmax, scale, offset,
+                                   h, colors, extinction, light, shade, nodes, weights, PHI_MAX,
+                                   T_MIN, image)
+            return image
         driver(origins, directions, data, spacing, bmin, bmax, scale, offset, h,
                colors, extinction, nodes, weights, PHI_MAX, T_MIN, image)
         return image

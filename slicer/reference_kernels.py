@@ -299,3 +299,167 @@ def max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, scale, o
                                           (o[2] + t * d[2] - bmin[2]) / spacing[2]) + offset
                     best = max(best, min(max(v, 0.0), 1.0))
             image[r, c] = best
+
+
+# -- local illumination (slicer.lighting; docs/lighting.md) -------------------------------
+# The emission-absorption source becomes tau (c f + s): f = k_a + k_d |N.L| scales the TF
+# colour, s = k_s |N.H|^shininess is white.  f and s are evaluated exactly at sub-step ends
+# and taken linear in between, so they converge with the scalar as the step is halved.
+
+
+@njit(cache=True)
+def shade_at(o, d, t, grad, spacing, bmin, light, ka, kd, ks, shininess, g_floor):
+    """Lighting factors ``(f, s)`` at ``o + t d`` from the trilinear node gradient ``grad``."""
+    fx = (o[0] + t * d[0] - bmin[0]) / spacing[0]
+    fy = (o[1] + t * d[1] - bmin[1]) / spacing[1]
+    fz = (o[2] + t * d[2] - bmin[2]) / spacing[2]
+    gx = trilinear(grad[:, :, :, 0], fx, fy, fz)
+    gy = trilinear(grad[:, :, :, 1], fx, fy, fz)
+    gz = trilinear(grad[:, :, :, 2], fx, fy, fz)
+    inv = 1.0 / max(math.sqrt(gx * gx + gy * gy + gz * gz), g_floor)
+    nx, ny, nz = gx * inv, gy * inv, gz * inv
+    # Half vector of the light and the direction towards the eye (-d).
+    hx, hy, hz = light[0] - d[0], light[1] - d[1], light[2] - d[2]
+    hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+    if hn == 0.0:
+        hx, hy, hz, hn = light[0], light[1], light[2], 1.0
+    n_dot_l = abs(nx * light[0] + ny * light[1] + nz * light[2])
+    n_dot_h = abs(nx * hx + ny * hy + nz * hz) / hn
+    return ka + kd * n_dot_l, ks * n_dot_h ** shininess
+
+
+@njit(cache=True)
+def lit_piece(acc, ell, tau0, tau1, c0, c1, f0, f1, s0, s1, nodes, weights, phi_max):
+    """Composite a piece with τ, colour ``c`` (3,), ``f`` and ``s`` all linear into ``acc``.
+
+    Direct Gauss-Legendre quadrature of ``ell ∫ τ (c f + s) e^{-Φ} du`` on parts of
+    optical depth at most ``phi_max`` (the integrand is a cubic times a smooth
+    exponential there, so the rule is exact to round-off); alpha is closed form.
+    """
+    phi = 0.5 * ell * (tau0 + tau1)
+    m = 1
+    if phi > phi_max:
+        m = int(math.ceil(phi / phi_max))
+    inv = 1.0 / m
+    part = ell * inv
+    for j in range(m):
+        ua = j * inv
+        ta = tau0 + (tau1 - tau0) * ua
+        tb = tau0 + (tau1 - tau0) * (ua + inv)
+        cr = 0.0
+        cg = 0.0
+        cb = 0.0
+        for k in range(nodes.shape[0]):
+            v = nodes[k]
+            u = ua + inv * v                      # position in the whole piece
+            tau = ta + (tb - ta) * v
+            w = weights[k] * part * tau * math.exp(-part * (ta * v + 0.5 * (tb - ta) * v * v))
+            f = f0 + (f1 - f0) * u
+            s = s0 + (s1 - s0) * u
+            cr += w * ((c0[0] + (c1[0] - c0[0]) * u) * f + s)
+            cg += w * ((c0[1] + (c1[1] - c0[1]) * u) * f + s)
+            cb += w * ((c0[2] + (c1[2] - c0[2]) * u) * f + s)
+        alpha = -math.expm1(-0.5 * part * (ta + tb))
+        t = acc[3]
+        acc[0] += t * cr
+        acc[1] += t * cg
+        acc[2] += t * cb
+        acc[3] = t * (1.0 - alpha)
+
+
+@njit(cache=True)
+def lit_substep(acc, ell, xa, xb, fa, fb, sa, sb, colors, extinction, nodes, weights, phi_max):
+    """:func:`composite_substep` with lighting factors running linearly ``fa -> fb``, ``sa -> sb``."""
+    n = extinction.shape[0]
+    c0 = np.empty(3)
+    c1 = np.empty(3)
+    if xa == xb:
+        tau, r, g, b = tf_at(xa, colors, extinction)
+        c0[0], c0[1], c0[2] = r, g, b
+        lit_piece(acc, ell, tau, tau, c0, c0, fa, fb, sa, sb, nodes, weights, phi_max)
+        return
+    span = xb - xa
+    direction = 1.0 if span > 0 else -1.0
+    x = xa
+    while True:
+        if direction > 0:
+            nxt = math.floor(x) + 1.0
+            if nxt < 0.0:
+                nxt = 0.0
+            if nxt > n - 1.0 or nxt >= xb:
+                nxt = xb
+        else:
+            nxt = math.ceil(x) - 1.0
+            if nxt > n - 1.0:
+                nxt = n - 1.0
+            if nxt < 0.0 or nxt <= xb:
+                nxt = xb
+        tau0, r0, g0, b0 = tf_at(x, colors, extinction)
+        tau1, r1, g1, b1 = tf_at(nxt, colors, extinction)
+        c0[0], c0[1], c0[2] = r0, g0, b0
+        c1[0], c1[1], c1[2] = r1, g1, b1
+        ua = (x - xa) / span
+        ub = (nxt - xa) / span
+        lit_piece(acc, ell * (ub - ua), tau0, tau1, c0, c1, fa + (fb - fa) * ua, fa + (fb - fa) * ub,
+                  sa + (sb - sa) * ua, sa + (sb - sa) * ub, nodes, weights, phi_max)
+        if nxt == xb:
+            return
+        x = nxt
+
+
+@njit(cache=True)
+def render_pixel_lit(o, d, data, grad, spacing, bmin, bmax, scale, offset, step, colors, extinction,
+                     light, shade, nodes, weights, phi_max, t_min, out):
+    """:func:`render_pixel` with Blinn-Phong; ``shade = [k_a, k_d, k_s, shininess, g_floor]``."""
+    t0, t1 = ray_box(o, d, bmin, bmax)
+    acc = np.zeros(4)
+    acc[3] = 1.0
+    ka, kd, ks, shin, g_floor = shade[0], shade[1], shade[2], shade[3], shade[4]
+    if t1 > t0:
+        plane = np.zeros(3, dtype=np.int64)
+        for a in range(3):
+            if d[a] != 0.0:
+                plane[a] = next_plane(o, d, t0, spacing, bmin, a)
+        t = t0
+        xa = scalar_at(o, d, t, data, spacing, bmin, scale, offset)
+        fa, sa = shade_at(o, d, t, grad, spacing, bmin, light, ka, kd, ks, shin, g_floor)
+        while t < t1 and acc[3] >= t_min:
+            t_next = t1
+            axis = -1
+            for a in range(3):
+                if d[a] != 0.0:
+                    ta = (bmin[a] + plane[a] * spacing[a] - o[a]) / d[a]
+                    if ta < t_next:
+                        t_next = ta
+                        axis = a
+            if axis >= 0:
+                plane[axis] += 1 if d[axis] > 0 else -1
+            if t_next <= t:
+                continue
+            n_sub = max(1, int(math.ceil((t_next - t) / step)))
+            ell = (t_next - t) / n_sub
+            for j in range(1, n_sub + 1):
+                tb = t + j * ell if j < n_sub else t_next
+                xb = scalar_at(o, d, tb, data, spacing, bmin, scale, offset)
+                fb, sb = shade_at(o, d, tb, grad, spacing, bmin, light, ka, kd, ks, shin, g_floor)
+                lit_substep(acc, ell, xa, xb, fa, fb, sa, sb, colors, extinction, nodes, weights,
+                            phi_max)
+                xa, fa, sa = xb, fb, sb
+                if acc[3] < t_min:
+                    break
+            t = t_next
+    out[0] = acc[0]
+    out[1] = acc[1]
+    out[2] = acc[2]
+    out[3] = 1.0 - acc[3]
+
+
+@njit(cache=True, parallel=True)
+def render_lit_parallel(origins, directions, data, grad, spacing, bmin, bmax, scale, offset, step,
+                        colors, extinction, light, shade, nodes, weights, phi_max, t_min, image):
+    """Shaded twin of :func:`render_parallel`; rows in parallel, each written by one thread."""
+    for r in prange(origins.shape[0]):
+        for c in range(origins.shape[1]):
+            render_pixel_lit(origins[r, c], directions[r, c], data, grad, spacing, bmin, bmax, scale,
+                             offset, step, colors, extinction, light, shade, nodes, weights, phi_max,
+                             t_min, image[r, c])
