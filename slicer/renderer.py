@@ -75,7 +75,7 @@ _TEXTURE_DTYPES = {"uint8": "nu2", "uint16": "nu2", "int16": "ni2", "float32": "
 _STACK_AXES = {0: (1, 2), 1: (0, 2), 2: (0, 1)}
 _MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY"}
 _TABLE_CACHE_SIZE = 4
-_SAMPLERS = ("u_volume", "u_table", "u_tf", "u_first")
+_SAMPLERS = ("u_volume", "u_table", "u_tf", "u_first", "u_gradient", "u_table_back", "u_noise")
 # Length axis description reported in last_info and documented above.
 _LENGTH_NOTE = ("3D table, length axis L = {L} nodes linspace(lmax/L, lmax); linear in length, "
                 "first-order scaled below lengths[0]; {exact}")
@@ -127,6 +127,7 @@ class Renderer:
         self._vaos = {}
         self._volume_data = None        # strong ref: its id cannot be reused while cached
         self._volume_tex = None
+        self._grad_tex = None
         self._stacks = {}
         self._tables = OrderedDict()
         self._tf_textures = OrderedDict()
@@ -139,7 +140,7 @@ class Renderer:
             return
         objs = list(self._programs.values()) + list(self._vaos.values()) + \
             [t for t, _ in self._tables.values()] + list(self._tf_textures.values()) + \
-            list(self._stacks.values()) + [self._vbo, self._volume_tex]
+            list(self._stacks.values()) + [self._vbo, self._volume_tex, self._grad_tex]
         if self._fbo is not None and not self._owns_ctx:
             # moderngl re-binds the last used framebuffer after creating one, which fails
             # if that one was deleted: leave the shared context on the default framebuffer.
@@ -150,7 +151,7 @@ class Renderer:
                 obj.release()
         self._programs.clear(), self._vaos.clear(), self._tables.clear()
         self._tf_textures.clear(), self._stacks.clear()
-        self._fbo = self._vbo = self._volume_tex = self._volume_data = None
+        self._fbo = self._vbo = self._volume_tex = self._volume_data = self._grad_tex = None
         if self._owns_ctx:
             self.ctx.release()
         self._released = True
@@ -164,7 +165,8 @@ class Renderer:
     # -- frame -------------------------------------------------------------------
     def render(self, volume, camera, tf, *, method="preint", slicing="3d", compositing="over",
                slices=None, rate=1.0, table=None, table_size=256, table_method="exact",
-               scalar_range=None, length_samples=32, _fetch_only=False):
+               scalar_range=None, length_samples=32, lighting=None, density=False,
+               _fetch_only=False):
         """Render one frame.
 
         Parameters
@@ -197,6 +199,14 @@ class Renderer:
             the table the renderer bakes (cached by TF digest, n, lengths, method).
         scalar_range : None, "data" or (lo, hi)
             The scalars the TF spans (see :meth:`slicer.volume.Volume.resolve_range`).
+        lighting : slicer.lighting.Lighting, optional
+            Blinn-Phong shading from node gradients ("over"/"under", 3D slicing;
+            docs/lighting.md).  Riemann shades each slab's front sample;
+            pre-integration interpolates the lighting linearly between front and
+            back sample with a second, back-weighted table.  None: unshaded.
+        density : bool
+            The density model: extinction times the normalised scalar, applied at
+            the TF samples (:func:`slicer.lighting.density_tf`); not with ``table=``.
         _fetch_only : bool
             Benchmarks only: same geometry and volume fetches, no classification
             (the fill-rate ceiling of ``benchmarks/bench_render.py``); image meaningless.
@@ -224,6 +234,24 @@ class Renderer:
         if tf is None and classify:
             raise InputError(f"compositing={compositing!r} needs a transfer function (tf); "
                              "pass one, or use compositing 'mip', 'minip' or 'xray'")
+        if lighting is not None:
+            from .lighting import Lighting
+            if not isinstance(lighting, Lighting):
+                raise InputError(f"lighting must be a slicer.lighting.Lighting or None, got "
+                                 f"{type(lighting).__name__}; build one with Lighting(...)")
+            if not classify or slicing != "3d":
+                raise InputError(f"lighting works with compositing 'over'/'under' and slicing '3d', "
+                                 f"not {compositing!r}/{slicing!r}; drop lighting or change them")
+            if table is not None and method == "preint":
+                raise InputError("lighting cannot be combined with table= (the back-weighted table "
+                                 "is baked from the TF); omit table=")
+        if density and classify:
+            if table is not None and method == "preint":
+                raise InputError("density=True cannot be combined with table= (it changes the TF "
+                                 "before baking); omit table= or density")
+            from .lighting import density_tf
+            tf = density_tf(tf, table_size)
+        lit = lighting is not None and not _fetch_only
 
         # Scalar range.
         if table is not None and classify and method == "preint":
@@ -253,6 +281,8 @@ class Renderer:
         defines = ["SLICING_3D" if slicing == "3d" else "SLICING_2D"]
         if camera.projection == "perspective":
             defines.append("PERSPECTIVE")
+        if lit:
+            defines.append("LIGHTING")
         if _fetch_only:
             defines.append("MODE_FETCH")
         else:
@@ -273,6 +303,8 @@ class Renderer:
             table_tex, lengths, info_table = self._table_texture(tf, table, table_size, table_method,
                                                                  length_samples, geom)
             table_tex.use(1)
+            if lit:
+                self._back_table_texture(tf, table_size, lengths, info_table).use(4)
         elif classify:
             self._tf_texture(tf, table_size).use(1)
 
@@ -288,6 +320,12 @@ class Renderer:
         }
         if slicing == "2d":
             uniforms.update(u_perm=geom["perm"], u_stack_shape=geom["stack_shape"])
+        if lit:
+            self._gradient_texture(volume).use(3)
+            uniforms.update(u_gradient=3, u_table_back=4, u_light=lighting.direction(camera),
+                            u_shade=(lighting.ambient, lighting.diffuse, lighting.specular,
+                                     lighting.shininess),
+                            u_g_floor=lighting.gradient_floor(volume.spacing, lo, hi))
         if info_table is not None:
             uniforms.update(u_table_n=float(info_table["size"]), u_len0=float(lengths[0]),
                             u_len1=float(lengths[-1]), u_nlen=float(len(lengths)))
@@ -359,6 +397,11 @@ class Renderer:
             "stack_axis": "xyz"[geom["axis"]] if slicing == "2d" else None,
             "scalar_range": (lo, hi), "scalar_range_source": range_source,
             "table": info_table, "triangles": (n_cap + n_planes) // 3,
+            "lighting": None if lighting is None else {
+                "ambient": lighting.ambient, "diffuse": lighting.diffuse,
+                "specular": lighting.specular, "shininess": lighting.shininess,
+                "light": lighting.light, "light_world": tuple(lighting.direction(camera).tolist())},
+            "density": bool(density),
             "image_size": (camera.height, camera.width), "target_format": self.target_format,
             "gpu_time_ms": None if query is None else query.elapsed / 1e6,
             "wall_time_ms": 1e3 * (time.perf_counter() - t_start),
@@ -517,10 +560,10 @@ class Renderer:
 
     def _same_volume(self, volume):
         if self._volume_data is not volume.data:
-            for tex in [self._volume_tex, *self._stacks.values()]:
+            for tex in [self._volume_tex, self._grad_tex, *self._stacks.values()]:
                 if tex is not None:
                     tex.release()
-            self._volume_tex, self._stacks = None, {}
+            self._volume_tex, self._grad_tex, self._stacks = None, None, {}
             self._volume_data = volume.data
 
     def _volume_texture(self, volume):
@@ -532,6 +575,39 @@ class Renderer:
             _linear_clamped(tex)
             self._volume_tex = tex
         return self._volume_tex
+
+    def _gradient_texture(self, volume):
+        """RGB32F node gradients (slicer.gradients), cached with the volume texture."""
+        self._same_volume(volume)
+        if self._grad_tex is None:
+            from .gradients import node_gradients
+            grad = node_gradients(volume.data, volume.spacing)
+            tex = self.ctx.texture3d(volume.shape_xyz, 3, np.ascontiguousarray(grad), dtype="f4")
+            _linear_clamped(tex)
+            self._grad_tex = tex
+        return self._grad_tex
+
+    def _back_table_texture(self, tf, size, lengths, info):
+        """The back-weighted table (preint.lighting) for the main table's TF and lengths."""
+        key = ("back", tf.digest(), size, len(lengths), float(lengths[0]), float(lengths[-1]))
+        cached = self._tables.get(key)
+        if cached is None:
+            from preint.lighting import bake_back_weighted
+            t0 = time.perf_counter()
+            colors, extinction = tf.sample(size)
+            back = bake_back_weighted(colors, extinction, lengths=lengths)
+            info["back_bake_ms"] = 1e3 * (time.perf_counter() - t0)
+            n_l, n, _, _ = back.shape
+            tex = self.ctx.texture3d((n, n, n_l), 4, np.ascontiguousarray(back), dtype="f4")
+            _linear_clamped(tex)
+            cached = (tex, lengths)
+            self._tables[key] = cached
+            # Main and back tables go together: keep room for both.
+            while len(self._tables) > 2 * _TABLE_CACHE_SIZE:
+                self._tables.popitem(last=False)[1][0].release()
+        else:
+            self._tables.move_to_end(key)
+        return cached[0]
 
     def _stack_texture(self, volume, axis):
         self._same_volume(volume)

@@ -6,6 +6,8 @@
 //   CAP                            fragment = ray entry; segment ends at the nearest plane drawn
 //                                  at this pixel (read from the plane pass's index target)
 //   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY | MODE_FETCH (benchmarks)
+//   LIGHTING                       Blinn-Phong from the node-gradient texture (3D slicing,
+//                                  PREINT or RIEMANN; docs/lighting.md)
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0 .. u_nplanes - 1 (u_normal points away
 // from the eye).  A plane fragment's segment runs to plane k + 1, clipped to the box exit.
 #version 330 core
@@ -55,6 +57,16 @@ uniform sampler2D u_tf;        // (n, 1) texels of (r, g, b, tau)
 uniform float u_table_n;
 #endif
 
+#if defined LIGHTING
+uniform sampler3D u_gradient;  // node gradients (raw units per world unit), same texel grid
+uniform vec3 u_light;          // unit vector towards the light (world)
+uniform vec4 u_shade;          // (k_a, k_d, k_s, shininess)
+uniform float u_g_floor;       // |g| below this counts as flat (N shrinks to 0)
+#if defined MODE_PREINT
+uniform sampler3D u_table_back; // (C_back, W_back), the layout of u_table
+#endif
+#endif
+
 #if defined CAP
 uniform sampler2D u_first;     // per pixel: (sign * nearest plane index drawn there, covered)
 #endif
@@ -89,8 +101,21 @@ float exit_distance(vec3 p, vec3 r) {
     return max(min(min(t_far.x, t_far.y), t_far.z), 0.0);
 }
 
+#if defined LIGHTING
+// (f, s): emission factor k_a + k_d |N.L| and white specular k_s |N.H|^shininess at p.
+vec2 shade_at(vec3 p, vec3 r) {
+    vec3 g = texture(u_gradient, ((p - u_box_min) / u_spacing + 0.5) / u_shape).xyz;
+    vec3 n = g / max(length(g), u_g_floor);
+    vec3 h = u_light - r;
+    float hn = length(h);
+    h = hn > 0.0 ? h / hn : u_light;
+    return vec2(u_shade.x + u_shade.y * abs(dot(n, u_light)),
+                u_shade.z * pow(abs(dot(n, h)), u_shade.w));
+}
+#endif
+
 #if defined MODE_PREINT
-vec4 preint(float t_front, float t_back, float len) {
+vec4 preint(sampler3D table, float t_front, float t_back, float len) {
     float n = u_table_n;
     float x = (t_back * (n - 1.0) + 0.5) / n;
     float y = (t_front * (n - 1.0) + 0.5) / n;
@@ -98,7 +123,7 @@ vec4 preint(float t_front, float t_back, float len) {
     float scale = len < u_len0 ? len / u_len0 : 1.0;
     float lc = clamp(len, u_len0, u_len1);
     float z = u_nlen > 1.0 ? ((lc - u_len0) / (u_len1 - u_len0) * (u_nlen - 1.0) + 0.5) / u_nlen : 0.5;
-    return texture(u_table, vec3(x, y, z)) * scale;
+    return texture(table, vec3(x, y, z)) * scale;
 }
 #endif
 
@@ -128,11 +153,24 @@ void main() {
     float t_back = value_at(p + len * r);
 
 #if defined MODE_PREINT
-    f_color = preint(t_front, t_back, len);
+    f_color = preint(u_table, t_front, t_back, len);
+#if defined LIGHTING
+    // Lighting linear along the segment: front and back weights split the table exactly.
+    vec4 back = preint(u_table_back, t_front, t_back, len);
+    vec2 lf = shade_at(p, r);
+    vec2 lb = shade_at(p + len * r, r);
+    f_color.rgb = lf.x * (f_color.rgb - back.rgb) + lb.x * back.rgb
+                + vec3(lf.y * (f_color.a - back.a) + lb.y * back.a);
+#endif
 #elif defined MODE_RIEMANN
     vec4 s = texture(u_tf, vec2((t_front * (u_table_n - 1.0) + 0.5) / u_table_n, 0.5));
     float alpha = 1.0 - exp(-s.a * len);
+#if defined LIGHTING
+    vec2 lf = shade_at(p, r);
+    f_color = vec4((s.rgb * lf.x + lf.y) * alpha, alpha);
+#else
     f_color = vec4(s.rgb * alpha, alpha);
+#endif
 #elif defined MODE_MIP
     f_color = vec4(vec3(max(t_front, t_back)), 1.0);
 #elif defined MODE_MINIP
