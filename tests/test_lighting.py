@@ -1,0 +1,282 @@
+"""Local illumination, the back-weighted table and the density model, against float64 references.
+
+References: a plain-loop central-difference gradient, a per-entry Gauss-Legendre
+quadrature of the back-weighted integral (``_back_entry``), closed forms for
+constant TFs and volumes, the shading identity of a planar ramp (constant
+normal: shaded = f * unshaded + s * alpha) and the CPU reference renderer.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from preint.errors import InputError
+from preint.lighting import bake_back_weighted
+from preint.table import bake_arrays
+from preint.transfer import TransferFunction
+from slicer.camera import Camera
+from slicer.gradients import node_gradients
+from slicer.lighting import Lighting, density_tf, parse_light
+from slicer.reference import render_reference
+from slicer.renderer import Renderer
+from slicer.synthetic import constant_volume, ramp_volume
+from slicer.volume import Volume
+
+N = 64
+
+
+@pytest.fixture(scope="module")
+def renderer(gl_session):
+    with Renderer(ctx=gl_session) as r:
+        yield r
+
+
+def _tf(scale=1.0):
+    return TransferFunction([0.0, 0.3, 0.65, 1.0],
+                            [[0.9, 0.2, 0.1], [0.1, 0.8, 0.3], [0.2, 0.3, 1.0], [1.0, 1.0, 0.2]],
+                            np.array([0.05, 0.35, 0.1, 0.25]) * scale)
+
+
+# -- gradients --------------------------------------------------------------------------
+def _gradient_loops(data, spacing):
+    """Central differences written out node by node (one-sided at the borders)."""
+    nz, ny, nx = data.shape
+    out = np.zeros(data.shape + (3,))
+    d = data.astype(np.float64)
+    for z in range(nz):
+        for y in range(ny):
+            for x in range(nx):
+                for a, (idx, n) in enumerate(((x, nx), (y, ny), (z, nz))):
+                    lo, hi = max(idx - 1, 0), min(idx + 1, n - 1)
+                    if a == 0:
+                        v_lo, v_hi = d[z, y, lo], d[z, y, hi]
+                    elif a == 1:
+                        v_lo, v_hi = d[z, lo, x], d[z, hi, x]
+                    else:
+                        v_lo, v_hi = d[lo, y, x], d[hi, y, x]
+                    out[z, y, x, a] = (v_hi - v_lo) / ((hi - lo) * spacing[a])
+    return out
+
+
+def test_node_gradients_match_loops_and_linear_fields():
+    rng = np.random.default_rng(3)
+    data = rng.random((4, 5, 6)).astype(np.float32)
+    spacing = (0.5, 1.25, 2.0)
+    np.testing.assert_allclose(node_gradients(data, spacing), _gradient_loops(data, spacing),
+                               rtol=1e-5, atol=1e-5)
+    # A linear field has the exact constant gradient everywhere, borders included.
+    z, y, x = np.meshgrid(*(np.arange(n) * s for n, s in zip((4, 5, 6), spacing[::-1])),
+                          indexing="ij")
+    lin = (2.0 * x - 3.0 * y + 0.5 * z).astype(np.float32)
+    g = node_gradients(lin, spacing)
+    np.testing.assert_allclose(g.reshape(-1, 3), np.tile([2.0, -3.0, 0.5], (lin.size, 1)),
+                               rtol=0, atol=2e-5)
+
+
+def _sphere(n=24):
+    """``s = 1 - |p| / R`` on the nodes of a cube (analytic normals: radial)."""
+    c = np.linspace(-1.0, 1.0, n)
+    z, y, x = np.meshgrid(c, c, c, indexing="ij")
+    r = np.sqrt(x * x + y * y + z * z)
+    data = np.clip(1.0 - r / 0.9, 0.0, 1.0).astype(np.float32)
+    return Volume(data, spacing=(2.0 / (n - 1),) * 3, name="sphere"), (x, y, z, r)
+
+
+def test_sphere_gradients_are_radial_on_cpu_and_in_the_gl_texture(renderer):
+    vol, (x, y, z, r) = _sphere()
+    g = node_gradients(vol.data, vol.spacing)
+    inside = (r > 0.25) & (r < 0.75)
+    radial = -np.stack([x, y, z], axis=-1)[inside] / r[inside][:, None]
+    unit = g[inside] / np.linalg.norm(g[inside], axis=1)[:, None]
+    # Central differences of a cone are radial up to O(h^2 / r^2): within 3 degrees here.
+    assert np.degrees(np.arccos(np.clip(np.sum(unit * radial, axis=1), -1, 1))).max() < 3.0
+    # The GL texture holds exactly these float32 values (x fastest, as data[z, y, x]).
+    tex = renderer._gradient_texture(vol)
+    texels = np.frombuffer(tex.read(), dtype=np.float32).reshape(g.shape)
+    np.testing.assert_array_equal(texels, g)
+
+
+# -- back-weighted table ------------------------------------------------------------------
+def _back_entry(colors, tau, i, j, d, nodes=48, panels=8):
+    """(C, alpha, C_back, W_back) of entry (i, j, d) by Gauss-Legendre on each TF interval."""
+    x_gl, w_gl = np.polynomial.legendre.leggauss(nodes)
+    x_gl, w_gl = 0.5 * (x_gl + 1), 0.5 * w_gl
+    m = max(abs(j - i), 1)
+    step = 0.0 if i == j else (j - i) / m
+    acc_c, acc_cb, acc_w = np.zeros(3), np.zeros(3), 0.0
+    phi0 = 0.0                    # optical depth in front of the piece
+    for q in range(m):
+        xa, xb = i + q * step, i + (q + 1) * step
+        ta, tb = np.interp([xa, xb], np.arange(len(tau)), tau)
+        ca = np.array([np.interp(xa, np.arange(len(tau)), colors[:, k]) for k in range(3)])
+        cb = np.array([np.interp(xb, np.arange(len(tau)), colors[:, k]) for k in range(3)])
+        ell = d / m
+        for p in range(panels):
+            v = (p + x_gl) / panels                  # position within the piece
+            w = w_gl / panels
+            tau_v = ta + (tb - ta) * v
+            phi = phi0 + ell * (ta * v + 0.5 * (tb - ta) * v * v)
+            omega = (q + v) / m
+            dens = ell * tau_v * np.exp(-phi) * w
+            col = ca[None, :] + (cb - ca)[None, :] * v[:, None]
+            acc_c += (dens[:, None] * col).sum(0)
+            acc_cb += (dens[:, None] * col * omega[:, None]).sum(0)
+            acc_w += (dens * omega).sum()
+        phi0 += 0.5 * ell * (ta + tb)
+    return acc_c, -math.expm1(-phi0), acc_cb, acc_w
+
+
+def test_back_weighted_table_matches_quadrature_reference():
+    colors, tau = _tf(scale=8.0).sample(9)
+    lengths = np.array([0.2, 1.0, 3.0])
+    back, main = bake_back_weighted(colors, tau, lengths=lengths, with_main=True)
+    worst = 0.0
+    for k, d in enumerate(lengths):
+        for i in range(9):
+            for j in range(9):
+                c, a, cb, wb = _back_entry(colors, tau, i, j, d)
+                worst = max(worst, np.abs(main[k, i, j] - np.r_[c, a]).max(),
+                            np.abs(back[k, i, j] - np.r_[cb, wb]).max())
+    assert worst < 1e-5
+    # The plain table computed alongside is the one preint bakes; front + back = whole.
+    np.testing.assert_allclose(main, bake_arrays(colors, tau, lengths=lengths, method="exact"),
+                               rtol=0, atol=1e-6)
+    assert np.all(back <= main + 1e-7) and np.all(back >= 0)
+
+
+def test_back_weighted_constant_tf_closed_form():
+    colors = np.tile([0.3, 0.6, 0.9], (4, 1))
+    for tau in (1e-6, 0.7, 40.0):
+        back = bake_back_weighted(colors, np.full(4, tau), lengths=[0.5, 2.0])
+        for k, d in enumerate((0.5, 2.0)):
+            x = tau * d
+            wb = (-math.expm1(-x) - x * math.exp(-x)) / x     # ∫ x ω e^{-x ω} dω
+            np.testing.assert_allclose(back[k, ..., 3], wb, rtol=1e-5, atol=1e-9)
+            np.testing.assert_allclose(back[k, ..., :3], np.broadcast_to(wb * colors[0], (4, 4, 3)),
+                                       rtol=1e-5, atol=1e-9)
+
+
+# -- shading against identities and the reference ------------------------------------------
+LIGHT = Lighting(ambient=0.25, diffuse=0.6, specular=0.5, shininess=8.0, light=("world", (1.0, 2.0, 3.0)))
+
+
+@pytest.mark.parametrize("method", ["preint", "riemann"])
+def test_ramp_constant_gradient_gives_constant_lighting(renderer, method):
+    vol = ramp_volume((9, 10, 11), axis="z", spacing=(1.0, 0.8, 1.2))
+    cam = Camera.fit(vol.extent, width=40, height=36, azimuth=30, elevation=20)
+    plain = renderer.render(vol, cam, _tf(3.0), method=method, slices=40, table_size=N)
+    lit = renderer.render(vol, cam, _tf(3.0), method=method, slices=40, table_size=N, lighting=LIGHT)
+    # N = +z everywhere; orthographic: V = -view_dir, so f and s are constants.
+    lvec = np.array([1.0, 2.0, 3.0]) / math.sqrt(14.0)
+    h = lvec - cam.view_direction
+    h /= np.linalg.norm(h)
+    f = 0.25 + 0.6 * abs(lvec[2])
+    s = 0.5 * abs(h[2]) ** 8
+    np.testing.assert_allclose(lit[..., 3], plain[..., 3], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(lit[..., :3], f * plain[..., :3] + s * plain[..., 3:], rtol=0, atol=2e-5)
+    assert plain[..., 3].max() > 0.5
+
+
+def test_reference_lighting_reduces_to_unshaded_and_to_the_ramp_identity():
+    vol = ramp_volume((6, 6, 6), axis="z")
+    cam = Camera.fit(vol.extent, width=10, height=10, azimuth=30, elevation=20)
+    plain, _ = render_reference(vol, cam, _tf(3.0), table_size=N, tol=1e-5)
+    flat, _ = render_reference(vol, cam, _tf(3.0), table_size=N, tol=1e-5,
+                               lighting=Lighting(ambient=1.0, diffuse=0.0, specular=0.0))
+    np.testing.assert_allclose(flat, plain, rtol=0, atol=1e-12)
+    lit, _ = render_reference(vol, cam, _tf(3.0), table_size=N, tol=1e-5, lighting=LIGHT)
+    lvec = np.array([1.0, 2.0, 3.0]) / math.sqrt(14.0)
+    h = (lvec - cam.view_direction) / np.linalg.norm(lvec - cam.view_direction)
+    f, s = 0.25 + 0.6 * lvec[2], 0.5 * h[2] ** 8
+    np.testing.assert_allclose(lit[..., :3], f * plain[..., :3] + s * plain[..., 3:], rtol=0, atol=1e-10)
+
+
+@pytest.fixture(scope="module")
+def sphere_case():
+    vol, _ = _sphere(20)
+    tf = TransferFunction([0.0, 0.35, 0.5, 0.65, 1.0],
+                          [[1, 1, 1], [0.9, 0.6, 0.3], [0.9, 0.6, 0.3], [0.3, 0.6, 0.9], [0.3, 0.6, 0.9]],
+                          [0.0, 0.0, 6.0, 0.5, 0.5])
+    cam = Camera.fit(vol.extent, width=32, height=32, azimuth=35, elevation=25)
+    ref, info = render_reference(vol, cam, tf, table_size=N, tol=2e-4, lighting=LIGHT)
+    assert info["converged"]
+    return vol, tf, cam, ref
+
+
+def test_sphere_shaded_against_reference(renderer, sphere_case):
+    vol, tf, cam, ref = sphere_case
+    errs = {}
+    for method, slices in (("preint", 64), ("preint", 256), ("riemann", 64), ("riemann", 256)):
+        img = renderer.render(vol, cam, tf, method=method, slices=slices, table_size=N, lighting=LIGHT)
+        errs[method, slices] = np.abs(img - ref).max()
+    # Pre-integration: lighting linear between slices (O(Δ²)); Riemann: O(Δ) classification.
+    # Measured: preint 3.6e-3 (64), 3.9e-4 (256); Riemann 7.3e-3 (64).
+    assert errs["preint", 256] < 1e-3
+    assert errs["preint", 64] < 8e-3
+    assert errs["preint", 256] < errs["preint", 64]
+    assert errs["riemann", 256] < errs["riemann", 64]
+    assert errs["preint", 64] < errs["riemann", 64]
+    # Shading changes the image well beyond these errors.
+    plain = renderer.render(vol, cam, tf, slices=256, table_size=N)
+    assert np.abs(plain - ref).max() > 20 * errs["preint", 256]
+
+
+def test_headlight_equals_the_world_light_along_the_view_axis(renderer, sphere_case):
+    vol, tf, cam, _ = sphere_case
+    back = cam.basis()[2]
+    right = cam.basis()[0]
+    opts = dict(slices=48, table_size=N)
+    head = renderer.render(vol, cam, tf, lighting=Lighting(), **opts)
+    world = renderer.render(vol, cam, tf, lighting=Lighting(light=("world", tuple(back))), **opts)
+    view = renderer.render(vol, cam, tf, lighting=Lighting(light=("view", (2.0, 0.0, 0.0))), **opts)
+    world_r = renderer.render(vol, cam, tf, lighting=Lighting(light=("world", tuple(right))), **opts)
+    np.testing.assert_allclose(head, world, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(view, world_r, rtol=0, atol=1e-6)
+    assert np.abs(head - view).max() > 0.05
+
+
+@pytest.mark.parametrize("method", ["preint", "riemann"])
+def test_unit_ambient_lighting_reproduces_unshaded(renderer, sphere_case, method):
+    vol, tf, cam, _ = sphere_case
+    plain = renderer.render(vol, cam, tf, method=method, slices=32, table_size=N)
+    flat = renderer.render(vol, cam, tf, method=method, slices=32, table_size=N,
+                           lighting=Lighting(ambient=1.0, diffuse=0.0, specular=0.0))
+    np.testing.assert_allclose(flat, plain, rtol=0, atol=2e-6)
+
+
+# -- density --------------------------------------------------------------------------------
+def test_density_tf_scales_extinction_by_t():
+    tf = _tf()
+    colors, tau = tf.sample(N + 1)
+    d_colors, d_tau = density_tf(tf, N + 1).sample(N + 1)
+    np.testing.assert_array_equal(d_colors, colors)
+    np.testing.assert_allclose(d_tau, tau * np.arange(N + 1) / N, rtol=1e-15, atol=0)
+
+
+@pytest.mark.parametrize("method", ["preint", "riemann"])
+def test_density_constant_volume_closed_form(renderer, method):
+    tau, value = 0.9, 0.5
+    vol = constant_volume((6, 7, 8), value)
+    tf = TransferFunction([0.0, 1.0], [[0.8, 0.5, 0.2]] * 2, [tau, tau])
+    cam = Camera.fit(vol.extent, width=16, height=16)           # along -z: chord = extent z
+    img = renderer.render(vol, cam, tf, method=method, slices=20, table_size=N + 1, density=True)
+    alpha = 1.0 - math.exp(-tau * value * vol.extent[2])
+    np.testing.assert_allclose(img[8, 8, 3], alpha, rtol=1e-5)
+    np.testing.assert_allclose(img[8, 8, :3], np.array([0.8, 0.5, 0.2]) * alpha, rtol=1e-5)
+
+
+# -- bad input ------------------------------------------------------------------------------
+def test_bad_lighting_input(renderer):
+    with pytest.raises(InputError, match="shininess"):
+        Lighting(shininess=0.5)
+    with pytest.raises(InputError, match="light"):
+        Lighting(light=("world", (0, 0, 0)))
+    with pytest.raises(InputError, match="--light"):
+        parse_light("sun")
+    assert parse_light("view:1,0,0") == ("view", (1.0, 0.0, 0.0))
+    vol = constant_volume((4, 4, 4), 0.5)
+    cam = Camera.fit(vol.extent, width=8, height=8)
+    with pytest.raises(InputError, match="slicing"):
+        renderer.render(vol, cam, _tf(), slicing="2d", lighting=Lighting())
+    with pytest.raises(InputError, match="compositing"):
+        renderer.render(vol, cam, None, compositing="mip", lighting=Lighting())
