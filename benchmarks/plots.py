@@ -1,0 +1,246 @@
+"""Figures of a benchmark run: matplotlib plots (optional extra) and the image grid (Pillow).
+
+:func:`make_plots` returns ``{figure name: file name}`` of what it wrote, or
+raises nothing and returns an empty dict with a note when matplotlib is not
+installed.  :func:`image_grid` needs only Pillow (a project dependency).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from preint.atomic import atomic_path
+
+__all__ = ["make_plots", "image_grid", "heat_colors"]
+
+_STYLE = {"preint-3d": ("tab:blue", "-", "o"), "preint-2d": ("tab:cyan", "-", "s"),
+          "riemann-3d": ("tab:red", "--", "o"), "riemann-2d": ("tab:orange", "--", "s"),
+          "preint-3d-approx": ("tab:green", ":", "^")}
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")  # files only: no display on CI or this machine
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _save(fig, path):
+    with atomic_path(path, force=True) as tmp:
+        fig.savefig(tmp, dpi=80, format="png")
+
+
+def _series(records, **match):
+    out = {}
+    for r in records:
+        if all(r.get(k) == v for k, v in match.items()):
+            out.setdefault(r["method"], []).append(r)
+    return out
+
+
+def _error_vs_slices(plt, res, dataset, path):
+    recs = [r for r in res["quality"] if r["dataset"] == dataset]
+    tfs = list(dict.fromkeys(r["tf"] for r in recs))
+    views = list(dict.fromkeys(r["view"] for r in recs))
+    fig, axes = plt.subplots(len(tfs), len(views), figsize=(3.2 * len(views), 2.8 * len(tfs)),
+                             squeeze=False, sharex=True)
+    target = res["config"]["psnr_target"]
+    for i, tf in enumerate(tfs):
+        for j, view in enumerate(views):
+            ax = axes[i][j]
+            for method, rows in _series(recs, tf=tf, view=view).items():
+                rows = sorted(rows, key=lambda r: r["slices"])
+                c, ls, mk = _STYLE.get(method, ("k", "-", "."))
+                ax.loglog([r["slices"] for r in rows], [r["rmse"] for r in rows], color=c,
+                          linestyle=ls, marker=mk, markersize=3, label=method)
+            # PSNR target as an RMSE line (peak 1).
+            ax.axhline(10 ** (-target / 20), color="grey", linewidth=0.8)
+            ax.set_title(f"{tf} / {view}", fontsize=8)
+            ax.tick_params(labelsize=7)
+            if j == 0:
+                ax.set_ylabel("RMSE (RGBA)", fontsize=8)
+            if i == len(tfs) - 1:
+                ax.set_xlabel("slices", fontsize=8)
+    axes[0][0].legend(fontsize=6)
+    fig.suptitle(f"{dataset}: error vs slices (grey: PSNR {target:g} dB)", fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def _error_vs_time(plt, res, path):
+    view = res["config"]["rate_view"]
+    recs = [r for r in res["quality"] if r["view"] == view and r.get("frame_ms")]
+    keys = list(dict.fromkeys((r["dataset"], r["tf"]) for r in recs))
+    cols = min(len(keys), 2) or 1
+    rows_n = max(1, math.ceil(len(keys) / cols))
+    fig, axes = plt.subplots(rows_n, cols, figsize=(4.0 * cols, 3.0 * rows_n), squeeze=False)
+    for k, (dataset, tf) in enumerate(keys):
+        ax = axes[k // cols][k % cols]
+        for method, rows in _series(recs, dataset=dataset, tf=tf).items():
+            rows = sorted(rows, key=lambda r: r["frame_ms"])
+            c, ls, mk = _STYLE.get(method, ("k", "-", "."))
+            ax.loglog([r["frame_ms"] for r in rows], [r["rmse"] for r in rows], color=c,
+                      linestyle=ls, marker=mk, markersize=3, label=method)
+        ax.set_title(f"{dataset} / {tf} / {view}", fontsize=8)
+        ax.set_xlabel("frame time (ms, median wall)", fontsize=8)
+        ax.set_ylabel("RMSE", fontsize=8)
+        ax.tick_params(labelsize=7)
+    for k in range(len(keys), rows_n * cols):
+        axes[k // cols][k % cols].set_visible(False)
+    axes[0][0].legend(fontsize=6)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def _rate_invariance(plt, res, path):
+    rows = res["rate_invariance"]
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+    for row in rows:
+        c, ls, mk = _STYLE.get(row["method"], ("k", "-", "."))
+        axes[0].plot(row["rates"], row["alpha_bias"], color=c, linestyle=ls, marker=mk,
+                     markersize=3, label=row["method"])
+        axes[1].plot(row["rates"], row["psnr"], color=c, linestyle=ls, marker=mk, markersize=3)
+    axes[0].axhline(0.0, color="grey", linewidth=0.8)
+    axes[0].set_xlabel("slices per voxel", fontsize=8)
+    axes[0].set_ylabel("mean alpha - reference mean alpha", fontsize=8)
+    axes[1].set_xlabel("slices per voxel", fontsize=8)
+    axes[1].set_ylabel("PSNR (dB)", fontsize=8)
+    handles, labels = axes[0].get_legend_handles_labels()
+    uniq = dict(zip(labels, handles))
+    axes[0].legend(uniq.values(), uniq.keys(), fontsize=6)
+    fig.suptitle("sampling-rate invariance (every dataset and TF, one line each)", fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def _table_scaling(plt, speed, path):
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.0))
+    sc = (speed.get("tables") or {}).get("scaling")
+    if sc:
+        n, t = np.array(sc["sizes"], float), np.array(sc["seconds"], float)
+        axes[0].loglog(n, t, "o-", label=f"exact, L={sc.get('lengths')}")
+        p = sc["fitted_exponent"]
+        axes[0].loglog(n, t[0] * (n / n[0]) ** p, "k:", label=f"fit n^{p:.2f}")
+        axes[0].set_xlabel("table size n", fontsize=8)
+        axes[0].set_ylabel("bake time (s)", fontsize=8)
+        axes[0].legend(fontsize=7)
+    ls = speed.get("table_lengths")
+    if ls:
+        L, t = np.array(ls["lengths"], float), np.array(ls["seconds"], float)
+        p = ls["fitted_exponent"]
+        axes[1].loglog(L, t, "o-", label=f"exact, n={ls['size']}")
+        axes[1].loglog(L, t[0] * (L / L[0]) ** p, "k:", label=f"fit L^{p:.2f}")
+        axes[1].set_xlabel("lengths L", fontsize=8)
+        axes[1].set_ylabel("bake time (s)", fontsize=8)
+        axes[1].legend(fontsize=7)
+    for ax in axes:
+        ax.tick_params(labelsize=7)
+    fig.suptitle("pre-integration table build time", fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def make_plots(res, out_dir):
+    """Write the run's figures into ``out_dir``.
+
+    Returns
+    -------
+    figures : dict
+        ``{name: file name}`` of the PNGs written.
+    note : str or None
+        Why plots were skipped (matplotlib missing), else None.
+    """
+    try:
+        plt = _pyplot()
+    except ImportError:
+        return {}, "matplotlib is not installed (pip install 'preint-slicer[bench]'): plots skipped"
+    out_dir = Path(out_dir)
+    figures = {}
+    for d in dict.fromkeys(r["dataset"] for r in res["quality"]):
+        name = f"error_vs_slices_{d}.png"
+        _error_vs_slices(plt, res, d, out_dir / name)
+        figures[f"error vs slices: {d}"] = name
+    if any(r.get("frame_ms") for r in res["quality"]):
+        _error_vs_time(plt, res, out_dir / "error_vs_time.png")
+        figures["error vs frame time"] = "error_vs_time.png"
+    if res.get("rate_invariance"):
+        _rate_invariance(plt, res, out_dir / "rate_invariance.png")
+        figures["sampling-rate invariance"] = "rate_invariance.png"
+    speed = res.get("speed") or {}
+    if (speed.get("tables") or {}).get("scaling") or speed.get("table_lengths"):
+        _table_scaling(plt, speed, out_dir / "table_scaling.png")
+        figures["table build time vs n and L"] = "table_scaling.png"
+    return figures, None
+
+
+def heat_colors(values, vmax):
+    """Map ``values / vmax`` (clipped to [0, 1]) to sRGB8 black → red → yellow → white."""
+    t = np.clip(np.asarray(values, dtype=np.float64) / vmax, 0.0, 1.0)
+    rgb = np.stack([np.clip(3 * t, 0, 1), np.clip(3 * t - 1, 0, 1), np.clip(3 * t - 2, 0, 1)], -1)
+    return np.rint(255 * rgb).astype(np.uint8)
+
+
+def image_grid(grid, path, *, background=(1.0, 1.0, 1.0), vmax=None, scale=2):
+    """Save the reference, each method's render and their error heat maps as one PNG.
+
+    Parameters
+    ----------
+    grid : dict
+        ``reference`` (H, W, 4) and ``renders`` ``{method: (H, W, 4)}``
+        premultiplied linear RGBA, plus ``slices`` for the caption.
+    path : str or Path
+    background : 3 floats
+        Linear RGB the renders are shown over.
+    vmax : float, optional
+        Error shown as white (max abs over RGBA); default the median over
+        methods of each method's largest error (one outlier, e.g. the approx
+        tables' colour overshoot, does not wash out the others; larger errors clip).
+    scale : int
+        Pixel replication of each panel.
+
+    Returns
+    -------
+    float
+        The ``vmax`` used.
+    """
+    from PIL import Image, ImageDraw
+
+    from slicer.image import to_display
+
+    ref = np.asarray(grid["reference"], dtype=np.float64)
+    errs = {m: np.abs(np.asarray(img, np.float64) - ref).max(axis=-1)
+            for m, img in grid["renders"].items()}
+    if vmax is None:
+        vmax = float(np.median([e.max() for e in errs.values()])) or 1.0
+    h, w = ref.shape[:2]
+    label_h, gap = 14, 2
+    cols = 1 + len(errs)
+    W = cols * (w * scale + gap)
+    H = 2 * (h * scale + label_h) + gap
+    canvas = Image.new("RGB", (W, H), (255, 255, 255))
+    draw = ImageDraw.Draw(canvas)
+
+    def panel(pixels, col, row, text):
+        im = Image.fromarray(pixels, "RGB").resize((w * scale, h * scale), Image.NEAREST)
+        x, y = col * (w * scale + gap), row * (h * scale + label_h + gap)
+        canvas.paste(im, (x, y + label_h))
+        draw.text((x + 2, y + 1), text, fill=(0, 0, 0))
+
+    panel(to_display(ref.astype(np.float32), background=background)[..., :3], 0, 0, "reference")
+    bar = heat_colors(np.linspace(vmax, 0, h)[:, None].repeat(w // 6, 1), vmax)
+    legend = np.full((h, w, 3), 255, np.uint8)
+    legend[:, :w // 6] = bar
+    panel(legend, 0, 1, f"|error| 0..{vmax:.3g}")
+    for k, (m, img) in enumerate(grid["renders"].items(), start=1):
+        panel(to_display(np.asarray(img, np.float32), background=background)[..., :3], k, 0,
+              f"{m} ({grid['slices']})")
+        panel(heat_colors(errs[m], vmax), k, 1, f"max {errs[m].max():.3g}")
+    with atomic_path(path, force=True) as tmp:
+        canvas.save(tmp, format="PNG", optimize=True)
+    return vmax

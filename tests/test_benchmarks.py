@@ -1,0 +1,157 @@
+"""The benchmark runner: one real quick run (GL, Numba, files), and its pure helpers."""
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from benchmarks import __main__ as runner
+from benchmarks import plots, report, suite
+
+
+def _strict(text):
+    def bad(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+    return json.loads(text, parse_constant=bad)
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    rc = runner.main(["--quick", "--out", str(out), "--no-progress"])
+    return rc, out
+
+
+def test_quick_run_writes_every_output(quick_run):
+    rc, out = quick_run
+    assert rc == 0
+    for name in ("results.json", "REPORT.md", "image_grid.png", "table_scaling.png",
+                 "rate_invariance.png", "error_vs_time.png",
+                 "error_vs_slices_marschner_lobb_41.png"):
+        assert (out / name).stat().st_size > 1000, name
+    text = (out / "REPORT.md").read_text(encoding="utf-8")
+    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+    assert len(links) >= 5
+    for link in links:
+        assert (out / link).is_file(), link
+    from PIL import Image
+    with Image.open(out / "image_grid.png") as im:
+        # 6 panels of 48 px x2 with 2 px gaps; 2 rows with 14 px labels.
+        assert im.size == (6 * (96 + 2), 2 * (96 + 14) + 2)
+    res = _strict((out / "results.json").read_text())
+    for key in (res["gl"]["renderer"], res["run"]["command"], "Runtime", "CPU:",
+                "Reference convergence", "PSNR 40 dB"):
+        assert key in text, key
+    assert not list(out.glob(".*tmp*")), "temporary files left behind"
+
+
+def test_quick_json_holds_the_asserted_numbers(quick_run):
+    _, out = quick_run
+    res = _strict((out / "results.json").read_text())
+    check = res["quick_check"]
+    assert check["passed"] is True
+    # Both slicings at both slice counts of the quick config.
+    assert {(p["slicing"], p["slices"]) for p in check["pairs"]} == {
+        (s, n) for s in ("3d", "2d") for n in suite.config(True).slice_counts}
+    spikes = {(r["method"], r["slices_requested"]): r for r in res["quality"]
+              if r["tf_label"] == "spikes"}
+    for p in check["pairs"]:
+        pre = spikes[(f"preint-{p['slicing']}", p["slices"])]
+        rie = spikes[(f"riemann-{p['slicing']}", p["slices"])]
+        assert p["preint_rmse"] == pre["rmse"] and p["riemann_rmse"] == rie["rmse"]
+        assert pre["rmse"] < rie["rmse"]
+        # RMSE and PSNR are the same number seen two ways (peak 1).
+        assert pre["psnr"] == pytest.approx(-20 * np.log10(pre["rmse"]), abs=1e-9)
+    # The reference each scenario used converged and is stated.
+    assert res["references"] and all(r["converged"] for r in res["references"])
+    # Every quality record has a frame time measured by frame_time().
+    assert all(r["frame_ms"] > 0 for r in res["quality"])
+    # Speed benchmarks ran in the same process.
+    assert res["speed"]["tables"]["exact_2d_256_s"] > 0
+    assert res["speed"]["render"]["frames"]
+    assert res["run"]["cpu_count"] >= 1 and res["run"]["runtime_s"] > 0
+    # Rate sweep covers every method at every quick rate.
+    assert len(res["rate_invariance"]) == 2 * len(suite.config(True).methods)
+    # Riemann is the one that drifts with the rate on the spikes TF (opacity correction of a
+    # missed spike cannot bring it back); pre-integration stays put.
+    spread = {r["method"]: r["alpha_bias_spread"] for r in res["rate_invariance"]
+              if r["tf"].startswith("spikes")}
+    assert spread["preint-3d"] < spread["riemann-3d"]
+
+
+def test_bad_out_is_a_clear_error(tmp_path, capsys):
+    f = tmp_path / "file.txt"
+    f.write_text("x")
+    assert runner.main(["--quick", "--out", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "folder" in err and "Traceback" not in err
+    assert f.read_text() == "x"
+
+
+def test_missing_mri_files_are_skipped_with_a_note(tmp_path):
+    vols, skipped = suite.datasets(suite.config(False), folder=tmp_path)
+    assert [v.name for v, _ in vols] == ["marschner_lobb_41"]
+    assert len(skipped) == 2 and all("not found" in s and suite.DATA_ENV in s for s in skipped)
+
+
+def test_data_dir_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv(suite.DATA_ENV, str(tmp_path))
+    assert suite.data_dir() == tmp_path
+    monkeypatch.delenv(suite.DATA_ENV)
+    assert suite.data_dir().parts[-2:] == ("shared", "data")
+
+
+def _rec(method, slices, rmse, tf_label="spikes"):
+    return {"dataset": "d", "view": "v", "method": method, "slices_requested": slices,
+            "rmse": rmse, "tf_label": tf_label}
+
+
+def test_quick_check_fails_when_preint_is_not_better():
+    recs = [_rec("preint-3d", 16, 0.1), _rec("riemann-3d", 16, 0.2),
+            _rec("preint-2d", 16, 0.3), _rec("riemann-2d", 16, 0.2),
+            _rec("preint-3d", 16, 9.0, tf_label="smooth")]  # other TFs do not count
+    q = suite.quick_check({"quality": recs})
+    assert q["passed"] is False
+    assert [(p["slicing"], p["passed"]) for p in q["pairs"]] == [("3d", True), ("2d", False)]
+    assert suite.quick_check({"quality": []})["passed"] is False
+
+
+def test_headline_ratios_from_crossings():
+    """Slices and time ratios Riemann / preint, and a lower bound when Riemann never gets there."""
+    cfg = suite.config(True)
+    cfg = suite.Config(**{**cfg.__dict__, "slice_counts": (16, 64)})
+    base = {"dataset": "d", "tf_digest": "x", "tf": "t", "view": "v", "table_size": 256}
+    psnr = {"preint-3d": (38.0, 42.0), "riemann-3d": (30.0, 38.0),
+            "preint-2d": (39.0, 41.0), "riemann-2d": (35.0, 45.0)}
+    recs = [dict(base, method=m, slices=s, slices_requested=s, rate=None, psnr=p)
+            for m, ps in psnr.items() for s, p in zip((16, 64), ps)]
+    # preint-3d crosses half way in log slices: 32; preint-2d too; riemann-2d at 16*4^(0.5) = 32.
+    frames = {suite._frame_key("d", "v", m, s): {"wall_ms": ms, "gpu_ms": None}
+              for m, s, ms in (("preint-3d", 32, 10.0), ("riemann-3d", 64, 30.0),
+                               ("preint-2d", 32, 8.0), ("riemann-2d", 32, 4.0))}
+    bar = suite.Progress(10, "t", enabled=False)
+    rows = suite._headline(recs, frames, None, {("d", "t", "v"): (None, None, None)}, cfg, bar)
+    (row,) = rows
+    assert row["methods"]["preint-3d"]["needed"] == pytest.approx(32.0)
+    assert row["methods"]["riemann-3d"]["needed"] is None
+    assert row["ratio_bound_3d"] == ">"
+    assert row["ratio_slices_3d"] == pytest.approx(64 / 32)
+    assert row["ratio_time_3d"] == pytest.approx(30.0 / 10.0)
+    assert row["ratio_bound_2d"] == "="
+    assert row["ratio_slices_2d"] == pytest.approx(1.0)
+    assert row["ratio_time_2d"] == pytest.approx(0.5)
+    md = report._headline({"config": {"methods": list(psnr)}, "headline": rows})
+    assert "> 2.00" in md and "never" in md
+
+
+def test_heat_colors_ends():
+    c = plots.heat_colors(np.array([0.0, 0.5, 1.0, 7.0]), 1.0)
+    assert c.tolist() == [[0, 0, 0], [255, 128, 0], [255, 255, 255], [255, 255, 255]]
+
+
+def test_jsonable_is_strict_json():
+    value = {"a": (1, np.float32(0.5)), "b": float("inf"), "c": np.int64(3), "d": np.bool_(True)}
+    text = json.dumps(runner._jsonable(value))
+    assert _strict(text) == {"a": [1, 0.5], "b": None, "c": 3, "d": True}
