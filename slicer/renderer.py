@@ -131,6 +131,7 @@ class Renderer:
         self._stacks = {}
         self._tables = OrderedDict()
         self._tf_textures = OrderedDict()
+        self._noise = None              # (seed, texture)
         self._released = False
 
     # -- lifetime ----------------------------------------------------------------
@@ -140,7 +141,8 @@ class Renderer:
             return
         objs = list(self._programs.values()) + list(self._vaos.values()) + \
             [t for t, _ in self._tables.values()] + list(self._tf_textures.values()) + \
-            list(self._stacks.values()) + [self._vbo, self._volume_tex, self._grad_tex]
+            list(self._stacks.values()) + [self._vbo, self._volume_tex, self._grad_tex] + \
+            ([self._noise[1]] if self._noise is not None else [])
         if self._fbo is not None and not self._owns_ctx:
             # moderngl re-binds the last used framebuffer after creating one, which fails
             # if that one was deleted: leave the shared context on the default framebuffer.
@@ -152,6 +154,7 @@ class Renderer:
         self._programs.clear(), self._vaos.clear(), self._tables.clear()
         self._tf_textures.clear(), self._stacks.clear()
         self._fbo = self._vbo = self._volume_tex = self._volume_data = self._grad_tex = None
+        self._noise = None
         if self._owns_ctx:
             self.ctx.release()
         self._released = True
@@ -166,7 +169,7 @@ class Renderer:
     def render(self, volume, camera, tf, *, method="preint", slicing="3d", compositing="over",
                slices=None, rate=1.0, table=None, table_size=256, table_method="exact",
                scalar_range=None, length_samples=32, lighting=None, density=False,
-               _fetch_only=False):
+               jitter=False, seed=0, _fetch_only=False):
         """Render one frame.
 
         Parameters
@@ -207,6 +210,13 @@ class Renderer:
         density : bool
             The density model: extinction times the normalised scalar, applied at
             the TF samples (:func:`slicer.lighting.density_tf`); not with ``table=``.
+        jitter : bool
+            Stochastic jittering: each pixel's segments start ``j Δ`` (along the
+            plane normal) behind their planes, ``j ∈ [0, 1)`` from a tiled 64×64
+            noise texture ``numpy.random.default_rng(seed)``; the cap moves with
+            them, so every ray still integrates ``[entry, exit]`` exactly once.
+        seed : int
+            Seed of the jitter noise (same seed, same image).
         _fetch_only : bool
             Benchmarks only: same geometry and volume fetches, no classification
             (the fill-rate ceiling of ``benchmarks/bench_render.py``); image meaningless.
@@ -252,6 +262,9 @@ class Renderer:
             from .lighting import density_tf
             tf = density_tf(tf, table_size)
         lit = lighting is not None and not _fetch_only
+        if not isinstance(jitter, (bool, np.bool_)):
+            raise InputError(f"jitter={jitter!r} must be True or False")
+        seed = _whole(seed, "seed", 0, " (the jitter noise seed)")
 
         # Scalar range.
         if table is not None and classify and method == "preint":
@@ -283,6 +296,8 @@ class Renderer:
             defines.append("PERSPECTIVE")
         if lit:
             defines.append("LIGHTING")
+        if jitter:
+            defines.append("JITTER")
         if _fetch_only:
             defines.append("MODE_FETCH")
         else:
@@ -320,6 +335,9 @@ class Renderer:
         }
         if slicing == "2d":
             uniforms.update(u_perm=geom["perm"], u_stack_shape=geom["stack_shape"])
+        if jitter:
+            self._noise_texture(seed).use(5)
+            uniforms.update(u_noise=5)
         if lit:
             self._gradient_texture(volume).use(3)
             uniforms.update(u_gradient=3, u_table_back=4, u_light=lighting.direction(camera),
@@ -401,7 +419,7 @@ class Renderer:
                 "ambient": lighting.ambient, "diffuse": lighting.diffuse,
                 "specular": lighting.specular, "shininess": lighting.shininess,
                 "light": lighting.light, "light_world": tuple(lighting.direction(camera).tolist())},
-            "density": bool(density),
+            "density": bool(density), "jitter": seed if jitter else None,
             "image_size": (camera.height, camera.width), "target_format": self.target_format,
             "gpu_time_ms": None if query is None else query.elapsed / 1e6,
             "wall_time_ms": 1e3 * (time.perf_counter() - t_start),
@@ -576,6 +594,17 @@ class Renderer:
             self._volume_tex = tex
         return self._volume_tex
 
+    def _noise_texture(self, seed):
+        """The jitter offsets: (64, 64) R32F uniform in [0, 1) from ``default_rng(seed)``, tiled."""
+        if self._noise is None or self._noise[0] != seed:
+            if self._noise is not None:
+                self._noise[1].release()
+            noise = jitter_noise(seed)
+            tex = self.ctx.texture(noise.shape[::-1], 1, noise, dtype="f4")
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self._noise = (seed, tex)
+        return self._noise[1]
+
     def _gradient_texture(self, volume):
         """RGB32F node gradients (slicer.gradients), cached with the volume texture."""
         self._same_volume(volume)
@@ -697,6 +726,11 @@ class Renderer:
             while len(self._tf_textures) > _TABLE_CACHE_SIZE:
                 self._tf_textures.popitem(last=False)[1].release()
         return tex
+
+
+def jitter_noise(seed, size=64):
+    """``(size, size)`` float32 jitter offsets in [0, 1) from ``numpy.random.default_rng(seed)``."""
+    return np.random.default_rng(seed).random((size, size), dtype=np.float32)
 
 
 def _texture_data(volume, arr=None):

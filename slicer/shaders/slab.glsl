@@ -6,6 +6,9 @@
 //   CAP                            fragment = ray entry; segment ends at the nearest plane drawn
 //                                  at this pixel (read from the plane pass's index target)
 //   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY | MODE_FETCH (benchmarks)
+//   JITTER                         every segment starts j * u_delta (along the normal) behind
+//                                  its plane, j in [0, 1) per pixel from the tiled u_noise;
+//                                  the cap's segment ends there too (docs/lighting.md)
 //   LIGHTING                       Blinn-Phong from the node-gradient texture (3D slicing,
 //                                  PREINT or RIEMANN; docs/lighting.md)
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0 .. u_nplanes - 1 (u_normal points away
@@ -65,6 +68,10 @@ uniform float u_g_floor;       // |g| below this counts as flat (N shrinks to 0)
 #if defined MODE_PREINT
 uniform sampler3D u_table_back; // (C_back, W_back), the layout of u_table
 #endif
+#endif
+
+#if defined JITTER
+uniform sampler2D u_noise;     // (64, 64) R32F, j in [0, 1), tiled over the image
 #endif
 
 #if defined CAP
@@ -127,6 +134,22 @@ vec4 preint(sampler3D table, float t_front, float t_back, float len) {
 }
 #endif
 
+#if defined MODE_PREINT
+// The segment's premultiplied colour from the table(s); lighting linear along it.
+vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
+    vec4 c = preint(u_table, t_front, t_back, len);
+#if defined LIGHTING
+    // Front and back weights split the table exactly (C = C_front + C_back, W = alpha).
+    vec4 back = preint(u_table_back, t_front, t_back, len);
+    vec2 lf = shade_at(p, r);
+    vec2 lb = shade_at(p + len * r, r);
+    c.rgb = lf.x * (c.rgb - back.rgb) + lb.x * back.rgb
+          + vec3(lf.y * (c.a - back.a) + lb.y * back.a);
+#endif
+    return c;
+}
+#endif
+
 void main() {
     vec3 p = v_world;
 #if defined PERSPECTIVE
@@ -136,31 +159,46 @@ void main() {
 #endif
     float cos_r = max(dot(r, u_normal), 1e-6);
     float to_exit = exit_distance(p, r);
+    float shift = 0.0;
+#if defined JITTER
+    ivec2 tile = textureSize(u_noise, 0);
+    shift = texelFetch(u_noise, ivec2(gl_FragCoord.xy) % tile, 0).r * u_delta / cos_r;
+#endif
 #if defined CAP
     // The entry's segment ends at the nearest plane that the rasteriser actually drew at
     // this pixel (recorded by the plane pass), so that no slab is skipped or counted
     // twice where the pixel centre lies on a polygon's edge; no plane: the box exit.
     vec4 first = texelFetch(u_first, ivec2(gl_FragCoord.xy), 0);
     float depth = dot(p, u_normal);
-    float len = first.a > 0.0 ? (u_d0 + u_index_sign * first.r * u_delta - depth) / cos_r : to_exit;
+    float len = first.a > 0.0 ? (u_d0 + u_index_sign * first.r * u_delta - depth) / cos_r + shift
+                              : to_exit;
 #else
     float len = u_delta / cos_r;
     float k = floor((dot(p, u_normal) - u_d0) / u_delta + 0.5);
     f_index = vec4(vec3(u_index_sign * k), 1.0);
+    // Jitter: this plane's segment starts `shift` behind it (never beyond the exit).
+    shift = min(shift, to_exit);
+    p += shift * r;
+    to_exit -= shift;
 #endif
     len = clamp(len, 0.0, to_exit);
     float t_front = value_at(p);
     float t_back = value_at(p + len * r);
 
 #if defined MODE_PREINT
-    f_color = preint(u_table, t_front, t_back, len);
-#if defined LIGHTING
-    // Lighting linear along the segment: front and back weights split the table exactly.
-    vec4 back = preint(u_table_back, t_front, t_back, len);
-    vec2 lf = shade_at(p, r);
-    vec2 lb = shade_at(p + len * r, r);
-    f_color.rgb = lf.x * (f_color.rgb - back.rgb) + lb.x * back.rgb
-                + vec3(lf.y * (f_color.a - back.a) + lb.y * back.a);
+#if defined CAP && defined JITTER
+    // A jittered cap can be up to twice the table's longest length: two halves, "over".
+    if (len > u_len1) {
+        float h = 0.5 * len;
+        float t_mid = value_at(p + h * r);
+        vec4 a = preint_segment(p, r, t_front, t_mid, h);
+        vec4 b = preint_segment(p + h * r, r, t_mid, t_back, h);
+        f_color = a + (1.0 - a.a) * b;
+    } else {
+        f_color = preint_segment(p, r, t_front, t_back, len);
+    }
+#else
+    f_color = preint_segment(p, r, t_front, t_back, len);
 #endif
 #elif defined MODE_RIEMANN
     vec4 s = texture(u_tf, vec2((t_front * (u_table_n - 1.0) + 0.5) / u_table_n, 0.5));
