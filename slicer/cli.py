@@ -59,6 +59,13 @@ def _positive_float(text):
     return value
 
 
+def _nonnegative_float(text):
+    value = _finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a number >= 0")
+    return value
+
+
 def _finite_float(text):
     try:
         value = float(text)
@@ -130,6 +137,28 @@ def _add_render_options(p, *, tf_required=True):
     g.add_argument("--range", nargs="+", metavar="LO HI|data", dest="scalar_range",
                    help="scalar range the table covers: two numbers in data units, or 'data' "
                         "for the volume's min and max (default: the TF's domain)")
+    li = p.add_argument_group("shading, jitter and density (docs/lighting.md)")
+    li.add_argument("--shading", action=argparse.BooleanOptionalAction, default=False,
+                    help="Blinn-Phong shading from gradient normals, 3d slicing, over/under "
+                         "(default: off)")
+    li.add_argument("--ambient", type=_nonnegative_float, default=0.3, metavar="KA",
+                    help="ambient coefficient with --shading (default: %(default)s)")
+    li.add_argument("--diffuse", type=_nonnegative_float, default=0.7, metavar="KD",
+                    help="diffuse coefficient with --shading (default: %(default)s)")
+    li.add_argument("--specular", type=_nonnegative_float, default=0.3, metavar="KS",
+                    help="white specular coefficient with --shading (default: %(default)s)")
+    li.add_argument("--shininess", type=_positive_float, default=32.0, metavar="N",
+                    help="specular exponent >= 1 with --shading (default: %(default)s)")
+    li.add_argument("--light", default="headlight", metavar="headlight|view:X,Y,Z|world:X,Y,Z",
+                    help="direction towards the light: from the camera, or a vector in view "
+                         "(right, up, back) or world coordinates (default: %(default)s)")
+    li.add_argument("--jitter", action="store_true",
+                    help="stochastic jittering of the slice positions per pixel (trades slice "
+                         "rings for noise)")
+    li.add_argument("--seed", type=int, default=0, metavar="N",
+                    help="seed of the jitter noise (default: %(default)s)")
+    li.add_argument("--density", action="store_true",
+                    help="density model: extinction times the normalised scalar")
     c = p.add_argument_group("camera")
     c.add_argument("--projection", choices=PROJECTIONS, default="orthographic")
     c.add_argument("--azimuth", type=_finite_float, default=0.0, metavar="DEG",
@@ -320,7 +349,19 @@ def _render_options(args):
                 slices=args.slices, rate=1.0 if args.rate is None else args.rate, table=None,
                 table_size=args.table_size, table_method=args.table_method,
                 scalar_range=_scalar_range(args.scalar_range),
-                length_samples=args.length_samples)
+                length_samples=args.length_samples, lighting=_lighting(args),
+                density=args.density, jitter=args.jitter, seed=args.seed)
+
+
+def _lighting(args):
+    """The :class:`slicer.lighting.Lighting` of --shading and its options, or None."""
+    from .lighting import Lighting, parse_light
+
+    light = parse_light(args.light)      # checked even without --shading: a typo is an error
+    if not args.shading:
+        return None
+    return Lighting(ambient=args.ambient, diffuse=args.diffuse, specular=args.specular,
+                    shininess=args.shininess, light=light)
 
 
 def _fmt(value):
@@ -360,6 +401,18 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
                 if "bake_ms" in table and table.get("source") == "baked" else "")
         lines.append(f"table    {what}, {table.get('size')}x{table.get('size')} x "
                      f"{table.get('lengths')} lengths {lo_len:.4g}..{hi_len:.4g} world units{bake}")
+    extras = []
+    if info.get("lighting"):
+        li = info["lighting"]
+        extras.append(f"Blinn-Phong ka {li['ambient']:g} kd {li['diffuse']:g} ks {li['specular']:g} "
+                      f"shininess {li['shininess']:g}, light {li['light']} "
+                      f"(world {_fmt(li['light_world'])})")
+    if info.get("jitter") is not None:
+        extras.append(f"jitter seed {info['jitter']}")
+    if info.get("density"):
+        extras.append("density model")
+    if extras:
+        lines.append("shading  " + "; ".join(extras))
     gpu = info.get("gpu_time_ms")
     times = [f"{k} {v:.3f} s" for k, v in timings.items()]
     if gpu is not None:

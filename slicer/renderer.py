@@ -139,6 +139,13 @@ class Renderer:
         """Free every GL object (and the context if the renderer made it); idempotent."""
         if self._released:
             return
+        with self.ctx:          # this context current, whatever was made since (see render)
+            self._release_objects()
+        if self._owns_ctx:
+            self.ctx.release()
+        self._released = True
+
+    def _release_objects(self):
         objs = list(self._programs.values()) + list(self._vaos.values()) + \
             [t for t, _ in self._tables.values()] + list(self._tf_textures.values()) + \
             list(self._stacks.values()) + [self._vbo, self._volume_tex, self._grad_tex] + \
@@ -155,9 +162,6 @@ class Renderer:
         self._tf_textures.clear(), self._stacks.clear()
         self._fbo = self._vbo = self._volume_tex = self._volume_data = self._grad_tex = None
         self._noise = None
-        if self._owns_ctx:
-            self.ctx.release()
-        self._released = True
 
     def __enter__(self):
         return self
@@ -228,6 +232,19 @@ class Renderer:
         """
         if self._released:
             raise InputError("this Renderer was released; create a new Renderer to render again")
+        # Make this renderer's context current for the frame: another context made in
+        # this thread since (a CLI call, slicer.renderer.render) would otherwise get the calls.
+        with self.ctx:
+            return self._frame(volume, camera, tf, method=method, slicing=slicing,
+                               compositing=compositing, slices=slices, rate=rate, table=table,
+                               table_size=table_size, table_method=table_method,
+                               scalar_range=scalar_range, length_samples=length_samples,
+                               lighting=lighting, density=density, jitter=jitter, seed=seed,
+                               _fetch_only=_fetch_only)
+
+    def _frame(self, volume, camera, tf, *, method, slicing, compositing, slices, rate, table,
+               table_size, table_method, scalar_range, length_samples, lighting, density, jitter,
+               seed, _fetch_only):
         t_start = time.perf_counter()
         _choice(method, METHODS, "method")
         _choice(slicing, SLICINGS, "slicing")

@@ -7,7 +7,8 @@ viewer uploads it to a float texture and draws it with one full-window triangle
 
 Controls: drag orbits (azimuth/elevation), the wheel zooms, ``2``/``3`` pick 2D/3D slicing,
 ``p``/``r`` pre-integrated/Riemann, ``c`` cycles compositing, ``+``/``-`` change the slice count,
-``s`` saves a screenshot, ``q``/Esc closes.  The title shows the frame time.
+``l`` toggles Blinn-Phong lighting (3D slicing with over/under only; elsewhere it is skipped),
+``j`` toggles stochastic jittering, ``s`` saves a screenshot, ``q``/Esc closes.  The title shows the frame time.
 
 :class:`ViewState` holds the interactive state without any GL, so scripted event sequences
 (``--script``) and tests drive exactly what the mouse and keys drive.
@@ -57,6 +58,9 @@ class ViewState:
         self.projection, self.fov = camera.projection, camera.fov
         self.zoom = float(zoom)
         self.options = dict(options)
+        # What "l" switches on: the given lighting, else the defaults.
+        from .lighting import Lighting
+        self._lighting = self.options.get("lighting") or Lighting()
         self.screenshot_requested = False
         self.quit_requested = False
 
@@ -100,6 +104,10 @@ class ViewState:
                 o["slices"] = max(1, int(round(o["slices"] * factor)))
             else:
                 o["rate"] = float(o.get("rate") or 1.0) * factor
+        elif name == "l":
+            o["lighting"] = None if o.get("lighting") else self._lighting
+        elif name == "j":
+            o["jitter"] = not o.get("jitter", False)
         elif name == "s":
             self.screenshot_requested = True
             return False
@@ -120,12 +128,21 @@ class ViewState:
         else:
             self.key(*args)
 
+    def render_options(self):
+        """Options for :meth:`Renderer.render`: lighting dropped where it does not apply."""
+        o = dict(self.options)
+        if o.get("slicing", "3d") != "3d" or o.get("compositing", "over") not in ("over", "under"):
+            o["lighting"] = None
+        return o
+
     def describe(self):
         """One line: view angles, zoom and renderer options."""
         o = self.options
         count = f"{o['slices']} slices" if o.get("slices") else f"rate {o.get('rate', 1.0):.3g}"
+        extra = "".join(f", {name}" for name, on in (("lit", self.render_options().get("lighting")),
+                                                     ("jitter", o.get("jitter"))) if on)
         return (f"azimuth {self.azimuth:.6g}, elevation {self.elevation:.6g}, zoom {self.zoom:.6g}, "
-                f"{o.get('method')} {o.get('slicing')} {o.get('compositing')}, {count}")
+                f"{o.get('method')} {o.get('slicing')} {o.get('compositing')}, {count}{extra}")
 
 
 def parse_script(text):
@@ -281,7 +298,7 @@ class Viewer:
         """Render the current state and show it; returns the frame time in milliseconds."""
         glfw, ctx = self._glfw, self.ctx
         t0 = time.perf_counter()
-        rgba = self.renderer.render(self.volume, self.state.camera(), self.tf, **self.state.options)
+        rgba = self.renderer.render(self.volume, self.state.camera(), self.tf, **self.state.render_options())
         height, width = rgba.shape[:2]
         if self._texture is None or self._texture.size != (width, height):
             if self._texture is not None:

@@ -280,3 +280,84 @@ def test_bad_lighting_input(renderer):
         renderer.render(vol, cam, _tf(), slicing="2d", lighting=Lighting())
     with pytest.raises(InputError, match="compositing"):
         renderer.render(vol, cam, None, compositing="mip", lighting=Lighting())
+
+
+# -- command line ---------------------------------------------------------------------------
+def _cli_scene(tmp_path):
+    vol = ramp_volume((9, 10, 11), axis="z", spacing=(1.0, 0.8, 1.2))
+    np.save(tmp_path / "ramp.npy", vol.data)
+    return vol
+
+
+def test_cli_shading_options_match_the_api(tmp_path, renderer):
+    import json
+    import subprocess
+    import sys
+
+    vol = _cli_scene(tmp_path)
+    tf = _tf(3.0)
+    tf_path = tmp_path / "tf.json"
+    tf_path.write_text(json.dumps({
+        "format": "preint-tf", "version": 1, "domain": [0, 1],
+        "points": [{"s": float(s), "color": list(map(float, c)), "extinction": float(e)}
+                   for s, c, e in zip(tf.scalars, tf.colors, tf.extinction)]}))
+    cam = Camera.fit(vol.extent, width=24, height=20, azimuth=30, elevation=20)
+    api = renderer.render(vol, cam, tf, slices=20, table_size=N, lighting=LIGHT, jitter=True, seed=4,
+                          density=True)
+    out = tmp_path / "lit.npy"
+    # A separate process: the CLI makes and releases its own GL context.
+    proc = subprocess.run(
+        [sys.executable, "-m", "slicer", "render", str(tmp_path / "ramp.npy"), "--spacing", "1", "0.8",
+         "1.2", "--tf", str(tf_path), "-o", str(out), "--size", "24", "20", "--azimuth", "30",
+         "--elevation", "20", "--slices", "20", "--table-size", str(N), "--shading", "--ambient", "0.25",
+         "--diffuse", "0.6", "--specular", "0.5", "--shininess", "8", "--light", "world:1,2,3",
+         "--jitter", "--seed", "4", "--density"], capture_output=True, text=True, timeout=120)
+    err = proc.stderr
+    assert proc.returncode == 0, err
+    assert "Blinn-Phong" in err and "jitter seed 4" in err and "density" in err
+    np.testing.assert_allclose(np.load(out), api, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("bad,word", [(["--light", "sun"], "--light"), (["--ambient", "-1"], "ambient"),
+                                      (["--shading", "--slicing", "2d"], "slicing")])
+def test_cli_bad_shading_options_exit_2(tmp_path, capsys, bad, word):
+    from slicer.cli import main
+
+    _cli_scene(tmp_path)
+    out = tmp_path / "x.npy"
+    try:
+        code = main(["render", str(tmp_path / "ramp.npy"), "--tf", "grey", "-o", str(out),
+                     "--size", "8", "8", *bad])
+    except SystemExit as stop:      # argparse's own type errors: usage and exit 2
+        code = stop.code
+    err = capsys.readouterr().err
+    assert code == 2 and word in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_viewer_keys_toggle_lighting_and_jitter():
+    from slicer.viewer import ViewState
+
+    cam = Camera(width=16, height=16)
+    state = ViewState((2.0, 2.0, 2.0), cam, {"method": "preint", "slicing": "3d", "compositing": "over"})
+    assert state.key("l") and state.render_options()["lighting"] == Lighting()
+    assert state.key("j") and state.render_options()["jitter"] is True
+    assert "lit" in state.describe() and "jitter" in state.describe()
+    state.key("2")                                   # 2D stacks: lighting does not apply
+    assert state.render_options()["lighting"] is None
+    state.key("3")
+    assert state.key("l") and state.render_options()["lighting"] is None
+
+
+def test_renderer_survives_another_context_made_in_between(ctx):
+    """A CLI call (own context, released) between two frames of a shared-context renderer."""
+    from slicer.renderer import render
+
+    vol = ramp_volume((6, 7, 8), axis="z")
+    cam = Camera.fit(vol.extent, width=16, height=12, azimuth=30)
+    with Renderer(ctx=ctx) as r:
+        first = r.render(vol, cam, _tf(3.0), table_size=N, lighting=LIGHT)
+        render(vol, cam, _tf(3.0), table_size=N)
+        again = r.render(vol, cam, _tf(3.0), table_size=N, lighting=LIGHT)
+    np.testing.assert_array_equal(again, first)
+    assert first[..., 3].max() > 0.5
