@@ -7,7 +7,7 @@ by side in one run on one context:
   orthographic, 128² (``--quick`` 64²), a smooth TF, Blinn-Phong with a world-space
   light.  Per method and slice count: RMSE, max error and PSNR of the shaded render
   against the shaded CPU reference (:func:`slicer.reference.render_reference` with the
-  same lighting, tol 1e-4), and the same for the unshaded render against the unshaded
+  same lighting, tol 2e-4: error left ~7e-5), and the same for the unshaded render against the unshaded
   reference, so the cost of shading in accuracy is visible.
 * ``wood_grain``: :func:`benchmarks.quality.wood_grain_case` against its CPU reference:
   per method, slice count and jitter on/off, the ring amplitude
@@ -75,8 +75,8 @@ def run(quick: bool = False) -> dict:
     res = {"quick": quick, "volume": f"marschner_lobb {n}^3", "image": [size, size],
            "table_size": TABLE_N, "lighting": LIGHT.__dict__ | {"light": list(LIGHT.light)}}
     t0 = time.perf_counter()
-    ref_lit, info_lit = render_reference(vol, cam, tf, table_size=TABLE_N, tol=1e-4, lighting=LIGHT)
-    ref_plain, info_plain = render_reference(vol, cam, tf, table_size=TABLE_N, tol=1e-4)
+    ref_lit, info_lit = render_reference(vol, cam, tf, table_size=TABLE_N, tol=2e-4, lighting=LIGHT)
+    ref_plain, info_plain = render_reference(vol, cam, tf, table_size=TABLE_N, tol=2e-4)
     res["reference"] = {"seconds": time.perf_counter() - t0, "converged": info_lit["converged"]
                         and info_plain["converged"], "step": info_lit["step"]}
     rows = []
