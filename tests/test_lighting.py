@@ -221,6 +221,19 @@ def test_sphere_shaded_against_reference(renderer, sphere_case):
     assert np.abs(plain - ref).max() > 20 * errs["preint", 256]
 
 
+def test_sphere_shaded_perspective_against_reference(renderer, sphere_case):
+    """Perspective: V = -ray direction per pixel, in both renderers."""
+    vol, tf, _, _ = sphere_case
+    cam = Camera.fit(vol.extent, width=24, height=24, azimuth=35, elevation=25,
+                     projection="perspective", fov=40)
+    ref, info = render_reference(vol, cam, tf, table_size=N, tol=2e-4, lighting=LIGHT)
+    assert info["converged"]
+    # Measured: preint 4.3e-3 (64), 2.5e-4 (256); Riemann 2.2e-4 (256).
+    for method, slices, bound in (("preint", 64, 8e-3), ("preint", 256, 1e-3), ("riemann", 256, 1e-3)):
+        img = renderer.render(vol, cam, tf, method=method, slices=slices, table_size=N, lighting=LIGHT)
+        assert np.abs(img - ref).max() < bound, (method, slices)
+
+
 def test_headlight_equals_the_world_light_along_the_view_axis(renderer, sphere_case):
     vol, tf, cam, _ = sphere_case
     back = cam.basis()[2]
