@@ -399,6 +399,8 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
                 else f"from {options.get('table_path') or 'file'}")
         bake = (f", baked in {table['bake_ms']:.0f} ms"
                 if "bake_ms" in table and table.get("source") == "baked" else "")
+        if "back_bake_ms" in table:
+            bake += f", back-weighted table {table['back_bake_ms']:.0f} ms"
         lines.append(f"table    {what}, {table.get('size')}x{table.get('size')} x "
                      f"{table.get('lengths')} lengths {lo_len:.4g}..{hi_len:.4g} world units{bake}")
     extras = []
