@@ -78,6 +78,43 @@ def _elementary(ell, t0, t1, c0, c1, gx, gw, panel, cut, seq, row):
 
 
 @njit(cache=True)
+def _pair(ell, t0, t1, c0, c1, gx, gw, panel, cut, fwd, rf, bwd, rb):
+    """Both traversals of one TF interval: forwards into ``fwd[rf]``, backwards into ``bwd[rb]``.
+
+    Within one panel (optical depth <= ``panel``) the backward integrand needs no
+    exponentials of its own: ``Φ_b(u) = Φ(1) − Φ(1 − u)`` and the nodes are symmetric,
+    so ``e^{−Φ_b(1 − u_g)} = e^{−Φ(1)} / e^{−Φ(u_g)}``.
+    """
+    phi1 = 0.5 * ell * (t0 + t1)
+    if phi1 > panel or phi1 == 0.0:
+        _elementary(ell, t0, t1, c0, c1, gx, gw, panel, cut, fwd, rf)
+        _elementary(ell, t1, t0, c1, c0, gx, gw, panel, cut, bwd, rb)
+        return
+    e1 = math.exp(-phi1)
+    dt = t1 - t0
+    for ch in range(8):
+        fwd[rf, ch] = 0.0
+        bwd[rb, ch] = 0.0
+    for g in range(gx.shape[0]):
+        u = gx[g]
+        e = math.exp(-ell * u * (t0 + 0.5 * dt * u))
+        tau = ell * (t0 + dt * u)
+        wf = gw[g] * tau * e              # forward at u
+        wb = gw[g] * tau * e1 / e         # backward at 1 - u (same τ, same colour)
+        v = 1.0 - u
+        for ch in range(3):
+            c = c0[ch] + (c1[ch] - c0[ch]) * u
+            fwd[rf, ch] += wf * c
+            fwd[rf, 4 + ch] += wf * c * u
+            bwd[rb, ch] += wb * c
+            bwd[rb, 4 + ch] += wb * c * v
+        fwd[rf, 7] += wf * u
+        bwd[rb, 7] += wb * v
+    fwd[rf, 3] = e1
+    bwd[rb, 3] = e1
+
+
+@njit(cache=True)
 def _over(a, ia, na, b, ib, out, io):
     """``out[io] = a[ia] over b[ib]`` for (C, T, M, Mw) rows, ``a`` of ``na`` segments; may alias."""
     ta = a[ia, 3]
@@ -140,9 +177,8 @@ def _length_offset(colors, tau, d, m, gx, gw, panel, cut, main_k, back_k):
     fwd = np.empty((n - 1, 8))
     bwd = np.empty((n - 1, 8))
     for p in range(n - 1):
-        _elementary(ell, tau[p], tau[p + 1], colors[p], colors[p + 1], gx, gw, panel, cut, fwd, p)
-        _elementary(ell, tau[p + 1], tau[p], colors[p + 1], colors[p], gx, gw, panel, cut, bwd,
-                    n - 2 - p)
+        _pair(ell, tau[p], tau[p + 1], colors[p], colors[p + 1], gx, gw, panel, cut, fwd, p, bwd,
+              n - 2 - p)
     pre = np.empty((n - 1, 8))
     suf = np.empty((n - 1, 8))
     _windows(fwd, m, pre, suf, main_k, back_k, False)
