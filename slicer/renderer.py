@@ -627,6 +627,12 @@ class Renderer:
         self._same_volume(volume)
         if self._grad_tex is None:
             from .gradients import node_gradients
+            nbytes = 12 * int(np.prod(volume.shape_xyz))
+            if nbytes > self.memory_budget_bytes:
+                raise InputError(f"shading volume {volume.name!r} needs a {nbytes / 2**20:.0f} MiB gradient "
+                                 f"texture (12 bytes per voxel), over the renderer's memory budget of "
+                                 f"{self.memory_budget_bytes / 2**20:.0f} MiB; downsample the volume or "
+                                 "render without lighting")
             grad = node_gradients(volume.data, volume.spacing)
             tex = self.ctx.texture3d(volume.shape_xyz, 3, np.ascontiguousarray(grad), dtype="f4")
             _linear_clamped(tex)

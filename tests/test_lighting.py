@@ -293,6 +293,13 @@ def test_bad_lighting_input(renderer):
         renderer.render(vol, cam, _tf(), slicing="2d", lighting=Lighting())
     with pytest.raises(InputError, match="compositing"):
         renderer.render(vol, cam, None, compositing="mip", lighting=Lighting())
+    budget = renderer.memory_budget_bytes
+    try:
+        renderer.memory_budget_bytes = 12 * 64 - 1          # one byte short of the 4x4x4 gradients
+        with pytest.raises(InputError, match="gradient texture"):
+            renderer.render(constant_volume((4, 4, 4), 0.25), cam, _tf(), lighting=Lighting())
+    finally:
+        renderer.memory_budget_bytes = budget
 
 
 # -- command line ---------------------------------------------------------------------------
