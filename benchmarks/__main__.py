@@ -138,6 +138,11 @@ def main(argv=None):
     text = report.render_report(res, figures=figures, grid_file=grid_file, plot_note=note)
     with atomic_path(out_dir / "REPORT.md", force=True) as tmp:
         tmp.write_text(text, encoding="utf-8")
+    # atomic_path's temporary files are private (0600); results are for everyone to read.
+    umask = os.umask(0)
+    os.umask(umask)
+    for name in ["results.json", "REPORT.md", *figures.values()] + ([grid_file] if grid_file else []):
+        os.chmod(out_dir / name, 0o666 & ~umask)
     if note:
         print(note, file=sys.stderr)
     for row in res["headline"]:

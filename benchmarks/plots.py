@@ -58,6 +58,9 @@ def _error_vs_slices(plt, res, dataset, path):
             # PSNR target as an RMSE line (peak 1).
             ax.axhline(10 ** (-target / 20), color="grey", linewidth=0.8)
             ax.set_title(f"{tf} / {view}", fontsize=8)
+            counts = sorted({r["slices_requested"] for r in recs})
+            ax.set_xticks(counts, [str(c) for c in counts], minor=False)
+            ax.set_xticks([], minor=True)
             ax.tick_params(labelsize=7)
             if j == 0:
                 ax.set_ylabel("RMSE (RGBA)", fontsize=8)
@@ -186,7 +189,7 @@ def heat_colors(values, vmax):
     return np.rint(255 * rgb).astype(np.uint8)
 
 
-def image_grid(grid, path, *, background=(1.0, 1.0, 1.0), vmax=None, scale=2):
+def image_grid(grid, path, *, background=(1.0, 1.0, 1.0), vmax=None, scale=None):
     """Save the reference, each method's render and their error heat maps as one PNG.
 
     Parameters
@@ -201,8 +204,8 @@ def image_grid(grid, path, *, background=(1.0, 1.0, 1.0), vmax=None, scale=2):
         Error shown as white (max abs over RGBA); default the median over
         methods of each method's largest error (one outlier, e.g. the approx
         tables' colour overshoot, does not wash out the others; larger errors clip).
-    scale : int
-        Pixel replication of each panel.
+    scale : int, optional
+        Pixel replication of each panel; default 2 below 100 pixels, else 1.
 
     Returns
     -------
@@ -219,6 +222,8 @@ def image_grid(grid, path, *, background=(1.0, 1.0, 1.0), vmax=None, scale=2):
     if vmax is None:
         vmax = float(np.median([e.max() for e in errs.values()])) or 1.0
     h, w = ref.shape[:2]
+    if scale is None:
+        scale = 2 if max(h, w) < 100 else 1
     label_h, gap = 14, 2
     cols = 1 + len(errs)
     W = cols * (w * scale + gap)

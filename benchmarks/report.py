@@ -36,6 +36,8 @@ def _ratio(row, label):
     r = row.get(f"ratio_slices_{label}")
     t = row.get(f"ratio_time_{label}")
     bound = row.get(f"ratio_bound_{label}")
+    if bound == "both_at_first":
+        return "both ≤ first", "–"
     if r is None:
         return "–", "–"
     pre = {">": "> ", ">=": "≥ "}.get(bound, "")
@@ -68,30 +70,49 @@ def _headline(res):
     return _table(head, rows)
 
 
+def _median(values):
+    v = sorted(values)
+    return v[len(v) // 2] if len(v) % 2 else 0.5 * (v[len(v) // 2 - 1] + v[len(v) // 2])
+
+
 def _summary(res):
-    """Median of the headline ratios (exact rows only, bounds listed apart)."""
+    """Headline ratios per TF kind (smooth, spikes) and slicing: medians of exact crossings, bounds apart."""
     lines = []
-    for label in ("3d", "2d"):
-        exact = [r[f"ratio_slices_{label}"] for r in res["headline"]
-                 if r.get(f"ratio_bound_{label}") == "=" and r.get(f"ratio_slices_{label}")]
-        times = [r[f"ratio_time_{label}"] for r in res["headline"]
-                 if r.get(f"ratio_bound_{label}") == "=" and r.get(f"ratio_time_{label}")]
-        bounds = sum(1 for r in res["headline"] if r.get(f"ratio_bound_{label}") in (">", ">="))
-        never = sum(1 for r in res["headline"]
-                    if r.get(f"ratio_slices_{label}") is None)
-        if exact:
-            exact.sort()
-            times.sort()
-            lines.append(f"* {label.upper()} slicing: Riemann needs a median **{exact[len(exact) // 2]:.2f}×** "
-                         f"the slices of pre-integration (range {exact[0]:.2f}–{exact[-1]:.2f}, "
-                         f"{len(exact)} scenarios) and a median **{times[len(times) // 2]:.2f}×** its "
-                         f"frame time; {bounds} more scenarios give only a bound (one method never or "
-                         f"already at the first count reached the target), {never} where "
-                         f"pre-integration itself never reached it.")
-        else:
-            lines.append(f"* {label.upper()} slicing: no scenario where both methods crossed the "
-                         f"target inside the measured range ({bounds} bounds, {never} without a "
-                         f"pre-integrated crossing).")
+    kinds = list(dict.fromkeys(r.get("tf_label") or r["tf"] for r in res["headline"]))
+    for kind in kinds:
+        rows = [r for r in res["headline"] if (r.get("tf_label") or r["tf"]) == kind]
+        for label in ("3d", "2d"):
+            exact = [r for r in rows if r.get(f"ratio_bound_{label}") == "="]
+            lower = [r for r in rows if r.get(f"ratio_bound_{label}") == ">"]
+            upper = [r for r in rows if r.get(f"ratio_bound_{label}") == ">="]
+            parts = []
+            if exact:
+                sl = [r[f"ratio_slices_{label}"] for r in exact]
+                tm = [r[f"ratio_time_{label}"] for r in exact if r.get(f"ratio_time_{label}")]
+                parts.append(f"Riemann needs a median **{_median(sl):.2f}×** the slices of "
+                             f"pre-integration (range {min(sl):.2f}–{max(sl):.2f}, {len(exact)} "
+                             f"scenarios)" + (f" and **{_median(tm):.2f}×** its frame time"
+                                              if tm else ""))
+            if lower:
+                sl = [r[f"ratio_slices_{label}"] for r in lower]
+                tm = [r[f"ratio_time_{label}"] for r in lower if r.get(f"ratio_time_{label}")]
+                parts.append(f"in {len(lower)} scenarios Riemann never reached the target within "
+                             f"{max(res['config']['slice_counts'])} slices: ratio > "
+                             f"{min(sl):.2f}–{max(sl):.2f} in slices"
+                             + (f", > {min(tm):.2f}–{max(tm):.2f} in time" if tm else ""))
+            if upper:
+                parts.append(f"in {len(upper)} scenarios pre-integration already met it at the "
+                             f"smallest count (ratios are then lower bounds: "
+                             + ", ".join(f"≥ {r[f'ratio_slices_{label}']:.2f}" for r in upper) + ")")
+            both = [r for r in rows if r.get(f"ratio_bound_{label}") == "both_at_first"]
+            if both:
+                parts.append(f"in {len(both)} scenarios both met it at the smallest count "
+                             f"({min(res['config']['slice_counts'])}: no ratio)")
+            missing = len(rows) - len(exact) - len(lower) - len(upper) - len(both)
+            if missing:
+                parts.append(f"{missing} scenarios without a pre-integrated crossing")
+            lines.append(f"* **{kind}** TF, {label.upper()} slicing: " + ("; ".join(parts) or "no data")
+                         + ".")
     return "\n".join(lines)
 
 

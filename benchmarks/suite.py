@@ -263,11 +263,12 @@ def _headline(records, frames, renderer, scenes, cfg, bar):
     for row in needed:
         by_scene.setdefault((row["dataset"], row["tf"], row["view"]), {})[row["method"]] = row
     top = max(cfg.slice_counts)
+    labels = {(r["dataset"], r["tf"]): r.get("tf_label") for r in records}
     rows = []
     for (dataset, tf_name, view), per in by_scene.items():
         vol, tf, cam = scenes[(dataset, tf_name, view)]
-        out = {"dataset": dataset, "tf": tf_name, "view": view, "psnr_target": cfg.psnr_target,
-               "methods": {}}
+        out = {"dataset": dataset, "tf": tf_name, "tf_label": labels.get((dataset, tf_name)),
+               "view": view, "psnr_target": cfg.psnr_target, "methods": {}}
         for method, row in per.items():
             entry = {"needed": row["needed"], "status": row["status"], "frame_ms": None,
                      "frame_gpu_ms": None, "timed_slices": None}
@@ -283,6 +284,13 @@ def _headline(records, frames, renderer, scenes, cfg, bar):
             out["methods"][method] = entry
         for pre, rie, label in (("preint-3d", "riemann-3d", "3d"), ("preint-2d", "riemann-2d", "2d")):
             p, r = out["methods"].get(pre), out["methods"].get(rie)
+            both_first = (p is not None and r is not None and p["status"] == "at_first"
+                          and r["status"] == "at_first")
+            if both_first:  # both met it at the smallest count: no ratio is known
+                out[f"ratio_slices_{label}"] = None
+                out[f"ratio_time_{label}"] = None
+                out[f"ratio_bound_{label}"] = "both_at_first"
+                continue
             if p is None or r is None or p["needed"] is None:
                 out[f"ratio_slices_{label}"] = None
                 out[f"ratio_time_{label}"] = None

@@ -155,3 +155,19 @@ def test_jsonable_is_strict_json():
     value = {"a": (1, np.float32(0.5)), "b": float("inf"), "c": np.int64(3), "d": np.bool_(True)}
     text = json.dumps(runner._jsonable(value))
     assert _strict(text) == {"a": [1, 0.5], "b": None, "c": 3, "d": True}
+
+
+def test_headline_has_no_ratio_when_both_meet_the_target_at_the_first_count():
+    cfg = suite.config(True)
+    base = {"dataset": "d", "tf_digest": "x", "tf": "t", "view": "v", "table_size": 256,
+            "tf_label": "smooth"}
+    recs = [dict(base, method=m, slices=s, slices_requested=s, rate=None, psnr=p)
+            for m in ("preint-3d", "riemann-3d") for s, p in ((16, 45.0), (64, 50.0))]
+    frames = {suite._frame_key("d", "v", m, 16): {"wall_ms": 1.0, "gpu_ms": None}
+              for m in ("preint-3d", "riemann-3d")}
+    rows = suite._headline(recs, frames, None, {("d", "t", "v"): (None, None, None)}, cfg,
+                           suite.Progress(2, "t", enabled=False))
+    assert rows[0]["ratio_slices_3d"] is None and rows[0]["ratio_bound_3d"] == "both_at_first"
+    assert rows[0]["tf_label"] == "smooth"
+    text = report._summary({"headline": rows, "config": {"slice_counts": [16, 64]}})
+    assert "both met it at the smallest count" in text
