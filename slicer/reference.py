@@ -143,7 +143,6 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
         pass at ``step`` without a check (``converged`` False, no warning).
     parallel : bool
         Rows in parallel (Numba ``prange``); False runs the same kernel serially.
-        Shaded renders are always parallel.
     lighting : slicer.lighting.Lighting, optional
         Blinn-Phong shading from the node gradients of :func:`slicer.gradients.node_gradients`
         (trilinear, float32 values as the GL texture holds them); the factors
@@ -189,6 +188,10 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
 
     if lighting is not None:
         from .gradients import node_gradients
+        from .lighting import Lighting
+        if not isinstance(lighting, Lighting):
+            raise InputError(f"lighting must be a slicer.lighting.Lighting or None, got "
+                             f"{type(lighting).__name__}; build one with Lighting(...)")
         grad = node_gradients(data, spacing)
         light = lighting.direction(camera)
         shade = np.array([lighting.ambient, lighting.diffuse, lighting.specular, lighting.shininess,
@@ -197,9 +200,9 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
     def one_pass(h):
         image = np.zeros((camera.height, camera.width, 4))
         if lighting is not None:
-            _k.render_lit_parallel(origins, directions, data, grad, spacing, bmin, bmax, scale, offset,
-                                   h, colors, extinction, light, shade, nodes, weights, PHI_MAX,
-                                   T_MIN, image)
+            lit_driver = _k.render_lit_parallel if parallel else _k.render_lit_serial
+            lit_driver(origins, directions, data, grad, spacing, bmin, bmax, scale, offset,
+                       h, colors, extinction, light, shade, nodes, weights, PHI_MAX, T_MIN, image)
             return image
         driver(origins, directions, data, spacing, bmin, bmax, scale, offset, h,
                colors, extinction, nodes, weights, PHI_MAX, T_MIN, image)

@@ -463,3 +463,14 @@ def render_lit_parallel(origins, directions, data, grad, spacing, bmin, bmax, sc
             render_pixel_lit(origins[r, c], directions[r, c], data, grad, spacing, bmin, bmax, scale,
                              offset, step, colors, extinction, light, shade, nodes, weights, phi_max,
                              t_min, image[r, c])
+
+
+@njit(cache=True)
+def render_lit_serial(origins, directions, data, grad, spacing, bmin, bmax, scale, offset, step,
+                      colors, extinction, light, shade, nodes, weights, phi_max, t_min, image):
+    """The same as :func:`render_lit_parallel`, one row after another (for testing)."""
+    for r in range(origins.shape[0]):
+        for c in range(origins.shape[1]):
+            render_pixel_lit(origins[r, c], directions[r, c], data, grad, spacing, bmin, bmax, scale,
+                             offset, step, colors, extinction, light, shade, nodes, weights, phi_max,
+                             t_min, image[r, c])

@@ -185,6 +185,9 @@ def test_reference_lighting_reduces_to_unshaded_and_to_the_ramp_identity():
                                lighting=Lighting(ambient=1.0, diffuse=0.0, specular=0.0))
     np.testing.assert_allclose(flat, plain, rtol=0, atol=1e-12)
     lit, _ = render_reference(vol, cam, _tf(3.0), table_size=N, tol=1e-5, lighting=LIGHT)
+    serial, _ = render_reference(vol, cam, _tf(3.0), table_size=N, tol=1e-5, lighting=LIGHT,
+                                 parallel=False)
+    np.testing.assert_array_equal(serial, lit)
     lvec = np.array([1.0, 2.0, 3.0]) / math.sqrt(14.0)
     h = (lvec - cam.view_direction) / np.linalg.norm(lvec - cam.view_direction)
     f, s = 0.25 + 0.6 * lvec[2], 0.5 * h[2] ** 8
@@ -216,6 +219,9 @@ def test_sphere_shaded_against_reference(renderer, sphere_case):
     assert errs["preint", 256] < errs["preint", 64]
     assert errs["riemann", 256] < errs["riemann", 64]
     assert errs["preint", 64] < errs["riemann", 64]
+    # Jittered slabs still cover every ray once: the same accuracy at 256 slabs.
+    img = renderer.render(vol, cam, tf, slices=256, table_size=N, lighting=LIGHT, jitter=True, seed=7)
+    assert np.abs(img - ref).max() < 1e-3
     # Shading changes the image well beyond these errors.
     plain = renderer.render(vol, cam, tf, slices=256, table_size=N)
     assert np.abs(plain - ref).max() > 20 * errs["preint", 256]
