@@ -101,21 +101,32 @@ def _error_vs_time(plt, res, path):
 
 def _rate_invariance(plt, res, path):
     rows = res["rate_invariance"]
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
-    for row in rows:
-        c, ls, mk = _STYLE.get(row["method"], ("k", "-", "."))
-        axes[0].plot(row["rates"], row["alpha_bias"], color=c, linestyle=ls, marker=mk,
-                     markersize=3, label=row["method"])
-        axes[1].plot(row["rates"], row["psnr"], color=c, linestyle=ls, marker=mk, markersize=3)
-    axes[0].axhline(0.0, color="grey", linewidth=0.8)
-    axes[0].set_xlabel("slices per voxel", fontsize=8)
-    axes[0].set_ylabel("mean alpha - reference mean alpha", fontsize=8)
-    axes[1].set_xlabel("slices per voxel", fontsize=8)
-    axes[1].set_ylabel("PSNR (dB)", fontsize=8)
-    handles, labels = axes[0].get_legend_handles_labels()
-    uniq = dict(zip(labels, handles))
-    axes[0].legend(uniq.values(), uniq.keys(), fontsize=6)
-    fig.suptitle("sampling-rate invariance (every dataset and TF, one line each)", fontsize=9)
+    kind = {(r["dataset"], r["tf"]): r.get("tf_label") or r["tf"] for r in res["rates"]}
+    kinds = list(dict.fromkeys(kind.get((r["dataset"], r["tf"])) for r in rows))
+    fig, axes = plt.subplots(len(kinds), 2, figsize=(9, 2.8 * len(kinds)), squeeze=False)
+    for i, k in enumerate(kinds):
+        ax_bias, ax_psnr = axes[i]
+        for row in rows:
+            if kind.get((row["dataset"], row["tf"])) != k:
+                continue
+            c, ls, mk = _STYLE.get(row["method"], ("k", "-", "."))
+            ax_bias.plot(row["rates"], row["alpha_bias"], color=c, linestyle=ls, marker=mk,
+                         markersize=3, label=row["method"])
+            ax_psnr.plot(row["rates"], row["psnr"], color=c, linestyle=ls, marker=mk, markersize=3)
+        ax_bias.axhline(0.0, color="grey", linewidth=0.8)
+        ax_bias.set_ylabel("mean α − reference mean α", fontsize=8)
+        ax_psnr.set_ylabel("PSNR (dB)", fontsize=8)
+        ax_bias.set_title(f"{k} TF: opacity drift", fontsize=8)
+        ax_psnr.set_title(f"{k} TF: PSNR", fontsize=8)
+        for ax in (ax_bias, ax_psnr):
+            ax.tick_params(labelsize=7)
+            if i == len(kinds) - 1:
+                ax.set_xlabel("slices per voxel", fontsize=8)
+        handles, labels = ax_bias.get_legend_handles_labels()
+        uniq = dict(zip(labels, handles))
+        ax_bias.legend(uniq.values(), uniq.keys(), fontsize=6)
+    fig.suptitle(f"sampling-rate invariance (one line per dataset and method, view "
+                 f"{res['config']['rate_view']})", fontsize=9)
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
