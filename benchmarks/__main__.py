@@ -5,7 +5,8 @@ plots (matplotlib, when installed), ``image_grid.png`` and ``REPORT.md``.
 
 ``--quick`` is the CI smoke run: Marschner–Lobb at 48², two slice counts, one
 view.  It asserts only that the pre-integrated error is below the Riemann error
-at equal slices on the spikes TF, and exits with code 1 and a message if not.
+at equal slices on the spikes TF, and exits with code 1 and a message if not
+(the full run reports the same check without failing on it).
 Bad options exit with code 2 and one line on stderr.
 """
 from __future__ import annotations
@@ -150,7 +151,7 @@ def main(argv=None):
         print(f"{row['dataset']:>22s} {row['tf']:>20s} {row['view']:>12s}: Riemann/preint slices "
               f"3d {'-' if r3 is None else f'{r3:.2f}'}, 2d {'-' if r2 is None else f'{r2:.2f}'}")
     print(f"wrote {out_dir / 'REPORT.md'} in {res['run']['runtime_s']:.0f} s")
-    if not check["passed"]:
+    if args.quick and not check["passed"]:
         bad = [p for p in check["pairs"] if not p["passed"]] or [{"slicing": "?", "slices": "?"}]
         p = bad[0]
         print(f"slicer-bench: check failed: pre-integrated error is not below Riemann's at equal "

@@ -263,11 +263,15 @@ def render_report(res, *, figures, grid_file=None, plot_note=None):
             out += [f"* {key.split('_')[0]} benchmark failed: {speed[key]}", ""]
     if res.get("quick_check"):
         q = res["quick_check"]
-        out += ["## Quick check", "",
-                f"Pre-integrated RMSE below Riemann at equal slices on the spikes TF: "
-                f"**{'passed' if q['passed'] else 'FAILED'}**", ""]
-        out += [_table(["dataset", "view", "slicing", "slices", "preint RMSE", "riemann RMSE"],
-                       [[p["dataset"], p["view"], p["slicing"], p["slices"], _f(p["preint_rmse"]),
-                         _f(p["riemann_rmse"])] for p in q["pairs"]]), ""]
+        n_ok = sum(p["passed"] for p in q["pairs"])
+        out += ["## Equal-slices check (what `--quick` asserts)", "",
+                f"Pre-integrated RMSE below Riemann's at equal slices on the spikes TF, same "
+                f"slicing: **{'passed' if q['passed'] else 'FAILED'}** ({n_ok} of "
+                f"{len(q['pairs'])} pairs).", ""]
+        shown = q["pairs"] if len(q["pairs"]) <= 20 else [p for p in q["pairs"] if not p["passed"]]
+        if shown:
+            out += [_table(["dataset", "view", "slicing", "slices", "preint RMSE", "riemann RMSE"],
+                           [[p["dataset"], p["view"], p["slicing"], p["slices"],
+                             _f(p["preint_rmse"]), _f(p["riemann_rmse"])] for p in shown]), ""]
     out += ["All numbers: `results.json` beside this report.", ""]
     return "\n".join(out)
