@@ -26,14 +26,13 @@ from __future__ import annotations
 
 import json
 import math
-import struct
 import sys
 import zlib
 from pathlib import Path
 
 import numpy as np
 
-from . import __version__, kernels
+from . import __version__, kernels, png
 from .atomic import atomic_path, check_writable
 from .errors import InputError
 
@@ -411,8 +410,8 @@ class PreintTable:
         elif fmt == "png":
             scale = (1 << bit_depth) - 1
             q = np.rint(np.clip(self.rgba[0].astype(np.float64), 0.0, 1.0) * scale)
-            data = _png_encode(q.astype(">u2" if bit_depth == 16 else np.uint8), bit_depth,
-                               {PNG_KEY: meta_text})
+            data = png.encode(q.astype(np.uint16 if bit_depth == 16 else np.uint8),
+                              texts={PNG_KEY: meta_text})
             with atomic_path(path, force=force) as tmp:
                 Path(tmp).write_bytes(data)
         else:
@@ -453,7 +452,10 @@ class PreintTable:
                 raise InputError(f"{where} is not a preint .npz table ({e}); re-bake it with preint bake") from None
             return cls._from_parts(rgba, meta, where, lengths=lengths)
         if fmt == "png":
-            rgba, bit_depth, texts = _png_decode(path.read_bytes(), where)
+            rgba, texts = png.decode(path.read_bytes(), where=where)
+            if rgba.shape[2] != 4:
+                raise InputError(f"{where} is not an RGBA PNG; only PNGs written by preint can be loaded")
+            bit_depth = 8 * rgba.itemsize
             if PNG_KEY not in texts:
                 raise InputError(f"{where} has no preint metadata chunk; only PNGs written by preint can be loaded")
             meta = _parse_json(texts[PNG_KEY], where)
@@ -522,98 +524,3 @@ def _parse_json(text, where):
     if not isinstance(meta, dict):
         raise InputError(f"{where} metadata must be a JSON object; re-save the table")
     return meta
-
-
-# --------------------------------------------------------------------------- PNG codec
-
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-
-
-def _png_chunk(kind, body):
-    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
-
-
-def _png_encode(pixels, bit_depth, texts):
-    """PNG bytes for an (H, W, 4) uint8 or big-endian uint16 array, colour type 6, filter 0."""
-    height, width = pixels.shape[:2]
-    rows = np.ascontiguousarray(pixels).reshape(height, -1).view(np.uint8)
-    raw = np.concatenate([np.zeros((height, 1), np.uint8), rows], axis=1).tobytes()
-    out = [_PNG_SIGNATURE, _png_chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, bit_depth, 6, 0, 0, 0))]
-    for key, text in texts.items():
-        out.append(_png_chunk(b"tEXt", key.encode("latin-1") + b"\0" + text.encode("latin-1")))
-    out.append(_png_chunk(b"IDAT", zlib.compress(raw, 6)))
-    out.append(_png_chunk(b"IEND", b""))
-    return b"".join(out)
-
-
-def _png_decode(data, where):
-    """(H, W, 4) integer pixels, bit depth and tEXt chunks of a non-interlaced RGBA PNG."""
-    bad = f"{where} is not a readable RGBA PNG"
-    if not data.startswith(_PNG_SIGNATURE):
-        raise InputError(f"{bad} (no PNG signature); pass a PNG written by preint")
-    pos, header, idat, texts = len(_PNG_SIGNATURE), None, [], {}
-    while pos + 8 <= len(data):
-        size, kind = struct.unpack(">I4s", data[pos:pos + 8])
-        body = data[pos + 8:pos + 8 + size]
-        pos += 12 + size
-        if kind == b"IHDR":
-            header = struct.unpack(">IIBBBBB", body)
-        elif kind == b"IDAT":
-            idat.append(body)
-        elif kind == b"tEXt" and b"\0" in body:
-            key, text = body.split(b"\0", 1)
-            texts[key.decode("latin-1")] = text.decode("latin-1")
-        elif kind == b"IEND":
-            break
-    if header is None or not idat:
-        raise InputError(f"{bad} (missing IHDR or IDAT); the file is truncated")
-    width, height, bit_depth, colour, _, _, interlace = header
-    if colour != 6 or bit_depth not in (8, 16) or interlace != 0:
-        raise InputError(f"{bad}: need 8- or 16-bit RGBA without interlacing, got colour type {colour}, "
-                         f"bit depth {bit_depth}, interlace {interlace}; re-save it with preint")
-    try:
-        raw = zlib.decompress(b"".join(idat))
-    except zlib.error as e:
-        raise InputError(f"{bad} (corrupt image data: {e}); re-save it with preint") from None
-    bpp = 4 * bit_depth // 8
-    stride = width * bpp
-    if len(raw) != height * (stride + 1):
-        raise InputError(f"{bad} (image data has the wrong size); the file is truncated")
-    rows = np.frombuffer(raw, np.uint8).reshape(height, stride + 1)
-    img = _png_unfilter(rows, bpp)
-    dtype = ">u2" if bit_depth == 16 else np.uint8
-    return img.view(dtype).reshape(height, width, 4), bit_depth, texts
-
-
-def _png_unfilter(rows, bpp):
-    """Undo the PNG row filters (0 None, 1 Sub, 2 Up, 3 Average, 4 Paeth)."""
-    height, stride = rows.shape[0], rows.shape[1] - 1
-    out = np.zeros((height, stride), np.uint8)
-    prev = np.zeros(stride, np.int64)
-    for y in range(height):
-        kind = rows[y, 0]
-        line = rows[y, 1:].astype(np.int64)
-        if kind == 0:
-            cur = line
-        elif kind == 2:
-            cur = (line + prev) & 0xFF
-        elif kind in (1, 3, 4):
-            cur = np.zeros(stride, np.int64)
-            for x in range(stride):
-                a = cur[x - bpp] if x >= bpp else 0
-                b = prev[x]
-                c = prev[x - bpp] if x >= bpp else 0
-                if kind == 1:
-                    pred = a
-                elif kind == 3:
-                    pred = (a + b) >> 1
-                else:
-                    p = a + b - c
-                    pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
-                    pred = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
-                cur[x] = (line[x] + pred) & 0xFF
-        else:
-            raise InputError(f"PNG row {y} has unknown filter type {kind}; the file is corrupt")
-        out[y] = cur
-        prev = cur
-    return out

@@ -42,13 +42,12 @@ key or line.
 from __future__ import annotations
 
 import json
-import struct
 import warnings
-import zlib
 from pathlib import Path
 
 import numpy as np
 
+from . import png
 from .atomic import atomic_path
 from .errors import InputError
 from .transfer import TransferFunction, _check_unit_distance
@@ -450,11 +449,10 @@ def _read_png(p, where, unit_distance):
         data = p.read_bytes()
     except OSError as e:
         raise InputError(f"{where}cannot be read ({e.strerror}); check the path and permissions") from None
-    if data[:8] != b"\x89PNG\r\n\x1a\n" or len(data) < 33 or data[12:16] != b"IHDR":
+    if data[:8] != png.SIGNATURE or len(data) < 33 or data[12:16] != b"IHDR":
         raise InputError(f"{where}is not a PNG file; give an RGBA PNG strip")
-    width, height, depth, ctype, _, _, interlace = struct.unpack(">IIBBBBB", data[16:29])
-    if depth == 16:
-        row = _png16_first_row(data, where, width, ctype, interlace)
+    if data[24] == 16:  # IHDR bit depth: Pillow cannot read 16-bit colour, our codec can
+        row = _png16_first_row(data, where)
     else:
         from PIL import Image
         try:
@@ -471,35 +469,13 @@ def _read_png(p, where, unit_distance):
     return _from_rgba(row, where, unit_distance, "pixel column", 0)
 
 
-def _png16_first_row(data, where, width, ctype, interlace):
-    """First row of a 16-bit grey+alpha or RGBA PNG as (W, 4) floats (Pillow cannot read these)."""
-    channels = {4: 2, 6: 4}.get(ctype)
-    if channels is None or interlace:
-        raise InputError(f"{where}16-bit PNGs must be non-interlaced RGBA or grey+alpha; re-save the strip")
-    idat, pos = [], 8
-    while pos + 8 <= len(data):
-        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
-        if kind == b"IDAT":
-            idat.append(data[pos + 8:pos + 8 + length])
-        pos += 12 + length
-    stride = 1 + width * channels * 2
-    try:
-        raw = zlib.decompressobj().decompress(b"".join(idat), stride)
-    except zlib.error:
-        raise InputError(f"{where}has corrupt image data; re-save the strip") from None
-    if len(raw) < stride:
-        raise InputError(f"{where}has truncated image data; re-save the strip")
-    ftype, line = raw[0], np.frombuffer(raw[1:stride], dtype=np.uint8).astype(np.int64)
-    bpp = channels * 2
-    # Row 0 has no row above (zeros), so Up is a no-op and Average/Paeth reduce to the left neighbour.
-    if ftype in (1, 3, 4):
-        for i in range(bpp, len(line)):
-            left = line[i - bpp]
-            line[i] = (line[i] + (left // 2 if ftype == 3 else left)) & 0xFF
-    elif ftype not in (0, 2):
-        raise InputError(f"{where}uses unknown PNG filter {ftype}; re-save the strip")
-    px = (line[0::2] * 256 + line[1::2]).reshape(width, channels) / 65535.0
-    if channels == 2:
+def _png16_first_row(data, where):
+    """First row of a 16-bit grey+alpha or RGBA PNG as (W, 4) floats in 0..1."""
+    pixels, _ = png.decode(data, where=where.strip().rstrip(":"))
+    if pixels.shape[2] not in (2, 4):
+        raise InputError(f"{where}has no alpha channel; save the strip as RGBA")
+    px = pixels[0].astype(np.float64) / 65535.0
+    if px.shape[1] == 2:
         px = np.column_stack([px[:, 0], px[:, 0], px[:, 0], px[:, 1]])
     return px
 

@@ -9,12 +9,11 @@ complete or not at all, and an existing file is only replaced with ``force=True`
 from __future__ import annotations
 
 import math
-import struct
-import zlib
 from pathlib import Path
 
 import numpy as np
 
+from preint import png
 from preint.atomic import atomic_path
 from preint.errors import InputError
 
@@ -181,34 +180,6 @@ def to_display(rgba, *, background=(0.0, 0.0, 0.0), srgb=True, bit_depth=8):
 
 
 # -- PNG ----------------------------------------------------------------------------------------
-def _png_chunk(kind: bytes, data: bytes) -> bytes:
-    return (struct.pack(">I", len(data)) + kind + data
-            + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
-
-
-def _png_bytes(pixels, *, srgb):
-    """Encode an (H, W, 3|4) uint8/uint16 array as PNG (RGB or RGBA, 8 or 16 bits).
-
-    Pillow cannot write 16-bit colour PNGs, so this small encoder writes both depths the
-    same way.  Every row uses the "Up" filter (bytewise difference with the row above), which
-    compresses smooth renders far better than no filter and is one numpy subtraction.
-    """
-    height, width, channels = pixels.shape
-    bits = 8 * pixels.dtype.itemsize
-    raw = np.ascontiguousarray(pixels.astype(pixels.dtype.newbyteorder(">"), copy=False))
-    rows = raw.view(np.uint8).reshape(height, width * channels * pixels.dtype.itemsize)
-    up = rows.copy()
-    up[1:] -= rows[:-1]  # uint8 arithmetic wraps modulo 256, as the PNG filter requires
-    filtered = np.concatenate([np.full((height, 1), 2, dtype=np.uint8), up], axis=1)
-    color_type = 6 if channels == 4 else 2
-    header = struct.pack(">IIBBBBB", width, height, bits, color_type, 0, 0, 0)
-    # sRGB chunk (rendering intent 0, perceptual) or gAMA 1.0 for linear-light files.
-    color_chunk = (_png_chunk(b"sRGB", b"\x00") if srgb
-                   else _png_chunk(b"gAMA", struct.pack(">I", 100000)))
-    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", header) + color_chunk
-            + _png_chunk(b"IDAT", zlib.compress(filtered.tobytes(), 6)) + _png_chunk(b"IEND", b""))
-
-
 def save_png(path, rgba, *, background=(0.0, 0.0, 0.0), srgb=True, bit_depth=8, force=False):
     """Save a premultiplied linear RGBA render as a PNG file.
 
@@ -254,7 +225,7 @@ def save_png_pixels(path, pixels, *, srgb=True, force=False):
     if arr.ndim != 3 or arr.shape[2] not in (3, 4) or arr.dtype not in (np.uint8, np.uint16):
         raise InputError(f"pixels must be an (H, W, 3|4) uint8 or uint16 array, got shape "
                          f"{arr.shape} dtype {arr.dtype}")
-    data = _png_bytes(arr, srgb=srgb)
+    data = png.encode(arr, srgb=srgb)
     with atomic_path(path, force=force) as tmp:
         Path(tmp).write_bytes(data)
     return Path(path)
