@@ -142,6 +142,24 @@ def composite_piece(acc, ell, tau0, tau1, r0, g0, b0, r1, g1, b1, nodes, weights
 
 
 @njit(cache=True)
+def next_breakpoint(x, xb, direction, n):
+    """Next TF sample position strictly beyond ``x`` towards ``xb`` (clamped to [0, n-1]), or ``xb``."""
+    if direction > 0:
+        nxt = math.floor(x) + 1.0
+        if nxt < 0.0:
+            nxt = 0.0
+        if nxt > n - 1.0 or nxt >= xb:
+            nxt = xb
+    else:
+        nxt = math.ceil(x) - 1.0
+        if nxt > n - 1.0:
+            nxt = n - 1.0
+        if nxt < 0.0 or nxt <= xb:
+            nxt = xb
+    return nxt
+
+
+@njit(cache=True)
 def composite_substep(acc, ell, xa, xb, colors, extinction, nodes, weights, phi_max):
     """Composite a sub-step whose TF sample coordinate runs linearly from ``xa`` to ``xb``.
 
@@ -158,19 +176,7 @@ def composite_substep(acc, ell, xa, xb, colors, extinction, nodes, weights, phi_
     direction = 1.0 if span > 0 else -1.0
     x = xa
     while True:
-        # Next breakpoint strictly beyond x in the direction of travel, within [0, n-1].
-        if direction > 0:
-            nxt = math.floor(x) + 1.0
-            if nxt < 0.0:
-                nxt = 0.0
-            if nxt > n - 1.0 or nxt >= xb:
-                nxt = xb
-        else:
-            nxt = math.ceil(x) - 1.0
-            if nxt > n - 1.0:
-                nxt = n - 1.0
-            if nxt < 0.0 or nxt <= xb:
-                nxt = xb
+        nxt = next_breakpoint(x, xb, direction, n)
         tau0, r0, g0, b0 = tf_at(x, colors, extinction)
         tau1, r1, g1, b1 = tf_at(nxt, colors, extinction)
         composite_piece(acc, ell * (nxt - x) / span, tau0, tau1, r0, g0, b0, r1, g1, b1,
@@ -382,18 +388,7 @@ def lit_substep(acc, ell, xa, xb, fa, fb, sa, sb, colors, extinction, nodes, wei
     direction = 1.0 if span > 0 else -1.0
     x = xa
     while True:
-        if direction > 0:
-            nxt = math.floor(x) + 1.0
-            if nxt < 0.0:
-                nxt = 0.0
-            if nxt > n - 1.0 or nxt >= xb:
-                nxt = xb
-        else:
-            nxt = math.ceil(x) - 1.0
-            if nxt > n - 1.0:
-                nxt = n - 1.0
-            if nxt < 0.0 or nxt <= xb:
-                nxt = xb
+        nxt = next_breakpoint(x, xb, direction, n)
         tau0, r0, g0, b0 = tf_at(x, colors, extinction)
         tau1, r1, g1, b1 = tf_at(nxt, colors, extinction)
         c0[0], c0[1], c0[2] = r0, g0, b0
