@@ -50,11 +50,8 @@ def _positive_int(text):
 
 
 def _positive_float(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(value) and value > 0):
+    value = _finite_float(text)
+    if not value > 0:
         raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
     return value
 
