@@ -46,6 +46,8 @@ def build_parser():
     p.add_argument("--no-speed", action="store_true",
                    help="skip the table-baking and frame-time benchmarks")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--report-only", action="store_true",
+                   help="measure nothing: rewrite REPORT.md and the plots from OUT/results.json")
     return p
 
 
@@ -94,10 +96,42 @@ def _speed(quick, progress):
     return out
 
 
+def _report_only(out_dir):
+    path = out_dir / "results.json"
+    if not path.is_file():
+        raise InputError(f"--report-only needs {str(path)!r}, which does not exist; run the suite "
+                         "first or point --out at a folder holding results.json")
+    res = json.loads(path.read_text())
+    figures, note = plots.make_plots(res, out_dir)
+    grid_file = (res.get("grid_info") or {}).get("file")
+    if grid_file and not (out_dir / grid_file).is_file():
+        grid_file = None
+    text = report.render_report(res, figures=figures, grid_file=grid_file, plot_note=note)
+    with atomic_path(out_dir / "REPORT.md", force=True) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    _publish(out_dir, ["REPORT.md", *figures.values()])
+    print(f"wrote {out_dir / 'REPORT.md'} from {path}")
+    return 0
+
+
+def _publish(out_dir, names):
+    """atomic_path's temporary files are private (0600); results are for everyone to read."""
+    umask = os.umask(0)
+    os.umask(umask)
+    for name in names:
+        os.chmod(out_dir / name, 0o666 & ~umask)
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
-    command = "python3 -m benchmarks " + " ".join(shlex.quote(a) for a in
-                                                  (sys.argv[1:] if argv is None else argv))
+    if args.report_only:
+        try:
+            return _report_only(Path(args.out) if args.out else DEFAULT_OUT)
+        except InputError as exc:
+            print(f"slicer-bench: error: {exc}", file=sys.stderr)
+            return 2
+    command = ("python3 -m benchmarks " + " ".join(shlex.quote(a) for a in
+                                                  (sys.argv[1:] if argv is None else argv))).strip()
     out_dir = Path(args.out) if args.out else DEFAULT_OUT
     try:
         if out_dir.exists() and not out_dir.is_dir():
@@ -139,11 +173,8 @@ def main(argv=None):
     text = report.render_report(res, figures=figures, grid_file=grid_file, plot_note=note)
     with atomic_path(out_dir / "REPORT.md", force=True) as tmp:
         tmp.write_text(text, encoding="utf-8")
-    # atomic_path's temporary files are private (0600); results are for everyone to read.
-    umask = os.umask(0)
-    os.umask(umask)
-    for name in ["results.json", "REPORT.md", *figures.values()] + ([grid_file] if grid_file else []):
-        os.chmod(out_dir / name, 0o666 & ~umask)
+    _publish(out_dir, ["results.json", "REPORT.md", *figures.values()]
+             + ([grid_file] if grid_file else []))
     if note:
         print(note, file=sys.stderr)
     for row in res["headline"]:

@@ -135,7 +135,7 @@ def render_report(res, *, figures, grid_file=None, plot_note=None):
     out += ["Pre-integrated vs Riemann texture slicing against a converged CPU reference.", ""]
     out += ["## Machine and run", "",
             f"* Date: {run['date']}",
-            f"* Command: `{run['command']}`",
+            f"* Command: `{run['command'].strip()}`",
             f"* Runtime: {run['runtime_s']:.0f} s",
             f"* CPU: {run.get('cpu') or 'unknown'} ({run.get('cpu_count')} logical cores)",
             f"* GL: {gl.get('renderer')} / {gl.get('version')} ({gl.get('vendor')})",
@@ -154,6 +154,9 @@ def render_report(res, *, figures, grid_file=None, plot_note=None):
                 f"{d['name']} ({'×'.join(map(str, d['shape_xyz']))} {d['dtype']}, spacing "
                 f"{'×'.join(_f(s, 'g') for s in d['spacing'])}, image {d['image_size']}²)"
                 for d in res["datasets"]),
+            "* TFs: *smooth* = the `ramp` preset with extinction ×20 on Marschner–Lobb, the `mri` "
+            "preset on MRI; *spikes* = the `spikes` preset (five narrow peaks) with extinction ×10 "
+            "on Marschner–Lobb, rescaled to the data range on MRI",
             f"* Views: {', '.join(cfg['views'])} (axis: looking down −z; oblique-30: azimuth "
             f"30°, elevation 20°; oblique-45: azimuth 45°, elevation 35.26°; perspective: "
             f"azimuth 30°, elevation 20°, fov 30°)",

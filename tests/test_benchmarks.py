@@ -171,3 +171,15 @@ def test_headline_has_no_ratio_when_both_meet_the_target_at_the_first_count():
     assert rows[0]["tf_label"] == "smooth"
     text = report._summary({"headline": rows, "config": {"slice_counts": [16, 64]}})
     assert "both met it at the smallest count" in text
+
+
+def test_report_only_rewrites_the_report_from_the_json(quick_run, tmp_path, capsys):
+    _, out = quick_run
+    import shutil
+    for name in ("results.json", "image_grid.png"):
+        shutil.copy(out / name, tmp_path / name)
+    assert runner.main(["--report-only", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "REPORT.md").read_text(encoding="utf-8") == \
+        (out / "REPORT.md").read_text(encoding="utf-8")
+    assert runner.main(["--report-only", "--out", str(tmp_path / "nothing")]) == 2
+    assert "results.json" in capsys.readouterr().err
