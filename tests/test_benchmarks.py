@@ -183,3 +183,19 @@ def test_report_only_rewrites_the_report_from_the_json(quick_run, tmp_path, caps
         (out / "REPORT.md").read_text(encoding="utf-8")
     assert runner.main(["--report-only", "--out", str(tmp_path / "nothing")]) == 2
     assert "results.json" in capsys.readouterr().err
+
+
+def test_entry_point_exits_2_without_traceback(tmp_path):
+    """The installed ``slicer-bench`` (or ``python -m benchmarks``) as a real process."""
+    import shutil
+    import subprocess
+    import sys
+    f = tmp_path / "not-a-folder"
+    f.write_text("x")
+    exe = shutil.which("slicer-bench")
+    cmd = [exe] if exe else [sys.executable, "-m", "benchmarks"]
+    proc = subprocess.run(cmd + ["--quick", "--out", str(f)], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2
+    assert "--out" in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
