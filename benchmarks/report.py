@@ -116,6 +116,29 @@ def _summary(res):
     return "\n".join(lines)
 
 
+def _equal_slices(res):
+    """Median Riemann/pre-integrated RMSE at equal slice counts, per TF kind and slicing."""
+    by = {}
+    for r in res["quality"]:
+        by[(r["dataset"], r["tf"], r["view"], r["method"], r["slices_requested"])] = r
+    lines = []
+    kinds = list(dict.fromkeys(r.get("tf_label") or r["tf"] for r in res["quality"]))
+    for kind in kinds:
+        for label in ("3d", "2d"):
+            ratios = []
+            for (d, tf, v, m, n), r in by.items():
+                if m != f"preint-{label}" or (r.get("tf_label") or tf) != kind:
+                    continue
+                other = by.get((d, tf, v, f"riemann-{label}", n))
+                if other is not None and r["rmse"] > 0:
+                    ratios.append(other["rmse"] / r["rmse"])
+            if ratios:
+                lines.append(f"* **{kind}** TF, {label.upper()} slicing: Riemann RMSE / "
+                             f"pre-integrated RMSE at equal slices: median **{_median(ratios):.2f}×** "
+                             f"(range {min(ratios):.2f}–{max(ratios):.2f}, {len(ratios)} pairs)")
+    return "\n".join(lines)
+
+
 def render_report(res, *, figures, grid_file=None, plot_note=None):
     """The report's Markdown text.
 
@@ -174,7 +197,8 @@ def render_report(res, *, figures, grid_file=None, plot_note=None):
             f"{max(cfg['slice_counts'])}), its frame time at that count (ms, rendered at "
             "⌈slices⌉), and Riemann/pre-integrated ratios (R/P; `>` = Riemann never got "
             "there, so the ratio is a lower bound from the largest count).", "",
-            _summary(res), "", _headline(res), ""]
+            _summary(res), "", "At equal slices (equal cost in slabs):", "", _equal_slices(res), "",
+            _headline(res), ""]
 
     if figures:
         out += ["## Figures", ""]

@@ -199,3 +199,11 @@ def test_entry_point_exits_2_without_traceback(tmp_path):
     assert proc.returncode == 2
     assert "--out" in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_equal_slices_ratio_is_the_median_riemann_over_preint_rmse():
+    recs = [dict(_rec(m, n, e), tf="t") for m, n, e in (
+        ("preint-3d", 16, 0.1), ("riemann-3d", 16, 0.3), ("preint-3d", 32, 0.05),
+        ("riemann-3d", 32, 0.05), ("preint-3d", 64, 0.01), ("riemann-3d", 64, 0.04))]
+    text = report._equal_slices({"quality": recs})
+    assert "median **3.00×** (range 1.00–4.00, 3 pairs)" in text and "2D" not in text
