@@ -140,6 +140,8 @@ def _table_scaling(plt, speed, path):
         axes[0].loglog(n, t, "o-", label=f"exact, L={sc.get('lengths')}")
         p = sc["fitted_exponent"]
         axes[0].loglog(n, t[0] * (n / n[0]) ** p, "k:", label=f"fit n^{p:.2f}")
+        axes[0].set_xticks(n, [f"{v:g}" for v in n], minor=False)
+        axes[0].set_xticks([], minor=True)
         axes[0].set_xlabel("table size n", fontsize=8)
         axes[0].set_ylabel("bake time (s)", fontsize=8)
         axes[0].legend(fontsize=7)
@@ -149,6 +151,8 @@ def _table_scaling(plt, speed, path):
         p = ls["fitted_exponent"]
         axes[1].loglog(L, t, "o-", label=f"exact, n={ls['size']}")
         axes[1].loglog(L, t[0] * (L / L[0]) ** p, "k:", label=f"fit L^{p:.2f}")
+        axes[1].set_xticks(L, [f"{v:g}" for v in L], minor=False)
+        axes[1].set_xticks([], minor=True)
         axes[1].set_xlabel("lengths L", fontsize=8)
         axes[1].set_ylabel("bake time (s)", fontsize=8)
         axes[1].legend(fontsize=7)
