@@ -10,8 +10,10 @@ uint8 volume (256^3 at 512^2; ``--quick``: 128^3 at 256^2), a fixed 256-sample T
   GPU) and as GPU time from a timer query when the driver has one;
 * slab fragments per frame: the slice polygons' projected area in pixels (orthographic:
   area x |cos| / pixel area), so fragments/s = fragments / GPU (or wall) time;
-* ``ceiling``: the same geometry and volume fetches with a trivial shader (no
-  classification, no table); ``fraction_of_ceiling`` = ceiling time / frame time.
+* ``ceiling``, per method: the same geometry and texture fetches with a trivial shader
+  (pre-integrated: volume at front and back, one table fetch; Riemann: volume at the
+  front, one TF fetch) and none of the method's arithmetic; ``fraction_of_ceiling`` =
+  ceiling time / frame time.
 
 Tables are cached by the renderer after the first frame of a setting, so frame times
 exclude baking (reported separately).
@@ -113,10 +115,11 @@ def run(quick: bool = False) -> dict:
         rows = []
         for slicing in ("3d", "2d"):
             for slices in slice_counts:
-                ceiling_wall, ceiling_gpu = _frame(renderer, volume, camera, tf, repeats,
-                                                   slicing=slicing, slices=slices, _fetch_only=True)
-                frags = slab_fragments(renderer, volume, camera)
                 for method in ("preint", "riemann"):
+                    ceiling_wall, ceiling_gpu = _frame(renderer, volume, camera, tf, repeats,
+                                                       slicing=slicing, slices=slices,
+                                                       method=method, _fetch_only=True)
+                    frags = slab_fragments(renderer, volume, camera)
                     wall, gpu = _frame(renderer, volume, camera, tf, repeats, slicing=slicing,
                                        slices=slices, method=method)
                     t = gpu if gpu is not None else wall

@@ -222,8 +222,9 @@ class Renderer:
         seed : int
             Seed of the jitter noise (same seed, same image).
         _fetch_only : bool
-            Benchmarks only: same geometry and volume fetches, no classification
-            (the fill-rate ceiling of ``benchmarks/bench_render.py``); image meaningless.
+            Benchmarks only: the same geometry and texture fetches as ``method``, none of
+            its arithmetic (the fill-rate ceiling of ``benchmarks/bench_render.py``); the
+            image is meaningless.
 
         Returns
         -------
@@ -316,7 +317,7 @@ class Renderer:
         if jitter:
             defines.append("JITTER")
         if _fetch_only:
-            defines.append("MODE_FETCH")
+            defines += ["MODE_FETCH", "FETCH_PREINT" if method == "preint" else "FETCH_RIEMANN"]
         else:
             defines.append(_MODE_DEFINES.get(compositing) or
                            ("MODE_PREINT" if method == "preint" else "MODE_RIEMANN"))
@@ -329,9 +330,7 @@ class Renderer:
             self._volume_texture(volume).use(0)
         else:
             self._stack_texture(volume, geom["axis"]).use(0)
-        if _fetch_only:
-            pass
-        elif classify and method == "preint":
+        if classify and method == "preint":
             table_tex, lengths, info_table = self._table_texture(tf, table, table_size, table_method,
                                                                  length_samples, geom)
             table_tex.use(1)

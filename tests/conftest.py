@@ -14,6 +14,9 @@ def gl_session():
 @pytest.fixture
 def ctx(gl_session):
     """The session context, checked for a clean GL error state before and after each test."""
-    assert gl_session.error == "GL_NO_ERROR"
-    yield gl_session
-    assert gl_session.error == "GL_NO_ERROR"
+    # Other tests create and release their own contexts (renderers, the CLI): make the
+    # session's current again, as a renderer does for each frame.
+    with gl_session:
+        assert gl_session.error == "GL_NO_ERROR"
+        yield gl_session
+        assert gl_session.error == "GL_NO_ERROR"

@@ -59,7 +59,8 @@ def test_shader_sources_and_variants():
 def test_every_slab_variant_compiles(ctx):
     from slicer.glsl import program_sources
     for slicing in ("SLICING_3D", "SLICING_2D"):
-        for mode in ("MODE_PREINT", "MODE_RIEMANN", "MODE_MIP", "MODE_MINIP", "MODE_XRAY", "MODE_FETCH"):
+        for mode in (("MODE_PREINT",), ("MODE_RIEMANN",), ("MODE_MIP",), ("MODE_MINIP",),
+                     ("MODE_XRAY",), ("MODE_FETCH", "FETCH_PREINT"), ("MODE_FETCH", "FETCH_RIEMANN")):
             for extra in ((), ("PERSPECTIVE",), ("CAP",), ("PERSPECTIVE", "CAP")):
-                vertex, fragment = program_sources("slab", (slicing, mode) + extra)
+                vertex, fragment = program_sources("slab", (slicing,) + mode + extra)
                 ctx.program(vertex_shader=vertex, fragment_shader=fragment).release()

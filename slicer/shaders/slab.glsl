@@ -5,7 +5,8 @@
 //   PERSPECTIVE                    rays from u_eye, else parallel to u_view_dir
 //   CAP                            fragment = ray entry; segment ends at the nearest plane drawn
 //                                  at this pixel (read from the plane pass's index target)
-//   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY | MODE_FETCH (benchmarks)
+//   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY | MODE_FETCH (benchmarks:
+//   with FETCH_PREINT or FETCH_RIEMANN, the texture fetches of that mode and no arithmetic)
 //   JITTER                         every segment starts j * u_delta (along the normal) behind
 //                                  its plane, j in [0, 1) per pixel from the tiled u_noise;
 //                                  the cap's segment ends there too (docs/lighting.md)
@@ -49,13 +50,13 @@ uniform mat3 u_perm;           // voxel index (x, y, z) -> (column, row, layer) 
 uniform vec3 u_stack_shape;    // (columns, rows, layers)
 #endif
 
-#if defined MODE_PREINT
+#if defined MODE_PREINT || defined FETCH_PREINT
 uniform sampler3D u_table;     // x = back index, y = front index, z = length index
 uniform float u_table_n;
 uniform float u_len0;
 uniform float u_len1;
 uniform float u_nlen;
-#elif defined MODE_RIEMANN
+#elif defined MODE_RIEMANN || defined FETCH_RIEMANN
 uniform sampler2D u_tf;        // (n, 1) texels of (r, g, b, tau)
 uniform float u_table_n;
 #endif
@@ -214,8 +215,13 @@ void main() {
 #elif defined MODE_MINIP
     f_color = vec4(vec3(min(t_front, t_back)), 1.0);
 #elif defined MODE_FETCH
-    // Benchmark ceiling: the same geometry and volume fetches, no classification.
-    f_color = vec4(vec3(0.5 * (t_front + t_back)), 0.0) * 1e-3;
+    // Benchmark ceiling: the same geometry and texture fetches as the method, none of its
+    // arithmetic (table coordinates, length interpolation, opacity correction).
+#if defined FETCH_PREINT
+    f_color = texture(u_table, vec3(t_back, t_front, 0.5)) * 1e-3;
+#else
+    f_color = texture(u_tf, vec2(t_front, 0.5)) * 1e-3;
+#endif
 #elif defined MODE_XRAY
     // Trapezoid = exact mean of the linear scalar over the segment; blue counts coverage.
 #if defined CAP
