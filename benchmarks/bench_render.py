@@ -94,6 +94,7 @@ def run(quick: bool = False) -> dict:
         res["gl"] = context_info(renderer.ctx)
         # Upload: a fresh data array forces a new texture each time.
         ups3, ups2 = [], []
+        renderer.ctx.__enter__()  # the private upload calls expect the renderer's context current
         for _ in range(2 if quick else 3):
             fresh = Volume(volume.data.copy(), spacing=volume.spacing)
             t0 = time.perf_counter()

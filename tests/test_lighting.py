@@ -91,8 +91,9 @@ def test_sphere_gradients_are_radial_on_cpu_and_in_the_gl_texture(renderer):
     # Central differences of a cone are radial up to O(h^2 / r^2): within 3 degrees here.
     assert np.degrees(np.arccos(np.clip(np.sum(unit * radial, axis=1), -1, 1))).max() < 3.0
     # The GL texture holds exactly these float32 values (x fastest, as data[z, y, x]).
-    tex = renderer._gradient_texture(vol)
-    texels = np.frombuffer(tex.read(), dtype=np.float32).reshape(g.shape)
+    with renderer.ctx:  # outside render() the renderer's context is not made current for us
+        tex = renderer._gradient_texture(vol)
+        texels = np.frombuffer(tex.read(), dtype=np.float32).reshape(g.shape)
     np.testing.assert_array_equal(texels, g)
 
 
