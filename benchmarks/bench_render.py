@@ -94,17 +94,17 @@ def run(quick: bool = False) -> dict:
         res["gl"] = context_info(renderer.ctx)
         # Upload: a fresh data array forces a new texture each time.
         ups3, ups2 = [], []
-        renderer.ctx.__enter__()  # the private upload calls expect the renderer's context current
-        for _ in range(2 if quick else 3):
-            fresh = Volume(volume.data.copy(), spacing=volume.spacing)
-            t0 = time.perf_counter()
-            renderer._volume_texture(fresh)
-            renderer.ctx.finish()
-            ups3.append(1e3 * (time.perf_counter() - t0))
-            t0 = time.perf_counter()
-            renderer._stack_texture(fresh, 2)
-            renderer.ctx.finish()
-            ups2.append(1e3 * (time.perf_counter() - t0))
+        with renderer.ctx:  # the private upload calls expect the renderer's context current
+            for _ in range(2 if quick else 3):
+                fresh = Volume(volume.data.copy(), spacing=volume.spacing)
+                t0 = time.perf_counter()
+                renderer._volume_texture(fresh)
+                renderer.ctx.finish()
+                ups3.append(1e3 * (time.perf_counter() - t0))
+                t0 = time.perf_counter()
+                renderer._stack_texture(fresh, 2)
+                renderer.ctx.finish()
+                ups2.append(1e3 * (time.perf_counter() - t0))
         res["upload_ms"] = {"3d": statistics.median(ups3), "2d_stack": statistics.median(ups2)}
         colors, tau = tf.sample(256)
         lengths = np.linspace(1.0 / 32, 1.0, 32)
