@@ -91,6 +91,9 @@ def decode(data: bytes, *, where: str = "the PNG file"):
         body = data[pos + 8:pos + 8 + size]
         pos += 12 + size
         if kind == b"IHDR":
+            if len(body) != 13:
+                raise InputError(f"{bad} (its IHDR header has {len(body)} bytes, not 13); the file is truncated "
+                                 f"or corrupt")
             header = struct.unpack(">IIBBBBB", body)
         elif kind == b"IDAT":
             idat.append(body)

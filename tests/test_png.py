@@ -45,5 +45,7 @@ def test_bad_input_names_the_file():
     data = png.encode(np.zeros((4, 4, 4), np.uint8))
     with pytest.raises(InputError, match="truncated|corrupt"):
         png.decode(data[:-30], where="'t.png'")
+    with pytest.raises(InputError, match="'t.png'.*IHDR header has 4 bytes"):
+        png.decode(data[:20], where="'t.png'")  # cut inside the header chunk
     with pytest.raises(InputError, match="uint8 or uint16"):
         png.encode(np.zeros((2, 2, 3), np.float32))
