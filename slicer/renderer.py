@@ -147,7 +147,7 @@ class Renderer:
 
     def _release_objects(self):
         objs = list(self._programs.values()) + list(self._vaos.values()) + \
-            [t for t, _ in self._tables.values()] + list(self._tf_textures.values()) + \
+            [entry[0] for entry in self._tables.values()] + list(self._tf_textures.values()) + \
             list(self._stacks.values()) + [self._vbo, self._volume_tex, self._grad_tex] + \
             ([self._noise[1]] if self._noise is not None else [])
         if self._fbo is not None and not self._owns_ctx:
@@ -651,7 +651,7 @@ class Renderer:
             n_l, n, _, _ = back.shape
             tex = self.ctx.texture3d((n, n, n_l), 4, np.ascontiguousarray(back), dtype="f4")
             _linear_clamped(tex)
-            cached = (tex, lengths)
+            cached = (tex, lengths, None)
             self._tables[key] = cached
             # Main and back tables go together: keep room for both.
             while len(self._tables) > 2 * _TABLE_CACHE_SIZE:
@@ -727,7 +727,8 @@ class Renderer:
             n_l, n, _, _ = rgba.shape
             tex = self.ctx.texture3d((n, n, n_l), 4, np.ascontiguousarray(rgba), dtype="f4")
             _linear_clamped(tex)
-            cached = (tex, lengths)
+            # A given table is keyed by id(): keep it alive so that the id is not reused.
+            cached = (tex, lengths, table)
             self._tables[key] = cached
             while len(self._tables) > _TABLE_CACHE_SIZE:
                 self._tables.popitem(last=False)[1][0].release()

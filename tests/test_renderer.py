@@ -379,6 +379,25 @@ def test_given_table_matches_baked(ctx, renderer):
         renderer.render(vol, cam.replace(projection="perspective"), tf, slices=8, table=flat)
 
 
+def test_cached_given_table_is_kept_alive(ctx, renderer):
+    """Given tables are cached by id(); a freed table's id could name a new table's contents."""
+    import gc
+    import weakref
+
+    from preint.table import bake
+    vol = ramp_volume((9, 9, 9), axis="x")
+    cam = Camera.fit(vol.extent, width=8, height=8)
+    tf = _tf()
+    renderer.render(vol, cam, tf, slices=8, table_size=TABLE_N)
+    lmax = renderer.last_info["max_slab_length"]
+    table = bake(tf, size=TABLE_N, length_range=(lmax / 4, lmax), num_lengths=4)
+    alive = weakref.ref(table)
+    renderer.render(vol, cam, tf, slices=8, table=table)
+    del table
+    gc.collect()
+    assert alive() is not None
+
+
 def test_rate_spacing_is_view_independent_so_tables_are_reused(ctx, renderer):
     vol = marschner_lobb(17)
     tf = _tf()
