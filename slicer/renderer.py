@@ -448,7 +448,7 @@ class Renderer:
         corners = box_corners(box_min, box_max)
         eye = camera.eye
         if np.all(eye > box_min) and np.all(eye < box_max):
-            raise InputError(f"the camera's eye {tuple(np.round(eye, 4))} is inside volume "
+            raise InputError(f"the camera's eye {tuple(np.round(eye, 4).tolist())} is inside volume "
                              f"{volume.name!r}; increase the camera distance")
         view_dir = camera.view_direction
         extent = volume.extent

@@ -456,7 +456,7 @@ def test_one_call_render_and_release(ctx):
     r.release()
     with pytest.raises(InputError, match="released"):
         r.render(vol, cam, tf)
-    with pytest.raises(InputError, match="inside volume"):
+    with pytest.raises(InputError, match=r"eye \(0\.0, 0\.0, 0\.5\) is inside volume"):
         render(vol, cam.replace(distance=0.5), tf, ctx=ctx)
     with pytest.raises(InputError, match="target_format"):
         Renderer(ctx=ctx, target_format="f8")
