@@ -83,6 +83,17 @@ def _as_lengths(lengths, name="lengths"):
     return arr
 
 
+def _uniform_lengths(lengths, where="lengths"):
+    # lookup() and the GPU length coordinate assume linspace(d_min, d_max, L).
+    d = _as_lengths(lengths, where)
+    if d.shape[0] > 1:
+        steps = np.diff(d)
+        if np.any(steps <= 0) or np.ptp(steps) > 1e-9 * (d[-1] - d[0]):
+            raise InputError(f"{where} must be increasing and uniformly spaced (3D tables use "
+                             "linspace(d_min, d_max, L)); use length_range with num_lengths")
+    return d
+
+
 def bake_arrays(colors, extinction, *, lengths, method="exact", out=None):
     """Bake a table from a sampled TF given as arrays.
 
@@ -149,13 +160,7 @@ def _resolve_lengths(length, lengths, length_range, num_lengths):
             raise InputError(f"length_range must have d_min < d_max, got {length_range!r}")
         return np.linspace(lr[0], lr[1], int(num_lengths))
     if lengths is not None:
-        d = _as_lengths(lengths)
-        if d.shape[0] > 1:
-            steps = np.diff(d)
-            if np.any(steps <= 0) or np.ptp(steps) > 1e-9 * (d[-1] - d[0]):
-                raise InputError("lengths must be increasing and uniformly spaced (3D tables use "
-                                 "linspace(d_min, d_max, L)); use length_range with num_lengths")
-        return d
+        return _uniform_lengths(lengths)
     if length is None:
         length = 1.0
     try:
@@ -280,13 +285,18 @@ class PreintTable:
         if rgba.ndim != 4 or rgba.shape[1] != rgba.shape[2] or rgba.shape[3] != 4 or rgba.shape[1] < 2:
             raise InputError(f"{_where} must have shape (L, n, n, 4) with n >= 2, got {rgba.shape}")
         self.rgba = np.ascontiguousarray(rgba, dtype=np.float32)
-        self.lengths = _as_lengths(lengths)
+        at = "" if _where == "rgba" else f"{_where} "  # a file's name, for loaded tables
+        self.lengths = _uniform_lengths(lengths, f"{at}lengths")
         if self.lengths.shape[0] != rgba.shape[0]:
             raise InputError(f"{_where} has {rgba.shape[0]} lengths but lengths has "
                              f"{self.lengths.shape[0]}; they must match")
-        lo, hi = (float(v) for v in domain)
+        try:
+            lo, hi = (float(v) for v in domain)
+        except (TypeError, ValueError):
+            raise InputError(f"{at}domain must be two numbers (lo, hi), got {domain!r}; "
+                             "re-bake the table") from None
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise InputError(f"domain must be finite with lo < hi, got {tuple(domain)!r}")
+            raise InputError(f"{at}domain must be finite with lo < hi, got {tuple(domain)!r}")
         self.domain = (lo, hi)
         if method not in METHODS:
             raise InputError(f"method must be one of {METHODS}, got {method!r}")

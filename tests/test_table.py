@@ -348,3 +348,16 @@ def test_load_errors_name_the_file(table2d, tmp_path):
     Image.new("RGBA", (4, 4)).save(tmp_path / "plain.png")
     with pytest.raises(InputError, match="metadata"):
         PreintTable.load(tmp_path / "plain.png")
+
+
+def test_table_refuses_lengths_lookup_cannot_interpolate(table2d, tmp_path):
+    # lookup() interpolates on linspace(d_min, d_max, L): other spacings would give wrong entries.
+    rgba = np.zeros((3, 4, 4, 4), np.float32)
+    with pytest.raises(InputError, match="uniformly spaced"):
+        PreintTable(rgba, [1.0, 2.0, 8.0], (0.0, 1.0))
+    table2d.save(tmp_path / "t.npy")
+    side = tmp_path / "t.npy.json"
+    meta = json.loads(side.read_text())
+    side.write_text(json.dumps({**meta, "domain": 5}))
+    with pytest.raises(InputError, match="t.npy.*domain must be two numbers"):
+        PreintTable.load(tmp_path / "t.npy")
