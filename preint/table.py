@@ -441,8 +441,15 @@ class PreintTable:
                 Path(tmp_side).write_text(side_text + "\n")
 
     @classmethod
-    def load(cls, path):
+    def load(cls, path, *, format=None):
         """Read a table written by :meth:`save` (``.npz``, ``.npy``/``.raw`` + sidecar, ``.png``).
+
+        Parameters
+        ----------
+        path : str or Path
+            The table file.
+        format : {"npz", "npy", "raw", "png"}, optional
+            Default: from the suffix of ``path`` (as for :meth:`save`).
 
         Raises
         ------
@@ -450,7 +457,7 @@ class PreintTable:
             Missing, unreadable or inconsistent files, naming the file and the fix.
         """
         path = Path(path)
-        fmt = _format(path, None)
+        fmt = _format(path, format)
         if not path.is_file():
             raise InputError(f"table file {str(path)!r} does not exist; check the path")
         where = repr(str(path))

@@ -324,6 +324,7 @@ def test_format_option_overrides_suffix(table2d, tmp_path):
     table2d.save(path, format="npz")
     with np.load(path) as z:
         assert np.array_equal(z["rgba"], table2d.rgba)
+    assert np.array_equal(PreintTable.load(path, format="npz").rgba, table2d.rgba)
 
 
 def test_load_errors_name_the_file(table2d, tmp_path):
