@@ -321,13 +321,12 @@ def _load_tf(spec):
 
 def _load_table(path):
     """A baked :class:`preint.table.PreintTable` from ``path``."""
-    from preint import table as table_module
+    from preint.table import PreintTable
 
     if not Path(path).is_file():
         raise InputError(f"table file {path!r} does not exist; bake one with 'preint bake' or "
                          f"drop --table")
-    loader = getattr(table_module, "load_table", None) or table_module.PreintTable.load
-    return loader(path)
+    return PreintTable.load(path)
 
 
 def _camera(args, volume, *, azimuth=None):
@@ -446,7 +445,6 @@ def cmd_render(args):
     volume = _load_volume(args)
     tf = _load_tf(args.tf)
     options["table"] = _load_table(args.table) if args.table else None
-    table_path = args.table
     camera = _camera(args, volume)
     t1 = time.perf_counter()
     from .renderer import Renderer
@@ -462,7 +460,7 @@ def cmd_render(args):
             + ("float32 premultiplied RGBA" if args.output.lower().endswith(".npy")
                else f"{args.bit_depth}-bit sRGB, background "
                     f"{'none (RGBA)' if background is None else _fmt(background)}") + ")")
-    _report(volume, tf, dict(options, table_path=table_path), info, output=what,
+    _report(volume, tf, dict(options, table_path=args.table), info, output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "save": t3 - t2})
     return 0
 
@@ -505,7 +503,6 @@ def cmd_turntable(args):
     volume = _load_volume(args)
     tf = _load_tf(args.tf)
     options["table"] = _load_table(args.table) if args.table else None
-    table_path = args.table
     cameras = [_camera(args, volume, azimuth=args.azimuth + 360.0 * k / args.frames)
                for k in range(args.frames)]
     t1 = time.perf_counter()
@@ -527,7 +524,7 @@ def cmd_turntable(args):
     t3 = time.perf_counter()
     what = (f"{args.output} ({args.frames} frames {cameras[0].width}x{cameras[0].height} at "
             f"{args.fps:g} fps)")
-    _report(volume, tf, dict(options, table_path=table_path), info, output=what,
+    _report(volume, tf, dict(options, table_path=args.table), info, output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / args.frames,
                      "save": t3 - t2})
     return 0
@@ -580,7 +577,6 @@ def cmd_view(args):
             raise InputError("slicer view VOLUME needs --tf TF|PRESET")
         volume, tf = _load_volume(args), _load_tf(args.tf)
     options["table"] = _load_table(args.table) if args.table else None
-    table_path = args.table
     camera = _camera(args, volume)
     return run_viewer(volume, tf, camera=camera, options=options, background=background,
                       zoom=args.zoom, frames=args.frames, script=args.script, screenshot=args.screenshot,
@@ -625,18 +621,6 @@ COMMANDS = {"render": cmd_render, "turntable": cmd_turntable, "demo": cmd_demo,
             "view": cmd_view, "info": cmd_info}
 
 
-def _user_errors():
-    """Exception types that mean bad input or a missing driver, not a bug."""
-    errors = [InputError]
-    try:
-        from .context import ContextError
-    except ImportError:  # the context module may be absent in a partial install
-        pass
-    else:
-        errors.append(ContextError)
-    return tuple(errors)
-
-
 def main(argv=None):
     """Run the ``slicer`` command line; returns the exit status (0 ok, 2 bad input)."""
     parser = build_parser()
@@ -646,7 +630,7 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("slicer: interrupted", file=sys.stderr)
         return 130
-    except _user_errors() as exc:
+    except InputError as exc:          # slicer.context.ContextError is one too
         message = " ".join(str(exc).split())
         print(f"slicer {args.command}: {message}", file=sys.stderr)
         return 2
