@@ -130,7 +130,8 @@ def _add_render_options(p, *, tf_required=True):
                    help="exact: with self-attenuation; approx: Engel et al. 2001 integral "
                         "functions (default: %(default)s)")
     g.add_argument("--length-samples", type=_table_size, default=32, metavar="N",
-                   help="slab lengths of a 3D table for perspective views (default: %(default)s)")
+                   help="length nodes of the 3D table the renderer bakes, from the frame's "
+                        "longest slab down (default: %(default)s)")
     g.add_argument("--range", nargs="+", metavar="LO HI|data", dest="scalar_range",
                    help="scalar range the table covers: two numbers in data units, or 'data' "
                         "for the volume's min and max (default: the TF's domain)")
