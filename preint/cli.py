@@ -110,18 +110,18 @@ def _fail(message):
 
 # ----------------------------------------------------------------------------- subcommands
 def _bake(args):
-    from .table import bake
+    from .table import bake, check_output
     from .tfio import load_tf
 
-    check_writable(args.output, force=args.force)
     if args.num_lengths is not None and args.length_range is None:
         raise InputError("--num-lengths needs --length-range DMIN DMAX; add it or use --length")
-    if args.length_range is not None and (args.format or Path(args.output).suffix.lower().lstrip(".")) == "png":
-        raise InputError(f"output {args.output!r}: PNG holds only 2D tables; use .npz, .npy or .raw "
-                         f"for --length-range, or bake one --length")
-    tf = load_tf(args.tf, unit_distance=args.unit_distance, domain=args.domain, name=args.name)
+    if args.length_range is not None and args.num_lengths is None:
+        raise InputError("--length-range needs --num-lengths L (the number of lengths, >= 2); add it")
     n_len = args.num_lengths if args.length_range is not None else 1
-    big = (n_len or 1) * args.size * args.size > PROGRESS_ENTRIES
+    # Suffix, existing files (sidecar included) and PNG's 2D limit, before the bake.
+    check_output(args.output, format=args.format, force=args.force, num_lengths=n_len)
+    tf = load_tf(args.tf, unit_distance=args.unit_distance, domain=args.domain, name=args.name)
+    big = n_len * args.size * args.size > PROGRESS_ENTRIES
     table = bake(tf, size=args.size, length=args.length,
                  length_range=tuple(args.length_range) if args.length_range else None,
                  num_lengths=args.num_lengths, method=args.method, progress=big)

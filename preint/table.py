@@ -406,13 +406,9 @@ class PreintTable:
         Files appear complete or not at all (written beside the target, then renamed).
         """
         path = Path(path)
-        fmt = _format(path, format)
-        if fmt == "png":
-            if self.is_3d:
-                raise InputError(f"{str(path)!r}: PNG holds only 2D tables and this one has "
-                                 f"{self.rgba.shape[0]} lengths; save it as .npz, .npy or .raw")
-            if bit_depth not in (8, 16):
-                raise InputError(f"bit_depth must be 8 or 16 for PNG output, got {bit_depth!r}")
+        fmt = check_output(path, format=format, force=force, num_lengths=self.rgba.shape[0])
+        if fmt == "png" and bit_depth not in (8, 16):
+            raise InputError(f"bit_depth must be 8 or 16 for PNG output, got {bit_depth!r}")
         meta_text = json.dumps(self.metadata, sort_keys=True)
         if fmt == "npz":
             with atomic_path(path, force=force) as tmp, open(tmp, "wb") as f:
@@ -426,7 +422,6 @@ class PreintTable:
                 Path(tmp).write_bytes(data)
         else:
             sidecar = _sidecar(path)
-            check_writable(sidecar, force=force)
             info = dict(self.metadata)
             if fmt == "raw":
                 info.update(raw_shape=list(self.rgba.shape), raw_dtype="float32", raw_byte_order="little",
@@ -510,6 +505,33 @@ class PreintTable:
         except (KeyError, TypeError):
             raise InputError(f"{where} metadata lacks domain, method or lengths; re-bake the table") from None
         return cls(rgba, lengths, domain, method=method, metadata=meta, _where=where)
+
+
+def check_output(path, *, format=None, force=False, num_lengths=1):
+    """Raise :class:`InputError` unless a table can be saved at ``path``; return its format.
+
+    Parameters
+    ----------
+    path : str or Path
+        The output file; ``.npy`` and ``.raw`` also need ``<path>.json`` writable.
+    format : {"npz", "npy", "raw", "png"}, optional
+        Default: from the suffix of ``path``.
+    force : bool
+        Existing files may be overwritten.
+    num_lengths : int
+        Lengths L of the table (PNG holds only L = 1).
+
+    :meth:`PreintTable.save` calls it; call it before baking so that bad output costs nothing.
+    """
+    path = Path(path)
+    fmt = _format(path, format)
+    if fmt == "png" and num_lengths > 1:
+        raise InputError(f"{str(path)!r}: PNG holds only 2D tables and this one has {num_lengths} "
+                         "lengths; save it as .npz, .npy or .raw")
+    check_writable(path, force=force)
+    if fmt in ("npy", "raw"):
+        check_writable(_sidecar(path), force=force)
+    return fmt
 
 
 def _split(x, count):

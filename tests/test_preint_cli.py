@@ -76,6 +76,14 @@ def test_existing_output_needs_force(tmp_path, capsys):
     assert PreintTable.load(out).size == N
 
 
+def test_existing_sidecar_refused_before_baking(tmp_path, capsys):
+    side = tmp_path / "t.raw.json"
+    side.write_text("{}")
+    code, _, err = run(capsys, "bake", tmp_path / "missing-tf.json", "-o", tmp_path / "t.raw")
+    assert_clean_error(code, err, "t.raw.json", "already exists")  # not the TF's error: nothing was read
+    assert side.read_text() == "{}" and sorted(p.name for p in tmp_path.iterdir()) == ["t.raw.json"]
+
+
 def test_bad_tf_exits_2_without_output(tmp_path, capsys):
     bad = tmp_path / "bad.json"
     bad.write_text('{"format": "preint-tf", "version": 1, "points": [')
@@ -92,6 +100,9 @@ def test_bad_tf_exits_2_without_output(tmp_path, capsys):
     (["bake", "grey", "-o", "o.npz", "--size", "1"], ["size"]),
     (["bake", "grey", "-o", "o.png", "--length-range", "1", "2", "--num-lengths", "2", "--size", "8"], ["PNG holds only 2D"]),
     (["bake", "grey", "-o", "missing_dir/o.npz"], ["does not exist"]),
+    (["bake", "grey", "-o", "o.npz", "--length-range", "1", "2"], ["--length-range needs --num-lengths"]),
+    # The output is checked before the TF is read and the table baked.
+    (["bake", "nope", "-o", "o.txt"], ["'o.txt'", "unknown table format"]),
     (["show", "missing.npz", "-o", "o.png"], ["missing.npz", "does not exist"]),
     (["info", "missing.npz"], ["missing.npz"]),
     (["convert", "grey", "o.txt"], ["suffix '.txt'"]),
