@@ -343,7 +343,7 @@ class Renderer:
         uniforms = {
             "u_mvp": mvp, "u_eye": camera.eye, "u_view_dir": camera.view_direction,
             "u_normal": geom["normal"], "u_d0": geom["d0"], "u_delta": geom["delta"],
-            "u_nplanes": float(geom["planes"]), "u_box_min": volume.box_min,
+            "u_box_min": volume.box_min,
             "u_box_max": volume.box_max, "u_spacing": volume.spacing,
             "u_shape": volume.shape_xyz,
             "u_value_scale": k_scale / (hi - lo), "u_value_offset": -lo / (hi - lo),

@@ -12,7 +12,7 @@
 //                                  the cap's segment ends there too (docs/lighting.md)
 //   LIGHTING                       Blinn-Phong from the node-gradient texture (3D slicing,
 //                                  PREINT or RIEMANN; docs/lighting.md)
-// Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0 .. u_nplanes - 1 (u_normal points away
+// Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0, 1, ... (u_normal points away
 // from the eye).  A plane fragment's segment runs to plane k + 1, clipped to the box exit.
 #version 330 core
 
@@ -34,7 +34,6 @@ uniform vec3 u_view_dir;
 uniform vec3 u_normal;
 uniform float u_d0;
 uniform float u_delta;
-uniform float u_nplanes;
 uniform vec3 u_box_min;
 uniform vec3 u_box_max;
 uniform vec3 u_spacing;
