@@ -373,9 +373,11 @@ def _own_text(tf):
 
 
 def _dump(doc):
-    # One point per line: readable diffs, exact floats (json uses repr).
-    text = json.dumps(doc, indent=2)
-    return text + "\n"
+    # One key, and one point, per line as in the shipped presets: readable diffs; json writes
+    # floats with repr, so they read back exactly.  "points" comes last.
+    head = "".join(f"  {json.dumps(k)}: {json.dumps(v)},\n" for k, v in doc.items() if k != "points")
+    points = ",\n".join(f"    {json.dumps(p)}" for p in doc["points"])
+    return f'{{\n{head}  "points": [\n{points}\n  ]\n}}\n'
 
 
 def _paraview_text(tf, u):

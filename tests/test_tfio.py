@@ -47,6 +47,8 @@ def test_own_round_trip_is_exact(tmp_path):
     p = save_tf(tf, tmp_path / "t.json")
     back = load_tf(p)
     assert back.digest() == tf.digest() and back.name == "sample"
+    point_lines = [line for line in p.read_text().splitlines() if '"s":' in line]
+    assert len(point_lines) == 4 and all('"extinction":' in line for line in point_lines)  # one per line
 
 
 def test_save_refuses_overwrite_and_leaves_file(tmp_path):
