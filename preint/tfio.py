@@ -439,7 +439,7 @@ def _1dt_text(tf, u, samples):
         samples = len(tf.scalars) if on_grid else 256
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
         raise InputError(f"samples must be an integer >= 2, got {samples!r}")
-    col, ext = tf.evaluate(lo + np.arange(samples) * ((hi - lo) / (samples - 1)))
+    col, ext = tf.sample(samples)
     alpha = -np.expm1(-ext * u)
     rows = [f"{samples}"] + [" ".join(repr(float(v)) for v in (*c, a)) for c, a in zip(col, alpha)]
     return "\n".join(rows) + "\n"
