@@ -147,6 +147,7 @@ def test_premultiplied_colour_between_alpha_times_colour_bounds():
     out = exact64(colors, tau, [0.01, 1.0, 30.0])
     assert out.min() >= 0.0
     assert (out[..., :3] - out[..., 3:] * colors.max(axis=0)).max() <= 1e-15
+    assert (out[..., :3] - out[..., 3:] * colors.min(axis=0)).min() >= -1e-15
 
 
 def test_windows_equal_bruteforce_composite():
