@@ -102,7 +102,7 @@ def test_bake_arrays_writes_into_out():
     colors, tau = make_tf().sample(6)
     out = np.full((2, 6, 6, 4), np.nan, dtype=np.float32)
     got = bake_arrays(colors, tau, lengths=[1.0, 2.0], out=out)
-    assert got is out and np.all(np.isfinite(out))
+    assert got is out and np.array_equal(out, bake_arrays(colors, tau, lengths=[1.0, 2.0]))
 
 
 @pytest.mark.parametrize("kwargs, word", [
