@@ -244,21 +244,15 @@ def bake(tf, *, size=256, length=None, lengths=None, length_range=None, num_leng
             bar.close()
     else:
         bake_arrays(colors, tau, lengths=d, method=method, out=rgba)
-    lo, hi = (float(v) for v in tf.domain)
+    # PreintTable adds domain, size, lengths, method, units and axis_order.
     metadata = {
-        "domain": [lo, hi],
-        "size": n,
-        "lengths": d.tolist(),
-        "method": method,
-        "units": UNITS,
-        "axis_order": AXIS_ORDER,
         "tf_name": tf.name,
         "tf_source": tf.source,
         "tf_sha256": tf.digest(),
         "preint_version": __version__,
         "created_by": f"preint.table.bake (preint {__version__})",
     }
-    return PreintTable(rgba, d, (lo, hi), method=method, metadata=metadata)
+    return PreintTable(rgba, d, tf.domain, method=method, metadata=metadata)
 
 
 # --------------------------------------------------------------------------- table
