@@ -587,10 +587,8 @@ class Renderer:
 
     def _check_limits(self, volume):
         from .volume import check_gl_limits
-        # uint8 is uploaded as 16 bits (see _texture_data): it needs twice its bytes.
-        widen = 2 if volume.data.dtype == np.uint8 else 1
         check_gl_limits(volume, max_3d_texture_size=int(self.ctx.info["GL_MAX_3D_TEXTURE_SIZE"]),
-                        memory_budget_bytes=self.memory_budget_bytes // widen)
+                        memory_budget_bytes=self.memory_budget_bytes)
 
     def _same_volume(self, volume):
         if self._volume_data is not volume.data:

@@ -29,6 +29,9 @@ from preint.errors import InputError
 #: (normalised integer textures fetch raw/k; float textures fetch the raw value).
 GL_VALUE_SCALES = {"uint8": 255.0, "uint16": 65535.0, "int16": 32767.0, "float32": 1.0}
 SUPPORTED_DTYPES = tuple(GL_VALUE_SCALES)
+#: Bytes per texel of the GL texture of each scalar type: uint8 goes up as 16 bits
+#: (slicer.renderer._texture_data: R8 filtering is 8-bit on some drivers).
+GL_TEXEL_BYTES = {"uint8": 2, "uint16": 2, "int16": 2, "float32": 4}
 
 #: Names accepted for a raw file's element type (file names, sidecars, ``dtype=``).
 DTYPE_NAMES = {
@@ -143,15 +146,15 @@ class Volume:
     def gl_value_scale(self) -> float:
         """k such that raw value = k * value fetched from the GL texture.
 
-        uint8 -> 255 (R8), uint16 -> 65535 (R16), int16 -> 32767 (R16_SNORM),
-        float32 -> 1 (R32F).  Note R16_SNORM fetches -32768 as -1 like -32767.
+        uint8 -> 255 (uploaded as R16 of ``q * 257``, which fetches ``q / 255``),
+        uint16 -> 65535 (R16), int16 -> 32767 (R16_SNORM), float32 -> 1 (R32F).  Note R16_SNORM fetches -32768 as -1 like -32767.
         """
         return GL_VALUE_SCALES[self.data.dtype.name]
 
     @property
     def texture_nbytes(self) -> int:
-        """Bytes of the single-channel 3D texture holding :attr:`data`."""
-        return int(self.data.nbytes)
+        """Bytes of the single-channel 3D texture holding :attr:`data` (uint8 goes up as 16 bits)."""
+        return int(self.data.size) * GL_TEXEL_BYTES[self.data.dtype.name]
 
     def resolve_range(self, scalar_range, tf_domain):
         """Choose the scalar range ``[lo, hi]`` the transfer function is stretched over.
@@ -267,8 +270,8 @@ def check_gl_limits(volume, *, max_3d_texture_size, memory_budget_bytes):
     # The smallest factor that fits, among those that leave >= 2 nodes per axis.
     factor = next((f for f in range(2, min(volume.shape_xyz))
                    if max(-(-n // f) for n in volume.shape_xyz) <= max_3d_texture_size
-                   and math.prod(-(-n // f) for n in volume.shape_xyz) * volume.data.itemsize
-                   <= memory_budget_bytes), None)
+                   and math.prod(-(-n // f) for n in volume.shape_xyz)
+                   * GL_TEXEL_BYTES[volume.data.dtype.name] <= memory_budget_bytes), None)
     size = "x".join(map(str, volume.shape_xyz))
     if too_big:
         why = (f"has {max(volume.shape_xyz)} nodes along {', '.join(too_big)}, more than this GPU's "

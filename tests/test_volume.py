@@ -97,7 +97,8 @@ def test_gl_value_scale(dtype, scale):
     assert vol.data.dtype == dtype and vol.notes == ()
     assert vol.gl_value_scale == scale
     assert vol.data_range == (0.0, 234.0)
-    assert vol.texture_nbytes == NX * NY * NZ * np.dtype(dtype).itemsize
+    # uint8 is uploaded as 16 bits (slicer.renderer._texture_data).
+    assert vol.texture_nbytes == NX * NY * NZ * {"uint8": 2}.get(dtype, np.dtype(dtype).itemsize)
 
 
 @pytest.mark.parametrize("dtype, values, expect", [
@@ -260,6 +261,10 @@ def test_check_gl_limits():
                         memory_budget_bytes=100_000)
     with pytest.raises(InputError, match="crop it; downsampling alone cannot make it fit"):
         check_gl_limits(vol, max_3d_texture_size=2048, memory_budget_bytes=10)
+    # uint8 takes 2 bytes per texel on the GPU: 100*40*300*2 bytes; the factor counts them too.
+    byte = Volume(np.zeros((100, 40, 300), np.uint8), name="byte")
+    with pytest.raises(InputError, match=r"needs 2\.3 MiB .* budget of 0\.1 MiB; downsample it by 3"):
+        check_gl_limits(byte, max_3d_texture_size=2048, memory_budget_bytes=100_000)
 
 
 # -- readers: numpy ----------------------------------------------------------------------
