@@ -95,9 +95,10 @@ def _quad_panels(ell, t0, t1, phi_end, u_end, rx, rw, rn, panel):
 def _segment_pair(ell, t0, t1, colors, p, rx, rw, rn, rr, cut, fwd, pf, bwd, pb):
     """Both traversals of one TF interval over length ``ell``.
 
-    ``t0, t1`` and ``c0, c1`` (length-3 arrays) are the values at the interval's lower
-    and upper sample.  Writes ``(R, G, B, T)`` of the forward traversal (lower to upper
-    sample) into ``fwd`` and of the backward one into ``bwd``.
+    The interval runs from sample ``p`` to ``p + 1``: ``t0, t1`` are its extinctions and
+    ``colors[p], colors[p + 1]`` its colours.  Writes ``(R, G, B, T)`` of the forward
+    traversal (lower to upper sample) into ``fwd[pf]`` and of the backward one into
+    ``bwd[pb]``.
 
     Quadrature rules: row ``r`` of ``rx, rw`` holds ``rn[r]`` Gauss-Legendre nodes and
     weights on [0, 1] (symmetric about 1/2), good for an optical-depth range up to
