@@ -281,7 +281,8 @@ def _vtk_comparison(quick, reps, reference_table):
         err = np.abs(table - ref)
         out[f"{mode}_max_err"] = float(err.max())
         out[f"{mode}_max_err_by_length"] = err.max(axis=(1, 2, 3)).tolist()
-        out["exact_max_err_same_lengths"] = float(np.abs(bake_arrays(c, t, lengths=lengths) - ref).max())
+    # Once, at the last mode's lengths (one tetrahedron: both modes get the same ones).
+    out["exact_max_err_same_lengths"] = float(np.abs(bake_arrays(c, t, lengths=lengths) - ref).max())
     out["accuracy_size"] = n_acc
     out["accuracy_lengths"] = lengths.tolist()
     return out
