@@ -61,6 +61,11 @@ def test_every_slab_variant_compiles(ctx):
     for slicing in ("SLICING_3D", "SLICING_2D"):
         for mode in (("MODE_PREINT",), ("MODE_RIEMANN",), ("MODE_MIP",), ("MODE_MINIP",),
                      ("MODE_XRAY",), ("MODE_FETCH", "FETCH_PREINT"), ("MODE_FETCH", "FETCH_RIEMANN")):
-            for extra in ((), ("PERSPECTIVE",), ("CAP",), ("PERSPECTIVE", "CAP")):
+            extras = [(), ("PERSPECTIVE",), ("CAP",), ("PERSPECTIVE", "CAP"), ("JITTER",),
+                      ("CAP", "JITTER")]
+            if mode in (("MODE_PREINT",), ("MODE_RIEMANN",)) and slicing == "SLICING_3D":
+                extras += [("LIGHTING",), ("LIGHTING", "CAP", "JITTER", "PERSPECTIVE")]
+            for extra in extras:
                 vertex, fragment = program_sources("slab", (slicing,) + mode + extra)
                 ctx.program(vertex_shader=vertex, fragment_shader=fragment).release()
+    assert ctx.error == "GL_NO_ERROR"
