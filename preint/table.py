@@ -19,8 +19,8 @@ File formats (chosen by suffix, or ``format=``):
     top), column = back index ``j``, as the GPU texture is laid out.  8-bit or 16-bit
     channels, values clamped to [0, 1] and rounded (quantisation error <= 0.5/255 or
     0.5/65535 inside [0, 1]).  The metadata is a PNG ``tEXt`` chunk with keyword
-    ``preint``.  Written and read by the small codec below (zlib + struct): Pillow cannot
-    write 16-bit RGBA PNGs and reads them back as 8-bit.
+    ``preint``.  Written and read by :mod:`preint.png`: Pillow cannot write 16-bit RGBA
+    PNGs and reads them back as 8-bit.
 """
 from __future__ import annotations
 
