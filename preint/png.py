@@ -138,10 +138,8 @@ def _unfilter(rows, bpp, where):
         elif kind == 2:
             cur = (line + prev) & 0xFF
         elif kind == 1:
-            # Sub is a running sum along each byte lane of the pixel: vectorised per row.
-            pad = (-stride) % bpp
-            lanes = np.concatenate([line, np.zeros(pad, np.int64)]).reshape(-1, bpp)
-            cur = (np.cumsum(lanes, axis=0) & 0xFF).reshape(-1)[:stride]
+            # Sub is a running sum along each byte lane of the pixel (stride = width * bpp).
+            cur = (np.cumsum(line.reshape(-1, bpp), axis=0) & 0xFF).reshape(-1)
         elif kind in (3, 4):
             cur = np.zeros(stride, np.int64)
             for x in range(stride):
