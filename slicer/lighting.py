@@ -1,18 +1,19 @@
 """Blinn-Phong local illumination of the emission-absorption model (see docs/lighting.md).
 
 At a point with normal ``N = g / max(|g|, g_floor)`` (``g`` the trilinearly
-interpolated node gradient of the normalised scalar ``t``, see
-:mod:`slicer.gradients`), light direction ``L`` (towards the light) and view
-direction ``V`` (towards the eye, per ray), ``H = (L + V)/|L + V|``:
+interpolated node gradient of the raw scalar, see :mod:`slicer.gradients`),
+light direction ``L`` (towards the light) and view direction ``V`` (towards
+the eye, per ray), ``H = (L + V)/|L + V|``:
 
 * emission factor ``f = k_a + k_d |N.L|`` multiplies the TF colour;
 * white specular ``s = k_s |N.H|^shininess`` is emitted with the same extinction,
 
 so the source term is ``tau (c f + s)``.  Two-sided ``|.|`` because a scalar
 field's gradient sign says only which side is denser, not which way a surface
-faces.  Where ``|g|`` falls below ``g_floor`` (``GRADIENT_FLOOR`` t per voxel)
-``N`` shrinks with it, so ``f`` goes continuously to ``k_a`` and ``s`` to 0
-in flat regions instead of flickering with noise directions.
+faces.  Where ``|g|`` falls below ``g_floor`` (``GRADIENT_FLOOR`` of ``t`` per
+voxel, in raw units: :meth:`Lighting.gradient_floor`) ``N`` shrinks with it,
+so ``f`` goes continuously to ``k_a`` and ``s`` to 0 in flat regions instead
+of flickering with noise directions.
 """
 from __future__ import annotations
 
