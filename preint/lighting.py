@@ -29,6 +29,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .errors import InputError
+
 __all__ = ["bake_back_weighted", "PANEL_DEPTH", "CUT", "GAUSS_NODES"]
 
 PANEL_DEPTH = 1.0
@@ -216,7 +218,6 @@ def bake_back_weighted(colors, extinction, *, lengths, with_main=False):
     main : (L, n, n, 4) float32 ndarray
         Only with ``with_main``.
     """
-    from .errors import InputError
     colors = np.ascontiguousarray(colors, dtype=np.float64)
     tau = np.ascontiguousarray(extinction, dtype=np.float64)
     lengths = np.ascontiguousarray(np.atleast_1d(lengths), dtype=np.float64)
