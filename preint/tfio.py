@@ -124,7 +124,11 @@ def load_tf(path, *, format=None, unit_distance=None, domain=None, name=None):
         if tf.name is None:
             tf.name = p.stem
     if domain is not None:
-        tf = tf.with_domain(*domain)
+        try:
+            lo, hi = domain
+        except (TypeError, ValueError):
+            raise InputError(f"domain must be a pair (lo, hi), got {domain!r}; give two numbers") from None
+        tf = tf.with_domain(lo, hi)
     return tf
 
 

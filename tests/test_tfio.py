@@ -388,3 +388,5 @@ def test_missing_file_and_bad_suffix(tmp_path):
         load_tf(tmp_path / "bin.json")
     with pytest.raises(InputError, match="unit_distance must be finite and > 0"):
         load_tf("mri", unit_distance=0)
+    with pytest.raises(InputError, match="domain must be a pair"):
+        load_tf("mri", domain=5.0)
