@@ -51,7 +51,7 @@ from slicer.synthetic import ramp_volume
 
 from . import metrics
 
-__all__ = ["METHODS", "compare", "quality_sweep", "rate_sweep", "slices_needed",
+__all__ = ["METHODS", "render_options", "compare", "quality_sweep", "rate_sweep", "slices_needed",
            "rate_invariance", "wood_grain_case"]
 
 METHODS = {
@@ -110,6 +110,16 @@ def _reference(volume, camera, tf, table_size, scalar_range, reference, tol):
     return image, info
 
 
+def render_options(name, *, table_size, scalar_range):
+    """:meth:`slicer.renderer.Renderer.render` options of method ``name`` (a :data:`METHODS` key)."""
+    opts = METHODS[name]
+    out = {"method": opts["method"], "slicing": opts["slicing"], "table_size": table_size,
+           "scalar_range": scalar_range}
+    if opts["table_method"] is not None:
+        out["table_method"] = opts["table_method"]
+    return out
+
+
 def _check_methods(methods):
     unknown = [m for m in methods if m not in METHODS]
     if unknown or not methods:
@@ -141,10 +151,8 @@ def _render_records(renderer, volume, tf, camera, sampling, *, methods, table_si
         for name in methods:
             opts = METHODS[name]
             for kind, value in sampling:
-                render_opts = {"method": opts["method"], "slicing": opts["slicing"],
-                               "table_size": table_size, "scalar_range": ref_info["range"]}
-                if opts["table_method"] is not None:
-                    render_opts["table_method"] = opts["table_method"]
+                render_opts = render_options(name, table_size=table_size,
+                                             scalar_range=ref_info["range"])
                 render_opts[kind] = value
                 image = renderer.render(volume, camera, tf, **render_opts)
                 info = renderer.last_info

@@ -174,12 +174,8 @@ def make_camera(volume, view, size):
 
 
 def _render_options(method, slices, table_size, scalar_range):
-    opts = quality.METHODS[method]
-    out = {"method": opts["method"], "slicing": opts["slicing"], "slices": int(slices),
-           "table_size": table_size, "scalar_range": scalar_range}
-    if opts["table_method"] is not None:
-        out["table_method"] = opts["table_method"]
-    return out
+    return dict(quality.render_options(method, table_size=table_size, scalar_range=scalar_range),
+                slices=int(slices))
 
 
 def frame_time(renderer, volume, camera, tf, method, slices, *, repeats, table_size=256,
