@@ -109,17 +109,8 @@ def _report_only(out_dir):
     text = report.render_report(res, figures=figures, grid_file=grid_file, plot_note=note)
     with atomic_path(out_dir / "REPORT.md", force=True) as tmp:
         tmp.write_text(text, encoding="utf-8")
-    _publish(out_dir, ["REPORT.md", *figures.values()])
     print(f"wrote {out_dir / 'REPORT.md'} from {path}")
     return 0
-
-
-def _publish(out_dir, names):
-    """atomic_path's temporary files are private (0600); results are for everyone to read."""
-    umask = os.umask(0)
-    os.umask(umask)
-    for name in names:
-        os.chmod(out_dir / name, 0o666 & ~umask)
 
 
 def main(argv=None):
@@ -173,8 +164,6 @@ def main(argv=None):
     text = report.render_report(res, figures=figures, grid_file=grid_file, plot_note=note)
     with atomic_path(out_dir / "REPORT.md", force=True) as tmp:
         tmp.write_text(text, encoding="utf-8")
-    _publish(out_dir, ["results.json", "REPORT.md", *figures.values()]
-             + ([grid_file] if grid_file else []))
     if note:
         print(note, file=sys.stderr)
     for row in res["headline"]:
