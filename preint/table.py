@@ -196,6 +196,10 @@ class _Progress:
             print(file=sys.stderr)
 
 
+#: Largest table `bake` makes (float32 RGBA): beyond it a typo in `size` would swap or hang.
+MAX_TABLE_BYTES = 4 * 2**30
+
+
 def bake(tf, *, size=256, length=None, lengths=None, length_range=None, num_lengths=None,
          method="exact", progress=False):
     """Bake a pre-integration table for a transfer function.
@@ -228,8 +232,13 @@ def bake(tf, *, size=256, length=None, lengths=None, length_range=None, num_leng
     if method not in METHODS:
         raise InputError(f"method must be one of {METHODS}, got {method!r}")
     d = _resolve_lengths(length, lengths, length_range, num_lengths)
-    colors, tau = tf.sample(int(size))
     n = int(size)
+    nbytes = d.shape[0] * n * n * 16
+    if nbytes > MAX_TABLE_BYTES:
+        raise InputError(f"a {d.shape[0]} x {n} x {n} RGBA float32 table needs {nbytes / 2**30:.1f} GiB, "
+                         f"more than the {MAX_TABLE_BYTES / 2**30:.0f} GiB limit; reduce size or the "
+                         f"number of lengths")
+    colors, tau = tf.sample(n)
     rgba = np.empty((d.shape[0], n, n, 4), dtype=np.float32)
     if progress:
         bar = _Progress(d.shape[0])

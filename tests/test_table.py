@@ -362,3 +362,14 @@ def test_table_refuses_lengths_lookup_cannot_interpolate(table2d, tmp_path):
     side.write_text(json.dumps({**meta, "domain": 5}))
     with pytest.raises(InputError, match="t.npy.*domain must be two numbers"):
         PreintTable.load(tmp_path / "t.npy")
+
+
+def test_bake_refuses_tables_beyond_the_memory_limit():
+    class _TF:  # only the size check runs: the TF is never sampled
+        domain, name, source = (0.0, 1.0), "x", None
+
+        def sample(self, n):
+            raise AssertionError("sampled before the size check")
+
+    with pytest.raises(InputError, match=r"needs 6\.0 GiB.*reduce size"):
+        bake(_TF(), size=20000, length=1.0)
