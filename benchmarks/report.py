@@ -40,7 +40,7 @@ def _ratio(row, label):
         return "both ≤ first", "–"
     if r is None:
         return "–", "–"
-    pre = {">": "> ", ">=": "≥ "}.get(bound, "")
+    pre = {">": "> ", ">=": "≥ ", "<=": "≤ "}.get(bound, "")
     return pre + f"{r:.2f}", ("–" if t is None else pre + f"{t:.2f}")
 
 
@@ -104,11 +104,18 @@ def _summary(res):
                 parts.append(f"in {len(upper)} scenarios pre-integration already met it at the "
                              f"smallest count (ratios are then lower bounds: "
                              + ", ".join(f"≥ {r[f'ratio_slices_{label}']:.2f}" for r in upper) + ")")
+            riemann_first = [r for r in rows if r.get(f"ratio_bound_{label}") == "<="]
+            if riemann_first:
+                parts.append(f"in {len(riemann_first)} scenarios Riemann already met it at the "
+                             f"smallest count (ratios are then upper bounds: "
+                             + ", ".join(f"≤ {r[f'ratio_slices_{label}']:.2f}" for r in riemann_first)
+                             + ")")
             both = [r for r in rows if r.get(f"ratio_bound_{label}") == "both_at_first"]
             if both:
                 parts.append(f"in {len(both)} scenarios both met it at the smallest count "
                              f"({min(res['config']['slice_counts'])}: no ratio)")
-            missing = len(rows) - len(exact) - len(lower) - len(upper) - len(both)
+            missing = (len(rows) - len(exact) - len(lower) - len(upper) - len(riemann_first)
+                       - len(both))
             if missing:
                 parts.append(f"{missing} scenarios without a pre-integrated crossing")
             lines.append(f"* **{kind}** TF, {label.upper()} slicing: " + ("; ".join(parts) or "no data")

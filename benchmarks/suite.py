@@ -301,7 +301,9 @@ def _headline(records, frames, renderer, scenes, cfg, bar):
             else:
                 out[f"ratio_slices_{label}"] = r["needed"] / p["needed"]
                 out[f"ratio_time_{label}"] = r["frame_ms"] / p["frame_ms"]
-                out[f"ratio_bound_{label}"] = ">=" if p["status"] == "at_first" else "="
+                # A sample that met the target at the first count only bounds its need from above.
+                out[f"ratio_bound_{label}"] = ("<=" if r["status"] == "at_first" else
+                                               ">=" if p["status"] == "at_first" else "=")
         rows.append(out)
     return rows
 

@@ -173,6 +173,28 @@ def test_headline_has_no_ratio_when_both_meet_the_target_at_the_first_count():
     assert "both met it at the smallest count" in text
 
 
+def test_headline_ratio_is_an_upper_bound_when_only_riemann_meets_the_target_at_first():
+    cfg = suite.config(True)
+    base = {"dataset": "d", "tf_digest": "x", "tf": "t", "view": "v", "table_size": 256,
+            "tf_label": "smooth"}
+    psnr = {"preint-3d": (38.0, 42.0), "riemann-3d": (41.0, 50.0)}   # preint crosses at 32
+    recs = [dict(base, method=m, slices=s, slices_requested=s, rate=None, psnr=p)
+            for m, ps in psnr.items() for s, p in zip((16, 64), ps)]
+    frames = {suite._frame_key("d", "v", m, s): {"wall_ms": ms, "gpu_ms": None}
+              for m, s, ms in (("preint-3d", 32, 10.0), ("riemann-3d", 16, 2.0))}
+    rows = suite._headline(recs, frames, None, {("d", "t", "v"): (None, None, None)}, cfg,
+                           suite.Progress(2, "t", enabled=False))
+    assert rows[0]["ratio_bound_3d"] == "<="
+    assert rows[0]["ratio_slices_3d"] == pytest.approx(16 / 32)
+    assert rows[0]["ratio_time_3d"] == pytest.approx(2.0 / 10.0)
+    md = report._headline({"config": {"methods": list(psnr)}, "headline": rows})
+    assert "≤ 0.50" in md and "≤ 0.20" in md
+    text = report._summary({"headline": rows, "config": {"slice_counts": [16, 64]}})
+    line_3d = next(line for line in text.splitlines() if "3D slicing" in line)
+    assert "1 scenarios Riemann already met it at the smallest count" in line_3d
+    assert "≤ 0.50" in line_3d and "without a pre-integrated crossing" not in line_3d
+
+
 def test_report_only_rewrites_the_report_from_the_json(quick_run, tmp_path, capsys):
     _, out = quick_run
     import shutil
