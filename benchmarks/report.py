@@ -203,7 +203,9 @@ def render_report(res, *, figures, grid_file=None, plot_note=None):
             "`≤` = already at the smallest count, `never` = not within "
             f"{max(cfg['slice_counts'])}), its frame time at that count (ms, rendered at "
             "⌈slices⌉), and Riemann/pre-integrated ratios (R/P; `>` = Riemann never got "
-            "there, so the ratio is a lower bound from the largest count).", "",
+            "there, so the ratio is a lower bound from the largest count; `≥`/`≤` = "
+            "pre-integration/Riemann met it at the smallest count, so the ratio is a "
+            "lower/upper bound).", "",
             _summary(res), "", "At equal slices (equal cost in slabs):", "", _equal_slices(res), "",
             _headline(res), ""]
 
@@ -266,8 +268,15 @@ def render_report(res, *, figures, grid_file=None, plot_note=None):
                 ]
         bf = t.get("bruteforce") or {}
         if bf:
-            ratio = bf.get("entrywise_over_exact") or bf.get("bruteforce_over_exact")
-            out.append(f"* O(n³) brute force / exact at n={bf.get('size')}: {_f(ratio)}×")
+            out.append(f"* O(n³) brute force / exact at n={bf.get('size')}: "
+                       f"{_f(bf.get('entrywise_over_exact'))}×")
+        vtk = t.get("vtk") or {}
+        if vtk:
+            out.append(f"* VTK `vtkUnstructuredGridPreIntegration` at {vtk['size']}²×{vtk['lengths']}: "
+                       f"incremental / exact {_f(vtk['incremental_over_exact'])}× (max error "
+                       f"{_f(vtk['incremental_max_err'], '.2g')}), direct / exact "
+                       f"{_f(vtk['direct_over_exact'])}× (max error {_f(vtk['direct_max_err'], '.2g')}); "
+                       f"exact max error {_f(vtk['exact_max_err_same_lengths'], '.2g')}")
         out.append("")
     ls = speed.get("table_lengths")
     if ls:
@@ -292,9 +301,9 @@ def render_report(res, *, figures, grid_file=None, plot_note=None):
                          _f(rie["fraction_of_ceiling"] if rie else None, ".2f")])
         out += [_table(["slicing", "slices", "preint ms", "riemann ms", "preint/riemann",
                         "preint fraction of ceiling", "riemann fraction of ceiling"], rows), ""]
-    for key in ("tables_error", "render_error"):
-        if speed.get(key):
-            out += [f"* {key.split('_')[0]} benchmark failed: {speed[key]}", ""]
+    for key in ("tables", "table_lengths", "render"):
+        if speed.get(f"{key}_error"):
+            out += [f"* {key} benchmark failed: {speed[f'{key}_error']}", ""]
     if res.get("quick_check"):
         q = res["quick_check"]
         n_ok = sum(p["passed"] for p in q["pairs"])

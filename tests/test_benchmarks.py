@@ -195,6 +195,19 @@ def test_headline_ratio_is_an_upper_bound_when_only_riemann_meets_the_target_at_
     assert "≤ 0.50" in line_3d and "without a pre-integrated crossing" not in line_3d
 
 
+def test_report_states_the_vtk_comparison_and_every_failed_speed_step(quick_run):
+    _, out = quick_run
+    res = _strict((out / "results.json").read_text())
+    res["speed"]["tables"]["vtk"] = {
+        "size": 128, "lengths": 32, "incremental_over_exact": 3.2, "incremental_max_err": 0.22,
+        "direct_over_exact": 101.5, "direct_max_err": 5.7e-4, "exact_max_err_same_lengths": 3e-8}
+    res["speed"]["table_lengths_error"] = "RuntimeError: boom"
+    text = report.render_report(res, figures={})
+    assert ("VTK `vtkUnstructuredGridPreIntegration` at 128²×32: incremental / exact 3.2× "
+            "(max error 0.22), direct / exact 102× (max error 0.00057); exact max error 3e-08") in text
+    assert "* table_lengths benchmark failed: RuntimeError: boom" in text
+
+
 def test_report_only_rewrites_the_report_from_the_json(quick_run, tmp_path, capsys):
     _, out = quick_run
     import shutil
