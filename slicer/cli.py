@@ -256,7 +256,8 @@ def build_parser():
 VIEW_KEYS = """
 viewer controls:
   drag: orbit   wheel: zoom   2/3: 2D/3D slicing   p/r: pre-integrated/Riemann
-  c: cycle compositing   +/-: more/fewer slices   s: screenshot   q/Esc: quit
+  c: cycle compositing   +/-: more/fewer slices   l: lighting   j: jitter
+  s: screenshot   q/Esc: quit
 """
 
 

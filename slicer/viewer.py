@@ -85,8 +85,8 @@ class ViewState:
         self.zoom *= ZOOM_PER_WHEEL_STEP ** steps
 
     def key(self, name):
-        """A key press by name (``"2"``, ``"3"``, ``"p"``, ``"r"``, ``"c"``, ``"+"``, ``"-"``, ``"s"``,
-        ``"q"``, ``"escape"``); returns True when it changed what is drawn."""
+        """A key press by name (``"2"``, ``"3"``, ``"p"``, ``"r"``, ``"c"``, ``"+"``, ``"-"``, ``"l"``,
+        ``"j"``, ``"s"``, ``"q"``, ``"escape"``); returns True when it changed what is drawn."""
         o = self.options
         if name in ("2", "3"):
             o["slicing"] = name + "d"
