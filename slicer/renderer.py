@@ -585,10 +585,11 @@ class Renderer:
         except Exception:   # timer queries are optional in some drivers
             return None
 
-    def _check_limits(self, volume):
+    def _check_limits(self, volume, *, stack=False):
         from .volume import check_gl_limits
-        check_gl_limits(volume, max_3d_texture_size=int(self.ctx.info["GL_MAX_3D_TEXTURE_SIZE"]),
-                        memory_budget_bytes=self.memory_budget_bytes)
+        # A 2D stack is bound by the 2D and layer limits (checked in _stack_texture), not the 3D one.
+        size = max(volume.shape_xyz) if stack else int(self.ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
+        check_gl_limits(volume, max_3d_texture_size=size, memory_budget_bytes=self.memory_budget_bytes)
 
     def _same_volume(self, volume):
         if self._volume_data is not volume.data:
@@ -662,7 +663,7 @@ class Renderer:
         self._same_volume(volume)
         tex = self._stacks.get(axis)
         if tex is None:
-            self._check_limits(volume)
+            self._check_limits(volume, stack=True)
             col, row = _STACK_AXES[axis]
             shape = volume.shape_xyz
             limit = int(self.ctx.info["GL_MAX_TEXTURE_SIZE"])

@@ -398,6 +398,21 @@ def test_cached_given_table_is_kept_alive(ctx, renderer):
     assert alive() is not None
 
 
+def test_2d_stacks_are_not_bound_by_the_3d_texture_limit(ctx, renderer):
+    """A volume longer than GL_MAX_3D_TEXTURE_SIZE still fits 2D stacks (2D/layer limits)."""
+    n3d = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
+    if n3d + 1 > min(int(ctx.info["GL_MAX_TEXTURE_SIZE"]), 1 << 15):
+        pytest.skip("this driver's 2D limit is not above its 3D limit")
+    tau = 0.5
+    vol = constant_volume((n3d + 1, 2, 2), 0.5, spacing=(1e-3, 1.0, 1.0))
+    cam = Camera(width=4, height=4, view_height=0.5, distance=5.0)     # along -z: stack axis z
+    tf = _constant_tf(tau)
+    img = renderer.render(vol, cam, tf, method="riemann", slicing="2d", table_size=TABLE_N)
+    np.testing.assert_allclose(img[..., 3], 1 - math.exp(-tau * 1.0), atol=1e-5)   # z extent 1
+    with pytest.raises(InputError, match="GL_MAX_3D_TEXTURE_SIZE"):
+        renderer.render(vol, cam, tf, method="riemann", slicing="3d", table_size=TABLE_N)
+
+
 def test_rate_spacing_is_view_independent_so_tables_are_reused(ctx, renderer):
     vol = marschner_lobb(17)
     tf = _tf()
