@@ -164,6 +164,9 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
         ``tol`` and ``time`` (seconds, wall clock, all passes).
     """
     _check_options(camera, table_size, step, tol, max_halvings)
+    if not (hasattr(tf, "sample") and hasattr(tf, "domain")):
+        raise InputError(f"tf must be a transfer function (preint.TransferFunction), got "
+                         f"{type(tf).__name__}; load one with preint.load_tf")
     table_size = int(table_size)
     data, spacing, bmin, bmax = _volume_arrays(volume)
     (lo, hi), source = _resolve_range(volume, scalar_range, tf.domain)

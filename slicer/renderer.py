@@ -253,12 +253,15 @@ class Renderer:
         _choice(table_method, TABLE_METHODS, "table_method")
         if slices is not None:
             slices = _whole(slices, "slices", 1, " (slabs across the volume's depth)")
-        if isinstance(rate, bool) or not isinstance(rate, (int, float, np.floating)) or \
-                not math.isfinite(rate) or rate <= 0:
+        if isinstance(rate, (bool, np.bool_)) or not isinstance(rate, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(rate) or rate <= 0:
             raise InputError(f"rate={rate!r} must be a finite number > 0 (slabs per voxel)")
         table_size = _whole(table_size, "table_size", 2, " (TF samples of the table)")
         length_samples = _whole(length_samples, "length_samples", 2, " (lengths in the 3D table)")
         classify = compositing in ("over", "under")
+        if table is not None and method != "preint":
+            raise InputError(f"table= is a pre-integration table and method={method!r} would ignore "
+                             "it; use method='preint' or omit table=")
         if tf is None and classify:
             raise InputError(f"compositing={compositing!r} needs a transfer function (tf); "
                              "pass one, or use compositing 'mip', 'minip' or 'xray'")

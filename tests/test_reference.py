@@ -242,3 +242,5 @@ def test_bad_options_are_input_errors():
         render_reference(vol, "camera", tf)
     with pytest.raises(InputError, match="Volume"):
         render_reference(np.zeros((3, 3, 3)), cam, tf)
+    with pytest.raises(InputError, match="tf must be a transfer function"):
+        render_reference(vol, cam, None)

@@ -371,6 +371,8 @@ def test_given_table_matches_baked(ctx, renderer):
         renderer.render(vol, cam, tf, slices=8, table=short)
     with pytest.raises(InputError, match="scalar_range"):
         renderer.render(vol, cam, tf, slices=8, table=table, scalar_range=(0, 1))
+    with pytest.raises(InputError, match="method='riemann' would ignore"):
+        renderer.render(vol, cam, tf, slices=8, table=table, method="riemann")
     # A 2D table for the full slab length: full slabs exact, entry/exit pieces first order.
     flat = bake(tf, size=TABLE_N, length=lmax)
     img2d = renderer.render(vol, cam, tf, slices=8, table=flat)
@@ -424,6 +426,8 @@ def test_rate_spacing_is_view_independent_so_tables_are_reused(ctx, renderer):
         assert renderer.last_info["slab_spacing"] == pytest.approx(vol.spacing[0] / 1.5, rel=1e-12)
         assert renderer.last_info["table"]["cached"]
         assert renderer.last_info["slices"] >= first["slices"]      # the depth grows off-axis
+    renderer.render(vol, cam, tf, rate=np.int64(2), table_size=TABLE_N)  # numpy whole numbers too
+    assert renderer.last_info["slab_spacing"] == pytest.approx(vol.spacing[0] / 2, rel=1e-12)
 
 
 def test_resources_are_reused_and_info_reported(ctx, renderer):
