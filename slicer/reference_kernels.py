@@ -204,6 +204,25 @@ def next_plane(o, d, t, spacing, bmin, a):
 
 
 @njit(cache=True)
+def next_crossing(o, d, t1, plane, spacing, bmin):
+    """Ray parameter of the nearest node-plane crossing ahead (at most ``t1``); advances ``plane``.
+
+    ``plane[a]`` is the index of the next node plane the ray meets along axis ``a``.
+    """
+    t_next = t1
+    axis = -1
+    for a in range(3):
+        if d[a] != 0.0:
+            ta = (bmin[a] + plane[a] * spacing[a] - o[a]) / d[a]
+            if ta < t_next:
+                t_next = ta
+                axis = a
+    if axis >= 0:
+        plane[axis] += 1 if d[axis] > 0 else -1
+    return t_next
+
+
+@njit(cache=True)
 def render_pixel(o, d, data, spacing, bmin, bmax, scale, offset, step, colors, extinction,
                  nodes, weights, phi_max, t_min, out):
     """Integrate one ray into ``out = [R, G, B, A]`` (premultiplied).
@@ -227,16 +246,7 @@ def render_pixel(o, d, data, spacing, bmin, bmax, scale, offset, step, colors, e
         t = t0
         xa = scalar_at(o, d, t, data, spacing, bmin, scale, offset)
         while t < t1 and acc[3] >= t_min:
-            t_next = t1
-            axis = -1
-            for a in range(3):
-                if d[a] != 0.0:
-                    ta = (bmin[a] + plane[a] * spacing[a] - o[a]) / d[a]
-                    if ta < t_next:
-                        t_next = ta
-                        axis = a
-            if axis >= 0:
-                plane[axis] += 1 if d[axis] > 0 else -1
+            t_next = next_crossing(o, d, t1, plane, spacing, bmin)
             if t_next <= t:
                 continue  # a plane at the current point (entry on a node plane)
             n_sub = max(1, int(math.ceil((t_next - t) / step)))
@@ -419,16 +429,7 @@ def render_pixel_lit(o, d, data, grad, spacing, bmin, bmax, scale, offset, step,
         xa = scalar_at(o, d, t, data, spacing, bmin, scale, offset)
         fa, sa = shade_at(o, d, t, grad, spacing, bmin, light, ka, kd, ks, shin, g_floor)
         while t < t1 and acc[3] >= t_min:
-            t_next = t1
-            axis = -1
-            for a in range(3):
-                if d[a] != 0.0:
-                    ta = (bmin[a] + plane[a] * spacing[a] - o[a]) / d[a]
-                    if ta < t_next:
-                        t_next = ta
-                        axis = a
-            if axis >= 0:
-                plane[axis] += 1 if d[axis] > 0 else -1
+            t_next = next_crossing(o, d, t1, plane, spacing, bmin)
             if t_next <= t:
                 continue
             n_sub = max(1, int(math.ceil((t_next - t) / step)))
