@@ -650,14 +650,7 @@ class Renderer:
             colors, extinction = tf.sample(size)
             back = bake_back_weighted(colors, extinction, lengths=lengths)
             info["back_bake_ms"] = 1e3 * (time.perf_counter() - t0)
-            n_l, n, _, _ = back.shape
-            tex = self.ctx.texture3d((n, n, n_l), 4, np.ascontiguousarray(back), dtype="f4")
-            _linear_clamped(tex)
-            cached = (tex, lengths, None)
-            self._tables[key] = cached
-            # Main and back tables go together: keep room for both.
-            while len(self._tables) > 2 * _TABLE_CACHE_SIZE:
-                self._tables.popitem(last=False)[1][0].release()
+            cached = self._cache_table(key, back, lengths, None)
         else:
             self._tables.move_to_end(key)
         return cached[0]
@@ -726,17 +719,26 @@ class Renderer:
                 rgba = np.asarray(bake_arrays(colors, extinction, lengths=lengths, method=method),
                                   dtype=np.float32)
             info["bake_ms"] = 1e3 * (time.perf_counter() - t0)
-            n_l, n, _, _ = rgba.shape
-            tex = self.ctx.texture3d((n, n, n_l), 4, np.ascontiguousarray(rgba), dtype="f4")
-            _linear_clamped(tex)
             # A given table is keyed by id(): keep it alive so that the id is not reused.
-            cached = (tex, lengths, table)
-            self._tables[key] = cached
-            while len(self._tables) > _TABLE_CACHE_SIZE:
-                self._tables.popitem(last=False)[1][0].release()
+            cached = self._cache_table(key, rgba, lengths, table)
         else:
             self._tables.move_to_end(key)
         return cached[0], cached[1], info
+
+    def _cache_table(self, key, rgba, lengths, keep):
+        """Upload an (L, n, n, 4) table as a filtered 3D texture and cache it (oldest out).
+
+        Main and back-weighted tables share the cache, which keeps room for both of
+        ``_TABLE_CACHE_SIZE`` settings; ``keep`` is held with the entry (a given table).
+        """
+        n_l, n, _, _ = rgba.shape
+        tex = self.ctx.texture3d((n, n, n_l), 4, np.ascontiguousarray(rgba), dtype="f4")
+        _linear_clamped(tex)
+        cached = (tex, lengths, keep)
+        self._tables[key] = cached
+        while len(self._tables) > 2 * _TABLE_CACHE_SIZE:
+            self._tables.popitem(last=False)[1][0].release()
+        return cached
 
     def _tf_texture(self, tf, size):
         key = (tf.digest(), size)
@@ -750,6 +752,8 @@ class Renderer:
             self._tf_textures[key] = tex
             while len(self._tf_textures) > _TABLE_CACHE_SIZE:
                 self._tf_textures.popitem(last=False)[1].release()
+        else:
+            self._tf_textures.move_to_end(key)  # least recently used goes first, as for tables
         return tex
 
 
