@@ -132,30 +132,28 @@ def _rate_invariance(plt, res, path):
     plt.close(fig)
 
 
+def _scaling_panel(ax, sizes, seconds, exponent, label, symbol, xlabel):
+    """Log-log bake time against one size parameter with its fitted power law."""
+    x, t = np.array(sizes, float), np.array(seconds, float)
+    ax.loglog(x, t, "o-", label=label)
+    ax.loglog(x, t[0] * (x / x[0]) ** exponent, "k:", label=f"fit {symbol}^{exponent:.2f}")
+    ax.set_xticks(x, [f"{v:g}" for v in x], minor=False)
+    ax.set_xticks([], minor=True)
+    ax.set_xlabel(xlabel, fontsize=8)
+    ax.set_ylabel("bake time (s)", fontsize=8)
+    ax.legend(fontsize=7)
+
+
 def _table_scaling(plt, speed, path):
     fig, axes = plt.subplots(1, 2, figsize=(8, 3.0))
     sc = (speed.get("tables") or {}).get("scaling")
     if sc:
-        n, t = np.array(sc["sizes"], float), np.array(sc["seconds"], float)
-        axes[0].loglog(n, t, "o-", label=f"exact, L={sc.get('lengths')}")
-        p = sc["fitted_exponent"]
-        axes[0].loglog(n, t[0] * (n / n[0]) ** p, "k:", label=f"fit n^{p:.2f}")
-        axes[0].set_xticks(n, [f"{v:g}" for v in n], minor=False)
-        axes[0].set_xticks([], minor=True)
-        axes[0].set_xlabel("table size n", fontsize=8)
-        axes[0].set_ylabel("bake time (s)", fontsize=8)
-        axes[0].legend(fontsize=7)
+        _scaling_panel(axes[0], sc["sizes"], sc["seconds"], sc["fitted_exponent"],
+                       f"exact, L={sc.get('lengths')}", "n", "table size n")
     ls = speed.get("table_lengths")
     if ls:
-        L, t = np.array(ls["lengths"], float), np.array(ls["seconds"], float)
-        p = ls["fitted_exponent"]
-        axes[1].loglog(L, t, "o-", label=f"exact, n={ls['size']}")
-        axes[1].loglog(L, t[0] * (L / L[0]) ** p, "k:", label=f"fit L^{p:.2f}")
-        axes[1].set_xticks(L, [f"{v:g}" for v in L], minor=False)
-        axes[1].set_xticks([], minor=True)
-        axes[1].set_xlabel("lengths L", fontsize=8)
-        axes[1].set_ylabel("bake time (s)", fontsize=8)
-        axes[1].legend(fontsize=7)
+        _scaling_panel(axes[1], ls["lengths"], ls["seconds"], ls["fitted_exponent"],
+                       f"exact, n={ls['size']}", "L", "lengths L")
     for ax in axes:
         ax.tick_params(labelsize=7)
     fig.suptitle("pre-integration table build time", fontsize=9)
