@@ -70,7 +70,8 @@ TARGET_FORMATS = ("f4", "f2")
 TABLE_METHODS = ("exact", "approx")
 
 # Volume dtype -> moderngl texture dtype (GL internal format); uint8 is widened, see _texture_data.
-_TEXTURE_DTYPES = {"uint8": "nu2", "uint16": "nu2", "int16": "ni2", "float32": "f4"}
+# int16 is shifted into uint16 (never R16_SNORM: llvmpipe stores its negative texels as 0).
+_TEXTURE_DTYPES = {"uint8": "nu2", "uint16": "nu2", "int16": "nu2", "float32": "f4"}
 # Layer axis -> (column axis, row axis) of a 2D stack; layers are slices perpendicular to it.
 _STACK_AXES = {0: (1, 2), 1: (0, 2), 2: (0, 1)}
 _MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY"}
@@ -300,7 +301,7 @@ class Renderer:
             (lo, hi), range_source = volume.resolve_range(scalar_range, None if tf is None else tf.domain)
 
         geom = self._geometry(volume, camera, slicing, slices, rate)
-        k_scale = float(volume.gl_value_scale)
+        k_scale, k_offset = float(volume.gl_value_scale), float(volume.gl_value_offset)
         ctx = self.ctx
         # Planes far to near for "over" (cap last), near to far for "under" (cap first).
         order = np.arange(geom["planes"])
@@ -349,7 +350,7 @@ class Renderer:
             "u_box_min": volume.box_min,
             "u_box_max": volume.box_max, "u_spacing": volume.spacing,
             "u_shape": volume.shape_xyz,
-            "u_value_scale": k_scale / (hi - lo), "u_value_offset": -lo / (hi - lo),
+            "u_value_scale": k_scale / (hi - lo), "u_value_offset": (k_offset - lo) / (hi - lo),
             "u_volume": 0, "u_table": 1, "u_tf": 1, "u_table_n": float(table_size),
         }
         if slicing == "2d":
@@ -763,11 +764,12 @@ def jitter_noise(seed, size=64):
 
 
 def _texture_data(volume, arr=None):
-    """``(array, moderngl dtype)`` to upload; fetched values times ``gl_value_scale`` give the raw data.
+    """``(array, moderngl dtype)`` to upload; raw = fetched * ``gl_value_scale`` + ``gl_value_offset``.
 
     uint8 goes up as R16 UNORM (``q * 257``, the same normalised value ``q/255``):
     drivers may filter R8 at 8 bits (llvmpipe does), which quantises the
-    interpolated scalar to 1/255 and terraces pre-integrated images.
+    interpolated scalar to 1/255 and terraces pre-integrated images.  int16 goes
+    up as R16 UNORM of ``v + 32768``.
     """
     arr = volume.data if arr is None else arr
     name = arr.dtype.name
@@ -776,6 +778,8 @@ def _texture_data(volume, arr=None):
                          "int16 or float32")
     if name == "uint8":
         return arr.astype(np.uint16) * np.uint16(257), "nu2"
+    if name == "int16":
+        return (arr.astype(np.int32) + 32768).astype(np.uint16), "nu2"
     return np.ascontiguousarray(arr), _TEXTURE_DTYPES[name]
 
 

@@ -25,9 +25,12 @@ import numpy as np
 
 from preint.errors import InputError
 
-#: Scalar types a Volume stores, and the factor k with raw value = k * texel value
-#: (normalised integer textures fetch raw/k; float textures fetch the raw value).
-GL_VALUE_SCALES = {"uint8": 255.0, "uint16": 65535.0, "int16": 32767.0, "float32": 1.0}
+#: Scalar types a Volume stores, and the factor k and offset b with raw value = k * texel + b
+#: (normalised integer textures fetch (raw - b)/k; float textures fetch the raw value).
+#: int16 goes up shifted into uint16 (v + 32768) as R16 UNORM: signed normalised formats are
+#: not trusted (Mesa's llvmpipe stores negative R16_SNORM texels as 0).
+GL_VALUE_SCALES = {"uint8": 255.0, "uint16": 65535.0, "int16": 65535.0, "float32": 1.0}
+GL_VALUE_OFFSETS = {"uint8": 0.0, "uint16": 0.0, "int16": -32768.0, "float32": 0.0}
 SUPPORTED_DTYPES = tuple(GL_VALUE_SCALES)
 #: Bytes per texel of the GL texture of each scalar type: uint8 goes up as 16 bits
 #: (slicer.renderer._texture_data: R8 filtering is 8-bit on some drivers).
@@ -144,12 +147,17 @@ class Volume:
 
     @property
     def gl_value_scale(self) -> float:
-        """k such that raw value = k * value fetched from the GL texture.
+        """k such that raw value = k * value fetched from the GL texture + :attr:`gl_value_offset`.
 
         uint8 -> 255 (uploaded as R16 of ``q * 257``, which fetches ``q / 255``),
-        uint16 -> 65535 (R16), int16 -> 32767 (R16_SNORM), float32 -> 1 (R32F).  Note R16_SNORM fetches -32768 as -1 like -32767.
+        uint16 -> 65535 (R16), int16 -> 65535 (R16 of ``v + 32768``), float32 -> 1 (R32F).
         """
         return GL_VALUE_SCALES[self.data.dtype.name]
+
+    @property
+    def gl_value_offset(self) -> float:
+        """b such that raw value = :attr:`gl_value_scale` * fetched value + b (int16: -32768, else 0)."""
+        return GL_VALUE_OFFSETS[self.data.dtype.name]
 
     @property
     def texture_nbytes(self) -> int:

@@ -68,7 +68,7 @@ def test_small_mri_is_anisotropic_int16():
     assert vol.spacing == (2.0, 2.0, 3.0)
     np.testing.assert_allclose(vol.extent, (254, 254, 183))
     np.testing.assert_allclose(vol.box_min, (-127, -127, -91.5))
-    assert vol.gl_value_scale == 32767
+    assert vol.gl_value_scale == 65535 and vol.gl_value_offset == -32768
     assert vol.metadata["orientation"] == "LSA"
     i, j, k = np.unravel_index(np.argmax(raw), raw.shape)
     assert vol.data[k, j, i] == raw[i, j, k] == 255
@@ -90,7 +90,7 @@ def test_geometry_follows_conventions():
     np.testing.assert_allclose(z, [-3.0, 0.0, 3.0])
 
 
-@pytest.mark.parametrize("dtype, scale", [("uint8", 255), ("uint16", 65535), ("int16", 32767),
+@pytest.mark.parametrize("dtype, scale", [("uint8", 255), ("uint16", 65535), ("int16", 65535),
                                           ("float32", 1)])
 def test_gl_value_scale(dtype, scale):
     vol = Volume(coded(dtype))

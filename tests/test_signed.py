@@ -1,0 +1,110 @@
+"""Every stored dtype renders as its values, not its bit pattern (real-scans issue).
+
+A CT is int16 with air at -1024; llvmpipe stores negative R16_SNORM texels as 0,
+so the renderer must never rely on signed normalised textures.  Reference: the
+same values stored as float32 (an R32F texture) give the same image.
+"""
+import numpy as np
+import pytest
+
+from preint.transfer import TransferFunction
+from slicer.camera import Camera
+from slicer.lighting import Lighting
+from slicer.reference import render_reference
+from slicer.renderer import COMPOSITING, Renderer
+from slicer.volume import Volume
+
+SHAPE = (12, 13, 14)       # (nz, ny, nx)
+# Whole ranges of each dtype; int8 is converted to int16 on load (the same path).
+RANGES = {"int16": (-32768, 32767), "int8": (-128, 127), "uint8": (0, 255),
+          "uint16": (0, 65535), "float32": (-3.0e4, 3.0e4)}
+
+
+def _values(dtype):
+    """A smooth field spanning the dtype's whole range, exactly representable in it and in float32."""
+    lo, hi = RANGES[dtype]
+    z, y, x = np.meshgrid(*(np.linspace(0, 1, n) for n in SHAPE), indexing="ij")
+    f = 0.5 + 0.5 * np.sin(2.5 * x + 1.3 * y - 0.7) * np.cos(1.7 * z + 0.4)
+    f = (f - f.min()) / (f.max() - f.min())
+    v = lo + f * (hi - lo)
+    if dtype != "float32":
+        v = np.rint(v)
+    v.flat[0], v.flat[-1] = lo, hi          # the extremes themselves
+    return v.astype(dtype)
+
+
+def _tf(lo, hi):
+    return TransferFunction([lo, 0.5 * (lo + hi), hi],
+                            [[0.9, 0.2, 0.1], [0.2, 0.9, 0.3], [0.2, 0.3, 1.0]],
+                            [0.02, 0.3, 0.1])
+
+
+@pytest.fixture(scope="module")
+def renderer(gl_session):
+    with Renderer(ctx=gl_session) as r:
+        yield r
+
+
+def _pair(dtype):
+    v = _values(dtype)
+    stored = Volume(v, spacing=(1.0, 1.1, 1.3))
+    as_float = Volume(v.astype(np.float32), spacing=(1.0, 1.1, 1.3))
+    return stored, as_float
+
+
+CAMERA = Camera.fit((13.0, 13.2, 14.3), width=40, height=36, azimuth=33, elevation=21)
+
+
+@pytest.mark.parametrize("dtype", list(RANGES))
+@pytest.mark.parametrize("compositing", COMPOSITING)
+@pytest.mark.parametrize("slicing", ["3d", "2d"])
+def test_dtype_matches_float32(renderer, dtype, compositing, slicing):
+    stored, as_float = _pair(dtype)
+    lo, hi = RANGES[dtype]
+    if dtype == "int8":
+        assert stored.data.dtype == np.int16
+    tf = _tf(lo, hi) if compositing in ("over", "under") else None
+    opts = dict(compositing=compositing, slicing=slicing, slices=20, table_size=64,
+                scalar_range=None if tf is not None else (lo, hi))
+    a = renderer.render(stored, CAMERA, tf, **opts)
+    b = renderer.render(as_float, CAMERA, tf, **opts)
+    assert np.max(np.abs(b)) > 0.05           # the picture is not empty
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-4)
+
+
+def test_constant_negative_volumes_differ(renderer):
+    # The reported bug: constant int16 volumes of -1024, -500 and 0 gave the same pixel.
+    tf = TransferFunction([-1100.0, 100.0], [[1, 1, 1], [1, 1, 1]], [0.0, 0.5])
+    pixels = []
+    for value in (-1024, -500, 0):
+        vol = Volume(np.full(SHAPE, value, np.int16))
+        img = renderer.render(vol, CAMERA, tf, slices=16, table_size=64)
+        pixels.append(float(img[18, 20, 3]))
+    tau = 0.5 * (np.array([-1024, -500, 0]) + 1100) / 1200
+    assert pixels[0] < pixels[1] < pixels[2]
+    # Centre ray of the orbit camera: compare with the closed form over the same chord.
+    ratio = np.log1p(-np.array(pixels)) / tau
+    np.testing.assert_allclose(ratio, ratio[1], rtol=2e-3)
+
+
+@pytest.mark.parametrize("dtype", ["int16", "int8", "uint16"])
+@pytest.mark.parametrize("method", ["preint", "riemann"])
+def test_lit_dtype_matches_float32(renderer, dtype, method):
+    stored, as_float = _pair(dtype)
+    lo, hi = RANGES[dtype]
+    opts = dict(method=method, slices=20, table_size=64, lighting=Lighting())
+    a = renderer.render(stored, CAMERA, _tf(lo, hi), **opts)
+    b = renderer.render(as_float, CAMERA, _tf(lo, hi), **opts)
+    assert np.max(b[..., 3]) > 0.05
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-4)
+
+
+@pytest.mark.parametrize("dtype", ["int16", "uint8"])
+def test_reference_dtype_matches_float32(dtype):
+    stored, as_float = _pair(dtype)
+    lo, hi = RANGES[dtype]
+    cam = CAMERA.replace(width=16, height=14)
+    a, _ = render_reference(stored, cam, _tf(lo, hi), table_size=64, max_halvings=0)
+    b, _ = render_reference(as_float, cam, _tf(lo, hi), table_size=64, max_halvings=0)
+    assert np.max(b[..., 3]) > 0.05
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-6)
