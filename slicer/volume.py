@@ -71,8 +71,16 @@ class Volume:
         float16/float64 become float32 (recorded in :attr:`notes`).  A 4D
         array whose trailing axes are singletons is squeezed.  Needs at least
         2 nodes per axis; float data must be finite.
-    spacing : (3,) float
+    spacing : (3,) float, optional
         Node spacing ``(sx, sy, sz)`` in world units (mm for scans); each > 0.
+        Default 1, or the column lengths of ``affine``; given with ``affine``
+        it rescales the affine's columns (directions kept).
+    affine : (4, 4) array_like, optional
+        Voxel index ``(i, j, k, 1)`` (``i`` along x, the fastest axis) to world
+        (patient) coordinates, RAS+ millimetres for scans (docs/conventions.md).
+        Rotations, reflections and per-axis scalings only: an affine with shear
+        is refused.  None: the unoriented box centred on the origin, axes along
+        the world axes (``oriented`` is False).
     name : str
         Short label for messages and image titles.
     source : str, optional
@@ -87,7 +95,7 @@ class Volume:
     Treat ``data`` as read-only: :attr:`data_range` is computed once.
     """
 
-    def __init__(self, data, *, spacing=(1.0, 1.0, 1.0), name="volume", source=None,
+    def __init__(self, data, *, spacing=None, affine=None, name="volume", source=None,
                  metadata=None, notes=()):
         where = f"volume {str(source or name)!r}"
         self.name = str(name)
@@ -101,7 +109,18 @@ class Volume:
         self.data = np.ascontiguousarray(arr)
         if self.data.dtype.byteorder not in "=|":
             self.data = self.data.astype(self.data.dtype.newbyteorder("="))
-        self.spacing = _check_spacing(spacing, where)
+        self.oriented = affine is not None
+        if affine is None:
+            self.spacing = _check_spacing((1.0, 1.0, 1.0) if spacing is None else spacing, where)
+            self.affine = np.diag([*self.spacing, 1.0])
+            self.affine[:3, 3] = -0.5 * self.extent          # unoriented: centred on the origin
+        else:
+            self.affine = _check_affine(affine, where)
+            if spacing is not None:      # an explicit spacing keeps the file's directions
+                scale = np.array(_check_spacing(spacing, where)) / np.linalg.norm(self.affine[:3, :3], axis=0)
+                self.affine[:3, :3] *= scale
+            self.spacing = tuple(float(v) for v in np.linalg.norm(self.affine[:3, :3], axis=0))
+        self.affine.setflags(write=False)
         self.notes = tuple(notes)
         self._range = None
 
@@ -123,17 +142,60 @@ class Volume:
         return (np.array(self.shape_xyz, dtype=np.float64) - 1.0) * np.array(self.spacing)
 
     @property
+    def rotation(self) -> np.ndarray:
+        """(3, 3) direction cosines: column ``a`` is the world direction of voxel axis ``a`` (det ±1)."""
+        return self.affine[:3, :3] / np.array(self.spacing)
+
+    @property
+    def center(self) -> np.ndarray:
+        """World position of the box centre (the origin for unoriented volumes), float64 (3,)."""
+        mid = 0.5 * (np.array(self.shape_xyz, dtype=np.float64) - 1.0)
+        return self.affine[:3, :3] @ mid + self.affine[:3, 3]
+
+    @property
+    def box_to_world(self) -> np.ndarray:
+        """(4, 4) rigid map (rotation, maybe a reflection) from the box frame to world.
+
+        The *box frame* is the volume's own: axis-aligned, centred on the box,
+        world units, ``box_min .. box_max``.  ``world = rotation @ p + center``.
+        Unoriented volumes: the identity.  Lengths and angles are the same in
+        both frames, so a renderer may integrate in the box frame.
+        """
+        m = np.eye(4)
+        m[:3, :3], m[:3, 3] = self.rotation, self.center
+        return m
+
+    @property
+    def axis_codes(self) -> str:
+        """Patient directions of the voxel axes in RAS+ world, e.g. ``"RAS"`` or ``"LSA"``.
+
+        Each voxel axis gets the letter of the world axis it is most parallel to
+        (R/L for x, A/P for y, S/I for z; the letter it points towards).
+        """
+        letters = (("L", "R"), ("P", "A"), ("I", "S"))
+        out = []
+        for col in self.rotation.T:
+            axis = int(np.argmax(np.abs(col)))
+            out.append(letters[axis][int(col[axis] > 0)])
+        return "".join(out)
+
+    @property
+    def oblique(self) -> bool:
+        """True when some voxel axis is not parallel to a world axis (within 1e-6)."""
+        return bool(np.any(np.max(np.abs(self.rotation), axis=0) < 1.0 - 1e-6))
+
+    @property
     def box_min(self) -> np.ndarray:
-        """Lower box corner ``-extent/2`` (the node ``(0, 0, 0)``), float64 (3,)."""
+        """Lower box corner ``-extent/2`` (the node ``(0, 0, 0)``) in the box frame, float64 (3,)."""
         return -0.5 * self.extent
 
     @property
     def box_max(self) -> np.ndarray:
-        """Upper box corner ``+extent/2`` (the last node), float64 (3,)."""
+        """Upper box corner ``+extent/2`` (the last node) in the box frame, float64 (3,)."""
         return 0.5 * self.extent
 
     def node_positions(self):
-        """World coordinates ``(x, y, z)`` of the nodes along each axis, float64 1D arrays."""
+        """Box-frame coordinates ``(x, y, z)`` of the nodes along each axis, float64 1D arrays."""
         return tuple(np.arange(n) * s + lo for n, s, lo in
                      zip(self.shape_xyz, self.spacing, self.box_min))
 
@@ -248,7 +310,12 @@ class Volume:
                 data = np.rint(data)
             data = data.astype(self.data.dtype)
         spacing = tuple(s * k for s, k in zip(self.spacing, (fx, fy, fz)))
-        return Volume(data, spacing=spacing, name=self.name, source=self.source,
+        affine = None
+        if self.oriented:       # node 0 stays where it is; the steps grow by the factors
+            affine = self.affine.copy()
+            affine[:3, :3] *= np.array([fx, fy, fz], dtype=np.float64)
+        return Volume(data, spacing=None if affine is not None else spacing, affine=affine,
+                      name=self.name, source=self.source,
                       metadata={**self.metadata, "downsampled": (fx, fy, fz, method)},
                       notes=self.notes)
 
@@ -727,6 +794,32 @@ def _check_spacing(spacing, where):
         raise InputError(f"spacing {spacing!r} of {where} must be three finite lengths > 0 "
                          "(sx, sy, sz in world units); fix it or pass --spacing SX SY SZ")
     return values
+
+
+def _check_affine(affine, where):
+    """A float64 copy of a voxel->world affine: finite, last row (0, 0, 0, 1), no shear."""
+    try:
+        m = np.array(affine, dtype=np.float64)
+    except (TypeError, ValueError):
+        m = np.zeros(0)
+    if m.shape != (4, 4) or not np.all(np.isfinite(m)) or \
+            not np.allclose(m[3], (0.0, 0.0, 0.0, 1.0), rtol=0, atol=1e-9):
+        raise InputError(f"affine of {where} must be a finite 4x4 matrix with last row 0 0 0 1 "
+                         "(voxel index -> world); fix the file's orientation header")
+    cols = m[:3, :3]
+    norms = np.linalg.norm(cols, axis=0)
+    if not np.all(norms > 0):
+        raise InputError(f"affine of {where} has a zero column (a voxel step of length 0); "
+                         "fix the file's spacing or orientation header")
+    unit = cols / norms
+    cos = np.abs(unit.T @ unit - np.eye(3))
+    if cos.max() > 1e-4:
+        angle = float(np.degrees(np.arcsin(min(1.0, cos.max()))))
+        raise InputError(f"affine of {where} has shear (voxel axes {angle:.3g} degrees from "
+                         "perpendicular); only rotations and scalings are rendered: resample the "
+                         "volume onto a rectilinear grid first")
+    m[3] = (0.0, 0.0, 0.0, 1.0)
+    return m
 
 
 def _check_range(pair, what):

@@ -506,3 +506,32 @@ def test_mha_errors(tmp_path):
     (tmp_path / "rgb.mha").write_bytes(mhd_header(extra=["ElementNumberOfChannels = 3"]) + bytes(360))
     with pytest.raises(InputError, match="only single-channel"):
         load_volume(tmp_path / "rgb.mha")
+
+
+# -- voxel -> world affine ------------------------------------------------------------
+def test_affine_defaults_to_the_centred_box():
+    vol = Volume(np.zeros((NZ, NY, NX), np.float32), spacing=(0.5, 2.0, 3.0))
+    assert not vol.oriented and vol.axis_codes == "RAS" and not vol.oblique
+    np.testing.assert_array_equal(vol.box_to_world, np.eye(4))
+    # node (0, 0, 0) sits on box_min, the last node on box_max
+    np.testing.assert_array_equal(vol.affine @ [0, 0, 0, 1], [*vol.box_min, 1])
+    np.testing.assert_array_equal(vol.affine @ [NX - 1, NY - 1, NZ - 1, 1], [*vol.box_max, 1])
+
+
+def test_oriented_affine_gives_spacing_codes_and_box_frame():
+    a = np.array([[-2.0, 0, 0, 10], [0, 0, 3, 5], [0, 2, 0, 1], [0, 0, 0, 1]])
+    vol = Volume(np.zeros((NZ, NY, NX), np.float32), affine=a)
+    assert vol.oriented and vol.spacing == (2.0, 2.0, 3.0) and vol.axis_codes == "LSA"
+    # every node maps to the same world point through the affine and through the box frame
+    idx = np.array([[1, 2, 1, 1], [NX - 1, 0, NZ - 1, 1]], dtype=np.float64)
+    local = idx[:, :3] * vol.spacing + vol.box_min
+    via_box = (vol.box_to_world @ np.c_[local, np.ones(2)].T).T
+    np.testing.assert_allclose(via_box, (a @ idx.T).T, atol=1e-12)
+    assert abs(np.linalg.det(vol.rotation) - 1) < 1e-12        # this LSA is a proper rotation of RAS
+
+
+def test_sheared_affine_is_refused():
+    a = np.eye(4)
+    a[0, 1] = 0.1
+    with pytest.raises(InputError, match="shear"):
+        Volume(np.zeros((NZ, NY, NX), np.float32), affine=a)
