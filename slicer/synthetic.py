@@ -184,3 +184,221 @@ def _shape(shape_xyz):
     if len(dims) != 3:
         raise InputError(f"shape_xyz {shape_xyz!r} must be three node counts (nx, ny, nz)")
     return tuple(_count(v, "shape_xyz entry") for v in dims)
+
+
+# -- CT head phantom ------------------------------------------------------------------------------
+#: Hounsfield units of the classes of :func:`ct_head` (before blur and noise).
+CT_HEAD_HU = {
+    "air": -1000, "skin_fat": -80, "soft_tissue": 40, "outer_table": 1400, "diploe": 800,
+    "inner_table": 1300, "csf": 8, "grey_matter": 40, "white_matter": 30, "marker": 1900,
+    "headrest": 900,
+}
+#: Field of view (mm, along R-L, P-A, I-S) of the default 256 x 256 x 110 grid at 0.9 x 0.9 x 1.5 mm.
+CT_HEAD_FOV = (229.5, 229.5, 163.5)
+#: Skull layers: depth below the skull's outer surface (mm) where each layer ends.
+_SKULL_LAYERS = (("outer_table", 2.0), ("diploe", 4.5), ("inner_table", 6.5), ("csf", 8.0),
+                 ("grey_matter", 12.0), ("white_matter", math.inf))
+_SKIN_FAT_MM = 4.0          # skin/fat shell thickness below the skin surface
+_HEAD = dict(a=88.0, b=100.0, top=74.0, base=62.0)   # semi-axes (mm): lateral, A-P, up, skull down
+_RAS_LETTERS = (("R", "L"), ("A", "P"), ("S", "I"))
+
+
+def ct_head(*, shape=(256, 256, 110), spacing=None, orientation="LPS", center=(0.0, -10.0, 45.0),
+            noise=4.0, seed=0) -> Volume:
+    """A head-like CT phantom in Hounsfield units, oriented in RAS+ patient millimetres.
+
+    A supine head (anatomy in millimetres, independent of the grid): a
+    skin/fat shell (-80 HU, 4 mm) over soft tissue (40 HU); a 6.5 mm skull
+    (outer table 1400, diploe 800, inner table 1300 HU); a thin CSF layer
+    (8 HU), grey (40) and white matter (30) and two ventricles (8); a nose
+    anteriorly, two ears; a dense marker sphere (1900 HU, radius 7 mm) on the
+    skin of the patient's **left**; and, posterior to the head (below it, the
+    patient lying on their back), a curved headrest shell 1.35 mm thick
+    (900 HU, one to two voxels at 0.9 mm: the hardest case for sampling).
+    About 55 % of the nodes are air (-1000).  Edges are blurred over one
+    smallest spacing (partial volume); seeded Gaussian noise is added.
+    ``metadata["tissues"]`` holds :data:`CT_HEAD_HU`, ``metadata["landmarks"]``
+    world positions (mm) of ``head_center``, ``marker``, ``nose_tip``,
+    ``headrest`` (its shell's midline behind the head) and ``vertex``.
+
+    Parameters
+    ----------
+    shape : (3,) ints
+        Node counts along the patient's R-L, P-A and I-S axes (the storage
+        axes are these, permuted and flipped to ``orientation``).
+    spacing : (3,) float, optional
+        Millimetres between nodes along the same axes.  Default: the
+        :data:`CT_HEAD_FOV` divided by ``shape - 1`` (0.9, 0.9, 1.5 mm at the
+        default shape), so smaller grids show the same head more coarsely.
+    orientation : str
+        Axis codes of the stored voxel axes i, j, k (i fastest) in RAS+ world,
+        one letter of each pair R/L, A/P, S/I: where each axis points.  The
+        default ``"LPS"`` is an axial CT as DICOM stores it (columns towards
+        the patient's left, rows towards posterior, slices upwards), which in
+        RAS+ is ``diag(-sx, -sy, sz)``.  ``"RAS"`` is nibabel's canonical order.
+    center : (3,) float
+        World (RAS+ mm) position of the box centre.
+    noise : float
+        Standard deviation of the Gaussian noise in HU (0: none).
+    seed : int
+        Seed of the noise.
+
+    Returns
+    -------
+    Volume
+        int16 data, ``affine`` voxel -> RAS+ mm, ``oriented`` True.
+    """
+    counts = _shape(shape)
+    if spacing is None:
+        spacing = tuple(f / (n - 1) for f, n in zip(CT_HEAD_FOV, counts))
+    else:
+        from .volume import _check_spacing
+        spacing = _check_spacing(spacing, "ct_head")
+    perm, signs = _orientation_axes(orientation)
+    try:
+        centre = np.array(center, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise InputError(f"ct_head center {center!r} must be three numbers (RAS+ mm)") from None
+    if not np.all(np.isfinite(centre)):
+        raise InputError(f"ct_head center {center!r} must be finite")
+    if not (math.isfinite(noise) and noise >= 0):
+        raise InputError(f"ct_head noise {noise!r} must be a finite standard deviation >= 0 HU")
+    # Node coordinates along R, A, S relative to the box centre (mm).
+    axes = [(np.arange(n) - 0.5 * (n - 1)) * s for n, s in zip(counts, spacing)]
+    width = min(spacing)
+    hu, marks = _ct_head_ras(*axes, width)
+    if noise > 0:
+        rng = np.random.default_rng(seed)
+        hu += rng.standard_normal(hu.shape, dtype=np.float32) * np.float32(noise)
+    data_ras = np.clip(np.rint(hu), -32768, 32767).astype(np.int16)   # [S, A, R]
+    return _oriented_volume(data_ras, counts, spacing, perm, signs, centre, marks, orientation)
+
+
+def _orientation_axes(orientation):
+    """For axis codes like "LPS": the RAS axis and the sign of each stored axis i, j, k."""
+    code = str(orientation).upper()
+    perm, signs = [], []
+    for letter in code:
+        for axis, pair in enumerate(_RAS_LETTERS):
+            if letter in pair:
+                perm.append(axis)
+                signs.append(1.0 if letter == pair[0] else -1.0)
+    if len(code) != 3 or len(perm) != 3 or sorted(perm) != [0, 1, 2]:
+        raise InputError(f"ct_head orientation {orientation!r} must be three axis codes, one of "
+                         f"each pair R/L, A/P, S/I (e.g. \"LPS\", \"RAS\", \"LSA\")")
+    return perm, signs
+
+
+def _oriented_volume(data_ras, counts, spacing, perm, signs, centre, marks, orientation):
+    """Store ``data_ras`` ([S, A, R] nodes) in the voxel order of ``orientation`` with its affine."""
+    # Voxel axis i of the stored array is RAS axis perm[0] (data axis 2 - perm[0] of data_ras).
+    arr = np.transpose(data_ras, [2 - perm[2], 2 - perm[1], 2 - perm[0]])
+    flips = tuple(2 - a for a, s in enumerate(signs) if s < 0)
+    if flips:
+        arr = np.flip(arr, axis=flips)
+    affine = np.zeros((4, 4))
+    affine[3, 3] = 1.0
+    for a, (ras, sign) in enumerate(zip(perm, signs)):
+        affine[ras, a] = sign * spacing[ras]
+    half = 0.5 * (np.array([counts[r] for r in perm], dtype=np.float64) - 1.0)
+    affine[:3, 3] = centre - affine[:3, :3] @ half
+    landmarks = {k: tuple(float(v) for v in np.asarray(p) + centre) for k, p in marks.items()}
+    return Volume(np.ascontiguousarray(arr), affine=affine, name="ct_head", source="synthetic",
+                  metadata={"tissues": dict(CT_HEAD_HU), "landmarks": landmarks,
+                            "orientation": str(orientation).upper()})
+
+
+def _ellipsoid_distance(x, y, z, centre, axes):
+    """Approximate signed distance (mm, negative inside) to an ellipsoid, on the broadcast grid.
+
+    ``x, y, z`` are 1D coordinates shaped for broadcasting; ``axes[2]`` may be a pair
+    (semi-axis above, below the centre) for an egg shape.  First-order distance
+    ``(q - 1) q / |grad q^2 / 2|``: exact on the axes, within a few per cent near the surface.
+    """
+    a, b, c = axes
+    c_up, c_down = (c, c) if np.isscalar(c) else c
+    dz = z - centre[2]
+    cz = np.where(dz > 0, c_up, c_down).astype(np.float32)
+    u = [((x - centre[0]) / a) ** 2, ((y - centre[1]) / b) ** 2, (dz / cz) ** 2]
+    g = [u[0] / a ** 2, u[1] / b ** 2, u[2] / cz ** 2]
+    q = np.sqrt(u[0] + u[1] + u[2])
+    grad = np.sqrt(g[0] + g[1] + g[2])
+    return (q - 1.0) * q / np.maximum(grad, np.float32(1e-6))
+
+
+def _block(coords, lo, hi):
+    """Index slice of the sorted 1D ``coords`` within [lo, hi]."""
+    return slice(int(np.searchsorted(coords, lo)), int(np.searchsorted(coords, hi, side="right")))
+
+
+def _ct_head_ras(x, y, z, width):
+    """HU (float32, [z, y, x] = [S, A, R]) and landmarks (mm from the box centre) of :func:`ct_head`."""
+    hu = CT_HEAD_HU
+    x, y, z = (np.asarray(v, dtype=np.float32) for v in (x, y, z))
+    X, Y, Z = x[None, None, :], y[None, :, None], z[:, None, None]
+    w, h = np.float32(width), _HEAD
+    yc, z0 = -4.8, 4.0                                   # head centre (at the widest level)
+    # Skin surface: an ellipsoid above z0, an elliptic cylinder below (face and neck).
+    d_head = _ellipsoid_distance(X, Y, np.maximum(Z, np.float32(z0)), (0.0, yc, z0),
+                                 (h["a"], h["b"], h["top"]))
+    parts = [((0.0, yc + h["b"] - 6.0, z0 - 38.0), (11.0, 20.0, 24.0))]                 # nose
+    parts += [((s * (h["a"] - 3.0), yc - 8.0, z0 - 22.0), (8.0, 14.0, 26.0)) for s in (-1, 1)]
+    for centre, axes in parts:
+        blk = [_block(v, c - r - 2 * width, c + r + 2 * width) for v, c, r in zip((x, y, z), centre, axes)]
+        sub = d_head[blk[2], blk[1], blk[0]]
+        np.minimum(sub, _ellipsoid_distance(X[..., blk[0]], Y[:, blk[1]], Z[blk[2]], centre, axes), out=sub)
+    # Head profile by depth below the skin: air, skin/fat shell, soft tissue; ramps one width wide.
+    half = 0.5 * width
+    value = np.interp(-d_head, [-half, half, _SKIN_FAT_MM - half, _SKIN_FAT_MM + half],
+                      [hu["air"], hu["skin_fat"], hu["skin_fat"], hu["soft_tissue"]]).astype(np.float32)
+    # Skull 5 mm below the skin (1 mm of soft tissue under the fat), egg-shaped below z0.
+    skull = (h["a"] - 5.0, h["b"] - 5.0, (h["top"] - 5.0, h["base"]))
+    s = -_ellipsoid_distance(X, Y, Z, (0.0, yc, z0), skull)
+    xp, fp, before = [], [], hu["soft_tissue"]
+    start = 0.0
+    for name, end in _SKULL_LAYERS:
+        xp += [start - half, start + half]
+        fp += [before, hu[name]]
+        before, start = hu[name], end
+    inside = s > -half
+    value[inside] = np.interp(s[inside], xp, fp)
+    for sign in (-1, 1):                                 # lateral ventricles (CSF)
+        _paint(value, x, y, z, (sign * 12.0, yc + 5.0, z0 + 12.0), (7.0, 26.0, 12.0), hu["csf"], width)
+    # Marker sphere on the patient's left (-x in RAS), slightly embedded in the skin.
+    my, mz, radius = yc + 15.0, z0 + 30.0, 7.0
+    skin_x = h["a"] * math.sqrt(1.0 - ((my - yc) / h["b"]) ** 2 - ((mz - z0) / h["top"]) ** 2)
+    marker = (-(skin_x + radius - 1.5), my, mz)
+    _paint(value, x, y, z, marker, (radius,) * 3, hu["marker"], width)
+    rest = _headrest(value, x, y, yc - h["b"] - 3.0, width)
+    marks = {"head_center": (0.0, yc, z0), "marker": marker, "nose_tip": (0.0, yc + h["b"] + 14.0, z0 - 38.0),
+             "headrest": (0.0, rest, z0), "vertex": (0.0, yc, z0 + h["top"])}
+    return value, marks
+
+
+def _paint(value, x, y, z, centre, axes, level, width):
+    """Blend ``level`` into ``value`` inside an ellipsoid, ramped over ``width`` at its surface."""
+    blk = [_block(v, c - r - width, c + r + width) for v, c, r in zip((x, y, z), centre, axes)]
+    d = _ellipsoid_distance(x[None, None, blk[0]], y[None, blk[1], None], z[blk[2], None, None], centre, axes)
+    cover = np.clip(0.5 - d / np.float32(width), 0.0, 1.0)
+    sub = value[blk[2], blk[1], blk[0]]
+    sub += cover * (np.float32(level) - sub)
+
+
+def _headrest(value, x, y, inner_y, width):
+    """Paint the headrest: a cylindrical trough along S-I whose inner surface touches ``inner_y``.
+
+    Thickness 1.5 smallest spacings, so one to two voxels; returns its midline's y.
+    """
+    radius, thick = 125.0, 1.5 * width
+    mid = radius + 0.5 * thick
+    axis_y = inner_y + radius
+    r = np.hypot(x[None, :], y[:, None] - np.float32(axis_y))
+    d = np.abs(r - np.float32(mid)) - np.float32(0.5 * thick)
+    # Only the posterior trough: points more than 55 degrees from straight back are cut off.
+    d = np.maximum(d, (y[:, None] - np.float32(axis_y)) + np.float32(radius * math.cos(math.radians(55.0))))
+    cover = np.clip(0.5 - d / np.float32(width), 0.0, 1.0)
+    mask = cover > 0
+    sub = value[:, mask]
+    sub += cover[mask] * (np.float32(CT_HEAD_HU["headrest"]) - sub)
+    value[:, mask] = sub
+    return axis_y - mid
