@@ -9,9 +9,9 @@ __version__ = "0.1.0"
 from .errors import InputError
 from .presets import get_preset, list_presets
 from .tfio import load_tf, save_tf
-from .transfer import TransferFunction
+from .transfer import TransferFunction, percentile_range, resolve_domain
 
-__all__ = ["TransferFunction", "load_tf", "save_tf", "get_preset", "list_presets", "bake", "PreintTable",
+__all__ = ["TransferFunction", "percentile_range", "resolve_domain", "load_tf", "save_tf", "get_preset", "list_presets", "bake", "PreintTable",
            "InputError", "__version__"]
 
 

@@ -231,6 +231,10 @@ def bake(tf, *, size=256, length=None, lengths=None, length_range=None, num_leng
         raise InputError(f"size must be a whole number of TF samples >= 2, got {size!r}")
     if method not in METHODS:
         raise InputError(f"method must be one of {METHODS}, got {method!r}")
+    if getattr(tf, "domain_units", "data") != "data":
+        raise InputError(f"TF {tf.name or tf.source or ''!r} has a {tf.domain_units} domain, known only "
+                         "against a volume; bake it with an explicit domain in data units "
+                         "(--domain LO HI, load_tf(..., domain=(lo, hi))) or let the renderer bake it")
     d = _resolve_lengths(length, lengths, length_range, num_lengths)
     n = int(size)
     nbytes = d.shape[0] * n * n * 16

@@ -4,7 +4,8 @@ The full reference with examples is ``docs/transfer-functions.md``; in short:
 
 ``own`` (``.json``, written by default)
     ``{"format": "preint-tf", "version": 1, "name": str, "description": str,
-    "domain": [lo, hi], "units": {...}, "unit_distance": u, "points": [...]}``
+    "domain": [lo, hi], "domain_units": "data" | "percentile", "units": {...},
+    "unit_distance": u, "points": [...]}``
     where each point is ``{"s": scalar, "color": [r, g, b], "extinction": τ}``
     (τ per world unit) or ``{"s": .., "color": .., "opacity": α}`` (α for a
     slab ``unit_distance`` world units thick, default 1).  ``format``,
@@ -59,7 +60,8 @@ _WRITABLE = ("own", "paraview", "1dt", "csv")
 _SUFFIX = {".json": "own", ".1dt": "1dt", ".png": "png", ".csv": "csv"}
 #: Extinction (per world unit) at the top of the ramp used for ParaView presets without "Points".
 PARAVIEW_DEFAULT_EXTINCTION = 0.1
-_OWN_KEYS = {"format", "version", "name", "description", "domain", "units", "unit_distance", "points"}
+_OWN_KEYS = {"format", "version", "name", "description", "domain", "domain_units", "units", "unit_distance",
+             "points"}
 
 
 # ----------------------------------------------------------------------------- public API
@@ -77,9 +79,10 @@ def load_tf(path, *, format=None, unit_distance=None, domain=None, name=None):
         Default: the file's own ``unit_distance`` if it has one, else 1.
         When given it overrides the file's value.
     domain : (lo, hi), optional
-        Rescale the TF onto this scalar range (see
+        Rescale the TF onto this scalar range in data units (see
         :meth:`TransferFunction.with_domain`); for ``1dt`` and ``png``, whose
-        native range is [0, 1], this places the samples.
+        native range is [0, 1], this places the samples.  A percentile TF
+        becomes a data-unit TF over ``(lo, hi)``.
     name : str, optional
         ParaView files holding several presets: which one (default the first).
 
@@ -128,7 +131,7 @@ def load_tf(path, *, format=None, unit_distance=None, domain=None, name=None):
             lo, hi = domain
         except (TypeError, ValueError):
             raise InputError(f"domain must be a pair (lo, hi), got {domain!r}; give two numbers") from None
-        tf = tf.with_domain(lo, hi)
+        tf = tf.with_domain(lo, hi, units="data")
     return tf
 
 
@@ -156,6 +159,9 @@ def save_tf(tf, path, *, format=None, force=False, unit_distance=1.0, samples=No
     u = _check_unit_distance(unit_distance)
     p = Path(path)
     fmt = _format_for(p, format, _WRITABLE)
+    if fmt != "own" and tf.domain_units != "data":
+        raise InputError(f"{str(p)!r}: a {fmt} file cannot store a {tf.domain_units} domain; save as preint "
+                         f"JSON (.json) or resolve it first (tf.with_domain(lo, hi, units=\"data\"))")
     if fmt == "own":
         text = _own_text(tf)
     elif fmt == "paraview":
@@ -257,6 +263,12 @@ def _own_from(doc, where, unit_distance):
         if not (isinstance(d, list) and len(d) == 2):
             raise InputError(f"{where}key 'domain' must be [lo, hi]; fix it")
         domain = [_number(v, where, "key 'domain'") for v in d]
+    units = doc.get("domain_units", "data")
+    if units not in ("data", "percentile"):
+        raise InputError(f"{where}key 'domain_units' must be \"data\" or \"percentile\", got "
+                         f"{json.dumps(units)}; fix it")
+    if units == "percentile" and domain is None:
+        raise InputError(f"{where}a percentile TF needs key 'domain' (two percentiles, e.g. [1, 99]); add it")
     pts = doc.get("points")
     if not isinstance(pts, list):
         raise InputError(f"{where}key 'points' is missing or not a list; give a list of "
@@ -290,7 +302,7 @@ def _own_from(doc, where, unit_distance):
                 raise InputError(f"{at} key 'opacity' is {a:g} but must be in [0, 1) (1 is infinite extinction); "
                                  f"lower it below 1 or give 'extinction'")
             ext.append(float(-np.log1p(-a) / u))
-    return TransferFunction(s, col, ext, name=doc.get("name"), domain=domain, _where=where)
+    return TransferFunction(s, col, ext, name=doc.get("name"), domain=domain, domain_units=units, _where=where)
 
 
 def _flat(preset, key, where, width):
@@ -370,6 +382,8 @@ def _own_text(tf):
     if tf.name:
         doc["name"] = tf.name
     doc["domain"] = list(tf.domain)
+    if tf.domain_units != "data":
+        doc["domain_units"] = tf.domain_units
     doc["units"] = {"extinction": "per world unit", "color": "linear RGB 0..1"}
     doc["points"] = [{"s": float(s), "color": [float(v) for v in c], "extinction": float(t)}
                      for s, c, t in zip(tf.scalars, tf.colors, tf.extinction)]

@@ -13,16 +13,35 @@ the first and last control point they are constant (clamped).  The *domain*
 ``[lo, hi]`` is the scalar range a table covers; it is the control points'
 range unless given explicitly (it may be wider, the ends are then constant, or
 narrower, the outer control points are then cut off).
+
+Data-relative domains
+---------------------
+``domain_units="percentile"`` makes the domain ``[lo, hi]`` percentiles
+(0..100) of a volume's non-background voxels, resolved when the volume is
+known (:func:`percentile_range`, :func:`resolve_domain`): the TF is then
+stretched linearly over the data values at those two percentiles, as a
+scalar range is (the control points between follow linearly; they are not
+percentiles themselves).  ``domain_units="data"`` (the default) is the
+data's own units.
 """
 from __future__ import annotations
 
 import hashlib
+import math
 
 import numpy as np
 
 from .errors import InputError
 
-__all__ = ["TransferFunction"]
+__all__ = ["TransferFunction", "DOMAIN_UNITS", "PERCENTILE_SAMPLES", "percentile_range",
+           "resolve_domain"]
+
+#: Units of a TF's domain: the data's own units, or percentiles of the non-background voxels.
+DOMAIN_UNITS = ("data", "percentile")
+#: At most this many voxels are read (a strided sample) to resolve a percentile domain.
+PERCENTILE_SAMPLES = 2 ** 20
+#: "auto" background: voxels at or below min + this fraction of (max - min) of the sample.
+BACKGROUND_FRACTION = 0.05
 
 
 def _array(value, name, ndim, where):
@@ -57,6 +76,11 @@ class TransferFunction:
     domain : (2,) sequence of float, optional
         Scalar range ``(lo, hi)`` covered by a table, ``lo < hi``.  Default:
         ``(scalars[0], scalars[-1])``.
+    domain_units : {"data", "percentile"}
+        ``"data"``: the domain and control points are in the data's units.
+        ``"percentile"``: the domain is two percentiles (0 <= lo < hi <= 100)
+        of the volume's non-background voxels, resolved at render time
+        (:func:`resolve_domain`); the control points share the domain's scale.
 
     Raises
     ------
@@ -65,7 +89,8 @@ class TransferFunction:
         [0, 1], negative, NaN or infinite values, or a bad domain.
     """
 
-    def __init__(self, scalars, colors, extinction, *, name=None, source=None, domain=None, _where=""):
+    def __init__(self, scalars, colors, extinction, *, name=None, source=None, domain=None,
+                 domain_units="data", _where=""):
         w = _where
         s = _array(scalars, "scalars", 1, w)
         c = _array(colors, "colors", 2, w)
@@ -97,6 +122,11 @@ class TransferFunction:
                 raise InputError(f"{w}domain must be two numbers (lo, hi); got {domain!r}") from None
             if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
                 raise InputError(f"{w}domain ({lo:g}, {hi:g}) must be finite with lo < hi; fix the domain")
+        if domain_units not in DOMAIN_UNITS:
+            raise InputError(f"{w}domain_units {domain_units!r} is unknown; use \"data\" or \"percentile\"")
+        if domain_units == "percentile" and not (0.0 <= lo and hi <= 100.0):
+            raise InputError(f"{w}a percentile domain ({lo:g}, {hi:g}) must lie within 0..100; fix the domain")
+        self.domain_units = domain_units
         for arr in (s, c, t):
             arr.setflags(write=False)
         self.scalars, self.colors, self.extinction = s, c, t
@@ -107,7 +137,7 @@ class TransferFunction:
     # -- construction -------------------------------------------------------------
     @classmethod
     def from_opacity(cls, scalars, colors, opacity, *, unit_distance=1.0, name=None, source=None,
-                     domain=None, _where=""):
+                     domain=None, domain_units="data", _where=""):
         """Build from opacity per unit distance instead of extinction.
 
         Parameters
@@ -126,7 +156,8 @@ class TransferFunction:
         if len(bad):
             raise InputError(f"{_where}opacity of control point {bad[0]} is {a[bad[0]]:g} but must be in [0, 1) "
                              f"(1 means infinite extinction); lower it below 1, e.g. 0.999")
-        return cls(scalars, colors, -np.log1p(-a) / u, name=name, source=source, domain=domain, _where=_where)
+        return cls(scalars, colors, -np.log1p(-a) / u, name=name, source=source, domain=domain,
+                   domain_units=domain_units, _where=_where)
 
     # -- evaluation ---------------------------------------------------------------
     def evaluate(self, s):
@@ -180,17 +211,22 @@ class TransferFunction:
         return -np.expm1(-self.extinction * u)
 
     # -- derived transfer functions -------------------------------------------------
-    def with_domain(self, lo, hi):
+    def with_domain(self, lo, hi, *, units=None):
         """A copy rescaled so that the current domain maps linearly onto ``[lo, hi]``.
 
         Control points move with the domain (as ParaView's "rescale to range").
+        ``units`` is the new :attr:`domain_units` (default: unchanged); a
+        percentile TF resolved against a volume is ``tf.with_domain(*resolve_domain(tf, data),
+        units="data")``.
         """
-        TransferFunction(self.scalars, self.colors, self.extinction, domain=(lo, hi))  # validates lo, hi
+        units = self.domain_units if units is None else units
+        TransferFunction(self.scalars, self.colors, self.extinction, domain=(lo, hi),
+                         domain_units=units)  # validates lo, hi and units
         a, b = self.domain
         k = (float(hi) - float(lo)) / (b - a)
         scalars = float(lo) + (self.scalars - a) * k
         return TransferFunction(scalars, self.colors, self.extinction, name=self.name, source=self.source,
-                                domain=(lo, hi))
+                                domain=(lo, hi), domain_units=units)
 
     def scaled(self, extinction_scale):
         """A copy with every extinction multiplied by ``extinction_scale`` (>= 0, finite)."""
@@ -198,7 +234,7 @@ class TransferFunction:
         if not (np.isfinite(f) and f >= 0):
             raise InputError(f"extinction_scale must be finite and >= 0, got {extinction_scale!r}")
         return TransferFunction(self.scalars, self.colors, self.extinction * f, name=self.name,
-                                source=self.source, domain=self.domain)
+                                source=self.source, domain=self.domain, domain_units=self.domain_units)
 
     # -- identity -------------------------------------------------------------------
     def digest(self):
@@ -207,12 +243,15 @@ class TransferFunction:
         The canonical serialisation is the ASCII tag ``preint-tf-1``, then the
         point count K as little-endian uint64, then little-endian float64:
         ``lo, hi``, the K scalars, the (K, 3) colours row by row, the K
-        extinctions.
+        extinctions.  A percentile TF appends ``domain_units=percentile``
+        (data-unit TFs keep the digests they always had).
         """
         h = hashlib.sha256(b"preint-tf-1")
         h.update(np.uint64(len(self.scalars)).astype("<u8").tobytes())
         for arr in (np.array(self.domain), self.scalars, self.colors, self.extinction):
             h.update(np.ascontiguousarray(arr, dtype="<f8").tobytes())
+        if self.domain_units != "data":
+            h.update(f"domain_units={self.domain_units}".encode("ascii"))
         return h.hexdigest()
 
     def __len__(self):
@@ -227,7 +266,8 @@ class TransferFunction:
 
     def __repr__(self):
         lo, hi = self.domain
-        return (f"TransferFunction(name={self.name!r}, points={len(self.scalars)}, domain=({lo:g}, {hi:g}), "
+        pct = " percentile" if self.domain_units == "percentile" else ""
+        return (f"TransferFunction(name={self.name!r}, points={len(self.scalars)}, domain=({lo:g}, {hi:g}){pct}, "
                 f"max_extinction={self.extinction.max():g}/world unit)")
 
 
@@ -245,3 +285,76 @@ def _check_size(n):
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
         raise InputError(f"size n must be an integer >= 2, got {n!r}")
     return int(n)
+
+
+def percentile_range(data, percentiles, *, background="auto", max_samples=PERCENTILE_SAMPLES):
+    """Data values at two percentiles of the non-background voxels, from a strided sample.
+
+    Parameters
+    ----------
+    data : ndarray, any shape (a ``numpy.memmap`` is fine)
+        The volume's scalars.  At most ``max_samples`` of them are read: every
+        ``m``-th node along each axis with ``m = ceil((size / max_samples)^(1/ndim))``,
+        so a large memory-mapped volume is never scanned whole.
+    percentiles : (lo, hi) floats
+        In 0..100, ``lo < hi``.
+    background : "auto", None or float
+        Voxels at or below this value are left out.  ``"auto"``: the sample's
+        ``min + 0.05 (max - min)`` (MRI background and its noise); None: keep all.
+    max_samples : int
+        Upper bound on the voxels read (>= 1).
+
+    Returns
+    -------
+    (lo, hi) : tuple of float
+        In data units, ``lo < hi``.
+
+    Raises
+    ------
+    InputError
+        When nothing is left above the background or the two values coincide.
+    """
+    try:
+        p_lo, p_hi = (float(v) for v in percentiles)
+    except (TypeError, ValueError):
+        raise InputError(f"percentiles must be two numbers (lo, hi) in 0..100, got {percentiles!r}") from None
+    if not (0.0 <= p_lo < p_hi <= 100.0):
+        raise InputError(f"percentiles ({p_lo:g}, {p_hi:g}) must satisfy 0 <= lo < hi <= 100; fix them")
+    if isinstance(max_samples, bool) or not isinstance(max_samples, (int, np.integer)) or max_samples < 1:
+        raise InputError(f"max_samples must be a whole number >= 1, got {max_samples!r}")
+    data = np.asarray(data) if not isinstance(data, np.ndarray) else data
+    if data.size == 0:
+        raise InputError("cannot resolve a percentile domain of an empty volume")
+    stride = max(1, math.ceil((data.size / max_samples) ** (1.0 / max(data.ndim, 1)) - 1e-9))
+    while math.prod(-(-n // stride) for n in data.shape) > max_samples:
+        stride += 1
+    sample = np.asarray(data[(slice(None, None, stride),) * data.ndim], dtype=np.float64).ravel()
+    sample = sample[np.isfinite(sample)]
+    if background is not None and sample.size:
+        if isinstance(background, str):
+            if background != "auto":
+                raise InputError(f"background {background!r} is not understood; give \"auto\", None or a number")
+            lo_v, hi_v = sample.min(), sample.max()
+            background = lo_v + BACKGROUND_FRACTION * (hi_v - lo_v)
+            keep = sample > background if hi_v > lo_v else np.ones(sample.shape, bool)
+        else:
+            keep = sample > float(background)
+        sample = sample[keep]
+    if sample.size == 0:
+        raise InputError(f"no voxels lie above the background ({background!r}) to resolve a percentile "
+                         "domain; give an explicit range (--range LO HI) or background=None")
+    lo, hi = (float(v) for v in np.percentile(sample, [p_lo, p_hi]))
+    if not lo < hi:
+        raise InputError(f"the volume's percentiles {p_lo:g} and {p_hi:g} are both {lo:g}, so the "
+                         "percentile domain is empty; give an explicit range (--range LO HI)")
+    return lo, hi
+
+
+def resolve_domain(tf, data, **options):
+    """The TF's domain in data units: its own, or its percentiles of ``data`` resolved.
+
+    ``options`` go to :func:`percentile_range` (``background``, ``max_samples``).
+    """
+    if tf.domain_units == "percentile":
+        return percentile_range(data, tf.domain, **options)
+    return tuple(tf.domain)

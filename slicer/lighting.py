@@ -118,4 +118,5 @@ def density_tf(tf, table_size):
     colors, extinction = tf.sample(table_size)
     t = np.arange(table_size) / (table_size - 1)
     return TransferFunction(tf.sample_positions(table_size), colors, extinction * t,
-                            name=tf.name, source=tf.source, domain=tf.domain)
+                            name=tf.name, source=tf.source, domain=tf.domain,
+                            domain_units=getattr(tf, "domain_units", "data"))

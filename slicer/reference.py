@@ -54,10 +54,10 @@ def _gauss_legendre01(n):
     return 0.5 * (x + 1.0), 0.5 * w
 
 
-def _resolve_range(volume, scalar_range, tf_domain):
+def _resolve_range(volume, scalar_range, tf_domain, domain_units="data"):
     """``((lo, hi), source)`` by the volume's own rule, the one the GL renderer uses."""
     (lo, hi), source = volume.resolve_range(
-        scalar_range, None if tf_domain is None else tuple(tf_domain))
+        scalar_range, None if tf_domain is None else tuple(tf_domain), domain_units=domain_units)
     return (float(lo), float(hi)), source
 
 
@@ -169,7 +169,8 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
                          f"{type(tf).__name__}; load one with preint.load_tf")
     table_size = int(table_size)
     data, spacing, bmin, bmax = _volume_arrays(volume)
-    (lo, hi), source = _resolve_range(volume, scalar_range, tf.domain)
+    (lo, hi), source = _resolve_range(volume, scalar_range, tf.domain,
+                                      getattr(tf, "domain_units", "data"))
     if density:
         from .lighting import density_tf
         tf = density_tf(tf, table_size)

@@ -298,7 +298,8 @@ class Renderer:
         elif tf is None and scalar_range is None:
             (lo, hi), range_source = volume.resolve_range("data", None)
         else:
-            (lo, hi), range_source = volume.resolve_range(scalar_range, None if tf is None else tf.domain)
+            (lo, hi), range_source = volume.resolve_range(scalar_range, None if tf is None else tf.domain,
+                                                          domain_units=getattr(tf, "domain_units", "data"))
 
         geom = self._geometry(volume, camera, slicing, slices, rate)
         k_scale, k_offset = float(volume.gl_value_scale), float(volume.gl_value_offset)

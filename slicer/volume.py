@@ -54,7 +54,8 @@ FORMATS = {
     "nifti": (".nii", ".nii.gz"), "nrrd": (".nrrd", ".nhdr"), "metaimage": (".mhd", ".mha"),
 }
 
-RANGE_SOURCES = {"tf": "transfer-function domain", "data": "data range", "given": "--range"}
+RANGE_SOURCES = {"tf": "transfer-function domain", "data": "data range", "given": "--range",
+                 "percentile": "transfer-function percentile domain"}
 
 _IO_HINT = "install it with `pip install preint-slicer[io]`"
 
@@ -123,6 +124,7 @@ class Volume:
         self.affine.setflags(write=False)
         self.notes = tuple(notes)
         self._range = None
+        self._percentiles = {}
 
     def __repr__(self):
         nx, ny, nz = self.shape_xyz
@@ -226,7 +228,7 @@ class Volume:
         """Bytes of the single-channel 3D texture holding :attr:`data` (uint8 goes up as 16 bits)."""
         return int(self.data.size) * GL_TEXEL_BYTES[self.data.dtype.name]
 
-    def resolve_range(self, scalar_range, tf_domain):
+    def resolve_range(self, scalar_range, tf_domain, *, domain_units="data"):
         """Choose the scalar range ``[lo, hi]`` the transfer function is stretched over.
 
         Parameters
@@ -236,13 +238,25 @@ class Volume:
             min/max; a pair: that range (the CLI's ``--range``).
         tf_domain : (2,) float
             The transfer function's domain.
+        domain_units : {"data", "percentile"}
+            The TF's :attr:`~preint.transfer.TransferFunction.domain_units`:
+            a percentile domain is resolved against this volume's
+            non-background voxels (:func:`preint.transfer.percentile_range`,
+            a strided sample of at most ``PERCENTILE_SAMPLES`` voxels).
 
         Returns
         -------
         (lo, hi) : tuple of float
         source : str
-            ``"transfer-function domain"``, ``"data range"`` or ``"--range"``.
+            ``"transfer-function domain"``, ``"data range"``, ``"--range"`` or
+            ``"transfer-function percentile domain"``.
         """
+        if scalar_range is None and domain_units == "percentile":
+            from preint.transfer import percentile_range
+            key = tuple(float(v) for v in tf_domain)
+            if key not in self._percentiles:       # data is read-only: resolve once per domain
+                self._percentiles[key] = percentile_range(self.data, key)
+            return self._percentiles[key], RANGE_SOURCES["percentile"]
         if scalar_range is None:
             return _check_range(tf_domain, "the transfer function's domain"), RANGE_SOURCES["tf"]
         if isinstance(scalar_range, str):
