@@ -106,7 +106,8 @@ def _add_volume_options(p, *, required=True):
 def _add_render_options(p, *, tf_required=True):
     g = p.add_argument_group("transfer function and compositing")
     g.add_argument("--tf", required=tf_required, metavar="TF|PRESET",
-                   help="transfer-function file or built-in preset name")
+                   help="transfer-function file or built-in preset name (over/under; mip, minip "
+                        "and xray need none)")
     g.add_argument("--table", metavar="TABLE",
                    help="a baked pre-integration table file (its domain is the scalar range)")
     g.add_argument("--method", choices=METHODS, default="preint",
@@ -135,6 +136,11 @@ def _add_render_options(p, *, tf_required=True):
     g.add_argument("--range", nargs="+", metavar="LO HI|data", dest="scalar_range",
                    help="scalar range the table covers: two numbers in data units, or 'data' "
                         "for the volume's min and max (default: the TF's domain)")
+    g.add_argument("--window", type=_positive_float, metavar="W",
+                   help="mip/minip/xray grey scale: window width in data units (e.g. HU), with "
+                        "--level; the range is level -/+ window/2")
+    g.add_argument("--level", type=_finite_float, metavar="L",
+                   help="mip/minip/xray grey scale: window centre in data units, with --window")
     li = p.add_argument_group("shading, jitter and density (docs/lighting.md)")
     li.add_argument("--shading", action=argparse.BooleanOptionalAction, default=False,
                     help="Blinn-Phong shading from gradient normals, 3d slicing, over/under "
@@ -200,7 +206,7 @@ def build_parser():
                                    "suffix: .png (sRGB, composited over --background) or .npy "
                                    "(float32 premultiplied linear RGBA, row 0 at the top).")
     _add_volume_options(p)
-    _add_render_options(p)
+    _add_render_options(p, tf_required=False)
     _add_output_options(p)
 
     p = sub.add_parser("turntable", help="an animation orbiting the volume (.gif or APNG .png)",
@@ -208,7 +214,7 @@ def build_parser():
                        description="Render frames at azimuths from --azimuth through a full turn "
                                    "(360 degrees, last frame excluded so the loop is seamless).")
     _add_volume_options(p)
-    _add_render_options(p)
+    _add_render_options(p, tf_required=False)
     _add_output_options(p, bit_depth=False)
     p.add_argument("--frames", type=_positive_int, default=36, help="number of frames (default: 36)")
     p.add_argument("--fps", type=_positive_float, default=12.0,
@@ -321,6 +327,59 @@ def _load_tf(spec):
     return load_tf(spec)
 
 
+def _window_level(args):
+    """``(level - window/2, level + window/2)`` from --window/--level, or None when not given."""
+    if args.window is None and args.level is None:
+        return None
+    if args.window is None or args.level is None:
+        raise InputError("--window and --level go together; give both (e.g. --window 80 --level 40)")
+    if args.compositing not in ("mip", "minip", "xray"):
+        raise InputError(f"--window/--level set the grey scale of mip, minip and xray, not "
+                         f"--compositing {args.compositing}; use --range LO HI to stretch a TF")
+    if args.scalar_range is not None:
+        raise InputError("--window/--level and --range both set the scalar range; give one of them")
+    return (args.level - 0.5 * args.window, args.level + 0.5 * args.window)
+
+
+def _tf_for(args):
+    """The --tf transfer function; None for mip/minip/xray without --tf (they need none)."""
+    if args.tf:
+        return _load_tf(args.tf)
+    if args.compositing in ("over", "under"):
+        raise InputError(f"--compositing {args.compositing} needs --tf TF|PRESET (a file or a preset "
+                         f"such as ct-bone); mip, minip and xray need none")
+    return None
+
+
+def _outside_note(volume, tf, lo, hi, *, density=False):
+    """Range-line text and an optional warning for voxels outside ``[lo, hi]``.
+
+    Values beyond an end are drawn with the TF's value at that end; where that end
+    is transparent (air below a CT preset's domain) nothing is drawn, which is
+    normal and not counted.  Without a TF (mip/minip/xray) both ends count.
+    """
+    import numpy as np
+
+    data = volume.data
+    below = np.count_nonzero(data < lo) / data.size
+    above = np.count_nonzero(data > hi) / data.size
+    if tf is None:
+        return f"{100 * (below + above):.3g}% of voxels outside (clamped to the ends)", None
+    ext = tf.evaluate(tf.domain)[1]
+    if density:
+        ext = ext * np.array([0.0, 1.0])     # the density model scales extinction by t = 0..1
+    sides = [(frac, side, end, tau) for frac, side, end, tau in
+             ((below, "below", lo, ext[0]), (above, "above", hi, ext[1])) if frac > 0 and tau > 0]
+    shown = sum(frac for frac, *_ in sides)
+    text = f"{100 * shown:.3g}% of voxels outside at a non-transparent end"
+    if not sides:
+        return text, None
+    what = "; ".join(f"{100 * frac:.3g}% {side} {end:.6g} (drawn with extinction {tau:.3g} per world "
+                     f"unit)" for frac, side, end, tau in sides)
+    return text, (f"{what}: clamped to the TF's end value; widen the range (--range LO HI) or use a "
+                  f"TF whose domain covers the data")
+
+
 def _load_table(path):
     """A baked :class:`preint.table.PreintTable` from ``path``."""
     from preint.table import PreintTable
@@ -346,7 +405,7 @@ def _render_options(args):
     return dict(method=args.method, slicing=args.slicing, compositing=args.compositing,
                 slices=args.slices, rate=1.0 if args.rate is None else args.rate, table=None,
                 table_size=args.table_size, table_method=args.table_method,
-                scalar_range=_scalar_range(args.scalar_range),
+                scalar_range=_window_level(args) or _scalar_range(args.scalar_range),
                 length_samples=args.length_samples, lighting=_lighting(args),
                 density=args.density, jitter=args.jitter, seed=args.seed)
 
@@ -378,9 +437,13 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
              f"spacing {_fmt(tuple(volume.spacing))}, extent {_fmt(tuple(volume.extent))} "
              f"world units"]
     lo, hi = info.get("scalar_range") or (float("nan"), float("nan"))
-    clamped = volume.fraction_outside(lo, hi)
-    lines.append(f"range    [{lo:.6g}, {hi:.6g}] from {info.get('scalar_range_source', '?')}; "
-                 f"{100 * clamped:.3g}% of voxels outside (clamped to the ends)")
+    outside, warning = _outside_note(volume, tf if info.get("method") else None, lo, hi,
+                                     density=bool(info.get("density")))
+    source = ("--window/--level" if options.get("window_level")
+              else info.get("scalar_range_source", "?"))
+    lines.append(f"range    [{lo:.6g}, {hi:.6g}] from {source}; {outside}")
+    if warning:
+        lines.append(f"warning  {warning}")
     if info.get("method"):
         lines.append(f"method   {info['method']}, {info.get('slicing')} slicing, "
                      f"{info.get('compositing')} compositing, TF {tf.name or tf.source or '?'}")
@@ -444,8 +507,8 @@ def cmd_render(args):
     background = _background(args.background)
     options = _render_options(args)
     t0 = time.perf_counter()
+    tf = _tf_for(args)
     volume = _load_volume(args)
-    tf = _load_tf(args.tf)
     options["table"] = _load_table(args.table) if args.table else None
     camera = _camera(args, volume)
     t1 = time.perf_counter()
@@ -462,7 +525,8 @@ def cmd_render(args):
             + ("float32 premultiplied RGBA" if args.output.lower().endswith(".npy")
                else f"{args.bit_depth}-bit sRGB, background "
                     f"{'none (RGBA)' if background is None else _fmt(background)}") + ")")
-    _report(volume, tf, dict(options, table_path=args.table), info, output=what,
+    _report(volume, tf, dict(options, table_path=args.table, window_level=_window_level(args)), info,
+            output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "save": t3 - t2})
     return 0
 
@@ -502,8 +566,8 @@ def cmd_turntable(args):
                          "transparency")
     options = _render_options(args)
     t0 = time.perf_counter()
+    tf = _tf_for(args)
     volume = _load_volume(args)
-    tf = _load_tf(args.tf)
     options["table"] = _load_table(args.table) if args.table else None
     cameras = [_camera(args, volume, azimuth=args.azimuth + 360.0 * k / args.frames)
                for k in range(args.frames)]
@@ -526,7 +590,8 @@ def cmd_turntable(args):
     t3 = time.perf_counter()
     what = (f"{args.output} ({args.frames} frames {cameras[0].width}x{cameras[0].height} at "
             f"{args.fps:g} fps)")
-    _report(volume, tf, dict(options, table_path=args.table), info, output=what,
+    _report(volume, tf, dict(options, table_path=args.table, window_level=_window_level(args)), info,
+            output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / args.frames,
                      "save": t3 - t2})
     return 0
@@ -612,10 +677,14 @@ def cmd_info(args):
     if args.tf:
         tf = _load_tf(args.tf)
         tlo, thi = tf.domain
-        clamped = volume.fraction_outside(tlo, thi)
-        print(f"tf       {tf.name or tf.source}: {len(tf)} points, domain [{tlo:.6g}, {thi:.6g}], "
-              f"max extinction {float(tf.extinction.max()):.6g} per world unit; "
-              f"{100 * clamped:.3g}% of voxels outside the domain")
+        (rlo, rhi), _ = volume.resolve_range(None, tf.domain, domain_units=tf.domain_units)
+        outside, warning = _outside_note(volume, tf, rlo, rhi)
+        units = (f" percentiles = [{rlo:.6g}, {rhi:.6g}] of this volume"
+                 if tf.domain_units == "percentile" else "")
+        print(f"tf       {tf.name or tf.source}: {len(tf)} points, domain [{tlo:.6g}, {thi:.6g}]{units}, "
+              f"max extinction {float(tf.extinction.max()):.6g} per world unit; {outside}")
+        if warning:
+            print(f"warning  {warning}")
     return 0
 
 

@@ -156,6 +156,14 @@ BAD = [
     (["turntable", "{vol}", "--tf", "{tf}", "-o", "{dir}/s.gif", "--background", "none"], "GIF"),
     (["view", "--tf", "grey"], "VOLUME"),
     (["render", "synthetic:torus", "--tf", "grey", "-o", "{out}"], "synthetic"),
+    # Over/under need a TF (mip, minip and xray do not): a missing --tf is one clear line.
+    (["render", "{vol}", "-o", "{out}"], "needs --tf"),
+    (["turntable", "{vol}", "-o", "{dir}/t.gif", "--compositing", "under"], "needs --tf"),
+    (["render", "{vol}", "-o", "{out}", "--compositing", "mip", "--window", "10"], "--level"),
+    (["render", "{vol}", "--tf", "{tf}", "-o", "{out}", "--window", "10", "--level", "0"],
+     "mip, minip and xray"),
+    (["render", "{vol}", "-o", "{out}", "--compositing", "xray", "--window", "10", "--level", "0",
+      "--range", "0", "1"], "give one of them"),
 ]
 
 
@@ -182,7 +190,7 @@ def test_existing_output_not_overwritten(scene, tmp_path, capsys):
     assert code == 0 and out.read_bytes()[:4] == b"\x89PNG"
 
 
-@pytest.mark.parametrize("argv", [["render"], ["render", "v.npy", "-o", "x.png"],
+@pytest.mark.parametrize("argv", [["render"],
                                   ["render", "v", "--tf", "g", "-o", "x.png", "--method", "ray"],
                                   ["render", "v", "--tf", "g", "-o", "x.png", "--slices", "0"],
                                   ["render", "v", "--tf", "g", "-o", "x.png", "--slices", "4",

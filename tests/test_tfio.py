@@ -371,12 +371,12 @@ def test_load_tf_accepts_preset_names(tmp_path, monkeypatch):
     assert load_tf("preset:mri").digest() == get_preset("mri").digest()
     assert load_tf("mri").digest() == get_preset("mri").digest()
     assert load_tf("ct-bone", domain=(0, 1)).domain == (0.0, 1.0)
-    with pytest.raises(InputError, match="unknown preset 'nope'; choose one of ct-bone"):
+    with pytest.raises(InputError, match="unknown preset 'nope'; choose one of ct-angio, ct-bone"):
         load_tf("preset:nope")
 
 
 def test_missing_file_and_bad_suffix(tmp_path):
-    with pytest.raises(InputError, match="does not exist.*presets \\(ct-bone"):
+    with pytest.raises(InputError, match="does not exist.*presets \\(ct-angio, ct-bone"):
         load_tf(tmp_path / "missing.json")
     p = write(tmp_path, "t.txt", "x")
     with pytest.raises(InputError, match="t.txt.*suffix '.txt'"):
