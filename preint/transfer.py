@@ -325,9 +325,7 @@ def percentile_range(data, percentiles, *, background="auto", max_samples=PERCEN
     data = np.asarray(data) if not isinstance(data, np.ndarray) else data
     if data.size == 0:
         raise InputError("cannot resolve a percentile domain of an empty volume")
-    stride = max(1, math.ceil((data.size / max_samples) ** (1.0 / max(data.ndim, 1)) - 1e-9))
-    while math.prod(-(-n // stride) for n in data.shape) > max_samples:
-        stride += 1
+    stride = _sample_stride(data.shape, max_samples)
     sample = np.asarray(data[(slice(None, None, stride),) * data.ndim], dtype=np.float64).ravel()
     sample = sample[np.isfinite(sample)]
     if background is not None and sample.size:
@@ -348,6 +346,15 @@ def percentile_range(data, percentiles, *, background="auto", max_samples=PERCEN
         raise InputError(f"the volume's percentiles {p_lo:g} and {p_hi:g} are both {lo:g}, so the "
                          "percentile domain is empty; give an explicit range (--range LO HI)")
     return lo, hi
+
+
+def _sample_stride(shape, max_samples):
+    """Smallest stride m with at most ``max_samples`` nodes in ``data[::m, ::m, ...]``."""
+    size = math.prod(shape)
+    stride = max(1, math.floor((size / max_samples) ** (1.0 / max(len(shape), 1))))
+    while math.prod(-(-n // stride) for n in shape) > max_samples:
+        stride += 1
+    return stride
 
 
 def resolve_domain(tf, data, **options):
