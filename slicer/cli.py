@@ -92,7 +92,8 @@ def _add_volume_options(p, *, required=True):
     nargs = None if required else "?"
     p.add_argument("volume", metavar="VOLUME", nargs=nargs,
                    help="volume file (.npy, .raw, .nii/.nii.gz, .nrrd, ...) or a built-in "
-                        "synthetic volume: synthetic:marschner_lobb, synthetic:phantom")
+                        "synthetic volume: synthetic:marschner_lobb, synthetic:phantom, "
+                        "synthetic:ct_head (a head CT in HU)")
     g = p.add_argument_group("raw volume options")
     g.add_argument("--shape", nargs=3, type=_positive_int, metavar=("X", "Y", "Z"),
                    help="voxel counts of a raw file, x y z (x fastest in the file)")
@@ -301,7 +302,8 @@ def _load_volume(args):
         from . import synthetic
 
         name = spec[len(SYNTHETIC_PREFIX):]
-        makers = {"marschner_lobb": synthetic.marschner_lobb, "phantom": synthetic.phantom}
+        makers = {"marschner_lobb": synthetic.marschner_lobb, "phantom": synthetic.phantom,
+                  "ct_head": synthetic.ct_head}
         if name not in makers:
             raise InputError(f"unknown synthetic volume {spec!r}; use one of "
                              f"{', '.join(SYNTHETIC_PREFIX + k for k in makers)}")
@@ -313,7 +315,8 @@ def _load_volume(args):
             from .volume import Volume
 
             volume = Volume(volume.data, spacing=tuple(args.spacing), name=volume.name,
-                            source=volume.source)
+                            source=volume.source, affine=volume.affine if volume.oriented else None,
+                            metadata=volume.metadata)
         return volume
     from .volume import load_volume
 
