@@ -186,8 +186,10 @@ def _presets(args):
     from .presets import get_preset, list_presets
 
     for name, desc in list_presets().items():
-        lo, hi = get_preset(name).domain
-        print(f"{name:10s} [{lo:g}, {hi:g}]  {desc}")
+        tf = get_preset(name)
+        lo, hi = tf.domain
+        pct = " percentile" if tf.domain_units == "percentile" else ""
+        print(f"{name:10s} [{lo:g}, {hi:g}]{pct}  {desc}")
     return 0
 
 

@@ -87,3 +87,21 @@ def test_info_resolves_a_percentile_domain(tmp_path, capsys):
     assert f"domain [1, 99.5] percentiles = [{lo:.6g}, {hi:.6g}] of this volume" in out
     assert main(["info", str(path), "--tf", "ct-bone"]) == 0
     assert "0% of voxels outside at a non-transparent end" in capsys.readouterr().out
+
+
+def test_synthetic_ct_head_on_the_command_line(tmp_path, capsys):
+    out = tmp_path / "h.npy"
+    # Bone window on the phantom: MIP through the skull is white-ish, the corners black.
+    code, err = run(["render", "synthetic:ct_head", "-o", out, "--size", 24, 24, "--compositing", "mip",
+                     "--window", 2000, "--level", 500, "--spacing", 1.8, 1.8, 3.0], capsys)
+    assert code == 0, err
+    assert "ct_head: 256x256x110 int16, spacing (1.8, 1.8, 3)" in err
+    img = np.load(out)
+    assert img[12, 12, 0] > 0.9 and img[0, 0, 3] == 0.0
+
+
+def test_preint_presets_marks_percentile_domains(capsys):
+    from preint.cli import main as preint_main
+    assert preint_main(["presets"]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    assert "[1, 99.5] percentile" in lines["mri-t1"] and "[-1000, 200]  CT" in lines["ct-lung"]
