@@ -1,7 +1,8 @@
 """Synthetic volumes with known content, for tests, benchmarks and demos.
 
 All are :class:`slicer.volume.Volume` objects indexed ``data[z, y, x]``, with
-nodes placed as in ``docs/conventions.md`` (box centred on the origin).
+nodes placed as in ``docs/conventions.md`` (box centred on the origin), except
+:func:`ct_head`, which is oriented: its ``affine`` places it in RAS+ patient mm.
 """
 from __future__ import annotations
 
@@ -255,14 +256,7 @@ def ct_head(*, shape=(256, 256, 110), spacing=None, orientation="LPS", center=(0
         from .volume import _check_spacing
         spacing = _check_spacing(spacing, "ct_head")
     perm, signs = _orientation_axes(orientation)
-    try:
-        centre = np.array(center, dtype=np.float64).reshape(3)
-    except (TypeError, ValueError):
-        raise InputError(f"ct_head center {center!r} must be three numbers (RAS+ mm)") from None
-    if not np.all(np.isfinite(centre)):
-        raise InputError(f"ct_head center {center!r} must be finite")
-    if not (math.isfinite(noise) and noise >= 0):
-        raise InputError(f"ct_head noise {noise!r} must be a finite standard deviation >= 0 HU")
+    centre = _check_center_noise(center, noise)
     # Node coordinates along R, A, S relative to the box centre (mm).
     axes = [(np.arange(n) - 0.5 * (n - 1)) * s for n, s in zip(counts, spacing)]
     width = min(spacing)
@@ -272,6 +266,22 @@ def ct_head(*, shape=(256, 256, 110), spacing=None, orientation="LPS", center=(0
         hu += rng.standard_normal(hu.shape, dtype=np.float32) * np.float32(noise)
     data_ras = np.clip(np.rint(hu), -32768, 32767).astype(np.int16)   # [S, A, R]
     return _oriented_volume(data_ras, counts, spacing, perm, signs, centre, marks, orientation)
+
+
+def _check_center_noise(center, noise):
+    try:
+        centre = np.array(center, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise InputError(f"ct_head center {center!r} must be three numbers (RAS+ mm)") from None
+    if not np.all(np.isfinite(centre)):
+        raise InputError(f"ct_head center {center!r} must be finite")
+    try:
+        ok = math.isfinite(noise) and noise >= 0
+    except TypeError:
+        ok = False
+    if not ok:
+        raise InputError(f"ct_head noise {noise!r} must be a finite standard deviation >= 0 HU")
+    return centre
 
 
 def _orientation_axes(orientation):
