@@ -1,8 +1,8 @@
 """preint: exact pre-integrated lookup tables for the emission-absorption model.
 
 Public API: :class:`TransferFunction`, :func:`load_tf`, :func:`save_tf`,
-:func:`get_preset`, :func:`list_presets`, :func:`bake` and :class:`PreintTable`
-(the last two load :mod:`preint.table`, and with it Numba, on first use).
+:func:`get_preset`, :func:`list_presets`, :func:`bake`, :class:`PreintTable`,
+:func:`bake_arrays` and :func:`bake_lit_arrays` (the last four load :mod:`preint.table`, and with it Numba, on first use).
 """
 __version__ = "0.1.0"
 
@@ -12,12 +12,12 @@ from .tfio import load_tf, save_tf
 from .transfer import TransferFunction
 
 __all__ = ["TransferFunction", "load_tf", "save_tf", "get_preset", "list_presets", "bake", "PreintTable",
-           "InputError", "__version__"]
+           "bake_arrays", "bake_lit_arrays", "InputError", "__version__"]
 
 
 def __getattr__(name):
     # Lazy so that reading a TF or `preint presets` does not pay for importing Numba.
-    if name in ("bake", "PreintTable"):
+    if name in ("bake", "PreintTable", "bake_arrays", "bake_lit_arrays"):
         from . import table
 
         return getattr(table, name)

@@ -566,3 +566,10 @@ def _parse_json(text, where):
     if not isinstance(meta, dict):
         raise InputError(f"{where} metadata must be a JSON object; re-save the table")
     return meta
+
+
+def bake_lit_arrays(colors, extinction, *, lengths):
+    """Main and back-weighted tables for shaded pre-integration (placeholder: two bakes)."""
+    from .lighting import bake_back_weighted
+    return (bake_arrays(colors, extinction, lengths=lengths, method="exact"),
+            bake_back_weighted(colors, extinction, lengths=lengths))

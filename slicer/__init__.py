@@ -1,2 +1,29 @@
-"""slicer: OpenGL texture-slicing volume renderer with pre-integrated compositing."""
+"""slicer: OpenGL texture-slicing volume renderer with pre-integrated compositing.
+
+Public API: :class:`Renderer` (``render(volume, camera, classification, sampling) -> Frame``),
+:func:`render` (the keyword convenience), the option objects :class:`Sampling` and
+:class:`Classification`, :func:`plan` (the GL-free frame plan), :class:`Frame`,
+:class:`Camera`, :class:`Volume`, :func:`load_volume` and :class:`Lighting`.
+Importing ``slicer`` loads no GL; the renderer's names load moderngl on first use.
+"""
 __version__ = "0.1.0"
+
+from .camera import Camera
+from .frame import Frame, FrameInfo, TableInfo
+from .lighting import Lighting
+from .options import Classification, Sampling
+from .frameplan import FramePlan, plan
+from .volume import Volume, load_volume
+
+__all__ = ["Renderer", "render", "Frame", "FrameInfo", "TableInfo", "Camera", "Volume",
+           "load_volume", "Lighting", "Sampling", "Classification", "plan", "FramePlan",
+           "__version__"]
+
+
+def __getattr__(name):
+    # Lazy so that reading volumes or planning frames does not import moderngl.
+    if name in ("Renderer", "render"):
+        from . import renderer
+
+        return getattr(renderer, name)
+    raise AttributeError(f"module 'slicer' has no attribute {name!r}")

@@ -80,33 +80,38 @@ class Camera:
             raise InputError(f"view_height must be > 0 world units, got {self.view_height!r}")
         if not 0 < self.fov < 180:
             raise InputError(f"fov must be in (0, 180) degrees, got {self.fov!r}")
+        object.__setattr__(self, "target", _point(self.target, "target"))
 
     # -- construction helpers -------------------------------------------------
     @classmethod
-    def fit(cls, extent, *, width=512, height=512, azimuth=0.0, elevation=0.0, roll=0.0,
-            projection="orthographic", fov=30.0, zoom=1.0, margin=1.05):
+    def fit(cls, extent, *, zoom=1.0, margin=1.05, target=(0.0, 0.0, 0.0), **fields):
         """A camera whose view contains the whole box of size ``extent`` from any angle.
 
-        The box's bounding sphere (radius ``R = |extent| / 2``) fills the
-        image's shorter side, scaled by ``margin / zoom``.
+        The box's bounding sphere (radius ``R = |extent| / 2``, centred on
+        ``target``: pass an oriented volume's ``center``) fills the image's
+        shorter side, scaled by ``margin / zoom``.  ``fields`` are the other
+        camera fields (``width``, ``height``, ``azimuth``, ``elevation``,
+        ``roll``, ``projection``, ``fov``); ``distance`` and ``view_height``
+        are chosen here.
         """
         extent = np.asarray(extent, dtype=np.float64)
         if extent.shape != (3,) or not np.all(np.isfinite(extent)) or np.any(extent < 0):
             raise InputError(f"extent must be 3 finite non-negative lengths, got {extent!r}")
         if not zoom > 0:
             raise InputError(f"zoom must be > 0, got {zoom!r}")
+        bad = set(fields) - {"width", "height", "azimuth", "elevation", "roll", "projection", "fov"}
+        if bad:
+            raise InputError(f"Camera.fit got unknown option(s) {', '.join(sorted(bad))}; it takes "
+                             "width, height, azimuth, elevation, roll, projection, fov, zoom, margin, target")
+        base = cls(**fields, target=target)
         radius = max(0.5 * float(np.linalg.norm(extent)), 1e-12)
-        aspect = min(1.0, width / height)
+        aspect = min(1.0, base.width / base.height)
         half = radius * margin / zoom
-        if projection == "perspective":
-            half_tan = math.tan(math.radians(fov) / 2)
+        if base.projection == "perspective":
+            half_tan = math.tan(math.radians(base.fov) / 2)
             # The sphere must fit the narrower half-angle.
-            distance = half / math.sin(math.atan(half_tan * aspect))
-            return cls(width=width, height=height, azimuth=azimuth, elevation=elevation,
-                       roll=roll, distance=distance, projection=projection, fov=fov)
-        return cls(width=width, height=height, azimuth=azimuth, elevation=elevation, roll=roll,
-                   distance=3.0 * radius + 1.0, projection=projection,
-                   view_height=2.0 * half / aspect, fov=fov)
+            return replace(base, distance=half / math.sin(math.atan(half_tan * aspect)))
+        return replace(base, distance=3.0 * radius + 1.0, view_height=2.0 * half / aspect)
 
     def replace(self, **changes) -> "Camera":
         """A copy with some fields changed (e.g. ``cam.replace(azimuth=30)``)."""
@@ -194,3 +199,14 @@ class Camera:
             directions = d / np.linalg.norm(d, axis=-1, keepdims=True)
             origins = np.broadcast_to(eye, directions.shape).copy()
         return origins, directions
+
+
+def _point(value, name):
+    """A finite world point as a tuple of 3 floats."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = np.zeros(0)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} must be 3 finite world coordinates (x, y, z), got {value!r}")
+    return tuple(float(v) for v in arr)

@@ -18,11 +18,10 @@ from preint.errors import InputError
 
 __all__ = ["build_parser", "main"]
 
-METHODS = ("preint", "riemann")
-SLICINGS = ("3d", "2d")
-COMPOSITINGS = ("over", "under", "mip", "minip", "xray")
-TABLE_METHODS = ("exact", "approx")
-PROJECTIONS = ("orthographic", "perspective")
+from .camera import PROJECTIONS
+from .options import COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling
+
+_SAMPLING, _CLASSIFICATION = Sampling(), Classification()
 SYNTHETIC_PREFIX = "synthetic:"
 
 UNITS_EPILOG = """\
@@ -109,13 +108,13 @@ def _add_render_options(p, *, tf_required=True):
                    help="transfer-function file or built-in preset name")
     g.add_argument("--table", metavar="TABLE",
                    help="a baked pre-integration table file (its domain is the scalar range)")
-    g.add_argument("--method", choices=METHODS, default="preint",
+    g.add_argument("--method", choices=METHODS, default=_SAMPLING.method,
                    help="preint: pre-integrated slabs; riemann: one TF sample per slice "
                         "(default: %(default)s)")
-    g.add_argument("--slicing", choices=SLICINGS, default="3d",
+    g.add_argument("--slicing", choices=SLICINGS, default=_SAMPLING.slicing,
                    help="3d: view-aligned slices of a 3D texture; 2d: object-aligned stacks "
                         "(default: %(default)s)")
-    g.add_argument("--compositing", choices=COMPOSITINGS, default="over",
+    g.add_argument("--compositing", choices=COMPOSITING, default=_SAMPLING.compositing,
                    help="over: back-to-front; under: front-to-back; mip/minip: maximum/minimum "
                         "intensity; xray: attenuation only (default: %(default)s)")
     s = g.add_mutually_exclusive_group()
@@ -124,17 +123,23 @@ def _add_render_options(p, *, tf_required=True):
                         "(3d) or the stack axis (2d)")
     s.add_argument("--rate", type=_positive_float, metavar="R",
                    help="slices per voxel, relative to the smallest spacing (default 1)")
-    g.add_argument("--table-size", type=_table_size, default=256, metavar="N",
+    g.add_argument("--table-size", type=_table_size, default=_CLASSIFICATION.table_size, metavar="N",
                    help="TF samples per table axis when the renderer bakes (default: %(default)s)")
-    g.add_argument("--table-method", choices=TABLE_METHODS, default="exact",
+    g.add_argument("--table-method", choices=TABLE_METHODS, default=_CLASSIFICATION.table_method,
                    help="exact: with self-attenuation; approx: Engel et al. 2001 integral "
                         "functions (default: %(default)s)")
-    g.add_argument("--length-samples", type=_table_size, default=32, metavar="N",
+    g.add_argument("--length-samples", type=_table_size, default=_CLASSIFICATION.length_samples,
+                   metavar="N",
                    help="length nodes of the 3D table the renderer bakes, from the frame's "
                         "longest slab down (default: %(default)s)")
     g.add_argument("--range", nargs="+", metavar="LO HI|data", dest="scalar_range",
                    help="scalar range the table covers: two numbers in data units, or 'data' "
                         "for the volume's min and max (default: the TF's domain)")
+    _add_shading_options(p)
+    _add_camera_options(p)
+
+
+def _add_shading_options(p):
     li = p.add_argument_group("shading, jitter and density (docs/lighting.md)")
     li.add_argument("--shading", action=argparse.BooleanOptionalAction, default=False,
                     help="Blinn-Phong shading from gradient normals, 3d slicing, over/under "
@@ -153,10 +158,13 @@ def _add_render_options(p, *, tf_required=True):
     li.add_argument("--jitter", action="store_true",
                     help="stochastic jittering of the slice positions per pixel (trades slice "
                          "rings for noise)")
-    li.add_argument("--seed", type=int, default=0, metavar="N",
+    li.add_argument("--seed", type=int, default=_SAMPLING.seed, metavar="N",
                     help="seed of the jitter noise (default: %(default)s)")
     li.add_argument("--density", action="store_true",
                     help="density model: extinction times the normalised scalar")
+
+
+def _add_camera_options(p):
     c = p.add_argument_group("camera")
     c.add_argument("--projection", choices=PROJECTIONS, default="orthographic")
     c.add_argument("--azimuth", type=_finite_float, default=0.0, metavar="DEG",
@@ -215,6 +223,11 @@ def build_parser():
                    help="frames per second (default: 12)")
     p.add_argument("--loop", type=int, default=0, help="repeats, 0 = forever (default: 0)")
 
+    _add_demo_view_info(sub, fmt)
+    return parser
+
+
+def _add_demo_view_info(sub, fmt):
     p = sub.add_parser("demo", help="Riemann vs pre-integrated, side by side (needs no input)",
                        formatter_class=fmt,
                        description="Render the built-in Marschner-Lobb volume with the 'spikes' "
@@ -250,7 +263,6 @@ def build_parser():
                        description="Without VOLUME: the OpenGL context slicer would use.")
     _add_volume_options(p, required=False)
     p.add_argument("--tf", metavar="TF|PRESET", help="also describe a transfer function")
-    return parser
 
 
 VIEW_KEYS = """
@@ -338,17 +350,31 @@ def _camera(args, volume, *, azimuth=None):
     return Camera.fit(volume.extent, width=width, height=height,
                       azimuth=args.azimuth if azimuth is None else azimuth,
                       elevation=args.elevation, roll=args.roll, projection=args.projection,
-                      fov=args.fov, zoom=args.zoom)
+                      fov=args.fov, zoom=args.zoom,
+                      target=tuple(volume.center) if volume.oriented else (0.0, 0.0, 0.0))
 
 
 def _render_options(args):
-    """Renderer keyword options from the command line (``table`` is filled in after loading)."""
-    return dict(method=args.method, slicing=args.slicing, compositing=args.compositing,
-                slices=args.slices, rate=1.0 if args.rate is None else args.rate, table=None,
-                table_size=args.table_size, table_method=args.table_method,
-                scalar_range=_scalar_range(args.scalar_range),
-                length_samples=args.length_samples, lighting=_lighting(args),
-                density=args.density, jitter=args.jitter, seed=args.seed)
+    """``(Classification, Sampling)`` from the command line (the TF and table are set after loading)."""
+    from dataclasses import replace
+
+    sampling = replace(_SAMPLING, method=args.method, slicing=args.slicing,
+                       compositing=args.compositing, slices=args.slices,
+                       rate=_SAMPLING.rate if args.rate is None else args.rate,
+                       jitter=args.jitter, seed=args.seed)
+    classification = replace(_CLASSIFICATION, table_size=args.table_size,
+                             table_method=args.table_method,
+                             scalar_range=_scalar_range(args.scalar_range),
+                             length_samples=args.length_samples, lighting=_lighting(args),
+                             density=args.density)
+    return classification, sampling
+
+
+def _with_tf(classification, tf, table_path):
+    """The classification with the loaded TF and, from ``table_path``, the table."""
+    from dataclasses import replace
+
+    return replace(classification, tf=tf, table=_load_table(table_path) if table_path else None)
 
 
 def _lighting(args):
@@ -442,18 +468,18 @@ def cmd_render(args):
 
     _check_output(args.output, args.force, image.STILL_SUFFIXES, "a render")
     background = _background(args.background)
-    options = _render_options(args)
+    classification, sampling = _render_options(args)
     t0 = time.perf_counter()
     volume = _load_volume(args)
     tf = _load_tf(args.tf)
-    options["table"] = _load_table(args.table) if args.table else None
+    classification = _with_tf(classification, tf, args.table)
     camera = _camera(args, volume)
     t1 = time.perf_counter()
     from .renderer import Renderer
 
     with Renderer() as renderer:
-        rgba = renderer.render(volume, camera, tf, **options)
-        info = dict(renderer.last_info)
+        frame = renderer.render(volume, camera, classification, sampling)
+    rgba, info = frame.image, frame.info
     t2 = time.perf_counter()
     image.save_image(args.output, rgba, background=background, bit_depth=args.bit_depth,
                      force=args.force)
@@ -462,7 +488,7 @@ def cmd_render(args):
             + ("float32 premultiplied RGBA" if args.output.lower().endswith(".npy")
                else f"{args.bit_depth}-bit sRGB, background "
                     f"{'none (RGBA)' if background is None else _fmt(background)}") + ")")
-    _report(volume, tf, dict(options, table_path=args.table), info, output=what,
+    _report(volume, tf, {"table_path": args.table}, info, output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "save": t3 - t2})
     return 0
 
@@ -500,11 +526,11 @@ def cmd_turntable(args):
     if background is None and args.output.lower().endswith(".gif"):
         raise InputError("--background none needs an APNG (.png): a GIF cannot store partial "
                          "transparency")
-    options = _render_options(args)
+    classification, sampling = _render_options(args)
     t0 = time.perf_counter()
     volume = _load_volume(args)
     tf = _load_tf(args.tf)
-    options["table"] = _load_table(args.table) if args.table else None
+    classification = _with_tf(classification, tf, args.table)
     cameras = [_camera(args, volume, azimuth=args.azimuth + 360.0 * k / args.frames)
                for k in range(args.frames)]
     t1 = time.perf_counter()
@@ -515,9 +541,10 @@ def cmd_turntable(args):
     try:
         with Renderer() as renderer:
             for camera in cameras:
-                frames.append(renderer.render(volume, camera, tf, **options))
+                frame = renderer.render(volume, camera, classification, sampling)
+                frames.append(frame.image)
                 bar.update(1)
-            info = dict(renderer.last_info)
+            info = frame.info
     finally:
         bar.close()
     t2 = time.perf_counter()
@@ -526,7 +553,7 @@ def cmd_turntable(args):
     t3 = time.perf_counter()
     what = (f"{args.output} ({args.frames} frames {cameras[0].width}x{cameras[0].height} at "
             f"{args.fps:g} fps)")
-    _report(volume, tf, dict(options, table_path=args.table), info, output=what,
+    _report(volume, tf, {"table_path": args.table}, info, output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / args.frames,
                      "save": t3 - t2})
     return 0
@@ -567,7 +594,7 @@ def cmd_view(args):
     background = _background(args.background)
     if background is None:
         raise InputError("the viewer needs an opaque --background colour, not 'none'")
-    options = _render_options(args)
+    classification, sampling = _render_options(args)
     if args.demo:
         from .demo import demo_scene
 
@@ -578,9 +605,9 @@ def cmd_view(args):
         if not args.tf:
             raise InputError("slicer view VOLUME needs --tf TF|PRESET")
         volume, tf = _load_volume(args), _load_tf(args.tf)
-    options["table"] = _load_table(args.table) if args.table else None
+    classification = _with_tf(classification, tf, args.table)
     camera = _camera(args, volume)
-    return run_viewer(volume, tf, camera=camera, options=options, background=background,
+    return run_viewer(volume, classification, sampling, camera=camera, background=background,
                       zoom=args.zoom, frames=args.frames, script=args.script, screenshot=args.screenshot,
                       force=args.force)
 

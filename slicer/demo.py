@@ -8,6 +8,8 @@ pre-integrated image at many more slices, as a converged reference to compare bo
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from . import image
@@ -72,34 +74,40 @@ def render_demo(*, size=320, slices=None, reference=True, renderer=None):
         ``panels`` (column ranges ``(x0, x1)`` of each panel; rows ``LABEL_HEIGHT`` to the end)
         and ``renders`` (the float RGBA renders, premultiplied).
     """
-    from PIL import Image, ImageDraw
-
     from .camera import Camera
+    from .options import Classification, Sampling
     from .renderer import Renderer
 
     volume, tf = demo_scene()
     camera = Camera.fit(volume.extent, width=size, height=size, **DEMO_VIEW)
+    classification = Classification(tf=tf)
+    base = Sampling(slicing="3d", compositing="over", slices=slices)
     own = renderer is None
     renderer = Renderer() if own else renderer
     try:
-        common = dict(slicing="3d", compositing="over")
-        if slices is None:
-            common["rate"] = 1.0
-        else:
-            common["slices"] = slices
-        riemann = renderer.render(volume, camera, tf, method="riemann", **common)
-        count = renderer.last_info.get("slices", slices)
-        preint = renderer.render(volume, camera, tf, method="preint", **common)
-        renders = [riemann, preint]
+        riemann = renderer.render(volume, camera, classification, replace(base, method="riemann"))
+        count = riemann.info.slices
+        frames = [riemann, renderer.render(volume, camera, classification, replace(base, method="preint"))]
         labels = [f"Riemann sum, {count} slices", f"pre-integrated, {count} slices"]
         if reference:
-            fine = renderer.render(volume, camera, tf, method="preint", slicing="3d",
-                                   compositing="over", slices=REFERENCE_FACTOR * int(count))
-            renders.append(fine)
-            labels.append(f"pre-integrated, {renderer.last_info.get('slices')} slices (reference)")
+            fine = renderer.render(volume, camera, classification,
+                                   replace(base, method="preint", slices=REFERENCE_FACTOR * int(count)))
+            frames.append(fine)
+            labels.append(f"pre-integrated, {fine.info.slices} slices (reference)")
     finally:
         if own:
             renderer.release()
+    renders = [frame.image for frame in frames]
+    pixels, panels = _compose(renders, labels, size)
+    info = {"volume": volume.name, "tf": tf.name, "slices": count, "size": size,
+            "labels": labels, "panels": panels, "renders": renders}
+    return pixels, info
+
+
+def _compose(renders, labels, size):
+    """The panels side by side under their labels: ``(pixels, column ranges)``."""
+    from PIL import Image, ImageDraw
+
     n = len(renders)
     canvas = Image.new("RGB", (n * size + (n - 1) * GAP, LABEL_HEIGHT + size), (40, 40, 40))
     draw = ImageDraw.Draw(canvas)
@@ -111,9 +119,7 @@ def render_demo(*, size=320, slices=None, reference=True, renderer=None):
                      (x0, LABEL_HEIGHT))
         draw.text((x0 + 6, LABEL_HEIGHT // 2), label, fill=(235, 235, 235), font=font, anchor="lm")
         panels.append((x0, x0 + size))
-    info = {"volume": volume.name, "tf": tf.name, "slices": count, "size": size,
-            "labels": labels, "panels": panels, "renders": renders}
-    return np.asarray(canvas), info
+    return np.asarray(canvas), panels
 
 
 def save_demo(path, *, size=320, slices=None, reference=True, force=False):

@@ -4,9 +4,11 @@ The GL renderer is measured against this.  It is independent of :mod:`preint`'s
 kernels and of the GL code, and shares only the conventions of
 ``docs/conventions.md``:
 
-* the camera's rays (:meth:`slicer.camera.Camera.rays`);
-* the volume's box ``[−e/2, e/2]`` with samples on the nodes and trilinear
-  reconstruction;
+* the camera's rays (:meth:`slicer.camera.Camera.rays`), taken into the
+  volume's box frame (:func:`slicer.frameplan.box_view`: the inverse of
+  ``Volume.box_to_world``; oriented volumes), with the light;
+* the volume's box ``[−e/2, e/2]`` (box frame) with samples on the nodes and
+  trilinear reconstruction;
 * the scalar normalisation ``t = clamp((s − lo)/(hi − lo), 0, 1)`` with the
   resolved scalar range;
 * the TF *as sampled* at ``table_size`` samples, colour and extinction linear
@@ -34,6 +36,7 @@ from preint.errors import InputError
 
 from . import reference_kernels as _k
 from .camera import Camera
+from .frameplan import box_view
 from .volume import Volume
 
 #: Gauss–Legendre order for one piece.  With optical depth ≤ PHI_MAX per piece the
@@ -95,6 +98,14 @@ def _volume_arrays(volume):
     nz, ny, nx = data.shape
     extent = np.array([(nx - 1) * spacing[0], (ny - 1) * spacing[1], (nz - 1) * spacing[2]])
     return data, spacing, -0.5 * extent, 0.5 * extent
+
+
+def _box_rays(volume, camera, view):
+    """The camera's pixel rays in the box frame, C-contiguous ``(H, W, 3)`` origins and directions."""
+    origins, directions = camera.rays()
+    if volume.oriented:
+        origins, directions = view.points_to_box(origins), view.to_box(directions)
+    return np.ascontiguousarray(origins), np.ascontiguousarray(directions)
 
 
 def _check_options(camera, table_size, step, tol, max_halvings):
@@ -174,9 +185,8 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
         from .lighting import density_tf
         tf = density_tf(tf, table_size)
     colors, extinction = _sampled_tf(tf, table_size)
-    origins, directions = camera.rays()
-    origins = np.ascontiguousarray(origins)
-    directions = np.ascontiguousarray(directions)
+    view = box_view(volume, camera)
+    origins, directions = _box_rays(volume, camera, view)
     nodes, weights = _gauss_legendre01(GAUSS_NODES)
     scale = (table_size - 1) / (hi - lo)
     offset = -lo * scale
@@ -196,7 +206,7 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
             raise InputError(f"lighting must be a slicer.lighting.Lighting or None, got "
                              f"{type(lighting).__name__}; build one with Lighting(...)")
         grad = node_gradients(data, spacing)
-        light = lighting.direction(camera)
+        light = view.to_box(lighting.direction(camera)) if volume.oriented else lighting.direction(camera)
         shade = np.array([lighting.ambient, lighting.diffuse, lighting.specular, lighting.shininess,
                           lighting.gradient_floor(spacing, lo, hi)])
 
@@ -262,7 +272,7 @@ def reference_mip(volume, camera, *, scalar_range=None, tf_domain=None, step=Non
         raise InputError("reference_mip needs tf_domain=(lo, hi) when scalar_range is None; "
                          "pass the TF's domain or scalar_range='data'")
     (lo, hi), _ = _resolve_range(volume, scalar_range, tf_domain)
-    origins, directions = (np.ascontiguousarray(a) for a in camera.rays())
+    origins, directions = _box_rays(volume, camera, box_view(volume, camera))
     h = float(step) if step is not None else float(spacing.min()) / 16.0
     out = np.zeros((camera.height, camera.width))
     _k.max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, 1.0 / (hi - lo),

@@ -1,8 +1,9 @@
 """Interactive viewer: a glfw window showing :class:`slicer.renderer.Renderer` frames.
 
-The renderer draws into its own float framebuffer and returns the frame as a numpy array; the
-viewer uploads it to a float texture and draws it with one full-window triangle
-(``shaders/viewer_blit.glsl``), compositing over the background and sRGB-encoding exactly as
+The renderer draws into its own float framebuffer and leaves the frame there
+(``Renderer.render(..., read=False)``: no read-back); the viewer draws that texture with one
+full-window triangle (``shaders/viewer_blit.glsl``), finishing the scalar modes as the renderer
+does, compositing over the background and sRGB-encoding exactly as
 :func:`slicer.image.to_display` does, so a screenshot equals a saved render of the same view.
 
 Controls: drag orbits (azimuth/elevation), the wheel zooms, ``2``/``3`` pick 2D/3D slicing,
@@ -18,11 +19,14 @@ from __future__ import annotations
 import math
 import sys
 import time
+from dataclasses import replace
+
 import numpy as np
 
 from preint.errors import InputError
 
 from .camera import Camera
+from .options import Classification, Sampling
 
 __all__ = ["ViewState", "Viewer", "run_viewer", "parse_script",
            "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP"]
@@ -34,33 +38,39 @@ ZOOM_PER_WHEEL_STEP = 1.1
 #: ``+`` multiplies the slice count (or rate) by this, ``-`` divides by it.
 SLICE_STEP = 1.25
 COMPOSITING_CYCLE = ("over", "under", "mip", "minip", "xray")
+#: How the blit shader finishes the renderer's raw target (slicer.passes.finish, on the GPU).
+BLIT_MODES = {"over": 0, "under": 0, "mip": 1, "minip": 1, "xray": 2}
 
 
 class ViewState:
-    """What the viewer shows: the orbit camera and the renderer options.
+    """What the viewer shows: the orbit camera and the frame's option objects.
 
     Parameters
     ----------
     extent : (3,) float
         The volume's extent in world units (the camera is refitted to it on zoom).
     camera : Camera
-        The starting view; its azimuth, elevation, roll, projection, fov and size are kept.
-    options : dict
-        Keyword options of :meth:`Renderer.render` (method, slicing, compositing, slices, rate...).
+        The starting view; its azimuth, elevation, roll, projection, fov, size and target are kept.
+    sampling : slicer.options.Sampling
+        Method, slicing, compositing, slices/rate, jitter; keys change it with
+        :func:`dataclasses.replace`.
+    classification : slicer.options.Classification, optional
+        TF, table options, lighting ("l" toggles it).
     zoom : float
         The starting magnification relative to :meth:`Camera.fit`.
     """
 
-    def __init__(self, extent, camera, options, *, zoom=1.0):
+    def __init__(self, extent, camera, sampling=Sampling(), classification=Classification(), *,
+                 zoom=1.0):
         self.extent = np.asarray(extent, dtype=np.float64)
         self.width, self.height = camera.width, camera.height
         self.azimuth, self.elevation, self.roll = camera.azimuth, camera.elevation, camera.roll
-        self.projection, self.fov = camera.projection, camera.fov
+        self.projection, self.fov, self.target = camera.projection, camera.fov, camera.target
         self.zoom = float(zoom)
-        self.options = dict(options)
+        self.sampling, self.classification = sampling, classification
         # What "l" switches on: the given lighting, else the defaults.
         from .lighting import Lighting
-        self._lighting = self.options.get("lighting") or Lighting()
+        self._lighting = classification.lighting or Lighting()
         self.screenshot_requested = False
         self.quit_requested = False
 
@@ -68,7 +78,7 @@ class ViewState:
         """The camera for the current state (refitted to the volume at the current zoom)."""
         return Camera.fit(self.extent, width=self.width, height=self.height, azimuth=self.azimuth,
                           elevation=self.elevation, roll=self.roll, projection=self.projection,
-                          fov=self.fov, zoom=self.zoom)
+                          fov=self.fov, zoom=self.zoom, target=self.target)
 
     # -- events -----------------------------------------------------------------------------
     def drag(self, dx, dy):
@@ -84,30 +94,34 @@ class ViewState:
         """Wheel ``steps`` (positive: zoom in by ``ZOOM_PER_WHEEL_STEP`` per step)."""
         self.zoom *= ZOOM_PER_WHEEL_STEP ** steps
 
+    def _sampling_change(self, name):
+        """The :class:`Sampling` fields key ``name`` changes, or None."""
+        s = self.sampling
+        if name in ("2", "3"):
+            return {"slicing": name + "d"}
+        if name in ("p", "r"):
+            return {"method": "preint" if name == "p" else "riemann"}
+        if name == "c":
+            i = COMPOSITING_CYCLE.index(s.compositing)
+            return {"compositing": COMPOSITING_CYCLE[(i + 1) % len(COMPOSITING_CYCLE)]}
+        if name in ("+", "=", "-"):
+            factor = SLICE_STEP if name != "-" else 1.0 / SLICE_STEP
+            if s.slices:
+                return {"slices": max(1, int(round(s.slices * factor)))}
+            return {"rate": s.rate * factor}
+        if name == "j":
+            return {"jitter": not s.jitter}
+        return None
+
     def key(self, name):
         """A key press by name (``"2"``, ``"3"``, ``"p"``, ``"r"``, ``"c"``, ``"+"``, ``"-"``, ``"l"``,
         ``"j"``, ``"s"``, ``"q"``, ``"escape"``); returns True when it changed what is drawn."""
-        o = self.options
-        if name in ("2", "3"):
-            o["slicing"] = name + "d"
-        elif name == "p":
-            o["method"] = "preint"
-        elif name == "r":
-            o["method"] = "riemann"
-        elif name == "c":
-            current = o.get("compositing", "over")
-            i = COMPOSITING_CYCLE.index(current) if current in COMPOSITING_CYCLE else -1
-            o["compositing"] = COMPOSITING_CYCLE[(i + 1) % len(COMPOSITING_CYCLE)]
-        elif name in ("+", "=", "-"):
-            factor = SLICE_STEP if name != "-" else 1.0 / SLICE_STEP
-            if o.get("slices"):
-                o["slices"] = max(1, int(round(o["slices"] * factor)))
-            else:
-                o["rate"] = float(o.get("rate") or 1.0) * factor
+        change = self._sampling_change(name)
+        if change is not None:
+            self.sampling = replace(self.sampling, **change)
         elif name == "l":
-            o["lighting"] = None if o.get("lighting") else self._lighting
-        elif name == "j":
-            o["jitter"] = not o.get("jitter", False)
+            self.classification = replace(
+                self.classification, lighting=None if self.classification.lighting else self._lighting)
         elif name == "s":
             self.screenshot_requested = True
             return False
@@ -128,21 +142,21 @@ class ViewState:
         else:
             self.key(*args)
 
-    def render_options(self):
-        """Options for :meth:`Renderer.render`: lighting dropped where it does not apply."""
-        o = dict(self.options)
-        if o.get("slicing", "3d") != "3d" or o.get("compositing", "over") not in ("over", "under"):
-            o["lighting"] = None
-        return o
+    def frame_options(self):
+        """``(classification, sampling)`` to render: lighting dropped where it does not apply."""
+        c, s = self.classification, self.sampling
+        if c.lighting is not None and (s.slicing != "3d" or not s.classifies):
+            c = replace(c, lighting=None)
+        return c, s
 
     def describe(self):
         """One line: view angles, zoom and renderer options."""
-        o = self.options
-        count = f"{o['slices']} slices" if o.get("slices") else f"rate {o.get('rate', 1.0):.3g}"
-        extra = "".join(f", {name}" for name, on in (("lit", self.render_options().get("lighting")),
-                                                     ("jitter", o.get("jitter"))) if on)
+        s = self.sampling
+        count = f"{s.slices} slices" if s.slices else f"rate {s.rate:.3g}"
+        extra = "".join(f", {name}" for name, on in (("lit", self.frame_options()[0].lighting),
+                                                     ("jitter", s.jitter)) if on)
         return (f"azimuth {self.azimuth:.6g}, elevation {self.elevation:.6g}, zoom {self.zoom:.6g}, "
-                f"{o.get('method')} {o.get('slicing')} {o.get('compositing')}, {count}{extra}")
+                f"{s.method} {s.slicing} {s.compositing}, {count}{extra}")
 
 
 def parse_script(text):
@@ -205,26 +219,26 @@ class Viewer:
     Parameters
     ----------
     volume : slicer.volume.Volume
-    tf : preint.transfer.TransferFunction
+    classification : slicer.options.Classification
+        The TF and its options.
+    sampling : slicer.options.Sampling
     camera : Camera
         The starting view; its size is the window size in pixels.
-    options : dict
-        :meth:`Renderer.render` keyword options.
     background : (3,) float
         Linear RGB behind the volume.
     visible : bool
         Show the window (False keeps it hidden, e.g. for scripted screenshots).
     """
 
-    def __init__(self, volume, tf, *, camera, options=None, background=(0.0, 0.0, 0.0), zoom=1.0,
-                 visible=True):
+    def __init__(self, volume, classification, sampling=Sampling(), *, camera,
+                 background=(0.0, 0.0, 0.0), zoom=1.0, visible=True):
         glfw = self._glfw = _import_glfw()
         from .context import ContextError, create_window_context
         from .glsl import program_sources
         from .renderer import Renderer
 
-        self.volume, self.tf = volume, tf
-        self.state = ViewState(volume.extent, camera, options or {}, zoom=zoom)
+        self.volume = volume
+        self.state = ViewState(volume.extent, camera, sampling, classification, zoom=zoom)
         self.background = tuple(float(c) for c in background)
         if not glfw.init():
             raise ContextError(f"could not open a window{_glfw_reason()}; set DISPLAY to a running "
@@ -250,7 +264,6 @@ class Viewer:
             vertex, fragment = program_sources("viewer_blit")
             self._program = self.ctx.program(vertex_shader=vertex, fragment_shader=fragment)
             self._vao = self.ctx.vertex_array(self._program, [])
-            self._texture = None
         except BaseException:
             self._close_window()
             raise
@@ -298,28 +311,22 @@ class Viewer:
         """Render the current state and show it; returns the frame time in milliseconds."""
         glfw, ctx = self._glfw, self.ctx
         t0 = time.perf_counter()
-        rgba = self.renderer.render(self.volume, self.state.camera(), self.tf, **self.state.render_options())
-        height, width = rgba.shape[:2]
-        if self._texture is None or self._texture.size != (width, height):
-            if self._texture is not None:
-                self._texture.release()
-            self._texture = ctx.texture((width, height), 4, dtype="f4")
-            self._texture.filter = (ctx.NEAREST, ctx.NEAREST)
-        self._texture.write(np.ascontiguousarray(rgba, dtype=np.float32).tobytes())
+        frame = self.renderer.render(self.volume, self.state.camera(), *self.state.frame_options(),
+                                     read=False)
         ctx.screen.use()
         fb_width, fb_height = glfw.get_framebuffer_size(self._window)
         ctx.viewport = (0, 0, fb_width, fb_height)
         ctx.disable(ctx.BLEND | ctx.DEPTH_TEST)
-        self._texture.use(location=0)
+        frame.texture.use(location=0)
         self._program["u_image"].value = 0
+        self._program["u_mode"].value = BLIT_MODES[frame.info.compositing]
         self._program["u_background"].value = self.background
         self._vao.render(ctx.TRIANGLES, vertices=3)
         ctx.finish()
         self.frame_ms = 1000.0 * (time.perf_counter() - t0)
         self.frames_drawn += 1
         self._dirty = False
-        info = self.renderer.last_info
-        slices = info.get("slices", "?")
+        slices = frame.info.slices
         glfw.set_window_title(self._window, f"slicer - {self.volume.name} - {self.state.describe()}"
                                             f" ({slices} slices) - {self.frame_ms:.1f} ms")
         return self.frame_ms
@@ -395,7 +402,7 @@ class Viewer:
 
     def close(self):
         """Release GL resources, close the window and end glfw."""
-        for name in ("_texture", "_vao", "_program"):
+        for name in ("_vao", "_program"):
             obj = getattr(self, name, None)
             if obj is not None:
                 obj.release()
@@ -413,9 +420,14 @@ class Viewer:
         self.close()
 
 
-def run_viewer(volume, tf, *, camera, options, background=(0.0, 0.0, 0.0), zoom=1.0, frames=None,
-               script=None, screenshot=None, force=False):
-    """Open a :class:`Viewer`, run it and close it; the CLI's ``slicer view``.  Returns 0."""
+def run_viewer(volume, classification, sampling, *, camera, background=(0.0, 0.0, 0.0), zoom=1.0,
+               **run):
+    """Open a :class:`Viewer`, run it (``run``: :meth:`Viewer.run`'s options) and close it.
+
+    The CLI's ``slicer view``.  Returns 0.
+    """
+    frames, script = run.get("frames"), run.get("script")
+    screenshot, force = run.get("screenshot"), run.get("force", False)
     events = parse_script(script)  # validate before opening a window
     if screenshot is not None and frames is not None:
         from preint.atomic import check_writable
@@ -423,6 +435,6 @@ def run_viewer(volume, tf, *, camera, options, background=(0.0, 0.0, 0.0), zoom=
         check_writable(screenshot, force=force)
     # Always a visible window: an unmapped window's pixels are undefined, so screenshots of
     # scripted runs (under Xvfb in the tests) need it shown.
-    with Viewer(volume, tf, camera=camera, options=options, background=background,
+    with Viewer(volume, classification, sampling, camera=camera, background=background,
                 zoom=zoom) as viewer:
         return viewer.run(frames=frames, script=events, screenshot=screenshot, force=force)

@@ -1,4 +1,4 @@
-"""Volumes for the slicer: the :class:`Volume` model, file readers and GL checks.
+"""Volumes for the slicer: the :class:`Volume` model and file readers (GL formats: :mod:`slicer.gpu`).
 
 Conventions (see ``docs/conventions.md`` and ``docs/volumes.md``)
 -----------------------------------------------------------------
@@ -25,16 +25,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-#: Scalar types a Volume stores, and the factor k and offset b with raw value = k * texel + b
-#: (normalised integer textures fetch (raw - b)/k; float textures fetch the raw value).
-#: int16 goes up shifted into uint16 (v + 32768) as R16 UNORM: signed normalised formats are
-#: not trusted (Mesa's llvmpipe stores negative R16_SNORM texels as 0).
-GL_VALUE_SCALES = {"uint8": 255.0, "uint16": 65535.0, "int16": 65535.0, "float32": 1.0}
-GL_VALUE_OFFSETS = {"uint8": 0.0, "uint16": 0.0, "int16": -32768.0, "float32": 0.0}
-SUPPORTED_DTYPES = tuple(GL_VALUE_SCALES)
-#: Bytes per texel of the GL texture of each scalar type: uint8 goes up as 16 bits
-#: (slicer.renderer._texture_data: R8 filtering is 8-bit on some drivers).
-GL_TEXEL_BYTES = {"uint8": 2, "uint16": 2, "int16": 2, "float32": 4}
+#: Scalar types a Volume stores (their GL texture formats: slicer.gpu).
+SUPPORTED_DTYPES = ("uint8", "uint16", "int16", "float32")
 
 #: Names accepted for a raw file's element type (file names, sidecars, ``dtype=``).
 DTYPE_NAMES = {
@@ -106,7 +98,8 @@ class Volume:
         arr, note = _convert_dtype(arr, where)
         if note:
             notes.append(note)
-        self.data = np.ascontiguousarray(arr)
+        # No copy: a memory map stays one (the GPU upload reads it, slicer.gpu.texture_data).
+        self.data = arr
         if self.data.dtype.byteorder not in "=|":
             self.data = self.data.astype(self.data.dtype.newbyteorder("="))
         self.oriented = affine is not None
@@ -207,25 +200,6 @@ class Volume:
             self._range = (float(self.data.min()), float(self.data.max()))
         return self._range
 
-    @property
-    def gl_value_scale(self) -> float:
-        """k such that raw value = k * value fetched from the GL texture + :attr:`gl_value_offset`.
-
-        uint8 -> 255 (uploaded as R16 of ``q * 257``, which fetches ``q / 255``),
-        uint16 -> 65535 (R16), int16 -> 65535 (R16 of ``v + 32768``), float32 -> 1 (R32F).
-        """
-        return GL_VALUE_SCALES[self.data.dtype.name]
-
-    @property
-    def gl_value_offset(self) -> float:
-        """b such that raw value = :attr:`gl_value_scale` * fetched value + b (int16: -32768, else 0)."""
-        return GL_VALUE_OFFSETS[self.data.dtype.name]
-
-    @property
-    def texture_nbytes(self) -> int:
-        """Bytes of the single-channel 3D texture holding :attr:`data` (uint8 goes up as 16 bits)."""
-        return int(self.data.size) * GL_TEXEL_BYTES[self.data.dtype.name]
-
     def resolve_range(self, scalar_range, tf_domain):
         """Choose the scalar range ``[lo, hi]`` the transfer function is stretched over.
 
@@ -318,45 +292,6 @@ class Volume:
                       name=self.name, source=self.source,
                       metadata={**self.metadata, "downsampled": (fx, fy, fz, method)},
                       notes=self.notes)
-
-
-def check_gl_limits(volume, *, max_3d_texture_size, memory_budget_bytes):
-    """Raise :class:`InputError` unless ``volume`` fits one GL 3D texture.
-
-    Parameters
-    ----------
-    volume : Volume
-    max_3d_texture_size : int
-        ``GL_MAX_3D_TEXTURE_SIZE`` of the context (texels per axis).
-    memory_budget_bytes : int
-        The most texture memory the volume may take.
-
-    Returns
-    -------
-    int
-        The texture's size in bytes.
-
-    The error names the smallest whole downsample factor that fits both limits.
-    """
-    nbytes = volume.texture_nbytes
-    too_big = [axis for axis, n in zip("xyz", volume.shape_xyz) if n > max_3d_texture_size]
-    if not too_big and nbytes <= memory_budget_bytes:
-        return nbytes
-    # The smallest factor that fits, among those that leave >= 2 nodes per axis.
-    factor = next((f for f in range(2, min(volume.shape_xyz))
-                   if max(-(-n // f) for n in volume.shape_xyz) <= max_3d_texture_size
-                   and math.prod(-(-n // f) for n in volume.shape_xyz)
-                   * GL_TEXEL_BYTES[volume.data.dtype.name] <= memory_budget_bytes), None)
-    size = "x".join(map(str, volume.shape_xyz))
-    if too_big:
-        why = (f"has {max(volume.shape_xyz)} nodes along {', '.join(too_big)}, more than this GPU's "
-               f"GL_MAX_3D_TEXTURE_SIZE of {max_3d_texture_size}")
-    else:
-        why = (f"needs {nbytes / 2**20:.1f} MiB of texture memory, more than the budget of "
-               f"{memory_budget_bytes / 2**20:.1f} MiB")
-    fix = (f"downsample it by {factor} (Volume.downsample({factor})) or crop it" if factor
-           else "crop it; downsampling alone cannot make it fit")
-    raise InputError(f"volume {volume.name!r} ({size} {volume.data.dtype.name}) {why}; {fix}")
 
 
 # -- loading --------------------------------------------------------------------

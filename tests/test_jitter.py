@@ -14,7 +14,8 @@ from benchmarks.quality import wood_grain_case
 from preint.errors import InputError
 from preint.transfer import TransferFunction
 from slicer.camera import Camera
-from slicer.renderer import Renderer, jitter_noise
+from slicer.gpu import jitter_noise
+from slicer.renderer import Renderer, render
 from slicer.synthetic import constant_volume, marschner_lobb
 
 COLOR = np.array([0.8, 0.5, 0.2])
@@ -62,7 +63,7 @@ def test_constant_volume_unchanged_by_jitter(renderer, projection, slicing, meth
     vol = constant_volume((9, 10, 11), 0.5)
     tf = TransferFunction([0.0, 1.0], [COLOR] * 2, [TAU, TAU])
     cam = Camera.fit(vol.extent, width=48, height=40, azimuth=33, elevation=21, projection=projection)
-    img = renderer.render(vol, cam, tf, method=method, slicing=slicing, slices=7, jitter=True, seed=3)
+    img = render(vol, cam, tf, method=method, slicing=slicing, slices=7, jitter=True, seed=3, renderer=renderer).image
     chord = _chords(cam, vol.box_min, vol.box_max)
     inside = _interior(chord)
     alpha = 1.0 - np.exp(-TAU * chord)
@@ -78,20 +79,20 @@ def test_same_seed_same_image_other_seed_other_image(renderer):
     tf = TransferFunction([0.0, 0.5, 1.0], [[1, 0.5, 0.2], [0.2, 0.5, 1], [1, 1, 1]], [0.0, 2.0, 4.0])
     cam = Camera.fit(vol.extent, width=40, height=40, azimuth=20, elevation=15)
     opts = dict(method="riemann", slices=12, table_size=64)
-    a = renderer.render(vol, cam, tf, jitter=True, seed=1, **opts)
-    b = renderer.render(vol, cam, tf, jitter=True, seed=1, **opts)
-    c = renderer.render(vol, cam, tf, jitter=True, seed=2, **opts)
-    plain = renderer.render(vol, cam, tf, **opts)
+    a = render(vol, cam, tf, jitter=True, seed=1, **opts, renderer=renderer).image
+    b = render(vol, cam, tf, jitter=True, seed=1, **opts, renderer=renderer).image
+    c = render(vol, cam, tf, jitter=True, seed=2, **opts, renderer=renderer).image
+    plain = render(vol, cam, tf, **opts, renderer=renderer).image
     np.testing.assert_array_equal(a, b)
     assert np.abs(a - c).max() > 0.01
     assert np.abs(a - plain).max() > 0.01
-    assert renderer.last_info["jitter"] is None
+    assert renderer.last_info.jitter is None
 
 
 def _rings_and_noise(renderer, method, slices, jitter):
     vol, tf, cam, ring = wood_grain_case(size=96)
-    ref = renderer.render(vol, cam, tf, method="preint", slices=1024)
-    img = renderer.render(vol, cam, tf, method=method, slices=slices, jitter=jitter, seed=1)
+    ref = render(vol, cam, tf, method="preint", slices=1024, renderer=renderer).image
+    img = render(vol, cam, tf, method=method, slices=slices, jitter=jitter, seed=1, renderer=renderer).image
     err = metrics.error_field(img, ref)
     period = ring(method, renderer.last_info)["period_px"]
     # Rings are vertical: what varies down a column is noise.
@@ -113,6 +114,6 @@ def test_bad_jitter_input(renderer):
     tf = TransferFunction([0.0, 1.0], [COLOR] * 2, [TAU, TAU])
     cam = Camera.fit(vol.extent, width=8, height=8)
     with pytest.raises(InputError, match="seed"):
-        renderer.render(vol, cam, tf, jitter=True, seed=-1)
+        render(vol, cam, tf, jitter=True, seed=-1, renderer=renderer).image
     with pytest.raises(InputError, match="jitter"):
-        renderer.render(vol, cam, tf, jitter="yes")
+        render(vol, cam, tf, jitter="yes", renderer=renderer).image

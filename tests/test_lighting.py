@@ -18,7 +18,7 @@ from slicer.camera import Camera
 from slicer.gradients import node_gradients
 from slicer.lighting import Lighting, density_tf, parse_light
 from slicer.reference import render_reference
-from slicer.renderer import Renderer
+from slicer.renderer import Renderer, render
 from slicer.synthetic import constant_volume, ramp_volume
 from slicer.volume import Volume
 
@@ -92,7 +92,7 @@ def test_sphere_gradients_are_radial_on_cpu_and_in_the_gl_texture(renderer):
     assert np.degrees(np.arccos(np.clip(np.sum(unit * radial, axis=1), -1, 1))).max() < 3.0
     # The GL texture holds exactly these float32 values (x fastest, as data[z, y, x]).
     with renderer.ctx:  # outside render() the renderer's context is not made current for us
-        tex = renderer._gradient_texture(vol)
+        tex = renderer.resources.gradient_texture(vol)
         texels = np.frombuffer(tex.read(), dtype=np.float32).reshape(g.shape)
     np.testing.assert_array_equal(texels, g)
 
@@ -165,8 +165,8 @@ LIGHT = Lighting(ambient=0.25, diffuse=0.6, specular=0.5, shininess=8.0, light=(
 def test_ramp_constant_gradient_gives_constant_lighting(renderer, method):
     vol = ramp_volume((9, 10, 11), axis="z", spacing=(1.0, 0.8, 1.2))
     cam = Camera.fit(vol.extent, width=40, height=36, azimuth=30, elevation=20)
-    plain = renderer.render(vol, cam, _tf(3.0), method=method, slices=40, table_size=N)
-    lit = renderer.render(vol, cam, _tf(3.0), method=method, slices=40, table_size=N, lighting=LIGHT)
+    plain = render(vol, cam, _tf(3.0), method=method, slices=40, table_size=N, renderer=renderer).image
+    lit = render(vol, cam, _tf(3.0), method=method, slices=40, table_size=N, lighting=LIGHT, renderer=renderer).image
     # N = +z everywhere; orthographic: V = -view_dir, so f and s are constants.
     lvec = np.array([1.0, 2.0, 3.0]) / math.sqrt(14.0)
     h = lvec - cam.view_direction
@@ -211,7 +211,7 @@ def test_sphere_shaded_against_reference(renderer, sphere_case):
     vol, tf, cam, ref = sphere_case
     errs = {}
     for method, slices in (("preint", 64), ("preint", 256), ("riemann", 64), ("riemann", 256)):
-        img = renderer.render(vol, cam, tf, method=method, slices=slices, table_size=N, lighting=LIGHT)
+        img = render(vol, cam, tf, method=method, slices=slices, table_size=N, lighting=LIGHT, renderer=renderer).image
         errs[method, slices] = np.abs(img - ref).max()
     # Pre-integration: lighting linear between slices (O(Δ²)); Riemann: O(Δ) classification.
     # Measured: preint 3.6e-3 (64), 3.9e-4 (256); Riemann 7.3e-3 (64).
@@ -221,10 +221,10 @@ def test_sphere_shaded_against_reference(renderer, sphere_case):
     assert errs["riemann", 256] < errs["riemann", 64]
     assert errs["preint", 64] < errs["riemann", 64]
     # Jittered slabs still cover every ray once: the same accuracy at 256 slabs.
-    img = renderer.render(vol, cam, tf, slices=256, table_size=N, lighting=LIGHT, jitter=True, seed=7)
+    img = render(vol, cam, tf, slices=256, table_size=N, lighting=LIGHT, jitter=True, seed=7, renderer=renderer).image
     assert np.abs(img - ref).max() < 1e-3
     # Shading changes the image well beyond these errors.
-    plain = renderer.render(vol, cam, tf, slices=256, table_size=N)
+    plain = render(vol, cam, tf, slices=256, table_size=N, renderer=renderer).image
     assert np.abs(plain - ref).max() > 20 * errs["preint", 256]
 
 
@@ -237,7 +237,7 @@ def test_sphere_shaded_perspective_against_reference(renderer, sphere_case):
     assert info["converged"]
     # Measured: preint 4.3e-3 (64), 2.5e-4 (256); Riemann 2.2e-4 (256).
     for method, slices, bound in (("preint", 64, 8e-3), ("preint", 256, 1e-3), ("riemann", 256, 1e-3)):
-        img = renderer.render(vol, cam, tf, method=method, slices=slices, table_size=N, lighting=LIGHT)
+        img = render(vol, cam, tf, method=method, slices=slices, table_size=N, lighting=LIGHT, renderer=renderer).image
         assert np.abs(img - ref).max() < bound, (method, slices)
 
 
@@ -246,10 +246,10 @@ def test_headlight_equals_the_world_light_along_the_view_axis(renderer, sphere_c
     back = cam.basis()[2]
     right = cam.basis()[0]
     opts = dict(slices=48, table_size=N)
-    head = renderer.render(vol, cam, tf, lighting=Lighting(), **opts)
-    world = renderer.render(vol, cam, tf, lighting=Lighting(light=("world", tuple(back))), **opts)
-    view = renderer.render(vol, cam, tf, lighting=Lighting(light=("view", (2.0, 0.0, 0.0))), **opts)
-    world_r = renderer.render(vol, cam, tf, lighting=Lighting(light=("world", tuple(right))), **opts)
+    head = render(vol, cam, tf, lighting=Lighting(), **opts, renderer=renderer).image
+    world = render(vol, cam, tf, lighting=Lighting(light=("world", tuple(back))), **opts, renderer=renderer).image
+    view = render(vol, cam, tf, lighting=Lighting(light=("view", (2.0, 0.0, 0.0))), **opts, renderer=renderer).image
+    world_r = render(vol, cam, tf, lighting=Lighting(light=("world", tuple(right))), **opts, renderer=renderer).image
     np.testing.assert_allclose(head, world, rtol=0, atol=1e-6)
     np.testing.assert_allclose(view, world_r, rtol=0, atol=1e-6)
     assert np.abs(head - view).max() > 0.05
@@ -258,9 +258,9 @@ def test_headlight_equals_the_world_light_along_the_view_axis(renderer, sphere_c
 @pytest.mark.parametrize("method", ["preint", "riemann"])
 def test_unit_ambient_lighting_reproduces_unshaded(renderer, sphere_case, method):
     vol, tf, cam, _ = sphere_case
-    plain = renderer.render(vol, cam, tf, method=method, slices=32, table_size=N)
-    flat = renderer.render(vol, cam, tf, method=method, slices=32, table_size=N,
-                           lighting=Lighting(ambient=1.0, diffuse=0.0, specular=0.0))
+    plain = render(vol, cam, tf, method=method, slices=32, table_size=N, renderer=renderer).image
+    flat = render(vol, cam, tf, method=method, slices=32, table_size=N,
+                           lighting=Lighting(ambient=1.0, diffuse=0.0, specular=0.0), renderer=renderer).image
     np.testing.assert_allclose(flat, plain, rtol=0, atol=2e-6)
 
 
@@ -279,7 +279,7 @@ def test_density_constant_volume_closed_form(renderer, method):
     vol = constant_volume((6, 7, 8), value)
     tf = TransferFunction([0.0, 1.0], [[0.8, 0.5, 0.2]] * 2, [tau, tau])
     cam = Camera.fit(vol.extent, width=16, height=16)           # along -z: chord = extent z
-    img = renderer.render(vol, cam, tf, method=method, slices=20, table_size=N + 1, density=True)
+    img = render(vol, cam, tf, method=method, slices=20, table_size=N + 1, density=True, renderer=renderer).image
     alpha = 1.0 - math.exp(-tau * value * vol.extent[2])
     np.testing.assert_allclose(img[8, 8, 3], alpha, rtol=1e-5)
     np.testing.assert_allclose(img[8, 8, :3], np.array([0.8, 0.5, 0.2]) * alpha, rtol=1e-5)
@@ -297,14 +297,14 @@ def test_bad_lighting_input(renderer):
     vol = constant_volume((4, 4, 4), 0.5)
     cam = Camera.fit(vol.extent, width=8, height=8)
     with pytest.raises(InputError, match="slicing"):
-        renderer.render(vol, cam, _tf(), slicing="2d", lighting=Lighting())
+        render(vol, cam, _tf(), slicing="2d", lighting=Lighting(), renderer=renderer).image
     with pytest.raises(InputError, match="compositing"):
-        renderer.render(vol, cam, None, compositing="mip", lighting=Lighting())
+        render(vol, cam, None, compositing="mip", lighting=Lighting(), renderer=renderer).image
     budget = renderer.memory_budget_bytes
     try:
         renderer.memory_budget_bytes = 12 * 64 - 1          # one byte short of the 4x4x4 gradients
         with pytest.raises(InputError, match="gradient texture"):
-            renderer.render(constant_volume((4, 4, 4), 0.25), cam, _tf(), lighting=Lighting())
+            render(constant_volume((4, 4, 4), 0.25), cam, _tf(), lighting=Lighting(), renderer=renderer).image
     finally:
         renderer.memory_budget_bytes = budget
 
@@ -329,8 +329,8 @@ def test_cli_shading_options_match_the_api(tmp_path, renderer):
         "points": [{"s": float(s), "color": list(map(float, c)), "extinction": float(e)}
                    for s, c, e in zip(tf.scalars, tf.colors, tf.extinction)]}))
     cam = Camera.fit(vol.extent, width=24, height=20, azimuth=30, elevation=20)
-    api = renderer.render(vol, cam, tf, slices=20, table_size=N, lighting=LIGHT, jitter=True, seed=4,
-                          density=True)
+    api = render(vol, cam, tf, slices=20, table_size=N, lighting=LIGHT, jitter=True, seed=4,
+                          density=True, renderer=renderer).image
     out = tmp_path / "lit.npy"
     # A separate process: the CLI makes and releases its own GL context.
     proc = subprocess.run(
@@ -363,17 +363,18 @@ def test_cli_bad_shading_options_exit_2(tmp_path, capsys, bad, word):
 
 
 def test_viewer_keys_toggle_lighting_and_jitter():
+    from slicer.options import Sampling
     from slicer.viewer import ViewState
 
     cam = Camera(width=16, height=16)
-    state = ViewState((2.0, 2.0, 2.0), cam, {"method": "preint", "slicing": "3d", "compositing": "over"})
-    assert state.key("l") and state.render_options()["lighting"] == Lighting()
-    assert state.key("j") and state.render_options()["jitter"] is True
+    state = ViewState((2.0, 2.0, 2.0), cam, Sampling(method="preint", slicing="3d", compositing="over"))
+    assert state.key("l") and state.frame_options()[0].lighting == Lighting()
+    assert state.key("j") and state.frame_options()[1].jitter is True
     assert "lit" in state.describe() and "jitter" in state.describe()
     state.key("2")                                   # 2D stacks: lighting does not apply
-    assert state.render_options()["lighting"] is None
+    assert state.frame_options()[0].lighting is None
     state.key("3")
-    assert state.key("l") and state.render_options()["lighting"] is None
+    assert state.key("l") and state.frame_options()[0].lighting is None
 
 
 def test_renderer_survives_another_context_made_in_between(ctx):
@@ -383,8 +384,8 @@ def test_renderer_survives_another_context_made_in_between(ctx):
     vol = ramp_volume((6, 7, 8), axis="z")
     cam = Camera.fit(vol.extent, width=16, height=12, azimuth=30)
     with Renderer(ctx=ctx) as r:
-        first = r.render(vol, cam, _tf(3.0), table_size=N, lighting=LIGHT)
+        first = render(vol, cam, _tf(3.0), table_size=N, lighting=LIGHT, renderer=r).image
         render(vol, cam, _tf(3.0), table_size=N)
-        again = r.render(vol, cam, _tf(3.0), table_size=N, lighting=LIGHT)
+        again = render(vol, cam, _tf(3.0), table_size=N, lighting=LIGHT, renderer=r).image
     np.testing.assert_array_equal(again, first)
     assert first[..., 3].max() > 0.5

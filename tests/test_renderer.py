@@ -12,6 +12,7 @@ import pytest
 from preint.errors import InputError
 from preint.transfer import TransferFunction
 from slicer.camera import Camera
+from slicer.frameplan import longest_chord
 from slicer.renderer import Renderer, render
 from slicer.synthetic import constant_volume, marschner_lobb, ramp_volume
 from slicer.volume import Volume
@@ -109,10 +110,10 @@ def test_ramp_along_view_axis_exact_at_any_slice_count(ctx, renderer, slicing):
     ref, ok = _ramp_reference(cam, vol, tf)
     assert ok.all()
     for slices in (1, 3, 17, 64, 200):
-        img = renderer.render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N)
+        img = render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N, renderer=renderer).image
         err = np.abs(img - ref).max()
         assert err < 1e-3, (slices, err)
-    assert renderer.last_info["slices"] == 200
+    assert renderer.last_info.slices == 200
 
 
 @pytest.mark.parametrize("slicing", ["3d", "2d"])
@@ -126,11 +127,11 @@ def test_oblique_view_through_thin_slab_exact(ctx, renderer, slicing):
     _, _, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
     np.testing.assert_allclose((s1 - s0)[ok], 4 / cos_t, rtol=1e-12)   # all central rays
     for slices in (1, 4, 17, 60):
-        img = renderer.render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N)
+        img = render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N, renderer=renderer).image
         err = np.abs(img - ref)[ok].max()
         assert err < 1e-3, (slices, err)
         if slicing == "2d":
-            assert renderer.last_info["stack_axis"] == "z"
+            assert renderer.last_info.stack_axis == "z"
 
 
 def test_oblique_all_pixels_including_side_faces(ctx, renderer):
@@ -141,7 +142,7 @@ def test_oblique_all_pixels_including_side_faces(ctx, renderer):
     ref, ok = _ramp_reference(cam, vol, tf, axis=1)
     interior = _away_from_silhouette(ok)
     for slicing, slices in (("3d", 7), ("3d", 50), ("2d", None)):
-        img = renderer.render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N)
+        img = render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N, renderer=renderer).image
         err = np.abs(img - ref)[interior]
         assert err.max() < 1e-3, (slicing, slices, err.max())
         assert np.all(img[~ok] == 0)
@@ -157,7 +158,7 @@ def test_perspective_ramp_within_length_interpolation_error(ctx, renderer):
     inside = _away_from_silhouette(ok)
     for slicing in ("3d", "2d"):
         for slices in (None, 3, 40):
-            img = renderer.render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N)
+            img = render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N, renderer=renderer).image
             err = np.abs(img - ref)[inside].max()
             assert err < 1.5e-3, (slicing, slices, err)
 
@@ -169,7 +170,7 @@ def test_longest_chord_bounds_every_pixel_ray():
             cam = Camera.fit(vol.extent, width=64, height=64, azimuth=az, elevation=el,
                              projection=projection)
             _, _, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
-            bound = Renderer._longest_chord(vol, cam)
+            bound = longest_chord(vol, cam)
             assert bound >= (s1 - s0).max() * (1 - 1e-12)
             if projection == "orthographic":        # exact: attained by the central ray
                 assert bound == pytest.approx((s1 - s0).max(), rel=0.05)
@@ -181,10 +182,10 @@ def test_back_to_front_equals_front_to_back(ctx, renderer):
     tf = _tf()
     for slicing in ("3d", "2d"):
         for method in ("preint", "riemann"):
-            over = renderer.render(vol, cam, tf, method=method, slicing=slicing, compositing="over",
-                                   slices=40, table_size=TABLE_N)
-            under = renderer.render(vol, cam, tf, method=method, slicing=slicing, compositing="under",
-                                    slices=40, table_size=TABLE_N)
+            over = render(vol, cam, tf, method=method, slicing=slicing, compositing="over",
+                                   slices=40, table_size=TABLE_N, renderer=renderer).image
+            under = render(vol, cam, tf, method=method, slicing=slicing, compositing="under",
+                                    slices=40, table_size=TABLE_N, renderer=renderer).image
             assert over[..., 3].max() > 0.3
             np.testing.assert_allclose(under, over, atol=1e-4)
 
@@ -203,8 +204,8 @@ def test_constant_volume_alpha_is_one_minus_exp_tau_chord(ctx, renderer, method,
         _, _, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
         alpha = 1 - np.exp(-tau * (s1 - s0))
         for slices in (None, 5):
-            img = renderer.render(vol, cam, tf, method=method, slicing=slicing, slices=slices,
-                                  table_size=TABLE_N)
+            img = render(vol, cam, tf, method=method, slicing=slicing, slices=slices,
+                                  table_size=TABLE_N, renderer=renderer).image
             inside = _away_from_silhouette((s1 - s0) > 0)
             err = np.abs(img[..., 3] - alpha)[inside]
             assert err.max() < 1e-4, (view, slices, err.max())
@@ -223,11 +224,11 @@ def test_perspective_constant_volume_against_chords(ctx, renderer):
     inside = _away_from_silhouette((s1 - s0) > 0)
     for slicing in ("3d", "2d"):
         for method in ("preint", "riemann"):
-            img = renderer.render(vol, cam, tf, method=method, slicing=slicing, slices=24,
-                                  table_size=TABLE_N)
+            img = render(vol, cam, tf, method=method, slicing=slicing, slices=24,
+                                  table_size=TABLE_N, renderer=renderer).image
             err = np.abs(img[..., 3] - alpha)[inside]
             assert err.max() < 1e-4, (slicing, method, err.max())
-            assert renderer.last_info["max_slab_length"] > renderer.last_info["slab_spacing"]
+            assert renderer.last_info.max_slab_length > renderer.last_info.slab_spacing
 
 
 def test_riemann_converges_to_preint(ctx, renderer):
@@ -235,11 +236,11 @@ def test_riemann_converges_to_preint(ctx, renderer):
     cam = Camera(width=16, height=16, azimuth=10.0, view_height=4.0, distance=30.0)
     tf = _tf()
     ref, ok = _ramp_reference(cam, vol, tf)
-    pre = renderer.render(vol, cam, tf, slices=16, table_size=TABLE_N)
+    pre = render(vol, cam, tf, slices=16, table_size=TABLE_N, renderer=renderer).image
     assert np.abs(pre - ref)[ok].max() < 1e-3
     errors = []
     for slices in (4, 16, 64, 256):
-        img = renderer.render(vol, cam, tf, method="riemann", slices=slices, table_size=TABLE_N)
+        img = render(vol, cam, tf, method="riemann", slices=slices, table_size=TABLE_N, renderer=renderer).image
         errors.append(float(np.abs(img - pre)[ok].max()))
     assert all(b < a for a, b in zip(errors, errors[1:])), errors
     assert errors[0] > 1e-2 and errors[-1] < 5e-3, errors
@@ -250,9 +251,9 @@ def test_roll_90_rotates_image(ctx, renderer):
     tf = _tf()
     cam = Camera.fit(vol.extent, width=32, height=32, azimuth=25.0, elevation=15.0)
     for slicing in ("3d", "2d"):
-        a = renderer.render(vol, cam, tf, slicing=slicing, slices=30, table_size=TABLE_N)
-        b = renderer.render(vol, cam.replace(roll=90.0), tf, slicing=slicing, slices=30,
-                            table_size=TABLE_N)
+        a = render(vol, cam, tf, slicing=slicing, slices=30, table_size=TABLE_N, renderer=renderer).image
+        b = render(vol, cam.replace(roll=90.0), tf, slicing=slicing, slices=30,
+                            table_size=TABLE_N, renderer=renderer).image
         rot = np.rot90(a, k=1, axes=(0, 1))
         diff = np.abs(b - rot)[2:-2, 2:-2]
         assert a[..., 3].max() > 0.3
@@ -274,7 +275,7 @@ def test_no_slab_skipped_or_doubled_at_polygon_edges(ctx, renderer):
             alpha = 1 - np.exp(-tau * (s1 - s0))
             inside = _away_from_silhouette((s1 - s0) > 0)
             for slicing, slices in (("3d", 7), ("3d", 64), ("2d", None), ("2d", 64)):
-                img = renderer.render(vol, cam, tf, method="riemann", slicing=slicing, slices=slices)
+                img = render(vol, cam, tf, method="riemann", slicing=slicing, slices=slices, renderer=renderer).image
                 worst = max(worst, float(np.abs(img[..., 3] - alpha)[inside].max()))
     # float32 geometry leaves ~1e-4 at grazing views; one lost or doubled slab here is >= 0.03.
     assert worst < 5e-4
@@ -287,7 +288,7 @@ def test_pixel_centres_match_camera_rays(ctx, renderer, axis):
     # MIP of a ramp along x (y) viewed along z is the ramp at the pixel centre's x (y).
     vol = ramp_volume((11, 9, 5), axis="xyz"[axis], spacing=(0.4, 0.5, 1.0))
     cam = Camera(width=40, height=24, view_height=4.4, distance=10.0)    # non-square
-    img = renderer.render(vol, cam, None, compositing="mip", slices=3)
+    img = render(vol, cam, None, compositing="mip", slices=3, renderer=renderer).image
     o, _ = cam.rays()
     t = (o[..., axis] - vol.box_min[axis]) / vol.extent[axis]
     inside = np.all((o[..., :2] > vol.box_min[:2] + 1e-6) & (o[..., :2] < vol.box_max[:2] - 1e-6), axis=-1)
@@ -309,7 +310,7 @@ def test_mip_minip_xray_of_ramp(ctx, renderer, projection):
     expect = {"mip": np.maximum(t0, t1), "minip": np.minimum(t0, t1), "xray": 0.5 * (t0 + t1)}
     for slicing in ("3d", "2d"):
         for mode, want in expect.items():
-            img = renderer.render(vol, cam, None, compositing=mode, slicing=slicing, slices=9)
+            img = render(vol, cam, None, compositing=mode, slicing=slicing, slices=9, renderer=renderer).image
             err = np.abs(img[..., 0] - want)[inside]
             assert err.max() < 1e-4, (slicing, mode, err.max())
             assert np.all(img[..., 3][inside] == 1)
@@ -324,8 +325,8 @@ def test_mip_of_known_volume_equals_max_along_ray(ctx, renderer):
             * (0.2 + 0.8 * np.exp(-4 * (z[:, None, None] - 0.3) ** 2)))
     vol = Volume(data.astype(np.float32), spacing=(2 / (nx - 1), 2 / (ny - 1), 2 / (nz - 1)))
     cam = Camera(width=nx, height=ny, view_height=2 * (1 + 1 / (ny - 1)), distance=5.0)
-    img = renderer.render(vol, cam, None, compositing="mip", scalar_range=(0.0, 1.0),
-                          slicing="2d")
+    img = render(vol, cam, None, compositing="mip", scalar_range=(0.0, 1.0),
+                          slicing="2d", renderer=renderer).image
     # 2d default planes sit on the data slices; pixel centres sit on the nodes (image = grid).
     want = data.max(axis=0)[::-1]                     # row 0 is +y
     # Border pixel centres lie on the box's faces (either side of rasterisation): interior only.
@@ -345,7 +346,7 @@ def test_integer_and_float_uploads_give_the_same_image(ctx, renderer):
     images = []
     for data, rng in cases:
         vol = Volume(data, spacing=(1.0, 1.0, 1.0))
-        images.append(renderer.render(vol, cam, tf, scalar_range=rng, slices=24, table_size=TABLE_N))
+        images.append(render(vol, cam, tf, scalar_range=rng, slices=24, table_size=TABLE_N, renderer=renderer).image)
     assert images[0][..., 3].max() > 0.3
     for img in images[1:]:
         # int16 rounds the levels to 1/32767 of the range: a few 1e-5 in t.  (uint8 passes
@@ -360,25 +361,25 @@ def test_given_table_matches_baked(ctx, renderer):
     vol = ramp_volume((9, 9, 9), axis="x")
     cam = Camera.fit(vol.extent, width=16, height=16, azimuth=10.0)
     tf = _tf()
-    baked = renderer.render(vol, cam, tf, slices=8, table_size=TABLE_N)
-    lmax = renderer.last_info["max_slab_length"]
+    baked = render(vol, cam, tf, slices=8, table_size=TABLE_N, renderer=renderer).image
+    lmax = renderer.last_info.max_slab_length
     table = bake(tf, size=TABLE_N, length_range=(lmax / 32, lmax), num_lengths=32)
-    given = renderer.render(vol, cam, tf, slices=8, table=table)
+    given = render(vol, cam, tf, slices=8, table=table, renderer=renderer).image
     np.testing.assert_allclose(given, baked, atol=1e-5)
-    assert renderer.last_info["table"]["source"] == "given"
+    assert renderer.last_info.table.source == "given"
     short = bake(tf, size=TABLE_N, length_range=(lmax / 64, lmax / 2), num_lengths=8)
     with pytest.raises(InputError, match="table="):
-        renderer.render(vol, cam, tf, slices=8, table=short)
+        render(vol, cam, tf, slices=8, table=short, renderer=renderer).image
     with pytest.raises(InputError, match="scalar_range"):
-        renderer.render(vol, cam, tf, slices=8, table=table, scalar_range=(0, 1))
+        render(vol, cam, tf, slices=8, table=table, scalar_range=(0, 1), renderer=renderer).image
     with pytest.raises(InputError, match="method='riemann' would ignore"):
-        renderer.render(vol, cam, tf, slices=8, table=table, method="riemann")
+        render(vol, cam, tf, slices=8, table=table, method="riemann", renderer=renderer).image
     # A 2D table for the full slab length: full slabs exact, entry/exit pieces first order.
     flat = bake(tf, size=TABLE_N, length=lmax)
-    img2d = renderer.render(vol, cam, tf, slices=8, table=flat)
+    img2d = render(vol, cam, tf, slices=8, table=flat, renderer=renderer).image
     np.testing.assert_allclose(img2d, baked, atol=1e-2)          # first-order pieces: ~3e-3 here
     with pytest.raises(InputError, match="2D table"):
-        renderer.render(vol, cam.replace(projection="perspective"), tf, slices=8, table=flat)
+        render(vol, cam.replace(projection="perspective"), tf, slices=8, table=flat, renderer=renderer).image
 
 
 def test_cached_given_table_is_kept_alive(ctx, renderer):
@@ -390,11 +391,11 @@ def test_cached_given_table_is_kept_alive(ctx, renderer):
     vol = ramp_volume((9, 9, 9), axis="x")
     cam = Camera.fit(vol.extent, width=8, height=8)
     tf = _tf()
-    renderer.render(vol, cam, tf, slices=8, table_size=TABLE_N)
-    lmax = renderer.last_info["max_slab_length"]
+    render(vol, cam, tf, slices=8, table_size=TABLE_N, renderer=renderer).image
+    lmax = renderer.last_info.max_slab_length
     table = bake(tf, size=TABLE_N, length_range=(lmax / 4, lmax), num_lengths=4)
     alive = weakref.ref(table)
-    renderer.render(vol, cam, tf, slices=8, table=table)
+    render(vol, cam, tf, slices=8, table=table, renderer=renderer).image
     del table
     gc.collect()
     assert alive() is not None
@@ -409,47 +410,47 @@ def test_2d_stacks_are_not_bound_by_the_3d_texture_limit(ctx, renderer):
     vol = constant_volume((n3d + 1, 2, 2), 0.5, spacing=(1e-3, 1.0, 1.0))
     cam = Camera(width=4, height=4, view_height=0.5, distance=5.0)     # along -z: stack axis z
     tf = _constant_tf(tau)
-    img = renderer.render(vol, cam, tf, method="riemann", slicing="2d", table_size=TABLE_N)
+    img = render(vol, cam, tf, method="riemann", slicing="2d", table_size=TABLE_N, renderer=renderer).image
     np.testing.assert_allclose(img[..., 3], 1 - math.exp(-tau * 1.0), atol=1e-5)   # z extent 1
     with pytest.raises(InputError, match="GL_MAX_3D_TEXTURE_SIZE"):
-        renderer.render(vol, cam, tf, method="riemann", slicing="3d", table_size=TABLE_N)
+        render(vol, cam, tf, method="riemann", slicing="3d", table_size=TABLE_N, renderer=renderer).image
 
 
 def test_rate_spacing_is_view_independent_so_tables_are_reused(ctx, renderer):
     vol = marschner_lobb(17)
     tf = _tf()
     cam = Camera.fit(vol.extent, width=16, height=16, azimuth=5.0)
-    renderer.render(vol, cam, tf, rate=1.5, table_size=TABLE_N)
-    first = dict(renderer.last_info)
+    render(vol, cam, tf, rate=1.5, table_size=TABLE_N, renderer=renderer).image
+    first = renderer.last_info
     for az in (17.0, 44.0, 71.0):
-        renderer.render(vol, cam.replace(azimuth=az, elevation=az / 3), tf, rate=1.5, table_size=TABLE_N)
-        assert renderer.last_info["slab_spacing"] == pytest.approx(vol.spacing[0] / 1.5, rel=1e-12)
-        assert renderer.last_info["table"]["cached"]
-        assert renderer.last_info["slices"] >= first["slices"]      # the depth grows off-axis
-    renderer.render(vol, cam, tf, rate=np.int64(2), table_size=TABLE_N)  # numpy whole numbers too
-    assert renderer.last_info["slab_spacing"] == pytest.approx(vol.spacing[0] / 2, rel=1e-12)
+        render(vol, cam.replace(azimuth=az, elevation=az / 3), tf, rate=1.5, table_size=TABLE_N, renderer=renderer).image
+        assert renderer.last_info.slab_spacing == pytest.approx(vol.spacing[0] / 1.5, rel=1e-12)
+        assert renderer.last_info.table.cached
+        assert renderer.last_info.slices >= first["slices"]      # the depth grows off-axis
+    render(vol, cam, tf, rate=np.int64(2), table_size=TABLE_N, renderer=renderer).image  # numpy whole numbers too
+    assert renderer.last_info.slab_spacing == pytest.approx(vol.spacing[0] / 2, rel=1e-12)
 
 
 def test_resources_are_reused_and_info_reported(ctx, renderer):
     vol = marschner_lobb(17)
     tf = _tf()
     cam = Camera.fit(vol.extent, width=16, height=16, azimuth=12.0)
-    renderer.render(vol, cam, tf, slices=10, table_size=TABLE_N)
-    programs, vbo, tex = dict(renderer._programs), renderer._vbo, renderer._volume_tex
-    renderer.render(vol, cam.replace(azimuth=13.0), tf, slices=10, table_size=TABLE_N)
-    assert renderer._programs == programs and renderer._vbo is vbo and renderer._volume_tex is tex
+    render(vol, cam, tf, slices=10, table_size=TABLE_N, renderer=renderer).image
+    programs, vbo, tex = dict(renderer.programs), renderer.vertex_buffer, renderer.resources.volume_tex
+    render(vol, cam.replace(azimuth=13.0), tf, slices=10, table_size=TABLE_N, renderer=renderer).image
+    assert renderer.programs == programs and renderer.vertex_buffer is vbo and renderer.resources.volume_tex is tex
     info = renderer.last_info
     assert info["slices"] == 10 and info["planes"] == 10
     assert info["scalar_range"] == (0.0, 1.0) and info["scalar_range_source"]
     assert info["table"]["lengths"] == 32 and info["table"]["size"] == TABLE_N
     assert "3D table" in info["table"]["length_handling"]
-    renderer.render(vol, cam.replace(azimuth=13.0), tf, slices=10, table_size=TABLE_N)
-    assert renderer.last_info["table"]["cached"]
+    render(vol, cam.replace(azimuth=13.0), tf, slices=10, table_size=TABLE_N, renderer=renderer).image
+    assert renderer.last_info.table.cached
     # rate: slabs per voxel of the finest spacing across the depth.
-    renderer.render(vol, cam.replace(azimuth=0.0), tf, rate=2.0, table_size=TABLE_N)
-    assert renderer.last_info["slices"] == math.ceil(2.0 * vol.extent[2] / vol.spacing[2] - 1e-9)
-    renderer.render(vol, cam, tf, slicing="2d", table_size=TABLE_N)
-    assert renderer.last_info["slices"] == 16                    # the data slices
+    render(vol, cam.replace(azimuth=0.0), tf, rate=2.0, table_size=TABLE_N, renderer=renderer).image
+    assert renderer.last_info.slices == math.ceil(2.0 * vol.extent[2] / vol.spacing[2] - 1e-9)
+    render(vol, cam, tf, slicing="2d", table_size=TABLE_N, renderer=renderer).image
+    assert renderer.last_info.slices == 16                    # the data slices
 
 
 @pytest.mark.parametrize("option, value", [
@@ -459,22 +460,22 @@ def test_resources_are_reused_and_info_reported(ctx, renderer):
 def test_bad_options_name_the_option(ctx, renderer, option, value):
     vol = constant_volume((3, 3, 3), 0.5)
     with pytest.raises(InputError, match=f"^{option}="):
-        renderer.render(vol, Camera(width=4, height=4), _tf(), **{option: value})
+        render(vol, Camera(width=4, height=4), _tf(), **{option: value}, renderer=renderer).image
 
 
 def test_one_call_render_and_release(ctx):
     vol = constant_volume((5, 5, 5), 0.5)
     cam = Camera(width=8, height=8, view_height=2.0, distance=10.0)
     tf = _constant_tf(0.5)
-    img = render(vol, cam, tf, ctx=ctx, method="riemann")
+    img = render(vol, cam, tf, ctx=ctx, method="riemann").image
     np.testing.assert_allclose(img[4, 4, 3], 1 - math.exp(-0.5 * 4), atol=1e-5)
     r = Renderer(ctx=ctx, target_format="f2")
-    half = r.render(vol, cam, tf, method="riemann")
+    half = render(vol, cam, tf, method="riemann", renderer=r).image
     np.testing.assert_allclose(half, img, atol=2e-3)           # RGBA16F: 11-bit mantissa
     r.release()
     r.release()
     with pytest.raises(InputError, match="released"):
-        r.render(vol, cam, tf)
+        render(vol, cam, tf, renderer=r).image
     with pytest.raises(InputError, match=r"eye \(0\.0, 0\.0, 0\.5\) is inside volume"):
         render(vol, cam.replace(distance=0.5), tf, ctx=ctx)
     with pytest.raises(InputError, match="target_format"):

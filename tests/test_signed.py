@@ -11,7 +11,7 @@ from preint.transfer import TransferFunction
 from slicer.camera import Camera
 from slicer.lighting import Lighting
 from slicer.reference import render_reference
-from slicer.renderer import COMPOSITING, Renderer
+from slicer.renderer import COMPOSITING, Renderer, render
 from slicer.volume import Volume
 
 SHAPE = (12, 13, 14)       # (nz, ny, nx)
@@ -66,8 +66,8 @@ def test_dtype_matches_float32(renderer, dtype, compositing, slicing):
     tf = _tf(lo, hi) if compositing in ("over", "under") else None
     opts = dict(compositing=compositing, slicing=slicing, slices=20, table_size=64,
                 scalar_range=None if tf is not None else (lo, hi))
-    a = renderer.render(stored, CAMERA, tf, **opts)
-    b = renderer.render(as_float, CAMERA, tf, **opts)
+    a = render(stored, CAMERA, tf, **opts, renderer=renderer).image
+    b = render(as_float, CAMERA, tf, **opts, renderer=renderer).image
     assert np.max(np.abs(b)) > 0.05           # the picture is not empty
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-4)
 
@@ -78,7 +78,7 @@ def test_constant_negative_volumes_differ(renderer):
     pixels = []
     for value in (-1024, -500, 0):
         vol = Volume(np.full(SHAPE, value, np.int16))
-        img = renderer.render(vol, CAMERA, tf, slices=16, table_size=64)
+        img = render(vol, CAMERA, tf, slices=16, table_size=64, renderer=renderer).image
         pixels.append(float(img[18, 20, 3]))
     tau = 0.5 * (np.array([-1024, -500, 0]) + 1100) / 1200
     assert pixels[0] < pixels[1] < pixels[2]
@@ -93,8 +93,8 @@ def test_lit_dtype_matches_float32(renderer, dtype, method):
     stored, as_float = _pair(dtype)
     lo, hi = RANGES[dtype]
     opts = dict(method=method, slices=20, table_size=64, lighting=Lighting())
-    a = renderer.render(stored, CAMERA, _tf(lo, hi), **opts)
-    b = renderer.render(as_float, CAMERA, _tf(lo, hi), **opts)
+    a = render(stored, CAMERA, _tf(lo, hi), **opts, renderer=renderer).image
+    b = render(as_float, CAMERA, _tf(lo, hi), **opts, renderer=renderer).image
     assert np.max(b[..., 3]) > 0.05
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-4)
 

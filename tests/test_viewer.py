@@ -14,6 +14,7 @@ from PIL import Image
 from preint.errors import InputError
 from slicer import image
 from slicer.camera import Camera
+from slicer.options import Sampling
 from slicer.viewer import ViewState, parse_script
 
 
@@ -21,7 +22,7 @@ def make_state(**options):
     cam = Camera.fit((2.0, 2.0, 2.0), width=64, height=48, azimuth=10.0, elevation=5.0)
     base = dict(method="preint", slicing="3d", compositing="over", slices=None, rate=1.0)
     base.update(options)
-    return ViewState((2.0, 2.0, 2.0), cam, base)
+    return ViewState((2.0, 2.0, 2.0), cam, Sampling(**base))
 
 
 def test_drag_and_wheel():
@@ -44,23 +45,23 @@ def test_drag_and_wheel():
 
 def test_keys():
     st = make_state()
-    assert st.key("2") and st.options["slicing"] == "2d"
-    assert st.key("3") and st.options["slicing"] == "3d"
-    assert st.key("r") and st.options["method"] == "riemann"
-    assert st.key("p") and st.options["method"] == "preint"
+    assert st.key("2") and st.sampling.slicing == "2d"
+    assert st.key("3") and st.sampling.slicing == "3d"
+    assert st.key("r") and st.sampling.method == "riemann"
+    assert st.key("p") and st.sampling.method == "preint"
     seen = []
     for _ in range(5):
         st.key("c")
-        seen.append(st.options["compositing"])
+        seen.append(st.sampling.compositing)
     assert seen == ["under", "mip", "minip", "xray", "over"]
     st.key("+")
-    assert st.options["rate"] == pytest.approx(1.25) and st.options["slices"] is None
+    assert st.sampling.rate == pytest.approx(1.25) and st.sampling.slices is None
     st = make_state(slices=64)
     st.key("+")
-    assert st.options["slices"] == 80
+    assert st.sampling.slices == 80
     st.key("-")
     st.key("-")
-    assert st.options["slices"] == 51
+    assert st.sampling.slices == 51
     assert not st.key("s") and st.screenshot_requested
     assert not st.key("q") and st.quit_requested
     assert not st.key("x")
@@ -107,12 +108,12 @@ def test_window_screenshot_matches_offscreen_render(display, tmp_path):
         assert im.size == (96, 80)
         got = np.asarray(im.convert("RGB")).astype(int)
     from slicer.demo import demo_scene
-    from slicer.renderer import Renderer
+    from slicer.renderer import Renderer, render
 
     volume, tf = demo_scene()
     cam = Camera.fit(volume.extent, width=96, height=80, azimuth=-20, elevation=-10, zoom=1.21)
     with Renderer() as renderer:
-        rgba = renderer.render(volume, cam, tf, method="riemann", slicing="2d", rate=1.0)
+        rgba = render(volume, cam, tf, method="riemann", slicing="2d", rate=1.0, renderer=renderer).image
     expect = image.to_display(rgba, background=(0.05, 0.05, 0.1)).astype(int)
     background = image.to_display(np.zeros((1, 1, 4), np.float32), background=(0.05, 0.05, 0.1))
     # Non-trivial: a good part of the window shows the volume, with structure.

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.volume import Volume, check_gl_limits, load_volume
+from slicer.gpu import check_gl_limits, texture_nbytes, value_offset, value_scale
+from slicer.volume import Volume, load_volume
 
 # The real scans live in the shared data folder next to the project (tests only; the
 # package never needs it).  Tests that use them skip when a file is absent.
@@ -68,7 +69,7 @@ def test_small_mri_is_anisotropic_int16():
     assert vol.spacing == (2.0, 2.0, 3.0)
     np.testing.assert_allclose(vol.extent, (254, 254, 183))
     np.testing.assert_allclose(vol.box_min, (-127, -127, -91.5))
-    assert vol.gl_value_scale == 65535 and vol.gl_value_offset == -32768
+    assert value_scale(vol) == 65535 and value_offset(vol) == -32768
     assert vol.metadata["orientation"] == "LSA"
     i, j, k = np.unravel_index(np.argmax(raw), raw.shape)
     assert vol.data[k, j, i] == raw[i, j, k] == 255
@@ -95,10 +96,10 @@ def test_geometry_follows_conventions():
 def test_gl_value_scale(dtype, scale):
     vol = Volume(coded(dtype))
     assert vol.data.dtype == dtype and vol.notes == ()
-    assert vol.gl_value_scale == scale
+    assert value_scale(vol) == scale
     assert vol.data_range == (0.0, 234.0)
-    # uint8 is uploaded as 16 bits (slicer.renderer._texture_data).
-    assert vol.texture_nbytes == NX * NY * NZ * {"uint8": 2}.get(dtype, np.dtype(dtype).itemsize)
+    # uint8 is uploaded as 16 bits (slicer.gpu.texture_data).
+    assert texture_nbytes(vol) == NX * NY * NZ * {"uint8": 2}.get(dtype, np.dtype(dtype).itemsize)
 
 
 @pytest.mark.parametrize("dtype, values, expect", [

@@ -5,15 +5,16 @@
 //   PERSPECTIVE                    rays from u_eye, else parallel to u_view_dir
 //   CAP                            fragment = ray entry; segment ends at the nearest plane drawn
 //                                  at this pixel (read from the plane pass's index target)
-//   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY | MODE_FETCH (benchmarks:
-//   with FETCH_PREINT or FETCH_RIEMANN, the texture fetches of that mode and no arithmetic)
+//   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY
 //   JITTER                         every segment starts j * u_delta (along the normal) behind
 //                                  its plane, j in [0, 1) per pixel from the tiled u_noise;
 //                                  the cap's segment ends there too (docs/lighting.md)
 //   LIGHTING                       Blinn-Phong from the node-gradient texture (3D slicing,
 //                                  PREINT or RIEMANN; docs/lighting.md)
+// Coordinates: the volume's box frame (slicer.plan): in_pos, u_eye, u_view_dir, u_normal,
+// u_light are all there; u_mvp = P * V_world * box_to_world puts the picture in the world.
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0, 1, ... (u_normal points away
-// from the eye).  A plane fragment's segment runs to plane k + 1, clipped to the box exit.
+// from the eye).  Where a fragment's segment starts, ends and splits is segment_cut().
 #version 330 core
 
 #if defined VERTEX_SHADER
@@ -49,13 +50,13 @@ uniform mat3 u_perm;           // voxel index (x, y, z) -> (column, row, layer) 
 uniform vec3 u_stack_shape;    // (columns, rows, layers)
 #endif
 
-#if defined MODE_PREINT || defined FETCH_PREINT
+#if defined MODE_PREINT
 uniform sampler3D u_table;     // x = back index, y = front index, z = length index
 uniform float u_table_n;
 uniform float u_len0;
 uniform float u_len1;
 uniform float u_nlen;
-#elif defined MODE_RIEMANN || defined FETCH_RIEMANN
+#elif defined MODE_RIEMANN
 uniform sampler2D u_tf;        // (n, 1) texels of (r, g, b, tau)
 uniform float u_table_n;
 #endif
@@ -150,13 +151,19 @@ vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
 }
 #endif
 
-void main() {
-    vec3 p = v_world;
-#if defined PERSPECTIVE
-    vec3 r = normalize(p - u_eye);
-#else
-    vec3 r = u_view_dir;
-#endif
+// The segment cut: where this fragment's segment starts (p, moved along r), how long it is,
+// and into how many equal pieces it is split (each looked up with the table's length axis,
+// composited "over").  Cuts today: the next plane (plane fragments), the first plane drawn
+// at this pixel (the cap), the box exit (all); jitter moves a plane fragment's start back by
+// its shift, and the cap's end with it.  Clip planes, a crop box, brick faces and node planes
+// are further cuts here: a min() of `len` (an end), a move of `p` (a start) or more pieces.
+struct Segment {
+    vec3 p;        // start
+    float len;     // length along r
+    int pieces;    // equal pieces: 1, or 2 for a jittered pre-integrated cap (up to 2 lmax long)
+};
+
+Segment segment_cut(vec3 p, vec3 r) {
     float cos_r = max(dot(r, u_normal), 1e-6);
     float to_exit = exit_distance(p, r);
     float shift = 0.0;
@@ -174,21 +181,40 @@ void main() {
                               : to_exit;
 #else
     float len = u_delta / cos_r;
-    float k = floor((dot(p, u_normal) - u_d0) / u_delta + 0.5);
-    f_index = vec4(vec3(u_index_sign * k), 1.0);
     // Jitter: this plane's segment starts `shift` behind it (never beyond the exit).
     shift = min(shift, to_exit);
     p += shift * r;
     to_exit -= shift;
 #endif
-    len = clamp(len, 0.0, to_exit);
+    Segment s;
+    s.p = p;
+    s.len = clamp(len, 0.0, to_exit);
+    s.pieces = 1;
+#if defined MODE_PREINT && defined CAP && defined JITTER
+    if (s.len > u_len1) s.pieces = 2;
+#endif
+    return s;
+}
+
+void main() {
+    vec3 p = v_world;
+#if defined PERSPECTIVE
+    vec3 r = normalize(p - u_eye);
+#else
+    vec3 r = u_view_dir;
+#endif
+#if !defined CAP
+    float k = floor((dot(p, u_normal) - u_d0) / u_delta + 0.5);
+    f_index = vec4(vec3(u_index_sign * k), 1.0);
+#endif
+    Segment seg = segment_cut(p, r);
+    p = seg.p;
+    float len = seg.len;
     float t_front = value_at(p);
     float t_back = value_at(p + len * r);
 
 #if defined MODE_PREINT
-#if defined CAP && defined JITTER
-    // A jittered cap can be up to twice the table's longest length: two halves, "over".
-    if (len > u_len1) {
+    if (seg.pieces == 2) {
         float h = 0.5 * len;
         float t_mid = value_at(p + h * r);
         vec4 a = preint_segment(p, r, t_front, t_mid, h);
@@ -197,9 +223,6 @@ void main() {
     } else {
         f_color = preint_segment(p, r, t_front, t_back, len);
     }
-#else
-    f_color = preint_segment(p, r, t_front, t_back, len);
-#endif
 #elif defined MODE_RIEMANN
     vec4 s = texture(u_tf, vec2((t_front * (u_table_n - 1.0) + 0.5) / u_table_n, 0.5));
     float alpha = 1.0 - exp(-s.a * len);
@@ -213,14 +236,6 @@ void main() {
     f_color = vec4(vec3(max(t_front, t_back)), 1.0);
 #elif defined MODE_MINIP
     f_color = vec4(vec3(min(t_front, t_back)), 1.0);
-#elif defined MODE_FETCH
-    // Benchmark ceiling: the same geometry and texture fetches as the method, none of its
-    // arithmetic (table coordinates, length interpolation, opacity correction).
-#if defined FETCH_PREINT
-    f_color = texture(u_table, vec3(t_back, t_front, 0.5)) * 1e-3;
-#else
-    f_color = texture(u_tf, vec2(t_front, 0.5)) * 1e-3;
-#endif
 #elif defined MODE_XRAY
     // Trapezoid = exact mean of the linear scalar over the segment; blue counts coverage.
 #if defined CAP

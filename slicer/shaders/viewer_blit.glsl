@@ -1,7 +1,9 @@
 #version 330 core
-// Viewer: draw a premultiplied linear RGBA render (a float texture, row 0 at the top as the
-// numpy array is uploaded) into the window, over an opaque background, sRGB-encoded exactly
-// as slicer.image.to_display does for PNG files, so screenshots match saved renders.
+// Viewer: draw the renderer's float target (GL rows: row 0 at the bottom) into the window,
+// finished like slicer.passes.finish (u_mode 0: premultiplied RGBA as it is; 1: mip/minip,
+// grey = red where alpha > 0; 2: xray, grey = red / green where blue > 0), over an opaque
+// background, sRGB-encoded exactly as slicer.image.to_display does for PNG files, so
+// screenshots match saved renders.
 // One file, two stages: the loader inserts "#define VERTEX_SHADER" or "#define FRAGMENT_SHADER".
 
 #if defined VERTEX_SHADER
@@ -11,8 +13,8 @@ out vec2 v_uv;
 void main() {
     // One triangle covering the viewport; no vertex buffer needed.
     vec2 corner = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));
-    // uv.y runs down the image: texture row 0 (the array's first row) is the top of the window.
-    v_uv = vec2(corner.x, 1.0 - corner.y);
+    // The render target is in GL order: its row 0 is the bottom of the window.
+    v_uv = corner;
     gl_Position = vec4(corner * 2.0 - 1.0, 0.0, 1.0);
 }
 
@@ -20,6 +22,7 @@ void main() {
 
 uniform sampler2D u_image;
 uniform vec3 u_background;  // linear RGB in 0..1
+uniform int u_mode;         // 0 premultiplied RGBA, 1 mip/minip, 2 xray
 
 in vec2 v_uv;
 out vec4 f_color;
@@ -33,6 +36,11 @@ vec3 srgb_encode(vec3 x) {
 
 void main() {
     vec4 src = texture(u_image, v_uv);
+    if (u_mode == 1) {
+        src = src.a > 0.0 ? vec4(vec3(src.r), 1.0) : vec4(0.0);
+    } else if (u_mode == 2) {
+        src = src.b > 0.0 ? vec4(vec3(src.g > 0.0 ? src.r / max(src.g, 1e-30) : 0.0), 1.0) : vec4(0.0);
+    }
     f_color = vec4(srgb_encode(src.rgb + (1.0 - src.a) * u_background), 1.0);
 }
 

@@ -1,0 +1,111 @@
+"""What a frame returns: :class:`Frame` (the image) and its typed :class:`FrameInfo`."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+__all__ = ["Frame", "FrameInfo", "TableInfo", "LightingInfo"]
+
+
+class _Record:
+    """Read access by key as well (``info["slices"]``) and a plain-dict copy for JSON and reports."""
+
+    def __getitem__(self, key):
+        try:
+            return getattr(self, key)
+        except AttributeError:
+            raise KeyError(key) from None
+
+    def get(self, key, default=None):
+        value = getattr(self, key, default)
+        return default if value is None else value
+
+    def __contains__(self, key):
+        return getattr(self, key, None) is not None
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class TableInfo(_Record):
+    """The pre-integration table a frame used.
+
+    ``source`` is "baked" or "given"; ``size`` n; ``lengths`` L;
+    ``length_range`` (first, last) node; ``method`` of a baked table;
+    ``cached`` whether it came from the cache; ``bake_ms``/``back_bake_ms``
+    the bake times when it was baked for this frame (None otherwise).
+    """
+
+    source: str
+    size: int
+    lengths: int
+    length_range: tuple
+    length_handling: str = ""
+    method: str | None = None
+    cached: bool = False
+    bake_ms: float | None = None
+    back_bake_ms: float | None = None
+
+
+@dataclass(frozen=True)
+class LightingInfo(_Record):
+    """The shading a frame used: Blinn-Phong factors, the light as given and as a world vector."""
+
+    ambient: float
+    diffuse: float
+    specular: float
+    shininess: float
+    light: object
+    light_world: tuple
+
+
+@dataclass
+class FrameInfo(_Record):
+    """How a frame was made.  Geometry (``plane_normal``, ``first_plane_depth``) is in the box frame.
+
+    ``method`` is None for the scalar modes (mip, minip, xray); ``jitter`` is
+    the seed or None; ``gpu_time_ms`` None where timer queries are missing.
+    """
+
+    method: str | None
+    slicing: str
+    compositing: str
+    slices: int
+    planes: int
+    slab_spacing: float
+    max_slab_length: float
+    plane_normal: tuple
+    first_plane_depth: float
+    stack_axis: str | None
+    scalar_range: tuple
+    scalar_range_source: str
+    table: TableInfo | None
+    triangles: int
+    lighting: LightingInfo | None
+    density: bool
+    jitter: int | None
+    image_size: tuple
+    target_format: str
+    gpu_time_ms: float | None = None
+    wall_time_ms: float = 0.0
+
+
+@dataclass
+class Frame:
+    """One rendered frame.
+
+    Attributes
+    ----------
+    image : (H, W, 4) float32 ndarray or None
+        Premultiplied RGBA over transparent black, row 0 at the top (None when
+        the frame was left on the GPU only, ``read=False``).
+    info : FrameInfo
+    texture : moderngl.Texture or None
+        The renderer's float colour target holding the raw result ("over"/"under":
+        the image itself, GL row order, bottom row first); valid until the
+        renderer's next frame.  For display without read-back.
+    """
+
+    image: object
+    info: FrameInfo
+    texture: object = field(default=None, repr=False)

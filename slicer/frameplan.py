@@ -1,0 +1,300 @@
+"""The GL-free plan of a frame: planes, segments, lengths and projection (numpy only).
+
+Everything is computed in the volume's *box frame* (``Volume.box_to_world``:
+axis-aligned, centred on the box): the camera's eye, view direction and light
+are taken there by the inverse rigid map (lengths and angles are kept), and the
+proxy geometry is rasterised with ``MVP = P · V_world · box_to_world`` so that
+the picture is the world camera's view, reflections included.  For unoriented
+volumes the box frame is the world.
+
+Segment cuts (the one mechanism, mirrored by ``segment_cut`` in
+``shaders/slab.glsl``): a plane fragment's segment starts at its plane (or
+``j Δ`` behind it with jitter) and ends at the next plane or the box exit,
+whichever comes first; the cap's (entry) segment starts at the box entry and
+ends at the first plane drawn at its pixel (or the exit).  A segment longer
+than the table's last length node (only the jittered cap: up to ``2 ℓmax``) is
+split into :attr:`FramePlan.cap_pieces` equal pieces, each looked up with the
+table's length axis and composited with "over".  Clip planes, a crop box, brick
+faces and node planes are further cuts of the same kind: each ends or splits a
+segment; they go into :func:`segment_cuts` and the shader's ``segment_cut``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from preint.errors import InputError
+
+from .proxy import box_corners, box_triangles, depth_range, fan_triangles, slice_polygons
+
+__all__ = ["FramePlan", "BoxView", "plan", "box_view", "longest_chord", "table_lengths",
+           "segment_cuts", "STACK_AXES"]
+
+#: Layer axis -> (column axis, row axis) of a 2D stack; layers are slices perpendicular to it.
+STACK_AXES = {0: (1, 2), 1: (0, 2), 2: (0, 1)}
+
+
+@dataclass(frozen=True)
+class BoxView:
+    """The camera seen from the box frame.
+
+    ``eye``, ``view_direction`` and ``basis`` (right, up, back) are the world
+    camera's, mapped by the inverse of ``box_to_world``; ``mirrored`` is True
+    when that map reflects (screen winding flips).
+    """
+
+    eye: np.ndarray
+    view_direction: np.ndarray
+    basis: tuple
+    box_to_world: np.ndarray
+    mirrored: bool
+
+    def to_box(self, vectors):
+        """World direction vectors ``(..., 3)`` in the box frame (rotation only)."""
+        return np.asarray(vectors, dtype=np.float64) @ self.box_to_world[:3, :3]
+
+    def points_to_box(self, points):
+        """World points ``(..., 3)`` in the box frame."""
+        return (np.asarray(points, dtype=np.float64) - self.box_to_world[:3, 3]) @ self.box_to_world[:3, :3]
+
+
+def box_view(volume, camera) -> BoxView:
+    """The camera's eye, view direction and basis in ``volume``'s box frame."""
+    m = volume.box_to_world
+    if not volume.oriented:     # the identity: keep today's numbers bit for bit
+        return BoxView(camera.eye, camera.view_direction, camera.basis(), m, False)
+    rot = m[:3, :3]
+    view = BoxView(None, None, None, m, bool(np.linalg.det(rot) < 0))
+    basis = tuple(view.to_box(v) for v in camera.basis())
+    return BoxView(view.points_to_box(camera.eye), view.to_box(camera.view_direction), basis, m,
+                   view.mirrored)
+
+
+@dataclass(frozen=True)
+class FramePlan:
+    """Geometry of one frame (box frame; see the module docstring).
+
+    Attributes
+    ----------
+    view : BoxView
+    slicing, projection : str
+    normal : (3,) float64
+        Unit plane normal, pointing away from the eye.
+    d0, delta : float
+        Planes ``dot(normal, p) = d0 + k delta``, ``k = 0 .. planes-1``.
+    slices, planes : int
+        Slabs across the depth, and the planes drawn (2d: ``slices - 1``).
+    depths : (planes,) float64
+    axis : int or None
+        The stack axis (2d).
+    perm : (3, 3) float64 or None
+        Voxel index (x, y, z) -> (column, row, layer) of the stack (2d).
+    stack_shape : tuple or None
+        (columns, rows, layers) of the stack (2d).
+    full_slab : float
+        ``delta / min cos``: the longest full slab.
+    needed_len : float
+        No segment is longer (``min(full_slab, longest chord)``).
+    max_len : float
+        The table's last length node ``ℓmax`` (``needed_len`` rounded up to a
+        ``2^(1/8)`` grid unless ``exact_lengths``).
+    exact_lengths : bool
+        Orthographic 3D full slabs sit exactly on the last node.
+    cap_pieces : int
+        Equal pieces the cap's segment is split into (2 with jitter and
+        pre-integration, else 1).
+    projection_matrix, mvp : (4, 4) float64
+        ``P`` and ``P · V_world · box_to_world``.
+    vertices : (V, 3) float32
+        The cap's 36 vertices (box faces), then the planes' fans in drawing order.
+    n_cap, n_planes : int
+        Vertex counts of the two parts of ``vertices``.
+    """
+
+    view: BoxView
+    slicing: str
+    projection: str
+    normal: np.ndarray
+    d0: float
+    delta: float
+    slices: int
+    planes: int
+    depths: np.ndarray
+    axis: int | None
+    perm: np.ndarray | None
+    stack_shape: tuple | None
+    full_slab: float
+    needed_len: float
+    max_len: float
+    exact_lengths: bool
+    cap_pieces: int
+    projection_matrix: np.ndarray
+    mvp: np.ndarray
+    vertices: np.ndarray
+    n_cap: int
+    n_planes: int
+
+    @property
+    def triangles(self) -> int:
+        return (self.n_cap + self.n_planes) // 3
+
+    @property
+    def full_slab_length(self):
+        """The one full-slab length of an orthographic frame, None in perspective (varies per pixel)."""
+        return self.full_slab if self.projection == "orthographic" else None
+
+
+def longest_chord(volume, camera, view=None) -> float:
+    """An upper bound of any pixel ray's length inside the box (no segment is longer).
+
+    Orthographic: ``min_i e_i / |r_i|`` (exact: the chord through the centre).
+    Perspective: a ray ``r`` has chord ``<= e_i / |r_i|`` for each axis, and over
+    rays towards the box ``|r_i| >= δ_i / D`` with ``δ_i`` the eye's distance to
+    the box's slab along axis ``i`` and ``D`` its farthest corner distance.
+    """
+    view = box_view(volume, camera) if view is None else view
+    extent = volume.extent
+    if camera.projection == "orthographic":
+        r = np.abs(view.view_direction)
+    else:
+        eye = view.eye
+        gap = np.maximum(np.maximum(volume.box_min - eye, eye - volume.box_max), 0.0)
+        far = float(np.max(np.linalg.norm(box_corners(volume.box_min, volume.box_max) - eye, axis=1)))
+        r = gap / far
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bounds = np.where(r > 0, extent / np.where(r > 0, r, 1.0), np.inf)
+    return float(min(np.min(bounds), np.linalg.norm(extent)))
+
+
+def table_lengths(max_len, length_samples):
+    """The baked table's length nodes ``linspace(ℓmax / L, ℓmax, L)``, float64."""
+    return np.linspace(max_len / length_samples, max_len, length_samples)
+
+
+def segment_cuts(sampling):
+    """The cuts that end or split a segment, in the order the shader applies them.
+
+    Today: ``"next plane"`` (plane fragments), ``"first plane"`` (the cap),
+    ``"box exit"`` (all), and ``"equal pieces"`` (a jittered pre-integrated
+    cap).  Clip planes, crop box, brick faces and node planes join this list.
+    """
+    cuts = ["next plane", "first plane", "box exit"]
+    if sampling.jitter and sampling.method == "preint" and sampling.classifies:
+        cuts.append("equal pieces")
+    return tuple(cuts)
+
+
+def _planes_3d(volume, view, sampling):
+    normal = view.view_direction
+    d_min, d_max = depth_range(volume.box_min, volume.box_max, normal)
+    depth = d_max - d_min
+    if sampling.slices:
+        n, delta = sampling.slices, depth / sampling.slices
+    else:
+        # A view-independent spacing: turning the view keeps the table (cached).
+        delta = min(volume.spacing) / sampling.rate
+        n = max(1, math.ceil(depth / delta - 1e-9))
+    # Centred, so the outer planes stay inside the faces (half offsets when n Δ = depth).
+    d0 = 0.5 * (d_min + d_max) - 0.5 * (n - 1) * delta
+    return dict(normal=normal, d0=d0, delta=delta, slices=n, planes=n, axis=None, perm=None,
+                stack_shape=None)
+
+
+def _planes_2d(volume, view, camera, sampling):
+    towards = view.view_direction if camera.projection == "orthographic" else -view.eye
+    axis = int(np.argmax(np.abs(towards)))
+    normal = np.zeros(3)
+    normal[axis] = 1.0 if towards[axis] >= 0 else -1.0
+    extent = volume.extent
+    n = sampling.slices or max(1, math.ceil(sampling.rate * (volume.shape_xyz[axis] - 1) - 1e-9))
+    delta = extent[axis] / n
+    # Planes on the data slices strictly inside the box: the front-face slab is the
+    # cap's, so no plane ever lies in a face (no coplanar hand-off to decide).
+    d0 = -0.5 * extent[axis] + delta
+    col, row = STACK_AXES[axis]
+    perm = np.zeros((3, 3))
+    perm[0, col] = perm[1, row] = perm[2, axis] = 1.0
+    shape = volume.shape_xyz
+    return dict(normal=normal, d0=d0, delta=delta, slices=n, planes=n - 1, axis=axis, perm=perm,
+                stack_shape=(shape[col], shape[row], shape[axis]))
+
+
+def _min_cos(volume, view, camera, slicing, normal):
+    if camera.projection == "orthographic":
+        # 3D: the normal is the view direction (exactly 1, so Δ keys the table cache).
+        return 1.0 if slicing == "3d" else float(view.view_direction @ normal)
+    # Angle to the normal is quasi-convex: its max over the box is at a corner.
+    dirs = box_corners(volume.box_min, volume.box_max) - view.eye
+    min_cos = float(np.min(dirs @ normal / np.linalg.norm(dirs, axis=1)))
+    if min_cos <= 1e-6:
+        raise InputError("the perspective camera sees the volume's box at more than 90 degrees "
+                         "from the slice normal; increase the camera distance")
+    return min_cos
+
+
+def _projection(volume, view, camera):
+    """``P`` with near/far from the box corners' view depths (1 % margin)."""
+    depth_v = (box_corners(volume.box_min, volume.box_max) - view.eye) @ view.view_direction
+    span = float(depth_v.max() - depth_v.min())
+    near, far = depth_v.min() - 0.01 * span, depth_v.max() + 0.01 * span
+    if camera.projection == "perspective":
+        near = max(near, 1e-4 * span)
+    elif near <= 0:
+        raise InputError(f"the orthographic camera's eye is too close to volume {volume.name!r} "
+                         "(the box reaches behind it); increase the camera distance")
+    return camera.projection_matrix(float(near), float(far))
+
+
+def plan(volume, camera, sampling, classification=None) -> FramePlan:
+    """Plan one frame of ``volume`` seen by ``camera`` (no GL; see the module docstring).
+
+    Parameters
+    ----------
+    volume : slicer.volume.Volume
+    camera : slicer.camera.Camera
+        Its eye must lie outside the box.
+    sampling : slicer.options.Sampling
+    classification : slicer.options.Classification, optional
+        Reserved for cuts that depend on it (iso values); unused today.
+
+    Returns
+    -------
+    FramePlan
+    """
+    view = box_view(volume, camera)
+    box_min, box_max = volume.box_min, volume.box_max
+    eye = view.eye
+    if np.all(eye > box_min) and np.all(eye < box_max):
+        world_eye = camera.eye
+        raise InputError(f"the camera's eye {tuple(np.round(world_eye, 4).tolist())} is inside volume "
+                         f"{volume.name!r}; increase the camera distance")
+    p = (_planes_3d(volume, view, sampling) if sampling.slicing == "3d"
+         else _planes_2d(volume, view, camera, sampling))
+    normal = np.asarray(p["normal"], np.float64)
+    min_cos = _min_cos(volume, view, camera, sampling.slicing, normal)
+    proj = _projection(volume, view, camera)
+    full_slab = float(p["delta"] / min_cos)
+    needed = min(full_slab, longest_chord(volume, camera, view))   # no segment is longer
+    exact = sampling.slicing == "3d" and camera.projection == "orthographic" and full_slab == needed
+    # Otherwise round up to a 2^(1/8) grid so that nearby views share a table.
+    max_len = needed if exact else 2.0 ** (math.ceil(8 * math.log2(needed) - 1e-9) / 8)
+    depths = p["d0"] + p["delta"] * np.arange(p["planes"])
+    order = np.arange(p["planes"])
+    if sampling.compositing != "under":
+        order = order[::-1]
+    verts, counts = slice_polygons(box_min, box_max, normal, depths)
+    plane_tris = fan_triangles(verts, counts, order)
+    cap_tris = box_triangles(box_min, box_max)
+    mvp = proj @ camera.view_matrix()
+    if volume.oriented:
+        mvp = mvp @ view.box_to_world
+    return FramePlan(
+        view=view, slicing=sampling.slicing, projection=camera.projection, normal=normal,
+        d0=float(p["d0"]), delta=float(p["delta"]), slices=int(p["slices"]), planes=int(p["planes"]),
+        depths=depths, axis=p["axis"], perm=p["perm"], stack_shape=p["stack_shape"],
+        full_slab=full_slab, needed_len=float(needed), max_len=float(max_len), exact_lengths=exact,
+        cap_pieces=2 if "equal pieces" in segment_cuts(sampling) else 1,
+        projection_matrix=proj, mvp=mvp, vertices=np.concatenate([cap_tris, plane_tris]),
+        n_cap=len(cap_tris), n_planes=len(plane_tris))

@@ -1,0 +1,306 @@
+"""GPU resources: texture formats, GL limits and the one cache of a renderer's textures.
+
+Texture formats
+---------------
+Every supported scalar type goes up as a single-channel texture; the fetched
+value ``f`` maps back to the raw value by ``raw = k f + b`` (:func:`value_scale`,
+:func:`value_offset`).  uint8 goes up as R16 UNORM of ``q * 257`` (drivers may
+filter R8 at 8 bits, llvmpipe does, which terraces pre-integrated images);
+int16 as R16 UNORM of ``v + 32768`` (never R16_SNORM: llvmpipe stores its
+negative texels as 0); uint16 as R16; float32 as R32F.
+
+:class:`GpuResources` owns, per renderer, the volume texture (identity-keyed
+on the data array), 2D stacks, the gradient texture, the jitter noise, and
+least-recently-used caches of pre-integration tables and TF textures.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import OrderedDict
+
+import moderngl
+import numpy as np
+
+from preint.errors import InputError
+
+from .frameplan import STACK_AXES
+
+__all__ = ["GL_VALUE_SCALES", "GL_VALUE_OFFSETS", "GL_TEXEL_BYTES", "TEXTURE_DTYPES",
+           "value_scale", "value_offset", "texture_nbytes", "check_gl_limits", "texture_data",
+           "jitter_noise", "GpuResources", "TABLE_CACHE_SIZE"]
+
+#: Factor k and offset b with raw value = k * fetched texel + b, per scalar type.
+GL_VALUE_SCALES = {"uint8": 255.0, "uint16": 65535.0, "int16": 65535.0, "float32": 1.0}
+GL_VALUE_OFFSETS = {"uint8": 0.0, "uint16": 0.0, "int16": -32768.0, "float32": 0.0}
+#: Bytes per texel of each scalar type's texture (uint8 goes up as 16 bits).
+GL_TEXEL_BYTES = {"uint8": 2, "uint16": 2, "int16": 2, "float32": 4}
+#: Scalar type -> moderngl texture dtype.
+TEXTURE_DTYPES = {"uint8": "nu2", "uint16": "nu2", "int16": "nu2", "float32": "f4"}
+#: Table settings kept (main and back-weighted tables each), and TF textures kept.
+TABLE_CACHE_SIZE = 4
+
+
+def _dtype_name(volume):
+    name = volume.data.dtype.name
+    if name not in TEXTURE_DTYPES:
+        raise InputError(f"volume {volume.name!r} has dtype {name}; convert it to uint8, uint16, "
+                         "int16 or float32")
+    return name
+
+
+def value_scale(volume) -> float:
+    """k such that raw value = k * fetched value + :func:`value_offset` (uint8 255, 16-bit 65535, float 1)."""
+    return GL_VALUE_SCALES[_dtype_name(volume)]
+
+
+def value_offset(volume) -> float:
+    """b such that raw value = :func:`value_scale` * fetched value + b (int16: -32768, else 0)."""
+    return GL_VALUE_OFFSETS[_dtype_name(volume)]
+
+
+def texture_nbytes(volume) -> int:
+    """Bytes of the single-channel 3D texture holding ``volume.data``."""
+    return int(volume.data.size) * GL_TEXEL_BYTES[_dtype_name(volume)]
+
+
+def check_gl_limits(volume, *, max_3d_texture_size, memory_budget_bytes):
+    """Raise :class:`InputError` unless ``volume`` fits one GL 3D texture.
+
+    Parameters
+    ----------
+    volume : slicer.volume.Volume
+    max_3d_texture_size : int
+        ``GL_MAX_3D_TEXTURE_SIZE`` of the context (texels per axis).
+    memory_budget_bytes : int
+        The most texture memory the volume may take.
+
+    Returns
+    -------
+    int
+        The texture's size in bytes.
+
+    The error names the smallest whole downsample factor that fits both limits.
+    """
+    nbytes = texture_nbytes(volume)
+    too_big = [axis for axis, n in zip("xyz", volume.shape_xyz) if n > max_3d_texture_size]
+    if not too_big and nbytes <= memory_budget_bytes:
+        return nbytes
+    # The smallest factor that fits, among those that leave >= 2 nodes per axis.
+    texel = GL_TEXEL_BYTES[volume.data.dtype.name]
+    factor = next((f for f in range(2, min(volume.shape_xyz))
+                   if max(-(-n // f) for n in volume.shape_xyz) <= max_3d_texture_size
+                   and math.prod(-(-n // f) for n in volume.shape_xyz) * texel <= memory_budget_bytes),
+                  None)
+    size = "x".join(map(str, volume.shape_xyz))
+    if too_big:
+        why = (f"has {max(volume.shape_xyz)} nodes along {', '.join(too_big)}, more than this GPU's "
+               f"GL_MAX_3D_TEXTURE_SIZE of {max_3d_texture_size}")
+    else:
+        why = (f"needs {nbytes / 2**20:.1f} MiB of texture memory, more than the budget of "
+               f"{memory_budget_bytes / 2**20:.1f} MiB")
+    fix = (f"downsample it by {factor} (Volume.downsample({factor})) or crop it" if factor
+           else "crop it; downsampling alone cannot make it fit")
+    raise InputError(f"volume {volume.name!r} ({size} {volume.data.dtype.name}) {why}; {fix}")
+
+
+def texture_data(volume, arr=None):
+    """``(contiguous array, moderngl dtype)`` to upload (see the module docstring).
+
+    ``arr`` defaults to ``volume.data`` (a memory map is read here, once).
+    """
+    arr = volume.data if arr is None else arr
+    name = _dtype_name(volume)
+    if name == "uint8":
+        return np.ascontiguousarray(arr, dtype=np.uint16) * np.uint16(257), "nu2"
+    if name == "int16":
+        return (np.asarray(arr, dtype=np.int32) + 32768).astype(np.uint16), "nu2"
+    return np.ascontiguousarray(arr), TEXTURE_DTYPES[name]
+
+
+def jitter_noise(seed, size=64):
+    """``(size, size)`` float32 jitter offsets in [0, 1) from ``numpy.random.default_rng(seed)``."""
+    return np.random.default_rng(seed).random((size, size), dtype=np.float32)
+
+
+def linear_clamped(tex):
+    """Trilinear filtering, clamped to the edge (every data texture)."""
+    tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+    tex.repeat_x = tex.repeat_y = False
+    if hasattr(tex, "repeat_z"):
+        tex.repeat_z = False
+
+
+class GpuResources:
+    """One renderer's textures, created on first use and kept between frames.
+
+    The volume, its stacks and its gradient are keyed by the identity of
+    ``volume.data`` (modify data in place and it is not re-uploaded); tables
+    and TF textures by content (TF digest, size, lengths, method) in LRU caches.
+    """
+
+    def __init__(self, ctx, *, memory_budget_bytes=2 ** 31):
+        self.ctx = ctx
+        self.memory_budget_bytes = memory_budget_bytes
+        self.volume_data = None        # strong ref: its id cannot be reused while cached
+        self.volume_tex = None
+        self.gradient_tex = None
+        self.stacks = {}
+        self.tables = OrderedDict()
+        self.tf_textures = OrderedDict()
+        self.noise = None              # (seed, texture)
+
+    def release(self):
+        """Free every texture held; the cache can be used again afterwards."""
+        objs = [entry[0] for entry in self.tables.values()] + list(self.tf_textures.values()) + \
+            list(self.stacks.values()) + [self.volume_tex, self.gradient_tex] + \
+            ([self.noise[1]] if self.noise is not None else [])
+        for obj in objs:
+            if obj is not None:
+                obj.release()
+        self.tables.clear(), self.tf_textures.clear(), self.stacks.clear()
+        self.volume_tex = self.volume_data = self.gradient_tex = self.noise = None
+
+    # -- the volume -----------------------------------------------------------------
+    def _same_volume(self, volume):
+        if self.volume_data is not volume.data:
+            for tex in [self.volume_tex, self.gradient_tex, *self.stacks.values()]:
+                if tex is not None:
+                    tex.release()
+            self.volume_tex, self.gradient_tex, self.stacks = None, None, {}
+            self.volume_data = volume.data
+
+    def check_limits(self, volume, *, stack=False):
+        # A 2D stack is bound by the 2D and layer limits (checked in stack_texture), not the 3D one.
+        size = max(volume.shape_xyz) if stack else int(self.ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
+        check_gl_limits(volume, max_3d_texture_size=size, memory_budget_bytes=self.memory_budget_bytes)
+
+    def volume_texture(self, volume):
+        """The volume as a filtered 3D texture (cached)."""
+        self._same_volume(volume)
+        if self.volume_tex is None:
+            self.check_limits(volume)
+            data, dtype = texture_data(volume)
+            tex = self.ctx.texture3d(volume.shape_xyz, 1, data, dtype=dtype, alignment=1)
+            linear_clamped(tex)
+            self.volume_tex = tex
+        return self.volume_tex
+
+    def stack_texture(self, volume, axis):
+        """The volume as a 2D texture array of layers perpendicular to ``axis`` (cached)."""
+        self._same_volume(volume)
+        tex = self.stacks.get(axis)
+        if tex is None:
+            self.check_limits(volume, stack=True)
+            col, row = STACK_AXES[axis]
+            shape = volume.shape_xyz
+            limit = int(self.ctx.info["GL_MAX_TEXTURE_SIZE"])
+            layers = int(self.ctx.info["GL_MAX_ARRAY_TEXTURE_LAYERS"])
+            if max(shape[col], shape[row]) > limit or shape[axis] > layers:
+                raise InputError(f"volume {volume.name!r} is too large for a 2D stack along "
+                                 f"{'xyz'[axis]} on this GPU (limits {limit} texels, {layers} layers); "
+                                 "downsample it or use slicing='3d'")
+            zyx = {0: 2, 1: 1, 2: 0}       # data[z, y, x] -> [layer, row, column]
+            arr, dtype = texture_data(volume, volume.data.transpose(zyx[axis], zyx[row], zyx[col]))
+            tex = self.ctx.texture_array((shape[col], shape[row], shape[axis]), 1,
+                                         np.ascontiguousarray(arr), dtype=dtype, alignment=1)
+            linear_clamped(tex)
+            self.stacks[axis] = tex
+        return tex
+
+    def gradient_texture(self, volume):
+        """RGB32F node gradients (slicer.gradients) in the box frame, cached with the volume."""
+        self._same_volume(volume)
+        if self.gradient_tex is None:
+            from .gradients import node_gradients
+            nbytes = 12 * int(np.prod(volume.shape_xyz))
+            if nbytes > self.memory_budget_bytes:
+                raise InputError(f"shading volume {volume.name!r} needs a {nbytes / 2**20:.0f} MiB gradient "
+                                 f"texture (12 bytes per voxel), over the renderer's memory budget of "
+                                 f"{self.memory_budget_bytes / 2**20:.0f} MiB; downsample the volume or "
+                                 "render without lighting")
+            grad = node_gradients(volume.data, volume.spacing)
+            tex = self.ctx.texture3d(volume.shape_xyz, 3, np.ascontiguousarray(grad), dtype="f4")
+            linear_clamped(tex)
+            self.gradient_tex = tex
+        return self.gradient_tex
+
+    def noise_texture(self, seed):
+        """The jitter offsets: (64, 64) R32F uniform in [0, 1) from ``default_rng(seed)``, tiled."""
+        if self.noise is None or self.noise[0] != seed:
+            if self.noise is not None:
+                self.noise[1].release()
+            noise = jitter_noise(seed)
+            tex = self.ctx.texture(noise.shape[::-1], 1, noise, dtype="f4")
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.noise = (seed, tex)
+        return self.noise[1]
+
+    # -- tables and TFs -------------------------------------------------------------
+    def cached_table(self, key):
+        """``(texture, lengths, keep)`` of a cached table (now most recent), or None."""
+        cached = self.tables.get(key)
+        if cached is not None:
+            self.tables.move_to_end(key)
+        return cached
+
+    def cache_table(self, key, rgba, lengths, keep=None):
+        """Upload an (L, n, n, 4) table as a filtered 3D texture and cache it (oldest out).
+
+        Main and back-weighted tables share the cache, which keeps room for both of
+        ``TABLE_CACHE_SIZE`` settings; ``keep`` is held with the entry (a given table).
+        """
+        n_l, n, _, _ = rgba.shape
+        tex = self.ctx.texture3d((n, n, n_l), 4, np.ascontiguousarray(rgba, dtype=np.float32), dtype="f4")
+        linear_clamped(tex)
+        cached = (tex, lengths, keep)
+        self.tables[key] = cached
+        while len(self.tables) > 2 * TABLE_CACHE_SIZE:
+            self.tables.popitem(last=False)[1][0].release()
+        return cached
+
+    def baked_tables(self, tf, size, method, lengths, *, lit):
+        """``((main, back or None), bake_ms or None)``: the renderer's tables for a TF, baked once.
+
+        A lit frame gets both tables from one :func:`preint.table.bake_lit_arrays` call.
+        """
+        key = ("baked", tf.digest(), size, method, len(lengths), float(lengths[-1]))
+        back_key = ("back",) + key[1:] if lit else None
+        main = self.cached_table(key)
+        back = self.cached_table(back_key) if lit else None
+        if main is not None and (back is not None or not lit):
+            return (main[0], None if back is None else back[0]), None
+        t0 = time.perf_counter()
+        colors, extinction = tf.sample(size)
+        from preint.table import bake_arrays, bake_lit_arrays
+        if lit:
+            rgba, back_rgba = bake_lit_arrays(colors, extinction, lengths=lengths)
+            if method != "exact":       # the main table of bake_lit_arrays is the exact one
+                rgba = bake_arrays(colors, extinction, lengths=lengths, method=method)
+        else:
+            rgba = bake_arrays(colors, extinction, lengths=lengths, method=method)
+        bake_ms = 1e3 * (time.perf_counter() - t0)
+        if main is None or lit:
+            if main is not None:
+                self.tables.pop(key)[0].release()
+            main = self.cache_table(key, rgba, lengths)
+        if lit:
+            back = self.cache_table(back_key, back_rgba, lengths)
+        return (main[0], None if back is None else back[0]), bake_ms
+
+    def tf_texture(self, tf, size):
+        """An (n, 1) RGBA32F texture of the TF's (colour, extinction) samples (LRU cached)."""
+        key = (tf.digest(), size)
+        tex = self.tf_textures.get(key)
+        if tex is None:
+            colors, extinction = tf.sample(size)
+            texels = np.empty((size, 4), dtype=np.float32)
+            texels[:, :3], texels[:, 3] = colors, extinction
+            tex = self.ctx.texture((size, 1), 4, texels, dtype="f4")
+            linear_clamped(tex)
+            self.tf_textures[key] = tex
+            while len(self.tf_textures) > TABLE_CACHE_SIZE:
+                self.tf_textures.popitem(last=False)[1].release()
+        else:
+            self.tf_textures.move_to_end(key)  # least recently used goes first, as for tables
+        return tex

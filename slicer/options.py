@@ -1,0 +1,197 @@
+"""What a frame is asked for: validated, immutable option objects (no GL).
+
+Two groups, each a frozen dataclass checked once on construction, so that the
+renderer, the CLI and the viewer share one definition of every option and rule:
+
+* :class:`Sampling`: how rays are cut and composited (method, slicing,
+  compositing, slices/rate, jitter/seed).
+* :class:`Classification`: how scalars become colour and opacity (transfer
+  function or table, the baked table's size/method/length count, the scalar
+  range, the density model, lighting).
+
+Rules that involve both groups (e.g. lighting needs 3D slicing and over/under)
+live in :func:`check_compatible`.  Change options with
+:func:`dataclasses.replace`, which validates again.  New fields (clip planes,
+a crop box, the reconstruction filter, iso values) go here with a default that
+keeps today's frames.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from preint.errors import InputError
+
+__all__ = ["Sampling", "Classification", "check_compatible", "split_options",
+           "METHODS", "SLICINGS", "COMPOSITING", "TABLE_METHODS", "CLASSIFYING"]
+
+METHODS = ("preint", "riemann")
+SLICINGS = ("3d", "2d")
+COMPOSITING = ("over", "under", "mip", "minip", "xray")
+TABLE_METHODS = ("exact", "approx")
+#: Compositing modes that classify with a transfer function (the others show the scalar).
+CLASSIFYING = ("over", "under")
+
+
+def choice(value, allowed, name):
+    """``value`` if it is one of ``allowed``, else :class:`InputError` naming ``name``."""
+    if value not in allowed:
+        raise InputError(f"{name}={value!r} is not known; choose one of {', '.join(map(repr, allowed))}")
+    return value
+
+
+def whole(value, name, minimum, hint=""):
+    """``int(value)`` for a whole number >= ``minimum`` (bools refused), else :class:`InputError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float)) or \
+            not math.isfinite(value) or int(value) != value or value < minimum:
+        raise InputError(f"{name}={value!r} must be a whole number >= {minimum}{hint}")
+    return int(value)
+
+
+def _flag(value, name):
+    if not isinstance(value, (bool, np.bool_)):
+        raise InputError(f"{name}={value!r} must be True or False")
+    return bool(value)
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """How a frame cuts its rays into segments and composites them.
+
+    Parameters
+    ----------
+    method : {"preint", "riemann"}
+        Classification of each slab: pre-integrated table or front-sample Riemann.
+    slicing : {"3d", "2d"}
+        View-aligned planes through a 3D texture, or object-aligned 2D stacks.
+    compositing : {"over", "under", "mip", "minip", "xray"}
+        See :mod:`slicer.renderer` for what each writes.
+    slices : int, optional
+        Slabs across the box's depth along the plane normal; overrides ``rate``.
+    rate : float
+        Without ``slices``: 3d uses the spacing ``min(spacing) / rate``; 2d uses
+        ``ceil(rate * (n_axis - 1))`` slabs (1.0 = the data slices).
+    jitter : bool
+        Stochastic jittering of the segments' starts (see :mod:`slicer.renderer`).
+    seed : int
+        Seed of the jitter noise.
+    """
+
+    method: str = "preint"
+    slicing: str = "3d"
+    compositing: str = "over"
+    slices: int | None = None
+    rate: float = 1.0
+    jitter: bool = False
+    seed: int = 0
+
+    def __post_init__(self):
+        choice(self.method, METHODS, "method")
+        choice(self.slicing, SLICINGS, "slicing")
+        choice(self.compositing, COMPOSITING, "compositing")
+        if self.slices is not None:
+            object.__setattr__(self, "slices",
+                               whole(self.slices, "slices", 1, " (slabs across the volume's depth)"))
+        rate = self.rate
+        if isinstance(rate, (bool, np.bool_)) or \
+                not isinstance(rate, (int, float, np.integer, np.floating)) or \
+                not math.isfinite(rate) or rate <= 0:
+            raise InputError(f"rate={rate!r} must be a finite number > 0 (slabs per voxel)")
+        object.__setattr__(self, "rate", float(rate))
+        object.__setattr__(self, "jitter", _flag(self.jitter, "jitter"))
+        object.__setattr__(self, "seed", whole(self.seed, "seed", 0, " (the jitter noise seed)"))
+
+    @property
+    def classifies(self) -> bool:
+        """True for "over"/"under" (a transfer function classifies the scalar)."""
+        return self.compositing in CLASSIFYING
+
+
+@dataclass(frozen=True)
+class Classification:
+    """How scalars become colour and extinction.
+
+    Parameters
+    ----------
+    tf : preint.transfer.TransferFunction, optional
+        None only for "mip", "minip" and "xray".
+    table : preint.table.PreintTable, optional
+        A table to use instead of baking; its domain is the scalar range.
+    table_size, table_method, length_samples
+        Size ``n``, method ("exact" or "approx") and length count ``L`` of the
+        table the renderer bakes.
+    scalar_range : None, "data" or (lo, hi)
+        The scalars the TF spans (:meth:`slicer.volume.Volume.resolve_range`).
+    density : bool
+        Extinction times the normalised scalar (:func:`slicer.lighting.density_tf`).
+    lighting : slicer.lighting.Lighting, optional
+        Blinn-Phong shading (docs/lighting.md); None: unshaded.
+    """
+
+    tf: object = None
+    table: object = None
+    table_size: int = 256
+    table_method: str = "exact"
+    length_samples: int = 32
+    scalar_range: object = None
+    density: bool = False
+    lighting: object = None
+
+    def __post_init__(self):
+        choice(self.table_method, TABLE_METHODS, "table_method")
+        object.__setattr__(self, "table_size",
+                           whole(self.table_size, "table_size", 2, " (TF samples of the table)"))
+        object.__setattr__(self, "length_samples",
+                           whole(self.length_samples, "length_samples", 2, " (lengths in the 3D table)"))
+        object.__setattr__(self, "density", bool(self.density))
+        if self.lighting is not None:
+            from .lighting import Lighting
+            if not isinstance(self.lighting, Lighting):
+                raise InputError(f"lighting must be a slicer.lighting.Lighting or None, got "
+                                 f"{type(self.lighting).__name__}; build one with Lighting(...)")
+        if self.table is not None:
+            if self.lighting is not None:
+                raise InputError("lighting cannot be combined with table= (the back-weighted table "
+                                 "is baked from the TF); omit table=")
+            if self.density:
+                raise InputError("density=True cannot be combined with table= (it changes the TF "
+                                 "before baking); omit table= or density")
+            if self.scalar_range is not None:
+                raise InputError("scalar_range cannot be combined with table= (the table's domain is "
+                                 "the scalar range); pass one of them")
+
+
+def check_compatible(classification, sampling):
+    """Raise :class:`InputError` where the two option groups cannot make one frame."""
+    c, s = classification, sampling
+    if c.table is not None and s.method != "preint":
+        raise InputError(f"table= is a pre-integration table and method={s.method!r} would ignore "
+                         "it; use method='preint' or omit table=")
+    if c.tf is None and s.classifies:
+        raise InputError(f"compositing={s.compositing!r} needs a transfer function (tf); "
+                         "pass one, or use compositing 'mip', 'minip' or 'xray'")
+    if c.lighting is not None and (not s.classifies or s.slicing != "3d"):
+        raise InputError(f"lighting works with compositing 'over'/'under' and slicing '3d', "
+                         f"not {s.compositing!r}/{s.slicing!r}; drop lighting or change them")
+
+
+_SAMPLING_NAMES = frozenset(f.name for f in fields(Sampling))
+_CLASSIFICATION_NAMES = frozenset(f.name for f in fields(Classification)) - {"tf"}
+
+
+def split_options(tf, **options):
+    """``(Classification, Sampling)`` from the keyword options of :func:`slicer.render`.
+
+    Sampling is validated first, then classification, so an error names the
+    first bad option as the keyword call always did.
+    """
+    unknown = set(options) - _SAMPLING_NAMES - _CLASSIFICATION_NAMES
+    if unknown:
+        known = ", ".join(sorted(_SAMPLING_NAMES | _CLASSIFICATION_NAMES))
+        raise InputError(f"unknown render option(s) {', '.join(sorted(unknown))}; known: {known}")
+    sampling = Sampling(**{k: v for k, v in options.items() if k in _SAMPLING_NAMES})
+    classification = Classification(tf=tf, **{k: v for k, v in options.items()
+                                               if k in _CLASSIFICATION_NAMES})
+    return classification, sampling

@@ -1,0 +1,119 @@
+"""The two draw passes of a frame: shader variants, uniforms, and a blend table per mode.
+
+Pass 1 draws the planes (sorted, one draw) into the colour and the index
+targets; the index target keeps, per pixel, the nearest plane drawn there.
+Pass 2 draws the cap (the box's front faces) into colour alone, reading that
+index so that its segment ends exactly where the planes begin.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+__all__ = ["BLENDS", "CLEAR", "Blend", "shader_defines", "set_uniform", "SAMPLER_UNITS", "finish", "draw"]
+
+_OVER = ((moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA), moderngl.FUNC_ADD)
+
+
+@dataclass(frozen=True)
+class Blend:
+    """Blending of the plane pass and of the cap pass, and the index-target sign."""
+
+    planes: tuple
+    cap: tuple
+    index_sign: float = 1.0
+
+
+#: Per compositing mode.  "xray" adds through (ONE, ONE_MINUS_SRC_ALPHA) with colour alpha 0,
+#: so that the index target (alpha 1) keeps the last plane drawn, as in "over".  The cap is the
+#: nearest segment: "under" puts it in front with "over" blending.
+BLENDS = {
+    "over": Blend(_OVER, _OVER),
+    "xray": Blend(_OVER, _OVER),
+    "under": Blend(((moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE,
+                     moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE), moderngl.FUNC_ADD), _OVER),
+    "mip": Blend(((moderngl.ONE, moderngl.ONE), (moderngl.MAX, moderngl.MAX)),
+                 ((moderngl.ONE, moderngl.ONE), (moderngl.MAX, moderngl.MAX)), -1.0),
+    "minip": Blend(((moderngl.ONE, moderngl.ONE), (moderngl.MIN, moderngl.MAX)),
+                   ((moderngl.ONE, moderngl.ONE), (moderngl.MIN, moderngl.MAX))),
+}
+
+#: Clear values per mode: (colour, index).
+CLEAR = {
+    "minip": ((1.0, 1.0, 1.0, 0.0), (1e9, 1e9, 1e9, 0.0)),
+    "mip": ((0.0,) * 4, (-1e9, -1e9, -1e9, 0.0)),
+}
+DEFAULT_CLEAR = ((0.0,) * 4, (0.0,) * 4)
+
+_MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY"}
+#: Texture units of the samplers.
+SAMPLER_UNITS = {"u_volume": 0, "u_table": 1, "u_tf": 1, "u_first": 2, "u_gradient": 3,
+                 "u_table_back": 4, "u_noise": 5}
+
+
+def shader_defines(sampling, *, perspective, lit):
+    """The ``#define`` names of the plane program (the cap adds ``CAP``)."""
+    defines = ["SLICING_3D" if sampling.slicing == "3d" else "SLICING_2D"]
+    if perspective:
+        defines.append("PERSPECTIVE")
+    if lit:
+        defines.append("LIGHTING")
+    if sampling.jitter:
+        defines.append("JITTER")
+    defines.append(_MODE_DEFINES.get(sampling.compositing) or
+                   ("MODE_PREINT" if sampling.method == "preint" else "MODE_RIEMANN"))
+    return tuple(defines)
+
+
+def set_uniform(prog, name, value):
+    """Set a uniform if the compiled program kept it (unused ones are optimised away)."""
+    if name not in prog:
+        return
+    uniform = prog[name]
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 2:
+        # numpy is row-major, GLSL matrices column-major.
+        uniform.write(np.ascontiguousarray(arr.T, dtype=np.float32).tobytes())
+    elif arr.ndim == 1:
+        uniform.value = tuple(float(v) for v in arr)
+    elif name in SAMPLER_UNITS:
+        uniform.value = int(value)
+    else:
+        uniform.value = float(value)
+
+
+def finish(image, compositing):
+    """Turn the raw target into the documented result of each compositing mode."""
+    if compositing in ("over", "under"):
+        return image
+    covered = image[..., 3] > 0 if compositing != "xray" else image[..., 2] > 0
+    out = np.zeros_like(image)
+    if compositing == "xray":
+        grey = np.where(image[..., 1] > 0, image[..., 0] / np.maximum(image[..., 1], 1e-30), 0.0)
+    else:
+        grey = image[..., 0]
+    out[..., :3] = np.where(covered, grey, 0.0)[..., None]
+    out[..., 3] = covered
+    return out
+
+
+def draw(ctx, targets, blend, vaos, counts, *, mirrored, size):
+    """Pass 1 (planes into colour + index) then pass 2 (cap into colour, reading the index)."""
+    vao_planes, vao_cap = vaos
+    n_cap, n_planes = counts
+    ctx.viewport = (0, 0) + tuple(size)
+    targets["planes"].use()
+    ctx.blend_func, ctx.blend_equation = blend.planes
+    if n_planes:
+        vao_planes.render(moderngl.TRIANGLES, vertices=n_planes, first=n_cap)
+    targets["color_only"].use()
+    targets["index"].use(SAMPLER_UNITS["u_first"])
+    ctx.blend_func, ctx.blend_equation = blend.cap
+    ctx.enable(moderngl.CULL_FACE)
+    # A reflecting box_to_world flips the winding on screen: its front faces turn clockwise.
+    ctx.front_face, ctx.cull_face = ("cw" if mirrored else "ccw"), "back"
+    vao_cap.render(moderngl.TRIANGLES, vertices=n_cap, first=0)
+    ctx.disable(moderngl.CULL_FACE)
+    ctx.front_face = "ccw"
