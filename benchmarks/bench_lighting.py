@@ -35,7 +35,7 @@ from preint.transfer import TransferFunction
 from slicer.camera import Camera
 from slicer.lighting import Lighting
 from slicer.reference import render_reference
-from slicer.renderer import Renderer
+from slicer.renderer import Renderer, render
 from slicer.synthetic import marschner_lobb
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "lighting.json"
@@ -83,9 +83,9 @@ def run(quick: bool = False) -> dict:
     with Renderer() as r:
         for method in ("preint", "riemann"):
             for slices in slice_counts:
-                lit = r.render(vol, cam, tf, method=method, slices=slices, table_size=TABLE_N,
-                               lighting=LIGHT)
-                plain = r.render(vol, cam, tf, method=method, slices=slices, table_size=TABLE_N)
+                lit = render(vol, cam, tf, method=method, slices=slices, table_size=TABLE_N,
+                               lighting=LIGHT, renderer=r).image
+                plain = render(vol, cam, tf, method=method, slices=slices, table_size=TABLE_N, renderer=r).image
                 rows.append({"method": method, "slices": slices, "shaded": _errors(lit, ref_lit),
                              "unshaded": _errors(plain, ref_plain)})
         res["shaded"] = rows
@@ -96,7 +96,7 @@ def run(quick: bool = False) -> dict:
         for method in ("riemann", "preint"):
             for slices in wood_slices:
                 for jitter in (False, True):
-                    img = r.render(wvol, wcam, wtf, method=method, slices=slices, jitter=jitter, seed=1)
+                    img = render(wvol, wcam, wtf, method=method, slices=slices, jitter=jitter, seed=1, renderer=r).image
                     err = metrics.error_field(img, wref)
                     period = ring(method, r.last_info)["period_px"]
                     wrows.append({
@@ -112,7 +112,7 @@ def run(quick: bool = False) -> dict:
                            ("jittered", {"jitter": True}), ("shaded_jittered", {"lighting": LIGHT, "jitter": True})):
             for method in ("preint", "riemann"):
                 cost[f"{method}_{name}_ms"] = _median_ms(
-                    lambda: r.render(vol, cam, tf, method=method, slices=128, table_size=TABLE_N, **opts),
+                    lambda: render(vol, cam, tf, method=method, slices=128, table_size=TABLE_N, **opts, renderer=r).image,
                     repeats)
         res["cost"] = cost
     colors, tau = tf.sample(256)

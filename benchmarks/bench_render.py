@@ -13,7 +13,9 @@ uint8 volume (256^3 at 512^2; ``--quick``: 128^3 at 256^2), a fixed 256-sample T
 * ``ceiling``, per method: the same geometry and texture fetches with a trivial shader
   (pre-integrated: volume at front and back, one table fetch; Riemann: volume at the
   front, one TF fetch) and none of the method's arithmetic; ``fraction_of_ceiling`` =
-  ceiling time / frame time.
+  ceiling time / frame time.  The ceiling renderer is the product's, with the slab
+  shader's ``main()`` replaced by ``benchmarks/shaders/fetch_main.glsl``
+  (``Renderer(fragment_main=...)``).
 
 Tables are cached by the renderer after the first frame of a setting, so frame times
 exclude baking (reported separately).
@@ -33,10 +35,12 @@ from preint.transfer import TransferFunction
 from slicer.camera import Camera
 from slicer.context import context_info
 from slicer.proxy import slice_polygons
+from slicer.options import split_options
 from slicer.renderer import Renderer
 from slicer.volume import Volume
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "render.json"
+FETCH_MAIN = (Path(__file__).resolve().parent / "shaders" / "fetch_main.glsl").read_text()
 
 
 def make_volume(n):
@@ -72,13 +76,14 @@ def slab_fragments(renderer, volume, camera):
 
 
 def _frame(renderer, volume, camera, tf, repeats, **opts):
-    renderer.render(volume, camera, tf, **opts)            # warm-up: programs, textures, table
+    classification, sampling = split_options(tf, **opts)
+    renderer.render(volume, camera, classification, sampling)   # warm-up: programs, textures, table
     walls, gpus = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        renderer.render(volume, camera, tf, **opts)
+        frame = renderer.render(volume, camera, classification, sampling)
         walls.append(1e3 * (time.perf_counter() - t0))
-        gpus.append(renderer.last_info["gpu_time_ms"])
+        gpus.append(frame.info.gpu_time_ms)
     gpu = statistics.median(gpus) if all(g is not None for g in gpus) else None
     return statistics.median(walls), gpu
 
@@ -90,19 +95,19 @@ def run(quick: bool = False) -> dict:
     volume, tf = make_volume(n), make_tf()
     camera = Camera.fit(volume.extent, width=size, height=size, azimuth=30.0, elevation=20.0)
     res = {"quick": quick, "volume": f"{n}^3 uint8", "image": f"{size}^2", "repeats": repeats}
-    with Renderer() as renderer:
+    with Renderer() as renderer, Renderer(ctx=renderer.ctx, fragment_main=FETCH_MAIN) as ceiling:
         res["gl"] = context_info(renderer.ctx)
         # Upload: a fresh data array forces a new texture each time.
         ups3, ups2 = [], []
-        with renderer.ctx:  # the private upload calls expect the renderer's context current
+        with renderer.ctx:  # outside render() the renderer's context is not made current for us
             for _ in range(2 if quick else 3):
                 fresh = Volume(volume.data.copy(), spacing=volume.spacing)
                 t0 = time.perf_counter()
-                renderer._volume_texture(fresh)
+                renderer.resources.volume_texture(fresh)
                 renderer.ctx.finish()
                 ups3.append(1e3 * (time.perf_counter() - t0))
                 t0 = time.perf_counter()
-                renderer._stack_texture(fresh, 2)
+                renderer.resources.stack_texture(fresh, 2)
                 renderer.ctx.finish()
                 ups2.append(1e3 * (time.perf_counter() - t0))
         res["upload_ms"] = {"3d": statistics.median(ups3), "2d_stack": statistics.median(ups2)}
@@ -117,10 +122,9 @@ def run(quick: bool = False) -> dict:
         for slicing in ("3d", "2d"):
             for slices in slice_counts:
                 for method in ("preint", "riemann"):
-                    ceiling_wall, ceiling_gpu = _frame(renderer, volume, camera, tf, repeats,
-                                                       slicing=slicing, slices=slices,
-                                                       method=method, _fetch_only=True)
-                    frags = slab_fragments(renderer, volume, camera)
+                    ceiling_wall, ceiling_gpu = _frame(ceiling, volume, camera, tf, repeats,
+                                                       slicing=slicing, slices=slices, method=method)
+                    frags = slab_fragments(ceiling, volume, camera)
                     wall, gpu = _frame(renderer, volume, camera, tf, repeats, slicing=slicing,
                                        slices=slices, method=method)
                     t = gpu if gpu is not None else wall

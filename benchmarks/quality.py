@@ -145,7 +145,7 @@ def _render_records(renderer, volume, tf, camera, sampling, *, methods, table_si
     records = []
     own = renderer is None
     if own:
-        from slicer.renderer import Renderer  # GL only when rendering is asked for
+        from slicer.renderer import Renderer, render  # GL only when rendering is asked for
         renderer = Renderer()
     try:
         for name in methods:
@@ -154,7 +154,7 @@ def _render_records(renderer, volume, tf, camera, sampling, *, methods, table_si
                 render_opts = render_options(name, table_size=table_size,
                                              scalar_range=ref_info["range"])
                 render_opts[kind] = value
-                image = renderer.render(volume, camera, tf, **render_opts)
+                image = render(volume, camera, tf, **render_opts, renderer=renderer).image
                 info = renderer.last_info
                 spec = ring(name, info) if ring is not None else None
                 rec = dict(base)

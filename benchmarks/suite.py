@@ -192,18 +192,20 @@ def frame_time(renderer, volume, camera, tf, method, slices, *, repeats, table_s
         ``wall_ms`` (median wall clock), ``gpu_ms`` (median timer-query time or
         None), ``repeats``, ``slices`` (slabs drawn).
     """
+    from slicer.renderer import render
+
     opts = _render_options(method, slices, table_size, scalar_range)
-    renderer.render(volume, camera, tf, **opts)
+    render(volume, camera, tf, **opts, renderer=renderer).image
     walls, gpus = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        renderer.render(volume, camera, tf, **opts)
+        render(volume, camera, tf, **opts, renderer=renderer).image
         renderer.ctx.finish()
         walls.append(1e3 * (time.perf_counter() - t0))
         gpus.append(renderer.last_info.get("gpu_time_ms"))
     gpu = statistics.median(gpus) if all(g is not None for g in gpus) else None
     return {"wall_ms": statistics.median(walls), "gpu_ms": gpu, "repeats": int(repeats),
-            "slices": int(renderer.last_info["slices"])}
+            "slices": int(renderer.last_info.slices)}
 
 
 class Progress:
@@ -340,7 +342,7 @@ def run_suite(cfg, *, folder=None, progress=True, keep_grid=True):
         render per method).
     """
     from slicer.context import context_info
-    from slicer.renderer import Renderer
+    from slicer.renderer import Renderer, render
 
     vols, skipped = datasets(cfg, folder=folder)
     plan = []
@@ -391,8 +393,8 @@ def run_suite(cfg, *, folder=None, progress=True, keep_grid=True):
                     grid = {"reference": ref[0], "renders": {}, "slices": g["slices"],
                             "dataset": vol.name, "tf": tf.name, "view": view}
                     for method in cfg.methods:
-                        img = renderer.render(vol, cam, tf, **_render_options(
-                            method, g["slices"], cfg.table_size, tuple(ref[1]["range"])))
+                        img = render(vol, cam, tf, **_render_options(
+                            method, g["slices"], cfg.table_size, tuple(ref[1]["range"])), renderer=renderer).image
                         grid["renders"][method] = img.copy()
             # Frame times: once per (dataset, view, method, slices), for the error-vs-time plot.
             done = set()
