@@ -279,8 +279,6 @@ def save_animation(path, frames, *, fps=12.0, loop=0, background=(0.0, 0.0, 0.0)
     GIF frames are 8-bit sRGB reduced to an adaptive 256-colour palette per frame (Pillow),
     so expect banding in smooth gradients; APNG is lossless 8-bit sRGB.
     """
-    from PIL import Image
-
     suffix = Path(path).suffix.lower()
     if suffix not in ANIMATION_SUFFIXES:
         raise InputError(f"output file {str(path)!r} has an unknown suffix for an animation; "
@@ -294,19 +292,7 @@ def save_animation(path, frames, *, fps=12.0, loop=0, background=(0.0, 0.0, 0.0)
                          "or write an APNG (.png)")
     if background is not None:
         background = parse_color(background)
-    images = []
-    for index, frame in enumerate(frames):
-        pixels = to_display(_check_rgba(frame, f"frame {index}"), background=background)
-        if images and pixels.shape[:2] != (images[0].height, images[0].width):
-            raise InputError(f"frame {index} is {pixels.shape[1]}x{pixels.shape[0]} pixels but "
-                             f"frame 0 is {images[0].width}x{images[0].height}; render every frame "
-                             f"at one size")
-        image = Image.fromarray(pixels, "RGBA" if pixels.shape[2] == 4 else "RGB")
-        if suffix == ".gif":
-            image = image.quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
-        images.append(image)
-    if not images:
-        raise InputError("an animation needs at least one frame")
+    images = _animation_images(frames, background, gif=suffix == ".gif")
     duration = 1000.0 / fps
     options = dict(save_all=True, append_images=images[1:], loop=int(loop))
     if suffix == ".gif":
@@ -316,3 +302,23 @@ def save_animation(path, frames, *, fps=12.0, loop=0, background=(0.0, 0.0, 0.0)
     with atomic_path(path, force=force) as tmp:
         images[0].save(tmp, **options)
     return Path(path)
+
+
+def _animation_images(frames, background, *, gif):
+    """Pillow images of the frames (one size; GIF: each reduced to a 256-colour palette)."""
+    from PIL import Image
+
+    images = []
+    for index, frame in enumerate(frames):
+        pixels = to_display(_check_rgba(frame, f"frame {index}"), background=background)
+        if images and pixels.shape[:2] != (images[0].height, images[0].width):
+            raise InputError(f"frame {index} is {pixels.shape[1]}x{pixels.shape[0]} pixels but "
+                             f"frame 0 is {images[0].width}x{images[0].height}; render every frame "
+                             f"at one size")
+        image = Image.fromarray(pixels, "RGBA" if pixels.shape[2] == 4 else "RGB")
+        if gif:
+            image = image.quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+        images.append(image)
+    if not images:
+        raise InputError("an animation needs at least one frame")
+    return images

@@ -122,15 +122,14 @@ def _check_options(camera, table_size, step, tol, max_halvings):
         raise InputError(f"max_halvings must be a whole number >= 0, got {max_halvings!r}")
 
 
-def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, step=None,
-                     tol=1e-4, max_halvings=6, parallel=True, lighting=None, density=False):
+def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6, parallel=True,
+                     **classification):
     """Render the converged emission–absorption image on the CPU.
 
     Parameters
     ----------
     volume : slicer.volume.Volume
-        ``data (nz, ny, nx)`` and ``spacing (sx, sy, sz)`` world units; placed on
-        ``[−e/2, e/2]`` with samples on the nodes.
+        Samples on the nodes of its box frame ``[−e/2, e/2]`` (``box_to_world`` places it).
     camera : slicer.camera.Camera
         Its :meth:`~slicer.camera.Camera.rays` are the pixel rays.
     tf : preint.transfer.TransferFunction
@@ -146,14 +145,13 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
         ``min(spacing) / 2``.  Sub-steps are also cut where the ray crosses a
         node plane, so each lies inside one cell.
     tol : float
-        Convergence tolerance: ``h`` is halved until halving changes no pixel
-        (any RGBA channel) by more than ``tol``.
+        ``h`` is halved until halving changes no pixel (any channel) by more than ``tol``.
     max_halvings : int
         At most this many halvings; if the tolerance is still not met the finest
         image is returned with a :class:`NotConvergedWarning`.  0 renders one
         pass at ``step`` without a check (``converged`` False, no warning).
     parallel : bool
-        Rows in parallel (Numba ``prange``); False runs the same kernel serially.
+        Rows in parallel (Numba ``prange``; False: the same kernel serially).
     lighting : slicer.lighting.Lighting, optional
         Blinn-Phong shading from the node gradients of :func:`slicer.gradients.node_gradients`
         (trilinear, float32 values as the GL texture holds them); the factors
@@ -174,53 +172,20 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
         ``converged``, ``range`` ((lo, hi)), ``range_source``, ``table_size``,
         ``tol`` and ``time`` (seconds, wall clock, all passes).
     """
-    _check_options(camera, table_size, step, tol, max_halvings)
-    if not (hasattr(tf, "sample") and hasattr(tf, "domain")):
-        raise InputError(f"tf must be a transfer function (preint.TransferFunction), got "
-                         f"{type(tf).__name__}; load one with preint.load_tf")
-    table_size = int(table_size)
-    data, spacing, bmin, bmax = _volume_arrays(volume)
-    (lo, hi), source = _resolve_range(volume, scalar_range, tf.domain)
-    if density:
-        from .lighting import density_tf
-        tf = density_tf(tf, table_size)
-    colors, extinction = _sampled_tf(tf, table_size)
-    view = box_view(volume, camera)
-    origins, directions = _box_rays(volume, camera, view)
-    nodes, weights = _gauss_legendre01(GAUSS_NODES)
-    scale = (table_size - 1) / (hi - lo)
-    offset = -lo * scale
-    driver = _k.render_parallel if parallel else _k.render_serial
-    h_max = float(spacing.min()) / 2.0
-    if step is not None and step > h_max:
-        # Longer sub-steps are all cut at cell planes anyway, so halving them would change
-        # nothing and fake convergence.
-        raise InputError(f"step {step!r} is longer than half the smallest voxel spacing ({h_max:g}); "
-                         "pass a smaller step or None")
-    h = float(step) if step is not None else h_max
+    _check_options(camera, classification.get("table_size", 256), step, tol, max_halvings)
+    one_pass, h, meta = _prepare(volume, camera, tf, step, parallel, **classification)
+    image, h, change, halvings, seconds = _converge(one_pass, h, tol, max_halvings)
+    converged = change <= tol
+    if not converged and max_halvings > 0:
+        warnings.warn(f"reference render did not converge: the last halving (to step {h:.4g}) "
+                      f"changed a pixel by {change:.3g} > tol {tol:g}; raise max_halvings or tol",
+                      NotConvergedWarning, stacklevel=2)
+    return image, dict(step=h, max_change=change, halvings=halvings, converged=bool(converged),
+                       **meta, tol=tol, time=seconds)
 
-    if lighting is not None:
-        from .gradients import node_gradients
-        from .lighting import Lighting
-        if not isinstance(lighting, Lighting):
-            raise InputError(f"lighting must be a slicer.lighting.Lighting or None, got "
-                             f"{type(lighting).__name__}; build one with Lighting(...)")
-        grad = node_gradients(data, spacing)
-        light = view.to_box(lighting.direction(camera)) if volume.oriented else lighting.direction(camera)
-        shade = np.array([lighting.ambient, lighting.diffuse, lighting.specular, lighting.shininess,
-                          lighting.gradient_floor(spacing, lo, hi)])
 
-    def one_pass(h):
-        image = np.zeros((camera.height, camera.width, 4))
-        if lighting is not None:
-            lit_driver = _k.render_lit_parallel if parallel else _k.render_lit_serial
-            lit_driver(origins, directions, data, grad, spacing, bmin, bmax, scale, offset,
-                       h, colors, extinction, light, shade, nodes, weights, PHI_MAX, T_MIN, image)
-            return image
-        driver(origins, directions, data, spacing, bmin, bmax, scale, offset, h,
-               colors, extinction, nodes, weights, PHI_MAX, T_MIN, image)
-        return image
-
+def _converge(one_pass, h, tol, max_halvings):
+    """Halve ``h`` until no pixel changes by more than ``tol`` (at most ``max_halvings`` times)."""
     start = time.perf_counter()
     image = one_pass(h)
     change = np.inf
@@ -233,15 +198,79 @@ def render_reference(volume, camera, tf, *, table_size=256, scalar_range=None, s
         image = finer
         if change <= tol:
             break
-    converged = change <= tol
-    if not converged and max_halvings > 0:
-        warnings.warn(f"reference render did not converge: the last halving (to step {h:.4g}) "
-                      f"changed a pixel by {change:.3g} > tol {tol:g}; raise max_halvings or tol",
-                      NotConvergedWarning, stacklevel=2)
-    info = {"step": h, "max_change": change, "halvings": halvings, "converged": bool(converged),
-            "range": (lo, hi), "range_source": source, "table_size": table_size, "tol": tol,
-            "time": time.perf_counter() - start}
-    return image, info
+    return image, h, change, halvings, time.perf_counter() - start
+
+
+_CLASSIFICATION_KEYWORDS = {"table_size": 256, "scalar_range": None, "lighting": None, "density": False}
+
+
+def _prepare(volume, camera, tf, step, parallel, **classification):
+    """``(one_pass(h) -> image, first h, info fields)`` after validating every input."""
+    unknown = set(classification) - set(_CLASSIFICATION_KEYWORDS)
+    if unknown:
+        raise InputError(f"render_reference got unknown option(s) {', '.join(sorted(unknown))}; "
+                         f"known: step, tol, max_halvings, parallel, {', '.join(_CLASSIFICATION_KEYWORDS)}")
+    opts = {**_CLASSIFICATION_KEYWORDS, **classification}
+    table_size, lighting = opts["table_size"], opts["lighting"]
+    _check_options(camera, table_size, step, 1.0, 0)
+    if not (hasattr(tf, "sample") and hasattr(tf, "domain")):
+        raise InputError(f"tf must be a transfer function (preint.TransferFunction), got "
+                         f"{type(tf).__name__}; load one with preint.load_tf")
+    table_size = int(table_size)
+    data, spacing, bmin, bmax = _volume_arrays(volume)
+    (lo, hi), source = _resolve_range(volume, opts["scalar_range"], tf.domain)
+    if opts["density"]:
+        from .lighting import density_tf
+        tf = density_tf(tf, table_size)
+    colors, extinction = _sampled_tf(tf, table_size)
+    view = box_view(volume, camera)
+    origins, directions = _box_rays(volume, camera, view)
+    nodes, weights = _gauss_legendre01(GAUSS_NODES)
+    scale = (table_size - 1) / (hi - lo)
+    h_max = float(spacing.min()) / 2.0
+    if step is not None and step > h_max:
+        # Longer sub-steps are all cut at cell planes anyway, so halving them would change
+        # nothing and fake convergence.
+        raise InputError(f"step {step!r} is longer than half the smallest voxel spacing ({h_max:g}); "
+                         "pass a smaller step or None")
+    common = (origins, directions, data)
+    tail = (spacing, bmin, bmax, scale, -lo * scale)
+    quad = (colors, extinction)
+    rule = (nodes, weights, PHI_MAX, T_MIN)
+    shape = (camera.height, camera.width, 4)
+    if lighting is None:
+        driver = _k.render_parallel if parallel else _k.render_serial
+
+        def one_pass(h):
+            image = np.zeros(shape)
+            driver(*common, *tail, h, *quad, *rule, image)
+            return image
+    else:
+        grad, light, shade = _shading(lighting, data, spacing, (lo, hi), volume, camera, view)
+        lit_driver = _k.render_lit_parallel if parallel else _k.render_lit_serial
+
+        def one_pass(h):
+            image = np.zeros(shape)
+            lit_driver(*common, grad, *tail, h, *quad, light, shade, *rule, image)
+            return image
+    h = float(step) if step is not None else h_max
+    return one_pass, h, {"range": (lo, hi), "range_source": source, "table_size": table_size}
+
+
+def _shading(lighting, data, spacing, scalar_range, volume, camera, view):
+    """``(node gradients, light in the box frame, shade parameters)`` for the lit kernels."""
+    from .gradients import node_gradients
+    from .lighting import Lighting
+    if not isinstance(lighting, Lighting):
+        raise InputError(f"lighting must be a slicer.lighting.Lighting or None, got "
+                         f"{type(lighting).__name__}; build one with Lighting(...)")
+    lo, hi = scalar_range
+    light = lighting.direction(camera)
+    if volume.oriented:
+        light = view.to_box(light)
+    shade = np.array([lighting.ambient, lighting.diffuse, lighting.specular, lighting.shininess,
+                      lighting.gradient_floor(spacing, lo, hi)])
+    return node_gradients(data, spacing), light, shade
 
 
 def reference_mip(volume, camera, *, scalar_range=None, tf_domain=None, step=None):
