@@ -51,14 +51,14 @@ def build_parser():
     return p
 
 
-def _jsonable(value):
+def jsonable(value):
     """Plain JSON: tuples to lists, numpy scalars to Python, non-finite floats to None."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, (np.floating, float)):
         v = float(value)
         return v if math.isfinite(v) else None
@@ -160,7 +160,7 @@ def main(argv=None):
     res["figures"] = figures
     res["plot_note"] = note
     with atomic_path(out_dir / "results.json", force=True) as tmp:
-        tmp.write_text(json.dumps(_jsonable(res), indent=None, separators=(",", ":")) + "\n")
+        tmp.write_text(json.dumps(jsonable(res), indent=None, separators=(",", ":")) + "\n")
     text = report.render_report(res, figures=figures, grid_file=grid_file, plot_note=note)
     with atomic_path(out_dir / "REPORT.md", force=True) as tmp:
         tmp.write_text(text, encoding="utf-8")

@@ -53,7 +53,7 @@ def _needed(entry):
     return f"{mark}{entry['needed']:.0f}"
 
 
-def _headline(res):
+def headline_section(res):
     methods = res["config"]["methods"]
     head = ["dataset", "TF", "view"] + [f"{m} slices" for m in methods] + \
            [f"{m} ms" for m in methods] + ["3D R/P slices", "3D R/P time", "2D R/P slices",
@@ -75,7 +75,7 @@ def _median(values):
     return v[len(v) // 2] if len(v) % 2 else 0.5 * (v[len(v) // 2 - 1] + v[len(v) // 2])
 
 
-def _summary(res):
+def summary_section(res):
     """Headline ratios per TF kind (smooth, spikes) and slicing: medians of exact crossings, bounds apart."""
     lines = []
     kinds = list(dict.fromkeys(r.get("tf_label") or r["tf"] for r in res["headline"]))
@@ -123,7 +123,7 @@ def _summary(res):
     return "\n".join(lines)
 
 
-def _equal_slices(res):
+def equal_slices_section(res):
     """Median Riemann/pre-integrated RMSE at equal slice counts, per TF kind and slicing."""
     by = {}
     for r in res["quality"]:
@@ -206,8 +206,8 @@ def render_report(res, *, figures, grid_file=None, plot_note=None):
             "there, so the ratio is a lower bound from the largest count; `≥`/`≤` = "
             "pre-integration/Riemann met it at the smallest count, so the ratio is a "
             "lower/upper bound).", "",
-            _summary(res), "", "At equal slices (equal cost in slabs):", "", _equal_slices(res), "",
-            _headline(res), ""]
+            summary_section(res), "", "At equal slices (equal cost in slabs):", "", equal_slices_section(res), "",
+            headline_section(res), ""]
 
     if figures:
         out += ["## Figures", ""]

@@ -250,11 +250,11 @@ def _ref_row(volume, tf_label, tf, view, info):
             "converged": info["converged"], "tol": info["tol"], "time_s": info["time"]}
 
 
-def _frame_key(dataset, view, method, slices):
+def frame_key(dataset, view, method, slices):
     return f"{dataset}|{view}|{method}|{int(slices)}"
 
 
-def _headline(records, frames, renderer, scenes, cfg, bar):
+def headline_rows(records, frames, renderer, scenes, cfg, bar):
     """Slices to reach the PSNR target per method, frame time there, and Riemann/preint ratios."""
     needed = quality.slices_needed(records, cfg.psnr_target)
     by_scene = {}
@@ -272,7 +272,7 @@ def _headline(records, frames, renderer, scenes, cfg, bar):
                      "frame_gpu_ms": None, "timed_slices": None}
             if row["needed"] is not None:
                 count = int(math.ceil(row["needed"] - 1e-9))
-                key = _frame_key(dataset, view, method, count)
+                key = frame_key(dataset, view, method, count)
                 if key not in frames:
                     frames[key] = frame_time(renderer, vol, cam, tf, method, count,
                                              repeats=cfg.repeats, table_size=cfg.table_size)
@@ -296,7 +296,7 @@ def _headline(records, frames, renderer, scenes, cfg, bar):
                 continue
             if r["needed"] is None:  # Riemann never got there: a lower bound from the largest count
                 out[f"ratio_slices_{label}"] = top / p["needed"]
-                key = _frame_key(dataset, view, rie, top)
+                key = frame_key(dataset, view, rie, top)
                 rt = frames[key]["wall_ms"] if key in frames else None
                 out[f"ratio_time_{label}"] = None if rt is None else rt / p["frame_ms"]
                 out[f"ratio_bound_{label}"] = ">"
@@ -405,17 +405,17 @@ def run_suite(cfg, *, folder=None, progress=True, keep_grid=True):
                 cam = make_camera(vol, view, cfg.sizes[family])
                 for method in cfg.methods:
                     for count in cfg.slice_counts:
-                        key = _frame_key(vol.name, view, method, count)
+                        key = frame_key(vol.name, view, method, count)
                         res["frames"][key] = frame_time(renderer, vol, cam, tf, method, count,
                                                         repeats=cfg.repeats,
                                                         table_size=cfg.table_size)
                         bar.update(note=f"frame {method} {count}")
             for rec in res["quality"]:
-                f = res["frames"].get(_frame_key(rec["dataset"], rec["view"], rec["method"],
+                f = res["frames"].get(frame_key(rec["dataset"], rec["view"], rec["method"],
                                                  rec["slices_requested"]))
                 rec["frame_ms"] = None if f is None else f["wall_ms"]
                 rec["frame_gpu_ms"] = None if f is None else f["gpu_ms"]
-            res["headline"] = _headline(res["quality"], res["frames"], renderer, scenes, cfg, bar)
+            res["headline"] = headline_rows(res["quality"], res["frames"], renderer, scenes, cfg, bar)
             res["rate_invariance"] = quality.rate_invariance(res["rates"])
             # Wood grain: a thin absorbing layer seen at 30 degrees.
             w = cfg.wood

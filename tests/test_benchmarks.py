@@ -128,11 +128,11 @@ def test_headline_ratios_from_crossings():
     recs = [dict(base, method=m, slices=s, slices_requested=s, rate=None, psnr=p)
             for m, ps in psnr.items() for s, p in zip((16, 64), ps)]
     # preint-3d crosses half way in log slices: 32; preint-2d too; riemann-2d at 16*4^(0.5) = 32.
-    frames = {suite._frame_key("d", "v", m, s): {"wall_ms": ms, "gpu_ms": None}
+    frames = {suite.frame_key("d", "v", m, s): {"wall_ms": ms, "gpu_ms": None}
               for m, s, ms in (("preint-3d", 32, 10.0), ("riemann-3d", 64, 30.0),
                                ("preint-2d", 32, 8.0), ("riemann-2d", 32, 4.0))}
     bar = suite.Progress(10, "t", enabled=False)
-    rows = suite._headline(recs, frames, None, {("d", "t", "v"): (None, None, None)}, cfg, bar)
+    rows = suite.headline_rows(recs, frames, None, {("d", "t", "v"): (None, None, None)}, cfg, bar)
     (row,) = rows
     assert row["methods"]["preint-3d"]["needed"] == pytest.approx(32.0)
     assert row["methods"]["riemann-3d"]["needed"] is None
@@ -142,7 +142,7 @@ def test_headline_ratios_from_crossings():
     assert row["ratio_bound_2d"] == "="
     assert row["ratio_slices_2d"] == pytest.approx(1.0)
     assert row["ratio_time_2d"] == pytest.approx(0.5)
-    md = report._headline({"config": {"methods": list(psnr)}, "headline": rows})
+    md = report.headline_section({"config": {"methods": list(psnr)}, "headline": rows})
     assert "> 2.00" in md and "never" in md
 
 
@@ -153,7 +153,7 @@ def test_heat_colors_ends():
 
 def test_jsonable_is_strict_json():
     value = {"a": (1, np.float32(0.5)), "b": float("inf"), "c": np.int64(3), "d": np.bool_(True)}
-    text = json.dumps(runner._jsonable(value))
+    text = json.dumps(runner.jsonable(value))
     assert _strict(text) == {"a": [1, 0.5], "b": None, "c": 3, "d": True}
 
 
@@ -163,13 +163,13 @@ def test_headline_has_no_ratio_when_both_meet_the_target_at_the_first_count():
             "tf_label": "smooth"}
     recs = [dict(base, method=m, slices=s, slices_requested=s, rate=None, psnr=p)
             for m in ("preint-3d", "riemann-3d") for s, p in ((16, 45.0), (64, 50.0))]
-    frames = {suite._frame_key("d", "v", m, 16): {"wall_ms": 1.0, "gpu_ms": None}
+    frames = {suite.frame_key("d", "v", m, 16): {"wall_ms": 1.0, "gpu_ms": None}
               for m in ("preint-3d", "riemann-3d")}
-    rows = suite._headline(recs, frames, None, {("d", "t", "v"): (None, None, None)}, cfg,
+    rows = suite.headline_rows(recs, frames, None, {("d", "t", "v"): (None, None, None)}, cfg,
                            suite.Progress(2, "t", enabled=False))
     assert rows[0]["ratio_slices_3d"] is None and rows[0]["ratio_bound_3d"] == "both_at_first"
     assert rows[0]["tf_label"] == "smooth"
-    text = report._summary({"headline": rows, "config": {"slice_counts": [16, 64]}})
+    text = report.summary_section({"headline": rows, "config": {"slice_counts": [16, 64]}})
     assert "both met it at the smallest count" in text
 
 
@@ -180,16 +180,16 @@ def test_headline_ratio_is_an_upper_bound_when_only_riemann_meets_the_target_at_
     psnr = {"preint-3d": (38.0, 42.0), "riemann-3d": (41.0, 50.0)}   # preint crosses at 32
     recs = [dict(base, method=m, slices=s, slices_requested=s, rate=None, psnr=p)
             for m, ps in psnr.items() for s, p in zip((16, 64), ps)]
-    frames = {suite._frame_key("d", "v", m, s): {"wall_ms": ms, "gpu_ms": None}
+    frames = {suite.frame_key("d", "v", m, s): {"wall_ms": ms, "gpu_ms": None}
               for m, s, ms in (("preint-3d", 32, 10.0), ("riemann-3d", 16, 2.0))}
-    rows = suite._headline(recs, frames, None, {("d", "t", "v"): (None, None, None)}, cfg,
+    rows = suite.headline_rows(recs, frames, None, {("d", "t", "v"): (None, None, None)}, cfg,
                            suite.Progress(2, "t", enabled=False))
     assert rows[0]["ratio_bound_3d"] == "<="
     assert rows[0]["ratio_slices_3d"] == pytest.approx(16 / 32)
     assert rows[0]["ratio_time_3d"] == pytest.approx(2.0 / 10.0)
-    md = report._headline({"config": {"methods": list(psnr)}, "headline": rows})
+    md = report.headline_section({"config": {"methods": list(psnr)}, "headline": rows})
     assert "≤ 0.50" in md and "≤ 0.20" in md
-    text = report._summary({"headline": rows, "config": {"slice_counts": [16, 64]}})
+    text = report.summary_section({"headline": rows, "config": {"slice_counts": [16, 64]}})
     line_3d = next(line for line in text.splitlines() if "3D slicing" in line)
     assert "1 scenarios Riemann already met it at the smallest count" in line_3d
     assert "≤ 0.50" in line_3d and "without a pre-integrated crossing" not in line_3d
@@ -240,5 +240,5 @@ def test_equal_slices_ratio_is_the_median_riemann_over_preint_rmse():
     recs = [dict(_rec(m, n, e), tf="t") for m, n, e in (
         ("preint-3d", 16, 0.1), ("riemann-3d", 16, 0.3), ("preint-3d", 32, 0.05),
         ("riemann-3d", 32, 0.05), ("preint-3d", 64, 0.01), ("riemann-3d", 64, 0.04))]
-    text = report._equal_slices({"quality": recs})
+    text = report.equal_slices_section({"quality": recs})
     assert "median **3.00×** (range 1.00–4.00, 3 pairs)" in text and "2D" not in text
