@@ -31,9 +31,11 @@ units and conventions:
   are degrees.  Camera: at azimuth = elevation = 0 the eye is on +z looking
   down -z with world +y up; azimuth turns the eye about +y towards +x,
   elevation lifts it towards +y, roll turns the image counter-clockwise.
-  Volumes are placed with their box centred on the origin; shapes are
-  written X Y Z.  Colours are linear RGB; --background also takes #rrggbb
-  (an sRGB display colour).  PNGs are sRGB-encoded.
+  Unoriented volumes are placed with their box centred on the origin,
+  oriented ones (a voxel-to-world affine) where it puts them, the camera
+  aimed at their centre; shapes are written X Y Z.  Colours are linear RGB;
+  --background also takes #rrggbb (an sRGB display colour).  PNGs are
+  sRGB-encoded.
 """
 
 

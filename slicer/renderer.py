@@ -31,6 +31,13 @@ box.  Geometry:
 * **Riemann** classifies the front point only, with opacity corrected for the
   segment length: ``α = 1 - exp(-τ ℓ)``, colour ``c α``; same slabs and cap.
 
+Where things live: the options (:mod:`slicer.options`), the GL-free plan of a frame
+(:mod:`slicer.frameplan`: planes, segments, lengths, projection, all in the volume's box
+frame, so oriented volumes need nothing else), textures and caches (:mod:`slicer.gpu`),
+shader variants, uniforms and blending (:mod:`slicer.passes`), the shader
+(``shaders/slab.glsl``, whose ``segment_cut`` is the one place a segment's start, end and
+pieces are decided).  This module ties them together per frame.
+
 Two passes per frame: the planes (one draw, sorted), writing colour and, into an
 index target, the nearest plane drawn at each pixel; then the cap, which reads
 that index so that its segment ends exactly where the rasterised planes begin
@@ -162,7 +169,8 @@ class Renderer:
         self.release()
 
     # -- frame -------------------------------------------------------------------
-    def render(self, volume, camera, classification, sampling=Sampling(), *, read=True) -> Frame:
+    def render(self, volume, camera, classification, sampling=Sampling(), *, read=True,
+               **keywords) -> Frame:
         """Render one frame.
 
         Parameters
@@ -176,6 +184,8 @@ class Renderer:
             transfer function (or None) stands for ``Classification(tf=...)``.
         sampling : slicer.options.Sampling
             Method, slicing, compositing, slices/rate, jitter.
+        keywords
+            Refused with a message naming :func:`slicer.render`, the keyword form.
         read : bool
             Read the image back into ``Frame.image`` (False: leave it in
             ``Frame.texture`` only, for display without a read-back; the
@@ -187,6 +197,10 @@ class Renderer:
             ``image``: (H, W, 4) float32 premultiplied RGBA over transparent black,
             row 0 at the top; ``info``: :class:`slicer.frame.FrameInfo`.
         """
+        if keywords:
+            raise InputError(f"Renderer.render takes option objects (Classification, Sampling), not "
+                             f"keywords ({', '.join(sorted(keywords))}); build them, or call "
+                             "slicer.render(volume, camera, tf, renderer=renderer, **options)")
         if self._released:
             raise InputError("this Renderer was released; create a new Renderer to render again")
         if not isinstance(classification, Classification):
