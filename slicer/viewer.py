@@ -26,7 +26,7 @@ import numpy as np
 from preint.errors import InputError
 
 from .camera import Camera
-from .options import Classification, Sampling
+from .options import COMPOSITING, Classification, Sampling
 
 __all__ = ["ViewState", "Viewer", "run_viewer", "parse_script",
            "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP"]
@@ -37,7 +37,7 @@ DRAG_DEGREES_PER_PIXEL = 0.4
 ZOOM_PER_WHEEL_STEP = 1.1
 #: ``+`` multiplies the slice count (or rate) by this, ``-`` divides by it.
 SLICE_STEP = 1.25
-COMPOSITING_CYCLE = ("over", "under", "mip", "minip", "xray")
+COMPOSITING_CYCLE = COMPOSITING           # "c" steps through the modes in this order
 #: How the blit shader finishes the renderer's raw target (slicer.passes.finish, on the GPU).
 BLIT_MODES = {"over": 0, "under": 0, "mip": 1, "minip": 1, "xray": 2}
 
