@@ -143,9 +143,10 @@ def _render_records(renderer, volume, tf, camera, sampling, *, methods, table_si
     ref_image, ref_info = _reference(volume, camera, tf, table_size, scalar_range, reference, tol)
     base = _base_record(volume, tf, camera, view, table_size, ref_info)
     records = []
+    from slicer.renderer import Renderer, render  # GL only when rendering is asked for
+
     own = renderer is None
     if own:
-        from slicer.renderer import Renderer  # GL only when rendering is asked for
         renderer = Renderer()
     try:
         for name in methods:
@@ -154,7 +155,7 @@ def _render_records(renderer, volume, tf, camera, sampling, *, methods, table_si
                 render_opts = render_options(name, table_size=table_size,
                                              scalar_range=ref_info["range"])
                 render_opts[kind] = value
-                image = renderer.render(volume, camera, tf, **render_opts)
+                image = render(volume, camera, tf, **render_opts, renderer=renderer).image
                 info = renderer.last_info
                 spec = ring(name, info) if ring is not None else None
                 rec = dict(base)

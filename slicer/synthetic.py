@@ -204,6 +204,15 @@ _HEAD = dict(a=88.0, b=100.0, top=74.0, base=62.0)   # semi-axes (mm): lateral, 
 _RAS_LETTERS = (("R", "L"), ("A", "P"), ("S", "I"))
 
 
+def _ct_grid(shape, spacing):
+    """Node counts and spacing (mm) along R, A, S; default spacing: the FOV over the grid."""
+    counts = _shape(shape)
+    if spacing is None:
+        return counts, tuple(f / (n - 1) for f, n in zip(CT_HEAD_FOV, counts))
+    from .volume import _check_spacing
+    return counts, _check_spacing(spacing, "ct_head")
+
+
 def ct_head(*, shape=(256, 256, 110), spacing=None, orientation="LPS", center=(0.0, -10.0, 45.0),
             noise=4.0, seed=0) -> Volume:
     """A head-like CT phantom in Hounsfield units, oriented in RAS+ patient millimetres.
@@ -249,12 +258,7 @@ def ct_head(*, shape=(256, 256, 110), spacing=None, orientation="LPS", center=(0
     Volume
         int16 data, ``affine`` voxel -> RAS+ mm, ``oriented`` True.
     """
-    counts = _shape(shape)
-    if spacing is None:
-        spacing = tuple(f / (n - 1) for f, n in zip(CT_HEAD_FOV, counts))
-    else:
-        from .volume import _check_spacing
-        spacing = _check_spacing(spacing, "ct_head")
+    counts, spacing = _ct_grid(shape, spacing)
     perm, signs = _orientation_axes(orientation)
     centre = _check_center_noise(center, noise)
     # Node coordinates along R, A, S relative to the box centre (mm).

@@ -77,10 +77,11 @@ def head():
 
 
 def render(ctx, volume, tf, **options):
-    from slicer.renderer import Renderer
+    from slicer.renderer import Renderer, render as render_frame
     camera = Camera.fit(volume.extent, width=48, height=48)
     with Renderer(ctx=ctx) as r:
-        return r.render(volume, camera, tf, **options), dict(r.last_info)
+        frame = render_frame(volume, camera, tf, renderer=r, **options)
+        return frame.image, frame.info.as_dict()
 
 
 @pytest.mark.parametrize("name, centre_alpha", [("ct-bone", (0.99, 1.0)), ("ct-skin", (0.99, 1.0)),
