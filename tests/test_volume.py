@@ -370,9 +370,9 @@ def test_file_errors(tmp_path):
         load_volume(tmp_path / "missing.nii.gz")
     with pytest.raises(InputError, match="is a directory"):
         load_volume(tmp_path)
-    (tmp_path / "v.tif").write_bytes(b"x")
+    (tmp_path / "v.xyz").write_bytes(b"x")
     with pytest.raises(InputError, match=r"unknown suffix; use one of \.npy"):
-        load_volume(tmp_path / "v.tif")
+        load_volume(tmp_path / "v.xyz")
     np.save(tmp_path / "v.npy", coded())
     with pytest.raises(InputError, match="option shape is only for raw files"):
         load_volume(tmp_path / "v.npy", shape=(5, 4, 3))
@@ -435,8 +435,10 @@ def test_nrrd_round_trip(tmp_path):
     vol = load_volume(tmp_path / "b.nrrd")
     np.testing.assert_array_equal(vol.data, coded())
     np.testing.assert_allclose(vol.spacing, (0.7, 1.5, 3.0))
-    assert vol.metadata["orientation"] == "left-posterior-superior"
-    np.testing.assert_array_equal(vol.metadata["space_origin"], (1, 2, 3))
+    assert vol.metadata["space"] == "left-posterior-superior"
+    # LPS -> RAS+ flips x and y: i runs posterior, j right, k superior; node 0 at (-1, -2, 3).
+    assert vol.metadata["orientation"] == vol.axis_codes == "PRS"
+    np.testing.assert_array_equal(vol.affine @ [0, 0, 0, 1], (-1, -2, 3, 1))
     # C-order writing of the same [z, y, x] array gives the same file content.
     nrrd.write(str(tmp_path / "c.nrrd"), coded(), index_order="C")
     np.testing.assert_array_equal(load_volume(tmp_path / "c.nrrd").data, coded())
@@ -456,7 +458,8 @@ def test_mhd_with_separate_data_file(tmp_path):
     (tmp_path / "img.mhd").write_bytes(mhd_header(datafile="img.raw"))
     vol = load_volume(tmp_path / "img.mhd")
     np.testing.assert_array_equal(vol.data, coded())
-    assert vol.spacing == (0.5, 0.75, 2.0) and vol.metadata["orientation"] == "RAI"
+    assert vol.spacing == (0.5, 0.75, 2.0) and vol.metadata["AnatomicalOrientation"] == "RAI"
+    assert not vol.oriented          # no TransformMatrix/Offset: nothing says where it lies
     (tmp_path / "gone.mhd").write_bytes(mhd_header(datafile="gone.raw"))
     with pytest.raises(InputError, match="names data file 'gone.raw', which does not exist"):
         load_volume(tmp_path / "gone.mhd")

@@ -1,0 +1,152 @@
+"""Volume file readers and :func:`load_volume`, the one entry point.
+
+Every reader returns the data as ``[z, y, x]`` (x the file's fastest axis),
+an affine voxel (i, j, k) -> RAS+ patient millimetres where the format has an
+orientation (NIfTI, NRRD, MetaImage, DICOM) and None where it has none (npy,
+npz, raw, TIFF), and turns every failure into one ``InputError`` naming the
+file.  Sizes claimed by headers are checked against the file and the
+available memory before anything is allocated; compressed data inflate with
+a bound.  See docs/volumes.md.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from preint.errors import InputError
+
+from ._common import Read, quote, reason
+from .raw import DTYPE_NAMES
+
+__all__ = ["load_volume", "FORMATS", "DTYPE_NAMES"]
+
+#: File suffixes by format (lower case; ``.nii.gz`` is matched as a whole).
+FORMATS = {
+    "npy": (".npy",), "npz": (".npz",), "raw": (".raw", ".bin", ".dat"),
+    "nifti": (".nii", ".nii.gz"), "nrrd": (".nrrd", ".nhdr"), "metaimage": (".mhd", ".mha"),
+    "dicom": (".dcm", ".dicom"), "tiff": (".tif", ".tiff"),
+}
+
+
+def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name=None,
+                series=None):
+    """Read a volume file, a DICOM series folder or a folder of TIFF slices.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.npy``, ``.npz``, ``.raw``/``.bin``/``.dat``, ``.nii``/``.nii.gz``
+        (needs nibabel), ``.nrrd``/``.nhdr`` (needs pynrrd), ``.mhd``/``.mha``,
+        ``.tif``/``.tiff`` (needs tifffile), ``.dcm`` or a folder of DICOM
+        slices or of TIFF slices (needs pydicom / tifffile).  A file with
+        another suffix is read as raw when ``shape`` is given.
+    shape : (nx, ny, nz) ints, optional
+        Raw files only: node counts, x fastest in the file.
+    dtype : str, optional
+        Raw files only: element type (``uint8``, ``uint16``, ``int16``,
+        ``float32``, ... see ``DTYPE_NAMES``).
+    spacing : (sx, sy, sz) float, optional
+        World units per node; overrides the file's spacing (a note records it).
+        For oriented files the directions and the position of node 0 are kept.
+    endian : {"little", "big"}, optional
+        Raw files only (default little).
+    name : str, optional
+        Label for the volume (default: the file name without suffixes).
+    series : str, optional
+        DICOM only: the SeriesInstanceUID to read from a folder holding several
+        series (the error for such a folder lists them).
+
+    Returns
+    -------
+    Volume
+        ``oriented`` with ``affine`` voxel -> RAS+ mm for NIfTI, NRRD,
+        MetaImage (with TransformMatrix/Offset) and DICOM; unoriented otherwise.
+    """
+    from ..volume import Volume, _check_spacing
+
+    path = Path(path)
+    fmt = _check_path(path, shape, dtype, endian, series)
+    try:
+        got = _dispatch(fmt, path, shape=shape, dtype=dtype, spacing=spacing, endian=endian,
+                        series=series)
+    except OSError as exc:
+        raise InputError(f"volume file {quote(path)} cannot be read ({exc.strerror or reason(exc)}); "
+                         "check that it exists and its permissions allow reading") from None
+    except MemoryError:
+        raise InputError(f"volume file {quote(path)} does not fit in memory; crop or downsample "
+                         "it before loading") from None
+    notes = list(got.notes)
+    where = f"volume file {quote(path)}"
+    if spacing is not None:
+        spacing = _check_spacing(spacing, where)
+        if fmt != "raw" and (got.spacing is not None or got.affine is not None):
+            notes.append(f"spacing {tuple(spacing)} given overrides the file's")
+    meta = {**got.meta, "format": fmt}
+    use = spacing if spacing is not None else got.spacing
+    if got.affine is None and use is None and fmt != "raw":
+        notes.append("the file gives no spacing; 1 is used (pass spacing= / --spacing)")
+    if got.affine is not None:
+        meta["affine"] = got.affine
+    vol = Volume(got.data, spacing=use, affine=got.affine,
+                 name=name or meta.pop("name", None) or _stem(path), source=str(path),
+                 metadata=meta, notes=notes)
+    if vol.oriented:
+        vol.metadata["orientation"] = vol.axis_codes
+    return vol
+
+
+def _check_path(path, shape, dtype, endian, series):
+    if not path.exists():
+        raise InputError(f"volume file {quote(path)} does not exist; check the path")
+    fmt = _format_of(path)
+    if fmt is None and shape is not None and not path.is_dir():
+        fmt = "raw"
+    if fmt is None:
+        known = ", ".join(s for suffixes in FORMATS.values() for s in suffixes)
+        raise InputError(f"volume file {quote(path)} has an unknown suffix; use one of {known} "
+                         "(or give shape=/--shape to read it as raw)")
+    if fmt != "raw":
+        for option, value in (("shape", shape), ("dtype", dtype), ("endian", endian)):
+            if value is not None:
+                raise InputError(f"option {option} is only for raw files, but {quote(path)} is "
+                                 f"{fmt} and describes itself; leave {option} out")
+    if series is not None and fmt != "dicom":
+        raise InputError(f"option series is only for DICOM, but {quote(path)} is {fmt}; leave "
+                         "it out")
+    return fmt
+
+
+def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series):
+    if fmt == "raw":
+        from .raw import read_raw
+        return read_raw(path, shape=shape, dtype=dtype, spacing=spacing, endian=endian)
+    if fmt == "dicom":
+        from .dicom import read_dicom
+        return read_dicom(path, series=series)
+    if fmt == "tiff":
+        from .tiff import read_tiff
+        return read_tiff(path)
+    from . import metaimage, nifti, nrrd_files, numpy_files
+    readers = {"npy": numpy_files.read_npy, "npz": numpy_files.read_npz,
+               "nifti": nifti.read_nifti, "nrrd": nrrd_files.read_nrrd,
+               "metaimage": metaimage.read_metaimage}
+    return readers[fmt](path)
+
+
+def _format_of(path):
+    if path.is_dir():
+        from .folders import folder_format
+        return folder_format(path)
+    lower = path.name.lower()
+    for fmt, suffixes in FORMATS.items():
+        if any(lower.endswith(s) for s in suffixes):
+            return fmt
+    return None
+
+
+def _stem(path):
+    name = path.name
+    for suffixes in FORMATS.values():
+        for suffix in sorted(suffixes, key=len, reverse=True):
+            if name.lower().endswith(suffix):
+                return name[: -len(suffix)]
+    return path.stem

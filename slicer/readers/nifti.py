@@ -1,0 +1,94 @@
+"""NIfTI-1/2 through nibabel: sform/qform orientation (already RAS+ mm), bounded reading."""
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from preint.errors import InputError
+
+from ._common import DEFLATE_MAX_RATIO, IO_HINT, Read, check_alloc, quote, reason, xyz_to_zyx
+
+#: NIfTI xform codes (the header's sform_code/qform_code) by number.
+XFORM_CODES = {0: "unknown", 1: "scanner", 2: "aligned", 3: "talairach", 4: "mni", 5: "template"}
+
+
+def read_nifti(path):
+    where = f"NIfTI file {quote(path)}"
+    try:
+        import nibabel
+    except ImportError:
+        raise InputError(f"reading NIfTI file {quote(path)} needs nibabel, which is not "
+                         f"installed; {IO_HINT}") from None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            img = nibabel.load(str(path))          # header only; the data stay on disk
+            header = img.header
+            shape = tuple(int(n) for n in header.get_data_shape())
+            dtype = header.get_data_dtype()
+    except Exception as exc:  # nibabel raises many types for broken files
+        raise InputError(f"{where} cannot be read ({reason(exc)}); check that it is a complete "
+                         ".nii/.nii.gz file") from None
+    _check_size(path, where, header, shape, dtype)
+    pixdim = [float(v) for v in header["pixdim"][1:4]]
+    if not all(math.isfinite(v) and v != 0 for v in pixdim[:len(shape)]):
+        raise InputError(f"{where} has voxel sizes (pixdim) {pixdim}; each must be a finite "
+                         "non-zero length: fix the header (nibabel: img.header.set_zooms)")
+    affine, note = _best_affine(header, where)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            # dataobj applies scl_slope/scl_inter when set; uncompressed files are memory-mapped.
+            arr = np.asanyarray(img.dataobj)
+    except Exception as exc:
+        raise InputError(f"{where} cannot be read ({reason(exc)}); check that it is a complete "
+                         ".nii/.nii.gz file") from None
+    meta = {"nifti_affine": np.asarray(img.affine, dtype=np.float64),
+            "sform_code": XFORM_CODES.get(int(header["sform_code"]), "unknown"),
+            "qform_code": XFORM_CODES.get(int(header["qform_code"]), "unknown"),
+            "units": header.get_xyzt_units()[0]}
+    spacing = tuple(abs(v) for v in pixdim) if affine is None else None
+    return Read(xyz_to_zyx(arr, where), spacing=spacing, affine=affine, meta=meta,
+                notes=[note] if note else [])
+
+
+def _check_size(path, where, header, shape, dtype):
+    if not shape or any(n < 1 for n in shape):
+        raise InputError(f"{where} has image size {list(shape)}; every dim must be >= 1 (fix "
+                         "the header)")
+    need = math.prod(shape) * dtype.itemsize
+    size = path.stat().st_size
+    compressed = str(path).lower().endswith(".gz")
+    if compressed and need > DEFLATE_MAX_RATIO * size + 4096:
+        raise InputError(f"{where} claims {need} bytes of voxels ({'x'.join(map(str, shape))} "
+                         f"{dtype}) from a {size}-byte gzip file, more than gzip can hold; the "
+                         "header is wrong or the file is truncated")
+    if not compressed and size < int(header["vox_offset"]) + need:
+        raise InputError(f"{where} has {size} bytes but its header claims "
+                         f"{'x'.join(map(str, shape))} {dtype} voxels after byte "
+                         f"{int(header['vox_offset'])} ({need} bytes); the file is truncated")
+    # Scaled data become float64 before the float32 conversion.
+    slope = header["scl_slope"]
+    scaled = np.isfinite(slope) and slope not in (0, 1)
+    check_alloc(need * (8 // dtype.itemsize if scaled else 1) if dtype.itemsize else need, where)
+
+
+def _best_affine(header, where):
+    """sform when coded, else qform when coded, else None (no orientation), and a note."""
+    from ..volume import _check_affine
+
+    sform, scode = header.get_sform(coded=True)
+    qform, qcode = header.get_qform(coded=True)
+    if sform is not None and qform is not None:
+        try:
+            _check_affine(sform, where)
+        except InputError:
+            return np.asarray(qform, dtype=np.float64), (
+                "the sform has shear, so the qform (a rotation) gives the orientation")
+    if sform is not None:
+        return np.asarray(sform, dtype=np.float64), None
+    if qform is not None:
+        return np.asarray(qform, dtype=np.float64), None
+    return None, "sform_code and qform_code are 0: the orientation is unknown (unoriented box)"
