@@ -84,7 +84,7 @@ def check_shape(dims, where, key="its size"):
     return [int(d) for d in dims]
 
 
-def inflate(payload, expected, where, *, kind="zlib"):
+def inflate(payload, expected, where, *, kind="zlib", label="compressed"):
     """Decompress ``payload`` to exactly ``expected`` bytes, never inflating more than that + 1.
 
     ``kind``: "zlib" (MetaImage; also accepts raw gzip via auto-detection),
@@ -120,7 +120,7 @@ def inflate(payload, expected, where, *, kind="zlib"):
                         break
                 out += dec.decompress(data, room)
     except (zlib.error, OSError, EOFError, ValueError) as exc:
-        raise InputError(f"{where} is marked compressed but does not inflate ({reason(exc)}); "
+        raise InputError(f"{where} is marked {label} but does not inflate ({reason(exc)}); "
                          "the file is damaged or its compression fields are wrong") from None
     if len(out) != expected:
         more = "more than" if len(out) > expected else f"{len(out)}, not"

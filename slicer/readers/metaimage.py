@@ -142,7 +142,8 @@ def _payload(data_path, data_where, offset, header, compressed, dims, dt, etype)
         with open(data_path, "rb") as fh:
             fh.seek(start)
             packed = fh.read(max(length, 0))
-        raw = inflate(packed, expected, f"{data_where} (DimSize {shape} of {etype})")
+        raw = inflate(packed, expected, f"{data_where} (DimSize {shape} of {etype})",
+                      label="CompressedData")
         return np.frombuffer(raw, dtype=dt, count=count)
     start = size - expected if header_size == -1 else offset + header_size
     if start < offset or size - start != expected:

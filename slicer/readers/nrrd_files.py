@@ -100,7 +100,7 @@ def _read_data(path, where, header, start, sizes, dtype):
     with open(source, "rb") as fh:
         fh.seek(offset)
         payload = fh.read()
-    raw = inflate(payload, byte_skip + need, where, kind=encoding)
+    raw = inflate(payload, byte_skip + need, where, kind=encoding, label=f"encoding {encoding}")
     return np.frombuffer(raw, dtype=dtype, offset=byte_skip, count=math.prod(sizes))
 
 
