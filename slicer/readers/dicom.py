@@ -1,0 +1,346 @@
+"""DICOM series (a folder of slices, or one enhanced multi-frame file) through pydicom.
+
+Geometry (DICOM PS3.3 C.7.6.2): ImageOrientationPatient is the row direction
+(along which the column index, our i, grows) then the column direction (j);
+PixelSpacing is (between rows, between columns); ImagePositionPatient is the
+centre of the first pixel.  Patient coordinates are LPS mm; the affine passed
+on is RAS+ (x and y flipped).  Slices are sorted by their position along the
+normal row x column, which becomes k.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from preint.errors import InputError
+
+from ._common import IO_HINT, LPS_TO_RAS, Read, check_alloc, quote, reason
+from .folders import is_dicom_file
+
+#: Slice gaps count as uniform within 1 % or 0.01 mm, whichever is larger.
+GAP_RTOL, GAP_ATOL = 0.01, 0.01
+#: Direction cosines of different slices agree within this (they are written with ~6 digits).
+ORIENT_TOL = 1e-4
+
+
+@dataclass
+class Slice:
+    """One 2D frame: its geometry, rescale and a way to get its stored pixels ``[row, col]``."""
+
+    position: np.ndarray       # (3,) LPS mm of the first pixel's centre
+    orientation: np.ndarray    # (6,) row then column direction cosines
+    pixel_spacing: tuple       # (between rows, between columns) mm
+    slope: float
+    intercept: float
+    rows: int
+    cols: int
+    pixels: Callable
+    source: str
+
+
+def _pydicom(where):
+    try:
+        import pydicom
+    except ImportError:
+        raise InputError(f"reading DICOM {where} needs pydicom, which is not installed; "
+                         f"{IO_HINT}") from None
+    return pydicom
+
+
+def read_dicom(path, *, series=None):
+    where = f"DICOM {'folder' if path.is_dir() else 'file'} {quote(path)}"
+    pydicom = _pydicom(where)
+    if path.is_file():
+        ds = _header(pydicom, path)
+        if int(getattr(ds, "NumberOfFrames", 1) or 1) > 1:
+            return _from_slices(_enhanced_frames(pydicom, path, ds), where,
+                                _series_meta(ds, 1))
+        # One slice of a series: read the whole series from its folder.
+        series = series or str(getattr(ds, "SeriesInstanceUID", "")) or None
+        path = path.parent
+        where = f"DICOM folder {quote(path)}"
+    groups = _scan_folder(pydicom, path, where)
+    uid = _choose_series(groups, series, where)
+    headers = groups[uid]
+    if any(int(getattr(ds, "NumberOfFrames", 1) or 1) > 1 for _, ds in headers):
+        if len(headers) != 1:
+            raise InputError(f"series {uid} in {where} mixes multi-frame files with others; "
+                             "give one multi-frame file (path/to/file.dcm)")
+        fpath, ds = headers[0]
+        return _from_slices(_enhanced_frames(pydicom, fpath, ds), where, _series_meta(ds, 1))
+    slices = [_classic_slice(pydicom, fpath, ds) for fpath, ds in headers]
+    return _from_slices(slices, where, _series_meta(headers[0][1], len(slices)))
+
+
+def _header(pydicom, fpath):
+    try:
+        return pydicom.dcmread(str(fpath), stop_before_pixels=True)
+    except Exception as exc:  # InvalidDicomError, EOFError, struct errors, ...
+        raise InputError(f"DICOM file {quote(fpath)} cannot be read ({reason(exc)}); it is not a "
+                         "DICOM file or it is damaged") from None
+
+
+def _scan_folder(pydicom, folder, where):
+    """{SeriesInstanceUID: [(path, header dataset), ...]} of the image files in ``folder``."""
+    groups = {}
+    for fpath in sorted(p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")):
+        if fpath.suffix.lower() not in (".dcm", ".dicom") and not is_dicom_file(fpath):
+            continue
+        ds = _header(pydicom, fpath)
+        if "Rows" not in ds or "Columns" not in ds:
+            continue          # DICOMDIR, reports, presentation states: no image
+        groups.setdefault(str(getattr(ds, "SeriesInstanceUID", "?")), []).append((fpath, ds))
+    if not groups:
+        raise InputError(f"{where} holds no DICOM images; give the folder of one series' slices")
+    return groups
+
+
+def _choose_series(groups, series, where):
+    if series is not None and str(series) in groups:
+        return str(series)
+    if series is None and len(groups) == 1:
+        return next(iter(groups))
+    listing = "; ".join(
+        f"{uid} ({str(getattr(items[0][1], 'SeriesDescription', '') or 'no description')}, "
+        f"{len(items)} file(s))" for uid, items in sorted(groups.items()))
+    head = (f"{where} has no series {series!r}" if series is not None
+            else f"{where} holds {len(groups)} series")
+    raise InputError(f"{head}: {listing}; choose one with series=UID (CLI: --series UID)")
+
+
+def _series_meta(ds, count):
+    keys = ("SeriesInstanceUID", "SeriesDescription", "Modality", "SOPClassUID", "PatientPosition")
+    meta = {k: str(getattr(ds, k)) for k in keys if k in ds}
+    meta["dicom_files"] = count
+    return meta
+
+
+def _numbers(ds, key, count, fpath):
+    value = getattr(ds, key, None)
+    try:
+        out = [float(v) for v in (value if value is not None else [])]
+    except (TypeError, ValueError):
+        out = []
+    if len(out) != count or not all(map(math.isfinite, out)):
+        raise InputError(f"DICOM file {quote(fpath)} has {key} {value!r}; it needs {count} finite "
+                         "numbers to place the slice (an image without it cannot be stacked)")
+    return out
+
+
+def _rescale(ds, fpath):
+    try:
+        slope = float(getattr(ds, "RescaleSlope", 1.0) or 1.0)
+        intercept = float(getattr(ds, "RescaleIntercept", 0.0) or 0.0)
+    except (TypeError, ValueError):
+        slope = intercept = math.nan
+    if not (math.isfinite(slope) and math.isfinite(intercept)):
+        raise InputError(f"DICOM file {quote(fpath)} has RescaleSlope/RescaleIntercept that are "
+                         "not finite numbers; fix the header")
+    return slope, intercept
+
+
+def _classic_slice(pydicom, fpath, ds):
+    spacing = _numbers(ds, "PixelSpacing", 2, fpath)
+    slope, intercept = _rescale(ds, fpath)
+
+    def pixels():
+        full = _pixels_dataset(pydicom, fpath)
+        return _decode(full, fpath)
+
+    return Slice(np.array(_numbers(ds, "ImagePositionPatient", 3, fpath)),
+                 np.array(_numbers(ds, "ImageOrientationPatient", 6, fpath)),
+                 tuple(spacing), slope, intercept, int(ds.Rows), int(ds.Columns), pixels,
+                 str(fpath))
+
+
+def _pixels_dataset(pydicom, fpath):
+    try:
+        return pydicom.dcmread(str(fpath))
+    except Exception as exc:
+        raise InputError(f"DICOM file {quote(fpath)} cannot be read ({reason(exc)}); it is "
+                         "damaged") from None
+
+
+def _decode(ds, fpath):
+    """The stored pixel values ``[row, col]`` (or ``[frame, row, col]``), before rescaling."""
+    ts = getattr(getattr(ds, "file_meta", None), "TransferSyntaxUID", None)
+    if int(getattr(ds, "SamplesPerPixel", 1) or 1) != 1:
+        raise InputError(f"DICOM file {quote(fpath)} has {ds.SamplesPerPixel} samples per pixel "
+                         "(colour); only greyscale images form a scalar volume")
+    if ts is not None and ts.is_compressed:
+        from pydicom.pixels import get_decoder
+
+        try:
+            available = get_decoder(ts).is_available
+        except (NotImplementedError, ValueError):
+            available = False
+        if not available:
+            raise InputError(f"DICOM file {quote(fpath)} is compressed ({ts.name}, {ts}) and no "
+                             "decoder for it is installed; install one (pip install pylibjpeg "
+                             "pylibjpeg-libjpeg pylibjpeg-openjpeg, or gdcm) or decompress the "
+                             "series (e.g. gdcmconv --raw)")
+    if "PixelData" not in ds:
+        raise InputError(f"DICOM file {quote(fpath)} has no pixel data")
+    try:
+        return ds.pixel_array
+    except Exception as exc:  # decoders raise many types
+        raise InputError(f"DICOM file {quote(fpath)} has pixel data that cannot be decoded "
+                         f"({reason(exc)}); the file is damaged or its image fields are wrong") from None
+
+
+def _enhanced_frames(pydicom, fpath, ds):
+    """The frames of an enhanced (multi-frame) image as :class:`Slice` objects."""
+    n = int(ds.NumberOfFrames)
+    per = getattr(ds, "PerFrameFunctionalGroupsSequence", None)
+    if per is None or len(per) != n:
+        raise InputError(f"DICOM file {quote(fpath)} has {n} frames but no per-frame functional "
+                         "groups for each (PerFrameFunctionalGroupsSequence); without frame "
+                         "positions it cannot be stacked")
+    shared = ds.SharedFunctionalGroupsSequence[0] if "SharedFunctionalGroupsSequence" in ds else None
+    cache = {}
+
+    def frame(index):
+        if "all" not in cache:
+            arr = _decode(_pixels_dataset(pydicom, fpath), fpath)
+            if arr.ndim != 3 or arr.shape[0] != n:
+                raise InputError(f"DICOM file {quote(fpath)} decodes to shape {arr.shape}, not "
+                                 f"{n} frames of {ds.Rows}x{ds.Columns}")
+            cache["all"] = arr
+        return cache["all"][index]
+
+    def item(group, name, fnum):
+        for source in (group, shared):
+            if source is not None and name in source and len(source[name].value):
+                return source[name].value[0]
+        if name == "PixelValueTransformationSequence":
+            return None
+        raise InputError(f"DICOM file {quote(fpath)} frame {fnum + 1} has no {name}; its "
+                         "position, orientation and pixel spacing are needed to stack it")
+
+    slices = []
+    for f, group in enumerate(per):
+        pos = item(group, "PlanePositionSequence", f)
+        orient = item(group, "PlaneOrientationSequence", f)
+        measures = item(group, "PixelMeasuresSequence", f)
+        trans = item(group, "PixelValueTransformationSequence", f)
+        slope, intercept = _rescale(trans, fpath) if trans is not None else (1.0, 0.0)
+        slices.append(Slice(np.array(_numbers(pos, "ImagePositionPatient", 3, fpath)),
+                            np.array(_numbers(orient, "ImageOrientationPatient", 6, fpath)),
+                            tuple(_numbers(measures, "PixelSpacing", 2, fpath)), slope, intercept,
+                            int(ds.Rows), int(ds.Columns), lambda f=f: frame(f),
+                            f"{fpath} frame {f + 1}"))
+    return slices
+
+
+def _from_slices(slices, where, meta):
+    """Stack, validate and rescale 2D slices into a :class:`Read` (affine voxel -> RAS+)."""
+    if len(slices) < 2:
+        raise InputError(f"{where} holds a single slice; a volume needs at least 2 (give the "
+                         "folder with the whole series)")
+    _check_alike(slices, where)
+    row, col = slices[0].orientation[:3], slices[0].orientation[3:]
+    if abs(np.linalg.norm(row) - 1) > 1e-3 or abs(np.linalg.norm(col) - 1) > 1e-3 or \
+            abs(row @ col) > 1e-3:
+        raise InputError(f"{where} has ImageOrientationPatient {slices[0].orientation.tolist()}, "
+                         "not two perpendicular unit vectors; fix the headers")
+    row, col = row / np.linalg.norm(row), col / np.linalg.norm(col)
+    normal = np.cross(row, col)
+    slices = sorted(slices, key=lambda s: float(s.position @ normal))
+    depth = np.array([s.position @ normal for s in slices])
+    step = _check_gaps(depth, slices, where)
+    _check_tilt(slices, normal, where)
+    rs, cs = slices[0].pixel_spacing
+    lps = np.eye(4)
+    lps[:3, 0], lps[:3, 1], lps[:3, 2] = row * cs, col * rs, normal * step
+    lps[:3, 3] = slices[0].position
+    data, note = _stack(slices, where)
+    meta["slice_positions_mm"] = depth.tolist()
+    return Read(data, affine=LPS_TO_RAS @ lps, meta=meta, notes=[note] if note else [])
+
+
+def _check_alike(slices, where):
+    first = slices[0]
+    for s in slices[1:]:
+        if (s.rows, s.cols) != (first.rows, first.cols):
+            raise InputError(f"{where} mixes slice sizes: {first.cols}x{first.rows} ({first.source}) "
+                             f"and {s.cols}x{s.rows} ({s.source}); a volume needs slices of one "
+                             "size: give one series' files only")
+        if np.max(np.abs(s.orientation - first.orientation)) > ORIENT_TOL:
+            raise InputError(f"{where} mixes slice orientations ({first.source} and {s.source} "
+                             "differ in ImageOrientationPatient); give slices of one stack only")
+        if not np.allclose(s.pixel_spacing, first.pixel_spacing, rtol=1e-4, atol=0):
+            raise InputError(f"{where} mixes pixel spacings {first.pixel_spacing} and "
+                             f"{s.pixel_spacing} ({s.source}); give slices of one stack only")
+    if min(first.pixel_spacing) <= 0:
+        raise InputError(f"{where} has PixelSpacing {first.pixel_spacing}; both must be > 0")
+
+
+def _check_gaps(depth, slices, where):
+    """The uniform slice step (mm) along the normal, or one InputError naming the odd gap."""
+    gaps = np.diff(depth)
+    step = float(np.median(gaps))
+    for g, gap in enumerate(gaps):
+        if gap < GAP_ATOL:
+            raise InputError(f"{where} has two slices at position {depth[g]:.6g} mm along the "
+                             f"slice normal ({slices[g].source}, {slices[g + 1].source}); a series "
+                             "with repeated positions (several acquisitions or echoes) cannot be "
+                             "stacked: separate them into one folder each")
+    tol = max(GAP_RTOL * step, GAP_ATOL)
+    for g, gap in enumerate(gaps):
+        if abs(gap - step) <= tol:
+            continue
+        missing = round(gap / step) - 1
+        if missing >= 1 and abs(gap - (missing + 1) * step) <= tol * (missing + 1):
+            raise InputError(f"{where} is missing {missing} slice(s) between positions "
+                             f"{depth[g]:.6g} and {depth[g + 1]:.6g} mm ({slices[g].source}, "
+                             f"{slices[g + 1].source}; the others are {step:.6g} mm apart); add "
+                             "the missing files")
+        raise InputError(f"{where} has non-uniform slice spacing: a gap of {gap:.6g} mm between "
+                         f"positions {depth[g]:.6g} and {depth[g + 1]:.6g} mm ({slices[g].source}, "
+                         f"{slices[g + 1].source}) where the others are {step:.6g} mm (tolerance "
+                         f"{tol:.3g} mm); resample the series onto uniform slices first")
+    return float((depth[-1] - depth[0]) / (len(depth) - 1))
+
+
+def _check_tilt(slices, normal, where):
+    delta = slices[-1].position - slices[0].position
+    along = float(delta @ normal)
+    side = float(np.linalg.norm(delta - along * normal))
+    if side > GAP_ATOL + 1e-3 * abs(along):
+        angle = math.degrees(math.atan2(side, abs(along)))
+        raise InputError(f"{where} is tilted: its slices are offset sideways by {side:.3g} mm "
+                         f"over {abs(along):.3g} mm (gantry tilt about {angle:.3g} degrees), a "
+                         "sheared grid that cannot be rendered without resampling; resample it "
+                         "onto an untilted grid first (e.g. with a tilt-correcting converter)")
+
+
+def _stack(slices, where):
+    """(data[k, j, i] rescaled, note): int16/uint16 when the rescale is lossless, else float32."""
+    n, rows, cols = len(slices), slices[0].rows, slices[0].cols
+    whole = all(float(s.slope).is_integer() and float(s.intercept).is_integer() for s in slices)
+    check_alloc(n * rows * cols * (6 if whole else 4), where)
+    out = np.empty((n, rows, cols), np.int64 if whole else np.float32)
+    for k, s in enumerate(slices):
+        stored = np.asarray(s.pixels())
+        if stored.shape != (rows, cols) or stored.dtype.kind not in "iub":
+            raise InputError(f"DICOM {s.source} decodes to {stored.shape} {stored.dtype}, not "
+                             f"{rows}x{cols} integers as its header says")
+        if whole:
+            out[k] = stored.astype(np.int64) * int(s.slope) + int(s.intercept)
+        else:
+            out[k] = stored.astype(np.float64) * s.slope + s.intercept
+    rescaled = any(s.slope != 1 or s.intercept != 0 for s in slices)
+    note = None
+    if whole:
+        lo, hi = int(out.min()), int(out.max())
+        target = next((t for t in ("int16", "uint16") if np.iinfo(t).min <= lo and hi <= np.iinfo(t).max),
+                      "float32")
+        out = out.astype(target)
+        if target == "float32":
+            note = f"rescaled values {lo}..{hi} exceed int16 and uint16: stored as float32"
+    elif rescaled:
+        note = "RescaleSlope/RescaleIntercept are not whole numbers: values stored as float32"
+    return out, note
