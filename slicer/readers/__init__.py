@@ -23,7 +23,7 @@ __all__ = ["load_volume", "FORMATS", "DTYPE_NAMES"]
 FORMATS = {
     "npy": (".npy",), "npz": (".npz",), "raw": (".raw", ".bin", ".dat"),
     "nifti": (".nii", ".nii.gz"), "nrrd": (".nrrd", ".nhdr"), "metaimage": (".mhd", ".mha"),
-    "dicom": (".dcm", ".dicom"), "tiff": (".tif", ".tiff"),
+    "dicom": (".dcm", ".dicom"), "tiff": (".ome.tif", ".ome.tiff", ".tif", ".tiff"),
 }
 
 
