@@ -1,0 +1,183 @@
+"""DICOM series reading (slicer.readers.dicom) on small series written here with pydicom."""
+import numpy as np
+import pytest
+
+from preint.errors import InputError
+from slicer.volume import load_volume
+
+pydicom = pytest.importorskip("pydicom")
+from tests.dicom_series import ct_series, ct_slice  # noqa: E402
+
+LPS = np.diag([-1.0, -1.0, 1.0, 1.0])
+
+
+def stored(nz=4, ny=5, nx=6):
+    """Stored values that name their own index: 1000 + 100 k + 10 j + i."""
+    k, j, i = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+    return (1000 + 100 * k + 10 * j + i).astype(np.int16)
+
+
+def test_series_sorted_rescaled_and_placed(tmp_path):
+    lps = ct_series(tmp_path / "ct", stored(), order=[2, 0, 3, 1])   # files written shuffled
+    vol = load_volume(tmp_path / "ct")
+    assert vol.data.dtype == np.int16                                  # HU = stored - 1024, lossless
+    np.testing.assert_array_equal(vol.data, stored().astype(np.int32) - 1024)
+    np.testing.assert_allclose(vol.affine, LPS @ lps, rtol=0, atol=1e-12)
+    assert vol.spacing == pytest.approx((0.8, 0.5, 1.5))
+    assert vol.axis_codes == "LPS" and not vol.oblique
+    assert vol.metadata["SeriesInstanceUID"] == "1.2.3.4.5" and vol.metadata["Modality"] == "CT"
+    assert vol.metadata["slice_positions_mm"] == pytest.approx([30, 31.5, 33, 34.5])
+    # One file of the series stands for the whole series.
+    np.testing.assert_array_equal(load_volume(tmp_path / "ct" / "s002.dcm").data, vol.data)
+
+
+def test_oblique_series(tmp_path):
+    c, s = np.cos(0.4), np.sin(0.4)
+    orientation = (c, s, 0.0, 0.0, 0.0, -1.0)
+    lps = ct_series(tmp_path / "ob", stored(), orientation=orientation, order=[3, 1, 0, 2])
+    vol = load_volume(tmp_path / "ob")
+    assert vol.oblique
+    np.testing.assert_allclose(vol.affine, LPS @ lps, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(vol.data, stored().astype(np.int32) - 1024)
+    # Reversed normal: slices numbered against the normal are still sorted along it.
+    lps2 = ct_series(tmp_path / "rev", stored(), orientation=(1, 0, 0, 0, -1, 0))
+    np.testing.assert_allclose(load_volume(tmp_path / "rev").affine, LPS @ lps2, atol=1e-12)
+
+
+@pytest.mark.parametrize("slope, intercept, dtype", [(1.0, 0.0, np.int16), (2.0, -1024.0, np.int16),
+                                                     (1.0, 40000.0, np.uint16), (0.5, 0.0, np.float32),
+                                                     (1000.0, 0.0, np.float32)])
+def test_rescale_keeps_integers_when_lossless(tmp_path, slope, intercept, dtype):
+    ct_series(tmp_path / "r", stored(), slope=slope, intercept=intercept)
+    vol = load_volume(tmp_path / "r")
+    assert vol.data.dtype == dtype
+    np.testing.assert_array_equal(vol.data.astype(np.float64), stored() * slope + intercept)
+
+
+def test_gaps(tmp_path):
+    data = stored(nz=5)
+    base = np.array([10.0, -20.0, 30.0])
+    jitter = [base + [0, 0, z] for z in (0, 1.5, 3.005, 4.5, 6.0)]     # 0.005 mm: uniform enough
+    ct_series(tmp_path / "ok", data, positions=jitter)
+    assert load_volume(tmp_path / "ok").spacing[2] == pytest.approx(1.5)
+    odd = [base + [0, 0, z] for z in (0, 1.5, 3.2, 4.5, 6.0)]
+    ct_series(tmp_path / "odd", data, positions=odd)
+    with pytest.raises(InputError, match=r"non-uniform slice spacing: a gap of 1\.7 mm between "
+                                         r"positions 31\.5 and 33\.2 mm"):
+        load_volume(tmp_path / "odd")
+    gone = [base + [0, 0, z] for z in (0, 1.5, 4.5, 6.0, 7.5)]
+    ct_series(tmp_path / "gone", data, positions=gone)
+    with pytest.raises(InputError, match=r"missing 1 slice\(s\) between positions 31\.5 and 34\.5 mm"):
+        load_volume(tmp_path / "gone")
+    twice = [base + [0, 0, z] for z in (0, 1.5, 1.5, 3.0, 4.5)]
+    ct_series(tmp_path / "twice", data, positions=twice)
+    with pytest.raises(InputError, match="two slices at position 31.5 mm"):
+        load_volume(tmp_path / "twice")
+
+
+def test_gantry_tilt_is_refused(tmp_path):
+    data = stored()
+    tilt = [np.array([0.0, 0.3 * k, 1.5 * k]) for k in range(4)]       # y creeps as z advances
+    ct_series(tmp_path / "tilt", data, positions=tilt)
+    with pytest.raises(InputError, match=r"tilted: .*\(gantry tilt about 11\.3 degrees\)"):
+        load_volume(tmp_path / "tilt")
+
+
+def test_several_series_are_listed_and_chosen(tmp_path):
+    folder = tmp_path / "study"
+    ct_series(folder / "a", stored(), series_uid="1.2.3.10", description="bone")
+    ct_series(folder / "b", stored(nz=3), series_uid="1.2.3.20", description="soft", intercept=0.0)
+    for sub in ("a", "b"):
+        for f in (folder / sub).iterdir():
+            f.rename(folder / f"{sub}_{f.name}")
+    with pytest.raises(InputError, match=r"holds 2 series: 1\.2\.3\.10 \(bone, 4 file\(s\)\); "
+                                         r"1\.2\.3\.20 \(soft, 3 file\(s\)\); choose one with "
+                                         r"series=UID \(CLI: --series UID\)"):
+        load_volume(folder)
+    vol = load_volume(folder, series="1.2.3.20")
+    np.testing.assert_array_equal(vol.data, stored(nz=3))
+    with pytest.raises(InputError, match=r"has no series '9\.9'"):
+        load_volume(folder, series="9.9")
+    np.save(tmp_path / "v.npy", stored())
+    with pytest.raises(InputError, match="series is only for DICOM"):
+        load_volume(tmp_path / "v.npy", series="1.2.3.20")
+
+
+def test_mixed_sizes_single_slice_and_bad_headers(tmp_path):
+    folder = tmp_path / "mixed"
+    ct_series(folder, stored())
+    ct_slice(folder / "big.dcm", np.zeros((7, 6), np.int16), position=(10, -20, 36))
+    with pytest.raises(InputError, match=r"mixes slice sizes: 6x7 .*big\.dcm.* and 6x5 .*s000\.dcm"):
+        load_volume(folder)
+    one = tmp_path / "one"
+    one.mkdir()
+    ct_slice(one / "x.dcm", np.zeros((5, 6), np.int16), position=(0, 0, 0))
+    with pytest.raises(InputError, match="holds a single slice; a volume needs at least 2"):
+        load_volume(one)
+    (tmp_path / "broken.dcm").write_bytes(b"\0" * 128 + b"DICM" + b"\xff" * 20)
+    with pytest.raises(InputError, match=r"broken\.dcm' cannot be read"):
+        load_volume(tmp_path / "broken.dcm")
+
+
+def test_compressed_without_decoder(tmp_path):
+    from pydicom.encaps import encapsulate
+    from pydicom.pixels import get_decoder
+    from pydicom.uid import JPEGLSLossless
+
+    if get_decoder(JPEGLSLossless).is_available:
+        pytest.skip("a JPEG-LS decoder is installed here")
+    folder = tmp_path / "jls"
+    ct_series(folder, stored(nz=2), transfer_syntax=JPEGLSLossless,
+              encapsulated=encapsulate([b"\xff\xd8\xff\xf7" + bytes(20)]))
+    with pytest.raises(InputError, match=r"is compressed \(JPEG-LS Lossless.*no decoder for it is "
+                                         r"installed; install one"):
+        load_volume(folder)
+
+
+def write_enhanced(path, frames, positions, orientation, pixel_spacing, slope, intercept):
+    from pydicom.dataset import Dataset, FileMetaDataset
+    from pydicom.sequence import Sequence
+    from pydicom.uid import EnhancedCTImageStorage, ExplicitVRLittleEndian, generate_uid
+
+    meta = FileMetaDataset()
+    meta.MediaStorageSOPClassUID = EnhancedCTImageStorage
+    meta.MediaStorageSOPInstanceUID = generate_uid()
+    meta.TransferSyntaxUID = ExplicitVRLittleEndian
+    ds = Dataset()
+    ds.file_meta = meta
+    ds.SOPClassUID, ds.SOPInstanceUID = EnhancedCTImageStorage, meta.MediaStorageSOPInstanceUID
+    ds.Modality, ds.SeriesInstanceUID, ds.SeriesDescription = "CT", "1.2.3.99", "enhanced"
+    ds.NumberOfFrames = len(frames)
+    ds.Rows, ds.Columns = frames.shape[1:]
+    ds.SamplesPerPixel, ds.PhotometricInterpretation = 1, "MONOCHROME2"
+    ds.BitsAllocated, ds.BitsStored, ds.HighBit, ds.PixelRepresentation = 16, 16, 15, 1
+    shared = Dataset()
+    shared.PixelMeasuresSequence = Sequence([Dataset()])
+    shared.PixelMeasuresSequence[0].PixelSpacing = list(pixel_spacing)
+    shared.PlaneOrientationSequence = Sequence([Dataset()])
+    shared.PlaneOrientationSequence[0].ImageOrientationPatient = list(orientation)
+    shared.PixelValueTransformationSequence = Sequence([Dataset()])
+    shared.PixelValueTransformationSequence[0].RescaleSlope = slope
+    shared.PixelValueTransformationSequence[0].RescaleIntercept = intercept
+    ds.SharedFunctionalGroupsSequence = Sequence([shared])
+    per = []
+    for p in positions:
+        item = Dataset()
+        item.PlanePositionSequence = Sequence([Dataset()])
+        item.PlanePositionSequence[0].ImagePositionPatient = [float(v) for v in p]
+        per.append(item)
+    ds.PerFrameFunctionalGroupsSequence = Sequence(per)
+    ds.PixelData = np.ascontiguousarray(frames, dtype="<i2").tobytes()
+    ds.save_as(str(path), enforce_file_format=True)
+
+
+def test_enhanced_multiframe(tmp_path):
+    data = stored()
+    positions = [np.array([5.0, 6.0, 7.0 + 2.0 * k]) for k in (2, 0, 3, 1)]   # frames out of order
+    frames = data[[2, 0, 3, 1]]
+    write_enhanced(tmp_path / "e.dcm", frames, positions, (1, 0, 0, 0, 1, 0), (0.5, 0.8), 1, -1024)
+    vol = load_volume(tmp_path / "e.dcm")
+    np.testing.assert_array_equal(vol.data, data.astype(np.int32) - 1024)
+    expect = np.array([[0.8, 0, 0, 5], [0, 0.5, 0, 6], [0, 0, 2, 7], [0, 0, 0, 1]])
+    np.testing.assert_allclose(vol.affine, LPS @ expect, atol=1e-12)
+    assert vol.metadata["SeriesDescription"] == "enhanced"
