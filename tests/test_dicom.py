@@ -115,7 +115,7 @@ def test_mixed_sizes_single_slice_and_bad_headers(tmp_path):
     with pytest.raises(InputError, match="holds a single slice; a volume needs at least 2"):
         load_volume(one)
     (tmp_path / "broken.dcm").write_bytes(b"\0" * 128 + b"DICM" + b"\xff" * 20)
-    with pytest.raises(InputError, match=r"broken\.dcm' cannot be read"):
+    with pytest.raises(InputError, match=r"broken\.dcm' (cannot be read|holds no image)"):
         load_volume(tmp_path / "broken.dcm")
 
 

@@ -10,6 +10,7 @@ normal row x column, which becomes k.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Callable
 
@@ -55,6 +56,9 @@ def read_dicom(path, *, series=None):
     pydicom = _pydicom(where)
     if path.is_file():
         ds = _header(pydicom, path)
+        if "Rows" not in ds or "Columns" not in ds:
+            raise InputError(f"{where} holds no image (no Rows/Columns); it is not an image file "
+                             "or it is damaged")
         if int(getattr(ds, "NumberOfFrames", 1) or 1) > 1:
             return _from_slices(_enhanced_frames(pydicom, path, ds), where,
                                 _series_meta(ds, 1))
@@ -77,7 +81,9 @@ def read_dicom(path, *, series=None):
 
 def _header(pydicom, fpath):
     try:
-        return pydicom.dcmread(str(fpath), stop_before_pixels=True)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")          # damage is reported by what follows
+            return pydicom.dcmread(str(fpath), stop_before_pixels=True)
     except Exception as exc:  # InvalidDicomError, EOFError, struct errors, ...
         raise InputError(f"DICOM file {quote(fpath)} cannot be read ({reason(exc)}); it is not a "
                          "DICOM file or it is damaged") from None
@@ -158,7 +164,9 @@ def _classic_slice(pydicom, fpath, ds):
 
 def _pixels_dataset(pydicom, fpath):
     try:
-        return pydicom.dcmread(str(fpath))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return pydicom.dcmread(str(fpath))
     except Exception as exc:
         raise InputError(f"DICOM file {quote(fpath)} cannot be read ({reason(exc)}); it is "
                          "damaged") from None
