@@ -48,7 +48,7 @@ def quote(path) -> str:
 
 def reason(exc) -> str:
     """A non-empty reason for an exception (some have an empty str())."""
-    text = str(exc).strip()
+    text = " ".join(str(exc).split())          # one line: messages are one sentence
     return text if text else type(exc).__name__
 
 

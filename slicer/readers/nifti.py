@@ -1,8 +1,11 @@
 """NIfTI-1/2 through nibabel: sform/qform orientation (already RAS+ mm), bounded reading."""
 from __future__ import annotations
 
+import gzip
 import math
+import struct
 import warnings
+import zlib
 
 import numpy as np
 
@@ -21,6 +24,7 @@ def read_nifti(path):
     except ImportError:
         raise InputError(f"reading NIfTI file {quote(path)} needs nibabel, which is not "
                          f"installed; {IO_HINT}") from None
+    _check_raw_pixdim(path, where)      # nibabel silently turns a pixdim of 0 into 1
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -54,6 +58,31 @@ def read_nifti(path):
                 notes=[note] if note else [])
 
 
+def _check_raw_pixdim(path, where):
+    """Refuse pixdim[1:4] that are NaN, infinite or 0, read from the header bytes themselves."""
+    try:
+        opener = gzip.open if str(path).lower().endswith(".gz") else open
+        with opener(path, "rb") as fh:
+            head = fh.read(540)
+    except (OSError, EOFError, zlib.error):
+        return                                  # nibabel's error says more
+    if len(head) < 348:
+        return
+    for order in "<>":
+        size = struct.unpack(order + "i", head[:4])[0]
+        if size == 348:
+            pixdim = struct.unpack(order + "8f", head[76:108])
+        elif size == 540 and len(head) >= 540:
+            pixdim = struct.unpack(order + "8d", head[104:168])
+        else:
+            continue
+        values = [float(v) for v in pixdim[1:4]]
+        if not all(math.isfinite(v) and v != 0 for v in values):
+            raise InputError(f"{where} has voxel sizes (pixdim) {values}; each must be a finite "
+                             "non-zero length: fix the header (nibabel: img.header.set_zooms)")
+        return
+
+
 def _check_size(path, where, header, shape, dtype):
     if not shape or any(n < 1 for n in shape):
         raise InputError(f"{where} has image size {list(shape)}; every dim must be >= 1 (fix "
@@ -65,10 +94,11 @@ def _check_size(path, where, header, shape, dtype):
         raise InputError(f"{where} claims {need} bytes of voxels ({'x'.join(map(str, shape))} "
                          f"{dtype}) from a {size}-byte gzip file, more than gzip can hold; the "
                          "header is wrong or the file is truncated")
-    if not compressed and size < int(header["vox_offset"]) + need:
+    offset = int(header.get_data_offset())
+    if not compressed and size < offset + need:
         raise InputError(f"{where} has {size} bytes but its header claims "
-                         f"{'x'.join(map(str, shape))} {dtype} voxels after byte "
-                         f"{int(header['vox_offset'])} ({need} bytes); the file is truncated")
+                         f"{'x'.join(map(str, shape))} {dtype} voxels after byte {offset} ({need} "
+                         "bytes); the file is truncated")
     # Scaled data become float64 before the float32 conversion.
     slope = header["scl_slope"]
     scaled = np.isfinite(slope) and slope not in (0, 1)
