@@ -64,15 +64,24 @@ def test_npy_cases(tmp_path):
     refused(tmp_path / "obj.npy", r"not a readable \.npy array|not plain numbers")
 
 
+def backed_by_a_file_map(arr):
+    """True when ``arr``'s memory is a memory map of a file (followed through its bases)."""
+    import mmap
+
+    base = arr
+    while base is not None:
+        if isinstance(base, (np.memmap, mmap.mmap)):
+            return True
+        base = getattr(base, "base", None)
+    return False
+
+
 def test_npy_is_memory_mapped(tmp_path):
     np.save(tmp_path / "v.npy", coded())
     vol = load_volume(tmp_path / "v.npy")
     np.testing.assert_array_equal(vol.data, coded())
-    base = vol.data
-    while getattr(base, "base", None) is not None and not isinstance(base, np.memmap):
-        base = base.base
-    assert isinstance(base, (np.memmap, __import__("mmap").mmap)) or \
-        isinstance(getattr(base, "obj", None), __import__("mmap").mmap)
+    assert backed_by_a_file_map(vol.data)
+    assert not backed_by_a_file_map(np.array(vol.data))      # the check can fail
 
 
 def test_npz_cases(tmp_path):
@@ -131,12 +140,15 @@ def test_sidecar_other_types_depth_and_size(tmp_path):
     refused(tmp_path / "v.raw", r"has 120 data bytes but shape 100000x100000x100000 of uint16 needs")
 
 
-def test_raw_is_memory_mapped(tmp_path):
+def test_raw_and_metaimage_are_memory_mapped(tmp_path):
     coded().tofile(tmp_path / f"v_{NX}x{NY}x{NZ}_uint16.raw")
     vol = load_volume(tmp_path / f"v_{NX}x{NY}x{NZ}_uint16.raw")
     np.testing.assert_array_equal(vol.data, coded())
-    assert isinstance(vol.data.base, np.memmap) or isinstance(vol.data, np.memmap) or \
-        "mmap" in type(getattr(vol.data.base, "base", None)).__name__ or vol.data.base is not None
+    assert backed_by_a_file_map(vol.data)
+    mha(tmp_path / "v.mha", payload=coded().astype("<u2").tobytes())
+    vol = load_volume(tmp_path / "v.mha")
+    np.testing.assert_array_equal(vol.data, coded())
+    assert backed_by_a_file_map(vol.data)
 
 
 # -- NIfTI ---------------------------------------------------------------------------------

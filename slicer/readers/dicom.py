@@ -149,6 +149,7 @@ def _rescale(ds, fpath):
 
 
 def _classic_slice(pydicom, fpath, ds):
+    _check_pixel_bytes(ds, fpath)
     spacing = _numbers(ds, "PixelSpacing", 2, fpath)
     slope, intercept = _rescale(ds, fpath)
 
@@ -160,6 +161,20 @@ def _classic_slice(pydicom, fpath, ds):
                  np.array(_numbers(ds, "ImageOrientationPatient", 6, fpath)),
                  tuple(spacing), slope, intercept, int(ds.Rows), int(ds.Columns), pixels,
                  str(fpath))
+
+
+def _check_pixel_bytes(ds, fpath, frames=1):
+    """Uncompressed pixel data cannot be larger than the file: refuse such headers early."""
+    ts = getattr(getattr(ds, "file_meta", None), "TransferSyntaxUID", None)
+    try:
+        need = int(ds.Rows) * int(ds.Columns) * frames * int(getattr(ds, "BitsAllocated", 16)) // 8
+    except (TypeError, ValueError):
+        raise InputError(f"DICOM file {quote(fpath)} has Rows/Columns/BitsAllocated that are not "
+                         "whole numbers; fix the header") from None
+    if need <= 0 or (not (ts is not None and ts.is_compressed) and need > fpath.stat().st_size):
+        raise InputError(f"DICOM file {quote(fpath)} claims {ds.Rows}x{ds.Columns} pixels "
+                         f"x {frames} frame(s) ({need} bytes) but the file has "
+                         f"{fpath.stat().st_size} bytes; it is truncated or its header is wrong")
 
 
 def _pixels_dataset(pydicom, fpath):
@@ -202,6 +217,7 @@ def _decode(ds, fpath):
 def _enhanced_frames(pydicom, fpath, ds):
     """The frames of an enhanced (multi-frame) image as :class:`Slice` objects."""
     n = int(ds.NumberOfFrames)
+    _check_pixel_bytes(ds, fpath, n)
     per = getattr(ds, "PerFrameFunctionalGroupsSequence", None)
     if per is None or len(per) != n:
         raise InputError(f"DICOM file {quote(fpath)} has {n} frames but no per-frame functional "
@@ -329,7 +345,7 @@ def _stack(slices, where):
     """(data[k, j, i] rescaled, note): int16/uint16 when the rescale is lossless, else float32."""
     n, rows, cols = len(slices), slices[0].rows, slices[0].cols
     whole = all(float(s.slope).is_integer() and float(s.intercept).is_integer() for s in slices)
-    check_alloc(n * rows * cols * (6 if whole else 4), where)
+    check_alloc(n * rows * cols * (10 if whole else 4), where)
     out = np.empty((n, rows, cols), np.int64 if whole else np.float32)
     for k, s in enumerate(slices):
         stored = np.asarray(s.pixels())

@@ -23,6 +23,8 @@ _UM = {"Å": 1e-4, "nm": 1e-3, "µm": 1.0, "um": 1.0, "micron": 1.0, "mm": 1e3, 
        "m": 1e6}
 #: Axes that may stack 2D pages into a volume (tifffile's names: Z depth, I/Q generic).
 _STACK_AXES = "ZIQ"
+#: No TIFF codec expands more than this (LZW: 4096 bytes from one 12-bit code).
+_MAX_RATIO = 4096
 
 
 def _tifffile(where):
@@ -47,7 +49,7 @@ def read_tiff(path):
         with tifffile.TiffFile(str(path)) as tif:
             series = tif.series[0]
             shape, axes = _volume_axes(series, where, want=3)
-            check_alloc(math.prod(shape) * series.dtype.itemsize, where)
+            _check_bytes(tif, math.prod(shape) * series.dtype.itemsize, path, where)
             data = series.asarray().reshape(shape)
             spacing, unit = _spacing(tif, where)
     except InputError:
@@ -56,6 +58,17 @@ def read_tiff(path):
         raise InputError(f"{where} cannot be read ({reason(exc)}); check that it is a complete "
                          "TIFF file (compressed TIFFs may need `pip install imagecodecs`)") from None
     return _result(data, spacing, unit, {"tiff_axes": axes})
+
+
+def _check_bytes(tif, need, path, where):
+    """Pixels claimed by the tags must fit the file (uncompressed) or a plausible ratio."""
+    size = path.stat().st_size
+    ratio = 1 if all(p.compression == 1 for p in tif.pages) else _MAX_RATIO
+    if need > ratio * size:
+        raise InputError(f"{where} claims {need} bytes of pixels but has {size} bytes"
+                         f"{'' if ratio == 1 else ' (compressed)'}; it is truncated or its tags "
+                         "are wrong")
+    check_alloc(need, where)
 
 
 def _volume_axes(series, where, *, want):
@@ -136,6 +149,7 @@ def _read_folder(folder):
                     raise InputError(f"{where} mixes slices: {files[0].name} is {slices[0].shape} "
                                      f"{slices[0].dtype}, {fpath.name} is {shape} "
                                      f"{tif.series[0].dtype}; every slice needs one size and type")
+                _check_bytes(tif, math.prod(shape) * tif.series[0].dtype.itemsize, fpath, fwhere)
                 if index == 0:
                     check_alloc(math.prod(shape) * tif.series[0].dtype.itemsize * len(files), where)
                     spacing, unit = _spacing(tif, fwhere)
