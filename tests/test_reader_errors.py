@@ -34,7 +34,7 @@ def refused(path, pattern, **kw):
         load_volume(path, **kw)
     message = str(info.value)
     assert path.name in message, message
-    assert "()" not in message, message                       # never an empty reason
+    assert not re.search(r"(^|\s)\(\s*\)", message), message    # never an empty reason
     assert re.search(pattern, message), message
     return message
 

@@ -54,6 +54,16 @@ def _pydicom(where):
 def read_dicom(path, *, series=None):
     where = f"DICOM {'folder' if path.is_dir() else 'file'} {quote(path)}"
     pydicom = _pydicom(where)
+    try:
+        return _read(pydicom, path, series, where)
+    except (InputError, OSError, MemoryError):
+        raise
+    except Exception as exc:  # pydicom's values of damaged headers fail in many ways
+        raise InputError(f"{where} cannot be read ({reason(exc)}); a header is damaged or not "
+                         "what DICOM allows") from None
+
+
+def _read(pydicom, path, series, where):
     if path.is_file():
         ds = _header(pydicom, path)
         if "Rows" not in ds or "Columns" not in ds:
@@ -163,9 +173,21 @@ def _classic_slice(pydicom, fpath, ds):
                  str(fpath))
 
 
+def _syntax(ds, fpath):
+    """The file's transfer syntax UID (None when absent), checked to be one."""
+    ts = getattr(getattr(ds, "file_meta", None), "TransferSyntaxUID", None)
+    if ts is not None:
+        try:
+            ts.is_compressed
+        except ValueError:
+            raise InputError(f"DICOM file {quote(fpath)} has TransferSyntaxUID {str(ts)!r}, which "
+                             "is not a transfer syntax; the file is damaged") from None
+    return ts
+
+
 def _check_pixel_bytes(ds, fpath, frames=1):
     """Uncompressed pixel data cannot be larger than the file: refuse such headers early."""
-    ts = getattr(getattr(ds, "file_meta", None), "TransferSyntaxUID", None)
+    ts = _syntax(ds, fpath)
     try:
         need = int(ds.Rows) * int(ds.Columns) * frames * int(getattr(ds, "BitsAllocated", 16)) // 8
     except (TypeError, ValueError):
@@ -189,7 +211,7 @@ def _pixels_dataset(pydicom, fpath):
 
 def _decode(ds, fpath):
     """The stored pixel values ``[row, col]`` (or ``[frame, row, col]``), before rescaling."""
-    ts = getattr(getattr(ds, "file_meta", None), "TransferSyntaxUID", None)
+    ts = _syntax(ds, fpath)
     if int(getattr(ds, "SamplesPerPixel", 1) or 1) != 1:
         raise InputError(f"DICOM file {quote(fpath)} has {ds.SamplesPerPixel} samples per pixel "
                          "(colour); only greyscale images form a scalar volume")

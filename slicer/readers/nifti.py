@@ -28,27 +28,27 @@ def read_nifti(path):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            img = nibabel.load(str(path))          # header only; the data stay on disk
-            header = img.header
-            shape = tuple(int(n) for n in header.get_data_shape())
-            dtype = header.get_data_dtype()
+            return _read(nibabel, path, where)
+    except (InputError, OSError, MemoryError):
+        raise
     except Exception as exc:  # nibabel raises many types for broken files
         raise InputError(f"{where} cannot be read ({reason(exc)}); check that it is a complete "
                          ".nii/.nii.gz file") from None
+
+
+def _read(nibabel, path, where):
+    img = nibabel.load(str(path))          # header only; the data stay on disk
+    header = img.header
+    shape = tuple(int(n) for n in header.get_data_shape())
+    dtype = header.get_data_dtype()
     _check_size(path, where, header, shape, dtype)
     pixdim = [float(v) for v in header["pixdim"][1:4]]
     if not all(math.isfinite(v) and v != 0 for v in pixdim[:len(shape)]):
         raise InputError(f"{where} has voxel sizes (pixdim) {pixdim}; each must be a finite "
                          "non-zero length: fix the header (nibabel: img.header.set_zooms)")
     affine, note = _best_affine(header, where)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            # dataobj applies scl_slope/scl_inter when set; uncompressed files are memory-mapped.
-            arr = np.asanyarray(img.dataobj)
-    except Exception as exc:
-        raise InputError(f"{where} cannot be read ({reason(exc)}); check that it is a complete "
-                         ".nii/.nii.gz file") from None
+    # dataobj applies scl_slope/scl_inter when set; uncompressed files are memory-mapped.
+    arr = np.asanyarray(img.dataobj)
     meta = {"nifti_affine": np.asarray(img.affine, dtype=np.float64),
             "sform_code": XFORM_CODES.get(int(header["sform_code"]), "unknown"),
             "qform_code": XFORM_CODES.get(int(header["qform_code"]), "unknown"),

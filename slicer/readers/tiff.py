@@ -77,7 +77,7 @@ def _volume_axes(series, where, *, want):
     shape, axes = tuple(n for n, _ in kept), "".join(a for _, a in kept)
     if len(shape) != want or not axes.endswith("YX") or (want == 3 and axes[0] not in _STACK_AXES):
         what = "a 2D greyscale slice" if want == 2 else "a 3D greyscale stack of pages"
-        raise InputError(f"{where} holds an image of shape {series.shape} (axes "
+        raise InputError(f"{where} holds an image of shape {list(series.shape)} (axes "
                          f"{series.axes!r}), not {what}; colour (S), channel (C) or time (T) "
                          "axes cannot be rendered: export one greyscale stack")
     return shape, axes
