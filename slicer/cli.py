@@ -101,6 +101,8 @@ def _add_volume_options(p, *, required=True):
     g.add_argument("--spacing", nargs=3, type=_positive_float, metavar=("SX", "SY", "SZ"),
                    help="voxel spacing in world units (e.g. mm); overrides the file's")
     g.add_argument("--endian", choices=("little", "big"), help="byte order of a raw file")
+    g.add_argument("--series", metavar="UID",
+                   help="DICOM: the SeriesInstanceUID to read from a folder holding several series")
 
 
 def _add_render_options(p, *, tf_required=True):
@@ -312,7 +314,8 @@ def _load_volume(args):
     from .volume import load_volume
 
     return load_volume(spec, shape=tuple(args.shape) if args.shape else None, dtype=args.dtype,
-                       spacing=tuple(args.spacing) if args.spacing else None, endian=args.endian)
+                       spacing=tuple(args.spacing) if args.spacing else None, endian=args.endian,
+                       series=args.series)
 
 
 def _load_tf(spec):

@@ -181,3 +181,19 @@ def test_enhanced_multiframe(tmp_path):
     expect = np.array([[0.8, 0, 0, 5], [0, 0.5, 0, 6], [0, 0, 2, 7], [0, 0, 0, 1]])
     np.testing.assert_allclose(vol.affine, LPS @ expect, atol=1e-12)
     assert vol.metadata["SeriesDescription"] == "enhanced"
+
+
+def test_cli_series_option(tmp_path, capsys):
+    from slicer.cli import main
+
+    folder = tmp_path / "study"
+    for uid, sub in (("1.2.3.10", "a"), ("1.2.3.20", "b")):
+        ct_series(tmp_path / sub, stored(), series_uid=uid)
+        for f in (tmp_path / sub).iterdir():
+            folder.mkdir(exist_ok=True)
+            f.rename(folder / f"{sub}_{f.name}")
+    assert main(["info", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert "holds 2 series: 1.2.3.10" in err and "--series UID" in err and "Traceback" not in err
+    assert main(["info", str(folder), "--series", "1.2.3.20"]) == 0
+    assert "6x5x4" in capsys.readouterr().out.replace(" ", "")
