@@ -54,7 +54,7 @@ def test_bad_tiffs(tmp_path):
     with pytest.raises(InputError, match=r"rgb\.tif' holds an image of shape .* not a 3D greyscale"):
         load_volume(tmp_path / "rgb.tif")
     tifffile.imwrite(tmp_path / "flat.tif", np.zeros((4, 5), np.uint8))
-    with pytest.raises(InputError, match=r"flat\.tif' holds an image of shape \(4, 5\)"):
+    with pytest.raises(InputError, match=r"flat\.tif' holds an image of shape \[4, 5\]"):
         load_volume(tmp_path / "flat.tif")
     (tmp_path / "junk.tif").write_bytes(b"II*\0" + bytes(40))
     with pytest.raises(InputError, match=r"junk\.tif' cannot be read \(.+\)"):

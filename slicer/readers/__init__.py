@@ -61,8 +61,6 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
         ``oriented`` with ``affine`` voxel -> RAS+ mm for NIfTI, NRRD,
         MetaImage (with TransformMatrix/Offset) and DICOM; unoriented otherwise.
     """
-    from ..volume import Volume, _check_spacing
-
     path = Path(path)
     fmt = _check_path(path, shape, dtype, endian, series)
     try:
@@ -74,10 +72,16 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
     except MemoryError:
         raise InputError(f"volume file {quote(path)} does not fit in memory; crop or downsample "
                          "it before loading") from None
+    return _volume(got, fmt, path, spacing, name)
+
+
+def _volume(got, fmt, path, spacing, name):
+    """The Volume of a reader's result, with the spacing override and its notes."""
+    from ..volume import Volume, _check_spacing
+
     notes = list(got.notes)
-    where = f"volume file {quote(path)}"
     if spacing is not None:
-        spacing = _check_spacing(spacing, where)
+        spacing = _check_spacing(spacing, f"volume file {quote(path)}")
         if fmt != "raw" and (got.spacing is not None or got.affine is not None):
             notes.append(f"spacing {tuple(spacing)} given overrides the file's")
     meta = {**got.meta, "format": fmt}
