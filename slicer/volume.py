@@ -33,6 +33,7 @@ GL_TEXEL_BYTES = {"uint8": 2, "uint16": 2, "int16": 2, "float32": 4}
 
 RANGE_SOURCES = {"tf": "transfer-function domain", "data": "data range", "given": "--range"}
 
+
 class Volume:
     """A scalar volume on a regular grid of nodes.
 
