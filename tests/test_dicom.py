@@ -197,3 +197,11 @@ def test_cli_series_option(tmp_path, capsys):
     assert "holds 2 series: 1.2.3.10" in err and "--series UID" in err and "Traceback" not in err
     assert main(["info", str(folder), "--series", "1.2.3.20"]) == 0
     assert "6x5x4" in capsys.readouterr().out.replace(" ", "")
+
+
+def test_negative_stored_values_stay_int16(tmp_path):
+    data = (stored() - 3000).astype(np.int16)            # -2000..-1655 stored, PixelRepresentation 1
+    ct_series(tmp_path / "neg", data, intercept=0.0)
+    vol = load_volume(tmp_path / "neg")
+    assert vol.data.dtype == np.int16 and vol.data_range == (-2000.0, -1655.0)
+    np.testing.assert_array_equal(vol.data, data)
