@@ -10,16 +10,15 @@ import pytest
 
 SLICER = Path(__file__).resolve().parent.parent / "slicer"
 MAX_LINES, MAX_PARAMS = 60, 8
-#: The file readers in slicer/volume.py are being rewritten on another branch (orientation,
-#: DICOM, TIFF); they are held to the rule there.  Remove them here once that is merged.
-PENDING = {("volume.py", "load_volume"), ("volume.py", "_read_metaimage")}
+#: Functions exempt from the rule while they are being rewritten (none today).
+PENDING = set()
 
 
 def _functions():
-    for path in sorted(SLICER.glob("*.py")):
+    for path in sorted(SLICER.rglob("*.py")):        # subpackages (slicer/readers) too
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                yield path.name, node
+                yield path.relative_to(SLICER).as_posix(), node
 
 
 def _params(node):
