@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-__all__ = ["Frame", "FrameInfo", "TableInfo", "LightingInfo"]
+__all__ = ["Frame", "FrameInfo", "TableInfo", "LightingInfo", "BrickInfo"]
 
 
 class _Record:
@@ -60,6 +60,28 @@ class LightingInfo(_Record):
 
 
 @dataclass
+class BrickInfo(_Record):
+    """A bricked frame (:mod:`slicer.bricks`): brick edge, grid, and what was drawn.
+
+    ``skipped`` counts bricks skipped as empty (``skip_empty``); ``skip_rule``
+    says which rule applied (or why none did); ``update_ms`` is the time of
+    the emptiness test this frame, ``ranges_ms`` of computing brick ranges
+    (0 when cached).
+    """
+
+    size: int
+    grid: tuple
+    total: int
+    drawn: int
+    skipped: int
+    skip_rule: str
+    apron: tuple
+    update_ms: float = 0.0
+    ranges_ms: float = 0.0
+    geometry_ms: float = 0.0
+
+
+@dataclass
 class FrameInfo(_Record):
     """How a frame was made.  Geometry (``plane_normal``, ``first_plane_depth``) is in the box frame.
 
@@ -88,6 +110,7 @@ class FrameInfo(_Record):
     target_format: str
     gpu_time_ms: float | None = None
     wall_time_ms: float = 0.0
+    bricks: BrickInfo | None = None
 
 
 @dataclass

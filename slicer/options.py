@@ -77,6 +77,14 @@ class Sampling:
         Stochastic jittering of the segments' starts (see :mod:`slicer.renderer`).
     seed : int
         Seed of the jitter noise.
+    bricks : int, optional
+        Brick edge in cells (3D slicing): the volume is drawn as bricks on node
+        planes in visibility order, with the same segments as unbricked
+        (:mod:`slicer.bricks`).  None: unbricked.
+    skip_empty : bool
+        With bricks, draw nothing for bricks whose scalars map to zero
+        extinction (over/under), or sit at the range's bottom ("xray", "mip")
+        or top ("minip"): the image does not change.
     """
 
     method: str = "preint"
@@ -86,6 +94,8 @@ class Sampling:
     rate: float = 1.0
     jitter: bool = False
     seed: int = 0
+    bricks: int | None = None
+    skip_empty: bool = True
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
@@ -102,6 +112,13 @@ class Sampling:
         object.__setattr__(self, "rate", float(rate))
         object.__setattr__(self, "jitter", _flag(self.jitter, "jitter"))
         object.__setattr__(self, "seed", whole(self.seed, "seed", 0, " (the jitter noise seed)"))
+        if self.bricks is not None:
+            from .bricks import check_brick_size
+            object.__setattr__(self, "bricks", check_brick_size(self.bricks))
+            if self.slicing != "3d":
+                raise InputError("bricks work with slicing='3d' (2D stacks stay unbricked); "
+                                 "drop bricks= or use slicing='3d'")
+        object.__setattr__(self, "skip_empty", _flag(self.skip_empty, "skip_empty"))
 
     @property
     def classifies(self) -> bool:

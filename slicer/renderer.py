@@ -62,6 +62,7 @@ import numpy as np
 
 from preint.errors import InputError
 
+from .bricks import BrickCache, plan_bricks
 from .context import create_context
 from .frame import Frame, FrameInfo, LightingInfo, TableInfo
 from .glsl import program_sources
@@ -117,6 +118,7 @@ class Renderer:
         self._fbo = None
         self._vbo = None
         self._vaos = {}
+        self._bricks = BrickCache()
         self._released = False
 
     @property
@@ -219,6 +221,11 @@ class Renderer:
         fp = plan_frame(volume, camera, sampling, cls)
         lit = cls.lighting is not None
         defines = shader_defines(sampling, perspective=camera.projection == "perspective", lit=lit)
+        brick_info = None
+        if sampling.bricks is not None:
+            fp, brick_info = plan_bricks(self._bricks, volume, fp, sampling, (lo, hi),
+                                         _extinction(tf, cls, sampling))
+            defines += ("BRICKS",)
         progs = (self._program(defines), self._program(defines + ("CAP",)))
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, sampling, (lo, hi))
         for prog in progs:
@@ -245,7 +252,7 @@ class Renderer:
             triangles=fp.triangles, lighting=light, density=cls.density,
             jitter=sampling.seed if sampling.jitter else None,
             image_size=(camera.height, camera.width), target_format=self.target_format,
-            gpu_time_ms=gpu_ms, wall_time_ms=1e3 * (time.perf_counter() - t_start))
+            gpu_time_ms=gpu_ms, wall_time_ms=1e3 * (time.perf_counter() - t_start), bricks=brick_info)
         self.last_info = info
         return Frame(image=image, info=info, texture=color)
 
@@ -260,7 +267,8 @@ class Renderer:
         view = fp.view
         k_scale, k_offset = value_scale(volume), value_offset(volume)
         uniforms = {
-            "u_mvp": fp.mvp, "u_eye": view.eye, "u_view_dir": view.view_direction,
+            "u_mvp": fp.mvp, "u_inv_mvp": np.linalg.inv(fp.mvp),
+            "u_viewport": (float(camera.width), float(camera.height)), "u_eye": view.eye, "u_view_dir": view.view_direction,
             "u_normal": fp.normal, "u_d0": fp.d0, "u_delta": fp.delta,
             "u_box_min": volume.box_min, "u_box_max": volume.box_max, "u_spacing": volume.spacing,
             "u_shape": volume.shape_xyz,
@@ -435,6 +443,13 @@ def _resolve(volume, cls, sampling):
         (lo, hi), source = volume.resolve_range(cls.scalar_range, None if tf is None else tf.domain,
                                                 domain_units=getattr(tf, "domain_units", "data"))
     return tf, (float(lo), float(hi)), source
+
+
+def _extinction(tf, cls, sampling):
+    """The sampled extinction the frame's table/TF texture is made of (None: not classifying, or a given table)."""
+    if not sampling.classifies or cls.table is not None:
+        return None
+    return tf.sample(cls.table_size)[1]
 
 
 def _length_note(n_lengths, exact):

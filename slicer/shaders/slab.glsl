@@ -9,6 +9,8 @@
 //   JITTER                         every segment starts j * u_delta (along the normal) behind
 //                                  its plane, j in [0, 1) per pixel from the tiled u_noise;
 //                                  the cap's segment ends there too (docs/lighting.md)
+//   BRICKS                         planes cut into bricks (slicer.bricks): "xray" counts the
+//                                  whole chord in the cap, as bricks skipped as empty draw none
 //   LIGHTING                       Blinn-Phong from the node-gradient texture (3D slicing,
 //                                  PREINT or RIEMANN; docs/lighting.md)
 // Coordinates: the volume's box frame (slicer.plan): in_pos, u_eye, u_view_dir, u_normal,
@@ -79,6 +81,11 @@ uniform sampler2D u_noise;     // (64, 64) R32F, j in [0, 1), tiled over the ima
 uniform sampler2D u_first;     // per pixel: (sign * nearest plane index drawn there, covered)
 #endif
 uniform float u_index_sign;    // -1 where the index target blends with MAX (mip), else +1
+
+#if !defined CAP
+uniform mat4 u_inv_mvp;        // inverse of u_mvp: pixel -> box frame
+uniform vec2 u_viewport;       // (width, height) in pixels
+#endif
 
 in vec3 v_world;
 layout(location = 0) out vec4 f_color;
@@ -196,6 +203,25 @@ Segment segment_cut(vec3 p, vec3 r) {
     return s;
 }
 
+#if !defined CAP
+// A plane fragment's point from its pixel centre's ray and its plane's equation rather than
+// the interpolated v_world: one (pixel, plane) gives one point bit for bit however the plane
+// is cut into polygons (bricks draw the same segments as the whole planes).
+vec3 plane_point(float k, out vec3 r) {
+    vec2 ndc = 2.0 * gl_FragCoord.xy / u_viewport - 1.0;
+    vec4 far = u_inv_mvp * vec4(ndc, 1.0, 1.0);
+#if defined PERSPECTIVE
+    vec3 o = u_eye;
+    r = normalize(far.xyz / far.w - o);
+#else
+    vec4 near = u_inv_mvp * vec4(ndc, -1.0, 1.0);
+    vec3 o = near.xyz / near.w;
+    r = u_view_dir;
+#endif
+    return o + (u_d0 + k * u_delta - dot(o, u_normal)) / dot(r, u_normal) * r;
+}
+#endif
+
 void main() {
     vec3 p = v_world;
 #if defined PERSPECTIVE
@@ -206,6 +232,7 @@ void main() {
 #if !defined CAP
     float k = floor((dot(p, u_normal) - u_d0) / u_delta + 0.5);
     f_index = vec4(vec3(u_index_sign * k), 1.0);
+    p = plane_point(k, r);
 #endif
     Segment seg = segment_cut(p, r);
     p = seg.p;
@@ -238,8 +265,13 @@ void main() {
     f_color = vec4(vec3(min(t_front, t_back)), 1.0);
 #elif defined MODE_XRAY
     // Trapezoid = exact mean of the linear scalar over the segment; blue counts coverage.
-#if defined CAP
+#if defined CAP && defined BRICKS
+    // Skipped bricks draw no lengths: the cap counts the whole chord instead.
+    f_color = vec4(0.5 * (t_front + t_back) * len, exit_distance(v_world, r), 1.0, 0.0);
+#elif defined CAP
     f_color = vec4(0.5 * (t_front + t_back) * len, len, 1.0, 0.0);
+#elif defined BRICKS
+    f_color = vec4(0.5 * (t_front + t_back) * len, 0.0, 0.0, 0.0);
 #else
     f_color = vec4(0.5 * (t_front + t_back) * len, len, 0.0, 0.0);
 #endif

@@ -1,0 +1,320 @@
+"""Bricks: the volume split on node planes, their visibility order, ranges and slice polygons.
+
+GL-free (numpy).  A brick of edge ``b`` cells covers nodes ``[i0, i0 + b]``
+along each axis (the last one fewer), so neighbouring bricks share their face
+nodes and trilinear reconstruction, which only reads the one texture, is the
+unbricked one everywhere.
+
+Segments are the unbricked ones (docs/bricks.md): a plane fragment's segment
+starts at its plane and ends at the next plane (or the box exit), also when
+that lies in the next brick; the brick that *rasterises* the fragment (the one
+holding its start) draws it.  Brick faces therefore cut no segment, every
+pixel composites the same segments in the same depth order as without bricks
+(bricks are drawn in a visibility order, their planes sorted inside each), and
+the cap (the box's entry) stays one pass drawn after the planes, reading the
+nearest plane drawn at its pixel as before.  A segment reaches at most
+``reach`` = one full slab (two with jitter) beyond the brick that draws it,
+which is why a brick's scalar range for empty-space skipping is taken over its
+nodes widened by an *apron* of ``ceil(reach / spacing) + 1`` nodes
+(:func:`brick_ranges`): a skipped brick's segments provably add nothing.
+
+Visibility order of a grid of equal boxes (:func:`visibility_order`):
+orthographic, by ``dot(centre, view direction)``; perspective, by the L1
+distance ``sum_i |centre_i - eye_i|``.  Along any ray each cell index moves
+monotonically away from the eye's cell, so each term of either key never
+decreases from a brick to the next one the ray enters: sorted keys are a
+valid front-to-back order (reverse it for back to front).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from preint.errors import InputError
+
+from .proxy import box_edges, fan_triangles, plane_basis
+
+__all__ = ["BrickGrid", "brick_grid", "brick_ranges", "empty_bricks", "visibility_order",
+           "brick_slices", "BrickCache", "apron_nodes", "DEFAULT_BRICK"]
+
+#: Brick edge in cells when bricking is asked for without a size (chosen by benchmarks/bench_bricks.py).
+DEFAULT_BRICK = 32
+
+
+@dataclass(frozen=True)
+class BrickGrid:
+    """Bricks of ``size`` cells over a volume of ``shape_xyz`` nodes (box frame).
+
+    Attributes
+    ----------
+    size : int
+    counts : (3,) int
+        Bricks per axis (x, y, z).
+    node_lo, node_hi : (B, 3) int
+        First and last node of each brick (inclusive; neighbours share faces).
+    box_min, box_max : (B, 3) float64
+        Brick boxes in the box frame.
+    """
+
+    size: int
+    counts: tuple
+    node_lo: np.ndarray
+    node_hi: np.ndarray
+    box_min: np.ndarray
+    box_max: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.node_lo)
+
+
+def brick_grid(volume, size) -> BrickGrid:
+    """The grid of bricks of ``size`` cells (``size >= 2``) over ``volume``; brick ``b = ix + nx (iy + ny iz)``."""
+    shape = np.asarray(volume.shape_xyz)
+    starts = [np.arange(0, max(n - 1, 1), size) for n in shape]
+    counts = tuple(len(s) for s in starts)
+    iz, iy, ix = np.meshgrid(*(np.arange(c) for c in counts[::-1]), indexing="ij")
+    idx = np.stack([ix.ravel(), iy.ravel(), iz.ravel()], axis=1)
+    lo = np.stack([starts[a][idx[:, a]] for a in range(3)], axis=1)
+    hi = np.minimum(lo + size, shape - 1)
+    spacing = np.asarray(volume.spacing, np.float64)
+    return BrickGrid(size=int(size), counts=counts, node_lo=lo, node_hi=hi,
+                     box_min=volume.box_min + lo * spacing, box_max=volume.box_min + hi * spacing)
+
+
+def apron_nodes(reach, spacing):
+    """Nodes per axis a segment starting in a brick may read beyond it: ``ceil(reach / s) + 1``."""
+    return tuple(int(math.ceil(reach / s - 1e-9)) + 1 for s in spacing)
+
+
+def _window_reduce(arr, axis, lo, hi, op):
+    """``op`` over ``arr[..., lo[j]:hi[j]+1, ...]`` along ``axis`` for each window j (stacked there)."""
+    parts = [op(np.take(arr, np.arange(a, b + 1), axis=axis), axis=axis, keepdims=True)
+             for a, b in zip(lo, hi)]
+    return np.concatenate(parts, axis=axis)
+
+
+def brick_ranges(data, grid, apron):
+    """Raw ``(min, max)`` of each brick's nodes widened by ``apron`` nodes per axis, ``(B,)`` each.
+
+    Parameters
+    ----------
+    data : (nz, ny, nx) ndarray
+    grid : BrickGrid
+    apron : (3,) int
+        Extra nodes on each side along x, y, z (clamped to the volume).
+
+    Separable: the min over a box is the min along x of the min along y of the
+    min along z, each over per-brick windows (read once per axis; a
+    memory-mapped volume is streamed, not copied).
+    """
+    nz, ny, nx = data.shape
+    out = []
+    for op in (np.min, np.max):
+        arr = data
+        for axis_xyz, axis_arr, n in ((2, 0, nz), (1, 1, ny), (0, 2, nx)):
+            starts = np.unique(grid.node_lo[:, axis_xyz])
+            ends = np.unique(grid.node_hi[:, axis_xyz])
+            lo = np.maximum(starts - apron[axis_xyz], 0)
+            hi = np.minimum(ends + apron[axis_xyz], n - 1)
+            arr = _window_reduce(arr, axis_arr, lo, hi, op)
+        # arr[iz, iy, ix] -> brick b = ix + nx (iy + ny iz)
+        out.append(np.asarray(arr, np.float64).ravel())
+    return out[0], out[1]
+
+
+def empty_bricks(raw_min, raw_max, value_range, extinction):
+    """True for bricks whose scalars map to zero extinction (table/TF lookups read only zeros).
+
+    Parameters
+    ----------
+    raw_min, raw_max : (B,) float64
+        Brick ranges (:func:`brick_ranges`).
+    value_range : (lo, hi)
+        The scalars the TF spans (``t = clamp((v - lo) / (hi - lo), 0, 1)``).
+    extinction : (n,) float64
+        The TF's extinction samples (what the table or TF texture was made from).
+
+    A lookup at ``t`` interpolates samples ``floor(t (n-1))`` and ``ceil(t (n-1))``:
+    the brick is empty when the prefix sum of extinction over those indices is
+    flat (``O(B)``, no loop over samples).
+    """
+    lo, hi = value_range
+    n = len(extinction)
+    t0 = np.clip((raw_min - lo) / (hi - lo), 0.0, 1.0) * (n - 1)
+    t1 = np.clip((raw_max - lo) / (hi - lo), 0.0, 1.0) * (n - 1)
+    j0 = np.clip(np.floor(t0).astype(np.int64), 0, n - 1)
+    j1 = np.clip(np.ceil(t1).astype(np.int64), 0, n - 1)
+    positive = np.concatenate([[0], np.cumsum(np.asarray(extinction) > 0)])
+    return positive[j1 + 1] - positive[j0] == 0
+
+
+def visibility_order(grid, view, projection):
+    """Brick indices front to back (see the module docstring); ties keep index order."""
+    centre = 0.5 * (grid.box_min + grid.box_max)
+    if projection == "orthographic":
+        key = centre @ np.asarray(view.view_direction, np.float64)
+    else:
+        key = np.abs(centre - np.asarray(view.eye, np.float64)).sum(axis=1)
+    return np.argsort(key, kind="stable")
+
+
+def _box_slices(box_min, box_max, normal, depths, eps=1e-9):
+    """:func:`slicer.proxy.slice_polygons` with one box per plane: ``(P, 6, 3)``, counts ``(P,)``."""
+    bits = np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)
+    corners = np.where(bits[None], box_max[:, None, :], box_min[:, None, :])    # (P, 8, 3)
+    edges = box_edges()
+    a, b = corners[:, edges[:, 0]], corners[:, edges[:, 1]]                     # (P, 12, 3)
+    da, db = a @ normal, b @ normal
+    span = db - da
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (depths[:, None] - da) / span
+    hit = (span != 0) & (t >= -1e-12) & (t <= 1 + 1e-12)
+    pts = a + np.clip(t, 0.0, 1.0)[..., None] * (b - a)
+    scale = np.max(box_max - box_min, axis=1)[:, None, None]
+    dist = np.linalg.norm(pts[:, :, None, :] - pts[:, None, :, :], axis=-1)
+    close = (dist <= eps * scale) & hit[:, None, :] & hit[:, :, None]
+    keep = hit & ~np.any(close & np.tril(np.ones((12, 12), dtype=bool), k=-1), axis=2)
+    counts = keep.sum(axis=1)
+    u, v = plane_basis(normal)
+    centroid = np.where(keep[..., None], pts, 0).sum(axis=1) / np.maximum(counts, 1)[:, None]
+    rel = pts - centroid[:, None, :]
+    angle = np.where(keep, np.arctan2(rel @ v, rel @ u), np.inf)
+    order = np.argsort(angle, axis=1, kind="stable")[:, :6]
+    verts = np.take_along_axis(pts, order[..., None], axis=1)
+    counts = np.where(counts >= 3, counts, 0)
+    valid = np.take_along_axis(keep, order, axis=1) & (counts >= 3)[:, None]
+    return np.where(valid[..., None], verts, np.nan), counts
+
+
+def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
+    """Triangles of every brick's slice polygons, bricks in ``order``, planes sorted inside each.
+
+    Returns
+    -------
+    vertices : (V, 3) float32
+    first, count : (len(order),) int
+        Vertex range of each brick in ``vertices`` (in ``order``'s order).
+    """
+    normal = np.asarray(fp.normal, np.float64)
+    d_b = np.stack([grid.box_min, grid.box_max], axis=1)                        # (B, 2, 3)
+    corners_d = np.einsum("bci,i->bc", np.where(
+        np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)[None],
+        d_b[:, 1:2], d_b[:, 0:1]), normal)
+    k0 = np.clip(np.ceil((corners_d.min(axis=1) - fp.d0) / fp.delta - 1e-9), 0, fp.planes)
+    k1 = np.clip(np.floor((corners_d.max(axis=1) - fp.d0) / fp.delta + 1e-9), -1, fp.planes - 1)
+    n_k = np.maximum(k1 - k0 + 1, 0).astype(np.int64)[order]
+    brick_of = np.repeat(order, n_k)
+    step = np.arange(n_k.sum()) - np.repeat(np.cumsum(n_k) - n_k, n_k)
+    k = np.where(back_to_front, k1[brick_of] - step, k0[brick_of] + step)
+    depths = fp.d0 + fp.delta * k
+    tris, per_poly = [], []
+    for s in range(0, len(k), chunk):
+        sl = slice(s, s + chunk)
+        verts, counts = _box_slices(grid.box_min[brick_of[sl]], grid.box_max[brick_of[sl]],
+                                    normal, depths[sl])
+        tris.append(fan_triangles(verts, counts))
+        per_poly.append(3 * np.maximum(counts - 2, 0))
+    vertices = np.concatenate(tris) if tris else np.zeros((0, 3), np.float32)
+    per_poly = np.concatenate(per_poly) if per_poly else np.zeros(0, np.int64)
+    count = np.bincount(np.repeat(np.arange(len(order)), n_k), weights=per_poly,
+                        minlength=len(order)).astype(np.int64)
+    return vertices, np.cumsum(count) - count, count
+
+
+class BrickCache:
+    """A renderer's brick state between frames: grids, ranges per data array, geometry per view."""
+
+    def __init__(self):
+        self._data = None
+        self._ranges = {}
+        self._grids = {}
+        self._geometry = None          # (key, vertices, first, count, order)
+
+    def grid(self, volume, size):
+        self._same(volume.data)
+        key = (size, volume.shape_xyz, tuple(volume.spacing))
+        if key not in self._grids:
+            self._grids[key] = brick_grid(volume, size)
+        return self._grids[key]
+
+    def ranges(self, volume, grid, apron):
+        """``(min, max, ms)``: brick ranges with ``apron`` (cached per data array; ms 0 when cached)."""
+        self._same(volume.data)
+        key = (grid.size, tuple(apron))
+        if key not in self._ranges:
+            t0 = time.perf_counter()
+            self._ranges[key] = brick_ranges(volume.data, grid, apron) + (1e3 * (time.perf_counter() - t0),)
+            return self._ranges[key]
+        lo, hi, _ = self._ranges[key]
+        return lo, hi, 0.0
+
+    def geometry(self, grid, fp, *, back_to_front):
+        """``(vertices, first, count, order)`` of every brick for this frame's planes (last view cached)."""
+        key = (grid.size, grid.counts, tuple(fp.normal), fp.d0, fp.delta, fp.planes, fp.projection,
+               tuple(np.asarray(fp.view.eye, np.float64)), back_to_front)
+        if self._geometry is None or self._geometry[0] != key:
+            order = visibility_order(grid, fp.view, fp.projection)
+            if back_to_front:
+                order = order[::-1]
+            self._geometry = (key,) + brick_slices(grid, order, fp, back_to_front=back_to_front) + (order,)
+        return self._geometry[1:]
+
+    def _same(self, data):
+        if self._data is not data:
+            self._data, self._ranges, self._grids, self._geometry = data, {}, {}, None
+
+
+def check_brick_size(value):
+    """``int(value)`` for a brick edge of 2 or more cells, else :class:`InputError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 2:
+        raise InputError(f"bricks={value!r} must be a whole number of cells >= 2 per brick edge "
+                         f"(16 to 128 are useful; {DEFAULT_BRICK} is the measured default) or None "
+                         "for unbricked rendering")
+    return int(value)
+
+
+def skip_mask(raw_min, raw_max, sampling, value_range, extinction):
+    """``(empty (B,) bool, rule)``: the bricks that add nothing to this frame, and the rule used."""
+    lo, hi = value_range
+    n = len(raw_min)
+    if not sampling.skip_empty:
+        return np.zeros(n, bool), "off (skip_empty=False)"
+    if sampling.classifies:
+        if extinction is None:
+            return np.zeros(n, bool), "off (a given table=)"
+        return empty_bricks(raw_min, raw_max, value_range, extinction), "zero extinction"
+    if sampling.compositing == "minip":
+        return raw_min >= hi, "minimum at the range's top"
+    return raw_max <= lo, "maximum at the range's bottom"
+
+
+def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
+    """``(FramePlan with brick geometry, BrickInfo)``: ``fp``'s planes cut into bricks, empty ones dropped.
+
+    ``extinction`` is the TF's sampled extinction (over/under; None with a
+    given table); the cap (``fp.vertices[:fp.n_cap]``) is kept as it is.
+    """
+    from dataclasses import replace
+    from .frame import BrickInfo
+    grid = cache.grid(volume, sampling.bricks)
+    apron = apron_nodes((2.0 if sampling.jitter else 1.0) * fp.full_slab, volume.spacing)
+    raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron)
+    t0 = time.perf_counter()
+    empty, rule = skip_mask(raw_min, raw_max, sampling, value_range, extinction)
+    update_ms = 1e3 * (time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under")
+    kept = ~empty[order]
+    f, c = first[kept], count[kept]
+    idx = np.repeat(f - (np.cumsum(c) - c), c) + np.arange(int(c.sum()))
+    planes = vertices[idx]
+    geometry_ms = 1e3 * (time.perf_counter() - t0)
+    info = BrickInfo(size=grid.size, grid=grid.counts, total=grid.n, drawn=int(kept.sum()),
+                     skipped=int(empty.sum()), skip_rule=rule, apron=apron, update_ms=update_ms,
+                     ranges_ms=ranges_ms, geometry_ms=geometry_ms)
+    cap = fp.vertices[:fp.n_cap]
+    return replace(fp, vertices=np.concatenate([cap, planes]), n_planes=len(planes)), info

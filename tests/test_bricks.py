@@ -1,0 +1,221 @@
+"""Bricked rendering (slicer.bricks): same segments as unbricked, visibility order, skipping.
+
+References: the unbricked renderer (bricks draw the same segments in the same
+depth order: 1e-4 max abs, the rasteriser's snapping of sub-polygon edges aside),
+closed forms (constant volume ``1 - exp(-tau chord)``, linear ramp), float64
+brute force for brick ranges, emptiness and visibility order.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from preint import get_preset
+from preint.errors import InputError
+from slicer.bricks import brick_grid, brick_ranges, empty_bricks, visibility_order
+from slicer.camera import Camera
+from slicer.frameplan import box_view
+from slicer.lighting import Lighting
+from slicer.options import Classification, Sampling
+from slicer.renderer import Renderer
+from slicer.synthetic import constant_volume, ct_head, ramp_volume
+
+from .test_renderer import TABLE_N, _away_from_silhouette, _constant_tf, _ramp_reference, _ray_box, _tf
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+MRI = [DATA / "mri_t1_small.nii.gz", DATA / "mri_colin27_t1.nii.gz"]
+
+
+@pytest.fixture(scope="module")
+def renderer(gl_session):
+    with Renderer(ctx=gl_session) as r:
+        yield r
+
+
+@pytest.fixture(scope="module")
+def head():
+    return ct_head(shape=(48, 48, 28))
+
+
+def _cams(vol, size=64):
+    return [Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0,
+                       target=vol.center),
+            Camera.fit(vol.extent, width=size, height=size, azimuth=200.0, elevation=-25.0,
+                       projection="perspective", fov=35.0, target=vol.center)]
+
+
+def _pair(renderer, vol, cam, cls, **sampling):
+    base = renderer.render(vol, cam, cls, Sampling(**sampling)).image
+    out = {}
+    for comp_bricks in (8, 16):
+        frame = renderer.render(vol, cam, cls, Sampling(bricks=comp_bricks, **sampling))
+        assert frame.info.bricks.size == comp_bricks
+        out[comp_bricks] = frame.image
+    return base, out
+
+
+@pytest.mark.parametrize("preset", ["ct-bone", "ct-skin", "ct-soft-tissue"])
+def test_bricked_over_under_match_unbricked_on_the_phantom(ctx, renderer, head, preset):
+    cls = Classification(tf=get_preset(preset), table_size=128)
+    for cam in _cams(head):
+        base = renderer.render(head, cam, cls, Sampling()).image
+        assert base[..., 3].max() > 0.3
+        for compositing in ("over", "under"):
+            for size in (8, 16):
+                img = renderer.render(head, cam, cls, Sampling(compositing=compositing, bricks=size)).image
+                err = np.abs(img - base).max()
+                assert err <= 1e-4, (preset, cam.projection, compositing, size, err)
+
+
+@pytest.mark.parametrize("options", [
+    dict(method="riemann"), dict(jitter=True, seed=3), dict(compositing="mip"),
+    dict(compositing="minip"), dict(compositing="xray"), dict(lighting=Lighting()),
+    dict(lighting=Lighting(), compositing="under", jitter=True)])
+def test_bricked_modes_match_unbricked(ctx, renderer, head, options):
+    light = options.pop("lighting", None)
+    comp = options.get("compositing", "over")
+    tf = get_preset("ct-bone") if comp in ("over", "under") else None
+    cls = Classification(tf=tf, table_size=128, lighting=light)
+    for cam in _cams(head):
+        base, bricked = _pair(renderer, head, cam, cls, **options)
+        for size, img in bricked.items():
+            err = np.abs(img - base).max(axis=-1)
+            if options.get("jitter"):
+                # Where a plane crosses the ray at the box's entry, the rasteriser's subpixel
+                # snapping of a brick's (shorter) polygon edge may differ from the whole
+                # polygon's, so the jittered cap ends one plane later and splits its
+                # segment elsewhere: both integrate the ray, with different pieces.
+                assert np.mean(err > 1e-4) <= 1e-3 and err.max() <= 2e-2, (options, cam.projection)
+            else:
+                assert err.max() <= 1e-4, (options, cam.projection, size)
+
+
+@pytest.mark.skipif(not MRI[0].exists(), reason="needs ../shared/data (MRI scans)")
+@pytest.mark.parametrize("path", MRI, ids=lambda p: p.name)
+def test_bricked_matches_unbricked_on_mri(ctx, renderer, path):
+    pytest.importorskip("nibabel")
+    if not path.exists():
+        pytest.skip(f"needs {path}")
+    from slicer.volume import load_volume
+    vol = load_volume(path)
+    if max(vol.shape_xyz) > 96:
+        vol = vol.downsample(int(np.ceil(max(vol.shape_xyz) / 96)))
+    cls = Classification(tf=get_preset("mri-t1"), table_size=128)
+    for cam in _cams(vol, size=48):
+        base = renderer.render(vol, cam, cls, Sampling()).image
+        for compositing in ("over", "under"):
+            img = renderer.render(vol, cam, cls, Sampling(compositing=compositing, bricks=16)).image
+            assert np.abs(img - base).max() <= 1e-4, (path.name, cam.projection, compositing)
+
+
+def test_bricked_constant_volume_is_one_minus_exp_tau_chord(ctx, renderer):
+    vol = constant_volume((19, 15, 23), 0.5, spacing=(1.0, 1.5, 0.7))
+    tau, color = 0.3, np.array([0.8, 0.5, 0.2])
+    cls = Classification(tf=_constant_tf(tau, color), table_size=TABLE_N)
+    for view in (dict(), dict(azimuth=90.0), dict(azimuth=27.0, elevation=-33.0),
+                 dict(azimuth=150.0, elevation=40.0, projection="perspective", fov=40.0)):
+        cam = Camera.fit(vol.extent, width=32, height=32, **view)
+        _, _, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
+        alpha = 1 - np.exp(-tau * (s1 - s0))
+        inside = _away_from_silhouette((s1 - s0) > 0)
+        for method in ("preint", "riemann"):
+            for compositing in ("over", "under"):
+                img = renderer.render(vol, cam, cls, Sampling(method=method, compositing=compositing,
+                                                              bricks=4)).image
+                assert np.abs(img[..., 3] - alpha)[inside].max() < 1e-4, (view, method, compositing)
+                rgb = np.abs(img[..., :3] - alpha[..., None] * color)[inside]
+                assert rgb.max() < 1e-4, (view, method, compositing)
+
+
+def test_bricked_ramp_stays_exact(ctx, renderer):
+    vol = ramp_volume((9, 9, 17), axis="z")
+    tf = _tf()
+    cls = Classification(tf=tf, table_size=TABLE_N)
+    for view in (dict(elevation=90.0), dict(azimuth=30.0, elevation=60.0)):
+        cam = Camera.fit(vol.extent, width=32, height=32, **view)
+        ref, ok = _ramp_reference(cam, vol, tf)
+        inside = _away_from_silhouette(ok)
+        for compositing in ("over", "under"):
+            img = renderer.render(vol, cam, cls, Sampling(compositing=compositing, bricks=4)).image
+            assert np.abs(img - ref)[inside].max() < 1e-3, (view, compositing)
+
+
+# -- empty-space skipping -------------------------------------------------------------------
+
+@pytest.mark.parametrize("options", [
+    dict(), dict(compositing="under"), dict(method="riemann"), dict(jitter=True, seed=1),
+    dict(lighting=True), dict(compositing="xray"), dict(compositing="mip"), dict(compositing="minip")])
+def test_skipping_empty_bricks_changes_no_pixel(ctx, renderer, head, options):
+    light = Lighting() if options.pop("lighting", False) else None
+    comp = options.get("compositing", "over")
+    tf = get_preset("ct-bone") if comp in ("over", "under") else None
+    # mip/xray skip bricks at the range's bottom (put it above the noisy air), minip at its
+    # top (put it inside the soft tissue).
+    ranges = {"minip": (-1000.0, -200.0), "mip": (-900.0, 2000.0), "xray": (-900.0, 2000.0)}
+    cls = Classification(tf=tf, table_size=128, lighting=light, scalar_range=ranges.get(comp))
+    for cam in _cams(head):
+        full = renderer.render(head, cam, cls, Sampling(bricks=8, skip_empty=False, **options)).image
+        frame = renderer.render(head, cam, cls, Sampling(bricks=8, **options))
+        assert frame.info.bricks.skipped > 0, frame.info.bricks
+        assert np.abs(frame.image - full).max() <= 1e-6, (options, cam.projection)
+
+
+def test_brick_ranges_and_emptiness_against_brute_force():
+    rng = np.random.default_rng(5)
+    ramp = np.linspace(-1000.0, 2000.0, 17)[None, None, :] + rng.uniform(-50, 50, size=(13, 21, 17))
+    data = np.clip(ramp, -1000, 2000).astype(np.int16)
+    from slicer.volume import Volume
+    vol = Volume(data, spacing=(1.0, 0.5, 2.0))
+    grid = brick_grid(vol, 5)
+    assert grid.counts == (4, 4, 3)
+    apron = (2, 1, 0)
+    lo, hi = brick_ranges(data, grid, apron)
+    for b in range(grid.n):
+        a0 = np.maximum(grid.node_lo[b] - apron, 0)
+        a1 = np.minimum(grid.node_hi[b] + apron, np.array(vol.shape_xyz) - 1)
+        block = data[a0[2]:a1[2] + 1, a0[1]:a1[1] + 1, a0[0]:a1[0] + 1].astype(np.float64)
+        assert (lo[b], hi[b]) == (block.min(), block.max())
+    # Emptiness: every TF sample a lookup in [t(min), t(max)] may read has zero extinction.
+    ext = np.zeros(64)
+    ext[60:] = 1.0
+    e = empty_bricks(lo, hi, (-1000.0, 2000.0), ext)
+    for b in range(grid.n):
+        t0, t1 = [(v + 1000.0) / 3000.0 * 63 for v in (lo[b], hi[b])]
+        reads = range(int(np.floor(t0)), int(np.ceil(t1)) + 1)
+        assert e[b] == all(ext[j] == 0 for j in reads)
+    assert e.any() and not e.all()
+
+
+@pytest.mark.parametrize("projection", ["orthographic", "perspective"])
+def test_visibility_order_follows_every_ray(projection):
+    vol = constant_volume((33, 25, 17), 0.5, spacing=(1.0, 1.3, 0.8))
+    grid = brick_grid(vol, 6)
+    rng = np.random.default_rng(2)
+    for _ in range(6):
+        cam = Camera.fit(vol.extent, width=24, height=24, azimuth=rng.uniform(0, 360),
+                         elevation=rng.uniform(-80, 80), projection=projection, fov=50.0)
+        view = box_view(vol, cam)
+        rank = np.empty(grid.n, int)
+        rank[visibility_order(grid, view, projection)] = np.arange(grid.n)
+        o, d = cam.rays()
+        o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+        s = np.linspace(0.0, 4 * cam.distance, 4000)
+        for i in range(0, len(o), 7):
+            pts = o[i] + s[:, None] * d[i]
+            inside = np.all((pts > grid.box_min.min(0)) & (pts < grid.box_max.max(0)), axis=1)
+            idx = np.clip(np.floor((pts[inside] - vol.box_min) / (6 * np.asarray(vol.spacing))),
+                          0, np.array(grid.counts) - 1).astype(int)
+            bricks = idx[:, 0] + grid.counts[0] * (idx[:, 1] + grid.counts[1] * idx[:, 2])
+            if len(bricks) == 0:
+                continue
+            seq = bricks[np.r_[True, bricks[1:] != bricks[:-1]]]
+            assert np.all(np.diff(rank[seq]) > 0), (projection, i)
+
+
+def test_brick_options_are_checked():
+    with pytest.raises(InputError, match="bricks"):
+        Sampling(bricks=1)
+    with pytest.raises(InputError, match="2D stacks stay unbricked"):
+        Sampling(bricks=16, slicing="2d")
+    with pytest.raises(InputError, match="skip_empty"):
+        Sampling(bricks=16, skip_empty="yes")
