@@ -85,6 +85,14 @@ class Sampling:
         With bricks, draw nothing for bricks whose scalars map to zero
         extinction (over/under), or sit at the range's bottom ("xray", "mip")
         or top ("minip"): the image does not change.
+    termination : bool
+        Early ray termination ("over"/"under"): planes front to back, pixels whose
+        opacity reached ``1 - termination_epsilon`` marked every
+        ``termination_every`` slices and not shaded further (:mod:`slicer.termination`).
+    termination_epsilon : float
+        In (0, 1); the most a terminated pixel may leave out (default 1/512).
+    termination_every : int
+        Slices drawn between two marking passes.
     """
 
     method: str = "preint"
@@ -96,6 +104,9 @@ class Sampling:
     seed: int = 0
     bricks: int | None = None
     skip_empty: bool = True
+    termination: bool = False
+    termination_epsilon: float = 1.0 / 512.0
+    termination_every: int = 16
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
@@ -119,6 +130,22 @@ class Sampling:
                 raise InputError("bricks work with slicing='3d' (2D stacks stay unbricked); "
                                  "drop bricks= or use slicing='3d'")
         object.__setattr__(self, "skip_empty", _flag(self.skip_empty, "skip_empty"))
+        self._check_termination()
+
+    def _check_termination(self):
+        object.__setattr__(self, "termination", _flag(self.termination, "termination"))
+        eps = self.termination_epsilon
+        if isinstance(eps, (bool, np.bool_)) or not isinstance(eps, (int, float, np.floating)) or \
+                not 0 < eps < 1:
+            raise InputError(f"termination_epsilon={eps!r} must be a number in (0, 1) (the opacity "
+                             "left out at a terminated pixel; default 1/512)")
+        object.__setattr__(self, "termination_epsilon", float(eps))
+        object.__setattr__(self, "termination_every",
+                           whole(self.termination_every, "termination_every", 1,
+                                 " (slices between two marking passes)"))
+        if self.termination and not self.classifies:
+            raise InputError(f"termination works with compositing 'over'/'under', not "
+                             f"{self.compositing!r}; drop termination or change compositing")
 
     @property
     def classifies(self) -> bool:

@@ -99,14 +99,20 @@ def finish(image, compositing):
     return out
 
 
-def draw(ctx, targets, blend, vaos, counts, *, mirrored, size):
-    """Pass 1 (planes into colour + index) then pass 2 (cap into colour, reading the index)."""
+def draw(ctx, targets, blend, vaos, counts, *, mirrored, size, planes=None):
+    """Pass 1 (planes into colour + index) then pass 2 (cap into colour, reading the index).
+
+    ``planes``, if given, draws pass 1 instead of one draw call (early ray
+    termination, :mod:`slicer.termination`): ``planes(vao_planes, first=n_cap, blend=blend.planes)``.
+    """
     vao_planes, vao_cap = vaos
     n_cap, n_planes = counts
     ctx.viewport = (0, 0) + tuple(size)
     targets["planes"].use()
     ctx.blend_func, ctx.blend_equation = blend.planes
-    if n_planes:
+    if n_planes and planes is not None:
+        planes(vao_planes, first=n_cap, blend=blend.planes)
+    elif n_planes:
         vao_planes.render(moderngl.TRIANGLES, vertices=n_planes, first=n_cap)
     targets["color_only"].use()
     targets["index"].use(SAMPLER_UNITS["u_first"])

@@ -55,6 +55,8 @@ scalar of a segment) as grey, ``α = 1`` where covered.
 """
 from __future__ import annotations
 
+import dataclasses
+import functools
 import time
 
 import moderngl
@@ -64,6 +66,7 @@ from preint.errors import InputError
 
 from .bricks import BrickCache, plan_bricks
 from .context import create_context
+from .termination import Terminator, chunks
 from .frame import Frame, FrameInfo, LightingInfo, TableInfo
 from .glsl import program_sources
 from .gpu import GpuResources, value_offset, value_scale
@@ -119,6 +122,7 @@ class Renderer:
         self._vbo = None
         self._vaos = {}
         self._bricks = BrickCache()
+        self._terminator = None
         self._released = False
 
     @property
@@ -161,6 +165,9 @@ class Renderer:
             if obj is not None:
                 obj.release()
         self.resources.release()
+        if self._terminator is not None:
+            self._terminator.release()
+            self._terminator = None
         self._programs.clear(), self._vaos.clear()
         self._fbo = self._vbo = None
 
@@ -218,21 +225,22 @@ class Renderer:
         t_start = time.perf_counter()
         check_compatible(cls, sampling)
         tf, (lo, hi), range_source = _resolve(volume, cls, sampling)
-        fp = plan_frame(volume, camera, sampling, cls)
+        drawn = _drawn_sampling(sampling)
+        fp = plan_frame(volume, camera, drawn, cls)
         lit = cls.lighting is not None
-        defines = shader_defines(sampling, perspective=camera.projection == "perspective", lit=lit)
+        defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit)
         brick_info = None
         if sampling.bricks is not None:
-            fp, brick_info = plan_bricks(self._bricks, volume, fp, sampling, (lo, hi),
+            fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi),
                                          _extinction(tf, cls, sampling))
             defines += ("BRICKS",)
         progs = (self._program(defines), self._program(defines + ("CAP",)))
-        uniforms, table_info = self._bind(volume, camera, fp, tf, cls, sampling, (lo, hi))
+        uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi))
         for prog in progs:
             for name, value in uniforms.items():
                 set_uniform(prog, name, value)
         set_uniform(progs[1], "u_first", SAMPLER_UNITS["u_first"])
-        gpu_ms = self._draw(fp, progs, sampling.compositing, camera)
+        gpu_ms = self._draw(fp, progs, drawn, camera)
         color = self._fbo["color"]
         image = None
         if read:
@@ -343,9 +351,10 @@ class Renderer:
             info.bake_ms = 1e3 * (time.perf_counter() - t0)
         return cached[0], None, lengths, info
 
-    def _draw(self, fp, progs, compositing, camera):
+    def _draw(self, fp, progs, sampling, camera):
         """Clear, draw both passes; the GPU time in ms (None without timer queries)."""
         ctx = self.ctx
+        compositing = sampling.compositing
         vbo = self._vertex_buffer(fp.vertices)
         vaos = (self._vao(progs[0], vbo), self._vao(progs[1], vbo))
         targets = self._framebuffer(camera.width, camera.height)
@@ -358,6 +367,12 @@ class Renderer:
         query = self._query()
         args = (ctx, targets, BLENDS[compositing], vaos, (fp.n_cap, fp.n_planes))
         kw = dict(mirrored=fp.view.mirrored, size=(camera.width, camera.height))
+        if sampling.termination:
+            if self._terminator is None:
+                self._terminator = Terminator(ctx)
+            kw["planes"] = functools.partial(
+                self._terminator.draw_planes, parts=chunks(fp.n_planes, fp.planes, sampling.termination_every),
+                color=targets["color"], index=targets["index"], epsilon=sampling.termination_epsilon)
         if query is not None:
             with query:
                 draw(*args, **kw)
@@ -443,6 +458,13 @@ def _resolve(volume, cls, sampling):
         (lo, hi), source = volume.resolve_range(cls.scalar_range, None if tf is None else tf.domain,
                                                 domain_units=getattr(tf, "domain_units", "data"))
     return tf, (float(lo), float(hi)), source
+
+
+def _drawn_sampling(sampling):
+    """The sampling the planes are drawn with: "over" with termination goes front to back ("under")."""
+    if sampling.termination and sampling.compositing == "over":
+        return dataclasses.replace(sampling, compositing="under")
+    return sampling
 
 
 def _extinction(tf, cls, sampling):

@@ -219,3 +219,34 @@ def test_brick_options_are_checked():
         Sampling(bricks=16, slicing="2d")
     with pytest.raises(InputError, match="skip_empty"):
         Sampling(bricks=16, skip_empty="yes")
+
+
+# -- early ray termination ------------------------------------------------------------------
+
+@pytest.mark.parametrize("preset", ["ct-skin", "ct-bone"])
+def test_early_termination_error_at_most_epsilon(ctx, renderer, head, preset):
+    cls = Classification(tf=get_preset(preset), table_size=128)
+    eps = 1.0 / 512.0
+    for cam in _cams(head):
+        base = renderer.render(head, cam, cls, Sampling()).image
+        assert base[..., 3].max() > 1 - eps      # some pixels do terminate
+        for options in (dict(), dict(bricks=8), dict(bricks=8, compositing="under"),
+                        dict(bricks=8, termination_every=1), dict(method="riemann")):
+            method = options.get("method", "preint")
+            ref = base if method == "preint" else renderer.render(head, cam, cls, Sampling(method=method)).image
+            img = renderer.render(head, cam, cls, Sampling(termination=True, **options)).image
+            err = np.abs(img - ref).max()
+            # What a terminated pixel leaves out is <= (1 - alpha) <= eps; 2e-6: front-to-back
+            # versus back-to-front rounding.
+            assert err <= eps + 2e-6, (preset, cam.projection, options, err)
+        loose = renderer.render(head, cam, cls, Sampling(termination=True, termination_epsilon=0.05)).image
+        assert 1e-3 < np.abs(loose - base).max() <= 0.05 + 2e-6
+
+
+def test_termination_options_are_checked():
+    with pytest.raises(InputError, match="termination works with compositing"):
+        Sampling(termination=True, compositing="mip")
+    with pytest.raises(InputError, match="termination_epsilon"):
+        Sampling(termination=True, termination_epsilon=0.0)
+    with pytest.raises(InputError, match="termination_every"):
+        Sampling(termination=True, termination_every=0)
