@@ -1,0 +1,132 @@
+"""VTK's GPU ray caster on a slicer frame's data, TF, image size and sample distance (timing only).
+
+``vtk_frame_ms(volume, camera, classification, info)`` renders the volume's box-frame
+grid with ``vtkGPUVolumeRayCastMapper`` offscreen (llvmpipe here), sample distance =
+the frame's slab spacing, automatic adjustment off, the TF as VTK colour and scalar
+opacity with opacity unit distance 1 (``alpha_i = 1 - exp(-tau_i)``), camera from
+:func:`slicer.frameplan.box_view`.  Returns ``{"ms": median, "error": None}`` or
+``{"ms": None, "error": why}`` when VTK or its offscreen window is missing.
+"""
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+__all__ = ["vtk_frame_ms", "vtk_cases"]
+
+_CACHE = {}
+
+
+def _image(volume):
+    import vtk
+    from vtk.util import numpy_support
+    key = id(volume.data)
+    if key not in _CACHE:
+        img = vtk.vtkImageData()
+        img.SetDimensions(*volume.shape_xyz)
+        img.SetSpacing(*map(float, volume.spacing))
+        img.SetOrigin(*map(float, volume.box_min))
+        arr = numpy_support.numpy_to_vtk(np.ascontiguousarray(volume.data).ravel(), deep=True)
+        img.GetPointData().SetScalars(arr)
+        _CACHE.clear()
+        _CACHE[key] = (volume.data, img)
+    return _CACHE[key][1]
+
+
+def _property(tf, n):
+    import vtk
+    colors, tau = tf.sample(n)
+    xs = tf.sample_positions(n)
+    ctf, otf = vtk.vtkColorTransferFunction(), vtk.vtkPiecewiseFunction()
+    for x, c, t in zip(xs, colors, tau):
+        ctf.AddRGBPoint(float(x), *map(float, c))
+        otf.AddPoint(float(x), float(-np.expm1(-t)))
+    prop = vtk.vtkVolumeProperty()
+    prop.SetColor(ctf)
+    prop.SetScalarOpacity(otf)
+    prop.SetScalarOpacityUnitDistance(1.0)
+    prop.SetInterpolationTypeToLinear()
+    prop.ShadeOff()
+    return prop
+
+
+def _camera(ren, volume, camera):
+    from slicer.frameplan import box_view
+    view = box_view(volume, camera)
+    right, up, back = view.basis
+    cam = ren.GetActiveCamera()
+    cam.SetPosition(*map(float, view.eye))
+    cam.SetFocalPoint(*map(float, view.eye - back))
+    cam.SetViewUp(*map(float, up))
+    if camera.projection == "orthographic":
+        cam.ParallelProjectionOn()
+        cam.SetParallelScale(camera.view_height / 2)
+    else:
+        cam.SetViewAngle(camera.fov)
+    ren.ResetCameraClippingRange()
+
+
+def vtk_frame_ms(volume, camera, classification, info, repeats=3):
+    try:
+        import vtk
+    except ImportError as exc:
+        return {"ms": None, "error": f"vtk not installed ({exc})"}
+    try:
+        mapper = vtk.vtkGPUVolumeRayCastMapper()
+        mapper.SetInputData(_image(volume))
+        mapper.SetAutoAdjustSampleDistances(False)
+        mapper.SetSampleDistance(float(info.slab_spacing))
+        actor = vtk.vtkVolume()
+        actor.SetMapper(mapper)
+        actor.SetProperty(_property(classification.tf, classification.table_size))
+        ren = vtk.vtkRenderer()
+        ren.AddVolume(actor)
+        win = vtk.vtkRenderWindow()
+        win.SetOffScreenRendering(1)
+        win.SetSize(camera.width, camera.height)
+        win.AddRenderer(ren)
+        _camera(ren, volume, camera)
+        win.Render()
+        times = []
+        for _ in range(repeats):
+            actor.Modified()
+            t0 = time.perf_counter()
+            win.Render()
+            win.WaitForCompletion()
+            times.append(1e3 * (time.perf_counter() - t0))
+        renderer = win.ReportCapabilities().splitlines()[:3]
+        win.Finalize()
+        return {"ms": statistics.median(times), "error": None, "window": type(win).__name__,
+                "gl": [line.strip() for line in renderer]}
+    except Exception as exc:     # no offscreen window on this machine, a driver refusal...
+        return {"ms": None, "error": f"{type(exc).__name__}: {exc}"}
+
+
+def _worker(shape, image, jobs):
+    from preint import get_preset
+    from slicer.camera import Camera
+    from slicer.options import Classification
+    from slicer.synthetic import ct_head
+
+    class _Info:
+        def __init__(self, spacing):
+            self.slab_spacing = spacing
+    vol = ct_head(shape=shape)
+    out = []
+    for preset, view, spacing in jobs:
+        cam = Camera.fit(vol.extent, width=image, height=image, target=vol.center, **view)
+        out.append(vtk_frame_ms(vol, cam, Classification(tf=get_preset(preset)), _Info(spacing)))
+    return out
+
+
+def vtk_cases(shape, image, jobs):
+    """:func:`vtk_frame_ms` of the phantom for each ``(preset, view keywords, sample distance)``.
+
+    Runs in a fresh (spawned) process: VTK's own EGL context must not share a
+    process with the moderngl context being measured (it leaves that one unusable).
+    """
+    import multiprocessing
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        return pool.apply(_worker, (tuple(shape), int(image), list(jobs)))
