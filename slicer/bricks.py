@@ -16,7 +16,9 @@ nearest plane drawn at its pixel as before.  A segment reaches at most
 ``reach`` = one full slab (two with jitter) beyond the brick that draws it,
 which is why a brick's scalar range for empty-space skipping is taken over its
 nodes widened by an *apron* of ``ceil(reach / spacing) + 1`` nodes
-(:func:`brick_ranges`): a skipped brick's segments provably add nothing.
+(:func:`brick_ranges`): a skipped brick's segments provably add nothing, and
+a cap that then ends at a plane farther in runs through skipped segments
+only, so it adds nothing either (docs/bricks.md).
 
 Visibility order of a grid of equal boxes (:func:`visibility_order`):
 orthographic, by ``dot(centre, view direction)``; perspective, by the L1

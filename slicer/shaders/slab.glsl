@@ -158,6 +158,29 @@ vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
 }
 #endif
 
+#if defined MODE_PREINT
+// Pieces of one segment (shared by every split: the jittered cap's midpoint today; node
+// planes, and brick faces where a brick must stop at its face, e.g. streamed bricks): the
+// segment [p, p + len r] is cut at distances cuts[0] < ... < cuts[n-1] strictly inside it;
+// the scalar is sampled at each cut (value_at), each piece is integrated exactly for its
+// length with the table's length axis (preint_segment), and the pieces are composited front
+// to back with "over".  n = 0 is the whole segment.  MAX_PIECES - 1 cuts at most.
+#define MAX_PIECES 8
+vec4 preint_pieces(vec3 p, vec3 r, float len, vec2 t_ends, float cuts[MAX_PIECES], int n) {
+    vec4 acc = vec4(0.0);
+    float s0 = 0.0;
+    float t0 = t_ends.x;
+    for (int i = 0; i <= n; ++i) {
+        float s1 = i < n ? cuts[i] : len;
+        float t1 = i < n ? value_at(p + s1 * r) : t_ends.y;
+        acc += (1.0 - acc.a) * preint_segment(p + s0 * r, r, t0, t1, s1 - s0);
+        s0 = s1;
+        t0 = t1;
+    }
+    return acc;
+}
+#endif
+
 // The segment cut: where this fragment's segment starts (p, moved along r), how long it is,
 // and into how many equal pieces it is split (each looked up with the table's length axis,
 // composited "over").  Cuts today: the next plane (plane fragments), the first plane drawn
@@ -242,11 +265,9 @@ void main() {
 
 #if defined MODE_PREINT
     if (seg.pieces == 2) {
-        float h = 0.5 * len;
-        float t_mid = value_at(p + h * r);
-        vec4 a = preint_segment(p, r, t_front, t_mid, h);
-        vec4 b = preint_segment(p + h * r, r, t_mid, t_back, h);
-        f_color = a + (1.0 - a.a) * b;
+        float cuts[MAX_PIECES];
+        cuts[0] = 0.5 * len;
+        f_color = preint_pieces(p, r, len, vec2(t_front, t_back), cuts, 1);
     } else {
         f_color = preint_segment(p, r, t_front, t_back, len);
     }
