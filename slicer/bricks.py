@@ -206,8 +206,15 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     corners_d = np.einsum("bci,i->bc", np.where(
         np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)[None],
         d_b[:, 1:2], d_b[:, 0:1]), normal)
-    k0 = np.clip(np.ceil((corners_d.min(axis=1) - fp.d0) / fp.delta - 1e-9), 0, fp.planes)
-    k1 = np.clip(np.floor((corners_d.max(axis=1) - fp.d0) / fp.delta + 1e-9), -1, fp.planes - 1)
+    # A brick owns the planes with d_min <= d < d_max: a plane lying in a face shared by two
+    # bricks (axis-aligned views) is drawn once, by the brick behind it; the far layer keeps
+    # d = d_max (the box's own back face).
+    d_min, d_max = corners_d.min(axis=1), corners_d.max(axis=1)
+    far = d_max >= d_max.max() - 1e-9 * fp.delta
+    k0 = np.clip(np.ceil((d_min - fp.d0) / fp.delta - 1e-9), 0, fp.planes)
+    k1 = np.where(far, np.floor((d_max - fp.d0) / fp.delta + 1e-9),
+                  np.ceil((d_max - fp.d0) / fp.delta - 1e-9) - 1)
+    k1 = np.clip(k1, -1, fp.planes - 1)
     n_k = np.maximum(k1 - k0 + 1, 0).astype(np.int64)[order]
     brick_of = np.repeat(order, n_k)
     step = np.arange(n_k.sum()) - np.repeat(np.cumsum(n_k) - n_k, n_k)

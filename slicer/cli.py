@@ -147,6 +147,7 @@ def _add_render_options(p, *, tf_required=True):
     g.add_argument("--level", type=_finite_float, metavar="L",
                    help="mip/minip/xray grey scale: window centre in data units, with --window")
     _add_shading_options(p)
+    _add_brick_options(p)
     _add_camera_options(p)
 
 
@@ -173,6 +174,17 @@ def _add_shading_options(p):
                     help="seed of the jitter noise (default: %(default)s)")
     li.add_argument("--density", action="store_true",
                     help="density model: extinction times the normalised scalar")
+
+
+def _add_brick_options(p):
+    b = p.add_argument_group("bricks, skipping and early termination (docs/bricks.md)")
+    b.add_argument("--bricks", type=int, default=None, metavar="CELLS",
+                   help="draw the volume as bricks of CELLS cells per edge (3d slicing; "
+                        "default: unbricked)")
+    b.add_argument("--no-skip-empty", dest="skip_empty", action="store_false",
+                   help="with --bricks, draw bricks that cannot change the image too")
+    b.add_argument("--termination", action="store_true",
+                   help="early ray termination (over/under): stop where opacity >= 1 - 1/512")
 
 
 def _add_camera_options(p):
@@ -428,7 +440,8 @@ def _render_options(args):
     sampling = replace(_SAMPLING, method=args.method, slicing=args.slicing,
                        compositing=args.compositing, slices=args.slices,
                        rate=_SAMPLING.rate if args.rate is None else args.rate,
-                       jitter=args.jitter, seed=args.seed)
+                       jitter=args.jitter, seed=args.seed, bricks=args.bricks,
+                       skip_empty=args.skip_empty, termination=args.termination)
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),

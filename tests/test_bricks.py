@@ -250,3 +250,40 @@ def test_termination_options_are_checked():
         Sampling(termination=True, termination_epsilon=0.0)
     with pytest.raises(InputError, match="termination_every"):
         Sampling(termination=True, termination_every=0)
+
+
+def test_cli_bricks_termination(ctx, tmp_path, capsys):
+    from slicer.cli import main
+    outs = []
+    for extra in ([], ["--bricks", "8"], ["--bricks", "8", "--termination"]):
+        out = tmp_path / f"r{len(extra)}.npy"
+        assert main(["render", "synthetic:ct_head", "--tf", "ct-bone", "-o", str(out),
+                     "--size", "32", "32", *extra]) == 0
+        outs.append(np.load(out))
+    assert np.abs(outs[1] - outs[0]).max() <= 1e-4
+    assert np.abs(outs[2] - outs[0]).max() <= 1 / 512 + 2e-6
+    assert main(["render", "synthetic:ct_head", "--tf", "ct-bone", "-o", str(tmp_path / "x.npy"),
+                 "--bricks", "8", "--slicing", "2d"]) == 2
+    assert "2D stacks stay unbricked" in capsys.readouterr().err
+
+
+def test_planes_in_brick_faces_are_drawn_once():
+    from types import SimpleNamespace
+    from slicer.bricks import brick_slices
+    vol = constant_volume((9, 11, 17), 0.5, spacing=(1.0, 0.5, 0.7))
+    grid = brick_grid(vol, 4)
+    for axis in range(3):
+        normal = np.eye(3)[axis]
+        n = vol.shape_xyz[axis]
+        # One plane on every node plane: brick faces, the box's faces, and the nodes between.
+        fp = SimpleNamespace(normal=normal, d0=float(vol.box_min[axis]), delta=float(vol.spacing[axis]),
+                             planes=n)
+        order = visibility_order(grid, SimpleNamespace(view_direction=normal), "orthographic")
+        verts, first, count = brick_slices(grid, order, fp, back_to_front=False)
+        tri = verts.reshape(-1, 3, 3).astype(np.float64)
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        depth = np.round((tri[:, 0, axis] - fp.d0) / fp.delta).astype(int)
+        per_plane = np.bincount(depth, weights=area, minlength=n)
+        cross = np.prod(np.delete(vol.extent, axis))
+        np.testing.assert_allclose(per_plane, cross, rtol=1e-5)
+        assert count.sum() == len(verts)
