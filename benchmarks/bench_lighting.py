@@ -29,8 +29,7 @@ import numpy as np
 
 from benchmarks import metrics
 from benchmarks.quality import wood_grain_case
-from preint.lighting import bake_back_weighted
-from preint.table import bake_arrays
+from preint.table import bake_arrays, bake_lit_arrays
 from preint.transfer import TransferFunction
 from slicer.camera import Camera
 from slicer.lighting import Lighting
@@ -117,10 +116,11 @@ def run(quick: bool = False) -> dict:
         res["cost"] = cost
     colors, tau = tf.sample(256)
     lengths = np.linspace(0.05, 1.0, 32)
-    bake_back_weighted(colors[:4], tau[:4], lengths=lengths[:2])        # compile outside the timing
+    bake_lit_arrays(colors[:4], tau[:4], lengths=lengths[:2])        # compile outside the timing
     bake_arrays(colors[:4], tau[:4], lengths=lengths[:2])
     res["cost"]["bake_main_ms"] = _median_ms(lambda: bake_arrays(colors, tau, lengths=lengths), 3)
-    res["cost"]["bake_back_ms"] = _median_ms(lambda: bake_back_weighted(colors, tau, lengths=lengths), 3)
+    # Main and back-weighted tables in one pass: what a lit frame bakes.
+    res["cost"]["bake_lit_ms"] = _median_ms(lambda: bake_lit_arrays(colors, tau, lengths=lengths), 3)
     return res
 
 

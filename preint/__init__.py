@@ -1,8 +1,9 @@
 """preint: exact pre-integrated lookup tables for the emission-absorption model.
 
 Public API: :class:`TransferFunction`, :func:`load_tf`, :func:`save_tf`,
-:func:`get_preset`, :func:`list_presets`, :func:`bake` and :class:`PreintTable`
-(the last two load :mod:`preint.table`, and with it Numba, on first use).
+:func:`get_preset`, :func:`list_presets`, :func:`bake`, :func:`bake_arrays`,
+:func:`bake_lit_arrays` and :class:`PreintTable` (the last four load :mod:`preint.table`,
+and with it Numba, on first use).
 """
 __version__ = "0.1.0"
 
@@ -11,13 +12,16 @@ from .presets import get_preset, list_presets
 from .tfio import load_tf, save_tf
 from .transfer import TransferFunction
 
-__all__ = ["TransferFunction", "load_tf", "save_tf", "get_preset", "list_presets", "bake", "PreintTable",
+__all__ = ["TransferFunction", "load_tf", "save_tf", "get_preset", "list_presets", "bake", "bake_arrays",
+           "bake_lit_arrays", "PreintTable",
            "InputError", "__version__"]
+
+_LAZY = ("bake", "bake_arrays", "bake_lit_arrays", "PreintTable")
 
 
 def __getattr__(name):
     # Lazy so that reading a TF or `preint presets` does not pay for importing Numba.
-    if name in ("bake", "PreintTable"):
+    if name in _LAZY:
         from . import table
 
         return getattr(table, name)

@@ -71,34 +71,39 @@ def _depth_root(ell, t0, t1, phi):
 
 @njit(cache=True, fastmath=FASTMATH)
 def _quad_panels(ell, t0, t1, phi_end, u_end, rx, rw, rn, panel):
-    """``int_0^u_end exp(-Phi(u)) du`` over panels of equal optical depth ``<= panel``.
+    """``int_0^u_end exp(-Phi(u)) du`` and ``int_0^u_end u exp(-Phi(u)) du`` over panels.
 
-    ``Phi(u) = ell (t0 u + (t1 - t0) u^2 / 2)`` and ``Phi(u_end) = phi_end``; each panel
-    uses the last (largest) Gauss-Legendre rule.
+    ``Phi(u) = ell (t0 u + (t1 - t0) u^2 / 2)`` and ``Phi(u_end) = phi_end``; the panels
+    have equal optical depth ``<= panel`` and each uses the last (largest) Gauss-Legendre
+    rule.  The second integral serves the back-weighted moments only.
     """
     a = 0.5 * (t1 - t0)
     last = rn.shape[0] - 1
     count = int(math.ceil(phi_end / panel))
     total = 0.0
+    total_u = 0.0
     u_a = 0.0
     for q in range(count):
         u_b = u_end if q == count - 1 else _depth_root(ell, t0, t1, (q + 1) * phi_end / count)
         h = u_b - u_a
         for g in range(rn[last]):
             u = u_a + h * rx[last, g]
-            total += h * rw[last, g] * math.exp(-ell * u * (t0 + a * u))
+            e = h * rw[last, g] * math.exp(-ell * u * (t0 + a * u))
+            total += e
+            total_u += e * u
         u_a = u_b
-    return total
+    return total, total_u
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _segment_pair(ell, t0, t1, colors, p, rx, rw, rn, rr, cut, fwd, pf, bwd, pb):
+def _segment_pair(ell, t0, t1, colors, p0, p1, rx, rw, rn, rr, cut, fwd, pf, bwd, pb, moments):
     """Both traversals of one TF interval over length ``ell``.
 
-    The interval runs from sample ``p`` to ``p + 1``: ``t0, t1`` are its extinctions and
-    ``colors[p], colors[p + 1]`` its colours.  Writes ``(R, G, B, T)`` of the forward
-    traversal (lower to upper sample) into ``fwd[pf]`` and of the backward one into
-    ``bwd[pb]``.
+    The interval runs from sample ``p0`` to ``p1`` (``p1 = p0 + 1``, or ``p1 = p0`` for a
+    constant segment): ``t0, t1`` are its extinctions and ``colors[p0], colors[p1]`` its
+    colours.  Writes ``(R, G, B, T)`` of the forward traversal (``p0`` to ``p1``) into
+    ``fwd[pf]`` and of the backward one into ``bwd[pb]``; with ``moments`` also the
+    back-weighted moments ``(Cb rgb, Wb)`` into columns 4..7 (see :func:`_moments`).
 
     Quadrature rules: row ``r`` of ``rx, rw`` holds ``rn[r]`` Gauss-Legendre nodes and
     weights on [0, 1] (symmetric about 1/2), good for an optical-depth range up to
@@ -107,6 +112,9 @@ def _segment_pair(ell, t0, t1, colors, p, rx, rw, rn, rr, cut, fwd, pf, bwd, pb)
     """
     phi1 = 0.5 * ell * (t0 + t1)
     last = rn.shape[0] - 1
+    # J = int_0^1 (1 - exp(-Phi)) du and J1 = int_0^1 u (1 - exp(-Phi)) du, per direction.
+    j1_f = 0.0
+    j1_b = 0.0
     if phi1 <= rr[last] and phi1 <= 2.0:
         # Small depth: work with J = 1 - I (no cancellation), from expm1 at the nodes.
         # Phi_bwd(u) = Phi(1) - Phi(1 - u) and the nodes are symmetric, so the backward
@@ -122,100 +130,148 @@ def _segment_pair(ell, t0, t1, colors, p, rx, rw, rn, rr, cut, fwd, pf, bwd, pb)
         sum_down = 0.0  # sum w (exp(-Phi_g) - 1)
         sum_up = 0.0  # sum w (exp(+Phi_g) - 1)
         sum_w = 0.0
-        if phi1 <= 0.125:
-            for g in range(rn[r]):
-                u = rx[r, g]
-                phi = ell * u * (t0 + a * u)
-                sum_down += rw[r, g] * _expm1_tiny(-phi)
-                sum_up += rw[r, g] * _expm1_tiny(phi)
-                sum_w += rw[r, g]
-        else:
-            for g in range(rn[r]):
-                u = rx[r, g]
-                phi = ell * u * (t0 + a * u)
-                sum_down += rw[r, g] * _expm1_small(-phi)
-                sum_up += rw[r, g] * _expm1_small(phi)
-                sum_w += rw[r, g]
+        # The same sums weighted by u (forward) and 1 - u (backward), for the moments.
+        sum_down_u = 0.0
+        sum_up_v = 0.0
+        sum_w_v = 0.0
+        tiny = phi1 <= 0.125
+        for g in range(rn[r]):
+            u = rx[r, g]
+            phi = ell * u * (t0 + a * u)
+            if tiny:
+                down = _expm1_tiny(-phi)
+                up = _expm1_tiny(phi)
+            else:
+                down = _expm1_small(-phi)
+                up = _expm1_small(phi)
+            sum_down += rw[r, g] * down
+            sum_up += rw[r, g] * up
+            sum_w += rw[r, g]
+            if moments:
+                v = 1.0 - u
+                sum_down_u += rw[r, g] * u * down
+                sum_up_v += rw[r, g] * v * up
+                sum_w_v += rw[r, g] * v
         e1 = 1.0 + am1
         j_f = -sum_down
         j_b = -(e1 * sum_up + am1 * sum_w)
+        if moments:
+            j1_f = -sum_down_u
+            j1_b = -(e1 * sum_up_v + am1 * sum_w_v)
     else:
         e1 = math.exp(-phi1)
         if phi1 <= cut:
-            i_f = _quad_panels(ell, t0, t1, phi1, 1.0, rx, rw, rn, rr[last])
-            i_b = _quad_panels(ell, t1, t0, phi1, 1.0, rx, rw, rn, rr[last])
+            i_f, i1_f = _quad_panels(ell, t0, t1, phi1, 1.0, rx, rw, rn, rr[last])
+            i_b, i1_b = _quad_panels(ell, t1, t0, phi1, 1.0, rx, rw, rn, rr[last])
         else:
-            i_f = _quad_panels(ell, t0, t1, cut, _depth_root(ell, t0, t1, cut), rx, rw, rn, rr[last])
-            i_b = _quad_panels(ell, t1, t0, cut, _depth_root(ell, t1, t0, cut), rx, rw, rn, rr[last])
+            i_f, i1_f = _quad_panels(ell, t0, t1, cut, _depth_root(ell, t0, t1, cut), rx, rw, rn, rr[last])
+            i_b, i1_b = _quad_panels(ell, t1, t0, cut, _depth_root(ell, t1, t0, cut), rx, rw, rn, rr[last])
         j_f = 1.0 - i_f
         j_b = 1.0 - i_b
+        j1_f = 0.5 - i1_f
+        j1_b = 0.5 - i1_b
     # C = c0 J + c1 (alpha - J) with 0 <= J <= alpha = 1 - exp(-Phi(1)) (as e^-Phi falls
     # from 1 to exp(-Phi(1))): clamping keeps C between min(c) alpha and max(c) alpha.
     alpha = 1.0 - e1
     j_f = min(max(j_f, 0.0), alpha)
     j_b = min(max(j_b, 0.0), alpha)
     for ch in range(3):
-        c0 = colors[p, ch]
-        c1 = colors[p + 1, ch]
+        c0 = colors[p0, ch]
+        c1 = colors[p1, ch]
         fwd[pf, ch] = c0 * j_f + c1 * (alpha - j_f)
         bwd[pb, ch] = c1 * j_b + c0 * (alpha - j_b)
     fwd[pf, 3] = e1
     bwd[pb, 3] = e1
+    if moments:
+        _moments(colors, p0, p1, alpha, j_f, j1_f, fwd, pf)
+        _moments(colors, p1, p0, alpha, j_b, j1_b, bwd, pb)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _over(a, ia, b, ib, out, io):
-    """``out[io] = a[ia] over b[ib]`` for (R, G, B, T) rows (``a`` in front); may alias.
+def _moments(colors, front, back, alpha, j, j1, seq, row):
+    """Back-weighted moments of one traversal into ``seq[row, 4:8]``.
 
+    With colour ``c(u) = c_f + (c_b - c_f) u`` and ``dA = -d exp(-Phi(u))``, integrating
+    by parts gives ``Cb = int c u dA = c_b alpha - c_f J - 2 (c_b - c_f) J1`` and
+    ``Wb = int u dA = alpha - J``: the same J as the colour plus one more moment J1, all
+    of order Phi for thin segments (no cancellation).
+    """
+    for ch in range(3):
+        cf = colors[front, ch]
+        cb = colors[back, ch]
+        seq[row, 4 + ch] = cb * alpha - cf * j - 2.0 * (cb - cf) * j1
+    seq[row, 7] = alpha - j
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _over(a, ia, na, b, ib, out, io, moments):
+    """``out[io] = a[ia] over b[ib]`` for (R, G, B, T[, Mb rgb, Mw]) rows (``a`` in front).
+
+    ``a`` holds ``na`` elementary segments; it weights the moments of ``b``:
+    ``M = M_a + T_a (M_b + na C_b)`` (and ``Mw`` likewise with alpha).  May alias.
     Rows are passed as (array, index) pairs: slicing rows in the hot loops cost Numba
     about half the kernel's time.
     """
     ta = a[ia, 3]
+    if moments:
+        for ch in range(3):
+            out[io, 4 + ch] = a[ia, 4 + ch] + ta * (b[ib, 4 + ch] + na * b[ib, ch])
+        out[io, 7] = a[ia, 7] + ta * (b[ib, 7] + na * (1.0 - b[ib, 3]))
     for ch in range(3):
         out[io, ch] = a[ia, ch] + ta * b[ib, ch]
     out[io, 3] = ta * b[ib, 3]
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _windows(seq, m, pre, suf, out_k, backward):
-    """Composite every ``m`` consecutive rows of ``seq`` (N, 4) and store them as entries.
+def _store(src, p, m, out_k, back_k, i, j, moments):
+    """Entry ``(i, j)`` from the composite ``src[p]`` of ``m`` segments (alpha = 1 - T)."""
+    for ch in range(3):
+        out_k[i, j, ch] = src[p, ch]
+    out_k[i, j, 3] = 1.0 - src[p, 3]
+    if moments:
+        for ch in range(3):
+            back_k[i, j, ch] = src[p, 4 + ch] / m
+        back_k[i, j, 3] = src[p, 7] / m
 
-    Window ``p`` (rows p..p+m-1) is entry ``(p, p + m)`` of ``out_k`` (n, n, 4), or with
-    ``backward`` entry ``(n-1-p, n-1-p-m)``.  ``pre`` and ``suf`` (N, 4) are scratch:
-    per block of m rows, prefix and suffix composites; window = suffix over prefix.
+
+@njit(cache=True, fastmath=FASTMATH)
+def _windows(seq, m, pre, suf, out_k, back_k, backward, moments):
+    """Composite every ``m`` consecutive rows of ``seq`` (N, W) and store them as entries.
+
+    Window ``p`` (rows p..p+m-1) is entry ``(p, p + m)`` of ``out_k`` (n, n, 4) (and with
+    ``moments`` of ``back_k``, from columns 4..7), or with ``backward`` entry
+    ``(n-1-p, n-1-p-m)``.  ``pre`` and ``suf`` (N, W) are scratch: per block of m rows,
+    prefix and suffix composites; window = suffix over the next block's prefix.
     """
     count = seq.shape[0]
+    width = seq.shape[1]
     for start in range(0, count, m):
         end = min(start + m, count) - 1
-        for ch in range(4):
+        for ch in range(width):
             pre[start, ch] = seq[start, ch]
             suf[end, ch] = seq[end, ch]
         for q in range(start + 1, end + 1):
-            _over(pre, q - 1, seq, q, pre, q)
+            _over(pre, q - 1, q - start, seq, q, pre, q, moments)
         for p in range(end - 1, start - 1, -1):
-            _over(seq, p, suf, p + 1, suf, p)
-    last = count
+            _over(seq, p, 1, suf, p + 1, suf, p, moments)
+    tmp = np.empty((1, width))
     for p in range(count - m + 1):
         if backward:
-            i = last - p
+            i = count - p
             j = i - m
         else:
             i = p
             j = p + m
         if p % m == 0:
-            for ch in range(3):
-                out_k[i, j, ch] = suf[p, ch]
-            out_k[i, j, 3] = 1.0 - suf[p, 3]
+            _store(suf, p, m, out_k, back_k, i, j, moments)
         else:
-            q = p + m - 1
-            ta = suf[p, 3]
-            for ch in range(3):
-                out_k[i, j, ch] = suf[p, ch] + ta * pre[q, ch]
-            out_k[i, j, 3] = 1.0 - ta * pre[q, 3]
+            block_end = (p // m) * m + m - 1
+            _over(suf, p, block_end - p + 1, pre, p + m - 1, tmp, 0, moments)
+            _store(tmp, 0, m, out_k, back_k, i, j, moments)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _segments(colors, tau, ell, rx, rw, rn, rr, cut, fwd, bwd_rev):
+def _segments(colors, tau, ell, rx, rw, rn, rr, cut, fwd, bwd_rev, moments):
     """Elementary segments of all n-1 intervals over length ``ell``.
 
     ``fwd[p]`` is interval p traversed forwards; ``bwd_rev[q]`` is interval ``n-2-q``
@@ -223,7 +279,8 @@ def _segments(colors, tau, ell, rx, rw, rn, rr, cut, fwd, bwd_rev):
     """
     n1 = tau.shape[0] - 1
     for p in range(n1):
-        _segment_pair(ell, tau[p], tau[p + 1], colors, p, rx, rw, rn, rr, cut, fwd, p, bwd_rev, n1 - 1 - p)
+        _segment_pair(ell, tau[p], tau[p + 1], colors, p, p + 1, rx, rw, rn, rr, cut, fwd, p, bwd_rev,
+                      n1 - 1 - p, moments)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -237,19 +294,36 @@ def _diagonal(colors, tau, d, out_k):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _exact_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
-    """All entries with ``|j - i| = m`` of one length (serial; O(n))."""
+def _diagonal_back(colors, tau, d, rx, rw, rn, rr, cut, back_k):
+    """Back-weighted entries ``(i, i)``: one constant segment of length d."""
+    row = np.empty((1, 8))
+    for i in range(tau.shape[0]):
+        _segment_pair(d, tau[i], tau[i], colors, i, i, rx, rw, rn, rr, cut, row, 0, row, 0, True)
+        for ch in range(4):
+            back_k[i, i, ch] = row[0, 4 + ch]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _exact_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k, back_k, moments):
+    """All entries with ``|j - i| = m`` of one length (serial; O(n)).
+
+    With ``moments`` the back-weighted entries go to ``back_k`` too; ``out_k`` gets the
+    same values either way (the moments ride along in columns 4..7).
+    """
     n = tau.shape[0]
     if m == 0:
         _diagonal(colors, tau, d, out_k)
+        if moments:
+            _diagonal_back(colors, tau, d, rx, rw, rn, rr, cut, back_k)
         return
-    fwd = np.empty((n - 1, 4))
-    bwd = np.empty((n - 1, 4))
-    pre = np.empty((n - 1, 4))
-    suf = np.empty((n - 1, 4))
-    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd)
-    _windows(fwd, m, pre, suf, out_k, False)
-    _windows(bwd, m, pre, suf, out_k, True)
+    width = 8 if moments else 4
+    fwd = np.empty((n - 1, width))
+    bwd = np.empty((n - 1, width))
+    pre = np.empty((n - 1, width))
+    suf = np.empty((n - 1, width))
+    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd, moments)
+    _windows(fwd, m, pre, suf, out_k, back_k, False, moments)
+    _windows(bwd, m, pre, suf, out_k, back_k, True, moments)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -261,7 +335,7 @@ def bake_exact(colors, tau, lengths, rx, rw, rn, rr, cut, out):
     n = tau.shape[0]
     for idx in prange(lengths.shape[0] * n):
         k = idx // n
-        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k])
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], out[k], False)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -270,7 +344,29 @@ def bake_exact_serial(colors, tau, lengths, rx, rw, rn, rr, cut, out):
     n = tau.shape[0]
     for idx in range(lengths.shape[0] * n):
         k = idx // n
-        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k])
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], out[k], False)
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def bake_exact_lit(colors, tau, lengths, rx, rw, rn, rr, cut, out, back):
+    """Exact main table into ``out`` and back-weighted table into ``back`` (L, n, n, 4).
+
+    One pass: the same segments and windows as :func:`bake_exact`, carrying the moments
+    of docs/lighting.md.  Parallel over (length, |j - i|) pairs, disjoint entries.
+    """
+    n = tau.shape[0]
+    for idx in prange(lengths.shape[0] * n):
+        k = idx // n
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], back[k], True)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def bake_exact_lit_serial(colors, tau, lengths, rx, rw, rn, rr, cut, out, back):
+    """Serial twin of :func:`bake_exact_lit` (for testing the parallel driver)."""
+    n = tau.shape[0]
+    for idx in range(lengths.shape[0] * n):
+        k = idx // n
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], back[k], True)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -283,12 +379,12 @@ def _bruteforce_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
     fwd = np.empty((n - 1, 4))
     bwd = np.empty((n - 1, 4))
     acc = np.empty((1, 4))
-    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd)
+    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd, False)
     for q in range(n - m):
         for seq, i, j in ((fwd, q, q + m), (bwd, n - 1 - q, n - 1 - q - m)):
             acc[0, :] = seq[q]
             for r in range(q + 1, q + m):
-                _over(acc, 0, seq, r, acc, 0)
+                _over(acc, 0, 1, seq, r, acc, 0, False)
             for ch in range(3):
                 out_k[i, j, ch] = acc[0, ch]
             out_k[i, j, 3] = 1.0 - acc[0, 3]
@@ -320,13 +416,14 @@ def _entrywise_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
         # backwards, so its later-computed (higher) intervals lie in front.
         for r in range(m):
             p = q + r
-            _segment_pair(ell, tau[p], tau[p + 1], colors, p, rx, rw, rn, rr, cut, seg_f, 0, seg_b, 0)
+            _segment_pair(ell, tau[p], tau[p + 1], colors, p, p + 1, rx, rw, rn, rr, cut, seg_f, 0, seg_b, 0,
+                          False)
             if r == 0:
                 acc_f[0, :] = seg_f[0, :]
                 acc_b[0, :] = seg_b[0, :]
             else:
-                _over(acc_f, 0, seg_f, 0, acc_f, 0)
-                _over(seg_b, 0, acc_b, 0, acc_b, 0)
+                _over(acc_f, 0, 1, seg_f, 0, acc_f, 0, False)
+                _over(seg_b, 0, 1, acc_b, 0, acc_b, 0, False)
         for ch in range(3):
             out_k[q, q + m, ch] = acc_f[0, ch]
             out_k[q + m, q, ch] = acc_b[0, ch]

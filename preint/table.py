@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, kernels, png
+from .quadrature import gauss_legendre01
 from .atomic import atomic_path, check_writable
 from .errors import InputError
 
@@ -56,9 +57,7 @@ def _gauss_rules(rules):
     rx = np.zeros((len(rules), width))
     rw = np.zeros((len(rules), width))
     for r, (_, count) in enumerate(rules):
-        x, w = np.polynomial.legendre.leggauss(count)
-        rx[r, :count] = 0.5 * (x + 1.0)
-        rw[r, :count] = 0.5 * w
+        rx[r, :count], rw[r, :count] = gauss_legendre01(count)
     rn = np.array([count for _, count in rules], dtype=np.int64)
     rr = np.array([limit for limit, _ in rules], dtype=np.float64)
     return rx, rw, rn, rr
@@ -94,6 +93,32 @@ def _uniform_lengths(lengths, where="lengths"):
     return d
 
 
+def _samples(colors, extinction):
+    """Validated float64 ``(colors (n, 3), tau (n,))`` of a sampled TF."""
+    c = np.ascontiguousarray(colors, dtype=np.float64)
+    tau = np.ascontiguousarray(extinction, dtype=np.float64)
+    if tau.ndim != 1 or tau.shape[0] < 2:
+        raise InputError(f"extinction must have shape (n,) with n >= 2 samples, got shape {tau.shape}")
+    n = tau.shape[0]
+    if c.shape != (n, 3):
+        raise InputError(f"colors must have shape ({n}, 3) to match extinction, got {c.shape}")
+    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(tau))):
+        raise InputError("colors and extinction must be finite; remove NaN or infinite samples")
+    if np.any(tau < 0):
+        raise InputError("extinction must be >= 0 per world unit; fix the negative samples")
+    return c, tau
+
+
+def _out_array(out, shape, name="out"):
+    if out is None:
+        return np.empty(shape, dtype=np.float32)
+    if (not isinstance(out, np.ndarray) or out.shape != shape or out.dtype != np.float32
+            or not out.flags.c_contiguous or not out.flags.writeable):
+        raise InputError(f"{name} must be a writable C-contiguous float32 array of shape {shape}, "
+                         f"got {getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}")
+    return out
+
+
 def bake_arrays(colors, extinction, *, lengths, method="exact", out=None):
     """Bake a table from a sampled TF given as arrays.
 
@@ -117,29 +142,52 @@ def bake_arrays(colors, extinction, *, lengths, method="exact", out=None):
     """
     if method not in METHODS:
         raise InputError(f"method must be one of {METHODS}, got {method!r}")
-    c = np.ascontiguousarray(colors, dtype=np.float64)
-    tau = np.ascontiguousarray(extinction, dtype=np.float64)
-    if tau.ndim != 1 or tau.shape[0] < 2:
-        raise InputError(f"extinction must have shape (n,) with n >= 2 samples, got shape {tau.shape}")
-    n = tau.shape[0]
-    if c.shape != (n, 3):
-        raise InputError(f"colors must have shape ({n}, 3) to match extinction, got {c.shape}")
-    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(tau))):
-        raise InputError("colors and extinction must be finite; remove NaN or infinite samples")
-    if np.any(tau < 0):
-        raise InputError("extinction must be >= 0 per world unit; fix the negative samples")
+    c, tau = _samples(colors, extinction)
     d = _as_lengths(lengths)
-    shape = (d.shape[0], n, n, 4)
-    if out is None:
-        out = np.empty(shape, dtype=np.float32)
-    elif out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
-        raise InputError(f"out must be a C-contiguous float32 array of shape {shape}, "
-                         f"got {out.dtype} {out.shape}")
+    n = tau.shape[0]
+    out = _out_array(out, (d.shape[0], n, n, 4))
     if method == "exact":
         kernels.bake_exact(c, tau, d, *_exact_args(), out)
     else:
         kernels.bake_approx(c, tau, d, out)
     return out
+
+
+def bake_lit_arrays(colors, extinction, *, lengths, out=None, out_back=None):
+    """Bake the exact table and the back-weighted table of a sampled TF in one pass.
+
+    The back-weighted table serves shaded pre-integrated rendering (docs/lighting.md):
+    ``back[k, i, j] = (C_back rgb, W_back)`` with ``C_back = d int_0^1 c tau w e^(..) dw``
+    (``w`` running 0 to 1 front to back) and ``W_back`` likewise without ``c``.
+
+    Parameters
+    ----------
+    colors : (n, 3) array_like
+        Emitted colour (linear RGB) at the n samples.
+    extinction : (n,) array_like
+        Extinction tau at the samples, per world unit, >= 0.
+    lengths : float or (L,) array_like
+        Segment lengths in world units, > 0.
+    out, out_back : (L, n, n, 4) float32 ndarray, optional
+        C-contiguous arrays to write the main and back-weighted tables into.
+
+    Returns
+    -------
+    main : (L, n, n, 4) float32 ndarray
+        Identical to ``bake_arrays(colors, extinction, lengths=lengths, method="exact")``.
+    back : (L, n, n, 4) float32 ndarray
+        ``(C_back rgb, W_back)``; ``0 <= back <= main`` up to rounding.
+    """
+    c, tau = _samples(colors, extinction)
+    d = _as_lengths(lengths)
+    n = tau.shape[0]
+    shape = (d.shape[0], n, n, 4)
+    out = _out_array(out, shape)
+    out_back = _out_array(out_back, shape, "out_back")
+    if np.shares_memory(out, out_back):
+        raise InputError("out and out_back must be separate arrays")
+    kernels.bake_exact_lit(c, tau, d, *_exact_args(), out, out_back)
+    return out, out_back
 
 
 def _resolve_lengths(length, lengths, length_range, num_lengths):

@@ -202,3 +202,80 @@ def test_approx_overshoots_where_exact_does_not():
     exact = exact64(colors, tau, [1.0])
     assert approx[..., :3].max() == pytest.approx(10.0)  # d c tau, unclamped
     assert exact[..., :3].max() < 1.0
+
+
+# ---------------------------------------------------------------- back-weighted (lit) kernel
+
+def lit64(colors, tau, lengths, kernel=kernels.bake_exact_lit):
+    lengths = np.atleast_1d(np.asarray(lengths, dtype=np.float64))
+    shape = (lengths.shape[0], tau.shape[0], tau.shape[0], 4)
+    main, back = np.zeros(shape), np.zeros(shape)
+    kernel(np.ascontiguousarray(colors, dtype=np.float64), np.ascontiguousarray(tau, dtype=np.float64),
+           lengths, *_exact_args(), main, back)
+    return main, back
+
+
+def _back_reference(colors, tau, ell, forward=True, panels=2000, nodes=16):
+    """(Cb rgb, Wb) of one interval by composite Gauss-Legendre in float64 (slow, clear)."""
+    c0, c1, t0, t1 = colors[0], colors[1], tau[0], tau[1]
+    if not forward:
+        c0, c1, t0, t1 = c1, c0, t1, t0
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    edges = np.linspace(0.0, 1.0, panels + 1)
+    u = (edges[:-1, None] + 0.5 * (x[None] + 1) * np.diff(edges)[:, None]).ravel()
+    wu = (0.5 * w[None] * np.diff(edges)[:, None]).ravel()
+    dens = ell * (t0 + (t1 - t0) * u) * np.exp(-ell * (t0 * u + 0.5 * (t1 - t0) * u * u)) * wu
+    col = c0[None] + (c1 - c0)[None] * u[:, None]
+    return np.r_[(dens[:, None] * col * u[:, None]).sum(0), (dens * u).sum()]
+
+
+@pytest.mark.parametrize("depth", [0.0, 1e-6, 0.019, 0.099, 0.49, 0.99, 1.99, 2.01, 7.0, 19.9, 20.1, 60.0, 500.0])
+@pytest.mark.parametrize("share", [0.0, 0.3, 1.0])
+def test_back_moments_single_interval_every_quadrature_regime(depth, share):
+    # As test_single_interval_every_quadrature_regime, for the back-weighted moments:
+    # their J1 rides along every rule, the panels and the cut-off (tail < exp(-20)).
+    tau = np.array([2 * depth * share, 2 * depth * (1 - share)])
+    colors = np.array([[1.0, 0.0, 0.25], [0.0, 1.0, 0.75]])
+    main, back = lit64(colors, tau, [1.0])
+    for (i, j), fwd in (((0, 1), True), ((1, 0), False)):
+        ref = _back_reference(colors, tau, 1.0, forward=fwd)
+        assert np.abs(back[0, i, j] - ref).max() < 1e-8
+    for i in range(2):       # diagonal: a constant segment of length 1
+        ref = _back_reference(colors[[i, i]], tau[[i, i]], 1.0)
+        assert np.abs(back[0, i, i] - ref).max() < 1e-8
+        # thin segments: relative accuracy too (no cancellation)
+        if 0 < tau[i] < 1e-3:
+            assert abs(back[0, i, i, 3] / ref[3] - 1) < 1e-9
+
+
+def test_lit_main_equals_plain_bake():
+    # Same code for the main channels; fastmath lets LLVM contract them differently when
+    # the moments ride along, so float64 may differ by an ulp.  The float32 tables the
+    # API returns are identical.
+    from preint.table import bake_arrays, bake_lit_arrays
+
+    for colors, tau, lengths in CASES.values():
+        main, _ = lit64(colors, tau, lengths)
+        assert np.abs(main - exact64(colors, tau, lengths)).max() <= 2.3e-16
+        main32, _ = bake_lit_arrays(colors, tau, lengths=lengths)
+        assert np.array_equal(main32, bake_arrays(colors, tau, lengths=lengths, method="exact"))
+
+
+def test_lit_back_within_main_and_zero_for_clear_tf():
+    colors, tau = _random_tf(9, 30, 50.0)
+    main, back = lit64(colors, tau, [0.01, 1.0, 30.0])
+    assert back.min() >= 0.0
+    assert (back - main).max() <= 1e-12
+    # W_back <= alpha and, for a constant colour c, C_back = c W_back.
+    _, back_c = lit64(np.tile([0.2, 0.5, 0.9], (30, 1)), tau, [0.3, 3.0])
+    np.testing.assert_allclose(back_c[..., :3], back_c[..., 3:] * [0.2, 0.5, 0.9], rtol=0, atol=1e-14)
+    _, back0 = lit64(colors, np.zeros(30), [1.0, 5.0])
+    assert np.abs(back0).max() == 0.0
+
+
+def test_lit_parallel_driver_equals_serial_path():
+    colors, tau = _random_tf(6, 37, 10.0)
+    lengths = [0.1, 1.0, 4.0]
+    par = lit64(colors, tau, lengths)
+    ser = lit64(colors, tau, lengths, kernel=kernels.bake_exact_lit_serial)
+    assert np.array_equal(par[0], ser[0]) and np.array_equal(par[1], ser[1])

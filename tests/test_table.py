@@ -373,3 +373,42 @@ def test_bake_refuses_tables_beyond_the_memory_limit():
 
     with pytest.raises(InputError, match=r"needs 6\.0 GiB.*reduce size"):
         bake(_TF(), size=20000, length=1.0)
+
+
+# ---------------------------------------------------------------- lit bake, quadrature, exports
+
+def test_bake_lit_arrays_validates_and_writes_into_out():
+    import preint
+    from preint.errors import InputError
+
+    colors, tau = np.random.default_rng(3).random((6, 3)), np.linspace(0, 3, 6)
+    main, back = preint.bake_lit_arrays(colors, tau, lengths=[0.5, 1.0])
+    assert main.shape == back.shape == (2, 6, 6, 4) and main.dtype == back.dtype == np.float32
+    assert np.array_equal(main, preint.bake_arrays(colors, tau, lengths=[0.5, 1.0]))
+    out, out_back = np.empty_like(main), np.empty_like(back)
+    got = preint.bake_lit_arrays(colors, tau, lengths=[0.5, 1.0], out=out, out_back=out_back)
+    assert got[0] is out and got[1] is out_back and np.array_equal(out_back, back)
+    for kwargs, word in (({"lengths": [0.0]}, "lengths"), ({"lengths": [1.0], "out": out}, "out"),
+                         ({"lengths": [0.5, 1.0], "out": out, "out_back": out}, "separate")):
+        with pytest.raises(InputError, match=word):
+            preint.bake_lit_arrays(colors, tau, **kwargs)
+    with pytest.raises(InputError, match="finite"):
+        preint.bake_lit_arrays(colors, np.r_[tau[:-1], np.nan], lengths=[1.0])
+    with pytest.raises(InputError, match=">= 0"):
+        preint.bake_lit_arrays(colors, -tau, lengths=[1.0])
+
+
+def test_gauss_legendre01_integrates_polynomials_exactly():
+    from preint.errors import InputError
+    from preint.quadrature import gauss_legendre01
+
+    for n in (1, 3, 8):
+        x, w = gauss_legendre01(n)
+        assert np.all(np.diff(x) > 0) and np.allclose(x + x[::-1], 1.0, rtol=0, atol=1e-15)
+        for deg in range(2 * n):
+            assert abs(np.dot(w, x ** deg) - 1.0 / (deg + 1)) < 1e-14
+        with pytest.raises(ValueError):
+            x[0] = 0.0           # cached rules are read-only
+    for bad in (0, 2.5, True, "3"):
+        with pytest.raises(InputError, match="nodes"):
+            gauss_legendre01(bad)
