@@ -24,8 +24,11 @@ File formats (chosen by suffix, or ``format=``):
 """
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 import math
+import os
 import sys
 import zlib
 from pathlib import Path
@@ -73,7 +76,11 @@ def _exact_args():
 # --------------------------------------------------------------------------- baking
 
 def _as_lengths(lengths, name="lengths"):
-    arr = np.atleast_1d(np.asarray(lengths, dtype=np.float64))
+    try:
+        arr = np.atleast_1d(np.asarray(lengths, dtype=np.float64))
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"{name} must be numbers (world units), got {type(lengths).__name__} "
+                         f"{_short(lengths)}; give positive segment lengths") from None
     if arr.ndim != 1 or arr.size == 0:
         raise InputError(f"{name} must be a non-empty 1D sequence of lengths, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
@@ -309,7 +316,7 @@ def bake(tf, *, size=256, length=None, lengths=None, length_range=None, num_leng
         "preint_version": __version__,
         "created_by": f"preint.table.bake (preint {__version__})",
     }
-    return PreintTable(rgba, d, tf.domain, method=method, metadata=metadata)
+    return PreintTable(rgba, d, tf.domain, method=method, metadata=metadata, _checked=True)
 
 
 # --------------------------------------------------------------------------- table
@@ -331,8 +338,14 @@ class PreintTable:
         JSON-serialisable description (see :func:`bake`); completed with the fields above.
     """
 
-    def __init__(self, rgba, lengths, domain, *, method="exact", metadata=None, _where="rgba"):
-        rgba = np.asarray(rgba)
+    def __init__(self, rgba, lengths, domain, *, method="exact", metadata=None, _where="rgba",
+                 _checked=False):
+        try:
+            rgba = np.asarray(rgba)
+        except (TypeError, ValueError):
+            raise InputError(f"{_where} must be an (L, n, n, 4) array of numbers") from None
+        if rgba.dtype.kind not in "fiub":
+            raise InputError(f"{_where} must hold real numbers, got dtype {rgba.dtype}; re-bake the table")
         if rgba.ndim != 4 or rgba.shape[1] != rgba.shape[2] or rgba.shape[3] != 4 or rgba.shape[1] < 2:
             raise InputError(f"{_where} must have shape (L, n, n, 4) with n >= 2, got {rgba.shape}")
         self.rgba = np.ascontiguousarray(rgba, dtype=np.float32)
@@ -349,9 +362,13 @@ class PreintTable:
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
             raise InputError(f"{at}domain must be finite with lo < hi, got {tuple(domain)!r}")
         self.domain = (lo, hi)
-        if method not in METHODS:
-            raise InputError(f"method must be one of {METHODS}, got {method!r}")
+        if not isinstance(method, str) or method not in METHODS:
+            raise InputError(f"{at}method must be one of {METHODS}, got {_short(method)}")
         self.method = method
+        if not _checked:
+            check_values(self.rgba, method=method, where=_where)
+        if metadata is not None and not isinstance(metadata, dict):
+            raise InputError(f"{at}metadata must be a dict (JSON object), got {type(metadata).__name__}")
         meta = dict(metadata or {})
         meta.update(domain=[lo, hi], size=self.size, lengths=self.lengths.tolist(), method=method)
         meta.setdefault("units", UNITS)
@@ -454,7 +471,8 @@ class PreintTable:
         bit_depth : {8, 16}
             PNG channel depth (ignored by the other formats).
 
-        Files appear complete or not at all (written beside the target, then renamed).
+        Files appear complete or not at all (:func:`preint.atomic.atomic_path`).  The sidecar
+        of ``.npy``/``.raw`` records the data file's size and sha256; :meth:`load` checks them.
         """
         path = Path(path)
         fmt = check_output(path, format=format, force=force, num_lengths=self.rgba.shape[0])
@@ -477,14 +495,19 @@ class PreintTable:
             if fmt == "raw":
                 info.update(raw_shape=list(self.rgba.shape), raw_dtype="float32", raw_byte_order="little",
                             raw_memory_order="C (channel fastest, then j, i, k)")
-            side_text = json.dumps(info, sort_keys=True, indent=1)
-            with atomic_path(path, force=force) as tmp, atomic_path(sidecar, force=force) as tmp_side:
+            with atomic_path(path, force=force) as tmp:
                 if fmt == "npy":
                     with open(tmp, "wb") as f:
                         np.save(f, self.rgba)
                 else:
                     Path(tmp).write_bytes(self.rgba.astype("<f4").tobytes(order="C"))
-                Path(tmp_side).write_text(side_text + "\n")
+                # The pair is checked on load: a sidecar only fits the data file it was written with.
+                info.update(data_bytes=os.stat(tmp).st_size, data_sha256=_sha256(tmp))
+                side_text = json.dumps(info, sort_keys=True, indent=1)
+                # The sidecar goes in place first: if the data file never follows, the new
+                # sidecar's digest refuses the old data.
+                with atomic_path(sidecar, force=force) as tmp_side:
+                    Path(tmp_side).write_text(side_text + "\n")
 
     @classmethod
     def load(cls, path, *, format=None):
@@ -507,15 +530,29 @@ class PreintTable:
         if not path.is_file():
             raise InputError(f"table file {str(path)!r} does not exist; check the path")
         where = repr(str(path))
+        try:
+            return cls._load(path, fmt, where)
+        except InputError:
+            raise
+        except (OSError, ValueError, TypeError, KeyError, IndexError, OverflowError, RecursionError,
+                MemoryError, zlib.error, EOFError) as e:
+            raise InputError(f"{where} is not a readable preint table ({_reason(e)}); re-bake it "
+                             "with preint bake") from None
+
+    @classmethod
+    def _load(cls, path, fmt, where):
         if fmt == "npz":
             try:
                 with np.load(path, allow_pickle=False) as z:
-                    rgba, lengths, meta = z["rgba"], z["lengths"], json.loads(str(z["metadata"]))
-            except (OSError, ValueError, KeyError, zlib.error) as e:
-                raise InputError(f"{where} is not a preint .npz table ({e}); re-bake it with preint bake") from None
+                    rgba, lengths, meta = z["rgba"], z["lengths"], _parse_json(str(z["metadata"]), where)
+            except InputError:
+                raise
+            except (OSError, ValueError, KeyError, zlib.error, EOFError, AttributeError) as e:
+                raise InputError(f"{where} is not a preint .npz table ({_reason(e)}); re-bake it "
+                                 "with preint bake") from None
             return cls._from_parts(rgba, meta, where, lengths=lengths)
         if fmt == "png":
-            rgba, texts = png.decode(path.read_bytes(), where=where)
+            rgba, texts = png.decode(_read(path, where), where=where)
             if rgba.shape[2] != 4:
                 raise InputError(f"{where} is not an RGBA PNG; only PNGs written by preint can be loaded")
             bit_depth = 8 * rgba.itemsize
@@ -525,21 +562,26 @@ class PreintTable:
             values = rgba.astype(np.float32) / np.float32((1 << bit_depth) - 1)
             return cls._from_parts(values[None], meta, where)
         sidecar = _sidecar(path)
+        side = repr(str(sidecar))
         if not sidecar.is_file():
-            raise InputError(f"{where} needs its metadata sidecar {str(sidecar)!r}; put it beside the table")
-        meta = _parse_json(sidecar.read_text(), repr(str(sidecar)))
+            raise InputError(f"{where} needs its metadata sidecar {side}; put it beside the table")
+        meta = _parse_json(_read(sidecar, side).decode("utf-8", errors="replace"), side)
+        raw = _read(path, where)
+        _check_pair(raw, meta, where, side)
         if fmt == "npy":
             try:
-                rgba = np.load(path, allow_pickle=False)
-            except (OSError, ValueError) as e:
-                raise InputError(f"{where} is not a readable .npy array ({e}); re-save the table") from None
+                rgba = np.load(io.BytesIO(raw), allow_pickle=False)
+            except (OSError, ValueError, EOFError) as e:
+                raise InputError(f"{where} is not a readable .npy array ({_reason(e)}); re-save the table") from None
         else:
-            shape = tuple(meta.pop("raw_shape", ()))
-            if meta.pop("raw_dtype", None) != "float32" or meta.pop("raw_byte_order", None) != "little" or len(shape) != 4:
-                raise InputError(f"sidecar {str(sidecar)!r} must give raw_shape (L, n, n, 4), raw_dtype float32 "
-                                 "and raw_byte_order little; re-save the table")
+            shape = meta.pop("raw_shape", ())
+            if (meta.pop("raw_dtype", None) != "float32" or meta.pop("raw_byte_order", None) != "little"
+                    or not isinstance(shape, list) or len(shape) != 4
+                    or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in shape)):
+                raise InputError(f"sidecar {side} must give raw_shape (L, n, n, 4) as positive whole numbers, "
+                                 "raw_dtype float32 and raw_byte_order little; re-save the table")
+            shape = tuple(shape)
             meta.pop("raw_memory_order", None)
-            raw = path.read_bytes()
             if len(raw) != 4 * math.prod(shape):
                 raise InputError(f"{where} has {len(raw)} bytes but its sidecar shape {shape} needs "
                                  f"{4 * math.prod(shape)}; the file is truncated or not this table's")
@@ -556,6 +598,43 @@ class PreintTable:
         except (KeyError, TypeError):
             raise InputError(f"{where} metadata lacks domain, method or lengths; re-bake the table") from None
         return cls(rgba, lengths, domain, method=method, metadata=meta, _where=where)
+
+
+#: Slack for premultiplied colour over alpha in exact tables (float32 rounding of both).
+COLOUR_TOLERANCE = 1e-6
+
+
+def check_values(rgba, *, method="exact", where="rgba"):
+    """Raise :class:`InputError` unless ``rgba`` holds a valid table's values.
+
+    Every entry must be finite with alpha in [0, 1] and colour >= 0.  For ``"exact"``
+    tables the premultiplied colour is at most ``alpha * max(TF colour)``, and TF colours
+    are in [0, 1], so colour <= alpha + :data:`COLOUR_TOLERANCE`.  ``"approx"`` tables
+    (no self-attenuation) may have colour above alpha, even above 1.  The message names
+    ``where`` (the file or argument), the first bad entry ``[k, i, j]`` and its value.
+    """
+    rgba = np.asarray(rgba)
+    alpha = rgba[..., 3:]
+    colour = rgba[..., :3]
+    checks = [(~np.isfinite(rgba), 0, "is not finite", "remove NaN and infinite values"),
+              ((alpha < 0.0) | (alpha > 1.0), 3, "is outside [0, 1] for alpha",
+               "alpha must be an opacity in [0, 1]"),
+              (colour < 0.0, 0, "is a negative colour", "premultiplied colour must be >= 0")]
+    if method == "exact":
+        checks.append((colour > alpha + COLOUR_TOLERANCE, 0, "is a colour above its alpha",
+                       "an exact table's premultiplied colour is at most alpha (TF colours are in 0..1)"))
+    names = "RGBA"
+    for bad, first_channel, what, why in checks:
+        if not bad.any():
+            continue
+        k, i, j, ch = np.unravel_index(int(np.argmax(bad)), bad.shape)
+        ch += first_channel
+        value = float(rgba[k, i, j, ch])
+        hint = ""
+        if np.isfinite(rgba).all() and float(rgba.max()) > 1.5 and float(rgba.max()) <= 255.5:
+            hint = " (values up to 255: an 8-bit table? divide by 255)"
+        raise InputError(f"{where} entry [k={k}, i={i}, j={j}] {names[ch]} = {value:g} {what}{hint}; {why}, "
+                         "or re-bake the table with preint")
 
 
 def check_output(path, *, format=None, force=False, num_lengths=1):
@@ -585,6 +664,11 @@ def check_output(path, *, format=None, force=False, num_lengths=1):
     return fmt
 
 
+def _short(value, limit=60):
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
 def _split(x, count):
     """Integer node below ``x`` and the fraction to the next one (last node: fraction 0)."""
     i0 = np.minimum(np.floor(x).astype(np.int64), count - 1)
@@ -606,9 +690,44 @@ def _sidecar(path):
     return path.with_name(path.name + ".json")
 
 
+def _sha256(path):
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 22), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _reason(e):
+    """A non-empty reason for an exception (some carry no message)."""
+    return getattr(e, "strerror", None) or str(e) or type(e).__name__
+
+
+def _read(path, where):
+    try:
+        return Path(path).read_bytes()
+    except OSError as e:
+        raise InputError(f"{where} cannot be read ({_reason(e)}); check the path and permissions") from None
+
+
+def _check_pair(raw, meta, where, side):
+    """Refuse a data file that is not the one its sidecar was written with (size, sha256)."""
+    size, digest = meta.pop("data_bytes", None), meta.pop("data_sha256", None)
+    if size is None and digest is None:
+        return      # sidecars written before preint recorded the pair
+    if size != len(raw):
+        raise InputError(f"{where} has {len(raw)} bytes but its sidecar {side} records {size}; the file is "
+                         "truncated or not this table's (the two were not written together); re-save the table")
+    if digest != hashlib.sha256(raw).hexdigest():
+        raise InputError(f"{where} does not match its sidecar {side} (sha256 differs: the two were "
+                         "not written together, e.g. an interrupted save); re-save the table")
+
+
 def _parse_json(text, where):
     try:
         meta = json.loads(text)
+    except RecursionError:
+        raise InputError(f"{where} holds JSON metadata nested too deeply; re-save the table") from None
     except ValueError as e:
         raise InputError(f"{where} holds invalid JSON metadata ({e}); re-save the table") from None
     if not isinstance(meta, dict):

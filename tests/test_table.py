@@ -232,6 +232,7 @@ def test_png_written_by_pillow_with_filters_loads(table2d, tmp_path):
     rng = np.random.default_rng(0)
     pixels = rng.integers(0, 256, (17, 17, 4), dtype=np.uint8)
     pixels[:, :8] = 128  # smooth parts make Pillow's adaptive filter pick Sub/Up/Average/Paeth
+    pixels[..., :3] = np.minimum(pixels[..., :3], pixels[..., 3:])   # a valid exact table: colour <= alpha
     info = PngImagePlugin.PngInfo()
     info.add_text("preint", json.dumps(table2d.metadata))
     path = tmp_path / "pillow.png"
@@ -268,7 +269,9 @@ def test_png_decoder_undoes_every_filter(table2d, tmp_path, bits):
 
     rng = np.random.default_rng(bits)
     dtype = ">u2" if bits == 16 else np.uint8
-    pixels = rng.integers(0, 1 << bits, (10, 10, 4)).astype(dtype)
+    pixels = rng.integers(0, 1 << bits, (10, 10, 4))
+    pixels[..., :3] = np.minimum(pixels[..., :3], pixels[..., 3:])   # a valid exact table: colour <= alpha
+    pixels = pixels.astype(dtype)
     rows = pixels.reshape(10, -1).view(np.uint8)
     bpp = 4 * bits // 8
     raw, prev = b"", np.zeros(rows.shape[1], np.uint8)
@@ -412,3 +415,94 @@ def test_gauss_legendre01_integrates_polynomials_exactly():
     for bad in (0, 2.5, True, "3"):
         with pytest.raises(InputError, match="nodes"):
             gauss_legendre01(bad)
+
+
+# ---------------------------------------------------------------- table validation and pairs
+
+def _bad(rgba, where, value):
+    rgba = rgba.copy()
+    rgba[where] = value
+    return rgba
+
+
+@pytest.mark.parametrize("where, value, words", [
+    ((0, 2, 3, 1), np.nan, r"\[k=0, i=2, j=3\] G = nan is not finite"),
+    ((0, 1, 1, 3), np.inf, r"\[k=0, i=1, j=1\] A = inf is not finite"),
+    ((0, 4, 0, 3), 1.5, r"\[k=0, i=4, j=0\] A = 1.5 is outside \[0, 1\]"),
+    ((0, 4, 0, 3), -0.25, r"A = -0.25 is outside \[0, 1\]"),
+    ((0, 5, 6, 0), -1e-3, r"\[k=0, i=5, j=6\] R = -0.001 is a negative colour"),
+])
+def test_table_refuses_bad_values_naming_entry_and_value(table2d, where, value, words):
+    with pytest.raises(InputError, match=words):
+        PreintTable(_bad(table2d.rgba, where, value), table2d.lengths, table2d.domain)
+    with pytest.raises(InputError, match=words):
+        PreintTable(_bad(table2d.rgba, where, value), table2d.lengths, table2d.domain, method="approx")
+
+
+def test_table_colour_above_alpha_depends_on_method(table2d):
+    rgba = _bad(table2d.rgba, (0, 3, 9, 2), table2d.rgba[0, 3, 9, 3] + 1e-3)
+    with pytest.raises(InputError, match=r"\[k=0, i=3, j=9\] B = .* colour above its alpha"):
+        PreintTable(rgba, table2d.lengths, table2d.domain)
+    # Rounding slack is allowed; approx tables (no self-attenuation) may exceed alpha.
+    PreintTable(_bad(table2d.rgba, (0, 3, 9, 2), table2d.rgba[0, 3, 9, 3] + 5e-7), table2d.lengths, table2d.domain)
+    PreintTable(rgba, table2d.lengths, table2d.domain, method="approx")
+
+
+def test_table_scaled_to_255_is_refused_with_a_hint(table2d, tmp_path):
+    scaled = np.rint(table2d.rgba * 255)
+    with pytest.raises(InputError, match="8-bit table.*divide by 255"):
+        PreintTable(scaled, table2d.lengths, table2d.domain)
+    # Loaded from a file: the message names the file.
+    np.savez(tmp_path / "scaled.npz", rgba=scaled.astype(np.float32), lengths=table2d.lengths,
+             metadata=np.array(json.dumps(table2d.metadata)))
+    with pytest.raises(InputError, match=r"scaled\.npz.*entry \[k=0"):
+        PreintTable.load(tmp_path / "scaled.npz")
+
+
+def test_table_refuses_wrong_types(table2d):
+    for kwargs, words in (({"rgba": "abc"}, "real numbers|shape"), ({"rgba": [[1, 2]]}, "shape"),
+                          ({"lengths": {"a": 1}}, "lengths"), ({"domain": None}, "domain"),
+                          ({"method": ["exact"]}, "method"), ({"metadata": [1]}, "metadata")):
+        args = {"rgba": table2d.rgba, "lengths": table2d.lengths, "domain": table2d.domain, **kwargs}
+        with pytest.raises(InputError, match=words):
+            PreintTable(args.pop("rgba"), args.pop("lengths"), args.pop("domain"), **args)
+
+
+@pytest.mark.parametrize("suffix", [".npy", ".raw"])
+def test_mismatched_table_and_sidecar_are_refused(table2d, tmp_path, suffix):
+    other = PreintTable(table2d.rgba * 0.5, table2d.lengths, table2d.domain)
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    table2d.save(tmp_path / "a" / f"t{suffix}")
+    other.save(tmp_path / "b" / f"t{suffix}")
+    side = json.loads((tmp_path / "a" / f"t{suffix}.json").read_text())
+    assert side["data_bytes"] == (tmp_path / "a" / f"t{suffix}").stat().st_size and len(side["data_sha256"]) == 64
+    back = PreintTable.load(tmp_path / "a" / f"t{suffix}")
+    assert np.array_equal(back.rgba, table2d.rgba) and "data_sha256" not in back.metadata
+    # Same size, other data: the digest tells.
+    (tmp_path / "a" / f"t{suffix}").write_bytes((tmp_path / "b" / f"t{suffix}").read_bytes())
+    with pytest.raises(InputError, match=rf"t\{suffix}' does not match its sidecar .*t\{suffix}\.json.*sha256"):
+        PreintTable.load(tmp_path / "a" / f"t{suffix}")
+    # Sidecars of older preint versions (no digest) still load.
+    for key in ("data_bytes", "data_sha256"):
+        side.pop(key)
+    (tmp_path / "b" / f"t{suffix}.json").write_text(json.dumps(side))
+    assert np.array_equal(PreintTable.load(tmp_path / "b" / f"t{suffix}").rgba, other.rgba)
+
+
+def test_corrupt_sidecars_and_metadata_are_input_errors(table2d, tmp_path):
+    table2d.save(tmp_path / "t.raw")
+    side = tmp_path / "t.raw.json"
+    good = json.loads(side.read_text())
+    for change in ({"raw_shape": ["1", 17, 17, 4]}, {"raw_shape": 7}, {"lengths": {"x": 1}},
+                   {"domain": "zero to one"}, {"method": None}):
+        side.write_text(json.dumps({**good, **change}))
+        with pytest.raises(InputError, match="t.raw"):
+            PreintTable.load(tmp_path / "t.raw")
+    side.write_text("[" * 100000 + "]" * 100000)
+    with pytest.raises(InputError, match=r"t\.raw\.json.*nested too deeply"):
+        PreintTable.load(tmp_path / "t.raw")
+    np.savez(tmp_path / "deep.npz", rgba=table2d.rgba, lengths=table2d.lengths,
+             metadata=np.array("[" * 100000 + "]" * 100000))
+    with pytest.raises(InputError, match="deep.npz"):
+        PreintTable.load(tmp_path / "deep.npz")
