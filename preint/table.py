@@ -38,7 +38,7 @@ import numpy as np
 from . import __version__, kernels, png
 from .quadrature import gauss_legendre01
 from .atomic import atomic_path, check_writable
-from .errors import InputError
+from .errors import InputError, reason
 
 METHODS = ("exact", "approx")
 FORMATS = ("npz", "npy", "raw", "png")
@@ -536,7 +536,7 @@ class PreintTable:
             raise
         except (OSError, ValueError, TypeError, KeyError, IndexError, OverflowError, RecursionError,
                 MemoryError, zlib.error, EOFError) as e:
-            raise InputError(f"{where} is not a readable preint table ({_reason(e)}); re-bake it "
+            raise InputError(f"{where} is not a readable preint table ({reason(e)}); re-bake it "
                              "with preint bake") from None
 
     @classmethod
@@ -548,7 +548,7 @@ class PreintTable:
             except InputError:
                 raise
             except (OSError, ValueError, KeyError, zlib.error, EOFError, AttributeError) as e:
-                raise InputError(f"{where} is not a preint .npz table ({_reason(e)}); re-bake it "
+                raise InputError(f"{where} is not a preint .npz table ({reason(e)}); re-bake it "
                                  "with preint bake") from None
             return cls._from_parts(rgba, meta, where, lengths=lengths)
         if fmt == "png":
@@ -572,7 +572,7 @@ class PreintTable:
             try:
                 rgba = np.load(io.BytesIO(raw), allow_pickle=False)
             except (OSError, ValueError, EOFError) as e:
-                raise InputError(f"{where} is not a readable .npy array ({_reason(e)}); re-save the table") from None
+                raise InputError(f"{where} is not a readable .npy array ({reason(e)}); re-save the table") from None
         else:
             shape = meta.pop("raw_shape", ())
             if (meta.pop("raw_dtype", None) != "float32" or meta.pop("raw_byte_order", None) != "little"
@@ -698,16 +698,11 @@ def _sha256(path):
     return digest.hexdigest()
 
 
-def _reason(e):
-    """A non-empty reason for an exception (some carry no message)."""
-    return getattr(e, "strerror", None) or str(e) or type(e).__name__
-
-
 def _read(path, where):
     try:
         return Path(path).read_bytes()
     except OSError as e:
-        raise InputError(f"{where} cannot be read ({_reason(e)}); check the path and permissions") from None
+        raise InputError(f"{where} cannot be read ({reason(e)}); check the path and permissions") from None
 
 
 def _check_pair(raw, meta, where, side):
@@ -729,7 +724,7 @@ def _parse_json(text, where):
     except RecursionError:
         raise InputError(f"{where} holds JSON metadata nested too deeply; re-save the table") from None
     except ValueError as e:
-        raise InputError(f"{where} holds invalid JSON metadata ({e}); re-save the table") from None
+        raise InputError(f"{where} holds invalid JSON metadata ({reason(e)}); re-save the table") from None
     if not isinstance(meta, dict):
         raise InputError(f"{where} metadata must be a JSON object; re-save the table")
     return meta

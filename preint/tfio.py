@@ -42,6 +42,7 @@ key or line.
 from __future__ import annotations
 
 import json
+import os
 import warnings
 from pathlib import Path
 
@@ -49,7 +50,7 @@ import numpy as np
 
 from . import png
 from .atomic import atomic_path
-from .errors import InputError
+from .errors import InputError, reason
 from .transfer import TransferFunction, _check_unit_distance
 
 __all__ = ["load_tf", "save_tf", "FORMATS", "PARAVIEW_DEFAULT_EXTINCTION"]
@@ -88,10 +89,19 @@ def load_tf(path, *, format=None, unit_distance=None, domain=None, name=None):
     TransferFunction
         With ``source`` set to the path (or ``"preset:NAME"``).
     """
+    if isinstance(path, bytes) or not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"load_tf needs a file path or preset name (str or Path), got "
+                         f"{type(path).__name__}; pass e.g. 'preset:ct-bone' or 'tf.json'")
+    if format is not None and not isinstance(format, str):
+        raise InputError(f"format must be a string such as 'own' or 'paraview', got {type(format).__name__}")
+    if name is not None and not isinstance(name, str):
+        raise InputError(f"name must be a preset name (a string), got {type(name).__name__}")
     if unit_distance is not None:
         unit_distance = _check_unit_distance(unit_distance)
     text = str(path)
     p = Path(path)
+    if not text or "\0" in text:
+        raise InputError(f"TF path {text!r} is empty or holds a NUL character; give a file or preset name")
     from .presets import get_preset, list_presets
 
     if text.startswith("preset:") or (not p.exists() and text in list_presets()):
@@ -104,22 +114,15 @@ def load_tf(path, *, format=None, unit_distance=None, domain=None, name=None):
             raise InputError(f"TF path {text!r} is a directory; give a transfer-function file")
         fmt = _format_for(p, format, FORMATS)
         where = f"TF file {text!r}: "
-        if fmt == "png":
-            tf = _read_png(p, where, unit_distance)
-        else:
-            try:
-                body = p.read_text(encoding="utf-8")
-            except UnicodeDecodeError:
-                raise InputError(f"TF file {text!r} is not UTF-8 text; give a {fmt} text file "
-                                 f"or pass the right format") from None
-            except OSError as e:
-                raise InputError(f"TF file {text!r} cannot be read ({e.strerror}); check its permissions") from None
-            if fmt in ("own", "paraview"):
-                tf = _read_json(body, where, format, unit_distance, name)
-            elif fmt == "1dt":
-                tf = _read_1dt(body, where, unit_distance)
-            else:
-                tf = _read_csv(body, where, unit_distance)
+        try:
+            tf = _read_file(p, fmt, where, format, unit_distance, name)
+        except InputError:
+            raise
+        except (ValueError, TypeError, KeyError, IndexError, OverflowError, ArithmeticError, MemoryError,
+                RecursionError, OSError) as e:
+            # A corrupt file that no reader check names: still one sentence naming the file.
+            raise InputError(f"{where}cannot be read as a {fmt} transfer function "
+                             f"({reason(e)}); check the file") from None
         tf.source = text
         if tf.name is None:
             tf.name = p.stem
@@ -130,6 +133,23 @@ def load_tf(path, *, format=None, unit_distance=None, domain=None, name=None):
             raise InputError(f"domain must be a pair (lo, hi), got {domain!r}; give two numbers") from None
         tf = tf.with_domain(lo, hi)
     return tf
+
+
+def _read_file(p, fmt, where, format, unit_distance, name):
+    if fmt == "png":
+        return _read_png(p, where, unit_distance)
+    try:
+        body = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{where}is not UTF-8 text; give a {fmt} text file or pass the right format") from None
+    except OSError as e:
+        raise InputError(f"{where}cannot be read ({reason(e)}); "
+                         "check its permissions") from None
+    if fmt in ("own", "paraview"):
+        return _read_json(body, where, format, unit_distance, name)
+    if fmt == "1dt":
+        return _read_1dt(body, where, unit_distance)
+    return _read_csv(body, where, unit_distance)
 
 
 def save_tf(tf, path, *, format=None, force=False, unit_distance=1.0, samples=None):
@@ -211,6 +231,8 @@ def strip_trailing_commas(text):
 def _read_json(body, where, format, unit_distance, name):
     try:
         doc = json.loads(strip_trailing_commas(body))
+    except RecursionError:
+        raise InputError(f"{where}JSON nested too deeply to be a transfer function; fix the file") from None
     except json.JSONDecodeError as e:
         raise InputError(f"{where}not valid JSON at line {e.lineno} column {e.colno} ({e.msg}); "
                          f"fix the syntax") from None
@@ -454,7 +476,8 @@ def _read_png(p, where, unit_distance):
     try:
         data = p.read_bytes()
     except OSError as e:
-        raise InputError(f"{where}cannot be read ({e.strerror}); check the path and permissions") from None
+        raise InputError(f"{where}cannot be read ({reason(e)}); check the path "
+                         "and permissions") from None
     if data[:8] != png.SIGNATURE or len(data) < 33 or data[12:16] != b"IHDR":
         raise InputError(f"{where}is not a PNG file; give an RGBA PNG strip")
     if data[24] == 16:  # IHDR bit depth: Pillow cannot read 16-bit colour, our codec can
@@ -469,7 +492,7 @@ def _read_png(p, where, unit_distance):
         except InputError:
             raise
         except Exception as e:  # Pillow raises many types for broken files
-            raise InputError(f"{where}cannot be decoded as PNG ({e}); re-save it as an RGBA PNG") from None
+            raise InputError(f"{where}cannot be decoded as PNG ({reason(e)}); re-save it as an RGBA PNG") from None
     if len(row) < 2:
         raise InputError(f"{where}is {len(row)} pixel(s) wide but a TF needs at least 2; use a wider strip")
     return _from_rgba(row, where, unit_distance, "pixel column", 0)

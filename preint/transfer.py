@@ -28,7 +28,7 @@ __all__ = ["TransferFunction"]
 def _array(value, name, ndim, where):
     try:
         arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"{where}{name} must be numeric; give an array of numbers") from None
     if arr.ndim != ndim:
         raise InputError(f"{where}{name} must have {ndim} dimension(s) but has shape {arr.shape}; "
@@ -93,7 +93,7 @@ class TransferFunction:
         else:
             try:
                 lo, hi = (float(v) for v in domain)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise InputError(f"{w}domain must be two numbers (lo, hi); got {domain!r}") from None
             if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
                 raise InputError(f"{w}domain ({lo:g}, {hi:g}) must be finite with lo < hi; fix the domain")
@@ -185,16 +185,21 @@ class TransferFunction:
 
         Control points move with the domain (as ParaView's "rescale to range").
         """
-        TransferFunction(self.scalars, self.colors, self.extinction, domain=(lo, hi))  # validates lo, hi
+        lo, hi = TransferFunction(self.scalars, self.colors, self.extinction, domain=(lo, hi)).domain  # validates
         a, b = self.domain
-        k = (float(hi) - float(lo)) / (b - a)
-        scalars = float(lo) + (self.scalars - a) * k
+        k = (hi - lo) / (b - a)
+        if not np.isfinite(k):
+            raise InputError(f"domain ({lo:g}, {hi:g}) is too wide to rescale onto; give a narrower domain")
+        scalars = lo + (self.scalars - a) * k
         return TransferFunction(scalars, self.colors, self.extinction, name=self.name, source=self.source,
                                 domain=(lo, hi))
 
     def scaled(self, extinction_scale):
         """A copy with every extinction multiplied by ``extinction_scale`` (>= 0, finite)."""
-        f = float(extinction_scale)
+        try:
+            f = float(extinction_scale)
+        except (TypeError, ValueError, OverflowError):
+            raise InputError(f"extinction_scale must be a number, got {extinction_scale!r}") from None
         if not (np.isfinite(f) and f >= 0):
             raise InputError(f"extinction_scale must be finite and >= 0, got {extinction_scale!r}")
         return TransferFunction(self.scalars, self.colors, self.extinction * f, name=self.name,
@@ -234,7 +239,7 @@ class TransferFunction:
 def _check_unit_distance(u):
     try:
         u = float(u)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputError(f"unit_distance must be a number of world units, got {u!r}") from None
     if not (np.isfinite(u) and u > 0):
         raise InputError(f"unit_distance must be finite and > 0 world units, got {u:g}; pass e.g. 1.0")

@@ -390,3 +390,43 @@ def test_missing_file_and_bad_suffix(tmp_path):
         load_tf("mri", unit_distance=0)
     with pytest.raises(InputError, match="domain must be a pair"):
         load_tf("mri", domain=5.0)
+
+
+# ---------------------------------------------------------------- issue 10: API types, deep JSON, corrupt files
+
+@pytest.mark.parametrize("value", [None, 3, 2.5, b"tf.json", ["preset:ct-bone"], {"a": 1}])
+def test_load_tf_wrong_types_are_input_errors(value):
+    with pytest.raises(InputError, match="file path or preset name"):
+        load_tf(value)
+
+
+def test_load_tf_wrong_option_types(tmp_path):
+    with pytest.raises(InputError, match="format must be a string"):
+        load_tf("preset:ct-bone", format=1)
+    with pytest.raises(InputError, match="name must be"):
+        load_tf("preset:ct-bone", name=3)
+    with pytest.raises(InputError, match="unit_distance"):
+        load_tf("preset:ct-bone", unit_distance=10**400)
+    with pytest.raises(InputError, match="empty"):
+        load_tf("")
+
+
+def test_deeply_nested_json_tf_is_an_input_error(tmp_path):
+    for fmt in (None, "own", "paraview"):
+        path = tmp_path / "deep.json"
+        path.write_text("[" * 100000 + "]" * 100000)
+        with pytest.raises(InputError, match=r"deep\.json.*nested too deeply"):
+            load_tf(path, format=fmt)
+        path.write_text('{"a":' * 100000 + "1" + "}" * 100000)
+        with pytest.raises(InputError, match=r"deep\.json.*nested too deeply"):
+            load_tf(path, format=fmt)
+
+
+def test_huge_numbers_in_tf_files_are_input_errors(tmp_path):
+    path = tmp_path / "big.json"
+    path.write_text(json.dumps({"format": "preint-tf", "version": 1, "points": [
+        {"s": 0, "color": [0, 0, 0], "extinction": 10**400}, {"s": 1, "color": [1, 1, 1], "extinction": 1}]}))
+    with pytest.raises(InputError, match="big.json"):
+        load_tf(path)
+    with pytest.raises(InputError, match="too wide|finite"):
+        load_tf("preset:ct-bone", domain=(-1e308, 1e308))
