@@ -1,6 +1,15 @@
 """``python3 -m preint``: the same as the ``preint`` command."""
+import os
 import sys
 
 from .cli import main
 
-sys.exit(main())
+status = main()
+if status == 130:
+    # Interrupted (Ctrl-C), already reported in one line.  Under ``-m`` CPython may still
+    # re-raise the SIGINT at exit (a KeyboardInterrupt seen by code that Numba ran marks
+    # it "unhandled"), so leave with the status the message promised.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(130)
+sys.exit(status)

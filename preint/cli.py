@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -9,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_path, check_writable
-from .errors import InputError
+from .errors import InputError, reason
 
 UNITS = """units:
   extinction   tau per world unit (world units = the volume's voxel-spacing units, e.g. mm)
@@ -21,10 +22,24 @@ UNITS = """units:
 PROGRESS_ENTRIES = 1 << 22
 
 
+class NumberParser(argparse.ArgumentParser):
+    """An ArgumentParser that reads ``-1e3``, ``-.5``, ``-inf`` as values, not as options.
+
+    argparse only knows ``-1`` and ``-1.5`` as negative numbers, so ``--domain -1e3 2e3``
+    failed.  No option of these commands looks like a number, so nothing is shadowed.
+    Subparsers inherit the class.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
 def build_parser():
     """The argument parser of the ``preint`` command (one subparser per subcommand)."""
     fmt = argparse.RawDescriptionHelpFormatter
-    p = argparse.ArgumentParser(prog="preint", formatter_class=fmt, epilog=UNITS,
+    p = NumberParser(prog="preint", formatter_class=fmt, epilog=UNITS,
                                 description="Exact pre-integrated transfer-function tables for the "
                                             "emission-absorption model.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -57,7 +72,7 @@ def build_parser():
                        description="Picture a table: per selected length, the colour composited over a "
                                    "checkerboard and the alpha channel, s_f (front) down, s_b (back) across.")
     s.add_argument("table", metavar="TABLE")
-    s.add_argument("-o", "--output", required=True, metavar="PNG")
+    s.add_argument("-o", "--output", required=True, metavar="PNG", help="output picture (.png)")
     s.add_argument("--lengths", type=int, nargs="+", metavar="K",
                    help="length indices k to draw (default: all of a 2D table; first, middle, last of a 3D one)")
     s.add_argument("--force", action="store_true", help="overwrite an existing output file")
@@ -94,13 +109,31 @@ def main(argv=None):
         for w in caught:
             print(f"preint: warning: {w.message}", file=sys.stderr)
         return status
+    except KeyboardInterrupt:
+        # Outputs are atomic (preint.atomic): an interrupted write leaves nothing behind.
+        # A SIGINT that arrived while Numba's threads ran can be raised a second time on the
+        # way out (the process then dies of SIGINT): ignore further ones.
+        _ignore_sigint()
+        print("preint: interrupted; nothing was written", file=sys.stderr)
+        return 130
     except InputError as e:
         return _fail(str(e))
+    except MemoryError:
+        return _fail("out of memory; use a smaller --size or fewer --num-lengths")
     except OSError as e:
         name = f"{e.filename}: " if e.filename else ""
-        return _fail(f"{name}{e.strerror or e}; check the path and permissions")
+        return _fail(f"{name}{reason(e)}; check the path, its permissions and free space")
     except ValueError as e:  # malformed files that the readers did not classify
-        return _fail(f"{getattr(args, 'table', None) or getattr(args, 'tf', None) or getattr(args, 'input', '')}: {e}")
+        where = getattr(args, "table", None) or getattr(args, "tf", None) or getattr(args, "input", "")
+        return _fail(f"{where}: {reason(e)}")
+
+
+def _ignore_sigint():
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _fail(message):
@@ -173,6 +206,10 @@ def _select(t, ks):
 
 
 def _show(args):
+    if Path(args.output).suffix.lower() != ".png":
+        raise InputError(f"preint show writes a PNG picture but -o {args.output!r} has suffix "
+                         f"{Path(args.output).suffix or '(none)'!r}; give a name ending in .png "
+                         "(to save a table, use preint bake)")
     check_writable(args.output, force=args.force)
     t = _load_table(args.table)
     ks = _select(t, args.lengths)

@@ -2,6 +2,7 @@
 import json
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -210,3 +211,92 @@ def test_package_reexports():
 
     assert preint.bake is bake and preint.PreintTable is PreintTable
     assert preint.load_tf is load_tf and preint.get_preset is get_preset
+
+
+# ---------------------------------------------------------------- issue 10: options, outputs, Ctrl-C
+
+@pytest.mark.parametrize("lo, hi", [("-1000", "2000"), ("-1e3", "2e3"), ("-.5", "1.5"), ("-1E+3", "-2.5e-1")])
+def test_negative_numbers_parse_as_option_values(tmp_path, capsys, lo, hi):
+    out = tmp_path / "t.npz"
+    code, _, err = run(capsys, "bake", "ramp", "-o", out, "--size", 8, "--domain", lo, hi)
+    assert code == 0, err
+    assert PreintTable.load(out).domain == (float(lo), float(hi))
+
+
+def test_negative_values_reach_the_validators(tmp_path, capsys):
+    code, _, err = run(capsys, "bake", "ramp", "-o", tmp_path / "t.npz", "--size", 8, "--length", "-1e-2")
+    assert_clean_error(code, err, "length")
+    code, _, err = run(capsys, "bake", "ramp", "-o", tmp_path / "t.npz", "--unit-distance", "-inf")
+    assert_clean_error(code, err, "unit_distance")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_show_writes_only_what_the_suffix_says(tmp_path, capsys):
+    table = tmp_path / "t.npz"
+    run(capsys, "bake", "ramp", "-o", table, "--size", 8)
+    for name in ("s.npz", "s", "s.jpg"):
+        code, _, err = run(capsys, "show", table, "-o", tmp_path / name)
+        assert_clean_error(code, err, "PNG", ".png")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.npz"]
+    code, _, _ = run(capsys, "show", table, "-o", tmp_path / "S.PNG")
+    assert code == 0 and (tmp_path / "S.PNG").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_no_force_hint_where_force_would_not_help(tmp_path, capsys):
+    (tmp_path / "dir.npz").mkdir()
+    for force in ([], ["--force"]):
+        code, _, err = run(capsys, "bake", "ramp", "-o", tmp_path / "dir.npz", "--size", 8, *force)
+        assert_clean_error(code, err, "directory")
+        assert "--force" not in err
+    code, _, err = run(capsys, "bake", "ramp", "-o", tmp_path / "nodir" / "t.npz")
+    assert_clean_error(code, err, "does not exist")
+    assert "--force" not in err
+
+
+def test_dangling_symlink_output_needs_force(tmp_path, capsys):
+    link = tmp_path / "t.npz"
+    link.symlink_to(tmp_path / "elsewhere.npz")
+    code, _, err = run(capsys, "bake", "ramp", "-o", link, "--size", 8)
+    assert_clean_error(code, err, "dangling symlink", "--force")
+    assert link.is_symlink() and not (tmp_path / "elsewhere.npz").exists()
+    code, _, _ = run(capsys, "bake", "ramp", "-o", link, "--size", 8, "--force")
+    assert code == 0 and not link.is_symlink() and PreintTable.load(link).size == 8
+
+
+def test_no_empty_reasons_in_messages(tmp_path, capsys):
+    bad = tmp_path / "bad.png"
+    bad.write_bytes(b"\x89PNG\r\n\x1a\n" + b"\0" * 40)
+    for argv in (["bake", bad, "-o", tmp_path / "o.npz"], ["info", bad], ["show", bad, "-o", tmp_path / "o.png"]):
+        code, _, err = run(capsys, *argv)
+        assert code == 2 and "()" not in err and "Traceback" not in err, err
+
+
+def test_ctrl_c_is_one_line_exit_130_and_no_debris(tmp_path):
+    import os
+    import signal
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    out.mkdir()
+    # A bake long enough to interrupt (progress is shown between blocks of lengths).
+    cmd = [sys.executable, "-m", "preint", "bake", "ramp", "-o", str(out / "big.raw"), "--size", "160",
+           "--length-range", "0.1", "4", "--num-lengths", "400"]
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        seen = ""
+        while "baking" not in seen:
+            ch = proc.stderr.read(1)
+            assert ch, "the bake ended before it could be interrupted"
+            seen += ch
+        time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=120)
+        err = seen + proc.stderr.read()
+    finally:
+        proc.kill()
+        proc.stderr.close()
+    assert code == 130, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "preint: interrupted; nothing was written"
+    assert list(out.iterdir()) == []
