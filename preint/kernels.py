@@ -70,12 +70,12 @@ def _depth_root(ell, t0, t1, phi):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _quad_panels(ell, t0, t1, phi_end, u_end, rx, rw, rn, panel):
+def _quad_panels(ell, t0, t1, phi_end, u_end, rx, rw, rn, panel, lit):
     """``int_0^u_end exp(-Phi(u)) du`` and ``int_0^u_end u exp(-Phi(u)) du`` over panels.
 
     ``Phi(u) = ell (t0 u + (t1 - t0) u^2 / 2)`` and ``Phi(u_end) = phi_end``; the panels
     have equal optical depth ``<= panel`` and each uses the last (largest) Gauss-Legendre
-    rule.  The second integral serves the back-weighted moments only.
+    rule.  The second integral serves the back-weighted moments only (0 if ``lit`` is None).
     """
     a = 0.5 * (t1 - t0)
     last = rn.shape[0] - 1
@@ -90,19 +90,87 @@ def _quad_panels(ell, t0, t1, phi_end, u_end, rx, rw, rn, panel):
             u = u_a + h * rx[last, g]
             e = h * rw[last, g] * math.exp(-ell * u * (t0 + a * u))
             total += e
-            total_u += e * u
+            if lit is not None:
+                total_u += e * u
         u_a = u_b
     return total, total_u
 
 
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _thin_integrals(ell, t0, t1, phi1, rx, rw, rn, rr, lit):
+    """``(e1, J_f, J_b, J1_f, J1_b)`` of a segment of small depth ``phi1 <= min(rr[-1], 2)``.
+
+    ``J = int_0^1 (1 - exp(-Phi)) du`` and ``J1 = int_0^1 u (1 - exp(-Phi)) du`` per
+    direction (``J1`` only when ``lit`` is not None), from expm1 at the nodes: no cancellation.
+    ``Phi_bwd(u) = Phi(1) - Phi(1 - u)`` and the nodes are symmetric, so the backward
+    integrand at node g is ``exp(-Phi(1)) exp(+Phi(u_g))``: both from the same Phi(u_g).
+    """
+    tiny = phi1 <= 0.125
+    am1 = _expm1_tiny(-phi1) if tiny else _expm1_small(-phi1)
+    r = 0
+    while phi1 > rr[r]:
+        r += 1
+    a = 0.5 * (t1 - t0)
+    sum_down = 0.0  # sum w (exp(-Phi_g) - 1)
+    sum_up = 0.0  # sum w (exp(+Phi_g) - 1)
+    sum_w = 0.0
+    # The same sums weighted by u (forward) and 1 - u (backward), for the moments.
+    sum_down_u = 0.0
+    sum_up_v = 0.0
+    sum_w_v = 0.0
+    # Two loops (not a branch per node): the hot path of the plain bake.
+    if tiny:
+        for g in range(rn[r]):
+            u = rx[r, g]
+            phi = ell * u * (t0 + a * u)
+            down = _expm1_tiny(-phi)
+            up = _expm1_tiny(phi)
+            sum_down += rw[r, g] * down
+            sum_up += rw[r, g] * up
+            sum_w += rw[r, g]
+            if lit is not None:
+                sum_down_u += rw[r, g] * u * down
+                sum_up_v += rw[r, g] * (1.0 - u) * up
+                sum_w_v += rw[r, g] * (1.0 - u)
+    else:
+        for g in range(rn[r]):
+            u = rx[r, g]
+            phi = ell * u * (t0 + a * u)
+            down = _expm1_small(-phi)
+            up = _expm1_small(phi)
+            sum_down += rw[r, g] * down
+            sum_up += rw[r, g] * up
+            sum_w += rw[r, g]
+            if lit is not None:
+                sum_down_u += rw[r, g] * u * down
+                sum_up_v += rw[r, g] * (1.0 - u) * up
+                sum_w_v += rw[r, g] * (1.0 - u)
+    e1 = 1.0 + am1
+    return (e1, -sum_down, -(e1 * sum_up + am1 * sum_w), -sum_down_u,
+            -(e1 * sum_up_v + am1 * sum_w_v))
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _thick_integrals(ell, t0, t1, phi1, rx, rw, rn, rr, cut, lit):
+    """``(e1, J_f, J_b, J1_f, J1_b)`` as :func:`_thin_integrals`, by panels (any depth)."""
+    last = rn.shape[0] - 1
+    if phi1 <= cut:
+        i_f, i1_f = _quad_panels(ell, t0, t1, phi1, 1.0, rx, rw, rn, rr[last], lit)
+        i_b, i1_b = _quad_panels(ell, t1, t0, phi1, 1.0, rx, rw, rn, rr[last], lit)
+    else:
+        i_f, i1_f = _quad_panels(ell, t0, t1, cut, _depth_root(ell, t0, t1, cut), rx, rw, rn, rr[last], lit)
+        i_b, i1_b = _quad_panels(ell, t1, t0, cut, _depth_root(ell, t1, t0, cut), rx, rw, rn, rr[last], lit)
+    return math.exp(-phi1), 1.0 - i_f, 1.0 - i_b, 0.5 - i1_f, 0.5 - i1_b
+
+
 @njit(cache=True, fastmath=FASTMATH)
-def _segment_pair(ell, t0, t1, colors, p0, p1, rx, rw, rn, rr, cut, fwd, pf, bwd, pb, moments):
+def _segment_pair(ell, t0, t1, colors, p0, p1, rx, rw, rn, rr, cut, fwd, pf, bwd, pb, lit):
     """Both traversals of one TF interval over length ``ell``.
 
     The interval runs from sample ``p0`` to ``p1`` (``p1 = p0 + 1``, or ``p1 = p0`` for a
     constant segment): ``t0, t1`` are its extinctions and ``colors[p0], colors[p1]`` its
     colours.  Writes ``(R, G, B, T)`` of the forward traversal (``p0`` to ``p1``) into
-    ``fwd[pf]`` and of the backward one into ``bwd[pb]``; with ``moments`` also the
+    ``fwd[pf]`` and of the backward one into ``bwd[pb]``; unless ``lit`` is None also the
     back-weighted moments ``(Cb rgb, Wb)`` into columns 4..7 (see :func:`_moments`).
 
     Quadrature rules: row ``r`` of ``rx, rw`` holds ``rn[r]`` Gauss-Legendre nodes and
@@ -111,65 +179,10 @@ def _segment_pair(ell, t0, t1, colors, p0, p1, rx, rw, rn, rr, cut, fwd, pf, bwd
     Beyond ``Phi = cut`` the integrand is below ``exp(-cut)`` and the quadrature stops.
     """
     phi1 = 0.5 * ell * (t0 + t1)
-    last = rn.shape[0] - 1
-    # J = int_0^1 (1 - exp(-Phi)) du and J1 = int_0^1 u (1 - exp(-Phi)) du, per direction.
-    j1_f = 0.0
-    j1_b = 0.0
-    if phi1 <= rr[last] and phi1 <= 2.0:
-        # Small depth: work with J = 1 - I (no cancellation), from expm1 at the nodes.
-        # Phi_bwd(u) = Phi(1) - Phi(1 - u) and the nodes are symmetric, so the backward
-        # integrand at node g is exp(-Phi(1)) exp(+Phi(u_g)): both from the same Phi(u_g).
-        if phi1 <= 0.125:
-            am1 = _expm1_tiny(-phi1)
-        else:
-            am1 = _expm1_small(-phi1)
-        r = 0
-        while phi1 > rr[r]:
-            r += 1
-        a = 0.5 * (t1 - t0)
-        sum_down = 0.0  # sum w (exp(-Phi_g) - 1)
-        sum_up = 0.0  # sum w (exp(+Phi_g) - 1)
-        sum_w = 0.0
-        # The same sums weighted by u (forward) and 1 - u (backward), for the moments.
-        sum_down_u = 0.0
-        sum_up_v = 0.0
-        sum_w_v = 0.0
-        tiny = phi1 <= 0.125
-        for g in range(rn[r]):
-            u = rx[r, g]
-            phi = ell * u * (t0 + a * u)
-            if tiny:
-                down = _expm1_tiny(-phi)
-                up = _expm1_tiny(phi)
-            else:
-                down = _expm1_small(-phi)
-                up = _expm1_small(phi)
-            sum_down += rw[r, g] * down
-            sum_up += rw[r, g] * up
-            sum_w += rw[r, g]
-            if moments:
-                v = 1.0 - u
-                sum_down_u += rw[r, g] * u * down
-                sum_up_v += rw[r, g] * v * up
-                sum_w_v += rw[r, g] * v
-        e1 = 1.0 + am1
-        j_f = -sum_down
-        j_b = -(e1 * sum_up + am1 * sum_w)
-        if moments:
-            j1_f = -sum_down_u
-            j1_b = -(e1 * sum_up_v + am1 * sum_w_v)
+    if phi1 <= rr[rn.shape[0] - 1] and phi1 <= 2.0:
+        e1, j_f, j_b, j1_f, j1_b = _thin_integrals(ell, t0, t1, phi1, rx, rw, rn, rr, lit)
     else:
-        e1 = math.exp(-phi1)
-        if phi1 <= cut:
-            i_f, i1_f = _quad_panels(ell, t0, t1, phi1, 1.0, rx, rw, rn, rr[last])
-            i_b, i1_b = _quad_panels(ell, t1, t0, phi1, 1.0, rx, rw, rn, rr[last])
-        else:
-            i_f, i1_f = _quad_panels(ell, t0, t1, cut, _depth_root(ell, t0, t1, cut), rx, rw, rn, rr[last])
-            i_b, i1_b = _quad_panels(ell, t1, t0, cut, _depth_root(ell, t1, t0, cut), rx, rw, rn, rr[last])
-        j_f = 1.0 - i_f
-        j_b = 1.0 - i_b
-        j1_f = 0.5 - i1_f
-        j1_b = 0.5 - i1_b
+        e1, j_f, j_b, j1_f, j1_b = _thick_integrals(ell, t0, t1, phi1, rx, rw, rn, rr, cut, lit)
     # C = c0 J + c1 (alpha - J) with 0 <= J <= alpha = 1 - exp(-Phi(1)) (as e^-Phi falls
     # from 1 to exp(-Phi(1))): clamping keeps C between min(c) alpha and max(c) alpha.
     alpha = 1.0 - e1
@@ -182,7 +195,7 @@ def _segment_pair(ell, t0, t1, colors, p0, p1, rx, rw, rn, rr, cut, fwd, pf, bwd
         bwd[pb, ch] = c1 * j_b + c0 * (alpha - j_b)
     fwd[pf, 3] = e1
     bwd[pb, 3] = e1
-    if moments:
+    if lit is not None:
         _moments(colors, p0, p1, alpha, j_f, j1_f, fwd, pf)
         _moments(colors, p1, p0, alpha, j_b, j1_b, bwd, pb)
 
@@ -204,7 +217,7 @@ def _moments(colors, front, back, alpha, j, j1, seq, row):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _over(a, ia, na, b, ib, out, io, moments):
+def _over(a, ia, na, b, ib, out, io, lit):
     """``out[io] = a[ia] over b[ib]`` for (R, G, B, T[, Mb rgb, Mw]) rows (``a`` in front).
 
     ``a`` holds ``na`` elementary segments; it weights the moments of ``b``:
@@ -213,7 +226,7 @@ def _over(a, ia, na, b, ib, out, io, moments):
     about half the kernel's time.
     """
     ta = a[ia, 3]
-    if moments:
+    if lit is not None:
         for ch in range(3):
             out[io, 4 + ch] = a[ia, 4 + ch] + ta * (b[ib, 4 + ch] + na * b[ib, ch])
         out[io, 7] = a[ia, 7] + ta * (b[ib, 7] + na * (1.0 - b[ib, 3]))
@@ -223,23 +236,23 @@ def _over(a, ia, na, b, ib, out, io, moments):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _store(src, p, m, out_k, back_k, i, j, moments):
+def _store(src, p, m, out_k, back_k, i, j):
     """Entry ``(i, j)`` from the composite ``src[p]`` of ``m`` segments (alpha = 1 - T)."""
     for ch in range(3):
         out_k[i, j, ch] = src[p, ch]
     out_k[i, j, 3] = 1.0 - src[p, 3]
-    if moments:
+    if back_k is not None:
         for ch in range(3):
             back_k[i, j, ch] = src[p, 4 + ch] / m
         back_k[i, j, 3] = src[p, 7] / m
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _windows(seq, m, pre, suf, out_k, back_k, backward, moments):
+def _windows(seq, m, pre, suf, out_k, back_k, backward):
     """Composite every ``m`` consecutive rows of ``seq`` (N, W) and store them as entries.
 
-    Window ``p`` (rows p..p+m-1) is entry ``(p, p + m)`` of ``out_k`` (n, n, 4) (and with
-    ``moments`` of ``back_k``, from columns 4..7), or with ``backward`` entry
+    Window ``p`` (rows p..p+m-1) is entry ``(p, p + m)`` of ``out_k`` (n, n, 4) (and, unless it
+    is None, of ``back_k``, from columns 4..7), or with ``backward`` entry
     ``(n-1-p, n-1-p-m)``.  ``pre`` and ``suf`` (N, W) are scratch: per block of m rows,
     prefix and suffix composites; window = suffix over the next block's prefix.
     """
@@ -251,9 +264,9 @@ def _windows(seq, m, pre, suf, out_k, back_k, backward, moments):
             pre[start, ch] = seq[start, ch]
             suf[end, ch] = seq[end, ch]
         for q in range(start + 1, end + 1):
-            _over(pre, q - 1, q - start, seq, q, pre, q, moments)
+            _over(pre, q - 1, q - start, seq, q, pre, q, back_k)
         for p in range(end - 1, start - 1, -1):
-            _over(seq, p, 1, suf, p + 1, suf, p, moments)
+            _over(seq, p, 1, suf, p + 1, suf, p, back_k)
     tmp = np.empty((1, width))
     for p in range(count - m + 1):
         if backward:
@@ -263,15 +276,21 @@ def _windows(seq, m, pre, suf, out_k, back_k, backward, moments):
             i = p
             j = p + m
         if p % m == 0:
-            _store(suf, p, m, out_k, back_k, i, j, moments)
+            _store(suf, p, m, out_k, back_k, i, j)
+        elif back_k is None:
+            q = p + m - 1
+            ta = suf[p, 3]
+            for ch in range(3):
+                out_k[i, j, ch] = suf[p, ch] + ta * pre[q, ch]
+            out_k[i, j, 3] = 1.0 - ta * pre[q, 3]
         else:
             block_end = (p // m) * m + m - 1
-            _over(suf, p, block_end - p + 1, pre, p + m - 1, tmp, 0, moments)
-            _store(tmp, 0, m, out_k, back_k, i, j, moments)
+            _over(suf, p, block_end - p + 1, pre, p + m - 1, tmp, 0, back_k)
+            _store(tmp, 0, m, out_k, back_k, i, j)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _segments(colors, tau, ell, rx, rw, rn, rr, cut, fwd, bwd_rev, moments):
+def _segments(colors, tau, ell, rx, rw, rn, rr, cut, fwd, bwd_rev, lit):
     """Elementary segments of all n-1 intervals over length ``ell``.
 
     ``fwd[p]`` is interval p traversed forwards; ``bwd_rev[q]`` is interval ``n-2-q``
@@ -280,7 +299,7 @@ def _segments(colors, tau, ell, rx, rw, rn, rr, cut, fwd, bwd_rev, moments):
     n1 = tau.shape[0] - 1
     for p in range(n1):
         _segment_pair(ell, tau[p], tau[p + 1], colors, p, p + 1, rx, rw, rn, rr, cut, fwd, p, bwd_rev,
-                      n1 - 1 - p, moments)
+                      n1 - 1 - p, lit)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -298,32 +317,37 @@ def _diagonal_back(colors, tau, d, rx, rw, rn, rr, cut, back_k):
     """Back-weighted entries ``(i, i)``: one constant segment of length d."""
     row = np.empty((1, 8))
     for i in range(tau.shape[0]):
-        _segment_pair(d, tau[i], tau[i], colors, i, i, rx, rw, rn, rr, cut, row, 0, row, 0, True)
+        _segment_pair(d, tau[i], tau[i], colors, i, i, rx, rw, rn, rr, cut, row, 0, row, 0, back_k)
         for ch in range(4):
             back_k[i, i, ch] = row[0, 4 + ch]
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _exact_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k, back_k, moments):
+def _exact_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k, back_k):
     """All entries with ``|j - i| = m`` of one length (serial; O(n)).
 
-    With ``moments`` the back-weighted entries go to ``back_k`` too; ``out_k`` gets the
-    same values either way (the moments ride along in columns 4..7).
+    Unless ``back_k`` is None the back-weighted entries go to ``back_k`` too; ``out_k``
+    gets the same values either way (the moments ride along in columns 4..7).  Numba
+    compiles the None and the array case separately and prunes the ``is None`` branches,
+    so the plain table pays nothing for the moments.
     """
     n = tau.shape[0]
     if m == 0:
         _diagonal(colors, tau, d, out_k)
-        if moments:
+        if back_k is not None:
             _diagonal_back(colors, tau, d, rx, rw, rn, rr, cut, back_k)
         return
-    width = 8 if moments else 4
+    if back_k is None:
+        width = 4
+    else:
+        width = 8
     fwd = np.empty((n - 1, width))
     bwd = np.empty((n - 1, width))
     pre = np.empty((n - 1, width))
     suf = np.empty((n - 1, width))
-    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd, moments)
-    _windows(fwd, m, pre, suf, out_k, back_k, False, moments)
-    _windows(bwd, m, pre, suf, out_k, back_k, True, moments)
+    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd, back_k)
+    _windows(fwd, m, pre, suf, out_k, back_k, False)
+    _windows(bwd, m, pre, suf, out_k, back_k, True)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -335,7 +359,7 @@ def bake_exact(colors, tau, lengths, rx, rw, rn, rr, cut, out):
     n = tau.shape[0]
     for idx in prange(lengths.shape[0] * n):
         k = idx // n
-        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], out[k], False)
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], None)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -344,7 +368,7 @@ def bake_exact_serial(colors, tau, lengths, rx, rw, rn, rr, cut, out):
     n = tau.shape[0]
     for idx in range(lengths.shape[0] * n):
         k = idx // n
-        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], out[k], False)
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], None)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -357,7 +381,7 @@ def bake_exact_lit(colors, tau, lengths, rx, rw, rn, rr, cut, out, back):
     n = tau.shape[0]
     for idx in prange(lengths.shape[0] * n):
         k = idx // n
-        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], back[k], True)
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], back[k])
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -366,7 +390,7 @@ def bake_exact_lit_serial(colors, tau, lengths, rx, rw, rn, rr, cut, out, back):
     n = tau.shape[0]
     for idx in range(lengths.shape[0] * n):
         k = idx // n
-        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], back[k], True)
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], back[k])
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -379,12 +403,12 @@ def _bruteforce_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
     fwd = np.empty((n - 1, 4))
     bwd = np.empty((n - 1, 4))
     acc = np.empty((1, 4))
-    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd, False)
+    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd, None)
     for q in range(n - m):
         for seq, i, j in ((fwd, q, q + m), (bwd, n - 1 - q, n - 1 - q - m)):
             acc[0, :] = seq[q]
             for r in range(q + 1, q + m):
-                _over(acc, 0, 1, seq, r, acc, 0, False)
+                _over(acc, 0, 1, seq, r, acc, 0, None)
             for ch in range(3):
                 out_k[i, j, ch] = acc[0, ch]
             out_k[i, j, 3] = 1.0 - acc[0, 3]
@@ -417,13 +441,13 @@ def _entrywise_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
         for r in range(m):
             p = q + r
             _segment_pair(ell, tau[p], tau[p + 1], colors, p, p + 1, rx, rw, rn, rr, cut, seg_f, 0, seg_b, 0,
-                          False)
+                          None)
             if r == 0:
                 acc_f[0, :] = seg_f[0, :]
                 acc_b[0, :] = seg_b[0, :]
             else:
-                _over(acc_f, 0, 1, seg_f, 0, acc_f, 0, False)
-                _over(seg_b, 0, 1, acc_b, 0, acc_b, 0, False)
+                _over(acc_f, 0, 1, seg_f, 0, acc_f, 0, None)
+                _over(seg_b, 0, 1, acc_b, 0, acc_b, 0, None)
         for ch in range(3):
             out_k[q, q + m, ch] = acc_f[0, ch]
             out_k[q + m, q, ch] = acc_b[0, ch]
