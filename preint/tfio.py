@@ -107,31 +107,39 @@ def load_tf(path, *, format=None, unit_distance=None, domain=None, name=None):
     if text.startswith("preset:") or (not p.exists() and text in list_presets()):
         tf = get_preset(text.removeprefix("preset:"))
     else:
-        if not p.exists():
-            raise InputError(f"TF file {text!r} does not exist; give a transfer-function file or one of the "
-                             f"presets ({', '.join(list_presets())})")
-        if p.is_dir():
-            raise InputError(f"TF path {text!r} is a directory; give a transfer-function file")
-        fmt = _format_for(p, format, FORMATS)
-        where = f"TF file {text!r}: "
-        try:
-            tf = _read_file(p, fmt, where, format, unit_distance, name)
-        except InputError:
-            raise
-        except (ValueError, TypeError, KeyError, IndexError, OverflowError, ArithmeticError, MemoryError,
-                RecursionError, OSError) as e:
-            # A corrupt file that no reader check names: still one sentence naming the file.
-            raise InputError(f"{where}cannot be read as a {fmt} transfer function "
-                             f"({reason(e)}); check the file") from None
-        tf.source = text
-        if tf.name is None:
-            tf.name = p.stem
+        tf = _load_file(p, text, format, unit_distance, name)
     if domain is not None:
         try:
             lo, hi = domain
         except (TypeError, ValueError):
             raise InputError(f"domain must be a pair (lo, hi), got {domain!r}; give two numbers") from None
         tf = tf.with_domain(lo, hi)
+    return tf
+
+
+def _load_file(p, text, format, unit_distance, name):
+    """The TF in file ``p`` (named ``text`` as given), every failure one InputError naming it."""
+    from .presets import list_presets
+
+    if not p.exists():
+        raise InputError(f"TF file {text!r} does not exist; give a transfer-function file or one of the "
+                         f"presets ({', '.join(list_presets())})")
+    if p.is_dir():
+        raise InputError(f"TF path {text!r} is a directory; give a transfer-function file")
+    fmt = _format_for(p, format, FORMATS)
+    where = f"TF file {text!r}: "
+    try:
+        tf = _read_file(p, fmt, where, format, unit_distance, name)
+    except InputError:
+        raise
+    except (ValueError, TypeError, KeyError, IndexError, OverflowError, ArithmeticError, MemoryError,
+            RecursionError, OSError) as e:
+        # A corrupt file that no reader check names: still one sentence naming the file.
+        raise InputError(f"{where}cannot be read as a {fmt} transfer function ({reason(e)}); "
+                         "check the file") from None
+    tf.source = text
+    if tf.name is None:
+        tf.name = p.stem
     return tf
 
 
