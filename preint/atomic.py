@@ -55,7 +55,8 @@ def atomic_path(path, *, force=False, named=False):
         writing (``open(tmp, "wb")``), and give writers their format explicitly.
 
     The file is created like a plain ``open()`` would (mode 0666 less the umask).  On any
-    exception, including KeyboardInterrupt, nothing is left and ``path`` is untouched.
+    exception, including KeyboardInterrupt, nothing is left and ``path`` is untouched; an
+    ``OSError`` while writing (full disk, ...) becomes an :class:`InputError` naming ``path``.
     """
     path = Path(path)
     check_writable(path, force=force)
@@ -68,14 +69,16 @@ def atomic_path(path, *, force=False, named=False):
             fd = None        # this file system has no O_TMPFILE
         if fd is not None:
             try:
-                yield Path(f"/proc/self/fd/{fd}")
+                with _write_errors(path):
+                    yield Path(f"/proc/self/fd/{fd}")
                 _link_fd(fd, path, force)
             finally:
                 os.close(fd)
             return
     tmp = _named_temporary(path)
     try:
-        yield tmp
+        with _write_errors(path):
+            yield tmp
         _place_named(tmp, path, force)
     finally:
         with contextlib.suppress(FileNotFoundError):
@@ -106,6 +109,17 @@ def check_writable(path, *, force=False):
     if not os.access(parent, os.W_OK | os.X_OK):
         raise InputError(f"output directory {str(parent)!r} is not writable; choose another directory "
                          "or fix its permissions")
+
+
+@contextlib.contextmanager
+def _write_errors(path):
+    """A failed write (full disk, file-size limit, I/O error) as one InputError naming ``path``."""
+    try:
+        yield
+    except InputError:
+        raise
+    except OSError as e:
+        raise _output_error(path, e) from None
 
 
 def _output_error(path, e):

@@ -300,3 +300,21 @@ def test_ctrl_c_is_one_line_exit_130_and_no_debris(tmp_path):
     assert code == 130, err
     assert "Traceback" not in err and err.strip().splitlines()[-1] == "preint: interrupted; nothing was written"
     assert list(out.iterdir()) == []
+
+
+def test_full_disk_is_one_sentence_naming_the_file_and_no_debris(tmp_path):
+    # A real write failure: the file-size limit (EFBIG) stands in for a full disk.
+    import os
+    import sys
+
+    out = tmp_path / "out"
+    out.mkdir()
+    script = ("import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
+              "resource.setrlimit(resource.RLIMIT_FSIZE, (1 << 16, 1 << 16)); "
+              "from preint.cli import main; sys.exit(main(sys.argv[1:]))")
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    for name in ("t.npz", "t.raw"):
+        res = subprocess.run([sys.executable, "-c", script, "bake", "ramp", "-o", str(out / name), "--size", "128"],
+                             capture_output=True, text=True, env=env, timeout=120)
+        assert_clean_error(res.returncode, res.stderr, "cannot write output file", name, "File too large")
+        assert list(out.iterdir()) == []
