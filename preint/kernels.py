@@ -19,6 +19,13 @@ Exact method, in two steps:
    composites (blocks of width ``m``): O(1) per window, O(n) per (length, m), O(n^2 L) in
    all.
 
+The back-weighted table of shaded rendering (docs/lighting.md, :func:`bake_exact_lit`)
+rides along the same two steps: each elementary segment also carries its moments
+``(Cb rgb, Wb)`` (one more integral, ``J1``, from the same nodes) and "over" carries
+``M = M_a + T_a (M_b + n_a C_b)``; a window's back-weighted entry is ``M / m``.  The
+helpers take the back table (or ``None``) as their switch, so the plain bake compiles
+without any of it.
+
 Composites are carried as ``(R, G, B, T)`` with ``T`` the transmittance (``T = 1 - alpha``):
 "over" is then ``C = C_a + T_a C_b``, ``T = T_a T_b``, and the product keeps ``T`` accurate
 when ``alpha`` is close to 1.
