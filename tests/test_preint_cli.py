@@ -211,6 +211,20 @@ def test_package_reexports():
 
     assert preint.bake is bake and preint.PreintTable is PreintTable
     assert preint.load_tf is load_tf and preint.get_preset is get_preset
+    from preint.table import bake_arrays, bake_lit_arrays
+
+    assert preint.bake_arrays is bake_arrays and preint.bake_lit_arrays is bake_lit_arrays
+    assert {"bake_arrays", "bake_lit_arrays"} <= set(preint.__all__)
+
+
+def test_reading_a_tf_does_not_import_numba():
+    import sys
+
+    code = ("import sys, preint; preint.load_tf('preset:' + next(iter(preint.list_presets()))); "
+            "assert 'numba' not in sys.modules; preint.bake_lit_arrays; assert 'numba' in sys.modules")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         cwd=Path(__file__).resolve().parents[1])
+    assert res.returncode == 0, res.stderr
 
 
 # ---------------------------------------------------------------- issue 10: options, outputs, Ctrl-C
