@@ -2,9 +2,13 @@
 import os
 import sys
 
-from .cli import main
+try:
+    from .cli import main
 
-status = main()
+    status = main()
+except KeyboardInterrupt:        # Ctrl-C while still importing
+    print("preint: interrupted; nothing was written", file=sys.stderr)
+    status = 130
 if status == 130:
     # Interrupted (Ctrl-C), already reported in one line.  Under ``-m`` CPython may still
     # re-raise the SIGINT at exit (a KeyboardInterrupt seen by code that Numba ran marks
