@@ -22,7 +22,8 @@ from preint.tfio import load_tf
 from preint.transfer import TransferFunction
 
 # PREINT_FUZZ_EXAMPLES=5000 for a deeper run on demand.
-FUZZ = settings(max_examples=int(os.environ.get("PREINT_FUZZ_EXAMPLES", 120)), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+FUZZ = settings(max_examples=int(os.environ.get("PREINT_FUZZ_EXAMPLES", 120)), deadline=None,
+                suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 numbers = st.one_of(st.integers(-10**30, 10**30), st.floats(allow_nan=True, allow_infinity=True),
                     st.sampled_from([0, 1, -1, 0.5, 1e308, -1e308, 5e-324]))
@@ -63,7 +64,8 @@ def test_random_json_structures_as_tf_files(fuzz_dir, doc, fmt):
     _tf_or_input_error(path, format=fmt)
 
 
-point = st.fixed_dictionaries({"s": numbers, "color": st.one_of(st.lists(numbers, min_size=3, max_size=3), json_values)},
+colour = st.one_of(st.lists(numbers, min_size=3, max_size=3), json_values)
+point = st.fixed_dictionaries({"s": numbers, "color": colour},
                               optional={"extinction": numbers, "opacity": numbers, "extra": json_values})
 
 
