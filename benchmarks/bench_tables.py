@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from preint import kernels
-from preint.table import _exact_args, bake_arrays
+from preint.table import exact_kernel_args, bake_arrays
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "tables.json"
 
@@ -75,7 +75,7 @@ def median_time(fn, repeats, key=None):
 
 def _bruteforce(colors, tau, lengths, kernel=None):
     out = np.empty((len(lengths), tau.shape[0], tau.shape[0], 4), dtype=np.float32)
-    (kernel or kernels.bake_bruteforce)(colors, tau, np.asarray(lengths, dtype=np.float64), *_exact_args(), out)
+    (kernel or kernels.bake_bruteforce)(colors, tau, np.asarray(lengths, dtype=np.float64), *exact_kernel_args(), out)
     return out
 
 

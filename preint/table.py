@@ -69,7 +69,12 @@ def _gauss_rules(rules):
 _RX, _RW, _RN, _RR = _gauss_rules(_RULES)
 
 
-def _exact_args():
+def exact_kernel_args():
+    """The quadrature rules and panel cut the exact kernels of :mod:`preint.kernels` take.
+
+    Callers of the kernels themselves (tests against the reference, the table
+    benchmark's brute forces) pass ``*exact_kernel_args()`` after the lengths.
+    """
     return _RX, _RW, _RN, _RR, _CUT
 
 
@@ -154,7 +159,7 @@ def bake_arrays(colors, extinction, *, lengths, method="exact", out=None):
     n = tau.shape[0]
     out = _out_array(out, (d.shape[0], n, n, 4))
     if method == "exact":
-        kernels.bake_exact(c, tau, d, *_exact_args(), out)
+        kernels.bake_exact(c, tau, d, *exact_kernel_args(), out)
     else:
         kernels.bake_approx(c, tau, d, out)
     return out
@@ -193,7 +198,7 @@ def bake_lit_arrays(colors, extinction, *, lengths, out=None, out_back=None):
     out_back = _out_array(out_back, shape, "out_back")
     if np.shares_memory(out, out_back):
         raise InputError("out and out_back must be separate arrays")
-    kernels.bake_exact_lit(c, tau, d, *_exact_args(), out, out_back)
+    kernels.bake_exact_lit(c, tau, d, *exact_kernel_args(), out, out_back)
     return out, out_back
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from preint import kernels
-from preint.table import _exact_args
+from preint.table import exact_kernel_args
 from tests.reference import reference_entries, reference_table
 
 TABLE_TOL = 1e-5
@@ -19,14 +19,14 @@ def exact64(colors, tau, lengths, kernel=kernels.bake_exact):
     lengths = np.atleast_1d(np.asarray(lengths, dtype=np.float64))
     out = np.zeros((lengths.shape[0], tau.shape[0], tau.shape[0], 4))
     kernel(np.ascontiguousarray(colors, dtype=np.float64), np.ascontiguousarray(tau, dtype=np.float64),
-           lengths, *_exact_args(), out)
+           lengths, *exact_kernel_args(), out)
     return out
 
 
 def exact32(colors, tau, lengths):
     lengths = np.atleast_1d(np.asarray(lengths, dtype=np.float64))
     out = np.zeros((lengths.shape[0], tau.shape[0], tau.shape[0], 4), dtype=np.float32)
-    kernels.bake_exact(colors, tau, lengths, *_exact_args(), out)
+    kernels.bake_exact(colors, tau, lengths, *exact_kernel_args(), out)
     return out
 
 
@@ -211,7 +211,7 @@ def lit64(colors, tau, lengths, kernel=kernels.bake_exact_lit):
     shape = (lengths.shape[0], tau.shape[0], tau.shape[0], 4)
     main, back = np.zeros(shape), np.zeros(shape)
     kernel(np.ascontiguousarray(colors, dtype=np.float64), np.ascontiguousarray(tau, dtype=np.float64),
-           lengths, *_exact_args(), main, back)
+           lengths, *exact_kernel_args(), main, back)
     return main, back
 
 
