@@ -1,21 +1,24 @@
-"""Bricked rendering: frame time, shaded fragments and image difference against unbricked.
+"""Bricked rendering: frame time, rasterised fragments and image difference against unbricked.
 
-``python3 -m benchmarks.bench_bricks [--quick] [--shape NX NY NZ] [JSON]``.  One run, one
-context, everything side by side:
+``python3 -m benchmarks.bench_bricks [JSON] [--quick] [--shape NX NY NZ] [--repeats N]
+[--presets ...] [--views ...] [--bricks CELLS] [--every K] [--no-vtk]``.  One run, one
+context, configurations interleaved frame by frame (fair under a shared machine's load):
 
 * ``cases``: the CT phantom (:func:`slicer.synthetic.ct_head`, 256x256x110 by default)
   with the ct-bone, ct-skin and ct-soft-tissue presets, 3 views (orthographic front and
   oblique, perspective oblique), 512² (``--quick``: 48x48x28 at 128²), rate 1.  Per
-  configuration (unbricked; bricked without skipping; bricked with skipping): the median
-  frame wall time (read-back included; 3 frames after a warm-up), shaded fragments
-  (a samples-passed query around the frame), bricks skipped, and the image's max abs
-  difference to the unbricked frame.
-* ``sweep``: brick edge 16, 32, 64, 128 with skipping on ct-bone, oblique view.
+  configuration (unbricked; bricked; + skipping; + termination; unbricked + termination):
+  median frame wall time (read-back included, after a warm-up), the fragments the planes
+  rasterise (projected polygon area, :func:`fragments`; llvmpipe's samples-passed query
+  read 0 through moderngl here), bricks skipped, max abs difference to unbricked, and
+  VTK's GPU ray caster on the same data, TF, image size and sample distance
+  (:mod:`benchmarks.vtk_raycast`, a spawned process, same run).
+* ``sweep``: brick edge 16, 32, 64 with skipping (ct-bone, oblique); termination
+  interval K = 1 .. 64 (ct-skin, oblique, 32-cell bricks).
 * ``skip_update_ms``: the emptiness test (prefix sum of the sampled extinction) for 4096
   bricks, median of 200 calls.
 
-Not measured here (not built): early ray termination, adaptive spacing, streaming and
-VTK's ray caster (see the issue-11 report).  Writes JSON (default
+Adaptive spacing and streaming are not built (see docs/bricks.md).  Writes JSON (default
 ``benchmarks/results/bricks.json``) and a bar plot next to it.
 """
 from __future__ import annotations
@@ -86,11 +89,13 @@ def _configs(size, every):
             "unbricked+termination": Sampling(termination=True, termination_every=every)}
 
 
-def run_cases(renderer, vol, image, repeats, size, every, vtk_jobs=None):
+def run_cases(renderer, vol, image, repeats, size, every, vtk_jobs=None, cases=None):
     rows = []
-    for preset in PRESETS:
+    presets, views = cases or (PRESETS, tuple(VIEWS))
+    for preset in presets:
         cls = Classification(tf=get_preset(preset))
-        for view, kw in VIEWS.items():
+        for view in views:
+            kw = VIEWS[view]
             cam = Camera.fit(vol.extent, width=image, height=image, target=vol.center, **kw)
             configs = _configs(size, every)
             done = _frames(renderer, vol, cam, cls, configs, repeats)
@@ -127,7 +132,7 @@ def run_sweep(renderer, vol, image, repeats, every):
     """Brick edge (bone, oblique) and termination interval K (skin, oblique)."""
     cam = Camera.fit(vol.extent, width=image, height=image, target=vol.center, **VIEWS["oblique"])
     cls = Classification(tf=get_preset("ct-bone"))
-    configs = {"unbricked": Sampling(), **{f"bricks={b}": Sampling(bricks=b) for b in (16, 32, 64, 128)}}
+    configs = {"unbricked": Sampling(), **{f"bricks={b}": Sampling(bricks=b) for b in (16, 32, 64)}}
     bricks = [dict(config=k, frame_ms=ms, skipped=f.info.bricks.skipped if f.info.bricks else None,
                    total=f.info.bricks.total if f.info.bricks else None,
                    geometry_ms=f.info.bricks.geometry_ms if f.info.bricks else None)
@@ -184,7 +189,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--shape", type=int, nargs=3, default=None)
     ap.add_argument("--bricks", type=int, default=32)
-    ap.add_argument("--every", type=int, default=4, help="termination_every (K)")
+    ap.add_argument("--every", type=int, default=16, help="termination_every (K)")
+    ap.add_argument("--presets", nargs="+", default=list(PRESETS))
+    ap.add_argument("--views", nargs="+", default=list(VIEWS))
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--no-vtk", action="store_true")
     args = ap.parse_args(argv)
@@ -196,7 +203,8 @@ def main(argv=None):
     with Renderer() as renderer:
         out = dict(shape=shape, image=image, repeats=repeats, bricks=args.bricks, every=args.every,
                    device=renderer.ctx.info.get("GL_RENDERER"),
-                   cases=run_cases(renderer, vol, image, repeats, args.bricks, args.every, vtk_jobs),
+                   cases=run_cases(renderer, vol, image, repeats, args.bricks, args.every, vtk_jobs,
+                                   (args.presets, args.views)),
                    sweep=run_sweep(renderer, vol, image, repeats, args.every),
                    skip_update_ms=skip_update_ms())
     if vtk_jobs:

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,10 +41,12 @@ from preint.errors import InputError
 from .proxy import box_edges, fan_triangles, plane_basis
 
 __all__ = ["BrickGrid", "brick_grid", "brick_ranges", "empty_bricks", "visibility_order",
-           "brick_slices", "BrickCache", "apron_nodes", "DEFAULT_BRICK"]
+           "brick_slices", "BrickCache", "apron_nodes", "DEFAULT_BRICK", "GEOMETRY_CACHE_SIZE"]
 
 #: Brick edge in cells when bricking is asked for without a size (chosen by benchmarks/bench_bricks.py).
 DEFAULT_BRICK = 32
+#: Views' brick geometries kept (both orders of a view, a few brick sizes).
+GEOMETRY_CACHE_SIZE = 4
 
 
 @dataclass(frozen=True)
@@ -241,7 +244,7 @@ class BrickCache:
         self._data = None
         self._ranges = {}
         self._grids = {}
-        self._geometry = None          # (key, vertices, first, count, order)
+        self._geometry = OrderedDict()  # key -> (vertices, first, count, order), LRU
 
     def grid(self, volume, size):
         self._same(volume.data)
@@ -262,19 +265,23 @@ class BrickCache:
         return lo, hi, 0.0
 
     def geometry(self, grid, fp, *, back_to_front):
-        """``(vertices, first, count, order)`` of every brick for this frame's planes (last view cached)."""
+        """``(vertices, first, count, order)`` of every brick for this frame's planes (LRU cached)."""
         key = (grid.size, grid.counts, tuple(fp.normal), fp.d0, fp.delta, fp.planes, fp.projection,
                tuple(np.asarray(fp.view.eye, np.float64)), back_to_front)
-        if self._geometry is None or self._geometry[0] != key:
-            order = visibility_order(grid, fp.view, fp.projection)
-            if back_to_front:
-                order = order[::-1]
-            self._geometry = (key,) + brick_slices(grid, order, fp, back_to_front=back_to_front) + (order,)
-        return self._geometry[1:]
+        if key in self._geometry:
+            self._geometry.move_to_end(key)
+            return self._geometry[key]
+        order = visibility_order(grid, fp.view, fp.projection)
+        if back_to_front:
+            order = order[::-1]
+        self._geometry[key] = brick_slices(grid, order, fp, back_to_front=back_to_front) + (order,)
+        while len(self._geometry) > GEOMETRY_CACHE_SIZE:
+            self._geometry.popitem(last=False)
+        return self._geometry[key]
 
     def _same(self, data):
         if self._data is not data:
-            self._data, self._ranges, self._grids, self._geometry = data, {}, {}, None
+            self._data, self._ranges, self._grids, self._geometry = data, {}, {}, OrderedDict()
 
 
 def check_brick_size(value):
