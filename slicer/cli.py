@@ -28,12 +28,15 @@ UNITS_EPILOG = """\
 units and conventions:
   Lengths (spacing, slab spacing, table lengths) are world units: the units of
   the volume's voxel spacing (e.g. mm).  Extinction is per world unit.  Angles
-  are degrees.  Camera: at azimuth = elevation = 0 the eye is on +z looking
-  down -z with world +y up; azimuth turns the eye about +y towards +x,
-  elevation lifts it towards +y, roll turns the image counter-clockwise.
-  Unoriented volumes are placed with their box centred on the origin,
-  oriented ones (a voxel-to-world affine) where it puts them, the camera
-  aimed at their centre; shapes are written X Y Z.  Colours are linear RGB;
+  are degrees.  World = patient RAS+ mm for oriented volumes (an affine):
+  they sit where it puts them, the camera aimed at their centre, and the
+  named --view (default anterior: face on, superior up, the patient's left
+  on the image right) sets the start; azimuth then turns the eye about the
+  superior axis, elevation lifts it towards superior.  Unoriented volumes:
+  box centred on the origin; at azimuth = elevation = 0 the eye is on +z
+  looking down -z with world +y up; azimuth turns the eye about +y towards
+  +x, elevation lifts it towards +y.  Roll turns the image counter-
+  clockwise.  Shapes are written X Y Z.  Colours are linear RGB;
   --background also takes #rrggbb (an sRGB display colour).  PNGs are
   sRGB-encoded.
 """
@@ -176,16 +179,25 @@ def _add_shading_options(p):
 
 
 def _add_camera_options(p):
-    c = p.add_argument_group("camera")
+    from .camera import VIEWS
+
+    c = p.add_argument_group("camera (docs/conventions.md)")
     c.add_argument("--projection", choices=PROJECTIONS, default="orthographic")
+    c.add_argument("--view", choices=tuple(VIEWS), default=None,
+                   help="a named view, as seen by an observer at that side of the patient "
+                        "(default: anterior for oriented volumes; unoriented volumes keep the "
+                        "world camera unless a view is given, their axes taken as R, A, S)")
     c.add_argument("--azimuth", type=_finite_float, default=0.0, metavar="DEG",
-                   help="turn the eye about world +y towards +x, degrees (default: 0)")
+                   help="turn the eye about the orbit axis (superior with a view, else world +y), "
+                        "degrees (default: 0)")
     c.add_argument("--elevation", type=_finite_float, default=0.0, metavar="DEG",
-                   help="lift the eye towards world +y, degrees (default: 0)")
+                   help="lift the eye towards the orbit axis, degrees (default: 0)")
     c.add_argument("--roll", type=_finite_float, default=0.0, metavar="DEG",
                    help="turn the image counter-clockwise, degrees (default: 0)")
     c.add_argument("--zoom", type=_positive_float, default=1.0,
-                   help="magnification; 1 fits the volume's bounding sphere (default: 1)")
+                   help="magnification; 1 fits the volume's projected box with a 5%% margin "
+                        "(a turntable: over all its frames; the viewer: the bounding sphere) "
+                        "(default: 1)")
     c.add_argument("--fov", type=_fov, default=30.0, metavar="DEG",
                    help="perspective: full vertical field of view, degrees (default: 30)")
     c.add_argument("--size", nargs=2, type=_positive_int, default=(512, 512), metavar=("W", "H"),
@@ -225,7 +237,9 @@ def build_parser():
     p = sub.add_parser("turntable", help="an animation orbiting the volume (.gif or APNG .png)",
                        formatter_class=fmt, epilog=UNITS_EPILOG,
                        description="Render frames at azimuths from --azimuth through a full turn "
-                                   "(360 degrees, last frame excluded so the loop is seamless).")
+                                   "(360 degrees, last frame excluded so the loop is seamless) "
+                                   "about the orbit axis: superior for oriented volumes or a "
+                                   "--view, else world +y.  One framing holds for every frame.")
     _add_volume_options(p)
     _add_render_options(p, tf_required=False)
     _add_output_options(p, bit_depth=False)
@@ -410,15 +424,26 @@ def _load_table(path):
     return PreintTable.load(path)
 
 
-def _camera(args, volume, *, azimuth=None):
+def _camera_fields(args):
+    """The :meth:`slicer.camera.Camera.fit` options of the camera group."""
+    width, height = args.size
+    return dict(width=width, height=height, view=args.view, azimuth=args.azimuth,
+                elevation=args.elevation, roll=args.roll, projection=args.projection,
+                fov=args.fov, zoom=args.zoom)
+
+
+def _camera(args, volume):
+    """One render's camera: the named view (anterior for oriented volumes), box framing."""
     from .camera import Camera
 
-    width, height = args.size
-    return Camera.fit(volume.extent, width=width, height=height,
-                      azimuth=args.azimuth if azimuth is None else azimuth,
-                      elevation=args.elevation, roll=args.roll, projection=args.projection,
-                      fov=args.fov, zoom=args.zoom,
-                      target=tuple(volume.center) if volume.oriented else (0.0, 0.0, 0.0))
+    return Camera.fit(volume, **_camera_fields(args))
+
+
+def _turntable_cameras(args, volume):
+    """``--frames`` cameras a turn about the orbit axis apart, one framing for all of them."""
+    from .camera import Camera
+
+    return Camera.turntable(volume, args.frames, **_camera_fields(args))
 
 
 def _render_options(args):
@@ -603,8 +628,7 @@ def cmd_turntable(args):
     tf = _tf_for(args)
     volume = _load_volume(args)
     classification = _with_tf(classification, tf, args.table)
-    cameras = [_camera(args, volume, azimuth=args.azimuth + 360.0 * k / args.frames)
-               for k in range(args.frames)]
+    cameras = _turntable_cameras(args, volume)
     t1 = time.perf_counter()
     from .renderer import Renderer
 
@@ -709,6 +733,7 @@ def cmd_info(args):
           f"extent   {_fmt(tuple(volume.extent))} (box {_fmt(tuple(volume.box_min))} to "
           f"{_fmt(tuple(volume.box_max))})\n"
           f"range    [{lo:.6g}, {hi:.6g}]")
+    print(_orientation_lines(volume))
     if args.tf:
         tf = _load_tf(args.tf)
         tlo, thi = tf.domain
@@ -721,6 +746,40 @@ def cmd_info(args):
         if warning:
             print(f"warning  {warning}")
     return 0
+
+
+def _orientation_lines(volume):
+    """``slicer info``'s orientation: axis codes, oblique or not, voxel -> world, centre, extent."""
+    def row(r):
+        return "[" + " ".join(f"{v + 0.0:11.6g}" for v in r) + "]"     # + 0.0: no "-0"
+
+    if not volume.oriented:
+        head = ("orient   none (no affine): the box is centred on the origin, axes along world "
+                "x y z; named views take them as R A S")
+    else:
+        head = (f"orient   {volume.axis_codes} (voxel axes i j k point {', '.join(_axis_words(volume))}), "
+                f"{'oblique' if volume.oblique else 'not oblique'}; world = patient RAS+ mm")
+    lo, hi = _world_bounds(volume)
+    matrix = "\n".join(("voxel->world " if k == 0 else " " * 13) + row(r) for k, r in enumerate(volume.affine))
+    return (f"{head}\n{matrix}\n"
+            f"centre   {_fmt(tuple(volume.center))} world\n"
+            f"world    {_fmt(tuple(lo))} to {_fmt(tuple(hi))} (box extent {_fmt(tuple(hi - lo))})")
+
+
+def _axis_words(volume):
+    words = {"R": "right", "L": "left", "A": "anterior", "P": "posterior", "S": "superior",
+             "I": "inferior"}
+    return [words[c] for c in volume.axis_codes]
+
+
+def _world_bounds(volume):
+    """Axis-aligned world bounds of the box's 8 corners (first to last node)."""
+    import numpy as np
+
+    signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
+    m = volume.box_to_world
+    corners = (signs * volume.box_max) @ m[:3, :3].T + m[:3, 3]
+    return corners.min(axis=0), corners.max(axis=0)
 
 
 COMMANDS = {"render": cmd_render, "turntable": cmd_turntable, "demo": cmd_demo,

@@ -9,7 +9,10 @@ does, compositing over the background and sRGB-encoding exactly as
 Controls: drag orbits (azimuth/elevation), the wheel zooms, ``2``/``3`` pick 2D/3D slicing,
 ``p``/``r`` pre-integrated/Riemann, ``c`` cycles compositing, ``+``/``-`` change the slice count,
 ``l`` toggles Blinn-Phong lighting (3D slicing with over/under only; elsewhere it is skipped),
-``j`` toggles stochastic jittering, ``s`` saves a screenshot, ``q``/Esc closes.  The title shows the frame time.
+``j`` toggles stochastic jittering, ``v`` steps through the named views (:data:`VIEW_CYCLE`: anterior,
+left, posterior, right, superior, inferior; the patient frame, azimuth about the superior axis),
+``a`` returns to the anterior view, ``s`` saves a screenshot, ``q``/Esc closes.  The title shows the
+frame time.
 
 :class:`ViewState` holds the interactive state without any GL, so scripted event sequences
 (``--script``) and tests drive exactly what the mouse and keys drive.
@@ -25,11 +28,11 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .camera import Camera
+from .camera import PATIENT_FRAME, VIEWS, Camera
 from .options import COMPOSITING, Classification, Sampling
 
 __all__ = ["ViewState", "Viewer", "run_viewer", "parse_script",
-           "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP"]
+           "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP", "VIEW_CYCLE"]
 
 #: Orbit speed: a drag across 100 pixels turns the view 40 degrees.
 DRAG_DEGREES_PER_PIXEL = 0.4
@@ -38,6 +41,8 @@ ZOOM_PER_WHEEL_STEP = 1.1
 #: ``+`` multiplies the slice count (or rate) by this, ``-`` divides by it.
 SLICE_STEP = 1.25
 COMPOSITING_CYCLE = COMPOSITING           # "c" steps through the modes in this order
+#: "v" steps through the named views in this order (slicer.camera.VIEWS).
+VIEW_CYCLE = ("anterior", "left", "posterior", "right", "superior", "inferior")
 #: How the blit shader finishes the renderer's raw target (slicer.passes.finish, on the GPU).
 BLIT_MODES = {"over": 0, "under": 0, "mip": 1, "minip": 1, "xray": 2}
 
@@ -50,7 +55,8 @@ class ViewState:
     extent : (3,) float
         The volume's extent in world units (the camera is refitted to it on zoom).
     camera : Camera
-        The starting view; its azimuth, elevation, roll, projection, fov, size and target are kept.
+        The starting view; its azimuth, elevation, roll, projection, fov, size, target and
+        orbit frame are kept (the framing is the bounding sphere's: steady while orbiting).
     sampling : slicer.options.Sampling
         Method, slicing, compositing, slices/rate, jitter; keys change it with
         :func:`dataclasses.replace`.
@@ -66,6 +72,7 @@ class ViewState:
         self.width, self.height = camera.width, camera.height
         self.azimuth, self.elevation, self.roll = camera.azimuth, camera.elevation, camera.roll
         self.projection, self.fov, self.target = camera.projection, camera.fov, camera.target
+        self.frame, self.view = camera.frame, None
         self.zoom = float(zoom)
         self.sampling, self.classification = sampling, classification
         # What "l" switches on: the given lighting, else the defaults.
@@ -78,7 +85,8 @@ class ViewState:
         """The camera for the current state (refitted to the volume at the current zoom)."""
         return Camera.fit(self.extent, width=self.width, height=self.height, azimuth=self.azimuth,
                           elevation=self.elevation, roll=self.roll, projection=self.projection,
-                          fov=self.fov, zoom=self.zoom, target=self.target)
+                          fov=self.fov, zoom=self.zoom, target=self.target, frame=self.frame,
+                          framing="sphere")
 
     # -- events -----------------------------------------------------------------------------
     def drag(self, dx, dy):
@@ -89,6 +97,12 @@ class ViewState:
         """
         self.azimuth = (self.azimuth - DRAG_DEGREES_PER_PIXEL * dx + 180.0) % 360.0 - 180.0
         self.elevation = min(90.0, max(-90.0, self.elevation + DRAG_DEGREES_PER_PIXEL * dy))
+        self.view = None
+
+    def show_view(self, name):
+        """Jump to a named view (:data:`slicer.camera.VIEWS`): the patient frame, roll 0."""
+        self.frame, self.view, self.roll = PATIENT_FRAME, name, 0.0
+        self.azimuth, self.elevation = VIEWS[name]
 
     def wheel(self, steps):
         """Wheel ``steps`` (positive: zoom in by ``ZOOM_PER_WHEEL_STEP`` per step)."""
@@ -115,13 +129,17 @@ class ViewState:
 
     def key(self, name):
         """A key press by name (``"2"``, ``"3"``, ``"p"``, ``"r"``, ``"c"``, ``"+"``, ``"-"``, ``"l"``,
-        ``"j"``, ``"s"``, ``"q"``, ``"escape"``); returns True when it changed what is drawn."""
+        ``"j"``, ``"v"``, ``"a"``, ``"s"``, ``"q"``, ``"escape"``); returns True when it changed what
+        is drawn."""
         change = self._sampling_change(name)
         if change is not None:
             self.sampling = replace(self.sampling, **change)
         elif name == "l":
             self.classification = replace(
                 self.classification, lighting=None if self.classification.lighting else self._lighting)
+        elif name in ("v", "a"):
+            at = VIEW_CYCLE.index(self.view) + 1 if self.view in VIEW_CYCLE else 0
+            self.show_view("anterior" if name == "a" else VIEW_CYCLE[at % len(VIEW_CYCLE)])
         elif name == "s":
             self.screenshot_requested = True
             return False
@@ -155,7 +173,8 @@ class ViewState:
         count = f"{s.slices} slices" if s.slices else f"rate {s.rate:.3g}"
         extra = "".join(f", {name}" for name, on in (("lit", self.frame_options()[0].lighting),
                                                      ("jitter", s.jitter)) if on)
-        return (f"azimuth {self.azimuth:.6g}, elevation {self.elevation:.6g}, zoom {self.zoom:.6g}, "
+        view = f"{self.view} view, " if self.view else ""
+        return (f"{view}azimuth {self.azimuth:.6g}, elevation {self.elevation:.6g}, zoom {self.zoom:.6g}, "
                 f"{s.method} {s.slicing} {s.compositing}, {count}{extra}")
 
 

@@ -62,9 +62,10 @@ def test_perspective_rays_match_projection_matrix():
 def test_fit_contains_bounding_sphere():
     extent = (3.0, 1.0, 2.0)
     radius = 0.5 * math.sqrt(14)
-    ortho = Camera.fit(extent, width=300, height=200)
+    ortho = Camera.fit(extent, width=300, height=200, framing="sphere")
     assert ortho.view_height == pytest.approx(2 * radius * 1.05)  # the narrower side is the height
-    persp = Camera.fit(extent, width=200, height=300, projection="perspective", fov=30)
+    persp = Camera.fit(extent, width=200, height=300, projection="perspective", fov=30,
+                       framing="sphere")
     half_angle_x = math.atan(math.tan(math.radians(15)) * 200 / 300)
     assert persp.distance * math.sin(half_angle_x) == pytest.approx(radius * 1.05)
 

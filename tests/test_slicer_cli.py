@@ -85,8 +85,9 @@ def test_render_npy_and_options(scene, tmp_path, capsys):
 def test_render_transparent_background(scene, tmp_path, capsys):
     vol, tf = scene
     out = tmp_path / "a.png"
+    # --zoom 0.8: the box framing fills 95 % of the image, so pull back to leave corners outside.
     code, _, err = run(["render", vol, "--tf", tf, "-o", out, "--size", 16, 16, "--background",
-                        "none", "--bit-depth", 16], capsys)
+                        "none", "--bit-depth", 16, "--zoom", 0.8], capsys)
     assert code == 0, err
     with Image.open(out) as im:
         assert im.mode.startswith("RGBA") and im.size == (16, 16)

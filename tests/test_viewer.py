@@ -40,7 +40,7 @@ def test_drag_and_wheel():
     cam = st.camera()
     assert (cam.width, cam.height) == (64, 48)
     assert cam.view_height == pytest.approx(Camera.fit((2, 2, 2), width=64, height=48,
-                                                        zoom=1.1).view_height)
+                                                        zoom=1.1, framing="sphere").view_height)
 
 
 def test_keys():
