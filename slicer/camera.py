@@ -131,7 +131,8 @@ class Camera:
         ----------
         box : Volume or (3,) float
             A :class:`~slicer.volume.Volume` (its extent, placed by its
-            ``box_to_world``) or an extent ``(ex, ey, ez)`` centred on the origin.
+            ``box_to_world``) or an extent ``(ex, ey, ez)``: an axis-aligned box
+            centred on ``target`` (default the origin).
         view : str, optional
             A named view (:data:`VIEWS`): the camera gets :data:`PATIENT_FRAME`
             and the view's angles, to which ``azimuth``/``elevation`` are added.
@@ -157,7 +158,7 @@ class Camera:
             ``elevation``, ``roll``, ``projection``, ``fov``, ``frame``);
             ``distance`` and ``view_height`` are chosen here.
         """
-        extent, box_to_world = _box(box)
+        extent, box_to_world = _box(box, target)
         bad = set(fields) - _FIT_FIELDS
         if bad:
             raise InputError(f"Camera.fit got unknown option(s) {', '.join(sorted(bad))}; it takes "
@@ -318,8 +319,8 @@ def _frame(value):
     return tuple(tuple(float(v) for v in row) for row in f)
 
 
-def _box(box):
-    """``(extent, box_to_world)`` of a Volume or of a bare extent centred on the origin."""
+def _box(box, target):
+    """``(extent, box_to_world)`` of a Volume, or of a bare extent centred on ``target`` (or the origin)."""
     if hasattr(box, "box_to_world") and hasattr(box, "extent"):
         return np.asarray(box.extent, dtype=np.float64), np.asarray(box.box_to_world, dtype=np.float64)
     try:
@@ -328,7 +329,10 @@ def _box(box):
         extent = np.zeros(0)
     if extent.shape != (3,) or not np.all(np.isfinite(extent)) or np.any(extent < 0):
         raise InputError(f"extent must be 3 finite non-negative lengths (or a Volume), got {box!r}")
-    return extent, np.eye(4)
+    m = np.eye(4)
+    if target is not None:
+        m[:3, 3] = _point(target, "target")
+    return extent, m
 
 
 def _view_fields(view, fields):
