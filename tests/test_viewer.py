@@ -111,7 +111,9 @@ def test_window_screenshot_matches_offscreen_render(display, tmp_path):
     from slicer.renderer import Renderer, render
 
     volume, tf = demo_scene()
-    cam = Camera.fit(volume.extent, width=96, height=80, azimuth=-20, elevation=-10, zoom=1.21)
+    # The viewer frames the bounding sphere (steady while orbiting; slicer.viewer.ViewState).
+    cam = Camera.fit(volume.extent, width=96, height=80, azimuth=-20, elevation=-10, zoom=1.21,
+                     framing="sphere")
     with Renderer() as renderer:
         rgba = render(volume, cam, tf, method="riemann", slicing="2d", rate=1.0, renderer=renderer).image
     expect = image.to_display(rgba, background=(0.05, 0.05, 0.1)).astype(int)

@@ -306,3 +306,63 @@ def test_mri_views_are_upright(ctx, path):
             want = _silhouette(vol, cam, value)
             assert _iou(seen, want) > 0.6
             assert _iou(seen, want) > _iou(seen, want[::-1]) + 0.08, view
+
+
+# -- the CLI and the viewer -----------------------------------------------------------------------
+def _cli(argv, capsys):
+    from slicer.cli import main
+
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_cli_view_renders_the_named_view(tmp_path, capsys):
+    """--view left of the phantom is the API's left view (the default, anterior: test above)."""
+    vol = ct_head()                              # what synthetic:ct_head makes
+    common = ["--tf", "ct-skin", "--size", 32, 32, "--slices", 16]
+    for view in ("left",):
+        out = tmp_path / f"{view}.npy"
+        extra = ["--view", view] if view else []
+        code, _, err = _cli(["render", "synthetic:ct_head", *common, *extra, "-o", out], capsys)
+        assert code == 0, err
+        cam = Camera.fit(vol, view=view or "anterior", width=32, height=32)
+        expect = render(vol, cam, get_preset("ct-skin"), slices=16).image
+        np.testing.assert_allclose(np.load(out), expect, atol=1e-6)
+    with pytest.raises(SystemExit) as exc:              # argparse: exit 2 naming the choices
+        _cli(["render", "synthetic:ct_head", "--view", "front", "-o", tmp_path / "x.png"], capsys)
+    assert exc.value.code == 2 and "invalid choice: 'front'" in capsys.readouterr().err
+
+
+def test_cli_info_prints_the_orientation(capsys):
+    code, out, _ = _cli(["info", "synthetic:ct_head"], capsys)
+    assert code == 0
+    assert "orient   LPS (voxel axes i j k point left, posterior, superior), not oblique" in out
+    assert "voxel->world [" in out and "centre   (0, -10, 45) world" in out
+    vol = ct_head(noise=0)
+    rows = [line.split("[")[1].rstrip("]").split() for line in out.splitlines()
+            if line.rstrip().endswith("]") and "[" in line and "range" not in line]
+    np.testing.assert_allclose(np.array(rows, dtype=float), vol.affine, atol=1e-4)
+
+
+def test_cli_info_of_an_unoriented_volume(tmp_path, capsys):
+    path = tmp_path / "v.npy"
+    np.save(path, np.zeros((3, 4, 5), np.float32))
+    code, out, _ = _cli(["info", path], capsys)
+    assert code == 0 and "orient   none (no affine)" in out
+
+
+def test_viewer_keys_step_through_the_named_views():
+    from slicer.viewer import VIEW_CYCLE, ViewState
+
+    st = ViewState((2.0, 2.0, 2.0), Camera.fit((2.0, 2.0, 2.0), width=16, height=16, azimuth=10.0))
+    seen = []
+    for _ in range(7):
+        assert st.key("v")
+        seen.append(st.view)
+        np.testing.assert_allclose(st.camera().basis()[2], EYE_UP[st.view][0], atol=1e-12)
+        np.testing.assert_allclose(st.camera().basis()[1], EYE_UP[st.view][1], atol=1e-12)
+    assert seen == list(VIEW_CYCLE) + ["anterior"]
+    st.drag(10, 0)
+    assert st.view is None and st.camera().frame == PATIENT_FRAME      # orbiting in the patient frame
+    assert st.key("a") and st.view == "anterior" and "anterior view" in st.describe()
