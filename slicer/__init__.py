@@ -1,8 +1,8 @@
 """slicer: OpenGL texture-slicing volume renderer with pre-integrated compositing.
 
 Public API: :class:`Renderer` (``render(volume, camera, classification, sampling) -> Frame``),
-:func:`render` (the keyword convenience), the option objects :class:`Sampling` and
-:class:`Classification`, :func:`plan` (the GL-free frame plan), :class:`Frame`,
+:func:`render` (the keyword convenience), the option objects :class:`Sampling`,
+:class:`Classification` and :class:`Clipping` (crop box, clip planes), :func:`plan` (the GL-free frame plan), :class:`Frame`,
 :class:`Camera`, :class:`Volume`, :func:`load_volume` and :class:`Lighting`.
 Importing ``slicer`` loads no GL; the renderer's names load moderngl on first use.
 """
@@ -11,12 +11,12 @@ __version__ = "0.1.0"
 from .camera import Camera
 from .frame import Frame, FrameInfo, TableInfo
 from .lighting import Lighting
-from .options import Classification, Sampling
+from .options import Classification, Clipping, Sampling
 from .frameplan import FramePlan, plan
 from .volume import Volume, load_volume
 
 __all__ = ["Renderer", "render", "Frame", "FrameInfo", "TableInfo", "Camera", "Volume",
-           "load_volume", "Lighting", "Sampling", "Classification", "plan", "FramePlan",
+           "load_volume", "Lighting", "Sampling", "Classification", "Clipping", "plan", "FramePlan",
            "__version__"]
 
 

@@ -14,9 +14,16 @@ whichever comes first; the cap's (entry) segment starts at the box entry and
 ends at the first plane drawn at its pixel (or the exit).  A segment longer
 than the table's last length node (only the jittered cap: up to ``2 ℓmax``) is
 split into :attr:`FramePlan.cap_pieces` equal pieces, each looked up with the
-table's length axis and composited with "over".  Clip planes, a crop box, brick
-faces and node planes are further cuts of the same kind: each ends or splits a
-segment; they go into :func:`segment_cuts` and the shader's ``segment_cut``.
+table's length axis and composited with "over".  Brick faces and node planes
+are further cuts of the same kind: each ends or splits a segment; they go into
+:func:`segment_cuts` and the shader's ``segment_cut``.
+
+Clipping (:mod:`slicer.clipping`): the crop box, the clip planes and the near plane
+(the eye may be inside the volume) make the visible region a convex polyhedron.
+The slice polygons are cut to it (:func:`slicer.proxy.clip_polygons`), the cap is
+its front-facing boundary (:func:`slicer.proxy.convex_polyhedron`), and every
+segment ends at ``min(next plane, exit of the region)``: a slab cut by a plane is a
+shorter segment, looked up with the table's length axis like any other.
 """
 from __future__ import annotations
 
@@ -27,7 +34,9 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .proxy import box_corners, box_triangles, depth_range, fan_triangles, slice_polygons
+from .clipping import Region, frustum_halfspaces, region
+from .proxy import (box_corners, box_triangles, clip_polygons, convex_polyhedron, depth_range,
+                    face_triangles, fan_triangles, slice_polygons)
 
 __all__ = ["FramePlan", "BoxView", "plan", "box_view", "longest_chord", "table_lengths",
            "segment_cuts", "STACK_AXES"]
@@ -111,6 +120,9 @@ class FramePlan:
         The cap's 36 vertices (box faces), then the planes' fans in drawing order.
     n_cap, n_planes : int
         Vertex counts of the two parts of ``vertices``.
+    region : slicer.clipping.Region
+        The visible region's half-spaces (crop box, clip planes, near plane); the
+        shader's ``u_clip``.  No half-spaces: the whole box (today's frames).
     """
 
     view: BoxView
@@ -135,6 +147,12 @@ class FramePlan:
     vertices: np.ndarray
     n_cap: int
     n_planes: int
+    region: Region = Region(np.zeros((0, 4)), None, False)
+
+    @property
+    def clipped(self) -> bool:
+        """True when the region is cut (crop box, clip planes or near plane)."""
+        return self.region.clipped
 
     @property
     def triangles(self) -> int:
@@ -177,10 +195,14 @@ def segment_cuts(sampling):
     """The cuts that end or split a segment, in the order the shader applies them.
 
     Today: ``"next plane"`` (plane fragments), ``"first plane"`` (the cap),
-    ``"box exit"`` (all), and ``"equal pieces"`` (a jittered pre-integrated
-    cap).  Clip planes, crop box, brick faces and node planes join this list.
+    ``"box exit"`` (all), ``"clip exit"`` (all, when clipping is asked for: the
+    exit of the crop box and clip planes; the near plane adds it by itself), and
+    ``"equal pieces"`` (a jittered pre-integrated cap).  Brick faces and node
+    planes join this list.
     """
     cuts = ["next plane", "first plane", "box exit"]
+    if sampling.clipping is not None and sampling.clipping.active:
+        cuts.append("clip exit")
     if sampling.jitter and sampling.method == "preint" and sampling.classifies:
         cuts.append("equal pieces")
     return tuple(cuts)
@@ -202,8 +224,9 @@ def _planes_3d(volume, view, sampling):
                 stack_shape=None)
 
 
-def _planes_2d(volume, view, camera, sampling):
-    towards = view.view_direction if camera.projection == "orthographic" else -view.eye
+def _planes_2d(volume, view, camera, sampling, inside=False):
+    # Towards the box centre in perspective, unless the eye is inside (then: where it looks).
+    towards = view.view_direction if camera.projection == "orthographic" or inside else -view.eye
     axis = int(np.argmax(np.abs(towards)))
     normal = np.zeros(3)
     normal[axis] = 1.0 if towards[axis] >= 0 else -1.0
@@ -221,12 +244,15 @@ def _planes_2d(volume, view, camera, sampling):
                 stack_shape=(shape[col], shape[row], shape[axis]))
 
 
-def _min_cos(volume, view, camera, slicing, normal):
+def _min_cos(points, view, camera, slicing, normal):
+    """The least cosine between a ray and the normal over the drawn region (``points``: its corners)."""
     if camera.projection == "orthographic":
         # 3D: the normal is the view direction (exactly 1, so Δ keys the table cache).
         return 1.0 if slicing == "3d" else float(view.view_direction @ normal)
-    # Angle to the normal is quasi-convex: its max over the box is at a corner.
-    dirs = box_corners(volume.box_min, volume.box_max) - view.eye
+    if len(points) == 0:
+        return 1.0
+    # Angle to the normal is quasi-convex: its max over the region is at a corner.
+    dirs = points - view.eye
     min_cos = float(np.min(dirs @ normal / np.linalg.norm(dirs, axis=1)))
     if min_cos <= 1e-6:
         raise InputError("the perspective camera sees the volume's box at more than 90 degrees "
@@ -234,17 +260,41 @@ def _min_cos(volume, view, camera, slicing, normal):
     return min_cos
 
 
-def _projection(volume, view, camera):
-    """``P`` with near/far from the box corners' view depths (1 % margin)."""
-    depth_v = (box_corners(volume.box_min, volume.box_max) - view.eye) @ view.view_direction
-    span = float(depth_v.max() - depth_v.min())
-    near, far = depth_v.min() - 0.01 * span, depth_v.max() + 0.01 * span
-    if camera.projection == "perspective":
-        near = max(near, 1e-4 * span)
-    elif near <= 0:
-        raise InputError(f"the orthographic camera's eye is too close to volume {volume.name!r} "
-                         "(the box reaches behind it); increase the camera distance")
-    return camera.projection_matrix(float(near), float(far))
+def _projection(points, view, camera):
+    """``P`` with near/far from the drawn region's view depths (1 % margin).
+
+    Every drawn point lies at least the near depth in front of the eye (the near
+    plane cuts the rest away), so GL's own near plane never clips the geometry.
+    """
+    depth_v = (points - view.eye) @ view.view_direction
+    if len(depth_v) == 0:       # nothing drawn: any valid matrix
+        depth_v = np.array([1.0, 2.0])
+    d_min = float(depth_v.min())
+    span = float(depth_v.max() - d_min)
+    near, far = d_min - 0.01 * span, depth_v.max() + 0.01 * span
+    if camera.projection == "perspective" or near <= 0:
+        near = max(near, min(1e-4 * span, 0.5 * d_min))
+    return camera.projection_matrix(float(near), float(max(far, 2.0 * near)))
+
+
+def _geometry(volume, view, camera, reg):
+    """``(points, cap triangles, half-spaces for the slice polygons)`` of the drawn region.
+
+    Unclipped: the box's corners and faces (today's frames, bit for bit).  With the
+    eye inside a perspective view the region is also cut to the view pyramid, so
+    that the angle bound of the table's lengths only sees what is drawn.
+    """
+    if not reg.clipped:
+        return box_corners(volume.box_min, volume.box_max), box_triangles(volume.box_min, volume.box_max), None
+    spaces = reg.halfspaces
+    if reg.empty:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.float32), np.array([[0.0, 0.0, 0.0, -1.0]])
+    frustum = ()
+    if reg.near is not None and camera.projection == "perspective":
+        spaces = np.concatenate([spaces, frustum_halfspaces(view, camera)])
+        frustum = tuple(range(6 + len(reg.halfspaces), 6 + len(spaces)))
+    points, faces = convex_polyhedron(volume.box_min, volume.box_max, spaces)
+    return points, face_triangles(points, faces, skip=frustum), spaces
 
 
 def plan(volume, camera, sampling, classification=None) -> FramePlan:
@@ -254,8 +304,10 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
     ----------
     volume : slicer.volume.Volume
     camera : slicer.camera.Camera
-        Its eye must lie outside the box.
+        Its eye may lie inside the box: drawing starts at the near plane
+        (:func:`slicer.clipping.near_depth` in front of the eye).
     sampling : slicer.options.Sampling
+        Its ``clipping`` (crop box, clip planes) cuts the region drawn.
     classification : slicer.options.Classification, optional
         Reserved for cuts that depend on it (iso values); unused today.
 
@@ -265,16 +317,13 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
     """
     view = box_view(volume, camera)
     box_min, box_max = volume.box_min, volume.box_max
-    eye = view.eye
-    if np.all(eye > box_min) and np.all(eye < box_max):
-        world_eye = camera.eye
-        raise InputError(f"the camera's eye {tuple(np.round(world_eye, 4).tolist())} is inside volume "
-                         f"{volume.name!r}; increase the camera distance")
+    reg = region(volume, view, camera, sampling.clipping)
     p = (_planes_3d(volume, view, sampling) if sampling.slicing == "3d"
-         else _planes_2d(volume, view, camera, sampling))
+         else _planes_2d(volume, view, camera, sampling, inside=reg.near is not None))
     normal = np.asarray(p["normal"], np.float64)
-    min_cos = _min_cos(volume, view, camera, sampling.slicing, normal)
-    proj = _projection(volume, view, camera)
+    points, cap_tris, cut = _geometry(volume, view, camera, reg)
+    min_cos = _min_cos(points, view, camera, sampling.slicing, normal)
+    proj = _projection(points, view, camera)
     full_slab = float(p["delta"] / min_cos)
     needed = min(full_slab, longest_chord(volume, camera, view))   # no segment is longer
     exact = sampling.slicing == "3d" and camera.projection == "orthographic" and full_slab == needed
@@ -285,8 +334,9 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
     if sampling.compositing != "under":
         order = order[::-1]
     verts, counts = slice_polygons(box_min, box_max, normal, depths)
+    if cut is not None:
+        verts, counts = clip_polygons(verts, counts, cut)
     plane_tris = fan_triangles(verts, counts, order)
-    cap_tris = box_triangles(box_min, box_max)
     mvp = proj @ camera.view_matrix()
     if volume.oriented:
         mvp = mvp @ view.box_to_world
@@ -297,4 +347,4 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
         full_slab=full_slab, needed_len=float(needed), max_len=float(max_len), exact_lengths=exact,
         cap_pieces=2 if "equal pieces" in segment_cuts(sampling) else 1,
         projection_matrix=proj, mvp=mvp, vertices=np.concatenate([cap_tris, plane_tris]),
-        n_cap=len(cap_tris), n_planes=len(plane_tris))
+        n_cap=len(cap_tris), n_planes=len(plane_tris), region=reg)

@@ -4,7 +4,8 @@ Two groups, each a frozen dataclass checked once on construction, so that the
 renderer, the CLI and the viewer share one definition of every option and rule:
 
 * :class:`Sampling`: how rays are cut and composited (method, slicing,
-  compositing, slices/rate, jitter/seed).
+  compositing, slices/rate, jitter/seed, and the :class:`Clipping`: crop box
+  and clip planes).
 * :class:`Classification`: how scalars become colour and opacity (transfer
   function or table, the baked table's size/method/length count, the scalar
   range, the density model, lighting).
@@ -24,13 +25,16 @@ import numpy as np
 
 from preint.errors import InputError
 
-__all__ = ["Sampling", "Classification", "check_compatible", "split_options",
-           "METHODS", "SLICINGS", "COMPOSITING", "TABLE_METHODS", "CLASSIFYING"]
+__all__ = ["Sampling", "Classification", "Clipping", "check_compatible", "split_options",
+           "METHODS", "CROP_UNITS", "MAX_CLIP_PLANES", "SLICINGS", "COMPOSITING", "TABLE_METHODS", "CLASSIFYING"]
 
 METHODS = ("preint", "riemann")
 SLICINGS = ("3d", "2d")
 COMPOSITING = ("over", "under", "mip", "minip", "xray")
 TABLE_METHODS = ("exact", "approx")
+CROP_UNITS = ("voxel", "world")
+#: At most this many clip planes (a crop box adds up to six more half-spaces).
+MAX_CLIP_PLANES = 6
 #: Compositing modes that classify with a transfer function (the others show the scalar).
 CLASSIFYING = ("over", "under")
 
@@ -56,6 +60,79 @@ def _flag(value, name):
     return bool(value)
 
 
+def _numbers(value, count, name, hint):
+    """``value`` as ``count`` finite floats (float64 array), else :class:`InputError`."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (count,) or not np.all(np.isfinite(arr)):
+        raise InputError(f"{name}={value!r} must be {count} finite numbers {hint}")
+    return arr
+
+
+@dataclass(frozen=True)
+class Clipping:
+    """The visible part of the volume: its box, cut by a crop box and clip planes.
+
+    The region drawn is the convex polyhedron *volume box ∩ crop box ∩ kept half-spaces*
+    (docs/conventions.md, "Clipping").  Every ray integrates exactly its chord through it.
+
+    Parameters
+    ----------
+    crop : (6,) sequence of float, optional
+        ``(x0, x1, y0, y1, z0, z1)`` with ``x0 < x1`` etc.  ``crop_units="voxel"``:
+        continuous node indices along the volume's own x, y, z axes (node 0 .. n-1;
+        ``(0, nx-1, ...)`` is the whole box).  ``"world"``: an axis-aligned box in world
+        (patient) coordinates, world units (mm); for an oriented volume it cuts the box
+        obliquely.
+    crop_units : {"voxel", "world"}
+    planes : sequence of (4,) sequences, optional
+        Up to :data:`MAX_CLIP_PLANES` planes ``(nx, ny, nz, d)`` in world coordinates:
+        the part with ``n · p >= d`` is kept (the normal points into what stays).
+        ``n`` need not be unit length; it is normalised (with ``d``).  Build one from a
+        point and a normal with :meth:`plane`.
+    """
+
+    crop: tuple | None = None
+    crop_units: str = "voxel"
+    planes: tuple = ()
+
+    def __post_init__(self):
+        choice(self.crop_units, CROP_UNITS, "crop_units")
+        if self.crop is not None:
+            box = _numbers(self.crop, 6, "crop", "(x0, x1, y0, y1, z0, z1)")
+            if np.any(box[0::2] >= box[1::2]):
+                raise InputError(f"crop={tuple(box.tolist())} needs x0 < x1, y0 < y1 and z0 < z1 "
+                                 f"({self.crop_units} units); swap or widen the bounds")
+            object.__setattr__(self, "crop", tuple(float(v) for v in box))
+        planes = list(self.planes) if self.planes is not None else []
+        if len(planes) > MAX_CLIP_PLANES:
+            raise InputError(f"planes has {len(planes)} clip planes; at most {MAX_CLIP_PLANES} "
+                             "are supported (use crop= for a box)")
+        out = []
+        for i, plane in enumerate(planes):
+            q = _numbers(plane, 4, f"planes[{i}]", "(nx, ny, nz, d): normal and offset, world units")
+            norm = float(np.linalg.norm(q[:3]))
+            if norm == 0.0:
+                raise InputError(f"planes[{i}]={tuple(q.tolist())} has a zero normal; give the "
+                                 "direction (nx, ny, nz) that points into the kept part")
+            out.append(tuple(float(v) for v in q / norm))
+        object.__setattr__(self, "planes", tuple(out))
+
+    @staticmethod
+    def plane(point, normal):
+        """``(nx, ny, nz, d)`` of the plane through ``point`` keeping the side ``normal`` points to."""
+        n = _numbers(normal, 3, "normal", "(nx, ny, nz)")
+        p = _numbers(point, 3, "point", "(x, y, z), world units")
+        return tuple(float(v) for v in n) + (float(n @ p),)
+
+    @property
+    def active(self) -> bool:
+        """True when something is cut (a crop box or at least one plane)."""
+        return self.crop is not None or bool(self.planes)
+
+
 @dataclass(frozen=True)
 class Sampling:
     """How a frame cuts its rays into segments and composites them.
@@ -77,6 +154,8 @@ class Sampling:
         Stochastic jittering of the segments' starts (see :mod:`slicer.renderer`).
     seed : int
         Seed of the jitter noise.
+    clipping : Clipping, optional
+        Crop box and clip planes; None (or an empty :class:`Clipping`) draws the whole box.
     """
 
     method: str = "preint"
@@ -86,6 +165,7 @@ class Sampling:
     rate: float = 1.0
     jitter: bool = False
     seed: int = 0
+    clipping: Clipping | None = None
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
@@ -102,6 +182,9 @@ class Sampling:
         object.__setattr__(self, "rate", float(rate))
         object.__setattr__(self, "jitter", _flag(self.jitter, "jitter"))
         object.__setattr__(self, "seed", whole(self.seed, "seed", 0, " (the jitter noise seed)"))
+        if self.clipping is not None and not isinstance(self.clipping, Clipping):
+            raise InputError(f"clipping must be a slicer.Clipping or None, got "
+                             f"{type(self.clipping).__name__}; build one with Clipping(crop=..., planes=...)")
 
     @property
     def classifies(self) -> bool:

@@ -4,13 +4,20 @@ A box ``[box_min, box_max]`` cut by planes ``dot(normal, p) = d`` gives convex
 polygons of 3 to 6 vertices.  They are found by intersecting each plane with
 the box's 12 edges, vectorised over planes, and sorted by angle around their
 centroid so that a triangle fan covers each polygon exactly once.
+
+Clipping (a crop box, clip planes, the near plane) cuts the same geometry by
+half-spaces ``dot(n, p) <= w`` (box frame): :func:`clip_polygons` cuts the
+slice polygons (Sutherland–Hodgman, vectorised over planes), and
+:func:`convex_polyhedron` builds the clipped box itself (its vertices shared
+between faces, so that the rasterised cap has no cracks or overlaps).
 """
 from __future__ import annotations
 
 import numpy as np
 
 __all__ = ["box_corners", "box_edges", "depth_range", "slice_polygons", "fan_triangles",
-           "box_triangles", "plane_basis"]
+           "box_triangles", "plane_basis", "box_halfspaces", "clip_polygons", "convex_polyhedron",
+           "face_triangles"]
 
 # Corner c has coordinate bit i set when it is on the box_max side of axis i.
 _CORNER_BITS = np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)
@@ -108,8 +115,8 @@ def fan_triangles(vertices, counts, order=None):
 
     Parameters
     ----------
-    vertices : (P, 6, 3) ndarray
-        From :func:`slice_polygons`.
+    vertices : (P, M, 3) ndarray
+        From :func:`slice_polygons` (M = 6) or :func:`clip_polygons`.
     counts : (P,) int ndarray
     order : (P,) int array_like, optional
         Polygon drawing order (default ``0..P-1``).
@@ -122,10 +129,10 @@ def fan_triangles(vertices, counts, order=None):
     if order is not None:
         order = np.asarray(order)
         vertices, counts = vertices[order], np.asarray(counts)[order]
-    i = np.arange(1, 5)                                           # fan triangles (0, i, i+1)
-    tri = np.stack([np.zeros_like(i), i, i + 1], axis=1)          # (4, 3)
-    used = (i + 1)[None, :] < np.asarray(counts)[:, None]         # (P, 4)
-    out = vertices[:, tri, :]                                     # (P, 4, 3, 3)
+    i = np.arange(1, max(vertices.shape[1] - 1, 1))               # fan triangles (0, i, i+1)
+    tri = np.stack([np.zeros_like(i), i, i + 1], axis=1)          # (M-2, 3)
+    used = (i + 1)[None, :] < np.asarray(counts)[:, None]         # (P, M-2)
+    out = vertices[:, tri, :]                                     # (P, M-2, 3, 3)
     return np.ascontiguousarray(out[used].reshape(-1, 3), dtype=np.float32)
 
 
@@ -146,3 +153,135 @@ def box_triangles(box_min, box_max):
     quads = corners[_FACES]                                       # (6, 4, 3)
     tris = quads[:, [0, 1, 2, 0, 2, 3], :]
     return np.ascontiguousarray(tris.reshape(-1, 3), dtype=np.float32)
+
+
+# -- clipping by half-spaces dot(n, p) <= w -----------------------------------------------------
+def box_halfspaces(box_min, box_max):
+    """The box as 6 half-spaces ``(nx, ny, nz, w)``, ``dot(n, p) <= w``, in the order of ``_FACES``."""
+    lo, hi = np.asarray(box_min, np.float64), np.asarray(box_max, np.float64)
+    out = np.zeros((6, 4))
+    for a in range(3):
+        out[2 * a, a], out[2 * a, 3] = -1.0, -lo[a]
+        out[2 * a + 1, a], out[2 * a + 1, 3] = 1.0, hi[a]
+    return out
+
+
+def clip_polygons(vertices, counts, halfspaces):
+    """Cut convex polygons by half-spaces ``dot(n, p) <= w`` (Sutherland–Hodgman, all polygons at once).
+
+    Parameters
+    ----------
+    vertices : (P, M, 3) ndarray
+        Polygons in order (e.g. from :func:`slice_polygons`); unused rows NaN.
+    counts : (P,) int ndarray
+    halfspaces : (K, 4) array_like
+        ``(nx, ny, nz, w)``; ``n`` unit length.
+
+    Returns
+    -------
+    vertices : (P, M + K, 3) float64 ndarray
+        The cut polygons, same orientation, unused rows NaN (each cut adds at most one vertex).
+    counts : (P,) int ndarray
+        0 where less than a triangle is left.
+    """
+    verts = np.asarray(vertices, np.float64)
+    counts = np.asarray(counts).astype(np.int64)
+    for n_w in np.asarray(halfspaces, np.float64).reshape(-1, 4):
+        verts, counts = _clip_once(verts, counts, n_w[:3], n_w[3])
+    return verts, counts
+
+
+def _clip_once(verts, counts, normal, w):
+    p_count, m = verts.shape[:2]
+    idx = np.arange(m)
+    valid = idx[None, :] < counts[:, None]
+    nxt = np.where(idx[None, :] + 1 < counts[:, None], idx[None, :] + 1, 0)
+    s = np.where(valid, np.nan_to_num(verts) @ normal - w, 0.0)      # (P, M) signed distance
+    s_next = np.take_along_axis(s, nxt, axis=1)
+    v_next = np.take_along_axis(verts, nxt[..., None], axis=1)
+    # A strict sign change only: a vertex on the plane is kept as itself, never doubled.
+    cross = valid & (((s < 0) & (s_next > 0)) | ((s > 0) & (s_next < 0)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(cross, s / (s - s_next), 0.0)
+    cut = verts + t[..., None] * (v_next - verts)
+    candidates = np.stack([verts, cut], axis=2).reshape(p_count, 2 * m, 3)
+    keep = np.stack([valid & (s <= 0), cross], axis=2).reshape(p_count, 2 * m)
+    order = np.argsort(~keep, axis=1, kind="stable")[:, :m + 1]
+    out = np.take_along_axis(candidates, order[..., None], axis=1)
+    kept = np.take_along_axis(keep, order, axis=1)
+    new_counts = keep.sum(axis=1)
+    new_counts = np.where(new_counts >= 3, new_counts, 0)
+    kept &= (new_counts >= 3)[:, None]
+    return np.where(kept[..., None], out, np.nan), new_counts
+
+
+def convex_polyhedron(box_min, box_max, halfspaces, *, eps=1e-9):
+    """The box cut by half-spaces ``dot(n, p) <= w``: shared vertices and faces (outward, CCW).
+
+    Parameters
+    ----------
+    box_min, box_max : (3,) array_like
+    halfspaces : (K, 4) array_like
+        ``(nx, ny, nz, w)`` with unit ``n``.
+    eps : float
+        Relative distance (of the box diagonal) under which points are one vertex,
+        planes are one plane, and a vertex lies on a face.
+
+    Returns
+    -------
+    vertices : (V, 3) float64 ndarray
+        The polyhedron's corners (empty when nothing is left).
+    faces : list of (int, (F,) int ndarray)
+        Per face: the index of its plane (0..5: box faces in ``_FACES`` order, then
+        ``6 + k`` for ``halfspaces[k]``) and its vertex indices, counter-clockwise seen
+        from outside.  A plane that only touches the polyhedron has no face.
+    """
+    planes = np.concatenate([box_halfspaces(box_min, box_max),
+                             np.asarray(halfspaces, np.float64).reshape(-1, 4)])
+    tol = eps * max(float(np.linalg.norm(np.subtract(box_max, box_min))), 1e-300)
+    # Coincident planes are one face (the first: box faces keep their exact corners).
+    ids = []
+    for i, q in enumerate(planes):
+        if not any(q[:3] @ planes[j, :3] > 1 - 1e-12 and abs(q[3] - planes[j, 3]) <= tol for j in ids):
+            ids.append(i)
+    ids = np.array(ids)
+    pl = planes[ids]
+    corners = _plane_vertices(pl, tol)
+    faces = []
+    for k, q in enumerate(pl):
+        on = np.flatnonzero(np.abs(corners @ q[:3] - q[3]) <= tol)
+        if len(on) >= 3:
+            faces.append((int(ids[k]), _ccw(corners[on], q[:3], on)))
+    return corners, faces
+
+
+def _plane_vertices(planes, tol):
+    """Points where three planes meet inside every half-space, merged within ``tol``."""
+    from itertools import combinations
+
+    triples = np.array(list(combinations(range(len(planes)), 3)))
+    a, b = planes[triples, :3], planes[triples, 3]
+    ok = np.abs(np.linalg.det(a)) > 1e-12
+    if not np.any(ok):
+        return np.zeros((0, 3))
+    pts = np.linalg.solve(a[ok], b[ok][..., None])[..., 0]
+    pts = pts[np.all(pts @ planes[:, :3].T - planes[:, 3] <= tol, axis=1)]
+    unique = []
+    for q in pts:
+        if not any(np.linalg.norm(q - u) <= tol for u in unique):
+            unique.append(q)
+    return np.array(unique).reshape(-1, 3)
+
+
+def _ccw(points, normal, indices):
+    u, v = plane_basis(normal)
+    rel = points - points.mean(axis=0)
+    return indices[np.argsort(np.arctan2(rel @ v, rel @ u), kind="stable")]
+
+
+def face_triangles(vertices, faces, *, skip=()):
+    """Fan triangles of ``faces`` (from :func:`convex_polyhedron`) except planes in ``skip``, ``(T*3, 3)`` float32."""
+    tris = [vertices[f[[0, i, i + 1]]] for plane, f in faces if plane not in skip
+            for i in range(1, len(f) - 1)]
+    out = np.array(tris).reshape(-1, 3) if tris else np.zeros((0, 3))
+    return np.ascontiguousarray(out, dtype=np.float32)

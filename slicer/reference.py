@@ -160,6 +160,11 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
     density : bool
         The density model: extinction times the normalised scalar at the TF
         samples (:func:`slicer.lighting.density_tf`).
+    clipping : slicer.options.Clipping, optional
+        Crop box and clip planes: each ray integrates only its chord through the
+        visible region (:mod:`slicer.clipping`), as the GL renderer does.  The near
+        plane (:func:`slicer.clipping.near_depth` in front of the eye) cuts too, so
+        the eye may be inside the volume.
 
     Returns
     -------
@@ -201,7 +206,8 @@ def _converge(one_pass, h, tol, max_halvings):
     return image, h, change, halvings, time.perf_counter() - start
 
 
-_CLASSIFICATION_KEYWORDS = {"table_size": 256, "scalar_range": None, "lighting": None, "density": False}
+_CLASSIFICATION_KEYWORDS = {"table_size": 256, "scalar_range": None, "lighting": None, "density": False,
+                            "clipping": None}
 
 
 def _prepare(volume, camera, tf, step, parallel, **classification):
@@ -226,6 +232,7 @@ def _prepare(volume, camera, tf, step, parallel, **classification):
     colors, extinction = _sampled_tf(tf, table_size)
     view = box_view(volume, camera)
     origins, directions = _box_rays(volume, camera, view)
+    clip = _clip_halfspaces(volume, camera, view, opts["clipping"])
     nodes, weights = _gauss_legendre01(GAUSS_NODES)
     scale = (table_size - 1) / (hi - lo)
     h_max = float(spacing.min()) / 2.0
@@ -235,7 +242,7 @@ def _prepare(volume, camera, tf, step, parallel, **classification):
         raise InputError(f"step {step!r} is longer than half the smallest voxel spacing ({h_max:g}); "
                          "pass a smaller step or None")
     common = (origins, directions, data)
-    tail = (spacing, bmin, bmax, scale, -lo * scale)
+    tail = (spacing, bmin, bmax, clip, scale, -lo * scale)
     quad = (colors, extinction)
     rule = (nodes, weights, PHI_MAX, T_MIN)
     shape = (camera.height, camera.width, 4)
@@ -258,6 +265,17 @@ def _prepare(volume, camera, tf, step, parallel, **classification):
     return one_pass, h, {"range": (lo, hi), "range_source": source, "table_size": table_size}
 
 
+def _clip_halfspaces(volume, camera, view, clipping):
+    """The visible region's half-spaces ``(K, 4)`` (box frame), the GL renderer's ``u_clip``."""
+    from .clipping import region
+    from .options import Clipping
+
+    if clipping is not None and not isinstance(clipping, Clipping):
+        raise InputError(f"clipping must be a slicer.Clipping or None, got {type(clipping).__name__}; "
+                         "build one with Clipping(crop=..., planes=...)")
+    return np.ascontiguousarray(region(volume, view, camera, clipping).halfspaces)
+
+
 def _shading(lighting, data, spacing, scalar_range, volume, camera, view):
     """``(node gradients, light in the box frame, shade parameters)`` for the lit kernels."""
     from .gradients import node_gradients
@@ -274,7 +292,7 @@ def _shading(lighting, data, spacing, scalar_range, volume, camera, view):
     return node_gradients(data, spacing), light, shade
 
 
-def reference_mip(volume, camera, *, scalar_range=None, tf_domain=None, step=None):
+def reference_mip(volume, camera, *, scalar_range=None, tf_domain=None, step=None, clipping=None):
     """Maximum intensity projection of the normalised scalar, sampled finely.
 
     Parameters
@@ -287,6 +305,8 @@ def reference_mip(volume, camera, *, scalar_range=None, tf_domain=None, step=Non
         The TF's domain (the range used when ``scalar_range`` is None).
     step : float, optional
         Sample spacing along the ray; default ``min(spacing) / 16``.
+    clipping : slicer.options.Clipping, optional
+        Only the ray's chord through the visible region is sampled (as :func:`render_reference`).
 
     Returns
     -------
@@ -302,9 +322,11 @@ def reference_mip(volume, camera, *, scalar_range=None, tf_domain=None, step=Non
         raise InputError("reference_mip needs tf_domain=(lo, hi) when scalar_range is None; "
                          "pass the TF's domain or scalar_range='data'")
     (lo, hi), _ = _resolve_range(volume, scalar_range, tf_domain)
-    origins, directions = _box_rays(volume, camera, box_view(volume, camera))
+    view = box_view(volume, camera)
+    origins, directions = _box_rays(volume, camera, view)
+    clip = _clip_halfspaces(volume, camera, view, clipping)
     h = float(step) if step is not None else float(spacing.min()) / 16.0
     out = np.zeros((camera.height, camera.width))
-    _k.max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, 1.0 / (hi - lo),
+    _k.max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, clip, 1.0 / (hi - lo),
                            -lo / (hi - lo), h, out)
     return out

@@ -71,6 +71,24 @@ def ray_box(o, d, bmin, bmax):
 
 
 @njit(cache=True)
+def clip_interval(o, d, clip, t0, t1):
+    """``(t0, t1)`` cut to the half-spaces ``clip[k, :3] . p <= clip[k, 3]`` (the visible region).
+
+    ``t1 <= t0`` afterwards means nothing of the ray is visible.
+    """
+    for k in range(clip.shape[0]):
+        nd = clip[k, 0] * d[0] + clip[k, 1] * d[1] + clip[k, 2] * d[2]
+        gap = clip[k, 3] - (clip[k, 0] * o[0] + clip[k, 1] * o[1] + clip[k, 2] * o[2])
+        if nd > 0.0:
+            t1 = min(t1, gap / nd)
+        elif nd < 0.0:
+            t0 = max(t0, gap / nd)
+        elif gap < 0.0:
+            return 0.0, -1.0
+    return t0, t1
+
+
+@njit(cache=True)
 def tf_at(x, colors, extinction):
     """Colour and extinction of the sampled TF at sample coordinate ``x`` (clamped to [0, n-1]).
 
@@ -223,7 +241,7 @@ def next_crossing(o, d, t1, plane, spacing, bmin):
 
 
 @njit(cache=True)
-def render_pixel(o, d, data, spacing, bmin, bmax, scale, offset, step, colors, extinction,
+def render_pixel(o, d, data, spacing, bmin, bmax, clip, scale, offset, step, colors, extinction,
                  nodes, weights, phi_max, t_min, out):
     """Integrate one ray into ``out = [R, G, B, A]`` (premultiplied).
 
@@ -235,6 +253,7 @@ def render_pixel(o, d, data, spacing, bmin, bmax, scale, offset, step, colors, e
     stops when the transmittance falls below ``t_min``.
     """
     t0, t1 = ray_box(o, d, bmin, bmax)
+    t0, t1 = clip_interval(o, d, clip, t0, t1)
     acc = np.zeros(4)
     acc[3] = 1.0
     if t1 > t0:
@@ -266,33 +285,33 @@ def render_pixel(o, d, data, spacing, bmin, bmax, scale, offset, step, colors, e
 
 
 @njit(cache=True)
-def render_row(r, origins, directions, data, spacing, bmin, bmax, scale, offset, step,
+def render_row(r, origins, directions, data, spacing, bmin, bmax, clip, scale, offset, step,
                colors, extinction, nodes, weights, phi_max, t_min, image):
     for c in range(origins.shape[1]):
-        render_pixel(origins[r, c], directions[r, c], data, spacing, bmin, bmax, scale, offset,
+        render_pixel(origins[r, c], directions[r, c], data, spacing, bmin, bmax, clip, scale, offset,
                      step, colors, extinction, nodes, weights, phi_max, t_min, image[r, c])
 
 
 @njit(cache=True, parallel=True)
-def render_parallel(origins, directions, data, spacing, bmin, bmax, scale, offset, step,
+def render_parallel(origins, directions, data, spacing, bmin, bmax, clip, scale, offset, step,
                     colors, extinction, nodes, weights, phi_max, t_min, image):
     """Fill ``image (H, W, 4)``; rows in parallel, each row written by one thread."""
     for r in prange(origins.shape[0]):
-        render_row(r, origins, directions, data, spacing, bmin, bmax, scale, offset, step,
+        render_row(r, origins, directions, data, spacing, bmin, bmax, clip, scale, offset, step,
                    colors, extinction, nodes, weights, phi_max, t_min, image)
 
 
 @njit(cache=True)
-def render_serial(origins, directions, data, spacing, bmin, bmax, scale, offset, step,
+def render_serial(origins, directions, data, spacing, bmin, bmax, clip, scale, offset, step,
                   colors, extinction, nodes, weights, phi_max, t_min, image):
     """The same as :func:`render_parallel`, one row after another (for testing)."""
     for r in range(origins.shape[0]):
-        render_row(r, origins, directions, data, spacing, bmin, bmax, scale, offset, step,
+        render_row(r, origins, directions, data, spacing, bmin, bmax, clip, scale, offset, step,
                    colors, extinction, nodes, weights, phi_max, t_min, image)
 
 
 @njit(cache=True, parallel=True)
-def max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, scale, offset, step,
+def max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, clip, scale, offset, step,
                         image):
     """MIP: the largest normalised scalar ``clamp(scale*s + offset, 0, 1)`` on each ray.
 
@@ -304,6 +323,7 @@ def max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, scale, o
             o = origins[r, c]
             d = directions[r, c]
             t0, t1 = ray_box(o, d, bmin, bmax)
+            t0, t1 = clip_interval(o, d, clip, t0, t1)
             best = 0.0
             if t1 > t0:
                 n_sub = max(1, int(math.ceil((t1 - t0) / step)))
@@ -413,10 +433,11 @@ def lit_substep(acc, ell, xa, xb, fa, fb, sa, sb, colors, extinction, nodes, wei
 
 
 @njit(cache=True)
-def render_pixel_lit(o, d, data, grad, spacing, bmin, bmax, scale, offset, step, colors, extinction,
+def render_pixel_lit(o, d, data, grad, spacing, bmin, bmax, clip, scale, offset, step, colors, extinction,
                      light, shade, nodes, weights, phi_max, t_min, out):
     """:func:`render_pixel` with Blinn-Phong; ``shade = [k_a, k_d, k_s, shininess, g_floor]``."""
     t0, t1 = ray_box(o, d, bmin, bmax)
+    t0, t1 = clip_interval(o, d, clip, t0, t1)
     acc = np.zeros(4)
     acc[3] = 1.0
     ka, kd, ks, shin, g_floor = shade[0], shade[1], shade[2], shade[3], shade[4]
@@ -451,22 +472,22 @@ def render_pixel_lit(o, d, data, grad, spacing, bmin, bmax, scale, offset, step,
 
 
 @njit(cache=True, parallel=True)
-def render_lit_parallel(origins, directions, data, grad, spacing, bmin, bmax, scale, offset, step,
+def render_lit_parallel(origins, directions, data, grad, spacing, bmin, bmax, clip, scale, offset, step,
                         colors, extinction, light, shade, nodes, weights, phi_max, t_min, image):
     """Shaded twin of :func:`render_parallel`; rows in parallel, each written by one thread."""
     for r in prange(origins.shape[0]):
         for c in range(origins.shape[1]):
-            render_pixel_lit(origins[r, c], directions[r, c], data, grad, spacing, bmin, bmax, scale,
+            render_pixel_lit(origins[r, c], directions[r, c], data, grad, spacing, bmin, bmax, clip, scale,
                              offset, step, colors, extinction, light, shade, nodes, weights, phi_max,
                              t_min, image[r, c])
 
 
 @njit(cache=True)
-def render_lit_serial(origins, directions, data, grad, spacing, bmin, bmax, scale, offset, step,
+def render_lit_serial(origins, directions, data, grad, spacing, bmin, bmax, clip, scale, offset, step,
                       colors, extinction, light, shade, nodes, weights, phi_max, t_min, image):
     """The same as :func:`render_lit_parallel`, one row after another (for testing)."""
     for r in range(origins.shape[0]):
         for c in range(origins.shape[1]):
-            render_pixel_lit(origins[r, c], directions[r, c], data, grad, spacing, bmin, bmax, scale,
+            render_pixel_lit(origins[r, c], directions[r, c], data, grad, spacing, bmin, bmax, clip, scale,
                              offset, step, colors, extinction, light, shade, nodes, weights, phi_max,
                              t_min, image[r, c])

@@ -178,7 +178,8 @@ class Renderer:
         volume : slicer.volume.Volume
             Oriented volumes (``volume.affine``) are drawn where they lie in the world.
         camera : slicer.camera.Camera
-            Image size, view and projection; its eye must lie outside the box.
+            Image size, view and projection; the eye may be inside the box (drawing
+            starts at the near plane, :func:`slicer.clipping.near_depth` in front of it).
         classification : slicer.options.Classification
             TF or table, table settings, scalar range, density, lighting.  A
             transfer function (or None) stands for ``Classification(tf=...)``.
@@ -218,7 +219,8 @@ class Renderer:
         tf, (lo, hi), range_source = _resolve(volume, cls, sampling)
         fp = plan_frame(volume, camera, sampling, cls)
         lit = cls.lighting is not None
-        defines = shader_defines(sampling, perspective=camera.projection == "perspective", lit=lit)
+        defines = shader_defines(sampling, perspective=camera.projection == "perspective", lit=lit,
+                                 clip=len(fp.region.halfspaces) > 0)
         progs = (self._program(defines), self._program(defines + ("CAP",)))
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, sampling, (lo, hi))
         for prog in progs:
@@ -270,6 +272,8 @@ class Renderer:
         }
         if sampling.slicing == "2d":
             uniforms.update(u_perm=fp.perm, u_stack_shape=fp.stack_shape)
+        if len(fp.region.halfspaces):
+            uniforms.update(u_clip=fp.region.halfspaces, u_clip_count=len(fp.region.halfspaces))
         if sampling.jitter:
             res.noise_texture(sampling.seed).use(SAMPLER_UNITS["u_noise"])
         table_info = None

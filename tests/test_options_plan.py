@@ -87,8 +87,9 @@ def test_plan_lengths_grid_and_perspective():
     assert plan(vol, cam, Sampling(jitter=True)).cap_pieces == 2
     assert plan(vol, cam, Sampling(jitter=True, method="riemann")).cap_pieces == 1
     assert segment_cuts(Sampling()) == ("next plane", "first plane", "box exit")
-    with pytest.raises(InputError, match="inside volume"):
-        plan(vol, cam.replace(distance=0.1), Sampling())
+    # The eye inside the volume (issue 13): the near plane cuts the region, no error.
+    inside = plan(vol, cam.replace(distance=0.1), Sampling())
+    assert inside.region.near is not None and inside.n_cap > 0 and inside.n_planes > 0
 
 
 # -- frames, display texture, lazy data ---------------------------------------------------------

@@ -476,7 +476,9 @@ def test_one_call_render_and_release(ctx):
     r.release()
     with pytest.raises(InputError, match="released"):
         render(vol, cam, tf, renderer=r).image
-    with pytest.raises(InputError, match=r"eye \(0\.0, 0\.0, 0\.5\) is inside volume"):
-        render(vol, cam.replace(distance=0.5), tf, ctx=ctx)
+    # The eye may be inside the volume (issue 13): drawing starts at the near plane.
+    from slicer.clipping import near_depth
+    inside = render(vol, cam.replace(distance=0.5), tf, ctx=ctx, method="riemann").image
+    np.testing.assert_allclose(inside[4, 4, 3], 1 - math.exp(-0.5 * (2.5 - near_depth(vol))), atol=1e-5)
     with pytest.raises(InputError, match="target_format"):
         Renderer(ctx=ctx, target_format="f8")

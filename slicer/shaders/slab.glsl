@@ -11,6 +11,9 @@
 //                                  the cap's segment ends there too (docs/lighting.md)
 //   LIGHTING                       Blinn-Phong from the node-gradient texture (3D slicing,
 //                                  PREINT or RIEMANN; docs/lighting.md)
+//   CLIP                           the visible region is also cut by u_clip's half-spaces (crop
+//                                  box, clip planes, near plane; slicer.clipping): segments end
+//                                  at their exit too (region_exit)
 // Coordinates: the volume's box frame (slicer.plan): in_pos, u_eye, u_view_dir, u_normal,
 // u_light are all there; u_mvp = P * V_world * box_to_world puts the picture in the world.
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0, 1, ... (u_normal points away
@@ -75,6 +78,12 @@ uniform sampler3D u_table_back; // (C_back, W_back), the layout of u_table
 uniform sampler2D u_noise;     // (64, 64) R32F, j in [0, 1), tiled over the image
 #endif
 
+#if defined CLIP
+#define MAX_CLIP 16
+uniform vec4 u_clip[MAX_CLIP]; // half-spaces dot(xyz, p) <= w, box frame, unit normals
+uniform int u_clip_count;
+#endif
+
 #if defined CAP
 uniform sampler2D u_first;     // per pixel: (sign * nearest plane index drawn there, covered)
 #endif
@@ -107,6 +116,29 @@ float exit_distance(vec3 p, vec3 r) {
     vec3 rs = mix(r, vec3(1e-30), lessThan(abs(r), vec3(1e-30)));
     vec3 t_far = max((u_box_min - p) / rs, (u_box_max - p) / rs);
     return max(min(min(t_far.x, t_far.y), t_far.z), 0.0);
+}
+
+#if defined CLIP
+// Distance from p along r to where the ray leaves the clip half-spaces, at most t.  p is in
+// the region (on a slice polygon or the cap, both cut to it), so only faces the ray moves
+// towards (dot(n, r) > 0) can end it.
+float clip_exit(vec3 p, vec3 r, float t) {
+    for (int i = 0; i < u_clip_count; ++i) {
+        float nr = dot(u_clip[i].xyz, r);
+        if (nr > 0.0) t = min(t, (u_clip[i].w - dot(u_clip[i].xyz, p)) / nr);
+    }
+    return max(t, 0.0);
+}
+#endif
+
+// Distance from p along r to the exit of the visible region: the box, cut by the clip
+// half-spaces (CLIP).
+float region_exit(vec3 p, vec3 r) {
+    float t = exit_distance(p, r);
+#if defined CLIP
+    t = clip_exit(p, r, t);
+#endif
+    return t;
 }
 
 #if defined LIGHTING
@@ -154,9 +186,11 @@ vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
 // The segment cut: where this fragment's segment starts (p, moved along r), how long it is,
 // and into how many equal pieces it is split (each looked up with the table's length axis,
 // composited "over").  Cuts today: the next plane (plane fragments), the first plane drawn
-// at this pixel (the cap), the box exit (all); jitter moves a plane fragment's start back by
-// its shift, and the cap's end with it.  Clip planes, a crop box, brick faces and node planes
-// are further cuts here: a min() of `len` (an end), a move of `p` (a start) or more pieces.
+// at this pixel (the cap), the exit of the visible region (all: the box, cut by the crop
+// box, clip planes and near plane, region_exit); jitter moves a plane fragment's start back
+// by its shift, and the cap's end with it.  The start needs no clip test: plane polygons and
+// the cap are cut to the region, so p is in it.  Brick faces and node planes are further
+// cuts here: a min() of `len` (an end), a move of `p` (a start) or more pieces.
 struct Segment {
     vec3 p;        // start
     float len;     // length along r
@@ -165,7 +199,7 @@ struct Segment {
 
 Segment segment_cut(vec3 p, vec3 r) {
     float cos_r = max(dot(r, u_normal), 1e-6);
-    float to_exit = exit_distance(p, r);
+    float to_exit = region_exit(p, r);
     float shift = 0.0;
 #if defined JITTER
     ivec2 tile = textureSize(u_noise, 0);
