@@ -19,7 +19,8 @@ from preint.errors import InputError
 __all__ = ["build_parser", "main"]
 
 from .camera import PROJECTIONS
-from .options import COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling
+from .options import (COMPOSITING, CROP_UNITS, MAX_CLIP_PLANES, METHODS, SLICINGS, TABLE_METHODS,
+                      Classification, Clipping, Sampling)
 
 _SAMPLING, _CLASSIFICATION = Sampling(), Classification()
 SYNTHETIC_PREFIX = "synthetic:"
@@ -147,6 +148,7 @@ def _add_render_options(p, *, tf_required=True):
     g.add_argument("--level", type=_finite_float, metavar="L",
                    help="mip/minip/xray grey scale: window centre in data units, with --window")
     _add_shading_options(p)
+    _add_clip_options(p)
     _add_camera_options(p)
 
 
@@ -173,6 +175,31 @@ def _add_shading_options(p):
                     help="seed of the jitter noise (default: %(default)s)")
     li.add_argument("--density", action="store_true",
                     help="density model: extinction times the normalised scalar")
+
+
+def _add_clip_options(p):
+    g = p.add_argument_group("crop box and clip planes (docs/conventions.md, 'Clipping')")
+    g.add_argument("--crop", nargs=6, type=_finite_float, metavar=("X0", "X1", "Y0", "Y1", "Z0", "Z1"),
+                   help="keep only this box: node indices along the volume's x, y, z axes "
+                        "(0 .. n-1, fractions allowed), or world coordinates with --crop-units world")
+    g.add_argument("--crop-units", choices=CROP_UNITS, default="voxel",
+                   help="units of --crop: 'voxel' (node indices) or 'world' (world/patient "
+                        "coordinates, world units, e.g. mm) (default: %(default)s)")
+    g.add_argument("--clip", nargs=4, type=_finite_float, action="append", metavar=("NX", "NY", "NZ", "D"),
+                   help="keep the part with NX*x + NY*y + NZ*z >= D (world coordinates, world units; "
+                        f"the normal points into what stays); repeat for up to {MAX_CLIP_PLANES} planes")
+
+
+def _clipping(args):
+    """The :class:`slicer.options.Clipping` of --crop/--crop-units/--clip, or None."""
+    crop, planes = getattr(args, "crop", None), getattr(args, "clip", None) or []
+    if crop is None and not planes:
+        return None
+    try:
+        return Clipping(crop=crop, crop_units=args.crop_units, planes=planes)
+    except InputError as err:       # name the command-line options, not the API's
+        text = str(err).replace("crop=", "--crop ").replace("planes[", "--clip[")
+        raise InputError(text.replace("planes has", "--clip is given")) from None
 
 
 def _add_camera_options(p):
@@ -280,7 +307,8 @@ VIEW_KEYS = """
 viewer controls:
   drag: orbit   wheel: zoom   2/3: 2D/3D slicing   p/r: pre-integrated/Riemann
   c: cycle compositing   +/-: more/fewer slices   l: lighting   j: jitter
-  s: screenshot   q/Esc: quit
+  k: clip plane facing you through the centre   [/]: move it nearer/farther
+  s: screenshot   q/Esc: quit   (zoom in far enough to fly into the volume)
 """
 
 
@@ -428,7 +456,7 @@ def _render_options(args):
     sampling = replace(_SAMPLING, method=args.method, slicing=args.slicing,
                        compositing=args.compositing, slices=args.slices,
                        rate=_SAMPLING.rate if args.rate is None else args.rate,
-                       jitter=args.jitter, seed=args.seed)
+                       jitter=args.jitter, seed=args.seed, clipping=_clipping(args))
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),
@@ -510,6 +538,8 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
         extras.append("density model")
     if extras:
         lines.append("shading  " + "; ".join(extras))
+    if options.get("clipping") is not None:
+        lines.append("clipping " + _describe_clipping(options["clipping"]))
     gpu = info.get("gpu_time_ms")
     times = [f"{k} {v:.3f} s" for k, v in timings.items()]
     if gpu is not None:
@@ -517,6 +547,14 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     lines.append("time     " + ", ".join(times))
     lines.append(f"wrote    {output}")
     print("\n".join(lines), file=out)
+
+
+def _describe_clipping(clipping):
+    parts = []
+    if clipping.crop is not None:
+        parts.append(f"crop {_fmt(clipping.crop)} ({clipping.crop_units} units)")
+    parts += [f"keep {_fmt(p[:3])} . p >= {p[3]:.6g} (world)" for p in clipping.planes]
+    return "; ".join(parts)
 
 
 def args_name(volume):
@@ -559,7 +597,8 @@ def cmd_render(args):
             + ("float32 premultiplied RGBA" if args.output.lower().endswith(".npy")
                else f"{args.bit_depth}-bit sRGB, background "
                     f"{'none (RGBA)' if background is None else _fmt(background)}") + ")")
-    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args)}, info,
+    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args),
+                         "clipping": sampling.clipping}, info,
             output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "save": t3 - t2})
     return 0
@@ -625,7 +664,8 @@ def cmd_turntable(args):
     t3 = time.perf_counter()
     what = (f"{args.output} ({args.frames} frames {cameras[0].width}x{cameras[0].height} at "
             f"{args.fps:g} fps)")
-    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args)}, info,
+    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args),
+                         "clipping": sampling.clipping}, info,
             output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / args.frames,
                      "save": t3 - t2})

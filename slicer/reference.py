@@ -141,9 +141,8 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
         The scalar range mapped to the TF, resolved by ``volume.resolve_range``
         exactly as the GL renderer does (None: the TF's domain).
     step : float, optional
-        First sub-step length ``h`` in world units, at most (and by default)
-        ``min(spacing) / 2``.  Sub-steps are also cut where the ray crosses a
-        node plane, so each lies inside one cell.
+        First sub-step length ``h`` in world units, at most (and by default) ``min(spacing) / 2``;
+        sub-steps are also cut where the ray crosses a node plane, so each lies in one cell.
     tol : float
         ``h`` is halved until halving changes no pixel (any channel) by more than ``tol``.
     max_halvings : int
@@ -161,10 +160,8 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
         The density model: extinction times the normalised scalar at the TF
         samples (:func:`slicer.lighting.density_tf`).
     clipping : slicer.options.Clipping, optional
-        Crop box and clip planes: each ray integrates only its chord through the
-        visible region (:mod:`slicer.clipping`), as the GL renderer does.  The near
-        plane (:func:`slicer.clipping.near_depth` in front of the eye) cuts too, so
-        the eye may be inside the volume.
+        Crop box and clip planes: rays integrate their chord through the visible region
+        (:mod:`slicer.clipping`; the near plane too, so the eye may be inside the volume).
 
     Returns
     -------
@@ -182,11 +179,15 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
     image, h, change, halvings, seconds = _converge(one_pass, h, tol, max_halvings)
     converged = change <= tol
     if not converged and max_halvings > 0:
-        warnings.warn(f"reference render did not converge: the last halving (to step {h:.4g}) "
-                      f"changed a pixel by {change:.3g} > tol {tol:g}; raise max_halvings or tol",
-                      NotConvergedWarning, stacklevel=2)
+        _warn_unconverged(h, change, tol)
     return image, dict(step=h, max_change=change, halvings=halvings, converged=bool(converged),
                        **meta, tol=tol, time=seconds)
+
+
+def _warn_unconverged(h, change, tol):
+    warnings.warn(f"reference render did not converge: the last halving (to step {h:.4g}) "
+                  f"changed a pixel by {change:.3g} > tol {tol:g}; raise max_halvings or tol",
+                  NotConvergedWarning, stacklevel=3)
 
 
 def _converge(one_pass, h, tol, max_halvings):

@@ -9,7 +9,10 @@ does, compositing over the background and sRGB-encoding exactly as
 Controls: drag orbits (azimuth/elevation), the wheel zooms, ``2``/``3`` pick 2D/3D slicing,
 ``p``/``r`` pre-integrated/Riemann, ``c`` cycles compositing, ``+``/``-`` change the slice count,
 ``l`` toggles Blinn-Phong lighting (3D slicing with over/under only; elsewhere it is skipped),
-``j`` toggles stochastic jittering, ``s`` saves a screenshot, ``q``/Esc closes.  The title shows the frame time.
+``j`` toggles stochastic jittering, ``k`` toggles a clip plane facing the eye through the orbit
+centre (it cuts away the near half), ``[``/``]`` move that plane towards/away from the eye,
+``s`` saves a screenshot, ``q``/Esc closes.  The title shows the frame time.  Zooming in far
+enough (perspective) flies into the volume: drawing starts at the near plane.
 
 :class:`ViewState` holds the interactive state without any GL, so scripted event sequences
 (``--script``) and tests drive exactly what the mouse and keys drive.
@@ -26,15 +29,17 @@ import numpy as np
 from preint.errors import InputError
 
 from .camera import Camera
-from .options import COMPOSITING, Classification, Sampling
+from .options import COMPOSITING, Classification, Clipping, Sampling
 
 __all__ = ["ViewState", "Viewer", "run_viewer", "parse_script",
-           "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP"]
+           "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP", "CLIP_STEP"]
 
 #: Orbit speed: a drag across 100 pixels turns the view 40 degrees.
 DRAG_DEGREES_PER_PIXEL = 0.4
 #: Each wheel step magnifies by this factor (negative steps shrink).
 ZOOM_PER_WHEEL_STEP = 1.1
+#: ``[``/``]`` move the viewer's clip plane by this fraction of the volume's diagonal.
+CLIP_STEP = 0.025
 #: ``+`` multiplies the slice count (or rate) by this, ``-`` divides by it.
 SLICE_STEP = 1.25
 COMPOSITING_CYCLE = COMPOSITING           # "c" steps through the modes in this order
@@ -71,6 +76,8 @@ class ViewState:
         # What "l" switches on: the given lighting, else the defaults.
         from .lighting import Lighting
         self._lighting = classification.lighting or Lighting()
+        #: The "k" clip plane ``(nx, ny, nz, d)`` (world, keeps ``n . p >= d``), or None.
+        self.clip_plane = None
         self.screenshot_requested = False
         self.quit_requested = False
 
@@ -113,12 +120,30 @@ class ViewState:
             return {"jitter": not s.jitter}
         return None
 
+    def _clip_key(self, name):
+        """``k`` toggles the clip plane facing the eye through the orbit centre; ``[``/``]`` move it."""
+        if name == "k":
+            if self.clip_plane is not None:
+                self.clip_plane = None
+            else:
+                normal = self.camera().view_direction           # keeps what lies beyond
+                self.clip_plane = Clipping.plane(point=self.target, normal=normal)
+            return True
+        if self.clip_plane is None:
+            return False
+        step = CLIP_STEP * float(np.linalg.norm(self.extent)) * (1.0 if name == "]" else -1.0)
+        self.clip_plane = self.clip_plane[:3] + (self.clip_plane[3] + step,)
+        return True
+
     def key(self, name):
         """A key press by name (``"2"``, ``"3"``, ``"p"``, ``"r"``, ``"c"``, ``"+"``, ``"-"``, ``"l"``,
-        ``"j"``, ``"s"``, ``"q"``, ``"escape"``); returns True when it changed what is drawn."""
+        ``"j"``, ``"k"``, ``"["``, ``"]"``, ``"s"``, ``"q"``, ``"escape"``); returns True when it
+        changed what is drawn."""
         change = self._sampling_change(name)
         if change is not None:
             self.sampling = replace(self.sampling, **change)
+        elif name in ("k", "[", "]"):
+            return self._clip_key(name)
         elif name == "l":
             self.classification = replace(
                 self.classification, lighting=None if self.classification.lighting else self._lighting)
@@ -147,6 +172,10 @@ class ViewState:
         c, s = self.classification, self.sampling
         if c.lighting is not None and (s.slicing != "3d" or not s.classifies):
             c = replace(c, lighting=None)
+        if self.clip_plane is not None:
+            given = s.clipping or Clipping()
+            planes = given.planes[:5] + (self.clip_plane,)  # the key's plane replaces a 6th
+            s = replace(s, clipping=replace(given, planes=planes))
         return c, s
 
     def describe(self):
@@ -155,8 +184,14 @@ class ViewState:
         count = f"{s.slices} slices" if s.slices else f"rate {s.rate:.3g}"
         extra = "".join(f", {name}" for name, on in (("lit", self.frame_options()[0].lighting),
                                                      ("jitter", s.jitter)) if on)
+        if self.clip_plane is not None:
+            extra += f", clip {_fmt_plane(self.clip_plane)}"
         return (f"azimuth {self.azimuth:.6g}, elevation {self.elevation:.6g}, zoom {self.zoom:.6g}, "
                 f"{s.method} {s.slicing} {s.compositing}, {count}{extra}")
+
+
+def _fmt_plane(plane):
+    return "(" + ", ".join(f"{v:.3g}" for v in plane[:3]) + f") . p >= {plane[3]:.4g}"
 
 
 def parse_script(text):

@@ -372,3 +372,87 @@ def test_clipping_normalises_planes_and_builds_from_point_normal():
     assert Clipping.plane(point=(1, 2, 3), normal=(0, 1, 0)) == (0.0, 1.0, 0.0, 2.0)
     with pytest.raises(InputError, match="clipping must be"):
         Sampling(clipping=(1, 0, 0, 0))
+
+
+# -- CLI and viewer ----------------------------------------------------------------------------------
+
+def _cli(argv, capsys):
+    from slicer.cli import main
+    code = main([str(a) for a in argv])
+    return code, capsys.readouterr().err
+
+
+def test_cli_crop_and_clip_cut_the_depth(tmp_path, capsys):
+    vol = tmp_path / "const.npy"
+    np.save(vol, np.full((9, 9, 9), 0.5, dtype=np.float32))      # spacing 1: depth 8 along z
+    tf = tmp_path / "const.json"
+    tf.write_text('{"format": "preint-tf", "version": 1, "domain": [0, 1], "points": ['
+                  '{"s": 0, "color": [1, 1, 1], "extinction": 0.1}, '
+                  '{"s": 1, "color": [1, 1, 1], "extinction": 0.1}]}')
+    for k, extra in enumerate((["--clip", 0, 0, -1, 0], ["--crop", 0, 8, 0, 8, 2, 6],
+                               ["--crop", -4, 4, -4, 4, -2, 2, "--crop-units", "world"],
+                               ["--clip", 0, 0, 2, -4, "--clip", 0, 0, -1, -2])):
+        out = tmp_path / f"out{k}.npy"
+        code, err = _cli(["render", vol, "--tf", tf, "-o", out, "--size", 16, 16,
+                          "--method", "riemann", *extra], capsys)
+        assert code == 0, err
+        assert "clipping " in err
+        img = np.load(out)
+        assert img.shape == (16, 16, 4) and img[8, 8, 3] > 0
+        if k == 0:
+            first = img
+        np.testing.assert_allclose(img[6:10, 6:10], first[6:10, 6:10], atol=1e-5)
+    full = tmp_path / "full.npy"
+    assert _cli(["render", vol, "--tf", tf, "-o", full, "--size", 16, 16,
+                 "--method", "riemann"], capsys)[0] == 0
+    a_full, a_half = np.load(full)[8, 8, 3], first[8, 8, 3]
+    # alpha = 1 - exp(-tau L): the cut chord is half the full one.
+    np.testing.assert_allclose(np.log1p(-a_half) / np.log1p(-a_full), 0.5, rtol=1e-4)
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--crop", 3, 1, 0, 8, 0, 8], "x0 < x1"),
+    (["--clip", 0, 0, 0, 1], "zero normal"),
+    (["--clip", 1, 0, 0, 0] * 7, "at most 6"),
+])
+def test_cli_bad_clipping_exit_2_one_line(tmp_path, capsys, extra, needle):
+    vol = tmp_path / "const.npy"
+    np.save(vol, np.full((5, 5, 5), 0.5, dtype=np.float32))
+    out = tmp_path / "out.png"
+    code, err = _cli(["render", vol, "--tf", "grey", "-o", out, *extra], capsys)
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and needle in lines[0] and "--" in lines[0], err
+    assert not out.exists()
+
+
+def test_viewer_clip_plane_keys():
+    from slicer.viewer import CLIP_STEP, ViewState
+    cam = Camera.fit((2.0, 2.0, 2.0), width=32, height=32, azimuth=90.0)
+    given = Clipping(planes=[(0.0, 1.0, 0.0, -0.5)])
+    st = ViewState((2.0, 2.0, 2.0), cam, Sampling(clipping=given))
+    assert st.frame_options()[1].clipping == given
+    assert not st.key("]")                                      # no plane yet: nothing moves
+    assert st.key("k")
+    n = np.array(st.clip_plane[:3])
+    np.testing.assert_allclose(n, cam.view_direction, atol=1e-12)   # faces the eye, cuts the near half
+    assert st.clip_plane[3] == pytest.approx(0.0)
+    assert st.key("]") and st.key("]") and st.key("[")
+    assert st.clip_plane[3] == pytest.approx(CLIP_STEP * math.sqrt(12.0))
+    planes = st.frame_options()[1].clipping.planes
+    assert planes[0] == given.planes[0] and planes[1] == st.clip_plane
+    assert "clip (" in st.describe()
+    assert st.key("k") and st.clip_plane is None and st.frame_options()[1].clipping == given
+
+
+def test_viewer_zoom_flies_into_the_volume(ctx, renderer):
+    from slicer.viewer import ViewState
+    vol = constant_volume((9, 9, 9), 0.5)
+    cam = Camera.fit(vol.extent, width=16, height=16, projection="perspective", fov=40.0)
+    st = ViewState(vol.extent, cam, Sampling(method="riemann"))
+    st.wheel(30)                                                # zoom x17: the eye is inside
+    inside = st.camera()
+    assert np.all(np.abs(inside.eye) < vol.box_max)
+    img = render(vol, inside, _constant_tf(0.2), method="riemann", renderer=renderer).image
+    _, _, t0, t1 = _chord(inside, vol.box_min, vol.box_max, near=near_depth(vol))
+    assert (t1 - t0).min() > 4.0
+    np.testing.assert_allclose(img[..., 3], 1 - np.exp(-0.2 * (t1 - t0)), atol=1e-5)
