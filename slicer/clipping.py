@@ -25,12 +25,13 @@ import numpy as np
 
 from .proxy import box_corners
 
-__all__ = ["Region", "region", "world_halfspaces", "frustum_halfspaces", "near_depth", "NEAR_FRACTION", "MAX_HALFSPACES"]
+__all__ = ["Region", "region", "world_halfspaces", "frustum_halfspaces", "near_depth",
+           "NEAR_FRACTION", "MAX_HALFSPACES"]
 
 #: The near plane's distance from the eye, as a fraction of the smallest voxel spacing.
 NEAR_FRACTION = 1e-3
-#: Crop box (6) + clip planes (6) + near plane (1): the shader's ``u_clip`` array holds 16.
-MAX_HALFSPACES = 16
+#: At most: crop box (6) + clip planes (6) + near plane (1); the shader's ``CLIP_COUNT``.
+MAX_HALFSPACES = 13
 
 
 @dataclass(frozen=True)

@@ -48,14 +48,14 @@ CLEAR = {
 DEFAULT_CLEAR = ((0.0,) * 4, (0.0,) * 4)
 
 _MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY"}
-#: Integer uniforms (set as int, not float).
-INT_UNIFORMS = frozenset({"u_clip_count"})
+#: Uniform arrays of vectors, written row by row (not matrices).
+ARRAY_UNIFORMS = frozenset({"u_clip"})
 #: Texture units of the samplers.
 SAMPLER_UNITS = {"u_volume": 0, "u_table": 1, "u_tf": 1, "u_first": 2, "u_gradient": 3,
                  "u_table_back": 4, "u_noise": 5}
 
 
-def shader_defines(sampling, *, perspective, lit, clip=False):
+def shader_defines(sampling, *, perspective, lit, clip=0):
     """The ``#define`` names of the plane program (the cap adds ``CAP``); ``clip``: region half-spaces."""
     defines = ["SLICING_3D" if sampling.slicing == "3d" else "SLICING_2D"]
     if perspective:
@@ -63,7 +63,7 @@ def shader_defines(sampling, *, perspective, lit, clip=False):
     if lit:
         defines.append("LIGHTING")
     if clip:
-        defines.append("CLIP")
+        defines += ["CLIP", f"CLIP_COUNT {int(clip)}"]
     if sampling.jitter:
         defines.append("JITTER")
     defines.append(_MODE_DEFINES.get(sampling.compositing) or
@@ -77,13 +77,9 @@ def set_uniform(prog, name, value):
         return
     uniform = prog[name]
     arr = np.asarray(value, dtype=np.float64)
-    if name in INT_UNIFORMS:
-        uniform.value = int(value)
-    elif uniform.array_length > 1:
-        # A uniform array (u_clip): rows in order, padded to the declared length.
-        rows = np.zeros((uniform.array_length, uniform.dimension), np.float32)
-        rows[:len(arr)] = arr
-        uniform.write(rows.tobytes())
+    if name in ARRAY_UNIFORMS:
+        # A uniform array of vec4 (u_clip): rows in order.
+        uniform.write(np.ascontiguousarray(arr, dtype=np.float32).tobytes())
     elif arr.ndim == 2:
         # numpy is row-major, GLSL matrices column-major.
         uniform.write(np.ascontiguousarray(arr.T, dtype=np.float32).tobytes())

@@ -220,7 +220,7 @@ class Renderer:
         fp = plan_frame(volume, camera, sampling, cls)
         lit = cls.lighting is not None
         defines = shader_defines(sampling, perspective=camera.projection == "perspective", lit=lit,
-                                 clip=len(fp.region.halfspaces) > 0)
+                                 clip=len(fp.region.halfspaces))
         progs = (self._program(defines), self._program(defines + ("CAP",)))
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, sampling, (lo, hi))
         for prog in progs:
@@ -273,7 +273,7 @@ class Renderer:
         if sampling.slicing == "2d":
             uniforms.update(u_perm=fp.perm, u_stack_shape=fp.stack_shape)
         if len(fp.region.halfspaces):
-            uniforms.update(u_clip=fp.region.halfspaces, u_clip_count=len(fp.region.halfspaces))
+            uniforms.update(u_clip=fp.region.halfspaces)
         if sampling.jitter:
             res.noise_texture(sampling.seed).use(SAMPLER_UNITS["u_noise"])
         table_info = None

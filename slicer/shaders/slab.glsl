@@ -11,9 +11,10 @@
 //                                  the cap's segment ends there too (docs/lighting.md)
 //   LIGHTING                       Blinn-Phong from the node-gradient texture (3D slicing,
 //                                  PREINT or RIEMANN; docs/lighting.md)
-//   CLIP                           the visible region is also cut by u_clip's half-spaces (crop
+//   CLIP, CLIP_COUNT n             the visible region is also cut by u_clip's n half-spaces (crop
 //                                  box, clip planes, near plane; slicer.clipping): segments end
-//                                  at their exit too (region_exit)
+//                                  at their exit too (region_exit); n is a constant so that the
+//                                  loop unrolls (a uniform count costs ~25 % more on llvmpipe)
 // Coordinates: the volume's box frame (slicer.plan): in_pos, u_eye, u_view_dir, u_normal,
 // u_light are all there; u_mvp = P * V_world * box_to_world puts the picture in the world.
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0, 1, ... (u_normal points away
@@ -79,9 +80,7 @@ uniform sampler2D u_noise;     // (64, 64) R32F, j in [0, 1), tiled over the ima
 #endif
 
 #if defined CLIP
-#define MAX_CLIP 16
-uniform vec4 u_clip[MAX_CLIP]; // half-spaces dot(xyz, p) <= w, box frame, unit normals
-uniform int u_clip_count;
+uniform vec4 u_clip[CLIP_COUNT]; // half-spaces dot(xyz, p) <= w, box frame, unit normals
 #endif
 
 #if defined CAP
@@ -123,7 +122,7 @@ float exit_distance(vec3 p, vec3 r) {
 // the region (on a slice polygon or the cap, both cut to it), so only faces the ray moves
 // towards (dot(n, r) > 0) can end it.
 float clip_exit(vec3 p, vec3 r, float t) {
-    for (int i = 0; i < u_clip_count; ++i) {
+    for (int i = 0; i < CLIP_COUNT; ++i) {
         float nr = dot(u_clip[i].xyz, r);
         if (nr > 0.0) t = min(t, (u_clip[i].w - dot(u_clip[i].xyz, p)) / nr);
     }
