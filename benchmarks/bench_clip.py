@@ -51,29 +51,38 @@ def cases(volume):
             "six": Clipping(planes=[corner_cut(n) for n in corner_dirs])}
 
 
-def measure(renderer, volume, camera, cls, clipping, repeats):
-    sampling = Sampling(clipping=clipping)
-    renderer.render(volume, camera, cls, sampling)          # warm-up: programs, table
-    walls, gpus, plans = [], [], []
+def measure(renderer, volume, camera, cls, named, repeats):
+    """Per case: median wall/GPU/plan times; the cases interleaved in each repeat (load drifts)."""
+    samplings = {name: Sampling(clipping=clipping) for name, clipping in named.items()}
+    for sampling in samplings.values():
+        renderer.render(volume, camera, cls, sampling)      # warm-up: programs, table
+    times = {name: ([], [], []) for name in samplings}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        frame = renderer.render(volume, camera, cls, sampling)
-        walls.append(1e3 * (time.perf_counter() - t0))
-        if frame.info.gpu_time_ms is not None:
-            gpus.append(frame.info.gpu_time_ms)
-        t0 = time.perf_counter()
-        fp = plan(volume, camera, sampling)
-        plans.append(1e3 * (time.perf_counter() - t0))
-    return dict(wall_ms=statistics.median(walls), gpu_ms=statistics.median(gpus) if gpus else None,
-                plan_ms=statistics.median(plans), triangles=fp.triangles,
-                halfspaces=len(fp.region.halfspaces))
+        for name, sampling in samplings.items():
+            walls, gpus, plans = times[name]
+            t0 = time.perf_counter()
+            frame = renderer.render(volume, camera, cls, sampling)
+            walls.append(1e3 * (time.perf_counter() - t0))
+            if frame.info.gpu_time_ms is not None:
+                gpus.append(frame.info.gpu_time_ms)
+            t0 = time.perf_counter()
+            plan(volume, camera, sampling)
+            plans.append(1e3 * (time.perf_counter() - t0))
+    out = {}
+    for name, (walls, gpus, plans) in times.items():
+        fp = plan(volume, camera, samplings[name])
+        out[name] = dict(wall_ms=statistics.median(walls),
+                         gpu_ms=statistics.median(gpus) if gpus else None,
+                         plan_ms=statistics.median(plans), triangles=fp.triangles,
+                         halfspaces=len(fp.region.halfspaces))
+    return out
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("json", nargs="?", default=str(DEFAULT_JSON))
     parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args(argv)
     shape, size = ((128, 128, 55), 128) if args.quick else ((256, 256, 110), 256)
     volume = ct_head(shape=shape)
@@ -82,8 +91,8 @@ def main(argv=None):
     cls = Classification(tf=load_tf("ct-bone"))
     out = {"volume": list(volume.shape_xyz), "image": [size, size], "cases": {}}
     with Renderer() as renderer:
-        for name, clipping in cases(volume).items():
-            out["cases"][name] = measure(renderer, volume, camera, cls, clipping, args.repeats)
+        out["cases"] = measure(renderer, volume, camera, cls, cases(volume), args.repeats)
+        out["device"] = renderer.ctx.info.get("GL_RENDERER")
     base = out["cases"]["none"]
     for name, row in out["cases"].items():
         row["wall_ratio"] = row["wall_ms"] / base["wall_ms"]

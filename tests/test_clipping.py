@@ -282,13 +282,14 @@ def test_reference_equals_gl_with_clipping(ctx, renderer, lit):
     lighting = Lighting() if lit else None
     ref, info = render_reference(vol, cam, _tf(), table_size=TABLE_N, tol=1e-4, clipping=clip,
                                  lighting=lighting)
-    img = render(vol, cam, _tf(), rate=2.0, table_size=TABLE_N, clipping=clip, lighting=lighting,
-                 renderer=renderer).image
-    inside = _away_from_silhouette(ref[..., 3] > 1e-3)
-    assert info["converged"] and inside.sum() > 40
-    # As without clipping (tests/test_reference.py): the GL frame is the reference within the
-    # table's and the slab linearisation's error.
-    assert np.abs(img - ref)[inside].max() < 1e-2
+    assert info["converged"] and (ref[..., 3] > 1e-3).sum() > 60
+    # Every pixel, silhouettes and cut edges included.  Measured: 4.6e-5 (unlit), 9.7e-5 (lit),
+    # 6.1e-5 (jitter), 7.3e-5 (2d stacks) at 256 slabs; Riemann's O(Δ) error is 1.3e-3.
+    variants = [dict(), dict(jitter=True, seed=3)] + ([] if lit else [dict(slicing="2d")])
+    for kw in variants:
+        img = render(vol, cam, _tf(), slices=256, table_size=TABLE_N, clipping=clip, lighting=lighting,
+                     renderer=renderer, **kw).image
+        assert np.abs(img - ref).max() < 3e-4, kw
     unclipped, _ = render_reference(vol, cam, _tf(), table_size=TABLE_N, tol=1e-3, lighting=lighting)
     assert np.abs(unclipped - ref).max() > 0.05
 
@@ -348,10 +349,9 @@ def test_flying_in_with_a_clip_plane_and_the_reference(ctx, renderer):
                  projection="perspective", fov=60.0)
     clip = Clipping(planes=[(0.0, 1.0, 0.0, -0.3)])
     ref, info = render_reference(vol, cam, _tf(), table_size=TABLE_N, tol=1e-4, clipping=clip)
-    img = render(vol, cam, _tf(), rate=2.0, table_size=TABLE_N, clipping=clip, renderer=renderer).image
-    inside = _away_from_silhouette(ref[..., 3] > 1e-3)
-    assert inside.sum() > 100 and plan(vol, cam, Sampling(clipping=clip)).region.near is not None
-    assert np.abs(img - ref)[inside].max() < 1e-2
+    img = render(vol, cam, _tf(), slices=256, table_size=TABLE_N, clipping=clip, renderer=renderer).image
+    assert (ref[..., 3] > 1e-3).sum() > 100 and plan(vol, cam, Sampling(clipping=clip)).region.near is not None
+    assert np.abs(img - ref).max() < 3e-4                       # measured 9.5e-5
 
 
 # -- options -------------------------------------------------------------------------------------
