@@ -33,6 +33,7 @@ import warnings
 import numpy as np
 
 from preint.errors import InputError
+from preint.quadrature import gauss_legendre01
 
 from . import reference_kernels as _k
 from .camera import Camera
@@ -50,11 +51,6 @@ T_MIN = 1e-12
 
 class NotConvergedWarning(RuntimeWarning):
     """The reference did not reach its tolerance within ``max_halvings`` halvings."""
-
-
-def _gauss_legendre01(n):
-    x, w = np.polynomial.legendre.leggauss(n)
-    return 0.5 * (x + 1.0), 0.5 * w
 
 
 def _resolve_range(volume, scalar_range, tf_domain, domain_units="data"):
@@ -234,7 +230,7 @@ def _prepare(volume, camera, tf, step, parallel, **classification):
     view = box_view(volume, camera)
     origins, directions = _box_rays(volume, camera, view)
     clip = _clip_halfspaces(volume, camera, view, opts["clipping"])
-    nodes, weights = _gauss_legendre01(GAUSS_NODES)
+    nodes, weights = gauss_legendre01(GAUSS_NODES)
     scale = (table_size - 1) / (hi - lo)
     h_max = float(spacing.min()) / 2.0
     if step is not None and step > h_max:
