@@ -21,6 +21,7 @@ from slicer.renderer import Renderer
 from slicer.synthetic import constant_volume, marschner_lobb, ramp_volume
 
 from .test_renderer import TABLE_N, _away_from_silhouette, _constant_tf, _ray_integral, _tf
+from .test_viewer import display  # noqa: F401  (the Xvfb fixture)
 
 OBLIQUE = (0.6, -0.3, 0.74, 0.4)          # n . p >= d kept (world units)
 
@@ -456,3 +457,54 @@ def test_viewer_zoom_flies_into_the_volume(ctx, renderer):
     _, _, t0, t1 = _chord(inside, vol.box_min, vol.box_max, near=near_depth(vol))
     assert (t1 - t0).min() > 4.0
     np.testing.assert_allclose(img[..., 3], 1 - np.exp(-0.2 * (t1 - t0)), atol=1e-5)
+
+
+def test_viewer_window_shows_the_clip_plane(display, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from PIL import Image
+
+    from slicer import image
+    from slicer.demo import demo_scene
+    from slicer.viewer import ViewState, parse_script
+
+    shot = tmp_path / "shot.png"
+    script = "key k; key ]; key ]"
+    done = subprocess.run(
+        [sys.executable, "-m", "slicer", "view", "--demo", "--size", "64", "64", "--frames", "5",
+         "--script", script, "--screenshot", str(shot)],
+        env=dict(os.environ, DISPLAY=display), capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr
+    assert "clip (" in done.stdout
+    volume, tf = demo_scene()
+    state = ViewState(volume.extent, Camera.fit(volume.extent, width=64, height=64), Sampling())
+    for event in parse_script(script):
+        state.apply(event)
+    c, s = state.frame_options()
+    assert len(s.clipping.planes) == 1
+    with Renderer() as r:
+        rgba = r.render(volume, state.camera(), replace_tf(c, tf), s).image
+        whole = r.render(volume, state.camera(), replace_tf(c, tf), Sampling()).image
+    with Image.open(shot) as im:
+        got = np.asarray(im.convert("RGB")).astype(int)
+    expect = image.to_display(rgba, background=(0.0, 0.0, 0.0)).astype(int)
+    assert np.abs(got - expect).max() <= 1
+    assert np.abs(rgba - whole).max() > 0.1                     # the plane does cut
+
+
+def replace_tf(classification, tf):
+    from dataclasses import replace
+    return replace(classification, tf=tf)
+
+
+@pytest.mark.parametrize("command", ["render", "turntable", "view"])
+def test_help_states_the_clipping_units(command, capsys):
+    from slicer.cli import main
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for needle in ("--crop X0 X1 Y0 Y1 Z0 Z1", "node indices", "--crop-units {voxel,world}",
+                   "--clip NX NY NZ D", "NX*x + NY*y + NZ*z >= D", "world units"):
+        assert needle in text, needle
