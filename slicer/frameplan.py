@@ -117,7 +117,8 @@ class FramePlan:
     projection_matrix, mvp : (4, 4) float64
         ``P`` and ``P · V_world · box_to_world``.
     vertices : (V, 3) float32
-        The cap's 36 vertices (box faces), then the planes' fans in drawing order.
+        The cap's vertices (the faces of the visible region, culled to the front ones when
+        drawn: 36 for the whole box), then the planes' fans in drawing order.
     n_cap, n_planes : int
         Vertex counts of the two parts of ``vertices``.
     region : slicer.clipping.Region
