@@ -10,8 +10,10 @@
 * ``ct_head_presets.png``, ``ct_head_bone.png``, ``ct_head_skin.png``: the phantom with every
   CT preset from the front and from the patient's left (docs/transfer-functions.md).
 
-The same views with a crop box need the crop option (the "clip" work on issue 9); once it has
-landed, add a crop row per volume here (``crop_rows`` below says where).
+* ``ct_head_views_crop.png``, ``colin27_views_crop.png``: the same views with a world crop
+  box (:data:`CROP`, patient mm about the head's centre) that keeps the patient's right half
+  below a cut 20 mm above the centre: the left view shows the mid-sagittal cut, the superior
+  view the axial cut.
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ from preint import get_preset  # noqa: E402
 from slicer import Camera, image  # noqa: E402
 from slicer.demo import _font  # noqa: E402
 from slicer.lighting import Lighting  # noqa: E402
+from slicer.options import Clipping  # noqa: E402
 from slicer.renderer import Renderer, render  # noqa: E402
 
 IMAGES = ROOT / "docs" / "images"
@@ -37,6 +40,14 @@ CT_PRESETS = ("ct-bone", "ct-skin", "ct-soft-tissue", "ct-lung", "ct-angio")
 LIT = {"ct-bone", "ct-skin", "ct-angio", "mri-t1"}
 BACKGROUND = (0.0, 0.0, 0.0)
 LABEL = 22
+#: The crop (world mm from the centre): x from far right to the midline, z up to 20 mm above.
+CROP = (-400.0, 0.0, -400.0, 400.0, -400.0, 20.0)
+
+
+def crop_about(centre):
+    """:data:`CROP` about a world point, as world-unit :class:`Clipping`."""
+    box = np.array(CROP) + np.repeat(np.asarray(centre, dtype=np.float64), 2)
+    return Clipping(crop=tuple(box), crop_units="world")
 
 
 def view(renderer, volume, name, preset, size, **options):
@@ -70,9 +81,11 @@ def phantom_views(renderer, size):
     from slicer.synthetic import ct_head
 
     vol = ct_head()
-    rows = [[view(renderer, vol, v, p, size) for v in VIEWS] for p in ("ct-skin", "ct-bone")]
-    labels = [[f"{v}, {p}" for v in VIEWS] for p in ("ct-skin", "ct-bone")]
-    image.save_png_pixels(IMAGES / "ct_head_views.png", grid(rows, labels, size), force=True)
+    crop = crop_about(vol.metadata["landmarks"]["head_center"])
+    for suffix, extra, note in (("", {}, ""), ("_crop", {"clipping": crop}, ", cropped")):
+        rows = [[view(renderer, vol, v, p, size, **extra) for v in VIEWS] for p in ("ct-skin", "ct-bone")]
+        labels = [[f"{v}, {p}{note}" for v in VIEWS] for p in ("ct-skin", "ct-bone")]
+        image.save_png_pixels(IMAGES / f"ct_head_views{suffix}.png", grid(rows, labels, size), force=True)
 
 
 def mri_views(renderer, size):
@@ -82,11 +95,14 @@ def mri_views(renderer, size):
     from slicer.volume import load_volume
 
     vol = load_volume(COLIN)
-    rows = [[view(renderer, vol, v, "mri-t1", size) for v in VIEWS],
-            [view(renderer, vol, v, None, size, compositing="mip", scalar_range="data")
-             for v in VIEWS]]
-    labels = [[f"{v}, mri-t1" for v in VIEWS], [f"{v}, MIP" for v in VIEWS]]
-    image.save_png_pixels(IMAGES / "colin27_views.png", grid(rows, labels, size), force=True)
+    crop = crop_about(vol.center)
+    for suffix, extra, note in (("", {}, ""), ("_crop", {"clipping": crop}, ", cropped")):
+        rows = [[view(renderer, vol, v, "mri-t1", size, **extra) for v in VIEWS],
+                [view(renderer, vol, v, None, size, compositing="mip", scalar_range="data", **extra)
+                 for v in VIEWS]]
+        labels = [[f"{v}, mri-t1{note}" for v in VIEWS], [f"{v}, MIP{note}" for v in VIEWS]]
+        image.save_png_pixels(IMAGES / f"colin27_views{suffix}.png", grid(rows, labels, size),
+                              force=True)
 
 
 def preset_images(renderer, size):
