@@ -40,8 +40,9 @@ CT_PRESETS = ("ct-bone", "ct-skin", "ct-soft-tissue", "ct-lung", "ct-angio")
 LIT = {"ct-bone", "ct-skin", "ct-angio", "mri-t1"}
 BACKGROUND = (0.0, 0.0, 0.0)
 LABEL = 22
-#: The crop (world mm from the centre): x from far right to the midline, z up to 20 mm above.
-CROP = (-400.0, 0.0, -400.0, 400.0, -400.0, 20.0)
+#: The crop (world mm from the centre): the patient's right half (x >= 0; +x is the patient's
+#: right), up to 20 mm above the centre: a left-side observer looks at the mid-sagittal cut.
+CROP = (0.0, 400.0, -400.0, 400.0, -400.0, 20.0)
 
 
 def crop_about(centre):

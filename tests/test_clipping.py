@@ -130,7 +130,10 @@ def test_constant_volume_cut_by_oblique_plane_is_one_minus_exp_tau_chord(ctx, re
     tf = _constant_tf(tau, color)
     worst = 0.0
     for view in (dict(azimuth=27.0, elevation=-33.0), dict(azimuth=150.0, elevation=20.0), dict()):
-        cam = Camera.fit(vol.extent, width=32, height=32, projection=projection, **view)
+        # framing="sphere": the eye distance this test's tolerance was set for (a box-framed
+        # perspective eye is closer, its slabs longer against the table's length nodes).
+        cam = Camera.fit(vol.extent, width=32, height=32, projection=projection, framing="sphere",
+                         **view)
         _, _, t0, t1 = _chord(cam, vol.box_min, vol.box_max, [OBLIQUE])
         alpha = 1 - np.exp(-tau * (t1 - t0))
         inside = _away_from_silhouette((t1 - t0) > 0)
