@@ -387,3 +387,80 @@ def bake_approx(colors, tau, lengths, out):
                 for ch in range(3):
                     out[k, i, j, ch] = scale * (big_k[j, ch] - big_k[i, ch])
             out[k, i, j, 3] = alpha
+
+
+# --------------------------------------------------------------------------- live re-bakes
+
+@njit(cache=True, fastmath=FASTMATH)
+def _window_range(seq, m, lo, hi, pre, suf, out_k, backward):
+    """Windows ``lo..hi`` of :func:`_windows` only, from the same blocks (same arithmetic).
+
+    Window ``p`` reads block ``p // m``'s suffix and the next block's prefix, so only
+    the blocks from ``lo // m`` to the one holding ``hi + m - 1`` are composited.
+    """
+    count = seq.shape[0]
+    if hi < lo:
+        return
+    first = (lo // m) * m
+    last = min(((hi + m - 1) // m) * m, count - 1)
+    for start in range(first, last + 1, m):
+        end = min(start + m, count) - 1
+        for ch in range(4):
+            pre[start, ch] = seq[start, ch]
+            suf[end, ch] = seq[end, ch]
+        for q in range(start + 1, end + 1):
+            _over(pre, q - 1, seq, q, pre, q)
+        for p in range(end - 1, start - 1, -1):
+            _over(seq, p, suf, p + 1, suf, p)
+    for p in range(lo, hi + 1):
+        if backward:
+            i = count - p
+            j = i - m
+        else:
+            i = p
+            j = p + m
+        if p % m == 0:
+            for ch in range(3):
+                out_k[i, j, ch] = suf[p, ch]
+            out_k[i, j, 3] = 1.0 - suf[p, 3]
+        else:
+            q = p + m - 1
+            ta = suf[p, 3]
+            for ch in range(3):
+                out_k[i, j, ch] = suf[p, ch] + ta * pre[q, ch]
+            out_k[i, j, 3] = 1.0 - ta * pre[q, 3]
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def rebake_exact(colors, tau, lengths, rx, rw, rn, rr, cut, lo, hi, seg_f, seg_b, out):
+    """Update ``out`` (L, n, n, 4) after the TF changed at samples ``lo..hi`` only.
+
+    ``seg_f``/``seg_b`` (L, n, n-1, 4) float64 keep every elementary segment of the
+    last bake (row ``[k, m]``: length ``lengths[k] / m``, as in :func:`_exact_km`);
+    the segments of the changed intervals are recomputed, then the windows that
+    contain one of them.  ``lo = 0, hi = n - 1`` bakes everything (the first bake).
+    Parallel over (length, |j - i|) pairs; each writes only its own entries and rows.
+    """
+    n = tau.shape[0]
+    n1 = n - 1
+    pa = max(lo - 1, 0)
+    pb = min(hi, n - 2)
+    for idx in prange(lengths.shape[0] * n):
+        k = idx // n
+        m = idx % n
+        d = lengths[k]
+        if m == 0:
+            for i in range(lo, hi + 1):
+                alpha = -math.expm1(-d * tau[i])
+                for ch in range(3):
+                    out[k, i, i, ch] = colors[i, ch] * alpha
+                out[k, i, i, 3] = alpha
+            continue
+        fwd = seg_f[k, m]
+        bwd = seg_b[k, m]
+        for p in range(pa, pb + 1):
+            _segment_pair(d / m, tau[p], tau[p + 1], colors, p, rx, rw, rn, rr, cut, fwd, p, bwd, n1 - 1 - p)
+        pre = np.empty((n1, 4))
+        suf = np.empty((n1, 4))
+        _window_range(fwd, m, max(pa - m + 1, 0), min(pb, n1 - m), pre, suf, out[k], False)
+        _window_range(bwd, m, max(n1 - 1 - pb - m + 1, 0), min(n1 - 1 - pa, n1 - m), pre, suf, out[k], True)

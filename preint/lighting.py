@@ -237,3 +237,68 @@ def bake_back_weighted(colors, extinction, *, lengths, with_main=False):
     back = np.empty_like(main)
     bake_back_kernel(colors, tau, lengths, gx, gw, PANEL_DEPTH, CUT, main, back)
     return (back, main) if with_main else back
+
+
+# --------------------------------------------------------------------------- live re-bakes
+
+@njit(cache=True)
+def _window_range(seq, m, lo, hi, pre, suf, main_k, back_k, backward):
+    """Windows ``lo..hi`` of :func:`_windows` only, from the same blocks (same arithmetic)."""
+    count = seq.shape[0]
+    if hi < lo:
+        return
+    first = (lo // m) * m
+    last = min(((hi + m - 1) // m) * m, count - 1)
+    for start in range(first, last + 1, m):
+        end = min(start + m, count) - 1
+        for ch in range(8):
+            pre[start, ch] = seq[start, ch]
+            suf[end, ch] = seq[end, ch]
+        for q in range(start + 1, end + 1):
+            _over(pre, q - 1, q - start, seq, q, pre, q)
+        for p in range(end - 1, start - 1, -1):
+            _over(seq, p, 1, suf, p + 1, suf, p)
+    tmp = np.empty((1, 8))
+    for p in range(lo, hi + 1):
+        i, j = (count - p, count - p - m) if backward else (p, p + m)
+        if p % m == 0:
+            _store(suf, p, m, main_k, back_k, i, j)
+        else:
+            block_end = (p // m) * m + m - 1
+            _over(suf, p, block_end - p + 1, pre, p + m - 1, tmp, 0)
+            _store(tmp, 0, m, main_k, back_k, i, j)
+
+
+@njit(cache=True, parallel=True)
+def rebake_back_kernel(colors, tau, lengths, gx, gw, panel, cut, lo, hi, seg_f, seg_b, main, back):
+    """Update ``main`` and ``back`` (L, n, n, 4) after the TF changed at samples ``lo..hi``.
+
+    Like :func:`preint.kernels.rebake_exact`: ``seg_f``/``seg_b`` (L, n, n-1, 8)
+    float64 keep the elementary segments of the last bake; only the changed
+    intervals' segments and the windows holding them are recomputed
+    (``lo = 0, hi = n - 1``: everything, as :func:`bake_back_kernel`).
+    """
+    n = tau.shape[0]
+    n1 = n - 1
+    pa = max(lo - 1, 0)
+    pb = min(hi, n - 2)
+    for idx in prange(lengths.shape[0] * n):
+        k = idx // n
+        m = idx % n
+        d = lengths[k]
+        if m == 0:
+            one = np.empty((1, 8))
+            for i in range(lo, hi + 1):
+                _elementary(d, tau[i], tau[i], colors[i], colors[i], gx, gw, panel, cut, one, 0)
+                _store(one, 0, 1, main[k], back[k], i, i)
+            continue
+        fwd = seg_f[k, m]
+        bwd = seg_b[k, m]
+        for p in range(pa, pb + 1):
+            _pair(d / m, tau[p], tau[p + 1], colors[p], colors[p + 1], gx, gw, panel, cut, fwd, p, bwd,
+                  n1 - 1 - p)
+        pre = np.empty((n1, 8))
+        suf = np.empty((n1, 8))
+        _window_range(fwd, m, max(pa - m + 1, 0), min(pb, n1 - m), pre, suf, main[k], back[k], False)
+        _window_range(bwd, m, max(n1 - 1 - pb - m + 1, 0), min(n1 - 1 - pa, n1 - m), pre, suf,
+                      main[k], back[k], True)

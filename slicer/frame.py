@@ -33,7 +33,9 @@ class TableInfo(_Record):
     ``source`` is "baked" or "given"; ``size`` n; ``lengths`` L;
     ``length_range`` (first, last) node; ``method`` of a baked table;
     ``cached`` whether it came from the cache; ``bake_ms``/``back_bake_ms``
-    the bake times when it was baked for this frame (None otherwise).
+    the bake times when it was baked for this frame (None otherwise);
+    ``updated_fraction`` the share of a live table's entries this frame
+    recomputed and uploaded (``Renderer(live_tables=True)``; None otherwise).
     """
 
     source: str
@@ -45,6 +47,7 @@ class TableInfo(_Record):
     cached: bool = False
     bake_ms: float | None = None
     back_bake_ms: float | None = None
+    updated_fraction: float | None = None
 
 
 @dataclass(frozen=True)

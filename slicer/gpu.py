@@ -139,9 +139,11 @@ class GpuResources:
     and TF textures by content (TF digest, size, lengths, method) in LRU caches.
     """
 
-    def __init__(self, ctx, *, memory_budget_bytes=2 ** 31):
+    def __init__(self, ctx, *, memory_budget_bytes=2 ** 31, live_tables=False):
         self.ctx = ctx
         self.memory_budget_bytes = memory_budget_bytes
+        self.live_tables = bool(live_tables)
+        self.live = None               # the live exact table (see live_baked_tables)
         self.volume_data = None        # strong ref: its id cannot be reused while cached
         self.volume_tex = None
         self.gradient_tex = None
@@ -155,9 +157,12 @@ class GpuResources:
         objs = [entry[0] for entry in self.tables.values()] + list(self.tf_textures.values()) + \
             list(self.stacks.values()) + [self.volume_tex, self.gradient_tex] + \
             ([self.noise[1]] if self.noise is not None else [])
+        if self.live is not None:
+            objs += [self.live["main"], self.live["back"]]
         for obj in objs:
             if obj is not None:
                 obj.release()
+        self.live = None
         self.tables.clear(), self.tf_textures.clear(), self.stacks.clear()
         self.volume_tex = self.volume_data = self.gradient_tex = self.noise = None
 
@@ -263,7 +268,11 @@ class GpuResources:
         """``((main, back or None), bake_ms or None)``: the renderer's tables for a TF, baked once.
 
         A lit frame gets both tables from one :func:`preint.table.bake_lit_arrays` call.
+        With ``live_tables`` an exact table is kept up to date in place instead
+        (:meth:`live_baked_tables`).
         """
+        if self.live_tables and method == "exact":
+            return self.live_baked_tables(tf, size, lengths, lit=lit)
         key = ("baked", tf.digest(), size, method, len(lengths), float(lengths[-1]))
         back_key = ("back",) + key[1:] if lit else None
         main = self.cached_table(key)
@@ -304,3 +313,55 @@ class GpuResources:
         else:
             self.tf_textures.move_to_end(key)  # least recently used goes first, as for tables
         return tex
+
+    # -- live tables ----------------------------------------------------------------
+    def live_baked_tables(self, tf, size, lengths, *, lit):
+        """``((main, back or None), bake_ms or None)`` from the one live table, updated in place.
+
+        A new TF with the same table settings recomputes only the entries its changed
+        samples reach (:class:`preint.rebake.LiveTable`) and uploads only those boxes;
+        other settings bake anew.  ``self.live["update"]`` says what the last call did.
+        """
+        from preint.rebake import LiveTable
+        settings = (size, len(lengths), float(lengths[0]), float(lengths[-1]), bool(lit))
+        live, digest = self.live, tf.digest()
+        if live is not None and live["settings"] == settings and live["digest"] == digest:
+            return (live["main"], live["back"]), None
+        colors, extinction = tf.sample(size)
+        t0 = time.perf_counter()
+        if live is None or live["settings"] != settings:
+            self._drop_live()
+            table = LiveTable(colors, extinction, lengths=lengths, lit=lit)
+            textures = [self._table_texture(rgba) for rgba in (table.rgba, table.back) if rgba is not None]
+            live = self.live = {"settings": settings, "table": table, "main": textures[0],
+                                "back": textures[1] if lit else None}
+        else:
+            table = live["table"]
+            update = table.update(colors, extinction)
+            if update.lo is not None:
+                self._write_boxes(live, update)
+        live["digest"], live["update"] = digest, table.last
+        return (live["main"], live["back"]), 1e3 * (time.perf_counter() - t0)
+
+    def _table_texture(self, rgba):
+        n_l, n, _, _ = rgba.shape
+        tex = self.ctx.texture3d((n, n, n_l), 4, rgba, dtype="f4")
+        linear_clamped(tex)
+        return tex
+
+    def _write_boxes(self, live, update):
+        from preint.rebake import changed_boxes
+        table = live["table"]
+        n_l, n = table.rgba.shape[:2]
+        for rows, cols in changed_boxes(update.lo, update.hi, n):
+            viewport = (cols.start, rows.start, 0, cols.stop - cols.start, rows.stop - rows.start, n_l)
+            for rgba, tex in ((table.rgba, live["main"]), (table.back, live["back"])):
+                if rgba is not None:
+                    tex.write(np.ascontiguousarray(rgba[:, rows, cols]), viewport=viewport)
+
+    def _drop_live(self):
+        if self.live is not None:
+            for tex in (self.live["main"], self.live["back"]):
+                if tex is not None:
+                    tex.release()
+        self.live = None

@@ -96,6 +96,12 @@ class Renderer:
         shader (instruments such as the fill-rate ceiling of
         ``benchmarks/bench_render.py``); the rest of the shader (uniforms,
         ``value_at``, ``segment_cut``...) stays.  None: the renderer's own.
+    live_tables : bool
+        Keep one exact table in step with an edited TF (viewers): a new TF
+        recomputes and uploads only the entries its changed samples reach
+        (:class:`preint.rebake.LiveTable`, the same numbers as a fresh bake),
+        at the cost of keeping the table's elementary segments in memory
+        (``64 L n²`` bytes unlit, twice that lit: 134/268 MiB at 256² x 32).
 
     Notes
     -----
@@ -105,13 +111,13 @@ class Renderer:
     :meth:`release` or use the renderer as a context manager.
     """
 
-    def __init__(self, *, ctx=None, target_format="f4", fragment_main=None):
+    def __init__(self, *, ctx=None, target_format="f4", fragment_main=None, live_tables=False):
         choice(target_format, TARGET_FORMATS, "target_format")
         self._owns_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
         self.target_format = target_format
         self.fragment_main = fragment_main
-        self.resources = GpuResources(self.ctx)
+        self.resources = GpuResources(self.ctx, live_tables=live_tables)
         self.last_info = None
         self._programs = {}
         self._fbo = None
@@ -302,6 +308,9 @@ class Renderer:
                          length_range=(float(lengths[0]), float(lengths[-1])),
                          length_handling=_length_note(len(lengths), fp.exact_lengths),
                          method=cls.table_method, cached=bake_ms is None, bake_ms=bake_ms)
+        live = self.resources.live
+        if bake_ms is not None and live is not None and live["main"] is main:
+            info.updated_fraction = live["update"].fraction
         return main, back, lengths, info
 
     def _given_table(self, table, fp):
