@@ -431,36 +431,108 @@ def _window_range(seq, m, lo, hi, pre, suf, out_k, backward):
             out_k[i, j, 3] = 1.0 - ta * pre[q, 3]
 
 
+@njit(cache=True, fastmath=FASTMATH)
+def _window_patch(seq, m, qa, qb, scratch, out_k, backward):
+    """Every window of ``m`` rows of ``seq`` that holds one of the changed rows ``qa..qb``.
+
+    Windows as long as the change or shorter: :func:`_window_range` (the full bake's
+    blocks).  Longer ones are (rows before ``qa``) over (the changed rows) over (rows
+    after ``qb``): suffixes of the rows before, prefixes of the rows after and both of
+    the changed rows, each built once, so a window costs two "over"s (the same
+    composite, associated differently: equal to rounding).
+    """
+    count = seq.shape[0]
+    lo = max(qa - m + 1, 0)
+    hi = min(qb, count - m)
+    if hi < lo:
+        return
+    if m <= qb - qa + 1:
+        _window_range(seq, m, lo, hi, scratch[0], scratch[1], out_k, backward)
+        return
+    left, mid_pre, mid_suf, right = scratch[0], scratch[1], scratch[2], scratch[3]
+    for ch in range(4):
+        mid_pre[qa, ch] = seq[qa, ch]
+        mid_suf[qb, ch] = seq[qb, ch]
+    for q in range(qa + 1, qb + 1):
+        _over(mid_pre, q - 1, seq, q, mid_pre, q)
+    for p in range(qb - 1, qa - 1, -1):
+        _over(seq, p, mid_suf, p + 1, mid_suf, p)
+    if qa - 1 >= lo:
+        for ch in range(4):
+            left[qa - 1, ch] = seq[qa - 1, ch]
+        for p in range(qa - 2, lo - 1, -1):
+            _over(seq, p, left, p + 1, left, p)
+    end = hi + m - 1
+    if end > qb:
+        for ch in range(4):
+            right[qb + 1, ch] = seq[qb + 1, ch]
+        for q in range(qb + 2, end + 1):
+            _over(right, q - 1, seq, q, right, q)
+    for p in range(lo, hi + 1):
+        q = p + m - 1
+        # front part a (rows p..), back part b (..q), composited as a over b
+        if p >= qa:                 # starts in the change, ends after it (m > its width)
+            a, ia, b, ib = mid_suf, p, right, q
+        elif q <= qb:               # starts before the change, ends in it
+            a, ia, b, ib = left, p, mid_pre, q
+        else:
+            a, ia, b, ib = left, p, mid_pre, qb
+        ta = a[ia, 3]
+        r = a[ia, 0] + ta * b[ib, 0]
+        g = a[ia, 1] + ta * b[ib, 1]
+        bl = a[ia, 2] + ta * b[ib, 2]
+        t = ta * b[ib, 3]
+        if p < qa and q > qb:       # ... over the rows after the change
+            r += t * right[q, 0]
+            g += t * right[q, 1]
+            bl += t * right[q, 2]
+            t *= right[q, 3]
+        if backward:
+            i = count - p
+            j = i - m
+        else:
+            i = p
+            j = p + m
+        out_k[i, j, 0] = r
+        out_k[i, j, 1] = g
+        out_k[i, j, 2] = bl
+        out_k[i, j, 3] = 1.0 - t
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def rebake_exact(colors, tau, lengths, rx, rw, rn, rr, cut, lo, hi, seg_f, seg_b, out):
+def rebake_exact(colors, tau, lengths, ells, seg_index, rx, rw, rn, rr, cut, lo, hi, seg_f, seg_b, out):
     """Update ``out`` (L, n, n, 4) after the TF changed at samples ``lo..hi`` only.
 
-    ``seg_f``/``seg_b`` (L, n, n-1, 4) float64 keep every elementary segment of the
-    last bake (row ``[k, m]``: length ``lengths[k] / m``, as in :func:`_exact_km`);
-    the segments of the changed intervals are recomputed, then the windows that
-    contain one of them.  ``lo = 0, hi = n - 1`` bakes everything (the first bake).
-    Parallel over (length, |j - i|) pairs; each writes only its own entries and rows.
+    ``seg_f``/``seg_b`` (U, n-1, 4) float64 keep the elementary segments of the last
+    bake at the U distinct segment lengths ``ells``; ``seg_index[k, m]`` is the row
+    of length ``lengths[k] / m`` (pairs with equal ratios share one, computed once).
+    The segments of the changed intervals are recomputed, then the windows that
+    contain one of them (:func:`_window_patch`).  ``lo = 0, hi = n - 1`` bakes
+    everything (the first bake).  Parallel over lengths, then over (length,
+    |j - i|) pairs; each iteration writes only its own rows and entries.
     """
     n = tau.shape[0]
     n1 = n - 1
     pa = max(lo - 1, 0)
     pb = min(hi, n - 2)
+    for u in prange(ells.shape[0]):
+        fwd = seg_f[u]
+        bwd = seg_b[u]
+        for p in range(pa, pb + 1):
+            _segment_pair(ells[u], tau[p], tau[p + 1], colors, p, rx, rw, rn, rr, cut, fwd, p, bwd,
+                          n1 - 1 - p)
     for idx in prange(lengths.shape[0] * n):
         k = idx // n
         m = idx % n
-        d = lengths[k]
         if m == 0:
+            d = lengths[k]
             for i in range(lo, hi + 1):
                 alpha = -math.expm1(-d * tau[i])
                 for ch in range(3):
                     out[k, i, i, ch] = colors[i, ch] * alpha
                 out[k, i, i, 3] = alpha
             continue
-        fwd = seg_f[k, m]
-        bwd = seg_b[k, m]
-        for p in range(pa, pb + 1):
-            _segment_pair(d / m, tau[p], tau[p + 1], colors, p, rx, rw, rn, rr, cut, fwd, p, bwd, n1 - 1 - p)
-        pre = np.empty((n1, 4))
-        suf = np.empty((n1, 4))
-        _window_range(fwd, m, max(pa - m + 1, 0), min(pb, n1 - m), pre, suf, out[k], False)
-        _window_range(bwd, m, max(n1 - 1 - pb - m + 1, 0), min(n1 - 1 - pa, n1 - m), pre, suf, out[k], True)
+        u = seg_index[k, m]
+        scratch = np.empty((4, n1, 4))
+        _window_patch(seg_f[u], m, pa, pb, scratch, out[k], False)
+        _window_patch(seg_b[u], m, n1 - 1 - pb, n1 - 1 - pa, scratch, out[k], True)

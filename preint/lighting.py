@@ -269,36 +269,87 @@ def _window_range(seq, m, lo, hi, pre, suf, main_k, back_k, backward):
             _store(tmp, 0, m, main_k, back_k, i, j)
 
 
+@njit(cache=True)
+def _window_patch(seq, m, qa, qb, scratch, main_k, back_k, backward):
+    """Every window of ``m`` rows holding one of the changed rows ``qa..qb``.
+
+    As :func:`preint.kernels._window_patch`: windows longer than the change are
+    (rows before) over (changed rows) over (rows after), from suffixes and prefixes
+    built once; shorter ones use the full bake's blocks.
+    """
+    count = seq.shape[0]
+    lo = max(qa - m + 1, 0)
+    hi = min(qb, count - m)
+    if hi < lo:
+        return
+    if m <= qb - qa + 1:
+        _window_range(seq, m, lo, hi, scratch[0], scratch[1], main_k, back_k, backward)
+        return
+    left, mid_pre, mid_suf, right = scratch[0], scratch[1], scratch[2], scratch[3]
+    for ch in range(8):
+        mid_pre[qa, ch] = seq[qa, ch]
+        mid_suf[qb, ch] = seq[qb, ch]
+    for q in range(qa + 1, qb + 1):
+        _over(mid_pre, q - 1, q - qa, seq, q, mid_pre, q)
+    for p in range(qb - 1, qa - 1, -1):
+        _over(seq, p, 1, mid_suf, p + 1, mid_suf, p)
+    if qa - 1 >= lo:
+        for ch in range(8):
+            left[qa - 1, ch] = seq[qa - 1, ch]
+        for p in range(qa - 2, lo - 1, -1):
+            _over(seq, p, 1, left, p + 1, left, p)
+    end = hi + m - 1
+    if end > qb:
+        for ch in range(8):
+            right[qb + 1, ch] = seq[qb + 1, ch]
+        for q in range(qb + 2, end + 1):
+            _over(right, q - 1, q - qb - 1, seq, q, right, q)
+    tmp = np.empty((1, 8))
+    for p in range(lo, hi + 1):
+        q = p + m - 1
+        if p >= qa:                 # starts in the change, ends after it (m > its width)
+            _over(mid_suf, p, qb - p + 1, right, q, tmp, 0)
+        elif q <= qb:               # starts before the change, ends in it
+            _over(left, p, qa - p, mid_pre, q, tmp, 0)
+        else:
+            _over(left, p, qa - p, mid_pre, qb, tmp, 0)
+            _over(tmp, 0, qb - p + 1, right, q, tmp, 0)
+        i, j = (count - p, count - p - m) if backward else (p, p + m)
+        _store(tmp, 0, m, main_k, back_k, i, j)
+
+
 @njit(cache=True, parallel=True)
-def rebake_back_kernel(colors, tau, lengths, gx, gw, panel, cut, lo, hi, seg_f, seg_b, main, back):
+def rebake_back_kernel(colors, tau, lengths, ells, seg_index, gx, gw, panel, cut, lo, hi, seg_f, seg_b,
+                       main, back):
     """Update ``main`` and ``back`` (L, n, n, 4) after the TF changed at samples ``lo..hi``.
 
-    Like :func:`preint.kernels.rebake_exact`: ``seg_f``/``seg_b`` (L, n, n-1, 8)
-    float64 keep the elementary segments of the last bake; only the changed
-    intervals' segments and the windows holding them are recomputed
-    (``lo = 0, hi = n - 1``: everything, as :func:`bake_back_kernel`).
+    Like :func:`preint.kernels.rebake_exact`: ``seg_f``/``seg_b`` (U, n-1, 8)
+    float64 keep the elementary segments of the last bake at the distinct lengths
+    ``ells`` (``seg_index[k, m]``: the row of ``lengths[k] / m``); only the changed
+    intervals' segments and the windows holding them are recomputed (``lo = 0,
+    hi = n - 1``: everything, as :func:`bake_back_kernel`).
     """
     n = tau.shape[0]
     n1 = n - 1
     pa = max(lo - 1, 0)
     pb = min(hi, n - 2)
+    for u in prange(ells.shape[0]):
+        fwd = seg_f[u]
+        bwd = seg_b[u]
+        for p in range(pa, pb + 1):
+            _pair(ells[u], tau[p], tau[p + 1], colors[p], colors[p + 1], gx, gw, panel, cut, fwd, p, bwd,
+                  n1 - 1 - p)
     for idx in prange(lengths.shape[0] * n):
         k = idx // n
         m = idx % n
-        d = lengths[k]
         if m == 0:
+            d = lengths[k]
             one = np.empty((1, 8))
             for i in range(lo, hi + 1):
                 _elementary(d, tau[i], tau[i], colors[i], colors[i], gx, gw, panel, cut, one, 0)
                 _store(one, 0, 1, main[k], back[k], i, i)
             continue
-        fwd = seg_f[k, m]
-        bwd = seg_b[k, m]
-        for p in range(pa, pb + 1):
-            _pair(d / m, tau[p], tau[p + 1], colors[p], colors[p + 1], gx, gw, panel, cut, fwd, p, bwd,
-                  n1 - 1 - p)
-        pre = np.empty((n1, 8))
-        suf = np.empty((n1, 8))
-        _window_range(fwd, m, max(pa - m + 1, 0), min(pb, n1 - m), pre, suf, main[k], back[k], False)
-        _window_range(bwd, m, max(n1 - 1 - pb - m + 1, 0), min(n1 - 1 - pa, n1 - m), pre, suf,
-                      main[k], back[k], True)
+        u = seg_index[k, m]
+        scratch = np.empty((4, n1, 8))
+        _window_patch(seg_f[u], m, pa, pb, scratch, main[k], back[k], False)
+        _window_patch(seg_b[u], m, n1 - 1 - pb, n1 - 1 - pa, scratch, main[k], back[k], True)

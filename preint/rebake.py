@@ -8,10 +8,12 @@ window reaches into them are those with ``min(i, j) <= hi`` and ``max(i, j) >= l
 numbers the full bake composites) and, for a new TF, recomputes the segments of the
 changed intervals and the windows holding them, from the same blocks in the same
 order as the full bake: the result equals a fresh bake of the new TF (to float32
-rounding).  Memory: ``2 L n (n - 1)`` segments of 4 (unlit) or 8 (lit) float64.
+rounding).  Memory: ``2 U (n - 1)`` segments of 4 (unlit) or 8 (lit) float64, U the
+distinct segment lengths (:func:`segment_lengths`: about 5000 at 256 x 32, 80/160 MiB).
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -20,7 +22,7 @@ import numpy as np
 from . import kernels
 from .errors import InputError
 
-__all__ = ["LiveTable", "Update", "changed_samples", "changed_boxes"]
+__all__ = ["LiveTable", "Update", "changed_samples", "changed_boxes", "segment_lengths"]
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,8 @@ class LiveTable:
         self.lit = bool(lit)
         n, n_l = t.shape[0], self.lengths.shape[0]
         width = 8 if self.lit else 4
-        self._seg_f = np.empty((n_l, n, n - 1, width))
+        self._ells, self._seg_index = segment_lengths(self.lengths, n)
+        self._seg_f = np.empty((self._ells.shape[0], n - 1, width))
         self._seg_b = np.empty_like(self._seg_f)
         self.rgba = np.empty((n_l, n, n, 4), dtype=np.float32)
         self.back = np.empty_like(self.rgba) if self.lit else None
@@ -125,14 +128,38 @@ class LiveTable:
             from .lighting import CUT, GAUSS_NODES, PANEL_DEPTH, rebake_back_kernel
             gx, gw = np.polynomial.legendre.leggauss(GAUSS_NODES)
             gx, gw = 0.5 * (gx + 1.0), 0.5 * gw     # as bake_back_weighted
-            rebake_back_kernel(c, t, self.lengths, gx, gw, PANEL_DEPTH, CUT, lo, hi,
+            rebake_back_kernel(c, t, self.lengths, self._ells, self._seg_index, gx, gw, PANEL_DEPTH, CUT, lo, hi,
                                self._seg_f, self._seg_b, self.rgba, self.back)
         else:
-            kernels.rebake_exact(c, t, self.lengths, *_exact_args(), lo, hi,
+            kernels.rebake_exact(c, t, self.lengths, self._ells, self._seg_index, *_exact_args(), lo, hi,
                                  self._seg_f, self._seg_b, self.rgba)
         n = t.shape[0]
         fraction = 1.0 - (lo / n) ** 2 - ((n - 1 - hi) / n) ** 2
         return Update(lo, hi, fraction, 1e3 * (time.perf_counter() - t0))
+
+
+def segment_lengths(lengths, n):
+    """``(ells (U,), index (L, n) int64)``: the distinct elementary lengths ``lengths[k] / m``.
+
+    For a table's lengths ``linspace(ℓ/L, ℓ, L)`` (``lengths[k] = (k + 1) lengths[0]``)
+    pairs with the same reduced ratio ``(k + 1) / m`` share one length (about 40 %
+    fewer at 32 x 256; they differ by rounding only); other lengths share none.
+    Column ``m = 0`` (the diagonal, no segments) is 0.
+    """
+    n_l = lengths.shape[0]
+    index = np.zeros((n_l, n), dtype=np.int64)
+    steps = lengths[0] * np.arange(1, n_l + 1)
+    multiples = bool(np.all(np.abs(lengths - steps) <= 1e-12 * lengths))
+    seen, ells = {}, []
+    for k in range(n_l):
+        for m in range(1, n):
+            g = math.gcd(k + 1, m)
+            key = ((k + 1) // g, m // g) if multiples else (k, m)
+            if key not in seen:
+                seen[key] = len(ells)
+                ells.append(lengths[k] / m)
+            index[k, m] = seen[key]
+    return np.array(ells, dtype=np.float64), index
 
 
 def _samples(colors, extinction):
