@@ -264,16 +264,35 @@ def _add_demo_view_info(sub, fmt):
                    help="draw N frames and exit (for scripts and tests)")
     p.add_argument("--script", default=None, metavar="EVENTS",
                    help="events to play before drawing, ';'-separated: 'drag DX DY', 'wheel N', "
-                        "'key K' (e.g. \"drag 40 0; key 2; key p\")")
+                        "'key K', and for the panels 'mouse X Y', 'down [0|1]', 'up [0|1]', 'undo' "
+                        "(e.g. \"drag 40 0; key 2; key p\")")
     p.add_argument("--screenshot", default=None, metavar="PATH",
                    help="PNG written by the 's' key, and after the last of --frames")
     p.add_argument("--force", action="store_true", help="overwrite an existing screenshot")
+    _add_panel_option(p)
 
     p = sub.add_parser("info", help="describe a volume (and TF), or the OpenGL driver",
                        formatter_class=fmt, epilog=UNITS_EPILOG,
                        description="Without VOLUME: the OpenGL context slicer would use.")
     _add_volume_options(p, required=False)
     p.add_argument("--tf", metavar="TF|PRESET", help="also describe a transfer function")
+
+
+def _add_panel_option(p):
+    p.add_argument("--panels", action=argparse.BooleanOptionalAction, default=None,
+                   help="Dear ImGui panels: TF editor over the histogram, options, readout "
+                        "(default: on when imgui-bundle is installed, the 'view' extra)")
+
+
+def _panels(choice):
+    """--panels: True/False as given; None: on when imgui-bundle imports."""
+    if choice is not None:
+        return choice
+    try:
+        import imgui_bundle  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 VIEW_KEYS = """
@@ -682,7 +701,7 @@ def cmd_view(args):
     camera = _camera(args, volume)
     return run_viewer(volume, classification, sampling, camera=camera, background=background,
                       zoom=args.zoom, frames=args.frames, script=args.script, screenshot=args.screenshot,
-                      force=args.force)
+                      force=args.force, panels=_panels(args.panels))
 
 
 def cmd_info(args):

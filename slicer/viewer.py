@@ -162,6 +162,9 @@ class ViewState:
 def parse_script(text):
     """Parse ``"drag DX DY; wheel N; key K"`` into a list of ``(kind, args)`` events.
 
+    Pointer events for the panels: ``mouse X Y`` (move to window pixel, y down),
+    ``down [B]``/``up [B]`` (button 0 left, 1 right), and ``undo`` (the TF editor's).
+
     Raises
     ------
     InputError
@@ -180,13 +183,23 @@ def parse_script(text):
             if kind == "wheel" and len(args) == 1:
                 events.append(("wheel", (float(args[0]),)))
                 continue
+            if kind == "mouse" and len(args) == 2:
+                events.append(("mouse", (float(args[0]), float(args[1]))))
+                continue
+            if kind in ("down", "up") and len(args) <= 1 and (not args or args[0] in ("0", "1")):
+                events.append((kind, (int(args[0]) if args else 0,)))
+                continue
         except ValueError:
             pass
+        if kind == "undo" and not args:
+            events.append(("undo", ()))
+            continue
         if kind == "key" and len(args) == 1:
             events.append(("key", (args[0].lower(),)))
             continue
         raise InputError(f"--script event {raw.strip()!r} is not understood; write 'drag DX DY', "
-                         f"'wheel N' or 'key K', separated by ';'")
+                         f"'wheel N', 'key K', 'mouse X Y', 'down [0|1]', 'up [0|1]' or 'undo', "
+                         f"separated by ';'")
     for kind, args in events:
         if not all(math.isfinite(a) for a in args if isinstance(a, float)):
             raise InputError(f"--script event {kind} {args} needs finite numbers")
@@ -228,10 +241,14 @@ class Viewer:
         Linear RGB behind the volume.
     visible : bool
         Show the window (False keeps it hidden, e.g. for scripted screenshots).
+    panels : bool
+        Dear ImGui panels (:mod:`slicer.viewer_ui`: the TF editor, options, readout);
+        needs imgui-bundle (the ``view`` extra).  With panels the renderer keeps a
+        live table (``Renderer(live_tables=True)``): TF edits re-bake only what they change.
     """
 
     def __init__(self, volume, classification, sampling=Sampling(), *, camera,
-                 background=(0.0, 0.0, 0.0), zoom=1.0, visible=True):
+                 background=(0.0, 0.0, 0.0), zoom=1.0, visible=True, panels=False):
         glfw = self._glfw = _import_glfw()
         from .context import ContextError, create_window_context
         from .glsl import program_sources
@@ -260,14 +277,18 @@ class Viewer:
             glfw.make_context_current(self._window)
             glfw.swap_interval(0)
             self.ctx = create_window_context()
-            self.renderer = Renderer(ctx=self.ctx)
+            self.renderer = Renderer(ctx=self.ctx, live_tables=bool(panels))
             vertex, fragment = program_sources("viewer_blit")
             self._program = self.ctx.program(vertex_shader=vertex, fragment_shader=fragment)
             self._vao = self.ctx.vertex_array(self._program, [])
+            self.panels = _panel_host(self.ctx, volume, self.state, camera) if panels else None
         except BaseException:
             self._close_window()
             raise
         self._last_cursor = None
+        self._cursor_pos = (0.0, 0.0)
+        self._frame_info = None
+        self.readout = {}
         self.frame_ms = float("nan")
         self.frames_drawn = 0
         self._dirty = True
@@ -277,59 +298,118 @@ class Viewer:
         glfw.set_char_callback(self._window, self._on_char)
         glfw.set_key_callback(self._window, self._on_key)
 
-    # -- glfw callbacks ---------------------------------------------------------------------
-    def _on_button(self, window, button, action, mods):
-        glfw = self._glfw
-        if button == glfw.MOUSE_BUTTON_LEFT:
-            self._last_cursor = glfw.get_cursor_pos(window) if action == glfw.PRESS else None
+    # -- input: glfw callbacks and script events take the same path --------------------------
+    def pointer_button(self, button, down):
+        """Mouse button ``button`` (0 left, 1 right) pressed or released at the cursor."""
+        if self.panels is not None:
+            self.panels.mouse_button(button, down)
+            if down and self.panels.wants_mouse:
+                return
+        if button == 0:
+            self._last_cursor = self._cursor_pos if down else None
 
-    def _on_cursor(self, window, x, y):
+    def pointer_move(self, x, y):
+        """The cursor moved to window pixel ``(x, y)`` (y down): orbits while the left button is held."""
+        self._cursor_pos = (float(x), float(y))
+        if self.panels is not None:
+            self.panels.mouse_pos(x, y)
         if self._last_cursor is not None:
             x0, y0 = self._last_cursor
             self._last_cursor = (x, y)
             self.state.drag(x - x0, y - y0)
             self._dirty = True
+        elif self.panels is not None and not self.panels.wants_mouse:
+            self._pick(x, y)
+
+    def _on_button(self, window, button, action, mods):
+        self._cursor_pos = self._glfw.get_cursor_pos(window)
+        self.pointer_button(button, action == self._glfw.PRESS)
+
+    def _on_cursor(self, window, x, y):
+        self.pointer_move(x, y)
 
     def _on_scroll(self, window, dx, dy):
+        if self.panels is not None:
+            self.panels.wheel(dx, dy)
+            if self.panels.wants_mouse:
+                return
         self.state.wheel(dy)
         self._dirty = True
 
     def _on_char(self, window, codepoint):
+        if self.panels is not None:
+            self.panels.char(codepoint)
+            if self.panels.wants_keyboard:
+                return
         # Characters (not key codes) so that '+' works on every keyboard layout.
         self._dirty |= self.state.key(chr(codepoint).lower())
 
     def _on_key(self, window, key, scancode, action, mods):
         glfw = self._glfw
+        if self.panels is not None and action in (glfw.PRESS, glfw.RELEASE):
+            names = {glfw.KEY_BACKSPACE: "backspace", glfw.KEY_ENTER: "enter", glfw.KEY_LEFT: "left_arrow",
+                     glfw.KEY_RIGHT: "right_arrow", glfw.KEY_DELETE: "delete"}
+            if key in names:
+                self.panels.key(names[key], action == glfw.PRESS)
         if action != glfw.PRESS:
             return
         # Printable keys (keypad included) arrive through the char callback.
         if key == glfw.KEY_ESCAPE:
             self.state.key("escape")
 
+    def _pick(self, x, y):
+        info = self._frame_info
+        if info is None or not self.state.sampling.classifies:
+            return
+        from .picking import scalar_at_pixel
+        self.readout["cursor_scalar"] = scalar_at_pixel(
+            self.volume, self.state.camera(), x, y, tf=self.state.classification.tf,
+            scalar_range=info.scalar_range)
+
     # -- drawing ----------------------------------------------------------------------------
     def draw(self):
-        """Render the current state and show it; returns the frame time in milliseconds."""
+        """Render the current state and show it; returns the frame time in milliseconds.
+
+        With panels, the panels are built first (an edit shows in this frame), and the
+        volume is rendered again only when something changed (its target is kept).
+        """
         glfw, ctx = self._glfw, self.ctx
-        t0 = time.perf_counter()
-        frame = self.renderer.render(self.volume, self.state.camera(), *self.state.frame_options(),
-                                     read=False)
+        if self.panels is not None and self.panels.build(self.readout):
+            self._dirty = True
+        if self._dirty or self._frame_info is None or self.panels is None:
+            self._render_volume()
+        info = self._frame_info
         ctx.screen.use()
         fb_width, fb_height = glfw.get_framebuffer_size(self._window)
         ctx.viewport = (0, 0, fb_width, fb_height)
         ctx.disable(ctx.BLEND | ctx.DEPTH_TEST)
-        frame.texture.use(location=0)
+        self._texture.use(location=0)
         self._program["u_image"].value = 0
-        self._program["u_mode"].value = BLIT_MODES[frame.info.compositing]
+        self._program["u_mode"].value = BLIT_MODES[info.compositing]
         self._program["u_background"].value = self.background
         self._vao.render(ctx.TRIANGLES, vertices=3)
+        if self.panels is not None:
+            self.panels.render((fb_width, fb_height))
         ctx.finish()
-        self.frame_ms = 1000.0 * (time.perf_counter() - t0)
         self.frames_drawn += 1
-        self._dirty = False
-        slices = frame.info.slices
+        slices = info.slices
         glfw.set_window_title(self._window, f"slicer - {self.volume.name} - {self.state.describe()}"
                                             f" ({slices} slices) - {self.frame_ms:.1f} ms")
         return self.frame_ms
+
+    def _render_volume(self):
+        t0 = time.perf_counter()
+        frame = self.renderer.render(self.volume, self.state.camera(), *self.state.frame_options(),
+                                     read=False)
+        self.ctx.finish()
+        self.frame_ms = 1000.0 * (time.perf_counter() - t0)
+        self._frame_info, self._texture = frame.info, frame.texture
+        info = frame.info
+        self._dirty = False
+        table = info.table
+        self.readout.update(frame_ms=self.frame_ms, slices=info.slices,
+                            bake_ms=None if table is None else table.bake_ms,
+                            updated_fraction=None if table is None else table.updated_fraction)
 
     def screenshot(self):
         """The window's current pixels, ``(H, W, 3)`` uint8 sRGB, row 0 at the top."""
@@ -364,9 +444,8 @@ class Viewer:
         shots = 0
         while not glfw.window_should_close(self._window) and not self.state.quit_requested:
             if events:
-                self.state.apply(events.pop(0))
-                self._dirty = True
-            if self._dirty or frames is not None:
+                self.apply(events.pop(0))
+            if self._dirty or frames is not None or self.panels is not None:
                 self.draw()
                 glfw.swap_buffers(self._window)
             if self.state.screenshot_requested:
@@ -393,6 +472,23 @@ class Viewer:
               + (f"\nwrote    {screenshot}" if frames is not None and screenshot else ""), file=out)
         return 0
 
+    def apply(self, event):
+        """One parsed script event: pointer events go through :meth:`pointer_move` and
+        :meth:`pointer_button` (and so through ImGui's input), the others to the state."""
+        kind, args = event
+        if kind == "mouse":
+            self.pointer_move(*args)
+        elif kind in ("down", "up"):
+            self.pointer_button(int(args[0]), kind == "down")
+        elif kind == "undo":
+            if self.panels is not None:
+                self._dirty |= self.panels.editor.undo()
+                self.state.classification = replace(self.state.classification,
+                                                    tf=self.panels.editor.transfer_function())
+        else:
+            self.state.apply(event)
+            self._dirty = True
+
     def _close_window(self):
         glfw = self._glfw
         if self._window:
@@ -407,6 +503,9 @@ class Viewer:
             if obj is not None:
                 obj.release()
                 setattr(self, name, None)
+        if getattr(self, "panels", None) is not None:
+            self.panels.release()
+            self.panels = None
         renderer = getattr(self, "renderer", None)
         if renderer is not None:
             renderer.release()
@@ -420,6 +519,16 @@ class Viewer:
         self.close()
 
 
+def _panel_host(ctx, volume, state, camera):
+    try:
+        import imgui_bundle  # noqa: F401
+    except ImportError:
+        raise InputError("the viewer's panels need imgui-bundle; install it with `pip install "
+                         "preint-slicer[view]`, or pass --no-panels") from None
+    from .viewer_ui import PanelHost
+    return PanelHost(ctx, volume, state, (camera.width, camera.height))
+
+
 def run_viewer(volume, classification, sampling, *, camera, background=(0.0, 0.0, 0.0), zoom=1.0,
                **run):
     """Open a :class:`Viewer`, run it (``run``: :meth:`Viewer.run`'s options) and close it.
@@ -428,6 +537,7 @@ def run_viewer(volume, classification, sampling, *, camera, background=(0.0, 0.0
     """
     frames, script = run.get("frames"), run.get("script")
     screenshot, force = run.get("screenshot"), run.get("force", False)
+    panels = run.get("panels", False)
     events = parse_script(script)  # validate before opening a window
     if screenshot is not None and frames is not None:
         from preint.atomic import check_writable
@@ -436,5 +546,5 @@ def run_viewer(volume, classification, sampling, *, camera, background=(0.0, 0.0
     # Always a visible window: an unmapped window's pixels are undefined, so screenshots of
     # scripted runs (under Xvfb in the tests) need it shown.
     with Viewer(volume, classification, sampling, camera=camera, background=background,
-                zoom=zoom) as viewer:
+                zoom=zoom, panels=panels) as viewer:
         return viewer.run(frames=frames, script=events, screenshot=screenshot, force=force)

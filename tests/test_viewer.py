@@ -82,7 +82,7 @@ def display():
     if exe is None:
         pytest.skip("Xvfb is not installed (apt-get install xvfb); .ci/run installs it")
     read, write = os.pipe()
-    proc = subprocess.Popen([exe, "-displayfd", str(write), "-screen", "0", "320x240x24",
+    proc = subprocess.Popen([exe, "-displayfd", str(write), "-screen", "0", "640x480x24",
                              "-nolisten", "tcp"], pass_fds=(write,), stderr=subprocess.DEVNULL)
     os.close(write)
     with os.fdopen(read) as pipe:
@@ -98,7 +98,7 @@ def test_window_screenshot_matches_offscreen_render(display, tmp_path):
     env = dict(os.environ, DISPLAY=display)
     script = "drag 50 -25; wheel 2; key r; key 2"
     done = subprocess.run(
-        [sys.executable, "-m", "slicer", "view", "--demo", "--size", "96", "80", "--frames", "6",
+        [sys.executable, "-m", "slicer", "view", "--demo", "--no-panels", "--size", "96", "80", "--frames", "6",
          "--script", script, "--screenshot", str(shot), "--background", "0.05", "0.05", "0.1"],
         env=env, capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr
@@ -130,3 +130,96 @@ def test_view_without_display_is_a_clear_error(tmp_path):
                           env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
     assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
+
+
+def _panel_viewer(display, monkeypatch, size=(360, 330)):
+    pytest.importorskip("imgui_bundle")
+    monkeypatch.setenv("DISPLAY", display)
+    from preint.transfer import TransferFunction
+    from slicer.options import Classification
+    from slicer.synthetic import marschner_lobb
+    from slicer.viewer import Viewer
+    volume = marschner_lobb(25)
+    tf = TransferFunction([0.0, 0.3, 0.5, 0.7, 1.0],
+                          [[0.9, 0.3, 0.1], [0.9, 0.6, 0.2], [0.3, 0.8, 0.4], [0.2, 0.4, 1.0],
+                           [1.0, 1.0, 1.0]], [0.0, 0.4, 0.3, 0.2, 0.5], domain=(0.0, 1.0))
+    cam = Camera.fit(volume.extent, width=size[0], height=size[1], azimuth=30, elevation=20, zoom=1.6)
+    viewer = Viewer(volume, Classification(tf=tf, table_size=64, length_samples=8),
+                    Sampling(slices=24), camera=cam, panels=True, zoom=1.6)
+    assert viewer.state.camera() == cam
+    return viewer, volume, tf, cam
+
+
+def _volume_frame(viewer):
+    """The viewer's last volume frame (float RGBA, row 0 at the top), read from its target."""
+    w, h = viewer.state.width, viewer.state.height
+    raw = np.frombuffer(viewer._texture.read(), dtype=np.float32).reshape(h, w, 4)
+    return raw[::-1]
+
+
+def test_panels_edit_a_tf_point_through_imgui_and_undo(display, monkeypatch):
+    from preint.transfer import TransferFunction
+    from slicer.options import Classification
+    from slicer.renderer import Renderer
+    viewer, volume, tf, cam = _panel_viewer(display, monkeypatch)
+    with viewer:
+        for _ in range(3):
+            viewer.draw()
+        before_shot, before = viewer.screenshot(), _volume_frame(viewer).copy()
+        editor = viewer.panels.editor
+        cx, cy, cw, ch = editor.canvas
+        assert cw > 100 and ch > 50 and cy > cam.height / 2          # the bottom panel's canvas
+        x, y = (round(v) for v in editor.to_screen(3))               # whole pixels, as a mouse gives
+        target_y = round(cy + 0.1 * ch)
+        for event in [("mouse", (x, y)), ("down", (0,)), ("mouse", (x, (y + target_y) // 2)),
+                      ("mouse", (x, target_y)), ("up", (0,))]:
+            viewer.apply(event)
+            viewer.draw()
+        # The TF predicted from the canvas geometry alone: x is the scalar, y the opacity of
+        # one unit distance (1 at the canvas top).
+        scalar = (x - cx) / cw
+        tau = -np.log((target_y - cy) / ch) / editor.unit_distance
+        edited = viewer.state.classification.tf
+        np.testing.assert_allclose(edited.scalars, [0.0, 0.3, 0.5, scalar, 1.0], rtol=0, atol=1e-12)
+        assert abs(scalar - 0.7) < 1.5 / cw
+        np.testing.assert_allclose(edited.extinction, [0.0, 0.4, 0.3, tau, 0.5], rtol=1e-9)
+        after = _volume_frame(viewer)
+        expect_tf = TransferFunction([0.0, 0.3, 0.5, scalar, 1.0], tf.colors, [0.0, 0.4, 0.3, tau, 0.5],
+                                     domain=tf.domain)
+        with Renderer() as offscreen:
+            expect = offscreen.render(volume, cam, Classification(tf=expect_tf, table_size=64,
+                                                                  length_samples=8),
+                                      Sampling(slices=24)).image
+        assert np.abs(after - expect).max() <= 1e-5
+        assert after[..., 3].mean() > before[..., 3].mean() + 0.01    # more opaque, as the TF says
+        viewer.apply(("undo", ()))
+        viewer.draw()
+        assert viewer.state.classification.tf == tf
+        assert np.abs(_volume_frame(viewer) - before).max() <= 1e-6
+        assert np.array_equal(viewer.screenshot(), before_shot)
+
+
+def test_panels_delete_and_add_points_by_right_and_left_press(display, monkeypatch):
+    viewer, volume, tf, cam = _panel_viewer(display, monkeypatch)
+    with viewer:
+        viewer.draw(), viewer.draw()
+        editor = viewer.panels.editor
+        x, y = editor.to_screen(2)
+        for event in [("mouse", (x, y)), ("down", (1,)), ("up", (1,))]:
+            viewer.apply(event)
+            viewer.draw()
+        assert list(viewer.state.classification.tf.scalars) == [0.0, 0.3, 0.7, 1.0]
+        cx, cy, cw, ch = editor.canvas
+        for event in [("mouse", (cx + 0.6 * cw, cy + 0.5 * ch)), ("down", (0,)), ("up", (0,))]:
+            viewer.apply(event)
+            viewer.draw()
+        got = viewer.state.classification.tf
+        assert len(got) == 5 and got.scalars[2] == pytest.approx(0.6, abs=1.5 / cw)
+        assert got.extinction[2] == pytest.approx(np.log(2.0) / editor.unit_distance, rel=0.05)
+        # Orbit drags outside the panels still turn the view.
+        az = viewer.state.azimuth
+        for event in [("mouse", (cam.width - 20, 60)), ("down", (0,)), ("mouse", (cam.width - 70, 60)),
+                      ("up", (0,))]:
+            viewer.apply(event)
+            viewer.draw()
+        assert viewer.state.azimuth == pytest.approx(az + 20)
