@@ -222,7 +222,7 @@ def build_parser():
     _add_render_options(p, tf_required=False)
     _add_output_options(p)
 
-    p = sub.add_parser("turntable", help="an animation orbiting the volume (.gif or APNG .png)",
+    p = sub.add_parser("turntable", help="an animation orbiting the volume (.gif, APNG .png or .mp4)",
                        formatter_class=fmt, epilog=UNITS_EPILOG,
                        description="Render frames at azimuths from --azimuth through a full turn "
                                    "(360 degrees, last frame excluded so the loop is seamless).")
@@ -233,6 +233,7 @@ def build_parser():
     p.add_argument("--fps", type=_positive_float, default=12.0,
                    help="frames per second (default: 12)")
     p.add_argument("--loop", type=int, default=0, help="repeats, 0 = forever (default: 0)")
+    _add_movie_parser(sub, fmt)
 
     _add_demo_view_info(sub, fmt)
     return parser
@@ -276,6 +277,32 @@ def _add_demo_view_info(sub, fmt):
                        description="Without VOLUME: the OpenGL context slicer would use.")
     _add_volume_options(p, required=False)
     p.add_argument("--tf", metavar="TF|PRESET", help="also describe a transfer function")
+
+
+def _add_movie_parser(sub, fmt):
+    p = sub.add_parser("movie", help="a movie along a keyframed camera path (.mp4, .gif or APNG .png)",
+                       formatter_class=fmt, epilog=UNITS_EPILOG + MOVIE_EPILOG,
+                       description="Render the frames of a camera path (JSON keyframes, see below; "
+                                   "without --path: a turntable) and write them as a movie.  MP4 "
+                                   "frames keep exactly the --size given (even numbers).")
+    _add_volume_options(p)
+    _add_render_options(p, tf_required=False)
+    _add_output_options(p, bit_depth=False)
+    p.add_argument("--path", default=None, metavar="JSON", help="camera path keyframes (see below)")
+    p.add_argument("--frames", type=_positive_int, default=None,
+                   help="number of frames (default: the path's, or 36 for a turntable)")
+    p.add_argument("--fps", type=_positive_float, default=None,
+                   help="frames per second (default: the path's, or 12)")
+    p.add_argument("--loop", type=int, default=0, help="GIF/APNG repeats, 0 = forever (default: 0)")
+
+
+MOVIE_EPILOG = """
+camera path JSON (slicer.movie):
+  {"fps": 24, "frames": 48, "interpolation": "smooth",
+   "keyframes": [{"t": 0, "azimuth": 0, "elevation": 10, "zoom": 1},
+                 {"t": 1, "azimuth": 180, "elevation": 30, "zoom": 1.6}]}
+  fields azimuth, elevation, roll (degrees), zoom; interpolation linear or smooth
+"""
 
 
 def _add_panel_option(p):
@@ -608,9 +635,7 @@ def _progress(total, desc):
 
 
 def cmd_turntable(args):
-    from . import image
-
-    _check_output(args.output, args.force, (".gif", ".png", ".apng"), "a turntable")
+    _check_output(args.output, args.force, MOVIE_SUFFIXES, "a turntable")
     if args.loop < 0:
         raise InputError(f"--loop must be >= 0 (0 repeats forever), got {args.loop}")
     background = _background(args.background)
@@ -624,6 +649,7 @@ def cmd_turntable(args):
     classification = _with_tf(classification, tf, args.table)
     cameras = [_camera(args, volume, azimuth=args.azimuth + 360.0 * k / args.frames)
                for k in range(args.frames)]
+    _check_movie_size(args.output, cameras[0])
     t1 = time.perf_counter()
     from .renderer import Renderer
 
@@ -639,8 +665,8 @@ def cmd_turntable(args):
     finally:
         bar.close()
     t2 = time.perf_counter()
-    image.save_animation(args.output, frames, fps=args.fps, loop=args.loop, background=background,
-                         force=args.force)
+    _save_movie(args.output, frames, fps=args.fps, loop=args.loop, background=background,
+                force=args.force)
     t3 = time.perf_counter()
     what = (f"{args.output} ({args.frames} frames {cameras[0].width}x{cameras[0].height} at "
             f"{args.fps:g} fps)")
@@ -648,6 +674,72 @@ def cmd_turntable(args):
             output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / args.frames,
                      "save": t3 - t2})
+    return 0
+
+
+MOVIE_SUFFIXES = (".gif", ".png", ".apng", ".mp4")
+
+
+def _check_movie_size(output, camera):
+    if output.lower().endswith(".mp4") and (camera.width % 2 or camera.height % 2):
+        raise InputError(f"an MP4 (H.264, yuv420p) needs an even width and height, not "
+                         f"{camera.width}x{camera.height}; give an even --size (frames are never "
+                         "rescaled) or write a .gif or .png")
+
+
+def _save_movie(output, frames, *, fps, loop, background, force):
+    if output.lower().endswith(".mp4"):
+        from .movie import save_mp4
+        return save_mp4(output, frames, fps=fps, background=background, force=force)
+    from . import image
+    return image.save_animation(output, frames, fps=fps, loop=loop, background=background, force=force)
+
+
+def _movie_cameras(args, volume):
+    """The movie's cameras and fps: along ``--path``, or a turntable from ``--azimuth``."""
+    if args.path is None:
+        frames = args.frames or 36
+        return [_camera(args, volume, azimuth=args.azimuth + 360.0 * k / frames)
+                for k in range(frames)], args.fps or 12.0
+    from .movie import load_camera_path
+    path = load_camera_path(args.path, frames=args.frames, fps=args.fps)
+    base = _camera(args, volume)
+    return path.cameras(volume, width=base.width, height=base.height, projection=base.projection,
+                        fov=base.fov), path.fps
+
+
+def cmd_movie(args):
+    _check_output(args.output, args.force, MOVIE_SUFFIXES, "a movie")
+    if args.loop < 0:
+        raise InputError(f"--loop must be >= 0 (0 repeats forever), got {args.loop}")
+    background = _background(args.background)
+    if background is None and args.output.lower().endswith((".gif", ".mp4")):
+        raise InputError("--background none needs an APNG (.png): GIF and MP4 cannot store "
+                         "partial transparency")
+    classification, sampling = _render_options(args)
+    t0 = time.perf_counter()
+    tf = _tf_for(args)
+    volume = _load_volume(args)
+    classification = _with_tf(classification, tf, args.table)
+    cameras, fps = _movie_cameras(args, volume)
+    _check_movie_size(args.output, cameras[0])
+    t1 = time.perf_counter()
+    from .renderer import Renderer
+    frames, bar = [], _progress(len(cameras), "movie")
+    try:
+        with Renderer() as renderer:
+            for camera in cameras:
+                frame = renderer.render(volume, camera, classification, sampling)
+                frames.append(frame.image)
+                bar.update(1)
+    finally:
+        bar.close()
+    t2 = time.perf_counter()
+    _save_movie(args.output, frames, fps=fps, loop=args.loop, background=background, force=args.force)
+    what = f"{args.output} ({len(frames)} frames {cameras[0].width}x{cameras[0].height} at {fps:g} fps)"
+    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args)}, frame.info,
+            output=what, timings={"load": t1 - t0, "render": t2 - t1,
+                                  "per frame": (t2 - t1) / len(frames), "save": time.perf_counter() - t2})
     return 0
 
 
@@ -742,7 +834,7 @@ def cmd_info(args):
     return 0
 
 
-COMMANDS = {"render": cmd_render, "turntable": cmd_turntable, "demo": cmd_demo,
+COMMANDS = {"render": cmd_render, "turntable": cmd_turntable, "movie": cmd_movie, "demo": cmd_demo,
             "view": cmd_view, "info": cmd_info}
 
 
