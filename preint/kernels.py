@@ -19,6 +19,13 @@ Exact method, in two steps:
    composites (blocks of width ``m``): O(1) per window, O(n) per (length, m), O(n^2 L) in
    all.
 
+The back-weighted table of shaded rendering (docs/lighting.md, :func:`bake_exact_lit`)
+rides along the same two steps: each elementary segment also carries its moments
+``(Cb rgb, Wb)`` (one more integral, ``J1``, from the same nodes) and "over" carries
+``M = M_a + T_a (M_b + n_a C_b)``; a window's back-weighted entry is ``M / m``.  The
+helpers take the back table (or ``None``) as their switch, so the plain bake compiles
+without any of it.
+
 Composites are carried as ``(R, G, B, T)`` with ``T`` the transmittance (``T = 1 - alpha``):
 "over" is then ``C = C_a + T_a C_b``, ``T = T_a T_b``, and the product keeps ``T`` accurate
 when ``alpha`` is close to 1.
@@ -70,35 +77,108 @@ def _depth_root(ell, t0, t1, phi):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _quad_panels(ell, t0, t1, phi_end, u_end, rx, rw, rn, panel):
-    """``int_0^u_end exp(-Phi(u)) du`` over panels of equal optical depth ``<= panel``.
+def _quad_panels(ell, t0, t1, phi_end, u_end, rx, rw, rn, panel, lit):
+    """``int_0^u_end exp(-Phi(u)) du`` and ``int_0^u_end u exp(-Phi(u)) du`` over panels.
 
-    ``Phi(u) = ell (t0 u + (t1 - t0) u^2 / 2)`` and ``Phi(u_end) = phi_end``; each panel
-    uses the last (largest) Gauss-Legendre rule.
+    ``Phi(u) = ell (t0 u + (t1 - t0) u^2 / 2)`` and ``Phi(u_end) = phi_end``; the panels
+    have equal optical depth ``<= panel`` and each uses the last (largest) Gauss-Legendre
+    rule.  The second integral serves the back-weighted moments only (0 if ``lit`` is None).
     """
     a = 0.5 * (t1 - t0)
     last = rn.shape[0] - 1
     count = int(math.ceil(phi_end / panel))
     total = 0.0
+    total_u = 0.0
     u_a = 0.0
     for q in range(count):
         u_b = u_end if q == count - 1 else _depth_root(ell, t0, t1, (q + 1) * phi_end / count)
         h = u_b - u_a
         for g in range(rn[last]):
             u = u_a + h * rx[last, g]
-            total += h * rw[last, g] * math.exp(-ell * u * (t0 + a * u))
+            e = h * rw[last, g] * math.exp(-ell * u * (t0 + a * u))
+            total += e
+            if lit is not None:
+                total_u += e * u
         u_a = u_b
-    return total
+    return total, total_u
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _thin_integrals(ell, t0, t1, phi1, rx, rw, rn, rr, lit):
+    """``(e1, J_f, J_b, J1_f, J1_b)`` of a segment of small depth ``phi1 <= min(rr[-1], 2)``.
+
+    ``J = int_0^1 (1 - exp(-Phi)) du`` and ``J1 = int_0^1 u (1 - exp(-Phi)) du`` per
+    direction (``J1`` only when ``lit`` is not None), from expm1 at the nodes: no cancellation.
+    ``Phi_bwd(u) = Phi(1) - Phi(1 - u)`` and the nodes are symmetric, so the backward
+    integrand at node g is ``exp(-Phi(1)) exp(+Phi(u_g))``: both from the same Phi(u_g).
+    """
+    tiny = phi1 <= 0.125
+    am1 = _expm1_tiny(-phi1) if tiny else _expm1_small(-phi1)
+    r = 0
+    while phi1 > rr[r]:
+        r += 1
+    a = 0.5 * (t1 - t0)
+    sum_down = 0.0  # sum w (exp(-Phi_g) - 1)
+    sum_up = 0.0  # sum w (exp(+Phi_g) - 1)
+    sum_w = 0.0
+    # The same sums weighted by u (forward) and 1 - u (backward), for the moments.
+    sum_down_u = 0.0
+    sum_up_v = 0.0
+    sum_w_v = 0.0
+    # Two loops (not a branch per node): the hot path of the plain bake.
+    if tiny:
+        for g in range(rn[r]):
+            u = rx[r, g]
+            phi = ell * u * (t0 + a * u)
+            down = _expm1_tiny(-phi)
+            up = _expm1_tiny(phi)
+            sum_down += rw[r, g] * down
+            sum_up += rw[r, g] * up
+            sum_w += rw[r, g]
+            if lit is not None:
+                sum_down_u += rw[r, g] * u * down
+                sum_up_v += rw[r, g] * (1.0 - u) * up
+                sum_w_v += rw[r, g] * (1.0 - u)
+    else:
+        for g in range(rn[r]):
+            u = rx[r, g]
+            phi = ell * u * (t0 + a * u)
+            down = _expm1_small(-phi)
+            up = _expm1_small(phi)
+            sum_down += rw[r, g] * down
+            sum_up += rw[r, g] * up
+            sum_w += rw[r, g]
+            if lit is not None:
+                sum_down_u += rw[r, g] * u * down
+                sum_up_v += rw[r, g] * (1.0 - u) * up
+                sum_w_v += rw[r, g] * (1.0 - u)
+    e1 = 1.0 + am1
+    return (e1, -sum_down, -(e1 * sum_up + am1 * sum_w), -sum_down_u,
+            -(e1 * sum_up_v + am1 * sum_w_v))
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _thick_integrals(ell, t0, t1, phi1, rx, rw, rn, rr, cut, lit):
+    """``(e1, J_f, J_b, J1_f, J1_b)`` as :func:`_thin_integrals`, by panels (any depth)."""
+    last = rn.shape[0] - 1
+    if phi1 <= cut:
+        i_f, i1_f = _quad_panels(ell, t0, t1, phi1, 1.0, rx, rw, rn, rr[last], lit)
+        i_b, i1_b = _quad_panels(ell, t1, t0, phi1, 1.0, rx, rw, rn, rr[last], lit)
+    else:
+        i_f, i1_f = _quad_panels(ell, t0, t1, cut, _depth_root(ell, t0, t1, cut), rx, rw, rn, rr[last], lit)
+        i_b, i1_b = _quad_panels(ell, t1, t0, cut, _depth_root(ell, t1, t0, cut), rx, rw, rn, rr[last], lit)
+    return math.exp(-phi1), 1.0 - i_f, 1.0 - i_b, 0.5 - i1_f, 0.5 - i1_b
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _segment_pair(ell, t0, t1, colors, p, rx, rw, rn, rr, cut, fwd, pf, bwd, pb):
+def _segment_pair(ell, t0, t1, colors, p0, p1, rx, rw, rn, rr, cut, fwd, pf, bwd, pb, lit):
     """Both traversals of one TF interval over length ``ell``.
 
-    The interval runs from sample ``p`` to ``p + 1``: ``t0, t1`` are its extinctions and
-    ``colors[p], colors[p + 1]`` its colours.  Writes ``(R, G, B, T)`` of the forward
-    traversal (lower to upper sample) into ``fwd[pf]`` and of the backward one into
-    ``bwd[pb]``.
+    The interval runs from sample ``p0`` to ``p1`` (``p1 = p0 + 1``, or ``p1 = p0`` for a
+    constant segment): ``t0, t1`` are its extinctions and ``colors[p0], colors[p1]`` its
+    colours.  Writes ``(R, G, B, T)`` of the forward traversal (``p0`` to ``p1``) into
+    ``fwd[pf]`` and of the backward one into ``bwd[pb]``; unless ``lit`` is None also the
+    back-weighted moments ``(Cb rgb, Wb)`` into columns 4..7 (see :func:`_moments`).
 
     Quadrature rules: row ``r`` of ``rx, rw`` holds ``rn[r]`` Gauss-Legendre nodes and
     weights on [0, 1] (symmetric about 1/2), good for an optical-depth range up to
@@ -106,116 +186,118 @@ def _segment_pair(ell, t0, t1, colors, p, rx, rw, rn, rr, cut, fwd, pf, bwd, pb)
     Beyond ``Phi = cut`` the integrand is below ``exp(-cut)`` and the quadrature stops.
     """
     phi1 = 0.5 * ell * (t0 + t1)
-    last = rn.shape[0] - 1
-    if phi1 <= rr[last] and phi1 <= 2.0:
-        # Small depth: work with J = 1 - I (no cancellation), from expm1 at the nodes.
-        # Phi_bwd(u) = Phi(1) - Phi(1 - u) and the nodes are symmetric, so the backward
-        # integrand at node g is exp(-Phi(1)) exp(+Phi(u_g)): both from the same Phi(u_g).
-        if phi1 <= 0.125:
-            am1 = _expm1_tiny(-phi1)
-        else:
-            am1 = _expm1_small(-phi1)
-        r = 0
-        while phi1 > rr[r]:
-            r += 1
-        a = 0.5 * (t1 - t0)
-        sum_down = 0.0  # sum w (exp(-Phi_g) - 1)
-        sum_up = 0.0  # sum w (exp(+Phi_g) - 1)
-        sum_w = 0.0
-        if phi1 <= 0.125:
-            for g in range(rn[r]):
-                u = rx[r, g]
-                phi = ell * u * (t0 + a * u)
-                sum_down += rw[r, g] * _expm1_tiny(-phi)
-                sum_up += rw[r, g] * _expm1_tiny(phi)
-                sum_w += rw[r, g]
-        else:
-            for g in range(rn[r]):
-                u = rx[r, g]
-                phi = ell * u * (t0 + a * u)
-                sum_down += rw[r, g] * _expm1_small(-phi)
-                sum_up += rw[r, g] * _expm1_small(phi)
-                sum_w += rw[r, g]
-        e1 = 1.0 + am1
-        j_f = -sum_down
-        j_b = -(e1 * sum_up + am1 * sum_w)
+    if phi1 <= rr[rn.shape[0] - 1] and phi1 <= 2.0:
+        e1, j_f, j_b, j1_f, j1_b = _thin_integrals(ell, t0, t1, phi1, rx, rw, rn, rr, lit)
     else:
-        e1 = math.exp(-phi1)
-        if phi1 <= cut:
-            i_f = _quad_panels(ell, t0, t1, phi1, 1.0, rx, rw, rn, rr[last])
-            i_b = _quad_panels(ell, t1, t0, phi1, 1.0, rx, rw, rn, rr[last])
-        else:
-            i_f = _quad_panels(ell, t0, t1, cut, _depth_root(ell, t0, t1, cut), rx, rw, rn, rr[last])
-            i_b = _quad_panels(ell, t1, t0, cut, _depth_root(ell, t1, t0, cut), rx, rw, rn, rr[last])
-        j_f = 1.0 - i_f
-        j_b = 1.0 - i_b
+        e1, j_f, j_b, j1_f, j1_b = _thick_integrals(ell, t0, t1, phi1, rx, rw, rn, rr, cut, lit)
     # C = c0 J + c1 (alpha - J) with 0 <= J <= alpha = 1 - exp(-Phi(1)) (as e^-Phi falls
     # from 1 to exp(-Phi(1))): clamping keeps C between min(c) alpha and max(c) alpha.
     alpha = 1.0 - e1
     j_f = min(max(j_f, 0.0), alpha)
     j_b = min(max(j_b, 0.0), alpha)
     for ch in range(3):
-        c0 = colors[p, ch]
-        c1 = colors[p + 1, ch]
+        c0 = colors[p0, ch]
+        c1 = colors[p1, ch]
         fwd[pf, ch] = c0 * j_f + c1 * (alpha - j_f)
         bwd[pb, ch] = c1 * j_b + c0 * (alpha - j_b)
     fwd[pf, 3] = e1
     bwd[pb, 3] = e1
+    if lit is not None:
+        _moments(colors, p0, p1, alpha, j_f, j1_f, fwd, pf)
+        _moments(colors, p1, p0, alpha, j_b, j1_b, bwd, pb)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _over(a, ia, b, ib, out, io):
-    """``out[io] = a[ia] over b[ib]`` for (R, G, B, T) rows (``a`` in front); may alias.
+def _moments(colors, front, back, alpha, j, j1, seq, row):
+    """Back-weighted moments of one traversal into ``seq[row, 4:8]``.
 
+    With colour ``c(u) = c_f + (c_b - c_f) u`` and ``dA = -d exp(-Phi(u))``, integrating
+    by parts gives ``Cb = int c u dA = c_b alpha - c_f J - 2 (c_b - c_f) J1`` and
+    ``Wb = int u dA = alpha - J``: the same J as the colour plus one more moment J1, all
+    of order Phi for thin segments (no cancellation).
+    """
+    for ch in range(3):
+        cf = colors[front, ch]
+        cb = colors[back, ch]
+        seq[row, 4 + ch] = cb * alpha - cf * j - 2.0 * (cb - cf) * j1
+    seq[row, 7] = alpha - j
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _over(a, ia, na, b, ib, out, io, lit):
+    """``out[io] = a[ia] over b[ib]`` for (R, G, B, T[, Mb rgb, Mw]) rows (``a`` in front).
+
+    ``a`` holds ``na`` elementary segments; it weights the moments of ``b``:
+    ``M = M_a + T_a (M_b + na C_b)`` (and ``Mw`` likewise with alpha).  May alias.
     Rows are passed as (array, index) pairs: slicing rows in the hot loops cost Numba
     about half the kernel's time.
     """
     ta = a[ia, 3]
+    if lit is not None:
+        for ch in range(3):
+            out[io, 4 + ch] = a[ia, 4 + ch] + ta * (b[ib, 4 + ch] + na * b[ib, ch])
+        out[io, 7] = a[ia, 7] + ta * (b[ib, 7] + na * (1.0 - b[ib, 3]))
     for ch in range(3):
         out[io, ch] = a[ia, ch] + ta * b[ib, ch]
     out[io, 3] = ta * b[ib, 3]
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _windows(seq, m, pre, suf, out_k, backward):
-    """Composite every ``m`` consecutive rows of ``seq`` (N, 4) and store them as entries.
+def _store(src, p, m, out_k, back_k, i, j):
+    """Entry ``(i, j)`` from the composite ``src[p]`` of ``m`` segments (alpha = 1 - T)."""
+    for ch in range(3):
+        out_k[i, j, ch] = src[p, ch]
+    out_k[i, j, 3] = 1.0 - src[p, 3]
+    if back_k is not None:
+        for ch in range(3):
+            back_k[i, j, ch] = src[p, 4 + ch] / m
+        back_k[i, j, 3] = src[p, 7] / m
 
-    Window ``p`` (rows p..p+m-1) is entry ``(p, p + m)`` of ``out_k`` (n, n, 4), or with
-    ``backward`` entry ``(n-1-p, n-1-p-m)``.  ``pre`` and ``suf`` (N, 4) are scratch:
-    per block of m rows, prefix and suffix composites; window = suffix over prefix.
+
+@njit(cache=True, fastmath=FASTMATH)
+def _windows(seq, m, pre, suf, out_k, back_k, backward):
+    """Composite every ``m`` consecutive rows of ``seq`` (N, W) and store them as entries.
+
+    Window ``p`` (rows p..p+m-1) is entry ``(p, p + m)`` of ``out_k`` (n, n, 4) (and, unless it
+    is None, of ``back_k``, from columns 4..7), or with ``backward`` entry
+    ``(n-1-p, n-1-p-m)``.  ``pre`` and ``suf`` (N, W) are scratch: per block of m rows,
+    prefix and suffix composites; window = suffix over the next block's prefix.
     """
     count = seq.shape[0]
+    width = seq.shape[1]
     for start in range(0, count, m):
         end = min(start + m, count) - 1
-        for ch in range(4):
+        for ch in range(width):
             pre[start, ch] = seq[start, ch]
             suf[end, ch] = seq[end, ch]
         for q in range(start + 1, end + 1):
-            _over(pre, q - 1, seq, q, pre, q)
+            _over(pre, q - 1, q - start, seq, q, pre, q, back_k)
         for p in range(end - 1, start - 1, -1):
-            _over(seq, p, suf, p + 1, suf, p)
-    last = count
+            _over(seq, p, 1, suf, p + 1, suf, p, back_k)
+    tmp = np.empty((1, width))
     for p in range(count - m + 1):
         if backward:
-            i = last - p
+            i = count - p
             j = i - m
         else:
             i = p
             j = p + m
         if p % m == 0:
-            for ch in range(3):
-                out_k[i, j, ch] = suf[p, ch]
-            out_k[i, j, 3] = 1.0 - suf[p, 3]
-        else:
+            _store(suf, p, m, out_k, back_k, i, j)
+        elif back_k is None:
             q = p + m - 1
             ta = suf[p, 3]
             for ch in range(3):
                 out_k[i, j, ch] = suf[p, ch] + ta * pre[q, ch]
             out_k[i, j, 3] = 1.0 - ta * pre[q, 3]
+        else:
+            block_end = (p // m) * m + m - 1
+            _over(suf, p, block_end - p + 1, pre, p + m - 1, tmp, 0, back_k)
+            _store(tmp, 0, m, out_k, back_k, i, j)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _segments(colors, tau, ell, rx, rw, rn, rr, cut, fwd, bwd_rev):
+def _segments(colors, tau, ell, rx, rw, rn, rr, cut, fwd, bwd_rev, lit):
     """Elementary segments of all n-1 intervals over length ``ell``.
 
     ``fwd[p]`` is interval p traversed forwards; ``bwd_rev[q]`` is interval ``n-2-q``
@@ -223,7 +305,8 @@ def _segments(colors, tau, ell, rx, rw, rn, rr, cut, fwd, bwd_rev):
     """
     n1 = tau.shape[0] - 1
     for p in range(n1):
-        _segment_pair(ell, tau[p], tau[p + 1], colors, p, rx, rw, rn, rr, cut, fwd, p, bwd_rev, n1 - 1 - p)
+        _segment_pair(ell, tau[p], tau[p + 1], colors, p, p + 1, rx, rw, rn, rr, cut, fwd, p, bwd_rev,
+                      n1 - 1 - p, lit)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -237,19 +320,41 @@ def _diagonal(colors, tau, d, out_k):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _exact_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
-    """All entries with ``|j - i| = m`` of one length (serial; O(n))."""
+def _diagonal_back(colors, tau, d, rx, rw, rn, rr, cut, back_k):
+    """Back-weighted entries ``(i, i)``: one constant segment of length d."""
+    row = np.empty((1, 8))
+    for i in range(tau.shape[0]):
+        _segment_pair(d, tau[i], tau[i], colors, i, i, rx, rw, rn, rr, cut, row, 0, row, 0, back_k)
+        for ch in range(4):
+            back_k[i, i, ch] = row[0, 4 + ch]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _exact_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k, back_k):
+    """All entries with ``|j - i| = m`` of one length (serial; O(n)).
+
+    Unless ``back_k`` is None the back-weighted entries go to ``back_k`` too; ``out_k``
+    gets the same values either way (the moments ride along in columns 4..7).  Numba
+    compiles the None and the array case separately and prunes the ``is None`` branches,
+    so the plain table pays nothing for the moments.
+    """
     n = tau.shape[0]
     if m == 0:
         _diagonal(colors, tau, d, out_k)
+        if back_k is not None:
+            _diagonal_back(colors, tau, d, rx, rw, rn, rr, cut, back_k)
         return
-    fwd = np.empty((n - 1, 4))
-    bwd = np.empty((n - 1, 4))
-    pre = np.empty((n - 1, 4))
-    suf = np.empty((n - 1, 4))
-    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd)
-    _windows(fwd, m, pre, suf, out_k, False)
-    _windows(bwd, m, pre, suf, out_k, True)
+    if back_k is None:
+        width = 4
+    else:
+        width = 8
+    fwd = np.empty((n - 1, width))
+    bwd = np.empty((n - 1, width))
+    pre = np.empty((n - 1, width))
+    suf = np.empty((n - 1, width))
+    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd, back_k)
+    _windows(fwd, m, pre, suf, out_k, back_k, False)
+    _windows(bwd, m, pre, suf, out_k, back_k, True)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -261,7 +366,7 @@ def bake_exact(colors, tau, lengths, rx, rw, rn, rr, cut, out):
     n = tau.shape[0]
     for idx in prange(lengths.shape[0] * n):
         k = idx // n
-        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k])
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], None)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -270,7 +375,29 @@ def bake_exact_serial(colors, tau, lengths, rx, rw, rn, rr, cut, out):
     n = tau.shape[0]
     for idx in range(lengths.shape[0] * n):
         k = idx // n
-        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k])
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], None)
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def bake_exact_lit(colors, tau, lengths, rx, rw, rn, rr, cut, out, back):
+    """Exact main table into ``out`` and back-weighted table into ``back`` (L, n, n, 4).
+
+    One pass: the same segments and windows as :func:`bake_exact`, carrying the moments
+    of docs/lighting.md.  Parallel over (length, |j - i|) pairs, disjoint entries.
+    """
+    n = tau.shape[0]
+    for idx in prange(lengths.shape[0] * n):
+        k = idx // n
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], back[k])
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def bake_exact_lit_serial(colors, tau, lengths, rx, rw, rn, rr, cut, out, back):
+    """Serial twin of :func:`bake_exact_lit` (for testing the parallel driver)."""
+    n = tau.shape[0]
+    for idx in range(lengths.shape[0] * n):
+        k = idx // n
+        _exact_km(colors, tau, lengths[k], idx % n, rx, rw, rn, rr, cut, out[k], back[k])
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -283,12 +410,12 @@ def _bruteforce_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
     fwd = np.empty((n - 1, 4))
     bwd = np.empty((n - 1, 4))
     acc = np.empty((1, 4))
-    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd)
+    _segments(colors, tau, d / m, rx, rw, rn, rr, cut, fwd, bwd, None)
     for q in range(n - m):
         for seq, i, j in ((fwd, q, q + m), (bwd, n - 1 - q, n - 1 - q - m)):
             acc[0, :] = seq[q]
             for r in range(q + 1, q + m):
-                _over(acc, 0, seq, r, acc, 0)
+                _over(acc, 0, 1, seq, r, acc, 0, None)
             for ch in range(3):
                 out_k[i, j, ch] = acc[0, ch]
             out_k[i, j, 3] = 1.0 - acc[0, 3]
@@ -320,13 +447,14 @@ def _entrywise_km(colors, tau, d, m, rx, rw, rn, rr, cut, out_k):
         # backwards, so its later-computed (higher) intervals lie in front.
         for r in range(m):
             p = q + r
-            _segment_pair(ell, tau[p], tau[p + 1], colors, p, rx, rw, rn, rr, cut, seg_f, 0, seg_b, 0)
+            _segment_pair(ell, tau[p], tau[p + 1], colors, p, p + 1, rx, rw, rn, rr, cut, seg_f, 0, seg_b, 0,
+                          None)
             if r == 0:
                 acc_f[0, :] = seg_f[0, :]
                 acc_b[0, :] = seg_b[0, :]
             else:
-                _over(acc_f, 0, seg_f, 0, acc_f, 0)
-                _over(seg_b, 0, acc_b, 0, acc_b, 0)
+                _over(acc_f, 0, 1, seg_f, 0, acc_f, 0, None)
+                _over(seg_b, 0, 1, acc_b, 0, acc_b, 0, None)
         for ch in range(3):
             out_k[q, q + m, ch] = acc_f[0, ch]
             out_k[q + m, q, ch] = acc_b[0, ch]
