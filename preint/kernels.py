@@ -520,26 +520,28 @@ def bake_approx(colors, tau, lengths, out):
 # --------------------------------------------------------------------------- live re-bakes
 
 @njit(cache=True, fastmath=FASTMATH)
-def _window_range(seq, m, lo, hi, pre, suf, out_k, backward):
+def _window_range(seq, m, lo, hi, pre, suf, out_k, back_k, backward):
     """Windows ``lo..hi`` of :func:`_windows` only, from the same blocks (same arithmetic).
 
     Window ``p`` reads block ``p // m``'s suffix and the next block's prefix, so only
     the blocks from ``lo // m`` to the one holding ``hi + m - 1`` are composited.
     """
     count = seq.shape[0]
+    width = seq.shape[1]
     if hi < lo:
         return
     first = (lo // m) * m
     last = min(((hi + m - 1) // m) * m, count - 1)
     for start in range(first, last + 1, m):
         end = min(start + m, count) - 1
-        for ch in range(4):
+        for ch in range(width):
             pre[start, ch] = seq[start, ch]
             suf[end, ch] = seq[end, ch]
         for q in range(start + 1, end + 1):
-            _over(pre, q - 1, seq, q, pre, q)
+            _over(pre, q - 1, q - start, seq, q, pre, q, back_k)
         for p in range(end - 1, start - 1, -1):
-            _over(seq, p, suf, p + 1, suf, p)
+            _over(seq, p, 1, suf, p + 1, suf, p, back_k)
+    tmp = np.empty((1, width))
     for p in range(lo, hi + 1):
         if backward:
             i = count - p
@@ -548,26 +550,52 @@ def _window_range(seq, m, lo, hi, pre, suf, out_k, backward):
             i = p
             j = p + m
         if p % m == 0:
-            for ch in range(3):
-                out_k[i, j, ch] = suf[p, ch]
-            out_k[i, j, 3] = 1.0 - suf[p, 3]
-        else:
+            _store(suf, p, m, out_k, back_k, i, j)
+        elif back_k is None:
             q = p + m - 1
             ta = suf[p, 3]
             for ch in range(3):
                 out_k[i, j, ch] = suf[p, ch] + ta * pre[q, ch]
             out_k[i, j, 3] = 1.0 - ta * pre[q, 3]
+        else:
+            block_end = (p // m) * m + m - 1
+            _over(suf, p, block_end - p + 1, pre, p + m - 1, tmp, 0, back_k)
+            _store(tmp, 0, m, out_k, back_k, i, j)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _window_patch(seq, m, qa, qb, scratch, out_k, backward):
+def _patch_parts(seq, m, qa, qb, lo, hi, scratch, back_k):
+    """Suffixes of the rows before ``qa``, prefixes after ``qb``, both of ``qa..qb`` (scratch 0..3)."""
+    width = seq.shape[1]
+    left, mid_pre, mid_suf, right = scratch[0], scratch[1], scratch[2], scratch[3]
+    for ch in range(width):
+        mid_pre[qa, ch] = seq[qa, ch]
+        mid_suf[qb, ch] = seq[qb, ch]
+    for q in range(qa + 1, qb + 1):
+        _over(mid_pre, q - 1, q - qa, seq, q, mid_pre, q, back_k)
+    for p in range(qb - 1, qa - 1, -1):
+        _over(seq, p, 1, mid_suf, p + 1, mid_suf, p, back_k)
+    if qa - 1 >= lo:
+        for ch in range(width):
+            left[qa - 1, ch] = seq[qa - 1, ch]
+        for p in range(qa - 2, lo - 1, -1):
+            _over(seq, p, 1, left, p + 1, left, p, back_k)
+    end = hi + m - 1
+    if end > qb:
+        for ch in range(width):
+            right[qb + 1, ch] = seq[qb + 1, ch]
+        for q in range(qb + 2, end + 1):
+            _over(right, q - 1, q - qb - 1, seq, q, right, q, back_k)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _window_patch(seq, m, qa, qb, scratch, out_k, back_k, backward):
     """Every window of ``m`` rows of ``seq`` that holds one of the changed rows ``qa..qb``.
 
     Windows as long as the change or shorter: :func:`_window_range` (the full bake's
     blocks).  Longer ones are (rows before ``qa``) over (the changed rows) over (rows
-    after ``qb``): suffixes of the rows before, prefixes of the rows after and both of
-    the changed rows, each built once, so a window costs two "over"s (the same
-    composite, associated differently: equal to rounding).
+    after ``qb``), from parts built once (:func:`_patch_parts`), so a window costs two
+    "over"s: the same composite associated differently, equal to rounding.
     """
     count = seq.shape[0]
     lo = max(qa - m + 1, 0)
@@ -575,56 +603,64 @@ def _window_patch(seq, m, qa, qb, scratch, out_k, backward):
     if hi < lo:
         return
     if m <= qb - qa + 1:
-        _window_range(seq, m, lo, hi, scratch[0], scratch[1], out_k, backward)
+        _window_range(seq, m, lo, hi, scratch[0], scratch[1], out_k, back_k, backward)
         return
+    _patch_parts(seq, m, qa, qb, lo, hi, scratch, back_k)
     left, mid_pre, mid_suf, right = scratch[0], scratch[1], scratch[2], scratch[3]
-    for ch in range(4):
-        mid_pre[qa, ch] = seq[qa, ch]
-        mid_suf[qb, ch] = seq[qb, ch]
-    for q in range(qa + 1, qb + 1):
-        _over(mid_pre, q - 1, seq, q, mid_pre, q)
-    for p in range(qb - 1, qa - 1, -1):
-        _over(seq, p, mid_suf, p + 1, mid_suf, p)
-    if qa - 1 >= lo:
-        for ch in range(4):
-            left[qa - 1, ch] = seq[qa - 1, ch]
-        for p in range(qa - 2, lo - 1, -1):
-            _over(seq, p, left, p + 1, left, p)
-    end = hi + m - 1
-    if end > qb:
-        for ch in range(4):
-            right[qb + 1, ch] = seq[qb + 1, ch]
-        for q in range(qb + 2, end + 1):
-            _over(right, q - 1, seq, q, right, q)
+    tmp = np.empty((1, seq.shape[1]))
     for p in range(lo, hi + 1):
         q = p + m - 1
-        # front part a (rows p..), back part b (..q), composited as a over b
         if p >= qa:                 # starts in the change, ends after it (m > its width)
-            a, ia, b, ib = mid_suf, p, right, q
+            _over(mid_suf, p, qb - p + 1, right, q, tmp, 0, back_k)
         elif q <= qb:               # starts before the change, ends in it
-            a, ia, b, ib = left, p, mid_pre, q
+            _over(left, p, qa - p, mid_pre, q, tmp, 0, back_k)
         else:
-            a, ia, b, ib = left, p, mid_pre, qb
-        ta = a[ia, 3]
-        r = a[ia, 0] + ta * b[ib, 0]
-        g = a[ia, 1] + ta * b[ib, 1]
-        bl = a[ia, 2] + ta * b[ib, 2]
-        t = ta * b[ib, 3]
-        if p < qa and q > qb:       # ... over the rows after the change
-            r += t * right[q, 0]
-            g += t * right[q, 1]
-            bl += t * right[q, 2]
-            t *= right[q, 3]
+            _over(left, p, qa - p, mid_pre, qb, tmp, 0, back_k)
+            _over(tmp, 0, qb - p + 1, right, q, tmp, 0, back_k)
         if backward:
-            i = count - p
-            j = i - m
+            _store(tmp, 0, m, out_k, back_k, count - p, count - p - m)
         else:
-            i = p
-            j = p + m
-        out_k[i, j, 0] = r
-        out_k[i, j, 1] = g
-        out_k[i, j, 2] = bl
-        out_k[i, j, 3] = 1.0 - t
+            _store(tmp, 0, m, out_k, back_k, p, p + m)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _rebake_diagonal(colors, tau, d, lo, hi, rx, rw, rn, rr, cut, out_k, back_k):
+    """Entries ``(i, i)`` for ``i`` in ``lo..hi`` as :func:`_diagonal` (and :func:`_diagonal_back`)."""
+    row = np.empty((1, 8))
+    for i in range(lo, hi + 1):
+        alpha = -math.expm1(-d * tau[i])
+        for ch in range(3):
+            out_k[i, i, ch] = colors[i, ch] * alpha
+        out_k[i, i, 3] = alpha
+        if back_k is not None:
+            _segment_pair(d, tau[i], tau[i], colors, i, i, rx, rw, rn, rr, cut, row, 0, row, 0, back_k)
+            for ch in range(4):
+                back_k[i, i, ch] = row[0, 4 + ch]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _rebake_km(colors, tau, lengths, k, m, rx, rw, rn, rr, cut, pa, pb, lo, hi, seg_f, seg_b, u, out_k,
+               back_k):
+    """The changed entries with ``|j - i| = m`` of length ``k`` (segments already updated)."""
+    n1 = tau.shape[0] - 1
+    if m == 0:
+        _rebake_diagonal(colors, tau, lengths[k], lo, hi, rx, rw, rn, rr, cut, out_k, back_k)
+        return
+    scratch = np.empty((4, n1, seg_f.shape[2]))
+    _window_patch(seg_f[u], m, pa, pb, scratch, out_k, back_k, False)
+    _window_patch(seg_b[u], m, n1 - 1 - pb, n1 - 1 - pa, scratch, out_k, back_k, True)
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def _rebake_segments(colors, tau, ells, rx, rw, rn, rr, cut, pa, pb, seg_f, seg_b, lit):
+    """Elementary segments of intervals ``pa..pb`` at every distinct length (parallel over lengths)."""
+    n1 = tau.shape[0] - 1
+    for u in prange(ells.shape[0]):
+        fwd = seg_f[u]
+        bwd = seg_b[u]
+        for p in range(pa, pb + 1):
+            _segment_pair(ells[u], tau[p], tau[p + 1], colors, p, p + 1, rx, rw, rn, rr, cut, fwd, p, bwd,
+                          n1 - 1 - p, lit)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -632,35 +668,30 @@ def rebake_exact(colors, tau, lengths, ells, seg_index, rx, rw, rn, rr, cut, lo,
     """Update ``out`` (L, n, n, 4) after the TF changed at samples ``lo..hi`` only.
 
     ``seg_f``/``seg_b`` (U, n-1, 4) float64 keep the elementary segments of the last
-    bake at the U distinct segment lengths ``ells``; ``seg_index[k, m]`` is the row
-    of length ``lengths[k] / m`` (pairs with equal ratios share one, computed once).
-    The segments of the changed intervals are recomputed, then the windows that
-    contain one of them (:func:`_window_patch`).  ``lo = 0, hi = n - 1`` bakes
-    everything (the first bake).  Parallel over lengths, then over (length,
-    |j - i|) pairs; each iteration writes only its own rows and entries.
+    bake at the U distinct segment lengths ``ells``; ``seg_index[k, m]`` is the row of
+    length ``lengths[k] / m`` (pairs with equal ratios share one, computed once).  The
+    segments of the changed intervals are recomputed, then the windows that contain one
+    of them (:func:`_window_patch`).  ``lo = 0, hi = n - 1`` bakes everything (the first
+    bake).  Parallel over lengths, then over (length, |j - i|) pairs; each iteration
+    writes only its own rows and entries.
     """
     n = tau.shape[0]
-    n1 = n - 1
-    pa = max(lo - 1, 0)
-    pb = min(hi, n - 2)
-    for u in prange(ells.shape[0]):
-        fwd = seg_f[u]
-        bwd = seg_b[u]
-        for p in range(pa, pb + 1):
-            _segment_pair(ells[u], tau[p], tau[p + 1], colors, p, rx, rw, rn, rr, cut, fwd, p, bwd,
-                          n1 - 1 - p)
+    pa, pb = max(lo - 1, 0), min(hi, n - 2)
+    _rebake_segments(colors, tau, ells, rx, rw, rn, rr, cut, pa, pb, seg_f, seg_b, None)
     for idx in prange(lengths.shape[0] * n):
-        k = idx // n
-        m = idx % n
-        if m == 0:
-            d = lengths[k]
-            for i in range(lo, hi + 1):
-                alpha = -math.expm1(-d * tau[i])
-                for ch in range(3):
-                    out[k, i, i, ch] = colors[i, ch] * alpha
-                out[k, i, i, 3] = alpha
-            continue
-        u = seg_index[k, m]
-        scratch = np.empty((4, n1, 4))
-        _window_patch(seg_f[u], m, pa, pb, scratch, out[k], False)
-        _window_patch(seg_b[u], m, n1 - 1 - pb, n1 - 1 - pa, scratch, out[k], True)
+        k, m = idx // n, idx % n
+        _rebake_km(colors, tau, lengths, k, m, rx, rw, rn, rr, cut, pa, pb, lo, hi, seg_f, seg_b,
+                   seg_index[k, m], out[k], None)
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def rebake_exact_lit(colors, tau, lengths, ells, seg_index, rx, rw, rn, rr, cut, lo, hi, seg_f, seg_b, out,
+                     back):
+    """:func:`rebake_exact` with the back-weighted table ``back`` too (segments (U, n-1, 8))."""
+    n = tau.shape[0]
+    pa, pb = max(lo - 1, 0), min(hi, n - 2)
+    _rebake_segments(colors, tau, ells, rx, rw, rn, rr, cut, pa, pb, seg_f, seg_b, back)
+    for idx in prange(lengths.shape[0] * n):
+        k, m = idx // n, idx % n
+        _rebake_km(colors, tau, lengths, k, m, rx, rw, rn, rr, cut, pa, pb, lo, hi, seg_f, seg_b,
+                   seg_index[k, m], out[k], back[k])

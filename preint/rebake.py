@@ -72,7 +72,7 @@ class LiveTable:
     lengths : (L,) array_like
         Segment lengths in world units (> 0).
     lit : bool
-        Also keep the back-weighted table (:mod:`preint.lighting`) for shading.
+        Also keep the back-weighted table (:func:`preint.table.bake_lit_arrays`) for shading.
 
     Attributes
     ----------
@@ -122,17 +122,14 @@ class LiveTable:
         return self.last
 
     def _run(self, c, t, lo, hi):
-        from .table import _exact_args
+        from .table import exact_kernel_args
         t0 = time.perf_counter()
+        args = (c, t, self.lengths, self._ells, self._seg_index, *exact_kernel_args(), lo, hi,
+                self._seg_f, self._seg_b, self.rgba)
         if self.lit:
-            from .lighting import CUT, GAUSS_NODES, PANEL_DEPTH, rebake_back_kernel
-            gx, gw = np.polynomial.legendre.leggauss(GAUSS_NODES)
-            gx, gw = 0.5 * (gx + 1.0), 0.5 * gw     # as bake_back_weighted
-            rebake_back_kernel(c, t, self.lengths, self._ells, self._seg_index, gx, gw, PANEL_DEPTH, CUT, lo, hi,
-                               self._seg_f, self._seg_b, self.rgba, self.back)
+            kernels.rebake_exact_lit(*args, self.back)
         else:
-            kernels.rebake_exact(c, t, self.lengths, self._ells, self._seg_index, *_exact_args(), lo, hi,
-                                 self._seg_f, self._seg_b, self.rgba)
+            kernels.rebake_exact(*args)
         n = t.shape[0]
         fraction = 1.0 - (lo / n) ** 2 - ((n - 1 - hi) / n) ** 2
         return Update(lo, hi, fraction, 1e3 * (time.perf_counter() - t0))
