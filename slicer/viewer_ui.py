@@ -28,7 +28,7 @@ from .options import COMPOSITING, METHODS, SLICINGS
 __all__ = ["ViewerUI", "PanelHost", "editable_tf", "TF_PANEL_HEIGHT", "CANVAS_HEIGHT", "srgb_bytes"]
 
 #: Height of the bottom TF panel and of its canvas, in window pixels.
-TF_PANEL_HEIGHT = 190
+TF_PANEL_HEIGHT = 218
 CANVAS_HEIGHT = 90
 
 
@@ -186,18 +186,21 @@ class ViewerUI:
         if imgui.button("redo"):
             ed.redo()
         imgui.same_line()
+        imgui.set_next_item_width(90)
         changed, unit = imgui.drag_float("unit distance", ed.unit_distance, 0.01, 1e-3, 1e3)
         if changed and unit > 0:
             ed.unit_distance = unit
 
     def _file_controls(self):
         imgui, ed = self.imgui, self.editor
+        imgui.set_next_item_width(130)
         changed, self._preset = imgui.combo("##preset", self._preset, self.presets)
         imgui.same_line()
         if imgui.button("preset"):
             from preint.presets import get_preset
             self._load(lambda: get_preset(self.presets[self._preset]))
         imgui.same_line()
+        imgui.set_next_item_width(max(80.0, imgui.get_content_region_avail().x - 100))
         _, self.path = imgui.input_text("##path", self.path)
         imgui.same_line()
         if imgui.button("load"):
