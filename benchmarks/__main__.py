@@ -76,13 +76,14 @@ def _versions():
 
 def _speed(quick, progress):
     """Table-baking and frame-time benchmarks, each in its own try: one failing keeps the other."""
-    from . import bench_render, bench_tables
+    from . import bench_interactive, bench_render, bench_tables
 
     out = {}
     steps = [("tables", lambda: bench_tables.run(quick)),
              ("table_lengths", lambda: suite.table_length_scaling(
                  lengths=(4, 8, 16) if quick else (8, 16, 32, 64), repeats=2 if quick else 3)),
-             ("render", lambda: bench_render.run(quick))]
+             ("render", lambda: bench_render.run(quick)),
+             ("interactive", lambda: bench_interactive.run(quick))]
     bar = suite.Progress(len(steps), "speed", enabled=progress)
     try:
         for key, fn in steps:

@@ -17,7 +17,10 @@ moves control point 3 of a 6-point TF on by 0.5 % of the domain and draws
 median; the goal is ``added_ms <= 30`` ms.  Frames are drawn without read-back and
 waited for (``ctx.finish``).  ``max_diff_vs_cold`` is the largest difference of
 the last settled frame from a fresh renderer's frame of the same TF (goal 1e-6).
-``changed_samples``/``updated_fraction``: what the edit changed.
+``bake_and_upload_ms``: the table's share of the edited frame (TableInfo.bake_ms);
+``kernel_ms`` (after only): the re-bake kernel alone; ``updated_fraction``: the share of
+the table's entries the edit reached (point 3's neighbours are 50 of 255 scalars either
+side: samples 60..210 change, 80 % of the entries).
 """
 from __future__ import annotations
 
@@ -69,17 +72,21 @@ def edit_latency(renderer, volume, camera, cls, sampling, repeats):
     """Per repeat: a cached frame, then an edited one; the medians and the last table info."""
     tf = cls.tf
     _draw(renderer, volume, camera, cls, sampling)      # warm-up: programs, textures, first bake
-    draws, edits, bakes, info = [], [], [], None
+    draws, edits, bakes, kernels, info = [], [], [], [], None
     for r in range(repeats):
         draw_ms, _ = _draw(renderer, volume, camera, replace(cls, tf=tf), sampling)
         tf = edited(cls.tf, 0.5 * (r + 1))              # never a TF seen before (no cache hit)
         edit_ms, frame = _draw(renderer, volume, camera, replace(cls, tf=tf), sampling)
         info = frame.info.table
         draws.append(draw_ms), edits.append(edit_ms), bakes.append(info.bake_ms)
+        live = renderer.resources.live
+        if live is not None:
+            kernels.append(live["update"].bake_ms)
     added = [e - d for e, d in zip(edits, draws)]
     return {"draw_ms": statistics.median(draws), "edit_ms": statistics.median(edits),
             "added_ms": statistics.median(added), "added_ms_all": added,
             "bake_and_upload_ms": statistics.median(bakes),
+            "kernel_ms": statistics.median(kernels) if kernels else None,
             "updated_fraction": info.updated_fraction}, tf
 
 

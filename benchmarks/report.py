@@ -301,7 +301,8 @@ def render_report(res, *, figures, grid_file=None, plot_note=None):
                          _f(rie["fraction_of_ceiling"] if rie else None, ".2f")])
         out += [_table(["slicing", "slices", "preint ms", "riemann ms", "preint/riemann",
                         "preint fraction of ceiling", "riemann fraction of ceiling"], rows), ""]
-    for key in ("tables", "table_lengths", "render"):
+    out += interactive_section(speed.get("interactive"))
+    for key in ("tables", "table_lengths", "render", "interactive"):
         if speed.get(f"{key}_error"):
             out += [f"* {key} benchmark failed: {speed[f'{key}_error']}", ""]
     if res.get("quick_check"):
@@ -318,3 +319,18 @@ def render_report(res, *, figures, grid_file=None, plot_note=None):
                              _f(p["preint_rmse"]), _f(p["riemann_rmse"])] for p in shown]), ""]
     out += ["All numbers: `results.json` beside this report.", ""]
     return "\n".join(out)
+
+
+def interactive_section(res):
+    """Report lines of ``benchmarks/bench_interactive.py``: TF edit -> next exact frame."""
+    if not res:
+        return []
+    rows = [[c["shading"], c["renderer"], _f(c["draw_ms"], ".1f"), _f(c["edit_ms"], ".1f"),
+             _f(c["added_ms"], ".1f"), _f(c["bake_and_upload_ms"], ".1f"),
+             _f(c.get("updated_fraction"), ".2f"), _f(c["max_diff_vs_cold"], ".1e")]
+            for c in res["cases"]]
+    return [f"TF edit -> next exact frame (`benchmarks/bench_interactive.py`): {res['volume']} at "
+            f"{res['image']}, table {res['table']}, orthographic 3D slicing; before: a new TF bakes "
+            "the whole table, after: `Renderer(live_tables=True)` re-bakes what the edit reaches.", "",
+            _table(["shading", "renderer", "draw ms", "edit frame ms", "added ms", "bake+upload ms",
+                    "updated share", "settled vs cold"], rows), ""]
