@@ -221,6 +221,7 @@ def build_parser():
     _add_volume_options(p)
     _add_render_options(p, tf_required=False)
     _add_output_options(p)
+    _add_annotation_options(p)
 
     p = sub.add_parser("turntable", help="an animation orbiting the volume (.gif, APNG .png or .mp4)",
                        formatter_class=fmt, epilog=UNITS_EPILOG,
@@ -303,6 +304,38 @@ camera path JSON (slicer.movie):
                  {"t": 1, "azimuth": 180, "elevation": 30, "zoom": 1.6}]}
   fields azimuth, elevation, roll (degrees), zoom; interpolation linear or smooth
 """
+
+
+def _add_annotation_options(p):
+    g = p.add_argument_group("annotations (8-bit .png only, burned into the picture)")
+    g.add_argument("--colorbar", action="store_true",
+                   help="the TF's colour and colour x opacity (unit distance 1) along the bottom, "
+                        "with the scalar range's ends")
+    g.add_argument("--letters", action="store_true",
+                   help="orientation letters (R/L/A/P/S/I, RAS+ world) at the edges")
+
+
+def _check_annotations(args):
+    if (args.colorbar or args.letters) and (not args.output.lower().endswith(".png")
+                                            or args.bit_depth != 8):
+        raise InputError("--colorbar and --letters are burned into 8-bit pictures: write a .png "
+                         "with --bit-depth 8")
+
+
+def _save_render(args, rgba, background, camera, classification, info):
+    """Write the render; with --colorbar/--letters through display pixels (8-bit PNG)."""
+    from . import image
+    if not (args.colorbar or args.letters):
+        return image.save_image(args.output, rgba, background=background, bit_depth=args.bit_depth,
+                                force=args.force)
+    from .annotate import COLORBAR_HEIGHT, burn_colorbar, burn_letters
+    pixels = image.to_display(rgba, background=background)
+    bar = args.colorbar and classification.tf is not None
+    if bar:
+        pixels = burn_colorbar(pixels, classification.tf, scalar_range=info.scalar_range)
+    if args.letters:
+        pixels = burn_letters(pixels, camera, bottom_margin=COLORBAR_HEIGHT + 12 if bar else 0)
+    return image.save_png_pixels(args.output, pixels, force=args.force)
 
 
 def _add_panel_option(p):
@@ -584,6 +617,7 @@ def cmd_render(args):
     from . import image
 
     _check_output(args.output, args.force, image.STILL_SUFFIXES, "a render")
+    _check_annotations(args)
     background = _background(args.background)
     classification, sampling = _render_options(args)
     t0 = time.perf_counter()
@@ -598,8 +632,7 @@ def cmd_render(args):
         frame = renderer.render(volume, camera, classification, sampling)
     rgba, info = frame.image, frame.info
     t2 = time.perf_counter()
-    image.save_image(args.output, rgba, background=background, bit_depth=args.bit_depth,
-                     force=args.force)
+    _save_render(args, rgba, background, camera, classification, info)
     t3 = time.perf_counter()
     what = (f"{args.output} ({camera.width}x{camera.height}, "
             + ("float32 premultiplied RGBA" if args.output.lower().endswith(".npy")
