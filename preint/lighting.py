@@ -50,4 +50,3 @@ def bake_back_weighted(colors, extinction, *, lengths, with_main=False):
 
     main, back = bake_lit_arrays(colors, extinction, lengths=lengths)
     return (back, main) if with_main else back
-
