@@ -17,6 +17,11 @@ moves control point 3 of a 6-point TF on by 0.5 % of the domain and draws
 median; the goal is ``added_ms <= 30`` ms.  Frames are drawn without read-back and
 waited for (``ctx.finish``).  ``max_diff_vs_cold`` is the largest difference of
 the last settled frame from a fresh renderer's frame of the same TF (goal 1e-6).
+``kernel`` (also alone: ``--kernel-only``): the table work without frames, interleaved
+and the minimum of 5 repeats, 256² x 32: ``LiveTable.update`` against a full
+``bake_arrays``/``bake_lit_arrays`` of the same TF, for the wide edit above and a narrow
+one (a point added 6 scalars from its neighbours, then raised: ~10 samples change).
+
 ``bake_and_upload_ms``: the table's share of the edited frame (TableInfo.bake_ms);
 ``kernel_ms`` (after only): the re-bake kernel alone; ``updated_fraction``: the share of
 the table's entries the edit reached (point 3's neighbours are 50 of 255 scalars either
@@ -90,6 +95,43 @@ def edit_latency(renderer, volume, camera, cls, sampling, repeats):
             "updated_fraction": info.updated_fraction}, tf
 
 
+def _narrow_tfs(tf, repeats):
+    """A point 6 scalars from new neighbours at 100 and 112, raised a little each repeat."""
+    scalars = sorted(list(tf.scalars) + [100.0, 106.0, 112.0])
+    colors = np.stack([np.interp(scalars, tf.scalars, tf.colors[:, c]) for c in range(3)], -1)
+    out = []
+    for r in range(repeats + 1):
+        ext = np.interp(scalars, tf.scalars, tf.extinction)
+        ext[scalars.index(106.0)] = 0.05 + 0.001 * r
+        out.append(TransferFunction(scalars, colors, ext, domain=tf.domain))
+    return out
+
+
+def kernel_times(*, n=256, length_samples=32, repeats=5):
+    """Re-bake vs full bake, table work only (see the module docstring)."""
+    from preint.rebake import LiveTable
+    from preint.table import bake_arrays, bake_lit_arrays
+    lengths = np.linspace(1 / length_samples, 1, length_samples)
+    rows = []
+    for lit in (False, True):
+        full_bake = bake_lit_arrays if lit else bake_arrays
+        for width in ("wide", "narrow"):
+            tfs = ([base_tf()] + [edited(base_tf(), 0.5 * (r + 1)) for r in range(repeats)]
+                   if width == "wide" else _narrow_tfs(base_tf(), repeats))
+            live = LiveTable(*tfs[0].sample(n), lengths=lengths, lit=lit)
+            updates, fulls = [], []
+            for tf in tfs[1:]:
+                colors, tau = tf.sample(n)
+                update = live.update(colors, tau)
+                t0 = time.perf_counter()
+                full_bake(colors, tau, lengths=lengths)
+                updates.append(update.bake_ms), fulls.append(1e3 * (time.perf_counter() - t0))
+            rows.append({"shading": "lit" if lit else "unlit", "edit": width, "update_ms": min(updates),
+                         "full_bake_ms": min(fulls), "changed_samples": [update.lo, update.hi],
+                         "updated_fraction": update.fraction})
+    return rows
+
+
 def _settled_diff(renderer, volume, camera, cls, sampling, ctx):
     """Largest |settled frame - cold renderer's frame| of the same TF."""
     settled = renderer.render(volume, camera, cls, sampling).image
@@ -119,6 +161,7 @@ def run(quick: bool = False) -> dict:
                            max_diff_vs_cold=_settled_diff(renderer, volume, camera, final, sampling,
                                                           before.ctx))
                 res["cases"].append(row)
+    res["kernel"] = kernel_times(n=64, length_samples=8, repeats=2) if quick else kernel_times()
     return res
 
 
@@ -127,7 +170,10 @@ def main(argv=None):
     parser.add_argument("json", nargs="?", default=str(DEFAULT_JSON),
                         help=f"output JSON (default {DEFAULT_JSON})")
     parser.add_argument("--quick", action="store_true", help="64^3 at 128^2, a 64^2 x 8 table")
+    parser.add_argument("--kernel-only", action="store_true", help="only the table work, no frames")
     args = parser.parse_args(argv)
+    if args.kernel_only:
+        return _kernel_main(args)
     res = run(args.quick)
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -137,6 +183,24 @@ def main(argv=None):
         print(f"{r['shading']:5s} {r['renderer']:6s}: draw {r['draw_ms']:7.1f} ms, edit frame "
               f"{r['edit_ms']:7.1f} ms, added {r['added_ms']:7.1f} ms (bake+upload "
               f"{r['bake_and_upload_ms']:6.1f} ms), settled vs cold {r['max_diff_vs_cold']:.1e}")
+    _print_kernel(res["kernel"])
+    print(f"wrote {path}")
+    return 0
+
+
+def _print_kernel(rows):
+    for r in rows:
+        print(f"{r['shading']:5s} {r['edit']:6s} edit: re-bake {r['update_ms']:7.1f} ms vs full bake "
+              f"{r['full_bake_ms']:7.1f} ms ({100 * r['updated_fraction']:.0f}% of entries)")
+
+
+def _kernel_main(args):
+    import os
+    res = {"kernel": kernel_times(), "load_average": list(os.getloadavg()), "cpu_count": os.cpu_count()}
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(res, indent=1) + "\n")
+    _print_kernel(res["kernel"])
     print(f"wrote {path}")
     return 0
 

@@ -333,4 +333,14 @@ def interactive_section(res):
             f"{res['image']}, table {res['table']}, orthographic 3D slicing; before: a new TF bakes "
             "the whole table, after: `Renderer(live_tables=True)` re-bakes what the edit reaches.", "",
             _table(["shading", "renderer", "draw ms", "edit frame ms", "added ms", "bake+upload ms",
-                    "updated share", "settled vs cold"], rows), ""]
+                    "updated share", "settled vs cold"], rows), ""] + _kernel_lines(res.get("kernel"))
+
+
+def _kernel_lines(rows):
+    if not rows:
+        return []
+    table = [[r["shading"], r["edit"], _f(r["update_ms"], ".1f"), _f(r["full_bake_ms"], ".1f"),
+              _f(r["update_ms"] / r["full_bake_ms"], ".2f"), _f(r["updated_fraction"], ".2f")]
+             for r in rows]
+    return ["Table work alone (minimum of repeats, interleaved):", "",
+            _table(["shading", "edit", "re-bake ms", "full bake ms", "ratio", "updated share"], table), ""]
