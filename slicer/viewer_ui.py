@@ -8,7 +8,7 @@ only through ImGui's input (``io.add_mouse_*_event``), so scripted events and th
 mouse take the same path.
 
 Panels: "Rendering" (top left: method, slicing, compositing, slices or rate,
-lighting, jitter, and the readout: frame time, slices, bake time, the share of
+lighting, jitter, the clip plane (as keys k, [ and ]), and the readout: frame time, slices, bake time, the share of
 the live table updated, the scalar under the cursor) and "Transfer function"
 (along the bottom: the canvas — log-count histogram in grey, the TF's colour
 under the opacity curve, its points; left press adds or drags, right press
@@ -64,11 +64,14 @@ class ViewerUI:
     def draw(self):
         """Build this frame's panels; True when the volume must be rendered again."""
         version = self.editor.version
-        options = (self.state.sampling, self.state.classification)
+        options = self._options()
         self._rendering_panel()
         self._tf_panel()
-        return self.editor.version != version or options != (self.state.sampling,
-                                                               self.state.classification)
+        return self.editor.version != version or options != self._options()
+
+    def _options(self):
+        st = self.state
+        return (st.sampling, st.classification, getattr(st, "clip_plane", None))
 
     # -- rendering options ------------------------------------------------------------------
     def _rendering_panel(self):
@@ -98,8 +101,25 @@ class ViewerUI:
         changed, lit = imgui.checkbox("lighting", st.classification.lighting is not None)
         if changed:
             st.key("l")
+        self._clip_controls()
         self._readout()
         imgui.end()
+
+    def _clip_controls(self):
+        """The viewer's clip plane (keys k, [ and ]): facing the eye through the orbit centre."""
+        imgui, st = self.imgui, self.state
+        if not hasattr(st, "clip_plane"):
+            return
+        changed, _ = imgui.checkbox("clip plane", st.clip_plane is not None)
+        if changed:
+            st.key("k")
+        if st.clip_plane is not None:
+            imgui.same_line()
+            if imgui.button("<"):
+                st.key("[")
+            imgui.same_line()
+            if imgui.button(">"):
+                st.key("]")
 
     def _readout(self):
         imgui, r = self.imgui, self.readout
