@@ -75,7 +75,8 @@ def save_mp4(path, frames, *, fps=12.0, background=(0.0, 0.0, 0.0), force=False,
         raise InputError(f"an MP4 (H.264, yuv420p) needs an even width and height, but the frames "
                          f"are {width}x{height}; choose an even --size (e.g. "
                          f"{width + width % 2} {height + height % 2}) or write a .gif or .png")
-    with atomic_path(path, force=force) as tmp:
+    # named: ffmpeg is another process and cannot open our /proc/self/fd temporary.
+    with atomic_path(path, force=force, named=True) as tmp:
         writer = imageio_ffmpeg.write_frames(str(tmp), (width, height), fps=float(fps), quality=quality,
                                              codec="libx264", macro_block_size=1,
                                              output_params=["-f", "mp4"])

@@ -168,7 +168,8 @@ def test_panels_edit_a_tf_point_through_imgui_and_undo(display, monkeypatch):
         before_shot, before = viewer.screenshot(), _volume_frame(viewer).copy()
         editor = viewer.panels.editor
         cx, cy, cw, ch = editor.canvas
-        assert cw > 100 and ch > 50 and cy > cam.height / 2          # the bottom panel's canvas
+        from slicer.viewer_ui import TF_PANEL_HEIGHT
+        assert cw > 100 and ch > 50 and cy > cam.height - TF_PANEL_HEIGHT   # the bottom panel's canvas
         x, y = (round(v) for v in editor.to_screen(3))               # whole pixels, as a mouse gives
         target_y = round(cy + 0.1 * ch)
         for event in [("mouse", (x, y)), ("down", (0,)), ("mouse", (x, (y + target_y) // 2)),
