@@ -473,7 +473,7 @@ def test_viewer_window_shows_the_clip_plane(display, tmp_path):
     shot = tmp_path / "shot.png"
     script = "key k; key ]; key ]"
     done = subprocess.run(
-        [sys.executable, "-m", "slicer", "view", "--demo", "--size", "64", "64", "--frames", "5",
+        [sys.executable, "-m", "slicer", "view", "--demo", "--no-panels", "--size", "64", "64", "--frames", "5",
          "--script", script, "--screenshot", str(shot)],
         env=dict(os.environ, DISPLAY=display), capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr
