@@ -316,6 +316,10 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
     """
     from dataclasses import replace
     from .frame import BrickInfo
+    if fp.clipped:
+        raise InputError("bricks do not combine with a crop box, clip planes or an eye inside the "
+                         "volume yet (their slice polygons are not cut to the region); drop bricks= "
+                         "or the clipping")
     grid = cache.grid(volume, sampling.bricks)
     apron = apron_nodes((2.0 if sampling.jitter else 1.0) * fp.full_slab, volume.spacing)
     raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron)

@@ -19,7 +19,8 @@ from preint.errors import InputError
 __all__ = ["build_parser", "main"]
 
 from .camera import PROJECTIONS
-from .options import COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling
+from .options import (COMPOSITING, CROP_UNITS, MAX_CLIP_PLANES, METHODS, SLICINGS, TABLE_METHODS,
+                      Classification, Clipping, Sampling)
 
 _SAMPLING, _CLASSIFICATION = Sampling(), Classification()
 SYNTHETIC_PREFIX = "synthetic:"
@@ -28,12 +29,15 @@ UNITS_EPILOG = """\
 units and conventions:
   Lengths (spacing, slab spacing, table lengths) are world units: the units of
   the volume's voxel spacing (e.g. mm).  Extinction is per world unit.  Angles
-  are degrees.  Camera: at azimuth = elevation = 0 the eye is on +z looking
-  down -z with world +y up; azimuth turns the eye about +y towards +x,
-  elevation lifts it towards +y, roll turns the image counter-clockwise.
-  Unoriented volumes are placed with their box centred on the origin,
-  oriented ones (a voxel-to-world affine) where it puts them, the camera
-  aimed at their centre; shapes are written X Y Z.  Colours are linear RGB;
+  are degrees.  World = patient RAS+ mm for oriented volumes (an affine):
+  they sit where it puts them, the camera aimed at their centre, and the
+  named --view (default anterior: face on, superior up, the patient's left
+  on the image right) sets the start; azimuth then turns the eye about the
+  superior axis, elevation lifts it towards superior.  Unoriented volumes:
+  box centred on the origin; at azimuth = elevation = 0 the eye is on +z
+  looking down -z with world +y up; azimuth turns the eye about +y towards
+  +x, elevation lifts it towards +y.  Roll turns the image counter-
+  clockwise.  Shapes are written X Y Z.  Colours are linear RGB;
   --background also takes #rrggbb (an sRGB display colour).  PNGs are
   sRGB-encoded.
 """
@@ -148,6 +152,7 @@ def _add_render_options(p, *, tf_required=True):
                    help="mip/minip/xray grey scale: window centre in data units, with --window")
     _add_shading_options(p)
     _add_brick_options(p)
+    _add_clip_options(p)
     _add_camera_options(p)
 
 
@@ -185,19 +190,51 @@ def _add_brick_options(p):
                    help="with --bricks, draw bricks that cannot change the image too")
     b.add_argument("--termination", action="store_true",
                    help="early ray termination (over/under): stop where opacity >= 1 - 1/512")
+def _add_clip_options(p):
+    g = p.add_argument_group("crop box and clip planes (docs/conventions.md, 'Clipping')")
+    g.add_argument("--crop", nargs=6, type=_finite_float, metavar=("X0", "X1", "Y0", "Y1", "Z0", "Z1"),
+                   help="keep only this box: node indices along the volume's x, y, z axes "
+                        "(0 .. n-1, fractions allowed), or world coordinates with --crop-units world")
+    g.add_argument("--crop-units", choices=CROP_UNITS, default="voxel",
+                   help="units of --crop: 'voxel' (node indices) or 'world' (world/patient "
+                        "coordinates, world units, e.g. mm) (default: %(default)s)")
+    g.add_argument("--clip", nargs=4, type=_finite_float, action="append", metavar=("NX", "NY", "NZ", "D"),
+                   help="keep the part with NX*x + NY*y + NZ*z >= D (world coordinates, world units; "
+                        f"the normal points into what stays); repeat for up to {MAX_CLIP_PLANES} planes")
+
+
+def _clipping(args):
+    """The :class:`slicer.options.Clipping` of --crop/--crop-units/--clip, or None."""
+    crop, planes = getattr(args, "crop", None), getattr(args, "clip", None) or []
+    if crop is None and not planes:
+        return None
+    try:
+        return Clipping(crop=crop, crop_units=args.crop_units, planes=planes)
+    except InputError as err:       # name the command-line options, not the API's
+        text = str(err).replace("crop=", "--crop ").replace("planes[", "--clip[")
+        raise InputError(text.replace("planes has", "--clip is given")) from None
 
 
 def _add_camera_options(p):
-    c = p.add_argument_group("camera")
+    from .camera import VIEWS
+
+    c = p.add_argument_group("camera (docs/conventions.md)")
     c.add_argument("--projection", choices=PROJECTIONS, default="orthographic")
+    c.add_argument("--view", choices=tuple(VIEWS), default=None,
+                   help="a named view, as seen by an observer at that side of the patient "
+                        "(default: anterior for oriented volumes; unoriented volumes keep the "
+                        "world camera unless a view is given, their axes taken as R, A, S)")
     c.add_argument("--azimuth", type=_finite_float, default=0.0, metavar="DEG",
-                   help="turn the eye about world +y towards +x, degrees (default: 0)")
+                   help="turn the eye about the orbit axis (superior with a view, else world +y), "
+                        "degrees (default: 0)")
     c.add_argument("--elevation", type=_finite_float, default=0.0, metavar="DEG",
-                   help="lift the eye towards world +y, degrees (default: 0)")
+                   help="lift the eye towards the orbit axis, degrees (default: 0)")
     c.add_argument("--roll", type=_finite_float, default=0.0, metavar="DEG",
                    help="turn the image counter-clockwise, degrees (default: 0)")
     c.add_argument("--zoom", type=_positive_float, default=1.0,
-                   help="magnification; 1 fits the volume's bounding sphere (default: 1)")
+                   help="magnification; 1 fits the volume's projected box with a 5%% margin "
+                        "(a turntable: over all its frames; the viewer: the bounding sphere) "
+                        "(default: 1)")
     c.add_argument("--fov", type=_fov, default=30.0, metavar="DEG",
                    help="perspective: full vertical field of view, degrees (default: 30)")
     c.add_argument("--size", nargs=2, type=_positive_int, default=(512, 512), metavar=("W", "H"),
@@ -233,11 +270,14 @@ def build_parser():
     _add_volume_options(p)
     _add_render_options(p, tf_required=False)
     _add_output_options(p)
+    _add_annotation_options(p)
 
-    p = sub.add_parser("turntable", help="an animation orbiting the volume (.gif or APNG .png)",
+    p = sub.add_parser("turntable", help="an animation orbiting the volume (.gif, APNG .png or .mp4)",
                        formatter_class=fmt, epilog=UNITS_EPILOG,
                        description="Render frames at azimuths from --azimuth through a full turn "
-                                   "(360 degrees, last frame excluded so the loop is seamless).")
+                                   "(360 degrees, last frame excluded so the loop is seamless) "
+                                   "about the orbit axis: superior for oriented volumes or a "
+                                   "--view, else world +y.  One framing holds for every frame.")
     _add_volume_options(p)
     _add_render_options(p, tf_required=False)
     _add_output_options(p, bit_depth=False)
@@ -245,6 +285,7 @@ def build_parser():
     p.add_argument("--fps", type=_positive_float, default=12.0,
                    help="frames per second (default: 12)")
     p.add_argument("--loop", type=int, default=0, help="repeats, 0 = forever (default: 0)")
+    _add_movie_parser(sub, fmt)
 
     _add_demo_view_info(sub, fmt)
     return parser
@@ -276,10 +317,12 @@ def _add_demo_view_info(sub, fmt):
                    help="draw N frames and exit (for scripts and tests)")
     p.add_argument("--script", default=None, metavar="EVENTS",
                    help="events to play before drawing, ';'-separated: 'drag DX DY', 'wheel N', "
-                        "'key K' (e.g. \"drag 40 0; key 2; key p\")")
+                        "'key K', and for the panels 'mouse X Y', 'down [0|1]', 'up [0|1]', 'undo' "
+                        "(e.g. \"drag 40 0; key 2; key p\")")
     p.add_argument("--screenshot", default=None, metavar="PATH",
                    help="PNG written by the 's' key, and after the last of --frames")
     p.add_argument("--force", action="store_true", help="overwrite an existing screenshot")
+    _add_panel_option(p)
 
     p = sub.add_parser("info", help="describe a volume (and TF), or the OpenGL driver",
                        formatter_class=fmt, epilog=UNITS_EPILOG,
@@ -288,11 +331,87 @@ def _add_demo_view_info(sub, fmt):
     p.add_argument("--tf", metavar="TF|PRESET", help="also describe a transfer function")
 
 
+def _add_movie_parser(sub, fmt):
+    p = sub.add_parser("movie", help="a movie along a keyframed camera path (.mp4, .gif or APNG .png)",
+                       formatter_class=fmt, epilog=UNITS_EPILOG + MOVIE_EPILOG,
+                       description="Render the frames of a camera path (JSON keyframes, see below; "
+                                   "without --path: a turntable) and write them as a movie.  MP4 "
+                                   "frames keep exactly the --size given (even numbers).")
+    _add_volume_options(p)
+    _add_render_options(p, tf_required=False)
+    _add_output_options(p, bit_depth=False)
+    p.add_argument("--path", default=None, metavar="JSON", help="camera path keyframes (see below)")
+    p.add_argument("--frames", type=_positive_int, default=None,
+                   help="number of frames (default: the path's, or 36 for a turntable)")
+    p.add_argument("--fps", type=_positive_float, default=None,
+                   help="frames per second (default: the path's, or 12)")
+    p.add_argument("--loop", type=int, default=0, help="GIF/APNG repeats, 0 = forever (default: 0)")
+
+
+MOVIE_EPILOG = """
+camera path JSON (slicer.movie):
+  {"fps": 24, "frames": 48, "interpolation": "smooth",
+   "keyframes": [{"t": 0, "azimuth": 0, "elevation": 10, "zoom": 1},
+                 {"t": 1, "azimuth": 180, "elevation": 30, "zoom": 1.6}]}
+  fields azimuth, elevation, roll (degrees), zoom; interpolation linear or smooth
+"""
+
+
+def _add_annotation_options(p):
+    g = p.add_argument_group("annotations (8-bit .png only, burned into the picture)")
+    g.add_argument("--colorbar", action="store_true",
+                   help="the TF's colour and colour x opacity (unit distance 1) along the bottom, "
+                        "with the scalar range's ends")
+    g.add_argument("--letters", action="store_true",
+                   help="orientation letters (R/L/A/P/S/I, RAS+ world) at the edges")
+
+
+def _check_annotations(args):
+    if (args.colorbar or args.letters) and (not args.output.lower().endswith(".png")
+                                            or args.bit_depth != 8):
+        raise InputError("--colorbar and --letters are burned into 8-bit pictures: write a .png "
+                         "with --bit-depth 8")
+
+
+def _save_render(args, rgba, background, camera, classification, info):
+    """Write the render; with --colorbar/--letters through display pixels (8-bit PNG)."""
+    from . import image
+    if not (args.colorbar or args.letters):
+        return image.save_image(args.output, rgba, background=background, bit_depth=args.bit_depth,
+                                force=args.force)
+    from .annotate import COLORBAR_HEIGHT, burn_colorbar, burn_letters
+    pixels = image.to_display(rgba, background=background)
+    bar = args.colorbar and classification.tf is not None
+    if bar:
+        pixels = burn_colorbar(pixels, classification.tf, scalar_range=info.scalar_range)
+    if args.letters:
+        pixels = burn_letters(pixels, camera, bottom_margin=COLORBAR_HEIGHT + 12 if bar else 0)
+    return image.save_png_pixels(args.output, pixels, force=args.force)
+
+
+def _add_panel_option(p):
+    p.add_argument("--panels", action=argparse.BooleanOptionalAction, default=None,
+                   help="Dear ImGui panels: TF editor over the histogram, options, readout "
+                        "(default: on when imgui-bundle is installed, the 'view' extra)")
+
+
+def _panels(choice):
+    """--panels: True/False as given; None: on when imgui-bundle imports."""
+    if choice is not None:
+        return choice
+    try:
+        import imgui_bundle  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 VIEW_KEYS = """
 viewer controls:
   drag: orbit   wheel: zoom   2/3: 2D/3D slicing   p/r: pre-integrated/Riemann
   c: cycle compositing   +/-: more/fewer slices   l: lighting   j: jitter
-  s: screenshot   q/Esc: quit
+  k: clip plane facing you through the centre   [/]: move it nearer/farther
+  s: screenshot   q/Esc: quit   (zoom in far enough to fly into the volume)
 """
 
 
@@ -422,15 +541,26 @@ def _load_table(path):
     return PreintTable.load(path)
 
 
-def _camera(args, volume, *, azimuth=None):
+def _camera_fields(args):
+    """The :meth:`slicer.camera.Camera.fit` options of the camera group."""
+    width, height = args.size
+    return dict(width=width, height=height, view=args.view, azimuth=args.azimuth,
+                elevation=args.elevation, roll=args.roll, projection=args.projection,
+                fov=args.fov, zoom=args.zoom)
+
+
+def _camera(args, volume):
+    """One render's camera: the named view (anterior for oriented volumes), box framing."""
     from .camera import Camera
 
-    width, height = args.size
-    return Camera.fit(volume.extent, width=width, height=height,
-                      azimuth=args.azimuth if azimuth is None else azimuth,
-                      elevation=args.elevation, roll=args.roll, projection=args.projection,
-                      fov=args.fov, zoom=args.zoom,
-                      target=tuple(volume.center) if volume.oriented else (0.0, 0.0, 0.0))
+    return Camera.fit(volume, **_camera_fields(args))
+
+
+def _turntable_cameras(args, volume):
+    """``--frames`` cameras a turn about the orbit axis apart, one framing for all of them."""
+    from .camera import Camera
+
+    return Camera.turntable(volume, args.frames, **_camera_fields(args))
 
 
 def _render_options(args):
@@ -440,8 +570,8 @@ def _render_options(args):
     sampling = replace(_SAMPLING, method=args.method, slicing=args.slicing,
                        compositing=args.compositing, slices=args.slices,
                        rate=_SAMPLING.rate if args.rate is None else args.rate,
-                       jitter=args.jitter, seed=args.seed, bricks=args.bricks,
-                       skip_empty=args.skip_empty, termination=args.termination)
+                       jitter=args.jitter, seed=args.seed, clipping=_clipping(args),
+                       bricks=args.bricks, skip_empty=args.skip_empty, termination=args.termination)
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),
@@ -523,6 +653,8 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
         extras.append("density model")
     if extras:
         lines.append("shading  " + "; ".join(extras))
+    if options.get("clipping") is not None:
+        lines.append("clipping " + _describe_clipping(options["clipping"]))
     gpu = info.get("gpu_time_ms")
     times = [f"{k} {v:.3f} s" for k, v in timings.items()]
     if gpu is not None:
@@ -530,6 +662,14 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     lines.append("time     " + ", ".join(times))
     lines.append(f"wrote    {output}")
     print("\n".join(lines), file=out)
+
+
+def _describe_clipping(clipping):
+    parts = []
+    if clipping.crop is not None:
+        parts.append(f"crop {_fmt(clipping.crop)} ({clipping.crop_units} units)")
+    parts += [f"keep {_fmt(p[:3])} . p >= {p[3]:.6g} (world)" for p in clipping.planes]
+    return "; ".join(parts)
 
 
 def args_name(volume):
@@ -551,6 +691,7 @@ def cmd_render(args):
     from . import image
 
     _check_output(args.output, args.force, image.STILL_SUFFIXES, "a render")
+    _check_annotations(args)
     background = _background(args.background)
     classification, sampling = _render_options(args)
     t0 = time.perf_counter()
@@ -565,14 +706,14 @@ def cmd_render(args):
         frame = renderer.render(volume, camera, classification, sampling)
     rgba, info = frame.image, frame.info
     t2 = time.perf_counter()
-    image.save_image(args.output, rgba, background=background, bit_depth=args.bit_depth,
-                     force=args.force)
+    _save_render(args, rgba, background, camera, classification, info)
     t3 = time.perf_counter()
     what = (f"{args.output} ({camera.width}x{camera.height}, "
             + ("float32 premultiplied RGBA" if args.output.lower().endswith(".npy")
                else f"{args.bit_depth}-bit sRGB, background "
                     f"{'none (RGBA)' if background is None else _fmt(background)}") + ")")
-    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args)}, info,
+    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args),
+                         "clipping": sampling.clipping}, info,
             output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "save": t3 - t2})
     return 0
@@ -602,9 +743,7 @@ def _progress(total, desc):
 
 
 def cmd_turntable(args):
-    from . import image
-
-    _check_output(args.output, args.force, (".gif", ".png", ".apng"), "a turntable")
+    _check_output(args.output, args.force, MOVIE_SUFFIXES, "a turntable")
     if args.loop < 0:
         raise InputError(f"--loop must be >= 0 (0 repeats forever), got {args.loop}")
     background = _background(args.background)
@@ -616,8 +755,8 @@ def cmd_turntable(args):
     tf = _tf_for(args)
     volume = _load_volume(args)
     classification = _with_tf(classification, tf, args.table)
-    cameras = [_camera(args, volume, azimuth=args.azimuth + 360.0 * k / args.frames)
-               for k in range(args.frames)]
+    cameras = _turntable_cameras(args, volume)
+    _check_movie_size(args.output, cameras[0])
     t1 = time.perf_counter()
     from .renderer import Renderer
 
@@ -633,15 +772,81 @@ def cmd_turntable(args):
     finally:
         bar.close()
     t2 = time.perf_counter()
-    image.save_animation(args.output, frames, fps=args.fps, loop=args.loop, background=background,
-                         force=args.force)
+    _save_movie(args.output, frames, fps=args.fps, loop=args.loop, background=background,
+                force=args.force)
     t3 = time.perf_counter()
     what = (f"{args.output} ({args.frames} frames {cameras[0].width}x{cameras[0].height} at "
             f"{args.fps:g} fps)")
-    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args)}, info,
+    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args),
+                         "clipping": sampling.clipping}, info,
             output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / args.frames,
                      "save": t3 - t2})
+    return 0
+
+
+MOVIE_SUFFIXES = (".gif", ".png", ".apng", ".mp4")
+
+
+def _check_movie_size(output, camera):
+    if output.lower().endswith(".mp4") and (camera.width % 2 or camera.height % 2):
+        raise InputError(f"an MP4 (H.264, yuv420p) needs an even width and height, not "
+                         f"{camera.width}x{camera.height}; give an even --size (frames are never "
+                         "rescaled) or write a .gif or .png")
+
+
+def _save_movie(output, frames, *, fps, loop, background, force):
+    if output.lower().endswith(".mp4"):
+        from .movie import save_mp4
+        return save_mp4(output, frames, fps=fps, background=background, force=force)
+    from . import image
+    return image.save_animation(output, frames, fps=fps, loop=loop, background=background, force=force)
+
+
+def _movie_cameras(args, volume):
+    """The movie's cameras and fps: along ``--path``, or a turntable from ``--azimuth``."""
+    if args.path is None:
+        from .camera import Camera
+        return Camera.turntable(volume, args.frames or 36, **_camera_fields(args)), args.fps or 12.0
+    from .movie import load_camera_path
+    path = load_camera_path(args.path, frames=args.frames, fps=args.fps)
+    base = _camera(args, volume)
+    return path.cameras(volume, view=args.view, width=base.width, height=base.height,
+                        projection=base.projection, fov=base.fov), path.fps
+
+
+def cmd_movie(args):
+    _check_output(args.output, args.force, MOVIE_SUFFIXES, "a movie")
+    if args.loop < 0:
+        raise InputError(f"--loop must be >= 0 (0 repeats forever), got {args.loop}")
+    background = _background(args.background)
+    if background is None and args.output.lower().endswith((".gif", ".mp4")):
+        raise InputError("--background none needs an APNG (.png): GIF and MP4 cannot store "
+                         "partial transparency")
+    classification, sampling = _render_options(args)
+    t0 = time.perf_counter()
+    tf = _tf_for(args)
+    volume = _load_volume(args)
+    classification = _with_tf(classification, tf, args.table)
+    cameras, fps = _movie_cameras(args, volume)
+    _check_movie_size(args.output, cameras[0])
+    t1 = time.perf_counter()
+    from .renderer import Renderer
+    frames, bar = [], _progress(len(cameras), "movie")
+    try:
+        with Renderer() as renderer:
+            for camera in cameras:
+                frame = renderer.render(volume, camera, classification, sampling)
+                frames.append(frame.image)
+                bar.update(1)
+    finally:
+        bar.close()
+    t2 = time.perf_counter()
+    _save_movie(args.output, frames, fps=fps, loop=args.loop, background=background, force=args.force)
+    what = f"{args.output} ({len(frames)} frames {cameras[0].width}x{cameras[0].height} at {fps:g} fps)"
+    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args)}, frame.info,
+            output=what, timings={"load": t1 - t0, "render": t2 - t1,
+                                  "per frame": (t2 - t1) / len(frames), "save": time.perf_counter() - t2})
     return 0
 
 
@@ -695,7 +900,7 @@ def cmd_view(args):
     camera = _camera(args, volume)
     return run_viewer(volume, classification, sampling, camera=camera, background=background,
                       zoom=args.zoom, frames=args.frames, script=args.script, screenshot=args.screenshot,
-                      force=args.force)
+                      force=args.force, panels=_panels(args.panels))
 
 
 def cmd_info(args):
@@ -722,6 +927,7 @@ def cmd_info(args):
           f"extent   {_fmt(tuple(volume.extent))} (box {_fmt(tuple(volume.box_min))} to "
           f"{_fmt(tuple(volume.box_max))})\n"
           f"range    [{lo:.6g}, {hi:.6g}]")
+    print(_orientation_lines(volume))
     if args.tf:
         tf = _load_tf(args.tf)
         tlo, thi = tf.domain
@@ -736,7 +942,41 @@ def cmd_info(args):
     return 0
 
 
-COMMANDS = {"render": cmd_render, "turntable": cmd_turntable, "demo": cmd_demo,
+def _orientation_lines(volume):
+    """``slicer info``'s orientation: axis codes, oblique or not, voxel -> world, centre, extent."""
+    def row(r):
+        return "[" + " ".join(f"{v + 0.0:11.6g}" for v in r) + "]"     # + 0.0: no "-0"
+
+    if not volume.oriented:
+        head = ("orient   none (no affine): the box is centred on the origin, axes along world "
+                "x y z; named views take them as R A S")
+    else:
+        head = (f"orient   {volume.axis_codes} (voxel axes i j k point {', '.join(_axis_words(volume))}), "
+                f"{'oblique' if volume.oblique else 'not oblique'}; world = patient RAS+ mm")
+    lo, hi = _world_bounds(volume)
+    matrix = "\n".join(("voxel->world " if k == 0 else " " * 13) + row(r) for k, r in enumerate(volume.affine))
+    return (f"{head}\n{matrix}\n"
+            f"centre   {_fmt(tuple(volume.center))} world\n"
+            f"world    {_fmt(tuple(lo))} to {_fmt(tuple(hi))} (box extent {_fmt(tuple(hi - lo))})")
+
+
+def _axis_words(volume):
+    words = {"R": "right", "L": "left", "A": "anterior", "P": "posterior", "S": "superior",
+             "I": "inferior"}
+    return [words[c] for c in volume.axis_codes]
+
+
+def _world_bounds(volume):
+    """Axis-aligned world bounds of the box's 8 corners (first to last node)."""
+    import numpy as np
+
+    signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
+    m = volume.box_to_world
+    corners = (signs * volume.box_max) @ m[:3, :3].T + m[:3, 3]
+    return corners.min(axis=0), corners.max(axis=0)
+
+
+COMMANDS = {"render": cmd_render, "turntable": cmd_turntable, "movie": cmd_movie, "demo": cmd_demo,
             "view": cmd_view, "info": cmd_info}
 
 

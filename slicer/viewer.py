@@ -9,7 +9,12 @@ does, compositing over the background and sRGB-encoding exactly as
 Controls: drag orbits (azimuth/elevation), the wheel zooms, ``2``/``3`` pick 2D/3D slicing,
 ``p``/``r`` pre-integrated/Riemann, ``c`` cycles compositing, ``+``/``-`` change the slice count,
 ``l`` toggles Blinn-Phong lighting (3D slicing with over/under only; elsewhere it is skipped),
-``j`` toggles stochastic jittering, ``s`` saves a screenshot, ``q``/Esc closes.  The title shows the frame time.
+``j`` toggles stochastic jittering, ``k`` toggles a clip plane facing the eye through the orbit
+centre (it cuts away the near half), ``[``/``]`` move that plane towards/away from the eye,
+``v`` steps through the named views (:data:`VIEW_CYCLE`: anterior, left, posterior, right,
+superior, inferior; the patient frame, azimuth about the superior axis), ``a`` returns to the
+anterior view, ``s`` saves a screenshot, ``q``/Esc closes.  The title shows the frame time.
+Zooming in far enough (perspective) flies into the volume: drawing starts at the near plane.
 
 :class:`ViewState` holds the interactive state without any GL, so scripted event sequences
 (``--script``) and tests drive exactly what the mouse and keys drive.
@@ -25,19 +30,23 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .camera import Camera
-from .options import COMPOSITING, Classification, Sampling
+from .camera import PATIENT_FRAME, VIEWS, Camera
+from .options import COMPOSITING, Classification, Clipping, Sampling
 
 __all__ = ["ViewState", "Viewer", "run_viewer", "parse_script",
-           "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP"]
+           "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP", "CLIP_STEP", "VIEW_CYCLE"]
 
 #: Orbit speed: a drag across 100 pixels turns the view 40 degrees.
 DRAG_DEGREES_PER_PIXEL = 0.4
 #: Each wheel step magnifies by this factor (negative steps shrink).
 ZOOM_PER_WHEEL_STEP = 1.1
+#: ``[``/``]`` move the viewer's clip plane by this fraction of the volume's diagonal.
+CLIP_STEP = 0.025
 #: ``+`` multiplies the slice count (or rate) by this, ``-`` divides by it.
 SLICE_STEP = 1.25
 COMPOSITING_CYCLE = COMPOSITING           # "c" steps through the modes in this order
+#: "v" steps through the named views in this order (slicer.camera.VIEWS).
+VIEW_CYCLE = ("anterior", "left", "posterior", "right", "superior", "inferior")
 #: How the blit shader finishes the renderer's raw target (slicer.passes.finish, on the GPU).
 BLIT_MODES = {"over": 0, "under": 0, "mip": 1, "minip": 1, "xray": 2}
 
@@ -50,7 +59,8 @@ class ViewState:
     extent : (3,) float
         The volume's extent in world units (the camera is refitted to it on zoom).
     camera : Camera
-        The starting view; its azimuth, elevation, roll, projection, fov, size and target are kept.
+        The starting view; its azimuth, elevation, roll, projection, fov, size, target and
+        orbit frame are kept (the framing is the bounding sphere's: steady while orbiting).
     sampling : slicer.options.Sampling
         Method, slicing, compositing, slices/rate, jitter; keys change it with
         :func:`dataclasses.replace`.
@@ -66,11 +76,14 @@ class ViewState:
         self.width, self.height = camera.width, camera.height
         self.azimuth, self.elevation, self.roll = camera.azimuth, camera.elevation, camera.roll
         self.projection, self.fov, self.target = camera.projection, camera.fov, camera.target
+        self.frame, self.view = camera.frame, None
         self.zoom = float(zoom)
         self.sampling, self.classification = sampling, classification
         # What "l" switches on: the given lighting, else the defaults.
         from .lighting import Lighting
         self._lighting = classification.lighting or Lighting()
+        #: The "k" clip plane ``(nx, ny, nz, d)`` (world, keeps ``n . p >= d``), or None.
+        self.clip_plane = None
         self.screenshot_requested = False
         self.quit_requested = False
 
@@ -78,7 +91,8 @@ class ViewState:
         """The camera for the current state (refitted to the volume at the current zoom)."""
         return Camera.fit(self.extent, width=self.width, height=self.height, azimuth=self.azimuth,
                           elevation=self.elevation, roll=self.roll, projection=self.projection,
-                          fov=self.fov, zoom=self.zoom, target=self.target)
+                          fov=self.fov, zoom=self.zoom, target=self.target, frame=self.frame,
+                          framing="sphere")
 
     # -- events -----------------------------------------------------------------------------
     def drag(self, dx, dy):
@@ -89,6 +103,12 @@ class ViewState:
         """
         self.azimuth = (self.azimuth - DRAG_DEGREES_PER_PIXEL * dx + 180.0) % 360.0 - 180.0
         self.elevation = min(90.0, max(-90.0, self.elevation + DRAG_DEGREES_PER_PIXEL * dy))
+        self.view = None
+
+    def show_view(self, name):
+        """Jump to a named view (:data:`slicer.camera.VIEWS`): the patient frame, roll 0."""
+        self.frame, self.view, self.roll = PATIENT_FRAME, name, 0.0
+        self.azimuth, self.elevation = VIEWS[name]
 
     def wheel(self, steps):
         """Wheel ``steps`` (positive: zoom in by ``ZOOM_PER_WHEEL_STEP`` per step)."""
@@ -113,15 +133,36 @@ class ViewState:
             return {"jitter": not s.jitter}
         return None
 
+    def _clip_key(self, name):
+        """``k`` toggles the clip plane facing the eye through the orbit centre; ``[``/``]`` move it."""
+        if name == "k":
+            if self.clip_plane is not None:
+                self.clip_plane = None
+            else:
+                normal = self.camera().view_direction           # keeps what lies beyond
+                self.clip_plane = Clipping.plane(point=self.target, normal=normal)
+            return True
+        if self.clip_plane is None:
+            return False
+        step = CLIP_STEP * float(np.linalg.norm(self.extent)) * (1.0 if name == "]" else -1.0)
+        self.clip_plane = self.clip_plane[:3] + (self.clip_plane[3] + step,)
+        return True
+
     def key(self, name):
         """A key press by name (``"2"``, ``"3"``, ``"p"``, ``"r"``, ``"c"``, ``"+"``, ``"-"``, ``"l"``,
-        ``"j"``, ``"s"``, ``"q"``, ``"escape"``); returns True when it changed what is drawn."""
+        ``"j"``, ``"k"``, ``"["``, ``"]"``, ``"v"``, ``"a"``, ``"s"``, ``"q"``, ``"escape"``); returns
+        True when it changed what is drawn."""
         change = self._sampling_change(name)
         if change is not None:
             self.sampling = replace(self.sampling, **change)
+        elif name in ("k", "[", "]"):
+            return self._clip_key(name)
         elif name == "l":
             self.classification = replace(
                 self.classification, lighting=None if self.classification.lighting else self._lighting)
+        elif name in ("v", "a"):
+            at = VIEW_CYCLE.index(self.view) + 1 if self.view in VIEW_CYCLE else 0
+            self.show_view("anterior" if name == "a" else VIEW_CYCLE[at % len(VIEW_CYCLE)])
         elif name == "s":
             self.screenshot_requested = True
             return False
@@ -147,6 +188,10 @@ class ViewState:
         c, s = self.classification, self.sampling
         if c.lighting is not None and (s.slicing != "3d" or not s.classifies):
             c = replace(c, lighting=None)
+        if self.clip_plane is not None:
+            given = s.clipping or Clipping()
+            planes = given.planes[:5] + (self.clip_plane,)  # the key's plane replaces a 6th
+            s = replace(s, clipping=replace(given, planes=planes))
         return c, s
 
     def describe(self):
@@ -155,12 +200,22 @@ class ViewState:
         count = f"{s.slices} slices" if s.slices else f"rate {s.rate:.3g}"
         extra = "".join(f", {name}" for name, on in (("lit", self.frame_options()[0].lighting),
                                                      ("jitter", s.jitter)) if on)
-        return (f"azimuth {self.azimuth:.6g}, elevation {self.elevation:.6g}, zoom {self.zoom:.6g}, "
+        if self.clip_plane is not None:
+            extra += f", clip {_fmt_plane(self.clip_plane)}"
+        view = f"{self.view} view, " if self.view else ""
+        return (f"{view}azimuth {self.azimuth:.6g}, elevation {self.elevation:.6g}, zoom {self.zoom:.6g}, "
                 f"{s.method} {s.slicing} {s.compositing}, {count}{extra}")
+
+
+def _fmt_plane(plane):
+    return "(" + ", ".join(f"{v:.3g}" for v in plane[:3]) + f") . p >= {plane[3]:.4g}"
 
 
 def parse_script(text):
     """Parse ``"drag DX DY; wheel N; key K"`` into a list of ``(kind, args)`` events.
+
+    Pointer events for the panels: ``mouse X Y`` (move to window pixel, y down),
+    ``down [B]``/``up [B]`` (button 0 left, 1 right), and ``undo`` (the TF editor's).
 
     Raises
     ------
@@ -180,13 +235,23 @@ def parse_script(text):
             if kind == "wheel" and len(args) == 1:
                 events.append(("wheel", (float(args[0]),)))
                 continue
+            if kind == "mouse" and len(args) == 2:
+                events.append(("mouse", (float(args[0]), float(args[1]))))
+                continue
+            if kind in ("down", "up") and len(args) <= 1 and (not args or args[0] in ("0", "1")):
+                events.append((kind, (int(args[0]) if args else 0,)))
+                continue
         except ValueError:
             pass
+        if kind == "undo" and not args:
+            events.append(("undo", ()))
+            continue
         if kind == "key" and len(args) == 1:
             events.append(("key", (args[0].lower(),)))
             continue
         raise InputError(f"--script event {raw.strip()!r} is not understood; write 'drag DX DY', "
-                         f"'wheel N' or 'key K', separated by ';'")
+                         f"'wheel N', 'key K', 'mouse X Y', 'down [0|1]', 'up [0|1]' or 'undo', "
+                         f"separated by ';'")
     for kind, args in events:
         if not all(math.isfinite(a) for a in args if isinstance(a, float)):
             raise InputError(f"--script event {kind} {args} needs finite numbers")
@@ -228,10 +293,14 @@ class Viewer:
         Linear RGB behind the volume.
     visible : bool
         Show the window (False keeps it hidden, e.g. for scripted screenshots).
+    panels : bool
+        Dear ImGui panels (:mod:`slicer.viewer_ui`: the TF editor, options, readout);
+        needs imgui-bundle (the ``view`` extra).  With panels the renderer keeps a
+        live table (``Renderer(live_tables=True)``): TF edits re-bake only what they change.
     """
 
     def __init__(self, volume, classification, sampling=Sampling(), *, camera,
-                 background=(0.0, 0.0, 0.0), zoom=1.0, visible=True):
+                 background=(0.0, 0.0, 0.0), zoom=1.0, visible=True, panels=False):
         glfw = self._glfw = _import_glfw()
         from .context import ContextError, create_window_context
         from .glsl import program_sources
@@ -260,14 +329,18 @@ class Viewer:
             glfw.make_context_current(self._window)
             glfw.swap_interval(0)
             self.ctx = create_window_context()
-            self.renderer = Renderer(ctx=self.ctx)
+            self.renderer = Renderer(ctx=self.ctx, live_tables=bool(panels))
             vertex, fragment = program_sources("viewer_blit")
             self._program = self.ctx.program(vertex_shader=vertex, fragment_shader=fragment)
             self._vao = self.ctx.vertex_array(self._program, [])
+            self.panels = _panel_host(self.ctx, volume, self.state, camera) if panels else None
         except BaseException:
             self._close_window()
             raise
         self._last_cursor = None
+        self._cursor_pos = (0.0, 0.0)
+        self._frame_info = None
+        self.readout = {}
         self.frame_ms = float("nan")
         self.frames_drawn = 0
         self._dirty = True
@@ -277,59 +350,118 @@ class Viewer:
         glfw.set_char_callback(self._window, self._on_char)
         glfw.set_key_callback(self._window, self._on_key)
 
-    # -- glfw callbacks ---------------------------------------------------------------------
-    def _on_button(self, window, button, action, mods):
-        glfw = self._glfw
-        if button == glfw.MOUSE_BUTTON_LEFT:
-            self._last_cursor = glfw.get_cursor_pos(window) if action == glfw.PRESS else None
+    # -- input: glfw callbacks and script events take the same path --------------------------
+    def pointer_button(self, button, down):
+        """Mouse button ``button`` (0 left, 1 right) pressed or released at the cursor."""
+        if self.panels is not None:
+            self.panels.mouse_button(button, down)
+            if down and self.panels.wants_mouse:
+                return
+        if button == 0:
+            self._last_cursor = self._cursor_pos if down else None
 
-    def _on_cursor(self, window, x, y):
+    def pointer_move(self, x, y):
+        """The cursor moved to window pixel ``(x, y)`` (y down): orbits while the left button is held."""
+        self._cursor_pos = (float(x), float(y))
+        if self.panels is not None:
+            self.panels.mouse_pos(x, y)
         if self._last_cursor is not None:
             x0, y0 = self._last_cursor
             self._last_cursor = (x, y)
             self.state.drag(x - x0, y - y0)
             self._dirty = True
+        elif self.panels is not None and not self.panels.wants_mouse:
+            self._pick(x, y)
+
+    def _on_button(self, window, button, action, mods):
+        self._cursor_pos = self._glfw.get_cursor_pos(window)
+        self.pointer_button(button, action == self._glfw.PRESS)
+
+    def _on_cursor(self, window, x, y):
+        self.pointer_move(x, y)
 
     def _on_scroll(self, window, dx, dy):
+        if self.panels is not None:
+            self.panels.wheel(dx, dy)
+            if self.panels.wants_mouse:
+                return
         self.state.wheel(dy)
         self._dirty = True
 
     def _on_char(self, window, codepoint):
+        if self.panels is not None:
+            self.panels.char(codepoint)
+            if self.panels.wants_keyboard:
+                return
         # Characters (not key codes) so that '+' works on every keyboard layout.
         self._dirty |= self.state.key(chr(codepoint).lower())
 
     def _on_key(self, window, key, scancode, action, mods):
         glfw = self._glfw
+        if self.panels is not None and action in (glfw.PRESS, glfw.RELEASE):
+            names = {glfw.KEY_BACKSPACE: "backspace", glfw.KEY_ENTER: "enter", glfw.KEY_LEFT: "left_arrow",
+                     glfw.KEY_RIGHT: "right_arrow", glfw.KEY_DELETE: "delete"}
+            if key in names:
+                self.panels.key(names[key], action == glfw.PRESS)
         if action != glfw.PRESS:
             return
         # Printable keys (keypad included) arrive through the char callback.
         if key == glfw.KEY_ESCAPE:
             self.state.key("escape")
 
+    def _pick(self, x, y):
+        info = self._frame_info
+        if info is None or not self.state.sampling.classifies:
+            return
+        from .picking import scalar_at_pixel
+        self.readout["cursor_scalar"] = scalar_at_pixel(
+            self.volume, self.state.camera(), x, y, tf=self.state.classification.tf,
+            scalar_range=info.scalar_range)
+
     # -- drawing ----------------------------------------------------------------------------
     def draw(self):
-        """Render the current state and show it; returns the frame time in milliseconds."""
+        """Render the current state and show it; returns the frame time in milliseconds.
+
+        With panels, the panels are built first (an edit shows in this frame), and the
+        volume is rendered again only when something changed (its target is kept).
+        """
         glfw, ctx = self._glfw, self.ctx
-        t0 = time.perf_counter()
-        frame = self.renderer.render(self.volume, self.state.camera(), *self.state.frame_options(),
-                                     read=False)
+        if self.panels is not None and self.panels.build(self.readout):
+            self._dirty = True
+        if self._dirty or self._frame_info is None or self.panels is None:
+            self._render_volume()
+        info = self._frame_info
         ctx.screen.use()
         fb_width, fb_height = glfw.get_framebuffer_size(self._window)
         ctx.viewport = (0, 0, fb_width, fb_height)
         ctx.disable(ctx.BLEND | ctx.DEPTH_TEST)
-        frame.texture.use(location=0)
+        self._texture.use(location=0)
         self._program["u_image"].value = 0
-        self._program["u_mode"].value = BLIT_MODES[frame.info.compositing]
+        self._program["u_mode"].value = BLIT_MODES[info.compositing]
         self._program["u_background"].value = self.background
         self._vao.render(ctx.TRIANGLES, vertices=3)
+        if self.panels is not None:
+            self.panels.render((fb_width, fb_height))
         ctx.finish()
-        self.frame_ms = 1000.0 * (time.perf_counter() - t0)
         self.frames_drawn += 1
-        self._dirty = False
-        slices = frame.info.slices
+        slices = info.slices
         glfw.set_window_title(self._window, f"slicer - {self.volume.name} - {self.state.describe()}"
                                             f" ({slices} slices) - {self.frame_ms:.1f} ms")
         return self.frame_ms
+
+    def _render_volume(self):
+        t0 = time.perf_counter()
+        frame = self.renderer.render(self.volume, self.state.camera(), *self.state.frame_options(),
+                                     read=False)
+        self.ctx.finish()
+        self.frame_ms = 1000.0 * (time.perf_counter() - t0)
+        self._frame_info, self._texture = frame.info, frame.texture
+        info = frame.info
+        self._dirty = False
+        table = info.table
+        self.readout.update(frame_ms=self.frame_ms, slices=info.slices,
+                            bake_ms=None if table is None else table.bake_ms,
+                            updated_fraction=None if table is None else table.updated_fraction)
 
     def screenshot(self):
         """The window's current pixels, ``(H, W, 3)`` uint8 sRGB, row 0 at the top."""
@@ -364,9 +496,8 @@ class Viewer:
         shots = 0
         while not glfw.window_should_close(self._window) and not self.state.quit_requested:
             if events:
-                self.state.apply(events.pop(0))
-                self._dirty = True
-            if self._dirty or frames is not None:
+                self.apply(events.pop(0))
+            if self._dirty or frames is not None or self.panels is not None:
                 self.draw()
                 glfw.swap_buffers(self._window)
             if self.state.screenshot_requested:
@@ -393,6 +524,23 @@ class Viewer:
               + (f"\nwrote    {screenshot}" if frames is not None and screenshot else ""), file=out)
         return 0
 
+    def apply(self, event):
+        """One parsed script event: pointer events go through :meth:`pointer_move` and
+        :meth:`pointer_button` (and so through ImGui's input), the others to the state."""
+        kind, args = event
+        if kind == "mouse":
+            self.pointer_move(*args)
+        elif kind in ("down", "up"):
+            self.pointer_button(int(args[0]), kind == "down")
+        elif kind == "undo":
+            if self.panels is not None:
+                self._dirty |= self.panels.editor.undo()
+                self.state.classification = replace(self.state.classification,
+                                                    tf=self.panels.editor.transfer_function())
+        else:
+            self.state.apply(event)
+            self._dirty = True
+
     def _close_window(self):
         glfw = self._glfw
         if self._window:
@@ -407,6 +555,9 @@ class Viewer:
             if obj is not None:
                 obj.release()
                 setattr(self, name, None)
+        if getattr(self, "panels", None) is not None:
+            self.panels.release()
+            self.panels = None
         renderer = getattr(self, "renderer", None)
         if renderer is not None:
             renderer.release()
@@ -420,6 +571,16 @@ class Viewer:
         self.close()
 
 
+def _panel_host(ctx, volume, state, camera):
+    try:
+        import imgui_bundle  # noqa: F401
+    except ImportError:
+        raise InputError("the viewer's panels need imgui-bundle; install it with `pip install "
+                         "preint-slicer[view]`, or pass --no-panels") from None
+    from .viewer_ui import PanelHost
+    return PanelHost(ctx, volume, state, (camera.width, camera.height))
+
+
 def run_viewer(volume, classification, sampling, *, camera, background=(0.0, 0.0, 0.0), zoom=1.0,
                **run):
     """Open a :class:`Viewer`, run it (``run``: :meth:`Viewer.run`'s options) and close it.
@@ -428,6 +589,7 @@ def run_viewer(volume, classification, sampling, *, camera, background=(0.0, 0.0
     """
     frames, script = run.get("frames"), run.get("script")
     screenshot, force = run.get("screenshot"), run.get("force", False)
+    panels = run.get("panels", False)
     events = parse_script(script)  # validate before opening a window
     if screenshot is not None and frames is not None:
         from preint.atomic import check_writable
@@ -436,5 +598,5 @@ def run_viewer(volume, classification, sampling, *, camera, background=(0.0, 0.0
     # Always a visible window: an unmapped window's pixels are undefined, so screenshots of
     # scripted runs (under Xvfb in the tests) need it shown.
     with Viewer(volume, classification, sampling, camera=camera, background=background,
-                zoom=zoom) as viewer:
+                zoom=zoom, panels=panels) as viewer:
         return viewer.run(frames=frames, script=events, screenshot=screenshot, force=force)

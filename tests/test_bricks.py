@@ -287,3 +287,11 @@ def test_planes_in_brick_faces_are_drawn_once():
         cross = np.prod(np.delete(vol.extent, axis))
         np.testing.assert_allclose(per_plane, cross, rtol=1e-5)
         assert count.sum() == len(verts)
+
+
+def test_bricks_refuse_clipping_until_supported(ctx, renderer, head):
+    from slicer.options import Clipping
+    cam = _cams(head)[0]
+    cls = Classification(tf=get_preset("ct-bone"), table_size=64)
+    with pytest.raises(InputError, match="bricks do not combine with a crop box"):
+        renderer.render(head, cam, cls, Sampling(bricks=8, clipping=Clipping(planes=[(1.0, 0.0, 0.0, 0.0)])))
