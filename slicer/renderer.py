@@ -283,8 +283,7 @@ class Renderer:
         view = fp.view
         k_scale, k_offset = value_scale(volume), value_offset(volume)
         uniforms = {
-            "u_mvp": fp.mvp, "u_inv_mvp": np.linalg.inv(fp.mvp),
-            "u_viewport": (float(camera.width), float(camera.height)), "u_eye": view.eye, "u_view_dir": view.view_direction,
+            "u_mvp": fp.mvp, **_pixel_rays(camera, view), "u_eye": view.eye, "u_view_dir": view.view_direction,
             "u_normal": fp.normal, "u_d0": fp.d0, "u_delta": fp.delta,
             "u_box_min": volume.box_min, "u_box_max": volume.box_max, "u_spacing": volume.spacing,
             "u_shape": volume.shape_xyz,
@@ -471,6 +470,22 @@ def _resolve(volume, cls, sampling):
         (lo, hi), source = volume.resolve_range(cls.scalar_range, None if tf is None else tf.domain,
                                                 domain_units=getattr(tf, "domain_units", "data"))
     return tf, (float(lo), float(hi)), source
+
+
+def _pixel_rays(camera, view):
+    """``u_ray0/_dx/_dy``: pixel rays affine in ``gl_FragCoord`` (box frame; see ``plane_point``)."""
+    right, up, back = (np.asarray(v, np.float64) for v in view.basis)
+    w, h = camera.width, camera.height
+    if camera.projection == "orthographic":
+        half_h = camera.view_height / 2
+        half_w = half_h * camera.aspect
+        eye = np.asarray(view.eye, np.float64)
+        centre = eye - (eye @ back) * back          # the eye's ray, nearest the box centre
+        base = centre - half_w * right - half_h * up
+        return {"u_ray0": base, "u_ray_dx": 2 * half_w / w * right, "u_ray_dy": 2 * half_h / h * up}
+    t = np.tan(np.radians(camera.fov) / 2)
+    base = -back - t * camera.aspect * right - t * up
+    return {"u_ray0": base, "u_ray_dx": 2 * t * camera.aspect / w * right, "u_ray_dy": 2 * t / h * up}
 
 
 def _drawn_sampling(sampling):

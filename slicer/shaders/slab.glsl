@@ -91,8 +91,9 @@ uniform sampler2D u_first;     // per pixel: (sign * nearest plane index drawn t
 uniform float u_index_sign;    // -1 where the index target blends with MAX (mip), else +1
 
 #if !defined CAP
-uniform mat4 u_inv_mvp;        // inverse of u_mvp: pixel -> box frame
-uniform vec2 u_viewport;       // (width, height) in pixels
+uniform vec3 u_ray0;           // pixel rays in the box frame: ray(x, y) = u_ray0 + x u_ray_dx +
+uniform vec3 u_ray_dx;         // y u_ray_dy at gl_FragCoord (x, y): orthographic, a point near
+uniform vec3 u_ray_dy;         // the box centre on the ray; perspective, its direction from u_eye
 #endif
 
 in vec3 v_world;
@@ -262,16 +263,15 @@ Segment segment_cut(vec3 p, vec3 r) {
 #if !defined CAP
 // A plane fragment's point from its pixel centre's ray and its plane's equation rather than
 // the interpolated v_world: one (pixel, plane) gives one point bit for bit however the plane
-// is cut into polygons (bricks draw the same segments as the whole planes).  3D slicing only.
+// is cut into polygons (bricks draw the same segments as the whole planes).  The pixel rays
+// are affine in gl_FragCoord with terms no larger than the box (well conditioned).  3D only.
 vec3 plane_point(float k, out vec3 r) {
-    vec2 ndc = 2.0 * gl_FragCoord.xy / u_viewport - 1.0;
-    vec4 far = u_inv_mvp * vec4(ndc, 1.0, 1.0);
+    vec3 q = u_ray0 + gl_FragCoord.x * u_ray_dx + gl_FragCoord.y * u_ray_dy;
 #if defined PERSPECTIVE
     vec3 o = u_eye;
-    r = normalize(far.xyz / far.w - o);
+    r = normalize(q);
 #else
-    vec4 near = u_inv_mvp * vec4(ndc, -1.0, 1.0);
-    vec3 o = near.xyz / near.w;
+    vec3 o = q;
     r = u_view_dir;
 #endif
     return o + (u_d0 + k * u_delta - dot(o, u_normal)) / dot(r, u_normal) * r;
