@@ -64,7 +64,9 @@ class FrameInfo(_Record):
     """How a frame was made.  Geometry (``plane_normal``, ``first_plane_depth``) is in the box frame.
 
     ``method`` is None for the scalar modes (mip, minip, xray); ``jitter`` is
-    the seed or None; ``gpu_time_ms`` None where timer queries are missing.
+    the seed or None; ``gpu_time_ms`` None where timer queries are missing;
+    ``split`` the node-plane split used by pre-integration ("none" with a
+    given 2D table: its one length cannot integrate shorter pieces), else None.
     """
 
     method: str | None
@@ -88,6 +90,7 @@ class FrameInfo(_Record):
     target_format: str
     gpu_time_ms: float | None = None
     wall_time_ms: float = 0.0
+    split: str | None = None      # "nodes" / "none" for pre-integration, else None
 
 
 @dataclass

@@ -177,11 +177,16 @@ def segment_cuts(sampling):
     """The cuts that end or split a segment, in the order the shader applies them.
 
     Today: ``"next plane"`` (plane fragments), ``"first plane"`` (the cap),
-    ``"box exit"`` (all), and ``"equal pieces"`` (a jittered pre-integrated
-    cap).  Clip planes, crop box, brick faces and node planes join this list.
+    ``"box exit"`` (all); pre-integrated with ``split="nodes"`` (the default):
+    ``"node planes"`` and ``"last length node"`` (pieces inside the segment,
+    ``integrate_pieces`` in the shader), else ``"equal pieces"`` (a jittered
+    cap).  Clip planes, a crop box and brick faces join this list.
     """
     cuts = ["next plane", "first plane", "box exit"]
-    if sampling.jitter and sampling.method == "preint" and sampling.classifies:
+    if sampling.node_split:
+        # Pieces at the node planes, and at the table's last length node (no piece leaves it).
+        cuts += ["node planes", "last length node"]
+    elif sampling.jitter and sampling.method == "preint" and sampling.classifies:
         cuts.append("equal pieces")
     return tuple(cuts)
 

@@ -25,11 +25,13 @@ import numpy as np
 from preint.errors import InputError
 
 __all__ = ["Sampling", "Classification", "check_compatible", "split_options",
-           "METHODS", "SLICINGS", "COMPOSITING", "TABLE_METHODS", "CLASSIFYING"]
+           "METHODS", "SLICINGS", "COMPOSITING", "SPLITS", "TABLE_METHODS", "CLASSIFYING"]
 
 METHODS = ("preint", "riemann")
 SLICINGS = ("3d", "2d")
 COMPOSITING = ("over", "under", "mip", "minip", "xray")
+#: Where pre-integrated segments are cut inside a slab: at the node planes the ray crosses, or not.
+SPLITS = ("nodes", "none")
 TABLE_METHODS = ("exact", "approx")
 #: Compositing modes that classify with a transfer function (the others show the scalar).
 CLASSIFYING = ("over", "under")
@@ -77,6 +79,11 @@ class Sampling:
         Stochastic jittering of the segments' starts (see :mod:`slicer.renderer`).
     seed : int
         Seed of the jitter noise.
+    split : {"nodes", "none"}
+        Pre-integration only: "nodes" cuts each slab where its ray crosses a node
+        plane (an integer voxel coordinate on some axis, where the trilinear
+        scalar has a kink) and composites the pieces, each looked up with the
+        table's length axis; "none" integrates the slab as one linear segment.
     """
 
     method: str = "preint"
@@ -86,9 +93,11 @@ class Sampling:
     rate: float = 1.0
     jitter: bool = False
     seed: int = 0
+    split: str = "nodes"
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
+        choice(self.split, SPLITS, "split")
         choice(self.slicing, SLICINGS, "slicing")
         choice(self.compositing, COMPOSITING, "compositing")
         if self.slices is not None:
@@ -107,6 +116,11 @@ class Sampling:
     def classifies(self) -> bool:
         """True for "over"/"under" (a transfer function classifies the scalar)."""
         return self.compositing in CLASSIFYING
+
+    @property
+    def node_split(self) -> bool:
+        """True where segments are cut at node planes (pre-integrated, classifying, split="nodes")."""
+        return self.split == "nodes" and self.method == "preint" and self.classifies
 
 
 @dataclass(frozen=True)

@@ -62,6 +62,8 @@ def shader_defines(sampling, *, perspective, lit):
         defines.append("LIGHTING")
     if sampling.jitter:
         defines.append("JITTER")
+    if sampling.node_split:
+        defines.append("NODE_SPLIT")
     defines.append(_MODE_DEFINES.get(sampling.compositing) or
                    ("MODE_PREINT" if sampling.method == "preint" else "MODE_RIEMANN"))
     return tuple(defines)

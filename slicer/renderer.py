@@ -22,8 +22,17 @@ box.  Geometry:
   hits the last node (exact).  Otherwise (perspective, 2D stacks, or a box thinner
   than ``Δ`` along the rays) ``ℓmax = min(Δ / min cos, longest chord)`` rounded up
   to a ``2^(1/8)`` grid so that nearby views share a cached table.  Between nodes
-  the table is linear in length; below the first node its entry is scaled by
-  ``ℓ / lengths[0]`` (first order, exact as ℓ → 0).
+  the table is interpolated in optical depth ``-ln(1 - α)`` and mean colour
+  ``C / α`` (the optical depth of a linear-scalar segment is exactly linear in
+  its length); below the first node the optical depth is scaled by
+  ``ℓ / lengths[0]`` (exact in α, first order in colour).
+* **Node-plane split** (``Sampling(split="nodes")``, the default for
+  pre-integration): each segment is cut where its ray crosses a node plane
+  (an integer voxel coordinate on some axis, box frame: where the trilinear
+  scalar has a kink) and at ``ℓmax``; each piece is looked up with the table's
+  length axis and the pieces are composited "over" (``integrate_pieces`` in
+  the shader).  ``split="none"``: one linear segment per slab.  A given 2D
+  table (one length) turns the split off.
 * **rate** (no ``slices``): 3D slicing uses the fixed spacing
   ``Δ = min(spacing) / rate`` and ``ceil(depth / Δ)`` planes centred in the
   depth range, so rotating keeps ``Δ`` and the table; ``slices=N`` divides the
@@ -55,6 +64,7 @@ scalar of a segment) as grey, ``α = 1`` where covered.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import moderngl
@@ -76,8 +86,8 @@ __all__ = ["Renderer", "render", "METHODS", "SLICINGS", "COMPOSITING", "TARGET_F
 
 TARGET_FORMATS = ("f4", "f2")
 # Length axis description reported in FrameInfo.table and documented above.
-_LENGTH_NOTE = ("3D table, length axis L = {L} nodes linspace(lmax/L, lmax); linear in length, "
-                "first-order scaled below lengths[0]; {exact}")
+_LENGTH_NOTE = ("3D table, length axis L = {L} nodes linspace(lmax/L, lmax); interpolated in "
+                "optical depth and mean colour, optical depth scaled below lengths[0]; {exact}")
 
 
 class Renderer:
@@ -215,6 +225,7 @@ class Renderer:
     def _frame(self, volume, camera, cls, sampling, read):
         t_start = time.perf_counter()
         check_compatible(cls, sampling)
+        sampling = _effective_sampling(cls, sampling)
         tf, (lo, hi), range_source = _resolve(volume, cls, sampling)
         fp = plan_frame(volume, camera, sampling, cls)
         lit = cls.lighting is not None
@@ -245,7 +256,8 @@ class Renderer:
             triangles=fp.triangles, lighting=light, density=cls.density,
             jitter=sampling.seed if sampling.jitter else None,
             image_size=(camera.height, camera.width), target_format=self.target_format,
-            gpu_time_ms=gpu_ms, wall_time_ms=1e3 * (time.perf_counter() - t_start))
+            gpu_time_ms=gpu_ms, wall_time_ms=1e3 * (time.perf_counter() - t_start),
+            split=sampling.split if sampling.classifies and sampling.method == "preint" else None)
         self.last_info = info
         return Frame(image=image, info=info, texture=color)
 
@@ -419,6 +431,13 @@ def replace_main(fragment, main):
     start = fragment.rindex("void main() {")
     end = fragment.rindex("#endif")
     return fragment[:start] + main.rstrip() + "\n\n" + fragment[end:]
+
+
+def _effective_sampling(cls, sampling):
+    """``sampling``, with the node split off for a given 2D table (one length: no pieces)."""
+    if sampling.node_split and cls.table is not None and np.size(cls.table.lengths) == 1:
+        return dataclasses.replace(sampling, split="none")
+    return sampling
 
 
 def _resolve(volume, cls, sampling):

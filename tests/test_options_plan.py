@@ -84,9 +84,13 @@ def test_plan_lengths_grid_and_perspective():
     assert p.needed_len == pytest.approx(min(p.full_slab, longest_chord(vol, cam)), rel=1e-12)
     assert p.delta == pytest.approx(vol.spacing[0] / 1.5)
     np.testing.assert_allclose(table_lengths(p.max_len, 4), p.max_len * np.arange(1, 5) / 4)
-    assert plan(vol, cam, Sampling(jitter=True)).cap_pieces == 2
+    assert plan(vol, cam, Sampling(jitter=True, split="none")).cap_pieces == 2
+    assert plan(vol, cam, Sampling(jitter=True)).cap_pieces == 1     # node split: pieces at lmax
     assert plan(vol, cam, Sampling(jitter=True, method="riemann")).cap_pieces == 1
-    assert segment_cuts(Sampling()) == ("next plane", "first plane", "box exit")
+    assert segment_cuts(Sampling(split="none")) == ("next plane", "first plane", "box exit")
+    assert segment_cuts(Sampling()) == ("next plane", "first plane", "box exit", "node planes",
+                                        "last length node")
+    assert segment_cuts(Sampling(method="riemann")) == ("next plane", "first plane", "box exit")
     with pytest.raises(InputError, match="inside volume"):
         plan(vol, cam.replace(distance=0.1), Sampling())
 

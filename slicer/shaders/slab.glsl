@@ -11,6 +11,8 @@
 //                                  the cap's segment ends there too (docs/lighting.md)
 //   LIGHTING                       Blinn-Phong from the node-gradient texture (3D slicing,
 //                                  PREINT or RIEMANN; docs/lighting.md)
+//   NODE_SPLIT                     (PREINT) segments are cut where the ray crosses node planes
+//                                  (integer voxel coordinate on an axis), see integrate_pieces()
 // Coordinates: the volume's box frame (slicer.plan): in_pos, u_eye, u_view_dir, u_normal,
 // u_light are all there; u_mvp = P * V_world * box_to_world puts the picture in the world.
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0, 1, ... (u_normal points away
@@ -123,31 +125,123 @@ vec2 shade_at(vec3 p, vec3 r) {
 #endif
 
 #if defined MODE_PREINT
-vec4 preint(sampler3D table, float t_front, float t_back, float len) {
+// Along the length axis a segment's optical depth D = -ln(1 - alpha) is exactly linear
+// (the scalar runs linearly from front to back whatever the length, so D = len * mean tau),
+// and its mean colour C / alpha is smooth: both are interpolated between the two length
+// nodes around len (and scaled / held below the first node), so alpha is exact in length.
+vec4 depth_mix(vec4 a, vec4 b, float f, float scale) {
+    float da = -log(max(1.0 - a.a, 1e-7));
+    float db = -log(max(1.0 - b.a, 1e-7));
+    vec3 ka = a.rgb / max(a.a, 1e-30);
+    vec3 kb = b.rgb / max(b.a, 1e-30);
+    float alpha = 1.0 - exp(-mix(da, db, f) * scale);
+    return vec4(mix(ka, kb, f) * alpha, alpha);
+}
+
+// The table entry for (t_front, t_back, len).  `depth`: interpolate along length in optical
+// depth (the main table); else linearly (the back-weighted table of lighting).
+vec4 preint(sampler3D table, float t_front, float t_back, float len, bool depth) {
     float n = u_table_n;
     float x = (t_back * (n - 1.0) + 0.5) / n;
     float y = (t_front * (n - 1.0) + 0.5) / n;
     // Below the first length node scale that entry (first order, exact as len -> 0).
     float scale = len < u_len0 ? len / u_len0 : 1.0;
     float lc = clamp(len, u_len0, u_len1);
-    float z = u_nlen > 1.0 ? ((lc - u_len0) / (u_len1 - u_len0) * (u_nlen - 1.0) + 0.5) / u_nlen : 0.5;
-    return texture(table, vec3(x, y, z)) * scale;
+    if (u_nlen <= 1.0)
+        return texture(table, vec3(x, y, 0.5)) * scale;
+    float u = (lc - u_len0) / (u_len1 - u_len0) * (u_nlen - 1.0);     // node coordinate
+    if (!depth)
+        return texture(table, vec3(x, y, (u + 0.5) / u_nlen)) * scale;
+    float i0 = min(floor(u), u_nlen - 2.0);
+    vec4 a = texture(table, vec3(x, y, (i0 + 0.5) / u_nlen));
+    vec4 b = texture(table, vec3(x, y, (i0 + 1.5) / u_nlen));
+    return depth_mix(a, b, u - i0, scale);
 }
 #endif
 
 #if defined MODE_PREINT
 // The segment's premultiplied colour from the table(s); lighting linear along it.
 vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
-    vec4 c = preint(u_table, t_front, t_back, len);
+    vec4 c = preint(u_table, t_front, t_back, len, true);
 #if defined LIGHTING
     // Front and back weights split the table exactly (C = C_front + C_back, W = alpha).
-    vec4 back = preint(u_table_back, t_front, t_back, len);
+    vec4 back = preint(u_table_back, t_front, t_back, len, false);
     vec2 lf = shade_at(p, r);
     vec2 lb = shade_at(p + len * r, r);
     c.rgb = lf.x * (c.rgb - back.rgb) + lb.x * back.rgb
           + vec3(lf.y * (c.a - back.a) + lb.y * back.a);
 #endif
     return c;
+}
+#endif
+
+#if defined NODE_SPLIT && defined MODE_PREINT
+#define PIECES
+#endif
+
+#if defined PIECES
+// Piece cuts inside one segment.  A segment is integrated as pieces [t_i, t_(i+1)] (distances
+// from its start along r); in each piece the scalar is taken linear between its end samples
+// and looked up in the 3D table (length axis), and the pieces are composited "over".
+// Cut sources, each a stream of increasing distances:
+//   node planes (NODE_SPLIT): the trilinear scalar has a kink wherever the voxel coordinate
+//   of an axis passes an integer; between kinks it is smooth, so linear pieces are accurate.
+//   Walked like a DDA: per axis the distance to its next crossing and between crossings.
+//   Further sources (brick faces, ...) are another stream min()-ed in cut_peek/cut_advance.
+// Pieces are also cut at u_len1 (the table's last length node), so no piece leaves the table.
+#ifndef MAX_PIECES
+#define MAX_PIECES 32          // the last piece takes whatever remains
+#endif
+struct Cuts {
+    vec3 next;                 // distance to the next node-plane crossing, per axis
+    vec3 step;                 // distance between crossings, per axis (1e30: never)
+};
+
+Cuts cuts_start(vec3 p, vec3 r) {
+    Cuts c;
+    vec3 q = (p - u_box_min) / u_spacing;     // voxel coordinate: nodes at integers (box frame)
+    vec3 rv = r / u_spacing;                  // voxel units per unit length
+    vec3 a = abs(rv);
+    bvec3 flat_axis = lessThan(a, vec3(1e-9));
+    c.step = mix(1.0 / max(a, vec3(1e-30)), vec3(1e30), flat_axis);
+    // Voxel units to the next integer strictly ahead: in (0, 1].
+    vec3 ahead = mix(floor(q) + 1.0 - q, q - ceil(q) + 1.0, lessThan(rv, vec3(0.0)));
+    // A start a hair before a node plane (round-off of a start on it) does not cut there.
+    ahead += step(ahead, vec3(1e-4));
+    c.next = mix(ahead * c.step, vec3(1e30), flat_axis);
+    return c;
+}
+
+float cut_peek(Cuts c) {
+    return min(min(c.next.x, c.next.y), c.next.z);
+}
+
+// Past the cut at m: every axis crossing there (an edge or a corner is one cut).
+void cut_advance(inout Cuts c, float m) {
+    c.next += step(c.next, vec3(m + 1e-6 * m + 1e-9)) * c.step;
+}
+
+// The premultiplied colour of the segment [p, p + len r] whose front scalar is t_front.
+vec4 integrate_pieces(vec3 p, vec3 r, float len, float t_front) {
+    Cuts cuts = cuts_start(p, r);
+    vec4 acc = vec4(0.0);
+    float t = 0.0;
+    float tf = t_front;
+    for (int i = 0; i < MAX_PIECES; ++i) {
+        float t1 = i == MAX_PIECES - 1 ? len : min(len, t + u_len1);
+        float m = cut_peek(cuts);
+        // A crossing within a hair of the end is the end (no empty piece).
+        if (m < t1 - 1e-6 * len) {
+            t1 = m;
+            cut_advance(cuts, m);
+        }
+        float tb = value_at(p + t1 * r);
+        acc += (1.0 - acc.a) * preint_segment(p + t * r, r, tf, tb, t1 - t);
+        t = t1;
+        tf = tb;
+        if (t >= len) break;
+    }
+    return acc;
 }
 #endif
 
@@ -213,7 +307,9 @@ void main() {
     float t_front = value_at(p);
     float t_back = value_at(p + len * r);
 
-#if defined MODE_PREINT
+#if defined MODE_PREINT && defined PIECES
+    f_color = integrate_pieces(p, r, len, t_front);
+#elif defined MODE_PREINT
     if (seg.pieces == 2) {
         float h = 0.5 * len;
         float t_mid = value_at(p + h * r);
