@@ -19,7 +19,7 @@ from preint.errors import InputError
 __all__ = ["build_parser", "main"]
 
 from .camera import PROJECTIONS
-from .options import COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling
+from .options import COMPOSITING, METHODS, SLICINGS, SPLITS, TABLE_METHODS, Classification, Sampling
 
 _SAMPLING, _CLASSIFICATION = Sampling(), Classification()
 SYNTHETIC_PREFIX = "synthetic:"
@@ -146,8 +146,16 @@ def _add_render_options(p, *, tf_required=True):
                         "--level; the range is level -/+ window/2")
     g.add_argument("--level", type=_finite_float, metavar="L",
                    help="mip/minip/xray grey scale: window centre in data units, with --window")
+    _add_split_option(g)
     _add_shading_options(p)
     _add_camera_options(p)
+
+
+def _add_split_option(g):
+    g.add_argument("--split", choices=SPLITS, default=_SAMPLING.split,
+                   help="preint: nodes cuts each slab where its ray crosses a node plane (exact "
+                        "for the trilinear kinks); none: one linear segment per slab "
+                        "(default: %(default)s)")
 
 
 def _add_shading_options(p):
@@ -428,7 +436,7 @@ def _render_options(args):
     sampling = replace(_SAMPLING, method=args.method, slicing=args.slicing,
                        compositing=args.compositing, slices=args.slices,
                        rate=_SAMPLING.rate if args.rate is None else args.rate,
-                       jitter=args.jitter, seed=args.seed)
+                       jitter=args.jitter, seed=args.seed, split=args.split)
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),
@@ -506,6 +514,8 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
                       f"(world {_fmt(li['light_world'])})")
     if info.get("jitter") is not None:
         extras.append(f"jitter seed {info['jitter']}")
+    if info.get("split") == "nodes":
+        extras.append("slabs split at node planes")
     if info.get("density"):
         extras.append("density model")
     if extras:

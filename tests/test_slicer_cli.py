@@ -242,3 +242,23 @@ def test_render_with_baked_table(scene, tmp_path, capsys):
     alpha = 1 - math.exp(-TAU * (N - 1))
     np.testing.assert_allclose(rgba[7:9, 7:9, 3], alpha, atol=2e-3)
     assert f"from {table}" in err and "32x32 x 8 lengths 0.05..1.5" in err
+
+
+def test_split_option(scene, tmp_path, capsys):
+    """--split nodes (default) and none both integrate the constant volume; the summary says which."""
+    vol, tf = scene
+    alpha = 1 - math.exp(-TAU * (N - 1))
+    for split in ("nodes", "none"):
+        out = tmp_path / f"{split}.npy"
+        code, _, err = run(["render", vol, "--tf", tf, "-o", out, "--size", 24, 24, "--azimuth", 30,
+                            "--elevation", 20, "--split", split], capsys)
+        assert code == 0, err
+        rgba = np.load(out)
+        # Along the centre ray at this view the chord is longer than N - 1: alpha at least that.
+        assert rgba[12, 12, 3] >= alpha - 1e-4
+        assert ("slabs split at node planes" in err) == (split == "nodes")
+    np.testing.assert_allclose(np.load(tmp_path / "nodes.npy"), np.load(tmp_path / "none.npy"),
+                               atol=1e-4)     # constant scalar: the pieces change nothing
+    with pytest.raises(SystemExit) as exc:
+        main(["render", str(vol), "--tf", str(tf), "-o", str(tmp_path / "x.png"), "--split", "all"])
+    assert exc.value.code == 2

@@ -1,0 +1,81 @@
+"""The node-plane split of pre-integrated slabs (``Sampling(split=...)``), on the real GL context.
+
+Reference: :func:`slicer.reference.render_reference` (float64, cuts at node planes itself).
+"""
+import numpy as np
+import pytest
+
+from preint.errors import InputError
+from preint.table import bake
+from preint.transfer import TransferFunction
+from slicer.camera import Camera
+from slicer.frameplan import segment_cuts
+from slicer.options import Sampling
+from slicer.reference import render_reference
+from slicer.renderer import Renderer, render
+from slicer.volume import Volume
+
+TABLE_N = 64
+
+
+@pytest.fixture(scope="module")
+def renderer(gl_session):
+    with Renderer(ctx=gl_session) as r:
+        yield r
+
+
+def _tf():
+    return TransferFunction([0.0, 0.3, 0.65, 1.0],
+                            [[0.9, 0.2, 0.1], [0.1, 0.8, 0.3], [0.2, 0.3, 1.0], [1.0, 1.0, 0.2]],
+                            [0.05, 1.2, 0.1, 0.8])
+
+
+def _x_only_volume(n=9, seed=3):
+    """Random values along x, constant in y and z: trilinear is piecewise linear along any ray."""
+    rng = np.random.default_rng(seed)
+    column = rng.uniform(0.0, 1.0, n)
+    data = np.broadcast_to(column[:, None, None], (n, n, n)).transpose(2, 1, 0).copy()
+    return Volume(data.astype(np.float32), spacing=(1.0, 1.2, 0.9), name="x-only")
+
+
+def test_split_option_validated():
+    assert Sampling().split == "nodes" and Sampling().node_split
+    assert not Sampling(split="none").node_split
+    assert not Sampling(method="riemann").node_split
+    assert not Sampling(compositing="mip").node_split
+    with pytest.raises(InputError, match="split='all' is not known"):
+        Sampling(split="all")
+    assert "node planes" in segment_cuts(Sampling())
+    assert "node planes" not in segment_cuts(Sampling(split="none"))
+
+
+@pytest.mark.parametrize("slicing", ["3d", "2d"])
+def test_piecewise_linear_scalar_is_exact_with_the_split(renderer, slicing):
+    """A scalar linear between x node planes: the split's pieces are exactly linear.
+
+    At 1 slab per voxel and an oblique view, the plain scheme straddles the kinks
+    (measured 5e-2 .. 9e-2 max abs); the split leaves the table's own error (measured 5e-4 .. 6e-4).
+    """
+    vol = _x_only_volume()
+    tf = _tf()
+    cam = Camera.fit(vol.extent, width=24, height=24, azimuth=35.0, elevation=25.0)
+    ref, info = render_reference(vol, cam, tf, table_size=TABLE_N, tol=1e-5)
+    assert info["converged"]
+    err = {}
+    for split in ("nodes", "none"):
+        frame = render(vol, cam, tf, slicing=slicing, rate=1.0, split=split, table_size=TABLE_N,
+                       renderer=renderer)
+        assert frame.info.split == split
+        err[split] = float(np.max(np.abs(frame.image - ref)))
+    assert err["nodes"] < 2e-3, err
+    assert err["none"] > 5 * err["nodes"], err
+
+
+def test_given_2d_table_turns_the_split_off(renderer):
+    vol = _x_only_volume()
+    tf = _tf()
+    cam = Camera.fit(vol.extent, width=8, height=8)           # along z: full slabs of one length
+    frame = render(vol, cam, tf, slices=8, renderer=renderer, table_size=TABLE_N)
+    flat = bake(tf, size=TABLE_N, length=frame.info.max_slab_length)
+    assert render(vol, cam, tf, slices=8, table=flat, renderer=renderer).info.split == "none"
+    assert render(vol, cam, tf, slices=8, method="riemann", renderer=renderer).info.split is None
