@@ -149,6 +149,7 @@ def main(argv=None):
                                    f"{os.cpu_count()} cores; CPU timings include whatever else ran.")
     check = suite.quick_check(res)
     res["quick_check"] = check
+    res["fidelity_check"] = suite.fidelity_check(res)
 
     grid_file = None
     if grid is not None:

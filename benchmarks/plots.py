@@ -17,7 +17,8 @@ __all__ = ["make_plots", "image_grid", "heat_colors"]
 
 _STYLE = {"preint-3d": ("tab:blue", "-", "o"), "preint-2d": ("tab:cyan", "-", "s"),
           "riemann-3d": ("tab:red", "--", "o"), "riemann-2d": ("tab:orange", "--", "s"),
-          "preint-3d-approx": ("tab:green", ":", "^")}
+          "preint-3d-approx": ("tab:green", ":", "^"),
+          "preint-3d-plain": ("tab:purple", "--", "o"), "preint-2d-plain": ("tab:pink", "--", "s")}
 
 
 def _pyplot():

@@ -9,8 +9,10 @@ Methods compared (:data:`METHODS`, name → :meth:`slicer.renderer.Renderer.rend
 options):
 
 ==================  ==================================================
-``preint-3d``        exact pre-integration, view-aligned 3D slicing
-``preint-2d``        exact pre-integration, object-aligned 2D stacks
+``preint-3d``        exact pre-integration, view-aligned 3D slicing, slabs split at node planes
+``preint-2d``        exact pre-integration, object-aligned 2D stacks, split at node planes
+``preint-3d-plain``  exact pre-integration, 3D, one linear segment per slab (``split="none"``)
+``preint-2d-plain``  exact pre-integration, 2D stacks, ``split="none"``
 ``riemann-3d``       Riemann (one TF sample per slab), 3D slicing
 ``riemann-2d``       Riemann, 2D stacks
 ``preint-3d-approx`` Engel et al. 2001 tables (no self-attenuation), 3D
@@ -60,6 +62,10 @@ METHODS = {
     "riemann-3d": {"method": "riemann", "slicing": "3d", "table_method": None},
     "riemann-2d": {"method": "riemann", "slicing": "2d", "table_method": None},
     "preint-3d-approx": {"method": "preint", "slicing": "3d", "table_method": "approx"},
+    "preint-3d-plain": {"method": "preint", "slicing": "3d", "table_method": "exact",
+                        "split": "none"},
+    "preint-2d-plain": {"method": "preint", "slicing": "2d", "table_method": "exact",
+                        "split": "none"},
 }
 
 
@@ -117,6 +123,8 @@ def render_options(name, *, table_size, scalar_range):
            "scalar_range": scalar_range}
     if opts["table_method"] is not None:
         out["table_method"] = opts["table_method"]
+    if "split" in opts:
+        out["split"] = opts["split"]
     return out
 
 

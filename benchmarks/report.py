@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["cpu_model", "render_report"]
+__all__ = ["cpu_model", "render_report", "fidelity_section"]
 
 
 def cpu_model():
@@ -146,6 +146,28 @@ def equal_slices_section(res):
     return "\n".join(lines)
 
 
+def fidelity_section(res):
+    """Issue 12's pass/fail table (:func:`benchmarks.suite.fidelity_check`)."""
+    check = res.get("fidelity_check")
+    if not check or not check["rows"]:
+        return "No fidelity check (no scenario with both methods)."
+    rates = res["config"]["check_rates"]
+    head = ["dataset", "TF", "view", "slicing"] + \
+           [f"P / R dB at {_f(r, 'g')}/voxel" for r in rates] + \
+           ["P cost (slices·ms)", "R cost", "passed"]
+    rows = []
+    for r in check["rows"]:
+        rows.append([r["dataset"], r["tf"], r["view"], r["slicing"].upper()]
+                    + [f"{_f(a, '.1f')} / {_f(b, '.1f')}" for _, a, b in r["psnr"]]
+                    + [_f(r["cost_preint"], ".0f"), _f(r["cost_riemann"], ".0f") if
+                       r["cost_riemann"] is not None else "never", "yes" if r["passed"] else "**no**"])
+    verdict = (f"**{'All' if check['passed'] else 'Not all'}** {len(check['rows'])} scenario × "
+               f"slicing rows pass: pre-integrated PSNR ≥ Riemann's + {check['margin_db']:g} dB at "
+               f"{', '.join(_f(r, 'g') for r in rates)} slabs per voxel, and its cost of the PSNR "
+               "target (slices needed × frame time there) ≤ Riemann's.")
+    return verdict + "\n\n" + _table(head, rows)
+
+
 def render_report(res, *, figures, grid_file=None, plot_note=None):
     """The report's Markdown text.
 
@@ -186,10 +208,12 @@ def render_report(res, *, figures, grid_file=None, plot_note=None):
                 for d in res["datasets"]),
             "* TFs: *smooth* = the `ramp` preset with extinction ×20 on Marschner–Lobb, the `mri` "
             "preset on MRI; *spikes* = the `spikes` preset (five narrow peaks) with extinction ×10 "
-            "on Marschner–Lobb, rescaled to the data range on MRI",
+            "on Marschner–Lobb, rescaled to the data range on MRI; `ct-bone` on the CT phantom",
             f"* Views: {', '.join(cfg['views'])} (axis: looking down −z; oblique-30: azimuth "
             f"30°, elevation 20°; oblique-45: azimuth 45°, elevation 35.26°; perspective: "
-            f"azimuth 30°, elevation 20°, fov 30°)",
+            f"azimuth 30°, elevation 20°, fov 30°)"
+            + "".join(f"; {fam}: {', '.join(v)}" for fam, v in cfg.get("family_views") or ())
+            + " (oblique-30-15: azimuth 30°, elevation 15°)",
             f"* Slice counts: {', '.join(map(str, cfg['slice_counts']))}; methods: "
             f"{', '.join(cfg['methods'])}; TF table size {cfg['table_size']}",
             f"* Errors over all pixels and RGBA channels (premultiplied, linear); ΔE is CIEDE2000 "
@@ -208,6 +232,7 @@ def render_report(res, *, figures, grid_file=None, plot_note=None):
             "lower/upper bound).", "",
             summary_section(res), "", "At equal slices (equal cost in slabs):", "", equal_slices_section(res), "",
             headline_section(res), ""]
+    out += ["## Fidelity check (issue 12)", "", fidelity_section(res), ""]
 
     if figures:
         out += ["## Figures", ""]

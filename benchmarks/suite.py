@@ -8,7 +8,10 @@ every method and slice count) and the GL renders measured against it.
   the files are found (:func:`data_dir`), the two real MRI scans of
   ``../shared/data``: ``mri_t1_small`` (128×128×62, 2×2×3 mm, anisotropic) and
   ``mri_colin27_t1`` box-downsampled by 2 (91×109×91 at 2 mm, to keep the
-  reference affordable).  Missing files are skipped with a note.
+  reference affordable).  Missing files are skipped with a note.  The CT head
+  phantom (:func:`slicer.synthetic.ct_head`, oriented LPS, downsampled 2× to
+  128×128×55 at 1.8×1.8×3 mm) with ``ct-bone``, seen along the axis and at
+  azimuth 30°, elevation 15° (``oblique-30-15``), 80² pixels: thin dense shells.
 * Transfer functions: one smooth and the high-frequency ``spikes`` preset
   (:func:`transfer_functions`); on MRI the spikes are rescaled to the data range.
 * Views (:data:`VIEWS`): along the z axis; oblique, azimuth 30° (elevation
@@ -17,7 +20,10 @@ every method and slice count) and the GL renders measured against it.
   views are raised on purpose: Marschner–Lobb is a sum of a z term and an
   (x, y) term, so along any ray with no y component its trilinear scalar is
   exactly linear in every cell, which would favour the linear-segment methods.
-* Methods: :data:`benchmarks.quality.METHODS`.
+* Methods: :data:`benchmarks.quality.METHODS` (pre-integration with the node
+  split, the default, and without it: ``-plain``).
+* Every scenario is also rendered at ``check_rates`` (1 and 2 slabs per voxel)
+  for :func:`fidelity_check`; the rate view at ``rates`` as well.
 
 Frame times are medians over repeats after a warm-up frame, ending each frame
 with ``ctx.finish()`` (:func:`frame_time`); they depend on geometry and method,
@@ -44,7 +50,7 @@ from slicer.synthetic import marschner_lobb
 from . import quality
 
 __all__ = ["DATA_ENV", "VIEWS", "Config", "config", "data_dir", "datasets", "transfer_functions",
-           "make_camera", "frame_time", "Progress", "run_suite"]
+           "make_camera", "frame_time", "Progress", "run_suite", "fidelity_check"]
 
 #: Environment variable naming the folder with the MRI volumes (default ``../shared/data``).
 DATA_ENV = "PREINT_DATA"
@@ -55,6 +61,7 @@ VIEWS = {
     "oblique-30": {"azimuth": 30.0, "elevation": 20.0, "projection": "orthographic"},
     "oblique-45": {"azimuth": 45.0, "elevation": 35.26, "projection": "orthographic"},
     "perspective": {"azimuth": 30.0, "elevation": 20.0, "projection": "perspective"},
+    "oblique-30-15": {"azimuth": 30.0, "elevation": 15.0, "projection": "orthographic"},
 }
 
 MRI_FILES = {"mri_t1_small": "mri_t1_small.nii.gz", "mri_colin27_t1": "mri_colin27_t1.nii.gz"}
@@ -80,6 +87,10 @@ class Config:
     wood: dict               # wood_grain_case options and its slice counts
     mri: bool                # include the MRI datasets when found
     colin_factor: int
+    ct: bool = False         # include the CT phantom (slicer.synthetic.ct_head, downsampled)
+    ct_factor: int = 2
+    family_views: tuple = () # ((family, views), ...): views of a family other than `views`
+    check_rates: tuple = (1.0, 2.0)   # slabs per voxel of the fidelity check, every scenario
 
 
 def config(quick=False):
@@ -89,17 +100,19 @@ def config(quick=False):
                       rates=(0.5, 1.0, 2.0), views=("oblique-30",), rate_view="oblique-30",
                       grid={"dataset": "marschner_lobb_41", "tf": "spikes", "view": "oblique-30",
                             "slices": 16},
-                      methods=tuple(quality.METHODS), repeats=2, tol=1e-3, max_halvings=6,
+                      methods=tuple(m for m in quality.METHODS if not m.endswith("-plain")),
+                      repeats=2, tol=1e-3, max_halvings=6,
                       psnr_target=40.0, table_size=256,
                       wood={"n": 17, "size": 48, "slices": (16, 32)}, mri=False, colin_factor=2)
-    return Config(quick=False, sizes={"ml": 160, "mri": 96},
+    return Config(quick=False, sizes={"ml": 160, "mri": 96, "ct": 80},
                   slice_counts=(16, 32, 64, 128, 256, 512, 1024),
                   rates=(0.25, 0.5, 1.0, 1.5, 2.0), views=tuple(VIEWS), rate_view="oblique-30",
                   grid={"dataset": "marschner_lobb_41", "tf": "spikes", "view": "oblique-30",
                         "slices": 32},
                   methods=tuple(quality.METHODS), repeats=5, tol=1e-4, max_halvings=8,
                   psnr_target=40.0, table_size=256,
-                  wood={"n": 33, "size": 128, "slices": (16, 32, 64, 128)}, mri=True, colin_factor=2)
+                  wood={"n": 33, "size": 128, "slices": (16, 32, 64, 128)}, mri=True, colin_factor=2,
+                  ct=True, ct_factor=2, family_views=(("ct", ("axis", "oblique-30-15")),))
 
 
 def data_dir():
@@ -121,6 +134,12 @@ def datasets(cfg, *, folder=None):
     """
     out = [(marschner_lobb(41), "ml")]
     skipped = []
+    if cfg.ct:
+        from slicer.synthetic import ct_head
+        f = cfg.ct_factor
+        ct = ct_head().downsample(f)
+        ct.name = f"ct_head_ds{f}"          # a fresh Volume: naming it changes nothing else
+        out.append((ct, "ct"))
     if not cfg.mri:
         skipped.append("MRI volumes: not part of the quick run")
         return out, skipped
@@ -153,11 +172,14 @@ def _renamed(tf, name, *, extinction_scale=1.0, domain=None):
 def transfer_functions(volume, family):
     """``{label: TransferFunction}``: one smooth TF and the spikes TF for this volume.
 
+    CT phantom (HU): the ``ct-bone`` preset alone.
     Marschner–Lobb (values 0..1, box 2 units deep): the ``ramp`` and ``spikes``
     presets with extinction ×20 and ×10, so the image is neither empty nor
     opaque.  MRI (intensities, mm): the ``mri`` preset (0..255, as the data)
     and ``spikes`` rescaled to the data range (:meth:`TransferFunction.with_domain`).
     """
+    if family == "ct":
+        return {"ct-bone": get_preset("ct-bone")}
     if family == "ml":
         return {"smooth": _renamed(get_preset("ramp"), "ramp x20", extinction_scale=20.0),
                 "spikes": _renamed(get_preset("spikes"), "spikes x10", extinction_scale=10.0)}
@@ -346,14 +368,15 @@ def run_suite(cfg, *, folder=None, progress=True, keep_grid=True):
 
     vols, skipped = datasets(cfg, folder=folder)
     plan = []
+    views = dict(cfg.family_views)
     for vol, family in vols:
         for label, tf in transfer_functions(vol, family).items():
-            for view in cfg.views:
+            for view in views.get(family, cfg.views):
                 plan.append((vol, family, label, tf, view))
     n_methods = len(cfg.methods)
     per_scene = 1 + n_methods * len(cfg.slice_counts) + n_methods
-    n_rate = len({(id(p[0]), p[2]) for p in plan if p[4] == cfg.rate_view})
-    total = (len(plan) * per_scene + n_rate * n_methods * len(cfg.rates)
+    n_rate = sum(len(_scene_rates(cfg, p[4])) for p in plan)
+    total = (len(plan) * per_scene + n_rate * n_methods
              + len(vols) * len(cfg.views) * n_methods * len(cfg.slice_counts)
              + 1 + n_methods * len(cfg.wood["slices"]))
     bar = Progress(total, "benchmark" + (" (quick)" if cfg.quick else ""), enabled=progress)
@@ -381,13 +404,13 @@ def run_suite(cfg, *, folder=None, progress=True, keep_grid=True):
                     progress=lambda rec: bar.update(note=f"{rec['method']} {rec['slices']}"))
                 for rec in res["quality"][-n_methods * len(cfg.slice_counts):]:
                     rec["tf_label"] = label
-                if view == cfg.rate_view:
-                    res["rates"] += quality.rate_sweep(
-                        vol, tf, cam, cfg.rates, methods=cfg.methods, table_size=cfg.table_size,
-                        renderer=renderer, reference=ref, view=view,
-                        progress=lambda rec: bar.update(note=f"rate {rec['method']} {rec['rate']}"))
-                    for rec in res["rates"][-n_methods * len(cfg.rates):]:
-                        rec["tf_label"] = label
+                rates = _scene_rates(cfg, view)
+                res["rates"] += quality.rate_sweep(
+                    vol, tf, cam, rates, methods=cfg.methods, table_size=cfg.table_size,
+                    renderer=renderer, reference=ref, view=view,
+                    progress=lambda rec: bar.update(note=f"rate {rec['method']} {rec['rate']}"))
+                for rec in res["rates"][-n_methods * len(rates):]:
+                    rec["tf_label"] = label
                 g = cfg.grid
                 if keep_grid and (vol.name, label, view) == (g["dataset"], g["tf"], g["view"]):
                     grid = {"reference": ref[0], "renders": {}, "slices": g["slices"],
@@ -416,7 +439,8 @@ def run_suite(cfg, *, folder=None, progress=True, keep_grid=True):
                 rec["frame_ms"] = None if f is None else f["wall_ms"]
                 rec["frame_gpu_ms"] = None if f is None else f["gpu_ms"]
             res["headline"] = headline_rows(res["quality"], res["frames"], renderer, scenes, cfg, bar)
-            res["rate_invariance"] = quality.rate_invariance(res["rates"])
+            res["rate_invariance"] = quality.rate_invariance(
+                [r for r in res["rates"] if r["view"] == cfg.rate_view])
             # Wood grain: a thin absorbing layer seen at 30 degrees.
             w = cfg.wood
             wvol, wtf, wcam, ring = quality.wood_grain_case(n=w["n"], size=w["size"])
@@ -433,6 +457,51 @@ def run_suite(cfg, *, folder=None, progress=True, keep_grid=True):
     if grid is not None:
         res["grid"] = grid
     return res
+
+
+def _scene_rates(cfg, view):
+    """Rates rendered in a scenario: the rate sweep's at the rate view, else the check's."""
+    if view == cfg.rate_view:
+        return tuple(sorted(set(cfg.rates) | set(cfg.check_rates)))
+    return tuple(cfg.check_rates)
+
+
+def fidelity_check(res, *, margin_db=3.0):
+    """Issue 12's bounds: pre-integration beats Riemann at equal rate and per millisecond.
+
+    Per scenario (dataset, TF, view) and slicing: pre-integration's PSNR at each
+    of ``config["check_rates"]`` slabs per voxel is at least Riemann's +
+    ``margin_db``, and its cost of the PSNR target (slices needed × frame time
+    there, from the headline) is at most Riemann's (Riemann never reaching the
+    target counts as a pass).
+
+    Returns
+    -------
+    dict
+        ``passed`` and ``rows``: one per (dataset, tf, view, slicing) with the
+        PSNRs per rate, both costs (slice·ms) and ``passed``.
+    """
+    psnr = {(r["dataset"], r["tf"], r["view"], r["method"], r["rate"]): r["psnr"]
+            for r in res["rates"]}
+    rates = res["config"]["check_rates"]
+    rows = []
+    for h in res["headline"]:
+        for label in ("3d", "2d"):
+            p, q = h["methods"].get(f"preint-{label}"), h["methods"].get(f"riemann-{label}")
+            if p is None or q is None:
+                continue
+            key = (h["dataset"], h["tf"], h["view"])
+            pairs = [(rate, psnr.get(key + (f"preint-{label}", rate)),
+                      psnr.get(key + (f"riemann-{label}", rate))) for rate in rates]
+            cost = [None if e["needed"] is None or e["frame_ms"] is None else
+                    e["needed"] * e["frame_ms"] for e in (p, q)]
+            ok_psnr = all(a is not None and b is not None and a >= b + margin_db for _, a, b in pairs)
+            ok_cost = cost[0] is not None and (cost[1] is None or cost[0] <= cost[1])
+            rows.append({"dataset": h["dataset"], "tf": h["tf"], "view": h["view"],
+                         "slicing": label, "psnr": pairs, "cost_preint": cost[0],
+                         "cost_riemann": cost[1], "passed": bool(ok_psnr and ok_cost)})
+    return {"passed": bool(rows) and all(r["passed"] for r in rows), "rows": rows,
+            "margin_db": margin_db}
 
 
 def quick_check(res):

@@ -79,6 +79,14 @@ def test_quick_json_holds_the_asserted_numbers(quick_run):
     spread = {r["method"]: r["alpha_bias_spread"] for r in res["rate_invariance"]
               if r["tf"].startswith("spikes")}
     assert spread["preint-3d"] < spread["riemann-3d"]
+    # The fidelity check: one row per scenario and slicing, its PSNRs those of the rate sweep.
+    fid = res["fidelity_check"]
+    assert len(fid["rows"]) == 2 * len(res["headline"])
+    rate_psnr = {(r["tf"], r["method"], r["rate"]): r["psnr"] for r in res["rates"]}
+    for row in fid["rows"]:
+        for rate, p, q in row["psnr"]:
+            assert p == rate_psnr[(row["tf"], f"preint-{row['slicing']}", rate)]
+            assert q == rate_psnr[(row["tf"], f"riemann-{row['slicing']}", rate)]
 
 
 def test_bad_out_is_a_clear_error(tmp_path, capsys):
@@ -92,7 +100,9 @@ def test_bad_out_is_a_clear_error(tmp_path, capsys):
 
 def test_missing_mri_files_are_skipped_with_a_note(tmp_path):
     vols, skipped = suite.datasets(suite.config(False), folder=tmp_path)
-    assert [v.name for v, _ in vols] == ["marschner_lobb_41"]
+    assert [(v.name, family) for v, family in vols] == [("marschner_lobb_41", "ml"),
+                                                         ("ct_head_ds2", "ct")]
+    assert vols[1][0].oriented and tuple(vols[1][0].shape_xyz) == (128, 128, 55)
     assert len(skipped) == 2 and all("not found" in s and suite.DATA_ENV in s for s in skipped)
 
 
@@ -106,6 +116,32 @@ def test_data_dir_follows_the_environment(monkeypatch, tmp_path):
 def _rec(method, slices, rmse, tf_label="spikes"):
     return {"dataset": "d", "view": "v", "method": method, "slices_requested": slices,
             "rmse": rmse, "tf_label": tf_label}
+
+
+def _fidelity_res(p_psnr, r_psnr, p_cost, r_needed):
+    """One scenario, 3D only: PSNRs at rates 1 and 2, headline needs and frame times."""
+    rates = [{"dataset": "d", "tf": "t", "view": "v", "method": m, "rate": rate, "psnr": psnr}
+             for m, values in (("preint-3d", p_psnr), ("riemann-3d", r_psnr))
+             for rate, psnr in zip((1.0, 2.0), values)]
+    head = {"dataset": "d", "tf": "t", "view": "v", "methods": {
+        "preint-3d": {"needed": 10.0, "frame_ms": p_cost / 10.0},
+        "riemann-3d": {"needed": r_needed, "frame_ms": None if r_needed is None else 2.0}}}
+    return {"rates": rates, "headline": [head], "config": {"check_rates": (1.0, 2.0)}}
+
+
+def test_fidelity_check_bounds():
+    ok = suite.fidelity_check(_fidelity_res((40.0, 50.0), (36.9, 46.0), 50.0, 30.0))
+    assert ok["passed"] and ok["rows"][0]["cost_riemann"] == 60.0
+    assert ok["rows"][0]["psnr"] == [(1.0, 40.0, 36.9), (2.0, 50.0, 46.0)]
+    # 2.9 dB at one rate is not enough; nor a cost above Riemann's.
+    assert not suite.fidelity_check(_fidelity_res((40.0, 50.0), (37.1, 46.0), 50.0, 30.0))["passed"]
+    assert not suite.fidelity_check(_fidelity_res((40.0, 50.0), (30.0, 40.0), 61.0, 30.0))["passed"]
+    # Riemann never reaching the target: preint's cost passes.
+    assert suite.fidelity_check(_fidelity_res((40.0, 50.0), (30.0, 40.0), 61.0, None))["passed"]
+    assert not suite.fidelity_check({"rates": [], "headline": [],
+                                     "config": {"check_rates": (1.0,)}})["passed"]
+    assert "All** 1 scenario" in report.fidelity_section(
+        {"fidelity_check": ok, "config": {"check_rates": (1.0, 2.0)}})
 
 
 def test_quick_check_fails_when_preint_is_not_better():
