@@ -102,6 +102,8 @@ def _report_only(out_dir):
         raise InputError(f"--report-only needs {str(path)!r}, which does not exist; run the suite "
                          "first or point --out at a folder holding results.json")
     res = json.loads(path.read_text())
+    if "check_rates" in res.get("config", {}):      # derived from the records: recomputed
+        res["fidelity_check"] = suite.fidelity_check(res)
     figures, note = plots.make_plots(res, out_dir)
     grid_file = (res.get("grid_info") or {}).get("file")
     if grid_file and not (out_dir / grid_file).is_file():

@@ -154,17 +154,17 @@ def fidelity_section(res):
     rates = res["config"]["check_rates"]
     head = ["dataset", "TF", "view", "slicing"] + \
            [f"P / R dB at {_f(r, 'g')}/voxel" for r in rates] + \
-           ["P cost (slices·ms)", "R cost", "passed"]
+           ["P ms to target", "R ms to target", "passed"]
     rows = []
     for r in check["rows"]:
         rows.append([r["dataset"], r["tf"], r["view"], r["slicing"].upper()]
                     + [f"{_f(a, '.1f')} / {_f(b, '.1f')}" for _, a, b in r["psnr"]]
-                    + [_f(r["cost_preint"], ".0f"), _f(r["cost_riemann"], ".0f") if
+                    + [_f(r["cost_preint"], ".1f"), _f(r["cost_riemann"], ".1f") if
                        r["cost_riemann"] is not None else "never", "yes" if r["passed"] else "**no**"])
     verdict = (f"**{'All' if check['passed'] else 'Not all'}** {len(check['rows'])} scenario × "
                f"slicing rows pass: pre-integrated PSNR ≥ Riemann's + {check['margin_db']:g} dB at "
                f"{', '.join(_f(r, 'g') for r in rates)} slabs per voxel, and its cost of the PSNR "
-               "target (slices needed × frame time there) ≤ Riemann's.")
+               "target (frame time at the slices it needs) ≤ Riemann's.")
     return verdict + "\n\n" + _table(head, rows)
 
 

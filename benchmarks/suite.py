@@ -471,15 +471,15 @@ def fidelity_check(res, *, margin_db=3.0):
 
     Per scenario (dataset, TF, view) and slicing: pre-integration's PSNR at each
     of ``config["check_rates"]`` slabs per voxel is at least Riemann's +
-    ``margin_db``, and its cost of the PSNR target (slices needed × frame time
-    there, from the headline) is at most Riemann's (Riemann never reaching the
-    target counts as a pass).
+    ``margin_db``, and its cost of the PSNR target (the frame time at the slice
+    count it needs for the target, from the headline) is at most Riemann's
+    (Riemann never reaching the target counts as a pass).
 
     Returns
     -------
     dict
         ``passed`` and ``rows``: one per (dataset, tf, view, slicing) with the
-        PSNRs per rate, both costs (slice·ms) and ``passed``.
+        PSNRs per rate, both costs (ms) and ``passed``.
     """
     psnr = {(r["dataset"], r["tf"], r["view"], r["method"], r["rate"]): r["psnr"]
             for r in res["rates"]}
@@ -493,8 +493,7 @@ def fidelity_check(res, *, margin_db=3.0):
             key = (h["dataset"], h["tf"], h["view"])
             pairs = [(rate, psnr.get(key + (f"preint-{label}", rate)),
                       psnr.get(key + (f"riemann-{label}", rate))) for rate in rates]
-            cost = [None if e["needed"] is None or e["frame_ms"] is None else
-                    e["needed"] * e["frame_ms"] for e in (p, q)]
+            cost = [None if e["needed"] is None else e["frame_ms"] for e in (p, q)]
             ok_psnr = all(a is not None and b is not None and a >= b + margin_db for _, a, b in pairs)
             ok_cost = cost[0] is not None and (cost[1] is None or cost[0] <= cost[1])
             rows.append({"dataset": h["dataset"], "tf": h["tf"], "view": h["view"],

@@ -28,7 +28,7 @@ from .frameplan import STACK_AXES
 
 __all__ = ["GL_VALUE_SCALES", "GL_VALUE_OFFSETS", "GL_TEXEL_BYTES", "TEXTURE_DTYPES",
            "value_scale", "value_offset", "texture_nbytes", "check_gl_limits", "texture_data",
-           "jitter_noise", "GpuResources", "TABLE_CACHE_SIZE"]
+           "jitter_noise", "GpuResources", "TABLE_CACHE_SIZE", "depth_texels", "back_texels", "ALPHA_MAX"]
 
 #: Factor k and offset b with raw value = k * fetched texel + b, per scalar type.
 GL_VALUE_SCALES = {"uint8": 255.0, "uint16": 65535.0, "int16": 65535.0, "float32": 1.0}
@@ -116,6 +116,63 @@ def texture_data(volume, arr=None):
     if name == "int16":
         return (np.asarray(arr, dtype=np.int32) + 32768).astype(np.uint16), "nu2"
     return np.ascontiguousarray(arr), TEXTURE_DTYPES[name]
+
+
+#: Opacity clamp of :func:`depth_texels` (optical depth at most ~16.1).
+ALPHA_MAX = 1.0 - 1e-7
+
+
+def depth_texels(rgba, colors=None):
+    """Texels ``(C / α, -ln(1 - α))`` of a premultiplied table ``(L, n, n, 4)``, float32.
+
+    The shader interpolates these (optical depth is linear in a segment's
+    length, and in its front and back scalars within one TF interval) and
+    returns ``α = 1 - exp(-D)``, ``C = (C / α) α``.  Where ``α = 0`` the mean
+    colour ``C / α`` has no value but its neighbours interpolate towards it, so
+    it gets its limit: ``(c_front + c_back) / 2`` from the TF's sampled
+    ``colors`` (n, 3), or without them the nearest texel along the back axis
+    that has one.
+    """
+    rgba = np.asarray(rgba, dtype=np.float64)
+    alpha = rgba[..., 3]
+    out = np.empty(rgba.shape, np.float32)
+    k = np.where(alpha[..., None] > 0, rgba[..., :3] / np.where(alpha > 0, alpha, 1.0)[..., None], 0.0)
+    empty = alpha <= 0
+    if np.any(empty):
+        if colors is not None:
+            c = np.asarray(colors, dtype=np.float64)
+            limit = 0.5 * (c[:, None, :] + c[None, :, :])          # [front, back]
+            k = np.where(empty[..., None], limit[None], k)
+        else:
+            k = _nearest_fill(k, empty)
+    out[..., :3] = k
+    out[..., 3] = -np.log1p(-np.clip(alpha, 0.0, ALPHA_MAX))
+    return out
+
+
+def _nearest_fill(values, empty):
+    """``values (..., m, k)`` with ``empty (..., m)`` entries replaced by the nearest full one along m."""
+    m = empty.shape[-1]
+    idx = np.broadcast_to(np.arange(m), empty.shape)
+    before = np.maximum.accumulate(np.where(empty, -1, idx), axis=-1)
+    after = np.flip(np.minimum.accumulate(np.flip(np.where(empty, m, idx), -1), axis=-1), -1)
+    use_after = (before < 0) | ((after < m) & (after - idx < idx - before))
+    src = np.where(use_after, after, before)
+    src = np.where((src < 0) | (src >= m), idx, src)           # a row with nothing stays 0
+    return np.take_along_axis(values, src[..., None], axis=-2)
+
+
+def back_texels(back, rgba, main_texels):
+    """Texels of a back-weighted table: ``(C_back, W_back) / α`` of the main table ``rgba``.
+
+    Where ``α = 0`` their limit as extinction goes to 0: half of the main entry
+    (``C / α / 2``, ``1 / 2``).
+    """
+    back = np.asarray(back, dtype=np.float64)
+    alpha = np.asarray(rgba, dtype=np.float64)[..., 3:4]
+    limit = np.concatenate([0.5 * main_texels[..., :3], np.full(alpha.shape, 0.5)], axis=-1)
+    ratio = back / np.where(alpha > 0, alpha, 1.0)
+    return np.ascontiguousarray(np.where(alpha > 0, ratio, limit), dtype=np.float32)
 
 
 def jitter_noise(seed, size=64):
@@ -244,14 +301,16 @@ class GpuResources:
             self.tables.move_to_end(key)
         return cached
 
-    def cache_table(self, key, rgba, lengths, keep=None):
+    def cache_table(self, key, rgba, lengths, keep=None, *, texels=None):
         """Upload an (L, n, n, 4) table as a filtered 3D texture and cache it (oldest out).
 
-        Main and back-weighted tables share the cache, which keeps room for both of
+        The texels are ``texels`` or else :func:`depth_texels` of ``rgba``.  Main and
+        back-weighted tables share the cache, which keeps room for both of
         ``TABLE_CACHE_SIZE`` settings; ``keep`` is held with the entry (a given table).
         """
         n_l, n, _, _ = rgba.shape
-        tex = self.ctx.texture3d((n, n, n_l), 4, np.ascontiguousarray(rgba, dtype=np.float32), dtype="f4")
+        texels = depth_texels(rgba) if texels is None else texels
+        tex = self.ctx.texture3d((n, n, n_l), 4, texels, dtype="f4")
         linear_clamped(tex)
         cached = (tex, lengths, keep)
         self.tables[key] = cached
@@ -280,12 +339,14 @@ class GpuResources:
         else:
             rgba = bake_arrays(colors, extinction, lengths=lengths, method=method)
         bake_ms = 1e3 * (time.perf_counter() - t0)
+        main_texels = depth_texels(rgba, colors)
         if main is None or lit:
             if main is not None:
                 self.tables.pop(key)[0].release()
-            main = self.cache_table(key, rgba, lengths)
+            main = self.cache_table(key, rgba, lengths, texels=main_texels)
         if lit:
-            back = self.cache_table(back_key, back_rgba, lengths)
+            back = self.cache_table(back_key, back_rgba, lengths,
+                                    texels=back_texels(back_rgba, rgba, main_texels))
         return (main[0], None if back is None else back[0]), bake_ms
 
     def tf_texture(self, tf, size):

@@ -124,8 +124,8 @@ def _fidelity_res(p_psnr, r_psnr, p_cost, r_needed):
              for m, values in (("preint-3d", p_psnr), ("riemann-3d", r_psnr))
              for rate, psnr in zip((1.0, 2.0), values)]
     head = {"dataset": "d", "tf": "t", "view": "v", "methods": {
-        "preint-3d": {"needed": 10.0, "frame_ms": p_cost / 10.0},
-        "riemann-3d": {"needed": r_needed, "frame_ms": None if r_needed is None else 2.0}}}
+        "preint-3d": {"needed": 10.0, "frame_ms": p_cost},
+        "riemann-3d": {"needed": r_needed, "frame_ms": None if r_needed is None else 60.0}}}
     return {"rates": rates, "headline": [head], "config": {"check_rates": (1.0, 2.0)}}
 
 

@@ -125,47 +125,39 @@ vec2 shade_at(vec3 p, vec3 r) {
 #endif
 
 #if defined MODE_PREINT
-// Along the length axis a segment's optical depth D = -ln(1 - alpha) is exactly linear
-// (the scalar runs linearly from front to back whatever the length, so D = len * mean tau),
-// and its mean colour C / alpha is smooth: both are interpolated between the two length
-// nodes around len (and scaled / held below the first node), so alpha is exact in length.
-vec4 depth_mix(vec4 a, vec4 b, float f, float scale) {
-    float da = -log(max(1.0 - a.a, 1e-7));
-    float db = -log(max(1.0 - b.a, 1e-7));
-    vec3 ka = a.rgb / max(a.a, 1e-30);
-    vec3 kb = b.rgb / max(b.a, 1e-30);
-    float alpha = 1.0 - exp(-mix(da, db, f) * scale);
-    return vec4(mix(ka, kb, f) * alpha, alpha);
-}
-
-// The table entry for (t_front, t_back, len).  `depth`: interpolate along length in optical
-// depth (the main table); else linearly (the back-weighted table of lighting).
-vec4 preint(sampler3D table, float t_front, float t_back, float len, bool depth) {
+// Table texels hold (C / alpha, D = -ln(1 - alpha)) (slicer.gpu.depth_texels), so that the
+// filtering interpolates optical depth and mean colour: the optical depth of a segment whose
+// scalar runs linearly is exactly linear in its length (D = len * mean tau) and, with front
+// and back in one TF interval, in front and back too; the mean colour is smooth.  The lit
+// back-weighted table holds (C_back, W_back) / alpha, fractions of the main entry.
+// Texture coordinate of (t_front, t_back, len); `scale` < 1 below the first length node
+// (its optical depth is scaled: exact for alpha wherever D is linear in length).
+vec3 table_coord(float t_front, float t_back, float len, out float scale) {
     float n = u_table_n;
     float x = (t_back * (n - 1.0) + 0.5) / n;
     float y = (t_front * (n - 1.0) + 0.5) / n;
-    // Below the first length node scale that entry (first order, exact as len -> 0).
-    float scale = len < u_len0 ? len / u_len0 : 1.0;
+    scale = len < u_len0 ? len / u_len0 : 1.0;
     float lc = clamp(len, u_len0, u_len1);
-    if (u_nlen <= 1.0)
-        return texture(table, vec3(x, y, 0.5)) * scale;
-    float u = (lc - u_len0) / (u_len1 - u_len0) * (u_nlen - 1.0);     // node coordinate
-    if (!depth)
-        return texture(table, vec3(x, y, (u + 0.5) / u_nlen)) * scale;
-    float i0 = min(floor(u), u_nlen - 2.0);
-    vec4 a = texture(table, vec3(x, y, (i0 + 0.5) / u_nlen));
-    vec4 b = texture(table, vec3(x, y, (i0 + 1.5) / u_nlen));
-    return depth_mix(a, b, u - i0, scale);
+    float z = u_nlen > 1.0 ? ((lc - u_len0) / (u_len1 - u_len0) * (u_nlen - 1.0) + 0.5) / u_nlen : 0.5;
+    return vec3(x, y, z);
+}
+
+// Premultiplied (C, alpha) from a (C / alpha, D) texel.
+vec4 from_depth(vec4 texel, float scale) {
+    float alpha = 1.0 - exp(-texel.a * scale);
+    return vec4(texel.rgb * alpha, alpha);
 }
 #endif
 
 #if defined MODE_PREINT
 // The segment's premultiplied colour from the table(s); lighting linear along it.
 vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
-    vec4 c = preint(u_table, t_front, t_back, len, true);
+    float scale;
+    vec3 q = table_coord(t_front, t_back, len, scale);
+    vec4 c = from_depth(texture(u_table, q), scale);
 #if defined LIGHTING
     // Front and back weights split the table exactly (C = C_front + C_back, W = alpha).
-    vec4 back = preint(u_table_back, t_front, t_back, len, false);
+    vec4 back = texture(u_table_back, q) * c.a;
     vec2 lf = shade_at(p, r);
     vec2 lb = shade_at(p + len * r, r);
     c.rgb = lf.x * (c.rgb - back.rgb) + lb.x * back.rgb
