@@ -22,13 +22,8 @@ def main(out):
         methods=("preint-3d", "preint-3d-plain", "riemann-3d", "preint-2d", "riemann-2d"),
         views=("oblique-30",), rates=(1.0, 2.0), wood={"n": 9, "size": 16, "slices": (16,)},
         grid={"dataset": None, "tf": None, "view": None, "slices": 16})
-    full = suite.datasets
-    suite.datasets = lambda c, folder=None: (
-        [(v, f) for v, f in full(c, folder=folder)[0] if f == "ct" or v.name == "mri_t1_small"], [])
-    try:
-        res = suite.run_suite(cfg, progress=False, keep_grid=False)
-    finally:
-        suite.datasets = full
+    res = suite.run_suite(cfg, progress=False, keep_grid=False,
+                          only={"ct_head_ds2", "mri_t1_small"})
     res["fidelity_check"] = suite.fidelity_check(res)
     res["run"] = {"date": "", "command": "python3 -m benchmarks.issue12_subset " + str(out),
                   "runtime_s": 0.0}

@@ -348,8 +348,8 @@ def table_length_scaling(*, n=256, lengths=(8, 16, 32, 64), repeats=3):
             "fitted_exponent": float(np.polyfit(np.log(lengths), np.log(times), 1)[0])}
 
 
-def run_suite(cfg, *, folder=None, progress=True, keep_grid=True):
-    """Measure every scenario of ``cfg``.
+def run_suite(cfg, *, folder=None, progress=True, keep_grid=True, only=None):
+    """Measure every scenario of ``cfg`` (``only``: a set of dataset names to keep, or None).
 
     Returns
     -------
@@ -367,6 +367,8 @@ def run_suite(cfg, *, folder=None, progress=True, keep_grid=True):
     from slicer.renderer import Renderer, render
 
     vols, skipped = datasets(cfg, folder=folder)
+    if only is not None:
+        vols = [(v, family) for v, family in vols if v.name in only]
     plan = []
     views = dict(cfg.family_views)
     for vol, family in vols:
