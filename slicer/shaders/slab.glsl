@@ -96,10 +96,12 @@ layout(location = 0) out vec4 f_color;
 layout(location = 1) out vec4 f_index;
 #endif
 
+// textureLod(.., 0): no texture here has mipmaps, and value_at and the table lookups run in
+// the piece loop (non-uniform control flow, where implicit derivatives are undefined).
 float value_at(vec3 p) {
     vec3 idx = (p - u_box_min) / u_spacing;           // node index, 0 .. n-1
 #if defined SLICING_3D
-    float v = texture(u_volume, (idx + 0.5) / u_shape).r;
+    float v = textureLod(u_volume, (idx + 0.5) / u_shape, 0.0).r;
 #else
     vec3 q = u_perm * idx;
     vec2 uv = (q.xy + 0.5) / u_stack_shape.xy;
@@ -107,7 +109,7 @@ float value_at(vec3 p) {
     float layer = clamp(q.z, 0.0, u_stack_shape.z - 1.0);
     float l0 = floor(layer);
     float l1 = min(l0 + 1.0, u_stack_shape.z - 1.0);
-    float v = mix(texture(u_volume, vec3(uv, l0)).r, texture(u_volume, vec3(uv, l1)).r, layer - l0);
+    float v = mix(textureLod(u_volume, vec3(uv, l0), 0.0).r, textureLod(u_volume, vec3(uv, l1), 0.0).r, layer - l0);
 #endif
     return clamp(v * u_value_scale + u_value_offset, 0.0, 1.0);
 }
@@ -185,10 +187,10 @@ vec4 from_depth(vec4 texel, float scale) {
 vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
     float scale;
     vec3 q = table_coord(t_front, t_back, len, scale);
-    vec4 c = from_depth(texture(u_table, q), scale);
+    vec4 c = from_depth(textureLod(u_table, q, 0.0), scale);
 #if defined LIGHTING
     // Front and back weights split the table exactly (C = C_front + C_back, W = alpha).
-    vec4 back = texture(u_table_back, q) * c.a;
+    vec4 back = textureLod(u_table_back, q, 0.0) * c.a;
     vec2 lf = shade_at(p, r);
     vec2 lb = shade_at(p + len * r, r);
     c.rgb = lf.x * (c.rgb - back.rgb) + lb.x * back.rgb
