@@ -11,8 +11,10 @@ Controls: drag orbits (azimuth/elevation), the wheel zooms, ``2``/``3`` pick 2D/
 ``l`` toggles Blinn-Phong lighting (3D slicing with over/under only; elsewhere it is skipped),
 ``j`` toggles stochastic jittering, ``k`` toggles a clip plane facing the eye through the orbit
 centre (it cuts away the near half), ``[``/``]`` move that plane towards/away from the eye,
-``s`` saves a screenshot, ``q``/Esc closes.  The title shows the frame time.  Zooming in far
-enough (perspective) flies into the volume: drawing starts at the near plane.
+``v`` steps through the named views (:data:`VIEW_CYCLE`: anterior, left, posterior, right,
+superior, inferior; the patient frame, azimuth about the superior axis), ``a`` returns to the
+anterior view, ``s`` saves a screenshot, ``q``/Esc closes.  The title shows the frame time.
+Zooming in far enough (perspective) flies into the volume: drawing starts at the near plane.
 
 :class:`ViewState` holds the interactive state without any GL, so scripted event sequences
 (``--script``) and tests drive exactly what the mouse and keys drive.
@@ -28,11 +30,11 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .camera import Camera
+from .camera import PATIENT_FRAME, VIEWS, Camera
 from .options import COMPOSITING, Classification, Clipping, Sampling
 
 __all__ = ["ViewState", "Viewer", "run_viewer", "parse_script",
-           "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP", "CLIP_STEP"]
+           "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP", "CLIP_STEP", "VIEW_CYCLE"]
 
 #: Orbit speed: a drag across 100 pixels turns the view 40 degrees.
 DRAG_DEGREES_PER_PIXEL = 0.4
@@ -43,6 +45,8 @@ CLIP_STEP = 0.025
 #: ``+`` multiplies the slice count (or rate) by this, ``-`` divides by it.
 SLICE_STEP = 1.25
 COMPOSITING_CYCLE = COMPOSITING           # "c" steps through the modes in this order
+#: "v" steps through the named views in this order (slicer.camera.VIEWS).
+VIEW_CYCLE = ("anterior", "left", "posterior", "right", "superior", "inferior")
 #: How the blit shader finishes the renderer's raw target (slicer.passes.finish, on the GPU).
 BLIT_MODES = {"over": 0, "under": 0, "mip": 1, "minip": 1, "xray": 2}
 
@@ -55,7 +59,8 @@ class ViewState:
     extent : (3,) float
         The volume's extent in world units (the camera is refitted to it on zoom).
     camera : Camera
-        The starting view; its azimuth, elevation, roll, projection, fov, size and target are kept.
+        The starting view; its azimuth, elevation, roll, projection, fov, size, target and
+        orbit frame are kept (the framing is the bounding sphere's: steady while orbiting).
     sampling : slicer.options.Sampling
         Method, slicing, compositing, slices/rate, jitter; keys change it with
         :func:`dataclasses.replace`.
@@ -71,6 +76,7 @@ class ViewState:
         self.width, self.height = camera.width, camera.height
         self.azimuth, self.elevation, self.roll = camera.azimuth, camera.elevation, camera.roll
         self.projection, self.fov, self.target = camera.projection, camera.fov, camera.target
+        self.frame, self.view = camera.frame, None
         self.zoom = float(zoom)
         self.sampling, self.classification = sampling, classification
         # What "l" switches on: the given lighting, else the defaults.
@@ -85,7 +91,8 @@ class ViewState:
         """The camera for the current state (refitted to the volume at the current zoom)."""
         return Camera.fit(self.extent, width=self.width, height=self.height, azimuth=self.azimuth,
                           elevation=self.elevation, roll=self.roll, projection=self.projection,
-                          fov=self.fov, zoom=self.zoom, target=self.target)
+                          fov=self.fov, zoom=self.zoom, target=self.target, frame=self.frame,
+                          framing="sphere")
 
     # -- events -----------------------------------------------------------------------------
     def drag(self, dx, dy):
@@ -96,6 +103,12 @@ class ViewState:
         """
         self.azimuth = (self.azimuth - DRAG_DEGREES_PER_PIXEL * dx + 180.0) % 360.0 - 180.0
         self.elevation = min(90.0, max(-90.0, self.elevation + DRAG_DEGREES_PER_PIXEL * dy))
+        self.view = None
+
+    def show_view(self, name):
+        """Jump to a named view (:data:`slicer.camera.VIEWS`): the patient frame, roll 0."""
+        self.frame, self.view, self.roll = PATIENT_FRAME, name, 0.0
+        self.azimuth, self.elevation = VIEWS[name]
 
     def wheel(self, steps):
         """Wheel ``steps`` (positive: zoom in by ``ZOOM_PER_WHEEL_STEP`` per step)."""
@@ -137,8 +150,8 @@ class ViewState:
 
     def key(self, name):
         """A key press by name (``"2"``, ``"3"``, ``"p"``, ``"r"``, ``"c"``, ``"+"``, ``"-"``, ``"l"``,
-        ``"j"``, ``"k"``, ``"["``, ``"]"``, ``"s"``, ``"q"``, ``"escape"``); returns True when it
-        changed what is drawn."""
+        ``"j"``, ``"k"``, ``"["``, ``"]"``, ``"v"``, ``"a"``, ``"s"``, ``"q"``, ``"escape"``); returns
+        True when it changed what is drawn."""
         change = self._sampling_change(name)
         if change is not None:
             self.sampling = replace(self.sampling, **change)
@@ -147,6 +160,9 @@ class ViewState:
         elif name == "l":
             self.classification = replace(
                 self.classification, lighting=None if self.classification.lighting else self._lighting)
+        elif name in ("v", "a"):
+            at = VIEW_CYCLE.index(self.view) + 1 if self.view in VIEW_CYCLE else 0
+            self.show_view("anterior" if name == "a" else VIEW_CYCLE[at % len(VIEW_CYCLE)])
         elif name == "s":
             self.screenshot_requested = True
             return False
@@ -186,7 +202,8 @@ class ViewState:
                                                      ("jitter", s.jitter)) if on)
         if self.clip_plane is not None:
             extra += f", clip {_fmt_plane(self.clip_plane)}"
-        return (f"azimuth {self.azimuth:.6g}, elevation {self.elevation:.6g}, zoom {self.zoom:.6g}, "
+        view = f"{self.view} view, " if self.view else ""
+        return (f"{view}azimuth {self.azimuth:.6g}, elevation {self.elevation:.6g}, zoom {self.zoom:.6g}, "
                 f"{s.method} {s.slicing} {s.compositing}, {count}{extra}")
 
 
