@@ -122,7 +122,7 @@ def texture_data(volume, arr=None):
 ALPHA_MAX = 1.0 - 1e-7
 
 
-def depth_texels(rgba, colors=None):
+def depth_texels(rgba, colors=None, rows=slice(None), cols=slice(None)):
     """Texels ``(C / α, -ln(1 - α))`` of a premultiplied table ``(L, n, n, 4)``, float32.
 
     The shader interpolates these (optical depth is linear in a segment's
@@ -131,7 +131,8 @@ def depth_texels(rgba, colors=None):
     colour ``C / α`` has no value but its neighbours interpolate towards it, so
     it gets its limit: ``(c_front + c_back) / 2`` from the TF's sampled
     ``colors`` (n, 3), or without them the nearest texel along the back axis
-    that has one.
+    that has one.  ``rows``, ``cols``: the front and back entries that ``rgba``
+    holds when it is a box of the table (live updates).
     """
     rgba = np.asarray(rgba, dtype=np.float64)
     alpha = rgba[..., 3]
@@ -141,7 +142,7 @@ def depth_texels(rgba, colors=None):
     if np.any(empty):
         if colors is not None:
             c = np.asarray(colors, dtype=np.float64)
-            limit = 0.5 * (c[:, None, :] + c[None, :, :])          # [front, back]
+            limit = 0.5 * (c[rows][:, None, :] + c[cols][None, :, :])      # [front, back]
             k = np.where(empty[..., None], limit[None], k)
         else:
             k = _nearest_fill(k, empty)
@@ -393,14 +394,17 @@ class GpuResources:
         if live is None or live["settings"] != settings:
             self._drop_live()
             table = LiveTable(colors, extinction, lengths=lengths, lit=lit)
-            textures = [self._table_texture(rgba) for rgba in (table.rgba, table.back) if rgba is not None]
+            main_texels = depth_texels(table.rgba, colors)
+            textures = [self._table_texture(main_texels)]
+            if lit:
+                textures.append(self._table_texture(back_texels(table.back, table.rgba, main_texels)))
             live = self.live = {"settings": settings, "table": table, "main": textures[0],
                                 "back": textures[1] if lit else None}
         else:
             table = live["table"]
             update = table.update(colors, extinction)
             if update.lo is not None:
-                self._write_boxes(live, update)
+                self._write_boxes(live, update, colors)
         live["digest"], live["update"] = digest, table.last
         return (live["main"], live["back"]), 1e3 * (time.perf_counter() - t0)
 
@@ -410,15 +414,19 @@ class GpuResources:
         linear_clamped(tex)
         return tex
 
-    def _write_boxes(self, live, update):
+    def _write_boxes(self, live, update, colors):
+        """Upload the changed boxes as texels (:func:`depth_texels`, :func:`back_texels`)."""
         from preint.rebake import changed_boxes
         table = live["table"]
         n_l, n = table.rgba.shape[:2]
         for rows, cols in changed_boxes(update.lo, update.hi, n):
             viewport = (cols.start, rows.start, 0, cols.stop - cols.start, rows.stop - rows.start, n_l)
-            for rgba, tex in ((table.rgba, live["main"]), (table.back, live["back"])):
-                if rgba is not None:
-                    tex.write(np.ascontiguousarray(rgba[:, rows, cols]), viewport=viewport)
+            main = table.rgba[:, rows, cols]
+            texels = depth_texels(main, colors, rows, cols)
+            live["main"].write(np.ascontiguousarray(texels), viewport=viewport)
+            if table.back is not None:
+                back = back_texels(table.back[:, rows, cols], main, texels)
+                live["back"].write(np.ascontiguousarray(back), viewport=viewport)
 
     def _drop_live(self):
         if self.live is not None:
