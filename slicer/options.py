@@ -174,7 +174,7 @@ class Sampling:
     jitter: bool = False
     seed: int = 0
     clipping: Clipping | None = None
-    split: str = "nodes"
+    split: str = "none"
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")

@@ -39,13 +39,14 @@ def _x_only_volume(n=9, seed=3):
 
 
 def test_split_option_validated():
-    assert Sampling().split == "nodes" and Sampling().node_split
-    assert not Sampling(split="none").node_split
-    assert not Sampling(method="riemann").node_split
-    assert not Sampling(compositing="mip").node_split
+    # The default is the plain scheme: cheaper per frame at equal error on llvmpipe (issue 12).
+    assert Sampling().split == "none" and not Sampling().node_split
+    assert Sampling(split="nodes").node_split
+    assert not Sampling(split="nodes", method="riemann").node_split
+    assert not Sampling(split="nodes", compositing="mip").node_split
     with pytest.raises(InputError, match="split='all' is not known"):
         Sampling(split="all")
-    assert "node planes" in segment_cuts(Sampling())
+    assert "node planes" in segment_cuts(Sampling(split="nodes"))
     assert "node planes" not in segment_cuts(Sampling(split="none"))
 
 
