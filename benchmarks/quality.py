@@ -57,8 +57,8 @@ __all__ = ["METHODS", "render_options", "compare", "quality_sweep", "rate_sweep"
            "rate_invariance", "wood_grain_case"]
 
 METHODS = {
-    "preint-3d": {"method": "preint", "slicing": "3d", "table_method": "exact"},
-    "preint-2d": {"method": "preint", "slicing": "2d", "table_method": "exact"},
+    "preint-3d": {"method": "preint", "slicing": "3d", "table_method": "exact", "split": "nodes"},
+    "preint-2d": {"method": "preint", "slicing": "2d", "table_method": "exact", "split": "nodes"},
     "riemann-3d": {"method": "riemann", "slicing": "3d", "table_method": None},
     "riemann-2d": {"method": "riemann", "slicing": "2d", "table_method": None},
     "preint-3d-approx": {"method": "preint", "slicing": "3d", "table_method": "approx"},

@@ -21,7 +21,7 @@ every method and slice count) and the GL renders measured against it.
   (x, y) term, so along any ray with no y component its trilinear scalar is
   exactly linear in every cell, which would favour the linear-segment methods.
 * Methods: :data:`benchmarks.quality.METHODS` (pre-integration with the node
-  split, the default, and without it: ``-plain``).
+  split, ``split="nodes"``, and without it, the renderer's default: ``-plain``).
 * Every scenario is also rendered at ``check_rates`` (1 and 2 slabs per voxel)
   for :func:`fidelity_check`; the rate view at ``rates`` as well.
 
