@@ -197,14 +197,19 @@ def segment_cuts(sampling):
 
     Today: ``"next plane"`` (plane fragments), ``"first plane"`` (the cap),
     ``"box exit"`` (all), ``"clip exit"`` (all, when clipping is asked for: the
-    exit of the crop box and clip planes; the near plane adds it by itself), and
-    ``"equal pieces"`` (a jittered pre-integrated cap).  Brick faces and node
-    planes join this list.
+    exit of the crop box and clip planes; the near plane adds it by itself);
+    pre-integrated with ``split="nodes"`` (the default): ``"node planes"`` and
+    ``"last length node"`` (pieces inside the segment, ``integrate_pieces`` in
+    the shader), else ``"equal pieces"`` (a jittered pre-integrated cap).
+    Brick faces join this list.
     """
     cuts = ["next plane", "first plane", "box exit"]
     if sampling.clipping is not None and sampling.clipping.active:
         cuts.append("clip exit")
-    if sampling.jitter and sampling.method == "preint" and sampling.classifies:
+    if sampling.node_split:
+        # Pieces at the node planes, and at the table's last length node (no piece leaves it).
+        cuts += ["node planes", "last length node"]
+    elif sampling.jitter and sampling.method == "preint" and sampling.classifies:
         cuts.append("equal pieces")
     return tuple(cuts)
 

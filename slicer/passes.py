@@ -66,6 +66,8 @@ def shader_defines(sampling, *, perspective, lit, clip=0):
         defines += ["CLIP", f"CLIP_COUNT {int(clip)}"]
     if sampling.jitter:
         defines.append("JITTER")
+    if sampling.node_split:
+        defines.append("NODE_SPLIT")
     defines.append(_MODE_DEFINES.get(sampling.compositing) or
                    ("MODE_PREINT" if sampling.method == "preint" else "MODE_RIEMANN"))
     return tuple(defines)
