@@ -11,7 +11,9 @@ negative texels as 0); uint16 as R16; float32 as R32F.
 
 :class:`GpuResources` owns, per renderer, the volume texture (identity-keyed
 on the data array), 2D stacks, the gradient texture, the jitter noise, and
-least-recently-used caches of pre-integration tables and TF textures.
+least-recently-used caches of pre-integration tables and TF textures.  Every texture is
+checked against the context's limits before it is made and against the GL error state after
+(:mod:`slicer.gllimits`): a texture the driver refused never reaches a frame.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ import numpy as np
 from preint.errors import InputError
 
 from .frameplan import STACK_AXES
+from .gllimits import GlLimits, check_texture, checked
 
 __all__ = ["GL_VALUE_SCALES", "GL_VALUE_OFFSETS", "GL_TEXEL_BYTES", "TEXTURE_DTYPES",
            "value_scale", "value_offset", "texture_nbytes", "check_gl_limits", "texture_data",
@@ -39,6 +42,8 @@ GL_TEXEL_BYTES = {"uint8": 2, "uint16": 2, "int16": 2, "float32": 4}
 TEXTURE_DTYPES = {"uint8": "nu2", "uint16": "nu2", "int16": "nu2", "float32": "f4"}
 #: Table settings kept (main and back-weighted tables each), and TF textures kept.
 TABLE_CACHE_SIZE = 4
+TABLE_FIX = ("lower table_size (--table-size) or length_samples (--length-samples); a smaller "
+             "table keeps the frame exact only where it still resolves the TF")
 
 
 def _dtype_name(volume):
@@ -149,6 +154,22 @@ class GpuResources:
         self.tables = OrderedDict()
         self.tf_textures = OrderedDict()
         self.noise = None              # (seed, texture)
+        self._limits = None
+
+    @property
+    def limits(self) -> GlLimits:
+        """The context's allocation limits (:class:`slicer.gllimits.GlLimits`), read once."""
+        if self._limits is None:
+            self._limits = GlLimits.of(self.ctx)
+        return self._limits
+
+    @limits.setter
+    def limits(self, value):
+        self._limits = value
+
+    def _texture_budget(self):
+        cap = self.limits.max_texture_bytes
+        return self.memory_budget_bytes if cap is None else min(cap, self.memory_budget_bytes)
 
     def release(self):
         """Free every texture held; the cache can be used again afterwards."""
@@ -172,8 +193,8 @@ class GpuResources:
 
     def check_limits(self, volume, *, stack=False):
         # A 2D stack is bound by the 2D and layer limits (checked in stack_texture), not the 3D one.
-        size = max(volume.shape_xyz) if stack else int(self.ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
-        check_gl_limits(volume, max_3d_texture_size=size, memory_budget_bytes=self.memory_budget_bytes)
+        size = max(volume.shape_xyz) if stack else self.limits.max_3d_texture_size
+        check_gl_limits(volume, max_3d_texture_size=size, memory_budget_bytes=self._texture_budget())
 
     def volume_texture(self, volume):
         """The volume as a filtered 3D texture (cached)."""
@@ -181,7 +202,8 @@ class GpuResources:
         if self.volume_tex is None:
             self.check_limits(volume)
             data, dtype = texture_data(volume)
-            tex = self.ctx.texture3d(volume.shape_xyz, 1, data, dtype=dtype, alignment=1)
+            tex = checked(self.ctx, f"the texture of volume {volume.name!r}",
+                          lambda: self.ctx.texture3d(volume.shape_xyz, 1, data, dtype=dtype, alignment=1))
             linear_clamped(tex)
             self.volume_tex = tex
         return self.volume_tex
@@ -194,16 +216,16 @@ class GpuResources:
             self.check_limits(volume, stack=True)
             col, row = STACK_AXES[axis]
             shape = volume.shape_xyz
-            limit = int(self.ctx.info["GL_MAX_TEXTURE_SIZE"])
-            layers = int(self.ctx.info["GL_MAX_ARRAY_TEXTURE_LAYERS"])
-            if max(shape[col], shape[row]) > limit or shape[axis] > layers:
-                raise InputError(f"volume {volume.name!r} is too large for a 2D stack along "
-                                 f"{'xyz'[axis]} on this GPU (limits {limit} texels, {layers} layers); "
-                                 "downsample it or use slicing='3d'")
+            size = (shape[col], shape[row], shape[axis])
+            check_texture(f"the 2D stack along {'xyz'[axis]} of volume {volume.name!r}", size,
+                          GL_TEXEL_BYTES[_dtype_name(volume)], kind="array", limits=self.limits,
+                          budget_bytes=self.memory_budget_bytes,
+                          fix="downsample it (Volume.downsample), crop it or use slicing='3d'")
             zyx = {0: 2, 1: 1, 2: 0}       # data[z, y, x] -> [layer, row, column]
             arr, dtype = texture_data(volume, volume.data.transpose(zyx[axis], zyx[row], zyx[col]))
-            tex = self.ctx.texture_array((shape[col], shape[row], shape[axis]), 1,
-                                         np.ascontiguousarray(arr), dtype=dtype, alignment=1)
+            arr = np.ascontiguousarray(arr)
+            tex = checked(self.ctx, f"the 2D stack of volume {volume.name!r}",
+                          lambda: self.ctx.texture_array(size, 1, arr, dtype=dtype, alignment=1))
             linear_clamped(tex)
             self.stacks[axis] = tex
         return tex
@@ -213,14 +235,14 @@ class GpuResources:
         self._same_volume(volume)
         if self.gradient_tex is None:
             from .gradients import node_gradients
-            nbytes = 12 * int(np.prod(volume.shape_xyz))
-            if nbytes > self.memory_budget_bytes:
-                raise InputError(f"shading volume {volume.name!r} needs a {nbytes / 2**20:.0f} MiB gradient "
-                                 f"texture (12 bytes per voxel), over the renderer's memory budget of "
-                                 f"{self.memory_budget_bytes / 2**20:.0f} MiB; downsample the volume or "
-                                 "render without lighting")
-            grad = node_gradients(volume.data, volume.spacing)
-            tex = self.ctx.texture3d(volume.shape_xyz, 3, np.ascontiguousarray(grad), dtype="f4")
+            check_texture(f"shading volume {volume.name!r} (RGB32F gradients, 12 bytes per voxel)",
+                          volume.shape_xyz, 12, kind="3d", limits=self.limits,
+                          budget_bytes=self.memory_budget_bytes,
+                          fix="downsample the volume (Volume.downsample) or render without lighting "
+                              "(no --shading)")
+            grad = np.ascontiguousarray(node_gradients(volume.data, volume.spacing))
+            tex = checked(self.ctx, f"the gradient texture of volume {volume.name!r}",
+                          lambda: self.ctx.texture3d(volume.shape_xyz, 3, grad, dtype="f4"))
             linear_clamped(tex)
             self.gradient_tex = tex
         return self.gradient_tex
@@ -231,7 +253,8 @@ class GpuResources:
             if self.noise is not None:
                 self.noise[1].release()
             noise = jitter_noise(seed)
-            tex = self.ctx.texture(noise.shape[::-1], 1, noise, dtype="f4")
+            tex = checked(self.ctx, "the jitter noise texture",
+                          lambda: self.ctx.texture(noise.shape[::-1], 1, noise, dtype="f4"))
             tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self.noise = (seed, tex)
         return self.noise[1]
@@ -251,13 +274,28 @@ class GpuResources:
         ``TABLE_CACHE_SIZE`` settings; ``keep`` is held with the entry (a given table).
         """
         n_l, n, _, _ = rgba.shape
-        tex = self.ctx.texture3d((n, n, n_l), 4, np.ascontiguousarray(rgba, dtype=np.float32), dtype="f4")
+        self.check_table_size(n, n_l)
+        data = np.ascontiguousarray(rgba, dtype=np.float32)
+        tex = checked(self.ctx, f"the {n}x{n} x {n_l} lengths pre-integration table",
+                      lambda: self.ctx.texture3d((n, n, n_l), 4, data, dtype="f4"))
         linear_clamped(tex)
         cached = (tex, lengths, keep)
         self.tables[key] = cached
         while len(self.tables) > 2 * TABLE_CACHE_SIZE:
             self.tables.popitem(last=False)[1][0].release()
         return cached
+
+    def check_table_size(self, size, n_lengths):
+        """Raise :class:`InputError` unless an (n, n, L) RGBA32F table texture fits (before baking)."""
+        check_texture(f"the pre-integration table ({size}x{size} TF samples x {n_lengths} lengths, "
+                      "RGBA32F)", (size, size, n_lengths), 16, kind="3d", limits=self.limits,
+                      budget_bytes=self.memory_budget_bytes, fix=TABLE_FIX)
+
+    def check_tf_size(self, size):
+        """Raise :class:`InputError` unless the Riemann TF texture of ``size`` samples fits."""
+        check_texture(f"the Riemann TF texture ({size} samples, RGBA32F)", (size, 1), 16, kind="2d",
+                      limits=self.limits, budget_bytes=self.memory_budget_bytes,
+                      fix="lower table_size (--table-size), the TF samples of the texture")
 
     def baked_tables(self, tf, size, method, lengths, *, lit):
         """``((main, back or None), bake_ms or None)``: the renderer's tables for a TF, baked once.
@@ -270,6 +308,7 @@ class GpuResources:
         back = self.cached_table(back_key) if lit else None
         if main is not None and (back is not None or not lit):
             return (main[0], None if back is None else back[0]), None
+        self.check_table_size(size, len(lengths))
         t0 = time.perf_counter()
         colors, extinction = tf.sample(size)
         from preint.table import bake_arrays, bake_lit_arrays
@@ -293,10 +332,12 @@ class GpuResources:
         key = (tf.digest(), size)
         tex = self.tf_textures.get(key)
         if tex is None:
+            self.check_tf_size(size)
             colors, extinction = tf.sample(size)
             texels = np.empty((size, 4), dtype=np.float32)
             texels[:, :3], texels[:, 3] = colors, extinction
-            tex = self.ctx.texture((size, 1), 4, texels, dtype="f4")
+            tex = checked(self.ctx, f"the {size}-sample TF texture",
+                          lambda: self.ctx.texture((size, 1), 4, texels, dtype="f4"))
             linear_clamped(tex)
             self.tf_textures[key] = tex
             while len(self.tf_textures) > TABLE_CACHE_SIZE:

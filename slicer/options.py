@@ -25,7 +25,8 @@ import numpy as np
 from preint.errors import InputError
 
 __all__ = ["Sampling", "Classification", "check_compatible", "split_options",
-           "METHODS", "SLICINGS", "COMPOSITING", "TABLE_METHODS", "CLASSIFYING"]
+           "METHODS", "SLICINGS", "COMPOSITING", "TABLE_METHODS", "CLASSIFYING",
+           "check_table", "MAX_SLICES", "MAX_RATE", "MAX_TABLE_SIZE", "MAX_LENGTH_SAMPLES"]
 
 METHODS = ("preint", "riemann")
 SLICINGS = ("3d", "2d")
@@ -33,6 +34,13 @@ COMPOSITING = ("over", "under", "mip", "minip", "xray")
 TABLE_METHODS = ("exact", "approx")
 #: Compositing modes that classify with a transfer function (the others show the scalar).
 CLASSIFYING = ("over", "under")
+#: Size caps, checked before anything is allocated.  Far above any useful frame (a slab per
+#: voxel of a 4096-deep volume at rate 16 is 65536 slabs; tables of 4096 samples or 1024
+#: lengths exceed every GPU's 3D texture limit), so they only stop typos and runaway values.
+MAX_SLICES = 100_000
+MAX_RATE = 1000.0
+MAX_TABLE_SIZE = 65_536
+MAX_LENGTH_SAMPLES = 4096
 
 
 def choice(value, allowed, name):
@@ -42,11 +50,13 @@ def choice(value, allowed, name):
     return value
 
 
-def whole(value, name, minimum, hint=""):
-    """``int(value)`` for a whole number >= ``minimum`` (bools refused), else :class:`InputError`."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float)) or \
+def whole(value, name, minimum, hint="", maximum=None):
+    """``int(value)`` for a whole number in ``[minimum, maximum]`` (bools refused), else :class:`InputError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float, np.floating)) or \
             not math.isfinite(value) or int(value) != value or value < minimum:
         raise InputError(f"{name}={value!r} must be a whole number >= {minimum}{hint}")
+    if maximum is not None and value > maximum:
+        raise InputError(f"{name}={value!r} is over the limit of {maximum}{hint}; use a smaller value")
     return int(value)
 
 
@@ -93,12 +103,16 @@ class Sampling:
         choice(self.compositing, COMPOSITING, "compositing")
         if self.slices is not None:
             object.__setattr__(self, "slices",
-                               whole(self.slices, "slices", 1, " (slabs across the volume's depth)"))
+                               whole(self.slices, "slices", 1, " (slabs across the volume's depth)",
+                                     MAX_SLICES))
         rate = self.rate
         if isinstance(rate, (bool, np.bool_)) or \
                 not isinstance(rate, (int, float, np.integer, np.floating)) or \
                 not math.isfinite(rate) or rate <= 0:
             raise InputError(f"rate={rate!r} must be a finite number > 0 (slabs per voxel)")
+        if rate > MAX_RATE:
+            raise InputError(f"rate={rate!r} is over the limit of {MAX_RATE:g} slabs per voxel; "
+                             "use a smaller rate (or slices=N)")
         object.__setattr__(self, "rate", float(rate))
         object.__setattr__(self, "jitter", _flag(self.jitter, "jitter"))
         object.__setattr__(self, "seed", whole(self.seed, "seed", 0, " (the jitter noise seed)"))
@@ -140,11 +154,14 @@ class Classification:
     lighting: object = None
 
     def __post_init__(self):
+        object.__setattr__(self, "tf", _transfer_function(self.tf))
         choice(self.table_method, TABLE_METHODS, "table_method")
         object.__setattr__(self, "table_size",
-                           whole(self.table_size, "table_size", 2, " (TF samples of the table)"))
+                           whole(self.table_size, "table_size", 2, " (TF samples of the table)",
+                                 MAX_TABLE_SIZE))
         object.__setattr__(self, "length_samples",
-                           whole(self.length_samples, "length_samples", 2, " (lengths in the 3D table)"))
+                           whole(self.length_samples, "length_samples", 2, " (lengths in the 3D table)",
+                                 MAX_LENGTH_SAMPLES))
         object.__setattr__(self, "density", bool(self.density))
         if self.lighting is not None:
             from .lighting import Lighting
@@ -161,6 +178,69 @@ class Classification:
             if self.scalar_range is not None:
                 raise InputError("scalar_range cannot be combined with table= (the table's domain is "
                                  "the scalar range); pass one of them")
+            check_table(self.table, self.tf)
+
+
+def _transfer_function(tf):
+    """``tf`` as a TransferFunction: None, a TransferFunction, or a preset name / file path."""
+    from preint.transfer import TransferFunction
+
+    if tf is None or isinstance(tf, TransferFunction):
+        return tf
+    if isinstance(tf, (str, bytes)) or hasattr(tf, "__fspath__"):
+        from preint.tfio import load_tf
+
+        return load_tf(tf.decode() if isinstance(tf, bytes) else tf)
+    raise InputError(f"tf must be a preint TransferFunction, a preset name (e.g. 'ramp') or a TF file "
+                     f"path, got {type(tf).__name__}; load one with preint.tfio.load_tf")
+
+
+def check_table(table, tf=None, *, where="table"):
+    """Raise :class:`InputError` unless ``table`` is a valid PreintTable made from ``tf`` (if given).
+
+    Values: finite, alpha in [0, 1], colour within what the table's method allows
+    (:func:`preint.table.check_values`).  A TF given with the table must be the one it was
+    baked from (the ``tf_sha256`` the bake records in the table's metadata); otherwise the
+    frame's report would name a TF that was not used.
+    """
+    from preint.table import PreintTable
+
+    if not isinstance(table, PreintTable):
+        raise InputError(f"table must be a preint.table.PreintTable, got {type(table).__name__}; "
+                         "load one with PreintTable.load(path) or bake one with preint.table.bake(tf)")
+    _check_values(table.rgba, method=table.method, where=where)
+    if tf is not None:
+        baked_from = table.metadata.get("tf_sha256")
+        if baked_from is None:
+            raise InputError(f"{where} does not record the TF it was baked from, so tf "
+                             f"{tf.name or tf.source!r} cannot be checked against it; drop the TF "
+                             "(the table alone defines the classification) or re-bake the table")
+        if baked_from != tf.digest():
+            raise InputError(f"{where} was baked from TF {table.metadata.get('tf_name') or '?'!r}, "
+                             f"not from tf {tf.name or tf.source!r} (their digests differ); drop the "
+                             "TF or re-bake the table from it")
+
+
+def _check_values(rgba, *, method, where):
+    try:
+        from preint.table import check_values      # preint's table validator, where present
+    except ImportError:
+        check_values = _check_values_here
+    check_values(rgba, method=method, where=where)
+
+
+def _check_values_here(rgba, *, method, where):
+    """Slicer-side fallback of :func:`preint.table.check_values` (older preint)."""
+    rgba = np.asarray(rgba)
+    alpha, colour = rgba[..., 3], rgba[..., :3]
+    bad = [(not np.isfinite(rgba).all(), "has entries that are not finite (NaN or infinite)"),
+           (bool(((alpha < 0) | (alpha > 1)).any()), "has alpha outside [0, 1]"),
+           (bool((colour < 0).any()), "has negative premultiplied colour"),
+           (method == "exact" and bool((colour > alpha[..., None] + 1e-6).any()),
+            "has premultiplied colour above its alpha (values up to 255: an 8-bit table?)")]
+    for is_bad, what in bad:
+        if is_bad:
+            raise InputError(f"{where} {what}; re-bake the table with preint")
 
 
 def check_compatible(classification, sampling):
@@ -169,7 +249,7 @@ def check_compatible(classification, sampling):
     if c.table is not None and s.method != "preint":
         raise InputError(f"table= is a pre-integration table and method={s.method!r} would ignore "
                          "it; use method='preint' or omit table=")
-    if c.tf is None and s.classifies:
+    if c.tf is None and c.table is None and s.classifies:
         raise InputError(f"compositing={s.compositing!r} needs a transfer function (tf); "
                          "pass one, or use compositing 'mip', 'minip' or 'xray'")
     if c.lighting is not None and (not s.classifies or s.slicing != "3d"):

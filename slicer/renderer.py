@@ -55,7 +55,9 @@ scalar of a segment) as grey, ``α = 1`` where covered.
 """
 from __future__ import annotations
 
+import threading
 import time
+import weakref
 
 import moderngl
 import numpy as np
@@ -65,6 +67,7 @@ from preint.errors import InputError
 from .context import create_context
 from .frame import Frame, FrameInfo, LightingInfo, TableInfo
 from .glsl import program_sources
+from .gllimits import check_image, checked, collect
 from .gpu import GpuResources, value_offset, value_scale
 from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
                       check_compatible, choice, split_options)
@@ -103,12 +106,25 @@ class Renderer:
     the volume per data array, identity-checked, 2D stacks, TF textures, up to
     four baked table settings) are cached between frames.  Release with
     :meth:`release` or use the renderer as a context manager.
+
+    A renderer dropped without :meth:`release` leaks nothing: its context runs
+    moderngl's ``gc_mode="context_gc"`` (set here on a context whose mode is None), so
+    dropped GL objects are queued and freed at the next frame start, with the context
+    current; a context the renderer made is released when it is collected on its own
+    thread.  A GL context belongs to the thread that made it: use one Renderer per
+    thread (another thread's call is an :class:`InputError`).
     """
 
     def __init__(self, *, ctx=None, target_format="f4", fragment_main=None):
         choice(target_format, TARGET_FORMATS, "target_format")
         self._owns_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
+        self._thread = threading.get_ident()
+        if self.ctx.gc_mode is None:
+            self.ctx.gc_mode = "context_gc"
+        _collect_dropped()
+        self._finalizer = (weakref.finalize(self, _drop_context, self.ctx, self._thread)
+                           if self._owns_ctx else None)
         self.target_format = target_format
         self.fragment_main = fragment_main
         self.resources = GpuResources(self.ctx)
@@ -143,9 +159,11 @@ class Renderer:
         """Free every GL object (and the context if the renderer made it); idempotent."""
         if self._released:
             return
+        self._check_thread("release")
         with self.ctx:          # this context current, whatever was made since (see render)
             self._release_objects()
         if self._owns_ctx:
+            self._finalizer.detach()
             self.ctx.release()
         self._released = True
 
@@ -203,6 +221,8 @@ class Renderer:
                              "slicer.render(volume, camera, tf, renderer=renderer, **options)")
         if self._released:
             raise InputError("this Renderer was released; create a new Renderer to render again")
+        self._check_thread("render")
+        _check_scene(volume, camera)
         if not isinstance(classification, Classification):
             classification = Classification(tf=classification)
         if not isinstance(sampling, Sampling):
@@ -210,11 +230,24 @@ class Renderer:
         # Make this renderer's context current for the frame: another context made in
         # this thread since (a CLI call, slicer.render) would otherwise get the calls.
         with self.ctx:
+            collect(self.ctx)       # GL objects dropped since the last frame (context_gc)
             return self._frame(volume, camera, classification, sampling, read)
+
+    def _check_thread(self, what):
+        if threading.get_ident() != self._thread:
+            raise InputError(f"this Renderer was created in another thread and cannot {what} here: "
+                             "a GL context belongs to the thread that made it; create one Renderer "
+                             "per thread")
 
     def _frame(self, volume, camera, cls, sampling, read):
         t_start = time.perf_counter()
         check_compatible(cls, sampling)
+        res = self.resources
+        check_image(camera.width, camera.height, limits=res.limits, budget_bytes=res.memory_budget_bytes)
+        if sampling.classifies and sampling.method == "riemann":
+            res.check_tf_size(cls.table_size)
+        elif sampling.classifies and cls.table is None:
+            res.check_table_size(cls.table_size, cls.length_samples)
         tf, (lo, hi), range_source = _resolve(volume, cls, sampling)
         fp = plan_frame(volume, camera, sampling, cls)
         lit = cls.lighting is not None
@@ -394,11 +427,17 @@ class Renderer:
         """Colour (RGBA32F/16F) and index (RGBA32F) targets, and framebuffers over them."""
         if self._fbo is None or self._fbo["size"] != (width, height):
             old = self._fbo
-            color = self.ctx.texture((width, height), 4, dtype=self.target_format)
+            ctx, size = self.ctx, f"the {width}x{height} render target"
+            color = checked(ctx, size, lambda: ctx.texture((width, height), 4, dtype=self.target_format))
             color.filter = (moderngl.NEAREST, moderngl.NEAREST)   # shown pixel for pixel (viewer)
-            index = self.ctx.texture((width, height), 4, dtype="f4")
+            index = checked(ctx, size, lambda: ctx.texture((width, height), 4, dtype="f4"))
             index.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            planes = self.ctx.framebuffer(color_attachments=[color, index])
+            try:
+                planes = ctx.framebuffer(color_attachments=[color, index])
+            except Exception as exc:   # moderngl: "the framebuffer is not complete"
+                color.release(), index.release()
+                raise InputError(f"the GPU cannot draw into {size} ({str(exc).strip() or 'refused'}); "
+                                 "render a smaller image") from None
             self._fbo = {"size": (width, height), "color": color, "index": index, "planes": planes,
                          "color_only": self.ctx.framebuffer(color_attachments=[color]),
                          "index_only": self.ctx.framebuffer(color_attachments=[index])}
@@ -441,6 +480,36 @@ def _length_note(n_lengths, exact):
     return _LENGTH_NOTE.format(
         L=n_lengths, exact="orthographic 3D full slabs exact" if exact
         else "lmax rounded up to a 2^(1/8) grid (no segment sits exactly on a node)")
+
+
+def _check_scene(volume, camera):
+    from .camera import Camera
+    from .volume import Volume
+
+    if not isinstance(volume, Volume):
+        raise InputError(f"volume must be a slicer.Volume, got {type(volume).__name__}; wrap an array "
+                         "with slicer.Volume(data, spacing=...) or read a file with slicer.load_volume")
+    if not isinstance(camera, Camera):
+        raise InputError(f"camera must be a slicer.Camera, got {type(camera).__name__}; make one with "
+                         "slicer.Camera.fit(volume.extent, width=..., height=...)")
+
+
+_dropped_contexts = []          # (context, thread) of collected renderers, released on their thread
+
+
+def _drop_context(ctx, thread):
+    """Release a collected renderer's own context; on another thread, later on its own."""
+    if threading.get_ident() == thread:
+        ctx.release()
+    else:
+        _dropped_contexts.append((ctx, thread))
+
+
+def _collect_dropped():
+    here = threading.get_ident()
+    for item in [item for item in _dropped_contexts if item[1] == here]:
+        _dropped_contexts.remove(item)
+        item[0].release()
 
 
 def _release_targets(targets):

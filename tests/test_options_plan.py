@@ -17,6 +17,12 @@ def _tf():
     return TransferFunction([0.0, 1.0], [[1, 0.5, 0.2], [0.2, 0.5, 1]], [0.5, 3.0])
 
 
+def _table(tf=None):
+    from preint.table import bake
+
+    return bake(tf or _tf(), size=8, length=0.5)
+
+
 # -- options ------------------------------------------------------------------------------
 def test_options_are_frozen_validated_and_replaced():
     s = Sampling(slices=np.int64(12), rate=2, seed=np.int64(3))
@@ -42,7 +48,7 @@ def test_rules_between_the_groups():
         check_compatible(Classification(), Sampling(compositing="under"))
     check_compatible(Classification(), Sampling(compositing="mip"))
     with pytest.raises(InputError, match="table= is a pre-integration table"):
-        check_compatible(Classification(tf=_tf(), table=object()), Sampling(method="riemann"))
+        check_compatible(Classification(tf=_tf(), table=_table()), Sampling(method="riemann"))
 
 
 def test_split_options_routes_each_keyword():
