@@ -28,6 +28,7 @@ import numpy as np
 from preint.errors import InputError
 
 from .proxy import box_corners, box_triangles, depth_range, fan_triangles, slice_polygons
+from .options import MAX_SLICES
 
 __all__ = ["FramePlan", "BoxView", "plan", "box_view", "longest_chord", "table_lengths",
            "segment_cuts", "STACK_AXES"]
@@ -186,6 +187,14 @@ def segment_cuts(sampling):
     return tuple(cuts)
 
 
+def _check_slab_count(n, sampling, volume):
+    """Refuse a frame of more than MAX_SLICES slabs (from ``rate``; ``slices`` is capped itself)."""
+    if n > MAX_SLICES:
+        raise InputError(f"rate={sampling.rate:g} with volume {volume.name!r}'s smallest spacing "
+                         f"{min(volume.spacing):g} (--spacing) gives more than {MAX_SLICES} slabs, the "
+                         "limit; lower the rate, give slices=N (--slices), or fix the spacing")
+
+
 def _planes_3d(volume, view, sampling):
     normal = view.view_direction
     d_min, d_max = depth_range(volume.box_min, volume.box_max, normal)
@@ -195,7 +204,8 @@ def _planes_3d(volume, view, sampling):
     else:
         # A view-independent spacing: turning the view keeps the table (cached).
         delta = min(volume.spacing) / sampling.rate
-        n = max(1, math.ceil(depth / delta - 1e-9))
+        n = max(1, math.ceil(min(depth / delta, 2.0 * MAX_SLICES) - 1e-9))
+        _check_slab_count(n, sampling, volume)
     # Centred, so the outer planes stay inside the faces (half offsets when n Δ = depth).
     d0 = 0.5 * (d_min + d_max) - 0.5 * (n - 1) * delta
     return dict(normal=normal, d0=d0, delta=delta, slices=n, planes=n, axis=None, perm=None,
@@ -209,6 +219,7 @@ def _planes_2d(volume, view, camera, sampling):
     normal[axis] = 1.0 if towards[axis] >= 0 else -1.0
     extent = volume.extent
     n = sampling.slices or max(1, math.ceil(sampling.rate * (volume.shape_xyz[axis] - 1) - 1e-9))
+    _check_slab_count(n, sampling, volume)
     delta = extent[axis] / n
     # Planes on the data slices strictly inside the box: the front-face slab is the
     # cap's, so no plane ever lies in a face (no coplanar hand-off to decide).

@@ -378,7 +378,21 @@ def _check_spacing(spacing, where):
     if len(values) != 3 or not all(math.isfinite(v) and v > 0 for v in values):
         raise InputError(f"spacing {spacing!r} of {where} must be three finite lengths > 0 "
                          "(sx, sy, sz in world units); fix it or pass --spacing SX SY SZ")
+    _check_spacing_range(values, where)
     return values
+
+
+#: Voxel spacings a frame can be computed with in float32 GL and float64 camera arithmetic
+#: (nm to thousands of km in mm): outside, depths and extents lose every digit or overflow.
+SPACING_RANGE = (1e-9, 1e9)
+
+
+def _check_spacing_range(values, where):
+    lo, hi = SPACING_RANGE
+    bad = [v for v in values if not lo <= v <= hi]
+    if bad:
+        raise InputError(f"spacing {bad[0]:g} of {where} is outside [{lo:g}, {hi:g}] world units; "
+                         "give the voxel spacing in a unit such as mm (--spacing SX SY SZ)")
 
 
 def _check_affine(affine, where):
@@ -396,6 +410,7 @@ def _check_affine(affine, where):
     if not np.all(norms > 0):
         raise InputError(f"affine of {where} has a zero column (a voxel step of length 0); "
                          "fix the file's spacing or orientation header")
+    _check_spacing_range(norms, where)
     unit = cols / norms
     cos = np.abs(unit.T @ unit - np.eye(3))
     if cos.max() > 1e-4:
