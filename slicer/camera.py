@@ -64,6 +64,10 @@ class Camera:
     target: tuple = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
+        for name in ("width", "height", "azimuth", "elevation", "roll", "distance", "view_height", "fov"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise InputError(f"{name} must be a number, got {type(value).__name__} {value!r}")
         if self.projection not in PROJECTIONS:
             raise InputError(
                 f"projection must be one of {PROJECTIONS}, got {self.projection!r}")
@@ -94,11 +98,16 @@ class Camera:
         ``roll``, ``projection``, ``fov``); ``distance`` and ``view_height``
         are chosen here.
         """
-        extent = np.asarray(extent, dtype=np.float64)
+        try:
+            extent = np.asarray(extent, dtype=np.float64)
+        except (TypeError, ValueError):
+            extent = np.zeros(0)
         if extent.shape != (3,) or not np.all(np.isfinite(extent)) or np.any(extent < 0):
             raise InputError(f"extent must be 3 finite non-negative lengths, got {extent!r}")
-        if not zoom > 0:
-            raise InputError(f"zoom must be > 0, got {zoom!r}")
+        for name, value in (("zoom", zoom), ("margin", margin)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                    or not (math.isfinite(value) and value > 0):
+                raise InputError(f"{name} must be a finite number > 0, got {value!r}")
         bad = set(fields) - {"width", "height", "azimuth", "elevation", "roll", "projection", "fov"}
         if bad:
             raise InputError(f"Camera.fit got unknown option(s) {', '.join(sorted(bad))}; it takes "

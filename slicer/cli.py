@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
+import signal
 import sys
 import time
 from pathlib import Path
@@ -235,7 +237,14 @@ def build_parser():
     p.add_argument("--loop", type=int, default=0, help="repeats, 0 = forever (default: 0)")
 
     _add_demo_view_info(sub, fmt)
+    for p in (parser, *sub.choices.values()):
+        # Accept "-1e3" as a number, as argparse does "-1" and "-1.5" (python >= 3.13 does).
+        p._negative_number_matcher = NEGATIVE_NUMBER
     return parser
+
+
+#: Tokens that are negative numbers, not options: -1, -1.5, -.5, -1e3, -2.5E-4.
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
 
 
 def _add_demo_view_info(sub, fmt):
@@ -365,7 +374,7 @@ def _tf_for(args):
     """The --tf transfer function; None for mip/minip/xray without --tf (they need none)."""
     if args.tf:
         return _load_tf(args.tf)
-    if args.compositing in ("over", "under"):
+    if args.compositing in ("over", "under") and not getattr(args, "table", None):
         raise InputError(f"--compositing {args.compositing} needs --tf TF|PRESET (a file or a preset "
                          f"such as ct-bone); mip, minip and xray need none")
     return None
@@ -441,7 +450,13 @@ def _with_tf(classification, tf, table_path):
     """The classification with the loaded TF and, from ``table_path``, the table."""
     from dataclasses import replace
 
-    return replace(classification, tf=tf, table=_load_table(table_path) if table_path else None)
+    from .options import check_table
+
+    table = None
+    if table_path:
+        table = _load_table(table_path)
+        check_table(table, tf, where=f"table file {table_path!r}")
+    return replace(classification, tf=tf, table=table)
 
 
 def _lighting(args):
@@ -480,7 +495,7 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
         lines.append(f"warning  {warning}")
     if info.get("method"):
         lines.append(f"method   {info['method']}, {info.get('slicing')} slicing, "
-                     f"{info.get('compositing')} compositing, TF {tf.name or tf.source or '?'}")
+                     f"{info.get('compositing')} compositing, {_tf_name(tf, options)}")
     else:
         lines.append(f"method   {info.get('compositing')} of the normalised scalar (no TF), "
                      f"{info.get('slicing')} slicing")
@@ -517,6 +532,16 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     lines.append("time     " + ", ".join(times))
     lines.append(f"wrote    {output}")
     print("\n".join(lines), file=out)
+
+
+def _tf_name(tf, options):
+    """The TF a frame used, for the report: the table's own when a table classified it."""
+    table = options.get("table")
+    if table is not None:
+        meta = table.metadata
+        baked = meta.get("tf_name") or meta.get("tf_source") or "not recorded"
+        return f"TF {baked} (baked into the table)"
+    return f"TF {tf.name or tf.source or '?'}"
 
 
 def args_name(volume):
@@ -559,7 +584,8 @@ def cmd_render(args):
             + ("float32 premultiplied RGBA" if args.output.lower().endswith(".npy")
                else f"{args.bit_depth}-bit sRGB, background "
                     f"{'none (RGBA)' if background is None else _fmt(background)}") + ")")
-    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args)}, info,
+    _report(volume, tf, {"table_path": args.table, "table": classification.table,
+             "window_level": _window_level(args)}, info,
             output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "save": t3 - t2})
     return 0
@@ -592,8 +618,7 @@ def cmd_turntable(args):
     from . import image
 
     _check_output(args.output, args.force, (".gif", ".png", ".apng"), "a turntable")
-    if args.loop < 0:
-        raise InputError(f"--loop must be >= 0 (0 repeats forever), got {args.loop}")
+    image.check_animation_timing(args.fps, args.loop, fps_name="--fps", loop_name="--loop")
     background = _background(args.background)
     if background is None and args.output.lower().endswith(".gif"):
         raise InputError("--background none needs an APNG (.png): a GIF cannot store partial "
@@ -625,7 +650,8 @@ def cmd_turntable(args):
     t3 = time.perf_counter()
     what = (f"{args.output} ({args.frames} frames {cameras[0].width}x{cameras[0].height} at "
             f"{args.fps:g} fps)")
-    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args)}, info,
+    _report(volume, tf, {"table_path": args.table, "table": classification.table,
+             "window_level": _window_level(args)}, info,
             output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / args.frames,
                      "save": t3 - t2})
@@ -728,17 +754,22 @@ COMMANDS = {"render": cmd_render, "turntable": cmd_turntable, "demo": cmd_demo,
 
 
 def main(argv=None):
-    """Run the ``slicer`` command line; returns the exit status (0 ok, 2 bad input)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run the ``slicer`` command line; returns the exit status (0 ok, 2 bad input, 130 Ctrl-C)."""
+    command = "slicer"
     try:
+        args = build_parser().parse_args(argv)
+        command = f"slicer {args.command}"
         return COMMANDS[args.command](args) or 0
     except KeyboardInterrupt:
-        print("slicer: interrupted", file=sys.stderr)
+        # Outputs are atomic (preint.atomic): an interrupted write leaves nothing behind.  A
+        # SIGINT seen by Numba's threads can be raised again on the way out: ignore further ones.
+        if argv is None:           # the real command line, not a call from Python
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        print(f"{command}: interrupted; nothing was written", file=sys.stderr)
         return 130
     except InputError as exc:          # slicer.context.ContextError is one too
-        message = " ".join(str(exc).split())
-        print(f"slicer {args.command}: {message}", file=sys.stderr)
+        message = " ".join(str(exc).split()) or "invalid input (no reason given)"
+        print(f"{command}: {message}", file=sys.stderr)
         return 2
 
 

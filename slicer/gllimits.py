@@ -88,10 +88,9 @@ def check_texture(what, shape, texel_bytes, *, kind, limits, budget_bytes, fix):
         why = (f"{shape[2]} layers, more than this GPU's GL_MAX_ARRAY_TEXTURE_LAYERS of "
                f"{limits.max_array_texture_layers}")
     elif limits.max_texture_bytes is not None and nbytes > limits.max_texture_bytes:
-        why = (f"{_mib(nbytes)}, more than the {_mib(limits.max_texture_bytes)} this driver allows "
-               "for one texture")
+        why = f"more than the {_mib(limits.max_texture_bytes)} this driver allows for one texture"
     elif nbytes > budget_bytes:
-        why = f"{_mib(nbytes)}, more than the renderer's memory budget of {_mib(budget_bytes)}"
+        why = f"more than the renderer's memory budget of {_mib(budget_bytes)}"
     if why is not None:
         raise InputError(f"{what} needs a {size} texture of {_mib(nbytes)}: {why}; {fix}")
     return nbytes

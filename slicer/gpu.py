@@ -42,8 +42,7 @@ GL_TEXEL_BYTES = {"uint8": 2, "uint16": 2, "int16": 2, "float32": 4}
 TEXTURE_DTYPES = {"uint8": "nu2", "uint16": "nu2", "int16": "nu2", "float32": "f4"}
 #: Table settings kept (main and back-weighted tables each), and TF textures kept.
 TABLE_CACHE_SIZE = 4
-TABLE_FIX = ("lower table_size (--table-size) or length_samples (--length-samples); a smaller "
-             "table keeps the frame exact only where it still resolves the TF")
+TABLE_FIX = "lower table_size (--table-size) or length_samples (--length-samples)"
 
 
 def _dtype_name(volume):

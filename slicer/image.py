@@ -21,6 +21,7 @@ __all__ = [
     "srgb_encode", "srgb_decode", "to_srgb8", "to_srgb16", "parse_color",
     "composite_over_background", "to_straight_alpha", "to_display",
     "save_png", "save_png_pixels", "save_npy", "save_image", "save_animation",
+    "check_animation_timing", "FPS_RANGE", "MAX_LOOP",
     "STILL_SUFFIXES", "ANIMATION_SUFFIXES",
 ]
 
@@ -206,8 +207,20 @@ def save_png(path, rgba, *, background=(0.0, 0.0, 0.0), srgb=True, bit_depth=8, 
     """
     if background is not None:
         background = parse_color(background)
-    pixels = to_display(rgba, background=background, srgb=srgb, bit_depth=bit_depth)
+    if bit_depth not in (8, 16):
+        raise InputError(f"bit_depth must be 8 or 16, got {bit_depth!r}")
+    rgba = _check_rgba(rgba)
+    pixels = np.empty(rgba.shape[:2] + (3 if background is not None else 4,),
+                      dtype=np.uint8 if bit_depth == 8 else np.uint16)
+    for r0 in range(0, rgba.shape[0], ROWS_PER_STRIP):
+        # Strips keep the float64 intermediates small (an 8192^2 frame would need GBs at once).
+        pixels[r0:r0 + ROWS_PER_STRIP] = to_display(rgba[r0:r0 + ROWS_PER_STRIP], background=background,
+                                                    srgb=srgb, bit_depth=bit_depth)
     return save_png_pixels(path, pixels, srgb=srgb, force=force)
+
+
+#: Rows converted to display pixels at once by :func:`save_png`.
+ROWS_PER_STRIP = 256
 
 
 def save_png_pixels(path, pixels, *, srgb=True, force=False):
@@ -252,6 +265,23 @@ def save_image(path, rgba, *, background=(0.0, 0.0, 0.0), srgb=True, bit_depth=8
 
 
 # -- animations ---------------------------------------------------------------------------------
+#: Frame rates and repeat counts both formats can store: GIF delays are 10 ms steps up to
+#: 655 s, APNG delays 16-bit fractions (a delay up to 65.535 s), loop counts 16-bit.
+FPS_RANGE = (0.02, 100.0)
+MAX_LOOP = 65535
+
+
+def check_animation_timing(fps, loop, *, fps_name="fps", loop_name="loop"):
+    """Raise :class:`InputError` unless ``fps`` and ``loop`` can be stored in a GIF and an APNG."""
+    lo, hi = FPS_RANGE
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or \
+            not math.isfinite(fps) or not lo <= fps <= hi:
+        raise InputError(f"{fps_name} {fps!r} must be a number of frames per second in [{lo:g}, {hi:g}] "
+                         "(what GIF and APNG frame delays can store)")
+    if isinstance(loop, bool) or not isinstance(loop, (int, np.integer)) or not 0 <= loop <= MAX_LOOP:
+        raise InputError(f"{loop_name} {loop!r} must be a whole number of repeats in [0, {MAX_LOOP}] "
+                         "(0 loops forever)")
+
 def save_animation(path, frames, *, fps=12.0, loop=0, background=(0.0, 0.0, 0.0), force=False):
     """Save frames as an animated GIF (``.gif``) or APNG (``.png`` / ``.apng``), by suffix.
 
@@ -283,10 +313,7 @@ def save_animation(path, frames, *, fps=12.0, loop=0, background=(0.0, 0.0, 0.0)
     if suffix not in ANIMATION_SUFFIXES:
         raise InputError(f"output file {str(path)!r} has an unknown suffix for an animation; "
                          f"use .gif or .png (APNG)")
-    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
-        raise InputError(f"fps must be a positive number of frames per second, got {fps!r}")
-    if int(loop) != loop or loop < 0:
-        raise InputError(f"loop must be a whole number >= 0 (0 loops forever), got {loop!r}")
+    check_animation_timing(fps, loop)
     if suffix == ".gif" and background is None:
         raise InputError("a GIF cannot store partial transparency; give a background colour "
                          "or write an APNG (.png)")

@@ -213,12 +213,12 @@ def check_table(table, tf=None, *, where="table"):
         baked_from = table.metadata.get("tf_sha256")
         if baked_from is None:
             raise InputError(f"{where} does not record the TF it was baked from, so tf "
-                             f"{tf.name or tf.source!r} cannot be checked against it; drop the TF "
-                             "(the table alone defines the classification) or re-bake the table")
+                             f"{tf.name or tf.source!r} cannot be checked against it; drop tf "
+                             "(--tf: the table alone defines the classification) or re-bake the table")
         if baked_from != tf.digest():
             raise InputError(f"{where} was baked from TF {table.metadata.get('tf_name') or '?'!r}, "
-                             f"not from tf {tf.name or tf.source!r} (their digests differ); drop the "
-                             "TF or re-bake the table from it")
+                             f"not from tf {tf.name or tf.source!r} (their digests differ); drop tf "
+                             "(--tf) or re-bake the table from it")
 
 
 def _check_values(rgba, *, method, where):

@@ -10,6 +10,7 @@ a bound.  See docs/volumes.md.
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from preint.errors import InputError
@@ -61,6 +62,9 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
         ``oriented`` with ``affine`` voxel -> RAS+ mm for NIfTI, NRRD,
         MetaImage (with TransformMatrix/Offset) and DICOM; unoriented otherwise.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"load_volume needs a file or folder path (str or Path), got "
+                         f"{type(path).__name__}; for an array use slicer.Volume(data, spacing=...)")
     path = Path(path)
     fmt = _check_path(path, shape, dtype, endian, series)
     try:
