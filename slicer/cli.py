@@ -550,6 +550,7 @@ def args_name(volume):
 
 # -- commands ---------------------------------------------------------------------------------------
 def _check_output(path, force, suffixes, what):
+    """Refuse, before any work, an output that cannot be written (suffix, existence, directory)."""
     from preint.atomic import check_writable
 
     suffix = Path(path).suffix.lower()
@@ -557,6 +558,23 @@ def _check_output(path, force, suffixes, what):
         raise InputError(f"output file {path!r} has suffix {suffix or '(none)'!r}; {what} must end "
                          f"in {' or '.join(suffixes)}")
     check_writable(path, force=force)
+    _probe_directory(path)
+
+
+def _probe_directory(path):
+    """Create and drop an unnamed file beside ``path``: the directory really takes new files.
+
+    Permission bits do not tell (root, read-only mounts, /proc); a real file does.
+    """
+    import tempfile
+
+    parent = Path(path).parent
+    try:
+        tempfile.TemporaryFile(dir=parent).close()
+    except OSError as exc:
+        raise InputError(f"cannot write output file {str(path)!r}: its directory {str(parent)!r} takes "
+                         f"no new files ({exc.strerror or type(exc).__name__}); choose another "
+                         "directory") from None
 
 
 def cmd_render(args):
@@ -659,13 +677,9 @@ def cmd_turntable(args):
 
 
 def cmd_demo(args):
-    from preint.atomic import check_writable
-
     from .demo import save_demo
 
-    if Path(args.output).suffix.lower() != ".png":
-        raise InputError(f"demo output {args.output!r} must end in .png")
-    check_writable(args.output, force=args.force)
+    _check_output(args.output, args.force, (".png",), "the demo")
     t0 = time.perf_counter()
     info = save_demo(args.output, size=args.size, slices=args.slices, force=args.force)
     dt = time.perf_counter() - t0
@@ -685,11 +699,7 @@ def cmd_view(args):
     if not args.demo and not args.volume:
         raise InputError("slicer view needs a VOLUME file or --demo")
     if args.screenshot:
-        from preint.atomic import check_writable
-
-        if Path(args.screenshot).suffix.lower() != ".png":
-            raise InputError(f"--screenshot {args.screenshot!r} must end in .png")
-        check_writable(args.screenshot, force=args.force)
+        _check_output(args.screenshot, args.force, (".png",), "--screenshot")
     background = _background(args.background)
     if background is None:
         raise InputError("the viewer needs an opaque --background colour, not 'none'")
