@@ -307,31 +307,36 @@ def test_tf_preset_name_is_accepted(ctx):
 
 
 # -- leaks and threads ------------------------------------------------------------------------
+def _rss_mib():
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+
+
 def test_dropped_renderers_do_not_leak_gl_objects(ctx):
     """20 renderers dropped without release(): their objects are freed at the next frame.
 
-    GL reuses freed names, so the name of a fresh texture must not grow with the drops.
+    Each holds an 8 MiB table texture (128^2 x 32 RGBA32F, in process memory on llvmpipe):
+    leaked, 20 of them would add 160 MiB.
     """
-    volume, cam, tf = marschner_lobb(9), _cam(), load_tf("ramp")
+    if not os.path.exists("/proc/self/statm"):
+        pytest.skip("needs /proc for the resident size")
+    volume, cam = marschner_lobb(9), _cam()
+    cls = Classification(tf=load_tf("ramp"), table_size=128, length_samples=32)
 
     def frame():
         r = Renderer(ctx=ctx)
-        r.render(volume, cam, Classification(tf=tf, table_size=16, length_samples=4), Sampling(slices=8))
+        r.render(volume, cam, cls, Sampling(slices=8))
         return r
 
-    keep = frame()                        # the frame that collects
-    with ctx:                             # a frame leaves no context current
-        probe = ctx.texture((1, 1), 1)
-        first = probe.glo
-        probe.release()
+    keep = frame()
+    frame()
+    before = _rss_mib()
     for _ in range(20):
-        frame()                           # dropped: about 10 GL objects each
-    keep.render(volume, cam, Classification(tf=tf), Sampling(slices=8))
+        frame()                           # dropped with its table, volume, programs, targets
+    keep.render(volume, cam, cls, Sampling(slices=8))     # collects at frame start
+    grown = _rss_mib() - before
+    assert grown < 40, f"{grown:.0f} MiB more after 20 dropped renderers"
     assert len(ctx.objects) <= 4          # only what this frame itself dropped
-    with ctx:
-        probe = ctx.texture((1, 1), 1)
-        assert probe.glo <= first + 16, (first, probe.glo)
-        probe.release()
     keep.release()
 
 
