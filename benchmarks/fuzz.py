@@ -42,6 +42,8 @@ ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = ROOT / "benchmarks" / "results" / "fuzz.json"
 #: Quick render settings shared by cases that are about something else.
 FAST = ["--size", "16", "16", "--slices", "8", "--table-size", "32", "--length-samples", "4"]
+#: An empty reason in a message, "cannot be read ()" (an empty shape "()" is a value, not a reason).
+EMPTY_REASON = re.compile(r"(?<!shape )\(\s*\)")
 PROGRESS = re.compile(r"^\s*(turntable|bake|baking)\b.*(\d+/\d+|%)|^\s*$")
 FULL_DISK = ("import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
              "resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096)); "
@@ -59,9 +61,9 @@ class Case:
     kind: str
     name: str
     argv: list = None
-    call: object = None
     expect: object = "either"
     outputs: tuple = ()
+    call: object = None
     files: dict = field(default_factory=dict)     # name -> bytes, written into the case folder
     prefix: list = None                           # python3 arguments instead of ["-m"]
     timeout: float = 240.0
@@ -109,7 +111,7 @@ def judge_cli(case, rc, stderr, folder, before):
         if len(lines) != 1:
             return f"exit 2 with {len(lines)} lines on stderr: {stderr.strip()[:300]!r}"
         line = lines[0]
-        if not line.strip() or re.search(r"\(\s*\)", line) or line.rstrip().endswith(":"):
+        if not line.strip() or EMPTY_REASON.search(line) or line.rstrip().endswith(":"):
             return f"empty reason: {line!r}"
         if "--force" in line and "--force" in (case.argv or []):
             return f"suggests --force although it was given: {line!r}"
@@ -308,7 +310,7 @@ def tf_files():
     from preint.png import encode
 
     ramp = np.linspace(0, 255, 64).astype(np.uint8)
-    files["tf.png"] = encode(np.stack([ramp, ramp[::-1], ramp, ramp], axis=-1)[None])
+    files["tf.png"] = encode(np.stack([ramp, ramp[::-1], ramp, ramp // 2], axis=-1)[None])   # opacity < 1
     return files
 
 
@@ -501,7 +503,7 @@ def refused_or_usage(case, rc, stderr, folder, new):
         return f"exit {rc}, expected 2: {stderr.strip()[-300:]!r}"
     if new:
         return f"refused but left {new}"
-    if len(lines) == 1 and lines[0].strip() and not re.search(r"\(\s*\)", lines[0]):
+    if len(lines) == 1 and lines[0].strip() and not EMPTY_REASON.search(lines[0]):
         return None
     if lines and lines[-1].startswith("slicer") and ": error: argument" in lines[-1] and \
             all(line.startswith(("usage:", " ")) for line in lines[:-1]):
@@ -751,6 +753,7 @@ def rss_bounded(limit):
 def api_calls():
     """(name, call) pairs of public functions with bad arguments: each must raise InputError."""
     import slicer
+    import slicer.image
     from preint.table import PreintTable, bake
     from preint.tfio import load_tf
     from preint.transfer import TransferFunction
@@ -836,7 +839,7 @@ def api_case(name, call):
             call()
         except InputError as exc:
             text = str(exc)
-            if not text.strip() or re.search(r"\(\s*\)", text) or "\n" in text.strip():
+            if not text.strip() or EMPTY_REASON.search(text) or "\n" in text.strip():
                 return f"InputError without one clear sentence: {text!r}"
             return None
         except Exception as exc:

@@ -30,6 +30,8 @@ import json
 import math
 import os
 import sys
+import tokenize
+import zipfile
 import zlib
 from pathlib import Path
 
@@ -539,7 +541,7 @@ class PreintTable:
         except InputError:
             raise
         except (OSError, ValueError, TypeError, KeyError, IndexError, OverflowError, RecursionError,
-                MemoryError, zlib.error, EOFError) as e:
+                MemoryError, zlib.error, EOFError, *_DAMAGED) as e:
             raise InputError(f"{where} is not a readable preint table ({reason(e)}); re-bake it "
                              "with preint bake") from None
 
@@ -551,7 +553,7 @@ class PreintTable:
                     rgba, lengths, meta = z["rgba"], z["lengths"], _parse_json(str(z["metadata"]), where)
             except InputError:
                 raise
-            except (OSError, ValueError, KeyError, zlib.error, EOFError, AttributeError) as e:
+            except (OSError, ValueError, KeyError, zlib.error, EOFError, AttributeError, *_DAMAGED) as e:
                 raise InputError(f"{where} is not a preint .npz table ({reason(e)}); re-bake it "
                                  "with preint bake") from None
             return cls._from_parts(rgba, meta, where, lengths=lengths)
@@ -603,6 +605,9 @@ class PreintTable:
             raise InputError(f"{where} metadata lacks domain, method or lengths; re-bake the table") from None
         return cls(rgba, lengths, domain, method=method, metadata=meta, _where=where)
 
+
+#: What numpy's readers raise for a damaged zip or .npy header, besides OSError/ValueError.
+_DAMAGED = (zipfile.BadZipFile, SyntaxError, tokenize.TokenError)
 
 #: Slack for premultiplied colour over alpha in exact tables (float32 rounding of both).
 COLOUR_TOLERANCE = 1e-6
