@@ -417,7 +417,7 @@ def table_cases(rng, count):
 # -- options and outputs ----------------------------------------------------------------------------
 BAD_VALUES = {
     "--slices": ["0", "-1", "10000000", "1.5", "abc", "1e3", ""],
-    "--rate": ["0", "-1", "1e9", "nan", "inf", "abc", "1e-300"],
+    "--rate": ["0", "-1", "1e9", "nan", "inf", "abc"],
     "--table-size": ["1", "0", "100000", "4096x", "-5"],
     "--length-samples": ["1", "0", "1000000000", "2.5"],
     "--size": [("0", "16"), ("16", "-1"), ("16384", "16384"), ("abc", "1"), ("1e3", "1")],
@@ -441,7 +441,7 @@ GOOD_VALUES = {
     "--elevation": ["-90", "89.5"], "--roll": ["-30"], "--fov": ["1", "179"], "--zoom": ["0.1", "20"],
     "--background": [("none",), ("#336699",), ("0.1", "0.2", "0.3")], "--light": ["view:-1,1,1",
                                                                                   "world:0,-1,0"],
-    "--rate": ["0.5", "2"], "--bit-depth": ["16"], "--projection": ["perspective"],
+    "--rate": ["0.5", "2", "1e-300"], "--bit-depth": ["16"], "--projection": ["perspective"],
     "--slicing": ["2d"], "--method": ["riemann"],
 }
 
@@ -472,6 +472,8 @@ def option_cases():
         for value in values:
             value = (value,) if isinstance(value, str) else value
             argv = render_argv("--tf", "spikes", option, *value)
+            if option == "--rate":        # one slab for the whole depth (1e-300) is still exact
+                del argv[argv.index("--slices"):argv.index("--slices") + 2]
             cases.append(Case("options", f"ok {option} {' '.join(value)}", argv, "ok", ("out.png",)))
     combos = [
         (["--compositing", "mip"], "ok"), (["--compositing", "xray", "--window", "1", "--level", "0.5"], "ok"),
@@ -558,8 +560,8 @@ def output_cases():
                           ["--size", "64", "64", "--slices", "8"], "big.npy"),
                          (render_argv("--tf", "spikes", out="big.png", fast=False) +
                           ["--size", "128", "128", "--slices", "8"], "big.png"),
-                         (["slicer", "turntable", "synthetic:phantom", "--tf", "spikes", "-o", "t.gif",
-                           "--frames", "3", "--size", "64", "64", "--slices", "8"], "t.gif"),
+                         (["slicer", "turntable", "synthetic:marschner_lobb", "--tf", "spikes", "-o",
+                           "t.gif", "--frames", "6", "--size", "160", "160", "--slices", "8"], "t.gif"),
                          (["slicer", "demo", "-o", "d.png", "--size", "64", "--slices", "8"], "d.png")]:
         cases.append(Case("outputs", f"full disk {command[1]} {out}", command[1:], late_write_error,
                           prefix=["-c", FULL_DISK], outputs=(out,)))

@@ -207,10 +207,17 @@ def _add_output_options(p, *, default=None, bit_depth=True):
     o.add_argument("--force", action="store_true", help="overwrite an existing output file")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (the usage block is ``--help``'s job); exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message}; see {self.prog} --help\n")
+
+
 def build_parser():
     """The ``slicer`` argument parser (subcommands render, turntable, demo, view, info)."""
     fmt = argparse.RawDescriptionHelpFormatter
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="slicer", formatter_class=fmt, epilog=UNITS_EPILOG,
         description="Render volumes by texture slicing with pre-integrated compositing.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)

@@ -66,8 +66,9 @@ def check_texture(what, shape, texel_bytes, *, kind, limits, budget_bytes, fix):
     texel_bytes : int
     kind : {"2d", "3d", "array"}
     limits : GlLimits
-    budget_bytes : int
-        The renderer's memory budget for one texture.
+    budget_bytes : int or None
+        The renderer's memory budget for one texture (volumes, gradients); None: only the
+        driver's limits.
     fix : str
         How to make it fit (the end of the message).
 
@@ -89,14 +90,14 @@ def check_texture(what, shape, texel_bytes, *, kind, limits, budget_bytes, fix):
                f"{limits.max_array_texture_layers}")
     elif limits.max_texture_bytes is not None and nbytes > limits.max_texture_bytes:
         why = f"more than the {_mib(limits.max_texture_bytes)} this driver allows for one texture"
-    elif nbytes > budget_bytes:
+    elif budget_bytes is not None and nbytes > budget_bytes:
         why = f"more than the renderer's memory budget of {_mib(budget_bytes)}"
     if why is not None:
         raise InputError(f"{what} needs a {size} texture of {_mib(nbytes)}: {why}; {fix}")
     return nbytes
 
 
-def check_image(width, height, *, limits, budget_bytes, texel_bytes=16):
+def check_image(width, height, *, limits, budget_bytes=None, texel_bytes=16):
     """Raise :class:`InputError` unless a ``width`` x ``height`` render target fits ``limits``.
 
     The renderer draws into two targets of ``texel_bytes`` per pixel (colour and plane
@@ -105,12 +106,12 @@ def check_image(width, height, *, limits, budget_bytes, texel_bytes=16):
     side = min(limits.max_texture_size, limits.max_renderbuffer_size,
                *(limits.max_viewport or (limits.max_texture_size,)))
     nbytes = int(width) * int(height) * int(texel_bytes)
-    per_texture = budget_bytes if limits.max_texture_bytes is None else \
-        min(budget_bytes, limits.max_texture_bytes)
+    caps = [v for v in (budget_bytes, limits.max_texture_bytes) if v is not None]
+    per_texture = min(caps) if caps else None
     if max(width, height) > side:
         why = (f"this GPU's largest render target is {side} pixels a side (texture, renderbuffer "
                "and viewport limits)")
-    elif nbytes > per_texture:
+    elif per_texture is not None and nbytes > per_texture:
         why = (f"its float render target needs {_mib(nbytes)}, more than the {_mib(per_texture)} "
                "one texture may take")
     else:

@@ -234,7 +234,8 @@ class GpuResources:
         self._same_volume(volume)
         if self.gradient_tex is None:
             from .gradients import node_gradients
-            check_texture(f"shading volume {volume.name!r} (RGB32F gradients, 12 bytes per voxel)",
+            check_texture(f"the gradient texture of shading volume {volume.name!r} (RGB32F, 12 bytes "
+                          "per voxel)",
                           volume.shape_xyz, 12, kind="3d", limits=self.limits,
                           budget_bytes=self.memory_budget_bytes,
                           fix="downsample the volume (Volume.downsample) or render without lighting "
@@ -288,12 +289,12 @@ class GpuResources:
         """Raise :class:`InputError` unless an (n, n, L) RGBA32F table texture fits (before baking)."""
         check_texture(f"the pre-integration table ({size}x{size} TF samples x {n_lengths} lengths, "
                       "RGBA32F)", (size, size, n_lengths), 16, kind="3d", limits=self.limits,
-                      budget_bytes=self.memory_budget_bytes, fix=TABLE_FIX)
+                      budget_bytes=None, fix=TABLE_FIX)
 
     def check_tf_size(self, size):
         """Raise :class:`InputError` unless the Riemann TF texture of ``size`` samples fits."""
         check_texture(f"the Riemann TF texture ({size} samples, RGBA32F)", (size, 1), 16, kind="2d",
-                      limits=self.limits, budget_bytes=self.memory_budget_bytes,
+                      limits=self.limits, budget_bytes=None,
                       fix="lower table_size (--table-size), the TF samples of the texture")
 
     def baked_tables(self, tf, size, method, lengths, *, lit):

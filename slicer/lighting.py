@@ -50,6 +50,8 @@ def parse_light(text):
         vec = ()
     if space not in LIGHT_SPACES or len(vec) != 3:
         raise InputError(f"--light {text!r} is not understood; use headlight, view:X,Y,Z or world:X,Y,Z")
+    if not all(math.isfinite(v) for v in vec) or not any(vec):
+        raise InputError(f"--light {text!r} needs a finite non-zero direction X,Y,Z (towards the light)")
     return (space, vec)
 
 

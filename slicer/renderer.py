@@ -243,7 +243,7 @@ class Renderer:
         t_start = time.perf_counter()
         check_compatible(cls, sampling)
         res = self.resources
-        check_image(camera.width, camera.height, limits=res.limits, budget_bytes=res.memory_budget_bytes)
+        check_image(camera.width, camera.height, limits=res.limits)
         if sampling.classifies and sampling.method == "riemann":
             res.check_tf_size(cls.table_size)
         elif sampling.classifies and cls.table is None:

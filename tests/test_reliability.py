@@ -89,7 +89,7 @@ def test_every_texture_is_checked_against_small_limits(ctx, what):
             vol, sampling, expect = volume, Sampling(slicing="2d"), "GL_MAX_ARRAY_TEXTURE_LAYERS of 10"
         elif what == "gradient":
             r.resources.memory_budget_bytes = 9 ** 3 * 12 - 1
-            cls, expect = replace(cls, lighting=Lighting()), "RGB32F gradients.*memory budget"
+            cls, expect = replace(cls, lighting=Lighting()), "gradient texture .*RGB32F.*memory budget"
         elif what == "table":
             cls, expect = replace(cls, table_size=17), r"17x17 TF samples x 4 lengths.*--table-size"
         elif what == "tf":
