@@ -606,6 +606,7 @@ def kill_case(argv, sig, delay):
         if "Traceback" in err:
             return "traceback: " + err.strip().splitlines()[-1][:200]
         if finished or proc.returncode == 0:
+            case.note = "finished before the signal"
             # It finished first: then the output must be complete.
             return None if proc.returncode == 0 and all(_readable(folder / n) is None for n in new
                                                          if not n.endswith(".json")) \
@@ -681,7 +682,11 @@ def limit_case(name, argv, expect, setup=None, outputs=()):
     def run(case, folder):
         if setup is not None:
             setup(folder)
-        return run_cli(case, folder)
+        try:
+            return run_cli(case, folder)
+        finally:
+            for big in ("big.npy", "big.npz"):     # GiB-sized inputs: gone before the next case
+                (folder / big).unlink(missing_ok=True)
     return Case("limits", name, argv, expect=expect, outputs=outputs, run=run, timeout=600)
 
 
@@ -724,7 +729,7 @@ def limit_cases(light):
                                                       "out.png"], "refused", big_volume((420, 620, 620))),
         limit_case("image 8192^2 PNG", ["render", "synthetic:marschner_lobb", "--tf", "spikes", "--size",
                                         "8192", "8192", "--slices", "4", "--table-size", "32", "-o", "out.png"],
-                   rss_bounded(6 * 2 ** 30), outputs=("out.png",)),
+                   rss_bounded(3.6 * 2 ** 30), outputs=("out.png",)),
     ]
     cases[-1].prefix = ["-c", PEAK_RSS]
     return cases

@@ -262,8 +262,11 @@ class Renderer:
         color = self._fbo["color"]
         image = None
         if read:
-            raw = np.frombuffer(self._fbo["color_only"].read(components=4, dtype="f4"), dtype=np.float32)
-            image = finish(raw.reshape(camera.height, camera.width, 4)[::-1].copy(), sampling.compositing)
+            # Read into the result and flip it in place: one image-sized buffer, not three
+            # (bytes, view, flipped copy: an 8192^2 frame is 1 GiB each).
+            raw = np.empty((camera.height, camera.width, 4), dtype=np.float32)
+            self._fbo["color_only"].read_into(raw, components=4, dtype="f4")
+            image = finish(_flip_rows(raw), sampling.compositing)
         light = None
         if lit:
             li = cls.lighting
@@ -480,6 +483,17 @@ def _length_note(n_lengths, exact):
     return _LENGTH_NOTE.format(
         L=n_lengths, exact="orthographic 3D full slabs exact" if exact
         else "lmax rounded up to a 2^(1/8) grid (no segment sits exactly on a node)")
+
+
+def _flip_rows(image, block=64):
+    """``image`` upside down, in place (GL's bottom row first -> row 0 at the top)."""
+    h = image.shape[0]
+    for top in range(0, h // 2, block):
+        n = min(block, h // 2 - top)
+        upper = image[top:top + n].copy()
+        image[top:top + n] = image[h - top - n:h - top][::-1]
+        image[h - top - n:h - top] = upper[::-1]
+    return image
 
 
 def _check_scene(volume, camera):
