@@ -251,10 +251,11 @@ def test_late_write_errors_are_one_sentence(tmp_path, suffix):
 
 
 def test_ctrl_c_exits_130_without_traceback_or_debris(tmp_path):
-    out = tmp_path / "slow.png"
+    out = tmp_path / "slow.gif"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen([sys.executable, "-m", "slicer", "render", "synthetic:marschner_lobb", "--tf",
-                             "spikes", "--size", "1024", "1024", "--slices", "4000", "-o", str(out)],
+    # Many short frames: a SIGINT is seen between GL calls, not after one minute-long draw.
+    proc = subprocess.Popen([sys.executable, "-m", "slicer", "turntable", "synthetic:marschner_lobb", "--tf",
+                             "spikes", "--size", "96", "96", "--frames", "1000", "-o", str(out)],
                             cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True)
     time.sleep(3.0)
     assert proc.poll() is None, "the render ended before the interrupt"
