@@ -168,10 +168,7 @@ class Camera:
             raise InputError(f"Camera.fit got unknown option(s) {', '.join(sorted(bad))}; it takes "
                              "width, height, azimuth, elevation, roll, projection, fov, frame, view, "
                              "zoom, margin, framing, azimuths, target")
-        for name, value in (("zoom", zoom), ("margin", margin)):
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-                    or not (math.isfinite(value) and value > 0):
-                raise InputError(f"{name} must be a finite number > 0, got {value!r}")
+        _positive(zoom, "zoom"), _positive(margin, "margin")
         if framing not in FRAMINGS:
             raise InputError(f"framing {framing!r} is unknown; use one of {', '.join(FRAMINGS)}")
         if view is None and getattr(box, "oriented", False) and "frame" not in fields:
@@ -323,6 +320,12 @@ def _frame(value):
         raise InputError(f"frame must be 3 orthonormal world vectors (right0, up0, back0) with "
                          f"right0 x up0 = back0, got {value!r}; use WORLD_FRAME or PATIENT_FRAME")
     return tuple(tuple(float(v) for v in row) for row in f)
+
+
+def _positive(value, name):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not (math.isfinite(value) and value > 0):
+        raise InputError(f"{name} must be a finite number > 0, got {value!r}")
 
 
 def _box(box, target):
