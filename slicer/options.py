@@ -26,12 +26,15 @@ import numpy as np
 from preint.errors import InputError
 
 __all__ = ["Sampling", "Classification", "Clipping", "check_compatible", "split_options",
-           "METHODS", "CROP_UNITS", "MAX_CLIP_PLANES", "SLICINGS", "COMPOSITING", "TABLE_METHODS", "CLASSIFYING",
+           "METHODS", "CROP_UNITS", "MAX_CLIP_PLANES", "SLICINGS", "COMPOSITING", "SPLITS",
+           "TABLE_METHODS", "CLASSIFYING",
            "check_table", "MAX_SLICES", "MAX_RATE", "MAX_TABLE_SIZE", "MAX_LENGTH_SAMPLES"]
 
 METHODS = ("preint", "riemann")
 SLICINGS = ("3d", "2d")
 COMPOSITING = ("over", "under", "mip", "minip", "xray")
+#: Where pre-integrated segments are cut inside a slab: at the node planes the ray crosses, or not.
+SPLITS = ("nodes", "none")
 TABLE_METHODS = ("exact", "approx")
 CROP_UNITS = ("voxel", "world")
 #: At most this many clip planes (a crop box adds up to six more half-spaces).
@@ -166,6 +169,11 @@ class Sampling:
         Seed of the jitter noise.
     clipping : Clipping, optional
         Crop box and clip planes; None (or an empty :class:`Clipping`) draws the whole box.
+    split : {"nodes", "none"}
+        Pre-integration only: "nodes" cuts each slab where its ray crosses a node
+        plane (an integer voxel coordinate on some axis, where the trilinear
+        scalar has a kink) and composites the pieces, each looked up with the
+        table's length axis; "none" integrates the slab as one linear segment.
     """
 
     method: str = "preint"
@@ -176,9 +184,11 @@ class Sampling:
     jitter: bool = False
     seed: int = 0
     clipping: Clipping | None = None
+    split: str = "none"
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
+        choice(self.split, SPLITS, "split")
         choice(self.slicing, SLICINGS, "slicing")
         choice(self.compositing, COMPOSITING, "compositing")
         if self.slices is not None:
@@ -204,6 +214,11 @@ class Sampling:
     def classifies(self) -> bool:
         """True for "over"/"under" (a transfer function classifies the scalar)."""
         return self.compositing in CLASSIFYING
+
+    @property
+    def node_split(self) -> bool:
+        """True where segments are cut at node planes (pre-integrated, classifying, split="nodes")."""
+        return self.split == "nodes" and self.method == "preint" and self.classifies
 
 
 @dataclass(frozen=True)

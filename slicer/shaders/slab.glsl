@@ -15,6 +15,8 @@
 //                                  box, clip planes, near plane; slicer.clipping): segments end
 //                                  at their exit too (region_exit); n is a constant so that the
 //                                  loop unrolls (a uniform count costs ~25 % more on llvmpipe)
+//   NODE_SPLIT                     (PREINT) segments are cut where the ray crosses node planes
+//                                  (integer voxel coordinate on an axis), see integrate_pieces()
 // Coordinates: the volume's box frame (slicer.plan): in_pos, u_eye, u_view_dir, u_normal,
 // u_light are all there; u_mvp = P * V_world * box_to_world puts the picture in the world.
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0, 1, ... (u_normal points away
@@ -94,10 +96,12 @@ layout(location = 0) out vec4 f_color;
 layout(location = 1) out vec4 f_index;
 #endif
 
+// textureLod(.., 0): no texture here has mipmaps, and value_at and the table lookups run in
+// the piece loop (non-uniform control flow, where implicit derivatives are undefined).
 float value_at(vec3 p) {
     vec3 idx = (p - u_box_min) / u_spacing;           // node index, 0 .. n-1
 #if defined SLICING_3D
-    float v = texture(u_volume, (idx + 0.5) / u_shape).r;
+    float v = textureLod(u_volume, (idx + 0.5) / u_shape, 0.0).r;
 #else
     vec3 q = u_perm * idx;
     vec2 uv = (q.xy + 0.5) / u_stack_shape.xy;
@@ -105,7 +109,7 @@ float value_at(vec3 p) {
     float layer = clamp(q.z, 0.0, u_stack_shape.z - 1.0);
     float l0 = floor(layer);
     float l1 = min(l0 + 1.0, u_stack_shape.z - 1.0);
-    float v = mix(texture(u_volume, vec3(uv, l0)).r, texture(u_volume, vec3(uv, l1)).r, layer - l0);
+    float v = mix(textureLod(u_volume, vec3(uv, l0), 0.0).r, textureLod(u_volume, vec3(uv, l1), 0.0).r, layer - l0);
 #endif
     return clamp(v * u_value_scale + u_value_offset, 0.0, 1.0);
 }
@@ -154,31 +158,115 @@ vec2 shade_at(vec3 p, vec3 r) {
 #endif
 
 #if defined MODE_PREINT
-vec4 preint(sampler3D table, float t_front, float t_back, float len) {
+// Table texels hold (C / alpha, D = -ln(1 - alpha)) (slicer.gpu.depth_texels), so that the
+// filtering interpolates optical depth and mean colour: the optical depth of a segment whose
+// scalar runs linearly is exactly linear in its length (D = len * mean tau) and, with front
+// and back in one TF interval, in front and back too; the mean colour is smooth.  The lit
+// back-weighted table holds (C_back, W_back) / alpha, fractions of the main entry.
+// Texture coordinate of (t_front, t_back, len); `scale` < 1 below the first length node
+// (its optical depth is scaled: exact for alpha wherever D is linear in length).
+vec3 table_coord(float t_front, float t_back, float len, out float scale) {
     float n = u_table_n;
     float x = (t_back * (n - 1.0) + 0.5) / n;
     float y = (t_front * (n - 1.0) + 0.5) / n;
-    // Below the first length node scale that entry (first order, exact as len -> 0).
-    float scale = len < u_len0 ? len / u_len0 : 1.0;
+    scale = len < u_len0 ? len / u_len0 : 1.0;
     float lc = clamp(len, u_len0, u_len1);
     float z = u_nlen > 1.0 ? ((lc - u_len0) / (u_len1 - u_len0) * (u_nlen - 1.0) + 0.5) / u_nlen : 0.5;
-    return texture(table, vec3(x, y, z)) * scale;
+    return vec3(x, y, z);
+}
+
+// Premultiplied (C, alpha) from a (C / alpha, D) texel.
+vec4 from_depth(vec4 texel, float scale) {
+    float alpha = 1.0 - exp(-texel.a * scale);
+    return vec4(texel.rgb * alpha, alpha);
 }
 #endif
 
 #if defined MODE_PREINT
 // The segment's premultiplied colour from the table(s); lighting linear along it.
 vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
-    vec4 c = preint(u_table, t_front, t_back, len);
+    float scale;
+    vec3 q = table_coord(t_front, t_back, len, scale);
+    vec4 c = from_depth(textureLod(u_table, q, 0.0), scale);
 #if defined LIGHTING
     // Front and back weights split the table exactly (C = C_front + C_back, W = alpha).
-    vec4 back = preint(u_table_back, t_front, t_back, len);
+    vec4 back = textureLod(u_table_back, q, 0.0) * c.a;
     vec2 lf = shade_at(p, r);
     vec2 lb = shade_at(p + len * r, r);
     c.rgb = lf.x * (c.rgb - back.rgb) + lb.x * back.rgb
           + vec3(lf.y * (c.a - back.a) + lb.y * back.a);
 #endif
     return c;
+}
+#endif
+
+#if defined NODE_SPLIT && defined MODE_PREINT
+#define PIECES
+#endif
+
+#if defined PIECES
+// Piece cuts inside one segment.  A segment is integrated as pieces [t_i, t_(i+1)] (distances
+// from its start along r); in each piece the scalar is taken linear between its end samples
+// and looked up in the 3D table (length axis), and the pieces are composited "over".
+// Cut sources, each a stream of increasing distances:
+//   node planes (NODE_SPLIT): the trilinear scalar has a kink wherever the voxel coordinate
+//   of an axis passes an integer; between kinks it is smooth, so linear pieces are accurate.
+//   Walked like a DDA: per axis the distance to its next crossing and between crossings.
+//   Further sources (brick faces, ...) are another stream min()-ed in cut_peek/cut_advance.
+// Pieces are also cut at u_len1 (the table's last length node), so no piece leaves the table.
+#ifndef MAX_PIECES
+#define MAX_PIECES 32          // the last piece takes whatever remains
+#endif
+struct Cuts {
+    vec3 next;                 // distance to the next node-plane crossing, per axis
+    vec3 step;                 // distance between crossings, per axis (1e30: never)
+};
+
+Cuts cuts_start(vec3 p, vec3 r) {
+    Cuts c;
+    vec3 q = (p - u_box_min) / u_spacing;     // voxel coordinate: nodes at integers (box frame)
+    vec3 rv = r / u_spacing;                  // voxel units per unit length
+    vec3 a = abs(rv);
+    bvec3 flat_axis = lessThan(a, vec3(1e-9));
+    c.step = mix(1.0 / max(a, vec3(1e-30)), vec3(1e30), flat_axis);
+    // Voxel units to the next integer strictly ahead: in (0, 1].
+    vec3 ahead = mix(floor(q) + 1.0 - q, q - ceil(q) + 1.0, lessThan(rv, vec3(0.0)));
+    // A start a hair before a node plane (round-off of a start on it) does not cut there.
+    ahead += step(ahead, vec3(1e-4));
+    c.next = mix(ahead * c.step, vec3(1e30), flat_axis);
+    return c;
+}
+
+float cut_peek(Cuts c) {
+    return min(min(c.next.x, c.next.y), c.next.z);
+}
+
+// Past the cut at m: every axis crossing there (an edge or a corner is one cut).
+void cut_advance(inout Cuts c, float m) {
+    c.next += step(c.next, vec3(m + 1e-6 * m + 1e-9)) * c.step;
+}
+
+// The premultiplied colour of the segment [p, p + len r] whose front scalar is t_front.
+vec4 integrate_pieces(vec3 p, vec3 r, float len, float t_front) {
+    Cuts cuts = cuts_start(p, r);
+    vec4 acc = vec4(0.0);
+    float t = 0.0;
+    float tf = t_front;
+    for (int i = 0; i < MAX_PIECES; ++i) {
+        float t1 = i == MAX_PIECES - 1 ? len : min(len, t + u_len1);
+        float m = cut_peek(cuts);
+        // A crossing within a hair of the end is the end (no empty piece).
+        if (m < t1 - 1e-6 * len) {
+            t1 = m;
+            cut_advance(cuts, m);
+        }
+        float tb = value_at(p + t1 * r);
+        acc += (1.0 - acc.a) * preint_segment(p + t * r, r, tf, tb, t1 - t);
+        t = t1;
+        tf = tb;
+        if (t >= len) break;
+    }
+    return acc;
 }
 #endif
 
@@ -246,7 +334,9 @@ void main() {
     float t_front = value_at(p);
     float t_back = value_at(p + len * r);
 
-#if defined MODE_PREINT
+#if defined MODE_PREINT && defined PIECES
+    f_color = integrate_pieces(p, r, len, t_front);
+#elif defined MODE_PREINT
     if (seg.pieces == 2) {
         float h = 0.5 * len;
         float t_mid = value_at(p + h * r);
