@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
+import signal
 import sys
 import time
 from pathlib import Path
@@ -252,10 +254,17 @@ def _add_output_options(p, *, default=None, bit_depth=True):
     o.add_argument("--force", action="store_true", help="overwrite an existing output file")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (the usage block is ``--help``'s job); exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message}; see {self.prog} --help\n")
+
+
 def build_parser():
     """The ``slicer`` argument parser (subcommands render, turntable, demo, view, info)."""
     fmt = argparse.RawDescriptionHelpFormatter
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="slicer", formatter_class=fmt, epilog=UNITS_EPILOG,
         description="Render volumes by texture slicing with pre-integrated compositing.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -286,7 +295,14 @@ def build_parser():
     _add_movie_parser(sub, fmt)
 
     _add_demo_view_info(sub, fmt)
+    for p in (parser, *sub.choices.values()):
+        # Accept "-1e3" as a number, as argparse does "-1" and "-1.5" (python >= 3.13 does).
+        p._negative_number_matcher = NEGATIVE_NUMBER
     return parser
+
+
+#: Tokens that are negative numbers, not options: -1, -1.5, -.5, -1e3, -2.5E-4.
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
 
 
 def _add_demo_view_info(sub, fmt):
@@ -494,7 +510,7 @@ def _tf_for(args):
     """The --tf transfer function; None for mip/minip/xray without --tf (they need none)."""
     if args.tf:
         return _load_tf(args.tf)
-    if args.compositing in ("over", "under"):
+    if args.compositing in ("over", "under") and not getattr(args, "table", None):
         raise InputError(f"--compositing {args.compositing} needs --tf TF|PRESET (a file or a preset "
                          f"such as ct-bone); mip, minip and xray need none")
     return None
@@ -582,7 +598,13 @@ def _with_tf(classification, tf, table_path):
     """The classification with the loaded TF and, from ``table_path``, the table."""
     from dataclasses import replace
 
-    return replace(classification, tf=tf, table=_load_table(table_path) if table_path else None)
+    from .options import check_table
+
+    table = None
+    if table_path:
+        table = _load_table(table_path)
+        check_table(table, tf, where=f"table file {table_path!r}")
+    return replace(classification, tf=tf, table=table)
 
 
 def _lighting(args):
@@ -621,7 +643,7 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
         lines.append(f"warning  {warning}")
     if info.get("method"):
         lines.append(f"method   {info['method']}, {info.get('slicing')} slicing, "
-                     f"{info.get('compositing')} compositing, TF {tf.name or tf.source or '?'}")
+                     f"{info.get('compositing')} compositing, {_tf_name(tf, options)}")
     else:
         lines.append(f"method   {info.get('compositing')} of the normalised scalar (no TF), "
                      f"{info.get('slicing')} slicing")
@@ -664,6 +686,16 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     print("\n".join(lines), file=out)
 
 
+def _tf_name(tf, options):
+    """The TF a frame used, for the report: the table's own when a table classified it."""
+    table = options.get("table")
+    if table is not None:
+        meta = table.metadata
+        baked = meta.get("tf_name") or meta.get("tf_source") or "not recorded"
+        return f"TF {baked} (baked into the table)"
+    return f"TF {tf.name or tf.source or '?'}"
+
+
 def _describe_clipping(clipping):
     parts = []
     if clipping.crop is not None:
@@ -678,6 +710,7 @@ def args_name(volume):
 
 # -- commands ---------------------------------------------------------------------------------------
 def _check_output(path, force, suffixes, what):
+    """Refuse, before any work, an output that cannot be written (suffix, existence, directory)."""
     from preint.atomic import check_writable
 
     suffix = Path(path).suffix.lower()
@@ -685,6 +718,23 @@ def _check_output(path, force, suffixes, what):
         raise InputError(f"output file {path!r} has suffix {suffix or '(none)'!r}; {what} must end "
                          f"in {' or '.join(suffixes)}")
     check_writable(path, force=force)
+    _probe_directory(path)
+
+
+def _probe_directory(path):
+    """Create and drop an unnamed file beside ``path``: the directory really takes new files.
+
+    Permission bits do not tell (root, read-only mounts, /proc); a real file does.
+    """
+    import tempfile
+
+    parent = Path(path).parent
+    try:
+        tempfile.TemporaryFile(dir=parent).close()
+    except OSError as exc:
+        raise InputError(f"cannot write output file {str(path)!r}: its directory {str(parent)!r} takes "
+                         f"no new files ({exc.strerror or type(exc).__name__}); choose another "
+                         "directory") from None
 
 
 def cmd_render(args):
@@ -712,8 +762,8 @@ def cmd_render(args):
             + ("float32 premultiplied RGBA" if args.output.lower().endswith(".npy")
                else f"{args.bit_depth}-bit sRGB, background "
                     f"{'none (RGBA)' if background is None else _fmt(background)}") + ")")
-    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args),
-                         "clipping": sampling.clipping}, info,
+    _report(volume, tf, {"table_path": args.table, "table": classification.table,
+                         "window_level": _window_level(args), "clipping": sampling.clipping}, info,
             output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "save": t3 - t2})
     return 0
@@ -743,9 +793,10 @@ def _progress(total, desc):
 
 
 def cmd_turntable(args):
+    from . import image
+
     _check_output(args.output, args.force, MOVIE_SUFFIXES, "a turntable")
-    if args.loop < 0:
-        raise InputError(f"--loop must be >= 0 (0 repeats forever), got {args.loop}")
+    image.check_animation_timing(args.fps, args.loop, fps_name="--fps", loop_name="--loop")
     background = _background(args.background)
     if background is None and args.output.lower().endswith(".gif"):
         raise InputError("--background none needs an APNG (.png): a GIF cannot store partial "
@@ -777,8 +828,8 @@ def cmd_turntable(args):
     t3 = time.perf_counter()
     what = (f"{args.output} ({args.frames} frames {cameras[0].width}x{cameras[0].height} at "
             f"{args.fps:g} fps)")
-    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args),
-                         "clipping": sampling.clipping}, info,
+    _report(volume, tf, {"table_path": args.table, "table": classification.table,
+                         "window_level": _window_level(args), "clipping": sampling.clipping}, info,
             output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / args.frames,
                      "save": t3 - t2})
@@ -816,9 +867,10 @@ def _movie_cameras(args, volume):
 
 
 def cmd_movie(args):
+    from . import image
+
     _check_output(args.output, args.force, MOVIE_SUFFIXES, "a movie")
-    if args.loop < 0:
-        raise InputError(f"--loop must be >= 0 (0 repeats forever), got {args.loop}")
+    image.check_animation_timing(args.fps or 12.0, args.loop, fps_name="--fps", loop_name="--loop")
     background = _background(args.background)
     if background is None and args.output.lower().endswith((".gif", ".mp4")):
         raise InputError("--background none needs an APNG (.png): GIF and MP4 cannot store "
@@ -829,6 +881,7 @@ def cmd_movie(args):
     volume = _load_volume(args)
     classification = _with_tf(classification, tf, args.table)
     cameras, fps = _movie_cameras(args, volume)
+    image.check_animation_timing(fps, args.loop, fps_name="the camera path's fps", loop_name="--loop")
     _check_movie_size(args.output, cameras[0])
     t1 = time.perf_counter()
     from .renderer import Renderer
@@ -844,20 +897,17 @@ def cmd_movie(args):
     t2 = time.perf_counter()
     _save_movie(args.output, frames, fps=fps, loop=args.loop, background=background, force=args.force)
     what = f"{args.output} ({len(frames)} frames {cameras[0].width}x{cameras[0].height} at {fps:g} fps)"
-    _report(volume, tf, {"table_path": args.table, "window_level": _window_level(args)}, frame.info,
+    _report(volume, tf, {"table_path": args.table, "table": classification.table,
+                         "window_level": _window_level(args)}, frame.info,
             output=what, timings={"load": t1 - t0, "render": t2 - t1,
                                   "per frame": (t2 - t1) / len(frames), "save": time.perf_counter() - t2})
     return 0
 
 
 def cmd_demo(args):
-    from preint.atomic import check_writable
-
     from .demo import save_demo
 
-    if Path(args.output).suffix.lower() != ".png":
-        raise InputError(f"demo output {args.output!r} must end in .png")
-    check_writable(args.output, force=args.force)
+    _check_output(args.output, args.force, (".png",), "the demo")
     t0 = time.perf_counter()
     info = save_demo(args.output, size=args.size, slices=args.slices, force=args.force)
     dt = time.perf_counter() - t0
@@ -877,11 +927,7 @@ def cmd_view(args):
     if not args.demo and not args.volume:
         raise InputError("slicer view needs a VOLUME file or --demo")
     if args.screenshot:
-        from preint.atomic import check_writable
-
-        if Path(args.screenshot).suffix.lower() != ".png":
-            raise InputError(f"--screenshot {args.screenshot!r} must end in .png")
-        check_writable(args.screenshot, force=args.force)
+        _check_output(args.screenshot, args.force, (".png",), "--screenshot")
     background = _background(args.background)
     if background is None:
         raise InputError("the viewer needs an opaque --background colour, not 'none'")
@@ -981,17 +1027,22 @@ COMMANDS = {"render": cmd_render, "turntable": cmd_turntable, "movie": cmd_movie
 
 
 def main(argv=None):
-    """Run the ``slicer`` command line; returns the exit status (0 ok, 2 bad input)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run the ``slicer`` command line; returns the exit status (0 ok, 2 bad input, 130 Ctrl-C)."""
+    command = "slicer"
     try:
+        args = build_parser().parse_args(argv)
+        command = f"slicer {args.command}"
         return COMMANDS[args.command](args) or 0
     except KeyboardInterrupt:
-        print("slicer: interrupted", file=sys.stderr)
+        # Outputs are atomic (preint.atomic): an interrupted write leaves nothing behind.  A
+        # SIGINT seen by Numba's threads can be raised again on the way out: ignore further ones.
+        if argv is None:           # the real command line, not a call from Python
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        print(f"{command}: interrupted; nothing was written", file=sys.stderr)
         return 130
     except InputError as exc:          # slicer.context.ContextError is one too
-        message = " ".join(str(exc).split())
-        print(f"slicer {args.command}: {message}", file=sys.stderr)
+        message = " ".join(str(exc).split()) or "invalid input (no reason given)"
+        print(f"{command}: {message}", file=sys.stderr)
         return 2
 
 
