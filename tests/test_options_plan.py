@@ -91,10 +91,10 @@ def test_plan_lengths_grid_and_perspective():
     assert p.delta == pytest.approx(vol.spacing[0] / 1.5)
     np.testing.assert_allclose(table_lengths(p.max_len, 4), p.max_len * np.arange(1, 5) / 4)
     assert plan(vol, cam, Sampling(jitter=True, split="none")).cap_pieces == 2
-    assert plan(vol, cam, Sampling(jitter=True)).cap_pieces == 1     # node split: pieces at lmax
+    assert plan(vol, cam, Sampling(jitter=True, split="nodes")).cap_pieces == 1  # node split: pieces at lmax
     assert plan(vol, cam, Sampling(jitter=True, method="riemann")).cap_pieces == 1
     assert segment_cuts(Sampling(split="none")) == ("next plane", "first plane", "box exit")
-    assert segment_cuts(Sampling()) == ("next plane", "first plane", "box exit", "node planes",
+    assert segment_cuts(Sampling(split="nodes")) == ("next plane", "first plane", "box exit", "node planes",
                                         "last length node")
     assert segment_cuts(Sampling(method="riemann")) == ("next plane", "first plane", "box exit")
     # The eye inside the volume (issue 13): the near plane cuts the region, no error.
