@@ -20,7 +20,7 @@ RANGES = {"int16": (-32768, 32767), "int8": (-128, 127), "uint8": (0, 255),
           "uint16": (0, 65535), "float32": (-3.0e4, 3.0e4)}
 
 
-def _values(dtype):
+def dtype_values(dtype):
     """A smooth field spanning the dtype's whole range, exactly representable in it and in float32."""
     lo, hi = RANGES[dtype]
     z, y, x = np.meshgrid(*(np.linspace(0, 1, n) for n in SHAPE), indexing="ij")
@@ -33,7 +33,7 @@ def _values(dtype):
     return v.astype(dtype)
 
 
-def _tf(lo, hi):
+def dtype_tf(lo, hi):
     return TransferFunction([lo, 0.5 * (lo + hi), hi],
                             [[0.9, 0.2, 0.1], [0.2, 0.9, 0.3], [0.2, 0.3, 1.0]],
                             [0.02, 0.3, 0.1])
@@ -45,8 +45,8 @@ def renderer(gl_session):
         yield r
 
 
-def _pair(dtype):
-    v = _values(dtype)
+def dtype_pair(dtype):
+    v = dtype_values(dtype)
     stored = Volume(v, spacing=(1.0, 1.1, 1.3))
     as_float = Volume(v.astype(np.float32), spacing=(1.0, 1.1, 1.3))
     return stored, as_float
@@ -59,11 +59,11 @@ CAMERA = Camera.fit((13.0, 13.2, 14.3), width=40, height=36, azimuth=33, elevati
 @pytest.mark.parametrize("compositing", COMPOSITING)
 @pytest.mark.parametrize("slicing", ["3d", "2d"])
 def test_dtype_matches_float32(renderer, dtype, compositing, slicing):
-    stored, as_float = _pair(dtype)
+    stored, as_float = dtype_pair(dtype)
     lo, hi = RANGES[dtype]
     if dtype == "int8":
         assert stored.data.dtype == np.int16
-    tf = _tf(lo, hi) if compositing in ("over", "under") else None
+    tf = dtype_tf(lo, hi) if compositing in ("over", "under") else None
     opts = dict(compositing=compositing, slicing=slicing, slices=20, table_size=64,
                 scalar_range=None if tf is not None else (lo, hi))
     a = render(stored, CAMERA, tf, **opts, renderer=renderer).image
@@ -90,21 +90,21 @@ def test_constant_negative_volumes_differ(renderer):
 @pytest.mark.parametrize("dtype", ["int16", "int8", "uint16"])
 @pytest.mark.parametrize("method", ["preint", "riemann"])
 def test_lit_dtype_matches_float32(renderer, dtype, method):
-    stored, as_float = _pair(dtype)
+    stored, as_float = dtype_pair(dtype)
     lo, hi = RANGES[dtype]
     opts = dict(method=method, slices=20, table_size=64, lighting=Lighting())
-    a = render(stored, CAMERA, _tf(lo, hi), **opts, renderer=renderer).image
-    b = render(as_float, CAMERA, _tf(lo, hi), **opts, renderer=renderer).image
+    a = render(stored, CAMERA, dtype_tf(lo, hi), **opts, renderer=renderer).image
+    b = render(as_float, CAMERA, dtype_tf(lo, hi), **opts, renderer=renderer).image
     assert np.max(b[..., 3]) > 0.05
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-4)
 
 
 @pytest.mark.parametrize("dtype", ["int16", "uint8"])
 def test_reference_dtype_matches_float32(dtype):
-    stored, as_float = _pair(dtype)
+    stored, as_float = dtype_pair(dtype)
     lo, hi = RANGES[dtype]
     cam = CAMERA.replace(width=16, height=14)
-    a, _ = render_reference(stored, cam, _tf(lo, hi), table_size=64, max_halvings=0)
-    b, _ = render_reference(as_float, cam, _tf(lo, hi), table_size=64, max_halvings=0)
+    a, _ = render_reference(stored, cam, dtype_tf(lo, hi), table_size=64, max_halvings=0)
+    b, _ = render_reference(as_float, cam, dtype_tf(lo, hi), table_size=64, max_halvings=0)
     assert np.max(b[..., 3]) > 0.05
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-6)
