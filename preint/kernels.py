@@ -263,37 +263,8 @@ def _windows(seq, m, pre, suf, out_k, back_k, backward):
     ``(n-1-p, n-1-p-m)``.  ``pre`` and ``suf`` (N, W) are scratch: per block of m rows,
     prefix and suffix composites; window = suffix over the next block's prefix.
     """
-    count = seq.shape[0]
-    width = seq.shape[1]
-    for start in range(0, count, m):
-        end = min(start + m, count) - 1
-        for ch in range(width):
-            pre[start, ch] = seq[start, ch]
-            suf[end, ch] = seq[end, ch]
-        for q in range(start + 1, end + 1):
-            _over(pre, q - 1, q - start, seq, q, pre, q, back_k)
-        for p in range(end - 1, start - 1, -1):
-            _over(seq, p, 1, suf, p + 1, suf, p, back_k)
-    tmp = np.empty((1, width))
-    for p in range(count - m + 1):
-        if backward:
-            i = count - p
-            j = i - m
-        else:
-            i = p
-            j = p + m
-        if p % m == 0:
-            _store(suf, p, m, out_k, back_k, i, j)
-        elif back_k is None:
-            q = p + m - 1
-            ta = suf[p, 3]
-            for ch in range(3):
-                out_k[i, j, ch] = suf[p, ch] + ta * pre[q, ch]
-            out_k[i, j, 3] = 1.0 - ta * pre[q, 3]
-        else:
-            block_end = (p // m) * m + m - 1
-            _over(suf, p, block_end - p + 1, pre, p + m - 1, tmp, 0, back_k)
-            _store(tmp, 0, m, out_k, back_k, i, j)
+    # The whole range of windows: the live re-bake's ranged version with lo = 0, hi = N - m.
+    _window_range(seq, m, 0, seq.shape[0] - m, pre, suf, out_k, back_k, backward)
 
 
 @njit(cache=True, fastmath=FASTMATH)

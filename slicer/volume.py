@@ -283,45 +283,6 @@ class Volume:
                       notes=self.notes)
 
 
-def check_gl_limits(volume, *, max_3d_texture_size, memory_budget_bytes):
-    """Raise :class:`InputError` unless ``volume`` fits one GL 3D texture.
-
-    Parameters
-    ----------
-    volume : Volume
-    max_3d_texture_size : int
-        ``GL_MAX_3D_TEXTURE_SIZE`` of the context (texels per axis).
-    memory_budget_bytes : int
-        The most texture memory the volume may take.
-
-    Returns
-    -------
-    int
-        The texture's size in bytes.
-
-    The error names the smallest whole downsample factor that fits both limits.
-    """
-    nbytes = volume.texture_nbytes
-    too_big = [axis for axis, n in zip("xyz", volume.shape_xyz) if n > max_3d_texture_size]
-    if not too_big and nbytes <= memory_budget_bytes:
-        return nbytes
-    # The smallest factor that fits, among those that leave >= 2 nodes per axis.
-    factor = next((f for f in range(2, min(volume.shape_xyz))
-                   if max(-(-n // f) for n in volume.shape_xyz) <= max_3d_texture_size
-                   and math.prod(-(-n // f) for n in volume.shape_xyz)
-                   * GL_TEXEL_BYTES[volume.data.dtype.name] <= memory_budget_bytes), None)
-    size = "x".join(map(str, volume.shape_xyz))
-    if too_big:
-        why = (f"has {max(volume.shape_xyz)} nodes along {', '.join(too_big)}, more than this GPU's "
-               f"GL_MAX_3D_TEXTURE_SIZE of {max_3d_texture_size}")
-    else:
-        why = (f"needs {nbytes / 2**20:.1f} MiB of texture memory, more than the budget of "
-               f"{memory_budget_bytes / 2**20:.1f} MiB")
-    fix = (f"downsample it by {factor} (Volume.downsample({factor})) or crop it" if factor
-           else "crop it; downsampling alone cannot make it fit")
-    raise InputError(f"volume {volume.name!r} ({size} {volume.data.dtype.name}) {why}; {fix}")
-
-
 # -- validation helpers ------------------------------------------------------------
 def _squeeze_trailing(arr, where, *, order):
     if arr.ndim > 3 and all(n == 1 for n in arr.shape[3:]):
