@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_path, check_writable
-from .errors import InputError, reason
+from .errors import InputError, interrupted, reason, watch_sigint
 
 UNITS = """units:
   extinction   tau per world unit (world units = the volume's voxel-spacing units, e.g. mm)
@@ -102,6 +102,7 @@ def main(argv=None):
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse: usage errors (2) and --help (0)
         return int(e.code or 0)
+    watch_sigint()
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -109,7 +110,9 @@ def main(argv=None):
         for w in caught:
             print(f"preint: warning: {w.message}", file=sys.stderr)
         return status
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, RuntimeError) as e:
+        if not interrupted(e):      # a RuntimeError not caused by Ctrl-C (see watch_sigint)
+            raise
         # Outputs are atomic (preint.atomic): an interrupted write leaves nothing behind.
         # A SIGINT that arrived while Numba's threads ran can be raised a second time on the
         # way out (the process then dies of SIGINT): ignore further ones.

@@ -18,3 +18,31 @@ def reason(exc):
     """
     text = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
     return " ".join(str(text).split())
+
+
+_SIGINT = {"seen": False}
+
+
+def _on_sigint(signum, frame):
+    _SIGINT["seen"] = True
+    raise KeyboardInterrupt
+
+
+def watch_sigint():
+    """Record Ctrl-C (SIGINT still raises KeyboardInterrupt) for :func:`interrupted`.
+
+    A library may turn the KeyboardInterrupt into another exception: Numba's compiler,
+    interrupted on a first run, raises ``RuntimeError("no compiled object yet ...")``.
+    CLIs call this first and report such an error as the interrupt it was.
+    """
+    import signal
+    import threading
+
+    _SIGINT["seen"] = False
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _on_sigint)
+
+
+def interrupted(exc) -> bool:
+    """True for a KeyboardInterrupt, or any exception raised after a SIGINT :func:`watch_sigint` saw."""
+    return isinstance(exc, KeyboardInterrupt) or _SIGINT["seen"]

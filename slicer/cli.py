@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from preint.errors import InputError
+from preint.errors import InputError, interrupted, watch_sigint
 
 __all__ = ["build_parser", "main"]
 
@@ -1040,11 +1040,14 @@ COMMANDS = {"render": cmd_render, "turntable": cmd_turntable, "movie": cmd_movie
 def main(argv=None):
     """Run the ``slicer`` command line; returns the exit status (0 ok, 2 bad input, 130 Ctrl-C)."""
     command = "slicer"
+    watch_sigint()
     try:
         args = build_parser().parse_args(argv)
         command = f"slicer {args.command}"
         return COMMANDS[args.command](args) or 0
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, RuntimeError) as exc:
+        if not interrupted(exc):    # a RuntimeError not caused by Ctrl-C (see watch_sigint)
+            raise
         # Outputs are atomic (preint.atomic): an interrupted write leaves nothing behind.  A
         # SIGINT seen by Numba's threads can be raised again on the way out: ignore further ones.
         if argv is None:           # the real command line, not a call from Python

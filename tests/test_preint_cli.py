@@ -332,3 +332,46 @@ def test_full_disk_is_one_sentence_naming_the_file_and_no_debris(tmp_path):
                              capture_output=True, text=True, env=env, timeout=120)
         assert_clean_error(res.returncode, res.stderr, "cannot write output file", name, "File too large")
         assert list(out.iterdir()) == []
+
+
+def test_ctrl_c_turned_into_another_error_by_a_library_is_an_interrupt(capsys):
+    # Numba's compiler, interrupted on a first run, raises RuntimeError instead of
+    # KeyboardInterrupt (found by benchmarks/fuzz.py): still one line and exit 130.
+    import signal
+
+    from preint import cli
+
+    def command(args):
+        signal.raise_signal(signal.SIGINT)     # the handler main() installs raises here
+        return 0
+
+    def compile_like(args):
+        try:
+            command(args)
+        except KeyboardInterrupt:
+            raise RuntimeError("no compiled object yet for <Library '_segments'>") from None
+
+    saved = cli._COMMANDS["presets"]
+    cli._COMMANDS["presets"] = compile_like
+    try:
+        assert cli.main(["presets"]) == 130
+    finally:
+        cli._COMMANDS["presets"] = saved
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    err = capsys.readouterr().err
+    assert err.strip() == "preint: interrupted; nothing was written"
+
+
+def test_a_runtime_error_without_ctrl_c_is_not_an_interrupt():
+    from preint import cli
+
+    def broken(args):
+        raise RuntimeError("a real bug")
+
+    saved = cli._COMMANDS["presets"]
+    cli._COMMANDS["presets"] = broken
+    try:
+        with pytest.raises(RuntimeError, match="a real bug"):
+            cli.main(["presets"])
+    finally:
+        cli._COMMANDS["presets"] = saved
