@@ -804,45 +804,52 @@ def _progress(total, desc):
 
 
 def cmd_turntable(args):
-    from . import image
+    return _animate(args, "turntable", lambda args, volume: (_turntable_cameras(args, volume), args.fps))
 
-    _check_output(args.output, args.force, MOVIE_SUFFIXES, "a turntable")
-    image.check_animation_timing(args.fps, args.loop, fps_name="--fps", loop_name="--loop")
+
+def _animate(args, what, cameras_for):
+    """``slicer turntable`` and ``slicer movie``: check, load, render each camera's frame, save, report.
+
+    ``cameras_for(args, volume) -> (cameras, fps)``.
+    """
+    from . import image
+    from .renderer import Renderer
+
+    _check_output(args.output, args.force, MOVIE_SUFFIXES, f"a {what}")
+    image.check_animation_timing(12.0 if args.fps is None else args.fps, args.loop, fps_name="--fps",
+                                 loop_name="--loop")
     background = _background(args.background)
-    if background is None and args.output.lower().endswith(".gif"):
-        raise InputError("--background none needs an APNG (.png): a GIF cannot store partial "
-                         "transparency")
+    if background is None and args.output.lower().endswith((".gif", ".mp4")):
+        raise InputError("--background none needs an APNG (.png): GIF and MP4 cannot store "
+                         "partial transparency")
     classification, sampling = _render_options(args)
     t0 = time.perf_counter()
     tf = _tf_for(args)
     volume = _load_volume(args)
     classification = _with_tf(classification, tf, args.table)
-    cameras = _turntable_cameras(args, volume)
+    cameras, fps = cameras_for(args, volume)
+    if fps != args.fps:          # from a camera path's file
+        image.check_animation_timing(fps, args.loop, fps_name="the camera path's fps",
+                                     loop_name="--loop")
     _check_movie_size(args.output, cameras[0])
     t1 = time.perf_counter()
-    from .renderer import Renderer
-
-    frames = []
-    bar = _progress(args.frames, "turntable")
+    frames, bar = [], _progress(len(cameras), what)
     try:
         with Renderer() as renderer:
             for camera in cameras:
                 frame = renderer.render(volume, camera, classification, sampling)
                 frames.append(frame.image)
                 bar.update(1)
-            info = frame.info
     finally:
         bar.close()
     t2 = time.perf_counter()
-    _save_movie(args.output, frames, fps=args.fps, loop=args.loop, background=background,
-                force=args.force)
+    _save_movie(args.output, frames, fps=fps, loop=args.loop, background=background, force=args.force)
     t3 = time.perf_counter()
-    what = (f"{args.output} ({args.frames} frames {cameras[0].width}x{cameras[0].height} at "
-            f"{args.fps:g} fps)")
+    out = f"{args.output} ({len(frames)} frames {cameras[0].width}x{cameras[0].height} at {fps:g} fps)"
     _report(volume, tf, {"table_path": args.table, "table": classification.table,
-                         "window_level": _window_level(args), "clipping": sampling.clipping}, info,
-            output=what,
-            timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / args.frames,
+                         "window_level": _window_level(args), "clipping": sampling.clipping},
+            frame.info, output=out,
+            timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / len(frames),
                      "save": t3 - t2})
     return 0
 
@@ -878,41 +885,7 @@ def _movie_cameras(args, volume):
 
 
 def cmd_movie(args):
-    from . import image
-
-    _check_output(args.output, args.force, MOVIE_SUFFIXES, "a movie")
-    image.check_animation_timing(args.fps or 12.0, args.loop, fps_name="--fps", loop_name="--loop")
-    background = _background(args.background)
-    if background is None and args.output.lower().endswith((".gif", ".mp4")):
-        raise InputError("--background none needs an APNG (.png): GIF and MP4 cannot store "
-                         "partial transparency")
-    classification, sampling = _render_options(args)
-    t0 = time.perf_counter()
-    tf = _tf_for(args)
-    volume = _load_volume(args)
-    classification = _with_tf(classification, tf, args.table)
-    cameras, fps = _movie_cameras(args, volume)
-    image.check_animation_timing(fps, args.loop, fps_name="the camera path's fps", loop_name="--loop")
-    _check_movie_size(args.output, cameras[0])
-    t1 = time.perf_counter()
-    from .renderer import Renderer
-    frames, bar = [], _progress(len(cameras), "movie")
-    try:
-        with Renderer() as renderer:
-            for camera in cameras:
-                frame = renderer.render(volume, camera, classification, sampling)
-                frames.append(frame.image)
-                bar.update(1)
-    finally:
-        bar.close()
-    t2 = time.perf_counter()
-    _save_movie(args.output, frames, fps=fps, loop=args.loop, background=background, force=args.force)
-    what = f"{args.output} ({len(frames)} frames {cameras[0].width}x{cameras[0].height} at {fps:g} fps)"
-    _report(volume, tf, {"table_path": args.table, "table": classification.table,
-                         "window_level": _window_level(args)}, frame.info,
-            output=what, timings={"load": t1 - t0, "render": t2 - t1,
-                                  "per frame": (t2 - t1) / len(frames), "save": time.perf_counter() - t2})
-    return 0
+    return _animate(args, "movie", _movie_cameras)
 
 
 def cmd_demo(args):
