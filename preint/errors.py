@@ -46,3 +46,20 @@ def watch_sigint():
 def interrupted(exc) -> bool:
     """True for a KeyboardInterrupt, or any exception raised after a SIGINT :func:`watch_sigint` saw."""
     return isinstance(exc, KeyboardInterrupt) or _SIGINT["seen"]
+
+
+def leave(status):
+    """End a ``python -m`` entry point with ``status``.
+
+    130 (Ctrl-C, already reported in one line) leaves through ``os._exit``: under ``-m``
+    CPython may re-raise the SIGINT at exit (a KeyboardInterrupt seen by code that Numba
+    ran marks it "unhandled") and die of the signal instead of the promised status.
+    """
+    import os
+    import sys
+
+    if status == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    sys.exit(status)

@@ -1,6 +1,7 @@
 """``python -m slicer``: the slicer command line."""
-import os
 import sys
+
+from preint.errors import leave
 
 try:
     from .cli import main
@@ -9,10 +10,4 @@ try:
 except KeyboardInterrupt:        # Ctrl-C while still importing
     print("slicer: interrupted; nothing was written", file=sys.stderr)
     status = 130
-if status == 130:
-    # Already reported in one line; CPython may re-raise the SIGINT at exit (see preint's
-    # __main__), so leave with the promised status.
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(130)
-sys.exit(status)
+leave(status)
