@@ -38,7 +38,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .proxy import box_edges, fan_triangles, plane_basis
+from .proxy import fan_triangles, slice_polygons
 
 __all__ = ["BrickGrid", "brick_grid", "brick_ranges", "empty_bricks", "visibility_order",
            "brick_slices", "BrickCache", "apron_nodes", "DEFAULT_BRICK", "GEOMETRY_CACHE_SIZE"]
@@ -167,34 +167,6 @@ def visibility_order(grid, view, projection):
     return np.argsort(key, kind="stable")
 
 
-def _box_slices(box_min, box_max, normal, depths, eps=1e-9):
-    """:func:`slicer.proxy.slice_polygons` with one box per plane: ``(P, 6, 3)``, counts ``(P,)``."""
-    bits = np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)
-    corners = np.where(bits[None], box_max[:, None, :], box_min[:, None, :])    # (P, 8, 3)
-    edges = box_edges()
-    a, b = corners[:, edges[:, 0]], corners[:, edges[:, 1]]                     # (P, 12, 3)
-    da, db = a @ normal, b @ normal
-    span = db - da
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (depths[:, None] - da) / span
-    hit = (span != 0) & (t >= -1e-12) & (t <= 1 + 1e-12)
-    pts = a + np.clip(t, 0.0, 1.0)[..., None] * (b - a)
-    scale = np.max(box_max - box_min, axis=1)[:, None, None]
-    dist = np.linalg.norm(pts[:, :, None, :] - pts[:, None, :, :], axis=-1)
-    close = (dist <= eps * scale) & hit[:, None, :] & hit[:, :, None]
-    keep = hit & ~np.any(close & np.tril(np.ones((12, 12), dtype=bool), k=-1), axis=2)
-    counts = keep.sum(axis=1)
-    u, v = plane_basis(normal)
-    centroid = np.where(keep[..., None], pts, 0).sum(axis=1) / np.maximum(counts, 1)[:, None]
-    rel = pts - centroid[:, None, :]
-    angle = np.where(keep, np.arctan2(rel @ v, rel @ u), np.inf)
-    order = np.argsort(angle, axis=1, kind="stable")[:, :6]
-    verts = np.take_along_axis(pts, order[..., None], axis=1)
-    counts = np.where(counts >= 3, counts, 0)
-    valid = np.take_along_axis(keep, order, axis=1) & (counts >= 3)[:, None]
-    return np.where(valid[..., None], verts, np.nan), counts
-
-
 def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     """Triangles of every brick's slice polygons, bricks in ``order``, planes sorted inside each.
 
@@ -226,7 +198,7 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     tris, per_poly = [], []
     for s in range(0, len(k), chunk):
         sl = slice(s, s + chunk)
-        verts, counts = _box_slices(grid.box_min[brick_of[sl]], grid.box_max[brick_of[sl]],
+        verts, counts = slice_polygons(grid.box_min[brick_of[sl]], grid.box_max[brick_of[sl]],
                                     normal, depths[sl])
         tris.append(fan_triangles(verts, counts))
         per_poly.append(3 * np.maximum(counts - 2, 0))

@@ -55,8 +55,9 @@ def slice_polygons(box_min, box_max, normal, depths, *, eps=1e-9):
 
     Parameters
     ----------
-    box_min, box_max : (3,) array_like
-        Opposite box corners (world units).
+    box_min, box_max : (3,) or (P, 3) array_like
+        Opposite box corners (world units): one box for all planes, or one per
+        plane (the bricks of :mod:`slicer.bricks`).
     normal : (3,) array_like
         Unit plane normal.
     depths : (P,) array_like
@@ -76,10 +77,10 @@ def slice_polygons(box_min, box_max, normal, depths, *, eps=1e-9):
     """
     normal = np.asarray(normal, np.float64)
     depths = np.atleast_1d(np.asarray(depths, np.float64))
-    corners = box_corners(box_min, box_max)
-    scale = max(float(np.ptp(corners, axis=0).max()), 1e-300)
-    a, b = corners[_EDGES[:, 0]], corners[_EDGES[:, 1]]           # (12, 3)
-    da, db = a @ normal, b @ normal                                # (12,)
+    corners = _corners_per_plane(box_min, box_max)                 # (1|P, 8, 3)
+    scale = np.maximum(np.ptp(corners, axis=1).max(axis=1), 1e-300)[:, None, None]
+    a, b = corners[:, _EDGES[:, 0]], corners[:, _EDGES[:, 1]]     # (1|P, 12, 3)
+    da, db = a @ normal, b @ normal                                # (1|P, 12)
     span = db - da
     # Edges lying in a plane (span == 0) contribute through their neighbours' endpoints.
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -108,6 +109,12 @@ def slice_polygons(box_min, box_max, normal, depths, *, eps=1e-9):
     valid &= (counts >= 3)[:, None]
     verts = np.where(valid[..., None], verts, np.nan)
     return verts, counts
+
+
+def _corners_per_plane(box_min, box_max):
+    """Corners ``(1, 8, 3)`` of one box for every plane ``(3,)``, or ``(P, 8, 3)`` of one per plane."""
+    box_min, box_max = np.asarray(box_min, np.float64), np.asarray(box_max, np.float64)
+    return np.where(_CORNER_BITS, box_max[..., None, :], box_min[..., None, :]).reshape(-1, 8, 3)
 
 
 def fan_triangles(vertices, counts, order=None):
