@@ -38,13 +38,14 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .proxy import fan_triangles, slice_polygons
+from .proxy import clip_polygons, fan_triangles, slice_polygons
 
 __all__ = ["BrickGrid", "brick_grid", "brick_ranges", "empty_bricks", "visibility_order",
            "brick_slices", "BrickCache", "apron_nodes", "DEFAULT_BRICK", "GEOMETRY_CACHE_SIZE"]
 
 #: Brick edge in cells when bricking is asked for without a size (chosen by benchmarks/bench_bricks.py).
 DEFAULT_BRICK = 32
+_CORNER_BITS = np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)
 #: Views' brick geometries kept (both orders of a view, a few brick sizes).
 GEOMETRY_CACHE_SIZE = 4
 
@@ -178,9 +179,7 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     """
     normal = np.asarray(fp.normal, np.float64)
     d_b = np.stack([grid.box_min, grid.box_max], axis=1)                        # (B, 2, 3)
-    corners_d = np.einsum("bci,i->bc", np.where(
-        np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)[None],
-        d_b[:, 1:2], d_b[:, 0:1]), normal)
+    corners_d = np.einsum("bci,i->bc", np.where(_CORNER_BITS[None], d_b[:, 1:2], d_b[:, 0:1]), normal)
     # A brick owns the planes with d_min <= d < d_max: a plane lying in a face shared by two
     # bricks (axis-aligned views) is drawn once, by the brick behind it; the far layer keeps
     # d = d_max (the box's own back face).
@@ -190,7 +189,8 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     k1 = np.where(far, np.floor((d_max - fp.d0) / fp.delta + 1e-9),
                   np.ceil((d_max - fp.d0) / fp.delta - 1e-9) - 1)
     k1 = np.clip(k1, -1, fp.planes - 1)
-    n_k = np.maximum(k1 - k0 + 1, 0).astype(np.int64)[order]
+    cut = getattr(fp, "polygon_cut", None)
+    n_k = np.where(_outside(grid, cut), 0, np.maximum(k1 - k0 + 1, 0)).astype(np.int64)[order]
     brick_of = np.repeat(order, n_k)
     step = np.arange(n_k.sum()) - np.repeat(np.cumsum(n_k) - n_k, n_k)
     k = np.where(back_to_front, k1[brick_of] - step, k0[brick_of] + step)
@@ -199,7 +199,10 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     for s in range(0, len(k), chunk):
         sl = slice(s, s + chunk)
         verts, counts = slice_polygons(grid.box_min[brick_of[sl]], grid.box_max[brick_of[sl]],
-                                    normal, depths[sl])
+                                       normal, depths[sl])
+        if cut is not None:
+            # The unbricked frame's cut (crop box, clip planes, near plane, view pyramid).
+            verts, counts = clip_polygons(verts, counts, cut)
         tris.append(fan_triangles(verts, counts))
         per_poly.append(3 * np.maximum(counts - 2, 0))
     vertices = np.concatenate(tris) if tris else np.zeros((0, 3), np.float32)
@@ -207,6 +210,15 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     count = np.bincount(np.repeat(np.arange(len(order)), n_k), weights=per_poly,
                         minlength=len(order)).astype(np.int64)
     return vertices, np.cumsum(count) - count, count
+
+
+def _outside(grid, cut):
+    """True for bricks wholly outside one of the half-spaces ``cut`` (None: none are)."""
+    if cut is None or len(cut) == 0:
+        return np.zeros(grid.n, bool)
+    corners = np.where(_CORNER_BITS[None], grid.box_max[:, None], grid.box_min[:, None])  # (B, 8, 3)
+    s = corners @ np.asarray(cut, np.float64)[:, :3].T - np.asarray(cut, np.float64)[:, 3]  # (B, 8, K)
+    return np.any(np.all(s > 0, axis=1), axis=1)
 
 
 class BrickCache:
@@ -238,8 +250,10 @@ class BrickCache:
 
     def geometry(self, grid, fp, *, back_to_front):
         """``(vertices, first, count, order)`` of every brick for this frame's planes (LRU cached)."""
+        cut = fp.polygon_cut
         key = (grid.size, grid.counts, tuple(fp.normal), fp.d0, fp.delta, fp.planes, fp.projection,
-               tuple(np.asarray(fp.view.eye, np.float64)), back_to_front)
+               tuple(np.asarray(fp.view.eye, np.float64)), back_to_front,
+               None if cut is None else np.asarray(cut, np.float64).tobytes())
         if key in self._geometry:
             self._geometry.move_to_end(key)
             return self._geometry[key]
@@ -288,10 +302,6 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
     """
     from dataclasses import replace
     from .frame import BrickInfo
-    if fp.clipped:
-        raise InputError("bricks do not combine with a crop box, clip planes or an eye inside the "
-                         "volume yet (their slice polygons are not cut to the region); drop bricks= "
-                         "or the clipping")
     grid = cache.grid(volume, sampling.bricks)
     apron = apron_nodes((2.0 if sampling.jitter else 1.0) * fp.full_slab, volume.spacing)
     raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron)
@@ -301,12 +311,13 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
     t0 = time.perf_counter()
     vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under")
     kept = ~empty[order]
+    outside = _outside(grid, fp.polygon_cut)
     f, c = first[kept], count[kept]
     idx = np.repeat(f - (np.cumsum(c) - c), c) + np.arange(int(c.sum()))
     planes = vertices[idx]
     geometry_ms = 1e3 * (time.perf_counter() - t0)
-    info = BrickInfo(size=grid.size, grid=grid.counts, total=grid.n, drawn=int(kept.sum()),
+    info = BrickInfo(size=grid.size, grid=grid.counts, total=grid.n, drawn=int((~empty & ~outside).sum()),
                      skipped=int(empty.sum()), skip_rule=rule, apron=apron, update_ms=update_ms,
-                     ranges_ms=ranges_ms, geometry_ms=geometry_ms)
+                     ranges_ms=ranges_ms, geometry_ms=geometry_ms, outside=int((outside & ~empty).sum()))
     cap = fp.vertices[:fp.n_cap]
     return replace(fp, vertices=np.concatenate([cap, planes]), n_planes=len(planes)), info

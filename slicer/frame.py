@@ -69,7 +69,8 @@ class BrickInfo(_Record):
     ``skipped`` counts bricks skipped as empty (``skip_empty``); ``skip_rule``
     says which rule applied (or why none did); ``update_ms`` is the time of
     the emptiness test this frame, ``ranges_ms`` of computing brick ranges
-    (0 when cached).
+    (0 when cached); ``outside`` counts bricks wholly outside the visible region
+    (crop box, clip planes, near plane), which draw nothing and are not in ``drawn``.
     """
 
     size: int
@@ -82,6 +83,7 @@ class BrickInfo(_Record):
     update_ms: float = 0.0
     ranges_ms: float = 0.0
     geometry_ms: float = 0.0
+    outside: int = 0
 
 
 @dataclass

@@ -125,6 +125,10 @@ class FramePlan:
     region : slicer.clipping.Region
         The visible region's half-spaces (crop box, clip planes, near plane); the
         shader's ``u_clip``.  No half-spaces: the whole box (today's frames).
+    polygon_cut : (K', 4) float64 or None
+        The half-spaces the slice polygons were cut by: the region's, plus the
+        perspective view pyramid's sides when the eye is inside (geometry only);
+        None when unclipped.  Bricks cut their polygons by the same ones.
     """
 
     view: BoxView
@@ -150,6 +154,7 @@ class FramePlan:
     n_cap: int
     n_planes: int
     region: Region = Region(np.zeros((0, 4)), None, False)
+    polygon_cut: np.ndarray | None = None
 
     @property
     def clipped(self) -> bool:
@@ -364,4 +369,4 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
         full_slab=full_slab, needed_len=float(needed), max_len=float(max_len), exact_lengths=exact,
         cap_pieces=2 if "equal pieces" in segment_cuts(sampling) else 1,
         projection_matrix=proj, mvp=mvp, vertices=np.concatenate([cap_tris, plane_tris]),
-        n_cap=len(cap_tris), n_planes=len(plane_tris), region=reg)
+        n_cap=len(cap_tris), n_planes=len(plane_tris), region=reg, polygon_cut=cut)

@@ -70,7 +70,8 @@ def test_bricked_over_under_match_unbricked_on_the_phantom(ctx, renderer, head, 
 @pytest.mark.parametrize("options", [
     dict(method="riemann"), dict(jitter=True, seed=3), dict(compositing="mip"),
     dict(compositing="minip"), dict(compositing="xray"), dict(lighting=Lighting()),
-    dict(lighting=Lighting(), compositing="under", jitter=True)])
+    dict(lighting=Lighting(), compositing="under", jitter=True), dict(split="nodes"),
+    dict(lighting=Lighting(), method="riemann")])
 def test_bricked_modes_match_unbricked(ctx, renderer, head, options):
     light = options.pop("lighting", None)
     comp = options.get("compositing", "over")
@@ -289,9 +290,97 @@ def test_planes_in_brick_faces_are_drawn_once():
         assert count.sum() == len(verts)
 
 
-def test_bricks_refuse_clipping_until_supported(ctx, renderer, head):
+# -- bricks with clipping and the eye inside ----------------------------------------------------
+
+def _clipped_scenes(vol, size=64):
+    """(name, camera, Clipping or None): a crop box + an oblique plane (ortho, perspective), eye inside."""
     from slicer.options import Clipping
-    cam = _cams(head)[0]
-    cls = Classification(tf=get_preset("ct-bone"), table_size=64)
-    with pytest.raises(InputError, match="bricks do not combine with a crop box"):
-        renderer.render(head, cam, cls, Sampling(bricks=8, clipping=Clipping(planes=[(1.0, 0.0, 0.0, 0.0)])))
+    nx, ny, nz = vol.shape_xyz
+    crop = Clipping(crop=(3.5, nx - 6.2, 2.0, ny - 4.7, 1.3, nz - 3.1),
+                    planes=[Clipping.plane(vol.center + np.array([2.0, -1.0, 0.5]), (0.6, -0.3, 0.74))])
+    scenes = [(f"crop+plane {cam.projection}", cam, crop) for cam in _cams(vol, size)]
+    for projection in ("perspective", "orthographic"):
+        cam = Camera(width=size, height=size, distance=0.25 * float(np.min(vol.extent)),
+                     target=vol.center + np.array([3.0, -2.0, 1.0]), view_height=0.6 * float(vol.extent[0]),
+                     fov=60.0, projection=projection, azimuth=25.0, elevation=15.0)
+        assert np.all(np.abs(cam.eye - vol.center) < 0.5 * np.asarray(vol.extent))   # the eye is inside
+        scenes.append((f"eye inside {projection}", cam, None))
+    return scenes
+
+
+@pytest.mark.parametrize("preset", ["ct-bone", "ct-skin"])
+def test_bricked_matches_unbricked_with_clipping_and_the_eye_inside(ctx, renderer, head, preset):
+    cls = Classification(tf=get_preset(preset), table_size=128)
+    for name, cam, clipping in _clipped_scenes(head):
+        base = renderer.render(head, cam, cls, Sampling(clipping=clipping)).image
+        assert base[..., 3].max() > 0.3 and (base[..., 3] == 0).mean() < 0.9, name
+        for options in (dict(compositing="over"), dict(compositing="under"),
+                        dict(termination=True, termination_epsilon=1e-6, termination_every=2)):
+            for size in (8, 16):
+                frame = renderer.render(head, cam, cls, Sampling(bricks=size, clipping=clipping, **options))
+                b = frame.info.bricks
+                assert b.drawn + b.skipped + b.outside == b.total, (name, b)
+                assert size == 16 or b.outside > 0, (name, b)
+                err = np.abs(frame.image - base).max()
+                assert err <= 1e-4, (preset, name, options, size, err)
+        # Default epsilon: what a terminated pixel leaves out is <= eps (2e-6: blend order rounding).
+        img = renderer.render(head, cam, cls, Sampling(bricks=8, clipping=clipping, termination=True)).image
+        assert np.abs(img - base).max() <= 1 / 512 + 2e-6, (preset, name)
+
+
+@pytest.mark.parametrize("options", [
+    dict(method="riemann"), dict(compositing="mip"), dict(compositing="minip"),
+    dict(compositing="xray"), dict(lighting=Lighting()), dict(split="nodes"),
+    dict(lighting=Lighting(), jitter=True, seed=2, compositing="under")])
+def test_bricked_modes_match_unbricked_with_clipping(ctx, renderer, head, options):
+    options = dict(options)
+    light = options.pop("lighting", None)
+    comp = options.get("compositing", "over")
+    tf = get_preset("ct-bone") if comp in ("over", "under") else None
+    cls = Classification(tf=tf, table_size=128, lighting=light)
+    for name, cam, clipping in _clipped_scenes(head, size=48):
+        base = renderer.render(head, cam, cls, Sampling(clipping=clipping, **options)).image
+        for size in (8, 16):
+            img = renderer.render(head, cam, cls, Sampling(bricks=size, clipping=clipping, **options)).image
+            err = np.abs(img - base).max(axis=-1)
+            if options.get("jitter"):
+                # As test_bricked_modes_match_unbricked: a jittered cap may end one plane later.
+                assert np.mean(err > 1e-4) <= 2e-3 and err.max() <= 2e-2, (options, name, size)
+            else:
+                assert err.max() <= 1e-4, (options, name, size, err.max())
+
+
+def test_skipping_with_clipping_changes_no_pixel(ctx, renderer, head):
+    cls = Classification(tf=get_preset("ct-bone"), table_size=128)
+    for name, cam, clipping in _clipped_scenes(head, size=48):
+        for options in (dict(), dict(compositing="under"), dict(jitter=True, seed=4)):
+            full = renderer.render(head, cam, cls, Sampling(bricks=8, skip_empty=False, clipping=clipping,
+                                                            **options)).image
+            frame = renderer.render(head, cam, cls, Sampling(bricks=8, clipping=clipping, **options))
+            assert frame.info.bricks.skipped > 0, (name, frame.info.bricks)
+            assert np.abs(frame.image - full).max() <= 1e-6, (name, options)
+    xcls = Classification(scalar_range=(-900.0, 2000.0))
+    for name, cam, clipping in _clipped_scenes(head, size=48):
+        full = renderer.render(head, cam, xcls, Sampling(compositing="xray", bricks=8, skip_empty=False,
+                                                         clipping=clipping)).image
+        img = renderer.render(head, cam, xcls, Sampling(compositing="xray", bricks=8, clipping=clipping)).image
+        assert np.abs(img - full).max() <= 1e-6, name
+
+
+def test_bricks_outside_the_region_draw_nothing():
+    from types import SimpleNamespace
+    from slicer.bricks import brick_slices
+    vol = constant_volume((17, 13, 9), 0.5, spacing=(1.0, 1.0, 1.0))
+    grid = brick_grid(vol, 4)
+    normal = np.array([0.0, 0.0, 1.0])
+    cut = np.array([[1.0, 0.0, 0.0, float(vol.box_min[0]) + 5.0]])      # keep x <= x0 + 5
+    fp = SimpleNamespace(normal=normal, d0=float(vol.box_min[2]) + 0.5, delta=1.0, planes=8, polygon_cut=cut)
+    order = visibility_order(grid, SimpleNamespace(view_direction=normal), "orthographic")
+    verts, first, count = brick_slices(grid, order, fp, back_to_front=False)
+    assert verts[:, 0].max() <= vol.box_min[0] + 5.0 + 1e-5
+    beyond = grid.box_min[order, 0] >= vol.box_min[0] + 5.0
+    assert count[beyond].sum() == 0 and count[~beyond].sum() == len(verts) > 0
+    # The area per plane is the cut cross-section: 5 x ny.
+    tri = verts.reshape(-1, 3, 3).astype(np.float64)
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+    np.testing.assert_allclose(area, 8 * 5.0 * vol.extent[1], rtol=1e-5)

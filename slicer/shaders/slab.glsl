@@ -92,7 +92,7 @@ uniform sampler2D u_first;     // per pixel: (sign * nearest plane index drawn t
 #endif
 uniform float u_index_sign;    // -1 where the index target blends with MAX (mip), else +1
 
-#if !defined CAP
+#if !defined CAP || (defined BRICKS && defined MODE_XRAY)
 uniform vec3 u_ray0;           // pixel rays in the box frame: ray(x, y) = u_ray0 + x u_ray_dx +
 uniform vec3 u_ray_dx;         // y u_ray_dy at gl_FragCoord (x, y): orthographic, a point near
 uniform vec3 u_ray_dy;         // the box centre on the ray; perspective, its direction from u_eye
@@ -391,8 +391,15 @@ void main() {
 #elif defined MODE_XRAY
     // Trapezoid = exact mean of the linear scalar over the segment; blue counts coverage.
 #if defined CAP && defined BRICKS
-    // Skipped bricks draw no lengths: the cap counts the whole chord instead.
-    f_color = vec4(0.5 * (t_front + t_back) * len, exit_distance(v_world, r), 1.0, 0.0);
+    // Skipped bricks draw no lengths: the cap counts the whole chord (in the region) instead,
+    // along the pixel's ray (well conditioned; r from v_world is not when the cap lies on the
+    // near plane, a hair in front of the eye).
+#if defined PERSPECTIVE
+    vec3 r_pixel = normalize(u_ray0 + gl_FragCoord.x * u_ray_dx + gl_FragCoord.y * u_ray_dy);
+#else
+    vec3 r_pixel = r;
+#endif
+    f_color = vec4(0.5 * (t_front + t_back) * len, region_exit(v_world, r_pixel), 1.0, 0.0);
 #elif defined CAP
     f_color = vec4(0.5 * (t_front + t_back) * len, len, 1.0, 0.0);
 #elif defined BRICKS
