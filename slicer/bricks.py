@@ -38,6 +38,7 @@ import numpy as np
 
 from preint.errors import InputError
 
+from .boundskip import bound_groups
 from .proxy import clip_polygons, fan_triangles, slice_polygons
 
 __all__ = ["BrickGrid", "brick_grid", "brick_ranges", "empty_bricks", "visibility_order",
@@ -248,18 +249,23 @@ class BrickCache:
         lo, hi, _ = self._ranges[key]
         return lo, hi, 0.0
 
-    def geometry(self, grid, fp, *, back_to_front):
-        """``(vertices, first, count, order)`` of every brick for this frame's planes (LRU cached)."""
+    def geometry(self, grid, fp, *, back_to_front, order=None):
+        """``(vertices, first, count, order)`` of every brick for this frame's planes (LRU cached).
+
+        ``order``: the bricks' drawing order (default: visibility, back to front or front to back).
+        """
         cut = fp.polygon_cut
         key = (grid.size, grid.counts, tuple(fp.normal), fp.d0, fp.delta, fp.planes, fp.projection,
                tuple(np.asarray(fp.view.eye, np.float64)), back_to_front,
-               None if cut is None else np.asarray(cut, np.float64).tobytes())
+               None if cut is None else np.asarray(cut, np.float64).tobytes(),
+               None if order is None else np.asarray(order).tobytes())
         if key in self._geometry:
             self._geometry.move_to_end(key)
             return self._geometry[key]
-        order = visibility_order(grid, fp.view, fp.projection)
-        if back_to_front:
-            order = order[::-1]
+        if order is None:
+            order = visibility_order(grid, fp.view, fp.projection)
+            if back_to_front:
+                order = order[::-1]
         self._geometry[key] = brick_slices(grid, order, fp, back_to_front=back_to_front) + (order,)
         while len(self._geometry) > GEOMETRY_CACHE_SIZE:
             self._geometry.popitem(last=False)
@@ -309,15 +315,38 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
     empty, rule = skip_mask(raw_min, raw_max, sampling, value_range, extinction)
     update_ms = 1e3 * (time.perf_counter() - t0)
     t0 = time.perf_counter()
-    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under")
+    bound = bound_order(raw_min, raw_max, sampling, value_range)
+    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under",
+                                                   order=None if bound is None else bound[0])
     kept = ~empty[order]
     outside = _outside(grid, fp.polygon_cut)
     f, c = first[kept], count[kept]
     idx = np.repeat(f - (np.cumsum(c) - c), c) + np.arange(int(c.sum()))
     planes = vertices[idx]
+    groups = () if bound is None else bound_groups(c, bound[1][order][kept])
     geometry_ms = 1e3 * (time.perf_counter() - t0)
+    if groups:
+        rule += f"; by bound against the running result ({len(groups)} groups)"
     info = BrickInfo(size=grid.size, grid=grid.counts, total=grid.n, drawn=int((~empty & ~outside).sum()),
                      skipped=int(empty.sum()), skip_rule=rule, apron=apron, update_ms=update_ms,
-                     ranges_ms=ranges_ms, geometry_ms=geometry_ms, outside=int((outside & ~empty).sum()))
+                     ranges_ms=ranges_ms, geometry_ms=geometry_ms, outside=int((outside & ~empty).sum()),
+                     groups=len(groups))
     cap = fp.vertices[:fp.n_cap]
-    return replace(fp, vertices=np.concatenate([cap, planes]), n_planes=len(planes)), info
+    return replace(fp, vertices=np.concatenate([cap, planes]), n_planes=len(planes),
+                   plane_groups=groups), info
+
+
+def bound_order(raw_min, raw_max, sampling, value_range):
+    """``(order, bound)`` for bound skipping (bricked "mip"/"minip" with ``skip_empty``), else None.
+
+    ``bound``: per brick, the largest ("mip") or smallest ("minip") normalised scalar its
+    segments read; ``order`` sorts it loosest first (:mod:`slicer.boundskip`).
+    """
+    if not sampling.skip_empty or sampling.compositing not in ("mip", "minip"):
+        return None
+    lo, hi = value_range
+    if sampling.compositing == "mip":
+        bound = np.clip((raw_max - lo) / (hi - lo), 0.0, 1.0)
+        return np.argsort(-bound, kind="stable"), bound
+    bound = np.clip((raw_min - lo) / (hi - lo), 0.0, 1.0)
+    return np.argsort(bound, kind="stable"), bound

@@ -70,7 +70,9 @@ class BrickInfo(_Record):
     says which rule applied (or why none did); ``update_ms`` is the time of
     the emptiness test this frame, ``ranges_ms`` of computing brick ranges
     (0 when cached); ``outside`` counts bricks wholly outside the visible region
-    (crop box, clip planes, near plane), which draw nothing and are not in ``drawn``.
+    (crop box, clip planes, near plane), which draw nothing and are not in ``drawn``;
+    ``groups`` the plane draws of a bound-skipping "mip"/"minip" frame (``groups - 1``
+    full-screen marking passes between them, :mod:`slicer.boundskip`), else 0.
     """
 
     size: int
@@ -84,6 +86,7 @@ class BrickInfo(_Record):
     ranges_ms: float = 0.0
     geometry_ms: float = 0.0
     outside: int = 0
+    groups: int = 0
 
 
 @dataclass
@@ -93,7 +96,10 @@ class FrameInfo(_Record):
     ``method`` is None for the scalar modes (mip, minip, xray); ``jitter`` is
     the seed or None; ``gpu_time_ms`` None where timer queries are missing;
     ``split`` the node-plane split used by pre-integration ("none" with a
-    given 2D table: its one length cannot integrate shorter pieces), else None.
+    given 2D table: its one length cannot integrate shorter pieces), else None;
+    ``fragments`` the samples that passed the depth test in the frame's passes
+    (an occlusion query: shaded fragments), counted only by a
+    ``Renderer(count_fragments=True)``, else None.
     """
 
     method: str | None
@@ -119,6 +125,7 @@ class FrameInfo(_Record):
     wall_time_ms: float = 0.0
     split: str | None = None      # "nodes" / "none" for pre-integration, else None
     bricks: BrickInfo | None = None
+    fragments: int | None = None
 
 
 @dataclass

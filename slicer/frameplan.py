@@ -129,6 +129,10 @@ class FramePlan:
         The half-spaces the slice polygons were cut by: the region's, plus the
         perspective view pyramid's sides when the eye is inside (geometry only);
         None when unclipped.  Bricks cut their polygons by the same ones.
+    plane_groups : tuple of (first, count, bound)
+        Bricked "mip"/"minip": the plane vertices (from ``n_cap``) drawn in groups, each with
+        the bound of its values, for the depth test against the running result
+        (:mod:`slicer.boundskip`).  Empty: one draw.
     """
 
     view: BoxView
@@ -155,6 +159,7 @@ class FramePlan:
     n_planes: int
     region: Region = Region(np.zeros((0, 4)), None, False)
     polygon_cut: np.ndarray | None = None
+    plane_groups: tuple = ()
 
     @property
     def clipped(self) -> bool:

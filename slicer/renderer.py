@@ -75,6 +75,7 @@ import numpy as np
 
 from preint.errors import InputError
 
+from .boundskip import BoundSkipper
 from .bricks import BrickCache, plan_bricks
 from .context import create_context
 from .termination import Terminator, chunks
@@ -118,6 +119,11 @@ class Renderer:
         (:class:`preint.rebake.LiveTable`, the same numbers as a fresh bake),
         at the cost of keeping the table's elementary segments in memory
         (``64 L n²`` bytes unlit, twice that lit: 134/268 MiB at 256² x 32).
+    count_fragments : bool
+        Count the fragments each frame shades (a samples-passed occlusion query around
+        both passes, ``FrameInfo.fragments``; benchmarks).  Read it from the frame: the
+        renderer makes its context current only during ``render``, so a caller's own
+        query around ``render()`` ends with no context current and reads 0.
 
     Notes
     -----
@@ -134,8 +140,10 @@ class Renderer:
     thread (another thread's call is an :class:`InputError`).
     """
 
-    def __init__(self, *, ctx=None, target_format="f4", fragment_main=None, live_tables=False):
+    def __init__(self, *, ctx=None, target_format="f4", fragment_main=None, live_tables=False,
+                 count_fragments=False):
         choice(target_format, TARGET_FORMATS, "target_format")
+        self.count_fragments = bool(count_fragments)
         self._owns_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
         self._thread = threading.get_ident()
@@ -154,6 +162,7 @@ class Renderer:
         self._vaos = {}
         self._bricks = BrickCache()
         self._terminator = None
+        self._bound_skipper = None
         self._released = False
 
     @property
@@ -198,9 +207,10 @@ class Renderer:
             if obj is not None:
                 obj.release()
         self.resources.release()
-        if self._terminator is not None:
-            self._terminator.release()
-            self._terminator = None
+        for helper in (self._terminator, self._bound_skipper):
+            if helper is not None:
+                helper.release()
+        self._terminator = self._bound_skipper = None
         self._programs.clear(), self._vaos.clear()
         self._fbo = self._vbo = None
 
@@ -285,13 +295,14 @@ class Renderer:
             fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi),
                                          _extinction(tf, cls, sampling))
             defines += ("BRICKS",)
-        progs = (self._program(defines), self._program(defines + ("CAP",)))
+        bound = ("BOUND_DEPTH",) if fp.plane_groups else ()
+        progs = (self._program(defines + bound), self._program(defines + ("CAP",)))
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi))
         for prog in progs:
             for name, value in uniforms.items():
                 set_uniform(prog, name, value)
         set_uniform(progs[1], "u_first", SAMPLER_UNITS["u_first"])
-        gpu_ms = self._draw(fp, progs, drawn, camera)
+        gpu_ms, fragments = self._draw(fp, progs, drawn, camera)
         color = self._fbo["color"]
         image = None
         if read:
@@ -316,7 +327,7 @@ class Renderer:
             image_size=(camera.height, camera.width), target_format=self.target_format,
             gpu_time_ms=gpu_ms, wall_time_ms=1e3 * (time.perf_counter() - t_start),
             split=sampling.split if sampling.classifies and sampling.method == "preint" else None,
-            bricks=brick_info)
+            bricks=brick_info, fragments=fragments)
         self.last_info = info
         return Frame(image=image, info=info, texture=color)
 
@@ -412,7 +423,7 @@ class Renderer:
         return cached[0], None, lengths, info
 
     def _draw(self, fp, progs, sampling, camera):
-        """Clear, draw both passes; the GPU time in ms (None without timer queries)."""
+        """Clear, draw both passes; ``(GPU ms, fragments)`` (None without the query or the count)."""
         ctx = self.ctx
         compositing = sampling.compositing
         vbo = self._vertex_buffer(fp.vertices)
@@ -433,6 +444,12 @@ class Renderer:
             kw["planes"] = functools.partial(
                 self._terminator.draw_planes, parts=chunks(fp.n_planes, fp.planes, sampling.termination_every),
                 color=targets["color"], index=targets["index"], epsilon=sampling.termination_epsilon)
+        if fp.plane_groups:
+            if self._bound_skipper is None:
+                self._bound_skipper = BoundSkipper(ctx)
+            kw["planes"] = functools.partial(
+                self._bound_skipper.draw_planes, groups=fp.plane_groups, color=targets["color"],
+                index=targets["index"], mode=compositing, program=progs[0])
         if query is not None:
             with query:
                 draw(*args, **kw)
@@ -441,7 +458,9 @@ class Renderer:
         ctx.disable(moderngl.BLEND)
         ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         ctx.blend_equation = moderngl.FUNC_ADD
-        return None if query is None else query.elapsed / 1e6
+        if query is None:
+            return None, None
+        return query.elapsed / 1e6, (query.samples if self.count_fragments else None)
 
     # -- GL objects ---------------------------------------------------------------
     def _program(self, defines):
@@ -498,7 +517,7 @@ class Renderer:
 
     def _query(self):
         try:
-            return self.ctx.query(time=True)
+            return self.ctx.query(time=True, samples=self.count_fragments)
         except Exception:   # timer queries are optional in some drivers
             return None
 

@@ -384,3 +384,42 @@ def test_bricks_outside_the_region_draw_nothing():
     tri = verts.reshape(-1, 3, 3).astype(np.float64)
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
     np.testing.assert_allclose(area, 8 * 5.0 * vol.extent[1], rtol=1e-5)
+
+
+# -- MIP/MinIP bound skipping and the fragment count -------------------------------------------
+
+def test_fragment_count_is_the_covered_area(ctx, gl_session):
+    """A slab-free check of the occlusion count: one plane covering a known pixel area."""
+    vol = constant_volume((9, 9, 9), 0.5, spacing=(1.0, 1.0, 1.0))
+    cam = Camera.fit(vol.extent, width=40, height=40, elevation=0.0, azimuth=0.0)
+    with Renderer(ctx=gl_session, count_fragments=True) as r:
+        frame = r.render(vol, cam, Classification(scalar_range=(0.0, 1.0)), Sampling(compositing="mip", slices=1))
+        covered = int((frame.image[..., 3] > 0).sum())
+        # One plane (the box's square cross-section) and the cap (its front face): 2 per covered pixel.
+        assert frame.info.fragments == 2 * covered > 0
+        assert Renderer(ctx=gl_session).render(vol, cam, Classification(scalar_range=(0.0, 1.0)), Sampling(
+            compositing="mip", slices=1)).info.fragments is None
+
+
+@pytest.mark.parametrize("compositing", ["mip", "minip"])
+def test_bound_skipping_rejects_fragments_and_changes_no_pixel(ctx, gl_session, head, compositing):
+    from slicer.options import Clipping
+    cls = Classification(scalar_range=(-1000.0, 2000.0) if compositing == "mip" else (-1000.0, 100.0))
+    crop = Clipping(crop=(2.5, 40.0, 3.0, 44.0, 1.0, 24.0))
+    with Renderer(ctx=gl_session, count_fragments=True) as r:
+        for cam in _cams(head):
+            for clipping in (None, crop):
+                base = r.render(head, cam, cls, Sampling(compositing=compositing, clipping=clipping))
+                full = r.render(head, cam, cls, Sampling(compositing=compositing, bricks=4, skip_empty=False,
+                                                         clipping=clipping))
+                frame = r.render(head, cam, cls, Sampling(compositing=compositing, bricks=4, clipping=clipping))
+                b = frame.info.bricks
+                assert "by bound" in b.skip_rule and b.groups > 1
+                assert np.abs(frame.image - full.image).max() <= 1e-6, (cam.projection, clipping)
+                # Bricked against unbricked: as test_bricked_modes_match_unbricked.
+                assert np.abs(frame.image - base.image).max() <= 1e-4, (cam.projection, clipping)
+                # Rejected before shading: fewer plane and cap fragments than drawing every brick
+                # (the marking passes shade one fragment per pixel each).
+                marks = (b.groups - 1) * cam.width * cam.height
+                assert frame.info.fragments - marks < 0.97 * full.info.fragments, (
+                    compositing, cam.projection, frame.info.fragments - marks, full.info.fragments)

@@ -19,6 +19,9 @@
 //                                  loop unrolls (a uniform count costs ~25 % more on llvmpipe)
 //   NODE_SPLIT                     (PREINT) segments are cut where the ray crosses node planes
 //                                  (integer voxel coordinate on an axis), see integrate_pieces()
+//   BOUND_DEPTH                    (planes, bricked MIP/MinIP) every vertex at window depth
+//                                  u_bound_depth: a brick group's bound for the depth test
+//                                  against the running result (slicer.boundskip)
 // Coordinates: the volume's box frame (slicer.plan): in_pos, u_eye, u_view_dir, u_normal,
 // u_light are all there; u_mvp = P * V_world * box_to_world puts the picture in the world.
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0, 1, ... (u_normal points away
@@ -28,12 +31,19 @@
 #if defined VERTEX_SHADER
 
 uniform mat4 u_mvp;
+#if defined BOUND_DEPTH
+uniform float u_bound_depth;   // window depth in [0, 1] of every vertex of this draw
+#endif
 in vec3 in_pos;
 out vec3 v_world;
 
 void main() {
     v_world = in_pos;
     gl_Position = u_mvp * vec4(in_pos, 1.0);
+#if defined BOUND_DEPTH
+    // The geometry is already cut at the near plane; a constant depth only feeds the test.
+    gl_Position.z = (2.0 * u_bound_depth - 1.0) * gl_Position.w;
+#endif
 }
 
 #elif defined FRAGMENT_SHADER
