@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-__all__ = ["vtk_frame_ms", "vtk_cases"]
+__all__ = ["vtk_frame_ms", "vtk_cases", "vtk_scenes", "load_source"]
 
 _CACHE = {}
 
@@ -35,10 +35,11 @@ def _image(volume):
     return _CACHE[key][1]
 
 
-def _property(tf, n):
+def _property(tf, n, value_range=None):
     import vtk
     colors, tau = tf.sample(n)
-    xs = tf.sample_positions(n)
+    # The TF's samples sit at t = j / (n - 1) of the frame's scalar range (slicer's mapping).
+    xs = tf.sample_positions(n) if value_range is None else np.linspace(*value_range, n)
     ctf, otf = vtk.vtkColorTransferFunction(), vtk.vtkPiecewiseFunction()
     for x, c, t in zip(xs, colors, tau):
         ctf.AddRGBPoint(float(x), *map(float, c))
@@ -68,7 +69,7 @@ def _camera(ren, volume, camera):
     ren.ResetCameraClippingRange()
 
 
-def vtk_frame_ms(volume, camera, classification, info, repeats=3):
+def vtk_frame_ms(volume, camera, classification, info, repeats=3, value_range=None):
     try:
         import vtk
     except ImportError as exc:
@@ -80,7 +81,7 @@ def vtk_frame_ms(volume, camera, classification, info, repeats=3):
         mapper.SetSampleDistance(float(info.slab_spacing))
         actor = vtk.vtkVolume()
         actor.SetMapper(mapper)
-        actor.SetProperty(_property(classification.tf, classification.table_size))
+        actor.SetProperty(_property(classification.tf, classification.table_size, value_range))
         ren = vtk.vtkRenderer()
         ren.AddVolume(actor)
         win = vtk.vtkRenderWindow()
@@ -119,6 +120,45 @@ def _worker(shape, image, jobs):
         cam = Camera.fit(vol.extent, width=image, height=image, target=vol.center, **view)
         out.append(vtk_frame_ms(vol, cam, Classification(tf=get_preset(preset)), _Info(spacing)))
     return out
+
+
+def _scene_worker(image, jobs):
+    from preint import get_preset
+    from slicer.camera import Camera
+    from slicer.options import Classification
+
+    class _Info:
+        def __init__(self, spacing):
+            self.slab_spacing = spacing
+    volumes, out = {}, []
+    for source, preset, view, spacing, value_range in jobs:
+        if source not in volumes:
+            volumes.clear()
+            volumes[source] = load_source(source)
+        vol = volumes[source]
+        cam = Camera.fit(vol.extent, width=image, height=image, target=vol.center, **view)
+        out.append(vtk_frame_ms(vol, cam, Classification(tf=get_preset(preset)), _Info(spacing),
+                                value_range=value_range))
+    return out
+
+
+def load_source(source):
+    """The volume of ``source``: ``("ct_head", (nx, ny, nz))`` or ``("file", path)``."""
+    if source[0] == "ct_head":
+        from slicer.synthetic import ct_head
+        return ct_head(shape=tuple(source[1]))
+    from slicer.volume import load_volume
+    return load_volume(source[1])
+
+
+def vtk_scenes(image, jobs):
+    """:func:`vtk_frame_ms` per ``(source, preset, view keywords, sample distance, (lo, hi))``.
+
+    ``source`` as :func:`load_source`; a spawned process, as :func:`vtk_cases`.
+    """
+    import multiprocessing
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        return pool.apply(_scene_worker, (int(image), list(jobs)))
 
 
 def vtk_cases(shape, image, jobs):
