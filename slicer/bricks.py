@@ -20,6 +20,12 @@ nodes widened by an *apron* of ``ceil(reach / spacing) + 1`` nodes
 a cap that then ends at a plane farther in runs through skipped segments
 only, so it adds nothing either (docs/bricks.md).
 
+Clipping (crop box, clip planes, the near plane with the eye inside): each brick's slice
+polygons are cut by the half-spaces the unbricked frame cut its polygons by
+(``FramePlan.polygon_cut``), bricks wholly outside one of them draw nothing, and the
+segments and the cap follow the region in the shader as unbricked.  Bricked "mip" and
+"minip" are drawn by bound instead of by visibility (:mod:`slicer.boundskip`).
+
 Visibility order of a grid of equal boxes (:func:`visibility_order`):
 orthographic, by ``dot(centre, view direction)``; perspective, by the L1
 distance ``sum_i |centre_i - eye_i|``.  Along any ray each cell index moves
