@@ -423,3 +423,22 @@ def test_bound_skipping_rejects_fragments_and_changes_no_pixel(ctx, gl_session, 
                 marks = (b.groups - 1) * cam.width * cam.height
                 assert frame.info.fragments - marks < 0.97 * full.info.fragments, (
                     compositing, cam.projection, frame.info.fragments - marks, full.info.fragments)
+
+
+def test_bound_groups_cover_the_bricks_in_order_with_loosest_bounds():
+    from slicer.boundskip import bound_groups
+    rng = np.random.default_rng(7)
+    count = rng.integers(0, 40, 200) * 3
+    bound = np.sort(rng.uniform(0, 1, 200))[::-1]          # mip: decreasing
+    groups = bound_groups(count, bound, groups=16)
+    assert 1 < len(groups) <= 16
+    ends = np.cumsum(count)
+    starts = ends - count
+    at = 0
+    for first, n, g in groups:
+        assert first == at and n > 0          # contiguous, nothing left out or drawn twice
+        inside = (starts >= first) & (ends <= first + n) & (count > 0)
+        assert inside.any() and g >= bound[inside].max()
+        at = first + n
+    assert at == count.sum()
+    assert bound_groups(np.zeros(5, int), np.ones(5)) == ()
