@@ -114,17 +114,31 @@ def brick_ranges(data, grid, apron):
 
     Separable: the min over a box is the min along x of the min along y of the
     min along z, each over per-brick windows (read once per axis; a
-    memory-mapped volume is streamed, not copied).
+    memory-mapped volume is streamed, not copied).  A lazy array
+    (:class:`slicer.lazy.LazyArray`) is read one z slab of bricks (with its
+    apron) at a time.
     """
     nz, ny, nx = data.shape
+    windows = []
+    for axis_xyz, n in ((2, nz), (1, ny), (0, nx)):
+        starts = np.unique(grid.node_lo[:, axis_xyz])
+        ends = np.unique(grid.node_hi[:, axis_xyz])
+        windows.append((np.maximum(starts - apron[axis_xyz], 0),
+                        np.minimum(ends + apron[axis_xyz], n - 1)))
+    if not isinstance(data, np.ndarray):
+        (zlo, zhi), rest = windows[0], windows[1:]
+        slabs = [_separable_ranges(data[a:b + 1], [(np.array([0]), np.array([b - a]))] + rest)
+                 for a, b in zip(zlo, zhi)]
+        return tuple(np.concatenate([s[i] for s in slabs]) for i in (0, 1))
+    return _separable_ranges(data, windows)
+
+
+def _separable_ranges(data, windows):
+    """Raw (min, max) over the boxes ``windows`` (lo, hi per axis z, y, x), flattened C order."""
     out = []
     for op in (np.min, np.max):
         arr = data
-        for axis_xyz, axis_arr, n in ((2, 0, nz), (1, 1, ny), (0, 2, nx)):
-            starts = np.unique(grid.node_lo[:, axis_xyz])
-            ends = np.unique(grid.node_hi[:, axis_xyz])
-            lo = np.maximum(starts - apron[axis_xyz], 0)
-            hi = np.minimum(ends + apron[axis_xyz], n - 1)
+        for axis_arr, (lo, hi) in enumerate(windows):
             arr = _window_reduce(arr, axis_arr, lo, hi, op)
         # arr[iz, iy, ix] -> brick b = ix + nx (iy + ny iz)
         out.append(np.asarray(arr, np.float64).ravel())

@@ -535,9 +535,7 @@ def _outside_note(volume, tf, lo, hi, *, density=False):
     """
     import numpy as np
 
-    data = volume.data
-    below = np.count_nonzero(data < lo) / data.size
-    above = np.count_nonzero(data > hi) / data.size
+    below, above = volume.fractions_outside(lo, hi)     # chunk by chunk for a lazy volume
     if tf is None:
         return f"{100 * (below + above):.3g}% of voxels outside (clamped to the ends)", None
     ext = tf.evaluate(tf.domain)[1]

@@ -105,7 +105,14 @@ def check_gl_limits(volume, *, max_3d_texture_size, memory_budget_bytes):
                f"{memory_budget_bytes / 2**20:.1f} MiB")
     fix = (f"downsample it by {factor} (Volume.downsample({factor})) or crop it" if factor
            else "crop it; downsampling alone cannot make it fit")
+    if len(volume.levels) > 1:
+        fix += " (or render a coarser pyramid level: level=K, --level K)"
     raise InputError(f"volume {volume.name!r} ({size} {volume.data.dtype.name}) {why}; {fix}")
+
+
+def _voxels(volume):
+    """All of ``volume.data`` as an ndarray (a lazy volume is read here, block by block, once)."""
+    return np.asarray(volume.data) if volume.lazy else volume.data
 
 
 def texture_data(volume, arr=None):
@@ -284,7 +291,7 @@ class GpuResources:
                           budget_bytes=self.memory_budget_bytes,
                           fix="downsample it (Volume.downsample), crop it or use slicing='3d'")
             zyx = {0: 2, 1: 1, 2: 0}       # data[z, y, x] -> [layer, row, column]
-            arr, dtype = texture_data(volume, volume.data.transpose(zyx[axis], zyx[row], zyx[col]))
+            arr, dtype = texture_data(volume, _voxels(volume).transpose(zyx[axis], zyx[row], zyx[col]))
             arr = np.ascontiguousarray(arr)
             tex = checked(self.ctx, f"the 2D stack of volume {volume.name!r}",
                           lambda: self.ctx.texture_array(size, 1, arr, dtype=dtype, alignment=1))
@@ -303,7 +310,7 @@ class GpuResources:
                           budget_bytes=self.memory_budget_bytes,
                           fix="downsample the volume (Volume.downsample) or render without lighting "
                               "(no --shading)")
-            grad = np.ascontiguousarray(node_gradients(volume.data, volume.spacing))
+            grad = np.ascontiguousarray(node_gradients(_voxels(volume), volume.spacing))
             tex = checked(self.ctx, f"the gradient texture of volume {volume.name!r}",
                           lambda: self.ctx.texture3d(volume.shape_xyz, 3, grad, dtype="f4"))
             linear_clamped(tex)

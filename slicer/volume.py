@@ -20,6 +20,10 @@ import numpy as np
 
 from preint.errors import InputError
 
+from .lazy import LazyArray, is_lazy
+
+__all__ = ["Volume", "read_block", "SUPPORTED_DTYPES"]
+
 #: Scalar types a Volume stores (their GL texture formats: slicer.gpu).
 SUPPORTED_DTYPES = ("uint8", "uint16", "int16", "float32")
 
@@ -38,7 +42,11 @@ class Volume:
         lossless (to the first of uint8, uint16, int16 that holds the values),
         float16/float64 become float32 (recorded in :attr:`notes`).  A 4D
         array whose trailing axes are singletons is squeezed.  Needs at least
-        2 nodes per axis; float data must be finite.
+        2 nodes per axis; float data must be finite.  A *lazy array* (zarr,
+        dask: ``.shape``, ``.dtype``, ``.ndim == 3``, ``__getitem__`` with 3
+        slices; :mod:`slicer.lazy`) is kept unread as a
+        :class:`slicer.lazy.LazyArray` that converts each block as it is read
+        (wider integers are refused: their lossless type needs all values).
     spacing : (3,) float, optional
         Node spacing ``(sx, sy, sz)`` in world units (mm for scans); each > 0.
         Default 1, or the column lengths of ``affine``; given with ``affine``
@@ -57,6 +65,10 @@ class Volume:
         Format details worth keeping (affine, orientation, header fields).
     notes : sequence of str, optional
         Notes about conversions already made (readers pass theirs on).
+    levels : sequence of Volume, optional
+        Coarser versions of the same image (a multiscale pyramid, finest
+        first), each with its own spacing and affine; :attr:`levels` starts with
+        this volume.  The renderer picks one per frame (:mod:`slicer.lod`).
 
     Notes
     -----
@@ -64,20 +76,14 @@ class Volume:
     """
 
     def __init__(self, data, *, spacing=None, affine=None, name="volume", source=None,
-                 metadata=None, notes=()):
+                 metadata=None, notes=(), levels=None):
         where = f"volume {str(source or name)!r}"
         self.name = str(name)
         self.source = None if source is None else str(source)
         self.metadata = dict(metadata or {})
         notes = list(notes)
-        arr = _squeeze_trailing(np.asarray(data), where, order="[z, y, x]")
-        arr, note = _convert_dtype(arr, where)
-        if note:
-            notes.append(note)
-        # No copy: a memory map stays one (the GPU upload reads it, slicer.gpu.texture_data).
-        self.data = arr
-        if self.data.dtype.byteorder not in "=|":
-            self.data = self.data.astype(self.data.dtype.newbyteorder("="))
+        self.data = _lazy_or_array(data, where, notes)
+        self.levels = (self,) + _check_levels(levels, where)
         self.oriented = affine is not None
         if affine is None:
             self.spacing = _check_spacing((1.0, 1.0, 1.0) if spacing is None else spacing, where)
@@ -96,8 +102,14 @@ class Volume:
 
     def __repr__(self):
         nx, ny, nz = self.shape_xyz
-        return (f"Volume({self.name!r}, {nx}x{ny}x{nz} {self.data.dtype.name}, "
+        lazy = ", lazy" if self.lazy else ""
+        return (f"Volume({self.name!r}, {nx}x{ny}x{nz} {self.data.dtype.name}{lazy}, "
                 f"spacing={self.spacing})")
+
+    @property
+    def lazy(self) -> bool:
+        """True when :attr:`data` is a :class:`slicer.lazy.LazyArray` (read block by block)."""
+        return isinstance(self.data, LazyArray)
 
     # -- geometry ---------------------------------------------------------------
     @property
@@ -173,7 +185,10 @@ class Volume:
     @property
     def data_range(self) -> tuple:
         """``(min, max)`` of the data as floats (computed once)."""
-        if self._range is None:
+        if self._range is None and self.lazy:         # chunk by chunk: never all at once
+            lows, highs = zip(*((b.min(), b.max()) for b in map(self.data.__getitem__, self.data.blocks())))
+            self._range = (float(min(lows)), float(max(highs)))
+        elif self._range is None:
             self._range = (float(self.data.min()), float(self.data.max()))
         return self._range
 
@@ -204,7 +219,7 @@ class Volume:
             from preint.transfer import percentile_range
             key = tuple(float(v) for v in tf_domain)
             if key not in self._percentiles:       # data is read-only: resolve once per domain
-                self._percentiles[key] = percentile_range(self.data, key)
+                self._percentiles[key] = percentile_range(_percentile_sample(self.data), key)
             return self._percentiles[key], RANGE_SOURCES["percentile"]
         if scalar_range is None:
             return _check_range(tf_domain, "the transfer function's domain"), RANGE_SOURCES["tf"]
@@ -221,9 +236,21 @@ class Volume:
 
     def fraction_outside(self, lo, hi) -> float:
         """Fraction of nodes whose value lies outside ``[lo, hi]`` (the renderer clamps them)."""
-        data = self.data
-        outside = np.count_nonzero(data < lo) + np.count_nonzero(data > hi)
-        return outside / data.size
+        below, above = self._counts_outside(lo, hi)
+        return (below + above) / self.data.size
+
+    def fractions_outside(self, lo, hi) -> tuple:
+        """``(below, above)``: fractions of nodes with value ``< lo`` and ``> hi`` (chunk-wise if lazy)."""
+        below, above = self._counts_outside(lo, hi)
+        return below / self.data.size, above / self.data.size
+
+    def _counts_outside(self, lo, hi):
+        parts = (self.data[sl] for sl in self.data.blocks()) if self.lazy else [self.data]
+        below = above = 0
+        for part in parts:
+            below += int(np.count_nonzero(part < lo))
+            above += int(np.count_nonzero(part > hi))
+        return below, above
 
     # -- resampling -------------------------------------------------------------
     def downsample(self, factor, *, method="box") -> "Volume":
@@ -259,19 +286,14 @@ class Volume:
             raise InputError(f"downsampling volume {self.name!r} ({'x'.join(map(str, self.shape_xyz))}) "
                              f"by {fx, fy, fz} leaves fewer than 2 nodes on an axis; use a smaller factor")
         if method == "stride":
-            data = self.data[::fz, ::fy, ::fx]
+            data = np.ascontiguousarray(self.data[::fz, ::fy, ::fx])
+        elif self.lazy:                 # block by block, blocks cut on multiples of the factor
+            data = np.empty(new_xyz[::-1], dtype=self.data.dtype)
+            for sl in self.data.blocks(step=(fz, fy, fx)):
+                out = tuple(slice(s.start // k, -(-s.stop // k)) for s, k in zip(sl, (fz, fy, fx)))
+                data[out] = _box_mean(self.data[sl], (fz, fy, fx))
         else:
-            data = self.data.astype(np.float64)
-            for axis, k in enumerate((fz, fy, fx)):
-                if k > 1:
-                    starts = np.arange(0, data.shape[axis], k)
-                    counts = np.diff(np.append(starts, data.shape[axis]))
-                    shape = [1, 1, 1]
-                    shape[axis] = -1
-                    data = np.add.reduceat(data, starts, axis=axis) / counts.reshape(shape)
-            if self.data.dtype.kind in "iu":
-                data = np.rint(data)
-            data = data.astype(self.data.dtype)
+            data = _box_mean(self.data, (fz, fy, fx))
         spacing = tuple(s * k for s, k in zip(self.spacing, (fx, fy, fz)))
         affine = None
         if self.oriented:       # node 0 stays where it is; the steps grow by the factors
@@ -283,7 +305,77 @@ class Volume:
                       notes=self.notes)
 
 
+def read_block(volume, lo_xyz=(0, 0, 0), hi_xyz=None) -> np.ndarray:
+    """The nodes ``lo_xyz .. hi_xyz`` (inclusive, x y z) of ``volume``: ``(nz', ny', nx')`` array.
+
+    C-contiguous, in the volume's dtype (a lazy volume's conversion applied);
+    reads only that block of a lazy or memory-mapped volume.  ``hi_xyz`` None:
+    the last node.
+    """
+    shape = volume.shape_xyz
+    hi_xyz = tuple(n - 1 for n in shape) if hi_xyz is None else hi_xyz
+    try:
+        lo, hi = ([int(v) for v in np.asarray(p).reshape(3)] for p in (lo_xyz, hi_xyz))
+    except (TypeError, ValueError):
+        lo = hi = None
+    if lo is None or not all(0 <= a <= b < n for a, b, n in zip(lo, hi, shape)):
+        raise InputError(f"block {lo_xyz!r}..{hi_xyz!r} of volume {volume.name!r} must be node "
+                         f"indices x y z with 0 <= lo <= hi < {shape}; fix the block bounds")
+    sl = tuple(slice(a, b + 1) for a, b in zip(lo[::-1], hi[::-1]))
+    return np.ascontiguousarray(volume.data[sl])
+
+
+def _box_mean(arr, factors_zyx):
+    """Means of ``factor``-node groups per axis (a last partial group averages what it has)."""
+    data = np.asarray(arr, dtype=np.float64)
+    for axis, k in enumerate(factors_zyx):
+        if k > 1:
+            starts = np.arange(0, data.shape[axis], k)
+            counts = np.diff(np.append(starts, data.shape[axis]))
+            shape = [1, 1, 1]
+            shape[axis] = -1
+            data = np.add.reduceat(data, starts, axis=axis) / counts.reshape(shape)
+    if arr.dtype.kind in "iu":
+        data = np.rint(data)
+    return data.astype(arr.dtype)
+
+
+def _percentile_sample(data):
+    """The strided sample :func:`preint.transfer.percentile_range` reads (read here for lazy data)."""
+    if not isinstance(data, LazyArray):
+        return data
+    from preint.transfer import PERCENTILE_SAMPLES, _sample_stride
+    m = _sample_stride(data.shape, PERCENTILE_SAMPLES)
+    return data[::m, ::m, ::m]
+
+
 # -- validation helpers ------------------------------------------------------------
+def _lazy_or_array(data, where, notes):
+    """``data`` as a LazyArray (unread) or a supported-dtype ndarray; conversions noted."""
+    if isinstance(data, LazyArray):
+        return data
+    if is_lazy(data):
+        arr = LazyArray(data, where=where)
+        if arr.note:
+            notes.append(arr.note)
+        return arr
+    arr = _squeeze_trailing(np.asarray(data), where, order="[z, y, x]")
+    arr, note = _convert_dtype(arr, where)
+    if note:
+        notes.append(note)
+    # No copy: a memory map stays one (the GPU upload reads it, slicer.gpu.texture_data).
+    if arr.dtype.byteorder not in "=|":
+        arr = arr.astype(arr.dtype.newbyteorder("="))
+    return arr
+
+
+def _check_levels(levels, where):
+    levels = tuple(levels or ())
+    if not all(isinstance(v, Volume) for v in levels):
+        raise InputError(f"levels of {where} must be Volumes (coarser versions of it, finest first)")
+    return levels
+
+
 def _squeeze_trailing(arr, where, *, order):
     if arr.ndim > 3 and all(n == 1 for n in arr.shape[3:]):
         arr = arr.reshape(arr.shape[:3])

@@ -1,0 +1,201 @@
+"""Lazy volume data: arrays read block by block on demand (Zarr, Dask, HDF5 datasets...).
+
+A *lazy array* is any object with ``.shape`` ``(nz, ny, nx)``, ``.dtype``,
+``.ndim == 3`` and ``__getitem__(tuple of 3 slices)`` returning an array; zarr
+and dask arrays qualify.  :class:`LazyArray` wraps one for
+:class:`slicer.volume.Volume`: it applies the volume's dtype rules to each block
+as it is read (so ``LazyArray.dtype`` is what the renderer sees), and offers
+:meth:`LazyArray.blocks`, chunk-aligned blocks of bounded size for reductions
+(data range, fraction outside a range, downsampling) that never hold the whole
+array.  ``np.asarray(lazy)`` reads everything (block by block into one
+array): only for volumes that fit in memory, such as a texture upload.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from preint.errors import InputError
+
+__all__ = ["LazyArray", "is_lazy", "chunk_shape", "BLOCK_BYTES"]
+
+#: Target bytes of one block in chunk-wise reductions (a multiple of the chunks, at most this).
+BLOCK_BYTES = 32 << 20
+#: Chunk shape assumed for sources that do not name one (read in z slabs of this many).
+DEFAULT_SLAB = 16
+
+
+def is_lazy(data) -> bool:
+    """True for an array-like that is not an ndarray but has shape, dtype and ``__getitem__``."""
+    if isinstance(data, np.ndarray):
+        return False
+    if not all(hasattr(data, name) for name in ("shape", "dtype", "ndim", "__getitem__")):
+        return False
+    try:
+        np.dtype(data.dtype)
+    except TypeError:
+        return False
+    return True
+
+
+def chunk_shape(source, shape):
+    """The source's chunk edge per axis (zarr ``.chunks``, dask ``.chunksize``), else z slabs."""
+    for name in ("chunksize", "chunks"):
+        value = getattr(source, name, None)
+        try:
+            got = tuple(int(v) for v in value)
+        except (TypeError, ValueError):
+            continue
+        if len(got) == len(shape) and all(v >= 1 for v in got):
+            return tuple(min(c, n) for c, n in zip(got, shape))
+    return (min(DEFAULT_SLAB, shape[0]),) + tuple(shape[1:])
+
+
+def lazy_dtype(dtype, where):
+    """``(target dtype, note or None)`` for a lazy source of ``dtype`` (no values are read).
+
+    uint8, uint16, int16 and float32 are kept; bool and int8 widen losslessly
+    (uint8, int16); float16/float64 become float32.  Wider integers would need
+    the data's range to pick a lossless type, which means reading all of it,
+    so they are refused with what to do instead.
+    """
+    dtype = np.dtype(dtype)
+    name = dtype.newbyteorder("=").name if dtype.byteorder not in "=|" else dtype.name
+    if name in ("uint8", "uint16", "int16", "float32"):
+        return np.dtype(name), None
+    if name == "bool":
+        return np.dtype("uint8"), "converted bool to uint8 per block"
+    if name == "int8":
+        return np.dtype("int16"), "converted int8 to int16 per block (lossless)"
+    if dtype.kind == "f":
+        return np.dtype("float32"), f"converted {name} to float32 per block"
+    if dtype.kind in "iu":
+        raise InputError(f"{where} is a lazy {name} array: choosing a lossless type would read all of "
+                         "it; convert it first (e.g. dask_array.astype('uint16') or 'float32'), or "
+                         "pass numpy.asarray(data) if it fits in memory")
+    raise InputError(f"{where} has dtype {name}, which is not a scalar type a volume can hold; "
+                     "use one of uint8, uint16, int16, float32")
+
+
+class LazyArray:
+    """A lazy ``(nz, ny, nx)`` source read through the volume's dtype rules.
+
+    Parameters
+    ----------
+    source : lazy array
+        ``source[z0:z1, y0:y1, x0:x1]`` returns the values; 4D sources whose
+        trailing axes are singletons are read with index 0 there.
+    where : str
+        What to call it in errors (``"volume 'name'"``).
+
+    Attributes
+    ----------
+    shape : (3,) tuple of int
+    dtype : numpy.dtype
+        The converted type (what every read returns).
+    chunks : (3,) tuple of int
+        The source's chunk edges ``(cz, cy, cx)``.
+    note : str or None
+        The conversion applied per block, if any.
+    """
+
+    def __init__(self, source, *, where):
+        shape = tuple(int(n) for n in source.shape)
+        if len(shape) > 3 and all(n == 1 for n in shape[3:]):
+            self._tail = (0,) * (len(shape) - 3)
+            shape = shape[:3]
+        else:
+            self._tail = ()
+        if len(shape) != 3:
+            raise InputError(f"{where} has {len(shape)} dimensions (shape {tuple(source.shape)}); a "
+                             "volume needs exactly 3 ([z, y, x]), so pick one 3D block")
+        if min(shape) < 2:
+            raise InputError(f"{where} has shape {shape} ([z, y, x]) with a single node on an axis; "
+                             "a volume needs at least 2 nodes per axis")
+        self.source, self.shape, self.where = source, shape, where
+        self.source_dtype = np.dtype(source.dtype)
+        self.dtype, self.note = lazy_dtype(self.source_dtype, where)
+        self.chunks = chunk_shape(source, shape + (1,) * len(self._tail))[:3]
+
+    ndim = 3
+
+    @property
+    def size(self) -> int:
+        return math.prod(self.shape)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the whole array in the converted type."""
+        return self.size * self.dtype.itemsize
+
+    def __repr__(self):
+        return (f"LazyArray({type(self.source).__module__}.{type(self.source).__name__}, "
+                f"shape={self.shape}, dtype={self.dtype.name}, chunks={self.chunks})")
+
+    def __getitem__(self, key):
+        key = key if isinstance(key, tuple) else (key,)
+        if any(isinstance(k, (list, np.ndarray)) for k in key):
+            return self._points(key)
+        if len(key) > 3 or any(k is Ellipsis or k is None for k in key):
+            raise InputError(f"{self.where}: a lazy volume is read with up to 3 slices or integers "
+                             f"[z, y, x], got {key!r}")
+        key = key + (slice(None),) * (3 - len(key))
+        return self._convert(np.asarray(self.source[key + self._tail]))
+
+    def _points(self, key):
+        """Integer-array (pointwise) indexing: zarr/dask ``vindex``, else one read per point."""
+        idx = np.broadcast_arrays(*(np.asarray(k, dtype=np.int64) for k in key))
+        vindex = getattr(self.source, "vindex", None)
+        if vindex is not None and not self._tail:
+            return self._convert(np.asarray(vindex[tuple(idx)]))
+        flat = [a.ravel() for a in idx]
+        out = np.array([self[tuple(slice(int(a[i]), int(a[i]) + 1) for a in flat)].reshape(())
+                        for i in range(flat[0].size)], dtype=self.dtype)
+        return out.reshape(idx[0].shape)
+
+    def _convert(self, arr):
+        if arr.dtype != self.dtype:
+            if self.dtype.kind == "f" and arr.dtype.kind == "f":
+                with np.errstate(over="ignore"):
+                    arr = arr.astype(self.dtype)
+            else:
+                arr = arr.astype(self.dtype)
+        if self.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+            bad = int(arr.size - np.count_nonzero(np.isfinite(arr)))
+            raise InputError(f"{self.where} has {bad} NaN, infinite or beyond-float32 value(s) in a "
+                             "block read; replace them (e.g. numpy.nan_to_num) in the store before "
+                             "rendering")
+        return np.ascontiguousarray(arr)
+
+    def __array__(self, dtype=None, copy=None):
+        out = np.empty(self.shape, dtype=self.dtype)
+        for sl in self.blocks():
+            out[sl] = self[sl]
+        return out if dtype is None else out.astype(dtype, copy=False)
+
+    def block_shape(self, target_bytes=None):
+        """Chunk multiples ``(bz, by, bx)`` of at most ``target_bytes`` (default :data:`BLOCK_BYTES`;
+        one chunk if a chunk is larger)."""
+        target_bytes = BLOCK_BYTES if target_bytes is None else target_bytes
+        block = list(self.chunks)
+        for axis in (2, 1, 0):              # grow x first: reads stay contiguous in the store
+            while block[axis] < self.shape[axis]:
+                grown = min(2 * block[axis], self.shape[axis])
+                if math.prod(block) // block[axis] * grown * self.dtype.itemsize > target_bytes:
+                    break
+                block[axis] = grown
+        return tuple(block)
+
+    def blocks(self, block=None, *, step=(1, 1, 1)):
+        """Slices ``(sz, sy, sx)`` tiling the array in chunk-aligned blocks, C order.
+
+        ``step``: block starts are rounded down to multiples of it (and block
+        edges are multiples of it), for reductions over groups of ``step`` nodes.
+        """
+        block = self.block_shape() if block is None else block
+        block = [max(b // s, 1) * s for b, s in zip(block, step)]
+        starts = [range(0, n, b) for n, b in zip(self.shape, block)]
+        for z0, y0, x0 in itertools.product(*starts):
+            yield tuple(slice(a, min(a + b, n)) for a, b, n in zip((z0, y0, x0), block, self.shape))
