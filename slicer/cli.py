@@ -111,6 +111,14 @@ def _add_volume_options(p, *, required=True):
     g.add_argument("--endian", choices=("little", "big"), help="byte order of a raw file")
     g.add_argument("--series", metavar="UID",
                    help="DICOM: the SeriesInstanceUID to read from a folder holding several series")
+    z = p.add_argument_group("Zarr / OME-Zarr options (docs/volumes.md)")
+    z.add_argument("--channel", type=_channel, metavar="C",
+                   help="OME-Zarr: the channel to render (index or label); needed when there are several")
+    z.add_argument("--time", type=int, metavar="T",
+                   help="OME-Zarr: the time point to render; needed when there are several")
+    z.add_argument("--pyramid-level", type=int, metavar="K", dest="pyramid_level",
+                   help="OME-Zarr: draw pyramid level K (0 finest; default: the level whose "
+                        "voxels project to about one pixel)")
 
 
 def _add_render_options(p, *, tf_required=True):
@@ -491,9 +499,15 @@ def _load_volume(args):
         return volume
     from .volume import load_volume
 
+    zarr = {k: getattr(args, k, None) for k in ("channel", "time")}
     return load_volume(spec, shape=tuple(args.shape) if args.shape else None, dtype=args.dtype,
                        spacing=tuple(args.spacing) if args.spacing else None, endian=args.endian,
-                       series=args.series)
+                       series=args.series, **{k: v for k, v in zarr.items() if v is not None})
+
+
+def _channel(text):
+    """--channel: an index when it is a whole number, else a label."""
+    return int(text) if text.strip().lstrip("-").isdigit() else text
 
 
 def _load_tf(spec):
@@ -594,7 +608,7 @@ def _render_options(args):
                        rate=_SAMPLING.rate if args.rate is None else args.rate,
                        jitter=args.jitter, seed=args.seed, split=args.split,
                        clipping=_clipping(args), bricks=args.bricks, skip_empty=args.skip_empty,
-                       termination=args.termination)
+                       termination=args.termination, level=getattr(args, "pyramid_level", None))
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),
@@ -642,6 +656,12 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     lines = [f"volume   {volume.name or args_name(volume)}: {nx}x{ny}x{nz} {volume.data.dtype}, "
              f"spacing {_fmt(tuple(volume.spacing))}, extent {_fmt(tuple(volume.extent))} "
              f"world units"]
+    if info.get("level") is not None:          # the level drawn: its own voxels are counted
+        volume = volume.levels[info["level"]]
+        nx, ny, nz = volume.shape_xyz
+        lines.append(f"level    {info['level']} of levels 0..{len(volume.metadata.get('levels', ())) - 1} "
+                     f"({nx}x{ny}x{nz}, spacing {_fmt(tuple(volume.spacing))}; "
+                     f"{'forced' if options.get('level') is not None else 'level of detail'})")
     lo, hi = info.get("scalar_range") or (float("nan"), float("nan"))
     outside, warning = _outside_note(volume, tf if info.get("method") else None, lo, hi,
                                      density=bool(info.get("density")))
@@ -772,7 +792,8 @@ def cmd_render(args):
                else f"{args.bit_depth}-bit sRGB, background "
                     f"{'none (RGBA)' if background is None else _fmt(background)}") + ")")
     _report(volume, tf, {"table_path": args.table, "table": classification.table,
-                         "window_level": _window_level(args), "clipping": sampling.clipping}, info,
+                         "window_level": _window_level(args), "clipping": sampling.clipping,
+                         "level": sampling.level}, info,
             output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "save": t3 - t2})
     return 0
@@ -845,7 +866,8 @@ def _animate(args, what, cameras_for):
     t3 = time.perf_counter()
     out = f"{args.output} ({len(frames)} frames {cameras[0].width}x{cameras[0].height} at {fps:g} fps)"
     _report(volume, tf, {"table_path": args.table, "table": classification.table,
-                         "window_level": _window_level(args), "clipping": sampling.clipping},
+                         "window_level": _window_level(args), "clipping": sampling.clipping,
+                         "level": sampling.level},
             frame.info, output=out,
             timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / len(frames),
                      "save": t3 - t2})

@@ -117,6 +117,7 @@ class FrameInfo(_Record):
     wall_time_ms: float = 0.0
     split: str | None = None      # "nodes" / "none" for pre-integration, else None
     bricks: BrickInfo | None = None
+    level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume
 
 
 @dataclass

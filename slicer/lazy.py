@@ -19,7 +19,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-__all__ = ["LazyArray", "is_lazy", "chunk_shape", "BLOCK_BYTES"]
+__all__ = ["LazyArray", "Selection", "is_lazy", "chunk_shape", "BLOCK_BYTES"]
 
 #: Target bytes of one block in chunk-wise reductions (a multiple of the chunks, at most this).
 BLOCK_BYTES = 32 << 20
@@ -77,6 +77,39 @@ def lazy_dtype(dtype, where):
                          "pass numpy.asarray(data) if it fits in memory")
     raise InputError(f"{where} has dtype {name}, which is not a scalar type a volume can hold; "
                      "use one of uint8, uint16, int16, float32")
+
+
+class Selection:
+    """The last three axes of ``source`` at fixed ``lead`` indices (e.g. one time point and channel).
+
+    A lazy array itself: ``Selection(arr, (t, c))[sz, sy, sx]`` reads ``arr[t, c, sz, sy, sx]``.
+    """
+
+    def __init__(self, source, lead):
+        self.source, self.lead = source, tuple(int(i) for i in lead)
+        self.shape = tuple(int(n) for n in source.shape[len(self.lead):])
+        self.dtype = np.dtype(source.dtype)
+        self.ndim = len(self.shape)
+        self.chunks = chunk_shape(source, tuple(source.shape))[len(self.lead):]
+
+    def __getitem__(self, key):
+        key = key if isinstance(key, tuple) else (key,)
+        return self.source[self.lead + key]
+
+    @property
+    def vindex(self):
+        inner = getattr(self.source, "vindex", None)
+        if inner is None:
+            return None
+        lead = self.lead
+        shape_of = np.broadcast_shapes
+
+        class _V:
+            def __getitem__(self, key):
+                idx = np.broadcast_arrays(*key)
+                full = tuple(np.full(shape_of(idx[0].shape), i) for i in lead) + tuple(idx)
+                return inner[full]
+        return _V()
 
 
 class LazyArray:
@@ -142,7 +175,15 @@ class LazyArray:
             raise InputError(f"{self.where}: a lazy volume is read with up to 3 slices or integers "
                              f"[z, y, x], got {key!r}")
         key = key + (slice(None),) * (3 - len(key))
-        return self._convert(np.asarray(self.source[key + self._tail]))
+        try:
+            block = np.asarray(self.source[key + self._tail])
+        except InputError:
+            raise
+        except Exception as exc:  # a store, network or codec failure mid-read
+            text = " ".join(str(exc).split()) or type(exc).__name__
+            raise InputError(f"{self.where}: reading block {key!r} failed ({text}); check that the "
+                             "store is complete and reachable") from None
+        return self._convert(block)
 
     def _points(self, key):
         """Integer-array (pointwise) indexing: zarr/dask ``vindex``, else one read per point."""

@@ -190,6 +190,9 @@ class Sampling:
         In (0, 1); the most a terminated pixel may leave out (default 1/512).
     termination_every : int
         Slices drawn between two marking passes.
+    level : int, optional
+        A multiscale volume's pyramid level to draw (0 finest; ``Volume.levels``).
+        None: the level whose voxels project to about one pixel (:mod:`slicer.lod`).
     """
 
     method: str = "preint"
@@ -206,6 +209,7 @@ class Sampling:
     termination: bool = False
     termination_epsilon: float = 1.0 / 512.0
     termination_every: int = 16
+    level: int | None = None
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
@@ -237,6 +241,8 @@ class Sampling:
                 raise InputError("bricks work with slicing='3d' (2D stacks stay unbricked); "
                                  "drop bricks= or use slicing='3d'")
         object.__setattr__(self, "skip_empty", _flag(self.skip_empty, "skip_empty"))
+        if self.level is not None:
+            object.__setattr__(self, "level", whole(self.level, "level", 0, " (a pyramid level, 0 finest)"))
         self._check_termination()
 
     def _check_termination(self):

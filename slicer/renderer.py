@@ -82,6 +82,7 @@ from .frame import Frame, FrameInfo, LightingInfo, TableInfo
 from .glsl import program_sources
 from .gllimits import check_image, checked, collect
 from .gpu import GpuResources, value_offset, value_scale
+from .lod import level_volume
 from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
                       check_compatible, choice, split_options)
 from .passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
@@ -252,11 +253,15 @@ class Renderer:
             classification = Classification(tf=classification)
         if not isinstance(sampling, Sampling):
             raise InputError(f"sampling must be a slicer.Sampling, got {type(sampling).__name__}")
+        volume, level = level_volume(volume, camera, sampling.level)    # slicer.lod
         # Make this renderer's context current for the frame: another context made in
         # this thread since (a CLI call, slicer.render) would otherwise get the calls.
         with self.ctx:
             collect(self.ctx)       # GL objects dropped since the last frame (context_gc)
-            return self._frame(volume, camera, classification, sampling, read)
+            frame = self._frame(volume, camera, classification, sampling, read)
+        if level is not None:
+            frame.info = self.last_info = dataclasses.replace(frame.info, level=level)
+        return frame
 
     def _check_thread(self, what):
         if threading.get_ident() != self._thread:

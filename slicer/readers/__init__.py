@@ -25,12 +25,15 @@ FORMATS = {
     "npy": (".npy",), "npz": (".npz",), "raw": (".raw", ".bin", ".dat"),
     "nifti": (".nii", ".nii.gz"), "nrrd": (".nrrd", ".nhdr"), "metaimage": (".mhd", ".mha"),
     "dicom": (".dcm", ".dicom"), "tiff": (".ome.tif", ".ome.tiff", ".tif", ".tiff"),
+    "zarr": (".zarr",),
 }
+#: Options of Zarr / OME-Zarr locations only (slicer.readers.zarr_files.read_zarr).
+ZARR_OPTIONS = ("channel", "time", "level")
 
 
 def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name=None,
-                series=None):
-    """Read a volume file, a DICOM series folder or a folder of TIFF slices.
+                series=None, **zarr_options):
+    """Read a volume file, a DICOM series folder, a folder of TIFF slices or a Zarr store.
 
     Parameters
     ----------
@@ -38,8 +41,11 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
         ``.npy``, ``.npz``, ``.raw``/``.bin``/``.dat``, ``.nii``/``.nii.gz``
         (needs nibabel), ``.nrrd``/``.nhdr`` (needs pynrrd), ``.mhd``/``.mha``,
         ``.tif``/``.tiff`` (needs tifffile), ``.dcm`` or a folder of DICOM
-        slices or of TIFF slices (needs pydicom / tifffile).  A file with
-        another suffix is read as raw when ``shape`` is given.
+        slices or of TIFF slices (needs pydicom / tifffile), a Zarr / OME-Zarr
+        folder (``.zarr`` or one holding ``zarr.json``/``.zarray``/``.zattrs``)
+        or a URL such as ``http://host/image.zarr`` or ``memory://x`` (needs
+        the zarr extra; read lazily).  A file with another suffix is read as
+        raw when ``shape`` is given.
     shape : (nx, ny, nz) ints, optional
         Raw files only: node counts, x fastest in the file.
     dtype : str, optional
@@ -55,6 +61,10 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
     series : str, optional
         DICOM only: the SeriesInstanceUID to read from a folder holding several
         series (the error for such a folder lists them).
+    zarr_options : channel=, time=, level=
+        Zarr / OME-Zarr only (:func:`slicer.readers.zarr_files.read_zarr`):
+        the channel (index or label) and time point, and a pyramid level to
+        read alone (default: every level, chosen per frame by level of detail).
 
     Returns
     -------
@@ -65,6 +75,15 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
     if not isinstance(path, (str, os.PathLike)):
         raise InputError(f"load_volume needs a file or folder path (str or Path), got "
                          f"{type(path).__name__}; for an array use slicer.Volume(data, spacing=...)")
+    unknown = sorted(set(zarr_options) - set(ZARR_OPTIONS))
+    if unknown:
+        raise TypeError(f"load_volume() got unexpected keyword argument(s) {', '.join(unknown)}")
+    if _is_url(path) or _format_of_zarr(path):
+        return _zarr(path, shape, dtype, endian, series, spacing=spacing, name=name, **zarr_options)
+    given = [k for k, v in zarr_options.items() if v is not None]
+    if given:
+        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores, but {quote(path)} "
+                         f"is not one; leave {given[0]} out")
     path = Path(path)
     fmt = _check_path(path, shape, dtype, endian, series)
     try:
@@ -77,6 +96,26 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
         raise InputError(f"volume file {quote(path)} does not fit in memory; crop or downsample "
                          "it before loading") from None
     return _volume(got, fmt, path, spacing, name)
+
+
+def _is_url(path):
+    return isinstance(path, str) and "://" in path
+
+
+def _format_of_zarr(path):
+    from .zarr_files import is_zarr_location
+    return is_zarr_location(path)
+
+
+def _zarr(path, shape, dtype, endian, series, **options):
+    for option, value in (("shape", shape), ("dtype", dtype), ("endian", endian), ("series", series)):
+        if value is not None:
+            raise InputError(f"option {option} is not for Zarr stores, but {quote(path)} is one and "
+                             f"describes itself; leave {option} out")
+    if not _is_url(path) and not Path(path).exists():
+        raise InputError(f"volume file {quote(path)} does not exist; check the path")
+    from .zarr_files import read_zarr
+    return read_zarr(path, **options)
 
 
 def _volume(got, fmt, path, spacing, name):
