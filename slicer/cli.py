@@ -657,11 +657,7 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
              f"spacing {_fmt(tuple(volume.spacing))}, extent {_fmt(tuple(volume.extent))} "
              f"world units"]
     if info.get("level") is not None:          # the level drawn: its own voxels are counted
-        volume = volume.levels[info["level"]]
-        nx, ny, nz = volume.shape_xyz
-        lines.append(f"level    {info['level']} of levels 0..{len(volume.metadata.get('levels', ())) - 1} "
-                     f"({nx}x{ny}x{nz}, spacing {_fmt(tuple(volume.spacing))}; "
-                     f"{'forced' if options.get('level') is not None else 'level of detail'})")
+        volume = _level_line(lines, volume.levels[info["level"]], info["level"], options)
     lo, hi = info.get("scalar_range") or (float("nan"), float("nan"))
     outside, warning = _outside_note(volume, tf if info.get("method") else None, lo, hi,
                                      density=bool(info.get("density")))
@@ -713,6 +709,15 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     lines.append("time     " + ", ".join(times))
     lines.append(f"wrote    {output}")
     print("\n".join(lines), file=out)
+
+
+def _level_line(lines, volume, level, options):
+    """Add the report's level line for the pyramid level drawn; return that level's volume."""
+    nx, ny, nz = volume.shape_xyz
+    lines.append(f"level    {level} of levels 0..{len(volume.metadata.get('levels', ())) - 1} "
+                 f"({nx}x{ny}x{nz}, spacing {_fmt(tuple(volume.spacing))}; "
+                 f"{'forced' if options.get('level') is not None else 'level of detail'})")
+    return volume
 
 
 def _tf_name(tf, options):

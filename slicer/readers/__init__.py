@@ -75,15 +75,8 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
     if not isinstance(path, (str, os.PathLike)):
         raise InputError(f"load_volume needs a file or folder path (str or Path), got "
                          f"{type(path).__name__}; for an array use slicer.Volume(data, spacing=...)")
-    unknown = sorted(set(zarr_options) - set(ZARR_OPTIONS))
-    if unknown:
-        raise TypeError(f"load_volume() got unexpected keyword argument(s) {', '.join(unknown)}")
-    if _is_url(path) or _format_of_zarr(path):
+    if _check_zarr_options(path, zarr_options):
         return _zarr(path, shape, dtype, endian, series, spacing=spacing, name=name, **zarr_options)
-    given = [k for k, v in zarr_options.items() if v is not None]
-    if given:
-        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores, but {quote(path)} "
-                         f"is not one; leave {given[0]} out")
     path = Path(path)
     fmt = _check_path(path, shape, dtype, endian, series)
     try:
@@ -96,6 +89,20 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
         raise InputError(f"volume file {quote(path)} does not fit in memory; crop or downsample "
                          "it before loading") from None
     return _volume(got, fmt, path, spacing, name)
+
+
+def _check_zarr_options(path, options):
+    """True when ``path`` is a Zarr location; refuses unknown options and Zarr options elsewhere."""
+    unknown = sorted(set(options) - set(ZARR_OPTIONS))
+    if unknown:
+        raise TypeError(f"load_volume() got unexpected keyword argument(s) {', '.join(unknown)}")
+    if _is_url(path) or _format_of_zarr(path):
+        return True
+    given = [k for k, v in options.items() if v is not None]
+    if given:
+        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores, but {quote(path)} "
+                         f"is not one; leave {given[0]} out")
+    return False
 
 
 def _is_url(path):
