@@ -328,16 +328,22 @@ class CountingStore:
 
 
 class ReadCounts:
-    """Reads seen by a :class:`CountingStore`: number, bytes and bytes per key."""
+    """Reads seen by a :class:`CountingStore`: number, bytes, bytes and reads per key."""
 
     def __init__(self):
-        self.reads, self.nbytes, self.keys = 0, 0, {}
+        self.reads, self.nbytes, self.keys, self.hits = 0, 0, {}, {}
 
     def add(self, key, buf):
         if buf is not None:
             self.reads += 1
             self.nbytes += len(buf)
             self.keys[key] = self.keys.get(key, 0) + len(buf)
+            self.hits[key] = self.hits.get(key, 0) + 1
+
+    def unique_chunk_bytes(self, prefix=""):
+        """Bytes of the distinct chunks read (what a chunk cache would have fetched)."""
+        return sum(n / self.hits[k] for k, n in self.keys.items() if k.startswith(prefix)
+                   and k.rsplit("/", 1)[-1] not in MARKERS)
 
     def reset(self):
         self.__init__()

@@ -1,0 +1,209 @@
+"""Zarr read amplification for bricks vs chunks, and the pyramid levels chosen at three zooms.
+
+A brick of ``B`` cells is drawn from its ``B + 1`` nodes per axis plus the
+apron that filtering needs (``slicer.bricks.apron_nodes``: segments that run
+into the next brick, ``ceil(reach / s) + 1`` nodes each side).  Reading that
+block from a store chunked by ``C`` fetches every chunk it touches, so
+
+* ``amp_rendered`` = bytes read from the store / bytes of the brick's own cells (``B^3``),
+* ``amp_requested`` = bytes read / bytes of the block asked for (nodes + apron),
+
+measured by a counting store (:class:`slicer.readers.zarr_files.CountingStore`)
+around an uncompressed store (store bytes = decoded chunk bytes) and checked
+against the chunks each block touches, computed on paper.  One compressed
+(zarr's default codec) run gives the bytes actually moved for the CT phantom.
+
+Then a 3-level OME-Zarr pyramid of the same data: the level chosen
+(:mod:`slicer.lod`) for a 512-pixel image fitting the volume, and 4x and 8x zoomed out,
+each frame rendered (256^2, so llvmpipe stays quick: the pixel size of the
+512 image is kept by scaling view_height) with the bytes it read.
+
+Run: ``python3 -m benchmarks.bench_zarr [JSON] [--shape X Y Z] [--chunks ...] [--bricks ...]``
+(default 256^3 CT phantom int16 = 32 MiB; results in ``benchmarks/results/zarr.json``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "zarr.json"
+#: The volume drawn 1x, 4x and 8x smaller than fitting the image.
+ZOOMS_OUT = (1.0, 4.0, 8.0)
+
+
+def _store(path, *, read_only=True):
+    from zarr.storage import LocalStore
+
+    from slicer.readers.zarr_files import CountingStore
+    return CountingStore(LocalStore(str(path), read_only=read_only))
+
+
+def write_level(group, name, data, chunk, compressed):
+    """One array ``name`` of ``group`` holding ``data`` (chunks ``chunk``^3, uncompressed unless asked)."""
+    kwargs = {} if compressed else {"compressors": None}
+    arr = group.create_array(name, shape=data.shape, dtype=data.dtype, chunks=(chunk,) * 3, **kwargs)
+    arr[:] = data
+    return arr
+
+
+def chunks_touched(lo, hi, chunk):
+    """Chunks of edge ``chunk`` a block of nodes ``lo..hi`` (inclusive, per axis) overlaps."""
+    return math.prod(h // chunk - l // chunk + 1 for l, h in zip(lo, hi))
+
+
+def amplification(path, volume, brick, chunk, apron):
+    """Read every brick (+ apron) of ``volume`` stored at ``path``; the byte counts."""
+    from slicer.bricks import brick_grid
+    from slicer.readers.zarr_files import read_zarr
+    from slicer.volume import read_block
+
+    store = _store(path)
+    lazy = read_zarr(store, spacing=volume.spacing)
+    grid = brick_grid(volume, brick)
+    n = np.array(volume.shape_xyz)
+    item = volume.data.dtype.itemsize
+    store.counts.reset()
+    requested = predicted = rendered = 0
+    t0 = time.perf_counter()
+    for lo, hi in zip(grid.node_lo, grid.node_hi):
+        a, b = np.maximum(lo - apron, 0), np.minimum(hi + apron, n - 1)
+        block = read_block(lazy, a, b)
+        requested += block.nbytes
+        rendered += int(np.prod(hi - lo)) * item
+        predicted += chunks_touched(a[::-1], b[::-1], chunk) * chunk ** 3 * item
+    seconds = time.perf_counter() - t0
+    read = store.counts.chunk_bytes()
+    unique = store.counts.unique_chunk_bytes()
+    return dict(chunk=chunk, brick=brick, apron=int(np.max(apron)), bricks=int(grid.n), rendered_bytes=rendered,
+                requested_bytes=requested, read_bytes=int(read), predicted_bytes=int(predicted),
+                amp_rendered=read / rendered, amp_requested=read / requested,
+                unique_chunk_bytes=int(unique), amp_with_chunk_cache=unique / rendered,
+                store_reads=store.counts.reads, seconds=seconds)
+
+
+def _write_pyramid(path, volume, chunk):
+    import zarr
+
+    g = zarr.open_group(str(path), mode="w")
+    datasets, level = [], volume
+    for k in range(3):
+        write_level(g, str(k), np.asarray(level.data), chunk, compressed=True)
+        s = np.array(level.spacing)[::-1]
+        t = 0.5 * (2 ** k - 1) * np.array(volume.spacing)[::-1]
+        datasets.append({"path": str(k), "coordinateTransformations": [
+            {"type": "scale", "scale": s.tolist()}, {"type": "translation", "translation": t.tolist()}]})
+        level = level.downsample(2)
+    g.attrs["ome"] = {"version": "0.5", "multiscales": [{"axes": [
+        {"name": a, "type": "space", "unit": "millimeter"} for a in "zyx"], "datasets": datasets}]}
+
+
+def lod_frames(path, size=512, render_size=256):
+    """Level chosen and bytes read per zoom-out factor (:data:`ZOOMS_OUT`) for a ``size``-pixel image."""
+    from preint import get_preset
+    from slicer.camera import Camera
+    from slicer.lod import pixel_size
+    from slicer.options import Classification, Sampling
+    from slicer.readers.zarr_files import read_zarr
+    from slicer.renderer import Renderer
+
+    store = _store(path)
+    pyr = read_zarr(store)
+    cls = Classification(tf=get_preset("ct-bone"), table_size=128)
+    out = []
+    with Renderer() as r:
+        for zoom in ZOOMS_OUT:
+            cam = Camera.fit(pyr.extent, width=size, height=size, azimuth=30.0, elevation=20.0,
+                             target=pyr.center, zoom=1.0 / zoom)   # zoom < 1: the volume looks smaller
+            small = cam.replace(width=render_size, height=render_size,
+                                view_height=cam.view_height * render_size / size)
+            store.counts.reset()
+            t0 = time.perf_counter()
+            info = r.render(pyr, small, cls, Sampling()).info
+            ms = 1e3 * (time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            r.render(pyr, small, cls, Sampling())           # warm: texture and table cached
+            warm_ms = 1e3 * (time.perf_counter() - t0)
+            lv = pyr.levels[info.level]
+            out.append(dict(zoom_out=zoom, image=size, pixel_mm=pixel_size(pyr, cam), level=info.level,
+                            level_shape_xyz=lv.shape_xyz, level_spacing=lv.spacing,
+                            read_bytes=store.counts.chunk_bytes(), level_bytes=lv.data.nbytes,
+                            first_frame_ms=ms, warm_frame_ms=warm_ms, slab_spacing=info.slab_spacing))
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("json", nargs="?", type=Path, default=DEFAULT_JSON)
+    ap.add_argument("--shape", type=int, nargs=3, default=(256, 256, 256), metavar=("X", "Y", "Z"))
+    ap.add_argument("--chunks", type=int, nargs="+", default=[32, 64, 128])
+    ap.add_argument("--bricks", type=int, nargs="+", default=[32, 64, 128])
+    ap.add_argument("--reach", type=float, default=math.sqrt(3),
+                    help="the longest segment in spacings (apron = ceil(reach) + 1 nodes)")
+    args = ap.parse_args(argv)
+
+    import zarr
+
+    from slicer.bricks import apron_nodes
+    from slicer.synthetic import ct_head
+    from slicer.volume import Volume
+
+    ct = ct_head(shape=tuple(args.shape))
+    volume = Volume(np.ascontiguousarray(ct.data), spacing=ct.spacing, name="ct_head")
+    apron = apron_nodes(args.reach * min(volume.spacing), volume.spacing)
+    rows, compressed = [], {}
+    with tempfile.TemporaryDirectory(prefix="bench_zarr_") as tmp:
+        for chunk in args.chunks:
+            path = Path(tmp) / f"c{chunk}.zarr"
+            _plain(path, volume, chunk, compressed=False)
+            for brick in args.bricks:
+                for a in (np.zeros(3, int), np.array(apron)):
+                    row = amplification(path, volume, brick, chunk, a)
+                    rows.append(row)
+                    print(f"chunk {chunk:4d} brick {brick:4d} apron {row['apron']}: read/rendered "
+                          f"{row['amp_rendered']:.3f}, read/requested {row['amp_requested']:.3f} "
+                          f"({row['read_bytes'] / 2**20:.1f} MiB, predicted {row['predicted_bytes'] / 2**20:.1f}); "
+                          f"with a chunk cache {row['amp_with_chunk_cache']:.3f}")
+        path = Path(tmp) / "zstd.zarr"
+        _plain(path, volume, 64, compressed=True)
+        compressed = amplification(path, volume, 64, 64, np.array(apron))
+        compressed["stored_bytes"] = int(sum(f.stat().st_size for f in path.rglob("*") if f.is_file()))
+        print(f"compressed (zarr default codec), chunk 64 brick 64: read {compressed['read_bytes'] / 2**20:.1f} MiB "
+              f"for {compressed['rendered_bytes'] / 2**20:.1f} MiB rendered ({compressed['amp_rendered']:.3f})")
+        pyr = Path(tmp) / "pyramid.zarr"
+        _write_pyramid(pyr, volume, 64)
+        lod = lod_frames(pyr)
+        for row in lod:
+            print(f"zoom out {row['zoom_out']:g}: pixel {row['pixel_mm']:.3g} mm -> level {row['level']} "
+                  f"{row['level_shape_xyz']}, read {row['read_bytes'] / 2**20:.2f} MiB (first frame: the level's "
+                  f"texture unless cached), {row['first_frame_ms']:.0f} ms first, {row['warm_frame_ms']:.0f} ms warm")
+    out = dict(volume=dict(name="ct_head", shape_xyz=volume.shape_xyz, dtype=volume.data.dtype.name,
+                           spacing=volume.spacing, nbytes=volume.data.nbytes),
+               reach_spacings=args.reach, apron=list(map(int, apron)), amplification=rows,
+               compressed=compressed, lod=lod,
+               machine=dict(python=platform.python_version(), zarr=zarr.__version__,
+                            processor=platform.processor() or platform.machine()))
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(out, indent=1, default=float))
+    print(f"wrote {args.json}")
+    return 0
+
+
+def _plain(path, volume, chunk, *, compressed):
+    """A Zarr v3 array (not a group) of ``volume.data`` at ``path``."""
+    import zarr
+
+    kwargs = {} if compressed else {"compressors": None}
+    arr = zarr.create_array(str(path), shape=volume.data.shape, dtype=volume.data.dtype,
+                            chunks=(chunk,) * 3, **kwargs)
+    arr[:] = np.asarray(volume.data)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
