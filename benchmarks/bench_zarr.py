@@ -10,7 +10,10 @@ block from a store chunked by ``C`` fetches every chunk it touches, so
 
 measured by a counting store (:class:`slicer.readers.zarr_files.CountingStore`)
 around an uncompressed store (store bytes = decoded chunk bytes) and checked
-against the chunks each block touches, computed on paper.  One compressed
+against the chunks each block touches, computed on paper; bricks are read in
+the visibility order of an oblique view, without and with the LazyArray's
+decoded-chunk cache: a quarter of the volume (as for a volume 4x the default cache) and
+:data:`slicer.lazy.CHUNK_CACHE_BYTES`.  One compressed
 (zarr's default codec) run gives the bytes actually moved for the CT phantom.
 
 Then a 3-level OME-Zarr pyramid of the same data: the level chosen
@@ -20,6 +23,10 @@ each frame rendered (256^2, so llvmpipe stays quick: the pixel size of the
 
 Run: ``python3 -m benchmarks.bench_zarr [JSON] [--shape X Y Z] [--chunks ...] [--bricks ...]``
 (default 256^3 CT phantom int16 = 32 MiB; results in ``benchmarks/results/zarr.json``).
+``--large 2048`` instead writes a 2048^3 uint8 (8 GiB) 4-level pyramid of a procedural
+pattern slab by slab, opens it and draws the levels chosen at three zooms (levels under 2
+are chosen but not drawn: one texture cannot hold 8 GiB; streaming is issue 11's)
+(``benchmarks/results/zarr_large.json``).
 """
 from __future__ import annotations
 
@@ -36,6 +43,8 @@ import numpy as np
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "zarr.json"
 #: The volume drawn 1x, 4x and 8x smaller than fitting the image.
 ZOOMS_OUT = (1.0, 4.0, 8.0)
+#: The large volume drawn 4x and 2x magnified and fitting the 512-pixel image (levels 0, 1, 2 at 2048^3).
+LARGE_ZOOMS = (4.0, 2.0, 1.0)
 
 
 def _store(path, *, read_only=True):
@@ -58,21 +67,30 @@ def chunks_touched(lo, hi, chunk):
     return math.prod(h // chunk - l // chunk + 1 for l, h in zip(lo, hi))
 
 
-def amplification(path, volume, brick, chunk, apron):
-    """Read every brick (+ apron) of ``volume`` stored at ``path``; the byte counts."""
-    from slicer.bricks import brick_grid
+def amplification(path, volume, brick, chunk, apron, cache_bytes=0):
+    """Read every brick (+ apron) of ``volume`` stored at ``path`` in a frame's visibility order.
+
+    ``cache_bytes``: the LazyArray's decoded-chunk LRU cache (0: none, each block read
+    straight from the store).  Returns the byte counts.
+    """
+    from slicer.bricks import brick_grid, visibility_order
+    from slicer.camera import Camera
+    from slicer.frameplan import box_view
     from slicer.readers.zarr_files import read_zarr
     from slicer.volume import read_block
 
     store = _store(path)
     lazy = read_zarr(store, spacing=volume.spacing)
+    lazy.data.cache_bytes = int(cache_bytes)
     grid = brick_grid(volume, brick)
+    cam = Camera.fit(lazy.extent, width=256, height=256, azimuth=30.0, elevation=20.0, target=lazy.center)
+    order = visibility_order(grid, box_view(lazy, cam), cam.projection)
     n = np.array(volume.shape_xyz)
     item = volume.data.dtype.itemsize
     store.counts.reset()
     requested = predicted = rendered = 0
     t0 = time.perf_counter()
-    for lo, hi in zip(grid.node_lo, grid.node_hi):
+    for lo, hi in zip(grid.node_lo[order], grid.node_hi[order]):
         a, b = np.maximum(lo - apron, 0), np.minimum(hi + apron, n - 1)
         block = read_block(lazy, a, b)
         requested += block.nbytes
@@ -84,7 +102,8 @@ def amplification(path, volume, brick, chunk, apron):
     return dict(chunk=chunk, brick=brick, apron=int(np.max(apron)), bricks=int(grid.n), rendered_bytes=rendered,
                 requested_bytes=requested, read_bytes=int(read), predicted_bytes=int(predicted),
                 amp_rendered=read / rendered, amp_requested=read / requested,
-                unique_chunk_bytes=int(unique), amp_with_chunk_cache=unique / rendered,
+                unique_chunk_bytes=int(unique), amp_unique_chunks=unique / rendered,
+                cache_bytes=int(cache_bytes),
                 store_reads=store.counts.reads, seconds=seconds)
 
 
@@ -138,6 +157,89 @@ def lod_frames(path, size=512, render_size=256):
     return out
 
 
+def shells(z, y, x):
+    """uint8 test pattern on node coordinates in [-1, 1]: nested shells with a ripple (separable, cheap)."""
+    r2 = (z * z)[:, None, None] + (y * y)[None, :, None] + (x * x)[None, None, :]
+    ripple = (np.cos(9 * z)[:, None, None] + np.cos(7 * y)[None, :, None]
+              + np.cos(5 * x)[None, None, :]).astype(np.float32)
+    value = np.float32(255) * (np.float32(0.5) + np.float32(0.5) * np.cos(np.float32(24) * r2 + ripple))
+    value[r2 > 1] = 0
+    return value.astype(np.uint8)
+
+
+def write_large(path, n, chunk=64, levels=4):
+    """An OME-Zarr 0.5 pyramid of :func:`shells` at n^3 uint8 (zarr's default codec), slab by slab.
+
+    Level k samples the same function at its own nodes (spacing 2^k, NGFF half-voxel
+    translation), so no level is read back to make the next.  Returns seconds per level.
+    """
+    import zarr
+
+    g = zarr.open_group(str(path), mode="w")
+    datasets, seconds = [], []
+    for k in range(levels):
+        m = n >> k
+        t0 = time.perf_counter()
+        arr = g.create_array(str(k), shape=(m, m, m), dtype="uint8", chunks=(min(chunk, m),) * 3)
+        coords = np.linspace(-1, 1, n, dtype=np.float32)
+        nodes = (coords.reshape(m, -1).mean(axis=1) if k else coords).astype(np.float32)
+        for z0 in range(0, m, chunk):
+            arr[z0:z0 + chunk] = shells(nodes[z0:z0 + chunk], nodes, nodes)
+        seconds.append(time.perf_counter() - t0)
+        datasets.append({"path": str(k), "coordinateTransformations": [
+            {"type": "scale", "scale": [2.0 ** k] * 3},
+            {"type": "translation", "translation": [0.5 * (2 ** k - 1)] * 3}]})
+        print(f"large: level {k} {m}^3 written in {seconds[-1]:.0f} s")
+    g.attrs["ome"] = {"version": "0.5", "multiscales": [{"axes": [
+        {"name": a, "type": "space", "unit": "micrometer"} for a in "zyx"], "datasets": datasets}]}
+    return seconds
+
+
+def large_case(tmp, n, render_levels_from=2):
+    """Write the n^3 pyramid, open it (metadata only) and draw three zooms; levels < ``render_levels_from``
+    are chosen but not drawn (a 2048^3 level 0 is 8 GiB: one texture cannot hold it)."""
+    from slicer.camera import Camera
+    from slicer.lod import level_volume, pixel_size
+    from slicer.options import Classification, Sampling
+    from slicer.readers.zarr_files import read_zarr
+    from slicer.renderer import Renderer
+
+    path = Path(tmp) / "large.zarr"
+    written = write_large(path, n)
+    disk = int(sum(f.stat().st_size for f in path.rglob("*") if f.is_file()))
+    store = _store(path)
+    t0 = time.perf_counter()
+    pyr = read_zarr(store)
+    open_s, open_bytes = time.perf_counter() - t0, store.counts.nbytes
+    cls = Classification(tf=_tf_u8(), table_size=128)
+    rows = []
+    with Renderer() as r:
+        for zoom in LARGE_ZOOMS:
+            cam = Camera.fit(pyr.extent, width=512, height=512, azimuth=30.0, elevation=20.0,
+                             target=pyr.center, zoom=zoom)
+            lv, level = level_volume(pyr, cam)
+            row = dict(zoom_in=zoom, image=512, pixel_um=1e3 * pixel_size(pyr, cam), level=level,
+                       level_shape_xyz=lv.shape_xyz, level_bytes=lv.data.nbytes)
+            if level >= render_levels_from:
+                small = cam.replace(width=256, height=256, view_height=cam.view_height / 2)
+                store.counts.reset()
+                t0 = time.perf_counter()
+                r.render(pyr, small, cls, Sampling())
+                row.update(frame_s=time.perf_counter() - t0, read_bytes=store.counts.chunk_bytes())
+            rows.append(row)
+            print(f"large: zoom in {zoom:g}: pixel {row['pixel_um']:.3g} um -> level {level} "
+                  f"{lv.shape_xyz}" + (f", first frame {row['frame_s']:.1f} s reading "
+                                        f"{row['read_bytes'] / 2**10:.1f} KiB" if "frame_s" in row else
+                                        " (not drawn here)"))
+    return dict(n=n, dtype="uint8", level0_bytes=n ** 3, disk_bytes=disk, write_s=written,
+                open_s=open_s, open_bytes=int(open_bytes), zooms=rows)
+
+
+def _tf_u8():
+    from preint import get_preset
+    return get_preset("ct-bone").with_domain(0, 255)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("json", nargs="?", type=Path, default=DEFAULT_JSON)
@@ -146,11 +248,18 @@ def main(argv=None):
     ap.add_argument("--bricks", type=int, nargs="+", default=[32, 64, 128])
     ap.add_argument("--reach", type=float, default=math.sqrt(3),
                     help="the longest segment in spacings (apron = ceil(reach) + 1 nodes)")
+    ap.add_argument("--large", type=int, default=0, metavar="N",
+                    help="instead: write an N^3 uint8 pyramid (N a power of 2; 2048: 8 GiB), open it "
+                         "and draw three zooms (results/zarr_large.json)")
+    ap.add_argument("--tmp", default=None, help="folder for the large pyramid (default: the system's)")
     args = ap.parse_args(argv)
 
     import zarr
 
+    if args.large:
+        return _main_large(args)
     from slicer.bricks import apron_nodes
+    from slicer.lazy import CHUNK_CACHE_BYTES
     from slicer.synthetic import ct_head
     from slicer.volume import Volume
 
@@ -163,18 +272,21 @@ def main(argv=None):
             path = Path(tmp) / f"c{chunk}.zarr"
             _plain(path, volume, chunk, compressed=False)
             for brick in args.bricks:
-                for a in (np.zeros(3, int), np.array(apron)):
-                    row = amplification(path, volume, brick, chunk, a)
+                for a, cache in ((np.zeros(3, int), 0), (np.array(apron), 0),
+                                 (np.array(apron), volume.data.nbytes // 4),
+                                 (np.array(apron), CHUNK_CACHE_BYTES)):
+                    row = amplification(path, volume, brick, chunk, a, cache)
                     rows.append(row)
-                    print(f"chunk {chunk:4d} brick {brick:4d} apron {row['apron']}: read/rendered "
-                          f"{row['amp_rendered']:.3f}, read/requested {row['amp_requested']:.3f} "
-                          f"({row['read_bytes'] / 2**20:.1f} MiB, predicted {row['predicted_bytes'] / 2**20:.1f}); "
-                          f"with a chunk cache {row['amp_with_chunk_cache']:.3f}")
+                    print(f"chunk {chunk:4d} brick {brick:4d} apron {row['apron']} cache "
+                          f"{cache >> 20:3d} MiB: read/rendered {row['amp_rendered']:.3f}, read/requested "
+                          f"{row['amp_requested']:.3f} ({row['read_bytes'] / 2**20:.1f} MiB"
+                          + (f", predicted {row['predicted_bytes'] / 2**20:.1f}" if not cache else "")
+                          + f"); distinct chunks {row['amp_unique_chunks']:.3f}")
         path = Path(tmp) / "zstd.zarr"
         _plain(path, volume, 64, compressed=True)
-        compressed = amplification(path, volume, 64, 64, np.array(apron))
+        compressed = amplification(path, volume, 64, 64, np.array(apron), CHUNK_CACHE_BYTES)
         compressed["stored_bytes"] = int(sum(f.stat().st_size for f in path.rglob("*") if f.is_file()))
-        print(f"compressed (zarr default codec), chunk 64 brick 64: read {compressed['read_bytes'] / 2**20:.1f} MiB "
+        print(f"compressed (zarr default codec), chunk 64 brick 64, cache on: read {compressed['read_bytes'] / 2**20:.1f} MiB "
               f"for {compressed['rendered_bytes'] / 2**20:.1f} MiB rendered ({compressed['amp_rendered']:.3f})")
         pyr = Path(tmp) / "pyramid.zarr"
         _write_pyramid(pyr, volume, 64)
@@ -192,6 +304,24 @@ def main(argv=None):
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(out, indent=1, default=float))
     print(f"wrote {args.json}")
+    return 0
+
+
+def _main_large(args):
+    """``--large N``: only the large pyramid, its JSON next to the default one (``zarr_large.json``)."""
+    import shutil
+    import zarr
+
+    out = args.json if args.json != DEFAULT_JSON else DEFAULT_JSON.with_name("zarr_large.json")
+    tmp = tempfile.mkdtemp(prefix="bench_zarr_large_", dir=args.tmp)
+    try:
+        result = large_case(tmp, args.large)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    result["machine"] = dict(python=platform.python_version(), zarr=zarr.__version__,
+                             processor=platform.processor() or platform.machine())
+    out.write_text(json.dumps(result, indent=1, default=float))
+    print(f"wrote {out}")
     return 0
 
 

@@ -974,14 +974,18 @@ def cmd_info(args):
         return 0
     volume = _load_volume(args)
     nx, ny, nz = volume.shape_xyz
-    lo, hi = volume.data_range
+    # A pyramid's range is read from its coarsest level (chunk by chunk), not the finest.
+    lo, hi = volume.levels[-1].data_range
+    of = f" (of level {len(volume.levels) - 1}, the coarsest)" if len(volume.levels) > 1 else ""
     print(f"volume   {volume.name or args_name(volume)} ({volume.source})\n"
           f"shape    {nx} x {ny} x {nz} (x y z) {volume.data.dtype}, "
-          f"{volume.data.nbytes / 2**20:.3g} MiB\n"
+          f"{volume.data.nbytes / 2**20:.3g} MiB{', lazy' if volume.lazy else ''}\n"
+          + "".join(f"level {k}  {'x'.join(map(str, v.shape_xyz))}, spacing {_fmt(tuple(v.spacing))}\n"
+                    for k, v in enumerate(volume.levels) if len(volume.levels) > 1) +
           f"spacing  {_fmt(tuple(volume.spacing))} world units\n"
           f"extent   {_fmt(tuple(volume.extent))} (box {_fmt(tuple(volume.box_min))} to "
           f"{_fmt(tuple(volume.box_max))})\n"
-          f"range    [{lo:.6g}, {hi:.6g}]")
+          f"range    [{lo:.6g}, {hi:.6g}]{of}")
     print(_orientation_lines(volume))
     if args.tf:
         tf = _load_tf(args.tf)

@@ -14,17 +14,22 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
+from collections import OrderedDict
 
 import numpy as np
 
 from preint.errors import InputError
 
-__all__ = ["LazyArray", "Selection", "is_lazy", "chunk_shape", "BLOCK_BYTES"]
+__all__ = ["LazyArray", "Selection", "is_lazy", "chunk_shape", "BLOCK_BYTES", "CHUNK_CACHE_BYTES"]
 
 #: Target bytes of one block in chunk-wise reductions (a multiple of the chunks, at most this).
 BLOCK_BYTES = 32 << 20
 #: Chunk shape assumed for sources that do not name one (read in z slabs of this many).
 DEFAULT_SLAB = 16
+#: Decoded chunks a LazyArray keeps (LRU, bytes) for small block reads: neighbouring bricks
+#: and their aprons share chunks, which would otherwise be fetched and decoded again.
+CHUNK_CACHE_BYTES = 64 << 20
 
 
 def is_lazy(data) -> bool:
@@ -51,6 +56,25 @@ def chunk_shape(source, shape):
         if len(got) == len(shape) and all(v >= 1 for v in got):
             return tuple(min(c, n) for c, n in zip(got, shape))
     return (min(DEFAULT_SLAB, shape[0]),) + tuple(shape[1:])
+
+
+def _unit_box(key, shape):
+    """``((start, stop),) * 3`` of a key of integers and step-1 slices (None otherwise)."""
+    box = []
+    for k, n in zip(key, shape):
+        if isinstance(k, (int, np.integer)):
+            k = int(k) + n if k < 0 else int(k)
+            if not 0 <= k < n:
+                return None
+            box.append((k, k + 1))
+        elif isinstance(k, slice) and k.step in (None, 1):
+            a, b, _ = k.indices(n)
+            if b <= a:
+                return None
+            box.append((a, b))
+        else:
+            return None
+    return tuple(box)
 
 
 def lazy_dtype(dtype, where):
@@ -132,6 +156,11 @@ class LazyArray:
         The source's chunk edges ``(cz, cy, cx)``.
     note : str or None
         The conversion applied per block, if any.
+    cache_bytes : int
+        Capacity of the decoded-chunk LRU cache (default :data:`CHUNK_CACHE_BYTES`;
+        0 turns it off).  Reads of at most a quarter of it (bricks, pick
+        points) go through whole chunks kept there; larger reads go straight
+        to the source.  ``cache_hits`` / ``cache_misses`` count chunk look-ups.
     """
 
     def __init__(self, source, *, where):
@@ -151,6 +180,9 @@ class LazyArray:
         self.source_dtype = np.dtype(source.dtype)
         self.dtype, self.note = lazy_dtype(self.source_dtype, where)
         self.chunks = chunk_shape(source, shape + (1,) * len(self._tail))[:3]
+        self.cache_bytes = CHUNK_CACHE_BYTES
+        self.cache_hits = self.cache_misses = 0
+        self._cache, self._cached_bytes, self._lock = OrderedDict(), 0, threading.Lock()
 
     ndim = 3
 
@@ -175,15 +207,50 @@ class LazyArray:
             raise InputError(f"{self.where}: a lazy volume is read with up to 3 slices or integers "
                              f"[z, y, x], got {key!r}")
         key = key + (slice(None),) * (3 - len(key))
+        box = _unit_box(key, self.shape)
+        if box is not None and math.prod(b - a for a, b in box) * self.dtype.itemsize * 4 <= self.cache_bytes:
+            return self._from_chunks(box, key)
+        return self._convert(self._read(key))
+
+    def _read(self, key):
         try:
-            block = np.asarray(self.source[key + self._tail])
+            return np.asarray(self.source[key + self._tail])
         except InputError:
             raise
         except Exception as exc:  # a store, network or codec failure mid-read
             text = " ".join(str(exc).split()) or type(exc).__name__
             raise InputError(f"{self.where}: reading block {key!r} failed ({text}); check that the "
                              "store is complete and reachable") from None
-        return self._convert(block)
+
+    def _from_chunks(self, box, key):
+        """The block ``box`` ((start, stop) per axis) assembled from cached whole chunks."""
+        out = np.empty(tuple(b - a for a, b in box), dtype=self.dtype)
+        ranges = [range(a // c, (b - 1) // c + 1) for (a, b), c in zip(box, self.chunks)]
+        for index in itertools.product(*ranges):
+            lo = [i * c for i, c in zip(index, self.chunks)]
+            chunk = self._chunk(index, lo)
+            src = tuple(slice(max(a, l) - l, min(b, l + n) - l) for (a, b), l, n in zip(box, lo, chunk.shape))
+            dst = tuple(slice(max(a, l) - a, min(b, l + n) - a) for (a, b), l, n in zip(box, lo, chunk.shape))
+            out[dst] = chunk[src]
+        return out[tuple(slice(None, None, k.step) if isinstance(k, slice) else 0 for k in key)]
+
+    def _chunk(self, index, lo):
+        with self._lock:
+            got = self._cache.get(index)
+            if got is not None:
+                self._cache.move_to_end(index)
+                self.cache_hits += 1
+                return got
+        sl = tuple(slice(a, min(a + c, n)) for a, c, n in zip(lo, self.chunks, self.shape))
+        chunk = self._convert(self._read(sl))
+        with self._lock:
+            self.cache_misses += 1
+            if index not in self._cache:
+                self._cache[index] = chunk
+                self._cached_bytes += chunk.nbytes
+            while self._cached_bytes > self.cache_bytes and self._cache:
+                self._cached_bytes -= self._cache.popitem(last=False)[1].nbytes
+        return chunk
 
     def _points(self, key):
         """Integer-array (pointwise) indexing: zarr/dask ``vindex``, else one read per point."""

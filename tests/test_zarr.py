@@ -339,6 +339,7 @@ def test_lazy_reductions_match_ndarray_chunk_wise(monkeypatch, head):
     monkeypatch.setattr(lazy, "BLOCK_BYTES", 8 * 8 * 16 * 2)      # several blocks per axis
     src = Reads(head[:40, :36, :44])
     vol, ref = Volume(src, spacing=SPACING), Volume(head[:40, :36, :44].copy(), spacing=SPACING)
+    vol.data.cache_bytes = 0                              # every read goes to the source (counted)
     assert vol.lazy and src.read == []                   # construction reads nothing
     assert vol.data_range == ref.data_range
     assert max(src.read) <= 8 * 8 * 16 and sum(src.read) == src.arr.size
@@ -365,6 +366,24 @@ def test_lazy_reductions_match_ndarray_chunk_wise(monkeypatch, head):
     assert np.array_equal(vol.data[idx[:, 0], idx[:, 1], idx[:, 2]], ref.data[idx[:, 0], idx[:, 1], idx[:, 2]])
 
 
+def test_chunk_cache_serves_neighbouring_bricks(monkeypatch, head):
+    src = Reads(head, chunks=(16, 16, 16))
+    vol = Volume(src)
+    a = read_block(vol, (10, 10, 10), (20, 20, 20))       # 2^3 chunks, read whole
+    assert src.read == [16 ** 3] * 8 and vol.data.cache_misses == 8
+    b = read_block(vol, (14, 5, 12), (30, 17, 31))        # inside the same 8 chunks
+    assert src.read == [16 ** 3] * 8 and vol.data.cache_hits == 8
+    assert np.array_equal(a, head[10:21, 10:21, 10:21]) and np.array_equal(b, head[12:32, 5:18, 14:31])
+    assert np.array_equal(vol.data[3, 4:9, 40], head[3, 4:9, 40])
+    vol.data.cache_bytes = 3 * 16 ** 3 * 2                # LRU: at most 3 chunks kept
+    assert np.array_equal(read_block(vol, (0, 40, 40), (63, 40, 40)), head[40:41, 40:41, :])   # 4 new chunks
+    assert vol.data._cached_bytes <= vol.data.cache_bytes and len(vol.data._cache) == 3
+    big = Volume(Reads(head, chunks=(16, 16, 16)))
+    big.data.cache_bytes = 16 ** 3                        # blocks over 1/4 of it bypass the cache
+    assert np.array_equal(read_block(big, (0, 0, 0), (20, 20, 20)), head[:21, :21, :21])
+    assert big.data.source.read == [21 ** 3] and big.data.cache_misses == 0
+
+
 def test_lazy_dtype_rules():
     base = np.arange(4 * 5 * 6).reshape(4, 5, 6)
     vol = Volume(Reads(base.astype(np.int8)))
@@ -377,8 +396,8 @@ def test_lazy_dtype_rules():
         Volume(Reads(base.astype(np.int32)))
     bad = base.astype(np.float32)
     bad[3, 4, 5] = np.nan
-    vol = Volume(Reads(bad))                                # not read yet, so not checked yet
-    assert read_block(vol, (0, 0, 0), (5, 4, 2)).shape == (3, 5, 6)
+    vol = Volume(Reads(bad, chunks=(2, 5, 6)))              # not read yet, so not checked yet
+    assert read_block(vol, (0, 0, 0), (5, 4, 1)).shape == (2, 5, 6)      # chunk z 0..1: fine
     with pytest.raises(InputError, match="1 NaN"):
         read_block(vol, (0, 0, 3), (5, 4, 3))
     with pytest.raises(InputError, match="lo <= hi"):
