@@ -106,7 +106,7 @@ def check_gl_limits(volume, *, max_3d_texture_size, memory_budget_bytes):
     fix = (f"downsample it by {factor} (Volume.downsample({factor})) or crop it" if factor
            else "crop it; downsampling alone cannot make it fit")
     if len(volume.levels) > 1:
-        fix += " (or render a coarser pyramid level: level=K, --level K)"
+        fix += " (or draw a coarser pyramid level: level=K, --pyramid-level K)"
     raise InputError(f"volume {volume.name!r} ({size} {volume.data.dtype.name}) {why}; {fix}")
 
 

@@ -256,6 +256,16 @@ def test_level_of_detail_at_three_zooms(renderer, pyramid_dir):
         renderer.render(Volume(np.zeros((4, 4, 4), np.uint8)), cam, CLS, Sampling(level=1))
 
 
+def test_level_over_the_budget_names_a_coarser_level(gl_session, pyramid_dir):
+    pyr = load_volume(pyramid_dir / "ct.zarr")
+    with Renderer(ctx=gl_session) as r:
+        r.memory_budget_bytes = 2 * 32 * 32 * 24 * 2         # level 1 fits, level 0 does not
+        with pytest.raises(InputError, match=r"budget.*--pyramid-level K"):
+            r.render(pyr, _camera(pyr), CLS, Sampling(level=0))
+        assert r.render(pyr, _camera(pyr), CLS, Sampling(level=1)).info.level == 1
+    assert pyr.levels[0].data.cache_misses == 0              # refused before reading anything
+
+
 # -- remote stores ----------------------------------------------------------------------------
 def test_memory_url(renderer, head):
     pytest.importorskip("fsspec")

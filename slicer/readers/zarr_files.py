@@ -96,7 +96,8 @@ def _open(zarr, location, where):
                          "fsspec and aiohttp (`pip install preint-slicer[zarr]`)") from None
     except Exception as exc:  # zarr, fsspec and aiohttp raise many types for a missing/bad store
         raise InputError(f"{where} cannot be opened as a Zarr array or group ({reason(exc)}); "
-                         "check the path or URL and that it holds zarr.json or .zarray/.zattrs") from None
+                         "check the path or URL and that it holds zarr.json or .zarray/.zattrs (URLs "
+                         "are read as Zarr only)") from None
 
 
 def _plain_array(arr, where):
