@@ -186,6 +186,16 @@ class LazyArray:
 
     ndim = 3
 
+    def __getstate__(self):
+        """Pickled without the cache and its lock (e.g. sent to a Dask worker): the source travels."""
+        state = dict(self.__dict__)
+        state.update(_cache=None, _cached_bytes=0, _lock=None, cache_hits=0, cache_misses=0)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._cache, self._lock = OrderedDict(), threading.Lock()
+
     @property
     def size(self) -> int:
         return math.prod(self.shape)

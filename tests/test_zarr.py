@@ -394,6 +394,17 @@ def test_chunk_cache_serves_neighbouring_bricks(monkeypatch, head):
     assert big.data.source.read == [21 ** 3] and big.data.cache_misses == 0
 
 
+def test_lazy_volumes_pickle_with_their_store(pyramid_dir, head):
+    import pickle
+
+    vol = load_volume(pyramid_dir / "ct5.zarr")
+    read_block(vol, (0, 0, 0), (3, 3, 3))                   # a warm cache does not travel
+    copy = pickle.loads(pickle.dumps(vol))
+    assert copy.lazy and len(copy.levels) == 3 and copy.data.cache_misses == 0
+    assert np.array_equal(read_block(copy.levels[1], (2, 3, 4), (20, 21, 22)),
+                          _levels(head)[1].data[4:23, 3:22, 2:21])
+
+
 def test_lazy_dtype_rules():
     base = np.arange(4 * 5 * 6).reshape(4, 5, 6)
     vol = Volume(Reads(base.astype(np.int8)))
