@@ -24,7 +24,7 @@ each frame rendered (256^2, so llvmpipe stays quick: the pixel size of the
 Run: ``python3 -m benchmarks.bench_zarr [JSON] [--shape X Y Z] [--chunks ...] [--bricks ...]``
 (default 256^3 CT phantom int16 = 32 MiB; results in ``benchmarks/results/zarr.json``).
 ``--large 2048`` instead writes a 2048^3 uint8 (8 GiB) 4-level pyramid of a procedural
-pattern slab by slab, opens it and draws the levels chosen at three zooms (levels under 2
+pattern slab by slab, opens it and draws the levels chosen at three zooms (levels over 512^3
 are chosen but not drawn: one texture cannot hold 8 GiB; streaming is issue 11's)
 (``benchmarks/results/zarr_large.json``).
 """
@@ -195,9 +195,10 @@ def write_large(path, n, chunk=64, levels=4):
     return seconds
 
 
-def large_case(tmp, n, render_levels_from=2):
-    """Write the n^3 pyramid, open it (metadata only) and draw three zooms; levels < ``render_levels_from``
-    are chosen but not drawn (a 2048^3 level 0 is 8 GiB: one texture cannot hold it)."""
+def large_case(tmp, n, draw_max_nodes=512 ** 3):
+    """Write the n^3 pyramid, open it (metadata only) and draw three zooms; levels over
+    ``draw_max_nodes`` nodes are chosen but not drawn (a 2048^3 level 0 is 8 GiB: one texture
+    cannot hold it, and llvmpipe on 2 shared cores would take minutes for 1024^3)."""
     from slicer.camera import Camera
     from slicer.lod import level_volume, pixel_size
     from slicer.options import Classification, Sampling
@@ -220,7 +221,7 @@ def large_case(tmp, n, render_levels_from=2):
             lv, level = level_volume(pyr, cam)
             row = dict(zoom_in=zoom, image=512, pixel_um=1e3 * pixel_size(pyr, cam), level=level,
                        level_shape_xyz=lv.shape_xyz, level_bytes=lv.data.nbytes)
-            if level >= render_levels_from:
+            if lv.data.size <= draw_max_nodes:
                 small = cam.replace(width=256, height=256, view_height=cam.view_height / 2)
                 store.counts.reset()
                 t0 = time.perf_counter()

@@ -22,7 +22,7 @@ from preint.errors import InputError
 
 from .lazy import LazyArray, is_lazy
 
-__all__ = ["Volume", "read_block", "SUPPORTED_DTYPES"]
+__all__ = ["Volume", "read_block", "SUPPORTED_DTYPES", "load_volume", "FORMATS", "DTYPE_NAMES"]
 
 #: Scalar types a Volume stores (their GL texture formats: slicer.gpu).
 SUPPORTED_DTYPES = ("uint8", "uint16", "int16", "float32")
