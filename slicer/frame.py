@@ -126,6 +126,7 @@ class FrameInfo(_Record):
     split: str | None = None      # "nodes" / "none" for pre-integration, else None
     bricks: BrickInfo | None = None
     fragments: int | None = None
+    level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume
 
 
 @dataclass
