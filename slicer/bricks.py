@@ -40,7 +40,7 @@ from preint.errors import InputError
 
 from .proxy import fan_triangles, slice_polygons
 
-__all__ = ["BrickGrid", "brick_grid", "brick_ranges", "empty_bricks", "visibility_order",
+__all__ = ["BrickGrid", "brick_grid", "brick_ranges", "box_bricks", "box_ranges", "empty_bricks", "visibility_order",
            "brick_slices", "BrickCache", "apron_nodes", "DEFAULT_BRICK", "GEOMETRY_CACHE_SIZE"]
 
 #: Brick edge in cells when bricking is asked for without a size (chosen by benchmarks/bench_bricks.py).
@@ -129,6 +129,36 @@ def brick_ranges(data, grid, apron):
         # arr[iz, iy, ix] -> brick b = ix + nx (iy + ny iz)
         out.append(np.asarray(arr, np.float64).ravel())
     return out[0], out[1]
+
+
+def box_bricks(grid, box):
+    """``(B,)`` bool: the bricks of the box ``(b_lo, b_hi)`` of brick indices (x, y, z, inclusive)."""
+    counts = np.asarray(grid.counts)
+    b = np.arange(grid.n)
+    idx = np.stack([b % counts[0], b // counts[0] % counts[1], b // (counts[0] * counts[1])], axis=1)
+    return np.all((idx >= np.asarray(box[0])) & (idx <= np.asarray(box[1])), axis=1)
+
+
+def box_ranges(data, grid, apron, box):
+    """:func:`brick_ranges` of the bricks in ``box`` only, reading their nodes plus ``apron``.
+
+    Returns ``(min, max)``, ``(B,)`` each, NaN outside the box.  The window read
+    is the box's nodes widened by the apron and clamped to the volume, so every
+    brick's range is the one :func:`brick_ranges` finds over the whole volume.
+    """
+    inside = box_bricks(grid, box)
+    shape = np.asarray(data.shape[::-1])                                  # x, y, z
+    lo = np.maximum(grid.node_lo[inside].min(axis=0) - np.asarray(apron), 0)
+    hi = np.minimum(grid.node_hi[inside].max(axis=0) + np.asarray(apron), shape - 1)
+    window = np.asarray(data[lo[2]:hi[2] + 1, lo[1]:hi[1] + 1, lo[0]:hi[0] + 1])
+    counts = tuple(int(c) for c in np.asarray(box[1]) - np.asarray(box[0]) + 1)
+    local = BrickGrid(size=grid.size, counts=counts, node_lo=grid.node_lo[inside] - lo,
+                      node_hi=grid.node_hi[inside] - lo, box_min=grid.box_min[inside],
+                      box_max=grid.box_max[inside])
+    raw_min, raw_max = brick_ranges(window, local, apron)
+    out_min, out_max = np.full(grid.n, np.nan), np.full(grid.n, np.nan)
+    out_min[inside], out_max[inside] = raw_min, raw_max
+    return out_min, out_max
 
 
 def empty_bricks(raw_min, raw_max, value_range, extinction):
@@ -225,13 +255,19 @@ class BrickCache:
             self._grids[key] = brick_grid(volume, size)
         return self._grids[key]
 
-    def ranges(self, volume, grid, apron):
-        """``(min, max, ms)``: brick ranges with ``apron`` (cached per data array; ms 0 when cached)."""
+    def ranges(self, volume, grid, apron, *, box=None):
+        """``(min, max, ms)``: brick ranges with ``apron`` (cached per data array; ms 0 when cached).
+
+        ``box``: ``(b_lo, b_hi)`` brick indices (x, y, z, inclusive): only those
+        bricks' ranges, reading only their nodes and apron (:func:`box_ranges`).
+        """
         self._same(volume.data)
-        key = (grid.size, tuple(apron))
+        key = (grid.size, tuple(apron), box)
         if key not in self._ranges:
             t0 = time.perf_counter()
-            self._ranges[key] = brick_ranges(volume.data, grid, apron) + (1e3 * (time.perf_counter() - t0),)
+            found = (brick_ranges(volume.data, grid, apron) if box is None
+                     else box_ranges(volume.data, grid, apron, box))
+            self._ranges[key] = found + (1e3 * (time.perf_counter() - t0),)
             return self._ranges[key]
         lo, hi, _ = self._ranges[key]
         return lo, hi, 0.0

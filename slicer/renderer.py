@@ -75,6 +75,7 @@ import numpy as np
 
 from preint.errors import InputError
 
+from .blocks import plan_block
 from .bricks import BrickCache, plan_bricks
 from .context import create_context
 from .termination import Terminator, chunks
@@ -212,7 +213,7 @@ class Renderer:
 
     # -- frame -------------------------------------------------------------------
     def render(self, volume, camera, classification, sampling=Sampling(), *, read=True,
-               **keywords) -> Frame:
+               block=None, **keywords) -> Frame:
         """Render one frame.
 
         Parameters
@@ -233,6 +234,14 @@ class Renderer:
             Read the image back into ``Frame.image`` (False: leave it in
             ``Frame.texture`` only, for display without a read-back; the
             texture holds the raw target, which is the image for "over"/"under").
+        block : slicer.blocks.Block or (b_lo, b_hi), optional
+            A block render (needs ``sampling.bricks``; :mod:`slicer.blocks`): only
+            the bricks ``b_lo .. b_hi`` (brick indices x, y, z, inclusive) of this
+            frame and their part of the entry cap, same planes and tables.
+            ``Frame.image`` is then the raw float target (premultiplied RGBA for
+            "over"/"under", no background), to be combined with the other blocks'
+            by :func:`slicer.blocks.composite` in visibility order and finished by
+            :func:`slicer.passes.finish`.
 
         Returns
         -------
@@ -256,7 +265,7 @@ class Renderer:
         # this thread since (a CLI call, slicer.render) would otherwise get the calls.
         with self.ctx:
             collect(self.ctx)       # GL objects dropped since the last frame (context_gc)
-            return self._frame(volume, camera, classification, sampling, read)
+            return self._frame(volume, camera, classification, sampling, read, block)
 
     def _check_thread(self, what):
         if threading.get_ident() != self._thread:
@@ -264,10 +273,11 @@ class Renderer:
                              "a GL context belongs to the thread that made it; create one Renderer "
                              "per thread")
 
-    def _frame(self, volume, camera, cls, sampling, read):
+    def _frame(self, volume, camera, cls, sampling, read, block=None):
         t_start = time.perf_counter()
         check_compatible(cls, sampling)
         sampling = _effective_sampling(cls, sampling)
+        _check_block(block, sampling)
         res = self.resources
         check_image(camera.width, camera.height, limits=res.limits)
         if sampling.classifies and sampling.method == "riemann":
@@ -280,45 +290,55 @@ class Renderer:
         lit = cls.lighting is not None
         defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit,
                                  clip=len(fp.region.halfspaces))
-        brick_info = None
+        brick_info, cap_uniforms = None, {}
         if sampling.bricks is not None:
-            fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi),
-                                         _extinction(tf, cls, sampling))
+            extinction = _extinction(tf, cls, sampling)
+            if block is None:
+                fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), extinction)
+            else:
+                fp, brick_info, cap_uniforms = plan_block(self._bricks, volume, fp, drawn, (lo, hi),
+                                                          extinction, block)
             defines += ("BRICKS",)
-        progs = (self._program(defines), self._program(defines + ("CAP",)))
+        cap_defines = defines + ("CAP",) + (("BLOCK",) if block is not None else ())
+        progs = (self._program(defines), self._program(cap_defines))
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi))
         for prog in progs:
             for name, value in uniforms.items():
                 set_uniform(prog, name, value)
+        for name, value in cap_uniforms.items():
+            set_uniform(progs[1], name, value)
         set_uniform(progs[1], "u_first", SAMPLER_UNITS["u_first"])
         gpu_ms = self._draw(fp, progs, drawn, camera)
-        color = self._fbo["color"]
         image = None
         if read:
             # Read into the result and flip it in place: one image-sized buffer, not three
             # (bytes, view, flipped copy: an 8192^2 frame is 1 GiB each).
             raw = np.empty((camera.height, camera.width, 4), dtype=np.float32)
             self._fbo["color_only"].read_into(raw, components=4, dtype="f4")
-            image = finish(_flip_rows(raw), sampling.compositing)
+            raw = _flip_rows(raw)
+            image = raw if block is not None else finish(raw, sampling.compositing)
+        info = self._info(fp, cls, sampling, camera, (lo, hi), range_source, table_info, brick_info)
+        info.gpu_time_ms, info.wall_time_ms = gpu_ms, 1e3 * (time.perf_counter() - t_start)
+        self.last_info = info
+        return Frame(image=image, info=info, texture=self._fbo["color"])
+
+    def _info(self, fp, cls, sampling, camera, scalar_range, range_source, table_info, brick_info):
         light = None
-        if lit:
+        if cls.lighting is not None:
             li = cls.lighting
             light = LightingInfo(li.ambient, li.diffuse, li.specular, li.shininess, li.light,
                                  tuple(li.direction(camera).tolist()))
-        info = FrameInfo(
+        return FrameInfo(
             method=sampling.method if sampling.classifies else None, slicing=sampling.slicing,
             compositing=sampling.compositing, slices=fp.slices, planes=fp.planes,
             slab_spacing=fp.delta, max_slab_length=fp.max_len, plane_normal=tuple(fp.normal.tolist()),
             first_plane_depth=fp.d0, stack_axis="xyz"[fp.axis] if fp.axis is not None else None,
-            scalar_range=(lo, hi), scalar_range_source=range_source, table=table_info,
+            scalar_range=scalar_range, scalar_range_source=range_source, table=table_info,
             triangles=fp.triangles, lighting=light, density=cls.density,
             jitter=sampling.seed if sampling.jitter else None,
             image_size=(camera.height, camera.width), target_format=self.target_format,
-            gpu_time_ms=gpu_ms, wall_time_ms=1e3 * (time.perf_counter() - t_start),
             split=sampling.split if sampling.classifies and sampling.method == "preint" else None,
             bricks=brick_info)
-        self.last_info = info
-        return Frame(image=image, info=info, texture=color)
 
     def _bind(self, volume, camera, fp, tf, cls, sampling, scalar_range):
         """Bind this frame's textures; return its uniforms and the table's info."""
@@ -508,6 +528,18 @@ def replace_main(fragment, main):
     start = fragment.rindex("void main() {")
     end = fragment.rindex("#endif")
     return fragment[:start] + main.rstrip() + "\n\n" + fragment[end:]
+
+
+def _check_block(block, sampling):
+    """Refuse a block render that cannot be composited exactly (see :mod:`slicer.blocks`)."""
+    if block is None:
+        return
+    if sampling.bricks is None or sampling.slicing != "3d":
+        raise InputError("block= needs a bricked 3D-slicing frame (Sampling(bricks=N), slicing='3d'): "
+                         "a block is a box of bricks")
+    if sampling.termination:
+        raise InputError("block= does not combine with termination=True: a block cannot see the "
+                         "opacity of the blocks in front of it; render blocks with termination=False")
 
 
 def _effective_sampling(cls, sampling):

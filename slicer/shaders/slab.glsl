@@ -11,6 +11,10 @@
 //                                  the cap's segment ends there too (docs/lighting.md)
 //   BRICKS                         planes cut into bricks (slicer.bricks): "xray" counts the
 //                                  whole chord in the cap, as bricks skipped as empty draw none
+//   BLOCK                          (CAP, with BRICKS) a block render (slicer.blocks): the cap is
+//                                  the block's part of the box entry; where the block drew no
+//                                  plane at this pixel it ends at the first plane of the whole
+//                                  volume behind the block's exit (block_next_plane)
 //   LIGHTING                       Blinn-Phong from the node-gradient texture (3D slicing,
 //                                  PREINT or RIEMANN; docs/lighting.md)
 //   CLIP, CLIP_COUNT n             the visible region is also cut by u_clip's n half-spaces (crop
@@ -90,9 +94,13 @@ uniform vec4 u_clip[CLIP_COUNT]; // half-spaces dot(xyz, p) <= w, box frame, uni
 #if defined CAP
 uniform sampler2D u_first;     // per pixel: (sign * nearest plane index drawn there, covered)
 #endif
+#if defined BLOCK
+uniform vec3 u_block_min;      // the block's box (box frame)
+uniform vec3 u_block_max;
+#endif
 uniform float u_index_sign;    // -1 where the index target blends with MAX (mip), else +1
 
-#if !defined CAP
+#if !defined CAP || defined BRICKS
 uniform vec3 u_ray0;           // pixel rays in the box frame: ray(x, y) = u_ray0 + x u_ray_dx +
 uniform vec3 u_ray_dx;         // y u_ray_dy at gl_FragCoord (x, y): orthographic, a point near
 uniform vec3 u_ray_dy;         // the box centre on the ray; perspective, its direction from u_eye
@@ -286,6 +294,20 @@ vec4 integrate_pieces(vec3 p, vec3 r, float len, float t_front) {
 // by its shift, and the cap's end with it.  The start needs no clip test: plane polygons and
 // the cap are cut to the region, so p is in it.  Brick faces and node planes are further
 // cuts here: a min() of `len` (an end), a move of `p` (a start) or more pieces.
+#if defined BLOCK
+// The first plane of the whole volume at or behind the block's exit along the ray from p
+// (on the block's entry face).  The block, the first the ray meets, drew no plane here:
+// planes in front of its exit are its own skipped (or absent) ones.  A plane lying in the
+// exit face is the next block's (slicer.bricks gives a face plane to the brick behind it):
+// the 1e-5 slab margin keeps it.  Past the last plane, the box exit ends the segment.
+float block_next_plane(vec3 p, vec3 r) {
+    vec3 rs = mix(r, vec3(1e-30), lessThan(abs(r), vec3(1e-30)));
+    vec3 t_far = max((u_block_min - p) / rs, (u_block_max - p) / rs);
+    float t = max(min(min(t_far.x, t_far.y), t_far.z), 0.0);
+    return max(ceil((dot(p + t * r, u_normal) - u_d0) / u_delta - 1e-5), 0.0);
+}
+#endif
+
 struct Segment {
     vec3 p;        // start
     float len;     // length along r
@@ -300,7 +322,12 @@ Segment segment_cut(vec3 p, vec3 r) {
     ivec2 tile = textureSize(u_noise, 0);
     shift = texelFetch(u_noise, ivec2(gl_FragCoord.xy) % tile, 0).r * u_delta / cos_r;
 #endif
-#if defined CAP
+#if defined CAP && defined BLOCK
+    float depth = dot(p, u_normal);
+    vec4 first = texelFetch(u_first, ivec2(gl_FragCoord.xy), 0);
+    float k_end = first.a > 0.0 ? u_index_sign * first.r : block_next_plane(p, r);
+    float len = (u_d0 + k_end * u_delta - depth) / cos_r + shift;
+#elif defined CAP
     // The entry's segment ends at the nearest plane that the rasteriser actually drew at
     // this pixel (recorded by the plane pass), so that no slab is skipped or counted
     // twice where the pixel centre lies on a polygon's edge; no plane: the box exit.
@@ -325,20 +352,39 @@ Segment segment_cut(vec3 p, vec3 r) {
     return s;
 }
 
+#if !defined CAP || defined BRICKS
+// This fragment's pixel ray: origin o and unit direction r (box frame).
+vec3 pixel_ray(out vec3 r) {
+    vec3 q = u_ray0 + gl_FragCoord.x * u_ray_dx + gl_FragCoord.y * u_ray_dy;
+#if defined PERSPECTIVE
+    r = normalize(q);
+    return u_eye;
+#else
+    r = u_view_dir;
+    return q;
+#endif
+}
+#endif
+
+#if defined CAP && defined BRICKS
+// The cap fragment's point, the box entry of its pixel ray (slab test), rather than the
+// interpolated v_world: bricked frames and block renders (slicer.blocks) draw the cap with
+// different triangles, and this gives one entry point per pixel bit for bit either way.
+vec3 cap_point(out vec3 r) {
+    vec3 o = pixel_ray(r);
+    vec3 rs = mix(r, vec3(1e-30), lessThan(abs(r), vec3(1e-30)));
+    vec3 t_near = min((u_box_min - o) / rs, (u_box_max - o) / rs);
+    return o + max(max(t_near.x, t_near.y), t_near.z) * r;
+}
+#endif
+
 #if !defined CAP
 // A plane fragment's point from its pixel centre's ray and its plane's equation rather than
 // the interpolated v_world: one (pixel, plane) gives one point bit for bit however the plane
 // is cut into polygons (bricks draw the same segments as the whole planes).  The pixel rays
 // are affine in gl_FragCoord with terms no larger than the box (well conditioned).  3D only.
 vec3 plane_point(float k, out vec3 r) {
-    vec3 q = u_ray0 + gl_FragCoord.x * u_ray_dx + gl_FragCoord.y * u_ray_dy;
-#if defined PERSPECTIVE
-    vec3 o = u_eye;
-    r = normalize(q);
-#else
-    vec3 o = q;
-    r = u_view_dir;
-#endif
+    vec3 o = pixel_ray(r);
     return o + (u_d0 + k * u_delta - dot(o, u_normal)) / dot(r, u_normal) * r;
 }
 #endif
@@ -350,6 +396,10 @@ void main() {
 #else
     vec3 r = u_view_dir;
 #endif
+#if defined CAP && defined BRICKS
+    p = cap_point(r);
+#endif
+    vec3 entry = p;
 #if !defined CAP
     float k = floor((dot(p, u_normal) - u_d0) / u_delta + 0.5);
     f_index = vec4(vec3(u_index_sign * k), 1.0);
@@ -392,7 +442,7 @@ void main() {
     // Trapezoid = exact mean of the linear scalar over the segment; blue counts coverage.
 #if defined CAP && defined BRICKS
     // Skipped bricks draw no lengths: the cap counts the whole chord instead.
-    f_color = vec4(0.5 * (t_front + t_back) * len, exit_distance(v_world, r), 1.0, 0.0);
+    f_color = vec4(0.5 * (t_front + t_back) * len, exit_distance(entry, r), 1.0, 0.0);
 #elif defined CAP
     f_color = vec4(0.5 * (t_front + t_back) * len, len, 1.0, 0.0);
 #elif defined BRICKS
