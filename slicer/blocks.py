@@ -51,7 +51,7 @@ from preint.errors import InputError
 from .bricks import box_bricks, apron_nodes, skip_mask
 from .proxy import box_triangles
 
-__all__ = ["Block", "split_blocks", "block_order", "block_box", "block_cap", "plan_block",
+__all__ = ["Block", "split_blocks", "ordered_blocks", "block_order", "block_box", "block_cap", "plan_block",
            "composite", "over", "COMPOSITE_MODES"]
 
 #: The compositing modes whose block images combine exactly, and how.
@@ -214,3 +214,22 @@ def composite(images, compositing):
         else:
             out = out + im
     return out.astype(np.float32)
+
+
+def ordered_blocks(volume, camera, bricks, splits):
+    """The blocks of ``splits`` (x, y, z) parts of ``volume``'s grid of ``bricks``-cell bricks, front to back.
+
+    GL-free: what a client needs to hand out block renders of a frame and
+    composite them (``slicer.distributed``).
+    """
+    from .bricks import brick_grid, check_brick_size
+    from .frameplan import box_view
+    splits = tuple(int(k) for k in splits)
+    if len(splits) != 3 or min(splits) < 1:
+        raise InputError(f"blocks={splits!r} must be three whole numbers >= 1: the parts the brick grid "
+                         "is cut into along x, y and z")
+    grid = brick_grid(volume, check_brick_size(bricks))
+    blocks = split_blocks(grid.counts, splits)
+    boxes = [block_box(volume, grid, b) for b in blocks]
+    order = block_order(blocks, boxes, box_view(volume, camera), camera.projection)
+    return [blocks[i] for i in order]

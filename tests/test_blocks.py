@@ -1,0 +1,131 @@
+"""Block renders (slicer.blocks): blocks composited in visibility order are the whole bricked frame.
+
+Reference: the single-process bricked frame of the same Sampling (float premultiplied
+images before any background); tolerance 1e-6 (float32 rounding of the regrouped
+"over"; measured <= 4.2e-7).  Every compositing mode, both projections, jitter,
+lighting, skipping on and off, thick slabs (blocks that draw no plane at a cap pixel).
+"""
+import numpy as np
+import pytest
+
+from preint import get_preset
+from preint.errors import InputError
+from slicer.blocks import Block, composite, ordered_blocks, split_blocks
+from slicer.camera import Camera
+from slicer.lighting import Lighting
+from slicer.options import Classification, Sampling
+from slicer.passes import finish
+from slicer.renderer import Renderer
+from slicer.synthetic import ct_head
+
+TOL = 1e-6
+
+
+@pytest.fixture(scope="module")
+def renderer(gl_session):
+    with Renderer(ctx=gl_session) as r:
+        yield r
+
+
+@pytest.fixture(scope="module")
+def head():
+    return ct_head(shape=(48, 48, 28))
+
+
+def _cams(vol, size=48):
+    return [Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0,
+                       target=vol.center),
+            Camera.fit(vol.extent, width=size, height=size, azimuth=200.0, elevation=-25.0,
+                       projection="perspective", fov=35.0, target=vol.center)]
+
+
+def _blocks_image(renderer, vol, cam, cls, sampling, splits, *, reverse=False):
+    blocks = ordered_blocks(vol, cam, sampling.bricks, splits)
+    if reverse:
+        blocks = blocks[::-1]
+    images = [renderer.render(vol, cam, cls, sampling, block=b).image for b in blocks]
+    return finish(composite(images, sampling.compositing), sampling.compositing), len(blocks)
+
+
+@pytest.mark.parametrize("options", [
+    dict(), dict(skip_empty=False), dict(jitter=True, seed=3), dict(compositing="under"),
+    dict(method="riemann"), dict(compositing="mip"), dict(compositing="minip"),
+    dict(compositing="xray"), dict(lighting=Lighting()), dict(slices=5, bricks=4)])
+def test_composited_blocks_equal_the_bricked_frame(ctx, renderer, head, options):
+    options = dict(options)
+    light = options.pop("lighting", None)
+    comp = options.get("compositing", "over")
+    cls = Classification(tf=get_preset("ct-bone") if comp in ("over", "under") else None,
+                         table_size=128, lighting=light)
+    sampling = Sampling(**{"bricks": 8, **options})
+    for cam in _cams(head):
+        whole = renderer.render(head, cam, cls, sampling).image
+        assert whole[..., 3].max() > 0.3
+        for splits in ((2, 1, 1), (2, 2, 2), (3, 2, 1)):
+            image, n = _blocks_image(renderer, head, cam, cls, sampling, splits)
+            assert n == np.prod(splits)
+            err = np.abs(image - whole).max()
+            assert err <= TOL, (options, cam.projection, splits, err)
+
+
+def test_block_order_matters(ctx, renderer, head):
+    """The test above can fail: blocks composited back to front are far off."""
+    cls = Classification(tf=get_preset("ct-bone"), table_size=128)
+    sampling = Sampling(bricks=8)
+    cam = _cams(head)[0]
+    whole = renderer.render(head, cam, cls, sampling).image
+    image, _ = _blocks_image(renderer, head, cam, cls, sampling, (2, 2, 1), reverse=True)
+    assert np.abs(image - whole).max() > 0.05
+
+
+def test_a_block_draws_only_its_bricks(ctx, renderer, head):
+    cls = Classification(tf=get_preset("ct-bone"), table_size=128)
+    sampling = Sampling(bricks=8, skip_empty=False)
+    cam = _cams(head)[0]
+    whole = renderer.render(head, cam, cls, sampling)
+    part = renderer.render(head, cam, cls, sampling, block=((0, 0, 0), (2, 5, 3)))
+    assert part.info.bricks.drawn == 3 * 6 * 4 < whole.info.bricks.drawn
+    assert part.info.bricks.total == whole.info.bricks.total
+
+
+def test_over_is_associative_for_any_grouping():
+    rng = np.random.default_rng(1)
+    alpha = rng.uniform(0, 1, (5, 8, 8, 1))
+    images = np.concatenate([rng.uniform(0, 1, (5, 8, 8, 3)) * alpha, alpha], axis=-1)
+    left = composite(images, "over")
+    grouped = composite([composite(images[:2], "over"), composite(images[2:], "over")], "over")
+    assert np.abs(left - grouped).max() <= 1e-6
+    # Closed form of two layers: C = C_f + (1 - a_f) C_b.
+    two = composite(images[:2], "over")
+    assert np.allclose(two, images[0] + (1 - images[0][..., 3:]) * images[1], atol=1e-7)
+
+
+def test_split_blocks_cover_the_grid_once():
+    blocks = split_blocks((5, 3, 2), (2, 2, 3))
+    assert len(blocks) == 2 * 2 * 2          # z has 2 bricks: 3 parts become 2
+    seen = np.zeros((2, 3, 5), int)
+    for b in blocks:
+        seen[b.lo[2]:b.hi[2] + 1, b.lo[1]:b.hi[1] + 1, b.lo[0]:b.hi[0] + 1] += 1
+    assert (seen == 1).all()
+
+
+@pytest.mark.parametrize("sampling, block, words", [
+    (Sampling(), ((0, 0, 0), (0, 0, 0)), "bricked"),
+    (Sampling(bricks=8, termination=True), ((0, 0, 0), (0, 0, 0)), "termination"),
+    (Sampling(bricks=8), ((0, 0, 0), (9, 0, 0)), "brick grid"),
+    (Sampling(bricks=8), "all", "b_lo"),
+])
+def test_bad_blocks_are_refused(ctx, renderer, head, sampling, block, words):
+    cls = Classification(tf=get_preset("ct-bone"), table_size=128)
+    with pytest.raises(InputError, match=words):
+        renderer.render(head, _cams(head)[0], cls, sampling, block=block)
+
+
+def test_bad_compositing_of_blocks_is_refused():
+    with pytest.raises(InputError, match="compositing"):
+        composite([np.zeros((2, 2, 4))], "iso")
+    with pytest.raises(InputError, match="at least one"):
+        composite([], "over")
+    with pytest.raises(InputError, match="blocks"):
+        ordered_blocks(ct_head(shape=(16, 16, 16)), None, 8, (2, 0, 1))
+    assert Block((0, 0, 0), (1, 1, 1)).hi == (1, 1, 1)
