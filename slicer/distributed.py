@@ -1,0 +1,358 @@
+"""Sort-last rendering on a Dask cluster: one block of bricks per task, composited "over".
+
+:func:`render` plans the frame on the client (GL-free: the brick grid, the blocks
+in visibility order, the scalar range), submits one task per block
+(:func:`render_block`: a block render, :mod:`slicer.blocks`) and composites the
+returned raw float images front to back, on the client or in a tree of
+consecutive pairs on the workers (compositing is associative).  Tasks carry a
+description of the volume, never its voxels: a path that each worker opens
+itself (``.npy`` files are memory-mapped; the worker keeps the opened volume
+between tasks and frames), or, for small in-memory volumes, one scattered copy.
+
+GL contexts belong to a thread: each worker thread keeps one
+:class:`~slicer.renderer.Renderer` (``threading.local``), made on its first
+task and reused for every later task and frame (programs, tables and the
+volume texture stay cached).  Run workers with one thread each
+(:func:`local_cluster`), with ``LP_NUM_THREADS`` (Mesa llvmpipe) and
+``NUMBA_NUM_THREADS`` set per worker.  A worker without a GL context fails
+with :class:`slicer.context.ContextError`, raised on the client.
+
+Requires the ``distributed`` extra (``dask[distributed]``).  See docs/distributed.md.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import threading
+import time
+import uuid
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+
+from preint.errors import InputError
+
+from .blocks import COMPOSITE_MODES, composite, ordered_blocks
+from .frame import Frame
+from .options import Classification, Sampling
+
+__all__ = ["render", "render_block", "local_cluster", "worker_renderer", "worker_state",
+           "DistributedInfo", "DEFAULT_BLOCKS", "rss_anon"]
+
+#: Blocks per axis (x, y, z) when none are given: two along x.
+DEFAULT_BLOCKS = (2, 1, 1)
+#: Volumes a worker keeps opened (by description).
+OPEN_VOLUMES = 2
+
+_local = threading.local()
+_state = {"renderers": 0, "volumes": OrderedDict(), "opened": 0}
+_lock = threading.Lock()
+
+
+@dataclasses.dataclass
+class DistributedInfo:
+    """What a distributed frame cost (``Frame.info.distributed``).
+
+    ``tasks``: one dict per block, front to back: ``block`` (b_lo, b_hi),
+    ``worker`` address, ``pid``, ``render_ms`` (the block render in the task),
+    ``bytes_read`` (voxels read this task: the volume texture upload and the
+    block's brick ranges; 0 when cached), ``bytes_sent`` (the image returned),
+    ``renderers`` (renderers this worker process has made), ``programs``
+    (compiled by this thread's renderer), ``rss_anon`` (the worker's RssAnon,
+    bytes).  ``composite_ms``: compositing on the client (``reduce="client"``);
+    ``frame_ms``: the whole call; ``client_rss_anon`` in bytes.
+    """
+
+    blocks: tuple
+    reduce: str
+    tasks: list
+    composite_ms: float
+    frame_ms: float
+    client_rss_anon: int
+
+
+def rss_anon(pid="self"):
+    """The process's anonymous resident memory (``RssAnon`` of ``/proc/<pid>/status``) in bytes, or -1."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("RssAnon:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return -1
+
+
+def worker_renderer():
+    """This thread's :class:`~slicer.renderer.Renderer`, made on first use (one GL context per thread)."""
+    renderer = getattr(_local, "renderer", None)
+    if renderer is None:
+        from .renderer import Renderer
+        renderer = Renderer()           # ContextError (one sentence) where there is no GL
+        _local.renderer = renderer
+        with _lock:
+            _state["renderers"] += 1
+    return renderer
+
+
+def worker_state():
+    """``{"renderers", "opened", "pid"}``: renderers and volumes this process has made/opened."""
+    return {"renderers": _state["renderers"], "opened": _state["opened"], "pid": os.getpid()}
+
+
+def _open(source):
+    """The volume a task describes, kept per process by its description.
+
+    ``("path", path, load options)``: opened here.  ``("memory", key, volume)``:
+    a scattered Volume; the first copy this process saw is kept under ``key``
+    (Dask may drop and re-fetch a replica between frames: the kept one keeps
+    the renderer's texture, which is keyed by the data array).
+    """
+    key = source[:2]
+    with _lock:
+        volumes = _state["volumes"]
+        if key in volumes:
+            volumes.move_to_end(key)
+            return volumes[key]
+    if source[0] == "memory":
+        volume = source[2]
+    else:
+        from .readers import load_volume
+        volume = load_volume(source[1], **dict(source[2]))
+    with _lock:
+        volumes[key] = volume
+        _state["opened"] += 1
+        while len(volumes) > OPEN_VOLUMES:
+            volumes.popitem(last=False)
+    return volume
+
+
+def render_block(source, camera, classification, sampling, block):
+    """One task: render ``block`` of the volume ``source`` with this thread's renderer.
+
+    Returns ``(image (H, W, 4) float32 raw target, stats dict)`` (see
+    :class:`DistributedInfo` for the stats).
+    """
+    t0 = time.perf_counter()
+    volume = _open(source)
+    renderer = worker_renderer()
+    had_texture = renderer.resources.volume_tex is not None and renderer.resources.volume_data is volume.data
+    frame = renderer.render(volume, camera, classification, sampling, block=block)
+    read = 0 if had_texture else int(volume.data.nbytes)
+    if frame.info.bricks.ranges_ms > 0:
+        read += _window_bytes(volume, sampling, frame.info.bricks.apron, block)
+    stats = {"block": (block.lo, block.hi), "pid": os.getpid(), "worker": _worker_address(),
+             "render_ms": 1e3 * (time.perf_counter() - t0), "bytes_read": read,
+             "bytes_sent": int(frame.image.nbytes), "renderers": _state["renderers"],
+             "programs": len(renderer.programs), "rss_anon": rss_anon(), "info": frame.info}
+    return frame.image, [stats]
+
+
+def _window_bytes(volume, sampling, apron, block):
+    from .bricks import box_bricks
+    grid = worker_renderer()._bricks.grid(volume, sampling.bricks)
+    inside = box_bricks(grid, (block.lo, block.hi))
+    lo = np.maximum(grid.node_lo[inside].min(axis=0) - np.asarray(apron), 0)
+    hi = np.minimum(grid.node_hi[inside].max(axis=0) + np.asarray(apron), np.asarray(volume.shape_xyz) - 1)
+    return int(np.prod(hi - lo + 1)) * volume.data.dtype.itemsize
+
+
+def _worker_address():
+    try:
+        from distributed import get_worker
+        return get_worker().address
+    except (ImportError, ValueError):
+        return None
+
+
+_scatter_cache = []      # [(weakref to the Volume, client id, future)]: one copy per volume
+
+
+def _scattered(client, volume):
+    """The cluster's one copy of an in-memory ``volume`` (scattered on its first frame).
+
+    The same future for later frames keeps the workers' deserialised Volume, so
+    their texture and brick ranges stay cached (they are keyed by the data array).
+    """
+    import weakref
+    _scatter_cache[:] = [e for e in _scatter_cache if e[0]() is not None and e[2].status != "lost"]
+    for ref, cid, future in _scatter_cache:
+        if ref() is volume and cid == id(client):
+            return future
+    future = client.scatter(volume, broadcast=False, hash=False)
+    _scatter_cache.append((weakref.ref(volume), id(client), future))
+    del _scatter_cache[:-4]
+    return future
+
+
+def _combine(front, back, compositing):
+    """A tree-reduction task: ``front`` over ``back`` (each ``(image, stats list)``)."""
+    return composite([front[0], back[0]], compositing), front[1] + back[1]
+
+
+def _describe(volume):
+    """``(source for tasks, Volume for planning on the client)``."""
+    from .volume import Volume
+    if isinstance(volume, Volume):
+        return volume, volume
+    if isinstance(volume, (str, os.PathLike)):
+        path = str(Path(volume).resolve())
+        source = ("path", path, ())
+        return source, _open(source)
+    if isinstance(volume, tuple) and len(volume) == 3 and volume[0] == "path":
+        return volume, _open(volume)
+    raise InputError(f"volume must be a slicer.Volume, a volume file path or ('path', path, options), "
+                     f"got {type(volume).__name__}")
+
+
+def _client(client, scheduler):
+    try:
+        import distributed
+    except ImportError:
+        raise InputError("distributed rendering needs dask.distributed; install the extra: "
+                         "pip install 'slicer[distributed]' (or dask[distributed])") from None
+    if client is not None and scheduler is not None:
+        raise InputError("give client= or scheduler=, not both")
+    if client is not None:
+        return client, False
+    if scheduler is not None:
+        try:
+            return distributed.Client(scheduler, timeout="10s"), True
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {scheduler!r} ({exc}); start one "
+                             "(dask scheduler) or check the address") from None
+    try:
+        return distributed.get_client(), False
+    except ValueError:
+        raise InputError("no Dask client: pass client=, scheduler=ADDRESS, or start a "
+                         "distributed.Client first") from None
+
+
+def _prepare(volume, camera, classification, sampling):
+    """Validate and fix what every block must share: the options and the scalar range."""
+    from .renderer import _check_scene, _resolve
+    if not isinstance(classification, Classification):
+        classification = Classification(tf=classification)
+    if not isinstance(sampling, Sampling):
+        raise InputError(f"sampling must be a slicer.Sampling, got {type(sampling).__name__}")
+    if sampling.bricks is None:
+        sampling = dataclasses.replace(sampling, bricks=32)
+    if sampling.compositing not in COMPOSITE_MODES:
+        raise InputError(f"compositing={sampling.compositing!r} cannot be rendered in blocks; use one "
+                         f"of {', '.join(COMPOSITE_MODES)}")
+    _check_scene(volume, camera)
+    _, scalar_range, source = _resolve(volume, classification, sampling)
+    if classification.table is None:
+        # One range for every block, resolved once here (workers never read the whole
+        # volume for it: a "data" or percentile range is found on the client).
+        classification = dataclasses.replace(classification, scalar_range=scalar_range)
+    return classification, sampling, source
+
+
+def render(volume, camera, classification, sampling=Sampling(), *, client=None, scheduler=None,
+           blocks=DEFAULT_BLOCKS, reduce="client", retries=2):
+    """Render one frame on a Dask cluster, one block of bricks per task.
+
+    Parameters
+    ----------
+    volume : slicer.Volume, str or Path
+        A path (any :func:`slicer.load_volume` file; ``.npy`` is memory-mapped)
+        is opened by each worker itself; a Volume is scattered once (small
+        volumes, tests).
+    camera : slicer.Camera
+    classification : slicer.Classification or transfer function
+    sampling : slicer.Sampling
+        ``bricks`` sets the brick edge (default 32 here); ``termination`` is
+        refused (a block cannot see the opacity in front of it).
+    client : distributed.Client, optional
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://host:8786``), instead of ``client``.
+        Neither: the current default client.
+    blocks : (bx, by, bz) int
+        Parts the brick grid is cut into along x, y, z: ``bx by bz`` tasks.
+    reduce : {"client", "tree"}
+        Composite on the client, or pairwise on the workers (consecutive blocks).
+    retries : int
+        Dask retries per task (a worker that dies mid-task is replaced by another
+        in any case).
+
+    Returns
+    -------
+    Frame
+        As :meth:`Renderer.render` (``image`` finished, premultiplied over
+        transparent black; ``texture`` None); ``info.distributed`` is a
+        :class:`DistributedInfo`.
+    """
+    t0 = time.perf_counter()
+    if reduce not in ("client", "tree"):
+        raise InputError(f"reduce={reduce!r} must be 'client' or 'tree'")
+    source, planned = _describe(volume)
+    classification, sampling, range_source = _prepare(planned, camera, classification, sampling)
+    order = ordered_blocks(planned, camera, sampling.bricks, blocks)
+    client, own = _client(client, scheduler)
+    try:
+        image, stats, ms = _run(client, source, camera, classification, sampling, order, reduce, retries)
+    finally:
+        if own:
+            client.close()
+    return _frame(image, stats, sampling, range_source, dataclasses.replace(
+        DistributedInfo(tuple(blocks), reduce, [], ms, 0.0, rss_anon()),
+        frame_ms=1e3 * (time.perf_counter() - t0)))
+
+
+def _run(client, source, camera, classification, sampling, order, reduce, retries):
+    """Submit the block tasks; ``(raw composite, stats, client compositing ms)``."""
+    from .volume import Volume
+    if isinstance(source, Volume):
+        future = _scattered(client, source)
+        source = ("memory", future.key, future)
+    token = uuid.uuid4().hex[:12]
+    futures = [client.submit(render_block, source, camera, classification, sampling, block,
+                             key=f"slicer-block-{token}-{i}", retries=retries, pure=False)
+               for i, block in enumerate(order)]
+    if reduce == "tree":
+        level = 0
+        while len(futures) > 1:
+            pairs = [client.submit(_combine, futures[i], futures[i + 1], sampling.compositing,
+                                   key=f"slicer-over-{token}-{level}-{i}", retries=retries, pure=False)
+                     for i in range(0, len(futures) - 1, 2)]
+            futures = pairs + ([futures[-1]] if len(futures) % 2 else [])
+            level += 1
+        image, stats = futures[0].result()
+        return image, stats, 0.0
+    results = client.gather(futures)
+    t0 = time.perf_counter()
+    image = composite([r[0] for r in results], sampling.compositing)
+    return image, [s for r in results for s in r[1]], 1e3 * (time.perf_counter() - t0)
+
+
+def _frame(image, stats, sampling, range_source, dinfo):
+    from .passes import finish
+    infos = [s.pop("info") for s in stats]
+    info, bricks = infos[0], infos[0].bricks
+    info.bricks = dataclasses.replace(
+        bricks, drawn=sum(i.bricks.drawn for i in infos), skipped=sum(i.bricks.skipped for i in infos),
+        update_ms=sum(i.bricks.update_ms for i in infos), ranges_ms=sum(i.bricks.ranges_ms for i in infos),
+        geometry_ms=sum(i.bricks.geometry_ms for i in infos))
+    info.triangles = sum(i.triangles for i in infos)
+    info.scalar_range_source = range_source
+    info.wall_time_ms, info.gpu_time_ms = dinfo.frame_ms, None
+    dinfo.tasks = stats
+    info.distributed = dinfo
+    return Frame(image=finish(image, sampling.compositing), info=info)
+
+
+def local_cluster(n_workers, *, lp_threads=1, numba_threads=1, **kwargs):
+    """A ``distributed.LocalCluster`` of ``n_workers`` processes with one thread each.
+
+    ``LP_NUM_THREADS`` (Mesa llvmpipe's rasteriser threads) and
+    ``NUMBA_NUM_THREADS`` are set per worker, so that 1- and N-worker timings
+    compare like for like; ``kwargs`` go to ``LocalCluster``.
+    """
+    from distributed import LocalCluster
+    env = {"LP_NUM_THREADS": str(int(lp_threads)), "NUMBA_NUM_THREADS": str(int(numba_threads)),
+           "OMP_NUM_THREADS": "1", **kwargs.pop("env", {})}
+    kwargs.setdefault("dashboard_address", None)
+    return LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True, env=env,
+                        **kwargs)
