@@ -42,6 +42,8 @@ __all__ = ["render", "render_block", "local_cluster", "worker_renderer", "worker
 
 #: Blocks per axis (x, y, z) when none are given: two along x.
 DEFAULT_BLOCKS = (2, 1, 1)
+#: Dask retries of a block task that raised (a worker that died is replaced regardless).
+RETRIES = 2
 #: Volumes a worker keeps opened (by description).
 OPEN_VOLUMES = 2
 
@@ -251,7 +253,7 @@ def _prepare(volume, camera, classification, sampling):
 
 
 def render(volume, camera, classification, sampling=Sampling(), *, client=None, scheduler=None,
-           blocks=DEFAULT_BLOCKS, reduce="client", retries=2):
+           blocks=DEFAULT_BLOCKS, reduce="client"):
     """Render one frame on a Dask cluster, one block of bricks per task.
 
     Parameters
@@ -273,9 +275,8 @@ def render(volume, camera, classification, sampling=Sampling(), *, client=None, 
         Parts the brick grid is cut into along x, y, z: ``bx by bz`` tasks.
     reduce : {"client", "tree"}
         Composite on the client, or pairwise on the workers (consecutive blocks).
-    retries : int
-        Dask retries per task (a worker that dies mid-task is replaced by another
-        in any case).
+        Every task may be retried :data:`RETRIES` times; a task whose worker dies
+        is rerun elsewhere by the scheduler in any case.
 
     Returns
     -------
@@ -292,7 +293,7 @@ def render(volume, camera, classification, sampling=Sampling(), *, client=None, 
     order = ordered_blocks(planned, camera, sampling.bricks, blocks)
     client, own = _client(client, scheduler)
     try:
-        image, stats, ms = _run(client, source, camera, classification, sampling, order, reduce, retries)
+        image, stats, ms = _run(client, source, camera, classification, sampling, order, reduce)
     finally:
         if own:
             client.close()
@@ -301,7 +302,7 @@ def render(volume, camera, classification, sampling=Sampling(), *, client=None, 
         frame_ms=1e3 * (time.perf_counter() - t0)))
 
 
-def _run(client, source, camera, classification, sampling, order, reduce, retries):
+def _run(client, source, camera, classification, sampling, order, reduce):
     """Submit the block tasks; ``(raw composite, stats, client compositing ms)``."""
     from .volume import Volume
     if isinstance(source, Volume):
@@ -309,13 +310,13 @@ def _run(client, source, camera, classification, sampling, order, reduce, retrie
         source = ("memory", future.key, future)
     token = uuid.uuid4().hex[:12]
     futures = [client.submit(render_block, source, camera, classification, sampling, block,
-                             key=f"slicer-block-{token}-{i}", retries=retries, pure=False)
+                             key=f"slicer-block-{token}-{i}", retries=RETRIES, pure=False)
                for i, block in enumerate(order)]
     if reduce == "tree":
         level = 0
         while len(futures) > 1:
             pairs = [client.submit(_combine, futures[i], futures[i + 1], sampling.compositing,
-                                   key=f"slicer-over-{token}-{level}-{i}", retries=retries, pure=False)
+                                   key=f"slicer-over-{token}-{level}-{i}", retries=RETRIES, pure=False)
                      for i in range(0, len(futures) - 1, 2)]
             futures = pairs + ([futures[-1]] if len(futures) % 2 else [])
             level += 1
