@@ -37,13 +37,15 @@ from .blocks import COMPOSITE_MODES, composite, ordered_blocks
 from .frame import Frame
 from .options import Classification, Sampling
 
-__all__ = ["render", "render_block", "local_cluster", "worker_renderer", "worker_state",
+__all__ = ["render", "render_block", "volume_file", "local_cluster", "worker_renderer", "worker_state",
            "DistributedInfo", "DEFAULT_BLOCKS", "rss_anon"]
 
 #: Blocks per axis (x, y, z) when none are given: two along x.
 DEFAULT_BLOCKS = (2, 1, 1)
 #: Dask retries of a block task that raised (a worker that died is replaced regardless).
 RETRIES = 2
+#: How long to try reaching a scheduler given by address.
+CONNECT_TIMEOUT = "5s"
 #: Volumes a worker keeps opened (by description).
 OPEN_VOLUMES = 2
 
@@ -193,18 +195,28 @@ def _combine(front, back, compositing):
     return composite([front[0], back[0]], compositing), front[1] + back[1]
 
 
+def volume_file(path, **options):
+    """A volume file for :func:`render` with :func:`slicer.load_volume` options (``spacing=``, ``shape=``...).
+
+    Each worker opens the file itself with these options (values must be hashable:
+    tuples, not lists).
+    """
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"volume_file needs a path, got {type(path).__name__}")
+    return ("path", str(Path(path).resolve()), tuple(sorted(options.items())))
+
+
 def _describe(volume):
     """``(source for tasks, Volume for planning on the client)``."""
     from .volume import Volume
     if isinstance(volume, Volume):
         return volume, volume
     if isinstance(volume, (str, os.PathLike)):
-        path = str(Path(volume).resolve())
-        source = ("path", path, ())
+        source = volume_file(volume)
         return source, _open(source)
     if isinstance(volume, tuple) and len(volume) == 3 and volume[0] == "path":
         return volume, _open(volume)
-    raise InputError(f"volume must be a slicer.Volume, a volume file path or ('path', path, options), "
+    raise InputError(f"volume must be a slicer.Volume, a volume file path or volume_file(path, ...), "
                      f"got {type(volume).__name__}")
 
 
@@ -220,7 +232,7 @@ def _client(client, scheduler):
         return client, False
     if scheduler is not None:
         try:
-            return distributed.Client(scheduler, timeout="10s"), True
+            return distributed.Client(scheduler, timeout=CONNECT_TIMEOUT), True
         except (OSError, TimeoutError) as exc:
             raise InputError(f"cannot reach the Dask scheduler at {scheduler!r} ({exc}); start one "
                              "(dask scheduler) or check the address") from None
@@ -238,8 +250,13 @@ def _prepare(volume, camera, classification, sampling):
         classification = Classification(tf=classification)
     if not isinstance(sampling, Sampling):
         raise InputError(f"sampling must be a slicer.Sampling, got {type(sampling).__name__}")
+    if sampling.slicing != "3d":
+        raise InputError("distributed frames need 3D slicing (slicing='3d'): blocks are boxes of bricks")
     if sampling.bricks is None:
         sampling = dataclasses.replace(sampling, bricks=32)
+    if sampling.termination:
+        raise InputError("termination=True cannot be rendered in blocks: a block cannot see the "
+                         "opacity of the blocks in front of it; drop termination")
     if sampling.compositing not in COMPOSITE_MODES:
         raise InputError(f"compositing={sampling.compositing!r} cannot be rendered in blocks; use one "
                          f"of {', '.join(COMPOSITE_MODES)}")
@@ -258,10 +275,10 @@ def render(volume, camera, classification, sampling=Sampling(), *, client=None, 
 
     Parameters
     ----------
-    volume : slicer.Volume, str or Path
+    volume : slicer.Volume, str, Path or volume_file(path, **options)
         A path (any :func:`slicer.load_volume` file; ``.npy`` is memory-mapped)
-        is opened by each worker itself; a Volume is scattered once (small
-        volumes, tests).
+        is opened by each worker itself (and by the client, to plan); a Volume
+        is scattered once (small volumes, tests).
     camera : slicer.Camera
     classification : slicer.Classification or transfer function
     sampling : slicer.Sampling

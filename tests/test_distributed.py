@@ -1,0 +1,156 @@
+"""Distributed rendering (slicer.distributed) on a LocalCluster of 2 worker processes.
+
+Reference: the single-process bricked frame (same Sampling) rendered here; tolerance
+1e-6 on the float premultiplied images (the regrouped "over" in float32/float64;
+measured <= 2.4e-7).  A worker killed mid-frame is replaced and the frame is still
+right; one Renderer per worker thread, reused across tasks and frames.
+"""
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+from preint import get_preset  # noqa: E402
+from preint.errors import InputError  # noqa: E402
+from slicer import distributed as sd  # noqa: E402
+from slicer.camera import Camera  # noqa: E402
+from slicer.context import ContextError  # noqa: E402
+from slicer.options import Classification, Sampling  # noqa: E402
+from slicer.readers import load_volume  # noqa: E402
+from slicer.renderer import Renderer  # noqa: E402
+from slicer.synthetic import ct_head  # noqa: E402
+
+TOL = 1e-6
+
+
+@pytest.fixture(scope="module")
+def client():
+    with sd.local_cluster(2) as cluster, distributed.Client(cluster) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def head():
+    return ct_head(shape=(40, 40, 24))
+
+
+@pytest.fixture(scope="module")
+def cls():
+    return Classification(tf=get_preset("ct-bone"), table_size=128)
+
+
+def _cams(vol, size=48):
+    return [Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0,
+                       target=vol.center),
+            Camera.fit(vol.extent, width=size, height=size, azimuth=200.0, elevation=-25.0,
+                       projection="perspective", fov=35.0, target=vol.center)]
+
+
+def _reference(gl_session, vol, cam, cls, sampling):
+    with Renderer(ctx=gl_session) as r:
+        return r.render(vol, cam, cls, sampling).image
+
+
+@pytest.mark.parametrize("reduce", ["client", "tree"])
+def test_distributed_frame_equals_the_bricked_frame(gl_session, client, head, cls, reduce):
+    sampling = Sampling(bricks=8)
+    for cam in _cams(head):
+        whole = _reference(gl_session, head, cam, cls, sampling)
+        assert whole[..., 3].max() > 0.3
+        frame = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1), reduce=reduce)
+        err = np.abs(frame.image - whole).max()
+        assert err <= TOL, (cam.projection, reduce, err)
+        info = frame.info.distributed
+        assert len(info.tasks) == 4 and {t["bytes_sent"] for t in info.tasks} == {48 * 48 * 16}
+        assert frame.info.bricks.total == 5 * 5 * 3
+
+
+def test_a_volume_file_is_opened_by_the_workers(gl_session, client, head, cls, tmp_path):
+    path = tmp_path / "head.npy"
+    np.save(path, head.data)
+    sampling = Sampling(bricks=8, compositing="under")
+    local = load_volume(path, spacing=head.spacing)         # unoriented, as the workers read it
+    cam = _cams(local)[1]
+    whole = _reference(gl_session, local, cam, cls, sampling)
+    assert whole[..., 3].max() > 0.3
+    frame = sd.render(sd.volume_file(path, spacing=head.spacing), cam, cls, sampling, client=client,
+                      blocks=(1, 2, 2))
+    assert np.abs(frame.image - whole).max() <= TOL
+    opened = client.run(sd.worker_state)
+    assert sum(s["opened"] for s in opened.values()) >= 1
+
+
+def test_one_renderer_per_worker_thread_reused_across_frames(client, head, cls):
+    sampling = Sampling(bricks=8)
+    cam = _cams(head)[0]
+    first = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 1, 2)).info.distributed
+    second = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 1, 2)).info.distributed
+    programs = {t["pid"]: t["programs"] for t in first.tasks}
+    for t in second.tasks:
+        # One renderer per process (one thread each): no context or shader compile per task.
+        assert t["renderers"] == 1
+        if t["pid"] in programs:
+            assert t["programs"] == programs[t["pid"]]
+    # The second frame reuses the volume texture on every worker that had it.
+    seen = {t["pid"] for t in first.tasks}
+    assert all(t["bytes_read"] < head.data.nbytes for t in second.tasks if t["pid"] in seen)
+    states = client.run(sd.worker_state)
+    assert all(s["renderers"] == 1 for s in states.values())
+
+
+class _KillOnce(distributed.WorkerPlugin):
+    """Kill the worker process when it starts a block task, once (a flag file)."""
+
+    def __init__(self, flag):
+        self.flag = flag
+
+    def transition(self, key, start, finish, **kwargs):
+        if finish == "executing" and "slicer-block" in str(key) and not os.path.exists(self.flag):
+            Path(self.flag).touch()
+            os._exit(1)
+
+
+def test_a_worker_killed_mid_frame_is_replaced_and_the_frame_is_right(gl_session, client, head, cls,
+                                                                     tmp_path):
+    sampling = Sampling(bricks=8)
+    cam = _cams(head)[1]
+    whole = _reference(gl_session, head, cam, cls, sampling)
+    flag = tmp_path / "killed"
+    client.register_plugin(_KillOnce(str(flag)), name="kill-once")
+    try:
+        pids = set(client.run(os.getpid).values())
+        frame = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1))
+    finally:
+        client.unregister_worker_plugin("kill-once")
+    assert flag.exists()                            # a worker did die mid-frame
+    assert np.abs(frame.image - whole).max() <= TOL
+    client.wait_for_workers(2, timeout=60)
+    assert set(client.run(os.getpid).values()) != pids
+
+
+def test_a_worker_without_gl_fails_with_the_context_error(head, cls):
+    env = {"__EGL_VENDOR_LIBRARY_FILENAMES": "/nonexistent.json", "DISPLAY": ""}
+    with sd.local_cluster(1, env=env) as cluster, distributed.Client(cluster) as c:
+        with pytest.raises(ContextError, match="could not create an OpenGL"):
+            sd.render(head, _cams(head)[0], cls, Sampling(bricks=8), client=c)
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(reduce="sideways"), "reduce"),
+    (dict(blocks=(2, 0, 1)), "blocks"),
+    (dict(sampling=Sampling(bricks=8, termination=True)), "termination"),
+    (dict(sampling=Sampling(slicing="2d")), "3D"),
+    (dict(scheduler="tcp://127.0.0.1:1"), "client= or scheduler="),
+])
+def test_bad_requests_are_refused_on_the_client(client, head, cls, kwargs, words):
+    kwargs = {"sampling": Sampling(bricks=8), "client": client, **kwargs}
+    with pytest.raises(InputError, match=words):
+        sd.render(head, _cams(head)[0], cls, kwargs.pop("sampling"), **kwargs)
+
+
+def test_unreachable_scheduler_is_one_clear_error(head, cls):
+    with pytest.raises(InputError, match="cannot reach the Dask scheduler"):
+        sd.render(head, _cams(head)[0], cls, Sampling(bricks=8), scheduler="tcp://127.0.0.1:9")
