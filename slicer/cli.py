@@ -288,6 +288,7 @@ def build_parser():
     _add_render_options(p, tf_required=False)
     _add_output_options(p)
     _add_annotation_options(p)
+    _add_distributed_options(p)
 
     p = sub.add_parser("turntable", help="an animation orbiting the volume (.gif, APNG .png or .mp4)",
                        formatter_class=fmt, epilog=UNITS_EPILOG,
@@ -748,6 +749,60 @@ def _probe_directory(path):
                          "directory") from None
 
 
+def _add_distributed_options(p):
+    d = p.add_argument_group("distributed rendering on Dask (docs/distributed.md; the "
+                             "'distributed' extra)")
+    d.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="render on the Dask cluster of this scheduler (tcp://host:8786), one "
+                        "block of bricks per task, composited here")
+    d.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                   help="start a local cluster of N worker processes (one thread each) instead")
+    d.add_argument("--blocks", type=_positive_int, nargs=3, default=None, metavar=("BX", "BY", "BZ"),
+                   help="blocks along x, y, z (default 2 1 1); with --scheduler or --workers")
+
+
+def _render_frame(args, volume, camera, classification, sampling):
+    """The frame: here (one Renderer), or on Dask with ``--scheduler``/``--workers``."""
+    if args.scheduler is None and args.workers is None:
+        if args.blocks is not None:
+            raise InputError("--blocks needs --scheduler ADDRESS or --workers N; add one or drop --blocks")
+        from .renderer import Renderer
+
+        with Renderer() as renderer:
+            return renderer.render(volume, camera, classification, sampling)
+    if args.scheduler is not None and args.workers is not None:
+        raise InputError("give --scheduler ADDRESS or --workers N, not both")
+    from . import distributed as sd
+
+    source = volume
+    if not args.volume.startswith(SYNTHETIC_PREFIX):
+        # Each worker opens the file itself, with the same reader options.
+        options = {"shape": tuple(args.shape) if args.shape else None, "dtype": args.dtype,
+                   "spacing": tuple(args.spacing) if args.spacing else None,
+                   "endian": args.endian, "series": args.series}
+        source = sd.volume_file(args.volume, **{k: v for k, v in options.items() if v is not None})
+    blocks = tuple(args.blocks) if args.blocks else sd.DEFAULT_BLOCKS
+    if args.scheduler is not None:
+        frame = sd.render(source, camera, classification, sampling, scheduler=args.scheduler,
+                          blocks=blocks)
+    else:
+        frame = _local_cluster_frame(sd, args.workers, (source, camera, classification, sampling), blocks)
+    d = frame.info.distributed
+    print(f"distributed: {len(d.tasks)} blocks on {len({t['pid'] for t in d.tasks})} worker(s), frame "
+          f"{d.frame_ms:.0f} ms, compositing {d.composite_ms:.1f} ms", file=sys.stderr)
+    return frame
+
+
+def _local_cluster_frame(sd, workers, scene, blocks):
+    try:
+        import distributed
+    except ImportError:
+        raise InputError("--workers needs dask.distributed; install the extra: "
+                         "pip install 'slicer[distributed]'") from None
+    with sd.local_cluster(workers) as cluster, distributed.Client(cluster) as client:
+        return sd.render(*scene, client=client, blocks=blocks)
+
+
 def cmd_render(args):
     from . import image
 
@@ -761,10 +816,7 @@ def cmd_render(args):
     classification = _with_tf(classification, tf, args.table)
     camera = _camera(args, volume)
     t1 = time.perf_counter()
-    from .renderer import Renderer
-
-    with Renderer() as renderer:
-        frame = renderer.render(volume, camera, classification, sampling)
+    frame = _render_frame(args, volume, camera, classification, sampling)
     rgba, info = frame.image, frame.info
     t2 = time.perf_counter()
     _save_render(args, rgba, background, camera, classification, info)

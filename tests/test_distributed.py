@@ -154,3 +154,20 @@ def test_bad_requests_are_refused_on_the_client(client, head, cls, kwargs, words
 def test_unreachable_scheduler_is_one_clear_error(head, cls):
     with pytest.raises(InputError, match="cannot reach the Dask scheduler"):
         sd.render(head, _cams(head)[0], cls, Sampling(bricks=8), scheduler="tcp://127.0.0.1:9")
+
+
+def test_cli_render_on_the_scheduler_equals_the_local_bricked_render(client, head, tmp_path, capsys):
+    from slicer.cli import main
+    vol = tmp_path / "head.npy"
+    np.save(vol, head.data)
+    common = ["render", str(vol), "--tf", "ct-bone", "--size", "40", "32", "--bricks", "8",
+              "--spacing", *map(str, head.spacing)]
+    assert main(common + ["-o", str(tmp_path / "local.npy")]) == 0
+    assert main(common + ["-o", str(tmp_path / "dask.npy"), "--scheduler", client.scheduler.address,
+                          "--blocks", "1", "2", "2"]) == 0
+    assert "distributed: 4 blocks" in capsys.readouterr().err
+    local, dask = np.load(tmp_path / "local.npy"), np.load(tmp_path / "dask.npy")
+    assert local[..., 3].max() > 0.3
+    assert np.abs(dask - local).max() <= TOL
+    assert main(common + ["-o", str(tmp_path / "x.npy"), "--blocks", "2", "1", "1"]) == 2
+    assert "--blocks needs --scheduler" in capsys.readouterr().err
