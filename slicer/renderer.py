@@ -334,7 +334,7 @@ class Renderer:
             "u_mvp": fp.mvp, **_pixel_rays(camera, view), "u_eye": view.eye, "u_view_dir": view.view_direction,
             "u_normal": fp.normal, "u_d0": fp.d0, "u_delta": fp.delta,
             "u_box_min": volume.box_min, "u_box_max": volume.box_max, "u_spacing": volume.spacing,
-            "u_shape": volume.shape_xyz,
+            "u_shape": volume.shape_xyz, "u_win_lo": (0.0, 0.0, 0.0), "u_win_shape": volume.shape_xyz,
             "u_value_scale": k_scale / (hi - lo), "u_value_offset": (k_offset - lo) / (hi - lo),
             "u_table_n": float(cls.table_size), "u_index_sign": BLENDS[sampling.compositing].index_sign,
             **SAMPLER_UNITS,

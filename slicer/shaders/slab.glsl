@@ -47,6 +47,12 @@ uniform vec3 u_box_min;
 uniform vec3 u_box_max;
 uniform vec3 u_spacing;
 uniform vec3 u_shape;          // nodes per axis (x, y, z)
+#if defined SLICING_3D
+// Window texture: the bound u_volume (and u_gradient) hold nodes [u_win_lo, u_win_lo +
+// u_win_shape) of the volume (x, y, z); the whole volume is lo = 0, shape = u_shape.
+uniform vec3 u_win_lo;
+uniform vec3 u_win_shape;
+#endif
 uniform float u_value_scale;   // t = clamp(v * scale + offset, 0, 1)
 uniform float u_value_offset;
 
@@ -109,7 +115,7 @@ layout(location = 1) out vec4 f_index;
 float value_at(vec3 p) {
     vec3 idx = (p - u_box_min) / u_spacing;           // node index, 0 .. n-1
 #if defined SLICING_3D
-    float v = textureLod(u_volume, (idx + 0.5) / u_shape, 0.0).r;
+    float v = textureLod(u_volume, (idx - u_win_lo + 0.5) / u_win_shape, 0.0).r;
 #else
     vec3 q = u_perm * idx;
     vec2 uv = (q.xy + 0.5) / u_stack_shape.xy;
@@ -155,7 +161,7 @@ float region_exit(vec3 p, vec3 r) {
 #if defined LIGHTING
 // (f, s): emission factor k_a + k_d |N.L| and white specular k_s |N.H|^shininess at p.
 vec2 shade_at(vec3 p, vec3 r) {
-    vec3 g = texture(u_gradient, ((p - u_box_min) / u_spacing + 0.5) / u_shape).xyz;
+    vec3 g = texture(u_gradient, ((p - u_box_min) / u_spacing - u_win_lo + 0.5) / u_win_shape).xyz;
     vec3 n = g / max(length(g), u_g_floor);
     vec3 h = u_light - r;
     float hn = length(h);
