@@ -149,10 +149,12 @@ def block_order(blocks, boxes, view, projection):
 
 
 def plan_block(cache, volume, fp, sampling, value_range, extinction, block):
-    """``(FramePlan, BrickInfo, cap uniforms)``: ``fp`` cut to the bricks of ``block`` and its cap.
+    """``(FramePlan, BrickInfo, cap uniforms, window)``: ``fp`` cut to the bricks of ``block`` and its cap.
 
     Brick ranges are found for the block's bricks only (reading its nodes and
-    apron); the cap is the block's faces on the volume's boundary.
+    apron); the cap is the block's faces on the volume's boundary; ``window``
+    ``(lo, hi)`` are the nodes (x, y, z, inclusive) its segments can read: the
+    block's widened by the apron, clamped to the volume.
     """
     from .frame import BrickInfo
     if fp.clipped:
@@ -181,7 +183,10 @@ def plan_block(cache, volume, fp, sampling, value_range, extinction, block):
     box_min, box_max = block_box(volume, grid, block)
     cap = block_cap(volume, box_min, box_max)
     fp = replace(fp, vertices=np.concatenate([cap, planes]), n_cap=len(cap), n_planes=len(planes))
-    return fp, info, {"u_block_min": box_min, "u_block_max": box_max}
+    shape = np.asarray(volume.shape_xyz)
+    window = (np.maximum(grid.node_lo[inside].min(axis=0) - np.asarray(apron), 0),
+              np.minimum(grid.node_hi[inside].max(axis=0) + np.asarray(apron), shape - 1))
+    return fp, info, {"u_block_min": box_min, "u_block_max": box_max}, window
 
 
 def over(front, back):

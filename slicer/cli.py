@@ -783,7 +783,7 @@ def _render_frame(args, volume, camera, classification, sampling):
         source = sd.volume_file(args.volume, **{k: v for k, v in options.items() if v is not None})
     blocks = tuple(args.blocks) if args.blocks else sd.DEFAULT_BLOCKS
     if args.scheduler is not None:
-        frame = sd.render(source, camera, classification, sampling, scheduler=args.scheduler,
+        frame = sd.render(source, camera, classification, sampling, client=args.scheduler,
                           blocks=blocks)
     else:
         frame = _local_cluster_frame(sd, args.workers, (source, camera, classification, sampling), blocks)

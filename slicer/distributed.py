@@ -7,7 +7,8 @@ returned raw float images front to back, on the client or in a tree of
 consecutive pairs on the workers (compositing is associative).  Tasks carry a
 description of the volume, never its voxels: a path that each worker opens
 itself (``.npy`` files are memory-mapped; the worker keeps the opened volume
-between tasks and frames), or, for small in-memory volumes, one scattered copy.
+between tasks and frames), or, for small in-memory volumes, one copy made by a task
+that holds it in its definition (so Dask can make it again when a worker dies).
 
 GL contexts belong to a thread: each worker thread keeps one
 :class:`~slicer.renderer.Renderer` (``threading.local``), made on its first
@@ -109,7 +110,7 @@ def _open(source):
     """The volume a task describes, kept per process by its description.
 
     ``("path", path, load options)``: opened here.  ``("memory", key, volume)``:
-    a scattered Volume; the first copy this process saw is kept under ``key``
+    an in-memory Volume; the first copy this process saw is kept under ``key``
     (Dask may drop and re-fetch a replica between frames: the kept one keeps
     the renderer's texture, which is keyed by the data array).
     """
@@ -132,18 +133,23 @@ def _open(source):
     return volume
 
 
-def render_block(source, camera, classification, sampling, block):
+def render_block(source, camera, classification, sampling, block, block_texture="window"):
     """One task: render ``block`` of the volume ``source`` with this thread's renderer.
 
-    Returns ``(image (H, W, 4) float32 raw target, stats dict)`` (see
+    Returns ``(image (H, W, 4) float32 raw target, [stats dict])`` (see
     :class:`DistributedInfo` for the stats).
     """
     t0 = time.perf_counter()
     volume = _open(source)
     renderer = worker_renderer()
-    had_texture = renderer.resources.volume_tex is not None and renderer.resources.volume_data is volume.data
-    frame = renderer.render(volume, camera, classification, sampling, block=block)
-    read = 0 if had_texture else int(volume.data.nbytes)
+    res = renderer.resources
+    had_volume = res.volume_tex is not None and res.volume_data is volume.data
+    windows_read = renderer._block_textures.bytes_read
+    frame = renderer.render(volume, camera, classification, sampling, block=block,
+                            block_texture=block_texture)
+    read = renderer._block_textures.bytes_read - windows_read
+    if block_texture == "volume" and not had_volume:
+        read += int(volume.data.nbytes)
     if frame.info.bricks.ranges_ms > 0:
         read += _window_bytes(volume, sampling, frame.info.bricks.apron, block)
     stats = {"block": (block.lo, block.hi), "pid": os.getpid(), "worker": _worker_address(),
@@ -173,18 +179,24 @@ def _worker_address():
 _scatter_cache = []      # [(weakref to the Volume, client id, future)]: one copy per volume
 
 
-def _scattered(client, volume):
-    """The cluster's one copy of an in-memory ``volume`` (scattered on its first frame).
+def _keep(volume):
+    return volume
 
-    The same future for later frames keeps the workers' deserialised Volume, so
-    their texture and brick ranges stay cached (they are keyed by the data array).
+
+def _scattered(client, volume):
+    """The cluster's copy of an in-memory ``volume``, made on its first frame.
+
+    A task that returns it (the volume rides in the task's definition): Dask can
+    make it again if the worker holding it dies, which scattered data cannot.
+    The same future for later frames keeps the workers' Volume, so their
+    textures and brick ranges stay cached (they are keyed by the data array).
     """
     import weakref
     _scatter_cache[:] = [e for e in _scatter_cache if e[0]() is not None and e[2].status != "lost"]
     for ref, cid, future in _scatter_cache:
         if ref() is volume and cid == id(client):
             return future
-    future = client.scatter(volume, broadcast=False, hash=False)
+    future = client.submit(_keep, volume, key=f"slicer-volume-{uuid.uuid4().hex[:12]}", pure=False)
     _scatter_cache.append((weakref.ref(volume), id(client), future))
     del _scatter_cache[:-4]
     return future
@@ -220,27 +232,27 @@ def _describe(volume):
                      f"got {type(volume).__name__}")
 
 
-def _client(client, scheduler):
+def _client(client):
+    """``(Client, whether this call made it)`` from a Client, a scheduler address or the default."""
     try:
         import distributed
     except ImportError:
         raise InputError("distributed rendering needs dask.distributed; install the extra: "
                          "pip install 'slicer[distributed]' (or dask[distributed])") from None
-    if client is not None and scheduler is not None:
-        raise InputError("give client= or scheduler=, not both")
-    if client is not None:
-        return client, False
-    if scheduler is not None:
+    if isinstance(client, str):
+        scheduler = client
         try:
             return distributed.Client(scheduler, timeout=CONNECT_TIMEOUT), True
         except (OSError, TimeoutError) as exc:
             raise InputError(f"cannot reach the Dask scheduler at {scheduler!r} ({exc}); start one "
                              "(dask scheduler) or check the address") from None
+    if client is not None:
+        return client, False
     try:
         return distributed.get_client(), False
     except ValueError:
-        raise InputError("no Dask client: pass client=, scheduler=ADDRESS, or start a "
-                         "distributed.Client first") from None
+        raise InputError("no Dask client: pass client= (a distributed.Client or a scheduler address "
+                         "such as 'tcp://host:8786'), or start a distributed.Client first") from None
 
 
 def _prepare(volume, camera, classification, sampling):
@@ -269,8 +281,8 @@ def _prepare(volume, camera, classification, sampling):
     return classification, sampling, source
 
 
-def render(volume, camera, classification, sampling=Sampling(), *, client=None, scheduler=None,
-           blocks=DEFAULT_BLOCKS, reduce="client"):
+def render(volume, camera, classification, sampling=Sampling(), *, client=None,
+           blocks=DEFAULT_BLOCKS, reduce="client", block_texture="window"):
     """Render one frame on a Dask cluster, one block of bricks per task.
 
     Parameters
@@ -278,22 +290,25 @@ def render(volume, camera, classification, sampling=Sampling(), *, client=None, 
     volume : slicer.Volume, str, Path or volume_file(path, **options)
         A path (any :func:`slicer.load_volume` file; ``.npy`` is memory-mapped)
         is opened by each worker itself (and by the client, to plan); a Volume
-        is scattered once (small volumes, tests).
+        is sent once, in a task that Dask can rerun (small volumes, tests).
     camera : slicer.Camera
     classification : slicer.Classification or transfer function
     sampling : slicer.Sampling
         ``bricks`` sets the brick edge (default 32 here); ``termination`` is
         refused (a block cannot see the opacity in front of it).
-    client : distributed.Client, optional
-    scheduler : str, optional
-        Address of a running scheduler (``tcp://host:8786``), instead of ``client``.
-        Neither: the current default client.
+    client : distributed.Client or str, optional
+        A client, or the address of a running scheduler (``tcp://host:8786``:
+        connected and closed by this call).  None: the current default client.
     blocks : (bx, by, bz) int
         Parts the brick grid is cut into along x, y, z: ``bx by bz`` tasks.
     reduce : {"client", "tree"}
         Composite on the client, or pairwise on the workers (consecutive blocks).
         Every task may be retried :data:`RETRIES` times; a task whose worker dies
         is rerun elsewhere by the scheduler in any case.
+    block_texture : {"window", "volume"}
+        A task's texture: its block's nodes plus apron (the worker reads nothing
+        else), or the whole volume (texture coordinates bit for bit the
+        single-process frame's: equal to 1e-6; windows measured <= 1.4e-5).
 
     Returns
     -------
@@ -305,12 +320,15 @@ def render(volume, camera, classification, sampling=Sampling(), *, client=None, 
     t0 = time.perf_counter()
     if reduce not in ("client", "tree"):
         raise InputError(f"reduce={reduce!r} must be 'client' or 'tree'")
+    if block_texture not in ("window", "volume"):
+        raise InputError(f"block_texture={block_texture!r} must be 'window' or 'volume'")
     source, planned = _describe(volume)
     classification, sampling, range_source = _prepare(planned, camera, classification, sampling)
     order = ordered_blocks(planned, camera, sampling.bricks, blocks)
-    client, own = _client(client, scheduler)
+    client, own = _client(client)
     try:
-        image, stats, ms = _run(client, source, camera, classification, sampling, order, reduce)
+        image, stats, ms = _run(client, source, (camera, classification, sampling, block_texture),
+                                order, reduce)
     finally:
         if own:
             client.close()
@@ -319,14 +337,18 @@ def render(volume, camera, classification, sampling=Sampling(), *, client=None, 
         frame_ms=1e3 * (time.perf_counter() - t0)))
 
 
-def _run(client, source, camera, classification, sampling, order, reduce):
-    """Submit the block tasks; ``(raw composite, stats, client compositing ms)``."""
+def _run(client, source, scene, order, reduce):
+    """Submit the block tasks; ``(raw composite, stats, client compositing ms)``.
+
+    ``scene``: ``(camera, classification, sampling, block_texture)``.
+    """
+    camera, classification, sampling, block_texture = scene
     from .volume import Volume
     if isinstance(source, Volume):
         future = _scattered(client, source)
         source = ("memory", future.key, future)
     token = uuid.uuid4().hex[:12]
-    futures = [client.submit(render_block, source, camera, classification, sampling, block,
+    futures = [client.submit(render_block, source, camera, classification, sampling, block, block_texture,
                              key=f"slicer-block-{token}-{i}", retries=RETRIES, pure=False)
                for i, block in enumerate(order)]
     if reduce == "tree":

@@ -75,6 +75,7 @@ import numpy as np
 
 from preint.errors import InputError
 
+from .block_textures import BlockTextures
 from .blocks import plan_block
 from .bricks import BrickCache, plan_bricks
 from .context import create_context
@@ -92,6 +93,8 @@ __all__ = ["Renderer", "render", "METHODS", "SLICINGS", "COMPOSITING", "TARGET_F
            "TABLE_METHODS"]
 
 TARGET_FORMATS = ("f4", "f2")
+#: What a block render reads (Renderer.render(block_texture=...)).
+BLOCK_TEXTURES = ("window", "volume")
 # Length axis description reported in FrameInfo.table and documented above.
 _LENGTH_NOTE = ("3D table, length axis L = {L} nodes linspace(lmax/L, lmax); interpolated in "
                 "optical depth and mean colour, optical depth scaled below lengths[0]; {exact}")
@@ -154,6 +157,7 @@ class Renderer:
         self._vbo = None
         self._vaos = {}
         self._bricks = BrickCache()
+        self._block_textures = BlockTextures(self.ctx)
         self._terminator = None
         self._released = False
 
@@ -199,6 +203,7 @@ class Renderer:
             if obj is not None:
                 obj.release()
         self.resources.release()
+        self._block_textures.release()
         if self._terminator is not None:
             self._terminator.release()
             self._terminator = None
@@ -213,7 +218,7 @@ class Renderer:
 
     # -- frame -------------------------------------------------------------------
     def render(self, volume, camera, classification, sampling=Sampling(), *, read=True,
-               block=None, **keywords) -> Frame:
+               block=None, block_texture="window", **keywords) -> Frame:
         """Render one frame.
 
         Parameters
@@ -235,13 +240,12 @@ class Renderer:
             ``Frame.texture`` only, for display without a read-back; the
             texture holds the raw target, which is the image for "over"/"under").
         block : slicer.blocks.Block or (b_lo, b_hi), optional
-            A block render (needs ``sampling.bricks``; :mod:`slicer.blocks`): only
-            the bricks ``b_lo .. b_hi`` (brick indices x, y, z, inclusive) of this
-            frame and their part of the entry cap, same planes and tables.
-            ``Frame.image`` is then the raw float target (premultiplied RGBA for
-            "over"/"under", no background), to be combined with the other blocks'
-            by :func:`slicer.blocks.composite` in visibility order and finished by
-            :func:`slicer.passes.finish`.
+            Render only the bricks ``b_lo .. b_hi`` (x, y, z, inclusive; needs
+            ``sampling.bricks``) and their part of the cap: ``Frame.image`` is the
+            raw float target, for :func:`slicer.blocks.composite` (:mod:`slicer.blocks`).
+        block_texture : {"window", "volume"}
+            A block reads a window texture of its nodes plus apron, or the whole
+            volume's (bit-identical texture coordinates; see :mod:`slicer.blocks`).
 
         Returns
         -------
@@ -265,7 +269,9 @@ class Renderer:
         # this thread since (a CLI call, slicer.render) would otherwise get the calls.
         with self.ctx:
             collect(self.ctx)       # GL objects dropped since the last frame (context_gc)
-            return self._frame(volume, camera, classification, sampling, read, block)
+            choice(block_texture, BLOCK_TEXTURES, "block_texture")
+            return self._frame(volume, camera, classification, sampling, read,
+                               (block, block_texture == "window"))
 
     def _check_thread(self, what):
         if threading.get_ident() != self._thread:
@@ -273,8 +279,9 @@ class Renderer:
                              "a GL context belongs to the thread that made it; create one Renderer "
                              "per thread")
 
-    def _frame(self, volume, camera, cls, sampling, read, block=None):
+    def _frame(self, volume, camera, cls, sampling, read, block=(None, False)):
         t_start = time.perf_counter()
+        block, windowed = block
         check_compatible(cls, sampling)
         sampling = _effective_sampling(cls, sampling)
         _check_block(block, sampling)
@@ -290,18 +297,19 @@ class Renderer:
         lit = cls.lighting is not None
         defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit,
                                  clip=len(fp.region.halfspaces))
-        brick_info, cap_uniforms = None, {}
+        brick_info, cap_uniforms, window = None, {}, None
         if sampling.bricks is not None:
             extinction = _extinction(tf, cls, sampling)
             if block is None:
                 fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), extinction)
             else:
-                fp, brick_info, cap_uniforms = plan_block(self._bricks, volume, fp, drawn, (lo, hi),
-                                                          extinction, block)
+                fp, brick_info, cap_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
+                                                                  (lo, hi), extinction, block)
             defines += ("BRICKS",)
         cap_defines = defines + ("CAP",) + (("BLOCK",) if block is not None else ())
         progs = (self._program(defines), self._program(cap_defines))
-        uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi))
+        uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi),
+                                          window if windowed else None)
         for prog in progs:
             for name, value in uniforms.items():
                 set_uniform(prog, name, value)
@@ -340,11 +348,21 @@ class Renderer:
             split=sampling.split if sampling.classifies and sampling.method == "preint" else None,
             bricks=brick_info)
 
-    def _bind(self, volume, camera, fp, tf, cls, sampling, scalar_range):
-        """Bind this frame's textures; return its uniforms and the table's info."""
+    def _bind(self, volume, camera, fp, tf, cls, sampling, scalar_range, window=None):
+        """Bind this frame's textures; return its uniforms and the table's info.
+
+        ``window``: ``(lo, hi)`` nodes (x, y, z, inclusive) of a block render's
+        window textures (:mod:`slicer.block_textures`), else the whole volume.
+        """
         lo, hi = scalar_range
         res = self.resources
-        if sampling.slicing == "3d":
+        lit = cls.lighting is not None
+        win_lo, win_shape = (0.0, 0.0, 0.0), volume.shape_xyz
+        if window is not None:
+            textures = self._block_textures.get(volume, *window, lit=lit)
+            textures[0].use(SAMPLER_UNITS["u_volume"])
+            win_lo, win_shape = window[0], tuple(int(b - a + 1) for a, b in zip(*window))
+        elif sampling.slicing == "3d":
             res.volume_texture(volume).use(SAMPLER_UNITS["u_volume"])
         else:
             res.stack_texture(volume, fp.axis).use(SAMPLER_UNITS["u_volume"])
@@ -354,7 +372,7 @@ class Renderer:
             "u_mvp": fp.mvp, **_pixel_rays(camera, view), "u_eye": view.eye, "u_view_dir": view.view_direction,
             "u_normal": fp.normal, "u_d0": fp.d0, "u_delta": fp.delta,
             "u_box_min": volume.box_min, "u_box_max": volume.box_max, "u_spacing": volume.spacing,
-            "u_shape": volume.shape_xyz, "u_win_lo": (0.0, 0.0, 0.0), "u_win_shape": volume.shape_xyz,
+            "u_shape": volume.shape_xyz, "u_win_lo": win_lo, "u_win_shape": win_shape,
             "u_value_scale": k_scale / (hi - lo), "u_value_offset": (k_offset - lo) / (hi - lo),
             "u_table_n": float(cls.table_size), "u_index_sign": BLENDS[sampling.compositing].index_sign,
             **SAMPLER_UNITS,
@@ -366,7 +384,6 @@ class Renderer:
         if sampling.jitter:
             res.noise_texture(sampling.seed).use(SAMPLER_UNITS["u_noise"])
         table_info = None
-        lit = cls.lighting is not None
         if sampling.classifies and sampling.method == "preint":
             main, back, lengths, table_info = self._table_textures(tf, cls, fp, lit)
             main.use(SAMPLER_UNITS["u_table"])
@@ -378,7 +395,7 @@ class Renderer:
             res.tf_texture(tf, cls.table_size).use(SAMPLER_UNITS["u_tf"])
         if lit:
             li = cls.lighting
-            res.gradient_texture(volume).use(SAMPLER_UNITS["u_gradient"])
+            (textures[1] if window is not None else res.gradient_texture(volume)).use(SAMPLER_UNITS["u_gradient"])
             uniforms.update(u_light=view.to_box(li.direction(camera)),
                             u_shade=(li.ambient, li.diffuse, li.specular, li.shininess),
                             u_g_floor=li.gradient_floor(volume.spacing, lo, hi))

@@ -19,6 +19,7 @@ from slicer.renderer import Renderer
 from slicer.synthetic import ct_head
 
 TOL = 1e-6
+WINDOW_TOL = 1e-4
 
 
 @pytest.fixture(scope="module")
@@ -39,11 +40,12 @@ def _cams(vol, size=48):
                        projection="perspective", fov=35.0, target=vol.center)]
 
 
-def _blocks_image(renderer, vol, cam, cls, sampling, splits, *, reverse=False):
+def _blocks_image(renderer, vol, cam, cls, sampling, splits, *, reverse=False, texture="volume"):
     blocks = ordered_blocks(vol, cam, sampling.bricks, splits)
     if reverse:
         blocks = blocks[::-1]
-    images = [renderer.render(vol, cam, cls, sampling, block=b).image for b in blocks]
+    images = [renderer.render(vol, cam, cls, sampling, block=b, block_texture=texture).image
+              for b in blocks]
     return finish(composite(images, sampling.compositing), sampling.compositing), len(blocks)
 
 
@@ -66,6 +68,39 @@ def test_composited_blocks_equal_the_bricked_frame(ctx, renderer, head, options)
             assert n == np.prod(splits)
             err = np.abs(image - whole).max()
             assert err <= TOL, (options, cam.projection, splits, err)
+        # Window textures: the texture coordinate (i - lo + 0.5) / w rounds differently from
+        # (i + 0.5) / n (measured <= 1.4e-5): the bricked-vs-unbricked tolerance.
+        image, _ = _blocks_image(renderer, head, cam, cls, sampling, (2, 2, 1), texture="window")
+        assert np.abs(image - whole).max() <= WINDOW_TOL, (options, cam.projection)
+
+
+@pytest.mark.parametrize("lit", [False, True])
+def test_a_window_block_reads_only_its_nodes_and_apron(ctx, renderer, head, lit):
+    """Voxels outside the block's window (nodes + apron) changed: the block's image is the same."""
+    from slicer.bricks import apron_nodes, brick_grid
+    from slicer.frameplan import plan
+    from slicer.volume import Volume
+    cls = Classification(tf=get_preset("ct-bone"), table_size=128, lighting=Lighting() if lit else None)
+    sampling = Sampling(bricks=8, jitter=True, seed=2)
+    cam = _cams(head)[1]
+    block = ((1, 0, 1), (3, 2, 2))
+    grid = brick_grid(head, 8)
+    apron = np.asarray(apron_nodes(2 * plan(head, cam, sampling).full_slab, head.spacing))
+    inside = [(grid.node_lo[:, a] >= block[0][a] * 8) & (grid.node_lo[:, a] <= block[1][a] * 8)
+              for a in range(3)]
+    keep = inside[0] & inside[1] & inside[2]
+    lo = np.maximum(grid.node_lo[keep].min(axis=0) - apron, 0)
+    hi = grid.node_hi[keep].max(axis=0) + apron
+    poisoned = np.full_like(head.data, 1800)
+    sl = (slice(lo[2], hi[2] + 1), slice(lo[1], hi[1] + 1), slice(lo[0], hi[0] + 1))
+    poisoned[sl] = head.data[sl]
+    other = Volume(poisoned, affine=head.affine, name="poisoned")
+    clean = renderer.render(head, cam, cls, sampling, block=block).image
+    assert clean[..., 3].max() > 0.1
+    assert np.abs(renderer.render(other, cam, cls, sampling, block=block).image - clean).max() == 0
+    # ... and the poison is visible where the window does not cover: the test can fail.
+    whole = renderer.render(other, cam, cls, sampling, block=((0, 0, 0), (5, 5, 3))).image
+    assert np.abs(whole - renderer.render(head, cam, cls, sampling, block=((0, 0, 0), (5, 5, 3))).image).max() > 0.1
 
 
 def test_block_order_matters(ctx, renderer, head):

@@ -24,6 +24,7 @@ from slicer.renderer import Renderer  # noqa: E402
 from slicer.synthetic import ct_head  # noqa: E402
 
 TOL = 1e-6
+WINDOW_TOL = 1e-4
 
 
 @pytest.fixture(scope="module")
@@ -60,12 +61,16 @@ def test_distributed_frame_equals_the_bricked_frame(gl_session, client, head, cl
     for cam in _cams(head):
         whole = _reference(gl_session, head, cam, cls, sampling)
         assert whole[..., 3].max() > 0.3
-        frame = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1), reduce=reduce)
+        frame = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1), reduce=reduce,
+                          block_texture="volume")
         err = np.abs(frame.image - whole).max()
         assert err <= TOL, (cam.projection, reduce, err)
         info = frame.info.distributed
         assert len(info.tasks) == 4 and {t["bytes_sent"] for t in info.tasks} == {48 * 48 * 16}
         assert frame.info.bricks.total == 5 * 5 * 3
+        # Window textures (the default): the bricked-vs-unbricked tolerance (see test_blocks).
+        windowed = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1), reduce=reduce)
+        assert np.abs(windowed.image - whole).max() <= WINDOW_TOL
 
 
 def test_a_volume_file_is_opened_by_the_workers(gl_session, client, head, cls, tmp_path):
@@ -77,8 +82,14 @@ def test_a_volume_file_is_opened_by_the_workers(gl_session, client, head, cls, t
     whole = _reference(gl_session, local, cam, cls, sampling)
     assert whole[..., 3].max() > 0.3
     frame = sd.render(sd.volume_file(path, spacing=head.spacing), cam, cls, sampling, client=client,
-                      blocks=(1, 2, 2))
+                      blocks=(1, 2, 2), block_texture="volume")
     assert np.abs(frame.image - whole).max() <= TOL
+    # With window textures a worker reads its blocks' nodes and aprons, not the volume.
+    fresh = sd.volume_file(path, spacing=head.spacing, name="fresh")
+    windowed = sd.render(fresh, cam, cls, sampling, client=client, blocks=(1, 2, 2))
+    assert np.abs(windowed.image - whole).max() <= WINDOW_TOL
+    for t in windowed.info.distributed.tasks:
+        assert 0 < t["bytes_read"] < head.data.nbytes
     opened = client.run(sd.worker_state)
     assert sum(s["opened"] for s in opened.values()) >= 1
 
@@ -86,17 +97,22 @@ def test_a_volume_file_is_opened_by_the_workers(gl_session, client, head, cls, t
 def test_one_renderer_per_worker_thread_reused_across_frames(client, head, cls):
     sampling = Sampling(bricks=8)
     cam = _cams(head)[0]
-    first = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 1, 2)).info.distributed
-    second = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 1, 2)).info.distributed
-    programs = {t["pid"]: t["programs"] for t in first.tasks}
-    for t in second.tasks:
-        # One renderer per process (one thread each): no context or shader compile per task.
-        assert t["renderers"] == 1
-        if t["pid"] in programs:
-            assert t["programs"] == programs[t["pid"]]
-    # The second frame reuses the volume texture on every worker that had it.
-    seen = {t["pid"] for t in first.tasks}
-    assert all(t["bytes_read"] < head.data.nbytes for t in second.tasks if t["pid"] in seen)
+    frames = [sd.render(head, cam, cls, sampling, client=client, blocks=(2, 1, 2)).info.distributed
+              for _ in range(3)]
+    programs = {t["pid"]: t["programs"] for t in frames[0].tasks}
+    seen, repeats = {(t["pid"], t["block"]) for t in frames[0].tasks}, 0
+    for frame in frames[1:]:
+        for t in frame.tasks:
+            # One renderer per process (one thread each): no context or shader compile per task.
+            assert t["renderers"] == 1
+            if t["pid"] in programs:
+                assert t["programs"] == programs[t["pid"]]
+            # A block this worker drew before: its window texture and brick ranges are cached.
+            if (t["pid"], t["block"]) in seen:
+                assert t["bytes_read"] == 0
+                repeats += 1
+            seen.add((t["pid"], t["block"]))
+    assert repeats > 0
     states = client.run(sd.worker_state)
     assert all(s["renderers"] == 1 for s in states.values())
 
@@ -122,7 +138,8 @@ def test_a_worker_killed_mid_frame_is_replaced_and_the_frame_is_right(gl_session
     client.register_plugin(_KillOnce(str(flag)), name="kill-once")
     try:
         pids = set(client.run(os.getpid).values())
-        frame = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1))
+        frame = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1),
+                          block_texture="volume")
     finally:
         client.unregister_worker_plugin("kill-once")
     assert flag.exists()                            # a worker did die mid-frame
@@ -143,7 +160,7 @@ def test_a_worker_without_gl_fails_with_the_context_error(head, cls):
     (dict(blocks=(2, 0, 1)), "blocks"),
     (dict(sampling=Sampling(bricks=8, termination=True)), "termination"),
     (dict(sampling=Sampling(slicing="2d")), "3D"),
-    (dict(scheduler="tcp://127.0.0.1:1"), "client= or scheduler="),
+    (dict(block_texture="bricks"), "block_texture"),
 ])
 def test_bad_requests_are_refused_on_the_client(client, head, cls, kwargs, words):
     kwargs = {"sampling": Sampling(bricks=8), "client": client, **kwargs}
@@ -153,7 +170,7 @@ def test_bad_requests_are_refused_on_the_client(client, head, cls, kwargs, words
 
 def test_unreachable_scheduler_is_one_clear_error(head, cls):
     with pytest.raises(InputError, match="cannot reach the Dask scheduler"):
-        sd.render(head, _cams(head)[0], cls, Sampling(bricks=8), scheduler="tcp://127.0.0.1:9")
+        sd.render(head, _cams(head)[0], cls, Sampling(bricks=8), client="tcp://127.0.0.1:9")
 
 
 def test_cli_render_on_the_scheduler_equals_the_local_bricked_render(client, head, tmp_path, capsys):
@@ -168,6 +185,6 @@ def test_cli_render_on_the_scheduler_equals_the_local_bricked_render(client, hea
     assert "distributed: 4 blocks" in capsys.readouterr().err
     local, dask = np.load(tmp_path / "local.npy"), np.load(tmp_path / "dask.npy")
     assert local[..., 3].max() > 0.3
-    assert np.abs(dask - local).max() <= TOL
+    assert np.abs(dask - local).max() <= WINDOW_TOL      # the CLI's blocks use window textures
     assert main(common + ["-o", str(tmp_path / "x.npy"), "--blocks", "2", "1", "1"]) == 2
     assert "--blocks needs --scheduler" in capsys.readouterr().err
