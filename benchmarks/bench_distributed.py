@@ -16,8 +16,9 @@ texture upload), then ``F`` timed frames: median frame wall time on the client, 
 worker and frame the bytes read (volume texture and brick ranges: 0 once cached) and
 sent (the block images), the client's compositing time, and RssAnon of the client and
 of every worker after the frames.  The same frame on one process in this script
-(``LP_NUM_THREADS=1``, unbricked blocks not used) gives the baseline, and the image
-difference distributed vs single-process bricked.  Writes JSON (default
+(``LP_NUM_THREADS=1``, the same bricked Sampling) gives the baseline and the image
+difference distributed vs single-process bricked.  ``--block-texture window`` (default):
+each task's texture is its block plus apron; ``volume``: the whole volume per worker.  Writes JSON (default
 ``benchmarks/results/distributed.json``).
 """
 from __future__ import annotations
@@ -30,6 +31,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import json  # noqa: E402
 import statistics  # noqa: E402
+import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -85,41 +87,49 @@ def _scene(path, spacing, image):
             Classification(tf=get_preset("ct-bone"), table_size=256), Sampling(bricks=32))
 
 
-def _cluster_run(workers, source, camera, cls, sampling, blocks, frames):
+def _cluster_run(workers, scene, blocks, frames, texture):
     import distributed
     from slicer import distributed as sd
+    source, camera, cls, sampling = scene
+    kw = dict(client=None, blocks=blocks, block_texture=texture)
     with sd.local_cluster(workers) as cluster, distributed.Client(cluster) as client:
+        kw["client"] = client
         t0 = time.perf_counter()
-        warm = sd.render(source, camera, cls, sampling, client=client, blocks=blocks)
+        warm = sd.render(source, camera, cls, sampling, **kw)
         warm_s = time.perf_counter() - t0
         infos, image = [], None
+        load = [os.getloadavg()[0]]
         for _ in range(frames):
-            frame = sd.render(source, camera, cls, sampling, client=client, blocks=blocks)
+            frame = sd.render(source, camera, cls, sampling, **kw)
             infos.append(frame.info.distributed)
             image = frame.image
+        load.append(os.getloadavg()[0])
         rss = {pid: sd.rss_anon(pid) for pid in client.run(os.getpid).values()}
         tree_t0 = time.perf_counter()
-        sd.render(source, camera, cls, sampling, client=client, blocks=blocks, reduce="tree")
+        sd.render(source, camera, cls, sampling, reduce="tree", **kw)
         tree_ms = 1e3 * (time.perf_counter() - tree_t0)
     per_worker = {}
     for info in infos:
         for t in info.tasks:
             w = per_worker.setdefault(t["pid"], {"tasks": 0, "bytes_read": 0, "bytes_sent": 0,
-                                                 "render_ms": []})
+                                                 "render_ms": [], "cpu_ms": []})
             w["tasks"] += 1
             w["bytes_read"] += t["bytes_read"]
             w["bytes_sent"] += t["bytes_sent"]
             w["render_ms"].append(t["render_ms"])
+            w["cpu_ms"].append(t["cpu_ms"])
     for w in per_worker.values():
         w["tasks_per_frame"] = w.pop("tasks") / frames
         w["bytes_read_per_frame"] = w.pop("bytes_read") / frames
         w["bytes_sent_per_frame"] = w.pop("bytes_sent") / frames
         w["median_task_ms"] = statistics.median(w.pop("render_ms"))
+        w["median_task_cpu_ms"] = statistics.median(w.pop("cpu_ms"))
     warm_read = {}
     for t in warm.info.distributed.tasks:
         warm_read[t["pid"]] = warm_read.get(t["pid"], 0) + t["bytes_read"]
     return image, {
-        "workers": workers, "blocks": list(blocks), "warmup_frame_s": warm_s,
+        "workers": workers, "blocks": list(blocks), "block_texture": texture,
+        "load_average_1min_before_after": load, "warmup_frame_s": warm_s,
         "frame_ms": [i.frame_ms for i in infos],
         "median_frame_ms": statistics.median(i.frame_ms for i in infos),
         "composite_ms": statistics.median(i.composite_ms for i in infos),
@@ -135,12 +145,13 @@ def _baseline(volume, camera, cls, sampling, frames):
     from slicer.renderer import Renderer
     with Renderer() as r:
         r.render(volume, camera, cls, sampling)
-        times = []
+        times, cpu = [], []
         for _ in range(frames):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             image = r.render(volume, camera, cls, sampling).image
             times.append(1e3 * (time.perf_counter() - t0))
-    return image, statistics.median(times)
+            cpu.append(1e3 * (time.process_time() - c0))
+    return image, statistics.median(times), statistics.median(cpu)
 
 
 def main(argv=None):
@@ -152,6 +163,7 @@ def main(argv=None):
     p.add_argument("--frames", type=int, default=3)
     p.add_argument("--blocks", type=int, nargs=3, default=(2, 1, 1))
     p.add_argument("--workers", type=int, nargs="+", default=(1, 2))
+    p.add_argument("--block-texture", choices=("window", "volume"), default="window")
     p.add_argument("--dir", default=None, help="where the .npy volume is written (default: a temp dir)")
     args = p.parse_args(argv)
     if args.quick:
@@ -162,11 +174,11 @@ def main(argv=None):
         spacing = make_volume(path, args.shape)
         make_s = time.perf_counter() - t0
         volume, source, camera, cls, sampling = _scene(path, spacing, args.image)
-        base_image, base_ms = _baseline(volume, camera, cls, sampling, args.frames)
+        base_image, base_ms, base_cpu_ms = _baseline(volume, camera, cls, sampling, args.frames)
         runs = []
         for workers in args.workers:
-            image, run = _cluster_run(workers, source, camera, cls, sampling, tuple(args.blocks),
-                                      args.frames)
+            image, run = _cluster_run(workers, (source, camera, cls, sampling), tuple(args.blocks),
+                                      args.frames, args.block_texture)
             run["max_abs_diff_to_single_process"] = float(np.abs(image - base_image).max())
             runs.append(run)
             print(f"{workers} worker(s): median frame {run['median_frame_ms']:.0f} ms, "
@@ -180,10 +192,12 @@ def main(argv=None):
         "view": "orthographic, azimuth 35, elevation 25",
         "per_frame_traffic_model_bytes": int(np.prod(args.blocks) * args.image[0] * args.image[1] * 16),
         "single_process_median_frame_ms": base_ms,
+        "single_process_median_frame_cpu_ms": base_cpu_ms,
         "env": {"LP_NUM_THREADS": "1 per worker and baseline", "NUMBA_NUM_THREADS": "1",
                 "cores": os.cpu_count()},
         "runs": runs,
-        "command": "python3 -m benchmarks.bench_distributed" + (" --quick" if args.quick else ""),
+        "command": "python3 -m benchmarks.bench_distributed " + " ".join(argv if argv is not None
+                                                                          else sys.argv[1:]),
     }
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(result, indent=2))

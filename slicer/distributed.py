@@ -61,6 +61,7 @@ class DistributedInfo:
 
     ``tasks``: one dict per block, front to back: ``block`` (b_lo, b_hi),
     ``worker`` address, ``pid``, ``render_ms`` (the block render in the task),
+    ``cpu_ms`` (the worker process's CPU time in it, rasteriser threads included),
     ``bytes_read`` (voxels read this task: the volume texture upload and the
     block's brick ranges; 0 when cached), ``bytes_sent`` (the image returned),
     ``renderers`` (renderers this worker process has made), ``programs``
@@ -139,7 +140,7 @@ def render_block(source, camera, classification, sampling, block, block_texture=
     Returns ``(image (H, W, 4) float32 raw target, [stats dict])`` (see
     :class:`DistributedInfo` for the stats).
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     volume = _open(source)
     renderer = worker_renderer()
     res = renderer.resources
@@ -153,7 +154,8 @@ def render_block(source, camera, classification, sampling, block, block_texture=
     if frame.info.bricks.ranges_ms > 0:
         read += _window_bytes(volume, sampling, frame.info.bricks.apron, block)
     stats = {"block": (block.lo, block.hi), "pid": os.getpid(), "worker": _worker_address(),
-             "render_ms": 1e3 * (time.perf_counter() - t0), "bytes_read": read,
+             "render_ms": 1e3 * (time.perf_counter() - t0),
+             "cpu_ms": 1e3 * (time.process_time() - c0), "bytes_read": read,
              "bytes_sent": int(frame.image.nbytes), "renderers": _state["renderers"],
              "programs": len(renderer.programs), "rss_anon": rss_anon(), "info": frame.info}
     return frame.image, [stats]
