@@ -150,7 +150,7 @@ def render_block(source, camera, classification, sampling, block, block_texture=
                             block_texture=block_texture)
     read = renderer._block_textures.bytes_read - windows_read
     if block_texture == "volume" and not had_volume:
-        read += int(volume.data.nbytes)
+        read += int(np.prod(volume.data.shape)) * volume.data.dtype.itemsize
     if frame.info.bricks.ranges_ms > 0:
         read += _window_bytes(volume, sampling, frame.info.bricks.apron, block)
     stats = {"block": (block.lo, block.hi), "pid": os.getpid(), "worker": _worker_address(),
@@ -258,7 +258,10 @@ def _client(client):
 
 
 def _prepare(volume, camera, classification, sampling):
-    """Validate and fix what every block must share: the options and the scalar range."""
+    """``(volume drawn, classification, sampling, range source)``: what every block must share.
+
+    The pyramid level (slicer.lod) and the scalar range are resolved here, once.
+    """
     from .renderer import _check_scene, _resolve
     if not isinstance(classification, Classification):
         classification = Classification(tf=classification)
@@ -275,12 +278,17 @@ def _prepare(volume, camera, classification, sampling):
         raise InputError(f"compositing={sampling.compositing!r} cannot be rendered in blocks; use one "
                          f"of {', '.join(COMPOSITE_MODES)}")
     _check_scene(volume, camera)
+    from .lod import level_volume
+    volume, level = level_volume(volume, camera, sampling.level)
+    if level is not None:
+        # Every worker draws the level chosen here (level of detail sees the same camera).
+        sampling = dataclasses.replace(sampling, level=level)
     _, scalar_range, source = _resolve(volume, classification, sampling)
     if classification.table is None:
         # One range for every block, resolved once here (workers never read the whole
         # volume for it: a "data" or percentile range is found on the client).
         classification = dataclasses.replace(classification, scalar_range=scalar_range)
-    return classification, sampling, source
+    return volume, classification, sampling, source
 
 
 def render(volume, camera, classification, sampling=Sampling(), *, client=None,
@@ -325,7 +333,7 @@ def render(volume, camera, classification, sampling=Sampling(), *, client=None,
     if block_texture not in ("window", "volume"):
         raise InputError(f"block_texture={block_texture!r} must be 'window' or 'volume'")
     source, planned = _describe(volume)
-    classification, sampling, range_source = _prepare(planned, camera, classification, sampling)
+    planned, classification, sampling, range_source = _prepare(planned, camera, classification, sampling)
     order = ordered_blocks(planned, camera, sampling.bricks, blocks)
     client, own = _client(client)
     try:

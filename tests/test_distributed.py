@@ -88,8 +88,10 @@ def test_a_volume_file_is_opened_by_the_workers(gl_session, client, head, cls, t
     fresh = sd.volume_file(path, spacing=head.spacing, name="fresh")
     windowed = sd.render(fresh, cam, cls, sampling, client=client, blocks=(1, 2, 2))
     assert np.abs(windowed.image - whole).max() <= WINDOW_TOL
+    # The texture and the brick ranges each read the block's window, smaller than the volume
+    # (test_blocks poisons everything outside it).
     for t in windowed.info.distributed.tasks:
-        assert 0 < t["bytes_read"] < head.data.nbytes
+        assert 0 < t["bytes_read"] < 2 * head.data.nbytes
     opened = client.run(sd.worker_state)
     assert sum(s["opened"] for s in opened.values()) >= 1
 
