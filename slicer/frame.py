@@ -100,6 +100,8 @@ class FrameInfo(_Record):
     ``fragments`` the samples that passed the depth test in the frame's passes
     (an occlusion query: shaded fragments), counted only by a
     ``Renderer(count_fragments=True)``, else None.
+    ``distributed`` the :class:`slicer.distributed.DistributedInfo` of a frame
+    rendered on Dask (:func:`slicer.distributed.render`), else None.
     """
 
     method: str | None
@@ -127,6 +129,7 @@ class FrameInfo(_Record):
     bricks: BrickInfo | None = None
     fragments: int | None = None
     level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume
+    distributed: object = None    # slicer.distributed.DistributedInfo of a frame rendered on Dask
 
 
 @dataclass

@@ -75,6 +75,8 @@ import numpy as np
 
 from preint.errors import InputError
 
+from .block_textures import BlockTextures
+from .blocks import plan_block
 from .boundskip import BoundSkipper
 from .bricks import BrickCache, plan_bricks
 from .context import create_context
@@ -93,6 +95,8 @@ __all__ = ["Renderer", "render", "METHODS", "SLICINGS", "COMPOSITING", "TARGET_F
            "TABLE_METHODS"]
 
 TARGET_FORMATS = ("f4", "f2")
+#: What a block render reads (Renderer.render(block_texture=...)).
+BLOCK_TEXTURES = ("window", "volume")
 # Length axis description reported in FrameInfo.table and documented above.
 _LENGTH_NOTE = ("3D table, length axis L = {L} nodes linspace(lmax/L, lmax); interpolated in "
                 "optical depth and mean colour, optical depth scaled below lengths[0]; {exact}")
@@ -162,6 +166,7 @@ class Renderer:
         self._vbo = None
         self._vaos = {}
         self._bricks = BrickCache()
+        self._block_textures = BlockTextures(self.ctx)
         self._terminator = None
         self._bound_skipper = None
         self._released = False
@@ -208,6 +213,7 @@ class Renderer:
             if obj is not None:
                 obj.release()
         self.resources.release()
+        self._block_textures.release()
         for helper in (self._terminator, self._bound_skipper):
             if helper is not None:
                 helper.release()
@@ -223,7 +229,7 @@ class Renderer:
 
     # -- frame -------------------------------------------------------------------
     def render(self, volume, camera, classification, sampling=Sampling(), *, read=True,
-               **keywords) -> Frame:
+               block=None, block_texture="window", **keywords) -> Frame:
         """Render one frame.
 
         Parameters
@@ -244,6 +250,13 @@ class Renderer:
             Read the image back into ``Frame.image`` (False: leave it in
             ``Frame.texture`` only, for display without a read-back; the
             texture holds the raw target, which is the image for "over"/"under").
+        block : slicer.blocks.Block or (b_lo, b_hi), optional
+            Render only the bricks ``b_lo .. b_hi`` (x, y, z, inclusive; needs
+            ``sampling.bricks``) and their part of the cap: ``Frame.image`` is the
+            raw float target, for :func:`slicer.blocks.composite` (:mod:`slicer.blocks`).
+        block_texture : {"window", "volume"}
+            A block reads a window texture of its nodes plus apron, or the whole
+            volume's (bit-identical texture coordinates; see :mod:`slicer.blocks`).
 
         Returns
         -------
@@ -268,7 +281,9 @@ class Renderer:
         # this thread since (a CLI call, slicer.render) would otherwise get the calls.
         with self.ctx:
             collect(self.ctx)       # GL objects dropped since the last frame (context_gc)
-            frame = self._frame(volume, camera, classification, sampling, read)
+            choice(block_texture, BLOCK_TEXTURES, "block_texture")
+            frame = self._frame(volume, camera, classification, sampling, read,
+                                (block, block_texture == "window"))
         if level is not None:
             frame.info = self.last_info = dataclasses.replace(frame.info, level=level)
         return frame
@@ -279,10 +294,12 @@ class Renderer:
                              "a GL context belongs to the thread that made it; create one Renderer "
                              "per thread")
 
-    def _frame(self, volume, camera, cls, sampling, read):
+    def _frame(self, volume, camera, cls, sampling, read, block=(None, False)):
         t_start = time.perf_counter()
+        block, windowed = block
         check_compatible(cls, sampling)
         sampling = _effective_sampling(cls, sampling)
+        _check_block(block, sampling)
         res = self.resources
         check_image(camera.width, camera.height, limits=res.limits)
         if sampling.classifies and sampling.method == "riemann":
@@ -295,52 +312,74 @@ class Renderer:
         lit = cls.lighting is not None
         defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit,
                                  clip=len(fp.region.halfspaces))
-        brick_info = None
+        brick_info, cap_uniforms, window = None, {}, None
         if sampling.bricks is not None:
-            fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi),
-                                         _extinction(tf, cls, sampling))
+            extinction = _extinction(tf, cls, sampling)
+            if block is None:
+                fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), extinction)
+            else:
+                fp, brick_info, cap_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
+                                                                  (lo, hi), extinction, block)
             defines += ("BRICKS",)
         bound = ("BOUND_DEPTH",) if fp.plane_groups else ()
-        progs = (self._program(defines + bound), self._program(defines + ("CAP",)))
-        uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi))
+        cap_defines = defines + ("CAP",) + (("BLOCK",) if block is not None else ())
+        progs = (self._program(defines + bound), self._program(cap_defines))
+        uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi),
+                                          window if windowed else None)
         for prog in progs:
             for name, value in uniforms.items():
                 set_uniform(prog, name, value)
+        for name, value in cap_uniforms.items():
+            set_uniform(progs[1], name, value)
         set_uniform(progs[1], "u_first", SAMPLER_UNITS["u_first"])
         gpu_ms, fragments = self._draw(fp, progs, drawn, camera)
-        color = self._fbo["color"]
         image = None
         if read:
             # Read into the result and flip it in place: one image-sized buffer, not three
             # (bytes, view, flipped copy: an 8192^2 frame is 1 GiB each).
             raw = np.empty((camera.height, camera.width, 4), dtype=np.float32)
             self._fbo["color_only"].read_into(raw, components=4, dtype="f4")
-            image = finish(_flip_rows(raw), sampling.compositing)
+            raw = _flip_rows(raw)
+            image = raw if block is not None else finish(raw, sampling.compositing)
+        info = self._info(fp, cls, sampling, camera, (lo, hi), range_source, table_info, brick_info)
+        info.gpu_time_ms, info.wall_time_ms = gpu_ms, 1e3 * (time.perf_counter() - t_start)
+        info.fragments = fragments
+        self.last_info = info
+        return Frame(image=image, info=info, texture=self._fbo["color"])
+
+    def _info(self, fp, cls, sampling, camera, scalar_range, range_source, table_info, brick_info):
         light = None
-        if lit:
+        if cls.lighting is not None:
             li = cls.lighting
             light = LightingInfo(li.ambient, li.diffuse, li.specular, li.shininess, li.light,
                                  tuple(li.direction(camera).tolist()))
-        info = FrameInfo(
+        return FrameInfo(
             method=sampling.method if sampling.classifies else None, slicing=sampling.slicing,
             compositing=sampling.compositing, slices=fp.slices, planes=fp.planes,
             slab_spacing=fp.delta, max_slab_length=fp.max_len, plane_normal=tuple(fp.normal.tolist()),
             first_plane_depth=fp.d0, stack_axis="xyz"[fp.axis] if fp.axis is not None else None,
-            scalar_range=(lo, hi), scalar_range_source=range_source, table=table_info,
+            scalar_range=scalar_range, scalar_range_source=range_source, table=table_info,
             triangles=fp.triangles, lighting=light, density=cls.density,
             jitter=sampling.seed if sampling.jitter else None,
             image_size=(camera.height, camera.width), target_format=self.target_format,
-            gpu_time_ms=gpu_ms, wall_time_ms=1e3 * (time.perf_counter() - t_start),
             split=sampling.split if sampling.classifies and sampling.method == "preint" else None,
-            bricks=brick_info, fragments=fragments)
-        self.last_info = info
-        return Frame(image=image, info=info, texture=color)
+            bricks=brick_info)
 
-    def _bind(self, volume, camera, fp, tf, cls, sampling, scalar_range):
-        """Bind this frame's textures; return its uniforms and the table's info."""
+    def _bind(self, volume, camera, fp, tf, cls, sampling, scalar_range, window=None):
+        """Bind this frame's textures; return its uniforms and the table's info.
+
+        ``window``: ``(lo, hi)`` nodes (x, y, z, inclusive) of a block render's
+        window textures (:mod:`slicer.block_textures`), else the whole volume.
+        """
         lo, hi = scalar_range
         res = self.resources
-        if sampling.slicing == "3d":
+        lit = cls.lighting is not None
+        win_lo, win_shape = (0.0, 0.0, 0.0), volume.shape_xyz
+        if window is not None:
+            textures = self._block_textures.get(volume, *window, lit=lit)
+            textures[0].use(SAMPLER_UNITS["u_volume"])
+            win_lo, win_shape = window[0], tuple(int(b - a + 1) for a, b in zip(*window))
+        elif sampling.slicing == "3d":
             res.volume_texture(volume).use(SAMPLER_UNITS["u_volume"])
         else:
             res.stack_texture(volume, fp.axis).use(SAMPLER_UNITS["u_volume"])
@@ -350,7 +389,7 @@ class Renderer:
             "u_mvp": fp.mvp, **_pixel_rays(camera, view), "u_eye": view.eye, "u_view_dir": view.view_direction,
             "u_normal": fp.normal, "u_d0": fp.d0, "u_delta": fp.delta,
             "u_box_min": volume.box_min, "u_box_max": volume.box_max, "u_spacing": volume.spacing,
-            "u_shape": volume.shape_xyz,
+            "u_shape": volume.shape_xyz, "u_win_lo": win_lo, "u_win_shape": win_shape,
             "u_value_scale": k_scale / (hi - lo), "u_value_offset": (k_offset - lo) / (hi - lo),
             "u_table_n": float(cls.table_size), "u_index_sign": BLENDS[sampling.compositing].index_sign,
             **SAMPLER_UNITS,
@@ -362,7 +401,6 @@ class Renderer:
         if sampling.jitter:
             res.noise_texture(sampling.seed).use(SAMPLER_UNITS["u_noise"])
         table_info = None
-        lit = cls.lighting is not None
         if sampling.classifies and sampling.method == "preint":
             main, back, lengths, table_info = self._table_textures(tf, cls, fp, lit)
             main.use(SAMPLER_UNITS["u_table"])
@@ -374,7 +412,7 @@ class Renderer:
             res.tf_texture(tf, cls.table_size).use(SAMPLER_UNITS["u_tf"])
         if lit:
             li = cls.lighting
-            res.gradient_texture(volume).use(SAMPLER_UNITS["u_gradient"])
+            (textures[1] if window is not None else res.gradient_texture(volume)).use(SAMPLER_UNITS["u_gradient"])
             uniforms.update(u_light=view.to_box(li.direction(camera)),
                             u_shade=(li.ambient, li.diffuse, li.specular, li.shininess),
                             u_g_floor=li.gradient_floor(volume.spacing, lo, hi))
@@ -532,6 +570,18 @@ def replace_main(fragment, main):
     start = fragment.rindex("void main() {")
     end = fragment.rindex("#endif")
     return fragment[:start] + main.rstrip() + "\n\n" + fragment[end:]
+
+
+def _check_block(block, sampling):
+    """Refuse a block render that cannot be composited exactly (see :mod:`slicer.blocks`)."""
+    if block is None:
+        return
+    if sampling.bricks is None or sampling.slicing != "3d":
+        raise InputError("block= needs a bricked 3D-slicing frame (Sampling(bricks=N), slicing='3d'): "
+                         "a block is a box of bricks")
+    if sampling.termination:
+        raise InputError("block= does not combine with termination=True: a block cannot see the "
+                         "opacity of the blocks in front of it; render blocks with termination=False")
 
 
 def _effective_sampling(cls, sampling):
