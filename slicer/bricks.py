@@ -225,15 +225,22 @@ class BrickCache:
             self._grids[key] = brick_grid(volume, size)
         return self._grids[key]
 
-    def ranges(self, volume, grid, apron):
-        """``(min, max, ms)``: brick ranges with ``apron`` (cached per data array; ms 0 when cached)."""
+    def ranges(self, volume, grid, apron, coefficients=None):
+        """``(min, max, ms)``: brick ranges with ``apron`` (cached per data array; ms 0 when cached).
+
+        ``coefficients``: B-spline coefficients of the data (a cubic frame), whose ranges are
+        taken instead (cached per coefficient array too).
+        """
         self._same(volume.data)
-        key = (grid.size, tuple(apron))
-        if key not in self._ranges:
+        key = (grid.size, tuple(apron), coefficients is None)
+        # The entry holds its source, so new coefficients (another filter) are never mistaken.
+        if key not in self._ranges or self._ranges[key][3] is not coefficients:
             t0 = time.perf_counter()
-            self._ranges[key] = brick_ranges(volume.data, grid, apron) + (1e3 * (time.perf_counter() - t0),)
-            return self._ranges[key]
-        lo, hi, _ = self._ranges[key]
+            data = volume.data if coefficients is None else coefficients
+            lo, hi = brick_ranges(data, grid, apron)
+            self._ranges[key] = (lo, hi, 1e3 * (time.perf_counter() - t0), coefficients)
+            return self._ranges[key][:3]
+        lo, hi, _, _ = self._ranges[key]
         return lo, hi, 0.0
 
     def geometry(self, grid, fp, *, back_to_front):
@@ -280,11 +287,14 @@ def skip_mask(raw_min, raw_max, sampling, value_range, extinction):
     return raw_max <= lo, "maximum at the range's bottom"
 
 
-def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
+def plan_bricks(cache, volume, fp, sampling, value_range, extinction, *, coefficients=None):
     """``(FramePlan with brick geometry, BrickInfo)``: ``fp``'s planes cut into bricks, empty ones dropped.
 
     ``extinction`` is the TF's sampled extinction (over/under; None with a
     given table); the cap (``fp.vertices[:fp.n_cap]``) is kept as it is.
+    ``coefficients`` (a cubic frame, (nz, ny, nx)): the B-spline is a convex combination of
+    the coefficients of the 4 nodes around a point per axis, so the skipping ranges are the
+    coefficients' over the apron plus one node (they overshoot the data's range).
     """
     from dataclasses import replace
     from .frame import BrickInfo
@@ -294,7 +304,9 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
                          "or the clipping")
     grid = cache.grid(volume, sampling.bricks)
     apron = apron_nodes((2.0 if sampling.jitter else 1.0) * fp.full_slab, volume.spacing)
-    raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron)
+    if coefficients is not None:
+        apron = tuple(a + 1 for a in apron)
+    raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron, coefficients)
     t0 = time.perf_counter()
     empty, rule = skip_mask(raw_min, raw_max, sampling, value_range, extinction)
     update_ms = 1e3 * (time.perf_counter() - t0)

@@ -91,7 +91,8 @@ class FrameInfo(_Record):
     ``method`` is None for the scalar modes (mip, minip, xray); ``jitter`` is
     the seed or None; ``gpu_time_ms`` None where timer queries are missing;
     ``split`` the node-plane split used by pre-integration ("none" with a
-    given 2D table: its one length cannot integrate shorter pieces), else None.
+    given 2D table: its one length cannot integrate shorter pieces), else None;
+    ``filter`` the scalar's reconstruction ("linear", "cubic", "bspline").
     """
 
     method: str | None
@@ -117,6 +118,7 @@ class FrameInfo(_Record):
     wall_time_ms: float = 0.0
     split: str | None = None      # "nodes" / "none" for pre-integration, else None
     bricks: BrickInfo | None = None
+    filter: str = "linear"
 
 
 @dataclass

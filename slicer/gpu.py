@@ -31,7 +31,8 @@ from .gllimits import GlLimits, check_texture, checked
 
 __all__ = ["GL_VALUE_SCALES", "GL_VALUE_OFFSETS", "GL_TEXEL_BYTES", "TEXTURE_DTYPES",
            "value_scale", "value_offset", "texture_nbytes", "check_gl_limits", "texture_data",
-           "jitter_noise", "GpuResources", "TABLE_CACHE_SIZE", "depth_texels", "back_texels", "ALPHA_MAX"]
+           "jitter_noise", "GpuResources", "TABLE_CACHE_SIZE", "depth_texels", "back_texels", "ALPHA_MAX",
+           "coefficient_shape", "coefficient_data"]
 
 #: Factor k and offset b with raw value = k * fetched texel + b, per scalar type.
 GL_VALUE_SCALES = {"uint8": 255.0, "uint16": 65535.0, "int16": 65535.0, "float32": 1.0}
@@ -122,6 +123,24 @@ def texture_data(volume, arr=None):
     return np.ascontiguousarray(arr), TEXTURE_DTYPES[name]
 
 
+def coefficient_shape(volume):
+    """``(x, y, z)`` texels of the B-spline coefficient texture: the nodes plus one pad node per side."""
+    return tuple(int(n) + 2 for n in volume.shape_xyz)
+
+
+def coefficient_data(volume, filter):
+    """The (nz + 2, ny + 2, nx + 2) float32 texels of ``filter`` ("cubic" or "bspline"), raw units.
+
+    "cubic": the interpolating prefilter's coefficients (:func:`slicer.prefilter.prefilter_block`
+    over the whole volume, nodes -1 .. n: the mirrored pad included); "bspline": the data itself,
+    mirror-padded (B-spline smoothing).  The shader maps texel 0 to node -1.
+    """
+    from .prefilter import pad_mirror, prefilter_block
+    if filter == "cubic":
+        return prefilter_block(volume.data, (-1, -1, -1), volume.shape_xyz)
+    return np.ascontiguousarray(pad_mirror(np.asarray(volume.data, dtype=np.float32)))
+
+
 #: Opacity clamp of :func:`depth_texels` (optical depth at most ~16.1).
 ALPHA_MAX = 1.0 - 1e-7
 
@@ -209,6 +228,7 @@ class GpuResources:
         self.volume_data = None        # strong ref: its id cannot be reused while cached
         self.volume_tex = None
         self.gradient_tex = None
+        self.coef = None               # (filter, texture, host coefficients) of the volume
         self.stacks = {}
         self.tables = OrderedDict()
         self.tf_textures = OrderedDict()
@@ -234,6 +254,7 @@ class GpuResources:
         """Free every texture held; the cache can be used again afterwards."""
         objs = [entry[0] for entry in self.tables.values()] + list(self.tf_textures.values()) + \
             list(self.stacks.values()) + [self.volume_tex, self.gradient_tex] + \
+            ([self.coef[1]] if self.coef is not None else []) + \
             ([self.noise[1]] if self.noise is not None else [])
         if self.live is not None:
             objs += [self.live["main"], self.live["back"]]
@@ -242,15 +263,16 @@ class GpuResources:
                 obj.release()
         self.live = None
         self.tables.clear(), self.tf_textures.clear(), self.stacks.clear()
-        self.volume_tex = self.volume_data = self.gradient_tex = self.noise = None
+        self.volume_tex = self.volume_data = self.gradient_tex = self.noise = self.coef = None
 
     # -- the volume -----------------------------------------------------------------
     def _same_volume(self, volume):
         if self.volume_data is not volume.data:
-            for tex in [self.volume_tex, self.gradient_tex, *self.stacks.values()]:
+            for tex in [self.volume_tex, self.gradient_tex, *self.stacks.values(),
+                        self.coef and self.coef[1]]:
                 if tex is not None:
                     tex.release()
-            self.volume_tex, self.gradient_tex, self.stacks = None, None, {}
+            self.volume_tex, self.gradient_tex, self.stacks, self.coef = None, None, {}, None
             self.volume_data = volume.data
 
     def check_limits(self, volume, *, stack=False):
@@ -269,6 +291,32 @@ class GpuResources:
             linear_clamped(tex)
             self.volume_tex = tex
         return self.volume_tex
+
+    def coefficient_texture(self, volume, filter):
+        """``(texture, coefficients)``: the R32F B-spline coefficients of ``filter`` (cached).
+
+        Counted in the memory budget: 4 bytes per texel of :func:`coefficient_shape` (the
+        volume's own texture is not made for a cubic frame, nor the gradient texture: the
+        shader differentiates the spline).  The host copy (nodes only, no pad) feeds the
+        bricks' skipping ranges.
+        """
+        self._same_volume(volume)
+        if self.coef is None or self.coef[0] != filter:
+            if self.coef is not None:
+                self.coef[1].release()
+                self.coef = None
+            shape = coefficient_shape(volume)
+            check_texture(f"the {filter} B-spline coefficient texture of volume {volume.name!r} "
+                          "(R32F, 4 bytes per node plus a pad node per side)", shape, 4, kind="3d",
+                          limits=self.limits, budget_bytes=self._texture_budget(),
+                          fix="downsample the volume (Volume.downsample), crop it or use "
+                              "filter='linear' (--filter linear)")
+            data = coefficient_data(volume, filter)
+            tex = checked(self.ctx, f"the coefficient texture of volume {volume.name!r}",
+                          lambda: self.ctx.texture3d(shape, 1, data, dtype="f4", alignment=1))
+            linear_clamped(tex)
+            self.coef = (filter, tex, data[1:-1, 1:-1, 1:-1])
+        return self.coef[1], self.coef[2]
 
     def stack_texture(self, volume, axis):
         """The volume as a 2D texture array of layers perpendicular to ``axis`` (cached)."""

@@ -26,7 +26,7 @@ import numpy as np
 from preint.errors import InputError
 
 __all__ = ["Sampling", "Classification", "Clipping", "check_compatible", "split_options",
-           "METHODS", "CROP_UNITS", "MAX_CLIP_PLANES", "SLICINGS", "COMPOSITING", "SPLITS",
+           "METHODS", "CROP_UNITS", "MAX_CLIP_PLANES", "SLICINGS", "COMPOSITING", "SPLITS", "FILTERS",
            "TABLE_METHODS", "CLASSIFYING",
            "check_table", "MAX_SLICES", "MAX_RATE", "MAX_TABLE_SIZE", "MAX_LENGTH_SAMPLES"]
 
@@ -36,6 +36,9 @@ COMPOSITING = ("over", "under", "mip", "minip", "xray")
 #: Where pre-integrated segments are cut inside a slab: at the node planes the ray crosses, or not.
 SPLITS = ("nodes", "none")
 TABLE_METHODS = ("exact", "approx")
+#: Reconstruction of the scalar between nodes (docs/filters.md): trilinear, the interpolating
+#: cubic B-spline (prefiltered coefficients), or the cubic B-spline of the raw data (smoothing).
+FILTERS = ("linear", "cubic", "bspline")
 CROP_UNITS = ("voxel", "world")
 #: At most this many clip planes (a crop box adds up to six more half-spaces).
 MAX_CLIP_PLANES = 6
@@ -190,6 +193,15 @@ class Sampling:
         In (0, 1); the most a terminated pixel may leave out (default 1/512).
     termination_every : int
         Slices drawn between two marking passes.
+    filter : {"linear", "cubic", "bspline"}
+        Reconstruction of the scalar between nodes (3D slicing; docs/filters.md).
+        "linear": trilinear (the texture's own filtering).  "cubic": the
+        interpolating cubic B-spline (through the data at every node; its
+        coefficients come from :func:`slicer.prefilter.prefilter` and go up as a
+        float32 texture), evaluated with 8 trilinear fetches, gradients
+        (lighting) from the same spline.  "bspline": the cubic B-spline of the
+        raw data without the prefilter, a smoothing (it does not pass through
+        the nodes; noise and edges are softened).
     """
 
     method: str = "preint"
@@ -206,9 +218,14 @@ class Sampling:
     termination: bool = False
     termination_epsilon: float = 1.0 / 512.0
     termination_every: int = 16
+    filter: str = "linear"
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
+        choice(self.filter, FILTERS, "filter")
+        if self.filter != "linear" and self.slicing != "3d":
+            raise InputError(f"filter={self.filter!r} works with slicing='3d' (2D stacks filter "
+                             "bilinearly within a layer); use slicing='3d' or filter='linear'")
         choice(self.split, SPLITS, "split")
         choice(self.slicing, SLICINGS, "slicing")
         choice(self.compositing, COMPOSITING, "compositing")
@@ -258,6 +275,11 @@ class Sampling:
     def classifies(self) -> bool:
         """True for "over"/"under" (a transfer function classifies the scalar)."""
         return self.compositing in CLASSIFYING
+
+    @property
+    def cubic(self) -> bool:
+        """True where the scalar is a cubic B-spline ("cubic" or "bspline")."""
+        return self.filter != "linear"
 
     @property
     def node_split(self) -> bool:

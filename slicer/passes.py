@@ -68,6 +68,8 @@ def shader_defines(sampling, *, perspective, lit, clip=0):
         defines.append("JITTER")
     if sampling.node_split:
         defines.append("NODE_SPLIT")
+    if sampling.cubic:
+        defines.append("FILTER_CUBIC")
     defines.append(_MODE_DEFINES.get(sampling.compositing) or
                    ("MODE_PREINT" if sampling.method == "preint" else "MODE_RIEMANN"))
     return tuple(defines)

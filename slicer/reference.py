@@ -158,6 +158,11 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
     clipping : slicer.options.Clipping, optional
         Crop box and clip planes: rays integrate their chord through the visible region
         (:mod:`slicer.clipping`; the near plane too, so the eye may be inside the volume).
+    filter : {"linear", "cubic", "bspline"}
+        Reconstruction, as ``Sampling.filter``: trilinear, or the cubic B-spline (a plain
+        4 x 4 x 4 weighted sum in float64) of the GL renderer's coefficients
+        (:func:`slicer.gpu.coefficient_data`); lighting then uses the spline's exact gradient.
+        The ray is still cut at node planes, where the spline's pieces join (C2).
 
     Returns
     -------
@@ -204,7 +209,19 @@ def _converge(one_pass, h, tol, max_halvings):
 
 
 _CLASSIFICATION_KEYWORDS = {"table_size": 256, "scalar_range": None, "lighting": None, "density": False,
-                            "clipping": None}
+                            "clipping": None, "filter": "linear"}
+
+
+def _reconstruction(volume, data, filter):
+    """``(array, cubic)`` the kernels sample: the node values (trilinear), or for "cubic" and
+    "bspline" the GL renderer's own float32 coefficients (:func:`slicer.gpu.coefficient_data`,
+    padded), in float64."""
+    from .gpu import coefficient_data
+    from .options import FILTERS, choice
+
+    if choice(filter, FILTERS, "filter") == "linear":
+        return data, False
+    return np.ascontiguousarray(coefficient_data(volume, filter), dtype=np.float64), True
 
 
 def _prepare(volume, camera, tf, step, parallel, **classification):
@@ -238,7 +255,9 @@ def _prepare(volume, camera, tf, step, parallel, **classification):
         # nothing and fake convergence.
         raise InputError(f"step {step!r} is longer than half the smallest voxel spacing ({h_max:g}); "
                          "pass a smaller step or None")
-    common = (origins, directions, data)
+    values = data
+    data, cubic = _reconstruction(volume, data, opts["filter"])
+    common = (origins, directions, data, cubic)
     tail = (spacing, bmin, bmax, clip, scale, -lo * scale)
     quad = (colors, extinction)
     rule = (nodes, weights, PHI_MAX, T_MIN)
@@ -251,7 +270,9 @@ def _prepare(volume, camera, tf, step, parallel, **classification):
             driver(*common, *tail, h, *quad, *rule, image)
             return image
     else:
-        grad, light, shade = _shading(lighting, data, spacing, (lo, hi), volume, camera, view)
+        # A cubic frame differentiates the spline: the node gradients are a placeholder.
+        grad, light, shade = _shading(lighting, values if not cubic else np.zeros((2, 2, 2), np.float32),
+                                      spacing, (lo, hi), volume, camera, view)
         lit_driver = _k.render_lit_parallel if parallel else _k.render_lit_serial
 
         def one_pass(h):

@@ -47,6 +47,82 @@ def trilinear(data, fx, fy, fz):
     return c0 * (1.0 - az) + c1 * az
 
 
+# -- cubic B-spline reconstruction (filter="cubic"/"bspline"; slicer.prefilter) -----------
+# The same spline as the shader's 8-fetch form, written as the plain 4 x 4 x 4 sum of
+# coefficients times B-spline weights.  ``coef`` is padded by one node per side (index 0 is
+# node -1, the mirrored pad of slicer.prefilter.pad_mirror), as the GL texture is.
+
+
+@njit(cache=True)
+def bspline_weight(a, k):
+    """Cubic B-spline weight of node ``i - 1 + k`` (k = 0..3) at ``x = i + a``, ``a`` in [0, 1]."""
+    if k == 0:
+        return (1.0 - a) ** 3 / 6.0
+    if k == 1:
+        return (3.0 * a ** 3 - 6.0 * a ** 2 + 4.0) / 6.0
+    if k == 2:
+        return (-3.0 * a ** 3 + 3.0 * a ** 2 + 3.0 * a + 1.0) / 6.0
+    return a ** 3 / 6.0
+
+
+@njit(cache=True)
+def bspline_slope(a, k):
+    """d/da of :func:`bspline_weight`."""
+    if k == 0:
+        return -0.5 * (1.0 - a) ** 2
+    if k == 1:
+        return 1.5 * a ** 2 - 2.0 * a
+    if k == 2:
+        return -1.5 * a ** 2 + a + 0.5
+    return 0.5 * a ** 2
+
+
+@njit(cache=True)
+def cubic_cell(n, f):
+    """``(i, a)``: the cell ``i`` in [0, n-2] and fraction ``a`` in [0, 1] of index ``f`` (clamped)."""
+    f = min(max(f, 0.0), n - 1.0)
+    i = min(int(math.floor(f)), n - 2)
+    return i, f - i
+
+
+@njit(cache=True)
+def cubic_bspline(coef, fx, fy, fz):
+    """The cubic B-spline of the padded coefficients ``coef`` at node index ``(fx, fy, fz)``."""
+    ix, ax = cubic_cell(coef.shape[2] - 2, fx)
+    iy, ay = cubic_cell(coef.shape[1] - 2, fy)
+    iz, az = cubic_cell(coef.shape[0] - 2, fz)
+    total = 0.0
+    for kz in range(4):
+        wz = bspline_weight(az, kz)
+        for ky in range(4):
+            wy = bspline_weight(ay, ky)
+            for kx in range(4):
+                total += wz * wy * bspline_weight(ax, kx) * coef[iz + kz, iy + ky, ix + kx]
+    return total
+
+
+@njit(cache=True)
+def cubic_bspline_gradient(coef, fx, fy, fz):
+    """``(ds/dfx, ds/dfy, ds/dfz)`` of :func:`cubic_bspline` (per node index)."""
+    ix, ax = cubic_cell(coef.shape[2] - 2, fx)
+    iy, ay = cubic_cell(coef.shape[1] - 2, fy)
+    iz, az = cubic_cell(coef.shape[0] - 2, fz)
+    gx = 0.0
+    gy = 0.0
+    gz = 0.0
+    for kz in range(4):
+        wz, sz = bspline_weight(az, kz), bspline_slope(az, kz)
+        for ky in range(4):
+            wy, sy = bspline_weight(ay, ky), bspline_slope(ay, ky)
+            for kx in range(4):
+                wx, sx = bspline_weight(ax, kx), bspline_slope(ax, kx)
+                c = coef[iz + kz, iy + ky, ix + kx]
+                gx += wz * wy * sx * c
+                gy += wz * sy * wx * c
+                gz += sz * wy * wx * c
+    return gx, gy, gz
+
+
 @njit(cache=True)
 def ray_box(o, d, bmin, bmax):
     """Entry and exit distances ``(t0, t1)`` of the ray ``o + t d`` (t >= 0) in a box.
@@ -205,11 +281,18 @@ def composite_substep(acc, ell, xa, xb, colors, extinction, nodes, weights, phi_
 
 
 @njit(cache=True)
-def scalar_at(o, d, t, data, spacing, bmin, scale, offset):
-    """TF sample coordinate ``scale * s + offset`` of the trilinear scalar at ``o + t d``."""
-    return scale * trilinear(data, (o[0] + t * d[0] - bmin[0]) / spacing[0],
-                             (o[1] + t * d[1] - bmin[1]) / spacing[1],
-                             (o[2] + t * d[2] - bmin[2]) / spacing[2]) + offset
+def scalar_at(o, d, t, data, cubic, spacing, bmin, scale, offset):
+    """TF sample coordinate ``scale * s + offset`` of the scalar at ``o + t d``.
+
+    ``cubic``: ``data`` holds padded B-spline coefficients (:func:`cubic_bspline`), else
+    the node values (trilinear).
+    """
+    fx = (o[0] + t * d[0] - bmin[0]) / spacing[0]
+    fy = (o[1] + t * d[1] - bmin[1]) / spacing[1]
+    fz = (o[2] + t * d[2] - bmin[2]) / spacing[2]
+    if cubic:
+        return scale * cubic_bspline(data, fx, fy, fz) + offset
+    return scale * trilinear(data, fx, fy, fz) + offset
 
 
 @njit(cache=True)
@@ -241,7 +324,7 @@ def next_crossing(o, d, t1, plane, spacing, bmin):
 
 
 @njit(cache=True)
-def render_pixel(o, d, data, spacing, bmin, bmax, clip, scale, offset, step, colors, extinction,
+def render_pixel(o, d, data, cubic, spacing, bmin, bmax, clip, scale, offset, step, colors, extinction,
                  nodes, weights, phi_max, t_min, out):
     """Integrate one ray into ``out = [R, G, B, A]`` (premultiplied).
 
@@ -263,7 +346,7 @@ def render_pixel(o, d, data, spacing, bmin, bmax, clip, scale, offset, step, col
             if d[a] != 0.0:
                 plane[a] = next_plane(o, d, t0, spacing, bmin, a)
         t = t0
-        xa = scalar_at(o, d, t, data, spacing, bmin, scale, offset)
+        xa = scalar_at(o, d, t, data, cubic, spacing, bmin, scale, offset)
         while t < t1 and acc[3] >= t_min:
             t_next = next_crossing(o, d, t1, plane, spacing, bmin)
             if t_next <= t:
@@ -271,7 +354,7 @@ def render_pixel(o, d, data, spacing, bmin, bmax, clip, scale, offset, step, col
             n_sub = max(1, int(math.ceil((t_next - t) / step)))
             ell = (t_next - t) / n_sub
             for j in range(1, n_sub + 1):
-                xb = scalar_at(o, d, t + j * ell if j < n_sub else t_next, data, spacing, bmin,
+                xb = scalar_at(o, d, t + j * ell if j < n_sub else t_next, data, cubic, spacing, bmin,
                                scale, offset)
                 composite_substep(acc, ell, xa, xb, colors, extinction, nodes, weights, phi_max)
                 xa = xb
@@ -285,28 +368,28 @@ def render_pixel(o, d, data, spacing, bmin, bmax, clip, scale, offset, step, col
 
 
 @njit(cache=True)
-def render_row(r, origins, directions, data, spacing, bmin, bmax, clip, scale, offset, step,
+def render_row(r, origins, directions, data, cubic, spacing, bmin, bmax, clip, scale, offset, step,
                colors, extinction, nodes, weights, phi_max, t_min, image):
     for c in range(origins.shape[1]):
-        render_pixel(origins[r, c], directions[r, c], data, spacing, bmin, bmax, clip, scale, offset,
+        render_pixel(origins[r, c], directions[r, c], data, cubic, spacing, bmin, bmax, clip, scale, offset,
                      step, colors, extinction, nodes, weights, phi_max, t_min, image[r, c])
 
 
 @njit(cache=True, parallel=True)
-def render_parallel(origins, directions, data, spacing, bmin, bmax, clip, scale, offset, step,
+def render_parallel(origins, directions, data, cubic, spacing, bmin, bmax, clip, scale, offset, step,
                     colors, extinction, nodes, weights, phi_max, t_min, image):
     """Fill ``image (H, W, 4)``; rows in parallel, each row written by one thread."""
     for r in prange(origins.shape[0]):
-        render_row(r, origins, directions, data, spacing, bmin, bmax, clip, scale, offset, step,
+        render_row(r, origins, directions, data, cubic, spacing, bmin, bmax, clip, scale, offset, step,
                    colors, extinction, nodes, weights, phi_max, t_min, image)
 
 
 @njit(cache=True)
-def render_serial(origins, directions, data, spacing, bmin, bmax, clip, scale, offset, step,
+def render_serial(origins, directions, data, cubic, spacing, bmin, bmax, clip, scale, offset, step,
                   colors, extinction, nodes, weights, phi_max, t_min, image):
     """The same as :func:`render_parallel`, one row after another (for testing)."""
     for r in range(origins.shape[0]):
-        render_row(r, origins, directions, data, spacing, bmin, bmax, clip, scale, offset, step,
+        render_row(r, origins, directions, data, cubic, spacing, bmin, bmax, clip, scale, offset, step,
                    colors, extinction, nodes, weights, phi_max, t_min, image)
 
 
@@ -344,14 +427,19 @@ def max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, clip, sc
 
 
 @njit(cache=True)
-def shade_at(o, d, t, grad, spacing, bmin, light, ka, kd, ks, shininess, g_floor):
-    """Lighting factors ``(f, s)`` at ``o + t d`` from the trilinear node gradient ``grad``."""
+def shade_at(o, d, t, data, cubic, grad, spacing, bmin, light, ka, kd, ks, shininess, g_floor):
+    """Lighting factors ``(f, s)`` at ``o + t d``: from the trilinear node gradient ``grad``,
+    or (``cubic``) the exact gradient of the B-spline of the coefficients ``data``."""
     fx = (o[0] + t * d[0] - bmin[0]) / spacing[0]
     fy = (o[1] + t * d[1] - bmin[1]) / spacing[1]
     fz = (o[2] + t * d[2] - bmin[2]) / spacing[2]
-    gx = trilinear(grad[:, :, :, 0], fx, fy, fz)
-    gy = trilinear(grad[:, :, :, 1], fx, fy, fz)
-    gz = trilinear(grad[:, :, :, 2], fx, fy, fz)
+    if cubic:
+        gx, gy, gz = cubic_bspline_gradient(data, fx, fy, fz)
+        gx, gy, gz = gx / spacing[0], gy / spacing[1], gz / spacing[2]
+    else:
+        gx = trilinear(grad[:, :, :, 0], fx, fy, fz)
+        gy = trilinear(grad[:, :, :, 1], fx, fy, fz)
+        gz = trilinear(grad[:, :, :, 2], fx, fy, fz)
     inv = 1.0 / max(math.sqrt(gx * gx + gy * gy + gz * gz), g_floor)
     nx, ny, nz = gx * inv, gy * inv, gz * inv
     # Half vector of the light and the direction towards the eye (-d).
@@ -433,7 +521,7 @@ def lit_substep(acc, ell, xa, xb, fa, fb, sa, sb, colors, extinction, nodes, wei
 
 
 @njit(cache=True)
-def render_pixel_lit(o, d, data, grad, spacing, bmin, bmax, clip, scale, offset, step, colors, extinction,
+def render_pixel_lit(o, d, data, cubic, grad, spacing, bmin, bmax, clip, scale, offset, step, colors, extinction,
                      light, shade, nodes, weights, phi_max, t_min, out):
     """:func:`render_pixel` with Blinn-Phong; ``shade = [k_a, k_d, k_s, shininess, g_floor]``."""
     t0, t1 = ray_box(o, d, bmin, bmax)
@@ -447,8 +535,8 @@ def render_pixel_lit(o, d, data, grad, spacing, bmin, bmax, clip, scale, offset,
             if d[a] != 0.0:
                 plane[a] = next_plane(o, d, t0, spacing, bmin, a)
         t = t0
-        xa = scalar_at(o, d, t, data, spacing, bmin, scale, offset)
-        fa, sa = shade_at(o, d, t, grad, spacing, bmin, light, ka, kd, ks, shin, g_floor)
+        xa = scalar_at(o, d, t, data, cubic, spacing, bmin, scale, offset)
+        fa, sa = shade_at(o, d, t, data, cubic, grad, spacing, bmin, light, ka, kd, ks, shin, g_floor)
         while t < t1 and acc[3] >= t_min:
             t_next = next_crossing(o, d, t1, plane, spacing, bmin)
             if t_next <= t:
@@ -457,8 +545,8 @@ def render_pixel_lit(o, d, data, grad, spacing, bmin, bmax, clip, scale, offset,
             ell = (t_next - t) / n_sub
             for j in range(1, n_sub + 1):
                 tb = t + j * ell if j < n_sub else t_next
-                xb = scalar_at(o, d, tb, data, spacing, bmin, scale, offset)
-                fb, sb = shade_at(o, d, tb, grad, spacing, bmin, light, ka, kd, ks, shin, g_floor)
+                xb = scalar_at(o, d, tb, data, cubic, spacing, bmin, scale, offset)
+                fb, sb = shade_at(o, d, tb, data, cubic, grad, spacing, bmin, light, ka, kd, ks, shin, g_floor)
                 lit_substep(acc, ell, xa, xb, fa, fb, sa, sb, colors, extinction, nodes, weights,
                             phi_max)
                 xa, fa, sa = xb, fb, sb
@@ -472,22 +560,22 @@ def render_pixel_lit(o, d, data, grad, spacing, bmin, bmax, clip, scale, offset,
 
 
 @njit(cache=True, parallel=True)
-def render_lit_parallel(origins, directions, data, grad, spacing, bmin, bmax, clip, scale, offset, step,
+def render_lit_parallel(origins, directions, data, cubic, grad, spacing, bmin, bmax, clip, scale, offset, step,
                         colors, extinction, light, shade, nodes, weights, phi_max, t_min, image):
     """Shaded twin of :func:`render_parallel`; rows in parallel, each written by one thread."""
     for r in prange(origins.shape[0]):
         for c in range(origins.shape[1]):
-            render_pixel_lit(origins[r, c], directions[r, c], data, grad, spacing, bmin, bmax, clip, scale,
+            render_pixel_lit(origins[r, c], directions[r, c], data, cubic, grad, spacing, bmin, bmax, clip, scale,
                              offset, step, colors, extinction, light, shade, nodes, weights, phi_max,
                              t_min, image[r, c])
 
 
 @njit(cache=True)
-def render_lit_serial(origins, directions, data, grad, spacing, bmin, bmax, clip, scale, offset, step,
+def render_lit_serial(origins, directions, data, cubic, grad, spacing, bmin, bmax, clip, scale, offset, step,
                       colors, extinction, light, shade, nodes, weights, phi_max, t_min, image):
     """The same as :func:`render_lit_parallel`, one row after another (for testing)."""
     for r in range(origins.shape[0]):
         for c in range(origins.shape[1]):
-            render_pixel_lit(origins[r, c], directions[r, c], data, grad, spacing, bmin, bmax, clip, scale,
+            render_pixel_lit(origins[r, c], directions[r, c], data, cubic, grad, spacing, bmin, bmax, clip, scale,
                              offset, step, colors, extinction, light, shade, nodes, weights, phi_max,
                              t_min, image[r, c])

@@ -81,7 +81,7 @@ from .termination import Terminator, chunks
 from .frame import Frame, FrameInfo, LightingInfo, TableInfo
 from .glsl import program_sources
 from .gllimits import check_image, checked, collect
-from .gpu import GpuResources, value_offset, value_scale
+from .gpu import GpuResources, coefficient_shape, value_offset, value_scale
 from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
                       check_compatible, choice, split_options)
 from .passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
@@ -282,8 +282,9 @@ class Renderer:
                                  clip=len(fp.region.halfspaces))
         brick_info = None
         if sampling.bricks is not None:
+            coef = res.coefficient_texture(volume, sampling.filter)[1] if sampling.cubic else None
             fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi),
-                                         _extinction(tf, cls, sampling))
+                                         _extinction(tf, cls, sampling), coefficients=coef)
             defines += ("BRICKS",)
         progs = (self._program(defines), self._program(defines + ("CAP",)))
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi))
@@ -316,7 +317,7 @@ class Renderer:
             image_size=(camera.height, camera.width), target_format=self.target_format,
             gpu_time_ms=gpu_ms, wall_time_ms=1e3 * (time.perf_counter() - t_start),
             split=sampling.split if sampling.classifies and sampling.method == "preint" else None,
-            bricks=brick_info)
+            bricks=brick_info, filter=sampling.filter)
         self.last_info = info
         return Frame(image=image, info=info, texture=color)
 
@@ -324,17 +325,21 @@ class Renderer:
         """Bind this frame's textures; return its uniforms and the table's info."""
         lo, hi = scalar_range
         res = self.resources
-        if sampling.slicing == "3d":
+        k_scale, k_offset = value_scale(volume), value_offset(volume)
+        if sampling.cubic:
+            # Coefficients are float32 in raw units: the texel is the raw value.
+            res.coefficient_texture(volume, sampling.filter)[0].use(SAMPLER_UNITS["u_volume"])
+            k_scale, k_offset = 1.0, 0.0
+        elif sampling.slicing == "3d":
             res.volume_texture(volume).use(SAMPLER_UNITS["u_volume"])
         else:
             res.stack_texture(volume, fp.axis).use(SAMPLER_UNITS["u_volume"])
         view = fp.view
-        k_scale, k_offset = value_scale(volume), value_offset(volume)
         uniforms = {
             "u_mvp": fp.mvp, **_pixel_rays(camera, view), "u_eye": view.eye, "u_view_dir": view.view_direction,
             "u_normal": fp.normal, "u_d0": fp.d0, "u_delta": fp.delta,
             "u_box_min": volume.box_min, "u_box_max": volume.box_max, "u_spacing": volume.spacing,
-            "u_shape": volume.shape_xyz,
+            "u_shape": volume.shape_xyz, "u_coef_shape": coefficient_shape(volume),
             "u_value_scale": k_scale / (hi - lo), "u_value_offset": (k_offset - lo) / (hi - lo),
             "u_table_n": float(cls.table_size), "u_index_sign": BLENDS[sampling.compositing].index_sign,
             **SAMPLER_UNITS,
@@ -358,7 +363,8 @@ class Renderer:
             res.tf_texture(tf, cls.table_size).use(SAMPLER_UNITS["u_tf"])
         if lit:
             li = cls.lighting
-            res.gradient_texture(volume).use(SAMPLER_UNITS["u_gradient"])
+            if not sampling.cubic:             # a cubic frame differentiates the spline
+                res.gradient_texture(volume).use(SAMPLER_UNITS["u_gradient"])
             uniforms.update(u_light=view.to_box(li.direction(camera)),
                             u_shade=(li.ambient, li.diffuse, li.specular, li.shininess),
                             u_g_floor=li.gradient_floor(volume.spacing, lo, hi))

@@ -51,7 +51,10 @@ uniform float u_value_scale;   // t = clamp(v * scale + offset, 0, 1)
 uniform float u_value_offset;
 
 #if defined SLICING_3D
-uniform sampler3D u_volume;
+uniform sampler3D u_volume;    // FILTER_CUBIC: B-spline coefficients (R32F, raw units), see value_at
+#if defined FILTER_CUBIC
+uniform vec3 u_coef_shape;     // texels per axis: nodes -1 .. n (one mirrored pad node each side)
+#endif
 #else
 uniform sampler2DArray u_volume;
 uniform mat3 u_perm;           // voxel index (x, y, z) -> (column, row, layer) of the stack
@@ -70,7 +73,9 @@ uniform float u_table_n;
 #endif
 
 #if defined LIGHTING
+#if !defined FILTER_CUBIC
 uniform sampler3D u_gradient;  // node gradients (raw units per world unit), same texel grid
+#endif
 uniform vec3 u_light;          // unit vector towards the light (world)
 uniform vec4 u_shade;          // (k_a, k_d, k_s, shininess)
 uniform float u_g_floor;       // |g| below this counts as flat (N shrinks to 0)
@@ -104,11 +109,105 @@ layout(location = 0) out vec4 f_color;
 layout(location = 1) out vec4 f_index;
 #endif
 
+#if defined FILTER_CUBIC && defined SLICING_3D
+// Cubic B-spline reconstruction from 8 trilinear fetches (Sigg & Hadwiger 2005, "Fast
+// third-order texture filtering", GPU Gems 2 ch. 20).  Per axis, at node index x = i + a
+// (i = floor(x)), s(x) = w0 c[i-1] + w1 c[i] + w2 c[i+1] + w3 c[i+2] with the cubic B-spline
+// weights below (all >= 0, sum 1).  A linear fetch at i - 1 + w1 / g0 returns
+// (w0 c[i-1] + w1 c[i]) / g0 with g0 = w0 + w1 (> 0: at least 1/6), and one at
+// i + 1 + w3 / g1 returns (w2 c[i+1] + w3 c[i+2]) / g1 with g1 = w2 + w3, so that
+// s = g0 T(i + h0) + g1 T(i + h1), h0 = w1 / g0 - 1, h1 = w3 / g1 + 1.  The tensor product
+// of the three axes is 2 x 2 x 2 trilinear fetches (each a 2 x 2 x 2 blend of texels).
+// The derivative d/da has weights of the same signs per pair (w0', w1' <= 0; w2', w3' >= 0,
+// g0' = -g1' = a^2 - a - 1/2, never 0), so the same trick gives it from 8 fetches too: the
+// gradient is exact for the reconstructed field (24 fetches), no precomputed texture.
+// The hardware blends with its own weight precision (8 fractional bits on many GPUs; float
+// on llvmpipe): that rounding is the method's error floor, measured in docs/filters.md.
+struct Bspline {
+    vec3 g0, g1, h0, h1;       // per axis: pair weights and offsets from i
+};
+
+Bspline bspline_weights(vec3 a) {
+    vec3 b = 1.0 - a;
+    vec3 w0 = b * b * b / 6.0;
+    vec3 w1 = (3.0 * a * a * a - 6.0 * a * a + 4.0) / 6.0;
+    vec3 w3 = a * a * a / 6.0;
+    Bspline w;
+    w.g0 = w0 + w1;
+    w.g1 = 1.0 - w.g0;
+    w.h0 = w1 / w.g0 - 1.0;
+    w.h1 = w3 / w.g1 + 1.0;
+    return w;
+}
+
+Bspline bspline_derivative(vec3 a) {
+    vec3 b = 1.0 - a;
+    vec3 d0 = -0.5 * b * b;
+    vec3 d1 = 1.5 * a * a - 2.0 * a;
+    vec3 d3 = 0.5 * a * a;
+    Bspline w;
+    w.g0 = d0 + d1;
+    w.g1 = -w.g0;
+    w.h0 = d1 / w.g0 - 1.0;
+    w.h1 = d3 / w.g1 + 1.0;
+    return w;
+}
+
+float coef_at(vec3 x) {                // one trilinear fetch at node index x (pad: texel 0 = node -1)
+    return textureLod(u_volume, (x + 1.5) / u_coef_shape, 0.0).r;
+}
+
+float bspline_sum(vec3 i, Bspline w) {
+    vec3 p0 = i + w.h0;
+    vec3 p1 = i + w.h1;
+    float z0 = w.g0.y * (w.g0.x * coef_at(vec3(p0.x, p0.y, p0.z)) + w.g1.x * coef_at(vec3(p1.x, p0.y, p0.z)))
+             + w.g1.y * (w.g0.x * coef_at(vec3(p0.x, p1.y, p0.z)) + w.g1.x * coef_at(vec3(p1.x, p1.y, p0.z)));
+    float z1 = w.g0.y * (w.g0.x * coef_at(vec3(p0.x, p0.y, p1.z)) + w.g1.x * coef_at(vec3(p1.x, p0.y, p1.z)))
+             + w.g1.y * (w.g0.x * coef_at(vec3(p0.x, p1.y, p1.z)) + w.g1.x * coef_at(vec3(p1.x, p1.y, p1.z)));
+    return w.g0.z * z0 + w.g1.z * z1;
+}
+
+vec3 cubic_index(vec3 p, out vec3 i) {  // node index clamped to the box, split into i + a
+    vec3 idx = clamp((p - u_box_min) / u_spacing, vec3(0.0), u_shape - 1.0);
+    i = floor(idx);
+    return idx - i;
+}
+
+// Raw scalar of the cubic B-spline at p (box frame).
+float cubic_value(vec3 p) {
+    vec3 i;
+    vec3 a = cubic_index(p, i);
+    return bspline_sum(i, bspline_weights(a));
+}
+
+// Gradient of the same spline, raw units per world unit (the gradient texture's units):
+// per component the derivative weights on its axis, the value weights on the others.
+vec3 cubic_gradient(vec3 p) {
+    vec3 i;
+    vec3 a = cubic_index(p, i);
+    Bspline v = bspline_weights(a);
+    Bspline d = bspline_derivative(a);
+    vec3 g;
+    for (int k = 0; k < 3; ++k) {
+        bvec3 axis = equal(ivec3(k), ivec3(0, 1, 2));
+        Bspline w;
+        w.g0 = mix(v.g0, d.g0, axis);
+        w.g1 = mix(v.g1, d.g1, axis);
+        w.h0 = mix(v.h0, d.h0, axis);
+        w.h1 = mix(v.h1, d.h1, axis);
+        g[k] = bspline_sum(i, w);
+    }
+    return g / u_spacing;
+}
+#endif
+
 // textureLod(.., 0): no texture here has mipmaps, and value_at and the table lookups run in
 // the piece loop (non-uniform control flow, where implicit derivatives are undefined).
 float value_at(vec3 p) {
     vec3 idx = (p - u_box_min) / u_spacing;           // node index, 0 .. n-1
-#if defined SLICING_3D
+#if defined SLICING_3D && defined FILTER_CUBIC
+    float v = cubic_value(p);
+#elif defined SLICING_3D
     float v = textureLod(u_volume, (idx + 0.5) / u_shape, 0.0).r;
 #else
     vec3 q = u_perm * idx;
@@ -155,7 +254,11 @@ float region_exit(vec3 p, vec3 r) {
 #if defined LIGHTING
 // (f, s): emission factor k_a + k_d |N.L| and white specular k_s |N.H|^shininess at p.
 vec2 shade_at(vec3 p, vec3 r) {
+#if defined FILTER_CUBIC
+    vec3 g = cubic_gradient(p);
+#else
     vec3 g = texture(u_gradient, ((p - u_box_min) / u_spacing + 0.5) / u_shape).xyz;
+#endif
     vec3 n = g / max(length(g), u_g_floor);
     vec3 h = u_light - r;
     float hn = length(h);
