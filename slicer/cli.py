@@ -21,7 +21,7 @@ from preint.errors import InputError, interrupted, watch_sigint
 __all__ = ["build_parser", "main"]
 
 from .camera import PROJECTIONS
-from .options import (COMPOSITING, CROP_UNITS, MAX_CLIP_PLANES, METHODS, SLICINGS, SPLITS,
+from .options import (COMPOSITING, CROP_UNITS, MAX_CLIP_PLANES, METHODS, SLICINGS, SPLITS, FILTERS,
                       TABLE_METHODS, Classification, Clipping, Sampling)
 
 _SAMPLING, _CLASSIFICATION = Sampling(), Classification()
@@ -153,6 +153,7 @@ def _add_render_options(p, *, tf_required=True):
     g.add_argument("--level", type=_finite_float, metavar="L",
                    help="mip/minip/xray grey scale: window centre in data units, with --window")
     _add_split_option(g)
+    _add_filter_option(g)
     _add_shading_options(p)
     _add_brick_options(p)
     _add_clip_options(p)
@@ -164,6 +165,15 @@ def _add_split_option(g):
                    help="preint: nodes cuts each slab where its ray crosses a node plane (exact "
                         "for the trilinear kinks); none: one linear segment per slab "
                         "(default: %(default)s)")
+
+
+def _add_filter_option(g):
+    g.add_argument("--filter", choices=FILTERS, default=_SAMPLING.filter,
+                   help="reconstruction between voxels (3d slicing; docs/filters.md): linear: "
+                        "trilinear; cubic: interpolating cubic B-spline (prefiltered float32 "
+                        "coefficients, 4 bytes per voxel on the GPU; removes trilinear terracing, "
+                        "costs 8 texture fetches per sample); bspline: cubic B-spline of the raw "
+                        "data, smoothing without the prefilter (default: %(default)s)")
 
 
 def _add_shading_options(p):
@@ -596,7 +606,7 @@ def _render_options(args):
                        rate=_SAMPLING.rate if args.rate is None else args.rate,
                        jitter=args.jitter, seed=args.seed, split=args.split,
                        clipping=_clipping(args), bricks=args.bricks, skip_empty=args.skip_empty,
-                       termination=args.termination)
+                       termination=args.termination, filter=args.filter)
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),
@@ -680,6 +690,8 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
                       f"(world {_fmt(li['light_world'])})")
     if info.get("jitter") is not None:
         extras.append(f"jitter seed {info['jitter']}")
+    if info.get("filter", "linear") != "linear":
+        extras.append(f"{info['filter']} B-spline reconstruction")
     if info.get("split") == "nodes":
         extras.append("slabs split at node planes")
     if info.get("density"):
