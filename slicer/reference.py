@@ -24,6 +24,11 @@ composited front to back in float64.  The only approximation left is the
 linearisation of the cubic within a sub-step (error O(h²): each halving divides
 the change by about 4), so ``h`` is halved until no pixel changes by more than
 ``tol``; the error left is then about ``tol / 3``.
+
+Filters: ``filter="cubic"``/``"bspline"`` replace the trilinear scalar by the cubic B-spline
+(a plain 4 x 4 x 4 weighted sum in float64) of the GL renderer's own float32 coefficients
+(:func:`slicer.gpu.coefficient_data`), and lighting by the spline's exact gradient.  The
+ray is still cut at node planes, where the spline's cubic pieces join (C2).
 """
 from __future__ import annotations
 
@@ -149,20 +154,15 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
         Rows in parallel (Numba ``prange``; False: the same kernel serially).
     lighting : slicer.lighting.Lighting, optional
         Blinn-Phong shading from the node gradients of :func:`slicer.gradients.node_gradients`
-        (trilinear, float32 values as the GL texture holds them); the factors
-        ``f`` and ``s`` are exact at sub-step ends and linear in between, so they
-        converge with the scalar (docs/lighting.md).
+        (trilinear, float32 values as the GL texture holds them); the factors ``f`` and ``s``
+        are exact at sub-step ends and linear in between, so they converge with the scalar.
     density : bool
-        The density model: extinction times the normalised scalar at the TF
-        samples (:func:`slicer.lighting.density_tf`).
+        The density model: extinction times the normalised scalar at the TF samples.
     clipping : slicer.options.Clipping, optional
         Crop box and clip planes: rays integrate their chord through the visible region
         (:mod:`slicer.clipping`; the near plane too, so the eye may be inside the volume).
     filter : {"linear", "cubic", "bspline"}
-        Reconstruction, as ``Sampling.filter``: trilinear, or the cubic B-spline (a plain
-        4 x 4 x 4 weighted sum in float64) of the GL renderer's coefficients
-        (:func:`slicer.gpu.coefficient_data`); lighting then uses the spline's exact gradient.
-        The ray is still cut at node planes, where the spline's pieces join (C2).
+        As ``Sampling.filter``; see the module docstring, "Filters".
 
     Returns
     -------
