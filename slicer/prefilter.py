@@ -75,11 +75,11 @@ def _filter_axis(a, axis, z):
     """Filter every line of the 3D array ``a`` along ``axis`` (0, 1 or 2) in place."""
     n0, n1, n2 = a.shape
     if axis == 0:
-        lines, m, n = n1 * n2, n0, n1
+        lines, m = n1 * n2, n0
     elif axis == 1:
-        lines, m, n = n0 * n2, n1, n0
+        lines, m = n0 * n2, n1
     else:
-        lines, m, n = n0 * n1, n2, n0
+        lines, m = n0 * n1, n2
     for q in prange(lines):
         buf = np.empty(m)
         if axis == 0:
@@ -104,7 +104,6 @@ def _filter_axis(a, axis, z):
         else:
             for k in range(m):
                 a[i, j, k] = buf[k]
-    return n
 
 
 def _check_dtype(dtype):

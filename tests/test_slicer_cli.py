@@ -263,3 +263,26 @@ def test_split_option(scene, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["render", str(vol), "--tf", str(tf), "-o", str(tmp_path / "x.png"), "--split", "all"])
     assert exc.value.code == 2
+
+
+def test_filter_option(scene, tmp_path, capsys):
+    """--filter cubic/bspline: a constant volume renders as with linear (the B-spline's weights
+    sum to 1, the prefilter keeps constants); the summary names the filter; 2D stacks refuse it."""
+    vol, tf = scene
+    for filt in ("linear", "cubic", "bspline"):
+        out = tmp_path / f"{filt}.npy"
+        code, _, err = run(["render", vol, "--tf", tf, "-o", out, "--size", 16, 16, "--azimuth", 30,
+                            "--filter", filt], capsys)
+        assert code == 0, err
+        assert (f"{filt} B-spline reconstruction" in err) == (filt != "linear")
+    for filt in ("cubic", "bspline"):
+        np.testing.assert_allclose(np.load(tmp_path / f"{filt}.npy"), np.load(tmp_path / "linear.npy"),
+                                   atol=1e-5)
+    code, _, err = run(["render", vol, "--tf", tf, "-o", tmp_path / "x.png", "--filter", "cubic",
+                        "--slicing", "2d"], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "slicing='3d'" in err
+    assert not (tmp_path / "x.png").exists()
+    with pytest.raises(SystemExit):
+        main(["render", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--filter {linear,cubic,bspline}" in text and "interpolating cubic B-spline" in text
