@@ -199,7 +199,7 @@ class Sampling:
         interpolating cubic B-spline (through the data at every node; its
         coefficients come from :func:`slicer.prefilter.prefilter` and go up as a
         float32 texture), evaluated with 8 trilinear fetches, gradients
-        (lighting) from the same spline.  "bspline": the cubic B-spline of the
+        (lighting) from the same spline (central differences one node apart).  "bspline": the cubic B-spline of the
         raw data without the prefilter, a smoothing (it does not pass through
         the nodes; noise and edges are softened).
     """

@@ -27,8 +27,9 @@ the change by about 4), so ``h`` is halved until no pixel changes by more than
 
 Filters: ``filter="cubic"``/``"bspline"`` replace the trilinear scalar by the cubic B-spline
 (a plain 4 x 4 x 4 weighted sum in float64) of the GL renderer's own float32 coefficients
-(:func:`slicer.gpu.coefficient_data`), and lighting by the spline's exact gradient.  The
-ray is still cut at node planes, where the spline's cubic pieces join (C2).
+(:func:`slicer.gpu.coefficient_data`); lighting takes the spline's central differences one
+node apart (the shader's ``cubic_gradient``).  The ray is still cut at node planes, where
+the spline's cubic pieces join (C2).
 """
 from __future__ import annotations
 

@@ -66,18 +66,6 @@ def bspline_weight(a, k):
 
 
 @njit(cache=True)
-def bspline_slope(a, k):
-    """d/da of :func:`bspline_weight`."""
-    if k == 0:
-        return -0.5 * (1.0 - a) ** 2
-    if k == 1:
-        return 1.5 * a ** 2 - 2.0 * a
-    if k == 2:
-        return -1.5 * a ** 2 + a + 0.5
-    return 0.5 * a ** 2
-
-
-@njit(cache=True)
 def cubic_cell(n, f):
     """``(i, a)``: the cell ``i`` in [0, n-2] and fraction ``a`` in [0, 1] of index ``f`` (clamped)."""
     f = min(max(f, 0.0), n - 1.0)
@@ -99,28 +87,6 @@ def cubic_bspline(coef, fx, fy, fz):
             for kx in range(4):
                 total += wz * wy * bspline_weight(ax, kx) * coef[iz + kz, iy + ky, ix + kx]
     return total
-
-
-@njit(cache=True)
-def cubic_bspline_gradient(coef, fx, fy, fz):
-    """``(ds/dfx, ds/dfy, ds/dfz)`` of :func:`cubic_bspline` (per node index)."""
-    ix, ax = cubic_cell(coef.shape[2] - 2, fx)
-    iy, ay = cubic_cell(coef.shape[1] - 2, fy)
-    iz, az = cubic_cell(coef.shape[0] - 2, fz)
-    gx = 0.0
-    gy = 0.0
-    gz = 0.0
-    for kz in range(4):
-        wz, sz = bspline_weight(az, kz), bspline_slope(az, kz)
-        for ky in range(4):
-            wy, sy = bspline_weight(ay, ky), bspline_slope(ay, ky)
-            for kx in range(4):
-                wx, sx = bspline_weight(ax, kx), bspline_slope(ax, kx)
-                c = coef[iz + kz, iy + ky, ix + kx]
-                gx += wz * wy * sx * c
-                gy += wz * sy * wx * c
-                gz += sz * wy * wx * c
-    return gx, gy, gz
 
 
 @njit(cache=True)
@@ -429,13 +395,15 @@ def max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, clip, sc
 @njit(cache=True)
 def shade_at(o, d, t, data, cubic, grad, spacing, bmin, light, ka, kd, ks, shininess, g_floor):
     """Lighting factors ``(f, s)`` at ``o + t d``: from the trilinear node gradient ``grad``,
-    or (``cubic``) the exact gradient of the B-spline of the coefficients ``data``."""
+    or (``cubic``) central differences one node apart of the B-spline of the coefficients
+    ``data`` (the shader's ``cubic_gradient``; each end clamped to the box)."""
     fx = (o[0] + t * d[0] - bmin[0]) / spacing[0]
     fy = (o[1] + t * d[1] - bmin[1]) / spacing[1]
     fz = (o[2] + t * d[2] - bmin[2]) / spacing[2]
     if cubic:
-        gx, gy, gz = cubic_bspline_gradient(data, fx, fy, fz)
-        gx, gy, gz = gx / spacing[0], gy / spacing[1], gz / spacing[2]
+        gx = (cubic_bspline(data, fx + 1.0, fy, fz) - cubic_bspline(data, fx - 1.0, fy, fz)) / (2.0 * spacing[0])
+        gy = (cubic_bspline(data, fx, fy + 1.0, fz) - cubic_bspline(data, fx, fy - 1.0, fz)) / (2.0 * spacing[1])
+        gz = (cubic_bspline(data, fx, fy, fz + 1.0) - cubic_bspline(data, fx, fy, fz - 1.0)) / (2.0 * spacing[2])
     else:
         gx = trilinear(grad[:, :, :, 0], fx, fy, fz)
         gy = trilinear(grad[:, :, :, 1], fx, fy, fz)

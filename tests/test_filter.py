@@ -80,21 +80,22 @@ def test_integer_data_and_its_scale(renderer):
 
 
 def test_lighting_uses_the_spline_gradient(renderer):
-    """Lit cubic against the lit cubic reference (exact spline gradient): measured 3.3e-2 max abs,
-    as lit linear against its own reference (1.9e-2: lighting is linear along a GL segment);
-    the mean error is what separates the gradients: against the reference with the *linear*
-    filter's gradients it is several times larger."""
+    """Lit cubic against the lit cubic reference (the spline's central differences one node
+    apart): measured 1.3e-2 max abs, 3.2e-4 mean, as lit linear against its own reference
+    (1.6e-2, 2.9e-4: lighting is linear along a GL segment).  Against the lit *linear*
+    reference (trilinear node gradients) the mean is 8.6e-3: the gradient is the spline's."""
     vol = _volume()
     cam = _camera(vol)
     li = Lighting()
     cls = Classification(tf=_tf(), table_size=TABLE_N, lighting=li)
     img = renderer.render(vol, cam, cls, Sampling(rate=4, split="nodes", filter="cubic")).image
-    ref, _ = render_reference(vol, cam, _tf(), table_size=TABLE_N, filter="cubic", lighting=li,
-                              tol=1e-3)
+    ref, info = render_reference(vol, cam, _tf(), table_size=TABLE_N, filter="cubic", lighting=li,
+                                 tol=1e-3)
+    assert info["converged"]
     err = np.abs(img - ref)
-    assert err.max() < 5e-2
-    unlit_ref, _ = render_reference(vol, cam, _tf(), table_size=TABLE_N, filter="cubic", tol=1e-3)
-    assert np.mean(np.abs(img - unlit_ref)) > 5 * err.mean()
+    assert err.max() < 2e-2 and err.mean() < 6e-4
+    linear_ref, _ = render_reference(vol, cam, _tf(), table_size=TABLE_N, lighting=li, tol=1e-3)
+    assert np.mean(np.abs(img - linear_ref)) > 10 * err.mean()
 
 
 def test_bricks_skip_with_coefficient_ranges(renderer):

@@ -118,11 +118,9 @@ layout(location = 1) out vec4 f_index;
 // i + 1 + w3 / g1 returns (w2 c[i+1] + w3 c[i+2]) / g1 with g1 = w2 + w3, so that
 // s = g0 T(i + h0) + g1 T(i + h1), h0 = w1 / g0 - 1, h1 = w3 / g1 + 1.  The tensor product
 // of the three axes is 2 x 2 x 2 trilinear fetches (each a 2 x 2 x 2 blend of texels).
-// The derivative d/da has weights of the same signs per pair (w0', w1' <= 0; w2', w3' >= 0,
-// g0' = -g1' = a^2 - a - 1/2, never 0), so the same trick gives it from 8 fetches too: the
-// gradient is exact for the reconstructed field (24 fetches), no precomputed texture.
-// The hardware blends with its own weight precision (8 fractional bits on many GPUs; float
-// on llvmpipe): that rounding is the method's error floor, measured in docs/filters.md.
+// Lighting differentiates this spline (cubic_gradient): no precomputed gradient texture.
+// The hardware blends with its own weight precision (8 fractional bits on many GPUs and on
+// llvmpipe, measured): that rounding of h0, h1 is the method's error floor (docs/filters.md).
 struct Bspline {
     vec3 g0, g1, h0, h1;       // per axis: pair weights and offsets from i
 };
@@ -137,19 +135,6 @@ Bspline bspline_weights(vec3 a) {
     w.g1 = 1.0 - w.g0;
     w.h0 = w1 / w.g0 - 1.0;
     w.h1 = w3 / w.g1 + 1.0;
-    return w;
-}
-
-Bspline bspline_derivative(vec3 a) {
-    vec3 b = 1.0 - a;
-    vec3 d0 = -0.5 * b * b;
-    vec3 d1 = 1.5 * a * a - 2.0 * a;
-    vec3 d3 = 0.5 * a * a;
-    Bspline w;
-    w.g0 = d0 + d1;
-    w.g1 = -w.g0;
-    w.h0 = d1 / w.g0 - 1.0;
-    w.h1 = d3 / w.g1 + 1.0;
     return w;
 }
 
@@ -181,23 +166,21 @@ float cubic_value(vec3 p) {
 }
 
 // Gradient of the same spline, raw units per world unit (the gradient texture's units):
-// per component the derivative weights on its axis, the value weights on the others.
+// central differences of the cubic value one node apart along each axis (48 fetches), each
+// end clamped to the box like every sample.  Not the spline's exact derivative (24 fetches
+// with derivative weights): that one amplifies what a scan holds near the Nyquist frequency
+// (the prefilter gains 3x there, the derivative more) and lit MRI showed cell-periodic
+// stripes (docs/filters.md); differences one node apart respond with zero there, equal (for
+// "cubic") the node central differences of the linear filter's gradient texture at the nodes,
+// and are smooth (C2) in between.
 vec3 cubic_gradient(vec3 p) {
-    vec3 i;
-    vec3 a = cubic_index(p, i);
-    Bspline v = bspline_weights(a);
-    Bspline d = bspline_derivative(a);
     vec3 g;
     for (int k = 0; k < 3; ++k) {
-        bvec3 axis = equal(ivec3(k), ivec3(0, 1, 2));
-        Bspline w;
-        w.g0 = mix(v.g0, d.g0, axis);
-        w.g1 = mix(v.g1, d.g1, axis);
-        w.h0 = mix(v.h0, d.h0, axis);
-        w.h1 = mix(v.h1, d.h1, axis);
-        g[k] = bspline_sum(i, w);
+        vec3 e = vec3(0.0);
+        e[k] = u_spacing[k];
+        g[k] = (cubic_value(p + e) - cubic_value(p - e)) / (2.0 * u_spacing[k]);
     }
-    return g / u_spacing;
+    return g;
 }
 #endif
 
