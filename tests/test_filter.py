@@ -123,3 +123,15 @@ def test_coefficient_texture_counts_in_the_budget(gl_session):
         with pytest.raises(InputError, match="coefficient texture.*filter='linear'"):
             r.render(vol, _camera(vol), Classification(tf=_tf(), table_size=TABLE_N),
                      Sampling(filter="cubic"))
+
+
+def test_terrace_measures_of_the_benchmark():
+    """benchmarks.bench_filter's measures on stripes along z (image rows) of amplitude 0.1."""
+    from benchmarks.bench_filter import terrace_measures
+    period = 5.0
+    rows = np.arange(64, dtype=np.float64)[:, None]
+    image = np.ones((64, 64, 4))
+    image[..., :3] = (0.5 + 0.1 * np.cos(2 * np.pi * rows / period))[..., None]
+    m = terrace_measures(image, period)
+    assert m["slice_locked"] == pytest.approx(0.1, abs=2e-3)
+    assert m["hp_x"] < 1e-12 and m["hp_z"] > 0.06       # RMS of a 0.1 cosine: 0.0707
