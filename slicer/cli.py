@@ -111,6 +111,14 @@ def _add_volume_options(p, *, required=True):
     g.add_argument("--endian", choices=("little", "big"), help="byte order of a raw file")
     g.add_argument("--series", metavar="UID",
                    help="DICOM: the SeriesInstanceUID to read from a folder holding several series")
+    z = p.add_argument_group("Zarr / OME-Zarr options (docs/volumes.md)")
+    z.add_argument("--channel", type=_channel, metavar="C",
+                   help="OME-Zarr: the channel to render (index or label); needed when there are several")
+    z.add_argument("--time", type=int, metavar="T",
+                   help="OME-Zarr: the time point to render; needed when there are several")
+    z.add_argument("--pyramid-level", type=int, metavar="K", dest="pyramid_level",
+                   help="OME-Zarr: draw pyramid level K (0 finest; default: the level whose "
+                        "voxels project to about one pixel)")
 
 
 def _add_render_options(p, *, tf_required=True):
@@ -501,9 +509,15 @@ def _load_volume(args):
         return volume
     from .volume import load_volume
 
+    zarr = {k: getattr(args, k, None) for k in ("channel", "time")}
     return load_volume(spec, shape=tuple(args.shape) if args.shape else None, dtype=args.dtype,
                        spacing=tuple(args.spacing) if args.spacing else None, endian=args.endian,
-                       series=args.series)
+                       series=args.series, **{k: v for k, v in zarr.items() if v is not None})
+
+
+def _channel(text):
+    """--channel: an index when it is a whole number, else a label."""
+    return int(text) if text.strip().lstrip("-").isdigit() else text
 
 
 def _load_tf(spec):
@@ -545,9 +559,7 @@ def _outside_note(volume, tf, lo, hi, *, density=False):
     """
     import numpy as np
 
-    data = volume.data
-    below = np.count_nonzero(data < lo) / data.size
-    above = np.count_nonzero(data > hi) / data.size
+    below, above = volume.fractions_outside(lo, hi)     # chunk by chunk for a lazy volume
     if tf is None:
         return f"{100 * (below + above):.3g}% of voxels outside (clamped to the ends)", None
     ext = tf.evaluate(tf.domain)[1]
@@ -606,7 +618,8 @@ def _render_options(args):
                        rate=_SAMPLING.rate if args.rate is None else args.rate,
                        jitter=args.jitter, seed=args.seed, split=args.split,
                        clipping=_clipping(args), bricks=args.bricks, skip_empty=args.skip_empty,
-                       termination=args.termination, filter=args.filter)
+                       termination=args.termination, filter=args.filter,
+                       level=getattr(args, "pyramid_level", None))
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),
@@ -654,6 +667,8 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     lines = [f"volume   {volume.name or args_name(volume)}: {nx}x{ny}x{nz} {volume.data.dtype}, "
              f"spacing {_fmt(tuple(volume.spacing))}, extent {_fmt(tuple(volume.extent))} "
              f"world units"]
+    if info.get("level") is not None:          # the level drawn: its own voxels are counted
+        volume = _level_line(lines, volume.levels[info["level"]], info["level"], options)
     lo, hi = info.get("scalar_range") or (float("nan"), float("nan"))
     outside, warning = _outside_note(volume, tf if info.get("method") else None, lo, hi,
                                      density=bool(info.get("density")))
@@ -682,6 +697,22 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
             bake += f", back-weighted table {table['back_bake_ms']:.0f} ms"
         lines.append(f"table    {what}, {table.get('size')}x{table.get('size')} x "
                      f"{table.get('lengths')} lengths {lo_len:.4g}..{hi_len:.4g} world units{bake}")
+    extras = _shading_extras(info)
+    if extras:
+        lines.append("shading  " + "; ".join(extras))
+    if options.get("clipping") is not None:
+        lines.append("clipping " + _describe_clipping(options["clipping"]))
+    gpu = info.get("gpu_time_ms")
+    times = [f"{k} {v:.3f} s" for k, v in timings.items()]
+    if gpu is not None:
+        times.append(f"gpu {gpu:.1f} ms")
+    lines.append("time     " + ", ".join(times))
+    lines.append(f"wrote    {output}")
+    print("\n".join(lines), file=out)
+
+
+def _shading_extras(info):
+    """The report's "shading" items: lighting, jitter, filter, node split, density."""
     extras = []
     if info.get("lighting"):
         li = info["lighting"]
@@ -696,17 +727,16 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
         extras.append("slabs split at node planes")
     if info.get("density"):
         extras.append("density model")
-    if extras:
-        lines.append("shading  " + "; ".join(extras))
-    if options.get("clipping") is not None:
-        lines.append("clipping " + _describe_clipping(options["clipping"]))
-    gpu = info.get("gpu_time_ms")
-    times = [f"{k} {v:.3f} s" for k, v in timings.items()]
-    if gpu is not None:
-        times.append(f"gpu {gpu:.1f} ms")
-    lines.append("time     " + ", ".join(times))
-    lines.append(f"wrote    {output}")
-    print("\n".join(lines), file=out)
+    return extras
+
+
+def _level_line(lines, volume, level, options):
+    """Add the report's level line for the pyramid level drawn; return that level's volume."""
+    nx, ny, nz = volume.shape_xyz
+    lines.append(f"level    {level} of levels 0..{len(volume.metadata.get('levels', ())) - 1} "
+                 f"({nx}x{ny}x{nz}, spacing {_fmt(tuple(volume.spacing))}; "
+                 f"{'forced' if options.get('level') is not None else 'level of detail'})")
+    return volume
 
 
 def _tf_name(tf, options):
@@ -786,7 +816,8 @@ def cmd_render(args):
                else f"{args.bit_depth}-bit sRGB, background "
                     f"{'none (RGBA)' if background is None else _fmt(background)}") + ")")
     _report(volume, tf, {"table_path": args.table, "table": classification.table,
-                         "window_level": _window_level(args), "clipping": sampling.clipping}, info,
+                         "window_level": _window_level(args), "clipping": sampling.clipping,
+                         "level": sampling.level}, info,
             output=what,
             timings={"load": t1 - t0, "render": t2 - t1, "save": t3 - t2})
     return 0
@@ -859,7 +890,8 @@ def _animate(args, what, cameras_for):
     t3 = time.perf_counter()
     out = f"{args.output} ({len(frames)} frames {cameras[0].width}x{cameras[0].height} at {fps:g} fps)"
     _report(volume, tf, {"table_path": args.table, "table": classification.table,
-                         "window_level": _window_level(args), "clipping": sampling.clipping},
+                         "window_level": _window_level(args), "clipping": sampling.clipping,
+                         "level": sampling.level},
             frame.info, output=out,
             timings={"load": t1 - t0, "render": t2 - t1, "per frame": (t2 - t1) / len(frames),
                      "save": t3 - t2})
@@ -961,14 +993,18 @@ def cmd_info(args):
         return 0
     volume = _load_volume(args)
     nx, ny, nz = volume.shape_xyz
-    lo, hi = volume.data_range
+    # A pyramid's range is read from its coarsest level (chunk by chunk), not the finest.
+    lo, hi = volume.levels[-1].data_range
+    of = f" (of level {len(volume.levels) - 1}, the coarsest)" if len(volume.levels) > 1 else ""
     print(f"volume   {volume.name or args_name(volume)} ({volume.source})\n"
           f"shape    {nx} x {ny} x {nz} (x y z) {volume.data.dtype}, "
-          f"{volume.data.nbytes / 2**20:.3g} MiB\n"
+          f"{volume.data.nbytes / 2**20:.3g} MiB{', lazy' if volume.lazy else ''}\n"
+          + "".join(f"level {k}  {'x'.join(map(str, v.shape_xyz))}, spacing {_fmt(tuple(v.spacing))}\n"
+                    for k, v in enumerate(volume.levels) if len(volume.levels) > 1) +
           f"spacing  {_fmt(tuple(volume.spacing))} world units\n"
           f"extent   {_fmt(tuple(volume.extent))} (box {_fmt(tuple(volume.box_min))} to "
           f"{_fmt(tuple(volume.box_max))})\n"
-          f"range    [{lo:.6g}, {hi:.6g}]")
+          f"range    [{lo:.6g}, {hi:.6g}]{of}")
     print(_orientation_lines(volume))
     if args.tf:
         tf = _load_tf(args.tf)

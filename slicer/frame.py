@@ -119,6 +119,7 @@ class FrameInfo(_Record):
     split: str | None = None      # "nodes" / "none" for pre-integration, else None
     bricks: BrickInfo | None = None
     filter: str = "linear"
+    level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume
 
 
 @dataclass

@@ -199,9 +199,12 @@ class Sampling:
         interpolating cubic B-spline (through the data at every node; its
         coefficients come from :func:`slicer.prefilter.prefilter` and go up as a
         float32 texture), evaluated with 8 trilinear fetches, gradients
-        (lighting) from the same spline (central differences one node apart).  "bspline": the cubic B-spline of the
-        raw data without the prefilter, a smoothing (it does not pass through
-        the nodes; noise and edges are softened).
+        (lighting) from the same spline (central differences one node apart).
+        "bspline": the cubic B-spline of the raw data without the prefilter, a
+        smoothing (it does not pass through the nodes; noise and edges are softened).
+    level : int, optional
+        A multiscale volume's pyramid level to draw (0 finest; ``Volume.levels``).
+        None: the level whose voxels project to about one pixel (:mod:`slicer.lod`).
     """
 
     method: str = "preint"
@@ -219,6 +222,7 @@ class Sampling:
     termination_epsilon: float = 1.0 / 512.0
     termination_every: int = 16
     filter: str = "linear"
+    level: int | None = None
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
@@ -254,6 +258,8 @@ class Sampling:
                 raise InputError("bricks work with slicing='3d' (2D stacks stay unbricked); "
                                  "drop bricks= or use slicing='3d'")
         object.__setattr__(self, "skip_empty", _flag(self.skip_empty, "skip_empty"))
+        if self.level is not None:
+            object.__setattr__(self, "level", whole(self.level, "level", 0, " (a pyramid level, 0 finest)"))
         self._check_termination()
 
     def _check_termination(self):
