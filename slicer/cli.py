@@ -21,7 +21,7 @@ from preint.errors import InputError, interrupted, watch_sigint
 __all__ = ["build_parser", "main"]
 
 from .camera import PROJECTIONS
-from .options import (COMPOSITING, CROP_UNITS, MAX_CLIP_PLANES, METHODS, SLICINGS, SPLITS,
+from .options import (COMPOSITING, CROP_UNITS, MAX_CLIP_PLANES, METHODS, SLICINGS, SPLITS, FILTERS,
                       TABLE_METHODS, Classification, Clipping, Sampling)
 
 _SAMPLING, _CLASSIFICATION = Sampling(), Classification()
@@ -161,6 +161,7 @@ def _add_render_options(p, *, tf_required=True):
     g.add_argument("--level", type=_finite_float, metavar="L",
                    help="mip/minip/xray grey scale: window centre in data units, with --window")
     _add_split_option(g)
+    _add_filter_option(g)
     _add_shading_options(p)
     _add_brick_options(p)
     _add_clip_options(p)
@@ -172,6 +173,15 @@ def _add_split_option(g):
                    help="preint: nodes cuts each slab where its ray crosses a node plane (exact "
                         "for the trilinear kinks); none: one linear segment per slab "
                         "(default: %(default)s)")
+
+
+def _add_filter_option(g):
+    g.add_argument("--filter", choices=FILTERS, default=_SAMPLING.filter,
+                   help="reconstruction between voxels (3d slicing; docs/filters.md): linear: "
+                        "trilinear; cubic: interpolating cubic B-spline (prefiltered float32 "
+                        "coefficients, 4 bytes per voxel on the GPU; removes trilinear terracing, "
+                        "costs 8 texture fetches per sample); bspline: cubic B-spline of the raw "
+                        "data, smoothing without the prefilter (default: %(default)s)")
 
 
 def _add_shading_options(p):
@@ -609,7 +619,8 @@ def _render_options(args):
                        rate=_SAMPLING.rate if args.rate is None else args.rate,
                        jitter=args.jitter, seed=args.seed, split=args.split,
                        clipping=_clipping(args), bricks=args.bricks, skip_empty=args.skip_empty,
-                       termination=args.termination, level=getattr(args, "pyramid_level", None))
+                       termination=args.termination, filter=args.filter,
+                       level=getattr(args, "pyramid_level", None))
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),
@@ -687,18 +698,7 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
             bake += f", back-weighted table {table['back_bake_ms']:.0f} ms"
         lines.append(f"table    {what}, {table.get('size')}x{table.get('size')} x "
                      f"{table.get('lengths')} lengths {lo_len:.4g}..{hi_len:.4g} world units{bake}")
-    extras = []
-    if info.get("lighting"):
-        li = info["lighting"]
-        extras.append(f"Blinn-Phong ka {li['ambient']:g} kd {li['diffuse']:g} ks {li['specular']:g} "
-                      f"shininess {li['shininess']:g}, light {li['light']} "
-                      f"(world {_fmt(li['light_world'])})")
-    if info.get("jitter") is not None:
-        extras.append(f"jitter seed {info['jitter']}")
-    if info.get("split") == "nodes":
-        extras.append("slabs split at node planes")
-    if info.get("density"):
-        extras.append("density model")
+    extras = _shading_extras(info)
     if extras:
         lines.append("shading  " + "; ".join(extras))
     if options.get("clipping") is not None:
@@ -710,6 +710,25 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     lines.append("time     " + ", ".join(times))
     lines.append(f"wrote    {output}")
     print("\n".join(lines), file=out)
+
+
+def _shading_extras(info):
+    """The report's "shading" items: lighting, jitter, filter, node split, density."""
+    extras = []
+    if info.get("lighting"):
+        li = info["lighting"]
+        extras.append(f"Blinn-Phong ka {li['ambient']:g} kd {li['diffuse']:g} ks {li['specular']:g} "
+                      f"shininess {li['shininess']:g}, light {li['light']} "
+                      f"(world {_fmt(li['light_world'])})")
+    if info.get("jitter") is not None:
+        extras.append(f"jitter seed {info['jitter']}")
+    if info.get("filter", "linear") != "linear":
+        extras.append(f"{info['filter']} B-spline reconstruction")
+    if info.get("split") == "nodes":
+        extras.append("slabs split at node planes")
+    if info.get("density"):
+        extras.append("density model")
+    return extras
 
 
 def _level_line(lines, volume, level, options):

@@ -102,6 +102,7 @@ class FrameInfo(_Record):
     ``Renderer(count_fragments=True)``, else None.
     ``distributed`` the :class:`slicer.distributed.DistributedInfo` of a frame
     rendered on Dask (:func:`slicer.distributed.render`), else None.
+    ``filter`` the scalar's reconstruction ("linear", "cubic", "bspline").
     """
 
     method: str | None
@@ -128,6 +129,7 @@ class FrameInfo(_Record):
     split: str | None = None      # "nodes" / "none" for pre-integration, else None
     bricks: BrickInfo | None = None
     fragments: int | None = None
+    filter: str = "linear"
     level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume
     distributed: object = None    # slicer.distributed.DistributedInfo of a frame rendered on Dask
 
