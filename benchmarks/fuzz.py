@@ -477,7 +477,7 @@ def option_cases():
             cases.append(Case("options", f"ok {option} {' '.join(value)}", argv, "ok", ("out.png",)))
     combos = [
         (["--compositing", "mip"], "ok"), (["--compositing", "xray", "--window", "1", "--level", "0.5"], "ok"),
-        (["--window", "1"], "refused"), (["--shading", "--slicing", "2d"], "refused"),
+        (["--window", "1"], "refused"), (["--shading", "--slicing", "2d"], "ok"),
         (["--shading", "--compositing", "mip"], "refused"), (["--density", "--shading"], "ok"),
         (["--jitter", "--seed", "3"], "ok"), (["--compositing", "under", "--shading"], "ok"),
         (["--window", "1", "--level", "0", "--range", "0", "1", "--compositing", "mip"], "refused"),
@@ -800,7 +800,7 @@ def api_calls():
         ("render compositing", lambda: r(compositing="add")), ("render unknown", lambda: r(slyces=3)),
         ("render jitter str", lambda: r(jitter="yes")), ("render seed -1", lambda: r(seed=-1)),
         ("render lighting str", lambda: r(lighting="on")),
-        ("render lighting + 2d", lambda: r(lighting=Lighting(), slicing="2d")),
+        ("render lighting + mip", lambda: r(lighting=Lighting(), compositing="mip")),
         ("render scalar_range bad", lambda: r(scalar_range=(1, 0))),
         ("render scalar_range str", lambda: r(scalar_range="all")),
         ("render target_format", lambda: render(vol, cam, "ramp", target_format="f8")),

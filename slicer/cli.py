@@ -169,7 +169,7 @@ def _add_split_option(g):
 def _add_shading_options(p):
     li = p.add_argument_group("shading, jitter and density (docs/lighting.md)")
     li.add_argument("--shading", action=argparse.BooleanOptionalAction, default=False,
-                    help="Blinn-Phong shading from gradient normals, 3d slicing, over/under "
+                    help="Blinn-Phong shading from gradient normals, over/under "
                          "(default: off)")
     li.add_argument("--ambient", type=_nonnegative_float, default=0.3, metavar="KA",
                     help="ambient coefficient with --shading (default: %(default)s)")

@@ -11,6 +11,7 @@ negative texels as 0); uint16 as R16; float32 as R32F.
 
 :class:`GpuResources` owns, per renderer, the volume texture (identity-keyed
 on the data array), 2D stacks, the gradient texture, the jitter noise, and
+the gradient stacks (lighting with 2D slicing), and
 least-recently-used caches of pre-integration tables and TF textures.  Every texture is
 checked against the context's limits before it is made and against the GL error state after
 (:mod:`slicer.gllimits`): a texture the driver refused never reaches a frame.
@@ -210,6 +211,7 @@ class GpuResources:
         self.volume_tex = None
         self.gradient_tex = None
         self.stacks = {}
+        self.gradient_stacks = {}
         self.tables = OrderedDict()
         self.tf_textures = OrderedDict()
         self.noise = None              # (seed, texture)
@@ -233,7 +235,8 @@ class GpuResources:
     def release(self):
         """Free every texture held; the cache can be used again afterwards."""
         objs = [entry[0] for entry in self.tables.values()] + list(self.tf_textures.values()) + \
-            list(self.stacks.values()) + [self.volume_tex, self.gradient_tex] + \
+            list(self.stacks.values()) + list(self.gradient_stacks.values()) + \
+            [self.volume_tex, self.gradient_tex] + \
             ([self.noise[1]] if self.noise is not None else [])
         if self.live is not None:
             objs += [self.live["main"], self.live["back"]]
@@ -241,16 +244,17 @@ class GpuResources:
             if obj is not None:
                 obj.release()
         self.live = None
-        self.tables.clear(), self.tf_textures.clear(), self.stacks.clear()
+        self.tables.clear(), self.tf_textures.clear(), self.stacks.clear(), self.gradient_stacks.clear()
         self.volume_tex = self.volume_data = self.gradient_tex = self.noise = None
 
     # -- the volume -----------------------------------------------------------------
     def _same_volume(self, volume):
         if self.volume_data is not volume.data:
-            for tex in [self.volume_tex, self.gradient_tex, *self.stacks.values()]:
+            for tex in [self.volume_tex, self.gradient_tex, *self.stacks.values(),
+                        *self.gradient_stacks.values()]:
                 if tex is not None:
                     tex.release()
-            self.volume_tex, self.gradient_tex, self.stacks = None, None, {}
+            self.volume_tex, self.gradient_tex, self.stacks, self.gradient_stacks = None, None, {}, {}
             self.volume_data = volume.data
 
     def check_limits(self, volume, *, stack=False):
@@ -309,6 +313,35 @@ class GpuResources:
             linear_clamped(tex)
             self.gradient_tex = tex
         return self.gradient_tex
+
+    def gradient_stack(self, volume, axis):
+        """RGB32F node gradients as a 2D texture array laid out like :meth:`stack_texture` (cached).
+
+        The texels are those of :meth:`gradient_texture` (box frame x, y, z, raw units per
+        world unit), only in the stack's (column, row, layer) order, so that the shader's
+        two-layer interpolation gives the same trilinear gradient as the 3D texture.  One
+        per stack axis, like the volume's stacks; each is checked against the memory budget.
+        """
+        self._same_volume(volume)
+        tex = self.gradient_stacks.get(axis)
+        if tex is None:
+            from .gradients import node_gradients
+            col, row = STACK_AXES[axis]
+            shape = volume.shape_xyz
+            size = (shape[col], shape[row], shape[axis])
+            check_texture(f"the gradient stack along {'xyz'[axis]} of shading volume {volume.name!r} "
+                          "(RGB32F, 12 bytes per voxel)", size, 12, kind="array", limits=self.limits,
+                          budget_bytes=self.memory_budget_bytes,
+                          fix="downsample the volume (Volume.downsample), use slicing='3d' or render "
+                              "without lighting (no --shading)")
+            zyx = {0: 2, 1: 1, 2: 0}       # data[z, y, x] -> [layer, row, column]
+            grad = node_gradients(volume.data, volume.spacing)
+            grad = np.ascontiguousarray(grad.transpose(zyx[axis], zyx[row], zyx[col], 3))
+            tex = checked(self.ctx, f"the gradient stack of volume {volume.name!r}",
+                          lambda: self.ctx.texture_array(size, 3, grad, dtype="f4"))
+            linear_clamped(tex)
+            self.gradient_stacks[axis] = tex
+        return tex
 
     def noise_texture(self, seed):
         """The jitter offsets: (64, 64) R32F uniform in [0, 1) from ``default_rng(seed)``, tiled."""

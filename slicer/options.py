@@ -10,7 +10,7 @@ renderer, the CLI and the viewer share one definition of every option and rule:
   function or table, the baked table's size/method/length count, the scalar
   range, the density model, lighting).
 
-Rules that involve both groups (e.g. lighting needs 3D slicing and over/under)
+Rules that involve both groups (e.g. lighting needs over/under)
 live in :func:`check_compatible`.  Change options with
 :func:`dataclasses.replace`, which validates again.  New fields (clip planes,
 a crop box, the reconstruction filter, iso values) go here with a default that
@@ -394,9 +394,9 @@ def check_compatible(classification, sampling):
     if c.tf is None and c.table is None and s.classifies:
         raise InputError(f"compositing={s.compositing!r} needs a transfer function (tf); "
                          "pass one, or use compositing 'mip', 'minip' or 'xray'")
-    if c.lighting is not None and (not s.classifies or s.slicing != "3d"):
-        raise InputError(f"lighting works with compositing 'over'/'under' and slicing '3d', "
-                         f"not {s.compositing!r}/{s.slicing!r}; drop lighting or change them")
+    if c.lighting is not None and not s.classifies:
+        raise InputError(f"lighting works with compositing 'over'/'under', not {s.compositing!r}; "
+                         "drop lighting or change compositing")
 
 
 _SAMPLING_NAMES = frozenset(f.name for f in fields(Sampling))

@@ -358,7 +358,9 @@ class Renderer:
             res.tf_texture(tf, cls.table_size).use(SAMPLER_UNITS["u_tf"])
         if lit:
             li = cls.lighting
-            res.gradient_texture(volume).use(SAMPLER_UNITS["u_gradient"])
+            gradient = (res.gradient_texture(volume) if sampling.slicing == "3d"
+                        else res.gradient_stack(volume, fp.axis))
+            gradient.use(SAMPLER_UNITS["u_gradient"])
             uniforms.update(u_light=view.to_box(li.direction(camera)),
                             u_shade=(li.ambient, li.diffuse, li.specular, li.shininess),
                             u_g_floor=li.gradient_floor(volume.spacing, lo, hi))

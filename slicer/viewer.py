@@ -8,7 +8,7 @@ does, compositing over the background and sRGB-encoding exactly as
 
 Controls: drag orbits (azimuth/elevation), the wheel zooms, ``2``/``3`` pick 2D/3D slicing,
 ``p``/``r`` pre-integrated/Riemann, ``c`` cycles compositing, ``+``/``-`` change the slice count,
-``l`` toggles Blinn-Phong lighting (3D slicing with over/under only; elsewhere it is skipped),
+``l`` toggles Blinn-Phong lighting (over/under only; elsewhere it is skipped),
 ``j`` toggles stochastic jittering, ``k`` toggles a clip plane facing the eye through the orbit
 centre (it cuts away the near half), ``[``/``]`` move that plane towards/away from the eye,
 ``v`` steps through the named views (:data:`VIEW_CYCLE`: anterior, left, posterior, right,
@@ -186,7 +186,7 @@ class ViewState:
     def frame_options(self):
         """``(classification, sampling)`` to render: lighting dropped where it does not apply."""
         c, s = self.classification, self.sampling
-        if c.lighting is not None and (s.slicing != "3d" or not s.classifies):
+        if c.lighting is not None and not s.classifies:
             c = replace(c, lighting=None)
         if self.clip_plane is not None:
             given = s.clipping or Clipping()

@@ -97,6 +97,28 @@ def test_sphere_gradients_are_radial_on_cpu_and_in_the_gl_texture(renderer):
     np.testing.assert_array_equal(texels, g)
 
 
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_gradient_stacks_hold_the_node_gradients_in_stack_order(renderer, axis):
+    """Layer ``l``, row ``r``, column ``c`` of the stack along ``axis`` is the node gradient there."""
+    from slicer.frameplan import STACK_AXES
+
+    vol, _ = _sphere(9)
+    vol = Volume(vol.data[:7, :8, :9].copy(), spacing=(0.5, 0.75, 1.0), name="box")
+    g = node_gradients(vol.data, vol.spacing)                   # [z, y, x, 3]
+    col, row = STACK_AXES[axis]
+    shape = vol.shape_xyz
+    with renderer.ctx:
+        tex = renderer.resources.gradient_stack(vol, axis)
+        texels = np.frombuffer(tex.read(), dtype=np.float32).reshape(shape[axis], shape[row], shape[col], 3)
+    for layer in range(shape[axis]):
+        for r in range(shape[row]):
+            idx = [0, 0, 0]
+            idx[axis], idx[row] = layer, r
+            for c in range(shape[col]):
+                idx[col] = c
+                np.testing.assert_array_equal(texels[layer, r, c], g[idx[2], idx[1], idx[0]])
+
+
 # -- back-weighted table ------------------------------------------------------------------
 def _back_entry(colors, tau, i, j, d, nodes=48, panels=8):
     """(C, alpha, C_back, W_back) of entry (i, j, d) by Gauss-Legendre on each TF interval."""
@@ -162,17 +184,23 @@ LIGHT = Lighting(ambient=0.25, diffuse=0.6, specular=0.5, shininess=8.0, light=(
 
 
 @pytest.mark.parametrize("method", ["preint", "riemann"])
-def test_ramp_constant_gradient_gives_constant_lighting(renderer, method):
-    vol = ramp_volume((9, 10, 11), axis="z", spacing=(1.0, 0.8, 1.2))
+@pytest.mark.parametrize("slicing,axis", [("3d", "z"), ("2d", "z"), ("2d", "x")])
+def test_ramp_constant_gradient_gives_constant_lighting(renderer, method, slicing, axis):
+    """2D stacks along z: the ramp along z is across the layers, along x within them."""
+    vol = ramp_volume((9, 10, 11), axis=axis, spacing=(1.0, 0.8, 1.2))
     cam = Camera.fit(vol.extent, width=40, height=36, azimuth=30, elevation=20)
-    plain = render(vol, cam, _tf(3.0), method=method, slices=40, table_size=N, renderer=renderer).image
-    lit = render(vol, cam, _tf(3.0), method=method, slices=40, table_size=N, lighting=LIGHT, renderer=renderer).image
-    # N = +z everywhere; orthographic: V = -view_dir, so f and s are constants.
+    opts = dict(method=method, slicing=slicing, slices=40, table_size=N, renderer=renderer)
+    plain = render(vol, cam, _tf(3.0), **opts).image
+    lit = render(vol, cam, _tf(3.0), lighting=LIGHT, **opts).image
+    if slicing == "2d":
+        assert renderer.last_info.stack_axis == "z"
+    # N = +axis everywhere; orthographic: V = -view_dir, so f and s are constants.
+    e = np.eye(3)["xyz".index(axis)]
     lvec = np.array([1.0, 2.0, 3.0]) / math.sqrt(14.0)
     h = lvec - cam.view_direction
     h /= np.linalg.norm(h)
-    f = 0.25 + 0.6 * abs(lvec[2])
-    s = 0.5 * abs(h[2]) ** 8
+    f = 0.25 + 0.6 * abs(lvec @ e)
+    s = 0.5 * abs(h @ e) ** 8
     np.testing.assert_allclose(lit[..., 3], plain[..., 3], rtol=0, atol=1e-6)
     np.testing.assert_allclose(lit[..., :3], f * plain[..., :3] + s * plain[..., 3:], rtol=0, atol=2e-5)
     assert plain[..., 3].max() > 0.5
@@ -207,37 +235,44 @@ def sphere_case():
     return vol, tf, cam, ref
 
 
-def test_sphere_shaded_against_reference(renderer, sphere_case):
+@pytest.mark.parametrize("slicing", ["3d", "2d"])
+def test_sphere_shaded_against_reference(renderer, sphere_case, slicing):
     vol, tf, cam, ref = sphere_case
     errs = {}
     for method, slices in (("preint", 64), ("preint", 256), ("riemann", 64), ("riemann", 256)):
-        img = render(vol, cam, tf, method=method, slices=slices, table_size=N, lighting=LIGHT, renderer=renderer).image
+        img = render(vol, cam, tf, method=method, slicing=slicing, slices=slices, table_size=N,
+                     lighting=LIGHT, renderer=renderer).image
         errs[method, slices] = np.abs(img - ref).max()
     # Pre-integration: lighting linear between slices (O(Δ²)); Riemann: O(Δ) classification.
-    # Measured: preint 3.6e-3 (64), 3.9e-4 (256); Riemann 7.3e-3 (64).
+    # Measured 3d: preint 2.7e-3 (64), 4.3e-4 (256); Riemann 7.8e-3 (64).
+    # Measured 2d (gradient stacks): preint 2.4e-3 (64), 1.8e-4 (256); Riemann 4.2e-3 (64).
     assert errs["preint", 256] < 1e-3
     assert errs["preint", 64] < 8e-3
     assert errs["preint", 256] < errs["preint", 64]
     assert errs["riemann", 256] < errs["riemann", 64]
     assert errs["preint", 64] < errs["riemann", 64]
     # Jittered slabs still cover every ray once: the same accuracy at 256 slabs.
-    img = render(vol, cam, tf, slices=256, table_size=N, lighting=LIGHT, jitter=True, seed=7, renderer=renderer).image
+    img = render(vol, cam, tf, slicing=slicing, slices=256, table_size=N, lighting=LIGHT, jitter=True,
+                 seed=7, renderer=renderer).image
     assert np.abs(img - ref).max() < 1e-3
     # Shading changes the image well beyond these errors.
-    plain = render(vol, cam, tf, slices=256, table_size=N, renderer=renderer).image
+    plain = render(vol, cam, tf, slicing=slicing, slices=256, table_size=N, renderer=renderer).image
     assert np.abs(plain - ref).max() > 20 * errs["preint", 256]
 
 
-def test_sphere_shaded_perspective_against_reference(renderer, sphere_case):
+@pytest.mark.parametrize("slicing", ["3d", "2d"])
+def test_sphere_shaded_perspective_against_reference(renderer, sphere_case, slicing):
     """Perspective: V = -ray direction per pixel, in both renderers."""
     vol, tf, _, _ = sphere_case
     cam = Camera.fit(vol.extent, width=24, height=24, azimuth=35, elevation=25,
                      projection="perspective", fov=40)
     ref, info = render_reference(vol, cam, tf, table_size=N, tol=2e-4, lighting=LIGHT)
     assert info["converged"]
-    # Measured: preint 4.3e-3 (64), 2.5e-4 (256); Riemann 2.2e-4 (256).
+    # Measured 3d: preint 4.2e-3 (64), 2.5e-4 (256); Riemann 3.7e-4 (256).
+    # Measured 2d: preint 2.5e-3 (64), 1.4e-4 (256); Riemann 1.6e-4 (256).
     for method, slices, bound in (("preint", 64, 8e-3), ("preint", 256, 1e-3), ("riemann", 256, 1e-3)):
-        img = render(vol, cam, tf, method=method, slices=slices, table_size=N, lighting=LIGHT, renderer=renderer).image
+        img = render(vol, cam, tf, method=method, slicing=slicing, slices=slices, table_size=N,
+                     lighting=LIGHT, renderer=renderer).image
         assert np.abs(img - ref).max() < bound, (method, slices)
 
 
@@ -296,8 +331,6 @@ def test_bad_lighting_input(renderer):
     assert parse_light("view:1,0,0") == ("view", (1.0, 0.0, 0.0))
     vol = constant_volume((4, 4, 4), 0.5)
     cam = Camera.fit(vol.extent, width=8, height=8)
-    with pytest.raises(InputError, match="slicing"):
-        render(vol, cam, _tf(), slicing="2d", lighting=Lighting(), renderer=renderer).image
     with pytest.raises(InputError, match="compositing"):
         render(vol, cam, None, compositing="mip", lighting=Lighting(), renderer=renderer).image
     budget = renderer.memory_budget_bytes
@@ -305,6 +338,13 @@ def test_bad_lighting_input(renderer):
         renderer.memory_budget_bytes = 12 * 64 - 1          # one byte short of the 4x4x4 gradients
         with pytest.raises(InputError, match="gradient texture"):
             render(constant_volume((4, 4, 4), 0.25), cam, _tf(), lighting=Lighting(), renderer=renderer).image
+        # 2D stacks: each gradient stack is counted in the budget like the 3D gradient texture.
+        with pytest.raises(InputError, match="gradient stack along z"):
+            render(constant_volume((4, 4, 4), 0.75), cam, _tf(), slicing="2d", lighting=Lighting(),
+                   renderer=renderer).image
+        renderer.memory_budget_bytes = 12 * 64
+        render(constant_volume((4, 4, 4), 0.75), cam, _tf(), slicing="2d", lighting=Lighting(),
+               renderer=renderer)
     finally:
         renderer.memory_budget_bytes = budget
 
@@ -346,7 +386,7 @@ def test_cli_shading_options_match_the_api(tmp_path, renderer):
 
 
 @pytest.mark.parametrize("bad,word", [(["--light", "sun"], "--light"), (["--ambient", "-1"], "ambient"),
-                                      (["--shading", "--slicing", "2d"], "slicing")])
+                                      (["--shading", "--compositing", "mip"], "compositing")])
 def test_cli_bad_shading_options_exit_2(tmp_path, capsys, bad, word):
     from slicer.cli import main
 
@@ -371,8 +411,8 @@ def test_viewer_keys_toggle_lighting_and_jitter():
     assert state.key("l") and state.frame_options()[0].lighting == Lighting()
     assert state.key("j") and state.frame_options()[1].jitter is True
     assert "lit" in state.describe() and "jitter" in state.describe()
-    state.key("2")                                   # 2D stacks: lighting does not apply
-    assert state.frame_options()[0].lighting is None
+    state.key("2")                                   # 2D stacks are shaded too (gradient stacks)
+    assert state.frame_options()[0].lighting == Lighting()
     state.key("3")
     assert state.key("l") and state.frame_options()[0].lighting is None
 

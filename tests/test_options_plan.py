@@ -42,8 +42,9 @@ def test_options_are_frozen_validated_and_replaced():
 
 def test_rules_between_the_groups():
     check_compatible(Classification(tf=_tf(), lighting=Lighting()), Sampling())
+    check_compatible(Classification(tf=_tf(), lighting=Lighting()), Sampling(slicing="2d"))
     with pytest.raises(InputError, match="lighting works with compositing"):
-        check_compatible(Classification(tf=_tf(), lighting=Lighting()), Sampling(slicing="2d"))
+        check_compatible(Classification(tf=_tf(), lighting=Lighting()), Sampling(compositing="mip"))
     with pytest.raises(InputError, match="needs a transfer function"):
         check_compatible(Classification(), Sampling(compositing="under"))
     check_compatible(Classification(), Sampling(compositing="mip"))

@@ -11,8 +11,9 @@
 //                                  the cap's segment ends there too (docs/lighting.md)
 //   BRICKS                         planes cut into bricks (slicer.bricks): "xray" counts the
 //                                  whole chord in the cap, as bricks skipped as empty draw none
-//   LIGHTING                       Blinn-Phong from the node-gradient texture (3D slicing,
-//                                  PREINT or RIEMANN; docs/lighting.md)
+//   LIGHTING                       Blinn-Phong from the node gradients (PREINT or RIEMANN;
+//                                  docs/lighting.md): a 3D texture, or with SLICING_2D a
+//                                  gradient stack laid out like the volume's stack
 //   CLIP, CLIP_COUNT n             the visible region is also cut by u_clip's n half-spaces (crop
 //                                  box, clip planes, near plane; slicer.clipping): segments end
 //                                  at their exit too (region_exit); n is a constant so that the
@@ -70,7 +71,11 @@ uniform float u_table_n;
 #endif
 
 #if defined LIGHTING
+#if defined SLICING_3D
 uniform sampler3D u_gradient;  // node gradients (raw units per world unit), same texel grid
+#else
+uniform sampler2DArray u_gradient; // the same gradients (box frame x, y, z) as the stack's layers
+#endif
 uniform vec3 u_light;          // unit vector towards the light (world)
 uniform vec4 u_shade;          // (k_a, k_d, k_s, shininess)
 uniform float u_g_floor;       // |g| below this counts as flat (N shrinks to 0)
@@ -106,18 +111,29 @@ layout(location = 1) out vec4 f_index;
 
 // textureLod(.., 0): no texture here has mipmaps, and value_at and the table lookups run in
 // the piece loop (non-uniform control flow, where implicit derivatives are undefined).
+#if defined SLICING_2D
+// Where node index idx lies in the stack: the two layers around it (a, b: (u, v, layer))
+// and the weight of b.  Layers are not filtered by GL: value_at and gradient_at interpolate
+// the two neighbours themselves (trilinear, as a 3D texture would).
+float stack_coords(vec3 idx, out vec3 a, out vec3 b) {
+    vec3 q = u_perm * idx;
+    vec2 uv = (q.xy + 0.5) / u_stack_shape.xy;
+    float layer = clamp(q.z, 0.0, u_stack_shape.z - 1.0);
+    float l0 = floor(layer);
+    a = vec3(uv, l0);
+    b = vec3(uv, min(l0 + 1.0, u_stack_shape.z - 1.0));
+    return layer - l0;
+}
+#endif
+
 float value_at(vec3 p) {
     vec3 idx = (p - u_box_min) / u_spacing;           // node index, 0 .. n-1
 #if defined SLICING_3D
     float v = textureLod(u_volume, (idx + 0.5) / u_shape, 0.0).r;
 #else
-    vec3 q = u_perm * idx;
-    vec2 uv = (q.xy + 0.5) / u_stack_shape.xy;
-    // Layers are not filtered by GL: interpolate the two neighbours ourselves.
-    float layer = clamp(q.z, 0.0, u_stack_shape.z - 1.0);
-    float l0 = floor(layer);
-    float l1 = min(l0 + 1.0, u_stack_shape.z - 1.0);
-    float v = mix(textureLod(u_volume, vec3(uv, l0), 0.0).r, textureLod(u_volume, vec3(uv, l1), 0.0).r, layer - l0);
+    vec3 a, b;
+    float w = stack_coords(idx, a, b);
+    float v = mix(textureLod(u_volume, a, 0.0).r, textureLod(u_volume, b, 0.0).r, w);
 #endif
     return clamp(v * u_value_scale + u_value_offset, 0.0, 1.0);
 }
@@ -154,8 +170,20 @@ float region_exit(vec3 p, vec3 r) {
 
 #if defined LIGHTING
 // (f, s): emission factor k_a + k_d |N.L| and white specular k_s |N.H|^shininess at p.
+// The trilinearly interpolated node gradient at p (box frame).
+vec3 gradient_at(vec3 p) {
+    vec3 idx = (p - u_box_min) / u_spacing;
+#if defined SLICING_3D
+    return textureLod(u_gradient, (idx + 0.5) / u_shape, 0.0).xyz;
+#else
+    vec3 a, b;
+    float w = stack_coords(idx, a, b);
+    return mix(textureLod(u_gradient, a, 0.0).xyz, textureLod(u_gradient, b, 0.0).xyz, w);
+#endif
+}
+
 vec2 shade_at(vec3 p, vec3 r) {
-    vec3 g = texture(u_gradient, ((p - u_box_min) / u_spacing + 0.5) / u_shape).xyz;
+    vec3 g = gradient_at(p);
     vec3 n = g / max(length(g), u_g_floor);
     vec3 h = u_light - r;
     float hn = length(h);
