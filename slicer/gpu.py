@@ -32,7 +32,8 @@ from .gllimits import GlLimits, check_texture, checked
 
 __all__ = ["GL_VALUE_SCALES", "GL_VALUE_OFFSETS", "GL_TEXEL_BYTES", "TEXTURE_DTYPES",
            "value_scale", "value_offset", "texture_nbytes", "check_gl_limits", "texture_data",
-           "jitter_noise", "GpuResources", "TABLE_CACHE_SIZE", "depth_texels", "back_texels", "ALPHA_MAX"]
+           "jitter_noise", "GpuResources", "TABLE_CACHE_SIZE", "depth_texels", "back_texels", "ALPHA_MAX",
+           "next_nonzero"]
 
 #: Factor k and offset b with raw value = k * fetched texel + b, per scalar type.
 GL_VALUE_SCALES = {"uint8": 255.0, "uint16": 65535.0, "int16": 65535.0, "float32": 1.0}
@@ -181,6 +182,18 @@ def back_texels(back, rgba, main_texels):
     return np.ascontiguousarray(np.where(alpha > 0, ratio, limit), dtype=np.float32)
 
 
+def next_nonzero(extinction):
+    """``(n,)`` float32: for each sample ``i`` the first ``k >= i`` with ``extinction[k] > 0`` (n: none).
+
+    The node split's shader skips a piece whose scalar stays in a run of zero extinction
+    (``piece_empty`` in ``slab.glsl``): its table entry is exactly alpha = 0.
+    """
+    nonzero = np.asarray(extinction, dtype=np.float64) > 0
+    n = nonzero.shape[0]
+    idx = np.where(nonzero, np.arange(n), n)
+    return np.ascontiguousarray(np.minimum.accumulate(idx[::-1])[::-1], dtype=np.float32)
+
+
 def jitter_noise(seed, size=64):
     """``(size, size)`` float32 jitter offsets in [0, 1) from ``numpy.random.default_rng(seed)``."""
     return np.random.default_rng(seed).random((size, size), dtype=np.float32)
@@ -214,6 +227,7 @@ class GpuResources:
         self.gradient_stacks = {}
         self.tables = OrderedDict()
         self.tf_textures = OrderedDict()
+        self.run_textures = OrderedDict()
         self.noise = None              # (seed, texture)
         self._limits = None
 
@@ -235,6 +249,7 @@ class GpuResources:
     def release(self):
         """Free every texture held; the cache can be used again afterwards."""
         objs = [entry[0] for entry in self.tables.values()] + list(self.tf_textures.values()) + \
+            list(self.run_textures.values()) + \
             list(self.stacks.values()) + list(self.gradient_stacks.values()) + \
             [self.volume_tex, self.gradient_tex] + \
             ([self.noise[1]] if self.noise is not None else [])
@@ -245,6 +260,7 @@ class GpuResources:
                 obj.release()
         self.live = None
         self.tables.clear(), self.tf_textures.clear(), self.stacks.clear(), self.gradient_stacks.clear()
+        self.run_textures.clear()
         self.volume_tex = self.volume_data = self.gradient_tex = self.noise = None
 
     # -- the volume -----------------------------------------------------------------
@@ -447,6 +463,21 @@ class GpuResources:
                 self.tf_textures.popitem(last=False)[1].release()
         else:
             self.tf_textures.move_to_end(key)  # least recently used goes first, as for tables
+        return tex
+
+    def runs_texture(self, key, extinction):
+        """An (n, 1) R32F texture of :func:`next_nonzero` of ``extinction`` (LRU cached by ``key``)."""
+        tex = self.run_textures.get(key)
+        if tex is None:
+            texels = next_nonzero(extinction)
+            tex = checked(self.ctx, f"the {len(texels)}-sample extinction-run texture",
+                          lambda: self.ctx.texture((len(texels), 1), 1, texels, dtype="f4"))
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.run_textures[key] = tex
+            while len(self.run_textures) > TABLE_CACHE_SIZE:
+                self.run_textures.popitem(last=False)[1].release()
+        else:
+            self.run_textures.move_to_end(key)
         return tex
 
     # -- live tables ----------------------------------------------------------------

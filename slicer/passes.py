@@ -52,7 +52,7 @@ _MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY"}
 ARRAY_UNIFORMS = frozenset({"u_clip"})
 #: Texture units of the samplers.
 SAMPLER_UNITS = {"u_volume": 0, "u_table": 1, "u_tf": 1, "u_first": 2, "u_gradient": 3,
-                 "u_table_back": 4, "u_noise": 5}
+                 "u_table_back": 4, "u_noise": 5, "u_next_nonzero": 6}
 
 
 def shader_defines(sampling, *, perspective, lit, clip=0):

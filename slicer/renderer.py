@@ -354,6 +354,8 @@ class Renderer:
                 back.use(SAMPLER_UNITS["u_table_back"])
             uniforms.update(u_table_n=float(table_info.size), u_len0=float(lengths[0]),
                             u_len1=float(lengths[-1]), u_nlen=float(len(lengths)))
+            if sampling.node_split:
+                self._runs_texture(tf, cls).use(SAMPLER_UNITS["u_next_nonzero"])
         elif sampling.classifies:
             res.tf_texture(tf, cls.table_size).use(SAMPLER_UNITS["u_tf"])
         if lit:
@@ -365,6 +367,16 @@ class Renderer:
                             u_shade=(li.ambient, li.diffuse, li.specular, li.shininess),
                             u_g_floor=li.gradient_floor(volume.spacing, lo, hi))
         return uniforms, table_info
+
+    def _runs_texture(self, tf, cls):
+        """The node split's zero-extinction runs: of the TF's samples, or a given table's diagonal."""
+        if cls.table is not None:
+            rgba = np.asarray(cls.table.rgba)
+            diagonal = rgba[-1, np.arange(rgba.shape[1]), np.arange(rgba.shape[1]), 3]
+            diagonal = np.ascontiguousarray(diagonal, dtype=np.float64)
+            return self.resources.runs_texture(("given", diagonal.tobytes()), diagonal)
+        return self.resources.runs_texture(("tf", tf.digest(), cls.table_size),
+                                           tf.sample(cls.table_size)[1])
 
     def _table_textures(self, tf, cls, fp, lit):
         """``(main texture, back texture or None, lengths, TableInfo)`` of this frame's table."""

@@ -80,3 +80,45 @@ def test_given_2d_table_turns_the_split_off(renderer):
     flat = bake(tf, size=TABLE_N, length=frame.info.max_slab_length)
     assert render(vol, cam, tf, slices=8, table=flat, renderer=renderer).info.split == "none"
     assert render(vol, cam, tf, slices=8, method="riemann", renderer=renderer).info.split is None
+
+
+def test_next_nonzero_against_a_loop():
+    from slicer.gpu import next_nonzero
+
+    rng = np.random.default_rng(5)
+    ext = np.where(rng.random(40) < 0.6, 0.0, rng.random(40))
+    ext[-3:] = 0.0
+    expected = [next((k for k in range(i, 40) if ext[k] > 0), 40) for i in range(40)]
+    np.testing.assert_array_equal(next_nonzero(ext), np.array(expected, np.float32))
+
+
+@pytest.mark.parametrize("given", [False, True])
+def test_skipping_empty_pieces_changes_no_pixel(renderer, given):
+    """Pieces whose scalar stays in zero extinction skip the table: bit for bit the same image.
+
+    The run texture is overwritten with ``next_nonzero[i] = i`` (every sample counted as
+    non-empty: no piece is skipped) and the frame rendered again.
+    """
+    from slicer.synthetic import marschner_lobb
+
+    vol = marschner_lobb(13)
+    tf = TransferFunction([0.0, 0.45, 0.5, 0.55, 0.7, 1.0],
+                          [[1, 1, 1], [1, 0.5, 0.2], [1, 0.8, 0.3], [0.2, 0.4, 1], [0.3, 1, 0.3], [1, 1, 1]],
+                          [0.0, 0.0, 8.0, 0.0, 0.0, 3.0])
+    cam = Camera.fit(vol.extent, width=32, height=32, azimuth=30, elevation=20)
+    opts = dict(split="nodes", rate=1.0, renderer=renderer)
+    if given:
+        frame = render(vol, cam, tf, table_size=TABLE_N, **opts)
+        opts["table"] = bake(tf, size=TABLE_N, length_range=(frame.info.max_slab_length / 8,
+                                                              frame.info.max_slab_length), num_lengths=8)
+    else:
+        opts["table_size"] = TABLE_N
+    skipped = render(vol, cam, tf, **opts).image
+    assert skipped[..., 3].max() > 0.5
+    with renderer.ctx:
+        tex = list(renderer.resources.run_textures.values())[-1]      # this frame's, most recent
+        runs = np.frombuffer(tex.read(), np.float32)
+        assert runs[0] == np.argmax(tf.sample(TABLE_N)[1] > 0)       # the skip can fire
+        tex.write(np.arange(TABLE_N, dtype=np.float32))
+    every = render(vol, cam, tf, **opts).image
+    np.testing.assert_array_equal(skipped, every)

@@ -19,7 +19,8 @@
 //                                  at their exit too (region_exit); n is a constant so that the
 //                                  loop unrolls (a uniform count costs ~25 % more on llvmpipe)
 //   NODE_SPLIT                     (PREINT) segments are cut where the ray crosses node planes
-//                                  (integer voxel coordinate on an axis), see integrate_pieces()
+//                                  (integer voxel coordinate on an axis), see integrate_pieces();
+//                                  pieces in zero extinction skip the table (piece_empty)
 // Coordinates: the volume's box frame (slicer.plan): in_pos, u_eye, u_view_dir, u_normal,
 // u_light are all there; u_mvp = P * V_world * box_to_world puts the picture in the world.
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0, 1, ... (u_normal points away
@@ -253,6 +254,19 @@ vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
 #ifndef MAX_PIECES
 #define MAX_PIECES 32          // the last piece takes whatever remains
 #endif
+// Pieces in a run of zero extinction are skipped: u_next_nonzero holds, per TF sample i, the
+// first sample k >= i whose extinction is > 0 (n: none).  If no sample from the piece's lower
+// to its upper scalar (widened by a margin, against round-off in the texture coordinate) has
+// extinction, every table entry its lookup interpolates is alpha = 0: skipping it is exact.
+uniform sampler2D u_next_nonzero;   // (n, 1) R32F
+
+bool piece_empty(float ta, float tb) {
+    float n1 = u_table_n - 1.0;
+    int lo = int(clamp(floor(min(ta, tb) * n1 - 1e-3), 0.0, n1));
+    float hi = ceil(max(ta, tb) * n1 + 1e-3);
+    return texelFetch(u_next_nonzero, ivec2(lo, 0), 0).r > hi;
+}
+
 struct Cuts {
     vec3 next;                 // distance to the next node-plane crossing, per axis
     vec3 step;                 // distance between crossings, per axis (1e30: never)
@@ -297,7 +311,8 @@ vec4 integrate_pieces(vec3 p, vec3 r, float len, float t_front) {
             cut_advance(cuts, m);
         }
         float tb = value_at(p + t1 * r);
-        acc += (1.0 - acc.a) * preint_segment(p + t * r, r, tf, tb, t1 - t);
+        if (!piece_empty(tf, tb))
+            acc += (1.0 - acc.a) * preint_segment(p + t * r, r, tf, tb, t1 - t);
         t = t1;
         tf = tb;
         if (t >= len) break;
