@@ -42,8 +42,8 @@ vec4 pieces_variant(vec3 p, vec3 r, float len, float t_front) {
             t1 = m;
             cut_advance(cuts, m);
         }
-        VALUE
-        PIECE
+        @VALUE@
+        @PIECE@
         t = t1;
         tf = tb;
         if (t >= len) break;
@@ -78,10 +78,10 @@ _SKIP_TABLE = "if (!piece_empty(tf, tb)) " + _TABLE
 
 VARIANTS = {
     "split": (dict(split="nodes"), None),
-    "split-no-skip": (dict(split="nodes"), _LOOP.replace("VALUE", _FETCH_VALUE).replace("PIECE", _TABLE)),
-    "split-no-table": (dict(split="nodes"), _LOOP.replace("VALUE", _FETCH_VALUE).replace("PIECE", _NO_TABLE)),
-    "split-no-value": (dict(split="nodes"), _LOOP.replace("VALUE", _ALU_VALUE).replace("PIECE", _TABLE)),
-    "split-count": (dict(split="nodes"), _LOOP.replace("VALUE", _ALU_VALUE).replace("PIECE", _COUNT)),
+    "split-no-skip": (dict(split="nodes"), _LOOP.replace("@VALUE@", _FETCH_VALUE).replace("@PIECE@", _TABLE)),
+    "split-no-table": (dict(split="nodes"), _LOOP.replace("@VALUE@", _FETCH_VALUE).replace("@PIECE@", _NO_TABLE)),
+    "split-no-value": (dict(split="nodes"), _LOOP.replace("@VALUE@", _ALU_VALUE).replace("@PIECE@", _TABLE)),
+    "split-count": (dict(split="nodes"), _LOOP.replace("@VALUE@", _ALU_VALUE).replace("@PIECE@", _COUNT)),
     "plain": (dict(split="none"), None),
     "riemann": (dict(method="riemann"), None),
 }

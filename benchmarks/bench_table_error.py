@@ -19,8 +19,9 @@ wide: one sample at 256):
 2. **Renders** (GL): the field linear in world space of ``tests/test_table_error.py``
    (17x15x13, 32² px, four views, 2, 5, 16, 64 slices; pre-integration is exact in principle
    for it), max abs against :func:`slicer.reference.render_reference` with the TF sampled at
-   8161 points (every control point lies on that grid: the reference is of the TF itself),
-   table sizes 128..1024 at 32 lengths, length counts 8..128 at 256.
+   511 points (every control point of the three TFs is k/510, a sample: the reference is of
+   the TF itself), table sizes 128..1024 at 32 lengths, length counts 8..128 at 256, and
+   512 at 8 lengths (the default's texel count).
 """
 from __future__ import annotations
 
@@ -41,7 +42,7 @@ __all__ = ["transfer_functions", "narrow_peak", "segment_integral", "lookup", "l
            "render_errors", "main"]
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results"
-REF_SAMPLES = 8161          # 8160 = 32 * 255: the presets' control points (k / 510) are samples
+REF_SAMPLES = 511           # every control point of the three TFs is k / 510: a sample of 511
 SIZES = (128, 256, 512, 1024, 2048)
 LENGTHS = (8, 16, 32, 64, 128)
 
@@ -263,7 +264,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     t0 = time.time()
     sizes, lengths = ((128, 256, 512), (8, 32)) if args.quick else (SIZES, LENGTHS)
-    settings = [(n, 32) for n in sizes if n <= 1024] + [(256, k) for k in lengths if k != 32]
+    settings = [(n, 32) for n in sizes if n <= 1024] + [(256, k) for k in lengths if k != 32] + [(512, 8)]
     res = {"command": "python3 -m benchmarks.bench_table_error" + (" --quick" if args.quick else ""),
            "queries": 2000 if args.quick else 20000, "tfs": {}}
     renderer = None

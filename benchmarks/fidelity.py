@@ -55,14 +55,16 @@ def run(out, *, only=DATASETS):
 
 
 def retime(res, *, rounds=7, equal_slices=(16, 64, 256)):
-    """Frame times again, interleaved: each round times every (scenario, method, count) once.
+    """Frame times again, interleaved: per scenario, each round times every (method, count) once.
 
     The suite times one method after the other; on shared cores the load drifts between
-    them.  Here every entry gets one frame per round (after one warm-up each) and the
-    median over ``rounds`` is kept, so the methods see the same load.  Counts: the slices
+    them.  Here every entry of a scenario gets one frame per round (after one warm-up each,
+    one renderer per method so that no timed frame re-bakes a table) and the median over
+    ``rounds`` is kept, so the methods see the same load.  Counts: the slices
     each method needs for the PSNR target (rounded up, from the headline) and
     ``equal_slices`` (the cost of the split at equal slices).  Adds ``res["retimed"]``:
-    ``{frame_key: median wall ms}``.
+    ``{frame_key|tf label: median wall ms}`` (the TF matters: the split skips pieces in zero
+    extinction).
     """
     import math
     import statistics
@@ -80,20 +82,32 @@ def retime(res, *, rounds=7, equal_slices=(16, 64, 256)):
                   for m, e in h["methods"].items()}
         for method in METHODS:
             for count in counts.get(method, []) + list(equal_slices):
-                key = suite.frame_key(vol.name, h["view"], method, count)
+                key = suite.frame_key(vol.name, h["view"], method, count) + "|" + h["tf_label"]
                 jobs.setdefault(key, (vol, cam, tf, method, count))
     times = {key: [] for key in jobs}
-    with Renderer() as renderer:
-        for key, (vol, cam, tf, method, count) in jobs.items():      # warm-up: programs, tables
-            render(vol, cam, tf, **suite._render_options(method, count, cfg["table_size"], None),
-                   renderer=renderer)
-        for _ in range(rounds):
-            for key, (vol, cam, tf, method, count) in jobs.items():
-                opts = suite._render_options(method, count, cfg["table_size"], None)
-                t0 = time.perf_counter()
-                render(vol, cam, tf, **opts, renderer=renderer).image
-                renderer.ctx.finish()
-                times[key].append(1e3 * (time.perf_counter() - t0))
+    scenes = {}
+    for key, job in jobs.items():
+        scenes.setdefault(tuple(key.split("|")[:2]) + (key.split("|")[4],), []).append(key)
+    for keys in scenes.values():
+        # One renderer per method: its table cache (4 settings) then holds every count's table,
+        # so that no timed frame bakes.
+        renderers = {m: Renderer() for m in METHODS}
+        try:
+            for key in keys:                                           # warm-up
+                vol, cam, tf, method, count = jobs[key]
+                render(vol, cam, tf, **suite._render_options(method, count, cfg["table_size"], None),
+                       renderer=renderers[method])
+            for _ in range(rounds):
+                for key in keys:
+                    vol, cam, tf, method, count = jobs[key]
+                    opts = suite._render_options(method, count, cfg["table_size"], None)
+                    t0 = time.perf_counter()
+                    render(vol, cam, tf, **opts, renderer=renderers[method]).image
+                    renderers[method].ctx.finish()
+                    times[key].append(1e3 * (time.perf_counter() - t0))
+        finally:
+            for r in renderers.values():
+                r.release()
     res["retimed"] = {key: statistics.median(v) for key, v in times.items()}
     res["retimed_rounds"] = rounds
     return res

@@ -7,6 +7,7 @@ __all__ = ["equal_slice_rows", "equal_time_rows", "check_rows", "write_report"]
 
 PLAIN, SPLIT, RIEMANN = "preint-3d-plain", "preint-3d", "riemann-3d"
 MARGIN_DB = 3.0
+RETIME_EQUAL = (16, 64, 256)        # the equal-slice counts of benchmarks.fidelity.retime
 
 
 def _scenes(res):
@@ -17,11 +18,12 @@ def _psnr(res):
     return {(r["dataset"], r["tf"], r["view"], r["method"], r["rate"]): r["psnr"] for r in res["rates"]}
 
 
-def _ms(res, dataset, view, method, count):
+def _ms(res, dataset, view, method, count, tf_label=None):
     """Frame time at ``count`` slices: the interleaved one when measured, else the suite's."""
     key = f"{dataset}|{view}|{method}|{int(count)}"
-    if key in res.get("retimed", {}):
-        return res["retimed"][key]
+    retimed = res.get("retimed", {})
+    if tf_label is not None and f"{key}|{tf_label}" in retimed:
+        return retimed[f"{key}|{tf_label}"]
     frame = res["frames"].get(key)
     return None if frame is None else frame["wall_ms"]
 
@@ -52,7 +54,7 @@ def equal_time_rows(res):
                 continue
             count = int(math.ceil(e["needed"] - 1e-9))
             row[m] = {"needed": e["needed"], "status": e["status"],
-                      "ms": _ms(res, h["dataset"], h["view"], m, count)}
+                      "ms": _ms(res, h["dataset"], h["view"], m, count, h.get("tf_label"))}
         rows.append(row)
     return rows
 
@@ -125,26 +127,25 @@ def write_report(res, out):
             if a["ms"] is None:
                 return "–"
             if q["ms"] is None:
-                return f"< {a['ms'] / _ms(res, r['dataset'], r['view'], RIEMANN, top):.2f}"
+                top_ms = _ms(res, r["dataset"], r["view"], RIEMANN, top, r["tf"])
+                return "–" if top_ms is None else f"< {a['ms'] / top_ms:.2f}"
             return f"{a['ms'] / q['ms']:.2f}"
         lines.append(f"| {r['dataset']} | {r['tf']} | {r['view']} | {_need(p)} | {_need(s)} | {_need(q)} | "
                      f"{_fmt_ms(p['ms'])} | {_fmt_ms(s['ms'])} | {_fmt_ms(q['ms'])} | {ratio(p)} | {ratio(s)} |")
     eq = res.get("retimed", {})
-    counts = sorted({int(k.split("|")[3]) for k in eq if k.split("|")[2] == SPLIT})
+    counts = sorted({int(k.split("|")[3]) for k in eq if k.split("|")[2] == SPLIT
+                     and int(k.split("|")[3]) in RETIME_EQUAL})
     if eq:
         lines += ["", "## Frame cost at equal slices (ms; after / before, Riemann / before)", "",
-                  "| dataset | view | slices | before | after | Riemann | after / before | Riemann / before |",
-                  "|---|---|---|---|---|---|---|---|"]
-        seen = set()
-        for dataset, _, view, _ in _scenes(res):
-            if (dataset, view) in seen:
-                continue
-            seen.add((dataset, view))
+                  "| dataset | TF | view | slices | before | after | Riemann | after / before | Riemann / before |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for dataset, _, view, label in _scenes(res):
             for c in counts:
-                p, s, q = (_ms(res, dataset, view, m, c) for m in (PLAIN, SPLIT, RIEMANN))
+                p, s, q = (_ms(res, dataset, view, m, c, label) for m in (PLAIN, SPLIT, RIEMANN))
                 if None in (p, s, q):
                     continue
-                lines.append(f"| {dataset} | {view} | {c} | {p:.1f} | {s:.1f} | {q:.1f} | {s / p:.2f} | {q / p:.2f} |")
+                lines.append(f"| {dataset} | {label} | {view} | {c} | {p:.1f} | {s:.1f} | {q:.1f} | "
+                             f"{s / p:.2f} | {q / p:.2f} |")
     for name, preint in (("before (no split)", PLAIN), ("after (node split)", SPLIT)):
         rows = check_rows(res, preint)
         n_ok = sum(r["passed"] for r in rows)
