@@ -199,7 +199,7 @@ def segment_cuts(sampling):
     Today: ``"next plane"`` (plane fragments), ``"first plane"`` (the cap),
     ``"box exit"`` (all), ``"clip exit"`` (all, when clipping is asked for: the
     exit of the crop box and clip planes; the near plane adds it by itself);
-    pre-integrated with ``split="nodes"`` (the default): ``"node planes"`` and
+    pre-integrated with ``split="nodes"``: ``"node planes"`` and
     ``"last length node"`` (pieces inside the segment, ``integrate_pieces`` in
     the shader), else ``"equal pieces"`` (a jittered pre-integrated cap).
     Brick faces join this list.

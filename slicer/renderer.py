@@ -26,12 +26,13 @@ box.  Geometry:
   ``C / α`` (the optical depth of a linear-scalar segment is exactly linear in
   its length); below the first node the optical depth is scaled by
   ``ℓ / lengths[0]`` (exact in α, first order in colour).
-* **Node-plane split** (``Sampling(split="nodes")``, the default for
-  pre-integration): each segment is cut where its ray crosses a node plane
+* **Node-plane split** (``Sampling(split="nodes")``; the default is "none", cheaper per
+  error on llvmpipe in most scenarios, docs/fidelity.md): each segment is cut where its ray crosses a node plane
   (an integer voxel coordinate on some axis, box frame: where the trilinear
   scalar has a kink) and at ``ℓmax``; each piece is looked up with the table's
   length axis and the pieces are composited "over" (``integrate_pieces`` in
-  the shader).  ``split="none"``: one linear segment per slab.  A given 2D
+  the shader); pieces whose scalar stays in zero extinction skip the table
+  (exact).  ``split="none"``: one linear segment per slab.  A given 2D
   table (one length) turns the split off.
 * **rate** (no ``slices``): 3D slicing uses the fixed spacing
   ``Δ = min(spacing) / rate`` and ``ceil(depth / Δ)`` planes centred in the
