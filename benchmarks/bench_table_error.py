@@ -15,7 +15,7 @@ wide: one sample at 256):
    (never the sampled TF, so the TF's sampling is part of what is measured).  The index part
    alone (a 2D table at ``ℓ = ℓmax``: sizes 128..2048), the length part alone (front and back
    on samples, size 256: L = 8..128, against the integral of the *sampled* TF, so that only the
-   length axis differs), and both at the sizes a full 3D table fits (n² L ≤ 2²⁵).
+   length axis differs), and both at 8 and 32 lengths where the table fits (n² L ≤ 2²⁵).
 2. **Renders** (GL): the field linear in world space of ``tests/test_table_error.py``
    (17x15x13, 32² px, four views, 2, 5, 16, 64 slices; pre-integration is exact in principle
    for it), max abs against :func:`slicer.reference.render_reference` with the TF sampled at
@@ -148,7 +148,8 @@ def _stats(err):
             "p99": float(np.quantile(a.max(axis=1), 0.99))}
 
 
-def lookup_errors(tf, *, sizes=SIZES, lengths=LENGTHS, count=20000, lmax=1.0, max_entries=2 ** 25):
+def lookup_errors(tf, *, sizes=SIZES, lengths=LENGTHS, count=20000, lmax=1.0, max_entries=2 ** 25,
+                  both_lengths=(8, 32)):
     """Table-lookup error records (see the module docstring, part 1)."""
     sf, sb, ell = _queries(count, lmax=lmax)
     rows = []
@@ -176,7 +177,7 @@ def lookup_errors(tf, *, sizes=SIZES, lengths=LENGTHS, count=20000, lmax=1.0, ma
         rows.append({"part": "length", "size": n, "lengths": n_l, **_stats(got - ref_len)})
     ref = segment_integral(tf, sf, sb, ell)
     for n in sizes:                                     # both, where the table fits
-        for n_l in lengths:
+        for n_l in both_lengths:
             if n * n * n_l > max_entries:
                 continue
             colors, tau = tf.sample(n)
@@ -209,10 +210,12 @@ def render_errors(tf, *, settings, slices=(2, 5, 16, 64), size=32, views=VIEWS, 
 
     vol = linear_volume()
     rows = []
+    scenes = []
     for view, angles in views:
         cam = Camera.fit(vol.extent, width=size, height=size, **angles)
-        ref, _ = render_reference(vol, cam, tf, table_size=REF_SAMPLES, tol=1e-6)
-        for n, n_l in settings:
+        scenes.append((view, cam, render_reference(vol, cam, tf, table_size=REF_SAMPLES, tol=1e-6)[0]))
+    for n, n_l in settings:             # settings outermost: each table is baked once
+        for view, cam, ref in scenes:
             for count in slices:
                 img = render(vol, cam, tf, slices=count, table_size=n, length_samples=n_l,
                              renderer=renderer).image
