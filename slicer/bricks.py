@@ -20,6 +20,12 @@ nodes widened by an *apron* of ``ceil(reach / spacing) + 1`` nodes
 a cap that then ends at a plane farther in runs through skipped segments
 only, so it adds nothing either (docs/bricks.md).
 
+Clipping (crop box, clip planes, the near plane with the eye inside): each brick's slice
+polygons are cut by the half-spaces the unbricked frame cut its polygons by
+(``FramePlan.polygon_cut``), bricks wholly outside one of them draw nothing, and the
+segments and the cap follow the region in the shader as unbricked.  Bricked "mip" and
+"minip" are drawn by bound instead of by visibility (:mod:`slicer.boundskip`).
+
 Visibility order of a grid of equal boxes (:func:`visibility_order`):
 orthographic, by ``dot(centre, view direction)``; perspective, by the L1
 distance ``sum_i |centre_i - eye_i|``.  Along any ray each cell index moves
@@ -38,13 +44,15 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .proxy import fan_triangles, slice_polygons
+from .boundskip import bound_groups
+from .proxy import clip_polygons, fan_triangles, slice_polygons
 
 __all__ = ["BrickGrid", "brick_grid", "brick_ranges", "empty_bricks", "visibility_order",
            "brick_slices", "BrickCache", "apron_nodes", "DEFAULT_BRICK", "GEOMETRY_CACHE_SIZE"]
 
 #: Brick edge in cells when bricking is asked for without a size (chosen by benchmarks/bench_bricks.py).
 DEFAULT_BRICK = 32
+_CORNER_BITS = np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)
 #: Views' brick geometries kept (both orders of a view, a few brick sizes).
 GEOMETRY_CACHE_SIZE = 4
 
@@ -114,17 +122,31 @@ def brick_ranges(data, grid, apron):
 
     Separable: the min over a box is the min along x of the min along y of the
     min along z, each over per-brick windows (read once per axis; a
-    memory-mapped volume is streamed, not copied).
+    memory-mapped volume is streamed, not copied).  A lazy array
+    (:class:`slicer.lazy.LazyArray`) is read one z slab of bricks (with its
+    apron) at a time.
     """
     nz, ny, nx = data.shape
+    windows = []
+    for axis_xyz, n in ((2, nz), (1, ny), (0, nx)):
+        starts = np.unique(grid.node_lo[:, axis_xyz])
+        ends = np.unique(grid.node_hi[:, axis_xyz])
+        windows.append((np.maximum(starts - apron[axis_xyz], 0),
+                        np.minimum(ends + apron[axis_xyz], n - 1)))
+    if not isinstance(data, np.ndarray):
+        (zlo, zhi), rest = windows[0], windows[1:]
+        slabs = [_separable_ranges(data[a:b + 1], [(np.array([0]), np.array([b - a]))] + rest)
+                 for a, b in zip(zlo, zhi)]
+        return tuple(np.concatenate([s[i] for s in slabs]) for i in (0, 1))
+    return _separable_ranges(data, windows)
+
+
+def _separable_ranges(data, windows):
+    """Raw (min, max) over the boxes ``windows`` (lo, hi per axis z, y, x), flattened C order."""
     out = []
     for op in (np.min, np.max):
         arr = data
-        for axis_xyz, axis_arr, n in ((2, 0, nz), (1, 1, ny), (0, 2, nx)):
-            starts = np.unique(grid.node_lo[:, axis_xyz])
-            ends = np.unique(grid.node_hi[:, axis_xyz])
-            lo = np.maximum(starts - apron[axis_xyz], 0)
-            hi = np.minimum(ends + apron[axis_xyz], n - 1)
+        for axis_arr, (lo, hi) in enumerate(windows):
             arr = _window_reduce(arr, axis_arr, lo, hi, op)
         # arr[iz, iy, ix] -> brick b = ix + nx (iy + ny iz)
         out.append(np.asarray(arr, np.float64).ravel())
@@ -178,9 +200,7 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     """
     normal = np.asarray(fp.normal, np.float64)
     d_b = np.stack([grid.box_min, grid.box_max], axis=1)                        # (B, 2, 3)
-    corners_d = np.einsum("bci,i->bc", np.where(
-        np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)[None],
-        d_b[:, 1:2], d_b[:, 0:1]), normal)
+    corners_d = np.einsum("bci,i->bc", np.where(_CORNER_BITS[None], d_b[:, 1:2], d_b[:, 0:1]), normal)
     # A brick owns the planes with d_min <= d < d_max: a plane lying in a face shared by two
     # bricks (axis-aligned views) is drawn once, by the brick behind it; the far layer keeps
     # d = d_max (the box's own back face).
@@ -190,7 +210,8 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     k1 = np.where(far, np.floor((d_max - fp.d0) / fp.delta + 1e-9),
                   np.ceil((d_max - fp.d0) / fp.delta - 1e-9) - 1)
     k1 = np.clip(k1, -1, fp.planes - 1)
-    n_k = np.maximum(k1 - k0 + 1, 0).astype(np.int64)[order]
+    cut = getattr(fp, "polygon_cut", None)
+    n_k = np.where(_outside(grid, cut), 0, np.maximum(k1 - k0 + 1, 0)).astype(np.int64)[order]
     brick_of = np.repeat(order, n_k)
     step = np.arange(n_k.sum()) - np.repeat(np.cumsum(n_k) - n_k, n_k)
     k = np.where(back_to_front, k1[brick_of] - step, k0[brick_of] + step)
@@ -199,7 +220,10 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     for s in range(0, len(k), chunk):
         sl = slice(s, s + chunk)
         verts, counts = slice_polygons(grid.box_min[brick_of[sl]], grid.box_max[brick_of[sl]],
-                                    normal, depths[sl])
+                                       normal, depths[sl])
+        if cut is not None:
+            # The unbricked frame's cut (crop box, clip planes, near plane, view pyramid).
+            verts, counts = clip_polygons(verts, counts, cut)
         tris.append(fan_triangles(verts, counts))
         per_poly.append(3 * np.maximum(counts - 2, 0))
     vertices = np.concatenate(tris) if tris else np.zeros((0, 3), np.float32)
@@ -207,6 +231,15 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     count = np.bincount(np.repeat(np.arange(len(order)), n_k), weights=per_poly,
                         minlength=len(order)).astype(np.int64)
     return vertices, np.cumsum(count) - count, count
+
+
+def _outside(grid, cut):
+    """True for bricks wholly outside one of the half-spaces ``cut`` (None: none are)."""
+    if cut is None or len(cut) == 0:
+        return np.zeros(grid.n, bool)
+    corners = np.where(_CORNER_BITS[None], grid.box_max[:, None], grid.box_min[:, None])  # (B, 8, 3)
+    s = corners @ np.asarray(cut, np.float64)[:, :3].T - np.asarray(cut, np.float64)[:, 3]  # (B, 8, K)
+    return np.any(np.all(s > 0, axis=1), axis=1)
 
 
 class BrickCache:
@@ -236,16 +269,23 @@ class BrickCache:
         lo, hi, _ = self._ranges[key]
         return lo, hi, 0.0
 
-    def geometry(self, grid, fp, *, back_to_front):
-        """``(vertices, first, count, order)`` of every brick for this frame's planes (LRU cached)."""
+    def geometry(self, grid, fp, *, back_to_front, order=None):
+        """``(vertices, first, count, order)`` of every brick for this frame's planes (LRU cached).
+
+        ``order``: the bricks' drawing order (default: visibility, back to front or front to back).
+        """
+        cut = fp.polygon_cut
         key = (grid.size, grid.counts, tuple(fp.normal), fp.d0, fp.delta, fp.planes, fp.projection,
-               tuple(np.asarray(fp.view.eye, np.float64)), back_to_front)
+               tuple(np.asarray(fp.view.eye, np.float64)), back_to_front,
+               None if cut is None else np.asarray(cut, np.float64).tobytes(),
+               None if order is None else np.asarray(order).tobytes())
         if key in self._geometry:
             self._geometry.move_to_end(key)
             return self._geometry[key]
-        order = visibility_order(grid, fp.view, fp.projection)
-        if back_to_front:
-            order = order[::-1]
+        if order is None:
+            order = visibility_order(grid, fp.view, fp.projection)
+            if back_to_front:
+                order = order[::-1]
         self._geometry[key] = brick_slices(grid, order, fp, back_to_front=back_to_front) + (order,)
         while len(self._geometry) > GEOMETRY_CACHE_SIZE:
             self._geometry.popitem(last=False)
@@ -288,10 +328,6 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
     """
     from dataclasses import replace
     from .frame import BrickInfo
-    if fp.clipped:
-        raise InputError("bricks do not combine with a crop box, clip planes or an eye inside the "
-                         "volume yet (their slice polygons are not cut to the region); drop bricks= "
-                         "or the clipping")
     grid = cache.grid(volume, sampling.bricks)
     apron = apron_nodes((2.0 if sampling.jitter else 1.0) * fp.full_slab, volume.spacing)
     raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron)
@@ -299,14 +335,38 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
     empty, rule = skip_mask(raw_min, raw_max, sampling, value_range, extinction)
     update_ms = 1e3 * (time.perf_counter() - t0)
     t0 = time.perf_counter()
-    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under")
+    bound = bound_order(raw_min, raw_max, sampling, value_range)
+    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under",
+                                                   order=None if bound is None else bound[0])
     kept = ~empty[order]
+    outside = _outside(grid, fp.polygon_cut)
     f, c = first[kept], count[kept]
     idx = np.repeat(f - (np.cumsum(c) - c), c) + np.arange(int(c.sum()))
     planes = vertices[idx]
+    groups = () if bound is None else bound_groups(c, bound[1][order][kept])
     geometry_ms = 1e3 * (time.perf_counter() - t0)
-    info = BrickInfo(size=grid.size, grid=grid.counts, total=grid.n, drawn=int(kept.sum()),
+    if groups:
+        rule += f"; by bound against the running result ({len(groups)} groups)"
+    info = BrickInfo(size=grid.size, grid=grid.counts, total=grid.n, drawn=int((~empty & ~outside).sum()),
                      skipped=int(empty.sum()), skip_rule=rule, apron=apron, update_ms=update_ms,
-                     ranges_ms=ranges_ms, geometry_ms=geometry_ms)
+                     ranges_ms=ranges_ms, geometry_ms=geometry_ms, outside=int((outside & ~empty).sum()),
+                     groups=len(groups))
     cap = fp.vertices[:fp.n_cap]
-    return replace(fp, vertices=np.concatenate([cap, planes]), n_planes=len(planes)), info
+    return replace(fp, vertices=np.concatenate([cap, planes]), n_planes=len(planes),
+                   plane_groups=groups), info
+
+
+def bound_order(raw_min, raw_max, sampling, value_range):
+    """``(order, bound)`` for bound skipping (bricked "mip"/"minip" with ``skip_empty``), else None.
+
+    ``bound``: per brick, the largest ("mip") or smallest ("minip") normalised scalar its
+    segments read; ``order`` sorts it loosest first (:mod:`slicer.boundskip`).
+    """
+    if not sampling.skip_empty or sampling.compositing not in ("mip", "minip"):
+        return None
+    lo, hi = value_range
+    if sampling.compositing == "mip":
+        bound = np.clip((raw_max - lo) / (hi - lo), 0.0, 1.0)
+        return np.argsort(-bound, kind="stable"), bound
+    bound = np.clip((raw_min - lo) / (hi - lo), 0.0, 1.0)
+    return np.argsort(bound, kind="stable"), bound
