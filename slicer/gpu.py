@@ -11,6 +11,7 @@ negative texels as 0); uint16 as R16; float32 as R32F.
 
 :class:`GpuResources` owns, per renderer, the volume texture (identity-keyed
 on the data array), 2D stacks, the gradient texture, the jitter noise, and
+the gradient stacks (lighting with 2D slicing), and
 least-recently-used caches of pre-integration tables and TF textures.  Every texture is
 checked against the context's limits before it is made and against the GL error state after
 (:mod:`slicer.gllimits`): a texture the driver refused never reaches a frame.
@@ -32,7 +33,7 @@ from .gllimits import GlLimits, check_texture, checked
 __all__ = ["GL_VALUE_SCALES", "GL_VALUE_OFFSETS", "GL_TEXEL_BYTES", "TEXTURE_DTYPES",
            "value_scale", "value_offset", "texture_nbytes", "check_gl_limits", "texture_data",
            "jitter_noise", "GpuResources", "TABLE_CACHE_SIZE", "depth_texels", "back_texels", "ALPHA_MAX",
-           "coefficient_shape", "coefficient_data"]
+           "coefficient_shape", "coefficient_data", "next_nonzero"]
 
 #: Factor k and offset b with raw value = k * fetched texel + b, per scalar type.
 GL_VALUE_SCALES = {"uint8": 255.0, "uint16": 65535.0, "int16": 65535.0, "float32": 1.0}
@@ -207,6 +208,18 @@ def back_texels(back, rgba, main_texels):
     return np.ascontiguousarray(np.where(alpha > 0, ratio, limit), dtype=np.float32)
 
 
+def next_nonzero(extinction):
+    """``(n,)`` float32: for each sample ``i`` the first ``k >= i`` with ``extinction[k] > 0`` (n: none).
+
+    The node split's shader skips a piece whose scalar stays in a run of zero extinction
+    (``piece_empty`` in ``slab.glsl``): its table entry is exactly alpha = 0.
+    """
+    nonzero = np.asarray(extinction, dtype=np.float64) > 0
+    n = nonzero.shape[0]
+    idx = np.where(nonzero, np.arange(n), n)
+    return np.ascontiguousarray(np.minimum.accumulate(idx[::-1])[::-1], dtype=np.float32)
+
+
 def jitter_noise(seed, size=64):
     """``(size, size)`` float32 jitter offsets in [0, 1) from ``numpy.random.default_rng(seed)``."""
     return np.random.default_rng(seed).random((size, size), dtype=np.float32)
@@ -238,8 +251,10 @@ class GpuResources:
         self.gradient_tex = None
         self.coef = None               # (filter, texture, host coefficients) of the volume
         self.stacks = {}
+        self.gradient_stacks = {}
         self.tables = OrderedDict()
         self.tf_textures = OrderedDict()
+        self.run_textures = OrderedDict()
         self.noise = None              # (seed, texture)
         self._limits = None
 
@@ -261,7 +276,9 @@ class GpuResources:
     def release(self):
         """Free every texture held; the cache can be used again afterwards."""
         objs = [entry[0] for entry in self.tables.values()] + list(self.tf_textures.values()) + \
-            list(self.stacks.values()) + [self.volume_tex, self.gradient_tex] + \
+            list(self.run_textures.values()) + \
+            list(self.stacks.values()) + list(self.gradient_stacks.values()) + \
+            [self.volume_tex, self.gradient_tex] + \
             ([self.coef[1]] if self.coef is not None else []) + \
             ([self.noise[1]] if self.noise is not None else [])
         if self.live is not None:
@@ -270,17 +287,19 @@ class GpuResources:
             if obj is not None:
                 obj.release()
         self.live = None
-        self.tables.clear(), self.tf_textures.clear(), self.stacks.clear()
+        self.tables.clear(), self.tf_textures.clear(), self.stacks.clear(), self.gradient_stacks.clear()
+        self.run_textures.clear()
         self.volume_tex = self.volume_data = self.gradient_tex = self.noise = self.coef = None
 
     # -- the volume -----------------------------------------------------------------
     def _same_volume(self, volume):
         if self.volume_data is not volume.data:
             for tex in [self.volume_tex, self.gradient_tex, *self.stacks.values(),
-                        self.coef and self.coef[1]]:
+                        *self.gradient_stacks.values(), self.coef and self.coef[1]]:
                 if tex is not None:
                     tex.release()
-            self.volume_tex, self.gradient_tex, self.stacks, self.coef = None, None, {}, None
+            self.volume_tex, self.gradient_tex, self.stacks, self.gradient_stacks = None, None, {}, {}
+            self.coef = None
             self.volume_data = volume.data
 
     def check_limits(self, volume, *, stack=False):
@@ -365,6 +384,35 @@ class GpuResources:
             linear_clamped(tex)
             self.gradient_tex = tex
         return self.gradient_tex
+
+    def gradient_stack(self, volume, axis):
+        """RGB32F node gradients as a 2D texture array laid out like :meth:`stack_texture` (cached).
+
+        The texels are those of :meth:`gradient_texture` (box frame x, y, z, raw units per
+        world unit), only in the stack's (column, row, layer) order, so that the shader's
+        two-layer interpolation gives the same trilinear gradient as the 3D texture.  One
+        per stack axis, like the volume's stacks; each is checked against the memory budget.
+        """
+        self._same_volume(volume)
+        tex = self.gradient_stacks.get(axis)
+        if tex is None:
+            from .gradients import node_gradients
+            col, row = STACK_AXES[axis]
+            shape = volume.shape_xyz
+            size = (shape[col], shape[row], shape[axis])
+            check_texture(f"the gradient stack along {'xyz'[axis]} of shading volume {volume.name!r} "
+                          "(RGB32F, 12 bytes per voxel)", size, 12, kind="array", limits=self.limits,
+                          budget_bytes=self.memory_budget_bytes,
+                          fix="downsample the volume (Volume.downsample), use slicing='3d' or render "
+                              "without lighting (no --shading)")
+            zyx = {0: 2, 1: 1, 2: 0}       # data[z, y, x] -> [layer, row, column]
+            grad = node_gradients(volume.data, volume.spacing)
+            grad = np.ascontiguousarray(grad.transpose(zyx[axis], zyx[row], zyx[col], 3))
+            tex = checked(self.ctx, f"the gradient stack of volume {volume.name!r}",
+                          lambda: self.ctx.texture_array(size, 3, grad, dtype="f4"))
+            linear_clamped(tex)
+            self.gradient_stacks[axis] = tex
+        return tex
 
     def noise_texture(self, seed):
         """The jitter offsets: (64, 64) R32F uniform in [0, 1) from ``default_rng(seed)``, tiled."""
@@ -470,6 +518,21 @@ class GpuResources:
                 self.tf_textures.popitem(last=False)[1].release()
         else:
             self.tf_textures.move_to_end(key)  # least recently used goes first, as for tables
+        return tex
+
+    def runs_texture(self, key, extinction):
+        """An (n, 1) R32F texture of :func:`next_nonzero` of ``extinction`` (LRU cached by ``key``)."""
+        tex = self.run_textures.get(key)
+        if tex is None:
+            texels = next_nonzero(extinction)
+            tex = checked(self.ctx, f"the {len(texels)}-sample extinction-run texture",
+                          lambda: self.ctx.texture((len(texels), 1), 1, texels, dtype="f4"))
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.run_textures[key] = tex
+            while len(self.run_textures) > TABLE_CACHE_SIZE:
+                self.run_textures.popitem(last=False)[1].release()
+        else:
+            self.run_textures.move_to_end(key)
         return tex
 
     # -- live tables ----------------------------------------------------------------

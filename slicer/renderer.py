@@ -26,12 +26,13 @@ box.  Geometry:
   ``C / α`` (the optical depth of a linear-scalar segment is exactly linear in
   its length); below the first node the optical depth is scaled by
   ``ℓ / lengths[0]`` (exact in α, first order in colour).
-* **Node-plane split** (``Sampling(split="nodes")``, the default for
-  pre-integration): each segment is cut where its ray crosses a node plane
+* **Node-plane split** (``Sampling(split="nodes")``; the default is "none", cheaper per
+  error on llvmpipe in most scenarios, docs/fidelity.md): each segment is cut where its ray crosses a node plane
   (an integer voxel coordinate on some axis, box frame: where the trilinear
   scalar has a kink) and at ``ℓmax``; each piece is looked up with the table's
   length axis and the pieces are composited "over" (``integrate_pieces`` in
-  the shader).  ``split="none"``: one linear segment per slab.  A given 2D
+  the shader); pieces whose scalar stays in zero extinction skip the table
+  (exact).  ``split="none"``: one linear segment per slab.  A given 2D
   table (one length) turns the split off.
 * **rate** (no ``slices``): 3D slicing uses the fixed spacing
   ``Δ = min(spacing) / rate`` and ``ceil(depth / Δ)`` planes centred in the
@@ -403,6 +404,8 @@ class Renderer:
                 back.use(SAMPLER_UNITS["u_table_back"])
             uniforms.update(u_table_n=float(table_info.size), u_len0=float(lengths[0]),
                             u_len1=float(lengths[-1]), u_nlen=float(len(lengths)))
+            if sampling.node_split:
+                self._runs_texture(tf, cls).use(SAMPLER_UNITS["u_next_nonzero"])
         elif sampling.classifies:
             res.tf_texture(tf, cls.table_size).use(SAMPLER_UNITS["u_tf"])
         if lit:
@@ -437,8 +440,19 @@ class Renderer:
         else:
             res.stack_texture(volume, fp.axis).use(SAMPLER_UNITS["u_volume"])
         if lit and window is None and not sampling.cubic:    # a cubic frame differentiates the spline
-            gradient = res.gradient_texture(volume)
+            gradient = (res.gradient_texture(volume) if sampling.slicing == "3d"
+                        else res.gradient_stack(volume, fp.axis))
         return k, win, gradient
+
+    def _runs_texture(self, tf, cls):
+        """The node split's zero-extinction runs: of the TF's samples, or a given table's diagonal."""
+        if cls.table is not None:
+            rgba = np.asarray(cls.table.rgba)
+            diagonal = rgba[-1, np.arange(rgba.shape[1]), np.arange(rgba.shape[1]), 3]
+            diagonal = np.ascontiguousarray(diagonal, dtype=np.float64)
+            return self.resources.runs_texture(("given", diagonal.tobytes()), diagonal)
+        return self.resources.runs_texture(("tf", tf.digest(), cls.table_size),
+                                           tf.sample(cls.table_size)[1])
 
     def _table_textures(self, tf, cls, fp, lit):
         """``(main texture, back texture or None, lengths, TableInfo)`` of this frame's table."""

@@ -15,14 +15,17 @@
 //                                  the block's part of the box entry; where the block drew no
 //                                  plane at this pixel it ends at the first plane of the whole
 //                                  volume behind the block's exit (block_next_plane)
-//   LIGHTING                       Blinn-Phong from the node-gradient texture (3D slicing,
-//                                  PREINT or RIEMANN; docs/lighting.md)
+//   LIGHTING                       Blinn-Phong from the node gradients (PREINT or RIEMANN;
+//                                  docs/lighting.md): a 3D texture, or with SLICING_2D a
+//                                  gradient stack laid out like the volume's stack; with
+//                                  FILTER_CUBIC the spline's own differences (no texture)
 //   CLIP, CLIP_COUNT n             the visible region is also cut by u_clip's n half-spaces (crop
 //                                  box, clip planes, near plane; slicer.clipping): segments end
 //                                  at their exit too (region_exit); n is a constant so that the
 //                                  loop unrolls (a uniform count costs ~25 % more on llvmpipe)
 //   NODE_SPLIT                     (PREINT) segments are cut where the ray crosses node planes
-//                                  (integer voxel coordinate on an axis), see integrate_pieces()
+//                                  (integer voxel coordinate on an axis), see integrate_pieces();
+//                                  pieces in zero extinction skip the table (piece_empty)
 //   BOUND_DEPTH                    (planes, bricked MIP/MinIP) every vertex at window depth
 //                                  u_bound_depth: a brick group's bound for the depth test
 //                                  against the running result (slicer.boundskip)
@@ -93,8 +96,10 @@ uniform float u_table_n;
 #endif
 
 #if defined LIGHTING
-#if !defined FILTER_CUBIC
+#if defined SLICING_3D && !defined FILTER_CUBIC
 uniform sampler3D u_gradient;  // node gradients (raw units per world unit), same texel grid
+#elif !defined SLICING_3D
+uniform sampler2DArray u_gradient; // the same gradients (box frame x, y, z) as the stack's layers
 #endif
 uniform vec3 u_light;          // unit vector towards the light (world)
 uniform vec4 u_shade;          // (k_a, k_d, k_s, shininess)
@@ -210,6 +215,21 @@ vec3 cubic_gradient(vec3 p) {
 
 // textureLod(.., 0): no texture here has mipmaps, and value_at and the table lookups run in
 // the piece loop (non-uniform control flow, where implicit derivatives are undefined).
+#if defined SLICING_2D
+// Where node index idx lies in the stack: the two layers around it (a, b: (u, v, layer))
+// and the weight of b.  Layers are not filtered by GL: value_at and gradient_at interpolate
+// the two neighbours themselves (trilinear, as a 3D texture would).
+float stack_coords(vec3 idx, out vec3 a, out vec3 b) {
+    vec3 q = u_perm * idx;
+    vec2 uv = (q.xy + 0.5) / u_stack_shape.xy;
+    float layer = clamp(q.z, 0.0, u_stack_shape.z - 1.0);
+    float l0 = floor(layer);
+    a = vec3(uv, l0);
+    b = vec3(uv, min(l0 + 1.0, u_stack_shape.z - 1.0));
+    return layer - l0;
+}
+#endif
+
 float value_at(vec3 p) {
     vec3 idx = (p - u_box_min) / u_spacing;           // node index, 0 .. n-1
 #if defined SLICING_3D && defined FILTER_CUBIC
@@ -217,13 +237,9 @@ float value_at(vec3 p) {
 #elif defined SLICING_3D
     float v = textureLod(u_volume, (idx - u_win_lo + 0.5) / u_win_shape, 0.0).r;
 #else
-    vec3 q = u_perm * idx;
-    vec2 uv = (q.xy + 0.5) / u_stack_shape.xy;
-    // Layers are not filtered by GL: interpolate the two neighbours ourselves.
-    float layer = clamp(q.z, 0.0, u_stack_shape.z - 1.0);
-    float l0 = floor(layer);
-    float l1 = min(l0 + 1.0, u_stack_shape.z - 1.0);
-    float v = mix(textureLod(u_volume, vec3(uv, l0), 0.0).r, textureLod(u_volume, vec3(uv, l1), 0.0).r, layer - l0);
+    vec3 a, b;
+    float w = stack_coords(idx, a, b);
+    float v = mix(textureLod(u_volume, a, 0.0).r, textureLod(u_volume, b, 0.0).r, w);
 #endif
     return clamp(v * u_value_scale + u_value_offset, 0.0, 1.0);
 }
@@ -260,12 +276,22 @@ float region_exit(vec3 p, vec3 r) {
 
 #if defined LIGHTING
 // (f, s): emission factor k_a + k_d |N.L| and white specular k_s |N.H|^shininess at p.
-vec2 shade_at(vec3 p, vec3 r) {
-#if defined FILTER_CUBIC
-    vec3 g = cubic_gradient(p);
+// The trilinearly interpolated node gradient at p (box frame).
+vec3 gradient_at(vec3 p) {
+    vec3 idx = (p - u_box_min) / u_spacing;
+#if defined SLICING_3D && defined FILTER_CUBIC
+    return cubic_gradient(p);
+#elif defined SLICING_3D
+    return textureLod(u_gradient, (idx - u_win_lo + 0.5) / u_win_shape, 0.0).xyz;
 #else
-    vec3 g = texture(u_gradient, ((p - u_box_min) / u_spacing - u_win_lo + 0.5) / u_win_shape).xyz;
+    vec3 a, b;
+    float w = stack_coords(idx, a, b);
+    return mix(textureLod(u_gradient, a, 0.0).xyz, textureLod(u_gradient, b, 0.0).xyz, w);
 #endif
+}
+
+vec2 shade_at(vec3 p, vec3 r) {
+    vec3 g = gradient_at(p);
     vec3 n = g / max(length(g), u_g_floor);
     vec3 h = u_light - r;
     float hn = length(h);
@@ -335,6 +361,19 @@ vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
 #ifndef MAX_PIECES
 #define MAX_PIECES 32          // the last piece takes whatever remains
 #endif
+// Pieces in a run of zero extinction are skipped: u_next_nonzero holds, per TF sample i, the
+// first sample k >= i whose extinction is > 0 (n: none).  If no sample from the piece's lower
+// to its upper scalar (widened by a margin, against round-off in the texture coordinate) has
+// extinction, every table entry its lookup interpolates is alpha = 0: skipping it is exact.
+uniform sampler2D u_next_nonzero;   // (n, 1) R32F
+
+bool piece_empty(float ta, float tb) {
+    float n1 = u_table_n - 1.0;
+    int lo = int(clamp(floor(min(ta, tb) * n1 - 1e-3), 0.0, n1));
+    float hi = ceil(max(ta, tb) * n1 + 1e-3);
+    return texelFetch(u_next_nonzero, ivec2(lo, 0), 0).r > hi;
+}
+
 struct Cuts {
     vec3 next;                 // distance to the next node-plane crossing, per axis
     vec3 step;                 // distance between crossings, per axis (1e30: never)
@@ -379,7 +418,8 @@ vec4 integrate_pieces(vec3 p, vec3 r, float len, float t_front) {
             cut_advance(cuts, m);
         }
         float tb = value_at(p + t1 * r);
-        acc += (1.0 - acc.a) * preint_segment(p + t * r, r, tf, tb, t1 - t);
+        if (!piece_empty(tf, tb))
+            acc += (1.0 - acc.a) * preint_segment(p + t * r, r, tf, tb, t1 - t);
         t = t1;
         tf = tb;
         if (t >= len) break;
