@@ -2,7 +2,8 @@
 
 Public API: :class:`Renderer` (``render(volume, camera, classification, sampling) -> Frame``),
 :func:`render` (the keyword convenience), the option objects :class:`Sampling`,
-:class:`Classification` and :class:`Clipping` (crop box, clip planes), :func:`plan` (the GL-free frame plan), :class:`Frame`,
+:class:`Classification`, :class:`Clipping` (crop box, clip planes) and
+:class:`Isosurfaces` (``compositing="iso"``), :func:`plan` (the GL-free frame plan), :class:`Frame`,
 :class:`Camera`, :class:`Volume`, :func:`load_volume` and :class:`Lighting`.
 Importing ``slicer`` loads no GL; the renderer's names load moderngl on first use.
 """
@@ -11,12 +12,12 @@ __version__ = "0.1.0"
 from .camera import Camera
 from .frame import Frame, FrameInfo, TableInfo
 from .lighting import Lighting
-from .options import Classification, Clipping, Sampling
+from .options import Classification, Clipping, Isosurfaces, Sampling
 from .frameplan import FramePlan, plan
 from .volume import Volume, load_volume
 
 __all__ = ["Renderer", "render", "Frame", "FrameInfo", "TableInfo", "Camera", "Volume",
-           "load_volume", "Lighting", "Sampling", "Classification", "Clipping", "plan", "FramePlan",
+           "load_volume", "Lighting", "Sampling", "Classification", "Clipping", "Isosurfaces", "plan", "FramePlan",
            "__version__"]
 
 

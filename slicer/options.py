@@ -25,14 +25,14 @@ import numpy as np
 
 from preint.errors import InputError
 
-__all__ = ["Sampling", "Classification", "Clipping", "check_compatible", "split_options",
+__all__ = ["Sampling", "Classification", "Clipping", "Isosurfaces", "check_compatible", "split_options",
            "METHODS", "CROP_UNITS", "MAX_CLIP_PLANES", "SLICINGS", "COMPOSITING", "SPLITS",
-           "TABLE_METHODS", "CLASSIFYING",
+           "TABLE_METHODS", "CLASSIFYING", "MAX_ISO_VALUES", "ISO_PALETTE",
            "check_table", "MAX_SLICES", "MAX_RATE", "MAX_TABLE_SIZE", "MAX_LENGTH_SAMPLES"]
 
 METHODS = ("preint", "riemann")
 SLICINGS = ("3d", "2d")
-COMPOSITING = ("over", "under", "mip", "minip", "xray")
+COMPOSITING = ("over", "under", "mip", "minip", "xray", "iso")
 #: Where pre-integrated segments are cut inside a slab: at the node planes the ray crosses, or not.
 SPLITS = ("nodes", "none")
 TABLE_METHODS = ("exact", "approx")
@@ -48,6 +48,12 @@ MAX_SLICES = 100_000
 MAX_RATE = 1000.0
 MAX_TABLE_SIZE = 65_536
 MAX_LENGTH_SAMPLES = 4096
+#: At most this many iso values (a shader constant: the hit loop unrolls).
+MAX_ISO_VALUES = 8
+#: Default surface colours (linear RGB), one per iso value in the order given: a neutral
+#: ivory first (one surface), then colours that tell nested surfaces apart.
+ISO_PALETTE = ((0.9, 0.88, 0.82), (0.85, 0.35, 0.25), (0.3, 0.55, 0.9), (0.4, 0.8, 0.4),
+               (0.9, 0.75, 0.3), (0.7, 0.45, 0.85), (0.35, 0.8, 0.8), (0.6, 0.6, 0.6))
 
 
 def choice(value, allowed, name):
@@ -147,6 +153,91 @@ class Clipping:
 
 
 @dataclass(frozen=True)
+class Isosurfaces:
+    """Surfaces where the scalar crosses given values (``compositing="iso"``).
+
+    Parameters
+    ----------
+    values : float or (K,) sequence of float
+        Iso values in the data's own units (raw scalars, like a TF's domain in
+        ``"data"`` units: Hounsfield units for a CT), 1 to :data:`MAX_ISO_VALUES`,
+        finite and distinct.  A frame refuses values outside its scalar range
+        (there is no surface there).
+    colors : (K, 3) sequence of float, optional
+        Linear RGB in [0, 1] per value; default :data:`ISO_PALETTE` in order.
+    opacities : float or (K,) sequence of float, optional
+        Opacity in [0, 1] per value (one number: all); default 1, so the first
+        surface a ray meets covers everything behind it.  Below 1, surfaces are
+        composited in depth order along each ray.
+
+    Notes
+    -----
+    A ray meets a surface where its scalar, linear within each slab between the
+    slab's end samples, passes the value (Engel et al. 2001); the hit is shaded
+    with Blinn-Phong from the gradient there (docs/isosurfaces.md).
+    """
+
+    values: object = ()
+    colors: object = None
+    opacities: object = None
+
+    def __post_init__(self):
+        values = np.atleast_1d(_finite_array(self.values, "iso values", "(data units)"))
+        if values.ndim != 1 or not 1 <= len(values) <= MAX_ISO_VALUES:
+            raise InputError(f"iso values={self.values!r} must be 1 to {MAX_ISO_VALUES} numbers "
+                             "(data units); give fewer iso values")
+        if len(np.unique(values)) != len(values):
+            raise InputError(f"iso values={tuple(values.tolist())} repeat a value; give each "
+                             "surface once")
+        k = len(values)
+        if self.colors is None:
+            colors = np.array([ISO_PALETTE[i % len(ISO_PALETTE)] for i in range(k)])
+        else:
+            colors = _finite_array(self.colors, "iso colors", "(r, g, b) per value, each in [0, 1]")
+            colors = colors.reshape(1, 3) if colors.shape == (3,) and k == 1 else colors
+            if colors.shape != (k, 3) or np.any((colors < 0) | (colors > 1)):
+                raise InputError(f"iso colors={self.colors!r} must be {k} (r, g, b) colours with "
+                                 "components in [0, 1], one per iso value")
+        opac = np.ones(k) if self.opacities is None else \
+            _finite_array(self.opacities, "iso opacities", "in [0, 1]")
+        opac = np.full(k, float(opac)) if opac.ndim == 0 else opac
+        if opac.shape != (k,) or np.any((opac < 0) | (opac > 1)):
+            raise InputError(f"iso opacities={self.opacities!r} must be one number or {k} numbers "
+                             "in [0, 1], one per iso value")
+        object.__setattr__(self, "values", tuple(float(v) for v in values))
+        object.__setattr__(self, "colors", tuple(tuple(float(c) for c in row) for row in colors))
+        object.__setattr__(self, "opacities", tuple(float(a) for a in opac))
+
+    def __len__(self):
+        return len(self.values)
+
+    def check_range(self, lo, hi, *, source="the scalar range"):
+        """Raise :class:`InputError` unless every value lies in ``[lo, hi]`` (where surfaces can be)."""
+        outside = [v for v in self.values if not lo <= v <= hi]
+        if outside:
+            raise InputError(f"iso value(s) {', '.join(f'{v:g}' for v in outside)} lie outside "
+                             f"{source} [{lo:g}, {hi:g}], so no surface can be found there; give "
+                             "values in the data's units inside that range")
+
+
+def _finite_array(value, name, hint):
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.size == 0 or not np.all(np.isfinite(arr)):
+        raise InputError(f"{name}={value!r} must be finite numbers {hint}")
+    return arr
+
+
+def _isosurfaces(value):
+    """``value`` as :class:`Isosurfaces`: None, an Isosurfaces, or the iso value(s) alone."""
+    if value is None or isinstance(value, Isosurfaces):
+        return value
+    return Isosurfaces(values=value)
+
+
+@dataclass(frozen=True)
 class Sampling:
     """How a frame cuts its rays into segments and composites them.
 
@@ -156,8 +247,9 @@ class Sampling:
         Classification of each slab: pre-integrated table or front-sample Riemann.
     slicing : {"3d", "2d"}
         View-aligned planes through a 3D texture, or object-aligned 2D stacks.
-    compositing : {"over", "under", "mip", "minip", "xray"}
-        See :mod:`slicer.renderer` for what each writes.
+    compositing : {"over", "under", "mip", "minip", "xray", "iso"}
+        See :mod:`slicer.renderer` for what each writes; "iso" draws the
+        surfaces of ``Classification.iso`` (3D slicing).
     slices : int, optional
         Slabs across the box's depth along the plane normal; overrides ``rate``.
     rate : float
@@ -283,7 +375,11 @@ class Classification:
     density : bool
         Extinction times the normalised scalar (:func:`slicer.lighting.density_tf`).
     lighting : slicer.lighting.Lighting, optional
-        Blinn-Phong shading (docs/lighting.md); None: unshaded.
+        Blinn-Phong shading (docs/lighting.md); None: unshaded ("iso": the
+        default :class:`~slicer.lighting.Lighting`, surfaces are always shaded).
+    iso : Isosurfaces, float or sequence of float, optional
+        The surfaces of ``compositing="iso"`` (values alone: default colours and
+        opacities); None otherwise.
     """
 
     tf: object = None
@@ -294,9 +390,11 @@ class Classification:
     scalar_range: object = None
     density: bool = False
     lighting: object = None
+    iso: object = None
 
     def __post_init__(self):
         object.__setattr__(self, "tf", _transfer_function(self.tf))
+        object.__setattr__(self, "iso", _isosurfaces(self.iso))
         choice(self.table_method, TABLE_METHODS, "table_method")
         object.__setattr__(self, "table_size",
                            whole(self.table_size, "table_size", 2, " (TF samples of the table)",
@@ -394,9 +492,25 @@ def check_compatible(classification, sampling):
     if c.tf is None and c.table is None and s.classifies:
         raise InputError(f"compositing={s.compositing!r} needs a transfer function (tf); "
                          "pass one, or use compositing 'mip', 'minip' or 'xray'")
-    if c.lighting is not None and (not s.classifies or s.slicing != "3d"):
+    if s.compositing == "iso":
+        _check_iso(c, s)
+    elif c.iso is not None:
+        raise InputError(f"iso= draws surfaces only with compositing='iso', not {s.compositing!r}; "
+                         "use compositing='iso' (--compositing iso) or drop iso")
+    elif c.lighting is not None and (not s.classifies or s.slicing != "3d"):
         raise InputError(f"lighting works with compositing 'over'/'under' and slicing '3d', "
                          f"not {s.compositing!r}/{s.slicing!r}; drop lighting or change them")
+
+
+def _check_iso(c, s):
+    if c.iso is None:
+        raise InputError("compositing='iso' needs iso values: pass iso=VALUE(S) or "
+                         "iso=Isosurfaces(values=..., colors=..., opacities=...) (--iso V)")
+    if s.slicing != "3d":
+        raise InputError("compositing='iso' needs slicing='3d' (its surfaces are shaded from the "
+                         "3D gradient texture); use slicing='3d'")
+    if c.table is not None:
+        raise InputError("compositing='iso' uses no pre-integration table; omit table=")
 
 
 _SAMPLING_NAMES = frozenset(f.name for f in fields(Sampling))

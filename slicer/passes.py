@@ -31,6 +31,9 @@ class Blend:
 #: nearest segment: "under" puts it in front with "over" blending.
 BLENDS = {
     "over": Blend(_OVER, _OVER),
+    # Surfaces: each segment's hits composited front to back in the shader, the segments
+    # back to front by "over" (the nearest opaque hit covers the rest).
+    "iso": Blend(_OVER, _OVER),
     "xray": Blend(_OVER, _OVER),
     "under": Blend(((moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE,
                      moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE), moderngl.FUNC_ADD), _OVER),
@@ -47,16 +50,19 @@ CLEAR = {
 }
 DEFAULT_CLEAR = ((0.0,) * 4, (0.0,) * 4)
 
-_MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY"}
-#: Uniform arrays of vectors, written row by row (not matrices).
-ARRAY_UNIFORMS = frozenset({"u_clip"})
+_MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY", "iso": "MODE_ISO"}
+#: Uniform arrays (of vectors or floats), written row by row (not matrices).
+ARRAY_UNIFORMS = frozenset({"u_clip", "u_iso_level", "u_iso_color"})
 #: Texture units of the samplers.
 SAMPLER_UNITS = {"u_volume": 0, "u_table": 1, "u_tf": 1, "u_first": 2, "u_gradient": 3,
                  "u_table_back": 4, "u_noise": 5}
 
 
-def shader_defines(sampling, *, perspective, lit, clip=0):
-    """The ``#define`` names of the plane program (the cap adds ``CAP``); ``clip``: region half-spaces."""
+def shader_defines(sampling, *, perspective, lit, clip=0, iso=0):
+    """The ``#define`` names of the plane program (the cap adds ``CAP``).
+
+    ``clip``: the region's half-spaces; ``iso``: the iso values ("iso" compositing).
+    """
     defines = ["SLICING_3D" if sampling.slicing == "3d" else "SLICING_2D"]
     if perspective:
         defines.append("PERSPECTIVE")
@@ -68,6 +74,8 @@ def shader_defines(sampling, *, perspective, lit, clip=0):
         defines.append("JITTER")
     if sampling.node_split:
         defines.append("NODE_SPLIT")
+    if iso:
+        defines.append(f"ISO_COUNT {int(iso)}")
     defines.append(_MODE_DEFINES.get(sampling.compositing) or
                    ("MODE_PREINT" if sampling.method == "preint" else "MODE_RIEMANN"))
     return tuple(defines)
@@ -95,7 +103,7 @@ def set_uniform(prog, name, value):
 
 def finish(image, compositing):
     """Turn the raw target into the documented result of each compositing mode."""
-    if compositing in ("over", "under"):
+    if compositing in ("over", "under", "iso"):
         return image
     covered = image[..., 3] > 0 if compositing != "xray" else image[..., 2] > 0
     out = np.zeros_like(image)

@@ -327,3 +327,60 @@ def reference_mip(volume, camera, *, scalar_range=None, tf_domain=None, step=Non
     _k.max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, clip, 1.0 / (hi - lo),
                            -lo / (hi - lo), h, out)
     return out
+
+
+def reference_iso(volume, camera, iso, *, lighting=None, scalar_range=None, clipping=None, step=None):
+    """The surfaces of ``compositing="iso"`` on the CPU: exact crossings of the trilinear field.
+
+    Parameters
+    ----------
+    volume, camera :
+        As for :func:`render_reference`.
+    iso : slicer.options.Isosurfaces, float or sequence of float
+        Iso values (data units), colours and opacities.
+    lighting : slicer.lighting.Lighting, optional
+        Shading of the hits (default ``Lighting()``, as the GL renderer's "iso").
+    scalar_range : None, "data" or (lo, hi)
+        The range the values must lie in and the gradient floor is scaled by (None: "data").
+    clipping : slicer.options.Clipping, optional
+        Only the ray's chord through the visible region is searched.
+    step : float, optional
+        Sub-step of the march, world units; default ``min(spacing) / 16``.  Each sub-step
+        that brackets a value is bisected to float64 round-off (60 halvings).
+
+    Returns
+    -------
+    image : (H, W, 4) float64 ndarray
+        Premultiplied RGBA: each hit contributes ``opacity (colour f + s)`` (Blinn-Phong
+        factors at the hit) times the transmittance of the hits before it.
+    info : dict
+        ``hit_distance`` (H, W): ray parameter of the first hit from the camera ray's origin
+        (world units, NaN where none); ``hit_points`` (H, W, 3): that hit in world
+        coordinates; ``range``; ``step``.
+    """
+    from .lighting import Lighting
+    from .options import _isosurfaces
+
+    iso = _isosurfaces(iso)
+    if iso is None:
+        raise InputError("reference_iso needs iso values; pass iso=VALUE(S) or an Isosurfaces")
+    _check_options(camera, 2, step, 1.0, 0)
+    data, spacing, bmin, bmax = _volume_arrays(volume)
+    (lo, hi), _ = _resolve_range(volume, "data" if scalar_range is None else scalar_range, None)
+    iso.check_range(lo, hi)
+    view = box_view(volume, camera)
+    origins, directions = _box_rays(volume, camera, view)
+    clip = _clip_halfspaces(volume, camera, view, clipping)
+    grad, light, shade = _shading(Lighting() if lighting is None else lighting, data, spacing,
+                                  (lo, hi), volume, camera, view)
+    colors = np.column_stack([np.asarray(iso.colors, np.float64), iso.opacities])
+    levels = np.asarray(iso.values, np.float64)
+    h = float(step) if step is not None else float(spacing.min()) / 16.0
+    image = np.zeros((camera.height, camera.width, 4))
+    hits = np.zeros((camera.height, camera.width))
+    _k.iso_parallel(origins, directions, data, grad, spacing, bmin, bmax, clip, levels, colors,
+                    light, shade, h, 60, T_MIN, image, hits)
+    box_points = origins + hits[..., None] * directions
+    m = view.box_to_world
+    points = box_points @ m[:3, :3].T + m[:3, 3] if volume.oriented else box_points
+    return image, {"hit_distance": hits, "hit_points": points, "range": (lo, hi), "step": h}

@@ -491,3 +491,119 @@ def render_lit_serial(origins, directions, data, grad, spacing, bmin, bmax, clip
             render_pixel_lit(origins[r, c], directions[r, c], data, grad, spacing, bmin, bmax, clip, scale,
                              offset, step, colors, extinction, light, shade, nodes, weights, phi_max,
                              t_min, image[r, c])
+
+
+# -- isosurfaces (compositing "iso"; docs/isosurfaces.md) ----------------------------------
+# Ground truth of the surfaces themselves: where the trilinear field (not a slab's linear
+# interpolation) crosses each value, found by marching sub-steps inside each cell and
+# bisecting; each hit is shaded with the trilinear node gradient and the hits are
+# composited front to back.
+
+
+@njit(cache=True)
+def raw_at(o, d, t, data, spacing, bmin):
+    """The trilinear raw scalar at ``o + t d``."""
+    return trilinear(data, (o[0] + t * d[0] - bmin[0]) / spacing[0],
+                     (o[1] + t * d[1] - bmin[1]) / spacing[1],
+                     (o[2] + t * d[2] - bmin[2]) / spacing[2])
+
+
+@njit(cache=True)
+def bisect_crossing(o, d, ta, tb, va, level, data, spacing, bmin, iterations):
+    """Ray parameter in ``[ta, tb]`` where the field passes ``level`` (side ``v >= level`` changes)."""
+    above_a = va >= level
+    for _ in range(iterations):
+        tm = 0.5 * (ta + tb)
+        if (raw_at(o, d, tm, data, spacing, bmin) >= level) == above_a:
+            ta = tm
+        else:
+            tb = tm
+    return 0.5 * (ta + tb)
+
+
+@njit(cache=True)
+def iso_substep(o, d, ta, tb, va, vb, levels, colors, grad, spacing, bmin, data, light, shade,
+                iterations, acc, hit):
+    """Composite the hits of the sub-step ``[ta, tb]`` (end values ``va``, ``vb``) into ``acc``.
+
+    ``acc = [R, G, B, transmittance]``; ``hit[0]`` becomes the first hit's ray parameter
+    (it starts as NaN).  Hits inside the sub-step are composited in order of position.
+    """
+    k = levels.shape[0]
+    ts = np.empty(k)
+    idx = np.empty(k, dtype=np.int64)
+    m = 0
+    for i in range(k):
+        if (va >= levels[i]) != (vb >= levels[i]):
+            t = bisect_crossing(o, d, ta, tb, va, levels[i], data, spacing, bmin, iterations)
+            j = m                      # insertion sort by position
+            while j > 0 and ts[j - 1] > t:
+                ts[j] = ts[j - 1]
+                idx[j] = idx[j - 1]
+                j -= 1
+            ts[j] = t
+            idx[j] = i
+            m += 1
+    for j in range(m):
+        i = idx[j]
+        f, s = shade_at(o, d, ts[j], grad, spacing, bmin, light, shade[0], shade[1], shade[2],
+                        shade[3], shade[4])
+        a = colors[i, 3]
+        for c in range(3):
+            acc[c] += acc[3] * a * (colors[i, c] * f + s)
+        acc[3] *= 1.0 - a
+        if math.isnan(hit[0]):
+            hit[0] = ts[j]
+
+
+@njit(cache=True)
+def iso_pixel(o, d, data, grad, spacing, bmin, bmax, clip, levels, colors, light, shade, step,
+              iterations, t_min, out, hit):
+    """One ray's surfaces into ``out = [R, G, B, A]`` (premultiplied); ``hit[0]``: first hit or NaN.
+
+    The ray's chord through the visible region is cut at node planes and into sub-steps of
+    at most ``step``; a value crossed an even number of times within one sub-step is missed
+    (a sliver thinner than ``step``).
+    """
+    t0, t1 = ray_box(o, d, bmin, bmax)
+    t0, t1 = clip_interval(o, d, clip, t0, t1)
+    acc = np.zeros(4)
+    acc[3] = 1.0
+    hit[0] = np.nan
+    if t1 > t0:
+        plane = np.zeros(3, dtype=np.int64)
+        for a in range(3):
+            if d[a] != 0.0:
+                plane[a] = next_plane(o, d, t0, spacing, bmin, a)
+        t = t0
+        va = raw_at(o, d, t, data, spacing, bmin)
+        while t < t1 and acc[3] >= t_min:
+            t_next = next_crossing(o, d, t1, plane, spacing, bmin)
+            if t_next <= t:
+                continue
+            n_sub = max(1, int(math.ceil((t_next - t) / step)))
+            ell = (t_next - t) / n_sub
+            for j in range(1, n_sub + 1):
+                ta = t + (j - 1) * ell
+                tb = t + j * ell if j < n_sub else t_next
+                vb = raw_at(o, d, tb, data, spacing, bmin)
+                iso_substep(o, d, ta, tb, va, vb, levels, colors, grad, spacing, bmin, data, light,
+                            shade, iterations, acc, hit)
+                va = vb
+                if acc[3] < t_min:
+                    break
+            t = t_next
+    out[0] = acc[0]
+    out[1] = acc[1]
+    out[2] = acc[2]
+    out[3] = 1.0 - acc[3]
+
+
+@njit(cache=True, parallel=True)
+def iso_parallel(origins, directions, data, grad, spacing, bmin, bmax, clip, levels, colors, light,
+                 shade, step, iterations, t_min, image, hits):
+    """Fill ``image (H, W, 4)`` and ``hits (H, W)``; rows in parallel, each written by one thread."""
+    for r in prange(origins.shape[0]):
+        for c in range(origins.shape[1]):
+            iso_pixel(origins[r, c], directions[r, c], data, grad, spacing, bmin, bmax, clip, levels,
+                      colors, light, shade, step, iterations, t_min, image[r, c], hits[r, c:c + 1])

@@ -268,6 +268,7 @@ class Renderer:
         t_start = time.perf_counter()
         check_compatible(cls, sampling)
         sampling = _effective_sampling(cls, sampling)
+        cls = _iso_classification(cls, sampling)
         res = self.resources
         check_image(camera.width, camera.height, limits=res.limits)
         if sampling.classifies and sampling.method == "riemann":
@@ -275,15 +276,20 @@ class Renderer:
         elif sampling.classifies and cls.table is None:
             res.check_table_size(cls.table_size, cls.length_samples)
         tf, (lo, hi), range_source = _resolve(volume, cls, sampling)
+        iso = cls.iso if sampling.compositing == "iso" else None
+        if iso is not None:
+            iso.check_range(lo, hi, source=f"the {range_source}")
         drawn = _drawn_sampling(sampling)
         fp = plan_frame(volume, camera, drawn, cls)
         lit = cls.lighting is not None
         defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit,
-                                 clip=len(fp.region.halfspaces))
+                                 clip=len(fp.region.halfspaces), iso=0 if iso is None else len(iso))
         brick_info = None
         if sampling.bricks is not None:
-            fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi),
-                                         _extinction(tf, cls, sampling))
+            # Iso: no emptiness rule yet (a brick is empty where no value lies in its range).
+            fp, brick_info = plan_bricks(self._bricks, volume, fp,
+                                         dataclasses.replace(drawn, skip_empty=False) if iso is not None else drawn,
+                                         (lo, hi), _extinction(tf, cls, sampling))
             defines += ("BRICKS",)
         progs = (self._program(defines), self._program(defines + ("CAP",)))
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi))
@@ -316,7 +322,7 @@ class Renderer:
             image_size=(camera.height, camera.width), target_format=self.target_format,
             gpu_time_ms=gpu_ms, wall_time_ms=1e3 * (time.perf_counter() - t_start),
             split=sampling.split if sampling.classifies and sampling.method == "preint" else None,
-            bricks=brick_info)
+            bricks=brick_info, iso=None if iso is None else iso.values)
         self.last_info = info
         return Frame(image=image, info=info, texture=color)
 
@@ -345,6 +351,8 @@ class Renderer:
             uniforms.update(u_clip=fp.region.halfspaces)
         if sampling.jitter:
             res.noise_texture(sampling.seed).use(SAMPLER_UNITS["u_noise"])
+        if sampling.compositing == "iso":
+            uniforms.update(iso_uniforms(cls.iso, lo, hi))
         table_info = None
         lit = cls.lighting is not None
         if sampling.classifies and sampling.method == "preint":
@@ -517,6 +525,22 @@ def _effective_sampling(cls, sampling):
     return sampling
 
 
+def _iso_classification(cls, sampling):
+    """``cls``, shaded with the default :class:`~slicer.lighting.Lighting` for "iso" without lighting."""
+    if sampling.compositing == "iso" and cls.lighting is None:
+        from .lighting import Lighting
+        return dataclasses.replace(cls, lighting=Lighting())
+    return cls
+
+
+def iso_uniforms(iso, lo, hi):
+    """``u_iso_level`` (normalised, ascending) and ``u_iso_color`` (K, 4) of :class:`Isosurfaces` ``iso``."""
+    order = np.argsort(iso.values)
+    levels = (np.asarray(iso.values, np.float64)[order] - lo) / (hi - lo)
+    colors = np.column_stack([np.asarray(iso.colors, np.float64), iso.opacities])[order]
+    return {"u_iso_level": levels, "u_iso_color": colors}
+
+
 def _resolve(volume, cls, sampling):
     """``(tf, (lo, hi), range source)``: the TF after the density model, and the scalar range."""
     tf = cls.tf
@@ -525,6 +549,9 @@ def _resolve(volume, cls, sampling):
         tf = density_tf(tf, cls.table_size)
     if cls.table is not None and sampling.classifies and sampling.method == "preint":
         (lo, hi), source = tuple(float(v) for v in cls.table.domain), "table domain"
+    elif sampling.compositing == "iso":
+        # Iso values are in data units: the TF (if any) plays no part.
+        (lo, hi), source = volume.resolve_range("data" if cls.scalar_range is None else cls.scalar_range, None)
     elif tf is None and cls.scalar_range is None:
         (lo, hi), source = volume.resolve_range("data", None)
     else:

@@ -5,7 +5,9 @@
 //   PERSPECTIVE                    rays from u_eye, else parallel to u_view_dir
 //   CAP                            fragment = ray entry; segment ends at the nearest plane drawn
 //                                  at this pixel (read from the plane pass's index target)
-//   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY
+//   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY | MODE_ISO
+//   ISO_COUNT n                    (MODE_ISO, with LIGHTING) n iso values: surfaces where a
+//                                  segment's linear scalar passes one, see iso_segment()
 //   JITTER                         every segment starts j * u_delta (along the normal) behind
 //                                  its plane, j in [0, 1) per pixel from the tiled u_noise;
 //                                  the cap's segment ends there too (docs/lighting.md)
@@ -77,6 +79,11 @@ uniform float u_g_floor;       // |g| below this counts as flat (N shrinks to 0)
 #if defined MODE_PREINT
 uniform sampler3D u_table_back; // (C_back, W_back), the layout of u_table
 #endif
+#endif
+
+#if defined MODE_ISO
+uniform float u_iso_level[ISO_COUNT];  // iso values as normalised t, ascending
+uniform vec4 u_iso_color[ISO_COUNT];   // (r, g, b, opacity) per value, not premultiplied
 #endif
 
 #if defined JITTER
@@ -155,7 +162,7 @@ float region_exit(vec3 p, vec3 r) {
 #if defined LIGHTING
 // (f, s): emission factor k_a + k_d |N.L| and white specular k_s |N.H|^shininess at p.
 vec2 shade_at(vec3 p, vec3 r) {
-    vec3 g = texture(u_gradient, ((p - u_box_min) / u_spacing + 0.5) / u_shape).xyz;
+    vec3 g = textureLod(u_gradient, ((p - u_box_min) / u_spacing + 0.5) / u_shape, 0.0).xyz;
     vec3 n = g / max(length(g), u_g_floor);
     vec3 h = u_light - r;
     float hn = length(h);
@@ -205,6 +212,36 @@ vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
           + vec3(lf.y * (c.a - back.a) + lb.y * back.a);
 #endif
     return c;
+}
+#endif
+
+#if defined MODE_ISO
+// Where the segment's scalar, linear from t_front to t_back, passes level i: the fraction
+// w = (level - t_front) / (t_back - t_front) of its length (Engel et al. 2001), or -1.
+// Half-open (the side t >= level changes), so a level met exactly at the end shared by two
+// segments is one hit, not two.
+float iso_hit(float t_front, float t_back, int i) {
+    float level = u_iso_level[i];
+    if ((t_front >= level) == (t_back >= level)) return -1.0;
+    return (level - t_front) / (t_back - t_front);
+}
+
+// The premultiplied colour of the segment [p, p + len r]'s surfaces: each hit shaded with the
+// gradient there (Blinn-Phong: colour times f, plus white s), weighted by its opacity, and the
+// hits composited front to back.  The scalar is linear along the segment, so its hits come in
+// level order: ascending where it rises, descending where it falls (levels sorted on the CPU).
+vec4 iso_segment(vec3 p, vec3 r, float len, float t_front, float t_back) {
+    vec4 acc = vec4(0.0);
+    bool rising = t_back > t_front;
+    for (int k = 0; k < ISO_COUNT; ++k) {
+        int i = rising ? k : ISO_COUNT - 1 - k;
+        float w = iso_hit(t_front, t_back, i);
+        if (w < 0.0) continue;
+        vec2 fs = shade_at(p + w * len * r, r);
+        vec4 c = u_iso_color[i];
+        acc += (1.0 - acc.a) * vec4((c.rgb * fs.x + fs.y) * c.a, c.a);
+    }
+    return acc;
 }
 #endif
 
@@ -384,6 +421,8 @@ void main() {
 #else
     f_color = vec4(s.rgb * alpha, alpha);
 #endif
+#elif defined MODE_ISO
+    f_color = iso_segment(p, r, len, t_front, t_back);
 #elif defined MODE_MIP
     f_color = vec4(vec3(max(t_front, t_back)), 1.0);
 #elif defined MODE_MINIP

@@ -1,0 +1,216 @@
+"""compositing="iso": pre-integrated isosurfaces against the analytic sphere and the CPU reference.
+
+The field is the distance to the box centre, ``f = |p|``, sampled on 64³ nodes of a unit box
+(spacing 1/63): the surface ``f = R`` is a sphere of radius R.  Its trilinear reconstruction is
+not exactly ``|p|`` (|p| is convex, so the interpolant lies above it and its crossing inside the
+sphere): the reference's exact crossings of the trilinear field lie up to 2.1e-4 world units
+(0.013 voxels) inside R.  The GL slab's linear interpolation between its end samples adds the
+rest.  Bounds are in world units, the box edge being 1 (1e-3 = 0.063 voxels).
+
+The hit points are read with a ``fragment_main`` instrument (``HIT_MAIN``, as the benchmarks'
+instruments): the renderer's own ``segment_cut`` and ``iso_hit`` give each segment's hit, and
+the fragment writes the hit's box-frame position with alpha 1, so that back-to-front "over"
+keeps the nearest hit per pixel.
+"""
+import numpy as np
+import pytest
+
+from preint.errors import InputError
+from slicer import Camera, Classification, Clipping, Isosurfaces, Lighting, Sampling, Volume
+from slicer.reference import reference_iso
+from slicer.renderer import Renderer, render
+
+N = 64
+R = 0.3
+FLAT = Lighting(ambient=1.0, diffuse=0.0, specular=0.0)
+
+HIT_MAIN = """
+void main() {
+    vec3 p = v_world;
+#if defined PERSPECTIVE
+    vec3 r = normalize(p - u_eye);
+#else
+    vec3 r = u_view_dir;
+#endif
+#if !defined CAP
+    float k = floor((dot(p, u_normal) - u_d0) / u_delta + 0.5);
+    f_index = vec4(vec3(u_index_sign * k), 1.0);
+    p = plane_point(k, r);
+#endif
+    Segment seg = segment_cut(p, r);
+    float w = iso_hit(value_at(seg.p), value_at(seg.p + seg.len * r), 0);
+    f_color = w < 0.0 ? vec4(0.0) : vec4(seg.p + w * seg.len * r, 1.0);
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def renderer(gl_session):
+    with Renderer(ctx=gl_session) as r:
+        yield r
+
+
+@pytest.fixture(scope="module")
+def hit_renderer(gl_session):
+    with Renderer(ctx=gl_session, fragment_main=HIT_MAIN) as r:
+        yield r
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    ax = np.linspace(-0.5, 0.5, N)
+    z, y, x = np.meshgrid(ax, ax, ax, indexing="ij")
+    return Volume(np.sqrt(x * x + y * y + z * z).astype(np.float32), spacing=(1 / (N - 1),) * 3)
+
+
+def _camera(projection="orthographic", size=48):
+    return Camera.fit((1.0, 1.0, 1.0), width=size, height=size, azimuth=30, elevation=20,
+                      projection=projection)
+
+
+def _analytic_depth(camera):
+    """Ray parameter of the sphere |p| = R per pixel (NaN where the ray misses), and cos(ray, normal)."""
+    o, d = camera.rays()
+    b = np.sum(o * d, axis=-1)
+    disc = b * b - (np.sum(o * o, axis=-1) - R * R)
+    t = -b - np.sqrt(np.where(disc >= 0, disc, np.nan))
+    n = (o + t[..., None] * d) / R
+    return t, np.abs(np.sum(n * d, axis=-1))
+
+
+@pytest.mark.parametrize("projection", ["orthographic", "perspective"])
+@pytest.mark.parametrize("jitter", [False, True])
+def test_sphere_hit_lies_on_the_analytic_radius(hit_renderer, sphere, projection, jitter):
+    cam = _camera(projection)
+    frame = hit_renderer.render(sphere, cam, Classification(iso=R),
+                                Sampling(compositing="iso", rate=1.0, jitter=jitter))
+    img = frame.image
+    hit = img[..., 3] > 0
+    t_true, cos = _analytic_depth(cam)
+    # The same pixels are covered, except where the trilinear sphere (slightly smaller) and
+    # the analytic one differ: rays grazing the rim.
+    assert np.all(hit[cos > 0.2] & np.isfinite(t_true[cos > 0.2]))
+    assert not np.any(hit & ~np.isfinite(t_true))
+    radius = np.linalg.norm(img[..., :3][hit], axis=-1)
+    assert np.max(np.abs(radius - R)) <= 1e-3          # measured 2.8e-4 (0.017 voxels)
+    # Depth along the ray (the slab's hit) where the ray meets the surface at >= 60 degrees
+    # from tangent: measured 3e-4.
+    o, d = cam.rays()
+    depth = np.sum((img[..., :3] - o) * d, axis=-1)
+    steep = hit & (cos > 0.5)
+    assert np.max(np.abs(depth[steep] - t_true[steep])) <= 1e-3
+
+
+def test_sphere_hit_matches_the_trilinear_crossing(hit_renderer, sphere):
+    """The slab's hit against the exact crossing of the same trilinear field (the reference)."""
+    cam = _camera()
+    frame = hit_renderer.render(sphere, cam, Classification(iso=R), Sampling(compositing="iso"))
+    _, info = reference_iso(sphere, cam, R)
+    ref = info["hit_points"]
+    hit = frame.image[..., 3] > 0
+    assert np.array_equal(hit, np.isfinite(ref[..., 0]))
+    r_gpu = np.linalg.norm(frame.image[..., :3][hit], axis=-1)
+    r_ref = np.linalg.norm(ref[hit], axis=-1)
+    assert np.max(np.abs(r_ref - R)) <= 2.5e-4         # trilinear reconstruction of |p|
+    assert np.max(np.abs(r_gpu - r_ref)) <= 2.5e-4     # the slab's linearisation (measured 1.5e-4)
+
+
+@pytest.mark.parametrize("projection", ["orthographic", "perspective"])
+def test_shaded_sphere_against_reference(renderer, sphere, projection):
+    cam = _camera(projection)
+    frame = renderer.render(sphere, cam, Classification(iso=R), Sampling(compositing="iso"))
+    ref, info = reference_iso(sphere, cam, R)
+    _, cos = _analytic_depth(cam)
+    diff = np.abs(frame.image - ref)
+    inner = np.nan_to_num(cos) > 0.3          # the rim: a hit moves far along a grazing ray
+    assert np.max(diff[inner]) <= 2e-3
+    assert np.mean(diff) <= 1e-4
+    assert frame.info.iso == (R,) and frame.info.compositing == "iso"
+    assert frame.info.lighting.diffuse == Lighting().diffuse    # shaded by default
+
+
+def test_two_semitransparent_surfaces_composite_in_depth_order(renderer, sphere):
+    """The centre ray meets outer, inner, inner, outer: C = a_o c_o + ... in that order."""
+    red, blue = (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)
+    cam = Camera.fit((1.0, 1.0, 1.0), width=33, height=33)
+    iso = Isosurfaces(values=[0.35, 0.2], colors=[blue, red], opacities=[0.5, 0.4])
+    img = renderer.render(sphere, cam, Classification(iso=iso, lighting=FLAT),
+                          Sampling(compositing="iso")).image
+    t, a_o, a_i = 1.0, 0.5, 0.4
+    expect = np.zeros(4)
+    for colour, a in ((blue, a_o), (red, a_i), (red, a_i), (blue, a_o)):
+        expect[:3] += t * a * np.array(colour)
+        t *= 1 - a
+    expect[3] = 1 - t
+    np.testing.assert_allclose(img[16, 16], expect, atol=1e-5)
+    # Between the two radii only the outer surface (twice) is met.
+    ring = img[16, 16 + 9]          # 9 pixels of 1.05/33 = 0.286 from the centre
+    np.testing.assert_allclose(ring, [0, 0, 0.5 + 0.5 * 0.5, 0.75], atol=1e-5)
+    ref, _ = reference_iso(sphere, cam, iso, lighting=FLAT)
+    assert np.mean(np.abs(img - ref)) <= 2e-3
+
+
+def test_clip_plane_opens_the_sphere(renderer, hit_renderer, sphere):
+    """Keep z <= 0.05: rays enter the clipped region inside the sphere and hit its far side."""
+    cam = _camera()
+    clip = Clipping(planes=[(0.0, 0.0, -1.0, -0.05)])
+    sampling = Sampling(compositing="iso", clipping=clip)
+    points = hit_renderer.render(sphere, cam, Classification(iso=R), sampling).image
+    hit = points[..., 3] > 0
+    assert hit.sum() > 100
+    assert np.all(points[..., 2][hit] <= 0.05 + 1e-4)
+    assert np.max(np.abs(np.linalg.norm(points[..., :3][hit], axis=-1) - R)) <= 1e-3
+    _, info = reference_iso(sphere, cam, R, clipping=clip)
+    assert np.mean(hit == np.isfinite(info["hit_points"][..., 0])) >= 0.995
+    img = renderer.render(sphere, cam, Classification(iso=R), sampling).image
+    ref, _ = reference_iso(sphere, cam, R, clipping=clip)
+    assert np.mean(np.abs(img - ref)) <= 1e-3
+
+
+def test_bricks_draw_the_same_surfaces(renderer, sphere):
+    cam = _camera()
+    cls = Classification(iso=Isosurfaces(values=[0.2, 0.35], opacities=0.5))
+    whole = renderer.render(sphere, cam, cls, Sampling(compositing="iso")).image
+    bricked = renderer.render(sphere, cam, cls, Sampling(compositing="iso", bricks=16))
+    np.testing.assert_allclose(bricked.image, whole, atol=1e-5)
+    assert bricked.info.bricks.skipped == 0
+
+
+def test_keyword_render_and_raw_units(sphere):
+    """Iso values are data units: a uint8 volume's raw 0..255, whatever the texture holds."""
+    data = np.round(np.asarray(sphere.data) * 255 / float(np.max(sphere.data))).astype(np.uint8)
+    vol = Volume(data, spacing=sphere.spacing)
+    value = R * 255 / float(np.max(sphere.data))
+    cam = _camera(size=32)
+    img = render(vol, cam, None, compositing="iso", iso=value).image
+    ref, _ = reference_iso(vol, cam, value)
+    assert np.mean(np.abs(img - ref)) <= 2e-3
+    as_float = render(sphere, cam, None, compositing="iso", iso=R).image
+    assert abs(np.mean(img[..., 3]) - np.mean(as_float[..., 3])) <= 0.01
+    assert np.mean(img[..., 3]) > 0.1
+
+
+def test_isosurfaces_validation():
+    assert Isosurfaces(values=0.5).colors == (Isosurfaces(values=[0.5]).colors[0],)
+    assert Isosurfaces(values=[1, 2], opacities=0.3).opacities == (0.3, 0.3)
+    bad = [dict(values=[]), dict(values=[np.nan]), dict(values=list(range(9))), dict(values=[1, 1]),
+           dict(values=[1, 2], colors=[(1, 0, 0)]), dict(values=1, colors=[(2, 0, 0)]),
+           dict(values=1, opacities=1.5), dict(values=[1, 2], opacities=[1, 1, 1]),
+           dict(values="skin")]
+    for kw in bad:
+        with pytest.raises(InputError, match="iso"):
+            Isosurfaces(**kw)
+
+
+def test_iso_frame_errors(renderer, sphere):
+    cam = _camera(size=16)
+    cases = [(Classification(iso=2.0), Sampling(compositing="iso"), "outside"),
+             (Classification(), Sampling(compositing="iso"), "needs iso values"),
+             (Classification(iso=R), Sampling(compositing="iso", slicing="2d"), "slicing='3d'"),
+             (Classification(iso=R), Sampling(compositing="mip"), "only with compositing='iso'"),
+             (Classification(iso=R, scalar_range=(0.0, 0.2)), Sampling(compositing="iso"), "outside")]
+    for cls, sampling, message in cases:
+        with pytest.raises(InputError, match=message):
+            renderer.render(sphere, cam, cls, sampling)
+    with pytest.raises(InputError, match="termination"):
+        Sampling(compositing="iso", termination=True)
