@@ -276,9 +276,7 @@ class Renderer:
         elif sampling.classifies and cls.table is None:
             res.check_table_size(cls.table_size, cls.length_samples)
         tf, (lo, hi), range_source = _resolve(volume, cls, sampling)
-        iso = cls.iso if sampling.compositing == "iso" else None
-        if iso is not None:
-            iso.check_range(lo, hi, source=f"the {range_source}")
+        iso = _checked_iso(cls, sampling, (lo, hi), range_source)
         drawn = _drawn_sampling(sampling)
         fp = plan_frame(volume, camera, drawn, cls)
         lit = cls.lighting is not None
@@ -531,6 +529,14 @@ def _iso_classification(cls, sampling):
         from .lighting import Lighting
         return dataclasses.replace(cls, lighting=Lighting())
     return cls
+
+
+def _checked_iso(cls, sampling, scalar_range, range_source):
+    """The frame's :class:`~slicer.options.Isosurfaces` ("iso"), checked against its range; else None."""
+    if sampling.compositing != "iso":
+        return None
+    cls.iso.check_range(*scalar_range, source=f"the {range_source}")
+    return cls.iso
 
 
 def iso_uniforms(iso, lo, hi):
