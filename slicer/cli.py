@@ -128,7 +128,8 @@ def _add_render_options(p, *, tf_required=True):
                         "(default: %(default)s)")
     g.add_argument("--compositing", choices=COMPOSITING, default=_SAMPLING.compositing,
                    help="over: back-to-front; under: front-to-back; mip/minip: maximum/minimum "
-                        "intensity; xray: attenuation only (default: %(default)s)")
+                        "intensity; xray: attenuation only; iso: shaded surfaces at the --iso "
+                        "values (default: %(default)s)")
     s = g.add_mutually_exclusive_group()
     s.add_argument("--slices", type=_positive_int, metavar="N",
                    help="number of slabs across the volume's depth along the view direction "
@@ -153,6 +154,7 @@ def _add_render_options(p, *, tf_required=True):
     g.add_argument("--level", type=_finite_float, metavar="L",
                    help="mip/minip/xray grey scale: window centre in data units, with --window")
     _add_split_option(g)
+    _add_iso_options(p)
     _add_shading_options(p)
     _add_brick_options(p)
     _add_clip_options(p)
@@ -166,10 +168,52 @@ def _add_split_option(g):
                         "(default: %(default)s)")
 
 
+def _add_iso_options(p):
+    i = p.add_argument_group("isosurfaces, with --compositing iso (docs/isosurfaces.md)")
+    i.add_argument("--iso", type=_finite_float, action="append", metavar="V",
+                   help="iso value in the data's units (the raw scalar, e.g. HU for a CT, as "
+                        "--range); repeat for several surfaces (at most 8)")
+    i.add_argument("--iso-color", type=_rgb, action="append", metavar="R,G,B",
+                   help="linear RGB in [0, 1] of each --iso surface, in the same order "
+                        "(default: ivory, then a palette)")
+    i.add_argument("--iso-opacity", type=_finite_float, action="append", metavar="A",
+                   help="opacity in [0, 1]: once for all surfaces or once per --iso (default 1: "
+                        "the nearest surface covers the rest; below 1 they blend in depth order)")
+
+
+def _rgb(text):
+    try:
+        rgb = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        rgb = ()
+    if len(rgb) != 3 or not all(0.0 <= v <= 1.0 for v in rgb):
+        raise argparse.ArgumentTypeError(f"{text!r} is not R,G,B with each in [0, 1] (e.g. 0.9,0.8,0.7)")
+    return rgb
+
+
+def _isosurfaces(args):
+    """The :class:`slicer.options.Isosurfaces` of --iso/--iso-color/--iso-opacity, or None."""
+    from .options import Isosurfaces
+
+    given = [name for name in ("iso", "iso_color", "iso_opacity") if getattr(args, name, None)]
+    if args.compositing != "iso":
+        if given:
+            raise InputError(f"--{given[0].replace('_', '-')} draws surfaces only with --compositing "
+                             f"iso, not {args.compositing}; add --compositing iso or drop it")
+        return None
+    if not args.iso:
+        raise InputError("--compositing iso needs at least one --iso V (an iso value in the data's "
+                         "units, e.g. --iso 300 for bone in a CT)")
+    opacity = args.iso_opacity
+    return Isosurfaces(values=args.iso, colors=args.iso_color,
+                       opacities=opacity[0] if opacity and len(opacity) == 1 else opacity)
+
+
 def _add_shading_options(p):
     li = p.add_argument_group("shading, jitter and density (docs/lighting.md)")
     li.add_argument("--shading", action=argparse.BooleanOptionalAction, default=False,
-                    help="Blinn-Phong shading from gradient normals, 3d slicing, over/under "
+                    help="Blinn-Phong shading from gradient normals, 3d slicing, over/under (always on "
+                         "with --compositing iso, whose surfaces take these options too) "
                          "(default: off)")
     li.add_argument("--ambient", type=_nonnegative_float, default=0.3, metavar="KA",
                     help="ambient coefficient with --shading (default: %(default)s)")
@@ -434,6 +478,7 @@ VIEW_KEYS = """
 viewer controls:
   drag: orbit   wheel: zoom   2/3: 2D/3D slicing   p/r: pre-integrated/Riemann
   c: cycle compositing   +/-: more/fewer slices   l: lighting   j: jitter
+  i: isosurfaces on/off   ,/.: move the iso values down/up (1% of the data range)
   k: clip plane facing you through the centre   [/]: move it nearer/farther
   s: screenshot   q/Esc: quit   (zoom in far enough to fly into the volume)
 """
@@ -601,7 +646,7 @@ def _render_options(args):
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),
                              length_samples=args.length_samples, lighting=_lighting(args),
-                             density=args.density)
+                             density=args.density, iso=_isosurfaces(args))
     return classification, sampling
 
 
@@ -623,7 +668,7 @@ def _lighting(args):
     from .lighting import Lighting, parse_light
 
     light = parse_light(args.light)      # checked even without --shading: a typo is an error
-    if not args.shading:
+    if not args.shading and args.compositing != "iso":     # surfaces are always shaded
         return None
     return Lighting(ambient=args.ambient, diffuse=args.diffuse, specular=args.specular,
                     shininess=args.shininess, light=light)
@@ -652,12 +697,7 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     lines.append(f"range    [{lo:.6g}, {hi:.6g}] from {source}; {outside}")
     if warning:
         lines.append(f"warning  {warning}")
-    if info.get("method"):
-        lines.append(f"method   {info['method']}, {info.get('slicing')} slicing, "
-                     f"{info.get('compositing')} compositing, {_tf_name(tf, options)}")
-    else:
-        lines.append(f"method   {info.get('compositing')} of the normalised scalar (no TF), "
-                     f"{info.get('slicing')} slicing")
+    lines.append(_method_line(tf, options, info))
     axis = f", stack axis {info['stack_axis']}" if info.get("stack_axis") else ""
     lines.append(f"slices   {info.get('slices')} slabs, spacing {_fmt(info.get('slab_spacing'))} "
                  f"world units, longest slab {_fmt(info.get('max_slab_length'))}{axis}")
@@ -695,6 +735,17 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     lines.append("time     " + ", ".join(times))
     lines.append(f"wrote    {output}")
     print("\n".join(lines), file=out)
+
+
+def _method_line(tf, options, info):
+    if info.get("method"):
+        return (f"method   {info['method']}, {info.get('slicing')} slicing, "
+                f"{info.get('compositing')} compositing, {_tf_name(tf, options)}")
+    if info.get("iso"):
+        return (f"method   iso surfaces at {', '.join(f'{v:.6g}' for v in info['iso'])} "
+                f"(data units), {info.get('slicing')} slicing")
+    return (f"method   {info.get('compositing')} of the normalised scalar (no TF), "
+            f"{info.get('slicing')} slicing")
 
 
 def _tf_name(tf, options):

@@ -9,6 +9,9 @@ does, compositing over the background and sRGB-encoding exactly as
 Controls: drag orbits (azimuth/elevation), the wheel zooms, ``2``/``3`` pick 2D/3D slicing,
 ``p``/``r`` pre-integrated/Riemann, ``c`` cycles compositing, ``+``/``-`` change the slice count,
 ``l`` toggles Blinn-Phong lighting (3D slicing with over/under only; elsewhere it is skipped),
+``i`` toggles isosurfaces (``compositing="iso"``, 3D slicing; one surface in the middle of the
+data range unless iso values were given), ``,``/``.`` move the iso values down/up by
+:data:`ISO_STEP` of the data range,
 ``j`` toggles stochastic jittering, ``k`` toggles a clip plane facing the eye through the orbit
 centre (it cuts away the near half), ``[``/``]`` move that plane towards/away from the eye,
 ``v`` steps through the named views (:data:`VIEW_CYCLE`: anterior, left, posterior, right,
@@ -31,10 +34,11 @@ import numpy as np
 from preint.errors import InputError
 
 from .camera import PATIENT_FRAME, VIEWS, Camera
-from .options import COMPOSITING, Classification, Clipping, Sampling
+from .options import Classification, Clipping, Isosurfaces, Sampling
 
 __all__ = ["ViewState", "Viewer", "run_viewer", "parse_script",
-           "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP", "CLIP_STEP", "VIEW_CYCLE"]
+           "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP", "CLIP_STEP", "VIEW_CYCLE",
+           "ISO_STEP"]
 
 #: Orbit speed: a drag across 100 pixels turns the view 40 degrees.
 DRAG_DEGREES_PER_PIXEL = 0.4
@@ -44,11 +48,14 @@ ZOOM_PER_WHEEL_STEP = 1.1
 CLIP_STEP = 0.025
 #: ``+`` multiplies the slice count (or rate) by this, ``-`` divides by it.
 SLICE_STEP = 1.25
-COMPOSITING_CYCLE = COMPOSITING           # "c" steps through the modes in this order
+#: "c" steps through the modes in this order ("iso" has its own key, "i").
+COMPOSITING_CYCLE = ("over", "under", "mip", "minip", "xray")
+#: ``,``/``.`` move the iso values by this fraction of the data range.
+ISO_STEP = 0.01
 #: "v" steps through the named views in this order (slicer.camera.VIEWS).
 VIEW_CYCLE = ("anterior", "left", "posterior", "right", "superior", "inferior")
 #: How the blit shader finishes the renderer's raw target (slicer.passes.finish, on the GPU).
-BLIT_MODES = {"over": 0, "under": 0, "mip": 1, "minip": 1, "xray": 2}
+BLIT_MODES = {"over": 0, "under": 0, "iso": 0, "mip": 1, "minip": 1, "xray": 2}
 
 
 class ViewState:
@@ -65,20 +72,28 @@ class ViewState:
         Method, slicing, compositing, slices/rate, jitter; keys change it with
         :func:`dataclasses.replace`.
     classification : slicer.options.Classification, optional
-        TF, table options, lighting ("l" toggles it).
+        TF, table options, lighting ("l" toggles it), iso values (kept as :attr:`iso`,
+        drawn with ``compositing="iso"``).
     zoom : float
         The starting magnification relative to :meth:`Camera.fit`.
+    data_range : (lo, hi) or callable returning it, optional
+        The data's range in its units: where ``,``/``.`` move the iso values and the
+        default surface lies (called only when needed).
     """
 
     def __init__(self, extent, camera, sampling=Sampling(), classification=Classification(), *,
-                 zoom=1.0):
+                 zoom=1.0, data_range=None):
         self.extent = np.asarray(extent, dtype=np.float64)
         self.width, self.height = camera.width, camera.height
         self.azimuth, self.elevation, self.roll = camera.azimuth, camera.elevation, camera.roll
         self.projection, self.fov, self.target = camera.projection, camera.fov, camera.target
         self.frame, self.view = camera.frame, None
         self.zoom = float(zoom)
-        self.sampling, self.classification = sampling, classification
+        self.sampling, self.classification = sampling, replace(classification, iso=None)
+        #: The isosurfaces of "iso" frames (None: made from the data range when first needed).
+        self.iso = classification.iso
+        self._data_range = data_range
+        self._before_iso = "over" if sampling.compositing == "iso" else sampling.compositing
         # What "l" switches on: the given lighting, else the defaults.
         from .lighting import Lighting
         self._lighting = classification.lighting or Lighting()
@@ -122,8 +137,13 @@ class ViewState:
         if name in ("p", "r"):
             return {"method": "preint" if name == "p" else "riemann"}
         if name == "c":
-            i = COMPOSITING_CYCLE.index(s.compositing)
+            i = COMPOSITING_CYCLE.index(s.compositing) if s.compositing in COMPOSITING_CYCLE else -1
             return {"compositing": COMPOSITING_CYCLE[(i + 1) % len(COMPOSITING_CYCLE)]}
+        if name == "i":
+            if s.compositing == "iso":
+                return {"compositing": self._before_iso}
+            self._before_iso = s.compositing
+            return {"compositing": "iso", "slicing": "3d"}
         if name in ("+", "=", "-"):
             factor = SLICE_STEP if name != "-" else 1.0 / SLICE_STEP
             if s.slices:
@@ -148,15 +168,57 @@ class ViewState:
         self.clip_plane = self.clip_plane[:3] + (self.clip_plane[3] + step,)
         return True
 
+    def data_range(self):
+        """``(lo, hi)`` of the data (data units), or None when the viewer was given none."""
+        if callable(self._data_range):
+            self._data_range = tuple(float(v) for v in self._data_range())
+        return self._data_range
+
+    def isosurfaces(self):
+        """The surfaces "iso" draws: the given ones, else one in the middle of the data range."""
+        if self.iso is None and self.data_range() is not None:
+            lo, hi = self.data_range()
+            self.iso = Isosurfaces(values=[0.5 * (lo + hi)])
+        return self.iso
+
+    def set_iso_value(self, value, index=0):
+        """Put surface ``index`` at ``value`` (data units, clamped to the data range)."""
+        iso = self.isosurfaces()
+        if iso is None:
+            return False
+        if self.data_range() is not None:
+            lo, hi = self.data_range()
+            value = min(max(float(value), lo), hi)
+        values = list(iso.values)
+        if value == values[index] or value in values:
+            return False
+        values[index] = value
+        self.iso = replace(iso, values=values)
+        return True
+
+    def move_iso(self, fraction):
+        """Move every iso value by ``fraction`` of the data range (none if one would leave it)."""
+        iso, rng = self.isosurfaces(), self.data_range()
+        if iso is None or rng is None:
+            return False
+        step = fraction * (rng[1] - rng[0])
+        values = [v + step for v in iso.values]
+        if not all(rng[0] <= v <= rng[1] for v in values):
+            return False
+        self.iso = replace(iso, values=values)
+        return True
+
     def key(self, name):
-        """A key press by name (``"2"``, ``"3"``, ``"p"``, ``"r"``, ``"c"``, ``"+"``, ``"-"``, ``"l"``,
-        ``"j"``, ``"k"``, ``"["``, ``"]"``, ``"v"``, ``"a"``, ``"s"``, ``"q"``, ``"escape"``); returns
-        True when it changed what is drawn."""
+        """A key press by name (``"2"``, ``"3"``, ``"p"``, ``"r"``, ``"c"``, ``"i"``, ``","``, ``"."``,
+        ``"+"``, ``"-"``, ``"l"``, ``"j"``, ``"k"``, ``"["``, ``"]"``, ``"v"``, ``"a"``, ``"s"``,
+        ``"q"``, ``"escape"``); returns True when it changed what is drawn."""
         change = self._sampling_change(name)
         if change is not None:
             self.sampling = replace(self.sampling, **change)
         elif name in ("k", "[", "]"):
             return self._clip_key(name)
+        elif name in (",", "."):
+            return self.move_iso((1.0 if name == "." else -1.0) * ISO_STEP)
         elif name == "l":
             self.classification = replace(
                 self.classification, lighting=None if self.classification.lighting else self._lighting)
@@ -186,7 +248,10 @@ class ViewState:
     def frame_options(self):
         """``(classification, sampling)`` to render: lighting dropped where it does not apply."""
         c, s = self.classification, self.sampling
-        if c.lighting is not None and (s.slicing != "3d" or not s.classifies):
+        if s.compositing == "iso":
+            # Surfaces need 3D slicing (their gradient texture); no lighting: the default one.
+            c, s = replace(c, iso=self.isosurfaces()), replace(s, slicing="3d")
+        elif c.lighting is not None and (s.slicing != "3d" or not s.classifies):
             c = replace(c, lighting=None)
         if self.clip_plane is not None:
             given = s.clipping or Clipping()
@@ -202,6 +267,8 @@ class ViewState:
                                                      ("jitter", s.jitter)) if on)
         if self.clip_plane is not None:
             extra += f", clip {_fmt_plane(self.clip_plane)}"
+        if s.compositing == "iso" and self.iso is not None:
+            extra += ", iso " + ", ".join(f"{v:.6g}" for v in self.iso.values)
         view = f"{self.view} view, " if self.view else ""
         return (f"{view}azimuth {self.azimuth:.6g}, elevation {self.elevation:.6g}, zoom {self.zoom:.6g}, "
                 f"{s.method} {s.slicing} {s.compositing}, {count}{extra}")
@@ -307,7 +374,8 @@ class Viewer:
         from .renderer import Renderer
 
         self.volume = volume
-        self.state = ViewState(volume.extent, camera, sampling, classification, zoom=zoom)
+        self.state = ViewState(volume.extent, camera, sampling, classification, zoom=zoom,
+                               data_range=lambda: volume.data_range)
         self.background = tuple(float(c) for c in background)
         if not glfw.init():
             raise ContextError(f"could not open a window{_glfw_reason()}; set DISPLAY to a running "

@@ -8,7 +8,7 @@ only through ImGui's input (``io.add_mouse_*_event``), so scripted events and th
 mouse take the same path.
 
 Panels: "Rendering" (top left: method, slicing, compositing, slices or rate,
-lighting, jitter, the clip plane (as keys k, [ and ]), and the readout: frame time, slices, bake time, the share of
+lighting, the iso value ("iso" compositing), jitter, the clip plane (as keys k, [ and ]), and the readout: frame time, slices, bake time, the share of
 the live table updated, the scalar under the cursor) and "Transfer function"
 (along the bottom: the canvas — log-count histogram in grey, the TF's colour
 under the opacity curve, its points; left press adds or drags, right press
@@ -71,7 +71,7 @@ class ViewerUI:
 
     def _options(self):
         st = self.state
-        return (st.sampling, st.classification, getattr(st, "clip_plane", None))
+        return (st.sampling, st.classification, getattr(st, "clip_plane", None), getattr(st, "iso", None))
 
     # -- rendering options ------------------------------------------------------------------
     def _rendering_panel(self):
@@ -101,9 +101,22 @@ class ViewerUI:
         changed, lit = imgui.checkbox("lighting", st.classification.lighting is not None)
         if changed:
             st.key("l")
+        self._iso_controls()
         self._clip_controls()
         self._readout()
         imgui.end()
+
+    def _iso_controls(self):
+        """With "iso" compositing: a slider for the first iso value over the data range (keys , and .)."""
+        imgui, st = self.imgui, self.state
+        if st.sampling.compositing != "iso" or not hasattr(st, "isosurfaces"):
+            return
+        iso, rng = st.isosurfaces(), st.data_range()
+        if iso is None or rng is None:
+            return
+        changed, value = imgui.slider_float("iso value", iso.values[0], rng[0], rng[1])
+        if changed:
+            st.set_iso_value(value)
 
     def _clip_controls(self):
         """The viewer's clip plane (keys k, [ and ]): facing the eye through the orbit centre."""

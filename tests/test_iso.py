@@ -214,3 +214,84 @@ def test_iso_frame_errors(renderer, sphere):
             renderer.render(sphere, cam, cls, sampling)
     with pytest.raises(InputError, match="termination"):
         Sampling(compositing="iso", termination=True)
+
+
+def test_viewer_state_picks_iso_and_moves_the_value(renderer, sphere):
+    """Keys i , . (and the panel's slider through set_iso_value) drive real iso frames."""
+    from slicer.viewer import ISO_STEP, ViewState
+    cam = _camera(size=32)
+    lo, hi = sphere.data_range
+    st = ViewState(sphere.extent, cam, Sampling(slicing="2d", compositing="mip"), Classification(),
+                   data_range=lambda: sphere.data_range)
+    assert st.key("i") and st.sampling.compositing == "iso" and st.sampling.slicing == "3d"
+    cls, sampling = st.frame_options()
+    assert cls.iso.values == (pytest.approx(0.5 * (lo + hi)),)
+    first = renderer.render(sphere, cam, cls, sampling)
+    assert st.key(".") and st.iso.values[0] == pytest.approx(0.5 * (lo + hi) + ISO_STEP * (hi - lo))
+    assert st.set_iso_value(R)
+    frame = renderer.render(sphere, cam, *st.frame_options())
+    ref, _ = reference_iso(sphere, cam, R)
+    assert np.mean(np.abs(frame.image - ref)) <= 1e-3
+    assert np.mean(frame.image[..., 3]) != pytest.approx(np.mean(first.image[..., 3]))
+    assert "iso 0.3" in st.describe()
+    assert not st.set_iso_value(R)                  # unchanged: nothing to redraw
+    st.set_iso_value(hi + 5.0)                      # clamped to the range
+    assert st.iso.values == (hi,) and not st.key(".")
+    assert st.key("i") and st.sampling.compositing == "mip"
+    assert st.frame_options()[0].iso is None        # other modes draw no surfaces
+    assert st.key("c") and st.sampling.compositing == "minip"
+
+
+# -- the CLI ----------------------------------------------------------------------------------
+@pytest.fixture
+def sphere_file(tmp_path, sphere):
+    path = tmp_path / "sphere.npy"
+    np.save(path, np.asarray(sphere.data))
+    return path
+
+
+def _cli(argv, capsys):
+    from slicer.cli import main
+    code = main([str(a) for a in argv])
+    return code, capsys.readouterr().err
+
+
+def test_cli_iso_equals_the_api(sphere_file, tmp_path, capsys, sphere):
+    from PIL import Image
+    from slicer.image import to_display
+    out = tmp_path / "iso.png"
+    code, err = _cli(["render", sphere_file, "-o", out, "--size", 32, 32, "--compositing", "iso",
+                      "--iso", 0.35, "--iso", 0.2, "--iso-color", "0,0,1", "--iso-color", "1,0,0",
+                      "--iso-opacity", 0.5, "--spacing", *(1 / (N - 1),) * 3], capsys)
+    assert code == 0, err
+    assert "iso surfaces at 0.35, 0.2 (data units)" in err and "Blinn-Phong" in err
+    cam = Camera.fit(sphere.extent, width=32, height=32)
+    iso = Isosurfaces(values=[0.35, 0.2], colors=[(0, 0, 1), (1, 0, 0)], opacities=0.5)
+    api = render(sphere, cam, None, compositing="iso", iso=iso).image
+    with Image.open(out) as im:
+        px = np.asarray(im).astype(int)
+    assert np.max(np.abs(px - to_display(api).astype(int))) <= 1
+
+
+@pytest.mark.parametrize("extra,needle", [
+    (["--iso", "0.3"], "only with --compositing iso"),
+    (["--compositing", "iso"], "needs at least one --iso"),
+    (["--compositing", "iso", "--iso", "7"], "outside the data range"),
+    (["--compositing", "iso", "--iso", "0.3", "--iso-opacity", "0.5", "--iso-opacity", "1",
+      "--iso-opacity", "1"], "iso opacities"),
+    (["--compositing", "iso", "--iso", "0.3", "--slicing", "2d"], "slicing='3d'"),
+])
+def test_cli_iso_errors_exit_2_without_a_file(sphere_file, tmp_path, capsys, extra, needle):
+    out = tmp_path / "x.png"
+    code, err = _cli(["render", sphere_file, "-o", out, "--size", 8, 8, *extra], capsys)
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
+
+
+def test_cli_help_explains_iso_units(capsys):
+    from slicer.cli import main
+    with pytest.raises(SystemExit):
+        main(["render", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--iso V" in text and "iso value in the data's units" in text
+    assert "iso: shaded surfaces at the --iso values" in text
