@@ -1,6 +1,6 @@
 """Make the named-view pictures in docs/images (run from the repository root).
 
-    python3 docs/make_images.py [--only phantom|mri|presets] [--size 256]
+    python3 docs/make_images.py [--only phantom|mri|presets|iso] [--size 256]
 
 * ``ct_head_views.png``: the default CT phantom (``slicer.synthetic.ct_head()``, stored LPS)
   in the anterior, left and superior views, ``ct-skin`` (top) and ``ct-bone`` (bottom), lit.
@@ -9,6 +9,8 @@
   the committed PNG is what the docs show; nothing needs ``../shared`` at run time.
 * ``ct_head_presets.png``, ``ct_head_bone.png``, ``ct_head_skin.png``: the phantom with every
   CT preset from the front and from the patient's left (docs/transfer-functions.md).
+* ``iso_ct_head.png``: the phantom's isosurfaces (``compositing="iso"``, docs/isosurfaces.md) in
+  the same views: skin (-300 HU) opaque (top); skin at opacity 0.35 over bone (400 HU) (bottom).
 
 * ``ct_head_views_crop.png``, ``colin27_views_crop.png``: the same views with a world crop
   box (:data:`CROP`, patient mm about the head's centre) that keeps the patient's right half
@@ -30,7 +32,7 @@ from preint import get_preset  # noqa: E402
 from slicer import Camera, image  # noqa: E402
 from slicer.demo import _font  # noqa: E402
 from slicer.lighting import Lighting  # noqa: E402
-from slicer.options import Clipping  # noqa: E402
+from slicer.options import Clipping, Isosurfaces  # noqa: E402
 from slicer.renderer import Renderer, render  # noqa: E402
 
 IMAGES = ROOT / "docs" / "images"
@@ -120,12 +122,29 @@ def preset_images(renderer, size):
                      background=BACKGROUND, force=True)
 
 
+#: The phantom's surfaces (HU): skin alone, and skin (semi-transparent) over bone.
+SKIN = Isosurfaces(values=[-300.0], colors=[(0.95, 0.72, 0.6)])
+SKIN_BONE = Isosurfaces(values=[-300.0, 400.0], colors=[(0.95, 0.72, 0.6), (0.95, 0.93, 0.85)],
+                        opacities=[0.35, 1.0])
+
+
+def iso_images(renderer, size):
+    from slicer.synthetic import ct_head
+
+    vol = ct_head()
+    rows = [[view(renderer, vol, v, None, size, compositing="iso", iso=iso) for v in VIEWS]
+            for iso in (SKIN, SKIN_BONE)]
+    labels = [[f"{v}, iso -300 HU" for v in VIEWS],
+              [f"{v}, iso -300 HU (0.35) + 400 HU" for v in VIEWS]]
+    image.save_png_pixels(IMAGES / "iso_ct_head.png", grid(rows, labels, size), force=True)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", choices=("phantom", "mri", "presets"))
+    parser.add_argument("--only", choices=("phantom", "mri", "presets", "iso"))
     parser.add_argument("--size", type=int, default=256)
     args = parser.parse_args(argv)
-    jobs = {"phantom": phantom_views, "mri": mri_views, "presets": preset_images}
+    jobs = {"phantom": phantom_views, "mri": mri_views, "presets": preset_images, "iso": iso_images}
     with Renderer() as renderer:
         for name, job in jobs.items():
             if args.only in (None, name):

@@ -1,4 +1,4 @@
-"""GPU texture-slicing renderer: pre-integrated or Riemann slabs, five compositing modes.
+"""GPU texture-slicing renderer: pre-integrated or Riemann slabs, six compositing modes.
 
 What a frame computes (docs/conventions.md, "What a render computes"): for each
 pixel the emission-absorption integral over its ray's piece inside the volume's
@@ -60,7 +60,11 @@ premultiplied RGBA.  "mip"/"minip" return the max/min of the normalised scalar
 ``t`` over every segment's two ends as grey, ``α = 1`` where the box covers the
 pixel.  "xray" returns the length-weighted mean of ``t`` along the ray inside
 the box (segments integrated by the trapezoid rule, exact for the linear
-scalar of a segment) as grey, ``α = 1`` where covered.
+scalar of a segment) as grey, ``α = 1`` where covered.  "iso" returns the
+shaded surfaces of ``Classification.iso`` as premultiplied RGBA: a segment
+whose end scalars bracket an iso value has a hit at the linearly interpolated
+position, shaded there; a segment's hits are composited front to back, the
+segments back to front with "over" (docs/isosurfaces.md).
 """
 from __future__ import annotations
 

@@ -7,11 +7,14 @@ sphere): the reference's exact crossings of the trilinear field lie up to 2.1e-4
 (0.013 voxels) inside R.  The GL slab's linear interpolation between its end samples adds the
 rest.  Bounds are in world units, the box edge being 1 (1e-3 = 0.063 voxels).
 
-The hit points are read with a ``fragment_main`` instrument (``HIT_MAIN``, as the benchmarks'
-instruments): the renderer's own ``segment_cut`` and ``iso_hit`` give each segment's hit, and
-the fragment writes the hit's box-frame position with alpha 1, so that back-to-front "over"
-keeps the nearest hit per pixel.
+The hit points are read with a ``fragment_main`` instrument
+(``benchmarks/shaders/iso_hit_main.glsl``, as the benchmarks' instruments): the renderer's own
+``segment_cut``, ``value_at`` and ``iso_hit`` give each segment's hit, and the fragment writes
+the hit's box-frame position with alpha 1, so that back-to-front "over" keeps the nearest hit
+per pixel.
 """
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -24,24 +27,8 @@ N = 64
 R = 0.3
 FLAT = Lighting(ambient=1.0, diffuse=0.0, specular=0.0)
 
-HIT_MAIN = """
-void main() {
-    vec3 p = v_world;
-#if defined PERSPECTIVE
-    vec3 r = normalize(p - u_eye);
-#else
-    vec3 r = u_view_dir;
-#endif
-#if !defined CAP
-    float k = floor((dot(p, u_normal) - u_d0) / u_delta + 0.5);
-    f_index = vec4(vec3(u_index_sign * k), 1.0);
-    p = plane_point(k, r);
-#endif
-    Segment seg = segment_cut(p, r);
-    float w = iso_hit(value_at(seg.p), value_at(seg.p + seg.len * r), 0);
-    f_color = w < 0.0 ? vec4(0.0) : vec4(seg.p + w * seg.len * r, 1.0);
-}
-"""
+HIT_MAIN = (Path(__file__).resolve().parents[1] / "benchmarks" / "shaders" /
+            "iso_hit_main.glsl").read_text()
 
 
 @pytest.fixture(scope="module")
@@ -295,3 +282,12 @@ def test_cli_help_explains_iso_units(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "--iso V" in text and "iso value in the data's units" in text
     assert "iso: shaded surfaces at the --iso values" in text
+
+
+def test_eye_inside_the_sphere_sees_its_wall_at_distance_r(hit_renderer, sphere):
+    """Drawing starts at the near plane: from (near) the centre every ray meets the wall at R."""
+    cam = Camera(width=24, height=24, azimuth=30, elevation=20, distance=0.01,
+                 projection="perspective", fov=60.0)
+    points = hit_renderer.render(sphere, cam, Classification(iso=R), Sampling(compositing="iso")).image
+    assert np.all(points[..., 3] > 0)
+    assert np.max(np.abs(np.linalg.norm(points[..., :3], axis=-1) - R)) <= 1e-3
