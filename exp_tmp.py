@@ -1,12 +1,11 @@
-import numpy as np, time
-from slicer import Camera, render, image
-from slicer.reference import reference_iso
-from slicer.synthetic import ct_head
-vol = ct_head()
-for v in ("superior","anterior"):
-    cam = Camera.fit(vol, view=v, width=100, height=100)
-    gl = render(vol, cam, None, compositing="iso", iso=-300.0).image
-    t=time.time(); ref, info = reference_iso(vol, cam, -300.0); 
-    d=np.abs(gl-ref)
-    print(v, time.time()-t, "mean", d.mean(), "p99", np.percentile(d,99), "max", d.max(), "coverage", (gl[...,3]>0).mean(), (ref[...,3]>0).mean())
-    image.save_image(f"/tmp/ref_{v}.png", np.concatenate([gl, ref.astype(np.float32)], axis=1), force=True)
+import numpy as np
+from slicer import Camera, Classification, Sampling, Volume
+from slicer.renderer import Renderer
+from preint.transfer import TransferFunction
+vol = Volume(np.full((64,64,64), 0.5, np.float32), spacing=(1/63,)*3)
+tf = TransferFunction([0.0, 1.0], [[1,0.5,0.2],[1,0.5,0.2]], [2.0, 2.0])
+cam = Camera.fit(vol.extent, width=32, height=32, azimuth=30, elevation=20)
+with Renderer() as r:
+    a = r.render(vol, cam, Classification(tf=tf), Sampling(slices=1, split="none")).image
+    b = r.render(vol, cam, Classification(tf=tf), Sampling(slices=1, split="nodes")).image
+print(np.abs(a-b).max(), a[16,16], b[16,16])

@@ -90,7 +90,7 @@ class FrameInfo(_Record):
 
     ``method`` is None for the scalar modes (mip, minip, xray); ``jitter`` is
     the seed or None; ``gpu_time_ms`` None where timer queries are missing;
-    ``split`` the node-plane split used by pre-integration ("none" with a
+    ``split`` the node-plane split used by pre-integration and "iso" ("none" with a
     given 2D table: its one length cannot integrate shorter pieces), else None;
     ``iso`` the iso values of an "iso" frame (data units), else None.
     """
@@ -116,7 +116,7 @@ class FrameInfo(_Record):
     target_format: str
     gpu_time_ms: float | None = None
     wall_time_ms: float = 0.0
-    split: str | None = None      # "nodes" / "none" for pre-integration, else None
+    split: str | None = None      # "nodes" / "none" for pre-integration and iso, else None
     bricks: BrickInfo | None = None
     iso: tuple | None = None      # the iso values (data units) of an "iso" frame, else None
 

@@ -208,8 +208,9 @@ def segment_cuts(sampling):
     if sampling.clipping is not None and sampling.clipping.active:
         cuts.append("clip exit")
     if sampling.node_split:
-        # Pieces at the node planes, and at the table's last length node (no piece leaves it).
-        cuts += ["node planes", "last length node"]
+        # Pieces at the node planes, and at the table's last length node (no piece leaves it;
+        # iso has no table).
+        cuts += ["node planes"] if sampling.compositing == "iso" else ["node planes", "last length node"]
     elif sampling.jitter and sampling.method == "preint" and sampling.classifies:
         cuts.append("equal pieces")
     return tuple(cuts)

@@ -262,10 +262,11 @@ class Sampling:
     clipping : Clipping, optional
         Crop box and clip planes; None (or an empty :class:`Clipping`) draws the whole box.
     split : {"nodes", "none"}
-        Pre-integration only: "nodes" cuts each slab where its ray crosses a node
+        Pre-integration and "iso" only: "nodes" cuts each slab where its ray crosses a node
         plane (an integer voxel coordinate on some axis, where the trilinear
         scalar has a kink) and composites the pieces, each looked up with the
-        table's length axis; "none" integrates the slab as one linear segment.
+        table's length axis (iso: each searched for hits); "none" integrates the
+        slab as one linear segment.
     bricks : int, optional
         Brick edge in cells (3D slicing): the volume is drawn as bricks on node
         planes in visibility order, with the same segments as unbricked
@@ -353,8 +354,9 @@ class Sampling:
 
     @property
     def node_split(self) -> bool:
-        """True where segments are cut at node planes (pre-integrated, classifying, split="nodes")."""
-        return self.split == "nodes" and self.method == "preint" and self.classifies
+        """True where segments are cut at node planes (split="nodes": pre-integrated over/under, or iso)."""
+        return self.split == "nodes" and (self.method == "preint" and self.classifies
+                                          or self.compositing == "iso")
 
 
 @dataclass(frozen=True)

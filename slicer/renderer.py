@@ -323,7 +323,8 @@ class Renderer:
             jitter=sampling.seed if sampling.jitter else None,
             image_size=(camera.height, camera.width), target_format=self.target_format,
             gpu_time_ms=gpu_ms, wall_time_ms=1e3 * (time.perf_counter() - t_start),
-            split=sampling.split if sampling.classifies and sampling.method == "preint" else None,
+            split=sampling.split if iso is not None or sampling.classifies and sampling.method == "preint"
+            else None,
             bricks=brick_info, iso=None if iso is None else iso.values)
         self.last_info = info
         return Frame(image=image, info=info, texture=color)

@@ -80,3 +80,15 @@ def test_given_2d_table_turns_the_split_off(renderer):
     flat = bake(tf, size=TABLE_N, length=frame.info.max_slab_length)
     assert render(vol, cam, tf, slices=8, table=flat, renderer=renderer).info.split == "none"
     assert render(vol, cam, tf, slices=8, method="riemann", renderer=renderer).info.split is None
+
+
+def test_a_segment_of_more_pieces_than_max_pieces_is_integrated_whole(renderer):
+    """One slab through a 64³ box crosses ~90 node planes (MAX_PIECES is 32): the last piece
+    takes the rest, so a constant volume renders as without the split (it dropped the rest:
+    alpha 0.70 instead of 0.91 at the centre)."""
+    vol = Volume(np.full((64, 64, 64), 0.5, np.float32), spacing=(1 / 63,) * 3)
+    tf = TransferFunction([0.0, 1.0], [[1.0, 0.5, 0.2]] * 2, [2.0, 2.0])
+    cam = Camera.fit(vol.extent, width=16, height=16, azimuth=30, elevation=20)
+    whole = render(vol, cam, tf, slices=1, split="none", renderer=renderer).image
+    split = render(vol, cam, tf, slices=1, split="nodes", renderer=renderer).image
+    np.testing.assert_allclose(split, whole, atol=1e-5)

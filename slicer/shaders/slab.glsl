@@ -19,7 +19,7 @@
 //                                  box, clip planes, near plane; slicer.clipping): segments end
 //                                  at their exit too (region_exit); n is a constant so that the
 //                                  loop unrolls (a uniform count costs ~25 % more on llvmpipe)
-//   NODE_SPLIT                     (PREINT) segments are cut where the ray crosses node planes
+//   NODE_SPLIT                     (PREINT, ISO) segments are cut where the ray crosses node planes
 //                                  (integer voxel coordinate on an axis), see integrate_pieces()
 // Coordinates: the volume's box frame (slicer.plan): in_pos, u_eye, u_view_dir, u_normal,
 // u_light are all there; u_mvp = P * V_world * box_to_world puts the picture in the world.
@@ -245,7 +245,7 @@ vec4 iso_segment(vec3 p, vec3 r, float len, float t_front, float t_back) {
 }
 #endif
 
-#if defined NODE_SPLIT && defined MODE_PREINT
+#if defined NODE_SPLIT && (defined MODE_PREINT || defined MODE_ISO)
 #define PIECES
 #endif
 
@@ -259,6 +259,7 @@ vec4 iso_segment(vec3 p, vec3 r, float len, float t_front, float t_back) {
 //   Walked like a DDA: per axis the distance to its next crossing and between crossings.
 //   Further sources (brick faces, ...) are another stream min()-ed in cut_peek/cut_advance.
 // Pieces are also cut at u_len1 (the table's last length node), so no piece leaves the table.
+// MODE_ISO: each piece is searched for hits (iso_segment) instead; there is no table.
 #ifndef MAX_PIECES
 #define MAX_PIECES 32          // the last piece takes whatever remains
 #endif
@@ -298,15 +299,24 @@ vec4 integrate_pieces(vec3 p, vec3 r, float len, float t_front) {
     float t = 0.0;
     float tf = t_front;
     for (int i = 0; i < MAX_PIECES; ++i) {
+#if defined MODE_ISO
+        float t1 = len;                // no table: pieces end at the cuts only
+#else
         float t1 = i == MAX_PIECES - 1 ? len : min(len, t + u_len1);
+#endif
         float m = cut_peek(cuts);
-        // A crossing within a hair of the end is the end (no empty piece).
-        if (m < t1 - 1e-6 * len) {
+        // A crossing within a hair of the end is the end (no empty piece); the last piece
+        // takes whatever remains, crossings or not.
+        if (i < MAX_PIECES - 1 && m < t1 - 1e-6 * len) {
             t1 = m;
             cut_advance(cuts, m);
         }
         float tb = value_at(p + t1 * r);
+#if defined MODE_ISO
+        acc += (1.0 - acc.a) * iso_segment(p + t * r, r, t1 - t, tf, tb);
+#else
         acc += (1.0 - acc.a) * preint_segment(p + t * r, r, tf, tb, t1 - t);
+#endif
         t = t1;
         tf = tb;
         if (t >= len) break;
@@ -421,6 +431,8 @@ void main() {
 #else
     f_color = vec4(s.rgb * alpha, alpha);
 #endif
+#elif defined MODE_ISO && defined PIECES
+    f_color = integrate_pieces(p, r, len, t_front);
 #elif defined MODE_ISO
     f_color = iso_segment(p, r, len, t_front, t_back);
 #elif defined MODE_MIP
