@@ -4,7 +4,8 @@
 one context:
 
 * ``sphere``: ``f = |p|`` on 64³ nodes of a unit box (spacing 1/63), iso value R = 0.3,
-  48² pixels, azimuth 30°, elevation 20°.  Per projection, rate (slabs per voxel) and jitter:
+  48² pixels, azimuth 30°, elevation 20°.  Per projection, rate (slabs per voxel), split
+  ("none": one linear segment per slab; "nodes": pieces between node planes) and jitter:
   the largest and mean radial error of the GL hits (read with the
   ``benchmarks/shaders/iso_hit_main.glsl`` instrument) against the analytic radius, and
   against the exact crossing of the trilinear field (:func:`slicer.reference.reference_iso`),
@@ -13,12 +14,14 @@ one context:
 * ``cost``: the CT head phantom (:func:`slicer.synthetic.ct_head`, 256×256×110 int16) at
   512² (``--quick``: 256²), default view, rate 1: median frame wall time (read-back
   included) and GPU time of "iso" (bone at 400 HU; skin at -300 HU, opacity 0.35, over bone)
-  and of "over" with ``ct-bone``, unshaded and shaded, after a warm-up frame (tables baked
-  and cached).
+  (also with ``split="nodes"``) and of "over" with ``ct-bone``, unshaded and shaded, after a
+  warm-up frame (tables baked and cached).  GPU times come from the renderer's timer query,
+  which wraps at 2³² ns (4295 ms): longer ones are reported as None.
 """
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import statistics
 import time
@@ -34,6 +37,8 @@ from slicer.synthetic import ct_head
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "iso.json"
 HIT_MAIN = (Path(__file__).resolve().parent / "shaders" / "iso_hit_main.glsl").read_text()
 R = 0.3
+#: The renderer's timer query counts nanoseconds in 32 bits.
+TIMER_WRAP_MS = 2 ** 32 / 1e6 - 1e-3
 #: The phantom's two surfaces: skin (semi-transparent) over bone.
 SKIN_BONE = Isosurfaces(values=[-300.0, 400.0], colors=[(0.95, 0.72, 0.6), (0.95, 0.93, 0.85)],
                         opacities=[0.35, 1.0])
@@ -47,7 +52,7 @@ def sphere_volume(n=64):
 
 def sphere_errors(quick=False):
     vol = sphere_volume()
-    rates = (1.0,) if quick else (0.5, 1.0, 2.0)
+    rates = (1.0,) if quick else (0.25, 0.5, 1.0, 2.0)
     rows, reference = [], {}
     with Renderer(fragment_main=HIT_MAIN) as hits:
         for projection in ("orthographic", "perspective"):
@@ -56,18 +61,19 @@ def sphere_errors(quick=False):
             _, info = reference_iso(vol, cam, R)
             ref = info["hit_points"]
             reference[projection] = float(np.nanmax(np.abs(np.linalg.norm(ref, axis=-1) - R)))
-            for rate in rates:
-                for jitter in (False, True):
-                    img = hits.render(vol, cam, Classification(iso=R),
-                                      Sampling(compositing="iso", rate=rate, jitter=jitter)).image
-                    hit = (img[..., 3] > 0) & np.isfinite(ref[..., 0])
-                    r_gl = np.linalg.norm(img[..., :3][hit], axis=-1)
-                    r_ref = np.linalg.norm(ref[hit], axis=-1)
-                    rows.append({"projection": projection, "rate": rate, "jitter": jitter,
-                                 "max_abs_vs_R": float(np.max(np.abs(r_gl - R))),
-                                 "mean_vs_R": float(np.mean(r_gl - R)),
-                                 "max_abs_vs_trilinear": float(np.max(np.abs(r_gl - r_ref))),
-                                 "pixels": int(hit.sum())})
+            for rate, split, jitter in itertools.product(rates, ("none", "nodes"), (False, True)):
+                img = hits.render(vol, cam, Classification(iso=R),
+                                  Sampling(compositing="iso", rate=rate, jitter=jitter,
+                                           split=split)).image
+                hit = (img[..., 3] > 0) & np.isfinite(ref[..., 0])
+                r_gl = np.linalg.norm(img[..., :3][hit], axis=-1)
+                r_ref = np.linalg.norm(ref[hit], axis=-1)
+                rows.append({"projection": projection, "rate": rate, "split": split,
+                             "jitter": jitter, "max_abs_vs_R": float(np.max(np.abs(r_gl - R))),
+                             "mean_vs_R": float(np.mean(r_gl - R)),
+                             "max_abs_vs_trilinear": float(np.max(np.abs(r_gl - r_ref))),
+                             "pixels": int(hit.sum()),
+                             "pixels_differ": int(np.sum((img[..., 3] > 0) != np.isfinite(ref[..., 0])))})
     return {"rows": rows, "trilinear_vs_R_max": reference, "unit": "world (box edge 1, voxel 1/63)"}
 
 
@@ -80,6 +86,8 @@ def _median_frame(renderer, vol, cam, cls, sampling, repeats):
         walls.append(1e3 * (time.perf_counter() - t0))
         gpus.append(frame.info.gpu_time_ms)
     gpu = None if None in gpus else statistics.median(gpus)
+    if gpu is not None and gpu >= TIMER_WRAP_MS:
+        gpu = None
     return {"wall_ms": statistics.median(walls), "gpu_ms": gpu, "slices": frame.info.slices}
 
 
@@ -90,6 +98,8 @@ def frame_cost(quick=False, repeats=3):
     cases = {
         "iso bone": (Classification(iso=400.0), Sampling(compositing="iso")),
         "iso skin+bone": (Classification(iso=SKIN_BONE), Sampling(compositing="iso")),
+        "iso skin+bone split=nodes": (Classification(iso=SKIN_BONE),
+                                      Sampling(compositing="iso", split="nodes")),
         "over ct-bone": (Classification(tf="ct-bone"), Sampling()),
         "over ct-bone shaded": (Classification(tf="ct-bone", lighting=Lighting()), Sampling()),
     }

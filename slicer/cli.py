@@ -163,8 +163,8 @@ def _add_render_options(p, *, tf_required=True):
 
 def _add_split_option(g):
     g.add_argument("--split", choices=SPLITS, default=_SAMPLING.split,
-                   help="preint: nodes cuts each slab where its ray crosses a node plane (exact "
-                        "for the trilinear kinks); none: one linear segment per slab "
+                   help="preint and iso: nodes cuts each slab where its ray crosses a node plane "
+                        "(exact for the trilinear kinks); none: one linear segment per slab "
                         "(default: %(default)s)")
 
 

@@ -102,6 +102,22 @@ def test_sphere_hit_matches_the_trilinear_crossing(hit_renderer, sphere):
     assert np.max(np.abs(r_gpu - r_ref)) <= 2.5e-4     # the slab's linearisation (measured 1.5e-4)
 
 
+def test_node_split_hits_the_trilinear_crossing_at_any_rate(hit_renderer, sphere):
+    """split="nodes": pieces between node planes, where the trilinear field is smooth."""
+    cam = _camera()
+    _, info = reference_iso(sphere, cam, R)
+    ref = info["hit_points"]
+    err = {}
+    for split in ("none", "nodes"):
+        img = hit_renderer.render(sphere, cam, Classification(iso=R),
+                                  Sampling(compositing="iso", rate=0.5, split=split)).image
+        hit = img[..., 3] > 0
+        assert np.array_equal(hit, np.isfinite(ref[..., 0]))
+        err[split] = np.max(np.abs(np.linalg.norm(img[..., :3][hit], axis=-1) -
+                                   np.linalg.norm(ref[hit], axis=-1)))
+    assert err["nodes"] <= 1e-4 and err["none"] >= 3 * err["nodes"], err   # measured 7.5e-5, 5.0e-4
+
+
 @pytest.mark.parametrize("projection", ["orthographic", "perspective"])
 def test_shaded_sphere_against_reference(renderer, sphere, projection):
     cam = _camera(projection)
