@@ -22,6 +22,7 @@ from preint.errors import InputError
 from slicer import Camera, Classification, Clipping, Isosurfaces, Lighting, Sampling, Volume
 from slicer.reference import reference_iso
 from slicer.renderer import Renderer, render
+from tests.test_viewer import display  # noqa: F401  (the Xvfb fixture)
 
 N = 64
 R = 0.3
@@ -307,3 +308,30 @@ def test_eye_inside_the_sphere_sees_its_wall_at_distance_r(hit_renderer, sphere)
     points = hit_renderer.render(sphere, cam, Classification(iso=R), Sampling(compositing="iso")).image
     assert np.all(points[..., 3] > 0)
     assert np.max(np.abs(np.linalg.norm(points[..., :3], axis=-1) - R)) <= 1e-3
+
+
+def test_viewer_window_iso_keys_match_the_offscreen_render(display, tmp_path):
+    """``slicer view`` under Xvfb: i (iso, middle of the range), . (up 1 %), screenshot."""
+    import os
+    import subprocess
+    import sys
+
+    from PIL import Image
+    from slicer.demo import demo_scene
+    from slicer.image import to_display
+    shot = tmp_path / "shot.png"
+    done = subprocess.run(
+        [sys.executable, "-m", "slicer", "view", "--demo", "--no-panels", "--size", "64", "64",
+         "--frames", "4", "--script", "key i; key .", "--screenshot", str(shot)],
+        env=dict(os.environ, DISPLAY=display), capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr
+    volume, _ = demo_scene()
+    lo, hi = volume.data_range
+    value = 0.5 * (lo + hi) + 0.01 * (hi - lo)
+    assert f"3d iso, rate 1, iso {value:.6g}" in done.stdout
+    cam = Camera.fit(volume.extent, width=64, height=64, framing="sphere")
+    rgba = render(volume, cam, None, compositing="iso", iso=value).image
+    with Image.open(shot) as im:
+        got = np.asarray(im.convert("RGB")).astype(int)
+    assert np.abs(got - to_display(rgba).astype(int)).max() <= 1
+    assert np.mean(rgba[..., 3]) > 0.2
