@@ -335,3 +335,40 @@ def test_viewer_window_iso_keys_match_the_offscreen_render(display, tmp_path):
         got = np.asarray(im.convert("RGB")).astype(int)
     assert np.abs(got - to_display(rgba).astype(int)).max() <= 1
     assert np.mean(rgba[..., 3]) > 0.2
+
+
+def test_two_hits_in_one_slab_are_ordered_by_position(renderer, sphere):
+    """Values 0.3 voxels apart share slabs: entering, blue (outer) is in front; leaving, red."""
+    blue, red = (0.0, 0.0, 1.0), (1.0, 0.0, 0.0)
+    iso = Isosurfaces(values=[0.305, 0.3], colors=[blue, red], opacities=0.6)
+    cam = _camera(size=32)
+    cls = Classification(iso=iso, lighting=FLAT)
+    img = renderer.render(sphere, cam, cls, Sampling(compositing="iso")).image
+    ref, _ = reference_iso(sphere, cam, iso, lighting=FLAT)
+    _, cos = _analytic_depth(cam)
+    inner = np.nan_to_num(cos) > 0.3
+    # Centre rays: blue, red, red, blue, so blue 0.6 + 0.4^3 * 0.6 = 0.638, red 0.4 * 0.6 * 1.4.
+    assert np.max(np.abs(img - ref)[inner]) <= 2e-3
+    np.testing.assert_allclose(img[16, 16, :3], [0.24 * 1.4, 0.0, 0.6 + 0.064 * 0.6], atol=1e-3)
+    swapped = renderer.render(sphere, cam, Classification(iso=Isosurfaces(
+        values=[0.305, 0.3], colors=[red, blue], opacities=0.6), lighting=FLAT),
+        Sampling(compositing="iso")).image
+    np.testing.assert_allclose(swapped[16, 16, :3], img[16, 16, 2::-1], atol=1e-3)
+
+
+def test_oriented_volume_hits_agree_with_the_reference_in_the_world(hit_renderer):
+    """The CT phantom (LPS, oriented): GL hit points (box frame, mapped to the world) and the
+    reference's world hit points, in mm."""
+    from slicer.synthetic import ct_head
+    vol = ct_head(shape=(48, 48, 24), noise=0.0)
+    cam = Camera.fit(vol, view="left", width=32, height=32, elevation=20)
+    img = hit_renderer.render(vol, cam, Classification(iso=-300.0), Sampling(compositing="iso")).image
+    _, info = reference_iso(vol, cam, -300.0)
+    hit = img[..., 3] > 0
+    ref_hit = np.isfinite(info["hit_distance"])
+    assert hit.mean() > 0.3 and np.mean(hit == ref_hit) >= 0.99
+    m = vol.box_to_world
+    world = img[..., :3].astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+    both = hit & ref_hit
+    gap = np.linalg.norm(world[both] - info["hit_points"][both], axis=-1)
+    assert np.median(gap) <= 0.05 * min(vol.spacing)
