@@ -27,9 +27,12 @@ def main():
             cells = []
             for slicing in ("3d", "2d"):
                 for comp in COMPOSITING:
+                    if comp == "iso" and slicing == "2d":
+                        continue                  # iso needs 3D slicing
                     tf = dtype_tf(lo, hi) if comp in ("over", "under") else None
+                    iso = {"iso": 0.5 * (lo + hi)} if comp == "iso" else {}
                     d = _diff(r, stored, as_float, tf, compositing=comp, slicing=slicing, slices=20,
-                              table_size=64, scalar_range=None if tf is not None else (lo, hi))
+                              table_size=64, scalar_range=None if tf is not None else (lo, hi), **iso)
                     cells.append(f"{slicing}/{comp} {d:.1e}")
             for method in ("preint", "riemann"):
                 d = _diff(r, stored, as_float, dtype_tf(lo, hi), method=method, slices=20,

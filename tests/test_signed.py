@@ -66,10 +66,16 @@ def test_dtype_matches_float32(renderer, dtype, compositing, slicing):
     tf = dtype_tf(lo, hi) if compositing in ("over", "under") else None
     opts = dict(compositing=compositing, slicing=slicing, slices=20, table_size=64,
                 scalar_range=None if tf is not None else (lo, hi))
+    if compositing == "iso":
+        if slicing == "2d":
+            pytest.skip("iso needs 3D slicing (its refusal: tests/test_iso.py)")
+        opts["iso"] = 0.5 * (lo + hi)          # data units: the same raw value in both
     a = render(stored, CAMERA, tf, **opts, renderer=renderer).image
     b = render(as_float, CAMERA, tf, **opts, renderer=renderer).image
     assert np.max(np.abs(b)) > 0.05           # the picture is not empty
-    np.testing.assert_allclose(a, b, rtol=0, atol=1e-4)
+    # iso shades at the hit, whose position carries the texel format's rounding divided by the
+    # scalar's slope there: measured 1.5e-4 at one pixel (int8: a 255-wide range in R16).
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-3 if compositing == "iso" else 1e-4)
 
 
 def test_constant_negative_volumes_differ(renderer):
