@@ -174,8 +174,8 @@ def _add_iso_options(p):
                    help="iso value in the data's units (the raw scalar, e.g. HU for a CT, as "
                         "--range); repeat for several surfaces (at most 8)")
     i.add_argument("--iso-color", type=_rgb, action="append", metavar="R,G,B",
-                   help="linear RGB in [0, 1] of each --iso surface, in the same order "
-                        "(default: ivory, then a palette)")
+                   help="linear RGB in [0, 1] of each --iso surface, in the same order, or once "
+                        "for all (default: ivory, then a palette)")
     i.add_argument("--iso-opacity", type=_finite_float, action="append", metavar="A",
                    help="opacity in [0, 1]: once for all surfaces or once per --iso (default 1: "
                         "the nearest surface covers the rest; below 1 they blend in depth order)")

@@ -162,9 +162,9 @@ class Isosurfaces:
         Iso values in the data's own units (raw scalars, like a TF's domain in
         ``"data"`` units: Hounsfield units for a CT), 1 to :data:`MAX_ISO_VALUES`,
         finite and distinct.  A frame refuses values outside its scalar range
-        (there is no surface there).
-    colors : (K, 3) sequence of float, optional
-        Linear RGB in [0, 1] per value; default :data:`ISO_PALETTE` in order.
+        (there is no surface there); a transfer function, if given, plays no part.
+    colors : (K, 3) or (3,) sequence of float, optional
+        Linear RGB in [0, 1] per value (one colour: all); default :data:`ISO_PALETTE` in order.
     opacities : float or (K,) sequence of float, optional
         Opacity in [0, 1] per value (one number: all); default 1, so the first
         surface a ray meets covers everything behind it.  Below 1, surfaces are
@@ -194,10 +194,11 @@ class Isosurfaces:
             colors = np.array([ISO_PALETTE[i % len(ISO_PALETTE)] for i in range(k)])
         else:
             colors = _finite_array(self.colors, "iso colors", "(r, g, b) per value, each in [0, 1]")
-            colors = colors.reshape(1, 3) if colors.shape == (3,) and k == 1 else colors
+            if colors.shape in ((3,), (1, 3)):          # one colour for every value
+                colors = np.repeat(colors.reshape(1, 3), k, axis=0)
             if colors.shape != (k, 3) or np.any((colors < 0) | (colors > 1)):
-                raise InputError(f"iso colors={self.colors!r} must be {k} (r, g, b) colours with "
-                                 "components in [0, 1], one per iso value")
+                raise InputError(f"iso colors={self.colors!r} must be one or {k} (r, g, b) colours "
+                                 "with components in [0, 1] (one per iso value)")
         opac = np.ones(k) if self.opacities is None else \
             _finite_array(self.opacities, "iso opacities", "in [0, 1]")
         opac = np.full(k, float(opac)) if opac.ndim == 0 else opac

@@ -197,8 +197,9 @@ def test_keyword_render_and_raw_units(sphere):
 def test_isosurfaces_validation():
     assert Isosurfaces(values=0.5).colors == (Isosurfaces(values=[0.5]).colors[0],)
     assert Isosurfaces(values=[1, 2], opacities=0.3).opacities == (0.3, 0.3)
+    assert Isosurfaces(values=[1, 2], colors=[(1, 0, 0)]).colors == ((1.0, 0.0, 0.0),) * 2
     bad = [dict(values=[]), dict(values=[np.nan]), dict(values=list(range(9))), dict(values=[1, 1]),
-           dict(values=[1, 2], colors=[(1, 0, 0)]), dict(values=1, colors=[(2, 0, 0)]),
+           dict(values=[1, 2, 3], colors=[(1, 0, 0)] * 2), dict(values=1, colors=[(2, 0, 0)]),
            dict(values=1, opacities=1.5), dict(values=[1, 2], opacities=[1, 1, 1]),
            dict(values="skin")]
     for kw in bad:
