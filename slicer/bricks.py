@@ -265,12 +265,21 @@ def check_brick_size(value):
     return int(value)
 
 
-def skip_mask(raw_min, raw_max, sampling, value_range, extinction):
-    """``(empty (B,) bool, rule)``: the bricks that add nothing to this frame, and the rule used."""
+def skip_mask(raw_min, raw_max, sampling, value_range, extinction, *, iso=None):
+    """``(empty (B,) bool, rule)``: the bricks that add nothing to this frame, and the rule used.
+
+    ``iso``: the iso values (raw units) of an "iso" frame.  A segment has a hit on ``v`` only
+    where one end is below ``v`` and the other not, so a brick (apron included) whose range
+    has no ``raw_min < v <= raw_max`` has none.
+    """
     lo, hi = value_range
     n = len(raw_min)
     if not sampling.skip_empty:
         return np.zeros(n, bool), "off (skip_empty=False)"
+    if sampling.compositing == "iso":
+        v = np.asarray(iso, np.float64)[None, :]
+        crossed = (raw_min[:, None] < v) & (v <= raw_max[:, None])
+        return ~crossed.any(axis=1), "no iso value in the range"
     if sampling.classifies:
         if extinction is None:
             return np.zeros(n, bool), "off (a given table=)"
@@ -280,11 +289,12 @@ def skip_mask(raw_min, raw_max, sampling, value_range, extinction):
     return raw_max <= lo, "maximum at the range's bottom"
 
 
-def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
+def plan_bricks(cache, volume, fp, sampling, value_range, extinction, *, iso=None):
     """``(FramePlan with brick geometry, BrickInfo)``: ``fp``'s planes cut into bricks, empty ones dropped.
 
     ``extinction`` is the TF's sampled extinction (over/under; None with a
-    given table); the cap (``fp.vertices[:fp.n_cap]``) is kept as it is.
+    given table); ``iso`` the iso values of an "iso" frame (raw units); the cap
+    (``fp.vertices[:fp.n_cap]``) is kept as it is.
     """
     from dataclasses import replace
     from .frame import BrickInfo
@@ -296,7 +306,7 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
     apron = apron_nodes((2.0 if sampling.jitter else 1.0) * fp.full_slab, volume.spacing)
     raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron)
     t0 = time.perf_counter()
-    empty, rule = skip_mask(raw_min, raw_max, sampling, value_range, extinction)
+    empty, rule = skip_mask(raw_min, raw_max, sampling, value_range, extinction, iso=iso)
     update_ms = 1e3 * (time.perf_counter() - t0)
     t0 = time.perf_counter()
     vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under")

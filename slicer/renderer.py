@@ -288,10 +288,9 @@ class Renderer:
                                  clip=len(fp.region.halfspaces), iso=0 if iso is None else len(iso))
         brick_info = None
         if sampling.bricks is not None:
-            # Iso: no emptiness rule yet (a brick is empty where no value lies in its range).
-            fp, brick_info = plan_bricks(self._bricks, volume, fp,
-                                         dataclasses.replace(drawn, skip_empty=False) if iso is not None else drawn,
-                                         (lo, hi), _extinction(tf, cls, sampling))
+            fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi),
+                                         _extinction(tf, cls, sampling),
+                                         iso=None if iso is None else iso.values)
             defines += ("BRICKS",)
         progs = (self._program(defines), self._program(defines + ("CAP",)))
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi))

@@ -171,13 +171,20 @@ def test_clip_plane_opens_the_sphere(renderer, hit_renderer, sphere):
     assert np.mean(np.abs(img - ref)) <= 1e-3
 
 
-def test_bricks_draw_the_same_surfaces(renderer, sphere):
+@pytest.mark.parametrize("jitter", [False, True])
+def test_bricks_draw_the_same_surfaces_and_skip_bricks_without_one(renderer, sphere, jitter):
+    """Bricks whose range (apron included) holds no iso value are skipped: the same image."""
     cam = _camera()
     cls = Classification(iso=Isosurfaces(values=[0.2, 0.35], opacities=0.5))
-    whole = renderer.render(sphere, cam, cls, Sampling(compositing="iso")).image
-    bricked = renderer.render(sphere, cam, cls, Sampling(compositing="iso", bricks=16))
-    np.testing.assert_allclose(bricked.image, whole, atol=1e-5)
-    assert bricked.info.bricks.skipped == 0
+    whole = renderer.render(sphere, cam, cls, Sampling(compositing="iso", jitter=jitter)).image
+    for skip in (True, False):
+        bricked = renderer.render(sphere, cam, cls, Sampling(compositing="iso", bricks=8,
+                                                             skip_empty=skip, jitter=jitter))
+        np.testing.assert_allclose(bricked.image, whole, atol=1e-5)
+        info = bricked.info.bricks
+        assert info.skipped == 0 if not skip else info.skipped >= info.total // 4, info
+    assert info.total == 8 ** 3 and "iso" in renderer.render(
+        sphere, cam, cls, Sampling(compositing="iso", bricks=8)).info.bricks.skip_rule
 
 
 def test_keyword_render_and_raw_units(sphere):
