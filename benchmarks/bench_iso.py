@@ -14,8 +14,8 @@ one context:
 * ``cost``: the CT head phantom (:func:`slicer.synthetic.ct_head`, 256×256×110 int16) at
   512² (``--quick``: 256²), default view, rate 1: median frame wall time (read-back
   included) and GPU time of "iso" (bone at 400 HU; skin at -300 HU, opacity 0.35, over bone)
-  (also with ``split="nodes"``) and of "over" with ``ct-bone``, unshaded and shaded, after a
-  warm-up frame (tables baked and cached).  GPU times come from the renderer's timer query,
+  (also with ``split="nodes"``, and with 32-cell bricks, empty ones skipped) and of "over"
+  with ``ct-bone`` (unshaded, bricked, shaded), after a warm-up frame (tables baked and cached).  GPU times come from the renderer's timer query,
   which wraps at 2³² ns (4295 ms): longer ones are reported as None.
 """
 from __future__ import annotations
@@ -100,13 +100,20 @@ def frame_cost(quick=False, repeats=3):
         "iso skin+bone": (Classification(iso=SKIN_BONE), Sampling(compositing="iso")),
         "iso skin+bone split=nodes": (Classification(iso=SKIN_BONE),
                                       Sampling(compositing="iso", split="nodes")),
+        "iso skin+bone bricks=32": (Classification(iso=SKIN_BONE),
+                                    Sampling(compositing="iso", bricks=32)),
         "over ct-bone": (Classification(tf="ct-bone"), Sampling()),
+        "over ct-bone bricks=32": (Classification(tf="ct-bone"), Sampling(bricks=32)),
         "over ct-bone shaded": (Classification(tf="ct-bone", lighting=Lighting()), Sampling()),
     }
-    out = {"image": [size, size], "volume": "ct_head 256x256x110 int16", "repeats": repeats}
+    out = {"image": [size, size], "volume": "ct_head 256x256x110 int16", "repeats": repeats,
+           "view": "default (anterior), azimuth 30, elevation 15, rate 1"}
     with Renderer() as renderer:
         for name, (cls, sampling) in cases.items():
             out[name] = _median_frame(renderer, vol, cam, cls, sampling, repeats)
+            if sampling.bricks:
+                info = renderer.last_info.bricks
+                out[name]["bricks_drawn"] = [info.drawn, info.total]
             print(f"  {name}: {out[name]}", flush=True)
     base = out["over ct-bone"]["wall_ms"]
     out["ratio_wall_iso_skin_bone_over_unshaded"] = out["iso skin+bone"]["wall_ms"] / base
