@@ -380,3 +380,25 @@ def test_oriented_volume_hits_agree_with_the_reference_in_the_world(hit_renderer
     both = hit & ref_hit
     gap = np.linalg.norm(world[both] - info["hit_points"][both], axis=-1)
     assert np.median(gap) <= 0.05 * min(vol.spacing)
+
+
+def test_a_field_linear_in_world_space_is_hit_exactly(hit_renderer):
+    """f = a . p is trilinear-exact and linear along every ray: the reference's bisection lands
+    on the plane a . p = v to round-off, and the slab's interpolation is exact up to float32."""
+    a = np.array([0.3, -0.5, 0.8])
+    n = 17
+    ax = np.linspace(-0.5, 0.5, n)
+    z, y, x = np.meshgrid(ax, ax, ax, indexing="ij")
+    vol = Volume((a[0] * x + a[1] * y + a[2] * z).astype(np.float64).astype(np.float32),
+                 spacing=(1 / (n - 1),) * 3)
+    cam = _camera(size=24)
+    value = 0.1
+    _, info = reference_iso(vol, cam, value, lighting=FLAT)
+    ref = info["hit_points"]
+    hit = np.isfinite(ref[..., 0])
+    assert hit.mean() > 0.3
+    assert np.max(np.abs(ref[hit] @ a - value)) <= 1e-7          # measured 3.9e-9 (float32 nodes)
+    img = hit_renderer.render(vol, cam, Classification(iso=value), Sampling(compositing="iso")).image
+    got = img[..., 3] > 0
+    assert np.mean(got == hit) >= 0.99
+    assert np.max(np.abs(img[..., :3][got].astype(np.float64) @ a - value)) <= 2e-6   # measured 6.6e-8
