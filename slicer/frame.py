@@ -119,6 +119,7 @@ class FrameInfo(_Record):
     split: str | None = None      # "nodes" / "none" for pre-integration and iso, else None
     bricks: BrickInfo | None = None
     iso: tuple | None = None      # the iso values (data units) of an "iso" frame, else None
+    level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume
 
 
 @dataclass
