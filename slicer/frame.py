@@ -69,7 +69,10 @@ class BrickInfo(_Record):
     ``skipped`` counts bricks skipped as empty (``skip_empty``); ``skip_rule``
     says which rule applied (or why none did); ``update_ms`` is the time of
     the emptiness test this frame, ``ranges_ms`` of computing brick ranges
-    (0 when cached).
+    (0 when cached); ``outside`` counts bricks wholly outside the visible region
+    (crop box, clip planes, near plane), which draw nothing and are not in ``drawn``;
+    ``groups`` the plane draws of a bound-skipping "mip"/"minip" frame (``groups - 1``
+    full-screen marking passes between them, :mod:`slicer.boundskip`), else 0.
     """
 
     size: int
@@ -82,6 +85,8 @@ class BrickInfo(_Record):
     update_ms: float = 0.0
     ranges_ms: float = 0.0
     geometry_ms: float = 0.0
+    outside: int = 0
+    groups: int = 0
 
 
 @dataclass
@@ -92,7 +97,10 @@ class FrameInfo(_Record):
     the seed or None; ``gpu_time_ms`` None where timer queries are missing;
     ``split`` the node-plane split used by pre-integration and "iso" ("none" with a
     given 2D table: its one length cannot integrate shorter pieces), else None;
-    ``iso`` the iso values of an "iso" frame (data units), else None.
+    ``iso`` the iso values of an "iso" frame (data units), else None;
+    ``fragments`` the samples that passed the depth test in the frame's passes
+    (an occlusion query: shaded fragments), counted only by a
+    ``Renderer(count_fragments=True)``, else None.
     """
 
     method: str | None
@@ -119,6 +127,7 @@ class FrameInfo(_Record):
     split: str | None = None      # "nodes" / "none" for pre-integration and iso, else None
     bricks: BrickInfo | None = None
     iso: tuple | None = None      # the iso values (data units) of an "iso" frame, else None
+    fragments: int | None = None
     level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume
 
 
