@@ -402,3 +402,13 @@ def test_a_field_linear_in_world_space_is_hit_exactly(hit_renderer):
     got = img[..., 3] > 0
     assert np.mean(got == hit) >= 0.99
     assert np.max(np.abs(img[..., :3][got].astype(np.float64) @ a - value)) <= 2e-6   # measured 6.6e-8
+
+
+def test_bricks_with_a_clip_plane_draw_the_same_surfaces(renderer, sphere):
+    cam = _camera()
+    clip = Clipping(planes=[(0.0, 0.0, -1.0, -0.05)])
+    cls = Classification(iso=Isosurfaces(values=[0.2, 0.35], opacities=0.5))
+    whole = renderer.render(sphere, cam, cls, Sampling(compositing="iso", clipping=clip)).image
+    bricked = renderer.render(sphere, cam, cls, Sampling(compositing="iso", clipping=clip, bricks=8))
+    np.testing.assert_allclose(bricked.image, whole, atol=1e-5)
+    assert bricked.info.bricks.skipped > 0 and np.mean(whole[..., 3]) > 0.1
