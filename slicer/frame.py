@@ -95,8 +95,9 @@ class FrameInfo(_Record):
 
     ``method`` is None for the scalar modes (mip, minip, xray); ``jitter`` is
     the seed or None; ``gpu_time_ms`` None where timer queries are missing;
-    ``split`` the node-plane split used by pre-integration ("none" with a
+    ``split`` the node-plane split used by pre-integration and "iso" ("none" with a
     given 2D table: its one length cannot integrate shorter pieces), else None;
+    ``iso`` the iso values of an "iso" frame (data units), else None;
     ``fragments`` the samples that passed the depth test in the frame's passes
     (an occlusion query: shaded fragments), counted only by a
     ``Renderer(count_fragments=True)``, else None.
@@ -126,8 +127,9 @@ class FrameInfo(_Record):
     target_format: str
     gpu_time_ms: float | None = None
     wall_time_ms: float = 0.0
-    split: str | None = None      # "nodes" / "none" for pre-integration, else None
+    split: str | None = None      # "nodes" / "none" for pre-integration and iso, else None
     bricks: BrickInfo | None = None
+    iso: tuple | None = None      # the iso values (data units) of an "iso" frame, else None
     fragments: int | None = None
     filter: str = "linear"
     level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume

@@ -1,4 +1,4 @@
-"""GPU texture-slicing renderer: pre-integrated or Riemann slabs, five compositing modes.
+"""GPU texture-slicing renderer: pre-integrated or Riemann slabs, six compositing modes.
 
 What a frame computes (docs/conventions.md, "What a render computes"): for each
 pixel the emission-absorption integral over its ray's piece inside the volume's
@@ -61,7 +61,11 @@ premultiplied RGBA.  "mip"/"minip" return the max/min of the normalised scalar
 ``t`` over every segment's two ends as grey, ``α = 1`` where the box covers the
 pixel.  "xray" returns the length-weighted mean of ``t`` along the ray inside
 the box (segments integrated by the trapezoid rule, exact for the linear
-scalar of a segment) as grey, ``α = 1`` where covered.
+scalar of a segment) as grey, ``α = 1`` where covered.  "iso" returns the
+shaded surfaces of ``Classification.iso`` as premultiplied RGBA: a segment
+whose end scalars bracket an iso value has a hit at the linearly interpolated
+position, shaded there; a segment's hits are composited front to back, the
+segments back to front with "over" (docs/isosurfaces.md).
 """
 from __future__ import annotations
 
@@ -301,6 +305,7 @@ class Renderer:
         check_compatible(cls, sampling)
         sampling = _effective_sampling(cls, sampling)
         _check_block(block, sampling)
+        cls = _iso_classification(cls, sampling)
         res = self.resources
         check_image(camera.width, camera.height, limits=res.limits)
         if sampling.classifies and sampling.method == "riemann":
@@ -308,17 +313,19 @@ class Renderer:
         elif sampling.classifies and cls.table is None:
             res.check_table_size(cls.table_size, cls.length_samples)
         tf, (lo, hi), range_source = _resolve(volume, cls, sampling)
+        iso = _checked_iso(cls, sampling, (lo, hi), range_source)
         drawn = _drawn_sampling(sampling)
         fp = plan_frame(volume, camera, drawn, cls)
         lit = cls.lighting is not None
         defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit,
-                                 clip=len(fp.region.halfspaces))
+                                 clip=len(fp.region.halfspaces), iso=0 if iso is None else len(iso))
         brick_info, cap_uniforms, window = None, {}, None
         if sampling.bricks is not None:
             extinction = _extinction(tf, cls, sampling)
             if block is None:
                 coef = res.coefficient_texture(volume, sampling.filter)[1] if sampling.cubic else None
                 fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), extinction,
+                                             iso=None if iso is None else iso.values,
                                              coefficients=coef)
             else:
                 fp, brick_info, cap_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
@@ -351,6 +358,7 @@ class Renderer:
         return Frame(image=image, info=info, texture=self._fbo["color"])
 
     def _info(self, fp, cls, sampling, camera, scalar_range, range_source, table_info, brick_info):
+        iso = sampling.compositing == "iso"
         light = None
         if cls.lighting is not None:
             li = cls.lighting
@@ -365,8 +373,8 @@ class Renderer:
             triangles=fp.triangles, lighting=light, density=cls.density,
             jitter=sampling.seed if sampling.jitter else None,
             image_size=(camera.height, camera.width), target_format=self.target_format,
-            split=sampling.split if sampling.classifies and sampling.method == "preint" else None,
-            bricks=brick_info, filter=sampling.filter)
+            split=sampling.split if iso or sampling.classifies and sampling.method == "preint" else None,
+            bricks=brick_info, filter=sampling.filter, iso=cls.iso.values if iso else None)
 
     def _bind(self, volume, camera, fp, tf, cls, sampling, scalar_range, window=None):
         """Bind this frame's textures; return its uniforms and the table's info.
@@ -396,6 +404,8 @@ class Renderer:
             uniforms.update(u_clip=fp.region.halfspaces)
         if sampling.jitter:
             res.noise_texture(sampling.seed).use(SAMPLER_UNITS["u_noise"])
+        if sampling.compositing == "iso":
+            uniforms.update(iso_uniforms(cls.iso, lo, hi))
         table_info = None
         if sampling.classifies and sampling.method == "preint":
             main, back, lengths, table_info = self._table_textures(tf, cls, fp, lit)
@@ -631,6 +641,30 @@ def _effective_sampling(cls, sampling):
     return sampling
 
 
+def _iso_classification(cls, sampling):
+    """``cls``, shaded with the default :class:`~slicer.lighting.Lighting` for "iso" without lighting."""
+    if sampling.compositing == "iso" and cls.lighting is None:
+        from .lighting import Lighting
+        return dataclasses.replace(cls, lighting=Lighting())
+    return cls
+
+
+def _checked_iso(cls, sampling, scalar_range, range_source):
+    """The frame's :class:`~slicer.options.Isosurfaces` ("iso"), checked against its range; else None."""
+    if sampling.compositing != "iso":
+        return None
+    cls.iso.check_range(*scalar_range, source=f"the {range_source}")
+    return cls.iso
+
+
+def iso_uniforms(iso, lo, hi):
+    """``u_iso_level`` (normalised, ascending) and ``u_iso_color`` (K, 4) of :class:`Isosurfaces` ``iso``."""
+    order = np.argsort(iso.values)
+    levels = (np.asarray(iso.values, np.float64)[order] - lo) / (hi - lo)
+    colors = np.column_stack([np.asarray(iso.colors, np.float64), iso.opacities])[order]
+    return {"u_iso_level": levels, "u_iso_color": colors}
+
+
 def _resolve(volume, cls, sampling):
     """``(tf, (lo, hi), range source)``: the TF after the density model, and the scalar range."""
     tf = cls.tf
@@ -639,6 +673,9 @@ def _resolve(volume, cls, sampling):
         tf = density_tf(tf, cls.table_size)
     if cls.table is not None and sampling.classifies and sampling.method == "preint":
         (lo, hi), source = tuple(float(v) for v in cls.table.domain), "table domain"
+    elif sampling.compositing == "iso":
+        # Iso values are in data units: the TF (if any) plays no part.
+        (lo, hi), source = volume.resolve_range("data" if cls.scalar_range is None else cls.scalar_range, None)
     elif tf is None and cls.scalar_range is None:
         (lo, hi), source = volume.resolve_range("data", None)
     else:

@@ -5,7 +5,9 @@
 //   PERSPECTIVE                    rays from u_eye, else parallel to u_view_dir
 //   CAP                            fragment = ray entry; segment ends at the nearest plane drawn
 //                                  at this pixel (read from the plane pass's index target)
-//   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY
+//   MODE_PREINT | MODE_RIEMANN | MODE_MIP | MODE_MINIP | MODE_XRAY | MODE_ISO
+//   ISO_COUNT n                    (MODE_ISO, with LIGHTING) n iso values: surfaces where a
+//                                  segment's linear scalar passes one, see iso_segment()
 //   JITTER                         every segment starts j * u_delta (along the normal) behind
 //                                  its plane, j in [0, 1) per pixel from the tiled u_noise;
 //                                  the cap's segment ends there too (docs/lighting.md)
@@ -23,9 +25,9 @@
 //                                  box, clip planes, near plane; slicer.clipping): segments end
 //                                  at their exit too (region_exit); n is a constant so that the
 //                                  loop unrolls (a uniform count costs ~25 % more on llvmpipe)
-//   NODE_SPLIT                     (PREINT) segments are cut where the ray crosses node planes
+//   NODE_SPLIT                     (PREINT, ISO) segments are cut where the ray crosses node planes
 //                                  (integer voxel coordinate on an axis), see integrate_pieces();
-//                                  pieces in zero extinction skip the table (piece_empty)
+//                                  pre-integrated pieces in zero extinction skip the table (piece_empty)
 //   BOUND_DEPTH                    (planes, bricked MIP/MinIP) every vertex at window depth
 //                                  u_bound_depth: a brick group's bound for the depth test
 //                                  against the running result (slicer.boundskip)
@@ -107,6 +109,11 @@ uniform float u_g_floor;       // |g| below this counts as flat (N shrinks to 0)
 #if defined MODE_PREINT
 uniform sampler3D u_table_back; // (C_back, W_back), the layout of u_table
 #endif
+#endif
+
+#if defined MODE_ISO
+uniform float u_iso_level[ISO_COUNT];  // iso values as normalised t, ascending
+uniform vec4 u_iso_color[ISO_COUNT];   // (r, g, b, opacity) per value, not premultiplied
 #endif
 
 #if defined JITTER
@@ -344,7 +351,37 @@ vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
 }
 #endif
 
-#if defined NODE_SPLIT && defined MODE_PREINT
+#if defined MODE_ISO
+// Where the segment's scalar, linear from t_front to t_back, passes level i: the fraction
+// w = (level - t_front) / (t_back - t_front) of its length (Engel et al. 2001), or -1.
+// Half-open (the side t >= level changes), so a level met exactly at the end shared by two
+// segments is one hit, not two.
+float iso_hit(float t_front, float t_back, int i) {
+    float level = u_iso_level[i];
+    if ((t_front >= level) == (t_back >= level)) return -1.0;
+    return (level - t_front) / (t_back - t_front);
+}
+
+// The premultiplied colour of the segment [p, p + len r]'s surfaces: each hit shaded with the
+// gradient there (Blinn-Phong: colour times f, plus white s), weighted by its opacity, and the
+// hits composited front to back.  The scalar is linear along the segment, so its hits come in
+// level order: ascending where it rises, descending where it falls (levels sorted on the CPU).
+vec4 iso_segment(vec3 p, vec3 r, float len, float t_front, float t_back) {
+    vec4 acc = vec4(0.0);
+    bool rising = t_back > t_front;
+    for (int k = 0; k < ISO_COUNT; ++k) {
+        int i = rising ? k : ISO_COUNT - 1 - k;
+        float w = iso_hit(t_front, t_back, i);
+        if (w < 0.0) continue;
+        vec2 fs = shade_at(p + w * len * r, r);
+        vec4 c = u_iso_color[i];
+        acc += (1.0 - acc.a) * vec4((c.rgb * fs.x + fs.y) * c.a, c.a);
+    }
+    return acc;
+}
+#endif
+
+#if defined NODE_SPLIT && (defined MODE_PREINT || defined MODE_ISO)
 #define PIECES
 #endif
 
@@ -358,6 +395,7 @@ vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
 //   Walked like a DDA: per axis the distance to its next crossing and between crossings.
 //   Further sources (brick faces, ...) are another stream min()-ed in cut_peek/cut_advance.
 // Pieces are also cut at u_len1 (the table's last length node), so no piece leaves the table.
+// MODE_ISO: each piece is searched for hits (iso_segment) instead; there is no table.
 #ifndef MAX_PIECES
 #define MAX_PIECES 32          // the last piece takes whatever remains
 #endif
@@ -365,6 +403,7 @@ vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
 // first sample k >= i whose extinction is > 0 (n: none).  If no sample from the piece's lower
 // to its upper scalar (widened by a margin, against round-off in the texture coordinate) has
 // extinction, every table entry its lookup interpolates is alpha = 0: skipping it is exact.
+#if !defined MODE_ISO
 uniform sampler2D u_next_nonzero;   // (n, 1) R32F
 
 bool piece_empty(float ta, float tb) {
@@ -373,6 +412,7 @@ bool piece_empty(float ta, float tb) {
     float hi = ceil(max(ta, tb) * n1 + 1e-3);
     return texelFetch(u_next_nonzero, ivec2(lo, 0), 0).r > hi;
 }
+#endif
 
 struct Cuts {
     vec3 next;                 // distance to the next node-plane crossing, per axis
@@ -410,16 +450,25 @@ vec4 integrate_pieces(vec3 p, vec3 r, float len, float t_front) {
     float t = 0.0;
     float tf = t_front;
     for (int i = 0; i < MAX_PIECES; ++i) {
+#if defined MODE_ISO
+        float t1 = len;                // no table: pieces end at the cuts only
+#else
         float t1 = i == MAX_PIECES - 1 ? len : min(len, t + u_len1);
+#endif
         float m = cut_peek(cuts);
-        // A crossing within a hair of the end is the end (no empty piece).
-        if (m < t1 - 1e-6 * len) {
+        // A crossing within a hair of the end is the end (no empty piece); the last piece
+        // takes whatever remains, crossings or not.
+        if (i < MAX_PIECES - 1 && m < t1 - 1e-6 * len) {
             t1 = m;
             cut_advance(cuts, m);
         }
         float tb = value_at(p + t1 * r);
+#if defined MODE_ISO
+        acc += (1.0 - acc.a) * iso_segment(p + t * r, r, t1 - t, tf, tb);
+#else
         if (!piece_empty(tf, tb))
             acc += (1.0 - acc.a) * preint_segment(p + t * r, r, tf, tb, t1 - t);
+#endif
         t = t1;
         tf = tb;
         if (t >= len) break;
@@ -584,6 +633,10 @@ void main() {
 #else
     f_color = vec4(s.rgb * alpha, alpha);
 #endif
+#elif defined MODE_ISO && defined PIECES
+    f_color = integrate_pieces(p, r, len, t_front);
+#elif defined MODE_ISO
+    f_color = iso_segment(p, r, len, t_front, t_back);
 #elif defined MODE_MIP
     f_color = vec4(vec3(max(t_front, t_back)), 1.0);
 #elif defined MODE_MINIP
