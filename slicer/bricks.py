@@ -97,9 +97,18 @@ def apron_nodes(reach, spacing):
 
 def _window_reduce(arr, axis, lo, hi, op):
     """``op`` over ``arr[..., lo[j]:hi[j]+1, ...]`` along ``axis`` for each window j (stacked there)."""
-    parts = [op(np.take(arr, np.arange(a, b + 1), axis=axis), axis=axis, keepdims=True)
-             for a, b in zip(lo, hi)]
+    parts = []
+    for a, b in zip(lo, hi):
+        index = [slice(None)] * arr.ndim
+        index[axis] = slice(int(a), int(b) + 1)
+        parts.append(op(arr[tuple(index)], axis=axis, keepdims=True))
     return np.concatenate(parts, axis=axis)
+
+
+def _axis_windows(grid, axis_xyz, apron, n):
+    starts = np.unique(grid.node_lo[:, axis_xyz])
+    ends = np.unique(grid.node_hi[:, axis_xyz])
+    return np.maximum(starts - apron[axis_xyz], 0), np.minimum(ends + apron[axis_xyz], n - 1)
 
 
 def brick_ranges(data, grid, apron):
@@ -107,24 +116,28 @@ def brick_ranges(data, grid, apron):
 
     Parameters
     ----------
-    data : (nz, ny, nx) ndarray
+    data : (nz, ny, nx) ndarray or lazy array
+        Anything read as ``data[z0:z1, :, :]`` (memory maps, lazy arrays).
     grid : BrickGrid
     apron : (3,) int
         Extra nodes on each side along x, y, z (clamped to the volume).
 
     Separable: the min over a box is the min along x of the min along y of the
-    min along z, each over per-brick windows (read once per axis; a
-    memory-mapped volume is streamed, not copied).
+    min along z, each over per-brick windows.  The data are read once, one z
+    window of slices at a time (min and max of the same slab), so a memory-mapped
+    or lazy volume is streamed, never held whole; the rest works on the reduced planes.
     """
     nz, ny, nx = data.shape
+    z_lo, z_hi = _axis_windows(grid, 2, apron, nz)
+    mins, maxs = [], []
+    for a, b in zip(z_lo, z_hi):
+        slab = np.asarray(data[int(a):int(b) + 1, :, :])
+        mins.append(slab.min(axis=0, keepdims=True))
+        maxs.append(slab.max(axis=0, keepdims=True))
     out = []
-    for op in (np.min, np.max):
-        arr = data
-        for axis_xyz, axis_arr, n in ((2, 0, nz), (1, 1, ny), (0, 2, nx)):
-            starts = np.unique(grid.node_lo[:, axis_xyz])
-            ends = np.unique(grid.node_hi[:, axis_xyz])
-            lo = np.maximum(starts - apron[axis_xyz], 0)
-            hi = np.minimum(ends + apron[axis_xyz], n - 1)
+    for arr, op in ((np.concatenate(mins), np.min), (np.concatenate(maxs), np.max)):
+        for axis_xyz, axis_arr, n in ((1, 1, ny), (0, 2, nx)):
+            lo, hi = _axis_windows(grid, axis_xyz, apron, n)
             arr = _window_reduce(arr, axis_arr, lo, hi, op)
         # arr[iz, iy, ix] -> brick b = ix + nx (iy + ny iz)
         out.append(np.asarray(arr, np.float64).ravel())
@@ -302,6 +315,9 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
     vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under")
     kept = ~empty[order]
     f, c = first[kept], count[kept]
+    # The drawn bricks in drawing order, their plane vertex counts and the empty mask:
+    # streamed frames draw them one by one (slicer.streaming).
+    cache.layout = (order[kept], c, empty)
     idx = np.repeat(f - (np.cumsum(c) - c), c) + np.arange(int(c.sum()))
     planes = vertices[idx]
     geometry_ms = 1e3 * (time.perf_counter() - t0)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-__all__ = ["Frame", "FrameInfo", "TableInfo", "LightingInfo", "BrickInfo"]
+__all__ = ["Frame", "FrameInfo", "TableInfo", "LightingInfo", "BrickInfo", "StreamInfo"]
 
 
 class _Record:
@@ -85,6 +85,27 @@ class BrickInfo(_Record):
 
 
 @dataclass
+class StreamInfo(_Record):
+    """A streamed frame (:mod:`slicer.streaming`): why, the budget, and what went up.
+
+    ``reason`` says why the frame streamed; ``budget_bytes`` is the window cache's budget
+    (``Renderer.memory_budget_bytes``), ``cached_bytes`` what its windows hold after the
+    frame and ``peak_bytes`` the most they held during it (never over the budget);
+    ``uploads``/``uploaded_bytes`` the windows (and their bytes) uploaded this frame,
+    ``hits`` those found in the cache; ``apron`` the window's nodes beyond a brick per axis.
+    """
+
+    reason: str
+    budget_bytes: int
+    cached_bytes: int
+    peak_bytes: int
+    uploads: int
+    uploaded_bytes: int
+    hits: int
+    apron: tuple
+
+
+@dataclass
 class FrameInfo(_Record):
     """How a frame was made.  Geometry (``plane_normal``, ``first_plane_depth``) is in the box frame.
 
@@ -117,6 +138,7 @@ class FrameInfo(_Record):
     wall_time_ms: float = 0.0
     split: str | None = None      # "nodes" / "none" for pre-integration, else None
     bricks: BrickInfo | None = None
+    streaming: StreamInfo | None = None
 
 
 @dataclass

@@ -190,6 +190,15 @@ class Sampling:
         In (0, 1); the most a terminated pixel may leave out (default 1/512).
     termination_every : int
         Slices drawn between two marking passes.
+    streaming : bool, optional
+        3D slicing: draw brick by brick from per-brick window textures (brick nodes plus
+        an apron) held in a least-recently-used cache within ``Renderer.memory_budget_bytes``
+        (:mod:`slicer.streaming`; the same image as from one texture).  None (default):
+        only when the volume or its gradient texture does not fit one texture (the budget,
+        the driver's per-texture cap, ``GL_MAX_3D_TEXTURE_SIZE``); True: always; False:
+        never (a volume that does not fit is refused).  Streamed frames are bricked
+        (``bricks``, default :data:`slicer.bricks.DEFAULT_BRICK`, lowered to fit the 3D
+        texture limit when not given).
     """
 
     method: str = "preint"
@@ -206,6 +215,7 @@ class Sampling:
     termination: bool = False
     termination_epsilon: float = 1.0 / 512.0
     termination_every: int = 16
+    streaming: bool | None = None
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
@@ -238,6 +248,21 @@ class Sampling:
                                  "drop bricks= or use slicing='3d'")
         object.__setattr__(self, "skip_empty", _flag(self.skip_empty, "skip_empty"))
         self._check_termination()
+        self._check_streaming()
+
+    def _check_streaming(self):
+        if self.streaming is None:
+            return
+        if not isinstance(self.streaming, (bool, np.bool_)):
+            raise InputError(f"streaming={self.streaming!r} must be True, False or None (stream only "
+                             "when the volume does not fit one texture)")
+        object.__setattr__(self, "streaming", bool(self.streaming))
+        if self.streaming and self.slicing != "3d":
+            raise InputError("streaming=True works with slicing='3d' (2D stacks are not bricked); "
+                             "drop streaming or use slicing='3d'")
+        if self.streaming and self.termination:
+            raise InputError("streaming=True does not combine with termination yet (the marking "
+                             "passes are not interleaved with brick uploads); drop one of them")
 
     def _check_termination(self):
         object.__setattr__(self, "termination", _flag(self.termination, "termination"))

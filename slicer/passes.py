@@ -108,17 +108,21 @@ def finish(image, compositing):
     return out
 
 
-def draw(ctx, targets, blend, vaos, counts, *, mirrored, size, planes=None):
+def draw(ctx, targets, blend, vaos, counts, *, mirrored, size, hooks=None):
     """Pass 1 (planes into colour + index) then pass 2 (cap into colour, reading the index).
 
-    ``planes``, if given, draws pass 1 instead of one draw call (early ray
-    termination, :mod:`slicer.termination`): ``planes(vao_planes, first=n_cap, blend=blend.planes)``.
+    ``hooks`` may replace either pass's one draw call: ``hooks["planes"](vao_planes,
+    first=n_cap, blend=blend.planes)`` (early ray termination, :mod:`slicer.termination`;
+    streamed bricks, :mod:`slicer.streaming`) and ``hooks["cap"](vao_cap, first=0,
+    count=n_cap)`` (streamed bricks).
     """
     vao_planes, vao_cap = vaos
     n_cap, n_planes = counts
     ctx.viewport = (0, 0) + tuple(size)
     targets["planes"].use()
     ctx.blend_func, ctx.blend_equation = blend.planes
+    hooks = hooks or {}
+    planes, cap = hooks.get("planes"), hooks.get("cap")
     if n_planes and planes is not None:
         planes(vao_planes, first=n_cap, blend=blend.planes)
     elif n_planes:
@@ -129,6 +133,9 @@ def draw(ctx, targets, blend, vaos, counts, *, mirrored, size, planes=None):
     ctx.enable(moderngl.CULL_FACE)
     # A reflecting box_to_world flips the winding on screen: its front faces turn clockwise.
     ctx.front_face, ctx.cull_face = ("cw" if mirrored else "ccw"), "back"
-    vao_cap.render(moderngl.TRIANGLES, vertices=n_cap, first=0)
+    if cap is not None:
+        cap(vao_cap, first=0, count=n_cap)
+    else:
+        vao_cap.render(moderngl.TRIANGLES, vertices=n_cap, first=0)
     ctx.disable(moderngl.CULL_FACE)
     ctx.front_face = "ccw"

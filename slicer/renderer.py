@@ -75,10 +75,10 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .bricks import BrickCache, plan_bricks
+from .bricks import DEFAULT_BRICK, BrickCache, plan_bricks
 from .context import create_context
 from .termination import Terminator, chunks
-from .frame import Frame, FrameInfo, LightingInfo, TableInfo
+from .frame import Frame, FrameInfo, LightingInfo, StreamInfo, TableInfo
 from .glsl import program_sources
 from .gllimits import check_image, checked, collect
 from .gpu import GpuResources, value_offset, value_scale
@@ -86,6 +86,7 @@ from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classificat
                       check_compatible, choice, split_options)
 from .passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
 from .frameplan import plan as plan_frame, table_lengths
+from .streaming import StreamDraw, WindowCache, streaming_reason, window_apron
 
 __all__ = ["Renderer", "render", "METHODS", "SLICINGS", "COMPOSITING", "TARGET_FORMATS",
            "TABLE_METHODS"]
@@ -153,6 +154,8 @@ class Renderer:
         self._vbo = None
         self._vaos = {}
         self._bricks = BrickCache()
+        self._windows = None           # slicer.streaming.WindowCache, made on the first streamed frame
+        self._stream = None            # this frame's StreamDraw, or None
         self._terminator = None
         self._released = False
 
@@ -198,6 +201,9 @@ class Renderer:
             if obj is not None:
                 obj.release()
         self.resources.release()
+        if self._windows is not None:
+            self._windows.release()
+            self._windows = None
         if self._terminator is not None:
             self._terminator.release()
             self._terminator = None
@@ -281,11 +287,16 @@ class Renderer:
         defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit,
                                  clip=len(fp.region.halfspaces))
         brick_info = None
-        if sampling.bricks is not None:
+        reason = streaming_reason(res, volume, drawn, lit=lit)
+        if reason is not None:
+            drawn = self._stream_bricks(volume, fp, drawn, reason)
+        if drawn.bricks is not None:
             fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi),
                                          _extinction(tf, cls, sampling))
             defines += ("BRICKS",)
-        progs = (self._program(defines), self._program(defines + ("CAP",)))
+        progs = (self._program(defines),
+                 self._program(defines + (("CAP", "STREAM") if reason is not None else ("CAP",))))
+        self._stream = None if reason is None else self._stream_draw(volume, fp, drawn, progs, camera, lit)
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi))
         for prog in progs:
             for name, value in uniforms.items():
@@ -316,7 +327,7 @@ class Renderer:
             image_size=(camera.height, camera.width), target_format=self.target_format,
             gpu_time_ms=gpu_ms, wall_time_ms=1e3 * (time.perf_counter() - t_start),
             split=sampling.split if sampling.classifies and sampling.method == "preint" else None,
-            bricks=brick_info)
+            bricks=brick_info, streaming=None if reason is None else self._stream_info(reason))
         self.last_info = info
         return Frame(image=image, info=info, texture=color)
 
@@ -324,7 +335,9 @@ class Renderer:
         """Bind this frame's textures; return its uniforms and the table's info."""
         lo, hi = scalar_range
         res = self.resources
-        if sampling.slicing == "3d":
+        if self._stream is not None:
+            pass                       # windows are bound brick by brick (slicer.streaming)
+        elif sampling.slicing == "3d":
             res.volume_texture(volume).use(SAMPLER_UNITS["u_volume"])
         else:
             res.stack_texture(volume, fp.axis).use(SAMPLER_UNITS["u_volume"])
@@ -358,7 +371,8 @@ class Renderer:
             res.tf_texture(tf, cls.table_size).use(SAMPLER_UNITS["u_tf"])
         if lit:
             li = cls.lighting
-            res.gradient_texture(volume).use(SAMPLER_UNITS["u_gradient"])
+            if self._stream is None:
+                res.gradient_texture(volume).use(SAMPLER_UNITS["u_gradient"])
             uniforms.update(u_light=view.to_box(li.direction(camera)),
                             u_shade=(li.ambient, li.diffuse, li.specular, li.shininess),
                             u_g_floor=li.gradient_floor(volume.spacing, lo, hi))
@@ -430,9 +444,11 @@ class Renderer:
         if sampling.termination:
             if self._terminator is None:
                 self._terminator = Terminator(ctx)
-            kw["planes"] = functools.partial(
+            kw["hooks"] = {"planes": functools.partial(
                 self._terminator.draw_planes, parts=chunks(fp.n_planes, fp.planes, sampling.termination_every),
-                color=targets["color"], index=targets["index"], epsilon=sampling.termination_epsilon)
+                color=targets["color"], index=targets["index"], epsilon=sampling.termination_epsilon)}
+        if self._stream is not None:
+            kw["hooks"] = {"planes": self._stream.planes, "cap": self._stream.cap}
         if query is not None:
             with query:
                 draw(*args, **kw)
@@ -442,6 +458,49 @@ class Renderer:
         ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         ctx.blend_equation = moderngl.FUNC_ADD
         return None if query is None else query.elapsed / 1e6
+
+    # -- streamed bricks (slicer.streaming) -----------------------------------------
+    def _stream_bricks(self, volume, fp, drawn, reason):
+        """``drawn`` with the brick edge of a streamed frame (given, or the largest that fits)."""
+        if drawn.termination:
+            raise InputError(f"this frame streams bricks ({reason}) and early ray termination does "
+                             "not combine with streaming yet; drop termination, or use a smaller "
+                             "volume (Volume.downsample) or a larger Renderer.memory_budget_bytes")
+        if drawn.bricks is not None:
+            return drawn
+        apron = max(window_apron(fp.full_slab, volume.spacing, jitter=drawn.jitter))
+        size = min(DEFAULT_BRICK, self.resources.limits.max_3d_texture_size - 1 - 2 * apron)
+        texel = 2 + 12                          # the widest window texel: 16-bit scalar + gradient
+        while size > 2 and (size + 1 + 2 * apron) ** 3 * texel > self.memory_budget_bytes / 8:
+            size //= 2
+        if size < 2:
+            raise InputError(f"this frame streams bricks ({reason}) but GL_MAX_3D_TEXTURE_SIZE "
+                             f"({self.resources.limits.max_3d_texture_size}) cannot hold a brick with "
+                             f"its apron of {apron} nodes; use fewer slices (a larger slab) or "
+                             "downsample the volume")
+        return dataclasses.replace(drawn, bricks=size)
+
+    def _stream_draw(self, volume, fp, drawn, progs, camera, lit):
+        """This frame's :class:`slicer.streaming.StreamDraw` (the window cache made on first use)."""
+        budget = self.memory_budget_bytes
+        if self._windows is None:
+            self._windows = WindowCache(self.ctx, budget, limits=self.resources.limits)
+        windows = self._windows
+        windows.set_budget(budget)
+        windows.limits = self.resources.limits
+        windows.reset_counters()
+        order, counts, empty = self._bricks.layout
+        empty_t = None if drawn.classifies else (1.0 if drawn.compositing == "minip" else 0.0)
+        frame = {"fp": fp, "sampling": drawn, "lit": lit,
+                 "size": (camera.width, camera.height), "empty_t": empty_t}
+        return StreamDraw(windows, volume, self._bricks.grid(volume, drawn.bricks), (order, counts),
+                          empty, progs, frame)
+
+    def _stream_info(self, reason):
+        w = self._windows
+        return StreamInfo(reason=reason, budget_bytes=w.budget_bytes, cached_bytes=w.nbytes,
+                          peak_bytes=w.peak_bytes, uploads=w.uploads, uploaded_bytes=w.uploaded_bytes,
+                          hits=w.hits, apron=self._stream.apron)
 
     # -- GL objects ---------------------------------------------------------------
     def _program(self, defines):

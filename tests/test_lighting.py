@@ -304,7 +304,8 @@ def test_bad_lighting_input(renderer):
     try:
         renderer.memory_budget_bytes = 12 * 64 - 1          # one byte short of the 4x4x4 gradients
         with pytest.raises(InputError, match="gradient texture"):
-            render(constant_volume((4, 4, 4), 0.25), cam, _tf(), lighting=Lighting(), renderer=renderer).image
+            render(constant_volume((4, 4, 4), 0.25), cam, _tf(), lighting=Lighting(), renderer=renderer,
+                   streaming=False).image
     finally:
         renderer.memory_budget_bytes = budget
 

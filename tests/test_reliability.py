@@ -83,13 +83,14 @@ def test_every_texture_is_checked_against_small_limits(ctx, what):
         cls, sampling, cam, vol = Classification(tf=tf, table_size=8, length_samples=4), Sampling(), \
             _cam(), small
         expect = None
-        if what == "volume":
-            vol, expect = volume, "GL_MAX_3D_TEXTURE_SIZE of 16"
+        if what == "volume":     # streaming=False: refused (by default it streams, tests/test_streaming.py)
+            vol, sampling, expect = volume, Sampling(streaming=False), "GL_MAX_3D_TEXTURE_SIZE of 16"
         elif what == "stack":
             vol, sampling, expect = volume, Sampling(slicing="2d"), "GL_MAX_ARRAY_TEXTURE_LAYERS of 10"
         elif what == "gradient":
             r.resources.memory_budget_bytes = 9 ** 3 * 12 - 1
             cls, expect = replace(cls, lighting=Lighting()), "gradient texture .*RGB32F.*memory budget"
+            sampling = Sampling(streaming=False)
         elif what == "table":
             cls, expect = replace(cls, table_size=17), r"17x17 TF samples x 4 lengths.*--table-size"
         elif what == "tf":

@@ -413,7 +413,8 @@ def test_2d_stacks_are_not_bound_by_the_3d_texture_limit(ctx, renderer):
     img = render(vol, cam, tf, method="riemann", slicing="2d", table_size=TABLE_N, renderer=renderer).image
     np.testing.assert_allclose(img[..., 3], 1 - math.exp(-tau * 1.0), atol=1e-5)   # z extent 1
     with pytest.raises(InputError, match="GL_MAX_3D_TEXTURE_SIZE"):
-        render(vol, cam, tf, method="riemann", slicing="3d", table_size=TABLE_N, renderer=renderer).image
+        render(vol, cam, tf, method="riemann", slicing="3d", table_size=TABLE_N, renderer=renderer,
+               streaming=False).image
 
 
 def test_rate_spacing_is_view_independent_so_tables_are_reused(ctx, renderer):

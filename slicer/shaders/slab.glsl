@@ -17,6 +17,11 @@
 //                                  box, clip planes, near plane; slicer.clipping): segments end
 //                                  at their exit too (region_exit); n is a constant so that the
 //                                  loop unrolls (a uniform count costs ~25 % more on llvmpipe)
+//   STREAM                         (CAP) streamed bricks (slicer.streaming): the cap is drawn per
+//                                  brick with that brick's window texture; a fragment is kept
+//                                  by the brick holding its entry point, and a segment whose end
+//                                  leaves the window (it ran through bricks skipped as empty)
+//                                  adds nothing / reads the empty brick's scalar u_empty_t
 //   NODE_SPLIT                     (PREINT) segments are cut where the ray crosses node planes
 //                                  (integer voxel coordinate on an axis), see integrate_pieces()
 // Coordinates: the volume's box frame (slicer.plan): in_pos, u_eye, u_view_dir, u_normal,
@@ -91,6 +96,13 @@ uniform sampler2D u_noise;     // (64, 64) R32F, j in [0, 1), tiled over the ima
 
 #if defined CLIP
 uniform vec4 u_clip[CLIP_COUNT]; // half-spaces dot(xyz, p) <= w, box frame, unit normals
+#endif
+
+#if defined CAP && defined STREAM
+uniform vec3 u_brick_index;    // the brick drawn (x, y, z), of u_brick_counts bricks of
+uniform vec3 u_brick_counts;   // u_brick_cells cells
+uniform float u_brick_cells;
+uniform float u_empty_t;       // >= 0: the brick is empty and its scalar reads as this; < 0: read
 #endif
 
 #if defined CAP
@@ -363,11 +375,29 @@ void main() {
     p = plane_point(k, r);
 #endif
 #endif
+#if defined CAP && defined STREAM
+    // One brick keeps each cap fragment: the one holding its entry point (v_world is the
+    // same in every brick's draw of the cap, so exactly one brick matches).
+    vec3 owner = clamp(floor((v_world - u_box_min) / u_spacing / u_brick_cells), vec3(0.0),
+                       u_brick_counts - 1.0);
+    if (any(notEqual(owner, u_brick_index))) discard;
+#endif
     Segment seg = segment_cut(p, r);
     p = seg.p;
     float len = seg.len;
+#if defined CAP && defined STREAM
+    vec3 end_idx = (p + len * r - u_box_min) / u_spacing - u_win_lo;
+    bool outside = any(lessThan(end_idx, vec3(0.0))) || any(greaterThan(end_idx, u_win_shape - 1.0));
+#if defined MODE_PREINT || defined MODE_RIEMANN
+    // Through skipped segments only (slicer.streaming): adds exactly nothing.
+    if (outside) discard;
+#endif
+    float t_front = u_empty_t >= 0.0 ? u_empty_t : value_at(p);
+    float t_back = u_empty_t >= 0.0 || outside ? t_front : value_at(p + len * r);
+#else
     float t_front = value_at(p);
     float t_back = value_at(p + len * r);
+#endif
 
 #if defined MODE_PREINT && defined PIECES
     f_color = integrate_pieces(p, r, len, t_front);

@@ -1,0 +1,399 @@
+"""Streaming bricks: window textures, an LRU of them within the memory budget, the streamed draw.
+
+A *window texture* holds nodes ``[lo, hi]`` (inclusive, x y z) of a volume; the shader maps
+a node index ``i`` to the texture coordinate ``(i - u_win_lo + 0.5) / u_win_shape``
+(``shaders/slab.glsl``), so the whole volume is ``lo = 0, shape = u_shape``.  A brick's
+window is its nodes plus an apron of :func:`window_apron` nodes per side, so every
+segment the brick draws reads the same trilinear values as from the whole texture
+(segments are never split at brick faces, docs/bricks.md).  Lit windows carry the node
+gradients of the same nodes, computed from the window plus one node of halo, equal to the
+whole volume's (:func:`window_gradients`).
+
+A frame *streams* (docs/bricks.md, "Streaming") when ``Sampling(streaming=True)`` or, with
+``streaming=None``, when the volume or its gradient texture does not fit one texture of
+the renderer's budget (``Renderer.memory_budget_bytes``), the driver's per-texture cap or
+``GL_MAX_3D_TEXTURE_SIZE``: the planes are drawn brick by brick in visibility order, each
+with its window bound (uploaded on a miss, :class:`WindowCache`: least recently used out,
+its bytes never over the budget); empty (skipped) bricks are never read or uploaded.
+
+The entry cap is drawn per brick after the planes (:meth:`StreamDraw.cap`): the whole
+cap geometry, scissored to the brick's screen box, each fragment kept only by the brick
+that holds its (interpolated, so bit-identical) entry point.  The cap's segment ends at the
+nearest plane drawn at the pixel.  When that end lies outside the brick's window the cap
+is longer than any segment a drawn plane in front would leave, so the planes in front at
+that pixel were skipped as empty, and the cap runs through skipped segments only: it adds
+exactly nothing ("over"/"under": discarded), and its scalar reads the empty value ("mip",
+"xray": t = 0; "minip": t = 1) as an empty brick's cap does (docs/bricks.md).
+
+Functions here work outside the renderer too (block renders): :func:`upload_window` makes
+the textures of nodes ``[lo, hi]`` and :meth:`Window.use` binds them and sets the window
+uniforms on a program.  Regions are read as ``volume.data[z0:z1, y0:y1, x0:x1]``
+(:func:`read_block`), which works for arrays, memory maps and lazy arrays alike.
+"""
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+from preint.errors import InputError
+
+from .gllimits import check_texture, checked
+from .gpu import GL_TEXEL_BYTES, linear_clamped, texture_data
+from .passes import SAMPLER_UNITS, set_uniform
+
+__all__ = ["read_block", "window_gradients", "window_nbytes", "Window", "upload_window",
+           "WindowCache", "window_apron", "brick_window", "streaming_reason", "StreamDraw",
+           "cap_bricks", "GRADIENT_TEXEL_BYTES"]
+
+#: Bytes per texel of a gradient window (RGB32F).
+GRADIENT_TEXEL_BYTES = 12
+
+
+def read_block(volume, lo, hi):
+    """Nodes ``[lo, hi]`` (inclusive, ``(x, y, z)`` each) of ``volume.data`` as a C-contiguous ndarray.
+
+    Reads only that region (``volume.data[z0:z1+1, y0:y1+1, x0:x1+1]``).
+    """
+    (x0, y0, z0), (x1, y1, z1) = (tuple(int(v) for v in lo), tuple(int(v) for v in hi))
+    return np.ascontiguousarray(volume.data[z0:z1 + 1, y0:y1 + 1, x0:x1 + 1])
+
+
+def window_gradients(volume, lo, hi):
+    """``(nz, ny, nx, 3)`` float32 node gradients of nodes ``[lo, hi]``, equal to the whole volume's.
+
+    :func:`slicer.gradients.node_gradients` of the window widened by one node of halo
+    (clamped to the volume, where the one-sided border rule then applies as for the whole
+    volume), cropped back: central differences read one neighbour, so every value is the
+    whole volume's bit for bit.
+    """
+    from .gradients import node_gradients
+    n = np.asarray(volume.shape_xyz)
+    lo, hi = np.asarray(lo, int), np.asarray(hi, int)
+    glo, ghi = np.maximum(lo - 1, 0), np.minimum(hi + 1, n - 1)
+    grad = node_gradients(read_block(volume, glo, ghi), volume.spacing)
+    (x0, y0, z0), (x1, y1, z1) = lo - glo, hi - glo
+    return np.ascontiguousarray(grad[z0:z1 + 1, y0:y1 + 1, x0:x1 + 1])
+
+
+def window_nbytes(volume, lo, hi, *, gradient=False):
+    """Texture bytes of the window of nodes ``[lo, hi]`` (plus its gradient window)."""
+    count = math.prod(int(b) - int(a) + 1 for a, b in zip(lo, hi))
+    texel = GL_TEXEL_BYTES[volume.data.dtype.name] + (GRADIENT_TEXEL_BYTES if gradient else 0)
+    return count * texel
+
+
+@dataclass
+class Window:
+    """The textures of nodes ``[lo, lo + shape)`` of a volume (x, y, z), and their bytes."""
+
+    lo: tuple
+    shape: tuple
+    volume: object
+    gradient: object = None
+    nbytes: int = 0
+
+    @property
+    def uniforms(self) -> dict:
+        """``u_win_lo`` and ``u_win_shape`` of ``shaders/slab.glsl``."""
+        return {"u_win_lo": tuple(float(v) for v in self.lo),
+                "u_win_shape": tuple(float(v) for v in self.shape)}
+
+    def use(self, *programs):
+        """Bind the textures to the renderer's units and set the window uniforms on ``programs``."""
+        self.volume.use(SAMPLER_UNITS["u_volume"])
+        if self.gradient is not None:
+            self.gradient.use(SAMPLER_UNITS["u_gradient"])
+        for prog in programs:
+            for name, value in self.uniforms.items():
+                set_uniform(prog, name, value)
+
+    def release(self):
+        for tex in (self.volume, self.gradient):
+            if tex is not None:
+                tex.release()
+        self.volume = self.gradient = None
+
+
+def upload_window(ctx, volume, lo, hi, *, gradient=False, limits=None):
+    """The :class:`Window` of nodes ``[lo, hi]`` (inclusive, x y z) of ``volume``.
+
+    Parameters
+    ----------
+    ctx : moderngl.Context
+    volume : slicer.volume.Volume
+    lo, hi : (3,) int
+        First and last node per axis, ``0 <= lo < hi <= n - 1``.
+    gradient : bool
+        Also upload the window's node gradients (lighting).
+    limits : slicer.gllimits.GlLimits, optional
+        Checked before allocating (default: the context's).
+
+    Every texture is checked against the limits before it is made and against the GL
+    error state after (:func:`slicer.gllimits.checked`).
+    """
+    from .gllimits import GlLimits
+    limits = GlLimits.of(ctx) if limits is None else limits
+    lo = tuple(int(v) for v in lo)
+    hi = tuple(int(v) for v in hi)
+    n = volume.shape_xyz
+    if not all(0 <= a < b <= m - 1 for a, b, m in zip(lo, hi, n)):
+        raise InputError(f"window nodes {lo}..{hi} are not inside volume {volume.name!r} "
+                         f"({'x'.join(map(str, n))} nodes) with at least 2 nodes per axis")
+    shape = tuple(b - a + 1 for a, b in zip(lo, hi))
+    name = _dtype(volume)
+    what = f"the window texture of nodes {lo}..{hi} of volume {volume.name!r}"
+    fix = "use smaller bricks (bricks=)"
+    check_texture(what, shape, GL_TEXEL_BYTES[name], kind="3d", limits=limits, budget_bytes=None, fix=fix)
+    data, dtype = texture_data(volume, read_block(volume, lo, hi))
+    tex = checked(ctx, what, lambda: ctx.texture3d(shape, 1, data, dtype=dtype, alignment=1))
+    linear_clamped(tex)
+    win = Window(lo=lo, shape=shape, volume=tex, nbytes=window_nbytes(volume, lo, hi, gradient=gradient))
+    if gradient:
+        check_texture(what + " (gradients, RGB32F)", shape, GRADIENT_TEXEL_BYTES, kind="3d",
+                      limits=limits, budget_bytes=None, fix=fix)
+        grad = window_gradients(volume, lo, hi)
+        try:
+            win.gradient = checked(ctx, what + " (gradients)",
+                                   lambda: ctx.texture3d(shape, 3, grad, dtype="f4"))
+        except InputError:
+            win.release()
+            raise
+        linear_clamped(win.gradient)
+    return win
+
+
+def _dtype(volume):
+    name = volume.data.dtype.name
+    if name not in GL_TEXEL_BYTES:
+        raise InputError(f"volume {volume.name!r} has dtype {name}; convert it to uint8, uint16, "
+                         "int16 or float32")
+    return name
+
+
+class WindowCache:
+    """Window textures of one volume, least recently used out, within ``budget_bytes``.
+
+    ``nbytes`` is what the held windows take; it never exceeds the budget.  Counters
+    (``uploads``, ``uploaded_bytes``, ``hits``, ``peak_bytes``) run until :meth:`reset_counters`.
+    The windows are keyed by their node range and the identity of ``volume.data``
+    (held, so that the id cannot be reused; new data drops every window).
+    """
+
+    def __init__(self, ctx, budget_bytes, *, limits=None):
+        self.ctx = ctx
+        self.budget_bytes = int(budget_bytes)
+        self.limits = limits
+        self.windows = OrderedDict()
+        self.nbytes = 0
+        self._data = None
+        self.reset_counters()
+
+    def reset_counters(self):
+        """Start counting uploads, uploaded bytes, hits and the peak of held bytes anew."""
+        self.uploads = self.uploaded_bytes = self.hits = 0
+        self.peak_bytes = self.nbytes
+
+    def set_budget(self, budget_bytes):
+        """A new budget; the least recently used windows go until the rest fit it."""
+        self.budget_bytes = int(budget_bytes)
+        while self.windows and self.nbytes > self.budget_bytes:
+            self._drop(next(iter(self.windows)))
+
+    def window(self, volume, lo, hi, *, gradient=False):
+        """The window of nodes ``[lo, hi]`` (with gradients if asked), uploaded on a miss."""
+        if self._data is not volume.data:
+            self.release()
+            self._data = volume.data
+        key = (tuple(int(v) for v in lo), tuple(int(v) for v in hi))
+        win = self.windows.get(key)
+        if win is not None and (win.gradient is not None or not gradient):
+            self.windows.move_to_end(key)
+            self.hits += 1
+            return win
+        if win is not None:                      # a lit frame needs the gradients too
+            self._drop(key)
+        need = window_nbytes(volume, *key, gradient=gradient)
+        if need > self.budget_bytes:
+            raise InputError(f"the memory budget of {self.budget_bytes / 2**20:.2f} MiB cannot hold one "
+                             f"brick window of volume {volume.name!r} ({need / 2**20:.2f} MiB, nodes "
+                             f"{key[0]}..{key[1]}{' with gradients' if gradient else ''}); raise "
+                             "Renderer.memory_budget_bytes or use smaller bricks (bricks=)")
+        while self.windows and self.nbytes + need > self.budget_bytes:
+            self._drop(next(iter(self.windows)))
+        win = upload_window(self.ctx, volume, *key, gradient=gradient, limits=self.limits)
+        self.windows[key] = win
+        self.nbytes += win.nbytes
+        self.peak_bytes = max(self.peak_bytes, self.nbytes)
+        self.uploads += 1
+        self.uploaded_bytes += win.nbytes
+        return win
+
+    def _drop(self, key):
+        win = self.windows.pop(key)
+        self.nbytes -= win.nbytes
+        win.release()
+
+    def release(self):
+        """Free every window (the cache can be used again)."""
+        for key in list(self.windows):
+            self._drop(key)
+        self._data = None
+
+
+def window_apron(full_slab, spacing, *, jitter):
+    """Window nodes per side beyond a brick: a segment's reach plus one more slab, plus one node.
+
+    A plane fragment's segment runs at most one full slab past its brick (two with jitter);
+    the cap's at most one more where the rasteriser drew the first plane behind the entry
+    one plane late (docs/bricks.md): ``ceil(reach / spacing) + 1`` nodes cover the
+    trilinear footprint of every point read.
+    """
+    from .bricks import apron_nodes
+    return apron_nodes((3.0 if jitter else 2.0) * full_slab, spacing)
+
+
+def brick_window(grid, b, apron, shape_xyz):
+    """``(lo, hi)`` nodes of brick ``b``'s window: its nodes widened by ``apron``, clamped to the volume."""
+    lo = np.maximum(grid.node_lo[b] - np.asarray(apron), 0)
+    hi = np.minimum(grid.node_hi[b] + np.asarray(apron), np.asarray(shape_xyz) - 1)
+    return tuple(int(v) for v in lo), tuple(int(v) for v in hi)
+
+
+def streaming_reason(resources, volume, sampling, *, lit):
+    """Why this frame streams (a sentence), or None when it draws from one texture.
+
+    ``sampling.streaming``: True always streams (3D slicing), False never, None when
+    the volume (or, lit, its gradient texture) does not fit one texture of the
+    renderer's budget, the driver's per-texture cap or ``GL_MAX_3D_TEXTURE_SIZE``.
+    """
+    if sampling.slicing != "3d" or sampling.streaming is False:
+        return None
+    if sampling.streaming:
+        return "streaming=True"
+    limits = resources.limits
+    caps = [c for c in (resources.memory_budget_bytes, limits.max_texture_bytes) if c is not None]
+    cap = min(caps)
+    n = volume.shape_xyz
+    if max(n) > limits.max_3d_texture_size:
+        return (f"{max(n)} nodes along an axis, more than GL_MAX_3D_TEXTURE_SIZE "
+                f"({limits.max_3d_texture_size})")
+    count = math.prod(n)
+    texel = GL_TEXEL_BYTES.get(volume.data.dtype.name, 4)
+    if count * texel > cap:
+        return f"the volume texture ({count * texel / 2**20:.1f} MiB) is over {cap / 2**20:.1f} MiB"
+    if lit and count * GRADIENT_TEXEL_BYTES > cap:
+        return (f"the gradient texture ({count * GRADIENT_TEXEL_BYTES / 2**20:.1f} MiB) is over "
+                f"{cap / 2**20:.1f} MiB")
+    return None
+
+
+def cap_bricks(grid, view, projection, box_min, box_max):
+    """Bricks with a face on a front-facing face of the box (where cap fragments can start)."""
+    eye = np.asarray(view.eye, np.float64)
+    direction = np.asarray(view.view_direction, np.float64)
+    keep = np.zeros(grid.n, bool)
+    for axis in range(3):
+        for side, (bound, nodes, outward) in enumerate(((box_min, grid.node_lo, -1.0),
+                                                        (box_max, grid.node_hi, 1.0))):
+            plane = float(bound[axis])
+            if projection == "orthographic":
+                facing = outward * direction[axis] < 1e-9
+            else:
+                facing = outward * (eye[axis] - plane) > -1e-9 * (1.0 + abs(plane))
+            if facing:
+                edge = nodes[:, axis] == (0 if side == 0 else nodes[:, axis].max())
+                keep |= edge
+    return np.flatnonzero(keep)
+
+
+def _screen_box(corners, mvp, size):
+    """Pixel ``(x, y, w, h)`` covering the projected ``corners`` (box frame), or None: all."""
+    clip = np.c_[corners, np.ones(len(corners))] @ np.asarray(mvp, np.float64).T
+    w = clip[:, 3]
+    if np.any(w <= 1e-9 * np.abs(clip[:, :3]).max(initial=1.0)):
+        return None
+    ndc = clip[:, :2] / w[:, None]
+    px = (ndc * 0.5 + 0.5) * np.asarray(size, np.float64)
+    x0, y0 = np.floor(px.min(axis=0)).astype(int) - 1
+    x1, y1 = np.ceil(px.max(axis=0)).astype(int) + 1
+    x0, y0 = max(x0, 0), max(y0, 0)
+    x1, y1 = min(x1, size[0]), min(y1, size[1])
+    return (x0, y0, max(x1 - x0, 0), max(y1 - y0, 0))
+
+
+_CORNERS = np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)
+
+
+class StreamDraw:
+    """One streamed frame's draw: planes brick by brick, then the cap per brick.
+
+    Parameters
+    ----------
+    cache : WindowCache
+    volume : slicer.volume.Volume
+    grid : slicer.bricks.BrickGrid
+    layout : ((K,) int, (K,) int)
+        The drawn bricks in drawing order and their plane vertex counts
+        (:func:`slicer.bricks.plan_bricks`).
+    empty : (B,) bool
+        Bricks skipped as empty (never read or uploaded).
+    programs : (plane program, cap program)
+    frame : dict
+        ``fp`` (the frame plan), ``sampling``, ``lit``, ``size`` (w, h), ``empty_t``
+        (the scalar an empty brick's cap reads, or None: its cap adds nothing).
+    """
+
+    def __init__(self, cache, volume, grid, layout, empty, programs, frame):
+        self.cache, self.volume, self.grid = cache, volume, grid
+        self.order, self.counts = (np.asarray(a) for a in layout)
+        self.empty = np.asarray(empty, bool)
+        self.programs = programs
+        self.fp, self.lit, self.size = frame["fp"], frame["lit"], frame["size"]
+        self.empty_t = frame["empty_t"]
+        self.apron = window_apron(self.fp.full_slab, volume.spacing, jitter=frame["sampling"].jitter)
+        self.drawn_windows = []                  # brick order of this frame's plane windows
+
+    def _window(self, b):
+        lo, hi = brick_window(self.grid, b, self.apron, self.volume.shape_xyz)
+        return self.cache.window(self.volume, lo, hi, gradient=self.lit)
+
+    def planes(self, vao, *, first, blend):
+        """Draw every drawn brick's planes with its window bound (``passes.draw``'s ``planes``)."""
+        start = first
+        for b, count in zip(self.order, self.counts):
+            if count:
+                self._window(int(b)).use(self.programs[0])
+                vao.render(moderngl.TRIANGLES, vertices=int(count), first=int(start))
+            start += int(count)
+
+    def cap(self, vao, *, first, count):
+        """Draw the cap per brick holding a part of the box entry (``passes.draw``'s ``cap``)."""
+        ctx, prog, grid = self.programs[1].ctx, self.programs[1], self.grid
+        set_uniform(prog, "u_brick_counts", tuple(float(c) for c in grid.counts))
+        set_uniform(prog, "u_brick_cells", float(grid.size))
+        bricks = cap_bricks(grid, self.fp.view, self.fp.projection, self.volume.box_min,
+                            self.volume.box_max)
+        # Most recently drawn windows first: the LRU still holds them.
+        rank = np.full(grid.n, -1)
+        rank[self.order] = np.arange(len(self.order))
+        bricks = bricks[np.argsort(-rank[bricks], kind="stable")]
+        for b in bricks:
+            b = int(b)
+            if self.empty[b] and self.empty_t is None:
+                continue
+            box = _screen_box(np.where(_CORNERS, grid.box_max[b], grid.box_min[b]), self.fp.mvp, self.size)
+            if box is not None and (box[2] == 0 or box[3] == 0):
+                continue
+            ix, iy, iz = b % grid.counts[0], (b // grid.counts[0]) % grid.counts[1], \
+                b // (grid.counts[0] * grid.counts[1])
+            set_uniform(prog, "u_brick_index", (float(ix), float(iy), float(iz)))
+            set_uniform(prog, "u_empty_t", -1.0 if not self.empty[b] else float(self.empty_t))
+            if not self.empty[b]:
+                self._window(b).use(prog)
+            ctx.scissor = box
+            vao.render(moderngl.TRIANGLES, vertices=int(count), first=int(first))
+        ctx.scissor = None
