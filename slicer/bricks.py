@@ -29,6 +29,7 @@ valid front-to-back order (reverse it for back to front).
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections import OrderedDict
@@ -249,16 +250,23 @@ class BrickCache:
         lo, hi, _ = self._ranges[key]
         return lo, hi, 0.0
 
-    def geometry(self, grid, fp, *, back_to_front):
-        """``(vertices, first, count, order)`` of every brick for this frame's planes (LRU cached)."""
+    def geometry(self, grid, fp, *, back_to_front, only=None):
+        """``(vertices, first, count, order)`` of every brick for this frame's planes (LRU cached).
+
+        ``only``: a ``(B,)`` bool mask of the bricks to cut (the others are left out of
+        ``order``); streamed frames of large grids cut only the bricks they draw.
+        """
+        mask = None if only is None else hashlib.blake2b(np.packbits(only).tobytes()).hexdigest()
         key = (grid.size, grid.counts, tuple(fp.normal), fp.d0, fp.delta, fp.planes, fp.projection,
-               tuple(np.asarray(fp.view.eye, np.float64)), back_to_front)
+               tuple(np.asarray(fp.view.eye, np.float64)), back_to_front, mask)
         if key in self._geometry:
             self._geometry.move_to_end(key)
             return self._geometry[key]
         order = visibility_order(grid, fp.view, fp.projection)
         if back_to_front:
             order = order[::-1]
+        if only is not None:
+            order = order[np.asarray(only, bool)[order]]
         self._geometry[key] = brick_slices(grid, order, fp, back_to_front=back_to_front) + (order,)
         while len(self._geometry) > GEOMETRY_CACHE_SIZE:
             self._geometry.popitem(last=False)
@@ -293,11 +301,13 @@ def skip_mask(raw_min, raw_max, sampling, value_range, extinction):
     return raw_max <= lo, "maximum at the range's bottom"
 
 
-def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
+def plan_bricks(cache, volume, fp, sampling, value_range, extinction, *, kept_only=False):
     """``(FramePlan with brick geometry, BrickInfo)``: ``fp``'s planes cut into bricks, empty ones dropped.
 
     ``extinction`` is the TF's sampled extinction (over/under; None with a
-    given table); the cap (``fp.vertices[:fp.n_cap]``) is kept as it is.
+    given table); the cap (``fp.vertices[:fp.n_cap]``) is kept as it is.  ``kept_only``:
+    cut only the bricks drawn (streamed frames: large grids), the geometry cached per
+    empty set rather than per view.
     """
     from dataclasses import replace
     from .frame import BrickInfo
@@ -312,7 +322,8 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction):
     empty, rule = skip_mask(raw_min, raw_max, sampling, value_range, extinction)
     update_ms = 1e3 * (time.perf_counter() - t0)
     t0 = time.perf_counter()
-    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under")
+    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under",
+                                                   only=~empty if kept_only else None)
     kept = ~empty[order]
     f, c = first[kept], count[kept]
     # The drawn bricks in drawing order, their plane vertex counts and the empty mask:

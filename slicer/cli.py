@@ -535,9 +535,10 @@ def _outside_note(volume, tf, lo, hi, *, density=False):
     """
     import numpy as np
 
-    data = volume.data
-    below = np.count_nonzero(data < lo) / data.size
-    above = np.count_nonzero(data > hi) / data.size
+    from .streaming import count_outside
+
+    size = math.prod(volume.data.shape)
+    below, above = (count / size for count in count_outside(volume.data, lo, hi))  # slab by slab
     if tf is None:
         return f"{100 * (below + above):.3g}% of voxels outside (clamped to the ends)", None
     ext = tf.evaluate(tf.domain)[1]

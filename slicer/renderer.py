@@ -292,7 +292,7 @@ class Renderer:
             drawn = self._stream_bricks(volume, fp, drawn, reason)
         if drawn.bricks is not None:
             fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi),
-                                         _extinction(tf, cls, sampling))
+                                         _extinction(tf, cls, sampling), kept_only=reason is not None)
             defines += ("BRICKS",)
         progs = (self._program(defines),
                  self._program(defines + (("CAP", "STREAM") if reason is not None else ("CAP",))))

@@ -45,7 +45,7 @@ from .gllimits import check_texture, checked
 from .gpu import GL_TEXEL_BYTES, linear_clamped, texture_data
 from .passes import SAMPLER_UNITS, set_uniform
 
-__all__ = ["read_block", "window_gradients", "window_nbytes", "Window", "upload_window",
+__all__ = ["read_block", "z_slabs", "count_outside", "window_gradients", "window_nbytes", "Window", "upload_window",
            "WindowCache", "window_apron", "brick_window", "streaming_reason", "StreamDraw",
            "cap_bricks", "GRADIENT_TEXEL_BYTES"]
 
@@ -60,6 +60,27 @@ def read_block(volume, lo, hi):
     """
     (x0, y0, z0), (x1, y1, z1) = (tuple(int(v) for v in lo), tuple(int(v) for v in hi))
     return np.ascontiguousarray(volume.data[z0:z1 + 1, y0:y1 + 1, x0:x1 + 1])
+
+
+def z_slabs(data, *, slab_bytes=64 * 2 ** 20):
+    """``(z0, z1)`` ranges of whole z slices of about ``slab_bytes`` each, covering ``data``."""
+    nz, ny, nx = data.shape
+    step = max(1, int(slab_bytes // max(ny * nx * np.dtype(data.dtype).itemsize, 1)))
+    return [(z, min(z + step, nz)) for z in range(0, nz, step)]
+
+
+def count_outside(data, lo, hi):
+    """``(below, above)``: how many nodes of ``data`` lie below ``lo`` and above ``hi``.
+
+    Read one z slab at a time (:func:`z_slabs`), so a memory-mapped or lazy volume is
+    never held whole, nor a volume-sized boolean array made.
+    """
+    below = above = 0
+    for z0, z1 in z_slabs(data):
+        slab = np.asarray(data[z0:z1, :, :])
+        below += int(np.count_nonzero(slab < lo))
+        above += int(np.count_nonzero(slab > hi))
+    return below, above
 
 
 def window_gradients(volume, lo, hi):

@@ -220,10 +220,14 @@ class Volume:
         return _check_range(scalar_range, "scalar_range (--range)"), RANGE_SOURCES["given"]
 
     def fraction_outside(self, lo, hi) -> float:
-        """Fraction of nodes whose value lies outside ``[lo, hi]`` (the renderer clamps them)."""
-        data = self.data
-        outside = np.count_nonzero(data < lo) + np.count_nonzero(data > hi)
-        return outside / data.size
+        """Fraction of nodes whose value lies outside ``[lo, hi]`` (the renderer clamps them).
+
+        Counted one z slab at a time (:func:`slicer.streaming.count_outside`): memory maps
+        and lazy arrays are not read whole into memory.
+        """
+        from .streaming import count_outside
+        below, above = count_outside(self.data, lo, hi)
+        return (below + above) / math.prod(self.data.shape)
 
     # -- resampling -------------------------------------------------------------
     def downsample(self, factor, *, method="box") -> "Volume":
