@@ -171,7 +171,11 @@ class Renderer:
 
     @property
     def memory_budget_bytes(self):
-        """The most texture memory one volume (or its gradient) may take."""
+        """The most texture memory one volume (or its gradient) may take (bytes, default 2 GiB).
+
+        A volume over it streams (``Sampling(streaming=None)``, :mod:`slicer.streaming`):
+        its brick windows are then held in an LRU cache of at most this many bytes.
+        """
         return self.resources.memory_budget_bytes
 
     @memory_budget_bytes.setter
@@ -500,7 +504,7 @@ class Renderer:
         w = self._windows
         return StreamInfo(reason=reason, budget_bytes=w.budget_bytes, cached_bytes=w.nbytes,
                           peak_bytes=w.peak_bytes, uploads=w.uploads, uploaded_bytes=w.uploaded_bytes,
-                          hits=w.hits, apron=self._stream.apron)
+                          hits=w.hits, apron=self._stream.apron, finishes=w.finishes)
 
     # -- GL objects ---------------------------------------------------------------
     def _program(self, defines):

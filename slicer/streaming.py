@@ -45,8 +45,8 @@ from .gllimits import check_texture, checked
 from .gpu import GL_TEXEL_BYTES, linear_clamped, texture_data
 from .passes import SAMPLER_UNITS, set_uniform
 
-__all__ = ["read_block", "z_slabs", "count_outside", "window_gradients", "window_nbytes", "Window", "upload_window",
-           "WindowCache", "window_apron", "brick_window", "streaming_reason", "StreamDraw",
+__all__ = ["read_block", "z_slabs", "count_outside", "window_gradients", "texture_footprint",
+           "window_nbytes", "Window", "upload_window", "WindowCache", "window_apron", "brick_window", "streaming_reason", "StreamDraw",
            "cap_bricks", "GRADIENT_TEXEL_BYTES"]
 
 #: Bytes per texel of a gradient window (RGB32F).
@@ -100,11 +100,29 @@ def window_gradients(volume, lo, hi):
     return np.ascontiguousarray(grad[z0:z1 + 1, y0:y1 + 1, x0:x1 + 1])
 
 
-def window_nbytes(volume, lo, hi, *, gradient=False):
-    """Texture bytes of the window of nodes ``[lo, hi]`` (plus its gradient window)."""
-    count = math.prod(int(b) - int(a) + 1 for a, b in zip(lo, hi))
-    texel = GL_TEXEL_BYTES[volume.data.dtype.name] + (GRADIENT_TEXEL_BYTES if gradient else 0)
-    return count * texel
+def texture_footprint(shape, texel_bytes, limits=None):
+    """Bytes a ``shape`` (w, h, d) 3D texture takes in the driver's memory.
+
+    llvmpipe (``limits.max_texture_bytes`` set) pads every row to 64 bytes and the rows of
+    a layer to a multiple of 4 (Mesa's ``llvmpipe_texture_layout``: a 43³ R16 window takes
+    1.52x its texels, measured in RssAnon); other drivers: the texels' bytes.
+    """
+    w, h, d = (int(n) for n in shape)
+    if limits is not None and limits.max_texture_bytes is not None:
+        return -(-w * int(texel_bytes) // 64) * 64 * (-(-h // 4) * 4) * d
+    return w * h * d * int(texel_bytes)
+
+
+def window_nbytes(volume, lo, hi, *, gradient=False, limits=None):
+    """Texture bytes of the window of nodes ``[lo, hi]`` (plus its gradient window).
+
+    With ``limits``, the driver's footprint (:func:`texture_footprint`), else the texels' bytes.
+    """
+    shape = tuple(int(b) - int(a) + 1 for a, b in zip(lo, hi))
+    nbytes = texture_footprint(shape, GL_TEXEL_BYTES[volume.data.dtype.name], limits)
+    if gradient:
+        nbytes += texture_footprint(shape, GRADIENT_TEXEL_BYTES, limits)
+    return nbytes
 
 
 @dataclass
@@ -172,7 +190,8 @@ def upload_window(ctx, volume, lo, hi, *, gradient=False, limits=None):
     data, dtype = texture_data(volume, read_block(volume, lo, hi))
     tex = checked(ctx, what, lambda: ctx.texture3d(shape, 1, data, dtype=dtype, alignment=1))
     linear_clamped(tex)
-    win = Window(lo=lo, shape=shape, volume=tex, nbytes=window_nbytes(volume, lo, hi, gradient=gradient))
+    win = Window(lo=lo, shape=shape, volume=tex,
+                 nbytes=window_nbytes(volume, lo, hi, gradient=gradient, limits=limits))
     if gradient:
         check_texture(what + " (gradients, RGB32F)", shape, GRADIENT_TEXEL_BYTES, kind="3d",
                       limits=limits, budget_bytes=None, fix=fix)
@@ -198,8 +217,11 @@ def _dtype(volume):
 class WindowCache:
     """Window textures of one volume, least recently used out, within ``budget_bytes``.
 
-    ``nbytes`` is what the held windows take; it never exceeds the budget.  Counters
-    (``uploads``, ``uploaded_bytes``, ``hits``, ``peak_bytes``) run until :meth:`reset_counters`.
+    ``nbytes`` is what the held windows take in the driver's memory
+    (:func:`texture_footprint`), ``pending_bytes`` what evicted windows may still hold until
+    the draws queued before ``ctx.finish()`` are done; their sum never exceeds the budget.
+    Counters (``uploads``, ``uploaded_bytes``, ``hits``, ``finishes``, ``peak_bytes`` of the
+    sum) run until :meth:`reset_counters`.
     The windows are keyed by their node range and the identity of ``volume.data``
     (held, so that the id cannot be reused; new data drops every window).
     """
@@ -210,19 +232,19 @@ class WindowCache:
         self.limits = limits
         self.windows = OrderedDict()
         self.nbytes = 0
+        self.pending_bytes = 0         # released windows a queued draw may still hold
         self._data = None
         self.reset_counters()
 
     def reset_counters(self):
         """Start counting uploads, uploaded bytes, hits and the peak of held bytes anew."""
-        self.uploads = self.uploaded_bytes = self.hits = 0
-        self.peak_bytes = self.nbytes
+        self.uploads = self.uploaded_bytes = self.hits = self.finishes = 0
+        self.peak_bytes = self.nbytes + self.pending_bytes
 
     def set_budget(self, budget_bytes):
         """A new budget; the least recently used windows go until the rest fit it."""
         self.budget_bytes = int(budget_bytes)
-        while self.windows and self.nbytes > self.budget_bytes:
-            self._drop(next(iter(self.windows)))
+        self._make_room(0)
 
     def window(self, volume, lo, hi, *, gradient=False):
         """The window of nodes ``[lo, hi]`` (with gradients if asked), uploaded on a miss."""
@@ -237,25 +259,49 @@ class WindowCache:
             return win
         if win is not None:                      # a lit frame needs the gradients too
             self._drop(key)
-        need = window_nbytes(volume, *key, gradient=gradient)
+        need = window_nbytes(volume, *key, gradient=gradient, limits=self._limits())
         if need > self.budget_bytes:
             raise InputError(f"the memory budget of {self.budget_bytes / 2**20:.2f} MiB cannot hold one "
                              f"brick window of volume {volume.name!r} ({need / 2**20:.2f} MiB, nodes "
                              f"{key[0]}..{key[1]}{' with gradients' if gradient else ''}); raise "
                              "Renderer.memory_budget_bytes or use smaller bricks (bricks=)")
-        while self.windows and self.nbytes + need > self.budget_bytes:
-            self._drop(next(iter(self.windows)))
-        win = upload_window(self.ctx, volume, *key, gradient=gradient, limits=self.limits)
+        self._make_room(need)
+        win = upload_window(self.ctx, volume, *key, gradient=gradient, limits=self._limits())
         self.windows[key] = win
         self.nbytes += win.nbytes
-        self.peak_bytes = max(self.peak_bytes, self.nbytes)
+        self.peak_bytes = max(self.peak_bytes, self.nbytes + self.pending_bytes)
         self.uploads += 1
         self.uploaded_bytes += win.nbytes
         return win
 
+    def _make_room(self, need):
+        """Evict least recently used windows until ``need`` more bytes fit with those pending.
+
+        A released texture that a queued draw still samples is freed by the driver only when
+        that draw is done (llvmpipe keeps it with its scene until the scene is rasterised):
+        evicted bytes count as *pending* until ``ctx.finish()``, which runs whenever they
+        would not leave room, or reach an eighth of the budget.
+        """
+        while self.nbytes + self.pending_bytes + need > self.budget_bytes:
+            if self.pending_bytes and (not self.windows or self.pending_bytes >= self.budget_bytes // 8):
+                self.ctx.finish()
+                self.pending_bytes = 0
+                self.finishes += 1
+            elif self.windows:
+                self._drop(next(iter(self.windows)))
+            else:
+                break
+
+    def _limits(self):
+        from .gllimits import GlLimits
+        if self.limits is None:
+            self.limits = GlLimits.of(self.ctx)
+        return self.limits
+
     def _drop(self, key):
         win = self.windows.pop(key)
         self.nbytes -= win.nbytes
+        self.pending_bytes += win.nbytes
         win.release()
 
     def release(self):

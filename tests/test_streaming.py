@@ -9,7 +9,11 @@ for bit in every mode; a padded whole-volume window (only the mapping shifted) d
 as much as real brick windows do; streamed frames with and without eviction are
 identical; and streamed frames match in-memory ones to that rounding (stated tolerances).
 """
+import os
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,8 +26,9 @@ from slicer.gradients import node_gradients
 from slicer.lighting import Lighting
 from slicer.options import Classification, Sampling
 from slicer.renderer import Renderer
-from slicer.streaming import (WindowCache, brick_window, read_block, upload_window, window_apron,
-                              window_gradients)
+from slicer.gllimits import GlLimits
+from slicer.streaming import (WindowCache, brick_window, read_block, texture_footprint, upload_window,
+                              window_apron, window_gradients, window_nbytes)
 from slicer.synthetic import ct_head
 from slicer.volume import Volume
 
@@ -245,8 +250,11 @@ def test_empty_bricks_are_never_uploaded(renderer, head):
 
 def test_window_cache_lru_and_budget(ctx, head):
     lo_hi = [((0, 0, 0), (9, 9, 9)), ((8, 0, 0), (17, 9, 9)), ((16, 0, 0), (25, 9, 9))]
-    per = 1000 * 2                       # 10^3 nodes of 16-bit texels
-    cache = WindowCache(ctx, 2 * per)
+    limits = GlLimits.of(ctx)
+    per = window_nbytes(head, *lo_hi[0], limits=limits)        # 10^3 nodes of 16-bit texels
+    lit_bytes = window_nbytes(head, *lo_hi[0], gradient=True, limits=limits)
+    assert per >= 2000 and lit_bytes >= 14000
+    cache = WindowCache(ctx, 2 * per, limits=limits)
     for lo, hi in lo_hi:
         cache.window(head, lo, hi)
         assert cache.nbytes <= 2 * per
@@ -255,14 +263,40 @@ def test_window_cache_lru_and_budget(ctx, head):
     cache.window(head, *lo_hi[0])
     assert list(cache.windows) == [lo_hi[1], lo_hi[0]] and cache.hits == 1 and cache.uploads == 4
     assert cache.nbytes == cache.peak_bytes == 2 * per
-    cache.budget_bytes = 1000 * 14 + per
+    cache.set_budget(lit_bytes + per)
     lit = cache.window(head, *lo_hi[0], gradient=True)             # lit: again, with gradients
-    assert lit.gradient is not None and cache.nbytes == 1000 * 14 + per
+    assert lit.gradient is not None and cache.nbytes == lit_bytes + per
     assert list(cache.windows) == [lo_hi[1], lo_hi[0]] and cache.uploads == 5
+    cache.set_budget(lit_bytes)                                    # a smaller budget evicts at once
+    assert list(cache.windows) == [lo_hi[0]] and cache.nbytes == lit_bytes
     cache.release()
     assert cache.nbytes == 0 and not cache.windows
     with pytest.raises(InputError, match=r"memory budget of 0\.00 MiB cannot hold one brick window"):
         WindowCache(ctx, 100).window(head, (0, 0, 0), (9, 9, 9))
+
+
+def test_texture_footprint_is_what_llvmpipe_takes(ctx):
+    """llvmpipe pads rows to 64 bytes and layers to 4 rows; measured in RssAnon (15 %)."""
+    limits = GlLimits.of(ctx)
+    assert texture_footprint((43, 43, 43), 2) == 43 ** 3 * 2
+    if limits.max_texture_bytes is None:
+        pytest.skip("llvmpipe's texture layout")
+    assert texture_footprint((43, 43, 43), 2, limits) == 128 * 44 * 43
+    assert texture_footprint((32, 8, 3), 2, limits) == 64 * 8 * 3
+    # A fresh process: here freed textures of earlier tests would be reused by the heap.
+    code = ("from slicer.context import create_context\n"
+            "from benchmarks.bench_stream import rss_anon_bytes\n"
+            "import numpy as np\n"
+            "ctx = create_context(); data = np.zeros((43, 43, 43), np.uint16)\n"
+            "before = rss_anon_bytes()\n"
+            "t = [ctx.texture3d((43, 43, 43), 1, data, dtype='nu2') for _ in range(400)]\n"
+            "print(rss_anon_bytes() - before)\n")
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
+                         timeout=300, env={**os.environ, "PYTHONPATH": str(root)})
+    assert out.returncode == 0, out.stderr
+    grown = int(out.stdout.split()[-1])
+    assert 0.85 <= grown / (400 * texture_footprint((43, 43, 43), 2, limits)) <= 1.15
 
 
 def test_window_apron_covers_the_cap(head):
