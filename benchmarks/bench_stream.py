@@ -12,7 +12,8 @@ as R16) cannot fit, so frames stream (:mod:`slicer.streaming`).
 Frames: an oblique orthographic view twice (the second finds the brick ranges and geometry
 cached, and whatever windows the LRU kept), then a second view.  Per frame: wall time, the
 time of the brick ranges (a streamed pass over the whole memory map, first frame only), the
-windows uploaded and their bytes, cache hits, the bytes the cache held.  RssAnon (the
+windows uploaded and their texel bytes, cache hits, the bytes the cache held (the driver's
+footprint, evicted windows counted until ``ctx.finish()``, :class:`slicer.streaming.WindowCache`).  RssAnon (the
 process's anonymous resident memory, ``/proc/self/status``; llvmpipe's textures live
 there) is sampled every 20 ms by a thread; the goal is peak RssAnon <= budget + 1 GiB
 (issue 11).  The file is deleted afterwards unless ``--keep``.  Writes JSON (default
@@ -104,7 +105,8 @@ def _frame_record(frame, seconds):
     s, b = frame.info.streaming, frame.info.bricks
     return {"wall_s": round(seconds, 3), "reason": s.reason, "uploads": s.uploads,
             "uploaded_bytes": s.uploaded_bytes, "uploaded_mib": round(s.uploaded_bytes / 2 ** 20, 1),
-            "hits": s.hits, "cached_bytes": s.cached_bytes, "peak_cached_bytes": s.peak_bytes,
+            "hits": s.hits, "finishes": s.finishes, "cached_bytes": s.cached_bytes,
+            "peak_cached_bytes": s.peak_bytes,
             "budget_bytes": s.budget_bytes, "bricks": {"size": b.size, "total": b.total,
                                                        "drawn": b.drawn, "skipped": b.skipped,
                                                        "ranges_ms": round(b.ranges_ms, 1),

@@ -91,7 +91,7 @@ class StreamInfo(_Record):
     ``reason`` says why the frame streamed; ``budget_bytes`` is the window cache's budget
     (``Renderer.memory_budget_bytes``), ``cached_bytes`` what its windows hold after the
     frame and ``peak_bytes`` the most they held during it (never over the budget);
-    ``uploads``/``uploaded_bytes`` the windows (and their bytes) uploaded this frame,
+    ``uploads``/``uploaded_bytes`` the windows (and their texel bytes) uploaded this frame,
     ``hits`` those found in the cache; ``apron`` the window's nodes beyond a brick per axis;
     ``finishes`` the ``ctx.finish()`` calls that let the driver free evicted windows (bytes in
     the driver's memory, counting evicted windows until then: ``slicer.streaming.WindowCache``).

@@ -127,13 +127,18 @@ def window_nbytes(volume, lo, hi, *, gradient=False, limits=None):
 
 @dataclass
 class Window:
-    """The textures of nodes ``[lo, lo + shape)`` of a volume (x, y, z), and their bytes."""
+    """The textures of nodes ``[lo, lo + shape)`` of a volume (x, y, z), and their bytes.
+
+    ``nbytes``: what they take in the driver's memory (:func:`texture_footprint`);
+    ``data_bytes``: the texel bytes uploaded.
+    """
 
     lo: tuple
     shape: tuple
     volume: object
     gradient: object = None
     nbytes: int = 0
+    data_bytes: int = 0
 
     @property
     def uniforms(self) -> dict:
@@ -191,7 +196,8 @@ def upload_window(ctx, volume, lo, hi, *, gradient=False, limits=None):
     tex = checked(ctx, what, lambda: ctx.texture3d(shape, 1, data, dtype=dtype, alignment=1))
     linear_clamped(tex)
     win = Window(lo=lo, shape=shape, volume=tex,
-                 nbytes=window_nbytes(volume, lo, hi, gradient=gradient, limits=limits))
+                 nbytes=window_nbytes(volume, lo, hi, gradient=gradient, limits=limits),
+                 data_bytes=window_nbytes(volume, lo, hi, gradient=gradient))
     if gradient:
         check_texture(what + " (gradients, RGB32F)", shape, GRADIENT_TEXEL_BYTES, kind="3d",
                       limits=limits, budget_bytes=None, fix=fix)
@@ -220,8 +226,8 @@ class WindowCache:
     ``nbytes`` is what the held windows take in the driver's memory
     (:func:`texture_footprint`), ``pending_bytes`` what evicted windows may still hold until
     the draws queued before ``ctx.finish()`` are done; their sum never exceeds the budget.
-    Counters (``uploads``, ``uploaded_bytes``, ``hits``, ``finishes``, ``peak_bytes`` of the
-    sum) run until :meth:`reset_counters`.
+    Counters (``uploads``, ``uploaded_bytes`` of texels, ``hits``, ``finishes``,
+    ``peak_bytes`` of the sum) run until :meth:`reset_counters`.
     The windows are keyed by their node range and the identity of ``volume.data``
     (held, so that the id cannot be reused; new data drops every window).
     """
@@ -271,7 +277,7 @@ class WindowCache:
         self.nbytes += win.nbytes
         self.peak_bytes = max(self.peak_bytes, self.nbytes + self.pending_bytes)
         self.uploads += 1
-        self.uploaded_bytes += win.nbytes
+        self.uploaded_bytes += win.data_bytes
         return win
 
     def _make_room(self, need):

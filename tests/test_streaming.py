@@ -257,8 +257,10 @@ def test_window_cache_lru_and_budget(ctx, head):
     cache = WindowCache(ctx, 2 * per, limits=limits)
     for lo, hi in lo_hi:
         cache.window(head, lo, hi)
-        assert cache.nbytes <= 2 * per
+        # Evicted windows count until ctx.finish() lets the driver free them.
+        assert cache.nbytes + cache.pending_bytes <= 2 * per
     assert list(cache.windows) == [lo_hi[1], lo_hi[2]]            # the first went out
+    assert cache.finishes == 1 and cache.pending_bytes == 0
     cache.window(head, *lo_hi[1])                                  # a hit: now most recent
     cache.window(head, *lo_hi[0])
     assert list(cache.windows) == [lo_hi[1], lo_hi[0]] and cache.hits == 1 and cache.uploads == 4
