@@ -13,11 +13,11 @@ Frames: an oblique orthographic view twice (the second finds the brick ranges an
 cached, and whatever windows the LRU kept), then a second view.  Per frame: wall time, the
 time of the brick ranges (a streamed pass over the whole memory map, first frame only), the
 windows uploaded and their texel bytes, cache hits, the bytes the cache held (the driver's
-footprint, evicted windows counted until ``ctx.finish()``, :class:`slicer.streaming.WindowCache`).  RssAnon (the
-process's anonymous resident memory, ``/proc/self/status``; llvmpipe's textures live
-there) is sampled every 20 ms by a thread; the goal is peak RssAnon <= budget + 1 GiB
-(issue 11).  The file is deleted afterwards unless ``--keep``.  Writes JSON (default
-``benchmarks/results/stream.json``) and the first frame as a PNG next to it.
+footprint, evicted windows counted until ``ctx.finish()``: slicer.streaming.WindowCache).
+RssAnon (the process's anonymous resident memory, ``/proc/self/status``; llvmpipe's
+textures live there) is sampled every 20 ms by a thread; the goal is peak RssAnon <=
+budget + 1 GiB (issue 11).  The file is deleted afterwards unless ``--keep``.  Writes JSON
+(default ``benchmarks/results/stream.json``) and the first frame as a PNG next to it.
 """
 from __future__ import annotations
 

@@ -46,8 +46,8 @@ from .gpu import GL_TEXEL_BYTES, linear_clamped, texture_data
 from .passes import SAMPLER_UNITS, set_uniform
 
 __all__ = ["read_block", "z_slabs", "count_outside", "window_gradients", "texture_footprint",
-           "window_nbytes", "Window", "upload_window", "WindowCache", "window_apron", "brick_window", "streaming_reason", "StreamDraw",
-           "cap_bricks", "GRADIENT_TEXEL_BYTES"]
+           "window_nbytes", "Window", "upload_window", "WindowCache", "window_apron", "brick_window",
+           "streaming_reason", "StreamDraw", "cap_bricks", "GRADIENT_TEXEL_BYTES"]
 
 #: Bytes per texel of a gradient window (RGB32F).
 GRADIENT_TEXEL_BYTES = 12

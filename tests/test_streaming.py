@@ -337,3 +337,22 @@ def test_a_volume_over_the_real_3d_texture_limit_streams(ctx, renderer):
     frame = renderer.render(vol, cam, cls, Sampling(method="riemann", slices=8))
     assert "GL_MAX_3D_TEXTURE_SIZE" in frame.info.streaming.reason
     np.testing.assert_allclose(frame.image[..., 3], 1 - math.exp(-tau * 1.0), atol=1e-5)
+
+
+def test_a_memory_mapped_npy_streams_like_the_array(tmp_path, renderer, head):
+    """load_volume keeps the .npy a memory map; its streamed frame is the array's, bit for bit."""
+    import slicer
+    path = tmp_path / "head.npy"
+    np.save(path, head.data)
+    loaded = slicer.load_volume(path)
+    mapped = Volume(loaded.data, affine=head.affine)     # the phantom's orientation, same map
+    base = mapped.data
+    while not isinstance(base, np.memmap) and getattr(base, "base", None) is not None:
+        base = base.base
+    assert isinstance(base, np.memmap)
+    cls = _classification(dict(tf="ct-bone"))
+    cam = _cams(head)[1]
+    a = _render(renderer, head, cam, cls, Sampling(bricks=8, streaming=True), SMALL_BUDGET).image
+    b = _render(renderer, mapped, cam, cls, Sampling(bricks=8, streaming=True), SMALL_BUDGET).image
+    assert np.array_equal(a, b)
+    assert mapped.fraction_outside(-500, 500) == head.fraction_outside(-500, 500) > 0
