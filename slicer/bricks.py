@@ -118,7 +118,7 @@ def brick_ranges(data, grid, apron):
     Parameters
     ----------
     data : (nz, ny, nx) ndarray or lazy array
-        Anything read as ``data[z0:z1, :, :]`` (memory maps, lazy arrays).
+        Anything read as ``data[z0:z1, :, :]`` (memory maps, :class:`slicer.lazy.LazyArray`).
     grid : BrickGrid
     apron : (3,) int
         Extra nodes on each side along x, y, z (clamped to the volume).

@@ -142,6 +142,7 @@ class FrameInfo(_Record):
     split: str | None = None      # "nodes" / "none" for pre-integration, else None
     bricks: BrickInfo | None = None
     streaming: StreamInfo | None = None
+    level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume
 
 
 @dataclass

@@ -199,6 +199,9 @@ class Sampling:
         never (a volume that does not fit is refused).  Streamed frames are bricked
         (``bricks``, default :data:`slicer.bricks.DEFAULT_BRICK`, lowered to fit the 3D
         texture limit when not given).
+    level : int, optional
+        A multiscale volume's pyramid level to draw (0 finest; ``Volume.levels``).
+        None: the level whose voxels project to about one pixel (:mod:`slicer.lod`).
     """
 
     method: str = "preint"
@@ -216,6 +219,7 @@ class Sampling:
     termination_epsilon: float = 1.0 / 512.0
     termination_every: int = 16
     streaming: bool | None = None
+    level: int | None = None
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
@@ -247,6 +251,8 @@ class Sampling:
                 raise InputError("bricks work with slicing='3d' (2D stacks stay unbricked); "
                                  "drop bricks= or use slicing='3d'")
         object.__setattr__(self, "skip_empty", _flag(self.skip_empty, "skip_empty"))
+        if self.level is not None:
+            object.__setattr__(self, "level", whole(self.level, "level", 0, " (a pyramid level, 0 finest)"))
         self._check_termination()
         self._check_streaming()
 
