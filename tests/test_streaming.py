@@ -356,3 +356,17 @@ def test_a_memory_mapped_npy_streams_like_the_array(tmp_path, renderer, head):
     b = _render(renderer, mapped, cam, cls, Sampling(bricks=8, streaming=True), SMALL_BUDGET).image
     assert np.array_equal(a, b)
     assert mapped.fraction_outside(-500, 500) == head.fraction_outside(-500, 500) > 0
+
+
+def test_a_lazy_volume_streams_like_the_array(renderer, head):
+    """Volume of a lazy array-like (the shared interface): same bits, reads of windows and z slabs only."""
+    lazy = _Lazy(head.data)
+    vol = Volume(lazy, affine=head.affine)
+    cls = _classification(dict(tf="ct-bone", lighting=True))
+    cam = _cams(head)[0]
+    a = _render(renderer, head, cam, cls, Sampling(bricks=8, streaming=True), 2 ** 28).image
+    lazy.reads.clear()
+    b = _render(renderer, vol, cam, cls, Sampling(bricks=8, streaming=True), 2 ** 28).image
+    assert np.array_equal(a, b)
+    whole = (slice(0, 30), slice(0, 36), slice(0, 40))
+    assert lazy.reads and whole not in lazy.reads

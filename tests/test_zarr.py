@@ -261,7 +261,8 @@ def test_level_over_the_budget_names_a_coarser_level(gl_session, pyramid_dir):
     with Renderer(ctx=gl_session) as r:
         r.memory_budget_bytes = 2 * 32 * 32 * 24 * 2         # level 1 fits, level 0 does not
         with pytest.raises(InputError, match=r"budget.*--pyramid-level K"):
-            r.render(pyr, _camera(pyr), CLS, Sampling(level=0))
+            # streaming=False: by default a level over the budget streams (tests/test_streaming.py)
+            r.render(pyr, _camera(pyr), CLS, Sampling(level=0, streaming=False))
         assert r.render(pyr, _camera(pyr), CLS, Sampling(level=1)).info.level == 1
     assert pyr.levels[0].data.cache_misses == 0              # refused before reading anything
 
