@@ -426,8 +426,11 @@ class StreamDraw:
         ctx, prog, grid = self.programs[1].ctx, self.programs[1], self.grid
         set_uniform(prog, "u_brick_counts", tuple(float(c) for c in grid.counts))
         set_uniform(prog, "u_brick_cells", float(grid.size))
-        bricks = cap_bricks(grid, self.fp.view, self.fp.projection, self.volume.box_min,
-                            self.volume.box_max)
+        if self.fp.clipped:     # the cap lies on the region's faces, inside the box too
+            bricks = np.arange(grid.n)
+        else:
+            bricks = cap_bricks(grid, self.fp.view, self.fp.projection, self.volume.box_min,
+                                self.volume.box_max)
         # Most recently drawn windows first: the LRU still holds them.
         rank = np.full(grid.n, -1)
         rank[self.order] = np.arange(len(self.order))

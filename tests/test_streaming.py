@@ -370,3 +370,19 @@ def test_a_lazy_volume_streams_like_the_array(renderer, head):
     assert np.array_equal(a, b)
     whole = (slice(0, 30), slice(0, 36), slice(0, 40))
     assert lazy.reads and whole not in lazy.reads
+
+
+@pytest.mark.parametrize("case", ["over", "under", "mip", "xray"])
+def test_streamed_clipped_frames_match_in_memory_frames(renderer, head, case):
+    """A crop box and a clip plane: the cap lies inside the box (every brick may hold it)."""
+    from slicer.options import Clipping
+    spec, kw = CASES[case]
+    cls = _classification(spec)
+    clip = Clipping(crop=(4, 33, 3, 30, 2, 26), planes=[Clipping.plane(head.center, (1.0, 0.3, 0.2))])
+    tol = ROUNDING_UNLIT if "tf" in spec else ROUNDING_SCALAR
+    for cam in _cams(head):
+        memory = renderer.render(head, cam, cls, Sampling(bricks=8, clipping=clip, **kw)).image
+        streamed = _render(renderer, head, cam, cls, Sampling(bricks=8, clipping=clip, streaming=True, **kw),
+                           SMALL_BUDGET).image
+        assert memory[..., 3].max() > 0
+        np.testing.assert_allclose(streamed, memory, rtol=0, atol=tol)

@@ -24,6 +24,9 @@
 //                                  adds nothing / reads the empty brick's scalar u_empty_t
 //   NODE_SPLIT                     (PREINT) segments are cut where the ray crosses node planes
 //                                  (integer voxel coordinate on an axis), see integrate_pieces()
+//   BOUND_DEPTH                    (planes, bricked MIP/MinIP) every vertex at window depth
+//                                  u_bound_depth: a brick group's bound for the depth test
+//                                  against the running result (slicer.boundskip)
 // Coordinates: the volume's box frame (slicer.plan): in_pos, u_eye, u_view_dir, u_normal,
 // u_light are all there; u_mvp = P * V_world * box_to_world puts the picture in the world.
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0, 1, ... (u_normal points away
@@ -33,12 +36,19 @@
 #if defined VERTEX_SHADER
 
 uniform mat4 u_mvp;
+#if defined BOUND_DEPTH
+uniform float u_bound_depth;   // window depth in [0, 1] of every vertex of this draw
+#endif
 in vec3 in_pos;
 out vec3 v_world;
 
 void main() {
     v_world = in_pos;
     gl_Position = u_mvp * vec4(in_pos, 1.0);
+#if defined BOUND_DEPTH
+    // The geometry is already cut at the near plane; a constant depth only feeds the test.
+    gl_Position.z = (2.0 * u_bound_depth - 1.0) * gl_Position.w;
+#endif
 }
 
 #elif defined FRAGMENT_SHADER
@@ -110,7 +120,7 @@ uniform sampler2D u_first;     // per pixel: (sign * nearest plane index drawn t
 #endif
 uniform float u_index_sign;    // -1 where the index target blends with MAX (mip), else +1
 
-#if !defined CAP
+#if !defined CAP || (defined BRICKS && defined MODE_XRAY)
 uniform vec3 u_ray0;           // pixel rays in the box frame: ray(x, y) = u_ray0 + x u_ray_dx +
 uniform vec3 u_ray_dx;         // y u_ray_dy at gl_FragCoord (x, y): orthographic, a point near
 uniform vec3 u_ray_dy;         // the box centre on the ray; perspective, its direction from u_eye
@@ -427,8 +437,15 @@ void main() {
 #elif defined MODE_XRAY
     // Trapezoid = exact mean of the linear scalar over the segment; blue counts coverage.
 #if defined CAP && defined BRICKS
-    // Skipped bricks draw no lengths: the cap counts the whole chord instead.
-    f_color = vec4(0.5 * (t_front + t_back) * len, exit_distance(v_world, r), 1.0, 0.0);
+    // Skipped bricks draw no lengths: the cap counts the whole chord (in the region) instead,
+    // along the pixel's ray (well conditioned; r from v_world is not when the cap lies on the
+    // near plane, a hair in front of the eye).
+#if defined PERSPECTIVE
+    vec3 r_pixel = normalize(u_ray0 + gl_FragCoord.x * u_ray_dx + gl_FragCoord.y * u_ray_dy);
+#else
+    vec3 r_pixel = r;
+#endif
+    f_color = vec4(0.5 * (t_front + t_back) * len, region_exit(v_world, r_pixel), 1.0, 0.0);
 #elif defined CAP
     f_color = vec4(0.5 * (t_front + t_back) * len, len, 1.0, 0.0);
 #elif defined BRICKS
