@@ -306,9 +306,7 @@ class Renderer:
         defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit,
                                  clip=len(fp.region.halfspaces))
         brick_info = None
-        reason = streaming_reason(res, volume, drawn, lit=lit)
-        if reason is not None:
-            drawn = self._stream_bricks(volume, fp, drawn, reason)
+        drawn, reason = self._stream_bricks(volume, fp, drawn, lit)
         if drawn.bricks is not None:
             fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi),
                                          _extinction(tf, cls, sampling), kept_only=reason is not None)
@@ -489,14 +487,18 @@ class Renderer:
         return query.elapsed / 1e6, (query.samples if self.count_fragments else None)
 
     # -- streamed bricks (slicer.streaming) -----------------------------------------
-    def _stream_bricks(self, volume, fp, drawn, reason):
-        """``drawn`` with the brick edge of a streamed frame (given, or the largest that fits)."""
+    def _stream_bricks(self, volume, fp, drawn, lit):
+        """``(drawn, reason)``: a streamed frame's sampling with its brick edge (given, or the
+        largest that fits) and why it streams; ``(drawn, None)`` for a frame from one texture."""
+        reason = streaming_reason(self.resources, volume, drawn, lit=lit)
+        if reason is None:
+            return drawn, None
         if drawn.termination:
             raise InputError(f"this frame streams bricks ({reason}) and early ray termination does "
                              "not combine with streaming yet; drop termination, or use a smaller "
                              "volume (Volume.downsample) or a larger Renderer.memory_budget_bytes")
         if drawn.bricks is not None:
-            return drawn
+            return drawn, reason
         apron = max(window_apron(fp.full_slab, volume.spacing, jitter=drawn.jitter))
         size = min(DEFAULT_BRICK, self.resources.limits.max_3d_texture_size - 1 - 2 * apron)
         texel = 2 + 12                          # the widest window texel: 16-bit scalar + gradient
@@ -507,7 +509,7 @@ class Renderer:
                              f"({self.resources.limits.max_3d_texture_size}) cannot hold a brick with "
                              f"its apron of {apron} nodes; use fewer slices (a larger slab) or "
                              "downsample the volume")
-        return dataclasses.replace(drawn, bricks=size)
+        return dataclasses.replace(drawn, bricks=size), reason
 
     def _stream_draw(self, volume, fp, drawn, progs, camera, lit):
         """This frame's :class:`slicer.streaming.StreamDraw` (the window cache made on first use)."""
