@@ -126,6 +126,7 @@ class FrameInfo(_Record):
     ``Renderer(count_fragments=True)``, else None.
     ``distributed`` the :class:`slicer.distributed.DistributedInfo` of a frame
     rendered on Dask (:func:`slicer.distributed.render`), else None.
+    ``filter`` the scalar's reconstruction ("linear", "cubic", "bspline").
     """
 
     method: str | None
@@ -153,6 +154,7 @@ class FrameInfo(_Record):
     bricks: BrickInfo | None = None
     streaming: StreamInfo | None = None
     fragments: int | None = None
+    filter: str = "linear"
     level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume
     distributed: object = None    # slicer.distributed.DistributedInfo of a frame rendered on Dask
 

@@ -84,7 +84,7 @@ from .termination import Terminator, chunks
 from .frame import Frame, FrameInfo, LightingInfo, StreamInfo, TableInfo
 from .glsl import program_sources
 from .gllimits import check_image, checked, collect
-from .gpu import GpuResources, value_offset, value_scale
+from .gpu import GpuResources, coefficient_shape, value_offset, value_scale
 from .lod import level_volume
 from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
                       check_compatible, choice, split_options)
@@ -327,8 +327,9 @@ class Renderer:
         if drawn.bricks is not None:
             extinction = _extinction(tf, cls, sampling)
             if block is None:
+                coef = res.coefficient_texture(volume, sampling.filter)[1] if sampling.cubic else None
                 fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), extinction,
-                                             kept_only=reason is not None)
+                                             coefficients=coef, kept_only=reason is not None)
             else:
                 fp, brick_info, cap_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
                                                                   (lo, hi), extinction, block)
@@ -378,7 +379,7 @@ class Renderer:
             jitter=sampling.seed if sampling.jitter else None,
             image_size=(camera.height, camera.width), target_format=self.target_format,
             split=sampling.split if sampling.classifies and sampling.method == "preint" else None,
-            bricks=brick_info)
+            bricks=brick_info, filter=sampling.filter)
 
     def _bind(self, volume, camera, fp, tf, cls, sampling, scalar_range, window=None):
         """Bind this frame's textures; return its uniforms and the table's info.
@@ -389,24 +390,15 @@ class Renderer:
         lo, hi = scalar_range
         res = self.resources
         lit = cls.lighting is not None
-        win_lo, win_shape = (0.0, 0.0, 0.0), volume.shape_xyz
-        if window is not None:
-            textures = self._block_textures.get(volume, *window, lit=lit)
-            textures[0].use(SAMPLER_UNITS["u_volume"])
-            win_lo, win_shape = window[0], tuple(int(b - a + 1) for a, b in zip(*window))
-        elif self._stream is not None:
-            pass                       # windows are bound brick by brick (slicer.streaming)
-        elif sampling.slicing == "3d":
-            res.volume_texture(volume).use(SAMPLER_UNITS["u_volume"])
-        else:
-            res.stack_texture(volume, fp.axis).use(SAMPLER_UNITS["u_volume"])
+        (k_scale, k_offset), (win_lo, win_shape), gradient = self._bind_volume(volume, fp, sampling,
+                                                                                lit, window)
         view = fp.view
-        k_scale, k_offset = value_scale(volume), value_offset(volume)
         uniforms = {
             "u_mvp": fp.mvp, **_pixel_rays(camera, view), "u_eye": view.eye, "u_view_dir": view.view_direction,
             "u_normal": fp.normal, "u_d0": fp.d0, "u_delta": fp.delta,
             "u_box_min": volume.box_min, "u_box_max": volume.box_max, "u_spacing": volume.spacing,
             "u_shape": volume.shape_xyz, "u_win_lo": win_lo, "u_win_shape": win_shape,
+            "u_coef_shape": coefficient_shape(volume),
             "u_value_scale": k_scale / (hi - lo), "u_value_offset": (k_offset - lo) / (hi - lo),
             "u_table_n": float(cls.table_size), "u_index_sign": BLENDS[sampling.compositing].index_sign,
             **SAMPLER_UNITS,
@@ -429,12 +421,40 @@ class Renderer:
             res.tf_texture(tf, cls.table_size).use(SAMPLER_UNITS["u_tf"])
         if lit:
             li = cls.lighting
-            if self._stream is None:     # streamed: windows bound brick by brick
-                (textures[1] if window is not None else res.gradient_texture(volume)).use(SAMPLER_UNITS["u_gradient"])
+            if gradient is not None:
+                gradient.use(SAMPLER_UNITS["u_gradient"])
             uniforms.update(u_light=view.to_box(li.direction(camera)),
                             u_shade=(li.ambient, li.diffuse, li.specular, li.shininess),
                             u_g_floor=li.gradient_floor(volume.spacing, lo, hi))
         return uniforms, table_info
+
+    def _bind_volume(self, volume, fp, sampling, lit, window):
+        """Bind the scalar texture; return its value mapping, window and gradient texture.
+
+        ``((k_scale, k_offset), (win_lo, win_shape), gradient texture or None)``.
+        """
+        res = self.resources
+        k = (value_scale(volume), value_offset(volume))
+        win = ((0.0, 0.0, 0.0), volume.shape_xyz)
+        gradient = None
+        if window is not None:
+            textures = self._block_textures.get(volume, *window, lit=lit)
+            textures[0].use(SAMPLER_UNITS["u_volume"])
+            win = (window[0], tuple(int(b - a + 1) for a, b in zip(*window)))
+            gradient = textures[1] if lit else None
+        elif self._stream is not None:
+            pass                       # windows are bound brick by brick (slicer.streaming)
+        elif sampling.cubic:
+            # Coefficients are float32 in raw units: the texel is the raw value.
+            res.coefficient_texture(volume, sampling.filter)[0].use(SAMPLER_UNITS["u_volume"])
+            k = (1.0, 0.0)
+        elif sampling.slicing == "3d":
+            res.volume_texture(volume).use(SAMPLER_UNITS["u_volume"])
+        else:
+            res.stack_texture(volume, fp.axis).use(SAMPLER_UNITS["u_volume"])
+        if lit and window is None and not sampling.cubic and self._stream is None:    # a cubic frame differentiates the spline
+            gradient = res.gradient_texture(volume)
+        return k, win, gradient
 
     def _table_textures(self, tf, cls, fp, lit):
         """``(main texture, back texture or None, lengths, TableInfo)`` of this frame's table."""
@@ -532,6 +552,10 @@ class Renderer:
         reason = streaming_reason(self.resources, volume, drawn, lit=lit)
         if reason is None:
             return drawn, None
+        if drawn.cubic:
+            raise InputError(f"this frame streams bricks ({reason}) and filter={drawn.filter!r} does "
+                             "not combine with streaming yet (windows hold the data, not the spline "
+                             "coefficients); use filter='linear' or a smaller volume")
         if drawn.termination:
             raise InputError(f"this frame streams bricks ({reason}) and early ray termination does "
                              "not combine with streaming yet; drop termination, or use a smaller "
@@ -649,6 +673,10 @@ def _check_block(block, sampling):
     if sampling.termination:
         raise InputError("block= does not combine with termination=True: a block cannot see the "
                          "opacity of the blocks in front of it; render blocks with termination=False")
+    if sampling.cubic:
+        raise InputError(f"block= does not combine with filter={sampling.filter!r} yet (a block's "
+                         "window holds data, not B-spline coefficients); render blocks with "
+                         "filter='linear'")
 
 
 def _effective_sampling(cls, sampling):
