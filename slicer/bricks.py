@@ -35,6 +35,7 @@ valid front-to-back order (reverse it for back to front).
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections import OrderedDict
@@ -105,9 +106,18 @@ def apron_nodes(reach, spacing):
 
 def _window_reduce(arr, axis, lo, hi, op):
     """``op`` over ``arr[..., lo[j]:hi[j]+1, ...]`` along ``axis`` for each window j (stacked there)."""
-    parts = [op(np.take(arr, np.arange(a, b + 1), axis=axis), axis=axis, keepdims=True)
-             for a, b in zip(lo, hi)]
+    parts = []
+    for a, b in zip(lo, hi):
+        index = [slice(None)] * arr.ndim
+        index[axis] = slice(int(a), int(b) + 1)
+        parts.append(op(arr[tuple(index)], axis=axis, keepdims=True))
     return np.concatenate(parts, axis=axis)
+
+
+def _axis_windows(grid, axis_xyz, apron, n):
+    starts = np.unique(grid.node_lo[:, axis_xyz])
+    ends = np.unique(grid.node_hi[:, axis_xyz])
+    return np.maximum(starts - apron[axis_xyz], 0), np.minimum(ends + apron[axis_xyz], n - 1)
 
 
 def brick_ranges(data, grid, apron):
@@ -115,38 +125,28 @@ def brick_ranges(data, grid, apron):
 
     Parameters
     ----------
-    data : (nz, ny, nx) ndarray
+    data : (nz, ny, nx) ndarray or lazy array
+        Anything read as ``data[z0:z1, :, :]`` (memory maps, :class:`slicer.lazy.LazyArray`).
     grid : BrickGrid
     apron : (3,) int
         Extra nodes on each side along x, y, z (clamped to the volume).
 
     Separable: the min over a box is the min along x of the min along y of the
-    min along z, each over per-brick windows (read once per axis; a
-    memory-mapped volume is streamed, not copied).  A lazy array
-    (:class:`slicer.lazy.LazyArray`) is read one z slab of bricks (with its
-    apron) at a time.
+    min along z, each over per-brick windows.  The data are read once, one z
+    window of slices at a time (min and max of the same slab), so a memory-mapped
+    or lazy volume is streamed, never held whole; the rest works on the reduced planes.
     """
     nz, ny, nx = data.shape
-    windows = []
-    for axis_xyz, n in ((2, nz), (1, ny), (0, nx)):
-        starts = np.unique(grid.node_lo[:, axis_xyz])
-        ends = np.unique(grid.node_hi[:, axis_xyz])
-        windows.append((np.maximum(starts - apron[axis_xyz], 0),
-                        np.minimum(ends + apron[axis_xyz], n - 1)))
-    if not isinstance(data, np.ndarray):
-        (zlo, zhi), rest = windows[0], windows[1:]
-        slabs = [_separable_ranges(data[a:b + 1], [(np.array([0]), np.array([b - a]))] + rest)
-                 for a, b in zip(zlo, zhi)]
-        return tuple(np.concatenate([s[i] for s in slabs]) for i in (0, 1))
-    return _separable_ranges(data, windows)
-
-
-def _separable_ranges(data, windows):
-    """Raw (min, max) over the boxes ``windows`` (lo, hi per axis z, y, x), flattened C order."""
+    z_lo, z_hi = _axis_windows(grid, 2, apron, nz)
+    mins, maxs = [], []
+    for a, b in zip(z_lo, z_hi):
+        slab = np.asarray(data[int(a):int(b) + 1, :, :])
+        mins.append(slab.min(axis=0, keepdims=True))
+        maxs.append(slab.max(axis=0, keepdims=True))
     out = []
-    for op in (np.min, np.max):
-        arr = data
-        for axis_arr, (lo, hi) in enumerate(windows):
+    for arr, op in ((np.concatenate(mins), np.min), (np.concatenate(maxs), np.max)):
+        for axis_xyz, axis_arr, n in ((1, 1, ny), (0, 2, nx)):
+            lo, hi = _axis_windows(grid, axis_xyz, apron, n)
             arr = _window_reduce(arr, axis_arr, lo, hi, op)
         # arr[iz, iy, ix] -> brick b = ix + nx (iy + ny iz)
         out.append(np.asarray(arr, np.float64).ravel())
@@ -309,16 +309,19 @@ class BrickCache:
         lo, hi, _, _ = self._ranges[key]
         return lo, hi, 0.0
 
-    def geometry(self, grid, fp, *, back_to_front, order=None):
+    def geometry(self, grid, fp, *, back_to_front, order=None, only=None):
         """``(vertices, first, count, order)`` of every brick for this frame's planes (LRU cached).
 
         ``order``: the bricks' drawing order (default: visibility, back to front or front to back).
+        ``only``: a ``(B,)`` bool mask of the bricks to cut (the others are left out of
+        ``order``); streamed frames of large grids cut only the bricks they draw.
         """
         cut = fp.polygon_cut
+        mask = None if only is None else hashlib.blake2b(np.packbits(only).tobytes()).hexdigest()
         key = (grid.size, grid.counts, tuple(fp.normal), fp.d0, fp.delta, fp.planes, fp.projection,
                tuple(np.asarray(fp.view.eye, np.float64)), back_to_front,
                None if cut is None else np.asarray(cut, np.float64).tobytes(),
-               None if order is None else np.asarray(order).tobytes())
+               None if order is None else np.asarray(order).tobytes(), mask)
         if key in self._geometry:
             self._geometry.move_to_end(key)
             return self._geometry[key]
@@ -326,6 +329,8 @@ class BrickCache:
             order = visibility_order(grid, fp.view, fp.projection)
             if back_to_front:
                 order = order[::-1]
+        if only is not None:
+            order = order[np.asarray(only, bool)[order]]
         self._geometry[key] = brick_slices(grid, order, fp, back_to_front=back_to_front) + (order,)
         while len(self._geometry) > GEOMETRY_CACHE_SIZE:
             self._geometry.popitem(last=False)
@@ -372,7 +377,7 @@ def skip_mask(raw_min, raw_max, sampling, value_range, extinction, *, iso=None):
 
 
 def plan_bricks(cache, volume, fp, sampling, value_range, extinction, *, iso=None,
-                coefficients=None):
+                coefficients=None, kept_only=False):
     """``(FramePlan with brick geometry, BrickInfo)``: ``fp``'s planes cut into bricks, empty ones dropped.
 
     ``extinction`` is the TF's sampled extinction (over/under; None with a
@@ -381,6 +386,8 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction, *, iso=Non
     ``coefficients`` (a cubic frame, (nz, ny, nx)): the B-spline is a convex combination of
     the coefficients of the 4 nodes around a point per axis, so the skipping ranges are the
     coefficients' over the apron plus one node (they overshoot the data's range).
+    ``kept_only``: cut only the bricks drawn (streamed frames: large grids), the geometry
+    cached per empty set rather than per view.
     """
     from dataclasses import replace
     from .frame import BrickInfo
@@ -393,12 +400,17 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction, *, iso=Non
     empty, rule = skip_mask(raw_min, raw_max, sampling, value_range, extinction, iso=iso)
     update_ms = 1e3 * (time.perf_counter() - t0)
     t0 = time.perf_counter()
-    bound = bound_order(raw_min, raw_max, sampling, value_range)
+    # Streamed frames draw bricks in visibility order one window at a time: no bound groups.
+    bound = None if kept_only else bound_order(raw_min, raw_max, sampling, value_range)
     vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under",
-                                                   order=None if bound is None else bound[0])
+                                                   order=None if bound is None else bound[0],
+                                                   only=~empty if kept_only else None)
     kept = ~empty[order]
     outside = _outside(grid, fp.polygon_cut)
     f, c = first[kept], count[kept]
+    # The drawn bricks in drawing order, their plane vertex counts and the empty mask:
+    # streamed frames draw them one by one (slicer.streaming).
+    cache.layout = (order[kept], c, empty)
     idx = np.repeat(f - (np.cumsum(c) - c), c) + np.arange(int(c.sum()))
     planes = vertices[idx]
     groups = () if bound is None else bound_groups(c, bound[1][order][kept])

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-__all__ = ["Frame", "FrameInfo", "TableInfo", "LightingInfo", "BrickInfo"]
+__all__ = ["Frame", "FrameInfo", "TableInfo", "LightingInfo", "BrickInfo", "StreamInfo"]
 
 
 class _Record:
@@ -90,6 +90,30 @@ class BrickInfo(_Record):
 
 
 @dataclass
+class StreamInfo(_Record):
+    """A streamed frame (:mod:`slicer.streaming`): why, the budget, and what went up.
+
+    ``reason`` says why the frame streamed; ``budget_bytes`` is the window cache's budget
+    (``Renderer.memory_budget_bytes``), ``cached_bytes`` what its windows hold after the
+    frame and ``peak_bytes`` the most they held during it (never over the budget);
+    ``uploads``/``uploaded_bytes`` the windows (and their texel bytes) uploaded this frame,
+    ``hits`` those found in the cache; ``apron`` the window's nodes beyond a brick per axis;
+    ``finishes`` the ``ctx.finish()`` calls that let the driver free evicted windows (bytes in
+    the driver's memory, counting evicted windows until then: ``slicer.streaming.WindowCache``).
+    """
+
+    reason: str
+    budget_bytes: int
+    cached_bytes: int
+    peak_bytes: int
+    uploads: int
+    uploaded_bytes: int
+    hits: int
+    apron: tuple
+    finishes: int = 0
+
+
+@dataclass
 class FrameInfo(_Record):
     """How a frame was made.  Geometry (``plane_normal``, ``first_plane_depth``) is in the box frame.
 
@@ -130,6 +154,7 @@ class FrameInfo(_Record):
     split: str | None = None      # "nodes" / "none" for pre-integration and iso, else None
     bricks: BrickInfo | None = None
     iso: tuple | None = None      # the iso values (data units) of an "iso" frame, else None
+    streaming: StreamInfo | None = None
     fragments: int | None = None
     filter: str = "linear"
     level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume

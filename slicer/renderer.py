@@ -83,10 +83,10 @@ from preint.errors import InputError
 from .block_textures import BlockTextures
 from .blocks import plan_block
 from .boundskip import BoundSkipper
-from .bricks import BrickCache, plan_bricks
+from .bricks import DEFAULT_BRICK, BrickCache, plan_bricks
 from .context import create_context
 from .termination import Terminator, chunks
-from .frame import Frame, FrameInfo, LightingInfo, TableInfo
+from .frame import Frame, FrameInfo, LightingInfo, StreamInfo, TableInfo
 from .glsl import program_sources
 from .gllimits import check_image, checked, collect
 from .gpu import GpuResources, coefficient_shape, value_offset, value_scale
@@ -95,6 +95,7 @@ from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classificat
                       check_compatible, choice, split_options)
 from .passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
 from .frameplan import plan as plan_frame, table_lengths
+from .streaming import StreamDraw, WindowCache, streaming_reason, window_apron
 
 __all__ = ["Renderer", "render", "METHODS", "SLICINGS", "COMPOSITING", "TARGET_FORMATS",
            "TABLE_METHODS"]
@@ -171,6 +172,8 @@ class Renderer:
         self._vbo = None
         self._vaos = {}
         self._bricks = BrickCache()
+        self._windows = None           # slicer.streaming.WindowCache, made on the first streamed frame
+        self._stream = None            # this frame's StreamDraw, or None
         self._block_textures = BlockTextures(self.ctx)
         self._terminator = None
         self._bound_skipper = None
@@ -188,7 +191,11 @@ class Renderer:
 
     @property
     def memory_budget_bytes(self):
-        """The most texture memory one volume (or its gradient) may take."""
+        """The most texture memory one volume (or its gradient) may take (bytes, default 2 GiB).
+
+        A volume over it streams (``Sampling(streaming=None)``, :mod:`slicer.streaming`):
+        its brick windows are then held in an LRU cache of at most this many bytes.
+        """
         return self.resources.memory_budget_bytes
 
     @memory_budget_bytes.setter
@@ -218,6 +225,9 @@ class Renderer:
             if obj is not None:
                 obj.release()
         self.resources.release()
+        if self._windows is not None:
+            self._windows.release()
+            self._windows = None
         self._block_textures.release()
         for helper in (self._terminator, self._bound_skipper):
             if helper is not None:
@@ -320,20 +330,23 @@ class Renderer:
         defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit,
                                  clip=len(fp.region.halfspaces), iso=0 if iso is None else len(iso))
         brick_info, cap_uniforms, window = None, {}, None
-        if sampling.bricks is not None:
+        drawn, reason = self._stream_bricks(volume, fp, drawn, lit) if block is None else (drawn, None)
+        if drawn.bricks is not None:
             extinction = _extinction(tf, cls, sampling)
             if block is None:
                 coef = res.coefficient_texture(volume, sampling.filter)[1] if sampling.cubic else None
                 fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), extinction,
                                              iso=None if iso is None else iso.values,
-                                             coefficients=coef)
+                                             coefficients=coef, kept_only=reason is not None)
             else:
                 fp, brick_info, cap_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
                                                                   (lo, hi), extinction, block)
             defines += ("BRICKS",)
         bound = ("BOUND_DEPTH",) if fp.plane_groups else ()
-        cap_defines = defines + ("CAP",) + (("BLOCK",) if block is not None else ())
+        cap_defines = defines + ("CAP",) + (("BLOCK",) if block is not None else ()) + \
+            (("STREAM",) if reason is not None else ())
         progs = (self._program(defines + bound), self._program(cap_defines))
+        self._stream = None if reason is None else self._stream_draw(volume, fp, drawn, progs, camera, lit)
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi),
                                           window if windowed else None)
         for prog in progs:
@@ -354,6 +367,7 @@ class Renderer:
         info = self._info(fp, cls, sampling, camera, (lo, hi), range_source, table_info, brick_info)
         info.gpu_time_ms, info.wall_time_ms = gpu_ms, 1e3 * (time.perf_counter() - t_start)
         info.fragments = fragments
+        info.streaming = None if reason is None else self._stream_info(reason)
         self.last_info = info
         return Frame(image=image, info=info, texture=self._fbo["color"])
 
@@ -441,6 +455,8 @@ class Renderer:
             textures[0].use(SAMPLER_UNITS["u_volume"])
             win = (window[0], tuple(int(b - a + 1) for a, b in zip(*window)))
             gradient = textures[1] if lit else None
+        elif self._stream is not None:
+            pass                       # windows are bound brick by brick (slicer.streaming)
         elif sampling.cubic:
             # Coefficients are float32 in raw units: the texel is the raw value.
             res.coefficient_texture(volume, sampling.filter)[0].use(SAMPLER_UNITS["u_volume"])
@@ -449,7 +465,8 @@ class Renderer:
             res.volume_texture(volume).use(SAMPLER_UNITS["u_volume"])
         else:
             res.stack_texture(volume, fp.axis).use(SAMPLER_UNITS["u_volume"])
-        if lit and window is None and not sampling.cubic:    # a cubic frame differentiates the spline
+        if lit and window is None and not sampling.cubic and self._stream is None:
+            # A cubic frame differentiates the spline; streamed windows carry their gradients.
             gradient = (res.gradient_texture(volume) if sampling.slicing == "3d"
                         else res.gradient_stack(volume, fp.axis))
         return k, win, gradient
@@ -530,15 +547,17 @@ class Renderer:
         if sampling.termination:
             if self._terminator is None:
                 self._terminator = Terminator(ctx)
-            kw["planes"] = functools.partial(
+            kw["hooks"] = {"planes": functools.partial(
                 self._terminator.draw_planes, parts=chunks(fp.n_planes, fp.planes, sampling.termination_every),
-                color=targets["color"], index=targets["index"], epsilon=sampling.termination_epsilon)
+                color=targets["color"], index=targets["index"], epsilon=sampling.termination_epsilon)}
         if fp.plane_groups:
             if self._bound_skipper is None:
                 self._bound_skipper = BoundSkipper(ctx)
-            kw["planes"] = functools.partial(
+            kw["hooks"] = {"planes": functools.partial(
                 self._bound_skipper.draw_planes, groups=fp.plane_groups, color=targets["color"],
-                index=targets["index"], mode=compositing, program=progs[0])
+                index=targets["index"], mode=compositing, program=progs[0])}
+        if self._stream is not None:
+            kw["hooks"] = {"planes": self._stream.planes, "cap": self._stream.cap}
         if query is not None:
             with query:
                 draw(*args, **kw)
@@ -550,6 +569,57 @@ class Renderer:
         if query is None:
             return None, None
         return query.elapsed / 1e6, (query.samples if self.count_fragments else None)
+
+    # -- streamed bricks (slicer.streaming) -----------------------------------------
+    def _stream_bricks(self, volume, fp, drawn, lit):
+        """``(drawn, reason)``: a streamed frame's sampling with its brick edge (given, or the
+        largest that fits) and why it streams; ``(drawn, None)`` for a frame from one texture."""
+        reason = streaming_reason(self.resources, volume, drawn, lit=lit)
+        if reason is None:
+            return drawn, None
+        if drawn.cubic:
+            raise InputError(f"this frame streams bricks ({reason}) and filter={drawn.filter!r} does "
+                             "not combine with streaming yet (windows hold the data, not the spline "
+                             "coefficients); use filter='linear' or a smaller volume")
+        if drawn.termination:
+            raise InputError(f"this frame streams bricks ({reason}) and early ray termination does "
+                             "not combine with streaming yet; drop termination, or use a smaller "
+                             "volume (Volume.downsample) or a larger Renderer.memory_budget_bytes")
+        if drawn.bricks is not None:
+            return drawn, reason
+        apron = max(window_apron(fp.full_slab, volume.spacing, jitter=drawn.jitter))
+        size = min(DEFAULT_BRICK, self.resources.limits.max_3d_texture_size - 1 - 2 * apron)
+        texel = 2 + 12                          # the widest window texel: 16-bit scalar + gradient
+        while size > 2 and (size + 1 + 2 * apron) ** 3 * texel > self.memory_budget_bytes / 8:
+            size //= 2
+        if size < 2:
+            raise InputError(f"this frame streams bricks ({reason}) but GL_MAX_3D_TEXTURE_SIZE "
+                             f"({self.resources.limits.max_3d_texture_size}) cannot hold a brick with "
+                             f"its apron of {apron} nodes; use fewer slices (a larger slab) or "
+                             "downsample the volume")
+        return dataclasses.replace(drawn, bricks=size), reason
+
+    def _stream_draw(self, volume, fp, drawn, progs, camera, lit):
+        """This frame's :class:`slicer.streaming.StreamDraw` (the window cache made on first use)."""
+        budget = self.memory_budget_bytes
+        if self._windows is None:
+            self._windows = WindowCache(self.ctx, budget, limits=self.resources.limits)
+        windows = self._windows
+        windows.set_budget(budget)
+        windows.limits = self.resources.limits
+        windows.reset_counters()
+        order, counts, empty = self._bricks.layout
+        empty_t = None if drawn.classifies else (1.0 if drawn.compositing == "minip" else 0.0)
+        frame = {"fp": fp, "sampling": drawn, "lit": lit,
+                 "size": (camera.width, camera.height), "empty_t": empty_t}
+        return StreamDraw(windows, volume, self._bricks.grid(volume, drawn.bricks), (order, counts),
+                          empty, progs, frame)
+
+    def _stream_info(self, reason):
+        w = self._windows
+        return StreamInfo(reason=reason, budget_bytes=w.budget_bytes, cached_bytes=w.nbytes,
+                          peak_bytes=w.peak_bytes, uploads=w.uploads, uploaded_bytes=w.uploaded_bytes,
+                          hits=w.hits, apron=self._stream.apron, finishes=w.finishes)
 
     # -- GL objects ---------------------------------------------------------------
     def _program(self, defines):

@@ -245,7 +245,11 @@ class Volume:
         return below / self.data.size, above / self.data.size
 
     def _counts_outside(self, lo, hi):
-        parts = (self.data[sl] for sl in self.data.blocks()) if self.lazy else [self.data]
+        if self.lazy:
+            parts = (self.data[sl] for sl in self.data.blocks())
+        else:           # z slabs: a memory map makes no volume-sized boolean array
+            from .streaming import z_slabs
+            parts = (self.data[z0:z1] for z0, z1 in z_slabs(self.data))
         below = above = 0
         for part in parts:
             below += int(np.count_nonzero(part < lo))

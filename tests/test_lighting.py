@@ -337,7 +337,8 @@ def test_bad_lighting_input(renderer):
     try:
         renderer.memory_budget_bytes = 12 * 64 - 1          # one byte short of the 4x4x4 gradients
         with pytest.raises(InputError, match="gradient texture"):
-            render(constant_volume((4, 4, 4), 0.25), cam, _tf(), lighting=Lighting(), renderer=renderer).image
+            render(constant_volume((4, 4, 4), 0.25), cam, _tf(), lighting=Lighting(), renderer=renderer,
+                   streaming=False).image
         # 2D stacks: each gradient stack is counted in the budget like the 3D gradient texture.
         with pytest.raises(InputError, match="gradient stack along z"):
             render(constant_volume((4, 4, 4), 0.75), cam, _tf(), slicing="2d", lighting=Lighting(),
