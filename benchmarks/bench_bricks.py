@@ -66,7 +66,7 @@ def plane_area(volume, camera, sampling, classification, value_range):
     fp = plan(volume, camera, drawn, classification)
     if sampling.bricks is not None:
         ext = classification.tf.sample(classification.table_size)[1] if sampling.classifies else None
-        fp, _ = plan_bricks(BrickCache(), volume, fp, drawn, value_range, ext)
+        fp, _ = plan_bricks(BrickCache(), volume, fp, drawn, value_range, (ext, None))
     v = np.concatenate([fp.vertices[fp.n_cap:], np.ones((fp.n_planes, 1), np.float32)], axis=1)
     clip = v.astype(np.float64) @ fp.mvp.T
     xy = clip[:, :2] / clip[:, 3:4] * 0.5 * np.array([camera.width, camera.height])

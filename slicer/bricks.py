@@ -376,12 +376,13 @@ def skip_mask(raw_min, raw_max, sampling, value_range, extinction, *, iso=None):
     return raw_max <= lo, "maximum at the range's bottom"
 
 
-def plan_bricks(cache, volume, fp, sampling, value_range, extinction, *, iso=None,
-                coefficients=None, kept_only=False):
+def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficients=None,
+                kept_only=False):
     """``(FramePlan with brick geometry, BrickInfo)``: ``fp``'s planes cut into bricks, empty ones dropped.
 
-    ``extinction`` is the TF's sampled extinction (over/under; None with a
-    given table); ``iso`` the iso values of an "iso" frame (raw units); the cap
+    ``visible`` is ``(extinction, iso)``, what makes a brick visible: the TF's
+    sampled extinction (over/under; None with a given table) and the iso values
+    of an "iso" frame (raw units; else None); the cap
     (``fp.vertices[:fp.n_cap]``) is kept as it is.
     ``coefficients`` (a cubic frame, (nz, ny, nx)): the B-spline is a convex combination of
     the coefficients of the 4 nodes around a point per axis, so the skipping ranges are the
@@ -397,6 +398,7 @@ def plan_bricks(cache, volume, fp, sampling, value_range, extinction, *, iso=Non
         apron = tuple(a + 1 for a in apron)
     raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron, coefficients)
     t0 = time.perf_counter()
+    extinction, iso = visible
     empty, rule = skip_mask(raw_min, raw_max, sampling, value_range, extinction, iso=iso)
     update_ms = 1e3 * (time.perf_counter() - t0)
     t0 = time.perf_counter()

@@ -317,11 +317,7 @@ class Renderer:
         _check_block(block, sampling)
         cls = _iso_classification(cls, sampling)
         res = self.resources
-        check_image(camera.width, camera.height, limits=res.limits)
-        if sampling.classifies and sampling.method == "riemann":
-            res.check_tf_size(cls.table_size)
-        elif sampling.classifies and cls.table is None:
-            res.check_table_size(cls.table_size, cls.length_samples)
+        self._check_sizes(camera, cls, sampling)
         tf, (lo, hi), range_source = _resolve(volume, cls, sampling)
         iso = _checked_iso(cls, sampling, (lo, hi), range_source)
         drawn = _drawn_sampling(sampling)
@@ -335,8 +331,8 @@ class Renderer:
             extinction = _extinction(tf, cls, sampling)
             if block is None:
                 coef = res.coefficient_texture(volume, sampling.filter)[1] if sampling.cubic else None
-                fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), extinction,
-                                             iso=None if iso is None else iso.values,
+                visible = (extinction, None if iso is None else iso.values)
+                fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), visible,
                                              coefficients=coef, kept_only=reason is not None)
             else:
                 fp, brick_info, cap_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
@@ -370,6 +366,15 @@ class Renderer:
         info.streaming = None if reason is None else self._stream_info(reason)
         self.last_info = info
         return Frame(image=image, info=info, texture=self._fbo["color"])
+
+    def _check_sizes(self, camera, cls, sampling):
+        """Refuse an image, TF texture or table this GL cannot hold, before any work."""
+        res = self.resources
+        check_image(camera.width, camera.height, limits=res.limits)
+        if sampling.classifies and sampling.method == "riemann":
+            res.check_tf_size(cls.table_size)
+        elif sampling.classifies and cls.table is None:
+            res.check_table_size(cls.table_size, cls.length_samples)
 
     def _info(self, fp, cls, sampling, camera, scalar_range, range_source, table_info, brick_info):
         iso = sampling.compositing == "iso"
