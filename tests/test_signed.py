@@ -55,9 +55,12 @@ def dtype_pair(dtype):
 CAMERA = Camera.fit((13.0, 13.2, 14.3), width=40, height=36, azimuth=33, elevation=21)
 
 
+# iso needs 3D slicing (its 2D refusal is tested in tests/test_iso.py).
+MODES = [(c, s) for s in ("3d", "2d") for c in COMPOSITING if not (c == "iso" and s == "2d")]
+
+
 @pytest.mark.parametrize("dtype", list(RANGES))
-@pytest.mark.parametrize("compositing", COMPOSITING)
-@pytest.mark.parametrize("slicing", ["3d", "2d"])
+@pytest.mark.parametrize("compositing,slicing", MODES)
 def test_dtype_matches_float32(renderer, dtype, compositing, slicing):
     stored, as_float = dtype_pair(dtype)
     lo, hi = RANGES[dtype]
@@ -67,8 +70,6 @@ def test_dtype_matches_float32(renderer, dtype, compositing, slicing):
     opts = dict(compositing=compositing, slicing=slicing, slices=20, table_size=64,
                 scalar_range=None if tf is not None else (lo, hi))
     if compositing == "iso":
-        if slicing == "2d":
-            pytest.skip("iso needs 3D slicing (its refusal: tests/test_iso.py)")
         opts["iso"] = 0.5 * (lo + hi)          # data units: the same raw value in both
     a = render(stored, CAMERA, tf, **opts, renderer=renderer).image
     b = render(as_float, CAMERA, tf, **opts, renderer=renderer).image
