@@ -145,10 +145,10 @@ def render_block(source, camera, classification, sampling, block, block_texture=
     renderer = worker_renderer()
     res = renderer.resources
     had_volume = res.volume_tex is not None and res.volume_data is volume.data
-    windows_read = renderer._block_textures.bytes_read
+    windows_read = renderer.window_cache().read_bytes
     frame = renderer.render(volume, camera, classification, sampling, block=block,
                             block_texture=block_texture)
-    read = renderer._block_textures.bytes_read - windows_read
+    read = renderer.window_cache().read_bytes - windows_read
     if block_texture == "volume" and not had_volume:
         read += int(np.prod(volume.data.shape)) * volume.data.dtype.itemsize
     if frame.info.bricks.ranges_ms > 0:

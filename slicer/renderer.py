@@ -80,7 +80,6 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .block_textures import BlockTextures
 from .blocks import plan_block
 from .boundskip import BoundSkipper
 from .bricks import DEFAULT_BRICK, BrickCache, plan_bricks
@@ -172,9 +171,8 @@ class Renderer:
         self._vbo = None
         self._vaos = {}
         self._bricks = BrickCache()
-        self._windows = None           # slicer.streaming.WindowCache, made on the first streamed frame
+        self._windows = None           # slicer.streaming.WindowCache: streamed bricks, block windows
         self._stream = None            # this frame's StreamDraw, or None
-        self._block_textures = BlockTextures(self.ctx)
         self._terminator = None
         self._bound_skipper = None
         self._released = False
@@ -228,7 +226,6 @@ class Renderer:
         if self._windows is not None:
             self._windows.release()
             self._windows = None
-        self._block_textures.release()
         for helper in (self._terminator, self._bound_skipper):
             if helper is not None:
                 helper.release()
@@ -399,7 +396,7 @@ class Renderer:
         """Bind this frame's textures; return its uniforms and the table's info.
 
         ``window``: ``(lo, hi)`` nodes (x, y, z, inclusive) of a block render's
-        window textures (:mod:`slicer.block_textures`), else the whole volume.
+        window (:meth:`window_cache`, :mod:`slicer.streaming`), else the whole volume.
         """
         lo, hi = scalar_range
         res = self.resources
@@ -456,10 +453,9 @@ class Renderer:
         win = ((0.0, 0.0, 0.0), volume.shape_xyz)
         gradient = None
         if window is not None:
-            textures = self._block_textures.get(volume, *window, lit=lit)
-            textures[0].use(SAMPLER_UNITS["u_volume"])
-            win = (window[0], tuple(int(b - a + 1) for a, b in zip(*window)))
-            gradient = textures[1] if lit else None
+            block = self.window_cache().window(volume, *window, gradient=lit)
+            block.volume.use(SAMPLER_UNITS["u_volume"])
+            win, gradient = (block.lo, block.shape), block.gradient
         elif self._stream is not None:
             pass                       # windows are bound brick by brick (slicer.streaming)
         elif sampling.cubic:
@@ -606,12 +602,7 @@ class Renderer:
 
     def _stream_draw(self, volume, fp, drawn, progs, camera, lit):
         """This frame's :class:`slicer.streaming.StreamDraw` (the window cache made on first use)."""
-        budget = self.memory_budget_bytes
-        if self._windows is None:
-            self._windows = WindowCache(self.ctx, budget, limits=self.resources.limits)
-        windows = self._windows
-        windows.set_budget(budget)
-        windows.limits = self.resources.limits
+        windows = self.window_cache()
         windows.reset_counters()
         order, counts, empty = self._bricks.layout
         empty_t = None if drawn.classifies else (1.0 if drawn.compositing == "minip" else 0.0)
@@ -619,6 +610,17 @@ class Renderer:
                  "size": (camera.width, camera.height), "empty_t": empty_t}
         return StreamDraw(windows, volume, self._bricks.grid(volume, drawn.bricks), (order, counts),
                           empty, progs, frame)
+
+    def window_cache(self):
+        """The :class:`slicer.streaming.WindowCache` of streamed bricks and block windows.
+
+        Made on first use; kept at the current :attr:`memory_budget_bytes` and GL limits.
+        """
+        if self._windows is None:
+            self._windows = WindowCache(self.ctx, self.memory_budget_bytes, limits=self.resources.limits)
+        self._windows.set_budget(self.memory_budget_bytes)
+        self._windows.limits = self.resources.limits
+        return self._windows
 
     def _stream_info(self, reason):
         w = self._windows

@@ -25,7 +25,8 @@ that pixel were skipped as empty, and the cap runs through skipped segments only
 exactly nothing ("over"/"under": discarded), and its scalar reads the empty value ("mip",
 "xray": t = 0; "minip": t = 1) as an empty brick's cap does (docs/bricks.md).
 
-Functions here work outside the renderer too (block renders): :func:`upload_window` makes
+Block renders (:mod:`slicer.blocks`) bind their window (the block's nodes plus apron) from the
+same cache.  Functions here work outside the renderer too: :func:`upload_window` makes
 the textures of nodes ``[lo, hi]`` and :meth:`Window.use` binds them and sets the window
 uniforms on a program.  Regions are read as ``volume.data[z0:z1, y0:y1, x0:x1]``
 (:func:`slicer.volume.read_block`), which works for arrays, memory maps and lazy arrays alike.
@@ -108,7 +109,8 @@ class Window:
     """The textures of nodes ``[lo, lo + shape)`` of a volume (x, y, z), and their bytes.
 
     ``nbytes``: what they take in the driver's memory (:func:`texture_footprint`);
-    ``data_bytes``: the texel bytes uploaded.
+    ``data_bytes``: the texel bytes uploaded; ``read_bytes``: the voxel bytes read from the
+    volume to make them (the gradients' halo window included).
     """
 
     lo: tuple
@@ -117,6 +119,7 @@ class Window:
     gradient: object = None
     nbytes: int = 0
     data_bytes: int = 0
+    read_bytes: int = 0
 
     @property
     def uniforms(self) -> dict:
@@ -170,16 +173,19 @@ def upload_window(ctx, volume, lo, hi, *, gradient=False, limits=None):
     what = f"the window texture of nodes {lo}..{hi} of volume {volume.name!r}"
     fix = "use smaller bricks (bricks=)"
     check_texture(what, shape, GL_TEXEL_BYTES[name], kind="3d", limits=limits, budget_bytes=None, fix=fix)
-    data, dtype = texture_data(volume, read_block(volume, lo, hi))
+    voxels = read_block(volume, lo, hi)
+    data, dtype = texture_data(volume, voxels)
     tex = checked(ctx, what, lambda: ctx.texture3d(shape, 1, data, dtype=dtype, alignment=1))
     linear_clamped(tex)
     win = Window(lo=lo, shape=shape, volume=tex,
                  nbytes=window_nbytes(volume, lo, hi, gradient=gradient, limits=limits),
-                 data_bytes=window_nbytes(volume, lo, hi, gradient=gradient))
+                 data_bytes=window_nbytes(volume, lo, hi, gradient=gradient),
+                 read_bytes=voxels.nbytes)
     if gradient:
         check_texture(what + " (gradients, RGB32F)", shape, GRADIENT_TEXEL_BYTES, kind="3d",
                       limits=limits, budget_bytes=None, fix=fix)
         grad = window_gradients(volume, lo, hi)
+        win.read_bytes += _halo_nbytes(volume, lo, hi)
         try:
             win.gradient = checked(ctx, what + " (gradients)",
                                    lambda: ctx.texture3d(shape, 3, grad, dtype="f4"))
@@ -188,6 +194,13 @@ def upload_window(ctx, volume, lo, hi, *, gradient=False, limits=None):
             raise
         linear_clamped(win.gradient)
     return win
+
+
+def _halo_nbytes(volume, lo, hi):
+    """Voxel bytes :func:`window_gradients` reads: the window plus one node of halo (clamped)."""
+    n = np.asarray(volume.shape_xyz)
+    glo, ghi = np.maximum(np.asarray(lo) - 1, 0), np.minimum(np.asarray(hi) + 1, n - 1)
+    return int(np.prod(ghi - glo + 1)) * volume.data.dtype.itemsize
 
 
 def _dtype(volume):
@@ -205,7 +218,8 @@ class WindowCache:
     (:func:`texture_footprint`), ``pending_bytes`` what evicted windows may still hold until
     the draws queued before ``ctx.finish()`` are done; their sum never exceeds the budget.
     Counters (``uploads``, ``uploaded_bytes`` of texels, ``hits``, ``finishes``,
-    ``peak_bytes`` of the sum) run until :meth:`reset_counters`.
+    ``peak_bytes`` of the sum) run until :meth:`reset_counters`; ``read_bytes`` (voxel bytes
+    read from volumes to make windows, a distributed worker's accounting) never resets.
     The windows are keyed by their node range and the identity of ``volume.data``
     (held, so that the id cannot be reused; new data drops every window).
     """
@@ -217,6 +231,7 @@ class WindowCache:
         self.windows = OrderedDict()
         self.nbytes = 0
         self.pending_bytes = 0         # released windows a queued draw may still hold
+        self.read_bytes = 0
         self._data = None
         self.reset_counters()
 
@@ -256,6 +271,7 @@ class WindowCache:
         self.peak_bytes = max(self.peak_bytes, self.nbytes + self.pending_bytes)
         self.uploads += 1
         self.uploaded_bytes += win.data_bytes
+        self.read_bytes += win.read_bytes
         return win
 
     def _make_room(self, need):
