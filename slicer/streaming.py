@@ -43,7 +43,7 @@ import numpy as np
 from preint.errors import InputError
 
 from .gllimits import check_texture, checked
-from .gpu import GL_TEXEL_BYTES, linear_clamped, texture_data
+from .gpu import GL_TEXEL_BYTES, _dtype_name, linear_clamped, texture_data
 from .passes import SAMPLER_UNITS, set_uniform
 from .volume import read_block          # nodes [lo, hi] of a volume (arrays, memory maps, lazy)
 
@@ -71,9 +71,8 @@ def window_gradients(volume, lo, hi):
     whole volume's bit for bit.
     """
     from .gradients import node_gradients
-    n = np.asarray(volume.shape_xyz)
     lo, hi = np.asarray(lo, int), np.asarray(hi, int)
-    glo, ghi = np.maximum(lo - 1, 0), np.minimum(hi + 1, n - 1)
+    glo, ghi = _halo(volume, lo, hi)
     grad = node_gradients(read_block(volume, glo, ghi), volume.spacing)
     (x0, y0, z0), (x1, y1, z1) = lo - glo, hi - glo
     return np.ascontiguousarray(grad[z0:z1 + 1, y0:y1 + 1, x0:x1 + 1])
@@ -169,7 +168,7 @@ def upload_window(ctx, volume, lo, hi, *, gradient=False, limits=None):
         raise InputError(f"window nodes {lo}..{hi} are not inside volume {volume.name!r} "
                          f"({'x'.join(map(str, n))} nodes) with at least 2 nodes per axis")
     shape = tuple(b - a + 1 for a, b in zip(lo, hi))
-    name = _dtype(volume)
+    name = _dtype_name(volume)
     what = f"the window texture of nodes {lo}..{hi} of volume {volume.name!r}"
     fix = "use smaller bricks (bricks=)"
     check_texture(what, shape, GL_TEXEL_BYTES[name], kind="3d", limits=limits, budget_bytes=None, fix=fix)
@@ -196,19 +195,15 @@ def upload_window(ctx, volume, lo, hi, *, gradient=False, limits=None):
     return win
 
 
-def _halo_nbytes(volume, lo, hi):
-    """Voxel bytes :func:`window_gradients` reads: the window plus one node of halo (clamped)."""
+def _halo(volume, lo, hi):
+    """Nodes ``[lo - 1, hi + 1]`` clamped to the volume: what :func:`window_gradients` reads."""
     n = np.asarray(volume.shape_xyz)
-    glo, ghi = np.maximum(np.asarray(lo) - 1, 0), np.minimum(np.asarray(hi) + 1, n - 1)
+    return np.maximum(np.asarray(lo) - 1, 0), np.minimum(np.asarray(hi) + 1, n - 1)
+
+
+def _halo_nbytes(volume, lo, hi):
+    glo, ghi = _halo(volume, lo, hi)
     return int(np.prod(ghi - glo + 1)) * volume.data.dtype.itemsize
-
-
-def _dtype(volume):
-    name = volume.data.dtype.name
-    if name not in GL_TEXEL_BYTES:
-        raise InputError(f"volume {volume.name!r} has dtype {name}; convert it to uint8, uint16, "
-                         "int16 or float32")
-    return name
 
 
 class WindowCache:
