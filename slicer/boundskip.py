@@ -20,9 +20,9 @@ the float32 rounding of the shader's ``t`` against the float64 bound.
 """
 from __future__ import annotations
 
-import moderngl
 import numpy as np
 
+from .depthmark import MARK_UNIT, MarkTargets
 from .glsl import program_sources
 
 __all__ = ["BoundSkipper", "bound_groups", "MARGIN", "GROUPS"]
@@ -72,53 +72,21 @@ class BoundSkipper:
             vertex, fragment = program_sources("bound_mark", (define,))
             self.programs[mode] = ctx.program(vertex_shader=vertex, fragment_shader=fragment)
         self.vaos = {mode: ctx.vertex_array(p, []) for mode, p in self.programs.items()}
-        self._targets = None       # (color, index, depth, planes fbo, mark fbo)
-
-    def targets(self, color, index):
-        """``(planes framebuffer with depth, mark framebuffer)`` over the renderer's targets."""
-        t = self._targets
-        if t is None or t[0] is not color or t[1] is not index:
-            self._release_targets()
-            depth = self.ctx.depth_texture(color.size)
-            planes = self.ctx.framebuffer(color_attachments=[color, index], depth_attachment=depth)
-            mark = self.ctx.framebuffer(depth_attachment=depth)
-            self._targets = (color, index, depth, planes, mark)
-        return self._targets[3], self._targets[4]
+        self.marks = MarkTargets(ctx)
 
     def draw_planes(self, vao_planes, *, first, blend, groups, color, index, mode, program):
         """Draw the plane vertex ``groups`` (after ``first``), marking the running result after each."""
-        ctx = self.ctx
-        planes, mark = self.targets(color, index)
-        mark.use()
-        mark.clear(depth=1.0)
-        self.programs[mode]["u_color"].value = 7
-        ctx.enable(moderngl.DEPTH_TEST)
-        for i, (start, count, bound) in enumerate(groups):
-            planes.use()
-            planes.depth_mask = False
-            ctx.depth_func = "<"
-            ctx.blend_func, ctx.blend_equation = blend
+        self.programs[mode]["u_color"].value = MARK_UNIT
+
+        def bound_depth(group):
+            bound = group[2]
             depth = 1.0 - bound - MARGIN if mode == "mip" else bound - MARGIN
             program["u_bound_depth"].value = float(min(max(depth, 0.0), 1.0))
-            vao_planes.render(moderngl.TRIANGLES, vertices=count, first=first + start)
-            if i + 1 < len(groups):
-                mark.use()
-                mark.depth_mask = True
-                ctx.depth_func = "1"
-                color.use(7)
-                ctx.disable(moderngl.BLEND)
-                self.vaos[mode].render(moderngl.TRIANGLES, vertices=3)
-                ctx.enable(moderngl.BLEND)
-        ctx.disable(moderngl.DEPTH_TEST)
-        ctx.depth_func = "<"
 
-    def _release_targets(self):
-        if self._targets is not None:
-            for obj in self._targets[2:][::-1]:
-                obj.release()
-            self._targets = None
+        self.marks.draw(vao_planes, first=first, parts=groups, blend=blend, targets=(color, index),
+                        mark_vao=self.vaos[mode], depth_func="<", before=bound_depth)
 
     def release(self):
-        self._release_targets()
+        self.marks.release()
         for obj in list(self.vaos.values()) + list(self.programs.values()):
             obj.release()

@@ -13,8 +13,7 @@ without depth, as before.
 """
 from __future__ import annotations
 
-import moderngl
-
+from .depthmark import MARK_UNIT, MarkTargets
 from .glsl import program_sources
 
 __all__ = ["Terminator", "chunks"]
@@ -29,59 +28,23 @@ def chunks(n_vertices, planes, every):
 
 
 class Terminator:
-    """The marking program, its empty vertex array, and depth targets per colour target."""
+    """The marking program, its empty vertex array, and the depth targets (:class:`MarkTargets`)."""
 
     def __init__(self, ctx):
         self.ctx = ctx
         vertex, fragment = program_sources("terminate")
         self.program = ctx.program(vertex_shader=vertex, fragment_shader=fragment)
         self.vao = ctx.vertex_array(self.program, [])
-        self._targets = None       # (key, depth, planes fbo, mark fbo)
-
-    def targets(self, color, index):
-        """``(planes framebuffer with depth, mark framebuffer)`` over the renderer's targets."""
-        key = (color, index)      # the objects (held here), so a new target never matches
-        if self._targets is None or self._targets[0][0] is not color or self._targets[0][1] is not index:
-            self._release_targets()
-            depth = self.ctx.depth_texture(color.size)
-            planes = self.ctx.framebuffer(color_attachments=[color, index], depth_attachment=depth)
-            mark = self.ctx.framebuffer(depth_attachment=depth)
-            self._targets = (key, depth, planes, mark)
-        return self._targets[2], self._targets[3]
+        self.marks = MarkTargets(ctx)
 
     def draw_planes(self, vao_planes, *, first, blend, parts, color, index, epsilon):
         """Draw the plane vertex ``parts`` (after ``first``), marking opaque pixels after each."""
-        ctx = self.ctx
-        planes, mark = self.targets(color, index)
-        mark.use()
-        mark.clear(depth=1.0)
         self.program["u_epsilon"].value = float(epsilon)
-        self.program["u_color"].value = 7
-        ctx.enable(moderngl.DEPTH_TEST)
-        for i, (start, count) in enumerate(parts):
-            planes.use()
-            planes.depth_mask = False
-            ctx.depth_func = "<="
-            ctx.blend_func, ctx.blend_equation = blend
-            vao_planes.render(moderngl.TRIANGLES, vertices=count, first=first + start)
-            if i + 1 < len(parts):
-                mark.use()
-                mark.depth_mask = True
-                ctx.depth_func = "1"
-                color.use(7)
-                ctx.disable(moderngl.BLEND)
-                self.vao.render(moderngl.TRIANGLES, vertices=3)
-                ctx.enable(moderngl.BLEND)
-        ctx.disable(moderngl.DEPTH_TEST)
-        ctx.depth_func = "<"
-
-    def _release_targets(self):
-        if self._targets is not None:
-            for obj in self._targets[1:][::-1]:
-                obj.release()
-            self._targets = None
+        self.program["u_color"].value = MARK_UNIT
+        self.marks.draw(vao_planes, first=first, parts=parts, blend=blend, targets=(color, index),
+                        mark_vao=self.vao, depth_func="<=")
 
     def release(self):
-        self._release_targets()
+        self.marks.release()
         self.vao.release()
         self.program.release()
