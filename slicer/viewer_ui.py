@@ -272,8 +272,9 @@ def editable_tf(volume, classification):
     units) and the scalars its domain spans in this volume."""
     tf = classification.tf
     if tf.domain_units == "percentile" and classification.scalar_range is None:
-        from preint.transfer import resolve_domain
-        tf = tf.with_domain(*resolve_domain(tf, volume.data), units="data")
+        # The volume's own resolution: cached per domain, block by block for lazy data.
+        domain, _ = volume.resolve_range(None, tf.domain, domain_units="percentile")
+        tf = tf.with_domain(*domain, units="data")
     (lo, hi), _ = volume.resolve_range(classification.scalar_range, tf.domain,
                                        domain_units=tf.domain_units)
     return tf, (float(lo), float(hi))
