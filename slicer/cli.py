@@ -891,7 +891,7 @@ def _local_cluster_frame(sd, workers, scene, blocks):
         import distributed
     except ImportError:
         raise InputError("--workers needs dask.distributed; install the extra: "
-                         "pip install 'slicer[distributed]'") from None
+                         "pip install 'preint-slicer[distributed]'") from None
     with sd.local_cluster(workers) as cluster, distributed.Client(cluster) as client:
         return sd.render(*scene, client=client, blocks=blocks)
 

@@ -240,7 +240,7 @@ def _client(client):
         import distributed
     except ImportError:
         raise InputError("distributed rendering needs dask.distributed; install the extra: "
-                         "pip install 'slicer[distributed]' (or dask[distributed])") from None
+                         "pip install 'preint-slicer[distributed]' (or dask[distributed])") from None
     if isinstance(client, str):
         scheduler = client
         try:
