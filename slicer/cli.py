@@ -184,6 +184,10 @@ def _add_filter_option(g):
                         "coefficients, 4 bytes per voxel on the GPU; removes trilinear terracing, "
                         "costs 8 texture fetches per sample); bspline: cubic B-spline of the raw "
                         "data, smoothing without the prefilter (default: %(default)s)")
+    g.add_argument("--texel-exact", action="store_true",
+                   help="with --filter linear (3d): trilinear filtering in the shader, float32 "
+                        "weights, so that streamed bricks and --workers/--scheduler block renders "
+                        "equal the one-texture frame bit for bit (about 1.7x the frame time)")
 
 
 def _add_iso_options(p):
@@ -665,7 +669,8 @@ def _render_options(args):
                        jitter=args.jitter, seed=args.seed, split=args.split,
                        clipping=_clipping(args), bricks=args.bricks, skip_empty=args.skip_empty,
                        termination=args.termination, filter=args.filter,
-                       level=getattr(args, "pyramid_level", None))
+                       level=getattr(args, "pyramid_level", None),
+                       texel_exact=getattr(args, "texel_exact", False))
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),

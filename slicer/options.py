@@ -308,6 +308,14 @@ class Sampling:
     level : int, optional
         A multiscale volume's pyramid level to draw (0 finest; ``Volume.levels``).
         None: the level whose voxels project to about one pixel (:mod:`slicer.lod`).
+    texel_exact : bool
+        ``filter="linear"``, 3D slicing: trilinear filtering in the shader (8 texel
+        fetches blended with float32 weights) instead of the texture unit.  The image then
+        does not depend on which texture holds the data: streamed bricks and block renders
+        (:mod:`slicer.streaming`, :mod:`slicer.distributed`) give the in-memory frame bit
+        for bit, where the texture unit's rounding of window coordinates moves them by
+        1e-6..4e-5 (docs/bricks.md, "Streaming"); GPUs' 8-bit filter weights are avoided
+        too.  Costs about 1.7x the frame time on llvmpipe (more on GPUs).
     """
 
     method: str = "preint"
@@ -327,6 +335,7 @@ class Sampling:
     streaming: bool | None = None
     filter: str = "linear"
     level: int | None = None
+    texel_exact: bool = False
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
@@ -366,6 +375,14 @@ class Sampling:
             object.__setattr__(self, "level", whole(self.level, "level", 0, " (a pyramid level, 0 finest)"))
         self._check_termination()
         self._check_streaming()
+        self._check_texel_exact()
+
+    def _check_texel_exact(self):
+        object.__setattr__(self, "texel_exact", _flag(self.texel_exact, "texel_exact"))
+        if self.texel_exact and (self.slicing != "3d" or self.filter != "linear"):
+            raise InputError(f"texel_exact=True works with slicing='3d' and filter='linear' (got "
+                             f"slicing={self.slicing!r}, filter={self.filter!r}): the cubic filters "
+                             "and 2D stacks filter on their own; drop texel_exact or change them")
 
     def _check_streaming(self):
         if self.streaming is None:

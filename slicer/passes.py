@@ -76,6 +76,8 @@ def shader_defines(sampling, *, perspective, lit, clip=0, iso=0):
         defines.append("NODE_SPLIT")
     if sampling.cubic:
         defines.append("FILTER_CUBIC")
+    if sampling.texel_exact:
+        defines.append("TEXEL_EXACT")
     if iso:
         defines.append(f"ISO_COUNT {int(iso)}")
     defines.append(_MODE_DEFINES.get(sampling.compositing) or

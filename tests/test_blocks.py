@@ -72,6 +72,13 @@ def test_composited_blocks_equal_the_bricked_frame(ctx, renderer, head, options)
         # (i + 0.5) / n (measured <= 1.4e-5): the bricked-vs-unbricked tolerance.
         image, _ = _blocks_image(renderer, head, cam, cls, sampling, (2, 2, 1), texture="window")
         assert np.abs(image - whole).max() <= WINDOW_TOL, (options, cam.projection)
+        # texel_exact filters in the shader from the node index: window blocks then read the
+        # whole texture's values and only the regrouped "over" rounds (the volume-texture bound).
+        exact = Sampling(**{"bricks": 8, **options, "texel_exact": True})
+        whole_exact = renderer.render(head, cam, cls, exact).image
+        image, _ = _blocks_image(renderer, head, cam, cls, exact, (2, 2, 1), texture="window")
+        err = np.abs(image - whole_exact).max()
+        assert err <= TOL, (options, cam.projection, err)
 
 
 @pytest.mark.parametrize("lit", [False, True])

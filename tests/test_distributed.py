@@ -71,6 +71,11 @@ def test_distributed_frame_equals_the_bricked_frame(gl_session, client, head, cl
         # Window textures (the default): the bricked-vs-unbricked tolerance (see test_blocks).
         windowed = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1), reduce=reduce)
         assert np.abs(windowed.image - whole).max() <= WINDOW_TOL
+        # texel_exact: window textures read the whole texture's values (1e-6, as volume textures).
+        exact = Sampling(bricks=8, texel_exact=True)
+        whole_exact = _reference(gl_session, head, cam, cls, exact)
+        windowed = sd.render(head, cam, cls, exact, client=client, blocks=(2, 2, 1), reduce=reduce)
+        assert np.abs(windowed.image - whole_exact).max() <= TOL
 
 
 def test_a_volume_file_is_opened_by_the_workers(gl_session, client, head, cls, tmp_path):

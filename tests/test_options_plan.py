@@ -142,3 +142,15 @@ def test_memory_mapped_data_stays_mapped_and_renders_the_same(ctx, tmp_path):
     view = Volume(np.asfortranarray(data))
     np.testing.assert_array_equal(render(view, cam, _tf(), ctx=ctx, slices=8, table_size=32).image, b)
     assert math.isfinite(vol.data_range[1])
+
+
+@pytest.mark.parametrize("kw, words", [
+    (dict(slicing="2d"), "slicing='2d'"), (dict(filter="cubic"), "filter='cubic'"),
+    (dict(filter="bspline"), "filter='bspline'")])
+def test_texel_exact_is_refused_where_it_does_not_apply(kw, words):
+    with pytest.raises(InputError, match="texel_exact=True works with") as err:
+        Sampling(texel_exact=True, **kw)
+    assert words in str(err.value)
+    with pytest.raises(InputError, match="texel_exact"):
+        Sampling(texel_exact="yes")
+    assert Sampling(texel_exact=True).texel_exact is True

@@ -109,6 +109,27 @@ def test_streamed_frames_match_in_memory_frames(renderer, head, case):
 
 
 @pytest.mark.parametrize("case", list(CASES))
+def test_texel_exact_streamed_frames_are_the_in_memory_frames_bit_for_bit(renderer, head, case):
+    """With texel_exact, a window reads the whole texture's values: the same image, every bit.
+
+    Against the texture unit's filtering (in memory) the image moves by the same float32
+    rounding of the sampler's position as streamed frames do (the tolerances above).
+    """
+    spec, kw = CASES[case]
+    cls = _classification(spec)
+    tol = ROUNDING_LIT if spec.get("lighting") else ROUNDING_UNLIT if "tf" in spec else ROUNDING_SCALAR
+    for cam in _cams(head):
+        unit = renderer.render(head, cam, cls, Sampling(bricks=8, **kw))
+        memory = renderer.render(head, cam, cls, Sampling(bricks=8, texel_exact=True, **kw))
+        assert memory.info.streaming is None
+        small = _render(renderer, head, cam, cls, Sampling(bricks=8, streaming=True, texel_exact=True, **kw),
+                        SMALL_BUDGET)
+        assert small.info.streaming.uploaded_bytes > SMALL_BUDGET        # windows were evicted
+        assert np.array_equal(small.image, memory.image), np.abs(small.image - memory.image).max()
+        assert np.abs(memory.image - unit.image).max() <= tol
+
+
+@pytest.mark.parametrize("case", list(CASES))
 def test_a_whole_volume_window_is_bit_identical(renderer, head, case):
     """One brick: its window is the whole volume (the same mapping), so every bit agrees."""
     spec, kw = CASES[case]
