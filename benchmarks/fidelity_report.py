@@ -320,16 +320,21 @@ def plot_time_to_target(res, path):
                 if e["status"] == "never" and m.startswith("riemann"):
                     v, hatch = e["top_" + key], "//"
                 if v is None:
-                    ax.text(x[j] + (i - 1) * 0.27, 1.0, "never", rotation=90, fontsize=6,
-                            ha="center", va="bottom", color=c, transform=ax.get_xaxis_transform()
-                            if False else ax.transData)
+                    ax.text(x[j] + (i - 1) * 0.27, 0.02, "never", rotation=90, fontsize=6,
+                            ha="center", va="bottom", color=c, transform=ax.get_xaxis_transform())
                     continue
                 ax.bar(x[j] + (i - 1) * 0.27, v, 0.27, color=c, hatch=hatch,
                        edgecolor="white" if hatch else c, label=name if j == 0 else None)
         ax.set_yscale("log")
+        ax.set_xlim(-0.6, len(rows) - 0.4)
+        values = [r[m][k] for r in rows for m in methods_of(slicing) for k in (key, "top_" + key)
+                  if r[m].get(k)]
+        if values:
+            ax.set_ylim(0.5 * min(values), 2.0 * max(values))
         ax.set_xticks(x, [f"{r['dataset'].replace('_', ' ')}\n{r['tf']} / {r['view']}" for r in rows],
                       fontsize=6, rotation=30, ha="right")
-        ax.set_ylabel(f"ms per frame at {size or 'benchmark'}²" if size else "ms per frame", fontsize=8)
+        ax.set_ylabel(f"ms per frame at {size}²" if size else "ms per frame (benchmark size)",
+                      fontsize=8)
         ax.set_title(f"{slicing.upper()}: frame time at the slices needed for "
                      f"{res['config']['psnr_target']:g} dB (hatched: Riemann never, its "
                      f"{max(res['config']['slice_counts'])}-slice frame: a lower bound)", fontsize=9)

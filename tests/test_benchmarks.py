@@ -278,3 +278,53 @@ def test_equal_slices_ratio_is_the_median_riemann_over_preint_rmse():
         ("riemann-3d", 32, 0.05), ("preint-3d", 64, 0.01), ("riemann-3d", 64, 0.04))]
     text = report.equal_slices_section({"quality": recs})
     assert "median **3.00×** (range 1.00–4.00, 3 pairs)" in text and "2D" not in text
+
+
+def _fid_res(psnr, needed, ms_large):
+    """One scenario of benchmarks.fidelity, 3D: PSNR per (method, rate), needs, 512² times."""
+    from benchmarks.fidelity_report import methods_of
+    plain, split, riemann = methods_of("3d")
+    rates = [{"dataset": "d", "tf": "t", "view": "v", "method": m, "rate": rate, "psnr": p}
+             for m, values in psnr.items() for rate, p in zip((1.0, 2.0), values)]
+    head = {"dataset": "d", "tf": "t", "tf_label": "t", "view": "v", "methods": {
+        m: {"needed": n, "status": "never" if n is None else "interpolated"}
+        for m, n in needed.items()}}
+    at = {f"d|v|{m}|{int(np.ceil(needed[m]))}|t": ms for m, ms in ms_large.items()
+          if needed[m] is not None}
+    return {"rates": rates, "headline": [head], "frames": {}, "retimed": {},
+            "retimed_at": {"512": at},
+            "config": {"check_rates": (1.0, 2.0), "slice_counts": (4, 512)}}
+
+
+def test_fidelity_pass_fail_plain_split_best():
+    from benchmarks import fidelity_report as fr
+    plain, split, riemann = fr.methods_of("3d")
+    # Plain: PSNR fails (2 dB margin at rate 1); split: PSNR ok but dearer than Riemann.
+    res = _fid_res({plain: (38.0, 50.0), split: (45.0, 55.0), riemann: (36.0, 46.0)},
+                   {plain: 20.0, split: 5.0, riemann: 30.0}, {plain: 5.0, split: 90.0, riemann: 60.0})
+    rows = {v: fr.check_rows(res, "3d", v)[0] for v in fr.VARIANTS}
+    assert (rows["plain"]["psnr_ok"], rows["plain"]["cost_ok"]) == (False, True)
+    assert (rows["split"]["psnr_ok"], rows["split"]["cost_ok"]) == (True, False)
+    assert rows["best"]["chosen"] == split and not rows["best"]["passed"]
+    assert rows["split"]["cost_large"] == (90.0, 60.0)
+    # Riemann never reaching 40 dB: the cost rule passes; both preints pass: best = cheaper.
+    res = _fid_res({plain: (40.0, 50.0), split: (45.0, 55.0), riemann: (36.0, 46.0)},
+                   {plain: 20.0, split: 5.0, riemann: None}, {plain: 50.0, split: 40.0})
+    best = fr.check_rows(res, "3d", "best")[0]
+    assert best["chosen"] == split and best["passed"]
+    summary = {(r["slicing"], r["variant"]): r["passed"] for r in fr.summary_rows(res)}
+    assert summary[("3d", "best")] == 1 and summary[("2d", "best")] == 0
+
+
+def test_fidelity_merge_keeps_other_datasets():
+    from benchmarks.fidelity import merge
+    old = {"quality": [{"dataset": "a"}, {"dataset": "b", "x": 1}], "frames": {"a|v": 1, "b|v": 2},
+           "retimed_at": {"512": {"a|v|m|4|t": 3.0, "b|v|m|4|t": 4.0}}, "datasets": [{"name": "b"}],
+           "runs": [{"datasets": ["a"]}, {"datasets": ["b"]}]}
+    new = {"quality": [{"dataset": "b", "x": 2}], "frames": {"b|v": 5}, "datasets": [{"name": "b"}],
+           "retimed_at": {"512": {"b|v|m|4|t": 6.0}}, "runs": [{"datasets": ["b"], "new": True}]}
+    out = merge(old, new, {"b"})
+    assert out["quality"] == [{"dataset": "a"}, {"dataset": "b", "x": 2}]
+    assert out["frames"] == {"a|v": 1, "b|v": 5}
+    assert out["retimed_at"]["512"] == {"a|v|m|4|t": 3.0, "b|v|m|4|t": 6.0}
+    assert [r.get("new", False) for r in out["runs"]] == [False, True]
