@@ -369,7 +369,13 @@ def _intro(res):
             f"{max(cfg['slice_counts'])} slices; '< x': against Riemann's largest count.",
             "", "Rule (issue 12): PSNR ≥ Riemann + 3 dB at 1 and 2 slabs per voxel, and cost of "
             f"{cfg['psnr_target']:g} dB ≤ Riemann's (Riemann 'never': the cost rule passes; "
-            "pre-integration 'never': it fails)."]
+            "pre-integration 'never': it fails).", "",
+            "Left out of the suite's full run, to fit about 45 minutes on two shared cores: the views "
+            "axis and oblique-30-15 for the datasets other than the CT (the CT has only those two in "
+            "the suite); Marschner–Lobb at 96² instead of 160²; slice count 1024; "
+            "`preint-3d-approx`; the rate sweep below 1 slab per voxel, the wood-grain and image-grid "
+            "cases; the suite's per-method frame-time repeats (one, unused: the times are those of "
+            "the interleaved rounds)."]
 
 
 def write_report(res, out):
