@@ -353,9 +353,12 @@ def _intro(res):
     size = large_size(res)
     rounds = res.get("retimed_rounds")
     rounds_l = (res.get("retimed_at_rounds") or {}).get(size)
+    runs = res.get("runs") or [run]
+    commands = "; ".join(f"`{r.get('command', '?')}` ({r.get('date', '?')}, {r.get('runtime_s', 0):.0f} s)"
+                         for r in runs)
     return ["# Issue 12 fidelity run: pre-integration before (no split) and after (node split) vs Riemann",
-            "", f"Command: `{run.get('command', '?')}` ({run.get('date', '?')}, "
-            f"{run.get('runtime_s', 0):.0f} s; GL: {res.get('gl', {}).get('renderer', '?')}). "
+            "", f"Command{'s' if len(runs) > 1 else ''}: {commands}, merged into one results.json "
+            f"(GL: {res.get('gl', {}).get('renderer', '?')}). "
             f"Slice counts {', '.join(map(str, cfg['slice_counts']))}; table {cfg['table_size']}; "
             f"images {cfg['sizes']}. Datasets: {', '.join(d['name'] for d in res.get('datasets', []))}. "
             f"before = `preint-*-plain` (`split=\"none\"`), after = `preint-*` (`split=\"nodes\"`).", "",
