@@ -115,8 +115,11 @@ def _verdict(pairs, entry, riemann, use_large):
     return ok_psnr, ok_cost
 
 
-def check_rows(res, slicing, variant):
+def check_rows(res, slicing, variant, *, large=True):
     """Issue 12's pass/fail per scenario of ``variant``: "plain", "split" or "best".
+
+    ``large``: decide the cost rule on the large image's frame times where measured (the
+    report's rule); False: on the benchmark size's (for comparison).
 
     "best": of the two pre-integrations that meet the PSNR rule, the one with the smaller
     cost (at the large size where measured); ``chosen`` names it (None: neither meets it).
@@ -126,7 +129,7 @@ def check_rows(res, slicing, variant):
     plain, split, riemann = methods_of(slicing)
     psnr = _psnr(res)
     times = {(r["dataset"], r["view"], r["tf"]): r for r in equal_time_rows(res, slicing)}
-    use_large = large_size(res) is not None
+    use_large = large and large_size(res) is not None
     out = []
     for dataset, tf, view, label in _scenes(res):
         t = times[(dataset, view, label)]
@@ -156,15 +159,21 @@ def check_rows(res, slicing, variant):
 
 
 def summary_rows(res):
-    """Per slicing and variant: scenarios, and how many meet the PSNR rule, the cost rule, both."""
+    """Per slicing and variant: scenarios, and how many meet the PSNR rule, the cost rule, both.
+
+    ``cost_ok_small``/``passed_small``: the same with the cost decided at the benchmark size.
+    """
     rows = []
     for slicing in SLICINGS:
         for variant in VARIANTS:
             c = check_rows(res, slicing, variant)
+            small = check_rows(res, slicing, variant, large=False)
             rows.append({"slicing": slicing, "variant": variant, "scenarios": len(c),
                          "psnr_ok": sum(r["psnr_ok"] for r in c),
                          "cost_ok": sum(r["cost_ok"] for r in c),
-                         "passed": sum(r["passed"] for r in c)})
+                         "passed": sum(r["passed"] for r in c),
+                         "cost_ok_small": sum(r["cost_ok"] for r in small),
+                         "passed_small": sum(r["passed"] for r in small)})
     return rows
 
 
@@ -280,12 +289,15 @@ def _check_section(res, slicing, variant):
 
 
 def _summary_section(res):
+    size = large_size(res) or "large"
     lines = ["", "## Summary: scenarios passing issue 12's rule", ""]
-    lines += _header(["slicing", "pre-integration", "scenarios", "PSNR rule", "cost rule", "both"])
+    lines += _header(["slicing", "pre-integration", "scenarios", "PSNR rule", f"cost rule ({size}²)",
+                      f"both ({size}²)", "cost rule (80–96²)", "both (80–96²)"])
     names = {"plain": "before (plain)", "split": "after (split)", "best": "best per scenario"}
     for r in summary_rows(res):
         lines.append(f"| {r['slicing'].upper()} | {names[r['variant']]} | {r['scenarios']} | "
-                     f"{r['psnr_ok']} | {r['cost_ok']} | **{r['passed']}** |")
+                     f"{r['psnr_ok']} | {r['cost_ok']} | **{r['passed']}** | {r['cost_ok_small']} | "
+                     f"{r['passed_small']} |")
     return lines
 
 
