@@ -81,6 +81,10 @@ def _finite_float(text):
 
 
 def _table_size(text):
+    return text if text == "auto" else _samples(text)
+
+
+def _samples(text):
     value = _positive_int(text)
     if value < 2:
         raise argparse.ArgumentTypeError(f"{text!r} must be >= 2 (samples of the TF)")
@@ -144,12 +148,15 @@ def _add_render_options(p, *, tf_required=True):
                         "(3d) or the stack axis (2d)")
     s.add_argument("--rate", type=_positive_float, metavar="R",
                    help="slices per voxel, relative to the smallest spacing (default 1)")
-    g.add_argument("--table-size", type=_table_size, default=_CLASSIFICATION.table_size, metavar="N",
-                   help="TF samples per table axis when the renderer bakes (default: %(default)s)")
+    g.add_argument("--table-size", type=_table_size, default=_CLASSIFICATION.table_size, metavar="N|auto",
+                   help="TF samples per table axis when the renderer bakes; auto: from the TF's "
+                        "narrowest feature (4 samples across it), 256 for smooth TFs up to 1024, "
+                        "with fewer --length-samples where the table would pass 2^23 texels "
+                        "(default: %(default)s)")
     g.add_argument("--table-method", choices=TABLE_METHODS, default=_CLASSIFICATION.table_method,
                    help="exact: with self-attenuation; approx: Engel et al. 2001 integral "
                         "functions (default: %(default)s)")
-    g.add_argument("--length-samples", type=_table_size, default=_CLASSIFICATION.length_samples,
+    g.add_argument("--length-samples", type=_samples, default=_CLASSIFICATION.length_samples,
                    metavar="N",
                    help="length nodes of the 3D table the renderer bakes, from the frame's "
                         "longest slab down (default: %(default)s)")
@@ -743,6 +750,8 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
             bake += f", back-weighted table {table['back_bake_ms']:.0f} ms"
         lines.append(f"table    {what}, {table.get('size')}x{table.get('size')} x "
                      f"{table.get('lengths')} lengths {lo_len:.4g}..{hi_len:.4g} world units{bake}")
+        if table.get("size_rule"):
+            lines.append(f"         size {table['size_rule']}")
     extras = _shading_extras(info)
     if extras:
         lines.append("shading  " + "; ".join(extras))

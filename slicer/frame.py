@@ -35,7 +35,8 @@ class TableInfo(_Record):
     ``cached`` whether it came from the cache; ``bake_ms``/``back_bake_ms``
     the bake times when it was baked for this frame (None otherwise);
     ``updated_fraction`` the share of a live table's entries this frame
-    recomputed and uploaded (``Renderer(live_tables=True)``; None otherwise).
+    recomputed and uploaded (``Renderer(live_tables=True)``; None otherwise);
+    ``size_rule`` why a ``table_size="auto"`` table has its size (None for a given size).
     """
 
     source: str
@@ -48,6 +49,7 @@ class TableInfo(_Record):
     bake_ms: float | None = None
     back_bake_ms: float | None = None
     updated_fraction: float | None = None
+    size_rule: str | None = None
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ from preint.errors import InputError
 
 __all__ = ["Sampling", "Classification", "Clipping", "Isosurfaces", "check_compatible", "split_options",
            "METHODS", "CROP_UNITS", "MAX_CLIP_PLANES", "SLICINGS", "COMPOSITING", "SPLITS", "FILTERS",
+           "AUTO_TABLE_SIZE", "sized_classification",
            "TABLE_METHODS", "CLASSIFYING", "MAX_ISO_VALUES", "ISO_PALETTE",
            "check_table", "MAX_SLICES", "MAX_RATE", "MAX_TABLE_SIZE", "MAX_LENGTH_SAMPLES"]
 
@@ -39,6 +40,8 @@ TABLE_METHODS = ("exact", "approx")
 #: Reconstruction of the scalar between nodes (docs/filters.md): trilinear, the interpolating
 #: cubic B-spline (prefiltered coefficients), or the cubic B-spline of the raw data (smoothing).
 FILTERS = ("linear", "cubic", "bspline")
+#: ``Classification(table_size=...)`` that sizes the table per TF (:mod:`preint.table_size`).
+AUTO_TABLE_SIZE = "auto"
 CROP_UNITS = ("voxel", "world")
 #: At most this many clip planes (a crop box adds up to six more half-spaces).
 MAX_CLIP_PLANES = 6
@@ -442,7 +445,11 @@ class Classification:
         A table to use instead of baking; its domain is the scalar range.
     table_size, table_method, length_samples
         Size ``n``, method ("exact" or "approx") and length count ``L`` of the
-        table the renderer bakes.
+        table the renderer bakes.  ``table_size="auto"`` (default): chosen per TF from
+        its narrowest feature, 256 for smooth TFs up to 1024 for narrow peaks, with
+        fewer lengths where ``n² L`` would pass 2²³ texels
+        (:mod:`preint.table_size`; ``FrameInfo.table.size_rule`` says why).  The
+        Riemann TF texture has ``table_size`` samples too.
     scalar_range : None, "data" or (lo, hi)
         The scalars the TF spans (:meth:`slicer.volume.Volume.resolve_range`).
     density : bool
@@ -457,7 +464,7 @@ class Classification:
 
     tf: object = None
     table: object = None
-    table_size: int = 256
+    table_size: int | str = "auto"
     table_method: str = "exact"
     length_samples: int = 32
     scalar_range: object = None
@@ -469,9 +476,10 @@ class Classification:
         object.__setattr__(self, "tf", _transfer_function(self.tf))
         object.__setattr__(self, "iso", _isosurfaces(self.iso))
         choice(self.table_method, TABLE_METHODS, "table_method")
-        object.__setattr__(self, "table_size",
-                           whole(self.table_size, "table_size", 2, " (TF samples of the table)",
-                                 MAX_TABLE_SIZE))
+        if self.table_size != AUTO_TABLE_SIZE:
+            object.__setattr__(self, "table_size",
+                               whole(self.table_size, "table_size", 2,
+                                     " (TF samples of the table) or 'auto'", MAX_TABLE_SIZE))
         object.__setattr__(self, "length_samples",
                            whole(self.length_samples, "length_samples", 2, " (lengths in the 3D table)",
                                  MAX_LENGTH_SAMPLES))
@@ -492,6 +500,27 @@ class Classification:
                 raise InputError("scalar_range cannot be combined with table= (the table's domain is "
                                  "the scalar range); pass one of them")
             check_table(self.table, self.tf)
+
+
+def sized_classification(cls):
+    """``(cls with a whole table_size, the rule or None)``: ``table_size="auto"`` resolved.
+
+    The size follows the TF (:func:`preint.table_size.auto_table_size`); a frame with no
+    TF to size, or a given table, keeps :data:`preint.table_size.MIN_AUTO_SIZE`.  Live
+    tables (the viewer, notebooks) size the same way, so that they show what an offscreen
+    render of the same TF shows: edits re-bake in place while the size stays (the sizes are
+    coarse: 256, 512, 1024) and bake anew when a peak narrows past a size.
+    """
+    from dataclasses import replace
+
+    from preint.table_size import MIN_AUTO_SIZE, auto_lengths, auto_table_size
+    if cls.table_size != AUTO_TABLE_SIZE:
+        return cls, None
+    if cls.tf is None or cls.table is not None:
+        n, why = MIN_AUTO_SIZE, "auto: no TF to size"
+    else:
+        n, why = auto_table_size(cls.tf)
+    return replace(cls, table_size=n, length_samples=auto_lengths(n, cls.length_samples)), why
 
 
 def _transfer_function(tf):

@@ -137,8 +137,9 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
     tf : preint.transfer.TransferFunction
         Used as sampled by ``tf.sample(table_size)``: colours (linear RGB) and
         extinction (per world unit), linear between samples.
-    table_size : int
-        Number of TF samples ``n`` (the GL table size to compare with).
+    table_size : int or "auto"
+        Number of TF samples ``n`` (the GL table size to compare with); "auto" (default):
+        the GL renderer's choice for ``tf`` (:func:`preint.table_size.auto_table_size`).
     scalar_range : None, "data" or (lo, hi)
         The scalar range mapped to the TF, resolved by ``volume.resolve_range``
         exactly as the GL renderer does (None: the TF's domain).
@@ -176,7 +177,8 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
         ``converged``, ``range`` ((lo, hi)), ``range_source``, ``table_size``,
         ``tol`` and ``time`` (seconds, wall clock, all passes).
     """
-    _check_options(camera, classification.get("table_size", 256), step, tol, max_halvings)
+    _check_options(camera, _table_size(classification.get("table_size", "auto"), tf), step, tol,
+                   max_halvings)
     one_pass, h, meta = _prepare(volume, camera, tf, step, parallel, **classification)
     image, h, change, halvings, seconds = _converge(one_pass, h, tol, max_halvings)
     converged = change <= tol
@@ -209,8 +211,16 @@ def _converge(one_pass, h, tol, max_halvings):
     return image, h, change, halvings, time.perf_counter() - start
 
 
-_CLASSIFICATION_KEYWORDS = {"table_size": 256, "scalar_range": None, "lighting": None, "density": False,
+_CLASSIFICATION_KEYWORDS = {"table_size": "auto", "scalar_range": None, "lighting": None, "density": False,
                             "clipping": None, "filter": "linear"}
+
+
+def _table_size(table_size, tf):
+    """``table_size``, or for "auto" the GL renderer's choice for ``tf`` (the TF as the table samples it)."""
+    if table_size != "auto":
+        return table_size
+    from preint.table_size import auto_table_size
+    return auto_table_size(tf)[0] if hasattr(tf, "scalars") else 256
 
 
 def _reconstruction(volume, data, filter):
@@ -232,11 +242,11 @@ def _prepare(volume, camera, tf, step, parallel, **classification):
         raise InputError(f"render_reference got unknown option(s) {', '.join(sorted(unknown))}; "
                          f"known: step, tol, max_halvings, parallel, {', '.join(_CLASSIFICATION_KEYWORDS)}")
     opts = {**_CLASSIFICATION_KEYWORDS, **classification}
-    table_size, lighting = opts["table_size"], opts["lighting"]
-    _check_options(camera, table_size, step, 1.0, 0)
     if not (hasattr(tf, "sample") and hasattr(tf, "domain")):
         raise InputError(f"tf must be a transfer function (preint.TransferFunction), got "
                          f"{type(tf).__name__}; load one with preint.load_tf")
+    table_size, lighting = _table_size(opts["table_size"], tf), opts["lighting"]
+    _check_options(camera, table_size, step, 1.0, 0)
     table_size = int(table_size)
     data, spacing, bmin, bmax = _volume_arrays(volume)
     (lo, hi), source = _resolve_range(volume, opts["scalar_range"], tf.domain,

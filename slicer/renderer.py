@@ -91,7 +91,7 @@ from .gllimits import check_image, checked, collect
 from .gpu import GpuResources, coefficient_shape, value_offset, value_scale
 from .lod import level_volume
 from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
-                      check_compatible, choice, split_options)
+                      check_compatible, choice, sized_classification, split_options)
 from .passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
 from .frameplan import plan as plan_frame, table_lengths
 from .streaming import StreamDraw, WindowCache, streaming_reason, window_apron
@@ -310,6 +310,7 @@ class Renderer:
         t_start = time.perf_counter()
         block, windowed = block
         check_compatible(cls, sampling)
+        cls, size_rule = sized_classification(cls)     # table_size="auto": sized per TF
         sampling = _effective_sampling(cls, sampling)
         _check_block(block, sampling)
         cls = _iso_classification(cls, sampling)
@@ -357,6 +358,8 @@ class Renderer:
             self._fbo["color_only"].read_into(raw, components=4, dtype="f4")
             raw = _flip_rows(raw)
             image = raw if block is not None else finish(raw, sampling.compositing)
+        if table_info is not None and table_info.source == "baked":
+            table_info.size_rule = size_rule
         info = self._info(fp, cls, sampling, camera, (lo, hi), range_source, table_info, brick_info)
         info.gpu_time_ms, info.wall_time_ms = gpu_ms, 1e3 * (time.perf_counter() - t_start)
         info.fragments = fragments
