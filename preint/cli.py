@@ -51,7 +51,10 @@ def build_parser():
     b.add_argument("tf", metavar="TF", help="transfer-function file (.json own or ParaView, .1dt, .png, .csv) "
                                             "or preset name (see `preint presets`)")
     b.add_argument("-o", "--output", required=True, metavar="OUT", help="output table (.npz, .npy, .raw, .png)")
-    b.add_argument("--size", type=int, default=256, metavar="N", help="TF samples n per axis (default 256)")
+    b.add_argument("--size", type=_size, default=256, metavar="N|auto",
+                   help="TF samples n per axis; auto: from the TF's narrowest feature, 4 samples "
+                        "across it, a power of two in 256..1024 (preint.table_size; the slicer "
+                        "renderer's default) (default 256)")
     g = b.add_mutually_exclusive_group()
     g.add_argument("--length", type=float, metavar="D", help="segment length in world units (2D table)")
     g.add_argument("--length-range", type=float, nargs=2, metavar=("DMIN", "DMAX"),
@@ -157,14 +160,29 @@ def _bake(args):
     # Suffix, existing files (sidecar included) and PNG's 2D limit, before the bake.
     check_output(args.output, format=args.format, force=args.force, num_lengths=n_len)
     tf = load_tf(args.tf, unit_distance=args.unit_distance, domain=args.domain, name=args.name)
-    big = n_len * args.size * args.size > PROGRESS_ENTRIES
-    table = bake(tf, size=args.size, length=args.length,
+    size = args.size
+    if size == "auto":
+        from .table_size import auto_table_size
+        size, why = auto_table_size(tf)
+        print(f"size {size}: {why}")
+    big = n_len * size * size > PROGRESS_ENTRIES
+    table = bake(tf, size=size, length=args.length,
                  length_range=tuple(args.length_range) if args.length_range else None,
                  num_lengths=args.num_lengths, method=args.method, progress=big)
     table.save(args.output, force=args.force, format=args.format, bit_depth=args.bit_depth)
     print(f"wrote {args.output}: {table.rgba.shape[0]} x {table.size} x {table.size} RGBA "
           f"({table.method}), TF {tf.name!r} over [{tf.domain[0]:g}, {tf.domain[1]:g}]")
     return 0
+
+
+def _size(text):
+    """``--size``: "auto" or a whole number (the bake checks its range)."""
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is neither a whole number nor 'auto'") from None
 
 
 def _load_table(path):

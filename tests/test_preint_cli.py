@@ -375,3 +375,15 @@ def test_a_runtime_error_without_ctrl_c_is_not_an_interrupt():
             cli.main(["presets"])
     finally:
         cli._COMMANDS["presets"] = saved
+
+
+def test_bake_size_auto_follows_the_tf(tmp_path, capsys):
+    """--size auto: preint.table_size's choice (1024 for the spikes preset, 256 for a ramp)."""
+    for name, n in (("spikes", 1024), ("ramp", 256)):
+        out = tmp_path / f"{name}.npz"
+        code, stdout, _ = run(capsys, "bake", name, "-o", out, "--size", "auto", "--length", 0.5)
+        assert code == 0 and f"size {n}: auto: narrowest TF feature" in stdout
+        assert PreintTable.load(out).rgba.shape == (1, n, n, 4)
+    code, _, err = run(capsys, "bake", "ramp", "-o", tmp_path / "x.npz", "--size", "big")
+    assert code == 2 and "neither a whole number nor 'auto'" in err
+    assert not (tmp_path / "x.npz").exists()
