@@ -138,8 +138,7 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
         Used as sampled by ``tf.sample(table_size)``: colours (linear RGB) and
         extinction (per world unit), linear between samples.
     table_size : int or "auto"
-        Number of TF samples ``n`` (the GL table size to compare with); "auto" (default):
-        the GL renderer's choice for ``tf`` (:func:`preint.table_size.auto_table_size`).
+        TF samples ``n`` (the GL table size to compare with); "auto": the GL renderer's choice.
     scalar_range : None, "data" or (lo, hi)
         The scalar range mapped to the TF, resolved by ``volume.resolve_range``
         exactly as the GL renderer does (None: the TF's domain).
@@ -177,8 +176,7 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
         ``converged``, ``range`` ((lo, hi)), ``range_source``, ``table_size``,
         ``tol`` and ``time`` (seconds, wall clock, all passes).
     """
-    _check_options(camera, _table_size(classification.get("table_size", "auto"), tf), step, tol,
-                   max_halvings)
+    _check_options(camera, _table_size(classification.get("table_size", "auto"), tf), step, tol, max_halvings)
     one_pass, h, meta = _prepare(volume, camera, tf, step, parallel, **classification)
     image, h, change, halvings, seconds = _converge(one_pass, h, tol, max_halvings)
     converged = change <= tol
