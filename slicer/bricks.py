@@ -246,11 +246,21 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     step = np.arange(n_k.sum()) - np.repeat(np.cumsum(n_k) - n_k, n_k)
     k = np.where(back_to_front, k1[brick_of] - step, k0[brick_of] + step)
     depths = fp.d0 + fp.delta * k
+    vertices, per_poly = brick_polygons(grid.box_min, grid.box_max, brick_of, depths, fp, chunk=chunk)
+    count = np.bincount(np.repeat(np.arange(len(order)), n_k), weights=per_poly,
+                        minlength=len(order)).astype(np.int64)
+    return vertices, np.cumsum(count) - count, count
+
+
+def brick_polygons(box_lo, box_hi, brick_of, depths, fp, *, chunk=4096):
+    """``(vertices (V, 3) float32, vertices per polygon)``: the triangle fans of the planes
+    ``depths`` cut to the boxes ``box_lo/hi[brick_of]`` and by ``fp.polygon_cut``."""
+    normal = np.asarray(fp.normal, np.float64)
+    cut = getattr(fp, "polygon_cut", None)
     tris, per_poly = [], []
-    for s in range(0, len(k), chunk):
+    for s in range(0, len(depths), chunk):
         sl = slice(s, s + chunk)
-        verts, counts = slice_polygons(grid.box_min[brick_of[sl]], grid.box_max[brick_of[sl]],
-                                       normal, depths[sl])
+        verts, counts = slice_polygons(box_lo[brick_of[sl]], box_hi[brick_of[sl]], normal, depths[sl])
         if cut is not None:
             # The unbricked frame's cut (crop box, clip planes, near plane, view pyramid).
             verts, counts = clip_polygons(verts, counts, cut)
@@ -258,9 +268,7 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
         per_poly.append(3 * np.maximum(counts - 2, 0))
     vertices = np.concatenate(tris) if tris else np.zeros((0, 3), np.float32)
     per_poly = np.concatenate(per_poly) if per_poly else np.zeros(0, np.int64)
-    count = np.bincount(np.repeat(np.arange(len(order)), n_k), weights=per_poly,
-                        minlength=len(order)).astype(np.int64)
-    return vertices, np.cumsum(count) - count, count
+    return vertices, per_poly
 
 
 def _outside(grid, cut):
@@ -309,19 +317,22 @@ class BrickCache:
         lo, hi, _, _ = self._ranges[key]
         return lo, hi, 0.0
 
-    def geometry(self, grid, fp, *, back_to_front, order=None, only=None):
+    def geometry(self, grid, fp, *, back_to_front, order=None, only=None, adaptive=None):
         """``(vertices, first, count, order)`` of every brick for this frame's planes (LRU cached).
 
         ``order``: the bricks' drawing order (default: visibility, back to front or front to back).
         ``only``: a ``(B,)`` bool mask of the bricks to cut (the others are left out of
         ``order``); streamed frames of large grids cut only the bricks they draw.
+        ``adaptive``: ``(steps, expand, box)`` of an adaptive frame
+        (:func:`slicer.adaptive.adaptive_slices`: vertices ``(V, 4)``, the brick id last).
         """
         cut = fp.polygon_cut
         mask = None if only is None else hashlib.blake2b(np.packbits(only).tobytes()).hexdigest()
         key = (grid.size, grid.counts, tuple(fp.normal), fp.d0, fp.delta, fp.planes, fp.projection,
                tuple(np.asarray(fp.view.eye, np.float64)), back_to_front,
                None if cut is None else np.asarray(cut, np.float64).tobytes(),
-               None if order is None else np.asarray(order).tobytes(), mask)
+               None if order is None else np.asarray(order).tobytes(), mask,
+               None if adaptive is None else (np.asarray(adaptive[0]).tobytes(), adaptive[1]))
         if key in self._geometry:
             self._geometry.move_to_end(key)
             return self._geometry[key]
@@ -331,7 +342,13 @@ class BrickCache:
                 order = order[::-1]
         if only is not None:
             order = order[np.asarray(only, bool)[order]]
-        self._geometry[key] = brick_slices(grid, order, fp, back_to_front=back_to_front) + (order,)
+        if adaptive is None:
+            self._geometry[key] = brick_slices(grid, order, fp, back_to_front=back_to_front) + (order,)
+        else:
+            from .adaptive import adaptive_slices
+            steps, expand, box = adaptive
+            self._geometry[key] = adaptive_slices(grid, order, fp, steps, expand=expand, box=box,
+                                                  back_to_front=back_to_front) + (order,)
         while len(self._geometry) > GEOMETRY_CACHE_SIZE:
             self._geometry.popitem(last=False)
         return self._geometry[key]
@@ -382,7 +399,9 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
 
     ``visible`` is ``(extinction, iso)``, what makes a brick visible: the TF's
     sampled extinction (over/under; None with a given table) and the iso values
-    of an "iso" frame (raw units; else None); the cap
+    of an "iso" frame (raw units; else None); adaptive frames add
+    ``(samples, steps)``: the TF's sampled ``(colours, extinction)`` and forced per-brick
+    steps or None (:func:`slicer.adaptive.frame_steps`); the cap
     (``fp.vertices[:fp.n_cap]``) is kept as it is.
     ``coefficients`` (a cubic frame, (nz, ny, nx)): the B-spline is a convex combination of
     the coefficients of the 4 nodes around a point per axis, so the skipping ranges are the
@@ -391,22 +410,24 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     cached per empty set rather than per view.
     """
     from dataclasses import replace
+    from .adaptive import frame_steps, reach, step_histogram
     from .frame import BrickInfo
     grid = cache.grid(volume, sampling.bricks)
-    apron = apron_nodes((2.0 if sampling.jitter else 1.0) * fp.full_slab, volume.spacing)
+    apron = apron_nodes((2.0 if sampling.jitter else 1.0) * reach(fp.full_slab, sampling), volume.spacing)
     if coefficients is not None:
         apron = tuple(a + 1 for a in apron)
     raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron, coefficients)
     t0 = time.perf_counter()
-    extinction, iso = visible
+    extinction, iso = visible[:2]
     empty, rule = skip_mask(raw_min, raw_max, sampling, value_range, extinction, iso=iso)
+    steps, adaptive = frame_steps((raw_min, raw_max), grid, fp, sampling, value_range, visible, volume)
     update_ms = 1e3 * (time.perf_counter() - t0)
     t0 = time.perf_counter()
     # Streamed frames draw bricks in visibility order one window at a time: no bound groups.
     bound = None if kept_only else bound_order(raw_min, raw_max, sampling, value_range)
     vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under",
                                                    order=None if bound is None else bound[0],
-                                                   only=~empty if kept_only else None)
+                                                   only=~empty if kept_only else None, adaptive=adaptive)
     kept = ~empty[order]
     outside = _outside(grid, fp.polygon_cut)
     f, c = first[kept], count[kept]
@@ -419,13 +440,16 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     geometry_ms = 1e3 * (time.perf_counter() - t0)
     if groups:
         rule += f"; by bound against the running result ({len(groups)} groups)"
-    info = BrickInfo(size=grid.size, grid=grid.counts, total=grid.n, drawn=int((~empty & ~outside).sum()),
+    drawn = ~empty & ~outside
+    info = BrickInfo(size=grid.size, grid=grid.counts, total=grid.n, drawn=int(drawn.sum()),
                      skipped=int(empty.sum()), skip_rule=rule, apron=apron, update_ms=update_ms,
                      ranges_ms=ranges_ms, geometry_ms=geometry_ms, outside=int((outside & ~empty).sum()),
-                     groups=len(groups))
+                     groups=len(groups), steps=None if steps is None else step_histogram(steps, drawn))
     cap = fp.vertices[:fp.n_cap]
+    if steps is not None:
+        cap = np.column_stack([cap, np.zeros(len(cap), np.float32)]).astype(np.float32)
     return replace(fp, vertices=np.concatenate([cap, planes]), n_planes=len(planes),
-                   plane_groups=groups), info
+                   plane_groups=groups, brick_steps=steps), info
 
 
 def bound_order(raw_min, raw_max, sampling, value_range):

@@ -73,6 +73,8 @@ class BrickInfo(_Record):
     (crop box, clip planes, near plane), which draw nothing and are not in ``drawn``;
     ``groups`` the plane draws of a bound-skipping "mip"/"minip" frame (``groups - 1``
     full-screen marking passes between them, :mod:`slicer.boundskip`), else 0.
+    ``steps``: adaptive frames (``Sampling(adaptive=...)``, :mod:`slicer.adaptive`), the
+    histogram ``{m: bricks}`` of the drawn bricks' slab multiples; None for uniform spacing.
     """
 
     size: int
@@ -87,6 +89,7 @@ class BrickInfo(_Record):
     geometry_ms: float = 0.0
     outside: int = 0
     groups: int = 0
+    steps: dict | None = None
 
 
 @dataclass

@@ -129,6 +129,12 @@ class FramePlan:
         The half-spaces the slice polygons were cut by: the region's, plus the
         perspective view pyramid's sides when the eye is inside (geometry only);
         None when unclipped.  Bricks cut their polygons by the same ones.
+    brick_steps : (B,) int or None
+        Adaptive frames (:mod:`slicer.adaptive`): each brick's slab multiple; the vertices
+        then carry the brick drawing them as a 4th column.
+    pixel_size : float
+        The world size of a pixel: orthographic, everywhere; perspective, at the drawn
+        region's farthest point along the view direction (its largest footprint).
     plane_groups : tuple of (first, count, bound)
         Bricked "mip"/"minip": the plane vertices (from ``n_cap``) drawn in groups, each with
         the bound of its values, for the depth test against the running result
@@ -160,6 +166,8 @@ class FramePlan:
     region: Region = Region(np.zeros((0, 4)), None, False)
     polygon_cut: np.ndarray | None = None
     plane_groups: tuple = ()
+    pixel_size: float = 0.0
+    brick_steps: np.ndarray | None = None
 
     @property
     def clipped(self) -> bool:
@@ -305,6 +313,14 @@ def _projection(points, view, camera):
     return camera.projection_matrix(float(near), float(max(far, 2.0 * near)))
 
 
+def _pixel_size(points, view, camera):
+    """World size of a pixel (perspective: at the farthest of ``points`` along the view)."""
+    if camera.projection == "orthographic":
+        return float(camera.view_height / camera.height)
+    far = float(np.max((points - view.eye) @ view.view_direction)) if len(points) else 0.0
+    return 2.0 * math.tan(math.radians(camera.fov) / 2) * max(far, 0.0) / camera.height
+
+
 def _geometry(volume, view, camera, reg):
     """``(points, cap triangles, half-spaces for the slice polygons)`` of the drawn region.
 
@@ -375,4 +391,5 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
         full_slab=full_slab, needed_len=float(needed), max_len=float(max_len), exact_lengths=exact,
         cap_pieces=2 if "equal pieces" in segment_cuts(sampling) else 1,
         projection_matrix=proj, mvp=mvp, vertices=np.concatenate([cap_tris, plane_tris]),
-        n_cap=len(cap_tris), n_planes=len(plane_tris), region=reg, polygon_cut=cut)
+        n_cap=len(cap_tris), n_planes=len(plane_tris), region=reg, polygon_cut=cut,
+        pixel_size=_pixel_size(points, view, camera))

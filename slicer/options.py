@@ -53,6 +53,8 @@ MAX_TABLE_SIZE = 65_536
 MAX_LENGTH_SAMPLES = 4096
 #: At most this many iso values (a shader constant: the hit loop unrolls).
 MAX_ISO_VALUES = 8
+#: The largest adaptive slab multiple (Sampling.adaptive_max; a shader loop bound).
+MAX_ADAPTIVE = 64
 #: Default surface colours (linear RGB), one per iso value in the order given: a neutral
 #: ivory first (one surface), then colours that tell nested surfaces apart.
 ISO_PALETTE = ((0.9, 0.88, 0.82), (0.85, 0.35, 0.25), (0.3, 0.55, 0.9), (0.4, 0.8, 0.4),
@@ -308,6 +310,16 @@ class Sampling:
     level : int, optional
         A multiscale volume's pyramid level to draw (0 finest; ``Volume.levels``).
         None: the level whose voxels project to about one pixel (:mod:`slicer.lod`).
+    adaptive : float, optional
+        Adaptive per-brick slab spacing (needs ``bricks``; :mod:`slicer.adaptive`): each brick
+        draws every ``m``-th plane, ``m`` the largest power of two up to ``adaptive_max`` whose
+        error bound stays under this tolerance, in optical depth per segment
+        (``m Δ (τ_max - τ_min)`` and ``m Δ τ_max Δc`` over the brick's scalar range; "xray":
+        the same with the normalised scalar for τ; "mip"/"minip": the brick's range of the
+        normalised scalar; "iso": a brick holding no iso value).  None (default): uniform
+        spacing, today's frames.
+    adaptive_max : int
+        The largest slab multiple ``m`` (a power of two, 1 to 64; default 8).
     """
 
     method: str = "preint"
@@ -327,6 +339,8 @@ class Sampling:
     streaming: bool | None = None
     filter: str = "linear"
     level: int | None = None
+    adaptive: float | None = None
+    adaptive_max: int = 8
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
@@ -366,6 +380,32 @@ class Sampling:
             object.__setattr__(self, "level", whole(self.level, "level", 0, " (a pyramid level, 0 finest)"))
         self._check_termination()
         self._check_streaming()
+        self._check_adaptive()
+
+    def _check_adaptive(self):
+        m = self.adaptive_max
+        if isinstance(m, (bool, np.bool_)) or not isinstance(m, (int, np.integer)) or \
+                not 1 <= m <= MAX_ADAPTIVE or m & (m - 1):
+            raise InputError(f"adaptive_max={m!r} must be a power of two from 1 to {MAX_ADAPTIVE} "
+                             "(the most planes a brick may step over; default 8)")
+        object.__setattr__(self, "adaptive_max", int(m))
+        tol = self.adaptive
+        if tol is None:
+            return
+        if isinstance(tol, (bool, np.bool_)) or not isinstance(tol, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(tol) or tol <= 0:
+            raise InputError(f"adaptive={tol!r} must be a finite tolerance > 0 (optical depth per "
+                             "segment, e.g. 0.01) or None for uniform spacing")
+        object.__setattr__(self, "adaptive", float(tol))
+        refused = [(self.bricks is None, "bricks=None", "it spaces planes per brick; give bricks=N"),
+                   (self.jitter, "jitter=True", "drop jitter"),
+                   (self.streaming is True, "streaming=True", "drop streaming"),
+                   (self.cubic, f"filter={self.filter!r}", "use filter='linear'"),
+                   (self.split == "nodes", "split='nodes'", "use split='none'")]
+        for bad, what, fix in refused:
+            if bad:
+                raise InputError(f"adaptive={tol:g} does not combine with {what} (docs/bricks.md, "
+                                 f"\"Adaptive per-brick spacing\"); {fix} or drop adaptive")
 
     def _check_streaming(self):
         if self.streaming is None:

@@ -55,7 +55,7 @@ _MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY", 
 ARRAY_UNIFORMS = frozenset({"u_clip", "u_iso_level", "u_iso_color"})
 #: Texture units of the samplers.
 SAMPLER_UNITS = {"u_volume": 0, "u_table": 1, "u_tf": 1, "u_first": 2, "u_gradient": 3,
-                 "u_table_back": 4, "u_noise": 5, "u_next_nonzero": 6}
+                 "u_table_back": 4, "u_noise": 5, "u_next_nonzero": 6, "u_brick_steps": 7}
 
 
 def shader_defines(sampling, *, perspective, lit, clip=0, iso=0):
@@ -78,6 +78,8 @@ def shader_defines(sampling, *, perspective, lit, clip=0, iso=0):
         defines.append("FILTER_CUBIC")
     if iso:
         defines.append(f"ISO_COUNT {int(iso)}")
+    if sampling.adaptive is not None:
+        defines += ["ADAPTIVE", f"ADAPTIVE_MAX {sampling.adaptive_max}"]
     defines.append(_MODE_DEFINES.get(sampling.compositing) or
                    ("MODE_PREINT" if sampling.method == "preint" else "MODE_RIEMANN"))
     return tuple(defines)

@@ -93,7 +93,7 @@ from .lod import level_volume
 from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
                       check_compatible, choice, split_options)
 from .passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
-from .frameplan import plan as plan_frame, table_lengths
+from .frameplan import longest_chord, plan as plan_frame, table_lengths
 from .streaming import StreamDraw, WindowCache, streaming_reason, window_apron
 
 __all__ = ["Renderer", "render", "METHODS", "SLICINGS", "COMPOSITING", "TARGET_FORMATS",
@@ -175,6 +175,7 @@ class Renderer:
         self._stream = None            # this frame's StreamDraw, or None
         self._terminator = None
         self._bound_skipper = None
+        self._steps_texture = None     # adaptive frames: per-brick slab multiples (u_brick_steps)
         self._released = False
 
     @property
@@ -226,10 +227,10 @@ class Renderer:
         if self._windows is not None:
             self._windows.release()
             self._windows = None
-        for helper in (self._terminator, self._bound_skipper):
+        for helper in (self._terminator, self._bound_skipper, self._steps_texture):
             if helper is not None:
                 helper.release()
-        self._terminator = self._bound_skipper = None
+        self._terminator = self._bound_skipper = self._steps_texture = None
         self._programs.clear(), self._vaos.clear()
         self._fbo = self._vbo = None
 
@@ -241,7 +242,7 @@ class Renderer:
 
     # -- frame -------------------------------------------------------------------
     def render(self, volume, camera, classification, sampling=Sampling(), *, read=True,
-               block=None, block_texture="window", **keywords) -> Frame:
+               block=None, block_texture="window", brick_steps=None, **keywords) -> Frame:
         """Render one frame.
 
         Parameters
@@ -269,6 +270,10 @@ class Renderer:
         block_texture : {"window", "volume"}
             A block reads a window texture of its nodes plus apron, or the whole
             volume's (bit-identical texture coordinates; see :mod:`slicer.blocks`).
+        brick_steps : (B,) int, optional
+            An adaptive frame (``sampling.adaptive``): each brick's slab multiple (powers of
+            two up to ``adaptive_max``; brick ``b = ix + nx (iy + ny iz)``) in place of the
+            spacing rule, for tests and experiments (:mod:`slicer.adaptive`).
 
         Returns
         -------
@@ -295,7 +300,7 @@ class Renderer:
             collect(self.ctx)       # GL objects dropped since the last frame (context_gc)
             choice(block_texture, BLOCK_TEXTURES, "block_texture")
             frame = self._frame(volume, camera, classification, sampling, read,
-                                (block, block_texture == "window"))
+                                (block, block_texture == "window"), brick_steps)
         if level is not None:
             frame.info = self.last_info = dataclasses.replace(frame.info, level=level)
         return frame
@@ -306,7 +311,7 @@ class Renderer:
                              "a GL context belongs to the thread that made it; create one Renderer "
                              "per thread")
 
-    def _frame(self, volume, camera, cls, sampling, read, block=(None, False)):
+    def _frame(self, volume, camera, cls, sampling, read, block=(None, False), steps=None):
         t_start = time.perf_counter()
         block, windowed = block
         check_compatible(cls, sampling)
@@ -328,9 +333,10 @@ class Renderer:
             extinction = _extinction(tf, cls, sampling)
             if block is None:
                 coef = res.coefficient_texture(volume, sampling.filter)[1] if sampling.cubic else None
-                visible = (extinction, None if iso is None else iso.values)
+                visible = (extinction, None if iso is None else iso.values, _samples(tf, cls, drawn), steps)
                 fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), visible,
                                              coefficients=coef, kept_only=reason is not None)
+                fp = _adaptive_lengths(fp, volume, camera)
             else:
                 fp, brick_info, cap_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
                                                                   (lo, hi), extinction, block)
@@ -342,6 +348,7 @@ class Renderer:
         self._stream = None if reason is None else self._stream_draw(volume, fp, drawn, progs, camera, lit)
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi),
                                           window if windowed else None)
+        uniforms.update(self._bind_steps(fp, brick_info))
         for prog in progs:
             for name, value in uniforms.items():
                 set_uniform(prog, name, value)
@@ -349,20 +356,39 @@ class Renderer:
             set_uniform(progs[1], name, value)
         set_uniform(progs[1], "u_first", SAMPLER_UNITS["u_first"])
         gpu_ms, fragments = self._draw(fp, progs, drawn, camera)
-        image = None
-        if read:
-            # Read into the result and flip it in place: one image-sized buffer, not three
-            # (bytes, view, flipped copy: an 8192^2 frame is 1 GiB each).
-            raw = np.empty((camera.height, camera.width, 4), dtype=np.float32)
-            self._fbo["color_only"].read_into(raw, components=4, dtype="f4")
-            raw = _flip_rows(raw)
-            image = raw if block is not None else finish(raw, sampling.compositing)
+        image = self._read(camera, None if block is not None else sampling.compositing) if read else None
         info = self._info(fp, cls, sampling, camera, (lo, hi), range_source, table_info, brick_info)
         info.gpu_time_ms, info.wall_time_ms = gpu_ms, 1e3 * (time.perf_counter() - t_start)
         info.fragments = fragments
         info.streaming = None if reason is None else self._stream_info(reason)
         self.last_info = info
         return Frame(image=image, info=info, texture=self._fbo["color"])
+
+    def _read(self, camera, compositing):
+        """The colour target as an image, row 0 at the top (``compositing`` None: the raw target)."""
+        # Read into the result and flip it in place: one image-sized buffer, not three
+        # (bytes, view, flipped copy: an 8192^2 frame is 1 GiB each).
+        raw = np.empty((camera.height, camera.width, 4), dtype=np.float32)
+        self._fbo["color_only"].read_into(raw, components=4, dtype="f4")
+        raw = _flip_rows(raw)
+        return raw if compositing is None else finish(raw, compositing)
+
+    def _bind_steps(self, fp, brick_info):
+        """An adaptive frame's per-brick slab multiples as the ``u_brick_steps`` texture; its uniforms."""
+        if fp.brick_steps is None:
+            return {}
+        counts = brick_info.grid
+        data = np.ascontiguousarray(fp.brick_steps, dtype=np.float32)     # b = ix + nx (iy + ny iz)
+        tex = self._steps_texture
+        if tex is None or tex.size != tuple(counts):
+            if tex is not None:
+                tex.release()
+            tex = self._steps_texture = checked(self.ctx, "the brick steps texture",
+                                                lambda: self.ctx.texture3d(tuple(counts), 1, dtype="f4"))
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        tex.write(data.tobytes())
+        tex.use(SAMPLER_UNITS["u_brick_steps"])
+        return {"u_brick_counts": counts, "u_brick_cells": float(brick_info.size)}
 
     def _check_sizes(self, camera, cls, sampling):
         """Refuse an image, TF texture or table this GL cannot hold, before any work."""
@@ -534,7 +560,8 @@ class Renderer:
         ctx = self.ctx
         compositing = sampling.compositing
         vbo = self._vertex_buffer(fp.vertices)
-        vaos = (self._vao(progs[0], vbo), self._vao(progs[1], vbo))
+        cols = fp.vertices.shape[1]
+        vaos = (self._vao(progs[0], vbo, cols), self._vao(progs[1], vbo, cols))
         targets = self._framebuffer(camera.width, camera.height)
         ctx.disable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE)
@@ -582,6 +609,10 @@ class Renderer:
             raise InputError(f"this frame streams bricks ({reason}) and filter={drawn.filter!r} does "
                              "not combine with streaming yet (windows hold the data, not the spline "
                              "coefficients); use filter='linear' or a smaller volume")
+        if drawn.adaptive is not None:
+            raise InputError(f"this frame streams bricks ({reason}) and adaptive={drawn.adaptive:g} does "
+                             "not combine with streaming yet; drop adaptive, or use a smaller volume "
+                             "(Volume.downsample) or a larger Renderer.memory_budget_bytes")
         if drawn.termination:
             raise InputError(f"this frame streams bricks ({reason}) and early ray termination does "
                              "not combine with streaming yet; drop termination, or use a smaller "
@@ -650,11 +681,14 @@ class Renderer:
         self._vbo.write(data)
         return self._vbo
 
-    def _vao(self, prog, vbo):
-        key = (prog.glo, vbo.glo)
+    def _vao(self, prog, vbo, cols=3):
+        """The vertex array of ``prog`` over ``vbo``: positions, and (4 columns, adaptive) brick ids."""
+        key = (prog.glo, vbo.glo, cols)
         vao = self._vaos.get(key)
         if vao is None:
-            vao = self.ctx.vertex_array(prog, [(vbo, "3f", "in_pos")])
+            layout = ((vbo, "3f", "in_pos") if cols == 3 else
+                      (vbo, "3f 1f", "in_pos", "in_brick") if "in_brick" in prog else (vbo, "3f 4x", "in_pos"))
+            vao = self.ctx.vertex_array(prog, [layout])
             self._vaos[key] = vao
         return vao
 
@@ -705,6 +739,10 @@ def _check_block(block, sampling):
     if sampling.termination:
         raise InputError("block= does not combine with termination=True: a block cannot see the "
                          "opacity of the blocks in front of it; render blocks with termination=False")
+    if sampling.adaptive is not None:
+        raise InputError(f"block= does not combine with adaptive={sampling.adaptive:g} yet (a block's "
+                         "cap would need the other blocks' slab multiples); render blocks with "
+                         "adaptive=None")
     if sampling.cubic:
         raise InputError(f"block= does not combine with filter={sampling.filter!r} yet (a block's "
                          "window holds data, not B-spline coefficients); render blocks with "
@@ -775,6 +813,21 @@ def _pixel_rays(camera, view):
     t = np.tan(np.radians(camera.fov) / 2)
     base = -back - t * camera.aspect * right - t * up
     return {"u_ray0": base, "u_ray_dx": 2 * t * camera.aspect / w * right, "u_ray_dy": 2 * t / h * up}
+
+
+def _samples(tf, cls, sampling):
+    """The TF's sampled ``(colours, extinction)`` for the adaptive spacing rule (None: not needed)."""
+    if sampling.adaptive is None or not sampling.classifies or cls.table is not None:
+        return None
+    return tf.sample(cls.table_size)
+
+
+def _adaptive_lengths(fp, volume, camera):
+    """An adaptive frame's plan with the table's length range over its longest segment."""
+    if fp.brick_steps is None:
+        return fp
+    from .adaptive import adaptive_lengths
+    return adaptive_lengths(fp, int(fp.brick_steps.max()), longest_chord(volume, camera, fp.view))
 
 
 def _drawn_sampling(sampling):

@@ -33,6 +33,11 @@
 //   NODE_SPLIT                     (PREINT, ISO) segments are cut where the ray crosses node planes
 //                                  (integer voxel coordinate on an axis), see integrate_pieces();
 //                                  pre-integrated pieces in zero extinction skip the table (piece_empty)
+//   ADAPTIVE, ADAPTIVE_MAX n       (planes, with BRICKS) adaptive per-brick spacing (slicer.adaptive):
+//                                  brick b draws planes k = 0 mod m_b (u_brick_steps), cut to its
+//                                  box grown by two pixels; a fragment is kept only by the brick
+//                                  holding its point (in_brick), and its segment ends at the next
+//                                  plane drawn at its pixel (adaptive_steps), at most n planes on
 //   BOUND_DEPTH                    (planes, bricked MIP/MinIP) every vertex at window depth
 //                                  u_bound_depth: a brick group's bound for the depth test
 //                                  against the running result (slicer.boundskip)
@@ -50,9 +55,16 @@ uniform float u_bound_depth;   // window depth in [0, 1] of every vertex of this
 #endif
 in vec3 in_pos;
 out vec3 v_world;
+#if defined ADAPTIVE && !defined CAP
+in float in_brick;             // the brick drawing this vertex (b = ix + nx (iy + ny iz))
+flat out float v_brick;
+#endif
 
 void main() {
     v_world = in_pos;
+#if defined ADAPTIVE && !defined CAP
+    v_brick = in_brick;
+#endif
     gl_Position = u_mvp * vec4(in_pos, 1.0);
 #if defined BOUND_DEPTH
     // The geometry is already cut at the near plane; a constant depth only feeds the test.
@@ -129,11 +141,17 @@ uniform sampler2D u_noise;     // (64, 64) R32F, j in [0, 1), tiled over the ima
 uniform vec4 u_clip[CLIP_COUNT]; // half-spaces dot(xyz, p) <= w, box frame, unit normals
 #endif
 
-#if defined CAP && defined STREAM
-uniform vec3 u_brick_index;    // the brick drawn (x, y, z), of u_brick_counts bricks of
-uniform vec3 u_brick_counts;   // u_brick_cells cells
+#if (defined CAP && defined STREAM) || (defined ADAPTIVE && !defined CAP)
+uniform vec3 u_brick_counts;   // bricks per axis (x, y, z), of u_brick_cells cells
 uniform float u_brick_cells;
+#endif
+#if defined CAP && defined STREAM
+uniform vec3 u_brick_index;    // the brick drawn (x, y, z)
 uniform float u_empty_t;       // >= 0: the brick is empty and its scalar reads as this; < 0: read
+#endif
+#if defined ADAPTIVE && !defined CAP
+uniform sampler3D u_brick_steps; // (nx, ny, nz) R32F: each brick's slab multiple m (1, 2, 4, ...)
+flat in float v_brick;
 #endif
 
 #if defined CAP
@@ -517,7 +535,7 @@ struct Segment {
     int pieces;    // equal pieces: 1, or 2 for a jittered pre-integrated cap (up to 2 lmax long)
 };
 
-Segment segment_cut(vec3 p, vec3 r) {
+Segment segment_cut(vec3 p, vec3 r, float steps) {
     float cos_r = max(dot(r, u_normal), 1e-6);
     float to_exit = region_exit(p, r);
     float shift = 0.0;
@@ -539,7 +557,7 @@ Segment segment_cut(vec3 p, vec3 r) {
     float len = first.a > 0.0 ? (u_d0 + u_index_sign * first.r * u_delta - depth) / cos_r + shift
                               : to_exit;
 #else
-    float len = u_delta / cos_r;
+    float len = steps * u_delta / cos_r;
     // Jitter: this plane's segment starts `shift` behind it (never beyond the exit).
     shift = min(shift, to_exit);
     p += shift * r;
@@ -553,6 +571,11 @@ Segment segment_cut(vec3 p, vec3 r) {
     if (s.len > u_len1) s.pieces = 2;
 #endif
     return s;
+}
+
+// One plane to the next (uniform spacing) or the cap.
+Segment segment_cut(vec3 p, vec3 r) {
+    return segment_cut(p, r, 1.0);
 }
 
 #if !defined CAP || defined BRICKS
@@ -594,9 +617,44 @@ vec3 cap_point(out vec3 r) {
 // the interpolated v_world: one (pixel, plane) gives one point bit for bit however the plane
 // is cut into polygons (bricks draw the same segments as the whole planes).  The pixel rays
 // are affine in gl_FragCoord with terms no larger than the box (well conditioned).  3D only.
+vec3 plane_point_on(vec3 o, vec3 r, float k) {
+    return o + (u_d0 + k * u_delta - dot(o, u_normal)) / dot(r, u_normal) * r;
+}
+
 vec3 plane_point(float k, out vec3 r) {
     vec3 o = pixel_ray(r);
-    return o + (u_d0 + k * u_delta - dot(o, u_normal)) / dot(r, u_normal) * r;
+    return plane_point_on(o, r, k);
+}
+#endif
+
+#if defined ADAPTIVE && !defined CAP
+// The brick holding p (x, y, z), clamped to the grid: the owner of a plane point.
+vec3 brick_at(vec3 p) {
+    return clamp(floor((p - u_box_min) / u_spacing / u_brick_cells), vec3(0.0), u_brick_counts - 1.0);
+}
+
+float brick_id(vec3 b) {
+    return b.x + u_brick_counts.x * (b.y + u_brick_counts.y * b.z);
+}
+
+// Planes from plane k to the next one drawn at this pixel: the first j > k whose point's
+// brick has a slab multiple dividing j (the fragment of plane j there exists: its brick
+// draws j and keeps it), computed from the same plane_point_on as that fragment's own
+// point.  Multiples of ADAPTIVE_MAX are drawn everywhere; a j past the region's exit
+// (`planes_to_exit` slabs on) ends the search, as the exit ends the segment.
+float adaptive_steps(float k, float planes_to_exit) {
+    vec3 r;
+    vec3 o = pixel_ray(r);
+    int ki = int(k);
+    int j = ki + 1;
+    for (int s = 1; s < ADAPTIVE_MAX; ++s) {
+        if (j % ADAPTIVE_MAX == 0 || float(s) >= planes_to_exit) break;
+        vec3 q = plane_point_on(o, r, float(j));
+        int m = int(texelFetch(u_brick_steps, ivec3(brick_at(q)), 0).r + 0.5);
+        if (j % m == 0) break;
+        ++j;
+    }
+    return float(j - ki);
 }
 #endif
 
@@ -618,6 +676,12 @@ void main() {
     p = plane_point(k, r);
 #endif
 #endif
+    float steps = 1.0;
+#if defined ADAPTIVE && !defined CAP
+    // Kept by the brick holding the point only (the grown boxes overlap), which draws it.
+    if (brick_id(brick_at(p)) != v_brick) discard;
+    steps = adaptive_steps(k, region_exit(p, r) * max(dot(r, u_normal), 1e-6) / u_delta);
+#endif
 #if defined CAP && defined STREAM
     // One brick keeps each cap fragment: the one holding its entry point (v_world is the
     // same in every brick's draw of the cap, so exactly one brick matches).
@@ -625,7 +689,7 @@ void main() {
                        u_brick_counts - 1.0);
     if (any(notEqual(owner, u_brick_index))) discard;
 #endif
-    Segment seg = segment_cut(p, r);
+    Segment seg = segment_cut(p, r, steps);
     p = seg.p;
     float len = seg.len;
 #if defined CAP && defined STREAM
