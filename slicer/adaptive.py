@@ -19,8 +19,9 @@ and draws only its planes ``k ≡ 0 (mod m_b)``.  Which plane fragments exist is
 * **Segments.**  A plane fragment at ``k`` integrates to the next plane drawn at its pixel,
   ``j = k+1 .. k+M`` (the first whose owner's ``m`` divides ``j``; per-brick ``m`` in a small
   3D texture), clamped at the region's exit: the segments of a pixel partition its ray.
-  Bricks skipped as empty keep their ``m`` there; their segments add nothing if the
-  skipping apron covers the longest segment, ``M`` full slabs (:func:`reach`).
+  Bricks skipped as empty keep their ``m`` there; their segments add nothing as the
+  skipping apron covers the longest segment, the largest ``m`` of the frame in full slabs
+  (:func:`frame_steps`).
 * **Order.**  A fragment is kept by the brick holding its point, and bricks are drawn in the
   visibility order (:func:`slicer.bricks.visibility_order`): the depth order of every ray.
 
@@ -39,13 +40,8 @@ from preint.errors import InputError
 
 from .bricks import _CORNER_BITS, _outside, brick_polygons
 
-__all__ = ["brick_steps", "step_histogram", "adaptive_slices", "expansion", "reach",
+__all__ = ["brick_steps", "step_histogram", "adaptive_slices", "expansion",
            "adaptive_lengths", "check_steps", "frame_steps"]
-
-
-def reach(full_slab, sampling):
-    """The longest distance a segment drawn by a brick runs beyond it: ``adaptive_max`` full slabs."""
-    return full_slab * (sampling.adaptive_max if sampling.adaptive is not None else 1)
 
 
 def expansion(fp):
@@ -195,14 +191,21 @@ def adaptive_lengths(fp, m_used, chord):
     return replace(fp, needed_len=float(needed), max_len=float(max_len), exact_lengths=exact)
 
 
-def frame_steps(ranges, grid, fp, sampling, value_range, visible, volume):
-    """``(steps, (steps, expand, box))`` of an adaptive frame; ``(None, None)`` for uniform spacing.
+def frame_steps(cache, grid, fp, sampling, value_range, visible, volume):
+    """``(steps, (steps, expand, box), reach in slabs, ms)`` of an adaptive frame.
 
-    ``ranges``: the bricks' apron'd ``(raw_min, raw_max)``; ``visible``:
-    ``(extinction, iso[, samples, forced steps])`` (:func:`slicer.bricks.plan_bricks`).
+    Uniform spacing: ``(None, None, 1, 0.0)``.  The rule tries ``m = 1, 2, 4, ...``: brick
+    ``b`` takes the largest ``m`` whose bound holds over its scalar range widened by an apron
+    of ``m`` full slabs (every ``m' <= m`` holding too), so the ranges are cached per ``m``
+    (:meth:`slicer.bricks.BrickCache.ranges`).  ``visible``: ``(extinction, iso[, samples,
+    forced steps])`` (:func:`slicer.bricks.plan_bricks`).  The reach is the largest ``m``
+    drawn: no segment is longer (skipping's apron).
     """
+    import time
+    from .bricks import apron_nodes
     if sampling.adaptive is None:
-        return None, None
+        return None, None, 1, 0.0
+    t0 = time.perf_counter()
     samples, forced = tuple(visible[2:4]) if len(visible) > 2 else (None, None)
     if forced is not None:
         steps = check_steps(forced, grid.n, sampling)
@@ -210,6 +213,14 @@ def frame_steps(ranges, grid, fp, sampling, value_range, visible, volume):
         raise InputError(f"adaptive={sampling.adaptive:g} spaces planes by the transfer function, and a "
                          "given table= has none to read; pass tf= instead of table=, or drop adaptive")
     else:
-        steps = brick_steps(ranges[0], ranges[1], value_range, sampling, fp.full_slab,
-                            samples=samples, iso=visible[1])
-    return steps, (steps, expansion(fp), (volume.box_min, volume.box_max))
+        steps = np.ones(grid.n, np.int64)
+        ok = np.ones(grid.n, bool)
+        m = 2
+        while m <= sampling.adaptive_max:
+            raw_min, raw_max, _ = cache.ranges(volume, grid, apron_nodes(m * fp.full_slab, volume.spacing))
+            ok &= brick_steps(raw_min, raw_max, value_range, sampling, fp.full_slab,
+                              samples=samples, iso=visible[1]) >= m
+            steps[ok] = m
+            m *= 2
+    ms = 1e3 * (time.perf_counter() - t0)
+    return steps, (steps, expansion(fp), (volume.box_min, volume.box_max)), int(steps.max()), ms

@@ -410,17 +410,17 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     cached per empty set rather than per view.
     """
     from dataclasses import replace
-    from .adaptive import frame_steps, reach, step_histogram
+    from .adaptive import frame_steps, step_histogram
     from .frame import BrickInfo
     grid = cache.grid(volume, sampling.bricks)
-    apron = apron_nodes((2.0 if sampling.jitter else 1.0) * reach(fp.full_slab, sampling), volume.spacing)
+    steps, adaptive, reach, steps_ms = frame_steps(cache, grid, fp, sampling, value_range, visible, volume)
+    apron = apron_nodes((2.0 if sampling.jitter else 1.0) * reach * fp.full_slab, volume.spacing)
     if coefficients is not None:
         apron = tuple(a + 1 for a in apron)
     raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron, coefficients)
     t0 = time.perf_counter()
     extinction, iso = visible[:2]
     empty, rule = skip_mask(raw_min, raw_max, sampling, value_range, extinction, iso=iso)
-    steps, adaptive = frame_steps((raw_min, raw_max), grid, fp, sampling, value_range, visible, volume)
     update_ms = 1e3 * (time.perf_counter() - t0)
     t0 = time.perf_counter()
     # Streamed frames draw bricks in visibility order one window at a time: no bound groups.
@@ -444,7 +444,8 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     info = BrickInfo(size=grid.size, grid=grid.counts, total=grid.n, drawn=int(drawn.sum()),
                      skipped=int(empty.sum()), skip_rule=rule, apron=apron, update_ms=update_ms,
                      ranges_ms=ranges_ms, geometry_ms=geometry_ms, outside=int((outside & ~empty).sum()),
-                     groups=len(groups), steps=None if steps is None else step_histogram(steps, drawn))
+                     groups=len(groups), steps=None if steps is None else step_histogram(steps, drawn),
+                     steps_ms=steps_ms)
     cap = fp.vertices[:fp.n_cap]
     if steps is not None:
         cap = np.column_stack([cap, np.zeros(len(cap), np.float32)]).astype(np.float32)

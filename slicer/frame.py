@@ -74,7 +74,8 @@ class BrickInfo(_Record):
     ``groups`` the plane draws of a bound-skipping "mip"/"minip" frame (``groups - 1``
     full-screen marking passes between them, :mod:`slicer.boundskip`), else 0.
     ``steps``: adaptive frames (``Sampling(adaptive=...)``, :mod:`slicer.adaptive`), the
-    histogram ``{m: bricks}`` of the drawn bricks' slab multiples; None for uniform spacing.
+    histogram ``{m: bricks}`` of the drawn bricks' slab multiples; None for uniform spacing;
+    ``steps_ms`` the time of the spacing rule (ranges per ``m`` included when not cached).
     """
 
     size: int
@@ -90,6 +91,7 @@ class BrickInfo(_Record):
     outside: int = 0
     groups: int = 0
     steps: dict | None = None
+    steps_ms: float = 0.0
 
 
 @dataclass
