@@ -262,6 +262,15 @@ def _add_brick_options(p):
                    help="with --bricks, draw bricks that cannot change the image too")
     b.add_argument("--termination", action="store_true",
                    help="early ray termination (over/under): stop where opacity >= 1 - 1/512")
+    b.add_argument("--adaptive", type=_finite_float, default=None, metavar="TOL",
+                   help="with --bricks, adaptive per-brick slab spacing: each brick draws every m-th "
+                        "plane (m a power of two up to --adaptive-max) whose error bound stays under "
+                        "TOL, in optical depth per segment (dimensionless: extinction per world unit "
+                        "times world units; e.g. 0.01), over the brick's scalar range (default: "
+                        "uniform spacing; docs/bricks.md)")
+    b.add_argument("--adaptive-max", type=int, default=_SAMPLING.adaptive_max, metavar="M",
+                   help="with --adaptive, the largest slab multiple m, a power of two "
+                        "(default: %(default)s)")
 def _add_clip_options(p):
     g = p.add_argument_group("crop box and clip planes (docs/conventions.md, 'Clipping')")
     g.add_argument("--crop", nargs=6, type=_finite_float, metavar=("X0", "X1", "Y0", "Y1", "Z0", "Z1"),
@@ -665,7 +674,9 @@ def _render_options(args):
                        jitter=args.jitter, seed=args.seed, split=args.split,
                        clipping=_clipping(args), bricks=args.bricks, skip_empty=args.skip_empty,
                        termination=args.termination, filter=args.filter,
-                       level=getattr(args, "pyramid_level", None))
+                       level=getattr(args, "pyramid_level", None),
+                       adaptive=getattr(args, "adaptive", None),
+                       adaptive_max=getattr(args, "adaptive_max", _SAMPLING.adaptive_max))
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),
@@ -768,6 +779,10 @@ def _shading_extras(info):
         extras.append("slabs split at node planes")
     if info.get("density"):
         extras.append("density model")
+    steps = (info.get("bricks") or {}).get("steps")
+    if steps:
+        extras.append("adaptive spacing, bricks per slab multiple "
+                      + ", ".join(f"m={m}: {n}" for m, n in steps.items()))
     return extras
 
 

@@ -281,13 +281,7 @@ class Renderer:
             ``image``: (H, W, 4) float32 premultiplied RGBA over transparent black,
             row 0 at the top; ``info``: :class:`slicer.frame.FrameInfo`.
         """
-        if keywords:
-            raise InputError(f"Renderer.render takes option objects (Classification, Sampling), not "
-                             f"keywords ({', '.join(sorted(keywords))}); build them, or call "
-                             "slicer.render(volume, camera, tf, renderer=renderer, **options)")
-        if self._released:
-            raise InputError("this Renderer was released; create a new Renderer to render again")
-        self._check_thread("render")
+        self._check_call(keywords)
         _check_scene(volume, camera)
         if not isinstance(classification, Classification):
             classification = Classification(tf=classification)
@@ -304,6 +298,16 @@ class Renderer:
         if level is not None:
             frame.info = self.last_info = dataclasses.replace(frame.info, level=level)
         return frame
+
+    def _check_call(self, keywords):
+        """Refuse keywords (option objects only), a released renderer and another thread."""
+        if keywords:
+            raise InputError(f"Renderer.render takes option objects (Classification, Sampling), not "
+                             f"keywords ({', '.join(sorted(keywords))}); build them, or call "
+                             "slicer.render(volume, camera, tf, renderer=renderer, **options)")
+        if self._released:
+            raise InputError("this Renderer was released; create a new Renderer to render again")
+        self._check_thread("render")
 
     def _check_thread(self, what):
         if threading.get_ident() != self._thread:

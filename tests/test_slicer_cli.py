@@ -286,3 +286,25 @@ def test_filter_option(scene, tmp_path, capsys):
         main(["render", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "--filter {linear,cubic,bspline}" in text and "interpolating cubic B-spline" in text
+
+
+def test_adaptive_option(scene, tmp_path, capsys):
+    """--adaptive TOL --adaptive-max M with --bricks: a constant volume gives the uniform image
+    (every brick a plateau: m = M), the report gives the bricks per m; without --bricks it is refused."""
+    vol, tf = scene
+    outs = {}
+    for name, extra in (("uniform", []), ("adaptive", ["--adaptive", 0.01, "--adaptive-max", 4])):
+        outs[name] = tmp_path / f"{name}.npy"
+        code, _, err = run(["render", vol, "--tf", tf, "-o", outs[name], "--size", 16, 16, "--azimuth", 30,
+                            "--bricks", 4, *extra], capsys)
+        assert code == 0, err
+        assert ("adaptive spacing, bricks per slab multiple m=4: 8" in err) == (name == "adaptive"), err
+    np.testing.assert_allclose(np.load(outs["adaptive"]), np.load(outs["uniform"]), atol=1e-5)
+    code, _, err = run(["render", vol, "--tf", tf, "-o", tmp_path / "x.npy", "--adaptive", 0.01], capsys)
+    assert code == 2 and "adaptive=0.01 does not combine with bricks=None" in err, err
+    code, _, err = run(["render", vol, "--tf", tf, "-o", tmp_path / "x.npy", "--bricks", 4,
+                        "--adaptive", 0.01, "--adaptive-max", 3], capsys)
+    assert code == 2 and "adaptive_max=3 must be a power of two" in err, err
+    with pytest.raises(SystemExit):
+        main(["render", "--help"])
+    assert "optical depth per segment" in " ".join(capsys.readouterr().out.split())
