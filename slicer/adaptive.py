@@ -9,8 +9,8 @@ and draws only its planes ``k ≡ 0 (mod m_b)``.  Which plane fragments exist is
   pixel ray and the plane equation, bit for bit the same in every fragment) lies in the
   visible region and its owner brick ``o = clamp(floor(node_index(P) / cells), 0, counts - 1)``
   has ``m_o`` dividing ``k``.  Multiples of ``M`` are drawn everywhere.
-* **Coverage.**  Each brick's planes are cut to its box *expanded* by ``expand`` (at least
-  two pixel footprints, :func:`expansion`) and clamped to the volume box, so every pixel
+* **Coverage.**  Each brick's planes are cut to its box *expanded* by ``expand`` (half a
+  pixel footprint, :func:`expansion`) and clamped to the volume box, so every pixel
   whose point lies in the brick is rasterised by the brick's polygon, well inside it,
   whatever the rasteriser's tie rule at the brick faces; a fragment is discarded unless
   its owner is the brick that drew it (a per-vertex brick id), which removes the doubles
@@ -44,10 +44,19 @@ __all__ = ["brick_steps", "step_histogram", "adaptive_slices", "expansion",
            "adaptive_lengths", "check_steps", "frame_steps"]
 
 
+#: Pixel footprints by which each brick's planes are cut beyond its box.  A pixel is
+#: rasterised by a polygon whose edges are farther than the rasteriser's subpixel snapping
+#: (1/256 pixel on llvmpipe) from its centre, and a plane point projects to its pixel's centre
+#: (to float32 rounding), so half a pixel is a wide margin; the overlap costs shading up to the
+#: ownership discard (2 pixels: 1.5-2x the frame time of 1/2 on llvmpipe at 256², measured in
+#: docs/bricks.md).  tests/test_adaptive.py fails (lost slabs at brick faces) with no margin.
+EXPANSION_PIXELS = 0.5
+
+
 def expansion(fp):
-    """World margin by which each brick's planes are cut beyond its box: two pixel footprints
-    (at the farthest drawn point in perspective, :attr:`FramePlan.pixel_size`), plus a hair."""
-    return 2.0 * fp.pixel_size + 1e-6 * fp.full_slab
+    """World margin by which each brick's planes are cut beyond its box: :data:`EXPANSION_PIXELS`
+    pixel footprints (at the farthest drawn point in perspective, :attr:`FramePlan.pixel_size`)."""
+    return EXPANSION_PIXELS * fp.pixel_size + 1e-6 * fp.full_slab
 
 
 def _sparse(values, op):
@@ -150,8 +159,8 @@ def adaptive_slices(grid, order, fp, steps, *, expand, box, back_to_front):
 
     Returns
     -------
-    vertices : (V, 4) float32
-        Position (box frame) and the brick drawing it (``b`` as a float).
+    vertices : (V, 5) float32
+        Position (box frame), the brick drawing it (``b`` as a float) and its step ``m``.
     first, count : (len(order),) int
         Vertex range of each brick (in ``order``'s order).
     """
@@ -171,10 +180,10 @@ def adaptive_slices(grid, order, fp, steps, *, expand, box, back_to_front):
     last = k0 + (np.maximum(n_all, 1) - 1) * m
     k = np.where(back_to_front, last[brick_of] - step * m[brick_of], k0[brick_of] + step * m[brick_of])
     vertices, per_poly = brick_polygons(lo, hi, brick_of, fp.d0 + fp.delta * k, fp)
-    ids = np.repeat(brick_of, per_poly).astype(np.float32)
+    ids = np.repeat(brick_of, per_poly)
     count = np.bincount(np.repeat(np.arange(len(order)), n_k), weights=per_poly,
                         minlength=len(order)).astype(np.int64)
-    out = np.column_stack([vertices, ids]).astype(np.float32)
+    out = np.column_stack([vertices, ids, m[ids]]).astype(np.float32)
     return out, np.cumsum(count) - count, count
 
 

@@ -324,7 +324,7 @@ class BrickCache:
         ``only``: a ``(B,)`` bool mask of the bricks to cut (the others are left out of
         ``order``); streamed frames of large grids cut only the bricks they draw.
         ``adaptive``: ``(steps, expand, box)`` of an adaptive frame
-        (:func:`slicer.adaptive.adaptive_slices`: vertices ``(V, 4)``, the brick id last).
+        (:func:`slicer.adaptive.adaptive_slices`: vertices ``(V, 5)``, brick id and step last).
         """
         cut = fp.polygon_cut
         mask = None if only is None else hashlib.blake2b(np.packbits(only).tobytes()).hexdigest()
@@ -448,7 +448,7 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
                      steps_ms=steps_ms)
     cap = fp.vertices[:fp.n_cap]
     if steps is not None:
-        cap = np.column_stack([cap, np.zeros(len(cap), np.float32)]).astype(np.float32)
+        cap = np.column_stack([cap, np.zeros((len(cap), 2), np.float32)]).astype(np.float32)
     return replace(fp, vertices=np.concatenate([cap, planes]), n_planes=len(planes),
                    plane_groups=groups, brick_steps=steps), info
 

@@ -131,7 +131,7 @@ class FramePlan:
         None when unclipped.  Bricks cut their polygons by the same ones.
     brick_steps : (B,) int or None
         Adaptive frames (:mod:`slicer.adaptive`): each brick's slab multiple; the vertices
-        then carry the brick drawing them as a 4th column.
+        then carry the brick drawing them and its multiple as a 4th and 5th column.
     pixel_size : float
         The world size of a pixel: orthographic, everywhere; perspective, at the drawn
         region's farthest point along the view direction (its largest footprint).

@@ -686,13 +686,14 @@ class Renderer:
         return self._vbo
 
     def _vao(self, prog, vbo, cols=3):
-        """The vertex array of ``prog`` over ``vbo``: positions, and (4 columns, adaptive) brick ids."""
+        """The vertex array of ``prog`` over ``vbo``: positions, and (5 columns, adaptive) brick ids and steps."""
         key = (prog.glo, vbo.glo, cols)
         vao = self._vaos.get(key)
         if vao is None:
-            layout = ((vbo, "3f", "in_pos") if cols == 3 else
-                      (vbo, "3f 1f", "in_pos", "in_brick") if "in_brick" in prog else (vbo, "3f 4x", "in_pos"))
-            vao = self.ctx.vertex_array(prog, [layout])
+            # Attributes the compiled program dropped (unused) are skipped over.
+            names = ("in_brick", "in_steps")[:cols - 3]
+            fmt = " ".join(["3f"] + ["1f" if name in prog else "4x" for name in names])
+            vao = self.ctx.vertex_array(prog, [(vbo, fmt, "in_pos", *[n for n in names if n in prog])])
             self._vaos[key] = vao
         return vao
 

@@ -57,13 +57,16 @@ in vec3 in_pos;
 out vec3 v_world;
 #if defined ADAPTIVE && !defined CAP
 in float in_brick;             // the brick drawing this vertex (b = ix + nx (iy + ny iz))
+in float in_steps;             // and its slab multiple
 flat out float v_brick;
+flat out float v_steps;
 #endif
 
 void main() {
     v_world = in_pos;
 #if defined ADAPTIVE && !defined CAP
     v_brick = in_brick;
+    v_steps = in_steps;
 #endif
     gl_Position = u_mvp * vec4(in_pos, 1.0);
 #if defined BOUND_DEPTH
@@ -152,6 +155,7 @@ uniform float u_empty_t;       // >= 0: the brick is empty and its scalar reads 
 #if defined ADAPTIVE && !defined CAP
 uniform sampler3D u_brick_steps; // (nx, ny, nz) R32F: each brick's slab multiple m (1, 2, 4, ...)
 flat in float v_brick;
+flat in float v_steps;
 #endif
 
 #if defined CAP
@@ -642,16 +646,20 @@ float brick_id(vec3 b) {
 // draws j and keeps it), computed from the same plane_point_on as that fragment's own
 // point.  Multiples of ADAPTIVE_MAX are drawn everywhere; a j past the region's exit
 // (`planes_to_exit` slabs on) ends the search, as the exit ends the segment.
-float adaptive_steps(float k, float planes_to_exit) {
+float adaptive_steps(float k, vec3 own, float planes_to_exit) {
     vec3 r;
     vec3 o = pixel_ray(r);
     int ki = int(k);
     int j = ki + 1;
+    // Multiples are powers of two: divisibility is a mask (integer division is slow on
+    // llvmpipe, which has no vector integer divide).  The own brick's is per vertex.
+    int own_mask = int(v_steps + 0.5) - 1;
     for (int s = 1; s < ADAPTIVE_MAX; ++s) {
-        if (j % ADAPTIVE_MAX == 0 || float(s) >= planes_to_exit) break;
-        vec3 q = plane_point_on(o, r, float(j));
-        int m = int(texelFetch(u_brick_steps, ivec3(brick_at(q)), 0).r + 0.5);
-        if (j % m == 0) break;
+        if ((j & (ADAPTIVE_MAX - 1)) == 0 || float(s) >= planes_to_exit) break;
+        vec3 b = brick_at(plane_point_on(o, r, float(j)));
+        int mask = all(equal(b, own)) ? own_mask
+                                      : int(texelFetch(u_brick_steps, ivec3(b), 0).r + 0.5) - 1;
+        if ((j & mask) == 0) break;
         ++j;
     }
     return float(j - ki);
@@ -679,8 +687,9 @@ void main() {
     float steps = 1.0;
 #if defined ADAPTIVE && !defined CAP
     // Kept by the brick holding the point only (the grown boxes overlap), which draws it.
-    if (brick_id(brick_at(p)) != v_brick) discard;
-    steps = adaptive_steps(k, region_exit(p, r) * max(dot(r, u_normal), 1e-6) / u_delta);
+    vec3 own = brick_at(p);
+    if (brick_id(own) != v_brick) discard;
+    steps = adaptive_steps(k, own, region_exit(p, r) * max(dot(r, u_normal), 1e-6) / u_delta);
 #endif
 #if defined CAP && defined STREAM
     // One brick keeps each cap fragment: the one holding its entry point (v_world is the
