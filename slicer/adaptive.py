@@ -59,40 +59,42 @@ def expansion(fp):
     return EXPANSION_PIXELS * fp.pixel_size + 1e-6 * fp.full_slab
 
 
-def _sparse(values, op):
-    """Sparse table ``levels[i][j] = op(values[j : j + 2**i])`` (range queries in O(1))."""
+def _sparse_max(values):
+    """Sparse table ``(levels, n, k)``: ``[i, j] = max(values[j : j + 2**i])`` per column.
+
+    Past ``n - 2**i`` a level repeats its last valid row (range queries never read there).
+    """
     levels = [np.asarray(values, np.float64)]
-    while 2 ** len(levels) <= len(values):
+    n = len(levels[0])
+    while 2 ** len(levels) <= n:
         prev, h = levels[-1], 2 ** (len(levels) - 1)
-        levels.append(op(prev[:-h], prev[h:]))
-    return levels
+        nxt = prev.copy()
+        nxt[:n - h] = np.maximum(prev[:n - h], prev[h:])
+        levels.append(nxt)
+    return np.stack(levels)
 
 
-def _query(levels, j0, j1, op):
-    """``op`` of ``values[j0 .. j1]`` (inclusive) per query."""
+def _range_max(table, j0, j1):
+    """``max(values[j0 .. j1])`` (inclusive) per query, ``(B, k)``: two reads of the sparse table."""
     level = np.floor(np.log2(j1 - j0 + 1)).astype(np.int64)
-    out = np.empty(len(j0))
-    for i in np.unique(level):
-        sel = level == i
-        a, b = j0[sel], j1[sel] - 2 ** int(i) + 1
-        out[sel] = op(levels[i][a], levels[i][b])
-    return out
+    return np.maximum(table[level, j0], table[level, j1 - (1 << level) + 1])
 
 
 def _tf_error(t0, t1, samples, full_slab):
-    """Per brick, the error bound of one full slab: ``max(Δτ, τ_hi Δc) full_slab``."""
-    colors, tau = samples
+    """Per brick, the error bound of one full slab: ``max(Δτ, τ_hi Δc) full_slab``.
+
+    One sparse table over ``(τ, c, -τ, -c)`` answers every brick's maxima and minima in O(1).
+    """
+    colors, tau = (np.asarray(a, np.float64) for a in samples)
     n = len(tau)
     j0 = np.clip(np.floor(t0 * (n - 1)).astype(np.int64), 0, n - 1)
     j1 = np.clip(np.ceil(t1 * (n - 1)).astype(np.int64), 0, n - 1)
-    tau_lo = _query(_sparse(tau, np.minimum), j0, j1, np.minimum)
-    tau_hi = _query(_sparse(tau, np.maximum), j0, j1, np.maximum)
-    dc = np.zeros(len(t0))
-    for ch in range(np.shape(colors)[1]):
-        c = np.asarray(colors)[:, ch]
-        dc = np.maximum(dc, _query(_sparse(c, np.maximum), j0, j1, np.maximum)
-                        - _query(_sparse(c, np.minimum), j0, j1, np.minimum))
-    return full_slab * np.maximum(tau_hi - tau_lo, tau_hi * dc)
+    values = np.column_stack([tau, colors, -tau, -colors])
+    top = _range_max(_sparse_max(values), j0, j1)
+    k = 1 + colors.shape[1]
+    hi, lo = top[:, :k], -top[:, k:]
+    dc = (hi[:, 1:] - lo[:, 1:]).max(axis=1)
+    return full_slab * np.maximum(hi[:, 0] - lo[:, 0], hi[:, 0] * dc)
 
 
 def brick_steps(raw_min, raw_max, value_range, sampling, full_slab, *, samples=None, iso=None):
