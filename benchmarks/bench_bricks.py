@@ -27,7 +27,7 @@ only while it renders (``with ctx``), and glcontext's exit leaves no context cur
 query begun by the caller around ``render()`` therefore ends with no context current,
 GL ignores the end, and the query reads 0 (what an earlier run saw).
 
-Adaptive spacing and streaming are not built here (see docs/bricks.md).  Writes JSON
+Adaptive spacing: benchmarks/bench_adaptive.py; streaming: bench_stream.py.  Writes JSON
 (default ``benchmarks/results/bricks.json``) and a bar plot next to it.
 """
 from __future__ import annotations

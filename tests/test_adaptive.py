@@ -135,6 +135,24 @@ def test_linear_ramp_with_mixed_steps_stays_exact(ctx, renderer):
                 assert err < 1e-3, (view, compositing, steps, err)
 
 
+def test_scalar_modes_with_mixed_steps_on_a_ramp(ctx, renderer):
+    """xray (trapezoid: exact for the linear scalar), mip and minip (the ends) do not depend on
+    where a ramp's rays are cut: mixed steps give the frame with every brick at one (xray to
+    5e-5: llvmpipe's trilinear weights have 8 fractional bits, so the ramp between nodes is
+    a staircase of 1/256 node steps and the trapezoid sees it where the samples move)."""
+    vol = ramp_volume((17, 13, 21), axis="z")
+    for view in (dict(azimuth=30.0, elevation=25.0), dict(azimuth=-50.0, elevation=10.0,
+                                                          projection="perspective", fov=35.0)):
+        cam = Camera.fit(vol.extent, width=32, height=32, **view)
+        for comp in ("xray", "mip", "minip"):
+            s = Sampling(compositing=comp, bricks=4, adaptive=0.01)
+            ones = renderer.render(vol, cam, None, s, brick_steps=_ones(vol, 4)).image
+            img = renderer.render(vol, cam, None, s, brick_steps=_checker(vol, 4, (1, 8))).image
+            assert ones[..., 0].max() > 0.3
+            tol = 5e-5 if comp == "xray" else 1e-6
+            assert np.abs(img - ones).max() <= tol, (view, comp, np.abs(img - ones).max())
+
+
 # -- coverage: no slab lost or doubled at brick faces ----------------------------------------
 
 _COVERAGE_VIEWS = [dict(), dict(azimuth=90.0), dict(elevation=90.0), dict(azimuth=45.0),
