@@ -81,6 +81,10 @@ def _finite_float(text):
 
 
 def _table_size(text):
+    return text if text == "auto" else _samples(text)
+
+
+def _samples(text):
     value = _positive_int(text)
     if value < 2:
         raise argparse.ArgumentTypeError(f"{text!r} must be >= 2 (samples of the TF)")
@@ -144,12 +148,15 @@ def _add_render_options(p, *, tf_required=True):
                         "(3d) or the stack axis (2d)")
     s.add_argument("--rate", type=_positive_float, metavar="R",
                    help="slices per voxel, relative to the smallest spacing (default 1)")
-    g.add_argument("--table-size", type=_table_size, default=_CLASSIFICATION.table_size, metavar="N",
-                   help="TF samples per table axis when the renderer bakes (default: %(default)s)")
+    g.add_argument("--table-size", type=_table_size, default=_CLASSIFICATION.table_size, metavar="N|auto",
+                   help="TF samples per table axis when the renderer bakes; auto: from the TF's "
+                        "narrowest feature (4 samples across it), 256 for smooth TFs up to 1024, "
+                        "with fewer --length-samples where the table would pass 2^23 texels "
+                        "(default: %(default)s)")
     g.add_argument("--table-method", choices=TABLE_METHODS, default=_CLASSIFICATION.table_method,
                    help="exact: with self-attenuation; approx: Engel et al. 2001 integral "
                         "functions (default: %(default)s)")
-    g.add_argument("--length-samples", type=_table_size, default=_CLASSIFICATION.length_samples,
+    g.add_argument("--length-samples", type=_samples, default=_CLASSIFICATION.length_samples,
                    metavar="N",
                    help="length nodes of the 3D table the renderer bakes, from the frame's "
                         "longest slab down (default: %(default)s)")
@@ -184,6 +191,10 @@ def _add_filter_option(g):
                         "coefficients, 4 bytes per voxel on the GPU; removes trilinear terracing, "
                         "costs 8 texture fetches per sample); bspline: cubic B-spline of the raw "
                         "data, smoothing without the prefilter (default: %(default)s)")
+    g.add_argument("--texel-exact", action="store_true",
+                   help="with --filter linear (3d): trilinear filtering in the shader, float32 "
+                        "weights, so that streamed bricks and --workers/--scheduler block renders "
+                        "equal the one-texture frame bit for bit (about 1.7x the frame time)")
 
 
 def _add_iso_options(p):
@@ -676,7 +687,8 @@ def _render_options(args):
                        termination=args.termination, filter=args.filter,
                        level=getattr(args, "pyramid_level", None),
                        adaptive=getattr(args, "adaptive", None),
-                       adaptive_max=getattr(args, "adaptive_max", _SAMPLING.adaptive_max))
+                       adaptive_max=getattr(args, "adaptive_max", _SAMPLING.adaptive_max),
+                       texel_exact=getattr(args, "texel_exact", False))
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),
@@ -749,6 +761,8 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
             bake += f", back-weighted table {table['back_bake_ms']:.0f} ms"
         lines.append(f"table    {what}, {table.get('size')}x{table.get('size')} x "
                      f"{table.get('lengths')} lengths {lo_len:.4g}..{hi_len:.4g} world units{bake}")
+        if table.get("size_rule"):
+            lines.append(f"         size {table['size_rule']}")
     extras = _shading_extras(info)
     if extras:
         lines.append("shading  " + "; ".join(extras))

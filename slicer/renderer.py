@@ -91,7 +91,7 @@ from .gllimits import check_image, checked, collect
 from .gpu import GpuResources, coefficient_shape, value_offset, value_scale
 from .lod import level_volume
 from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
-                      check_compatible, choice, split_options)
+                      check_compatible, choice, sized_classification, split_options)
 from .passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
 from .frameplan import longest_chord, plan as plan_frame, table_lengths
 from .streaming import StreamDraw, WindowCache, streaming_reason, window_apron
@@ -319,6 +319,7 @@ class Renderer:
         t_start = time.perf_counter()
         block, windowed = block
         check_compatible(cls, sampling)
+        cls, size_rule = sized_classification(cls)     # table_size="auto": sized per TF
         sampling = _effective_sampling(cls, sampling)
         _check_block(block, sampling)
         cls = _iso_classification(cls, sampling)
@@ -361,6 +362,8 @@ class Renderer:
         set_uniform(progs[1], "u_first", SAMPLER_UNITS["u_first"])
         gpu_ms, fragments = self._draw(fp, progs, drawn, camera)
         image = self._read(camera, None if block is not None else sampling.compositing) if read else None
+        if table_info is not None and table_info.source == "baked":
+            table_info.size_rule = size_rule
         info = self._info(fp, cls, sampling, camera, (lo, hi), range_source, table_info, brick_info)
         info.gpu_time_ms, info.wall_time_ms = gpu_ms, 1e3 * (time.perf_counter() - t_start)
         info.fragments = fragments
