@@ -300,3 +300,21 @@ def test_adaptive_refusals_at_render(ctx, renderer, head):
     table = bake(get_preset("ct-bone"), size=32, length_range=(0.1, 10.0), num_lengths=4)
     with pytest.raises(InputError, match="given table= has none"):
         renderer.render(head, cam, Classification(table=table), s)
+
+
+def test_texel_exact_with_adaptive_spacing(ctx, renderer, head):
+    """texel_exact (trilinear in the shader) changes only value_at: mixed steps still cover every
+    ray once on a constant volume, and every brick at one is the uniform texel-exact frame."""
+    vol = constant_volume((17, 13, 21), 0.5, spacing=(1.0, 1.0, 1.0))
+    cls = Classification(tf=_constant_tf(0.4), table_size=TABLE_N)
+    cam = Camera.fit(vol.extent, width=40, height=40, azimuth=27.0, elevation=-33.0)
+    s = Sampling(bricks=4, adaptive=0.01, texel_exact=True)
+    ones = renderer.render(vol, cam, cls, s, brick_steps=_ones(vol, 4)).image
+    img = renderer.render(vol, cam, cls, s, brick_steps=_checker(vol, 4)).image
+    assert np.abs(img - ones).max() <= 1e-4
+    cls = Classification(tf=get_preset("ct-bone"), table_size=128)
+    cam = _cams(head)[1]
+    base = renderer.render(head, cam, cls, Sampling(bricks=8, texel_exact=True)).image
+    frame = renderer.render(head, cam, cls, Sampling(bricks=8, adaptive=0.01, adaptive_max=1, texel_exact=True))
+    ok, err = _same_but_entry_pixels(frame.image, base)
+    assert ok, err
