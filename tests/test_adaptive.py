@@ -38,7 +38,7 @@ def big_head():
     return ct_head(shape=(96, 96, 56))
 
 
-def _same_but_entry_pixels(img, base, tol=2e-5, entry_tol=2e-4, entry_pixels=2):
+def _same_but_entry_pixels(img, base, tol=1e-6, entry_tol=2e-5, entry_pixels=4):
     """Max abs error within ``tol`` except at most ``entry_pixels`` pixels within ``entry_tol``.
 
     Where a plane crosses a ray at the box's entry, the rasteriser may or may not give the
@@ -174,8 +174,11 @@ def test_mixed_steps_cover_every_ray_once(ctx, renderer, clipping):
             assert ones[..., 3].max() > 0.5
             for steps in ((1, 4), (4, 1), (2, 8)):
                 img = renderer.render(vol, cam, cls, Sampling(**kw), brick_steps=_checker(vol, 4, steps)).image
-                err = np.abs(img - ones).max()
-                assert err <= 1e-4, (view, rate, steps, err)
+                err = np.abs(img - ones).max(axis=-1)
+                # A lost or doubled slab changes alpha by ~0.3 here.  Measured: <= 1e-6 but for
+                # single pixels at the region's boundary (6.6e-5 on a perspective silhouette,
+                # 7.4e-5 at the crop box's front face seen head-on), left to the rasteriser.
+                assert err.max() <= 1e-4, (view, rate, steps, err.max())
 
 
 def test_mixed_steps_with_the_eye_inside(ctx, renderer):
