@@ -273,6 +273,15 @@ def _add_brick_options(p):
                    help="with --bricks, draw bricks that cannot change the image too")
     b.add_argument("--termination", action="store_true",
                    help="early ray termination (over/under): stop where opacity >= 1 - 1/512")
+    b.add_argument("--adaptive", type=_finite_float, default=None, metavar="TOL",
+                   help="with --bricks, adaptive per-brick slab spacing: each brick draws every m-th "
+                        "plane (m a power of two up to --adaptive-max) whose error bound stays under "
+                        "TOL, in optical depth per segment (dimensionless: extinction per world unit "
+                        "times world units; e.g. 0.01), over the brick's scalar range (default: "
+                        "uniform spacing; docs/bricks.md)")
+    b.add_argument("--adaptive-max", type=int, default=_SAMPLING.adaptive_max, metavar="M",
+                   help="with --adaptive, the largest slab multiple m, a power of two "
+                        "(default: %(default)s)")
 def _add_clip_options(p):
     g = p.add_argument_group("crop box and clip planes (docs/conventions.md, 'Clipping')")
     g.add_argument("--crop", nargs=6, type=_finite_float, metavar=("X0", "X1", "Y0", "Y1", "Z0", "Z1"),
@@ -677,6 +686,8 @@ def _render_options(args):
                        clipping=_clipping(args), bricks=args.bricks, skip_empty=args.skip_empty,
                        termination=args.termination, filter=args.filter,
                        level=getattr(args, "pyramid_level", None),
+                       adaptive=getattr(args, "adaptive", None),
+                       adaptive_max=getattr(args, "adaptive_max", _SAMPLING.adaptive_max),
                        texel_exact=getattr(args, "texel_exact", False))
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
@@ -782,6 +793,10 @@ def _shading_extras(info):
         extras.append("slabs split at node planes")
     if info.get("density"):
         extras.append("density model")
+    steps = (info.get("bricks") or {}).get("steps")
+    if steps:
+        extras.append("adaptive spacing, bricks per slab multiple "
+                      + ", ".join(f"m={m}: {n}" for m, n in steps.items()))
     return extras
 
 
