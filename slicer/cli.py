@@ -81,6 +81,10 @@ def _finite_float(text):
 
 
 def _table_size(text):
+    return text if text == "auto" else _samples(text)
+
+
+def _samples(text):
     value = _positive_int(text)
     if value < 2:
         raise argparse.ArgumentTypeError(f"{text!r} must be >= 2 (samples of the TF)")
@@ -144,12 +148,15 @@ def _add_render_options(p, *, tf_required=True):
                         "(3d) or the stack axis (2d)")
     s.add_argument("--rate", type=_positive_float, metavar="R",
                    help="slices per voxel, relative to the smallest spacing (default 1)")
-    g.add_argument("--table-size", type=_table_size, default=_CLASSIFICATION.table_size, metavar="N",
-                   help="TF samples per table axis when the renderer bakes (default: %(default)s)")
+    g.add_argument("--table-size", type=_table_size, default=_CLASSIFICATION.table_size, metavar="N|auto",
+                   help="TF samples per table axis when the renderer bakes; auto: from the TF's "
+                        "narrowest feature (4 samples across it), 256 for smooth TFs up to 1024, "
+                        "with fewer --length-samples where the table would pass 2^23 texels "
+                        "(default: %(default)s)")
     g.add_argument("--table-method", choices=TABLE_METHODS, default=_CLASSIFICATION.table_method,
                    help="exact: with self-attenuation; approx: Engel et al. 2001 integral "
                         "functions (default: %(default)s)")
-    g.add_argument("--length-samples", type=_table_size, default=_CLASSIFICATION.length_samples,
+    g.add_argument("--length-samples", type=_samples, default=_CLASSIFICATION.length_samples,
                    metavar="N",
                    help="length nodes of the 3D table the renderer bakes, from the frame's "
                         "longest slab down (default: %(default)s)")
@@ -266,6 +273,15 @@ def _add_brick_options(p):
                    help="with --bricks, draw bricks that cannot change the image too")
     b.add_argument("--termination", action="store_true",
                    help="early ray termination (over/under): stop where opacity >= 1 - 1/512")
+    b.add_argument("--adaptive", type=_finite_float, default=None, metavar="TOL",
+                   help="with --bricks, adaptive per-brick slab spacing: each brick draws every m-th "
+                        "plane (m a power of two up to --adaptive-max) whose error bound stays under "
+                        "TOL, in optical depth per segment (dimensionless: extinction per world unit "
+                        "times world units; e.g. 0.01), over the brick's scalar range (default: "
+                        "uniform spacing; docs/bricks.md)")
+    b.add_argument("--adaptive-max", type=int, default=_SAMPLING.adaptive_max, metavar="M",
+                   help="with --adaptive, the largest slab multiple m, a power of two "
+                        "(default: %(default)s)")
 def _add_clip_options(p):
     g = p.add_argument_group("crop box and clip planes (docs/conventions.md, 'Clipping')")
     g.add_argument("--crop", nargs=6, type=_finite_float, metavar=("X0", "X1", "Y0", "Y1", "Z0", "Z1"),
@@ -670,6 +686,8 @@ def _render_options(args):
                        clipping=_clipping(args), bricks=args.bricks, skip_empty=args.skip_empty,
                        termination=args.termination, filter=args.filter,
                        level=getattr(args, "pyramid_level", None),
+                       adaptive=getattr(args, "adaptive", None),
+                       adaptive_max=getattr(args, "adaptive_max", _SAMPLING.adaptive_max),
                        texel_exact=getattr(args, "texel_exact", False))
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
@@ -743,6 +761,8 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
             bake += f", back-weighted table {table['back_bake_ms']:.0f} ms"
         lines.append(f"table    {what}, {table.get('size')}x{table.get('size')} x "
                      f"{table.get('lengths')} lengths {lo_len:.4g}..{hi_len:.4g} world units{bake}")
+        if table.get("size_rule"):
+            lines.append(f"         size {table['size_rule']}")
     extras = _shading_extras(info)
     if extras:
         lines.append("shading  " + "; ".join(extras))
@@ -773,6 +793,10 @@ def _shading_extras(info):
         extras.append("slabs split at node planes")
     if info.get("density"):
         extras.append("density model")
+    steps = (info.get("bricks") or {}).get("steps")
+    if steps:
+        extras.append("adaptive spacing, bricks per slab multiple "
+                      + ", ".join(f"m={m}: {n}" for m, n in steps.items()))
     return extras
 
 

@@ -35,7 +35,8 @@ class TableInfo(_Record):
     ``cached`` whether it came from the cache; ``bake_ms``/``back_bake_ms``
     the bake times when it was baked for this frame (None otherwise);
     ``updated_fraction`` the share of a live table's entries this frame
-    recomputed and uploaded (``Renderer(live_tables=True)``; None otherwise).
+    recomputed and uploaded (``Renderer(live_tables=True)``; None otherwise);
+    ``size_rule`` why a ``table_size="auto"`` table has its size (None for a given size).
     """
 
     source: str
@@ -48,6 +49,7 @@ class TableInfo(_Record):
     bake_ms: float | None = None
     back_bake_ms: float | None = None
     updated_fraction: float | None = None
+    size_rule: str | None = None
 
 
 @dataclass(frozen=True)
@@ -73,6 +75,9 @@ class BrickInfo(_Record):
     (crop box, clip planes, near plane), which draw nothing and are not in ``drawn``;
     ``groups`` the plane draws of a bound-skipping "mip"/"minip" frame (``groups - 1``
     full-screen marking passes between them, :mod:`slicer.boundskip`), else 0.
+    ``steps``: adaptive frames (``Sampling(adaptive=...)``, :mod:`slicer.adaptive`), the
+    histogram ``{m: bricks}`` of the drawn bricks' slab multiples; None for uniform spacing;
+    ``steps_ms`` the time of the spacing rule (ranges per ``m`` included when not cached).
     """
 
     size: int
@@ -87,6 +92,8 @@ class BrickInfo(_Record):
     geometry_ms: float = 0.0
     outside: int = 0
     groups: int = 0
+    steps: dict | None = None
+    steps_ms: float = 0.0
 
 
 @dataclass

@@ -27,6 +27,7 @@ from preint.errors import InputError
 
 __all__ = ["Sampling", "Classification", "Clipping", "Isosurfaces", "check_compatible", "split_options",
            "METHODS", "CROP_UNITS", "MAX_CLIP_PLANES", "SLICINGS", "COMPOSITING", "SPLITS", "FILTERS",
+           "AUTO_TABLE_SIZE", "sized_classification",
            "TABLE_METHODS", "CLASSIFYING", "MAX_ISO_VALUES", "ISO_PALETTE",
            "check_table", "MAX_SLICES", "MAX_RATE", "MAX_TABLE_SIZE", "MAX_LENGTH_SAMPLES"]
 
@@ -39,6 +40,8 @@ TABLE_METHODS = ("exact", "approx")
 #: Reconstruction of the scalar between nodes (docs/filters.md): trilinear, the interpolating
 #: cubic B-spline (prefiltered coefficients), or the cubic B-spline of the raw data (smoothing).
 FILTERS = ("linear", "cubic", "bspline")
+#: ``Classification(table_size=...)`` that sizes the table per TF (:mod:`preint.table_size`).
+AUTO_TABLE_SIZE = "auto"
 CROP_UNITS = ("voxel", "world")
 #: At most this many clip planes (a crop box adds up to six more half-spaces).
 MAX_CLIP_PLANES = 6
@@ -53,6 +56,8 @@ MAX_TABLE_SIZE = 65_536
 MAX_LENGTH_SAMPLES = 4096
 #: At most this many iso values (a shader constant: the hit loop unrolls).
 MAX_ISO_VALUES = 8
+#: The largest adaptive slab multiple (Sampling.adaptive_max; a shader loop bound).
+MAX_ADAPTIVE = 64
 #: Default surface colours (linear RGB), one per iso value in the order given: a neutral
 #: ivory first (one surface), then colours that tell nested surfaces apart.
 ISO_PALETTE = ((0.9, 0.88, 0.82), (0.85, 0.35, 0.25), (0.3, 0.55, 0.9), (0.4, 0.8, 0.4),
@@ -316,6 +321,16 @@ class Sampling:
         for bit, where the texture unit's rounding of window coordinates moves them by
         1e-6..4e-5 (docs/bricks.md, "Streaming"); GPUs' 8-bit filter weights are avoided
         too.  Costs about 1.7x the frame time on llvmpipe (more on GPUs).
+    adaptive : float, optional
+        Adaptive per-brick slab spacing (needs ``bricks``; :mod:`slicer.adaptive`): each brick
+        draws every ``m``-th plane, ``m`` the largest power of two up to ``adaptive_max`` whose
+        error bound stays under this tolerance, in optical depth per segment
+        (``m Δ (τ_max - τ_min)`` and ``m Δ τ_max Δc`` over the brick's scalar range; "xray":
+        the same with the normalised scalar for τ; "mip"/"minip": the brick's range of the
+        normalised scalar; "iso": a brick holding no iso value).  None (default): uniform
+        spacing, today's frames.
+    adaptive_max : int
+        The largest slab multiple ``m`` (a power of two, 1 to 64; default 8).
     """
 
     method: str = "preint"
@@ -336,6 +351,8 @@ class Sampling:
     filter: str = "linear"
     level: int | None = None
     texel_exact: bool = False
+    adaptive: float | None = None
+    adaptive_max: int = 8
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
@@ -376,6 +393,7 @@ class Sampling:
         self._check_termination()
         self._check_streaming()
         self._check_texel_exact()
+        self._check_adaptive()
 
     def _check_texel_exact(self):
         object.__setattr__(self, "texel_exact", _flag(self.texel_exact, "texel_exact"))
@@ -383,6 +401,31 @@ class Sampling:
             raise InputError(f"texel_exact=True works with slicing='3d' and filter='linear' (got "
                              f"slicing={self.slicing!r}, filter={self.filter!r}): the cubic filters "
                              "and 2D stacks filter on their own; drop texel_exact or change them")
+
+    def _check_adaptive(self):
+        m = self.adaptive_max
+        if isinstance(m, (bool, np.bool_)) or not isinstance(m, (int, np.integer)) or \
+                not 1 <= m <= MAX_ADAPTIVE or m & (m - 1):
+            raise InputError(f"adaptive_max={m!r} must be a power of two from 1 to {MAX_ADAPTIVE} "
+                             "(the most planes a brick may step over; default 8)")
+        object.__setattr__(self, "adaptive_max", int(m))
+        tol = self.adaptive
+        if tol is None:
+            return
+        if isinstance(tol, (bool, np.bool_)) or not isinstance(tol, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(tol) or tol <= 0:
+            raise InputError(f"adaptive={tol!r} must be a finite tolerance > 0 (optical depth per "
+                             "segment, e.g. 0.01) or None for uniform spacing")
+        object.__setattr__(self, "adaptive", float(tol))
+        refused = [(self.bricks is None, "bricks=None", "it spaces planes per brick; give bricks=N"),
+                   (self.jitter, "jitter=True", "drop jitter"),
+                   (self.streaming is True, "streaming=True", "drop streaming"),
+                   (self.cubic, f"filter={self.filter!r}", "use filter='linear'"),
+                   (self.split == "nodes", "split='nodes'", "use split='none'")]
+        for bad, what, fix in refused:
+            if bad:
+                raise InputError(f"adaptive={tol:g} does not combine with {what} (docs/bricks.md, "
+                                 f"\"Adaptive per-brick spacing\"); {fix} or drop adaptive")
 
     def _check_streaming(self):
         if self.streaming is None:
@@ -442,7 +485,11 @@ class Classification:
         A table to use instead of baking; its domain is the scalar range.
     table_size, table_method, length_samples
         Size ``n``, method ("exact" or "approx") and length count ``L`` of the
-        table the renderer bakes.
+        table the renderer bakes.  ``table_size="auto"`` (default): chosen per TF from
+        its narrowest feature, 256 for smooth TFs up to 1024 for narrow peaks, with
+        fewer lengths where ``n² L`` would pass 2²³ texels
+        (:mod:`preint.table_size`; ``FrameInfo.table.size_rule`` says why).  The
+        Riemann TF texture has ``table_size`` samples too.
     scalar_range : None, "data" or (lo, hi)
         The scalars the TF spans (:meth:`slicer.volume.Volume.resolve_range`).
     density : bool
@@ -457,7 +504,7 @@ class Classification:
 
     tf: object = None
     table: object = None
-    table_size: int = 256
+    table_size: int | str = "auto"
     table_method: str = "exact"
     length_samples: int = 32
     scalar_range: object = None
@@ -469,9 +516,10 @@ class Classification:
         object.__setattr__(self, "tf", _transfer_function(self.tf))
         object.__setattr__(self, "iso", _isosurfaces(self.iso))
         choice(self.table_method, TABLE_METHODS, "table_method")
-        object.__setattr__(self, "table_size",
-                           whole(self.table_size, "table_size", 2, " (TF samples of the table)",
-                                 MAX_TABLE_SIZE))
+        if self.table_size != AUTO_TABLE_SIZE:
+            object.__setattr__(self, "table_size",
+                               whole(self.table_size, "table_size", 2,
+                                     " (TF samples of the table) or 'auto'", MAX_TABLE_SIZE))
         object.__setattr__(self, "length_samples",
                            whole(self.length_samples, "length_samples", 2, " (lengths in the 3D table)",
                                  MAX_LENGTH_SAMPLES))
@@ -492,6 +540,27 @@ class Classification:
                 raise InputError("scalar_range cannot be combined with table= (the table's domain is "
                                  "the scalar range); pass one of them")
             check_table(self.table, self.tf)
+
+
+def sized_classification(cls):
+    """``(cls with a whole table_size, the rule or None)``: ``table_size="auto"`` resolved.
+
+    The size follows the TF (:func:`preint.table_size.auto_table_size`); a frame with no
+    TF to size, or a given table, keeps :data:`preint.table_size.MIN_AUTO_SIZE`.  Live
+    tables (the viewer, notebooks) size the same way, so that they show what an offscreen
+    render of the same TF shows: edits re-bake in place while the size stays (the sizes are
+    coarse: 256, 512, 1024) and bake anew when a peak narrows past a size.
+    """
+    from dataclasses import replace
+
+    from preint.table_size import MIN_AUTO_SIZE, auto_lengths, auto_table_size
+    if cls.table_size != AUTO_TABLE_SIZE:
+        return cls, None
+    if cls.tf is None or cls.table is not None:
+        n, why = MIN_AUTO_SIZE, "auto: no TF to size"
+    else:
+        n, why = auto_table_size(cls.tf)
+    return replace(cls, table_size=n, length_samples=auto_lengths(n, cls.length_samples)), why
 
 
 def _transfer_function(tf):
