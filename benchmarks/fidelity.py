@@ -208,7 +208,7 @@ def time_scene(jobs, *, rounds, table_size, warm=None):
 
 
 def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LARGE, size=LARGE,
-           log=print):
+           log=lambda line: print(line, flush=True)):
     """Frame times again, interleaved, at the benchmark size and (``large``) at ``size``².
 
     The suite times one method after the other; on shared cores the load drifts between
