@@ -236,7 +236,7 @@ def _equal_time_section(res, slicing):
     lines = ["", f"### {slicing.upper()}: equal time, slices needed for {res['config']['psnr_target']:g} dB "
              "and the frame time there (ms)", ""]
     lines += _header(["dataset", "TF", "view", "slices before", "after", "Riemann",
-                      "ms before", "after", "Riemann", f"ms {big} before", "after", "Riemann",
+                      "ms (80–96²) before", "after", "Riemann", f"ms {big} before", "after", "Riemann",
                       f"before / R ({big})", f"after / R ({big})"])
     for r in equal_time_rows(res, slicing):
         p, s, q = r[plain], r[split], r[riemann]
@@ -272,7 +272,7 @@ def _check_section(res, slicing, variant):
     n_ok = sum(r["passed"] for r in rows)
     lines = ["", f"### {slicing.upper()} pass/fail, {name}: {n_ok} of {len(rows)} scenarios pass", ""]
     cols = ["dataset", "TF", "view"] + (["chosen"] if variant == "best" else []) + [
-        "P / R at 1", "P / R at 2", "PSNR", "P ms", "R ms", f"P ms {big}", f"R ms {big}",
+        "P / R at 1", "P / R at 2", "PSNR", "P ms (80–96²)", "R ms (80–96²)", f"P ms {big}", f"R ms {big}",
         f"cost ({big})", "passed"]
     lines += _header(cols)
     for r in rows:
