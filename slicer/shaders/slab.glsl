@@ -35,7 +35,7 @@
 //                                  pre-integrated pieces in zero extinction skip the table (piece_empty)
 //   ADAPTIVE, ADAPTIVE_MAX n       (planes, with BRICKS) adaptive per-brick spacing (slicer.adaptive):
 //                                  brick b draws planes k = 0 mod m_b (u_brick_steps), cut to its
-//                                  box grown by two pixels; a fragment is kept only by the brick
+//                                  box grown by half a pixel; a fragment is kept only by the brick
 //                                  holding its point (in_brick), and its segment ends at the next
 //                                  plane drawn at its pixel (adaptive_steps), at most n planes on
 //   BOUND_DEPTH                    (planes, bricked MIP/MinIP) every vertex at window depth
