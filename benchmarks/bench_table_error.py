@@ -253,6 +253,12 @@ def plot(res, path):
         ax.axhline(1e-3, color="grey", lw=0.8, ls="--")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
+        # Plain labels at the measured sizes (log axes' minor labels overlap at 2..4 x 10^2).
+        ticks = sorted({int(x) for line in ax.get_lines() if not line.get_label().startswith("_")
+                        for x in line.get_xdata()})
+        if ticks:
+            ax.set_xticks(ticks, [str(t) for t in ticks])
+            ax.minorticks_off()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
