@@ -35,12 +35,15 @@ class MarkTargets:
             self._targets = (color, index, depth, planes, mark)
         return self._targets[3], self._targets[4]
 
-    def draw(self, vao_planes, *, first, parts, blend, targets, mark_vao, depth_func, before=None):
+    def draw(self, vao_planes, *, first, parts, blend, targets, mark_vao, depth_func, before=None,
+             render=None):
         """Draw the vertex ``parts`` ``[(start, count, ...)]`` after ``first``, marking between them.
 
         ``targets``: ``(color, index)`` textures; ``depth_func``: the planes' test against
         the mark (cleared to 1); ``before(part)``: called before each part is drawn (its
-        uniforms).  Leaves depth testing off and the depth function ``<``.
+        uniforms); ``render(vao_planes, first, part)``: draws a part instead of one draw call
+        (streamed bricks bind a window per brick, :mod:`slicer.streaming`).  Leaves depth
+        testing off and the depth function ``<``.
         """
         ctx = self.ctx
         color = targets[0]
@@ -55,7 +58,10 @@ class MarkTargets:
             ctx.blend_func, ctx.blend_equation = blend
             if before is not None:
                 before(part)
-            vao_planes.render(moderngl.TRIANGLES, vertices=part[1], first=first + part[0])
+            if render is not None:
+                render(vao_planes, first, part)
+            else:
+                vao_planes.render(moderngl.TRIANGLES, vertices=part[1], first=first + part[0])
             if i + 1 < len(parts):
                 mark.use()
                 mark.depth_mask = True

@@ -437,9 +437,6 @@ class Sampling:
         if self.streaming and self.slicing != "3d":
             raise InputError("streaming=True works with slicing='3d' (2D stacks are not bricked); "
                              "drop streaming or use slicing='3d'")
-        if self.streaming and self.termination:
-            raise InputError("streaming=True does not combine with termination yet (the marking "
-                             "passes are not interleaved with brick uploads); drop one of them")
 
     def _check_termination(self):
         object.__setattr__(self, "termination", _flag(self.termination, "termination"))

@@ -591,7 +591,14 @@ class Renderer:
             kw["hooks"] = {"planes": functools.partial(
                 self._bound_skipper.draw_planes, groups=fp.plane_groups, color=targets["color"],
                 index=targets["index"], mode=compositing, program=progs[0])}
-        if self._stream is not None:
+        if self._stream is not None and sampling.termination:
+            # Streamed bricks front to back, marked between groups of about K slices' vertices.
+            per = chunks(fp.n_planes, fp.planes, sampling.termination_every)[0][1] if fp.n_planes else 1
+            kw["hooks"] = {"planes": functools.partial(
+                self._terminator.draw_planes, parts=self._stream.parts(per), render=self._stream.render_part,
+                color=targets["color"], index=targets["index"], epsilon=sampling.termination_epsilon),
+                "cap": self._stream.cap}
+        elif self._stream is not None:
             kw["hooks"] = {"planes": self._stream.planes, "cap": self._stream.cap}
         if query is not None:
             with query:
@@ -620,10 +627,6 @@ class Renderer:
             raise InputError(f"this frame streams bricks ({reason}) and adaptive={drawn.adaptive:g} does "
                              "not combine with streaming yet; drop adaptive, or use a smaller volume "
                              "(Volume.downsample) or a larger Renderer.memory_budget_bytes")
-        if drawn.termination:
-            raise InputError(f"this frame streams bricks ({reason}) and early ray termination does "
-                             "not combine with streaming yet; drop termination, or use a smaller "
-                             "volume (Volume.downsample) or a larger Renderer.memory_budget_bytes")
         if drawn.bricks is not None:
             return drawn, reason
         apron = max(window_apron(fp.full_slab, volume.spacing, jitter=drawn.jitter))

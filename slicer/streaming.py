@@ -432,6 +432,29 @@ class StreamDraw:
                 vao.render(moderngl.TRIANGLES, vertices=int(count), first=int(start))
             start += int(count)
 
+    def parts(self, per):
+        """Drawn bricks grouped front to back into parts of about ``per`` vertices, for early
+        ray termination's marking between parts (:mod:`slicer.termination`):
+        ``[(start, count, ((brick, start, count), ...))]`` (starts after the cap)."""
+        parts, group, start, total = [], [], 0, 0
+        for b, count in zip(self.order, self.counts):
+            if count:
+                group.append((int(b), start, int(count)))
+                total += int(count)
+            start += int(count)
+            if total >= per:
+                parts.append((group[0][1], total, tuple(group)))
+                group, total = [], 0
+        if group:
+            parts.append((group[0][1], total, tuple(group)))
+        return parts
+
+    def render_part(self, vao, first, part):
+        """Draw one of :meth:`parts`, each brick with its window bound."""
+        for b, start, count in part[2]:
+            self._window(b).use(self.programs[0])
+            vao.render(moderngl.TRIANGLES, vertices=count, first=first + start)
+
     def cap(self, vao, *, first, count):
         """Draw the cap per brick holding a part of the box entry (``passes.draw``'s ``cap``)."""
         ctx, prog, grid = self.programs[1].ctx, self.programs[1], self.grid

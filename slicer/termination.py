@@ -37,12 +37,16 @@ class Terminator:
         self.vao = ctx.vertex_array(self.program, [])
         self.marks = MarkTargets(ctx)
 
-    def draw_planes(self, vao_planes, *, first, blend, parts, color, index, epsilon):
-        """Draw the plane vertex ``parts`` (after ``first``), marking opaque pixels after each."""
+    def draw_planes(self, vao_planes, *, first, blend, parts, color, index, epsilon, render=None):
+        """Draw the plane vertex ``parts`` (after ``first``), marking opaque pixels after each.
+
+        ``render``: draws one part (:meth:`slicer.streaming.StreamDraw.render_part`: streamed
+        bricks, each with its window), else one draw call per part.
+        """
         self.program["u_epsilon"].value = float(epsilon)
         self.program["u_color"].value = MARK_UNIT
         self.marks.draw(vao_planes, first=first, parts=parts, blend=blend, targets=(color, index),
-                        mark_vao=self.vao, depth_func="<=")
+                        mark_vao=self.vao, depth_func="<=", render=render)
 
     def release(self):
         self.marks.release()

@@ -332,15 +332,37 @@ def test_streaming_option_is_validated():
         Sampling(streaming="yes")
     with pytest.raises(InputError, match="streaming=True works with slicing='3d'"):
         Sampling(streaming=True, slicing="2d")
-    with pytest.raises(InputError, match="does not combine with termination"):
-        Sampling(streaming=True, termination=True)
+    assert Sampling(streaming=True, termination=True).termination is True
     assert Sampling(streaming=np.bool_(True)).streaming is True and Sampling().streaming is None
 
 
-def test_auto_streaming_with_termination_is_refused(renderer, head):
-    cls = _classification(dict(tf="ct-bone"))
-    with pytest.raises(InputError, match=r"streams bricks .*termination"):
-        _render(renderer, head, _cams(head)[0], cls, Sampling(termination=True), 50_000)
+@pytest.mark.parametrize("compositing", ["over", "under"])
+def test_streamed_frames_terminate_early_within_epsilon(gl_session, head, compositing):
+    """Termination with streamed bricks: groups of bricks front to back, opaque pixels marked
+    between groups; every pixel within epsilon of the full streamed frame, fewer fragments.
+
+    Measured (40x36x30 phantom, ct-skin, 8-cell bricks, rate 4, K = 16, 48², over and under):
+    max abs 1.5e-2 (orthographic) and 1.0e-2 (perspective) at eps = 1/64 (bound: eps);
+    fragments 0.60 and 0.50 of the unterminated streamed frame (0.61 in memory).
+    """
+    cls = _classification(dict(tf="ct-skin"))
+    eps = 1.0 / 64.0
+    with Renderer(ctx=gl_session, count_fragments=True) as r:
+        for cam in _cams(head):
+            kw = dict(bricks=8, compositing=compositing, rate=4.0, termination_every=16)
+            full = _render(r, head, cam, cls, Sampling(**kw), 2 ** 28)
+            assert full.info.streaming is None and full.image[..., 3].max() > 0.9
+            plain = _render(r, head, cam, cls, Sampling(streaming=True, **kw), SMALL_BUDGET)
+            term = _render(r, head, cam, cls, Sampling(streaming=True, termination=True,
+                                                        termination_epsilon=eps, **kw), SMALL_BUDGET)
+            assert term.info.streaming.uploaded_bytes > SMALL_BUDGET          # windows evicted
+            np.testing.assert_allclose(plain.image, full.image, rtol=0, atol=ROUNDING_UNLIT)
+            assert np.abs(term.image - plain.image).max() <= eps
+            assert term.info.fragments < 0.75 * plain.info.fragments, (term.info.fragments, plain.info.fragments)
+            # Auto streaming (a budget the volume does not fit) terminates too.
+            auto = _render(r, head, cam, cls, Sampling(termination=True, termination_epsilon=eps, **kw), 50_000)
+            assert auto.info.streaming is not None
+            assert np.abs(auto.image - full.image).max() <= eps + ROUNDING_UNLIT
 
 
 def test_a_volume_over_the_real_3d_texture_limit_streams(ctx, renderer):
