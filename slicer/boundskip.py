@@ -84,7 +84,7 @@ class BoundSkipper:
             program["u_bound_depth"].value = float(min(max(depth, 0.0), 1.0))
 
         self.marks.draw(vao_planes, first=first, parts=groups, blend=blend, targets=(color, index),
-                        mark_vao=self.vaos[mode], depth_func="<", before=bound_depth)
+                        marking=(self.vaos[mode], "<"), before=bound_depth)
 
     def release(self):
         self.marks.release()

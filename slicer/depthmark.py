@@ -35,18 +35,19 @@ class MarkTargets:
             self._targets = (color, index, depth, planes, mark)
         return self._targets[3], self._targets[4]
 
-    def draw(self, vao_planes, *, first, parts, blend, targets, mark_vao, depth_func, before=None,
-             render=None):
+    def draw(self, vao_planes, *, first, parts, blend, targets, marking, before=None, render=None):
         """Draw the vertex ``parts`` ``[(start, count, ...)]`` after ``first``, marking between them.
 
-        ``targets``: ``(color, index)`` textures; ``depth_func``: the planes' test against
-        the mark (cleared to 1); ``before(part)``: called before each part is drawn (its
+        ``targets``: ``(color, index)`` textures; ``marking``: ``(vertex array of the marking
+        pass, depth function of the planes' test against the mark (cleared to 1))``;
+        ``before(part)``: called before each part is drawn (its
         uniforms); ``render(vao_planes, first, part)``: draws a part instead of one draw call
         (streamed bricks bind a window per brick, :mod:`slicer.streaming`).  Leaves depth
         testing off and the depth function ``<``.
         """
         ctx = self.ctx
         color = targets[0]
+        mark_vao, depth_func = marking
         planes, mark = self.get(*targets)
         mark.use()
         mark.clear(depth=1.0)

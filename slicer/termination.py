@@ -46,7 +46,7 @@ class Terminator:
         self.program["u_epsilon"].value = float(epsilon)
         self.program["u_color"].value = MARK_UNIT
         self.marks.draw(vao_planes, first=first, parts=parts, blend=blend, targets=(color, index),
-                        mark_vao=self.vao, depth_func="<=", render=render)
+                        marking=(self.vao, "<="), render=render)
 
     def release(self):
         self.marks.release()
