@@ -148,13 +148,18 @@ def block_order(blocks, boxes, view, projection):
     return np.argsort(key, kind="stable")
 
 
-def plan_block(cache, volume, fp, sampling, value_range, extinction, block):
+def plan_block(cache, volume, fp, sampling, value_range, visible, block):
     """``(FramePlan, BrickInfo, cap uniforms, window)``: ``fp`` cut to the bricks of ``block`` and its cap.
 
+    ``visible``: ``(extinction, coefficients)``, the TF's sampled extinction (or None) and,
+    for a cubic frame, the B-spline coefficients (an array or a lazy
+    :class:`slicer.streaming.CoefficientArray`) whose ranges over the apron plus one node
+    bound the spline (as :func:`slicer.bricks.plan_bricks`), else None.
     Brick ranges are found for the block's bricks only (reading its nodes and
     apron); the cap is the block's faces on the volume's boundary; ``window``
     ``(lo, hi)`` are the nodes (x, y, z, inclusive) its segments can read: the
-    block's widened by the apron, clamped to the volume.
+    block's widened by the apron, clamped to the volume (a cubic window adds the
+    spline's support, :func:`slicer.streaming.coefficient_nodes`).
     """
     from .frame import BrickInfo
     if fp.clipped:
@@ -164,7 +169,9 @@ def plan_block(cache, volume, fp, sampling, value_range, extinction, block):
     block = check_block(block, grid)
     box = (block.lo, block.hi)
     apron = apron_nodes((2.0 if sampling.jitter else 1.0) * fp.full_slab, volume.spacing)
-    raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron, box=box)
+    extinction, coefficients = visible
+    ranges_apron = apron if coefficients is None else tuple(a + 1 for a in apron)
+    raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, ranges_apron, coefficients, box=box)
     inside = box_bricks(grid, box)
     t0 = time.perf_counter()
     empty, rule = skip_mask(np.where(inside, raw_min, 0.0), np.where(inside, raw_max, 0.0),

@@ -94,7 +94,7 @@ from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classificat
                       check_compatible, choice, split_options)
 from .passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
 from .frameplan import plan as plan_frame, table_lengths
-from .streaming import StreamDraw, WindowCache, streaming_reason, window_apron
+from .streaming import CoefficientArray, StreamDraw, WindowCache, streaming_reason, window_apron
 
 __all__ = ["Renderer", "render", "METHODS", "SLICINGS", "COMPOSITING", "TARGET_FORMATS",
            "TABLE_METHODS"]
@@ -173,6 +173,7 @@ class Renderer:
         self._bricks = BrickCache()
         self._windows = None           # slicer.streaming.WindowCache: streamed bricks, block windows
         self._stream = None            # this frame's StreamDraw, or None
+        self._lazy_coef = None         # CoefficientArray: cubic brick ranges of windowed frames
         self._terminator = None
         self._bound_skipper = None
         self._released = False
@@ -326,14 +327,14 @@ class Renderer:
         drawn, reason = self._stream_bricks(volume, fp, drawn, lit) if block is None else (drawn, None)
         if drawn.bricks is not None:
             extinction = _extinction(tf, cls, sampling)
+            coef = self._range_coefficients(volume, sampling, reason is not None or block is not None)
             if block is None:
-                coef = res.coefficient_texture(volume, sampling.filter)[1] if sampling.cubic else None
                 visible = (extinction, None if iso is None else iso.values)
                 fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), visible,
                                              coefficients=coef, kept_only=reason is not None)
             else:
                 fp, brick_info, cap_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
-                                                                  (lo, hi), extinction, block)
+                                                                  (lo, hi), (extinction, coef), block)
             defines += ("BRICKS",)
         bound = ("BOUND_DEPTH",) if fp.plane_groups else ()
         cap_defines = defines + ("CAP",) + (("BLOCK",) if block is not None else ()) + \
@@ -363,6 +364,23 @@ class Renderer:
         info.streaming = None if reason is None else self._stream_info(reason)
         self.last_info = info
         return Frame(image=image, info=info, texture=self._fbo["color"])
+
+    def _range_coefficients(self, volume, sampling, windowed):
+        """The B-spline coefficients whose brick ranges a cubic frame skips on (else None).
+
+        In memory: the coefficient texture's host copy.  Streamed frames and block renders
+        never prefilter the whole volume: "cubic" reads a :class:`~slicer.streaming.CoefficientArray`
+        (prefiltered per z window of the ranges, with its halo), "bspline" the data themselves.
+        """
+        if not sampling.cubic:
+            return None
+        if not windowed:
+            return self.resources.coefficient_texture(volume, sampling.filter)[1]
+        if sampling.filter == "bspline":
+            return volume.data
+        if self._lazy_coef is None or self._lazy_coef.data is not volume.data:
+            self._lazy_coef = CoefficientArray(volume.data)
+        return self._lazy_coef
 
     def _check_sizes(self, camera, cls, sampling):
         """Refuse an image, TF texture or table this GL cannot hold, before any work."""
@@ -401,15 +419,14 @@ class Renderer:
         lo, hi = scalar_range
         res = self.resources
         lit = cls.lighting is not None
-        (k_scale, k_offset), (win_lo, win_shape), gradient = self._bind_volume(volume, fp, sampling,
-                                                                                lit, window)
+        (k_scale, k_offset), win, gradient = self._bind_volume(volume, fp, sampling, lit, window)
         view = fp.view
         uniforms = {
             "u_mvp": fp.mvp, **_pixel_rays(camera, view), "u_eye": view.eye, "u_view_dir": view.view_direction,
             "u_normal": fp.normal, "u_d0": fp.d0, "u_delta": fp.delta,
             "u_box_min": volume.box_min, "u_box_max": volume.box_max, "u_spacing": volume.spacing,
-            "u_shape": volume.shape_xyz, "u_win_lo": win_lo, "u_win_shape": win_shape,
-            "u_coef_shape": coefficient_shape(volume),
+            "u_shape": volume.shape_xyz, "u_coef_shape": coefficient_shape(volume),
+            "u_coef_offset": (1.5, 1.5, 1.5), **win,
             "u_value_scale": k_scale / (hi - lo), "u_value_offset": (k_offset - lo) / (hi - lo),
             "u_table_n": float(cls.table_size), "u_index_sign": BLENDS[sampling.compositing].index_sign,
             **SAMPLER_UNITS,
@@ -446,22 +463,21 @@ class Renderer:
     def _bind_volume(self, volume, fp, sampling, lit, window):
         """Bind the scalar texture; return its value mapping, window and gradient texture.
 
-        ``((k_scale, k_offset), (win_lo, win_shape), gradient texture or None)``.
+        ``((k_scale, k_offset), window uniforms, gradient texture or None)``.  Cubic
+        coefficients (whole texture or windows) are float32 in raw units: scale 1, offset 0.
         """
         res = self.resources
-        k = (value_scale(volume), value_offset(volume))
-        win = ((0.0, 0.0, 0.0), volume.shape_xyz)
+        k = (1.0, 0.0) if sampling.cubic else (value_scale(volume), value_offset(volume))
+        win = {"u_win_lo": (0.0, 0.0, 0.0), "u_win_shape": volume.shape_xyz}
         gradient = None
         if window is not None:
-            block = self.window_cache().window(volume, *window, gradient=lit)
+            block = self.window_cache().window(volume, *window, gradient=lit, filter=sampling.filter)
             block.volume.use(SAMPLER_UNITS["u_volume"])
-            win, gradient = (block.lo, block.shape), block.gradient
+            win, gradient = block.uniforms, block.gradient
         elif self._stream is not None:
             pass                       # windows are bound brick by brick (slicer.streaming)
         elif sampling.cubic:
-            # Coefficients are float32 in raw units: the texel is the raw value.
             res.coefficient_texture(volume, sampling.filter)[0].use(SAMPLER_UNITS["u_volume"])
-            k = (1.0, 0.0)
         elif sampling.slicing == "3d":
             res.volume_texture(volume).use(SAMPLER_UNITS["u_volume"])
         else:
@@ -578,10 +594,6 @@ class Renderer:
         reason = streaming_reason(self.resources, volume, drawn, lit=lit)
         if reason is None:
             return drawn, None
-        if drawn.cubic:
-            raise InputError(f"this frame streams bricks ({reason}) and filter={drawn.filter!r} does "
-                             "not combine with streaming yet (windows hold the data, not the spline "
-                             "coefficients); use filter='linear' or a smaller volume")
         if drawn.termination:
             raise InputError(f"this frame streams bricks ({reason}) and early ray termination does "
                              "not combine with streaming yet; drop termination, or use a smaller "
@@ -705,10 +717,6 @@ def _check_block(block, sampling):
     if sampling.termination:
         raise InputError("block= does not combine with termination=True: a block cannot see the "
                          "opacity of the blocks in front of it; render blocks with termination=False")
-    if sampling.cubic:
-        raise InputError(f"block= does not combine with filter={sampling.filter!r} yet (a block's "
-                         "window holds data, not B-spline coefficients); render blocks with "
-                         "filter='linear'")
 
 
 def _effective_sampling(cls, sampling):

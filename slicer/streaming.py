@@ -48,7 +48,8 @@ from .passes import SAMPLER_UNITS, set_uniform
 from .volume import read_block          # nodes [lo, hi] of a volume (arrays, memory maps, lazy)
 
 __all__ = ["read_block", "z_slabs", "window_gradients", "texture_footprint",
-           "window_nbytes", "Window", "upload_window", "WindowCache", "window_apron", "brick_window",
+           "window_nbytes", "coefficient_nodes", "coefficient_block", "CoefficientArray",
+           "upload_coefficient_window", "Window", "upload_window", "WindowCache", "window_apron", "brick_window",
            "streaming_reason", "StreamDraw", "cap_bricks", "GRADIENT_TEXEL_BYTES"]
 
 #: Bytes per texel of a gradient window (RGB32F).
@@ -91,16 +92,87 @@ def texture_footprint(shape, texel_bytes, limits=None):
     return w * h * d * int(texel_bytes)
 
 
-def window_nbytes(volume, lo, hi, *, gradient=False, limits=None):
+def window_nbytes(volume, lo, hi, *, gradient=False, limits=None, coef=None):
     """Texture bytes of the window of nodes ``[lo, hi]`` (plus its gradient window).
 
     With ``limits``, the driver's footprint (:func:`texture_footprint`), else the texels' bytes.
+    ``coef``: ``(clo, chi)``, the coefficient nodes of a cubic window (:func:`coefficient_nodes`):
+    its R32F texture instead of the data's (no gradient texture: the shader differentiates).
     """
+    if coef is not None:
+        shape = tuple(int(b) - int(a) + 1 for a, b in zip(*coef))
+        return texture_footprint(shape, 4, limits)
     shape = tuple(int(b) - int(a) + 1 for a, b in zip(lo, hi))
     nbytes = texture_footprint(shape, GL_TEXEL_BYTES[volume.data.dtype.name], limits)
     if gradient:
         nbytes += texture_footprint(shape, GRADIENT_TEXEL_BYTES, limits)
     return nbytes
+
+
+def coefficient_nodes(volume, lo, hi, *, lit=False):
+    """``(clo, chi)``: the B-spline coefficient nodes a cubic window of nodes ``[lo, hi]`` holds.
+
+    The spline at node index ``x`` reads coefficients ``floor(x) - 1 .. floor(x) + 2`` (the
+    last with weight 0 at a node, clamped to the window's edge texel there), so a window whose
+    points lie in ``[lo, hi]`` needs one more node each side; lit, the shader's central
+    differences read one node further (``cubic_gradient``).  Clamped to ``[-1, n]``: the
+    mirrored pad node at the volume's boundary, as the whole-volume texture's.
+    """
+    extra = 2 if lit else 1
+    n = np.asarray(volume.shape_xyz)
+    clo = np.maximum(np.asarray(lo, int) - extra, -1)
+    chi = np.minimum(np.asarray(hi, int) + extra, n)
+    return tuple(int(v) for v in clo), tuple(int(v) for v in chi)
+
+
+def coefficient_block(volume, filter, clo, chi):
+    """``(coefficients, read_bytes)``: float32 ``(z, y, x)`` coefficients of nodes ``[clo, chi]``.
+
+    "cubic": :func:`slicer.prefilter.prefilter_block` over the nodes plus its halo
+    (:data:`slicer.prefilter.HALO`; nodes -1 and n are the mirrored pad); "bspline": the data
+    themselves (mirrored at -1 and n).  ``read_bytes``: the voxel bytes read.
+    """
+    from .prefilter import HALO, _mirror, prefilter_block
+    n = np.asarray(volume.shape_xyz)
+    clo, chi = np.asarray(clo, int), np.asarray(chi, int)
+    lo = np.maximum(np.minimum(clo, _mirror(clo, n)), 0)
+    hi = np.minimum(np.maximum(chi, _mirror(chi, n)), n - 1)
+    if filter == "cubic":
+        lo, hi = np.maximum(lo - HALO, 0), np.minimum(hi + HALO, n - 1)
+        coef = prefilter_block(volume.data, clo, chi)
+    else:
+        block = np.asarray(read_block(volume, lo, hi), np.float32)
+        picks = [_mirror(np.arange(clo[a], chi[a] + 1), n[a]) - lo[a] for a in range(3)]
+        coef = np.ascontiguousarray(block[np.ix_(picks[2], picks[1], picks[0])])
+    return coef, int(np.prod(hi - lo + 1)) * volume.data.dtype.itemsize
+
+
+class CoefficientArray:
+    """The B-spline coefficients of a volume as a lazy ``(nz, ny, nx)`` array, prefiltered per read.
+
+    ``coef[z0:z1, y0:y1, x0:x1]`` runs :func:`slicer.prefilter.prefilter_block` over that
+    block plus its halo, so brick ranges of a streamed cubic frame
+    (:func:`slicer.bricks.brick_ranges`, one z window at a time) never prefilter, nor hold,
+    the whole volume: a memory-mapped volume stays streamable.  Equal to the whole-volume
+    prefilter within ``|POLE|^HALO`` of the data's scale.
+    """
+
+    def __init__(self, data):
+        self.data = data
+        self.shape = tuple(data.shape)
+        self.dtype = np.dtype(np.float32)
+        self.ndim = 3
+
+    def __getitem__(self, index):
+        from .prefilter import prefilter_block
+        if not isinstance(index, tuple) or len(index) != 3 or \
+                not all(isinstance(s, slice) and s.step in (None, 1) for s in index):
+            raise InputError(f"CoefficientArray reads blocks coef[z0:z1, y0:y1, x0:x1], got {index!r}; "
+                             "index it with three unit-step slices")
+        bounds = [s.indices(n)[:2] for s, n in zip(index, self.shape)]
+        lo = [a for a, _ in bounds][::-1]
+        hi = [b - 1 for _, b in bounds][::-1]
+        return prefilter_block(self.data, lo, hi)
 
 
 @dataclass
@@ -119,12 +191,22 @@ class Window:
     nbytes: int = 0
     data_bytes: int = 0
     read_bytes: int = 0
+    coef_lo: tuple = None          # a cubic window: ``volume`` holds coefficients of nodes
+    coef_shape: tuple = None       # coef_lo + [0, coef_shape) (:func:`coefficient_nodes`)
 
     @property
     def uniforms(self) -> dict:
-        """``u_win_lo`` and ``u_win_shape`` of ``shaders/slab.glsl``."""
-        return {"u_win_lo": tuple(float(v) for v in self.lo),
-                "u_win_shape": tuple(float(v) for v in self.shape)}
+        """``u_win_lo`` and ``u_win_shape`` of ``shaders/slab.glsl`` (a cubic window: ``u_coef_*`` too).
+
+        ``coef_at`` maps node index ``x`` to ``(x - u_win_lo + u_coef_offset) / u_coef_shape``:
+        the whole-volume coefficient texture is ``u_win_lo = 0``, offset 1.5 (its pad node -1).
+        """
+        out = {"u_win_lo": tuple(float(v) for v in self.lo),
+               "u_win_shape": tuple(float(v) for v in self.shape)}
+        if self.coef_lo is not None:
+            out["u_coef_offset"] = tuple(float(a - c) + 0.5 for a, c in zip(self.lo, self.coef_lo))
+            out["u_coef_shape"] = tuple(float(v) for v in self.coef_shape)
+        return out
 
     def use(self, *programs):
         """Bind the textures to the renderer's units and set the window uniforms on ``programs``."""
@@ -140,6 +222,39 @@ class Window:
             if tex is not None:
                 tex.release()
         self.volume = self.gradient = None
+
+
+def upload_coefficient_window(ctx, volume, lo, hi, *, filter, lit=False, limits=None):
+    """The cubic :class:`Window` of nodes ``[lo, hi]``: R32F B-spline coefficients of ``filter``.
+
+    The texture holds the coefficient nodes :func:`coefficient_nodes` ``(lo, hi, lit)``
+    (:func:`coefficient_block`: prefiltered over the window plus its halo for "cubic", the
+    data for "bspline"); ``u_win_lo``/``u_win_shape`` stay the nodes ``[lo, hi]``.
+    """
+    from .gllimits import GlLimits
+    limits = GlLimits.of(ctx) if limits is None else limits
+    lo, hi = _checked_nodes(volume, lo, hi)
+    clo, chi = coefficient_nodes(volume, lo, hi, lit=lit)
+    shape = tuple(b - a + 1 for a, b in zip(clo, chi))
+    what = f"the {filter} coefficient window of nodes {clo}..{chi} of volume {volume.name!r} (R32F)"
+    check_texture(what, shape, 4, kind="3d", limits=limits, budget_bytes=None,
+                  fix="use smaller bricks (bricks=)")
+    coef, read = coefficient_block(volume, filter, clo, chi)
+    tex = checked(ctx, what, lambda: ctx.texture3d(shape, 1, coef, dtype="f4", alignment=1))
+    linear_clamped(tex)
+    return Window(lo=lo, shape=tuple(b - a + 1 for a, b in zip(lo, hi)), volume=tex,
+                  nbytes=window_nbytes(volume, lo, hi, limits=limits, coef=(clo, chi)),
+                  data_bytes=coef.nbytes, read_bytes=read, coef_lo=clo, coef_shape=shape)
+
+
+def _checked_nodes(volume, lo, hi):
+    lo = tuple(int(v) for v in lo)
+    hi = tuple(int(v) for v in hi)
+    n = volume.shape_xyz
+    if not all(0 <= a < b <= m - 1 for a, b, m in zip(lo, hi, n)):
+        raise InputError(f"window nodes {lo}..{hi} are not inside volume {volume.name!r} "
+                         f"({'x'.join(map(str, n))} nodes) with at least 2 nodes per axis")
+    return lo, hi
 
 
 def upload_window(ctx, volume, lo, hi, *, gradient=False, limits=None):
@@ -161,12 +276,7 @@ def upload_window(ctx, volume, lo, hi, *, gradient=False, limits=None):
     """
     from .gllimits import GlLimits
     limits = GlLimits.of(ctx) if limits is None else limits
-    lo = tuple(int(v) for v in lo)
-    hi = tuple(int(v) for v in hi)
-    n = volume.shape_xyz
-    if not all(0 <= a < b <= m - 1 for a, b, m in zip(lo, hi, n)):
-        raise InputError(f"window nodes {lo}..{hi} are not inside volume {volume.name!r} "
-                         f"({'x'.join(map(str, n))} nodes) with at least 2 nodes per axis")
+    lo, hi = _checked_nodes(volume, lo, hi)
     shape = tuple(b - a + 1 for a, b in zip(lo, hi))
     name = _dtype_name(volume)
     what = f"the window texture of nodes {lo}..{hi} of volume {volume.name!r}"
@@ -240,27 +350,38 @@ class WindowCache:
         self.budget_bytes = int(budget_bytes)
         self._make_room(0)
 
-    def window(self, volume, lo, hi, *, gradient=False):
-        """The window of nodes ``[lo, hi]`` (with gradients if asked), uploaded on a miss."""
+    def window(self, volume, lo, hi, *, gradient=False, filter="linear"):
+        """The window of nodes ``[lo, hi]`` (with gradients if asked), uploaded on a miss.
+
+        ``filter`` "cubic"/"bspline": a coefficient window (:func:`upload_coefficient_window`;
+        ``gradient`` then widens it by the node the spline's central differences read).
+        """
         if self._data is not volume.data:
             self.release()
             self._data = volume.data
-        key = (tuple(int(v) for v in lo), tuple(int(v) for v in hi))
+        cubic = filter != "linear"
+        key = (tuple(int(v) for v in lo), tuple(int(v) for v in hi)) + \
+            (((filter, bool(gradient)),) if cubic else ())
         win = self.windows.get(key)
-        if win is not None and (win.gradient is not None or not gradient):
+        if win is not None and (cubic or win.gradient is not None or not gradient):
             self.windows.move_to_end(key)
             self.hits += 1
             return win
         if win is not None:                      # a lit frame needs the gradients too
             self._drop(key)
-        need = window_nbytes(volume, *key, gradient=gradient, limits=self._limits())
+        coef = coefficient_nodes(volume, *key[:2], lit=gradient) if cubic else None
+        need = window_nbytes(volume, *key[:2], gradient=gradient, limits=self._limits(), coef=coef)
         if need > self.budget_bytes:
             raise InputError(f"the memory budget of {self.budget_bytes / 2**20:.2f} MiB cannot hold one "
                              f"brick window of volume {volume.name!r} ({need / 2**20:.2f} MiB, nodes "
                              f"{key[0]}..{key[1]}{' with gradients' if gradient else ''}); raise "
                              "Renderer.memory_budget_bytes or use smaller bricks (bricks=)")
         self._make_room(need)
-        win = upload_window(self.ctx, volume, *key, gradient=gradient, limits=self._limits())
+        if cubic:
+            win = upload_coefficient_window(self.ctx, volume, *key[:2], filter=filter, lit=gradient,
+                                            limits=self._limits())
+        else:
+            win = upload_window(self.ctx, volume, *key, gradient=gradient, limits=self._limits())
         self.windows[key] = win
         self.nbytes += win.nbytes
         self.peak_bytes = max(self.peak_bytes, self.nbytes + self.pending_bytes)
@@ -340,9 +461,16 @@ def streaming_reason(resources, volume, sampling, *, lit):
     caps = [c for c in (resources.memory_budget_bytes, limits.max_texture_bytes) if c is not None]
     cap = min(caps)
     n = volume.shape_xyz
-    if max(n) > limits.max_3d_texture_size:
-        return (f"{max(n)} nodes along an axis, more than GL_MAX_3D_TEXTURE_SIZE "
+    pad = 2 if sampling.cubic else 0          # the coefficient texture's pad nodes
+    if max(n) + pad > limits.max_3d_texture_size:
+        return (f"{max(n) + pad} texels along an axis, more than GL_MAX_3D_TEXTURE_SIZE "
                 f"({limits.max_3d_texture_size})")
+    if sampling.cubic:      # one R32F coefficient texture with its pad nodes, no gradients
+        count = math.prod(m + 2 for m in n)
+        if count * 4 > cap:
+            return (f"the {sampling.filter} coefficient texture ({count * 4 / 2**20:.1f} MiB) is over "
+                    f"{cap / 2**20:.1f} MiB")
+        return None
     count = math.prod(n)
     texel = GL_TEXEL_BYTES.get(volume.data.dtype.name, 4)
     if count * texel > cap:
@@ -416,12 +544,13 @@ class StreamDraw:
         self.programs = programs
         self.fp, self.lit, self.size = frame["fp"], frame["lit"], frame["size"]
         self.empty_t = frame["empty_t"]
+        self.filter = frame["sampling"].filter
         self.apron = window_apron(self.fp.full_slab, volume.spacing, jitter=frame["sampling"].jitter)
         self.drawn_windows = []                  # brick order of this frame's plane windows
 
     def _window(self, b):
         lo, hi = brick_window(self.grid, b, self.apron, self.volume.shape_xyz)
-        return self.cache.window(self.volume, lo, hi, gradient=self.lit)
+        return self.cache.window(self.volume, lo, hi, gradient=self.lit, filter=self.filter)
 
     def planes(self, vao, *, first, blend):
         """Draw every drawn brick's planes with its window bound (``passes.draw``'s ``planes``)."""

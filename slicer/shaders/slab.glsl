@@ -83,7 +83,9 @@ uniform float u_value_offset;
 #if defined SLICING_3D
 uniform sampler3D u_volume;    // FILTER_CUBIC: B-spline coefficients (R32F, raw units), see value_at
 #if defined FILTER_CUBIC
-uniform vec3 u_coef_shape;     // texels per axis: nodes -1 .. n (one mirrored pad node each side)
+uniform vec3 u_coef_shape;     // texels per axis: nodes -1 .. n (one mirrored pad node each side),
+                               // or a window's coefficient nodes (slicer.streaming.coefficient_nodes)
+uniform vec3 u_coef_offset;    // texel of node u_win_lo, + 0.5: 1.5 for the whole volume (pad node -1)
 #endif
 #else
 uniform sampler2DArray u_volume;
@@ -186,8 +188,11 @@ Bspline bspline_weights(vec3 a) {
     return w;
 }
 
-float coef_at(vec3 x) {                // one trilinear fetch at node index x (pad: texel 0 = node -1)
-    return textureLod(u_volume, (x + 1.5) / u_coef_shape, 0.0).r;
+// One trilinear fetch at node index x.  The whole-volume texture: u_win_lo = 0, offset 1.5
+// (texel 0 = pad node -1), x - 0.0 = x exactly, the same bits as (x + 1.5) / shape; a window
+// (streamed bricks, block renders) holds its coefficient nodes from u_win_lo - u_coef_offset + 0.5.
+float coef_at(vec3 x) {
+    return textureLod(u_volume, (x - u_win_lo + u_coef_offset) / u_coef_shape, 0.0).r;
 }
 
 float bspline_sum(vec3 i, Bspline w) {
