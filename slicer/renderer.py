@@ -327,7 +327,7 @@ class Renderer:
         drawn, reason = self._stream_bricks(volume, fp, drawn, lit) if block is None else (drawn, None)
         if drawn.bricks is not None:
             extinction = _extinction(tf, cls, sampling)
-            coef = self._range_coefficients(volume, sampling, reason is not None or block is not None)
+            coef = self._range_coefficients(volume, sampling, reason is not None or windowed)
             if block is None:
                 visible = (extinction, None if iso is None else iso.values)
                 fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), visible,
@@ -426,7 +426,7 @@ class Renderer:
             "u_normal": fp.normal, "u_d0": fp.d0, "u_delta": fp.delta,
             "u_box_min": volume.box_min, "u_box_max": volume.box_max, "u_spacing": volume.spacing,
             "u_shape": volume.shape_xyz, "u_coef_shape": coefficient_shape(volume),
-            "u_coef_offset": (1.5, 1.5, 1.5), **win,
+            "u_coef_shift": (0.0, 0.0, 0.0), **win,
             "u_value_scale": k_scale / (hi - lo), "u_value_offset": (k_offset - lo) / (hi - lo),
             "u_table_n": float(cls.table_size), "u_index_sign": BLENDS[sampling.compositing].index_sign,
             **SAMPLER_UNITS,

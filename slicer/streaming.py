@@ -198,13 +198,13 @@ class Window:
     def uniforms(self) -> dict:
         """``u_win_lo`` and ``u_win_shape`` of ``shaders/slab.glsl`` (a cubic window: ``u_coef_*`` too).
 
-        ``coef_at`` maps node index ``x`` to ``(x - u_win_lo + u_coef_offset) / u_coef_shape``:
-        the whole-volume coefficient texture is ``u_win_lo = 0``, offset 1.5 (its pad node -1).
+        ``coef_at`` maps node index ``x`` to ``((x + 1.5) - u_coef_shift) / u_coef_shape`` with
+        ``u_coef_shift`` the first coefficient node + 1: 0 for the whole-volume texture (pad node -1).
         """
         out = {"u_win_lo": tuple(float(v) for v in self.lo),
                "u_win_shape": tuple(float(v) for v in self.shape)}
         if self.coef_lo is not None:
-            out["u_coef_offset"] = tuple(float(a - c) + 0.5 for a, c in zip(self.lo, self.coef_lo))
+            out["u_coef_shift"] = tuple(float(c + 1) for c in self.coef_lo)
             out["u_coef_shape"] = tuple(float(v) for v in self.coef_shape)
         return out
 

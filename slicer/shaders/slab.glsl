@@ -85,7 +85,7 @@ uniform sampler3D u_volume;    // FILTER_CUBIC: B-spline coefficients (R32F, raw
 #if defined FILTER_CUBIC
 uniform vec3 u_coef_shape;     // texels per axis: nodes -1 .. n (one mirrored pad node each side),
                                // or a window's coefficient nodes (slicer.streaming.coefficient_nodes)
-uniform vec3 u_coef_offset;    // texel of node u_win_lo, + 0.5: 1.5 for the whole volume (pad node -1)
+uniform vec3 u_coef_shift;     // first coefficient node + 1: 0 for the whole volume (pad node -1)
 #endif
 #else
 uniform sampler2DArray u_volume;
@@ -188,11 +188,12 @@ Bspline bspline_weights(vec3 a) {
     return w;
 }
 
-// One trilinear fetch at node index x.  The whole-volume texture: u_win_lo = 0, offset 1.5
-// (texel 0 = pad node -1), x - 0.0 = x exactly, the same bits as (x + 1.5) / shape; a window
-// (streamed bricks, block renders) holds its coefficient nodes from u_win_lo - u_coef_offset + 0.5.
+// One trilinear fetch at node index x: texel 0 is node u_coef_shift - 1.  The whole-volume
+// texture (shift 0: texel 0 = pad node -1) reads (x + 1.5) / shape as before windows came in,
+// bit for bit: the compiler folds the literal 1.5 into the weights' offsets (h0 = w1 / g0 - 1),
+// and subtracting a uniform 0 afterwards changes no bit, where a uniform 1.5 did (6.6e-6, measured).
 float coef_at(vec3 x) {
-    return textureLod(u_volume, (x - u_win_lo + u_coef_offset) / u_coef_shape, 0.0).r;
+    return textureLod(u_volume, ((x + 1.5) - u_coef_shift) / u_coef_shape, 0.0).r;
 }
 
 float bspline_sum(vec3 i, Bspline w) {
