@@ -122,6 +122,11 @@ def test_coefficient_texture_counts_in_the_budget(gl_session):
         r.memory_budget_bytes = 13 * 12 * 11 * 4 - 1
         with pytest.raises(InputError, match="coefficient texture.*filter='linear'"):
             r.render(vol, _camera(vol), Classification(tf=_tf(), table_size=TABLE_N),
+                     Sampling(filter="cubic", streaming=False))
+        # By default such a frame streams coefficient windows (tests/test_cubic_stream.py);
+        # this budget holds none of them.
+        with pytest.raises(InputError, match="cannot hold one brick window.*memory_budget_bytes"):
+            r.render(vol, _camera(vol), Classification(tf=_tf(), table_size=TABLE_N),
                      Sampling(filter="cubic"))
 
 
