@@ -78,6 +78,23 @@ def test_distributed_frame_equals_the_bricked_frame(gl_session, client, head, cl
         assert np.abs(windowed.image - whole_exact).max() <= TOL
 
 
+def test_a_distributed_cubic_frame_equals_the_bricked_frame(gl_session, client, head):
+    """filter="cubic", lit: each worker prefilters its block's coefficient window (nodes +
+    apron + the spline's support, plus prefilter.HALO), never the whole volume."""
+    from slicer.lighting import Lighting
+    cls = Classification(tf=get_preset("ct-bone"), table_size=128, lighting=Lighting())
+    sampling = Sampling(bricks=8, filter="cubic")
+    cam = _cams(head)[1]
+    whole = _reference(gl_session, head, cam, cls, sampling)
+    assert whole[..., 3].max() > 0.3
+    volume = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1), block_texture="volume")
+    assert np.abs(volume.image - whole).max() <= TOL
+    # Coefficient windows: the window tolerance of test_cubic_stream (lit, measured <= 1.6e-5).
+    windowed = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1))
+    assert np.abs(windowed.image - whole).max() <= 5e-5
+    assert windowed.info.filter == "cubic"
+
+
 def test_a_volume_file_is_opened_by_the_workers(gl_session, client, head, cls, tmp_path):
     path = tmp_path / "head.npy"
     np.save(path, head.data)
