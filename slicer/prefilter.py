@@ -178,8 +178,22 @@ def prefilter_block(data, lo, hi, *, halo=HALO, dtype=np.float32):
     first = np.maximum(np.minimum(lo, _mirror(lo, shape_xyz)) - halo, 0)
     last = np.minimum(np.maximum(hi, _mirror(hi, shape_xyz)) + halo, shape_xyz - 1)
     block = np.asarray(data[first[2]:last[2] + 1, first[1]:last[1] + 1, first[0]:last[0] + 1])
-    coef = prefilter(block, dtype=dtype)
+    coef = np.array(block, dtype=dtype, copy=True, order="C")
+    if not np.all(np.isfinite(coef)):
+        raise InputError("data contains NaN or infinite values; the prefilter spreads them over the "
+                         "whole volume; replace them first")
     picks = [_mirror(np.arange(lo[a], hi[a] + 1), shape_xyz[a]) - first[a] for a in range(3)]
+    # Axis by axis as prefilter() (z, y, x: the same bits), each axis cut to the nodes kept once
+    # it is filtered: the later passes filter no line that is dropped (1.5x fewer at a 41-node
+    # window with its 24 halo nodes).
+    for axis in range(3):
+        if coef.shape[axis] > 1:
+            _filter_axis(coef, axis, POLE)
+        pick = picks[2 - axis]
+        cut = [slice(None)] * 3
+        cut[axis] = slice(int(pick.min()), int(pick.max()) + 1)
+        coef = np.ascontiguousarray(coef[tuple(cut)])
+        picks[2 - axis] = pick - pick.min()
     return np.ascontiguousarray(coef[np.ix_(picks[2], picks[1], picks[0])])
 
 
