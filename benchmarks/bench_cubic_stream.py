@@ -3,10 +3,11 @@
 ``python3 -m benchmarks.bench_cubic_stream [JSON] [--size PX] [--rounds N] [--filter F]``: the CT
 phantom (:func:`slicer.synthetic.ct_head`, 256x256x110 int16) with ``ct-bone``, unlit and lit,
 an oblique orthographic view at ``--size`` (default 256), 32-cell bricks, ``filter="cubic"``
-(or ``--filter bspline``).  Two settings, timed interleaved (median over ``--rounds`` after
+(or ``--filter bspline``).  Three settings, timed interleaved (median over ``--rounds`` after
 a warm-up round): in memory (the whole-volume R32F coefficient texture, prefiltered once)
 and streamed from coefficient windows (:mod:`slicer.streaming`) within a budget of a
-quarter of that texture, so windows are evicted and re-prefiltered every frame.  Also the
+quarter of that texture, so windows are evicted and re-prefiltered every frame, and streamed
+under a budget of 1 GiB that keeps every window (later frames upload nothing).  Also the
 first (cold) frame of each: in memory it prefilters the whole volume; streamed, the brick
 ranges prefilter per z window (:class:`slicer.streaming.CoefficientArray`).  Reports the
 max abs difference of the streamed frame to the in-memory one and the window cache's
@@ -58,15 +59,19 @@ def measure(*, size=256, rounds=3, filt="cubic"):
     cam = Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0, target=vol.center)
     budget = int(np.prod([n + 2 for n in vol.shape_xyz])) * 4 // 4
     settings = {"memory": (Sampling(bricks=32, filter=filt), 2 ** 31),
-                "streamed": (Sampling(bricks=32, filter=filt, streaming=True), budget)}
+                "streamed": (Sampling(bricks=32, filter=filt, streaming=True), budget),
+                "streamed, budget holds every window": (Sampling(bricks=32, filter=filt, streaming=True),
+                                                         2 ** 30)}
     out = {}
     for label, light in (("unlit", None), ("lit", Lighting())):
         cls = Classification(tf=get_preset("ct-bone"), lighting=light)
-        with Renderer() as r:            # a fresh renderer: the cold frames prefilter anew
+        # Fresh renderers (the cold frames prefilter anew); the large budget has its own, so
+        # that the small budget's LRU does not evict its windows between its frames.
+        with Renderer() as r, Renderer() as large:
             times, frames, cold = {k: [] for k in settings}, {}, {}
             for rnd in range(rounds + 1):
                 for key, (sampling, bud) in settings.items():
-                    frames[key], ms = _frame(r, vol, cam, cls, sampling, bud)
+                    frames[key], ms = _frame(large if bud == 2 ** 30 else r, vol, cam, cls, sampling, bud)
                     (times[key].append(ms) if rnd else cold.__setitem__(key, ms))
         base = statistics.median(times["memory"])
         out[label] = {key: {"ms": statistics.median(v), "cold_ms": cold[key],
