@@ -14,7 +14,7 @@ References: the in-memory cubic frame (one whole-volume coefficient texture).  W
 "bspline" (no prefilter error) streams with errors of the same size as "cubic", so the
 coordinate rounding dominates; the tolerances below are the measured maxima (2
 cameras, 48², CT phantom 40x36x30) times about 3: streamed over/under <= 5.4e-6, lit
-<= 1.6e-5, mip <= 2.0e-6, xray <= 3.0e-7; window blocks <= 2.5e-6 (1e-6 with the
+<= 1.6e-5, mip <= 2.0e-6, xray <= 3.0e-7; window blocks <= 4.3e-6 unlit, 1.6e-5 lit (3e-7 with the
 whole-volume texture, as linear blocks).
 """
 from dataclasses import replace
@@ -42,7 +42,7 @@ SMALL_BUDGET = 200_000          # bytes: a few 8^3-brick coefficient windows; ~1
 TOL = {"over": 2e-5, "lit": 5e-5, "mip": 6e-6, "xray": 1e-6}
 BLOCK_TOL = 1e-6                # blocks from the whole-volume texture (test_blocks' TOL)
 BLOCK_WINDOW_TOL = {False: 1e-5, True: 5e-5}   # coefficient window blocks: unlit / lit,
-                                               # measured <= 2.5e-6 / 1.6e-5
+                                               # measured <= 4.3e-6 / 1.6e-5
 
 CASES = {
     "over": (dict(tf="ct-bone"), dict()),
