@@ -294,9 +294,11 @@ class Sampling:
         3D slicing: draw brick by brick from per-brick window textures (brick nodes plus
         an apron) held in a least-recently-used cache within ``Renderer.memory_budget_bytes``
         (:mod:`slicer.streaming`; the same image as from one texture).  None (default):
-        only when the volume or its gradient texture does not fit one texture (the budget,
-        the driver's per-texture cap, ``GL_MAX_3D_TEXTURE_SIZE``); True: always; False:
-        never (a volume that does not fit is refused).  Streamed frames are bricked
+        only when the volume or its gradient texture (a cubic frame: its coefficient
+        texture) does not fit one texture (the budget, the driver's per-texture cap,
+        ``GL_MAX_3D_TEXTURE_SIZE``); True: always; False: never (a volume that does not
+        fit is refused).  Cubic frames stream coefficient windows, prefiltered per window
+        with a halo (docs/filters.md, "Streamed and block frames").  Streamed frames are bricked
         (``bricks``, default :data:`slicer.bricks.DEFAULT_BRICK`, lowered to fit the 3D
         texture limit when not given).
     filter : {"linear", "cubic", "bspline"}
