@@ -274,3 +274,21 @@ def test_a_cubic_window_block_reads_only_its_nodes_apron_and_halo(renderer, head
     wide = ((0, 0, 0), (5, 5, 2))
     assert not np.array_equal(renderer.render(other, cam, cls, sampling, block=wide).image,
                               renderer.render(clean_vol, cam, cls, sampling, block=wide).image)
+
+
+def test_streamed_cubic_frames_terminate_early_within_epsilon(gl_session, head):
+    """Streamed termination (groups of bricks, the opaque mark between them) with coefficient
+    windows: within epsilon of the unterminated streamed cubic frame.  Measured (ct-skin, rate 4,
+    K = 16, eps = 1/64, windows evicted): 1.5e-2 orthographic, 1.1e-2 perspective; fragments
+    0.61 and 0.50 of the unterminated frame."""
+    cls = _classification(dict(tf="ct-skin"))
+    eps = 1.0 / 64.0
+    cam = _cams(head)[0]
+    kw = dict(bricks=8, rate=4.0, termination_every=16, filter="cubic", streaming=True)
+    with Renderer(ctx=gl_session, count_fragments=True) as r:
+        plain = _render(r, head, cam, cls, Sampling(**kw), SMALL_BUDGET)
+        term = _render(r, head, cam, cls, Sampling(termination=True, termination_epsilon=eps, **kw),
+                       SMALL_BUDGET)
+    assert plain.image[..., 3].max() > 0.9 and term.info.streaming.uploaded_bytes > SMALL_BUDGET
+    assert np.abs(term.image - plain.image).max() <= eps
+    assert term.info.fragments < 0.75 * plain.info.fragments
