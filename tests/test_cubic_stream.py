@@ -292,3 +292,28 @@ def test_streamed_cubic_frames_terminate_early_within_epsilon(gl_session, head):
     assert plain.image[..., 3].max() > 0.9 and term.info.streaming.uploaded_bytes > SMALL_BUDGET
     assert np.abs(term.image - plain.image).max() <= eps
     assert term.info.fragments < 0.75 * plain.info.fragments
+
+
+def test_a_memory_mapped_volume_streams_cubic_without_a_whole_prefilter(tmp_path, renderer, head, monkeypatch):
+    """A .npy memory map streams cubic frames equal to the array's, bit for bit, and no call of
+    the prefilter covers the whole volume (ranges per z window, windows with their halo)."""
+    import slicer
+    from slicer import prefilter as prefilter_module
+    head = ct_head(shape=(24, 24, 72))      # taller than a z window of bricks and two halos
+    path = tmp_path / "head.npy"
+    np.save(path, head.data)
+    mapped = Volume(slicer.load_volume(path).data, affine=head.affine)
+    cls = _classification(dict(tf="ct-bone", lighting=True))
+    cam = _cams(head)[1]
+    a = _render(renderer, head, cam, cls, Sampling(bricks=8, filter="cubic", streaming=True), SMALL_BUDGET)
+    sizes = []
+    real = prefilter_module._filter_axis
+
+    def counted(arr, axis, z):
+        sizes.append(arr.size)
+        return real(arr, axis, z)
+
+    monkeypatch.setattr(prefilter_module, "_filter_axis", counted)
+    b = _render(renderer, mapped, cam, cls, Sampling(bricks=8, filter="cubic", streaming=True), SMALL_BUDGET)
+    assert a.image[..., 3].max() > 0.3 and np.array_equal(a.image, b.image)
+    assert sizes and max(sizes) <= 0.65 * head.data.size      # measured 0.625 (a lit window)
