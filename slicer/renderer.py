@@ -94,7 +94,7 @@ from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classificat
                       check_compatible, choice, sized_classification, split_options)
 from .passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
 from .frameplan import longest_chord, plan as plan_frame, table_lengths
-from .streaming import StreamDraw, WindowCache, streaming_reason, window_apron
+from .streaming import CoefficientArray, StreamDraw, WindowCache, streaming_reason, window_apron
 
 __all__ = ["Renderer", "render", "METHODS", "SLICINGS", "COMPOSITING", "TARGET_FORMATS",
            "TABLE_METHODS"]
@@ -173,6 +173,7 @@ class Renderer:
         self._bricks = BrickCache()
         self._windows = None           # slicer.streaming.WindowCache: streamed bricks, block windows
         self._stream = None            # this frame's StreamDraw, or None
+        self._lazy_coef = None         # CoefficientArray: cubic brick ranges of windowed frames
         self._terminator = None
         self._bound_skipper = None
         self._steps_texture = None     # adaptive frames: per-brick slab multiples (u_brick_steps)
@@ -336,15 +337,15 @@ class Renderer:
         drawn, reason = self._stream_bricks(volume, fp, drawn, lit) if block is None else (drawn, None)
         if drawn.bricks is not None:
             extinction = _extinction(tf, cls, sampling)
+            coef = self._range_coefficients(volume, sampling, reason is not None or windowed)
             if block is None:
-                coef = res.coefficient_texture(volume, sampling.filter)[1] if sampling.cubic else None
                 visible = (extinction, None if iso is None else iso.values, _samples(tf, cls, drawn), steps)
                 fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), visible,
                                              coefficients=coef, kept_only=reason is not None)
                 fp = _adaptive_lengths(fp, volume, camera)
             else:
                 fp, brick_info, cap_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
-                                                                  (lo, hi), extinction, block)
+                                                                  (lo, hi), (extinction, coef), block)
             defines += ("BRICKS",)
         bound = ("BOUND_DEPTH",) if fp.plane_groups else ()
         cap_defines = defines + ("CAP",) + (("BLOCK",) if block is not None else ()) + \
@@ -370,6 +371,23 @@ class Renderer:
         info.streaming = None if reason is None else self._stream_info(reason)
         self.last_info = info
         return Frame(image=image, info=info, texture=self._fbo["color"])
+
+    def _range_coefficients(self, volume, sampling, windowed):
+        """The B-spline coefficients whose brick ranges a cubic frame skips on (else None).
+
+        In memory: the coefficient texture's host copy.  Streamed frames and block renders
+        never prefilter the whole volume: "cubic" reads a :class:`~slicer.streaming.CoefficientArray`
+        (prefiltered per z window of the ranges, with its halo), "bspline" the data themselves.
+        """
+        if not sampling.cubic:
+            return None
+        if not windowed:
+            return self.resources.coefficient_texture(volume, sampling.filter)[1]
+        if sampling.filter == "bspline":
+            return volume.data
+        if self._lazy_coef is None or self._lazy_coef.data is not volume.data:
+            self._lazy_coef = CoefficientArray(volume.data)
+        return self._lazy_coef
 
     def _read(self, camera, compositing):
         """The colour target as an image, row 0 at the top (``compositing`` None: the raw target)."""
@@ -434,15 +452,14 @@ class Renderer:
         lo, hi = scalar_range
         res = self.resources
         lit = cls.lighting is not None
-        (k_scale, k_offset), (win_lo, win_shape), gradient = self._bind_volume(volume, fp, sampling,
-                                                                                lit, window)
+        (k_scale, k_offset), win, gradient = self._bind_volume(volume, fp, sampling, lit, window)
         view = fp.view
         uniforms = {
             "u_mvp": fp.mvp, **_pixel_rays(camera, view), "u_eye": view.eye, "u_view_dir": view.view_direction,
             "u_normal": fp.normal, "u_d0": fp.d0, "u_delta": fp.delta,
             "u_box_min": volume.box_min, "u_box_max": volume.box_max, "u_spacing": volume.spacing,
-            "u_shape": volume.shape_xyz, "u_win_lo": win_lo, "u_win_shape": win_shape,
-            "u_coef_shape": coefficient_shape(volume),
+            "u_shape": volume.shape_xyz, "u_coef_shape": coefficient_shape(volume),
+            "u_coef_shift": (0.0, 0.0, 0.0), **win,
             "u_value_scale": k_scale / (hi - lo), "u_value_offset": (k_offset - lo) / (hi - lo),
             "u_table_n": float(cls.table_size), "u_index_sign": BLENDS[sampling.compositing].index_sign,
             **SAMPLER_UNITS,
@@ -479,22 +496,21 @@ class Renderer:
     def _bind_volume(self, volume, fp, sampling, lit, window):
         """Bind the scalar texture; return its value mapping, window and gradient texture.
 
-        ``((k_scale, k_offset), (win_lo, win_shape), gradient texture or None)``.
+        ``((k_scale, k_offset), window uniforms, gradient texture or None)``.  Cubic
+        coefficients (whole texture or windows) are float32 in raw units: scale 1, offset 0.
         """
         res = self.resources
-        k = (value_scale(volume), value_offset(volume))
-        win = ((0.0, 0.0, 0.0), volume.shape_xyz)
+        k = (1.0, 0.0) if sampling.cubic else (value_scale(volume), value_offset(volume))
+        win = {"u_win_lo": (0.0, 0.0, 0.0), "u_win_shape": volume.shape_xyz}
         gradient = None
         if window is not None:
-            block = self.window_cache().window(volume, *window, gradient=lit)
+            block = self.window_cache().window(volume, *window, gradient=lit, filter=sampling.filter)
             block.volume.use(SAMPLER_UNITS["u_volume"])
-            win, gradient = (block.lo, block.shape), block.gradient
+            win, gradient = block.uniforms, block.gradient
         elif self._stream is not None:
             pass                       # windows are bound brick by brick (slicer.streaming)
         elif sampling.cubic:
-            # Coefficients are float32 in raw units: the texel is the raw value.
             res.coefficient_texture(volume, sampling.filter)[0].use(SAMPLER_UNITS["u_volume"])
-            k = (1.0, 0.0)
         elif sampling.slicing == "3d":
             res.volume_texture(volume).use(SAMPLER_UNITS["u_volume"])
         else:
@@ -619,10 +635,6 @@ class Renderer:
         reason = streaming_reason(self.resources, volume, drawn, lit=lit)
         if reason is None:
             return drawn, None
-        if drawn.cubic:
-            raise InputError(f"this frame streams bricks ({reason}) and filter={drawn.filter!r} does "
-                             "not combine with streaming yet (windows hold the data, not the spline "
-                             "coefficients); use filter='linear' or a smaller volume")
         if drawn.adaptive is not None:
             raise InputError(f"this frame streams bricks ({reason}) and adaptive={drawn.adaptive:g} does "
                              "not combine with streaming yet; drop adaptive, or use a smaller volume "
@@ -754,10 +766,6 @@ def _check_block(block, sampling):
         raise InputError(f"block= does not combine with adaptive={sampling.adaptive:g} yet (a block's "
                          "cap would need the other blocks' slab multiples); render blocks with "
                          "adaptive=None")
-    if sampling.cubic:
-        raise InputError(f"block= does not combine with filter={sampling.filter!r} yet (a block's "
-                         "window holds data, not B-spline coefficients); render blocks with "
-                         "filter='linear'")
 
 
 def _effective_sampling(cls, sampling):
