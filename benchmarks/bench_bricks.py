@@ -44,7 +44,7 @@ import numpy as np
 from preint import get_preset
 from slicer.bricks import BrickCache, empty_bricks, plan_bricks
 from slicer.camera import Camera
-from slicer.options import Classification, Sampling
+from slicer.options import Classification, Sampling, sized_classification
 from slicer.renderer import Renderer
 
 from .vtk_raycast import load_source, vtk_scenes
@@ -65,7 +65,8 @@ def plane_area(volume, camera, sampling, classification, value_range):
     drawn = replace(sampling, compositing="under") if sampling.termination else sampling
     fp = plan(volume, camera, drawn, classification)
     if sampling.bricks is not None:
-        ext = classification.tf.sample(classification.table_size)[1] if sampling.classifies else None
+        n = sized_classification(classification)[0].table_size          # table_size="auto"
+        ext = classification.tf.sample(n)[1] if sampling.classifies else None
         fp, _ = plan_bricks(BrickCache(), volume, fp, drawn, value_range, (ext, None))
     v = np.concatenate([fp.vertices[fp.n_cap:], np.ones((fp.n_planes, 1), np.float32)], axis=1)
     clip = v.astype(np.float64) @ fp.mvp.T

@@ -70,6 +70,7 @@ def _camera(ren, volume, camera):
 
 
 def vtk_frame_ms(volume, camera, classification, info, repeats=3, value_range=None):
+    from slicer.options import sized_classification
     try:
         import vtk
     except ImportError as exc:
@@ -81,7 +82,8 @@ def vtk_frame_ms(volume, camera, classification, info, repeats=3, value_range=No
         mapper.SetSampleDistance(float(info.slab_spacing))
         actor = vtk.vtkVolume()
         actor.SetMapper(mapper)
-        actor.SetProperty(_property(classification.tf, classification.table_size, value_range))
+        n = sized_classification(classification)[0].table_size          # table_size="auto"
+        actor.SetProperty(_property(classification.tf, n, value_range))
         ren = vtk.vtkRenderer()
         ren.AddVolume(actor)
         win = vtk.vtkRenderWindow()

@@ -789,6 +789,8 @@ def _shading_extras(info):
         extras.append(f"jitter seed {info['jitter']}")
     if info.get("filter", "linear") != "linear":
         extras.append(f"{info['filter']} B-spline reconstruction")
+    if info.get("texel_exact"):
+        extras.append("trilinear filtering in the shader (texel-exact)")
     if info.get("split") == "nodes":
         extras.append("slabs split at node planes")
     if info.get("density"):

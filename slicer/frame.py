@@ -134,7 +134,8 @@ class FrameInfo(_Record):
     ``Renderer(count_fragments=True)``, else None.
     ``distributed`` the :class:`slicer.distributed.DistributedInfo` of a frame
     rendered on Dask (:func:`slicer.distributed.render`), else None.
-    ``filter`` the scalar's reconstruction ("linear", "cubic", "bspline").
+    ``filter`` the scalar's reconstruction ("linear", "cubic", "bspline");
+    ``texel_exact`` whether trilinear filtering ran in the shader (``Sampling.texel_exact``).
     """
 
     method: str | None
@@ -166,6 +167,7 @@ class FrameInfo(_Record):
     filter: str = "linear"
     level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume
     distributed: object = None    # slicer.distributed.DistributedInfo of a frame rendered on Dask
+    texel_exact: bool = False
 
 
 @dataclass

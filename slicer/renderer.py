@@ -441,7 +441,8 @@ class Renderer:
             jitter=sampling.seed if sampling.jitter else None,
             image_size=(camera.height, camera.width), target_format=self.target_format,
             split=sampling.split if iso or sampling.classifies and sampling.method == "preint" else None,
-            bricks=brick_info, filter=sampling.filter, iso=cls.iso.values if iso else None)
+            bricks=brick_info, filter=sampling.filter, iso=cls.iso.values if iso else None,
+            texel_exact=sampling.texel_exact)
 
     def _bind(self, volume, camera, fp, tf, cls, sampling, scalar_range, window=None):
         """Bind this frame's textures; return its uniforms and the table's info.

@@ -122,6 +122,7 @@ def test_texel_exact_streamed_frames_are_the_in_memory_frames_bit_for_bit(render
         unit = renderer.render(head, cam, cls, Sampling(bricks=8, **kw))
         memory = renderer.render(head, cam, cls, Sampling(bricks=8, texel_exact=True, **kw))
         assert memory.info.streaming is None
+        assert memory.info.texel_exact and not unit.info.texel_exact
         small = _render(renderer, head, cam, cls, Sampling(bricks=8, streaming=True, texel_exact=True, **kw),
                         SMALL_BUDGET)
         assert small.info.streaming.uploaded_bytes > SMALL_BUDGET        # windows were evicted
