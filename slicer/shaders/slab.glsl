@@ -612,11 +612,6 @@ Segment segment_cut(vec3 p, vec3 r, float steps) {
     return s;
 }
 
-// One plane to the next (uniform spacing) or the cap.
-Segment segment_cut(vec3 p, vec3 r) {
-    return segment_cut(p, r, 1.0);
-}
-
 #if !defined CAP || defined BRICKS
 // This fragment's pixel ray: origin o and unit direction r (box frame).
 vec3 pixel_ray(out vec3 r) {
@@ -666,12 +661,15 @@ vec3 plane_point(float k, out vec3 r) {
 }
 #endif
 
-#if defined ADAPTIVE && !defined CAP
-// The brick holding p (x, y, z), clamped to the grid: the owner of a plane point.
+#if (defined CAP && defined STREAM) || (defined ADAPTIVE && !defined CAP)
+// The brick holding p (x, y, z), clamped to the grid: the owner of a plane point (adaptive
+// frames) or of a streamed cap fragment's entry point.
 vec3 brick_at(vec3 p) {
     return clamp(floor((p - u_box_min) / u_spacing / u_brick_cells), vec3(0.0), u_brick_counts - 1.0);
 }
+#endif
 
+#if defined ADAPTIVE && !defined CAP
 float brick_id(vec3 b) {
     return b.x + u_brick_counts.x * (b.y + u_brick_counts.y * b.z);
 }
@@ -729,9 +727,7 @@ void main() {
 #if defined CAP && defined STREAM
     // One brick keeps each cap fragment: the one holding its entry point (v_world is the
     // same in every brick's draw of the cap, so exactly one brick matches).
-    vec3 owner = clamp(floor((v_world - u_box_min) / u_spacing / u_brick_cells), vec3(0.0),
-                       u_brick_counts - 1.0);
-    if (any(notEqual(owner, u_brick_index))) discard;
+    if (any(notEqual(brick_at(v_world), u_brick_index))) discard;
 #endif
     Segment seg = segment_cut(p, r, steps);
     p = seg.p;
