@@ -55,7 +55,8 @@ _MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY", 
 ARRAY_UNIFORMS = frozenset({"u_clip", "u_iso_level", "u_iso_color"})
 #: Texture units of the samplers.
 SAMPLER_UNITS = {"u_volume": 0, "u_table": 1, "u_tf": 1, "u_first": 2, "u_gradient": 3,
-                 "u_table_back": 4, "u_noise": 5, "u_next_nonzero": 6, "u_brick_steps": 7}
+                 "u_table_back": 4, "u_noise": 5, "u_next_nonzero": 6, "u_brick_steps": 8}
+# Unit 7 is the marking passes' colour target (slicer.depthmark.MARK_UNIT).
 
 
 def shader_defines(sampling, *, perspective, lit, clip=0, iso=0):
