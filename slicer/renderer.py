@@ -84,7 +84,7 @@ from .blocks import plan_block
 from .boundskip import BoundSkipper
 from .bricks import DEFAULT_BRICK, BrickCache, plan_bricks
 from .context import create_context
-from .termination import Terminator, chunks
+from .termination import Terminator, chunk_vertices, chunks
 from .frame import Frame, FrameInfo, LightingInfo, StreamInfo, TableInfo
 from .glsl import program_sources
 from .gllimits import check_image, checked, collect
@@ -610,7 +610,7 @@ class Renderer:
                 index=targets["index"], mode=compositing, program=progs[0])}
         if self._stream is not None and sampling.termination:
             # Streamed bricks front to back, marked between groups of about K slices' vertices.
-            per = chunks(fp.n_planes, fp.planes, sampling.termination_every)[0][1] if fp.n_planes else 1
+            per = chunk_vertices(fp.n_planes, fp.planes, sampling.termination_every)
             kw["hooks"] = {"planes": functools.partial(
                 self._terminator.draw_planes, parts=self._stream.parts(per), render=self._stream.render_part,
                 color=targets["color"], index=targets["index"], epsilon=sampling.termination_epsilon),

@@ -554,12 +554,8 @@ class StreamDraw:
 
     def planes(self, vao, *, first, blend):
         """Draw every drawn brick's planes with its window bound (``passes.draw``'s ``planes``)."""
-        start = first
-        for b, count in zip(self.order, self.counts):
-            if count:
-                self._window(int(b)).use(self.programs[0])
-                vao.render(moderngl.TRIANGLES, vertices=int(count), first=int(start))
-            start += int(count)
+        for part in self.parts(math.inf):
+            self.render_part(vao, first, part)
 
     def parts(self, per):
         """Drawn bricks grouped front to back into parts of about ``per`` vertices, for early

@@ -16,14 +16,19 @@ from __future__ import annotations
 from .depthmark import MARK_UNIT, MarkTargets
 from .glsl import program_sources
 
-__all__ = ["Terminator", "chunks"]
+__all__ = ["Terminator", "chunks", "chunk_vertices"]
+
+
+def chunk_vertices(n_vertices, planes, every):
+    """Vertices in about ``every`` planes' worth of ``n_vertices`` over ``planes`` (whole triangles)."""
+    return max(3, int(round(n_vertices / max(planes, 1) * every / 3)) * 3)
 
 
 def chunks(n_vertices, planes, every):
     """Vertex ranges ``[(first, count)]`` of about ``every`` planes' worth each (whole triangles)."""
     if n_vertices == 0:
         return []
-    per = max(3, int(round(n_vertices / max(planes, 1) * every / 3)) * 3)
+    per = chunk_vertices(n_vertices, planes, every)
     return [(s, min(per, n_vertices - s)) for s in range(0, n_vertices, per)]
 
 
