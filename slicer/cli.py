@@ -194,7 +194,7 @@ def _add_filter_option(g):
     g.add_argument("--texel-exact", action="store_true",
                    help="with --filter linear (3d): trilinear filtering in the shader, float32 "
                         "weights, so that streamed bricks and --workers/--scheduler block renders "
-                        "equal the one-texture frame bit for bit (about 1.7x the frame time)")
+                        "equal the one-texture frame bit for bit (1.4-1.6x the frame time on llvmpipe)")
 
 
 def _add_iso_options(p):

@@ -321,8 +321,8 @@ class Sampling:
         does not depend on which texture holds the data: streamed bricks and block renders
         (:mod:`slicer.streaming`, :mod:`slicer.distributed`) give the in-memory frame bit
         for bit, where the texture unit's rounding of window coordinates moves them by
-        1e-6..4e-5 (docs/bricks.md, "Streaming"); GPUs' 8-bit filter weights are avoided
-        too.  Costs about 1.7x the frame time on llvmpipe (more on GPUs).
+        1e-6..8e-5 (docs/bricks.md, "Streaming"); GPUs' 8-bit filter weights are avoided
+        too.  Measured 1.4-1.6x the frame time on llvmpipe (benchmarks/bench_texel_exact.py; more on GPUs).
     adaptive : float, optional
         Adaptive per-brick slab spacing (needs ``bricks``; :mod:`slicer.adaptive`): each brick
         draws every ``m``-th plane, ``m`` the largest power of two up to ``adaptive_max`` whose

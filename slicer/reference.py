@@ -215,10 +215,11 @@ _CLASSIFICATION_KEYWORDS = {"table_size": "auto", "scalar_range": None, "lightin
 
 def _table_size(table_size, tf):
     """``table_size``, or for "auto" the GL renderer's choice for ``tf`` (the TF as the table samples it)."""
-    if table_size != "auto":
+    from preint.table_size import MIN_AUTO_SIZE, auto_table_size
+    from .options import AUTO_TABLE_SIZE
+    if table_size != AUTO_TABLE_SIZE:
         return table_size
-    from preint.table_size import auto_table_size
-    return auto_table_size(tf)[0] if hasattr(tf, "scalars") else 256
+    return auto_table_size(tf)[0] if hasattr(tf, "scalars") else MIN_AUTO_SIZE
 
 
 def _reconstruction(volume, data, filter):
