@@ -20,3 +20,11 @@ def ctx(gl_session):
         assert gl_session.error == "GL_NO_ERROR"
         yield gl_session
         assert gl_session.error == "GL_NO_ERROR"
+
+
+@pytest.fixture(scope="module")
+def renderer(gl_session):
+    """One Renderer on the session context per test module (a module may define its own)."""
+    from slicer.renderer import Renderer
+    with Renderer(ctx=gl_session) as r:
+        yield r

@@ -22,12 +22,6 @@ from .test_renderer import TABLE_N, _away_from_silhouette, _constant_tf, _ramp_r
 
 
 @pytest.fixture(scope="module")
-def renderer(gl_session):
-    with Renderer(ctx=gl_session) as r:
-        yield r
-
-
-@pytest.fixture(scope="module")
 def head():
     return ct_head(shape=(48, 48, 28))
 

@@ -25,7 +25,6 @@ import pytest
 from preint import get_preset
 from slicer import renderer as renderer_module
 from slicer.blocks import composite, ordered_blocks
-from slicer.camera import Camera
 from slicer.gllimits import GlLimits
 from slicer.gpu import coefficient_data
 from slicer.lighting import Lighting
@@ -37,6 +36,7 @@ from slicer.streaming import (CoefficientArray, WindowCache, coefficient_block, 
                               texture_footprint)
 from slicer.synthetic import ct_head
 from slicer.volume import Volume
+from .test_streaming import _cams
 
 SMALL_BUDGET = 200_000          # bytes: a few 8^3-brick coefficient windows; ~150 are drawn
 TOL = {"over": 2e-5, "lit": 5e-5, "mip": 6e-6, "xray": 1e-6}
@@ -53,20 +53,8 @@ CASES = {
 
 
 @pytest.fixture(scope="module")
-def renderer(gl_session):
-    with Renderer(ctx=gl_session) as r:
-        yield r
-
-
-@pytest.fixture(scope="module")
 def head():
     return ct_head(shape=(40, 36, 30))
-
-
-def _cams(vol, size=48):
-    return [Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0, target=vol.center),
-            Camera.fit(vol.extent, width=size, height=size, azimuth=200.0, elevation=-25.0,
-                       projection="perspective", fov=35.0, target=vol.center)]
 
 
 def _classification(spec):
