@@ -612,6 +612,12 @@ Segment segment_cut(vec3 p, vec3 r, float steps) {
     return s;
 }
 
+// One plane to the next (uniform spacing) or the cap: the form the instrument fragment mains
+// use (Renderer(fragment_main=...), benchmarks/shaders/*_main.glsl).
+Segment segment_cut(vec3 p, vec3 r) {
+    return segment_cut(p, r, 1.0);
+}
+
 #if !defined CAP || defined BRICKS
 // This fragment's pixel ray: origin o and unit direction r (box frame).
 vec3 pixel_ray(out vec3 r) {
