@@ -240,10 +240,13 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     k1 = np.where(far, np.floor((d_max - fp.d0) / fp.delta + 1e-9),
                   np.ceil((d_max - fp.d0) / fp.delta - 1e-9) - 1)
     k1 = np.clip(k1, -1, fp.planes - 1)
+    # Packed frames (fp.pack slabs per fragment) draw the planes k = 0 mod pack only.
+    m = getattr(fp, "pack", 1)
+    k0, k1 = -(-k0 // m) * m, (k1 // m) * m
     cut = getattr(fp, "polygon_cut", None)
-    n_k = np.where(_outside(grid, cut), 0, np.maximum(k1 - k0 + 1, 0)).astype(np.int64)[order]
+    n_k = np.where(_outside(grid, cut), 0, np.maximum((k1 - k0) // m + 1, 0)).astype(np.int64)[order]
     brick_of = np.repeat(order, n_k)
-    step = np.arange(n_k.sum()) - np.repeat(np.cumsum(n_k) - n_k, n_k)
+    step = m * (np.arange(n_k.sum()) - np.repeat(np.cumsum(n_k) - n_k, n_k))
     k = np.where(back_to_front, k1[brick_of] - step, k0[brick_of] + step)
     depths = fp.d0 + fp.delta * k
     vertices, per_poly = brick_polygons(grid.box_min, grid.box_max, brick_of, depths, fp, chunk=chunk)
@@ -328,7 +331,7 @@ class BrickCache:
         """
         cut = fp.polygon_cut
         mask = None if only is None else hashlib.blake2b(np.packbits(only).tobytes()).hexdigest()
-        key = (grid.size, grid.counts, tuple(fp.normal), fp.d0, fp.delta, fp.planes, fp.projection,
+        key = (grid.size, grid.counts, tuple(fp.normal), fp.d0, fp.delta, fp.planes, fp.pack, fp.projection,
                tuple(np.asarray(fp.view.eye, np.float64)), back_to_front,
                None if cut is None else np.asarray(cut, np.float64).tobytes(),
                None if order is None else np.asarray(order).tobytes(), mask,
@@ -414,7 +417,8 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     from .frame import BrickInfo
     grid = cache.grid(volume, sampling.bricks)
     steps, adaptive, reach, steps_ms = frame_steps(cache, grid, fp, sampling, value_range, visible, volume)
-    apron = apron_nodes((2.0 if sampling.jitter else 1.0) * reach * fp.full_slab, volume.spacing)
+    # A segment reaches `reach` slabs (adaptive) or fp.pack slabs (packed) beyond its plane.
+    apron = apron_nodes((2.0 if sampling.jitter else 1.0) * reach * fp.pack * fp.full_slab, volume.spacing)
     if coefficients is not None:
         apron = tuple(a + 1 for a in apron)
     raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron, coefficients)

@@ -129,6 +129,9 @@ class FramePlan:
         The half-spaces the slice polygons were cut by: the region's, plus the
         perspective view pyramid's sides when the eye is inside (geometry only);
         None when unclipped.  Bricks cut their polygons by the same ones.
+    pack : int
+        Slabs per fragment (``Sampling.slabs_per_fragment``): planes ``k = 0 mod pack``
+        are drawn (``depths`` holds them all), each fragment's segment ``pack`` slabs long.
     brick_steps : (B,) int or None
         Adaptive frames (:mod:`slicer.adaptive`): each brick's slab multiple; the vertices
         then carry the brick drawing them and its multiple as a 4th and 5th column.
@@ -168,6 +171,12 @@ class FramePlan:
     plane_groups: tuple = ()
     pixel_size: float = 0.0
     brick_steps: np.ndarray | None = None
+    pack: int = 1
+
+    @property
+    def drawn_planes(self) -> int:
+        """Planes drawn: ``k = 0 mod pack`` of the ``planes`` (``Sampling.slabs_per_fragment``)."""
+        return -(-self.planes // self.pack)
 
     @property
     def clipped(self) -> bool:
@@ -374,10 +383,12 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
     # Otherwise round up to a 2^(1/8) grid so that nearby views share a table.
     max_len = needed if exact else 2.0 ** (math.ceil(8 * math.log2(needed) - 1e-9) / 8)
     depths = p["d0"] + p["delta"] * np.arange(p["planes"])
-    order = np.arange(p["planes"])
+    pack = sampling.slabs_per_fragment
+    drawn = depths[::pack]                 # planes k = 0 mod pack (each fragment: pack slabs)
+    order = np.arange(len(drawn))
     if sampling.compositing != "under":
         order = order[::-1]
-    verts, counts = slice_polygons(box_min, box_max, normal, depths)
+    verts, counts = slice_polygons(box_min, box_max, normal, drawn)
     if cut is not None:
         verts, counts = clip_polygons(verts, counts, cut)
     plane_tris = fan_triangles(verts, counts, order)
@@ -392,4 +403,4 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
         cap_pieces=2 if "equal pieces" in segment_cuts(sampling) else 1,
         projection_matrix=proj, mvp=mvp, vertices=np.concatenate([cap_tris, plane_tris]),
         n_cap=len(cap_tris), n_planes=len(plane_tris), region=reg, polygon_cut=cut,
-        pixel_size=_pixel_size(points, view, camera))
+        pixel_size=_pixel_size(points, view, camera), pack=pack)

@@ -58,6 +58,8 @@ MAX_LENGTH_SAMPLES = 4096
 MAX_ISO_VALUES = 8
 #: The largest adaptive slab multiple (Sampling.adaptive_max; a shader loop bound).
 MAX_ADAPTIVE = 64
+#: The most slabs one fragment integrates (Sampling.slabs_per_fragment): the shader loops unroll.
+MAX_SLABS_PER_FRAGMENT = 16
 #: Default surface colours (linear RGB), one per iso value in the order given: a neutral
 #: ivory first (one surface), then colours that tell nested surfaces apart.
 ISO_PALETTE = ((0.9, 0.88, 0.82), (0.85, 0.35, 0.25), (0.3, 0.55, 0.9), (0.4, 0.8, 0.4),
@@ -333,6 +335,15 @@ class Sampling:
         spacing, today's frames.
     adaptive_max : int
         The largest slab multiple ``m`` (a power of two, 1 to 64; default 8).
+    slabs_per_fragment : int
+        Slabs integrated per fragment (1 to 16; 1, the default, draws every plane).  ``n > 1``
+        draws every ``n``-th plane and each fragment integrates its ``n`` slabs one by one,
+        cut where the planes not drawn lie (each slab's back sample is the next one's front):
+        the same slabs and image as ``n = 1`` (to float rounding) for ``n + 1`` scalar
+        fetches instead of ``2 n`` and one fragment's fixed cost (rasterisation, set-up,
+        blending) instead of ``n``.  Every method and compositing mode, 3D and 2D, bricks,
+        skipping and termination (marked every ``termination_every`` drawn planes); not with
+        ``adaptive``, streamed frames or block renders (docs/slabs.md).
     """
 
     method: str = "preint"
@@ -355,6 +366,7 @@ class Sampling:
     texel_exact: bool = False
     adaptive: float | None = None
     adaptive_max: int = 8
+    slabs_per_fragment: int = 1
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
@@ -396,6 +408,19 @@ class Sampling:
         self._check_streaming()
         self._check_texel_exact()
         self._check_adaptive()
+        self._check_slabs_per_fragment()
+
+    def _check_slabs_per_fragment(self):
+        n = whole(self.slabs_per_fragment, "slabs_per_fragment", 1,
+                  " (slabs integrated per fragment; 1 draws every plane)", MAX_SLABS_PER_FRAGMENT)
+        object.__setattr__(self, "slabs_per_fragment", n)
+        if n > 1 and self.adaptive is not None:
+            raise InputError(f"slabs_per_fragment={n} does not combine with adaptive={self.adaptive:g} "
+                             "(adaptive bricks choose their own planes); drop one of them")
+        if n > 1 and self.streaming:
+            raise InputError(f"slabs_per_fragment={n} does not combine with streaming=True yet (a "
+                             "window's apron would have to reach n slabs); use slabs_per_fragment=1 "
+                             "or streaming=None/False")
 
     def _check_texel_exact(self):
         object.__setattr__(self, "texel_exact", _flag(self.texel_exact, "texel_exact"))

@@ -600,7 +600,8 @@ class Renderer:
             if self._terminator is None:
                 self._terminator = Terminator(ctx)
             kw["hooks"] = {"planes": functools.partial(
-                self._terminator.draw_planes, parts=chunks(fp.n_planes, fp.planes, sampling.termination_every),
+                self._terminator.draw_planes, parts=chunks(fp.n_planes, fp.drawn_planes,
+                                                           sampling.termination_every / fp.pack),
                 color=targets["color"], index=targets["index"], epsilon=sampling.termination_epsilon)}
         if fp.plane_groups:
             if self._bound_skipper is None:
@@ -640,6 +641,11 @@ class Renderer:
             raise InputError(f"this frame streams bricks ({reason}) and adaptive={drawn.adaptive:g} does "
                              "not combine with streaming yet; drop adaptive, or use a smaller volume "
                              "(Volume.downsample) or a larger Renderer.memory_budget_bytes")
+        if drawn.slabs_per_fragment > 1:
+            raise InputError(f"this frame streams bricks ({reason}) and slabs_per_fragment="
+                             f"{drawn.slabs_per_fragment} does not combine with streaming yet; use "
+                             "slabs_per_fragment=1, a smaller volume (Volume.downsample) or a larger "
+                             "Renderer.memory_budget_bytes")
         if drawn.bricks is not None:
             return drawn, reason
         apron = max(window_apron(fp.full_slab, volume.spacing, jitter=drawn.jitter))
@@ -767,6 +773,10 @@ def _check_block(block, sampling):
         raise InputError(f"block= does not combine with adaptive={sampling.adaptive:g} yet (a block's "
                          "cap would need the other blocks' slab multiples); render blocks with "
                          "adaptive=None")
+    if sampling.slabs_per_fragment > 1:
+        raise InputError(f"block= does not combine with slabs_per_fragment={sampling.slabs_per_fragment} "
+                         "yet (a block's cap ends at the whole volume's next plane); render blocks "
+                         "with slabs_per_fragment=1")
 
 
 def _effective_sampling(cls, sampling):

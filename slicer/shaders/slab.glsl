@@ -38,6 +38,11 @@
 //                                  box grown by half a pixel; a fragment is kept only by the brick
 //                                  holding its point (in_brick), and its segment ends at the next
 //                                  plane drawn at its pixel (adaptive_steps), at most n planes on
+//   PACK n                         (Sampling.slabs_per_fragment = n > 1) planes k = 0 mod n are drawn
+//                                  and each fragment integrates its segment slab by slab, cut
+//                                  where the planes not drawn lie (packed_color): n + 1 fetches
+//                                  and one fragment's fixed work for n slabs; the cap's segment
+//                                  is cut at the same planes (its last n)
 //   BOUND_DEPTH                    (planes, bricked MIP/MinIP) every vertex at window depth
 //                                  u_bound_depth: a brick group's bound for the depth test
 //                                  against the running result (slicer.boundskip)
@@ -404,19 +409,26 @@ vec4 from_depth(vec4 texel, float scale) {
 
 #if defined MODE_PREINT
 // The segment's premultiplied colour from the table(s); lighting linear along it.
-vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
+// lf, lb: the shading factors (f, s) at its front and back (LIGHTING; else unused).
+vec4 preint_shaded(float t_front, float t_back, float len, vec2 lf, vec2 lb) {
     float scale;
     vec3 q = table_coord(t_front, t_back, len, scale);
     vec4 c = from_depth(textureLod(u_table, q, 0.0), scale);
 #if defined LIGHTING
     // Front and back weights split the table exactly (C = C_front + C_back, W = alpha).
     vec4 back = textureLod(u_table_back, q, 0.0) * c.a;
-    vec2 lf = shade_at(p, r);
-    vec2 lb = shade_at(p + len * r, r);
     c.rgb = lf.x * (c.rgb - back.rgb) + lb.x * back.rgb
           + vec3(lf.y * (c.a - back.a) + lb.y * back.a);
 #endif
     return c;
+}
+
+vec4 preint_segment(vec3 p, vec3 r, float t_front, float t_back, float len) {
+#if defined LIGHTING
+    return preint_shaded(t_front, t_back, len, shade_at(p, r), shade_at(p + len * r, r));
+#else
+    return preint_shaded(t_front, t_back, len, vec2(0.0), vec2(0.0));
+#endif
 }
 #endif
 
@@ -513,7 +525,8 @@ void cut_advance(inout Cuts c, float m) {
 }
 
 // The premultiplied colour of the segment [p, p + len r] whose front scalar is t_front.
-vec4 integrate_pieces(vec3 p, vec3 r, float len, float t_front) {
+// t_end: the scalar sampled at its end.
+vec4 integrate_pieces(vec3 p, vec3 r, float len, float t_front, out float t_end) {
     Cuts cuts = cuts_start(p, r);
     vec4 acc = vec4(0.0);
     float t = 0.0;
@@ -542,7 +555,126 @@ vec4 integrate_pieces(vec3 p, vec3 r, float len, float t_front) {
         tf = tb;
         if (t >= len) break;
     }
+    t_end = tf;
     return acc;
+}
+#endif
+
+#if defined MODE_RIEMANN
+// The sample at the segment's front, its opacity over the segment's length.
+vec4 riemann_segment(vec3 p, vec3 r, float t_front, float len) {
+    vec4 s = texture(u_tf, vec2((t_front * (u_table_n - 1.0) + 0.5) / u_table_n, 0.5));
+    float alpha = 1.0 - exp(-s.a * len);
+#if defined LIGHTING
+    vec2 lf = shade_at(p, r);
+    return vec4((s.rgb * lf.x + lf.y) * alpha, alpha);
+#else
+    return vec4(s.rgb * alpha, alpha);
+#endif
+}
+#endif
+
+#if defined MODE_XRAY
+// The fragment's output from its segment's scalar integral and length; blue counts coverage.
+vec4 xray_color(float integral, float len, vec3 entry, vec3 r) {
+#if defined CAP && defined BRICKS
+    // Skipped bricks draw no lengths: the cap counts the whole chord in the region instead,
+    // from its entry along the pixel's ray (cap_point: well conditioned; r from v_world is not
+    // when the cap lies on the near plane, a hair in front of the eye).
+    return vec4(integral, region_exit(entry, r), 1.0, 0.0);
+#elif defined CAP
+    return vec4(integral, len, 1.0, 0.0);
+#elif defined BRICKS
+    return vec4(integral, 0.0, 0.0, 0.0);
+#else
+    return vec4(integral, len, 0.0, 0.0);
+#endif
+}
+#endif
+
+#if defined PACK
+// Several slabs per fragment (Sampling.slabs_per_fragment = PACK, slicer.frameplan): only
+// planes k = 0 mod PACK are drawn, and a fragment integrates its segment slab by slab, cut
+// where the planes not drawn lie.  Each slab's back sample is the next one's front, so PACK
+// slabs cost PACK + 1 fetches and one fragment's fixed work (rasterisation, set-up, blend)
+// instead of 2 PACK fetches and PACK fragments; the slabs are composited front to back here
+// and "over" is associative, so the frame is the unpacked one (to float rounding).
+struct SlabCuts {
+    float t0;      // distance along r to the first cut
+    float h;       // between cuts (one slab along r)
+    int n;         // cuts inside the segment
+};
+
+SlabCuts slab_cuts(vec3 p, vec3 r, float len, float jit) {
+    SlabCuts c;
+    c.h = u_delta / max(dot(r, u_normal), 1e-6);
+#if defined CAP
+    // The cap (entry to the first plane drawn at this pixel, or the exit): cut at the planes
+    // (jittered like every segment start) strictly inside it, its last PACK of them; a cap
+    // through bricks skipped as empty keeps that empty run as its first piece, as unpacked.
+    float u0 = (dot(p, u_normal) - u_d0) / u_delta - jit;       // entry, in plane units
+    float u1 = u0 + len / c.h;                                  // end
+    float j_last = ceil(u1 - 1e-4) - 1.0;
+    float j_first = max(floor(u0 + 1e-4) + 1.0, j_last - float(PACK) + 1.0);
+    c.n = int(max(j_last - j_first + 1.0, 0.0));
+    c.t0 = (j_first - u0) * c.h;
+#else
+    c.t0 = c.h;                    // a plane fragment starts on a (jittered) plane
+    c.n = PACK - 1;
+#endif
+    return c;
+}
+
+// The fragment's output for its segment [p, p + len r] (front scalar t_front) cut at c.
+vec4 packed_color(vec3 p, vec3 r, float len, float t_front, SlabCuts c, vec3 entry) {
+    float t = 0.0;
+    float tf = t_front;
+    vec4 acc = vec4(0.0);          // over/under modes: premultiplied, front to back
+    float lo = tf, hi = tf, sum = 0.0;
+#if defined LIGHTING && defined MODE_PREINT && !defined PIECES
+    vec2 lf = shade_at(p, r);
+#endif
+    for (int i = 0; i <= PACK; ++i) {
+        float t1 = i < c.n ? c.t0 + float(i) * c.h : len;
+        if (t1 > len - 1e-6 * len) t1 = len;      // a cut within a hair of the end is the end
+        vec3 q = p + t * r;
+        float h = t1 - t;
+        float tb;
+#if defined PIECES
+        vec4 piece = integrate_pieces(q, r, h, tf, tb);
+#else
+        tb = value_at(p + t1 * r);
+#endif
+#if defined MODE_PREINT && !defined PIECES && defined LIGHTING
+        vec2 lb = shade_at(p + t1 * r, r);
+        vec4 piece = preint_shaded(tf, tb, h, lf, lb);
+        lf = lb;
+#elif defined MODE_PREINT && !defined PIECES
+        vec4 piece = preint_shaded(tf, tb, h, vec2(0.0), vec2(0.0));
+#elif defined MODE_RIEMANN
+        vec4 piece = riemann_segment(q, r, tf, h);
+#elif defined MODE_ISO && !defined PIECES
+        vec4 piece = iso_segment(q, r, h, tf, tb);
+#elif !defined PIECES
+        vec4 piece = vec4(0.0);
+#endif
+        acc += (1.0 - acc.a) * piece;
+        lo = min(lo, tb);
+        hi = max(hi, tb);
+        sum += 0.5 * (tf + tb) * h;
+        t = t1;
+        tf = tb;
+        if (t >= len) break;
+    }
+#if defined MODE_MIP
+    return vec4(vec3(hi), 1.0);
+#elif defined MODE_MINIP
+    return vec4(vec3(lo), 1.0);
+#elif defined MODE_XRAY
+    return xray_color(sum, len, entry, r);
+#else
+    return acc;
+#endif
 }
 #endif
 
@@ -572,15 +704,18 @@ struct Segment {
     vec3 p;        // start
     float len;     // length along r
     int pieces;    // equal pieces: 1, or 2 for a jittered pre-integrated cap (up to 2 lmax long)
+    float jit;     // the jitter fraction j (segments start j slabs behind the planes; else 0)
 };
 
 Segment segment_cut(vec3 p, vec3 r, float steps) {
     float cos_r = max(dot(r, u_normal), 1e-6);
     float to_exit = region_exit(p, r);
     float shift = 0.0;
+    float jit = 0.0;
 #if defined JITTER
     ivec2 tile = textureSize(u_noise, 0);
-    shift = texelFetch(u_noise, ivec2(gl_FragCoord.xy) % tile, 0).r * u_delta / cos_r;
+    jit = texelFetch(u_noise, ivec2(gl_FragCoord.xy) % tile, 0).r;
+    shift = jit * u_delta / cos_r;
 #endif
 #if defined CAP && defined BLOCK
     float depth = dot(p, u_normal);
@@ -606,6 +741,7 @@ Segment segment_cut(vec3 p, vec3 r, float steps) {
     s.p = p;
     s.len = clamp(len, 0.0, to_exit);
     s.pieces = 1;
+    s.jit = jit;
 #if defined MODE_PREINT && defined CAP && defined JITTER
     if (s.len > u_len1) s.pieces = 2;
 #endif
@@ -724,6 +860,9 @@ void main() {
 #endif
 #endif
     float steps = 1.0;
+#if defined PACK && !defined CAP
+    steps = float(PACK);
+#endif
 #if defined ADAPTIVE && !defined CAP
     // Kept by the brick holding the point only (the grown boxes overlap), which draws it.
     vec3 own = brick_at(p);
@@ -752,8 +891,11 @@ void main() {
     float t_back = value_at(p + len * r);
 #endif
 
-#if defined MODE_PREINT && defined PIECES
-    f_color = integrate_pieces(p, r, len, t_front);
+#if defined PACK
+    f_color = packed_color(p, r, len, t_front, slab_cuts(p, r, len, seg.jit), entry);
+#elif defined MODE_PREINT && defined PIECES
+    float t_end;
+    f_color = integrate_pieces(p, r, len, t_front, t_end);
 #elif defined MODE_PREINT
     if (seg.pieces == 2) {
         float h = 0.5 * len;
@@ -765,16 +907,10 @@ void main() {
         f_color = preint_segment(p, r, t_front, t_back, len);
     }
 #elif defined MODE_RIEMANN
-    vec4 s = texture(u_tf, vec2((t_front * (u_table_n - 1.0) + 0.5) / u_table_n, 0.5));
-    float alpha = 1.0 - exp(-s.a * len);
-#if defined LIGHTING
-    vec2 lf = shade_at(p, r);
-    f_color = vec4((s.rgb * lf.x + lf.y) * alpha, alpha);
-#else
-    f_color = vec4(s.rgb * alpha, alpha);
-#endif
+    f_color = riemann_segment(p, r, t_front, len);
 #elif defined MODE_ISO && defined PIECES
-    f_color = integrate_pieces(p, r, len, t_front);
+    float t_end;
+    f_color = integrate_pieces(p, r, len, t_front, t_end);
 #elif defined MODE_ISO
     f_color = iso_segment(p, r, len, t_front, t_back);
 #elif defined MODE_MIP
@@ -782,19 +918,8 @@ void main() {
 #elif defined MODE_MINIP
     f_color = vec4(vec3(min(t_front, t_back)), 1.0);
 #elif defined MODE_XRAY
-    // Trapezoid = exact mean of the linear scalar over the segment; blue counts coverage.
-#if defined CAP && defined BRICKS
-    // Skipped bricks draw no lengths: the cap counts the whole chord in the region instead,
-    // from its entry along the pixel's ray (cap_point: well conditioned; r from v_world is not
-    // when the cap lies on the near plane, a hair in front of the eye).
-    f_color = vec4(0.5 * (t_front + t_back) * len, region_exit(entry, r), 1.0, 0.0);
-#elif defined CAP
-    f_color = vec4(0.5 * (t_front + t_back) * len, len, 1.0, 0.0);
-#elif defined BRICKS
-    f_color = vec4(0.5 * (t_front + t_back) * len, 0.0, 0.0, 0.0);
-#else
-    f_color = vec4(0.5 * (t_front + t_back) * len, len, 0.0, 0.0);
-#endif
+    // Trapezoid = exact mean of the linear scalar over the segment.
+    f_color = xray_color(0.5 * (t_front + t_back) * len, len, entry, r);
 #endif
 }
 
