@@ -148,6 +148,13 @@ def _add_render_options(p, *, tf_required=True):
                         "(3d) or the stack axis (2d)")
     s.add_argument("--rate", type=_positive_float, metavar="R",
                    help="slices per voxel, relative to the smallest spacing (default 1)")
+    g.add_argument("--slabs-per-fragment", type=_positive_int, default=_SAMPLING.slabs_per_fragment,
+                   metavar="N",
+                   help="slabs each fragment integrates in the shader, 1 to 16: every N-th plane "
+                        "is drawn and its fragments walk the N slabs behind it (N + 1 scalar "
+                        "fetches instead of 2N, one fragment's fixed cost instead of N), the same "
+                        "image to float rounding; measured 1.5-1.7x faster at N = 4 on llvmpipe; "
+                        "not with --adaptive or streamed frames (default: %(default)s)")
     g.add_argument("--table-size", type=_table_size, default=_CLASSIFICATION.table_size, metavar="N|auto",
                    help="TF samples per table axis when the renderer bakes; auto: from the TF's "
                         "narrowest feature (4 samples across it), 256 for smooth TFs up to 1024, "
@@ -688,7 +695,8 @@ def _render_options(args):
                        level=getattr(args, "pyramid_level", None),
                        adaptive=getattr(args, "adaptive", None),
                        adaptive_max=getattr(args, "adaptive_max", _SAMPLING.adaptive_max),
-                       texel_exact=getattr(args, "texel_exact", False))
+                       texel_exact=getattr(args, "texel_exact", False),
+                       slabs_per_fragment=getattr(args, "slabs_per_fragment", 1))
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),
@@ -749,7 +757,9 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     lines.append(_method_line(tf, options, info))
     axis = f", stack axis {info['stack_axis']}" if info.get("stack_axis") else ""
     lines.append(f"slices   {info.get('slices')} slabs, spacing {_fmt(info.get('slab_spacing'))} "
-                 f"world units, longest slab {_fmt(info.get('max_slab_length'))}{axis}")
+                 f"world units, longest slab {_fmt(info.get('max_slab_length'))}{axis}"
+                 + (f", {info['slabs_per_fragment']} per fragment"
+                    if info.get("slabs_per_fragment", 1) > 1 else ""))
     table = info.get("table")
     if table:
         lo_len, hi_len = table.get("length_range", (float("nan"),) * 2)

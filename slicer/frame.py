@@ -135,7 +135,9 @@ class FrameInfo(_Record):
     ``distributed`` the :class:`slicer.distributed.DistributedInfo` of a frame
     rendered on Dask (:func:`slicer.distributed.render`), else None.
     ``filter`` the scalar's reconstruction ("linear", "cubic", "bspline");
-    ``texel_exact`` whether trilinear filtering ran in the shader (``Sampling.texel_exact``).
+    ``texel_exact`` whether trilinear filtering ran in the shader (``Sampling.texel_exact``);
+    ``slabs_per_fragment`` the slabs each fragment integrated (``Sampling.slabs_per_fragment``:
+    every that many planes drawn).
     """
 
     method: str | None
@@ -168,6 +170,7 @@ class FrameInfo(_Record):
     level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume
     distributed: object = None    # slicer.distributed.DistributedInfo of a frame rendered on Dask
     texel_exact: bool = False
+    slabs_per_fragment: int = 1
 
 
 @dataclass

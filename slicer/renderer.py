@@ -442,7 +442,7 @@ class Renderer:
             image_size=(camera.height, camera.width), target_format=self.target_format,
             split=sampling.split if iso or sampling.classifies and sampling.method == "preint" else None,
             bricks=brick_info, filter=sampling.filter, iso=cls.iso.values if iso else None,
-            texel_exact=sampling.texel_exact)
+            texel_exact=sampling.texel_exact, slabs_per_fragment=sampling.slabs_per_fragment)
 
     def _bind(self, volume, camera, fp, tf, cls, sampling, scalar_range, window=None):
         """Bind this frame's textures; return its uniforms and the table's info.
