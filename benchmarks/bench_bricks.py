@@ -2,7 +2,7 @@
 
 ``python3 -m benchmarks.bench_bricks [JSON] [--quick] [--shape NX NY NZ] [--image N]
 [--repeats N] [--presets ...] [--views ...] [--bricks CELLS] [--every K] [--no-mri]
-[--no-vtk] [--no-sweep]``.  One run, one context, configurations interleaved frame by
+[--no-vtk] [--no-sweep] [--slabs-per-fragment N]``.  One run, one context, configurations interleaved frame by
 frame (fair under a shared machine's load):
 
 * ``cases``: the CT phantom (:func:`slicer.synthetic.ct_head`, 256x256x110 by default)
@@ -10,7 +10,8 @@ frame (fair under a shared machine's load):
   ``../shared/data`` (skipped when absent) with mri-t1; 3 views (orthographic front and
   oblique, perspective oblique), 512² (``--quick``: 48x48x28 at 128², no MRI), rate 1.
   Per configuration (unbricked; bricked; + skipping; + termination; unbricked +
-  termination): median frame wall time (read-back included, after a warm-up), the
+  termination; with ``--slabs-per-fragment N`` the skipping ones again with N slabs per
+  fragment, docs/slabs.md): median frame wall time (read-back included, after a warm-up), the
   fragments shaded (a samples-passed occlusion query, ``Renderer(count_fragments=True)``,
   counted in a separate frame so the timed ones do not pay for it) and the planes'
   projected area (:func:`plane_area`), bricks skipped and outside, max abs difference to
@@ -92,15 +93,21 @@ def _frames(renderer, vol, cam, cls, configs, repeats):
     return {name: (statistics.median(times[name]), last[name], counted[name]) for name in configs}
 
 
-def _configs(size, every, mip=False):
+def _configs(size, every, mip=False, pack=1):
+    """The configs of a case; ``pack`` > 1 adds the skipping ones with that many slabs per fragment."""
     if mip:
-        return {"unbricked": Sampling(compositing="mip"),
-                "bricked": Sampling(compositing="mip", bricks=size, skip_empty=False),
-                "bricked+skip": Sampling(compositing="mip", bricks=size)}
-    return {"unbricked": Sampling(), "bricked": Sampling(bricks=size, skip_empty=False),
-            "bricked+skip": Sampling(bricks=size),
-            "bricked+skip+termination": Sampling(bricks=size, termination=True, termination_every=every),
-            "unbricked+termination": Sampling(termination=True, termination_every=every)}
+        out = {"unbricked": Sampling(compositing="mip"),
+               "bricked": Sampling(compositing="mip", bricks=size, skip_empty=False),
+               "bricked+skip": Sampling(compositing="mip", bricks=size)}
+    else:
+        out = {"unbricked": Sampling(), "bricked": Sampling(bricks=size, skip_empty=False),
+               "bricked+skip": Sampling(bricks=size),
+               "bricked+skip+termination": Sampling(bricks=size, termination=True, termination_every=every),
+               "unbricked+termination": Sampling(termination=True, termination_every=every)}
+    if pack > 1:
+        out.update({f"{name}+{pack}/fragment": replace(out[name], slabs_per_fragment=pack)
+                    for name in list(out) if name.startswith("bricked+skip")})
+    return out
 
 
 def _classification(preset):
@@ -108,7 +115,7 @@ def _classification(preset):
     return Classification() if preset == "mip" else Classification(tf=get_preset(preset))
 
 
-def run_cases(renderer, scenes, image, repeats, size, every, views, vtk_jobs=None):
+def run_cases(renderer, scenes, image, repeats, size, every, views, vtk_jobs=None, pack=1):
     """Rows of every (volume, preset, view, config); ``vtk_jobs`` collects VTK's cases."""
     rows = []
     for source, vol, presets in scenes:
@@ -116,7 +123,7 @@ def run_cases(renderer, scenes, image, repeats, size, every, views, vtk_jobs=Non
             cls = _classification(preset)
             for view in views:
                 cam = Camera.fit(vol.extent, width=image, height=image, target=vol.center, **VIEWS[view])
-                configs = _configs(size, every, mip=preset == "mip")
+                configs = _configs(size, every, mip=preset == "mip", pack=pack)
                 done = _frames(renderer, vol, cam, cls, configs, repeats)
                 base = done["unbricked"][1]
                 if vtk_jobs is not None and preset != "mip":
@@ -265,6 +272,8 @@ def main(argv=None):
     ap.add_argument("--no-vtk", action="store_true")
     ap.add_argument("--no-mri", action="store_true")
     ap.add_argument("--no-sweep", action="store_true")
+    ap.add_argument("--slabs-per-fragment", type=int, default=1, metavar="N",
+                    help="also time the skipping configs with N slabs per fragment (default 1: not)")
     args = ap.parse_args(argv)
     shape = tuple(args.shape) if args.shape else ((48, 48, 28) if args.quick else (256, 256, 110))
     image, repeats = (128, 1) if args.quick else (512, 3)
@@ -277,7 +286,8 @@ def main(argv=None):
                    volumes=[vol.name for _, vol, _ in scenes], views=args.views,
                    device=renderer.ctx.info.get("GL_RENDERER"),
                    cases=run_cases(renderer, scenes, image, repeats, args.bricks, args.every, args.views,
-                                   vtk_jobs),
+                                   vtk_jobs, pack=args.slabs_per_fragment),
+                   slabs_per_fragment=args.slabs_per_fragment,
                    sweep={} if args.no_sweep else run_sweep(renderer, scenes, image, repeats),
                    skip_update_ms=skip_update_ms())
     if vtk_jobs:

@@ -1,7 +1,7 @@
 """Issue 12's fidelity run: pre-integration with and without the node split against Riemann.
 
 ``python3 -m benchmarks.fidelity [OUT] [--only DATASET,...] [--retime] [--report-only]
-[--no-large]``
+[--no-large] [--slabs-per-fragment N]``
 
 Every scenario of the quality benchmark (:mod:`benchmarks.suite`): Marschner–Lobb 41³,
 the CT phantom ``ct_head_ds2``, ``mri_t1_small`` and ``mri_colin27_t1_ds2``; their TFs
@@ -167,18 +167,18 @@ def retime_jobs(res, size=None, *, equal_slices=EQUAL_SLICES, only=None):
     return scenes
 
 
-def _frame_ms(job, renderer, table_size):
+def _frame_ms(job, renderer, table_size, pack=1):
     from slicer.renderer import render
 
     vol, cam, tf, method, count = job
-    opts = suite._render_options(method, count, table_size, None)
+    opts = dict(suite._render_options(method, count, table_size, None), slabs_per_fragment=pack)
     t0 = time.perf_counter()
     render(vol, cam, tf, **opts, renderer=renderer).image
     renderer.ctx.finish()
     return 1e3 * (time.perf_counter() - t0)
 
 
-def time_scene(jobs, *, rounds, table_size, warm=None):
+def time_scene(jobs, *, rounds, table_size, warm=None, pack=1):
     """Median wall ms per job of one scenario, interleaved over ``rounds``.
 
     One renderer per method (its table cache then holds every count's table, so that no timed
@@ -193,14 +193,14 @@ def time_scene(jobs, *, rounds, table_size, warm=None):
     times = {key: [] for key in jobs}
     try:
         for key, job in (warm or jobs).items():
-            _frame_ms(job, renderers[job[3]], table_size)
+            _frame_ms(job, renderers[job[3]], table_size, pack)
         if warm:
             for m in methods:
                 job = min((j for j in jobs.values() if j[3] == m), key=lambda j: j[4])
-                _frame_ms(job, renderers[m], table_size)
+                _frame_ms(job, renderers[m], table_size, pack)
         for _ in range(rounds):
             for key, job in jobs.items():
-                times[key].append(_frame_ms(job, renderers[job[3]], table_size))
+                times[key].append(_frame_ms(job, renderers[job[3]], table_size, pack))
     finally:
         for r in renderers.values():
             r.release()
@@ -208,7 +208,7 @@ def time_scene(jobs, *, rounds, table_size, warm=None):
 
 
 def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LARGE, size=LARGE,
-           log=lambda line: print(line, flush=True)):
+           pack=1, log=lambda line: print(line, flush=True)):
     """Frame times again, interleaved, at the benchmark size and (``large``) at ``size``².
 
     The suite times one method after the other; on shared cores the load drifts between
@@ -217,7 +217,8 @@ def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LAR
     part of the key: the split skips pieces in zero extinction).  Adds ``res["retimed"]``
     and ``res["retimed_at"][str(size)]`` (``{key: median wall ms}``, keys of
     :func:`timing_key`), ``res["retimed_rounds"]`` and ``res["retimed_at_rounds"]``;
-    with ``only``, the other datasets' times are kept.
+    with ``only``, the other datasets' times are kept.  ``pack``: every frame with
+    ``slabs_per_fragment=pack`` (recorded as ``res["timing_slabs_per_fragment"]``).
     """
     table_size = res["config"]["table_size"]
     small = retime_jobs(res, only=only)
@@ -225,9 +226,9 @@ def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LAR
     new, new_large = {}, {}
     for scene, jobs in small.items():
         t0 = time.time()
-        new.update(time_scene(jobs, rounds=rounds, table_size=table_size))
+        new.update(time_scene(jobs, rounds=rounds, table_size=table_size, pack=pack))
         if scene in big:
-            new_large.update(time_scene(big[scene], rounds=rounds_large, table_size=table_size,
+            new_large.update(time_scene(big[scene], rounds=rounds_large, table_size=table_size, pack=pack,
                                         warm={k: small_job for k, small_job in jobs.items()
                                               if k in big[scene]}))
         log(f"retimed {'/'.join(scene)} in {time.time() - t0:.0f} s")
@@ -241,6 +242,7 @@ def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LAR
         res["retimed_at_rounds"] = {str(size): rounds_large}
         res["retimed_at_date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     res["retimed_date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    res["timing_slabs_per_fragment"] = pack
     return res
 
 
@@ -258,6 +260,8 @@ def parse_args(argv):
     p.add_argument("--report-only", action="store_true", help="rewrite REPORT.md and the plot")
     p.add_argument("--no-large", action="store_true", help=f"skip the {LARGE}² frame times")
     p.add_argument("--smoke", action="store_true", help="tiny images and counts (a test)")
+    p.add_argument("--slabs-per-fragment", type=int, default=1, metavar="N",
+                   help="time every method's frames with N slabs per fragment (default 1)")
     args = p.parse_args(argv)
     if args.only is not None:
         args.only = tuple(s.strip() for s in args.only.split(",") if s.strip())
@@ -278,7 +282,7 @@ def main(argv):
     if not args.report_only:
         retime(res, large=not args.no_large, only=set(args.only) if args.only else None,
                rounds=2 if args.smoke else ROUNDS, rounds_large=1 if args.smoke else ROUNDS_LARGE,
-               size=48 if args.smoke else LARGE)
+               size=48 if args.smoke else LARGE, pack=args.slabs_per_fragment)
         _write(res, out)
     from .fidelity_report import write_report
     print(write_report(res, out))

@@ -213,6 +213,13 @@ def _ok(flag):
     return "ok" if flag else "**no**"
 
 
+
+def _packing(res):
+    """The frame times' slabs per fragment, when the retime packed them (``--slabs-per-fragment``)."""
+    n = res.get("timing_slabs_per_fragment", 1)
+    return "" if n == 1 else (f", every method with `slabs_per_fragment={n}` ({n} slabs integrated per "
+                              "fragment: the same images to 1e-4, less per-fragment work for each method)")
+
 def _header(cols):
     return ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
 
@@ -377,7 +384,7 @@ def _intro(res):
             "Frame times: wall ms per frame (render + read-back + `finish`), medians of interleaved "
             f"rounds (`benchmarks.fidelity.retime`, {res.get('retimed_date', '?')}): {rounds} rounds at "
             f"the benchmark size, {rounds_l} rounds at {size}² (the same view fitted at {size}², the same "
-            "slice counts). **The cost rule is decided at "
+            f"slice counts){_packing(res)}. **The cost rule is decided at "
             f"{size}²**: at 80–96² a frame is a few ms of fixed per-frame work (planning, uniforms, "
             "read-back), which hides the per-fragment cost that the rule is about. "
             "'≤ N': met at the smallest count (an upper bound); 'never': not within "
