@@ -342,8 +342,10 @@ class Sampling:
         the same slabs and image as ``n = 1`` (to float rounding) for ``n + 1`` scalar
         fetches instead of ``2 n`` and one fragment's fixed cost (rasterisation, set-up,
         blending) instead of ``n``.  Every method and compositing mode, 3D and 2D, bricks,
-        skipping and termination (marked every ``termination_every`` drawn planes); not with
-        ``adaptive``, streamed frames or block renders (docs/slabs.md).
+        skipping and termination (marked every ``termination_every`` slabs); not with
+        ``adaptive``, streamed frames or block renders.  Measured at n = 4 on llvmpipe: 0.52-0.65
+        of the frame time (MIP 0.43; split="nodes" 0.87), the image within 1e-4
+        (benchmarks/bench_slabs_per_fragment.py, docs/slabs.md).
     """
 
     method: str = "preint"
