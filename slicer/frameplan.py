@@ -228,17 +228,22 @@ def segment_cuts(sampling):
     exit of the crop box and clip planes; the near plane adds it by itself);
     pre-integrated with ``split="nodes"``: ``"node planes"`` and
     ``"last length node"`` (pieces inside the segment, ``integrate_pieces`` in
-    the shader), else ``"equal pieces"`` (a jittered pre-integrated cap).
+    the shader), else ``"equal pieces"`` (a jittered pre-integrated cap); with several
+    slabs per fragment, ``"skipped planes"`` (``packed_color``: the planes not drawn cut
+    every segment, the jittered cap included, which then needs no equal pieces).
     Brick faces join this list.
     """
     cuts = ["next plane", "first plane", "box exit"]
     if sampling.clipping is not None and sampling.clipping.active:
         cuts.append("clip exit")
+    if sampling.slabs_per_fragment > 1:
+        cuts.append("skipped planes")
     if sampling.node_split:
         # Pieces at the node planes, and at the table's last length node (no piece leaves it;
         # iso has no table).
         cuts += ["node planes"] if sampling.compositing == "iso" else ["node planes", "last length node"]
-    elif sampling.jitter and sampling.method == "preint" and sampling.classifies:
+    elif sampling.jitter and sampling.method == "preint" and sampling.classifies and \
+            sampling.slabs_per_fragment == 1:
         cuts.append("equal pieces")
     return tuple(cuts)
 

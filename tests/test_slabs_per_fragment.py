@@ -19,11 +19,13 @@ from preint import get_preset
 from preint.errors import InputError
 from preint.transfer import TransferFunction
 from slicer.camera import Camera
-from slicer.frameplan import plan
+from slicer.frameplan import plan, segment_cuts
 from slicer.lighting import Lighting
 from slicer.options import Classification, Clipping, Isosurfaces, Sampling
 from slicer.renderer import Renderer, render
 from slicer.synthetic import constant_volume, ct_head, marschner_lobb
+
+from .test_streaming import _cams    # an oblique orthographic and a perspective camera
 
 #: Float rounding: the packed fragment cuts its slabs analytically where the unrasterised
 #: planes lie, the unpacked one reads interpolated plane attributes.
@@ -44,13 +46,6 @@ def _smooth_tf():
     return TransferFunction([0.0, 0.3, 0.65, 1.0],
                             [[0.9, 0.2, 0.1], [0.1, 0.8, 0.3], [0.2, 0.3, 1.0], [1.0, 1.0, 0.2]],
                             [0.05, 0.35, 0.1, 0.25])
-
-
-def _cams(vol, size=48):
-    return [Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0,
-                       target=vol.center),
-            Camera.fit(vol.extent, width=size, height=size, azimuth=200.0, elevation=-25.0,
-                       projection="perspective", fov=35.0, target=vol.center)]
 
 
 def _classification(options, tf):
@@ -302,6 +297,15 @@ def test_frame_plan_draws_planes_zero_mod_n(head, n):
                 assert fp.n_planes < one.n_planes, (options, n)
             else:
                 assert fp.n_planes == one.n_planes
+
+
+def test_packed_segment_cuts_name_the_skipped_planes(head):
+    """A packed jittered cap is cut at the planes, not in two equal halves (FramePlan.cap_pieces)."""
+    assert "skipped planes" in segment_cuts(Sampling(slabs_per_fragment=2))
+    assert "skipped planes" not in segment_cuts(Sampling())
+    cam = _cams(head)[0]
+    assert plan(head, cam, Sampling(jitter=True)).cap_pieces == 2
+    assert plan(head, cam, Sampling(jitter=True, slabs_per_fragment=2)).cap_pieces == 1
 
 
 # -- refusals ---------------------------------------------------------------------------------------
