@@ -342,8 +342,8 @@ class Sampling:
         the same slabs and image as ``n = 1`` (to float rounding) for ``n + 1`` scalar
         fetches instead of ``2 n`` and one fragment's fixed cost (rasterisation, set-up,
         blending) instead of ``n``.  Every method and compositing mode, 3D and 2D, bricks,
-        skipping and termination (marked every ``termination_every`` slabs); not with
-        ``adaptive``, streamed frames or block renders.  Measured at n = 4 on llvmpipe: 0.52-0.65
+        skipping, streaming (windows reach n slabs further) and termination (marked every
+        ``termination_every`` slabs); not with ``adaptive`` or block renders.  Measured at n = 4 on llvmpipe: 0.52-0.65
         of the frame time (MIP 0.43; split="nodes" 0.87), the image within 1e-4
         (benchmarks/bench_slabs_per_fragment.py, docs/slabs.md).
     """
@@ -419,10 +419,6 @@ class Sampling:
         if n > 1 and self.adaptive is not None:
             raise InputError(f"slabs_per_fragment={n} does not combine with adaptive={self.adaptive:g} "
                              "(adaptive bricks choose their own planes); drop one of them")
-        if n > 1 and self.streaming:
-            raise InputError(f"slabs_per_fragment={n} does not combine with streaming=True yet (a "
-                             "window's apron would have to reach n slabs); use slabs_per_fragment=1 "
-                             "or streaming=None/False")
 
     def _check_texel_exact(self):
         object.__setattr__(self, "texel_exact", _flag(self.texel_exact, "texel_exact"))

@@ -641,14 +641,9 @@ class Renderer:
             raise InputError(f"this frame streams bricks ({reason}) and adaptive={drawn.adaptive:g} does "
                              "not combine with streaming yet; drop adaptive, or use a smaller volume "
                              "(Volume.downsample) or a larger Renderer.memory_budget_bytes")
-        if drawn.slabs_per_fragment > 1:
-            raise InputError(f"this frame streams bricks ({reason}) and slabs_per_fragment="
-                             f"{drawn.slabs_per_fragment} does not combine with streaming yet; use "
-                             "slabs_per_fragment=1, a smaller volume (Volume.downsample) or a larger "
-                             "Renderer.memory_budget_bytes")
         if drawn.bricks is not None:
             return drawn, reason
-        apron = max(window_apron(fp.full_slab, volume.spacing, jitter=drawn.jitter))
+        apron = max(window_apron(fp.full_slab, volume.spacing, jitter=drawn.jitter, pack=fp.pack))
         size = min(DEFAULT_BRICK, self.resources.limits.max_3d_texture_size - 1 - 2 * apron)
         texel = 2 + 12                          # the widest window texel: 16-bit scalar + gradient
         while size > 2 and (size + 1 + 2 * apron) ** 3 * texel > self.memory_budget_bytes / 8:

@@ -427,16 +427,17 @@ class WindowCache:
         self._data = None
 
 
-def window_apron(full_slab, spacing, *, jitter):
+def window_apron(full_slab, spacing, *, jitter, pack=1):
     """Window nodes per side beyond a brick: a segment's reach plus one more slab, plus one node.
 
-    A plane fragment's segment runs at most one full slab past its brick (two with jitter);
+    A plane fragment's segment runs at most one full slab past its brick (two with jitter;
+    ``pack`` slabs more with several slabs per fragment, ``Sampling.slabs_per_fragment``);
     the cap's at most one more where the rasteriser drew the first plane behind the entry
     one plane late (docs/bricks.md): ``ceil(reach / spacing) + 1`` nodes cover the
     trilinear footprint of every point read.
     """
     from .bricks import apron_nodes
-    return apron_nodes((3.0 if jitter else 2.0) * full_slab, spacing)
+    return apron_nodes((pack + (2.0 if jitter else 1.0)) * full_slab, spacing)
 
 
 def brick_window(grid, b, apron, shape_xyz):
@@ -545,7 +546,8 @@ class StreamDraw:
         self.fp, self.lit, self.size = frame["fp"], frame["lit"], frame["size"]
         self.empty_t = frame["empty_t"]
         self.filter = frame["sampling"].filter
-        self.apron = window_apron(self.fp.full_slab, volume.spacing, jitter=frame["sampling"].jitter)
+        self.apron = window_apron(self.fp.full_slab, volume.spacing, jitter=frame["sampling"].jitter,
+                                  pack=self.fp.pack)
         self.drawn_windows = []                  # brick order of this frame's plane windows
 
     def _window(self, b):

@@ -26,6 +26,8 @@ from slicer.renderer import Renderer, render
 from slicer.synthetic import constant_volume, ct_head, marschner_lobb
 
 from .test_streaming import _cams    # an oblique orthographic and a perspective camera
+from .test_streaming import CASES as STREAM_CASES, SMALL_BUDGET, _classification as _stream_classification
+from .test_streaming import _render as _render_budget
 
 #: Float rounding: the packed fragment cuts its slabs analytically where the unrasterised
 #: planes lie, the unpacked one reads interpolated plane attributes.
@@ -316,8 +318,7 @@ def test_packed_segment_cuts_name_the_skipped_planes(head):
     (dict(slabs_per_fragment=2.5), "slabs_per_fragment=2.5 must be a whole number"),
     (dict(slabs_per_fragment=True), "slabs_per_fragment=True must be a whole number"),
     (dict(slabs_per_fragment="2"), "slabs_per_fragment='2' must be a whole number"),
-    (dict(slabs_per_fragment=2, adaptive=0.01, bricks=8), "slabs_per_fragment=2 does not combine with adaptive"),
-    (dict(slabs_per_fragment=4, streaming=True), "slabs_per_fragment=4 does not combine with streaming=True")])
+    (dict(slabs_per_fragment=2, adaptive=0.01, bricks=8), "slabs_per_fragment=2 does not combine with adaptive")])
 def test_slabs_per_fragment_is_validated(kw, words):
     with pytest.raises(InputError, match=words.replace(".", r"\.")):
         Sampling(**kw)
@@ -329,17 +330,47 @@ def test_whole_floats_are_taken():
     assert Sampling().slabs_per_fragment == 1
 
 
-def test_streamed_and_block_frames_are_refused(ctx, renderer, head):
+def test_auto_streamed_packed_frames_and_refused_blocks(ctx, renderer, head):
     cam = _cams(head, size=16)[0]
     cls = Classification(tf=get_preset("ct-bone"), table_size=64, lighting=Lighting())
+    memory = renderer.render(head, cam, cls, Sampling(slabs_per_fragment=2)).image
     renderer.memory_budget_bytes = 300_000          # the gradients alone take 518 400 bytes
     try:
-        assert renderer.render(head, cam, cls, Sampling()).info.streaming is not None
-        with pytest.raises(InputError, match="streams bricks .* slabs_per_fragment=2 does not combine"):
-            renderer.render(head, cam, cls, Sampling(slabs_per_fragment=2))
+        streamed = renderer.render(head, cam, cls, Sampling(slabs_per_fragment=2))
+        assert streamed.info.streaming is not None and streamed.info.slabs_per_fragment == 2
+        # Bricked and windowed against one texture: the streaming tests' lit bound.
+        assert np.abs(streamed.image - memory).max() <= 2e-4
     finally:
         renderer.memory_budget_bytes = 2 ** 31
     with pytest.raises(InputError, match="block= does not combine with slabs_per_fragment=3"):
         renderer.render(head, cam, cls, Sampling(bricks=8, slabs_per_fragment=3), block=((0, 0, 0), (1, 1, 1)))
     # The refusals leave the renderer usable.
     assert renderer.render(head, cam, cls, Sampling(slabs_per_fragment=2)).info.streaming is None
+
+
+# -- streamed frames --------------------------------------------------------------------------------
+
+
+#: test_streaming's small budget, grown for windows that reach 3 slabs more (a lit jittered
+#: window of 8-cell bricks is 0.20 MiB).
+BUDGET = 3 * SMALL_BUDGET // 2
+
+
+@pytest.mark.parametrize("case", list(STREAM_CASES))
+def test_packed_streamed_frames_are_the_packed_in_memory_frames_bit_for_bit(renderer, case):
+    """Windows reach n slabs further: with texel_exact a packed streamed frame (windows evicted)
+    is the packed in-memory frame within issue 11's 1e-6 (measured: equal, or one float32 ulp
+    at a few pixels, 6e-8, where the streamed cap's program rounds the loop's cut positions
+    differently; unpacked frames are equal bit for bit, tests/test_streaming.py)."""
+    vol = ct_head(shape=(40, 36, 30))            # test_streaming's head: SMALL_BUDGET evicts windows
+    spec, kw = STREAM_CASES[case]
+    cls = _stream_classification(spec)
+    for cam in _cams(vol):
+        memory = renderer.render(vol, cam, cls, Sampling(bricks=8, texel_exact=True, slabs_per_fragment=3, **kw))
+        assert memory.info.streaming is None
+        small = _render_budget(renderer, vol, cam, cls,
+                               Sampling(bricks=8, streaming=True, texel_exact=True, slabs_per_fragment=3, **kw),
+                               BUDGET)
+        assert small.info.streaming.uploaded_bytes > BUDGET              # windows were evicted
+        assert small.info.slabs_per_fragment == 3
+        assert np.abs(small.image - memory.image).max() <= 1e-6, case

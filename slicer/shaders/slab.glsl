@@ -42,7 +42,8 @@
 //                                  and each fragment integrates its segment slab by slab, cut
 //                                  where the planes not drawn lie (packed_color): n + 1 fetches
 //                                  and one fragment's fixed work for n slabs; the cap's segment
-//                                  is cut at the same planes (its last n)
+//                                  is cut at the same planes (its last n); streamed caps read
+//                                  their window (cut_value)
 //   BOUND_DEPTH                    (planes, bricked MIP/MinIP) every vertex at window depth
 //                                  u_bound_depth: a brick group's bound for the depth test
 //                                  against the running result (slicer.boundskip)
@@ -625,6 +626,18 @@ SlabCuts slab_cuts(vec3 p, vec3 r, float len, float jit) {
     return c;
 }
 
+// The scalar at a cut x; `prev` the one before it.  A streamed cap reads its window: an
+// empty brick's reads u_empty_t, and past the window (a run through bricks skipped as
+// empty) the scalar stays as it was, as the unpacked cap's back sample does.
+float cut_value(vec3 x, float prev) {
+#if defined CAP && defined STREAM
+    vec3 idx = (x - u_box_min) / u_spacing - u_win_lo;
+    if (u_empty_t >= 0.0) return u_empty_t;
+    if (any(lessThan(idx, vec3(0.0))) || any(greaterThan(idx, u_win_shape - 1.0))) return prev;
+#endif
+    return value_at(x);
+}
+
 // The fragment's output for its segment [p, p + len r] (front scalar t_front) cut at c.
 vec4 packed_color(vec3 p, vec3 r, float len, float t_front, SlabCuts c, vec3 entry) {
     float t = 0.0;
@@ -643,7 +656,7 @@ vec4 packed_color(vec3 p, vec3 r, float len, float t_front, SlabCuts c, vec3 ent
 #if defined PIECES
         vec4 piece = integrate_pieces(q, r, h, tf, tb);
 #else
-        tb = value_at(p + t1 * r);
+        tb = cut_value(p + t1 * r, tf);
 #endif
 #if defined MODE_PREINT && !defined PIECES && defined LIGHTING
         vec2 lb = shade_at(p + t1 * r, r);
