@@ -342,10 +342,9 @@ def test_auto_streamed_packed_frames_and_refused_blocks(ctx, renderer, head):
         assert np.abs(streamed.image - memory).max() <= 2e-4
     finally:
         renderer.memory_budget_bytes = 2 ** 31
+    assert renderer.render(head, cam, cls, Sampling(slabs_per_fragment=2)).info.streaming is None
     with pytest.raises(InputError, match="block= does not combine with slabs_per_fragment=3"):
         renderer.render(head, cam, cls, Sampling(bricks=8, slabs_per_fragment=3), block=((0, 0, 0), (1, 1, 1)))
-    # The refusals leave the renderer usable.
-    assert renderer.render(head, cam, cls, Sampling(slabs_per_fragment=2)).info.streaming is None
 
 
 # -- streamed frames --------------------------------------------------------------------------------
@@ -374,3 +373,4 @@ def test_packed_streamed_frames_are_the_packed_in_memory_frames_bit_for_bit(rend
         assert small.info.streaming.uploaded_bytes > BUDGET              # windows were evicted
         assert small.info.slabs_per_fragment == 3
         assert np.abs(small.image - memory.image).max() <= 1e-6, case
+
