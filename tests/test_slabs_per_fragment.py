@@ -342,9 +342,10 @@ def test_auto_streamed_packed_frames_and_refused_blocks(ctx, renderer, head):
         assert np.abs(streamed.image - memory).max() <= 2e-4
     finally:
         renderer.memory_budget_bytes = 2 ** 31
-    assert renderer.render(head, cam, cls, Sampling(slabs_per_fragment=2)).info.streaming is None
     with pytest.raises(InputError, match="block= does not combine with slabs_per_fragment=3"):
         renderer.render(head, cam, cls, Sampling(bricks=8, slabs_per_fragment=3), block=((0, 0, 0), (1, 1, 1)))
+    # The refusal leaves the renderer usable.
+    assert renderer.render(head, cam, cls, Sampling(slabs_per_fragment=2)).info.streaming is None
 
 
 # -- streamed frames --------------------------------------------------------------------------------
@@ -356,7 +357,7 @@ BUDGET = 3 * SMALL_BUDGET // 2
 
 
 @pytest.mark.parametrize("case", list(STREAM_CASES))
-def test_packed_streamed_frames_are_the_packed_in_memory_frames_bit_for_bit(renderer, case):
+def test_packed_streamed_frames_are_the_packed_in_memory_frames(renderer, case):
     """Windows reach n slabs further: with texel_exact a packed streamed frame (windows evicted)
     is the packed in-memory frame within issue 11's 1e-6 (measured: equal, or one float32 ulp
     at a few pixels, 6e-8, where the streamed cap's program rounds the loop's cut positions
@@ -373,4 +374,3 @@ def test_packed_streamed_frames_are_the_packed_in_memory_frames_bit_for_bit(rend
         assert small.info.streaming.uploaded_bytes > BUDGET              # windows were evicted
         assert small.info.slabs_per_fragment == 3
         assert np.abs(small.image - memory.image).max() <= 1e-6, case
-
