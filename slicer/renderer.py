@@ -770,8 +770,8 @@ def _check_block(block, sampling):
                          "adaptive=None")
     if sampling.slabs_per_fragment > 1:
         raise InputError(f"block= does not combine with slabs_per_fragment={sampling.slabs_per_fragment} "
-                         "yet (a block's cap ends at the whole volume's next plane); render blocks "
-                         "with slabs_per_fragment=1")
+                         "yet (a block's cap could end past a plane the next block drew; docs/slabs.md); "
+                         "render blocks with slabs_per_fragment=1")
 
 
 def _effective_sampling(cls, sampling):
