@@ -12,7 +12,8 @@ Controls: drag orbits (azimuth/elevation), the wheel zooms, ``2``/``3`` pick 2D/
 ``i`` toggles isosurfaces (``compositing="iso"``, 3D slicing; one surface in the middle of the
 data range unless iso values were given), ``,``/``.`` move the iso values down/up by
 :data:`ISO_STEP` of the data range,
-``j`` toggles stochastic jittering, ``k`` toggles a clip plane facing the eye through the orbit
+``j`` toggles stochastic jittering, ``f`` steps the slabs per fragment (1, 2, 4, 8: the same
+image, fewer fragments; docs/slabs.md), ``k`` toggles a clip plane facing the eye through the orbit
 centre (it cuts away the near half), ``[``/``]`` move that plane towards/away from the eye,
 ``v`` steps through the named views (:data:`VIEW_CYCLE`: anterior, left, posterior, right,
 superior, inferior; the patient frame, azimuth about the superior axis), ``a`` returns to the
@@ -48,6 +49,8 @@ ZOOM_PER_WHEEL_STEP = 1.1
 CLIP_STEP = 0.025
 #: ``+`` multiplies the slice count (or rate) by this, ``-`` divides by it.
 SLICE_STEP = 1.25
+#: ``f`` steps through these slabs per fragment (Sampling.slabs_per_fragment).
+PACK_CYCLE = (1, 2, 4, 8)
 #: "c" steps through the modes in this order ("iso" has its own key, "i").
 COMPOSITING_CYCLE = ("over", "under", "mip", "minip", "xray")
 #: ``,``/``.`` move the iso values by this fraction of the data range.
@@ -151,6 +154,10 @@ class ViewState:
             return {"rate": s.rate * factor}
         if name == "j":
             return {"jitter": not s.jitter}
+        if name == "f" and s.adaptive is None:
+            # Slabs per fragment: the same image, fewer fragments (docs/slabs.md).
+            i = PACK_CYCLE.index(s.slabs_per_fragment) if s.slabs_per_fragment in PACK_CYCLE else -1
+            return {"slabs_per_fragment": PACK_CYCLE[(i + 1) % len(PACK_CYCLE)]}
         return None
 
     def _clip_key(self, name):
@@ -210,7 +217,7 @@ class ViewState:
 
     def key(self, name):
         """A key press by name (``"2"``, ``"3"``, ``"p"``, ``"r"``, ``"c"``, ``"i"``, ``","``, ``"."``,
-        ``"+"``, ``"-"``, ``"l"``, ``"j"``, ``"k"``, ``"["``, ``"]"``, ``"v"``, ``"a"``, ``"s"``,
+        ``"+"``, ``"-"``, ``"l"``, ``"j"``, ``"f"``, ``"k"``, ``"["``, ``"]"``, ``"v"``, ``"a"``, ``"s"``,
         ``"q"``, ``"escape"``); returns True when it changed what is drawn."""
         change = self._sampling_change(name)
         if change is not None:
@@ -265,6 +272,8 @@ class ViewState:
         count = f"{s.slices} slices" if s.slices else f"rate {s.rate:.3g}"
         extra = "".join(f", {name}" for name, on in (("lit", self.frame_options()[0].lighting),
                                                      ("jitter", s.jitter)) if on)
+        if s.slabs_per_fragment > 1:
+            extra += f", {s.slabs_per_fragment} slabs/fragment"
         if self.clip_plane is not None:
             extra += f", clip {_fmt_plane(self.clip_plane)}"
         if s.compositing == "iso" and self.iso is not None:

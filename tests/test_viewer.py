@@ -62,6 +62,13 @@ def test_keys():
     st.key("-")
     st.key("-")
     assert st.sampling.slices == 51
+    seen = []
+    for _ in range(4):
+        assert st.key("f")
+        seen.append(st.sampling.slabs_per_fragment)
+    assert seen == [2, 4, 8, 1]
+    st.key("f")
+    assert "2 slabs/fragment" in st.describe()
     assert not st.key("s") and st.screenshot_requested
     assert not st.key("q") and st.quit_requested
     assert not st.key("x")
