@@ -600,8 +600,7 @@ class Renderer:
             if self._terminator is None:
                 self._terminator = Terminator(ctx)
             kw["hooks"] = {"planes": functools.partial(
-                self._terminator.draw_planes, parts=chunks(fp.n_planes, fp.drawn_planes,
-                                                           sampling.termination_every / fp.pack),
+                self._terminator.draw_planes, parts=chunks(fp.n_planes, fp.planes, sampling.termination_every),
                 color=targets["color"], index=targets["index"], epsilon=sampling.termination_epsilon)}
         if fp.plane_groups:
             if self._bound_skipper is None:

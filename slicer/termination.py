@@ -20,7 +20,11 @@ __all__ = ["Terminator", "chunks", "chunk_vertices"]
 
 
 def chunk_vertices(n_vertices, planes, every):
-    """Vertices in about ``every`` planes' worth of ``n_vertices`` over ``planes`` (whole triangles)."""
+    """Vertices in about ``every`` planes' worth of ``n_vertices`` over ``planes`` (whole triangles).
+
+    ``planes`` counts every slab's plane (``FramePlan.planes``), drawn or not, so that a packed
+    frame (``Sampling.slabs_per_fragment``) is marked every ``every`` slabs too.
+    """
     return max(3, int(round(n_vertices / max(planes, 1) * every / 3)) * 3)
 
 
