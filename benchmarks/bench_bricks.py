@@ -96,14 +96,17 @@ def _frames(renderer, vol, cam, cls, configs, repeats):
 def _configs(size, every, mip=False, pack=1):
     """The configs of a case; ``pack`` > 1 adds the skipping ones with that many slabs per fragment."""
     if mip:
-        out = {"unbricked": Sampling(compositing="mip"),
+        out = {"unbricked": Sampling(compositing="mip", slabs_per_fragment=1),
                "bricked": Sampling(compositing="mip", bricks=size, skip_empty=False),
                "bricked+skip": Sampling(compositing="mip", bricks=size)}
     else:
-        out = {"unbricked": Sampling(), "bricked": Sampling(bricks=size, skip_empty=False),
+        # One slab per fragment unbricked, as bricked frames draw by default ("auto"): the
+        # ratios are the bricks' alone (--slabs-per-fragment adds packed bricked configs).
+        out = {"unbricked": Sampling(slabs_per_fragment=1), "bricked": Sampling(bricks=size, skip_empty=False),
                "bricked+skip": Sampling(bricks=size),
                "bricked+skip+termination": Sampling(bricks=size, termination=True, termination_every=every),
-               "unbricked+termination": Sampling(termination=True, termination_every=every)}
+               "unbricked+termination": Sampling(termination=True, termination_every=every,
+                                                 slabs_per_fragment=1)}
     if pack > 1:
         out.update({f"{name}+{pack}/fragment": replace(out[name], slabs_per_fragment=pack)
                     for name in list(out) if name.startswith("bricked+skip")})
@@ -163,7 +166,8 @@ def run_sweep(renderer, scenes, image, repeats):
             continue
         cam = Camera.fit(vol.extent, width=image, height=image, target=vol.center, **VIEWS["oblique"])
         cls = Classification(tf=get_preset(preset))
-        configs = {"unbricked": Sampling(), **{f"bricks={b}": Sampling(bricks=b) for b in SWEEP_SIZES}}
+        configs = {"unbricked": Sampling(slabs_per_fragment=1),
+                   **{f"bricks={b}": Sampling(bricks=b) for b in SWEEP_SIZES}}
         done = _frames(renderer, vol, cam, cls, configs, repeats)
         base = done["unbricked"][1].image
         for k, (ms, f, frags) in done.items():

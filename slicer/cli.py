@@ -46,6 +46,11 @@ units and conventions:
 
 
 # -- argument types -----------------------------------------------------------------------------
+def _pack_arg(text):
+    """--slabs-per-fragment: a whole number >= 1 or "auto"."""
+    return "auto" if text == "auto" else _positive_int(text)
+
+
 def _positive_int(text):
     try:
         value = int(text)
@@ -148,13 +153,13 @@ def _add_render_options(p, *, tf_required=True):
                         "(3d) or the stack axis (2d)")
     s.add_argument("--rate", type=_positive_float, metavar="R",
                    help="slices per voxel, relative to the smallest spacing (default 1)")
-    g.add_argument("--slabs-per-fragment", type=_positive_int, default=_SAMPLING.slabs_per_fragment,
-                   metavar="N",
+    g.add_argument("--slabs-per-fragment", type=_pack_arg, default=_SAMPLING.slabs_per_fragment,
+                   metavar="N|auto",
                    help="slabs each fragment integrates in the shader, 1 to 16: every N-th plane "
                         "is drawn and its fragments walk the N slabs behind it (N + 1 scalar "
                         "fetches instead of 2N, one fragment's fixed cost instead of N), the same "
                         "image to float rounding; measured 1.5-2.3x faster at N = 4 on llvmpipe; "
-                        "not with --adaptive (default: %(default)s)")
+                        "auto: 4, or 1 with --adaptive (default: %(default)s)")
     g.add_argument("--table-size", type=_table_size, default=_CLASSIFICATION.table_size, metavar="N|auto",
                    help="TF samples per table axis when the renderer bakes; auto: from the TF's "
                         "narrowest feature (4 samples across it), 256 for smooth TFs up to 1024, "
@@ -696,7 +701,7 @@ def _render_options(args):
                        adaptive=getattr(args, "adaptive", None),
                        adaptive_max=getattr(args, "adaptive_max", _SAMPLING.adaptive_max),
                        texel_exact=getattr(args, "texel_exact", False),
-                       slabs_per_fragment=getattr(args, "slabs_per_fragment", 1))
+                       slabs_per_fragment=getattr(args, "slabs_per_fragment", _SAMPLING.slabs_per_fragment))
     classification = replace(_CLASSIFICATION, table_size=args.table_size,
                              table_method=args.table_method,
                              scalar_range=_window_level(args) or _scalar_range(args.scalar_range),

@@ -236,14 +236,14 @@ def segment_cuts(sampling):
     cuts = ["next plane", "first plane", "box exit"]
     if sampling.clipping is not None and sampling.clipping.active:
         cuts.append("clip exit")
-    if sampling.slabs_per_fragment > 1:
+    if sampling.per_fragment > 1:
         cuts.append("skipped planes")
     if sampling.node_split:
         # Pieces at the node planes, and at the table's last length node (no piece leaves it;
         # iso has no table).
         cuts += ["node planes"] if sampling.compositing == "iso" else ["node planes", "last length node"]
     elif sampling.jitter and sampling.method == "preint" and sampling.classifies and \
-            sampling.slabs_per_fragment == 1:
+            sampling.per_fragment == 1:
         cuts.append("equal pieces")
     return tuple(cuts)
 
@@ -388,7 +388,7 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
     # Otherwise round up to a 2^(1/8) grid so that nearby views share a table.
     max_len = needed if exact else 2.0 ** (math.ceil(8 * math.log2(needed) - 1e-9) / 8)
     depths = p["d0"] + p["delta"] * np.arange(p["planes"])
-    pack = sampling.slabs_per_fragment
+    pack = sampling.per_fragment
     drawn = depths[::pack]                 # planes k = 0 mod pack (each fragment: pack slabs)
     order = np.arange(len(drawn))
     if sampling.compositing != "under":

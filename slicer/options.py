@@ -60,6 +60,10 @@ MAX_ISO_VALUES = 8
 MAX_ADAPTIVE = 64
 #: The most slabs one fragment integrates (Sampling.slabs_per_fragment): the shader loops unroll.
 MAX_SLABS_PER_FRAGMENT = 16
+#: What ``slabs_per_fragment="auto"`` packs (where packing applies): n = 4 took 0.52-0.65 of
+#: the unpacked frame time on llvmpipe, n = 8 only 0.50-0.62 with twice the unrolled loop
+#: (benchmarks/results/slabs_per_fragment.json).
+AUTO_SLABS_PER_FRAGMENT = 4
 #: Default surface colours (linear RGB), one per iso value in the order given: a neutral
 #: ivory first (one surface), then colours that tell nested surfaces apart.
 ISO_PALETTE = ((0.9, 0.88, 0.82), (0.85, 0.35, 0.25), (0.3, 0.55, 0.9), (0.4, 0.8, 0.4),
@@ -335,8 +339,11 @@ class Sampling:
         spacing, today's frames.
     adaptive_max : int
         The largest slab multiple ``m`` (a power of two, 1 to 64; default 8).
-    slabs_per_fragment : int
-        Slabs integrated per fragment (1 to 16; 1, the default, draws every plane).  ``n > 1``
+    slabs_per_fragment : int or "auto"
+        Slabs integrated per fragment (1 to 16; 1 draws every plane).  "auto" (default):
+        4 (``AUTO_SLABS_PER_FRAGMENT``) for frames without ``bricks``, 1 with them (their
+        empty-space skipping needs an apron ``n`` slabs deep, ``adaptive`` and block renders
+        do not pack); :attr:`per_fragment` is the number used.  ``n > 1``
         draws every ``n``-th plane and each fragment integrates its ``n`` slabs one by one,
         cut where the planes not drawn lie (each slab's back sample is the next one's front):
         the same slabs and image as ``n = 1`` (to float rounding) for ``n + 1`` scalar
@@ -368,7 +375,7 @@ class Sampling:
     texel_exact: bool = False
     adaptive: float | None = None
     adaptive_max: int = 8
-    slabs_per_fragment: int = 1
+    slabs_per_fragment: int | str = "auto"
 
     def __post_init__(self):
         choice(self.method, METHODS, "method")
@@ -413,12 +420,21 @@ class Sampling:
         self._check_slabs_per_fragment()
 
     def _check_slabs_per_fragment(self):
+        if isinstance(self.slabs_per_fragment, str) and self.slabs_per_fragment == "auto":
+            return
         n = whole(self.slabs_per_fragment, "slabs_per_fragment", 1,
-                  " (slabs integrated per fragment; 1 draws every plane)", MAX_SLABS_PER_FRAGMENT)
+                  ' (slabs integrated per fragment; 1 draws every plane; or "auto")', MAX_SLABS_PER_FRAGMENT)
         object.__setattr__(self, "slabs_per_fragment", n)
         if n > 1 and self.adaptive is not None:
             raise InputError(f"slabs_per_fragment={n} does not combine with adaptive={self.adaptive:g} "
                              "(adaptive bricks choose their own planes); drop one of them")
+
+    @property
+    def per_fragment(self) -> int:
+        """The slabs each fragment integrates: ``slabs_per_fragment``, "auto" resolved."""
+        if self.slabs_per_fragment != "auto":
+            return self.slabs_per_fragment
+        return AUTO_SLABS_PER_FRAGMENT if self.bricks is None else 1
 
     def _check_texel_exact(self):
         object.__setattr__(self, "texel_exact", _flag(self.texel_exact, "texel_exact"))

@@ -83,8 +83,8 @@ def shader_defines(sampling, *, perspective, lit, clip=0, iso=0):
         defines.append(f"ISO_COUNT {int(iso)}")
     if sampling.adaptive is not None:
         defines += ["ADAPTIVE", f"ADAPTIVE_MAX {sampling.adaptive_max}"]
-    if sampling.slabs_per_fragment > 1:
-        defines.append(f"PACK {sampling.slabs_per_fragment}")
+    if sampling.per_fragment > 1:
+        defines.append(f"PACK {sampling.per_fragment}")
     defines.append(_MODE_DEFINES.get(sampling.compositing) or
                    ("MODE_PREINT" if sampling.method == "preint" else "MODE_RIEMANN"))
     return tuple(defines)

@@ -322,6 +322,9 @@ class Renderer:
         check_compatible(cls, sampling)
         cls, size_rule = sized_classification(cls)     # table_size="auto": sized per TF
         sampling = _effective_sampling(cls, sampling)
+        if sampling.slabs_per_fragment == "auto" and self.fragment_main is not None:
+            # A given main integrates one slab (block renders are bricked: "auto" is 1).
+            sampling = dataclasses.replace(sampling, slabs_per_fragment=1)
         _check_block(block, sampling)
         cls = _iso_classification(cls, sampling)
         res = self.resources
@@ -442,7 +445,7 @@ class Renderer:
             image_size=(camera.height, camera.width), target_format=self.target_format,
             split=sampling.split if iso or sampling.classifies and sampling.method == "preint" else None,
             bricks=brick_info, filter=sampling.filter, iso=cls.iso.values if iso else None,
-            texel_exact=sampling.texel_exact, slabs_per_fragment=sampling.slabs_per_fragment)
+            texel_exact=sampling.texel_exact, slabs_per_fragment=sampling.per_fragment)
 
     def _bind(self, volume, camera, fp, tf, cls, sampling, scalar_range, window=None):
         """Bind this frame's textures; return its uniforms and the table's info.
@@ -767,7 +770,7 @@ def _check_block(block, sampling):
         raise InputError(f"block= does not combine with adaptive={sampling.adaptive:g} yet (a block's "
                          "cap would need the other blocks' slab multiples); render blocks with "
                          "adaptive=None")
-    if sampling.slabs_per_fragment > 1:
+    if sampling.per_fragment > 1:
         raise InputError(f"block= does not combine with slabs_per_fragment={sampling.slabs_per_fragment} "
                          "yet (a block's cap could end past a plane the next block drew; docs/slabs.md); "
                          "render blocks with slabs_per_fragment=1")

@@ -156,7 +156,7 @@ class ViewState:
             return {"jitter": not s.jitter}
         if name == "f" and s.adaptive is None:
             # Slabs per fragment: the same image, fewer fragments (docs/slabs.md).
-            i = PACK_CYCLE.index(s.slabs_per_fragment) if s.slabs_per_fragment in PACK_CYCLE else -1
+            i = PACK_CYCLE.index(s.per_fragment) if s.per_fragment in PACK_CYCLE else -1
             return {"slabs_per_fragment": PACK_CYCLE[(i + 1) % len(PACK_CYCLE)]}
         return None
 
@@ -272,8 +272,8 @@ class ViewState:
         count = f"{s.slices} slices" if s.slices else f"rate {s.rate:.3g}"
         extra = "".join(f", {name}" for name, on in (("lit", self.frame_options()[0].lighting),
                                                      ("jitter", s.jitter)) if on)
-        if s.slabs_per_fragment > 1:
-            extra += f", {s.slabs_per_fragment} slabs/fragment"
+        if s.per_fragment > 1:
+            extra += f", {s.per_fragment} slabs/fragment"
         if self.clip_plane is not None:
             extra += f", clip {_fmt_plane(self.clip_plane)}"
         if s.compositing == "iso" and self.iso is not None:

@@ -336,7 +336,7 @@ def test_viewer_window_iso_keys_match_the_offscreen_render(display, tmp_path):
     volume, _ = demo_scene()
     lo, hi = volume.data_range
     value = 0.5 * (lo + hi) + 0.01 * (hi - lo)
-    assert f"3d iso, rate 1, iso {value:.6g}" in done.stdout
+    assert f"3d iso, rate 1, 4 slabs/fragment, iso {value:.6g}" in done.stdout
     cam = Camera.fit(volume.extent, width=64, height=64, framing="sphere")
     rgba = render(volume, cam, None, compositing="iso", iso=value).image
     with Image.open(shot) as im:

@@ -65,7 +65,7 @@ def test_split_options_routes_each_keyword():
 def test_plan_of_an_axis_view():
     vol = ramp_volume((9, 9, 17), axis="z")                       # extent 8 x 8 x 16
     cam = Camera(width=24, height=24, view_height=6.0, distance=30.0)
-    p = plan(vol, cam, Sampling(slices=10))
+    p = plan(vol, cam, Sampling(slices=10, slabs_per_fragment=1))
     np.testing.assert_array_equal(p.normal, (0.0, 0.0, -1.0))
     assert p.delta == pytest.approx(1.6) and p.slices == p.planes == 10
     # Centred planes: half offsets from the faces when n delta = depth.
@@ -76,8 +76,12 @@ def test_plan_of_an_axis_view():
     assert not p.view.mirrored and p.cap_pieces == 1
     # "over": far to near (the first plane drawn is the deepest).
     assert p.vertices[36, 2] == pytest.approx(-7.2)
-    under = plan(vol, cam, Sampling(slices=10, compositing="under"))
+    under = plan(vol, cam, Sampling(slices=10, compositing="under", slabs_per_fragment=1))
     assert under.vertices[36, 2] == pytest.approx(7.2)
+    # The default packs 4 slabs per fragment: planes 0, 4 and 8 are drawn.
+    packed = plan(vol, cam, Sampling(slices=10))
+    assert packed.pack == 4 and packed.planes == 10 and packed.n_planes == 3 * 6
+    np.testing.assert_allclose(packed.vertices[36:, 2].reshape(3, 6)[:, 0], [-5.6, 0.8, 7.2], atol=1e-6)
     two = plan(vol, cam, Sampling(slicing="2d"))
     assert (two.axis, two.slices, two.planes, two.stack_shape) == (2, 16, 15, (9, 9, 17))
 
@@ -91,13 +95,14 @@ def test_plan_lengths_grid_and_perspective():
     assert p.needed_len == pytest.approx(min(p.full_slab, longest_chord(vol, cam)), rel=1e-12)
     assert p.delta == pytest.approx(vol.spacing[0] / 1.5)
     np.testing.assert_allclose(table_lengths(p.max_len, 4), p.max_len * np.arange(1, 5) / 4)
-    assert plan(vol, cam, Sampling(jitter=True, split="none")).cap_pieces == 2
+    assert plan(vol, cam, Sampling(jitter=True, split="none", slabs_per_fragment=1)).cap_pieces == 2
+    assert plan(vol, cam, Sampling(jitter=True, split="none")).cap_pieces == 1   # packed: cut at planes
     assert plan(vol, cam, Sampling(jitter=True, split="nodes")).cap_pieces == 1  # node split: pieces at lmax
     assert plan(vol, cam, Sampling(jitter=True, method="riemann")).cap_pieces == 1
-    assert segment_cuts(Sampling(split="none")) == ("next plane", "first plane", "box exit")
-    assert segment_cuts(Sampling(split="nodes")) == ("next plane", "first plane", "box exit", "node planes",
+    assert segment_cuts(Sampling(split="none", slabs_per_fragment=1)) == ("next plane", "first plane", "box exit")
+    assert segment_cuts(Sampling(split="nodes", slabs_per_fragment=1)) == ("next plane", "first plane", "box exit", "node planes",
                                         "last length node")
-    assert segment_cuts(Sampling(method="riemann")) == ("next plane", "first plane", "box exit")
+    assert segment_cuts(Sampling(method="riemann", slabs_per_fragment=1)) == ("next plane", "first plane", "box exit")
     # The eye inside the volume (issue 13): the near plane cuts the region, no error.
     inside = plan(vol, cam.replace(distance=0.1), Sampling())
     assert inside.region.near is not None and inside.n_cap > 0 and inside.n_planes > 0

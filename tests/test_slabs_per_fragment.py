@@ -116,7 +116,7 @@ _HEAD_PIXELS, _HEAD_TOL = 12, 5e-4
 def test_packed_head_frames_are_the_unpacked_frame_in_bulk(ctx, renderer, head, options):
     options, cls = _classification(options, get_preset("ct-bone"))
     for cam in _cams(head, size=64):
-        base = renderer.render(head, cam, cls, Sampling(**options)).image
+        base = renderer.render(head, cam, cls, Sampling(slabs_per_fragment=1, **options)).image
         for n in (2, 4, 8):
             err, over = _err(renderer.render(head, cam, cls, Sampling(slabs_per_fragment=n, **options)).image, base)
             # Measured: unlit 3.8e-5 at 1 pixel (2D riemann: 8.6e-5 at 4); lit up to 3.1e-4 (2D),
@@ -195,7 +195,7 @@ def test_packed_clipped_frames_are_the_unpacked_frame(ctx, renderer, head):
     both = Clipping(crop=_CROP.crop, planes=_oblique(head).planes)
     for cam in _cams(head):
         for clipping in (_CROP, _oblique(head), both):
-            base = renderer.render(head, cam, cls, Sampling(clipping=clipping)).image
+            base = renderer.render(head, cam, cls, Sampling(clipping=clipping, slabs_per_fragment=1)).image
             for n in (2, 4):
                 err, over = _err(renderer.render(head, cam, cls, Sampling(clipping=clipping,
                                                                           slabs_per_fragment=n)).image, base)
@@ -216,7 +216,7 @@ def test_packed_bricked_frames(ctx, renderer, head, options, n):
     unbricked = {k: v for k, v in options.items() if k != "bricks"}
     skipped = 0
     for cam in _cams(head):
-        base = renderer.render(head, cam, cls, Sampling(**options)).image
+        base = renderer.render(head, cam, cls, Sampling(slabs_per_fragment=1, **options)).image
         frame = renderer.render(head, cam, cls, Sampling(slabs_per_fragment=n, **options))
         skipped += frame.info.bricks.skipped
         err, over = _err(frame.image, base)
@@ -246,7 +246,7 @@ def test_packed_termination_stays_within_epsilon(ctx, renderer, head, options, n
         options["clipping"] = _oblique(head)
     cls = Classification(tf=get_preset("ct-bone"), table_size=128)
     for cam in _cams(head):
-        ref = renderer.render(head, cam, cls, Sampling(**options)).image
+        ref = renderer.render(head, cam, cls, Sampling(slabs_per_fragment=1, **options)).image
         exact = renderer.render(head, cam, cls, Sampling(slabs_per_fragment=n, termination=True,
                                                          termination_epsilon=1e-6, **options)).image
         # test_adaptive's terminated-vs-full bound for epsilon 1e-6 (measured <= 1.5e-5, the
@@ -271,7 +271,7 @@ def test_packed_frames_shade_about_one_nth_of_the_plane_fragments(ctx, gl_sessio
         for vol, cls in vols:
             for cam in _cams(vol, size=40):
                 for options in (dict(), dict(slicing="2d"), dict(bricks=8, skip_empty=False)):
-                    base = r.render(vol, cam, cls, Sampling(**options))
+                    base = r.render(vol, cam, cls, Sampling(slabs_per_fragment=1, **options))
                     covered = int((base.image[..., 3] > 0).sum())
                     planes = base.info.fragments - covered
                     assert planes > 10 * covered
@@ -290,7 +290,7 @@ def test_frame_plan_draws_planes_zero_mod_n(head, n):
     for cam in _cams(head):
         for options in (dict(), dict(slicing="2d"), dict(rate=0.7, bricks=8), dict(clipping=_CROP)):
             fp = plan(head, cam, Sampling(slabs_per_fragment=n, **options))
-            one = plan(head, cam, Sampling(**options))
+            one = plan(head, cam, Sampling(slabs_per_fragment=1, **options))
             assert fp.pack == n and one.pack == 1 and one.drawn_planes == one.planes
             assert fp.planes == one.planes and fp.drawn_planes == math.ceil(one.planes / n)
             np.testing.assert_array_equal(fp.depths, one.depths)         # depths holds every plane
@@ -304,9 +304,9 @@ def test_frame_plan_draws_planes_zero_mod_n(head, n):
 def test_packed_segment_cuts_name_the_skipped_planes(head):
     """A packed jittered cap is cut at the planes, not in two equal halves (FramePlan.cap_pieces)."""
     assert "skipped planes" in segment_cuts(Sampling(slabs_per_fragment=2))
-    assert "skipped planes" not in segment_cuts(Sampling())
+    assert "skipped planes" not in segment_cuts(Sampling(slabs_per_fragment=1))
     cam = _cams(head)[0]
-    assert plan(head, cam, Sampling(jitter=True)).cap_pieces == 2
+    assert plan(head, cam, Sampling(jitter=True, slabs_per_fragment=1)).cap_pieces == 2
     assert plan(head, cam, Sampling(jitter=True, slabs_per_fragment=2)).cap_pieces == 1
 
 
@@ -327,7 +327,21 @@ def test_slabs_per_fragment_is_validated(kw, words):
 def test_whole_floats_are_taken():
     assert Sampling(slabs_per_fragment=2.0).slabs_per_fragment == 2
     assert type(Sampling(slabs_per_fragment=np.int64(3)).slabs_per_fragment) is int
-    assert Sampling().slabs_per_fragment == 1
+    assert Sampling().slabs_per_fragment == "auto" and Sampling().per_fragment == 4
+
+
+def test_auto_packs_four_where_packing_applies(ctx, renderer, head):
+    """"auto" (the default): 4 slabs per fragment without bricks, 1 with them (blocks included)."""
+    assert Sampling(bricks=8).per_fragment == 1 and Sampling(bricks=8, adaptive=0.1).per_fragment == 1
+    assert Sampling(slabs_per_fragment=2, bricks=8).per_fragment == 2
+    cam = _cams(head, size=24)[0]
+    cls = Classification(tf=get_preset("ct-bone"), table_size=64)
+    auto = renderer.render(head, cam, cls, Sampling())
+    four = renderer.render(head, cam, cls, Sampling(slabs_per_fragment=4)).image
+    assert auto.info.slabs_per_fragment == 4 and np.array_equal(auto.image, four)
+    assert renderer.render(head, cam, cls, Sampling(bricks=8)).info.slabs_per_fragment == 1
+    block = renderer.render(head, cam, cls, Sampling(bricks=8), block=((0, 0, 0), (1, 1, 1)))
+    assert block.info.slabs_per_fragment == 1
 
 
 def test_auto_streamed_packed_frames_and_refused_blocks(ctx, renderer, head):

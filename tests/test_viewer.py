@@ -62,13 +62,14 @@ def test_keys():
     st.key("-")
     st.key("-")
     assert st.sampling.slices == 51
+    assert "4 slabs/fragment" in st.describe()       # "auto"
     seen = []
     for _ in range(4):
         assert st.key("f")
         seen.append(st.sampling.slabs_per_fragment)
-    assert seen == [2, 4, 8, 1]
+    assert seen == [8, 1, 2, 4]
     st.key("f")
-    assert "2 slabs/fragment" in st.describe()
+    assert "8 slabs/fragment" in st.describe()
     assert not st.key("s") and st.screenshot_requested
     assert not st.key("q") and st.quit_requested
     assert not st.key("x")
