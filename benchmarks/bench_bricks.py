@@ -11,7 +11,8 @@ frame (fair under a shared machine's load):
   oblique, perspective oblique), 512² (``--quick``: 48x48x28 at 128², no MRI), rate 1.
   Per configuration (unbricked; bricked; + skipping; + termination; unbricked +
   termination; with ``--slabs-per-fragment N`` the skipping ones again with N slabs per
-  fragment, docs/slabs.md): median frame wall time (read-back included, after a warm-up), the
+  fragment, docs/slabs.md; "default": ``Sampling()``, unbricked with 4 slabs per fragment):
+  median frame wall time (read-back included, after a warm-up), the
   fragments shaded (a samples-passed occlusion query, ``Renderer(count_fragments=True)``,
   counted in a separate frame so the timed ones do not pay for it) and the planes'
   projected area (:func:`plane_area`), bricks skipped and outside, max abs difference to
@@ -110,6 +111,8 @@ def _configs(size, every, mip=False, pack=1):
     if pack > 1:
         out.update({f"{name}+{pack}/fragment": replace(out[name], slabs_per_fragment=pack)
                     for name in list(out) if name.startswith("bricked+skip")})
+    # The default frame (unbricked, slabs_per_fragment="auto": 4 per fragment).
+    out["default"] = Sampling(compositing="mip") if mip else Sampling()
     return out
 
 
@@ -247,7 +250,9 @@ def summary(rows):
                         fragments_vs_unbricked=(best["fragments"] - best["marks"]) / un["fragments"]
                         if un["fragments"] else None,
                         vtk_ms=vtk, speedup_vs_vtk=(vtk / best["frame_ms"]) if vtk else None,
-                        max_abs_diff=best["max_abs_diff"]))
+                        max_abs_diff=best["max_abs_diff"], default_ms=sel["default"]["frame_ms"],
+                        default_vs_vtk=(vtk / sel["default"]["frame_ms"]) if vtk else None,
+                        default_max_abs_diff=sel["default"]["max_abs_diff"]))
     return out
 
 

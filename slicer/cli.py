@@ -159,7 +159,7 @@ def _add_render_options(p, *, tf_required=True):
                         "is drawn and its fragments walk the N slabs behind it (N + 1 scalar "
                         "fetches instead of 2N, one fragment's fixed cost instead of N), the same "
                         "image to float rounding; measured 1.5-2.3x faster at N = 4 on llvmpipe; "
-                        "auto: 4, or 1 with --adaptive (default: %(default)s)")
+                        "auto: 4, or 1 with --adaptive or --texel-exact (default: %(default)s)")
     g.add_argument("--table-size", type=_table_size, default=_CLASSIFICATION.table_size, metavar="N|auto",
                    help="TF samples per table axis when the renderer bakes; auto: from the TF's "
                         "narrowest feature (4 samples across it), 256 for smooth TFs up to 1024, "

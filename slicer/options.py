@@ -341,9 +341,10 @@ class Sampling:
         The largest slab multiple ``m`` (a power of two, 1 to 64; default 8).
     slabs_per_fragment : int or "auto"
         Slabs integrated per fragment (1 to 16; 1 draws every plane).  "auto" (default):
-        4 (``AUTO_SLABS_PER_FRAGMENT``) for frames without ``bricks``, 1 with them (their
-        empty-space skipping needs an apron ``n`` slabs deep, ``adaptive`` and block renders
-        do not pack); :attr:`per_fragment` is the number used.  ``n > 1``
+        4 (``AUTO_SLABS_PER_FRAGMENT``); 1 with ``adaptive``, with ``texel_exact`` (whose
+        streamed frames are the in-memory ones bit for bit only unpacked), in block renders
+        (which do not pack yet) and with a ``Renderer(fragment_main=...)``;
+        :attr:`per_fragment` is the number used.  ``n > 1``
         draws every ``n``-th plane and each fragment integrates its ``n`` slabs one by one,
         cut where the planes not drawn lie (each slab's back sample is the next one's front):
         the same slabs and image as ``n = 1`` (to float rounding) for ``n + 1`` scalar
@@ -434,7 +435,7 @@ class Sampling:
         """The slabs each fragment integrates: ``slabs_per_fragment``, "auto" resolved."""
         if self.slabs_per_fragment != "auto":
             return self.slabs_per_fragment
-        return AUTO_SLABS_PER_FRAGMENT if self.bricks is None else 1
+        return 1 if self.adaptive is not None or self.texel_exact else AUTO_SLABS_PER_FRAGMENT
 
     def _check_texel_exact(self):
         object.__setattr__(self, "texel_exact", _flag(self.texel_exact, "texel_exact"))

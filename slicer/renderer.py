@@ -322,8 +322,8 @@ class Renderer:
         check_compatible(cls, sampling)
         cls, size_rule = sized_classification(cls)     # table_size="auto": sized per TF
         sampling = _effective_sampling(cls, sampling)
-        if sampling.slabs_per_fragment == "auto" and self.fragment_main is not None:
-            # A given main integrates one slab (block renders are bricked: "auto" is 1).
+        if sampling.slabs_per_fragment == "auto" and (block is not None or self.fragment_main is not None):
+            # Block renders do not pack (_check_block); a given main integrates one slab.
             sampling = dataclasses.replace(sampling, slabs_per_fragment=1)
         _check_block(block, sampling)
         cls = _iso_classification(cls, sampling)

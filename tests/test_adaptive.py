@@ -6,6 +6,7 @@ every brick at ``m = 1`` (coverage: a constant volume does not depend on where i
 are cut, so any lost or doubled slab at a brick face shows), and a float64 loop over the
 TF samples for the spacing rule.  Mixed spacings are forced per brick (``brick_steps=``).
 """
+import functools
 import numpy as np
 import pytest
 
@@ -15,6 +16,9 @@ from slicer.adaptive import brick_steps
 from slicer.camera import Camera
 from slicer.lighting import Lighting
 from slicer.options import Classification, Clipping, Isosurfaces, Sampling
+
+# All Sampling() here: adaptive frames draw one slab per fragment: the uniform frames they are compared with too.
+Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.renderer import Renderer
 from slicer.synthetic import constant_volume, ct_head, ramp_volume
 

@@ -5,6 +5,7 @@ images before any background); tolerance 1e-6 (float32 rounding of the regrouped
 "over"; measured <= 4.2e-7).  Every compositing mode, both projections, jitter,
 lighting, skipping on and off, thick slabs (blocks that draw no plane at a cap pixel).
 """
+import functools
 import numpy as np
 import pytest
 
@@ -14,6 +15,10 @@ from slicer.blocks import Block, composite, ordered_blocks, split_blocks
 from slicer.camera import Camera
 from slicer.lighting import Lighting
 from slicer.options import Classification, Sampling
+
+# All Sampling() here: block renders do not pack: the whole frames they are compared with draw one slab per
+# fragment too (slabs_per_fragment="auto" packs 4 in a whole frame).
+Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.passes import finish
 from slicer.renderer import Renderer
 from slicer.synthetic import ct_head

@@ -7,6 +7,7 @@ brute force for brick ranges, emptiness and visibility order.
 """
 from pathlib import Path
 
+import functools
 import numpy as np
 import pytest
 
@@ -17,6 +18,10 @@ from slicer.camera import Camera
 from slicer.frameplan import box_view
 from slicer.lighting import Lighting
 from slicer.options import Classification, Sampling
+
+# All Sampling() here: bricks' own mechanisms (skipping with 8-cell bricks, whose apron a
+# packed frame grows 4-fold) one slab per fragment; packed bricks: test_slabs_per_fragment.
+Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.renderer import Renderer
 from slicer.synthetic import constant_volume, ct_head, ramp_volume
 

@@ -19,6 +19,7 @@ whole-volume texture, as linear blocks).
 """
 from dataclasses import replace
 
+import functools
 import numpy as np
 import pytest
 
@@ -29,6 +30,9 @@ from slicer.gllimits import GlLimits
 from slicer.gpu import coefficient_data
 from slicer.lighting import Lighting
 from slicer.options import Classification, Sampling
+
+# All Sampling() here: block renders and bit-for-bit streamed frames: one slab per fragment, as in test_streaming.
+Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.passes import finish
 from slicer.prefilter import HALO, prefilter
 from slicer.renderer import Renderer

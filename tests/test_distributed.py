@@ -5,6 +5,7 @@ Reference: the single-process bricked frame (same Sampling) rendered here; toler
 measured <= 2.4e-7).  A worker killed mid-frame is replaced and the frame is still
 right; one Renderer per worker thread, reused across tasks and frames.
 """
+import functools
 import os
 from pathlib import Path
 
@@ -19,6 +20,9 @@ from slicer import distributed as sd  # noqa: E402
 from slicer.camera import Camera  # noqa: E402
 from slicer.context import ContextError  # noqa: E402
 from slicer.options import Classification, Sampling  # noqa: E402
+
+# All Sampling() here: distributed frames are block renders (one slab per fragment): so is the reference.
+Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.readers import load_volume  # noqa: E402
 from slicer.renderer import Renderer  # noqa: E402
 from slicer.synthetic import ct_head  # noqa: E402

@@ -176,9 +176,11 @@ def test_bricks_draw_the_same_surfaces_and_skip_bricks_without_one(renderer, sph
     """Bricks whose range (apron included) holds no iso value are skipped: the same image."""
     cam = _camera()
     cls = Classification(iso=Isosurfaces(values=[0.2, 0.35], opacities=0.5))
-    whole = renderer.render(sphere, cam, cls, Sampling(compositing="iso", jitter=jitter)).image
+    # One slab per fragment: 8-cell bricks' apron grows with packing, and fewer are skipped.
+    whole = renderer.render(sphere, cam, cls, Sampling(compositing="iso", jitter=jitter,
+                                                       slabs_per_fragment=1)).image
     for skip in (True, False):
-        bricked = renderer.render(sphere, cam, cls, Sampling(compositing="iso", bricks=8,
+        bricked = renderer.render(sphere, cam, cls, Sampling(compositing="iso", bricks=8, slabs_per_fragment=1,
                                                              skip_empty=skip, jitter=jitter))
         np.testing.assert_allclose(bricked.image, whole, atol=1e-5)
         info = bricked.info.bricks

@@ -308,3 +308,27 @@ def test_adaptive_option(scene, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["render", "--help"])
     assert "optical depth per segment" in " ".join(capsys.readouterr().out.split())
+
+
+def test_slabs_per_fragment_option(scene, tmp_path, capsys):
+    """--slabs-per-fragment N|auto: auto (default) reports 4 per fragment, 1 draws every plane,
+    the images agree to float rounding; a bad value exits 2 and names the option."""
+    vol, tf = scene
+    outs, reports = {}, {}
+    for name in ("auto", "1", "3"):
+        outs[name] = tmp_path / f"{name}.npy"
+        code, _, err = run(["render", vol, "--tf", tf, "-o", outs[name], "--size", 24, 24, "--azimuth", 30,
+                            "--slabs-per-fragment", name], capsys)
+        assert code == 0, err
+        reports[name] = err
+    assert "4 per fragment" in reports["auto"] and "3 per fragment" in reports["3"]
+    assert "per fragment" not in reports["1"]
+    for name in ("auto", "3"):
+        np.testing.assert_allclose(np.load(outs[name]), np.load(outs["1"]), atol=1e-5)
+    for bad, words in (("0", "must be >= 1"), ("four", "is not a whole number")):
+        with pytest.raises(SystemExit) as e:
+            main(["render", str(vol), "--tf", str(tf), "-o", str(tmp_path / "x.npy"), "--slabs-per-fragment", bad])
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and "--slabs-per-fragment" in err and words in err, err
+    code, _, err = run(["render", vol, "--tf", tf, "-o", tmp_path / "x.npy", "--slabs-per-fragment", 17], capsys)
+    assert code == 2 and "slabs_per_fragment=17 is over the limit of 16" in err and not (tmp_path / "x.npy").exists()

@@ -9,6 +9,7 @@ for bit in every mode; a padded whole-volume window (only the mapping shifted) d
 as much as real brick windows do; streamed frames with and without eviction are
 identical; and streamed frames match in-memory ones to that rounding (stated tolerances).
 """
+import functools
 import os
 import subprocess
 import sys
@@ -25,6 +26,10 @@ from slicer.camera import Camera
 from slicer.gradients import node_gradients
 from slicer.lighting import Lighting
 from slicer.options import Classification, Sampling
+
+# All Sampling() here: streamed and in-memory frames compared bit for bit and by windows: one slab per fragment
+# (packed streamed frames: test_slabs_per_fragment).
+Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.renderer import Renderer
 from slicer.gllimits import GlLimits
 from slicer.streaming import (WindowCache, brick_window, read_block, texture_footprint, upload_window,
