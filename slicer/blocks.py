@@ -15,9 +15,13 @@ frame (docs/distributed.md):
 * "xray": the channel-wise sum of the raw (sum t len, chord, covered) target.
 
 Why the image is the whole frame's: every plane fragment is drawn by the brick
-holding its start whichever block that brick is in, its segment reads the
-same texture, and its point is computed from its pixel ray (``plane_point``),
-so the blocks draw exactly the whole frame's plane fragments.  The cap of a
+holding its start whichever block that brick is in (geometrically: block renders
+cut each brick's planes to its box grown by half a pixel and keep a fragment only
+in the brick holding its point, ``OWNED`` in ``shaders/slab.glsl``), its segment
+reads the same texture, and its point is computed from its pixel ray
+(``plane_point``), so the blocks draw exactly the whole frame's plane fragments.
+With several slabs per fragment the planes are ``k = 0 mod n`` and a segment
+reaches ``n`` slabs: so do the window and the skipping apron.  The cap of a
 pixel is drawn by the block holding its box entry (the block's faces on the
 volume's boundary; neighbours' faces share their corners exactly, so the
 rasteriser gives each pixel to one block).  That block is the first one the
@@ -48,7 +52,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .bricks import box_bricks, apron_nodes, skip_mask
+from .bricks import box_bricks, apron_nodes, brick_columns, ownership, skip_mask
 from .proxy import box_triangles
 
 __all__ = ["Block", "split_blocks", "ordered_blocks", "block_order", "block_box", "block_cap", "plan_block",
@@ -168,7 +172,8 @@ def plan_block(cache, volume, fp, sampling, value_range, visible, block):
     grid = cache.grid(volume, sampling.bricks)
     block = check_block(block, grid)
     box = (block.lo, block.hi)
-    apron = apron_nodes((2.0 if sampling.jitter else 1.0) * fp.full_slab, volume.spacing)
+    # A segment reaches fp.pack slabs beyond its plane (the cap: to the next plane drawn).
+    apron = apron_nodes((2.0 if sampling.jitter else 1.0) * fp.pack * fp.full_slab, volume.spacing)
     extinction, coefficients = visible
     ranges_apron = apron if coefficients is None else tuple(a + 1 for a in apron)
     raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, ranges_apron, coefficients, box=box)
@@ -178,7 +183,11 @@ def plan_block(cache, volume, fp, sampling, value_range, visible, block):
                             sampling, value_range, extinction)
     update_ms = 1e3 * (time.perf_counter() - t0)
     t0 = time.perf_counter()
-    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under")
+    # Geometric plane ownership: a block draws exactly the planes whose points lie in it (the
+    # rasteriser could give a plane a hair inside the block, at a brick face, to the brick
+    # behind, and the cap would count it twice).
+    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under",
+                                                   adaptive=ownership(grid, fp, volume))
     kept = (inside & ~empty)[order]
     f, c = first[kept], count[kept]
     idx = np.repeat(f - (np.cumsum(c) - c), c) + np.arange(int(c.sum()))
@@ -188,12 +197,13 @@ def plan_block(cache, volume, fp, sampling, value_range, visible, block):
                      skipped=int((inside & empty).sum()), skip_rule=rule, apron=apron,
                      update_ms=update_ms, ranges_ms=ranges_ms, geometry_ms=geometry_ms)
     box_min, box_max = block_box(volume, grid, block)
-    cap = block_cap(volume, box_min, box_max)
+    cap = brick_columns(block_cap(volume, box_min, box_max))
     fp = replace(fp, vertices=np.concatenate([cap, planes]), n_cap=len(cap), n_planes=len(planes))
     shape = np.asarray(volume.shape_xyz)
     window = (np.maximum(grid.node_lo[inside].min(axis=0) - np.asarray(apron), 0),
               np.minimum(grid.node_hi[inside].max(axis=0) + np.asarray(apron), shape - 1))
-    return fp, info, {"u_block_min": box_min, "u_block_max": box_max}, window
+    return fp, info, {"u_block_min": box_min, "u_block_max": box_max, "u_brick_counts": grid.counts,
+                      "u_brick_cells": float(grid.size)}, window
 
 
 def over(front, back):

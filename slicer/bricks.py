@@ -49,7 +49,8 @@ from .boundskip import bound_groups
 from .proxy import clip_polygons, fan_triangles, slice_polygons
 
 __all__ = ["BrickGrid", "brick_grid", "brick_ranges", "box_bricks", "box_ranges", "empty_bricks", "visibility_order",
-           "brick_slices", "BrickCache", "apron_nodes", "DEFAULT_BRICK", "GEOMETRY_CACHE_SIZE"]
+           "brick_slices", "BrickCache", "apron_nodes", "ownership", "brick_columns", "DEFAULT_BRICK",
+           "GEOMETRY_CACHE_SIZE"]
 
 #: Brick edge in cells when bricking is asked for without a size (chosen by benchmarks/bench_bricks.py).
 DEFAULT_BRICK = 32
@@ -361,6 +362,25 @@ class BrickCache:
             self._data, self._ranges, self._grids, self._geometry = data, {}, {}, OrderedDict()
 
 
+def ownership(grid, fp, volume):
+    """``(steps, expand, box)`` for :meth:`BrickCache.geometry` of a block render's bricks.
+
+    Geometric plane ownership (``OWNED`` in ``shaders/slab.glsl``; adaptive frames have it by
+    their own steps): every brick's planes ``k = 0 mod pack`` cut to its box grown by half a
+    pixel, a fragment kept only by the brick holding its point, as a block's cap assumes
+    (:mod:`slicer.blocks`).  Whole frames keep the rasteriser's choice at brick faces (each
+    pixel once per plane within one draw; no cap depends on which brick): the discard test
+    and the grown polygons cost them 5-25 % of the frame on llvmpipe (CT phantom, 512²).
+    """
+    from .adaptive import expansion
+    return np.full(grid.n, fp.pack, np.int64), expansion(fp), (volume.box_min, volume.box_max)
+
+
+def brick_columns(cap):
+    """Cap vertices ``(V, 3)`` padded to the planes' ``(V, 5)`` (brick id and step, unused by the cap)."""
+    return np.column_stack([cap, np.zeros((len(cap), 2), np.float32)]).astype(np.float32)
+
+
 def check_brick_size(value):
     """``int(value)`` for a brick edge of 2 or more cells, else :class:`InputError`."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 2:
@@ -450,9 +470,7 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
                      ranges_ms=ranges_ms, geometry_ms=geometry_ms, outside=int((outside & ~empty).sum()),
                      groups=len(groups), steps=None if steps is None else step_histogram(steps, drawn),
                      steps_ms=steps_ms)
-    cap = fp.vertices[:fp.n_cap]
-    if steps is not None:
-        cap = np.column_stack([cap, np.zeros((len(cap), 2), np.float32)]).astype(np.float32)
+    cap = fp.vertices[:fp.n_cap] if steps is None else brick_columns(fp.vertices[:fp.n_cap])
     return replace(fp, vertices=np.concatenate([cap, planes]), n_planes=len(planes),
                    plane_groups=groups, brick_steps=steps), info
 

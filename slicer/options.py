@@ -341,17 +341,16 @@ class Sampling:
         The largest slab multiple ``m`` (a power of two, 1 to 64; default 8).
     slabs_per_fragment : int or "auto"
         Slabs integrated per fragment (1 to 16; 1 draws every plane).  "auto" (default):
-        4 (``AUTO_SLABS_PER_FRAGMENT``); 1 with ``adaptive``, with ``texel_exact`` (whose
-        streamed frames are the in-memory ones bit for bit only unpacked), in block renders
-        (which do not pack yet) and with a ``Renderer(fragment_main=...)``;
-        :attr:`per_fragment` is the number used.  ``n > 1``
+        4 (``AUTO_SLABS_PER_FRAGMENT``); 1 with ``adaptive`` and with ``texel_exact`` (whose
+        streamed frames are the in-memory ones bit for bit only unpacked), and with a
+        ``Renderer(fragment_main=...)``; :attr:`per_fragment` is the number used.  ``n > 1``
         draws every ``n``-th plane and each fragment integrates its ``n`` slabs one by one,
         cut where the planes not drawn lie (each slab's back sample is the next one's front):
         the same slabs and image as ``n = 1`` (to float rounding) for ``n + 1`` scalar
         fetches instead of ``2 n`` and one fragment's fixed cost (rasterisation, set-up,
         blending) instead of ``n``.  Every method and compositing mode, 3D and 2D, bricks,
         skipping, streaming (windows reach n slabs further) and termination (marked every
-        ``termination_every`` slabs); not with ``adaptive`` or block renders.  Measured at n = 4 on llvmpipe: 0.52-0.65
+        ``termination_every`` slabs), block renders; not with ``adaptive``.  Measured at n = 4 on llvmpipe: 0.52-0.65
         of the frame time (MIP 0.43; split="nodes" 0.87), the image within 1e-4
         (benchmarks/bench_slabs_per_fragment.py, docs/slabs.md).
     """

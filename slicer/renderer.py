@@ -322,8 +322,8 @@ class Renderer:
         check_compatible(cls, sampling)
         cls, size_rule = sized_classification(cls)     # table_size="auto": sized per TF
         sampling = _effective_sampling(cls, sampling)
-        if sampling.slabs_per_fragment == "auto" and (block is not None or self.fragment_main is not None):
-            # Block renders do not pack (_check_block); a given main integrates one slab.
+        if sampling.slabs_per_fragment == "auto" and self.fragment_main is not None:
+            # A given main integrates one slab.
             sampling = dataclasses.replace(sampling, slabs_per_fragment=1)
         _check_block(block, sampling)
         cls = _iso_classification(cls, sampling)
@@ -336,7 +336,7 @@ class Renderer:
         lit = cls.lighting is not None
         defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit,
                                  clip=len(fp.region.halfspaces), iso=0 if iso is None else len(iso))
-        brick_info, cap_uniforms, window = None, {}, None
+        brick_info, block_uniforms, window = None, {}, None
         drawn, reason = self._stream_bricks(volume, fp, drawn, lit) if block is None else (drawn, None)
         if drawn.bricks is not None:
             extinction = _extinction(tf, cls, sampling)
@@ -347,8 +347,9 @@ class Renderer:
                                              coefficients=coef, kept_only=reason is not None)
                 fp = _adaptive_lengths(fp, volume, camera)
             else:
-                fp, brick_info, cap_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
-                                                                  (lo, hi), (extinction, coef), block)
+                fp, brick_info, block_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
+                                                                    (lo, hi), (extinction, coef), block)
+                defines += ("OWNED",)          # geometric plane ownership (slicer.bricks.ownership)
             defines += ("BRICKS",)
         bound = ("BOUND_DEPTH",) if fp.plane_groups else ()
         cap_defines = defines + ("CAP",) + (("BLOCK",) if block is not None else ()) + \
@@ -359,10 +360,8 @@ class Renderer:
                                           window if windowed else None)
         uniforms.update(self._bind_steps(fp, brick_info))
         for prog in progs:
-            for name, value in uniforms.items():
+            for name, value in {**uniforms, **block_uniforms}.items():
                 set_uniform(prog, name, value)
-        for name, value in cap_uniforms.items():
-            set_uniform(progs[1], name, value)
         set_uniform(progs[1], "u_first", SAMPLER_UNITS["u_first"])
         gpu_ms, fragments = self._draw(fp, progs, drawn, camera)
         image = self._read(camera, None if block is not None else sampling.compositing) if read else None
@@ -770,10 +769,6 @@ def _check_block(block, sampling):
         raise InputError(f"block= does not combine with adaptive={sampling.adaptive:g} yet (a block's "
                          "cap would need the other blocks' slab multiples); render blocks with "
                          "adaptive=None")
-    if sampling.per_fragment > 1:
-        raise InputError(f"block= does not combine with slabs_per_fragment={sampling.slabs_per_fragment} "
-                         "yet (a block's cap could end past a plane the next block drew; docs/slabs.md); "
-                         "render blocks with slabs_per_fragment=1")
 
 
 def _effective_sampling(cls, sampling):

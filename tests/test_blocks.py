@@ -16,8 +16,8 @@ from slicer.camera import Camera
 from slicer.lighting import Lighting
 from slicer.options import Classification, Sampling
 
-# All Sampling() here: block renders do not pack: the whole frames they are compared with draw one slab per
-# fragment too (slabs_per_fragment="auto" packs 4 in a whole frame).
+# All Sampling() here: one slab per fragment unless a test says (packed blocks:
+# test_composited_blocks_equal_the_bricked_frame's pack).
 Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.passes import finish
 from slicer.renderer import Renderer
@@ -25,6 +25,19 @@ from slicer.synthetic import ct_head
 
 TOL = 1e-6
 WINDOW_TOL = 1e-4
+#: Block renders cut each brick's planes to its box grown by half a pixel (geometric plane
+#: ownership, slicer.bricks.ownership) where a whole frame cuts them at the box: at the volume's
+#: silhouette the two polygons' edges snap differently, so a plane whose point lies a hair
+#: outside the box (measured: 5e-4 voxel) is drawn in one and not in the other (<= 7.7e-5 at
+#: <= 3 pixels of 48², the 40x40x24 phantom in perspective).
+EDGE_PIXELS, EDGE_TOL = 4, 1e-4
+
+
+def assert_blocks_match(image, whole, tol, what):
+    """``image`` within ``tol`` of ``whole`` but at <= EDGE_PIXELS silhouette pixels (EDGE_TOL there)."""
+    err = np.abs(np.asarray(image) - whole).max(axis=-1)
+    over = int((err > tol).sum())
+    assert over <= EDGE_PIXELS and err.max() <= max(tol, EDGE_TOL), (what, over, float(err.max()))
 
 
 @pytest.fixture(scope="module")
@@ -58,8 +71,11 @@ def _blocks_image(renderer, vol, cam, cls, sampling, splits, *, reverse=False, t
     dict(), dict(skip_empty=False), dict(jitter=True, seed=3), dict(compositing="under"),
     dict(method="riemann"), dict(compositing="mip"), dict(compositing="minip"),
     dict(compositing="xray"), dict(lighting=Lighting()), dict(slices=5, bricks=4)])
-def test_composited_blocks_equal_the_bricked_frame(ctx, renderer, head, options):
-    options = dict(options)
+@pytest.mark.parametrize("pack", [1, 3])
+def test_composited_blocks_equal_the_bricked_frame(ctx, renderer, head, options, pack):
+    """Every mode, one slab per fragment and packed (measured <= 6e-7 at 1, 3 and 4 per fragment
+    on this phantom: plane ownership is geometric in block renders, slicer.blocks)."""
+    options = dict(options, slabs_per_fragment=pack)
     light = options.pop("lighting", None)
     comp = options.get("compositing", "over")
     cls = Classification(tf=get_preset("ct-bone") if comp in ("over", "under") else None,
@@ -71,19 +87,17 @@ def test_composited_blocks_equal_the_bricked_frame(ctx, renderer, head, options)
         for splits in ((2, 1, 1), (2, 2, 2), (3, 2, 1)):
             image, n = _blocks_image(renderer, head, cam, cls, sampling, splits)
             assert n == np.prod(splits)
-            err = np.abs(image - whole).max()
-            assert err <= TOL, (options, cam.projection, splits, err)
+            assert_blocks_match(image, whole, TOL, (options, cam.projection, splits))
         # Window textures: the texture coordinate (i - lo + 0.5) / w rounds differently from
         # (i + 0.5) / n (measured <= 1.4e-5): the bricked-vs-unbricked tolerance.
         image, _ = _blocks_image(renderer, head, cam, cls, sampling, (2, 2, 1), texture="window")
-        assert np.abs(image - whole).max() <= WINDOW_TOL, (options, cam.projection)
+        assert_blocks_match(image, whole, WINDOW_TOL, (options, cam.projection))
         # texel_exact filters in the shader from the node index: window blocks then read the
         # whole texture's values and only the regrouped "over" rounds (the volume-texture bound).
-        exact = Sampling(**{"bricks": 8, **options, "texel_exact": True})
+        exact = Sampling(**{"bricks": 8, **options, "texel_exact": True})     # packs if pack > 1
         whole_exact = renderer.render(head, cam, cls, exact).image
         image, _ = _blocks_image(renderer, head, cam, cls, exact, (2, 2, 1), texture="window")
-        err = np.abs(image - whole_exact).max()
-        assert err <= TOL, (options, cam.projection, err)
+        assert_blocks_match(image, whole_exact, TOL, (options, cam.projection))
 
 
 @pytest.mark.parametrize("lit", [False, True])

@@ -34,6 +34,7 @@ from slicer.options import Classification, Sampling
 # All Sampling() here: block renders and bit-for-bit streamed frames: one slab per fragment, as in test_streaming.
 Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.passes import finish
+from tests.test_blocks import assert_blocks_match  # noqa: E402
 from slicer.prefilter import HALO, prefilter
 from slicer.renderer import Renderer
 from slicer.streaming import (CoefficientArray, WindowCache, coefficient_block, coefficient_nodes,
@@ -225,10 +226,10 @@ def test_composited_cubic_blocks_equal_the_bricked_frame(renderer, head, filt, c
     for cam in _cams(head):
         whole = renderer.render(head, cam, cls, sampling).image
         for splits in ((2, 1, 1), (2, 2, 1)):
-            err = np.abs(_blocks_image(renderer, head, cam, cls, sampling, splits, "volume") - whole).max()
-            assert err <= BLOCK_TOL, (filt, case, splits, err)
-        err = np.abs(_blocks_image(renderer, head, cam, cls, sampling, (2, 2, 1), "window") - whole).max()
-        assert err <= BLOCK_WINDOW_TOL[case == "lit"], (filt, case, cam.projection, err)
+            assert_blocks_match(_blocks_image(renderer, head, cam, cls, sampling, splits, "volume"), whole,
+                                BLOCK_TOL, (filt, case, splits))
+        assert_blocks_match(_blocks_image(renderer, head, cam, cls, sampling, (2, 2, 1), "window"), whole,
+                            BLOCK_WINDOW_TOL[case == "lit"], (filt, case, cam.projection))
 
 
 @pytest.mark.parametrize("lit", [False, True])

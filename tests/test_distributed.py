@@ -21,9 +21,12 @@ from slicer.camera import Camera  # noqa: E402
 from slicer.context import ContextError  # noqa: E402
 from slicer.options import Classification, Sampling  # noqa: E402
 
-# All Sampling() here: distributed frames are block renders (one slab per fragment): so is the reference.
+# All Sampling() here: one slab per fragment unless a test says (the default, "auto", packs 4 in
+# distributed frames and references alike: test_distributed_frame_equals_the_bricked_frame[packed]).
+Default = Sampling
 Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.readers import load_volume  # noqa: E402
+from tests.test_blocks import assert_blocks_match  # noqa: E402
 from slicer.renderer import Renderer  # noqa: E402
 from slicer.synthetic import ct_head  # noqa: E402
 
@@ -59,27 +62,27 @@ def _reference(gl_session, vol, cam, cls, sampling):
         return r.render(vol, cam, cls, sampling).image
 
 
-@pytest.mark.parametrize("reduce", ["client", "tree"])
-def test_distributed_frame_equals_the_bricked_frame(gl_session, client, head, cls, reduce):
-    sampling = Sampling(bricks=8)
+@pytest.mark.parametrize("reduce, packed", [("client", False), ("tree", False), ("client", True)],
+                         ids=["client", "tree", "packed"])
+def test_distributed_frame_equals_the_bricked_frame(gl_session, client, head, cls, reduce, packed):
+    sampling = Default(bricks=8) if packed else Sampling(bricks=8)
     for cam in _cams(head):
         whole = _reference(gl_session, head, cam, cls, sampling)
         assert whole[..., 3].max() > 0.3
         frame = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1), reduce=reduce,
                           block_texture="volume")
-        err = np.abs(frame.image - whole).max()
-        assert err <= TOL, (cam.projection, reduce, err)
+        assert_blocks_match(frame.image, whole, TOL, (cam.projection, reduce))
         info = frame.info.distributed
         assert len(info.tasks) == 4 and {t["bytes_sent"] for t in info.tasks} == {48 * 48 * 16}
         assert frame.info.bricks.total == 5 * 5 * 3
         # Window textures (the default): the bricked-vs-unbricked tolerance (see test_blocks).
         windowed = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1), reduce=reduce)
-        assert np.abs(windowed.image - whole).max() <= WINDOW_TOL
+        assert_blocks_match(windowed.image, whole, WINDOW_TOL, "windows")
         # texel_exact: window textures read the whole texture's values (1e-6, as volume textures).
         exact = Sampling(bricks=8, texel_exact=True)
         whole_exact = _reference(gl_session, head, cam, cls, exact)
         windowed = sd.render(head, cam, cls, exact, client=client, blocks=(2, 2, 1), reduce=reduce)
-        assert np.abs(windowed.image - whole_exact).max() <= TOL
+        assert_blocks_match(windowed.image, whole_exact, TOL, "texel_exact")
 
 
 def test_a_distributed_cubic_frame_equals_the_bricked_frame(gl_session, client, head):
@@ -92,10 +95,10 @@ def test_a_distributed_cubic_frame_equals_the_bricked_frame(gl_session, client, 
     whole = _reference(gl_session, head, cam, cls, sampling)
     assert whole[..., 3].max() > 0.3
     volume = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1), block_texture="volume")
-    assert np.abs(volume.image - whole).max() <= TOL
+    assert_blocks_match(volume.image, whole, TOL, "cubic")
     # Coefficient windows: the window tolerance of test_cubic_stream (lit, measured <= 1.6e-5).
     windowed = sd.render(head, cam, cls, sampling, client=client, blocks=(2, 2, 1))
-    assert np.abs(windowed.image - whole).max() <= 5e-5
+    assert_blocks_match(windowed.image, whole, 5e-5, "cubic windows")
     assert windowed.info.filter == "cubic"
 
 
@@ -109,11 +112,11 @@ def test_a_volume_file_is_opened_by_the_workers(gl_session, client, head, cls, t
     assert whole[..., 3].max() > 0.3
     frame = sd.render(sd.volume_file(path, spacing=head.spacing), cam, cls, sampling, client=client,
                       blocks=(1, 2, 2), block_texture="volume")
-    assert np.abs(frame.image - whole).max() <= TOL
+    assert_blocks_match(frame.image, whole, TOL, "file")
     # With window textures a worker reads its blocks' nodes and aprons, not the volume.
     fresh = sd.volume_file(path, spacing=head.spacing, name="fresh")
     windowed = sd.render(fresh, cam, cls, sampling, client=client, blocks=(1, 2, 2))
-    assert np.abs(windowed.image - whole).max() <= WINDOW_TOL
+    assert_blocks_match(windowed.image, whole, WINDOW_TOL, "file windows")
     # The texture and the brick ranges each read the block's window, smaller than the volume
     # (test_blocks poisons everything outside it).
     for t in windowed.info.distributed.tasks:
@@ -171,7 +174,7 @@ def test_a_worker_killed_mid_frame_is_replaced_and_the_frame_is_right(gl_session
     finally:
         client.unregister_worker_plugin("kill-once")
     assert flag.exists()                            # a worker did die mid-frame
-    assert np.abs(frame.image - whole).max() <= TOL
+    assert_blocks_match(frame.image, whole, TOL, "worker killed")
     client.wait_for_workers(2, timeout=60)
     assert set(client.run(os.getpid).values()) != pids
 

@@ -331,7 +331,7 @@ def test_whole_floats_are_taken():
 
 
 def test_auto_packs_four_where_packing_applies(ctx, renderer, head):
-    """"auto" (the default): 4 slabs per fragment; 1 with adaptive, texel_exact and in block renders."""
+    """"auto" (the default): 4 slabs per fragment (block renders too); 1 with adaptive and texel_exact."""
     assert Sampling(bricks=8).per_fragment == 4 and Sampling(bricks=8, adaptive=0.1).per_fragment == 1
     assert Sampling(texel_exact=True).per_fragment == 1 and Sampling(slabs_per_fragment=2, bricks=8).per_fragment == 2
     cam = _cams(head, size=24)[0]
@@ -341,12 +341,10 @@ def test_auto_packs_four_where_packing_applies(ctx, renderer, head):
     assert auto.info.slabs_per_fragment == 4 and np.array_equal(auto.image, four)
     assert renderer.render(head, cam, cls, Sampling(bricks=8)).info.slabs_per_fragment == 4
     block = renderer.render(head, cam, cls, Sampling(bricks=8), block=((0, 0, 0), (1, 1, 1)))
-    assert block.info.slabs_per_fragment == 1
-    with pytest.raises(InputError, match="block= does not combine with slabs_per_fragment=4"):
-        renderer.render(head, cam, cls, Sampling(bricks=8, slabs_per_fragment=4), block=((0, 0, 0), (1, 1, 1)))
+    assert block.info.slabs_per_fragment == 4
 
 
-def test_auto_streamed_packed_frames_and_refused_blocks(ctx, renderer, head):
+def test_auto_streamed_packed_frames(ctx, renderer, head):
     cam = _cams(head, size=16)[0]
     cls = Classification(tf=get_preset("ct-bone"), table_size=64, lighting=Lighting())
     memory = renderer.render(head, cam, cls, Sampling(slabs_per_fragment=2)).image
@@ -358,9 +356,6 @@ def test_auto_streamed_packed_frames_and_refused_blocks(ctx, renderer, head):
         assert np.abs(streamed.image - memory).max() <= 2e-4
     finally:
         renderer.memory_budget_bytes = 2 ** 31
-    with pytest.raises(InputError, match="block= does not combine with slabs_per_fragment=3"):
-        renderer.render(head, cam, cls, Sampling(bricks=8, slabs_per_fragment=3), block=((0, 0, 0), (1, 1, 1)))
-    # The refusal leaves the renderer usable.
     assert renderer.render(head, cam, cls, Sampling(slabs_per_fragment=2)).info.streaming is None
 
 

@@ -16,7 +16,11 @@
 //   BLOCK                          (CAP, with BRICKS) a block render (slicer.blocks): the cap is
 //                                  the block's part of the box entry; where the block drew no
 //                                  plane at this pixel it ends at the first plane of the whole
-//                                  volume behind the block's exit (block_next_plane)
+//                                  volume drawn behind the block's exit (block_next_plane)
+//   OWNED                          (planes, with BRICKS; block renders) brick polygons grown by
+//                                  half a pixel, a fragment kept only by the brick holding its
+//                                  point (as ADAPTIVE): which block draws a plane at a pixel is
+//                                  geometric, as block_next_plane assumes, not the rasteriser's
 //   LIGHTING                       Blinn-Phong from the node gradients (PREINT or RIEMANN;
 //                                  docs/lighting.md): a 3D texture, or with SLICING_2D a
 //                                  gradient stack laid out like the volume's stack; with
@@ -53,6 +57,10 @@
 // from the eye).  Where a fragment's segment starts, ends and splits is segment_cut().
 #version 330 core
 
+#if (defined ADAPTIVE || defined OWNED) && !defined CAP
+#define OWNED_PLANES               // plane fragments kept by the brick holding their point
+#endif
+
 #if defined VERTEX_SHADER
 
 uniform mat4 u_mvp;
@@ -61,7 +69,7 @@ uniform float u_bound_depth;   // window depth in [0, 1] of every vertex of this
 #endif
 in vec3 in_pos;
 out vec3 v_world;
-#if defined ADAPTIVE && !defined CAP
+#if defined OWNED_PLANES
 in float in_brick;             // the brick drawing this vertex (b = ix + nx (iy + ny iz))
 in float in_steps;             // and its slab multiple
 flat out float v_brick;
@@ -70,7 +78,7 @@ flat out float v_steps;
 
 void main() {
     v_world = in_pos;
-#if defined ADAPTIVE && !defined CAP
+#if defined OWNED_PLANES
     v_brick = in_brick;
     v_steps = in_steps;
 #endif
@@ -152,7 +160,7 @@ uniform sampler2D u_noise;     // (64, 64) R32F, j in [0, 1), tiled over the ima
 uniform vec4 u_clip[CLIP_COUNT]; // half-spaces dot(xyz, p) <= w, box frame, unit normals
 #endif
 
-#if (defined CAP && defined STREAM) || (defined ADAPTIVE && !defined CAP)
+#if (defined CAP && defined STREAM) || defined OWNED_PLANES
 uniform vec3 u_brick_counts;   // bricks per axis (x, y, z), of u_brick_cells cells
 uniform float u_brick_cells;
 #endif
@@ -162,6 +170,8 @@ uniform float u_empty_t;       // >= 0: the brick is empty and its scalar reads 
 #endif
 #if defined ADAPTIVE && !defined CAP
 uniform sampler3D u_brick_steps; // (nx, ny, nz) R32F: each brick's slab multiple m (1, 2, 4, ...)
+#endif
+#if defined OWNED_PLANES
 flat in float v_brick;
 flat in float v_steps;
 #endif
@@ -700,16 +710,22 @@ vec4 packed_color(vec3 p, vec3 r, float len, float t_front, SlabCuts c, vec3 ent
 // the cap are cut to the region, so p is in it.  Brick faces and node planes are further
 // cuts here: a min() of `len` (an end), a move of `p` (a start) or more pieces.
 #if defined BLOCK
-// The first plane of the whole volume at or behind the block's exit along the ray from p
-// (on the block's entry face).  The block, the first the ray meets, drew no plane here:
-// planes in front of its exit are its own skipped (or absent) ones.  A plane lying in the
-// exit face is the next block's (slicer.bricks gives a face plane to the brick behind it):
-// the 1e-5 slab margin keeps it.  Past the last plane, the box exit ends the segment.
+// The first plane drawn (k = 0 mod PACK, packed) of the whole volume at or behind the block's
+// exit along the ray from p (on the block's entry face).  The block, the first the ray meets,
+// drew no plane here: planes in front of its exit are its own skipped (or absent) ones, as
+// plane ownership is geometric (OWNED).  A plane lying in the exit face is the next block's
+// (brick_at gives a face point to the brick behind it): the 1e-5 slab margin keeps it.  Past
+// the last plane, the box exit ends the segment.
 float block_next_plane(vec3 p, vec3 r) {
     vec3 rs = mix(r, vec3(1e-30), lessThan(abs(r), vec3(1e-30)));
     vec3 t_far = max((u_block_min - p) / rs, (u_block_max - p) / rs);
     float t = max(min(min(t_far.x, t_far.y), t_far.z), 0.0);
-    return max(ceil((dot(p + t * r, u_normal) - u_d0) / u_delta - 1e-5), 0.0);
+    float u = (dot(p + t * r, u_normal) - u_d0) / u_delta - 1e-5;
+#if defined PACK
+    return max(ceil(u / float(PACK)) * float(PACK), 0.0);    // planes drawn: k = 0 mod PACK
+#else
+    return max(ceil(u), 0.0);
+#endif
 }
 #endif
 
@@ -816,7 +832,7 @@ vec3 plane_point(float k, out vec3 r) {
 }
 #endif
 
-#if (defined CAP && defined STREAM) || (defined ADAPTIVE && !defined CAP)
+#if (defined CAP && defined STREAM) || defined OWNED_PLANES
 // The brick holding p (x, y, z), clamped to the grid: the owner of a plane point (adaptive
 // frames) or of a streamed cap fragment's entry point.
 vec3 brick_at(vec3 p) {
@@ -824,10 +840,13 @@ vec3 brick_at(vec3 p) {
 }
 #endif
 
-#if defined ADAPTIVE && !defined CAP
+#if defined OWNED_PLANES
 float brick_id(vec3 b) {
     return b.x + u_brick_counts.x * (b.y + u_brick_counts.y * b.z);
 }
+#endif
+
+#if defined ADAPTIVE && !defined CAP
 
 // Planes from plane k to the next one drawn at this pixel: the first j > k whose point's
 // brick has a slab multiple dividing j (the fragment of plane j there exists: its brick
@@ -876,10 +895,12 @@ void main() {
 #if defined PACK && !defined CAP
     steps = float(PACK);
 #endif
-#if defined ADAPTIVE && !defined CAP
+#if defined OWNED_PLANES
     // Kept by the brick holding the point only (the grown boxes overlap), which draws it.
     vec3 own = brick_at(p);
     if (brick_id(own) != v_brick) discard;
+#endif
+#if defined ADAPTIVE && !defined CAP
     steps = adaptive_steps(k, own, region_exit(p, r) * max(dot(r, u_normal), 1e-6) / u_delta);
 #endif
 #if defined CAP && defined STREAM
