@@ -50,8 +50,7 @@ def _cams(vol, size=64):
 
 
 def _pair(renderer, vol, cam, cls, **sampling):
-    # Bricked frames draw one slab per fragment ("auto"): so does the unbricked one here.
-    base = renderer.render(vol, cam, cls, Sampling(slabs_per_fragment=1, **sampling)).image
+    base = renderer.render(vol, cam, cls, Sampling(**sampling)).image
     out = {}
     for comp_bricks in (8, 16):
         frame = renderer.render(vol, cam, cls, Sampling(bricks=comp_bricks, **sampling))
@@ -345,7 +344,7 @@ def test_bricked_modes_match_unbricked_with_clipping(ctx, renderer, head, option
     tf = get_preset("ct-bone") if comp in ("over", "under") else None
     cls = Classification(tf=tf, table_size=128, lighting=light)
     for name, cam, clipping in _clipped_scenes(head, size=48):
-        base = renderer.render(head, cam, cls, Sampling(clipping=clipping, slabs_per_fragment=1, **options)).image
+        base = renderer.render(head, cam, cls, Sampling(clipping=clipping, **options)).image
         for size in (8, 16):
             img = renderer.render(head, cam, cls, Sampling(bricks=size, clipping=clipping, **options)).image
             err = np.abs(img - base).max(axis=-1)
