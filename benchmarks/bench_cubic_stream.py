@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from .records import run_record, write_json
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "cubic_stream.json"
 
@@ -92,12 +92,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     t0 = time.time()
     res = {"results": measure(size=args.size, rounds=args.rounds, filt=args.filter),
-           "run": {"command": "python3 -m benchmarks.bench_cubic_stream " + " ".join(argv or sys.argv[1:]),
-                   "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": platform.processor(),
-                   "runtime_s": round(time.time() - t0, 1), "size": args.size, "rounds": args.rounds,
-                   "filter": args.filter}}
-    Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
+           "run": run_record("bench_cubic_stream", argv, t0, size=args.size, rounds=args.rounds,
+                             filter=args.filter)}
+    write_json(args.json, res)
     print(json.dumps(res["results"], indent=1))
 
 

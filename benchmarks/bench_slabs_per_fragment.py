@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from .records import run_record, write_json
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "slabs_per_fragment.json"
 COUNTS = (1, 2, 4, 8, 16)
@@ -130,10 +130,8 @@ def main(argv=None):
     results = {name: measure_scene(vol, cam, cls, slices, rounds=args.rounds, counts=counts)
                for name, vol, cam, cls, slices in scenes(args.size)}
     res = {"results": results,
-           "run": {"command": "python3 -m benchmarks.bench_slabs_per_fragment " + " ".join(argv or sys.argv[1:]),
-                   "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": platform.processor(),
-                   "runtime_s": round(time.time() - t0, 1), "size": args.size, "rounds": args.rounds}}
-    Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
+           "run": run_record("bench_slabs_per_fragment", argv, t0, size=args.size, rounds=args.rounds)}
+    write_json(args.json, res)
     plot(results, Path(args.json).with_suffix(".png"))
     print(json.dumps(results, indent=1))
 

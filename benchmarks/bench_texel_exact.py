@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from .records import run_record, write_json
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "texel_exact.json"
 
@@ -82,10 +82,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     t0 = time.time()
     res = {"results": measure(size=args.size, rounds=args.rounds),
-           "run": {"command": "python3 -m benchmarks.bench_texel_exact " + " ".join(argv or sys.argv[1:]),
-                   "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": platform.processor(),
-                   "runtime_s": round(time.time() - t0, 1), "size": args.size, "rounds": args.rounds}}
-    Path(args.json).write_text(json.dumps(res, indent=1) + "\n")
+           "run": run_record("bench_texel_exact", argv, t0, size=args.size, rounds=args.rounds)}
+    write_json(args.json, res)
     print(json.dumps(res["results"], indent=1))
 
 
