@@ -40,7 +40,7 @@ from preint.errors import InputError
 
 from .bricks import _CORNER_BITS, _outside, brick_polygons
 
-__all__ = ["brick_steps", "step_histogram", "adaptive_slices", "expansion",
+__all__ = ["brick_steps", "step_histogram", "adaptive_slices", "expansion", "ownership",
            "adaptive_lengths", "check_steps", "frame_steps"]
 
 
@@ -234,4 +234,18 @@ def frame_steps(cache, grid, fp, sampling, value_range, visible, volume):
             steps[ok] = m
             m *= 2
     ms = 1e3 * (time.perf_counter() - t0)
-    return steps, (steps, expansion(fp), (volume.box_min, volume.box_max)), int(steps.max()), ms
+    return steps, ownership(fp, volume, steps), int(steps.max()), ms
+
+
+def ownership(fp, volume, steps):
+    """``(steps, expand, box)`` for :meth:`slicer.bricks.BrickCache.geometry`: brick ``b``'s planes
+    ``k = 0 mod steps[b]`` cut to its box grown by :func:`expansion`, clamped to the volume's.
+
+    Geometric plane ownership (``OWNED_PLANES`` in ``shaders/slab.glsl``): a fragment is kept
+    only by the brick holding its point.  Adaptive frames have it by their steps; block
+    renders with ``steps`` = the frame's slabs per fragment, as a block's cap assumes
+    (:mod:`slicer.blocks`).  Whole frames keep the rasteriser's choice at brick faces (each
+    pixel once per plane within one draw; no cap depends on which brick): the discard test and
+    the grown polygons cost them 5-25 % of the frame on llvmpipe (CT phantom, 512²).
+    """
+    return steps, expansion(fp), (volume.box_min, volume.box_max)

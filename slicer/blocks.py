@@ -52,7 +52,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .bricks import box_bricks, apron_nodes, brick_columns, ownership, skip_mask
+from .adaptive import ownership
+from .bricks import box_bricks, apron_nodes, brick_columns, skip_mask
 from .proxy import box_triangles
 
 __all__ = ["Block", "split_blocks", "ordered_blocks", "block_order", "block_box", "block_cap", "plan_block",
@@ -186,8 +187,9 @@ def plan_block(cache, volume, fp, sampling, value_range, visible, block):
     # Geometric plane ownership: a block draws exactly the planes whose points lie in it (the
     # rasteriser could give a plane a hair inside the block, at a brick face, to the brick
     # behind, and the cap would count it twice).
+    owned = ownership(fp, volume, np.full(grid.n, fp.pack, np.int64))
     vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under",
-                                                   adaptive=ownership(grid, fp, volume))
+                                                   adaptive=owned)
     kept = (inside & ~empty)[order]
     f, c = first[kept], count[kept]
     idx = np.repeat(f - (np.cumsum(c) - c), c) + np.arange(int(c.sum()))

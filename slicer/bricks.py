@@ -49,7 +49,7 @@ from .boundskip import bound_groups
 from .proxy import clip_polygons, fan_triangles, slice_polygons
 
 __all__ = ["BrickGrid", "brick_grid", "brick_ranges", "box_bricks", "box_ranges", "empty_bricks", "visibility_order",
-           "brick_slices", "BrickCache", "apron_nodes", "ownership", "brick_columns", "DEFAULT_BRICK",
+           "brick_slices", "BrickCache", "apron_nodes", "brick_columns", "DEFAULT_BRICK",
            "GEOMETRY_CACHE_SIZE"]
 
 #: Brick edge in cells when bricking is asked for without a size (chosen by benchmarks/bench_bricks.py).
@@ -360,20 +360,6 @@ class BrickCache:
     def _same(self, data):
         if self._data is not data:
             self._data, self._ranges, self._grids, self._geometry = data, {}, {}, OrderedDict()
-
-
-def ownership(grid, fp, volume):
-    """``(steps, expand, box)`` for :meth:`BrickCache.geometry` of a block render's bricks.
-
-    Geometric plane ownership (``OWNED`` in ``shaders/slab.glsl``; adaptive frames have it by
-    their own steps): every brick's planes ``k = 0 mod pack`` cut to its box grown by half a
-    pixel, a fragment kept only by the brick holding its point, as a block's cap assumes
-    (:mod:`slicer.blocks`).  Whole frames keep the rasteriser's choice at brick faces (each
-    pixel once per plane within one draw; no cap depends on which brick): the discard test
-    and the grown polygons cost them 5-25 % of the frame on llvmpipe (CT phantom, 512²).
-    """
-    from .adaptive import expansion
-    return np.full(grid.n, fp.pack, np.int64), expansion(fp), (volume.box_min, volume.box_max)
 
 
 def brick_columns(cap):

@@ -349,7 +349,7 @@ class Renderer:
             else:
                 fp, brick_info, block_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
                                                                     (lo, hi), (extinction, coef), block)
-                defines += ("OWNED",)          # geometric plane ownership (slicer.bricks.ownership)
+                defines += ("OWNED",)          # geometric plane ownership (slicer.adaptive.ownership)
             defines += ("BRICKS",)
         bound = ("BOUND_DEPTH",) if fp.plane_groups else ()
         cap_defines = defines + ("CAP",) + (("BLOCK",) if block is not None else ()) + \

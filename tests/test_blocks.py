@@ -26,7 +26,7 @@ from slicer.synthetic import ct_head
 TOL = 1e-6
 WINDOW_TOL = 1e-4
 #: Block renders cut each brick's planes to its box grown by half a pixel (geometric plane
-#: ownership, slicer.bricks.ownership) where a whole frame cuts them at the box: at the volume's
+#: ownership, slicer.adaptive.ownership) where a whole frame cuts them at the box: at the volume's
 #: silhouette the two polygons' edges snap differently, so a plane whose point lies a hair
 #: outside the box (measured: 5e-4 voxel) is drawn in one and not in the other (<= 7.7e-5 at
 #: <= 3 pixels of 48², the 40x40x24 phantom in perspective).
