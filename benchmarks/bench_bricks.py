@@ -94,20 +94,23 @@ def _frames(renderer, vol, cam, cls, configs, repeats):
     return {name: (statistics.median(times[name]), last[name], counted[name]) for name in configs}
 
 
+#: The configs' sampling: one slab per fragment, so that the ratios are the bricks' alone
+#: (--slabs-per-fragment adds packed skipping configs; "default" is Sampling() itself).
+_ONE = {"slabs_per_fragment": 1}
+
+
 def _configs(size, every, mip=False, pack=1):
     """The configs of a case; ``pack`` > 1 adds the skipping ones with that many slabs per fragment."""
     if mip:
-        out = {"unbricked": Sampling(compositing="mip", slabs_per_fragment=1),
-               "bricked": Sampling(compositing="mip", bricks=size, skip_empty=False),
-               "bricked+skip": Sampling(compositing="mip", bricks=size)}
+        out = {"unbricked": Sampling(compositing="mip", **_ONE),
+               "bricked": Sampling(compositing="mip", bricks=size, skip_empty=False, **_ONE),
+               "bricked+skip": Sampling(compositing="mip", bricks=size, **_ONE)}
     else:
-        # One slab per fragment unbricked, as bricked frames draw by default ("auto"): the
-        # ratios are the bricks' alone (--slabs-per-fragment adds packed bricked configs).
-        out = {"unbricked": Sampling(slabs_per_fragment=1), "bricked": Sampling(bricks=size, skip_empty=False),
-               "bricked+skip": Sampling(bricks=size),
-               "bricked+skip+termination": Sampling(bricks=size, termination=True, termination_every=every),
-               "unbricked+termination": Sampling(termination=True, termination_every=every,
-                                                 slabs_per_fragment=1)}
+        out = {"unbricked": Sampling(**_ONE), "bricked": Sampling(bricks=size, skip_empty=False, **_ONE),
+               "bricked+skip": Sampling(bricks=size, **_ONE),
+               "bricked+skip+termination": Sampling(bricks=size, termination=True, termination_every=every,
+                                                    **_ONE),
+               "unbricked+termination": Sampling(termination=True, termination_every=every, **_ONE)}
     if pack > 1:
         out.update({f"{name}+{pack}/fragment": replace(out[name], slabs_per_fragment=pack)
                     for name in list(out) if name.startswith("bricked+skip")})
@@ -169,8 +172,8 @@ def run_sweep(renderer, scenes, image, repeats):
             continue
         cam = Camera.fit(vol.extent, width=image, height=image, target=vol.center, **VIEWS["oblique"])
         cls = Classification(tf=get_preset(preset))
-        configs = {"unbricked": Sampling(slabs_per_fragment=1),
-                   **{f"bricks={b}": Sampling(bricks=b) for b in SWEEP_SIZES}}
+        configs = {"unbricked": Sampling(**_ONE),
+                   **{f"bricks={b}": Sampling(bricks=b, **_ONE) for b in SWEEP_SIZES}}
         done = _frames(renderer, vol, cam, cls, configs, repeats)
         base = done["unbricked"][1].image
         for k, (ms, f, frags) in done.items():
@@ -186,8 +189,8 @@ def run_sweep(renderer, scenes, image, repeats):
 
 def _sweep_termination(renderer, vol, cam, repeats):
     cls = Classification(tf=get_preset("ct-skin"))
-    configs = {"bricked+skip": Sampling(bricks=32),
-               **{f"K={k}": Sampling(bricks=32, termination=True, termination_every=k)
+    configs = {"bricked+skip": Sampling(bricks=32, **_ONE),
+               **{f"K={k}": Sampling(bricks=32, termination=True, termination_every=k, **_ONE)
                   for k in (1, 2, 4, 8, 16, 64)}}
     base, rows = None, []
     for k, (ms, f, frags) in _frames(renderer, vol, cam, cls, configs, repeats).items():
