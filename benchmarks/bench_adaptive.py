@@ -55,7 +55,9 @@ def _scenes(args):
 
 
 def _configs(args):
-    out = {f"uniform rate {r:g}": (Sampling(bricks=args.bricks, rate=r), r) for r in args.rates}
+    # Uniform frames at one slab per fragment, as adaptive ones draw: the ratios are the spacing's.
+    out = {f"uniform rate {r:g}": (Sampling(bricks=args.bricks, rate=r, slabs_per_fragment=1), r)
+           for r in args.rates}
     for rate in (1.0, 2.0):
         for tol in args.tolerances:
             out[f"adaptive {tol:g} rate {rate:g}"] = (Sampling(bricks=args.bricks, rate=rate, adaptive=tol), rate)

@@ -27,11 +27,13 @@ DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "texel_exact.json"
 
 def _settings(budget):
     from slicer.options import Sampling
+    # One slab per fragment throughout, as texel_exact draws: the ratios are texel_exact's.
+    one = {"bricks": 32, "slabs_per_fragment": 1}
     return {
-        "memory": (Sampling(bricks=32), None),
-        "memory, texel_exact": (Sampling(bricks=32, texel_exact=True), None),
-        "streamed": (Sampling(bricks=32, streaming=True), budget),
-        "streamed, texel_exact": (Sampling(bricks=32, streaming=True, texel_exact=True), budget),
+        "memory": (Sampling(**one), None),
+        "memory, texel_exact": (Sampling(texel_exact=True, **one), None),
+        "streamed": (Sampling(streaming=True, **one), budget),
+        "streamed, texel_exact": (Sampling(streaming=True, texel_exact=True, **one), budget),
     }
 
 
