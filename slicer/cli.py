@@ -120,11 +120,15 @@ def _add_volume_options(p, *, required=True):
     g.add_argument("--endian", choices=("little", "big"), help="byte order of a raw file")
     g.add_argument("--series", metavar="UID",
                    help="DICOM: the SeriesInstanceUID to read from a folder holding several series")
-    z = p.add_argument_group("Zarr / OME-Zarr options (docs/volumes.md)")
+    z = p.add_argument_group("blocks of 4D/5D files and Zarr / OME-Zarr options (docs/volumes.md)")
     z.add_argument("--channel", type=_channel, metavar="C",
-                   help="OME-Zarr: the channel to render (index or label); needed when there are several")
+                   help="the channel to render (index from 0, or an OME-Zarr label): OME-Zarr, "
+                        "NIfTI (5th dimension), NRRD (a list/vector axis); needed when there are "
+                        "several")
     z.add_argument("--time", type=int, metavar="T",
-                   help="OME-Zarr: the time point to render; needed when there are several")
+                   help="the time point to render (index from 0): OME-Zarr, NIfTI (4th "
+                        "dimension: fMRI, diffusion), NRRD (an axis of kind time); needed when "
+                        "there are several")
     z.add_argument("--pyramid-level", type=int, metavar="K", dest="pyramid_level",
                    help="OME-Zarr: draw pyramid level K (0 finest; default: the level whose "
                         "voxels project to about one pixel)")
@@ -317,6 +321,26 @@ def _clipping(args):
     except InputError as err:       # name the command-line options, not the API's
         text = str(err).replace("crop=", "--crop ").replace("planes[", "--clip[")
         raise InputError(text.replace("planes has", "--clip is given")) from None
+
+
+def _check_clipping_keeps(clipping, volume):
+    """Refuse a --crop bound or --clip plane that cuts away the whole volume (an empty image)."""
+    from .clipping import removes_all
+
+    cut = removes_all(clipping, volume)
+    if cut is None:
+        return
+    kind, i = cut
+    if kind == "plane":
+        raise InputError(f"--clip {_fmt(tuple(clipping.planes[i]))} keeps nothing of volume "
+                         f"{volume.name!r} (world {_world_box(volume)}); flip the normal or move D")
+    axis, name = "xyz"[i // 2], ("X0", "X1", "Y0", "Y1", "Z0", "Z1")[i]
+    if clipping.crop_units == "voxel":
+        where = f"voxel {axis} runs 0 .. {volume.shape_xyz[i // 2] - 1}"
+    else:
+        where = f"world {_world_box(volume)}"
+    raise InputError(f"--crop {name}={clipping.crop[i]:g} ({clipping.crop_units} units) leaves "
+                     f"nothing of volume {volume.name!r} ({where}); give bounds inside the volume")
 
 
 def _add_camera_options(p):
@@ -577,6 +601,12 @@ def _load_volume(args):
         if args.shape or args.dtype or args.endian:
             raise InputError(f"--shape, --dtype and --endian are for raw files, not {spec!r}; "
                              f"drop them")
+        given = [f"--{k}" for k in ("series", "channel", "time") if getattr(args, k, None) is not None]
+        if given:
+            one = len(given) == 1
+            raise InputError(f"{', '.join(given)} {'selects' if one else 'select'} data inside a "
+                             f"DICOM folder or Zarr store; the synthetic volume {spec!r} has one "
+                             f"series, channel and time point; drop {'it' if one else 'them'}")
         volume = makers[name]()
         if args.spacing:
             from .volume import Volume
@@ -952,6 +982,7 @@ def cmd_render(args):
     t0 = time.perf_counter()
     tf = _tf_for(args)
     volume = _load_volume(args)
+    _check_clipping_keeps(sampling.clipping, volume)
     classification = _with_tf(classification, tf, args.table)
     camera = _camera(args, volume)
     t1 = time.perf_counter()
@@ -1018,6 +1049,7 @@ def _animate(args, what, cameras_for):
     t0 = time.perf_counter()
     tf = _tf_for(args)
     volume = _load_volume(args)
+    _check_clipping_keeps(sampling.clipping, volume)
     classification = _with_tf(classification, tf, args.table)
     cameras, fps = cameras_for(args, volume)
     if fps != args.fps:          # from a camera path's file
@@ -1119,6 +1151,7 @@ def cmd_view(args):
         if not args.tf:
             raise InputError("slicer view VOLUME needs --tf TF|PRESET")
         volume, tf = _load_volume(args), _load_tf(args.tf)
+        _check_clipping_keeps(sampling.clipping, volume)
     classification = _with_tf(classification, tf, args.table)
     camera = _camera(args, volume)
     return run_viewer(volume, classification, sampling, camera=camera, background=background,
@@ -1191,6 +1224,11 @@ def _axis_words(volume):
     words = {"R": "right", "L": "left", "A": "anterior", "P": "posterior", "S": "superior",
              "I": "inferior"}
     return [words[c] for c in volume.axis_codes]
+
+
+def _world_box(volume):
+    lo, hi = _world_bounds(volume)
+    return f"{_fmt(tuple(lo))} to {_fmt(tuple(hi))}"
 
 
 def _world_bounds(volume):

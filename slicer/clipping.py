@@ -25,8 +25,8 @@ import numpy as np
 
 from .proxy import box_corners
 
-__all__ = ["Region", "region", "world_halfspaces", "frustum_halfspaces", "near_depth",
-           "NEAR_FRACTION", "MAX_HALFSPACES"]
+__all__ = ["Region", "region", "world_halfspaces", "removes_all", "frustum_halfspaces",
+           "near_depth", "NEAR_FRACTION", "MAX_HALFSPACES"]
 
 #: The near plane's distance from the eye, as a fraction of the smallest voxel spacing.
 NEAR_FRACTION = 1e-3
@@ -87,6 +87,21 @@ def world_halfspaces(clipping, volume):
     for nx, ny, nz, d in clipping.planes:       # kept: n . p >= d, i.e. (-n) . p <= -d
         out.append(from_world((-nx, -ny, -nz), -d))
     return np.array(out, dtype=np.float64).reshape(-1, 4)
+
+
+def removes_all(clipping, volume):
+    """Which cut of ``clipping`` alone leaves nothing of the volume's box, or None.
+
+    Returns ``("crop", k)`` for bound ``k`` of ``clipping.crop`` (0 = x0, 1 = x1, ...),
+    ``("plane", i)`` for ``clipping.planes[i]``, or None.  (Several cuts that only together
+    leave nothing are not looked for: the frame is then empty, as :func:`region` says.)
+    """
+    corners = box_corners(volume.box_min, volume.box_max)
+    ncrop = 0 if clipping is None or clipping.crop is None else 6
+    for i, q in enumerate(world_halfspaces(clipping, volume)):
+        if np.all(corners @ q[:3] - q[3] > 0):
+            return ("crop", i) if i < ncrop else ("plane", i - ncrop)
+    return None
 
 
 def region(volume, view, camera, clipping) -> Region:

@@ -157,6 +157,16 @@ BAD = [
     (["turntable", "{vol}", "--tf", "{tf}", "-o", "{dir}/s.gif", "--background", "none"], "GIF"),
     (["view", "--tf", "grey"], "VOLUME"),
     (["render", "synthetic:torus", "--tf", "grey", "-o", "{out}"], "synthetic"),
+    # A crop bound or clip plane that cuts away the whole volume would give an empty image.
+    (["render", "{vol}", "--tf", "{tf}", "-o", "{out}", "--crop", "20", "30", "0", "8", "0", "8"],
+     "--crop X0=20 (voxel units) leaves nothing of volume 'const' (voxel x runs 0 .. 8)"),
+    (["render", "{vol}", "--tf", "{tf}", "-o", "{out}", "--crop", "0", "8", "0", "8", "-5", "-4.5",
+      "--crop-units", "world"], "--crop Z1=-4.5 (world units) leaves nothing"),
+    (["turntable", "{vol}", "--tf", "{tf}", "-o", "{dir}/t.gif", "--clip", "0", "1", "0", "4.5"],
+     "--clip (0, 1, 0, 4.5) keeps nothing of volume 'const' (world (-4, -4, -4) to (4, 4, 4))"),
+    (["render", "synthetic:phantom", "--tf", "grey", "-o", "{out}", "--channel", "1"], "--channel"),
+    (["render", "synthetic:ct_head", "--tf", "grey", "-o", "{out}", "--series", "1.2", "--time",
+      "0"], "--series, --time select data inside"),
     # Over/under need a TF (mip, minip and xray do not): a missing --tf is one clear line.
     (["render", "{vol}", "-o", "{out}"], "needs --tf"),
     (["turntable", "{vol}", "-o", "{dir}/t.gif", "--compositing", "under"], "needs --tf"),
@@ -166,6 +176,26 @@ BAD = [
     (["render", "{vol}", "-o", "{out}", "--compositing", "xray", "--window", "10", "--level", "0",
       "--range", "0", "1"], "give one of them"),
 ]
+
+
+def test_time_point_of_a_4d_nifti(scene, tmp_path, capsys):
+    """--time picks one volume of a 4D NIfTI; the render equals that of the volume alone."""
+    nib = pytest.importorskip("nibabel")
+    _, tf = scene
+    ramp = np.linspace(0.0, 1.0, N * N * N, dtype=np.float32).reshape(N, N, N)
+    series = np.stack([ramp, 1.0 - ramp], -1)                  # [x, y, z, t]
+    nib.save(nib.Nifti1Image(series, np.eye(4)), str(tmp_path / "s.nii"))
+    nib.save(nib.Nifti1Image(series[..., 1], np.eye(4)), str(tmp_path / "one.nii"))
+    fast = ["--size", "12", "12", "--slices", "6", "--tf", tf]
+    code, _, err = run(["render", tmp_path / "s.nii", "-o", tmp_path / "a.npy", "--time", "1", *fast],
+                       capsys)
+    assert code == 0, err
+    code, _, err = run(["render", tmp_path / "one.nii", "-o", tmp_path / "b.npy", *fast], capsys)
+    assert code == 0, err
+    np.testing.assert_array_equal(np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy"))
+    code, _, err = run(["render", tmp_path / "s.nii", "-o", tmp_path / "c.npy", *fast], capsys)
+    assert code == 2 and err.strip().count("\n") == 0 and "--time / time= from 0..1" in err
+    assert not (tmp_path / "c.npy").exists()
 
 
 @pytest.mark.parametrize("argv,needle", BAD)

@@ -416,9 +416,45 @@ def test_nifti_round_trip(tmp_path, suffix):
     # 4D with one time point is squeezed.
     nib.save(nib.Nifti1Image(xyz[..., None], affine), str(tmp_path / f"t4{suffix}"))
     np.testing.assert_array_equal(load_volume(tmp_path / f"t4{suffix}").data, coded("int16"))
-    nib.save(nib.Nifti1Image(np.stack([xyz, xyz], -1), affine), str(tmp_path / f"t5{suffix}"))
-    with pytest.raises(InputError, match=r"has 4 dimensions \(shape \(5, 4, 3, 2\)\)"):
-        load_volume(tmp_path / f"t5{suffix}")
+
+
+@pytest.mark.parametrize("suffix", [".nii", ".nii.gz"])
+def test_nifti_blocks_chosen_by_time_and_channel(tmp_path, suffix):
+    """4D (time) and 5D (components) NIfTI: one block is read, with every index checked."""
+    nib = pytest.importorskip("nibabel")
+    xyz = np.ascontiguousarray(coded("int16").transpose(2, 1, 0))
+    affine = np.diag([0.8, 1.2, 2.5, 1.0])
+    series = np.stack([xyz + 1000 * t for t in range(3)], -1)            # (5, 4, 3, 3)
+    nib.save(nib.Nifti1Image(series, affine), str(tmp_path / f"t{suffix}"))
+    for t in range(3):
+        vol = load_volume(tmp_path / f"t{suffix}", time=t)
+        np.testing.assert_array_equal(vol.data, coded("int16") + 1000 * t)
+        assert vol.metadata["time"] == t and vol.spacing == pytest.approx((0.8, 1.2, 2.5))
+    with pytest.raises(InputError, match=r"has 3 time points \(4th axis\); choose one with "
+                                         r"--time / time= from 0\.\.2"):
+        load_volume(tmp_path / f"t{suffix}")
+    with pytest.raises(InputError, match=r"time 3 of NIfTI file .* is not one of 0\.\.2"):
+        load_volume(tmp_path / f"t{suffix}", time=3)
+    with pytest.raises(InputError, match=r"has no channel axis .*leave --channel"):
+        load_volume(tmp_path / f"t{suffix}", time=0, channel=0)
+    vectors = np.stack([series + 10000 * c for c in range(2)], -1)       # (5, 4, 3, 3, 2)
+    nib.save(nib.Nifti1Image(vectors, affine), str(tmp_path / f"v{suffix}"))
+    vol = load_volume(tmp_path / f"v{suffix}", time=2, channel=1)
+    np.testing.assert_array_equal(vol.data, coded("int16") + 2000 + 10000)
+    assert (vol.metadata["time"], vol.metadata["channel"]) == (2, 1)
+    with pytest.raises(InputError, match=r"has 2 channels \(5th axis\)"):
+        load_volume(tmp_path / f"v{suffix}", time=0)
+    with pytest.raises(InputError, match=r"no channel labelled 'red'"):
+        load_volume(tmp_path / f"v{suffix}", time=0, channel="red")
+    with pytest.raises(InputError, match=r"has no time axis \(shape \(5, 4, 3\)\)"):
+        nib.save(nib.Nifti1Image(xyz, affine), str(tmp_path / f"s{suffix}"))
+        load_volume(tmp_path / f"s{suffix}", time=0)
+    nib.save(nib.Nifti1Image(vectors[..., None, :], affine), str(tmp_path / f"w{suffix}"))
+    with pytest.raises(InputError, match=r"dimensions \[6\] hold more than one block"):
+        load_volume(tmp_path / f"w{suffix}", time=0, channel=0)
+    with pytest.raises(InputError, match=r"only for Zarr / OME-Zarr stores and NIfTI / NRRD files"):
+        np.save(tmp_path / "a.npy", coded())
+        load_volume(tmp_path / "a.npy", time=0)
 
 
 def test_nrrd_round_trip(tmp_path):
@@ -443,6 +479,39 @@ def test_nrrd_round_trip(tmp_path):
     # C-order writing of the same [z, y, x] array gives the same file content.
     nrrd.write(str(tmp_path / "c.nrrd"), coded(), index_order="C")
     np.testing.assert_array_equal(load_volume(tmp_path / "c.nrrd").data, coded())
+
+
+def test_nrrd_blocks_chosen_by_kind(tmp_path):
+    """A diffusion-style list axis first (space direction 'none'), and a time axis last."""
+    nrrd = pytest.importorskip("nrrd")
+    xyz = coded("float32").transpose(2, 1, 0)
+    dwi = np.stack([xyz + 1000 * g for g in range(4)], 0)               # [list, x, y, z]
+    none = [np.nan] * 3
+    nrrd.write(str(tmp_path / "dwi.nrrd"), np.asfortranarray(dwi),
+               {"kinds": ["list", "domain", "domain", "domain"], "space": "right-anterior-superior",
+                "space directions": np.array([none, [0.5, 0, 0], [0, 1, 0], [0, 0, 2]], float),
+                "space origin": [0.0, 0.0, 0.0]}, index_order="F")
+    vol = load_volume(tmp_path / "dwi.nrrd", channel=3)
+    np.testing.assert_array_equal(vol.data, coded("float32") + 3000)
+    assert vol.spacing == (0.5, 1.0, 2.0) and vol.metadata["channel"] == 3
+    with pytest.raises(InputError, match=r"has 4 channels \(axis 0, kind list\).* from 0\.\.3"):
+        load_volume(tmp_path / "dwi.nrrd")
+    with pytest.raises(InputError, match=r"has no time axis"):
+        load_volume(tmp_path / "dwi.nrrd", time=0)
+    series = np.stack([xyz + 1000 * t for t in range(2)], -1)           # [x, y, z, time]
+    nrrd.write(str(tmp_path / "ts.nrrd"), np.asfortranarray(series),
+               {"kinds": ["domain", "domain", "domain", "time"], "spacings": [1, 2, 3, np.nan]},
+               index_order="F")
+    vol = load_volume(tmp_path / "ts.nrrd", time=1)
+    np.testing.assert_array_equal(vol.data, coded("float32") + 1000)
+    assert vol.spacing == (1.0, 2.0, 3.0)
+    with pytest.raises(InputError, match=r"time 2 of NRRD file .* is not one of 0\.\.1"):
+        load_volume(tmp_path / "ts.nrrd", time=2)
+    two = np.stack([dwi, dwi], -1)                                      # two list axes
+    nrrd.write(str(tmp_path / "two.nrrd"), np.asfortranarray(two),
+               {"kinds": ["list", "domain", "domain", "domain", "vector"]}, index_order="F")
+    with pytest.raises(InputError, match=r"axes 0 and 4 that both hold several channel points"):
+        load_volume(tmp_path / "two.nrrd", channel=0)
 
 
 # -- readers: MetaImage (headers written by hand) ---------------------------------------------

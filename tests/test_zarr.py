@@ -138,7 +138,7 @@ def test_channel_and_time_choice(tmp_path, head):
     path = tmp_path / "tc.zarr"
     with pytest.raises(InputError, match=r"2 time points .*--time.*0\.\.1"):
         load_volume(path, channel=0)
-    with pytest.raises(InputError, match=r"3 channel points .*0\.\.2 \(labels 'dapi', 'gfp', 'rfp'\)"):
+    with pytest.raises(InputError, match=r"3 channels .*0\.\.2 \(labels 'dapi', 'gfp', 'rfp'\)"):
         load_volume(path, time=1)
     with pytest.raises(InputError, match=r"channel 3 .* not one of 0\.\.2"):
         load_volume(path, time=0, channel=3)
@@ -184,8 +184,11 @@ def test_reader_errors_name_the_store(tmp_path, head):
         load_volume(tmp_path / "bad.zarr")
     with pytest.raises(InputError, match="level 7 .* not one of 0..2"):
         load_volume(_good(tmp_path, head), level=7)
+    np.save(tmp_path / "x.npy", np.zeros((2, 2, 2), np.float32))
     with pytest.raises(InputError, match="only for Zarr"):
         load_volume(tmp_path / "x.npy", channel=1)
+    with pytest.raises(InputError, match="level is only for Zarr"):
+        load_volume(tmp_path / "x.npy", level=0)
     with pytest.raises(InputError, match="cannot be opened as a Zarr"):
         load_volume("http://127.0.0.1:9/nothing.zarr")
 

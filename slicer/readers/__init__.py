@@ -27,8 +27,10 @@ FORMATS = {
     "dicom": (".dcm", ".dicom"), "tiff": (".ome.tif", ".ome.tiff", ".tif", ".tiff"),
     "zarr": (".zarr",),
 }
-#: Options of Zarr / OME-Zarr locations only (slicer.readers.zarr_files.read_zarr).
+#: Options of Zarr / OME-Zarr locations (slicer.readers.zarr_files.read_zarr).
 ZARR_OPTIONS = ("channel", "time", "level")
+#: Formats besides Zarr whose files may hold several 3D blocks, chosen by channel= / time=.
+BLOCK_FORMATS = ("nifti", "nrrd")
 
 
 def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name=None,
@@ -62,9 +64,13 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
         DICOM only: the SeriesInstanceUID to read from a folder holding several
         series (the error for such a folder lists them).
     zarr_options : channel=, time=, level=
-        Zarr / OME-Zarr only (:func:`slicer.readers.zarr_files.read_zarr`):
-        the channel (index or label) and time point, and a pyramid level to
-        read alone (default: every level, chosen per frame by level of detail).
+        Zarr / OME-Zarr (:func:`slicer.readers.zarr_files.read_zarr`): the
+        channel (index or label) and time point, and a pyramid level to read
+        alone (default: every level, chosen per frame by level of detail).
+        NIfTI: ``time`` picks a volume of a 4D file (fMRI, diffusion, perfusion)
+        and ``channel`` a component of a 5D one; only that block is read.
+        NRRD with more than 3 axes: ``time`` picks along an axis of kind
+        ``time``, ``channel`` along any other non-spatial one (list, vector, ...).
 
     Returns
     -------
@@ -79,9 +85,10 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
         return _zarr(path, shape, dtype, endian, series, spacing=spacing, name=name, **zarr_options)
     path = Path(path)
     fmt = _check_path(path, shape, dtype, endian, series)
+    block = _check_block_options(path, fmt, zarr_options)
     try:
         got = _dispatch(fmt, path, shape=shape, dtype=dtype, spacing=spacing, endian=endian,
-                        series=series)
+                        series=series, block=block)
     except OSError as exc:
         raise InputError(f"volume file {quote(path)} cannot be read ({exc.strerror or reason(exc)}); "
                          "check that it exists and its permissions allow reading") from None
@@ -98,11 +105,20 @@ def _check_zarr_options(path, options):
         raise TypeError(f"load_volume() got unexpected keyword argument(s) {', '.join(unknown)}")
     if _is_url(path) or _format_of_zarr(path):
         return True
-    given = [k for k, v in options.items() if v is not None]
-    if given:
-        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores, but {quote(path)} "
-                         f"is not one; leave {given[0]} out")
+    if options.get("level") is not None:
+        raise InputError(f"option level is only for Zarr / OME-Zarr stores, but {quote(path)} "
+                         "is not one; leave level out")
     return False
+
+
+def _check_block_options(path, fmt, options):
+    """``{"time": .., "channel": ..}`` for a :data:`BLOCK_FORMATS` file; refuses them elsewhere."""
+    block = {k: options.get(k) for k in ("time", "channel")}
+    given = [k for k, v in block.items() if v is not None]
+    if given and fmt not in BLOCK_FORMATS:
+        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores and NIfTI / NRRD files, "
+                         f"but {quote(path)} is {fmt}; leave {given[0]} out")
+    return block if fmt in BLOCK_FORMATS else {}
 
 
 def _is_url(path):
@@ -169,7 +185,7 @@ def _check_path(path, shape, dtype, endian, series):
     return fmt
 
 
-def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series):
+def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series, block):
     if fmt == "raw":
         from .raw import read_raw
         return read_raw(path, shape=shape, dtype=dtype, spacing=spacing, endian=endian)
@@ -180,8 +196,9 @@ def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series):
         from .tiff import read_tiff
         return read_tiff(path)
     from . import metaimage, nifti, nrrd_files, numpy_files
+    if fmt in BLOCK_FORMATS:
+        return {"nifti": nifti.read_nifti, "nrrd": nrrd_files.read_nrrd}[fmt](path, **block)
     readers = {"npy": numpy_files.read_npy, "npz": numpy_files.read_npz,
-               "nifti": nifti.read_nifti, "nrrd": nrrd_files.read_nrrd,
                "metaimage": metaimage.read_metaimage}
     return readers[fmt](path)
 

@@ -176,3 +176,27 @@ def affine_from(directions, origin, flip=None):
     m[:3, :3] = np.asarray(directions, dtype=np.float64).T
     m[:3, 3] = np.asarray(origin, dtype=np.float64)
     return m if flip is None else flip @ m
+
+
+def choose_index(where, option, value, n, axis, labels=()):
+    """The validated index along a file's ``n``-point ``option`` axis ("time" or "channel").
+
+    ``value``: an index, a channel label from ``labels``, or None (allowed only where
+    ``n == 1``).  ``axis`` names the axis in messages ("the 'c' axis").  Every refusal names the choices.
+    """
+    if option == "channel" and isinstance(value, str):
+        if value not in labels:
+            raise InputError(f"{where} has no channel labelled {value!r}; choose one of "
+                             f"{', '.join(map(repr, labels)) or 'indices 0..' + str(n - 1)}")
+        value = labels.index(value)
+    if value is None and n == 1:
+        return 0
+    choices = f"0..{n - 1}" + (f" (labels {', '.join(map(repr, labels))})"
+                               if option == "channel" and labels else "")
+    if value is None:
+        raise InputError(f"{where} has {n} {'time points' if option == 'time' else 'channels'} "
+                         f"({axis}); choose one "
+                         f"with --{option} / {option}= from {choices}")
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value < n:
+        raise InputError(f"{option} {value!r} of {where} is not one of {choices}; choose one")
+    return int(value)

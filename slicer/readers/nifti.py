@@ -1,4 +1,9 @@
-"""NIfTI-1/2 through nibabel: sform/qform orientation (already RAS+ mm), bounded reading."""
+"""NIfTI-1/2 through nibabel: sform/qform orientation (already RAS+ mm), bounded reading.
+
+A 4D or 5D file (fMRI, diffusion, perfusion; vector images) holds several 3D blocks: its
+4th dimension is time, its 5th the components of each voxel (the NIfTI standard's use
+of dim[4] and dim[5]); ``time=`` and ``channel=`` choose one, and only it is read.
+"""
 from __future__ import annotations
 
 import gzip
@@ -11,13 +16,19 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import DEFLATE_MAX_RATIO, IO_HINT, Read, check_alloc, quote, reason, xyz_to_zyx
+from ._common import (DEFLATE_MAX_RATIO, IO_HINT, Read, check_alloc, choose_index, quote, reason,
+                      xyz_to_zyx)
 
 #: NIfTI xform codes (the header's sform_code/qform_code) by number.
 XFORM_CODES = {0: "unknown", 1: "scanner", 2: "aligned", 3: "talairach", 4: "mni", 5: "template"}
 
 
-def read_nifti(path):
+#: The options that choose a 3D block, by NIfTI dimension (0-based: dim[4] is index 3).
+BLOCK_AXES = {3: "time", 4: "channel"}
+
+
+def read_nifti(path, *, time=None, channel=None):
+    """Read ``path``; ``time`` / ``channel`` choose a block of a 4D / 5D file (see the module)."""
     where = f"NIfTI file {quote(path)}"
     try:
         import nibabel
@@ -28,7 +39,7 @@ def read_nifti(path):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return _read(nibabel, path, where)
+            return _read(nibabel, path, where, {"time": time, "channel": channel})
     except (InputError, OSError, MemoryError):
         raise
     except Exception as exc:  # nibabel raises many types for broken files
@@ -36,26 +47,55 @@ def read_nifti(path):
                          ".nii/.nii.gz file") from None
 
 
-def _read(nibabel, path, where):
+def _read(nibabel, path, where, picks):
     img = nibabel.load(str(path))          # header only; the data stay on disk
     header = img.header
     shape = tuple(int(n) for n in header.get_data_shape())
     dtype = header.get_data_dtype()
     _check_size(path, where, header, shape, dtype)
+    block, chosen = _block(shape, where, picks)
     pixdim = [float(v) for v in header["pixdim"][1:4]]
     if not all(math.isfinite(v) and v != 0 for v in pixdim[:len(shape)]):
         raise InputError(f"{where} has voxel sizes (pixdim) {pixdim}; each must be a finite "
                          "non-zero length: fix the header (nibabel: img.header.set_zooms)")
     affine, note = _best_affine(header, where)
-    # dataobj applies scl_slope/scl_inter when set; uncompressed files are memory-mapped.
-    arr = np.asanyarray(img.dataobj)
+    # dataobj applies scl_slope/scl_inter when set; uncompressed files are memory-mapped,
+    # and indexing it reads only the chosen block.
+    arr = np.asanyarray(img.dataobj[block] if block else img.dataobj)
     meta = {"nifti_affine": np.asarray(img.affine, dtype=np.float64),
             "sform_code": XFORM_CODES.get(int(header["sform_code"]), "unknown"),
             "qform_code": XFORM_CODES.get(int(header["qform_code"]), "unknown"),
-            "units": header.get_xyzt_units()[0]}
+            "units": header.get_xyzt_units()[0], **chosen}
     spacing = tuple(abs(v) for v in pixdim) if affine is None else None
     return Read(xyz_to_zyx(arr, where), spacing=spacing, affine=affine, meta=meta,
                 notes=[note] if note else [])
+
+
+def _block(shape, where, picks):
+    """The index of the chosen 3D block (None for a 3D file) and ``{option: index}`` chosen."""
+    for option, value in picks.items():
+        axis = next(a for a, o in BLOCK_AXES.items() if o == option)
+        if value is not None and len(shape) <= axis:
+            raise InputError(f"{where} has no {option} axis (shape {shape}); leave --{option} "
+                             f"({option}=) out")
+    if len(shape) <= 3:
+        return None, {}
+    extra = {a + 1: n for a, n in enumerate(shape) if a > max(BLOCK_AXES) and n != 1}
+    if extra:
+        raise InputError(f"{where} has shape {shape}: dimensions {sorted(extra)} hold more than "
+                         "one block and only time (4th) and channel (5th) can be chosen; write "
+                         "one 3D block per file")
+    index, chosen = [slice(None)] * 3, {}
+    for a in range(3, len(shape)):
+        option = BLOCK_AXES.get(a)
+        if option is None:
+            index.append(0)
+            continue
+        label = f"{'4th' if a == 3 else '5th'} axis"
+        index.append(choose_index(where, option, picks[option], shape[a], label))
+        if shape[a] > 1 or picks[option] is not None:
+            chosen[option] = index[-1]
+    return tuple(index), chosen
 
 
 def _check_raw_pixdim(path, where):
@@ -102,7 +142,8 @@ def _check_size(path, where, header, shape, dtype):
     # Scaled data become float64 before the float32 conversion.
     slope = header["scl_slope"]
     scaled = np.isfinite(slope) and slope not in (0, 1)
-    check_alloc(need * (8 // dtype.itemsize if scaled else 1) if dtype.itemsize else need, where)
+    block = math.prod(shape[:3]) * dtype.itemsize       # one 3D block is read (_block)
+    check_alloc(block * (8 // dtype.itemsize if scaled else 1) if dtype.itemsize else block, where)
 
 
 def _best_affine(header, where):

@@ -3,6 +3,11 @@
 Orientation: ``space directions`` row a is the world step of axis a, ``space
 origin`` the position of node 0, both in the frame named by ``space``
 (converted to RAS+: LPS flips x and y).
+
+A file with more than three axes (diffusion, time series, vector or colour images) has
+three spatial ones, those with a space direction (or, without directions, of kind
+``domain``/``space``), and others of one point each or chosen: an axis of kind ``time``
+by ``time=``, any other (``list``, ``vector``, ``RGB-color``, ...) by ``channel=``.
 """
 from __future__ import annotations
 
@@ -12,8 +17,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import (IO_HINT, Read, affine_from, check_alloc, inflate, quote, reason,
-                      xyz_to_zyx)
+from ._common import (IO_HINT, Read, affine_from, check_alloc, choose_index, inflate, quote,
+                      reason, xyz_to_zyx)
 
 #: Sign of each RAS axis in the patient spaces NRRD names (world_ras = diag(sign) @ world_space).
 PATIENT_SPACES = {"right-anterior-superior": (1, 1, 1), "ras": (1, 1, 1),
@@ -24,7 +29,8 @@ _ENCODINGS = {"raw": "raw", "gzip": "gzip", "gz": "gzip", "bzip2": "bzip2", "bz2
               "ascii": "text", "text": "text", "txt": "text"}
 
 
-def read_nrrd(path):
+def read_nrrd(path, *, time=None, channel=None):
+    """Read ``path``; ``time`` / ``channel`` choose a block of a file with more than 3 axes."""
     where = f"NRRD file {quote(path)}"
     try:
         import nrrd
@@ -49,13 +55,64 @@ def read_nrrd(path):
         raise InputError(f"{where} has sizes {sizes}; each must be a whole number >= 1")
     if dtype.itemsize > 1:
         dtype = dtype.newbyteorder(">" if header.get("endian") == "big" else "<")
+    spatial = _spatial_axes(header, sizes, where)
+    index, chosen = _block(header, sizes, spatial, where, {"time": time, "channel": channel})
     arr = _read_data(path, where, header, start, sizes, dtype)
-    data = xyz_to_zyx(arr.reshape(sizes[::-1]).T, where)
-    affine, spacing, notes = _geometry(header, where)
-    meta = {"nrrd_header": {k: v for k, v in header.items() if k not in ("data file", "datafile")}}
+    data = xyz_to_zyx(arr.reshape(sizes[::-1]).T[index], where)
+    affine, spacing, notes = _geometry(header, where, spatial)
+    meta = {"nrrd_header": {k: v for k, v in header.items() if k not in ("data file", "datafile")},
+            **chosen}
     if header.get("space") is not None:
         meta["space"] = header["space"]
     return Read(data, spacing=spacing, affine=affine, meta=meta, notes=notes)
+
+
+def _spatial_axes(header, sizes, where):
+    """The three spatial axes (file order): with a space direction, else of a domain kind."""
+    if len(sizes) <= 3:
+        return list(range(len(sizes)))
+    rows = header.get("space directions")
+    kinds = [str(k).lower() for k in header.get("kinds") or []]
+    if rows is not None and np.ndim(rows) == 2 and len(rows) == len(sizes):
+        axes = [a for a, row in enumerate(np.asarray(rows, np.float64)) if np.all(np.isfinite(row))]
+        why = "a space direction"
+    elif len(kinds) == len(sizes):
+        axes = [a for a, k in enumerate(kinds) if k in ("domain", "space")]
+        why = "kind domain or space"
+    else:
+        axes, why = [0, 1, 2], None
+    if len(axes) != 3:
+        raise InputError(f"{where} has {len(sizes)} axes (sizes {sizes}) of which {len(axes)} have "
+                         f"{why}; a volume needs exactly 3 spatial axes: fix the header")
+    return axes
+
+
+def _block(header, sizes, spatial, where, picks):
+    """The index of the chosen block into the [axis 0, axis 1, ...] array, and the choices."""
+    kinds = [str(k).lower() for k in header.get("kinds") or []]
+    index, chosen, axes = [], {}, {}
+    for a, n in enumerate(sizes):
+        if a in spatial:
+            index.append(slice(None))
+            continue
+        kind = kinds[a] if len(kinds) == len(sizes) else "unknown"
+        option = "time" if kind == "time" else "channel"
+        if n > 1 and axes.get(option, (None, 1))[1] > 1:
+            raise InputError(f"{where} has axes {axes[option][0]} and {a} that both hold several "
+                             f"{option} points; only one time and one channel axis can be chosen")
+        if n > 1 or option not in axes:
+            axes[option] = (a, n)
+        index.append(0)
+    for option, value in picks.items():
+        if value is not None and option not in axes:
+            raise InputError(f"{where} has no {option} axis (sizes {sizes}); leave --{option} "
+                             f"({option}=) out")
+    for option, (a, n) in axes.items():
+        kind = kinds[a] if len(kinds) == len(sizes) else "unknown"
+        index[a] = choose_index(where, option, picks[option], n, f"axis {a}, kind {kind}")
+        if n > 1 or picks[option] is not None:
+            chosen[option] = index[a]
+    return tuple(index), chosen
 
 
 def _read_data(path, where, header, start, sizes, dtype):
@@ -120,19 +177,22 @@ def _read_text(source, offset, sizes, dtype, where):
     return values.astype(dtype.newbyteorder("="))
 
 
-def _geometry(header, where):
-    """(affine or None, spacing or None, notes) from the orientation fields."""
+def _geometry(header, where, spatial):
+    """(affine or None, spacing or None, notes) from the orientation fields of the spatial axes."""
     directions = header.get("space directions")
     if directions is None:
         spacings = header.get("spacings")
         if spacings is None:
             return None, None, []
-        values = [float(v) for v in np.asarray(spacings, dtype=np.float64).reshape(-1)[:3]]
+        values = np.asarray(spacings, dtype=np.float64).reshape(-1)
+        values = [float(v) for v in (values[spatial] if values.size > max(spatial) else values[:3])]
         if len(values) < 3 or not all(math.isfinite(v) and v > 0 for v in values):
             raise InputError(f"{where} has spacings {values}; the first three must be finite "
                              "lengths > 0: fix the header (or delete the field and pass --spacing)")
         return None, tuple(values), []
     rows = np.asarray(directions, dtype=np.float64)
+    if rows.ndim == 2 and rows.shape[0] > max(spatial):
+        rows = rows[spatial]
     if rows.ndim != 2 or rows.shape[0] < 3 or rows.shape[1] != 3 or not np.all(np.isfinite(rows[:3])):
         raise InputError(f"{where} has space directions {rows.tolist()}; the three spatial axes "
                          "need finite 3D vectors (NaN or 'none' leaves the voxel size unknown): fix "

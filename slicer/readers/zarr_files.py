@@ -25,7 +25,7 @@ import numpy as np
 from preint.errors import InputError
 
 from ..lazy import LazyArray, Selection
-from ._common import quote, reason
+from ._common import choose_index, quote, reason
 
 __all__ = ["read_zarr", "is_zarr_location", "CountingStore", "ReadCounts", "UNITS_MM", "MARKERS"]
 
@@ -179,26 +179,15 @@ def _lead_index(group, path0, axes, ome, where, channel, time):
         kind = a.get("type")
         option = {"time": "time", "channel": "channel"}.get(kind)
         value = {"time": time, "channel": channel}.get(kind)
-        if option == "channel" and isinstance(value, str):
-            if value not in labels:
-                raise InputError(f"{where} has no channel labelled {value!r}; choose one of "
-                                 f"{', '.join(map(repr, labels)) or 'indices 0..' + str(n - 1)}")
-            value = labels.index(value)
-        if value is None and n == 1:
-            value = 0
-        choices = f"0..{n - 1}" + (f" (labels {', '.join(map(repr, labels))})"
-                                   if option == "channel" and labels else "")
-        if option is None and n != 1:
-            raise InputError(f"{where} has a {kind or 'custom'} axis {a['name']!r} of {n}; only "
-                             "time and channel axes can be chosen (--time, --channel)")
-        if value is None:
-            raise InputError(f"{where} has {n} {option} points ({a['name']!r} axis); choose one "
-                             f"with --{option} / {option}= from {choices}")
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value < n:
-            raise InputError(f"{option} {value!r} of {where} is not one of {choices}; choose one")
-        lead.append(int(value))
-        if option:
-            meta[option] = int(value)
+        if option is None:
+            if n != 1:
+                raise InputError(f"{where} has a {kind or 'custom'} axis {a['name']!r} of {n}; only "
+                                 "time and channel axes can be chosen (--time, --channel)")
+            lead.append(0)
+            continue
+        value = choose_index(where, option, value, n, f"{a['name']!r} axis", labels)
+        lead.append(value)
+        meta[option] = value
     return tuple(lead), meta
 
 
