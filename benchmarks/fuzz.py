@@ -435,6 +435,14 @@ BAD_VALUES = {
     "--seed": ["-1", "1.5", "abc"],
     "--bit-depth": ["7", "32"],
     "--method": ["mc"], "--slicing": ["1d"], "--compositing": ["add"], "--projection": ["fisheye"],
+    "--slabs-per-fragment": ["0", "-2", "x", "100", "1.5"],
+    "--adaptive": ["0", "-1", "nan"], "--bricks": ["0", "1", "-8", "1e9"],
+    "--crop": [("5", "1", "0", "16", "0", "16"), ("50", "60", "0", "16", "0", "16"),
+               ("0", "40", "0", "40", "-9", "-1"), ("nan", "1", "0", "1", "0", "1")],
+    "--clip": [("0", "0", "1", "500"), ("nan", "0", "0", "0"), ("0", "0", "0", "1")],
+    "--time": ["0", "-1"], "--channel": ["1", "red"], "--series": ["1.2.3"],
+    "--pyramid-level": ["5", "-1"], "--workers": ["0", "-1"], "--split": ["all"],
+    "--filter": ["quadratic"],
 }
 GOOD_VALUES = {
     "--range": [("-1e3", "2e3"), ("data",), ("-0.5", "1.5")], "--azimuth": ["-45", "-1e3", "720"],
@@ -443,6 +451,9 @@ GOOD_VALUES = {
                                                                                   "world:0,-1,0"],
     "--rate": ["0.5", "2", "1e-300"], "--bit-depth": ["16"], "--projection": ["perspective"],
     "--slicing": ["2d"], "--method": ["riemann"],
+    "--slabs-per-fragment": ["1", "3", "auto"], "--bricks": ["8"], "--split": ["nodes"],
+    "--filter": ["cubic"], "--crop": [("0", "100", "0", "16", "-5", "16")],
+    "--clip": [("0", "0", "1", "0.5")], "--adaptive": [("0.05", "--bricks", "16")],
 }
 
 
