@@ -64,13 +64,9 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
         DICOM only: the SeriesInstanceUID to read from a folder holding several
         series (the error for such a folder lists them).
     zarr_options : channel=, time=, level=
-        Zarr / OME-Zarr (:func:`slicer.readers.zarr_files.read_zarr`): the
-        channel (index or label) and time point, and a pyramid level to read
-        alone (default: every level, chosen per frame by level of detail).
-        NIfTI: ``time`` picks a volume of a 4D file (fMRI, diffusion, perfusion)
-        and ``channel`` a component of a 5D one; only that block is read.
-        NRRD with more than 3 axes: ``time`` picks along an axis of kind
-        ``time``, ``channel`` along any other non-spatial one (list, vector, ...).
+        The channel (index, or an OME-Zarr label) and time point of a Zarr,
+        4D/5D NIfTI or NRRD file (docs/volumes.md, "4D and 5D files"); a Zarr
+        pyramid level to read alone (default: all, chosen per frame).
 
     Returns
     -------
