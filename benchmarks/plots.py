@@ -210,7 +210,7 @@ def image_grid(grid, path, *, background=(1.0, 1.0, 1.0), vmax=None, scale=None)
     ----------
     grid : dict
         ``reference`` (H, W, 4) and ``renders`` ``{method: (H, W, 4)}``
-        premultiplied linear RGBA, plus ``slices`` for the caption.
+        premultiplied linear RGBA, plus ``slices`` for the captions (optional).
     path : str or Path
     background : 3 floats
         Linear RGB the renders are shown over.
@@ -258,7 +258,7 @@ def image_grid(grid, path, *, background=(1.0, 1.0, 1.0), vmax=None, scale=None)
     panel(legend, 0, 1, f"|error| 0..{vmax:.3g}")
     for k, (m, img) in enumerate(grid["renders"].items(), start=1):
         panel(to_display(np.asarray(img, np.float32), background=background)[..., :3], k, 0,
-              f"{m} ({grid['slices']})")
+              f"{m} ({grid['slices']})" if "slices" in grid else m)
         panel(heat_colors(errs[m], vmax), k, 1, f"max {errs[m].max():.3g}")
     with atomic_path(path, force=True) as tmp:
         canvas.save(tmp, format="PNG", optimize=True)

@@ -1,4 +1,4 @@
-"""VTK's GPU ray caster on a slicer frame's data, TF, image size and sample distance (timing only).
+"""VTK's GPU ray caster on a slicer frame's data, TF, image size and sample distance.
 
 ``vtk_frame_ms(volume, camera, classification, info)`` renders the volume's box-frame
 grid with ``vtkGPUVolumeRayCastMapper`` offscreen (llvmpipe here), sample distance =
@@ -6,6 +6,8 @@ the frame's slab spacing, automatic adjustment off, the TF as VTK colour and sca
 opacity with opacity unit distance 1 (``alpha_i = 1 - exp(-tau_i)``), camera from
 :func:`slicer.frameplan.box_view`.  Returns ``{"ms": median, "error": None}`` or
 ``{"ms": None, "error": why}`` when VTK or its offscreen window is missing.
+``vtk_frame_image`` returns VTK's image itself (RGBA read back as floats, over a black
+background: premultiplied, 8-bit precision), ``vtk_images`` in a spawned process.
 """
 from __future__ import annotations
 
@@ -14,7 +16,8 @@ import time
 
 import numpy as np
 
-__all__ = ["vtk_frame_ms", "vtk_cases", "vtk_scenes", "load_source"]
+__all__ = ["vtk_frame_ms", "vtk_frame_image", "vtk_cases", "vtk_scenes", "vtk_images",
+           "load_source"]
 
 _CACHE = {}
 
@@ -69,29 +72,51 @@ def _camera(ren, volume, camera):
     ren.ResetCameraClippingRange()
 
 
-def vtk_frame_ms(volume, camera, classification, info, repeats=3, value_range=None):
+def _scene(volume, camera, classification, sample_distance, value_range):
+    """VTK's offscreen window and volume actor for the frame, rendered once."""
+    import vtk
+
     from slicer.options import sized_classification
+    mapper = vtk.vtkGPUVolumeRayCastMapper()
+    mapper.SetInputData(_image(volume))
+    mapper.SetAutoAdjustSampleDistances(False)
+    mapper.SetSampleDistance(float(sample_distance))
+    actor = vtk.vtkVolume()
+    actor.SetMapper(mapper)
+    n = sized_classification(classification)[0].table_size          # table_size="auto"
+    actor.SetProperty(_property(classification.tf, n, value_range))
+    ren = vtk.vtkRenderer()
+    ren.AddVolume(actor)
+    ren.SetBackground(0.0, 0.0, 0.0)
+    win = vtk.vtkRenderWindow()
+    win.SetOffScreenRendering(1)
+    win.SetMultiSamples(0)
+    win.SetSize(camera.width, camera.height)
+    win.AddRenderer(ren)
+    _camera(ren, volume, camera)
+    win.Render()
+    return win, actor
+
+
+def vtk_frame_image(volume, camera, classification, sample_distance, value_range=None):
+    """VTK's image of the frame, ``(H, W, 4)`` float32 rows top first, or raises."""
+    import vtk
+    from vtk.util import numpy_support
+    win, _ = _scene(volume, camera, classification, sample_distance, value_range)
+    arr = vtk.vtkFloatArray()
+    win.GetRGBAPixelData(0, 0, camera.width - 1, camera.height - 1, 0, arr)
+    win.Finalize()
+    img = numpy_support.vtk_to_numpy(arr).reshape(camera.height, camera.width, 4)
+    return np.ascontiguousarray(img[::-1], dtype=np.float32)
+
+
+def vtk_frame_ms(volume, camera, classification, info, repeats=3, value_range=None):
     try:
-        import vtk
+        import vtk  # noqa: F401
     except ImportError as exc:
         return {"ms": None, "error": f"vtk not installed ({exc})"}
     try:
-        mapper = vtk.vtkGPUVolumeRayCastMapper()
-        mapper.SetInputData(_image(volume))
-        mapper.SetAutoAdjustSampleDistances(False)
-        mapper.SetSampleDistance(float(info.slab_spacing))
-        actor = vtk.vtkVolume()
-        actor.SetMapper(mapper)
-        n = sized_classification(classification)[0].table_size          # table_size="auto"
-        actor.SetProperty(_property(classification.tf, n, value_range))
-        ren = vtk.vtkRenderer()
-        ren.AddVolume(actor)
-        win = vtk.vtkRenderWindow()
-        win.SetOffScreenRendering(1)
-        win.SetSize(camera.width, camera.height)
-        win.AddRenderer(ren)
-        _camera(ren, volume, camera)
-        win.Render()
+        win, actor = _scene(volume, camera, classification, info.slab_spacing, value_range)
         times = []
         for _ in range(repeats):
             actor.Modified()
@@ -144,13 +169,38 @@ def _scene_worker(image, jobs):
     return out
 
 
+def _image_worker(jobs):
+    from preint import get_preset
+    from slicer.options import Classification
+    volumes, out = {}, []
+    for source, preset, camera, distance, value_range in jobs:
+        if source not in volumes:
+            volumes.clear()
+            volumes[source] = load_source(source)
+        cls = Classification(tf=get_preset(preset))
+        out.append(vtk_frame_image(volumes[source], camera, cls, distance, value_range))
+    return out
+
+
+def vtk_images(jobs):
+    """:func:`vtk_frame_image` per ``(source, preset, Camera, sample distance, (lo, hi))``.
+
+    ``source`` as :func:`load_source`; a spawned process, as :func:`vtk_cases`.
+    """
+    import multiprocessing
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        return pool.apply(_image_worker, (list(jobs),))
+
+
 def load_source(source):
-    """The volume of ``source``: ``("ct_head", (nx, ny, nz))`` or ``("file", path)``."""
+    """The volume of ``source``: ``("ct_head", (nx, ny, nz))`` or ``("file", path[, factor])``
+    (``factor`` > 1: :meth:`slicer.volume.Volume.downsample` by it)."""
     if source[0] == "ct_head":
         from slicer.synthetic import ct_head
         return ct_head(shape=tuple(source[1]))
     from slicer.volume import load_volume
-    return load_volume(source[1])
+    vol = load_volume(source[1])
+    return vol.downsample(source[2]) if len(source) > 2 and source[2] > 1 else vol
 
 
 def vtk_scenes(image, jobs):
