@@ -120,15 +120,17 @@ def _add_volume_options(p, *, required=True):
     g.add_argument("--endian", choices=("little", "big"), help="byte order of a raw file")
     g.add_argument("--series", metavar="UID",
                    help="DICOM: the SeriesInstanceUID to read from a folder holding several series")
-    z = p.add_argument_group("blocks of 4D/5D files and Zarr / OME-Zarr options (docs/volumes.md)")
+    z = p.add_argument_group("volumes of 4D/5D files and multi-phase series; Zarr / OME-Zarr "
+                             "options (docs/volumes.md)")
     z.add_argument("--channel", type=_channel, metavar="C",
                    help="the channel to render (index from 0, or an OME-Zarr label): OME-Zarr, "
-                        "NIfTI (5th dimension), NRRD (a list/vector axis); needed when there are "
-                        "several")
+                        "NIfTI (5th dimension), NRRD (a list/vector axis), DICOM (EchoNumbers); "
+                        "needed when there are several")
     z.add_argument("--time", type=int, metavar="T",
                    help="the time point to render (index from 0): OME-Zarr, NIfTI (4th "
-                        "dimension: fMRI, diffusion), NRRD (an axis of kind time); needed when "
-                        "there are several")
+                        "dimension: fMRI, diffusion), NRRD (an axis of kind time), DICOM (phases "
+                        "by TemporalPositionIdentifier, TriggerTime or AcquisitionNumber); needed "
+                        "when there are several")
     z.add_argument("--pyramid-level", type=int, metavar="K", dest="pyramid_level",
                    help="OME-Zarr: draw pyramid level K (0 finest; default: the level whose "
                         "voxels project to about one pixel)")

@@ -4,8 +4,10 @@ import numpy as np
 
 def ct_slice(path, pixels, *, position, orientation=(1, 0, 0, 0, 1, 0), pixel_spacing=(0.5, 0.8),
              slope=1.0, intercept=-1024.0, series_uid="1.2.3.4.5", description="head",
-             transfer_syntax=None, instance=1, encapsulated=None):
-    """Write one CT Image Storage slice; ``pixels[row, col]`` int16 stored values."""
+             transfer_syntax=None, instance=1, encapsulated=None, header=None):
+    """Write one CT Image Storage slice; ``pixels[row, col]`` int16 stored values.
+
+    ``header``: more elements by keyword (``{"TriggerTime": "350"}``)."""
     from pydicom.dataset import Dataset, FileMetaDataset
     from pydicom.uid import CTImageStorage, ExplicitVRLittleEndian, generate_uid
 
@@ -26,6 +28,8 @@ def ct_slice(path, pixels, *, position, orientation=(1, 0, 0, 0, 1, 0), pixel_sp
     ds.ImagePositionPatient = [f"{v:.10g}" for v in position]
     ds.RescaleSlope, ds.RescaleIntercept = f"{slope:.10g}", f"{intercept:.10g}"
     ds.PixelData = np.ascontiguousarray(pixels, dtype="<i2").tobytes()
+    for key, value in (header or {}).items():
+        setattr(ds, key, value)
     if encapsulated is not None:        # compressed transfer syntaxes: a fragment sequence
         ds.PixelData = encapsulated
         ds["PixelData"].VR = "OB"

@@ -205,3 +205,46 @@ def test_negative_stored_values_stay_int16(tmp_path):
     vol = load_volume(tmp_path / "neg")
     assert vol.data.dtype == np.int16 and vol.data_range == (-2000.0, -1655.0)
     np.testing.assert_array_equal(vol.data, data)
+
+
+def _phases(folder, volumes, headers):
+    """Write each ``volumes[p]`` as one phase of one series, slices at the same positions."""
+    folder.mkdir(parents=True)
+    for p, (data, header) in enumerate(zip(volumes, headers)):
+        for k in range(data.shape[0]):
+            ct_slice(folder / f"p{p}_s{k}.dcm", data[k], position=(10.0, -20.0, 30.0 + 1.5 * k),
+                     instance=100 * p + k + 1, header=header)
+
+
+def test_phases_chosen_by_time_and_echo(tmp_path):
+    """Repeated slice positions: time points by TemporalPositionIdentifier / TriggerTime, echoes."""
+    vols = [stored() + 100 * p for p in range(3)]
+    _phases(tmp_path / "cardiac", vols, [{"TriggerTime": t} for t in ("700", "0", "350")])
+    for t, p in enumerate((1, 2, 0)):                    # time points in the order of their values
+        vol = load_volume(tmp_path / "cardiac", time=t)
+        np.testing.assert_array_equal(vol.data, vols[p].astype(np.int32) - 1024)
+        assert vol.metadata["time_key"] == "TriggerTime" and vol.metadata["time"] == t
+        assert vol.spacing == pytest.approx((0.8, 0.5, 1.5))
+    with pytest.raises(InputError, match=r"has 3 time points \(TriggerTime 0, 350, 700\); choose one "
+                                         r"with --time / time= from 0\.\.2"):
+        load_volume(tmp_path / "cardiac")
+    with pytest.raises(InputError, match=r"has no channel axis"):
+        load_volume(tmp_path / "cardiac", time=0, channel=0)
+    # Two time points x two echoes; TemporalPositionIdentifier wins over AcquisitionNumber.
+    headers = [{"TemporalPositionIdentifier": tp, "AcquisitionNumber": str(7 - p), "EchoNumbers": e}
+               for p, (tp, e) in enumerate([("1", "1"), ("1", "2"), ("2", "1"), ("2", "2")])]
+    vols = [stored() + 10 * p for p in range(4)]
+    _phases(tmp_path / "dyn", vols, headers)
+    vol = load_volume(tmp_path / "dyn", time=1, channel=0)
+    np.testing.assert_array_equal(vol.data, vols[2].astype(np.int32) - 1024)
+    assert (vol.metadata["time_key"], vol.metadata["channel_key"]) == \
+        ("TemporalPositionIdentifier", "EchoNumbers")
+    with pytest.raises(InputError, match=r"has 2 channels \(EchoNumbers 1, 2\)"):
+        load_volume(tmp_path / "dyn", time=0)
+    # Nothing tells two slices at one position apart: the old sentence names them.
+    _phases(tmp_path / "same", [stored(), stored()], [{}, {}])
+    with pytest.raises(InputError, match=r"two slices at position 30 mm"):
+        load_volume(tmp_path / "same")
+    with pytest.raises(InputError, match=r"has no time axis \(no repeated slice positions"):
+        ct_series(tmp_path / "one", stored())
+        load_volume(tmp_path / "one", time=0)

@@ -30,7 +30,7 @@ FORMATS = {
 #: Options of Zarr / OME-Zarr locations (slicer.readers.zarr_files.read_zarr).
 ZARR_OPTIONS = ("channel", "time", "level")
 #: Formats besides Zarr whose files may hold several 3D blocks, chosen by channel= / time=.
-BLOCK_FORMATS = ("nifti", "nrrd")
+BLOCK_FORMATS = ("nifti", "nrrd", "dicom")
 
 
 def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name=None,
@@ -65,7 +65,8 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
         series (the error for such a folder lists them).
     zarr_options : channel=, time=, level=
         The channel (index, or an OME-Zarr label) and time point of a Zarr,
-        4D/5D NIfTI or NRRD file (docs/volumes.md, "4D and 5D files"); a Zarr
+        4D/5D NIfTI or NRRD file or multi-phase DICOM series (docs/volumes.md,
+        "4D and 5D files"); a Zarr
         pyramid level to read alone (default: all, chosen per frame).
 
     Returns
@@ -112,7 +113,7 @@ def _check_block_options(path, fmt, options):
     block = {k: options.get(k) for k in ("time", "channel")}
     given = [k for k, v in block.items() if v is not None]
     if given and fmt not in BLOCK_FORMATS:
-        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores and NIfTI / NRRD files, "
+        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores, NIfTI, NRRD and DICOM, "
                          f"but {quote(path)} is {fmt}; leave {given[0]} out")
     return block if fmt in BLOCK_FORMATS else {}
 
@@ -187,7 +188,7 @@ def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series, block):
         return read_raw(path, shape=shape, dtype=dtype, spacing=spacing, endian=endian)
     if fmt == "dicom":
         from .dicom import read_dicom
-        return read_dicom(path, series=series)
+        return read_dicom(path, series=series, **block)
     if fmt == "tiff":
         from .tiff import read_tiff
         return read_tiff(path)

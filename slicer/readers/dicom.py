@@ -6,6 +6,11 @@ PixelSpacing is (between rows, between columns); ImagePositionPatient is the
 centre of the first pixel.  Patient coordinates are LPS mm; the affine passed
 on is RAS+ (x and y flipped).  Slices are sorted by their position along the
 normal row x column, which becomes k.
+
+A series whose slices repeat positions (cardiac phases, dynamic or multi-echo series)
+holds several volumes: the first of TemporalPositionIdentifier, TriggerTime and
+AcquisitionNumber that varies tells the time points apart (``time=``, in the order of its
+values), EchoNumbers the echoes (``channel=``); one is read.
 """
 from __future__ import annotations
 
@@ -18,13 +23,18 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import IO_HINT, LPS_TO_RAS, Read, check_alloc, quote, reason
+from ._common import IO_HINT, LPS_TO_RAS, Read, check_alloc, choose_index, quote, reason
 from .folders import is_dicom_file
 
 #: Slice gaps count as uniform within 1 % or 0.01 mm, whichever is larger.
 GAP_RTOL, GAP_ATOL = 0.01, 0.01
 #: Direction cosines of different slices agree within this (they are written with ~6 digits).
 ORIENT_TOL = 1e-4
+
+
+#: Header fields that tell a series' volumes apart, and the option choosing among them.
+PHASE_KEYS = (("TemporalPositionIdentifier", "time"), ("TriggerTime", "time"),
+              ("AcquisitionNumber", "time"), ("EchoNumbers", "channel"))
 
 
 @dataclass
@@ -51,11 +61,12 @@ def _pydicom(where):
     return pydicom
 
 
-def read_dicom(path, *, series=None):
+def read_dicom(path, *, series=None, time=None, channel=None):
+    """Read a series; ``time`` / ``channel`` choose a volume of a multi-phase one (module doc)."""
     where = f"DICOM {'folder' if path.is_dir() else 'file'} {quote(path)}"
     pydicom = _pydicom(where)
     try:
-        return _read(pydicom, path, series, where)
+        return _read(pydicom, path, series, where, {"time": time, "channel": channel})
     except (InputError, OSError, MemoryError):
         raise
     except Exception as exc:  # pydicom's values of damaged headers fail in many ways
@@ -63,13 +74,14 @@ def read_dicom(path, *, series=None):
                          "what DICOM allows") from None
 
 
-def _read(pydicom, path, series, where):
+def _read(pydicom, path, series, where, picks):
     if path.is_file():
         ds = _header(pydicom, path)
         if "Rows" not in ds or "Columns" not in ds:
             raise InputError(f"{where} holds no image (no Rows/Columns); it is not an image file "
                              "or it is damaged")
         if int(getattr(ds, "NumberOfFrames", 1) or 1) > 1:
+            _no_phases(picks, where)
             return _from_slices(_enhanced_frames(pydicom, path, ds), where,
                                 _series_meta(ds, 1))
         # One slice of a series: read the whole series from its folder.
@@ -84,9 +96,78 @@ def _read(pydicom, path, series, where):
             raise InputError(f"series {uid} in {where} mixes multi-frame files with others; "
                              "give one multi-frame file (path/to/file.dcm)")
         fpath, ds = headers[0]
+        _no_phases(picks, where)
         return _from_slices(_enhanced_frames(pydicom, fpath, ds), where, _series_meta(ds, 1))
     slices = [_classic_slice(pydicom, fpath, ds) for fpath, ds in headers]
-    return _from_slices(slices, where, _series_meta(headers[0][1], len(slices)))
+    slices, chosen = _choose_phase([ds for _, ds in headers], slices, where, picks)
+    return _from_slices(slices, where, {**_series_meta(headers[0][1], len(slices)), **chosen})
+
+
+def _no_phases(picks, where):
+    for option, value in picks.items():
+        if value is not None:
+            raise InputError(f"{where} is one multi-frame image with no {option} axis that can "
+                             f"be chosen; leave --{option} ({option}=) out")
+
+
+def _choose_phase(headers, slices, where, picks):
+    """The slices of the chosen volume of a series with repeated positions, and the choices."""
+    keys = _phase_keys(headers, [tuple(np.round(s.position, 2)) for s in slices])
+    chosen, keep = {}, np.ones(len(slices), bool)
+    for option, value in picks.items():
+        if option not in keys:
+            if value is not None:
+                raise InputError(f"{where} has no {option} axis (no repeated slice positions "
+                                 f"told apart by {', '.join(k for k, o in PHASE_KEYS if o == option)}); "
+                                 f"leave --{option} ({option}=) out")
+            continue
+        key, values = keys[option]
+        distinct = sorted(set(values))
+        shown = ", ".join(f"{v:g}" for v in distinct[:4]) + (", ..." if len(distinct) > 4 else "")
+        index = choose_index(where, option, value, len(distinct), f"{key} {shown}")
+        keep &= np.array(values) == distinct[index]
+        chosen.update({option: index, f"{option}_key": key, f"{option}_value": distinct[index]})
+    return [s for s, k in zip(slices, keep) if k], chosen
+
+
+def _phase_keys(headers, positions):
+    """``{option: (key, per-slice values)}`` that split repeated positions into equal volumes.
+
+    Empty when no position repeats, or when no combination of a time key and EchoNumbers
+    gives volumes of one size with one slice per position (``_check_gaps`` then names two
+    slices at one position).
+    """
+    if len(set(positions)) == len(positions):
+        return {}
+    varying = {key: values for key, _ in PHASE_KEYS
+               for values in [[_phase_value(ds, key) for ds in headers]]
+               if None not in values and len(set(values)) > 1}
+    times = [k for k, o in PHASE_KEYS if o == "time" and k in varying] + [None]
+    echoes = [k for k, o in PHASE_KEYS if o == "channel" and k in varying] + [None]
+    for tk in times:
+        for ek in echoes:
+            if tk is None and ek is None:
+                continue
+            groups = {}
+            for k, pos in enumerate(positions):
+                label = (varying[tk][k] if tk else None, varying[ek][k] if ek else None)
+                groups.setdefault(label, []).append(pos)
+            sizes = {len(g) for g in groups.values()}
+            if len(sizes) == 1 and all(len(set(g)) == len(g) for g in groups.values()):
+                return {o: (k, varying[k]) for o, k in (("time", tk), ("channel", ek)) if k}
+    return {}
+
+
+def _phase_value(ds, key):
+    """The header's ``key`` as a float (first value of a multi-valued one), or None."""
+    value = getattr(ds, key, None)
+    if value is None or value == "":
+        return None
+    try:
+        return float(value[0] if isinstance(value, (list, tuple)) or hasattr(value, "__len__")
+                     and not isinstance(value, str) else value)
+    except (TypeError, ValueError, IndexError):
+        return None
 
 
 def _header(pydicom, fpath):
