@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_path, check_writable
-from .errors import InputError, interrupted, reason, watch_sigint
+from .errors import InputError, interrupted, reason, stdout_closed, watch_sigint
 
 UNITS = """units:
   extinction   tau per world unit (world units = the volume's voxel-spacing units, e.g. mm)
@@ -124,6 +124,8 @@ def main(argv=None):
         return 130
     except InputError as e:
         return _fail(str(e))
+    except BrokenPipeError:            # `preint info t.npz | head -1`: the reader has what it wanted
+        return stdout_closed()
     except MemoryError:
         return _fail("out of memory; use a smaller --size or fewer --num-lengths")
     except OSError as e:

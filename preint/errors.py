@@ -48,6 +48,26 @@ def interrupted(exc) -> bool:
     return isinstance(exc, KeyboardInterrupt) or _SIGINT["seen"]
 
 
+#: Exit status when the reader of stdout went away (128 + SIGPIPE, as a shell reports it).
+BROKEN_PIPE = 141
+
+
+def stdout_closed():
+    """After a BrokenPipeError (``slicer info x | head -1``): send further output to devnull
+    (so that the interpreter's final flush raises nothing) and return :data:`BROKEN_PIPE`."""
+    import os
+    import sys
+
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):     # stdout is not a file (a capture): nothing to redirect
+        pass
+    finally:
+        os.close(devnull)
+    return BROKEN_PIPE
+
+
 def leave(status):
     """End a ``python -m`` entry point with ``status``.
 

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from preint.errors import InputError, interrupted, watch_sigint
+from preint.errors import InputError, interrupted, stdout_closed, watch_sigint
 
 __all__ = ["build_parser", "main"]
 
@@ -1189,6 +1189,9 @@ def cmd_info(args):
           f"extent   {_fmt(tuple(volume.extent))} (box {_fmt(tuple(volume.box_min))} to "
           f"{_fmt(tuple(volume.box_max))})\n"
           f"range    [{lo:.6g}, {hi:.6g}]{of}")
+    block = _block_line(volume.metadata)
+    if block:
+        print(block)
     print(_orientation_lines(volume))
     if args.tf:
         tf = _load_tf(args.tf)
@@ -1220,6 +1223,16 @@ def _orientation_lines(volume):
     return (f"{head}\n{matrix}\n"
             f"centre   {_fmt(tuple(volume.center))} world\n"
             f"world    {_fmt(tuple(lo))} to {_fmt(tuple(hi))} (box extent {_fmt(tuple(hi - lo))})")
+
+
+def _block_line(meta):
+    """``block    time 2 of 5 (TriggerTime 350), channel 0 of 2``, or "" for a file of one block."""
+    parts = []
+    for option in ("time", "channel"):
+        if option in meta and f"{option}_count" in meta:
+            key = f" ({meta[option + '_key']} {meta[option + '_value']:g})" if option + "_key" in meta else ""
+            parts.append(f"{option} {meta[option]} of {meta[option + '_count']}{key}")
+    return "block    " + ", ".join(parts) if parts else ""
 
 
 def _axis_words(volume):
@@ -1268,6 +1281,8 @@ def main(argv=None):
         message = " ".join(str(exc).split()) or "invalid input (no reason given)"
         print(f"{command}: {message}", file=sys.stderr)
         return 2
+    except BrokenPipeError:            # `slicer info x | head -1`: the reader has what it wanted
+        return stdout_closed()
 
 
 if __name__ == "__main__":

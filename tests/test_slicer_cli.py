@@ -196,6 +196,20 @@ def test_time_point_of_a_4d_nifti(scene, tmp_path, capsys):
     code, _, err = run(["render", tmp_path / "s.nii", "-o", tmp_path / "c.npy", *fast], capsys)
     assert code == 2 and err.strip().count("\n") == 0 and "--time / time= from 0..1" in err
     assert not (tmp_path / "c.npy").exists()
+    code, out, err = run(["info", tmp_path / "s.nii", "--time", "1"], capsys)
+    assert code == 0 and "block    time 1 of 2\n" in out, err
+
+
+@pytest.mark.parametrize("argv", [["slicer", "info", "synthetic:marschner_lobb"],
+                                  ["preint", "presets"]])
+def test_closed_stdout_is_not_a_traceback(argv):
+    """`slicer info x | head -1`: the reader goes away; exit 141 (as SIGPIPE), nothing on stderr."""
+    proc = subprocess.Popen([sys.executable, "-m", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()             # before the interpreter has started: its first print fails
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141, err
+    assert err == ""
 
 
 @pytest.mark.parametrize("argv,needle", BAD)

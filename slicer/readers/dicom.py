@@ -126,7 +126,8 @@ def _choose_phase(headers, slices, where, picks):
         shown = ", ".join(f"{v:g}" for v in distinct[:4]) + (", ..." if len(distinct) > 4 else "")
         index = choose_index(where, option, value, len(distinct), f"{key} {shown}")
         keep &= np.array(values) == distinct[index]
-        chosen.update({option: index, f"{option}_key": key, f"{option}_value": distinct[index]})
+        chosen.update({option: index, f"{option}_count": len(distinct), f"{option}_key": key,
+                       f"{option}_value": distinct[index]})
     return [s for s, k in zip(slices, keep) if k], chosen
 
 

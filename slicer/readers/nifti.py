@@ -94,7 +94,7 @@ def _block(shape, where, picks):
         label = f"{'4th' if a == 3 else '5th'} axis"
         index.append(choose_index(where, option, picks[option], shape[a], label))
         if shape[a] > 1 or picks[option] is not None:
-            chosen[option] = index[-1]
+            chosen.update({option: index[-1], f"{option}_count": shape[a]})
     return tuple(index), chosen
 
 

@@ -111,7 +111,7 @@ def _block(header, sizes, spatial, where, picks):
         kind = kinds[a] if len(kinds) == len(sizes) else "unknown"
         index[a] = choose_index(where, option, picks[option], n, f"axis {a}, kind {kind}")
         if n > 1 or picks[option] is not None:
-            chosen[option] = index[a]
+            chosen.update({option: index[a], f"{option}_count": n})
     return tuple(index), chosen
 
 

@@ -187,7 +187,7 @@ def _lead_index(group, path0, axes, ome, where, channel, time):
             continue
         value = choose_index(where, option, value, n, f"{a['name']!r} axis", labels)
         lead.append(value)
-        meta[option] = value
+        meta.update({option: value, f"{option}_count": n})
     return tuple(lead), meta
 
 
