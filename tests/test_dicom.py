@@ -134,7 +134,9 @@ def test_compressed_without_decoder(tmp_path):
         load_volume(folder)
 
 
-def write_enhanced(path, frames, positions, orientation, pixel_spacing, slope, intercept):
+def write_enhanced(path, frames, positions, orientation, pixel_spacing, slope, intercept,
+                   per_frame=None):
+    """``per_frame``: for each frame ``{sequence: {keyword: value}}`` functional groups to add."""
     from pydicom.dataset import Dataset, FileMetaDataset
     from pydicom.sequence import Sequence
     from pydicom.uid import EnhancedCTImageStorage, ExplicitVRLittleEndian, generate_uid
@@ -161,10 +163,15 @@ def write_enhanced(path, frames, positions, orientation, pixel_spacing, slope, i
     shared.PixelValueTransformationSequence[0].RescaleIntercept = intercept
     ds.SharedFunctionalGroupsSequence = Sequence([shared])
     per = []
-    for p in positions:
+    for f, p in enumerate(positions):
         item = Dataset()
         item.PlanePositionSequence = Sequence([Dataset()])
         item.PlanePositionSequence[0].ImagePositionPatient = [float(v) for v in p]
+        for seq, fields in (per_frame[f] if per_frame else {}).items():
+            inner = Dataset()
+            for key, value in fields.items():
+                setattr(inner, key, value)
+            setattr(item, seq, Sequence([inner]))
         per.append(item)
     ds.PerFrameFunctionalGroupsSequence = Sequence(per)
     ds.PixelData = np.ascontiguousarray(frames, dtype="<i2").tobytes()
@@ -248,3 +255,27 @@ def test_phases_chosen_by_time_and_echo(tmp_path):
     with pytest.raises(InputError, match=r"has no time axis \(no repeated slice positions"):
         ct_series(tmp_path / "one", stored())
         load_volume(tmp_path / "one", time=0)
+
+
+def test_enhanced_phases_chosen_by_functional_groups(tmp_path):
+    """A multi-frame file with two time points (TemporalPositionIndex) x two echoes."""
+    vols = [stored() + 10 * p for p in range(4)]          # p = 2 * time + echo
+    frames, positions, groups = [], [], []
+    for p, vol in enumerate(vols):
+        for k in (3, 1, 0, 2):                              # frames out of order
+            frames.append(vol[k])
+            positions.append(np.array([5.0, 6.0, 7.0 + 2.0 * k]))
+            groups.append({"FrameContentSequence": {"TemporalPositionIndex": p // 2 + 1},
+                           "MREchoSequence": {"EffectiveEchoTime": [9.5, 4.2][p % 2]}})
+    write_enhanced(tmp_path / "e.dcm", np.array(frames), positions, (1, 0, 0, 0, 1, 0), (0.5, 0.8),
+                   1, -1024, per_frame=groups)
+    vol = load_volume(tmp_path / "e.dcm", time=1, channel=0)      # echo 4.2 ms is p % 2 == 1
+    np.testing.assert_array_equal(vol.data, vols[3].astype(np.int32) - 1024)
+    assert (vol.metadata["time_key"], vol.metadata["channel_value"]) == ("TemporalPositionIndex", 4.2)
+    with pytest.raises(InputError, match=r"has 2 channels \(EffectiveEchoTime 4.2, 9.5\)"):
+        load_volume(tmp_path / "e.dcm", time=0)
+    with pytest.raises(InputError, match=r"has no time axis"):
+        write_enhanced(tmp_path / "one.dcm", stored(), [np.array([5.0, 6.0, 7.0 + 2.0 * k])
+                                                        for k in range(4)], (1, 0, 0, 0, 1, 0),
+                       (0.5, 0.8), 1, -1024)
+        load_volume(tmp_path / "one.dcm", time=0)

@@ -10,7 +10,9 @@ normal row x column, which becomes k.
 A series whose slices repeat positions (cardiac phases, dynamic or multi-echo series)
 holds several volumes: the first of TemporalPositionIdentifier, TriggerTime and
 AcquisitionNumber that varies tells the time points apart (``time=``, in the order of its
-values), EchoNumbers the echoes (``channel=``); one is read.
+values), EchoNumbers the echoes (``channel=``); one is read.  The frames of an enhanced
+multi-frame file are told apart by their functional groups the same way: TemporalPositionIndex
+(FrameContentSequence) or NominalCardiacTriggerDelayTime, and EffectiveEchoTime (MREchoSequence).
 """
 from __future__ import annotations
 
@@ -33,8 +35,14 @@ ORIENT_TOL = 1e-4
 
 
 #: Header fields that tell a series' volumes apart, and the option choosing among them.
-PHASE_KEYS = (("TemporalPositionIdentifier", "time"), ("TriggerTime", "time"),
-              ("AcquisitionNumber", "time"), ("EchoNumbers", "channel"))
+PHASE_KEYS = (("TemporalPositionIdentifier", "time"), ("TemporalPositionIndex", "time"),
+              ("TriggerTime", "time"), ("NominalCardiacTriggerDelayTime", "time"),
+              ("AcquisitionNumber", "time"), ("EchoNumbers", "channel"),
+              ("EffectiveEchoTime", "channel"))
+#: Where an enhanced file's frames keep those fields: functional group sequence, per key.
+FRAME_PHASE_KEYS = {"TemporalPositionIndex": "FrameContentSequence",
+                    "NominalCardiacTriggerDelayTime": "CardiacSynchronizationSequence",
+                    "EffectiveEchoTime": "MREchoSequence"}
 
 
 @dataclass
@@ -81,9 +89,7 @@ def _read(pydicom, path, series, where, picks):
             raise InputError(f"{where} holds no image (no Rows/Columns); it is not an image file "
                              "or it is damaged")
         if int(getattr(ds, "NumberOfFrames", 1) or 1) > 1:
-            _no_phases(picks, where)
-            return _from_slices(_enhanced_frames(pydicom, path, ds), where,
-                                _series_meta(ds, 1))
+            return _enhanced(pydicom, path, ds, where, picks)
         # One slice of a series: read the whole series from its folder.
         series = series or str(getattr(ds, "SeriesInstanceUID", "")) or None
         path = path.parent
@@ -96,18 +102,17 @@ def _read(pydicom, path, series, where, picks):
             raise InputError(f"series {uid} in {where} mixes multi-frame files with others; "
                              "give one multi-frame file (path/to/file.dcm)")
         fpath, ds = headers[0]
-        _no_phases(picks, where)
-        return _from_slices(_enhanced_frames(pydicom, fpath, ds), where, _series_meta(ds, 1))
+        return _enhanced(pydicom, fpath, ds, where, picks)
     slices = [_classic_slice(pydicom, fpath, ds) for fpath, ds in headers]
     slices, chosen = _choose_phase([ds for _, ds in headers], slices, where, picks)
     return _from_slices(slices, where, {**_series_meta(headers[0][1], len(slices)), **chosen})
 
 
-def _no_phases(picks, where):
-    for option, value in picks.items():
-        if value is not None:
-            raise InputError(f"{where} is one multi-frame image with no {option} axis that can "
-                             f"be chosen; leave --{option} ({option}=) out")
+def _enhanced(pydicom, fpath, ds, where, picks):
+    """The chosen volume of an enhanced multi-frame file (its frames told apart as slices are)."""
+    slices, frame_headers = _enhanced_frames(pydicom, fpath, ds)
+    slices, chosen = _choose_phase(frame_headers, slices, where, picks)
+    return _from_slices(slices, where, {**_series_meta(ds, 1), **chosen})
 
 
 def _choose_phase(headers, slices, where, picks):
@@ -319,7 +324,8 @@ def _decode(ds, fpath):
 
 
 def _enhanced_frames(pydicom, fpath, ds):
-    """The frames of an enhanced (multi-frame) image as :class:`Slice` objects."""
+    """The frames of an enhanced (multi-frame) image as :class:`Slice` objects, and each
+    frame's phase fields (:func:`_frame_phase`)."""
     n = int(ds.NumberOfFrames)
     _check_pixel_bytes(ds, fpath, n)
     per = getattr(ds, "PerFrameFunctionalGroupsSequence", None)
@@ -348,8 +354,9 @@ def _enhanced_frames(pydicom, fpath, ds):
         raise InputError(f"DICOM file {quote(fpath)} frame {fnum + 1} has no {name}; its "
                          "position, orientation and pixel spacing are needed to stack it")
 
-    slices = []
+    slices, headers = [], []
     for f, group in enumerate(per):
+        headers.append(_frame_phase(group, shared))
         pos = item(group, "PlanePositionSequence", f)
         orient = item(group, "PlaneOrientationSequence", f)
         measures = item(group, "PixelMeasuresSequence", f)
@@ -360,7 +367,20 @@ def _enhanced_frames(pydicom, fpath, ds):
                             tuple(_numbers(measures, "PixelSpacing", 2, fpath)), slope, intercept,
                             int(ds.Rows), int(ds.Columns), lambda f=f: frame(f),
                             f"{fpath} frame {f + 1}"))
-    return slices
+    return slices, headers
+
+
+def _frame_phase(group, shared):
+    """A frame's :data:`FRAME_PHASE_KEYS` fields (per-frame groups, else shared), as attributes."""
+    from types import SimpleNamespace
+    out = SimpleNamespace()
+    for key, seq in FRAME_PHASE_KEYS.items():
+        for source in (group, shared):
+            if source is not None and seq in source and len(source[seq].value) \
+                    and key in source[seq].value[0]:
+                setattr(out, key, source[seq].value[0][key].value)
+                break
+    return out
 
 
 def _from_slices(slices, where, meta):
