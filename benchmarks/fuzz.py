@@ -627,10 +627,33 @@ def kill_case(argv, sig, delay):
         if sig == signal.SIGINT and not _lines(err)[-1:] or \
                 sig == signal.SIGINT and "interrupted" not in _lines(err)[-1]:
             return f"SIGINT message: {err.strip()[-200:]!r}"
+        if new and _complete(folder, new):
+            # The signal came after the last output was in place (a table's data file and its
+            # sidecar), while the process was winding down: outputs, not debris.
+            case.note = "killed after its outputs were complete"
+            return None
         if new:
             return f"debris after {signal.Signals(sig).name}: {new}"
         return None
     return run
+
+
+def _complete(folder, names):
+    """True when ``names`` are whole outputs: each reads back, a table's sidecar beside its data
+    file and the pair loads (preint.table.PreintTable.load checks the data file's digest)."""
+    data = [n for n in names if not n.endswith(".json")]
+    if not data or any(_readable(folder / n) is not None for n in data):
+        return False
+    if any(n.endswith(".json") and n[:-5] not in data for n in names):
+        return False                        # a sidecar whose data file never came
+    from preint.table import PreintTable
+    for n in data:
+        if n + ".json" in names:
+            try:
+                PreintTable.load(folder / n)
+            except Exception:               # digest or shape mismatch: a half-written pair
+                return False
+    return True
 
 
 def kill_cases(rng, count):
@@ -880,7 +903,9 @@ def leak_cases():
             from slicer.synthetic import marschner_lobb
 
             vol, cam = marschner_lobb(17), Camera.fit((2, 2, 2), width=32, height=32)
-            cls = Classification(tf="spikes")            # a 256^2 x 32 table: 32 MiB each
+            # A 256^2 x 32 table: 32 MiB each (table_size="auto" would bake spikes at 1024^2 x 8,
+            # 128 MiB, and one such table kept by the allocator would pass the 100 MiB bound).
+            cls = Classification(tf="spikes", table_size=256)
             ctx = None if own_context else create_context()
             try:
                 keep = Renderer(ctx=ctx)

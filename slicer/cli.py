@@ -89,6 +89,11 @@ def _table_size(text):
     return text if text == "auto" else _samples(text)
 
 
+def _length_samples(text):
+    """--length-samples: a whole number >= 2 or "auto"."""
+    return text if text == "auto" else _samples(text)
+
+
 def _samples(text):
     value = _positive_int(text)
     if value < 2:
@@ -169,15 +174,16 @@ def _add_render_options(p, *, tf_required=True):
     g.add_argument("--table-size", type=_table_size, default=_CLASSIFICATION.table_size, metavar="N|auto",
                    help="TF samples per table axis when the renderer bakes; auto: from the TF's "
                         "narrowest feature (4 samples across it), 256 for smooth TFs up to 1024, "
-                        "with fewer --length-samples where the table would pass 2^23 texels "
+                        "with fewer lengths (--length-samples auto) where the table would pass 2^23 texels "
                         "(default: %(default)s)")
     g.add_argument("--table-method", choices=TABLE_METHODS, default=_CLASSIFICATION.table_method,
                    help="exact: with self-attenuation; approx: Engel et al. 2001 integral "
                         "functions (default: %(default)s)")
-    g.add_argument("--length-samples", type=_samples, default=_CLASSIFICATION.length_samples,
-                   metavar="N",
+    g.add_argument("--length-samples", type=_length_samples, default=_CLASSIFICATION.length_samples,
+                   metavar="N|auto",
                    help="length nodes of the 3D table the renderer bakes, from the frame's "
-                        "longest slab down (default: %(default)s)")
+                        "longest slab down; auto: 32, fewer for an auto-sized table over 2^23 "
+                        "texels (default: %(default)s); a number is kept as given")
     g.add_argument("--range", nargs="+", metavar="LO HI|data", dest="scalar_range",
                    help="scalar range the table covers: two numbers in data units, or 'data' "
                         "for the volume's min and max (default: the TF's domain)")

@@ -125,7 +125,8 @@ class FrameInfo(_Record):
     """How a frame was made.  Geometry (``plane_normal``, ``first_plane_depth``) is in the box frame.
 
     ``method`` is None for the scalar modes (mip, minip, xray); ``jitter`` is
-    the seed or None; ``gpu_time_ms`` None where timer queries are missing;
+    the seed or None; ``gpu_time_ms`` None where timer queries are missing or the frame took
+    over 4.29 s (the query's 32 bits saturate);
     ``split`` the node-plane split used by pre-integration and "iso" ("none" with a
     given 2D table: its one length cannot integrate shorter pieces), else None;
     ``iso`` the iso values of an "iso" frame (data units), else None;

@@ -27,7 +27,7 @@ from preint.errors import InputError
 
 __all__ = ["Sampling", "Classification", "Clipping", "Isosurfaces", "check_compatible", "split_options",
            "METHODS", "CROP_UNITS", "MAX_CLIP_PLANES", "SLICINGS", "COMPOSITING", "SPLITS", "FILTERS",
-           "AUTO_TABLE_SIZE", "sized_classification",
+           "AUTO_TABLE_SIZE", "DEFAULT_LENGTH_SAMPLES", "sized_classification",
            "TABLE_METHODS", "CLASSIFYING", "MAX_ISO_VALUES", "ISO_PALETTE",
            "check_table", "MAX_SLICES", "MAX_RATE", "MAX_TABLE_SIZE", "MAX_LENGTH_SAMPLES"]
 
@@ -42,6 +42,8 @@ TABLE_METHODS = ("exact", "approx")
 FILTERS = ("linear", "cubic", "bspline")
 #: ``Classification(table_size=...)`` that sizes the table per TF (:mod:`preint.table_size`).
 AUTO_TABLE_SIZE = "auto"
+#: The table lengths of ``length_samples="auto"`` (fewer for big auto-sized tables).
+DEFAULT_LENGTH_SAMPLES = 32
 CROP_UNITS = ("voxel", "world")
 #: At most this many clip planes (a crop box adds up to six more half-spaces).
 MAX_CLIP_PLANES = 6
@@ -524,10 +526,11 @@ class Classification:
     table_size, table_method, length_samples
         Size ``n``, method ("exact" or "approx") and length count ``L`` of the
         table the renderer bakes.  ``table_size="auto"`` (default): chosen per TF from
-        its narrowest feature, 256 for smooth TFs up to 1024 for narrow peaks, with
-        fewer lengths where ``n² L`` would pass 2²³ texels
-        (:mod:`preint.table_size`; ``FrameInfo.table.size_rule`` says why).  The
-        Riemann TF texture has ``table_size`` samples too.
+        its narrowest feature, 256 for smooth TFs up to 1024 for narrow peaks
+        (:mod:`preint.table_size`; ``FrameInfo.table.size_rule`` says why).
+        ``length_samples="auto"`` (default): :data:`DEFAULT_LENGTH_SAMPLES` (32), fewer
+        for an auto-sized table where ``n² L`` would pass 2²³ texels; a number is kept
+        as given.  The Riemann TF texture has ``table_size`` samples too.
     scalar_range : None, "data" or (lo, hi)
         The scalars the TF spans (:meth:`slicer.volume.Volume.resolve_range`).
     density : bool
@@ -544,7 +547,7 @@ class Classification:
     table: object = None
     table_size: int | str = "auto"
     table_method: str = "exact"
-    length_samples: int = 32
+    length_samples: int | str = "auto"
     scalar_range: object = None
     density: bool = False
     lighting: object = None
@@ -558,9 +561,10 @@ class Classification:
             object.__setattr__(self, "table_size",
                                whole(self.table_size, "table_size", 2,
                                      " (TF samples of the table) or 'auto'", MAX_TABLE_SIZE))
-        object.__setattr__(self, "length_samples",
-                           whole(self.length_samples, "length_samples", 2, " (lengths in the 3D table)",
-                                 MAX_LENGTH_SAMPLES))
+        if self.length_samples != "auto":
+            object.__setattr__(self, "length_samples",
+                               whole(self.length_samples, "length_samples", 2,
+                                     " (lengths in the 3D table) or 'auto'", MAX_LENGTH_SAMPLES))
         object.__setattr__(self, "density", bool(self.density))
         if self.lighting is not None:
             from .lighting import Lighting
@@ -592,13 +596,15 @@ def sized_classification(cls):
     from dataclasses import replace
 
     from preint.table_size import MIN_AUTO_SIZE, auto_lengths, auto_table_size
+    auto_l = cls.length_samples == "auto"
     if cls.table_size != AUTO_TABLE_SIZE:
-        return cls, None
+        return (replace(cls, length_samples=DEFAULT_LENGTH_SAMPLES) if auto_l else cls), None
     if cls.tf is None or cls.table is not None:
         n, why = MIN_AUTO_SIZE, "auto: no TF to size"
     else:
         n, why = auto_table_size(cls.tf)
-    return replace(cls, table_size=n, length_samples=auto_lengths(n, cls.length_samples)), why
+    lengths = auto_lengths(n, DEFAULT_LENGTH_SAMPLES) if auto_l else cls.length_samples
+    return replace(cls, table_size=n, length_samples=lengths), why
 
 
 def _transfer_function(tf):

@@ -94,7 +94,8 @@ from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classificat
                       check_compatible, choice, sized_classification, split_options)
 from .passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
 from .frameplan import longest_chord, plan as plan_frame, table_lengths
-from .streaming import CoefficientArray, StreamDraw, WindowCache, streaming_reason, window_apron
+from .streaming import (MAX_STREAM_BRICKS, CoefficientArray, StreamDraw, WindowCache,
+                        streaming_reason, window_apron)
 
 __all__ = ["Renderer", "render", "METHODS", "SLICINGS", "COMPOSITING", "TARGET_FORMATS",
            "TABLE_METHODS"]
@@ -629,7 +630,11 @@ class Renderer:
         ctx.blend_equation = moderngl.FUNC_ADD
         if query is None:
             return None, None
-        return query.elapsed / 1e6, (query.samples if self.count_fragments else None)
+        # moderngl reads the time query's 32-bit result: a frame over 2^32 ns (4.29 s, big
+        # frames on a software rasteriser) saturates there, and its GPU time is unknown.
+        elapsed = query.elapsed
+        return (None if elapsed >= TIMER_SATURATED else elapsed / 1e6), \
+            (query.samples if self.count_fragments else None)
 
     # -- streamed bricks (slicer.streaming) -----------------------------------------
     def _stream_bricks(self, volume, fp, drawn, lit):
@@ -644,16 +649,28 @@ class Renderer:
                              "(Volume.downsample) or a larger Renderer.memory_budget_bytes")
         if drawn.bricks is not None:
             return drawn, reason
-        apron = max(window_apron(fp.full_slab, volume.spacing, jitter=drawn.jitter, pack=fp.pack))
-        size = min(DEFAULT_BRICK, self.resources.limits.max_3d_texture_size - 1 - 2 * apron)
-        texel = 2 + 12                          # the widest window texel: 16-bit scalar + gradient
-        while size > 2 and (size + 1 + 2 * apron) ** 3 * texel > self.memory_budget_bytes / 8:
+        aprons = np.asarray(window_apron(fp.full_slab, volume.spacing, jitter=drawn.jitter,
+                                         pack=fp.pack))
+        nodes, cells = np.array(volume.shape_xyz), np.array(volume.shape_xyz) - 1
+        max3d = self.resources.limits.max_3d_texture_size
+        cap = self.memory_budget_bytes / 8      # windows of at most an eighth of the budget
+
+        def fits(edge):                         # the widest texel: 16-bit scalar + RGB32F gradient
+            window = np.minimum(edge + 1 + 2 * aprons, nodes)
+            return window.max() <= max3d and np.prod(window.astype(float)) * (2 + 12) <= cap
+        size = DEFAULT_BRICK
+        while size > 2 and not fits(size):
             size //= 2
-        if size < 2:
-            raise InputError(f"this frame streams bricks ({reason}) but GL_MAX_3D_TEXTURE_SIZE "
-                             f"({self.resources.limits.max_3d_texture_size}) cannot hold a brick with "
-                             f"its apron of {apron} nodes; use fewer slices (a larger slab) or "
-                             "downsample the volume")
+        # The apron grows with the slab: a few slices through a large volume need windows
+        # nearly the volume's size, which no brick edge brings under the budget.
+        if not fits(size) or np.prod(-(-cells // size)) > MAX_STREAM_BRICKS:
+            raise InputError(
+                f"this frame streams bricks ({reason}) but its slabs of {fp.full_slab:.4g} world "
+                f"units{f' x {fp.pack} per fragment' if fp.pack > 1 else ''} need an apron of "
+                f"{int(aprons.max())} nodes around every brick window (GL_MAX_3D_TEXTURE_SIZE "
+                f"{max3d}, a window at most {cap / 2**20:.4g} MiB, at most {MAX_STREAM_BRICKS} "
+                "bricks); use more slices (e.g. --rate 1), or downsample the volume, or raise "
+                "Renderer.memory_budget_bytes")
         return dataclasses.replace(drawn, bricks=size), reason
 
     def _stream_draw(self, volume, fp, drawn, progs, camera, lit):
@@ -746,6 +763,10 @@ class Renderer:
             return self.ctx.query(time=True, samples=self.count_fragments)
         except Exception:   # timer queries are optional in some drivers
             return None
+
+
+#: The time query's result (ns) where moderngl's 32-bit read saturates.
+TIMER_SATURATED = 2 ** 32 - 1
 
 
 def replace_main(fragment, main):

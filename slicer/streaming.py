@@ -50,10 +50,14 @@ from .volume import read_block          # nodes [lo, hi] of a volume (arrays, me
 __all__ = ["read_block", "z_slabs", "window_gradients", "texture_footprint",
            "window_nbytes", "coefficient_nodes", "coefficient_block", "CoefficientArray",
            "upload_coefficient_window", "Window", "upload_window", "WindowCache", "window_apron", "brick_window",
-           "streaming_reason", "StreamDraw", "cap_bricks", "GRADIENT_TEXEL_BYTES"]
+           "streaming_reason", "StreamDraw", "cap_bricks", "GRADIENT_TEXEL_BYTES",
+           "MAX_STREAM_BRICKS"]
 
 #: Bytes per texel of a gradient window (RGB32F).
 GRADIENT_TEXEL_BYTES = 12
+#: The most bricks a streamed frame's automatic brick edge may give: each brick costs
+#: planning arrays of ~200 bytes (corners, slice polygons), so 2^20 bricks ~ 0.2 GiB.
+MAX_STREAM_BRICKS = 2 ** 20
 
 
 def z_slabs(data, *, slab_bytes=64 * 2 ** 20):

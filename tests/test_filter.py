@@ -124,8 +124,8 @@ def test_coefficient_texture_counts_in_the_budget(gl_session):
             r.render(vol, _camera(vol), Classification(tf=_tf(), table_size=TABLE_N),
                      Sampling(filter="cubic", streaming=False))
         # By default such a frame streams coefficient windows (tests/test_cubic_stream.py);
-        # this budget holds none of them.
-        with pytest.raises(InputError, match="cannot hold one brick window.*memory_budget_bytes"):
+        # this budget holds none of them (refused when the brick edge is chosen).
+        with pytest.raises(InputError, match="brick window.*at most 0.0008.* MiB.*memory_budget_bytes"):
             r.render(vol, _camera(vol), Classification(tf=_tf(), table_size=TABLE_N),
                      Sampling(filter="cubic"))
 

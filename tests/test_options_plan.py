@@ -9,7 +9,7 @@ from preint.errors import InputError
 from preint.transfer import TransferFunction
 from slicer import Camera, Classification, Frame, Lighting, Sampling, Volume, plan
 from slicer.frameplan import longest_chord, segment_cuts, table_lengths
-from slicer.options import check_compatible, split_options
+from slicer.options import check_compatible, sized_classification, split_options
 from slicer.synthetic import marschner_lobb, ramp_volume
 
 
@@ -33,7 +33,8 @@ def test_options_are_frozen_validated_and_replaced():
     with pytest.raises(InputError, match="^method="):
         dataclasses.replace(s, method="mc")         # replace validates again
     c = Classification(tf=_tf(), table_size=64.0)
-    assert c.table_size == 64 and c.length_samples == 32 and c.lighting is None
+    assert c.table_size == 64 and c.length_samples == "auto" and c.lighting is None
+    assert sized_classification(c)[0].length_samples == 32      # "auto" with a given size: 32
     with pytest.raises(InputError, match="^lighting must be"):
         Classification(lighting="on")
     with pytest.raises(InputError, match="density=True cannot be combined with table="):

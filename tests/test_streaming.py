@@ -435,3 +435,20 @@ def test_streamed_clipped_frames_match_in_memory_frames(renderer, head, case):
                            SMALL_BUDGET).image
         assert memory[..., 3].max() > 0
         np.testing.assert_allclose(streamed, memory, rtol=0, atol=tol)
+
+
+def test_few_slices_through_a_streamed_volume_are_refused_not_bricked_to_dust(renderer, head):
+    """A thick slab needs a wide apron: when no brick edge brings a window under an eighth of
+    the budget, the frame is refused at once (it used to shrink bricks to 2 cells: for a 1024³
+    volume at 8 slices that planned 2^27 bricks and 24 GiB of arrays)."""
+    cam = _cams(head, size=16)[0]
+    cls = Classification(tf=get_preset("ct-bone"), table_size=64)
+    renderer.memory_budget_bytes = 84_000            # the R16 volume takes 86 400 bytes: it streams
+    try:
+        with pytest.raises(InputError, match=r"streams bricks .*slabs of .* world units "
+                                             r"need an apron of \d+ nodes.*more slices"):
+            renderer.render(head, cam, cls, Sampling(slices=2))
+        frame = renderer.render(head, cam, cls, Sampling(rate=1))   # thin slabs: small windows
+        assert frame.info.streaming is not None and frame.info.bricks.size >= 2
+    finally:
+        renderer.memory_budget_bytes = 2 ** 31

@@ -66,6 +66,9 @@ def test_classification_resolves_auto_and_keeps_a_given_size():
     assert (cls.table_size, cls.length_samples) == (1024, 8) and "0.00588" in why
     cls, why = sized_classification(Classification(tf=spikes, table_size=300))
     assert (cls.table_size, cls.length_samples, why) == (300, 32, None)
+    # A length count given is kept, also for an auto-sized table (the texture limits judge it).
+    cls, _ = sized_classification(Classification(tf=spikes, length_samples=16))
+    assert (cls.table_size, cls.length_samples) == (1024, 16)
     assert sized_classification(Classification())[0].table_size == 256      # no TF (mip)
 
 
