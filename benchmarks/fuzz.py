@@ -682,7 +682,9 @@ def race_case(argv, out, force):
         if not force and codes != [0, 2]:
             return f"exactly one writer must create the new file, got exit codes {codes}"
         loser = [err for rc, err in results if rc == 2]
-        if loser and "already exists" not in loser[0]:
+        # "already exists" (the winner's file was there first) or "was created by someone
+        # else while this one was being written" (both started before either file existed).
+        if loser and "already exists" not in loser[0] and "created by someone else" not in loser[0]:
             return f"the loser's message: {loser[0].strip()[-200:]!r}"
         if sorted(os.listdir(folder)) != sorted([out] + ([out + ".json"] if out.endswith(".npy") else [])):
             return f"folder holds {sorted(os.listdir(folder))}"

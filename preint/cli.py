@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_path, check_writable
-from .errors import InputError, interrupted, reason, stdout_closed, watch_sigint
+from .errors import InputError, ignore_sigint, interrupted, reason, stdout_closed, watch_sigint
 
 UNITS = """units:
   extinction   tau per world unit (world units = the volume's voxel-spacing units, e.g. mm)
@@ -112,6 +112,8 @@ def main(argv=None):
             status = _COMMANDS[args.command](args)
         for w in caught:
             print(f"preint: warning: {w.message}", file=sys.stderr)
+        if argv is None:      # the real command line, finished: a late Ctrl-C ends nothing
+            ignore_sigint()
         return status
     except (KeyboardInterrupt, RuntimeError) as e:
         if not interrupted(e):      # a RuntimeError not caused by Ctrl-C (see watch_sigint)
@@ -119,7 +121,7 @@ def main(argv=None):
         # Outputs are atomic (preint.atomic): an interrupted write leaves nothing behind.
         # A SIGINT that arrived while Numba's threads ran can be raised a second time on the
         # way out (the process then dies of SIGINT): ignore further ones.
-        _ignore_sigint()
+        ignore_sigint()
         print("preint: interrupted; nothing was written", file=sys.stderr)
         return 130
     except InputError as e:
@@ -134,14 +136,6 @@ def main(argv=None):
     except ValueError as e:  # malformed files that the readers did not classify
         where = getattr(args, "table", None) or getattr(args, "tf", None) or getattr(args, "input", "")
         return _fail(f"{where}: {reason(e)}")
-
-
-def _ignore_sigint():
-    import signal
-    import threading
-
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _fail(message):

@@ -68,16 +68,29 @@ def stdout_closed():
     return BROKEN_PIPE
 
 
+def ignore_sigint():
+    """Ignore further Ctrl-C (main thread only): the command has finished or been interrupted,
+    and a SIGINT during the interpreter's teardown would end it by the signal instead of its
+    status (a finished turntable exited -2 instead of 0)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def leave(status):
     """End a ``python -m`` entry point with ``status``.
 
     130 (Ctrl-C, already reported in one line) leaves through ``os._exit``: under ``-m``
     CPython may re-raise the SIGINT at exit (a KeyboardInterrupt seen by code that Numba
-    ran marks it "unhandled") and die of the signal instead of the promised status.
+    ran marks it "unhandled") and die of the signal instead of the promised status.  Any
+    other status ignores further Ctrl-C first (:func:`ignore_sigint`).
     """
     import os
     import sys
 
+    ignore_sigint()
     if status == 130:
         sys.stdout.flush()
         sys.stderr.flush()

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from preint.errors import InputError, interrupted, stdout_closed, watch_sigint
+from preint.errors import InputError, ignore_sigint, interrupted, stdout_closed, watch_sigint
 
 __all__ = ["build_parser", "main"]
 
@@ -1273,7 +1273,10 @@ def main(argv=None):
     try:
         args = build_parser().parse_args(argv)
         command = f"slicer {args.command}"
-        return COMMANDS[args.command](args) or 0
+        status = COMMANDS[args.command](args) or 0
+        if argv is None:      # the real command line, finished: a late Ctrl-C ends nothing
+            ignore_sigint()
+        return status
     except (KeyboardInterrupt, RuntimeError) as exc:
         if not interrupted(exc):    # a RuntimeError not caused by Ctrl-C (see watch_sigint)
             raise
