@@ -593,7 +593,7 @@ def late_write_error(case, rc, stderr, folder, new):
 SLOW_RENDER = ["slicer", "render", "synthetic:marschner_lobb", "--tf", "spikes", "--size", "768", "768",
                "--slices", "3000", "-o", "out.png"]
 SLOW_TURNTABLE = ["slicer", "turntable", "synthetic:phantom", "--tf", "spikes", "--size", "256", "256",
-                  "--frames", "40", "-o", "t.gif"]
+                  "--frames", "120", "-o", "t.gif"]
 SLOW_BAKE = ["preint", "bake", "spikes", "-o", "t.npy", "--size", "512", "--length-range", "0.01", "1",
              "--num-lengths", "64"]
 
@@ -661,7 +661,8 @@ def kill_cases(rng, count):
     for k in range(count):
         argv = (SLOW_RENDER, SLOW_TURNTABLE, SLOW_BAKE)[k % 3]
         sig = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)[(k // 3) % 3]
-        delay = float(rng.uniform(1.0, 6.0))
+        # Signals while the work runs: the bake takes about 2 s here (render 26 s, turntable 9 s).
+        delay = float(rng.uniform(0.5, 2.0) if argv is SLOW_BAKE else rng.uniform(1.0, 6.0))
         cases.append(Case("kills", f"{argv[1]} {signal.Signals(sig).name} after {delay:.1f} s", argv,
                           run=kill_case(argv, sig, delay)))
     return cases
