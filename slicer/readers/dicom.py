@@ -139,7 +139,7 @@ def _choose_phase(headers, slices, where, picks):
 def _phase_keys(headers, positions):
     """``{option: (key, per-slice values)}`` that split repeated positions into equal volumes.
 
-    Empty when no position repeats, or when no combination of a time key and EchoNumbers
+    Empty when no position repeats, or when no combination of a time key and an echo key
     gives volumes of one size with one slice per position (``_check_gaps`` then names two
     slices at one position).
     """
