@@ -114,6 +114,7 @@ def main(argv=None):
             print(f"preint: warning: {w.message}", file=sys.stderr)
         if argv is None:      # the real command line, finished: a late Ctrl-C ends nothing
             ignore_sigint()
+            sys.stdout.flush()            # a closed pipe shows here, not in the exit's flush
         return status
     except (KeyboardInterrupt, RuntimeError) as e:
         if not interrupted(e):      # a RuntimeError not caused by Ctrl-C (see watch_sigint)

@@ -1276,6 +1276,7 @@ def main(argv=None):
         status = COMMANDS[args.command](args) or 0
         if argv is None:      # the real command line, finished: a late Ctrl-C ends nothing
             ignore_sigint()
+            sys.stdout.flush()            # a closed pipe shows here, not in the exit's flush
         return status
     except (KeyboardInterrupt, RuntimeError) as exc:
         if not interrupted(exc):    # a RuntimeError not caused by Ctrl-C (see watch_sigint)
