@@ -94,8 +94,8 @@ from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classificat
                       check_compatible, choice, sized_classification, split_options)
 from .passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
 from .frameplan import longest_chord, plan as plan_frame, table_lengths
-from .streaming import (MAX_STREAM_BRICKS, CoefficientArray, StreamDraw, WindowCache,
-                        streaming_reason, window_apron)
+from .streaming import (GRADIENT_TEXEL_BYTES, MAX_STREAM_BRICKS, CoefficientArray, StreamDraw,
+                        WindowCache, streaming_reason, window_apron)
 
 __all__ = ["Renderer", "render", "METHODS", "SLICINGS", "COMPOSITING", "TARGET_FORMATS",
            "TABLE_METHODS"]
@@ -655,9 +655,11 @@ class Renderer:
         max3d = self.resources.limits.max_3d_texture_size
         cap = self.memory_budget_bytes / 8      # windows of at most an eighth of the budget
 
-        def fits(edge):                         # the widest texel: 16-bit scalar + RGB32F gradient
+        texel = 2 + GRADIENT_TEXEL_BYTES        # the widest window texel: 16-bit scalar + gradient
+
+        def fits(edge):
             window = np.minimum(edge + 1 + 2 * aprons, nodes)
-            return window.max() <= max3d and np.prod(window.astype(float)) * (2 + 12) <= cap
+            return window.max() <= max3d and np.prod(window.astype(float)) * texel <= cap
         size = DEFAULT_BRICK
         while size > 2 and not fits(size):
             size //= 2

@@ -193,11 +193,10 @@ def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series, block):
         from .tiff import read_tiff
         return read_tiff(path)
     from . import metaimage, nifti, nrrd_files, numpy_files
-    if fmt in BLOCK_FORMATS:
-        return {"nifti": nifti.read_nifti, "nrrd": nrrd_files.read_nrrd}[fmt](path, **block)
     readers = {"npy": numpy_files.read_npy, "npz": numpy_files.read_npz,
+               "nifti": nifti.read_nifti, "nrrd": nrrd_files.read_nrrd,
                "metaimage": metaimage.read_metaimage}
-    return readers[fmt](path)
+    return readers[fmt](path, **block)      # block: {} except for BLOCK_FORMATS
 
 
 def _format_of(path):

@@ -178,6 +178,12 @@ def affine_from(directions, origin, flip=None):
     return m if flip is None else flip @ m
 
 
+def no_axis(where, option, detail=""):
+    """The InputError for a ``time=`` / ``channel=`` given to a file without that axis."""
+    return InputError(f"{where} has no {option} axis{f' ({detail})' if detail else ''}; leave "
+                      f"--{option} ({option}=) out")
+
+
 def choose_index(where, option, value, n, axis, labels=()):
     """The validated index along a file's ``n``-point ``option`` axis ("time" or "channel").
 

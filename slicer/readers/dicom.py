@@ -25,7 +25,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import IO_HINT, LPS_TO_RAS, Read, check_alloc, choose_index, quote, reason
+from ._common import IO_HINT, LPS_TO_RAS, Read, check_alloc, choose_index, no_axis, quote, reason
 from .folders import is_dicom_file
 
 #: Slice gaps count as uniform within 1 % or 0.01 mm, whichever is larger.
@@ -122,9 +122,8 @@ def _choose_phase(headers, slices, where, picks):
     for option, value in picks.items():
         if option not in keys:
             if value is not None:
-                raise InputError(f"{where} has no {option} axis (no repeated slice positions "
-                                 f"told apart by {', '.join(k for k, o in PHASE_KEYS if o == option)}); "
-                                 f"leave --{option} ({option}=) out")
+                keys_of = ", ".join(k for k, o in PHASE_KEYS if o == option)
+                raise no_axis(where, option, f"no repeated slice positions told apart by {keys_of}")
             continue
         key, values = keys[option]
         distinct = sorted(set(values))

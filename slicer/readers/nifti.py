@@ -16,15 +16,15 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import (DEFLATE_MAX_RATIO, IO_HINT, Read, check_alloc, choose_index, quote, reason,
-                      xyz_to_zyx)
+from ._common import (DEFLATE_MAX_RATIO, IO_HINT, Read, check_alloc, choose_index, no_axis, quote,
+                      reason, xyz_to_zyx)
 
 #: NIfTI xform codes (the header's sform_code/qform_code) by number.
 XFORM_CODES = {0: "unknown", 1: "scanner", 2: "aligned", 3: "talairach", 4: "mni", 5: "template"}
 
 
-#: The options that choose a 3D block, by NIfTI dimension (0-based: dim[4] is index 3).
-BLOCK_AXES = {3: "time", 4: "channel"}
+#: The axis each block option chooses along (0-based: the standard's dim[4] is axis 3).
+BLOCK_AXES = {"time": 3, "channel": 4}
 
 
 def read_nifti(path, *, time=None, channel=None):
@@ -73,28 +73,23 @@ def _read(nibabel, path, where, picks):
 
 def _block(shape, where, picks):
     """The index of the chosen 3D block (None for a 3D file) and ``{option: index}`` chosen."""
-    for option, value in picks.items():
-        axis = next(a for a, o in BLOCK_AXES.items() if o == option)
-        if value is not None and len(shape) <= axis:
-            raise InputError(f"{where} has no {option} axis (shape {shape}); leave --{option} "
-                             f"({option}=) out")
+    for option, axis in BLOCK_AXES.items():
+        if picks[option] is not None and len(shape) <= axis:
+            raise no_axis(where, option, f"shape {shape}")
     if len(shape) <= 3:
         return None, {}
-    extra = {a + 1: n for a, n in enumerate(shape) if a > max(BLOCK_AXES) and n != 1}
+    extra = {a + 1: n for a, n in enumerate(shape) if a > max(BLOCK_AXES.values()) and n != 1}
     if extra:
         raise InputError(f"{where} has shape {shape}: dimensions {sorted(extra)} hold more than "
                          "one block and only time (4th) and channel (5th) can be chosen; write "
                          "one 3D block per file")
-    index, chosen = [slice(None)] * 3, {}
-    for a in range(3, len(shape)):
-        option = BLOCK_AXES.get(a)
-        if option is None:
-            index.append(0)
+    index, chosen = [slice(None)] * 3 + [0] * (len(shape) - 3), {}
+    for option, a in BLOCK_AXES.items():
+        if a >= len(shape):
             continue
-        label = f"{'4th' if a == 3 else '5th'} axis"
-        index.append(choose_index(where, option, picks[option], shape[a], label))
+        index[a] = choose_index(where, option, picks[option], shape[a], f"{a + 1}th axis")
         if shape[a] > 1 or picks[option] is not None:
-            chosen.update({option: index[-1], f"{option}_count": shape[a]})
+            chosen.update({option: index[a], f"{option}_count": shape[a]})
     return tuple(index), chosen
 
 

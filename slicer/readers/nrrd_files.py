@@ -17,8 +17,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import (IO_HINT, Read, affine_from, check_alloc, choose_index, inflate, quote,
-                      reason, xyz_to_zyx)
+from ._common import (IO_HINT, Read, affine_from, check_alloc, choose_index, inflate, no_axis,
+                      quote, reason, xyz_to_zyx)
 
 #: Sign of each RAS axis in the patient spaces NRRD names (world_ras = diag(sign) @ world_space).
 PATIENT_SPACES = {"right-anterior-superior": (1, 1, 1), "ras": (1, 1, 1),
@@ -90,26 +90,24 @@ def _spatial_axes(header, sizes, where):
 def _block(header, sizes, spatial, where, picks):
     """The index of the chosen block into the [axis 0, axis 1, ...] array, and the choices."""
     kinds = [str(k).lower() for k in header.get("kinds") or []]
-    index, chosen, axes = [], {}, {}
+    if len(kinds) != len(sizes):
+        kinds = ["unknown"] * len(sizes)
+    index = [slice(None) if a in spatial else 0 for a in range(len(sizes))]
+    chosen, axes = {}, {}                   # option -> (axis, points), the largest of its kind
     for a, n in enumerate(sizes):
         if a in spatial:
-            index.append(slice(None))
             continue
-        kind = kinds[a] if len(kinds) == len(sizes) else "unknown"
-        option = "time" if kind == "time" else "channel"
+        option = "time" if kinds[a] == "time" else "channel"
         if n > 1 and axes.get(option, (None, 1))[1] > 1:
             raise InputError(f"{where} has axes {axes[option][0]} and {a} that both hold several "
                              f"{option} points; only one time and one channel axis can be chosen")
         if n > 1 or option not in axes:
             axes[option] = (a, n)
-        index.append(0)
     for option, value in picks.items():
         if value is not None and option not in axes:
-            raise InputError(f"{where} has no {option} axis (sizes {sizes}); leave --{option} "
-                             f"({option}=) out")
+            raise no_axis(where, option, f"sizes {sizes}")
     for option, (a, n) in axes.items():
-        kind = kinds[a] if len(kinds) == len(sizes) else "unknown"
-        index[a] = choose_index(where, option, picks[option], n, f"axis {a}, kind {kind}")
+        index[a] = choose_index(where, option, picks[option], n, f"axis {a}, kind {kinds[a]}")
         if n > 1 or picks[option] is not None:
             chosen.update({option: index[a], f"{option}_count": n})
     return tuple(index), chosen

@@ -25,7 +25,7 @@ import numpy as np
 from preint.errors import InputError
 
 from ..lazy import LazyArray, Selection
-from ._common import choose_index, quote, reason
+from ._common import choose_index, no_axis, quote, reason
 
 __all__ = ["read_zarr", "is_zarr_location", "CountingStore", "ReadCounts", "UNITS_MM", "MARKERS"]
 
@@ -82,7 +82,7 @@ def read_zarr(location, *, channel=None, time=None, level=None, spacing=None, na
         levels, meta = _multiscale(zarr, node, where, channel, time)
     for option, value in (("channel", channel), ("time", time)):
         if value is not None and option not in meta:
-            raise InputError(f"{where} has no {option} axis; leave --{option} ({option}=) out")
+            raise no_axis(where, option)
     return _volumes(levels, meta, where, level, spacing, name or _stem(location),
                     str(location) if isinstance(location, (str, os.PathLike)) else repr(location))
 
