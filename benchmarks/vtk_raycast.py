@@ -149,6 +149,23 @@ def _worker(shape, image, jobs):
     return out
 
 
+def _with_volumes(jobs):
+    """``(volume, job)`` per job ``(source, ...)``, each source's volume loaded once in turn."""
+    volumes = {}
+    for job in jobs:
+        if job[0] not in volumes:
+            volumes.clear()
+            volumes[job[0]] = load_source(job[0])
+        yield volumes[job[0]], job
+
+
+def _spawned(worker, *args):
+    """``worker(*args)`` in a fresh (spawned) process (see :func:`vtk_cases`)."""
+    import multiprocessing
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        return pool.apply(worker, args)
+
+
 def _scene_worker(image, jobs):
     from preint import get_preset
     from slicer.camera import Camera
@@ -157,12 +174,8 @@ def _scene_worker(image, jobs):
     class _Info:
         def __init__(self, spacing):
             self.slab_spacing = spacing
-    volumes, out = {}, []
-    for source, preset, view, spacing, value_range in jobs:
-        if source not in volumes:
-            volumes.clear()
-            volumes[source] = load_source(source)
-        vol = volumes[source]
+    out = []
+    for vol, (_, preset, view, spacing, value_range) in _with_volumes(jobs):
         cam = Camera.fit(vol.extent, width=image, height=image, target=vol.center, **view)
         out.append(vtk_frame_ms(vol, cam, Classification(tf=get_preset(preset)), _Info(spacing),
                                 value_range=value_range))
@@ -172,14 +185,8 @@ def _scene_worker(image, jobs):
 def _image_worker(jobs):
     from preint import get_preset
     from slicer.options import Classification
-    volumes, out = {}, []
-    for source, preset, camera, distance, value_range in jobs:
-        if source not in volumes:
-            volumes.clear()
-            volumes[source] = load_source(source)
-        cls = Classification(tf=get_preset(preset))
-        out.append(vtk_frame_image(volumes[source], camera, cls, distance, value_range))
-    return out
+    return [vtk_frame_image(vol, camera, Classification(tf=get_preset(preset)), distance, value_range)
+            for vol, (_, preset, camera, distance, value_range) in _with_volumes(jobs)]
 
 
 def vtk_images(jobs):
@@ -187,20 +194,16 @@ def vtk_images(jobs):
 
     ``source`` as :func:`load_source`; a spawned process, as :func:`vtk_cases`.
     """
-    import multiprocessing
-    with multiprocessing.get_context("spawn").Pool(1) as pool:
-        return pool.apply(_image_worker, (list(jobs),))
+    return _spawned(_image_worker, list(jobs))
 
 
 def load_source(source):
-    """The volume of ``source``: ``("ct_head", (nx, ny, nz))`` or ``("file", path[, factor])``
-    (``factor`` > 1: :meth:`slicer.volume.Volume.downsample` by it)."""
+    """The volume of ``source``: ``("ct_head", (nx, ny, nz))`` or ``("file", path)``."""
     if source[0] == "ct_head":
         from slicer.synthetic import ct_head
         return ct_head(shape=tuple(source[1]))
     from slicer.volume import load_volume
-    vol = load_volume(source[1])
-    return vol.downsample(source[2]) if len(source) > 2 and source[2] > 1 else vol
+    return load_volume(source[1])
 
 
 def vtk_scenes(image, jobs):
@@ -208,9 +211,7 @@ def vtk_scenes(image, jobs):
 
     ``source`` as :func:`load_source`; a spawned process, as :func:`vtk_cases`.
     """
-    import multiprocessing
-    with multiprocessing.get_context("spawn").Pool(1) as pool:
-        return pool.apply(_scene_worker, (int(image), list(jobs)))
+    return _spawned(_scene_worker, int(image), list(jobs))
 
 
 def vtk_cases(shape, image, jobs):
@@ -219,6 +220,4 @@ def vtk_cases(shape, image, jobs):
     Runs in a fresh (spawned) process: VTK's own EGL context must not share a
     process with the moderngl context being measured (it leaves that one unusable).
     """
-    import multiprocessing
-    with multiprocessing.get_context("spawn").Pool(1) as pool:
-        return pool.apply(_worker, (tuple(shape), int(image), list(jobs)))
+    return _spawned(_worker, tuple(shape), int(image), list(jobs))
