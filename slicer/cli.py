@@ -129,11 +129,13 @@ def _add_volume_options(p, *, required=True):
                              "options (docs/volumes.md)")
     z.add_argument("--channel", type=_channel, metavar="C",
                    help="the channel to render (index from 0, or an OME-Zarr label): OME-Zarr, "
-                        "NIfTI (5th dimension), NRRD (a list/vector axis), DICOM (EchoNumbers); "
+                        "NIfTI (5th dimension), NRRD (a list/vector axis), MetaImage "
+                        "(ElementNumberOfChannels), DICOM (EchoNumbers); "
                         "needed when there are several")
     z.add_argument("--time", type=int, metavar="T",
                    help="the time point to render (index from 0): OME-Zarr, NIfTI (4th "
-                        "dimension: fMRI, diffusion), NRRD (an axis of kind time), DICOM (phases "
+                        "dimension: fMRI, diffusion), NRRD (an axis of kind time), MetaImage (NDims "
+                        "4), DICOM (phases "
                         "by TemporalPositionIdentifier, TriggerTime or AcquisitionNumber); needed "
                         "when there are several")
     z.add_argument("--pyramid-level", type=int, metavar="K", dest="pyramid_level",

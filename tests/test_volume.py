@@ -452,7 +452,7 @@ def test_nifti_blocks_chosen_by_time_and_channel(tmp_path, suffix):
     nib.save(nib.Nifti1Image(vectors[..., None, :], affine), str(tmp_path / f"w{suffix}"))
     with pytest.raises(InputError, match=r"dimensions \[6\] hold more than one block"):
         load_volume(tmp_path / f"w{suffix}", time=0, channel=0)
-    with pytest.raises(InputError, match=r"only for Zarr / OME-Zarr stores, NIfTI, NRRD and DICOM, but .*a.npy. is npy"):
+    with pytest.raises(InputError, match=r"only for Zarr / OME-Zarr stores, NIfTI, NRRD, MetaImage and DICOM, but .*a.npy. is npy"):
         np.save(tmp_path / "a.npy", coded())
         load_volume(tmp_path / "a.npy", time=0)
 
@@ -577,8 +577,52 @@ def test_mha_errors(tmp_path):
     with pytest.raises(InputError, match="has no ElementDataFile line"):
         load_volume(tmp_path / "noend.mhd")
     (tmp_path / "rgb.mha").write_bytes(mhd_header(extra=["ElementNumberOfChannels = 3"]) + bytes(360))
-    with pytest.raises(InputError, match="only single-channel"):
+    with pytest.raises(InputError, match=r"has 3 channels \(ElementNumberOfChannels\); choose one with --channel"):
         load_volume(tmp_path / "rgb.mha")
+    (tmp_path / "5d.mha").write_bytes(mhd_header().replace(b"NDims = 3", b"NDims = 5")
+                                      .replace(b"DimSize = 5 4 3", b"DimSize = 5 4 3 2 2") + bytes(480))
+    with pytest.raises(InputError, match="has NDims 5; up to 4 .x y z and time. can be read"):
+        load_volume(tmp_path / "5d.mha")
+
+
+def mha_4d(path, blocks, *, channels, compressed=False):
+    """A 4D MetaImage (x y z t) of ``blocks[t][c]`` (each [z, y, x]), channels interleaved, with
+    ITK's 4x4 TransformMatrix (a rotation about z in the spatial part) and a 4-number Offset."""
+    arr = np.stack([np.stack(b, -1) for b in blocks])            # [t, z, y, x, c]
+    payload = arr.astype("<u2").tobytes()
+    if compressed:
+        payload = zlib.compress(payload)
+    lines = ["ObjectType = Image", "NDims = 4", "BinaryData = True", "BinaryDataByteOrderMSB = False",
+             f"CompressedData = {compressed}", f"DimSize = {NX} {NY} {NZ} {len(blocks)}",
+             "ElementSpacing = 0.5 0.75 2 350", "TransformMatrix = 0 1 0 0 -1 0 0 0 0 0 1 0 0 0 0 1",
+             "Offset = 10 20 30 0", f"ElementNumberOfChannels = {channels}", "ElementType = MET_USHORT",
+             "ElementDataFile = LOCAL"]
+    path.write_bytes(("\n".join(lines) + "\n").encode() + payload)
+
+
+@pytest.mark.parametrize("compressed", [False, True])
+def test_mha_4d_and_vector_blocks_are_chosen_with_time_and_channel(tmp_path, compressed):
+    blocks = [[coded() + 1000 * t + 100 * c for c in range(2)] for t in range(3)]
+    mha_4d(tmp_path / "4d.mha", blocks, channels=2, compressed=compressed)
+    vol = load_volume(tmp_path / "4d.mha", time=2, channel=1)
+    np.testing.assert_array_equal(vol.data, blocks[2][1])
+    assert (vol.metadata["time"], vol.metadata["time_count"]) == (2, 3)
+    assert (vol.metadata["channel"], vol.metadata["channel_count"]) == (1, 2)
+    # The spatial part of the 4x4 matrix: i runs along LPS +y (RAS -y), j along LPS -x (RAS +x).
+    assert vol.oriented and vol.spacing == (0.5, 0.75, 2.0)
+    np.testing.assert_allclose(vol.affine[:3, :3], [[0, 0.75, 0], [-0.5, 0, 0], [0, 0, 2]])
+    np.testing.assert_allclose(vol.affine[:3, 3], [-10, -20, 30])
+    with pytest.raises(InputError, match=r"has 3 time points \(NDims 4: the 4th DimSize\); choose one"):
+        load_volume(tmp_path / "4d.mha", channel=0)
+    with pytest.raises(InputError, match=r"time 3 of .* is not one of 0..2"):
+        load_volume(tmp_path / "4d.mha", time=3, channel=0)
+    mha_4d(tmp_path / "t.mha", [[b[0]] for b in blocks], channels=1, compressed=compressed)
+    np.testing.assert_array_equal(load_volume(tmp_path / "t.mha", time=1).data, blocks[1][0])
+    with pytest.raises(InputError, match=r"has no channel axis \(DimSize 5 4 3 3, ElementNumberOfChannels 1\)"):
+        load_volume(tmp_path / "t.mha", time=1, channel=0)
+    (tmp_path / "s.mha").write_bytes(mhd_header() + coded().tobytes())
+    with pytest.raises(InputError, match="has no time axis"):
+        load_volume(tmp_path / "s.mha", time=0)
 
 
 # -- voxel -> world affine ------------------------------------------------------------

@@ -30,7 +30,7 @@ FORMATS = {
 #: Options of Zarr / OME-Zarr locations (slicer.readers.zarr_files.read_zarr).
 ZARR_OPTIONS = ("channel", "time", "level")
 #: Formats besides Zarr whose files may hold several 3D blocks, chosen by channel= / time=.
-BLOCK_FORMATS = ("nifti", "nrrd", "dicom")
+BLOCK_FORMATS = ("nifti", "nrrd", "metaimage", "dicom")
 
 
 def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name=None,
@@ -65,7 +65,7 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
         series (the error for such a folder lists them).
     zarr_options : channel=, time=, level=
         The channel (index, or an OME-Zarr label) and time point of a Zarr,
-        4D/5D NIfTI or NRRD file or multi-phase DICOM series (docs/volumes.md,
+        4D/5D NIfTI, NRRD or MetaImage file or multi-phase DICOM series (docs/volumes.md,
         "4D and 5D files"); a Zarr
         pyramid level to read alone (default: all, chosen per frame).
 
@@ -113,8 +113,8 @@ def _check_block_options(path, fmt, options):
     block = {k: options.get(k) for k in ("time", "channel")}
     given = [k for k, v in block.items() if v is not None]
     if given and fmt not in BLOCK_FORMATS:
-        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores, NIfTI, NRRD and DICOM, "
-                         f"but {quote(path)} is {fmt}; leave {given[0]} out")
+        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores, NIfTI, NRRD, "
+                         f"MetaImage and DICOM, but {quote(path)} is {fmt}; leave {given[0]} out")
     return block if fmt in BLOCK_FORMATS else {}
 
 
