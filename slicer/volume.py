@@ -468,13 +468,13 @@ def _check_affine(affine, where):
         raise InputError(f"affine of {where} has a zero column (a voxel step of length 0); "
                          "fix the file's spacing or orientation header")
     _check_spacing_range(norms, where)
-    unit = cols / norms
-    cos = np.abs(unit.T @ unit - np.eye(3))
-    if cos.max() > 1e-4:
-        angle = float(np.degrees(np.arcsin(min(1.0, cos.max()))))
+    from .unshear import shear_angle
+    angle = shear_angle(m)
+    if angle:
         raise InputError(f"affine of {where} has shear (voxel axes {angle:.3g} degrees from "
                          "perpendicular); only rotations and scalings are rendered: resample the "
-                         "volume onto a rectilinear grid first")
+                         "volume onto a rectilinear grid first (slicer.unshear.unshear does; "
+                         "load_volume does it for files)")
     m[3] = (0.0, 0.0, 0.0, 1.0)
     return m
 

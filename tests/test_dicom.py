@@ -75,12 +75,31 @@ def test_gaps(tmp_path):
         load_volume(tmp_path / "twice")
 
 
-def test_gantry_tilt_is_refused(tmp_path):
-    data = stored()
-    tilt = [np.array([0.0, 0.3 * k, 1.5 * k]) for k in range(4)]       # y creeps as z advances
+def test_gantry_tilt_is_resampled_onto_an_untilted_grid(tmp_path):
+    # Stored values linear in LPS position, so that the bilinear resampling is exact: every
+    # resampled node must hold the function at its own world position (to rounding).
+    nz, ny, nx = 4, 5, 6
+    k, j, i = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+    lps_x, lps_y, lps_z = 10 + 0.8 * i, -20 + 0.5 * j + 0.3 * k, 30 + 1.5 * k      # y creeps
+    f = lambda x, y, z: 5 * x + 10 * y + 2 * z + 2000                              # noqa: E731
+    data = np.rint(f(lps_x, lps_y, lps_z)).astype(np.int16)
+    tilt = [np.array([10.0, -20.0 + 0.3 * z, 30.0 + 1.5 * z]) for z in range(nz)]
     ct_series(tmp_path / "tilt", data, positions=tilt)
-    with pytest.raises(InputError, match=r"tilted: .*\(gantry tilt about 11\.3 degrees\)"):
-        load_volume(tmp_path / "tilt")
+    vol = load_volume(tmp_path / "tilt")
+    assert not vol.oblique and vol.spacing == pytest.approx((0.8, 0.5, 1.5))
+    assert any("sheared grid (voxel axes 11.3 degrees from perpendicular" in n for n in vol.notes)
+    np.testing.assert_allclose(vol.metadata["sheared_affine"][:3, 2], LPS[:3, :3] @ [0, 0.3, 1.5])
+    kk, jj, ii = np.meshgrid(*(np.arange(n) for n in vol.data.shape), indexing="ij")
+    world = LPS @ vol.affine @ np.stack([ii, jj, kk, np.ones_like(ii)]).reshape(4, -1)
+    expected = (f(*world[:3]) - 1024).reshape(vol.data.shape)
+    inside = vol.data != vol.data.min()
+    assert vol.data.shape == (4, 7, 6) and inside.sum() >= nz * (ny - 1) * nx
+    assert np.abs(vol.data[inside] - expected[inside]).max() <= 0.5
+    # Positions off one straight line are no grid, tilted or not.
+    bent = tilt[:2] + [tilt[2] + [0, 0.4, 0], tilt[3]]
+    ct_series(tmp_path / "bent", data, positions=bent)
+    with pytest.raises(InputError, match=r"offset sideways irregularly: .*s002\.dcm lies 0\.4 mm off"):
+        load_volume(tmp_path / "bent")
 
 
 def test_several_series_are_listed_and_chosen(tmp_path):

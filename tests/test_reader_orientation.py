@@ -170,12 +170,27 @@ def test_unoriented_formats_stay_unoriented(tmp_path):
         assert not vol.oriented and "affine" not in vol.metadata
 
 
-def test_sheared_header_is_one_error_naming_the_file(tmp_path):
-    a = geometry(False)
-    a[0, 1] += 0.3                                           # shear
-    write_nrrd(tmp_path / "shear.nrrd", coded(), a)
-    with pytest.raises(InputError, match=r"shear\.nrrd.*has shear .* resample"):
-        load_volume(tmp_path / "shear.nrrd")
+@pytest.mark.parametrize("writer", ["nrrd", "mha"])
+def test_a_sheared_header_is_resampled_onto_its_rectilinear_grid(tmp_path, writer):
+    a = geometry(True)
+    a[:3, 2] += 0.4 * a[:3, 0] - 0.3 * a[:3, 1]              # k slants along i and j (shear)
+    data = coded().astype(np.float32)                        # 100 k + 10 j + i: linear in the index
+    (write_nrrd if writer == "nrrd" else write_mha)(tmp_path / f"s.{writer}", data, a)
+    vol = load_volume(tmp_path / f"s.{writer}")
+    # Integer files stay integer (MET_SHORT: rounded to the nearest value), float stay float.
+    assert vol.data.dtype == (np.float32 if writer == "nrrd" else np.int16)
+    assert any("sheared grid" in n for n in vol.notes)
+    np.testing.assert_allclose(vol.metadata["sheared_affine"], a, atol=1e-5)
+    # Linear in the index is linear in world: each resampled node holds it at its own position.
+    kk, jj, ii = np.meshgrid(*(np.arange(n) for n in vol.data.shape), indexing="ij")
+    idx = np.linalg.solve(a, vol.affine @ np.stack([ii, jj, kk, np.ones_like(ii)]).reshape(4, -1))
+    expected = (100 * idx[2] + 10 * idx[1] + idx[0]).reshape(vol.data.shape)
+    inside = ((idx[:3].T >= -1e-6) & (idx[:3].T <= np.array([NX, NY, NZ]) - 1 + 1e-6)).all(1)
+    inside = inside.reshape(vol.data.shape)
+    np.testing.assert_allclose(vol.data[inside], expected[inside], atol=2e-4 if writer == "nrrd" else 0.5)
+    assert inside.sum() >= NX * NY * NZ // 2 and np.all(vol.data[~inside] == 0)
+    np.testing.assert_allclose(vol.affine[:3, :3].T @ vol.affine[:3, :3], np.diag(vol.spacing) ** 2,
+                               atol=1e-9)                      # no shear left
 
 
 def test_nifti_codes(tmp_path):

@@ -143,6 +143,7 @@ def _volume(got, fmt, path, spacing, name):
     from ..volume import Volume, _check_spacing
 
     notes = list(got.notes)
+    got = _unsheared(got, path, notes)
     if spacing is not None:
         spacing = _check_spacing(spacing, f"volume file {quote(path)}")
         if fmt != "raw" and (got.spacing is not None or got.affine is not None):
@@ -159,6 +160,20 @@ def _volume(got, fmt, path, spacing, name):
     if vol.oriented:
         vol.metadata["orientation"] = vol.axis_codes
     return vol
+
+
+def _unsheared(got, path, notes):
+    """``got`` with a sheared grid (gantry tilt) resampled onto a rectilinear one (slicer.unshear)."""
+    from ..unshear import shear_angle, unshear
+    from ._common import check_alloc
+
+    if got.affine is None or not shear_angle(got.affine):
+        return got
+    data, affine, note = unshear(got.data, got.affine, where=f"volume file {quote(path)}",
+                                 memory_check=check_alloc)
+    notes.append(note)
+    return Read(data, spacing=None, affine=affine, meta={**got.meta, "sheared_affine": got.affine},
+                notes=got.notes)
 
 
 def _check_path(path, shape, dtype, endian, series):

@@ -397,11 +397,12 @@ def _from_slices(slices, where, meta):
     normal = np.cross(row, col)
     slices = sorted(slices, key=lambda s: float(s.position @ normal))
     depth = np.array([s.position @ normal for s in slices])
-    step = _check_gaps(depth, slices, where)
-    _check_tilt(slices, normal, where)
+    _check_gaps(depth, slices, where)
     rs, cs = slices[0].pixel_spacing
     lps = np.eye(4)
-    lps[:3, 0], lps[:3, 1], lps[:3, 2] = row * cs, col * rs, normal * step
+    # The k step from the first slice to the last: along the normal, or slanted where the
+    # gantry was tilted (load_volume resamples that sheared grid, slicer.unshear).
+    lps[:3, 0], lps[:3, 1], lps[:3, 2] = row * cs, col * rs, _slice_step(slices, normal, where)
     lps[:3, 3] = slices[0].position
     data, note = _stack(slices, where)
     meta["slice_positions_mm"] = depth.tolist()
@@ -452,16 +453,27 @@ def _check_gaps(depth, slices, where):
     return float((depth[-1] - depth[0]) / (len(depth) - 1))
 
 
-def _check_tilt(slices, normal, where):
-    delta = slices[-1].position - slices[0].position
-    along = float(delta @ normal)
-    side = float(np.linalg.norm(delta - along * normal))
-    if side > GAP_ATOL + 1e-3 * abs(along):
-        angle = math.degrees(math.atan2(side, abs(along)))
-        raise InputError(f"{where} is tilted: its slices are offset sideways by {side:.3g} mm "
-                         f"over {abs(along):.3g} mm (gantry tilt about {angle:.3g} degrees), a "
-                         "sheared grid that cannot be rendered without resampling; resample it "
-                         "onto an untilted grid first (e.g. with a tilt-correcting converter)")
+def _slice_step(slices, normal, where):
+    """The position step from one slice to the next (LPS mm): every slice on one straight line.
+
+    Slanted (not along the normal) for a tilted gantry; sideways offsets that do not grow
+    linearly with the slice index are no grid at all and are refused.
+    """
+    first = slices[0].position
+    step = (slices[-1].position - first) / (len(slices) - 1)
+    along = float(step @ normal)
+    total_side = float(np.linalg.norm(step - along * normal)) * (len(slices) - 1)
+    if total_side <= GAP_ATOL + 1e-3 * abs(along) * (len(slices) - 1):
+        return along * normal          # untilted: the positions' rounding is no shear
+    tol = max(GAP_RTOL * abs(along), GAP_ATOL)     # as the gaps along the normal
+    for k, s in enumerate(slices):
+        off = s.position - (first + k * step)
+        side = float(np.linalg.norm(off - (off @ normal) * normal))
+        if side > tol:
+            raise InputError(f"{where} has slices offset sideways irregularly: {s.source} lies "
+                             f"{side:.3g} mm off the line through the first and last slices' "
+                             "positions (ImagePositionPatient); give slices of one stack only")
+    return step
 
 
 def _stack(slices, where):
