@@ -789,6 +789,7 @@ def _report(volume, tf, options, info, *, timings, output, out=None):
     lines = [f"volume   {volume.name or args_name(volume)}: {nx}x{ny}x{nz} {volume.data.dtype}, "
              f"spacing {_fmt(tuple(volume.spacing))}, extent {_fmt(tuple(volume.extent))} "
              f"world units"]
+    lines += _note_lines(volume)
     if info.get("level") is not None:          # the level drawn: its own voxels are counted
         volume = _level_line(lines, volume.levels[info["level"]], info["level"], options)
     lo, hi = info.get("scalar_range") or (float("nan"), float("nan"))
@@ -1200,6 +1201,8 @@ def cmd_info(args):
     block = _block_line(volume.metadata)
     if block:
         print(block)
+    for line in _note_lines(volume):
+        print(line)
     print(_orientation_lines(volume))
     if args.tf:
         tf = _load_tf(args.tf)
@@ -1213,6 +1216,11 @@ def cmd_info(args):
         if warning:
             print(f"warning  {warning}")
     return 0
+
+
+def _note_lines(volume):
+    """What the reader did that the user should know (a resampled tilt, a missing spacing, ...)."""
+    return [f"note     {n}" for n in volume.notes]
 
 
 def _orientation_lines(volume):

@@ -75,7 +75,7 @@ def test_gaps(tmp_path):
         load_volume(tmp_path / "twice")
 
 
-def test_gantry_tilt_is_resampled_onto_an_untilted_grid(tmp_path):
+def test_gantry_tilt_is_resampled_onto_an_untilted_grid(tmp_path, capsys):
     # Stored values linear in LPS position, so that the bilinear resampling is exact: every
     # resampled node must hold the function at its own world position (to rounding).
     nz, ny, nx = 4, 5, 6
@@ -95,6 +95,11 @@ def test_gantry_tilt_is_resampled_onto_an_untilted_grid(tmp_path):
     inside = vol.data != vol.data.min()
     assert vol.data.shape == (4, 7, 6) and inside.sum() >= nz * (ny - 1) * nx
     assert np.abs(vol.data[inside] - expected[inside]).max() <= 0.5
+    # The CLI says what was done, in `slicer info` and in the render report.
+    from slicer.cli import main
+    assert main(["info", str(tmp_path / "tilt")]) == 0
+    assert "\nnote     sheared grid (voxel axes 11.3 degrees from perpendicular, e.g. a gantry tilt) " \
+           "resampled onto a rectilinear one: 6x5x4 -> 6x7x4 nodes" in capsys.readouterr().out
     # Positions off one straight line are no grid, tilted or not.
     bent = tilt[:2] + [tilt[2] + [0, 0.4, 0], tilt[3]]
     ct_series(tmp_path / "bent", data, positions=bent)
