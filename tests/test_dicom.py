@@ -145,17 +145,36 @@ def test_mixed_sizes_single_slice_and_bad_headers(tmp_path):
 
 def test_compressed_without_decoder(tmp_path):
     from pydicom.encaps import encapsulate
-    from pydicom.pixels import get_decoder
-    from pydicom.uid import JPEGLSLossless
+    from pydicom.uid import MPEG2MPML
 
-    if get_decoder(JPEGLSLossless).is_available:
-        pytest.skip("a JPEG-LS decoder is installed here")
-    folder = tmp_path / "jls"
-    ct_series(folder, stored(nz=2), transfer_syntax=JPEGLSLossless,
-              encapsulated=encapsulate([b"\xff\xd8\xff\xf7" + bytes(20)]))
-    with pytest.raises(InputError, match=r"is compressed \(JPEG-LS Lossless.*no decoder for it is "
+    # No Python decoder exists for MPEG-2 video; the io extra decodes the image syntaxes.
+    folder = tmp_path / "mpeg"
+    ct_series(folder, stored(nz=2), transfer_syntax=MPEG2MPML,
+              encapsulated=encapsulate([b"\x00\x00\x01\xb3" + bytes(20)]))
+    with pytest.raises(InputError, match=r"is compressed \(MPEG2 Main Profile.*no decoder for it is "
                                          r"installed; install one"):
         load_volume(folder)
+
+
+@pytest.mark.parametrize("syntax", ["JPEG2000Lossless", "RLELossless"])
+def test_compressed_series_decode_with_the_io_extra(tmp_path, syntax):
+    """JPEG 2000 and RLE encoded here; the io extra's pylibjpeg decodes them (and JPEG-LS,
+    JPEG Lossless, which pydicom cannot encode).  Signed values below zero included."""
+    import pydicom
+    import pydicom.uid
+
+    # 64 x 64: the J2K encoder wants room for its resolution levels.
+    data = (stored(nz=3, ny=64, nx=64) - 9000).astype(np.int16)    # below zero: PixelRepresentation 1
+    ct_series(tmp_path / "plain", data, intercept=0.0)
+    for f in (tmp_path / "plain").iterdir():
+        ds = pydicom.dcmread(f)
+        ds.compress(getattr(pydicom.uid, syntax))
+        (tmp_path / "packed").mkdir(exist_ok=True)
+        ds.save_as(tmp_path / "packed" / f.name, enforce_file_format=True)
+    assert pydicom.dcmread(next((tmp_path / "packed").iterdir())).file_meta.TransferSyntaxUID.is_compressed
+    vol = load_volume(tmp_path / "packed")
+    assert vol.data.dtype == np.int16
+    np.testing.assert_array_equal(vol.data, data)
 
 
 def write_enhanced(path, frames, positions, orientation, pixel_spacing, slope, intercept,
