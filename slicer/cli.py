@@ -112,7 +112,7 @@ def _fov(text):
 def _add_volume_options(p, *, required=True):
     nargs = None if required else "?"
     p.add_argument("volume", metavar="VOLUME", nargs=nargs,
-                   help="volume file (.npy, .raw, .nii/.nii.gz, .nrrd, ...) or a built-in "
+                   help="volume file (.npy, .raw, .nii/.nii.gz, .mgz, .nrrd, ...) or a built-in "
                         "synthetic volume: synthetic:marschner_lobb, synthetic:phantom, "
                         "synthetic:ct_head (a head CT in HU)")
     g = p.add_argument_group("raw volume options")
@@ -134,7 +134,7 @@ def _add_volume_options(p, *, required=True):
                         "needed when there are several")
     z.add_argument("--time", type=int, metavar="T",
                    help="the time point to render (index from 0): OME-Zarr, NIfTI (4th "
-                        "dimension: fMRI, diffusion), NRRD (an axis of kind time), MetaImage (NDims "
+                        "dimension: fMRI, diffusion), MGH (frames), NRRD (an axis of kind time), MetaImage (NDims "
                         "4), DICOM (phases "
                         "by TemporalPositionIdentifier, TriggerTime or AcquisitionNumber); needed "
                         "when there are several")

@@ -418,6 +418,32 @@ def test_nifti_round_trip(tmp_path, suffix):
     np.testing.assert_array_equal(load_volume(tmp_path / f"t4{suffix}").data, coded("int16"))
 
 
+@pytest.mark.parametrize("suffix", [".mgh", ".mgz"])
+def test_freesurfer_mgh_round_trip_and_frames(tmp_path, suffix):
+    """FreeSurfer's conformed orientation (LIA, as T1.mgz) written by nibabel; 4D frames by time."""
+    nib = pytest.importorskip("nibabel")
+    xyz = np.ascontiguousarray(coded("int16").transpose(2, 1, 0))
+    lia = np.array([[-1.0, 0, 0, 3], [0, 0, 1, -2], [0, -1, 0, 5], [0, 0, 0, 1]])
+    nib.save(nib.MGHImage(xyz, lia), str(tmp_path / f"T1{suffix}"))
+    vol = load_volume(tmp_path / f"T1{suffix}")
+    np.testing.assert_array_equal(vol.data, coded("int16"))
+    np.testing.assert_allclose(vol.affine, lia, atol=1e-6)
+    assert vol.axis_codes == "LIA" and vol.name == "T1" and vol.metadata["format"] == "mgh"
+    frames = np.stack([xyz + 1000 * t for t in range(3)], -1)
+    nib.save(nib.MGHImage(frames, lia), str(tmp_path / f"f{suffix}"))
+    vol = load_volume(tmp_path / f"f{suffix}", time=2)
+    np.testing.assert_array_equal(vol.data, coded("int16") + 2000)
+    assert (vol.metadata["time"], vol.metadata["time_count"]) == (2, 3)
+    with pytest.raises(InputError, match=r"MGH file .*f\.mg.' has 3 time points \(4th axis\); choose one"):
+        load_volume(tmp_path / f"f{suffix}")
+    with pytest.raises(InputError, match=r"has no channel axis"):
+        load_volume(tmp_path / f"f{suffix}", time=0, channel=0)
+    whole = (tmp_path / f"T1{suffix}").read_bytes()
+    (tmp_path / f"cut{suffix}").write_bytes(whole[:len(whole) // 2])
+    with pytest.raises(InputError, match=r"MGH file .*cut\.mg.' (has \d+ bytes but .* truncated|cannot be read)"):
+        load_volume(tmp_path / f"cut{suffix}")
+
+
 @pytest.mark.parametrize("suffix", [".nii", ".nii.gz"])
 def test_nifti_blocks_chosen_by_time_and_channel(tmp_path, suffix):
     """4D (time) and 5D (components) NIfTI: one block is read, with every index checked."""
@@ -452,7 +478,7 @@ def test_nifti_blocks_chosen_by_time_and_channel(tmp_path, suffix):
     nib.save(nib.Nifti1Image(vectors[..., None, :], affine), str(tmp_path / f"w{suffix}"))
     with pytest.raises(InputError, match=r"dimensions \[6\] hold more than one block"):
         load_volume(tmp_path / f"w{suffix}", time=0, channel=0)
-    with pytest.raises(InputError, match=r"only for Zarr / OME-Zarr stores, NIfTI, NRRD, MetaImage and DICOM, but .*a.npy. is npy"):
+    with pytest.raises(InputError, match=r"only for Zarr / OME-Zarr stores, NIfTI, MGH, NRRD, MetaImage and DICOM, but .*a.npy. is npy"):
         np.save(tmp_path / "a.npy", coded())
         load_volume(tmp_path / "a.npy", time=0)
 

@@ -23,14 +23,15 @@ __all__ = ["load_volume", "FORMATS", "DTYPE_NAMES"]
 #: File suffixes by format (lower case; ``.nii.gz`` is matched as a whole).
 FORMATS = {
     "npy": (".npy",), "npz": (".npz",), "raw": (".raw", ".bin", ".dat"),
-    "nifti": (".nii", ".nii.gz"), "nrrd": (".nrrd", ".nhdr"), "metaimage": (".mhd", ".mha"),
+    "nifti": (".nii", ".nii.gz"), "mgh": (".mgh", ".mgz"), "nrrd": (".nrrd", ".nhdr"),
+    "metaimage": (".mhd", ".mha"),
     "dicom": (".dcm", ".dicom"), "tiff": (".ome.tif", ".ome.tiff", ".tif", ".tiff"),
     "zarr": (".zarr",),
 }
 #: Options of Zarr / OME-Zarr locations (slicer.readers.zarr_files.read_zarr).
 ZARR_OPTIONS = ("channel", "time", "level")
 #: Formats besides Zarr whose files may hold several 3D blocks, chosen by channel= / time=.
-BLOCK_FORMATS = ("nifti", "nrrd", "metaimage", "dicom")
+BLOCK_FORMATS = ("nifti", "mgh", "nrrd", "metaimage", "dicom")
 
 
 def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name=None,
@@ -41,7 +42,8 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
     ----------
     path : str or Path
         ``.npy``, ``.npz``, ``.raw``/``.bin``/``.dat``, ``.nii``/``.nii.gz``
-        (needs nibabel), ``.nrrd``/``.nhdr`` (needs pynrrd), ``.mhd``/``.mha``,
+        (needs nibabel), FreeSurfer ``.mgh``/``.mgz`` (needs nibabel), ``.nrrd``/``.nhdr``
+        (needs pynrrd), ``.mhd``/``.mha``,
         ``.tif``/``.tiff`` (needs tifffile), ``.dcm`` or a folder of DICOM
         slices or of TIFF slices (needs pydicom / tifffile), a Zarr / OME-Zarr
         folder (``.zarr`` or one holding ``zarr.json``/``.zarray``/``.zattrs``)
@@ -64,15 +66,14 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
         DICOM only: the SeriesInstanceUID to read from a folder holding several
         series (the error for such a folder lists them).
     zarr_options : channel=, time=, level=
-        The channel (index, or an OME-Zarr label) and time point of a Zarr,
-        4D/5D NIfTI, NRRD or MetaImage file or multi-phase DICOM series (docs/volumes.md,
-        "4D and 5D files"); a Zarr
-        pyramid level to read alone (default: all, chosen per frame).
+        The channel (index, or an OME-Zarr label) and time point of a Zarr, 4D/5D NIfTI,
+        MGH, NRRD or MetaImage file or multi-phase DICOM series (docs/volumes.md, "4D and 5D
+        files"); a Zarr pyramid level to read alone (default: all, chosen per frame).
 
     Returns
     -------
     Volume
-        ``oriented`` with ``affine`` voxel -> RAS+ mm for NIfTI, NRRD,
+        ``oriented`` with ``affine`` voxel -> RAS+ mm for NIfTI, MGH, NRRD,
         MetaImage (with TransformMatrix/Offset) and DICOM; unoriented otherwise.
     """
     if not isinstance(path, (str, os.PathLike)):
@@ -113,7 +114,7 @@ def _check_block_options(path, fmt, options):
     block = {k: options.get(k) for k in ("time", "channel")}
     given = [k for k, v in block.items() if v is not None]
     if given and fmt not in BLOCK_FORMATS:
-        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores, NIfTI, NRRD, "
+        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores, NIfTI, MGH, NRRD, "
                          f"MetaImage and DICOM, but {quote(path)} is {fmt}; leave {given[0]} out")
     return block if fmt in BLOCK_FORMATS else {}
 
@@ -207,9 +208,9 @@ def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series, block):
     if fmt == "tiff":
         from .tiff import read_tiff
         return read_tiff(path)
-    from . import metaimage, nifti, nrrd_files, numpy_files
+    from . import metaimage, mgh, nifti, nrrd_files, numpy_files
     readers = {"npy": numpy_files.read_npy, "npz": numpy_files.read_npz,
-               "nifti": nifti.read_nifti, "nrrd": nrrd_files.read_nrrd,
+               "nifti": nifti.read_nifti, "mgh": mgh.read_mgh, "nrrd": nrrd_files.read_nrrd,
                "metaimage": metaimage.read_metaimage}
     return readers[fmt](path, **block)      # block: {} except for BLOCK_FORMATS
 
