@@ -20,8 +20,12 @@ import math
 
 import numpy as np
 
+from preint.errors import InputError
+
 #: Largest |cos| between unit voxel axes counted as perpendicular (as the Volume checks).
 SHEAR_TOL = 1e-4
+#: Largest growth of the node count by the resampling (a damaged header, not a tilt, beyond).
+MAX_GROWTH = 8
 
 
 def shear_angle(affine) -> float:
@@ -60,29 +64,25 @@ def unshear(data, affine, *, where, memory_check=None):
     """
     from .unshear_kernels import unshear_slices
 
+    data = np.asarray(data)
+    if not data.dtype.isnative:                 # big-endian files (MGH, VTK): Numba needs native
+        data = data.astype(data.dtype.newbyteorder("="))
     angle = shear_angle(affine)
     a = np.asarray(affine, dtype=np.float64)
-    q, r = np.linalg.qr(a[:3, :3])
-    signs = np.sign(np.diag(r))
-    q, r = q * signs, (r.T * signs).T     # positive diagonal: each axis keeps its direction
-    diag = np.diag(r)
-    u = np.linalg.solve(r, np.diag(diag))   # R^-1 diag(R): unit upper triangular
-    u01, u02, u12 = float(u[0, 1]), float(u[0, 2]), float(u[1, 2])
+    q, diag, u = _factor(a[:3, :3], angle, where)
     nz, ny, nx = data.shape
-    # The output index (before the shift) of input node (i, j, k) is U^-1 (i, j, k):
-    # y' = j - u12 k, x' = i - u01 y' - u02 k; linear, so the input's corners bound it.
-    corners = [(i, j, k) for i in (0, nx - 1) for j in (0, ny - 1) for k in (0, nz - 1)]
-    ys = [j - u12 * k for i, j, k in corners]
-    xs = [i - u01 * (j - u12 * k) - u02 * k for i, j, k in corners]
-    y0, y1 = math.floor(min(ys) + 1e-9), math.ceil(max(ys) - 1e-9)
-    x0, x1 = math.floor(min(xs) + 1e-9), math.ceil(max(xs) - 1e-9)
-    shape = (nz, y1 - y0 + 1, x1 - x0 + 1)
+    x0, y0, shape = _output_grid(data.shape, u)
+    if math.prod(shape) > MAX_GROWTH * data.size:
+        raise InputError(f"{where}: its shear ({angle:.3g} degrees) would grow the grid from "
+                         f"{nx}x{ny}x{nz} to {shape[2]}x{shape[1]}x{shape[0]} nodes to resample it "
+                         f"(over {MAX_GROWTH}x); a gantry tilt is tens of degrees at most: check the "
+                         "file's orientation header")
     dtype = data.dtype if data.dtype.kind in "iu" else np.dtype(np.float32)
     if memory_check is not None:
         memory_check(math.prod(shape) * dtype.itemsize, where, "the volume resampled off its shear")
     out = np.empty(shape, dtype=dtype)
-    fill = float(np.min(data))
-    unshear_slices(np.asarray(data), u01, u02, u12, float(x0), float(y0), fill, dtype.kind in "iu", out)
+    unshear_slices(data, u[0, 1], u[0, 2], u[1, 2], float(x0), float(y0), float(np.min(data)),
+                   dtype.kind in "iu", out)
     new = np.eye(4)
     new[:3, :3] = q * diag
     new[:3, 3] = a[:3, 3] + q @ (diag * np.array([x0, y0, 0.0]))
@@ -90,3 +90,31 @@ def unshear(data, affine, *, where, memory_check=None):
             f"tilt) resampled onto a rectilinear one: {nx}x{ny}x{nz} -> "
             f"{shape[2]}x{shape[1]}x{shape[0]} nodes, each slice shifted in its plane (bilinear)")
     return out, new, note
+
+
+def _factor(m, angle, where):
+    """``(Q, diag(R), U = R^-1 diag(R))`` of ``m = Q R``, R's diagonal positive."""
+    q, r = np.linalg.qr(m)
+    if np.min(np.abs(np.diag(r)) / np.linalg.norm(m, axis=0)) < 1e-6:
+        raise InputError(f"{where} has voxel axes that are (nearly) parallel, {90 - angle:.3g} "
+                         "degrees apart: its orientation header describes no grid; fix it")
+    signs = np.sign(np.diag(r))
+    q, r = q * signs, (r.T * signs).T     # positive diagonal: each axis keeps its direction
+    diag = np.diag(r)
+    return q, diag, np.linalg.solve(r, np.diag(diag))      # U: unit upper triangular
+
+
+def _output_grid(shape, u):
+    """``(x0, y0, (nz, ny', nx'))``: the output's first node index and size, holding every input node.
+
+    The output index (before the shift) of input node (i, j, k) is U^-1 (i, j, k):
+    y' = j - u12 k, x' = i - u01 y' - u02 k; linear, so the input's corners bound it.
+    """
+    nz, ny, nx = shape
+    u01, u02, u12 = u[0, 1], u[0, 2], u[1, 2]
+    corners = [(i, j, k) for i in (0, nx - 1) for j in (0, ny - 1) for k in (0, nz - 1)]
+    ys = [j - u12 * k for i, j, k in corners]
+    xs = [i - u01 * (j - u12 * k) - u02 * k for i, j, k in corners]
+    y0, y1 = math.floor(min(ys) + 1e-9), math.ceil(max(ys) - 1e-9)
+    x0, x1 = math.floor(min(xs) + 1e-9), math.ceil(max(xs) - 1e-9)
+    return x0, y0, (nz, y1 - y0 + 1, x1 - x0 + 1)

@@ -1,0 +1,376 @@
+"""VTK image data, as ParaView and VTK write it: XML ``.vti`` and legacy ``.vtk`` (STRUCTURED_POINTS).
+
+XML ``.vti`` (serial ImageData, one piece): point-data arrays in any of the three formats
+(``ascii``, inline ``binary`` base64, ``appended`` raw or base64), little- or big-endian,
+UInt32 or UInt64 block headers, uncompressed or compressed per block (zlib; LZMA; LZ4 with
+the ``lz4`` package).  Legacy ``.vtk``: ``DATASET STRUCTURED_POINTS`` with ``SCALARS``
+point data, ASCII or BINARY (big-endian, as the format fixes it).
+
+Several point-data arrays are the file's channels: ``channel=`` picks one by index or name;
+without it the array named by ``PointData Scalars=`` (XML), or the only one, is read.  Arrays
+of several components (vectors) are refused.  Cell data are not volume samples and are skipped.
+
+VTK's world frame is not anatomical: a file with the identity ``Direction`` (all legacy
+files) is read unoriented with its ``Spacing`` (the box centred, as .npy or TIFF); a
+``Direction`` that rotates the axes makes an oriented volume whose world is VTK's, taken as
+RAS+ (a note says so).
+"""
+from __future__ import annotations
+
+import base64
+import lzma
+import math
+import re
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from preint.errors import InputError
+
+from ._common import Read, check_alloc, choose_index, inflate, quote, reason
+
+#: VTK XML type names -> numpy kinds.
+XML_TYPES = {"Int8": "i1", "UInt8": "u1", "Int16": "i2", "UInt16": "u2", "Int32": "i4",
+             "UInt32": "u4", "Int64": "i8", "UInt64": "u8", "Float32": "f4", "Float64": "f8"}
+#: Legacy type names -> numpy kinds.
+LEGACY_TYPES = {"unsigned_char": "u1", "char": "i1", "unsigned_short": "u2", "short": "i2",
+                "unsigned_int": "u4", "int": "i4", "unsigned_long": "u8", "long": "i8",
+                "float": "f4", "double": "f8", "vtktypeint8": "i1", "vtktypeuint8": "u1",
+                "vtktypeint16": "i2", "vtktypeuint16": "u2", "vtktypeint32": "i4",
+                "vtktypeuint32": "u4", "vtktypeint64": "i8", "vtktypeuint64": "u8",
+                "vtktypefloat32": "f4", "vtktypefloat64": "f8"}
+_COMPRESSORS = ("vtkZLibDataCompressor", "vtkLZMADataCompressor", "vtkLZ4DataCompressor")
+
+
+def read_vti(path, *, time=None, channel=None):
+    """Read an XML ``.vti`` (see the module); ``time``: refused (one time step per file)."""
+    where = f"VTK image file {quote(path)}"
+    if time is not None:
+        raise InputError(f"{where} holds one time step; leave --time (time=) out (a ParaView "
+                         "series is one file per time step: give that file)")
+    blob = _read_bytes(path, where)
+    root, appended = _parse(blob, where)
+    head = _file_header(root, where)
+    image = root.find("ImageData")
+    dims, spacing, direction = _geometry(image, where)
+    arrays, active = _point_arrays(image, where)
+    index = _choose_array(where, arrays, active, channel)
+    node = arrays[index]
+    ncomp = int(node.get("NumberOfComponents", "1"))
+    name = node.get("Name", f"array {index}")
+    if ncomp != 1:
+        raise InputError(f"{where}: point-data array {name!r} has {ncomp} components (a vector or "
+                         "colour); a volume needs one scalar per node: extract one component "
+                         "(ParaView: Calculator) or choose another array with --channel")
+    dtype = _xml_dtype(node, head["order"], where)
+    values = _array_values(node, dtype, math.prod(dims), head, appended, where, name)
+    data = values.reshape(dims[::-1])                  # [z, y, x]: x fastest in the file
+    meta = {"vtk_array": name, "vtk_arrays": [a.get("Name", "") for a in arrays]}
+    if len(arrays) > 1:
+        meta.update({"channel": index, "channel_count": len(arrays)})
+    return _result(data, spacing, direction, image, meta, where)
+
+
+def read_legacy_vtk(path):
+    """Read a legacy ``.vtk`` STRUCTURED_POINTS file (see the module)."""
+    where = f"VTK legacy file {quote(path)}"
+    blob = _read_bytes(path, where)
+    lines, pos = _legacy_header(blob, where)
+    fields = _legacy_fields(lines, where)
+    dims, spacing = fields["DIMENSIONS"], fields.get("SPACING", (1.0, 1.0, 1.0))
+    count = math.prod(dims)
+    if fields["POINT_DATA"] != count:
+        raise InputError(f"{where} has POINT_DATA {fields['POINT_DATA']} but DIMENSIONS "
+                         f"{' '.join(map(str, dims))} make {count} points; fix the header")
+    dtype = np.dtype(">" + fields["SCALARS"])
+    if fields["ENCODING"] == "ASCII":
+        values = _ascii_values(blob[pos:], dtype, count, where)
+    else:
+        need = count * dtype.itemsize
+        if len(blob) - pos < need:
+            raise InputError(f"{where} has {len(blob) - pos} data bytes but DIMENSIONS "
+                             f"{' '.join(map(str, dims))} of {fields['SCALARS_NAME']} need {need}; "
+                             "the file is truncated")
+        values = np.frombuffer(blob, dtype=dtype, count=count, offset=pos)
+    return _result(values.reshape(dims[::-1]), spacing, None, None,
+                   {"vtk_array": fields["SCALARS_NAME"]}, where)
+
+
+def _read_bytes(path, where):
+    size = path.stat().st_size
+    check_alloc(size, where, "the file")
+    return path.read_bytes()
+
+
+def _result(data, spacing, direction, image, meta, where):
+    from ._common import affine_from
+
+    if len(spacing) != 3 or min(spacing) <= 0 or not all(map(math.isfinite, spacing)):
+        raise InputError(f"{where} has Spacing {' '.join(f'{v:g}' for v in spacing) or '(none)'}; "
+                         "it must be three finite lengths > 0")
+    data = np.ascontiguousarray(data)
+    if direction is None or np.allclose(direction, np.eye(3), atol=1e-9):
+        return Read(data, spacing=tuple(float(s) for s in spacing), meta=meta)
+    origin = [float(v) for v in image.get("Origin", "0 0 0").split()]
+    steps = (direction * np.asarray(spacing)).T          # rows: the world step of i, j, k
+    return Read(data, affine=affine_from(steps, origin), meta=meta,
+                notes=["the file's Direction rotates its axes: VTK's world frame is taken as "
+                       "RAS+ (it has no anatomical convention)"])
+
+
+# -- XML ---------------------------------------------------------------------------------
+def _parse(blob, where):
+    """The XML tree (the AppendedData payload cut out: raw bytes are not XML) and that payload."""
+    start = blob.find(b"<AppendedData")
+    appended = None
+    xml_part = blob
+    if start >= 0:
+        tag_end = blob.find(b">", start)
+        mark = blob.find(b"_", tag_end)
+        if tag_end < 0 or mark < 0:
+            raise InputError(f"{where} has an AppendedData element without its '_' marker; the "
+                             "file is damaged")
+        encoding = re.search(rb'encoding\s*=\s*"([^"]*)"', blob[start:tag_end])
+        appended = (encoding.group(1).decode("ascii", "replace") if encoding else "raw",
+                    memoryview(blob)[mark + 1:])
+        xml_part = blob[:start] + b"</VTKFile>"
+    try:
+        root = ET.fromstring(xml_part)
+    except ET.ParseError as exc:
+        raise InputError(f"{where} is not valid VTK XML ({reason(exc)}); check that it is a "
+                         "complete .vti file") from None
+    return root, appended
+
+
+def _file_header(root, where):
+    kind = root.get("type")
+    if root.tag != "VTKFile" or kind != "ImageData":
+        hint = ("a parallel file: give one of the .vti pieces it lists, or save the data as one "
+                ".vti" if kind == "PImageData" else "save the data as image data (.vti)")
+        raise InputError(f"{where} holds VTK {kind or root.tag!r}, not ImageData; {hint}")
+    order = {"LittleEndian": "<", "BigEndian": ">"}.get(root.get("byte_order", "LittleEndian"))
+    header = {"UInt32": "u4", "UInt64": "u8"}.get(root.get("header_type", "UInt32"))
+    compressor = root.get("compressor", "")
+    if order is None or header is None or (compressor and compressor not in _COMPRESSORS):
+        raise InputError(f"{where} has byte_order {root.get('byte_order')!r}, header_type "
+                         f"{root.get('header_type')!r}, compressor {compressor!r}; expected "
+                         "LittleEndian/BigEndian, UInt32/UInt64 and "
+                         f"{', '.join(_COMPRESSORS)} or none")
+    return {"order": order, "header": np.dtype(order + header), "compressor": compressor}
+
+
+def _geometry(image, where):
+    """(dims x y z, spacing, direction 3x3 with the axes' unit directions in columns or None)."""
+    if image is None:
+        raise InputError(f"{where} has no ImageData element; the file is damaged")
+    pieces = image.findall("Piece")
+    try:
+        ext = [int(v) for v in image.get("WholeExtent", "").split()]
+        spacing = [float(v) for v in image.get("Spacing", "1 1 1").split()]
+        direction = image.get("Direction")
+        direction = (np.array([float(v) for v in direction.split()]).reshape(3, 3)
+                     if direction else None)
+    except ValueError:
+        ext = []
+    if len(ext) != 6 or len(spacing) != 3 or any(ext[2 * a + 1] < ext[2 * a] for a in range(3)):
+        raise InputError(f"{where} has WholeExtent {image.get('WholeExtent')!r}, Spacing "
+                         f"{image.get('Spacing')!r}; expected 6 whole numbers x0 x1 y0 y1 z0 z1 "
+                         "and 3 lengths")
+    if len(pieces) != 1 or pieces[0].get("Extent", "").split() != [str(v) for v in ext]:
+        what = (f"its one piece covers Extent {pieces[0].get('Extent')!r}, not the WholeExtent"
+                if len(pieces) == 1 else f"it stores its extent in {len(pieces)} pieces")
+        raise InputError(f"{where}: {what}; only one piece covering the WholeExtent is read: save "
+                         "it again from ParaView or VTK as one piece")
+    dims = [ext[2 * a + 1] - ext[2 * a] + 1 for a in range(3)]
+    return dims, spacing, direction
+
+
+def _point_arrays(image, where):
+    point = image.find("Piece/PointData")
+    arrays = point.findall("DataArray") if point is not None else []
+    if not arrays:
+        cells = image.find("Piece/CellData")
+        extra = (" (it has cell data only: values per voxel cell, not per node; convert with "
+                 "ParaView's Cell Data to Point Data)" if cells is not None and len(cells) else "")
+        raise InputError(f"{where} has no point-data array{extra}")
+    return arrays, point.get("Scalars")
+
+
+def _choose_array(where, arrays, active, channel):
+    names = [a.get("Name", "") for a in arrays]
+    if channel is None:
+        if active in names:
+            return names.index(active)
+        if len(arrays) == 1:
+            return 0
+    return choose_index(where, "channel", channel, len(arrays), "point-data arrays "
+                        + ", ".join(map(repr, names)), labels=names)
+
+
+def _xml_dtype(node, order, where):
+    kind = XML_TYPES.get(node.get("type"))
+    if kind is None:
+        raise InputError(f"{where}: array {node.get('Name')!r} has type {node.get('type')!r}; "
+                         f"expected one of {', '.join(XML_TYPES)}")
+    return np.dtype(order + kind)
+
+
+def _array_values(node, dtype, count, head, appended, where, name):
+    fmt = node.get("format", "ascii")
+    label = f"{where}, array {name!r}"
+    if fmt == "ascii":
+        return _ascii_values((node.text or "").encode(), dtype, count, label)
+    if fmt == "binary":
+        raw = _b64(re.sub(rb"\s+", b"", (node.text or "").encode()), label)
+    elif fmt == "appended":
+        if appended is None:
+            raise InputError(f"{label} is 'appended' but the file has no AppendedData section")
+        encoding, payload = appended
+        offset = int(node.get("offset", "0"))
+        if encoding == "base64":
+            # From the offset (in characters) to the section's end: the arrays after this one
+            # decode harmlessly behind it, as its header says how many bytes are its own.
+            text = bytes(payload[offset:])
+            text = text[:text.find(b"<")] if b"<" in text else text
+            raw = _b64(re.sub(rb"\s+", b"", text), label)
+        elif encoding == "raw":
+            raw = payload[offset:]
+        else:
+            raise InputError(f"{label}: AppendedData encoding {encoding!r}; expected raw or base64")
+    else:
+        raise InputError(f"{label} has format {fmt!r}; expected ascii, binary or appended")
+    data = _blocks(raw, dtype, count, head, label)
+    return np.frombuffer(data, dtype=dtype, count=count)
+
+
+def _b64(text, label):
+    """Base64 that may be several encodings end to end (VTK encodes a header on its own)."""
+    try:
+        return b"".join(base64.b64decode(seg, validate=True)
+                        for seg in re.findall(rb"[^=]+=*", text))
+    except ValueError as exc:
+        raise InputError(f"{label} is not valid base64 ({reason(exc)}); the file is damaged") from None
+
+
+def _blocks(raw, dtype, count, head, label):
+    """The array's bytes from its block header (one byte count, or the compression header)."""
+    hs = head["header"]
+    need = count * dtype.itemsize
+
+    def ints(n, at=0):
+        if len(raw) < at + n * hs.itemsize:
+            raise InputError(f"{label} ends inside its block header; the file is truncated")
+        return [int(v) for v in np.frombuffer(raw, dtype=hs, count=n, offset=at)]
+
+    if not head["compressor"]:
+        (size,) = ints(1)
+        if size != need or len(raw) < hs.itemsize + need:
+            raise InputError(f"{label} holds {min(size, len(raw) - hs.itemsize)} bytes but its "
+                             f"{count} points of {dtype.name} need {need}; the file is truncated "
+                             "or its extent is wrong")
+        return bytes(raw[hs.itemsize:hs.itemsize + need])
+    nblocks, block, last = ints(3)
+    sizes = ints(nblocks, 3 * hs.itemsize)
+    total = (nblocks - 1) * block + (last or block) if nblocks else 0
+    if total != need:
+        raise InputError(f"{label} inflates to {total} bytes but its {count} points of "
+                         f"{dtype.name} need {need}; its extent or header is wrong")
+    check_alloc(need, label)
+    at = (3 + nblocks) * hs.itemsize
+    out = bytearray()
+    for k, csize in enumerate(sizes):
+        expected = last if (k == nblocks - 1 and last) else block
+        out += _inflate_block(bytes(raw[at:at + csize]), expected, head["compressor"], label)
+        at += csize
+    return bytes(out)
+
+
+def _inflate_block(chunk, expected, compressor, label):
+    if compressor == "vtkZLibDataCompressor":
+        return inflate(chunk, expected, label, kind="zlib", label="zlib-compressed")
+    if compressor == "vtkLZMADataCompressor":
+        try:
+            out = lzma.LZMADecompressor().decompress(chunk, max_length=expected + 1)
+        except lzma.LZMAError as exc:
+            raise InputError(f"{label} does not inflate ({reason(exc)}); the file is damaged") from None
+    else:
+        try:
+            import lz4.block
+        except ImportError:
+            raise InputError(f"{label} is LZ4-compressed, which needs the lz4 package (pip "
+                             "install lz4), or save it from ParaView with zlib compression") from None
+        try:
+            out = lz4.block.decompress(chunk, uncompressed_size=expected)
+        except Exception as exc:  # lz4 raises LZ4BlockError
+            raise InputError(f"{label} does not inflate ({reason(exc)}); the file is damaged") from None
+    if len(out) != expected:
+        raise InputError(f"{label} inflates a block to {len(out)} bytes, not {expected}; the file "
+                         "is damaged")
+    return out
+
+
+def _ascii_values(text, dtype, count, label):
+    try:
+        values = np.array(text.split()[:count + 1], dtype=np.float64)
+    except ValueError as exc:
+        raise InputError(f"{label}: ASCII values do not parse as numbers ({reason(exc)})") from None
+    if values.size < count:
+        raise InputError(f"{label} has {values.size} ASCII values but needs {count}; the file is "
+                         "truncated")
+    return values[:count].astype(dtype.newbyteorder("="))
+
+
+# -- legacy ------------------------------------------------------------------------------
+def _legacy_header(blob, where):
+    """The header lines up to LOOKUP_TABLE (or SCALARS' line) and the byte offset after it."""
+    lines, pos = [], 0
+    while len(lines) < 64:
+        end = blob.find(b"\n", pos)
+        if end < 0:
+            break
+        line = blob[pos:end].decode("latin-1").strip()
+        pos = end + 1
+        lines.append(line)
+        if line.upper().startswith("LOOKUP_TABLE"):
+            return lines, pos
+    raise InputError(f"{where} has no SCALARS ... / LOOKUP_TABLE header lines; only legacy "
+                     "STRUCTURED_POINTS files with scalar point data are read")
+
+
+def _legacy_fields(lines, where):
+    if len(lines) < 4 or not lines[0].lower().startswith("# vtk datafile"):
+        raise InputError(f"{where} does not start with '# vtk DataFile Version'; it is not a "
+                         "legacy VTK file")
+    fields = {"ENCODING": lines[2].upper()}
+    if fields["ENCODING"] not in ("ASCII", "BINARY"):
+        raise InputError(f"{where} has encoding {lines[2]!r} on line 3; expected ASCII or BINARY")
+    for line in lines[3:]:
+        key, _, rest = line.partition(" ")
+        key, rest = key.upper(), rest.split()
+        if key == "DATASET" and (not rest or rest[0].upper() != "STRUCTURED_POINTS"):
+            raise InputError(f"{where} holds DATASET {' '.join(rest) or '(none)'}; only "
+                             "STRUCTURED_POINTS (image data) is a volume")
+        if key == "SCALARS" and len(rest) >= 2 and (rest[1].lower() not in LEGACY_TYPES
+                                                   or rest[2:3] not in ([], ["1"])):
+            raise InputError(f"{where} has SCALARS {' '.join(rest)}; one component of "
+                             f"{', '.join(LEGACY_TYPES)} is read")
+        try:
+            if key == "DIMENSIONS":
+                fields[key] = [int(v) for v in rest[:3]]
+            elif key in ("SPACING", "ASPECT_RATIO"):
+                fields["SPACING"] = [float(v) for v in rest[:3]]
+            elif key == "POINT_DATA":
+                fields[key] = int(rest[0])
+            elif key == "SCALARS":
+                fields["SCALARS_NAME"], fields[key] = rest[0], LEGACY_TYPES[rest[1].lower()]
+        except (IndexError, KeyError, ValueError):
+            raise InputError(f"{where} has a header line {line!r} that does not parse; fix the "
+                             "header") from None
+    if not any(line.upper().startswith("DATASET") for line in lines):
+        raise InputError(f"{where} has no DATASET line before its data; only STRUCTURED_POINTS "
+                         "(image data) is a volume")
+    missing = [k for k in ("DIMENSIONS", "POINT_DATA", "SCALARS") if k not in fields]
+    if missing or len(fields["DIMENSIONS"]) != 3 or min(fields["DIMENSIONS"]) < 1:
+        raise InputError(f"{where} lacks {', '.join(missing) or 'three DIMENSIONS'}; a "
+                         "STRUCTURED_POINTS file needs DIMENSIONS, POINT_DATA and SCALARS lines")
+    return fields
