@@ -87,9 +87,10 @@ def npz_blob(compressed):
     return buf.getvalue()
 
 
-def nifti_blob(gz):
+def nibabel_blob(gz, kind="Nifti1Image"):
+    """A NIfTI (or, ``kind="MGHImage"``, FreeSurfer MGH) file's bytes, written by nibabel."""
     nib = pytest.importorskip("nibabel")
-    img = nib.Nifti1Image(np.ascontiguousarray(coded().transpose(2, 1, 0)), np.diag([0.5, 1, 2, 1]))
+    img = getattr(nib, kind)(np.ascontiguousarray(coded().transpose(2, 1, 0)), np.diag([0.5, 1, 2, 1]))
     blob = img.to_bytes()
     return gzip.compress(blob) if gz else blob
 
@@ -113,13 +114,6 @@ def mha_blob(compressed):
     return ("\n".join(head) + "\n").encode() + data
 
 
-def mgh_blob(gz):
-    nib = pytest.importorskip("nibabel")
-    img = nib.MGHImage(np.ascontiguousarray(coded().transpose(2, 1, 0)), np.diag([0.5, 1, 2, 1]))
-    blob = img.to_bytes()
-    return gzip.compress(blob) if gz else blob
-
-
 def vtk_blob(name):
     """A file VTK wrote (tests/data/vtk)."""
     return (Path(__file__).resolve().parent / "data" / "vtk" / name).read_bytes()
@@ -134,10 +128,10 @@ def tiff_blob():
 
 @pytest.mark.parametrize("name, make", [
     ("v.npy", npy_blob), ("v.npz", lambda: npz_blob(False)), ("c.npz", lambda: npz_blob(True)),
-    ("v.nii", lambda: nifti_blob(False)), ("v.nii.gz", lambda: nifti_blob(True)),
+    ("v.nii", lambda: nibabel_blob(False)), ("v.nii.gz", lambda: nibabel_blob(True)),
     ("v.nrrd", lambda: nrrd_blob("raw")), ("g.nrrd", lambda: nrrd_blob("gzip")),
     ("v.mha", lambda: mha_blob(False)), ("z.mha", lambda: mha_blob(True)), ("v.tif", tiff_blob),
-    ("v.mgh", lambda: mgh_blob(False)), ("v.mgz", lambda: mgh_blob(True)),
+    ("v.mgh", lambda: nibabel_blob(False, "MGHImage")), ("v.mgz", lambda: nibabel_blob(True, "MGHImage")),
     ("z.vti", lambda: vtk_blob("binary_zlib.vti")), ("a.vti", lambda: vtk_blob("appended.vti")),
     ("b.vti", lambda: vtk_blob("appended_base64.vti")), ("l.vti", lambda: vtk_blob("appended_lzma_big.vti")),
     ("v.vtk", lambda: vtk_blob("legacy_binary.vtk")), ("t.vtk", lambda: vtk_blob("legacy_ascii.vtk"))])
