@@ -202,6 +202,18 @@ def nifti_bytes(pixdim=(1.0, 1.0, 1.0), gz=False):
     return gzip.compress(blob) if gz else blob
 
 
+def mgh_bytes(gz=True):
+    import nibabel as nib
+
+    blob = nib.MGHImage(np.ascontiguousarray(coded().transpose(2, 1, 0)), np.eye(4)).to_bytes()
+    return gzip.compress(blob) if gz else blob
+
+
+def vtk_fixture(name):
+    """A VTK image file VTK itself wrote (tests/data/vtk, made by its make_fixtures.py)."""
+    return (Path(__file__).resolve().parents[1] / "tests" / "data" / "vtk" / name).read_bytes()
+
+
 def npy_header(descr, shape):
     """An .npy v1.0 header (no data) claiming ``descr`` and ``shape``."""
     head = f"{{'descr': {descr}, 'fortran_order': False, 'shape': {shape}, }}".encode()
@@ -243,7 +255,9 @@ def reader_cases(rng, per_format):
     if _have("nrrd"):
         formats += [("v.nrrd", nrrd_bytes()), ("g.nrrd", nrrd_bytes(encoding="gzip"))]
     if _have("nibabel"):
-        formats += [("v.nii", nifti_bytes()), ("v.nii.gz", nifti_bytes(gz=True))]
+        formats += [("v.nii", nifti_bytes()), ("v.nii.gz", nifti_bytes(gz=True)), ("v.mgz", mgh_bytes())]
+    formats += [(f"v{k}.{name.rsplit('.', 1)[1]}", vtk_fixture(name)) for k, name in
+                enumerate(("binary_zlib.vti", "appended.vti", "appended_base64.vti", "legacy_binary.vtk"))]
     cases = []
     for name, blob in formats:
         cases.append(Case("readers", f"{name} valid", ["slicer", "info", name], "ok", files={name: blob}))
@@ -256,6 +270,9 @@ def reader_cases(rng, per_format):
         "fortran-bomb.npy": npy_header("'<f8'", "(10**6, 10**6, 10**6)"),
         "neg-header.mha": mha_bytes(extra=["HeaderSize = -5"]), "neg-dims.mha": mha_bytes(dims="-6 5 4"),
         "huge.mha": mha_bytes(dims="100000 100000 100000"),
+        # A gantry tilt (k slanted 20 degrees along j) is resampled; k along i is no grid.
+        "tilt.mha": mha_bytes(extra=["TransformMatrix = 1 0 0 0 1 0 0 0.364 1", "Offset = 0 0 0"]),
+        "parallel.mha": mha_bytes(extra=["TransformMatrix = 1 0 0 0 1 0 1 0 0", "Offset = 0 0 0"]),
         "bomb.mha": mha_bytes(compressed=True, payload=zlib.compress(b"\0" * (64 << 20), 9)),
         "two.npz": npz_bytes(a=coded(), b=coded()), "2d.npz": npz_bytes(data=np.zeros((4, 4))),
         "nan.npy": npy_bytes(np.full((3, 3, 3), np.nan, np.float32)),
@@ -271,8 +288,10 @@ def reader_cases(rng, per_format):
     zero_crc = bytearray(npz_bytes())
     zero_crc[60] ^= 0xFF
     hostile["crc.npz"] = bytes(zero_crc)
+    expect = {"tilt.mha": "ok", "parallel.mha": "refused"}
     for name, data in hostile.items():
-        cases.append(Case("readers", f"hostile {name}", ["slicer", "info", name], files={name: data}))
+        cases.append(Case("readers", f"hostile {name}", ["slicer", "info", name], expect.get(name, "either"),
+                          files={name: data}))
     raw = coded("uint16").tobytes()
     for label, side in [("dtype int", {"shape": [NX, NY, NZ], "dtype": 7}),
                         ("dtype list", {"shape": [NX, NY, NZ], "dtype": ["uint16"]}),
@@ -283,7 +302,7 @@ def reader_cases(rng, per_format):
         cases.append(Case("readers", f"raw sidecar {label}", ["slicer", "info", "v.raw"],
                           "ok" if label == "valid" else "refused",
                           files={"v.raw": raw, "v.raw.json": text.encode()}))
-    for suffix in (".npy", ".npz", ".mha", ".nrrd", ".nii", ".nii.gz", ".raw"):
+    for suffix in (".npy", ".npz", ".mha", ".nrrd", ".nii", ".nii.gz", ".raw", ".mgz", ".vti", ".vtk"):
         for k in range(2):
             data = rng.integers(0, 256, int(rng.integers(0, 400)), dtype=np.uint8).tobytes()
             cases.append(Case("readers", f"random bytes{suffix} #{k}", ["slicer", "info", f"r{suffix}"],

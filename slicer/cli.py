@@ -1164,6 +1164,8 @@ def cmd_view(args):
             raise InputError("slicer view VOLUME needs --tf TF|PRESET")
         volume, tf = _load_volume(args), _load_tf(args.tf)
         _check_clipping_keeps(sampling.clipping, volume)
+        for line in _note_lines(volume):        # what the reader did, before the window opens
+            print(line, file=sys.stderr)
     classification = _with_tf(classification, tf, args.table)
     camera = _camera(args, volume)
     return run_viewer(volume, classification, sampling, camera=camera, background=background,
