@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import numbers
 import re
 import signal
 import sys
@@ -1249,7 +1250,9 @@ def _block_line(meta):
     parts = []
     for option in ("time", "channel"):
         if option in meta and f"{option}_count" in meta:
-            key = f" ({meta[option + '_key']} {meta[option + '_value']:g})" if option + "_key" in meta else ""
+            value = meta.get(option + "_value")
+            value = f"{value:g}" if isinstance(value, numbers.Real) else repr(value)
+            key = f" ({meta[option + '_key']} {value})" if option + "_key" in meta else ""
             parts.append(f"{option} {meta[option]} of {meta[option + '_count']}{key}")
     return "block    " + ", ".join(parts) if parts else ""
 

@@ -29,6 +29,13 @@ def test_every_vti_encoding_reads_both_arrays(name):
         np.testing.assert_array_equal(other.data, -values())
 
 
+def test_slicer_info_names_the_array_read(capsys):
+    from slicer.cli import main
+
+    assert main(["info", str(DATA / "appended.vti"), "--channel", "negated"]) == 0
+    assert "\nblock    channel 1 of 2 (array 'negated')\n" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("name", ["legacy_binary.vtk", "legacy_ascii.vtk"])
 def test_legacy_structured_points(name):
     vol = load_volume(DATA / name)

@@ -67,7 +67,8 @@ def read_vti(path, *, time=None, channel=None):
     data = values.reshape(dims[::-1])                  # [z, y, x]: x fastest in the file
     meta = {"vtk_array": name, "vtk_arrays": [a.get("Name", "") for a in arrays]}
     if len(arrays) > 1:
-        meta.update({"channel": index, "channel_count": len(arrays)})
+        meta.update({"channel": index, "channel_count": len(arrays), "channel_key": "array",
+                     "channel_value": name})
     return _result(data, spacing, direction, image, meta, where)
 
 
