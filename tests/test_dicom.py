@@ -127,6 +127,32 @@ def test_several_series_are_listed_and_chosen(tmp_path):
         load_volume(tmp_path / "v.npy", series="1.2.3.20")
 
 
+def test_study_trees_are_searched_to_six_levels(tmp_path, capsys):
+    """A PACS export: DICOMDIR at the top, series in ST0/SE1 and ST0/SE2 with extensionless
+    names; hidden folders and folders deeper than six levels are not searched."""
+    from slicer.cli import main
+
+    tree = tmp_path / "DICOM"
+    ct_series(tree / "ST0" / "SE1", stored(), series_uid="1.2.3.10", description="bone")
+    ct_series(tree / "ST0" / "SE2", stored(nz=3), series_uid="1.2.3.20", description="soft")
+    for f in (tree / "ST0" / "SE1").iterdir():
+        f.rename(f.with_name(f"IM{f.stem[1:]}"))                  # IM000: no suffix, a preamble
+    ct_series(tree / ".trash", stored(), series_uid="1.2.3.99")
+    ct_series(tree.joinpath(*"abcdefg"), stored(), series_uid="1.2.3.77")      # 7 levels down
+    (tree / "DICOMDIR").write_bytes(b"\0" * 128 + b"DICM" + bytes(64))
+    with pytest.raises(InputError, match=r"holds 2 series: 1\.2\.3\.10 \(bone, 4 file\(s\), in ST0/SE1\); "
+                                         r"1\.2\.3\.20 \(soft, 3 file\(s\), in ST0/SE2\); choose one"):
+        load_volume(tree)
+    np.testing.assert_array_equal(load_volume(tree, series="1.2.3.10").data, stored().astype(np.int32) - 1024)
+    assert main(["info", str(tree), "--series", "1.2.3.20"]) == 0
+    assert "6 x 5 x 3 (x y z)" in capsys.readouterr().out
+    # One slice's path reads its own folder's series, not the rest of the tree.
+    one = next((tree / "ST0" / "SE2").iterdir())
+    assert load_volume(one).data.shape == (3, 5, 6)
+    # A tree with only one series (the study folder above it) loads directly.
+    np.testing.assert_array_equal(load_volume(tree / "ST0" / "SE2").data, stored(nz=3).astype(np.int32) - 1024)
+
+
 def test_mixed_sizes_single_slice_and_bad_headers(tmp_path):
     folder = tmp_path / "mixed"
     ct_series(folder, stored())

@@ -26,7 +26,7 @@ import numpy as np
 from preint.errors import InputError
 
 from ._common import IO_HINT, LPS_TO_RAS, Read, check_alloc, choose_index, no_axis, quote, reason
-from .folders import is_dicom_file
+from .folders import MAX_DEPTH, is_dicom_name, walk_files
 
 #: Slice gaps count as uniform within 1 % or 0.01 mm, whichever is larger.
 GAP_RTOL, GAP_ATOL = 0.01, 0.01
@@ -90,12 +90,14 @@ def _read(pydicom, path, series, where, picks):
                              "or it is damaged")
         if int(getattr(ds, "NumberOfFrames", 1) or 1) > 1:
             return _enhanced(pydicom, path, ds, where, picks)
-        # One slice of a series: read the whole series from its folder.
+        # One slice of a series: read the whole series from its folder (not its subfolders).
         series = series or str(getattr(ds, "SeriesInstanceUID", "")) or None
-        path = path.parent
+        path, depth = path.parent, 0
         where = f"DICOM folder {quote(path)}"
-    groups = _scan_folder(pydicom, path, where)
-    uid = _choose_series(groups, series, where)
+    else:
+        depth = MAX_DEPTH
+    groups = _scan_folder(pydicom, path, where, depth)
+    uid = _choose_series(groups, series, where, path)
     headers = groups[uid]
     if any(int(getattr(ds, "NumberOfFrames", 1) or 1) > 1 for _, ds in headers):
         if len(headers) != 1:
@@ -185,11 +187,12 @@ def _header(pydicom, fpath):
                          "DICOM file or it is damaged") from None
 
 
-def _scan_folder(pydicom, folder, where):
-    """{SeriesInstanceUID: [(path, header dataset), ...]} of the image files in ``folder``."""
+def _scan_folder(pydicom, folder, where, depth):
+    """{SeriesInstanceUID: [(path, header dataset), ...]} of the image files in ``folder`` and
+    its subfolders ``depth`` levels down (:func:`slicer.readers.folders.walk_files`)."""
     groups = {}
-    for fpath in sorted(p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")):
-        if fpath.suffix.lower() not in (".dcm", ".dicom") and not is_dicom_file(fpath):
+    for fpath in walk_files(folder, max_depth=depth):
+        if not is_dicom_name(fpath):
             continue
         ds = _header(pydicom, fpath)
         if "Rows" not in ds or "Columns" not in ds:
@@ -200,14 +203,19 @@ def _scan_folder(pydicom, folder, where):
     return groups
 
 
-def _choose_series(groups, series, where):
+def _choose_series(groups, series, where, folder):
     if series is not None and str(series) in groups:
         return str(series)
     if series is None and len(groups) == 1:
         return next(iter(groups))
+
+    def place(items):                      # the subfolder of a study tree holding the series
+        sub = items[0][0].parent.relative_to(folder)
+        return f", in {sub.as_posix()}" if sub.parts else ""
+
     listing = "; ".join(
         f"{uid} ({str(getattr(items[0][1], 'SeriesDescription', '') or 'no description')}, "
-        f"{len(items)} file(s))" for uid, items in sorted(groups.items()))
+        f"{len(items)} file(s){place(items)})" for uid, items in sorted(groups.items()))
     head = (f"{where} has no series {series!r}" if series is not None
             else f"{where} holds {len(groups)} series")
     raise InputError(f"{head}: {listing}; choose one with series=UID (CLI: --series UID)")

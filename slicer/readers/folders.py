@@ -1,11 +1,35 @@
-"""What a folder holds: TIFF slices (by suffix) or DICOM files (by their preamble)."""
+"""What a folder holds: TIFF slices (by suffix) or DICOM files (by their preamble), and the
+files of a DICOM study tree (a PACS export: ``DICOM/ST0/SE1/IM0001``)."""
 from __future__ import annotations
+
+import os
+from pathlib import Path
 
 from preint.errors import InputError
 
 from ._common import quote
 
 TIFF_SUFFIXES = (".tif", ".tiff")
+#: Subfolder levels searched for DICOM files (patient / study / series / ... in export trees).
+MAX_DEPTH = 6
+#: Files looked at in one tree at most: more is a disk, not a study.
+MAX_FILES = 200_000
+
+
+def walk_files(folder, *, max_depth=MAX_DEPTH):
+    """The files of ``folder`` and its subfolders down to ``max_depth`` levels, sorted; names
+    starting with "." (files and folders) skipped, symbolic links to folders not followed."""
+    folder = Path(folder)
+    out = []
+    for root, dirs, files in os.walk(folder):
+        depth = len(Path(root).relative_to(folder).parts)
+        dirs[:] = sorted(d for d in dirs if not d.startswith(".")) if depth < max_depth else []
+        out.extend(Path(root) / f for f in files if not f.startswith("."))
+        if len(out) > MAX_FILES:
+            raise InputError(f"folder {quote(folder)} holds over {MAX_FILES} files in its "
+                             f"{max_depth} levels of subfolders; give the folder of one study or "
+                             "series")
+    return sorted(p for p in out if p.is_file())
 
 
 def is_dicom_file(path) -> bool:
@@ -19,11 +43,18 @@ def is_dicom_file(path) -> bool:
 
 
 def folder_format(path):
-    """"tiff" or "dicom" for a folder of such slices; an InputError otherwise."""
+    """"tiff" for a folder of TIFF slices, "dicom" for DICOM files in it or its subfolders; an
+    InputError otherwise."""
     files = sorted(p for p in path.iterdir() if p.is_file() and not p.name.startswith("."))
     if any(p.suffix.lower() in TIFF_SUFFIXES for p in files):
         return "tiff"
-    if any(p.suffix.lower() in (".dcm", ".dicom") or is_dicom_file(p) for p in files):
+    if any(is_dicom_name(p) for p in walk_files(path)):
         return "dicom"
-    raise InputError(f"volume path {quote(path)} is a directory without DICOM or TIFF slices; give "
-                     "a volume file, a folder of DICOM files or a folder of .tif slices")
+    raise InputError(f"volume path {quote(path)} is a directory without DICOM or TIFF slices (in "
+                     f"it or {MAX_DEPTH} levels of subfolders for DICOM); give a volume file, a "
+                     "folder of DICOM files or a folder of .tif slices")
+
+
+def is_dicom_name(path) -> bool:
+    """A ``.dcm``/``.dicom`` suffix, or the DICOM preamble (export trees name files IM0001)."""
+    return path.suffix.lower() in (".dcm", ".dicom") or is_dicom_file(path)
