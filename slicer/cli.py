@@ -132,14 +132,12 @@ def _add_volume_options(p, *, required=True):
                    help="the channel to render (index from 0, or an OME-Zarr label): OME-Zarr, "
                         "NIfTI (5th dimension), NRRD (a list/vector axis), MetaImage "
                         "(ElementNumberOfChannels), VTK .vti (a point-data array, by name or "
-                        "index), DICOM (EchoNumbers); "
-                        "needed when there are several")
+                        "index), DICOM (EchoNumbers); needed when there are several")
     z.add_argument("--time", type=int, metavar="T",
                    help="the time point to render (index from 0): OME-Zarr, NIfTI (4th "
-                        "dimension: fMRI, diffusion), MGH (frames), NRRD (an axis of kind time), MetaImage (NDims "
-                        "4), DICOM (phases "
-                        "by TemporalPositionIdentifier, TriggerTime or AcquisitionNumber); needed "
-                        "when there are several")
+                        "dimension: fMRI, diffusion), MGH (frames), NRRD (an axis of kind time), "
+                        "MetaImage (NDims 4), DICOM (phases by TemporalPositionIdentifier, "
+                        "TriggerTime or AcquisitionNumber); needed when there are several")
     z.add_argument("--pyramid-level", type=int, metavar="K", dest="pyramid_level",
                    help="OME-Zarr: draw pyramid level K (0 finest; default: the level whose "
                         "voxels project to about one pixel)")

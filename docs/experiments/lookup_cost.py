@@ -47,7 +47,7 @@ VARIANTS = {
 }
 
 
-def _renderers(vol, camera, tf, frame):
+def _renderers(frame):
     original = glsl.shader_source("slab")
     if _FETCH not in original:
         raise SystemExit("slab.glsl's riemann_segment changed; update _FETCH")
@@ -81,7 +81,7 @@ def main(argv=None):
         opts = quality.render_options(method, table_size=256, scalar_range=lo_hi)
         render(vol, camera, tf, **opts, slices=60, slabs_per_fragment=4, renderer=renderer)
 
-    renderers = _renderers(vol, camera, tf, frame)
+    renderers = _renderers(frame)
     times = {name: [] for name in renderers}
     for _ in range(args.rounds):
         for name, (renderer, method) in renderers.items():
