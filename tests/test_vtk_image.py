@@ -36,6 +36,23 @@ def test_slicer_info_names_the_array_read(capsys):
     assert "\nblock    channel 1 of 2 (array 'negated')\n" in capsys.readouterr().out
 
 
+def test_raw_arrays_are_mapped_not_read_and_every_array_is_writable():
+    """Appended raw little-endian data (ParaView's default for large files) are a view of a
+    copy-on-write map, so a file larger than memory opens; decoded, inflated and byte-swapped
+    ones (legacy binary is big-endian by the format) are copies."""
+    import mmap
+
+    def backing(a):
+        while isinstance(a, np.ndarray) and a.base is not None:
+            a = a.base
+        return a.obj if isinstance(a, memoryview) else a
+
+    assert isinstance(backing(load_volume(DATA / "appended.vti").data), mmap.mmap)
+    assert not isinstance(backing(load_volume(DATA / "binary.vti").data), mmap.mmap)
+    for name in XML_FILES + ["legacy_ascii.vtk"]:
+        assert load_volume(DATA / name).data.flags.writeable, name
+
+
 @pytest.mark.parametrize("name", ["legacy_binary.vtk", "legacy_ascii.vtk"])
 def test_legacy_structured_points(name):
     vol = load_volume(DATA / name)

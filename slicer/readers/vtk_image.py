@@ -6,6 +6,9 @@ UInt32 or UInt64 block headers, uncompressed or compressed per block (zlib; LZMA
 the ``lz4`` package).  Legacy ``.vtk``: ``DATASET STRUCTURED_POINTS`` with ``SCALARS``
 point data, ASCII or BINARY (big-endian, as the format fixes it).
 
+The file is memory-mapped (copy-on-write): appended raw little-endian arrays are views of the
+map, read as the renderer uses them; every other encoding is decoded into memory.
+
 Several point-data arrays are the file's channels: ``channel=`` picks one by index or name;
 without it the array named by ``PointData Scalars=`` (XML), or the only one, is read.  Arrays
 of several components (vectors) are refused.  Cell data are not volume samples and are skipped.
@@ -20,6 +23,7 @@ from __future__ import annotations
 import base64
 import lzma
 import math
+import mmap
 import re
 import xml.etree.ElementTree as ET
 
@@ -98,9 +102,12 @@ def read_legacy_vtk(path):
 
 
 def _read_bytes(path, where):
-    size = path.stat().st_size
-    check_alloc(size, where, "the file")
-    return path.read_bytes()
+    """The file as a copy-on-write memory map: arrays stored raw are viewed, not read, so a
+    file larger than memory opens (pages are read when used; writes never reach the file)."""
+    if path.stat().st_size == 0:
+        raise InputError(f"{where} is empty; give a complete file")
+    with open(path, "rb") as fh:
+        return mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_COPY)
 
 
 def _result(data, spacing, direction, image, meta, where):
@@ -121,10 +128,12 @@ def _result(data, spacing, direction, image, meta, where):
 
 # -- XML ---------------------------------------------------------------------------------
 def _parse(blob, where):
-    """The XML tree (the AppendedData payload cut out: raw bytes are not XML) and that payload."""
+    """The XML tree (the AppendedData payload cut out: raw bytes are not XML) and that payload
+    (a view of the map: nothing after the XML is read here)."""
     start = blob.find(b"<AppendedData")
     appended = None
-    xml_part = blob
+    check_alloc(len(blob) if start < 0 else start, where, "its XML")
+    xml_part = blob[:] if start < 0 else None
     if start >= 0:
         tag_end = blob.find(b">", start)
         mark = blob.find(b"_", tag_end)
@@ -240,15 +249,14 @@ def _array_values(node, dtype, count, head, appended, where, name):
             raise InputError(f"{label}: AppendedData encoding {encoding!r}; expected raw or base64")
     else:
         raise InputError(f"{label} has format {fmt!r}; expected ascii, binary or appended")
-    data = _blocks(raw, dtype, count, head, label)
-    return np.frombuffer(data, dtype=dtype, count=count)
+    return np.frombuffer(_blocks(memoryview(raw), dtype, count, head, label), dtype=dtype, count=count)
 
 
 def _b64(text, label):
     """Base64 that may be several encodings end to end (VTK encodes a header on its own)."""
     try:
-        return b"".join(base64.b64decode(seg, validate=True)
-                        for seg in re.findall(rb"[^=]+=*", text))
+        return bytearray().join(base64.b64decode(seg, validate=True)
+                                for seg in re.findall(rb"[^=]+=*", text))
     except ValueError as exc:
         raise InputError(f"{label} is not valid base64 ({reason(exc)}); the file is damaged") from None
 
@@ -269,7 +277,7 @@ def _blocks(raw, dtype, count, head, label):
             raise InputError(f"{label} holds {min(size, len(raw) - hs.itemsize)} bytes but its "
                              f"{count} points of {dtype.name} need {need}; the file is truncated "
                              "or its extent is wrong")
-        return bytes(raw[hs.itemsize:hs.itemsize + need])
+        return raw[hs.itemsize:hs.itemsize + need]        # a view (of the map, when appended raw)
     nblocks, block, last = ints(3)
     sizes = ints(nblocks, 3 * hs.itemsize)
     total = (nblocks - 1) * block + (last or block) if nblocks else 0
@@ -283,7 +291,7 @@ def _blocks(raw, dtype, count, head, label):
         expected = last if (k == nblocks - 1 and last) else block
         out += _inflate_block(bytes(raw[at:at + csize]), expected, head["compressor"], label)
         at += csize
-    return bytes(out)
+    return out
 
 
 def _inflate_block(chunk, expected, compressor, label):
