@@ -84,6 +84,8 @@ def test_vti_refusals_name_the_file_and_the_fix(tmp_path):
                        r"array 'negated' has 3 components"),
         "cells.vti": (text.replace("PointData", "CellData"), r"has no point-data array \(it has cell data only"),
         "broken.vti": (text[:len(text) // 2], r"is not valid VTK XML"),
+        "ncomp.vti": (text.replace('Name="density" format', 'Name="density" NumberOfComponents="x" format'),
+                      r"cannot be read \(invalid literal for int\(\).*a header value is damaged"),
         "b64.vti": (text.replace("8AAAAOgD", "8AA@AOgD", 1), r"array 'density' is not valid base64"),
     }
     for name, (body, message) in cases.items():

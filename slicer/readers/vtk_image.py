@@ -52,6 +52,25 @@ def read_vti(path, *, time=None, channel=None):
     if time is not None:
         raise InputError(f"{where} holds one time step; leave --time (time=) out (a ParaView "
                          "series is one file per time step: give that file)")
+    return _guarded(_read_vti, path, where, channel)
+
+
+def read_legacy_vtk(path):
+    """Read a legacy ``.vtk`` STRUCTURED_POINTS file (see the module)."""
+    return _guarded(_read_legacy, path, f"VTK legacy file {quote(path)}")
+
+
+def _guarded(read, path, where, *args):
+    """``read(path, where, *args)``, any failure of a damaged file's values one InputError."""
+    try:
+        return read(path, where, *args)
+    except (InputError, OSError, MemoryError):
+        raise
+    except Exception as exc:  # damaged attribute values fail in int(), float(), reshape, ...
+        raise InputError(f"{where} cannot be read ({reason(exc)}); a header value is damaged") from None
+
+
+def _read_vti(path, where, channel):
     blob = _read_bytes(path, where)
     root, appended = _parse(blob, where)
     head = _file_header(root, where)
@@ -76,9 +95,7 @@ def read_vti(path, *, time=None, channel=None):
     return _result(data, spacing, direction, image, meta, where)
 
 
-def read_legacy_vtk(path):
-    """Read a legacy ``.vtk`` STRUCTURED_POINTS file (see the module)."""
-    where = f"VTK legacy file {quote(path)}"
+def _read_legacy(path, where):
     blob = _read_bytes(path, where)
     lines, pos = _legacy_header(blob, where)
     fields = _legacy_fields(lines, where)
