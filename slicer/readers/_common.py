@@ -178,6 +178,17 @@ def affine_from(directions, origin, flip=None):
     return m if flip is None else flip @ m
 
 
+def guarded(where, hint, read, *args):
+    """``read(*args)``, with any failure but InputError, OSError and MemoryError (third-party
+    parsers and damaged header values fail in many ways) one InputError naming ``where``."""
+    try:
+        return read(*args)
+    except (InputError, OSError, MemoryError):
+        raise
+    except Exception as exc:
+        raise InputError(f"{where} cannot be read ({reason(exc)}); {hint}") from None
+
+
 def no_axis(where, option, detail=""):
     """The InputError for a ``time=`` / ``channel=`` given to a file without that axis."""
     return InputError(f"{where} has no {option} axis{f' ({detail})' if detail else ''}; leave "

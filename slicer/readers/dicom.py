@@ -25,7 +25,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import IO_HINT, LPS_TO_RAS, Read, check_alloc, choose_index, no_axis, quote, reason
+from ._common import (IO_HINT, LPS_TO_RAS, Read, check_alloc, choose_index, guarded, no_axis, quote,
+                      reason)
 from .folders import MAX_DEPTH, is_dicom_name, walk_files
 
 #: Slice gaps count as uniform within 1 % or 0.01 mm, whichever is larger.
@@ -73,13 +74,9 @@ def read_dicom(path, *, series=None, time=None, channel=None):
     """Read a series; ``time`` / ``channel`` choose a volume of a multi-phase one (module doc)."""
     where = f"DICOM {'folder' if path.is_dir() else 'file'} {quote(path)}"
     pydicom = _pydicom(where)
-    try:
-        return _read(pydicom, path, series, where, {"time": time, "channel": channel})
-    except (InputError, OSError, MemoryError):
-        raise
-    except Exception as exc:  # pydicom's values of damaged headers fail in many ways
-        raise InputError(f"{where} cannot be read ({reason(exc)}); a header is damaged or not "
-                         "what DICOM allows") from None
+    # pydicom's values of damaged headers fail in many ways: one error naming the series.
+    return guarded(where, "a header is damaged or not what DICOM allows", _read, pydicom, path,
+                   series, where, {"time": time, "channel": channel})
 
 
 def _read(pydicom, path, series, where, picks):

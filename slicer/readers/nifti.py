@@ -16,8 +16,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import (DEFLATE_MAX_RATIO, IO_HINT, Read, check_alloc, choose_index, no_axis, quote,
-                      reason, xyz_to_zyx)
+from ._common import (DEFLATE_MAX_RATIO, IO_HINT, Read, check_alloc, choose_index, guarded, no_axis,
+                      quote, xyz_to_zyx)
 
 #: NIfTI xform codes (the header's sform_code/qform_code) by number.
 XFORM_CODES = {0: "unknown", 1: "scanner", 2: "aligned", 3: "talairach", 4: "mni", 5: "template"}
@@ -30,21 +30,26 @@ BLOCK_AXES = {"time": 3, "channel": 4}
 def read_nifti(path, *, time=None, channel=None):
     """Read ``path``; ``time`` / ``channel`` choose a block of a 4D / 5D file (see the module)."""
     where = f"NIfTI file {quote(path)}"
+    nibabel = import_nibabel(where)
+    _check_raw_pixdim(path, where)      # nibabel silently turns a pixdim of 0 into 1
+    return guarded(where, "check that it is a complete .nii/.nii.gz file", quietly, _read, nibabel,
+                   path, where, {"time": time, "channel": channel})
+
+
+def import_nibabel(where):
+    """The nibabel module, or the InputError saying how to install it."""
     try:
         import nibabel
     except ImportError:
-        raise InputError(f"reading NIfTI file {quote(path)} needs nibabel, which is not "
-                         f"installed; {IO_HINT}") from None
-    _check_raw_pixdim(path, where)      # nibabel silently turns a pixdim of 0 into 1
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return _read(nibabel, path, where, {"time": time, "channel": channel})
-    except (InputError, OSError, MemoryError):
-        raise
-    except Exception as exc:  # nibabel raises many types for broken files
-        raise InputError(f"{where} cannot be read ({reason(exc)}); check that it is a complete "
-                         ".nii/.nii.gz file") from None
+        raise InputError(f"reading {where} needs nibabel, which is not installed; {IO_HINT}") from None
+    return nibabel
+
+
+def quietly(read, *args):
+    """``read(*args)`` with nibabel's warnings silenced (damage is reported by what follows)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return read(*args)
 
 
 def _read(nibabel, path, where, picks):
@@ -52,8 +57,12 @@ def _read(nibabel, path, where, picks):
     header = img.header
     shape = tuple(int(n) for n in header.get_data_shape())
     dtype = header.get_data_dtype()
-    _check_size(path, where, header, shape, dtype)
-    block, chosen = _block(shape, where, picks)
+    # Scaled data become float64 before the float32 conversion.
+    slope = header["scl_slope"]
+    check_sizes(path, where, shape, dtype, compressed=str(path).lower().endswith(".gz"),
+                offset=int(header.get_data_offset()),
+                scaled=bool(np.isfinite(slope) and slope not in (0, 1)))
+    block, chosen = block_index(shape, where, picks)
     pixdim = [float(v) for v in header["pixdim"][1:4]]
     if not all(math.isfinite(v) and v != 0 for v in pixdim[:len(shape)]):
         raise InputError(f"{where} has voxel sizes (pixdim) {pixdim}; each must be a finite "
@@ -71,8 +80,10 @@ def _read(nibabel, path, where, picks):
                 notes=[note] if note else [])
 
 
-def _block(shape, where, picks):
-    """The index of the chosen 3D block (None for a 3D file) and ``{option: index}`` chosen."""
+def block_index(shape, where, picks):
+    """The index of the chosen 3D block (None for a 3D file) and ``{option: index}`` chosen.
+
+    ``shape`` in the file's axis order (x y z, then time, then channel: NIfTI and MGH)."""
     for option, axis in BLOCK_AXES.items():
         if picks[option] is not None and len(shape) <= axis:
             raise no_axis(where, option, f"shape {shape}")
@@ -118,26 +129,23 @@ def _check_raw_pixdim(path, where):
         return
 
 
-def _check_size(path, where, header, shape, dtype):
+def check_sizes(path, where, shape, dtype, *, compressed, offset, scaled=False):
+    """The header's size against the file (gzip: its 1032:1 bound) and one 3D block against the
+    memory (``scaled``: read as float64 first); NIfTI and MGH."""
     if not shape or any(n < 1 for n in shape):
         raise InputError(f"{where} has image size {list(shape)}; every dim must be >= 1 (fix "
                          "the header)")
     need = math.prod(shape) * dtype.itemsize
     size = path.stat().st_size
-    compressed = str(path).lower().endswith(".gz")
     if compressed and need > DEFLATE_MAX_RATIO * size + 4096:
         raise InputError(f"{where} claims {need} bytes of voxels ({'x'.join(map(str, shape))} "
                          f"{dtype}) from a {size}-byte gzip file, more than gzip can hold; the "
                          "header is wrong or the file is truncated")
-    offset = int(header.get_data_offset())
     if not compressed and size < offset + need:
         raise InputError(f"{where} has {size} bytes but its header claims "
                          f"{'x'.join(map(str, shape))} {dtype} voxels after byte {offset} ({need} "
                          "bytes); the file is truncated")
-    # Scaled data become float64 before the float32 conversion.
-    slope = header["scl_slope"]
-    scaled = np.isfinite(slope) and slope not in (0, 1)
-    block = math.prod(shape[:3]) * dtype.itemsize       # one 3D block is read (_block)
+    block = math.prod(shape[:3]) * dtype.itemsize       # one 3D block is read (block_index)
     check_alloc(block * (8 // dtype.itemsize if scaled else 1) if dtype.itemsize else block, where)
 
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import Read, check_alloc, choose_index, inflate, quote, reason
+from ._common import Read, check_alloc, choose_index, guarded, inflate, quote, reason
 
 #: VTK XML type names -> numpy kinds.
 XML_TYPES = {"Int8": "i1", "UInt8": "u1", "Int16": "i2", "UInt16": "u2", "Int32": "i4",
@@ -44,6 +44,7 @@ LEGACY_TYPES = {"unsigned_char": "u1", "char": "i1", "unsigned_short": "u2", "sh
                 "vtktypeuint32": "u4", "vtktypeint64": "i8", "vtktypeuint64": "u8",
                 "vtktypefloat32": "f4", "vtktypefloat64": "f8"}
 _COMPRESSORS = ("vtkZLibDataCompressor", "vtkLZMADataCompressor", "vtkLZ4DataCompressor")
+DAMAGED = "a header value is damaged"
 
 
 def read_vti(path, *, time=None, channel=None):
@@ -52,26 +53,18 @@ def read_vti(path, *, time=None, channel=None):
     if time is not None:
         raise InputError(f"{where} holds one time step; leave --time (time=) out (a ParaView "
                          "series is one file per time step: give that file)")
-    return _guarded(_read_vti, path, where, channel)
+    # Damaged attribute values fail in int(), float(), reshape, ...: one error naming the file.
+    return guarded(where, DAMAGED, _read_vti, path, where, channel)
 
 
 def read_legacy_vtk(path):
     """Read a legacy ``.vtk`` STRUCTURED_POINTS file (see the module)."""
-    return _guarded(_read_legacy, path, f"VTK legacy file {quote(path)}")
-
-
-def _guarded(read, path, where, *args):
-    """``read(path, where, *args)``, any failure of a damaged file's values one InputError."""
-    try:
-        return read(path, where, *args)
-    except (InputError, OSError, MemoryError):
-        raise
-    except Exception as exc:  # damaged attribute values fail in int(), float(), reshape, ...
-        raise InputError(f"{where} cannot be read ({reason(exc)}); a header value is damaged") from None
+    where = f"VTK legacy file {quote(path)}"
+    return guarded(where, DAMAGED, _read_legacy, path, where)
 
 
 def _read_vti(path, where, channel):
-    blob = _read_bytes(path, where)
+    blob = _mapped(path, where)
     root, appended = _parse(blob, where)
     head = _file_header(root, where)
     image = root.find("ImageData")
@@ -96,7 +89,7 @@ def _read_vti(path, where, channel):
 
 
 def _read_legacy(path, where):
-    blob = _read_bytes(path, where)
+    blob = _mapped(path, where)
     lines, pos = _legacy_header(blob, where)
     fields = _legacy_fields(lines, where)
     dims, spacing = fields["DIMENSIONS"], fields.get("SPACING", (1.0, 1.0, 1.0))
@@ -118,7 +111,7 @@ def _read_legacy(path, where):
                    {"vtk_array": fields["SCALARS_NAME"]}, where)
 
 
-def _read_bytes(path, where):
+def _mapped(path, where):
     """The file as a copy-on-write memory map: arrays stored raw are viewed, not read, so a
     file larger than memory opens (pages are read when used; writes never reach the file)."""
     if path.stat().st_size == 0:
