@@ -144,8 +144,8 @@ def _volume(got, fmt, path, spacing, name):
     """The Volume of a reader's result, with the spacing override and its notes."""
     from ..volume import Volume, _check_spacing
 
+    got = _unsheared(got, path)
     notes = list(got.notes)
-    got = _unsheared(got, path, notes)
     if spacing is not None:
         spacing = _check_spacing(spacing, f"volume file {quote(path)}")
         if fmt != "raw" and (got.spacing is not None or got.affine is not None):
@@ -164,8 +164,9 @@ def _volume(got, fmt, path, spacing, name):
     return vol
 
 
-def _unsheared(got, path, notes):
-    """``got`` with a sheared grid (gantry tilt) resampled onto a rectilinear one (slicer.unshear)."""
+def _unsheared(got, path):
+    """``got`` with a sheared grid (gantry tilt) resampled onto a rectilinear one (slicer.unshear),
+    the note saying so among its notes."""
     from ..unshear import shear_angle, unshear
     from ._common import check_alloc
 
@@ -173,9 +174,8 @@ def _unsheared(got, path, notes):
         return got
     data, affine, note = unshear(got.data, got.affine, where=f"volume file {quote(path)}",
                                  memory_check=check_alloc)
-    notes.append(note)
     return Read(data, spacing=None, affine=affine, meta={**got.meta, "sheared_affine": got.affine},
-                notes=got.notes)
+                notes=[*got.notes, note])
 
 
 def _check_path(path, shape, dtype, endian, series):

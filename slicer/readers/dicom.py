@@ -432,7 +432,8 @@ def _check_alike(slices, where):
 
 
 def _check_gaps(depth, slices, where):
-    """The uniform slice step (mm) along the normal, or one InputError naming the odd gap."""
+    """One InputError naming the odd gap unless the slices are uniformly spaced along the normal
+    (their step comes from :func:`_slice_step`)."""
     gaps = np.diff(depth)
     step = float(np.median(gaps))
     for g, gap in enumerate(gaps):
@@ -455,7 +456,6 @@ def _check_gaps(depth, slices, where):
                          f"positions {depth[g]:.6g} and {depth[g + 1]:.6g} mm ({slices[g].source}, "
                          f"{slices[g + 1].source}) where the others are {step:.6g} mm (tolerance "
                          f"{tol:.3g} mm); resample the series onto uniform slices first")
-    return float((depth[-1] - depth[0]) / (len(depth) - 1))
 
 
 def _slice_step(slices, normal, where):
