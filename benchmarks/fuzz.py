@@ -193,19 +193,14 @@ def nrrd_bytes(directions="(0.5,0,0) (0,1,0) (0,0,2)", sizes=f"{NX} {NY} {NZ}", 
     return head + (gzip.compress(raw) if encoding == "gzip" else raw)
 
 
-def nifti_bytes(pixdim=(1.0, 1.0, 1.0), gz=False):
+def nifti_bytes(pixdim=(1.0, 1.0, 1.0), gz=False, kind="Nifti1Image"):
+    """A NIfTI file's bytes (``kind="MGHImage"``: FreeSurfer MGH, whose pixdim stays 1)."""
     import nibabel as nib
 
-    img = nib.Nifti1Image(np.ascontiguousarray(coded().transpose(2, 1, 0)), np.eye(4))
-    img.header["pixdim"][1:4] = pixdim
+    img = getattr(nib, kind)(np.ascontiguousarray(coded().transpose(2, 1, 0)), np.eye(4))
+    if kind == "Nifti1Image":
+        img.header["pixdim"][1:4] = pixdim
     blob = img.to_bytes()
-    return gzip.compress(blob) if gz else blob
-
-
-def mgh_bytes(gz=True):
-    import nibabel as nib
-
-    blob = nib.MGHImage(np.ascontiguousarray(coded().transpose(2, 1, 0)), np.eye(4)).to_bytes()
     return gzip.compress(blob) if gz else blob
 
 
@@ -255,7 +250,7 @@ def reader_cases(rng, per_format):
     if _have("nrrd"):
         formats += [("v.nrrd", nrrd_bytes()), ("g.nrrd", nrrd_bytes(encoding="gzip"))]
     if _have("nibabel"):
-        formats += [("v.nii", nifti_bytes()), ("v.nii.gz", nifti_bytes(gz=True)), ("v.mgz", mgh_bytes())]
+        formats += [("v.nii", nifti_bytes()), ("v.nii.gz", nifti_bytes(gz=True)), ("v.mgz", nifti_bytes(gz=True, kind="MGHImage"))]
     formats += [(f"v{k}.{name.rsplit('.', 1)[1]}", vtk_fixture(name)) for k, name in
                 enumerate(("binary_zlib.vti", "appended.vti", "appended_base64.vti", "legacy_binary.vtk"))]
     cases = []
