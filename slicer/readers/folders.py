@@ -19,17 +19,24 @@ MAX_FILES = 200_000
 def walk_files(folder, *, max_depth=MAX_DEPTH):
     """The files of ``folder`` and its subfolders down to ``max_depth`` levels, sorted; names
     starting with "." (files and folders) skipped, symbolic links to folders not followed."""
-    folder = Path(folder)
-    out = []
+    return sorted(_files(Path(folder), max_depth))
+
+
+def _files(folder, max_depth):
+    """:func:`walk_files` unsorted and lazily (a search for one file stops at it)."""
+    count = 0
     for root, dirs, files in os.walk(folder):
         depth = len(Path(root).relative_to(folder).parts)
         dirs[:] = sorted(d for d in dirs if not d.startswith(".")) if depth < max_depth else []
-        out.extend(Path(root) / f for f in files if not f.startswith("."))
-        if len(out) > MAX_FILES:
-            raise InputError(f"folder {quote(folder)} holds over {MAX_FILES} files in its "
-                             f"{max_depth} levels of subfolders; give the folder of one study or "
-                             "series")
-    return sorted(p for p in out if p.is_file())
+        for name in files:
+            count += 1
+            if count > MAX_FILES:
+                raise InputError(f"folder {quote(folder)} holds over {MAX_FILES} files in its "
+                                 f"{max_depth} levels of subfolders; give the folder of one study "
+                                 "or series")
+            path = Path(root) / name
+            if not name.startswith(".") and path.is_file():
+                yield path
 
 
 def is_dicom_file(path) -> bool:
@@ -48,7 +55,7 @@ def folder_format(path):
     files = sorted(p for p in path.iterdir() if p.is_file() and not p.name.startswith("."))
     if any(p.suffix.lower() in TIFF_SUFFIXES for p in files):
         return "tiff"
-    if any(is_dicom_name(p) for p in walk_files(path)):
+    if any(is_dicom_name(p) for p in _files(path, MAX_DEPTH)):     # the first one decides
         return "dicom"
     raise InputError(f"volume path {quote(path)} is a directory without DICOM or TIFF slices (in "
                      f"it or {MAX_DEPTH} levels of subfolders for DICOM); give a volume file, a "
