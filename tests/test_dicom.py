@@ -169,6 +169,36 @@ def test_mixed_sizes_single_slice_and_bad_headers(tmp_path):
         load_volume(tmp_path / "broken.dcm")
 
 
+def test_localizers_in_a_series_are_left_out_with_a_note(tmp_path):
+    folder = tmp_path / "planned"
+    lps = ct_series(folder, stored(), header={"ImageType": ["ORIGINAL", "PRIMARY", "AXIAL"]})
+    scout = {"ImageType": ["ORIGINAL", "PRIMARY", "LOCALIZER"]}
+    # A three-plane scout in the series it planned: other sizes and orientations.
+    for name, orient in (("sag", (0, 1, 0, 0, 0, -1)), ("cor", (1, 0, 0, 0, 0, -1)),
+                         ("ax", (1, 0, 0, 0, 1, 0))):
+        ct_slice(folder / f"{name}.dcm", np.full((9, 8), 77, np.int16), position=(0, 0, 0),
+                 orientation=orient, header=scout)
+    vol = load_volume(folder)
+    np.testing.assert_array_equal(vol.data, stored().astype(np.int32) - 1024)
+    np.testing.assert_allclose(vol.affine, LPS @ lps, rtol=0, atol=1e-12)
+    assert vol.metadata["dicom_files"] == 4
+    (note,) = [n for n in vol.notes if "localizer" in n]
+    assert note.startswith("3 localizer image(s) of DICOM folder") and "'ax.dcm'" in note
+    # Without the mark the scouts are slices of another stack: refused, naming the files.
+    plain = tmp_path / "plain"
+    ct_series(plain, stored())
+    ct_slice(plain / "sag.dcm", np.zeros((5, 6), np.int16), position=(0, 0, 0),
+             orientation=(0, 1, 0, 0, 0, -1))
+    with pytest.raises(InputError, match="mixes slice orientations"):
+        load_volume(plain)
+    # A series of localizers only is read as it is (here: one image, too few for a volume).
+    only = tmp_path / "only"
+    only.mkdir()
+    ct_slice(only / "x.dcm", np.zeros((5, 6), np.int16), position=(0, 0, 0), header=scout)
+    with pytest.raises(InputError, match="holds a single slice"):
+        load_volume(only)
+
+
 def test_compressed_without_decoder(tmp_path):
     from pydicom.encaps import encapsulate
     from pydicom.uid import MPEG2MPML

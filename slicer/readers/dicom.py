@@ -95,7 +95,7 @@ def _read(pydicom, path, series, where, picks):
         depth = MAX_DEPTH
     groups = _scan_folder(pydicom, path, where, depth)
     uid = _choose_series(groups, series, where, path)
-    headers = groups[uid]
+    headers, notes = _without_localizers(groups[uid], where)
     if any(int(getattr(ds, "NumberOfFrames", 1) or 1) > 1 for _, ds in headers):
         if len(headers) != 1:
             raise InputError(f"series {uid} in {where} mixes multi-frame files with others; "
@@ -104,7 +104,32 @@ def _read(pydicom, path, series, where, picks):
         return _enhanced(pydicom, fpath, ds, where, picks)
     slices = [_classic_slice(pydicom, fpath, ds) for fpath, ds in headers]
     slices, chosen = _choose_phase([ds for _, ds in headers], slices, where, picks)
-    return _from_slices(slices, where, {**_series_meta(headers[0][1], len(slices)), **chosen})
+    read = _from_slices(slices, where, {**_series_meta(headers[0][1], len(slices)), **chosen})
+    read.notes[:0] = notes
+    return read
+
+
+def _is_localizer(ds):
+    """ImageType names the image a LOCALIZER (a scout: PS3.3 C.8.2.1.1.1, C.8.16.1)."""
+    value = getattr(ds, "ImageType", None) or ()
+    values = [value] if isinstance(value, str) else list(value)
+    return any(str(v).strip().upper() == "LOCALIZER" for v in values)
+
+
+def _without_localizers(headers, where):
+    """The series' images less its localizers, and a note naming them.
+
+    Some scanners store the scout images (often three planes, other sizes and orientations) in
+    the series they planned; they are no slices of its volume.  A series of localizers only is
+    kept whole (the user asked for it).
+    """
+    scouts = [fpath for fpath, ds in headers if _is_localizer(ds)]
+    if not scouts or len(scouts) == len(headers):
+        return headers, []
+    names = ", ".join(quote(f.name) for f in scouts[:3]) + (", ..." if len(scouts) > 3 else "")
+    note = (f"{len(scouts)} localizer image(s) of {where} left out (ImageType LOCALIZER: "
+            f"{names}); the other {len(headers) - len(scouts)} form the volume")
+    return [(f, ds) for f, ds in headers if not _is_localizer(ds)], [note]
 
 
 def _enhanced(pydicom, fpath, ds, where, picks):
