@@ -167,18 +167,28 @@ def retime_jobs(res, size=None, *, equal_slices=EQUAL_SLICES, only=None):
     return scenes
 
 
-def _frame_ms(job, renderer, table_size, pack=1):
+def _frame_ms(job, renderer, table_size, pack=1, clock="wall"):
+    """One frame's ms: wall clock with the read-back, or (``clock="gpu"``) the timer query's
+    time of its draws (on a GPU the fragment work alone; a few ms of per-frame Python then
+    hide it from the wall clock)."""
     from slicer.renderer import render
 
     vol, cam, tf, method, count = job
     opts = dict(suite._render_options(method, count, table_size, None), slabs_per_fragment=pack)
     t0 = time.perf_counter()
-    render(vol, cam, tf, **opts, renderer=renderer).image
+    frame = render(vol, cam, tf, **opts, renderer=renderer)
+    frame.image
     renderer.ctx.finish()
-    return 1e3 * (time.perf_counter() - t0)
+    wall = 1e3 * (time.perf_counter() - t0)
+    if clock == "wall":
+        return wall
+    if frame.info.gpu_time_ms is None:
+        raise SystemExit("--clock gpu: this GL has no timer query (or a frame took over 4.29 s); "
+                         "use --clock wall")
+    return frame.info.gpu_time_ms
 
 
-def time_scene(jobs, *, rounds, table_size, warm=None, pack=1):
+def time_scene(jobs, *, rounds, table_size, warm=None, pack=1, clock="wall"):
     """Median wall ms per job of one scenario, interleaved over ``rounds``.
 
     One renderer per method (its table cache then holds every count's table, so that no timed
@@ -193,14 +203,14 @@ def time_scene(jobs, *, rounds, table_size, warm=None, pack=1):
     times = {key: [] for key in jobs}
     try:
         for key, job in (warm or jobs).items():
-            _frame_ms(job, renderers[job[3]], table_size, pack)
+            _frame_ms(job, renderers[job[3]], table_size, pack, clock)
         if warm:
             for m in methods:
                 job = min((j for j in jobs.values() if j[3] == m), key=lambda j: j[4])
-                _frame_ms(job, renderers[m], table_size, pack)
+                _frame_ms(job, renderers[m], table_size, pack, clock)
         for _ in range(rounds):
             for key, job in jobs.items():
-                times[key].append(_frame_ms(job, renderers[job[3]], table_size, pack))
+                times[key].append(_frame_ms(job, renderers[job[3]], table_size, pack, clock))
     finally:
         for r in renderers.values():
             r.release()
@@ -208,7 +218,7 @@ def time_scene(jobs, *, rounds, table_size, warm=None, pack=1):
 
 
 def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LARGE, size=LARGE,
-           pack=1, log=lambda line: print(line, flush=True)):
+           pack=1, clock="wall", log=lambda line: print(line, flush=True)):
     """Frame times again, interleaved, at the benchmark size and (``large``) at ``size``².
 
     The suite times one method after the other; on shared cores the load drifts between
@@ -218,7 +228,8 @@ def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LAR
     and ``res["retimed_at"][str(size)]`` (``{key: median wall ms}``, keys of
     :func:`timing_key`), ``res["retimed_rounds"]`` and ``res["retimed_at_rounds"]``;
     with ``only``, the other datasets' times are kept.  ``pack``: every frame with
-    ``slabs_per_fragment=pack`` (recorded as ``res["timing_slabs_per_fragment"]``).
+    ``slabs_per_fragment=pack`` (recorded as ``res["timing_slabs_per_fragment"]``); ``clock``:
+    ``"wall"`` or ``"gpu"`` (:func:`_frame_ms`; recorded as ``res["timing_clock"]``).
     """
     table_size = res["config"]["table_size"]
     small = retime_jobs(res, only=only)
@@ -226,9 +237,10 @@ def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LAR
     new, new_large = {}, {}
     for scene, jobs in small.items():
         t0 = time.time()
-        new.update(time_scene(jobs, rounds=rounds, table_size=table_size, pack=pack))
+        new.update(time_scene(jobs, rounds=rounds, table_size=table_size, pack=pack, clock=clock))
         if scene in big:
             new_large.update(time_scene(big[scene], rounds=rounds_large, table_size=table_size, pack=pack,
+                                        clock=clock,
                                         warm={k: small_job for k, small_job in jobs.items()
                                               if k in big[scene]}))
         log(f"retimed {'/'.join(scene)} in {time.time() - t0:.0f} s")
@@ -243,6 +255,7 @@ def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LAR
         res["retimed_at_date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     res["retimed_date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     res["timing_slabs_per_fragment"] = pack
+    res["timing_clock"] = clock
     return res
 
 
@@ -262,6 +275,10 @@ def parse_args(argv):
     p.add_argument("--smoke", action="store_true", help="tiny images and counts (a test)")
     p.add_argument("--slabs-per-fragment", type=int, default=1, metavar="N",
                    help="time every method's frames with N slabs per fragment (default 1)")
+    p.add_argument("--clock", choices=("wall", "gpu"), default="wall",
+                   help="frame time: wall clock with the read-back (default), or the GL timer "
+                        "query's time of the draws (on a real GPU, where per-frame Python would "
+                        "hide the fragment work)")
     args = p.parse_args(argv)
     if args.only is not None:
         args.only = tuple(s.strip() for s in args.only.split(",") if s.strip())
@@ -282,7 +299,7 @@ def main(argv):
     if not args.report_only:
         retime(res, large=not args.no_large, only=set(args.only) if args.only else None,
                rounds=2 if args.smoke else ROUNDS, rounds_large=1 if args.smoke else ROUNDS_LARGE,
-               size=48 if args.smoke else LARGE, pack=args.slabs_per_fragment)
+               size=48 if args.smoke else LARGE, pack=args.slabs_per_fragment, clock=args.clock)
         _write(res, out)
     from .fidelity_report import write_report
     print(write_report(res, out))

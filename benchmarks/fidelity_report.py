@@ -214,6 +214,13 @@ def _ok(flag):
 
 
 
+def _clock(res):
+    """What the frame times measure (``--clock``)."""
+    if res.get("timing_clock", "wall") == "gpu":
+        return "GPU ms per frame (the GL timer query around the draws, `--clock gpu`)"
+    return "wall ms per frame (render + read-back + `finish`)"
+
+
 def _packing(res):
     """The frame times' slabs per fragment, when the retime packed them (``--slabs-per-fragment``)."""
     n = res.get("timing_slabs_per_fragment", 1)
@@ -381,7 +388,7 @@ def _intro(res):
             f"Slice counts {', '.join(map(str, cfg['slice_counts']))}; table {cfg['table_size']}; "
             f"images {cfg['sizes']}. Datasets: {', '.join(d['name'] for d in res.get('datasets', []))}. "
             f"before = `preint-*-plain` (`split=\"none\"`), after = `preint-*` (`split=\"nodes\"`).", "",
-            "Frame times: wall ms per frame (render + read-back + `finish`), medians of interleaved "
+            f"Frame times: {_clock(res)}, medians of interleaved "
             f"rounds (`benchmarks.fidelity.retime`, {res.get('retimed_date', '?')}): {rounds} rounds at "
             f"the benchmark size, {rounds_l} rounds at {size}² (the same view fitted at {size}², the same "
             f"slice counts){_packing(res)}. **The cost rule is decided at "

@@ -328,3 +328,22 @@ def test_fidelity_merge_keeps_other_datasets():
     assert out["frames"] == {"a|v": 1, "b|v": 5}
     assert out["retimed_at"]["512"] == {"a|v|m|4|t": 3.0, "b|v|m|4|t": 6.0}
     assert [r.get("new", False) for r in out["runs"]] == [False, True]
+
+
+def test_fidelity_frame_times_by_either_clock():
+    """``--clock gpu`` times the draws by the GL timer query: positive, within the wall time."""
+    from benchmarks.fidelity import _frame_ms
+    from slicer.renderer import Renderer
+    from slicer.synthetic import marschner_lobb
+
+    vol = marschner_lobb(17)
+    tf = suite.transfer_functions(vol, "ml")["smooth"]
+    job = (vol, suite.make_camera(vol, "oblique-30", 32), tf, "preint-3d-plain", 16)
+    renderer = Renderer()
+    try:
+        _frame_ms(job, renderer, 64)                                # programs, table
+        wall = _frame_ms(job, renderer, 64)
+        gpu = _frame_ms(job, renderer, 64, clock="gpu")
+    finally:
+        renderer.release()
+    assert 0.0 < gpu < wall + 50.0
