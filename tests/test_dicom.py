@@ -1,4 +1,6 @@
 """DICOM series reading (slicer.readers.dicom) on small series written here with pydicom."""
+import re
+
 import numpy as np
 import pytest
 
@@ -59,20 +61,51 @@ def test_gaps(tmp_path):
     base = np.array([10.0, -20.0, 30.0])
     jitter = [base + [0, 0, z] for z in (0, 1.5, 3.005, 4.5, 6.0)]     # 0.005 mm: uniform enough
     ct_series(tmp_path / "ok", data, positions=jitter)
-    assert load_volume(tmp_path / "ok").spacing[2] == pytest.approx(1.5)
-    odd = [base + [0, 0, z] for z in (0, 1.5, 3.2, 4.5, 6.0)]
-    ct_series(tmp_path / "odd", data, positions=odd)
-    with pytest.raises(InputError, match=r"non-uniform slice spacing: a gap of 1\.7 mm between "
-                                         r"positions 31\.5 and 33\.2 mm"):
-        load_volume(tmp_path / "odd")
-    gone = [base + [0, 0, z] for z in (0, 1.5, 4.5, 6.0, 7.5)]
-    ct_series(tmp_path / "gone", data, positions=gone)
-    with pytest.raises(InputError, match=r"missing 1 slice\(s\) between positions 31\.5 and 34\.5 mm"):
-        load_volume(tmp_path / "gone")
+    vol = load_volume(tmp_path / "ok")
+    assert vol.spacing[2] == pytest.approx(1.5) and not vol.notes
+    assert "acquired_slice_positions_mm" not in vol.metadata
     twice = [base + [0, 0, z] for z in (0, 1.5, 1.5, 3.0, 4.5)]
     ct_series(tmp_path / "twice", data, positions=twice)
     with pytest.raises(InputError, match="two slices at position 31.5 mm"):
         load_volume(tmp_path / "twice")
+    far = [base + [0, 0, z] for z in (0, 1.5, 3.0, 4.5, 150.0)]      # 97 slices at 1.5 mm for 5
+    ct_series(tmp_path / "far", data, positions=far)
+    with pytest.raises(InputError, match=r"non-uniform slice spacing: 96 slice\(s\) missing between "
+                                         r"positions 34\.5 and 180 mm .* need 101 slices for 5"):
+        load_volume(tmp_path / "far")
+
+
+def _linear_in_depth(z):
+    """Stored values (5 rows, 6 columns per slice) of a field linear in the slice depth z (mm)."""
+    cols = np.arange(6)[None, None, :]
+    return (100 + 40 * np.asarray(z, float)[:, None, None] + 3 * cols + 0 * np.arange(5)[None, :, None]
+            ).astype(np.int16)
+
+
+@pytest.mark.parametrize("zs, count, what", [
+    ((0, 1.5, 4.5, 6.0, 7.5), 6, r"1 slice\(s\) missing between positions 31\.5 and 34\.5 mm"),
+    ((0, 1.5, 3.2, 4.5, 6.0), 5, r"a gap of 1\.7 mm between positions 31\.5 and 33\.2 mm"),
+    ((0, 1.0, 2.0, 3.0, 5.0, 7.0, 9.0), 10, r"1 slice\(s\) missing between positions 33 and 35 mm .*, and 2 other odd gap\(s\)"),
+])
+def test_irregular_slices_are_resampled_onto_a_uniform_grid(tmp_path, zs, count, what):
+    """Missing files or a change of spacing: the slices interpolated linearly along the normal,
+    so a field linear in depth is the same at every resampled slice (rounded), with a note."""
+    base = np.array([10.0, -20.0, 30.0])
+    ct_series(tmp_path / "s", _linear_in_depth(zs), positions=[base + [0, 0, z] for z in zs],
+              intercept=0.0)
+    vol = load_volume(tmp_path / "s")
+    span = zs[-1] - zs[0]
+    grid = np.linspace(0, span, count)
+    assert vol.data.shape[0] == count and vol.spacing[2] == pytest.approx(span / (count - 1))
+    np.testing.assert_allclose(vol.data, _linear_in_depth(grid), atol=0.5)      # rounded to int16
+    assert vol.data.dtype == np.int16
+    assert vol.metadata["slice_positions_mm"] == pytest.approx(30 + grid)
+    assert vol.metadata["acquired_slice_positions_mm"] == pytest.approx(30 + np.array(zs))
+    (note,) = [n for n in vol.notes if "not uniform" in n]
+    assert re.search(what, note) and f"onto {count} slices" in note
+    # Slices on the grid are copied: the first and last, and (missing file) the ones either side.
+    np.testing.assert_array_equal(vol.data[0], _linear_in_depth([0])[0])
+    np.testing.assert_array_equal(vol.data[-1], _linear_in_depth([span])[0])
 
 
 def test_gantry_tilt_is_resampled_onto_an_untilted_grid(tmp_path, capsys):
@@ -105,6 +138,12 @@ def test_gantry_tilt_is_resampled_onto_an_untilted_grid(tmp_path, capsys):
     ct_series(tmp_path / "bent", data, positions=bent)
     with pytest.raises(InputError, match=r"offset sideways irregularly: .*s002\.dcm lies 0\.4 mm off"):
         load_volume(tmp_path / "bent")
+    # A file missing from the tilted series: interpolated along the slanted line, then unsheared.
+    (tmp_path / "tilt" / "s002.dcm").unlink()
+    gap = load_volume(tmp_path / "tilt")
+    assert gap.data.shape == vol.data.shape
+    assert any("1 slice(s) missing between positions 31.5 and 34.5 mm" in n for n in gap.notes)
+    assert np.abs(gap.data[inside] - expected[inside]).max() <= 1.0        # rounded twice
 
 
 def test_several_series_are_listed_and_chosen(tmp_path):

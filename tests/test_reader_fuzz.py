@@ -176,3 +176,30 @@ def test_damaged_dicom_slice():
         run("s000.dcm", bad, {"s001.dcm": good["s001.dcm"]})
 
     check()
+
+
+def test_dicom_slice_positions():
+    """Any slice positions (repeated, irregular, tilted, bent, far apart) give a volume on a
+    uniform grid or an InputError; a volume's values stay within the acquired ones."""
+    pytest.importorskip("pydicom")
+    from tests.dicom_series import ct_series
+
+    coord = st.floats(-50, 50, allow_nan=False).map(lambda v: round(v, 3))
+
+    @SETTINGS
+    @given(st.lists(st.tuples(coord, coord, coord), min_size=2, max_size=5))
+    def check(points):
+        data = coded()[:1].repeat(len(points), 0) + 7 * np.arange(len(points))[:, None, None]
+        with tempfile.TemporaryDirectory() as folder:
+            ct_series(Path(folder), data.astype(np.int16), positions=[np.array(p) for p in points])
+            try:
+                vol = load_volume(Path(folder))
+            except InputError:
+                return
+        assert isinstance(vol, Volume) and vol.data.shape[0] >= 2
+        assert np.isfinite(vol.affine).all()
+        # Interpolation along the slices and in their planes mixes values, never beyond them
+        # (HU = stored - 1024; an unsheared grid's padding is the lowest value).
+        assert data.min() - 1024 <= vol.data.min() and vol.data.max() <= data.max() - 1024
+
+    check()

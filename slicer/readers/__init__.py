@@ -172,7 +172,8 @@ def _unsheared(got, path):
 
     if got.affine is None or not shear_angle(got.affine):
         return got
-    data, affine, note = unshear(got.data, got.affine, where=f"volume file {quote(path)}",
+    what = "volume folder" if path.is_dir() else "volume file"      # a DICOM series' folder
+    data, affine, note = unshear(got.data, got.affine, where=f"{what} {quote(path)}",
                                  memory_check=check_alloc)
     return Read(data, spacing=None, affine=affine, meta={**got.meta, "sheared_affine": got.affine},
                 notes=[*got.notes, note])

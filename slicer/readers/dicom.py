@@ -27,6 +27,7 @@ from preint.errors import InputError
 
 from ._common import (IO_HINT, LPS_TO_RAS, Read, check_alloc, choose_index, guarded, no_axis, quote,
                       reason)
+from ..unshear import MAX_GROWTH
 from .folders import MAX_DEPTH, is_dicom_name, walk_files
 
 #: Slice gaps count as uniform within 1 % or 0.01 mm, whichever is larger.
@@ -163,7 +164,7 @@ def _phase_keys(headers, positions):
     """``{option: (key, per-slice values)}`` that split repeated positions into equal volumes.
 
     Empty when no position repeats, or when no combination of a time key and an echo key
-    gives volumes of one size with one slice per position (``_check_gaps`` then names two
+    gives volumes of one size with one slice per position (``_uniform_grid`` then names two
     slices at one position).
     """
     if len(set(positions)) == len(positions):
@@ -427,16 +428,22 @@ def _from_slices(slices, where, meta):
     normal = np.cross(row, col)
     slices = sorted(slices, key=lambda s: float(s.position @ normal))
     depth = np.array([s.position @ normal for s in slices])
-    _check_gaps(depth, slices, where)
+    grid, grid_note = _uniform_grid(depth, slices, where)
     rs, cs = slices[0].pixel_spacing
     lps = np.eye(4)
-    # The k step from the first slice to the last: along the normal, or slanted where the
-    # gantry was tilted (load_volume resamples that sheared grid, slicer.unshear).
-    lps[:3, 0], lps[:3, 1], lps[:3, 2] = row * cs, col * rs, _slice_step(slices, normal, where)
+    # The k step: along the normal, or slanted where the gantry was tilted (load_volume
+    # resamples that sheared grid, slicer.unshear).
+    lps[:3, 0], lps[:3, 1] = row * cs, col * rs
+    lps[:3, 2] = _slice_line(slices, depth, normal, where) * ((grid[-1] - grid[0]) / (len(grid) - 1))
     lps[:3, 3] = slices[0].position
     data, note = _stack(slices, where)
-    meta["slice_positions_mm"] = depth.tolist()
-    return Read(data, affine=LPS_TO_RAS @ lps, meta=meta, notes=[note] if note else [])
+    notes = [note] if note else []
+    if grid_note:
+        data = _onto_grid(data, depth, grid, where)
+        notes.append(grid_note)
+        meta["acquired_slice_positions_mm"] = depth.tolist()
+    meta["slice_positions_mm"] = grid.tolist()
+    return Read(data, affine=LPS_TO_RAS @ lps, meta=meta, notes=notes)
 
 
 def _check_alike(slices, where):
@@ -456,11 +463,18 @@ def _check_alike(slices, where):
         raise InputError(f"{where} has PixelSpacing {first.pixel_spacing}; both must be > 0")
 
 
-def _check_gaps(depth, slices, where):
-    """One InputError naming the odd gap unless the slices are uniformly spaced along the normal
-    (their step comes from :func:`_slice_step`)."""
+def _uniform_grid(depth, slices, where):
+    """``(grid, note)``: the slice depths of the volume (mm along the normal) and, where the
+    acquired ``depth`` are not uniformly spaced, a note that they are resampled onto ``grid``.
+
+    Uniform within 1 % of the median gap or 0.01 mm: ``grid`` is ``depth`` and no note.  Else
+    (missing files, a protocol changing its spacing) the slices are interpolated onto a uniform
+    grid from the first to the last at about the median gap (of an even count of gaps the lower
+    middle one), as 3D Slicer's acquisition geometry regularization does.  Refused: two slices at one position, and gaps so irregular
+    that the grid would have over MAX_GROWTH times the slices.
+    """
     gaps = np.diff(depth)
-    step = float(np.median(gaps))
+    step = float(np.sort(gaps)[(len(gaps) - 1) // 2])    # the median gap; of two, the finer
     for g, gap in enumerate(gaps):
         if gap < GAP_ATOL:
             raise InputError(f"{where} has two slices at position {depth[g]:.6g} mm along the "
@@ -468,42 +482,65 @@ def _check_gaps(depth, slices, where):
                              "with repeated positions (several acquisitions or echoes) cannot be "
                              "stacked: separate them into one folder each")
     tol = max(GAP_RTOL * step, GAP_ATOL)
-    for g, gap in enumerate(gaps):
-        if abs(gap - step) <= tol:
+    odd = np.flatnonzero(np.abs(gaps - step) > tol)
+    if not odd.size:
+        return depth, None
+    g = int(odd[0])
+    span = float(depth[-1] - depth[0])
+    count = int(round(span / step)) + 1
+    missing = round(gaps[g] / step) - 1
+    if missing >= 1 and abs(gaps[g] - (missing + 1) * step) <= tol * (missing + 1):
+        what = f"{missing} slice(s) missing between positions {depth[g]:.6g} and {depth[g + 1]:.6g} mm"
+    else:
+        what = (f"a gap of {gaps[g]:.6g} mm between positions {depth[g]:.6g} and "
+                f"{depth[g + 1]:.6g} mm")
+    what += (f" ({slices[g].source}, {slices[g + 1].source}) where the others are {step:.6g} mm"
+             + (f", and {odd.size - 1} other odd gap(s)" if odd.size > 1 else ""))
+    if count > MAX_GROWTH * len(depth):
+        raise InputError(f"{where} has non-uniform slice spacing: {what}; a uniform grid at that "
+                         f"step would need {count} slices for {len(depth)} (over {MAX_GROWTH}x): "
+                         "give slices of one stack only")
+    note = (f"slice positions are not uniform ({what}): resampled along the slice normal onto "
+            f"{count} slices {span / (count - 1):.6g} mm apart, linearly between neighbouring slices")
+    return np.linspace(depth[0], depth[-1], count), note
+
+
+def _onto_grid(data, depth, grid, where):
+    """``data[k]`` at ``depth[k]`` interpolated linearly onto the depths ``grid``; integer data
+    rounded (a slice on its own position is copied)."""
+    check_alloc(len(grid) * data[0].nbytes + 2 * data[0].size * 8, where)
+    out = np.empty((len(grid),) + data.shape[1:], data.dtype)
+    hi = np.clip(np.searchsorted(depth, grid, side="right"), 1, len(depth) - 1)
+    lo = hi - 1
+    weights = (grid - depth[lo]) / (depth[hi] - depth[lo])
+    for m, (a, b, w) in enumerate(zip(lo, hi, weights)):
+        if w < 1e-6 or w > 1 - 1e-6:
+            out[m] = data[a if w < 0.5 else b]
             continue
-        missing = round(gap / step) - 1
-        if missing >= 1 and abs(gap - (missing + 1) * step) <= tol * (missing + 1):
-            raise InputError(f"{where} is missing {missing} slice(s) between positions "
-                             f"{depth[g]:.6g} and {depth[g + 1]:.6g} mm ({slices[g].source}, "
-                             f"{slices[g + 1].source}; the others are {step:.6g} mm apart); add "
-                             "the missing files")
-        raise InputError(f"{where} has non-uniform slice spacing: a gap of {gap:.6g} mm between "
-                         f"positions {depth[g]:.6g} and {depth[g + 1]:.6g} mm ({slices[g].source}, "
-                         f"{slices[g + 1].source}) where the others are {step:.6g} mm (tolerance "
-                         f"{tol:.3g} mm); resample the series onto uniform slices first")
+        value = (1.0 - w) * data[a].astype(np.float64) + w * data[b]
+        out[m] = np.rint(value) if data.dtype.kind in "iu" else value
+    return out
 
 
-def _slice_step(slices, normal, where):
-    """The position step from one slice to the next (LPS mm): every slice on one straight line.
-
-    Slanted (not along the normal) for a tilted gantry; sideways offsets that do not grow
-    linearly with the slice index are no grid at all and are refused.
-    """
+def _slice_line(slices, depth, normal, where):
+    """The line through the slice positions: LPS mm per mm along the normal (the normal
+    itself, or slanted for a tilted gantry); sideways offsets off one straight line are no
+    grid at all and are refused."""
     first = slices[0].position
-    step = (slices[-1].position - first) / (len(slices) - 1)
-    along = float(step @ normal)
-    total_side = float(np.linalg.norm(step - along * normal)) * (len(slices) - 1)
-    if total_side <= GAP_ATOL + 1e-3 * abs(along) * (len(slices) - 1):
-        return along * normal          # untilted: the positions' rounding is no shear
-    tol = max(GAP_RTOL * abs(along), GAP_ATOL)     # as the gaps along the normal
+    span = float(depth[-1] - depth[0])
+    line = (slices[-1].position - first) / span
+    sideways = float(np.linalg.norm(line - (line @ normal) * normal)) * span
+    if sideways <= GAP_ATOL + 1e-3 * span:
+        return normal                  # untilted: the positions' rounding is no shear
+    tol = max(GAP_RTOL * span / (len(slices) - 1), GAP_ATOL)     # as the gaps along the normal
     for k, s in enumerate(slices):
-        off = s.position - (first + k * step)
+        off = s.position - (first + (depth[k] - depth[0]) * line)
         side = float(np.linalg.norm(off - (off @ normal) * normal))
         if side > tol:
             raise InputError(f"{where} has slices offset sideways irregularly: {s.source} lies "
                              f"{side:.3g} mm off the line through the first and last slices' "
                              "positions (ImagePositionPatient); give slices of one stack only")
-    return step
+    return line
 
 
 def _stack(slices, where):
