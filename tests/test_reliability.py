@@ -310,6 +310,18 @@ def test_tf_preset_name_is_accepted(ctx):
 
 # -- leaks and threads ------------------------------------------------------------------------
 def _rss_mib():
+    """Resident MiB, after handing freed heap pages back (glibc): freed textures can stay
+    resident in malloc's arenas (its mmap threshold grows with every large free), which read
+    as a leak that is not one, depending on what ran before."""
+    import ctypes
+    import ctypes.util
+
+    libc = ctypes.util.find_library("c")
+    if libc:
+        try:
+            ctypes.CDLL(libc).malloc_trim(0)
+        except (OSError, AttributeError):      # not glibc
+            pass
     with open("/proc/self/statm") as fh:
         return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
 
