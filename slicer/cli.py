@@ -131,7 +131,7 @@ def _add_volume_options(p, *, required=True):
     z.add_argument("--channel", type=_channel, metavar="C",
                    help="the channel to render (index from 0, or an OME-Zarr label): OME-Zarr, "
                         "NIfTI (5th dimension), NRRD (a list/vector axis), MetaImage "
-                        "(ElementNumberOfChannels), VTK .vti (a point-data array, by name or "
+                        "(ElementNumberOfChannels), VTK .vti/.pvti (a point-data array, by name or "
                         "index), DICOM (EchoNumbers); needed when there are several")
     z.add_argument("--time", type=int, metavar="T",
                    help="the time point to render (index from 0): OME-Zarr, NIfTI (4th "

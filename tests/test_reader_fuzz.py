@@ -134,6 +134,7 @@ def tiff_blob():
     ("v.mgh", lambda: nibabel_blob(False, "MGHImage")), ("v.mgz", lambda: nibabel_blob(True, "MGHImage")),
     ("z.vti", lambda: vtk_blob("binary_zlib.vti")), ("a.vti", lambda: vtk_blob("appended.vti")),
     ("b.vti", lambda: vtk_blob("appended_base64.vti")), ("l.vti", lambda: vtk_blob("appended_lzma_big.vti")),
+    ("4.vti", lambda: vtk_blob("appended_lz4.vti")), ("p.vti", lambda: vtk_blob("wavelet_two_pieces.vti")),
     ("v.vtk", lambda: vtk_blob("legacy_binary.vtk")), ("t.vtk", lambda: vtk_blob("legacy_ascii.vtk"))])
 def test_damaged_files(name, make):
     blob = make()
@@ -143,6 +144,21 @@ def test_damaged_files(name, make):
     @given(damage(blob))
     def check(bad):
         run(name, bad)
+
+    check()
+
+
+def test_damaged_parallel_vti():
+    """A damaged .pvti, or one damaged piece of it: a Volume or an InputError."""
+    pieces = {f"wavelet_{k}.vti": vtk_blob(f"wavelet_{k}.vti") for k in range(3)}
+    text = vtk_blob("wavelet.pvti")
+    assert isinstance(run("wavelet.pvti", text, pieces), Volume)
+
+    @SETTINGS
+    @given(damage(text, header=len(text)), st.integers(0, 2), damage(pieces["wavelet_1.vti"], header=700))
+    def check(bad_text, which, bad_piece):
+        damaged = dict(pieces, **{"wavelet_1.vti": bad_piece}) if which == 1 else pieces
+        run("wavelet.pvti", bad_text if which != 1 else text, damaged)
 
     check()
 

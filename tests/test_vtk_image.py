@@ -12,7 +12,7 @@ from tests.data.vtk.make_fixtures import values
 
 DATA = Path(__file__).resolve().parent / "data" / "vtk"
 XML_FILES = ["ascii.vti", "binary.vti", "binary_zlib.vti", "appended.vti", "appended_base64.vti",
-             "appended_zlib64.vti", "appended_lzma_big.vti"]
+             "appended_zlib64.vti", "appended_lzma_big.vti", "appended_lz4.vti"]
 
 
 @pytest.mark.parametrize("name", XML_FILES)
@@ -76,10 +76,13 @@ def test_vti_refusals_name_the_file_and_the_fix(tmp_path):
     with pytest.raises(InputError, match=r"holds one time step; leave --time"):
         load_volume(DATA / "binary.vti", time=0)
     cases = {
-        "pieces.vti": (text.replace('<Piece Extent="0 5 0 4 0 3">', '<Piece Extent="0 5 0 4 0 1">'),
-                       r"its one piece covers Extent '0 5 0 4 0 1', not the WholeExtent; only one piece"),
+        "short_piece.vti": (text.replace('<Piece Extent="0 5 0 4 0 3">', '<Piece Extent="0 5 0 4 0 1">'),
+                            r"array 'density' holds 240 bytes but its 60 points of int16 need 120; "
+                            r"the file is truncated or its extent is wrong"),
+        "moved_piece.vti": (text.replace('<Piece Extent="0 5 0 4 0 3">', '<Piece Extent="0 5 0 4 1 4">'),
+                            r"its pieces leave nodes of the WholeExtent uncovered \(node \(0, 0, 0\) first\)"),
         "parallel.vti": (text.replace('type="ImageData"', 'type="PImageData"'),
-                         r"holds VTK 'PImageData', not ImageData; a parallel file: give one of the .vti pieces"),
+                         r"holds VTK 'PImageData', not ImageData; a parallel file: give it the .pvti suffix"),
         "vector.vti": (text.replace('Name="negated" format', 'Name="negated" NumberOfComponents="3" format'),
                        r"array 'negated' has 3 components"),
         "cells.vti": (text.replace("PointData", "CellData"), r"has no point-data array \(it has cell data only"),
@@ -130,3 +133,46 @@ def test_legacy_refusals(tmp_path):
         load_volume(tmp_path / "text.vtk")
     with pytest.raises(InputError, match=r"option channel is only for .* but .*legacy_binary.vtk' is vtk"):
         load_volume(DATA / "legacy_binary.vtk", channel=0)
+
+
+@pytest.mark.parametrize("name", ["wavelet_two_pieces.vti", "wavelet.pvti", "wavelet_ghosts.pvti"])
+def test_pieces_are_assembled(name):
+    """Pieces (several in one .vti, or a .pvti's files, with or without VTK's ghost layer, on an
+    extent from (-2, 0, 1)) make the image VTK wrote as one piece (which VTK's own readers give,
+    checked when the files were made); the ghost marks are no channel."""
+    whole = load_volume(DATA / "wavelet.vti")
+    vol = load_volume(DATA / name)
+    assert vol.data.shape == (4, 5, 6) and vol.data.dtype == np.float32
+    np.testing.assert_array_equal(vol.data, whole.data)
+    assert vol.spacing == (0.5, 0.75, 2.0) and vol.metadata["vtk_arrays"] == ["RTData"]
+    assert len(np.unique(vol.data)) > 20                       # the wavelet, not a constant
+
+
+def test_pvti_refusals_name_the_piece(tmp_path):
+    text = (DATA / "wavelet.pvti").read_text()
+    (tmp_path / "alone.pvti").write_text(text)
+    with pytest.raises(InputError, match=r"lists piece 'wavelet_0.vti', which is not there"):
+        load_volume(tmp_path / "alone.pvti")
+    for k in range(3):
+        (tmp_path / f"wavelet_{k}.vti").write_bytes((DATA / f"wavelet_{k}.vti").read_bytes())
+    first = text.index("<Piece ")
+    (tmp_path / "gap.pvti").write_text(text[:first] + text[text.index("/>", first) + 2:])
+    with pytest.raises(InputError, match=r"gap.pvti': its pieces leave nodes of the WholeExtent "
+                                         r"uncovered \(node \(-2, 0, 1\) first\)"):
+        load_volume(tmp_path / "gap.pvti")
+    (tmp_path / "spaced.pvti").write_text(text.replace('Spacing="0.5 0.75 2"', 'Spacing="1 1 1"'))
+    with pytest.raises(InputError, match=r"piece '.*wavelet_0.vti' has Spacing \[0.5, 0.75, 2.0\], not "
+                                         r"the file's \[1.0, 1.0, 1.0\]"):
+        load_volume(tmp_path / "spaced.pvti")
+    with pytest.raises(InputError, match=r"no channel labelled 'red'; choose one of 'RTData'"):
+        load_volume(DATA / "wavelet.pvti", channel="red")
+
+
+def test_an_extent_not_from_zero_moves_the_origin(tmp_path):
+    """Origin is the position of index (0, 0, 0): an extent from -2 puts node 0 two steps back."""
+    blob = (DATA / "rotated.vti").read_bytes().replace(b'"0 5 0 4 0 3"', b'"-2 3 0 4 0 3"')
+    (tmp_path / "moved.vti").write_bytes(blob)
+    vol = load_volume(tmp_path / "moved.vti")
+    # i runs along +y at 0.5: node 0 at y = 20 - 2 * 0.5.
+    np.testing.assert_allclose(vol.affine[:3, 3], [10, 19, 30])
+    np.testing.assert_array_equal(vol.data, values())

@@ -26,12 +26,12 @@ FORMATS = {
     "nifti": (".nii", ".nii.gz"), "mgh": (".mgh", ".mgz"), "nrrd": (".nrrd", ".nhdr"),
     "metaimage": (".mhd", ".mha"),
     "dicom": (".dcm", ".dicom"), "tiff": (".ome.tif", ".ome.tiff", ".tif", ".tiff"),
-    "zarr": (".zarr",), "vti": (".vti",), "vtk": (".vtk",),
+    "zarr": (".zarr",), "vti": (".vti",), "pvti": (".pvti",), "vtk": (".vtk",),
 }
 #: Options of Zarr / OME-Zarr locations (slicer.readers.zarr_files.read_zarr).
 ZARR_OPTIONS = ("channel", "time", "level")
 #: Formats besides Zarr whose files may hold several 3D blocks, chosen by channel= / time=.
-BLOCK_FORMATS = ("nifti", "mgh", "nrrd", "metaimage", "vti", "dicom")
+BLOCK_FORMATS = ("nifti", "mgh", "nrrd", "metaimage", "vti", "pvti", "dicom")
 
 
 def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name=None,
@@ -43,7 +43,7 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
     path : str or Path
         ``.npy``, ``.npz``, ``.raw``/``.bin``/``.dat``, ``.nii``/``.nii.gz``
         (needs nibabel), FreeSurfer ``.mgh``/``.mgz`` (needs nibabel), ``.nrrd``/``.nhdr``
-        (needs pynrrd), ``.mhd``/``.mha``, VTK image data ``.vti``/``.vtk``,
+        (needs pynrrd), ``.mhd``/``.mha``, VTK image data ``.vti``/``.pvti``/``.vtk``,
         ``.tif``/``.tiff`` (needs tifffile), ``.dcm`` or a folder of DICOM
         slices or of TIFF slices (needs pydicom / tifffile), a Zarr / OME-Zarr
         folder (``.zarr`` or one holding ``zarr.json``/``.zarray``/``.zattrs``)
@@ -115,7 +115,7 @@ def _check_block_options(path, fmt, options):
     given = [k for k, v in block.items() if v is not None]
     if given and fmt not in BLOCK_FORMATS:
         raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores, NIfTI, MGH, NRRD, "
-                         f"MetaImage, VTK .vti and DICOM, but {quote(path)} is {fmt}; leave "
+                         f"MetaImage, VTK .vti/.pvti and DICOM, but {quote(path)} is {fmt}; leave "
                          f"{given[0]} out")
     return block if fmt in BLOCK_FORMATS else {}
 
@@ -214,7 +214,7 @@ def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series, block):
     readers = {"npy": numpy_files.read_npy, "npz": numpy_files.read_npz,
                "nifti": nifti.read_nifti, "mgh": mgh.read_mgh, "nrrd": nrrd_files.read_nrrd,
                "metaimage": metaimage.read_metaimage, "vti": vtk_image.read_vti,
-               "vtk": vtk_image.read_legacy_vtk}
+               "pvti": vtk_image.read_pvti, "vtk": vtk_image.read_legacy_vtk}
     return readers[fmt](path, **block)      # block: {} except for BLOCK_FORMATS
 
 

@@ -1,13 +1,16 @@
 """VTK image data, as ParaView and VTK write it: XML ``.vti`` and legacy ``.vtk`` (STRUCTURED_POINTS).
 
-XML ``.vti`` (serial ImageData, one piece): point-data arrays in any of the three formats
-(``ascii``, inline ``binary`` base64, ``appended`` raw or base64), little- or big-endian,
-UInt32 or UInt64 block headers, uncompressed or compressed per block (zlib; LZMA; LZ4 with
-the ``lz4`` package).  Legacy ``.vtk``: ``DATASET STRUCTURED_POINTS`` with ``SCALARS``
-point data, ASCII or BINARY (big-endian, as the format fixes it).
+XML ``.vti`` (serial ImageData): point-data arrays in any of the three formats (``ascii``,
+inline ``binary`` base64, ``appended`` raw or base64), little- or big-endian, UInt32 or UInt64
+block headers, uncompressed or compressed per block (zlib; LZMA; LZ4 with the ``lz4``
+package).  Several pieces in one file, and the pieces of a parallel ``.pvti`` (PImageData:
+``.vti`` files beside it), are assembled into the whole extent.  Legacy ``.vtk``: ``DATASET
+STRUCTURED_POINTS`` with ``SCALARS`` point data, ASCII or BINARY (big-endian, as the format
+fixes it).
 
-The file is memory-mapped (copy-on-write): appended raw little-endian arrays are views of the
-map, read as the renderer uses them; every other encoding is decoded into memory.
+The file is memory-mapped (copy-on-write): appended raw little-endian arrays of a one-piece
+file are views of the map, read as the renderer uses them; everything else is decoded into
+memory.
 
 Several point-data arrays are the file's channels: ``channel=`` picks one by index or name;
 without it the array named by ``PointData Scalars=`` (XML), or the only one, is read.  Arrays
@@ -45,6 +48,8 @@ LEGACY_TYPES = {"unsigned_char": "u1", "char": "i1", "unsigned_short": "u2", "sh
                 "vtktypefloat32": "f4", "vtktypefloat64": "f8"}
 _COMPRESSORS = ("vtkZLibDataCompressor", "vtkLZMADataCompressor", "vtkLZ4DataCompressor")
 DAMAGED = "a header value is damaged"
+#: VTK's array of ghost-cell marks (parallel pieces' overlap), not a channel.
+GHOSTS = "vtkGhostType"
 
 
 def read_vti(path, *, time=None, channel=None):
@@ -63,29 +68,136 @@ def read_legacy_vtk(path):
     return guarded(where, DAMAGED, _read_legacy, path, where)
 
 
+def read_pvti(path, *, time=None, channel=None):
+    """Read a parallel ``.pvti`` (its ``.vti`` pieces assembled; see the module)."""
+    where = f"VTK parallel image file {quote(path)}"
+    if time is not None:
+        raise InputError(f"{where} holds one time step; leave --time (time=) out")
+    return guarded(where, DAMAGED, _read_pvti, path, where, channel)
+
+
 def _read_vti(path, where, channel):
+    whole, spacing, direction, image, meta, blocks = _vti_blocks(path, where, channel)
+    if len(blocks) == 1 and blocks[0][0] == whole:
+        data = blocks[0][1]                            # the map's view when stored raw
+    else:
+        data = _assemble(whole, blocks, where)
+    return _result(data, spacing, direction, image, meta, where, whole[0::2])
+
+
+def _vti_blocks(path, where, channel):
+    """``(whole extent, spacing, direction, ImageData element, meta, [(extent, data[z, y, x])])``:
+    the chosen point-data array of each of the file's pieces."""
     blob = _mapped(path, where)
     root, appended = _parse(blob, where)
     head = _file_header(root, where)
     image = root.find("ImageData")
-    dims, spacing, direction = _geometry(image, where)
-    arrays, active = _point_arrays(image, where)
+    whole, spacing, direction = _geometry(image, where)
+    pieces = image.findall("Piece")
+    if not pieces:
+        raise InputError(f"{where} has no Piece element; the file is damaged")
+    arrays, active = _point_arrays(pieces[0], where)
     index = _choose_array(where, arrays, active, channel)
-    node = arrays[index]
-    ncomp = int(node.get("NumberOfComponents", "1"))
-    name = node.get("Name", f"array {index}")
-    if ncomp != 1:
-        raise InputError(f"{where}: point-data array {name!r} has {ncomp} components (a vector or "
-                         "colour); a volume needs one scalar per node: extract one component "
-                         "(ParaView: Calculator) or choose another array with --channel")
-    dtype = _xml_dtype(node, head["order"], where)
-    values = _array_values(node, dtype, math.prod(dims), head, appended, where, name)
-    data = values.reshape(dims[::-1])                  # [z, y, x]: x fastest in the file
+    name = arrays[index].get("Name", f"array {index}")
     meta = {"vtk_array": name, "vtk_arrays": [a.get("Name", "") for a in arrays]}
     if len(arrays) > 1:
         meta.update({"channel": index, "channel_count": len(arrays), "channel_key": "array",
                      "channel_value": name})
-    return _result(data, spacing, direction, image, meta, where)
+    blocks = []
+    for piece in pieces:
+        ext = _extent(piece.get("Extent"), f"{where}: a Piece's Extent")
+        node = _named_array(piece, name, index, where)
+        dtype = _xml_dtype(node, head["order"], where)
+        dims = _dims(ext)
+        values = _array_values(node, dtype, math.prod(dims), head, appended, where, name)
+        blocks.append((ext, values.reshape(dims[::-1])))  # [z, y, x]: x fastest in the file
+    return whole, spacing, direction, image, meta, blocks
+
+
+def _named_array(piece, name, index, where):
+    """The piece's point-data array ``name`` (the one chosen in the first piece), one scalar."""
+    arrays = [a for a in piece.findall("PointData/DataArray") if a.get("Name") != GHOSTS]
+    found = [a for a in arrays if a.get("Name", "") == name] or arrays[index:index + 1]
+    if not found:
+        raise InputError(f"{where}: a piece has no point-data array {name!r}; the file is damaged")
+    node = found[0]
+    ncomp = int(node.get("NumberOfComponents", "1"))
+    if ncomp != 1:
+        raise InputError(f"{where}: point-data array {name!r} has {ncomp} components (a vector or "
+                         "colour); a volume needs one scalar per node: extract one component "
+                         "(ParaView: Calculator) or choose another array with --channel")
+    return node
+
+
+def _read_pvti(path, where, channel):
+    root = _parse_small(path, where)
+    if root.tag != "VTKFile" or root.get("type") != "PImageData":
+        raise InputError(f"{where} holds VTK {root.get('type') or root.tag!r}, not PImageData; "
+                         "a serial image is a .vti file")
+    pimage = root.find("PImageData")
+    whole, spacing, direction = _geometry(pimage, where, pieces_in_file=False)
+    sources = [piece.get("Source") for piece in pimage.findall("Piece")]
+    if not sources or not all(sources):
+        raise InputError(f"{where} lists no piece files (Piece Source=...); the file is damaged")
+    arrays = [a for a in pimage.findall("PPointData/PDataArray") if a.get("Name") != GHOSTS]
+    active = pimage.find("PPointData").get("Scalars") if arrays else None
+    name = None
+    if arrays:
+        index = _choose_array(where, arrays, active, channel)
+        name = arrays[index].get("Name", "")
+    blocks, meta = [], {}
+    for src in sources:
+        piece = path.parent / src
+        piece_where = f"{where}, piece {quote(piece)}"
+        if not piece.is_file():
+            raise InputError(f"{where} lists piece {src!r}, which is not there ({quote(piece)}); "
+                             "keep the .pvti beside its folder of .vti pieces as ParaView wrote them")
+        _, pspacing, _, _, meta, more = _vti_blocks(piece, piece_where, name if name else channel)
+        if not np.allclose(pspacing, spacing, rtol=1e-6, atol=0):
+            raise InputError(f"{piece_where} has Spacing {pspacing}, not the file's {spacing}; "
+                             "its pieces are of another image")
+        blocks += more
+    return _result(_assemble(whole, blocks, where), spacing, direction, pimage, meta, where,
+                   whole[0::2])
+
+
+def _parse_small(path, where):
+    """The XML tree of a small file (a .pvti lists pieces; it holds no data)."""
+    size = path.stat().st_size
+    if size > 64 << 20:
+        raise InputError(f"{where} has {size} bytes; a .pvti lists its pieces and holds no data: "
+                         "check that it is one")
+    try:
+        return ET.fromstring(path.read_bytes())
+    except ET.ParseError as exc:
+        raise InputError(f"{where} is not valid VTK XML ({reason(exc)}); check that it is a "
+                         "complete .pvti file") from None
+
+
+def _assemble(whole, blocks, where):
+    """The whole extent's ``[z, y, x]`` array from pieces (extent, data); pieces share their
+    boundary nodes and ghost layers, which hold the same values, and every node must be in one."""
+    dims = _dims(whole)
+    dtype = blocks[0][1].dtype.newbyteorder("=")
+    count = math.prod(dims)
+    check_alloc(count * (dtype.itemsize + 1), where)
+    out = np.zeros(dims[::-1], dtype)
+    covered = np.zeros(dims[::-1], bool)
+    for ext, values in blocks:
+        lo = [max(ext[2 * a], whole[2 * a]) for a in range(3)]
+        hi = [min(ext[2 * a + 1], whole[2 * a + 1]) for a in range(3)]
+        if any(h < l for l, h in zip(lo, hi)):
+            continue
+        dst = tuple(slice(lo[a] - whole[2 * a], hi[a] - whole[2 * a] + 1) for a in (2, 1, 0))
+        src = tuple(slice(lo[a] - ext[2 * a], hi[a] - ext[2 * a] + 1) for a in (2, 1, 0))
+        out[dst] = values[src]
+        covered[dst] = True
+    if not covered.all():
+        k, j, i = np.argwhere(~covered)[0]
+        raise InputError(f"{where}: its pieces leave nodes of the WholeExtent uncovered (node "
+                         f"({i + whole[0]}, {j + whole[2]}, {k + whole[4]}) first); a piece is "
+                         "missing or its Extent is wrong")
+    return out
 
 
 def _read_legacy(path, where):
@@ -120,7 +232,8 @@ def _mapped(path, where):
         return mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_COPY)
 
 
-def _result(data, spacing, direction, image, meta, where):
+def _result(data, spacing, direction, image, meta, where, first=(0, 0, 0)):
+    """``first``: the index of node (0, 0, 0) in the file's extent (``Origin`` is index 0's)."""
     from ._common import affine_from
 
     if len(spacing) != 3 or min(spacing) <= 0 or not all(map(math.isfinite, spacing)):
@@ -131,6 +244,7 @@ def _result(data, spacing, direction, image, meta, where):
         return Read(data, spacing=tuple(float(s) for s in spacing), meta=meta)
     origin = [float(v) for v in image.get("Origin", "0 0 0").split()]
     steps = (direction * np.asarray(spacing)).T          # rows: the world step of i, j, k
+    origin = np.asarray(origin) + np.asarray(first, float) @ steps
     return Read(data, affine=affine_from(steps, origin), meta=meta,
                 notes=["the file's Direction rotates its axes: VTK's world frame is taken as "
                        "RAS+ (it has no anatomical convention)"])
@@ -165,8 +279,8 @@ def _parse(blob, where):
 def _file_header(root, where):
     kind = root.get("type")
     if root.tag != "VTKFile" or kind != "ImageData":
-        hint = ("a parallel file: give one of the .vti pieces it lists, or save the data as one "
-                ".vti" if kind == "PImageData" else "save the data as image data (.vti)")
+        hint = ("a parallel file: give it the .pvti suffix" if kind == "PImageData"
+                else "save the data as image data (.vti)")
         raise InputError(f"{where} holds VTK {kind or root.tag!r}, not ImageData; {hint}")
     order = {"LittleEndian": "<", "BigEndian": ">"}.get(root.get("byte_order", "LittleEndian"))
     header = {"UInt32": "u4", "UInt64": "u8"}.get(root.get("header_type", "UInt32"))
@@ -179,37 +293,50 @@ def _file_header(root, where):
     return {"order": order, "header": np.dtype(order + header), "compressor": compressor}
 
 
-def _geometry(image, where):
-    """(dims x y z, spacing, direction 3x3 with the axes' unit directions in columns or None)."""
+def _geometry(image, where, pieces_in_file=True):
+    """(whole extent x0 x1 y0 y1 z0 z1, spacing, direction 3x3 with the axes' unit directions
+    in columns or None)."""
     if image is None:
-        raise InputError(f"{where} has no ImageData element; the file is damaged")
-    pieces = image.findall("Piece")
+        raise InputError(f"{where} has no {'ImageData' if pieces_in_file else 'PImageData'} "
+                         "element; the file is damaged")
+    whole = _extent(image.get("WholeExtent"), f"{where}: WholeExtent")
     try:
-        ext = [int(v) for v in image.get("WholeExtent", "").split()]
         spacing = [float(v) for v in image.get("Spacing", "1 1 1").split()]
         direction = image.get("Direction")
         direction = (np.array([float(v) for v in direction.split()]).reshape(3, 3)
                      if direction else None)
     except ValueError:
+        spacing = []
+    if len(spacing) != 3:
+        raise InputError(f"{where} has Spacing {image.get('Spacing')!r} and Direction "
+                         f"{image.get('Direction')!r}; expected 3 lengths and 9 numbers")
+    return whole, spacing, direction
+
+
+def _extent(text, what):
+    """Six whole numbers ``x0 x1 y0 y1 z0 z1`` (inclusive node indices), each axis ``x0 <= x1``."""
+    try:
+        ext = [int(v) for v in (text or "").split()]
+    except ValueError:
         ext = []
-    if len(ext) != 6 or len(spacing) != 3 or any(ext[2 * a + 1] < ext[2 * a] for a in range(3)):
-        raise InputError(f"{where} has WholeExtent {image.get('WholeExtent')!r}, Spacing "
-                         f"{image.get('Spacing')!r}; expected 6 whole numbers x0 x1 y0 y1 z0 z1 "
-                         "and 3 lengths")
-    if len(pieces) != 1 or pieces[0].get("Extent", "").split() != [str(v) for v in ext]:
-        what = (f"its one piece covers Extent {pieces[0].get('Extent')!r}, not the WholeExtent"
-                if len(pieces) == 1 else f"it stores its extent in {len(pieces)} pieces")
-        raise InputError(f"{where}: {what}; only one piece covering the WholeExtent is read: save "
-                         "it again from ParaView or VTK as one piece")
-    dims = [ext[2 * a + 1] - ext[2 * a] + 1 for a in range(3)]
-    return dims, spacing, direction
+    if len(ext) != 6 or any(ext[2 * a + 1] < ext[2 * a] for a in range(3)):
+        raise InputError(f"{what} is {text!r}; expected 6 whole numbers x0 x1 y0 y1 z0 z1 "
+                         "(x0 <= x1, ...)")
+    return ext
 
 
-def _point_arrays(image, where):
-    point = image.find("Piece/PointData")
-    arrays = point.findall("DataArray") if point is not None else []
+def _dims(ext):
+    return [ext[2 * a + 1] - ext[2 * a] + 1 for a in range(3)]
+
+
+def _point_arrays(piece, where):
+    """The piece's point-data arrays (VTK's ghost-cell marks, ``vtkGhostType``, are not data)
+    and the name of the active scalars."""
+    point = piece.find("PointData")
+    arrays = [a for a in (point.findall("DataArray") if point is not None else [])
+              if a.get("Name") != GHOSTS]
     if not arrays:
-        cells = image.find("Piece/CellData")
+        cells = piece.find("CellData")
         extra = (" (it has cell data only: values per voxel cell, not per node; convert with "
                  "ParaView's Cell Data to Point Data)" if cells is not None and len(cells) else "")
         raise InputError(f"{where} has no point-data array{extra}")

@@ -55,6 +55,8 @@ def write_xml(name, img, mode, compressor=None, header64=False, big=False):
         w.SetCompressorTypeToZLib()
     elif compressor == "lzma":
         w.SetCompressorTypeToLZMA()
+    elif compressor == "lz4":
+        w.SetCompressorTypeToLZ4()
     if header64:
         w.SetHeaderTypeToUInt64()
     if big:
@@ -85,6 +87,40 @@ def main():
         w.SetFileName(str(HERE / f"legacy_{mode}.vtk"))
         w.SetInputData(image())
         w.SetFileTypeToBinary() if mode == "binary" else w.SetFileTypeToASCII()
+        w.Write()
+    pieces()
+
+
+def pieces():
+    """LZ4 blocks; and VTK's wavelet source (which splits into pieces, unlike a static image)
+    on a grid whose extent starts at (-2, 0, 1): one piece, two pieces in one .vti, and parallel
+    files (pieces in .vti files beside the .pvti, with and without a ghost layer)."""
+    import vtk
+
+    write_xml("appended_lz4.vti", image(two=True), "appended", "lz4")
+    src = vtk.vtkRTAnalyticSource()
+    src.SetWholeExtent(-2, 3, 0, 4, 1, 4)
+    info = vtk.vtkImageChangeInformation()
+    info.SetInputConnection(src.GetOutputPort())
+    info.SetOutputSpacing(0.5, 0.75, 2.0)
+    info.SetOutputOrigin(10.0, 20.0, 30.0)
+    for name, count in (("wavelet.vti", 1), ("wavelet_two_pieces.vti", 2)):
+        w = vtk.vtkXMLImageDataWriter()
+        w.SetFileName(str(HERE / name))
+        w.SetInputConnection(info.GetOutputPort())
+        w.SetNumberOfPieces(count)
+        w.SetDataModeToBinary()
+        w.Write()
+    for name, ghosts in (("wavelet.pvti", 0), ("wavelet_ghosts.pvti", 1)):
+        w = vtk.vtkXMLPImageDataWriter()
+        w.SetFileName(str(HERE / name))
+        w.SetInputConnection(info.GetOutputPort())
+        w.SetNumberOfPieces(3)
+        w.SetStartPiece(0)
+        w.SetEndPiece(2)
+        w.SetGhostLevel(ghosts)
+        w.SetDataModeToAppended()
+        w.SetCompressorTypeToZLib()
         w.Write()
 
 
