@@ -253,11 +253,16 @@ def reader_cases(rng, per_format):
         formats += [("v.nii", nifti_bytes()), ("v.nii.gz", nifti_bytes(gz=True)), ("v.mgz", nifti_bytes(gz=True, kind="MGHImage"))]
     formats += [(f"v{k}.{name.rsplit('.', 1)[1]}", vtk_fixture(name)) for k, name in
                 enumerate(("binary_zlib.vti", "appended.vti", "appended_base64.vti", "legacy_binary.vtk"))]
+    # A parallel .pvti with its three piece files (two pieces each; the .pvti damaged).
+    pieces = {f"wavelet_{k}.vti": vtk_fixture(f"wavelet_{k}.vti") for k in range(3)}
+    formats += [("wavelet.pvti", vtk_fixture("wavelet.pvti")), ("pieces.vti", vtk_fixture("wavelet_two_pieces.vti"))]
     cases = []
     for name, blob in formats:
-        cases.append(Case("readers", f"{name} valid", ["slicer", "info", name], "ok", files={name: blob}))
+        beside = pieces if name.endswith(".pvti") else {}
+        cases.append(Case("readers", f"{name} valid", ["slicer", "info", name], "ok", files={name: blob, **beside}))
         for k, (what, data) in enumerate(damaged(blob, rng, per_format)):
-            cases.append(Case("readers", f"{name} {what} #{k}", ["slicer", "info", name], files={name: data}))
+            cases.append(Case("readers", f"{name} {what} #{k}", ["slicer", "info", name],
+                              files={name: data, **beside}))
     hostile = {
         "empty.npy": b"", "empty.npz": b"", "npy-named.npz": npy_bytes(coded()),
         "bomb.npy": npy_header("'<i2'", "(100000, 100000, 100000)"),
@@ -297,7 +302,7 @@ def reader_cases(rng, per_format):
         cases.append(Case("readers", f"raw sidecar {label}", ["slicer", "info", "v.raw"],
                           "ok" if label == "valid" else "refused",
                           files={"v.raw": raw, "v.raw.json": text.encode()}))
-    for suffix in (".npy", ".npz", ".mha", ".nrrd", ".nii", ".nii.gz", ".raw", ".mgz", ".vti", ".vtk"):
+    for suffix in (".npy", ".npz", ".mha", ".nrrd", ".nii", ".nii.gz", ".raw", ".mgz", ".vti", ".pvti", ".vtk"):
         for k in range(2):
             data = rng.integers(0, 256, int(rng.integers(0, 400)), dtype=np.uint8).tobytes()
             cases.append(Case("readers", f"random bytes{suffix} #{k}", ["slicer", "info", f"r{suffix}"],
