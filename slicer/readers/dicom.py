@@ -25,9 +25,9 @@ import numpy as np
 
 from preint.errors import InputError
 
+from ..unshear import MAX_GROWTH
 from ._common import (IO_HINT, LPS_TO_RAS, Read, check_alloc, choose_index, guarded, no_axis, quote,
                       reason)
-from ..unshear import MAX_GROWTH
 from .folders import MAX_DEPTH, is_dicom_name, walk_files
 
 #: Slice gaps count as uniform within 1 % or 0.01 mm, whichever is larger.
@@ -470,8 +470,9 @@ def _uniform_grid(depth, slices, where):
     Uniform within 1 % of the median gap or 0.01 mm: ``grid`` is ``depth`` and no note.  Else
     (missing files, a protocol changing its spacing) the slices are interpolated onto a uniform
     grid from the first to the last at about the median gap (of an even count of gaps the lower
-    middle one), as 3D Slicer's acquisition geometry regularization does.  Refused: two slices at one position, and gaps so irregular
-    that the grid would have over MAX_GROWTH times the slices.
+    middle one), as 3D Slicer's acquisition geometry regularization does too.  Refused: two
+    slices at one position, and gaps so irregular that the grid would have over MAX_GROWTH
+    times the slices.
     """
     gaps = np.diff(depth)
     step = float(np.sort(gaps)[(len(gaps) - 1) // 2])    # the median gap; of two, the finer
