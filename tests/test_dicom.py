@@ -192,6 +192,18 @@ def test_study_trees_are_searched_to_six_levels(tmp_path, capsys):
     np.testing.assert_array_equal(load_volume(tree / "ST0" / "SE2").data, stored(nz=3).astype(np.int32) - 1024)
 
 
+def test_unreadable_entries_in_a_tree_are_skipped(tmp_path):
+    """A folder walk meets entries it may not stat (``/proc/1/cwd`` in a container, even as
+    root): they are skipped, not a traceback (found by benchmarks.fuzz on ``slicer info /``)."""
+    from slicer.readers.folders import walk_files
+
+    ct_series(tmp_path / "ct", stored())
+    (tmp_path / "ct" / "proc_cwd").symlink_to("/proc/1/cwd")
+    files = walk_files(tmp_path)
+    assert [f.name for f in files if f.suffix == ".dcm"] == [f"s{k:03d}.dcm" for k in range(4)]
+    assert load_volume(tmp_path / "ct").data.shape == (4, 5, 6)
+
+
 def test_mixed_sizes_single_slice_and_bad_headers(tmp_path):
     folder = tmp_path / "mixed"
     ct_series(folder, stored())

@@ -35,8 +35,17 @@ def _files(folder, max_depth):
                                  f"{max_depth} levels of subfolders; give the folder of one study "
                                  "or series")
             path = Path(root) / name
-            if not name.startswith(".") and path.is_file():
+            if not name.startswith(".") and _is_file(path):
                 yield path
+
+
+def _is_file(path):
+    """``path.is_file()``, False where it cannot be looked at (``/proc/1/cwd`` as a user: its
+    PermissionError would escape ``is_file``)."""
+    try:
+        return path.is_file()
+    except OSError:
+        return False
 
 
 def is_dicom_file(path) -> bool:
@@ -52,7 +61,7 @@ def is_dicom_file(path) -> bool:
 def folder_format(path):
     """"tiff" for a folder of TIFF slices, "dicom" for DICOM files in it or its subfolders; an
     InputError otherwise."""
-    files = sorted(p for p in path.iterdir() if p.is_file() and not p.name.startswith("."))
+    files = sorted(p for p in path.iterdir() if _is_file(p) and not p.name.startswith("."))
     if any(p.suffix.lower() in TIFF_SUFFIXES for p in files):
         return "tiff"
     if any(is_dicom_name(p) for p in _files(path, MAX_DEPTH)):     # the first one decides
