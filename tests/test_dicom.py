@@ -77,15 +77,15 @@ def test_gaps(tmp_path):
 
 def _linear_in_depth(z):
     """Stored values (5 rows, 6 columns per slice) of a field linear in the slice depth z (mm)."""
-    cols = np.arange(6)[None, None, :]
-    return (100 + 40 * np.asarray(z, float)[:, None, None] + 3 * cols + 0 * np.arange(5)[None, :, None]
-            ).astype(np.int16)
+    z = np.asarray(z, float)[:, None, None]
+    return np.broadcast_to(100 + 40 * z + 3 * np.arange(6), (len(z), 5, 6)).astype(np.int16)
 
 
 @pytest.mark.parametrize("zs, count, what", [
     ((0, 1.5, 4.5, 6.0, 7.5), 6, r"1 slice\(s\) missing between positions 31\.5 and 34\.5 mm"),
     ((0, 1.5, 3.2, 4.5, 6.0), 5, r"a gap of 1\.7 mm between positions 31\.5 and 33\.2 mm"),
-    ((0, 1.0, 2.0, 3.0, 5.0, 7.0, 9.0), 10, r"1 slice\(s\) missing between positions 33 and 35 mm .*, and 2 other odd gap\(s\)"),
+    ((0, 1.0, 2.0, 3.0, 5.0, 7.0, 9.0), 10,                          # 1 mm, then 2 mm
+     r"1 slice\(s\) missing between positions 33 and 35 mm .*, and 2 other odd gap\(s\)"),
 ])
 def test_irregular_slices_are_resampled_onto_a_uniform_grid(tmp_path, zs, count, what):
     """Missing files or a change of spacing: the slices interpolated linearly along the normal,
@@ -103,7 +103,7 @@ def test_irregular_slices_are_resampled_onto_a_uniform_grid(tmp_path, zs, count,
     assert vol.metadata["acquired_slice_positions_mm"] == pytest.approx(30 + np.array(zs))
     (note,) = [n for n in vol.notes if "not uniform" in n]
     assert re.search(what, note) and f"onto {count} slices" in note
-    # Slices on the grid are copied: the first and last, and (missing file) the ones either side.
+    # Slices on the grid are copied bit for bit: the first and the last.
     np.testing.assert_array_equal(vol.data[0], _linear_in_depth([0])[0])
     np.testing.assert_array_equal(vol.data[-1], _linear_in_depth([span])[0])
 
