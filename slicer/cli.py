@@ -130,13 +130,14 @@ def _add_volume_options(p, *, required=True):
                              "options (docs/volumes.md)")
     z.add_argument("--channel", type=_channel, metavar="C",
                    help="the channel to render (index from 0, or an OME-Zarr label): OME-Zarr, "
-                        "NIfTI (5th dimension), NRRD (a list/vector axis), MetaImage "
-                        "(ElementNumberOfChannels), VTK .vti/.pvti (a point-data array, by name or "
-                        "index), DICOM (EchoNumbers); needed when there are several")
+                        "NIfTI (5th dimension), MINC (vector_dimension), NRRD (a list/vector "
+                        "axis), MetaImage (ElementNumberOfChannels), VTK .vti/.pvti (a point-data "
+                        "array, by name or index), DICOM (EchoNumbers); needed when there are "
+                        "several")
     z.add_argument("--time", type=int, metavar="T",
                    help="the time point to render (index from 0): OME-Zarr, NIfTI (4th "
-                        "dimension: fMRI, diffusion), MGH (frames), NRRD (an axis of kind time), "
-                        "MetaImage (NDims 4), DICOM (phases by TemporalPositionIdentifier, "
+                        "dimension: fMRI, diffusion), MGH (frames), MINC (time), NRRD (an axis of "
+                        "kind time), MetaImage (NDims 4), DICOM (phases by TemporalPositionIdentifier, "
                         "TriggerTime or AcquisitionNumber); needed when there are several")
     z.add_argument("--pyramid-level", type=int, metavar="K", dest="pyramid_level",
                    help="OME-Zarr: draw pyramid level K (0 finest; default: the level whose "

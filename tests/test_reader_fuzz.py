@@ -114,6 +114,15 @@ def mha_blob(compressed):
     return ("\n".join(head) + "\n").encode() + data
 
 
+def minc_blob():
+    pytest.importorskip("nibabel")
+    from tests.minc_files import write_minc1
+
+    with tempfile.TemporaryDirectory() as folder:
+        write_minc1(Path(folder) / "v.mnc", coded())
+        return (Path(folder) / "v.mnc").read_bytes()
+
+
 def vtk_blob(name):
     """A file VTK wrote (tests/data/vtk)."""
     return (Path(__file__).resolve().parent / "data" / "vtk" / name).read_bytes()
@@ -132,6 +141,7 @@ def tiff_blob():
     ("v.nrrd", lambda: nrrd_blob("raw")), ("g.nrrd", lambda: nrrd_blob("gzip")),
     ("v.mha", lambda: mha_blob(False)), ("z.mha", lambda: mha_blob(True)), ("v.tif", tiff_blob),
     ("v.mgh", lambda: nibabel_blob(False, "MGHImage")), ("v.mgz", lambda: nibabel_blob(True, "MGHImage")),
+    ("v.mnc", minc_blob),
     ("z.vti", lambda: vtk_blob("binary_zlib.vti")), ("a.vti", lambda: vtk_blob("appended.vti")),
     ("b.vti", lambda: vtk_blob("appended_base64.vti")), ("l.vti", lambda: vtk_blob("appended_lzma_big.vti")),
     ("4.vti", lambda: vtk_blob("appended_lz4.vti")), ("p.vti", lambda: vtk_blob("wavelet_two_pieces.vti")),

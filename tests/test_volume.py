@@ -478,7 +478,7 @@ def test_nifti_blocks_chosen_by_time_and_channel(tmp_path, suffix):
     nib.save(nib.Nifti1Image(vectors[..., None, :], affine), str(tmp_path / f"w{suffix}"))
     with pytest.raises(InputError, match=r"dimensions \[6\] hold more than one block"):
         load_volume(tmp_path / f"w{suffix}", time=0, channel=0)
-    with pytest.raises(InputError, match=r"only for Zarr / OME-Zarr stores, NIfTI, MGH, NRRD, MetaImage, VTK .vti/.pvti and DICOM, but .*a.npy. is npy"):
+    with pytest.raises(InputError, match=r"only for Zarr / OME-Zarr stores, NIfTI, MGH, MINC, NRRD, MetaImage, VTK .vti/.pvti and DICOM, but .*a.npy. is npy"):
         np.save(tmp_path / "a.npy", coded())
         load_volume(tmp_path / "a.npy", time=0)
 

@@ -23,7 +23,8 @@ __all__ = ["load_volume", "FORMATS", "DTYPE_NAMES"]
 #: File suffixes by format (lower case; ``.nii.gz`` is matched as a whole).
 FORMATS = {
     "npy": (".npy",), "npz": (".npz",), "raw": (".raw", ".bin", ".dat"),
-    "nifti": (".nii", ".nii.gz"), "mgh": (".mgh", ".mgz"), "nrrd": (".nrrd", ".nhdr"),
+    "nifti": (".nii", ".nii.gz"), "mgh": (".mgh", ".mgz"), "minc": (".mnc", ".mnc.gz"),
+    "nrrd": (".nrrd", ".nhdr"),
     "metaimage": (".mhd", ".mha"),
     "dicom": (".dcm", ".dicom"), "tiff": (".ome.tif", ".ome.tiff", ".tif", ".tiff"),
     "zarr": (".zarr",), "vti": (".vti",), "pvti": (".pvti",), "vtk": (".vtk",),
@@ -31,7 +32,7 @@ FORMATS = {
 #: Options of Zarr / OME-Zarr locations (slicer.readers.zarr_files.read_zarr).
 ZARR_OPTIONS = ("channel", "time", "level")
 #: Formats besides Zarr whose files may hold several 3D blocks, chosen by channel= / time=.
-BLOCK_FORMATS = ("nifti", "mgh", "nrrd", "metaimage", "vti", "pvti", "dicom")
+BLOCK_FORMATS = ("nifti", "mgh", "minc", "nrrd", "metaimage", "vti", "pvti", "dicom")
 
 
 def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name=None,
@@ -42,9 +43,9 @@ def load_volume(path, *, shape=None, dtype=None, spacing=None, endian=None, name
     ----------
     path : str or Path
         ``.npy``, ``.npz``, ``.raw``/``.bin``/``.dat``, ``.nii``/``.nii.gz``
-        (needs nibabel), FreeSurfer ``.mgh``/``.mgz`` (needs nibabel), ``.nrrd``/``.nhdr``
-        (needs pynrrd), ``.mhd``/``.mha``, VTK image data ``.vti``/``.pvti``/``.vtk``,
-        ``.tif``/``.tiff`` (needs tifffile), ``.dcm`` or a folder of DICOM
+        (needs nibabel), FreeSurfer ``.mgh``/``.mgz`` and MINC ``.mnc`` (need nibabel),
+        ``.nrrd``/``.nhdr`` (needs pynrrd), ``.mhd``/``.mha``, VTK image data
+        ``.vti``/``.pvti``/``.vtk``, ``.tif``/``.tiff`` (needs tifffile), ``.dcm`` or a folder of DICOM
         slices or of TIFF slices (needs pydicom / tifffile), a Zarr / OME-Zarr
         folder (``.zarr`` or one holding ``zarr.json``/``.zarray``/``.zattrs``)
         or a URL such as ``http://host/image.zarr`` or ``memory://x`` (needs
@@ -114,9 +115,9 @@ def _check_block_options(path, fmt, options):
     block = {k: options.get(k) for k in ("time", "channel")}
     given = [k for k, v in block.items() if v is not None]
     if given and fmt not in BLOCK_FORMATS:
-        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores, NIfTI, MGH, NRRD, "
-                         f"MetaImage, VTK .vti/.pvti and DICOM, but {quote(path)} is {fmt}; leave "
-                         f"{given[0]} out")
+        raise InputError(f"option {given[0]} is only for Zarr / OME-Zarr stores, NIfTI, MGH, "
+                         f"MINC, NRRD, MetaImage, VTK .vti/.pvti and DICOM, but {quote(path)} is "
+                         f"{fmt}; leave {given[0]} out")
     return block if fmt in BLOCK_FORMATS else {}
 
 
@@ -210,9 +211,10 @@ def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series, block):
     if fmt == "tiff":
         from .tiff import read_tiff
         return read_tiff(path)
-    from . import metaimage, mgh, nifti, nrrd_files, numpy_files, vtk_image
+    from . import metaimage, mgh, minc, nifti, nrrd_files, numpy_files, vtk_image
     readers = {"npy": numpy_files.read_npy, "npz": numpy_files.read_npz,
-               "nifti": nifti.read_nifti, "mgh": mgh.read_mgh, "nrrd": nrrd_files.read_nrrd,
+               "nifti": nifti.read_nifti, "mgh": mgh.read_mgh, "minc": minc.read_minc,
+               "nrrd": nrrd_files.read_nrrd,
                "metaimage": metaimage.read_metaimage, "vti": vtk_image.read_vti,
                "pvti": vtk_image.read_pvti, "vtk": vtk_image.read_legacy_vtk}
     return readers[fmt](path, **block)      # block: {} except for BLOCK_FORMATS

@@ -491,7 +491,8 @@ def _uniform_grid(depth, slices, where):
     count = int(round(span / step)) + 1
     missing = round(gaps[g] / step) - 1
     if missing >= 1 and abs(gaps[g] - (missing + 1) * step) <= tol * (missing + 1):
-        what = f"{missing} slice(s) missing between positions {depth[g]:.6g} and {depth[g + 1]:.6g} mm"
+        what = (f"{missing} slice(s) missing between positions {depth[g]:.6g} and "
+                f"{depth[g + 1]:.6g} mm")
     else:
         what = (f"a gap of {gaps[g]:.6g} mm between positions {depth[g]:.6g} and "
                 f"{depth[g + 1]:.6g} mm")
