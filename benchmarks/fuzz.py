@@ -204,6 +204,15 @@ def nifti_bytes(pixdim=(1.0, 1.0, 1.0), gz=False, kind="Nifti1Image"):
     return gzip.compress(blob) if gz else blob
 
 
+def minc_bytes():
+    """A MINC 1 file's bytes (tests/minc_files.py writes it with nibabel's netCDF writer)."""
+    from tests.minc_files import write_minc1
+
+    with tempfile.TemporaryDirectory() as folder:
+        write_minc1(Path(folder) / "v.mnc", coded())
+        return (Path(folder) / "v.mnc").read_bytes()
+
+
 def vtk_fixture(name):
     """A VTK image file VTK itself wrote (tests/data/vtk, made by its make_fixtures.py)."""
     return (Path(__file__).resolve().parents[1] / "tests" / "data" / "vtk" / name).read_bytes()
@@ -250,7 +259,8 @@ def reader_cases(rng, per_format):
     if _have("nrrd"):
         formats += [("v.nrrd", nrrd_bytes()), ("g.nrrd", nrrd_bytes(encoding="gzip"))]
     if _have("nibabel"):
-        formats += [("v.nii", nifti_bytes()), ("v.nii.gz", nifti_bytes(gz=True)), ("v.mgz", nifti_bytes(gz=True, kind="MGHImage"))]
+        formats += [("v.nii", nifti_bytes()), ("v.nii.gz", nifti_bytes(gz=True)), ("v.mgz", nifti_bytes(gz=True, kind="MGHImage")),
+                    ("v.mnc", minc_bytes())]
     formats += [(f"v{k}.{name.rsplit('.', 1)[1]}", vtk_fixture(name)) for k, name in
                 enumerate(("binary_zlib.vti", "appended.vti", "appended_base64.vti", "legacy_binary.vtk"))]
     # A parallel .pvti with its three piece files (two pieces each; the .pvti damaged).
@@ -302,7 +312,8 @@ def reader_cases(rng, per_format):
         cases.append(Case("readers", f"raw sidecar {label}", ["slicer", "info", "v.raw"],
                           "ok" if label == "valid" else "refused",
                           files={"v.raw": raw, "v.raw.json": text.encode()}))
-    for suffix in (".npy", ".npz", ".mha", ".nrrd", ".nii", ".nii.gz", ".raw", ".mgz", ".vti", ".pvti", ".vtk"):
+    for suffix in (".npy", ".npz", ".mha", ".nrrd", ".nii", ".nii.gz", ".raw", ".mgz", ".mnc", ".vti", ".pvti",
+                   ".vtk"):
         for k in range(2):
             data = rng.integers(0, 256, int(rng.integers(0, 400)), dtype=np.uint8).tobytes()
             cases.append(Case("readers", f"random bytes{suffix} #{k}", ["slicer", "info", f"r{suffix}"],
