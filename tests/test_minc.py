@@ -81,16 +81,24 @@ def test_minc_refusals(tmp_path):
         load_volume(tmp_path / "nan.mnc")
 
 
-def test_minc2_without_h5py_names_the_fix():
-    """MINC 2 is HDF5: without h5py, one sentence (nibabel's own MINC 2 test file)."""
-    pytest.importorskip("nibabel.tests")
-    path = os.path.join(os.path.dirname(nibabel.__file__), "tests", "data", "small.mnc")
+@pytest.mark.parametrize("name", ["small.mnc", "minc2-4d-d.mnc"])
+def test_minc2_files(name):
+    """MINC 2 (HDF5) files, nibabel's own test files: read with h5py (the io extra) as nibabel
+    reads them, the fastest dimension as i (``minc2-4d-d``: time, xspace, yspace, zspace, so
+    zspace is i); without h5py, one sentence naming the fix."""
+    path = os.path.join(os.path.dirname(nibabel.__file__), "tests", "data", name)
     if not os.path.exists(path):
         pytest.skip("nibabel's test data are not installed")
+    four = name.startswith("minc2-4d")
     try:
         import h5py  # noqa: F401
     except ImportError:
         with pytest.raises(InputError, match=r"is MINC 2 \(HDF5\), which needs h5py: pip install h5py"):
-            load_volume(path)
-    else:
-        assert load_volume(path).data.ndim == 3
+            load_volume(path, time=0 if four else None)
+        return
+    vol = load_volume(path, time=1 if four else None)
+    img = nibabel.load(path)
+    arr = np.asarray(img.dataobj[1] if four else img.dataobj, dtype=np.float32)
+    np.testing.assert_array_equal(vol.data, arr)
+    np.testing.assert_allclose(vol.affine, np.asarray(img.affine)[:, [2, 1, 0, 3]])
+    assert vol.axis_codes == ("SAR" if four else "RAS")

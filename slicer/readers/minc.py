@@ -2,11 +2,11 @@
 
 nibabel's affine maps the array's spatial axes (in the file's dimension order, often zspace,
 yspace, xspace) to MINC world coordinates, which are RAS+ mm as NIfTI's (x left to right, y
-posterior to anterior, z inferior to superior); the fastest of them (the last) is the volume's
-i axis.  Values are MINC's real values (the
-image-min/image-max scaling applied), float32.  One non-spatial dimension is chosen from:
-``time`` (fMRI, dynamic PET) with ``time=``, any other (``vector_dimension``) with
-``channel=``; only that volume is read.  MINC 2 files are HDF5 and need h5py.
+posterior to anterior, z inferior to superior); the fastest of them (the last) is the
+volume's i axis.  Values are MINC's real values (the image-min/image-max scaling applied),
+float32.  One non-spatial dimension is chosen from: ``time`` (fMRI, dynamic PET) with
+``time=``, any other (``vector_dimension``) with ``channel=``; only that volume is read.
+MINC 2 files are HDF5 and need h5py (in the ``io`` extra).
 """
 from __future__ import annotations
 
