@@ -116,7 +116,7 @@ def _vti_blocks(path, where, channel):
 
 def _named_array(piece, name, index, where):
     """The piece's point-data array ``name`` (the one chosen in the first piece), one scalar."""
-    arrays = [a for a in piece.findall("PointData/DataArray") if a.get("Name") != GHOSTS]
+    arrays = _data_arrays(piece, "PointData/DataArray")
     found = [a for a in arrays if a.get("Name", "") == name] or arrays[index:index + 1]
     if not found:
         raise InputError(f"{where}: a piece has no point-data array {name!r}; the file is damaged")
@@ -135,11 +135,11 @@ def _read_pvti(path, where, channel):
         raise InputError(f"{where} holds VTK {root.get('type') or root.tag!r}, not PImageData; "
                          "a serial image is a .vti file")
     pimage = root.find("PImageData")
-    whole, spacing, direction = _geometry(pimage, where, pieces_in_file=False)
+    whole, spacing, direction = _geometry(pimage, where, "PImageData")
     sources = [piece.get("Source") for piece in pimage.findall("Piece")]
     if not sources or not all(sources):
         raise InputError(f"{where} lists no piece files (Piece Source=...); the file is damaged")
-    arrays = [a for a in pimage.findall("PPointData/PDataArray") if a.get("Name") != GHOSTS]
+    arrays = _data_arrays(pimage, "PPointData/PDataArray")
     active = pimage.find("PPointData").get("Scalars") if arrays else None
     name = None
     if arrays:
@@ -293,12 +293,11 @@ def _file_header(root, where):
     return {"order": order, "header": np.dtype(order + header), "compressor": compressor}
 
 
-def _geometry(image, where, pieces_in_file=True):
+def _geometry(image, where, tag="ImageData"):
     """(whole extent x0 x1 y0 y1 z0 z1, spacing, direction 3x3 with the axes' unit directions
     in columns or None)."""
     if image is None:
-        raise InputError(f"{where} has no {'ImageData' if pieces_in_file else 'PImageData'} "
-                         "element; the file is damaged")
+        raise InputError(f"{where} has no {tag} element; the file is damaged")
     whole = _extent(image.get("WholeExtent"), f"{where}: WholeExtent")
     try:
         spacing = [float(v) for v in image.get("Spacing", "1 1 1").split()]
@@ -333,14 +332,18 @@ def _point_arrays(piece, where):
     """The piece's point-data arrays (VTK's ghost-cell marks, ``vtkGhostType``, are not data)
     and the name of the active scalars."""
     point = piece.find("PointData")
-    arrays = [a for a in (point.findall("DataArray") if point is not None else [])
-              if a.get("Name") != GHOSTS]
+    arrays = _data_arrays(piece, "PointData/DataArray")
     if not arrays:
         cells = piece.find("CellData")
         extra = (" (it has cell data only: values per voxel cell, not per node; convert with "
                  "ParaView's Cell Data to Point Data)" if cells is not None and len(cells) else "")
         raise InputError(f"{where} has no point-data array{extra}")
     return arrays, point.get("Scalars")
+
+
+def _data_arrays(element, path):
+    """The ``path`` arrays under ``element`` less VTK's ghost-cell marks (``vtkGhostType``)."""
+    return [a for a in element.findall(path) if a.get("Name") != GHOSTS]
 
 
 def _choose_array(where, arrays, active, channel):
