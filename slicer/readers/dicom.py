@@ -105,9 +105,8 @@ def _read(pydicom, path, series, where, picks):
         return _enhanced(pydicom, fpath, ds, where, picks)
     slices = [_classic_slice(pydicom, fpath, ds) for fpath, ds in headers]
     slices, chosen = _choose_phase([ds for _, ds in headers], slices, where, picks)
-    read = _from_slices(slices, where, {**_series_meta(headers[0][1], len(slices)), **chosen})
-    read.notes[:0] = notes
-    return read
+    meta = {**_series_meta(headers[0][1], len(slices)), **chosen}
+    return _from_slices(slices, where, meta, notes)
 
 
 def _is_localizer(ds):
@@ -124,13 +123,14 @@ def _without_localizers(headers, where):
     the series they planned; they are no slices of its volume.  A series of localizers only is
     kept whole (the user asked for it).
     """
-    scouts = [fpath for fpath, ds in headers if _is_localizer(ds)]
+    marks = [_is_localizer(ds) for _, ds in headers]
+    scouts = [fpath for (fpath, _), mark in zip(headers, marks) if mark]
     if not scouts or len(scouts) == len(headers):
         return headers, []
     names = ", ".join(quote(f.name) for f in scouts[:3]) + (", ..." if len(scouts) > 3 else "")
     note = (f"{len(scouts)} localizer image(s) of {where} left out (ImageType LOCALIZER: "
             f"{names}); the other {len(headers) - len(scouts)} form the volume")
-    return [(f, ds) for f, ds in headers if not _is_localizer(ds)], [note]
+    return [h for h, mark in zip(headers, marks) if not mark], [note]
 
 
 def _enhanced(pydicom, fpath, ds, where, picks):
@@ -413,8 +413,9 @@ def _frame_phase(group, shared):
     return out
 
 
-def _from_slices(slices, where, meta):
-    """Stack, validate and rescale 2D slices into a :class:`Read` (affine voxel -> RAS+)."""
+def _from_slices(slices, where, meta, notes=()):
+    """Stack, validate and rescale 2D slices into a :class:`Read` (affine voxel -> RAS+);
+    ``notes``: the reader's notes so far (left-out localizers)."""
     if len(slices) < 2:
         raise InputError(f"{where} holds a single slice; a volume needs at least 2 (give the "
                          "folder with the whole series)")
@@ -434,10 +435,11 @@ def _from_slices(slices, where, meta):
     # The k step: along the normal, or slanted where the gantry was tilted (load_volume
     # resamples that sheared grid, slicer.unshear).
     lps[:3, 0], lps[:3, 1] = row * cs, col * rs
-    lps[:3, 2] = _slice_line(slices, depth, normal, where) * ((grid[-1] - grid[0]) / (len(grid) - 1))
+    step = (grid[-1] - grid[0]) / (len(grid) - 1)
+    lps[:3, 2] = _slice_line(slices, depth, normal, where) * step
     lps[:3, 3] = slices[0].position
     data, note = _stack(slices, where)
-    notes = [note] if note else []
+    notes = [*notes, note] if note else list(notes)
     if grid_note:
         data = _onto_grid(data, depth, grid, where)
         notes.append(grid_note)
@@ -503,7 +505,8 @@ def _uniform_grid(depth, slices, where):
                          f"step would need {count} slices for {len(depth)} (over {MAX_GROWTH}x): "
                          "give slices of one stack only")
     note = (f"slice positions are not uniform ({what}): resampled along the slice normal onto "
-            f"{count} slices {span / (count - 1):.6g} mm apart, linearly between neighbouring slices")
+            f"{count} slices {span / (count - 1):.6g} mm apart, linearly between neighbouring "
+            "slices")
     return np.linspace(depth[0], depth[-1], count), note
 
 
