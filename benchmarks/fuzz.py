@@ -206,11 +206,9 @@ def nifti_bytes(pixdim=(1.0, 1.0, 1.0), gz=False, kind="Nifti1Image"):
 
 def minc_bytes():
     """A MINC 1 file's bytes (tests/minc_files.py writes it with nibabel's netCDF writer)."""
-    from tests.minc_files import write_minc1
+    from tests.minc_files import minc1_bytes
 
-    with tempfile.TemporaryDirectory() as folder:
-        write_minc1(Path(folder) / "v.mnc", coded())
-        return (Path(folder) / "v.mnc").read_bytes()
+    return minc1_bytes(coded())
 
 
 def vtk_fixture(name):

@@ -1,6 +1,8 @@
 """Small MINC 1 files (netCDF classic, as the MINC tools write them) for the reader tests,
 written with the netCDF writer nibabel ships (``nibabel.externals.netcdf``)."""
 import gzip
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -39,3 +41,10 @@ def write_minc1(path, data, *, step=(0.5, 0.75, 2.0), start=(10.0, 20.0, 30.0), 
     if str(path).endswith(".gz"):
         with open(target, "rb") as src, gzip.open(str(path), "wb") as dst:
             dst.write(src.read())
+
+
+def minc1_bytes(data):
+    """The bytes of :func:`write_minc1`'s file of ``data`` (the fuzz cases damage them)."""
+    with tempfile.TemporaryDirectory() as folder:
+        write_minc1(Path(folder) / "v.mnc", data)
+        return (Path(folder) / "v.mnc").read_bytes()

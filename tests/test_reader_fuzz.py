@@ -116,11 +116,9 @@ def mha_blob(compressed):
 
 def minc_blob():
     pytest.importorskip("nibabel")
-    from tests.minc_files import write_minc1
+    from tests.minc_files import minc1_bytes
 
-    with tempfile.TemporaryDirectory() as folder:
-        write_minc1(Path(folder) / "v.mnc", coded())
-        return (Path(folder) / "v.mnc").read_bytes()
+    return minc1_bytes(coded())
 
 
 def vtk_blob(name):
