@@ -4,7 +4,7 @@
 [--tolerances ...] [--rates ...] [--views ...] [--no-mri] [--quick]``.  One run, one context,
 configurations interleaved frame by frame (fair under a shared machine's load):
 
-* scenes: the CT phantom (:func:`slicer.synthetic.ct_head`, 256x256x110) with the ct-bone and
+* scenes: the CT phantom (:func:`slicer.io.synthetic.ct_head`, 256x256x110) with the ct-bone and
   ct-skin presets, and ``mri_t1_small`` of ``../shared/data`` (skipped when absent) with
   mri-t1; views "oblique-30" (orthographic) and "perspective" of :data:`benchmarks.suite.VIEWS`;
   256² by default.
@@ -34,22 +34,22 @@ import numpy as np
 from benchmarks import metrics
 from benchmarks.suite import VIEWS, data_dir
 from preint import get_preset
-from slicer.adaptive import brick_steps
-from slicer.camera import Camera
-from slicer.options import Classification, Sampling
-from slicer.renderer import Renderer
+from slicer.plan.adaptive import brick_steps
+from slicer.model.camera import Camera
+from slicer.model.options import Classification, Sampling
+from slicer.render.renderer import Renderer
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "adaptive.json"
 
 
 def _scenes(args):
-    from slicer.synthetic import ct_head
+    from slicer.io.synthetic import ct_head
     shape = (64, 64, 28) if args.quick else (256, 256, 110)
     head = ct_head(shape=shape)
     scenes = [(f"ct_head {shape[0]}x{shape[1]}x{shape[2]}", head, p) for p in ("ct-bone", "ct-skin")]
     path = data_dir() / "mri_t1_small.nii.gz"
     if not args.no_mri and not args.quick and path.exists():
-        from slicer.volume import load_volume
+        from slicer.io.readers import load_volume
         scenes.append(("mri_t1_small", load_volume(path), "mri-t1"))
     return scenes
 

@@ -5,7 +5,7 @@
 [--no-vtk] [--no-sweep] [--slabs-per-fragment N]``.  One run, one context, configurations interleaved frame by
 frame (fair under a shared machine's load):
 
-* ``cases``: the CT phantom (:func:`slicer.synthetic.ct_head`, 256x256x110 by default)
+* ``cases``: the CT phantom (:func:`slicer.io.synthetic.ct_head`, 256x256x110 by default)
   with the ct-bone, ct-skin and ct-soft-tissue presets, and the MRI scans of
   ``../shared/data`` (skipped when absent) with mri-t1; 3 views (orthographic front and
   oblique, perspective oblique), 512² (``--quick``: 48x48x28 at 128², no MRI), rate 1.
@@ -18,7 +18,7 @@ frame (fair under a shared machine's load):
   projected area (:func:`plane_area`), bricks skipped and outside, max abs difference to
   unbricked, and VTK's GPU ray caster on the same data, TF, scalar range, image size and
   sample distance (:mod:`benchmarks.vtk_raycast`, a spawned process, same run).  Per
-  volume also "mip": unbricked, bricked, bricked + bound skipping (:mod:`slicer.boundskip`).
+  volume also "mip": unbricked, bricked, bricked + bound skipping (:mod:`slicer.gl.boundskip`).
 * ``sweep``: brick edge 16, 32, 64 with skipping (ct-bone and mri-t1 on colin27, oblique);
   termination interval K = 1 .. 64 (ct-skin, oblique, 32-cell bricks).
 * ``skip_update_ms``: the emptiness test (prefix sum of the sampled extinction) for 4096
@@ -44,10 +44,10 @@ from pathlib import Path
 import numpy as np
 
 from preint import get_preset
-from slicer.bricks import BrickCache, empty_bricks, plan_bricks
-from slicer.camera import Camera
-from slicer.options import Classification, Sampling, sized_classification
-from slicer.renderer import Renderer
+from slicer.plan.bricks import BrickCache, empty_bricks, plan_bricks
+from slicer.model.camera import Camera
+from slicer.model.options import Classification, Sampling, sized_classification
+from slicer.render.renderer import Renderer
 
 from .vtk_raycast import load_source, vtk_scenes
 
@@ -63,7 +63,7 @@ SWEEP_SIZES = (16, 32, 64)
 
 def plane_area(volume, camera, sampling, classification, value_range):
     """Projected area of the plane polygons a frame draws, pixels (GL-free; termination shades fewer)."""
-    from slicer.frameplan import plan
+    from slicer.plan.frameplan import plan
     drawn = replace(sampling, compositing="under") if sampling.termination else sampling
     fp = plan(volume, camera, drawn, classification)
     if sampling.bricks is not None:

@@ -1,6 +1,6 @@
 """What does clipping cost?  ``python3 -m benchmarks.bench_clip [--quick] [JSON]``
 
-The CT phantom (``slicer.synthetic.ct_head``, 256x256x110; ``--quick``: half size) at
+The CT phantom (``slicer.io.synthetic.ct_head``, 256x256x110; ``--quick``: half size) at
 256^2 (``--quick``: 128^2), orthographic 3/4 view, ``ct-bone``, 3D slicing at rate 1,
 pre-integrated "over"; measured side by side on one renderer (tables cached):
 
@@ -27,9 +27,9 @@ import numpy as np
 
 from preint.tfio import load_tf
 from slicer import Camera, Clipping, plan
-from slicer.options import Classification, Sampling
-from slicer.renderer import Renderer
-from slicer.synthetic import ct_head
+from slicer.model.options import Classification, Sampling
+from slicer.render.renderer import Renderer
+from slicer.io.synthetic import ct_head
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "clip.json"
 

@@ -1,15 +1,15 @@
 """Streamed cubic frames (coefficient windows) against the in-memory cubic frame: time, bytes, error.
 
 ``python3 -m benchmarks.bench_cubic_stream [JSON] [--size PX] [--rounds N] [--filter F]``: the CT
-phantom (:func:`slicer.synthetic.ct_head`, 256x256x110 int16) with ``ct-bone``, unlit and lit,
+phantom (:func:`slicer.io.synthetic.ct_head`, 256x256x110 int16) with ``ct-bone``, unlit and lit,
 an oblique orthographic view at ``--size`` (default 256), 32-cell bricks, ``filter="cubic"``
 (or ``--filter bspline``).  Three settings, timed interleaved (median over ``--rounds`` after
 a warm-up round): in memory (the whole-volume R32F coefficient texture, prefiltered once)
-and streamed from coefficient windows (:mod:`slicer.streaming`) within a budget of a
+and streamed from coefficient windows (:mod:`slicer.gl.streaming`) within a budget of a
 quarter of that texture, so windows are evicted and re-prefiltered every frame, and streamed
 under a budget of 1 GiB that keeps every window (later frames upload nothing).  Also the
 first (cold) frame of each: in memory it prefilters the whole volume; streamed, the brick
-ranges prefilter per z window (:class:`slicer.streaming.CoefficientArray`).  Reports the
+ranges prefilter per z window (:class:`slicer.gl.streaming.CoefficientArray`).  Reports the
 max abs difference of the streamed frame to the in-memory one and the window cache's
 counters.  Writes JSON (default ``benchmarks/results/cubic_stream.json``).
 """
@@ -49,11 +49,11 @@ def _stream_stats(frame):
 def measure(*, size=256, rounds=3, filt="cubic"):
     """``{lighting: {setting: {...}}}`` (see the module docstring)."""
     from preint import get_preset
-    from slicer.camera import Camera
-    from slicer.lighting import Lighting
-    from slicer.options import Classification, Sampling
-    from slicer.renderer import Renderer
-    from slicer.synthetic import ct_head
+    from slicer.model.camera import Camera
+    from slicer.model.lighting import Lighting
+    from slicer.model.options import Classification, Sampling
+    from slicer.render.renderer import Renderer
+    from slicer.io.synthetic import ct_head
 
     vol = ct_head(shape=(256, 256, 110))
     cam = Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0, target=vol.center)

@@ -3,9 +3,9 @@
 ``python3 -m benchmarks.bench_distributed [JSON] [--quick] [--shape N] [--image W H]
 [--frames F] [--blocks BX BY BZ] [--workers 1 2] [--dir DIR]``.
 
-Volume: the CT phantom (:func:`slicer.synthetic.ct_head`, int16 HU) made at ``N/2`` nodes
+Volume: the CT phantom (:func:`slicer.io.synthetic.ct_head`, int16 HU) made at ``N/2`` nodes
 per axis and upsampled to ``N-1`` (linear, node-doubling, written slab by slab) into a
-``.npy`` file that every worker memory-maps itself (``slicer.distributed.volume_file``):
+``.npy`` file that every worker memory-maps itself (``slicer.render.distributed.volume_file``):
 511³ int16 = 254 MiB by default.  Preset ct-bone, rate 1, 32-cell bricks with skipping,
 an oblique orthographic view.
 
@@ -43,7 +43,7 @@ DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "distributed.json"
 
 def make_volume(path, n):
     """The CT phantom at ``n // 2`` nodes, upsampled to ``2 (n // 2) - 1`` per axis into ``path`` (.npy)."""
-    from slicer.synthetic import ct_head
+    from slicer.io.synthetic import ct_head
     base = ct_head(shape=(n // 2,) * 3)
     a = base.data.astype(np.float32)
     m = 2 * a.shape[0] - 1
@@ -76,10 +76,10 @@ def make_volume(path, n):
 
 def _scene(path, spacing, image):
     from preint import get_preset
-    from slicer.camera import Camera
-    from slicer.distributed import volume_file
-    from slicer.options import Classification, Sampling
-    from slicer.readers import load_volume
+    from slicer.model.camera import Camera
+    from slicer.render.distributed import volume_file
+    from slicer.model.options import Classification, Sampling
+    from slicer.io.readers import load_volume
     volume = load_volume(path, spacing=spacing)
     camera = Camera.fit(volume.extent, width=image[0], height=image[1], azimuth=35.0, elevation=25.0,
                         target=volume.center)
@@ -89,7 +89,7 @@ def _scene(path, spacing, image):
 
 def _cluster_run(workers, scene, blocks, frames, texture):
     import distributed
-    from slicer import distributed as sd
+    from slicer.render import distributed as sd
     source, camera, cls, sampling = scene
     kw = dict(client=None, blocks=blocks, block_texture=texture)
     with sd.local_cluster(workers) as cluster, distributed.Client(cluster) as client:
@@ -142,7 +142,7 @@ def _cluster_run(workers, scene, blocks, frames, texture):
 
 
 def _baseline(volume, camera, cls, sampling, frames):
-    from slicer.renderer import Renderer
+    from slicer.render.renderer import Renderer
     with Renderer() as r:
         r.render(volume, camera, cls, sampling)
         times, cpu = [], []

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from slicer import Lighting, Renderer, render
-from slicer.options import COMPOSITING
+from slicer.model.options import COMPOSITING
 from tests.test_signed import CAMERA, RANGES, dtype_pair, dtype_tf
 
 

@@ -34,12 +34,12 @@ import numpy as np
 
 from benchmarks import metrics
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.lighting import Lighting
-from slicer.options import FILTERS, Classification, Sampling
-from slicer.reference import render_reference
-from slicer.renderer import Renderer
-from slicer.volume import Volume
+from slicer.model.camera import Camera
+from slicer.model.lighting import Lighting
+from slicer.model.options import FILTERS, Classification, Sampling
+from slicer.reference.rays import render_reference
+from slicer.render.renderer import Renderer
+from slicer.model.volume import Volume
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "filter.json"
 MRI = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "mri_t1_small.nii.gz"
@@ -130,7 +130,7 @@ def terrace_measures(image, period_px):
 
 
 def terracing(renderer, quick, images=None):
-    from slicer.volume import load_volume
+    from slicer.io.readers import load_volume
     if not MRI.exists():
         return {"skipped": f"{MRI} not found"}
     vol = load_volume(str(MRI))
@@ -169,7 +169,7 @@ def save_pictures(shots, folder):
 
 
 def cost(renderer, quick):
-    from slicer.volume import load_volume
+    from slicer.io.readers import load_volume
     vol = load_volume(str(MRI)) if MRI.exists() else gaussians((1.0, 1.0, 3.0))
     size = 256 if quick else 512
     repeats = 3 if quick else 5

@@ -40,11 +40,11 @@ import numpy as np
 
 from benchmarks.bench_render import make_volume
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.context import context_info
-from slicer.lighting import Lighting
-from slicer.options import Classification, Sampling
-from slicer.renderer import Renderer
+from slicer.model.camera import Camera
+from slicer.gl.context import context_info
+from slicer.model.lighting import Lighting
+from slicer.model.options import Classification, Sampling
+from slicer.render.renderer import Renderer
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "interactive.json"
 LIGHT = Lighting(ambient=0.2, diffuse=0.7, specular=0.3, shininess=16.0)

@@ -11,7 +11,7 @@ one context:
   against the exact crossing of the trilinear field (:func:`slicer.reference.reference_iso`),
   whose own error against R is reported once (the trilinear reconstruction of ``|p|``).
   World units; the box edge is 1 (one voxel = 0.0159).
-* ``cost``: the CT head phantom (:func:`slicer.synthetic.ct_head`, 256×256×110 int16) at
+* ``cost``: the CT head phantom (:func:`slicer.io.synthetic.ct_head`, 256×256×110 int16) at
   512² (``--quick``: 256²), default view, rate 1: median frame wall time (read-back
   included) and GPU time of "iso" (bone at 400 HU; skin at -300 HU, opacity 0.35, over bone)
   (also with ``split="nodes"``, and with 32-cell bricks, empty ones skipped) and of "over"
@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from slicer import Camera, Classification, Isosurfaces, Lighting, Sampling, Volume
-from slicer.reference import reference_iso
-from slicer.renderer import Renderer
-from slicer.synthetic import ct_head
+from slicer.reference.rays import reference_iso
+from slicer.render.renderer import Renderer
+from slicer.io.synthetic import ct_head
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "iso.json"
 HIT_MAIN = (Path(__file__).resolve().parent / "shaders" / "iso_hit_main.glsl").read_text()
@@ -123,7 +123,7 @@ def frame_cost(quick=False, repeats=3):
 
 
 def run(quick=False):
-    from slicer.context import create_context
+    from slicer.gl.context import create_context
     ctx = create_context()
     renderer_name = ctx.info.get("GL_RENDERER", "?")
     ctx.release()

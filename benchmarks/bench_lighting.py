@@ -31,11 +31,11 @@ from benchmarks import metrics
 from benchmarks.quality import wood_grain_case
 from preint.table import bake_arrays, bake_lit_arrays
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.lighting import Lighting
-from slicer.reference import render_reference
-from slicer.renderer import Renderer, render
-from slicer.synthetic import marschner_lobb
+from slicer.model.camera import Camera
+from slicer.model.lighting import Lighting
+from slicer.reference.rays import render_reference
+from slicer.render.renderer import Renderer, render
+from slicer.io.synthetic import marschner_lobb
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "lighting.json"
 LIGHT = Lighting(ambient=0.2, diffuse=0.7, specular=0.4, shininess=16.0, light=("world", (1.0, 2.0, 3.0)))

@@ -32,12 +32,12 @@ import numpy as np
 
 from preint.table import bake_arrays
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.context import context_info
-from slicer.proxy import slice_polygons
-from slicer.options import split_options
-from slicer.renderer import Renderer
-from slicer.volume import Volume
+from slicer.model.camera import Camera
+from slicer.gl.context import context_info
+from slicer.plan.proxy import slice_polygons
+from slicer.model.options import split_options
+from slicer.render.renderer import Renderer
+from slicer.model.volume import Volume
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "render.json"
 FETCH_MAIN = (Path(__file__).resolve().parent / "shaders" / "fetch_main.glsl").read_text()

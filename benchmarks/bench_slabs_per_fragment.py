@@ -2,7 +2,7 @@
 
 ``python3 -m benchmarks.bench_slabs_per_fragment [JSON] [--size PX] [--rounds N] [--counts N,...]``
 
-Scenes: the CT phantom (:func:`slicer.synthetic.ct_head`, 256x256x110 int16, ``ct-bone``,
+Scenes: the CT phantom (:func:`slicer.io.synthetic.ct_head`, 256x256x110 int16, ``ct-bone``,
 azimuth 35°, elevation 20°, 256 slabs) and, when ``../shared/data`` (or ``$SLICER_DATA``)
 holds it, ``mri_t1_small`` with the ``mri`` preset (oblique-30 of the quality benchmark, 83
 slabs: pre-integration's count for 40 dB there), both orthographic at ``--size``² (default
@@ -40,9 +40,9 @@ METHODS = {
 def scenes(size):
     """``[(name, volume, camera, classification, slices)]`` (the MRI scene only where its file is)."""
     from preint import get_preset
-    from slicer.camera import Camera
-    from slicer.options import Classification
-    from slicer.synthetic import ct_head
+    from slicer.model.camera import Camera
+    from slicer.model.options import Classification
+    from slicer.io.synthetic import ct_head
     from . import suite
 
     ct = ct_head(shape=(256, 256, 110))
@@ -68,8 +68,8 @@ def _frame(renderer, volume, camera, cls, sampling):
 
 def measure_scene(volume, camera, cls, slices, *, rounds=3, counts=COUNTS):
     """``{method: {n: {"ms", "ratio", "err", "fragments"}}}`` of one scene (module docstring)."""
-    from slicer.options import Sampling
-    from slicer.renderer import Renderer
+    from slicer.model.options import Sampling
+    from slicer.render.renderer import Renderer
 
     settings = {(m, n): Sampling(slices=slices, slabs_per_fragment=n, **extra)
                 for m, extra in METHODS.items() for n in counts}

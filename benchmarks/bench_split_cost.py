@@ -102,7 +102,7 @@ def scene(name):
 
 
 def measure(name, *, slices=(8, 64), rounds=7):
-    from slicer.renderer import Renderer, render
+    from slicer.render.renderer import Renderer, render
 
     vol, cam, tf = scene(name)
     renderers = {v: Renderer(fragment_main=main) for v, (_, main) in VARIANTS.items()}

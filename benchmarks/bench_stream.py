@@ -7,13 +7,13 @@ bounding squares of a synthetic pattern (a spherical shell with a sinusoidal tex
 solid core; the rest stays a hole of the sparse file, read back as zeros), then renders it
 with :func:`slicer.load_volume` (a memory map) and a :class:`slicer.Renderer` whose
 ``memory_budget_bytes`` is ``--budget-mib`` (default 1024): the volume's texture (16 GiB
-as R16) cannot fit, so frames stream (:mod:`slicer.streaming`).
+as R16) cannot fit, so frames stream (:mod:`slicer.gl.streaming`).
 
 Frames: an oblique orthographic view twice (the second finds the brick ranges and geometry
 cached, and whatever windows the LRU kept), then a second view.  Per frame: wall time, the
 time of the brick ranges (a streamed pass over the whole memory map, first frame only), the
 windows uploaded and their texel bytes, cache hits, the bytes the cache held (the driver's
-footprint, evicted windows counted until ``ctx.finish()``: slicer.streaming.WindowCache).
+footprint, evicted windows counted until ``ctx.finish()``: slicer.gl.streaming.WindowCache).
 RssAnon (the process's anonymous resident memory, ``/proc/self/status``; llvmpipe's
 textures live there) is sampled every 20 ms by a thread; the goal is peak RssAnon <=
 budget + 1 GiB (issue 11).  The file is deleted afterwards unless ``--keep``.  Writes JSON
@@ -117,8 +117,8 @@ def _frame_record(frame, seconds):
 def render_frames(path, *, budget, size, rate):
     """Load the memory map, render 3 frames; ``(records, first image, volume facts)``."""
     import slicer
-    from slicer.camera import Camera
-    from slicer.options import Classification, Sampling
+    from slicer.model.camera import Camera
+    from slicer.model.options import Classification, Sampling
     vol = slicer.load_volume(path)
     base = vol.data
     while getattr(base, "base", None) is not None and not isinstance(base, np.memmap):

@@ -9,7 +9,7 @@ wide: one sample at 256):
 
 1. **Lookups** (no GL): random segments ``(s_front, s_back, ℓ)`` (front uniform in [0, 1],
    back within ±0.25 of it, ``ℓ`` uniform in (0, ℓmax], ℓmax = 1) looked up the way
-   ``slab.glsl`` does (texels ``(C/α, -ln(1-α))`` of :func:`slicer.gpu.depth_texels`,
+   ``slab.glsl`` does (texels ``(C/α, -ln(1-α))`` of :func:`slicer.gl.gpu.depth_texels`,
    linear along front, back and length, optical depth scaled below the first length), against
    :func:`segment_integral`, a float64 Gauss–Legendre integral of the TF's own control points
    (never the sampled TF, so the TF's sampling is part of what is measured).  The index part
@@ -36,7 +36,7 @@ from preint.presets import get_preset
 from preint.quadrature import gauss_legendre01
 from preint.table import bake_arrays
 from preint.transfer import TransferFunction
-from slicer.gpu import depth_texels
+from slicer.gl.gpu import depth_texels
 
 __all__ = ["transfer_functions", "narrow_peak", "segment_integral", "lookup", "lookup_errors",
            "render_errors", "main"]
@@ -195,7 +195,7 @@ VIEWS = (("axis", {}), ("oblique-30-20", {"azimuth": 30, "elevation": 20}),
 
 def linear_volume(n=(17, 15, 13), spacing=(1.0, 1.2, 0.9), g=(0.3, -0.25, 0.31)):
     """The field linear in world space of tests/test_table_error.py (inside (0, 1))."""
-    from slicer.volume import Volume
+    from slicer.model.volume import Volume
     axes = [np.arange(k) * s - 0.5 * (k - 1) * s for k, s in zip(n, spacing)]
     x, y, z = np.meshgrid(*axes, indexing="ij")
     f = 0.5 + (g[0] * x + g[1] * y + g[2] * z) / max((k - 1) * s for k, s in zip(n, spacing))
@@ -204,9 +204,9 @@ def linear_volume(n=(17, 15, 13), spacing=(1.0, 1.2, 0.9), g=(0.3, -0.25, 0.31))
 
 def render_errors(tf, *, settings, slices=(2, 5, 16, 64), size=32, views=VIEWS, renderer=None):
     """Max abs render error of the linear field per (table size, lengths, view, slices)."""
-    from slicer.camera import Camera
-    from slicer.reference import render_reference
-    from slicer.renderer import render
+    from slicer.model.camera import Camera
+    from slicer.reference.rays import render_reference
+    from slicer.render.renderer import render
 
     vol = linear_volume()
     rows = []
@@ -278,7 +278,7 @@ def main(argv=None):
            "queries": 2000 if args.quick else 20000, "tfs": {}}
     renderer = None
     if not args.no_render:
-        from slicer.renderer import Renderer
+        from slicer.render.renderer import Renderer
         renderer = Renderer()
     try:
         for label, tf in transfer_functions().items():

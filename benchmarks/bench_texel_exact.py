@@ -1,7 +1,7 @@
 """``Sampling.texel_exact``: what it costs, and streamed / block frames against the in-memory one.
 
 ``python3 -m benchmarks.bench_texel_exact [JSON] [--size PX] [--rounds N]``: the CT phantom
-(:func:`slicer.synthetic.ct_head`, 256x256x110 int16) with ``ct-bone``, unlit and lit, an
+(:func:`slicer.io.synthetic.ct_head`, 256x256x110 int16) with ``ct-bone``, unlit and lit, an
 oblique orthographic view at ``--size`` (default 512), 32-cell bricks.  Four frames per
 setting, timed interleaved (one of each per round, median over ``--rounds``): in memory
 with the texture unit's filtering, in memory with ``texel_exact``, and both streamed from
@@ -26,7 +26,7 @@ DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "texel_exact.json"
 
 
 def _settings(budget):
-    from slicer.options import Sampling
+    from slicer.model.options import Sampling
     # One slab per fragment throughout, as texel_exact draws: the ratios are texel_exact's.
     one = {"bricks": 32, "slabs_per_fragment": 1}
     return {
@@ -40,11 +40,11 @@ def _settings(budget):
 def measure(*, size=512, rounds=5):
     """``{lighting: {setting: {"ms": median, "err_vs_memory": max abs}}}`` (see the module docstring)."""
     from preint import get_preset
-    from slicer.camera import Camera
-    from slicer.lighting import Lighting
-    from slicer.options import Classification
-    from slicer.renderer import Renderer
-    from slicer.synthetic import ct_head
+    from slicer.model.camera import Camera
+    from slicer.model.lighting import Lighting
+    from slicer.model.options import Classification
+    from slicer.render.renderer import Renderer
+    from slicer.io.synthetic import ct_head
 
     vol = ct_head(shape=(256, 256, 110))
     cam = Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0,

@@ -59,7 +59,7 @@ def _source(source):
 
 
 def _ours(volume, camera, tf, value_range):
-    from slicer.renderer import Renderer, render
+    from slicer.render.renderer import Renderer, render
     out = {}
     with Renderer() as r:
         for name, kw in OURS.items():
@@ -73,8 +73,8 @@ def _ours(volume, camera, tf, value_range):
 def scenario(name, source, preset, view, size):
     """One scenario's record and its images (``{label: RGBA}``, the reference under "reference")."""
     from preint import get_preset
-    from slicer.camera import Camera
-    from slicer.reference import render_reference
+    from slicer.model.camera import Camera
+    from slicer.reference.rays import render_reference
 
     from .vtk_raycast import load_source, vtk_images
     vol = load_source(source)

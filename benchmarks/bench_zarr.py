@@ -1,23 +1,23 @@
 """Zarr read amplification for bricks vs chunks, and the pyramid levels chosen at three zooms.
 
 A brick of ``B`` cells is drawn from its ``B + 1`` nodes per axis plus the
-apron that filtering needs (``slicer.bricks.apron_nodes``: segments that run
+apron that filtering needs (``slicer.plan.bricks.apron_nodes``: segments that run
 into the next brick, ``ceil(reach / s) + 1`` nodes each side).  Reading that
 block from a store chunked by ``C`` fetches every chunk it touches, so
 
 * ``amp_rendered`` = bytes read from the store / bytes of the brick's own cells (``B^3``),
 * ``amp_requested`` = bytes read / bytes of the block asked for (nodes + apron),
 
-measured by a counting store (:class:`slicer.readers.zarr_files.CountingStore`)
+measured by a counting store (:class:`slicer.io.readers.zarr_files.CountingStore`)
 around an uncompressed store (store bytes = decoded chunk bytes) and checked
 against the chunks each block touches, computed on paper; bricks are read in
 the visibility order of an oblique view, without and with the LazyArray's
 decoded-chunk cache: a quarter of the volume (as for a volume 4x the default cache) and
-:data:`slicer.lazy.CHUNK_CACHE_BYTES`.  One compressed
+:data:`slicer.model.lazy.CHUNK_CACHE_BYTES`.  One compressed
 (zarr's default codec) run gives the bytes actually moved for the CT phantom.
 
 Then a 3-level OME-Zarr pyramid of the same data: the level chosen
-(:mod:`slicer.lod`) for a 512-pixel image fitting the volume, and 4x and 8x zoomed out,
+(:mod:`slicer.plan.lod`) for a 512-pixel image fitting the volume, and 4x and 8x zoomed out,
 each frame rendered (256^2, so llvmpipe stays quick: the pixel size of the
 512 image is kept by scaling view_height) with the bytes it read.
 
@@ -50,7 +50,7 @@ LARGE_ZOOMS = (4.0, 2.0, 1.0)
 def _store(path, *, read_only=True):
     from zarr.storage import LocalStore
 
-    from slicer.readers.zarr_files import CountingStore
+    from slicer.io.readers.zarr_files import CountingStore
     return CountingStore(LocalStore(str(path), read_only=read_only))
 
 
@@ -73,11 +73,11 @@ def amplification(path, volume, brick, chunk, apron, cache_bytes=0):
     ``cache_bytes``: the LazyArray's decoded-chunk LRU cache (0: none, each block read
     straight from the store).  Returns the byte counts.
     """
-    from slicer.bricks import brick_grid, visibility_order
-    from slicer.camera import Camera
-    from slicer.frameplan import box_view
-    from slicer.readers.zarr_files import read_zarr
-    from slicer.volume import read_block
+    from slicer.plan.bricks import brick_grid, visibility_order
+    from slicer.model.camera import Camera
+    from slicer.plan.frameplan import box_view
+    from slicer.io.readers.zarr_files import read_zarr
+    from slicer.model.volume import read_block
 
     store = _store(path)
     lazy = read_zarr(store, spacing=volume.spacing)
@@ -126,11 +126,11 @@ def _write_pyramid(path, volume, chunk):
 def lod_frames(path, size=512, render_size=256):
     """Level chosen and bytes read per zoom-out factor (:data:`ZOOMS_OUT`) for a ``size``-pixel image."""
     from preint import get_preset
-    from slicer.camera import Camera
-    from slicer.lod import pixel_size
-    from slicer.options import Classification, Sampling
-    from slicer.readers.zarr_files import read_zarr
-    from slicer.renderer import Renderer
+    from slicer.model.camera import Camera
+    from slicer.plan.lod import pixel_size
+    from slicer.model.options import Classification, Sampling
+    from slicer.io.readers.zarr_files import read_zarr
+    from slicer.render.renderer import Renderer
 
     store = _store(path)
     pyr = read_zarr(store)
@@ -199,11 +199,11 @@ def large_case(tmp, n, draw_max_nodes=512 ** 3):
     """Write the n^3 pyramid, open it (metadata only) and draw three zooms; levels over
     ``draw_max_nodes`` nodes are chosen but not drawn (a 2048^3 level 0 is 8 GiB: one texture
     cannot hold it, and llvmpipe on 2 shared cores would take minutes for 1024^3)."""
-    from slicer.camera import Camera
-    from slicer.lod import level_volume, pixel_size
-    from slicer.options import Classification, Sampling
-    from slicer.readers.zarr_files import read_zarr
-    from slicer.renderer import Renderer
+    from slicer.model.camera import Camera
+    from slicer.plan.lod import level_volume, pixel_size
+    from slicer.model.options import Classification, Sampling
+    from slicer.io.readers.zarr_files import read_zarr
+    from slicer.render.renderer import Renderer
 
     path = Path(tmp) / "large.zarr"
     written = write_large(path, n)
@@ -259,10 +259,10 @@ def main(argv=None):
 
     if args.large:
         return _main_large(args)
-    from slicer.bricks import apron_nodes
-    from slicer.lazy import CHUNK_CACHE_BYTES
-    from slicer.synthetic import ct_head
-    from slicer.volume import Volume
+    from slicer.plan.bricks import apron_nodes
+    from slicer.model.lazy import CHUNK_CACHE_BYTES
+    from slicer.io.synthetic import ct_head
+    from slicer.model.volume import Volume
 
     ct = ct_head(shape=tuple(args.shape))
     volume = Volume(np.ascontiguousarray(ct.data), spacing=ct.spacing, name="ct_head")

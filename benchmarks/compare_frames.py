@@ -28,14 +28,14 @@ CASES = [f"{s}/{m}/{n}" for s in ("3d", "2d") for m in ("preint", "riemann") for
 def worker():
     """Render the case named on each stdin line; print its wall time in ms."""
     from benchmarks.bench_render import make_tf, make_volume
-    from slicer.camera import Camera
-    import slicer.renderer as renderer_module
+    from slicer.model.camera import Camera
+    import slicer.render.renderer as renderer_module
 
     vol, tf = make_volume(128), make_tf()
     cam = Camera.fit(vol.extent, width=256, height=256, azimuth=30.0, elevation=20.0)
     renderer = renderer_module.Renderer()
     try:
-        from slicer.options import split_options
+        from slicer.model.options import split_options
     except ImportError:                         # the keyword API before the option objects
         split_options = None
     prepared = {}

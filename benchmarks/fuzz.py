@@ -825,12 +825,12 @@ def rss_bounded(limit):
 def api_calls():
     """(name, call) pairs of public functions with bad arguments: each must raise InputError."""
     import slicer
-    import slicer.image
+    import slicer.io.image
     from preint.table import PreintTable, bake
     from preint.tfio import load_tf
     from preint.transfer import TransferFunction
     from slicer import Camera, Classification, Lighting, Renderer, Sampling, Volume, render
-    from slicer.synthetic import marschner_lobb
+    from slicer.io.synthetic import marschner_lobb
 
     vol, cam = marschner_lobb(9), Camera.fit((2, 2, 2), width=8, height=8)
     table = bake(load_tf("ramp"), size=8, length_range=(0.1, 1), num_lengths=4)
@@ -893,12 +893,12 @@ def api_calls():
         ("Lighting light", lambda: Lighting(light="sideways")),
         ("Sampling bool slices", lambda: Sampling(slices=True)),
         ("Classification tf list", lambda: Classification(tf=[1, 2])),
-        ("save_image suffix", lambda: slicer.image.save_image("/tmp/x.jpg", np.zeros((2, 2, 4)))),
-        ("save_animation fps", lambda: slicer.image.save_animation("/tmp/x.gif", [np.zeros((2, 2, 4))],
+        ("save_image suffix", lambda: slicer.io.image.save_image("/tmp/x.jpg", np.zeros((2, 2, 4)))),
+        ("save_animation fps", lambda: slicer.io.image.save_animation("/tmp/x.gif", [np.zeros((2, 2, 4))],
                                                                   fps=1e-9)),
-        ("save_animation loop", lambda: slicer.image.save_animation("/tmp/x.gif", [np.zeros((2, 2, 4))],
+        ("save_animation loop", lambda: slicer.io.image.save_animation("/tmp/x.gif", [np.zeros((2, 2, 4))],
                                                                    loop=10 ** 10)),
-        ("save_png nan", lambda: slicer.image.save_png("/tmp/x.png", np.full((2, 2, 4), np.nan))),
+        ("save_png nan", lambda: slicer.io.image.save_png("/tmp/x.png", np.full((2, 2, 4), np.nan))),
     ]
     return calls
 
@@ -930,8 +930,8 @@ def leak_cases():
     def dropped(count, own_context):
         def run(folder):
             from slicer import Camera, Classification, Renderer, Sampling
-            from slicer.context import create_context
-            from slicer.synthetic import marschner_lobb
+            from slicer.gl.context import create_context
+            from slicer.io.synthetic import marschner_lobb
 
             vol, cam = marschner_lobb(17), Camera.fit((2, 2, 2), width=32, height=32)
             # A 256^2 x 32 table: 32 MiB each (table_size="auto" would bake spikes at 1024^2 x 8,
@@ -956,7 +956,7 @@ def leak_cases():
     def other_thread(folder):
         from preint.errors import InputError
         from slicer import Camera, Renderer, Sampling
-        from slicer.synthetic import marschner_lobb
+        from slicer.io.synthetic import marschner_lobb
 
         r, errors = Renderer(), []
 
@@ -976,7 +976,7 @@ def leak_cases():
 
     def per_thread(folder):
         from slicer import Camera, Renderer, Sampling
-        from slicer.synthetic import marschner_lobb
+        from slicer.io.synthetic import marschner_lobb
 
         results = []
 

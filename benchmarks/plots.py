@@ -228,7 +228,7 @@ def image_grid(grid, path, *, background=(1.0, 1.0, 1.0), vmax=None, scale=None)
     """
     from PIL import Image, ImageDraw
 
-    from slicer.image import to_display
+    from slicer.io.image import to_display
 
     ref = np.asarray(grid["reference"], dtype=np.float64)
     errs = {m: np.abs(np.asarray(img, np.float64) - ref).max(axis=-1)

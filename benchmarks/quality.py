@@ -5,7 +5,7 @@ functions; nothing here writes files.  Every function returns *records*: flat
 dicts of plain Python values (str, int, float, None, tuples), one per rendered
 image, ready for ``json.dump`` or a table.
 
-Methods compared (:data:`METHODS`, name → :meth:`slicer.renderer.Renderer.render`
+Methods compared (:data:`METHODS`, name → :meth:`slicer.render.renderer.Renderer.render`
 options):
 
 ==================  ==================================================
@@ -47,9 +47,9 @@ import numpy as np
 
 from preint.errors import InputError
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.reference import render_reference
-from slicer.synthetic import ramp_volume
+from slicer.model.camera import Camera
+from slicer.reference.rays import render_reference
+from slicer.io.synthetic import ramp_volume
 
 from . import metrics
 
@@ -117,7 +117,7 @@ def _reference(volume, camera, tf, table_size, scalar_range, reference, tol):
 
 
 def render_options(name, *, table_size, scalar_range):
-    """:meth:`slicer.renderer.Renderer.render` options of method ``name`` (a :data:`METHODS` key)."""
+    """:meth:`slicer.render.renderer.Renderer.render` options of method ``name`` (a :data:`METHODS` key)."""
     opts = METHODS[name]
     out = {"method": opts["method"], "slicing": opts["slicing"], "table_size": table_size,
            "scalar_range": scalar_range}
@@ -151,7 +151,7 @@ def _render_records(renderer, volume, tf, camera, sampling, *, methods, table_si
     ref_image, ref_info = _reference(volume, camera, tf, table_size, scalar_range, reference, tol)
     base = _base_record(volume, tf, camera, view, table_size, ref_info)
     records = []
-    from slicer.renderer import Renderer, render  # GL only when rendering is asked for
+    from slicer.render.renderer import Renderer, render  # GL only when rendering is asked for
 
     own = renderer is None
     if own:
@@ -191,9 +191,9 @@ def quality_sweep(volume, tf, camera, slice_counts, *, methods=tuple(METHODS), t
 
     Parameters
     ----------
-    volume : slicer.volume.Volume
+    volume : slicer.model.volume.Volume
     tf : preint.transfer.TransferFunction
-    camera : slicer.camera.Camera
+    camera : slicer.model.camera.Camera
     slice_counts : sequence of int
         Slabs across the volume (``slices=`` of the renderer: along the view
         for 3D slicing, along the stack axis for 2D).
@@ -203,7 +203,7 @@ def quality_sweep(volume, tf, camera, slice_counts, *, methods=tuple(METHODS), t
         TF samples, shared by the reference, the tables and Riemann's TF texture.
     scalar_range : None, "data" or (lo, hi)
         Resolved once by the reference and passed to every render as (lo, hi).
-    renderer : slicer.renderer.Renderer, optional
+    renderer : slicer.render.renderer.Renderer, optional
         Reuse a renderer (and its GL context); default: one made and released here.
     reference : (image, info), optional
         A :func:`slicer.reference.render_reference` result for this volume,
@@ -365,9 +365,9 @@ def wood_grain_case(*, n=33, tilt_deg=30.0, size=128, layer=0.5, width=0.01, ext
 
     Returns
     -------
-    volume : slicer.volume.Volume
+    volume : slicer.model.volume.Volume
     tf : preint.transfer.TransferFunction
-    camera : slicer.camera.Camera
+    camera : slicer.model.camera.Camera
     ring : callable
         ``ring(method_name, last_info)`` for :func:`quality_sweep`: the 3D
         slicing ring period and ``angle_deg = 0``; None for 2D stacks (their

@@ -9,7 +9,7 @@ every method and slice count) and the GL renders measured against it.
   ``../shared/data``: ``mri_t1_small`` (128×128×62, 2×2×3 mm, anisotropic) and
   ``mri_colin27_t1`` box-downsampled by 2 (91×109×91 at 2 mm, to keep the
   reference affordable).  Missing files are skipped with a note.  The CT head
-  phantom (:func:`slicer.synthetic.ct_head`, oriented LPS, downsampled 2× to
+  phantom (:func:`slicer.io.synthetic.ct_head`, oriented LPS, downsampled 2× to
   128×128×55 at 1.8×1.8×3 mm) with ``ct-bone``, seen along the axis and at
   azimuth 30°, elevation 15° (``oblique-30-15``), 80² pixels: thin dense shells.
 * Transfer functions: one smooth and the high-frequency ``spikes`` preset
@@ -43,9 +43,9 @@ import numpy as np
 
 from preint.presets import get_preset
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.reference import render_reference
-from slicer.synthetic import marschner_lobb
+from slicer.model.camera import Camera
+from slicer.reference.rays import render_reference
+from slicer.io.synthetic import marschner_lobb
 
 from . import quality
 
@@ -55,7 +55,7 @@ __all__ = ["DATA_ENV", "VIEWS", "Config", "config", "data_dir", "datasets", "tra
 #: Environment variable naming the folder with the MRI volumes (default ``../shared/data``).
 DATA_ENV = "PREINT_DATA"
 
-#: View name → :class:`slicer.camera.Camera` angles and projection.
+#: View name → :class:`slicer.model.camera.Camera` angles and projection.
 VIEWS = {
     "axis": {"azimuth": 0.0, "elevation": 0.0, "projection": "orthographic"},
     "oblique-30": {"azimuth": 30.0, "elevation": 20.0, "projection": "orthographic"},
@@ -87,7 +87,7 @@ class Config:
     wood: dict               # wood_grain_case options and its slice counts
     mri: bool                # include the MRI datasets when found
     colin_factor: int
-    ct: bool = False         # include the CT phantom (slicer.synthetic.ct_head, downsampled)
+    ct: bool = False         # include the CT phantom (slicer.io.synthetic.ct_head, downsampled)
     ct_factor: int = 2
     family_views: tuple = () # ((family, views), ...): views of a family other than `views`
     check_rates: tuple = (1.0, 2.0)   # slabs per voxel of the fidelity check, every scenario
@@ -135,7 +135,7 @@ def datasets(cfg, *, folder=None):
     out = [(marschner_lobb(41), "ml")]
     skipped = []
     if cfg.ct:
-        from slicer.synthetic import ct_head
+        from slicer.io.synthetic import ct_head
         f = cfg.ct_factor
         ct = ct_head().downsample(f)
         ct.name = f"ct_head_ds{f}"          # a fresh Volume: naming it changes nothing else
@@ -150,7 +150,7 @@ def datasets(cfg, *, folder=None):
             skipped.append(f"{key}: {path} not found (set {DATA_ENV} to the folder holding {fname})")
             continue
         try:
-            from slicer.volume import load_volume
+            from slicer.io.readers import load_volume
             vol = load_volume(path)
         except Exception as exc:  # nibabel missing or unreadable file: the suite goes on without it
             skipped.append(f"{key}: could not read {path}: {exc}")
@@ -214,7 +214,7 @@ def frame_time(renderer, volume, camera, tf, method, slices, *, repeats, table_s
         ``wall_ms`` (median wall clock), ``gpu_ms`` (median timer-query time or
         None), ``repeats``, ``slices`` (slabs drawn).
     """
-    from slicer.renderer import render
+    from slicer.render.renderer import render
 
     opts = _render_options(method, slices, table_size, scalar_range)
     render(volume, camera, tf, **opts, renderer=renderer).image
@@ -363,8 +363,8 @@ def run_suite(cfg, *, folder=None, progress=True, keep_grid=True, only=None):
         ``grid`` (the images of the grid scenario, not JSON: reference and one
         render per method).
     """
-    from slicer.context import context_info
-    from slicer.renderer import Renderer, render
+    from slicer.gl.context import context_info
+    from slicer.render.renderer import Renderer, render
 
     vols, skipped = datasets(cfg, folder=folder)
     if only is not None:

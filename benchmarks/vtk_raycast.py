@@ -4,7 +4,7 @@
 grid with ``vtkGPUVolumeRayCastMapper`` offscreen (llvmpipe here), sample distance =
 the frame's slab spacing, automatic adjustment off, the TF as VTK colour and scalar
 opacity with opacity unit distance 1 (``alpha_i = 1 - exp(-tau_i)``), camera from
-:func:`slicer.frameplan.box_view`.  Returns ``{"ms": median, "error": None}`` or
+:func:`slicer.plan.frameplan.box_view`.  Returns ``{"ms": median, "error": None}`` or
 ``{"ms": None, "error": why}`` when VTK or its offscreen window is missing.
 ``vtk_frame_image`` returns VTK's image itself (RGBA read back as floats, over a black
 background: premultiplied, 8-bit precision), ``vtk_images`` in a spawned process.
@@ -57,7 +57,7 @@ def _property(tf, n, value_range=None):
 
 
 def _camera(ren, volume, camera):
-    from slicer.frameplan import box_view
+    from slicer.plan.frameplan import box_view
     view = box_view(volume, camera)
     right, up, back = view.basis
     cam = ren.GetActiveCamera()
@@ -76,7 +76,7 @@ def _scene(volume, camera, classification, sample_distance, value_range):
     """VTK's offscreen window and volume actor for the frame, rendered once."""
     import vtk
 
-    from slicer.options import sized_classification
+    from slicer.model.options import sized_classification
     mapper = vtk.vtkGPUVolumeRayCastMapper()
     mapper.SetInputData(_image(volume))
     mapper.SetAutoAdjustSampleDistances(False)
@@ -134,9 +134,9 @@ def vtk_frame_ms(volume, camera, classification, info, repeats=3, value_range=No
 
 def _worker(shape, image, jobs):
     from preint import get_preset
-    from slicer.camera import Camera
-    from slicer.options import Classification
-    from slicer.synthetic import ct_head
+    from slicer.model.camera import Camera
+    from slicer.model.options import Classification
+    from slicer.io.synthetic import ct_head
 
     class _Info:
         def __init__(self, spacing):
@@ -168,8 +168,8 @@ def _spawned(worker, *args):
 
 def _scene_worker(image, jobs):
     from preint import get_preset
-    from slicer.camera import Camera
-    from slicer.options import Classification
+    from slicer.model.camera import Camera
+    from slicer.model.options import Classification
 
     class _Info:
         def __init__(self, spacing):
@@ -184,7 +184,7 @@ def _scene_worker(image, jobs):
 
 def _image_worker(jobs):
     from preint import get_preset
-    from slicer.options import Classification
+    from slicer.model.options import Classification
     return [vtk_frame_image(vol, camera, Classification(tf=get_preset(preset)), distance, value_range)
             for vol, (_, preset, camera, distance, value_range) in _with_volumes(jobs)]
 
@@ -200,9 +200,9 @@ def vtk_images(jobs):
 def load_source(source):
     """The volume of ``source``: ``("ct_head", (nx, ny, nz))`` or ``("file", path)``."""
     if source[0] == "ct_head":
-        from slicer.synthetic import ct_head
+        from slicer.io.synthetic import ct_head
         return ct_head(shape=tuple(source[1]))
-    from slicer.volume import load_volume
+    from slicer.io.readers import load_volume
     return load_volume(source[1])
 
 

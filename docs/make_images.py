@@ -2,7 +2,7 @@
 
     python3 docs/make_images.py [--only phantom|mri|presets|iso] [--size 256]
 
-* ``ct_head_views.png``: the default CT phantom (``slicer.synthetic.ct_head()``, stored LPS)
+* ``ct_head_views.png``: the default CT phantom (``slicer.io.synthetic.ct_head()``, stored LPS)
   in the anterior, left and superior views, ``ct-skin`` (top) and ``ct-bone`` (bottom), lit.
 * ``colin27_views.png``: the colin27 T1 MRI (``../shared/data/mri_colin27_t1.nii.gz``, RAS) in
   the same views, ``mri-t1`` lit (top) and MIP (bottom).  Skipped when the file is absent:
@@ -29,11 +29,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from preint import get_preset  # noqa: E402
-from slicer import Camera, image  # noqa: E402
-from slicer.demo import _font  # noqa: E402
-from slicer.lighting import Lighting  # noqa: E402
-from slicer.options import Clipping, Isosurfaces  # noqa: E402
-from slicer.renderer import Renderer, render  # noqa: E402
+from slicer import Camera  # noqa: E402
+from slicer.io import image  # noqa: E402
+from slicer.app.demo import _font  # noqa: E402
+from slicer.model.lighting import Lighting  # noqa: E402
+from slicer.model.options import Clipping, Isosurfaces  # noqa: E402
+from slicer.render.renderer import Renderer, render  # noqa: E402
 
 IMAGES = ROOT / "docs" / "images"
 COLIN = ROOT.parent / "shared" / "data" / "mri_colin27_t1.nii.gz"
@@ -81,7 +82,7 @@ def grid(rows, labels, size):
 
 
 def phantom_views(renderer, size):
-    from slicer.synthetic import ct_head
+    from slicer.io.synthetic import ct_head
 
     vol = ct_head()
     crop = crop_about(vol.metadata["landmarks"]["head_center"])
@@ -95,7 +96,7 @@ def mri_views(renderer, size):
     if not COLIN.exists():
         print(f"skipped colin27_views.png: {COLIN} is absent", file=sys.stderr)
         return
-    from slicer.volume import load_volume
+    from slicer.io.readers import load_volume
 
     vol = load_volume(COLIN)
     crop = crop_about(vol.center)
@@ -109,7 +110,7 @@ def mri_views(renderer, size):
 
 
 def preset_images(renderer, size):
-    from slicer.synthetic import ct_head
+    from slicer.io.synthetic import ct_head
 
     vol = ct_head()
     small = size // 2
@@ -129,7 +130,7 @@ SKIN_BONE = Isosurfaces(values=[-300.0, 400.0], colors=[(0.95, 0.72, 0.6), (0.95
 
 
 def iso_images(renderer, size):
-    from slicer.synthetic import ct_head
+    from slicer.io.synthetic import ct_head
 
     vol = ct_head()
     rows = [[view(renderer, vol, v, None, size, compositing="iso", iso=iso) for v in VIEWS]

@@ -9,12 +9,13 @@ Importing ``slicer`` loads no GL; the renderer's names load moderngl on first us
 """
 __version__ = "0.1.0"
 
-from .camera import Camera
-from .frame import Frame, FrameInfo, TableInfo
-from .lighting import Lighting
-from .options import Classification, Clipping, Isosurfaces, Sampling
-from .frameplan import FramePlan, plan
-from .volume import Volume, load_volume
+from slicer.model.camera import Camera
+from slicer.model.frame import Frame, FrameInfo, TableInfo
+from slicer.model.lighting import Lighting
+from slicer.model.options import Classification, Clipping, Isosurfaces, Sampling
+from slicer.plan.frameplan import FramePlan, plan
+from slicer.model.volume import Volume
+from slicer.io.readers import load_volume
 
 __all__ = ["Renderer", "render", "Frame", "FrameInfo", "TableInfo", "Camera", "Volume",
            "load_volume", "Lighting", "Sampling", "Classification", "Clipping", "Isosurfaces", "plan", "FramePlan",
@@ -24,7 +25,7 @@ __all__ = ["Renderer", "render", "Frame", "FrameInfo", "TableInfo", "Camera", "V
 def __getattr__(name):
     # Lazy so that reading volumes or planning frames does not import moderngl.
     if name in ("Renderer", "render"):
-        from . import renderer
+        from slicer.render import renderer
 
         return getattr(renderer, name)
     raise AttributeError(f"module 'slicer' has no attribute {name!r}")

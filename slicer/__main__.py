@@ -4,7 +4,7 @@ import sys
 from preint.errors import leave
 
 try:
-    from .cli import main
+    from slicer.app.cli import main
 
     status = main()
 except KeyboardInterrupt:        # Ctrl-C while still importing

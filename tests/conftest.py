@@ -4,8 +4,8 @@ import pytest
 
 @pytest.fixture(scope="session")
 def gl_session():
-    """The session's moderngl context, made the one supported way (slicer.context)."""
-    from slicer.context import create_context
+    """The session's moderngl context, made the one supported way (slicer.gl.context)."""
+    from slicer.gl.context import create_context
     ctx = create_context()
     yield ctx
     ctx.release()
@@ -25,6 +25,6 @@ def ctx(gl_session):
 @pytest.fixture(scope="module")
 def renderer(gl_session):
     """One Renderer on the session context per test module (a module may define its own)."""
-    from slicer.renderer import Renderer
+    from slicer.render.renderer import Renderer
     with Renderer(ctx=gl_session) as r:
         yield r

@@ -5,17 +5,17 @@ from PIL import Image
 
 from preint.errors import InputError
 from preint.transfer import TransferFunction
-from slicer.annotate import (COLORBAR_HEIGHT, burn_colorbar, burn_letters, direction_letter,
+from slicer.io.annotate import (COLORBAR_HEIGHT, burn_colorbar, burn_letters, direction_letter,
                              orientation_letters)
-from slicer.camera import Camera
-from slicer.cli import main
-from slicer.image import to_srgb8
+from slicer.model.camera import Camera
+from slicer.app.cli import main
+from slicer.io.image import to_srgb8
 
 
 def test_letters_follow_the_camera():
     assert [direction_letter(v) for v in np.eye(3)] == ["R", "A", "S"]
     assert [direction_letter(-v) for v in np.eye(3)] == ["L", "P", "I"]
-    # Eye on +z looking down -z: columns along +x, up +y (slicer.camera's conventions).
+    # Eye on +z looking down -z: columns along +x, up +y (slicer.model.camera's conventions).
     assert orientation_letters(Camera()) == {"right": "R", "left": "L", "top": "A", "bottom": "P"}
     # Azimuth 90: the eye on +x, the image's right is world -z; elevation 90: up is -z.
     assert orientation_letters(Camera(azimuth=90))["right"] == "I"

@@ -333,8 +333,8 @@ def test_fidelity_merge_keeps_other_datasets():
 def test_fidelity_frame_times_by_either_clock():
     """``--clock gpu`` times the draws by the GL timer query: positive, within the wall time."""
     from benchmarks.fidelity import _frame_ms
-    from slicer.renderer import Renderer
-    from slicer.synthetic import marschner_lobb
+    from slicer.render.renderer import Renderer
+    from slicer.io.synthetic import marschner_lobb
 
     vol = marschner_lobb(17)
     tf = suite.transfer_functions(vol, "ml")["smooth"]

@@ -1,4 +1,4 @@
-"""Bricked rendering (slicer.bricks): same segments as unbricked, visibility order, skipping.
+"""Bricked rendering (slicer.plan.bricks): same segments as unbricked, visibility order, skipping.
 
 References: the unbricked renderer (bricks draw the same segments in the same
 depth order: 1e-4 max abs, the rasteriser's snapping of sub-polygon edges aside),
@@ -13,17 +13,17 @@ import pytest
 
 from preint import get_preset
 from preint.errors import InputError
-from slicer.bricks import brick_grid, brick_ranges, empty_bricks, visibility_order
-from slicer.camera import Camera
-from slicer.frameplan import box_view
-from slicer.lighting import Lighting
-from slicer.options import Classification, Sampling
+from slicer.plan.bricks import brick_grid, brick_ranges, empty_bricks, visibility_order
+from slicer.model.camera import Camera
+from slicer.plan.frameplan import box_view
+from slicer.model.lighting import Lighting
+from slicer.model.options import Classification, Sampling
 
 # All Sampling() here: bricks' own mechanisms (skipping with 8-cell bricks, whose apron a
 # packed frame grows 4-fold) one slab per fragment; packed bricks: test_slabs_per_fragment.
 Sampling = functools.partial(Sampling, slabs_per_fragment=1)
-from slicer.renderer import Renderer
-from slicer.synthetic import constant_volume, ct_head, ramp_volume
+from slicer.render.renderer import Renderer
+from slicer.io.synthetic import constant_volume, ct_head, ramp_volume
 
 from .test_renderer import TABLE_N, _away_from_silhouette, _constant_tf, _ramp_reference, _ray_box, _tf
 
@@ -102,7 +102,7 @@ def test_bricked_matches_unbricked_on_mri(ctx, renderer, path):
     pytest.importorskip("nibabel")
     if not path.exists():
         pytest.skip(f"needs {path}")
-    from slicer.volume import load_volume
+    from slicer.io.readers import load_volume
     vol = load_volume(path)
     if max(vol.shape_xyz) > 96:
         vol = vol.downsample(int(np.ceil(max(vol.shape_xyz) / 96)))
@@ -170,7 +170,7 @@ def test_brick_ranges_and_emptiness_against_brute_force():
     rng = np.random.default_rng(5)
     ramp = np.linspace(-1000.0, 2000.0, 17)[None, None, :] + rng.uniform(-50, 50, size=(13, 21, 17))
     data = np.clip(ramp, -1000, 2000).astype(np.int16)
-    from slicer.volume import Volume
+    from slicer.model.volume import Volume
     vol = Volume(data, spacing=(1.0, 0.5, 2.0))
     grid = brick_grid(vol, 5)
     assert grid.counts == (4, 4, 3)
@@ -259,7 +259,7 @@ def test_termination_options_are_checked():
 
 
 def test_cli_bricks_termination(ctx, tmp_path, capsys):
-    from slicer.cli import main
+    from slicer.app.cli import main
     outs = []
     for extra in ([], ["--bricks", "8"], ["--bricks", "8", "--termination"]):
         out = tmp_path / f"r{len(extra)}.npy"
@@ -275,7 +275,7 @@ def test_cli_bricks_termination(ctx, tmp_path, capsys):
 
 def test_planes_in_brick_faces_are_drawn_once():
     from types import SimpleNamespace
-    from slicer.bricks import brick_slices
+    from slicer.plan.bricks import brick_slices
     vol = constant_volume((9, 11, 17), 0.5, spacing=(1.0, 0.5, 0.7))
     grid = brick_grid(vol, 4)
     for axis in range(3):
@@ -299,7 +299,7 @@ def test_planes_in_brick_faces_are_drawn_once():
 
 def _clipped_scenes(vol, size=64):
     """(name, camera, Clipping or None): a crop box + an oblique plane (ortho, perspective), eye inside."""
-    from slicer.options import Clipping
+    from slicer.model.options import Clipping
     nx, ny, nz = vol.shape_xyz
     crop = Clipping(crop=(3.5, nx - 6.2, 2.0, ny - 4.7, 1.3, nz - 3.1),
                     planes=[Clipping.plane(vol.center + np.array([2.0, -1.0, 0.5]), (0.6, -0.3, 0.74))])
@@ -374,7 +374,7 @@ def test_skipping_with_clipping_changes_no_pixel(ctx, renderer, head):
 
 def test_bricks_outside_the_region_draw_nothing():
     from types import SimpleNamespace
-    from slicer.bricks import brick_slices
+    from slicer.plan.bricks import brick_slices
     vol = constant_volume((17, 13, 9), 0.5, spacing=(1.0, 1.0, 1.0))
     grid = brick_grid(vol, 4)
     normal = np.array([0.0, 0.0, 1.0])
@@ -408,7 +408,7 @@ def test_fragment_count_is_the_covered_area(ctx, gl_session):
 
 @pytest.mark.parametrize("compositing", ["mip", "minip"])
 def test_bound_skipping_rejects_fragments_and_changes_no_pixel(ctx, gl_session, head, compositing):
-    from slicer.options import Clipping
+    from slicer.model.options import Clipping
     cls = Classification(scalar_range=(-1000.0, 2000.0) if compositing == "mip" else (-1000.0, 100.0))
     crop = Clipping(crop=(2.5, 40.0, 3.0, 44.0, 1.0, 24.0))
     with Renderer(ctx=gl_session, count_fragments=True) as r:
@@ -431,7 +431,7 @@ def test_bound_skipping_rejects_fragments_and_changes_no_pixel(ctx, gl_session, 
 
 
 def test_bound_groups_cover_the_bricks_in_order_with_loosest_bounds():
-    from slicer.boundskip import bound_groups
+    from slicer.gl.boundskip import bound_groups
     rng = np.random.default_rng(7)
     count = rng.integers(0, 40, 200) * 3
     bound = np.sort(rng.uniform(0, 1, 200))[::-1]          # mip: decreasing

@@ -1,10 +1,10 @@
-"""Camera conventions (slicer/camera.py docstring) checked numerically."""
+"""Camera conventions (slicer/model/camera.py docstring) checked numerically."""
 import math
 
 import numpy as np
 import pytest
 
-from slicer.camera import Camera
+from slicer.model.camera import Camera
 
 
 def test_default_view_looks_down_minus_z_with_y_up():

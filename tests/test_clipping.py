@@ -1,7 +1,7 @@
 """Crop box, clip planes and the near plane (eye inside the volume): geometry, GL and reference.
 
 Closed forms are computed here in float64 from the camera's rays, independently of
-slicer.clipping: a ray's visible chord is its box chord cut by each kept half-space
+slicer.plan.clipping: a ray's visible chord is its box chord cut by each kept half-space
 ``n . p >= d`` (and, with the eye inside, by the near plane).
 """
 import math
@@ -12,13 +12,13 @@ import pytest
 from preint.errors import InputError
 from preint.transfer import TransferFunction
 from slicer import Camera, Clipping, Volume, plan, render
-from slicer.clipping import near_depth
-from slicer.options import Sampling
-from slicer.proxy import (box_halfspaces, clip_polygons, convex_polyhedron, face_triangles,
+from slicer.plan.clipping import near_depth
+from slicer.model.options import Sampling
+from slicer.plan.proxy import (box_halfspaces, clip_polygons, convex_polyhedron, face_triangles,
                           fan_triangles, slice_polygons)
-from slicer.reference import reference_mip, render_reference
-from slicer.renderer import Renderer
-from slicer.synthetic import constant_volume, marschner_lobb, ramp_volume
+from slicer.reference.rays import reference_mip, render_reference
+from slicer.render.renderer import Renderer
+from slicer.io.synthetic import constant_volume, marschner_lobb, ramp_volume
 
 from .test_renderer import TABLE_N, _away_from_silhouette, _constant_tf, _ray_integral, _tf
 from .test_viewer import display  # noqa: F401  (the Xvfb fixture)
@@ -279,7 +279,7 @@ def test_oriented_volume_clipped_by_a_world_plane_matches(ctx, renderer):
 
 @pytest.mark.parametrize("lit", [False, True])
 def test_reference_equals_gl_with_clipping(ctx, renderer, lit):
-    from slicer.lighting import Lighting
+    from slicer.model.lighting import Lighting
     vol = marschner_lobb(13)
     cam = Camera.fit(vol.extent, width=20, height=20, azimuth=-30.0, elevation=35.0)
     clip = Clipping(planes=[(0.5, 0.4, -0.77, -0.1), (-1.0, 0.2, 0.0, -0.6)], crop=(1, 12, 0, 10, 0, 12))
@@ -381,7 +381,7 @@ def test_clipping_normalises_planes_and_builds_from_point_normal():
 # -- CLI and viewer ----------------------------------------------------------------------------------
 
 def _cli(argv, capsys):
-    from slicer.cli import main
+    from slicer.app.cli import main
     code = main([str(a) for a in argv])
     return code, capsys.readouterr().err
 
@@ -430,7 +430,7 @@ def test_cli_bad_clipping_exit_2_one_line(tmp_path, capsys, extra, needle):
 
 
 def test_viewer_clip_plane_keys():
-    from slicer.viewer import CLIP_STEP, ViewState
+    from slicer.app.viewer import CLIP_STEP, ViewState
     cam = Camera.fit((2.0, 2.0, 2.0), width=32, height=32, azimuth=90.0)
     given = Clipping(planes=[(0.0, 1.0, 0.0, -0.5)])
     st = ViewState((2.0, 2.0, 2.0), cam, Sampling(clipping=given))
@@ -449,7 +449,7 @@ def test_viewer_clip_plane_keys():
 
 
 def test_viewer_zoom_flies_into_the_volume(ctx, renderer):
-    from slicer.viewer import ViewState
+    from slicer.app.viewer import ViewState
     vol = constant_volume((9, 9, 9), 0.5)
     cam = Camera.fit(vol.extent, width=16, height=16, projection="perspective", fov=40.0)
     st = ViewState(vol.extent, cam, Sampling(method="riemann"))
@@ -469,9 +469,9 @@ def test_viewer_window_shows_the_clip_plane(display, tmp_path):
 
     from PIL import Image
 
-    from slicer import image
-    from slicer.demo import demo_scene
-    from slicer.viewer import ViewState, parse_script
+    from slicer.io import image
+    from slicer.app.demo import demo_scene
+    from slicer.app.viewer import ViewState, parse_script
 
     shot = tmp_path / "shot.png"
     script = "key k; key ]; key ]"
@@ -504,7 +504,7 @@ def replace_tf(classification, tf):
 
 @pytest.mark.parametrize("command", ["render", "turntable", "view"])
 def test_help_states_the_clipping_units(command, capsys):
-    from slicer.cli import main
+    from slicer.app.cli import main
     with pytest.raises(SystemExit):
         main([command, "--help"])
     text = " ".join(capsys.readouterr().out.split())

@@ -2,7 +2,7 @@
 import pytest
 
 from preint.errors import InputError
-from slicer.context import DEBIAN_PACKAGES, ContextError, context_info, create_context
+from slicer.gl.context import DEBIAN_PACKAGES, ContextError, context_info, create_context
 
 
 def test_session_context_is_gl33_or_newer(ctx):
@@ -42,7 +42,7 @@ def test_impossible_version_is_one_sentence_context_error():
 
 
 def test_shader_sources_and_variants():
-    from slicer.glsl import available_shaders, program_sources
+    from slicer.gl.glsl import available_shaders, program_sources
     assert "slab" in available_shaders()
     vertex, fragment = program_sources("slab", ("SLICING_3D", "MODE_PREINT"))
     # #defines go right after #version, which must stay the first directive.
@@ -57,7 +57,7 @@ def test_shader_sources_and_variants():
 
 
 def test_every_slab_variant_compiles(ctx):
-    from slicer.glsl import program_sources
+    from slicer.gl.glsl import program_sources
     for slicing in ("SLICING_3D", "SLICING_2D"):
         for mode in (("MODE_PREINT",), ("MODE_RIEMANN",), ("MODE_MIP",), ("MODE_MINIP",),
                      ("MODE_XRAY",), ("MODE_FETCH", "FETCH_PREINT"), ("MODE_FETCH", "FETCH_RIEMANN")):

@@ -1,9 +1,9 @@
-"""The CT head phantom (slicer.synthetic.ct_head): units, orientation and anatomy in world mm."""
+"""The CT head phantom (slicer.io.synthetic.ct_head): units, orientation and anatomy in world mm."""
 import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.synthetic import CT_HEAD_HU, _HEAD, ct_head
+from slicer.io.synthetic import CT_HEAD_HU, _HEAD, ct_head
 
 HU = CT_HEAD_HU
 

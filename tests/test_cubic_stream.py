@@ -1,7 +1,7 @@
 """filter="cubic"/"bspline" with streamed bricks and block renders: coefficient windows.
 
-A cubic window (slicer.streaming.upload_coefficient_window) holds the B-spline coefficients
-of its nodes plus the spline's support (slicer.streaming.coefficient_nodes), prefiltered
+A cubic window (slicer.gl.streaming.upload_coefficient_window) holds the B-spline coefficients
+of its nodes plus the spline's support (slicer.gl.streaming.coefficient_nodes), prefiltered
 over the window plus prefilter.HALO nodes ("cubic") or the data themselves ("bspline").
 References: the in-memory cubic frame (one whole-volume coefficient texture).  What differs:
 
@@ -24,23 +24,23 @@ import numpy as np
 import pytest
 
 from preint import get_preset
-from slicer import renderer as renderer_module
-from slicer.blocks import composite, ordered_blocks
-from slicer.gllimits import GlLimits
-from slicer.gpu import coefficient_data
-from slicer.lighting import Lighting
-from slicer.options import Classification, Sampling
+from slicer.render import renderer as renderer_module
+from slicer.plan.blocks import composite, ordered_blocks
+from slicer.gl.gllimits import GlLimits
+from slicer.gl.gpu import coefficient_data
+from slicer.model.lighting import Lighting
+from slicer.model.options import Classification, Sampling
 
 # All Sampling() here: block renders and bit-for-bit streamed frames: one slab per fragment, as in test_streaming.
 Sampling = functools.partial(Sampling, slabs_per_fragment=1)
-from slicer.passes import finish
+from slicer.gl.passes import finish
 from tests.test_blocks import assert_blocks_match  # noqa: E402
-from slicer.prefilter import HALO, prefilter
-from slicer.renderer import Renderer
-from slicer.streaming import (CoefficientArray, WindowCache, coefficient_block, coefficient_nodes,
+from slicer.numeric.prefilter import HALO, prefilter
+from slicer.render.renderer import Renderer
+from slicer.gl.streaming import (CoefficientArray, WindowCache, coefficient_block, coefficient_nodes,
                               texture_footprint)
-from slicer.synthetic import ct_head
-from slicer.volume import Volume
+from slicer.io.synthetic import ct_head
+from slicer.model.volume import Volume
 from .test_streaming import _cams
 
 SMALL_BUDGET = 200_000          # bytes: a few 8^3-brick coefficient windows; ~150 are drawn
@@ -235,8 +235,8 @@ def test_composited_cubic_blocks_equal_the_bricked_frame(renderer, head, filt, c
 @pytest.mark.parametrize("lit", [False, True])
 def test_a_cubic_window_block_reads_only_its_nodes_apron_and_halo(renderer, head, lit):
     """Voxels changed outside the block's nodes + apron + spline support + HALO: the same block image."""
-    from slicer.bricks import apron_nodes, box_bricks, brick_grid
-    from slicer.frameplan import plan
+    from slicer.plan.bricks import apron_nodes, box_bricks, brick_grid
+    from slicer.plan.frameplan import plan
     cls = _classification(dict(tf="ct-bone", lighting=lit))
     sampling = Sampling(bricks=8, jitter=True, seed=2, filter="cubic")
     head = ct_head(shape=(80, 72, 30))      # wider than a block's window and two halos
@@ -291,7 +291,7 @@ def test_a_memory_mapped_volume_streams_cubic_without_a_whole_prefilter(tmp_path
     """A .npy memory map streams cubic frames equal to the array's, bit for bit, and no call of
     the prefilter covers the whole volume (ranges per z window, windows with their halo)."""
     import slicer
-    from slicer import prefilter as prefilter_module
+    from slicer.numeric import prefilter as prefilter_module
     head = ct_head(shape=(24, 24, 72))      # taller than a z window of bricks and two halos
     path = tmp_path / "head.npy"
     np.save(path, head.data)

@@ -1,11 +1,11 @@
-"""DICOM series reading (slicer.readers.dicom) on small series written here with pydicom."""
+"""DICOM series reading (slicer.io.readers.dicom) on small series written here with pydicom."""
 import re
 
 import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.volume import load_volume
+from slicer.io.readers import load_volume
 
 pydicom = pytest.importorskip("pydicom")
 from tests.dicom_series import ct_series, ct_slice  # noqa: E402
@@ -129,7 +129,7 @@ def test_gantry_tilt_is_resampled_onto_an_untilted_grid(tmp_path, capsys):
     assert vol.data.shape == (4, 7, 6) and inside.sum() >= nz * (ny - 1) * nx
     assert np.abs(vol.data[inside] - expected[inside]).max() <= 0.5
     # The CLI says what was done, in `slicer info` and in the render report.
-    from slicer.cli import main
+    from slicer.app.cli import main
     assert main(["info", str(tmp_path / "tilt")]) == 0
     assert "\nnote     sheared grid (voxel axes 11.3 degrees from perpendicular, e.g. a gantry tilt) " \
            "resampled onto a rectilinear one: 6x5x4 -> 6x7x4 nodes" in capsys.readouterr().out
@@ -169,7 +169,7 @@ def test_several_series_are_listed_and_chosen(tmp_path):
 def test_study_trees_are_searched_to_six_levels(tmp_path, capsys):
     """A PACS export: DICOMDIR at the top, series in ST0/SE1 and ST0/SE2 with extensionless
     names; hidden folders and folders deeper than six levels are not searched."""
-    from slicer.cli import main
+    from slicer.app.cli import main
 
     tree = tmp_path / "DICOM"
     ct_series(tree / "ST0" / "SE1", stored(), series_uid="1.2.3.10", description="bone")
@@ -195,7 +195,7 @@ def test_study_trees_are_searched_to_six_levels(tmp_path, capsys):
 def test_unreadable_entries_in_a_tree_are_skipped(tmp_path):
     """A folder walk meets entries it may not stat (``/proc/1/cwd`` in a container, even as
     root): they are skipped, not a traceback (found by benchmarks.fuzz on ``slicer info /``)."""
-    from slicer.readers.folders import walk_files
+    from slicer.io.readers.folders import walk_files
 
     ct_series(tmp_path / "ct", stored())
     (tmp_path / "ct" / "proc_cwd").symlink_to("/proc/1/cwd")
@@ -341,7 +341,7 @@ def test_enhanced_multiframe(tmp_path):
 
 
 def test_cli_series_option(tmp_path, capsys):
-    from slicer.cli import main
+    from slicer.app.cli import main
 
     folder = tmp_path / "study"
     for uid, sub in (("1.2.3.10", "a"), ("1.2.3.20", "b")):

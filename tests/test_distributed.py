@@ -1,4 +1,4 @@
-"""Distributed rendering (slicer.distributed) on a LocalCluster of 2 worker processes.
+"""Distributed rendering (slicer.render.distributed) on a LocalCluster of 2 worker processes.
 
 Reference: the single-process bricked frame (same Sampling) rendered here; tolerance
 1e-6 on the float premultiplied images (the regrouped "over" in float32/float64;
@@ -16,19 +16,19 @@ distributed = pytest.importorskip("distributed")
 
 from preint import get_preset  # noqa: E402
 from preint.errors import InputError  # noqa: E402
-from slicer import distributed as sd  # noqa: E402
-from slicer.camera import Camera  # noqa: E402
-from slicer.context import ContextError  # noqa: E402
-from slicer.options import Classification, Sampling  # noqa: E402
+from slicer.render import distributed as sd  # noqa: E402
+from slicer.model.camera import Camera  # noqa: E402
+from slicer.gl.context import ContextError  # noqa: E402
+from slicer.model.options import Classification, Sampling  # noqa: E402
 
 # All Sampling() here: one slab per fragment unless a test says (the default, "auto", packs 4 in
 # distributed frames and references alike: test_distributed_frame_equals_the_bricked_frame[packed]).
 Default = Sampling
 Sampling = functools.partial(Sampling, slabs_per_fragment=1)
-from slicer.readers import load_volume  # noqa: E402
+from slicer.io.readers import load_volume  # noqa: E402
 from tests.test_blocks import assert_blocks_match  # noqa: E402
-from slicer.renderer import Renderer  # noqa: E402
-from slicer.synthetic import ct_head  # noqa: E402
+from slicer.render.renderer import Renderer  # noqa: E402
+from slicer.io.synthetic import ct_head  # noqa: E402
 
 TOL = 1e-6
 WINDOW_TOL = 1e-4
@@ -88,7 +88,7 @@ def test_distributed_frame_equals_the_bricked_frame(gl_session, client, head, cl
 def test_a_distributed_cubic_frame_equals_the_bricked_frame(gl_session, client, head):
     """filter="cubic", lit: each worker prefilters its block's coefficient window (nodes +
     apron + the spline's support, plus prefilter.HALO), never the whole volume."""
-    from slicer.lighting import Lighting
+    from slicer.model.lighting import Lighting
     cls = Classification(tf=get_preset("ct-bone"), table_size=128, lighting=Lighting())
     sampling = Sampling(bricks=8, filter="cubic")
     cam = _cams(head)[1]
@@ -205,7 +205,7 @@ def test_unreachable_scheduler_is_one_clear_error(head, cls):
 
 
 def test_cli_render_on_the_scheduler_equals_the_local_bricked_render(client, head, tmp_path, capsys):
-    from slicer.cli import main
+    from slicer.app.cli import main
     vol = tmp_path / "head.npy"
     np.save(vol, head.data)
     common = ["render", str(vol), "--tf", "ct-bone", "--size", "40", "32", "--bricks", "8",

@@ -8,12 +8,12 @@ import pytest
 
 from preint.errors import InputError
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.lighting import Lighting
-from slicer.options import Classification, Sampling
-from slicer.reference import render_reference
-from slicer.renderer import Renderer
-from slicer.volume import Volume
+from slicer.model.camera import Camera
+from slicer.model.lighting import Lighting
+from slicer.model.options import Classification, Sampling
+from slicer.reference.rays import render_reference
+from slicer.render.renderer import Renderer
+from slicer.model.volume import Volume
 
 TABLE_N = 64
 

@@ -1,4 +1,4 @@
-"""slicer.image: sRGB encoding, compositing and the PNG/npy/GIF/APNG writers, on real files."""
+"""slicer.io.image: sRGB encoding, compositing and the PNG/npy/GIF/APNG writers, on real files."""
 import zlib
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 from PIL import Image
 
 from preint.errors import InputError
-from slicer import image
+from slicer.io import image
 
 
 def srgb_reference(x):

@@ -20,8 +20,8 @@ import pytest
 
 from preint.errors import InputError
 from slicer import Camera, Classification, Clipping, Isosurfaces, Lighting, Sampling, Volume
-from slicer.reference import reference_iso
-from slicer.renderer import Renderer, render
+from slicer.reference.rays import reference_iso
+from slicer.render.renderer import Renderer, render
 from tests.test_viewer import display  # noqa: F401  (the Xvfb fixture)
 
 N = 64
@@ -232,7 +232,7 @@ def test_iso_frame_errors(renderer, sphere):
 
 def test_viewer_state_picks_iso_and_moves_the_value(renderer, sphere):
     """Keys i , . (and the panel's slider through set_iso_value) drive real iso frames."""
-    from slicer.viewer import ISO_STEP, ViewState
+    from slicer.app.viewer import ISO_STEP, ViewState
     cam = _camera(size=32)
     lo, hi = sphere.data_range
     st = ViewState(sphere.extent, cam, Sampling(slicing="2d", compositing="mip"), Classification(),
@@ -265,14 +265,14 @@ def sphere_file(tmp_path, sphere):
 
 
 def _cli(argv, capsys):
-    from slicer.cli import main
+    from slicer.app.cli import main
     code = main([str(a) for a in argv])
     return code, capsys.readouterr().err
 
 
 def test_cli_iso_equals_the_api(sphere_file, tmp_path, capsys, sphere):
     from PIL import Image
-    from slicer.image import to_display
+    from slicer.io.image import to_display
     out = tmp_path / "iso.png"
     code, err = _cli(["render", sphere_file, "-o", out, "--size", 32, 32, "--compositing", "iso",
                       "--iso", 0.35, "--iso", 0.2, "--iso-color", "0,0,1", "--iso-color", "1,0,0",
@@ -303,7 +303,7 @@ def test_cli_iso_errors_exit_2_without_a_file(sphere_file, tmp_path, capsys, ext
 
 
 def test_cli_help_explains_iso_units(capsys):
-    from slicer.cli import main
+    from slicer.app.cli import main
     with pytest.raises(SystemExit):
         main(["render", "--help"])
     text = " ".join(capsys.readouterr().out.split())
@@ -327,8 +327,8 @@ def test_viewer_window_iso_keys_match_the_offscreen_render(display, tmp_path):
     import sys
 
     from PIL import Image
-    from slicer.demo import demo_scene
-    from slicer.image import to_display
+    from slicer.app.demo import demo_scene
+    from slicer.io.image import to_display
     shot = tmp_path / "shot.png"
     done = subprocess.run(
         [sys.executable, "-m", "slicer", "view", "--demo", "--no-panels", "--size", "64", "64",
@@ -369,7 +369,7 @@ def test_two_hits_in_one_slab_are_ordered_by_position(renderer, sphere):
 def test_oriented_volume_hits_agree_with_the_reference_in_the_world(hit_renderer):
     """The CT phantom (LPS, oriented): GL hit points (box frame, mapped to the world) and the
     reference's world hit points, in mm."""
-    from slicer.synthetic import ct_head
+    from slicer.io.synthetic import ct_head
     vol = ct_head(shape=(48, 48, 24), noise=0.0)
     cam = Camera.fit(vol, view="left", width=32, height=32, elevation=20)
     img = hit_renderer.render(vol, cam, Classification(iso=-300.0), Sampling(compositing="iso")).image

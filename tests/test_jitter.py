@@ -13,10 +13,10 @@ from benchmarks import metrics
 from benchmarks.quality import wood_grain_case
 from preint.errors import InputError
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.gpu import jitter_noise
-from slicer.renderer import Renderer, render
-from slicer.synthetic import constant_volume, marschner_lobb
+from slicer.model.camera import Camera
+from slicer.gl.gpu import jitter_noise
+from slicer.render.renderer import Renderer, render
+from slicer.io.synthetic import constant_volume, marschner_lobb
 
 COLOR = np.array([0.8, 0.5, 0.2])
 TAU = 0.7

@@ -14,13 +14,13 @@ from preint.errors import InputError
 from preint.lighting import bake_back_weighted
 from preint.table import bake_arrays
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.gradients import node_gradients
-from slicer.lighting import Lighting, density_tf, parse_light
-from slicer.reference import render_reference
-from slicer.renderer import Renderer, render
-from slicer.synthetic import constant_volume, ramp_volume
-from slicer.volume import Volume
+from slicer.model.camera import Camera
+from slicer.numeric.gradients import node_gradients
+from slicer.model.lighting import Lighting, density_tf, parse_light
+from slicer.reference.rays import render_reference
+from slicer.render.renderer import Renderer, render
+from slicer.io.synthetic import constant_volume, ramp_volume
+from slicer.model.volume import Volume
 
 N = 64
 
@@ -100,7 +100,7 @@ def test_sphere_gradients_are_radial_on_cpu_and_in_the_gl_texture(renderer):
 @pytest.mark.parametrize("axis", [0, 1, 2])
 def test_gradient_stacks_hold_the_node_gradients_in_stack_order(renderer, axis):
     """Layer ``l``, row ``r``, column ``c`` of the stack along ``axis`` is the node gradient there."""
-    from slicer.frameplan import STACK_AXES
+    from slicer.plan.frameplan import STACK_AXES
 
     vol, _ = _sphere(9)
     vol = Volume(vol.data[:7, :8, :9].copy(), spacing=(0.5, 0.75, 1.0), name="box")
@@ -389,7 +389,7 @@ def test_cli_shading_options_match_the_api(tmp_path, renderer):
 @pytest.mark.parametrize("bad,word", [(["--light", "sun"], "--light"), (["--ambient", "-1"], "ambient"),
                                       (["--shading", "--compositing", "mip"], "compositing")])
 def test_cli_bad_shading_options_exit_2(tmp_path, capsys, bad, word):
-    from slicer.cli import main
+    from slicer.app.cli import main
 
     _cli_scene(tmp_path)
     out = tmp_path / "x.npy"
@@ -404,8 +404,8 @@ def test_cli_bad_shading_options_exit_2(tmp_path, capsys, bad, word):
 
 
 def test_viewer_keys_toggle_lighting_and_jitter():
-    from slicer.options import Sampling
-    from slicer.viewer import ViewState
+    from slicer.model.options import Sampling
+    from slicer.app.viewer import ViewState
 
     cam = Camera(width=16, height=16)
     state = ViewState((2.0, 2.0, 2.0), cam, Sampling(method="preint", slicing="3d", compositing="over"))
@@ -420,7 +420,7 @@ def test_viewer_keys_toggle_lighting_and_jitter():
 
 def test_renderer_survives_another_context_made_in_between(ctx):
     """A CLI call (own context, released) between two frames of a shared-context renderer."""
-    from slicer.renderer import render
+    from slicer.render.renderer import render
 
     vol = ramp_volume((6, 7, 8), axis="z")
     cam = Camera.fit(vol.extent, width=16, height=12, azimuth=30)

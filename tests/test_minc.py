@@ -1,11 +1,11 @@
-"""MINC reading (slicer.readers.minc) on MINC 1 files written here (tests/minc_files.py)."""
+"""MINC reading (slicer.io.readers.minc) on MINC 1 files written here (tests/minc_files.py)."""
 import os
 
 import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.volume import load_volume
+from slicer.io.readers import load_volume
 
 nibabel = pytest.importorskip("nibabel")
 from tests.minc_files import write_minc1  # noqa: E402

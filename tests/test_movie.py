@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.cli import main
-from slicer.movie import load_camera_path, save_mp4
+from slicer.app.cli import main
+from slicer.io.movie import load_camera_path, save_mp4
 
 imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
 

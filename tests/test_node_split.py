@@ -8,12 +8,12 @@ import pytest
 from preint.errors import InputError
 from preint.table import bake
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.frameplan import segment_cuts
-from slicer.options import Sampling
-from slicer.reference import render_reference
-from slicer.renderer import Renderer, render
-from slicer.volume import Volume
+from slicer.model.camera import Camera
+from slicer.plan.frameplan import segment_cuts
+from slicer.model.options import Sampling
+from slicer.reference.rays import render_reference
+from slicer.render.renderer import Renderer, render
+from slicer.model.volume import Volume
 
 TABLE_N = 64
 
@@ -83,7 +83,7 @@ def test_given_2d_table_turns_the_split_off(renderer):
 
 
 def test_next_nonzero_against_a_loop():
-    from slicer.gpu import next_nonzero
+    from slicer.gl.gpu import next_nonzero
 
     rng = np.random.default_rng(5)
     ext = np.where(rng.random(40) < 0.6, 0.0, rng.random(40))
@@ -99,7 +99,7 @@ def test_skipping_empty_pieces_changes_no_pixel(renderer, given):
     The run texture is overwritten with ``next_nonzero[i] = i`` (every sample counted as
     non-empty: no piece is skipped) and the frame rendered again.
     """
-    from slicer.synthetic import marschner_lobb
+    from slicer.io.synthetic import marschner_lobb
 
     vol = marschner_lobb(13)
     tf = TransferFunction([0.0, 0.45, 0.5, 0.55, 0.7, 1.0],

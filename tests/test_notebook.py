@@ -1,4 +1,4 @@
-"""slicer.notebook: the jupyter_rfb widget's events and frames, and the example notebook run top to bottom."""
+"""slicer.app.notebook: the jupyter_rfb widget's events and frames, and the example notebook run top to bottom."""
 import base64
 import io
 from pathlib import Path
@@ -10,17 +10,17 @@ pytest.importorskip("jupyter_rfb")
 pytest.importorskip("ipywidgets")
 
 from preint.presets import get_preset  # noqa: E402
-from slicer.image import to_display  # noqa: E402
-from slicer.renderer import render  # noqa: E402
-from slicer.synthetic import marschner_lobb  # noqa: E402
-from slicer.viewer import DRAG_DEGREES_PER_PIXEL, ZOOM_PER_WHEEL_STEP  # noqa: E402
+from slicer.io.image import to_display  # noqa: E402
+from slicer.render.renderer import render  # noqa: E402
+from slicer.io.synthetic import marschner_lobb  # noqa: E402
+from slicer.app.viewer import DRAG_DEGREES_PER_PIXEL, ZOOM_PER_WHEEL_STEP  # noqa: E402
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "docs" / "notebooks" / "quickstart.ipynb"
 
 
 @pytest.fixture(scope="module")
 def app():
-    from slicer.notebook import show
+    from slicer.app.notebook import show
     return show(marschner_lobb(17), "spikes", size=(40, 30), slices=12)
 
 

@@ -12,9 +12,9 @@ import pytest
 
 from preint.transfer import TransferFunction
 from slicer import Camera, Lighting, Volume, plan
-from slicer.options import Sampling
-from slicer.reference import render_reference
-from slicer.renderer import Renderer, render
+from slicer.model.options import Sampling
+from slicer.reference.rays import render_reference
+from slicer.render.renderer import Renderer, render
 
 SPACING = (0.2, 0.25, 0.15)
 CENTER = np.array([12.0, -30.0, 7.5])

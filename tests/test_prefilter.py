@@ -1,4 +1,4 @@
-"""The interpolating cubic B-spline prefilter (slicer.prefilter) against a float64 dense solve.
+"""The interpolating cubic B-spline prefilter (slicer.numeric.prefilter) against a float64 dense solve.
 
 Reference: the banded system ``(c[k-1] + 4 c[k] + c[k+1]) / 6 = f[k]`` with the mirror
 boundary (``c[-1] = c[1]``, ``c[n] = c[n-2]``) written as a matrix and solved by numpy.
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer import reference_kernels as k
-from slicer.prefilter import HALO, POLE, bspline_weights, pad_mirror, prefilter, prefilter_block
+from slicer.reference import kernels as k
+from slicer.numeric.prefilter import HALO, POLE, bspline_weights, pad_mirror, prefilter, prefilter_block
 
 
 def _dense(n):

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.readers._common import available_memory, check_alloc
-from slicer.volume import load_volume
+from slicer.io.readers._common import available_memory, check_alloc
+from slicer.io.readers import load_volume
 
 NX, NY, NZ = 5, 4, 3
 

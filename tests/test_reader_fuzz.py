@@ -19,7 +19,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from preint.errors import InputError
-from slicer.volume import Volume, load_volume
+from slicer.model.volume import Volume
+from slicer.io.readers import load_volume
 
 NX, NY, NZ = 5, 4, 3
 # READER_FUZZ_EXAMPLES=2000 runs a long, randomised fuzz on demand (default: 60, fixed seed).

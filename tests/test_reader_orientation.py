@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.volume import load_volume
+from slicer.io.readers import load_volume
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 COLIN = SHARED / "mri_colin27_t1.nii.gz"

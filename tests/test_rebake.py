@@ -94,11 +94,11 @@ def test_no_change_recomputes_nothing_and_a_new_size_is_refused():
 
 @pytest.mark.parametrize("lit", [False, True], ids=["unlit", "lit"])
 def test_live_renderer_frames_equal_a_cold_renderer(ctx, lit):
-    from slicer.camera import Camera
-    from slicer.lighting import Lighting
-    from slicer.options import Classification, Sampling
-    from slicer.renderer import Renderer
-    from slicer.synthetic import marschner_lobb
+    from slicer.model.camera import Camera
+    from slicer.model.lighting import Lighting
+    from slicer.model.options import Classification, Sampling
+    from slicer.render.renderer import Renderer
+    from slicer.io.synthetic import marschner_lobb
     volume = marschner_lobb(17)
     camera = Camera.fit(volume.extent, width=24, height=24, azimuth=30, elevation=20)
     light = Lighting() if lit else None

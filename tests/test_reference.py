@@ -6,11 +6,11 @@ import pytest
 
 from preint.errors import InputError
 from preint.transfer import TransferFunction
-from slicer import reference_kernels as k
-from slicer.camera import Camera
-from slicer.reference import NotConvergedWarning, reference_mip, render_reference
-from slicer.synthetic import constant_volume, marschner_lobb, ramp_volume
-from slicer.volume import Volume
+from slicer.reference import kernels as k
+from slicer.model.camera import Camera
+from slicer.reference.rays import NotConvergedWarning, reference_mip, render_reference
+from slicer.io.synthetic import constant_volume, marschner_lobb, ramp_volume
+from slicer.model.volume import Volume
 
 
 def flat_tf(color, tau, domain=(0.0, 1.0)):

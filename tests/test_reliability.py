@@ -16,12 +16,12 @@ from preint.errors import InputError
 from preint.table import bake
 from preint.tfio import load_tf
 from slicer import Camera, Classification, Renderer, Sampling, Volume, render
-from slicer.cli import main
-from slicer.gllimits import GlLimits, LLVMPIPE_MAX_TEXTURE_BYTES, check_image, check_texture, checked
-from slicer.gpu import GpuResources
-from slicer.image import check_animation_timing, save_png, to_display
-from slicer.lighting import Lighting
-from slicer.synthetic import marschner_lobb, phantom
+from slicer.app.cli import main
+from slicer.gl.gllimits import GlLimits, LLVMPIPE_MAX_TEXTURE_BYTES, check_image, check_texture, checked
+from slicer.gl.gpu import GpuResources
+from slicer.io.image import check_animation_timing, save_png, to_display
+from slicer.model.lighting import Lighting
+from slicer.io.synthetic import marschner_lobb, phantom
 
 ROOT = Path(__file__).resolve().parent.parent
 SMALL = GlLimits(max_texture_size=64, max_3d_texture_size=16, max_array_texture_layers=10,
@@ -232,7 +232,7 @@ def test_unwritable_directory_fails_before_the_render(tmp_path, capsys, command)
 
 
 FULL_DISK = ("import resource, signal, sys; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
-             "resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096)); from slicer.cli import main; "
+             "resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096)); from slicer.app.cli import main; "
              "sys.exit(main(sys.argv[1:]))")
 
 
@@ -268,7 +268,7 @@ def test_ctrl_c_exits_130_without_traceback_or_debris(tmp_path):
 
 
 def test_png_in_strips_equals_one_piece(tmp_path, monkeypatch):
-    import slicer.image as image
+    import slicer.io.image as image
 
     rng = np.random.default_rng(1)
     rgba = rng.random((37, 5, 4)).astype(np.float32)

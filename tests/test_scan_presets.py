@@ -1,6 +1,6 @@
 """Scan presets (CT in HU, MRI with percentile domains) and the percentile-domain model.
 
-Preset numbers are checked at the phantom's tissue values (slicer.synthetic.CT_HEAD_HU),
+Preset numbers are checked at the phantom's tissue values (slicer.io.synthetic.CT_HEAD_HU),
 then rendered on a small phantom through the real GL renderer.
 """
 import json
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from preint import InputError, TransferFunction, get_preset, load_tf, percentile_range, resolve_domain, save_tf
-from slicer.camera import Camera
-from slicer.synthetic import CT_HEAD_HU, ct_head, ramp_volume
-from slicer.volume import Volume
+from slicer.model.camera import Camera
+from slicer.io.synthetic import CT_HEAD_HU, ct_head, ramp_volume
+from slicer.model.volume import Volume
 
 HU = CT_HEAD_HU
 MRI = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "mri_t1_small.nii.gz"
@@ -77,7 +77,7 @@ def head():
 
 
 def render(ctx, volume, tf, **options):
-    from slicer.renderer import Renderer, render as render_frame
+    from slicer.render.renderer import Renderer, render as render_frame
     camera = Camera.fit(volume.extent, width=48, height=48)
     with Renderer(ctx=ctx) as r:
         frame = render_frame(volume, camera, tf, renderer=r, **options)
@@ -206,8 +206,8 @@ def test_percentile_tf_renders_as_the_resolved_tf(ctx):
 @pytest.mark.skipif(not MRI.exists(), reason="needs ../shared/data/mri_t1_small.nii.gz")
 def test_mri_presets_on_a_real_scan(tmp_path, capsys):
     pytest.importorskip("nibabel")
-    from slicer.cli import main
-    from slicer.volume import load_volume
+    from slicer.app.cli import main
+    from slicer.io.readers import load_volume
     vol = load_volume(MRI)
     for name in ("mri-t1", "mri-t2"):
         lo, hi = resolve_domain(get_preset(name), vol.data)

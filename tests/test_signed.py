@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.lighting import Lighting
-from slicer.reference import render_reference
-from slicer.renderer import COMPOSITING, Renderer, render
-from slicer.volume import Volume
+from slicer.model.camera import Camera
+from slicer.model.lighting import Lighting
+from slicer.reference.rays import render_reference
+from slicer.render.renderer import COMPOSITING, Renderer, render
+from slicer.model.volume import Volume
 
 SHAPE = (12, 13, 14)       # (nz, ny, nx)
 # Whole ranges of each dtype; int8 is converted to int16 on load (the same path).

@@ -18,12 +18,12 @@ import pytest
 from preint import get_preset
 from preint.errors import InputError
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.frameplan import plan, segment_cuts
-from slicer.lighting import Lighting
-from slicer.options import Classification, Clipping, Isosurfaces, Sampling
-from slicer.renderer import Renderer, render
-from slicer.synthetic import constant_volume, ct_head, marschner_lobb
+from slicer.model.camera import Camera
+from slicer.plan.frameplan import plan, segment_cuts
+from slicer.model.lighting import Lighting
+from slicer.model.options import Classification, Clipping, Isosurfaces, Sampling
+from slicer.render.renderer import Renderer, render
+from slicer.io.synthetic import constant_volume, ct_head, marschner_lobb
 
 from .test_streaming import _cams    # an oblique orthographic and a perspective camera
 from .test_streaming import CASES as STREAM_CASES, SMALL_BUDGET, _classification as _stream_classification

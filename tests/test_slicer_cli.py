@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from slicer import image
-from slicer.cli import build_parser, main
+from slicer.io import image
+from slicer.app.cli import build_parser, main
 
 COLOR = (0.8, 0.4, 0.2)
 TAU = 0.1           # extinction per world unit
@@ -120,7 +120,7 @@ def test_demo_side_by_side(tmp_path, capsys):
     assert code == 0, err
     with Image.open(out) as im:
         px = np.asarray(im.convert("RGB")).astype(float)
-    from slicer.demo import GAP, LABEL_HEIGHT
+    from slicer.app.demo import GAP, LABEL_HEIGHT
 
     assert px.shape == (LABEL_HEIGHT + 96, 3 * 96 + 2 * GAP, 3)
     panels = [px[LABEL_HEIGHT:, k * (96 + GAP):k * (96 + GAP) + 96] for k in range(3)]

@@ -1,4 +1,4 @@
-"""Streamed bricks (slicer.streaming): window textures, the LRU within the budget, the streamed draw.
+"""Streamed bricks (slicer.gl.streaming): window textures, the LRU within the budget, the streamed draw.
 
 References: the in-memory renderer (one texture).  A streamed frame draws the same
 segments with the same data; what differs is the texture coordinate of a node index,
@@ -21,21 +21,21 @@ import pytest
 
 from preint import get_preset
 from preint.errors import InputError
-from slicer.bricks import brick_grid, brick_ranges
-from slicer.camera import Camera
-from slicer.gradients import node_gradients
-from slicer.lighting import Lighting
-from slicer.options import Classification, Sampling
+from slicer.plan.bricks import brick_grid, brick_ranges
+from slicer.model.camera import Camera
+from slicer.numeric.gradients import node_gradients
+from slicer.model.lighting import Lighting
+from slicer.model.options import Classification, Sampling
 
 # All Sampling() here: streamed and in-memory frames compared bit for bit and by windows: one slab per fragment
 # (packed streamed frames: test_slabs_per_fragment).
 Sampling = functools.partial(Sampling, slabs_per_fragment=1)
-from slicer.renderer import Renderer
-from slicer.gllimits import GlLimits
-from slicer.streaming import (WindowCache, brick_window, read_block, texture_footprint, upload_window,
+from slicer.render.renderer import Renderer
+from slicer.gl.gllimits import GlLimits
+from slicer.gl.streaming import (WindowCache, brick_window, read_block, texture_footprint, upload_window,
                               window_apron, window_gradients, window_nbytes)
-from slicer.synthetic import ct_head
-from slicer.volume import Volume
+from slicer.io.synthetic import ct_head
+from slicer.model.volume import Volume
 
 #: Streamed vs in-memory: float32 texture-coordinate rounding (module docstring), amplified by
 #: the TF's slope (classifying) and the normal's 1/|g| (lit).  Measured here: mip/minip/xray
@@ -149,7 +149,7 @@ def test_a_whole_volume_window_is_bit_identical(renderer, head, case):
 
 def test_the_residual_is_the_coordinate_mapping_alone(ctx, renderer, head, monkeypatch):
     """The whole volume in one window padded by 3 nodes (only lo/shape change) differs like bricks do."""
-    from slicer import streaming
+    from slicer.gl import streaming
     cls = _classification(dict(tf="ct-bone"))
     cam = _cams(head)[0]
     memory = renderer.render(head, cam, cls, Sampling(bricks=64)).image
@@ -313,7 +313,7 @@ def test_texture_footprint_is_what_llvmpipe_takes(ctx):
     assert texture_footprint((43, 43, 43), 2, limits) == 128 * 44 * 43
     assert texture_footprint((32, 8, 3), 2, limits) == 64 * 8 * 3
     # A fresh process: here freed textures of earlier tests would be reused by the heap.
-    code = ("from slicer.context import create_context\n"
+    code = ("from slicer.gl.context import create_context\n"
             "from benchmarks.bench_stream import rss_anon_bytes\n"
             "import numpy as np\n"
             "ctx = create_context(); data = np.zeros((43, 43, 43), np.uint16)\n"
@@ -374,7 +374,7 @@ def test_streamed_frames_terminate_early_within_epsilon(gl_session, head, compos
 def test_a_volume_over_the_real_3d_texture_limit_streams(ctx, renderer):
     """One node more than this driver's GL_MAX_3D_TEXTURE_SIZE: refused unstreamed, exact streamed."""
     import math
-    from slicer.synthetic import constant_volume
+    from slicer.io.synthetic import constant_volume
     from .test_renderer import TABLE_N, _constant_tf
     n3d = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
     tau = 0.5
@@ -424,7 +424,7 @@ def test_a_lazy_volume_streams_like_the_array(renderer, head):
 @pytest.mark.parametrize("case", ["over", "under", "mip", "xray"])
 def test_streamed_clipped_frames_match_in_memory_frames(renderer, head, case):
     """A crop box and a clip plane: the cap lies inside the box (every brick may hold it)."""
-    from slicer.options import Clipping
+    from slicer.model.options import Clipping
     spec, kw = CASES[case]
     cls = _classification(spec)
     clip = Clipping(crop=(4, 33, 3, 30, 2, 26), planes=[Clipping.plane(head.center, (1.0, 0.3, 0.2))])

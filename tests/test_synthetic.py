@@ -1,11 +1,11 @@
-"""Synthetic volumes (slicer/synthetic.py) against hand-evaluated formulas."""
+"""Synthetic volumes (slicer/io/synthetic.py) against hand-evaluated formulas."""
 import math
 
 import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.synthetic import constant_volume, marschner_lobb, marschner_lobb_value, phantom, ramp_volume
+from slicer.io.synthetic import constant_volume, marschner_lobb, marschner_lobb_value, phantom, ramp_volume
 
 
 def ml_by_hand(x, y, z, f_m=6.0, alpha=0.25):

@@ -2,18 +2,18 @@
 
 Pre-integration is exact in principle for such a field at any slice count; what is left is
 the table's interpolation (front/back index, length).  Texels hold (C / α, optical depth),
-see :func:`slicer.gpu.depth_texels`.
+see :func:`slicer.gl.gpu.depth_texels`.
 """
 import numpy as np
 import pytest
 
 from preint.presets import get_preset
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.gpu import back_texels, depth_texels
-from slicer.reference import render_reference
-from slicer.renderer import Renderer, render
-from slicer.volume import Volume
+from slicer.model.camera import Camera
+from slicer.gl.gpu import back_texels, depth_texels
+from slicer.reference.rays import render_reference
+from slicer.render.renderer import Renderer, render
+from slicer.model.volume import Volume
 
 
 @pytest.fixture(scope="module")

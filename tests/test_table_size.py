@@ -13,10 +13,10 @@ from preint.presets import get_preset
 from preint.table_size import (MAX_AUTO_SIZE, MIN_AUTO_SIZE, auto_lengths, auto_table_size,
                                narrowest_feature)
 from preint.transfer import TransferFunction
-from slicer.camera import Camera
-from slicer.options import Classification, Sampling, sized_classification
-from slicer.reference import render_reference
-from slicer.renderer import Renderer
+from slicer.model.camera import Camera
+from slicer.model.options import Classification, Sampling, sized_classification
+from slicer.reference.rays import render_reference
+from slicer.render.renderer import Renderer
 from tests.test_table_error import _linear_volume
 
 

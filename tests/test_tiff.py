@@ -1,9 +1,9 @@
-"""TIFF stacks (slicer.readers.tiff) written here with tifffile."""
+"""TIFF stacks (slicer.io.readers.tiff) written here with tifffile."""
 import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.volume import load_volume
+from slicer.io.readers import load_volume
 
 tifffile = pytest.importorskip("tifffile")
 

@@ -1,10 +1,10 @@
-"""slicer.unshear: sheared grids resampled onto rectilinear ones (readers: test_dicom, test_reader_orientation)."""
+"""slicer.numeric.unshear: sheared grids resampled onto rectilinear ones (readers: test_dicom, test_reader_orientation)."""
 import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.unshear import shear_angle, unshear
-from slicer.volume import Volume
+from slicer.numeric.unshear import shear_angle, unshear
+from slicer.model.volume import Volume
 
 
 def sheared(u02=0.3, u12=-0.4):

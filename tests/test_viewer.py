@@ -12,10 +12,10 @@ import pytest
 from PIL import Image
 
 from preint.errors import InputError
-from slicer import image
-from slicer.camera import Camera
-from slicer.options import Sampling
-from slicer.viewer import ViewState, parse_script
+from slicer.io import image
+from slicer.model.camera import Camera
+from slicer.model.options import Sampling
+from slicer.app.viewer import ViewState, parse_script
 
 
 def make_state(**options):
@@ -115,11 +115,11 @@ def test_window_screenshot_matches_offscreen_render(display, tmp_path):
     with Image.open(shot) as im:
         assert im.size == (96, 80)
         got = np.asarray(im.convert("RGB")).astype(int)
-    from slicer.demo import demo_scene
-    from slicer.renderer import Renderer, render
+    from slicer.app.demo import demo_scene
+    from slicer.render.renderer import Renderer, render
 
     volume, tf = demo_scene()
-    # The viewer frames the bounding sphere (steady while orbiting; slicer.viewer.ViewState).
+    # The viewer frames the bounding sphere (steady while orbiting; slicer.app.viewer.ViewState).
     cam = Camera.fit(volume.extent, width=96, height=80, azimuth=-20, elevation=-10, zoom=1.21,
                      framing="sphere")
     with Renderer() as renderer:
@@ -146,9 +146,9 @@ def _panel_viewer(display, monkeypatch, size=(360, 330)):
     pytest.importorskip("imgui_bundle")
     monkeypatch.setenv("DISPLAY", display)
     from preint.transfer import TransferFunction
-    from slicer.options import Classification
-    from slicer.synthetic import marschner_lobb
-    from slicer.viewer import Viewer
+    from slicer.model.options import Classification
+    from slicer.io.synthetic import marschner_lobb
+    from slicer.app.viewer import Viewer
     volume = marschner_lobb(25)
     tf = TransferFunction([0.0, 0.3, 0.5, 0.7, 1.0],
                           [[0.9, 0.3, 0.1], [0.9, 0.6, 0.2], [0.3, 0.8, 0.4], [0.2, 0.4, 1.0],
@@ -170,8 +170,8 @@ def _volume_frame(viewer):
 
 def test_panels_edit_a_tf_point_through_imgui_and_undo(display, monkeypatch):
     from preint.transfer import TransferFunction
-    from slicer.options import Classification
-    from slicer.renderer import Renderer
+    from slicer.model.options import Classification
+    from slicer.render.renderer import Renderer
     viewer, volume, tf, cam = _panel_viewer(display, monkeypatch)
     with viewer:
         for _ in range(3):
@@ -179,7 +179,7 @@ def test_panels_edit_a_tf_point_through_imgui_and_undo(display, monkeypatch):
         before_shot, before = viewer.screenshot(), _volume_frame(viewer).copy()
         editor = viewer.panels.editor
         cx, cy, cw, ch = editor.canvas
-        from slicer.viewer_ui import TF_PANEL_HEIGHT
+        from slicer.app.viewer_ui import TF_PANEL_HEIGHT
         assert cw > 100 and ch > 50 and cy > cam.height - TF_PANEL_HEIGHT   # the bottom panel's canvas
         x, y = (round(v) for v in editor.to_screen(3))               # whole pixels, as a mouse gives
         target_y = round(cy + 0.1 * ch)

@@ -1,4 +1,4 @@
-"""Named views, orbit frames and box framing (slicer/camera.py, docs/conventions.md).
+"""Named views, orbit frames and box framing (slicer/model/camera.py, docs/conventions.md).
 
 World = patient RAS+ mm (+x right, +y anterior, +z superior).  A named view is what an
 observer standing at that side of the patient sees; oriented volumes render the same
@@ -14,10 +14,10 @@ import pytest
 
 from preint.presets import get_preset
 from slicer import Camera, Volume
-from slicer.camera import PATIENT_FRAME, VIEWS, WORLD_FRAME, view_angles
-from slicer.renderer import Renderer, render
-from slicer.synthetic import ct_head
-from slicer.volume import load_volume
+from slicer.model.camera import PATIENT_FRAME, VIEWS, WORLD_FRAME, view_angles
+from slicer.render.renderer import Renderer, render
+from slicer.io.synthetic import ct_head
+from slicer.io.readers import load_volume
 
 DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
 SMALL, COLIN = DATA / "mri_t1_small.nii.gz", DATA / "mri_colin27_t1.nii.gz"
@@ -310,7 +310,7 @@ def test_mri_views_are_upright(ctx, path):
 
 # -- the CLI and the viewer -----------------------------------------------------------------------
 def _cli(argv, capsys):
-    from slicer.cli import main
+    from slicer.app.cli import main
 
     code = main([str(a) for a in argv])
     out, err = capsys.readouterr()
@@ -353,7 +353,7 @@ def test_cli_info_of_an_unoriented_volume(tmp_path, capsys):
 
 
 def test_viewer_keys_step_through_the_named_views():
-    from slicer.viewer import VIEW_CYCLE, ViewState
+    from slicer.app.viewer import VIEW_CYCLE, ViewState
 
     st = ViewState((2.0, 2.0, 2.0), Camera.fit((2.0, 2.0, 2.0), width=16, height=16, azimuth=10.0))
     seen = []

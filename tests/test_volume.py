@@ -1,4 +1,4 @@
-"""Volume model, readers and GL-limit checks (slicer/volume.py).
+"""Volume model, readers and GL-limit checks (slicer/model/volume.py).
 
 Readers are lossless, so round trips compare exactly; every reader is checked on
 files written here in tmp_path with data whose axes are all different lengths and
@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.gpu import check_gl_limits, texture_nbytes, value_offset, value_scale
-from slicer.volume import Volume, load_volume
+from slicer.gl.gpu import check_gl_limits, texture_nbytes, value_offset, value_scale
+from slicer.model.volume import Volume
+from slicer.io.readers import load_volume
 
 # The real scans live in the shared data folder next to the project (tests only; the
 # package never needs it).  Tests that use them skip when a file is absent.
@@ -98,7 +99,7 @@ def test_gl_value_scale(dtype, scale):
     assert vol.data.dtype == dtype and vol.notes == ()
     assert value_scale(vol) == scale
     assert vol.data_range == (0.0, 234.0)
-    # uint8 is uploaded as 16 bits (slicer.gpu.texture_data).
+    # uint8 is uploaded as 16 bits (slicer.gl.gpu.texture_data).
     assert texture_nbytes(vol) == NX * NY * NZ * {"uint8": 2}.get(dtype, np.dtype(dtype).itemsize)
 
 

@@ -1,4 +1,4 @@
-"""VTK image data readers (slicer.readers.vtk_image) on files VTK 9.7 wrote (tests/data/vtk)."""
+"""VTK image data readers (slicer.io.readers.vtk_image) on files VTK 9.7 wrote (tests/data/vtk)."""
 import base64
 import zlib
 from pathlib import Path
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.volume import load_volume
+from slicer.io.readers import load_volume
 from tests.data.vtk.make_fixtures import values
 
 DATA = Path(__file__).resolve().parent / "data" / "vtk"
@@ -30,7 +30,7 @@ def test_every_vti_encoding_reads_both_arrays(name):
 
 
 def test_slicer_info_names_the_array_read(capsys):
-    from slicer.cli import main
+    from slicer.app.cli import main
 
     assert main(["info", str(DATA / "appended.vti"), "--channel", "negated"]) == 0
     assert "\nblock    channel 1 of 2 (array 'negated')\n" in capsys.readouterr().out

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from slicer.cli import main
+from slicer.app.cli import main
 
 N = 8
 

@@ -34,9 +34,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from benchmarks import quality, suite  # noqa: E402
 from preint.quadrature import gauss_legendre01  # noqa: E402
-from slicer import reference as ref  # noqa: E402
-from slicer import reference_kernels as k  # noqa: E402
-from slicer.frameplan import box_view  # noqa: E402
+from slicer.reference import rays as ref  # noqa: E402
+from slicer.reference import kernels as k  # noqa: E402
+from slicer.plan.frameplan import box_view  # noqa: E402
 
 SCHEMES = ("riemann", "linear", "quadratic", "shifted")
 PARABOLA_PIECES = 16

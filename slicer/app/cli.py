@@ -3,7 +3,7 @@
 Every subcommand validates its options before any rendering starts and checks that the output
 may be written (:func:`preint.atomic.check_writable`), so bad input costs nothing and never
 leaves a half-written file.  Bad input (:class:`preint.errors.InputError`) and a missing OpenGL
-driver (``slicer.context.ContextError``) print one sentence on stderr and exit with status 2.
+driver (``slicer.gl.context.ContextError``) print one sentence on stderr and exit with status 2.
 Heavy modules (Numba kernels, moderngl) are imported inside the commands so ``--help`` is quick.
 """
 from __future__ import annotations
@@ -21,8 +21,8 @@ from preint.errors import InputError, ignore_sigint, interrupted, stdout_closed,
 
 __all__ = ["build_parser", "main"]
 
-from .camera import PROJECTIONS
-from .options import (COMPOSITING, CROP_UNITS, MAX_CLIP_PLANES, METHODS, SLICINGS, SPLITS, FILTERS,
+from slicer.model.camera import PROJECTIONS
+from slicer.model.options import (COMPOSITING, CROP_UNITS, MAX_CLIP_PLANES, METHODS, SLICINGS, SPLITS, FILTERS,
                       TABLE_METHODS, Classification, Clipping, Sampling)
 
 _SAMPLING, _CLASSIFICATION = Sampling(), Classification()
@@ -248,8 +248,8 @@ def _rgb(text):
 
 
 def _isosurfaces(args):
-    """The :class:`slicer.options.Isosurfaces` of --iso/--iso-color/--iso-opacity, or None."""
-    from .options import Isosurfaces
+    """The :class:`slicer.model.options.Isosurfaces` of --iso/--iso-color/--iso-opacity, or None."""
+    from slicer.model.options import Isosurfaces
 
     given = [name for name in ("iso", "iso_color", "iso_opacity") if getattr(args, name, None)]
     if args.compositing != "iso":
@@ -323,7 +323,7 @@ def _add_clip_options(p):
 
 
 def _clipping(args):
-    """The :class:`slicer.options.Clipping` of --crop/--crop-units/--clip, or None."""
+    """The :class:`slicer.model.options.Clipping` of --crop/--crop-units/--clip, or None."""
     crop, planes = getattr(args, "crop", None), getattr(args, "clip", None) or []
     if crop is None and not planes:
         return None
@@ -336,7 +336,7 @@ def _clipping(args):
 
 def _check_clipping_keeps(clipping, volume):
     """Refuse a --crop bound or --clip plane that cuts away the whole volume (an empty image)."""
-    from .clipping import removes_all
+    from slicer.plan.clipping import removes_all
 
     cut = removes_all(clipping, volume)
     if cut is None:
@@ -355,7 +355,7 @@ def _check_clipping_keeps(clipping, volume):
 
 
 def _add_camera_options(p):
-    from .camera import VIEWS
+    from slicer.model.camera import VIEWS
 
     c = p.add_argument_group("camera (docs/conventions.md)")
     c.add_argument("--projection", choices=PROJECTIONS, default="orthographic")
@@ -503,7 +503,7 @@ def _add_movie_parser(sub, fmt):
 
 
 MOVIE_EPILOG = """
-camera path JSON (slicer.movie):
+camera path JSON (slicer.io.movie):
   {"fps": 24, "frames": 48, "interpolation": "smooth",
    "keyframes": [{"t": 0, "azimuth": 0, "elevation": 10, "zoom": 1},
                  {"t": 1, "azimuth": 180, "elevation": 30, "zoom": 1.6}]}
@@ -529,11 +529,11 @@ def _check_annotations(args):
 
 def _save_render(args, rgba, background, camera, classification, info):
     """Write the render; with --colorbar/--letters through display pixels (8-bit PNG)."""
-    from . import image
+    from slicer.io import image
     if not (args.colorbar or args.letters):
         return image.save_image(args.output, rgba, background=background, bit_depth=args.bit_depth,
                                 force=args.force)
-    from .annotate import COLORBAR_HEIGHT, burn_colorbar, burn_letters
+    from slicer.io.annotate import COLORBAR_HEIGHT, burn_colorbar, burn_letters
     pixels = image.to_display(rgba, background=background)
     bar = args.colorbar and classification.tf is not None
     if bar:
@@ -572,7 +572,7 @@ viewer controls:
 
 # -- option conversion (validation at the edge) -------------------------------------------------
 def _background(values):
-    from .image import parse_color
+    from slicer.io.image import parse_color
 
     if len(values) == 1 and values[0].lower() == "none":
         return None
@@ -601,7 +601,7 @@ def _load_volume(args):
     """The volume named on the command line (a file or ``synthetic:NAME``)."""
     spec = args.volume
     if spec.startswith(SYNTHETIC_PREFIX):
-        from . import synthetic
+        from slicer.io import synthetic
 
         name = spec[len(SYNTHETIC_PREFIX):]
         makers = {"marschner_lobb": synthetic.marschner_lobb, "phantom": synthetic.phantom,
@@ -620,13 +620,13 @@ def _load_volume(args):
                              f"series, channel and time point; drop {'it' if one else 'them'}")
         volume = makers[name]()
         if args.spacing:
-            from .volume import Volume
+            from slicer.model.volume import Volume
 
             volume = Volume(volume.data, spacing=tuple(args.spacing), name=volume.name,
                             source=volume.source, affine=volume.affine if volume.oriented else None,
                             metadata=volume.metadata)
         return volume
-    from .volume import load_volume
+    from slicer.io.readers import load_volume
 
     zarr = {k: getattr(args, k, None) for k in ("channel", "time")}
     return load_volume(spec, shape=tuple(args.shape) if args.shape else None, dtype=args.dtype,
@@ -707,7 +707,7 @@ def _load_table(path):
 
 
 def _camera_fields(args):
-    """The :meth:`slicer.camera.Camera.fit` options of the camera group."""
+    """The :meth:`slicer.model.camera.Camera.fit` options of the camera group."""
     width, height = args.size
     return dict(width=width, height=height, view=args.view, azimuth=args.azimuth,
                 elevation=args.elevation, roll=args.roll, projection=args.projection,
@@ -716,14 +716,14 @@ def _camera_fields(args):
 
 def _camera(args, volume):
     """One render's camera: the named view (anterior for oriented volumes), box framing."""
-    from .camera import Camera
+    from slicer.model.camera import Camera
 
     return Camera.fit(volume, **_camera_fields(args))
 
 
 def _turntable_cameras(args, volume):
     """``--frames`` cameras a turn about the orbit axis apart, one framing for all of them."""
-    from .camera import Camera
+    from slicer.model.camera import Camera
 
     return Camera.turntable(volume, args.frames, **_camera_fields(args))
 
@@ -755,7 +755,7 @@ def _with_tf(classification, tf, table_path):
     """The classification with the loaded TF and, from ``table_path``, the table."""
     from dataclasses import replace
 
-    from .options import check_table
+    from slicer.model.options import check_table
 
     table = None
     if table_path:
@@ -765,8 +765,8 @@ def _with_tf(classification, tf, table_path):
 
 
 def _lighting(args):
-    """The :class:`slicer.lighting.Lighting` of --shading and its options, or None."""
-    from .lighting import Lighting, parse_light
+    """The :class:`slicer.model.lighting.Lighting` of --shading and its options, or None."""
+    from slicer.model.lighting import Lighting, parse_light
 
     light = parse_light(args.light)      # checked even without --shading: a typo is an error
     if not args.shading and args.compositing != "iso":     # surfaces are always shaded
@@ -947,13 +947,13 @@ def _render_frame(args, volume, camera, classification, sampling):
     if args.scheduler is None and args.workers is None:
         if args.blocks is not None:
             raise InputError("--blocks needs --scheduler ADDRESS or --workers N; add one or drop --blocks")
-        from .renderer import Renderer
+        from slicer.render.renderer import Renderer
 
         with Renderer() as renderer:
             return renderer.render(volume, camera, classification, sampling)
     if args.scheduler is not None and args.workers is not None:
         raise InputError("give --scheduler ADDRESS or --workers N, not both")
-    from . import distributed as sd
+    from slicer.render import distributed as sd
 
     source = volume
     if not args.volume.startswith(SYNTHETIC_PREFIX):
@@ -985,7 +985,7 @@ def _local_cluster_frame(sd, workers, scene, blocks):
 
 
 def cmd_render(args):
-    from . import image
+    from slicer.io import image
 
     _check_output(args.output, args.force, image.STILL_SUFFIXES, "a render")
     _check_annotations(args)
@@ -1047,8 +1047,8 @@ def _animate(args, what, cameras_for):
 
     ``cameras_for(args, volume) -> (cameras, fps)``.
     """
-    from . import image
-    from .renderer import Renderer
+    from slicer.io import image
+    from slicer.render.renderer import Renderer
 
     _check_output(args.output, args.force, MOVIE_SUFFIXES, f"a {what}")
     image.check_animation_timing(12.0 if args.fps is None else args.fps, args.loop, fps_name="--fps",
@@ -1103,18 +1103,18 @@ def _check_movie_size(output, camera):
 
 def _save_movie(output, frames, *, fps, loop, background, force):
     if output.lower().endswith(".mp4"):
-        from .movie import save_mp4
+        from slicer.io.movie import save_mp4
         return save_mp4(output, frames, fps=fps, background=background, force=force)
-    from . import image
+    from slicer.io import image
     return image.save_animation(output, frames, fps=fps, loop=loop, background=background, force=force)
 
 
 def _movie_cameras(args, volume):
     """The movie's cameras and fps: along ``--path``, or a turntable from ``--azimuth``."""
     if args.path is None:
-        from .camera import Camera
+        from slicer.model.camera import Camera
         return Camera.turntable(volume, args.frames or 36, **_camera_fields(args)), args.fps or 12.0
-    from .movie import load_camera_path
+    from slicer.io.movie import load_camera_path
     path = load_camera_path(args.path, frames=args.frames, fps=args.fps)
     base = _camera(args, volume)
     return path.cameras(volume, view=args.view, width=base.width, height=base.height,
@@ -1126,7 +1126,7 @@ def cmd_movie(args):
 
 
 def cmd_demo(args):
-    from .demo import save_demo
+    from slicer.app.demo import save_demo
 
     _check_output(args.output, args.force, (".png",), "the demo")
     t0 = time.perf_counter()
@@ -1141,7 +1141,7 @@ def cmd_demo(args):
 
 
 def cmd_view(args):
-    from .viewer import run_viewer
+    from slicer.app.viewer import run_viewer
 
     if args.demo and args.volume:
         raise InputError("give either VOLUME or --demo, not both")
@@ -1154,7 +1154,7 @@ def cmd_view(args):
         raise InputError("the viewer needs an opaque --background colour, not 'none'")
     classification, sampling = _render_options(args)
     if args.demo:
-        from .demo import demo_scene
+        from slicer.app.demo import demo_scene
 
         volume, tf = demo_scene()
         if args.tf:
@@ -1175,7 +1175,7 @@ def cmd_view(args):
 
 def cmd_info(args):
     if args.volume is None:
-        from .context import context_info, create_context
+        from slicer.gl.context import context_info, create_context
 
         ctx = create_context()
         try:
@@ -1302,7 +1302,7 @@ def main(argv=None):
             signal.signal(signal.SIGINT, signal.SIG_IGN)
         print(f"{command}: interrupted; nothing was written", file=sys.stderr)
         return 130
-    except InputError as exc:          # slicer.context.ContextError is one too
+    except InputError as exc:          # slicer.gl.context.ContextError is one too
         message = " ".join(str(exc).split()) or "invalid input (no reason given)"
         print(f"{command}: {message}", file=sys.stderr)
         return 2

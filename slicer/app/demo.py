@@ -12,7 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import image
+from slicer.io import image
 
 __all__ = ["DEMO_PRESET", "DEMO_VIEW", "demo_scene", "render_demo", "save_demo"]
 
@@ -30,14 +30,14 @@ def demo_scene(n=41):
 
     Returns
     -------
-    volume : slicer.volume.Volume
+    volume : slicer.model.volume.Volume
         ``marschner_lobb(n)``: float32 in [0, 1] on the box [-1, 1]^3.
     tf : preint.transfer.TransferFunction
         The ``spikes`` preset (domain [0, 1], matching the volume's values).
     """
     from preint.tfio import load_tf
 
-    from .synthetic import marschner_lobb
+    from slicer.io.synthetic import marschner_lobb
 
     return marschner_lobb(n), load_tf(DEMO_PRESET)
 
@@ -62,7 +62,7 @@ def render_demo(*, size=320, slices=None, reference=True, renderer=None):
         Slices for both methods; default one slice per voxel (``rate=1``).
     reference : bool
         Add a third panel: pre-integrated at ``REFERENCE_FACTOR`` times the slices.
-    renderer : slicer.renderer.Renderer, optional
+    renderer : slicer.render.renderer.Renderer, optional
         Reuse an existing renderer (its GL context); one is created and released otherwise.
 
     Returns
@@ -74,9 +74,9 @@ def render_demo(*, size=320, slices=None, reference=True, renderer=None):
         ``panels`` (column ranges ``(x0, x1)`` of each panel; rows ``LABEL_HEIGHT`` to the end)
         and ``renders`` (the float RGBA renders, premultiplied).
     """
-    from .camera import Camera
-    from .options import Classification, Sampling
-    from .renderer import Renderer
+    from slicer.model.camera import Camera
+    from slicer.model.options import Classification, Sampling
+    from slicer.render.renderer import Renderer
 
     volume, tf = demo_scene()
     camera = Camera.fit(volume.extent, width=size, height=size, **DEMO_VIEW)

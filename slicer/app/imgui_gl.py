@@ -16,7 +16,7 @@ import ctypes
 import moderngl
 import numpy as np
 
-from .glsl import program_sources
+from slicer.gl.glsl import program_sources
 
 __all__ = ["ImGuiGL", "VERTEX_BYTES", "INDEX_BYTES"]
 

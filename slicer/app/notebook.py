@@ -1,9 +1,9 @@
 """Jupyter: :func:`show` a volume as a widget you orbit and zoom with the mouse.
 
 The view is a ``jupyter_rfb.RemoteFrameBuffer`` (the remote frame buffer pygfx
-and vispy use): the kernel renders each frame headless (EGL, :mod:`slicer.context`)
+and vispy use): the kernel renders each frame headless (EGL, :mod:`slicer.gl.context`)
 and sends it as an image; pointer and wheel events come back as dicts to
-:meth:`VolumeView.handle_event`, which moves a :class:`slicer.viewer.ViewState`
+:meth:`VolumeView.handle_event`, which moves a :class:`slicer.app.viewer.ViewState`
 exactly as the desktop viewer does (drag orbits, wheel zooms).  :func:`show` puts
 ipywidgets controls above it: preset, method and slice count.  Needs the
 ``notebook`` extra (jupyter_rfb, ipywidgets).
@@ -19,8 +19,8 @@ from dataclasses import replace
 
 from preint.errors import InputError
 
-from .camera import Camera
-from .options import METHODS
+from slicer.model.camera import Camera
+from slicer.model.options import METHODS
 
 __all__ = ["show", "VolumeView", "WHEEL_PIXELS_PER_STEP"]
 
@@ -36,7 +36,7 @@ except ImportError:     # the notebook extra is optional: VolumeView refuses to 
 
 def _need_rfb():
     if _RFB is None:
-        raise InputError("slicer.notebook needs jupyter_rfb and ipywidgets; install them with "
+        raise InputError("slicer.app.notebook needs jupyter_rfb and ipywidgets; install them with "
                          "`pip install preint-slicer[notebook]`")
 
 
@@ -46,8 +46,8 @@ class VolumeView(_RFB or object):
     def __init__(self, volume, classification, sampling, *, size, background, renderer=None):
         _need_rfb()
         super().__init__(css_width=f"{size[0]}px", css_height=f"{size[1]}px")
-        from .renderer import Renderer
-        from .viewer import ViewState
+        from slicer.render.renderer import Renderer
+        from slicer.app.viewer import ViewState
         cam = Camera.fit(volume.extent, width=size[0], height=size[1], azimuth=30.0,
                          elevation=20.0, target=tuple(volume.center))
         self.volume, self.background = volume, background
@@ -79,7 +79,7 @@ class VolumeView(_RFB or object):
 
     def get_frame(self):
         """The current view as ``(H, W, 3)`` uint8 sRGB over the background."""
-        from .image import to_display
+        from slicer.io.image import to_display
         frame = self.renderer.render(self.volume, self.state.camera(), *self.state.frame_options())
         self.last_info = frame.info
         return to_display(frame.image, background=self.background)
@@ -115,7 +115,7 @@ def show(volume, tf, *, size=(320, 240), background=(0.0, 0.0, 0.0), presets=Non
 
     Parameters
     ----------
-    volume : slicer.volume.Volume
+    volume : slicer.model.volume.Volume
     tf : preint.transfer.TransferFunction or str
         A TF or a preset name.
     size : (width, height)
@@ -136,7 +136,7 @@ def show(volume, tf, *, size=(320, 240), background=(0.0, 0.0, 0.0), presets=Non
     _need_rfb()
     import ipywidgets
     from preint.presets import get_preset, list_presets
-    from .options import split_options
+    from slicer.model.options import split_options
     names = sorted(presets or list_presets())
     start = tf if isinstance(tf, str) else None
     tf = get_preset(tf) if isinstance(tf, str) else tf

@@ -1,10 +1,10 @@
-"""Interactive viewer: a glfw window showing :class:`slicer.renderer.Renderer` frames.
+"""Interactive viewer: a glfw window showing :class:`slicer.render.renderer.Renderer` frames.
 
 The renderer draws into its own float framebuffer and leaves the frame there
 (``Renderer.render(..., read=False)``: no read-back); the viewer draws that texture with one
 full-window triangle (``shaders/viewer_blit.glsl``), finishing the scalar modes as the renderer
 does, compositing over the background and sRGB-encoding exactly as
-:func:`slicer.image.to_display` does, so a screenshot equals a saved render of the same view.
+:func:`slicer.io.image.to_display` does, so a screenshot equals a saved render of the same view.
 
 Controls: drag orbits (azimuth/elevation), the wheel zooms, ``2``/``3`` pick 2D/3D slicing,
 ``p``/``r`` pre-integrated/Riemann, ``c`` cycles compositing, ``+``/``-`` change the slice count,
@@ -34,8 +34,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .camera import PATIENT_FRAME, VIEWS, Camera
-from .options import Classification, Clipping, Isosurfaces, Sampling
+from slicer.model.camera import PATIENT_FRAME, VIEWS, Camera
+from slicer.model.options import Classification, Clipping, Isosurfaces, Sampling
 
 __all__ = ["ViewState", "Viewer", "run_viewer", "parse_script",
            "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP", "CLIP_STEP", "VIEW_CYCLE",
@@ -55,9 +55,9 @@ PACK_CYCLE = (1, 2, 4, 8)
 COMPOSITING_CYCLE = ("over", "under", "mip", "minip", "xray")
 #: ``,``/``.`` move the iso values by this fraction of the data range.
 ISO_STEP = 0.01
-#: "v" steps through the named views in this order (slicer.camera.VIEWS).
+#: "v" steps through the named views in this order (slicer.model.camera.VIEWS).
 VIEW_CYCLE = ("anterior", "left", "posterior", "right", "superior", "inferior")
-#: How the blit shader finishes the renderer's raw target (slicer.passes.finish, on the GPU).
+#: How the blit shader finishes the renderer's raw target (slicer.gl.passes.finish, on the GPU).
 BLIT_MODES = {"over": 0, "under": 0, "iso": 0, "mip": 1, "minip": 1, "xray": 2}
 
 
@@ -71,10 +71,10 @@ class ViewState:
     camera : Camera
         The starting view; its azimuth, elevation, roll, projection, fov, size, target and
         orbit frame are kept (the framing is the bounding sphere's: steady while orbiting).
-    sampling : slicer.options.Sampling
+    sampling : slicer.model.options.Sampling
         Method, slicing, compositing, slices/rate, jitter; keys change it with
         :func:`dataclasses.replace`.
-    classification : slicer.options.Classification, optional
+    classification : slicer.model.options.Classification, optional
         TF, table options, lighting ("l" toggles it), iso values (kept as :attr:`iso`,
         drawn with ``compositing="iso"``).
     zoom : float
@@ -98,7 +98,7 @@ class ViewState:
         self._data_range = data_range
         self._before_iso = "over" if sampling.compositing == "iso" else sampling.compositing
         # What "l" switches on: the given lighting, else the defaults.
-        from .lighting import Lighting
+        from slicer.model.lighting import Lighting
         self._lighting = classification.lighting or Lighting()
         #: The "k" clip plane ``(nx, ny, nz, d)`` (world, keeps ``n . p >= d``), or None.
         self.clip_plane = None
@@ -124,7 +124,7 @@ class ViewState:
         self.view = None
 
     def show_view(self, name):
-        """Jump to a named view (:data:`slicer.camera.VIEWS`): the patient frame, roll 0."""
+        """Jump to a named view (:data:`slicer.model.camera.VIEWS`): the patient frame, roll 0."""
         self.frame, self.view, self.roll = PATIENT_FRAME, name, 0.0
         self.azimuth, self.elevation = VIEWS[name]
 
@@ -359,10 +359,10 @@ class Viewer:
 
     Parameters
     ----------
-    volume : slicer.volume.Volume
-    classification : slicer.options.Classification
+    volume : slicer.model.volume.Volume
+    classification : slicer.model.options.Classification
         The TF and its options.
-    sampling : slicer.options.Sampling
+    sampling : slicer.model.options.Sampling
     camera : Camera
         The starting view; its size is the window size in pixels.
     background : (3,) float
@@ -370,7 +370,7 @@ class Viewer:
     visible : bool
         Show the window (False keeps it hidden, e.g. for scripted screenshots).
     panels : bool
-        Dear ImGui panels (:mod:`slicer.viewer_ui`: the TF editor, options, readout);
+        Dear ImGui panels (:mod:`slicer.app.viewer_ui`: the TF editor, options, readout);
         needs imgui-bundle (the ``view`` extra).  With panels the renderer keeps a
         live table (``Renderer(live_tables=True)``): TF edits re-bake only what they change.
     """
@@ -378,9 +378,9 @@ class Viewer:
     def __init__(self, volume, classification, sampling=Sampling(), *, camera,
                  background=(0.0, 0.0, 0.0), zoom=1.0, visible=True, panels=False):
         glfw = self._glfw = _import_glfw()
-        from .context import ContextError, create_window_context
-        from .glsl import program_sources
-        from .renderer import Renderer
+        from slicer.gl.context import ContextError, create_window_context
+        from slicer.gl.glsl import program_sources
+        from slicer.render.renderer import Renderer
 
         self.volume = volume
         self.state = ViewState(volume.extent, camera, sampling, classification, zoom=zoom,
@@ -490,7 +490,7 @@ class Viewer:
         info = self._frame_info
         if info is None or not self.state.sampling.classifies:
             return
-        from .picking import scalar_at_pixel
+        from slicer.app.picking import scalar_at_pixel
         self.readout["cursor_scalar"] = scalar_at_pixel(
             self.volume, self.state.camera(), x, y, tf=self.state.classification.tf,
             scalar_range=info.scalar_range)
@@ -547,7 +547,7 @@ class Viewer:
         return np.frombuffer(data, dtype=np.uint8).reshape(height, width, 3)[::-1].copy()
 
     def save_screenshot(self, path, *, force=False):
-        from .image import save_png_pixels
+        from slicer.io.image import save_png_pixels
 
         return save_png_pixels(path, self.screenshot(), force=force)
 
@@ -654,7 +654,7 @@ def _panel_host(ctx, volume, state, camera):
     except ImportError:
         raise InputError("the viewer's panels need imgui-bundle; install it with `pip install "
                          "preint-slicer[view]`, or pass --no-panels") from None
-    from .viewer_ui import PanelHost
+    from slicer.app.viewer_ui import PanelHost
     return PanelHost(ctx, volume, state, (camera.width, camera.height))
 
 

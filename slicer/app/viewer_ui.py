@@ -2,7 +2,7 @@
 
 Immediate mode: :meth:`ViewerUI.draw` runs once per window frame between
 ``imgui.new_frame()`` and ``imgui.render()``; it reads and changes the viewer's
-:class:`slicer.viewer.ViewState` and :class:`slicer.tfedit.TFEditor` and returns
+:class:`slicer.app.viewer.ViewState` and :class:`slicer.app.tfedit.TFEditor` and returns
 True when the volume must be rendered again.  Pointer events reach the TF canvas
 only through ImGui's input (``io.add_mouse_*_event``), so scripted events and the
 mouse take the same path.
@@ -23,7 +23,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .options import COMPOSITING, METHODS, SLICINGS
+from slicer.model.options import COMPOSITING, METHODS, SLICINGS
 
 __all__ = ["ViewerUI", "PanelHost", "editable_tf", "TF_PANEL_HEIGHT", "CANVAS_HEIGHT", "srgb_bytes"]
 
@@ -44,8 +44,8 @@ class ViewerUI:
 
     Parameters
     ----------
-    state : slicer.viewer.ViewState
-    editor : slicer.tfedit.TFEditor
+    state : slicer.app.viewer.ViewState
+    editor : slicer.app.tfedit.TFEditor
     size : (width, height)
         The window's size in pixels (panels are laid out in it).
     """
@@ -287,9 +287,9 @@ class PanelHost:
     ----------
     ctx : moderngl.Context
         The window's context.
-    volume : slicer.volume.Volume
+    volume : slicer.model.volume.Volume
         For the histogram and the editable TF.
-    state : slicer.viewer.ViewState
+    state : slicer.app.viewer.ViewState
         Its classification's TF is replaced by the editor's on every edit.
     size : (width, height)
         Window size in pixels.
@@ -298,8 +298,8 @@ class PanelHost:
     def __init__(self, ctx, volume, state, size):
         from imgui_bundle import imgui
 
-        from .imgui_gl import ImGuiGL
-        from .tfedit import TFEditor, histogram
+        from slicer.app.imgui_gl import ImGuiGL
+        from slicer.app.tfedit import TFEditor, histogram
         self.imgui, self.state = imgui, state
         self.context = imgui.create_context()
         io = imgui.get_io()

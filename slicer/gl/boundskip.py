@@ -3,7 +3,7 @@
 A bricked "mip" frame composites with ``MAX`` (the colour and the index target alike), which
 does not depend on the drawing order, so bricks may be drawn by decreasing *bound* (the
 largest normalised scalar ``t`` any of their segments reads: the brick's range over its
-nodes and apron, :func:`slicer.bricks.brick_ranges`) instead of by visibility.  They are
+nodes and apron, :func:`slicer.plan.bricks.brick_ranges`) instead of by visibility.  They are
 drawn in groups (:func:`bound_groups`); after each group a full-screen pass
 (``shaders/bound_mark.glsl``) writes ``1 - m`` into depth, ``m`` the running maximum, and
 every vertex of the next group sits at window depth ``1 - g - MARGIN``, ``g`` the group's
@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .depthmark import MARK_UNIT, MarkTargets
-from .glsl import program_sources
+from slicer.gl.depthmark import MARK_UNIT, MarkTargets
+from slicer.gl.glsl import program_sources
 
 __all__ = ["BoundSkipper", "bound_groups", "MARGIN", "GROUPS"]
 

@@ -1,8 +1,8 @@
 """Planes drawn in parts with a depth mark between parts: the early depth test then rejects
 fragments before shading where the mark says they cannot change the pixel.
 
-Shared by early ray termination (:mod:`slicer.termination`: depth 0 where the pixel is
-opaque) and MIP/MinIP skipping by bound (:mod:`slicer.boundskip`: depth from the running
+Shared by early ray termination (:mod:`slicer.gl.termination`: depth 0 where the pixel is
+opaque) and MIP/MinIP skipping by bound (:mod:`slicer.gl.boundskip`: depth from the running
 result).  The mark is a full-screen pass that reads the colour target (texture unit 7)
 into a framebuffer with only the depth attachment, so it never samples the attachment it
 writes; the planes' framebuffer tests that depth without writing it.
@@ -42,7 +42,7 @@ class MarkTargets:
         pass, depth function of the planes' test against the mark (cleared to 1))``;
         ``before(part)``: called before each part is drawn (its
         uniforms); ``render(vao_planes, first, part)``: draws a part instead of one draw call
-        (streamed bricks bind a window per brick, :mod:`slicer.streaming`).  Leaves depth
+        (streamed bricks bind a window per brick, :mod:`slicer.gl.streaming`).  Leaves depth
         testing off and the depth function ``<``.
         """
         ctx = self.ctx

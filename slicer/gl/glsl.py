@@ -1,4 +1,4 @@
-"""GLSL sources from ``slicer/shaders/*.glsl`` (package data), with ``#define`` variants.
+"""GLSL sources from ``slicer/gl/shaders/*.glsl`` (package data), with ``#define`` variants.
 
 One program per file, split by ``#if defined VERTEX_SHADER / #elif defined
 FRAGMENT_SHADER``; variants are ``#define`` lines inserted right after
@@ -14,16 +14,16 @@ __all__ = ["shader_source", "program_sources", "available_shaders"]
 
 def available_shaders():
     """Names (without ``.glsl``) of the shader files shipped with the package."""
-    folder = resources.files("slicer") / "shaders"
+    folder = resources.files("slicer.gl") / "shaders"
     return sorted(f.name[:-5] for f in folder.iterdir() if f.name.endswith(".glsl"))
 
 
 @functools.lru_cache(maxsize=None)
 def shader_source(name):
-    """The text of ``slicer/shaders/<name>.glsl``; ``KeyError`` naming the known shaders if missing."""
-    path = resources.files("slicer") / "shaders" / f"{name}.glsl"
+    """The text of ``slicer/gl/shaders/<name>.glsl``; ``KeyError`` naming the known shaders if missing."""
+    path = resources.files("slicer.gl") / "shaders" / f"{name}.glsl"
     if not path.is_file():
-        raise KeyError(f"no shader {name!r} in slicer/shaders; known shaders: "
+        raise KeyError(f"no shader {name!r} in slicer/gl/shaders; known shaders: "
                        f"{', '.join(available_shaders())}")
     return path.read_text(encoding="utf-8")
 

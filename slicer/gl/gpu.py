@@ -14,7 +14,7 @@ on the data array), 2D stacks, the gradient texture, the jitter noise, and
 the gradient stacks (lighting with 2D slicing), and
 least-recently-used caches of pre-integration tables and TF textures.  Every texture is
 checked against the context's limits before it is made and against the GL error state after
-(:mod:`slicer.gllimits`): a texture the driver refused never reaches a frame.
+(:mod:`slicer.gl.gllimits`): a texture the driver refused never reaches a frame.
 """
 from __future__ import annotations
 
@@ -27,8 +27,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .frameplan import STACK_AXES
-from .gllimits import GlLimits, check_texture, checked
+from slicer.plan.frameplan import STACK_AXES
+from slicer.gl.gllimits import GlLimits, check_texture, checked
 
 __all__ = ["GL_VALUE_SCALES", "GL_VALUE_OFFSETS", "GL_TEXEL_BYTES", "TEXTURE_DTYPES",
            "value_scale", "value_offset", "texture_nbytes", "check_gl_limits", "texture_data",
@@ -75,7 +75,7 @@ def check_gl_limits(volume, *, max_3d_texture_size, memory_budget_bytes):
 
     Parameters
     ----------
-    volume : slicer.volume.Volume
+    volume : slicer.model.volume.Volume
     max_3d_texture_size : int
         ``GL_MAX_3D_TEXTURE_SIZE`` of the context (texels per axis).
     memory_budget_bytes : int
@@ -139,11 +139,11 @@ def coefficient_shape(volume):
 def coefficient_data(volume, filter):
     """The (nz + 2, ny + 2, nx + 2) float32 texels of ``filter`` ("cubic" or "bspline"), raw units.
 
-    "cubic": the interpolating prefilter's coefficients (:func:`slicer.prefilter.prefilter_block`
+    "cubic": the interpolating prefilter's coefficients (:func:`slicer.numeric.prefilter.prefilter_block`
     over the whole volume, nodes -1 .. n: the mirrored pad included); "bspline": the data itself,
     mirror-padded (B-spline smoothing).  The shader maps texel 0 to node -1.
     """
-    from .prefilter import pad_mirror, prefilter_block
+    from slicer.numeric.prefilter import pad_mirror, prefilter_block
     if filter == "cubic":
         return prefilter_block(volume.data, (-1, -1, -1), volume.shape_xyz)
     nz, ny, nx = volume.data.shape     # read by slices: the data may be a lazy array
@@ -265,7 +265,7 @@ class GpuResources:
 
     @property
     def limits(self) -> GlLimits:
-        """The context's allocation limits (:class:`slicer.gllimits.GlLimits`), read once."""
+        """The context's allocation limits (:class:`slicer.gl.gllimits.GlLimits`), read once."""
         if self._limits is None:
             self._limits = GlLimits.of(self.ctx)
         return self._limits
@@ -373,10 +373,10 @@ class GpuResources:
         return tex
 
     def gradient_texture(self, volume):
-        """RGB32F node gradients (slicer.gradients) in the box frame, cached with the volume."""
+        """RGB32F node gradients (slicer.numeric.gradients) in the box frame, cached with the volume."""
         self._same_volume(volume)
         if self.gradient_tex is None:
-            from .gradients import node_gradients
+            from slicer.numeric.gradients import node_gradients
             check_texture(f"the gradient texture of shading volume {volume.name!r} (RGB32F, 12 bytes "
                           "per voxel)",
                           volume.shape_xyz, 12, kind="3d", limits=self.limits,
@@ -401,7 +401,7 @@ class GpuResources:
         self._same_volume(volume)
         tex = self.gradient_stacks.get(axis)
         if tex is None:
-            from .gradients import node_gradients
+            from slicer.numeric.gradients import node_gradients
             col, row = STACK_AXES[axis]
             shape = volume.shape_xyz
             size = (shape[col], shape[row], shape[axis])

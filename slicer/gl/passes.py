@@ -56,7 +56,7 @@ ARRAY_UNIFORMS = frozenset({"u_clip", "u_iso_level", "u_iso_color"})
 #: Texture units of the samplers.
 SAMPLER_UNITS = {"u_volume": 0, "u_table": 1, "u_tf": 1, "u_first": 2, "u_gradient": 3,
                  "u_table_back": 4, "u_noise": 5, "u_next_nonzero": 6, "u_brick_steps": 8}
-# Unit 7 is the marking passes' colour target (slicer.depthmark.MARK_UNIT).
+# Unit 7 is the marking passes' colour target (slicer.gl.depthmark.MARK_UNIT).
 
 
 def shader_defines(sampling, *, perspective, lit, clip=0, iso=0):
@@ -129,8 +129,8 @@ def draw(ctx, targets, blend, vaos, counts, *, mirrored, size, hooks=None):
     """Pass 1 (planes into colour + index) then pass 2 (cap into colour, reading the index).
 
     ``hooks`` may replace either pass's one draw call: ``hooks["planes"](vao_planes,
-    first=n_cap, blend=blend.planes)`` (early ray termination, :mod:`slicer.termination`;
-    streamed bricks, :mod:`slicer.streaming`) and ``hooks["cap"](vao_cap, first=0,
+    first=n_cap, blend=blend.planes)`` (early ray termination, :mod:`slicer.gl.termination`;
+    streamed bricks, :mod:`slicer.gl.streaming`) and ``hooks["cap"](vao_cap, first=0,
     count=n_cap)`` (streamed bricks).
     """
     vao_planes, vao_cap = vaos

@@ -25,11 +25,11 @@ that pixel were skipped as empty, and the cap runs through skipped segments only
 exactly nothing ("over"/"under": discarded), and its scalar reads the empty value ("mip",
 "xray": t = 0; "minip": t = 1) as an empty brick's cap does (docs/bricks.md).
 
-Block renders (:mod:`slicer.blocks`) bind their window (the block's nodes plus apron) from the
+Block renders (:mod:`slicer.plan.blocks`) bind their window (the block's nodes plus apron) from the
 same cache.  Functions here work outside the renderer too: :func:`upload_window` makes
 the textures of nodes ``[lo, hi]`` and :meth:`Window.use` binds them and sets the window
 uniforms on a program.  Regions are read as ``volume.data[z0:z1, y0:y1, x0:x1]``
-(:func:`slicer.volume.read_block`), which works for arrays, memory maps and lazy arrays alike.
+(:func:`slicer.model.volume.read_block`), which works for arrays, memory maps and lazy arrays alike.
 """
 from __future__ import annotations
 
@@ -42,10 +42,10 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .gllimits import check_texture, checked
-from .gpu import GL_TEXEL_BYTES, _dtype_name, linear_clamped, texture_data
-from .passes import SAMPLER_UNITS, set_uniform
-from .volume import read_block          # nodes [lo, hi] of a volume (arrays, memory maps, lazy)
+from slicer.gl.gllimits import check_texture, checked
+from slicer.gl.gpu import GL_TEXEL_BYTES, _dtype_name, linear_clamped, texture_data
+from slicer.gl.passes import SAMPLER_UNITS, set_uniform
+from slicer.model.volume import read_block          # nodes [lo, hi] of a volume (arrays, memory maps, lazy)
 
 __all__ = ["read_block", "z_slabs", "window_gradients", "texture_footprint",
            "window_nbytes", "coefficient_nodes", "coefficient_block", "CoefficientArray",
@@ -70,12 +70,12 @@ def z_slabs(data, *, slab_bytes=64 * 2 ** 20):
 def window_gradients(volume, lo, hi):
     """``(nz, ny, nx, 3)`` float32 node gradients of nodes ``[lo, hi]``, equal to the whole volume's.
 
-    :func:`slicer.gradients.node_gradients` of the window widened by one node of halo
+    :func:`slicer.numeric.gradients.node_gradients` of the window widened by one node of halo
     (clamped to the volume, where the one-sided border rule then applies as for the whole
     volume), cropped back: central differences read one neighbour, so every value is the
     whole volume's bit for bit.
     """
-    from .gradients import node_gradients
+    from slicer.numeric.gradients import node_gradients
     lo, hi = np.asarray(lo, int), np.asarray(hi, int)
     glo, ghi = _halo(volume, lo, hi)
     grad = node_gradients(read_block(volume, glo, ghi), volume.spacing)
@@ -132,11 +132,11 @@ def coefficient_nodes(volume, lo, hi, *, lit=False):
 def coefficient_block(volume, filter, clo, chi):
     """``(coefficients, read_bytes)``: float32 ``(z, y, x)`` coefficients of nodes ``[clo, chi]``.
 
-    "cubic": :func:`slicer.prefilter.prefilter_block` over the nodes plus its halo
-    (:data:`slicer.prefilter.HALO`; nodes -1 and n are the mirrored pad); "bspline": the data
+    "cubic": :func:`slicer.numeric.prefilter.prefilter_block` over the nodes plus its halo
+    (:data:`slicer.numeric.prefilter.HALO`; nodes -1 and n are the mirrored pad); "bspline": the data
     themselves (mirrored at -1 and n).  ``read_bytes``: the voxel bytes read.
     """
-    from .prefilter import HALO, _mirror, prefilter_block
+    from slicer.numeric.prefilter import HALO, _mirror, prefilter_block
     n = np.asarray(volume.shape_xyz)
     clo, chi = np.asarray(clo, int), np.asarray(chi, int)
     lo = np.maximum(np.minimum(clo, _mirror(clo, n)), 0)
@@ -154,9 +154,9 @@ def coefficient_block(volume, filter, clo, chi):
 class CoefficientArray:
     """The B-spline coefficients of a volume as a lazy ``(nz, ny, nx)`` array, prefiltered per read.
 
-    ``coef[z0:z1, y0:y1, x0:x1]`` runs :func:`slicer.prefilter.prefilter_block` over that
+    ``coef[z0:z1, y0:y1, x0:x1]`` runs :func:`slicer.numeric.prefilter.prefilter_block` over that
     block plus its halo, so brick ranges of a streamed cubic frame
-    (:func:`slicer.bricks.brick_ranges`, one z window at a time) never prefilter, nor hold,
+    (:func:`slicer.plan.bricks.brick_ranges`, one z window at a time) never prefilter, nor hold,
     the whole volume: a memory-mapped volume stays streamable.  Equal to the whole-volume
     prefilter within ``|POLE|^HALO`` of the data's scale.
     """
@@ -168,7 +168,7 @@ class CoefficientArray:
         self.ndim = 3
 
     def __getitem__(self, index):
-        from .prefilter import prefilter_block
+        from slicer.numeric.prefilter import prefilter_block
         if not isinstance(index, tuple) or len(index) != 3 or \
                 not all(isinstance(s, slice) and s.step in (None, 1) for s in index):
             raise InputError(f"CoefficientArray reads blocks coef[z0:z1, y0:y1, x0:x1], got {index!r}; "
@@ -235,7 +235,7 @@ def upload_coefficient_window(ctx, volume, lo, hi, *, filter, lit=False, limits=
     (:func:`coefficient_block`: prefiltered over the window plus its halo for "cubic", the
     data for "bspline"); ``u_win_lo``/``u_win_shape`` stay the nodes ``[lo, hi]``.
     """
-    from .gllimits import GlLimits
+    from slicer.gl.gllimits import GlLimits
     limits = GlLimits.of(ctx) if limits is None else limits
     lo, hi = _checked_nodes(volume, lo, hi)
     clo, chi = coefficient_nodes(volume, lo, hi, lit=lit)
@@ -267,18 +267,18 @@ def upload_window(ctx, volume, lo, hi, *, gradient=False, limits=None):
     Parameters
     ----------
     ctx : moderngl.Context
-    volume : slicer.volume.Volume
+    volume : slicer.model.volume.Volume
     lo, hi : (3,) int
         First and last node per axis, ``0 <= lo < hi <= n - 1``.
     gradient : bool
         Also upload the window's node gradients (lighting).
-    limits : slicer.gllimits.GlLimits, optional
+    limits : slicer.gl.gllimits.GlLimits, optional
         Checked before allocating (default: the context's).
 
     Every texture is checked against the limits before it is made and against the GL
-    error state after (:func:`slicer.gllimits.checked`).
+    error state after (:func:`slicer.gl.gllimits.checked`).
     """
-    from .gllimits import GlLimits
+    from slicer.gl.gllimits import GlLimits
     limits = GlLimits.of(ctx) if limits is None else limits
     lo, hi = _checked_nodes(volume, lo, hi)
     shape = tuple(b - a + 1 for a, b in zip(lo, hi))
@@ -413,7 +413,7 @@ class WindowCache:
                 break
 
     def _limits(self):
-        from .gllimits import GlLimits
+        from slicer.gl.gllimits import GlLimits
         if self.limits is None:
             self.limits = GlLimits.of(self.ctx)
         return self.limits
@@ -440,7 +440,7 @@ def window_apron(full_slab, spacing, *, jitter, pack=1):
     one plane late (docs/bricks.md): ``ceil(reach / spacing) + 1`` nodes cover the
     trilinear footprint of every point read.
     """
-    from .bricks import apron_nodes
+    from slicer.plan.bricks import apron_nodes
     return apron_nodes((pack + (2.0 if jitter else 1.0)) * full_slab, spacing)
 
 
@@ -529,11 +529,11 @@ class StreamDraw:
     Parameters
     ----------
     cache : WindowCache
-    volume : slicer.volume.Volume
-    grid : slicer.bricks.BrickGrid
+    volume : slicer.model.volume.Volume
+    grid : slicer.plan.bricks.BrickGrid
     layout : ((K,) int, (K,) int)
         The drawn bricks in drawing order and their plane vertex counts
-        (:func:`slicer.bricks.plan_bricks`).
+        (:func:`slicer.plan.bricks.plan_bricks`).
     empty : (B,) bool
         Bricks skipped as empty (never read or uploaded).
     programs : (plane program, cap program)
@@ -565,7 +565,7 @@ class StreamDraw:
 
     def parts(self, per):
         """Drawn bricks grouped front to back into parts of about ``per`` vertices, for early
-        ray termination's marking between parts (:mod:`slicer.termination`):
+        ray termination's marking between parts (:mod:`slicer.gl.termination`):
         ``[(start, count, ((brick, start, count), ...))]`` (starts after the cap)."""
         parts, group, start, total = [], [], 0, 0
         for b, count in zip(self.order, self.counts):

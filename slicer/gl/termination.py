@@ -13,8 +13,8 @@ without depth, as before.
 """
 from __future__ import annotations
 
-from .depthmark import MARK_UNIT, MarkTargets
-from .glsl import program_sources
+from slicer.gl.depthmark import MARK_UNIT, MarkTargets
+from slicer.gl.glsl import program_sources
 
 __all__ = ["Terminator", "chunks", "chunk_vertices"]
 
@@ -49,7 +49,7 @@ class Terminator:
     def draw_planes(self, vao_planes, *, first, blend, parts, color, index, epsilon, render=None):
         """Draw the plane vertex ``parts`` (after ``first``), marking opaque pixels after each.
 
-        ``render``: draws one part (:meth:`slicer.streaming.StreamDraw.render_part`: streamed
+        ``render``: draws one part (:meth:`slicer.gl.streaming.StreamDraw.render_part`: streamed
         bricks, each with its window), else one draw call per part.
         """
         self.program["u_epsilon"].value = float(epsilon)

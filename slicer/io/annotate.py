@@ -1,6 +1,6 @@
 """Burned-in annotations for saved pictures: a TF colour bar and orientation letters.
 
-Both work on display pixels (``(H, W, 3)`` uint8 sRGB, :func:`slicer.image.to_display`) and
+Both work on display pixels (``(H, W, 3)`` uint8 sRGB, :func:`slicer.io.image.to_display`) and
 return a new array.
 
 * :func:`burn_colorbar`: a strip along the bottom, ``COLORBAR_HEIGHT`` pixels: its upper
@@ -43,7 +43,7 @@ def _image(pixels):
     arr = np.asarray(pixels)
     if arr.ndim != 3 or arr.shape[2] not in (3, 4) or arr.dtype != np.uint8:
         raise InputError(f"annotations need (H, W, 3 or 4) uint8 display pixels, got "
-                         f"{arr.dtype} {arr.shape}; pass slicer.image.to_display(...)")
+                         f"{arr.dtype} {arr.shape}; pass slicer.io.image.to_display(...)")
     return Image.fromarray(arr)
 
 
@@ -72,7 +72,7 @@ def burn_colorbar(pixels, tf, *, scalar_range, unit_distance=1.0):
     """``pixels`` with the TF's colour bar along the bottom (see the module docstring)."""
     from PIL import ImageDraw
 
-    from .image import to_srgb8
+    from slicer.io.image import to_srgb8
     arr = np.array(pixels, dtype=np.uint8)
     h, w = arr.shape[:2]
     if h < 3 * COLORBAR_HEIGHT or w < 8:

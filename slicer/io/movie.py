@@ -13,7 +13,7 @@ A camera path is a small JSON file::
 
 ``t`` is any increasing time (frames are spread evenly from the first to the
 last key, both included); the fields ``azimuth``, ``elevation``, ``roll``
-(degrees) and ``zoom`` (:meth:`slicer.camera.Camera.fit`) are interpolated
+(degrees) and ``zoom`` (:meth:`slicer.model.camera.Camera.fit`) are interpolated
 ``"linear"`` or ``"smooth"`` (Catmull-Rom through the keys); a field missing
 from a key keeps the previous key's value (default 0, zoom 1).  Angles are
 taken as written (0 -> 360 turns once).
@@ -61,7 +61,7 @@ def save_mp4(path, frames, *, fps=12.0, background=(0.0, 0.0, 0.0), force=False,
     except ImportError:
         raise InputError("MP4 output needs imageio-ffmpeg; install it with `pip install "
                          "preint-slicer[movie]`, or write a .gif or .png (APNG)") from None
-    from .image import parse_color, to_display
+    from slicer.io.image import parse_color, to_display
     if background is None:
         raise InputError("an MP4 has no transparency; give a background colour (not 'none')")
     background = parse_color(background)
@@ -108,11 +108,11 @@ class CameraPath:
         return {name: _interpolate(self.times, v, t, self.interpolation) for name, v in self.values.items()}
 
     def cameras(self, volume, *, view=None, **camera):
-        """One :class:`slicer.camera.Camera` per frame (``Camera.fit`` to ``volume``;
+        """One :class:`slicer.model.camera.Camera` per frame (``Camera.fit`` to ``volume``;
         ``view``: the named view the angles start from; ``camera``: width, height,
         projection, fov).  Sphere framing: the scale stays put along the path, so
         only the keyframes' zoom changes it."""
-        from .camera import Camera
+        from slicer.model.camera import Camera
         fields = self.sample()
         return [Camera.fit(volume, view=view, framing="sphere", zoom=float(fields["zoom"][k]),
                            azimuth=float(fields["azimuth"][k]), elevation=float(fields["elevation"][k]),

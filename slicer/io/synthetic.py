@@ -1,6 +1,6 @@
 """Synthetic volumes with known content, for tests, benchmarks and demos.
 
-All are :class:`slicer.volume.Volume` objects indexed ``data[z, y, x]``, with
+All are :class:`slicer.model.volume.Volume` objects indexed ``data[z, y, x]``, with
 nodes placed as in ``docs/conventions.md`` (box centred on the origin), except
 :func:`ct_head`, which is oriented: its ``affine`` places it in RAS+ patient mm.
 """
@@ -12,7 +12,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .volume import Volume
+from slicer.model.volume import Volume
 
 AXES = ("x", "y", "z")
 
@@ -209,7 +209,7 @@ def _ct_grid(shape, spacing):
     counts = _shape(shape)
     if spacing is None:
         return counts, tuple(f / (n - 1) for f, n in zip(CT_HEAD_FOV, counts))
-    from .volume import _check_spacing
+    from slicer.model.volume import _check_spacing
     return counts, _check_spacing(spacing, "ct_head")
 
 

@@ -5,7 +5,7 @@ Conventions (shared by the GL renderer and the CPU reference renderer)
 * World space is right-handed, in the volume's spacing units (e.g. mm).
   Unoriented volumes have their box centred on the origin; oriented ones sit
   where their affine puts them, in RAS+ patient millimetres (+x the
-  patient's right, +y anterior, +z superior; see :mod:`slicer.volume`).
+  patient's right, +y anterior, +z superior; see :mod:`slicer.model.volume`).
 * The camera orbits ``target`` (default: the box centre) in an *orbit frame*
   ``frame = (right0, up0, back0)``: three world unit vectors, right-handed.
   With ``azimuth = 0`` and ``elevation = 0`` the eye sits on ``back0`` and
@@ -134,7 +134,7 @@ class Camera:
         Parameters
         ----------
         box : Volume or (3,) float
-            A :class:`~slicer.volume.Volume` (its extent, placed by its
+            A :class:`~slicer.model.volume.Volume` (its extent, placed by its
             ``box_to_world``) or an extent ``(ex, ey, ez)``: an axis-aligned box
             centred on ``target`` (default the origin).
         view : str, optional

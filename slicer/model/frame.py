@@ -66,7 +66,7 @@ class LightingInfo(_Record):
 
 @dataclass
 class BrickInfo(_Record):
-    """A bricked frame (:mod:`slicer.bricks`): brick edge, grid, and what was drawn.
+    """A bricked frame (:mod:`slicer.plan.bricks`): brick edge, grid, and what was drawn.
 
     ``skipped`` counts bricks skipped as empty (``skip_empty``); ``skip_rule``
     says which rule applied (or why none did); ``update_ms`` is the time of
@@ -74,8 +74,8 @@ class BrickInfo(_Record):
     (0 when cached); ``outside`` counts bricks wholly outside the visible region
     (crop box, clip planes, near plane), which draw nothing and are not in ``drawn``;
     ``groups`` the plane draws of a bound-skipping "mip"/"minip" frame (``groups - 1``
-    full-screen marking passes between them, :mod:`slicer.boundskip`), else 0.
-    ``steps``: adaptive frames (``Sampling(adaptive=...)``, :mod:`slicer.adaptive`), the
+    full-screen marking passes between them, :mod:`slicer.gl.boundskip`), else 0.
+    ``steps``: adaptive frames (``Sampling(adaptive=...)``, :mod:`slicer.plan.adaptive`), the
     histogram ``{m: bricks}`` of the drawn bricks' slab multiples; None for uniform spacing;
     ``steps_ms`` the time of the spacing rule (ranges per ``m`` included when not cached).
     """
@@ -98,7 +98,7 @@ class BrickInfo(_Record):
 
 @dataclass
 class StreamInfo(_Record):
-    """A streamed frame (:mod:`slicer.streaming`): why, the budget, and what went up.
+    """A streamed frame (:mod:`slicer.gl.streaming`): why, the budget, and what went up.
 
     ``reason`` says why the frame streamed; ``budget_bytes`` is the window cache's budget
     (``Renderer.memory_budget_bytes``), ``cached_bytes`` what its windows hold after the
@@ -106,7 +106,7 @@ class StreamInfo(_Record):
     ``uploads``/``uploaded_bytes`` the windows (and their texel bytes) uploaded this frame,
     ``hits`` those found in the cache; ``apron`` the window's nodes beyond a brick per axis;
     ``finishes`` the ``ctx.finish()`` calls that let the driver free evicted windows (bytes in
-    the driver's memory, counting evicted windows until then: ``slicer.streaming.WindowCache``).
+    the driver's memory, counting evicted windows until then: ``slicer.gl.streaming.WindowCache``).
     """
 
     reason: str
@@ -133,8 +133,8 @@ class FrameInfo(_Record):
     ``fragments`` the samples that passed the depth test in the frame's passes
     (an occlusion query: shaded fragments), counted only by a
     ``Renderer(count_fragments=True)``, else None.
-    ``distributed`` the :class:`slicer.distributed.DistributedInfo` of a frame
-    rendered on Dask (:func:`slicer.distributed.render`), else None.
+    ``distributed`` the :class:`slicer.render.distributed.DistributedInfo` of a frame
+    rendered on Dask (:func:`slicer.render.distributed.render`), else None.
     ``filter`` the scalar's reconstruction ("linear", "cubic", "bspline");
     ``texel_exact`` whether trilinear filtering ran in the shader (``Sampling.texel_exact``);
     ``slabs_per_fragment`` the slabs each fragment integrated (``Sampling.slabs_per_fragment``:
@@ -168,8 +168,8 @@ class FrameInfo(_Record):
     streaming: StreamInfo | None = None
     fragments: int | None = None
     filter: str = "linear"
-    level: int | None = None      # the pyramid level drawn (slicer.lod), None: a single-level volume
-    distributed: object = None    # slicer.distributed.DistributedInfo of a frame rendered on Dask
+    level: int | None = None      # the pyramid level drawn (slicer.plan.lod), None: a single-level volume
+    distributed: object = None    # slicer.render.distributed.DistributedInfo of a frame rendered on Dask
     texel_exact: bool = False
     slabs_per_fragment: int = 1
 

@@ -3,7 +3,7 @@
 A *lazy array* is any object with ``.shape`` ``(nz, ny, nx)``, ``.dtype``,
 ``.ndim == 3`` and ``__getitem__(tuple of 3 slices)`` returning an array; zarr
 and dask arrays qualify.  :class:`LazyArray` wraps one for
-:class:`slicer.volume.Volume`: it applies the volume's dtype rules to each block
+:class:`slicer.model.volume.Volume`: it applies the volume's dtype rules to each block
 as it is read (so ``LazyArray.dtype`` is what the renderer sees), and offers
 :meth:`LazyArray.blocks`, chunk-aligned blocks of bounded size for reductions
 (data range, fraction outside a range, downsampling) that never hold the whole

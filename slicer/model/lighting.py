@@ -1,7 +1,7 @@
 """Blinn-Phong local illumination of the emission-absorption model (see docs/lighting.md).
 
 At a point with normal ``N = g / max(|g|, g_floor)`` (``g`` the trilinearly
-interpolated node gradient of the raw scalar, see :mod:`slicer.gradients`),
+interpolated node gradient of the raw scalar, see :mod:`slicer.numeric.gradients`),
 light direction ``L`` (towards the light) and view direction ``V`` (towards
 the eye, per ray), ``H = (L + V)/|L + V|``:
 

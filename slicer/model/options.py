@@ -265,7 +265,7 @@ class Sampling:
     slicing : {"3d", "2d"}
         View-aligned planes through a 3D texture, or object-aligned 2D stacks.
     compositing : {"over", "under", "mip", "minip", "xray", "iso"}
-        See :mod:`slicer.renderer` for what each writes; "iso" draws the
+        See :mod:`slicer.render.renderer` for what each writes; "iso" draws the
         surfaces of ``Classification.iso`` (3D slicing).
     slices : int, optional
         Slabs across the box's depth along the plane normal; overrides ``rate``.
@@ -273,7 +273,7 @@ class Sampling:
         Without ``slices``: 3d uses the spacing ``min(spacing) / rate``; 2d uses
         ``ceil(rate * (n_axis - 1))`` slabs (1.0 = the data slices).
     jitter : bool
-        Stochastic jittering of the segments' starts (see :mod:`slicer.renderer`).
+        Stochastic jittering of the segments' starts (see :mod:`slicer.render.renderer`).
     seed : int
         Seed of the jitter noise.
     clipping : Clipping, optional
@@ -287,7 +287,7 @@ class Sampling:
     bricks : int, optional
         Brick edge in cells (3D slicing): the volume is drawn as bricks on node
         planes in visibility order, with the same segments as unbricked
-        (:mod:`slicer.bricks`).  None: unbricked.
+        (:mod:`slicer.plan.bricks`).  None: unbricked.
     skip_empty : bool
         With bricks, draw nothing for bricks whose scalars map to zero
         extinction (over/under), or sit at the range's bottom ("xray", "mip")
@@ -295,7 +295,7 @@ class Sampling:
     termination : bool
         Early ray termination ("over"/"under"): planes front to back, pixels whose
         opacity reached ``1 - termination_epsilon`` marked every
-        ``termination_every`` slices and not shaded further (:mod:`slicer.termination`).
+        ``termination_every`` slices and not shaded further (:mod:`slicer.gl.termination`).
     termination_epsilon : float
         In (0, 1); the most a terminated pixel may leave out (default 1/512).
     termination_every : int
@@ -303,36 +303,36 @@ class Sampling:
     streaming : bool, optional
         3D slicing: draw brick by brick from per-brick window textures (brick nodes plus
         an apron) held in a least-recently-used cache within ``Renderer.memory_budget_bytes``
-        (:mod:`slicer.streaming`; the same image as from one texture).  None (default):
+        (:mod:`slicer.gl.streaming`; the same image as from one texture).  None (default):
         only when the volume or its gradient texture (a cubic frame: its coefficient
         texture) does not fit one texture (the budget, the driver's per-texture cap,
         ``GL_MAX_3D_TEXTURE_SIZE``); True: always; False: never (a volume that does not
         fit is refused).  Cubic frames stream coefficient windows, prefiltered per window
         with a halo (docs/filters.md, "Streamed and block frames").  Streamed frames are bricked
-        (``bricks``, default :data:`slicer.bricks.DEFAULT_BRICK`, lowered to fit the 3D
+        (``bricks``, default :data:`slicer.plan.bricks.DEFAULT_BRICK`, lowered to fit the 3D
         texture limit when not given).
     filter : {"linear", "cubic", "bspline"}
         Reconstruction of the scalar between nodes (3D slicing; docs/filters.md).
         "linear": trilinear (the texture's own filtering).  "cubic": the
         interpolating cubic B-spline (through the data at every node; its
-        coefficients come from :func:`slicer.prefilter.prefilter` and go up as a
+        coefficients come from :func:`slicer.numeric.prefilter.prefilter` and go up as a
         float32 texture), evaluated with 8 trilinear fetches, gradients
         (lighting) from the same spline (central differences one node apart).
         "bspline": the cubic B-spline of the raw data without the prefilter, a
         smoothing (it does not pass through the nodes; noise and edges are softened).
     level : int, optional
         A multiscale volume's pyramid level to draw (0 finest; ``Volume.levels``).
-        None: the level whose voxels project to about one pixel (:mod:`slicer.lod`).
+        None: the level whose voxels project to about one pixel (:mod:`slicer.plan.lod`).
     texel_exact : bool
         ``filter="linear"``, 3D slicing: trilinear filtering in the shader (8 texel
         fetches blended with float32 weights) instead of the texture unit.  The image then
         does not depend on which texture holds the data: streamed bricks and block renders
-        (:mod:`slicer.streaming`, :mod:`slicer.distributed`) give the in-memory frame bit
+        (:mod:`slicer.gl.streaming`, :mod:`slicer.render.distributed`) give the in-memory frame bit
         for bit, where the texture unit's rounding of window coordinates moves them by
         1e-6..8e-5 (docs/bricks.md, "Streaming"); GPUs' 8-bit filter weights are avoided
         too.  Measured 1.4-1.6x the frame time on llvmpipe (benchmarks/bench_texel_exact.py; more on GPUs).
     adaptive : float, optional
-        Adaptive per-brick slab spacing (needs ``bricks``; :mod:`slicer.adaptive`): each brick
+        Adaptive per-brick slab spacing (needs ``bricks``; :mod:`slicer.plan.adaptive`): each brick
         draws every ``m``-th plane, ``m`` the largest power of two up to ``adaptive_max`` whose
         error bound stays under this tolerance, in optical depth per segment
         (``m Δ (τ_max - τ_min)`` and ``m Δ τ_max Δc`` over the brick's scalar range; "xray":
@@ -407,7 +407,7 @@ class Sampling:
             raise InputError(f"clipping must be a slicer.Clipping or None, got "
                              f"{type(self.clipping).__name__}; build one with Clipping(crop=..., planes=...)")
         if self.bricks is not None:
-            from .bricks import check_brick_size
+            from slicer.plan.bricks import check_brick_size
             object.__setattr__(self, "bricks", check_brick_size(self.bricks))
             if self.slicing != "3d":
                 raise InputError("bricks work with slicing='3d' (2D stacks stay unbricked); "
@@ -532,12 +532,12 @@ class Classification:
         for an auto-sized table where ``n² L`` would pass 2²³ texels; a number is kept
         as given.  The Riemann TF texture has ``table_size`` samples too.
     scalar_range : None, "data" or (lo, hi)
-        The scalars the TF spans (:meth:`slicer.volume.Volume.resolve_range`).
+        The scalars the TF spans (:meth:`slicer.model.volume.Volume.resolve_range`).
     density : bool
-        Extinction times the normalised scalar (:func:`slicer.lighting.density_tf`).
-    lighting : slicer.lighting.Lighting, optional
+        Extinction times the normalised scalar (:func:`slicer.model.lighting.density_tf`).
+    lighting : slicer.model.lighting.Lighting, optional
         Blinn-Phong shading (docs/lighting.md); None: unshaded ("iso": the
-        default :class:`~slicer.lighting.Lighting`, surfaces are always shaded).
+        default :class:`~slicer.model.lighting.Lighting`, surfaces are always shaded).
     iso : Isosurfaces, float or sequence of float, optional
         The surfaces of ``compositing="iso"`` (values alone: default colours and
         opacities); None otherwise.
@@ -567,9 +567,9 @@ class Classification:
                                      " (lengths in the 3D table) or 'auto'", MAX_LENGTH_SAMPLES))
         object.__setattr__(self, "density", bool(self.density))
         if self.lighting is not None:
-            from .lighting import Lighting
+            from slicer.model.lighting import Lighting
             if not isinstance(self.lighting, Lighting):
-                raise InputError(f"lighting must be a slicer.lighting.Lighting or None, got "
+                raise InputError(f"lighting must be a slicer.model.lighting.Lighting or None, got "
                                  f"{type(self.lighting).__name__}; build one with Lighting(...)")
         if self.table is not None:
             if self.lighting is not None:

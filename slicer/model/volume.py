@@ -1,4 +1,4 @@
-"""Volumes for the slicer: the :class:`Volume` model and file readers (GL formats: :mod:`slicer.gpu`).
+"""Volumes for the slicer: the :class:`Volume` model and file readers (GL formats: :mod:`slicer.gl.gpu`).
 
 Conventions (see ``docs/conventions.md`` and ``docs/volumes.md``)
 -----------------------------------------------------------------
@@ -8,7 +8,7 @@ Conventions (see ``docs/conventions.md`` and ``docs/volumes.md``)
 * Samples sit on grid nodes; the volume's box spans first to last node and is
   centred on the origin: ``box = [-extent/2, +extent/2]`` with
   ``extent = ((nx-1) sx, (ny-1) sy, (nz-1) sz)``.
-* Readers (``slicer.readers``) keep the file's voxel order: array index i
+* Readers (``slicer.io.readers``) keep the file's voxel order: array index i
   (fastest in the file) is x, j is y, k is z; oriented formats pass the
   voxel -> RAS+ mm affine (``Volume.affine``), the data are never resampled.
 """
@@ -20,11 +20,11 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .lazy import LazyArray, is_lazy
+from slicer.model.lazy import LazyArray, is_lazy
 
-__all__ = ["Volume", "read_block", "SUPPORTED_DTYPES", "load_volume", "FORMATS", "DTYPE_NAMES"]
+__all__ = ["Volume", "read_block", "SUPPORTED_DTYPES"]
 
-#: Scalar types a Volume stores (their GL texture formats: slicer.gpu).
+#: Scalar types a Volume stores (their GL texture formats: slicer.gl.gpu).
 SUPPORTED_DTYPES = ("uint8", "uint16", "int16", "float32")
 
 RANGE_SOURCES = {"tf": "transfer-function domain", "data": "data range", "given": "--range",
@@ -44,8 +44,8 @@ class Volume:
         array whose trailing axes are singletons is squeezed.  Needs at least
         2 nodes per axis; float data must be finite.  A *lazy array* (zarr,
         dask: ``.shape``, ``.dtype``, ``.ndim == 3``, ``__getitem__`` with 3
-        slices; :mod:`slicer.lazy`) is kept unread as a
-        :class:`slicer.lazy.LazyArray` that converts each block as it is read
+        slices; :mod:`slicer.model.lazy`) is kept unread as a
+        :class:`slicer.model.lazy.LazyArray` that converts each block as it is read
         (wider integers are refused: their lossless type needs all values).
     spacing : (3,) float, optional
         Node spacing ``(sx, sy, sz)`` in world units (mm for scans); each > 0.
@@ -68,7 +68,7 @@ class Volume:
     levels : sequence of Volume, optional
         Coarser versions of the same image (a multiscale pyramid, finest
         first), each with its own spacing and affine; :attr:`levels` starts with
-        this volume.  The renderer picks one per frame (:mod:`slicer.lod`).
+        this volume.  The renderer picks one per frame (:mod:`slicer.plan.lod`).
 
     Notes
     -----
@@ -108,7 +108,7 @@ class Volume:
 
     @property
     def lazy(self) -> bool:
-        """True when :attr:`data` is a :class:`slicer.lazy.LazyArray` (read block by block)."""
+        """True when :attr:`data` is a :class:`slicer.model.lazy.LazyArray` (read block by block)."""
         return isinstance(self.data, LazyArray)
 
     # -- geometry ---------------------------------------------------------------
@@ -248,7 +248,7 @@ class Volume:
         if self.lazy:
             parts = (self.data[sl] for sl in self.data.blocks())
         else:           # z slabs: a memory map makes no volume-sized boolean array
-            from .streaming import z_slabs
+            from slicer.gl.streaming import z_slabs
             parts = (self.data[z0:z1] for z0, z1 in z_slabs(self.data))
         below = above = 0
         for part in parts:
@@ -367,7 +367,7 @@ def _lazy_or_array(data, where, notes):
     arr, note = _convert_dtype(arr, where)
     if note:
         notes.append(note)
-    # No copy: a memory map stays one (the GPU upload reads it, slicer.gpu.texture_data).
+    # No copy: a memory map stays one (the GPU upload reads it, slicer.gl.gpu.texture_data).
     if arr.dtype.byteorder not in "=|":
         arr = arr.astype(arr.dtype.newbyteorder("="))
     return arr
@@ -468,12 +468,12 @@ def _check_affine(affine, where):
         raise InputError(f"affine of {where} has a zero column (a voxel step of length 0); "
                          "fix the file's spacing or orientation header")
     _check_spacing_range(norms, where)
-    from .unshear import shear_angle
+    from slicer.numeric.unshear import shear_angle
     angle = shear_angle(m)
     if angle:
         raise InputError(f"affine of {where} has shear (voxel axes {angle:.3g} degrees from "
                          "perpendicular); only rotations and scalings are rendered: resample the "
-                         "volume onto a rectilinear grid first (slicer.unshear.unshear does; "
+                         "volume onto a rectilinear grid first (slicer.numeric.unshear.unshear does; "
                          "load_volume does it for files)")
     m[3] = (0.0, 0.0, 0.0, 1.0)
     return m
@@ -488,6 +488,3 @@ def _check_range(pair, what):
         raise InputError(f"{what} ({lo:g}, {hi:g}) must be finite with lo < hi; swap or fix the values")
     return (lo, hi)
 
-
-# The readers live in slicer.readers; ``from slicer.volume import load_volume`` keeps working.
-from .readers import DTYPE_NAMES, FORMATS, load_volume  # noqa: E402,F401

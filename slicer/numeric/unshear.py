@@ -62,7 +62,7 @@ def unshear(data, affine, *, where, memory_check=None):
     note : str
         What was done, for the volume's notes.
     """
-    from .unshear_kernels import unshear_slices
+    from slicer.numeric.unshear_kernels import unshear_slices
 
     data = np.asarray(data)
     if not data.dtype.isnative:                 # big-endian files (MGH, VTK): Numba needs native

@@ -1,4 +1,4 @@
-"""Numba kernel of :mod:`slicer.unshear`: each slice of a sheared grid shifted in its own plane."""
+"""Numba kernel of :mod:`slicer.numeric.unshear`: each slice of a sheared grid shifted in its own plane."""
 from __future__ import annotations
 
 import math
@@ -37,7 +37,7 @@ def _slice_row(src, j, i0, di, fill, out_row, round_out):
 def unshear_slices(data, u01, u02, u12, shift_x, shift_y, fill, round_out, out):
     """``out[z, y, x] = data[z]`` at ``(j, i) = (y' + u12 z, x' + u01 y' + u02 z)``, with
     ``x' = x + shift_x``, ``y' = y + shift_y``: the input index of output node (x, y, z)
-    under the unit upper-triangular map ``U`` (:func:`slicer.unshear.unshear`).
+    under the unit upper-triangular map ``U`` (:func:`slicer.numeric.unshear.unshear`).
 
     Slice z of the output samples slice z of the input only (``U`` keeps k), so the
     interpolation is bilinear in that slice; ``round_out`` rounds for integer outputs.

@@ -52,9 +52,9 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .adaptive import ownership
-from .bricks import box_bricks, apron_nodes, brick_columns, skip_mask
-from .proxy import box_triangles
+from slicer.plan.adaptive import ownership
+from slicer.plan.bricks import box_bricks, apron_nodes, brick_columns, skip_mask
+from slicer.plan.proxy import box_triangles
 
 __all__ = ["Block", "split_blocks", "ordered_blocks", "block_order", "block_box", "block_cap", "plan_block",
            "composite", "over", "COMPOSITE_MODES"]
@@ -101,7 +101,7 @@ def check_block(block, grid):
     if not ok or any(not 0 <= lo <= hi < n for lo, hi, n in zip(b.lo, b.hi, grid.counts)):
         raise InputError(f"block={block!r} must be (b_lo, b_hi), first and last brick index (x, y, z) "
                          f"with 0 <= b_lo <= b_hi < {tuple(grid.counts)} (the brick grid); see "
-                         "slicer.blocks.split_blocks")
+                         "slicer.plan.blocks.split_blocks")
     return b
 
 
@@ -118,7 +118,7 @@ def block_box(volume, grid, block):
 def block_cap(volume, box_min, box_max):
     """The block's faces that lie on the volume's boundary, as triangles ``(V, 3)`` float32.
 
-    Faces in the order of :func:`slicer.proxy.box_triangles` (6 vertices each),
+    Faces in the order of :func:`slicer.plan.proxy.box_triangles` (6 vertices each),
     kept where the block's side is the volume's; culling keeps the front ones.
     """
     tris = box_triangles(box_min, box_max).reshape(6, 6, 3)
@@ -132,7 +132,7 @@ def block_order(blocks, boxes, view, projection):
     """Indices of ``blocks`` (a grid of boxes, :func:`split_blocks`) front to back.
 
     ``boxes``: each block's ``(box_min, box_max)`` (:func:`block_box`); ``view``:
-    the frame's :class:`slicer.frameplan.BoxView`.  The blocks' grid is
+    the frame's :class:`slicer.plan.frameplan.BoxView`.  The blocks' grid is
     rectilinear but not equal, so integer keys are used: along any ray each
     block index moves monotonically in the sign of the view direction
     (orthographic) or away from the eye's block (perspective; the eye is outside
@@ -158,15 +158,15 @@ def plan_block(cache, volume, fp, sampling, value_range, visible, block):
 
     ``visible``: ``(extinction, coefficients)``, the TF's sampled extinction (or None) and,
     for a cubic frame, the B-spline coefficients (an array or a lazy
-    :class:`slicer.streaming.CoefficientArray`) whose ranges over the apron plus one node
-    bound the spline (as :func:`slicer.bricks.plan_bricks`), else None.
+    :class:`slicer.gl.streaming.CoefficientArray`) whose ranges over the apron plus one node
+    bound the spline (as :func:`slicer.plan.bricks.plan_bricks`), else None.
     Brick ranges are found for the block's bricks only (reading its nodes and
     apron); the cap is the block's faces on the volume's boundary; ``window``
     ``(lo, hi)`` are the nodes (x, y, z, inclusive) its segments can read: the
     block's widened by the apron, clamped to the volume (a cubic window adds the
-    spline's support, :func:`slicer.streaming.coefficient_nodes`).
+    spline's support, :func:`slicer.gl.streaming.coefficient_nodes`).
     """
-    from .frame import BrickInfo
+    from slicer.model.frame import BrickInfo
     if fp.clipped:
         raise InputError("block renders do not combine with a crop box, clip planes or an eye inside "
                          "the volume (as bricks); drop the clipping")
@@ -244,10 +244,10 @@ def ordered_blocks(volume, camera, bricks, splits):
     """The blocks of ``splits`` (x, y, z) parts of ``volume``'s grid of ``bricks``-cell bricks, front to back.
 
     GL-free: what a client needs to hand out block renders of a frame and
-    composite them (``slicer.distributed``).
+    composite them (``slicer.render.distributed``).
     """
-    from .bricks import brick_grid, check_brick_size
-    from .frameplan import box_view
+    from slicer.plan.bricks import brick_grid, check_brick_size
+    from slicer.plan.frameplan import box_view
     splits = tuple(int(k) for k in splits)
     if len(splits) != 3 or min(splits) < 1:
         raise InputError(f"blocks={splits!r} must be three whole numbers >= 1: the parts the brick grid "

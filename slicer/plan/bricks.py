@@ -24,7 +24,7 @@ Clipping (crop box, clip planes, the near plane with the eye inside): each brick
 polygons are cut by the half-spaces the unbricked frame cut its polygons by
 (``FramePlan.polygon_cut``), bricks wholly outside one of them draw nothing, and the
 segments and the cap follow the region in the shader as unbricked.  Bricked "mip" and
-"minip" are drawn by bound instead of by visibility (:mod:`slicer.boundskip`).
+"minip" are drawn by bound instead of by visibility (:mod:`slicer.gl.boundskip`).
 
 Visibility order of a grid of equal boxes (:func:`visibility_order`):
 orthographic, by ``dot(centre, view direction)``; perspective, by the L1
@@ -45,8 +45,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .boundskip import bound_groups
-from .proxy import clip_polygons, fan_triangles, slice_polygons
+from slicer.gl.boundskip import bound_groups
+from slicer.plan.proxy import clip_polygons, fan_triangles, slice_polygons
 
 __all__ = ["BrickGrid", "brick_grid", "brick_ranges", "box_bricks", "box_ranges", "empty_bricks", "visibility_order",
            "brick_slices", "BrickCache", "apron_nodes", "brick_columns", "DEFAULT_BRICK",
@@ -127,7 +127,7 @@ def brick_ranges(data, grid, apron):
     Parameters
     ----------
     data : (nz, ny, nx) ndarray or lazy array
-        Anything read as ``data[z0:z1, :, :]`` (memory maps, :class:`slicer.lazy.LazyArray`).
+        Anything read as ``data[z0:z1, :, :]`` (memory maps, :class:`slicer.model.lazy.LazyArray`).
     grid : BrickGrid
     apron : (3,) int
         Extra nodes on each side along x, y, z (clamped to the volume).
@@ -328,7 +328,7 @@ class BrickCache:
         ``only``: a ``(B,)`` bool mask of the bricks to cut (the others are left out of
         ``order``); streamed frames of large grids cut only the bricks they draw.
         ``adaptive``: ``(steps, expand, box)`` of an adaptive frame
-        (:func:`slicer.adaptive.adaptive_slices`: vertices ``(V, 5)``, brick id and step last).
+        (:func:`slicer.plan.adaptive.adaptive_slices`: vertices ``(V, 5)``, brick id and step last).
         """
         cut = fp.polygon_cut
         mask = None if only is None else hashlib.blake2b(np.packbits(only).tobytes()).hexdigest()
@@ -349,7 +349,7 @@ class BrickCache:
         if adaptive is None:
             self._geometry[key] = brick_slices(grid, order, fp, back_to_front=back_to_front) + (order,)
         else:
-            from .adaptive import adaptive_slices
+            from slicer.plan.adaptive import adaptive_slices
             steps, expand, box = adaptive
             self._geometry[key] = adaptive_slices(grid, order, fp, steps, expand=expand, box=box,
                                                   back_to_front=back_to_front) + (order,)
@@ -410,7 +410,7 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     sampled extinction (over/under; None with a given table) and the iso values
     of an "iso" frame (raw units; else None); adaptive frames add
     ``(samples, steps)``: the TF's sampled ``(colours, extinction)`` and forced per-brick
-    steps or None (:func:`slicer.adaptive.frame_steps`); the cap
+    steps or None (:func:`slicer.plan.adaptive.frame_steps`); the cap
     (``fp.vertices[:fp.n_cap]``) is kept as it is.
     ``coefficients`` (a cubic frame, (nz, ny, nx)): the B-spline is a convex combination of
     the coefficients of the 4 nodes around a point per axis, so the skipping ranges are the
@@ -419,8 +419,8 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     cached per empty set rather than per view.
     """
     from dataclasses import replace
-    from .adaptive import frame_steps, step_histogram
-    from .frame import BrickInfo
+    from slicer.plan.adaptive import frame_steps, step_histogram
+    from slicer.model.frame import BrickInfo
     grid = cache.grid(volume, sampling.bricks)
     steps, adaptive, reach, steps_ms = frame_steps(cache, grid, fp, sampling, value_range, visible, volume)
     # A segment reaches `reach` slabs (adaptive) or fp.pack slabs (packed) beyond its plane.
@@ -442,7 +442,7 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     outside = _outside(grid, fp.polygon_cut)
     f, c = first[kept], count[kept]
     # The drawn bricks in drawing order, their plane vertex counts and the empty mask:
-    # streamed frames draw them one by one (slicer.streaming).
+    # streamed frames draw them one by one (slicer.gl.streaming).
     cache.layout = (order[kept], c, empty)
     idx = np.repeat(f - (np.cumsum(c) - c), c) + np.arange(int(c.sum()))
     planes = vertices[idx]
@@ -465,7 +465,7 @@ def bound_order(raw_min, raw_max, sampling, value_range):
     """``(order, bound)`` for bound skipping (bricked "mip"/"minip" with ``skip_empty``), else None.
 
     ``bound``: per brick, the largest ("mip") or smallest ("minip") normalised scalar its
-    segments read; ``order`` sorts it loosest first (:mod:`slicer.boundskip`).
+    segments read; ``order`` sorts it loosest first (:mod:`slicer.gl.boundskip`).
     """
     if not sampling.skip_empty or sampling.compositing not in ("mip", "minip"):
         return None

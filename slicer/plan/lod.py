@@ -12,7 +12,7 @@ pixel's size in world units is the camera's:
 The chosen level is the coarsest whose largest voxel edge is at most
 ``bias`` pixels (level 0 when even that one is larger).  The frame then renders
 that level as a volume of its own, with its own spacing, so slab spacing,
-table lengths and brick sizes follow it; :attr:`slicer.frame.FrameInfo.level`
+table lengths and brick sizes follow it; :attr:`slicer.model.frame.FrameInfo.level`
 reports it.  ``Sampling(level=k)`` forces level ``k``.
 """
 from __future__ import annotations

@@ -47,10 +47,10 @@ def trilinear(data, fx, fy, fz):
     return c0 * (1.0 - az) + c1 * az
 
 
-# -- cubic B-spline reconstruction (filter="cubic"/"bspline"; slicer.prefilter) -----------
+# -- cubic B-spline reconstruction (filter="cubic"/"bspline"; slicer.numeric.prefilter) -----------
 # The same spline as the shader's 8-fetch form, written as the plain 4 x 4 x 4 sum of
 # coefficients times B-spline weights.  ``coef`` is padded by one node per side (index 0 is
-# node -1, the mirrored pad of slicer.prefilter.pad_mirror), as the GL texture is.
+# node -1, the mirrored pad of slicer.numeric.prefilter.pad_mirror), as the GL texture is.
 
 
 @njit(cache=True)
@@ -386,7 +386,7 @@ def max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, clip, sc
             image[r, c] = best
 
 
-# -- local illumination (slicer.lighting; docs/lighting.md) -------------------------------
+# -- local illumination (slicer.model.lighting; docs/lighting.md) -------------------------------
 # The emission-absorption source becomes tau (c f + s): f = k_a + k_d |N.L| scales the TF
 # colour, s = k_s |N.H|^shininess is white.  f and s are evaluated exactly at sub-step ends
 # and taken linear in between, so they converge with the scalar as the step is halved.

@@ -4,8 +4,8 @@ The GL renderer is measured against this.  It is independent of :mod:`preint`'s
 kernels and of the GL code, and shares only the conventions of
 ``docs/conventions.md``:
 
-* the camera's rays (:meth:`slicer.camera.Camera.rays`), taken into the
-  volume's box frame (:func:`slicer.frameplan.box_view`: the inverse of
+* the camera's rays (:meth:`slicer.model.camera.Camera.rays`), taken into the
+  volume's box frame (:func:`slicer.plan.frameplan.box_view`: the inverse of
   ``Volume.box_to_world``; oriented volumes), with the light;
 * the volume's box ``[−e/2, e/2]`` (box frame) with samples on the nodes and
   trilinear reconstruction;
@@ -27,7 +27,7 @@ the change by about 4), so ``h`` is halved until no pixel changes by more than
 
 Filters: ``filter="cubic"``/``"bspline"`` replace the trilinear scalar by the cubic B-spline
 (a plain 4 x 4 x 4 weighted sum in float64) of the GL renderer's own float32 coefficients
-(:func:`slicer.gpu.coefficient_data`); lighting takes the spline's central differences one
+(:func:`slicer.gl.gpu.coefficient_data`); lighting takes the spline's central differences one
 node apart (the shader's ``cubic_gradient``).  The ray is still cut at node planes, where
 the spline's cubic pieces join (C2).
 """
@@ -41,10 +41,10 @@ import numpy as np
 from preint.errors import InputError
 from preint.quadrature import gauss_legendre01
 
-from . import reference_kernels as _k
-from .camera import Camera
-from .frameplan import box_view
-from .volume import Volume
+from slicer.reference import kernels as _k
+from slicer.model.camera import Camera
+from slicer.plan.frameplan import box_view
+from slicer.model.volume import Volume
 
 #: Gauss–Legendre order for one piece.  With optical depth ≤ PHI_MAX per piece the
 #: rule is accurate to ~1e-16 (tests/test_reference.py checks 1e-12).
@@ -83,7 +83,7 @@ def _sampled_tf(tf, table_size):
 
 def _volume_arrays(volume):
     if not isinstance(volume, Volume):
-        raise InputError(f"volume must be a slicer.volume.Volume, got {type(volume).__name__}; "
+        raise InputError(f"volume must be a slicer.model.volume.Volume, got {type(volume).__name__}; "
                          "wrap the array with Volume(data, spacing=...) or use load_volume")
     data = np.asarray(volume.data)
     if data.ndim != 3 or min(data.shape) < 2:
@@ -112,7 +112,7 @@ def _box_rays(volume, camera, view):
 
 def _check_options(camera, table_size, step, tol, max_halvings):
     if not isinstance(camera, Camera):
-        raise InputError(f"camera must be a slicer.camera.Camera, got {type(camera).__name__}; "
+        raise InputError(f"camera must be a slicer.model.camera.Camera, got {type(camera).__name__}; "
                          "build one with Camera.fit(volume.extent)")
     if int(table_size) != table_size or table_size < 2:
         raise InputError(f"table_size must be a whole number >= 2, got {table_size!r}; use e.g. 256")
@@ -130,10 +130,10 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
 
     Parameters
     ----------
-    volume : slicer.volume.Volume
+    volume : slicer.model.volume.Volume
         Samples on the nodes of its box frame ``[−e/2, e/2]`` (``box_to_world`` places it).
-    camera : slicer.camera.Camera
-        Its :meth:`~slicer.camera.Camera.rays` are the pixel rays.
+    camera : slicer.model.camera.Camera
+        Its :meth:`~slicer.model.camera.Camera.rays` are the pixel rays.
     tf : preint.transfer.TransferFunction
         Used as sampled by ``tf.sample(table_size)``: colours (linear RGB) and
         extinction (per world unit), linear between samples.
@@ -153,15 +153,15 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
         pass at ``step`` without a check (``converged`` False, no warning).
     parallel : bool
         Rows in parallel (Numba ``prange``; False: the same kernel serially).
-    lighting : slicer.lighting.Lighting, optional
-        Blinn-Phong shading from the node gradients of :func:`slicer.gradients.node_gradients`
+    lighting : slicer.model.lighting.Lighting, optional
+        Blinn-Phong shading from the node gradients of :func:`slicer.numeric.gradients.node_gradients`
         (trilinear, float32 values as the GL texture holds them); the factors ``f`` and ``s``
         are exact at sub-step ends and linear in between, so they converge with the scalar.
     density : bool
         The density model: extinction times the normalised scalar at the TF samples.
-    clipping : slicer.options.Clipping, optional
+    clipping : slicer.model.options.Clipping, optional
         Crop box and clip planes: rays integrate their chord through the visible region
-        (:mod:`slicer.clipping`; the near plane too, so the eye may be inside the volume).
+        (:mod:`slicer.plan.clipping`; the near plane too, so the eye may be inside the volume).
     filter : {"linear", "cubic", "bspline"}
         As ``Sampling.filter``; see the module docstring, "Filters".
 
@@ -216,7 +216,7 @@ _CLASSIFICATION_KEYWORDS = {"table_size": "auto", "scalar_range": None, "lightin
 def _table_size(table_size, tf):
     """``table_size``, or for "auto" the GL renderer's choice for ``tf`` (the TF as the table samples it)."""
     from preint.table_size import MIN_AUTO_SIZE, auto_table_size
-    from .options import AUTO_TABLE_SIZE
+    from slicer.model.options import AUTO_TABLE_SIZE
     if table_size != AUTO_TABLE_SIZE:
         return table_size
     return auto_table_size(tf)[0] if hasattr(tf, "scalars") else MIN_AUTO_SIZE
@@ -224,10 +224,10 @@ def _table_size(table_size, tf):
 
 def _reconstruction(volume, data, filter):
     """``(array, cubic)`` the kernels sample: the node values (trilinear), or for "cubic" and
-    "bspline" the GL renderer's own float32 coefficients (:func:`slicer.gpu.coefficient_data`,
+    "bspline" the GL renderer's own float32 coefficients (:func:`slicer.gl.gpu.coefficient_data`,
     padded), in float64."""
-    from .gpu import coefficient_data
-    from .options import FILTERS, choice
+    from slicer.gl.gpu import coefficient_data
+    from slicer.model.options import FILTERS, choice
 
     if choice(filter, FILTERS, "filter") == "linear":
         return data, False
@@ -251,7 +251,7 @@ def _prepare(volume, camera, tf, step, parallel, **classification):
     (lo, hi), source = _resolve_range(volume, opts["scalar_range"], tf.domain,
                                       getattr(tf, "domain_units", "data"))
     if opts["density"]:
-        from .lighting import density_tf
+        from slicer.model.lighting import density_tf
         tf = density_tf(tf, table_size)
     colors, extinction = _sampled_tf(tf, table_size)
     view = box_view(volume, camera)
@@ -295,8 +295,8 @@ def _prepare(volume, camera, tf, step, parallel, **classification):
 
 def _clip_halfspaces(volume, camera, view, clipping):
     """The visible region's half-spaces ``(K, 4)`` (box frame), the GL renderer's ``u_clip``."""
-    from .clipping import region
-    from .options import Clipping
+    from slicer.plan.clipping import region
+    from slicer.model.options import Clipping
 
     if clipping is not None and not isinstance(clipping, Clipping):
         raise InputError(f"clipping must be a slicer.Clipping or None, got {type(clipping).__name__}; "
@@ -306,10 +306,10 @@ def _clip_halfspaces(volume, camera, view, clipping):
 
 def _shading(lighting, data, spacing, scalar_range, volume, camera, view):
     """``(node gradients, light in the box frame, shade parameters)`` for the lit kernels."""
-    from .gradients import node_gradients
-    from .lighting import Lighting
+    from slicer.numeric.gradients import node_gradients
+    from slicer.model.lighting import Lighting
     if not isinstance(lighting, Lighting):
-        raise InputError(f"lighting must be a slicer.lighting.Lighting or None, got "
+        raise InputError(f"lighting must be a slicer.model.lighting.Lighting or None, got "
                          f"{type(lighting).__name__}; build one with Lighting(...)")
     lo, hi = scalar_range
     light = lighting.direction(camera)
@@ -333,7 +333,7 @@ def reference_mip(volume, camera, *, scalar_range=None, tf_domain=None, step=Non
         The TF's domain (the range used when ``scalar_range`` is None).
     step : float, optional
         Sample spacing along the ray; default ``min(spacing) / 16``.
-    clipping : slicer.options.Clipping, optional
+    clipping : slicer.model.options.Clipping, optional
         Only the ray's chord through the visible region is sampled (as :func:`render_reference`).
 
     Returns
@@ -367,13 +367,13 @@ def reference_iso(volume, camera, iso, *, lighting=None, scalar_range=None, clip
     ----------
     volume, camera :
         As for :func:`render_reference`.
-    iso : slicer.options.Isosurfaces, float or sequence of float
+    iso : slicer.model.options.Isosurfaces, float or sequence of float
         Iso values (data units), colours and opacities.
-    lighting : slicer.lighting.Lighting, optional
+    lighting : slicer.model.lighting.Lighting, optional
         Shading of the hits (default ``Lighting()``, as the GL renderer's "iso").
     scalar_range : None, "data" or (lo, hi)
         The range the values must lie in and the gradient floor is scaled by (None: "data").
-    clipping : slicer.options.Clipping, optional
+    clipping : slicer.model.options.Clipping, optional
         Only the ray's chord through the visible region is searched.
     step : float, optional
         Sub-step of the march, world units; default ``min(spacing) / 16``.  Each sub-step
@@ -389,8 +389,8 @@ def reference_iso(volume, camera, iso, *, lighting=None, scalar_range=None, clip
         (world units, NaN where none); ``hit_points`` (H, W, 3): that hit in world
         coordinates; ``range``; ``step``.
     """
-    from .lighting import Lighting
-    from .options import _isosurfaces
+    from slicer.model.lighting import Lighting
+    from slicer.model.options import _isosurfaces
 
     iso = _isosurfaces(iso)
     if iso is None:

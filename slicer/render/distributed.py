@@ -2,7 +2,7 @@
 
 :func:`render` plans the frame on the client (GL-free: the brick grid, the blocks
 in visibility order, the scalar range), submits one task per block
-(:func:`render_block`: a block render, :mod:`slicer.blocks`) and composites the
+(:func:`render_block`: a block render, :mod:`slicer.plan.blocks`) and composites the
 returned raw float images front to back, on the client or in a tree of
 consecutive pairs on the workers (compositing is associative).  Tasks carry a
 description of the volume, never its voxels: a path that each worker opens
@@ -11,12 +11,12 @@ between tasks and frames), or, for small in-memory volumes, one copy made by a t
 that holds it in its definition (so Dask can make it again when a worker dies).
 
 GL contexts belong to a thread: each worker thread keeps one
-:class:`~slicer.renderer.Renderer` (``threading.local``), made on its first
+:class:`~slicer.render.renderer.Renderer` (``threading.local``), made on its first
 task and reused for every later task and frame (programs, tables and the
 volume texture stay cached).  Run workers with one thread each
 (:func:`local_cluster`), with ``LP_NUM_THREADS`` (Mesa llvmpipe) and
 ``NUMBA_NUM_THREADS`` set per worker.  A worker without a GL context fails
-with :class:`slicer.context.ContextError`, raised on the client.
+with :class:`slicer.gl.context.ContextError`, raised on the client.
 
 Requires the ``distributed`` extra (``dask[distributed]``).  See docs/distributed.md.
 """
@@ -34,9 +34,9 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .blocks import COMPOSITE_MODES, composite, ordered_blocks
-from .frame import Frame
-from .options import Classification, Sampling
+from slicer.plan.blocks import COMPOSITE_MODES, composite, ordered_blocks
+from slicer.model.frame import Frame
+from slicer.model.options import Classification, Sampling
 
 __all__ = ["render", "render_block", "volume_file", "local_cluster", "worker_renderer", "worker_state",
            "DistributedInfo", "DEFAULT_BLOCKS", "rss_anon"]
@@ -91,10 +91,10 @@ def rss_anon(pid="self"):
 
 
 def worker_renderer():
-    """This thread's :class:`~slicer.renderer.Renderer`, made on first use (one GL context per thread)."""
+    """This thread's :class:`~slicer.render.renderer.Renderer`, made on first use (one GL context per thread)."""
     renderer = getattr(_local, "renderer", None)
     if renderer is None:
-        from .renderer import Renderer
+        from slicer.render.renderer import Renderer
         renderer = Renderer()           # ContextError (one sentence) where there is no GL
         _local.renderer = renderer
         with _lock:
@@ -124,7 +124,7 @@ def _open(source):
     if source[0] == "memory":
         volume = source[2]
     else:
-        from .readers import load_volume
+        from slicer.io.readers import load_volume
         volume = load_volume(source[1], **dict(source[2]))
     with _lock:
         volumes[key] = volume
@@ -162,7 +162,7 @@ def render_block(source, camera, classification, sampling, block, block_texture=
 
 
 def _window_bytes(volume, sampling, apron, block):
-    from .bricks import box_bricks
+    from slicer.plan.bricks import box_bricks
     grid = worker_renderer()._bricks.grid(volume, sampling.bricks)
     inside = box_bricks(grid, (block.lo, block.hi))
     lo = np.maximum(grid.node_lo[inside].min(axis=0) - np.asarray(apron), 0)
@@ -222,7 +222,7 @@ def volume_file(path, **options):
 
 def _describe(volume):
     """``(source for tasks, Volume for planning on the client)``."""
-    from .volume import Volume
+    from slicer.model.volume import Volume
     if isinstance(volume, Volume):
         return volume, volume
     if isinstance(volume, (str, os.PathLike)):
@@ -260,9 +260,9 @@ def _client(client):
 def _prepare(volume, camera, classification, sampling):
     """``(volume drawn, classification, sampling, range source)``: what every block must share.
 
-    The pyramid level (slicer.lod) and the scalar range are resolved here, once.
+    The pyramid level (slicer.plan.lod) and the scalar range are resolved here, once.
     """
-    from .renderer import _check_scene, _resolve
+    from slicer.render.renderer import _check_scene, _resolve
     if not isinstance(classification, Classification):
         classification = Classification(tf=classification)
     if not isinstance(sampling, Sampling):
@@ -278,7 +278,7 @@ def _prepare(volume, camera, classification, sampling):
         raise InputError(f"compositing={sampling.compositing!r} cannot be rendered in blocks; use one "
                          f"of {', '.join(COMPOSITE_MODES)}")
     _check_scene(volume, camera)
-    from .lod import level_volume
+    from slicer.plan.lod import level_volume
     volume, level = level_volume(volume, camera, sampling.level)
     if level is not None:
         # Every worker draws the level chosen here (level of detail sees the same camera).
@@ -353,7 +353,7 @@ def _run(client, source, scene, order, reduce):
     ``scene``: ``(camera, classification, sampling, block_texture)``.
     """
     camera, classification, sampling, block_texture = scene
-    from .volume import Volume
+    from slicer.model.volume import Volume
     if isinstance(source, Volume):
         future = _scattered(client, source)
         source = ("memory", future.key, future)
@@ -378,7 +378,7 @@ def _run(client, source, scene, order, reduce):
 
 
 def _frame(image, stats, sampling, range_source, dinfo):
-    from .passes import finish
+    from slicer.gl.passes import finish
     infos = [s.pop("info") for s in stats]
     info, bricks = infos[0], infos[0].bricks
     info.bricks = dataclasses.replace(

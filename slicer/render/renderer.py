@@ -41,10 +41,10 @@ box.  Geometry:
 * **Riemann** classifies the front point only, with opacity corrected for the
   segment length: ``α = 1 - exp(-τ ℓ)``, colour ``c α``; same slabs and cap.
 
-Where things live: the options (:mod:`slicer.options`), the GL-free plan of a frame
-(:mod:`slicer.frameplan`: planes, segments, lengths, projection, all in the volume's box
-frame, so oriented volumes need nothing else), textures and caches (:mod:`slicer.gpu`),
-shader variants, uniforms and blending (:mod:`slicer.passes`), the shader
+Where things live: the options (:mod:`slicer.model.options`), the GL-free plan of a frame
+(:mod:`slicer.plan.frameplan`: planes, segments, lengths, projection, all in the volume's box
+frame, so oriented volumes need nothing else), textures and caches (:mod:`slicer.gl.gpu`),
+shader variants, uniforms and blending (:mod:`slicer.gl.passes`), the shader
 (``shaders/slab.glsl``, whose ``segment_cut`` is the one place a segment's start, end and
 pieces are decided).  This module ties them together per frame.
 
@@ -80,21 +80,21 @@ import numpy as np
 
 from preint.errors import InputError
 
-from .blocks import plan_block
-from .boundskip import BoundSkipper
-from .bricks import DEFAULT_BRICK, BrickCache, plan_bricks
-from .context import create_context
-from .termination import Terminator, chunk_vertices, chunks
-from .frame import Frame, FrameInfo, LightingInfo, StreamInfo, TableInfo
-from .glsl import program_sources
-from .gllimits import check_image, checked, collect
-from .gpu import GpuResources, coefficient_shape, value_offset, value_scale
-from .lod import level_volume
-from .options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
+from slicer.plan.blocks import plan_block
+from slicer.gl.boundskip import BoundSkipper
+from slicer.plan.bricks import DEFAULT_BRICK, BrickCache, plan_bricks
+from slicer.gl.context import create_context
+from slicer.gl.termination import Terminator, chunk_vertices, chunks
+from slicer.model.frame import Frame, FrameInfo, LightingInfo, StreamInfo, TableInfo
+from slicer.gl.glsl import program_sources
+from slicer.gl.gllimits import check_image, checked, collect
+from slicer.gl.gpu import GpuResources, coefficient_shape, value_offset, value_scale
+from slicer.plan.lod import level_volume
+from slicer.model.options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
                       check_compatible, choice, sized_classification, split_options)
-from .passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
-from .frameplan import longest_chord, plan as plan_frame, table_lengths
-from .streaming import (GRADIENT_TEXEL_BYTES, MAX_STREAM_BRICKS, CoefficientArray, StreamDraw,
+from slicer.gl.passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
+from slicer.plan.frameplan import longest_chord, plan as plan_frame, table_lengths
+from slicer.gl.streaming import (GRADIENT_TEXEL_BYTES, MAX_STREAM_BRICKS, CoefficientArray, StreamDraw,
                         WindowCache, streaming_reason, window_apron)
 
 __all__ = ["Renderer", "render", "METHODS", "SLICINGS", "COMPOSITING", "TARGET_FORMATS",
@@ -115,7 +115,7 @@ class Renderer:
     ----------
     ctx : moderngl.Context, optional
         The context to draw with; by default a headless one from
-        :func:`slicer.context.create_context` (released with the renderer).
+        :func:`slicer.gl.context.create_context` (released with the renderer).
     target_format : {"f4", "f2"}
         Render target RGBA32F (default) or RGBA16F.  Float targets keep
         hundreds of slices from banding.
@@ -138,7 +138,7 @@ class Renderer:
 
     Notes
     -----
-    Programs, the vertex buffer and the textures (:class:`slicer.gpu.GpuResources`:
+    Programs, the vertex buffer and the textures (:class:`slicer.gl.gpu.GpuResources`:
     the volume per data array, identity-checked, 2D stacks, TF textures, up to
     four baked table settings) are cached between frames.  Release with
     :meth:`release` or use the renderer as a context manager.
@@ -172,7 +172,7 @@ class Renderer:
         self._vbo = None
         self._vaos = {}
         self._bricks = BrickCache()
-        self._windows = None           # slicer.streaming.WindowCache: streamed bricks, block windows
+        self._windows = None           # slicer.gl.streaming.WindowCache: streamed bricks, block windows
         self._stream = None            # this frame's StreamDraw, or None
         self._lazy_coef = None         # CoefficientArray: cubic brick ranges of windowed frames
         self._terminator = None
@@ -194,7 +194,7 @@ class Renderer:
     def memory_budget_bytes(self):
         """The most texture memory one volume (or its gradient) may take (bytes, default 2 GiB).
 
-        A volume over it streams (``Sampling(streaming=None)``, :mod:`slicer.streaming`):
+        A volume over it streams (``Sampling(streaming=None)``, :mod:`slicer.gl.streaming`):
         its brick windows are then held in an LRU cache of at most this many bytes.
         """
         return self.resources.memory_budget_bytes
@@ -249,15 +249,15 @@ class Renderer:
 
         Parameters
         ----------
-        volume : slicer.volume.Volume
+        volume : slicer.model.volume.Volume
             Oriented volumes (``volume.affine``) are drawn where they lie in the world.
-        camera : slicer.camera.Camera
+        camera : slicer.model.camera.Camera
             Image size, view and projection; the eye may be inside the box (drawing
-            starts at the near plane, :func:`slicer.clipping.near_depth` in front of it).
-        classification : slicer.options.Classification
+            starts at the near plane, :func:`slicer.plan.clipping.near_depth` in front of it).
+        classification : slicer.model.options.Classification
             TF or table, table settings, scalar range, density, lighting.  A
             transfer function (or None) stands for ``Classification(tf=...)``.
-        sampling : slicer.options.Sampling
+        sampling : slicer.model.options.Sampling
             Method, slicing, compositing, slices/rate, jitter.
         keywords
             Refused with a message naming :func:`slicer.render`, the keyword form.
@@ -265,23 +265,23 @@ class Renderer:
             Read the image back into ``Frame.image`` (False: leave it in
             ``Frame.texture`` only, for display without a read-back; the
             texture holds the raw target, which is the image for "over"/"under").
-        block : slicer.blocks.Block or (b_lo, b_hi), optional
+        block : slicer.plan.blocks.Block or (b_lo, b_hi), optional
             Render only the bricks ``b_lo .. b_hi`` (x, y, z, inclusive; needs
             ``sampling.bricks``) and their part of the cap: ``Frame.image`` is the
-            raw float target, for :func:`slicer.blocks.composite` (:mod:`slicer.blocks`).
+            raw float target, for :func:`slicer.plan.blocks.composite` (:mod:`slicer.plan.blocks`).
         block_texture : {"window", "volume"}
             A block reads a window texture of its nodes plus apron, or the whole
-            volume's (bit-identical texture coordinates; see :mod:`slicer.blocks`).
+            volume's (bit-identical texture coordinates; see :mod:`slicer.plan.blocks`).
         brick_steps : (B,) int, optional
             An adaptive frame (``sampling.adaptive``): each brick's slab multiple (powers of
             two up to ``adaptive_max``; brick ``b = ix + nx (iy + ny iz)``) in place of the
-            spacing rule, for tests and experiments (:mod:`slicer.adaptive`).
+            spacing rule, for tests and experiments (:mod:`slicer.plan.adaptive`).
 
         Returns
         -------
         Frame
             ``image``: (H, W, 4) float32 premultiplied RGBA over transparent black,
-            row 0 at the top; ``info``: :class:`slicer.frame.FrameInfo`.
+            row 0 at the top; ``info``: :class:`slicer.model.frame.FrameInfo`.
         """
         self._check_call(keywords)
         _check_scene(volume, camera)
@@ -289,7 +289,7 @@ class Renderer:
             classification = Classification(tf=classification)
         if not isinstance(sampling, Sampling):
             raise InputError(f"sampling must be a slicer.Sampling, got {type(sampling).__name__}")
-        volume, level = level_volume(volume, camera, sampling.level)    # slicer.lod
+        volume, level = level_volume(volume, camera, sampling.level)    # slicer.plan.lod
         # Make this renderer's context current for the frame: another context made in
         # this thread since (a CLI call, slicer.render) would otherwise get the calls.
         with self.ctx:
@@ -350,7 +350,7 @@ class Renderer:
             else:
                 fp, brick_info, block_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
                                                                     (lo, hi), (extinction, coef), block)
-                defines += ("OWNED",)          # geometric plane ownership (slicer.adaptive.ownership)
+                defines += ("OWNED",)          # geometric plane ownership (slicer.plan.adaptive.ownership)
             defines += ("BRICKS",)
         bound = ("BOUND_DEPTH",) if fp.plane_groups else ()
         cap_defines = defines + ("CAP",) + (("BLOCK",) if block is not None else ()) + \
@@ -379,7 +379,7 @@ class Renderer:
         """The B-spline coefficients whose brick ranges a cubic frame skips on (else None).
 
         In memory: the coefficient texture's host copy.  Streamed frames and block renders
-        never prefilter the whole volume: "cubic" reads a :class:`~slicer.streaming.CoefficientArray`
+        never prefilter the whole volume: "cubic" reads a :class:`~slicer.gl.streaming.CoefficientArray`
         (prefiltered per z window of the ranges, with its halo), "bspline" the data themselves.
         """
         if not sampling.cubic:
@@ -451,7 +451,7 @@ class Renderer:
         """Bind this frame's textures; return its uniforms and the table's info.
 
         ``window``: ``(lo, hi)`` nodes (x, y, z, inclusive) of a block render's
-        window (:meth:`window_cache`, :mod:`slicer.streaming`), else the whole volume.
+        window (:meth:`window_cache`, :mod:`slicer.gl.streaming`), else the whole volume.
         """
         lo, hi = scalar_range
         res = self.resources
@@ -512,7 +512,7 @@ class Renderer:
             block.volume.use(SAMPLER_UNITS["u_volume"])
             win, gradient = block.uniforms, block.gradient
         elif self._stream is not None:
-            pass                       # windows are bound brick by brick (slicer.streaming)
+            pass                       # windows are bound brick by brick (slicer.gl.streaming)
         elif sampling.cubic:
             res.coefficient_texture(volume, sampling.filter)[0].use(SAMPLER_UNITS["u_volume"])
         elif sampling.slicing == "3d":
@@ -636,7 +636,7 @@ class Renderer:
         return (None if elapsed >= TIMER_SATURATED else elapsed / 1e6), \
             (query.samples if self.count_fragments else None)
 
-    # -- streamed bricks (slicer.streaming) -----------------------------------------
+    # -- streamed bricks (slicer.gl.streaming) -----------------------------------------
     def _stream_bricks(self, volume, fp, drawn, lit):
         """``(drawn, reason)``: a streamed frame's sampling with its brick edge (given, or the
         largest that fits) and why it streams; ``(drawn, None)`` for a frame from one texture."""
@@ -676,7 +676,7 @@ class Renderer:
         return dataclasses.replace(drawn, bricks=size), reason
 
     def _stream_draw(self, volume, fp, drawn, progs, camera, lit):
-        """This frame's :class:`slicer.streaming.StreamDraw` (the window cache made on first use)."""
+        """This frame's :class:`slicer.gl.streaming.StreamDraw` (the window cache made on first use)."""
         windows = self.window_cache()
         windows.reset_counters()
         order, counts, empty = self._bricks.layout
@@ -687,7 +687,7 @@ class Renderer:
                           empty, progs, frame)
 
     def window_cache(self):
-        """The :class:`slicer.streaming.WindowCache` of streamed bricks and block windows.
+        """The :class:`slicer.gl.streaming.WindowCache` of streamed bricks and block windows.
 
         Made on first use; kept at the current :attr:`memory_budget_bytes` and GL limits.
         """
@@ -779,7 +779,7 @@ def replace_main(fragment, main):
 
 
 def _check_block(block, sampling):
-    """Refuse a block render that cannot be composited exactly (see :mod:`slicer.blocks`)."""
+    """Refuse a block render that cannot be composited exactly (see :mod:`slicer.plan.blocks`)."""
     if block is None:
         return
     if sampling.bricks is None or sampling.slicing != "3d":
@@ -802,15 +802,15 @@ def _effective_sampling(cls, sampling):
 
 
 def _iso_classification(cls, sampling):
-    """``cls``, shaded with the default :class:`~slicer.lighting.Lighting` for "iso" without lighting."""
+    """``cls``, shaded with the default :class:`~slicer.model.lighting.Lighting` for "iso" without lighting."""
     if sampling.compositing == "iso" and cls.lighting is None:
-        from .lighting import Lighting
+        from slicer.model.lighting import Lighting
         return dataclasses.replace(cls, lighting=Lighting())
     return cls
 
 
 def _checked_iso(cls, sampling, scalar_range, range_source):
-    """The frame's :class:`~slicer.options.Isosurfaces` ("iso"), checked against its range; else None."""
+    """The frame's :class:`~slicer.model.options.Isosurfaces` ("iso"), checked against its range; else None."""
     if sampling.compositing != "iso":
         return None
     cls.iso.check_range(*scalar_range, source=f"the {range_source}")
@@ -829,7 +829,7 @@ def _resolve(volume, cls, sampling):
     """``(tf, (lo, hi), range source)``: the TF after the density model, and the scalar range."""
     tf = cls.tf
     if cls.density and sampling.classifies:
-        from .lighting import density_tf
+        from slicer.model.lighting import density_tf
         tf = density_tf(tf, cls.table_size)
     if cls.table is not None and sampling.classifies and sampling.method == "preint":
         (lo, hi), source = tuple(float(v) for v in cls.table.domain), "table domain"
@@ -871,7 +871,7 @@ def _adaptive_lengths(fp, volume, camera):
     """An adaptive frame's plan with the table's length range over its longest segment."""
     if fp.brick_steps is None:
         return fp
-    from .adaptive import adaptive_lengths
+    from slicer.plan.adaptive import adaptive_lengths
     return adaptive_lengths(fp, int(fp.brick_steps.max()), longest_chord(volume, camera, fp.view))
 
 
@@ -907,8 +907,8 @@ def _flip_rows(image, block=64):
 
 
 def _check_scene(volume, camera):
-    from .camera import Camera
-    from .volume import Volume
+    from slicer.model.camera import Camera
+    from slicer.model.volume import Volume
 
     if not isinstance(volume, Volume):
         raise InputError(f"volume must be a slicer.Volume, got {type(volume).__name__}; wrap an array "
@@ -946,8 +946,8 @@ def render(volume, camera, tf, *, renderer=None, ctx=None, target_format="f4", *
 
     ``renderer=`` draws with that renderer (kept between calls: caches); else a
     temporary :class:`Renderer` on ``ctx`` with ``target_format`` is made and
-    released.  Every other keyword is a field of :class:`~slicer.options.Sampling`
-    or :class:`~slicer.options.Classification` (e.g. ``method="riemann"``, ``slices=64``,
+    released.  Every other keyword is a field of :class:`~slicer.model.options.Sampling`
+    or :class:`~slicer.model.options.Classification` (e.g. ``method="riemann"``, ``slices=64``,
     ``lighting=Lighting()``).
     """
     classification, sampling = split_options(tf, **options)

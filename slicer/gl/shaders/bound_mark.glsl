@@ -1,5 +1,5 @@
 #version 330 core
-// MIP/MinIP bound skipping (slicer.boundskip): copy the running result into depth so that the
+// MIP/MinIP bound skipping (slicer.gl.boundskip): copy the running result into depth so that the
 // plane pass's depth test rejects a brick group's fragments where none can change it.
 // MIP: depth = 1 - max so far; MINIP: depth = min so far (the colour target's red channel).
 // Drawn into a framebuffer holding only the depth attachment: it samples the colour target,

@@ -1,5 +1,5 @@
 #version 330 core
-// Dear ImGui's draw lists (slicer/imgui_gl.py): 2D triangles in window pixels (y down),
+// Dear ImGui's draw lists (slicer/app/imgui_gl.py): 2D triangles in window pixels (y down),
 // textured by the font atlas (or any ImGui texture), vertex colours in sRGB bytes, drawn
 // straight into the sRGB-encoded window (as ImGui's own OpenGL3 backend does).
 // One file, two stages: the loader inserts "#define VERTEX_SHADER" or "#define FRAGMENT_SHADER".

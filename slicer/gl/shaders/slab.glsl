@@ -1,6 +1,6 @@
 // One ray segment per fragment of a slice plane (or of the box's front faces, CAP).
 //
-// Variants (inserted as #defines after #version by slicer.glsl):
+// Variants (inserted as #defines after #version by slicer.gl.glsl):
 //   SLICING_3D | SLICING_2D        volume as sampler3D | one sampler2DArray stack
 //   PERSPECTIVE                    rays from u_eye, else parallel to u_view_dir
 //   CAP                            fragment = ray entry; segment ends at the nearest plane drawn
@@ -11,9 +11,9 @@
 //   JITTER                         every segment starts j * u_delta (along the normal) behind
 //                                  its plane, j in [0, 1) per pixel from the tiled u_noise;
 //                                  the cap's segment ends there too (docs/lighting.md)
-//   BRICKS                         planes cut into bricks (slicer.bricks): "xray" counts the
+//   BRICKS                         planes cut into bricks (slicer.plan.bricks): "xray" counts the
 //                                  whole chord in the cap, as bricks skipped as empty draw none
-//   BLOCK                          (CAP, with BRICKS) a block render (slicer.blocks): the cap is
+//   BLOCK                          (CAP, with BRICKS) a block render (slicer.plan.blocks): the cap is
 //                                  the block's part of the box entry; where the block drew no
 //                                  plane at this pixel it ends at the first plane of the whole
 //                                  volume drawn behind the block's exit (block_next_plane)
@@ -26,10 +26,10 @@
 //                                  gradient stack laid out like the volume's stack; with
 //                                  FILTER_CUBIC the spline's own differences (no texture)
 //   CLIP, CLIP_COUNT n             the visible region is also cut by u_clip's n half-spaces (crop
-//                                  box, clip planes, near plane; slicer.clipping): segments end
+//                                  box, clip planes, near plane; slicer.plan.clipping): segments end
 //                                  at their exit too (region_exit); n is a constant so that the
 //                                  loop unrolls (a uniform count costs ~25 % more on llvmpipe)
-//   STREAM                         (CAP) streamed bricks (slicer.streaming): the cap is drawn per
+//   STREAM                         (CAP) streamed bricks (slicer.gl.streaming): the cap is drawn per
 //                                  brick with that brick's window texture; a fragment is kept
 //                                  by the brick holding its entry point, and a segment whose end
 //                                  leaves the window (it ran through bricks skipped as empty)
@@ -37,7 +37,7 @@
 //   NODE_SPLIT                     (PREINT, ISO) segments are cut where the ray crosses node planes
 //                                  (integer voxel coordinate on an axis), see integrate_pieces();
 //                                  pre-integrated pieces in zero extinction skip the table (piece_empty)
-//   ADAPTIVE, ADAPTIVE_MAX n       (planes, with BRICKS) adaptive per-brick spacing (slicer.adaptive):
+//   ADAPTIVE, ADAPTIVE_MAX n       (planes, with BRICKS) adaptive per-brick spacing (slicer.plan.adaptive):
 //                                  brick b draws planes k = 0 mod m_b (u_brick_steps), cut to its
 //                                  box grown by half a pixel; a fragment is kept only by the brick
 //                                  holding its point (in_brick), and its segment ends at the next
@@ -50,7 +50,7 @@
 //                                  their window (cut_value)
 //   BOUND_DEPTH                    (planes, bricked MIP/MinIP) every vertex at window depth
 //                                  u_bound_depth: a brick group's bound for the depth test
-//                                  against the running result (slicer.boundskip)
+//                                  against the running result (slicer.gl.boundskip)
 // Coordinates: the volume's box frame (slicer.plan): in_pos, u_eye, u_view_dir, u_normal,
 // u_light are all there; u_mvp = P * V_world * box_to_world puts the picture in the world.
 // Planes: dot(u_normal, p) = u_d0 + k * u_delta, k = 0, 1, ... (u_normal points away
@@ -113,7 +113,7 @@ uniform float u_value_offset;
 uniform sampler3D u_volume;    // FILTER_CUBIC: B-spline coefficients (R32F, raw units), see value_at
 #if defined FILTER_CUBIC
 uniform vec3 u_coef_shape;     // texels per axis: nodes -1 .. n (one mirrored pad node each side),
-                               // or a window's coefficient nodes (slicer.streaming.coefficient_nodes)
+                               // or a window's coefficient nodes (slicer.gl.streaming.coefficient_nodes)
 uniform vec3 u_coef_shift;     // first coefficient node + 1: 0 for the whole volume (pad node -1)
 #endif
 #else
@@ -394,7 +394,7 @@ vec2 shade_at(vec3 p, vec3 r) {
 #endif
 
 #if defined MODE_PREINT
-// Table texels hold (C / alpha, D = -ln(1 - alpha)) (slicer.gpu.depth_texels), so that the
+// Table texels hold (C / alpha, D = -ln(1 - alpha)) (slicer.gl.gpu.depth_texels), so that the
 // filtering interpolates optical depth and mean colour: the optical depth of a segment whose
 // scalar runs linearly is exactly linear in its length (D = len * mean tau) and, with front
 // and back in one TF interval, in front and back too; the mean colour is smooth.  The lit
@@ -604,7 +604,7 @@ vec4 xray_color(float integral, float len, vec3 entry, vec3 r) {
 #endif
 
 #if defined PACK
-// Several slabs per fragment (Sampling.slabs_per_fragment = PACK, slicer.frameplan): only
+// Several slabs per fragment (Sampling.slabs_per_fragment = PACK, slicer.plan.frameplan): only
 // planes k = 0 mod PACK are drawn, and a fragment integrates its segment slab by slab, cut
 // where the planes not drawn lie.  Each slab's back sample is the next one's front, so PACK
 // slabs cost PACK + 1 fetches and one fragment's fixed work (rasterisation, set-up, blend)
@@ -799,7 +799,7 @@ vec3 pixel_ray(out vec3 r) {
 
 #if defined CAP && defined BRICKS
 // The cap fragment's point, the region entry of its pixel ray (slab test), rather than the
-// interpolated v_world: bricked frames and block renders (slicer.blocks) draw the cap with
+// interpolated v_world: bricked frames and block renders (slicer.plan.blocks) draw the cap with
 // different triangles, and this gives one entry point per pixel bit for bit either way.
 vec3 cap_point(out vec3 r) {
     vec3 o = pixel_ray(r);
@@ -915,7 +915,7 @@ void main() {
     vec3 end_idx = (p + len * r - u_box_min) / u_spacing - u_win_lo;
     bool outside = any(lessThan(end_idx, vec3(0.0))) || any(greaterThan(end_idx, u_win_shape - 1.0));
 #if defined MODE_PREINT || defined MODE_RIEMANN
-    // Through skipped segments only (slicer.streaming): adds exactly nothing.
+    // Through skipped segments only (slicer.gl.streaming): adds exactly nothing.
     if (outside) discard;
 #endif
     float t_front = u_empty_t >= 0.0 ? u_empty_t : value_at(p);

@@ -1,6 +1,6 @@
 #version 330 core
 // Early ray termination: mark pixels whose front-to-back accumulated opacity reached
-// 1 - u_epsilon by writing depth 0 there (slicer.termination).  The plane pass tests depth,
+// 1 - u_epsilon by writing depth 0 there (slicer.gl.termination).  The plane pass tests depth,
 // so the rasteriser rejects later plane fragments at marked pixels before shading them.
 // Drawn into a framebuffer holding only the depth attachment: it samples the colour target,
 // which no bound framebuffer writes meanwhile (no feedback loop).

@@ -1,8 +1,8 @@
 #version 330 core
 // Viewer: draw the renderer's float target (GL rows: row 0 at the bottom) into the window,
-// finished like slicer.passes.finish (u_mode 0: premultiplied RGBA as it is; 1: mip/minip,
+// finished like slicer.gl.passes.finish (u_mode 0: premultiplied RGBA as it is; 1: mip/minip,
 // grey = red where alpha > 0; 2: xray, grey = red / green where blue > 0), over an opaque
-// background, sRGB-encoded exactly as slicer.image.to_display does for PNG files, so
+// background, sRGB-encoded exactly as slicer.io.image.to_display does for PNG files, so
 // screenshots match saved renders.
 // One file, two stages: the loader inserts "#define VERTEX_SHADER" or "#define FRAGMENT_SHADER".
 

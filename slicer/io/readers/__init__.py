@@ -15,8 +15,8 @@ from pathlib import Path
 
 from preint.errors import InputError
 
-from ._common import Read, quote, reason
-from .raw import DTYPE_NAMES
+from slicer.io.readers._common import Read, quote, reason
+from slicer.io.readers.raw import DTYPE_NAMES
 
 __all__ = ["load_volume", "FORMATS", "DTYPE_NAMES"]
 
@@ -29,7 +29,7 @@ FORMATS = {
     "dicom": (".dcm", ".dicom"), "tiff": (".ome.tif", ".ome.tiff", ".tif", ".tiff"),
     "zarr": (".zarr",), "vti": (".vti",), "pvti": (".pvti",), "vtk": (".vtk",),
 }
-#: Options of Zarr / OME-Zarr locations (slicer.readers.zarr_files.read_zarr).
+#: Options of Zarr / OME-Zarr locations (slicer.io.readers.zarr_files.read_zarr).
 ZARR_OPTIONS = ("channel", "time", "level")
 #: Formats besides Zarr whose files may hold several 3D blocks, chosen by channel= / time=.
 BLOCK_FORMATS = ("nifti", "mgh", "minc", "nrrd", "metaimage", "vti", "pvti", "dicom")
@@ -126,7 +126,7 @@ def _is_url(path):
 
 
 def _format_of_zarr(path):
-    from .zarr_files import is_zarr_location
+    from slicer.io.readers.zarr_files import is_zarr_location
     return is_zarr_location(path)
 
 
@@ -137,13 +137,13 @@ def _zarr(path, shape, dtype, endian, series, **options):
                              f"describes itself; leave {option} out")
     if not _is_url(path) and not Path(path).exists():
         raise InputError(f"volume file {quote(path)} does not exist; check the path")
-    from .zarr_files import read_zarr
+    from slicer.io.readers.zarr_files import read_zarr
     return read_zarr(path, **options)
 
 
 def _volume(got, fmt, path, spacing, name):
     """The Volume of a reader's result, with the spacing override and its notes."""
-    from ..volume import Volume, _check_spacing
+    from slicer.model.volume import Volume, _check_spacing
 
     got = _unsheared(got, path)
     notes = list(got.notes)
@@ -166,10 +166,10 @@ def _volume(got, fmt, path, spacing, name):
 
 
 def _unsheared(got, path):
-    """``got`` with a sheared grid (gantry tilt) resampled onto a rectilinear one (slicer.unshear),
+    """``got`` with a sheared grid (gantry tilt) resampled onto a rectilinear one (slicer.numeric.unshear),
     the note saying so among its notes."""
-    from ..unshear import shear_angle, unshear
-    from ._common import check_alloc
+    from slicer.numeric.unshear import shear_angle, unshear
+    from slicer.io.readers._common import check_alloc
 
     if got.affine is None or not shear_angle(got.affine):
         return got
@@ -203,15 +203,15 @@ def _check_path(path, shape, dtype, endian, series):
 
 def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series, block):
     if fmt == "raw":
-        from .raw import read_raw
+        from slicer.io.readers.raw import read_raw
         return read_raw(path, shape=shape, dtype=dtype, spacing=spacing, endian=endian)
     if fmt == "dicom":
-        from .dicom import read_dicom
+        from slicer.io.readers.dicom import read_dicom
         return read_dicom(path, series=series, **block)
     if fmt == "tiff":
-        from .tiff import read_tiff
+        from slicer.io.readers.tiff import read_tiff
         return read_tiff(path)
-    from . import metaimage, mgh, minc, nifti, nrrd_files, numpy_files, vtk_image
+    from slicer.io.readers import metaimage, mgh, minc, nifti, nrrd_files, numpy_files, vtk_image
     readers = {"npy": numpy_files.read_npy, "npz": numpy_files.read_npz,
                "nifti": nifti.read_nifti, "mgh": mgh.read_mgh, "minc": minc.read_minc,
                "nrrd": nrrd_files.read_nrrd,
@@ -222,7 +222,7 @@ def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series, block):
 
 def _format_of(path):
     if path.is_dir():
-        from .folders import folder_format
+        from slicer.io.readers.folders import folder_format
         return folder_format(path)
     lower = path.name.lower()
     for fmt, suffixes in FORMATS.items():

@@ -164,7 +164,7 @@ def finite_numbers(values, count, where, key):
 
 def xyz_to_zyx(arr, where):
     """``arr[i, j, k]`` (the file's fastest axis first) -> ``data[k, j, i]`` (a view)."""
-    from ..volume import _squeeze_trailing
+    from slicer.model.volume import _squeeze_trailing
 
     arr = _squeeze_trailing(np.asarray(arr), where, order="[x, y, z]")
     return arr.transpose(2, 1, 0)

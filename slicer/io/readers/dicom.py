@@ -25,10 +25,10 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ..unshear import MAX_GROWTH
-from ._common import (IO_HINT, LPS_TO_RAS, Read, check_alloc, choose_index, guarded, no_axis, quote,
+from slicer.numeric.unshear import MAX_GROWTH
+from slicer.io.readers._common import (IO_HINT, LPS_TO_RAS, Read, check_alloc, choose_index, guarded, no_axis, quote,
                       reason)
-from .folders import MAX_DEPTH, is_dicom_name, walk_files
+from slicer.io.readers.folders import MAX_DEPTH, is_dicom_name, walk_files
 
 #: Slice gaps count as uniform within 1 % or 0.01 mm, whichever is larger.
 GAP_RTOL, GAP_ATOL = 0.01, 0.01
@@ -212,7 +212,7 @@ def _header(pydicom, fpath):
 
 def _scan_folder(pydicom, folder, where, depth):
     """{SeriesInstanceUID: [(path, header dataset), ...]} of the image files in ``folder`` and
-    its subfolders ``depth`` levels down (:func:`slicer.readers.folders.walk_files`)."""
+    its subfolders ``depth`` levels down (:func:`slicer.io.readers.folders.walk_files`)."""
     groups = {}
     for fpath in walk_files(folder, max_depth=depth):
         if not is_dicom_name(fpath):
@@ -433,7 +433,7 @@ def _from_slices(slices, where, meta, notes=()):
     rs, cs = slices[0].pixel_spacing
     lps = np.eye(4)
     # The k step: along the normal, or slanted where the gantry was tilted (load_volume
-    # resamples that sheared grid, slicer.unshear).
+    # resamples that sheared grid, slicer.numeric.unshear).
     lps[:3, 0], lps[:3, 1] = row * cs, col * rs
     step = (grid[-1] - grid[0]) / (len(grid) - 1)
     lps[:3, 2] = _slice_line(slices, depth, normal, where) * step

@@ -16,8 +16,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import Read, check_alloc, choose_index, guarded, no_axis, quote
-from .nifti import import_nibabel, quietly
+from slicer.io.readers._common import Read, check_alloc, choose_index, guarded, no_axis, quote
+from slicer.io.readers.nifti import import_nibabel, quietly
 
 
 def read_minc(path, *, time=None, channel=None):

@@ -16,7 +16,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import (DEFLATE_MAX_RATIO, IO_HINT, Read, check_alloc, choose_index, guarded, no_axis,
+from slicer.io.readers._common import (DEFLATE_MAX_RATIO, IO_HINT, Read, check_alloc, choose_index, guarded, no_axis,
                       quote, xyz_to_zyx)
 
 #: NIfTI xform codes (the header's sform_code/qform_code) by number.
@@ -151,7 +151,7 @@ def check_sizes(path, where, shape, dtype, *, compressed, offset, scaled=False):
 
 def _best_affine(header, where):
     """sform when coded, else qform when coded, else None (no orientation), and a note."""
-    from ..volume import _check_affine
+    from slicer.model.volume import _check_affine
 
     sform, scode = header.get_sform(coded=True)
     qform, qcode = header.get_qform(coded=True)

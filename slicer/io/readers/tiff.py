@@ -15,8 +15,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import IO_HINT, Read, check_alloc, quote, reason
-from .folders import TIFF_SUFFIXES
+from slicer.io.readers._common import IO_HINT, Read, check_alloc, quote, reason
+from slicer.io.readers.folders import TIFF_SUFFIXES
 
 #: Lengths in micrometres, to bring OME axes given in different units to one.
 _UM = {"Å": 1e-4, "nm": 1e-3, "µm": 1.0, "um": 1.0, "micron": 1.0, "mm": 1e3, "cm": 1e4,

@@ -34,7 +34,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ._common import Read, check_alloc, choose_index, guarded, inflate, quote, reason
+from slicer.io.readers._common import Read, check_alloc, choose_index, guarded, inflate, quote, reason
 
 #: VTK XML type names -> numpy kinds.
 XML_TYPES = {"Int8": "i1", "UInt8": "u1", "Int16": "i2", "UInt16": "u2", "Int32": "i4",
@@ -234,7 +234,7 @@ def _mapped(path, where):
 
 def _result(data, spacing, direction, image, meta, where, first=(0, 0, 0)):
     """``first``: the index of node (0, 0, 0) in the file's extent (``Origin`` is index 0's)."""
-    from ._common import affine_from
+    from slicer.io.readers._common import affine_from
 
     if len(spacing) != 3 or min(spacing) <= 0 or not all(map(math.isfinite, spacing)):
         raise InputError(f"{where} has Spacing {' '.join(f'{v:g}' for v in spacing) or '(none)'}; "

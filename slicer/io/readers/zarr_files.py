@@ -3,8 +3,8 @@
 A location is a folder (``.zarr``, or holding ``zarr.json`` / ``.zarray`` /
 ``.zattrs``), a URL fsspec can open (``memory://``, ``http(s)://``, ``s3://``
 with the right fsspec plugin), or a zarr store object.  Nothing but metadata
-is read here: every level becomes a :class:`slicer.volume.Volume` holding a
-:class:`slicer.lazy.LazyArray`, and voxels are read block by block when
+is read here: every level becomes a :class:`slicer.model.volume.Volume` holding a
+:class:`slicer.model.lazy.LazyArray`, and voxels are read block by block when
 something needs them (a texture upload, brick ranges, a range).
 
 OME-Zarr: the first ``multiscales`` entry (``.zattrs`` for 0.4, ``zarr.json``
@@ -24,8 +24,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from ..lazy import LazyArray, Selection
-from ._common import choose_index, no_axis, quote, reason
+from slicer.model.lazy import LazyArray, Selection
+from slicer.io.readers._common import choose_index, no_axis, quote, reason
 
 __all__ = ["read_zarr", "is_zarr_location", "CountingStore", "ReadCounts", "UNITS_MM", "MARKERS"]
 
@@ -47,7 +47,7 @@ def is_zarr_location(path) -> bool:
 
 
 def read_zarr(location, *, channel=None, time=None, level=None, spacing=None, name=None):
-    """Open a Zarr array or an OME-Zarr image lazily as a :class:`~slicer.volume.Volume`.
+    """Open a Zarr array or an OME-Zarr image lazily as a :class:`~slicer.model.volume.Volume`.
 
     Parameters
     ----------
@@ -59,7 +59,7 @@ def read_zarr(location, *, channel=None, time=None, level=None, spacing=None, na
         OME-Zarr time point; needed when there are several.
     level : int, optional
         The pyramid level to return alone (0 finest).  None: level 0 with the
-        coarser levels in ``Volume.levels`` for level of detail (:mod:`slicer.lod`).
+        coarser levels in ``Volume.levels`` for level of detail (:mod:`slicer.plan.lod`).
     spacing : (sx, sy, sz) float, optional
         Overrides level 0's spacing (mm); coarser levels keep their ratios to it.
     name : str, optional
@@ -236,7 +236,7 @@ def _unit_mm(unit, where):
 
 def _volumes(levels, meta, where, level, spacing, name, source):
     """The Volume of the chosen level (or of level 0 with the others as its ``levels``)."""
-    from ..volume import Volume, _check_spacing
+    from slicer.model.volume import Volume, _check_spacing
 
     notes = []
     if meta.get("format") == "zarr" or any(u is None for u in meta.get("units", ())):
