@@ -52,7 +52,7 @@ import numpy as np
 from . import png
 from .atomic import atomic_path
 from .errors import InputError, reason
-from .transfer import TransferFunction, _check_unit_distance
+from .transfer import TransferFunction, check_unit_distance
 
 __all__ = ["load_tf", "save_tf", "FORMATS", "PARAVIEW_DEFAULT_EXTINCTION"]
 
@@ -100,7 +100,7 @@ def load_tf(path, *, format=None, unit_distance=None, domain=None, name=None):
     if name is not None and not isinstance(name, str):
         raise InputError(f"name must be a preset name (a string), got {type(name).__name__}")
     if unit_distance is not None:
-        unit_distance = _check_unit_distance(unit_distance)
+        unit_distance = check_unit_distance(unit_distance)
     text = str(path)
     p = Path(path)
     if not text or "\0" in text:
@@ -184,7 +184,7 @@ def save_tf(tf, path, *, format=None, force=False, unit_distance=1.0, samples=No
     """
     if not isinstance(tf, TransferFunction):
         raise InputError(f"save_tf needs a TransferFunction, got {type(tf).__name__}")
-    u = _check_unit_distance(unit_distance)
+    u = check_unit_distance(unit_distance)
     p = Path(path)
     fmt = _format_for(p, format, _WRITABLE)
     if fmt != "own" and tf.domain_units != "data":

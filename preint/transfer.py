@@ -34,7 +34,7 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["TransferFunction", "DOMAIN_UNITS", "PERCENTILE_SAMPLES", "percentile_range",
-           "resolve_domain"]
+           "resolve_domain", "check_unit_distance", "sample_stride"]
 
 #: Units of a TF's domain: the data's own units, or percentiles of the non-background voxels.
 DOMAIN_UNITS = ("data", "percentile")
@@ -151,7 +151,7 @@ class TransferFunction:
         Other parameters are as for :class:`TransferFunction`.
         """
         a = _array(opacity, "opacity", 1, _where)
-        u = _check_unit_distance(unit_distance)
+        u = check_unit_distance(unit_distance)
         bad = np.flatnonzero((a < 0) | (a >= 1))
         if len(bad):
             raise InputError(f"{_where}opacity of control point {bad[0]} is {a[bad[0]]:g} but must be in [0, 1) "
@@ -207,7 +207,7 @@ class TransferFunction:
 
     def opacity(self, unit_distance=1.0):
         """Opacity ``1 − exp(−τ u)`` of each control point for a slab ``u`` world units thick, shape (K,)."""
-        u = _check_unit_distance(unit_distance)
+        u = check_unit_distance(unit_distance)
         return -np.expm1(-self.extinction * u)
 
     # -- derived transfer functions -------------------------------------------------
@@ -276,7 +276,14 @@ class TransferFunction:
                 f"max_extinction={self.extinction.max():g}/world unit)")
 
 
-def _check_unit_distance(u):
+def check_unit_distance(u):
+    """``u`` as a float number of world units, checked finite and > 0.
+
+    Raises
+    ------
+    InputError
+        When ``u`` is not a number, not finite or not positive.
+    """
     try:
         u = float(u)
     except (TypeError, ValueError, OverflowError):
@@ -330,7 +337,7 @@ def percentile_range(data, percentiles, *, background="auto", max_samples=PERCEN
     data = np.asarray(data) if not isinstance(data, np.ndarray) else data
     if data.size == 0:
         raise InputError("cannot resolve a percentile domain of an empty volume")
-    stride = _sample_stride(data.shape, max_samples)
+    stride = sample_stride(data.shape, max_samples)
     sample = np.asarray(data[(slice(None, None, stride),) * data.ndim], dtype=np.float64).ravel()
     sample = sample[np.isfinite(sample)]
     if background is not None and sample.size:
@@ -353,8 +360,11 @@ def percentile_range(data, percentiles, *, background="auto", max_samples=PERCEN
     return lo, hi
 
 
-def _sample_stride(shape, max_samples):
-    """Smallest stride m with at most ``max_samples`` nodes in ``data[::m, ::m, ...]``."""
+def sample_stride(shape, max_samples):
+    """Smallest stride m with at most ``max_samples`` nodes in ``data[::m, ::m, ...]``.
+
+    The sample :func:`percentile_range` reads; callers holding lazy data read the same one.
+    """
     size = math.prod(shape)
     stride = max(1, math.floor((size / max_samples) ** (1.0 / max(len(shape), 1))))
     while math.prod(-(-n // stride) for n in shape) > max_samples:

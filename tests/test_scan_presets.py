@@ -135,11 +135,11 @@ def test_percentile_range_strided_sample_of_a_memmap(tmp_path):
     # ... which are within one stride (10 of 100 nodes along the slowest axis) of the whole's.
     assert abs(lo - 0.1) < 0.1 and abs(hi - 0.9) < 0.1
     # The bound holds: a 101^3 grid needs stride 11 for 1000 samples (ceil(101/11)^3 = 1000).
-    from preint.transfer import _sample_stride
-    assert _sample_stride((101, 101, 101), 1000) == 11
-    assert _sample_stride((10, 10, 10), 1000) == 1 and _sample_stride((10, 10, 10), 999) == 2
+    from preint.transfer import sample_stride
+    assert sample_stride((101, 101, 101), 1000) == 11
+    assert sample_stride((10, 10, 10), 1000) == 1 and sample_stride((10, 10, 10), 999) == 2
     for shape, m in [((7, 300, 2), 50), ((512, 512, 400), 2 ** 20), ((3, 3, 3), 1)]:
-        s = _sample_stride(shape, m)
+        s = sample_stride(shape, m)
         assert math.prod(-(-k // s) for k in shape) <= m
         assert s == 1 or math.prod(-(-k // (s - 1)) for k in shape) > m
 

@@ -348,8 +348,8 @@ def _percentile_sample(data):
     """The strided sample :func:`preint.transfer.percentile_range` reads (read here for lazy data)."""
     if not isinstance(data, LazyArray):
         return data
-    from preint.transfer import PERCENTILE_SAMPLES, _sample_stride
-    m = _sample_stride(data.shape, PERCENTILE_SAMPLES)
+    from preint.transfer import PERCENTILE_SAMPLES, sample_stride
+    m = sample_stride(data.shape, PERCENTILE_SAMPLES)
     return data[::m, ::m, ::m]
 
 
