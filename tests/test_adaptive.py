@@ -22,7 +22,11 @@ Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.render.renderer import Renderer
 from slicer.io.synthetic import constant_volume, ct_head, ramp_volume
 
-from .test_renderer import TABLE_N, _away_from_silhouette, _constant_tf, _ramp_reference, _ray_box, _tf
+from .test_renderer import (TABLE_N, away_from_silhouette as _away_from_silhouette,
+                            constant_tf as _constant_tf,
+                            ramp_reference as _ramp_reference,
+                            ray_box as _ray_box,
+                            varied_tf as _tf)
 
 
 @pytest.fixture(scope="module")

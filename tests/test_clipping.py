@@ -20,7 +20,10 @@ from slicer.reference.rays import reference_mip, render_reference
 from slicer.render.renderer import Renderer
 from slicer.io.synthetic import constant_volume, marschner_lobb, ramp_volume
 
-from .test_renderer import TABLE_N, _away_from_silhouette, _constant_tf, _ray_integral, _tf
+from .test_renderer import (TABLE_N, away_from_silhouette as _away_from_silhouette,
+                            constant_tf as _constant_tf,
+                            ray_integral as _ray_integral,
+                            varied_tf as _tf)
 from .test_viewer import display  # noqa: F401  (the Xvfb fixture)
 
 OBLIQUE = (0.6, -0.3, 0.74, 0.4)          # n . p >= d kept (world units)

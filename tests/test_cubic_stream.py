@@ -41,7 +41,7 @@ from slicer.gl.streaming import (CoefficientArray, WindowCache, coefficient_bloc
                               texture_footprint)
 from slicer.io.synthetic import ct_head
 from slicer.model.volume import Volume
-from .test_streaming import _cams
+from .test_streaming import stream_cameras as _cams
 
 SMALL_BUDGET = 200_000          # bytes: a few 8^3-brick coefficient windows; ~150 are drawn
 TOL = {"over": 2e-5, "lit": 5e-5, "mip": 6e-6, "xray": 1e-6}

@@ -1,7 +1,7 @@
 """The GL renderer against float64 references, on the real headless context.
 
 References here are direct quadratures of the emission-absorption integral along
-each pixel's ray (``_ray_integral``), chord lengths from a numpy ray-box test,
+each pixel's ray (``ray_integral``), chord lengths from a numpy ray-box test,
 and closed forms (constant volumes: ``α = 1 - exp(-τ L)``).
 """
 import math
@@ -26,18 +26,18 @@ def renderer(gl_session):
         yield r
 
 
-def _tf():
+def varied_tf():
     """A TF with colour and extinction varying so that both matter (τ per world unit)."""
     return TransferFunction([0.0, 0.3, 0.65, 1.0],
                             [[0.9, 0.2, 0.1], [0.1, 0.8, 0.3], [0.2, 0.3, 1.0], [1.0, 1.0, 0.2]],
                             [0.05, 0.35, 0.1, 0.25])
 
 
-def _constant_tf(tau, color=(0.8, 0.5, 0.2)):
+def constant_tf(tau, color=(0.8, 0.5, 0.2)):
     return TransferFunction([0.0, 1.0], [color, color], [tau, tau])
 
 
-def _ray_box(camera, box_min, box_max):
+def ray_box(camera, box_min, box_max):
     """Entry/exit ray parameters (float64) of every pixel's ray; chord = exit - entry (0 on a miss)."""
     o, d = camera.rays()
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -49,7 +49,7 @@ def _ray_box(camera, box_min, box_max):
     return o, d, np.where(hit, near, 0.0), np.where(hit, far, 0.0)
 
 
-def _away_from_silhouette(inside):
+def away_from_silhouette(inside):
     """Pixels inside the box's image whose 8 neighbours are inside too.
 
     A pixel centre on the silhouette may be rasterised either way; one pixel in
@@ -64,7 +64,7 @@ def _away_from_silhouette(inside):
     return out
 
 
-def _ray_integral(colors, tau, t0, t1, length, points=8001):
+def ray_integral(colors, tau, t0, t1, length, points=8001):
     """Premultiplied RGBA of a segment whose normalised scalar runs linearly t0 -> t1 (float64).
 
     The TF is the n samples ``colors``/``tau`` with linear interpolation (as the
@@ -87,16 +87,16 @@ def _ray_integral(colors, tau, t0, t1, length, points=8001):
     return out
 
 
-def _ramp_reference(camera, volume, tf, axis=2, covered_margin=1e-3):
+def ramp_reference(camera, volume, tf, axis=2, covered_margin=1e-3):
     """Per-pixel reference for a ramp along ``axis`` (t = 0 on the low face, 1 on the high one)."""
-    o, d, s0, s1 = _ray_box(camera, volume.box_min, volume.box_max)
+    o, d, s0, s1 = ray_box(camera, volume.box_min, volume.box_max)
     ok = (s1 - s0) > covered_margin
     lo, ex = volume.box_min[axis], volume.extent[axis]
     p0, p1 = o + s0[..., None] * d, o + s1[..., None] * d
     t0, t1 = (p0[..., axis] - lo) / ex, (p1[..., axis] - lo) / ex
     colors, tau = tf.sample(TABLE_N)
     ref = np.zeros(camera.rays()[0].shape[:2] + (4,))
-    ref[ok] = _ray_integral(colors, tau, np.clip(t0[ok], 0, 1), np.clip(t1[ok], 0, 1), (s1 - s0)[ok])
+    ref[ok] = ray_integral(colors, tau, np.clip(t0[ok], 0, 1), np.clip(t1[ok], 0, 1), (s1 - s0)[ok])
     return ref, ok
 
 
@@ -106,8 +106,8 @@ def _ramp_reference(camera, volume, tf, axis=2, covered_margin=1e-3):
 def test_ramp_along_view_axis_exact_at_any_slice_count(ctx, renderer, slicing):
     vol = ramp_volume((9, 9, 17), axis="z")                     # extent 8 x 8 x 16
     cam = Camera(width=24, height=24, view_height=6.0, distance=30.0)
-    tf = _tf()
-    ref, ok = _ramp_reference(cam, vol, tf)
+    tf = varied_tf()
+    ref, ok = ramp_reference(cam, vol, tf)
     assert ok.all()
     for slices in (1, 3, 17, 64, 200):
         img = render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N, renderer=renderer).image
@@ -121,10 +121,10 @@ def test_oblique_view_through_thin_slab_exact(ctx, renderer, slicing):
     # Wide thin slab: central rays enter the front face and leave the back face, path 4/cos θ.
     vol = ramp_volume((33, 33, 5), axis="z")                    # extent 32 x 32 x 4
     cam = Camera(width=32, height=32, azimuth=30.0, elevation=20.0, view_height=12.0, distance=60.0)
-    tf = _tf()
-    ref, ok = _ramp_reference(cam, vol, tf)
+    tf = varied_tf()
+    ref, ok = ramp_reference(cam, vol, tf)
     cos_t = math.cos(math.radians(30)) * math.cos(math.radians(20))
-    _, _, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
+    _, _, s0, s1 = ray_box(cam, vol.box_min, vol.box_max)
     np.testing.assert_allclose((s1 - s0)[ok], 4 / cos_t, rtol=1e-12)   # all central rays
     for slices in (1, 4, 17, 60):
         img = render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N, renderer=renderer).image
@@ -138,9 +138,9 @@ def test_oblique_all_pixels_including_side_faces(ctx, renderer):
     # Rays entering/leaving through side faces exercise the cap and the exit clip.
     vol = ramp_volume((9, 13, 11), axis="y", spacing=(1.0, 0.5, 0.8))
     cam = Camera.fit(vol.extent, width=32, height=32, azimuth=-35.0, elevation=25.0)
-    tf = _tf()
-    ref, ok = _ramp_reference(cam, vol, tf, axis=1)
-    interior = _away_from_silhouette(ok)
+    tf = varied_tf()
+    ref, ok = ramp_reference(cam, vol, tf, axis=1)
+    interior = away_from_silhouette(ok)
     for slicing, slices in (("3d", 7), ("3d", 50), ("2d", None)):
         img = render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N, renderer=renderer).image
         err = np.abs(img - ref)[interior]
@@ -153,9 +153,9 @@ def test_perspective_ramp_within_length_interpolation_error(ctx, renderer):
     vol = ramp_volume((9, 13, 11), axis="y", spacing=(1.0, 0.5, 0.8))
     cam = Camera.fit(vol.extent, width=32, height=32, azimuth=-35.0, elevation=25.0,
                      projection="perspective", fov=50.0)
-    tf = _tf()
-    ref, ok = _ramp_reference(cam, vol, tf, axis=1)
-    inside = _away_from_silhouette(ok)
+    tf = varied_tf()
+    ref, ok = ramp_reference(cam, vol, tf, axis=1)
+    inside = away_from_silhouette(ok)
     for slicing in ("3d", "2d"):
         for slices in (None, 3, 40):
             img = render(vol, cam, tf, slicing=slicing, slices=slices, table_size=TABLE_N, renderer=renderer).image
@@ -169,7 +169,7 @@ def test_longest_chord_bounds_every_pixel_ray():
         for az, el in ((0, 0), (30, 20), (-75, 50), (160, -10)):
             cam = Camera.fit(vol.extent, width=64, height=64, azimuth=az, elevation=el,
                              projection=projection)
-            _, _, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
+            _, _, s0, s1 = ray_box(cam, vol.box_min, vol.box_max)
             bound = longest_chord(vol, cam)
             assert bound >= (s1 - s0).max() * (1 - 1e-12)
             if projection == "orthographic":        # exact: attained by the central ray
@@ -179,7 +179,7 @@ def test_longest_chord_bounds_every_pixel_ray():
 def test_back_to_front_equals_front_to_back(ctx, renderer):
     vol = marschner_lobb(17)
     cam = Camera.fit(vol.extent, width=32, height=32, azimuth=40.0, elevation=-25.0)
-    tf = _tf()
+    tf = varied_tf()
     for slicing in ("3d", "2d"):
         for method in ("preint", "riemann"):
             over = render(vol, cam, tf, method=method, slicing=slicing, compositing="over",
@@ -195,18 +195,18 @@ def test_back_to_front_equals_front_to_back(ctx, renderer):
 def test_constant_volume_alpha_is_one_minus_exp_tau_chord(ctx, renderer, method, slicing):
     vol = constant_volume((9, 7, 12), 0.5, spacing=(1.0, 1.5, 0.7))
     tau, color = 0.3, np.array([0.8, 0.5, 0.2])
-    tf = _constant_tf(tau, color)
+    tf = constant_tf(tau, color)
     # Axis-aligned views put box faces on slice planes (2d) or parallel to them (3d).
     views = [dict(), dict(azimuth=90.0), dict(azimuth=180.0), dict(elevation=90.0),
              dict(azimuth=27.0, elevation=-33.0)]
     for view in views:
         cam = Camera.fit(vol.extent, width=24, height=24, **view)
-        _, _, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
+        _, _, s0, s1 = ray_box(cam, vol.box_min, vol.box_max)
         alpha = 1 - np.exp(-tau * (s1 - s0))
         for slices in (None, 5):
             img = render(vol, cam, tf, method=method, slicing=slicing, slices=slices,
                                   table_size=TABLE_N, renderer=renderer).image
-            inside = _away_from_silhouette((s1 - s0) > 0)
+            inside = away_from_silhouette((s1 - s0) > 0)
             err = np.abs(img[..., 3] - alpha)[inside]
             assert err.max() < 1e-4, (view, slices, err.max())
             rgb_err = np.abs(img[..., :3] - alpha[..., None] * color)[inside]
@@ -216,12 +216,12 @@ def test_constant_volume_alpha_is_one_minus_exp_tau_chord(ctx, renderer, method,
 def test_perspective_constant_volume_against_chords(ctx, renderer):
     vol = constant_volume((17, 17, 17), 0.5)
     tau = 0.15
-    tf = _constant_tf(tau)
+    tf = constant_tf(tau)
     cam = Camera.fit(vol.extent, width=32, height=32, azimuth=20.0, elevation=15.0,
                      projection="perspective", fov=40.0)
-    _, _, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
+    _, _, s0, s1 = ray_box(cam, vol.box_min, vol.box_max)
     alpha = 1 - np.exp(-tau * (s1 - s0))
-    inside = _away_from_silhouette((s1 - s0) > 0)
+    inside = away_from_silhouette((s1 - s0) > 0)
     for slicing in ("3d", "2d"):
         for method in ("preint", "riemann"):
             img = render(vol, cam, tf, method=method, slicing=slicing, slices=24,
@@ -234,8 +234,8 @@ def test_perspective_constant_volume_against_chords(ctx, renderer):
 def test_riemann_converges_to_preint(ctx, renderer):
     vol = ramp_volume((9, 9, 17), axis="z")
     cam = Camera(width=16, height=16, azimuth=10.0, view_height=4.0, distance=30.0)
-    tf = _tf()
-    ref, ok = _ramp_reference(cam, vol, tf)
+    tf = varied_tf()
+    ref, ok = ramp_reference(cam, vol, tf)
     pre = render(vol, cam, tf, slices=16, table_size=TABLE_N, renderer=renderer).image
     assert np.abs(pre - ref)[ok].max() < 1e-3
     errors = []
@@ -248,7 +248,7 @@ def test_riemann_converges_to_preint(ctx, renderer):
 
 def test_roll_90_rotates_image(ctx, renderer):
     vol = marschner_lobb(17)
-    tf = _tf()
+    tf = varied_tf()
     cam = Camera.fit(vol.extent, width=32, height=32, azimuth=25.0, elevation=15.0)
     for slicing in ("3d", "2d"):
         a = render(vol, cam, tf, slicing=slicing, slices=30, table_size=TABLE_N, renderer=renderer).image
@@ -265,15 +265,15 @@ def test_no_slab_skipped_or_doubled_at_polygon_edges(ctx, renderer):
     # near those lines (hundreds per frame here) must neither lose nor repeat a slab.
     vol = constant_volume((9, 13, 11), 0.5, spacing=(1.0, 0.5, 0.8))
     tau = 0.3
-    tf = _constant_tf(tau)
+    tf = constant_tf(tau)
     worst = 0.0
     for view in (dict(azimuth=-35.0, elevation=25.0), dict(azimuth=45.0),
                  dict(azimuth=137.0, elevation=-41.0), dict(azimuth=10.0, elevation=80.0)):
         for projection in ("orthographic", "perspective"):
             cam = Camera.fit(vol.extent, width=96, height=96, projection=projection, **view)
-            _, _, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
+            _, _, s0, s1 = ray_box(cam, vol.box_min, vol.box_max)
             alpha = 1 - np.exp(-tau * (s1 - s0))
-            inside = _away_from_silhouette((s1 - s0) > 0)
+            inside = away_from_silhouette((s1 - s0) > 0)
             for slicing, slices in (("3d", 7), ("3d", 64), ("2d", None), ("2d", 64)):
                 img = render(vol, cam, tf, method="riemann", slicing=slicing, slices=slices, renderer=renderer).image
                 worst = max(worst, float(np.abs(img[..., 3] - alpha)[inside].max()))
@@ -303,8 +303,8 @@ def test_mip_minip_xray_of_ramp(ctx, renderer, projection):
     vol = ramp_volume((9, 11, 13), axis="z", spacing=(1.0, 0.8, 0.6))
     cam = Camera.fit(vol.extent, width=24, height=24, azimuth=35.0, elevation=30.0,
                      projection=projection)
-    o, d, s0, s1 = _ray_box(cam, vol.box_min, vol.box_max)
-    inside = _away_from_silhouette((s1 - s0) > 0)
+    o, d, s0, s1 = ray_box(cam, vol.box_min, vol.box_max)
+    inside = away_from_silhouette((s1 - s0) > 0)
     t0 = (o[..., 2] + s0 * d[..., 2] - vol.box_min[2]) / vol.extent[2]
     t1 = (o[..., 2] + s1 * d[..., 2] - vol.box_min[2]) / vol.extent[2]
     expect = {"mip": np.maximum(t0, t1), "minip": np.minimum(t0, t1), "xray": 0.5 * (t0 + t1)}
@@ -337,7 +337,7 @@ def test_mip_of_known_volume_equals_max_along_ray(ctx, renderer):
 
 def test_integer_and_float_uploads_give_the_same_image(ctx, renderer):
     levels = np.round(marschner_lobb(17).data * 255).astype(np.int64)       # 0..255
-    tf = _tf()
+    tf = varied_tf()
     cam = Camera.fit((16.0, 16.0, 16.0), width=24, height=24, azimuth=30.0, elevation=20.0)
     cases = [(levels.astype(np.float32) / 255, (0.0, 1.0)),
              (levels.astype(np.uint8), (0.0, 255.0)),
@@ -360,7 +360,7 @@ def test_given_table_matches_baked(ctx, renderer):
     from preint.table import bake
     vol = ramp_volume((9, 9, 9), axis="x")
     cam = Camera.fit(vol.extent, width=16, height=16, azimuth=10.0)
-    tf = _tf()
+    tf = varied_tf()
     baked = render(vol, cam, tf, slices=8, table_size=TABLE_N, renderer=renderer).image
     lmax = renderer.last_info.max_slab_length
     table = bake(tf, size=TABLE_N, length_range=(lmax / 32, lmax), num_lengths=32)
@@ -390,7 +390,7 @@ def test_cached_given_table_is_kept_alive(ctx, renderer):
     from preint.table import bake
     vol = ramp_volume((9, 9, 9), axis="x")
     cam = Camera.fit(vol.extent, width=8, height=8)
-    tf = _tf()
+    tf = varied_tf()
     render(vol, cam, tf, slices=8, table_size=TABLE_N, renderer=renderer).image
     lmax = renderer.last_info.max_slab_length
     table = bake(tf, size=TABLE_N, length_range=(lmax / 4, lmax), num_lengths=4)
@@ -409,7 +409,7 @@ def test_2d_stacks_are_not_bound_by_the_3d_texture_limit(ctx, renderer):
     tau = 0.5
     vol = constant_volume((n3d + 1, 2, 2), 0.5, spacing=(1e-3, 1.0, 1.0))
     cam = Camera(width=4, height=4, view_height=0.5, distance=5.0)     # along -z: stack axis z
-    tf = _constant_tf(tau)
+    tf = constant_tf(tau)
     img = render(vol, cam, tf, method="riemann", slicing="2d", table_size=TABLE_N, renderer=renderer).image
     np.testing.assert_allclose(img[..., 3], 1 - math.exp(-tau * 1.0), atol=1e-5)   # z extent 1
     with pytest.raises(InputError, match="GL_MAX_3D_TEXTURE_SIZE"):
@@ -419,7 +419,7 @@ def test_2d_stacks_are_not_bound_by_the_3d_texture_limit(ctx, renderer):
 
 def test_rate_spacing_is_view_independent_so_tables_are_reused(ctx, renderer):
     vol = marschner_lobb(17)
-    tf = _tf()
+    tf = varied_tf()
     cam = Camera.fit(vol.extent, width=16, height=16, azimuth=5.0)
     render(vol, cam, tf, rate=1.5, table_size=TABLE_N, renderer=renderer).image
     first = renderer.last_info
@@ -434,7 +434,7 @@ def test_rate_spacing_is_view_independent_so_tables_are_reused(ctx, renderer):
 
 def test_resources_are_reused_and_info_reported(ctx, renderer):
     vol = marschner_lobb(17)
-    tf = _tf()
+    tf = varied_tf()
     cam = Camera.fit(vol.extent, width=16, height=16, azimuth=12.0)
     render(vol, cam, tf, slices=10, table_size=TABLE_N, renderer=renderer).image
     programs, vbo, tex = dict(renderer.programs), renderer.vertex_buffer, renderer.resources.volume_tex
@@ -461,13 +461,13 @@ def test_resources_are_reused_and_info_reported(ctx, renderer):
 def test_bad_options_name_the_option(ctx, renderer, option, value):
     vol = constant_volume((3, 3, 3), 0.5)
     with pytest.raises(InputError, match=f"^{option}="):
-        render(vol, Camera(width=4, height=4), _tf(), **{option: value}, renderer=renderer).image
+        render(vol, Camera(width=4, height=4), varied_tf(), **{option: value}, renderer=renderer).image
 
 
 def test_one_call_render_and_release(ctx):
     vol = constant_volume((5, 5, 5), 0.5)
     cam = Camera(width=8, height=8, view_height=2.0, distance=10.0)
-    tf = _constant_tf(0.5)
+    tf = constant_tf(0.5)
     img = render(vol, cam, tf, ctx=ctx, method="riemann").image
     np.testing.assert_allclose(img[4, 4, 3], 1 - math.exp(-0.5 * 4), atol=1e-5)
     r = Renderer(ctx=ctx, target_format="f2")

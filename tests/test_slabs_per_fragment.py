@@ -25,9 +25,9 @@ from slicer.model.options import Classification, Clipping, Isosurfaces, Sampling
 from slicer.render.renderer import Renderer, render
 from slicer.io.synthetic import constant_volume, ct_head, marschner_lobb
 
-from .test_streaming import _cams    # an oblique orthographic and a perspective camera
-from .test_streaming import CASES as STREAM_CASES, SMALL_BUDGET, _classification as _stream_classification
-from .test_streaming import _render as _render_budget
+from .test_streaming import stream_cameras as _cams    # an oblique orthographic and a perspective camera
+from .test_streaming import CASES as STREAM_CASES, SMALL_BUDGET, stream_classification as _stream_classification
+from .test_streaming import render_within_budget as _render_budget
 
 #: Float rounding: the packed fragment cuts its slabs analytically where the unrasterised
 #: planes lie, the unpacked one reads interpolated plane attributes.

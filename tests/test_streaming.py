@@ -57,7 +57,7 @@ def head():
     return ct_head(shape=(40, 36, 30))
 
 
-def _cams(vol, size=48):
+def stream_cameras(vol, size=48):
     return [Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0, target=vol.center),
             Camera.fit(vol.extent, width=size, height=size, azimuth=200.0, elevation=-25.0,
                        projection="perspective", fov=35.0, target=vol.center)]
@@ -76,14 +76,14 @@ CASES = {
 }
 
 
-def _classification(spec):
+def stream_classification(spec):
     if "tf" not in spec:
         return Classification()
     return Classification(tf=get_preset(spec["tf"]), table_size=64,
                           lighting=Lighting() if spec.get("lighting") else None)
 
 
-def _render(renderer, vol, cam, cls, sampling, budget):
+def render_within_budget(renderer, vol, cam, cls, sampling, budget):
     renderer.memory_budget_bytes = budget
     try:
         return renderer.render(vol, cam, cls, sampling)
@@ -94,12 +94,12 @@ def _render(renderer, vol, cam, cls, sampling, budget):
 @pytest.mark.parametrize("case", list(CASES))
 def test_streamed_frames_match_in_memory_frames(renderer, head, case):
     spec, kw = CASES[case]
-    cls = _classification(spec)
+    cls = stream_classification(spec)
     tol = ROUNDING_LIT if spec.get("lighting") else ROUNDING_UNLIT if "tf" in spec else ROUNDING_SCALAR
-    for cam in _cams(head):
+    for cam in stream_cameras(head):
         memory = renderer.render(head, cam, cls, Sampling(bricks=8, **kw))
         assert memory.info.streaming is None
-        small = _render(renderer, head, cam, cls, Sampling(bricks=8, streaming=True, **kw), SMALL_BUDGET)
+        small = render_within_budget(renderer, head, cam, cls, Sampling(bricks=8, streaming=True, **kw), SMALL_BUDGET)
         info = small.info.streaming
         assert info.reason == "streaming=True" and info.budget_bytes == SMALL_BUDGET
         # More went up in this frame than the cache can hold (windows were evicted), and the
@@ -109,7 +109,7 @@ def test_streamed_frames_match_in_memory_frames(renderer, head, case):
         assert renderer._windows.nbytes <= SMALL_BUDGET
         np.testing.assert_allclose(small.image, memory.image, rtol=0, atol=tol)
         # The LRU changes nothing: a budget that holds every window gives the same bits.
-        large = _render(renderer, head, cam, cls, Sampling(bricks=8, streaming=True, **kw), 2 ** 28)
+        large = render_within_budget(renderer, head, cam, cls, Sampling(bricks=8, streaming=True, **kw), 2 ** 28)
         assert np.array_equal(large.image, small.image)
 
 
@@ -121,14 +121,14 @@ def test_texel_exact_streamed_frames_are_the_in_memory_frames_bit_for_bit(render
     rounding of the sampler's position as streamed frames do (the tolerances above).
     """
     spec, kw = CASES[case]
-    cls = _classification(spec)
+    cls = stream_classification(spec)
     tol = ROUNDING_LIT if spec.get("lighting") else ROUNDING_UNLIT if "tf" in spec else ROUNDING_SCALAR
-    for cam in _cams(head):
+    for cam in stream_cameras(head):
         unit = renderer.render(head, cam, cls, Sampling(bricks=8, **kw))
         memory = renderer.render(head, cam, cls, Sampling(bricks=8, texel_exact=True, **kw))
         assert memory.info.streaming is None
         assert memory.info.texel_exact and not unit.info.texel_exact
-        small = _render(renderer, head, cam, cls, Sampling(bricks=8, streaming=True, texel_exact=True, **kw),
+        small = render_within_budget(renderer, head, cam, cls, Sampling(bricks=8, streaming=True, texel_exact=True, **kw),
                         SMALL_BUDGET)
         assert small.info.streaming.uploaded_bytes > SMALL_BUDGET        # windows were evicted
         assert np.array_equal(small.image, memory.image), np.abs(small.image - memory.image).max()
@@ -139,8 +139,8 @@ def test_texel_exact_streamed_frames_are_the_in_memory_frames_bit_for_bit(render
 def test_a_whole_volume_window_is_bit_identical(renderer, head, case):
     """One brick: its window is the whole volume (the same mapping), so every bit agrees."""
     spec, kw = CASES[case]
-    cls = _classification(spec)
-    for cam in _cams(head):
+    cls = stream_classification(spec)
+    for cam in stream_cameras(head):
         memory = renderer.render(head, cam, cls, Sampling(bricks=64, **kw)).image
         streamed = renderer.render(head, cam, cls, Sampling(bricks=64, streaming=True, **kw))
         assert streamed.info.streaming.uploads + streamed.info.streaming.hits >= 1
@@ -150,8 +150,8 @@ def test_a_whole_volume_window_is_bit_identical(renderer, head, case):
 def test_the_residual_is_the_coordinate_mapping_alone(ctx, renderer, head, monkeypatch):
     """The whole volume in one window padded by 3 nodes (only lo/shape change) differs like bricks do."""
     from slicer.gl import streaming
-    cls = _classification(dict(tf="ct-bone"))
-    cam = _cams(head)[0]
+    cls = stream_classification(dict(tf="ct-bone"))
+    cam = stream_cameras(head)[0]
     memory = renderer.render(head, cam, cls, Sampling(bricks=64)).image
     padded = Volume(np.pad(head.data, 3, mode="edge"), spacing=head.spacing)
     with ctx:                 # current again after the renderer's frame
@@ -223,7 +223,7 @@ def test_brick_ranges_stream_a_memory_map(tmp_path, head):
 def test_a_volume_over_the_3d_texture_limit_streams(renderer, head):
     """GpuResources.limits lowered to 32 texels per axis (an honest stand-in for a small GPU)."""
     cls = Classification(tf=get_preset("ct-bone"), table_size=32)      # the table fits 32 too
-    cam = _cams(head)[0]
+    cam = stream_cameras(head)[0]
     real = renderer.resources.limits
     renderer.resources.limits = replace(real, max_3d_texture_size=32)
     renderer.resources.release()     # limits are checked when a texture is made, not when cached
@@ -240,11 +240,11 @@ def test_a_volume_over_the_3d_texture_limit_streams(renderer, head):
 
 
 def test_a_volume_over_the_budget_streams_within_it(renderer, head):
-    cls = _classification(dict(tf="ct-bone", lighting=True))
-    cam = _cams(head)[1]
+    cls = stream_classification(dict(tf="ct-bone", lighting=True))
+    cam = stream_cameras(head)[1]
     budget = 300_000                     # the gradients alone take 518 400 bytes
-    first = _render(renderer, head, cam, cls, Sampling(), budget)
-    second = _render(renderer, head, cam, cls, Sampling(), budget)
+    first = render_within_budget(renderer, head, cam, cls, Sampling(), budget)
+    second = render_within_budget(renderer, head, cam, cls, Sampling(), budget)
     memory = renderer.render(head, cam, cls, Sampling(bricks=first.info.bricks.size)).image
     for frame in (first, second):
         info = frame.info.streaming
@@ -253,17 +253,17 @@ def test_a_volume_over_the_budget_streams_within_it(renderer, head):
     assert np.array_equal(first.image, second.image)
     # A budget holding every window: the second frame uploads nothing.
     renderer._windows.release()
-    a = _render(renderer, head, cam, cls, Sampling(streaming=True, bricks=8), 2 ** 28).info.streaming
-    b = _render(renderer, head, cam, cls, Sampling(streaming=True, bricks=8), 2 ** 28).info.streaming
+    a = render_within_budget(renderer, head, cam, cls, Sampling(streaming=True, bricks=8), 2 ** 28).info.streaming
+    b = render_within_budget(renderer, head, cam, cls, Sampling(streaming=True, bricks=8), 2 ** 28).info.streaming
     assert a.uploads > 0 and a.uploaded_bytes > 0 and b.uploads == 0 and b.uploaded_bytes == 0
     assert b.hits == a.uploads + a.hits
 
 
 def test_empty_bricks_are_never_uploaded(renderer, head):
-    cls = _classification(dict(tf="ct-bone"))
+    cls = stream_classification(dict(tf="ct-bone"))
     if renderer._windows is not None:
         renderer._windows.release()
-    frame = _render(renderer, head, _cams(head)[0], cls, Sampling(bricks=8, streaming=True), 2 ** 28)
+    frame = render_within_budget(renderer, head, stream_cameras(head)[0], cls, Sampling(bricks=8, streaming=True), 2 ** 28)
     assert frame.info.bricks.skipped > 0
     _, _, empty = renderer._bricks.layout
     grid = renderer._bricks.grid(head, 8)
@@ -351,22 +351,22 @@ def test_streamed_frames_terminate_early_within_epsilon(gl_session, head, compos
     max abs 1.5e-2 (orthographic) and 1.0e-2 (perspective) at eps = 1/64 (bound: eps);
     fragments 0.60 and 0.50 of the unterminated streamed frame (0.61 in memory).
     """
-    cls = _classification(dict(tf="ct-skin"))
+    cls = stream_classification(dict(tf="ct-skin"))
     eps = 1.0 / 64.0
     with Renderer(ctx=gl_session, count_fragments=True) as r:
-        for cam in _cams(head):
+        for cam in stream_cameras(head):
             kw = dict(bricks=8, compositing=compositing, rate=4.0, termination_every=16)
-            full = _render(r, head, cam, cls, Sampling(**kw), 2 ** 28)
+            full = render_within_budget(r, head, cam, cls, Sampling(**kw), 2 ** 28)
             assert full.info.streaming is None and full.image[..., 3].max() > 0.9
-            plain = _render(r, head, cam, cls, Sampling(streaming=True, **kw), SMALL_BUDGET)
-            term = _render(r, head, cam, cls, Sampling(streaming=True, termination=True,
+            plain = render_within_budget(r, head, cam, cls, Sampling(streaming=True, **kw), SMALL_BUDGET)
+            term = render_within_budget(r, head, cam, cls, Sampling(streaming=True, termination=True,
                                                         termination_epsilon=eps, **kw), SMALL_BUDGET)
             assert term.info.streaming.uploaded_bytes > SMALL_BUDGET          # windows evicted
             np.testing.assert_allclose(plain.image, full.image, rtol=0, atol=ROUNDING_UNLIT)
             assert np.abs(term.image - plain.image).max() <= eps
             assert term.info.fragments < 0.75 * plain.info.fragments, (term.info.fragments, plain.info.fragments)
             # Auto streaming (a budget the volume does not fit) terminates too.
-            auto = _render(r, head, cam, cls, Sampling(termination=True, termination_epsilon=eps, **kw), 50_000)
+            auto = render_within_budget(r, head, cam, cls, Sampling(termination=True, termination_epsilon=eps, **kw), 50_000)
             assert auto.info.streaming is not None
             assert np.abs(auto.image - full.image).max() <= eps + ROUNDING_UNLIT
 
@@ -375,7 +375,7 @@ def test_a_volume_over_the_real_3d_texture_limit_streams(ctx, renderer):
     """One node more than this driver's GL_MAX_3D_TEXTURE_SIZE: refused unstreamed, exact streamed."""
     import math
     from slicer.io.synthetic import constant_volume
-    from .test_renderer import TABLE_N, _constant_tf
+    from .test_renderer import TABLE_N, constant_tf as _constant_tf
     n3d = int(ctx.info["GL_MAX_3D_TEXTURE_SIZE"])
     tau = 0.5
     vol = constant_volume((n3d + 1, 2, 2), 0.5, spacing=(1e-3, 1.0, 1.0))
@@ -399,10 +399,10 @@ def test_a_memory_mapped_npy_streams_like_the_array(tmp_path, renderer, head):
     while not isinstance(base, np.memmap) and getattr(base, "base", None) is not None:
         base = base.base
     assert isinstance(base, np.memmap)
-    cls = _classification(dict(tf="ct-bone"))
-    cam = _cams(head)[1]
-    a = _render(renderer, head, cam, cls, Sampling(bricks=8, streaming=True), SMALL_BUDGET).image
-    b = _render(renderer, mapped, cam, cls, Sampling(bricks=8, streaming=True), SMALL_BUDGET).image
+    cls = stream_classification(dict(tf="ct-bone"))
+    cam = stream_cameras(head)[1]
+    a = render_within_budget(renderer, head, cam, cls, Sampling(bricks=8, streaming=True), SMALL_BUDGET).image
+    b = render_within_budget(renderer, mapped, cam, cls, Sampling(bricks=8, streaming=True), SMALL_BUDGET).image
     assert np.array_equal(a, b)
     assert mapped.fraction_outside(-500, 500) == head.fraction_outside(-500, 500) > 0
 
@@ -411,11 +411,11 @@ def test_a_lazy_volume_streams_like_the_array(renderer, head):
     """Volume of a lazy array-like (the shared interface): same bits, reads of windows and z slabs only."""
     lazy = _Lazy(head.data)
     vol = Volume(lazy, affine=head.affine)
-    cls = _classification(dict(tf="ct-bone", lighting=True))
-    cam = _cams(head)[0]
-    a = _render(renderer, head, cam, cls, Sampling(bricks=8, streaming=True), 2 ** 28).image
+    cls = stream_classification(dict(tf="ct-bone", lighting=True))
+    cam = stream_cameras(head)[0]
+    a = render_within_budget(renderer, head, cam, cls, Sampling(bricks=8, streaming=True), 2 ** 28).image
     lazy.reads.clear()
-    b = _render(renderer, vol, cam, cls, Sampling(bricks=8, streaming=True), 2 ** 28).image
+    b = render_within_budget(renderer, vol, cam, cls, Sampling(bricks=8, streaming=True), 2 ** 28).image
     assert np.array_equal(a, b)
     whole = (slice(0, 30), slice(0, 36), slice(0, 40))
     assert lazy.reads and whole not in lazy.reads
@@ -426,12 +426,12 @@ def test_streamed_clipped_frames_match_in_memory_frames(renderer, head, case):
     """A crop box and a clip plane: the cap lies inside the box (every brick may hold it)."""
     from slicer.model.options import Clipping
     spec, kw = CASES[case]
-    cls = _classification(spec)
+    cls = stream_classification(spec)
     clip = Clipping(crop=(4, 33, 3, 30, 2, 26), planes=[Clipping.plane(head.center, (1.0, 0.3, 0.2))])
     tol = ROUNDING_UNLIT if "tf" in spec else ROUNDING_SCALAR
-    for cam in _cams(head):
+    for cam in stream_cameras(head):
         memory = renderer.render(head, cam, cls, Sampling(bricks=8, clipping=clip, **kw)).image
-        streamed = _render(renderer, head, cam, cls, Sampling(bricks=8, clipping=clip, streaming=True, **kw),
+        streamed = render_within_budget(renderer, head, cam, cls, Sampling(bricks=8, clipping=clip, streaming=True, **kw),
                            SMALL_BUDGET).image
         assert memory[..., 3].max() > 0
         np.testing.assert_allclose(streamed, memory, rtol=0, atol=tol)
@@ -441,7 +441,7 @@ def test_few_slices_through_a_streamed_volume_are_refused_not_bricked_to_dust(re
     """A thick slab needs a wide apron: when no brick edge brings a window under an eighth of
     the budget, the frame is refused at once (it used to shrink bricks to 2 cells: for a 1024³
     volume at 8 slices that planned 2^27 bricks and 24 GiB of arrays)."""
-    cam = _cams(head, size=16)[0]
+    cam = stream_cameras(head, size=16)[0]
     cls = Classification(tf=get_preset("ct-bone"), table_size=64)
     renderer.memory_budget_bytes = 84_000            # the R16 volume takes 86 400 bytes: it streams
     try:

@@ -22,7 +22,7 @@ def renderer(gl_session):
         yield r
 
 
-def _linear_volume(n=(17, 15, 13), spacing=(1.0, 1.2, 0.9), g=(0.3, -0.25, 0.31)):
+def linear_volume(n=(17, 15, 13), spacing=(1.0, 1.2, 0.9), g=(0.3, -0.25, 0.31)):
     """``0.5 + g . p / max extent`` on the nodes (inside (0, 1): the TF's clamp adds no kink)."""
     axes = [np.arange(k) * s - 0.5 * (k - 1) * s for k, s in zip(n, spacing)]
     x, y, z = np.meshgrid(*axes, indexing="ij")
@@ -62,7 +62,7 @@ def test_linear_field_within_1e3_at_default_settings(renderer, view):
     clamped: a kink no cut follows (7.7e-4 there).  The spikes preset (peaks 1.5 TF samples
     wide) is the floor: 3.2e-2 at 256, 9.9e-3 at 512 (front/back interpolation across a peak).
     """
-    vol = _linear_volume()
+    vol = linear_volume()
     assert 0.0 < vol.data.min() and vol.data.max() < 1.0
     ramp = get_preset("ramp")
     tf = TransferFunction(ramp.scalars, ramp.colors, ramp.extinction * 2.0)
