@@ -29,7 +29,8 @@ from .errors import InputError
 
 __all__ = ["atomic_path", "check_writable"]
 
-_HAVE_TMPFILE = hasattr(os, "O_TMPFILE") and os.path.isdir("/proc/self/fd")
+#: Whether unnamed temporaries (Linux ``O_TMPFILE``, reached through ``/proc/self/fd``) are available.
+HAVE_TMPFILE = hasattr(os, "O_TMPFILE") and os.path.isdir("/proc/self/fd")
 _pending = set()             # named temporaries to remove on exit or SIGTERM
 _lock = threading.Lock()
 _previous_sigterm = None
@@ -60,7 +61,7 @@ def atomic_path(path, *, force=False, named=False):
     """
     path = Path(path)
     check_writable(path, force=force)
-    if _HAVE_TMPFILE and not named:
+    if HAVE_TMPFILE and not named:
         try:
             fd = os.open(path.parent, os.O_TMPFILE | os.O_WRONLY, 0o666)
         except OSError as e:

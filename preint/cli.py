@@ -109,7 +109,7 @@ def main(argv=None):
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            status = _COMMANDS[args.command](args)
+            status = COMMANDS[args.command](args)
         for w in caught:
             print(f"preint: warning: {w.message}", file=sys.stderr)
         if argv is None:      # the real command line, finished: a late Ctrl-C ends nothing
@@ -259,7 +259,8 @@ def _convert(args):
     return 0
 
 
-_COMMANDS = {"bake": _bake, "show": _show, "info": _info, "presets": _presets, "convert": _convert}
+#: The subcommands' functions by name; each takes the parsed arguments and returns the exit status.
+COMMANDS = {"bake": _bake, "show": _show, "info": _info, "presets": _presets, "convert": _convert}
 
 
 # ----------------------------------------------------------------------------- pictures

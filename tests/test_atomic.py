@@ -28,7 +28,7 @@ def test_success_puts_file_in_place_with_umask_mode(tmp_path, named):
     old = os.umask(0o022)
     try:
         with atomic_path(target, named=named) as tmp:
-            if named or not atomic._HAVE_TMPFILE:
+            if named or not atomic.HAVE_TMPFILE:
                 # A real name beside the target with its suffix (for suffix-driven writers).
                 assert tmp.parent == tmp_path and tmp.suffix == ".bin" and tmp != target
             else:
@@ -166,7 +166,7 @@ def test_killed_writer_leaves_no_debris(tmp_path, named, sig):
 
 def test_killed_unnamed_fallback_writer_leaves_no_debris_on_sigterm(tmp_path):
     # The unnamed file is the default on Linux; the named path is the fallback elsewhere.
-    if not atomic._HAVE_TMPFILE:
+    if not atomic.HAVE_TMPFILE:
         pytest.skip("no O_TMPFILE here: the named test above covers the fallback")
     out = tmp_path / "out"
     out.mkdir()

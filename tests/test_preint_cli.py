@@ -351,12 +351,12 @@ def test_ctrl_c_turned_into_another_error_by_a_library_is_an_interrupt(capsys):
         except KeyboardInterrupt:
             raise RuntimeError("no compiled object yet for <Library '_segments'>") from None
 
-    saved = cli._COMMANDS["presets"]
-    cli._COMMANDS["presets"] = compile_like
+    saved = cli.COMMANDS["presets"]
+    cli.COMMANDS["presets"] = compile_like
     try:
         assert cli.main(["presets"]) == 130
     finally:
-        cli._COMMANDS["presets"] = saved
+        cli.COMMANDS["presets"] = saved
         signal.signal(signal.SIGINT, signal.default_int_handler)
     err = capsys.readouterr().err
     assert err.strip() == "preint: interrupted; nothing was written"
@@ -368,13 +368,13 @@ def test_a_runtime_error_without_ctrl_c_is_not_an_interrupt():
     def broken(args):
         raise RuntimeError("a real bug")
 
-    saved = cli._COMMANDS["presets"]
-    cli._COMMANDS["presets"] = broken
+    saved = cli.COMMANDS["presets"]
+    cli.COMMANDS["presets"] = broken
     try:
         with pytest.raises(RuntimeError, match="a real bug"):
             cli.main(["presets"])
     finally:
-        cli._COMMANDS["presets"] = saved
+        cli.COMMANDS["presets"] = saved
 
 
 def test_bake_size_auto_follows_the_tf(tmp_path, capsys):
