@@ -27,10 +27,11 @@ import numpy as np
 
 from preint.errors import InputError
 
+from slicer.numeric.gradients import node_gradients
 from slicer.plan.frameplan import STACK_AXES
 from slicer.gl.gllimits import GlLimits, check_texture, checked
 
-__all__ = ["GL_VALUE_SCALES", "GL_VALUE_OFFSETS", "GL_TEXEL_BYTES", "TEXTURE_DTYPES",
+__all__ = ["GL_VALUE_SCALES", "GL_VALUE_OFFSETS", "GL_TEXEL_BYTES", "TEXTURE_DTYPES", "dtype_name",
            "value_scale", "value_offset", "texture_nbytes", "check_gl_limits", "texture_data",
            "jitter_noise", "GpuResources", "TABLE_CACHE_SIZE", "depth_texels", "back_texels", "ALPHA_MAX",
            "coefficient_shape", "coefficient_data", "next_nonzero"]
@@ -47,7 +48,8 @@ TABLE_CACHE_SIZE = 4
 TABLE_FIX = "lower table_size (--table-size) or length_samples (--length-samples)"
 
 
-def _dtype_name(volume):
+def dtype_name(volume):
+    """``volume.data``'s scalar type name; :class:`InputError` unless a texture can hold it."""
     name = volume.data.dtype.name
     if name not in TEXTURE_DTYPES:
         raise InputError(f"volume {volume.name!r} has dtype {name}; convert it to uint8, uint16, "
@@ -57,17 +59,17 @@ def _dtype_name(volume):
 
 def value_scale(volume) -> float:
     """k such that raw value = k * fetched value + :func:`value_offset` (uint8 255, 16-bit 65535, float 1)."""
-    return GL_VALUE_SCALES[_dtype_name(volume)]
+    return GL_VALUE_SCALES[dtype_name(volume)]
 
 
 def value_offset(volume) -> float:
     """b such that raw value = :func:`value_scale` * fetched value + b (int16: -32768, else 0)."""
-    return GL_VALUE_OFFSETS[_dtype_name(volume)]
+    return GL_VALUE_OFFSETS[dtype_name(volume)]
 
 
 def texture_nbytes(volume) -> int:
     """Bytes of the single-channel 3D texture holding ``volume.data``."""
-    return int(volume.data.size) * GL_TEXEL_BYTES[_dtype_name(volume)]
+    return int(volume.data.size) * GL_TEXEL_BYTES[dtype_name(volume)]
 
 
 def check_gl_limits(volume, *, max_3d_texture_size, memory_budget_bytes):
@@ -123,7 +125,7 @@ def texture_data(volume, arr=None):
     ``arr`` defaults to ``volume.data`` (a memory map is read here, once).
     """
     arr = volume.data if arr is None else arr
-    name = _dtype_name(volume)
+    name = dtype_name(volume)
     if name == "uint8":
         return np.ascontiguousarray(arr, dtype=np.uint16) * np.uint16(257), "nu2"
     if name == "int16":
@@ -143,6 +145,7 @@ def coefficient_data(volume, filter):
     over the whole volume, nodes -1 .. n: the mirrored pad included); "bspline": the data itself,
     mirror-padded (B-spline smoothing).  The shader maps texel 0 to node -1.
     """
+    # deferred: Numba (the prefilter's kernels) loads only for a cubic frame
     from slicer.numeric.prefilter import pad_mirror, prefilter_block
     if filter == "cubic":
         return prefilter_block(volume.data, (-1, -1, -1), volume.shape_xyz)
@@ -360,7 +363,7 @@ class GpuResources:
             shape = volume.shape_xyz
             size = (shape[col], shape[row], shape[axis])
             check_texture(f"the 2D stack along {'xyz'[axis]} of volume {volume.name!r}", size,
-                          GL_TEXEL_BYTES[_dtype_name(volume)], kind="array", limits=self.limits,
+                          GL_TEXEL_BYTES[dtype_name(volume)], kind="array", limits=self.limits,
                           budget_bytes=self.memory_budget_bytes,
                           fix="downsample it (Volume.downsample), crop it or use slicing='3d'")
             zyx = {0: 2, 1: 1, 2: 0}       # data[z, y, x] -> [layer, row, column]
@@ -376,7 +379,6 @@ class GpuResources:
         """RGB32F node gradients (slicer.numeric.gradients) in the box frame, cached with the volume."""
         self._same_volume(volume)
         if self.gradient_tex is None:
-            from slicer.numeric.gradients import node_gradients
             check_texture(f"the gradient texture of shading volume {volume.name!r} (RGB32F, 12 bytes "
                           "per voxel)",
                           volume.shape_xyz, 12, kind="3d", limits=self.limits,
@@ -401,7 +403,6 @@ class GpuResources:
         self._same_volume(volume)
         tex = self.gradient_stacks.get(axis)
         if tex is None:
-            from slicer.numeric.gradients import node_gradients
             col, row = STACK_AXES[axis]
             shape = volume.shape_xyz
             size = (shape[col], shape[row], shape[axis])
@@ -488,7 +489,7 @@ class GpuResources:
         self.check_table_size(size, len(lengths))
         t0 = time.perf_counter()
         colors, extinction = tf.sample(size)
-        from preint.table import bake_arrays, bake_lit_arrays
+        from preint.table import bake_arrays, bake_lit_arrays    # deferred: Numba, on the first bake
         if lit:
             rgba, back_rgba = bake_lit_arrays(colors, extinction, lengths=lengths)
             if method != "exact":       # the main table of bake_lit_arrays is the exact one
@@ -548,7 +549,7 @@ class GpuResources:
         samples reach (:class:`preint.rebake.LiveTable`) and uploads only those boxes;
         other settings bake anew.  ``self.live["update"]`` says what the last call did.
         """
-        from preint.rebake import LiveTable
+        from preint.rebake import LiveTable      # deferred: Numba, for live tables only
         settings = (size, len(lengths), float(lengths[0]), float(lengths[-1]), bool(lit))
         live, digest = self.live, tf.digest()
         if live is not None and live["settings"] == settings and live["digest"] == digest:
@@ -580,7 +581,7 @@ class GpuResources:
 
     def _write_boxes(self, live, update, colors):
         """Upload the changed boxes as texels (:func:`depth_texels`, :func:`back_texels`)."""
-        from preint.rebake import changed_boxes
+        from preint.rebake import changed_boxes      # deferred: Numba, for live tables only
         table = live["table"]
         n_l, n = table.rgba.shape[:2]
         for rows, cols in changed_boxes(update.lo, update.hi, n):

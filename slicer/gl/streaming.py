@@ -42,10 +42,12 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.gl.gllimits import check_texture, checked
-from slicer.gl.gpu import GL_TEXEL_BYTES, _dtype_name, linear_clamped, texture_data
+from slicer.gl.gllimits import GlLimits, check_texture, checked
+from slicer.gl.gpu import GL_TEXEL_BYTES, dtype_name, linear_clamped, texture_data
 from slicer.gl.passes import SAMPLER_UNITS, set_uniform
 from slicer.model.volume import read_block          # nodes [lo, hi] of a volume (arrays, memory maps, lazy)
+from slicer.numeric.gradients import node_gradients
+from slicer.plan.bricks import apron_nodes
 
 __all__ = ["read_block", "z_slabs", "window_gradients", "texture_footprint",
            "window_nbytes", "coefficient_nodes", "coefficient_block", "CoefficientArray",
@@ -75,7 +77,6 @@ def window_gradients(volume, lo, hi):
     volume), cropped back: central differences read one neighbour, so every value is the
     whole volume's bit for bit.
     """
-    from slicer.numeric.gradients import node_gradients
     lo, hi = np.asarray(lo, int), np.asarray(hi, int)
     glo, ghi = _halo(volume, lo, hi)
     grad = node_gradients(read_block(volume, glo, ghi), volume.spacing)
@@ -136,17 +137,18 @@ def coefficient_block(volume, filter, clo, chi):
     (:data:`slicer.numeric.prefilter.HALO`; nodes -1 and n are the mirrored pad); "bspline": the data
     themselves (mirrored at -1 and n).  ``read_bytes``: the voxel bytes read.
     """
-    from slicer.numeric.prefilter import HALO, _mirror, prefilter_block
+    # deferred: Numba (the prefilter's kernels) loads only for a cubic frame
+    from slicer.numeric.prefilter import HALO, mirror, prefilter_block
     n = np.asarray(volume.shape_xyz)
     clo, chi = np.asarray(clo, int), np.asarray(chi, int)
-    lo = np.maximum(np.minimum(clo, _mirror(clo, n)), 0)
-    hi = np.minimum(np.maximum(chi, _mirror(chi, n)), n - 1)
+    lo = np.maximum(np.minimum(clo, mirror(clo, n)), 0)
+    hi = np.minimum(np.maximum(chi, mirror(chi, n)), n - 1)
     if filter == "cubic":
         lo, hi = np.maximum(lo - HALO, 0), np.minimum(hi + HALO, n - 1)
         coef = prefilter_block(volume.data, clo, chi)
     else:
         block = np.asarray(read_block(volume, lo, hi), np.float32)
-        picks = [_mirror(np.arange(clo[a], chi[a] + 1), n[a]) - lo[a] for a in range(3)]
+        picks = [mirror(np.arange(clo[a], chi[a] + 1), n[a]) - lo[a] for a in range(3)]
         coef = np.ascontiguousarray(block[np.ix_(picks[2], picks[1], picks[0])])
     return coef, int(np.prod(hi - lo + 1)) * volume.data.dtype.itemsize
 
@@ -168,7 +170,7 @@ class CoefficientArray:
         self.ndim = 3
 
     def __getitem__(self, index):
-        from slicer.numeric.prefilter import prefilter_block
+        from slicer.numeric.prefilter import prefilter_block     # deferred: Numba, cubic frames only
         if not isinstance(index, tuple) or len(index) != 3 or \
                 not all(isinstance(s, slice) and s.step in (None, 1) for s in index):
             raise InputError(f"CoefficientArray reads blocks coef[z0:z1, y0:y1, x0:x1], got {index!r}; "
@@ -235,7 +237,6 @@ def upload_coefficient_window(ctx, volume, lo, hi, *, filter, lit=False, limits=
     (:func:`coefficient_block`: prefiltered over the window plus its halo for "cubic", the
     data for "bspline"); ``u_win_lo``/``u_win_shape`` stay the nodes ``[lo, hi]``.
     """
-    from slicer.gl.gllimits import GlLimits
     limits = GlLimits.of(ctx) if limits is None else limits
     lo, hi = _checked_nodes(volume, lo, hi)
     clo, chi = coefficient_nodes(volume, lo, hi, lit=lit)
@@ -278,11 +279,10 @@ def upload_window(ctx, volume, lo, hi, *, gradient=False, limits=None):
     Every texture is checked against the limits before it is made and against the GL
     error state after (:func:`slicer.gl.gllimits.checked`).
     """
-    from slicer.gl.gllimits import GlLimits
     limits = GlLimits.of(ctx) if limits is None else limits
     lo, hi = _checked_nodes(volume, lo, hi)
     shape = tuple(b - a + 1 for a, b in zip(lo, hi))
-    name = _dtype_name(volume)
+    name = dtype_name(volume)
     what = f"the window texture of nodes {lo}..{hi} of volume {volume.name!r}"
     fix = "use smaller bricks (bricks=)"
     check_texture(what, shape, GL_TEXEL_BYTES[name], kind="3d", limits=limits, budget_bytes=None, fix=fix)
@@ -413,7 +413,6 @@ class WindowCache:
                 break
 
     def _limits(self):
-        from slicer.gl.gllimits import GlLimits
         if self.limits is None:
             self.limits = GlLimits.of(self.ctx)
         return self.limits
@@ -440,7 +439,6 @@ def window_apron(full_slab, spacing, *, jitter, pack=1):
     one plane late (docs/bricks.md): ``ceil(reach / spacing) + 1`` nodes cover the
     trilinear footprint of every point read.
     """
-    from slicer.plan.bricks import apron_nodes
     return apron_nodes((pack + (2.0 if jitter else 1.0)) * full_slab, spacing)
 
 

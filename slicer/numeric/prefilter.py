@@ -142,7 +142,7 @@ def prefilter(data, *, dtype=np.float32):
     return arr
 
 
-def _mirror(i, n):
+def mirror(i, n):
     """Whole-sample mirror of node indices ``i`` into ``[0, n-1]`` (one reflection each side)."""
     i = np.where(i < 0, -i, i)
     return np.where(i > n - 1, 2 * (n - 1) - i, i)
@@ -175,14 +175,14 @@ def prefilter_block(data, lo, hi, *, halo=HALO, dtype=np.float32):
         raise InputError(f"prefilter_block: lo={lo.tolist()}, hi={hi.tolist()} must be x y z node "
                          f"ranges with lo <= hi inside the volume {shape_xyz.tolist()} (+ halo {halo})")
     # The nodes read: the mirror images of lo..hi, widened by the halo, clamped to the volume.
-    first = np.maximum(np.minimum(lo, _mirror(lo, shape_xyz)) - halo, 0)
-    last = np.minimum(np.maximum(hi, _mirror(hi, shape_xyz)) + halo, shape_xyz - 1)
+    first = np.maximum(np.minimum(lo, mirror(lo, shape_xyz)) - halo, 0)
+    last = np.minimum(np.maximum(hi, mirror(hi, shape_xyz)) + halo, shape_xyz - 1)
     block = np.asarray(data[first[2]:last[2] + 1, first[1]:last[1] + 1, first[0]:last[0] + 1])
     coef = np.array(block, dtype=dtype, copy=True, order="C")
     if not np.all(np.isfinite(coef)):
         raise InputError("data contains NaN or infinite values; the prefilter spreads them over the "
                          "whole volume; replace them first")
-    picks = [_mirror(np.arange(lo[a], hi[a] + 1), shape_xyz[a]) - first[a] for a in range(3)]
+    picks = [mirror(np.arange(lo[a], hi[a] + 1), shape_xyz[a]) - first[a] for a in range(3)]
     # Axis by axis as prefilter() (z, y, x: the same bits), each axis cut to the nodes kept once
     # it is filtered: the later passes filter no line that is dropped (1.5x fewer at a 41-node
     # window with its 24 halo nodes).
