@@ -37,10 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, kernels, png
+from . import kernels, png
 from .quadrature import gauss_legendre01
 from .atomic import atomic_path, check_writable
 from .errors import InputError, reason
+from .version import __version__
 
 METHODS = ("exact", "approx")
 FORMATS = ("npz", "npy", "raw", "png")
@@ -237,7 +238,7 @@ class _Progress:
 
     def __init__(self, total):
         try:
-            from tqdm import tqdm
+            from tqdm import tqdm  # deferred: optional extra (a counter on stderr without it)
         except ImportError:
             tqdm = None
         self._bar = tqdm(total=total, desc="baking", unit="length") if tqdm else None
