@@ -1,4 +1,8 @@
 """The error type for bad input, shared by both packages and their CLIs."""
+import os
+import signal
+import sys
+import threading
 
 
 class InputError(ValueError):
@@ -35,9 +39,6 @@ def watch_sigint():
     interrupted on a first run, raises ``RuntimeError("no compiled object yet ...")``.
     CLIs call this first and report such an error as the interrupt it was.
     """
-    import signal
-    import threading
-
     _SIGINT["seen"] = False
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, _on_sigint)
@@ -55,9 +56,6 @@ BROKEN_PIPE = 141
 def stdout_closed():
     """After a BrokenPipeError (``slicer info x | head -1``): send further output to devnull
     (so that the interpreter's final flush raises nothing) and return :data:`BROKEN_PIPE`."""
-    import os
-    import sys
-
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
         os.dup2(devnull, sys.stdout.fileno())
@@ -72,9 +70,6 @@ def ignore_sigint():
     """Ignore further Ctrl-C (main thread only): the command has finished or been interrupted,
     and a SIGINT during the interpreter's teardown would end it by the signal instead of its
     status (a finished turntable exited -2 instead of 0)."""
-    import signal
-    import threading
-
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
@@ -87,9 +82,6 @@ def leave(status):
     ran marks it "unhandled") and die of the signal instead of the promised status.  Any
     other status ignores further Ctrl-C first (:func:`ignore_sigint`).
     """
-    import os
-    import sys
-
     ignore_sigint()
     if status == 130:
         sys.stdout.flush()
