@@ -12,7 +12,7 @@ in [0, 4] per world unit, lengths in world units):
   the sliding windows alone save);
 * scaling of the exact 2D bake over n = 64 .. 512 (ratio per doubling, target
   <= ~4.5, and the fitted exponent; O(n^2) is 2);
-* max abs error of every method against the float64 reference (tests/reference.py) at
+* max abs error of every method against the float64 reference (benchmarks/table_reference.py) at
   a small size;
 * VTK's ``vtkUnstructuredGridPreIntegration`` (when ``import vtk`` works), incremental
   (its default) and direct: time and max error at the same resolution.
@@ -43,6 +43,8 @@ import numpy as np
 
 from preint import kernels
 from preint.table import exact_kernel_args, bake_arrays
+
+from .table_reference import reference_table
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "tables.json"
 
@@ -172,8 +174,6 @@ def _vtk_available():
 
 def run(quick: bool = False) -> dict:
     """Run every measurement; returns a JSON-ready dict (see the module docstring)."""
-    from tests.reference import reference_table
-
     reps = 5 if quick else 15
     import numba
 

@@ -38,6 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .minc_files import minc1_bytes
+
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = ROOT / "benchmarks" / "results" / "fuzz.json"
 #: Quick render settings shared by cases that are about something else.
@@ -205,9 +207,7 @@ def nifti_bytes(pixdim=(1.0, 1.0, 1.0), gz=False, kind="Nifti1Image"):
 
 
 def minc_bytes():
-    """A MINC 1 file's bytes (tests/minc_files.py writes it with nibabel's netCDF writer)."""
-    from tests.minc_files import minc1_bytes
-
+    """A MINC 1 file's bytes (benchmarks/minc_files.py writes it with nibabel's netCDF writer)."""
     return minc1_bytes(coded())
 
 

@@ -1,4 +1,4 @@
-"""Small MINC 1 files (netCDF classic, as the MINC tools write them) for the reader tests,
+"""Small MINC 1 files (netCDF classic, as the MINC tools write them) for the reader tests and fuzz,
 written with the netCDF writer nibabel ships (``nibabel.externals.netcdf``)."""
 import gzip
 import tempfile
@@ -15,7 +15,7 @@ def write_minc1(path, data, *, step=(0.5, 0.75, 2.0), start=(10.0, 20.0, 30.0), 
     ``real_range``: the (image-min, image-max) that the stored range maps to (default: the
     stored range itself, values unscaled).  A ``.gz`` path is gzip-compressed.
     """
-    from nibabel.externals.netcdf import netcdf_file
+    from nibabel.externals.netcdf import netcdf_file  # deferred: nibabel is an optional extra (io)
 
     target = str(path)[:-3] if str(path).endswith(".gz") else str(path)
     f = netcdf_file(target, "w")

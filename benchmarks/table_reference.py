@@ -1,4 +1,4 @@
-"""Slow, obviously-correct float64 references for the tests.
+"""Slow, obviously-correct float64 references for the tests and benchmarks.bench_tables.
 
 Table reference (``reference_table``)
 -------------------------------------

@@ -1,4 +1,4 @@
-"""preint.kernels against the float64 reference in tests/reference.py.
+"""preint.kernels against the float64 reference in benchmarks/table_reference.py.
 
 Tolerances: the float32 tables must be within 1e-5 (absolute, every channel) of the
 reference; the kernels themselves, run into float64 output, within 1e-7 (the reference's
@@ -9,7 +9,7 @@ import pytest
 
 from preint import kernels
 from preint.table import exact_kernel_args
-from tests.reference import reference_entries, reference_table
+from benchmarks.table_reference import reference_entries, reference_table
 
 TABLE_TOL = 1e-5
 KERNEL_TOL = 1e-7

@@ -1,4 +1,4 @@
-"""MINC reading (slicer.io.readers.minc) on MINC 1 files written here (tests/minc_files.py)."""
+"""MINC reading (slicer.io.readers.minc) on MINC 1 files written here (benchmarks/minc_files.py)."""
 import os
 
 import numpy as np
@@ -8,7 +8,7 @@ from preint.errors import InputError
 from slicer.io.readers import load_volume
 
 nibabel = pytest.importorskip("nibabel")
-from tests.minc_files import write_minc1  # noqa: E402
+from benchmarks.minc_files import write_minc1  # noqa: E402
 
 
 def coded():

@@ -117,7 +117,7 @@ def mha_blob(compressed):
 
 def minc_blob():
     pytest.importorskip("nibabel")
-    from tests.minc_files import minc1_bytes
+    from benchmarks.minc_files import minc1_bytes
 
     return minc1_bytes(coded())
 

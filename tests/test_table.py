@@ -8,7 +8,7 @@ from PIL import Image, PngImagePlugin
 
 from preint.errors import InputError
 from preint.table import PreintTable, bake, bake_arrays
-from tests.reference import reference_table
+from benchmarks.table_reference import reference_table
 
 
 class StandInTF:
