@@ -2,8 +2,8 @@
 
 Prints one line per dtype (int16, int8 converted to int16, uint8, uint16, float32) with the
 difference for 3d and 2d slicing in every compositing mode and for lit preint/riemann frames.
-The data and TF are those of ``tests/test_signed.py`` (which asserts ≤ 1e-4); this script
-reports the measured values.  Run: ``python3 -m benchmarks.bench_dtypes``.
+The data and TF are those of :mod:`benchmarks.dtype_cases`, on which ``tests/test_signed.py``
+asserts ≤ 1e-4; this script reports the measured values.  Run: ``python3 -m benchmarks.bench_dtypes``.
 """
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ import numpy as np
 
 from slicer import Lighting, Renderer, render
 from slicer.model.options import COMPOSITING
-from tests.test_signed import CAMERA, RANGES, dtype_pair, dtype_tf
+
+from .dtype_cases import CAMERA, RANGES, dtype_pair, dtype_tf
 
 
 def _diff(r, stored, as_float, tf, **options):
