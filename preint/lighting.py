@@ -21,6 +21,8 @@ Unshaded TFs need none of this: ``I_f = I_b = 1`` gives ``C_front + C_back = C``
 """
 from __future__ import annotations
 
+from .table import bake_lit_arrays
+
 __all__ = ["bake_back_weighted"]
 
 
@@ -46,7 +48,5 @@ def bake_back_weighted(colors, extinction, *, lengths, with_main=False):
     main : (L, n, n, 4) float32 ndarray
         Only with ``with_main``.
     """
-    from .table import bake_lit_arrays
-
     main, back = bake_lit_arrays(colors, extinction, lengths=lengths)
     return (back, main) if with_main else back

@@ -21,6 +21,7 @@ import numpy as np
 
 from . import kernels
 from .errors import InputError
+from .table import bake_arrays, exact_kernel_args
 
 __all__ = ["LiveTable", "Update", "changed_samples", "changed_boxes", "segment_lengths"]
 
@@ -85,7 +86,6 @@ class LiveTable:
     """
 
     def __init__(self, colors, extinction, *, lengths, lit=False):
-        from .table import bake_arrays
         # bake_arrays validates colours, extinction and lengths (one place for the rules).
         bake_arrays(np.asarray(colors)[:2], np.asarray(extinction)[:2], lengths=lengths)
         c, t = _samples(colors, extinction)
@@ -122,7 +122,6 @@ class LiveTable:
         return self.last
 
     def _run(self, c, t, lo, hi):
-        from .table import exact_kernel_args
         t0 = time.perf_counter()
         args = (c, t, self.lengths, self._ells, self._seg_index, *exact_kernel_args(), lo, hi,
                 self._seg_f, self._seg_b, self.rgba)
