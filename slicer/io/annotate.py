@@ -14,8 +14,11 @@ return a new array.
 from __future__ import annotations
 
 import numpy as np
+from PIL import Image, ImageDraw
 
 from preint.errors import InputError
+
+from slicer.io.image import to_srgb8
 
 __all__ = ["burn_colorbar", "burn_letters", "orientation_letters", "direction_letter",
            "COLORBAR_HEIGHT"]
@@ -39,7 +42,6 @@ def orientation_letters(camera) -> dict:
 
 
 def _image(pixels):
-    from PIL import Image
     arr = np.asarray(pixels)
     if arr.ndim != 3 or arr.shape[2] not in (3, 4) or arr.dtype != np.uint8:
         raise InputError(f"annotations need (H, W, 3 or 4) uint8 display pixels, got "
@@ -57,7 +59,6 @@ def _text(draw, xy, text, anchor):
 def burn_letters(pixels, camera, *, bottom_margin=0):
     """``pixels`` with the orientation letters of ``camera`` at the middle of each edge
     (the bottom one ``bottom_margin`` pixels higher, e.g. above a colour bar)."""
-    from PIL import ImageDraw
     image = _image(pixels)
     draw = ImageDraw.Draw(image)
     w, h = image.size
@@ -70,9 +71,6 @@ def burn_letters(pixels, camera, *, bottom_margin=0):
 
 def burn_colorbar(pixels, tf, *, scalar_range, unit_distance=1.0):
     """``pixels`` with the TF's colour bar along the bottom (see the module docstring)."""
-    from PIL import ImageDraw
-
-    from slicer.io.image import to_srgb8
     arr = np.array(pixels, dtype=np.uint8)
     h, w = arr.shape[:2]
     if h < 3 * COLORBAR_HEIGHT or w < 8:

@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from preint import png
 from preint.atomic import atomic_path
@@ -333,8 +334,6 @@ def save_animation(path, frames, *, fps=12.0, loop=0, background=(0.0, 0.0, 0.0)
 
 def _animation_images(frames, background, *, gif):
     """Pillow images of the frames (one size; GIF: each reduced to a 256-colour palette)."""
-    from PIL import Image
-
     images = []
     for index, frame in enumerate(frames):
         pixels = to_display(_check_rgba(frame, f"frame {index}"), background=background)

@@ -30,6 +30,9 @@ import numpy as np
 from preint.atomic import atomic_path
 from preint.errors import InputError
 
+from slicer.model.camera import Camera
+from slicer.io.image import parse_color, to_display
+
 __all__ = ["save_mp4", "CameraPath", "load_camera_path", "INTERPOLATIONS", "PATH_FIELDS"]
 
 INTERPOLATIONS = ("linear", "smooth")
@@ -57,11 +60,10 @@ def save_mp4(path, frames, *, fps=12.0, background=(0.0, 0.0, 0.0), force=False,
     pathlib.Path
     """
     try:
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # deferred: optional extra (movie), needed only for MP4
     except ImportError:
         raise InputError("MP4 output needs imageio-ffmpeg; install it with `pip install "
                          "preint-slicer[movie]`, or write a .gif or .png (APNG)") from None
-    from slicer.io.image import parse_color, to_display
     if background is None:
         raise InputError("an MP4 has no transparency; give a background colour (not 'none')")
     background = parse_color(background)
@@ -112,7 +114,6 @@ class CameraPath:
         ``view``: the named view the angles start from; ``camera``: width, height,
         projection, fov).  Sphere framing: the scale stays put along the path, so
         only the keyframes' zoom changes it."""
-        from slicer.model.camera import Camera
         fields = self.sample()
         return [Camera.fit(volume, view=view, framing="sphere", zoom=float(fields["zoom"][k]),
                            azimuth=float(fields["azimuth"][k]), elevation=float(fields["elevation"][k]),

@@ -12,7 +12,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.model.volume import Volume
+from slicer.model.volume import Volume, check_spacing
 
 AXES = ("x", "y", "z")
 
@@ -209,8 +209,7 @@ def _ct_grid(shape, spacing):
     counts = _shape(shape)
     if spacing is None:
         return counts, tuple(f / (n - 1) for f, n in zip(CT_HEAD_FOV, counts))
-    from slicer.model.volume import _check_spacing
-    return counts, _check_spacing(spacing, "ct_head")
+    return counts, check_spacing(spacing, "ct_head")
 
 
 def ct_head(*, shape=(256, 256, 110), spacing=None, orientation="LPS", center=(0.0, -10.0, 45.0),

@@ -15,8 +15,15 @@ from pathlib import Path
 
 from preint.errors import InputError
 
-from slicer.io.readers._common import Read, quote, reason
-from slicer.io.readers.raw import DTYPE_NAMES
+from slicer.numeric.unshear import shear_angle, unshear
+from slicer.model.volume import Volume, check_spacing
+from slicer.io.readers import metaimage, mgh, minc, nifti, nrrd_files, numpy_files, vtk_image
+from slicer.io.readers._common import Read, check_alloc, quote, reason
+from slicer.io.readers.dicom import read_dicom
+from slicer.io.readers.folders import folder_format
+from slicer.io.readers.raw import DTYPE_NAMES, read_raw
+from slicer.io.readers.tiff import read_tiff
+from slicer.io.readers.zarr_files import is_zarr_location, read_zarr
 
 __all__ = ["load_volume", "FORMATS", "DTYPE_NAMES"]
 
@@ -126,7 +133,6 @@ def _is_url(path):
 
 
 def _format_of_zarr(path):
-    from slicer.io.readers.zarr_files import is_zarr_location
     return is_zarr_location(path)
 
 
@@ -137,18 +143,15 @@ def _zarr(path, shape, dtype, endian, series, **options):
                              f"describes itself; leave {option} out")
     if not _is_url(path) and not Path(path).exists():
         raise InputError(f"volume file {quote(path)} does not exist; check the path")
-    from slicer.io.readers.zarr_files import read_zarr
     return read_zarr(path, **options)
 
 
 def _volume(got, fmt, path, spacing, name):
     """The Volume of a reader's result, with the spacing override and its notes."""
-    from slicer.model.volume import Volume, _check_spacing
-
     got = _unsheared(got, path)
     notes = list(got.notes)
     if spacing is not None:
-        spacing = _check_spacing(spacing, f"volume file {quote(path)}")
+        spacing = check_spacing(spacing, f"volume file {quote(path)}")
         if fmt != "raw" and (got.spacing is not None or got.affine is not None):
             notes.append(f"spacing {tuple(spacing)} given overrides the file's")
     meta = {**got.meta, "format": fmt}
@@ -168,9 +171,6 @@ def _volume(got, fmt, path, spacing, name):
 def _unsheared(got, path):
     """``got`` with a sheared grid (gantry tilt) resampled onto a rectilinear one (slicer.numeric.unshear),
     the note saying so among its notes."""
-    from slicer.numeric.unshear import shear_angle, unshear
-    from slicer.io.readers._common import check_alloc
-
     if got.affine is None or not shear_angle(got.affine):
         return got
     what = "volume folder" if path.is_dir() else "volume file"      # a DICOM series' folder
@@ -203,15 +203,11 @@ def _check_path(path, shape, dtype, endian, series):
 
 def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series, block):
     if fmt == "raw":
-        from slicer.io.readers.raw import read_raw
         return read_raw(path, shape=shape, dtype=dtype, spacing=spacing, endian=endian)
     if fmt == "dicom":
-        from slicer.io.readers.dicom import read_dicom
         return read_dicom(path, series=series, **block)
     if fmt == "tiff":
-        from slicer.io.readers.tiff import read_tiff
         return read_tiff(path)
-    from slicer.io.readers import metaimage, mgh, minc, nifti, nrrd_files, numpy_files, vtk_image
     readers = {"npy": numpy_files.read_npy, "npz": numpy_files.read_npz,
                "nifti": nifti.read_nifti, "mgh": mgh.read_mgh, "minc": minc.read_minc,
                "nrrd": nrrd_files.read_nrrd,
@@ -222,7 +218,6 @@ def _dispatch(fmt, path, *, shape, dtype, spacing, endian, series, block):
 
 def _format_of(path):
     if path.is_dir():
-        from slicer.io.readers.folders import folder_format
         return folder_format(path)
     lower = path.name.lower()
     for fmt, suffixes in FORMATS.items():

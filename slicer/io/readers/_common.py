@@ -16,6 +16,8 @@ import numpy as np
 
 from preint.errors import InputError
 
+from slicer.model.volume import squeeze_trailing
+
 #: deflate cannot compress better than about 1032:1, so a stream that claims more
 #: output than that is truncated or lies about its size.
 DEFLATE_MAX_RATIO = 1032
@@ -164,9 +166,7 @@ def finite_numbers(values, count, where, key):
 
 def xyz_to_zyx(arr, where):
     """``arr[i, j, k]`` (the file's fastest axis first) -> ``data[k, j, i]`` (a view)."""
-    from slicer.model.volume import _squeeze_trailing
-
-    arr = _squeeze_trailing(np.asarray(arr), where, order="[x, y, z]")
+    arr = squeeze_trailing(np.asarray(arr), where, order="[x, y, z]")
     return arr.transpose(2, 1, 0)
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Callable
 
 import numpy as np
@@ -64,7 +65,7 @@ class Slice:
 
 def _pydicom(where):
     try:
-        import pydicom
+        import pydicom  # deferred: optional extra (io), needed only for DICOM
     except ImportError:
         raise InputError(f"reading DICOM {where} needs pydicom, which is not installed; "
                          f"{IO_HINT}") from None
@@ -333,7 +334,7 @@ def _decode(ds, fpath):
         raise InputError(f"DICOM file {quote(fpath)} has {ds.SamplesPerPixel} samples per pixel "
                          "(colour); only greyscale images form a scalar volume")
     if ts is not None and ts.is_compressed:
-        from pydicom.pixels import get_decoder
+        from pydicom.pixels import get_decoder  # deferred: optional extra (io)
 
         try:
             available = get_decoder(ts).is_available
@@ -402,7 +403,6 @@ def _enhanced_frames(pydicom, fpath, ds):
 
 def _frame_phase(group, shared):
     """A frame's :data:`FRAME_PHASE_KEYS` fields (per-frame groups, else shared), as attributes."""
-    from types import SimpleNamespace
     out = SimpleNamespace()
     for key, seq in FRAME_PHASE_KEYS.items():
         for source in (group, shared):

@@ -24,7 +24,7 @@ import numpy as np
 from preint.errors import InputError
 
 from slicer.io.readers._common import (LPS_TO_RAS, MAX_HEADER_BYTES, Read, affine_from, choose_index, finite_numbers,
-                      inflate, no_axis, quote)
+                      inflate, no_axis, quote, xyz_to_zyx)
 
 _MET_TYPES = {"MET_UCHAR": "u1", "MET_CHAR": "i1", "MET_USHORT": "u2", "MET_SHORT": "i2",
               "MET_UINT": "u4", "MET_INT": "i4", "MET_FLOAT": "f4", "MET_DOUBLE": "f8"}
@@ -140,8 +140,6 @@ def _picks(where, dims, channels, time, channel):
 
 
 def _xyz_to_zyx_meta(arr, dims, channels, picks, where):
-    from slicer.io.readers._common import xyz_to_zyx
-
     # C order [t, z, y, x, c]: the chosen block, then an x-first view, back to [z, y, x]
     # after the squeeze (a strided view of a memory map: nothing else is read).
     block = arr.reshape(dims[::-1] + [channels])[..., picks.get("channel", (0,))[0]]

@@ -16,6 +16,7 @@ import numpy as np
 
 from preint.errors import InputError
 
+from slicer.model.volume import check_affine
 from slicer.io.readers._common import (DEFLATE_MAX_RATIO, IO_HINT, Read, check_alloc, choose_index, guarded, no_axis,
                       quote, xyz_to_zyx)
 
@@ -39,7 +40,7 @@ def read_nifti(path, *, time=None, channel=None):
 def import_nibabel(where):
     """The nibabel module, or the InputError saying how to install it."""
     try:
-        import nibabel
+        import nibabel  # deferred: optional extra (io), needed only for NIfTI/MGH/MINC
     except ImportError:
         raise InputError(f"reading {where} needs nibabel, which is not installed; {IO_HINT}") from None
     return nibabel
@@ -151,13 +152,11 @@ def check_sizes(path, where, shape, dtype, *, compressed, offset, scaled=False):
 
 def _best_affine(header, where):
     """sform when coded, else qform when coded, else None (no orientation), and a note."""
-    from slicer.model.volume import _check_affine
-
     sform, scode = header.get_sform(coded=True)
     qform, qcode = header.get_qform(coded=True)
     if sform is not None and qform is not None:
         try:
-            _check_affine(sform, where)
+            check_affine(sform, where)
         except InputError:
             return np.asarray(qform, dtype=np.float64), (
                 "the sform has shear, so the qform (a rotation) gives the orientation")

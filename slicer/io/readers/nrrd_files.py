@@ -33,8 +33,9 @@ def read_nrrd(path, *, time=None, channel=None):
     """Read ``path``; ``time`` / ``channel`` choose a block of a file with more than 3 axes."""
     where = f"NRRD file {quote(path)}"
     try:
+        # deferred: optional extra (io), needed only for NRRD
         import nrrd
-        from nrrd.reader import _TYPEMAP_NRRD2NUMPY
+        from nrrd.reader import _TYPEMAP_NRRD2NUMPY  # deferred: optional extra (io)
     except ImportError:
         raise InputError(f"reading NRRD file {quote(path)} needs pynrrd, which is not installed; "
                          f"{IO_HINT}") from None

@@ -8,6 +8,7 @@ import numpy as np
 
 from preint.errors import InputError
 
+from slicer.model.volume import check_spacing
 from slicer.io.readers._common import DEFLATE_MAX_RATIO, MAX_HEADER_BYTES, Read, check_alloc, quote, reason
 
 _NPY_MAGIC = b"\x93NUMPY"
@@ -70,9 +71,7 @@ def read_npz(path):
         raise InputError(f"{where} is not a readable .npz archive ({reason(exc)}); save it "
                          "again with numpy.savez") from None
     if spacing is not None:
-        from slicer.model.volume import _check_spacing
-
-        spacing = _check_spacing(spacing, f"key \"spacing\" of {quote(path)}")
+        spacing = check_spacing(spacing, f"key \"spacing\" of {quote(path)}")
     return Read(data, spacing=spacing, meta={"npz_key": key})
 
 

@@ -29,7 +29,7 @@ _MAX_RATIO = 4096
 
 def _tifffile(where):
     try:
-        import tifffile
+        import tifffile  # deferred: optional extra (io), needed only for TIFF
     except ImportError:
         raise InputError(f"reading TIFF {where} needs tifffile, which is not installed; "
                          f"{IO_HINT}") from None

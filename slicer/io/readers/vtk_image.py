@@ -34,7 +34,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.io.readers._common import Read, check_alloc, choose_index, guarded, inflate, quote, reason
+from slicer.io.readers._common import (Read, affine_from, check_alloc, choose_index, guarded, inflate, quote,
+                                       reason)
 
 #: VTK XML type names -> numpy kinds.
 XML_TYPES = {"Int8": "i1", "UInt8": "u1", "Int16": "i2", "UInt16": "u2", "Int32": "i4",
@@ -234,8 +235,6 @@ def _mapped(path, where):
 
 def _result(data, spacing, direction, image, meta, where, first=(0, 0, 0)):
     """``first``: the index of node (0, 0, 0) in the file's extent (``Origin`` is index 0's)."""
-    from slicer.io.readers._common import affine_from
-
     if len(spacing) != 3 or min(spacing) <= 0 or not all(map(math.isfinite, spacing)):
         raise InputError(f"{where} has Spacing {' '.join(f'{v:g}' for v in spacing) or '(none)'}; "
                          "it must be three finite lengths > 0")
@@ -444,7 +443,7 @@ def _inflate_block(chunk, expected, compressor, label):
             raise InputError(f"{label} does not inflate ({reason(exc)}); the file is damaged") from None
     else:
         try:
-            import lz4.block
+            import lz4.block  # deferred: optional extra (io), only for LZ4-compressed files
         except ImportError:
             raise InputError(f"{label} is LZ4-compressed, which needs the lz4 package (pip "
                              "install lz4), or save it from ParaView with zlib compression") from None

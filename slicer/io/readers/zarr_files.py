@@ -25,6 +25,7 @@ import numpy as np
 from preint.errors import InputError
 
 from slicer.model.lazy import LazyArray, Selection
+from slicer.model.volume import Volume, check_spacing
 from slicer.io.readers._common import choose_index, no_axis, quote, reason
 
 __all__ = ["read_zarr", "is_zarr_location", "CountingStore", "ReadCounts", "UNITS_MM", "MARKERS"]
@@ -71,7 +72,7 @@ def read_zarr(location, *, channel=None, time=None, level=None, spacing=None, na
         ``shape_xyz``, ``spacing`` (mm) and ``chunks_xyz``.
     """
     try:
-        import zarr
+        import zarr  # deferred: optional extra (zarr)
     except ImportError:
         raise InputError(f"reading Zarr {quote(location)} needs zarr; {ZARR_HINT}") from None
     where = f"Zarr {quote(location)}"
@@ -171,7 +172,7 @@ def _axes(image, where):
 
 def _lead_index(group, path0, axes, ome, where, channel, time):
     """The index into the non-space axes for ``channel`` and ``time`` (validated), and metadata."""
-    import zarr
+    import zarr  # deferred: optional extra (zarr)
     shape = _member(zarr, group, path0, where).shape
     meta, lead = {}, []
     labels = [str(c.get("label", "")) for c in ome.get("omero", {}).get("channels", [])]
@@ -236,15 +237,13 @@ def _unit_mm(unit, where):
 
 def _volumes(levels, meta, where, level, spacing, name, source):
     """The Volume of the chosen level (or of level 0 with the others as its ``levels``)."""
-    from slicer.model.volume import Volume, _check_spacing
-
     notes = []
     if meta.get("format") == "zarr" or any(u is None for u in meta.get("units", ())):
         notes.append("the store gives no space unit; its numbers are used as mm (pass spacing= / "
                      "--spacing)")
     factor = np.ones(3)
     if spacing is not None:
-        given = np.array(_check_spacing(spacing, where))
+        given = np.array(check_spacing(spacing, where))
         factor = given / np.array(levels[0]["scale"] or (1.0, 1.0, 1.0))
         notes.append(f"spacing {tuple(given.tolist())} given overrides the store's (all levels scaled)")
     table = [dict(path=lv["path"], shape_xyz=tuple(int(n) for n in lv["data"].shape[::-1]),
@@ -292,7 +291,7 @@ class CountingStore:
 
     @staticmethod
     def wrap(store, counts=None):
-        from zarr.storage import WrapperStore
+        from zarr.storage import WrapperStore  # deferred: optional extra (zarr)
 
         class _Counting(WrapperStore):
             def __init__(self, store, counts=None):
