@@ -138,13 +138,22 @@ def _private_attributes(module, modules, tree):
             module.private_attributes.append((node.lineno, aliases[node.value.id], node.attr))
 
 
+#: Parsed imports by (module name, source text): the planted-violation tests re-parse one file.
+_PARSED = {}
+
+
 def parse(root):
     modules = find_modules(root)
+    names = frozenset(modules)
     for module in modules.values():
         text = module.path.read_text()
-        tree = ast.parse(text, filename=str(module.path))
-        _collect(module, modules, tree, text.splitlines())
-        _private_attributes(module, modules, tree)
+        key = (module.name, text, names)
+        if key not in _PARSED:
+            tree = ast.parse(text, filename=str(module.path))
+            _collect(module, modules, tree, text.splitlines())
+            _private_attributes(module, modules, tree)
+            _PARSED[key] = (module.imports, module.private_attributes)
+        module.imports, module.private_attributes = _PARSED[key]
     return modules
 
 
