@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.io.readers._common import available_memory, check_alloc
+from slicer.io.readers.common import available_memory, check_alloc
 from slicer.io.readers import load_volume
 
 NX, NY, NZ = 5, 4, 3

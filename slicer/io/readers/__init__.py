@@ -18,7 +18,7 @@ from preint.errors import InputError
 from slicer.numeric.unshear import shear_angle, unshear
 from slicer.model.volume import Volume, check_spacing
 from slicer.io.readers import metaimage, mgh, minc, nifti, nrrd_files, numpy_files, vtk_image
-from slicer.io.readers._common import Read, check_alloc, quote, reason
+from slicer.io.readers.common import Read, check_alloc, quote, reason
 from slicer.io.readers.dicom import read_dicom
 from slicer.io.readers.folders import folder_format
 from slicer.io.readers.raw import DTYPE_NAMES, read_raw

@@ -27,8 +27,8 @@ import numpy as np
 from preint.errors import InputError
 
 from slicer.numeric.unshear import MAX_GROWTH
-from slicer.io.readers._common import (IO_HINT, LPS_TO_RAS, Read, check_alloc, choose_index, guarded, no_axis, quote,
-                      reason)
+from slicer.io.readers.common import (IO_HINT, LPS_TO_RAS, Read, check_alloc, choose_index, guarded,
+                                      no_axis, quote, reason)
 from slicer.io.readers.folders import MAX_DEPTH, is_dicom_name, walk_files
 
 #: Slice gaps count as uniform within 1 % or 0.01 mm, whichever is larger.

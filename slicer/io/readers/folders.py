@@ -7,7 +7,7 @@ from pathlib import Path
 
 from preint.errors import InputError
 
-from slicer.io.readers._common import quote
+from slicer.io.readers.common import quote
 
 TIFF_SUFFIXES = (".tif", ".tiff")
 #: Subfolder levels searched for DICOM files (patient / study / series / ... in export trees).

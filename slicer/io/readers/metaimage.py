@@ -23,8 +23,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.io.readers._common import (LPS_TO_RAS, MAX_HEADER_BYTES, Read, affine_from, choose_index, finite_numbers,
-                      inflate, no_axis, quote, xyz_to_zyx)
+from slicer.io.readers.common import (LPS_TO_RAS, MAX_HEADER_BYTES, Read, affine_from, choose_index,
+                                      finite_numbers, inflate, no_axis, quote, xyz_to_zyx)
 
 _MET_TYPES = {"MET_UCHAR": "u1", "MET_CHAR": "i1", "MET_USHORT": "u2", "MET_SHORT": "i2",
               "MET_UINT": "u4", "MET_INT": "i4", "MET_FLOAT": "f4", "MET_DOUBLE": "f8"}

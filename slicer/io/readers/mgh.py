@@ -12,7 +12,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.io.readers._common import Read, guarded, quote, xyz_to_zyx
+from slicer.io.readers.common import Read, guarded, quote, xyz_to_zyx
 from slicer.io.readers.nifti import block_index, check_sizes, import_nibabel, quietly
 
 #: Bytes of an MGH header before its voxels.

@@ -16,7 +16,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.io.readers._common import Read, check_alloc, choose_index, guarded, no_axis, quote
+from slicer.io.readers.common import Read, check_alloc, choose_index, guarded, no_axis, quote
 from slicer.io.readers.nifti import import_nibabel, quietly
 
 

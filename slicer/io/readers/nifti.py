@@ -17,8 +17,8 @@ import numpy as np
 from preint.errors import InputError
 
 from slicer.model.volume import check_affine
-from slicer.io.readers._common import (DEFLATE_MAX_RATIO, IO_HINT, Read, check_alloc, choose_index, guarded, no_axis,
-                      quote, xyz_to_zyx)
+from slicer.io.readers.common import (DEFLATE_MAX_RATIO, IO_HINT, Read, check_alloc, choose_index,
+                                      guarded, no_axis, quote, xyz_to_zyx)
 
 #: NIfTI xform codes (the header's sform_code/qform_code) by number.
 XFORM_CODES = {0: "unknown", 1: "scanner", 2: "aligned", 3: "talairach", 4: "mni", 5: "template"}

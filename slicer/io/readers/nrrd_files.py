@@ -17,8 +17,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.io.readers._common import (IO_HINT, Read, affine_from, check_alloc, choose_index, inflate, no_axis,
-                      quote, reason, xyz_to_zyx)
+from slicer.io.readers.common import (IO_HINT, Read, affine_from, check_alloc, choose_index, inflate,
+                                      no_axis, quote, reason, xyz_to_zyx)
 
 #: Sign of each RAS axis in the patient spaces NRRD names (world_ras = diag(sign) @ world_space).
 PATIENT_SPACES = {"right-anterior-superior": (1, 1, 1), "ras": (1, 1, 1),

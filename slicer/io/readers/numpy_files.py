@@ -9,7 +9,8 @@ import numpy as np
 from preint.errors import InputError
 
 from slicer.model.volume import check_spacing
-from slicer.io.readers._common import DEFLATE_MAX_RATIO, MAX_HEADER_BYTES, Read, check_alloc, quote, reason
+from slicer.io.readers.common import (DEFLATE_MAX_RATIO, MAX_HEADER_BYTES, Read, check_alloc, quote,
+                                      reason)
 
 _NPY_MAGIC = b"\x93NUMPY"
 

@@ -7,7 +7,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.io.readers._common import Read, load_json, quote
+from slicer.io.readers.common import Read, load_json, quote
 
 #: Names accepted for a raw file's element type (file names, sidecars, ``dtype=``).
 DTYPE_NAMES = {

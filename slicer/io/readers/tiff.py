@@ -15,7 +15,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.io.readers._common import IO_HINT, Read, check_alloc, quote, reason
+from slicer.io.readers.common import IO_HINT, Read, check_alloc, quote, reason
 from slicer.io.readers.folders import TIFF_SUFFIXES
 
 #: Lengths in micrometres, to bring OME axes given in different units to one.

@@ -34,8 +34,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.io.readers._common import (Read, affine_from, check_alloc, choose_index, guarded, inflate, quote,
-                                       reason)
+from slicer.io.readers.common import (Read, affine_from, check_alloc, choose_index, guarded, inflate,
+                                      quote, reason)
 
 #: VTK XML type names -> numpy kinds.
 XML_TYPES = {"Int8": "i1", "UInt8": "u1", "Int16": "i2", "UInt16": "u2", "Int32": "i4",

@@ -26,7 +26,7 @@ from preint.errors import InputError
 
 from slicer.model.lazy import LazyArray, Selection
 from slicer.model.volume import Volume, check_spacing
-from slicer.io.readers._common import choose_index, no_axis, quote, reason
+from slicer.io.readers.common import choose_index, no_axis, quote, reason
 
 __all__ = ["read_zarr", "is_zarr_location", "CountingStore", "ReadCounts", "UNITS_MM", "MARKERS"]
 
