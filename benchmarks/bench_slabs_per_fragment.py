@@ -97,8 +97,8 @@ def measure_scene(volume, camera, cls, slices, *, rounds=3, counts=COUNTS):
 
 def plot(res, path):
     """Frame time against slabs per fragment, one panel per scene."""
-    from .plots import _pyplot, _save
-    plt = _pyplot()
+    from .plots import pyplot, save_figure
+    plt = pyplot()
     names = list(res)
     fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4), squeeze=False)
     for ax, name in zip(axes[0], names):
@@ -113,7 +113,7 @@ def plot(res, path):
         ax.set_ylim(bottom=0)
         ax.legend()
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def main(argv=None):

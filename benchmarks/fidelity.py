@@ -40,6 +40,7 @@ from pathlib import Path
 
 from . import suite
 from .__main__ import jsonable
+from .fidelity_report import EQUAL_SLICES, EQUAL_SLICES_LARGE, write_report
 
 METHODS_3D = ("preint-3d-plain", "preint-3d", "riemann-3d")
 METHODS_2D = ("preint-2d-plain", "preint-2d", "riemann-2d")
@@ -49,9 +50,6 @@ VIEWS = ("oblique-30", "oblique-45", "perspective")
 CHECK_RATES = (1.0, 2.0, 4.0)
 #: Image width = height of the second frame-time set, where fragment work dominates.
 LARGE = 512
-#: Slice counts timed at equal slices (besides each method's need for the target).
-EQUAL_SLICES = (16, 64, 256)
-EQUAL_SLICES_LARGE = (64,)
 ROUNDS, ROUNDS_LARGE = 7, 3
 
 RESULTS = Path(__file__).resolve().parent / "results" / "fidelity"
@@ -167,14 +165,14 @@ def retime_jobs(res, size=None, *, equal_slices=EQUAL_SLICES, only=None):
     return scenes
 
 
-def _frame_ms(job, renderer, table_size, pack=1, clock="wall"):
+def time_frame(job, renderer, table_size, pack=1, clock="wall"):
     """One frame's ms: wall clock with the read-back, or (``clock="gpu"``) the timer query's
     time of its draws (on a GPU the fragment work alone; a few ms of per-frame Python then
     hide it from the wall clock)."""
     from slicer.render.renderer import render
 
     vol, cam, tf, method, count = job
-    opts = dict(suite._render_options(method, count, table_size, None), slabs_per_fragment=pack)
+    opts = dict(suite.frame_options(method, count, table_size, None), slabs_per_fragment=pack)
     t0 = time.perf_counter()
     frame = render(vol, cam, tf, **opts, renderer=renderer)
     frame.image
@@ -203,14 +201,14 @@ def time_scene(jobs, *, rounds, table_size, warm=None, pack=1, clock="wall"):
     times = {key: [] for key in jobs}
     try:
         for key, job in (warm or jobs).items():
-            _frame_ms(job, renderers[job[3]], table_size, pack, clock)
+            time_frame(job, renderers[job[3]], table_size, pack, clock)
         if warm:
             for m in methods:
                 job = min((j for j in jobs.values() if j[3] == m), key=lambda j: j[4])
-                _frame_ms(job, renderers[m], table_size, pack, clock)
+                time_frame(job, renderers[m], table_size, pack, clock)
         for _ in range(rounds):
             for key, job in jobs.items():
-                times[key].append(_frame_ms(job, renderers[job[3]], table_size, pack, clock))
+                times[key].append(time_frame(job, renderers[job[3]], table_size, pack, clock))
     finally:
         for r in renderers.values():
             r.release()
@@ -229,7 +227,7 @@ def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LAR
     :func:`timing_key`), ``res["retimed_rounds"]`` and ``res["retimed_at_rounds"]``;
     with ``only``, the other datasets' times are kept.  ``pack``: every frame with
     ``slabs_per_fragment=pack`` (recorded as ``res["timing_slabs_per_fragment"]``); ``clock``:
-    ``"wall"`` or ``"gpu"`` (:func:`_frame_ms`; recorded as ``res["timing_clock"]``).
+    ``"wall"`` or ``"gpu"`` (:func:`time_frame`; recorded as ``res["timing_clock"]``).
     """
     table_size = res["config"]["table_size"]
     small = retime_jobs(res, only=only)
@@ -301,7 +299,6 @@ def main(argv):
                rounds=2 if args.smoke else ROUNDS, rounds_large=1 if args.smoke else ROUNDS_LARGE,
                size=48 if args.smoke else LARGE, pack=args.slabs_per_fragment, clock=args.clock)
         _write(res, out)
-    from .fidelity_report import write_report
     print(write_report(res, out))
 
 

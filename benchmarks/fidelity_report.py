@@ -19,6 +19,10 @@ SLICINGS = ("3d", "2d")
 MARGIN_DB = 3.0
 PSNR_RATES = (1.0, 2.0)
 VARIANTS = ("plain", "split", "best")
+#: Slice counts timed at equal slices (besides each method's need for the target):
+#: :func:`benchmarks.fidelity.retime` times them, the report tabulates them.
+EQUAL_SLICES = (16, 64, 256)
+EQUAL_SLICES_LARGE = (64,)
 _INF = float("inf")
 
 
@@ -418,7 +422,6 @@ def write_report(res, out):
     for slicing in SLICINGS:
         lines += _equal_time_section(res, slicing)
     lines += ["", "## Frame cost at equal slices"]
-    from .fidelity import EQUAL_SLICES, EQUAL_SLICES_LARGE
     for slicing in SLICINGS:
         lines += _equal_cost_section(res, slicing, EQUAL_SLICES, None)
         if size:

@@ -13,7 +13,7 @@ import numpy as np
 
 from preint.atomic import atomic_path
 
-__all__ = ["make_plots", "image_grid", "heat_colors"]
+__all__ = ["make_plots", "image_grid", "heat_colors", "pyplot", "save_figure"]
 
 _STYLE = {"preint-3d": ("tab:blue", "-", "o"), "preint-2d": ("tab:cyan", "-", "s"),
           "riemann-3d": ("tab:red", "--", "o"), "riemann-2d": ("tab:orange", "--", "s"),
@@ -21,14 +21,16 @@ _STYLE = {"preint-3d": ("tab:blue", "-", "o"), "preint-2d": ("tab:cyan", "-", "s
           "preint-3d-plain": ("tab:purple", "--", "o"), "preint-2d-plain": ("tab:pink", "--", "s")}
 
 
-def _pyplot():
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend; ImportError without matplotlib."""
     import matplotlib
     matplotlib.use("Agg")  # files only: no display on CI or this machine
     import matplotlib.pyplot as plt
     return plt
 
 
-def _save(fig, path):
+def save_figure(fig, path):
+    """Write ``fig`` to ``path`` as a PNG at 80 dpi, atomically (no half-written file)."""
     with atomic_path(path, force=True) as tmp:
         fig.savefig(tmp, dpi=80, format="png")
 
@@ -70,7 +72,7 @@ def _error_vs_slices(plt, res, dataset, path):
     axes[0][0].legend(fontsize=6)
     fig.suptitle(f"{dataset}: error vs slices (grey: PSNR {target:g} dB)", fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -96,7 +98,7 @@ def _error_vs_time(plt, res, path):
         axes[k // cols][k % cols].set_visible(False)
     axes[0][0].legend(fontsize=6)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -129,7 +131,7 @@ def _rate_invariance(plt, res, path):
     fig.suptitle(f"sampling-rate invariance (one line per dataset and method, view "
                  f"{res['config']['rate_view']})", fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -159,7 +161,7 @@ def _table_scaling(plt, speed, path):
         ax.tick_params(labelsize=7)
     fig.suptitle("pre-integration table build time", fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -174,7 +176,7 @@ def make_plots(res, out_dir):
         Why plots were skipped (matplotlib missing), else None.
     """
     try:
-        plt = _pyplot()
+        plt = pyplot()
     except ImportError:
         return {}, "matplotlib is not installed (pip install 'preint-slicer[bench]'): plots skipped"
     out_dir = Path(out_dir)

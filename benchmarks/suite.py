@@ -50,7 +50,7 @@ from slicer.io.synthetic import marschner_lobb
 from . import quality
 
 __all__ = ["DATA_ENV", "VIEWS", "Config", "config", "data_dir", "datasets", "transfer_functions",
-           "make_camera", "frame_time", "Progress", "run_suite", "fidelity_check"]
+           "make_camera", "frame_options", "frame_time", "Progress", "run_suite", "fidelity_check"]
 
 #: Environment variable naming the folder with the MRI volumes (default ``../shared/data``).
 DATA_ENV = "PREINT_DATA"
@@ -195,7 +195,8 @@ def make_camera(volume, view, size):
                       elevation=v["elevation"], projection=v["projection"])
 
 
-def _render_options(method, slices, table_size, scalar_range):
+def frame_options(method, slices, table_size, scalar_range):
+    """The ``render`` keywords of ``method`` (a :data:`benchmarks.quality.METHODS` name) at ``slices``."""
     return dict(quality.render_options(method, table_size=table_size, scalar_range=scalar_range),
                 slices=int(slices))
 
@@ -216,7 +217,7 @@ def frame_time(renderer, volume, camera, tf, method, slices, *, repeats, table_s
     """
     from slicer.render.renderer import render
 
-    opts = _render_options(method, slices, table_size, scalar_range)
+    opts = frame_options(method, slices, table_size, scalar_range)
     render(volume, camera, tf, **opts, renderer=renderer).image
     walls, gpus = [], []
     for _ in range(repeats):
@@ -418,7 +419,7 @@ def run_suite(cfg, *, folder=None, progress=True, keep_grid=True, only=None):
                     grid = {"reference": ref[0], "renders": {}, "slices": g["slices"],
                             "dataset": vol.name, "tf": tf.name, "view": view}
                     for method in cfg.methods:
-                        img = render(vol, cam, tf, **_render_options(
+                        img = render(vol, cam, tf, **frame_options(
                             method, g["slices"], cfg.table_size, tuple(ref[1]["range"])), renderer=renderer).image
                         grid["renders"][method] = img.copy()
             # Frame times: once per (dataset, view, method, slices), for the error-vs-time plot.

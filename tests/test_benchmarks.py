@@ -332,7 +332,7 @@ def test_fidelity_merge_keeps_other_datasets():
 
 def test_fidelity_frame_times_by_either_clock():
     """``--clock gpu`` times the draws by the GL timer query: positive, within the wall time."""
-    from benchmarks.fidelity import _frame_ms
+    from benchmarks.fidelity import time_frame
     from slicer.render.renderer import Renderer
     from slicer.io.synthetic import marschner_lobb
 
@@ -341,9 +341,9 @@ def test_fidelity_frame_times_by_either_clock():
     job = (vol, suite.make_camera(vol, "oblique-30", 32), tf, "preint-3d-plain", 16)
     renderer = Renderer()
     try:
-        _frame_ms(job, renderer, 64)                                # programs, table
-        wall = _frame_ms(job, renderer, 64)
-        gpu = _frame_ms(job, renderer, 64, clock="gpu")
+        time_frame(job, renderer, 64)                               # programs, table
+        wall = time_frame(job, renderer, 64)
+        gpu = time_frame(job, renderer, 64, clock="gpu")
     finally:
         renderer.release()
     assert 0.0 < gpu < wall + 50.0
