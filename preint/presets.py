@@ -5,6 +5,7 @@ import json
 from importlib import resources
 
 from .errors import InputError
+from . import own_json
 
 __all__ = ["get_preset", "list_presets"]
 
@@ -33,12 +34,10 @@ def get_preset(name):
     TransferFunction
         With ``source = "preset:NAME"``.
     """
-    from .tfio import _own_from
-
     files = _files()
     if name not in files:
         raise InputError(f"unknown preset {name!r}; choose one of {', '.join(sorted(files))}")
     doc = json.loads(files[name].read_text(encoding="utf-8"))
-    tf = _own_from(doc, f"preset {name!r}: ", None)
+    tf = own_json.from_doc(doc, f"preset {name!r}: ", None)
     tf.source = f"preset:{name}"
     return tf

@@ -48,10 +48,12 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
-from . import png
+from . import own_json, png
 from .atomic import atomic_path
 from .errors import InputError, reason
+from .presets import get_preset, list_presets
 from .transfer import TransferFunction, check_unit_distance
 
 __all__ = ["load_tf", "save_tf", "FORMATS", "PARAVIEW_DEFAULT_EXTINCTION"]
@@ -61,8 +63,6 @@ _WRITABLE = ("own", "paraview", "1dt", "csv")
 _SUFFIX = {".json": "own", ".1dt": "1dt", ".png": "png", ".csv": "csv"}
 #: Extinction (per world unit) at the top of the ramp used for ParaView presets without "Points".
 PARAVIEW_DEFAULT_EXTINCTION = 0.1
-_OWN_KEYS = {"format", "version", "name", "description", "domain", "domain_units", "units", "unit_distance",
-             "points"}
 
 
 # ----------------------------------------------------------------------------- public API
@@ -105,8 +105,6 @@ def load_tf(path, *, format=None, unit_distance=None, domain=None, name=None):
     p = Path(path)
     if not text or "\0" in text:
         raise InputError(f"TF path {text!r} is empty or holds a NUL character; give a file or preset name")
-    from .presets import get_preset, list_presets
-
     if text.startswith("preset:") or (not p.exists() and text in list_presets()):
         tf = get_preset(text.removeprefix("preset:"))
     else:
@@ -122,8 +120,6 @@ def load_tf(path, *, format=None, unit_distance=None, domain=None, name=None):
 
 def _load_file(p, text, format, unit_distance, name):
     """The TF in file ``p`` (named ``text`` as given), every failure one InputError naming it."""
-    from .presets import list_presets
-
     if not p.exists():
         raise InputError(f"TF file {text!r} does not exist; give a transfer-function file or one of the "
                          f"presets ({', '.join(list_presets())})")
@@ -191,7 +187,7 @@ def save_tf(tf, path, *, format=None, force=False, unit_distance=1.0, samples=No
         raise InputError(f"{str(p)!r}: a {fmt} file cannot store a {tf.domain_units} domain; save as preint "
                          f"JSON (.json) or resolve it first (tf.with_domain(lo, hi, units=\"data\"))")
     if fmt == "own":
-        text = _own_text(tf)
+        text = own_json.to_text(tf)
     elif fmt == "paraview":
         text = _paraview_text(tf, u)
     elif fmt == "1dt":
@@ -251,95 +247,18 @@ def _read_json(body, where, format, unit_distance, name):
         raise InputError(f"{where}not valid JSON at line {e.lineno} column {e.colno} ({e.msg}); "
                          f"fix the syntax") from None
     if format in ("own", "preint", "preint-tf") or (format is None and isinstance(doc, dict) and "format" in doc):
-        return _own_from(doc, where, unit_distance)
+        return own_json.from_doc(doc, where, unit_distance)
     if format == "paraview" or isinstance(doc, list) or (isinstance(doc, dict) and "RGBPoints" in doc):
         return _paraview_from(doc, where, unit_distance, name)
     raise InputError(f"{where}is neither a preint TF (\"format\": \"preint-tf\") nor a ParaView preset "
                      f"(\"RGBPoints\"); check the file")
 
 
-def _number(v, where, what):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-        raise InputError(f"{where}{what} must be a finite number, got {json.dumps(v)}; fix it")
-    return float(v)
-
-
-def _own_from(doc, where, unit_distance):
-    if not isinstance(doc, dict):
-        raise InputError(f"{where}the top level must be a JSON object; see docs/transfer-functions.md")
-    if doc.get("format") != "preint-tf":
-        raise InputError(f"{where}key 'format' must be \"preint-tf\", got {json.dumps(doc.get('format'))}; "
-                         f"fix it or pass the right format")
-    if doc.get("version") != 1:
-        raise InputError(f"{where}key 'version' is {json.dumps(doc.get('version'))} but this preint reads "
-                         f"version 1; convert the file or upgrade preint")
-    unknown = sorted(set(doc) - _OWN_KEYS)
-    if unknown:
-        raise InputError(f"{where}unknown key {unknown[0]!r}; use only {', '.join(sorted(_OWN_KEYS))}")
-    for key in ("name", "description"):
-        if key in doc and not isinstance(doc[key], str):
-            raise InputError(f"{where}key {key!r} must be a string; fix it")
-    if "units" in doc and not (isinstance(doc["units"], dict) and all(isinstance(v, str) for v in doc["units"].values())):
-        raise InputError(f"{where}key 'units' must be an object of strings, e.g. "
-                         f"{{\"extinction\": \"per world unit\"}}; fix it")
-    u = unit_distance
-    if u is None:
-        u = _number(doc.get("unit_distance", 1.0), where, "key 'unit_distance'")
-        if u <= 0:
-            raise InputError(f"{where}key 'unit_distance' must be > 0 world units, got {u:g}; fix it")
-    domain = None
-    if "domain" in doc:
-        d = doc["domain"]
-        if not (isinstance(d, list) and len(d) == 2):
-            raise InputError(f"{where}key 'domain' must be [lo, hi]; fix it")
-        domain = [_number(v, where, "key 'domain'") for v in d]
-    units = doc.get("domain_units", "data")
-    if units not in ("data", "percentile"):
-        raise InputError(f"{where}key 'domain_units' must be \"data\" or \"percentile\", got "
-                         f"{json.dumps(units)}; fix it")
-    if units == "percentile" and domain is None:
-        raise InputError(f"{where}a percentile TF needs key 'domain' (two percentiles, e.g. [1, 99]); add it")
-    pts = doc.get("points")
-    if not isinstance(pts, list):
-        raise InputError(f"{where}key 'points' is missing or not a list; give a list of "
-                         f"{{\"s\", \"color\", \"extinction\"}} objects")
-    if len(pts) < 2:
-        raise InputError(f"{where}key 'points' has {len(pts)} point(s) but a TF needs at least 2; add points")
-    s, col, ext = [], [], []
-    for k, pt in enumerate(pts):
-        at = f"{where}points[{k}]"
-        if not isinstance(pt, dict):
-            raise InputError(f"{at} must be an object with keys s, color and extinction (or opacity); fix it")
-        extra = sorted(set(pt) - {"s", "color", "extinction", "opacity"})
-        if extra:
-            raise InputError(f"{at} has unknown key {extra[0]!r}; use s, color and extinction or opacity")
-        for key in ("s", "color"):
-            if key not in pt:
-                raise InputError(f"{at} is missing key {key!r}; add it")
-        if ("extinction" in pt) == ("opacity" in pt):
-            raise InputError(f"{at} needs exactly one of 'extinction' (per world unit) or 'opacity' "
-                             f"(per unit_distance); give one")
-        c = pt["color"]
-        if not (isinstance(c, list) and len(c) == 3):
-            raise InputError(f"{at} key 'color' must be [r, g, b] in 0..1; fix it")
-        s.append(_number(pt["s"], f"{at} key ", "'s'"))
-        col.append([_number(v, f"{at} key ", "'color'") for v in c])
-        if "extinction" in pt:
-            ext.append(_number(pt["extinction"], f"{at} key ", "'extinction'"))
-        else:
-            a = _number(pt["opacity"], f"{at} key ", "'opacity'")
-            if not 0 <= a < 1:
-                raise InputError(f"{at} key 'opacity' is {a:g} but must be in [0, 1) (1 is infinite extinction); "
-                                 f"lower it below 1 or give 'extinction'")
-            ext.append(float(-np.log1p(-a) / u))
-    return TransferFunction(s, col, ext, name=doc.get("name"), domain=domain, domain_units=units, _where=where)
-
-
 def _flat(preset, key, where, width):
     v = preset.get(key)
     if not isinstance(v, list) or len(v) % width or not v:
         raise InputError(f"{where}key {key!r} must be a flat list of {width}-tuples; fix it")
-    arr = np.array([_number(x, f"{where}key {key!r} ", "entry") for x in v]).reshape(-1, width)
+    arr = np.array([own_json.finite_number(x, f"{where}key {key!r} ", "entry") for x in v]).reshape(-1, width)
     if len(arr) < 2:
         raise InputError(f"{where}key {key!r} has a single point but a TF needs at least 2; add a point")
     steps = np.flatnonzero(np.diff(arr[:, 0]) <= 0)
@@ -405,27 +324,6 @@ def _piecewise_nodes(op, where):
             xs.append(x + mid * (op[k + 1, 0] - x))
             alphas.append(0.5 * (a + op[k + 1, 1]))
     return np.array(xs), np.array(alphas)
-
-
-def _own_text(tf):
-    doc = {"format": "preint-tf", "version": 1}
-    if tf.name:
-        doc["name"] = tf.name
-    doc["domain"] = list(tf.domain)
-    if tf.domain_units != "data":
-        doc["domain_units"] = tf.domain_units
-    doc["units"] = {"extinction": "per world unit", "color": "linear RGB 0..1"}
-    doc["points"] = [{"s": float(s), "color": [float(v) for v in c], "extinction": float(t)}
-                     for s, c, t in zip(tf.scalars, tf.colors, tf.extinction)]
-    return _dump(doc)
-
-
-def _dump(doc):
-    # One key, and one point, per line as in the shipped presets: readable diffs; json writes
-    # floats with repr, so they read back exactly.  "points" comes last.
-    head = "".join(f"  {json.dumps(k)}: {json.dumps(v)},\n" for k, v in doc.items() if k != "points")
-    points = ",\n".join(f"    {json.dumps(p)}" for p in doc["points"])
-    return f'{{\n{head}  "points": [\n{points}\n  ]\n}}\n'
 
 
 def _paraview_text(tf, u):
@@ -505,7 +403,6 @@ def _read_png(p, where, unit_distance):
     if data[24] == 16:  # IHDR bit depth: Pillow cannot read 16-bit colour, our codec can
         row = _png16_first_row(data, where)
     else:
-        from PIL import Image
         try:
             with Image.open(p) as im:
                 if "A" not in im.getbands() and "transparency" not in im.info:
