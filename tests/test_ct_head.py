@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from preint.errors import InputError
-from slicer.io.synthetic import CT_HEAD_HU, _HEAD, ct_head
+from slicer.io.synthetic import CT_HEAD_HU, CT_HEAD_SEMI_AXES, ct_head
 
 HU = CT_HEAD_HU
 
@@ -42,7 +42,7 @@ def test_grid_dtype_and_affine(clean):
 def test_tissue_values_at_known_points(clean):
     """Along the patient's right (+x) from the head centre: fat, skull layers, brain."""
     c = np.array(clean.metadata["landmarks"]["head_center"])
-    a = _HEAD["a"]
+    a = CT_HEAD_SEMI_AXES["a"]
     right = lambda depth: c + (a - depth, 0.0, 0.0)       # depth below the skin, mm
     assert value_at(clean, c + (a + 5.0, 0, 0)) == HU["air"]
     assert value_at(clean, right(2.0)) == HU["skin_fat"]
@@ -75,7 +75,7 @@ def test_marker_on_patients_left_and_nose_anterior(clean):
     front = tissue[np.argmax(tissue[:, 1])]                    # most anterior tissue (+y)
     assert abs(front[0]) < 2 and abs(front[2] - marks["nose_tip"][2]) < 15
     assert front[1] == pytest.approx(marks["nose_tip"][1], abs=1.0)
-    assert front[1] > marks["head_center"][1] + _HEAD["b"] + 10
+    assert front[1] > marks["head_center"][1] + CT_HEAD_SEMI_AXES["b"] + 10
     # Ears are symmetric, the marker is not: the left half holds all the dense nodes.
     assert np.all(pts[:, 0] < 0)
 
@@ -85,7 +85,7 @@ def test_headrest_one_to_two_voxels_thick(shape):
     vol = ct_head(shape=shape, noise=0)
     marks = vol.metadata["landmarks"]
     c = np.array(marks["head_center"])
-    back = c[1] - _HEAD["b"] - 1.0                             # 1 mm behind the skin
+    back = c[1] - CT_HEAD_SEMI_AXES["b"] - 1.0                 # 1 mm behind the skin
     j_step = vol.spacing[1]
     ys = np.arange(back, vol.center[1] - 114.0, -j_step)
     line = np.array([value_at(vol, (c[0], y, c[2])) for y in ys])

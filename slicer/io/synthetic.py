@@ -200,7 +200,8 @@ CT_HEAD_FOV = (229.5, 229.5, 163.5)
 _SKULL_LAYERS = (("outer_table", 2.0), ("diploe", 4.5), ("inner_table", 6.5), ("csf", 8.0),
                  ("grey_matter", 12.0), ("white_matter", math.inf))
 _SKIN_FAT_MM = 4.0          # skin/fat shell thickness below the skin surface
-_HEAD = dict(a=88.0, b=100.0, top=74.0, base=62.0)   # semi-axes (mm): lateral, A-P, up, skull down
+#: The head's semi-axes (mm): lateral, A-P, up, skull down (tests place points by them).
+CT_HEAD_SEMI_AXES = dict(a=88.0, b=100.0, top=74.0, base=62.0)
 _RAS_LETTERS = (("R", "L"), ("A", "P"), ("S", "I"))
 
 
@@ -349,7 +350,7 @@ def _ct_head_ras(x, y, z, width):
     hu = CT_HEAD_HU
     x, y, z = (np.asarray(v, dtype=np.float32) for v in (x, y, z))
     X, Y, Z = x[None, None, :], y[None, :, None], z[:, None, None]
-    w, h = np.float32(width), _HEAD
+    w, h = np.float32(width), CT_HEAD_SEMI_AXES
     yc, z0 = -4.8, 4.0                                   # head centre (at the widest level)
     # Skin surface: an ellipsoid above z0, an elliptic cylinder below (face and neck).
     d_head = _ellipsoid_distance(X, Y, np.maximum(Z, np.float32(z0)), (0.0, yc, z0),
