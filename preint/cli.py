@@ -8,9 +8,13 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
 
 from .atomic import atomic_path, check_writable
 from .errors import InputError, ignore_sigint, interrupted, reason, stdout_closed, watch_sigint
+from .presets import get_preset, list_presets
+from .table_size import auto_table_size
+from .tfio import load_tf, save_tf
 
 UNITS = """units:
   extinction   tau per world unit (world units = the volume's voxel-spacing units, e.g. mm)
@@ -146,8 +150,8 @@ def _fail(message):
 
 # ----------------------------------------------------------------------------- subcommands
 def _bake(args):
+    # deferred: preint.table compiles Numba kernels, which `preint presets` and --help do without
     from .table import bake, check_output
-    from .tfio import load_tf
 
     if args.num_lengths is not None and args.length_range is None:
         raise InputError("--num-lengths needs --length-range DMIN DMAX; add it or use --length")
@@ -159,7 +163,6 @@ def _bake(args):
     tf = load_tf(args.tf, unit_distance=args.unit_distance, domain=args.domain, name=args.name)
     size = args.size
     if size == "auto":
-        from .table_size import auto_table_size
         size, why = auto_table_size(tf)
         print(f"size {size}: {why}")
     big = n_len * size * size > PROGRESS_ENTRIES
@@ -183,7 +186,7 @@ def _size(text):
 
 
 def _load_table(path):
-    from .table import PreintTable
+    from .table import PreintTable  # deferred: Numba, as in _bake
 
     if not Path(path).is_file():
         raise InputError(f"table file {str(path)!r} does not exist; bake one with `preint bake`")
@@ -238,8 +241,6 @@ def _show(args):
 
 
 def _presets(args):
-    from .presets import get_preset, list_presets
-
     for name, desc in list_presets().items():
         tf = get_preset(name)
         lo, hi = tf.domain
@@ -249,8 +250,6 @@ def _presets(args):
 
 
 def _convert(args):
-    from .tfio import load_tf, save_tf
-
     check_writable(args.output, force=args.force)
     tf = load_tf(args.input, unit_distance=args.unit_distance, name=args.name)
     save_tf(tf, args.output, format=args.to, force=args.force,
@@ -284,6 +283,7 @@ def draw_table(t, ks, path, *, use_matplotlib=None):
     """
     if use_matplotlib is None:
         try:
+            # deferred: matplotlib is an optional extra (Pillow draws without it)
             import matplotlib  # noqa: F401
             use_matplotlib = True
         except ImportError:
@@ -296,10 +296,10 @@ def _title(t, k):
 
 
 def _draw_matplotlib(t, ks, path):
-    import matplotlib
+    import matplotlib  # deferred: optional extra
 
     matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # deferred: optional extra, after the backend is chosen
 
     lo, hi = t.domain
     fig = Figure(figsize=(8, 4 * len(ks)), dpi=100)
@@ -320,8 +320,6 @@ def _draw_matplotlib(t, ks, path):
 
 
 def _draw_pillow(t, ks, path):
-    from PIL import Image, ImageDraw, ImageFont
-
     lo, hi = t.domain
     side, left, top, bottom, gap = 256, 60, 34, 40, 24
     cell_w, cell_h = left + side + gap, top + side + bottom
