@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-__all__ = ["BLENDS", "CLEAR", "Blend", "shader_defines", "set_uniform", "SAMPLER_UNITS", "finish", "draw"]
+__all__ = ["BLENDS", "CLEAR", "Blend", "MODE_DEFINES", "shader_defines", "set_uniform", "SAMPLER_UNITS",
+           "finish", "draw"]
 
 _OVER = ((moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA), moderngl.FUNC_ADD)
 
@@ -50,7 +51,8 @@ CLEAR = {
 }
 DEFAULT_CLEAR = ((0.0,) * 4, (0.0,) * 4)
 
-_MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY", "iso": "MODE_ISO"}
+#: The mode's ``#define`` in ``slab.glsl`` and the marking shaders (classifying modes: the method's).
+MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY", "iso": "MODE_ISO"}
 #: Uniform arrays (of vectors or floats), written row by row (not matrices).
 ARRAY_UNIFORMS = frozenset({"u_clip", "u_iso_level", "u_iso_color"})
 #: Texture units of the samplers.
@@ -59,11 +61,27 @@ SAMPLER_UNITS = {"u_volume": 0, "u_table": 1, "u_tf": 1, "u_first": 2, "u_gradie
 # Unit 7 is the marking passes' colour target (slicer.gl.depthmark.MARK_UNIT).
 
 
-def shader_defines(sampling, *, perspective, lit, clip=0, iso=0):
-    """The ``#define`` names of the plane program (the cap adds ``CAP``).
+def shader_defines(sampling, *, perspective, lit, clip=0, iso=0, block=False, stream=False, bound=False):
+    """``(plane defines, cap defines)``: the ``#define`` names of a frame's two slab programs.
 
-    ``clip``: the region's half-spaces; ``iso``: the iso values ("iso" compositing).
+    The one place a variant of ``shaders/slab.glsl`` is chosen.  ``sampling``: as drawn
+    (``bricks`` set for a bricked or streamed frame); ``clip``: the region's half-spaces;
+    ``iso``: the iso values ("iso" compositing); ``block``: a block render
+    (:mod:`slicer.plan.blocks`); ``stream``: the bricks stream (:mod:`slicer.gl.streaming`);
+    ``bound``: the planes go in groups behind a depth bound (:mod:`slicer.gl.boundskip`).
     """
+    defines = _frame_defines(sampling, perspective=perspective, lit=lit, clip=clip, iso=iso)
+    if sampling.bricks is not None:
+        # A block render's planes are owned geometrically (slicer.plan.adaptive.ownership).
+        defines += ("OWNED",) if block else ()
+        defines += ("BRICKS",)
+    planes = defines + (("BOUND_DEPTH",) if bound else ())
+    cap = defines + ("CAP",) + (("BLOCK",) if block else ()) + (("STREAM",) if stream else ())
+    return planes, cap
+
+
+def _frame_defines(sampling, *, perspective, lit, clip, iso):
+    """The defines both programs share, bricks aside: slicing, projection, shading, options, mode."""
     defines = ["SLICING_3D" if sampling.slicing == "3d" else "SLICING_2D"]
     if perspective:
         defines.append("PERSPECTIVE")
@@ -85,7 +103,7 @@ def shader_defines(sampling, *, perspective, lit, clip=0, iso=0):
         defines += ["ADAPTIVE", f"ADAPTIVE_MAX {sampling.adaptive_max}"]
     if sampling.per_fragment > 1:
         defines.append(f"PACK {sampling.per_fragment}")
-    defines.append(_MODE_DEFINES.get(sampling.compositing) or
+    defines.append(MODE_DEFINES.get(sampling.compositing) or
                    ("MODE_PREINT" if sampling.method == "preint" else "MODE_RIEMANN"))
     return tuple(defines)
 

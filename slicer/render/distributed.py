@@ -27,6 +27,7 @@ import os
 import threading
 import time
 import uuid
+import weakref
 from collections import OrderedDict
 from pathlib import Path
 
@@ -34,9 +35,13 @@ import numpy as np
 
 from preint.errors import InputError
 
+from slicer.io.readers import load_volume
 from slicer.plan.blocks import COMPOSITE_MODES, composite, ordered_blocks
+from slicer.plan.bricks import DEFAULT_BRICK, box_bricks
+from slicer.plan.lod import level_volume
 from slicer.model.frame import Frame
 from slicer.model.options import Classification, Sampling
+from slicer.model.volume import Volume
 
 __all__ = ["render", "render_block", "volume_file", "local_cluster", "worker_renderer", "worker_state",
            "DistributedInfo", "DEFAULT_BLOCKS", "rss_anon"]
@@ -94,7 +99,7 @@ def worker_renderer():
     """This thread's :class:`~slicer.render.renderer.Renderer`, made on first use (one GL context per thread)."""
     renderer = getattr(_local, "renderer", None)
     if renderer is None:
-        from slicer.render.renderer import Renderer
+        from slicer.render.renderer import Renderer     # deferred: moderngl, on a first task
         renderer = Renderer()           # ContextError (one sentence) where there is no GL
         _local.renderer = renderer
         with _lock:
@@ -124,7 +129,6 @@ def _open(source):
     if source[0] == "memory":
         volume = source[2]
     else:
-        from slicer.io.readers import load_volume
         volume = load_volume(source[1], **dict(source[2]))
     with _lock:
         volumes[key] = volume
@@ -162,8 +166,7 @@ def render_block(source, camera, classification, sampling, block, block_texture=
 
 
 def _window_bytes(volume, sampling, apron, block):
-    from slicer.plan.bricks import box_bricks
-    grid = worker_renderer()._bricks.grid(volume, sampling.bricks)
+    grid = worker_renderer().brick_grid(volume, sampling.bricks)
     inside = box_bricks(grid, (block.lo, block.hi))
     lo = np.maximum(grid.node_lo[inside].min(axis=0) - np.asarray(apron), 0)
     hi = np.minimum(grid.node_hi[inside].max(axis=0) + np.asarray(apron), np.asarray(volume.shape_xyz) - 1)
@@ -172,7 +175,7 @@ def _window_bytes(volume, sampling, apron, block):
 
 def _worker_address():
     try:
-        from distributed import get_worker
+        from distributed import get_worker      # deferred: the optional distributed extra
         return get_worker().address
     except (ImportError, ValueError):
         return None
@@ -193,7 +196,6 @@ def _scattered(client, volume):
     The same future for later frames keeps the workers' Volume, so their
     textures and brick ranges stay cached (they are keyed by the data array).
     """
-    import weakref
     _scatter_cache[:] = [e for e in _scatter_cache if e[0]() is not None and e[2].status != "lost"]
     for ref, cid, future in _scatter_cache:
         if ref() is volume and cid == id(client):
@@ -222,7 +224,6 @@ def volume_file(path, **options):
 
 def _describe(volume):
     """``(source for tasks, Volume for planning on the client)``."""
-    from slicer.model.volume import Volume
     if isinstance(volume, Volume):
         return volume, volume
     if isinstance(volume, (str, os.PathLike)):
@@ -237,7 +238,7 @@ def _describe(volume):
 def _client(client):
     """``(Client, whether this call made it)`` from a Client, a scheduler address or the default."""
     try:
-        import distributed
+        import distributed      # deferred: the optional distributed extra
     except ImportError:
         raise InputError("distributed rendering needs dask.distributed; install the extra: "
                          "pip install 'preint-slicer[distributed]' (or dask[distributed])") from None
@@ -262,7 +263,8 @@ def _prepare(volume, camera, classification, sampling):
 
     The pyramid level (slicer.plan.lod) and the scalar range are resolved here, once.
     """
-    from slicer.render.renderer import _check_scene, _resolve
+    # deferred: moderngl; importing slicer.distributed loads no GL
+    from slicer.render.renderer import check_scene, resolve_classification
     if not isinstance(classification, Classification):
         classification = Classification(tf=classification)
     if not isinstance(sampling, Sampling):
@@ -270,20 +272,19 @@ def _prepare(volume, camera, classification, sampling):
     if sampling.slicing != "3d":
         raise InputError("distributed frames need 3D slicing (slicing='3d'): blocks are boxes of bricks")
     if sampling.bricks is None:
-        sampling = dataclasses.replace(sampling, bricks=32)
+        sampling = dataclasses.replace(sampling, bricks=DEFAULT_BRICK)
     if sampling.termination:
         raise InputError("termination=True cannot be rendered in blocks: a block cannot see the "
                          "opacity of the blocks in front of it; drop termination")
     if sampling.compositing not in COMPOSITE_MODES:
         raise InputError(f"compositing={sampling.compositing!r} cannot be rendered in blocks; use one "
                          f"of {', '.join(COMPOSITE_MODES)}")
-    _check_scene(volume, camera)
-    from slicer.plan.lod import level_volume
+    check_scene(volume, camera)
     volume, level = level_volume(volume, camera, sampling.level)
     if level is not None:
         # Every worker draws the level chosen here (level of detail sees the same camera).
         sampling = dataclasses.replace(sampling, level=level)
-    _, scalar_range, source = _resolve(volume, classification, sampling)
+    _, scalar_range, source = resolve_classification(volume, classification, sampling)
     if classification.table is None:
         # One range for every block, resolved once here (workers never read the whole
         # volume for it: a "data" or percentile range is found on the client).
@@ -304,8 +305,8 @@ def render(volume, camera, classification, sampling=Sampling(), *, client=None,
     camera : slicer.Camera
     classification : slicer.Classification or transfer function
     sampling : slicer.Sampling
-        ``bricks`` sets the brick edge (default 32 here); ``termination`` is
-        refused (a block cannot see the opacity in front of it).
+        ``bricks`` sets the brick edge (None: :data:`~slicer.plan.bricks.DEFAULT_BRICK`);
+        ``termination`` is refused (a block cannot see the opacity in front of it).
     client : distributed.Client or str, optional
         A client, or the address of a running scheduler (``tcp://host:8786``:
         connected and closed by this call).  None: the current default client.
@@ -353,7 +354,6 @@ def _run(client, source, scene, order, reduce):
     ``scene``: ``(camera, classification, sampling, block_texture)``.
     """
     camera, classification, sampling, block_texture = scene
-    from slicer.model.volume import Volume
     if isinstance(source, Volume):
         future = _scattered(client, source)
         source = ("memory", future.key, future)
@@ -378,7 +378,7 @@ def _run(client, source, scene, order, reduce):
 
 
 def _frame(image, stats, sampling, range_source, dinfo):
-    from slicer.gl.passes import finish
+    from slicer.gl.passes import finish     # deferred: moderngl; importing this module loads no GL
     infos = [s.pop("info") for s in stats]
     info, bricks = infos[0], infos[0].bricks
     info.bricks = dataclasses.replace(
@@ -400,7 +400,7 @@ def local_cluster(n_workers, *, lp_threads=1, numba_threads=1, **kwargs):
     ``NUMBA_NUM_THREADS`` are set per worker, so that 1- and N-worker timings
     compare like for like; ``kwargs`` go to ``LocalCluster``.
     """
-    from distributed import LocalCluster
+    from distributed import LocalCluster        # deferred: the optional distributed extra
     env = {"LP_NUM_THREADS": str(int(lp_threads)), "NUMBA_NUM_THREADS": str(int(numba_threads)),
            "OMP_NUM_THREADS": "1", **kwargs.pop("env", {})}
     kwargs.setdefault("dashboard_address", None)

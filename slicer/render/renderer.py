@@ -80,12 +80,16 @@ import numpy as np
 
 from preint.errors import InputError
 
+from slicer.plan.adaptive import adaptive_lengths
 from slicer.plan.blocks import plan_block
 from slicer.gl.boundskip import BoundSkipper
 from slicer.plan.bricks import DEFAULT_BRICK, BrickCache, plan_bricks
 from slicer.gl.context import create_context
 from slicer.gl.termination import Terminator, chunk_vertices, chunks
+from slicer.model.camera import Camera
 from slicer.model.frame import Frame, FrameInfo, LightingInfo, StreamInfo, TableInfo
+from slicer.model.lighting import Lighting, density_tf
+from slicer.model.volume import Volume
 from slicer.gl.glsl import program_sources
 from slicer.gl.gllimits import check_image, checked, collect
 from slicer.gl.gpu import GpuResources, coefficient_shape, value_offset, value_scale
@@ -284,7 +288,7 @@ class Renderer:
             row 0 at the top; ``info``: :class:`slicer.model.frame.FrameInfo`.
         """
         self._check_call(keywords)
-        _check_scene(volume, camera)
+        check_scene(volume, camera)
         if not isinstance(classification, Classification):
             classification = Classification(tf=classification)
         if not isinstance(sampling, Sampling):
@@ -330,13 +334,11 @@ class Renderer:
         cls = _iso_classification(cls, sampling)
         res = self.resources
         self._check_sizes(camera, cls, sampling)
-        tf, (lo, hi), range_source = _resolve(volume, cls, sampling)
+        tf, (lo, hi), range_source = resolve_classification(volume, cls, sampling)
         iso = _checked_iso(cls, sampling, (lo, hi), range_source)
         drawn = _drawn_sampling(sampling)
         fp = plan_frame(volume, camera, drawn, cls)
         lit = cls.lighting is not None
-        defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit,
-                                 clip=len(fp.region.halfspaces), iso=0 if iso is None else len(iso))
         brick_info, block_uniforms, window = None, {}, None
         drawn, reason = self._stream_bricks(volume, fp, drawn, lit) if block is None else (drawn, None)
         if drawn.bricks is not None:
@@ -350,12 +352,11 @@ class Renderer:
             else:
                 fp, brick_info, block_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
                                                                     (lo, hi), (extinction, coef), block)
-                defines += ("OWNED",)          # geometric plane ownership (slicer.plan.adaptive.ownership)
-            defines += ("BRICKS",)
-        bound = ("BOUND_DEPTH",) if fp.plane_groups else ()
-        cap_defines = defines + ("CAP",) + (("BLOCK",) if block is not None else ()) + \
-            (("STREAM",) if reason is not None else ())
-        progs = (self._program(defines + bound), self._program(cap_defines))
+        defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit,
+                                 clip=len(fp.region.halfspaces), iso=0 if iso is None else len(iso),
+                                 block=block is not None, stream=reason is not None,
+                                 bound=bool(fp.plane_groups))
+        progs = tuple(self._program(d) for d in defines)
         self._stream = None if reason is None else self._stream_draw(volume, fp, drawn, progs, camera, lit)
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi),
                                           window if windowed else None)
@@ -697,6 +698,14 @@ class Renderer:
         self._windows.limits = self.resources.limits
         return self._windows
 
+    def brick_grid(self, volume, size):
+        """The :class:`slicer.plan.bricks.BrickGrid` of ``volume`` at brick edge ``size``, as frames use it.
+
+        Cached with the renderer's brick ranges (per data array): a block render's caller
+        (:mod:`slicer.render.distributed`) reads the same grid its frame was planned on.
+        """
+        return self._bricks.grid(volume, size)
+
     def _stream_info(self, reason):
         w = self._windows
         return StreamInfo(reason=reason, budget_bytes=w.budget_bytes, cached_bytes=w.nbytes,
@@ -804,7 +813,6 @@ def _effective_sampling(cls, sampling):
 def _iso_classification(cls, sampling):
     """``cls``, shaded with the default :class:`~slicer.model.lighting.Lighting` for "iso" without lighting."""
     if sampling.compositing == "iso" and cls.lighting is None:
-        from slicer.model.lighting import Lighting
         return dataclasses.replace(cls, lighting=Lighting())
     return cls
 
@@ -825,11 +833,10 @@ def iso_uniforms(iso, lo, hi):
     return {"u_iso_level": levels, "u_iso_color": colors}
 
 
-def _resolve(volume, cls, sampling):
+def resolve_classification(volume, cls, sampling):
     """``(tf, (lo, hi), range source)``: the TF after the density model, and the scalar range."""
     tf = cls.tf
     if cls.density and sampling.classifies:
-        from slicer.model.lighting import density_tf
         tf = density_tf(tf, cls.table_size)
     if cls.table is not None and sampling.classifies and sampling.method == "preint":
         (lo, hi), source = tuple(float(v) for v in cls.table.domain), "table domain"
@@ -871,7 +878,6 @@ def _adaptive_lengths(fp, volume, camera):
     """An adaptive frame's plan with the table's length range over its longest segment."""
     if fp.brick_steps is None:
         return fp
-    from slicer.plan.adaptive import adaptive_lengths
     return adaptive_lengths(fp, int(fp.brick_steps.max()), longest_chord(volume, camera, fp.view))
 
 
@@ -906,10 +912,8 @@ def _flip_rows(image, block=64):
     return image
 
 
-def _check_scene(volume, camera):
-    from slicer.model.camera import Camera
-    from slicer.model.volume import Volume
-
+def check_scene(volume, camera):
+    """Raise :class:`InputError` unless ``volume`` is a Volume and ``camera`` a Camera."""
     if not isinstance(volume, Volume):
         raise InputError(f"volume must be a slicer.Volume, got {type(volume).__name__}; wrap an array "
                          "with slicer.Volume(data, spacing=...) or read a file with slicer.load_volume")
