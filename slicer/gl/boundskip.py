@@ -24,6 +24,7 @@ import numpy as np
 
 from slicer.gl.depthmark import MARK_UNIT, MarkTargets
 from slicer.gl.glsl import program_sources
+from slicer.gl.passes import MODE_DEFINES
 
 __all__ = ["BoundSkipper", "bound_groups", "MARGIN", "GROUPS"]
 
@@ -68,8 +69,8 @@ class BoundSkipper:
     def __init__(self, ctx):
         self.ctx = ctx
         self.programs = {}
-        for mode, define in (("mip", "MODE_MIP"), ("minip", "MODE_MINIP")):
-            vertex, fragment = program_sources("bound_mark", (define,))
+        for mode in ("mip", "minip"):
+            vertex, fragment = program_sources("bound_mark", (MODE_DEFINES[mode],))
             self.programs[mode] = ctx.program(vertex_shader=vertex, fragment_shader=fragment)
         self.vaos = {mode: ctx.vertex_array(p, []) for mode, p in self.programs.items()}
         self.marks = MarkTargets(ctx)
