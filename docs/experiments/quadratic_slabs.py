@@ -36,7 +36,6 @@ from benchmarks import quality, suite  # noqa: E402
 from preint.quadrature import gauss_legendre01  # noqa: E402
 from slicer.reference import rays as ref  # noqa: E402
 from slicer.reference import kernels as k  # noqa: E402
-from slicer.plan.frameplan import box_view  # noqa: E402
 
 SCHEMES = ("riemann", "linear", "quadratic", "shifted")
 PARABOLA_PIECES = 16
@@ -116,8 +115,7 @@ def _image(origins, directions, planes, h, scheme, coef, data, spacing, bmin, bm
 
 def render(vol, camera, tf, lo, hi, count, scheme, table_size=256, coef=1.0 / 12.0):
     data, spacing, bmin, bmax = ref._volume_arrays(vol)
-    view = box_view(vol, camera)
-    origins, directions = ref._box_rays(vol, camera, view)
+    origins, directions = ref._box_rays(ref._BoxFrame(vol), camera)
     d = directions[0, 0]
     corners = np.array([[x, y, z] for x in (bmin[0], bmax[0]) for y in (bmin[1], bmax[1])
                         for z in (bmin[2], bmax[2])])

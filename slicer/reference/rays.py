@@ -1,12 +1,15 @@
 """The CPU ground-truth renderer: the emission–absorption integral, converged in float64.
 
 The GL renderer is measured against this.  It is independent of :mod:`preint`'s
-kernels and of the GL code, and shares only the conventions of
-``docs/conventions.md``:
+kernels, of the planner (:mod:`slicer.plan`) and of the GL code: it takes only the model
+(:mod:`slicer.model`, with :mod:`slicer.numeric`'s gradients and B-spline prefilter) and works
+out its own rays and visible region, so that it cannot share the planner's bugs.  It shares only the conventions of ``docs/conventions.md``:
 
 * the camera's rays (:meth:`slicer.model.camera.Camera.rays`), taken into the
-  volume's box frame (:func:`slicer.plan.frameplan.box_view`: the inverse of
-  ``Volume.box_to_world``; oriented volumes), with the light;
+  volume's box frame by the inverse of ``Volume.box_to_world`` (oriented volumes),
+  with the light;
+* the visible region: the box cut by the crop box, the clip planes and the near
+  plane (docs/conventions.md, "Clipping"), as box-frame half-spaces;
 * the volume's box ``[−e/2, e/2]`` (box frame) with samples on the nodes and
   trilinear reconstruction;
 * the scalar normalisation ``t = clamp((s − lo)/(hi − lo), 0, 1)`` with the
@@ -26,8 +29,8 @@ the change by about 4), so ``h`` is halved until no pixel changes by more than
 ``tol``; the error left is then about ``tol / 3``.
 
 Filters: ``filter="cubic"``/``"bspline"`` replace the trilinear scalar by the cubic B-spline
-(a plain 4 x 4 x 4 weighted sum in float64) of the GL renderer's own float32 coefficients
-(:func:`slicer.gl.gpu.coefficient_data`); lighting takes the spline's central differences one
+(a plain 4 x 4 x 4 weighted sum in float64) of the float32 coefficients the GL renderer's
+texture holds (:mod:`slicer.numeric.prefilter`); lighting takes the spline's central differences one
 node apart (the shader's ``cubic_gradient``).  The ray is still cut at node planes, where
 the spline's cubic pieces join (C2).
 """
@@ -40,11 +43,15 @@ import numpy as np
 
 from preint.errors import InputError
 from preint.quadrature import gauss_legendre01
+from preint.table_size import MIN_AUTO_SIZE, auto_table_size
 
-from slicer.reference import kernels as _k
+from slicer.numeric.gradients import node_gradients
+from slicer.numeric.prefilter import pad_mirror, prefilter_block
 from slicer.model.camera import Camera
-from slicer.plan.frameplan import box_view
+from slicer.model.lighting import Lighting, density_tf
+from slicer.model.options import AUTO_TABLE_SIZE, FILTERS, Clipping, choice, isosurfaces
 from slicer.model.volume import Volume
+from slicer.reference import kernels as _k
 
 #: Gauss–Legendre order for one piece.  With optical depth ≤ PHI_MAX per piece the
 #: rule is accurate to ~1e-16 (tests/test_reference.py checks 1e-12).
@@ -53,6 +60,9 @@ GAUSS_NODES = 8
 PHI_MAX = 0.25
 #: Rays stop once their transmittance is below this (changes a pixel by < 1e-12).
 T_MIN = 1e-12
+#: The near plane's depth in front of the eye over the smallest voxel spacing (docs/conventions.md,
+#: "Clipping"): the GL renderer starts drawing there, so the eye may be inside the volume.
+NEAR_FRACTION = 1e-3
 
 
 class NotConvergedWarning(RuntimeWarning):
@@ -102,12 +112,43 @@ def _volume_arrays(volume):
     return data, spacing, -0.5 * extent, 0.5 * extent
 
 
-def _box_rays(volume, camera, view):
+class _BoxFrame:
+    """The volume's box frame seen from the world: ``world = R p + c`` (``Volume.box_to_world``).
+
+    ``R`` is a rotation (maybe with a reflection), so ``p = Rᵀ (world − c)``; for rows of
+    ``(..., 3)`` arrays ``Rᵀ x`` is ``x @ R``.  Unoriented volumes: the identity, and world
+    values pass through untouched.
+    """
+
+    def __init__(self, volume):
+        m = volume.box_to_world
+        self.rotation, self.centre, self.oriented = m[:3, :3], m[:3, 3], volume.oriented
+
+    def vectors(self, world):
+        """World directions ``(..., 3)`` in the box frame."""
+        return np.asarray(world, np.float64) @ self.rotation if self.oriented else world
+
+    def points(self, world):
+        """World points ``(..., 3)`` in the box frame."""
+        return (np.asarray(world, np.float64) - self.centre) @ self.rotation if self.oriented else world
+
+    def points_to_world(self, box):
+        """Box-frame points ``(..., 3)`` in world coordinates."""
+        return box @ self.rotation.T + self.centre if self.oriented else box
+
+    def halfspace(self, normal, offset):
+        """The world half-space ``normal · x <= offset`` as box-frame ``(n', w')``, ``n' · p <= w'``.
+
+        With ``x = R p + c``: ``n · x = (Rᵀ n) · p + n · c``.
+        """
+        normal = np.asarray(normal, np.float64)
+        return np.append(self.rotation.T @ normal, offset - normal @ self.centre)
+
+
+def _box_rays(frame, camera):
     """The camera's pixel rays in the box frame, C-contiguous ``(H, W, 3)`` origins and directions."""
     origins, directions = camera.rays()
-    if volume.oriented:
-        origins, directions = view.points_to_box(origins), view.to_box(directions)
-    return np.ascontiguousarray(origins), np.ascontiguousarray(directions)
+    return np.ascontiguousarray(frame.points(origins)), np.ascontiguousarray(frame.vectors(directions))
 
 
 def _check_options(camera, table_size, step, tol, max_halvings):
@@ -161,7 +202,7 @@ def render_reference(volume, camera, tf, *, step=None, tol=1e-4, max_halvings=6,
         The density model: extinction times the normalised scalar at the TF samples.
     clipping : slicer.model.options.Clipping, optional
         Crop box and clip planes: rays integrate their chord through the visible region
-        (:mod:`slicer.plan.clipping`; the near plane too, so the eye may be inside the volume).
+        (docs/conventions.md, "Clipping"; the near plane too, so the eye may be inside the volume).
     filter : {"linear", "cubic", "bspline"}
         As ``Sampling.filter``; see the module docstring, "Filters".
 
@@ -215,23 +256,22 @@ _CLASSIFICATION_KEYWORDS = {"table_size": "auto", "scalar_range": None, "lightin
 
 def _table_size(table_size, tf):
     """``table_size``, or for "auto" the GL renderer's choice for ``tf`` (the TF as the table samples it)."""
-    from preint.table_size import MIN_AUTO_SIZE, auto_table_size
-    from slicer.model.options import AUTO_TABLE_SIZE
     if table_size != AUTO_TABLE_SIZE:
         return table_size
     return auto_table_size(tf)[0] if hasattr(tf, "scalars") else MIN_AUTO_SIZE
 
 
 def _reconstruction(volume, data, filter):
-    """``(array, cubic)`` the kernels sample: the node values (trilinear), or for "cubic" and
-    "bspline" the GL renderer's own float32 coefficients (:func:`slicer.gl.gpu.coefficient_data`,
-    padded), in float64."""
-    from slicer.gl.gpu import coefficient_data
-    from slicer.model.options import FILTERS, choice
-
+    """``(array, cubic)`` the kernels sample: the node values ``data`` (trilinear), or for "cubic"
+    and "bspline" the float32 B-spline coefficients of nodes -1 .. n (one mirrored node each side,
+    as the GL renderer's texture holds them), in float64."""
     if choice(filter, FILTERS, "filter") == "linear":
         return data, False
-    return np.ascontiguousarray(coefficient_data(volume, filter), dtype=np.float64), True
+    if filter == "cubic":       # interpolating: the prefilter's coefficients, read from the volume
+        coefficients = prefilter_block(volume.data, (-1, -1, -1), volume.shape_xyz)
+    else:                       # "bspline" smooths: the node values are the coefficients
+        coefficients = pad_mirror(data)
+    return np.ascontiguousarray(coefficients, dtype=np.float64), True
 
 
 def _prepare(volume, camera, tf, step, parallel, **classification):
@@ -251,12 +291,11 @@ def _prepare(volume, camera, tf, step, parallel, **classification):
     (lo, hi), source = _resolve_range(volume, opts["scalar_range"], tf.domain,
                                       getattr(tf, "domain_units", "data"))
     if opts["density"]:
-        from slicer.model.lighting import density_tf
         tf = density_tf(tf, table_size)
     colors, extinction = _sampled_tf(tf, table_size)
-    view = box_view(volume, camera)
-    origins, directions = _box_rays(volume, camera, view)
-    clip = _clip_halfspaces(volume, camera, view, opts["clipping"])
+    frame = _BoxFrame(volume)
+    origins, directions = _box_rays(frame, camera)
+    clip = _visible_halfspaces(frame, camera, opts["clipping"], spacing, bmin, bmax)
     nodes, weights = gauss_legendre01(GAUSS_NODES)
     scale = (table_size - 1) / (hi - lo)
     h_max = float(spacing.min()) / 2.0
@@ -282,7 +321,7 @@ def _prepare(volume, camera, tf, step, parallel, **classification):
     else:
         # A cubic frame differentiates the spline: the node gradients are a placeholder.
         grad, light, shade = _shading(lighting, values if not cubic else np.zeros((2, 2, 2), np.float32),
-                                      spacing, (lo, hi), volume, camera, view)
+                                      spacing, (lo, hi), frame, camera)
         lit_driver = _k.render_lit_parallel if parallel else _k.render_lit_serial
 
         def one_pass(h):
@@ -293,28 +332,59 @@ def _prepare(volume, camera, tf, step, parallel, **classification):
     return one_pass, h, {"range": (lo, hi), "range_source": source, "table_size": table_size}
 
 
-def _clip_halfspaces(volume, camera, view, clipping):
-    """The visible region's half-spaces ``(K, 4)`` (box frame), the GL renderer's ``u_clip``."""
-    from slicer.plan.clipping import region
-    from slicer.model.options import Clipping
+def _visible_halfspaces(frame, camera, clipping, spacing, bmin, bmax):
+    """The visible region as box-frame half-spaces ``(K, 4)``: ``(n, w)``, kept where ``n · p <= w``.
 
+    The crop box and clip planes of ``clipping`` (may be None) and the near plane
+    (docs/conventions.md, "Clipping"), each only where it cuts the box ``bmin .. bmax``:
+    one that cuts nothing would not shorten any chord.
+    """
     if clipping is not None and not isinstance(clipping, Clipping):
         raise InputError(f"clipping must be a slicer.Clipping or None, got {type(clipping).__name__}; "
                          "build one with Clipping(crop=..., planes=...)")
-    return np.ascontiguousarray(region(volume, view, camera, clipping).halfspaces)
+    corners = np.array([[x, y, z] for z in (bmin[2], bmax[2]) for y in (bmin[1], bmax[1])
+                        for x in (bmin[0], bmax[0])])
+    cuts = _clipping_cuts(frame, clipping, spacing, bmin) + _near_cut(frame, camera, spacing, corners)
+    cuts = [q for q in cuts if np.any(corners @ q[:3] - q[3] > 0)]
+    return np.ascontiguousarray(np.array(cuts, dtype=np.float64).reshape(-1, 4))
 
 
-def _shading(lighting, data, spacing, scalar_range, volume, camera, view):
+def _clipping_cuts(frame, clipping, spacing, bmin):
+    """The crop box's six sides and the clip planes as box-frame half-spaces (a list of ``(4,)``)."""
+    if clipping is None:
+        return []
+    cuts = []
+    if clipping.crop is not None:
+        lo, hi = np.array(clipping.crop[0::2]), np.array(clipping.crop[1::2])
+        for a, axis in enumerate(np.eye(3)):      # lo[a] <= x_a <= hi[a]
+            if clipping.crop_units == "voxel":    # node index i sits at bmin + i * spacing
+                cuts += [np.append(-axis, -(bmin[a] + lo[a] * spacing[a])),
+                         np.append(axis, bmin[a] + hi[a] * spacing[a])]
+            else:
+                cuts += [frame.halfspace(-axis, -lo[a]), frame.halfspace(axis, hi[a])]
+    for nx, ny, nz, d in clipping.planes:          # n · x >= d kept: (-n) · x <= -d
+        cuts.append(frame.halfspace((-nx, -ny, -nz), -d))
+    return cuts
+
+
+def _near_cut(frame, camera, spacing, corners):
+    """``[half-space]`` of the points at least the near depth in front of the eye, or ``[]`` where
+    no corner of the box is nearer (then it cuts nothing)."""
+    eye = frame.points(camera.eye)
+    forward = np.asarray(frame.vectors(camera.view_direction), np.float64)
+    near = NEAR_FRACTION * float(spacing.min())
+    if np.min((corners - eye) @ forward) >= near:
+        return []
+    return [np.append(-forward, -(forward @ eye + near))]     # forward · p >= forward · eye + near
+
+
+def _shading(lighting, data, spacing, scalar_range, frame, camera):
     """``(node gradients, light in the box frame, shade parameters)`` for the lit kernels."""
-    from slicer.numeric.gradients import node_gradients
-    from slicer.model.lighting import Lighting
     if not isinstance(lighting, Lighting):
         raise InputError(f"lighting must be a slicer.model.lighting.Lighting or None, got "
                          f"{type(lighting).__name__}; build one with Lighting(...)")
     lo, hi = scalar_range
-    light = lighting.direction(camera)
-    if volume.oriented:
-        light = view.to_box(light)
+    light = frame.vectors(lighting.direction(camera))
     shade = np.array([lighting.ambient, lighting.diffuse, lighting.specular, lighting.shininess,
                       lighting.gradient_floor(spacing, lo, hi)])
     return node_gradients(data, spacing), light, shade
@@ -350,9 +420,9 @@ def reference_mip(volume, camera, *, scalar_range=None, tf_domain=None, step=Non
         raise InputError("reference_mip needs tf_domain=(lo, hi) when scalar_range is None; "
                          "pass the TF's domain or scalar_range='data'")
     (lo, hi), _ = _resolve_range(volume, scalar_range, tf_domain)
-    view = box_view(volume, camera)
-    origins, directions = _box_rays(volume, camera, view)
-    clip = _clip_halfspaces(volume, camera, view, clipping)
+    frame = _BoxFrame(volume)
+    origins, directions = _box_rays(frame, camera)
+    clip = _visible_halfspaces(frame, camera, clipping, spacing, bmin, bmax)
     h = float(step) if step is not None else float(spacing.min()) / 16.0
     out = np.zeros((camera.height, camera.width))
     _k.max_scalar_parallel(origins, directions, data, spacing, bmin, bmax, clip, 1.0 / (hi - lo),
@@ -389,21 +459,18 @@ def reference_iso(volume, camera, iso, *, lighting=None, scalar_range=None, clip
         (world units, NaN where none); ``hit_points`` (H, W, 3): that hit in world
         coordinates; ``range``; ``step``.
     """
-    from slicer.model.lighting import Lighting
-    from slicer.model.options import _isosurfaces
-
-    iso = _isosurfaces(iso)
+    iso = isosurfaces(iso)
     if iso is None:
         raise InputError("reference_iso needs iso values; pass iso=VALUE(S) or an Isosurfaces")
     _check_options(camera, 2, step, 1.0, 0)
     data, spacing, bmin, bmax = _volume_arrays(volume)
     (lo, hi), _ = _resolve_range(volume, "data" if scalar_range is None else scalar_range, None)
     iso.check_range(lo, hi)
-    view = box_view(volume, camera)
-    origins, directions = _box_rays(volume, camera, view)
-    clip = _clip_halfspaces(volume, camera, view, clipping)
+    frame = _BoxFrame(volume)
+    origins, directions = _box_rays(frame, camera)
+    clip = _visible_halfspaces(frame, camera, clipping, spacing, bmin, bmax)
     grad, light, shade = _shading(Lighting() if lighting is None else lighting, data, spacing,
-                                  (lo, hi), volume, camera, view)
+                                  (lo, hi), frame, camera)
     colors = np.column_stack([np.asarray(iso.colors, np.float64), iso.opacities])
     levels = np.asarray(iso.values, np.float64)
     h = float(step) if step is not None else float(spacing.min()) / 16.0
@@ -411,7 +478,5 @@ def reference_iso(volume, camera, iso, *, lighting=None, scalar_range=None, clip
     hits = np.zeros((camera.height, camera.width))
     _k.iso_parallel(origins, directions, data, grad, spacing, bmin, bmax, clip, levels, colors,
                     light, shade, h, 60, T_MIN, image, hits)
-    box_points = origins + hits[..., None] * directions
-    m = view.box_to_world
-    points = box_points @ m[:3, :3].T + m[:3, 3] if volume.oriented else box_points
+    points = frame.points_to_world(origins + hits[..., None] * directions)
     return image, {"hit_distance": hits, "hit_points": points, "range": (lo, hi), "step": h}
