@@ -300,13 +300,13 @@ def test_a_memory_mapped_volume_streams_cubic_without_a_whole_prefilter(tmp_path
     cam = _cams(head)[1]
     a = _render(renderer, head, cam, cls, Sampling(bricks=8, filter="cubic", streaming=True), SMALL_BUDGET)
     sizes = []
-    real = prefilter_module._filter_axis
+    real = prefilter_module.filter_axis
 
     def counted(arr, axis, z):
         sizes.append(arr.size)
         return real(arr, axis, z)
 
-    monkeypatch.setattr(prefilter_module, "_filter_axis", counted)
+    monkeypatch.setattr(prefilter_module, "filter_axis", counted)
     b = _render(renderer, mapped, cam, cls, Sampling(bricks=8, filter="cubic", streaming=True), SMALL_BUDGET)
     assert a.image[..., 3].max() > 0.3 and np.array_equal(a.image, b.image)
     assert sizes and max(sizes) <= 0.65 * head.data.size      # measured 0.625 (a lit window)

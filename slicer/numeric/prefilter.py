@@ -36,7 +36,8 @@ from numba import njit, prange
 
 from preint.errors import InputError
 
-__all__ = ["POLE", "HALO", "prefilter", "prefilter_block", "pad_mirror", "bspline_weights"]
+__all__ = ["POLE", "HALO", "prefilter", "prefilter_block", "pad_mirror", "bspline_weights", "filter_axis",
+           "mirror"]
 
 #: The pole of the cubic B-spline's inverse filter, sqrt(3) - 2.
 POLE = math.sqrt(3.0) - 2.0
@@ -71,7 +72,7 @@ def _filter_line(line, z):
 
 
 @njit(cache=True, parallel=True)
-def _filter_axis(a, axis, z):
+def filter_axis(a, axis, z):
     """Filter every line of the 3D array ``a`` along ``axis`` (0, 1 or 2) in place."""
     n0, n1, n2 = a.shape
     if axis == 0:
@@ -138,7 +139,7 @@ def prefilter(data, *, dtype=np.float32):
                          "whole volume; replace them first")
     for axis in range(3):
         if arr.shape[axis] > 1:
-            _filter_axis(arr, axis, POLE)
+            filter_axis(arr, axis, POLE)
     return arr
 
 
@@ -188,7 +189,7 @@ def prefilter_block(data, lo, hi, *, halo=HALO, dtype=np.float32):
     # window with its 24 halo nodes).
     for axis in range(3):
         if coef.shape[axis] > 1:
-            _filter_axis(coef, axis, POLE)
+            filter_axis(coef, axis, POLE)
         pick = picks[2 - axis]
         cut = [slice(None)] * 3
         cut[axis] = slice(int(pick.min()), int(pick.max()) + 1)

@@ -62,6 +62,7 @@ def unshear(data, affine, *, where, memory_check=None):
     note : str
         What was done, for the volume's notes.
     """
+    # deferred: the kernels are Numba's; the Volume's shear check (shear_angle) needs none
     from slicer.numeric.unshear_kernels import unshear_slices
 
     data = np.asarray(data)
