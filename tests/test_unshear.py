@@ -50,5 +50,5 @@ def test_degenerate_and_runaway_shears_are_refused():
     with pytest.raises(InputError, match=r"x: its shear \(84.3 degrees\) would grow the grid from "
                                          r"3x3x3 to 83x3x3 nodes"):
         unshear(np.zeros((3, 3, 3), np.int16), steep, where="x")
-    with pytest.raises(InputError, match=r"has shear .*slicer\.unshear\.unshear does; load_volume does it"):
+    with pytest.raises(InputError, match=r"has shear .*slicer\.numeric\.unshear\.unshear does; load_volume does it"):
         Volume(np.zeros((3, 3, 3), np.float32), affine=sheared())

@@ -45,7 +45,7 @@ from preint.errors import InputError
 from slicer.gl.gllimits import GlLimits, check_texture, checked
 from slicer.gl.gpu import GL_TEXEL_BYTES, dtype_name, linear_clamped, texture_data
 from slicer.gl.passes import SAMPLER_UNITS, set_uniform
-from slicer.model.volume import read_block          # nodes [lo, hi] of a volume (arrays, memory maps, lazy)
+from slicer.model.volume import read_block, z_slabs  # read_block: nodes [lo, hi] (arrays, memory maps, lazy)
 from slicer.numeric.gradients import node_gradients
 from slicer.plan.bricks import apron_nodes
 
@@ -60,13 +60,6 @@ GRADIENT_TEXEL_BYTES = 12
 #: The most bricks a streamed frame's automatic brick edge may give: each brick costs
 #: planning arrays of ~200 bytes (corners, slice polygons), so 2^20 bricks ~ 0.2 GiB.
 MAX_STREAM_BRICKS = 2 ** 20
-
-
-def z_slabs(data, *, slab_bytes=64 * 2 ** 20):
-    """``(z0, z1)`` ranges of whole z slices of about ``slab_bytes`` each, covering ``data``."""
-    nz, ny, nx = data.shape
-    step = max(1, int(slab_bytes // max(ny * nx * np.dtype(data.dtype).itemsize, 1)))
-    return [(z, min(z + step, nz)) for z in range(0, nz, step)]
 
 
 def window_gradients(volume, lo, hi):

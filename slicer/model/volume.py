@@ -19,10 +19,13 @@ import math
 import numpy as np
 
 from preint.errors import InputError
+from preint.transfer import PERCENTILE_SAMPLES, percentile_range, sample_stride
 
 from slicer.model.lazy import LazyArray, is_lazy
+from slicer.numeric.unshear import shear_angle
 
-__all__ = ["Volume", "read_block", "SUPPORTED_DTYPES"]
+__all__ = ["Volume", "read_block", "z_slabs", "SUPPORTED_DTYPES", "check_spacing", "check_affine",
+           "squeeze_trailing"]
 
 #: Scalar types a Volume stores (their GL texture formats: slicer.gl.gpu).
 SUPPORTED_DTYPES = ("uint8", "uint16", "int16", "float32")
@@ -86,13 +89,13 @@ class Volume:
         self.levels = (self,) + _check_levels(levels, where)
         self.oriented = affine is not None
         if affine is None:
-            self.spacing = _check_spacing((1.0, 1.0, 1.0) if spacing is None else spacing, where)
+            self.spacing = check_spacing((1.0, 1.0, 1.0) if spacing is None else spacing, where)
             self.affine = np.diag([*self.spacing, 1.0])
             self.affine[:3, 3] = -0.5 * self.extent          # unoriented: centred on the origin
         else:
-            self.affine = _check_affine(affine, where)
+            self.affine = check_affine(affine, where)
             if spacing is not None:      # an explicit spacing keeps the file's directions
-                scale = np.array(_check_spacing(spacing, where)) / np.linalg.norm(self.affine[:3, :3], axis=0)
+                scale = np.array(check_spacing(spacing, where)) / np.linalg.norm(self.affine[:3, :3], axis=0)
                 self.affine[:3, :3] *= scale
             self.spacing = tuple(float(v) for v in np.linalg.norm(self.affine[:3, :3], axis=0))
         self.affine.setflags(write=False)
@@ -216,7 +219,6 @@ class Volume:
             ``"transfer-function percentile domain"``.
         """
         if scalar_range is None and domain_units == "percentile":
-            from preint.transfer import percentile_range
             key = tuple(float(v) for v in tf_domain)
             if key not in self._percentiles:       # data is read-only: resolve once per domain
                 self._percentiles[key] = percentile_range(_percentile_sample(self.data), key)
@@ -248,7 +250,6 @@ class Volume:
         if self.lazy:
             parts = (self.data[sl] for sl in self.data.blocks())
         else:           # z slabs: a memory map makes no volume-sized boolean array
-            from slicer.gl.streaming import z_slabs
             parts = (self.data[z0:z1] for z0, z1 in z_slabs(self.data))
         below = above = 0
         for part in parts:
@@ -329,6 +330,13 @@ def read_block(volume, lo_xyz=(0, 0, 0), hi_xyz=None) -> np.ndarray:
     return np.ascontiguousarray(volume.data[sl])
 
 
+def z_slabs(data, *, slab_bytes=64 * 2 ** 20):
+    """``(z0, z1)`` ranges of whole z slices of about ``slab_bytes`` each, covering ``data``."""
+    nz, ny, nx = data.shape
+    step = max(1, int(slab_bytes // max(ny * nx * np.dtype(data.dtype).itemsize, 1)))
+    return [(z, min(z + step, nz)) for z in range(0, nz, step)]
+
+
 def _box_mean(arr, factors_zyx):
     """Means of ``factor``-node groups per axis (a last partial group averages what it has)."""
     data = np.asarray(arr, dtype=np.float64)
@@ -348,7 +356,6 @@ def _percentile_sample(data):
     """The strided sample :func:`preint.transfer.percentile_range` reads (read here for lazy data)."""
     if not isinstance(data, LazyArray):
         return data
-    from preint.transfer import PERCENTILE_SAMPLES, sample_stride
     m = sample_stride(data.shape, PERCENTILE_SAMPLES)
     return data[::m, ::m, ::m]
 
@@ -363,7 +370,7 @@ def _lazy_or_array(data, where, notes):
         if arr.note:
             notes.append(arr.note)
         return arr
-    arr = _squeeze_trailing(np.asarray(data), where, order="[z, y, x]")
+    arr = squeeze_trailing(np.asarray(data), where, order="[z, y, x]")
     arr, note = _convert_dtype(arr, where)
     if note:
         notes.append(note)
@@ -380,7 +387,11 @@ def _check_levels(levels, where):
     return levels
 
 
-def _squeeze_trailing(arr, where, *, order):
+def squeeze_trailing(arr, where, *, order):
+    """``arr`` with trailing singleton axes dropped; :class:`InputError` unless 3D, 2+ nodes per axis.
+
+    ``order`` names the axes in messages (``"[z, y, x]"``, or the file's ``"[x, y, z]"``).
+    """
     if arr.ndim > 3 and all(n == 1 for n in arr.shape[3:]):
         arr = arr.reshape(arr.shape[:3])
     if arr.ndim != 3:
@@ -427,7 +438,8 @@ def _raise_nonfinite(arr, where):
                      "(e.g. numpy.nan_to_num) before loading")
 
 
-def _check_spacing(spacing, where):
+def check_spacing(spacing, where):
+    """``spacing`` as three floats, finite, > 0 and in :data:`SPACING_RANGE`, else :class:`InputError`."""
     try:
         values = tuple(float(v) for v in np.asarray(spacing, dtype=np.float64).reshape(-1))
     except (TypeError, ValueError):
@@ -452,7 +464,7 @@ def _check_spacing_range(values, where):
                          "give the voxel spacing in a unit such as mm (--spacing SX SY SZ)")
 
 
-def _check_affine(affine, where):
+def check_affine(affine, where):
     """A float64 copy of a voxel->world affine: finite, last row (0, 0, 0, 1), no shear."""
     try:
         m = np.array(affine, dtype=np.float64)
@@ -468,7 +480,6 @@ def _check_affine(affine, where):
         raise InputError(f"affine of {where} has a zero column (a voxel step of length 0); "
                          "fix the file's spacing or orientation header")
     _check_spacing_range(norms, where)
-    from slicer.numeric.unshear import shear_angle
     angle = shear_angle(m)
     if angle:
         raise InputError(f"affine of {where} has shear (voxel axes {angle:.3g} degrees from "
