@@ -20,47 +20,15 @@ the float32 rounding of the shader's ``t`` against the float64 bound.
 """
 from __future__ import annotations
 
-import numpy as np
-
 from slicer.gl.depthmark import MARK_UNIT, MarkTargets
 from slicer.gl.glsl import program_sources
 from slicer.gl.passes import MODE_DEFINES
+from slicer.plan.bricks import BOUND_GROUPS as GROUPS, bound_groups  # GL-free: planned with the bricks
 
 __all__ = ["BoundSkipper", "bound_groups", "MARGIN", "GROUPS"]
 
 #: Margin in normalised scalar between a group's bound and a rejecting running result.
 MARGIN = 1e-4
-#: Groups (mark passes + 1) a bricked MIP/MinIP frame is drawn in (bench_bricks measures it).
-GROUPS = 16
-
-
-def bound_groups(count, bound, *, groups=GROUPS):
-    """``((first, count, bound), ...)``: consecutive bricks in about ``groups`` parts of equal vertex count.
-
-    Parameters
-    ----------
-    count : (B,) int
-        Vertices of each brick, in drawing order (bricks sorted by bound).
-    bound : (B,) float
-        Each brick's bound; a group's bound is its first brick's (the loosest, by the sort).
-    """
-    count = np.asarray(count, np.int64)
-    ends = np.cumsum(count)
-    total = int(ends[-1]) if len(ends) else 0
-    if total == 0:
-        return ()
-    # A group ends at the first brick whose end passes its share of the vertices.
-    cuts = np.unique(np.searchsorted(ends, total * np.arange(1, groups + 1) / groups, side="left"))
-    out, start_brick = [], 0
-    for last in cuts:
-        first_v = int(ends[start_brick] - count[start_brick])
-        n = int(ends[last]) - first_v
-        if n > 0:
-            out.append((first_v, n, float(bound[start_brick])))
-        start_brick = last + 1
-        if start_brick >= len(count):
-            break
-    return tuple(out)
 
 
 class BoundSkipper:

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from preint.errors import InputError
+from preint.transfer import TransferFunction
 
 __all__ = ["Lighting", "parse_light", "GRADIENT_FLOOR", "LIGHT_SPACES"]
 
@@ -116,7 +117,6 @@ def density_tf(tf, table_size):
     every TF here) and returned as a TF whose control points are those samples,
     so the tables, the Riemann texture and the reference all see the same numbers.
     """
-    from preint.transfer import TransferFunction
     colors, extinction = tf.sample(table_size)
     t = np.arange(table_size) / (table_size - 1)
     return TransferFunction(tf.sample_positions(table_size), colors, extinction * t,

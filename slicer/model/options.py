@@ -19,17 +19,23 @@ keeps today's frames.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from preint.errors import InputError
+from preint.table_size import MIN_AUTO_SIZE, auto_lengths, auto_table_size
+from preint.tfio import load_tf
+from preint.transfer import TransferFunction
+
+from slicer.model.lighting import Lighting
 
 __all__ = ["Sampling", "Classification", "Clipping", "Isosurfaces", "check_compatible", "split_options",
            "METHODS", "CROP_UNITS", "MAX_CLIP_PLANES", "SLICINGS", "COMPOSITING", "SPLITS", "FILTERS",
            "AUTO_TABLE_SIZE", "DEFAULT_LENGTH_SAMPLES", "sized_classification",
            "TABLE_METHODS", "CLASSIFYING", "MAX_ISO_VALUES", "ISO_PALETTE",
-           "check_table", "MAX_SLICES", "MAX_RATE", "MAX_TABLE_SIZE", "MAX_LENGTH_SAMPLES"]
+           "check_table", "MAX_SLICES", "MAX_RATE", "MAX_TABLE_SIZE", "MAX_LENGTH_SAMPLES",
+           "isosurfaces", "DEFAULT_BRICK", "check_brick_size"]
 
 METHODS = ("preint", "riemann")
 SLICINGS = ("3d", "2d")
@@ -56,6 +62,8 @@ MAX_SLICES = 100_000
 MAX_RATE = 1000.0
 MAX_TABLE_SIZE = 65_536
 MAX_LENGTH_SAMPLES = 4096
+#: Brick edge in cells when bricking is asked for without a size (chosen by benchmarks/bench_bricks.py).
+DEFAULT_BRICK = 32
 #: At most this many iso values (a shader constant: the hit loop unrolls).
 MAX_ISO_VALUES = 8
 #: The largest adaptive slab multiple (Sampling.adaptive_max; a shader loop bound).
@@ -86,6 +94,15 @@ def whole(value, name, minimum, hint="", maximum=None):
         raise InputError(f"{name}={value!r} must be a whole number >= {minimum}{hint}")
     if maximum is not None and value > maximum:
         raise InputError(f"{name}={value!r} is over the limit of {maximum}{hint}; use a smaller value")
+    return int(value)
+
+
+def check_brick_size(value):
+    """``int(value)`` for a brick edge of 2 or more cells, else :class:`InputError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 2:
+        raise InputError(f"bricks={value!r} must be a whole number of cells >= 2 per brick edge "
+                         f"(16 to 128 are useful; {DEFAULT_BRICK} is the measured default) or None "
+                         "for unbricked rendering")
     return int(value)
 
 
@@ -247,7 +264,7 @@ def _finite_array(value, name, hint):
     return arr
 
 
-def _isosurfaces(value):
+def isosurfaces(value):
     """``value`` as :class:`Isosurfaces`: None, an Isosurfaces, or the iso value(s) alone."""
     if value is None or isinstance(value, Isosurfaces):
         return value
@@ -309,7 +326,7 @@ class Sampling:
         ``GL_MAX_3D_TEXTURE_SIZE``); True: always; False: never (a volume that does not
         fit is refused).  Cubic frames stream coefficient windows, prefiltered per window
         with a halo (docs/filters.md, "Streamed and block frames").  Streamed frames are bricked
-        (``bricks``, default :data:`slicer.plan.bricks.DEFAULT_BRICK`, lowered to fit the 3D
+        (``bricks``, default :data:`DEFAULT_BRICK`, lowered to fit the 3D
         texture limit when not given).
     filter : {"linear", "cubic", "bspline"}
         Reconstruction of the scalar between nodes (3D slicing; docs/filters.md).
@@ -407,7 +424,6 @@ class Sampling:
             raise InputError(f"clipping must be a slicer.Clipping or None, got "
                              f"{type(self.clipping).__name__}; build one with Clipping(crop=..., planes=...)")
         if self.bricks is not None:
-            from slicer.plan.bricks import check_brick_size
             object.__setattr__(self, "bricks", check_brick_size(self.bricks))
             if self.slicing != "3d":
                 raise InputError("bricks work with slicing='3d' (2D stacks stay unbricked); "
@@ -555,7 +571,7 @@ class Classification:
 
     def __post_init__(self):
         object.__setattr__(self, "tf", _transfer_function(self.tf))
-        object.__setattr__(self, "iso", _isosurfaces(self.iso))
+        object.__setattr__(self, "iso", isosurfaces(self.iso))
         choice(self.table_method, TABLE_METHODS, "table_method")
         if self.table_size != AUTO_TABLE_SIZE:
             object.__setattr__(self, "table_size",
@@ -567,7 +583,6 @@ class Classification:
                                      " (lengths in the 3D table) or 'auto'", MAX_LENGTH_SAMPLES))
         object.__setattr__(self, "density", bool(self.density))
         if self.lighting is not None:
-            from slicer.model.lighting import Lighting
             if not isinstance(self.lighting, Lighting):
                 raise InputError(f"lighting must be a slicer.model.lighting.Lighting or None, got "
                                  f"{type(self.lighting).__name__}; build one with Lighting(...)")
@@ -593,9 +608,6 @@ def sized_classification(cls):
     render of the same TF shows: edits re-bake in place while the size stays (the sizes are
     coarse: 256, 512, 1024) and bake anew when a peak narrows past a size.
     """
-    from dataclasses import replace
-
-    from preint.table_size import MIN_AUTO_SIZE, auto_lengths, auto_table_size
     auto_l = cls.length_samples == "auto"
     if cls.table_size != AUTO_TABLE_SIZE:
         return (replace(cls, length_samples=DEFAULT_LENGTH_SAMPLES) if auto_l else cls), None
@@ -609,13 +621,9 @@ def sized_classification(cls):
 
 def _transfer_function(tf):
     """``tf`` as a TransferFunction: None, a TransferFunction, or a preset name / file path."""
-    from preint.transfer import TransferFunction
-
     if tf is None or isinstance(tf, TransferFunction):
         return tf
     if isinstance(tf, (str, bytes)) or hasattr(tf, "__fspath__"):
-        from preint.tfio import load_tf
-
         return load_tf(tf.decode() if isinstance(tf, bytes) else tf)
     raise InputError(f"tf must be a preint TransferFunction, a preset name (e.g. 'ramp') or a TF file "
                      f"path, got {type(tf).__name__}; load one with preint.tfio.load_tf")
@@ -629,7 +637,7 @@ def check_table(table, tf=None, *, where="table"):
     baked from (the ``tf_sha256`` the bake records in the table's metadata); otherwise the
     frame's report would name a TF that was not used.
     """
-    from preint.table import PreintTable
+    from preint.table import PreintTable           # deferred: preint.table imports Numba
 
     if not isinstance(table, PreintTable):
         raise InputError(f"table must be a preint.table.PreintTable, got {type(table).__name__}; "
@@ -649,7 +657,8 @@ def check_table(table, tf=None, *, where="table"):
 
 def _check_values(rgba, *, method, where):
     try:
-        from preint.table import check_values      # preint's table validator, where present
+        # deferred: preint.table imports Numba; its table validator, where present
+        from preint.table import check_values
     except ImportError:
         check_values = _check_values_here
     check_values(rgba, method=method, where=where)

@@ -33,12 +33,15 @@ scalar range (apron included): with ``τ`` in ``[τ_lo, τ_hi]`` along a segment
 from __future__ import annotations
 
 import math
+import time
+from dataclasses import replace
 
 import numpy as np
 
 from preint.errors import InputError
 
-from slicer.plan.bricks import _CORNER_BITS, _outside, brick_polygons
+from slicer.plan.brick_geometry import apron_nodes, brick_polygons, bricks_outside
+from slicer.plan.proxy import CORNER_BITS
 
 __all__ = ["brick_steps", "step_histogram", "adaptive_slices", "expansion", "ownership",
            "adaptive_lengths", "check_steps", "frame_steps"]
@@ -169,13 +172,13 @@ def adaptive_slices(grid, order, fp, steps, *, expand, box, back_to_front):
     normal = np.asarray(fp.normal, np.float64)
     lo = np.maximum(grid.box_min - expand, box[0])
     hi = np.minimum(grid.box_max + expand, box[1])
-    corners = np.where(_CORNER_BITS[None], hi[:, None], lo[:, None])           # (B, 8, 3)
+    corners = np.where(CORNER_BITS[None], hi[:, None], lo[:, None])            # (B, 8, 3)
     d = corners @ normal
     m = np.asarray(steps, np.int64)
     k0 = np.clip(np.ceil((d.min(axis=1) - fp.d0) / fp.delta - 1e-9), 0, fp.planes).astype(np.int64)
     k1 = np.clip(np.floor((d.max(axis=1) - fp.d0) / fp.delta + 1e-9), -1, fp.planes - 1).astype(np.int64)
     k0 = -(-k0 // m) * m                                  # the first multiple of m at or after k0
-    n_all = np.where(_outside(grid, fp.polygon_cut) | (k1 < k0), 0, (k1 - k0) // m + 1)
+    n_all = np.where(bricks_outside(grid, fp.polygon_cut) | (k1 < k0), 0, (k1 - k0) // m + 1)
     n_k = n_all[order]
     brick_of = np.repeat(order, n_k)
     step = np.arange(n_k.sum()) - np.repeat(np.cumsum(n_k) - n_k, n_k)
@@ -195,7 +198,6 @@ def adaptive_lengths(fp, m_used, chord):
     Orthographic frames whose ``m_used`` full slabs are shorter than the chord keep
     ``exact_lengths`` (every ``m Δ`` with ``m`` dividing ``length_samples`` on a node).
     """
-    from dataclasses import replace
     needed = min(m_used * fp.full_slab, chord)
     exact = fp.slicing == "3d" and fp.projection == "orthographic" and needed == m_used * fp.full_slab
     max_len = needed if exact else 2.0 ** (math.ceil(8 * math.log2(needed) - 1e-9) / 8)
@@ -212,8 +214,6 @@ def frame_steps(cache, grid, fp, sampling, value_range, visible, volume):
     forced steps])`` (:func:`slicer.plan.bricks.plan_bricks`).  The reach is the largest ``m``
     drawn: no segment is longer (skipping's apron).
     """
-    import time
-    from slicer.plan.bricks import apron_nodes
     if sampling.adaptive is None:
         return None, None, 1, 0.0
     t0 = time.perf_counter()

@@ -52,8 +52,12 @@ import numpy as np
 
 from preint.errors import InputError
 
+from slicer.model.frame import BrickInfo
+from slicer.model.options import check_brick_size
 from slicer.plan.adaptive import ownership
-from slicer.plan.bricks import box_bricks, apron_nodes, brick_columns, skip_mask
+from slicer.plan.brick_geometry import apron_nodes
+from slicer.plan.bricks import box_bricks, brick_columns, brick_grid, skip_mask
+from slicer.plan.frameplan import box_view
 from slicer.plan.proxy import box_triangles
 
 __all__ = ["Block", "split_blocks", "ordered_blocks", "block_order", "block_box", "block_cap", "plan_block",
@@ -166,7 +170,6 @@ def plan_block(cache, volume, fp, sampling, value_range, visible, block):
     block's widened by the apron, clamped to the volume (a cubic window adds the
     spline's support, :func:`slicer.gl.streaming.coefficient_nodes`).
     """
-    from slicer.model.frame import BrickInfo
     if fp.clipped:
         raise InputError("block renders do not combine with a crop box, clip planes or an eye inside "
                          "the volume (as bricks); drop the clipping")
@@ -246,8 +249,6 @@ def ordered_blocks(volume, camera, bricks, splits):
     GL-free: what a client needs to hand out block renders of a frame and
     composite them (``slicer.render.distributed``).
     """
-    from slicer.plan.bricks import brick_grid, check_brick_size
-    from slicer.plan.frameplan import box_view
     splits = tuple(int(k) for k in splits)
     if len(splits) != 3 or min(splits) < 1:
         raise InputError(f"blocks={splits!r} must be three whole numbers >= 1: the parts the brick grid "

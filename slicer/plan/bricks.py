@@ -36,27 +36,26 @@ valid front-to-back order (reverse it for back to front).
 from __future__ import annotations
 
 import hashlib
-import math
 import time
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from preint.errors import InputError
-
-from slicer.gl.boundskip import bound_groups
-from slicer.plan.proxy import clip_polygons, fan_triangles, slice_polygons
+from slicer.model.frame import BrickInfo
+from slicer.model.options import DEFAULT_BRICK
+from slicer.plan.adaptive import adaptive_slices, frame_steps, step_histogram
+from slicer.plan.brick_geometry import apron_nodes, brick_polygons, bricks_outside
+from slicer.plan.proxy import CORNER_BITS
 
 __all__ = ["BrickGrid", "brick_grid", "brick_ranges", "box_bricks", "box_ranges", "empty_bricks", "visibility_order",
            "brick_slices", "BrickCache", "apron_nodes", "brick_columns", "DEFAULT_BRICK",
-           "GEOMETRY_CACHE_SIZE"]
+           "GEOMETRY_CACHE_SIZE", "bound_groups", "BOUND_GROUPS"]
 
-#: Brick edge in cells when bricking is asked for without a size (chosen by benchmarks/bench_bricks.py).
-DEFAULT_BRICK = 32
-_CORNER_BITS = np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)
 #: Views' brick geometries kept (both orders of a view, a few brick sizes).
 GEOMETRY_CACHE_SIZE = 4
+#: Groups (mark passes + 1) a bricked MIP/MinIP frame is drawn in (bench_bricks measures it).
+BOUND_GROUPS = 16
 
 
 @dataclass(frozen=True)
@@ -98,11 +97,6 @@ def brick_grid(volume, size) -> BrickGrid:
     spacing = np.asarray(volume.spacing, np.float64)
     return BrickGrid(size=int(size), counts=counts, node_lo=lo, node_hi=hi,
                      box_min=volume.box_min + lo * spacing, box_max=volume.box_min + hi * spacing)
-
-
-def apron_nodes(reach, spacing):
-    """Nodes per axis a segment starting in a brick may read beyond it: ``ceil(reach / s) + 1``."""
-    return tuple(int(math.ceil(reach / s - 1e-9)) + 1 for s in spacing)
 
 
 def _window_reduce(arr, axis, lo, hi, op):
@@ -231,7 +225,7 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     """
     normal = np.asarray(fp.normal, np.float64)
     d_b = np.stack([grid.box_min, grid.box_max], axis=1)                        # (B, 2, 3)
-    corners_d = np.einsum("bci,i->bc", np.where(_CORNER_BITS[None], d_b[:, 1:2], d_b[:, 0:1]), normal)
+    corners_d = np.einsum("bci,i->bc", np.where(CORNER_BITS[None], d_b[:, 1:2], d_b[:, 0:1]), normal)
     # A brick owns the planes with d_min <= d < d_max: a plane lying in a face shared by two
     # bricks (axis-aligned views) is drawn once, by the brick behind it; the far layer keeps
     # d = d_max (the box's own back face).
@@ -245,7 +239,7 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     m = getattr(fp, "pack", 1)
     k0, k1 = -(-k0 // m) * m, (k1 // m) * m
     cut = getattr(fp, "polygon_cut", None)
-    n_k = np.where(_outside(grid, cut), 0, np.maximum((k1 - k0) // m + 1, 0)).astype(np.int64)[order]
+    n_k = np.where(bricks_outside(grid, cut), 0, np.maximum((k1 - k0) // m + 1, 0)).astype(np.int64)[order]
     brick_of = np.repeat(order, n_k)
     step = m * (np.arange(n_k.sum()) - np.repeat(np.cumsum(n_k) - n_k, n_k))
     k = np.where(back_to_front, k1[brick_of] - step, k0[brick_of] + step)
@@ -254,34 +248,6 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     count = np.bincount(np.repeat(np.arange(len(order)), n_k), weights=per_poly,
                         minlength=len(order)).astype(np.int64)
     return vertices, np.cumsum(count) - count, count
-
-
-def brick_polygons(box_lo, box_hi, brick_of, depths, fp, *, chunk=4096):
-    """``(vertices (V, 3) float32, vertices per polygon)``: the triangle fans of the planes
-    ``depths`` cut to the boxes ``box_lo/hi[brick_of]`` and by ``fp.polygon_cut``."""
-    normal = np.asarray(fp.normal, np.float64)
-    cut = getattr(fp, "polygon_cut", None)
-    tris, per_poly = [], []
-    for s in range(0, len(depths), chunk):
-        sl = slice(s, s + chunk)
-        verts, counts = slice_polygons(box_lo[brick_of[sl]], box_hi[brick_of[sl]], normal, depths[sl])
-        if cut is not None:
-            # The unbricked frame's cut (crop box, clip planes, near plane, view pyramid).
-            verts, counts = clip_polygons(verts, counts, cut)
-        tris.append(fan_triangles(verts, counts))
-        per_poly.append(3 * np.maximum(counts - 2, 0))
-    vertices = np.concatenate(tris) if tris else np.zeros((0, 3), np.float32)
-    per_poly = np.concatenate(per_poly) if per_poly else np.zeros(0, np.int64)
-    return vertices, per_poly
-
-
-def _outside(grid, cut):
-    """True for bricks wholly outside one of the half-spaces ``cut`` (None: none are)."""
-    if cut is None or len(cut) == 0:
-        return np.zeros(grid.n, bool)
-    corners = np.where(_CORNER_BITS[None], grid.box_max[:, None], grid.box_min[:, None])  # (B, 8, 3)
-    s = corners @ np.asarray(cut, np.float64)[:, :3].T - np.asarray(cut, np.float64)[:, 3]  # (B, 8, K)
-    return np.any(np.all(s > 0, axis=1), axis=1)
 
 
 class BrickCache:
@@ -349,7 +315,6 @@ class BrickCache:
         if adaptive is None:
             self._geometry[key] = brick_slices(grid, order, fp, back_to_front=back_to_front) + (order,)
         else:
-            from slicer.plan.adaptive import adaptive_slices
             steps, expand, box = adaptive
             self._geometry[key] = adaptive_slices(grid, order, fp, steps, expand=expand, box=box,
                                                   back_to_front=back_to_front) + (order,)
@@ -365,15 +330,6 @@ class BrickCache:
 def brick_columns(cap):
     """Cap vertices ``(V, 3)`` padded to the planes' ``(V, 5)`` (brick id and step, unused by the cap)."""
     return np.column_stack([cap, np.zeros((len(cap), 2), np.float32)]).astype(np.float32)
-
-
-def check_brick_size(value):
-    """``int(value)`` for a brick edge of 2 or more cells, else :class:`InputError`."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 2:
-        raise InputError(f"bricks={value!r} must be a whole number of cells >= 2 per brick edge "
-                         f"(16 to 128 are useful; {DEFAULT_BRICK} is the measured default) or None "
-                         "for unbricked rendering")
-    return int(value)
 
 
 def skip_mask(raw_min, raw_max, sampling, value_range, extinction, *, iso=None):
@@ -418,9 +374,6 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     ``kept_only``: cut only the bricks drawn (streamed frames: large grids), the geometry
     cached per empty set rather than per view.
     """
-    from dataclasses import replace
-    from slicer.plan.adaptive import frame_steps, step_histogram
-    from slicer.model.frame import BrickInfo
     grid = cache.grid(volume, sampling.bricks)
     steps, adaptive, reach, steps_ms = frame_steps(cache, grid, fp, sampling, value_range, visible, volume)
     # A segment reaches `reach` slabs (adaptive) or fp.pack slabs (packed) beyond its plane.
@@ -439,7 +392,7 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
                                                    order=None if bound is None else bound[0],
                                                    only=~empty if kept_only else None, adaptive=adaptive)
     kept = ~empty[order]
-    outside = _outside(grid, fp.polygon_cut)
+    outside = bricks_outside(grid, fp.polygon_cut)
     f, c = first[kept], count[kept]
     # The drawn bricks in drawing order, their plane vertex counts and the empty mask:
     # streamed frames draw them one by one (slicer.gl.streaming).
@@ -475,3 +428,32 @@ def bound_order(raw_min, raw_max, sampling, value_range):
         return np.argsort(-bound, kind="stable"), bound
     bound = np.clip((raw_min - lo) / (hi - lo), 0.0, 1.0)
     return np.argsort(bound, kind="stable"), bound
+
+
+def bound_groups(count, bound, *, groups=BOUND_GROUPS):
+    """``((first, count, bound), ...)``: consecutive bricks in about ``groups`` parts of equal vertex count.
+
+    Parameters
+    ----------
+    count : (B,) int
+        Vertices of each brick, in drawing order (bricks sorted by bound).
+    bound : (B,) float
+        Each brick's bound; a group's bound is its first brick's (the loosest, by the sort).
+    """
+    count = np.asarray(count, np.int64)
+    ends = np.cumsum(count)
+    total = int(ends[-1]) if len(ends) else 0
+    if total == 0:
+        return ()
+    # A group ends at the first brick whose end passes its share of the vertices.
+    cuts = np.unique(np.searchsorted(ends, total * np.arange(1, groups + 1) / groups, side="left"))
+    out, start_brick = [], 0
+    for last in cuts:
+        first_v = int(ends[start_brick] - count[start_brick])
+        n = int(ends[last]) - first_v
+        if n > 0:
+            out.append((first_v, n, float(bound[start_brick])))
+        start_brick = last + 1
+        if start_brick >= len(count):
+            break
+    return tuple(out)

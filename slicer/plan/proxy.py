@@ -13,21 +13,23 @@ between faces, so that the rasterised cap has no cracks or overlaps).
 """
 from __future__ import annotations
 
+from itertools import combinations
+
 import numpy as np
 
-__all__ = ["box_corners", "box_edges", "depth_range", "slice_polygons", "fan_triangles",
+__all__ = ["CORNER_BITS", "box_corners", "box_edges", "depth_range", "slice_polygons", "fan_triangles",
            "box_triangles", "plane_basis", "box_halfspaces", "clip_polygons", "convex_polyhedron",
            "face_triangles"]
 
-# Corner c has coordinate bit i set when it is on the box_max side of axis i.
-_CORNER_BITS = np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)
+#: ``(8, 3)`` bool: corner c has coordinate bit i set when it is on the box_max side of axis i.
+CORNER_BITS = np.array([[(c >> i) & 1 for i in range(3)] for c in range(8)], dtype=bool)
 _EDGES = np.array([(a, a | (1 << i)) for a in range(8) for i in range(3) if not a & (1 << i)])
 
 
 def box_corners(box_min, box_max):
     """The box's 8 corners, ``(8, 3)`` float64; corner ``c`` takes axis ``i``'s max when bit ``i`` of ``c`` is set."""
     box_min, box_max = np.asarray(box_min, np.float64), np.asarray(box_max, np.float64)
-    return np.where(_CORNER_BITS, box_max, box_min)
+    return np.where(CORNER_BITS, box_max, box_min)
 
 
 def box_edges():
@@ -114,7 +116,7 @@ def slice_polygons(box_min, box_max, normal, depths, *, eps=1e-9):
 def _corners_per_plane(box_min, box_max):
     """Corners ``(1, 8, 3)`` of one box for every plane ``(3,)``, or ``(P, 8, 3)`` of one per plane."""
     box_min, box_max = np.asarray(box_min, np.float64), np.asarray(box_max, np.float64)
-    return np.where(_CORNER_BITS, box_max[..., None, :], box_min[..., None, :]).reshape(-1, 8, 3)
+    return np.where(CORNER_BITS, box_max[..., None, :], box_min[..., None, :]).reshape(-1, 8, 3)
 
 
 def fan_triangles(vertices, counts, order=None):
@@ -264,8 +266,6 @@ def convex_polyhedron(box_min, box_max, halfspaces, *, eps=1e-9):
 
 def _plane_vertices(planes, tol):
     """Points where three planes meet inside every half-space, merged within ``tol``."""
-    from itertools import combinations
-
     triples = np.array(list(combinations(range(len(planes)), 3)))
     a, b = planes[triples, :3], planes[triples, 3]
     ok = np.abs(np.linalg.det(a)) > 1e-12

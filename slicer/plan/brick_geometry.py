@@ -1,0 +1,49 @@
+"""Brick geometry shared by uniform and adaptive bricked frames (numpy, no GL).
+
+The pieces both :mod:`slicer.plan.bricks` (uniform planes) and :mod:`slicer.plan.adaptive`
+(per-brick slab multiples) cut their plane polygons with: the polygons of planes in boxes,
+the bricks a clipped frame leaves out, and the apron a segment reads beyond its brick.
+Here so that ``adaptive`` needs nothing of ``bricks`` (which plans on top of it).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from slicer.plan.proxy import CORNER_BITS, clip_polygons, fan_triangles, slice_polygons
+
+__all__ = ["apron_nodes", "brick_polygons", "bricks_outside"]
+
+
+def apron_nodes(reach, spacing):
+    """Nodes per axis a segment starting in a brick may read beyond it: ``ceil(reach / s) + 1``."""
+    return tuple(int(math.ceil(reach / s - 1e-9)) + 1 for s in spacing)
+
+
+def brick_polygons(box_lo, box_hi, brick_of, depths, fp, *, chunk=4096):
+    """``(vertices (V, 3) float32, vertices per polygon)``: the triangle fans of the planes
+    ``depths`` cut to the boxes ``box_lo/hi[brick_of]`` and by ``fp.polygon_cut``."""
+    normal = np.asarray(fp.normal, np.float64)
+    cut = getattr(fp, "polygon_cut", None)
+    tris, per_poly = [], []
+    for s in range(0, len(depths), chunk):
+        sl = slice(s, s + chunk)
+        verts, counts = slice_polygons(box_lo[brick_of[sl]], box_hi[brick_of[sl]], normal, depths[sl])
+        if cut is not None:
+            # The unbricked frame's cut (crop box, clip planes, near plane, view pyramid).
+            verts, counts = clip_polygons(verts, counts, cut)
+        tris.append(fan_triangles(verts, counts))
+        per_poly.append(3 * np.maximum(counts - 2, 0))
+    vertices = np.concatenate(tris) if tris else np.zeros((0, 3), np.float32)
+    per_poly = np.concatenate(per_poly) if per_poly else np.zeros(0, np.int64)
+    return vertices, per_poly
+
+
+def bricks_outside(grid, cut):
+    """True for bricks wholly outside one of the half-spaces ``cut`` (None: none are)."""
+    if cut is None or len(cut) == 0:
+        return np.zeros(grid.n, bool)
+    corners = np.where(CORNER_BITS[None], grid.box_max[:, None], grid.box_min[:, None])  # (B, 8, 3)
+    s = corners @ np.asarray(cut, np.float64)[:, :3].T - np.asarray(cut, np.float64)[:, 3]  # (B, 8, K)
+    return np.any(np.all(s > 0, axis=1), axis=1)
