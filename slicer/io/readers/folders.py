@@ -1,4 +1,4 @@
-"""What a folder holds: TIFF slices (by suffix) or DICOM files (by their preamble), and the
+"""What a folder holds: its files, DICOM files (by suffix or their preamble) in its tree, and the
 files of a DICOM study tree (a PACS export: ``DICOM/ST0/SE1/IM0001``)."""
 from __future__ import annotations
 
@@ -58,17 +58,21 @@ def is_dicom_file(path) -> bool:
         return False
 
 
-def folder_format(path):
-    """"tiff" for a folder of TIFF slices, "dicom" for DICOM files in it or its subfolders; an
-    InputError otherwise."""
-    files = sorted(p for p in path.iterdir() if _is_file(p) and not p.name.startswith("."))
-    if any(p.suffix.lower() in TIFF_SUFFIXES for p in files):
-        return "tiff"
-    if any(is_dicom_name(p) for p in _files(path, MAX_DEPTH)):     # the first one decides
-        return "dicom"
-    raise InputError(f"volume path {quote(path)} is a directory without DICOM or TIFF slices (in "
-                     f"it or {MAX_DEPTH} levels of subfolders for DICOM); give a volume file, a "
-                     "folder of DICOM files or a folder of .tif slices")
+def folder_files(path):
+    """The files directly in folder ``path`` (names starting with "." skipped), sorted."""
+    return sorted(p for p in path.iterdir() if _is_file(p) and not p.name.startswith("."))
+
+
+def holds_dicom(path) -> bool:
+    """True for a folder with DICOM files in it or its subfolders (:data:`MAX_DEPTH` levels)."""
+    return any(is_dicom_name(p) for p in _files(path, MAX_DEPTH))     # the first one decides
+
+
+def no_volume_in(path):
+    """The InputError for a folder that holds no DICOM files and no TIFF slices."""
+    return InputError(f"volume path {quote(path)} is a directory without DICOM or TIFF slices (in "
+                      f"it or {MAX_DEPTH} levels of subfolders for DICOM); give a volume file, a "
+                      "folder of DICOM files or a folder of .tif slices")
 
 
 def is_dicom_name(path) -> bool:
