@@ -11,7 +11,8 @@ the same.  Each file's text sits between ``#line N S`` directives, so the compil
 lines as the file does.  S is a source-string number: the root file is 0, included files
 1, 2, ... in order of first inclusion, and the directive's trailing comment names the file,
 so :func:`map_log` turns a driver's ``S:N`` (Mesa) or ``S(N)`` (NVIDIA) back into
-``file:N`` from the source alone; :func:`compile_program` raises compile errors that way.
+``file:N`` from the source alone; :func:`compile_program` raises compile errors that way
+(and, where a driver reports string 0, locates them by a compile without ``#line``).
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ __all__ = ["shader_source", "program_sources", "available_shaders", "resolve", "
 #: ``#include "path"`` with an optional trailing comment; group 1 the path.
 _INCLUDE = re.compile(r'\s*#\s*include\s+"([^"]+)"\s*(?://.*)?$')
 #: The ``#line N S // name`` directives this module writes.
-_LINE = re.compile(r"\s*#\s*line\s+(\d+)\s+(\d+)\s*//\s*(\S+)")
+_LINE = re.compile(r"\s*#\s*line\s+(\d+)\s+(\d+)\s*//\s*(.*\S)")
 #: A log line's location: Mesa ``S:N(col)``, AMD ``ERROR: S:N:``, NVIDIA ``S(N)``.
 _LOCATION = re.compile(r"(?m)^(\s*(?:ERROR: |WARNING: )?)(\d+)(?::(\d+)|\((\d+)\))")
 #: moderngl's compile-error message: a heading per failed stage, then its log.
@@ -116,7 +117,7 @@ def resolve(name, folder=None):
 
 @functools.lru_cache(maxsize=None)
 def shader_source(name):
-    """``slicer/gl/shaders/<name>.glsl`` resolved (:func:`resolve`); ``KeyError`` naming the known shaders if missing."""
+    """``slicer/gl/shaders/<name>.glsl``, resolved; ``KeyError`` naming the known shaders if missing."""
     if not (_shaders() / f"{name}.glsl").is_file():
         raise KeyError(f"no shader {name!r} in slicer/gl/shaders; known shaders: "
                        f"{', '.join(available_shaders())}")
