@@ -21,7 +21,7 @@ the float32 rounding of the shader's ``t`` against the float64 bound.
 from __future__ import annotations
 
 from slicer.gl.depthmark import MARK_UNIT, MarkTargets
-from slicer.gl.glsl import program_sources
+from slicer.gl.glsl import compile_program, program_sources
 from slicer.gl.passes import MODE_DEFINES
 from slicer.plan.bricks import BOUND_GROUPS as GROUPS, bound_groups  # GL-free: planned with the bricks
 
@@ -39,7 +39,7 @@ class BoundSkipper:
         self.programs = {}
         for mode in ("mip", "minip"):
             vertex, fragment = program_sources("bound_mark", (MODE_DEFINES[mode],))
-            self.programs[mode] = ctx.program(vertex_shader=vertex, fragment_shader=fragment)
+            self.programs[mode] = compile_program(ctx, vertex, fragment)
         self.vaos = {mode: ctx.vertex_array(p, []) for mode, p in self.programs.items()}
         self.marks = MarkTargets(ctx)
 

@@ -14,7 +14,7 @@ without depth, as before.
 from __future__ import annotations
 
 from slicer.gl.depthmark import MARK_UNIT, MarkTargets
-from slicer.gl.glsl import program_sources
+from slicer.gl.glsl import compile_program, program_sources
 
 __all__ = ["Terminator", "chunks", "chunk_vertices"]
 
@@ -42,7 +42,7 @@ class Terminator:
     def __init__(self, ctx):
         self.ctx = ctx
         vertex, fragment = program_sources("terminate")
-        self.program = ctx.program(vertex_shader=vertex, fragment_shader=fragment)
+        self.program = compile_program(ctx, vertex, fragment)
         self.vao = ctx.vertex_array(self.program, [])
         self.marks = MarkTargets(ctx)
 

@@ -90,7 +90,7 @@ from slicer.model.camera import Camera
 from slicer.model.frame import Frame, FrameInfo, LightingInfo, StreamInfo, TableInfo
 from slicer.model.lighting import Lighting, density_tf
 from slicer.model.volume import Volume
-from slicer.gl.glsl import program_sources
+from slicer.gl.glsl import compile_program, program_sources
 from slicer.gl.gllimits import check_image, checked, collect
 from slicer.gl.gpu import GpuResources, coefficient_shape, value_offset, value_scale
 from slicer.plan.lod import level_volume
@@ -719,7 +719,7 @@ class Renderer:
             vertex, fragment = program_sources("slab", defines)
             if self.fragment_main is not None:
                 fragment = replace_main(fragment, self.fragment_main)
-            prog = self.ctx.program(vertex_shader=vertex, fragment_shader=fragment)
+            prog = compile_program(self.ctx, vertex, fragment)
             self._programs[defines] = prog
         return prog
 
