@@ -31,7 +31,7 @@ sys.path.insert(0, str(ROOT))
 from preint import get_preset  # noqa: E402
 from slicer import Camera  # noqa: E402
 from slicer.io import image  # noqa: E402
-from slicer.app.demo import _font  # noqa: E402
+from slicer.app.demo import label_font  # noqa: E402
 from slicer.model.lighting import Lighting  # noqa: E402
 from slicer.model.options import Clipping, Isosurfaces  # noqa: E402
 from slicer.render.renderer import Renderer, render  # noqa: E402
@@ -70,7 +70,7 @@ def grid(rows, labels, size):
     n_rows, n_cols = len(rows), len(rows[0])
     canvas = Image.new("RGB", (n_cols * size, n_rows * (size + LABEL)), (40, 40, 40))
     draw = ImageDraw.Draw(canvas)
-    font = _font(13 if size >= 200 else 10)
+    font = label_font(13 if size >= 200 else 10)
     for r, row in enumerate(rows):
         for c, rgba in enumerate(row):
             x, y = c * size, r * (size + LABEL)

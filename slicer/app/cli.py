@@ -4,7 +4,8 @@ Every subcommand validates its options before any rendering starts and checks th
 may be written (:func:`preint.atomic.check_writable`), so bad input costs nothing and never
 leaves a half-written file.  Bad input (:class:`preint.errors.InputError`) and a missing OpenGL
 driver (``slicer.gl.context.ContextError``) print one sentence on stderr and exit with status 2.
-Heavy modules (Numba kernels, moderngl) are imported inside the commands so ``--help`` is quick.
+Heavy modules (Numba kernels, moderngl) are imported inside the commands that use them, so that
+``--help`` and ``slicer info VOLUME`` load neither.
 """
 from __future__ import annotations
 
@@ -14,16 +15,33 @@ import numbers
 import re
 import signal
 import sys
+import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
+from preint.atomic import check_writable
 from preint.errors import InputError, ignore_sigint, interrupted, stdout_closed, watch_sigint
+from preint.tfio import load_tf
+
+from slicer.app.demo import demo_scene, save_demo
+from slicer.app.viewer import run_viewer
+from slicer.io import image, synthetic
+from slicer.io.annotate import COLORBAR_HEIGHT, burn_colorbar, burn_letters
+from slicer.io.movie import load_camera_path, save_mp4
+from slicer.io.readers import load_volume
+from slicer.model.camera import PROJECTIONS, VIEWS, Camera
+from slicer.model.lighting import Lighting, parse_light
+from slicer.model.options import (COMPOSITING, CROP_UNITS, MAX_CLIP_PLANES, METHODS, SLICINGS, SPLITS, FILTERS,
+                                  TABLE_METHODS, Classification, Clipping, Isosurfaces, Sampling,
+                                  check_table)
+from slicer.model.volume import Volume
+from slicer.plan.clipping import removes_all
+from slicer.render import distributed as sd
 
 __all__ = ["build_parser", "main"]
-
-from slicer.model.camera import PROJECTIONS
-from slicer.model.options import (COMPOSITING, CROP_UNITS, MAX_CLIP_PLANES, METHODS, SLICINGS, SPLITS, FILTERS,
-                      TABLE_METHODS, Classification, Clipping, Sampling)
 
 _SAMPLING, _CLASSIFICATION = Sampling(), Classification()
 SYNTHETIC_PREFIX = "synthetic:"
@@ -249,8 +267,6 @@ def _rgb(text):
 
 def _isosurfaces(args):
     """The :class:`slicer.model.options.Isosurfaces` of --iso/--iso-color/--iso-opacity, or None."""
-    from slicer.model.options import Isosurfaces
-
     given = [name for name in ("iso", "iso_color", "iso_opacity") if getattr(args, name, None)]
     if args.compositing != "iso":
         if given:
@@ -336,8 +352,6 @@ def _clipping(args):
 
 def _check_clipping_keeps(clipping, volume):
     """Refuse a --crop bound or --clip plane that cuts away the whole volume (an empty image)."""
-    from slicer.plan.clipping import removes_all
-
     cut = removes_all(clipping, volume)
     if cut is None:
         return
@@ -355,8 +369,6 @@ def _check_clipping_keeps(clipping, volume):
 
 
 def _add_camera_options(p):
-    from slicer.model.camera import VIEWS
-
     c = p.add_argument_group("camera (docs/conventions.md)")
     c.add_argument("--projection", choices=PROJECTIONS, default="orthographic")
     c.add_argument("--view", choices=tuple(VIEWS), default=None,
@@ -529,11 +541,9 @@ def _check_annotations(args):
 
 def _save_render(args, rgba, background, camera, classification, info):
     """Write the render; with --colorbar/--letters through display pixels (8-bit PNG)."""
-    from slicer.io import image
     if not (args.colorbar or args.letters):
         return image.save_image(args.output, rgba, background=background, bit_depth=args.bit_depth,
                                 force=args.force)
-    from slicer.io.annotate import COLORBAR_HEIGHT, burn_colorbar, burn_letters
     pixels = image.to_display(rgba, background=background)
     bar = args.colorbar and classification.tf is not None
     if bar:
@@ -554,7 +564,7 @@ def _panels(choice):
     if choice is not None:
         return choice
     try:
-        import imgui_bundle  # noqa: F401
+        import imgui_bundle  # noqa: F401  # deferred: the view extra, optional
     except ImportError:
         return False
     return True
@@ -572,11 +582,9 @@ viewer controls:
 
 # -- option conversion (validation at the edge) -------------------------------------------------
 def _background(values):
-    from slicer.io.image import parse_color
-
     if len(values) == 1 and values[0].lower() == "none":
         return None
-    return parse_color(values, name="--background")
+    return image.parse_color(values, name="--background")
 
 
 def _scalar_range(values):
@@ -601,8 +609,6 @@ def _load_volume(args):
     """The volume named on the command line (a file or ``synthetic:NAME``)."""
     spec = args.volume
     if spec.startswith(SYNTHETIC_PREFIX):
-        from slicer.io import synthetic
-
         name = spec[len(SYNTHETIC_PREFIX):]
         makers = {"marschner_lobb": synthetic.marschner_lobb, "phantom": synthetic.phantom,
                   "ct_head": synthetic.ct_head}
@@ -620,14 +626,10 @@ def _load_volume(args):
                              f"series, channel and time point; drop {'it' if one else 'them'}")
         volume = makers[name]()
         if args.spacing:
-            from slicer.model.volume import Volume
-
             volume = Volume(volume.data, spacing=tuple(args.spacing), name=volume.name,
                             source=volume.source, affine=volume.affine if volume.oriented else None,
                             metadata=volume.metadata)
         return volume
-    from slicer.io.readers import load_volume
-
     zarr = {k: getattr(args, k, None) for k in ("channel", "time")}
     return load_volume(spec, shape=tuple(args.shape) if args.shape else None, dtype=args.dtype,
                        spacing=tuple(args.spacing) if args.spacing else None, endian=args.endian,
@@ -640,8 +642,6 @@ def _channel(text):
 
 
 def _load_tf(spec):
-    from preint.tfio import load_tf
-
     return load_tf(spec)
 
 
@@ -676,8 +676,6 @@ def _outside_note(volume, tf, lo, hi, *, density=False):
     is transparent (air below a CT preset's domain) nothing is drawn, which is
     normal and not counted.  Without a TF (mip/minip/xray) both ends count.
     """
-    import numpy as np
-
     below, above = volume.fractions_outside(lo, hi)     # chunk by chunk for a lazy volume
     if tf is None:
         return f"{100 * (below + above):.3g}% of voxels outside (clamped to the ends)", None
@@ -698,7 +696,7 @@ def _outside_note(volume, tf, lo, hi, *, density=False):
 
 def _load_table(path):
     """A baked :class:`preint.table.PreintTable` from ``path``."""
-    from preint.table import PreintTable
+    from preint.table import PreintTable  # deferred: loads the Numba kernels
 
     if not Path(path).is_file():
         raise InputError(f"table file {path!r} does not exist; bake one with 'preint bake' or "
@@ -716,22 +714,16 @@ def _camera_fields(args):
 
 def _camera(args, volume):
     """One render's camera: the named view (anterior for oriented volumes), box framing."""
-    from slicer.model.camera import Camera
-
     return Camera.fit(volume, **_camera_fields(args))
 
 
 def _turntable_cameras(args, volume):
     """``--frames`` cameras a turn about the orbit axis apart, one framing for all of them."""
-    from slicer.model.camera import Camera
-
     return Camera.turntable(volume, args.frames, **_camera_fields(args))
 
 
 def _render_options(args):
     """``(Classification, Sampling)`` from the command line (the TF and table are set after loading)."""
-    from dataclasses import replace
-
     sampling = replace(_SAMPLING, method=args.method, slicing=args.slicing,
                        compositing=args.compositing, slices=args.slices,
                        rate=_SAMPLING.rate if args.rate is None else args.rate,
@@ -753,10 +745,6 @@ def _render_options(args):
 
 def _with_tf(classification, tf, table_path):
     """The classification with the loaded TF and, from ``table_path``, the table."""
-    from dataclasses import replace
-
-    from slicer.model.options import check_table
-
     table = None
     if table_path:
         table = _load_table(table_path)
@@ -766,8 +754,6 @@ def _with_tf(classification, tf, table_path):
 
 def _lighting(args):
     """The :class:`slicer.model.lighting.Lighting` of --shading and its options, or None."""
-    from slicer.model.lighting import Lighting, parse_light
-
     light = parse_light(args.light)      # checked even without --shading: a typo is an error
     if not args.shading and args.compositing != "iso":     # surfaces are always shaded
         return None
@@ -904,8 +890,6 @@ def args_name(volume):
 # -- commands ---------------------------------------------------------------------------------------
 def _check_output(path, force, suffixes, what):
     """Refuse, before any work, an output that cannot be written (suffix, existence, directory)."""
-    from preint.atomic import check_writable
-
     suffix = Path(path).suffix.lower()
     if suffix not in suffixes:
         raise InputError(f"output file {path!r} has suffix {suffix or '(none)'!r}; {what} must end "
@@ -919,8 +903,6 @@ def _probe_directory(path):
 
     Permission bits do not tell (root, read-only mounts, /proc); a real file does.
     """
-    import tempfile
-
     parent = Path(path).parent
     try:
         tempfile.TemporaryFile(dir=parent).close()
@@ -947,14 +929,12 @@ def _render_frame(args, volume, camera, classification, sampling):
     if args.scheduler is None and args.workers is None:
         if args.blocks is not None:
             raise InputError("--blocks needs --scheduler ADDRESS or --workers N; add one or drop --blocks")
-        from slicer.render.renderer import Renderer
+        from slicer.render.renderer import Renderer  # deferred: loads moderngl and Numba
 
         with Renderer() as renderer:
             return renderer.render(volume, camera, classification, sampling)
     if args.scheduler is not None and args.workers is not None:
         raise InputError("give --scheduler ADDRESS or --workers N, not both")
-    from slicer.render import distributed as sd
-
     source = volume
     if not args.volume.startswith(SYNTHETIC_PREFIX):
         # Each worker opens the file itself, with the same reader options.
@@ -976,7 +956,7 @@ def _render_frame(args, volume, camera, classification, sampling):
 
 def _local_cluster_frame(sd, workers, scene, blocks):
     try:
-        import distributed
+        import distributed  # deferred: the distributed extra
     except ImportError:
         raise InputError("--workers needs dask.distributed; install the extra: "
                          "pip install 'preint-slicer[distributed]'") from None
@@ -985,8 +965,6 @@ def _local_cluster_frame(sd, workers, scene, blocks):
 
 
 def cmd_render(args):
-    from slicer.io import image
-
     _check_output(args.output, args.force, image.STILL_SUFFIXES, "a render")
     _check_annotations(args)
     background = _background(args.background)
@@ -1018,7 +996,7 @@ def cmd_render(args):
 def _progress(total, desc):
     """tqdm when installed (the 'bench' extra), else a plain counter on stderr."""
     try:
-        from tqdm import tqdm
+        from tqdm import tqdm  # deferred: the bench extra, optional
     except ImportError:
         tqdm = None
     if tqdm is not None:
@@ -1047,8 +1025,7 @@ def _animate(args, what, cameras_for):
 
     ``cameras_for(args, volume) -> (cameras, fps)``.
     """
-    from slicer.io import image
-    from slicer.render.renderer import Renderer
+    from slicer.render.renderer import Renderer  # deferred: loads moderngl and Numba
 
     _check_output(args.output, args.force, MOVIE_SUFFIXES, f"a {what}")
     image.check_animation_timing(12.0 if args.fps is None else args.fps, args.loop, fps_name="--fps",
@@ -1103,18 +1080,14 @@ def _check_movie_size(output, camera):
 
 def _save_movie(output, frames, *, fps, loop, background, force):
     if output.lower().endswith(".mp4"):
-        from slicer.io.movie import save_mp4
         return save_mp4(output, frames, fps=fps, background=background, force=force)
-    from slicer.io import image
     return image.save_animation(output, frames, fps=fps, loop=loop, background=background, force=force)
 
 
 def _movie_cameras(args, volume):
     """The movie's cameras and fps: along ``--path``, or a turntable from ``--azimuth``."""
     if args.path is None:
-        from slicer.model.camera import Camera
         return Camera.turntable(volume, args.frames or 36, **_camera_fields(args)), args.fps or 12.0
-    from slicer.io.movie import load_camera_path
     path = load_camera_path(args.path, frames=args.frames, fps=args.fps)
     base = _camera(args, volume)
     return path.cameras(volume, view=args.view, width=base.width, height=base.height,
@@ -1126,8 +1099,6 @@ def cmd_movie(args):
 
 
 def cmd_demo(args):
-    from slicer.app.demo import save_demo
-
     _check_output(args.output, args.force, (".png",), "the demo")
     t0 = time.perf_counter()
     info = save_demo(args.output, size=args.size, slices=args.slices, force=args.force)
@@ -1141,8 +1112,6 @@ def cmd_demo(args):
 
 
 def cmd_view(args):
-    from slicer.app.viewer import run_viewer
-
     if args.demo and args.volume:
         raise InputError("give either VOLUME or --demo, not both")
     if not args.demo and not args.volume:
@@ -1154,8 +1123,6 @@ def cmd_view(args):
         raise InputError("the viewer needs an opaque --background colour, not 'none'")
     classification, sampling = _render_options(args)
     if args.demo:
-        from slicer.app.demo import demo_scene
-
         volume, tf = demo_scene()
         if args.tf:
             tf = _load_tf(args.tf)
@@ -1175,6 +1142,7 @@ def cmd_view(args):
 
 def cmd_info(args):
     if args.volume is None:
+        # deferred: loads moderngl, which `slicer info VOLUME` never needs
         from slicer.gl.context import context_info, create_context
 
         ctx = create_context()
@@ -1269,8 +1237,6 @@ def _world_box(volume):
 
 def _world_bounds(volume):
     """Axis-aligned world bounds of the box's 8 corners (first to last node)."""
-    import numpy as np
-
     signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
     m = volume.box_to_world
     corners = (signs * volume.box_max) @ m[:3, :3].T + m[:3, 3]

@@ -11,8 +11,15 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+from preint.atomic import check_writable
+from preint.tfio import load_tf
 
 from slicer.io import image
+from slicer.io.synthetic import marschner_lobb
+from slicer.model.camera import Camera
+from slicer.model.options import Classification, Sampling
 
 __all__ = ["DEMO_PRESET", "DEMO_VIEW", "demo_scene", "render_demo", "save_demo"]
 
@@ -35,16 +42,11 @@ def demo_scene(n=41):
     tf : preint.transfer.TransferFunction
         The ``spikes`` preset (domain [0, 1], matching the volume's values).
     """
-    from preint.tfio import load_tf
-
-    from slicer.io.synthetic import marschner_lobb
-
     return marschner_lobb(n), load_tf(DEMO_PRESET)
 
 
-def _font(size):
-    from PIL import ImageFont
-
+def label_font(size):
+    """The labels' font at ``size`` pixels (Pillow's default face)."""
     try:
         return ImageFont.load_default(size=size)
     except (TypeError, OSError):  # Pillow without FreeType: the small bitmap font
@@ -74,8 +76,7 @@ def render_demo(*, size=320, slices=None, reference=True, renderer=None):
         ``panels`` (column ranges ``(x0, x1)`` of each panel; rows ``LABEL_HEIGHT`` to the end)
         and ``renders`` (the float RGBA renders, premultiplied).
     """
-    from slicer.model.camera import Camera
-    from slicer.model.options import Classification, Sampling
+    # deferred: the renderer loads moderngl and Numba; `slicer --help` imports this module
     from slicer.render.renderer import Renderer
 
     volume, tf = demo_scene()
@@ -106,12 +107,10 @@ def render_demo(*, size=320, slices=None, reference=True, renderer=None):
 
 def _compose(renders, labels, size):
     """The panels side by side under their labels: ``(pixels, column ranges)``."""
-    from PIL import Image, ImageDraw
-
     n = len(renders)
     canvas = Image.new("RGB", (n * size + (n - 1) * GAP, LABEL_HEIGHT + size), (40, 40, 40))
     draw = ImageDraw.Draw(canvas)
-    font = _font(13 if size >= 256 else 10)
+    font = label_font(13 if size >= 256 else 10)
     panels = []
     for k, (rgba, label) in enumerate(zip(renders, labels)):
         x0 = k * (size + GAP)
@@ -124,8 +123,6 @@ def _compose(renders, labels, size):
 
 def save_demo(path, *, size=320, slices=None, reference=True, force=False):
     """Render the demo and write it as a PNG (atomically); returns :func:`render_demo`'s info."""
-    from preint.atomic import check_writable
-
     check_writable(path, force=force)
     pixels, info = render_demo(size=size, slices=slices, reference=reference)
     image.save_png_pixels(path, pixels, force=force)

@@ -42,7 +42,7 @@ class ImGuiGL:
     """
 
     def __init__(self, ctx):
-        from imgui_bundle import imgui
+        from imgui_bundle import imgui  # deferred: the view extra
         self.imgui, self.ctx = imgui, ctx
         io = imgui.get_io()
         # No renderer_has_vtx_offset: every command's vtx_offset stays 0 (moderngl draws

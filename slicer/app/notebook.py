@@ -17,10 +17,15 @@ from __future__ import annotations
 import io
 from dataclasses import replace
 
-from preint.errors import InputError
+from PIL import Image as PILImage
 
+from preint.errors import InputError
+from preint.presets import get_preset, list_presets
+
+from slicer.app.viewer import ViewState
+from slicer.io.image import to_display
 from slicer.model.camera import Camera
-from slicer.model.options import METHODS
+from slicer.model.options import METHODS, split_options
 
 __all__ = ["show", "VolumeView", "WHEEL_PIXELS_PER_STEP"]
 
@@ -46,8 +51,7 @@ class VolumeView(_RFB or object):
     def __init__(self, volume, classification, sampling, *, size, background, renderer=None):
         _need_rfb()
         super().__init__(css_width=f"{size[0]}px", css_height=f"{size[1]}px")
-        from slicer.render.renderer import Renderer
-        from slicer.app.viewer import ViewState
+        from slicer.render.renderer import Renderer  # deferred: loads moderngl and Numba
         cam = Camera.fit(volume.extent, width=size[0], height=size[1], azimuth=30.0,
                          elevation=20.0, target=tuple(volume.center))
         self.volume, self.background = volume, background
@@ -79,15 +83,13 @@ class VolumeView(_RFB or object):
 
     def get_frame(self):
         """The current view as ``(H, W, 3)`` uint8 sRGB over the background."""
-        from slicer.io.image import to_display
         frame = self.renderer.render(self.volume, self.state.camera(), *self.state.frame_options())
         self.last_info = frame.info
         return to_display(frame.image, background=self.background)
 
     def snapshot(self, pixel_ratio=None):
         """Render now; a PNG display object of the view (works without a browser)."""
-        from IPython.display import Image
-        from PIL import Image as PILImage
+        from IPython.display import Image  # deferred: the notebook extra
         pixels = self.get_frame()
         self._rfb_last_frame = pixels
         buf = io.BytesIO()
@@ -134,9 +136,7 @@ def show(volume, tf, *, size=(320, 240), background=(0.0, 0.0, 0.0), presets=Non
         :class:`VolumeView` (``.view.snapshot()`` for a picture).
     """
     _need_rfb()
-    import ipywidgets
-    from preint.presets import get_preset, list_presets
-    from slicer.model.options import split_options
+    import ipywidgets  # deferred: the notebook extra
     names = sorted(presets or list_presets())
     start = tf if isinstance(tf, str) else None
     tf = get_preset(tf) if isinstance(tf, str) else tf

@@ -32,9 +32,14 @@ from dataclasses import replace
 
 import numpy as np
 
+from preint.atomic import check_writable
 from preint.errors import InputError
 
+from slicer.app.picking import scalar_at_pixel
+from slicer.app.viewer_ui import PanelHost
+from slicer.io.image import save_png_pixels
 from slicer.model.camera import PATIENT_FRAME, VIEWS, Camera
+from slicer.model.lighting import Lighting
 from slicer.model.options import Classification, Clipping, Isosurfaces, Sampling
 
 __all__ = ["ViewState", "Viewer", "run_viewer", "parse_script",
@@ -98,7 +103,6 @@ class ViewState:
         self._data_range = data_range
         self._before_iso = "over" if sampling.compositing == "iso" else sampling.compositing
         # What "l" switches on: the given lighting, else the defaults.
-        from slicer.model.lighting import Lighting
         self._lighting = classification.lighting or Lighting()
         #: The "k" clip plane ``(nx, ny, nz, d)`` (world, keeps ``n . p >= d``), or None.
         self.clip_plane = None
@@ -339,7 +343,7 @@ _GLFW_ERRORS = []
 
 def _import_glfw():
     try:
-        import glfw
+        import glfw  # deferred: the view extra
     except ImportError:
         raise InputError("the viewer needs glfw; install it with `pip install preint-slicer[view]` "
                          "(or `pip install glfw`)") from None
@@ -378,9 +382,10 @@ class Viewer:
     def __init__(self, volume, classification, sampling=Sampling(), *, camera,
                  background=(0.0, 0.0, 0.0), zoom=1.0, visible=True, panels=False):
         glfw = self._glfw = _import_glfw()
+        # deferred: moderngl and Numba load only when a window opens, not for `slicer --help`
         from slicer.gl.context import ContextError, create_window_context
-        from slicer.gl.glsl import program_sources
-        from slicer.render.renderer import Renderer
+        from slicer.gl.glsl import program_sources  # deferred: imports moderngl
+        from slicer.render.renderer import Renderer  # deferred: imports moderngl and Numba
 
         self.volume = volume
         self.state = ViewState(volume.extent, camera, sampling, classification, zoom=zoom,
@@ -490,7 +495,6 @@ class Viewer:
         info = self._frame_info
         if info is None or not self.state.sampling.classifies:
             return
-        from slicer.app.picking import scalar_at_pixel
         self.readout["cursor_scalar"] = scalar_at_pixel(
             self.volume, self.state.camera(), x, y, tf=self.state.classification.tf,
             scalar_range=info.scalar_range)
@@ -547,8 +551,6 @@ class Viewer:
         return np.frombuffer(data, dtype=np.uint8).reshape(height, width, 3)[::-1].copy()
 
     def save_screenshot(self, path, *, force=False):
-        from slicer.io.image import save_png_pixels
-
         return save_png_pixels(path, self.screenshot(), force=force)
 
     # -- loops ------------------------------------------------------------------------------
@@ -650,11 +652,10 @@ class Viewer:
 
 def _panel_host(ctx, volume, state, camera):
     try:
-        import imgui_bundle  # noqa: F401
+        import imgui_bundle  # noqa: F401  # deferred: the view extra, optional
     except ImportError:
         raise InputError("the viewer's panels need imgui-bundle; install it with `pip install "
                          "preint-slicer[view]`, or pass --no-panels") from None
-    from slicer.app.viewer_ui import PanelHost
     return PanelHost(ctx, volume, state, (camera.width, camera.height))
 
 
@@ -669,8 +670,6 @@ def run_viewer(volume, classification, sampling, *, camera, background=(0.0, 0.0
     panels = run.get("panels", False)
     events = parse_script(script)  # validate before opening a window
     if screenshot is not None and frames is not None:
-        from preint.atomic import check_writable
-
         check_writable(screenshot, force=force)
     # Always a visible window: an unmapped window's pixels are undefined, so screenshots of
     # scripted runs (under Xvfb in the tests) need it shown.

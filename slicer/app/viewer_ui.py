@@ -17,12 +17,17 @@ deletes —, the selected point's colour, presets, load/save in every TF format
 """
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import numpy as np
 
 from preint.errors import InputError
+from preint.presets import get_preset, list_presets
+from preint.tfio import load_tf, save_tf
+from preint.transfer import resolve_domain
 
+from slicer.app.tfedit import TFEditor, histogram
 from slicer.model.options import COMPOSITING, METHODS, SLICINGS
 
 __all__ = ["ViewerUI", "PanelHost", "editable_tf", "TF_PANEL_HEIGHT", "CANVAS_HEIGHT", "srgb_bytes"]
@@ -51,14 +56,13 @@ class ViewerUI:
     """
 
     def __init__(self, state, editor, size):
-        from imgui_bundle import imgui
+        from imgui_bundle import imgui  # deferred: the view extra
         self.imgui, self.state, self.editor = imgui, state, editor
         self.width, self.height = size
         self.path = ""
         self.message = ""
         self.readout = {}
         self._preset = 0
-        from preint.presets import list_presets
         self.presets = sorted(list_presets())
 
     def draw(self):
@@ -230,14 +234,12 @@ class ViewerUI:
         changed, self._preset = imgui.combo("##preset", self._preset, self.presets)
         imgui.same_line()
         if imgui.button("preset"):
-            from preint.presets import get_preset
             self._load(lambda: get_preset(self.presets[self._preset]))
         imgui.same_line()
         imgui.set_next_item_width(max(80.0, imgui.get_content_region_avail().x - 100))
         _, self.path = imgui.input_text("##path", self.path)
         imgui.same_line()
         if imgui.button("load"):
-            from preint.tfio import load_tf
             self._load(lambda: load_tf(self.path))
         imgui.same_line()
         if imgui.button("save"):
@@ -249,7 +251,6 @@ class ViewerUI:
         try:
             tf = make()
             if tf.domain_units != "data":
-                from preint.transfer import resolve_domain
                 raise InputError(f"{tf.name or 'this TF'} has a percentile domain; resolve it to data "
                                  f"units first ({resolve_domain.__name__})")
             self.editor.load(tf)
@@ -259,7 +260,6 @@ class ViewerUI:
 
     def save(self, path):
         """Write the edited TF to ``path`` (format from the suffix, :func:`preint.tfio.save_tf`)."""
-        from preint.tfio import save_tf
         try:
             save_tf(self.editor.transfer_function(), path, force=True, unit_distance=self.editor.unit_distance)
             self.message = f"saved {path}"
@@ -296,10 +296,9 @@ class PanelHost:
     """
 
     def __init__(self, ctx, volume, state, size):
-        from imgui_bundle import imgui
+        from imgui_bundle import imgui  # deferred: the view extra
 
-        from slicer.app.imgui_gl import ImGuiGL
-        from slicer.app.tfedit import TFEditor, histogram
+        from slicer.app.imgui_gl import ImGuiGL  # deferred: imports moderngl
         self.imgui, self.state = imgui, state
         self.context = imgui.create_context()
         io = imgui.get_io()
@@ -343,7 +342,6 @@ class PanelHost:
     # -- frames -----------------------------------------------------------------------------
     def build(self, readout):
         """This frame's panels (``readout``: the last frame's numbers); True if the volume changed."""
-        import time
         imgui, io = self.imgui, self.imgui.get_io()
         now = time.perf_counter()
         io.delta_time = 1 / 60 if self._time is None else max(now - self._time, 1e-4)
