@@ -22,22 +22,30 @@ import subprocess
 import sys
 import time
 
+# The worker runs this file against either checkout (PYTHONPATH), so only names that old
+# checkouts have too: the package's Camera (slicer.camera in the oldest), slicer.options.
+try:
+    from slicer import Camera
+except ImportError:
+    from slicer.camera import Camera
+try:
+    from slicer.options import split_options
+except ImportError:                             # the keyword API before the option objects
+    split_options = None
+
 CASES = [f"{s}/{m}/{n}" for s in ("3d", "2d") for m in ("preint", "riemann") for n in (64, 128)]
 
 
 def worker():
     """Render the case named on each stdin line; print its wall time in ms."""
+    # deferred: moderngl (the checkout's renderer), in the workers only
     from benchmarks.bench_render import make_tf, make_volume
-    from slicer.model.camera import Camera
-    import slicer.render.renderer as renderer_module
+    # deferred: moderngl; slicer.renderer is the public path, which old checkouts have too
+    import slicer.renderer as renderer_module
 
     vol, tf = make_volume(128), make_tf()
     cam = Camera.fit(vol.extent, width=256, height=256, azimuth=30.0, elevation=20.0)
     renderer = renderer_module.Renderer()
-    try:
-        from slicer.model.options import split_options
-    except ImportError:                         # the keyword API before the option objects
-        split_options = None
     prepared = {}
     print("ready", flush=True)
     for line in sys.stdin:
