@@ -70,12 +70,13 @@ def jsonable(value):
 
 
 def _versions():
-    import numba
+    import numba  # deferred: Numba, for the run record only
     return {"python": platform.python_version(), "numpy": np.__version__, "numba": numba.__version__}
 
 
 def _speed(quick, progress):
     """Table-baking and frame-time benchmarks, each in its own try: one failing keeps the other."""
+    # deferred: moderngl and Numba, for the speed run only (--help and --report-only load no GL)
     from . import bench_interactive, bench_render, bench_tables
 
     out = {}

@@ -38,18 +38,18 @@ from slicer.plan.adaptive import brick_steps
 from slicer.model.camera import Camera
 from slicer.model.options import Classification, Sampling
 from slicer.render.renderer import Renderer
+from slicer.io.readers import load_volume
+from slicer.io.synthetic import ct_head
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "adaptive.json"
 
 
 def _scenes(args):
-    from slicer.io.synthetic import ct_head
     shape = (64, 64, 28) if args.quick else (256, 256, 110)
     head = ct_head(shape=shape)
     scenes = [(f"ct_head {shape[0]}x{shape[1]}x{shape[2]}", head, p) for p in ("ct-bone", "ct-skin")]
     path = data_dir() / "mri_t1_small.nii.gz"
     if not args.no_mri and not args.quick and path.exists():
-        from slicer.io.readers import load_volume
         scenes.append(("mri_t1_small", load_volume(path), "mri-t1"))
     return scenes
 

@@ -48,6 +48,7 @@ from slicer.plan.bricks import BrickCache, empty_bricks, plan_bricks
 from slicer.model.camera import Camera
 from slicer.model.options import Classification, Sampling, sized_classification
 from slicer.render.renderer import Renderer
+from slicer.plan.frameplan import plan
 
 from .vtk_raycast import load_source, vtk_scenes
 
@@ -63,7 +64,6 @@ SWEEP_SIZES = (16, 32, 64)
 
 def plane_area(volume, camera, sampling, classification, value_range):
     """Projected area of the plane polygons a frame draws, pixels (GL-free; termination shades fewer)."""
-    from slicer.plan.frameplan import plan
     drawn = replace(sampling, compositing="under") if sampling.termination else sampling
     fp = plan(volume, camera, drawn, classification)
     if sampling.bricks is not None:
@@ -213,9 +213,9 @@ def skip_update_ms(n_bricks=4096, repeats=200):
 
 
 def plot(rows, path):
-    import matplotlib
+    import matplotlib  # deferred: matplotlib is an optional extra (bench)
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib is an optional extra (bench)
     labels = list(dict.fromkeys((r["volume"], r["preset"], r["view"]) for r in rows))
     configs = list(dict.fromkeys(r["config"] for r in rows))
     fig, axes = plt.subplots(2, 1, figsize=(max(9, 0.55 * len(labels)), 7), sharex=True)

@@ -23,6 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+from preint import get_preset
+from slicer.io.synthetic import ct_head
+from slicer.model.camera import Camera
+from slicer.model.lighting import Lighting
+from slicer.model.options import Classification, Sampling
+
 from .records import run_record, write_json
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "cubic_stream.json"
@@ -48,12 +54,7 @@ def _stream_stats(frame):
 
 def measure(*, size=256, rounds=3, filt="cubic"):
     """``{lighting: {setting: {...}}}`` (see the module docstring)."""
-    from preint import get_preset
-    from slicer.model.camera import Camera
-    from slicer.model.lighting import Lighting
-    from slicer.model.options import Classification, Sampling
-    from slicer.render.renderer import Renderer
-    from slicer.io.synthetic import ct_head
+    from slicer.render.renderer import Renderer  # deferred: moderngl, only when measuring frames
 
     vol = ct_head(shape=(256, 256, 110))
     cam = Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0, target=vol.center)

@@ -38,12 +38,19 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from preint import get_preset  # noqa: E402
+from slicer.io.readers import load_volume  # noqa: E402
+from slicer.io.synthetic import ct_head  # noqa: E402
+from slicer.model.camera import Camera  # noqa: E402
+from slicer.model.options import Classification, Sampling  # noqa: E402
+from slicer.render import distributed as sd  # noqa: E402
+from slicer.render.distributed import volume_file  # noqa: E402
+
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "distributed.json"
 
 
 def make_volume(path, n):
     """The CT phantom at ``n // 2`` nodes, upsampled to ``2 (n // 2) - 1`` per axis into ``path`` (.npy)."""
-    from slicer.io.synthetic import ct_head
     base = ct_head(shape=(n // 2,) * 3)
     a = base.data.astype(np.float32)
     m = 2 * a.shape[0] - 1
@@ -75,11 +82,6 @@ def make_volume(path, n):
 
 
 def _scene(path, spacing, image):
-    from preint import get_preset
-    from slicer.model.camera import Camera
-    from slicer.render.distributed import volume_file
-    from slicer.model.options import Classification, Sampling
-    from slicer.io.readers import load_volume
     volume = load_volume(path, spacing=spacing)
     camera = Camera.fit(volume.extent, width=image[0], height=image[1], azimuth=35.0, elevation=25.0,
                         target=volume.center)
@@ -88,8 +90,7 @@ def _scene(path, spacing, image):
 
 
 def _cluster_run(workers, scene, blocks, frames, texture):
-    import distributed
-    from slicer.render import distributed as sd
+    import distributed  # deferred: the optional distributed extra
     source, camera, cls, sampling = scene
     kw = dict(client=None, blocks=blocks, block_texture=texture)
     with sd.local_cluster(workers) as cluster, distributed.Client(cluster) as client:
@@ -142,7 +143,7 @@ def _cluster_run(workers, scene, blocks, frames, texture):
 
 
 def _baseline(volume, camera, cls, sampling, frames):
-    from slicer.render.renderer import Renderer
+    from slicer.render.renderer import Renderer  # deferred: moderngl, for the single-process baseline
     with Renderer() as r:
         r.render(volume, camera, cls, sampling)
         times, cpu = [], []

@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from benchmarks import metrics
 from preint.transfer import TransferFunction
@@ -40,6 +41,7 @@ from slicer.model.options import FILTERS, Classification, Sampling
 from slicer.reference.rays import render_reference
 from slicer.render.renderer import Renderer
 from slicer.model.volume import Volume
+from slicer.io.readers import load_volume
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "filter.json"
 MRI = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "mri_t1_small.nii.gz"
@@ -130,7 +132,6 @@ def terrace_measures(image, period_px):
 
 
 def terracing(renderer, quick, images=None):
-    from slicer.io.readers import load_volume
     if not MRI.exists():
         return {"skipped": f"{MRI} not found"}
     vol = load_volume(str(MRI))
@@ -158,7 +159,6 @@ def terracing(renderer, quick, images=None):
 
 def save_pictures(shots, folder):
     """``filter_linear_vs_cubic.png`` (lit) and ``..._unlit.png``: linear | cubic | bspline."""
-    from PIL import Image
     folder.mkdir(parents=True, exist_ok=True)
     for name, suffix in (("lit surface", ""), ("unlit mri-t1", "_unlit")):
         row = np.concatenate([shots[(name, f)] for f in FILTERS], axis=1)
@@ -169,7 +169,6 @@ def save_pictures(shots, folder):
 
 
 def cost(renderer, quick):
-    from slicer.io.readers import load_volume
     vol = load_volume(str(MRI)) if MRI.exists() else gaussians((1.0, 1.0, 3.0))
     size = 256 if quick else 512
     repeats = 3 if quick else 5

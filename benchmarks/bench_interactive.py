@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from dataclasses import replace
@@ -39,6 +40,8 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.bench_render import make_volume
+from preint.rebake import LiveTable
+from preint.table import bake_arrays, bake_lit_arrays
 from preint.transfer import TransferFunction
 from slicer.model.camera import Camera
 from slicer.gl.context import context_info
@@ -109,8 +112,6 @@ def _narrow_tfs(tf, repeats):
 
 def kernel_times(*, n=256, length_samples=32, repeats=5):
     """Re-bake vs full bake, table work only (see the module docstring)."""
-    from preint.rebake import LiveTable
-    from preint.table import bake_arrays, bake_lit_arrays
     lengths = np.linspace(1 / length_samples, 1, length_samples)
     rows = []
     for lit in (False, True):
@@ -195,7 +196,6 @@ def _print_kernel(rows):
 
 
 def _kernel_main(args):
-    import os
     res = {"kernel": kernel_times(), "load_average": list(os.getloadavg()), "cpu_count": os.cpu_count()}
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -33,6 +33,7 @@ from slicer import Camera, Classification, Isosurfaces, Lighting, Sampling, Volu
 from slicer.reference.rays import reference_iso
 from slicer.render.renderer import Renderer
 from slicer.io.synthetic import ct_head
+from slicer.gl.context import create_context
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "iso.json"
 HIT_MAIN = (Path(__file__).resolve().parent / "shaders" / "iso_hit_main.glsl").read_text()
@@ -123,7 +124,6 @@ def frame_cost(quick=False, repeats=3):
 
 
 def run(quick=False):
-    from slicer.gl.context import create_context
     ctx = create_context()
     renderer_name = ctx.info.get("GL_RENDERER", "?")
     ctx.release()

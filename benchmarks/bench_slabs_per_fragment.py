@@ -25,6 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
+from preint import get_preset
+from slicer.io.synthetic import ct_head
+from slicer.model.camera import Camera
+from slicer.model.options import Classification, Sampling
+
+from .plots import pyplot, save_figure
 from .records import run_record, write_json
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "slabs_per_fragment.json"
@@ -39,11 +45,7 @@ METHODS = {
 
 def scenes(size):
     """``[(name, volume, camera, classification, slices)]`` (the MRI scene only where its file is)."""
-    from preint import get_preset
-    from slicer.model.camera import Camera
-    from slicer.model.options import Classification
-    from slicer.io.synthetic import ct_head
-    from . import suite
+    from . import suite  # deferred: Numba (benchmarks.suite's CPU reference)
 
     ct = ct_head(shape=(256, 256, 110))
     out = [("ct_head ct-bone", ct, Camera.fit(ct.extent, width=size, height=size, azimuth=35.0,
@@ -68,8 +70,7 @@ def _frame(renderer, volume, camera, cls, sampling):
 
 def measure_scene(volume, camera, cls, slices, *, rounds=3, counts=COUNTS):
     """``{method: {n: {"ms", "ratio", "err", "fragments"}}}`` of one scene (module docstring)."""
-    from slicer.model.options import Sampling
-    from slicer.render.renderer import Renderer
+    from slicer.render.renderer import Renderer  # deferred: moderngl, only when measuring frames
 
     settings = {(m, n): Sampling(slices=slices, slabs_per_fragment=n, **extra)
                 for m, extra in METHODS.items() for n in counts}
@@ -97,7 +98,6 @@ def measure_scene(volume, camera, cls, slices, *, rounds=3, counts=COUNTS):
 
 def plot(res, path):
     """Frame time against slabs per fragment, one panel per scene."""
-    from .plots import pyplot, save_figure
     plt = pyplot()
     names = list(res)
     fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4), squeeze=False)

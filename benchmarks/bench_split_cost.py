@@ -93,7 +93,7 @@ SCENES = {"mri": ("mri_t1_small", "smooth", "oblique-30", 96),
 
 def scene(name):
     """``(volume, camera, tf)`` of a :data:`SCENES` entry (the suite's datasets and TFs)."""
-    from . import suite
+    from . import suite  # deferred: Numba (benchmarks.suite's CPU reference)
     dataset, label, view, size = SCENES[name]
     vols = [(v, f) for v, f in suite.datasets(suite.config(False))[0] if v.name == dataset]
     vol, family = vols[0]
@@ -102,7 +102,7 @@ def scene(name):
 
 
 def measure(name, *, slices=(8, 64), rounds=7):
-    from slicer.render.renderer import Renderer, render
+    from slicer.render.renderer import Renderer, render  # deferred: moderngl, only when measuring frames
 
     vol, cam, tf = scene(name)
     renderers = {v: Renderer(fragment_main=main) for v, (_, main) in VARIANTS.items()}

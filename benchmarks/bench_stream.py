@@ -32,6 +32,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
+
+import slicer
+from preint.transfer import TransferFunction
+from slicer.model.camera import Camera
+from slicer.model.options import Classification, Sampling
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "stream.json"
 GIB = 2 ** 30
@@ -95,7 +101,6 @@ def write_volume(path, n):
 
 
 def _tf():
-    from preint.transfer import TransferFunction
     return TransferFunction([0.0, 80.0, 140.0, 255.0],
                             [[0, 0, 0], [0.9, 0.6, 0.3], [1.0, 0.9, 0.7], [1, 1, 1]],
                             [0.0, 0.0, 0.05, 0.2], name="stream-bench")
@@ -116,9 +121,6 @@ def _frame_record(frame, seconds):
 
 def render_frames(path, *, budget, size, rate):
     """Load the memory map, render 3 frames; ``(records, first image, volume facts)``."""
-    import slicer
-    from slicer.model.camera import Camera
-    from slicer.model.options import Classification, Sampling
     vol = slicer.load_volume(path)
     base = vol.data
     while getattr(base, "base", None) is not None and not isinstance(base, np.memmap):
@@ -191,7 +193,6 @@ def main(argv=None):
 
 
 def _save_png(image, path):
-    from PIL import Image
     rgb = np.clip(image[..., :3] + (1 - image[..., 3:4]) * 0.0, 0, 1)
     Image.fromarray((rgb * 255 + 0.5).astype(np.uint8)).save(path)
 

@@ -37,6 +37,10 @@ from preint.quadrature import gauss_legendre01
 from preint.table import bake_arrays
 from preint.transfer import TransferFunction
 from slicer.gl.gpu import depth_texels
+from slicer.model.camera import Camera
+from slicer.model.volume import Volume
+from slicer.reference.rays import render_reference
+from slicer.render.renderer import Renderer, render
 
 __all__ = ["transfer_functions", "narrow_peak", "segment_integral", "lookup", "lookup_errors",
            "render_errors", "main"]
@@ -195,7 +199,6 @@ VIEWS = (("axis", {}), ("oblique-30-20", {"azimuth": 30, "elevation": 20}),
 
 def linear_volume(n=(17, 15, 13), spacing=(1.0, 1.2, 0.9), g=(0.3, -0.25, 0.31)):
     """The field linear in world space of tests/test_table_error.py (inside (0, 1))."""
-    from slicer.model.volume import Volume
     axes = [np.arange(k) * s - 0.5 * (k - 1) * s for k, s in zip(n, spacing)]
     x, y, z = np.meshgrid(*axes, indexing="ij")
     f = 0.5 + (g[0] * x + g[1] * y + g[2] * z) / max((k - 1) * s for k, s in zip(n, spacing))
@@ -204,10 +207,6 @@ def linear_volume(n=(17, 15, 13), spacing=(1.0, 1.2, 0.9), g=(0.3, -0.25, 0.31))
 
 def render_errors(tf, *, settings, slices=(2, 5, 16, 64), size=32, views=VIEWS, renderer=None):
     """Max abs render error of the linear field per (table size, lengths, view, slices)."""
-    from slicer.model.camera import Camera
-    from slicer.reference.rays import render_reference
-    from slicer.render.renderer import render
-
     vol = linear_volume()
     rows = []
     scenes = []
@@ -227,9 +226,9 @@ def render_errors(tf, *, settings, slices=(2, 5, 16, 64), size=32, views=VIEWS, 
 def plot(res, path):
     """Max abs lookup error against table size (index part) and length count (length part)."""
     try:
-        import matplotlib
+        import matplotlib  # deferred: matplotlib is an optional extra (bench)
         matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # deferred: matplotlib is an optional extra (bench)
     except ImportError:
         return None
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
@@ -278,7 +277,6 @@ def main(argv=None):
            "queries": 2000 if args.quick else 20000, "tfs": {}}
     renderer = None
     if not args.no_render:
-        from slicer.render.renderer import Renderer
         renderer = Renderer()
     try:
         for label, tf in transfer_functions().items():

@@ -39,6 +39,7 @@ import sys
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from preint import kernels
@@ -93,7 +94,7 @@ def vtk_table(colors, tau, lengths_count, d_max, *, incremental):
     Returns (rgba (lengths_count, n, n, 4) float32 for length indices 1..lengths_count,
     their lengths (float64), seconds spent in Initialize).
     """
-    import vtk
+    import vtk  # deferred: vtk is an optional extra
 
     n = tau.shape[0]
     s = np.linspace(0.0, 1.0, n)
@@ -152,8 +153,6 @@ def vtk_table(colors, tau, lengths_count, d_max, *, incremental):
 @contextlib.contextmanager
 def one_thread():
     """Run Numba kernels on one thread: steady on a shared machine, and like for like with VTK."""
-    import numba
-
     before = numba.get_num_threads()
     numba.set_num_threads(1)
     try:
@@ -164,6 +163,7 @@ def one_thread():
 
 def _vtk_available():
     try:
+        # deferred: vtk is an optional extra
         import vtk  # noqa: F401
     except ImportError:
         return False
@@ -175,7 +175,6 @@ def _vtk_available():
 def run(quick: bool = False) -> dict:
     """Run every measurement; returns a JSON-ready dict (see the module docstring)."""
     reps = 5 if quick else 15
-    import numba
 
     res = {"quick": quick, "cpu_threads": numba.get_num_threads()}
     cache_dir = Path(kernels.__file__).parent / "__pycache__"

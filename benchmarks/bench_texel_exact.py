@@ -20,13 +20,18 @@ from pathlib import Path
 
 import numpy as np
 
+from preint import get_preset
+from slicer.io.synthetic import ct_head
+from slicer.model.camera import Camera
+from slicer.model.lighting import Lighting
+from slicer.model.options import Classification, Sampling
+
 from .records import run_record, write_json
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "texel_exact.json"
 
 
 def _settings(budget):
-    from slicer.model.options import Sampling
     # One slab per fragment throughout, as texel_exact draws: the ratios are texel_exact's.
     one = {"bricks": 32, "slabs_per_fragment": 1}
     return {
@@ -39,12 +44,7 @@ def _settings(budget):
 
 def measure(*, size=512, rounds=5):
     """``{lighting: {setting: {"ms": median, "err_vs_memory": max abs}}}`` (see the module docstring)."""
-    from preint import get_preset
-    from slicer.model.camera import Camera
-    from slicer.model.lighting import Lighting
-    from slicer.model.options import Classification
-    from slicer.render.renderer import Renderer
-    from slicer.io.synthetic import ct_head
+    from slicer.render.renderer import Renderer  # deferred: moderngl, only when measuring frames
 
     vol = ct_head(shape=(256, 256, 110))
     cam = Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0,

@@ -21,7 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
+from preint import get_preset
+from slicer.model.camera import Camera
+
+from .plots import image_grid
 from .records import run_record, write_json
+from .vtk_raycast import load_source, vtk_images
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "vtk_agreement.json"
 #: (name, source for benchmarks.vtk_raycast.load_source, preset, camera keywords)
@@ -53,13 +58,13 @@ def metrics(image, reference):
 def _source(source):
     if source[0] != "file":
         return source
-    from .suite import data_dir
+    from .suite import data_dir  # deferred: Numba (benchmarks.suite's CPU reference)
     path = data_dir() / source[1]
     return ("file", str(path)) if path.is_file() else None
 
 
 def _ours(volume, camera, tf, value_range):
-    from slicer.render.renderer import Renderer, render
+    from slicer.render.renderer import Renderer, render  # deferred: moderngl, only when measuring frames
     out = {}
     with Renderer() as r:
         for name, kw in OURS.items():
@@ -72,11 +77,8 @@ def _ours(volume, camera, tf, value_range):
 
 def scenario(name, source, preset, view, size):
     """One scenario's record and its images (``{label: RGBA}``, the reference under "reference")."""
-    from preint import get_preset
-    from slicer.model.camera import Camera
-    from slicer.reference.rays import render_reference
+    from slicer.reference.rays import render_reference  # deferred: Numba (the CPU reference)
 
-    from .vtk_raycast import load_source, vtk_images
     vol = load_source(source)
     cam = Camera.fit(vol.extent, width=size, height=size, target=vol.center, **view)
     tf = get_preset(preset)
@@ -103,7 +105,6 @@ def scenario(name, source, preset, view, size):
 
 
 def _picture(images, path):
-    from .plots import image_grid
     ref = images["reference"]
     # VTK's alpha read-back is not part of the comparison: show its colour with our alpha.
     shown = {k: np.concatenate([v[..., :3], ref[..., 3:]], -1) for k, v in images.items()
@@ -117,6 +118,7 @@ def main(argv=None):
     p.add_argument("--size", type=int, default=128, help="image width = height, pixels")
     args = p.parse_args(argv)
     try:
+        # deferred: vtk is an optional extra
         import vtk  # noqa: F401
     except ImportError:
         raise SystemExit("bench_vtk_agreement needs VTK: pip install vtk")
@@ -131,7 +133,7 @@ def main(argv=None):
         out.append(rec)
         _picture(images, Path(args.json).with_name(f"vtk_agreement_{name}.png"))
         print(name, {k: round(v["psnr"], 1) for k, v in rec["renders"].items()}, flush=True)
-    import vtk
+    import vtk  # deferred: vtk is an optional extra
     res = run_record("bench_vtk_agreement", argv, t0, vtk=vtk.vtkVersion.GetVTKVersion(),
                      scenarios=out, skipped=skipped)
     write_json(args.json, res)

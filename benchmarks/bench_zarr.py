@@ -34,11 +34,23 @@ import argparse
 import json
 import math
 import platform
+import shutil
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from preint import get_preset
+from slicer.io.readers.zarr_files import CountingStore, read_zarr
+from slicer.io.synthetic import ct_head
+from slicer.model.camera import Camera
+from slicer.model.lazy import CHUNK_CACHE_BYTES
+from slicer.model.options import Classification, Sampling
+from slicer.model.volume import Volume, read_block
+from slicer.plan.bricks import apron_nodes, brick_grid, visibility_order
+from slicer.plan.frameplan import box_view
+from slicer.plan.lod import level_volume, pixel_size
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "zarr.json"
 #: The volume drawn 1x, 4x and 8x smaller than fitting the image.
@@ -48,9 +60,8 @@ LARGE_ZOOMS = (4.0, 2.0, 1.0)
 
 
 def _store(path, *, read_only=True):
-    from zarr.storage import LocalStore
+    from zarr.storage import LocalStore  # deferred: zarr is an optional extra
 
-    from slicer.io.readers.zarr_files import CountingStore
     return CountingStore(LocalStore(str(path), read_only=read_only))
 
 
@@ -73,12 +84,6 @@ def amplification(path, volume, brick, chunk, apron, cache_bytes=0):
     ``cache_bytes``: the LazyArray's decoded-chunk LRU cache (0: none, each block read
     straight from the store).  Returns the byte counts.
     """
-    from slicer.plan.bricks import brick_grid, visibility_order
-    from slicer.model.camera import Camera
-    from slicer.plan.frameplan import box_view
-    from slicer.io.readers.zarr_files import read_zarr
-    from slicer.model.volume import read_block
-
     store = _store(path)
     lazy = read_zarr(store, spacing=volume.spacing)
     lazy.data.cache_bytes = int(cache_bytes)
@@ -108,7 +113,7 @@ def amplification(path, volume, brick, chunk, apron, cache_bytes=0):
 
 
 def _write_pyramid(path, volume, chunk):
-    import zarr
+    import zarr  # deferred: zarr is an optional extra
 
     g = zarr.open_group(str(path), mode="w")
     datasets, level = [], volume
@@ -125,12 +130,7 @@ def _write_pyramid(path, volume, chunk):
 
 def lod_frames(path, size=512, render_size=256):
     """Level chosen and bytes read per zoom-out factor (:data:`ZOOMS_OUT`) for a ``size``-pixel image."""
-    from preint import get_preset
-    from slicer.model.camera import Camera
-    from slicer.plan.lod import pixel_size
-    from slicer.model.options import Classification, Sampling
-    from slicer.io.readers.zarr_files import read_zarr
-    from slicer.render.renderer import Renderer
+    from slicer.render.renderer import Renderer  # deferred: moderngl, only when measuring frames
 
     store = _store(path)
     pyr = read_zarr(store)
@@ -173,7 +173,7 @@ def write_large(path, n, chunk=64, levels=4):
     Level k samples the same function at its own nodes (spacing 2^k, NGFF half-voxel
     translation), so no level is read back to make the next.  Returns seconds per level.
     """
-    import zarr
+    import zarr  # deferred: zarr is an optional extra
 
     g = zarr.open_group(str(path), mode="w")
     datasets, seconds = [], []
@@ -199,11 +199,7 @@ def large_case(tmp, n, draw_max_nodes=512 ** 3):
     """Write the n^3 pyramid, open it (metadata only) and draw three zooms; levels over
     ``draw_max_nodes`` nodes are chosen but not drawn (a 2048^3 level 0 is 8 GiB: one texture
     cannot hold it, and llvmpipe on 2 shared cores would take minutes for 1024^3)."""
-    from slicer.model.camera import Camera
-    from slicer.plan.lod import level_volume, pixel_size
-    from slicer.model.options import Classification, Sampling
-    from slicer.io.readers.zarr_files import read_zarr
-    from slicer.render.renderer import Renderer
+    from slicer.render.renderer import Renderer  # deferred: moderngl, only when measuring frames
 
     path = Path(tmp) / "large.zarr"
     written = write_large(path, n)
@@ -237,7 +233,6 @@ def large_case(tmp, n, draw_max_nodes=512 ** 3):
 
 
 def _tf_u8():
-    from preint import get_preset
     return get_preset("ct-bone").with_domain(0, 255)
 
 
@@ -255,14 +250,10 @@ def main(argv=None):
     ap.add_argument("--tmp", default=None, help="folder for the large pyramid (default: the system's)")
     args = ap.parse_args(argv)
 
-    import zarr
+    import zarr  # deferred: zarr is an optional extra
 
     if args.large:
         return _main_large(args)
-    from slicer.plan.bricks import apron_nodes
-    from slicer.model.lazy import CHUNK_CACHE_BYTES
-    from slicer.io.synthetic import ct_head
-    from slicer.model.volume import Volume
 
     ct = ct_head(shape=tuple(args.shape))
     volume = Volume(np.ascontiguousarray(ct.data), spacing=ct.spacing, name="ct_head")
@@ -310,8 +301,7 @@ def main(argv=None):
 
 def _main_large(args):
     """``--large N``: only the large pyramid, its JSON next to the default one (``zarr_large.json``)."""
-    import shutil
-    import zarr
+    import zarr  # deferred: zarr is an optional extra
 
     out = args.json if args.json != DEFAULT_JSON else DEFAULT_JSON.with_name("zarr_large.json")
     tmp = tempfile.mkdtemp(prefix="bench_zarr_large_", dir=args.tmp)
@@ -328,7 +318,7 @@ def _main_large(args):
 
 def _plain(path, volume, chunk, *, compressed):
     """A Zarr v3 array (not a group) of ``volume.data`` at ``path``."""
-    import zarr
+    import zarr  # deferred: zarr is an optional extra
 
     kwargs = {} if compressed else {"compressors": None}
     arr = zarr.create_array(str(path), shape=volume.data.shape, dtype=volume.data.dtype,

@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
+
 __all__ = ["SLICINGS", "methods_of", "large_size", "frame_ms", "equal_slice_rows",
            "equal_time_rows", "check_rows", "summary_rows", "plot_time_to_target", "write_report"]
 
@@ -328,12 +330,11 @@ def plot_time_to_target(res, path):
     Returns ``path``, or None without matplotlib.
     """
     try:
-        import matplotlib
+        import matplotlib  # deferred: matplotlib is an optional extra (bench)
         matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # deferred: matplotlib is an optional extra (bench)
     except ImportError:
         return None
-    import numpy as np
 
     size = large_size(res)
     key = "ms_large" if size else "ms"

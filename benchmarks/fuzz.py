@@ -37,6 +37,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
+
+import slicer
+import slicer.io.image
+from preint.errors import InputError
+from preint.png import encode
+from preint.tfio import load_tf, save_tf
+from preint.transfer import TransferFunction
+from slicer import Camera, Classification, Lighting, Renderer, Sampling, Volume, render
+from slicer.io.synthetic import marschner_lobb
 
 from .minc_files import minc1_bytes
 
@@ -89,8 +99,6 @@ def _readable(path):
             if not np.isfinite(arr).all():
                 return f"output {path.name} holds non-finite values"
         elif suffix in (".png", ".gif", ".apng"):
-            from PIL import Image
-
             with Image.open(path) as im:
                 im.load()
         elif suffix == ".npz":
@@ -197,7 +205,7 @@ def nrrd_bytes(directions="(0.5,0,0) (0,1,0) (0,0,2)", sizes=f"{NX} {NY} {NZ}", 
 
 def nifti_bytes(pixdim=(1.0, 1.0, 1.0), gz=False, kind="Nifti1Image"):
     """A NIfTI file's bytes (``kind="MGHImage"``: FreeSurfer MGH, whose pixdim stays 1)."""
-    import nibabel as nib
+    import nibabel as nib  # deferred: nibabel is an optional extra (io)
 
     img = getattr(nib, kind)(np.ascontiguousarray(coded().transpose(2, 1, 0)), np.eye(4))
     if kind == "Nifti1Image":
@@ -326,8 +334,6 @@ def render_argv(*extra, volume="synthetic:marschner_lobb", out="out.png", fast=T
 
 def tf_files():
     """Valid TF files of every format (bytes by name)."""
-    from preint.tfio import load_tf, save_tf
-
     files = {}
     with tempfile.TemporaryDirectory() as folder:
         for name, fmt in [("tf.json", "own"), ("pv.json", "paraview"), ("tf.1dt", "1dt"),
@@ -335,7 +341,6 @@ def tf_files():
             path = Path(folder) / name
             save_tf(load_tf("spikes"), path, format=fmt)
             files[name] = path.read_bytes()
-    from preint.png import encode
 
     ramp = np.linspace(0, 255, 64).astype(np.uint8)
     files["tf.png"] = encode(np.stack([ramp, ramp[::-1], ramp, ramp // 2], axis=-1)[None])   # opacity < 1
@@ -376,8 +381,7 @@ def tf_cases(rng, per_format):
 
 
 def table_files():
-    from preint.table import bake
-    from preint.tfio import load_tf
+    from preint.table import bake  # deferred: Numba (the table kernels)
 
     base = bake(load_tf("ramp"), size=16, length_range=(0.05, 0.5), num_lengths=4)
     with tempfile.TemporaryDirectory() as folder:
@@ -674,7 +678,7 @@ def _complete(folder, names):
         return False
     if any(n.endswith(".json") and n[:-5] not in data for n in names):
         return False                        # a sidecar whose data file never came
-    from preint.table import PreintTable
+    from preint.table import PreintTable  # deferred: Numba (the table kernels)
     for n in data:
         if n + ".json" in names:
             try:
@@ -776,8 +780,7 @@ def limit_cases(light):
     ]
     if light:
         return cases
-    from preint.table import bake
-    from preint.tfio import load_tf
+    from preint.table import bake  # deferred: Numba (the table kernels)
 
     def baked_4096(folder):
         bake(load_tf("ramp"), size=4096, length=0.05).save(folder / "big.npz")
@@ -824,13 +827,7 @@ def rss_bounded(limit):
 # -- API calls ----------------------------------------------------------------------------------------
 def api_calls():
     """(name, call) pairs of public functions with bad arguments: each must raise InputError."""
-    import slicer
-    import slicer.io.image
-    from preint.table import PreintTable, bake
-    from preint.tfio import load_tf
-    from preint.transfer import TransferFunction
-    from slicer import Camera, Classification, Lighting, Renderer, Sampling, Volume, render
-    from slicer.io.synthetic import marschner_lobb
+    from preint.table import PreintTable, bake  # deferred: Numba (the table kernels)
 
     vol, cam = marschner_lobb(9), Camera.fit((2, 2, 2), width=8, height=8)
     table = bake(load_tf("ramp"), size=8, length_range=(0.1, 1), num_lengths=4)
@@ -905,8 +902,6 @@ def api_calls():
 
 def api_case(name, call):
     def run(folder):
-        from preint.errors import InputError
-
         try:
             call()
         except InputError as exc:
@@ -929,9 +924,8 @@ def _rss():
 def leak_cases():
     def dropped(count, own_context):
         def run(folder):
-            from slicer import Camera, Classification, Renderer, Sampling
+            # deferred: moderngl, for this case's own context
             from slicer.gl.context import create_context
-            from slicer.io.synthetic import marschner_lobb
 
             vol, cam = marschner_lobb(17), Camera.fit((2, 2, 2), width=32, height=32)
             # A 256^2 x 32 table: 32 MiB each (table_size="auto" would bake spikes at 1024^2 x 8,
@@ -954,10 +948,6 @@ def leak_cases():
         return run
 
     def other_thread(folder):
-        from preint.errors import InputError
-        from slicer import Camera, Renderer, Sampling
-        from slicer.io.synthetic import marschner_lobb
-
         r, errors = Renderer(), []
 
         def work():
@@ -975,9 +965,6 @@ def leak_cases():
         return errors[0]
 
     def per_thread(folder):
-        from slicer import Camera, Renderer, Sampling
-        from slicer.io.synthetic import marschner_lobb
-
         results = []
 
         def work():

@@ -10,8 +10,10 @@ import math
 from pathlib import Path
 
 import numpy as np
+from PIL import Image, ImageDraw
 
 from preint.atomic import atomic_path
+from slicer.io.image import to_display
 
 __all__ = ["make_plots", "image_grid", "heat_colors", "pyplot", "save_figure"]
 
@@ -23,9 +25,9 @@ _STYLE = {"preint-3d": ("tab:blue", "-", "o"), "preint-2d": ("tab:cyan", "-", "s
 
 def pyplot():
     """``matplotlib.pyplot`` on the Agg backend; ImportError without matplotlib."""
-    import matplotlib
+    import matplotlib  # deferred: matplotlib is an optional extra (bench)
     matplotlib.use("Agg")  # files only: no display on CI or this machine
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: matplotlib is an optional extra (bench)
     return plt
 
 
@@ -228,10 +230,6 @@ def image_grid(grid, path, *, background=(1.0, 1.0, 1.0), vmax=None, scale=None)
     float
         The ``vmax`` used.
     """
-    from PIL import Image, ImageDraw
-
-    from slicer.io.image import to_display
-
     ref = np.asarray(grid["reference"], dtype=np.float64)
     errs = {m: np.abs(np.asarray(img, np.float64) - ref).max(axis=-1)
             for m, img in grid["renders"].items()}

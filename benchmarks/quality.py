@@ -151,7 +151,7 @@ def _render_records(renderer, volume, tf, camera, sampling, *, methods, table_si
     ref_image, ref_info = _reference(volume, camera, tf, table_size, scalar_range, reference, tol)
     base = _base_record(volume, tf, camera, view, table_size, ref_info)
     records = []
-    from slicer.render.renderer import Renderer, render  # GL only when rendering is asked for
+    from slicer.render.renderer import Renderer, render  # deferred: moderngl, only when rendering is asked for
 
     own = renderer is None
     if own:

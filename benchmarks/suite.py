@@ -45,7 +45,8 @@ from preint.presets import get_preset
 from preint.transfer import TransferFunction
 from slicer.model.camera import Camera
 from slicer.reference.rays import render_reference
-from slicer.io.synthetic import marschner_lobb
+from slicer.io.synthetic import ct_head, marschner_lobb
+from slicer.io.readers import load_volume
 
 from . import quality
 
@@ -135,7 +136,6 @@ def datasets(cfg, *, folder=None):
     out = [(marschner_lobb(41), "ml")]
     skipped = []
     if cfg.ct:
-        from slicer.io.synthetic import ct_head
         f = cfg.ct_factor
         ct = ct_head().downsample(f)
         ct.name = f"ct_head_ds{f}"          # a fresh Volume: naming it changes nothing else
@@ -150,7 +150,6 @@ def datasets(cfg, *, folder=None):
             skipped.append(f"{key}: {path} not found (set {DATA_ENV} to the folder holding {fname})")
             continue
         try:
-            from slicer.io.readers import load_volume
             vol = load_volume(path)
         except Exception as exc:  # nibabel missing or unreadable file: the suite goes on without it
             skipped.append(f"{key}: could not read {path}: {exc}")
@@ -215,7 +214,7 @@ def frame_time(renderer, volume, camera, tf, method, slices, *, repeats, table_s
         ``wall_ms`` (median wall clock), ``gpu_ms`` (median timer-query time or
         None), ``repeats``, ``slices`` (slabs drawn).
     """
-    from slicer.render.renderer import render
+    from slicer.render.renderer import render  # deferred: moderngl; --help and --report-only load no GL
 
     opts = frame_options(method, slices, table_size, scalar_range)
     render(volume, camera, tf, **opts, renderer=renderer).image
@@ -239,7 +238,7 @@ class Progress:
         self.enabled = enabled
         if enabled:
             try:
-                from tqdm import tqdm
+                from tqdm import tqdm  # deferred: tqdm is an optional extra (bench)
                 self._bar = tqdm(total=total, desc=desc, file=sys.stderr, leave=False)
             except ImportError:
                 pass
@@ -335,9 +334,10 @@ def headline_rows(records, frames, renderer, scenes, cfg, bar):
 
 def table_length_scaling(*, n=256, lengths=(8, 16, 32, 64), repeats=3):
     """Median exact bake time of an ``n``² × L table for each L, and the fitted exponent in L."""
+    # deferred: Numba table kernels, for the speed run only
     from preint.table import bake_arrays
 
-    from .bench_tables import make_tf, median_time
+    from .bench_tables import make_tf, median_time  # deferred: Numba, as above
 
     colors, tau = make_tf(n)
     times = []
@@ -364,8 +364,9 @@ def run_suite(cfg, *, folder=None, progress=True, keep_grid=True, only=None):
         ``grid`` (the images of the grid scenario, not JSON: reference and one
         render per method).
     """
+    # deferred: moderngl; --help and --report-only load no GL
     from slicer.gl.context import context_info
-    from slicer.render.renderer import Renderer, render
+    from slicer.render.renderer import Renderer, render  # deferred: moderngl, as above
 
     vols, skipped = datasets(cfg, folder=folder)
     if only is not None:

@@ -11,10 +11,18 @@ background: premultiplied, 8-bit precision), ``vtk_images`` in a spawned process
 """
 from __future__ import annotations
 
+import multiprocessing
 import statistics
 import time
 
 import numpy as np
+
+from preint import get_preset
+from slicer.io.readers import load_volume
+from slicer.io.synthetic import ct_head
+from slicer.model.camera import Camera
+from slicer.model.options import Classification, sized_classification
+from slicer.plan.frameplan import box_view
 
 __all__ = ["vtk_frame_ms", "vtk_frame_image", "vtk_cases", "vtk_scenes", "vtk_images",
            "load_source"]
@@ -23,8 +31,8 @@ _CACHE = {}
 
 
 def _image(volume):
-    import vtk
-    from vtk.util import numpy_support
+    import vtk  # deferred: vtk is an optional extra
+    from vtk.util import numpy_support  # deferred: vtk is an optional extra
     key = id(volume.data)
     if key not in _CACHE:
         img = vtk.vtkImageData()
@@ -39,7 +47,7 @@ def _image(volume):
 
 
 def _property(tf, n, value_range=None):
-    import vtk
+    import vtk  # deferred: vtk is an optional extra
     colors, tau = tf.sample(n)
     # The TF's samples sit at t = j / (n - 1) of the frame's scalar range (slicer's mapping).
     xs = tf.sample_positions(n) if value_range is None else np.linspace(*value_range, n)
@@ -57,7 +65,6 @@ def _property(tf, n, value_range=None):
 
 
 def _camera(ren, volume, camera):
-    from slicer.plan.frameplan import box_view
     view = box_view(volume, camera)
     right, up, back = view.basis
     cam = ren.GetActiveCamera()
@@ -74,9 +81,8 @@ def _camera(ren, volume, camera):
 
 def _scene(volume, camera, classification, sample_distance, value_range):
     """VTK's offscreen window and volume actor for the frame, rendered once."""
-    import vtk
+    import vtk  # deferred: vtk is an optional extra
 
-    from slicer.model.options import sized_classification
     mapper = vtk.vtkGPUVolumeRayCastMapper()
     mapper.SetInputData(_image(volume))
     mapper.SetAutoAdjustSampleDistances(False)
@@ -100,8 +106,8 @@ def _scene(volume, camera, classification, sample_distance, value_range):
 
 def vtk_frame_image(volume, camera, classification, sample_distance, value_range=None):
     """VTK's image of the frame, ``(H, W, 4)`` float32 rows top first, or raises."""
-    import vtk
-    from vtk.util import numpy_support
+    import vtk  # deferred: vtk is an optional extra
+    from vtk.util import numpy_support  # deferred: vtk is an optional extra
     win, _ = _scene(volume, camera, classification, sample_distance, value_range)
     arr = vtk.vtkFloatArray()
     win.GetRGBAPixelData(0, 0, camera.width - 1, camera.height - 1, 0, arr)
@@ -112,6 +118,7 @@ def vtk_frame_image(volume, camera, classification, sample_distance, value_range
 
 def vtk_frame_ms(volume, camera, classification, info, repeats=3, value_range=None):
     try:
+        # deferred: vtk is an optional extra
         import vtk  # noqa: F401
     except ImportError as exc:
         return {"ms": None, "error": f"vtk not installed ({exc})"}
@@ -133,11 +140,6 @@ def vtk_frame_ms(volume, camera, classification, info, repeats=3, value_range=No
 
 
 def _worker(shape, image, jobs):
-    from preint import get_preset
-    from slicer.model.camera import Camera
-    from slicer.model.options import Classification
-    from slicer.io.synthetic import ct_head
-
     class _Info:
         def __init__(self, spacing):
             self.slab_spacing = spacing
@@ -161,16 +163,11 @@ def _with_volumes(jobs):
 
 def _spawned(worker, *args):
     """``worker(*args)`` in a fresh (spawned) process (see :func:`vtk_cases`)."""
-    import multiprocessing
     with multiprocessing.get_context("spawn").Pool(1) as pool:
         return pool.apply(worker, args)
 
 
 def _scene_worker(image, jobs):
-    from preint import get_preset
-    from slicer.model.camera import Camera
-    from slicer.model.options import Classification
-
     class _Info:
         def __init__(self, spacing):
             self.slab_spacing = spacing
@@ -183,8 +180,6 @@ def _scene_worker(image, jobs):
 
 
 def _image_worker(jobs):
-    from preint import get_preset
-    from slicer.model.options import Classification
     return [vtk_frame_image(vol, camera, Classification(tf=get_preset(preset)), distance, value_range)
             for vol, (_, preset, camera, distance, value_range) in _with_volumes(jobs)]
 
@@ -200,9 +195,7 @@ def vtk_images(jobs):
 def load_source(source):
     """The volume of ``source``: ``("ct_head", (nx, ny, nz))`` or ``("file", path)``."""
     if source[0] == "ct_head":
-        from slicer.io.synthetic import ct_head
         return ct_head(shape=tuple(source[1]))
-    from slicer.io.readers import load_volume
     return load_volume(source[1])
 
 
