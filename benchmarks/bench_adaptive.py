@@ -34,10 +34,10 @@ import numpy as np
 from benchmarks import metrics
 from benchmarks.suite import VIEWS, data_dir
 from preint import get_preset
-from slicer.plan.adaptive import brick_steps
+from slicer.planning.adaptive import brick_steps
 from slicer.model.camera import Camera
 from slicer.model.options import Classification, Sampling
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 from slicer.io.readers import load_volume
 from slicer.io.synthetic import ct_head
 

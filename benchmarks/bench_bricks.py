@@ -44,11 +44,11 @@ from pathlib import Path
 import numpy as np
 
 from preint import get_preset
-from slicer.plan.bricks import BrickCache, empty_bricks, plan_bricks
+from slicer.planning.bricks import BrickCache, empty_bricks, plan_bricks
 from slicer.model.camera import Camera
 from slicer.model.options import Classification, Sampling, sized_classification
-from slicer.render.renderer import Renderer
-from slicer.plan.frameplan import plan
+from slicer.engine.renderer import Renderer
+from slicer.planning.frameplan import plan
 
 from .vtk_raycast import load_source, vtk_scenes
 

@@ -12,7 +12,7 @@ pre-integrated "over"; measured side by side on one renderer (tables cached):
 * ``six``: six planes each cutting off a corner: the longest clip loop.
 
 Per case: median wall time per frame (with read-back), GPU time (timer query) and the
-GL-free plan's time (``slicer.plan``: slice polygons cut by Sutherland-Hodgman, the
+GL-free plan's time (``slicer.planning``: slice polygons cut by Sutherland-Hodgman, the
 clipped polyhedron), and the ratio to ``none``.
 """
 from __future__ import annotations
@@ -28,7 +28,7 @@ import numpy as np
 from preint.tfio import load_tf
 from slicer import Camera, Clipping, plan
 from slicer.model.options import Classification, Sampling
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 from slicer.io.synthetic import ct_head
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "clip.json"

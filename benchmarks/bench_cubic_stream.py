@@ -54,7 +54,7 @@ def _stream_stats(frame):
 
 def measure(*, size=256, rounds=3, filt="cubic"):
     """``{lighting: {setting: {...}}}`` (see the module docstring)."""
-    from slicer.render.renderer import Renderer  # deferred: moderngl, only when measuring frames
+    from slicer.engine.renderer import Renderer  # deferred: moderngl, only when measuring frames
 
     vol = ct_head(shape=(256, 256, 110))
     cam = Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0, target=vol.center)

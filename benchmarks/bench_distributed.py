@@ -5,7 +5,7 @@
 
 Volume: the CT phantom (:func:`slicer.io.synthetic.ct_head`, int16 HU) made at ``N/2`` nodes
 per axis and upsampled to ``N-1`` (linear, node-doubling, written slab by slab) into a
-``.npy`` file that every worker memory-maps itself (``slicer.render.distributed.volume_file``):
+``.npy`` file that every worker memory-maps itself (``slicer.engine.distributed.volume_file``):
 511³ int16 = 254 MiB by default.  Preset ct-bone, rate 1, 32-cell bricks with skipping,
 an oblique orthographic view.
 
@@ -43,8 +43,8 @@ from slicer.io.readers import load_volume  # noqa: E402
 from slicer.io.synthetic import ct_head  # noqa: E402
 from slicer.model.camera import Camera  # noqa: E402
 from slicer.model.options import Classification, Sampling  # noqa: E402
-from slicer.render import distributed as sd  # noqa: E402
-from slicer.render.distributed import volume_file  # noqa: E402
+from slicer.engine import distributed as sd  # noqa: E402
+from slicer.engine.distributed import volume_file  # noqa: E402
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "distributed.json"
 
@@ -143,7 +143,7 @@ def _cluster_run(workers, scene, blocks, frames, texture):
 
 
 def _baseline(volume, camera, cls, sampling, frames):
-    from slicer.render.renderer import Renderer  # deferred: moderngl, for the single-process baseline
+    from slicer.engine.renderer import Renderer  # deferred: moderngl, for the single-process baseline
     with Renderer() as r:
         r.render(volume, camera, cls, sampling)
         times, cpu = [], []

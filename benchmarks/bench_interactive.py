@@ -47,7 +47,7 @@ from slicer.model.camera import Camera
 from slicer.gl.context import context_info
 from slicer.model.lighting import Lighting
 from slicer.model.options import Classification, Sampling
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "interactive.json"
 LIGHT = Lighting(ambient=0.2, diffuse=0.7, specular=0.3, shininess=16.0)

@@ -31,7 +31,7 @@ import numpy as np
 
 from slicer import Camera, Classification, Isosurfaces, Lighting, Sampling, Volume
 from slicer.reference.rays import reference_iso
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 from slicer.io.synthetic import ct_head
 from slicer.gl.context import create_context
 

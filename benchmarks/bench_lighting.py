@@ -34,7 +34,7 @@ from preint.transfer import TransferFunction
 from slicer.model.camera import Camera
 from slicer.model.lighting import Lighting
 from slicer.reference.rays import render_reference
-from slicer.render.renderer import Renderer, render
+from slicer.engine.renderer import Renderer, render
 from slicer.io.synthetic import marschner_lobb
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "lighting.json"

@@ -34,9 +34,9 @@ from preint.table import bake_arrays
 from preint.transfer import TransferFunction
 from slicer.model.camera import Camera
 from slicer.gl.context import context_info
-from slicer.plan.proxy import slice_polygons
+from slicer.planning.proxy import slice_polygons
 from slicer.model.options import split_options
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 from slicer.model.volume import Volume
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "render.json"

@@ -70,7 +70,7 @@ def _frame(renderer, volume, camera, cls, sampling):
 
 def measure_scene(volume, camera, cls, slices, *, rounds=3, counts=COUNTS):
     """``{method: {n: {"ms", "ratio", "err", "fragments"}}}`` of one scene (module docstring)."""
-    from slicer.render.renderer import Renderer  # deferred: moderngl, only when measuring frames
+    from slicer.engine.renderer import Renderer  # deferred: moderngl, only when measuring frames
 
     settings = {(m, n): Sampling(slices=slices, slabs_per_fragment=n, **extra)
                 for m, extra in METHODS.items() for n in counts}

@@ -102,7 +102,7 @@ def scene(name):
 
 
 def measure(name, *, slices=(8, 64), rounds=7):
-    from slicer.render.renderer import Renderer, render  # deferred: moderngl, only when measuring frames
+    from slicer.engine.renderer import Renderer, render  # deferred: moderngl, only when measuring frames
 
     vol, cam, tf = scene(name)
     renderers = {v: Renderer(fragment_main=main) for v, (_, main) in VARIANTS.items()}

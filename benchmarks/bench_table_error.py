@@ -40,7 +40,7 @@ from slicer.gl.gpu import depth_texels
 from slicer.model.camera import Camera
 from slicer.model.volume import Volume
 from slicer.reference.rays import render_reference
-from slicer.render.renderer import Renderer, render
+from slicer.engine.renderer import Renderer, render
 
 __all__ = ["transfer_functions", "narrow_peak", "segment_integral", "lookup", "lookup_errors",
            "render_errors", "main"]

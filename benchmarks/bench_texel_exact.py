@@ -44,7 +44,7 @@ def _settings(budget):
 
 def measure(*, size=512, rounds=5):
     """``{lighting: {setting: {"ms": median, "err_vs_memory": max abs}}}`` (see the module docstring)."""
-    from slicer.render.renderer import Renderer  # deferred: moderngl, only when measuring frames
+    from slicer.engine.renderer import Renderer  # deferred: moderngl, only when measuring frames
 
     vol = ct_head(shape=(256, 256, 110))
     cam = Camera.fit(vol.extent, width=size, height=size, azimuth=35.0, elevation=20.0,

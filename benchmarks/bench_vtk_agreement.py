@@ -64,7 +64,7 @@ def _source(source):
 
 
 def _ours(volume, camera, tf, value_range):
-    from slicer.render.renderer import Renderer, render  # deferred: moderngl, only when measuring frames
+    from slicer.engine.renderer import Renderer, render  # deferred: moderngl, only when measuring frames
     out = {}
     with Renderer() as r:
         for name, kw in OURS.items():

@@ -1,7 +1,7 @@
 """Zarr read amplification for bricks vs chunks, and the pyramid levels chosen at three zooms.
 
 A brick of ``B`` cells is drawn from its ``B + 1`` nodes per axis plus the
-apron that filtering needs (``slicer.plan.bricks.apron_nodes``: segments that run
+apron that filtering needs (``slicer.planning.bricks.apron_nodes``: segments that run
 into the next brick, ``ceil(reach / s) + 1`` nodes each side).  Reading that
 block from a store chunked by ``C`` fetches every chunk it touches, so
 
@@ -17,7 +17,7 @@ decoded-chunk cache: a quarter of the volume (as for a volume 4x the default cac
 (zarr's default codec) run gives the bytes actually moved for the CT phantom.
 
 Then a 3-level OME-Zarr pyramid of the same data: the level chosen
-(:mod:`slicer.plan.lod`) for a 512-pixel image fitting the volume, and 4x and 8x zoomed out,
+(:mod:`slicer.planning.lod`) for a 512-pixel image fitting the volume, and 4x and 8x zoomed out,
 each frame rendered (256^2, so llvmpipe stays quick: the pixel size of the
 512 image is kept by scaling view_height) with the bytes it read.
 
@@ -48,9 +48,9 @@ from slicer.model.camera import Camera
 from slicer.model.lazy import CHUNK_CACHE_BYTES
 from slicer.model.options import Classification, Sampling
 from slicer.model.volume import Volume, read_block
-from slicer.plan.bricks import apron_nodes, brick_grid, visibility_order
-from slicer.plan.frameplan import box_view
-from slicer.plan.lod import level_volume, pixel_size
+from slicer.planning.bricks import apron_nodes, brick_grid, visibility_order
+from slicer.planning.frameplan import box_view
+from slicer.planning.lod import level_volume, pixel_size
 
 DEFAULT_JSON = Path(__file__).resolve().parent / "results" / "zarr.json"
 #: The volume drawn 1x, 4x and 8x smaller than fitting the image.
@@ -130,7 +130,7 @@ def _write_pyramid(path, volume, chunk):
 
 def lod_frames(path, size=512, render_size=256):
     """Level chosen and bytes read per zoom-out factor (:data:`ZOOMS_OUT`) for a ``size``-pixel image."""
-    from slicer.render.renderer import Renderer  # deferred: moderngl, only when measuring frames
+    from slicer.engine.renderer import Renderer  # deferred: moderngl, only when measuring frames
 
     store = _store(path)
     pyr = read_zarr(store)
@@ -199,7 +199,7 @@ def large_case(tmp, n, draw_max_nodes=512 ** 3):
     """Write the n^3 pyramid, open it (metadata only) and draw three zooms; levels over
     ``draw_max_nodes`` nodes are chosen but not drawn (a 2048^3 level 0 is 8 GiB: one texture
     cannot hold it, and llvmpipe on 2 shared cores would take minutes for 1024^3)."""
-    from slicer.render.renderer import Renderer  # deferred: moderngl, only when measuring frames
+    from slicer.engine.renderer import Renderer  # deferred: moderngl, only when measuring frames
 
     path = Path(tmp) / "large.zarr"
     written = write_large(path, n)

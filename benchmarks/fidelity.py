@@ -169,7 +169,7 @@ def time_frame(job, renderer, table_size, pack=1, clock="wall"):
     """One frame's ms: wall clock with the read-back, or (``clock="gpu"``) the timer query's
     time of its draws (on a GPU the fragment work alone; a few ms of per-frame Python then
     hide it from the wall clock)."""
-    from slicer.render.renderer import render  # deferred: moderngl, only when measuring frames
+    from slicer.engine.renderer import render  # deferred: moderngl, only when measuring frames
 
     vol, cam, tf, method, count = job
     opts = dict(suite.frame_options(method, count, table_size, None), slabs_per_fragment=pack)
@@ -194,7 +194,7 @@ def time_scene(jobs, *, rounds, table_size, warm=None, pack=1, clock="wall"):
     a smaller image: programs and tables for a fraction of the cost) or at its own size, then
     the cheapest job of each method once at its own size (framebuffers).
     """
-    from slicer.render.renderer import Renderer  # deferred: moderngl, only when measuring frames
+    from slicer.engine.renderer import Renderer  # deferred: moderngl, only when measuring frames
 
     methods = sorted({job[3] for job in jobs.values()})
     renderers = {m: Renderer() for m in methods}

@@ -5,7 +5,7 @@ functions; nothing here writes files.  Every function returns *records*: flat
 dicts of plain Python values (str, int, float, None, tuples), one per rendered
 image, ready for ``json.dump`` or a table.
 
-Methods compared (:data:`METHODS`, name → :meth:`slicer.render.renderer.Renderer.render`
+Methods compared (:data:`METHODS`, name → :meth:`slicer.engine.renderer.Renderer.render`
 options):
 
 ==================  ==================================================
@@ -117,7 +117,7 @@ def _reference(volume, camera, tf, table_size, scalar_range, reference, tol):
 
 
 def render_options(name, *, table_size, scalar_range):
-    """:meth:`slicer.render.renderer.Renderer.render` options of method ``name`` (a :data:`METHODS` key)."""
+    """:meth:`slicer.engine.renderer.Renderer.render` options of method ``name`` (a :data:`METHODS` key)."""
     opts = METHODS[name]
     out = {"method": opts["method"], "slicing": opts["slicing"], "table_size": table_size,
            "scalar_range": scalar_range}
@@ -151,7 +151,7 @@ def _render_records(renderer, volume, tf, camera, sampling, *, methods, table_si
     ref_image, ref_info = _reference(volume, camera, tf, table_size, scalar_range, reference, tol)
     base = _base_record(volume, tf, camera, view, table_size, ref_info)
     records = []
-    from slicer.render.renderer import Renderer, render  # deferred: moderngl, only when rendering is asked for
+    from slicer.engine.renderer import Renderer, render  # deferred: moderngl, only when rendering is asked for
 
     own = renderer is None
     if own:
@@ -203,7 +203,7 @@ def quality_sweep(volume, tf, camera, slice_counts, *, methods=tuple(METHODS), t
         TF samples, shared by the reference, the tables and Riemann's TF texture.
     scalar_range : None, "data" or (lo, hi)
         Resolved once by the reference and passed to every render as (lo, hi).
-    renderer : slicer.render.renderer.Renderer, optional
+    renderer : slicer.engine.renderer.Renderer, optional
         Reuse a renderer (and its GL context); default: one made and released here.
     reference : (image, info), optional
         A :func:`slicer.reference.render_reference` result for this volume,

@@ -214,7 +214,7 @@ def frame_time(renderer, volume, camera, tf, method, slices, *, repeats, table_s
         ``wall_ms`` (median wall clock), ``gpu_ms`` (median timer-query time or
         None), ``repeats``, ``slices`` (slabs drawn).
     """
-    from slicer.render.renderer import render  # deferred: moderngl; --help and --report-only load no GL
+    from slicer.engine.renderer import render  # deferred: moderngl; --help and --report-only load no GL
 
     opts = frame_options(method, slices, table_size, scalar_range)
     render(volume, camera, tf, **opts, renderer=renderer).image
@@ -366,7 +366,7 @@ def run_suite(cfg, *, folder=None, progress=True, keep_grid=True, only=None):
     """
     # deferred: moderngl; --help and --report-only load no GL
     from slicer.gl.context import context_info
-    from slicer.render.renderer import Renderer, render  # deferred: moderngl, as above
+    from slicer.engine.renderer import Renderer, render  # deferred: moderngl, as above
 
     vols, skipped = datasets(cfg, folder=folder)
     if only is not None:

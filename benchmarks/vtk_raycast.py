@@ -4,7 +4,7 @@
 grid with ``vtkGPUVolumeRayCastMapper`` offscreen (llvmpipe here), sample distance =
 the frame's slab spacing, automatic adjustment off, the TF as VTK colour and scalar
 opacity with opacity unit distance 1 (``alpha_i = 1 - exp(-tau_i)``), camera from
-:func:`slicer.plan.frameplan.box_view`.  Returns ``{"ms": median, "error": None}`` or
+:func:`slicer.planning.frameplan.box_view`.  Returns ``{"ms": median, "error": None}`` or
 ``{"ms": None, "error": why}`` when VTK or its offscreen window is missing.
 ``vtk_frame_image`` returns VTK's image itself (RGBA read back as floats, over a black
 background: premultiplied, 8-bit precision), ``vtk_images`` in a spawned process.
@@ -22,7 +22,7 @@ from slicer.io.readers import load_volume
 from slicer.io.synthetic import ct_head
 from slicer.model.camera import Camera
 from slicer.model.options import Classification, sized_classification
-from slicer.plan.frameplan import box_view
+from slicer.planning.frameplan import box_view
 
 __all__ = ["vtk_frame_ms", "vtk_frame_image", "vtk_cases", "vtk_scenes", "vtk_images",
            "load_source"]

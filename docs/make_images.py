@@ -34,7 +34,7 @@ from slicer.io import image  # noqa: E402
 from slicer.app.demo import label_font  # noqa: E402
 from slicer.model.lighting import Lighting  # noqa: E402
 from slicer.model.options import Clipping, Isosurfaces  # noqa: E402
-from slicer.render.renderer import Renderer, render  # noqa: E402
+from slicer.engine.renderer import Renderer, render  # noqa: E402
 
 IMAGES = ROOT / "docs" / "images"
 COLIN = ROOT.parent / "shared" / "data" / "mri_colin27_t1.nii.gz"

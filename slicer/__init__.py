@@ -13,7 +13,7 @@ from slicer.model.camera import Camera
 from slicer.model.frame import Frame, FrameInfo, TableInfo
 from slicer.model.lighting import Lighting
 from slicer.model.options import Classification, Clipping, Isosurfaces, Sampling
-from slicer.plan.frameplan import FramePlan, plan
+from slicer.planning.frameplan import FramePlan, plan
 from slicer.model.volume import Volume
 from slicer.io.readers import load_volume
 
@@ -25,7 +25,7 @@ __all__ = ["Renderer", "render", "Frame", "FrameInfo", "TableInfo", "Camera", "V
 def __getattr__(name):
     # Lazy so that reading volumes or planning frames does not import moderngl.
     if name in ("Renderer", "render"):
-        from slicer.render import renderer
+        from slicer.engine import renderer  # deferred: the renderer imports moderngl
 
         return getattr(renderer, name)
     raise AttributeError(f"module 'slicer' has no attribute {name!r}")

@@ -25,6 +25,6 @@ def ctx(gl_session):
 @pytest.fixture(scope="module")
 def renderer(gl_session):
     """One Renderer on the session context per test module (a module may define its own)."""
-    from slicer.render.renderer import Renderer
+    from slicer.engine.renderer import Renderer
     with Renderer(ctx=gl_session) as r:
         yield r

@@ -16,16 +16,16 @@ LAYERS = (
     ("preint",),
     ("slicer.numeric",),
     ("slicer.model",),
-    ("slicer.io", "slicer.plan", "slicer.reference"),
+    ("slicer.io", "slicer.planning", "slicer.reference"),
     ("slicer.gl",),
-    ("slicer.render",),
+    ("slicer.engine",),
     ("slicer.app",),
     ("slicer",),          # slicer/__init__.py and the public-path aliases (slicer/volume.py, ...)
     ("benchmarks",),
     ("tests",),
 )
 #: Packages whose code imports moderngl (directly); every other layer must not.
-GL_LAYERS = ("slicer.gl", "slicer.render", "slicer.app")
+GL_LAYERS = ("slicer.gl", "slicer.engine", "slicer.app")
 PACKAGES = ("preint", "slicer", "benchmarks", "tests")
 #: Third-party modules of the optional extras (pyproject.toml) and of the GL/Numba stack:
 #: the only third-party modules an import inside a function may name.

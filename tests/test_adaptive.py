@@ -1,4 +1,4 @@
-"""Adaptive per-brick slab spacing (slicer.plan.adaptive): coverage, exactness, the spacing rule.
+"""Adaptive per-brick slab spacing (slicer.planning.adaptive): coverage, exactness, the spacing rule.
 
 References: the uniform bricked frame (every brick at ``m = 1``), closed forms (constant
 volume ``1 - exp(-tau chord)``, a linear ramp's float64 integral), the same frame with
@@ -12,14 +12,14 @@ import pytest
 
 from preint import get_preset
 from preint.errors import InputError
-from slicer.plan.adaptive import brick_steps
+from slicer.planning.adaptive import brick_steps
 from slicer.model.camera import Camera
 from slicer.model.lighting import Lighting
 from slicer.model.options import Classification, Clipping, Isosurfaces, Sampling
 
 # All Sampling() here: adaptive frames draw one slab per fragment: the uniform frames they are compared with too.
 Sampling = functools.partial(Sampling, slabs_per_fragment=1)
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 from slicer.io.synthetic import constant_volume, ct_head, ramp_volume
 
 from .test_renderer import (TABLE_N, away_from_silhouette as _away_from_silhouette,

@@ -333,7 +333,7 @@ def test_fidelity_merge_keeps_other_datasets():
 def test_fidelity_frame_times_by_either_clock():
     """``--clock gpu`` times the draws by the GL timer query: positive, within the wall time."""
     from benchmarks.fidelity import time_frame
-    from slicer.render.renderer import Renderer
+    from slicer.engine.renderer import Renderer
     from slicer.io.synthetic import marschner_lobb
 
     vol = marschner_lobb(17)

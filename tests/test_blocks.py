@@ -1,4 +1,4 @@
-"""Block renders (slicer.plan.blocks): blocks composited in visibility order are the whole bricked frame.
+"""Block renders (slicer.planning.blocks): blocks composited in visibility order are the whole bricked frame.
 
 Reference: the single-process bricked frame of the same Sampling (float premultiplied
 images before any background); tolerance 1e-6 (float32 rounding of the regrouped
@@ -11,7 +11,7 @@ import pytest
 
 from preint import get_preset
 from preint.errors import InputError
-from slicer.plan.blocks import Block, composite, ordered_blocks, split_blocks
+from slicer.planning.blocks import Block, composite, ordered_blocks, split_blocks
 from slicer.model.camera import Camera
 from slicer.model.lighting import Lighting
 from slicer.model.options import Classification, Sampling
@@ -20,13 +20,13 @@ from slicer.model.options import Classification, Sampling
 # test_composited_blocks_equal_the_bricked_frame's pack).
 Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.gl.passes import finish
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 from slicer.io.synthetic import ct_head
 
 TOL = 1e-6
 WINDOW_TOL = 1e-4
 #: Block renders cut each brick's planes to its box grown by half a pixel (geometric plane
-#: ownership, slicer.plan.adaptive.ownership) where a whole frame cuts them at the box: at the volume's
+#: ownership, slicer.planning.adaptive.ownership) where a whole frame cuts them at the box: at the volume's
 #: silhouette the two polygons' edges snap differently, so a plane whose point lies a hair
 #: outside the box (measured: 5e-4 voxel) is drawn in one and not in the other (<= 7.7e-5 at
 #: <= 3 pixels of 48², the 40x40x24 phantom in perspective).
@@ -74,7 +74,7 @@ def _blocks_image(renderer, vol, cam, cls, sampling, splits, *, reverse=False, t
 @pytest.mark.parametrize("pack", [1, 3])
 def test_composited_blocks_equal_the_bricked_frame(ctx, renderer, head, options, pack):
     """Every mode, one slab per fragment and packed (measured <= 6e-7 at 1, 3 and 4 per fragment
-    on this phantom: plane ownership is geometric in block renders, slicer.plan.blocks)."""
+    on this phantom: plane ownership is geometric in block renders, slicer.planning.blocks)."""
     options = dict(options, slabs_per_fragment=pack)
     light = options.pop("lighting", None)
     comp = options.get("compositing", "over")
@@ -103,8 +103,8 @@ def test_composited_blocks_equal_the_bricked_frame(ctx, renderer, head, options,
 @pytest.mark.parametrize("lit", [False, True])
 def test_a_window_block_reads_only_its_nodes_and_apron(ctx, renderer, head, lit):
     """Voxels outside the block's window (nodes + apron) changed: the block's image is the same."""
-    from slicer.plan.bricks import apron_nodes, brick_grid
-    from slicer.plan.frameplan import plan
+    from slicer.planning.bricks import apron_nodes, brick_grid
+    from slicer.planning.frameplan import plan
     from slicer.model.volume import Volume
     cls = Classification(tf=get_preset("ct-bone"), table_size=128, lighting=Lighting() if lit else None)
     sampling = Sampling(bricks=8, jitter=True, seed=2)

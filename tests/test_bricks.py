@@ -1,4 +1,4 @@
-"""Bricked rendering (slicer.plan.bricks): same segments as unbricked, visibility order, skipping.
+"""Bricked rendering (slicer.planning.bricks): same segments as unbricked, visibility order, skipping.
 
 References: the unbricked renderer (bricks draw the same segments in the same
 depth order: 1e-4 max abs, the rasteriser's snapping of sub-polygon edges aside),
@@ -13,16 +13,16 @@ import pytest
 
 from preint import get_preset
 from preint.errors import InputError
-from slicer.plan.bricks import brick_grid, brick_ranges, empty_bricks, visibility_order
+from slicer.planning.bricks import brick_grid, brick_ranges, empty_bricks, visibility_order
 from slicer.model.camera import Camera
-from slicer.plan.frameplan import box_view
+from slicer.planning.frameplan import box_view
 from slicer.model.lighting import Lighting
 from slicer.model.options import Classification, Sampling
 
 # All Sampling() here: bricks' own mechanisms (skipping with 8-cell bricks, whose apron a
 # packed frame grows 4-fold) one slab per fragment; packed bricks: test_slabs_per_fragment.
 Sampling = functools.partial(Sampling, slabs_per_fragment=1)
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 from slicer.io.synthetic import constant_volume, ct_head, ramp_volume
 
 from .test_renderer import (TABLE_N, away_from_silhouette as _away_from_silhouette,
@@ -279,7 +279,7 @@ def test_cli_bricks_termination(ctx, tmp_path, capsys):
 
 def test_planes_in_brick_faces_are_drawn_once():
     from types import SimpleNamespace
-    from slicer.plan.bricks import brick_slices
+    from slicer.planning.bricks import brick_slices
     vol = constant_volume((9, 11, 17), 0.5, spacing=(1.0, 0.5, 0.7))
     grid = brick_grid(vol, 4)
     for axis in range(3):
@@ -378,7 +378,7 @@ def test_skipping_with_clipping_changes_no_pixel(ctx, renderer, head):
 
 def test_bricks_outside_the_region_draw_nothing():
     from types import SimpleNamespace
-    from slicer.plan.bricks import brick_slices
+    from slicer.planning.bricks import brick_slices
     vol = constant_volume((17, 13, 9), 0.5, spacing=(1.0, 1.0, 1.0))
     grid = brick_grid(vol, 4)
     normal = np.array([0.0, 0.0, 1.0])

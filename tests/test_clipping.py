@@ -1,7 +1,7 @@
 """Crop box, clip planes and the near plane (eye inside the volume): geometry, GL and reference.
 
 Closed forms are computed here in float64 from the camera's rays, independently of
-slicer.plan.clipping: a ray's visible chord is its box chord cut by each kept half-space
+slicer.planning.clipping: a ray's visible chord is its box chord cut by each kept half-space
 ``n . p >= d`` (and, with the eye inside, by the near plane).
 """
 import math
@@ -12,12 +12,12 @@ import pytest
 from preint.errors import InputError
 from preint.transfer import TransferFunction
 from slicer import Camera, Clipping, Volume, plan, render
-from slicer.plan.clipping import near_depth
+from slicer.planning.clipping import near_depth
 from slicer.model.options import Sampling
-from slicer.plan.proxy import (box_halfspaces, clip_polygons, convex_polyhedron, face_triangles,
+from slicer.planning.proxy import (box_halfspaces, clip_polygons, convex_polyhedron, face_triangles,
                           fan_triangles, slice_polygons)
 from slicer.reference.rays import reference_mip, render_reference
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 from slicer.io.synthetic import constant_volume, marschner_lobb, ramp_volume
 
 from .test_renderer import (TABLE_N, away_from_silhouette as _away_from_silhouette,

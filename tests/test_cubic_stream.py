@@ -24,8 +24,8 @@ import numpy as np
 import pytest
 
 from preint import get_preset
-from slicer.render import renderer as renderer_module
-from slicer.plan.blocks import composite, ordered_blocks
+from slicer.engine import renderer as renderer_module
+from slicer.planning.blocks import composite, ordered_blocks
 from slicer.gl.gllimits import GlLimits
 from slicer.gl.gpu import coefficient_data
 from slicer.model.lighting import Lighting
@@ -36,7 +36,7 @@ Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.gl.passes import finish
 from tests.test_blocks import assert_blocks_match  # noqa: E402
 from slicer.numeric.prefilter import HALO, prefilter
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 from slicer.gl.streaming import (CoefficientArray, WindowCache, coefficient_block, coefficient_nodes,
                               texture_footprint)
 from slicer.io.synthetic import ct_head
@@ -235,8 +235,8 @@ def test_composited_cubic_blocks_equal_the_bricked_frame(renderer, head, filt, c
 @pytest.mark.parametrize("lit", [False, True])
 def test_a_cubic_window_block_reads_only_its_nodes_apron_and_halo(renderer, head, lit):
     """Voxels changed outside the block's nodes + apron + spline support + HALO: the same block image."""
-    from slicer.plan.bricks import apron_nodes, box_bricks, brick_grid
-    from slicer.plan.frameplan import plan
+    from slicer.planning.bricks import apron_nodes, box_bricks, brick_grid
+    from slicer.planning.frameplan import plan
     cls = _classification(dict(tf="ct-bone", lighting=lit))
     sampling = Sampling(bricks=8, jitter=True, seed=2, filter="cubic")
     head = ct_head(shape=(80, 72, 30))      # wider than a block's window and two halos

@@ -1,4 +1,4 @@
-"""Distributed rendering (slicer.render.distributed) on a LocalCluster of 2 worker processes.
+"""Distributed rendering (slicer.engine.distributed) on a LocalCluster of 2 worker processes.
 
 Reference: the single-process bricked frame (same Sampling) rendered here; tolerance
 1e-6 on the float premultiplied images (the regrouped "over" in float32/float64;
@@ -16,7 +16,7 @@ distributed = pytest.importorskip("distributed")
 
 from preint import get_preset  # noqa: E402
 from preint.errors import InputError  # noqa: E402
-from slicer.render import distributed as sd  # noqa: E402
+from slicer.engine import distributed as sd  # noqa: E402
 from slicer.model.camera import Camera  # noqa: E402
 from slicer.gl.context import ContextError  # noqa: E402
 from slicer.model.options import Classification, Sampling  # noqa: E402
@@ -27,7 +27,7 @@ Default = Sampling
 Sampling = functools.partial(Sampling, slabs_per_fragment=1)
 from slicer.io.readers import load_volume  # noqa: E402
 from tests.test_blocks import assert_blocks_match  # noqa: E402
-from slicer.render.renderer import Renderer  # noqa: E402
+from slicer.engine.renderer import Renderer  # noqa: E402
 from slicer.io.synthetic import ct_head  # noqa: E402
 
 TOL = 1e-6

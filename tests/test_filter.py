@@ -12,7 +12,7 @@ from slicer.model.camera import Camera
 from slicer.model.lighting import Lighting
 from slicer.model.options import Classification, Sampling
 from slicer.reference.rays import render_reference
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 from slicer.model.volume import Volume
 
 TABLE_N = 64

@@ -21,7 +21,7 @@ import pytest
 from preint.errors import InputError
 from slicer import Camera, Classification, Clipping, Isosurfaces, Lighting, Sampling, Volume
 from slicer.reference.rays import reference_iso
-from slicer.render.renderer import Renderer, render
+from slicer.engine.renderer import Renderer, render
 from tests.test_viewer import display  # noqa: F401  (the Xvfb fixture)
 
 N = 64

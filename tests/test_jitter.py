@@ -15,7 +15,7 @@ from preint.errors import InputError
 from preint.transfer import TransferFunction
 from slicer.model.camera import Camera
 from slicer.gl.gpu import jitter_noise
-from slicer.render.renderer import Renderer, render
+from slicer.engine.renderer import Renderer, render
 from slicer.io.synthetic import constant_volume, marschner_lobb
 
 COLOR = np.array([0.8, 0.5, 0.2])

@@ -30,9 +30,14 @@ def tree_copy(tmp_path_factory):
     """The project's Python packages copied, so that a test can plant a violation in them."""
     dest = tmp_path_factory.mktemp("tree")
     for package in ("preint", "slicer", "benchmarks", "tests"):
-        shutil.copytree(ROOT / package, dest / package,
-                        ignore=shutil.ignore_patterns("__pycache__", "*.npz", "*.nii*", "*.png", "data"))
+        shutil.copytree(ROOT / package, dest / package, ignore=_not_python)
     return dest
+
+
+def _not_python(folder, names):
+    """Everything but Python sources and the folders holding them (the rules read only those)."""
+    return [n for n in names if n == "__pycache__"
+            or (not n.endswith(".py") and not (Path(folder) / n).is_dir())]
 
 
 def planted(tree, relpath, text, *, prepend=False):
@@ -64,8 +69,8 @@ def test_an_upward_import_names_file_and_rule(tree_copy):
 
 
 def test_a_sibling_import_names_file_and_rule(tree_copy):
-    found = planted(tree_copy, "slicer/plan/proxy.py", "\nfrom slicer.io import image  # noqa\n")
-    assert "a sibling layer" in only(found, "slicer/plan/proxy.py:")
+    found = planted(tree_copy, "slicer/planning/proxy.py", "\nfrom slicer.io import image  # noqa\n")
+    assert "a sibling layer" in only(found, "slicer/planning/proxy.py:")
 
 
 def test_a_cycle_names_its_files_and_rule(tree_copy):
@@ -89,17 +94,17 @@ def test_importing_the_own_package_is_a_cycle(tree_copy):
 
 
 def test_a_private_name_import_names_file_and_rule(tree_copy):
-    found = planted(tree_copy, "slicer/plan/proxy.py",
+    found = planted(tree_copy, "slicer/planning/proxy.py",
                     "\nfrom slicer.model.camera import _hidden  # noqa\n")
-    line = only(found, "slicer/plan/proxy.py:")
+    line = only(found, "slicer/planning/proxy.py:")
     assert "imports private name _hidden from slicer.model.camera" in line
     assert "rule: no import of another module's private name" in line
 
 
 def test_a_private_attribute_read_names_file_and_rule(tree_copy):
     text = "\nfrom slicer.model import camera as _cam_module  # noqa\nX = _cam_module._hidden\n"
-    found = planted(tree_copy, "slicer/plan/proxy.py", text)
-    assert "reads private name _hidden of slicer.model.camera" in only(found, "slicer/plan/proxy.py:")
+    found = planted(tree_copy, "slicer/planning/proxy.py", text)
+    assert "reads private name _hidden of slicer.model.camera" in only(found, "slicer/planning/proxy.py:")
 
 
 def test_a_light_import_inside_a_function_is_refused(tree_copy):
@@ -119,13 +124,13 @@ def test_an_unmarked_deferred_import_is_refused(tree_copy):
 
 def test_a_marked_deferred_import_of_a_gl_module_is_allowed(tree_copy):
     text = ("\n\ndef _planted():\n    # deferred: the renderer loads moderngl\n"
-            "    from slicer.render import renderer\n    return renderer\n")
+            "    from slicer.engine import renderer\n    return renderer\n")
     assert planted(tree_copy, "slicer/app/demo.py", text) == []
 
 
 def test_moderngl_outside_the_gl_layers_is_refused(tree_copy):
-    found = planted(tree_copy, "slicer/plan/proxy.py", "import moderngl  # noqa\n", prepend=True)
-    assert "rule: moderngl only in slicer.gl, slicer.render, slicer.app" in only(found, "proxy.py:")
+    found = planted(tree_copy, "slicer/planning/proxy.py", "import moderngl  # noqa\n", prepend=True)
+    assert "rule: moderngl only in slicer.gl, slicer.engine, slicer.app" in only(found, "proxy.py:")
 
 
 def test_every_slicer_package_is_in_a_layer():

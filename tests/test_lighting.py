@@ -18,7 +18,7 @@ from slicer.model.camera import Camera
 from slicer.numeric.gradients import node_gradients
 from slicer.model.lighting import Lighting, density_tf, parse_light
 from slicer.reference.rays import render_reference
-from slicer.render.renderer import Renderer, render
+from slicer.engine.renderer import Renderer, render
 from slicer.io.synthetic import constant_volume, ramp_volume
 from slicer.model.volume import Volume
 
@@ -100,7 +100,7 @@ def test_sphere_gradients_are_radial_on_cpu_and_in_the_gl_texture(renderer):
 @pytest.mark.parametrize("axis", [0, 1, 2])
 def test_gradient_stacks_hold_the_node_gradients_in_stack_order(renderer, axis):
     """Layer ``l``, row ``r``, column ``c`` of the stack along ``axis`` is the node gradient there."""
-    from slicer.plan.frameplan import STACK_AXES
+    from slicer.planning.frameplan import STACK_AXES
 
     vol, _ = _sphere(9)
     vol = Volume(vol.data[:7, :8, :9].copy(), spacing=(0.5, 0.75, 1.0), name="box")
@@ -420,7 +420,7 @@ def test_viewer_keys_toggle_lighting_and_jitter():
 
 def test_renderer_survives_another_context_made_in_between(ctx):
     """A CLI call (own context, released) between two frames of a shared-context renderer."""
-    from slicer.render.renderer import render
+    from slicer.engine.renderer import render
 
     vol = ramp_volume((6, 7, 8), axis="z")
     cam = Camera.fit(vol.extent, width=16, height=12, azimuth=30)

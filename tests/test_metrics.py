@@ -156,7 +156,7 @@ def test_rate_invariance_spread():
 
 def test_quality_sweep_on_the_wood_grain_scene(ctx):
     """End to end with the real GL renderer: preint beats Riemann and Riemann shows rings."""
-    from slicer.render.renderer import Renderer
+    from slicer.engine.renderer import Renderer
     vol, tf, cam, ring = quality.wood_grain_case(n=17, size=48)
     with Renderer(ctx=ctx) as renderer:
         recs = quality.quality_sweep(vol, tf, cam, [12], renderer=renderer, ring=ring, view="tilt30",

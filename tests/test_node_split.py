@@ -9,10 +9,10 @@ from preint.errors import InputError
 from preint.table import bake
 from preint.transfer import TransferFunction
 from slicer.model.camera import Camera
-from slicer.plan.frameplan import segment_cuts
+from slicer.planning.frameplan import segment_cuts
 from slicer.model.options import Sampling
 from slicer.reference.rays import render_reference
-from slicer.render.renderer import Renderer, render
+from slicer.engine.renderer import Renderer, render
 from slicer.model.volume import Volume
 
 TABLE_N = 64

@@ -11,7 +11,7 @@ pytest.importorskip("ipywidgets")
 
 from preint.presets import get_preset  # noqa: E402
 from slicer.io.image import to_display  # noqa: E402
-from slicer.render.renderer import render  # noqa: E402
+from slicer.engine.renderer import render  # noqa: E402
 from slicer.io.synthetic import marschner_lobb  # noqa: E402
 from slicer.app.viewer import DRAG_DEGREES_PER_PIXEL, ZOOM_PER_WHEEL_STEP  # noqa: E402
 

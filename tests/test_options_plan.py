@@ -8,7 +8,7 @@ import pytest
 from preint.errors import InputError
 from preint.transfer import TransferFunction
 from slicer import Camera, Classification, Frame, Lighting, Sampling, Volume, plan
-from slicer.plan.frameplan import longest_chord, segment_cuts, table_lengths
+from slicer.planning.frameplan import longest_chord, segment_cuts, table_lengths
 from slicer.model.options import check_compatible, sized_classification, split_options
 from slicer.io.synthetic import marschner_lobb, ramp_volume
 
@@ -111,7 +111,7 @@ def test_plan_lengths_grid_and_perspective():
 
 # -- frames, display texture, lazy data ---------------------------------------------------------
 def test_renderer_takes_option_objects_and_returns_a_frame(ctx):
-    from slicer.render.renderer import Renderer, render
+    from slicer.engine.renderer import Renderer, render
 
     vol = marschner_lobb(9)
     cam = Camera.fit(vol.extent, width=12, height=10, azimuth=20.0)
@@ -132,7 +132,7 @@ def test_renderer_takes_option_objects_and_returns_a_frame(ctx):
 
 
 def test_memory_mapped_data_stays_mapped_and_renders_the_same(ctx, tmp_path):
-    from slicer.render.renderer import render
+    from slicer.engine.renderer import render
 
     data = marschner_lobb(9).data
     path = tmp_path / "v.npy"

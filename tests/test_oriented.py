@@ -14,7 +14,7 @@ from preint.transfer import TransferFunction
 from slicer import Camera, Lighting, Volume, plan
 from slicer.model.options import Sampling
 from slicer.reference.rays import render_reference
-from slicer.render.renderer import Renderer, render
+from slicer.engine.renderer import Renderer, render
 
 SPACING = (0.2, 0.25, 0.15)
 CENTER = np.array([12.0, -30.0, 7.5])

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from slicer.plan.proxy import (box_corners, box_triangles, depth_range, fan_triangles, plane_basis,
+from slicer.planning.proxy import (box_corners, box_triangles, depth_range, fan_triangles, plane_basis,
                           slice_polygons)
 
 BOX_MIN = np.array([-1.5, -0.5, -1.0])

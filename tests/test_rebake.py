@@ -97,7 +97,7 @@ def test_live_renderer_frames_equal_a_cold_renderer(ctx, lit):
     from slicer.model.camera import Camera
     from slicer.model.lighting import Lighting
     from slicer.model.options import Classification, Sampling
-    from slicer.render.renderer import Renderer
+    from slicer.engine.renderer import Renderer
     from slicer.io.synthetic import marschner_lobb
     volume = marschner_lobb(17)
     camera = Camera.fit(volume.extent, width=24, height=24, azimuth=30, elevation=20)

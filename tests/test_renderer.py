@@ -12,8 +12,8 @@ import pytest
 from preint.errors import InputError
 from preint.transfer import TransferFunction
 from slicer.model.camera import Camera
-from slicer.plan.frameplan import longest_chord
-from slicer.render.renderer import Renderer, render
+from slicer.planning.frameplan import longest_chord
+from slicer.engine.renderer import Renderer, render
 from slicer.io.synthetic import constant_volume, marschner_lobb, ramp_volume
 from slicer.model.volume import Volume
 
@@ -478,7 +478,7 @@ def test_one_call_render_and_release(ctx):
     with pytest.raises(InputError, match="released"):
         render(vol, cam, tf, renderer=r).image
     # The eye may be inside the volume (issue 13): drawing starts at the near plane.
-    from slicer.plan.clipping import near_depth
+    from slicer.planning.clipping import near_depth
     inside = render(vol, cam.replace(distance=0.5), tf, ctx=ctx, method="riemann").image
     np.testing.assert_allclose(inside[4, 4, 3], 1 - math.exp(-0.5 * (2.5 - near_depth(vol))), atol=1e-5)
     with pytest.raises(InputError, match="target_format"):

@@ -77,7 +77,7 @@ def head():
 
 
 def render(ctx, volume, tf, **options):
-    from slicer.render.renderer import Renderer, render as render_frame
+    from slicer.engine.renderer import Renderer, render as render_frame
     camera = Camera.fit(volume.extent, width=48, height=48)
     with Renderer(ctx=ctx) as r:
         frame = render_frame(volume, camera, tf, renderer=r, **options)

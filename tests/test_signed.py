@@ -10,7 +10,7 @@ import pytest
 from preint.transfer import TransferFunction
 from slicer.model.lighting import Lighting
 from slicer.reference.rays import render_reference
-from slicer.render.renderer import COMPOSITING, Renderer, render
+from slicer.engine.renderer import COMPOSITING, Renderer, render
 from slicer.model.volume import Volume
 
 from benchmarks.dtype_cases import CAMERA, RANGES, SHAPE, dtype_pair, dtype_tf

@@ -19,10 +19,10 @@ from preint import get_preset
 from preint.errors import InputError
 from preint.transfer import TransferFunction
 from slicer.model.camera import Camera
-from slicer.plan.frameplan import plan, segment_cuts
+from slicer.planning.frameplan import plan, segment_cuts
 from slicer.model.lighting import Lighting
 from slicer.model.options import Classification, Clipping, Isosurfaces, Sampling
-from slicer.render.renderer import Renderer, render
+from slicer.engine.renderer import Renderer, render
 from slicer.io.synthetic import constant_volume, ct_head, marschner_lobb
 
 from .test_streaming import stream_cameras as _cams    # an oblique orthographic and a perspective camera

@@ -21,7 +21,7 @@ import pytest
 
 from preint import get_preset
 from preint.errors import InputError
-from slicer.plan.bricks import brick_grid, brick_ranges
+from slicer.planning.bricks import brick_grid, brick_ranges
 from slicer.model.camera import Camera
 from slicer.numeric.gradients import node_gradients
 from slicer.model.lighting import Lighting
@@ -30,7 +30,7 @@ from slicer.model.options import Classification, Sampling
 # All Sampling() here: streamed and in-memory frames compared bit for bit and by windows: one slab per fragment
 # (packed streamed frames: test_slabs_per_fragment).
 Sampling = functools.partial(Sampling, slabs_per_fragment=1)
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 from slicer.gl.gllimits import GlLimits
 from slicer.gl.streaming import (WindowCache, brick_window, read_block, texture_footprint, upload_window,
                               window_apron, window_gradients, window_nbytes)

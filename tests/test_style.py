@@ -29,7 +29,7 @@ def _params(node):
 
 def test_the_checker_sees_the_functions():
     names = {(f, n.name) for f, n in _functions()}
-    assert ("renderer.py", "render") in names and ("frameplan.py", "plan") in names
+    assert ("engine/renderer.py", "render") in names and ("planning/frameplan.py", "plan") in names
     assert len(names) > 150
 
 

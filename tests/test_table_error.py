@@ -12,7 +12,7 @@ from preint.transfer import TransferFunction
 from slicer.model.camera import Camera
 from slicer.gl.gpu import back_texels, depth_texels
 from slicer.reference.rays import render_reference
-from slicer.render.renderer import Renderer, render
+from slicer.engine.renderer import Renderer, render
 from slicer.model.volume import Volume
 
 

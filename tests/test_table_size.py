@@ -16,7 +16,7 @@ from preint.transfer import TransferFunction
 from slicer.model.camera import Camera
 from slicer.model.options import Classification, Sampling, sized_classification
 from slicer.reference.rays import render_reference
-from slicer.render.renderer import Renderer
+from slicer.engine.renderer import Renderer
 from tests.test_table_error import linear_volume as _linear_volume
 
 

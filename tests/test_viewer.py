@@ -116,7 +116,7 @@ def test_window_screenshot_matches_offscreen_render(display, tmp_path):
         assert im.size == (96, 80)
         got = np.asarray(im.convert("RGB")).astype(int)
     from slicer.app.demo import demo_scene
-    from slicer.render.renderer import Renderer, render
+    from slicer.engine.renderer import Renderer, render
 
     volume, tf = demo_scene()
     # The viewer frames the bounding sphere (steady while orbiting; slicer.app.viewer.ViewState).
@@ -171,7 +171,7 @@ def _volume_frame(viewer):
 def test_panels_edit_a_tf_point_through_imgui_and_undo(display, monkeypatch):
     from preint.transfer import TransferFunction
     from slicer.model.options import Classification
-    from slicer.render.renderer import Renderer
+    from slicer.engine.renderer import Renderer
     viewer, volume, tf, cam = _panel_viewer(display, monkeypatch)
     with viewer:
         for _ in range(3):

@@ -15,7 +15,7 @@ import pytest
 from preint.presets import get_preset
 from slicer import Camera, Volume
 from slicer.model.camera import PATIENT_FRAME, VIEWS, WORLD_FRAME, view_angles
-from slicer.render.renderer import Renderer, render
+from slicer.engine.renderer import Renderer, render
 from slicer.io.synthetic import ct_head
 from slicer.io.readers import load_volume
 

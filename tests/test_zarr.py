@@ -1,4 +1,4 @@
-"""Zarr / OME-Zarr input, lazy volumes and level of detail (slicer.model.lazy, slicer.io.readers.zarr_files, slicer.plan.lod).
+"""Zarr / OME-Zarr input, lazy volumes and level of detail (slicer.model.lazy, slicer.io.readers.zarr_files, slicer.planning.lod).
 
 Pyramids are written with zarr itself into tmp_path (or fsspec's memory://, or
 served over a loopback HTTP server): the CT phantom (int16 HU) at 64x64x48
@@ -18,13 +18,13 @@ zarr = pytest.importorskip("zarr")
 from preint import get_preset  # noqa: E402
 from preint.errors import InputError  # noqa: E402
 from slicer.model import lazy  # noqa: E402
-from slicer.plan.bricks import brick_grid, brick_ranges  # noqa: E402
+from slicer.planning.bricks import brick_grid, brick_ranges  # noqa: E402
 from slicer.model.camera import Camera  # noqa: E402
 from slicer.app.cli import main  # noqa: E402
-from slicer.plan.lod import choose_level, level_volume, pixel_size  # noqa: E402
+from slicer.planning.lod import choose_level, level_volume, pixel_size  # noqa: E402
 from slicer.model.options import Classification, Sampling  # noqa: E402
 from slicer.io.readers.zarr_files import CountingStore, read_zarr  # noqa: E402
-from slicer.render.renderer import Renderer  # noqa: E402
+from slicer.engine.renderer import Renderer  # noqa: E402
 from slicer.io.synthetic import ct_head  # noqa: E402
 from slicer.model.volume import Volume, read_block  # noqa: E402
 from slicer.io.readers import load_volume

@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from benchmarks import quality, suite  # noqa: E402
 from slicer.reference.rays import render_reference  # noqa: E402
-from slicer.render.renderer import Renderer, render  # noqa: E402
+from slicer.engine.renderer import Renderer, render  # noqa: E402
 from slicer.model.volume import Volume  # noqa: E402
 
 _PAIRS = ((0, 1), (0, 2), (1, 2))

@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from benchmarks import quality, suite  # noqa: E402
 from slicer.gl import glsl  # noqa: E402
-from slicer.render.renderer import Renderer, render  # noqa: E402
+from slicer.engine.renderer import Renderer, render  # noqa: E402
 
 _FETCH = """    vec4 s = texture(u_tf, vec2((t_front * (u_table_n - 1.0) + 0.5) / u_table_n, 0.5));
     float alpha = 1.0 - exp(-s.a * len);"""

@@ -64,7 +64,7 @@ def render_demo(*, size=320, slices=None, reference=True, renderer=None):
         Slices for both methods; default one slice per voxel (``rate=1``).
     reference : bool
         Add a third panel: pre-integrated at ``REFERENCE_FACTOR`` times the slices.
-    renderer : slicer.render.renderer.Renderer, optional
+    renderer : slicer.engine.renderer.Renderer, optional
         Reuse an existing renderer (its GL context); one is created and released otherwise.
 
     Returns
@@ -77,7 +77,7 @@ def render_demo(*, size=320, slices=None, reference=True, renderer=None):
         and ``renders`` (the float RGBA renders, premultiplied).
     """
     # deferred: the renderer loads moderngl and Numba; `slicer --help` imports this module
-    from slicer.render.renderer import Renderer
+    from slicer.engine.renderer import Renderer
 
     volume, tf = demo_scene()
     camera = Camera.fit(volume.extent, width=size, height=size, **DEMO_VIEW)

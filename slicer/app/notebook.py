@@ -51,7 +51,7 @@ class VolumeView(_RFB or object):
     def __init__(self, volume, classification, sampling, *, size, background, renderer=None):
         _need_rfb()
         super().__init__(css_width=f"{size[0]}px", css_height=f"{size[1]}px")
-        from slicer.render.renderer import Renderer  # deferred: loads moderngl and Numba
+        from slicer.engine.renderer import Renderer  # deferred: loads moderngl and Numba
         cam = Camera.fit(volume.extent, width=size[0], height=size[1], azimuth=30.0,
                          elevation=20.0, target=tuple(volume.center))
         self.volume, self.background = volume, background

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from slicer.plan.frameplan import box_view
+from slicer.planning.frameplan import box_view
 
 __all__ = ["scalar_at_pixel", "PICK_SAMPLES"]
 

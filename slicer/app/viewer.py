@@ -1,4 +1,4 @@
-"""Interactive viewer: a glfw window showing :class:`slicer.render.renderer.Renderer` frames.
+"""Interactive viewer: a glfw window showing :class:`slicer.engine.renderer.Renderer` frames.
 
 The renderer draws into its own float framebuffer and leaves the frame there
 (``Renderer.render(..., read=False)``: no read-back); the viewer draws that texture with one
@@ -385,7 +385,7 @@ class Viewer:
         # deferred: moderngl and Numba load only when a window opens, not for `slicer --help`
         from slicer.gl.context import ContextError, create_window_context
         from slicer.gl.glsl import program_sources  # deferred: imports moderngl
-        from slicer.render.renderer import Renderer  # deferred: imports moderngl and Numba
+        from slicer.engine.renderer import Renderer  # deferred: imports moderngl and Numba
 
         self.volume = volume
         self.state = ViewState(volume.extent, camera, sampling, classification, zoom=zoom,

@@ -2,7 +2,7 @@
 
 :func:`render` plans the frame on the client (GL-free: the brick grid, the blocks
 in visibility order, the scalar range), submits one task per block
-(:func:`render_block`: a block render, :mod:`slicer.plan.blocks`) and composites the
+(:func:`render_block`: a block render, :mod:`slicer.planning.blocks`) and composites the
 returned raw float images front to back, on the client or in a tree of
 consecutive pairs on the workers (compositing is associative).  Tasks carry a
 description of the volume, never its voxels: a path that each worker opens
@@ -11,7 +11,7 @@ between tasks and frames), or, for small in-memory volumes, one copy made by a t
 that holds it in its definition (so Dask can make it again when a worker dies).
 
 GL contexts belong to a thread: each worker thread keeps one
-:class:`~slicer.render.renderer.Renderer` (``threading.local``), made on its first
+:class:`~slicer.engine.renderer.Renderer` (``threading.local``), made on its first
 task and reused for every later task and frame (programs, tables and the
 volume texture stay cached).  Run workers with one thread each
 (:func:`local_cluster`), with ``LP_NUM_THREADS`` (Mesa llvmpipe) and
@@ -36,9 +36,9 @@ import numpy as np
 from preint.errors import InputError
 
 from slicer.io.readers import load_volume
-from slicer.plan.blocks import COMPOSITE_MODES, composite, ordered_blocks
-from slicer.plan.bricks import DEFAULT_BRICK, box_bricks
-from slicer.plan.lod import level_volume
+from slicer.planning.blocks import COMPOSITE_MODES, composite, ordered_blocks
+from slicer.planning.bricks import DEFAULT_BRICK, box_bricks
+from slicer.planning.lod import level_volume
 from slicer.model.frame import Frame
 from slicer.model.options import Classification, Sampling
 from slicer.model.volume import Volume
@@ -96,10 +96,10 @@ def rss_anon(pid="self"):
 
 
 def worker_renderer():
-    """This thread's :class:`~slicer.render.renderer.Renderer`, made on first use (one GL context per thread)."""
+    """This thread's :class:`~slicer.engine.renderer.Renderer`, made on first use (one GL context per thread)."""
     renderer = getattr(_local, "renderer", None)
     if renderer is None:
-        from slicer.render.renderer import Renderer     # deferred: moderngl, on a first task
+        from slicer.engine.renderer import Renderer     # deferred: moderngl, on a first task
         renderer = Renderer()           # ContextError (one sentence) where there is no GL
         _local.renderer = renderer
         with _lock:
@@ -261,10 +261,10 @@ def _client(client):
 def _prepare(volume, camera, classification, sampling):
     """``(volume drawn, classification, sampling, range source)``: what every block must share.
 
-    The pyramid level (slicer.plan.lod) and the scalar range are resolved here, once.
+    The pyramid level (slicer.planning.lod) and the scalar range are resolved here, once.
     """
     # deferred: moderngl; importing slicer.distributed loads no GL
-    from slicer.render.renderer import check_scene, resolve_classification
+    from slicer.engine.renderer import check_scene, resolve_classification
     if not isinstance(classification, Classification):
         classification = Classification(tf=classification)
     if not isinstance(sampling, Sampling):
@@ -305,7 +305,7 @@ def render(volume, camera, classification, sampling=Sampling(), *, client=None,
     camera : slicer.Camera
     classification : slicer.Classification or transfer function
     sampling : slicer.Sampling
-        ``bricks`` sets the brick edge (None: :data:`~slicer.plan.bricks.DEFAULT_BRICK`);
+        ``bricks`` sets the brick edge (None: :data:`~slicer.planning.bricks.DEFAULT_BRICK`);
         ``termination`` is refused (a block cannot see the opacity in front of it).
     client : distributed.Client or str, optional
         A client, or the address of a running scheduler (``tcp://host:8786``:

@@ -42,7 +42,7 @@ box.  Geometry:
   segment length: ``α = 1 - exp(-τ ℓ)``, colour ``c α``; same slabs and cap.
 
 Where things live: the options (:mod:`slicer.model.options`), the GL-free plan of a frame
-(:mod:`slicer.plan.frameplan`: planes, segments, lengths, projection, all in the volume's box
+(:mod:`slicer.planning.frameplan`: planes, segments, lengths, projection, all in the volume's box
 frame, so oriented volumes need nothing else), textures and caches (:mod:`slicer.gl.gpu`),
 shader variants, uniforms and blending (:mod:`slicer.gl.passes`), the shader
 (``shaders/slab.glsl``, whose ``segment_cut`` is the one place a segment's start, end and
@@ -80,10 +80,10 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.plan.adaptive import adaptive_lengths
-from slicer.plan.blocks import plan_block
+from slicer.planning.adaptive import adaptive_lengths
+from slicer.planning.blocks import plan_block
 from slicer.gl.boundskip import BoundSkipper
-from slicer.plan.bricks import DEFAULT_BRICK, BrickCache, plan_bricks
+from slicer.planning.bricks import DEFAULT_BRICK, BrickCache, plan_bricks
 from slicer.gl.context import create_context
 from slicer.gl.termination import Terminator, chunk_vertices, chunks
 from slicer.model.camera import Camera
@@ -93,11 +93,11 @@ from slicer.model.volume import Volume
 from slicer.gl.glsl import compile_program, program_sources
 from slicer.gl.gllimits import check_image, checked, collect
 from slicer.gl.gpu import GpuResources, coefficient_shape, value_offset, value_scale
-from slicer.plan.lod import level_volume
+from slicer.planning.lod import level_volume
 from slicer.model.options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
                       check_compatible, choice, sized_classification, split_options)
 from slicer.gl.passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
-from slicer.plan.frameplan import longest_chord, plan as plan_frame, table_lengths
+from slicer.planning.frameplan import longest_chord, plan as plan_frame, table_lengths
 from slicer.gl.streaming import (GRADIENT_TEXEL_BYTES, MAX_STREAM_BRICKS, CoefficientArray, StreamDraw,
                         WindowCache, streaming_reason, window_apron)
 
@@ -257,7 +257,7 @@ class Renderer:
             Oriented volumes (``volume.affine``) are drawn where they lie in the world.
         camera : slicer.model.camera.Camera
             Image size, view and projection; the eye may be inside the box (drawing
-            starts at the near plane, :func:`slicer.plan.clipping.near_depth` in front of it).
+            starts at the near plane, :func:`slicer.planning.clipping.near_depth` in front of it).
         classification : slicer.model.options.Classification
             TF or table, table settings, scalar range, density, lighting.  A
             transfer function (or None) stands for ``Classification(tf=...)``.
@@ -269,17 +269,17 @@ class Renderer:
             Read the image back into ``Frame.image`` (False: leave it in
             ``Frame.texture`` only, for display without a read-back; the
             texture holds the raw target, which is the image for "over"/"under").
-        block : slicer.plan.blocks.Block or (b_lo, b_hi), optional
+        block : slicer.planning.blocks.Block or (b_lo, b_hi), optional
             Render only the bricks ``b_lo .. b_hi`` (x, y, z, inclusive; needs
             ``sampling.bricks``) and their part of the cap: ``Frame.image`` is the
-            raw float target, for :func:`slicer.plan.blocks.composite` (:mod:`slicer.plan.blocks`).
+            raw float target, for :func:`slicer.planning.blocks.composite` (:mod:`slicer.planning.blocks`).
         block_texture : {"window", "volume"}
             A block reads a window texture of its nodes plus apron, or the whole
-            volume's (bit-identical texture coordinates; see :mod:`slicer.plan.blocks`).
+            volume's (bit-identical texture coordinates; see :mod:`slicer.planning.blocks`).
         brick_steps : (B,) int, optional
             An adaptive frame (``sampling.adaptive``): each brick's slab multiple (powers of
             two up to ``adaptive_max``; brick ``b = ix + nx (iy + ny iz)``) in place of the
-            spacing rule, for tests and experiments (:mod:`slicer.plan.adaptive`).
+            spacing rule, for tests and experiments (:mod:`slicer.planning.adaptive`).
 
         Returns
         -------
@@ -293,7 +293,7 @@ class Renderer:
             classification = Classification(tf=classification)
         if not isinstance(sampling, Sampling):
             raise InputError(f"sampling must be a slicer.Sampling, got {type(sampling).__name__}")
-        volume, level = level_volume(volume, camera, sampling.level)    # slicer.plan.lod
+        volume, level = level_volume(volume, camera, sampling.level)    # slicer.planning.lod
         # Make this renderer's context current for the frame: another context made in
         # this thread since (a CLI call, slicer.render) would otherwise get the calls.
         with self.ctx:
@@ -699,10 +699,10 @@ class Renderer:
         return self._windows
 
     def brick_grid(self, volume, size):
-        """The :class:`slicer.plan.bricks.BrickGrid` of ``volume`` at brick edge ``size``, as frames use it.
+        """The :class:`slicer.planning.bricks.BrickGrid` of ``volume`` at brick edge ``size``, as frames use it.
 
         Cached with the renderer's brick ranges (per data array): a block render's caller
-        (:mod:`slicer.render.distributed`) reads the same grid its frame was planned on.
+        (:mod:`slicer.engine.distributed`) reads the same grid its frame was planned on.
         """
         return self._bricks.grid(volume, size)
 
@@ -788,7 +788,7 @@ def replace_main(fragment, main):
 
 
 def _check_block(block, sampling):
-    """Refuse a block render that cannot be composited exactly (see :mod:`slicer.plan.blocks`)."""
+    """Refuse a block render that cannot be composited exactly (see :mod:`slicer.planning.blocks`)."""
     if block is None:
         return
     if sampling.bricks is None or sampling.slicing != "3d":

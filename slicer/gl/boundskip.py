@@ -3,7 +3,7 @@
 A bricked "mip" frame composites with ``MAX`` (the colour and the index target alike), which
 does not depend on the drawing order, so bricks may be drawn by decreasing *bound* (the
 largest normalised scalar ``t`` any of their segments reads: the brick's range over its
-nodes and apron, :func:`slicer.plan.bricks.brick_ranges`) instead of by visibility.  They are
+nodes and apron, :func:`slicer.planning.bricks.brick_ranges`) instead of by visibility.  They are
 drawn in groups (:func:`bound_groups`); after each group a full-screen pass
 (``shaders/bound_mark.glsl``) writes ``1 - m`` into depth, ``m`` the running maximum, and
 every vertex of the next group sits at window depth ``1 - g - MARGIN``, ``g`` the group's
@@ -23,7 +23,7 @@ from __future__ import annotations
 from slicer.gl.depthmark import MARK_UNIT, MarkTargets
 from slicer.gl.glsl import compile_program, program_sources
 from slicer.gl.passes import MODE_DEFINES
-from slicer.plan.bricks import BOUND_GROUPS as GROUPS, bound_groups  # GL-free: planned with the bricks
+from slicer.planning.bricks import BOUND_GROUPS as GROUPS, bound_groups  # GL-free: planned with the bricks
 
 __all__ = ["BoundSkipper", "bound_groups", "MARGIN", "GROUPS"]
 

@@ -28,7 +28,7 @@ import numpy as np
 from preint.errors import InputError
 
 from slicer.numeric.gradients import node_gradients
-from slicer.plan.frameplan import STACK_AXES
+from slicer.planning.frameplan import STACK_AXES
 from slicer.gl.gllimits import GlLimits, check_texture, checked
 
 __all__ = ["GL_VALUE_SCALES", "GL_VALUE_OFFSETS", "GL_TEXEL_BYTES", "TEXTURE_DTYPES", "dtype_name",

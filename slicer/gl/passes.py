@@ -67,12 +67,12 @@ def shader_defines(sampling, *, perspective, lit, clip=0, iso=0, block=False, st
     The one place a variant of ``shaders/slab.glsl`` is chosen.  ``sampling``: as drawn
     (``bricks`` set for a bricked or streamed frame); ``clip``: the region's half-spaces;
     ``iso``: the iso values ("iso" compositing); ``block``: a block render
-    (:mod:`slicer.plan.blocks`); ``stream``: the bricks stream (:mod:`slicer.gl.streaming`);
+    (:mod:`slicer.planning.blocks`); ``stream``: the bricks stream (:mod:`slicer.gl.streaming`);
     ``bound``: the planes go in groups behind a depth bound (:mod:`slicer.gl.boundskip`).
     """
     defines = _frame_defines(sampling, perspective=perspective, lit=lit, clip=clip, iso=iso)
     if sampling.bricks is not None:
-        # A block render's planes are owned geometrically (slicer.plan.adaptive.ownership).
+        # A block render's planes are owned geometrically (slicer.planning.adaptive.ownership).
         defines += ("OWNED",) if block else ()
         defines += ("BRICKS",)
     planes = defines + (("BOUND_DEPTH",) if bound else ())

@@ -25,7 +25,7 @@ that pixel were skipped as empty, and the cap runs through skipped segments only
 exactly nothing ("over"/"under": discarded), and its scalar reads the empty value ("mip",
 "xray": t = 0; "minip": t = 1) as an empty brick's cap does (docs/bricks.md).
 
-Block renders (:mod:`slicer.plan.blocks`) bind their window (the block's nodes plus apron) from the
+Block renders (:mod:`slicer.planning.blocks`) bind their window (the block's nodes plus apron) from the
 same cache.  Functions here work outside the renderer too: :func:`upload_window` makes
 the textures of nodes ``[lo, hi]`` and :meth:`Window.use` binds them and sets the window
 uniforms on a program.  Regions are read as ``volume.data[z0:z1, y0:y1, x0:x1]``
@@ -47,7 +47,7 @@ from slicer.gl.gpu import GL_TEXEL_BYTES, dtype_name, linear_clamped, texture_da
 from slicer.gl.passes import SAMPLER_UNITS, set_uniform
 from slicer.model.volume import read_block, z_slabs  # read_block: nodes [lo, hi] (arrays, memory maps, lazy)
 from slicer.numeric.gradients import node_gradients
-from slicer.plan.bricks import apron_nodes
+from slicer.planning.bricks import apron_nodes
 
 __all__ = ["read_block", "z_slabs", "window_gradients", "texture_footprint",
            "window_nbytes", "coefficient_nodes", "coefficient_block", "CoefficientArray",
@@ -151,7 +151,7 @@ class CoefficientArray:
 
     ``coef[z0:z1, y0:y1, x0:x1]`` runs :func:`slicer.numeric.prefilter.prefilter_block` over that
     block plus its halo, so brick ranges of a streamed cubic frame
-    (:func:`slicer.plan.bricks.brick_ranges`, one z window at a time) never prefilter, nor hold,
+    (:func:`slicer.planning.bricks.brick_ranges`, one z window at a time) never prefilter, nor hold,
     the whole volume: a memory-mapped volume stays streamable.  Equal to the whole-volume
     prefilter within ``|POLE|^HALO`` of the data's scale.
     """
@@ -521,10 +521,10 @@ class StreamDraw:
     ----------
     cache : WindowCache
     volume : slicer.model.volume.Volume
-    grid : slicer.plan.bricks.BrickGrid
+    grid : slicer.planning.bricks.BrickGrid
     layout : ((K,) int, (K,) int)
         The drawn bricks in drawing order and their plane vertex counts
-        (:func:`slicer.plan.bricks.plan_bricks`).
+        (:func:`slicer.planning.bricks.plan_bricks`).
     empty : (B,) bool
         Bricks skipped as empty (never read or uploaded).
     programs : (plane program, cap program)

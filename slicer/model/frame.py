@@ -66,7 +66,7 @@ class LightingInfo(_Record):
 
 @dataclass
 class BrickInfo(_Record):
-    """A bricked frame (:mod:`slicer.plan.bricks`): brick edge, grid, and what was drawn.
+    """A bricked frame (:mod:`slicer.planning.bricks`): brick edge, grid, and what was drawn.
 
     ``skipped`` counts bricks skipped as empty (``skip_empty``); ``skip_rule``
     says which rule applied (or why none did); ``update_ms`` is the time of
@@ -75,7 +75,7 @@ class BrickInfo(_Record):
     (crop box, clip planes, near plane), which draw nothing and are not in ``drawn``;
     ``groups`` the plane draws of a bound-skipping "mip"/"minip" frame (``groups - 1``
     full-screen marking passes between them, :mod:`slicer.gl.boundskip`), else 0.
-    ``steps``: adaptive frames (``Sampling(adaptive=...)``, :mod:`slicer.plan.adaptive`), the
+    ``steps``: adaptive frames (``Sampling(adaptive=...)``, :mod:`slicer.planning.adaptive`), the
     histogram ``{m: bricks}`` of the drawn bricks' slab multiples; None for uniform spacing;
     ``steps_ms`` the time of the spacing rule (ranges per ``m`` included when not cached).
     """
@@ -133,8 +133,8 @@ class FrameInfo(_Record):
     ``fragments`` the samples that passed the depth test in the frame's passes
     (an occlusion query: shaded fragments), counted only by a
     ``Renderer(count_fragments=True)``, else None.
-    ``distributed`` the :class:`slicer.render.distributed.DistributedInfo` of a frame
-    rendered on Dask (:func:`slicer.render.distributed.render`), else None.
+    ``distributed`` the :class:`slicer.engine.distributed.DistributedInfo` of a frame
+    rendered on Dask (:func:`slicer.engine.distributed.render`), else None.
     ``filter`` the scalar's reconstruction ("linear", "cubic", "bspline");
     ``texel_exact`` whether trilinear filtering ran in the shader (``Sampling.texel_exact``);
     ``slabs_per_fragment`` the slabs each fragment integrated (``Sampling.slabs_per_fragment``:
@@ -168,8 +168,8 @@ class FrameInfo(_Record):
     streaming: StreamInfo | None = None
     fragments: int | None = None
     filter: str = "linear"
-    level: int | None = None      # the pyramid level drawn (slicer.plan.lod), None: a single-level volume
-    distributed: object = None    # slicer.render.distributed.DistributedInfo of a frame rendered on Dask
+    level: int | None = None      # the pyramid level drawn (slicer.planning.lod), None: a single-level volume
+    distributed: object = None    # slicer.engine.distributed.DistributedInfo of a frame rendered on Dask
     texel_exact: bool = False
     slabs_per_fragment: int = 1
 

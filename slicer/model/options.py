@@ -282,7 +282,7 @@ class Sampling:
     slicing : {"3d", "2d"}
         View-aligned planes through a 3D texture, or object-aligned 2D stacks.
     compositing : {"over", "under", "mip", "minip", "xray", "iso"}
-        See :mod:`slicer.render.renderer` for what each writes; "iso" draws the
+        See :mod:`slicer.engine.renderer` for what each writes; "iso" draws the
         surfaces of ``Classification.iso`` (3D slicing).
     slices : int, optional
         Slabs across the box's depth along the plane normal; overrides ``rate``.
@@ -290,7 +290,7 @@ class Sampling:
         Without ``slices``: 3d uses the spacing ``min(spacing) / rate``; 2d uses
         ``ceil(rate * (n_axis - 1))`` slabs (1.0 = the data slices).
     jitter : bool
-        Stochastic jittering of the segments' starts (see :mod:`slicer.render.renderer`).
+        Stochastic jittering of the segments' starts (see :mod:`slicer.engine.renderer`).
     seed : int
         Seed of the jitter noise.
     clipping : Clipping, optional
@@ -304,7 +304,7 @@ class Sampling:
     bricks : int, optional
         Brick edge in cells (3D slicing): the volume is drawn as bricks on node
         planes in visibility order, with the same segments as unbricked
-        (:mod:`slicer.plan.bricks`).  None: unbricked.
+        (:mod:`slicer.planning.bricks`).  None: unbricked.
     skip_empty : bool
         With bricks, draw nothing for bricks whose scalars map to zero
         extinction (over/under), or sit at the range's bottom ("xray", "mip")
@@ -339,17 +339,17 @@ class Sampling:
         smoothing (it does not pass through the nodes; noise and edges are softened).
     level : int, optional
         A multiscale volume's pyramid level to draw (0 finest; ``Volume.levels``).
-        None: the level whose voxels project to about one pixel (:mod:`slicer.plan.lod`).
+        None: the level whose voxels project to about one pixel (:mod:`slicer.planning.lod`).
     texel_exact : bool
         ``filter="linear"``, 3D slicing: trilinear filtering in the shader (8 texel
         fetches blended with float32 weights) instead of the texture unit.  The image then
         does not depend on which texture holds the data: streamed bricks and block renders
-        (:mod:`slicer.gl.streaming`, :mod:`slicer.render.distributed`) give the in-memory frame bit
+        (:mod:`slicer.gl.streaming`, :mod:`slicer.engine.distributed`) give the in-memory frame bit
         for bit, where the texture unit's rounding of window coordinates moves them by
         1e-6..8e-5 (docs/bricks.md, "Streaming"); GPUs' 8-bit filter weights are avoided
         too.  Measured 1.4-1.6x the frame time on llvmpipe (benchmarks/bench_texel_exact.py; more on GPUs).
     adaptive : float, optional
-        Adaptive per-brick slab spacing (needs ``bricks``; :mod:`slicer.plan.adaptive`): each brick
+        Adaptive per-brick slab spacing (needs ``bricks``; :mod:`slicer.planning.adaptive`): each brick
         draws every ``m``-th plane, ``m`` the largest power of two up to ``adaptive_max`` whose
         error bound stays under this tolerance, in optical depth per segment
         (``m Δ (τ_max - τ_min)`` and ``m Δ τ_max Δc`` over the brick's scalar range; "xray":

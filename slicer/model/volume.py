@@ -71,7 +71,7 @@ class Volume:
     levels : sequence of Volume, optional
         Coarser versions of the same image (a multiscale pyramid, finest
         first), each with its own spacing and affine; :attr:`levels` starts with
-        this volume.  The renderer picks one per frame (:mod:`slicer.plan.lod`).
+        this volume.  The renderer picks one per frame (:mod:`slicer.planning.lod`).
 
     Notes
     -----

@@ -23,7 +23,7 @@ and draws only its planes ``k ≡ 0 (mod m_b)``.  Which plane fragments exist is
   skipping apron covers the longest segment, the largest ``m`` of the frame in full slabs
   (:func:`frame_steps`).
 * **Order.**  A fragment is kept by the brick holding its point, and bricks are drawn in the
-  visibility order (:func:`slicer.plan.bricks.visibility_order`): the depth order of every ray.
+  visibility order (:func:`slicer.planning.bricks.visibility_order`): the depth order of every ray.
 
 The spacing rule (:func:`brick_steps`) bounds the error of each brick's segments from its
 scalar range (apron included): with ``τ`` in ``[τ_lo, τ_hi]`` along a segment of length
@@ -40,8 +40,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.plan.brick_geometry import apron_nodes, brick_polygons, bricks_outside
-from slicer.plan.proxy import CORNER_BITS
+from slicer.planning.brick_geometry import apron_nodes, brick_polygons, bricks_outside
+from slicer.planning.proxy import CORNER_BITS
 
 __all__ = ["brick_steps", "step_histogram", "adaptive_slices", "expansion", "ownership",
            "adaptive_lengths", "check_steps", "frame_steps"]
@@ -106,7 +106,7 @@ def brick_steps(raw_min, raw_max, value_range, sampling, full_slab, *, samples=N
     Parameters
     ----------
     raw_min, raw_max : (B,) float64
-        Brick ranges with the apron (:func:`slicer.plan.bricks.brick_ranges`).
+        Brick ranges with the apron (:func:`slicer.planning.bricks.brick_ranges`).
     value_range : (lo, hi)
         Raw scalars mapped to ``t = 0 .. 1``.
     sampling : Sampling
@@ -210,8 +210,8 @@ def frame_steps(cache, grid, fp, sampling, value_range, visible, volume):
     Uniform spacing: ``(None, None, 1, 0.0)``.  The rule tries ``m = 1, 2, 4, ...``: brick
     ``b`` takes the largest ``m`` whose bound holds over its scalar range widened by an apron
     of ``m`` full slabs (every ``m' <= m`` holding too), so the ranges are cached per ``m``
-    (:meth:`slicer.plan.bricks.BrickCache.ranges`).  ``visible``: ``(extinction, iso[, samples,
-    forced steps])`` (:func:`slicer.plan.bricks.plan_bricks`).  The reach is the largest ``m``
+    (:meth:`slicer.planning.bricks.BrickCache.ranges`).  ``visible``: ``(extinction, iso[, samples,
+    forced steps])`` (:func:`slicer.planning.bricks.plan_bricks`).  The reach is the largest ``m``
     drawn: no segment is longer (skipping's apron).
     """
     if sampling.adaptive is None:
@@ -238,13 +238,13 @@ def frame_steps(cache, grid, fp, sampling, value_range, visible, volume):
 
 
 def ownership(fp, volume, steps):
-    """``(steps, expand, box)`` for :meth:`slicer.plan.bricks.BrickCache.geometry`: brick ``b``'s planes
+    """``(steps, expand, box)`` for :meth:`slicer.planning.bricks.BrickCache.geometry`: brick ``b``'s planes
     ``k = 0 mod steps[b]`` cut to its box grown by :func:`expansion`, clamped to the volume's.
 
     Geometric plane ownership (``OWNED_PLANES`` in ``shaders/slab.glsl``): a fragment is kept
     only by the brick holding its point.  Adaptive frames have it by their steps; block
     renders with ``steps`` = the frame's slabs per fragment, as a block's cap assumes
-    (:mod:`slicer.plan.blocks`).  Whole frames keep the rasteriser's choice at brick faces (each
+    (:mod:`slicer.planning.blocks`).  Whole frames keep the rasteriser's choice at brick faces (each
     pixel once per plane within one draw; no cap depends on which brick): the discard test and
     the grown polygons cost them 5-25 % of the frame on llvmpipe (CT phantom, 512²).
     """

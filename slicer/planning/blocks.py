@@ -54,11 +54,11 @@ from preint.errors import InputError
 
 from slicer.model.frame import BrickInfo
 from slicer.model.options import check_brick_size
-from slicer.plan.adaptive import ownership
-from slicer.plan.brick_geometry import apron_nodes
-from slicer.plan.bricks import box_bricks, brick_columns, brick_grid, skip_mask
-from slicer.plan.frameplan import box_view
-from slicer.plan.proxy import box_triangles
+from slicer.planning.adaptive import ownership
+from slicer.planning.brick_geometry import apron_nodes
+from slicer.planning.bricks import box_bricks, brick_columns, brick_grid, skip_mask
+from slicer.planning.frameplan import box_view
+from slicer.planning.proxy import box_triangles
 
 __all__ = ["Block", "split_blocks", "ordered_blocks", "block_order", "block_box", "block_cap", "plan_block",
            "composite", "over", "COMPOSITE_MODES"]
@@ -105,7 +105,7 @@ def check_block(block, grid):
     if not ok or any(not 0 <= lo <= hi < n for lo, hi, n in zip(b.lo, b.hi, grid.counts)):
         raise InputError(f"block={block!r} must be (b_lo, b_hi), first and last brick index (x, y, z) "
                          f"with 0 <= b_lo <= b_hi < {tuple(grid.counts)} (the brick grid); see "
-                         "slicer.plan.blocks.split_blocks")
+                         "slicer.planning.blocks.split_blocks")
     return b
 
 
@@ -122,7 +122,7 @@ def block_box(volume, grid, block):
 def block_cap(volume, box_min, box_max):
     """The block's faces that lie on the volume's boundary, as triangles ``(V, 3)`` float32.
 
-    Faces in the order of :func:`slicer.plan.proxy.box_triangles` (6 vertices each),
+    Faces in the order of :func:`slicer.planning.proxy.box_triangles` (6 vertices each),
     kept where the block's side is the volume's; culling keeps the front ones.
     """
     tris = box_triangles(box_min, box_max).reshape(6, 6, 3)
@@ -136,7 +136,7 @@ def block_order(blocks, boxes, view, projection):
     """Indices of ``blocks`` (a grid of boxes, :func:`split_blocks`) front to back.
 
     ``boxes``: each block's ``(box_min, box_max)`` (:func:`block_box`); ``view``:
-    the frame's :class:`slicer.plan.frameplan.BoxView`.  The blocks' grid is
+    the frame's :class:`slicer.planning.frameplan.BoxView`.  The blocks' grid is
     rectilinear but not equal, so integer keys are used: along any ray each
     block index moves monotonically in the sign of the view direction
     (orthographic) or away from the eye's block (perspective; the eye is outside
@@ -163,7 +163,7 @@ def plan_block(cache, volume, fp, sampling, value_range, visible, block):
     ``visible``: ``(extinction, coefficients)``, the TF's sampled extinction (or None) and,
     for a cubic frame, the B-spline coefficients (an array or a lazy
     :class:`slicer.gl.streaming.CoefficientArray`) whose ranges over the apron plus one node
-    bound the spline (as :func:`slicer.plan.bricks.plan_bricks`), else None.
+    bound the spline (as :func:`slicer.planning.bricks.plan_bricks`), else None.
     Brick ranges are found for the block's bricks only (reading its nodes and
     apron); the cap is the block's faces on the volume's boundary; ``window``
     ``(lo, hi)`` are the nodes (x, y, z, inclusive) its segments can read: the
@@ -247,7 +247,7 @@ def ordered_blocks(volume, camera, bricks, splits):
     """The blocks of ``splits`` (x, y, z) parts of ``volume``'s grid of ``bricks``-cell bricks, front to back.
 
     GL-free: what a client needs to hand out block renders of a frame and
-    composite them (``slicer.render.distributed``).
+    composite them (``slicer.engine.distributed``).
     """
     splits = tuple(int(k) for k in splits)
     if len(splits) != 3 or min(splits) < 1:

@@ -1,6 +1,6 @@
 """Brick geometry shared by uniform and adaptive bricked frames (numpy, no GL).
 
-The pieces both :mod:`slicer.plan.bricks` (uniform planes) and :mod:`slicer.plan.adaptive`
+The pieces both :mod:`slicer.planning.bricks` (uniform planes) and :mod:`slicer.planning.adaptive`
 (per-brick slab multiples) cut their plane polygons with: the polygons of planes in boxes,
 the bricks a clipped frame leaves out, and the apron a segment reads beyond its brick.
 Here so that ``adaptive`` needs nothing of ``bricks`` (which plans on top of it).
@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from slicer.plan.proxy import CORNER_BITS, clip_polygons, fan_triangles, slice_polygons
+from slicer.planning.proxy import CORNER_BITS, clip_polygons, fan_triangles, slice_polygons
 
 __all__ = ["apron_nodes", "brick_polygons", "bricks_outside"]
 

@@ -44,9 +44,9 @@ import numpy as np
 
 from slicer.model.frame import BrickInfo
 from slicer.model.options import DEFAULT_BRICK
-from slicer.plan.adaptive import adaptive_slices, frame_steps, step_histogram
-from slicer.plan.brick_geometry import apron_nodes, brick_polygons, bricks_outside
-from slicer.plan.proxy import CORNER_BITS
+from slicer.planning.adaptive import adaptive_slices, frame_steps, step_histogram
+from slicer.planning.brick_geometry import apron_nodes, brick_polygons, bricks_outside
+from slicer.planning.proxy import CORNER_BITS
 
 __all__ = ["BrickGrid", "brick_grid", "brick_ranges", "box_bricks", "box_ranges", "empty_bricks", "visibility_order",
            "brick_slices", "BrickCache", "apron_nodes", "brick_columns", "DEFAULT_BRICK",
@@ -294,7 +294,7 @@ class BrickCache:
         ``only``: a ``(B,)`` bool mask of the bricks to cut (the others are left out of
         ``order``); streamed frames of large grids cut only the bricks they draw.
         ``adaptive``: ``(steps, expand, box)`` of an adaptive frame
-        (:func:`slicer.plan.adaptive.adaptive_slices`: vertices ``(V, 5)``, brick id and step last).
+        (:func:`slicer.planning.adaptive.adaptive_slices`: vertices ``(V, 5)``, brick id and step last).
         """
         cut = fp.polygon_cut
         mask = None if only is None else hashlib.blake2b(np.packbits(only).tobytes()).hexdigest()
@@ -366,7 +366,7 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     sampled extinction (over/under; None with a given table) and the iso values
     of an "iso" frame (raw units; else None); adaptive frames add
     ``(samples, steps)``: the TF's sampled ``(colours, extinction)`` and forced per-brick
-    steps or None (:func:`slicer.plan.adaptive.frame_steps`); the cap
+    steps or None (:func:`slicer.planning.adaptive.frame_steps`); the cap
     (``fp.vertices[:fp.n_cap]``) is kept as it is.
     ``coefficients`` (a cubic frame, (nz, ny, nx)): the B-spline is a convex combination of
     the coefficients of the 4 nodes around a point per axis, so the skipping ranges are the

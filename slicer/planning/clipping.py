@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slicer.plan.proxy import box_corners
+from slicer.planning.proxy import box_corners
 
 __all__ = ["Region", "region", "world_halfspaces", "removes_all", "frustum_halfspaces",
            "near_depth", "NEAR_FRACTION", "MAX_HALFSPACES"]
@@ -107,7 +107,7 @@ def removes_all(clipping, volume):
 def region(volume, view, camera, clipping) -> Region:
     """The frame's visible region: ``clipping`` (may be None) and the near plane, box frame.
 
-    ``view`` is the :class:`slicer.plan.frameplan.BoxView` of ``camera``.
+    ``view`` is the :class:`slicer.planning.frameplan.BoxView` of ``camera``.
     """
     corners = box_corners(volume.box_min, volume.box_max)
     spaces = list(world_halfspaces(clipping, volume))

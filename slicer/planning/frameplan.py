@@ -18,10 +18,10 @@ table's length axis and composited with "over".  Brick faces and node planes
 are further cuts of the same kind: each ends or splits a segment; they go into
 :func:`segment_cuts` and the shader's ``segment_cut``.
 
-Clipping (:mod:`slicer.plan.clipping`): the crop box, the clip planes and the near plane
+Clipping (:mod:`slicer.planning.clipping`): the crop box, the clip planes and the near plane
 (the eye may be inside the volume) make the visible region a convex polyhedron.
-The slice polygons are cut to it (:func:`slicer.plan.proxy.clip_polygons`), the cap is
-its front-facing boundary (:func:`slicer.plan.proxy.convex_polyhedron`), and every
+The slice polygons are cut to it (:func:`slicer.planning.proxy.clip_polygons`), the cap is
+its front-facing boundary (:func:`slicer.planning.proxy.convex_polyhedron`), and every
 segment ends at ``min(next plane, exit of the region)``: a slab cut by a plane is a
 shorter segment, looked up with the table's length axis like any other.
 """
@@ -34,8 +34,8 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.plan.clipping import Region, frustum_halfspaces, region
-from slicer.plan.proxy import (box_corners, box_triangles, clip_polygons, convex_polyhedron, depth_range,
+from slicer.planning.clipping import Region, frustum_halfspaces, region
+from slicer.planning.proxy import (box_corners, box_triangles, clip_polygons, convex_polyhedron, depth_range,
                     face_triangles, fan_triangles, slice_polygons)
 from slicer.model.options import MAX_SLICES
 
@@ -122,7 +122,7 @@ class FramePlan:
         drawn: 36 for the whole box), then the planes' fans in drawing order.
     n_cap, n_planes : int
         Vertex counts of the two parts of ``vertices``.
-    region : slicer.plan.clipping.Region
+    region : slicer.planning.clipping.Region
         The visible region's half-spaces (crop box, clip planes, near plane); the
         shader's ``u_clip``.  No half-spaces: the whole box (today's frames).
     polygon_cut : (K', 4) float64 or None
@@ -133,7 +133,7 @@ class FramePlan:
         Slabs per fragment (``Sampling.slabs_per_fragment``): planes ``k = 0 mod pack``
         are drawn (``depths`` holds them all), each fragment's segment ``pack`` slabs long.
     brick_steps : (B,) int or None
-        Adaptive frames (:mod:`slicer.plan.adaptive`): each brick's slab multiple; the vertices
+        Adaptive frames (:mod:`slicer.planning.adaptive`): each brick's slab multiple; the vertices
         then carry the brick drawing them and its multiple as a 4th and 5th column.
     pixel_size : float
         The world size of a pixel: orthographic, everywhere; perspective, at the drawn
@@ -363,7 +363,7 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
     volume : slicer.model.volume.Volume
     camera : slicer.model.camera.Camera
         Its eye may lie inside the box: drawing starts at the near plane
-        (:func:`slicer.plan.clipping.near_depth` in front of the eye).
+        (:func:`slicer.planning.clipping.near_depth` in front of the eye).
     sampling : slicer.model.options.Sampling
         Its ``clipping`` (crop box, clip planes) cuts the region drawn.
     classification : slicer.model.options.Classification, optional

@@ -59,7 +59,7 @@ def slice_polygons(box_min, box_max, normal, depths, *, eps=1e-9):
     ----------
     box_min, box_max : (3,) or (P, 3) array_like
         Opposite box corners (world units): one box for all planes, or one per
-        plane (the bricks of :mod:`slicer.plan.bricks`).
+        plane (the bricks of :mod:`slicer.planning.bricks`).
     normal : (3,) array_like
         Unit plane normal.
     depths : (P,) array_like

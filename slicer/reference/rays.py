@@ -1,7 +1,7 @@
 """The CPU ground-truth renderer: the emission–absorption integral, converged in float64.
 
 The GL renderer is measured against this.  It is independent of :mod:`preint`'s
-kernels, of the planner (:mod:`slicer.plan`) and of the GL code: it takes only the model
+kernels, of the planner (:mod:`slicer.planning`) and of the GL code: it takes only the model
 (:mod:`slicer.model`, with :mod:`slicer.numeric`'s gradients and B-spline prefilter) and works
 out its own rays and visible region, so that it cannot share the planner's bugs.  It shares only the conventions of ``docs/conventions.md``:
 

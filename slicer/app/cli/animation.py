@@ -27,7 +27,7 @@ def animate(args, what, cameras_for):
 
     ``cameras_for(args, volume) -> (cameras, fps)``.
     """
-    from slicer.render.renderer import Renderer  # deferred: loads moderngl and Numba
+    from slicer.engine.renderer import Renderer  # deferred: loads moderngl and Numba
 
     check_output(args.output, args.force, MOVIE_SUFFIXES, f"a {what}")
     image.check_animation_timing(12.0 if args.fps is None else args.fps, args.loop, fps_name="--fps",

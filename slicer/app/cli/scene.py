@@ -23,7 +23,7 @@ from slicer.model.camera import Camera
 from slicer.model.lighting import Lighting, parse_light
 from slicer.model.options import Clipping, Isosurfaces, check_table
 from slicer.model.volume import Volume
-from slicer.plan.clipping import removes_all
+from slicer.planning.clipping import removes_all
 
 __all__ = ["SYNTHETIC_PREFIX", "load_volume", "tf_for", "load_table", "with_tf", "render_options",
            "window_level", "scalar_range", "lighting", "isosurfaces", "clipping",

@@ -11,9 +11,9 @@
 //   JITTER                         every segment starts j * u_delta (along the normal) behind
 //                                  its plane, j in [0, 1) per pixel from the tiled u_noise;
 //                                  the cap's segment ends there too (docs/lighting.md)
-//   BRICKS                         planes cut into bricks (slicer.plan.bricks): "xray" counts the
+//   BRICKS                         planes cut into bricks (slicer.planning.bricks): "xray" counts the
 //                                  whole chord in the cap, as bricks skipped as empty draw none
-//   BLOCK                          (CAP, with BRICKS) a block render (slicer.plan.blocks): the cap is
+//   BLOCK                          (CAP, with BRICKS) a block render (slicer.planning.blocks): the cap is
 //                                  the block's part of the box entry; where the block drew no
 //                                  plane at this pixel it ends at the first plane of the whole
 //                                  volume drawn behind the block's exit (block_next_plane)
@@ -26,7 +26,7 @@
 //                                  gradient stack laid out like the volume's stack; with
 //                                  FILTER_CUBIC the spline's own differences (no texture)
 //   CLIP, CLIP_COUNT n             the visible region is also cut by u_clip's n half-spaces (crop
-//                                  box, clip planes, near plane; slicer.plan.clipping): segments end
+//                                  box, clip planes, near plane; slicer.planning.clipping): segments end
 //                                  at their exit too (region_exit); n is a constant so that the
 //                                  loop unrolls (a uniform count costs ~25 % more on llvmpipe)
 //   STREAM                         (CAP) streamed bricks (slicer.gl.streaming): the cap is drawn per
@@ -37,7 +37,7 @@
 //   NODE_SPLIT                     (PREINT, ISO) segments are cut where the ray crosses node planes
 //                                  (integer voxel coordinate on an axis), see integrate_pieces();
 //                                  pre-integrated pieces in zero extinction skip the table (piece_empty)
-//   ADAPTIVE, ADAPTIVE_MAX n       (planes, with BRICKS) adaptive per-brick spacing (slicer.plan.adaptive):
+//   ADAPTIVE, ADAPTIVE_MAX n       (planes, with BRICKS) adaptive per-brick spacing (slicer.planning.adaptive):
 //                                  brick b draws planes k = 0 mod m_b (u_brick_steps), cut to its
 //                                  box grown by half a pixel; a fragment is kept only by the brick
 //                                  holding its point (in_brick), and its segment ends at the next

@@ -60,7 +60,7 @@ def read_zarr(location, *, channel=None, time=None, level=None, spacing=None, na
         OME-Zarr time point; needed when there are several.
     level : int, optional
         The pyramid level to return alone (0 finest).  None: level 0 with the
-        coarser levels in ``Volume.levels`` for level of detail (:mod:`slicer.plan.lod`).
+        coarser levels in ``Volume.levels`` for level of detail (:mod:`slicer.planning.lod`).
     spacing : (sx, sy, sz) float, optional
         Overrides level 0's spacing (mm); coarser levels keep their ratios to it.
     name : str, optional

@@ -1,7 +1,7 @@
 """``slicer render``: one view of a volume, written as a PNG or a float32 ``.npy``.
 
-The frame is drawn here (one :class:`~slicer.render.renderer.Renderer`) or on a Dask cluster
-(``--scheduler``/``--workers``, :mod:`slicer.render.distributed`); a PNG may carry a colour bar
+The frame is drawn here (one :class:`~slicer.engine.renderer.Renderer`) or on a Dask cluster
+(``--scheduler``/``--workers``, :mod:`slicer.engine.distributed`); a PNG may carry a colour bar
 and orientation letters (:mod:`slicer.io.annotate`).
 """
 from __future__ import annotations
@@ -18,7 +18,7 @@ from slicer.app.cli.report import fmt, report
 from slicer.app.cli.types import COUNT
 from slicer.io import image
 from slicer.io.annotate import COLORBAR_HEIGHT, burn_colorbar, burn_letters
-from slicer.render import distributed as sd
+from slicer.engine import distributed as sd
 
 __all__ = ["add_parser", "run"]
 
@@ -100,7 +100,7 @@ def _render_frame(args, volume, camera, classification, sampling):
     if args.scheduler is None and args.workers is None:
         if args.blocks is not None:
             raise InputError("--blocks needs --scheduler ADDRESS or --workers N; add one or drop --blocks")
-        from slicer.render.renderer import Renderer  # deferred: loads moderngl and Numba
+        from slicer.engine.renderer import Renderer  # deferred: loads moderngl and Numba
 
         with Renderer() as renderer:
             return renderer.render(volume, camera, classification, sampling)

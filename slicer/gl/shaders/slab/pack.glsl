@@ -1,5 +1,5 @@
 #if defined PACK
-// Several slabs per fragment (Sampling.slabs_per_fragment = PACK, slicer.plan.frameplan): only
+// Several slabs per fragment (Sampling.slabs_per_fragment = PACK, slicer.planning.frameplan): only
 // planes k = 0 mod PACK are drawn, and a fragment integrates its segment slab by slab, cut
 // where the planes not drawn lie.  Each slab's back sample is the next one's front, so PACK
 // slabs cost PACK + 1 fetches and one fragment's fixed work (rasterisation, set-up, blend)

@@ -14,7 +14,7 @@ vec3 pixel_ray(out vec3 r) {
 
 #if defined CAP && defined BRICKS
 // The cap fragment's point, the region entry of its pixel ray (slab test), rather than the
-// interpolated v_world: bricked frames and block renders (slicer.plan.blocks) draw the cap with
+// interpolated v_world: bricked frames and block renders (slicer.planning.blocks) draw the cap with
 // different triangles, and this gives one entry point per pixel bit for bit either way.
 vec3 cap_point(out vec3 r) {
     vec3 o = pixel_ray(r);

@@ -1,0 +1,110 @@
+"""Draw the layer picture of docs/architecture.md from the tree itself.
+
+``python3 docs/make_layers.py`` writes ``docs/images/layers.png`` (one band per layer of
+``tests/layer_rules.LAYERS``, bottom up, each package with its modules and their lines) and
+prints the per-layer module counts and sizes as a Markdown table.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from PIL import Image, ImageDraw, ImageFont
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from tests.layer_rules import LAYERS, find_modules, layer_of  # noqa: E402
+
+JOBS = {
+    "preint": "exact pre-integrated tables (Numba kernels), TFs, presets, the preint CLI",
+    "slicer.numeric": "CPU numerics on node arrays: gradients, B-spline prefilter, unshear",
+    "slicer.model": "Volume, Camera, option objects, Frame/FrameInfo, lighting, lazy arrays",
+    "slicer.io": "file readers (one registry), images, movies, annotations, synthetic volumes",
+    "slicer.planning": "GL-free frame plans: box frame, planes, proxy geometry, clipping, bricks",
+    "slicer.reference": "the CPU ground truth (float64), from the model alone",
+    "slicer.gl": "context, limits, shaders and variants, textures, passes, blending, streaming",
+    "slicer.engine": "Renderer (plan + resources + passes), distributed rendering",
+    "slicer.app": "command line, demo, viewer and panels, notebook widget",
+    "slicer": "the stable API: slicer/__init__.py and the public-path aliases",
+    "benchmarks": "benchmarks, fuzzing, reports",
+}
+FILL = ["#f3e5c8", "#e8ecd0", "#d9ead3", "#d0e0e3", "#cfe2f3", "#d9d2e9", "#ead1dc", "#f4cccc",
+        "#fce5cd", "#eeeeee"]
+
+
+def inventory():
+    """``{package: [(module, lines), ...]}`` for every layer package (tests left out)."""
+    out = {p: [] for row in LAYERS for p in row if p != "tests"}
+    for name, module in sorted(find_modules(ROOT).items()):
+        package, _ = layer_of(name)
+        if package in out:
+            lines = len(module.path.read_text().splitlines())
+            short = name[len(package) + 1:] if name != package else "__init__"
+            out[package].append((short or "__init__", lines))
+    return out
+
+
+def _font(size):
+    for path in ("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+                 "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf"):
+        if Path(path).exists():
+            return ImageFont.truetype(path, size)
+    return ImageFont.load_default()
+
+
+def _wrap(draw, text, font, width):
+    lines, line = [], ""
+    for word in text.split(" "):
+        trial = f"{line} {word}".strip()
+        if draw.textlength(trial, font=font) > width and line:
+            lines.append(line)
+            line = word
+        else:
+            line = trial
+    return lines + [line]
+
+
+def draw(inv, path):
+    rows = [row for row in LAYERS if row != ("tests",)]
+    width, band, pad = 1500, 118, 10
+    image = Image.new("RGB", (width, band * len(rows) + 60), "white")
+    d = ImageDraw.Draw(image)
+    title, head, small = _font(22), _font(17), _font(13)
+    d.text((pad, 12), "Layers: imports point down (siblings on one band do not import each other)",
+           fill="black", font=title)
+    for k, row in enumerate(reversed(rows)):
+        y0 = 50 + k * band
+        cell = (width - pad * (len(row) + 1)) / len(row)
+        for j, package in enumerate(row):
+            x0 = pad + j * (cell + pad)
+            d.rounded_rectangle((x0, y0, x0 + cell, y0 + band - pad), 8,
+                                fill=FILL[(len(rows) - 1 - k) % len(FILL)], outline="#555555")
+            modules = inv[package]
+            total = sum(n for _, n in modules)
+            d.text((x0 + 8, y0 + 5), f"{package}   ({len(modules)} modules, {total} lines)",
+                   fill="black", font=head)
+            d.text((x0 + 8, y0 + 27), JOBS.get(package, ""), fill="#333333", font=small)
+            names = ", ".join(m for m, _ in modules if m != "__init__")
+            for i, line in enumerate(_wrap(d, names, small, cell - 16)[:4]):
+                d.text((x0 + 8, y0 + 47 + 16 * i), line, fill="#222222", font=small)
+    image.save(path)
+
+
+def table(inv):
+    rows = ["| layer | modules | lines | largest module |", "|---|---|---|---|"]
+    for row in LAYERS:
+        for package in row:
+            if package == "tests":
+                continue
+            modules = inv[package]
+            big = max(modules, key=lambda m: m[1]) if modules else ("", 0)
+            rows.append(f"| `{package}` | {len(modules)} | {sum(n for _, n in modules)} | "
+                        f"`{big[0]}` ({big[1]}) |")
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    inv = inventory()
+    draw(inv, ROOT / "docs" / "images" / "layers.png")
+    print(table(inv))
