@@ -20,9 +20,9 @@ JOBS = {
     "preint": "exact pre-integrated tables (Numba kernels), TFs, presets, the preint CLI",
     "slicer.numeric": "CPU numerics on node arrays: gradients, B-spline prefilter, unshear",
     "slicer.model": "Volume, Camera, option objects, Frame/FrameInfo, lighting, lazy arrays",
-    "slicer.io": "file readers (one registry), images, movies, annotations, synthetic volumes",
-    "slicer.planning": "GL-free frame plans: box frame, planes, proxy geometry, clipping, bricks",
-    "slicer.reference": "the CPU ground truth (float64), from the model alone",
+    "slicer.io": "readers (one registry), images, movies, annotations, test volumes",
+    "slicer.planning": "GL-free frame plans: planes, proxy geometry, clipping, bricks",
+    "slicer.reference": "the CPU ground truth (float64), from the model",
     "slicer.gl": "context, limits, shaders and variants, textures, passes, blending, streaming",
     "slicer.engine": "Renderer (plan + resources + passes), distributed rendering",
     "slicer.app": "command line, demo, viewer and panels, notebook widget",
@@ -65,29 +65,37 @@ def _wrap(draw, text, font, width):
     return lines + [line]
 
 
+def _cells(d, row, inv, width, pad, font):
+    """Per package of a band: its wrapped module list, at the band's cell width."""
+    cell = (width - pad * (len(row) + 1)) / len(row)
+    names = {p: ", ".join(m for m, _ in inv[p] if m != "__init__") for p in row}
+    return cell, {p: _wrap(d, names[p], font, cell - 16) for p in row}
+
+
 def draw(inv, path):
     rows = [row for row in LAYERS if row != ("tests",)]
-    width, band, pad = 1500, 118, 10
-    image = Image.new("RGB", (width, band * len(rows) + 60), "white")
-    d = ImageDraw.Draw(image)
+    width, pad = 1500, 10
     title, head, small = _font(22), _font(17), _font(13)
+    probe = ImageDraw.Draw(Image.new("RGB", (1, 1)))
+    bands = [_cells(probe, row, inv, width, pad, small) for row in reversed(rows)]
+    heights = [58 + 16 * max(len(lines) for lines in wrapped.values()) for _, wrapped in bands]
+    image = Image.new("RGB", (width, 50 + sum(heights) + pad * len(rows)), "white")
+    d = ImageDraw.Draw(image)
     d.text((pad, 12), "Layers: imports point down (siblings on one band do not import each other)",
            fill="black", font=title)
-    for k, row in enumerate(reversed(rows)):
-        y0 = 50 + k * band
-        cell = (width - pad * (len(row) + 1)) / len(row)
+    y0 = 50
+    for k, (row, (cell, wrapped), h) in enumerate(zip(reversed(rows), bands, heights)):
         for j, package in enumerate(row):
             x0 = pad + j * (cell + pad)
-            d.rounded_rectangle((x0, y0, x0 + cell, y0 + band - pad), 8,
+            d.rounded_rectangle((x0, y0, x0 + cell, y0 + h), 8,
                                 fill=FILL[(len(rows) - 1 - k) % len(FILL)], outline="#555555")
             modules = inv[package]
-            total = sum(n for _, n in modules)
-            d.text((x0 + 8, y0 + 5), f"{package}   ({len(modules)} modules, {total} lines)",
-                   fill="black", font=head)
+            d.text((x0 + 8, y0 + 5), f"{package}   ({len(modules)} modules, "
+                   f"{sum(n for _, n in modules)} lines)", fill="black", font=head)
             d.text((x0 + 8, y0 + 27), JOBS.get(package, ""), fill="#333333", font=small)
-            names = ", ".join(m for m, _ in modules if m != "__init__")
-            for i, line in enumerate(_wrap(d, names, small, cell - 16)[:4]):
+            for i, line in enumerate(wrapped[package]):
                 d.text((x0 + 8, y0 + 47 + 16 * i), line, fill="#222222", font=small)
+        y0 += h + pad
     image.save(path)
 
 
