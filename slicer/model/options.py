@@ -28,6 +28,7 @@ from preint.table_size import MIN_AUTO_SIZE, auto_lengths, auto_table_size
 from preint.tfio import load_tf
 from preint.transfer import TransferFunction
 
+from slicer.model.compositing import MODES, mode, mode_names, spoken
 from slicer.model.lighting import Lighting
 
 __all__ = ["Sampling", "Classification", "Clipping", "Isosurfaces", "check_compatible", "split_options",
@@ -39,7 +40,9 @@ __all__ = ["Sampling", "Classification", "Clipping", "Isosurfaces", "check_compa
 
 METHODS = ("preint", "riemann")
 SLICINGS = ("3d", "2d")
-COMPOSITING = ("over", "under", "mip", "minip", "xray", "iso")
+#: The compositing modes' names (:data:`slicer.model.compositing.MODES`, read live: a mode
+#: registered there is one here).
+COMPOSITING = mode_names()
 #: Where pre-integrated segments are cut inside a slab: at the node planes the ray crosses, or not.
 SPLITS = ("nodes", "none")
 TABLE_METHODS = ("exact", "approx")
@@ -53,8 +56,8 @@ DEFAULT_LENGTH_SAMPLES = 32
 CROP_UNITS = ("voxel", "world")
 #: At most this many clip planes (a crop box adds up to six more half-spaces).
 MAX_CLIP_PLANES = 6
-#: Compositing modes that classify with a transfer function (the others show the scalar).
-CLASSIFYING = ("over", "under")
+#: Compositing modes that classify with a transfer function (the others show the scalar; live).
+CLASSIFYING = mode_names(lambda m: m.classifies)
 #: Size caps, checked before anything is allocated.  Far above any useful frame (a slab per
 #: voxel of a 4096-deep volume at rate 16 is 65536 slabs; tables of 4096 samples or 1024
 #: lengths exceed every GPU's 3D texture limit), so they only stop typos and runaway values.
@@ -436,6 +439,7 @@ class Sampling:
         self._check_texel_exact()
         self._check_adaptive()
         self._check_slabs_per_fragment()
+        self._check_mode()
 
     def _check_slabs_per_fragment(self):
         if isinstance(self.slabs_per_fragment, str) and self.slabs_per_fragment == "auto":
@@ -452,7 +456,8 @@ class Sampling:
         """The slabs each fragment integrates: ``slabs_per_fragment``, "auto" resolved."""
         if self.slabs_per_fragment != "auto":
             return self.slabs_per_fragment
-        return 1 if self.adaptive is not None or self.texel_exact else AUTO_SLABS_PER_FRAGMENT
+        return 1 if self.adaptive is not None or self.texel_exact or not self.mode.pack \
+            else AUTO_SLABS_PER_FRAGMENT
 
     def _check_texel_exact(self):
         object.__setattr__(self, "texel_exact", _flag(self.texel_exact, "texel_exact"))
@@ -508,14 +513,34 @@ class Sampling:
         object.__setattr__(self, "termination_every",
                            whole(self.termination_every, "termination_every", 1,
                                  " (slices between two marking passes)"))
-        if self.termination and not self.classifies:
-            raise InputError(f"termination works with compositing 'over'/'under', not "
+        if self.termination and self.mode.termination is None:
+            modes = _modes_with(lambda m: m.termination is not None)
+            raise InputError(f"termination works with compositing {modes}, not "
                              f"{self.compositing!r}; drop termination or change compositing")
+
+    def _check_mode(self):
+        """Refuse what the compositing mode's row says its shader and plan do not do."""
+        m = self.mode
+        refused = [(not m.bricks and self.bricks is not None, f"bricks={self.bricks!r}", "drop bricks"),
+                   (not m.bricks and self.streaming is True, "streaming=True", "drop streaming"),
+                   (not m.pack and self.slabs_per_fragment not in ("auto", 1),
+                    f"slabs_per_fragment={self.slabs_per_fragment!r}", "use slabs_per_fragment=1"),
+                   (m.adaptive is None and self.adaptive is not None, f"adaptive={self.adaptive!r}",
+                    "drop adaptive")]
+        for bad, what, fix in refused:
+            if bad:
+                raise InputError(f"compositing={m.name!r} does not combine with {what}; {fix} or "
+                                 "change compositing")
+
+    @property
+    def mode(self):
+        """The compositing mode's row (:class:`slicer.model.compositing.Mode`)."""
+        return mode(self.compositing)
 
     @property
     def classifies(self) -> bool:
         """True for "over"/"under" (a transfer function classifies the scalar)."""
-        return self.compositing in CLASSIFYING
+        return self.mode.classifies
 
     @property
     def cubic(self) -> bool:
@@ -523,10 +548,15 @@ class Sampling:
         return self.filter != "linear"
 
     @property
+    def splits(self) -> bool:
+        """True where ``split`` applies: pre-integrated over/under (table pieces), or iso (hit pieces)."""
+        pieces = self.mode.pieces
+        return pieces == "hits" or pieces == "table" and self.method == "preint"
+
+    @property
     def node_split(self) -> bool:
         """True where segments are cut at node planes (split="nodes": pre-integrated over/under, or iso)."""
-        return self.split == "nodes" and (self.method == "preint" and self.classifies
-                                          or self.compositing == "iso")
+        return self.split == "nodes" and self.splits
 
 
 @dataclass(frozen=True)
@@ -685,27 +715,35 @@ def check_compatible(classification, sampling):
         raise InputError(f"table= is a pre-integration table and method={s.method!r} would ignore "
                          "it; use method='preint' or omit table=")
     if c.tf is None and c.table is None and s.classifies:
+        grey = spoken([m.name for m in MODES.values() if m.grey], "or", quote=True)
         raise InputError(f"compositing={s.compositing!r} needs a transfer function (tf); "
-                         "pass one, or use compositing 'mip', 'minip' or 'xray'")
-    if s.compositing == "iso":
+                         f"pass one, or use compositing {grey}")
+    if s.mode.iso:
         _check_iso(c, s)
     elif c.iso is not None:
         raise InputError(f"iso= draws surfaces only with compositing='iso', not {s.compositing!r}; "
                          "use compositing='iso' (--compositing iso) or drop iso")
-    elif c.lighting is not None and not s.classifies:
-        raise InputError(f"lighting works with compositing 'over'/'under', not {s.compositing!r}; "
+    elif c.lighting is not None and s.mode.lighting is None:
+        modes = _modes_with(lambda m: m.lighting == "optional")
+        raise InputError(f"lighting works with compositing {modes}, not {s.compositing!r}; "
                          "drop lighting or change compositing")
 
 
+def _modes_with(keep):
+    """``'over'/'under'``: the modes whose row passes ``keep`` (for messages)."""
+    return "/".join(repr(m.name) for m in MODES.values() if keep(m))
+
+
 def _check_iso(c, s):
+    name = s.compositing
     if c.iso is None:
-        raise InputError("compositing='iso' needs iso values: pass iso=VALUE(S) or "
+        raise InputError(f"compositing={name!r} needs iso values: pass iso=VALUE(S) or "
                          "iso=Isosurfaces(values=..., colors=..., opacities=...) (--iso V)")
     if s.slicing != "3d":
-        raise InputError("compositing='iso' needs slicing='3d' (its surfaces are shaded from the "
+        raise InputError(f"compositing={name!r} needs slicing='3d' (its surfaces are shaded from the "
                          "3D gradient texture); use slicing='3d'")
     if c.table is not None:
-        raise InputError("compositing='iso' uses no pre-integration table; omit table=")
+        raise InputError(f"compositing={name!r} uses no pre-integration table; omit table=")
 
 
 _SAMPLING_NAMES = frozenset(f.name for f in fields(Sampling))
