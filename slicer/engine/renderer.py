@@ -96,7 +96,7 @@ from slicer.gl.gpu import GpuResources, coefficient_shape, value_offset, value_s
 from slicer.planning.lod import level_volume
 from slicer.model.options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
                       check_compatible, choice, sized_classification, split_options)
-from slicer.gl.passes import BLENDS, CLEAR, DEFAULT_CLEAR, SAMPLER_UNITS, draw, finish, set_uniform, shader_defines
+from slicer.gl.passes import SAMPLER_UNITS, blend, draw, finish, set_uniform, shader_defines
 from slicer.planning.frameplan import longest_chord, plan as plan_frame, table_lengths
 from slicer.gl.streaming import (GRADIENT_TEXEL_BYTES, MAX_STREAM_BRICKS, CoefficientArray, StreamDraw,
                         WindowCache, streaming_reason, window_apron)
@@ -127,7 +127,8 @@ class Renderer:
         GLSL replacing the ``main()`` of ``shaders/slab.glsl``'s fragment
         shader (instruments such as the fill-rate ceiling of
         ``benchmarks/bench_render.py``); the rest of the shader (uniforms,
-        ``value_at``, ``segment_cut``...) stays.  None: the renderer's own.
+        ``value_at``, ``segment_cut``...) stays, for every mode.  None: the shader's own, or
+        the compositing mode's (:attr:`slicer.model.compositing.Mode.fragment_main`).
     live_tables : bool
         Keep one exact table in step with an edited TF (viewers): a new TF
         recomputes and uploads only the entries its changed samples reach
@@ -172,6 +173,7 @@ class Renderer:
         self.resources = GpuResources(self.ctx, live_tables=live_tables)
         self.last_info = None
         self._programs = {}
+        self._mains = {}               # the fragment main() each program was compiled with
         self._fbo = None
         self._vbo = None
         self._vaos = {}
@@ -237,7 +239,7 @@ class Renderer:
             if helper is not None:
                 helper.release()
         self._terminator = self._bound_skipper = self._steps_texture = None
-        self._programs.clear(), self._vaos.clear()
+        self._programs.clear(), self._mains.clear(), self._vaos.clear()
         self._fbo = self._vbo = None
 
     def __enter__(self):
@@ -356,7 +358,8 @@ class Renderer:
                                  clip=len(fp.region.halfspaces), iso=0 if iso is None else len(iso),
                                  block=block is not None, stream=reason is not None,
                                  bound=bool(fp.plane_groups))
-        progs = tuple(self._program(d) for d in defines)
+        main = self.fragment_main if self.fragment_main is not None else drawn.mode.fragment_main
+        progs = tuple(self._program(d, main) for d in defines)
         self._stream = None if reason is None else self._stream_draw(volume, fp, drawn, progs, camera, lit)
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi),
                                           window if windowed else None)
@@ -429,7 +432,7 @@ class Renderer:
             res.check_table_size(cls.table_size, cls.length_samples)
 
     def _info(self, fp, cls, sampling, camera, scalar_range, range_source, table_info, brick_info):
-        iso = sampling.compositing == "iso"
+        iso = sampling.mode.iso
         light = None
         if cls.lighting is not None:
             li = cls.lighting
@@ -444,7 +447,7 @@ class Renderer:
             triangles=fp.triangles, lighting=light, density=cls.density,
             jitter=sampling.seed if sampling.jitter else None,
             image_size=(camera.height, camera.width), target_format=self.target_format,
-            split=sampling.split if iso or sampling.classifies and sampling.method == "preint" else None,
+            split=sampling.split if sampling.splits else None,
             bricks=brick_info, filter=sampling.filter, iso=cls.iso.values if iso else None,
             texel_exact=sampling.texel_exact, slabs_per_fragment=sampling.per_fragment)
 
@@ -466,7 +469,7 @@ class Renderer:
             "u_shape": volume.shape_xyz, "u_coef_shape": coefficient_shape(volume),
             "u_coef_shift": (0.0, 0.0, 0.0), **win,
             "u_value_scale": k_scale / (hi - lo), "u_value_offset": (k_offset - lo) / (hi - lo),
-            "u_table_n": float(cls.table_size), "u_index_sign": BLENDS[sampling.compositing].index_sign,
+            "u_table_n": float(cls.table_size), "u_index_sign": sampling.mode.index_sign,
             **SAMPLER_UNITS,
         }
         if sampling.slicing == "2d":
@@ -475,7 +478,7 @@ class Renderer:
             uniforms.update(u_clip=fp.region.halfspaces)
         if sampling.jitter:
             res.noise_texture(sampling.seed).use(SAMPLER_UNITS["u_noise"])
-        if sampling.compositing == "iso":
+        if sampling.mode.iso:
             uniforms.update(iso_uniforms(cls.iso, lo, hi))
         table_info = None
         if sampling.classifies and sampling.method == "preint":
@@ -586,19 +589,19 @@ class Renderer:
     def _draw(self, fp, progs, sampling, camera):
         """Clear, draw both passes; ``(GPU ms, fragments)`` (None without the query or the count)."""
         ctx = self.ctx
-        compositing = sampling.compositing
+        mode = sampling.mode
         vbo = self._vertex_buffer(fp.vertices)
         cols = fp.vertices.shape[1]
         vaos = (self._vao(progs[0], vbo, cols), self._vao(progs[1], vbo, cols))
         targets = self._framebuffer(camera.width, camera.height)
         ctx.disable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE)
-        color_clear, index_clear = CLEAR.get(compositing, DEFAULT_CLEAR)
+        color_clear, index_clear = mode.clear
         targets["color_only"].clear(*color_clear)
         targets["index_only"].clear(*index_clear)
         ctx.enable(moderngl.BLEND)
         query = self._query()
-        args = (ctx, targets, BLENDS[compositing], vaos, (fp.n_cap, fp.n_planes))
+        args = (ctx, targets, blend(mode.name), vaos, (fp.n_cap, fp.n_planes))
         kw = dict(mirrored=fp.view.mirrored, size=(camera.width, camera.height))
         if sampling.termination:
             if self._terminator is None:
@@ -611,7 +614,7 @@ class Renderer:
                 self._bound_skipper = BoundSkipper(ctx)
             kw["hooks"] = {"planes": functools.partial(
                 self._bound_skipper.draw_planes, groups=fp.plane_groups, color=targets["color"],
-                index=targets["index"], mode=compositing, program=progs[0])}
+                index=targets["index"], bound=mode.bound, program=progs[0])}
         if self._stream is not None and sampling.termination:
             # Streamed bricks front to back, marked between groups of about K slices' vertices.
             per = chunk_vertices(fp.n_planes, fp.planes, sampling.termination_every)
@@ -681,7 +684,7 @@ class Renderer:
         windows = self.window_cache()
         windows.reset_counters()
         order, counts, empty = self._bricks.layout
-        empty_t = None if drawn.classifies else (1.0 if drawn.compositing == "minip" else 0.0)
+        empty_t = drawn.mode.empty_scalar
         frame = {"fp": fp, "sampling": drawn, "lit": lit,
                  "size": (camera.width, camera.height), "empty_t": empty_t}
         return StreamDraw(windows, volume, self._bricks.grid(volume, drawn.bricks), (order, counts),
@@ -713,14 +716,19 @@ class Renderer:
                           hits=w.hits, apron=self._stream.apron, finishes=w.finishes)
 
     # -- GL objects ---------------------------------------------------------------
-    def _program(self, defines):
+    def _program(self, defines, main=None):
+        """The slab program of ``defines``, its fragment ``main()`` replaced by ``main`` (if given)."""
         prog = self._programs.get(defines)
+        if prog is not None and self._mains.get(defines) != main:
+            # A mode registered again under its define with another main (tests, experiments).
+            self._programs.pop(defines).release()
+            prog = None
         if prog is None:
             vertex, fragment = program_sources("slab", defines)
-            if self.fragment_main is not None:
-                fragment = replace_main(fragment, self.fragment_main)
+            if main is not None:
+                fragment = replace_main(fragment, main)
             prog = compile_program(self.ctx, vertex, fragment)
-            self._programs[defines] = prog
+            self._programs[defines], self._mains[defines] = prog, main
         return prog
 
     def _vertex_buffer(self, vertices):
@@ -812,14 +820,14 @@ def _effective_sampling(cls, sampling):
 
 def _iso_classification(cls, sampling):
     """``cls``, shaded with the default :class:`~slicer.model.lighting.Lighting` for "iso" without lighting."""
-    if sampling.compositing == "iso" and cls.lighting is None:
+    if sampling.mode.lighting == "always" and cls.lighting is None:
         return dataclasses.replace(cls, lighting=Lighting())
     return cls
 
 
 def _checked_iso(cls, sampling, scalar_range, range_source):
     """The frame's :class:`~slicer.model.options.Isosurfaces` ("iso"), checked against its range; else None."""
-    if sampling.compositing != "iso":
+    if not sampling.mode.iso:
         return None
     cls.iso.check_range(*scalar_range, source=f"the {range_source}")
     return cls.iso
@@ -840,7 +848,7 @@ def resolve_classification(volume, cls, sampling):
         tf = density_tf(tf, cls.table_size)
     if cls.table is not None and sampling.classifies and sampling.method == "preint":
         (lo, hi), source = tuple(float(v) for v in cls.table.domain), "table domain"
-    elif sampling.compositing == "iso":
+    elif sampling.mode.iso:
         # Iso values are in data units: the TF (if any) plays no part.
         (lo, hi), source = volume.resolve_range("data" if cls.scalar_range is None else cls.scalar_range, None)
     elif tf is None and cls.scalar_range is None:
@@ -869,7 +877,7 @@ def _pixel_rays(camera, view):
 
 def _samples(tf, cls, sampling):
     """The TF's sampled ``(colours, extinction)`` for the adaptive spacing rule (None: not needed)."""
-    if sampling.adaptive is None or not sampling.classifies or cls.table is not None:
+    if sampling.adaptive is None or sampling.mode.adaptive != "extinction" or cls.table is not None:
         return None
     return tf.sample(cls.table_size)
 
@@ -883,8 +891,9 @@ def _adaptive_lengths(fp, volume, camera):
 
 def _drawn_sampling(sampling):
     """The sampling the planes are drawn with: "over" with termination goes front to back ("under")."""
-    if sampling.termination and sampling.compositing == "over":
-        return dataclasses.replace(sampling, compositing="under")
+    drawn_as = sampling.mode.termination
+    if sampling.termination and drawn_as != sampling.compositing:
+        return dataclasses.replace(sampling, compositing=drawn_as)
     return sampling
 
 

@@ -10,7 +10,8 @@ every vertex of the next group sits at window depth ``1 - g - MARGIN``, ``g`` th
 bound (the ``BOUND_DEPTH`` variant of ``shaders/slab.glsl``).  The depth test (``<``, no
 depth writes) rejects a fragment before shading where ``m >= g + MARGIN``: every value it
 could add is ``<= g < m``, so the pixel keeps its value.  "minip" mirrors it (increasing
-lower bounds, depth ``m`` and ``g - MARGIN``).
+lower bounds, depth ``m`` and ``g - MARGIN``).  Which a mode is, is its row's ``bound``
+(:data:`slicer.model.compositing.BOUNDS`: "max" or "min").
 
 Exactness: a rejected fragment changes neither the colour nor the index target.  The cap
 then ends at the nearest plane *drawn* at its pixel; its segment contributes the entry's
@@ -22,38 +23,43 @@ from __future__ import annotations
 
 from slicer.gl.depthmark import MARK_UNIT, MarkTargets
 from slicer.gl.glsl import compile_program, program_sources
-from slicer.gl.passes import MODE_DEFINES
 from slicer.planning.bricks import BOUND_GROUPS as GROUPS, bound_groups  # GL-free: planned with the bricks
 
-__all__ = ["BoundSkipper", "bound_groups", "MARGIN", "GROUPS"]
+__all__ = ["BoundSkipper", "bound_groups", "MARGIN", "GROUPS", "MARK_DEFINES"]
 
 #: Margin in normalised scalar between a group's bound and a rejecting running result.
 MARGIN = 1e-4
+#: The marking shader's variant per bound: ``shaders/bound_mark.glsl`` marks ``1 - m`` (a
+#: running maximum) with MODE_MIP, else ``m`` (a running minimum).
+MARK_DEFINES = {"max": "MODE_MIP", "min": "MODE_MINIP"}
 
 
 class BoundSkipper:
-    """The marking programs (mip, minip), an empty vertex array, and depth targets per colour target."""
+    """The marking programs (max, min bounds), an empty vertex array, and depth targets per colour target."""
 
     def __init__(self, ctx):
         self.ctx = ctx
         self.programs = {}
-        for mode in ("mip", "minip"):
-            vertex, fragment = program_sources("bound_mark", (MODE_DEFINES[mode],))
-            self.programs[mode] = compile_program(ctx, vertex, fragment)
-        self.vaos = {mode: ctx.vertex_array(p, []) for mode, p in self.programs.items()}
+        for kind, define in MARK_DEFINES.items():
+            vertex, fragment = program_sources("bound_mark", (define,))
+            self.programs[kind] = compile_program(ctx, vertex, fragment)
+        self.vaos = {kind: ctx.vertex_array(p, []) for kind, p in self.programs.items()}
         self.marks = MarkTargets(ctx)
 
-    def draw_planes(self, vao_planes, *, first, blend, groups, color, index, mode, program):
-        """Draw the plane vertex ``groups`` (after ``first``), marking the running result after each."""
-        self.programs[mode]["u_color"].value = MARK_UNIT
+    def draw_planes(self, vao_planes, *, first, blend, groups, color, index, bound, program):
+        """Draw the plane vertex ``groups`` (after ``first``), marking the running result after each.
+
+        ``bound``: the mode's row's bound, "max" (drawn by decreasing maxima) or "min".
+        """
+        self.programs[bound]["u_color"].value = MARK_UNIT
 
         def bound_depth(group):
-            bound = group[2]
-            depth = 1.0 - bound - MARGIN if mode == "mip" else bound - MARGIN
+            g = group[2]
+            depth = 1.0 - g - MARGIN if bound == "max" else g - MARGIN
             program["u_bound_depth"].value = float(min(max(depth, 0.0), 1.0))
 
         self.marks.draw(vao_planes, first=first, parts=groups, blend=blend, targets=(color, index),
-                        marking=(self.vaos[mode], "<"), before=bound_depth)
+                        marking=(self.vaos[bound], "<"), before=bound_depth)
 
     def release(self):
         self.marks.release()

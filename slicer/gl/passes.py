@@ -1,9 +1,11 @@
-"""The two draw passes of a frame: shader variants, uniforms, and a blend table per mode.
+"""The two draw passes of a frame: shader variants, uniforms, and each mode's blending and finish.
 
 Pass 1 draws the planes (sorted, one draw) into the colour and the index
 targets; the index target keeps, per pixel, the nearest plane drawn there.
 Pass 2 draws the cap (the box's front faces) into colour alone, reading that
-index so that its segment ends exactly where the planes begin.
+index so that its segment ends exactly where the planes begin.  The per-mode facts (define,
+blending, clear values, finish) are the rows of :data:`slicer.model.compositing.MODES`;
+this module resolves their GL names.
 """
 from __future__ import annotations
 
@@ -12,10 +14,10 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-__all__ = ["BLENDS", "CLEAR", "Blend", "MODE_DEFINES", "shader_defines", "set_uniform", "SAMPLER_UNITS",
-           "finish", "draw"]
+from slicer.model.compositing import DEFAULT_CLEAR, ModeView, mode
 
-_OVER = ((moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA), moderngl.FUNC_ADD)
+__all__ = ["BLENDS", "CLEAR", "DEFAULT_CLEAR", "Blend", "MODE_DEFINES", "shader_defines", "set_uniform",
+           "SAMPLER_UNITS", "finish", "draw", "blend", "FINISHES"]
 
 
 @dataclass(frozen=True)
@@ -27,32 +29,24 @@ class Blend:
     index_sign: float = 1.0
 
 
-#: Per compositing mode.  "xray" adds through (ONE, ONE_MINUS_SRC_ALPHA) with colour alpha 0,
-#: so that the index target (alpha 1) keeps the last plane drawn, as in "over".  The cap is the
-#: nearest segment: "under" puts it in front with "over" blending.
-BLENDS = {
-    "over": Blend(_OVER, _OVER),
-    # Surfaces: each segment's hits composited front to back in the shader, the segments
-    # back to front by "over" (the nearest opaque hit covers the rest).
-    "iso": Blend(_OVER, _OVER),
-    "xray": Blend(_OVER, _OVER),
-    "under": Blend(((moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE,
-                     moderngl.ONE_MINUS_DST_ALPHA, moderngl.ONE), moderngl.FUNC_ADD), _OVER),
-    "mip": Blend(((moderngl.ONE, moderngl.ONE), (moderngl.MAX, moderngl.MAX)),
-                 ((moderngl.ONE, moderngl.ONE), (moderngl.MAX, moderngl.MAX)), -1.0),
-    "minip": Blend(((moderngl.ONE, moderngl.ONE), (moderngl.MIN, moderngl.MAX)),
-                   ((moderngl.ONE, moderngl.ONE), (moderngl.MIN, moderngl.MAX))),
-}
+def _gl(names):
+    """moderngl's constants for a row's blend names (nested tuples of names kept as tuples)."""
+    return getattr(moderngl, names) if isinstance(names, str) else tuple(_gl(n) for n in names)
 
+
+def blend(name):
+    """The :class:`Blend` of compositing mode ``name`` (its row's names as moderngl constants)."""
+    row = mode(name)
+    planes, cap = row.blend
+    return Blend(_gl(planes), _gl(cap), row.index_sign)
+
+
+#: Blending per compositing mode (a live view of the rows: :func:`blend`).
+BLENDS = ModeView(lambda row: blend(row.name))
 #: Clear values per mode: (colour, index).
-CLEAR = {
-    "minip": ((1.0, 1.0, 1.0, 0.0), (1e9, 1e9, 1e9, 0.0)),
-    "mip": ((0.0,) * 4, (-1e9, -1e9, -1e9, 0.0)),
-}
-DEFAULT_CLEAR = ((0.0,) * 4, (0.0,) * 4)
-
+CLEAR = ModeView(lambda row: row.clear)
 #: The mode's ``#define`` in ``slab.glsl`` and the marking shaders (classifying modes: the method's).
-MODE_DEFINES = {"mip": "MODE_MIP", "minip": "MODE_MINIP", "xray": "MODE_XRAY", "iso": "MODE_ISO"}
+MODE_DEFINES = ModeView(lambda row: row.define, keep=lambda row: row.define is not None)
 #: Uniform arrays (of vectors or floats), written row by row (not matrices).
 ARRAY_UNIFORMS = frozenset({"u_clip", "u_iso_level", "u_iso_color"})
 #: Texture units of the samplers.
@@ -103,7 +97,7 @@ def _frame_defines(sampling, *, perspective, lit, clip, iso):
         defines += ["ADAPTIVE", f"ADAPTIVE_MAX {sampling.adaptive_max}"]
     if sampling.per_fragment > 1:
         defines.append(f"PACK {sampling.per_fragment}")
-    defines.append(MODE_DEFINES.get(sampling.compositing) or
+    defines.append(sampling.mode.define or
                    ("MODE_PREINT" if sampling.method == "preint" else "MODE_RIEMANN"))
     return tuple(defines)
 
@@ -129,18 +123,30 @@ def set_uniform(prog, name, value):
 
 
 def finish(image, compositing):
-    """Turn the raw target into the documented result of each compositing mode."""
-    if compositing in ("over", "under", "iso"):
-        return image
-    covered = image[..., 3] > 0 if compositing != "xray" else image[..., 2] > 0
+    """Turn the raw target into the documented result of each compositing mode (its row's finish)."""
+    return FINISHES[mode(compositing).finish](image)
+
+
+def _grey(image, covered, grey):
     out = np.zeros_like(image)
-    if compositing == "xray":
-        grey = np.where(image[..., 1] > 0, image[..., 0] / np.maximum(image[..., 1], 1e-30), 0.0)
-    else:
-        grey = image[..., 0]
     out[..., :3] = np.where(covered, grey, 0.0)[..., None]
     out[..., 3] = covered
     return out
+
+
+def _scalar(image):
+    """Grey = red where alpha > 0 (mip, minip: the max/min of t, alpha 1 where drawn)."""
+    return _grey(image, image[..., 3] > 0, image[..., 0])
+
+
+def _mean(image):
+    """Grey = red / green where blue > 0 (xray: the sum of t len over the sum of len; blue: covered)."""
+    grey = np.where(image[..., 1] > 0, image[..., 0] / np.maximum(image[..., 1], 1e-30), 0.0)
+    return _grey(image, image[..., 2] > 0, grey)
+
+
+#: The finishes of :data:`slicer.model.compositing.FINISHES`: premultiplied RGBA is the image.
+FINISHES = {"rgba": lambda image: image, "scalar": _scalar, "mean": _mean}
 
 
 def draw(ctx, targets, blend, vaos, counts, *, mirrored, size, hooks=None):

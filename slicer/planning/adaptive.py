@@ -110,7 +110,8 @@ def brick_steps(raw_min, raw_max, value_range, sampling, full_slab, *, samples=N
     value_range : (lo, hi)
         Raw scalars mapped to ``t = 0 .. 1``.
     sampling : Sampling
-        ``adaptive`` (the tolerance), ``adaptive_max`` and ``compositing``.
+        ``adaptive`` (the tolerance), ``adaptive_max`` and ``compositing`` (its row's rule,
+        :data:`slicer.model.compositing.ADAPTIVE_RULES`).
     full_slab : float
         The longest full slab (``FramePlan.full_slab``).
     samples : ((n, 3), (n,)) ndarray, optional
@@ -122,15 +123,16 @@ def brick_steps(raw_min, raw_max, value_range, sampling, full_slab, *, samples=N
     tol, m_max = sampling.adaptive, sampling.adaptive_max
     t0 = np.clip((raw_min - lo) / (hi - lo), 0.0, 1.0)
     t1 = np.clip((raw_max - lo) / (hi - lo), 0.0, 1.0)
-    if sampling.compositing == "iso":
+    rule = sampling.mode.adaptive
+    if rule == "iso":
         v = np.asarray(iso, np.float64)[None, :]
         crossed = ((raw_min[:, None] < v) & (v <= raw_max[:, None])).any(axis=1)
         return np.where(crossed, 1, m_max).astype(np.int64)
-    if sampling.compositing in ("mip", "minip"):
+    if rule == "range":                             # "mip", "minip": the scalar's range
         return np.where(t1 - t0 <= tol, m_max, 1).astype(np.int64)
-    if sampling.classifies:
+    if rule == "extinction":
         error = _tf_error(t0, t1, samples, full_slab)
-    else:                                           # "xray": the integral of t
+    else:                                           # "integral" ("xray"): the integral of t
         error = full_slab * (t1 - t0)
     with np.errstate(divide="ignore"):
         log_m = np.floor(np.log2(tol / error) + 1e-12)
@@ -220,7 +222,7 @@ def frame_steps(cache, grid, fp, sampling, value_range, visible, volume):
     samples, forced = tuple(visible[2:4]) if len(visible) > 2 else (None, None)
     if forced is not None:
         steps = check_steps(forced, grid.n, sampling)
-    elif sampling.classifies and samples is None:
+    elif sampling.mode.adaptive == "extinction" and samples is None:
         raise InputError(f"adaptive={sampling.adaptive:g} spaces planes by the transfer function, and a "
                          "given table= has none to read; pass tf= instead of table=, or drop adaptive")
     else:

@@ -14,6 +14,8 @@ frame (docs/distributed.md):
 * "mip": the channel-wise maximum; "minip": the minimum over covered blocks;
 * "xray": the channel-wise sum of the raw (sum t len, chord, covered) target.
 
+Which of these a mode uses is its row's ``block`` (:data:`slicer.model.compositing.BLOCK_OPS`).
+
 Why the image is the whole frame's: every plane fragment is drawn by the brick
 holding its start whichever block that brick is in (geometrically: block renders
 cut each brick's planes to its box grown by half a pixel and keep a fragment only
@@ -52,6 +54,7 @@ import numpy as np
 
 from preint.errors import InputError
 
+from slicer.model.compositing import BLOCK_OPS, ModeView, mode
 from slicer.model.frame import BrickInfo
 from slicer.model.options import check_brick_size
 from slicer.planning.adaptive import ownership
@@ -61,11 +64,10 @@ from slicer.planning.frameplan import box_view
 from slicer.planning.proxy import box_triangles
 
 __all__ = ["Block", "split_blocks", "ordered_blocks", "block_order", "block_box", "block_cap", "plan_block",
-           "composite", "over", "COMPOSITE_MODES"]
+           "composite", "over", "COMPOSITE_MODES", "COMBINE"]
 
-#: The compositing modes whose block images combine exactly, and how.
-COMPOSITE_MODES = {"over": "over, front to back", "under": "over, front to back",
-                   "mip": "maximum", "minip": "minimum over covered blocks", "xray": "sum"}
+#: The compositing modes whose block images combine exactly, and how (a live view of the rows).
+COMPOSITE_MODES = ModeView(lambda row: BLOCK_OPS[row.block], keep=lambda row: row.block is not None)
 
 
 @dataclass(frozen=True)
@@ -191,7 +193,7 @@ def plan_block(cache, volume, fp, sampling, value_range, visible, block):
     # rasteriser could give a plane a hair inside the block, at a brick face, to the brick
     # behind, and the cap would count it twice).
     owned = ownership(fp, volume, np.full(grid.n, fp.pack, np.int64))
-    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under",
+    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.mode.back_to_front,
                                                    adaptive=owned)
     kept = (inside & ~empty)[order]
     f, c = first[kept], count[kept]
@@ -216,6 +218,16 @@ def over(front, back):
     return front + (1.0 - front[..., 3:4]) * back
 
 
+def _covered_min(front, back):
+    """Uncovered pixels hold the clear value (1, 1, 1, 0): min of colours, max of coverage."""
+    return np.concatenate([np.minimum(front[..., :3], back[..., :3]),
+                           np.maximum(front[..., 3:], back[..., 3:])], axis=-1)
+
+
+#: The block operations of :data:`slicer.model.compositing.BLOCK_OPS`.
+COMBINE = {"over": over, "max": np.maximum, "min": _covered_min, "sum": np.add}
+
+
 def composite(images, compositing):
     """Combine block images given front to back (raw targets, ``(H, W, 4)`` each) into one raw image.
 
@@ -228,18 +240,10 @@ def composite(images, compositing):
     images = [np.asarray(im, np.float64) for im in images]
     if not images:
         raise InputError("no block images to composite; give at least one block")
+    combine = COMBINE[mode(compositing).block]
     out = images[0].copy()
     for im in images[1:]:
-        if compositing in ("over", "under"):
-            out = over(out, im)
-        elif compositing == "mip":
-            out = np.maximum(out, im)
-        elif compositing == "minip":
-            # Uncovered pixels hold the clear value (1, 1, 1, 0): min of colours, max of coverage.
-            out = np.concatenate([np.minimum(out[..., :3], im[..., :3]),
-                                  np.maximum(out[..., 3:], im[..., 3:])], axis=-1)
-        else:
-            out = out + im
+        out = combine(out, im)
     return out.astype(np.float32)
 
 

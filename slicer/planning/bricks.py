@@ -335,25 +335,29 @@ def brick_columns(cap):
 def skip_mask(raw_min, raw_max, sampling, value_range, extinction, *, iso=None):
     """``(empty (B,) bool, rule)``: the bricks that add nothing to this frame, and the rule used.
 
+    The rule is the compositing mode's row's ``skip`` (:data:`slicer.model.compositing.SKIP_RULES`).
     ``iso``: the iso values (raw units) of an "iso" frame.  A segment has a hit on ``v`` only
     where one end is below ``v`` and the other not, so a brick (apron included) whose range
     has no ``raw_min < v <= raw_max`` has none.
     """
     lo, hi = value_range
     n = len(raw_min)
+    rule = sampling.mode.skip
     if not sampling.skip_empty:
         return np.zeros(n, bool), "off (skip_empty=False)"
-    if sampling.compositing == "iso":
+    if rule is None:
+        return np.zeros(n, bool), f"off (compositing {sampling.compositing!r} has no empty-brick rule)"
+    if rule == "iso":
         if iso is None:
             return np.zeros(n, bool), "off (no iso values given)"
         v = np.asarray(iso, np.float64)[None, :]
         crossed = (raw_min[:, None] < v) & (v <= raw_max[:, None])
         return ~crossed.any(axis=1), "no iso value in the range"
-    if sampling.classifies:
+    if rule == "extinction":
         if extinction is None:
             return np.zeros(n, bool), "off (a given table=)"
         return empty_bricks(raw_min, raw_max, value_range, extinction), "zero extinction"
-    if sampling.compositing == "minip":
+    if rule == "top":
         return raw_min >= hi, "minimum at the range's top"
     return raw_max <= lo, "maximum at the range's bottom"
 
@@ -388,7 +392,7 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     t0 = time.perf_counter()
     # Streamed frames draw bricks in visibility order one window at a time: no bound groups.
     bound = None if kept_only else bound_order(raw_min, raw_max, sampling, value_range)
-    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.compositing != "under",
+    vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.mode.back_to_front,
                                                    order=None if bound is None else bound[0],
                                                    only=~empty if kept_only else None, adaptive=adaptive)
     kept = ~empty[order]
@@ -417,13 +421,15 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
 def bound_order(raw_min, raw_max, sampling, value_range):
     """``(order, bound)`` for bound skipping (bricked "mip"/"minip" with ``skip_empty``), else None.
 
-    ``bound``: per brick, the largest ("mip") or smallest ("minip") normalised scalar its
-    segments read; ``order`` sorts it loosest first (:mod:`slicer.gl.boundskip`).
+    ``bound``: per brick, the largest (the row's bound "max": "mip") or smallest ("min":
+    "minip") normalised scalar its segments read; ``order`` sorts it loosest first
+    (:mod:`slicer.gl.boundskip`).
     """
-    if not sampling.skip_empty or sampling.compositing not in ("mip", "minip"):
+    kind = sampling.mode.bound
+    if not sampling.skip_empty or kind is None:
         return None
     lo, hi = value_range
-    if sampling.compositing == "mip":
+    if kind == "max":
         bound = np.clip((raw_max - lo) / (hi - lo), 0.0, 1.0)
         return np.argsort(-bound, kind="stable"), bound
     bound = np.clip((raw_min - lo) / (hi - lo), 0.0, 1.0)

@@ -241,7 +241,7 @@ def segment_cuts(sampling):
     if sampling.node_split:
         # Pieces at the node planes, and at the table's last length node (no piece leaves it;
         # iso has no table).
-        cuts += ["node planes"] if sampling.compositing == "iso" else ["node planes", "last length node"]
+        cuts += ["node planes"] + (["last length node"] if sampling.mode.pieces == "table" else [])
     elif sampling.jitter and sampling.method == "preint" and sampling.classifies and \
             sampling.per_fragment == 1:
         cuts.append("equal pieces")
@@ -391,7 +391,7 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
     pack = sampling.per_fragment
     drawn = depths[::pack]                 # planes k = 0 mod pack (each fragment: pack slabs)
     order = np.arange(len(drawn))
-    if sampling.compositing != "under":
+    if sampling.mode.back_to_front:
         order = order[::-1]
     verts, counts = slice_polygons(box_min, box_max, normal, drawn)
     if cut is not None:
