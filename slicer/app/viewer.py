@@ -39,6 +39,7 @@ from slicer.app.picking import scalar_at_pixel
 from slicer.app.viewer_ui import PanelHost
 from slicer.io.image import save_png_pixels
 from slicer.model.camera import PATIENT_FRAME, VIEWS, Camera
+from slicer.model.compositing import ModeView, mode_names
 from slicer.model.lighting import Lighting
 from slicer.model.options import Classification, Clipping, Isosurfaces, Sampling
 
@@ -56,14 +57,17 @@ CLIP_STEP = 0.025
 SLICE_STEP = 1.25
 #: ``f`` steps through these slabs per fragment (Sampling.slabs_per_fragment).
 PACK_CYCLE = (1, 2, 4, 8)
-#: "c" steps through the modes in this order ("iso" has its own key, "i").
-COMPOSITING_CYCLE = ("over", "under", "mip", "minip", "xray")
+#: "c" steps through the modes in this order, those whose row says ``cycle`` ("iso" has its own
+#: key, "i"; a live view of :data:`slicer.model.compositing.MODES`).
+COMPOSITING_CYCLE = mode_names(lambda m: m.cycle)
 #: ``,``/``.`` move the iso values by this fraction of the data range.
 ISO_STEP = 0.01
 #: "v" steps through the named views in this order (slicer.model.camera.VIEWS).
 VIEW_CYCLE = ("anterior", "left", "posterior", "right", "superior", "inferior")
-#: How the blit shader finishes the renderer's raw target (slicer.gl.passes.finish, on the GPU).
-BLIT_MODES = {"over": 0, "under": 0, "iso": 0, "mip": 1, "minip": 1, "xray": 2}
+#: The blit shader's ``u_mode`` per finish (slicer.gl.passes.FINISHES, on the GPU).
+BLIT_FINISHES = {"rgba": 0, "scalar": 1, "mean": 2}
+#: How the blit shader finishes the renderer's raw target, per mode (from its row's finish).
+BLIT_MODES = ModeView(lambda m: BLIT_FINISHES[m.finish])
 
 
 class ViewState:
@@ -259,10 +263,10 @@ class ViewState:
     def frame_options(self):
         """``(classification, sampling)`` to render: lighting dropped where it does not apply."""
         c, s = self.classification, self.sampling
-        if s.compositing == "iso":
+        if s.mode.iso:
             # Surfaces need 3D slicing; no lighting: the default one.
             c, s = replace(c, iso=self.isosurfaces()), replace(s, slicing="3d")
-        elif c.lighting is not None and not s.classifies:
+        elif c.lighting is not None and s.mode.lighting is None:
             c = replace(c, lighting=None)
         if self.clip_plane is not None:
             given = s.clipping or Clipping()
@@ -280,7 +284,7 @@ class ViewState:
             extra += f", {s.per_fragment} slabs/fragment"
         if self.clip_plane is not None:
             extra += f", clip {_fmt_plane(self.clip_plane)}"
-        if s.compositing == "iso" and self.iso is not None:
+        if s.mode.iso and self.iso is not None:
             extra += ", iso " + ", ".join(f"{v:.6g}" for v in self.iso.values)
         view = f"{self.view} view, " if self.view else ""
         return (f"{view}azimuth {self.azimuth:.6g}, elevation {self.elevation:.6g}, zoom {self.zoom:.6g}, "

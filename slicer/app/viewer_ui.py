@@ -113,7 +113,7 @@ class ViewerUI:
     def _iso_controls(self):
         """With "iso" compositing: a slider for the first iso value over the data range (keys , and .)."""
         imgui, st = self.imgui, self.state
-        if st.sampling.compositing != "iso" or not hasattr(st, "isosurfaces"):
+        if not st.sampling.mode.iso or not hasattr(st, "isosurfaces"):
             return
         iso, rng = st.isosurfaces(), st.data_range()
         if iso is None or rng is None:

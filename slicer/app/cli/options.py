@@ -12,6 +12,7 @@ import argparse
 from slicer.app.cli.types import (COUNT, FINITE, FOV, NONNEGATIVE, POSITIVE, SAMPLES_OR_AUTO,
                                   SLABS_PER_FRAGMENT, WHOLE, channel, rgb)
 from slicer.model.camera import PROJECTIONS, VIEWS
+from slicer.model.compositing import MODES
 from slicer.model.options import (COMPOSITING, CROP_UNITS, FILTERS, MAX_CLIP_PLANES, METHODS, SLICINGS,
                                   SPLITS, TABLE_METHODS, Classification, Sampling)
 
@@ -110,9 +111,8 @@ def _add_sampling_options(g):
                    help="3d: view-aligned slices of a 3D texture; 2d: object-aligned stacks "
                         "(default: %(default)s)")
     g.add_argument("--compositing", choices=COMPOSITING, default=DEFAULT_SAMPLING.compositing,
-                   help="over: back-to-front; under: front-to-back; mip/minip: maximum/minimum "
-                        "intensity; xray: attenuation only; iso: shaded surfaces at the --iso "
-                        "values (default: %(default)s)")
+                   help="; ".join(f"{m.name}: {m.summary}" for m in MODES.values())
+                        + " (default: %(default)s)")
     s = g.add_mutually_exclusive_group()
     s.add_argument("--slices", type=COUNT, metavar="N",
                    help="number of slabs across the volume's depth along the view direction "

@@ -20,6 +20,7 @@ from slicer.app.cli.types import REAL
 from slicer.io import readers, synthetic
 from slicer.io.movie import load_camera_path
 from slicer.model.camera import Camera
+from slicer.model.compositing import MODES, spoken
 from slicer.model.lighting import Lighting, parse_light
 from slicer.model.options import Clipping, Isosurfaces, check_table
 from slicer.model.volume import Volume
@@ -68,10 +69,15 @@ def tf_for(args):
     """The --tf transfer function; None for mip/minip/xray without --tf (they need none)."""
     if args.tf:
         return load_tf(args.tf)
-    if args.compositing in ("over", "under") and not getattr(args, "table", None):
+    if MODES[args.compositing].classifies and not getattr(args, "table", None):
         raise InputError(f"--compositing {args.compositing} needs --tf TF|PRESET (a file or a preset "
-                         f"such as ct-bone); mip, minip and xray need none")
+                         f"such as ct-bone); {_grey_modes()} need none")
     return None
+
+
+def _grey_modes():
+    """``mip, minip and xray``: the modes showing the normalised scalar as grey (their rows)."""
+    return spoken(m.name for m in MODES.values() if m.grey)
 
 
 def load_table(path):
@@ -121,8 +127,8 @@ def window_level(args):
         return None
     if args.window is None or args.level is None:
         raise InputError("--window and --level go together; give both (e.g. --window 80 --level 40)")
-    if args.compositing not in ("mip", "minip", "xray"):
-        raise InputError(f"--window/--level set the grey scale of mip, minip and xray, not "
+    if not MODES[args.compositing].grey:
+        raise InputError(f"--window/--level set the grey scale of {_grey_modes()}, not "
                          f"--compositing {args.compositing}; use --range LO HI to stretch a TF")
     if args.scalar_range is not None:
         raise InputError("--window/--level and --range both set the scalar range; give one of them")
@@ -151,7 +157,7 @@ def scalar_range(values):
 def lighting(args):
     """The :class:`slicer.model.lighting.Lighting` of --shading and its options, or None."""
     light = parse_light(args.light)      # checked even without --shading: a typo is an error
-    if not args.shading and args.compositing != "iso":     # surfaces are always shaded
+    if not args.shading and MODES[args.compositing].lighting != "always":    # surfaces: always shaded
         return None
     return Lighting(ambient=args.ambient, diffuse=args.diffuse, specular=args.specular,
                     shininess=args.shininess, light=light)
@@ -160,7 +166,7 @@ def lighting(args):
 def isosurfaces(args):
     """The :class:`slicer.model.options.Isosurfaces` of --iso/--iso-color/--iso-opacity, or None."""
     given = [name for name in ("iso", "iso_color", "iso_opacity") if getattr(args, name, None)]
-    if args.compositing != "iso":
+    if not MODES[args.compositing].iso:
         if given:
             raise InputError(f"--{given[0].replace('_', '-')} draws surfaces only with --compositing "
                              f"iso, not {args.compositing}; add --compositing iso or drop it")
