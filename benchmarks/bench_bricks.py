@@ -46,7 +46,7 @@ import numpy as np
 from preint import get_preset
 from slicer.planning.bricks import BrickCache, empty_bricks, plan_bricks
 from slicer.model.camera import Camera
-from slicer.model.options import Classification, Sampling, sized_classification
+from slicer.model.options import Classification, Sampling
 from slicer.engine.renderer import Renderer
 from slicer.planning.frameplan import plan
 
@@ -67,9 +67,9 @@ def plane_area(volume, camera, sampling, classification, value_range):
     drawn = replace(sampling, compositing="under") if sampling.termination else sampling
     fp = plan(volume, camera, drawn, classification)
     if sampling.bricks is not None:
-        n = sized_classification(classification)[0].table_size          # table_size="auto"
+        n = fp.resolved.table_size          # table_size="auto" resolved by the plan
         ext = classification.tf.sample(n)[1] if sampling.classifies else None
-        fp, _ = plan_bricks(BrickCache(), volume, fp, drawn, value_range, (ext, None))
+        fp = plan_bricks(BrickCache(), volume, fp, drawn, value_range, (ext, None)).fp
     v = np.concatenate([fp.vertices[fp.n_cap:], np.ones((fp.n_planes, 1), np.float32)], axis=1)
     clip = v.astype(np.float64) @ fp.mvp.T
     xy = clip[:, :2] / clip[:, 3:4] * 0.5 * np.array([camera.width, camera.height])
@@ -99,8 +99,8 @@ def _frames(renderer, vol, cam, cls, configs, repeats):
 _ONE = {"slabs_per_fragment": 1}
 
 
-def _configs(size, every, mip=False, pack=1):
-    """The configs of a case; ``pack`` > 1 adds the skipping ones with that many slabs per fragment."""
+def _configs(size, every, mip=False, slabs_per_fragment=1):
+    """The configs of a case; ``slabs_per_fragment`` > 1 adds the skipping ones with that many per fragment."""
     if mip:
         out = {"unbricked": Sampling(compositing="mip", **_ONE),
                "bricked": Sampling(compositing="mip", bricks=size, skip_empty=False, **_ONE),
@@ -111,8 +111,9 @@ def _configs(size, every, mip=False, pack=1):
                "bricked+skip+termination": Sampling(bricks=size, termination=True, termination_every=every,
                                                     **_ONE),
                "unbricked+termination": Sampling(termination=True, termination_every=every, **_ONE)}
-    if pack > 1:
-        out.update({f"{name}+{pack}/fragment": replace(out[name], slabs_per_fragment=pack)
+    if slabs_per_fragment > 1:
+        n = slabs_per_fragment
+        out.update({f"{name}+{n}/fragment": replace(out[name], slabs_per_fragment=n)
                     for name in list(out) if name.startswith("bricked+skip")})
     # The default frame (unbricked, slabs_per_fragment="auto": 4 per fragment).
     out["default"] = Sampling(compositing="mip") if mip else Sampling()
@@ -124,7 +125,7 @@ def _classification(preset):
     return Classification() if preset == "mip" else Classification(tf=get_preset(preset))
 
 
-def run_cases(renderer, scenes, image, repeats, size, every, views, vtk_jobs=None, pack=1):
+def run_cases(renderer, scenes, image, repeats, size, every, views, vtk_jobs=None, slabs_per_fragment=1):
     """Rows of every (volume, preset, view, config); ``vtk_jobs`` collects VTK's cases."""
     rows = []
     for source, vol, presets in scenes:
@@ -132,7 +133,7 @@ def run_cases(renderer, scenes, image, repeats, size, every, views, vtk_jobs=Non
             cls = _classification(preset)
             for view in views:
                 cam = Camera.fit(vol.extent, width=image, height=image, target=vol.center, **VIEWS[view])
-                configs = _configs(size, every, mip=preset == "mip", pack=pack)
+                configs = _configs(size, every, mip=preset == "mip", slabs_per_fragment=slabs_per_fragment)
                 done = _frames(renderer, vol, cam, cls, configs, repeats)
                 base = done["unbricked"][1]
                 if vtk_jobs is not None and preset != "mip":
@@ -298,7 +299,7 @@ def main(argv=None):
                    volumes=[vol.name for _, vol, _ in scenes], views=args.views,
                    device=renderer.ctx.info.get("GL_RENDERER"),
                    cases=run_cases(renderer, scenes, image, repeats, args.bricks, args.every, args.views,
-                                   vtk_jobs, pack=args.slabs_per_fragment),
+                                   vtk_jobs, slabs_per_fragment=args.slabs_per_fragment),
                    slabs_per_fragment=args.slabs_per_fragment,
                    sweep={} if args.no_sweep else run_sweep(renderer, scenes, image, repeats),
                    skip_update_ms=skip_update_ms())

@@ -165,14 +165,14 @@ def retime_jobs(res, size=None, *, equal_slices=EQUAL_SLICES, only=None):
     return scenes
 
 
-def time_frame(job, renderer, table_size, pack=1, clock="wall"):
+def time_frame(job, renderer, table_size, slabs_per_fragment=1, clock="wall"):
     """One frame's ms: wall clock with the read-back, or (``clock="gpu"``) the timer query's
     time of its draws (on a GPU the fragment work alone; a few ms of per-frame Python then
     hide it from the wall clock)."""
     from slicer.engine.renderer import render  # deferred: moderngl, only when measuring frames
 
     vol, cam, tf, method, count = job
-    opts = dict(suite.frame_options(method, count, table_size, None), slabs_per_fragment=pack)
+    opts = dict(suite.frame_options(method, count, table_size, None), slabs_per_fragment=slabs_per_fragment)
     t0 = time.perf_counter()
     frame = render(vol, cam, tf, **opts, renderer=renderer)
     frame.image
@@ -186,7 +186,7 @@ def time_frame(job, renderer, table_size, pack=1, clock="wall"):
     return frame.info.gpu_time_ms
 
 
-def time_scene(jobs, *, rounds, table_size, warm=None, pack=1, clock="wall"):
+def time_scene(jobs, *, rounds, table_size, warm=None, slabs_per_fragment=1, clock="wall"):
     """Median wall ms per job of one scenario, interleaved over ``rounds``.
 
     One renderer per method (its table cache then holds every count's table, so that no timed
@@ -201,14 +201,14 @@ def time_scene(jobs, *, rounds, table_size, warm=None, pack=1, clock="wall"):
     times = {key: [] for key in jobs}
     try:
         for key, job in (warm or jobs).items():
-            time_frame(job, renderers[job[3]], table_size, pack, clock)
+            time_frame(job, renderers[job[3]], table_size, slabs_per_fragment, clock)
         if warm:
             for m in methods:
                 job = min((j for j in jobs.values() if j[3] == m), key=lambda j: j[4])
-                time_frame(job, renderers[m], table_size, pack, clock)
+                time_frame(job, renderers[m], table_size, slabs_per_fragment, clock)
         for _ in range(rounds):
             for key, job in jobs.items():
-                times[key].append(time_frame(job, renderers[job[3]], table_size, pack, clock))
+                times[key].append(time_frame(job, renderers[job[3]], table_size, slabs_per_fragment, clock))
     finally:
         for r in renderers.values():
             r.release()
@@ -216,7 +216,7 @@ def time_scene(jobs, *, rounds, table_size, warm=None, pack=1, clock="wall"):
 
 
 def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LARGE, size=LARGE,
-           pack=1, clock="wall", log=lambda line: print(line, flush=True)):
+           slabs_per_fragment=1, clock="wall", log=lambda line: print(line, flush=True)):
     """Frame times again, interleaved, at the benchmark size and (``large``) at ``size``².
 
     The suite times one method after the other; on shared cores the load drifts between
@@ -225,8 +225,8 @@ def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LAR
     part of the key: the split skips pieces in zero extinction).  Adds ``res["retimed"]``
     and ``res["retimed_at"][str(size)]`` (``{key: median wall ms}``, keys of
     :func:`timing_key`), ``res["retimed_rounds"]`` and ``res["retimed_at_rounds"]``;
-    with ``only``, the other datasets' times are kept.  ``pack``: every frame with
-    ``slabs_per_fragment=pack`` (recorded as ``res["timing_slabs_per_fragment"]``); ``clock``:
+    with ``only``, the other datasets' times are kept.  ``slabs_per_fragment``: every frame
+    integrates that many slabs per fragment (recorded as ``res["timing_slabs_per_fragment"]``); ``clock``:
     ``"wall"`` or ``"gpu"`` (:func:`time_frame`; recorded as ``res["timing_clock"]``).
     """
     table_size = res["config"]["table_size"]
@@ -235,9 +235,11 @@ def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LAR
     new, new_large = {}, {}
     for scene, jobs in small.items():
         t0 = time.time()
-        new.update(time_scene(jobs, rounds=rounds, table_size=table_size, pack=pack, clock=clock))
+        new.update(time_scene(jobs, rounds=rounds, table_size=table_size,
+                              slabs_per_fragment=slabs_per_fragment, clock=clock))
         if scene in big:
-            new_large.update(time_scene(big[scene], rounds=rounds_large, table_size=table_size, pack=pack,
+            new_large.update(time_scene(big[scene], rounds=rounds_large, table_size=table_size,
+                                        slabs_per_fragment=slabs_per_fragment,
                                         clock=clock,
                                         warm={k: small_job for k, small_job in jobs.items()
                                               if k in big[scene]}))
@@ -252,7 +254,7 @@ def retime(res, *, large=True, only=None, rounds=ROUNDS, rounds_large=ROUNDS_LAR
         res["retimed_at_rounds"] = {str(size): rounds_large}
         res["retimed_at_date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     res["retimed_date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
-    res["timing_slabs_per_fragment"] = pack
+    res["timing_slabs_per_fragment"] = slabs_per_fragment
     res["timing_clock"] = clock
     return res
 
@@ -297,7 +299,7 @@ def main(argv):
     if not args.report_only:
         retime(res, large=not args.no_large, only=set(args.only) if args.only else None,
                rounds=2 if args.smoke else ROUNDS, rounds_large=1 if args.smoke else ROUNDS_LARGE,
-               size=48 if args.smoke else LARGE, pack=args.slabs_per_fragment, clock=args.clock)
+               size=48 if args.smoke else LARGE, slabs_per_fragment=args.slabs_per_fragment, clock=args.clock)
         _write(res, out)
     print(write_report(res, out))
 

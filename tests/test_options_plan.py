@@ -81,7 +81,7 @@ def test_plan_of_an_axis_view():
     assert under.vertices[36, 2] == pytest.approx(7.2)
     # The default packs 4 slabs per fragment: planes 0, 4 and 8 are drawn.
     packed = plan(vol, cam, Sampling(slices=10))
-    assert packed.pack == 4 and packed.planes == 10 and packed.n_planes == 3 * 6
+    assert packed.slabs_per_fragment == 4 and packed.planes == 10 and packed.n_planes == 3 * 6
     np.testing.assert_allclose(packed.vertices[36:, 2].reshape(3, 6)[:, 0], [-5.6, 0.8, 7.2], atol=1e-6)
     two = plan(vol, cam, Sampling(slicing="2d"))
     assert (two.axis, two.slices, two.planes, two.stack_shape) == (2, 16, 15, (9, 9, 17))

@@ -19,7 +19,7 @@ from preint import get_preset
 from preint.errors import InputError
 from preint.transfer import TransferFunction
 from slicer.model.camera import Camera
-from slicer.planning.frameplan import plan, segment_cuts
+from slicer.planning.frameplan import plan, resolve_slabs_per_fragment, segment_cuts
 from slicer.model.lighting import Lighting
 from slicer.model.options import Classification, Clipping, Isosurfaces, Sampling
 from slicer.engine.renderer import Renderer, render
@@ -291,7 +291,7 @@ def test_frame_plan_draws_planes_zero_mod_n(head, n):
         for options in (dict(), dict(slicing="2d"), dict(rate=0.7, bricks=8), dict(clipping=_CROP)):
             fp = plan(head, cam, Sampling(slabs_per_fragment=n, **options))
             one = plan(head, cam, Sampling(slabs_per_fragment=1, **options))
-            assert fp.pack == n and one.pack == 1 and one.drawn_planes == one.planes
+            assert fp.slabs_per_fragment == n and one.slabs_per_fragment == 1 and one.drawn_planes == one.planes
             assert fp.planes == one.planes and fp.drawn_planes == math.ceil(one.planes / n)
             np.testing.assert_array_equal(fp.depths, one.depths)         # depths holds every plane
             assert fp.n_cap == one.n_cap and np.array_equal(fp.vertices[:fp.n_cap], one.vertices[:one.n_cap])
@@ -327,13 +327,13 @@ def test_slabs_per_fragment_is_validated(kw, words):
 def test_whole_floats_are_taken():
     assert Sampling(slabs_per_fragment=2.0).slabs_per_fragment == 2
     assert type(Sampling(slabs_per_fragment=np.int64(3)).slabs_per_fragment) is int
-    assert Sampling().slabs_per_fragment == "auto" and Sampling().per_fragment == 4
+    assert Sampling().slabs_per_fragment == "auto" and resolve_slabs_per_fragment(Sampling()) == 4
 
 
 def test_auto_packs_four_where_packing_applies(ctx, renderer, head):
     """"auto" (the default): 4 slabs per fragment (block renders too); 1 with adaptive and texel_exact."""
-    assert Sampling(bricks=8).per_fragment == 4 and Sampling(bricks=8, adaptive=0.1).per_fragment == 1
-    assert Sampling(texel_exact=True).per_fragment == 1 and Sampling(slabs_per_fragment=2, bricks=8).per_fragment == 2
+    assert resolve_slabs_per_fragment(Sampling(bricks=8)) == 4 and resolve_slabs_per_fragment(Sampling(bricks=8, adaptive=0.1)) == 1
+    assert resolve_slabs_per_fragment(Sampling(texel_exact=True)) == 1 and resolve_slabs_per_fragment(Sampling(slabs_per_fragment=2, bricks=8)) == 2
     cam = _cams(head, size=24)[0]
     cls = Classification(tf=get_preset("ct-bone"), table_size=64)
     auto = renderer.render(head, cam, cls, Sampling())

@@ -265,7 +265,7 @@ def test_empty_bricks_are_never_uploaded(renderer, head):
         renderer._windows.release()
     frame = render_within_budget(renderer, head, stream_cameras(head)[0], cls, Sampling(bricks=8, streaming=True), 2 ** 28)
     assert frame.info.bricks.skipped > 0
-    _, _, empty = renderer._bricks.layout
+    empty = renderer._stream.empty
     grid = renderer._bricks.grid(head, 8)
     apron = frame.info.streaming.apron
     empty_windows = {brick_window(grid, b, apron, head.shape_xyz) for b in np.flatnonzero(empty)}

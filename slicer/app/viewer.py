@@ -42,6 +42,7 @@ from slicer.model.camera import PATIENT_FRAME, VIEWS, Camera
 from slicer.model.compositing import ModeView, mode_names
 from slicer.model.lighting import Lighting
 from slicer.model.options import Classification, Clipping, Isosurfaces, Sampling
+from slicer.planning.frameplan import resolve_slabs_per_fragment
 
 __all__ = ["ViewState", "Viewer", "run_viewer", "parse_script",
            "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP", "CLIP_STEP", "VIEW_CYCLE",
@@ -164,7 +165,8 @@ class ViewState:
             return {"jitter": not s.jitter}
         if name == "f" and s.adaptive is None:
             # Slabs per fragment: the same image, fewer fragments (docs/slabs.md).
-            i = PACK_CYCLE.index(s.per_fragment) if s.per_fragment in PACK_CYCLE else -1
+            n = resolve_slabs_per_fragment(s)       # the viewer's renderer runs its own main
+            i = PACK_CYCLE.index(n) if n in PACK_CYCLE else -1
             return {"slabs_per_fragment": PACK_CYCLE[(i + 1) % len(PACK_CYCLE)]}
         return None
 
@@ -280,8 +282,9 @@ class ViewState:
         count = f"{s.slices} slices" if s.slices else f"rate {s.rate:.3g}"
         extra = "".join(f", {name}" for name, on in (("lit", self.frame_options()[0].lighting),
                                                      ("jitter", s.jitter)) if on)
-        if s.per_fragment > 1:
-            extra += f", {s.per_fragment} slabs/fragment"
+        n = resolve_slabs_per_fragment(s)
+        if n > 1:
+            extra += f", {n} slabs/fragment"
         if self.clip_plane is not None:
             extra += f", clip {_fmt_plane(self.clip_plane)}"
         if s.mode.iso and self.iso is not None:

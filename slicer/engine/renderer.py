@@ -95,9 +95,9 @@ from slicer.gl.gllimits import check_image, checked, collect
 from slicer.gl.gpu import GpuResources, coefficient_shape, value_offset, value_scale
 from slicer.planning.lod import level_volume
 from slicer.model.options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
-                      check_compatible, choice, sized_classification, split_options)
+                      check_compatible, choice, split_options)
 from slicer.gl.passes import SAMPLER_UNITS, blend, draw, finish, set_uniform, shader_defines
-from slicer.planning.frameplan import longest_chord, plan as plan_frame, table_lengths
+from slicer.planning.frameplan import longest_chord, plan as plan_frame, resolve_options, table_lengths
 from slicer.gl.streaming import (GRADIENT_TEXEL_BYTES, MAX_STREAM_BRICKS, CoefficientArray, StreamDraw,
                         WindowCache, streaming_reason, window_apron)
 
@@ -327,11 +327,9 @@ class Renderer:
         t_start = time.perf_counter()
         block, windowed = block
         check_compatible(cls, sampling)
-        cls, size_rule = sized_classification(cls)     # table_size="auto": sized per TF
+        # Every "auto" the options decide, once (the plan carries them; a given main packs no slabs).
+        cls, resolved = resolve_options(cls, sampling, custom_main=self.fragment_main is not None)
         sampling = _effective_sampling(cls, sampling)
-        if sampling.slabs_per_fragment == "auto" and self.fragment_main is not None:
-            # A given main integrates one slab.
-            sampling = dataclasses.replace(sampling, slabs_per_fragment=1)
         _check_block(block, sampling)
         cls = _iso_classification(cls, sampling)
         res = self.resources
@@ -339,28 +337,27 @@ class Renderer:
         tf, (lo, hi), range_source = resolve_classification(volume, cls, sampling)
         iso = _checked_iso(cls, sampling, (lo, hi), range_source)
         drawn = _drawn_sampling(sampling)
-        fp = plan_frame(volume, camera, drawn, cls)
+        fp = plan_frame(volume, camera, drawn, cls, resolved=resolved)
         lit = cls.lighting is not None
-        brick_info, block_uniforms, window = None, {}, None
-        drawn, reason = self._stream_bricks(volume, fp, drawn, lit) if block is None else (drawn, None)
-        if drawn.bricks is not None:
+        brick_info, bricks, block_uniforms, window = None, None, {}, None
+        fp = self._stream_bricks(volume, fp, drawn, lit) if block is None else fp
+        reason = fp.resolved.streaming
+        if fp.resolved.bricks is not None:
             extinction = _extinction(tf, cls, sampling)
             coef = self._range_coefficients(volume, sampling, reason is not None or windowed)
             if block is None:
                 visible = (extinction, None if iso is None else iso.values, _samples(tf, cls, drawn), steps)
-                fp, brick_info = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), visible,
-                                             coefficients=coef, kept_only=reason is not None)
-                fp = _adaptive_lengths(fp, volume, camera)
+                bricks = plan_bricks(self._bricks, volume, fp, drawn, (lo, hi), visible,
+                                     coefficients=coef, kept_only=reason is not None)
+                fp, brick_info = _adaptive_lengths(bricks.fp, volume, camera), bricks.info
             else:
                 fp, brick_info, block_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
                                                                     (lo, hi), (extinction, coef), block)
-        defines = shader_defines(drawn, perspective=camera.projection == "perspective", lit=lit,
-                                 clip=len(fp.region.halfspaces), iso=0 if iso is None else len(iso),
-                                 block=block is not None, stream=reason is not None,
-                                 bound=bool(fp.plane_groups))
+        defines = shader_defines(drawn, fp, lit=lit, iso=0 if iso is None else len(iso),
+                                 block=block is not None, stream=reason is not None)
         main = self.fragment_main if self.fragment_main is not None else drawn.mode.fragment_main
         progs = tuple(self._program(d, main) for d in defines)
-        self._stream = None if reason is None else self._stream_draw(volume, fp, drawn, progs, camera, lit)
+        self._stream = None if reason is None else self._stream_draw(volume, fp, bricks, drawn, progs, camera, lit)
         uniforms, table_info = self._bind(volume, camera, fp, tf, cls, drawn, (lo, hi),
                                           window if windowed else None)
         uniforms.update(self._bind_steps(fp, brick_info))
@@ -371,7 +368,7 @@ class Renderer:
         gpu_ms, fragments = self._draw(fp, progs, drawn, camera)
         image = self._read(camera, None if block is not None else sampling.compositing) if read else None
         if table_info is not None and table_info.source == "baked":
-            table_info.size_rule = size_rule
+            table_info.size_rule = fp.resolved.size_rule
         info = self._info(fp, cls, sampling, camera, (lo, hi), range_source, table_info, brick_info)
         info.gpu_time_ms, info.wall_time_ms = gpu_ms, 1e3 * (time.perf_counter() - t_start)
         info.fragments = fragments
@@ -449,7 +446,7 @@ class Renderer:
             image_size=(camera.height, camera.width), target_format=self.target_format,
             split=sampling.split if sampling.splits else None,
             bricks=brick_info, filter=sampling.filter, iso=cls.iso.values if iso else None,
-            texel_exact=sampling.texel_exact, slabs_per_fragment=sampling.per_fragment)
+            texel_exact=sampling.texel_exact, slabs_per_fragment=fp.slabs_per_fragment)
 
     def _bind(self, volume, camera, fp, tf, cls, sampling, scalar_range, window=None):
         """Bind this frame's textures; return its uniforms and the table's info.
@@ -642,19 +639,23 @@ class Renderer:
 
     # -- streamed bricks (slicer.gl.streaming) -----------------------------------------
     def _stream_bricks(self, volume, fp, drawn, lit):
-        """``(drawn, reason)``: a streamed frame's sampling with its brick edge (given, or the
-        largest that fits) and why it streams; ``(drawn, None)`` for a frame from one texture."""
+        """``fp`` with its ``resolved`` streaming (why it streams, or None: one texture) and, for a
+        streamed frame, brick edge (given, or the largest whose windows fit): decided here once."""
         reason = streaming_reason(self.resources, volume, drawn, lit=lit)
         if reason is None:
-            return drawn, None
+            return fp
         if drawn.adaptive is not None:
             raise InputError(f"this frame streams bricks ({reason}) and adaptive={drawn.adaptive:g} does "
                              "not combine with streaming yet; drop adaptive, or use a smaller volume "
                              "(Volume.downsample) or a larger Renderer.memory_budget_bytes")
-        if drawn.bricks is not None:
-            return drawn, reason
+        if not drawn.mode.bricks:       # as Sampling refuses bricks= for such a mode
+            raise InputError(f"this frame streams bricks ({reason}) and compositing={drawn.compositing!r} "
+                             "is not drawn in bricks; use a smaller volume (Volume.downsample) or a "
+                             "larger Renderer.memory_budget_bytes, or change compositing")
+        if fp.resolved.bricks is not None:
+            return _streamed(fp, fp.resolved.bricks, reason)
         aprons = np.asarray(window_apron(fp.full_slab, volume.spacing, jitter=drawn.jitter,
-                                         pack=fp.pack))
+                                         slabs_per_fragment=fp.slabs_per_fragment))
         nodes, cells = np.array(volume.shape_xyz), np.array(volume.shape_xyz) - 1
         max3d = self.resources.limits.max_3d_texture_size
         cap = self.memory_budget_bytes / 8      # windows of at most an eighth of the budget
@@ -672,23 +673,23 @@ class Renderer:
         if not fits(size) or np.prod(-(-cells // size)) > MAX_STREAM_BRICKS:
             raise InputError(
                 f"this frame streams bricks ({reason}) but its slabs of {fp.full_slab:.4g} world "
-                f"units{f' x {fp.pack} per fragment' if fp.pack > 1 else ''} need an apron of "
+                f"units{f' x {fp.slabs_per_fragment} per fragment' if fp.slabs_per_fragment > 1 else ''} "
+                f"need an apron of "
                 f"{int(aprons.max())} nodes around every brick window (GL_MAX_3D_TEXTURE_SIZE "
                 f"{max3d}, a window at most {cap / 2**20:.4g} MiB, at most {MAX_STREAM_BRICKS} "
                 "bricks); use more slices (e.g. --rate 1), or downsample the volume, or raise "
                 "Renderer.memory_budget_bytes")
-        return dataclasses.replace(drawn, bricks=size), reason
+        return _streamed(fp, size, reason)
 
-    def _stream_draw(self, volume, fp, drawn, progs, camera, lit):
-        """This frame's :class:`slicer.gl.streaming.StreamDraw` (the window cache made on first use)."""
+    def _stream_draw(self, volume, fp, bricks, drawn, progs, camera, lit):
+        """This frame's :class:`slicer.gl.streaming.StreamDraw` of its :class:`~slicer.planning.bricks.BrickPlan`
+        (the window cache made on first use)."""
         windows = self.window_cache()
         windows.reset_counters()
-        order, counts, empty = self._bricks.layout
         empty_t = drawn.mode.empty_scalar
         frame = {"fp": fp, "sampling": drawn, "lit": lit,
                  "size": (camera.width, camera.height), "empty_t": empty_t}
-        return StreamDraw(windows, volume, self._bricks.grid(volume, drawn.bricks), (order, counts),
-                          empty, progs, frame)
+        return StreamDraw(windows, volume, bricks, progs, frame)
 
     def window_cache(self):
         """The :class:`slicer.gl.streaming.WindowCache` of streamed bricks and block windows.
@@ -809,6 +810,11 @@ def _check_block(block, sampling):
         raise InputError(f"block= does not combine with adaptive={sampling.adaptive:g} yet (a block's "
                          "cap would need the other blocks' slab multiples); render blocks with "
                          "adaptive=None")
+
+
+def _streamed(fp, bricks, reason):
+    """``fp`` resolved to stream (``reason``) in bricks of ``bricks`` cells."""
+    return dataclasses.replace(fp, resolved=dataclasses.replace(fp.resolved, bricks=bricks, streaming=reason))
 
 
 def _effective_sampling(cls, sampling):

@@ -55,32 +55,34 @@ SAMPLER_UNITS = {"u_volume": 0, "u_table": 1, "u_tf": 1, "u_first": 2, "u_gradie
 # Unit 7 is the marking passes' colour target (slicer.gl.depthmark.MARK_UNIT).
 
 
-def shader_defines(sampling, *, perspective, lit, clip=0, iso=0, block=False, stream=False, bound=False):
+def shader_defines(sampling, fp, *, lit, iso=0, block=False, stream=False):
     """``(plane defines, cap defines)``: the ``#define`` names of a frame's two slab programs.
 
-    The one place a variant of ``shaders/slab.glsl`` is chosen.  ``sampling``: as drawn
-    (``bricks`` set for a bricked or streamed frame); ``clip``: the region's half-spaces;
+    The one place a variant of ``shaders/slab.glsl`` is chosen.  ``sampling``: as drawn;
+    ``fp``: the frame plan (:class:`slicer.planning.frameplan.FramePlan`: its projection, the
+    region's half-spaces, bound groups and ``resolved`` bricks and slabs per fragment);
     ``iso``: the iso values ("iso" compositing); ``block``: a block render
-    (:mod:`slicer.planning.blocks`); ``stream``: the bricks stream (:mod:`slicer.gl.streaming`);
-    ``bound``: the planes go in groups behind a depth bound (:mod:`slicer.gl.boundskip`).
+    (:mod:`slicer.planning.blocks`); ``stream``: the bricks stream (:mod:`slicer.gl.streaming`).
+    Bound groups draw the planes behind a depth bound (:mod:`slicer.gl.boundskip`).
     """
-    defines = _frame_defines(sampling, perspective=perspective, lit=lit, clip=clip, iso=iso)
-    if sampling.bricks is not None:
+    defines = _frame_defines(sampling, fp, lit=lit, iso=iso)
+    if fp.resolved.bricks is not None:
         # A block render's planes are owned geometrically (slicer.planning.adaptive.ownership).
         defines += ("OWNED",) if block else ()
         defines += ("BRICKS",)
-    planes = defines + (("BOUND_DEPTH",) if bound else ())
+    planes = defines + (("BOUND_DEPTH",) if fp.plane_groups else ())
     cap = defines + ("CAP",) + (("BLOCK",) if block else ()) + (("STREAM",) if stream else ())
     return planes, cap
 
 
-def _frame_defines(sampling, *, perspective, lit, clip, iso):
+def _frame_defines(sampling, fp, *, lit, iso):
     """The defines both programs share, bricks aside: slicing, projection, shading, options, mode."""
     defines = ["SLICING_3D" if sampling.slicing == "3d" else "SLICING_2D"]
-    if perspective:
+    if fp.projection == "perspective":
         defines.append("PERSPECTIVE")
     if lit:
         defines.append("LIGHTING")
+    clip = len(fp.region.halfspaces)
     if clip:
         defines += ["CLIP", f"CLIP_COUNT {int(clip)}"]
     if sampling.jitter:
@@ -95,8 +97,8 @@ def _frame_defines(sampling, *, perspective, lit, clip, iso):
         defines.append(f"ISO_COUNT {int(iso)}")
     if sampling.adaptive is not None:
         defines += ["ADAPTIVE", f"ADAPTIVE_MAX {sampling.adaptive_max}"]
-    if sampling.per_fragment > 1:
-        defines.append(f"PACK {sampling.per_fragment}")
+    if fp.slabs_per_fragment > 1:
+        defines.append(f"PACK {fp.slabs_per_fragment}")
     defines.append(sampling.mode.define or
                    ("MODE_PREINT" if sampling.method == "preint" else "MODE_RIEMANN"))
     return tuple(defines)

@@ -47,7 +47,7 @@ from slicer.gl.gpu import GL_TEXEL_BYTES, dtype_name, linear_clamped, texture_da
 from slicer.gl.passes import SAMPLER_UNITS, set_uniform
 from slicer.model.volume import read_block, z_slabs  # read_block: nodes [lo, hi] (arrays, memory maps, lazy)
 from slicer.numeric.gradients import node_gradients
-from slicer.planning.bricks import apron_nodes
+from slicer.planning.brick_geometry import segment_apron
 
 __all__ = ["read_block", "z_slabs", "window_gradients", "texture_footprint",
            "window_nbytes", "coefficient_nodes", "coefficient_block", "CoefficientArray",
@@ -423,16 +423,15 @@ class WindowCache:
         self._data = None
 
 
-def window_apron(full_slab, spacing, *, jitter, pack=1):
+def window_apron(full_slab, spacing, *, jitter, slabs_per_fragment=1):
     """Window nodes per side beyond a brick: a segment's reach plus one more slab, plus one node.
 
-    A plane fragment's segment runs at most one full slab past its brick (two with jitter;
-    ``pack`` slabs more with several slabs per fragment, ``Sampling.slabs_per_fragment``);
-    the cap's at most one more where the rasteriser drew the first plane behind the entry
-    one plane late (docs/bricks.md): ``ceil(reach / spacing) + 1`` nodes cover the
-    trilinear footprint of every point read.
+    :func:`slicer.planning.brick_geometry.segment_apron` with its late cap: a plane fragment's
+    segment runs at most ``slabs_per_fragment`` full slabs past its brick (one more with
+    jitter); the cap's at most one more where the rasteriser drew the first plane behind
+    the entry one plane late (docs/bricks.md).
     """
-    return apron_nodes((pack + (2.0 if jitter else 1.0)) * full_slab, spacing)
+    return segment_apron(full_slab, spacing, slabs=slabs_per_fragment, jitter=jitter, cap_late=True)
 
 
 def brick_window(grid, b, apron, shape_xyz):
@@ -521,28 +520,25 @@ class StreamDraw:
     ----------
     cache : WindowCache
     volume : slicer.model.volume.Volume
-    grid : slicer.planning.bricks.BrickGrid
-    layout : ((K,) int, (K,) int)
-        The drawn bricks in drawing order and their plane vertex counts
-        (:func:`slicer.planning.bricks.plan_bricks`).
-    empty : (B,) bool
-        Bricks skipped as empty (never read or uploaded).
+    bricks : slicer.planning.bricks.BrickPlan
+        Its grid, the drawn bricks in drawing order and their plane vertex counts, and the
+        bricks skipped as empty (never read or uploaded).
     programs : (plane program, cap program)
     frame : dict
         ``fp`` (the frame plan), ``sampling``, ``lit``, ``size`` (w, h), ``empty_t``
         (the scalar an empty brick's cap reads, or None: its cap adds nothing).
     """
 
-    def __init__(self, cache, volume, grid, layout, empty, programs, frame):
-        self.cache, self.volume, self.grid = cache, volume, grid
-        self.order, self.counts = (np.asarray(a) for a in layout)
-        self.empty = np.asarray(empty, bool)
+    def __init__(self, cache, volume, bricks, programs, frame):
+        self.cache, self.volume, self.grid = cache, volume, bricks.grid
+        self.order, self.counts = np.asarray(bricks.order), np.asarray(bricks.counts)
+        self.empty = np.asarray(bricks.empty, bool)
         self.programs = programs
         self.fp, self.lit, self.size = frame["fp"], frame["lit"], frame["size"]
         self.empty_t = frame["empty_t"]
         self.filter = frame["sampling"].filter
         self.apron = window_apron(self.fp.full_slab, volume.spacing, jitter=frame["sampling"].jitter,
-                                  pack=self.fp.pack)
+                                  slabs_per_fragment=self.fp.slabs_per_fragment)
         self.drawn_windows = []                  # brick order of this frame's plane windows
 
     def _window(self, b):

@@ -365,7 +365,8 @@ class Sampling:
         Slabs integrated per fragment (1 to 16; 1 draws every plane).  "auto" (default):
         4 (``AUTO_SLABS_PER_FRAGMENT``); 1 with ``adaptive`` and with ``texel_exact`` (whose
         streamed frames are the in-memory ones bit for bit only unpacked), and with a
-        ``Renderer(fragment_main=...)``; :attr:`per_fragment` is the number used.  ``n > 1``
+        ``Renderer(fragment_main=...)``; ``FramePlan.slabs_per_fragment`` is the number used
+        (:func:`slicer.planning.frameplan.resolve_slabs_per_fragment`).  ``n > 1``
         draws every ``n``-th plane and each fragment integrates its ``n`` slabs one by one,
         cut where the planes not drawn lie (each slab's back sample is the next one's front):
         the same slabs and image as ``n = 1`` (to float rounding) for ``n + 1`` scalar
@@ -450,14 +451,6 @@ class Sampling:
         if n > 1 and self.adaptive is not None:
             raise InputError(f"slabs_per_fragment={n} does not combine with adaptive={self.adaptive:g} "
                              "(adaptive bricks choose their own planes); drop one of them")
-
-    @property
-    def per_fragment(self) -> int:
-        """The slabs each fragment integrates: ``slabs_per_fragment``, "auto" resolved."""
-        if self.slabs_per_fragment != "auto":
-            return self.slabs_per_fragment
-        return 1 if self.adaptive is not None or self.texel_exact or not self.mode.pack \
-            else AUTO_SLABS_PER_FRAGMENT
 
     def _check_texel_exact(self):
         object.__setattr__(self, "texel_exact", _flag(self.texel_exact, "texel_exact"))

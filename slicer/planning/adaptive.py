@@ -40,7 +40,7 @@ import numpy as np
 
 from preint.errors import InputError
 
-from slicer.planning.brick_geometry import apron_nodes, brick_polygons, bricks_outside
+from slicer.planning.brick_geometry import brick_polygons, bricks_outside, segment_apron
 from slicer.planning.proxy import CORNER_BITS
 
 __all__ = ["brick_steps", "step_histogram", "adaptive_slices", "expansion", "ownership",
@@ -230,7 +230,8 @@ def frame_steps(cache, grid, fp, sampling, value_range, visible, volume):
         ok = np.ones(grid.n, bool)
         m = 2
         while m <= sampling.adaptive_max:
-            raw_min, raw_max, _ = cache.ranges(volume, grid, apron_nodes(m * fp.full_slab, volume.spacing))
+            apron = segment_apron(fp.full_slab, volume.spacing, slabs=m, jitter=sampling.jitter)
+            raw_min, raw_max, _ = cache.ranges(volume, grid, apron)
             ok &= brick_steps(raw_min, raw_max, value_range, sampling, fp.full_slab,
                               samples=samples, iso=visible[1]) >= m
             steps[ok] = m

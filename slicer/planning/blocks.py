@@ -58,7 +58,7 @@ from slicer.model.compositing import BLOCK_OPS, ModeView, mode
 from slicer.model.frame import BrickInfo
 from slicer.model.options import check_brick_size
 from slicer.planning.adaptive import ownership
-from slicer.planning.brick_geometry import apron_nodes
+from slicer.planning.brick_geometry import segment_apron
 from slicer.planning.bricks import box_bricks, brick_columns, brick_grid, skip_mask
 from slicer.planning.frameplan import box_view
 from slicer.planning.proxy import box_triangles
@@ -175,11 +175,11 @@ def plan_block(cache, volume, fp, sampling, value_range, visible, block):
     if fp.clipped:
         raise InputError("block renders do not combine with a crop box, clip planes or an eye inside "
                          "the volume (as bricks); drop the clipping")
-    grid = cache.grid(volume, sampling.bricks)
+    grid = cache.grid(volume, fp.resolved.bricks)
     block = check_block(block, grid)
     box = (block.lo, block.hi)
-    # A segment reaches fp.pack slabs beyond its plane (the cap: to the next plane drawn).
-    apron = apron_nodes((2.0 if sampling.jitter else 1.0) * fp.pack * fp.full_slab, volume.spacing)
+    # A segment spans the slabs per fragment (the cap: to the next plane drawn).
+    apron = segment_apron(fp.full_slab, volume.spacing, slabs=fp.slabs_per_fragment, jitter=sampling.jitter)
     extinction, coefficients = visible
     ranges_apron = apron if coefficients is None else tuple(a + 1 for a in apron)
     raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, ranges_apron, coefficients, box=box)
@@ -192,7 +192,7 @@ def plan_block(cache, volume, fp, sampling, value_range, visible, block):
     # Geometric plane ownership: a block draws exactly the planes whose points lie in it (the
     # rasteriser could give a plane a hair inside the block, at a brick face, to the brick
     # behind, and the cap would count it twice).
-    owned = ownership(fp, volume, np.full(grid.n, fp.pack, np.int64))
+    owned = ownership(fp, volume, np.full(grid.n, fp.slabs_per_fragment, np.int64))
     vertices, first, count, order = cache.geometry(grid, fp, back_to_front=sampling.mode.back_to_front,
                                                    adaptive=owned)
     kept = (inside & ~empty)[order]

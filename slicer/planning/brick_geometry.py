@@ -2,7 +2,8 @@
 
 The pieces both :mod:`slicer.planning.bricks` (uniform planes) and :mod:`slicer.planning.adaptive`
 (per-brick slab multiples) cut their plane polygons with: the polygons of planes in boxes,
-the bricks a clipped frame leaves out, and the apron a segment reads beyond its brick.
+the bricks a clipped frame leaves out, and the apron a segment reads beyond its brick
+(:func:`segment_apron`, the one formula of it: skipping ranges, block and streamed windows).
 Here so that ``adaptive`` needs nothing of ``bricks`` (which plans on top of it).
 """
 from __future__ import annotations
@@ -13,11 +14,27 @@ import numpy as np
 
 from slicer.planning.proxy import CORNER_BITS, clip_polygons, fan_triangles, slice_polygons
 
-__all__ = ["apron_nodes", "brick_polygons", "bricks_outside"]
+__all__ = ["segment_apron", "apron_nodes", "brick_polygons", "bricks_outside"]
+
+
+def segment_apron(full_slab, spacing, *, slabs=1, jitter=False, cap_late=False):
+    """Nodes per axis beyond a brick that a segment it draws may read: the apron.
+
+    The reach is ``(slabs + jitter + cap_late)`` full slabs (``FramePlan.full_slab``: no slab
+    is longer along a ray): a plane fragment's segment spans ``slabs`` slabs (the slabs per
+    fragment, times an adaptive brick's multiple); jitter moves its start, and the cap's
+    end, less than one slab further (``j Δ``, ``j < 1``); ``cap_late``: one slab more for a
+    cap whose first plane the rasteriser drew one plane late (docs/bricks.md), which a window
+    of streamed bricks must hold (its cap reads the window).  :func:`apron_nodes` of it.
+    """
+    return apron_nodes((slabs + (1.0 if jitter else 0.0) + (1.0 if cap_late else 0.0)) * full_slab, spacing)
 
 
 def apron_nodes(reach, spacing):
-    """Nodes per axis a segment starting in a brick may read beyond it: ``ceil(reach / s) + 1``."""
+    """Nodes per axis a segment starting in a brick may read beyond it: ``ceil(reach / s) + 1``.
+
+    ``reach`` in world units; the ``+ 1`` node: the trilinear footprint of the farthest point.
+    """
     return tuple(int(math.ceil(reach / s - 1e-9)) + 1 for s in spacing)
 
 

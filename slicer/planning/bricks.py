@@ -45,11 +45,12 @@ import numpy as np
 from slicer.model.frame import BrickInfo
 from slicer.model.options import DEFAULT_BRICK
 from slicer.planning.adaptive import adaptive_slices, frame_steps, step_histogram
-from slicer.planning.brick_geometry import apron_nodes, brick_polygons, bricks_outside
+from slicer.planning.brick_geometry import apron_nodes, brick_polygons, bricks_outside, segment_apron
 from slicer.planning.proxy import CORNER_BITS
 
 __all__ = ["BrickGrid", "brick_grid", "brick_ranges", "box_bricks", "box_ranges", "empty_bricks", "visibility_order",
-           "brick_slices", "BrickCache", "apron_nodes", "brick_columns", "DEFAULT_BRICK",
+           "brick_slices", "BrickCache", "BrickPlan", "plan_bricks", "apron_nodes", "segment_apron",
+           "brick_columns", "DEFAULT_BRICK",
            "GEOMETRY_CACHE_SIZE", "bound_groups", "BOUND_GROUPS"]
 
 #: Views' brick geometries kept (both orders of a view, a few brick sizes).
@@ -235,8 +236,8 @@ def brick_slices(grid, order, fp, *, back_to_front, chunk=4096):
     k1 = np.where(far, np.floor((d_max - fp.d0) / fp.delta + 1e-9),
                   np.ceil((d_max - fp.d0) / fp.delta - 1e-9) - 1)
     k1 = np.clip(k1, -1, fp.planes - 1)
-    # Packed frames (fp.pack slabs per fragment) draw the planes k = 0 mod pack only.
-    m = getattr(fp, "pack", 1)
+    # Packed frames (fp.slabs_per_fragment = m) draw the planes k = 0 mod m only.
+    m = getattr(fp, "slabs_per_fragment", 1)
     k0, k1 = -(-k0 // m) * m, (k1 // m) * m
     cut = getattr(fp, "polygon_cut", None)
     n_k = np.where(bricks_outside(grid, cut), 0, np.maximum((k1 - k0) // m + 1, 0)).astype(np.int64)[order]
@@ -298,7 +299,8 @@ class BrickCache:
         """
         cut = fp.polygon_cut
         mask = None if only is None else hashlib.blake2b(np.packbits(only).tobytes()).hexdigest()
-        key = (grid.size, grid.counts, tuple(fp.normal), fp.d0, fp.delta, fp.planes, fp.pack, fp.projection,
+        key = (grid.size, grid.counts, tuple(fp.normal), fp.d0, fp.delta, fp.planes, fp.slabs_per_fragment,
+               fp.projection,
                tuple(np.asarray(fp.view.eye, np.float64)), back_to_front,
                None if cut is None else np.asarray(cut, np.float64).tobytes(),
                None if order is None else np.asarray(order).tobytes(), mask,
@@ -362,9 +364,35 @@ def skip_mask(raw_min, raw_max, sampling, value_range, extinction, *, iso=None):
     return raw_max <= lo, "maximum at the range's bottom"
 
 
+@dataclass(frozen=True)
+class BrickPlan:
+    """A bricked frame's plan (:func:`plan_bricks`), which the renderer passes on.
+
+    Attributes
+    ----------
+    fp : slicer.planning.frameplan.FramePlan
+        The frame plan with the bricks' plane vertices (the cap kept), bound groups and
+        adaptive steps.
+    info : slicer.model.frame.BrickInfo
+    grid : BrickGrid
+    order, counts : (K,) int
+        The drawn bricks in drawing order and their plane vertex counts: streamed frames
+        draw them one by one (:class:`slicer.gl.streaming.StreamDraw`).
+    empty : (B,) bool
+        The bricks skipped as empty (never read or uploaded).
+    """
+
+    fp: object
+    info: BrickInfo
+    grid: BrickGrid
+    order: np.ndarray
+    counts: np.ndarray
+    empty: np.ndarray
+
+
 def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficients=None,
-                kept_only=False):
-    """``(FramePlan with brick geometry, BrickInfo)``: ``fp``'s planes cut into bricks, empty ones dropped.
+                kept_only=False) -> BrickPlan:
+    """The :class:`BrickPlan` of ``fp``: its planes cut into bricks of ``fp.resolved.bricks``, empty ones dropped.
 
     ``visible`` is ``(extinction, iso)``, what makes a brick visible: the TF's
     sampled extinction (over/under; None with a given table) and the iso values
@@ -378,10 +406,11 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     ``kept_only``: cut only the bricks drawn (streamed frames: large grids), the geometry
     cached per empty set rather than per view.
     """
-    grid = cache.grid(volume, sampling.bricks)
+    grid = cache.grid(volume, fp.resolved.bricks)
     steps, adaptive, reach, steps_ms = frame_steps(cache, grid, fp, sampling, value_range, visible, volume)
-    # A segment reaches `reach` slabs (adaptive) or fp.pack slabs (packed) beyond its plane.
-    apron = apron_nodes((2.0 if sampling.jitter else 1.0) * reach * fp.pack * fp.full_slab, volume.spacing)
+    # A segment spans `reach` slabs (adaptive) or the slabs per fragment (packed).
+    apron = segment_apron(fp.full_slab, volume.spacing, slabs=reach * fp.slabs_per_fragment,
+                          jitter=sampling.jitter)
     if coefficients is not None:
         apron = tuple(a + 1 for a in apron)
     raw_min, raw_max, ranges_ms = cache.ranges(volume, grid, apron, coefficients)
@@ -398,9 +427,6 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
     kept = ~empty[order]
     outside = bricks_outside(grid, fp.polygon_cut)
     f, c = first[kept], count[kept]
-    # The drawn bricks in drawing order, their plane vertex counts and the empty mask:
-    # streamed frames draw them one by one (slicer.gl.streaming).
-    cache.layout = (order[kept], c, empty)
     idx = np.repeat(f - (np.cumsum(c) - c), c) + np.arange(int(c.sum()))
     planes = vertices[idx]
     groups = () if bound is None else bound_groups(c, bound[1][order][kept])
@@ -414,8 +440,9 @@ def plan_bricks(cache, volume, fp, sampling, value_range, visible, *, coefficien
                      groups=len(groups), steps=None if steps is None else step_histogram(steps, drawn),
                      steps_ms=steps_ms)
     cap = fp.vertices[:fp.n_cap] if steps is None else brick_columns(fp.vertices[:fp.n_cap])
-    return replace(fp, vertices=np.concatenate([cap, planes]), n_planes=len(planes),
-                   plane_groups=groups, brick_steps=steps), info
+    fp = replace(fp, vertices=np.concatenate([cap, planes]), n_planes=len(planes),
+                 plane_groups=groups, brick_steps=steps)
+    return BrickPlan(fp=fp, info=info, grid=grid, order=order[kept], counts=c, empty=empty)
 
 
 def bound_order(raw_min, raw_max, sampling, value_range):

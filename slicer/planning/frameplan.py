@@ -37,10 +37,10 @@ from preint.errors import InputError
 from slicer.planning.clipping import Region, frustum_halfspaces, region
 from slicer.planning.proxy import (box_corners, box_triangles, clip_polygons, convex_polyhedron, depth_range,
                     face_triangles, fan_triangles, slice_polygons)
-from slicer.model.options import MAX_SLICES
+from slicer.model.options import AUTO_SLABS_PER_FRAGMENT, MAX_SLICES, sized_classification
 
-__all__ = ["FramePlan", "BoxView", "plan", "box_view", "longest_chord", "table_lengths",
-           "segment_cuts", "STACK_AXES"]
+__all__ = ["FramePlan", "BoxView", "ResolvedOptions", "plan", "box_view", "longest_chord", "table_lengths",
+           "segment_cuts", "resolve_options", "resolve_slabs_per_fragment", "STACK_AXES"]
 
 #: Layer axis -> (column axis, row axis) of a 2D stack; layers are slices perpendicular to it.
 STACK_AXES = {0: (1, 2), 1: (0, 2), 2: (0, 1)}
@@ -80,6 +80,69 @@ def box_view(volume, camera) -> BoxView:
     basis = tuple(view.to_box(v) for v in camera.basis())
     return BoxView(view.points_to_box(camera.eye), view.to_box(camera.view_direction), basis, m,
                    view.mirrored)
+
+
+@dataclass(frozen=True)
+class ResolvedOptions:
+    """What a frame's "auto" options came to, each decided once; the plan carries it.
+
+    :func:`resolve_options` decides what the options alone decide, the renderer the
+    streaming and a streamed frame's brick edge (GL limits and budget) before any brick is
+    planned; every later step (passes, bricks, blocks, streaming, ``FrameInfo``) reads
+    :attr:`FramePlan.resolved`.
+
+    Attributes
+    ----------
+    slabs_per_fragment : int
+        ``Sampling.slabs_per_fragment``, "auto" resolved (:func:`resolve_slabs_per_fragment`).
+    table_size, length_samples : int or None
+        ``Classification``'s, "auto" sized per TF (:func:`slicer.model.options.sized_classification`);
+        None when planned without a classification.
+    size_rule : str or None
+        Why an auto-sized table has its size (``TableInfo.size_rule``); None for a given size.
+    bricks : int or None
+        The brick edge drawn: ``Sampling.bricks``, or for a streamed frame without one the
+        largest edge whose windows fit; None: unbricked.
+    streaming : str or None
+        Why the frame streams (``Sampling.streaming`` True, or None and the volume does not
+        fit one texture); None: drawn from one texture.
+    """
+
+    slabs_per_fragment: int = 1
+    table_size: int | None = None
+    length_samples: int | None = None
+    size_rule: str | None = None
+    bricks: int | None = None
+    streaming: str | None = None
+
+
+def resolve_slabs_per_fragment(sampling, *, custom_main=False) -> int:
+    """The slabs each fragment integrates: ``Sampling.slabs_per_fragment``, "auto" resolved.
+
+    "auto": :data:`~slicer.model.options.AUTO_SLABS_PER_FRAGMENT` where packing applies; 1
+    with ``adaptive`` (bricks choose their own planes), ``texel_exact`` (streamed frames are
+    the in-memory ones bit for bit only unpacked), a mode that does not pack, and
+    ``custom_main`` (a ``Renderer(fragment_main=...)``: a given main integrates one slab).
+    """
+    if sampling.slabs_per_fragment != "auto":
+        return sampling.slabs_per_fragment
+    one = sampling.adaptive is not None or sampling.texel_exact or not sampling.mode.pack or custom_main
+    return 1 if one else AUTO_SLABS_PER_FRAGMENT
+
+
+def resolve_options(classification, sampling, *, custom_main=False):
+    """``(classification sized, ResolvedOptions)``: every "auto" the options decide, once per frame.
+
+    ``classification`` None: no table sizes (``(None, ...)``).  ``custom_main``: the renderer
+    replaces the shader's ``main`` (:func:`resolve_slabs_per_fragment`).  Streaming and a
+    streamed frame's brick edge are the renderer's (``replace`` of :attr:`FramePlan.resolved`).
+    """
+    sized, rule = (None, None) if classification is None else sized_classification(classification)
+    return sized, ResolvedOptions(
+        slabs_per_fragment=resolve_slabs_per_fragment(sampling, custom_main=custom_main),
+        table_size=None if sized is None else sized.table_size,
+        length_samples=None if sized is None else sized.length_samples, size_rule=rule,
+        bricks=sampling.bricks)
 
 
 @dataclass(frozen=True)
@@ -129,9 +192,9 @@ class FramePlan:
         The half-spaces the slice polygons were cut by: the region's, plus the
         perspective view pyramid's sides when the eye is inside (geometry only);
         None when unclipped.  Bricks cut their polygons by the same ones.
-    pack : int
-        Slabs per fragment (``Sampling.slabs_per_fragment``): planes ``k = 0 mod pack``
-        are drawn (``depths`` holds them all), each fragment's segment ``pack`` slabs long.
+    resolved : ResolvedOptions
+        The frame's options with every "auto" decided (slabs per fragment, table size,
+        bricks, streaming).
     brick_steps : (B,) int or None
         Adaptive frames (:mod:`slicer.planning.adaptive`): each brick's slab multiple; the vertices
         then carry the brick drawing them and its multiple as a 4th and 5th column.
@@ -171,12 +234,18 @@ class FramePlan:
     plane_groups: tuple = ()
     pixel_size: float = 0.0
     brick_steps: np.ndarray | None = None
-    pack: int = 1
+    resolved: ResolvedOptions = ResolvedOptions()
+
+    @property
+    def slabs_per_fragment(self) -> int:
+        """Slabs per fragment (``resolved``): planes ``k = 0 mod n`` are drawn (``depths``
+        holds them all), each fragment's segment ``n`` slabs long."""
+        return self.resolved.slabs_per_fragment
 
     @property
     def drawn_planes(self) -> int:
-        """Planes drawn: ``k = 0 mod pack`` of the ``planes`` (``Sampling.slabs_per_fragment``)."""
-        return -(-self.planes // self.pack)
+        """Planes drawn: ``k = 0 mod n`` of the ``planes``, ``n`` :attr:`slabs_per_fragment`."""
+        return -(-self.planes // self.slabs_per_fragment)
 
     @property
     def clipped(self) -> bool:
@@ -220,7 +289,7 @@ def table_lengths(max_len, length_samples):
     return np.linspace(max_len / length_samples, max_len, length_samples)
 
 
-def segment_cuts(sampling):
+def segment_cuts(sampling, slabs_per_fragment=None):
     """The cuts that end or split a segment, in the order the shader applies them.
 
     Today: ``"next plane"`` (plane fragments), ``"first plane"`` (the cap),
@@ -231,19 +300,20 @@ def segment_cuts(sampling):
     the shader), else ``"equal pieces"`` (a jittered pre-integrated cap); with several
     slabs per fragment, ``"skipped planes"`` (``packed_color``: the planes not drawn cut
     every segment, the jittered cap included, which then needs no equal pieces).
-    Brick faces join this list.
+    Brick faces join this list.  ``slabs_per_fragment``: the frame's (None: resolved from
+    ``sampling``, :func:`resolve_slabs_per_fragment`).
     """
+    n = resolve_slabs_per_fragment(sampling) if slabs_per_fragment is None else slabs_per_fragment
     cuts = ["next plane", "first plane", "box exit"]
     if sampling.clipping is not None and sampling.clipping.active:
         cuts.append("clip exit")
-    if sampling.per_fragment > 1:
+    if n > 1:
         cuts.append("skipped planes")
     if sampling.node_split:
         # Pieces at the node planes, and at the table's last length node (no piece leaves it;
         # iso has no table).
         cuts += ["node planes"] + (["last length node"] if sampling.mode.pieces == "table" else [])
-    elif sampling.jitter and sampling.method == "preint" and sampling.classifies and \
-            sampling.per_fragment == 1:
+    elif sampling.jitter and sampling.method == "preint" and sampling.classifies and n == 1:
         cuts.append("equal pieces")
     return tuple(cuts)
 
@@ -355,7 +425,7 @@ def _geometry(volume, view, camera, reg):
     return points, face_triangles(points, faces, skip=frustum), spaces
 
 
-def plan(volume, camera, sampling, classification=None) -> FramePlan:
+def plan(volume, camera, sampling, classification=None, *, resolved=None) -> FramePlan:
     """Plan one frame of ``volume`` seen by ``camera`` (no GL; see the module docstring).
 
     Parameters
@@ -367,12 +437,16 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
     sampling : slicer.model.options.Sampling
         Its ``clipping`` (crop box, clip planes) cuts the region drawn.
     classification : slicer.model.options.Classification, optional
-        Reserved for cuts that depend on it (iso values); unused today.
+        Sizes the table of ``resolved`` when that is not given.
+    resolved : ResolvedOptions, optional
+        The frame's "auto"s decided (the renderer's); None: :func:`resolve_options`.
 
     Returns
     -------
     FramePlan
     """
+    if resolved is None:
+        resolved = resolve_options(classification, sampling)[1]
     view = box_view(volume, camera)
     box_min, box_max = volume.box_min, volume.box_max
     reg = region(volume, view, camera, sampling.clipping)
@@ -388,8 +462,8 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
     # Otherwise round up to a 2^(1/8) grid so that nearby views share a table.
     max_len = needed if exact else 2.0 ** (math.ceil(8 * math.log2(needed) - 1e-9) / 8)
     depths = p["d0"] + p["delta"] * np.arange(p["planes"])
-    pack = sampling.per_fragment
-    drawn = depths[::pack]                 # planes k = 0 mod pack (each fragment: pack slabs)
+    n = resolved.slabs_per_fragment
+    drawn = depths[::n]                    # planes k = 0 mod n (each fragment: n slabs)
     order = np.arange(len(drawn))
     if sampling.mode.back_to_front:
         order = order[::-1]
@@ -405,7 +479,7 @@ def plan(volume, camera, sampling, classification=None) -> FramePlan:
         d0=float(p["d0"]), delta=float(p["delta"]), slices=int(p["slices"]), planes=int(p["planes"]),
         depths=depths, axis=p["axis"], perm=p["perm"], stack_shape=p["stack_shape"],
         full_slab=full_slab, needed_len=float(needed), max_len=float(max_len), exact_lengths=exact,
-        cap_pieces=2 if "equal pieces" in segment_cuts(sampling) else 1,
+        cap_pieces=2 if "equal pieces" in segment_cuts(sampling, n) else 1,
         projection_matrix=proj, mvp=mvp, vertices=np.concatenate([cap_tris, plane_tris]),
         n_cap=len(cap_tris), n_planes=len(plane_tris), region=reg, polygon_cut=cut,
-        pixel_size=_pixel_size(points, view, camera), pack=pack)
+        pixel_size=_pixel_size(points, view, camera), resolved=resolved)
