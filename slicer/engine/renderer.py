@@ -674,9 +674,8 @@ class Renderer:
             raise InputError(
                 f"this frame streams bricks ({reason}) but its slabs of {fp.full_slab:.4g} world "
                 f"units{f' x {fp.slabs_per_fragment} per fragment' if fp.slabs_per_fragment > 1 else ''} "
-                f"need an apron of "
-                f"{int(aprons.max())} nodes around every brick window (GL_MAX_3D_TEXTURE_SIZE "
-                f"{max3d}, a window at most {cap / 2**20:.4g} MiB, at most {MAX_STREAM_BRICKS} "
+                f"need an apron of {int(aprons.max())} nodes around every brick window "
+                f"(GL_MAX_3D_TEXTURE_SIZE {max3d}, a window at most {cap / 2**20:.4g} MiB, at most {MAX_STREAM_BRICKS} "
                 "bricks); use more slices (e.g. --rate 1), or downsample the volume, or raise "
                 "Renderer.memory_budget_bytes")
         return _streamed(fp, size, reason)
