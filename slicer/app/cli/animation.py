@@ -36,12 +36,8 @@ def animate(args, what, cameras_for):
     if background is None and args.output.lower().endswith((".gif", ".mp4")):
         raise InputError("--background none needs an APNG (.png): GIF and MP4 cannot store "
                          "partial transparency")
-    classification, sampling = scene.render_options(args)
     t0 = time.perf_counter()
-    tf = scene.tf_for(args)
-    volume = scene.load_volume(args)
-    scene.check_clipping_keeps(sampling.clipping, volume)
-    classification = scene.with_tf(classification, tf, args.table)
+    volume, tf, classification, sampling = scene.scene(args)
     cameras, fps = cameras_for(args, volume)
     if fps != args.fps:          # from a camera path's file
         image.check_animation_timing(fps, args.loop, fps_name="the camera path's fps",

@@ -121,6 +121,16 @@ def render_options(args):
     return classification, sampling
 
 
+def scene(args):
+    """``(volume, tf, classification, sampling)`` of a rendering command: options checked
+    before the volume is read, the TF (or table) joined to the classification after."""
+    classification, sampling = render_options(args)
+    tf = tf_for(args)
+    volume = load_volume(args)
+    check_clipping_keeps(sampling.clipping, volume)
+    return volume, tf, with_tf(classification, tf, args.table), sampling
+
+
 def window_level(args):
     """``(level - window/2, level + window/2)`` from --window/--level, or None when not given."""
     if args.window is None and args.level is None:
