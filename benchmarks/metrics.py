@@ -4,7 +4,9 @@ All inputs are renders as the project defines them (``docs/conventions.md``):
 ``(H, W, 4)`` float premultiplied linear RGBA over transparent black.
 
 * :func:`rmse`, :func:`psnr`, :func:`max_abs`: over every pixel and all four
-  channels of the premultiplied RGBA, no background (peak 1.0).
+  channels of the premultiplied RGBA, no background (peak 1.0).  The quality target's
+  measures (PSNR over the covered pixels, the worst tile) are
+  :func:`slicer.planning.quality.frame_error`; both share its PSNR formula.
 * :func:`delta_e`: what a viewer sees.  Both images are composited over an
   opaque background colour in linear light, clipped to the displayable range
   (as the sRGB encoding does), converted to CIELAB (D65 white, sRGB primaries)
@@ -19,6 +21,7 @@ import math
 import numpy as np
 
 from preint.errors import InputError
+from slicer.planning.quality import psnr_from_mse, render_pair
 
 __all__ = ["rmse", "psnr", "max_abs", "srgb_to_lab", "linear_to_lab", "ciede2000",
            "delta_e", "ring_amplitude", "ring_period_px", "error_field"]
@@ -34,16 +37,8 @@ _LAB_KAPPA = (29.0 / 6.0) ** 2 / 3.0
 
 
 def _pair(a, b):
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    if a.shape != b.shape:
-        raise InputError(f"images to compare must have the same shape, got {a.shape} and {b.shape}; "
-                         "render both with the same camera")
-    if a.ndim != 3 or a.shape[2] != 4:
-        raise InputError(f"images must be (H, W, 4) RGBA renders, got shape {a.shape}")
-    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        raise InputError("an image to compare contains NaN or infinite values; check the render")
-    return a, b
+    # One check of comparable renders for the benchmarks and the quality target.
+    return render_pair(a, b)
 
 
 def rmse(image, reference):
@@ -55,10 +50,7 @@ def rmse(image, reference):
 def psnr(image, reference, *, peak=1.0):
     """Peak signal-to-noise ratio in dB: ``10 log10(peak² / MSE)`` over RGBA (``inf`` if equal)."""
     a, b = _pair(image, reference)
-    mse = float(np.mean((a - b) ** 2))
-    if mse == 0.0:
-        return math.inf
-    return 10.0 * math.log10(peak * peak / mse)
+    return psnr_from_mse(np.mean((a - b) ** 2), peak=peak)
 
 
 def max_abs(image, reference):
