@@ -34,7 +34,9 @@ def test_calibration_gives_positive_finite_costs_for_this_device(ctx, measured):
     for name in ("preint_sample_s", "riemann_sample_s", "fragment_s", "plane_s", "byte_s"):
         value = getattr(measured, name)
         assert math.isfinite(value) and value > 0, name
-    assert math.isfinite(measured.frame_s) and measured.frame_s >= 0
+    for name in ("frame_s", "preint_fragment_s", "riemann_fragment_s"):
+        value = getattr(measured, name)
+        assert math.isfinite(value) and value >= 0, name
     assert measured.rounds >= 1 and measured.seconds > 0
     assert measured.key == device_key(ctx)
     assert measured.key.renderer == ctx.info["GL_RENDERER"] and measured.key.renderer
@@ -135,6 +137,13 @@ def test_an_injected_table_gives_a_deterministic_frame_cost():
                                     slabs_per_fragment=4, uploaded_bytes=10_000)
     riemann = table.frame_cost(method="riemann", slab_fragments=1_000_000, planes=200, slabs_per_fragment=4)
     assert riemann == pytest.approx(1e-4 + 1.4e-4 + 5e-4 + 9e-3, rel=1e-12)
+    # A method's start per fragment is paid once per fragment: packing slabs saves it.
+    started = _table(preint_fragment_s=2.4e-8, **LLVMPIPE_LIKE)
+    one = started.frame_cost(method="preint", slab_fragments=1e6, planes=0)
+    four = started.frame_cost(method="preint", slab_fragments=1e6, planes=0, slabs_per_fragment=4)
+    assert one == pytest.approx(1e6 * (2e-9 + 2.4e-8 + 1.2e-8), rel=1e-12)
+    assert four == pytest.approx(2.5e5 * (2e-9 + 2.4e-8) + 1e6 * 1.2e-8, rel=1e-12)
+    assert started.frame_cost(method="riemann", slab_fragments=1e6, planes=0) == pytest.approx(1.1e-2, rel=1e-12)
 
 
 def test_a_gpu_like_table_orders_candidates_differently_than_llvmpipe():
@@ -154,6 +163,8 @@ def test_bad_tables_and_arguments_name_what_is_wrong():
         _table(**{**LLVMPIPE_LIKE, "plane_s": math.nan})
     with pytest.raises(InputError, match="^frame_s="):
         _table(frame_s=-1.0, **LLVMPIPE_LIKE)
+    with pytest.raises(InputError, match="^preint_fragment_s="):
+        _table(preint_fragment_s=math.inf, **LLVMPIPE_LIKE)
     with pytest.raises(InputError, match="method="):
         _table(**LLVMPIPE_LIKE).frame_cost(method="mip", slab_fragments=1, planes=1)
     with pytest.raises(InputError, match="slabs_per_fragment="):

@@ -2,11 +2,13 @@
 
 A frame's time on a device is modelled as a linear sum (:meth:`CostTable.frame_cost`)::
 
-    frame_s + planes · plane_s + fragments · fragment_s
-            + slab_fragments · (preint_sample_s or riemann_sample_s) + uploaded_bytes · byte_s
+    frame_s + planes · plane_s + fragments · (fragment_s + start_s)
+            + slab_fragments · sample_s + uploaded_bytes · byte_s
 
 ``slab_fragments`` are the (pixel, slab) pairs integrated, ``fragments`` the fragments that
-integrate them (``slab_fragments / slabs_per_fragment``), ``planes`` the polygons drawn.
+integrate them (``slab_fragments / slabs_per_fragment``), ``planes`` the polygons drawn;
+``sample_s`` and ``start_s`` are the method's (pre-integrated: ``preint_sample_s`` per slab and
+``preint_fragment_s`` per fragment for its first, front sample; Riemann: ``riemann_*``).
 llvmpipe pays per sample what a GPU pays per byte: the same chooser weighs both with the
 table of the device it runs on.
 
@@ -98,6 +100,10 @@ class CostTable:
         The device measured (or a made-up one for an injected table).
     frame_s : float
         Fixed cost of a frame (submission, finish); the same for every candidate of a frame.
+    preint_fragment_s, riemann_fragment_s : float
+        A method's own cost per fragment beyond ``fragment_s``, whatever its slabs (a
+        pre-integrated fragment's front sample, a loop's setup): what packing several slabs
+        into a fragment saves besides ``fragment_s``.
     seconds : float
         How long the calibration took (0 for a table that was not measured).
     rounds : int
@@ -106,7 +112,7 @@ class CostTable:
     Raises
     ------
     InputError
-        Naming a cost that is not a finite number >= 0 (the five per-unit costs > 0).
+        Naming a cost that is not a finite number >= 0 (the five costs before ``key`` > 0).
     """
 
     preint_sample_s: float
@@ -116,15 +122,17 @@ class CostTable:
     byte_s: float
     key: DeviceKey
     frame_s: float = 0.0
+    preint_fragment_s: float = 0.0
+    riemann_fragment_s: float = 0.0
     seconds: float = 0.0
     rounds: int = 0
 
     def __post_init__(self):
         for name in ("preint_sample_s", "riemann_sample_s", "fragment_s", "plane_s", "byte_s",
-                     "frame_s", "seconds"):
+                     "frame_s", "preint_fragment_s", "riemann_fragment_s", "seconds"):
             value = getattr(self, name)
             ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-            positive = name not in ("frame_s", "seconds")
+            positive = name.endswith("sample_s") or name in ("fragment_s", "plane_s", "byte_s")
             if not ok or value < 0 or (positive and value == 0):
                 bound = "above 0" if positive else ">= 0"
                 raise InputError(f"{name}={value!r} must be a finite number of seconds {bound}")
@@ -137,6 +145,11 @@ class CostTable:
         if method not in METHODS:
             raise InputError(f"method={method!r} is not known; choose one of {', '.join(map(repr, METHODS))}")
         return self.preint_sample_s if method == "preint" else self.riemann_sample_s
+
+    def start_s(self, method):
+        """Seconds per fragment of ``method`` beyond ``fragment_s`` (its first sample, its setup)."""
+        self.sample_s(method)          # the method's check
+        return self.preint_fragment_s if method == "preint" else self.riemann_fragment_s
 
     def frame_cost(self, *, method, slab_fragments, planes, slabs_per_fragment=1, uploaded_bytes=0):
         """The modelled time (seconds) of a frame's work.
@@ -156,13 +169,13 @@ class CostTable:
         Returns
         -------
         float
-            ``frame_s + planes·plane_s + slab_fragments/slabs_per_fragment·fragment_s
-            + slab_fragments·sample_s(method) + uploaded_bytes·byte_s``.
+            ``frame_s + planes·plane_s + slab_fragments/slabs_per_fragment·(fragment_s
+            + start_s(method)) + slab_fragments·sample_s(method) + uploaded_bytes·byte_s``.
         """
         if slabs_per_fragment < 1:
             raise InputError(f"slabs_per_fragment={slabs_per_fragment!r} must be >= 1")
         return (self.frame_s + planes * self.plane_s
-                + slab_fragments / slabs_per_fragment * self.fragment_s
+                + slab_fragments / slabs_per_fragment * (self.fragment_s + self.start_s(method))
                 + slab_fragments * self.sample_s(method) + uploaded_bytes * self.byte_s)
 
     def as_dict(self):
@@ -278,14 +291,18 @@ def _costs(best):
     times = [best[f"tiny{c}"] for c in _TINY] + [best["full"]]
     system = np.array([[1.0, p, f] for p, f in counts])
     frame_s, plane_s, fragment_s = np.linalg.solve(system, np.array(times))
-    samples = {m: (best[f"{m}{_SLABS[1]}"] - best[f"{m}{_SLABS[0]}"])
-               / (_FULL_PLANES * frags * (_SLABS[1] - _SLABS[0])) for m in METHODS}
+    drawn = _FULL_PLANES * frags
+    samples = {m: (best[f"{m}{_SLABS[1]}"] - best[f"{m}{_SLABS[0]}"]) / (drawn * (_SLABS[1] - _SLABS[0]))
+               for m in METHODS}
+    # What is left of the fewer-slab draw after its samples and the plain fragments: the start.
+    starts = {m: (best[f"{m}{_SLABS[0]}"] - best["full"]) / drawn - _SLABS[0] * samples[m] for m in METHODS}
     nbytes = [2 * n ** 3 for n in _UPLOADS]
     byte_s = (best[f"upload{_UPLOADS[1]}"] - best[f"upload{_UPLOADS[0]}"]) / (nbytes[1] - nbytes[0])
     floor = lambda v: max(float(v), _FLOOR)     # noqa: E731 - a difference under the noise
     return dict(preint_sample_s=floor(samples["preint"]), riemann_sample_s=floor(samples["riemann"]),
                 fragment_s=floor(fragment_s), plane_s=floor(plane_s), byte_s=floor(byte_s),
-                frame_s=max(float(frame_s), 0.0))
+                frame_s=max(float(frame_s), 0.0), preint_fragment_s=max(float(starts["preint"]), 0.0),
+                riemann_fragment_s=max(float(starts["riemann"]), 0.0))
 
 
 def calibrate(ctx, *, budget_s=2.0):
