@@ -116,6 +116,16 @@ def test_a_damaged_entry_or_an_old_calibration_is_measured_again(ctx, measured, 
     assert counting.calls == 2
 
 
+def test_a_cache_that_cannot_be_written_is_a_warning(ctx, measured, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")                        # the cache folder's place is taken by a file
+    counting = Counting(measured)
+    with pytest.warns(UserWarning) as record:
+        assert load_costs(ctx, cache_dir=blocker / "sub", measure=counting) == measured
+    messages = [str(w.message) for w in record]
+    assert any("cannot be read" in m for m in messages) and any("cannot be written" in m for m in messages)
+
+
 def _table(**costs):
     return CostTable(key=FAKE, **costs)
 

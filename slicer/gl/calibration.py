@@ -73,12 +73,14 @@ class DeviceKey:
 
 def device_key(ctx):
     """The :class:`DeviceKey` of a moderngl context."""
-    renderer = str(ctx.info.get("GL_RENDERER", "unknown"))
+    with ctx:                          # glGetString answers only while the context is current
+        info = dict(ctx.info)
+    renderer = str(info.get("GL_RENDERER", "unknown"))
     threads = None
     if "llvmpipe" in renderer.lower():
         env = os.environ.get("LP_NUM_THREADS", "").strip()
         threads = int(env) if env.isdigit() else os.cpu_count()
-    return DeviceKey(renderer, str(ctx.info.get("GL_VERSION", "unknown")), threads)
+    return DeviceKey(renderer, str(info.get("GL_VERSION", "unknown")), threads)
 
 
 @dataclass(frozen=True)
@@ -342,8 +344,8 @@ def calibrate(ctx, *, budget_s=2.0):
                     break
         finally:
             bench.release()
-        key = device_key(ctx)               # glGetString answers only while the context is current
-    return CostTable(**_costs(best), key=key, seconds=time.perf_counter() - start, rounds=rounds)
+    return CostTable(**_costs(best), key=device_key(ctx), seconds=time.perf_counter() - start,
+                     rounds=rounds)
 
 
 # -- the cache ---------------------------------------------------------------------------------
@@ -377,11 +379,16 @@ def _read_cache(path):
 
 
 def _write_cache(path, tables):
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Replace the cache file atomically; a cache that cannot be written is a warning, not an error."""
     text = json.dumps({"calibration_version": CALIBRATION_VERSION, "tables": tables}, indent=1, sort_keys=True)
-    with atomic_path(path, force=True) as tmp:
-        with open(tmp, "w", encoding="utf-8") as f:
-            f.write(text + "\n")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path, force=True) as tmp:
+            with open(tmp, "w", encoding="utf-8") as f:
+                f.write(text + "\n")
+    except (OSError, InputError) as exc:
+        warnings.warn(f"cost cache {str(path)!r} cannot be written ({exc}); the device will be "
+                      "measured again next time", stacklevel=3)
 
 
 def load_costs(ctx, *, cache_dir=None, measure=calibrate):
