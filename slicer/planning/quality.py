@@ -160,7 +160,7 @@ class QualityTarget:
         to a converging render, to first order) scales the image RMS and every tile's RMS by
         the same ``k``, so one ratio asks the same *evenness* of the error at every level:
         ``worst_tile_rms = 2/255 · 10^((50 − psnr_db)/20)``, i.e. the worst tile's own PSNR
-        is ``psnr_db − 7.88`` dB.  40 dB allows 6.32/255, 60 dB 0.63/255.  Capped at 1 (the
+        is ``psnr_db − 7.89`` dB.  40 dB allows 6.32/255, 60 dB 0.63/255.  Capped at 1 (the
         largest possible RMS of premultiplied values).
 
         Parameters
