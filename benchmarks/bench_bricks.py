@@ -48,7 +48,7 @@ from slicer.planning.bricks import BrickCache, empty_bricks, plan_bricks
 from slicer.model.camera import Camera
 from slicer.model.options import Classification, Sampling
 from slicer.engine.renderer import Renderer
-from slicer.planning.frameplan import plan
+from slicer.planning.frameplan import plan, resolve_sampling
 
 from .vtk_raycast import load_source, vtk_scenes
 
@@ -64,6 +64,7 @@ SWEEP_SIZES = (16, 32, 64)
 
 def plane_area(volume, camera, sampling, classification, value_range):
     """Projected area of the plane polygons a frame draws, pixels (GL-free; termination shades fewer)."""
+    sampling = resolve_sampling(sampling)       # "auto" bricks and termination as a frame draws them
     drawn = replace(sampling, compositing="under") if sampling.termination else sampling
     fp = plan(volume, camera, drawn, classification)
     if sampling.bricks is not None:

@@ -112,7 +112,7 @@ def frame_cost(quick=False, repeats=3):
     with Renderer() as renderer:
         for name, (cls, sampling) in cases.items():
             out[name] = _median_frame(renderer, vol, cam, cls, sampling, repeats)
-            if sampling.bricks:
+            if renderer.last_info.bricks is not None:      # a bricked frame (bricks "auto": as drawn)
                 info = renderer.last_info.bricks
                 out[name]["bricks_drawn"] = [info.drawn, info.total]
             print(f"  {name}: {out[name]}", flush=True)

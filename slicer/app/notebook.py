@@ -26,6 +26,7 @@ from slicer.app.viewer import ViewState
 from slicer.io.image import to_display
 from slicer.model.camera import Camera
 from slicer.model.options import METHODS, split_options
+from slicer.planning.frameplan import resolve_sampling
 
 __all__ = ["show", "VolumeView", "WHEEL_PIXELS_PER_STEP"]
 
@@ -145,7 +146,8 @@ def show(volume, tf, *, size=(320, 240), background=(0.0, 0.0, 0.0), presets=Non
                       background=tuple(float(c) for c in background))
     preset = ipywidgets.Dropdown(options=["(given)"] + names, value=start if start in names else "(given)",
                                  description="preset")
-    method = ipywidgets.Dropdown(options=list(METHODS), value=sampling.method, description="method")
+    method = ipywidgets.Dropdown(options=list(METHODS), value=resolve_sampling(sampling).method,
+                                 description="method")       # the method drawn ("auto" resolved)
     slices = ipywidgets.IntSlider(value=sampling.slices or 0, min=0, max=512, step=8,
                                   description="slices", tooltip="0: one per voxel")
     preset.observe(lambda ch: ch["new"] != "(given)" and view.set_options(tf=get_preset(ch["new"])),

@@ -42,7 +42,7 @@ from slicer.model.camera import PATIENT_FRAME, VIEWS, Camera
 from slicer.model.compositing import ModeView, mode_names
 from slicer.model.lighting import Lighting
 from slicer.model.options import Classification, Clipping, Isosurfaces, Sampling
-from slicer.planning.frameplan import resolve_slabs_per_fragment
+from slicer.planning.frameplan import resolve_sampling, resolve_slabs_per_fragment
 
 __all__ = ["ViewState", "Viewer", "run_viewer", "parse_script",
            "DRAG_DEGREES_PER_PIXEL", "ZOOM_PER_WHEEL_STEP", "SLICE_STEP", "CLIP_STEP", "VIEW_CYCLE",
@@ -160,7 +160,7 @@ class ViewState:
             factor = SLICE_STEP if name != "-" else 1.0 / SLICE_STEP
             if s.slices:
                 return {"slices": max(1, int(round(s.slices * factor)))}
-            return {"rate": s.rate * factor}
+            return {"rate": resolve_sampling(s).rate * factor}     # from the rate drawn ("auto" resolved)
         if name == "j":
             return {"jitter": not s.jitter}
         if name == "f" and s.adaptive is None:
@@ -277,8 +277,8 @@ class ViewState:
         return c, s
 
     def describe(self):
-        """One line: view angles, zoom and renderer options."""
-        s = self.sampling
+        """One line: view angles, zoom and renderer options (the values drawn: "auto" resolved)."""
+        s = resolve_sampling(self.sampling)
         count = f"{s.slices} slices" if s.slices else f"rate {s.rate:.3g}"
         extra = "".join(f", {name}" for name, on in (("lit", self.frame_options()[0].lighting),
                                                      ("jitter", s.jitter)) if on)

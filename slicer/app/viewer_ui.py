@@ -29,6 +29,7 @@ from preint.transfer import resolve_domain
 
 from slicer.app.tfedit import TFEditor, histogram
 from slicer.model.options import COMPOSITING, METHODS, SLICINGS
+from slicer.planning.frameplan import resolve_sampling
 
 __all__ = ["ViewerUI", "PanelHost", "editable_tf", "TF_PANEL_HEIGHT", "CANVAS_HEIGHT", "srgb_bytes"]
 
@@ -84,17 +85,18 @@ class ViewerUI:
         imgui.set_next_window_size((230, 0), imgui.Cond_.first_use_ever.value)
         imgui.begin("Rendering")
         s = st.sampling
+        shown = resolve_sampling(s)     # the values drawn; a change sets only the field changed
         change = {}
         for label, field, items in (("method", "method", METHODS), ("slicing", "slicing", SLICINGS),
                                     ("compositing", "compositing", COMPOSITING)):
-            changed, k = imgui.combo(label, items.index(getattr(s, field)), list(items))
+            changed, k = imgui.combo(label, items.index(getattr(shown, field)), list(items))
             if changed:
                 change[field] = items[k]
         changed, slices = imgui.slider_int("slices (0: rate)", s.slices or 0, 0, 512)
         if changed:
             change["slices"] = slices or None
         if not s.slices:
-            changed, rate = imgui.slider_float("rate", s.rate, 0.25, 4.0)
+            changed, rate = imgui.slider_float("rate", shown.rate, 0.25, 4.0)
             if changed:
                 change["rate"] = max(rate, 0.01)
         changed, jitter = imgui.checkbox("jitter", s.jitter)

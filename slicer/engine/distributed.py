@@ -38,6 +38,7 @@ from preint.errors import InputError
 from slicer.io.readers import load_volume
 from slicer.planning.blocks import COMPOSITE_MODES, composite, ordered_blocks
 from slicer.planning.bricks import DEFAULT_BRICK, box_bricks
+from slicer.planning.frameplan import resolve_sampling
 from slicer.planning.lod import level_volume
 from slicer.model.frame import Frame
 from slicer.model.options import Classification, Sampling
@@ -269,6 +270,7 @@ def _prepare(volume, camera, classification, sampling):
         classification = Classification(tf=classification)
     if not isinstance(sampling, Sampling):
         raise InputError(f"sampling must be a slicer.Sampling, got {type(sampling).__name__}")
+    sampling = resolve_sampling(sampling)       # every block draws the same resolved options
     if sampling.slicing != "3d":
         raise InputError("distributed frames need 3D slicing (slicing='3d'): blocks are boxes of bricks")
     if sampling.bricks is None:
@@ -305,8 +307,8 @@ def render(volume, camera, classification, sampling=Sampling(), *, client=None,
     camera : slicer.Camera
     classification : slicer.Classification or transfer function
     sampling : slicer.Sampling
-        ``bricks`` sets the brick edge (None: :data:`~slicer.planning.bricks.DEFAULT_BRICK`);
-        ``termination`` is refused (a block cannot see the opacity in front of it).
+        ``bricks`` sets the brick edge (None or "auto": :data:`~slicer.planning.bricks.DEFAULT_BRICK`);
+        ``termination=True`` is refused (a block cannot see the opacity in front of it).
     client : distributed.Client or str, optional
         A client, or the address of a running scheduler (``tcp://host:8786``:
         connected and closed by this call).  None: the current default client.

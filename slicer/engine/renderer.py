@@ -26,7 +26,7 @@ box.  Geometry:
   ``C / α`` (the optical depth of a linear-scalar segment is exactly linear in
   its length); below the first node the optical depth is scaled by
   ``ℓ / lengths[0]`` (exact in α, first order in colour).
-* **Node-plane split** (``Sampling(split="nodes")``; the default is "none", cheaper per
+* **Node-plane split** (``Sampling(split="nodes")``; the default "auto" is "none" today, cheaper per
   error on llvmpipe in most scenarios, docs/fidelity.md): each segment is cut where its ray crosses a node plane
   (an integer voxel coordinate on some axis, box frame: where the trilinear
   scalar has a kink) and at ``ℓmax``; each piece is looked up with the table's
@@ -97,7 +97,8 @@ from slicer.planning.lod import level_volume
 from slicer.model.options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
                       check_compatible, choice, split_options)
 from slicer.gl.passes import SAMPLER_UNITS, blend, draw, finish, set_uniform, shader_defines
-from slicer.planning.frameplan import longest_chord, plan as plan_frame, resolve_options, table_lengths
+from slicer.planning.frameplan import (longest_chord, plan as plan_frame, resolve_options, resolve_sampling,
+                                       table_lengths)
 from slicer.gl.streaming import (GRADIENT_TEXEL_BYTES, MAX_STREAM_BRICKS, CoefficientArray, StreamDraw,
                         WindowCache, streaming_reason, window_apron)
 
@@ -327,7 +328,9 @@ class Renderer:
         t_start = time.perf_counter()
         block, windowed = block
         check_compatible(cls, sampling)
-        # Every "auto" the options decide, once (the plan carries them; a given main packs no slabs).
+        # Every "auto" the options decide, once (the plan carries them; a given main packs no slabs);
+        # the rest of the frame reads the resolved Sampling, never an "auto".
+        sampling = resolve_sampling(sampling)
         cls, resolved = resolve_options(cls, sampling, custom_main=self.fragment_main is not None)
         sampling = _effective_sampling(cls, sampling)
         _check_block(block, sampling)

@@ -31,13 +31,25 @@ from preint.transfer import TransferFunction
 from slicer.model.compositing import MODES, mode, mode_names, spoken
 from slicer.model.lighting import Lighting
 
-__all__ = ["Sampling", "Classification", "Clipping", "Isosurfaces", "check_compatible", "split_options",
+__all__ = ["AUTO", "is_auto", "SAMPLING_AUTO",
+           "Sampling", "Classification", "Clipping", "Isosurfaces", "check_compatible", "split_options",
            "METHODS", "CROP_UNITS", "MAX_CLIP_PLANES", "SLICINGS", "COMPOSITING", "SPLITS", "FILTERS",
            "AUTO_TABLE_SIZE", "DEFAULT_LENGTH_SAMPLES", "sized_classification",
            "TABLE_METHODS", "CLASSIFYING", "MAX_ISO_VALUES", "ISO_PALETTE",
            "check_table", "MAX_SLICES", "MAX_RATE", "MAX_TABLE_SIZE", "MAX_LENGTH_SAMPLES",
            "isosurfaces", "DEFAULT_BRICK", "check_brick_size"]
 
+#: The one "not given: the frame chooses" sentinel of every choosable option (``Sampling``'s
+#: method, rate, split, bricks, termination and slabs_per_fragment, ``Classification``'s
+#: table_size and length_samples), resolved once per frame by
+#: :func:`slicer.planning.frameplan.resolve_options`; a value a user gives always wins.
+AUTO = "auto"
+#: What each ``Sampling`` field left "auto" resolves to
+#: (:func:`slicer.planning.frameplan.resolve_sampling`): today the former defaults, so that
+#: every frame is unchanged; the quality-target chooser (issue 25) will decide these per
+#: frame there.  ``slabs_per_fragment`` resolves on its own
+#: (:func:`slicer.planning.frameplan.resolve_slabs_per_fragment`: it depends on the renderer).
+SAMPLING_AUTO = {"method": "preint", "rate": 1.0, "split": "none", "bricks": None, "termination": False}
 METHODS = ("preint", "riemann")
 SLICINGS = ("3d", "2d")
 #: The compositing modes' names (:data:`slicer.model.compositing.MODES`, read live: a mode
@@ -50,7 +62,7 @@ TABLE_METHODS = ("exact", "approx")
 #: cubic B-spline (prefiltered coefficients), or the cubic B-spline of the raw data (smoothing).
 FILTERS = ("linear", "cubic", "bspline")
 #: ``Classification(table_size=...)`` that sizes the table per TF (:mod:`preint.table_size`).
-AUTO_TABLE_SIZE = "auto"
+AUTO_TABLE_SIZE = AUTO
 #: The table lengths of ``length_samples="auto"`` (fewer for big auto-sized tables).
 DEFAULT_LENGTH_SAMPLES = 32
 CROP_UNITS = ("voxel", "world")
@@ -81,6 +93,11 @@ AUTO_SLABS_PER_FRAGMENT = 4
 #: ivory first (one surface), then colours that tell nested surfaces apart.
 ISO_PALETTE = ((0.9, 0.88, 0.82), (0.85, 0.35, 0.25), (0.3, 0.55, 0.9), (0.4, 0.8, 0.4),
                (0.9, 0.75, 0.3), (0.7, 0.45, 0.85), (0.35, 0.8, 0.8), (0.6, 0.6, 0.6))
+
+
+def is_auto(value) -> bool:
+    """True for :data:`AUTO` (an option left to the frame), False for any given value (numbers too)."""
+    return isinstance(value, str) and value == AUTO
 
 
 def choice(value, allowed, name):
@@ -280,42 +297,46 @@ class Sampling:
 
     Parameters
     ----------
-    method : {"preint", "riemann"}
+    method : {"preint", "riemann"} or "auto"
         Classification of each slab: pre-integrated table or front-sample Riemann.
+        "auto" (default, :data:`AUTO`): chosen per frame; today "preint".
     slicing : {"3d", "2d"}
         View-aligned planes through a 3D texture, or object-aligned 2D stacks.
     compositing : {"over", "under", "mip", "minip", "xray", "iso"}
         See :mod:`slicer.engine.renderer` for what each writes; "iso" draws the
         surfaces of ``Classification.iso`` (3D slicing).
     slices : int, optional
-        Slabs across the box's depth along the plane normal; overrides ``rate``.
-    rate : float
+        Slabs across the box's depth along the plane normal; overrides ``rate``
+        (given or "auto": a frame with ``slices`` ignores ``rate``).
+    rate : float or "auto"
         Without ``slices``: 3d uses the spacing ``min(spacing) / rate``; 2d uses
-        ``ceil(rate * (n_axis - 1))`` slabs (1.0 = the data slices).
+        ``ceil(rate * (n_axis - 1))`` slabs (1.0 = the data slices).  "auto" (default):
+        chosen per frame; today 1.0.
     jitter : bool
         Stochastic jittering of the segments' starts (see :mod:`slicer.engine.renderer`).
     seed : int
         Seed of the jitter noise.
     clipping : Clipping, optional
         Crop box and clip planes; None (or an empty :class:`Clipping`) draws the whole box.
-    split : {"nodes", "none"}
-        Pre-integration and "iso" only: "nodes" cuts each slab where its ray crosses a node
-        plane (an integer voxel coordinate on some axis, where the trilinear
-        scalar has a kink) and composites the pieces, each looked up with the
-        table's length axis (iso: each searched for hits); "none" integrates the
+    split : {"nodes", "none"} or "auto"
+        "auto" (default): chosen per frame; today "none".  Pre-integration and "iso"
+        only: "nodes" cuts each slab where its ray crosses a node plane (an integer
+        voxel coordinate on some axis, where the trilinear scalar has a kink) and
+        composites the pieces, each looked up with the table's length axis (iso: each searched for hits); "none" integrates the
         slab as one linear segment.
-    bricks : int, optional
+    bricks : int, None or "auto"
         Brick edge in cells (3D slicing): the volume is drawn as bricks on node
         planes in visibility order, with the same segments as unbricked
-        (:mod:`slicer.planning.bricks`).  None: unbricked.
+        (:mod:`slicer.planning.bricks`).  None: unbricked.  "auto" (default): chosen
+        per frame; today None (a streamed frame then picks its edge as with None).
     skip_empty : bool
         With bricks, draw nothing for bricks whose scalars map to zero
         extinction (over/under), or sit at the range's bottom ("xray", "mip")
         or top ("minip"): the image does not change.
-    termination : bool
-        Early ray termination ("over"/"under"): planes front to back, pixels whose
-        opacity reached ``1 - termination_epsilon`` marked every
-        ``termination_every`` slices and not shaded further (:mod:`slicer.gl.termination`).
+    termination : bool or "auto"
+        "auto" (default): chosen per frame; today False.  Early ray termination
+        ("over"/"under"): planes front to back, pixels whose opacity reached
+        ``1 - termination_epsilon`` marked every ``termination_every`` slices and not shaded further (:mod:`slicer.gl.termination`).
     termination_epsilon : float
         In (0, 1); the most a terminated pixel may leave out (default 1/512).
     termination_every : int
@@ -376,20 +397,28 @@ class Sampling:
         ``termination_every`` slabs), block renders; not with ``adaptive``.  Measured at n = 4 on llvmpipe: 0.52-0.65
         of the frame time (MIP 0.43; split="nodes" 0.87), the image within 1e-4
         (benchmarks/bench_slabs_per_fragment.py, docs/slabs.md).
+
+    Notes
+    -----
+    "auto" (:data:`AUTO`) means "not given": validation here refuses only given values
+    (e.g. ``termination=True`` with a mode that does not terminate), and
+    :func:`slicer.planning.frameplan.resolve_sampling` replaces every "auto" once per frame
+    (the renderer, :func:`slicer.planning.frameplan.plan`, the viewer and the CLI read the
+    resolved values).  Today each resolves to the former default, so frames are unchanged.
     """
 
-    method: str = "preint"
+    method: str = AUTO
     slicing: str = "3d"
     compositing: str = "over"
     slices: int | None = None
-    rate: float = 1.0
+    rate: float | str = AUTO
     jitter: bool = False
     seed: int = 0
     clipping: Clipping | None = None
-    split: str = "none"
-    bricks: int | None = None
+    split: str = AUTO
+    bricks: int | str | None = AUTO
     skip_empty: bool = True
-    termination: bool = False
+    termination: bool | str = AUTO
     termination_epsilon: float = 1.0 / 512.0
     termination_every: int = 16
     streaming: bool | None = None
@@ -398,36 +427,30 @@ class Sampling:
     texel_exact: bool = False
     adaptive: float | None = None
     adaptive_max: int = 8
-    slabs_per_fragment: int | str = "auto"
+    slabs_per_fragment: int | str = AUTO
 
     def __post_init__(self):
-        choice(self.method, METHODS, "method")
+        if not is_auto(self.method):
+            choice(self.method, METHODS, "method")
         choice(self.filter, FILTERS, "filter")
         if self.filter != "linear" and self.slicing != "3d":
             raise InputError(f"filter={self.filter!r} works with slicing='3d' (2D stacks filter "
                              "bilinearly within a layer); use slicing='3d' or filter='linear'")
-        choice(self.split, SPLITS, "split")
+        if not is_auto(self.split):
+            choice(self.split, SPLITS, "split")
         choice(self.slicing, SLICINGS, "slicing")
         choice(self.compositing, COMPOSITING, "compositing")
         if self.slices is not None:
             object.__setattr__(self, "slices",
                                whole(self.slices, "slices", 1, " (slabs across the volume's depth)",
                                      MAX_SLICES))
-        rate = self.rate
-        if isinstance(rate, (bool, np.bool_)) or \
-                not isinstance(rate, (int, float, np.integer, np.floating)) or \
-                not math.isfinite(rate) or rate <= 0:
-            raise InputError(f"rate={rate!r} must be a finite number > 0 (slabs per voxel)")
-        if rate > MAX_RATE:
-            raise InputError(f"rate={rate!r} is over the limit of {MAX_RATE:g} slabs per voxel; "
-                             "use a smaller rate (or slices=N)")
-        object.__setattr__(self, "rate", float(rate))
+        self._check_rate()
         object.__setattr__(self, "jitter", _flag(self.jitter, "jitter"))
         object.__setattr__(self, "seed", whole(self.seed, "seed", 0, " (the jitter noise seed)"))
         if self.clipping is not None and not isinstance(self.clipping, Clipping):
             raise InputError(f"clipping must be a slicer.Clipping or None, got "
                              f"{type(self.clipping).__name__}; build one with Clipping(crop=..., planes=...)")
-        if self.bricks is not None:
+        if self.bricks is not None and not is_auto(self.bricks):
             object.__setattr__(self, "bricks", check_brick_size(self.bricks))
             if self.slicing != "3d":
                 raise InputError("bricks work with slicing='3d' (2D stacks stay unbricked); "
@@ -442,8 +465,22 @@ class Sampling:
         self._check_slabs_per_fragment()
         self._check_mode()
 
+    def _check_rate(self):
+        # Given with slices, a rate is checked and kept but not drawn (slices wins).
+        rate = self.rate
+        if is_auto(rate):
+            return
+        if isinstance(rate, (bool, np.bool_)) or \
+                not isinstance(rate, (int, float, np.integer, np.floating)) or \
+                not math.isfinite(rate) or rate <= 0:
+            raise InputError(f"rate={rate!r} must be a finite number > 0 (slabs per voxel)")
+        if rate > MAX_RATE:
+            raise InputError(f"rate={rate!r} is over the limit of {MAX_RATE:g} slabs per voxel; "
+                             "use a smaller rate (or slices=N)")
+        object.__setattr__(self, "rate", float(rate))
+
     def _check_slabs_per_fragment(self):
-        if isinstance(self.slabs_per_fragment, str) and self.slabs_per_fragment == "auto":
+        if is_auto(self.slabs_per_fragment):
             return
         n = whole(self.slabs_per_fragment, "slabs_per_fragment", 1,
                   ' (slabs integrated per fragment; 1 draws every plane; or "auto")', MAX_SLABS_PER_FRAGMENT)
@@ -474,7 +511,8 @@ class Sampling:
             raise InputError(f"adaptive={tol!r} must be a finite tolerance > 0 (optical depth per "
                              "segment, e.g. 0.01) or None for uniform spacing")
         object.__setattr__(self, "adaptive", float(tol))
-        refused = [(self.bricks is None, "bricks=None", "it spaces planes per brick; give bricks=N"),
+        unbricked = self.bricks is None or is_auto(self.bricks)     # "auto" resolves to None today
+        refused = [(unbricked, "bricks=None", "it spaces planes per brick; give bricks=N"),
                    (self.jitter, "jitter=True", "drop jitter"),
                    (self.streaming is True, "streaming=True", "drop streaming"),
                    (self.cubic, f"filter={self.filter!r}", "use filter='linear'"),
@@ -496,7 +534,8 @@ class Sampling:
                              "drop streaming or use slicing='3d'")
 
     def _check_termination(self):
-        object.__setattr__(self, "termination", _flag(self.termination, "termination"))
+        if not is_auto(self.termination):       # "auto" is not given: refused only as True below
+            object.__setattr__(self, "termination", _flag(self.termination, "termination"))
         eps = self.termination_epsilon
         if isinstance(eps, (bool, np.bool_)) or not isinstance(eps, (int, float, np.floating)) or \
                 not 0 < eps < 1:
@@ -506,7 +545,7 @@ class Sampling:
         object.__setattr__(self, "termination_every",
                            whole(self.termination_every, "termination_every", 1,
                                  " (slices between two marking passes)"))
-        if self.termination and self.mode.termination is None:
+        if self.termination is True and self.mode.termination is None:
             modes = _modes_with(lambda m: m.termination is not None)
             raise InputError(f"termination works with compositing {modes}, not "
                              f"{self.compositing!r}; drop termination or change compositing")
@@ -514,9 +553,10 @@ class Sampling:
     def _check_mode(self):
         """Refuse what the compositing mode's row says its shader and plan do not do."""
         m = self.mode
-        refused = [(not m.bricks and self.bricks is not None, f"bricks={self.bricks!r}", "drop bricks"),
+        given_bricks = self.bricks is not None and not is_auto(self.bricks)
+        refused = [(not m.bricks and given_bricks, f"bricks={self.bricks!r}", "drop bricks"),
                    (not m.bricks and self.streaming is True, "streaming=True", "drop streaming"),
-                   (not m.pack and self.slabs_per_fragment not in ("auto", 1),
+                   (not m.pack and self.slabs_per_fragment not in (AUTO, 1),
                     f"slabs_per_fragment={self.slabs_per_fragment!r}", "use slabs_per_fragment=1"),
                    (m.adaptive is None and self.adaptive is not None, f"adaptive={self.adaptive!r}",
                     "drop adaptive")]
@@ -540,16 +580,24 @@ class Sampling:
         """True where the scalar is a cubic B-spline ("cubic" or "bspline")."""
         return self.filter != "linear"
 
+    def value(self, name):
+        """Field ``name``, or where it is "auto" its value without a frame (:data:`SAMPLING_AUTO`)."""
+        value = getattr(self, name)
+        return SAMPLING_AUTO[name] if is_auto(value) else value
+
     @property
     def splits(self) -> bool:
-        """True where ``split`` applies: pre-integrated over/under (table pieces), or iso (hit pieces)."""
+        """True where ``split`` applies: pre-integrated over/under (table pieces), or iso (hit pieces).
+
+        Like :attr:`node_split`, read with "auto" as :meth:`value` reads it.
+        """
         pieces = self.mode.pieces
-        return pieces == "hits" or pieces == "table" and self.method == "preint"
+        return pieces == "hits" or pieces == "table" and self.value("method") == "preint"
 
     @property
     def node_split(self) -> bool:
         """True where segments are cut at node planes (split="nodes": pre-integrated over/under, or iso)."""
-        return self.split == "nodes" and self.splits
+        return self.value("split") == "nodes" and self.splits
 
 
 @dataclass(frozen=True)
@@ -584,9 +632,9 @@ class Classification:
 
     tf: object = None
     table: object = None
-    table_size: int | str = "auto"
+    table_size: int | str = AUTO
     table_method: str = "exact"
-    length_samples: int | str = "auto"
+    length_samples: int | str = AUTO
     scalar_range: object = None
     density: bool = False
     lighting: object = None
@@ -600,7 +648,7 @@ class Classification:
             object.__setattr__(self, "table_size",
                                whole(self.table_size, "table_size", 2,
                                      " (TF samples of the table) or 'auto'", MAX_TABLE_SIZE))
-        if self.length_samples != "auto":
+        if not is_auto(self.length_samples):
             object.__setattr__(self, "length_samples",
                                whole(self.length_samples, "length_samples", 2,
                                      " (lengths in the 3D table) or 'auto'", MAX_LENGTH_SAMPLES))
@@ -631,7 +679,7 @@ def sized_classification(cls):
     render of the same TF shows: edits re-bake in place while the size stays (the sizes are
     coarse: 256, 512, 1024) and bake anew when a peak narrows past a size.
     """
-    auto_l = cls.length_samples == "auto"
+    auto_l = is_auto(cls.length_samples)
     if cls.table_size != AUTO_TABLE_SIZE:
         return (replace(cls, length_samples=DEFAULT_LENGTH_SAMPLES) if auto_l else cls), None
     if cls.tf is None or cls.table is not None:
@@ -704,7 +752,7 @@ def _check_values_here(rgba, *, method, where):
 def check_compatible(classification, sampling):
     """Raise :class:`InputError` where the two option groups cannot make one frame."""
     c, s = classification, sampling
-    if c.table is not None and s.method != "preint":
+    if c.table is not None and s.method not in ("preint", AUTO):     # "auto" resolves to "preint"
         raise InputError(f"table= is a pre-integration table and method={s.method!r} would ignore "
                          "it; use method='preint' or omit table=")
     if c.tf is None and c.table is None and s.classifies:

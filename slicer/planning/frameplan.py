@@ -28,7 +28,7 @@ shorter segment, looked up with the table's length axis like any other.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -37,10 +37,10 @@ from preint.errors import InputError
 from slicer.planning.clipping import Region, frustum_halfspaces, region
 from slicer.planning.proxy import (box_corners, box_triangles, clip_polygons, convex_polyhedron, depth_range,
                     face_triangles, fan_triangles, slice_polygons)
-from slicer.model.options import AUTO_SLABS_PER_FRAGMENT, MAX_SLICES, sized_classification
+from slicer.model.options import AUTO_SLABS_PER_FRAGMENT, MAX_SLICES, SAMPLING_AUTO, is_auto, sized_classification
 
 __all__ = ["FramePlan", "BoxView", "ResolvedOptions", "plan", "box_view", "longest_chord", "table_lengths",
-           "segment_cuts", "resolve_options", "resolve_slabs_per_fragment", "STACK_AXES"]
+           "segment_cuts", "resolve_options", "resolve_sampling", "resolve_slabs_per_fragment", "STACK_AXES"]
 
 #: Layer axis -> (column axis, row axis) of a 2D stack; layers are slices perpendicular to it.
 STACK_AXES = {0: (1, 2), 1: (0, 2), 2: (0, 1)}
@@ -93,6 +93,9 @@ class ResolvedOptions:
 
     Attributes
     ----------
+    method, rate, split, termination
+        ``Sampling``'s, "auto" resolved (:func:`resolve_sampling`): the values the frame used
+        (``rate`` is not drawn where ``Sampling.slices`` is given).
     slabs_per_fragment : int
         ``Sampling.slabs_per_fragment``, "auto" resolved (:func:`resolve_slabs_per_fragment`).
     table_size, length_samples : int or None
@@ -114,6 +117,24 @@ class ResolvedOptions:
     size_rule: str | None = None
     bricks: int | None = None
     streaming: str | None = None
+    method: str = SAMPLING_AUTO["method"]
+    rate: float = SAMPLING_AUTO["rate"]
+    split: str = SAMPLING_AUTO["split"]
+    termination: bool = SAMPLING_AUTO["termination"]
+
+
+def resolve_sampling(sampling):
+    """``sampling`` with every "auto" field replaced by its value (:data:`~slicer.model.options.SAMPLING_AUTO`).
+
+    The rule, per field: a given value always wins; "auto" takes ``SAMPLING_AUTO``
+    (today the former defaults: method "preint", rate 1.0, split "none", bricks None,
+    termination False).  ``rate`` resolves even where ``slices`` is given, and is then
+    not drawn: ``slices`` wins over a rate, given or not.  ``slabs_per_fragment`` stays
+    as given (:func:`resolve_slabs_per_fragment`).  A Sampling without "auto" comes back
+    as it is (the same object), so resolving twice is resolving once.
+    """
+    chosen = {name: value for name, value in SAMPLING_AUTO.items() if is_auto(getattr(sampling, name))}
+    return replace(sampling, **chosen) if chosen else sampling
 
 
 def resolve_slabs_per_fragment(sampling, *, custom_main=False) -> int:
@@ -124,7 +145,7 @@ def resolve_slabs_per_fragment(sampling, *, custom_main=False) -> int:
     the in-memory ones bit for bit only unpacked), a mode that does not pack, and
     ``custom_main`` (a ``Renderer(fragment_main=...)``: a given main integrates one slab).
     """
-    if sampling.slabs_per_fragment != "auto":
+    if not is_auto(sampling.slabs_per_fragment):
         return sampling.slabs_per_fragment
     one = sampling.adaptive is not None or sampling.texel_exact or not sampling.mode.pack or custom_main
     return 1 if one else AUTO_SLABS_PER_FRAGMENT
@@ -133,16 +154,19 @@ def resolve_slabs_per_fragment(sampling, *, custom_main=False) -> int:
 def resolve_options(classification, sampling, *, custom_main=False):
     """``(classification sized, ResolvedOptions)``: every "auto" the options decide, once per frame.
 
-    ``classification`` None: no table sizes (``(None, ...)``).  ``custom_main``: the renderer
-    replaces the shader's ``main`` (:func:`resolve_slabs_per_fragment`).  Streaming and a
-    streamed frame's brick edge are the renderer's (``replace`` of :attr:`FramePlan.resolved`).
+    ``sampling``'s "auto" fields are resolved by :func:`resolve_sampling` (the frame then
+    reads that resolved Sampling).  ``classification`` None: no table sizes (``(None, ...)``).
+    ``custom_main``: the renderer replaces the shader's ``main``
+    (:func:`resolve_slabs_per_fragment`).  Streaming and a streamed frame's brick edge are
+    the renderer's (``replace`` of :attr:`FramePlan.resolved`).
     """
+    s = resolve_sampling(sampling)
     sized, rule = (None, None) if classification is None else sized_classification(classification)
     return sized, ResolvedOptions(
-        slabs_per_fragment=resolve_slabs_per_fragment(sampling, custom_main=custom_main),
+        slabs_per_fragment=resolve_slabs_per_fragment(s, custom_main=custom_main),
         table_size=None if sized is None else sized.table_size,
         length_samples=None if sized is None else sized.length_samples, size_rule=rule,
-        bricks=sampling.bricks)
+        bricks=s.bricks, method=s.method, rate=s.rate, split=s.split, termination=s.termination)
 
 
 @dataclass(frozen=True)
@@ -193,8 +217,8 @@ class FramePlan:
         perspective view pyramid's sides when the eye is inside (geometry only);
         None when unclipped.  Bricks cut their polygons by the same ones.
     resolved : ResolvedOptions
-        The frame's options with every "auto" decided (slabs per fragment, table size,
-        bricks, streaming).
+        The frame's options with every "auto" decided (method, rate, split, termination,
+        slabs per fragment, table size, bricks, streaming).
     brick_steps : (B,) int or None
         Adaptive frames (:mod:`slicer.planning.adaptive`): each brick's slab multiple; the vertices
         then carry the brick drawing them and its multiple as a 4th and 5th column.
@@ -301,8 +325,9 @@ def segment_cuts(sampling, slabs_per_fragment=None):
     slabs per fragment, ``"skipped planes"`` (``packed_color``: the planes not drawn cut
     every segment, the jittered cap included, which then needs no equal pieces).
     Brick faces join this list.  ``slabs_per_fragment``: the frame's (None: resolved from
-    ``sampling``, :func:`resolve_slabs_per_fragment`).
+    ``sampling``, :func:`resolve_slabs_per_fragment`); its "auto"s are resolved (:func:`resolve_sampling`).
     """
+    sampling = resolve_sampling(sampling)
     n = resolve_slabs_per_fragment(sampling) if slabs_per_fragment is None else slabs_per_fragment
     cuts = ["next plane", "first plane", "box exit"]
     if sampling.clipping is not None and sampling.clipping.active:
@@ -435,7 +460,8 @@ def plan(volume, camera, sampling, classification=None, *, resolved=None) -> Fra
         Its eye may lie inside the box: drawing starts at the near plane
         (:func:`slicer.planning.clipping.near_depth` in front of the eye).
     sampling : slicer.model.options.Sampling
-        Its ``clipping`` (crop box, clip planes) cuts the region drawn.
+        Its ``clipping`` (crop box, clip planes) cuts the region drawn; its "auto"s are
+        resolved without a device (:func:`resolve_sampling`).
     classification : slicer.model.options.Classification, optional
         Sizes the table of ``resolved`` when that is not given.
     resolved : ResolvedOptions, optional
@@ -445,6 +471,7 @@ def plan(volume, camera, sampling, classification=None, *, resolved=None) -> Fra
     -------
     FramePlan
     """
+    sampling = resolve_sampling(sampling)
     if resolved is None:
         resolved = resolve_options(classification, sampling)[1]
     view = box_view(volume, camera)

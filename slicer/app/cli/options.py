@@ -105,8 +105,8 @@ def _add_tf_options(g, required):
 def _add_sampling_options(g):
     """--method, --slicing, --compositing, --slices or --rate, --slabs-per-fragment."""
     g.add_argument("--method", choices=METHODS, default=DEFAULT_SAMPLING.method,
-                   help="preint: pre-integrated slabs; riemann: one TF sample per slice "
-                        "(default: %(default)s)")
+                   help="preint: pre-integrated slabs; riemann: one TF sample per slice; "
+                        "not given: auto, chosen per frame (today preint)")
     g.add_argument("--slicing", choices=SLICINGS, default=DEFAULT_SAMPLING.slicing,
                    help="3d: view-aligned slices of a 3D texture; 2d: object-aligned stacks "
                         "(default: %(default)s)")
@@ -118,7 +118,8 @@ def _add_sampling_options(g):
                    help="number of slabs across the volume's depth along the view direction "
                         "(3d) or the stack axis (2d)")
     s.add_argument("--rate", type=POSITIVE, metavar="R",
-                   help="slices per voxel, relative to the smallest spacing (default 1)")
+                   help="slices per voxel, relative to the smallest spacing (not given: auto, "
+                        "chosen per frame; today 1)")
     g.add_argument("--slabs-per-fragment", type=SLABS_PER_FRAGMENT,
                    default=DEFAULT_SAMPLING.slabs_per_fragment, metavar="N|auto",
                    help="slabs each fragment integrates in the shader, 1 to 16: every N-th plane "
@@ -157,8 +158,8 @@ def _add_table_options(g):
 def _add_split_option(g):
     g.add_argument("--split", choices=SPLITS, default=DEFAULT_SAMPLING.split,
                    help="preint and iso: nodes cuts each slab where its ray crosses a node plane "
-                        "(exact for the trilinear kinks); none: one linear segment per slab "
-                        "(default: %(default)s)")
+                        "(exact for the trilinear kinks); none: one linear segment per slab; "
+                        "not given: auto, chosen per frame (today none)")
 
 
 def _add_filter_option(g):
@@ -220,11 +221,12 @@ def add_brick_options(p):
     b = p.add_argument_group("bricks, skipping and early termination (docs/bricks.md)")
     b.add_argument("--bricks", type=WHOLE, default=None, metavar="CELLS",
                    help="draw the volume as bricks of CELLS cells per edge (3d slicing; "
-                        "default: unbricked)")
+                        "not given: auto, chosen per frame; today unbricked)")
     b.add_argument("--no-skip-empty", dest="skip_empty", action="store_false",
                    help="with --bricks, draw bricks that cannot change the image too")
-    b.add_argument("--termination", action="store_true",
-                   help="early ray termination (over/under): stop where opacity >= 1 - 1/512")
+    b.add_argument("--termination", action="store_true", default=DEFAULT_SAMPLING.termination,
+                   help="early ray termination (over/under): stop where opacity >= 1 - 1/512 "
+                        "(not given: auto, chosen per frame; today off)")
     b.add_argument("--adaptive", type=FINITE, default=None, metavar="TOL",
                    help="with --bricks, adaptive per-brick slab spacing: each brick draws every m-th "
                         "plane (m a power of two up to --adaptive-max) whose error bound stays under "
