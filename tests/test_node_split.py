@@ -9,7 +9,7 @@ from preint.errors import InputError
 from preint.table import bake
 from preint.transfer import TransferFunction
 from slicer.model.camera import Camera
-from slicer.planning.frameplan import segment_cuts
+from slicer.planning.frameplan import resolve_sampling, segment_cuts
 from slicer.model.options import Sampling
 from slicer.reference.rays import render_reference
 from slicer.engine.renderer import Renderer, render
@@ -39,8 +39,10 @@ def _x_only_volume(n=9, seed=3):
 
 
 def test_split_option_validated():
-    # The default is the plain scheme: cheaper per frame at equal error on llvmpipe (issue 12).
-    assert Sampling().split == "none" and not Sampling().node_split
+    # The default ("auto") resolves to the plain scheme: cheaper per frame at equal error on
+    # llvmpipe (issue 12).
+    assert Sampling().split == "auto" and resolve_sampling(Sampling()).split == "none"
+    assert not Sampling().node_split
     assert Sampling(split="nodes").node_split
     assert not Sampling(split="nodes", method="riemann").node_split
     assert not Sampling(split="nodes", compositing="mip").node_split
