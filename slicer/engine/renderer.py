@@ -96,7 +96,7 @@ from slicer.gl.gpu import GpuResources, coefficient_shape, value_offset, value_s
 from slicer.planning.lod import level_volume
 from slicer.model.options import (COMPOSITING, METHODS, SLICINGS, TABLE_METHODS, Classification, Sampling,
                       check_compatible, choice, split_options)
-from slicer.gl.passes import SAMPLER_UNITS, blend, draw, finish, set_uniform, shader_defines
+from slicer.gl.passes import SAMPLER_UNITS, blend, draw, finish, full_slab_table, set_uniform, shader_defines
 from slicer.planning.frameplan import (longest_chord, plan as plan_frame, resolve_options, resolve_sampling,
                                        table_lengths)
 from slicer.gl.streaming import (GRADIENT_TEXEL_BYTES, MAX_STREAM_BRICKS, CoefficientArray, StreamDraw,
@@ -141,6 +141,12 @@ class Renderer:
         both passes, ``FrameInfo.fragments``; benchmarks).  Read it from the frame: the
         renderer makes its context current only during ``render``, so a caller's own
         query around ``render()`` ends with no context current and reads 0.
+    full_slab_table : bool
+        Orthographic pre-integrated frames read their full slabs from a 2D table baked at
+        the frame's one full-slab length (one bilinear fetch; exact), cut segments from the
+        3D table (:func:`slicer.gl.passes.full_slab_table`).  Off by default: the choice is
+        per segment and llvmpipe runs both sides of it, 1.2x the frame time of the 3D table
+        alone (``benchmarks/bench_full_slab_table.py``).
 
     Notes
     -----
@@ -158,9 +164,10 @@ class Renderer:
     """
 
     def __init__(self, *, ctx=None, target_format="f4", fragment_main=None, live_tables=False,
-                 count_fragments=False):
+                 count_fragments=False, full_slab_table=False):
         choice(target_format, TARGET_FORMATS, "target_format")
         self.count_fragments = bool(count_fragments)
+        self.full_slab_table = bool(full_slab_table)
         self._owns_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
         self._thread = threading.get_ident()
@@ -357,7 +364,8 @@ class Renderer:
                 fp, brick_info, block_uniforms, window = plan_block(self._bricks, volume, fp, drawn,
                                                                     (lo, hi), (extinction, coef), block)
         defines = shader_defines(drawn, fp, lit=lit, iso=0 if iso is None else len(iso),
-                                 block=block is not None, stream=reason is not None)
+                                 block=block is not None, stream=reason is not None,
+                                 full_table=self._full_table(drawn, fp, cls))
         main = self.fragment_main if self.fragment_main is not None else drawn.mode.fragment_main
         progs = tuple(self._program(d, main) for d in defines)
         self._stream = None if reason is None else self._stream_draw(volume, fp, bricks, drawn, progs, camera, lit)
@@ -488,6 +496,8 @@ class Renderer:
                 back.use(SAMPLER_UNITS["u_table_back"])
             uniforms.update(u_table_n=float(table_info.size), u_len0=float(lengths[0]),
                             u_len1=float(lengths[-1]), u_nlen=float(len(lengths)))
+            if self._full_table(sampling, fp, cls):
+                uniforms.update(u_full_len=self._bind_full_table(tf, cls, fp, lit, table_info))
             if sampling.node_split:
                 self._runs_texture(tf, cls).use(SAMPLER_UNITS["u_next_nonzero"])
         elif sampling.classifies:
@@ -538,6 +548,24 @@ class Renderer:
             return self.resources.runs_texture(("given", diagonal.tobytes()), diagonal)
         return self.resources.runs_texture(("tf", tf.digest(), cls.table_size),
                                            tf.sample(cls.table_size)[1])
+
+    def _full_table(self, sampling, fp, cls):
+        """Whether this frame's full slabs read the 2D full-slab table (:func:`full_slab_table`)."""
+        live = self.resources.live_tables and cls.table_method == "exact"
+        return self.full_slab_table and full_slab_table(sampling, fp, given=cls.table is not None, live=live)
+
+    def _bind_full_table(self, tf, cls, fp, lit, table_info):
+        """Bind the 2D table(s) at the frame's full-slab length; return that length (float32)."""
+        (main, back), bake_ms = self.resources.full_slab_tables(
+            tf, cls.table_size, cls.table_method, fp.full_slab_length, lit=lit)
+        main.use(SAMPLER_UNITS["u_table_full"])
+        if back is not None:
+            back.use(SAMPLER_UNITS["u_table_full_back"])
+        table_info.full_slab_length = float(np.float32(fp.full_slab_length))
+        if bake_ms is not None:
+            table_info.cached = False
+            table_info.bake_ms = (table_info.bake_ms or 0.0) + bake_ms
+        return table_info.full_slab_length
 
     def _table_textures(self, tf, cls, fp, lit):
         """``(main texture, back texture or None, lengths, TableInfo)`` of this frame's table."""

@@ -261,6 +261,7 @@ class GpuResources:
         self.stacks = {}
         self.gradient_stacks = {}
         self.tables = OrderedDict()
+        self.full_tables = OrderedDict()   # 2D full-slab tables (full_slab_tables)
         self.tf_textures = OrderedDict()
         self.run_textures = OrderedDict()
         self.noise = None              # (seed, texture)
@@ -284,6 +285,7 @@ class GpuResources:
     def release(self):
         """Free every texture held; the cache can be used again afterwards."""
         objs = [entry[0] for entry in self.tables.values()] + list(self.tf_textures.values()) + \
+            [tex for pair in self.full_tables.values() for tex in pair] + \
             list(self.run_textures.values()) + \
             list(self.stacks.values()) + list(self.gradient_stacks.values()) + \
             [self.volume_tex, self.gradient_tex] + \
@@ -296,6 +298,7 @@ class GpuResources:
                 obj.release()
         self.live = None
         self.tables.clear(), self.tf_textures.clear(), self.stacks.clear(), self.gradient_stacks.clear()
+        self.full_tables.clear()
         self.run_textures.clear()
         self.volume_tex = self.volume_data = self.gradient_tex = self.noise = self.coef = None
 
@@ -506,6 +509,50 @@ class GpuResources:
             back = self.cache_table(back_key, back_rgba, lengths,
                                     texels=back_texels(back_rgba, rgba, main_texels))
         return (main[0], None if back is None else back[0]), bake_ms
+
+    def full_slab_tables(self, tf, size, method, length, *, lit):
+        """``((main, back or None), bake_ms or None)``: 2D tables baked at the one full-slab length.
+
+        An orthographic frame's full slabs all have one length (``FramePlan.full_slab_length``):
+        they read these (n, n) textures, one bilinear fetch, instead of the 3D table's
+        trilinear one (``TABLE_2D_FULL`` in ``shaders/slab/table.glsl``).  The entries are a
+        cold bake at ``length`` rounded to float32 (the key), so orbiting re-bakes only when
+        that length changes.  Same texels as the 3D table's (:func:`depth_texels`,
+        :func:`back_texels`); LRU cached like the 3D tables (main and back each).
+        """
+        length = float(np.float32(length))
+        key = ("full", tf.digest(), size, method, length, bool(lit))
+        cached = self.full_tables.get(key)
+        if cached is not None:
+            self.full_tables.move_to_end(key)
+            return cached, None
+        self.check_table_size(size, 1)
+        t0 = time.perf_counter()
+        colors, extinction = tf.sample(size)
+        from preint.table import bake_arrays, bake_lit_arrays    # deferred: Numba, on the first bake
+        back_rgba = None
+        if lit:
+            rgba, back_rgba = bake_lit_arrays(colors, extinction, lengths=[length])
+        if not lit or method != "exact":    # the main table of bake_lit_arrays is the exact one
+            rgba = bake_arrays(colors, extinction, lengths=[length], method=method)
+        main_texels = depth_texels(rgba, colors)
+        textures = [self._full_texture(main_texels[0])]
+        if lit:
+            textures.append(self._full_texture(back_texels(back_rgba, rgba, main_texels)[0]))
+        pair = (textures[0], textures[1] if lit else None)
+        self.full_tables[key] = pair
+        while len(self.full_tables) > TABLE_CACHE_SIZE:
+            for tex in self.full_tables.popitem(last=False)[1]:
+                if tex is not None:
+                    tex.release()
+        return pair, 1e3 * (time.perf_counter() - t0)
+
+    def _full_texture(self, texels):
+        n = texels.shape[0]
+        tex = checked(self.ctx, f"the {n}x{n} full-slab pre-integration table",
+                      lambda: self.ctx.texture((n, n), 4, np.ascontiguousarray(texels), dtype="f4"))
+        linear_clamped(tex)
+        return tex
 
     def tf_texture(self, tf, size):
         """An (n, 1) RGBA32F texture of the TF's (colour, extinction) samples (LRU cached)."""

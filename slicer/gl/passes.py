@@ -17,6 +17,7 @@ import numpy as np
 from slicer.model.compositing import DEFAULT_CLEAR, ModeView, mode
 
 __all__ = ["BLENDS", "CLEAR", "DEFAULT_CLEAR", "Blend", "MODE_DEFINES", "shader_defines", "set_uniform",
+           "full_slab_table",
            "SAMPLER_UNITS", "finish", "draw", "blend", "FINISHES"]
 
 
@@ -51,11 +52,27 @@ MODE_DEFINES = ModeView(lambda row: row.define, keep=lambda row: row.define is n
 ARRAY_UNIFORMS = frozenset({"u_clip", "u_iso_level", "u_iso_color"})
 #: Texture units of the samplers.
 SAMPLER_UNITS = {"u_volume": 0, "u_table": 1, "u_tf": 1, "u_first": 2, "u_gradient": 3,
-                 "u_table_back": 4, "u_noise": 5, "u_next_nonzero": 6, "u_brick_steps": 8}
+                 "u_table_back": 4, "u_noise": 5, "u_next_nonzero": 6, "u_brick_steps": 8,
+                 "u_table_full": 9, "u_table_full_back": 10}
 # Unit 7 is the marking passes' colour target (slicer.gl.depthmark.MARK_UNIT).
 
 
-def shader_defines(sampling, fp, *, lit, iso=0, block=False, stream=False):
+def full_slab_table(sampling, fp, *, given=False, live=False):
+    """True when the frame's full slabs can read a 2D table at their one length (``TABLE_2D_FULL``).
+
+    Pre-integrated frames whose full slabs share one length (orthographic:
+    ``fp.full_slab_length``), unless every slab is cut anyway (node split), lengths vary
+    per brick (adaptive), the table is ``given`` (its own lengths) or ``live`` (kept in step
+    with an edited TF in place: :meth:`slicer.gl.gpu.GpuResources.live_baked_tables`).
+    Cut segments keep the 3D table: the choice is per segment, and llvmpipe runs both sides
+    of it (``Renderer(full_slab_table=...)`` decides whether a frame uses it).
+    """
+    preint = sampling.classifies and sampling.method == "preint"
+    return bool(preint and fp.full_slab_length is not None and not sampling.node_split
+                and sampling.adaptive is None and not given and not live)
+
+
+def shader_defines(sampling, fp, *, lit, iso=0, block=False, stream=False, full_table=False):
     """``(plane defines, cap defines)``: the ``#define`` names of a frame's two slab programs.
 
     The one place a variant of ``shaders/slab.glsl`` is chosen.  ``sampling``: as drawn;
@@ -64,8 +81,10 @@ def shader_defines(sampling, fp, *, lit, iso=0, block=False, stream=False):
     ``iso``: the iso values ("iso" compositing); ``block``: a block render
     (:mod:`slicer.planning.blocks`); ``stream``: the bricks stream (:mod:`slicer.gl.streaming`).
     Bound groups draw the planes behind a depth bound (:mod:`slicer.gl.boundskip`).
+    ``full_table``: the full slabs read the 2D full-slab table (:func:`full_slab_table`).
     """
     defines = _frame_defines(sampling, fp, lit=lit, iso=iso)
+    defines += ("TABLE_2D_FULL",) if full_table else ()
     if fp.resolved.bricks is not None:
         # A block render's planes are owned geometrically (slicer.planning.adaptive.ownership).
         defines += ("OWNED",) if block else ()

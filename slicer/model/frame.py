@@ -36,7 +36,9 @@ class TableInfo(_Record):
     the bake times when it was baked for this frame (None otherwise);
     ``updated_fraction`` the share of a live table's entries this frame
     recomputed and uploaded (``Renderer(live_tables=True)``; None otherwise);
-    ``size_rule`` why a ``table_size="auto"`` table has its size (None for a given size).
+    ``size_rule`` why a ``table_size="auto"`` table has its size (None for a given size);
+    ``full_slab_length`` the length (float32) of the 2D table the full slabs read
+    (``TABLE_2D_FULL``: orthographic frames), None where every slab reads the length axis.
     """
 
     source: str
@@ -50,6 +52,7 @@ class TableInfo(_Record):
     back_bake_ms: float | None = None
     updated_fraction: float | None = None
     size_rule: str | None = None
+    full_slab_length: float | None = None
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,9 @@
 //                                  and one fragment's fixed work for n slabs; the cap's segment
 //                                  is cut at the same planes (its last n); streamed caps read
 //                                  their window (cut_value)
+//   TABLE_2D_FULL                  (PREINT, orthographic) full slabs read u_table_full, the 2D
+//                                  table at the frame's one full-slab length; cut segments the
+//                                  3D table's length axis (preint_shaded)
 //   BOUND_DEPTH                    (planes, bricked MIP/MinIP) every vertex at window depth
 //                                  u_bound_depth: a brick group's bound for the depth test
 //                                  against the running result (slicer.gl.boundskip)

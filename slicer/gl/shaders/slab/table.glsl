@@ -26,13 +26,39 @@ vec4 from_depth(vec4 texel, float scale) {
 #if defined MODE_PREINT
 // The segment's premultiplied colour from the table(s); lighting linear along it.
 // lf, lb: the shading factors (f, s) at its front and back (LIGHTING; else unused).
+// TABLE_2D_FULL: a full slab (len within 1e-5 of u_full_len, the one full-slab length of an
+// orthographic frame) reads the 2D table baked at that length, one bilinear fetch (its optical
+// depth scaled by len / u_full_len: 1 but for float rounding); cut segments (caps, region
+// exits, cut packed slabs) keep the length axis.  llvmpipe runs both sides of the branch (all
+// lanes alike or not): there it costs both fetches (Renderer(full_slab_table=...)).
 vec4 preint_shaded(float t_front, float t_back, float len, vec2 lf, vec2 lb) {
     float scale;
-    vec3 q = table_coord(t_front, t_back, len, scale);
-    vec4 c = from_depth(textureLod(u_table, q, 0.0), scale);
+    vec4 texel;
+#if defined LIGHTING
+    vec4 texel_back;
+#endif
+#if defined TABLE_2D_FULL
+    if (abs(len - u_full_len) <= 1e-5 * u_full_len) {
+        float n = u_table_n;
+        vec2 q2 = (vec2(t_back, t_front) * (n - 1.0) + 0.5) / n;
+        scale = len / u_full_len;
+        texel = textureLod(u_table_full, q2, 0.0);
+#if defined LIGHTING
+        texel_back = textureLod(u_table_full_back, q2, 0.0);
+#endif
+    } else
+#endif
+    {
+        vec3 q = table_coord(t_front, t_back, len, scale);
+        texel = textureLod(u_table, q, 0.0);
+#if defined LIGHTING
+        texel_back = textureLod(u_table_back, q, 0.0);
+#endif
+    }
+    vec4 c = from_depth(texel, scale);
 #if defined LIGHTING
     // Front and back weights split the table exactly (C = C_front + C_back, W = alpha).
-    vec4 back = textureLod(u_table_back, q, 0.0) * c.a;
+    vec4 back = texel_back * c.a;
     c.rgb = lf.x * (c.rgb - back.rgb) + lb.x * back.rgb
           + vec3(lf.y * (c.a - back.a) + lb.y * back.a);
 #endif

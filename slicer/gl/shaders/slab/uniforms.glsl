@@ -35,6 +35,10 @@ uniform float u_table_n;
 uniform float u_len0;
 uniform float u_len1;
 uniform float u_nlen;
+#if defined TABLE_2D_FULL
+uniform sampler2D u_table_full; // the table at the one full-slab length u_full_len (n, n)
+uniform float u_full_len;
+#endif
 #elif defined MODE_RIEMANN
 uniform sampler2D u_tf;        // (n, 1) texels of (r, g, b, tau)
 uniform float u_table_n;
@@ -51,6 +55,9 @@ uniform vec4 u_shade;          // (k_a, k_d, k_s, shininess)
 uniform float u_g_floor;       // |g| below this counts as flat (N shrinks to 0)
 #if defined MODE_PREINT
 uniform sampler3D u_table_back; // (C_back, W_back), the layout of u_table
+#if defined TABLE_2D_FULL
+uniform sampler2D u_table_full_back; // the same at u_full_len, the layout of u_table_full
+#endif
 #endif
 #endif
 
