@@ -241,6 +241,27 @@ def linear_clamped(tex):
         tex.repeat_z = False
 
 
+def bake_texels(tf, size, method, lengths, *, lit):
+    """``(rgba, texels, back_rgba, back texels, bake_ms)`` of a TF's tables at ``lengths``.
+
+    ``texels``: :func:`depth_texels` of the main table; lit: the back-weighted table and its
+    :func:`back_texels` from one :func:`preint.table.bake_lit_arrays` call (else None, None).
+    ``bake_ms`` times the TF sampling and the bake.
+    """
+    t0 = time.perf_counter()
+    colors, extinction = tf.sample(size)
+    from preint.table import bake_arrays, bake_lit_arrays    # deferred: Numba, on the first bake
+    back_rgba = None
+    if lit:
+        rgba, back_rgba = bake_lit_arrays(colors, extinction, lengths=lengths)
+    if not lit or method != "exact":    # the main table of bake_lit_arrays is the exact one
+        rgba = bake_arrays(colors, extinction, lengths=lengths, method=method)
+    bake_ms = 1e3 * (time.perf_counter() - t0)
+    texels = depth_texels(rgba, colors)
+    back = back_texels(back_rgba, rgba, texels) if lit else None
+    return rgba, texels, back_rgba, back, bake_ms
+
+
 class GpuResources:
     """One renderer's textures, created on first use and kept between frames.
 
@@ -490,24 +511,13 @@ class GpuResources:
         if main is not None and (back is not None or not lit):
             return (main[0], None if back is None else back[0]), None
         self.check_table_size(size, len(lengths))
-        t0 = time.perf_counter()
-        colors, extinction = tf.sample(size)
-        from preint.table import bake_arrays, bake_lit_arrays    # deferred: Numba, on the first bake
-        if lit:
-            rgba, back_rgba = bake_lit_arrays(colors, extinction, lengths=lengths)
-            if method != "exact":       # the main table of bake_lit_arrays is the exact one
-                rgba = bake_arrays(colors, extinction, lengths=lengths, method=method)
-        else:
-            rgba = bake_arrays(colors, extinction, lengths=lengths, method=method)
-        bake_ms = 1e3 * (time.perf_counter() - t0)
-        main_texels = depth_texels(rgba, colors)
+        rgba, main_texels, back_rgba, back, bake_ms = bake_texels(tf, size, method, lengths, lit=lit)
         if main is None or lit:
             if main is not None:
                 self.tables.pop(key)[0].release()
             main = self.cache_table(key, rgba, lengths, texels=main_texels)
         if lit:
-            back = self.cache_table(back_key, back_rgba, lengths,
-                                    texels=back_texels(back_rgba, rgba, main_texels))
+            back = self.cache_table(back_key, back_rgba, lengths, texels=back)
         return (main[0], None if back is None else back[0]), bake_ms
 
     def full_slab_tables(self, tf, size, method, length, *, lit):
@@ -528,18 +538,8 @@ class GpuResources:
             return cached, None
         self.check_table_size(size, 1)
         t0 = time.perf_counter()
-        colors, extinction = tf.sample(size)
-        from preint.table import bake_arrays, bake_lit_arrays    # deferred: Numba, on the first bake
-        back_rgba = None
-        if lit:
-            rgba, back_rgba = bake_lit_arrays(colors, extinction, lengths=[length])
-        if not lit or method != "exact":    # the main table of bake_lit_arrays is the exact one
-            rgba = bake_arrays(colors, extinction, lengths=[length], method=method)
-        main_texels = depth_texels(rgba, colors)
-        textures = [self._full_texture(main_texels[0])]
-        if lit:
-            textures.append(self._full_texture(back_texels(back_rgba, rgba, main_texels)[0]))
-        pair = (textures[0], textures[1] if lit else None)
+        _, main_texels, _, back, _ = bake_texels(tf, size, method, [length], lit=lit)
+        pair = (self._full_texture(main_texels[0]), self._full_texture(back[0]) if lit else None)
         self.full_tables[key] = pair
         while len(self.full_tables) > TABLE_CACHE_SIZE:
             for tex in self.full_tables.popitem(last=False)[1]:
